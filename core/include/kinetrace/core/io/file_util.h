@@ -1,0 +1,27 @@
+// File helpers shared by every reader and writer: whole-file reads with clear errors, and
+// atomic writes (a temporary file in the target's folder, renamed over the target only when
+// complete, so no half-written output is ever left behind).
+#pragma once
+
+#include <functional>
+#include <ostream>
+#include <string>
+#include <string_view>
+
+namespace kt {
+
+// Reads the whole file as bytes. Throws kt::Error (kIo) naming the file when it cannot.
+std::string ReadFileToString(const std::string& path);
+
+// Writes `content` to `path` atomically. Throws kt::Error (kIo) on failure; the target is
+// then untouched and no temporary file remains.
+void WriteFileAtomically(const std::string& path, std::string_view content);
+
+// Calls `write` with a stream on a temporary file next to `path`, then renames it over
+// `path`. If `write` throws, the temporary is removed and the exception propagates.
+void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write);
+
+// Lower-case file extension without the dot ("c3d", "trc"); empty when there is none.
+std::string FileExtension(const std::string& path);
+
+}  // namespace kt

@@ -1,0 +1,84 @@
+#include "kinetrace/core/io/file_util.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "kinetrace/core/error.h"
+
+namespace kt {
+
+namespace {
+
+std::string TemporaryPathFor(const std::string& path) {
+  static std::atomic<unsigned> counter{0};
+  return path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+}
+
+}  // namespace
+
+std::string ReadFileToString(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw Error::Io(path, "is a directory, not a file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error::Io(path, std::string("cannot open for reading: ") + std::strerror(errno));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw Error::Io(path, "read failed");
+  return std::move(ss).str();
+}
+
+void WriteFileAtomically(const std::string& path, std::string_view content) {
+  WriteFileAtomically(path, [&](std::ostream& out) {
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+  });
+}
+
+void WriteFileAtomically(const std::string& path,
+                         const std::function<void(std::ostream&)>& write) {
+  const std::string tmp = TemporaryPathFor(path);
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) {
+      throw Error::Io(path, std::string("cannot open for writing: ") + std::strerror(errno));
+    }
+    try {
+      write(out);
+      out.flush();
+      if (!out) throw Error::Io(path, "write failed (disk full?)");
+    } catch (...) {
+      out.close();
+      std::remove(tmp.c_str());
+      throw;
+    }
+    out.close();
+    if (!out) {
+      std::remove(tmp.c_str());
+      throw Error::Io(path, "write failed when closing");
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    std::remove(tmp.c_str());
+    throw Error::Io(path, std::string("cannot rename temporary file into place: ") +
+                              std::strerror(err));
+  }
+}
+
+std::string FileExtension(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  if (!ext.empty() && ext[0] == '.') ext.erase(0, 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
+}  // namespace kt

@@ -1,0 +1,21 @@
+include(GoogleTest)
+
+# One test program per library folder; every *_test.cc in the folder belongs to it.
+function(kt_add_test_suite name folder)
+  file(GLOB _srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  add_executable(${name} ${_srcs})
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main kt_warnings kt_test_support)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "KT_SHARED_DATA_DIR=${KT_SHARED_DATA_DIR}")
+endfunction()
+
+add_library(kt_test_support INTERFACE)
+target_include_directories(kt_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(kt_test_support INTERFACE
+  KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}"
+  KT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  KT_KINETRACE_BINARY="$<TARGET_FILE:kinetrace>")
+
+kt_add_test_suite(kt_core_tests core kinetrace::core)
+kt_add_test_suite(kt_apps_tests apps kinetrace::core)
+add_dependencies(kt_apps_tests kinetrace)
