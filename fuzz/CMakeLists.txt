@@ -1,0 +1,10 @@
+# libFuzzer targets: one per parser, fuzz/<name>_fuzz.cc → kt_fuzz_<name>. Seed corpora live in
+# fuzz/corpus/<name>/ (the malformed-input corpus, checked in).
+file(GLOB KT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_fuzz.cc)
+foreach(src ${KT_FUZZ_SOURCES})
+  get_filename_component(stem ${src} NAME_WE)
+  string(REGEX REPLACE "_fuzz$" "" name ${stem})
+  add_executable(kt_fuzz_${name} ${src})
+  target_link_libraries(kt_fuzz_${name} PRIVATE kinetrace::core kt_warnings)
+  target_link_options(kt_fuzz_${name} PRIVATE -fsanitize=fuzzer)
+endforeach()
