@@ -1,7 +1,52 @@
-// kinetrace — command line entry point.
+// kinetrace — command line entry point. Thin: parse, call the libraries, report.
+//
+// Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input.
+#include <CLI/CLI.hpp>
+#include <exception>
 #include <iostream>
 
-int main() {
-  std::cout << "kinetrace " << KT_VERSION << "\n";
-  return 0;
+#include "commands.h"
+#include "kinetrace/core/error.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "kinetrace — multi-camera motion capture for biomechanics: calibrate, detect, triangulate, "
+      "diagnose, smooth, fit.",
+      "kinetrace"};
+  app.set_version_flag("--version", std::string("kinetrace ") + KT_VERSION);
+  app.require_subcommand(1);
+  app.footer(
+      "Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input.\n"
+      "Run 'kinetrace SUBCOMMAND --help' for the options of a subcommand.");
+
+  kt::app::Runner runner;
+  kt::app::RegisterInfo(app, &runner);
+  kt::app::RegisterConvert(app, &runner);
+  kt::app::RegisterDemo(app, &runner);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+
+  try {
+    return runner ? runner() : 2;
+  } catch (const kt::Error& e) {
+    std::cerr << "kinetrace: error: " << e.what() << "\n";
+    return e.exit_code();
+  } catch (const std::bad_alloc&) {
+    std::cerr << "kinetrace: error: out of memory\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "kinetrace: error: " << e.what() << "\n";
+    return 1;
+  }
 }
