@@ -19,3 +19,8 @@ target_compile_definitions(kt_test_support INTERFACE
 kt_add_test_suite(kt_core_tests core kinetrace::core)
 kt_add_test_suite(kt_apps_tests apps kinetrace::core)
 add_dependencies(kt_apps_tests kinetrace)
+
+# cmake --install + find_package(kinetrace) from a separate project.
+add_test(NAME install.find_package
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check-install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(install.find_package PROPERTIES TIMEOUT 300)
