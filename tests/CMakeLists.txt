@@ -20,7 +20,10 @@ kt_add_test_suite(kt_core_tests core kinetrace::core)
 kt_add_test_suite(kt_apps_tests apps kinetrace::core)
 add_dependencies(kt_apps_tests kinetrace)
 
-# cmake --install + find_package(kinetrace) from a separate project.
+# cmake --install + find_package(kinetrace) from a separate project (plain builds only: a
+# sanitized or fuzzing static library needs the same flags in the consumer).
+if(NOT KT_SANITIZE AND NOT KT_FUZZ)
 add_test(NAME install.find_package
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check-install.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(install.find_package PROPERTIES TIMEOUT 300)
+endif()
