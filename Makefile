@@ -20,7 +20,7 @@ test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j$(JOBS)
 
 demo: build
-	@$(BUILD_DIR)/apps/kinetrace demo
+	@$(BUILD_DIR)/apps/kinetrace demo --out $(BUILD_DIR)/demo
 
 # Address + undefined-behaviour sanitizers over the whole test suite.
 sanitize: deps

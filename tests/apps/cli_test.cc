@@ -1,32 +1,197 @@
+// End-to-end tests of the kinetrace command line: exit codes, messages, outputs.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/trc.h"
 #include "test_support.h"
 
 namespace {
 
+namespace fs = std::filesystem;
+using kt::testing::SharedData;
+using kt::testing::TempDir;
+
 struct RunResult {
   int exit_code;
-  std::string output;
+  std::string out;  // stdout
+  std::string all;  // stdout + stderr
 };
 
 RunResult RunKinetrace(const std::string& args) {
-  const std::string cmd = std::string(KT_KINETRACE_BINARY) + " " + args + " 2>&1";
+  TempDir tmp;
+  const std::string err_file = tmp.file("stderr.txt");
+  const std::string cmd = std::string(KT_KINETRACE_BINARY) + " " + args + " 2>" + err_file;
   FILE* pipe = popen(cmd.c_str(), "r");
   std::string out;
   std::array<char, 4096> buf;
   while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
   const int status = pipe ? pclose(pipe) : -1;
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  std::ifstream err(err_file);
+  const std::string err_text((std::istreambuf_iterator<char>(err)), std::istreambuf_iterator<char>());
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, out + err_text};
 }
 
-TEST(Cli, VersionPrintsVersion) {
-  const RunResult r = RunKinetrace("--version");
+std::string Quote(const std::string& s) { return "'" + s + "'"; }
+
+TEST(Cli, VersionAndHelp) {
+  RunResult r = RunKinetrace("--version");
   EXPECT_EQ(r.exit_code, 0);
-  EXPECT_NE(r.output.find("kinetrace"), std::string::npos);
+  EXPECT_NE(r.out.find("kinetrace 0."), std::string::npos);
+  r = RunKinetrace("--help");
+  EXPECT_EQ(r.exit_code, 0);
+  for (const char* sub : {"info", "convert", "demo"}) {
+    EXPECT_NE(r.out.find(sub), std::string::npos) << sub;
+  }
+  r = RunKinetrace("convert --help");
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.out.find("--units"), std::string::npos);
+  EXPECT_NE(r.out.find("--up"), std::string::npos);
+}
+
+TEST(Cli, UsageErrorsExitTwo) {
+  EXPECT_EQ(RunKinetrace("").exit_code, 2);
+  EXPECT_EQ(RunKinetrace("frobnicate").exit_code, 2);
+  EXPECT_EQ(RunKinetrace("info").exit_code, 2);
+  EXPECT_EQ(RunKinetrace("convert a.c3d b.trc --units furlong").exit_code, 2);
+  TempDir tmp;
+  const RunResult r = RunKinetrace(
+      "convert " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")) + " " +
+      Quote(tmp.file("out.xyz")));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.all.find("out.xyz"), std::string::npos) << r.all;
+}
+
+TEST(Cli, BadInputExitsThreeAndNamesTheFile) {
+  TempDir tmp;
+  const std::string bad = tmp.file("broken.c3d");
+  std::ofstream(bad) << "this is not a c3d file, just text that is long enough to be read";
+  const RunResult r = RunKinetrace("info " + Quote(bad));
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  EXPECT_NE(r.all.find("broken.c3d"), std::string::npos) << r.all;
+}
+
+TEST(Cli, MissingFileExitsOneAndNamesTheFile) {
+  const RunResult r = RunKinetrace("info /nonexistent/dir/trial.c3d");
+  EXPECT_EQ(r.exit_code, 1) << r.all;
+  EXPECT_NE(r.all.find("/nonexistent/dir/trial.c3d"), std::string::npos) << r.all;
+}
+
+TEST(Cli, InfoJsonOnGaitRaw) {
+  const RunResult r = RunKinetrace("info --json " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["format"], "c3d");
+  EXPECT_EQ(j["points"], 27);
+  EXPECT_EQ(j["frames"], 142);
+  EXPECT_DOUBLE_EQ(j["rate_hz"].get<double>(), 50.0);
+  EXPECT_EQ(j["units"], "mm");
+  EXPECT_EQ(j["labels"].size(), 27u);
+  EXPECT_EQ(j["processor"], "dec");
+  EXPECT_EQ(j["storage"], "int16");
+  EXPECT_NEAR(j["residual_median_mm"].get<double>(), 1.17, 0.05);
+  EXPECT_GT(j["valid_fraction"].get<double>(), 0.5);
+  EXPECT_LE(j["valid_fraction"].get<double>(), 1.0);
+  EXPECT_TRUE(j["analog_channels"].is_number_integer());
+}
+
+TEST(Cli, InfoJsonOnTrcHasNullResidualsAndNoProcessor) {
+  const RunResult r = RunKinetrace(
+      "info --json " +
+      Quote(SharedData("opensim/gait2354_synthetic/subject01_synthetic_marker_data.trc")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const nlohmann::json j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["format"], "trc");
+  EXPECT_EQ(j["points"], 31);
+  EXPECT_EQ(j["frames"], 73);
+  EXPECT_DOUBLE_EQ(j["rate_hz"].get<double>(), 60.0);
+  EXPECT_EQ(j["units"], "m");
+  EXPECT_TRUE(j["residual_median_mm"].is_null());
+  EXPECT_TRUE(j["processor"].is_null());
+  EXPECT_TRUE(j["storage"].is_null());
+  EXPECT_EQ(j["labels"][0], "Sternum");
+}
+
+TEST(Cli, InfoTextNamesTheEssentials) {
+  const RunResult r =
+      RunKinetrace("info " + Quote(SharedData("c3d/c3d_org_sample32/vicon_zerowire.c3d")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.out.find("306 frames"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("100.000 Hz"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("LASI"), std::string::npos) << r.out;
+}
+
+TEST(Cli, ConvertC3dToTrcWithUnitsAndUpAxis) {
+  TempDir tmp;
+  const std::string in = SharedData("c3d/c3d_org_sample03/gait-raw.c3d");
+  const std::string out = tmp.file("gait.trc");
+  const RunResult r = RunKinetrace("convert " + Quote(in) + " " + Quote(out) + " --units m --up y");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.all.find("(x,y,z) -> (x,z,-y)"), std::string::npos) << r.all;
+  const kt::C3dFile c3d = kt::ReadC3d(in);
+  const kt::MarkerTrajectories trc = kt::ReadTrc(out);
+  ASSERT_EQ(trc.num_frames(), c3d.data.num_frames());
+  ASSERT_EQ(trc.marker_names(), c3d.data.marker_names());
+  EXPECT_EQ(trc.source_unit(), kt::LengthUnit::kMetre);
+  std::size_t compared = 0;
+  for (std::size_t t = 0; t < trc.num_frames(); ++t) {
+    for (std::size_t m = 0; m < trc.num_markers(); ++m) {
+      ASSERT_EQ(trc.valid(t, m), c3d.data.valid(t, m));
+      if (!trc.valid(t, m)) continue;
+      const Eigen::Vector3d& p = c3d.data.position(t, m);
+      EXPECT_NEAR((trc.position(t, m) - Eigen::Vector3d(p.x(), p.z(), -p.y())).norm(), 0.0, 1e-9);
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 1000u);
+  // No temporary files left behind.
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(tmp.path())) files += e.is_regular_file();
+  EXPECT_EQ(files, 1u);
+}
+
+TEST(Cli, ConvertRoundTripThroughCsvAndC3dKeepsPoints) {
+  TempDir tmp;
+  const std::string in = SharedData("c3d/c3d_org_sample32/vicon_zerowire.c3d");
+  ASSERT_EQ(RunKinetrace("convert -q " + Quote(in) + " " + Quote(tmp.file("a.csv"))).exit_code, 0);
+  ASSERT_EQ(RunKinetrace("convert -q " + Quote(tmp.file("a.csv")) + " " + Quote(tmp.file("b.c3d")))
+                .exit_code,
+            0);
+  const kt::C3dFile a = kt::ReadC3d(in);
+  const kt::C3dFile b = kt::ReadC3d(tmp.file("b.c3d"));
+  ASSERT_EQ(a.data.num_frames(), b.data.num_frames());
+  ASSERT_EQ(a.data.marker_names(), b.data.marker_names());
+  double worst = 0;
+  for (std::size_t t = 0; t < a.data.num_frames(); ++t) {
+    for (std::size_t m = 0; m < a.data.num_markers(); ++m) {
+      ASSERT_EQ(a.data.valid(t, m), b.data.valid(t, m));
+      if (a.data.valid(t, m)) {
+        worst = std::max(worst, (a.data.position(t, m) - b.data.position(t, m)).norm());
+      }
+    }
+  }
+  EXPECT_LT(worst, 1e-6);  // 1 µm: CSV keeps enough digits for float C3D data
+}
+
+TEST(Cli, FailedConvertLeavesNoOutput) {
+  TempDir tmp;
+  const std::string bad = tmp.file("bad.trc");
+  std::ofstream(bad) << "PathFileType\t4\t(X/Y/Z)\tbad.trc\nnot a header\n";
+  const std::string out = tmp.file("out.c3d");
+  const RunResult r = RunKinetrace("convert " + Quote(bad) + " " + Quote(out));
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  EXPECT_NE(r.all.find("bad.trc"), std::string::npos) << r.all;
+  EXPECT_FALSE(fs::exists(out));
+  std::size_t files = 0;
+  for (const auto& e : fs::directory_iterator(tmp.path())) files += e.is_regular_file();
+  EXPECT_EQ(files, 1u);  // only the input
 }
 
 }  // namespace
