@@ -22,6 +22,10 @@ include(CMakePackageConfigHelpers)
 # Warnings: -Wall -Wextra -Wpedantic everywhere; errors when the CI environment variable is set.
 add_library(kt_warnings INTERFACE)
 target_compile_options(kt_warnings INTERFACE -Wall -Wextra -Wpedantic)
+# GCC 12 reports -Wrestrict false positives inside libstdc++'s std::string operator+ at -O2
+# (GCC bug 105329, fixed in 13); they are not in our code.
+target_compile_options(kt_warnings INTERFACE
+  $<$<AND:$<CXX_COMPILER_ID:GNU>,$<VERSION_LESS:$<CXX_COMPILER_VERSION>,13>>:-Wno-restrict>)
 if(DEFINED ENV{CI} AND NOT "$ENV{CI}" STREQUAL "" AND NOT "$ENV{CI}" STREQUAL "false")
   message(STATUS "kinetrace: CI is set, warnings are errors")
   target_compile_options(kt_warnings INTERFACE -Werror)

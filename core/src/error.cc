@@ -57,13 +57,13 @@ std::string Error::Format(const std::string& message, const std::string& file,
   std::string out;
   if (!file.empty()) {
     out += file;
-    if (line) out += ":" + std::to_string(*line);
-    if (byte_offset) out += " (byte " + std::to_string(*byte_offset) + ")";
+    if (line) out.append(":").append(std::to_string(*line));
+    if (byte_offset) out.append(" (byte ").append(std::to_string(*byte_offset)).append(")");
     out += ": ";
   } else if (byte_offset) {
-    out += "byte " + std::to_string(*byte_offset) + ": ";
+    out.append("byte ").append(std::to_string(*byte_offset)).append(": ");
   } else if (line) {
-    out += "line " + std::to_string(*line) + ": ";
+    out.append("line ").append(std::to_string(*line)).append(": ");
   }
   out += message;
   return out;
