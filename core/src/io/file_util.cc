@@ -42,8 +42,7 @@ void WriteFileAtomically(const std::string& path, std::string_view content) {
   });
 }
 
-void WriteFileAtomically(const std::string& path,
-                         const std::function<void(std::ostream&)>& write) {
+void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
   const std::string tmp = TemporaryPathFor(path);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -68,8 +67,8 @@ void WriteFileAtomically(const std::string& path,
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const int err = errno;
     std::remove(tmp.c_str());
-    throw Error::Io(path, std::string("cannot rename temporary file into place: ") +
-                              std::strerror(err));
+    throw Error::Io(path,
+                    std::string("cannot rename temporary file into place: ") + std::strerror(err));
   }
 }
 

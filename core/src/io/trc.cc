@@ -232,6 +232,7 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
                                   "frame number " + Quote(Trim(cell)) + " is not a number");
     }
     double time = 0.0;
+    cell = {};
     if (!cells.Next(&cell) || !ParseDouble(cell, &time) || !std::isfinite(time)) {
       throw Error::BadInputAtLine(
           file, line_number,

@@ -14,7 +14,7 @@
 //  * a header cell that contains the delimiter, a double quote or a line break is quoted
 //    ("..." with "" for a quote, RFC 4180); data cells never need quoting;
 //  * numbers carry 15 significant digits (%.15g, trailing zeros dropped), so write → read is
-//    exact to ≤ 1e-15 relative.
+//    exact to ≤ 5e-15 relative.
 // The delimiter is ',' by default; the reader takes it from the header (the character after
 // "frame"). Lines may end with CRLF.
 #pragma once

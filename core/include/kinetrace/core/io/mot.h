@@ -67,7 +67,7 @@ Table ReadMot(const std::string& path);
 
 struct MotWriteOptions {
   // Significant digits of every value (1..17), as %.<n>g with trailing zeros dropped.
-  // 15 keeps write → read exact to ≤ 1e-15 relative; 17 is bit-exact.
+  // 15 keeps write → read exact to ≤ 5e-15 relative; 17 is bit-exact.
   int significant_digits = 15;
 };
 

@@ -52,7 +52,7 @@ struct TrcWriteOptions {
   // Length unit of the file; default: data.source_unit().
   std::optional<LengthUnit> unit;
   // Significant digits of every coordinate and time (1..17). The default, 15, makes
-  // write → read exact to ≤ 1e-15 relative (the digits are those of %.15g, trailing zeros
+  // write → read exact to ≤ 5e-15 relative (the digits are those of %.15g, trailing zeros
   // dropped) while values that came from short decimals print short again ("617.24762" stays
   // "617.24762" after a mm → m → mm round trip). 17 gives a bit-exact round trip in the file
   // unit.
