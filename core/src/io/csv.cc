@@ -214,7 +214,12 @@ std::string SerializeTrajectoriesCsv(const MarkerTrajectories& data,
       const bool valid = data.valid(f, m) && p.allFinite();
       for (int k = 0; k < 3; ++k) {
         out += d;
-        if (valid) io_detail::AppendGeneral(&out, p[k] * units_per_metre, kDigits);
+        if (!valid) continue;
+        const double value = p[k] * units_per_metre;
+        if (!std::isfinite(value)) {
+          throw Error::Usage("coordinate " + std::to_string(p[k]) + " m overflows in " + unit);
+        }
+        io_detail::AppendGeneral(&out, value, kDigits);
       }
       if (options.include_residuals) {
         out += d;

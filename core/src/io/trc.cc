@@ -365,7 +365,12 @@ std::string SerializeTrc(const MarkerTrajectories& data, const TrcWriteOptions& 
       const Eigen::Vector3d& p = data.position(f, m);
       if (data.valid(f, m) && p.allFinite()) {
         for (int k = 0; k < 3; ++k) {
-          io_detail::AppendGeneral(&out, p[k] * units_per_metre, digits);
+          const double value = p[k] * units_per_metre;
+          if (!std::isfinite(value)) {
+            throw Error::Usage("coordinate " + std::to_string(p[k]) +
+                               " m overflows in the TRC unit " + std::string(ToString(unit)));
+          }
+          io_detail::AppendGeneral(&out, value, digits);
           out += '\t';
         }
       } else {

@@ -34,7 +34,8 @@ struct CsvWriteOptions {
   char delimiter = ',';  // ',', ';' or '\t'
 };
 
-// The CSV text. Throws kt::Error (kUsage) for an unsupported delimiter.
+// The CSV text. Throws kt::Error (kUsage) for an unsupported delimiter, a marker name that is
+// empty or holds a line break, or a coordinate that overflows in the unit.
 std::string SerializeTrajectoriesCsv(const MarkerTrajectories& data,
                                      const CsvWriteOptions& options = {});
 

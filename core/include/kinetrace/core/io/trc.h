@@ -69,9 +69,11 @@ struct TrcWriteOptions {
 // like OpenSim does. Missing samples are written as empty cells (OpenSim writes "nan"; both read
 // back as missing). Lines end with "\n".
 // The DataRate cell is the time base's rate (for explicit timestamps, the mean rate); the time
-// cells always carry the actual time of each frame. Throws kt::Error (kUsage) when
-// significant_digits is out of range, or when a marker name is empty or contains a tab or a line
-// break (the file could not be read back).
+// cells always carry the actual time of each frame (0 when DataRate cannot be known: an explicit
+// time base with one frame). The header's file name cell is options.file_name_in_header, empty
+// when that is empty. Throws kt::Error (kUsage) when significant_digits is out of range, when a
+// marker name is empty, contains a tab or a line break or has leading/trailing blanks (the file
+// could not be read back), or when a coordinate overflows in the file unit.
 std::string SerializeTrc(const MarkerTrajectories& data, const TrcWriteOptions& options = {});
 
 // Writes SerializeTrc(data, options) to `path` atomically (WriteFileAtomically).
