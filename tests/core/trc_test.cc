@@ -265,6 +265,25 @@ TEST(Trc, ToleratesCommonVariations) {
   EXPECT_TRUE(std::isnan(data.position(3, 1).x()));
 }
 
+TEST(Trc, ReadsFilesWithoutTheBlankLine) {
+  const std::string text =
+      "PathFileType\t4\t(X/Y/Z)\tn.trc\n"
+      "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\t"
+      "OrigNumFrames\n"
+      "250\t250\t2\t1\tmm\t250\t1\t2\n"
+      "Frame#\tTime\tA\t\t\t\n"
+      "\t\tX1\tY1\tZ1\t\n"
+      "1\t0.004\t-1.5\t2\t3e3\t\n"
+      "2\t0.008\t7\t8\t9";
+  const MarkerTrajectories data = ParseTrc(text, "n.trc");
+  ASSERT_EQ(data.num_frames(), 2u);
+  EXPECT_EQ(data.position(0, 0), Eigen::Vector3d(-0.0015, 0.002, 3.0));
+  EXPECT_EQ(data.position(1, 0), Eigen::Vector3d(0.007, 0.008, 0.009));
+  ASSERT_TRUE(data.time_base().is_constant());
+  EXPECT_EQ(data.time_base().start_time_s(), 0.004);
+  EXPECT_EQ(data.time_base().rate_hz(), 250.0);
+}
+
 TEST(Trc, IrregularTimesGiveAnExplicitTimeBase) {
   const std::string text =
       "PathFileType\t4\t(X/Y/Z)\tj.trc\n"

@@ -22,10 +22,11 @@
 //    end early at a marker boundary (the remaining markers are missing); a row that ends inside a
 //    marker's x/y/z triple, or has more non-empty cells than 2 + 3·NumMarkers, is an error;
 //  * NumFrames must equal the number of data rows (checked before any per-frame allocation);
-//  * times: when every time matches start + i / DataRate within rounding (half a millisecond,
-//    since files often print 3 decimals, and at most a tenth of a frame period) the result has a
-//    constant TimeBase (DataRate, first time); otherwise the times must be strictly increasing
-//    and become an explicit TimeBase.
+//  * times must be strictly increasing. When every time t_i matches t_0 + i / DataRate within
+//    rounding — 1 ms (files often print 3 decimals, and t_0 itself may be rounded), but at most a
+//    quarter of the frame period — the result has a constant TimeBase (DataRate, start t_0);
+//    otherwise (or when DataRate is 0) an explicit TimeBase with the times as read;
+//  * a UTF-8 byte order mark at the start is skipped.
 // Positions are converted to metres; source_unit() records the file's unit. Residuals stay
 // unknown (NaN) and camera masks 0: TRC carries neither.
 //
