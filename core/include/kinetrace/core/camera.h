@@ -158,8 +158,9 @@ class Camera {
   // the search limit (r = 20, i.e. 87° off-axis, for radial–tangential; θ = 90° for fisheye).
   // Found by a scan in steps of 1e-3 (then bisection), done once by the setters.
   double monotone_radius() const { return monotone_radius_; }
-  // The distorted normalized radius reached at monotone_radius() (+∞ when that is +∞): pixels
-  // whose distorted radius exceeds it have no valid preimage.
+  // The distorted normalized radius reached at monotone_radius(): pixels whose distorted
+  // radius exceeds it have no valid preimage. When monotone_radius() is +∞ this is +∞ for
+  // radial–tangential and θ_d(90°) for fisheye (the image of the camera's horizon).
   double max_distorted_radius() const { return max_distorted_radius_; }
 
   // --- Setters (each validates; throws kt::Error and leaves the camera unchanged on failure).

@@ -27,7 +27,9 @@ class Rig {
   bool empty() const { return cameras_.empty(); }
   // Camera `i`; throws kt::Error (kUsage) when i ≥ size().
   const Camera& camera(std::size_t i) const;
-  Camera& mutable_camera(std::size_t i);
+  // Replaces camera `i` (e.g. after refining its pose); throws kt::Error (kUsage) when
+  // i ≥ size(), (kBadInput) when the new name is empty or used by another camera.
+  void set_camera(std::size_t i, Camera camera);
   const std::vector<Camera>& cameras() const { return cameras_; }
 
   // Index of the camera named `name`, or std::nullopt.

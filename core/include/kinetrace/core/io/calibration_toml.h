@@ -54,9 +54,10 @@ Rig ReadCalibrationToml(const std::string& path,
                         CalibrationMetadata* metadata = nullptr);
 
 // The TOML text of `rig`: tables [cam_0] … [cam_N−1] in rig order, translation converted to
-// `unit`, rotation as a Rodrigues vector, every number printed with max_digits10 significant
-// digits (exact round trip), then [metadata] with length_unit = ToString(unit) and the given
-// metadata values.
+// `unit`, rotation as a Rodrigues vector, every number printed in its shortest form that reads
+// back exactly (std::to_chars; at most max_digits10 = 17 significant digits), then [metadata]
+// with length_unit = ToString(unit) and the given metadata values. Throws kt::Error (kUsage)
+// when a camera's image size is unknown (0×0).
 std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit = LengthUnit::kMetre,
                                      const CalibrationMetadata* metadata = nullptr);
 
