@@ -23,13 +23,15 @@ struct YamlNode {
   std::string tag;     // "!!opencv-matrix", … ; empty when untagged
   std::string scalar;  // kScalar: the text (unquoted)
   bool quoted = false;
-  std::vector<YamlNode> items;                            // kSequence
-  std::vector<std::pair<std::string, YamlNode>> entries;  // kMapping
-  std::int64_t line = 0;                                  // 1-based line where it starts
+  std::vector<YamlNode> items;  // kSequence
+  // kMapping: keys[i] ↦ values[i] (parallel vectors: YamlNode is incomplete here).
+  std::vector<std::string> keys;
+  std::vector<YamlNode> values;
+  std::int64_t line = 0;  // 1-based line where it starts
 
   const YamlNode* Find(std::string_view key) const {
-    for (const auto& [k, v] : entries) {
-      if (k == key) return &v;
+    for (std::size_t i = 0; i < keys.size(); ++i) {
+      if (keys[i] == key) return &values[i];
     }
     return nullptr;
   }
@@ -179,7 +181,8 @@ class YamlParser {
       std::string key = ParseKey();
       if (!keys.insert(key).second) Fail("duplicate key '" + key + "'");
       YamlNode value = ParseValueAfterIndicator(indent, depth, /*in_sequence=*/false);
-      node.entries.emplace_back(std::move(key), std::move(value));
+      node.keys.push_back(std::move(key));
+      node.values.push_back(std::move(value));
       const int next = NextContentLine();
       if (next < 0) break;
       if (AtDocumentEnd() || next < indent) {
@@ -425,7 +428,8 @@ class YamlParser {
         SkipFlowSpace();
         if (Peek() != ':') Fail("expected ':' in a flow mapping");
         ++pos_;
-        node.entries.emplace_back(key.scalar, ParseFlowItem(depth));
+        node.keys.push_back(key.scalar);
+        node.values.push_back(ParseFlowItem(depth));
       }
       SkipFlowSpace();
       if (AtEnd()) Fail("unterminated flow collection");
