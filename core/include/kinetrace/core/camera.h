@@ -52,10 +52,9 @@ bool IsValidDistortionCount(DistortionModel model, std::size_t count);
 template <typename T>
 void DistortRadialTangential(const T* d, int count, const T& x, const T& y, T* xd, T* yd) {
   const T s = x * x + y * y;
-  T num = T(1.0) + s * (d[0] + s * d[1]);
-  T den = T(1.0);
-  if (count >= 5) num = T(1.0) + s * (d[0] + s * (d[1] + s * d[4]));
-  if (count >= 8) den = T(1.0) + s * (d[5] + s * (d[6] + s * d[7]));
+  const T num =
+      count >= 5 ? T(1.0) + s * (d[0] + s * (d[1] + s * d[4])) : T(1.0) + s * (d[0] + s * d[1]);
+  const T den = count >= 8 ? T(1.0) + s * (d[5] + s * (d[6] + s * d[7])) : T(1.0);
   const T g = num / den;
   const T xy = x * y;
   *xd = x * g + T(2.0) * d[2] * xy + d[3] * (s + T(2.0) * x * x);

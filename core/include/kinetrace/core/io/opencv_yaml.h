@@ -52,7 +52,7 @@ Camera ReadOpenCvYamlCamera(const std::string& path,
 
 // The FileStorage YAML text of `camera`: image_width, image_height, camera_name,
 // camera_matrix, distortion_coefficients (1×n), fisheye_model, R (3×3), T (3×1, in `unit`)
-// and length_unit; numbers with max_digits10 significant digits.
+// and length_unit; numbers in their shortest exact form (std::to_chars, ≤ 17 digits).
 std::string SerializeOpenCvYamlCamera(const Camera& camera, LengthUnit unit = LengthUnit::kMetre);
 
 // Writes SerializeOpenCvYamlCamera(...) atomically to `path` (kt::Error kIo on failure).
