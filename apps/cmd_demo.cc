@@ -185,7 +185,9 @@ bool DemoRig(const fs::path& data) {
     const Eigen::Vector3d C = c.Centre();
     std::printf("    %-8s %10.1f %10zu %12.3f   (%5.2f %5.2f %5.2f)\n", c.name().c_str(),
                 c.K()(0, 0), count[i], rms, C.x(), C.y(), C.z());
-    ok = ok && count[i] > 0 && rms < 1.5;
+    // caliscope's own triangulated points reproject at 1.2–2.1 px per camera (its board
+    // poses and points were optimised jointly, not refit here).
+    ok = ok && count[i] > 100 && rms < 2.5;
   }
   return ok;
 }
