@@ -125,7 +125,8 @@ bool DemoConversions(const fs::path& data, const fs::path& out) {
     const C3dFile from_c3d = ReadC3d(c3d.string());
     const double d_trc = MaxDifference(f.data, from_trc) * 1e3;
     const double d_c3d = MaxDifference(f.data, from_c3d.data) * 1e3;
-    const bool ok = d_trc < 1e-6 && d_c3d < 1e-6;
+    // TRC keeps 15 significant digits; float C3D keeps float32 (≈ 2.4e-4 mm at 4 m).
+    const bool ok = d_trc < 1e-6 && d_c3d < 1e-3;
     all_ok = all_ok && ok;
     std::printf("      -> %s: max |d| %.2e mm;  -> %s: max |d| %.2e mm%s\n",
                 trc.filename().string().c_str(), d_trc, c3d.filename().string().c_str(), d_c3d,
