@@ -1,4 +1,5 @@
 // kinetrace info FILE [--json]: what a marker file holds.
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -60,7 +61,9 @@ int RunInfo(const InfoOptions& o) {
     j["analog_rate_hz"] = d.analog.empty() ? nlohmann::json(nullptr) : nlohmann::json(d.analog.rate_hz);
     j["events"] = d.events.size();
     if (f.c3d) {
-      j["processor"] = std::string(ToString(f.c3d->processor));
+      std::string processor(ToString(f.c3d->processor));  // "Intel", "DEC", "MIPS"
+      for (char& c : processor) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      j["processor"] = processor;
       j["storage"] = std::string(ToString(f.c3d->storage));
     } else {
       j["processor"] = nullptr;
