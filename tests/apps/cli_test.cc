@@ -196,3 +196,17 @@ TEST(Cli, FailedConvertLeavesNoOutput) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Cli, DemoRunsItsChecksOnTheReferenceData) {
+  TempDir tmp;
+  const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.out.find("foundation stage"), std::string::npos);
+  EXPECT_NE(r.out.find("all checks passed"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "gait-raw.trc"));
+  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.roundtrip.c3d"));
+}
+
+}  // namespace
