@@ -14,7 +14,8 @@
 // therefore exactly the valid points with a finite residual. Invalid points get
 // SetMissing (position NaN).
 //
-// Writing (Intel float by default): W4 = (mask & 0x7F) << 8 | r, where r = round(residual /
+// Writing (Intel float by default): a valid sample with a non-finite coordinate is written as
+// invalid. W4 = (mask & 0x7F) << 8 | r, where r = round(residual /
 // |scale|) clamped to 1..255 for a finite residual (never 0, so a measured point stays
 // measured) and r = 0 for an unknown (NaN) residual; invalid points get W4 = −1 and
 // coordinates 0. Float files store (float)W4 and a negative POINT:SCALE chosen for residual
@@ -53,9 +54,11 @@ std::string_view ToString(C3dStorage storage);
 
 // One event of the header's event table (up to 18 events with 4-character labels).
 struct C3dHeaderEvent {
-  std::string label;      // trimmed
-  double time_s = 0.0;    // as stored (seconds from the start of the capture)
-  bool displayed = true;  // display flag byte: 0 = on (displayed), 1 = off
+  std::string label;    // trimmed
+  double time_s = 0.0;  // as stored (seconds from the start of the capture)
+  // Display status byte (header bytes 376..393). The current c3d.org guide: 0x01 = ON
+  // (displayed), 0x00 = OFF; older editions said the reverse. The writer stores 0x01.
+  bool displayed = true;
 };
 
 // Everything read from one C3D file.
@@ -63,8 +66,11 @@ struct C3dFile {
   // Marker positions (m), residuals (m, NaN = unknown), camera masks, validity; analog
   // channels (channel units, offset and scales applied); events; time base (constant rate
   // POINT:RATE, start time (first_frame − 1) / rate); source_unit from POINT:UNITS (mm when
-  // absent). Events come from the EVENT group (USED, LABELS, CONTEXTS, TIMES) when it holds
-  // any, otherwise from the header event table.
+  // absent). Marker names from POINT:LABELS, LABELS2, ... (trimmed, duplicates kept; extra
+  // labels beyond POINT:USED ignored; missing ones named "POINT<n>", n 1-based), descriptions
+  // likewise from POINT:DESCRIPTIONS... Events come from the EVENT group (USED, LABELS,
+  // CONTEXTS, TIMES = minutes × 60 + seconds) when it holds any, otherwise from the header
+  // event table; times as stored (Vicon: on the time base's clock, frame 1 at 0 s).
   MarkerTrajectories data;
   // Every group and parameter as read (numbers already in host format).
   C3dParameters parameters;
@@ -105,18 +111,23 @@ struct C3dWriteOptions {
 // otherwise), LABELS, LABELS2..., DESCRIPTIONS, DESCRIPTIONS2..., UNITS; ANALOG:USED, LABELS,
 // DESCRIPTIONS, UNITS, RATE, SCALE, OFFSET, GEN_SCALE, FORMAT (always "SIGNED"), BITS (16)
 // and the ANALOG:LABELS2.../DESCRIPTIONS2.../UNITS2... continuations (removed);
-// TRIAL:ACTUAL_START_FIELD, ACTUAL_END_FIELD; EVENT:USED, LABELS, CONTEXTS, DESCRIPTIONS,
-// TIMES (written when there are events; other EVENT parameters from `keep` whose last
-// dimension no longer matches the event count are dropped). Parameters that refer to analog
-// channels by number (FORCE_PLATFORM:CHANNEL, ...) are kept as they are: the caller must keep
-// the channels consistent.
+// TRIAL:ACTUAL_START_FIELD, ACTUAL_END_FIELD; EVENT:USED, LABELS, CONTEXTS,
+// TIMES (written when there are events or `keep` has an EVENT group; other EVENT parameters
+// from `keep` whose last dimension no longer matches the event count are dropped). Parameters that
+// refer to analog channels by number (FORCE_PLATFORM:CHANNEL, ...) are kept as they are: the caller
+// must keep the channels consistent.
 //
 // Events go to the EVENT group (full labels and contexts) and to the header table (first 18,
 // labels cut to 4 characters). Analog channels must have rate_hz = k × frame rate for an
 // integer k ≥ 1 and k × frames samples. Float files store analog values directly (SCALE 1,
 // OFFSET 0, GEN_SCALE 1); int16 files scale each channel to max |value| / 32000.
 //
-// Throws kt::Error (kUsage) when `data` cannot be represented: more than 65535 markers,
+// The header first frame is round(start_time × rate) + 1 (at least 1); the reader's start time
+// (first_frame − 1) / rate then reproduces the time base.
+//
+// Throws kt::Error (kUsage) when `data` cannot be represented: no frames, more than 32767
+// markers, more than 255 analog channels or events, more than 2^24 frames, labels longer
+// than 255 characters,
 // no constant frame rate, analog rate or sample count inconsistent with the frames, non-finite
 // analog samples, a value outside the DEC float range, a parameter section over 255 blocks.
 std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options = {},

@@ -1,0 +1,612 @@
+// C3D reader. Every read is bounds-checked against the buffer; every size taken from the
+// file is checked against what the file could hold before anything is allocated.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <map>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "c3d_codec.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/file_util.h"
+
+namespace kt {
+
+std::string_view ToString(C3dProcessor processor) {
+  switch (processor) {
+    case C3dProcessor::kIntel:
+      return "Intel";
+    case C3dProcessor::kDec:
+      return "DEC";
+    case C3dProcessor::kMips:
+      return "MIPS";
+  }
+  return "Intel";
+}
+
+std::string_view ToString(C3dStorage storage) {
+  return storage == C3dStorage::kInt16 ? "int16" : "float";
+}
+
+namespace {
+
+using c3d_internal::Codec;
+
+constexpr std::size_t kBlock = 512;
+constexpr int kHeaderEventKey = 12345;
+constexpr int kMaxHeaderEvents = 18;
+
+class C3dReader {
+ public:
+  C3dReader(std::string_view bytes, const std::string& file)
+      : b_(reinterpret_cast<const std::uint8_t*>(bytes.data())), size_(bytes.size()), file_(file) {}
+
+  C3dFile Read();
+
+ private:
+  [[noreturn]] void Fail(std::size_t offset, const std::string& message) const {
+    throw Error::BadInputAtByte(file_, static_cast<std::int64_t>(offset), message);
+  }
+  [[noreturn]] void Fail(const std::string& message) const {
+    throw Error::BadInput(file_, message);
+  }
+  // Requires bytes [offset, offset + n) to exist.
+  void Need(std::size_t offset, std::size_t n, const char* what) const {
+    if (offset > size_ || n > size_ - offset) {
+      Fail(std::min(offset, size_), std::string("file ends inside ") + what + " (needs " +
+                                        std::to_string(n) + " bytes at offset " +
+                                        std::to_string(offset) + ", file has " +
+                                        std::to_string(size_) + ")");
+    }
+  }
+  // 1-based header word.
+  std::uint16_t HeaderWord(int word) const { return codec_.U16(b_ + 2 * (word - 1)); }
+  float HeaderFloat(int word) const { return codec_.F32(b_ + 2 * (word - 1)); }
+
+  void ReadParameters(std::size_t section, C3dParameters* out);
+  // Parameter accessors that name the file on failure.
+  const C3dParameter* Param(std::string_view group, std::string_view name) const {
+    return params_->Find(group, name);
+  }
+  int ParamInt(const C3dParameter& p) const;
+  int ParamUint16(const C3dParameter& p) const;
+  double ParamDouble(const C3dParameter& p) const;
+  std::vector<std::string> ParamStrings(const C3dParameter& p) const;
+  // GROUP:NAME, NAME2, NAME3, ... concatenated, as long as fewer than `wanted` strings.
+  std::vector<std::string> StringList(std::string_view group, std::string_view name,
+                                      std::size_t wanted) const;
+  std::vector<double> NumberList(std::string_view group, std::string_view name) const;
+
+  const std::uint8_t* b_;
+  std::size_t size_;
+  const std::string& file_;
+  Codec codec_{C3dProcessor::kIntel};
+  const C3dParameters* params_ = nullptr;
+};
+
+int C3dReader::ParamInt(const C3dParameter& p) const {
+  try {
+    return p.AsInt();
+  } catch (const Error& e) {
+    throw e.WithFile(file_);
+  }
+}
+
+int C3dReader::ParamUint16(const C3dParameter& p) const {
+  try {
+    const std::vector<int> v = p.AsUint16s();
+    if (v.empty()) Fail("C3D parameter " + p.group() + ":" + p.name() + " is empty");
+    return v.front();
+  } catch (const Error& e) {
+    throw e.WithFile(file_);
+  }
+}
+
+double C3dReader::ParamDouble(const C3dParameter& p) const {
+  try {
+    return p.AsDouble();
+  } catch (const Error& e) {
+    throw e.WithFile(file_);
+  }
+}
+
+std::vector<std::string> C3dReader::ParamStrings(const C3dParameter& p) const {
+  try {
+    return p.AsStrings();
+  } catch (const Error& e) {
+    throw e.WithFile(file_);
+  }
+}
+
+std::vector<std::string> C3dReader::StringList(std::string_view group, std::string_view name,
+                                               std::size_t wanted) const {
+  std::vector<std::string> out;
+  for (int k = 1; out.size() < wanted; ++k) {
+    const std::string n = k == 1 ? std::string(name) : std::string(name) + std::to_string(k);
+    const C3dParameter* p = Param(group, n);
+    if (!p) break;
+    for (std::string& s : ParamStrings(*p)) out.push_back(std::move(s));
+  }
+  if (out.size() > wanted) out.resize(wanted);
+  return out;
+}
+
+std::vector<double> C3dReader::NumberList(std::string_view group, std::string_view name) const {
+  const C3dParameter* p = Param(group, name);
+  if (!p) return {};
+  try {
+    return p->AsDoubles();
+  } catch (const Error& e) {
+    throw e.WithFile(file_);
+  }
+}
+
+void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
+  struct GroupRecord {
+    std::string name;
+    std::string description;
+    bool locked;
+  };
+  struct ParamRecord {
+    int group_id;
+    C3dParameter parameter;
+  };
+  std::map<int, GroupRecord> groups;
+  // Records in file order: group id (< 0) or index into `params` (>= 0).
+  std::vector<std::pair<int, std::size_t>> order;
+  std::vector<ParamRecord> params;
+
+  std::size_t pos = section + 4;
+  while (true) {
+    if (pos + 2 > size_) Fail(pos, "file ends inside the parameter section");
+    const auto nchar = static_cast<std::int8_t>(b_[pos]);
+    const auto id = static_cast<std::int8_t>(b_[pos + 1]);
+    if (nchar == 0 || id == 0) break;  // end of the parameter records
+    const std::size_t name_len = static_cast<std::size_t>(nchar < 0 ? -nchar : nchar);
+    Need(pos + 2, name_len + 2, "a parameter record name");
+    std::string name(reinterpret_cast<const char*>(b_ + pos + 2), name_len);
+    const std::size_t offset_pos = pos + 2 + name_len;
+    const std::int16_t next_offset = codec_.I16(b_ + offset_pos);
+    if (next_offset < 0) {
+      Fail(offset_pos, "parameter record '" + name + "' points backwards (offset " +
+                           std::to_string(next_offset) + ")");
+    }
+    std::size_t q = offset_pos + 2;
+    if (id < 0) {
+      Need(q, 1, "a group record");
+      const std::size_t desc_len = b_[q];
+      Need(q + 1, desc_len, "a group description");
+      GroupRecord g{std::move(name),
+                    std::string(reinterpret_cast<const char*>(b_ + q + 1), desc_len), nchar < 0};
+      order.emplace_back(id, 0);
+      groups[-id] = std::move(g);
+    } else {
+      Need(q, 2, "a parameter record");
+      const auto type_code = static_cast<std::int8_t>(b_[q]);
+      C3dType type;
+      switch (type_code) {
+        case -1:
+          type = C3dType::kChar;
+          break;
+        case 1:
+          type = C3dType::kByte;
+          break;
+        case 2:
+          type = C3dType::kInt16;
+          break;
+        case 4:
+          type = C3dType::kFloat;
+          break;
+        default:
+          Fail(q, "parameter '" + name + "' has unknown type code " + std::to_string(type_code));
+      }
+      const std::size_t ndims = b_[q + 1];
+      if (ndims > 7) {
+        Fail(q + 1,
+             "parameter '" + name + "' has " + std::to_string(ndims) + " dimensions (at most 7)");
+      }
+      Need(q + 2, ndims, "parameter dimensions");
+      std::vector<int> dims(ndims);
+      std::uint64_t count = 1;  // ≤ 255^7 · 4: no overflow in 64 bits
+      for (std::size_t k = 0; k < ndims; ++k) {
+        dims[k] = b_[q + 2 + k];
+        count *= static_cast<std::uint64_t>(dims[k]);
+      }
+      const std::size_t esize = C3dTypeSize(type);
+      const std::uint64_t nbytes = count * esize;
+      const std::size_t data_pos = q + 2 + ndims;
+      if (nbytes > size_ - std::min(data_pos, size_)) {
+        Fail(data_pos, "parameter '" + name + "' needs " + std::to_string(nbytes) +
+                           " data bytes, more than the file holds");
+      }
+      std::vector<std::uint8_t> data(static_cast<std::size_t>(nbytes));
+      const std::uint8_t* src = b_ + data_pos;
+      if (type == C3dType::kInt16) {
+        for (std::size_t i = 0; i < count; ++i) {
+          const std::int16_t v = codec_.I16(src + 2 * i);
+          std::memcpy(data.data() + 2 * i, &v, 2);
+        }
+      } else if (type == C3dType::kFloat) {
+        for (std::size_t i = 0; i < count; ++i) {
+          const float v = codec_.F32(src + 4 * i);
+          std::memcpy(data.data() + 4 * i, &v, 4);
+        }
+      } else if (nbytes > 0) {
+        std::memcpy(data.data(), src, static_cast<std::size_t>(nbytes));
+      }
+      const std::size_t desc_pos = data_pos + static_cast<std::size_t>(nbytes);
+      std::string description;
+      // The description is optional in practice at the very end of the section.
+      if (desc_pos < size_) {
+        const std::size_t desc_len = b_[desc_pos];
+        Need(desc_pos + 1, desc_len, "a parameter description");
+        description.assign(reinterpret_cast<const char*>(b_ + desc_pos + 1), desc_len);
+      }
+      order.emplace_back(id, params.size());
+      params.push_back(
+          ParamRecord{id, C3dParameter({}, std::move(name), type, std::move(dims), std::move(data),
+                                       std::move(description), nchar < 0)});
+    }
+    if (next_offset == 0) break;  // last record
+    const std::size_t next = offset_pos + static_cast<std::size_t>(next_offset);
+    if (next >= size_) {
+      Fail(offset_pos, "parameter record offset points outside the file (to byte " +
+                           std::to_string(next) + ")");
+    }
+    pos = next;  // strictly forward: the loop ends
+  }
+
+  for (const auto& [id, index] : order) {
+    if (id < 0) {
+      const GroupRecord& g = groups[-id];
+      C3dGroup& group = out->AddGroup(g.name);
+      group.description = g.description;
+      group.locked = g.locked;
+      continue;
+    }
+    ParamRecord& r = params[index];
+    const auto it = groups.find(r.group_id);
+    // A parameter whose group record is missing is kept under a synthetic group name.
+    r.parameter.set_group(it != groups.end() ? it->second.name
+                                             : "GROUP" + std::to_string(r.group_id));
+    out->Set(std::move(r.parameter));
+  }
+}
+
+C3dFile C3dReader::Read() {
+  if (size_ < kBlock) Fail(0, "file is shorter than the 512-byte C3D header");
+  if (b_[1] != 0x50) {
+    Fail(1, "not a C3D file: header byte 2 is " + std::to_string(b_[1]) + ", expected 80 (0x50)");
+  }
+  const std::size_t param_block = b_[0];
+  if (param_block < 2) Fail(0, "parameter section block number is " + std::to_string(param_block));
+  const std::size_t section = (param_block - 1) * kBlock;
+  Need(section, 4, "the parameter section header");
+  const int processor_code = static_cast<int>(b_[section + 3]) - 83;
+  C3dFile out;
+  switch (processor_code) {
+    case 1:
+      out.processor = C3dProcessor::kIntel;
+      break;
+    case 2:
+      out.processor = C3dProcessor::kDec;
+      break;
+    case 3:
+      out.processor = C3dProcessor::kMips;
+      break;
+    default:
+      Fail(section + 3, "unknown C3D processor type " + std::to_string(b_[section + 3]) +
+                            " (expected 84, 85 or 86)");
+  }
+  codec_ = Codec(out.processor);
+  ReadParameters(section, &out.parameters);
+  params_ = &out.parameters;
+
+  // --- Point counts, scale, storage.
+  int points = HeaderWord(2);
+  if (const C3dParameter* p = Param("POINT", "USED")) {
+    points = ParamInt(*p);
+    if (points < 0) Fail("POINT:USED is negative (" + std::to_string(points) + ")");
+  }
+  double scale = HeaderFloat(7);
+  if (const C3dParameter* p = Param("POINT", "SCALE")) scale = ParamDouble(*p);
+  if (!std::isfinite(scale) || scale == 0.0) {
+    Fail(12, "POINT:SCALE is " + std::to_string(scale) + " (must be finite and non-zero)");
+  }
+  out.point_scale = scale;
+  out.storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
+  const std::size_t esize = out.storage == C3dStorage::kFloat ? 4 : 2;
+  out.max_interpolation_gap = HeaderWord(6);
+
+  // --- Data start.
+  int data_start = HeaderWord(9);
+  if (data_start == 0) {
+    if (const C3dParameter* p = Param("POINT", "DATA_START")) data_start = ParamUint16(*p);
+  }
+  if (data_start < 2) Fail(16, "DATA_START block is " + std::to_string(data_start));
+  const std::size_t data_pos = static_cast<std::size_t>(data_start - 1) * kBlock;
+  if (data_pos > size_) {
+    Fail(16, "DATA_START block " + std::to_string(data_start) + " is beyond the end of the file");
+  }
+  out.data_start_block = data_start;
+
+  // --- Frame rate.
+  double rate = HeaderFloat(11);
+  if (const C3dParameter* p = Param("POINT", "RATE")) rate = ParamDouble(*p);
+  if (!std::isfinite(rate) || rate <= 0.0) {
+    Fail(20, "frame rate is " + std::to_string(rate) + " (must be positive)");
+  }
+
+  // --- Frames: POINT:FRAMES (65535 = see LONG_FRAMES / TRIAL), else the header range.
+  const int header_first = HeaderWord(4);
+  const int header_last = HeaderWord(5);
+  std::int64_t trial_start = -1;
+  std::int64_t trial_end = -1;
+  {
+    const C3dParameter* s = Param("TRIAL", "ACTUAL_START_FIELD");
+    const C3dParameter* e = Param("TRIAL", "ACTUAL_END_FIELD");
+    if (s && e && s->type() != C3dType::kChar && e->type() != C3dType::kChar) {
+      const std::vector<int> sv = s->AsUint16s();
+      const std::vector<int> ev = e->AsUint16s();
+      if (sv.size() >= 2 && ev.size() >= 2) {
+        trial_start = static_cast<std::int64_t>(sv[0]) | static_cast<std::int64_t>(sv[1]) << 16;
+        trial_end = static_cast<std::int64_t>(ev[0]) | static_cast<std::int64_t>(ev[1]) << 16;
+      }
+    }
+  }
+  const bool trial_valid = trial_start >= 1 && trial_end >= trial_start;
+  std::int64_t frames = -1;
+  if (const C3dParameter* p = Param("POINT", "FRAMES")) {
+    frames =
+        p->type() == C3dType::kFloat ? static_cast<std::int64_t>(ParamInt(*p)) : ParamUint16(*p);
+    if (frames >= 65535) {
+      if (const C3dParameter* lf = Param("POINT", "LONG_FRAMES")) {
+        const double v = ParamDouble(*lf);
+        if (!std::isfinite(v) || v < 0 || v > 4294967295.0) {
+          Fail("POINT:LONG_FRAMES is " + std::to_string(v));
+        }
+        frames = static_cast<std::int64_t>(std::llround(v));
+      } else if (trial_valid) {
+        frames = trial_end - trial_start + 1;
+      }
+    }
+  } else if (trial_valid) {
+    frames = trial_end - trial_start + 1;
+  } else if (header_last >= header_first) {
+    frames = header_last - header_first + 1;
+  }
+  if (frames <= 0) Fail("the file has no frames (frame count " + std::to_string(frames) + ")");
+  out.first_frame =
+      trial_valid
+          ? static_cast<int>(std::min<std::int64_t>(trial_start, std::numeric_limits<int>::max()))
+          : header_first;
+  if (out.first_frame < 1) out.first_frame = 1;
+
+  // --- Analog layout.
+  int analog_per_frame = HeaderWord(3);
+  int channels = 0;
+  if (const C3dParameter* p = Param("ANALOG", "USED")) {
+    channels = ParamInt(*p);
+    if (channels < 0) Fail("ANALOG:USED is negative (" + std::to_string(channels) + ")");
+  } else if (analog_per_frame > 0) {
+    const int spf = HeaderWord(10);
+    if (spf <= 0 || analog_per_frame % spf != 0) {
+      Fail(4, "analog values per frame (" + std::to_string(analog_per_frame) +
+                  ") do not match the samples per frame (" + std::to_string(spf) + ")");
+    }
+    channels = analog_per_frame / spf;
+  }
+  int spf = 0;
+  if (channels > 0) {
+    if (analog_per_frame == 0) {
+      const std::vector<double> ar = NumberList("ANALOG", "RATE");
+      const double r = ar.empty() ? 0.0 : ar.front() / rate;
+      if (!std::isfinite(r) || r < 0.5 || r > 65535.0) {
+        Fail(4, "cannot tell the analog samples per frame (header word 3 is 0)");
+      }
+      spf = static_cast<int>(std::lround(r));
+      analog_per_frame = spf * channels;
+    } else {
+      if (analog_per_frame % channels != 0) {
+        Fail(4, "analog values per frame (" + std::to_string(analog_per_frame) +
+                    ") is not a multiple of ANALOG:USED (" + std::to_string(channels) + ")");
+      }
+      spf = analog_per_frame / channels;
+    }
+  } else {
+    analog_per_frame = 0;  // no channels: the header word is inconsistent, trust ANALOG:USED
+  }
+  out.analog_samples_per_frame = spf;
+  if (points == 0 && channels == 0) Fail("the file holds neither points nor analog channels");
+
+  // --- Size check before any allocation.
+  const std::uint64_t frame_bytes =
+      (4 * static_cast<std::uint64_t>(points) + static_cast<std::uint64_t>(analog_per_frame)) *
+      esize;
+  const std::uint64_t available = size_ - data_pos;
+  if (static_cast<std::uint64_t>(frames) > available / frame_bytes) {
+    Fail(data_pos, std::to_string(frames) + " frames of " + std::to_string(frame_bytes) +
+                       " bytes do not fit in the " + std::to_string(available) +
+                       " bytes after DATA_START (file truncated?)");
+  }
+  const auto nframes = static_cast<std::size_t>(frames);
+  out.last_frame = static_cast<int>(
+      std::min<std::int64_t>(out.first_frame + frames - 1, std::numeric_limits<int>::max()));
+
+  // --- Units, labels.
+  LengthUnit unit = LengthUnit::kMillimetre;
+  if (const C3dParameter* p = Param("POINT", "UNITS")) {
+    const std::string text = p->type() == C3dType::kChar ? p->AsString() : std::string("?");
+    if (!text.empty() && !ParseLengthUnit(text, &unit)) {
+      Fail("unknown POINT:UNITS '" + text + "'");
+    }
+  }
+  const double m_per_unit = MetresPer(unit);
+  const auto npoints = static_cast<std::size_t>(points);
+  std::vector<std::string> labels = StringList("POINT", "LABELS", npoints);
+  for (std::size_t i = labels.size(); i < npoints; ++i) {
+    labels.push_back("POINT" + std::to_string(i + 1));
+  }
+  std::vector<std::string> descriptions = StringList("POINT", "DESCRIPTIONS", npoints);
+
+  MarkerTrajectories& data = out.data;
+  data = MarkerTrajectories(nframes, std::move(labels),
+                            TimeBase::Constant(rate, (out.first_frame - 1) / rate));
+  data.set_source_unit(unit);
+  for (std::size_t i = 0; i < descriptions.size(); ++i) {
+    data.set_marker_description(i, std::move(descriptions[i]));
+  }
+
+  // --- Analog calibration.
+  const auto nch = static_cast<std::size_t>(channels);
+  const auto nspf = static_cast<std::size_t>(spf);
+  std::vector<double> offset(nch, 0.0);
+  std::vector<double> gain(nch, 1.0);
+  bool analog_unsigned = false;
+  if (nch > 0) {
+    if (const C3dParameter* f = Param("ANALOG", "FORMAT"); f && f->type() == C3dType::kChar) {
+      std::string fmt = f->AsString();
+      for (char& c : fmt) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+      analog_unsigned = fmt == "UNSIGNED";
+    }
+    double gen_scale = 1.0;
+    if (const C3dParameter* g = Param("ANALOG", "GEN_SCALE")) gen_scale = ParamDouble(*g);
+    const std::vector<double> sc = NumberList("ANALOG", "SCALE");
+    std::vector<double> off;
+    if (const C3dParameter* o = Param("ANALOG", "OFFSET")) {
+      std::vector<int> v;
+      try {
+        v = analog_unsigned ? o->AsUint16s() : o->AsInts();
+      } catch (const Error& e) {
+        throw e.WithFile(file_);
+      }
+      off.assign(v.begin(), v.end());
+    }
+    for (std::size_t c = 0; c < nch; ++c) {
+      if (c < off.size()) offset[c] = off[c];
+      gain[c] = (c < sc.size() ? sc[c] : 1.0) * gen_scale;
+    }
+    AnalogChannels& a = data.analog;
+    const std::vector<double> ar = NumberList("ANALOG", "RATE");
+    a.rate_hz = ar.empty() || !(ar.front() > 0) ? rate * spf : ar.front();
+    a.labels = StringList("ANALOG", "LABELS", nch);
+    for (std::size_t c = a.labels.size(); c < nch; ++c) {
+      a.labels.push_back("ANALOG" + std::to_string(c + 1));
+    }
+    a.units = StringList("ANALOG", "UNITS", nch);
+    a.units.resize(nch);
+    a.descriptions = StringList("ANALOG", "DESCRIPTIONS", nch);
+    a.descriptions.resize(nch);
+    a.samples.resize(static_cast<Eigen::Index>(nframes * nspf), static_cast<Eigen::Index>(nch));
+  }
+
+  // --- Samples.
+  const double abs_scale = std::fabs(scale);
+  const double coord_factor = (out.storage == C3dStorage::kInt16 ? scale : 1.0) * m_per_unit;
+  const double residual_factor = abs_scale * m_per_unit;
+  const std::uint8_t* p = b_ + data_pos;
+  const bool is_float = out.storage == C3dStorage::kFloat;
+  for (std::size_t f = 0; f < nframes; ++f) {
+    for (std::size_t m = 0; m < npoints; ++m, p += 4 * esize) {
+      double x, y, z;
+      std::int64_t w4;
+      bool finite = true;
+      if (is_float) {
+        const float fx = codec_.F32(p), fy = codec_.F32(p + 4), fz = codec_.F32(p + 8);
+        const float fw = codec_.F32(p + 12);
+        x = fx;
+        y = fy;
+        z = fz;
+        finite = std::isfinite(fx) && std::isfinite(fy) && std::isfinite(fz);
+        // W4 to an integer first; non-finite, negative or beyond 16 bits ⇒ invalid.
+        w4 = std::isfinite(fw) && fw >= 0.0f && fw < 65536.0f
+                 ? static_cast<std::int64_t>(std::lround(fw))
+                 : -1;
+      } else {
+        x = codec_.I16(p);
+        y = codec_.I16(p + 2);
+        z = codec_.I16(p + 4);
+        w4 = codec_.I16(p + 6);
+      }
+      if (w4 < 0 || (w4 & 0x8000) != 0 || w4 > 0xFFFF || !finite) continue;  // stays missing
+      const auto residual_byte = static_cast<int>(w4 & 0xFF);
+      const auto mask = static_cast<std::uint64_t>((w4 >> 8) & 0x7F);
+      const double residual = residual_byte == 0 ? MarkerTrajectories::kUnknownResidual
+                                                 : residual_byte * residual_factor;
+      data.SetSample(f, m, Eigen::Vector3d(x, y, z) * coord_factor, residual, mask);
+    }
+    for (std::size_t s = 0; s < nspf; ++s) {
+      const auto row = static_cast<Eigen::Index>(f * nspf + s);
+      for (std::size_t c = 0; c < nch; ++c, p += esize) {
+        double raw;
+        if (is_float) {
+          raw = codec_.F32(p);
+        } else if (analog_unsigned) {
+          raw = codec_.U16(p);
+        } else {
+          raw = codec_.I16(p);
+        }
+        data.analog.samples(row, static_cast<Eigen::Index>(c)) = (raw - offset[c]) * gain[c];
+      }
+    }
+  }
+
+  // --- Header events.
+  const int nev = static_cast<std::int16_t>(HeaderWord(151));
+  if (nev > 0) {
+    const int n = std::min(nev, kMaxHeaderEvents);
+    const bool four_char = HeaderWord(150) == kHeaderEventKey;
+    for (int i = 0; i < n; ++i) {
+      C3dHeaderEvent e;
+      e.time_s = HeaderFloat(153 + 2 * i);
+      e.displayed = b_[376 + i] != 0;
+      const std::size_t width = four_char ? 4 : 2;
+      const std::string_view label(reinterpret_cast<const char*>(b_ + 396 + 4 * i), width);
+      std::size_t end = label.size();
+      while (end > 0 && (label[end - 1] == ' ' || label[end - 1] == '\0')) --end;
+      e.label = std::string(label.substr(0, end));
+      out.header_events.push_back(std::move(e));
+    }
+  }
+
+  // --- Events: the EVENT group when it has any, else the header table.
+  int event_used = 0;
+  if (const C3dParameter* u = Param("EVENT", "USED"); u && u->type() != C3dType::kChar) {
+    event_used = std::max(0, ParamInt(*u));
+  }
+  const C3dParameter* times = Param("EVENT", "TIMES");
+  if (event_used > 0 && times && times->type() != C3dType::kChar) {
+    const std::vector<double> tv = times->AsDoubles();
+    const auto n = std::min<std::size_t>(static_cast<std::size_t>(event_used), tv.size() / 2);
+    const std::vector<std::string> ev_labels = StringList("EVENT", "LABELS", n);
+    const std::vector<std::string> ev_contexts = StringList("EVENT", "CONTEXTS", n);
+    for (std::size_t i = 0; i < n; ++i) {
+      Event e;
+      e.label = i < ev_labels.size() ? ev_labels[i] : std::string();
+      e.context = i < ev_contexts.size() ? ev_contexts[i] : std::string();
+      e.time_s = tv[2 * i] * 60.0 + tv[2 * i + 1];
+      data.events.push_back(std::move(e));
+    }
+  } else {
+    for (const C3dHeaderEvent& h : out.header_events) {
+      data.events.push_back(Event{h.label, {}, h.time_s});
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+C3dFile ParseC3d(std::string_view bytes, const std::string& file_name_for_errors) {
+  return C3dReader(bytes, file_name_for_errors).Read();
+}
+
+C3dFile ReadC3d(const std::string& path) { return ParseC3d(ReadFileToString(path), path); }
+
+}  // namespace kt
