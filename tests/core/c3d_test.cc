@@ -745,7 +745,7 @@ TEST(C3dWrite, RoundTripSample01Int16ToMetres) {
 TEST(C3dWrite, ManyPointsUseLabels2) {
   const std::size_t n = 300;
   std::vector<std::string> names;
-  for (std::size_t m = 0; m < n; ++m) names.push_back("M" + std::to_string(m));
+  for (std::size_t m = 0; m < n; ++m) names.push_back(std::string("M").append(std::to_string(m)));
   MarkerTrajectories d(2, names, TimeBase::Constant(30.0));
   for (std::size_t m = 0; m < n; ++m) {
     d.SetSample(0, m, Eigen::Vector3d(0.001 * static_cast<double>(m), 0, 0), 1e-3, 3);
