@@ -16,9 +16,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   } catch (const kt::Error&) {
     return 0;
   }
+  // Vary the output format with the input size: every processor × storage gets exercised.
+  kt::C3dWriteOptions options;
+  options.storage = size % 2 ? kt::C3dStorage::kInt16 : kt::C3dStorage::kFloat;
+  options.processor = static_cast<kt::C3dProcessor>(size / 2 % 3);
   std::string written;
   try {
-    written = kt::SerializeC3d(file.data, {}, &file.parameters);
+    written = kt::SerializeC3d(file.data, options, &file.parameters);
   } catch (const kt::Error& e) {
     // Only "cannot be represented" is acceptable from the writer.
     if (e.kind() != kt::Error::Kind::kUsage) std::abort();

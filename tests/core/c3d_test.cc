@@ -800,6 +800,14 @@ TEST(C3dWrite, RejectsWhatC3dCannotHold) {
   o.processor = C3dProcessor::kDec;
   o.unit = LengthUnit::kMillimetre;
   EXPECT_THROW(SerializeC3d(dec_range, o), Error);
+  dec_range.SetSample(0, 0, Eigen::Vector3d(1e-45, 0, 0));  // an IEEE subnormal in mm
+  EXPECT_THROW(SerializeC3d(dec_range, o), Error);
+  MarkerTrajectories huge(1, {"A"}, TimeBase::Constant(10.0));
+  huge.SetSample(0, 0, Eigen::Vector3d(1e37, 0, 0));  // 1e40 mm: beyond float
+  o.processor = C3dProcessor::kIntel;
+  EXPECT_THROW(SerializeC3d(huge, o), Error);
+  o.storage = C3dStorage::kInt16;
+  EXPECT_THROW(SerializeC3d(huge, o), Error);
   // A failed write leaves no file behind.
   testing::TempDir dir;
   EXPECT_THROW(WriteC3d(dir.file("x.c3d"), empty), Error);

@@ -57,7 +57,8 @@ class Codec {
   }
   void PutI16(std::uint8_t* p, std::int16_t v) const { PutU16(p, static_cast<std::uint16_t>(v)); }
 
-  // Throws kt::Error (kUsage) for values a DEC F-float cannot hold (|v| ≥ 2^127, inf, NaN).
+  // Throws kt::Error (kUsage) for values a DEC F-float cannot hold: |v| ≥ 2^127, non-zero
+  // |v| < 2^-128 (IEEE subnormals), inf, NaN.
   void PutF32(std::uint8_t* p, float v) const {
     std::uint32_t b;
     switch (processor_) {
@@ -114,8 +115,7 @@ class Codec {
     int ex = 0;
     const double m = std::frexp(std::fabs(static_cast<double>(v)), &ex);  // |v| = m·2^ex
     const int exponent = ex + 128;
-    if (exponent <= 0) return 0;  // below the DEC range: rounds to zero
-    if (exponent > 255) {
+    if (exponent <= 0 || exponent > 255) {
       throw Error::Usage("value " + std::to_string(v) + " is outside the DEC float range");
     }
     const auto fraction = static_cast<std::uint32_t>(std::ldexp(2.0 * m - 1.0, 23));

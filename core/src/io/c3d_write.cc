@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <utility>
 #include <vector>
@@ -229,6 +230,7 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
                          " Hz is not a whole multiple of the frame rate " + std::to_string(rate) +
                          " Hz");
     }
+    if (ratio > 65535.0) throw Error::Usage("more than 65535 analog samples per frame");
     spf = static_cast<std::size_t>(std::lround(ratio));
     if (analog.num_samples() != frames * spf ||
         static_cast<std::size_t>(analog.samples.cols()) != channels) {
@@ -255,6 +257,14 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
       max_residual = std::max(max_residual, std::fabs(r) * units_per_m);
     }
   }
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  if (max_abs > kFloatMax) {
+    throw Error::Usage("a coordinate is too large for a C3D file (" + std::to_string(max_abs) +
+                       " " + std::string(ToString(unit)) + ")");
+  }
+  if (channels > 0 && analog.samples.cwiseAbs().maxCoeff() > kFloatMax) {
+    throw Error::Usage("an analog sample is too large for a C3D file");
+  }
   float scale;  // as stored: > 0 int16, < 0 float
   if (is_float) {
     const double floor_scale = 1e-6 * units_per_m;  // 0.001 mm
@@ -262,7 +272,12 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
         any_residual ? std::max(max_residual / 255.0, floor_scale) : 1e-5 * units_per_m;  // 0.01 mm
     scale = -static_cast<float>(NiceCeil(s));
   } else {
-    scale = static_cast<float>(max_abs > 0 ? max_abs / kInt16Range : 1e-5 * units_per_m);
+    // At least 1 nm per step, so that the scale stays a normal float in every unit.
+    scale = static_cast<float>(max_abs > 0 ? std::max(max_abs / kInt16Range, 1e-9 * units_per_m)
+                                           : 1e-5 * units_per_m);
+  }
+  if (!std::isfinite(scale) || scale == 0.0f) {
+    throw Error::Usage("no POINT:SCALE fits the data range (residuals too large?)");
   }
   const double abs_scale = std::fabs(static_cast<double>(scale));
 
@@ -290,7 +305,7 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   if (!is_float) {
     for (std::size_t c = 0; c < channels; ++c) {
       const double m = analog.samples.col(static_cast<Eigen::Index>(c)).cwiseAbs().maxCoeff();
-      if (m > 0) analog_scale[c] = static_cast<float>(m / kInt16Range);
+      if (m > 0) analog_scale[c] = static_cast<float>(std::max(m / kInt16Range, 1e-30));
     }
   }
   {
@@ -312,8 +327,9 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
     params.Set(C3dParameter::Int16("ANALOG", "BITS", 16));
   }
 
-  const long first_frame_l = std::max(1L, std::lround(data.time_base().start_time_s() * rate) + 1);
-  const auto first_frame = static_cast<std::uint32_t>(std::min(first_frame_l, 0x7FFFFFFFL));
+  // Clamped in double first: the start time may be anything finite.
+  const auto first_frame = static_cast<std::uint32_t>(
+      std::clamp(std::round(data.time_base().start_time_s() * rate) + 1.0, 1.0, 2147483647.0));
   const std::uint32_t last_frame = first_frame + static_cast<std::uint32_t>(frames) - 1;
   params.Set(C3dParameter::Int16s("TRIAL", "ACTUAL_START_FIELD",
                                   {static_cast<std::int16_t>(first_frame & 0xFFFF),
@@ -406,7 +422,7 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
         std::uint32_t rb = 0;
         if (std::isfinite(r)) {
           rb = static_cast<std::uint32_t>(
-              std::clamp(std::lround(std::fabs(r) * residual_factor), 1L, 255L));
+              std::clamp(std::round(std::fabs(r) * residual_factor), 1.0, 255.0));
         }
         w4 = static_cast<std::uint32_t>(data.camera_masks()[i] & 0x7F) << 8 | rb;
       }
@@ -417,8 +433,8 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
         codec.PutF32(p + 12, valid ? static_cast<float>(w4) : -1.0f);
       } else {
         for (int k = 0; k < 3; ++k) {
-          const long v = valid ? std::lround(x[k] * coord_factor) : 0L;
-          codec.PutI16(p + 2 * k, static_cast<std::int16_t>(std::clamp(v, -32767L, 32767L)));
+          const double v = valid ? std::round(x[k] * coord_factor) : 0.0;
+          codec.PutI16(p + 2 * k, static_cast<std::int16_t>(std::clamp(v, -32767.0, 32767.0)));
         }
         codec.PutI16(p + 6, valid ? static_cast<std::int16_t>(w4) : std::int16_t{-1});
       }
@@ -430,8 +446,8 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
         if (is_float) {
           codec.PutF32(p, static_cast<float>(v));
         } else {
-          const long raw = std::lround(v / static_cast<double>(analog_scale[c]));
-          codec.PutI16(p, static_cast<std::int16_t>(std::clamp(raw, -32767L, 32767L)));
+          const double raw = std::round(v / static_cast<double>(analog_scale[c]));
+          codec.PutI16(p, static_cast<std::int16_t>(std::clamp(raw, -32767.0, 32767.0)));
         }
       }
     }

@@ -22,8 +22,8 @@
 // resolution: |scale| = the smallest 1·10^k, 2·10^k or 5·10^k (in output units) that is
 // ≥ max residual / 255, but at least 1e-6 m expressed in the output unit (0.001 mm) and, when
 // no residual is known, 0.01 mm expressed in the output unit. Int16 files use
-// POINT:SCALE = max |coordinate| / 32000 (residual resolution is then that scale; residuals
-// above 255 × scale are clamped).
+// POINT:SCALE = max(max |coordinate| / 32000, 1 nm) (residual resolution is then that scale;
+// residuals above 255 × scale are clamped).
 #pragma once
 
 #include <cstdint>
@@ -32,6 +32,7 @@
 #include <string_view>
 #include <vector>
 
+#include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d_parameters.h"
 #include "kinetrace/core/marker_trajectories.h"
 #include "kinetrace/core/units.h"
@@ -127,7 +128,7 @@ struct C3dWriteOptions {
 //
 // Throws kt::Error (kUsage) when `data` cannot be represented: no frames, more than 32767
 // markers, more than 255 analog channels or events, more than 2^24 frames, labels longer
-// than 255 characters,
+// than 255 characters, coordinates or analog samples beyond the float range,
 // no constant frame rate, analog rate or sample count inconsistent with the frames, non-finite
 // analog samples, a value outside the DEC float range, a parameter section over 255 blocks.
 std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options = {},
