@@ -1,5 +1,5 @@
-// Malformed C3D input: every case must throw kt::Error (kBadInput) naming the file, never
-// crash, hang or allocate without bound.
+// Malformed C3D input: every case must throw kt::Error (kBadInput) naming the file and a byte
+// offset, never crash, hang or allocate without bound.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -32,6 +32,7 @@ void ExpectBadInput(const std::string& bytes, const std::string& what) {
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), Error::Kind::kBadInput) << what << ": " << e.what();
     EXPECT_EQ(e.file(), kName) << what;
+    EXPECT_TRUE(e.byte_offset().has_value()) << what << ": " << e.what();
     EXPECT_NE(std::string(e.what()).find(kName), std::string::npos) << what << ": " << e.what();
   } catch (const std::exception& e) {
     ADD_FAILURE() << what << ": wrong exception type: " << e.what();

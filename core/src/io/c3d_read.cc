@@ -1,6 +1,7 @@
 // C3D reader. Every read is bounds-checked against the buffer; every size taken from the
 // file is checked against what the file could hold before anything is allocated.
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -8,6 +9,7 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -53,9 +55,6 @@ class C3dReader {
   [[noreturn]] void Fail(std::size_t offset, const std::string& message) const {
     throw Error::BadInputAtByte(file_, static_cast<std::int64_t>(offset), message);
   }
-  [[noreturn]] void Fail(const std::string& message) const {
-    throw Error::BadInput(file_, message);
-  }
   // Requires bytes [offset, offset + n) to exist.
   void Need(std::size_t offset, std::size_t n, const char* what) const {
     if (offset > size_ || n > size_ - offset) {
@@ -83,36 +82,53 @@ class C3dReader {
                                       std::size_t wanted) const;
   std::vector<double> NumberList(std::string_view group, std::string_view name) const;
 
+  // File offset of the record of parameter `p` (0 if unknown).
+  std::size_t At(const C3dParameter& p) const {
+    const auto it = record_offsets_.find(Key(p.group(), p.name()));
+    return it == record_offsets_.end() ? 0 : it->second;
+  }
+  static std::string Key(std::string_view group, std::string_view name) {
+    std::string k;
+    for (char c : group)
+      k.push_back(static_cast<char>(std::toupper(static_cast<unsigned char>(c))));
+    k.push_back(':');
+    for (char c : name) k.push_back(static_cast<char>(std::toupper(static_cast<unsigned char>(c))));
+    return k;
+  }
+
   const std::uint8_t* b_;
   std::size_t size_;
   const std::string& file_;
   Codec codec_{C3dProcessor::kIntel};
   const C3dParameters* params_ = nullptr;
+  std::unordered_map<std::string, std::size_t> record_offsets_;
 };
 
+// The accessors report a wrong type or an empty value at the parameter's record.
 int C3dReader::ParamInt(const C3dParameter& p) const {
   try {
     return p.AsInt();
   } catch (const Error& e) {
-    throw e.WithFile(file_);
+    Fail(At(p), e.message());
   }
 }
 
 int C3dReader::ParamUint16(const C3dParameter& p) const {
+  std::vector<int> v;
   try {
-    const std::vector<int> v = p.AsUint16s();
-    if (v.empty()) Fail("C3D parameter " + p.group() + ":" + p.name() + " is empty");
-    return v.front();
+    v = p.AsUint16s();
   } catch (const Error& e) {
-    throw e.WithFile(file_);
+    Fail(At(p), e.message());
   }
+  if (v.empty()) Fail(At(p), "C3D parameter " + p.group() + ":" + p.name() + " is empty");
+  return v.front();
 }
 
 double C3dReader::ParamDouble(const C3dParameter& p) const {
   try {
     return p.AsDouble();
   } catch (const Error& e) {
-    throw e.WithFile(file_);
+    Fail(At(p), e.message());
   }
 }
 
@@ -120,7 +136,7 @@ std::vector<std::string> C3dReader::ParamStrings(const C3dParameter& p) const {
   try {
     return p.AsStrings();
   } catch (const Error& e) {
-    throw e.WithFile(file_);
+    Fail(At(p), e.message());
   }
 }
 
@@ -143,7 +159,7 @@ std::vector<double> C3dReader::NumberList(std::string_view group, std::string_vi
   try {
     return p->AsDoubles();
   } catch (const Error& e) {
-    throw e.WithFile(file_);
+    Fail(At(*p), e.message());
   }
 }
 
@@ -155,6 +171,7 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
   };
   struct ParamRecord {
     int group_id;
+    std::size_t offset;
     C3dParameter parameter;
   };
   std::map<int, GroupRecord> groups;
@@ -250,8 +267,9 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
       }
       order.emplace_back(id, params.size());
       params.push_back(
-          ParamRecord{id, C3dParameter({}, std::move(name), type, std::move(dims), std::move(data),
-                                       std::move(description), nchar < 0)});
+          ParamRecord{id, pos,
+                      C3dParameter({}, std::move(name), type, std::move(dims), std::move(data),
+                                   std::move(description), nchar < 0)});
     }
     if (next_offset == 0) break;  // last record
     const std::size_t next = offset_pos + static_cast<std::size_t>(next_offset);
@@ -275,6 +293,7 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
     // A parameter whose group record is missing is kept under a synthetic group name.
     r.parameter.set_group(it != groups.end() ? it->second.name
                                              : "GROUP" + std::to_string(r.group_id));
+    record_offsets_[Key(r.parameter.group(), r.parameter.name())] = r.offset;
     out->Set(std::move(r.parameter));
   }
 }
@@ -312,12 +331,16 @@ C3dFile C3dReader::Read() {
   int points = HeaderWord(2);
   if (const C3dParameter* p = Param("POINT", "USED")) {
     points = ParamInt(*p);
-    if (points < 0) Fail("POINT:USED is negative (" + std::to_string(points) + ")");
+    if (points < 0) Fail(At(*p), "POINT:USED is negative (" + std::to_string(points) + ")");
   }
   double scale = HeaderFloat(7);
-  if (const C3dParameter* p = Param("POINT", "SCALE")) scale = ParamDouble(*p);
+  std::size_t scale_at = 12;
+  if (const C3dParameter* p = Param("POINT", "SCALE")) {
+    scale = ParamDouble(*p);
+    scale_at = At(*p);
+  }
   if (!std::isfinite(scale) || scale == 0.0) {
-    Fail(12, "POINT:SCALE is " + std::to_string(scale) + " (must be finite and non-zero)");
+    Fail(scale_at, "POINT:SCALE is " + std::to_string(scale) + " (must be finite and non-zero)");
   }
   out.point_scale = scale;
   out.storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
@@ -338,9 +361,13 @@ C3dFile C3dReader::Read() {
 
   // --- Frame rate.
   double rate = HeaderFloat(11);
-  if (const C3dParameter* p = Param("POINT", "RATE")) rate = ParamDouble(*p);
+  std::size_t rate_at = 20;
+  if (const C3dParameter* p = Param("POINT", "RATE")) {
+    rate = ParamDouble(*p);
+    rate_at = At(*p);
+  }
   if (!std::isfinite(rate) || rate <= 0.0) {
-    Fail(20, "frame rate is " + std::to_string(rate) + " (must be positive)");
+    Fail(rate_at, "frame rate is " + std::to_string(rate) + " (must be positive)");
   }
 
   // --- Frames: POINT:FRAMES (65535 = see LONG_FRAMES / TRIAL), else the header range.
@@ -362,14 +389,17 @@ C3dFile C3dReader::Read() {
   }
   const bool trial_valid = trial_start >= 1 && trial_end >= trial_start;
   std::int64_t frames = -1;
+  std::size_t frames_at = 8;  // header word 5
   if (const C3dParameter* p = Param("POINT", "FRAMES")) {
+    frames_at = At(*p);
     frames =
         p->type() == C3dType::kFloat ? static_cast<std::int64_t>(ParamInt(*p)) : ParamUint16(*p);
     if (frames >= 65535) {
       if (const C3dParameter* lf = Param("POINT", "LONG_FRAMES")) {
         const double v = ParamDouble(*lf);
+        frames_at = At(*lf);
         if (!std::isfinite(v) || v < 0 || v > 4294967295.0) {
-          Fail("POINT:LONG_FRAMES is " + std::to_string(v));
+          Fail(frames_at, "POINT:LONG_FRAMES is " + std::to_string(v));
         }
         frames = static_cast<std::int64_t>(std::llround(v));
       } else if (trial_valid) {
@@ -381,7 +411,9 @@ C3dFile C3dReader::Read() {
   } else if (header_last >= header_first) {
     frames = header_last - header_first + 1;
   }
-  if (frames <= 0) Fail("the file has no frames (frame count " + std::to_string(frames) + ")");
+  if (frames <= 0) {
+    Fail(frames_at, "the file has no frames (frame count " + std::to_string(frames) + ")");
+  }
   out.first_frame =
       trial_valid
           ? static_cast<int>(std::min<std::int64_t>(trial_start, std::numeric_limits<int>::max()))
@@ -389,20 +421,20 @@ C3dFile C3dReader::Read() {
   if (out.first_frame < 1) out.first_frame = 1;
 
   // --- Analog layout.
-  int analog_per_frame = HeaderWord(3);
+  std::int64_t analog_per_frame = HeaderWord(3);
   int channels = 0;
   if (const C3dParameter* p = Param("ANALOG", "USED")) {
     channels = ParamInt(*p);
-    if (channels < 0) Fail("ANALOG:USED is negative (" + std::to_string(channels) + ")");
+    if (channels < 0) Fail(At(*p), "ANALOG:USED is negative (" + std::to_string(channels) + ")");
   } else if (analog_per_frame > 0) {
-    const int spf = HeaderWord(10);
+    const std::int64_t spf = HeaderWord(10);
     if (spf <= 0 || analog_per_frame % spf != 0) {
       Fail(4, "analog values per frame (" + std::to_string(analog_per_frame) +
                   ") do not match the samples per frame (" + std::to_string(spf) + ")");
     }
-    channels = analog_per_frame / spf;
+    channels = static_cast<int>(analog_per_frame / spf);
   }
-  int spf = 0;
+  std::int64_t spf = 0;
   if (channels > 0) {
     if (analog_per_frame == 0) {
       const std::vector<double> ar = NumberList("ANALOG", "RATE");
@@ -410,7 +442,7 @@ C3dFile C3dReader::Read() {
       if (!std::isfinite(r) || r < 0.5 || r > 65535.0) {
         Fail(4, "cannot tell the analog samples per frame (header word 3 is 0)");
       }
-      spf = static_cast<int>(std::lround(r));
+      spf = std::llround(r);
       analog_per_frame = spf * channels;
     } else {
       if (analog_per_frame % channels != 0) {
@@ -422,8 +454,8 @@ C3dFile C3dReader::Read() {
   } else {
     analog_per_frame = 0;  // no channels: the header word is inconsistent, trust ANALOG:USED
   }
-  out.analog_samples_per_frame = spf;
-  if (points == 0 && channels == 0) Fail("the file holds neither points nor analog channels");
+  out.analog_samples_per_frame = static_cast<int>(spf);
+  if (points == 0 && channels == 0) Fail(2, "the file holds neither points nor analog channels");
 
   // --- Size check before any allocation.
   const std::uint64_t frame_bytes =
@@ -444,7 +476,7 @@ C3dFile C3dReader::Read() {
   if (const C3dParameter* p = Param("POINT", "UNITS")) {
     const std::string text = p->type() == C3dType::kChar ? p->AsString() : std::string("?");
     if (!text.empty() && !ParseLengthUnit(text, &unit)) {
-      Fail("unknown POINT:UNITS '" + text + "'");
+      Fail(At(*p), "unknown POINT:UNITS '" + text + "'");
     }
   }
   const double m_per_unit = MetresPer(unit);
@@ -484,7 +516,7 @@ C3dFile C3dReader::Read() {
       try {
         v = analog_unsigned ? o->AsUint16s() : o->AsInts();
       } catch (const Error& e) {
-        throw e.WithFile(file_);
+        Fail(At(*o), e.message());
       }
       off.assign(v.begin(), v.end());
     }
@@ -494,7 +526,7 @@ C3dFile C3dReader::Read() {
     }
     AnalogChannels& a = data.analog;
     const std::vector<double> ar = NumberList("ANALOG", "RATE");
-    a.rate_hz = ar.empty() || !(ar.front() > 0) ? rate * spf : ar.front();
+    a.rate_hz = ar.empty() || !(ar.front() > 0) ? rate * static_cast<double>(spf) : ar.front();
     a.labels = StringList("ANALOG", "LABELS", nch);
     for (std::size_t c = a.labels.size(); c < nch; ++c) {
       a.labels.push_back("ANALOG" + std::to_string(c + 1));

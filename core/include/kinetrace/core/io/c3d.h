@@ -86,11 +86,16 @@ struct C3dFile {
   std::vector<C3dHeaderEvent> header_events;
 };
 
-// Parses a C3D file held in memory. Throws kt::Error (kBadInput) naming
-// `file_name_for_errors` and the byte offset for every malformed or inconsistent input: bad
-// key byte, unknown processor, parameter records outside the file or not moving forward,
-// dimensions larger than the file could hold, missing or non-positive counts and rates,
-// DATA_START or frames beyond the end of the file, unknown POINT:UNITS.
+// Parses a C3D file held in memory. Sources, in order of preference: points POINT:USED
+// (header word 2); scale POINT:SCALE (words 7-8); rate POINT:RATE (words 11-12); data start
+// header word 9 (POINT:DATA_START when the word is 0); frames POINT:FRAMES, when 65535
+// POINT:LONG_FRAMES or TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD, without POINT:FRAMES the
+// TRIAL fields or header words 5 − 4 + 1; first frame TRIAL:ACTUAL_START_FIELD (word 4);
+// analog channels ANALOG:USED with samples per frame = header word 3 / ANALOG:USED. Throws
+// kt::Error (kBadInput) naming `file_name_for_errors` and the byte offset for every malformed or
+// inconsistent input: bad key byte, unknown processor, parameter records outside the file or not
+// moving forward, dimensions larger than the file could hold, missing or non-positive counts and
+// rates, DATA_START or frames beyond the end of the file, unknown POINT:UNITS.
 C3dFile ParseC3d(std::string_view bytes, const std::string& file_name_for_errors);
 
 // Reads and parses `path`. Throws kt::Error (kIo when the file cannot be read, kBadInput as
