@@ -14,16 +14,16 @@
 // therefore exactly the valid points with a finite residual. Invalid points get
 // SetMissing (position NaN).
 //
-// Writing (Intel float by default): a valid sample with a non-finite coordinate is written as
-// invalid. W4 = (mask & 0x7F) << 8 | r, where r = round(residual /
-// |scale|) clamped to 1..255 for a finite residual (never 0, so a measured point stays
-// measured) and r = 0 for an unknown (NaN) residual; invalid points get W4 = −1 and
-// coordinates 0. Float files store (float)W4 and a negative POINT:SCALE chosen for residual
-// resolution: |scale| = the smallest 1·10^k, 2·10^k or 5·10^k (in output units) that is
-// ≥ max residual / 255, but at least 1e-6 m expressed in the output unit (0.001 mm) and, when
-// no residual is known, 0.01 mm expressed in the output unit. Int16 files use
-// POINT:SCALE = max(max |coordinate| / 32000, 1 nm) (residual resolution is then that scale;
-// residuals above 255 × scale are clamped).
+// Writing (Intel float by default): a valid sample with a non-finite coordinate is written
+// as invalid. W4 = (mask & 0x7F) << 8 | r, where r = round(residual / |scale|) clamped to
+// 1..255 for a finite residual (never 0, so a measured point stays measured) and r = 0 for an
+// unknown (NaN) residual; invalid points get W4 = −1 and coordinates 0. Float files store
+// (float)W4 and a negative POINT:SCALE chosen for residual resolution: |scale| = the smallest
+// 1·10^k, 2·10^k or 5·10^k (in output units) that is ≥ max residual / 255, but at least
+// 0.001 mm (expressed in the output unit); 0.01 mm when no residual is known. Residuals read
+// from a file with |scale| = 0.01 mm and at most 2.55 mm are thus rewritten bit-exactly.
+// Int16 files use POINT:SCALE = max(max |coordinate| / 32000, 1 nm); the residual resolution
+// is then that scale, and residuals above 255 × scale are clamped.
 #pragma once
 
 #include <cstdint>
