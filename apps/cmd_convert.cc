@@ -40,9 +40,10 @@ int RunConvert(const ConvertOptions& o) {
     if (from != to) {
       RotatePositions(UpAxisRotation(from, to), &f.data);
       if (!o.quiet) {
-        std::cerr << (from == UpAxis::kZ
-                          ? "convert: Z-up -> Y-up, rotated -90 deg about X: (x,y,z) -> (x,z,-y)\n"
-                          : "convert: Y-up -> Z-up, rotated +90 deg about X: (x,y,z) -> (x,-z,y)\n");
+        std::cerr
+            << (from == UpAxis::kZ
+                    ? "convert: Z-up -> Y-up, rotated -90 deg about X: (x,y,z) -> (x,z,-y)\n"
+                    : "convert: Y-up -> Z-up, rotated +90 deg about X: (x,y,z) -> (x,-z,y)\n");
       }
     } else if (!o.quiet) {
       std::cerr << "convert: input is already " << (to == UpAxis::kY ? "Y" : "Z")

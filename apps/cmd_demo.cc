@@ -92,9 +92,10 @@ bool DemoProcessorVariants(const fs::path& data) {
     const bool ok = d < 1.0;
     all_ok = all_ok && ok;
     std::printf("    %-12s %-6s %-6s %7zu %7zu %9.1f %9.3f mm %11.5f mm%s\n", name,
-                std::string(ToString(f.processor)).c_str(), std::string(ToString(f.storage)).c_str(),
-                s.markers, s.frames, 100.0 * s.valid_fraction,
-                s.residual_median_m ? *s.residual_median_m * 1e3 : NAN, d, ok ? "" : "  MISMATCH");
+                std::string(ToString(f.processor)).c_str(),
+                std::string(ToString(f.storage)).c_str(), s.markers, s.frames,
+                100.0 * s.valid_fraction, s.residual_median_m ? *s.residual_median_m * 1e3 : NAN, d,
+                ok ? "" : "  MISMATCH");
   }
   return all_ok;
 }
@@ -110,11 +111,12 @@ bool DemoConversions(const fs::path& data, const fs::path& out) {
     const C3dFile f = ReadC3d(trial.string());
     const double read_s = Seconds(t0);
     const TrajectoryStats s = ComputeTrajectoryStats(f.data);
-    std::printf("    %s: %zu markers x %zu frames at %.0f Hz, %.1f %% valid, residual median %.3f mm, "
-                "%zu gaps (longest %zu frames), read in %.1f ms\n",
-                trial.filename().string().c_str(), s.markers, s.frames, f.data.time_base().rate_hz(),
-                100.0 * s.valid_fraction, s.residual_median_m ? *s.residual_median_m * 1e3 : NAN,
-                s.gaps, s.longest_gap_frames, read_s * 1e3);
+    std::printf(
+        "    %s: %zu markers x %zu frames at %.0f Hz, %.1f %% valid, residual median %.3f mm, "
+        "%zu gaps (longest %zu frames), read in %.1f ms\n",
+        trial.filename().string().c_str(), s.markers, s.frames, f.data.time_base().rate_hz(),
+        100.0 * s.valid_fraction, s.residual_median_m ? *s.residual_median_m * 1e3 : NAN, s.gaps,
+        s.longest_gap_frames, read_s * 1e3);
 
     const std::string stem = trial.stem().string();
     const fs::path trc = out / (stem + ".trc");
@@ -179,7 +181,8 @@ bool DemoRig(const fs::path& data) {
     }
   }
   bool ok = true;
-  std::printf("    %-8s %10s %10s %12s %14s\n", "camera", "fx px", "corners", "RMS px", "centre (m)");
+  std::printf("    %-8s %10s %10s %12s %14s\n", "camera", "fx px", "corners", "RMS px",
+              "centre (m)");
   for (std::size_t i = 0; i < rig.size(); ++i) {
     const Camera& c = rig.camera(i);
     const double rms = count[i] ? std::sqrt(sum_sq[i] / static_cast<double>(count[i])) : NAN;
@@ -198,7 +201,8 @@ int RunDemo(const DemoOptions& o) {
   std::cout
       << "kinetrace demo — foundation stage.\n"
          "The full demo (synthetic 4-camera footage -> calibration -> reconstruction -> diagnosis\n"
-         "-> smoothing -> skeleton fit, scored against ground truth) needs stages that do not exist\n"
+         "-> smoothing -> skeleton fit, scored against ground truth) needs stages that do not "
+         "exist\n"
          "yet. This run exercises what does: the file formats and the camera model, on the real\n"
          "reference data in ../shared/data.\n";
   const fs::path data = FindSharedData(o.data);
@@ -221,8 +225,7 @@ int RunDemo(const DemoOptions& o) {
 void RegisterDemo(CLI::App& app, Runner* runner) {
   auto opts = std::make_shared<DemoOptions>();
   CLI::App* cmd = app.add_subcommand("demo", "Run the embedded demo on the reference data.");
-  cmd->add_option("--out", opts->out, "folder for the demo's output files")
-      ->capture_default_str();
+  cmd->add_option("--out", opts->out, "folder for the demo's output files")->capture_default_str();
   cmd->add_option("--data", opts->data,
                   "reference data folder (default: $KT_SHARED_DATA_DIR or ../shared/data)");
   cmd->callback([opts, runner] { *runner = [opts] { return RunDemo(*opts); }; });

@@ -45,8 +45,8 @@ int RunInfo(const InfoOptions& o) {
     j["frames"] = s.frames;
     j["rate_hz"] = rate;
     j["start_time_s"] = d.time_base().start_time_s();
-    j["duration_s"] = s.frames > 1 ? d.time_base().time_s(s.frames - 1) - d.time_base().time_s(0)
-                                   : 0.0;
+    j["duration_s"] =
+        s.frames > 1 ? d.time_base().time_s(s.frames - 1) - d.time_base().time_s(0) : 0.0;
     j["units"] = units;
     j["labels"] = d.marker_names();
     j["valid_fraction"] = s.valid_fraction;
@@ -58,7 +58,8 @@ int RunInfo(const InfoOptions& o) {
     j["longest_gap_frames"] = s.longest_gap_frames;
     j["markers_never_valid"] = s.markers_never_valid;
     j["analog_channels"] = d.analog.num_channels();
-    j["analog_rate_hz"] = d.analog.empty() ? nlohmann::json(nullptr) : nlohmann::json(d.analog.rate_hz);
+    j["analog_rate_hz"] =
+        d.analog.empty() ? nlohmann::json(nullptr) : nlohmann::json(d.analog.rate_hz);
     j["events"] = d.events.size();
     if (f.c3d) {
       std::string processor(ToString(f.c3d->processor));  // "Intel", "DEC", "MIPS"
@@ -84,7 +85,8 @@ int RunInfo(const InfoOptions& o) {
 
   std::cout << "file       " << o.file << "\n";
   std::cout << "format     " << ToString(f.format);
-  if (f.c3d) std::cout << " (" << ToString(f.c3d->processor) << ", " << ToString(f.c3d->storage) << ")";
+  if (f.c3d)
+    std::cout << " (" << ToString(f.c3d->processor) << ", " << ToString(f.c3d->storage) << ")";
   std::cout << "\n";
   std::cout << "points     " << s.markers << " markers x " << s.frames << " frames\n";
   std::cout << "rate       " << Fixed(rate, 3) << " Hz"
@@ -133,8 +135,9 @@ int RunInfo(const InfoOptions& o) {
 void RegisterInfo(CLI::App& app, Runner* runner) {
   auto opts = std::make_shared<InfoOptions>();
   CLI::App* cmd = app.add_subcommand(
-      "info", "Summarise a marker file (C3D, TRC or CSV): points, frames, rate, units, labels, "
-              "valid fraction, residuals, gaps.");
+      "info",
+      "Summarise a marker file (C3D, TRC or CSV): points, frames, rate, units, labels, "
+      "valid fraction, residuals, gaps.");
   cmd->add_option("file", opts->file, "C3D, TRC or CSV file")->required();
   cmd->add_flag("--json", opts->json, "print one JSON object instead of text");
   cmd->add_flag("--markers", opts->markers, "text output: a table per marker");

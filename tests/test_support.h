@@ -27,7 +27,9 @@ class TempDir {
       if (c == '/') c = '_';
     }
     path_ = std::filesystem::temp_directory_path() /
-            ("kinetrace-test-" + name + "-" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "-" + std::to_string(reinterpret_cast<std::uintptr_t>(this)));
+            ("kinetrace-test-" + name + "-" +
+             std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "-" +
+             std::to_string(reinterpret_cast<std::uintptr_t>(this)));
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }

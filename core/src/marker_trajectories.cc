@@ -10,8 +10,7 @@ const Eigen::Vector3d kNaN3 = Eigen::Vector3d::Constant(std::numeric_limits<doub
 }  // namespace
 
 MarkerTrajectories::MarkerTrajectories(std::size_t num_frames,
-                                       std::vector<std::string> marker_names,
-                                       TimeBase time_base)
+                                       std::vector<std::string> marker_names, TimeBase time_base)
     : num_frames_(num_frames),
       names_(std::move(marker_names)),
       descriptions_(names_.size()),

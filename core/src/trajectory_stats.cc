@@ -16,8 +16,8 @@ std::optional<double> Quantile(std::vector<double>* values, double q) {
   const double a = (*values)[lo];
   if (frac == 0.0 || lo + 1 >= values->size()) return a;
   // The next order statistic is the minimum of the upper part after nth_element.
-  const double b = *std::min_element(values->begin() + static_cast<std::ptrdiff_t>(lo) + 1,
-                                     values->end());
+  const double b =
+      *std::min_element(values->begin() + static_cast<std::ptrdiff_t>(lo) + 1, values->end());
   return a + frac * (b - a);
 }
 

@@ -35,7 +35,8 @@ RunResult RunKinetrace(const std::string& args) {
   while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
   const int status = pipe ? pclose(pipe) : -1;
   std::ifstream err(err_file);
-  const std::string err_text((std::istreambuf_iterator<char>(err)), std::istreambuf_iterator<char>());
+  const std::string err_text((std::istreambuf_iterator<char>(err)),
+                             std::istreambuf_iterator<char>());
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, out + err_text};
 }
 
@@ -62,9 +63,9 @@ TEST(Cli, UsageErrorsExitTwo) {
   EXPECT_EQ(RunKinetrace("info").exit_code, 2);
   EXPECT_EQ(RunKinetrace("convert a.c3d b.trc --units furlong").exit_code, 2);
   TempDir tmp;
-  const RunResult r = RunKinetrace(
-      "convert " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")) + " " +
-      Quote(tmp.file("out.xyz")));
+  const RunResult r =
+      RunKinetrace("convert " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")) + " " +
+                   Quote(tmp.file("out.xyz")));
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.all.find("out.xyz"), std::string::npos) << r.all;
 }
@@ -85,7 +86,8 @@ TEST(Cli, MissingFileExitsOneAndNamesTheFile) {
 }
 
 TEST(Cli, InfoJsonOnGaitRaw) {
-  const RunResult r = RunKinetrace("info --json " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")));
+  const RunResult r =
+      RunKinetrace("info --json " + Quote(SharedData("c3d/c3d_org_sample03/gait-raw.c3d")));
   ASSERT_EQ(r.exit_code, 0) << r.all;
   const nlohmann::json j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["format"], "c3d");
