@@ -52,6 +52,7 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(smoothing)
 add_subdirectory(apps)
 
 if(KT_BUILD_TESTS)

@@ -3,6 +3,9 @@ include(GoogleTest)
 # One test program per library folder; every *_test.cc in the folder belongs to it.
 function(kt_add_test_suite name folder)
   file(GLOB _srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  if(NOT _srcs)
+    return()
+  endif()
   add_executable(${name} ${_srcs})
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main kt_warnings kt_test_support)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
@@ -17,6 +20,7 @@ target_compile_definitions(kt_test_support INTERFACE
   KT_KINETRACE_BINARY="$<TARGET_FILE:kinetrace>")
 
 kt_add_test_suite(kt_core_tests core kinetrace::core)
+kt_add_test_suite(kt_smoothing_tests smoothing kinetrace::smoothing)
 kt_add_test_suite(kt_apps_tests apps kinetrace::core nlohmann_json::nlohmann_json)
 add_dependencies(kt_apps_tests kinetrace)
 
