@@ -1,0 +1,147 @@
+#include "kinetrace/core/io/csv_table.h"
+
+#include <cmath>
+#include <limits>
+#include <set>
+#include <vector>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+#include "text_parse.h"
+
+namespace kt {
+
+using io_detail::LineReader;
+
+namespace {
+
+char DetectDelimiter(std::string_view header) {
+  for (char c : header) {
+    if (c == ',' || c == ';' || c == '\t') return c;
+  }
+  return ',';
+}
+
+std::string Unquote(std::string_view cell) {
+  cell = io_detail::Trim(cell);
+  if (cell.size() >= 2 && cell.front() == '"' && cell.back() == '"') {
+    std::string out;
+    for (std::size_t i = 1; i + 1 < cell.size(); ++i) {
+      out.push_back(cell[i]);
+      if (cell[i] == '"' && i + 2 < cell.size() && cell[i + 1] == '"') ++i;
+    }
+    return out;
+  }
+  return std::string(cell);
+}
+
+// Splits a header line at delimiters outside double quotes.
+std::vector<std::string> SplitHeaderCells(std::string_view line, char delimiter) {
+  std::vector<std::string> cells;
+  std::size_t start = 0;
+  bool quoted = false;
+  for (std::size_t i = 0; i <= line.size(); ++i) {
+    if (i < line.size() && line[i] == '"') quoted = !quoted;
+    if (i == line.size() || (!quoted && line[i] == delimiter)) {
+      cells.push_back(Unquote(line.substr(start, i - start)));
+      start = i + 1;
+    }
+  }
+  return cells;
+}
+
+}  // namespace
+
+Table ParseCsvTable(std::string_view text, const std::string& file) {
+  text = io_detail::StripBom(text);
+  LineReader lines(text);
+  std::string_view line;
+  bool have_header = false;
+  while (lines.Next(&line)) {
+    if (!io_detail::IsBlank(line)) {
+      have_header = true;
+      break;
+    }
+  }
+  if (!have_header) throw Error::BadInput(file, "empty CSV file: no header line");
+  const std::int64_t header_line = lines.line_number();
+  const char delimiter = DetectDelimiter(line);
+  Table table;
+  table.column_labels = SplitHeaderCells(line, delimiter);
+  std::set<std::string> seen;
+  for (const std::string& label : table.column_labels) {
+    if (label.empty()) throw Error::BadInputAtLine(file, header_line, "empty column name");
+    if (!seen.insert(label).second) {
+      throw Error::BadInputAtLine(file, header_line,
+                                  "duplicate column name " + io_detail::Quote(label));
+    }
+  }
+  const std::size_t columns = table.column_labels.size();
+  // Rows are at most the non-blank lines left; count them once so the matrix is allocated once.
+  const std::size_t max_rows = io_detail::CountNonBlankLines(lines.rest());
+  table.values.resize(static_cast<Eigen::Index>(max_rows), static_cast<Eigen::Index>(columns));
+  std::vector<std::string_view> cells;
+  Eigen::Index row = 0;
+  while (lines.Next(&line)) {
+    if (io_detail::IsBlank(line)) continue;
+    io_detail::SplitOn(line, delimiter, &cells);
+    if (cells.size() != columns) {
+      throw Error::BadInputAtLine(file, lines.line_number(),
+                                  "row has " + std::to_string(cells.size()) +
+                                      " cells, the header " + std::to_string(columns));
+    }
+    for (std::size_t c = 0; c < columns; ++c) {
+      double v = std::numeric_limits<double>::quiet_NaN();
+      if (!io_detail::IsBlank(cells[c]) && !io_detail::ParseDouble(cells[c], &v)) {
+        throw Error::BadInputAtLine(file, lines.line_number(),
+                                    "column " + io_detail::Quote(table.column_labels[c]) +
+                                        ": not a number: " + io_detail::Quote(cells[c]));
+      }
+      table.values(row, static_cast<Eigen::Index>(c)) = v;
+    }
+    ++row;
+  }
+  table.values.conservativeResize(row, static_cast<Eigen::Index>(columns));
+  return table;
+}
+
+Table ReadCsvTable(const std::string& path) { return ParseCsvTable(ReadFileToString(path), path); }
+
+std::string SerializeCsvTable(const Table& table) {
+  std::string out;
+  for (std::size_t c = 0; c < table.column_labels.size(); ++c) {
+    const std::string& label = table.column_labels[c];
+    if (c) out.push_back(',');
+    if (label.find_first_of(",\"\r\n") != std::string::npos) {
+      out.push_back('"');
+      for (char ch : label) {
+        if (ch == '"') out.push_back('"');
+        out.push_back(ch);
+      }
+      out.push_back('"');
+    } else {
+      out += label;
+    }
+  }
+  out.push_back('\n');
+  for (Eigen::Index r = 0; r < table.values.rows(); ++r) {
+    for (Eigen::Index c = 0; c < table.values.cols(); ++c) {
+      if (c) out.push_back(',');
+      const double v = table.values(r, c);
+      if (!std::isnan(v)) io_detail::AppendGeneral(&out, v, 15);
+    }
+    out.push_back('\n');
+  }
+  return out;
+}
+
+void WriteCsvTable(const std::string& path, const Table& table) {
+  if (static_cast<std::size_t>(table.values.cols()) != table.column_labels.size()) {
+    throw Error::Internal("CSV table: " + std::to_string(table.values.cols()) +
+                          " value columns but " + std::to_string(table.column_labels.size()) +
+                          " labels");
+  }
+  WriteFileAtomically(path, SerializeCsvTable(table));
+}
+
+}  // namespace kt
