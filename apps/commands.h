@@ -13,5 +13,6 @@ using Runner = std::function<int()>;
 void RegisterInfo(CLI::App& app, Runner* runner);
 void RegisterConvert(CLI::App& app, Runner* runner);
 void RegisterDemo(CLI::App& app, Runner* runner);
+void RegisterSmooth(CLI::App& app, Runner* runner);
 
 }  // namespace kt::app

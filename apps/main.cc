@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   kt::app::Runner runner;
   kt::app::RegisterInfo(app, &runner);
   kt::app::RegisterConvert(app, &runner);
+  kt::app::RegisterSmooth(app, &runner);
   kt::app::RegisterDemo(app, &runner);
 
   try {
