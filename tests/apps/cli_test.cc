@@ -3,6 +3,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -209,6 +210,100 @@ TEST(Cli, DemoRunsItsChecksOnTheReferenceData) {
   EXPECT_NE(r.out.find("all checks passed"), std::string::npos) << r.out;
   EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "gait-raw.trc"));
   EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.roundtrip.c3d"));
+}
+
+}  // namespace
+
+namespace {
+
+// A signal table: t, s (a sinusoid with deterministic "noise"), w (weights).
+std::string WriteSignalCsv(const TempDir& dir) {
+  const std::string path = dir.file("signal.csv");
+  std::ofstream out(path);
+  out << "t,s,w\n";
+  for (int i = 0; i < 200; ++i) {
+    const double t = i * 0.01;
+    const double noise = 0.002 * std::sin(12345.678 * i * i);
+    out << t << "," << std::sin(2.0 * M_PI * t) + noise << ",1\n";
+  }
+  return path;
+}
+
+TEST(CliSmooth, CsvSplineWritesDerivativesAndReportKeys) {
+  TempDir tmp;
+  const std::string in = WriteSignalCsv(tmp);
+  const RunResult r =
+      RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("out.csv")) +
+                   " --weights-column w --derivatives 2 --report " + Quote(tmp.file("r.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  std::ifstream csv(tmp.file("out.csv"));
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_EQ(header, "t,s,s_d1,s_d2");
+  std::ifstream rep(tmp.file("r.json"));
+  const nlohmann::json j = nlohmann::json::parse(rep);
+  const nlohmann::json& s = j["signals"]["s"];
+  EXPECT_EQ(s["method"], "spline");
+  for (const char* key :
+       {"p", "gcv", "msr", "dof_residual", "mse_estimate", "variance_gm", "cutoff_hz"}) {
+    EXPECT_TRUE(s.contains(key)) << key;
+    EXPECT_TRUE(s[key].is_number()) << key;
+  }
+  EXPECT_FALSE(j["signals"].contains("w"));  // the weights column is not a signal
+  // The smoothed velocity at t = 1 s is 2π·cos(2π) = 2π within the noise.
+  std::string line;
+  for (int i = 0; i <= 100; ++i) std::getline(csv, line);
+  double t, v, d1, d2;
+  ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf", &t, &v, &d1, &d2), 4) << line;
+  EXPECT_NEAR(t, 1.0, 1e-12);
+  EXPECT_NEAR(d1, 2.0 * M_PI, 0.1);
+  EXPECT_NEAR(d2, 0.0, 2.0);
+}
+
+TEST(CliSmooth, ButterworthWithAutomaticCutoffReportsIt) {
+  TempDir tmp;
+  const std::string in = WriteSignalCsv(tmp);
+  for (const char* sel : {"gcv", "challis", "challis1999", "winter", "snr"}) {
+    const RunResult r = RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("b.csv")) +
+                                     " --method butterworth --selector " + sel + " --report " +
+                                     Quote(tmp.file("b.json")));
+    ASSERT_EQ(r.exit_code, 0) << sel << r.all;
+    std::ifstream rep(tmp.file("b.json"));
+    const nlohmann::json j = nlohmann::json::parse(rep);
+    const double fc = j["signals"]["s"]["cutoff_hz"].get<double>();
+    EXPECT_GT(fc, 0.5) << sel;
+    EXPECT_LT(fc, 25.0) << sel;
+    EXPECT_EQ(j["signals"]["s"]["cutoff_source"], sel);
+  }
+}
+
+TEST(CliSmooth, MarkerFileToTrcAndUsageErrors) {
+  TempDir tmp;
+  const std::string in = SharedData("c3d/c3d_org_sample32/vicon_zerowire.c3d");
+  const RunResult r = RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("s.trc")) +
+                                   " --joint --report " + Quote(tmp.file("s.json")));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const kt::MarkerTrajectories raw = kt::ReadC3d(in).data;
+  const kt::MarkerTrajectories s = kt::ReadTrc(tmp.file("s.trc"));
+  ASSERT_EQ(s.num_frames(), raw.num_frames());
+  const std::size_t m = *raw.FindMarker("LASI");
+  double worst = 0.0;
+  for (std::size_t t = 0; t < raw.num_frames(); ++t) {
+    if (raw.valid(t, m) && s.valid(t, m)) {
+      worst = std::max(worst, (raw.position(t, m) - s.position(t, m)).norm());
+    }
+  }
+  EXPECT_GT(worst, 0.0);    // it did smooth
+  EXPECT_LT(worst, 0.005);  // but stays within the marker noise (mm-level)
+  std::ifstream rep(tmp.file("s.json"));
+  EXPECT_TRUE(nlohmann::json::parse(rep)["signals"].contains("LASI"));
+
+  EXPECT_EQ(
+      RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("x.trc")) + " --mode p").exit_code,
+      2);
+  EXPECT_EQ(
+      RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("x.trc")) + " --m 9").exit_code, 2);
+  EXPECT_FALSE(fs::exists(tmp.file("x.trc")));
 }
 
 }  // namespace
