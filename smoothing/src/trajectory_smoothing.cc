@@ -182,7 +182,11 @@ SmoothedSignal ApplyFilter(const Eigen::VectorXd& y, double fs, double cutoff,
                            const SeriesSmoothingOptions& o, double* noise_power) {
   switch (o.method) {
     case Method::kButterworth: {
-      ButterworthOptions b = FilterOptions(o);
+      // A Challis 1999 cutoff is defined for his filter conventions (30 % point-symmetric
+      // extension, corrected dual pass, MATLAB filtfilt): filter with those.
+      ButterworthOptions b = !o.cutoff_hz && o.selector == CutoffSelector::kChallis1999
+                                 ? ChallisFilterOptions(o.butterworth_order, cutoff, o.derivatives)
+                                 : FilterOptions(o);
       b.cutoff_hz = cutoff;
       b.derivatives = o.derivatives;
       return ButterworthFilter(y, fs, b);
