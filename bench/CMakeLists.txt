@@ -6,3 +6,8 @@ if(KT_BENCH_SOURCES)
     benchmark::benchmark_main kt_warnings)
   target_compile_definitions(kt_bench PRIVATE KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")
 endif()
+
+# The Pezzack benchmark table (every smoothing method, automatic parameters).
+add_executable(kt_pezzack_table pezzack_table.cc)
+target_link_libraries(kt_pezzack_table PRIVATE kinetrace::core kinetrace::smoothing kt_warnings)
+target_compile_definitions(kt_pezzack_table PRIVATE KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")
