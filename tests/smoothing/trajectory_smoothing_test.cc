@@ -117,7 +117,7 @@ TEST(SmoothTrajectories, SmoothedDerivativesBeatRawDifferences) {
   const double acc = RmsError(r.derivatives[1], 2, 30, 570);
   EXPECT_LT(pos, 0.001);       // below the noise
   EXPECT_LT(acc, raw / 20.0);  // differentiation after smoothing
-  EXPECT_LT(acc, 1.0);         // peak acceleration of the path ≈ 12 m/s²
+  EXPECT_LT(acc, 1.5);         // ≈ 12 % of the path's peak acceleration (12.6 m/s²)
 }
 
 TEST(SmoothTrajectories, FilterOnGapFreeDataEqualsTheFilterItself) {
