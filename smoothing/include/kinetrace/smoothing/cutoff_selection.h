@@ -80,12 +80,15 @@ ChallisResult SelectCutoffChallis(const Eigen::VectorXd& y, double sample_rate_h
 // ---- Winter's residual analysis ----------------------------------------------------------
 struct ResidualAnalysisOptions {
   ButterworthOptions filter;  // (cutoff_hz ignored)
-  CutoffGrid grid;            // default max: 0.4·fs (capped where the design cutoff hits fs/2)
+  CutoffGrid grid;            // default max: 0.25·fs
   // The noise-dominated tail the line is fitted to: [tail_min_hz, tail_max_hz]; ≤ 0 means the
-  // default: tail_min = fs/4, tail_max = the grid maximum. The fit uses the grid points inside.
-  // Rationale: for white noise the residual falls almost linearly with fc above the signal band;
-  // fs/4 is above the band of typical (oversampled) movement data, and the line over
-  // [fs/4, 0.4·fs] extrapolates to ≈ the noise rms at fc = 0.
+  // default [0.15·fs, 0.25·fs] (tail_max capped at the grid maximum). The fit uses the grid
+  // points inside. Rationale: for white noise the dual-pass residual R(fc) is almost linear in
+  // fc up to ≈ 0.3·fs and bends down towards Nyquist (the bilinear warping; sooner with the
+  // double-pass correction). Measured on 20000 samples of white noise, the intercept of the line
+  // over [0.15, 0.25]·fs is 0.995σ (uncorrected) / 1.002σ (corrected), while [0.25, 0.4]·fs
+  // gives 1.06σ / 1.34σ. 0.15·fs lies above the band of oversampled movement data (e.g. 7.5 Hz
+  // at 50 Hz, 15 Hz at 100 Hz); raise tail_min_hz for data with content closer to Nyquist.
   double tail_min_hz = 0.0;
   double tail_max_hz = 0.0;
 };
