@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
+#include <cstring>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -256,9 +257,11 @@ Eigen::VectorXd FiltFilt(const Eigen::VectorXd& b_in, const Eigen::VectorXd& a_i
         "filtfilt needs more samples than the pad length: " + std::to_string(edge + 1) +
         " or more samples needed, got " + std::to_string(n));
   }
+  // One buffer, which becomes the result: pad, filter forward and backward in place, then move
+  // the middle to the front and shrink (no further allocation, no per-sample allocation).
   const Eigen::Index total = n + 2 * edge;
-  Eigen::VectorXd ext(total);
-  ext.segment(edge, n) = x;
+  Eigen::VectorXd buf(total);
+  buf.segment(edge, n) = x;
   const double x0 = x[0];
   const double xn = x[n - 1];
   for (Eigen::Index k = 1; k <= edge; ++k) {
@@ -280,15 +283,19 @@ Eigen::VectorXd FiltFilt(const Eigen::VectorXd& b_in, const Eigen::VectorXd& a_i
       case Padding::kNone:
         break;
     }
-    ext[edge - k] = left;
-    ext[edge + n - 1 + k] = right;
+    buf[edge - k] = left;
+    buf[edge + n - 1 + k] = right;
   }
   const Eigen::VectorXd zi = LFilterZi(b, a);
-  Eigen::VectorXd z = zi * ext[0];
-  FilterInPlace(b, a, z, ext.data(), total, 1);
-  z = zi * ext[total - 1];
-  FilterInPlace(b, a, z, ext.data() + total - 1, total, -1);
-  return ext.segment(edge, n);
+  Eigen::VectorXd z = zi * buf[0];
+  FilterInPlace(b, a, z, buf.data(), total, 1);
+  z = zi * buf[total - 1];
+  FilterInPlace(b, a, z, buf.data() + total - 1, total, -1);
+  if (edge > 0) {
+    std::memmove(buf.data(), buf.data() + edge, static_cast<size_t>(n) * sizeof(double));
+    buf.conservativeResize(n);
+  }
+  return buf;
 }
 
 int ExtensionSamples(int n, double fraction) {
@@ -389,17 +396,24 @@ SmoothedSignal ButterworthFilter(const Eigen::VectorXd& y, double sample_rate_hz
         std::to_string(pad) + " padded samples per end need more than " + std::to_string(pad) +
         " samples");
   }
-  const Eigen::VectorXd extended = ExtendEnds(y, options.extension, m, options.polynomial_degree,
-                                              options.polynomial_fit_samples);
-  const Eigen::VectorXd filtered = FiltFilt(c.b, c.a, extended, options.padding, pad);
   SmoothedSignal out;
-  out.value = filtered.segment(m, n);
   const double dt = 1.0 / sample_rate_hz;
-  for (int k = 1; k <= options.derivatives; ++k) {
-    if (options.differentiate_before_unpadding && m > 0) {
-      out.derivatives.push_back(Derivative(filtered, dt, k).segment(m, n));
-    } else {
+  if (m == 0) {
+    out.value = FiltFilt(c.b, c.a, y, options.padding, pad);
+    for (int k = 1; k <= options.derivatives; ++k) {
       out.derivatives.push_back(Derivative(out.value, dt, k));
+    }
+  } else {
+    const Eigen::VectorXd filtered =
+        FiltFilt(c.b, c.a,
+                 ExtendEnds(y, options.extension, m, options.polynomial_degree,
+                            options.polynomial_fit_samples),
+                 options.padding, pad);
+    out.value = filtered.segment(m, n);
+    for (int k = 1; k <= options.derivatives; ++k) {
+      out.derivatives.push_back(options.differentiate_before_unpadding
+                                    ? Eigen::VectorXd(Derivative(filtered, dt, k).segment(m, n))
+                                    : Derivative(out.value, dt, k));
     }
   }
   if (report != nullptr) {
