@@ -43,8 +43,11 @@ def main():
             for order, fc, pad in cases:
                 f.write(f"{order} {fc!r} {fs!r} {pad}\n")
         env = dict(os.environ, KT_BUTTERWORTH_COMPARE=tmp)
-        subprocess.run([kt_bench, "--benchmark_filter=NONE_MATCHES"], env=env, check=True,
-                       stdout=subprocess.DEVNULL)
+        # Comparison mode only: a filter that matches no benchmark.
+        run = subprocess.run([kt_bench, "--benchmark_filter=^$"], env=env, capture_output=True,
+                             text=True)
+        if run.returncode != 0 or "KT_BUTTERWORTH_COMPARE" in run.stderr:
+            sys.exit(f"kt_bench failed: {run.stderr}")
         print(f"values, N = {n} (noisy sine, fs = {fs} Hz):")
         for i, (order, fc, pad) in enumerate(cases):
             b, a = signal.butter(order, fc, fs=fs)

@@ -136,6 +136,35 @@ void Normalise(const Eigen::VectorXd& b_in, const Eigen::VectorXd& a_in, Eigen::
   a->head(a_in.size()) = a_in / a_in[0];
 }
 
+// buf holds edge free slots, n samples, edge free slots: fill the slots by the padding rule.
+void PadEnds(double* buf, Eigen::Index n, Eigen::Index edge, Padding padding) {
+  const double* x = buf + edge;
+  const double x0 = x[0];
+  const double xn = x[n - 1];
+  for (Eigen::Index k = 1; k <= edge; ++k) {
+    double left = 0.0;
+    double right = 0.0;
+    switch (padding) {
+      case Padding::kOdd:
+        left = 2.0 * x0 - x[k];
+        right = 2.0 * xn - x[n - 1 - k];
+        break;
+      case Padding::kEven:
+        left = x[k];
+        right = x[n - 1 - k];
+        break;
+      case Padding::kConstant:
+        left = x0;
+        right = xn;
+        break;
+      case Padding::kNone:
+        break;
+    }
+    buf[edge - k] = left;
+    buf[edge + n - 1 + k] = right;
+  }
+}
+
 }  // namespace
 
 double DoublePassCorrection(int order) {
@@ -161,7 +190,15 @@ double DesignCutoffHz(double cutoff_hz, double sample_rate_hz, int order,
   return design;
 }
 
-ButterworthCoefficients DesignButterworth(int order, double cutoff_hz, double sample_rate_hz) {
+namespace {
+
+// The digital zpk of scipy's butter: poles (in scipy's order) and gain; the zeros are all −1.
+struct DigitalZpk {
+  std::vector<Complex> poles;
+  double gain = 1.0;
+};
+
+DigitalZpk ButterworthZpk(int order, double cutoff_hz, double sample_rate_hz) {
   CheckOrder(order);
   CheckSampleRate(sample_rate_hz);
   if (!(cutoff_hz > 0.0) || !(cutoff_hz < 0.5 * sample_rate_hz)) {
@@ -192,7 +229,16 @@ ButterworthCoefficients DesignButterworth(int order, double cutoff_hz, double sa
     zpoles.push_back((fs2 + p) / (fs2 - p));
     denom *= (fs2 - p);
   }
-  const double k_digital = k_analog * (Complex(1.0, 0.0) / denom).real();
+  return DigitalZpk{std::move(zpoles), k_analog * (Complex(1.0, 0.0) / denom).real()};
+}
+
+}  // namespace
+
+ButterworthCoefficients DesignButterworth(int order, double cutoff_hz, double sample_rate_hz) {
+  const DigitalZpk zpk = ButterworthZpk(order, cutoff_hz, sample_rate_hz);
+  const int n = order;
+  const double k_digital = zpk.gain;
+  const std::vector<Complex>& zpoles = zpk.poles;
   const std::vector<Complex> zeros(n, Complex(-1.0, 0.0));
   const std::vector<Complex> bz = PolyFromRoots(zeros);
   const std::vector<Complex> az = PolyFromRoots(zpoles);
@@ -262,30 +308,7 @@ Eigen::VectorXd FiltFilt(const Eigen::VectorXd& b_in, const Eigen::VectorXd& a_i
   const Eigen::Index total = n + 2 * edge;
   Eigen::VectorXd buf(total);
   buf.segment(edge, n) = x;
-  const double x0 = x[0];
-  const double xn = x[n - 1];
-  for (Eigen::Index k = 1; k <= edge; ++k) {
-    double left = 0.0;
-    double right = 0.0;
-    switch (padding) {
-      case Padding::kOdd:
-        left = 2.0 * x0 - x[k];
-        right = 2.0 * xn - x[n - 1 - k];
-        break;
-      case Padding::kEven:
-        left = x[k];
-        right = x[n - 1 - k];
-        break;
-      case Padding::kConstant:
-        left = x0;
-        right = xn;
-        break;
-      case Padding::kNone:
-        break;
-    }
-    buf[edge - k] = left;
-    buf[edge + n - 1 + k] = right;
-  }
+  PadEnds(buf.data(), n, edge, padding);
   const Eigen::VectorXd zi = LFilterZi(b, a);
   Eigen::VectorXd z = zi * buf[0];
   FilterInPlace(b, a, z, buf.data(), total, 1);
@@ -360,6 +383,104 @@ Eigen::VectorXd ExtendEnds(const Eigen::VectorXd& y, Extension extension, int m,
   return out;
 }
 
+SosMatrix DesignButterworthSos(int order, double cutoff_hz, double sample_rate_hz) {
+  const DigitalZpk zpk = ButterworthZpk(order, cutoff_hz, sample_rate_hz);
+  // One pole of each conjugate pair (Im > 0) and the real pole of odd orders.
+  std::vector<Complex> upper;
+  bool has_real = false;
+  double real_pole = 0.0;
+  for (const Complex& p : zpk.poles) {
+    if (p.imag() > 0.0) upper.push_back(p);
+    if (p.imag() == 0.0) {
+      has_real = true;
+      real_pole = p.real();
+    }
+  }
+  std::sort(upper.begin(), upper.end(),
+            [](const Complex& l, const Complex& r) { return std::abs(l) < std::abs(r); });
+  const Eigen::Index sections = static_cast<Eigen::Index>(upper.size()) + (has_real ? 1 : 0);
+  SosMatrix sos(sections, 6);
+  Eigen::Index row = 0;
+  if (has_real) sos.row(row++) << 1.0, 1.0, 0.0, 1.0, -real_pole, 0.0;
+  for (const Complex& p : upper)
+    sos.row(row++) << 1.0, 2.0, 1.0, 1.0, -2.0 * p.real(), std::norm(p);
+  sos.row(0).head(3) *= zpk.gain;
+  return sos;
+}
+
+namespace {
+
+void CheckSos(const SosMatrix& sos) {
+  if (sos.rows() == 0) throw Error::Usage("second-order sections must not be empty");
+  for (Eigen::Index s = 0; s < sos.rows(); ++s) {
+    if (sos(s, 3) == 0.0 || !std::isfinite(sos(s, 3))) {
+      throw Error::Usage("second-order section " + std::to_string(s) + ": a0 must be nonzero");
+    }
+  }
+}
+
+Eigen::Vector3d SectionB(const SosMatrix& sos, Eigen::Index s) {
+  return sos.row(s).segment<3>(0).transpose() / sos(s, 3);
+}
+Eigen::Vector3d SectionA(const SosMatrix& sos, Eigen::Index s) {
+  return sos.row(s).segment<3>(3).transpose() / sos(s, 3);
+}
+
+}  // namespace
+
+Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> SosFiltZi(const SosMatrix& sos) {
+  CheckSos(sos);
+  Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> zi(sos.rows(), 2);
+  double scale = 1.0;
+  for (Eigen::Index s = 0; s < sos.rows(); ++s) {
+    const Eigen::Vector3d b = SectionB(sos, s);
+    const Eigen::Vector3d a = SectionA(sos, s);
+    zi.row(s) = scale * LFilterZi(b, a).transpose();
+    scale *= b.sum() / a.sum();
+  }
+  return zi;
+}
+
+Eigen::VectorXd SosFiltFilt(const SosMatrix& sos, const Eigen::VectorXd& x, Padding padding,
+                            int pad_samples) {
+  CheckSos(sos);
+  const Eigen::Index n = x.size();
+  Eigen::Index edge = pad_samples;
+  if (edge < 0) {
+    const Eigen::Index zb = (sos.col(2).array() == 0.0).count();
+    const Eigen::Index za = (sos.col(5).array() == 0.0).count();
+    edge = 3 * (2 * sos.rows() + 1 - std::min(zb, za));
+  }
+  if (padding == Padding::kNone) edge = 0;
+  if (n <= edge || n == 0) {
+    throw Error::Usage(
+        "sosfiltfilt needs more samples than the pad length: " + std::to_string(edge + 1) +
+        " or more samples needed, got " + std::to_string(n));
+  }
+  const Eigen::Index total = n + 2 * edge;
+  Eigen::VectorXd buf(total);
+  buf.segment(edge, n) = x;
+  PadEnds(buf.data(), n, edge, padding);
+  const auto zi = SosFiltZi(sos);
+  const double first = buf[0];
+  for (Eigen::Index s = 0; s < sos.rows(); ++s) {
+    const Eigen::VectorXd b = SectionB(sos, s), a = SectionA(sos, s);
+    Eigen::VectorXd z = zi.row(s).transpose() * first;
+    FilterInPlace(b, a, z, buf.data(), total, 1);
+  }
+  const double last = buf[total - 1];
+  for (Eigen::Index s = 0; s < sos.rows(); ++s) {
+    const Eigen::VectorXd b = SectionB(sos, s), a = SectionA(sos, s);
+    Eigen::VectorXd z = zi.row(s).transpose() * last;
+    FilterInPlace(b, a, z, buf.data() + total - 1, total, -1);
+  }
+  if (edge > 0) {
+    std::memmove(buf.data(), buf.data() + edge, static_cast<size_t>(n) * sizeof(double));
+    buf.conservativeResize(n);
+  }
+  return buf;
+}
+
 double DualPassGain(const ButterworthCoefficients& c, double frequency_hz, double sample_rate_hz) {
   const double w = 2.0 * std::numbers::pi * frequency_hz / sample_rate_hz;
   const Complex e = std::exp(Complex(0.0, -w));
@@ -398,17 +519,20 @@ SmoothedSignal ButterworthFilter(const Eigen::VectorXd& y, double sample_rate_hz
   }
   SmoothedSignal out;
   const double dt = 1.0 / sample_rate_hz;
+  auto filtfilt = [&](const Eigen::VectorXd& x) {
+    return options.second_order_sections
+               ? SosFiltFilt(DesignButterworthSos(options.order, design, sample_rate_hz), x,
+                             options.padding, pad)
+               : FiltFilt(c.b, c.a, x, options.padding, pad);
+  };
   if (m == 0) {
-    out.value = FiltFilt(c.b, c.a, y, options.padding, pad);
+    out.value = filtfilt(y);
     for (int k = 1; k <= options.derivatives; ++k) {
       out.derivatives.push_back(Derivative(out.value, dt, k));
     }
   } else {
-    const Eigen::VectorXd filtered =
-        FiltFilt(c.b, c.a,
-                 ExtendEnds(y, options.extension, m, options.polynomial_degree,
-                            options.polynomial_fit_samples),
-                 options.padding, pad);
+    const Eigen::VectorXd filtered = filtfilt(ExtendEnds(
+        y, options.extension, m, options.polynomial_degree, options.polynomial_fit_samples));
     out.value = filtered.segment(m, n);
     for (int k = 1; k <= options.derivatives; ++k) {
       out.derivatives.push_back(options.differentiate_before_unpadding

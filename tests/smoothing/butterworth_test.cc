@@ -192,7 +192,51 @@ const double kO8A[] = {1.0,
                        -0.07977993867340256,
                        0.0062256578726953265};
 
-// The 60-sample test signal of the script above.
+// sosfiltfilt references (scipy 1.10.1), same signal:
+//   import numpy as np
+//   from scipy import signal
+//   fs = 100.0
+//   i = np.arange(60); t = i / fs
+//   y = np.sin(2*np.pi*1.3*t) + 0.5*np.cos(2*np.pi*7.1*t) + 0.1*t*t + 0.05*np.sin(0.7*i*i)
+//   def fmt(v): return ", ".join(repr(float(x)) for x in v)
+//   for order, fc in [(5, 6.0), (8, 4.0)]:
+//       sos = signal.butter(order, fc, fs=fs, output='sos')
+//       print(f"const double kSos{order}Y[] = {{{fmt(signal.sosfiltfilt(sos, y))}}};")
+//       print(f"// sos: {sos.tolist()}")
+const double kSos5Y[] = {
+    0.485682149619586,    0.3797459601089834,   0.2882807971964403,   0.2219501932285971,
+    0.18885146655025625,  0.1936501130515496,   0.23704952030206025,  0.315679223678735,
+    0.42244706726850756,  0.5473462650631175,   0.6786440640514955,   0.804315369237912,
+    0.9135350314911027,   0.9980182065125934,   1.053007100301667,    1.0777464044570446,
+    1.0753638883950727,   1.052165872170001,    1.0164541817425243,   0.9770544229804925,
+    0.9417990375309027,   0.9162211457169301,   0.9026822839095794,   0.9000829806048606,
+    0.9042020995460618,   0.9085975829449192,   0.9058988821757289,   0.8892496483420737,
+    0.8536322968059084,   0.7968294642749458,   0.7198469394615479,   0.6267250931619016,
+    0.523781530638475,    0.4184346494337481,   0.31783586083113186,  0.22757273107833212,
+    0.15068967217603027,  0.0872100746609276,   0.034246136099541066, -0.013330849696646063,
+    -0.06179425330096586, -0.11725472609094573, -0.18439429873509097, -0.2654828433076828,
+    -0.3598594160419062,  -0.4639684131781918,  -0.5719326989720872,  -0.676544366601494,
+    -0.7704780705674089,  -0.8474957947357046,  -0.9034213513686481,  -0.936714825816241,
+    -0.948560381975439,   -0.9424780883087743,  -0.9235618508401703,  -0.8975127489984452,
+    -0.8696669928710797,  -0.8442053189935127,  -0.8236799138081118,  -0.8089181529035102};
+const double kSos8Y[] = {
+    0.4897479648649994,  0.4868028061132722,   0.4852367085183357,  0.48632350288331677,
+    0.4912172714319263,  0.500880601234145,    0.5160235448388274,  0.5370570964511762,
+    0.5640639357015098,  0.5967879638180419,   0.6346428594305668,  0.6767386159945499,
+    0.7219238856826111,  0.7688410262234179,   0.8159900868224849,  0.8617976107538893,
+    0.9046860824039636,  0.9431400868718335,   0.9757657402111259,  1.0013406311745945,
+    1.0188523242213077,  1.0275243388834798,   1.026829375972328,   1.016490348547111,
+    0.9964704490561597,  0.9669540113387937,   0.9283202889844692,  0.8811124644875813,
+    0.8260042322495026,  0.7637661769251336,   0.6952339174416292,  0.6212796313011755,
+    0.5427881417062437,  0.46063827194056456,  0.3756896790028669,  0.28877490399147626,
+    0.20069595190993608, 0.11222436804945042,  0.02410353742944755, -0.0629481829855641,
+    -0.1482348721541595, -0.23108221463821538, -0.3108393812994829, -0.38688420041138905,
+    -0.4586317659139505, -0.5255461758732011,  -0.5871546648560825, -0.6430630329305661,
+    -0.6929710192657653, -0.7366861473251874,  -0.7741345952789737, -0.8053678181077467,
+    -0.8305639504234155, -0.8500234215898073,  -0.8641586777981446, -0.8734783844833535,
+    -0.8785669314891639, -0.8800604414939659,  -0.8786207562902022, -0.8749090233878467};
+
+// The 60-sample test signal of the scripts above.
 Eigen::VectorXd TestSignal() {
   Eigen::VectorXd y(60);
   for (int i = 0; i < 60; ++i) {
@@ -429,6 +473,30 @@ TEST(Butterworth, ReportGainCurve) {
   EXPECT_NEAR(r.gain.y.front(), 1.0, 1e-12);
   EXPECT_NEAR(r.gain.y.back(), 0.0, 1e-12);
   ExpectNear(r.coefficients.b, DesignButterworth(2, 10.0, 100.0).b, 0.0);
+}
+
+TEST(Butterworth, SecondOrderSectionsMatchScipySosFiltFilt) {
+  const Eigen::VectorXd y = TestSignal();
+  ExpectNear(SosFiltFilt(DesignButterworthSos(5, 6.0, 100.0), y), Vec(kSos5Y), 1e-12);
+  ExpectNear(SosFiltFilt(DesignButterworthSos(8, 4.0, 100.0), y), Vec(kSos8Y), 1e-12);
+  ButterworthOptions o;
+  o.order = 8;
+  o.cutoff_hz = 4.0;
+  o.second_order_sections = true;
+  ExpectNear(ButterworthFilter(y, 100.0, o).value, Vec(kSos8Y), 1e-12);
+  // Same filter as the transfer function: the cascade's response equals b/a's.
+  for (int order : {1, 2, 3, 4, 7}) {
+    const SosMatrix sos = DesignButterworthSos(order, 12.0, 100.0);
+    EXPECT_EQ(sos.rows(), (order + 1) / 2);
+    const ButterworthCoefficients c = DesignButterworth(order, 12.0, 100.0);
+    ExpectNear(SosFiltFilt(sos, y), FiltFilt(c.b, c.a, y), 1e-11);
+  }
+  // A steady state passes unchanged at a high order and a low cutoff, where b/a loses digits.
+  const Eigen::VectorXd flat = Eigen::VectorXd::Constant(400, 1.5);
+  ExpectNear(SosFiltFilt(DesignButterworthSos(10, 0.5, 100.0), flat), flat, 1e-12);
+  EXPECT_THROW(SosFiltFilt(SosMatrix(0, 6), y), Error);
+  EXPECT_THROW(SosFiltFilt(DesignButterworthSos(8, 4.0, 100.0), y.head(27)), Error);
+  EXPECT_NO_THROW(SosFiltFilt(DesignButterworthSos(8, 4.0, 100.0), y.head(28)));
 }
 
 }  // namespace

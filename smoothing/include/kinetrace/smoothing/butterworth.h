@@ -53,6 +53,10 @@ struct ButterworthCoefficients {
   Eigen::VectorXd a;
 };
 
+// Second-order sections, one per row [b0 b1 b2 a0 a1 a2] with a0 = 1 (scipy's `sos` layout);
+// the filter is the cascade of the rows.
+using SosMatrix = Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor>;
+
 struct ButterworthOptions {
   int order = 2;           // order of EACH pass, ≥ 1
   double cutoff_hz = 0.0;  // required, > 0; see the cutoff convention above
@@ -69,6 +73,11 @@ struct ButterworthOptions {
   // With an Extension: differentiate the filtered EXTENDED signal, then cut the extension
   // (Challis: better ends). false: cut first, then differentiate (one-sided at the ends).
   bool differentiate_before_unpadding = true;
+  // Filter as a cascade of second-order sections (like scipy's sosfiltfilt) instead of the
+  // transfer function b/a. Same filter; numerically robust for high orders and low cutoffs
+  // (the b/a form loses ~1e-10 already at order 6, fc = 0.04·fs). The default b/a path is the
+  // scipy butter + filtfilt reference.
+  bool second_order_sections = false;
 };
 
 // What ButterworthFilter did.
@@ -136,6 +145,23 @@ Eigen::VectorXd ExtendEnds(const Eigen::VectorXd& y, Extension extension, int m,
 SmoothedSignal ButterworthFilter(const Eigen::VectorXd& y, double sample_rate_hz,
                                  const ButterworthOptions& options,
                                  ButterworthReport* report = nullptr);
+
+// The same Butterworth design as second-order sections: one section per conjugate pole pair
+// (zeros −1, −1) plus, for odd orders, a first-order section [k 1·k 0 | 1 −p 0]; the gain is
+// in the first section; sections ordered by increasing pole radius. Errors as
+// DesignButterworth.
+SosMatrix DesignButterworthSos(int order, double cutoff_hz, double sample_rate_hz);
+
+// Steady-state initial states of the cascade for a unit step (scipy.signal.sosfilt_zi): row s
+// = LFilterZi of section s times the DC gain of the sections before it. Size sections × 2.
+Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor> SosFiltZi(const SosMatrix& sos);
+
+// Forward–backward filtering through the cascade like scipy.signal.sosfiltfilt (padding as
+// FiltFilt; pad_samples −1 = scipy's default 3·(2·sections + 1 − min(#b2 = 0, #a2 = 0)), which
+// equals 3·(order + 1) for a Butterworth design). Usage error for an empty sos, a0 = 0, or
+// x.size() ≤ pad_samples.
+Eigen::VectorXd SosFiltFilt(const SosMatrix& sos, const Eigen::VectorXd& x,
+                            Padding padding = Padding::kOdd, int pad_samples = -1);
 
 // Combined (dual-pass) gain |H(e^{iω})|² of b/a at frequency f (Hz).
 double DualPassGain(const ButterworthCoefficients& c, double frequency_hz, double sample_rate_hz);
