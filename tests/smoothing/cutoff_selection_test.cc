@@ -123,8 +123,42 @@ TEST(CutoffSelection, SeedAutocorrelationStopsAtFirstWhiteResidual) {
   // Oracle comparison.
   const double oracle = OracleRmse(s, fs, ButterworthOptions{}, 0.5, 25.0);
   EXPECT_LT(RmseAt(s, fs, ButterworthOptions{}, r.cutoff_hz), 2.0 * oracle);
+  // Unreachable threshold: the whole grid is scanned and the smallest |r1|/r0 is returned.
+  o.threshold = 1e-12;
+  const SeedAutocorrelationResult none = SelectCutoffSeedAutocorrelation(s.noisy, fs, o);
+  EXPECT_FALSE(none.threshold_reached);
+  ASSERT_EQ(none.curve.x.size(), 246u);
+  size_t arg = 0;
+  for (size_t i = 0; i < none.curve.y.size(); ++i) {
+    if (std::abs(none.curve.y[i]) < std::abs(none.curve.y[arg])) arg = i;
+  }
+  EXPECT_DOUBLE_EQ(none.cutoff_hz, none.curve.x[arg]);
   o.threshold = 0.0;
   EXPECT_THROW(SelectCutoffSeedAutocorrelation(s.noisy, fs, o), Error);
+}
+
+// Constructed cases for the rule: white noise alone is white at once (0.5 Hz); a 10 Hz sine
+// under noise (σ = 0.2) leaves a strongly correlated residual (r1/r0 ≈ 0.75) until the cutoff
+// passes 10 Hz.
+TEST(CutoffSelection, SeedAutocorrelationConstructedCases) {
+  const double fs = 100.0;
+  std::mt19937 rng(17);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  Eigen::VectorXd white(500), sine(500);
+  for (int i = 0; i < 500; ++i) {
+    white[i] = noise(rng);
+    sine[i] = std::sin(2 * kPi * 10.0 * i / fs) + 0.2 * noise(rng);
+  }
+  const SeedAutocorrelationResult w = SelectCutoffSeedAutocorrelation(white, fs, {});
+  EXPECT_TRUE(w.threshold_reached);
+  EXPECT_DOUBLE_EQ(w.cutoff_hz, 0.5);
+  const SeedAutocorrelationResult r = SelectCutoffSeedAutocorrelation(sine, fs, {});
+  EXPECT_TRUE(r.threshold_reached);
+  EXPECT_GT(r.cutoff_hz, 10.0);
+  // At 0.5 Hz the residual is ≈ sine (power 1/2) + white noise (power σ² = 0.04):
+  // r1/r0 ≈ cos(2π·10/100)·0.5 / (0.5 + 0.04).
+  EXPECT_NEAR(r.curve.y.front(), std::cos(2 * kPi * 0.1) * 0.5 / 0.54, 0.02);
+  std::printf("10 Hz sine: seed rule stops at %.1f Hz\n", r.cutoff_hz);
 }
 
 TEST(CutoffSelection, ChallisNearOracle) {
