@@ -4,14 +4,17 @@
 // initial conditions scaled by the first/last padded sample).
 //
 // Cutoff convention. `order` n is the order of EACH pass, as in scipy's butter(n) run by
-// filtfilt: the combined (dual-pass) gain is 1/(1+(ω/ωd)^(2n)) where ωd is the design cutoff.
+// filtfilt: the combined (dual-pass) gain is 1/(1+(ω/ωd)^(2n)) where ωd is the design cutoff
+// (for the digital filter in pre-warped frequency: ω ∝ tan(π·f/fs)).
 //   * correct_double_pass = false (default, scipy semantics): design cutoff = cutoff_hz; the
 //     combined filter is at −6 dB (gain 1/2) at cutoff_hz.
 //   * correct_double_pass = true (Winter's correction): design cutoff = cutoff_hz / C with
 //     C = (√2 − 1)^(1/(2n)) (0.802 for n = 2), i.e. HIGHER than cutoff_hz, so that the combined
 //     −3 dB point (gain 1/√2) of the dual pass lies at cutoff_hz. This is the division in Hz
 //     that Winter and Challis 1999 use; it is exact for the analog prototype and, through the
-//     bilinear warping, approximate in the digital filter (error < 1 % for cutoff < fs/10).
+//     bilinear warping, approximate in the digital filter: the true combined −3 dB point lies
+//     a little above cutoff_hz, for n = 2 by +0.07 % at fs/50, +0.5 % at fs/20, +1.8 % at
+//     fs/10, +7 % at fs/5 (n = 1: +0.2 %, +1.2 %, +4.8 %, +21 %).
 // All frequencies are in Hz, times in seconds.
 #pragma once
 
