@@ -18,6 +18,18 @@ double MetresPer(LengthUnit unit) {
   return 1.0;
 }
 
+double UnitsPerMetre(LengthUnit unit) {
+  switch (unit) {
+    case LengthUnit::kMetre:
+      return 1.0;
+    case LengthUnit::kCentimetre:
+      return 100.0;
+    case LengthUnit::kMillimetre:
+      return 1000.0;
+  }
+  return 1.0;
+}
+
 std::string_view ToString(LengthUnit unit) {
   switch (unit) {
     case LengthUnit::kMetre:

@@ -227,18 +227,6 @@ std::string QuotedString(const std::string& s) {
   return out;
 }
 
-double UnitsPerMetre(LengthUnit unit) {
-  switch (unit) {
-    case LengthUnit::kMetre:
-      return 1.0;
-    case LengthUnit::kCentimetre:
-      return 100.0;
-    case LengthUnit::kMillimetre:
-      return 1000.0;
-  }
-  return 1.0;
-}
-
 }  // namespace
 
 Rig ParseCalibrationToml(std::string_view text, const std::string& file_name,

@@ -21,7 +21,6 @@ using io_detail::ParseUnsigned;
 using io_detail::Quote;
 using io_detail::Trim;
 
-double UnitsPerMetre(LengthUnit unit) { return std::round(1.0 / MetresPer(unit)); }
 
 bool IsSupportedDelimiter(char c) { return c == ',' || c == ';' || c == '\t'; }
 

@@ -573,18 +573,6 @@ void WriteMatrix(std::string* out, const std::string& key, int rows, int cols,
   *out += " ]\n";
 }
 
-double UnitsPerMetre(LengthUnit unit) {
-  switch (unit) {
-    case LengthUnit::kMetre:
-      return 1.0;
-    case LengthUnit::kCentimetre:
-      return 100.0;
-    case LengthUnit::kMillimetre:
-      return 1000.0;
-  }
-  return 1.0;
-}
-
 }  // namespace
 
 Camera ParseOpenCvYamlCamera(std::string_view text, const std::string& file_name,

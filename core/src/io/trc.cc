@@ -25,10 +25,6 @@ using io_detail::ParseUnsigned;
 using io_detail::Quote;
 using io_detail::Trim;
 
-// Exact number of file units in one metre (1, 100, 1000): dividing by it when reading and
-// multiplying by it when writing rounds once, where multiplying by MetresPer (0.001, inexact)
-// would round twice.
-double UnitsPerMetre(LengthUnit unit) { return std::round(1.0 / MetresPer(unit)); }
 
 // Successive tab-separated cells of one line, without allocation.
 class CellCursor {

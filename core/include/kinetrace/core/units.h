@@ -12,6 +12,10 @@ enum class LengthUnit { kMetre, kCentimetre, kMillimetre };
 // Metres per unit: 1, 0.01, 0.001.
 double MetresPer(LengthUnit unit);
 
+// Units per metre, exactly: 1, 100, 1000. Readers divide file values by it and writers multiply
+// by it, which rounds once — multiplying by MetresPer (0.001 is inexact) would round twice.
+double UnitsPerMetre(LengthUnit unit);
+
 // The canonical short spelling: "m", "cm", "mm".
 std::string_view ToString(LengthUnit unit);
 
