@@ -1,0 +1,103 @@
+#include "kinetrace/smoothing/wiener.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "kinetrace/core/error.h"
+#include "spectral_internal.h"
+
+namespace kt::smoothing {
+
+SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
+                            const WienerOptions& options, WienerReport* report) {
+  internal::ValidateSignal(y, sample_rate_hz, "WienerFilter");
+  if (options.derivatives < 0 || options.derivatives > 6) {
+    throw Error::Usage("WienerFilter: derivatives must be in 0 … 6, got " +
+                       std::to_string(options.derivatives));
+  }
+  if (!(options.noise_band_fraction > 0.0 && options.noise_band_fraction <= 1.0)) {
+    throw Error::Usage("WienerFilter: noise_band_fraction must be in (0, 1]");
+  }
+  if (options.smoothing_half_width < 0) {
+    throw Error::Usage("WienerFilter: smoothing_half_width must be ≥ 0");
+  }
+  if (options.noise_variance &&
+      !(std::isfinite(*options.noise_variance) && *options.noise_variance > 0.0)) {
+    throw Error::Usage("WienerFilter: noise_variance must be finite and > 0");
+  }
+  const internal::Prepared p = internal::Prepare(y, sample_rate_hz, options.ends, options.detrend);
+  const std::vector<double> power = internal::OneSidedPower(p);
+  const int half = p.m / 2;
+  const double step = p.fs / p.m;
+
+  auto checked = [](double v, const char* what) {
+    if (!std::isfinite(v) || v < 0.0) {
+      throw Error::Usage(std::string("WienerFilter: the caller's ") + what +
+                         " spectrum returned a negative or non-finite value");
+    }
+    return v;
+  };
+
+  // Noise spectrum.
+  std::vector<double> noise(half + 1);
+  if (options.noise_power) {
+    for (int j = 0; j <= half; ++j) noise[j] = checked(options.noise_power(j * step), "noise");
+  } else {
+    double level = 0.0;
+    if (options.noise_variance) {
+      level = *options.noise_variance;
+    } else {
+      const double band_start = (1.0 - options.noise_band_fraction) * 0.5 * p.fs;
+      int count = 0;
+      for (int j = 1; j <= half; ++j) {
+        if (j * step >= band_start - 1e-9 * step) {
+          level += power[j];
+          ++count;
+        }
+      }
+      if (count == 0) throw Error::Usage("WienerFilter: the noise band holds no frequency bin");
+      level /= count;
+    }
+    std::fill(noise.begin(), noise.end(), level);
+  }
+
+  // Signal spectrum.
+  std::vector<double> signal(half + 1);
+  if (options.signal_power) {
+    for (int j = 0; j <= half; ++j) signal[j] = checked(options.signal_power(j * step), "signal");
+  } else {
+    const int h = options.smoothing_half_width;
+    for (int j = 0; j <= half; ++j) {
+      const int lo = std::max(0, j - h);
+      const int hi = std::min(half, j + h);
+      double s = 0.0;
+      for (int i = lo; i <= hi; ++i) s += power[i];
+      signal[j] = std::max(s / (hi - lo + 1) - noise[j], 0.0);
+    }
+  }
+
+  std::vector<double> gain(half + 1);
+  for (int j = 0; j <= half; ++j) {
+    const double denominator = signal[j] + noise[j];
+    if (!(denominator > 0.0)) {
+      throw Error::Usage("WienerFilter: signal + noise power is 0 at " + std::to_string(j * step) +
+                         " Hz");
+    }
+    gain[j] = signal[j] / denominator;
+  }
+  SmoothedSignal out = internal::ApplyGain(p, gain, options.derivatives);
+  if (report != nullptr) {
+    double mean_noise = 0.0;
+    for (double v : noise) mean_noise += v;
+    report->noise_power = mean_noise / (half + 1);
+    report->transform_length = p.m;
+    report->gain = internal::OneSidedCurve(p, "gain", "gain", gain);
+    report->spectrum = internal::OneSidedCurve(p, "spectrum", "power", power);
+    report->signal_power = internal::OneSidedCurve(p, "signal_power", "power", signal);
+    report->noise_power_curve = internal::OneSidedCurve(p, "noise_power", "power", noise);
+  }
+  return out;
+}
+
+}  // namespace kt::smoothing
