@@ -128,6 +128,9 @@ SnrCutoffResult SelectCutoffSnr(const Eigen::VectorXd& y, double sample_rate_hz,
   if (options.smoothing_half_width < 0) {
     throw Error::Usage("SelectCutoffSnr: smoothing_half_width must be ≥ 0");
   }
+  if (!(options.persistence_fraction >= 0.0 && options.persistence_fraction <= 1.0)) {
+    throw Error::Usage("SelectCutoffSnr: persistence_fraction must be in [0, 1]");
+  }
   if (options.noise_variance &&
       !(std::isfinite(*options.noise_variance) && *options.noise_variance > 0.0)) {
     throw Error::Usage("SelectCutoffSnr: noise_variance must be finite and > 0");
@@ -167,15 +170,14 @@ SnrCutoffResult SelectCutoffSnr(const Eigen::VectorXd& y, double sample_rate_hz,
   SnrCutoffResult result;
   result.noise_power = noise;
   result.cutoff_hz = 0.5 * p.fs;
-  for (int j = 1; j <= half; ++j) {
-    if (snr[j] < 1.0) {
-      const double before = snr[j - 1];
-      if (before >= 1.0) {
-        result.cutoff_hz = (j - 1 + (before - 1.0) / (before - snr[j])) * step;
-      } else {
-        result.cutoff_hz = (j - 1) * step;
-      }
-      break;
+  const int j = internal::FirstPersistentCrossing(
+      snr, internal::PersistenceRun(options.persistence_fraction, half));
+  if (j <= half) {
+    const double before = snr[j - 1];
+    if (before >= 1.0) {
+      result.cutoff_hz = (j - 1 + (before - 1.0) / (before - snr[j])) * step;
+    } else {
+      result.cutoff_hz = (j - 1) * step;
     }
   }
   result.spectrum = internal::OneSidedCurve(p, "spectrum", "power", smooth);

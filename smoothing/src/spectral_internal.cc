@@ -267,6 +267,23 @@ double SmootherTrace(const Prepared& p, const std::vector<double>& gain) {
   return trace;
 }
 
+int FirstPersistentCrossing(const std::vector<double>& snr, int run) {
+  const int size = static_cast<int>(snr.size());
+  // Prefix sums for the window means.
+  std::vector<double> prefix(size + 1, 0.0);
+  for (int j = 0; j < size; ++j) prefix[j + 1] = prefix[j] + snr[j];
+  for (int j = 1; j < size; ++j) {
+    if (snr[j] >= 1.0) continue;
+    const int end = std::min(size, j + run);
+    if ((prefix[end] - prefix[j]) / (end - j) < 1.0) return j;
+  }
+  return size;
+}
+
+int PersistenceRun(double fraction, int half) {
+  return std::max(1, static_cast<int>(std::lround(fraction * half)));
+}
+
 Curve OneSidedCurve(const Prepared& p, const char* name, const char* y_label,
                     const std::vector<double>& values) {
   Curve c;

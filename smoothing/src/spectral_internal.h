@@ -59,6 +59,13 @@ struct TraceTerms {
 };
 TraceTerms SmootherTraceTerms(const Prepared& p);
 
+// The first one-sided bin j ≥ 1 where snr < 1 and the mean of snr over bins j … j + run − 1 (fewer
+// at the end) is < 1 too; snr.size() if there is none.
+int FirstPersistentCrossing(const std::vector<double>& snr, int run);
+
+// The run length in bins for a persistence given as a fraction of the band [0, fs/2]: at least 1.
+int PersistenceRun(double fraction, int half);
+
 // A one-sided curve "name" with x = j·fs/M.
 Curve OneSidedCurve(const Prepared& p, const char* name, const char* y_label,
                     const std::vector<double>& values);

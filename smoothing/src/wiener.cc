@@ -22,6 +22,9 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
   if (options.smoothing_half_width < 0) {
     throw Error::Usage("WienerFilter: smoothing_half_width must be ≥ 0");
   }
+  if (!(options.persistence_fraction >= 0.0 && options.persistence_fraction <= 1.0)) {
+    throw Error::Usage("WienerFilter: persistence_fraction must be in [0, 1]");
+  }
   if (options.noise_variance &&
       !(std::isfinite(*options.noise_variance) && *options.noise_variance > 0.0)) {
     throw Error::Usage("WienerFilter: noise_variance must be finite and > 0");
@@ -74,6 +77,12 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
       double s = 0.0;
       for (int i = lo; i <= hi; ++i) s += power[i];
       signal[j] = std::max(s / (hi - lo + 1) - noise[j], 0.0);
+    }
+    if (options.zero_signal_above_snr_crossing) {
+      std::vector<double> snr(half + 1);
+      for (int j = 0; j <= half; ++j) snr[j] = noise[j] > 0.0 ? signal[j] / noise[j] : 2.0;
+      const int run = internal::PersistenceRun(options.persistence_fraction, half);
+      for (int j = internal::FirstPersistentCrossing(snr, run); j <= half; ++j) signal[j] = 0.0;
     }
   }
 

@@ -142,6 +142,11 @@ struct SnrCutoffOptions {
   // The observed power is averaged over 2·smoothing_half_width + 1 neighbouring bins before the
   // comparison (single periodogram bins scatter like an exponential variable).
   int smoothing_half_width = 1;
+  // For a crossing to count, the mean SNR over the following bins spanning this fraction of
+  // [0, fs/2] (at least one bin) must be under 1 too: a spectrum made of separated lines dips
+  // under the noise between them, which is not the end of the signal band (single noise bins
+  // above the level do not break the run). 0: the first bin under 1.
+  double persistence_fraction = 0.05;
 };
 
 struct SnrCutoffResult {
@@ -154,9 +159,10 @@ struct SnrCutoffResult {
 
 // The SNR < 1 criterion (seed §II-D): the signal power is estimated as the smoothed observed
 // power minus the noise level; the cutoff is the first frequency above DC at which signal/noise
-// falls under 1. If it never does, the cutoff is fs/2.
-// Errors: as Spectrum, and kt::Error::Usage if noise_band_fraction ∉ (0, 1], the band holds no
-// bin, the noise level is not positive, or smoothing_half_width < 0.
+// falls under 1 and stays under 1 on average over the persistence run (interpolated linearly
+// between that bin and the one before). If it never does, the cutoff is fs/2. Errors: as Spectrum,
+// and kt::Error::Usage if noise_band_fraction ∉ (0, 1], the band holds no bin, the noise level is
+// not positive, smoothing_half_width < 0, or persistence_fraction ∉ [0, 1].
 SnrCutoffResult SelectCutoffSnr(const Eigen::VectorXd& y, double sample_rate_hz,
                                 const SnrCutoffOptions& options = {});
 
