@@ -1,5 +1,6 @@
 #include "spectral_internal.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
@@ -10,6 +11,10 @@
 
 namespace kt::smoothing::internal {
 namespace {
+
+// kissfft handles a prime factor p by a generic O(p) per element butterfly; above this, Bluestein's
+// three power-of-two transforms of length ≥ 2M are cheaper.
+constexpr int kMaxDirectPrime = 61;
 
 int LargestPrimeFactor(int m) {
   int largest = 1;
@@ -22,14 +27,29 @@ int LargestPrimeFactor(int m) {
   return m > 1 ? std::max(largest, m) : largest;
 }
 
+// One FFT object per thread, so that kissfft's plans (twiddle tables) are reused across calls;
+// forgotten when more than 8 distinct lengths have been used, to bound the memory.
+Eigen::FFT<double>& CachedFft(int length) {
+  thread_local Eigen::FFT<double> fft;
+  thread_local std::vector<int> lengths;
+  if (std::find(lengths.begin(), lengths.end(), length) == lengths.end()) {
+    if (lengths.size() >= 8) {
+      fft.impl().clear();
+      lengths.clear();
+    }
+    lengths.push_back(length);
+  }
+  fft.SetFlag(Eigen::FFT<double>::Unscaled);
+  return fft;
+}
+
 // Forward transform, either sign, unscaled. sign = −1: e^{−2πi kn/M}; +1: e^{+2πi kn/M}.
 std::vector<Complex> Dft(const std::vector<Complex>& x, int sign) {
   const int m = static_cast<int>(x.size());
   std::vector<Complex> out;
   if (m == 0) return out;
-  Eigen::FFT<double> fft;
-  fft.SetFlag(Eigen::FFT<double>::Unscaled);
-  if (LargestPrimeFactor(m) <= 7) {
+  if (LargestPrimeFactor(m) <= kMaxDirectPrime) {
+    Eigen::FFT<double>& fft = CachedFft(m);
     if (sign < 0) {
       fft.fwd(out, x);
     } else {
@@ -38,31 +58,50 @@ std::vector<Complex> Dft(const std::vector<Complex>& x, int sign) {
     return out;
   }
   // Bluestein: kn = (k² + n² − (k − n)²)/2, so X_k = w_k Σ_n (x_n w_n) conj(w_{k−n}) with the
-  // chirp w_n = e^{sign·iπ n²/M}. n² is reduced modulo 2M to keep the phase accurate.
-  std::vector<Complex> chirp(m);
-  const std::int64_t two_m = 2 * static_cast<std::int64_t>(m);
-  for (int i = 0; i < m; ++i) {
-    const std::int64_t sq = (static_cast<std::int64_t>(i) * i) % two_m;
-    const double phase = sign * std::numbers::pi * static_cast<double>(sq) / m;
-    chirp[i] = Complex(std::cos(phase), std::sin(phase));
+  // chirp w_n = e^{sign·iπ n²/M}. n² is reduced modulo 2M to keep the phase accurate. The chirp
+  // and the transform of its conjugate depend only on (M, sign) and are kept per thread for the
+  // last length, with the work buffers (large fresh allocations cost page faults every call).
+  struct BluesteinPlan {
+    int m = 0;
+    int sign = 0;
+    int length = 0;
+    std::vector<Complex> chirp;
+    std::vector<Complex> chirp_transform;
+    std::vector<Complex> work;
+    std::vector<Complex> work_transform;
+  };
+  thread_local BluesteinPlan plans[2];
+  BluesteinPlan& plan = plans[sign < 0 ? 0 : 1];
+  if (plan.m != m) {
+    plan.m = m;
+    plan.sign = sign;
+    plan.chirp.resize(m);
+    const std::int64_t two_m = 2 * static_cast<std::int64_t>(m);
+    for (int i = 0; i < m; ++i) {
+      const std::int64_t sq = (static_cast<std::int64_t>(i) * i) % two_m;
+      const double phase = sign * std::numbers::pi * static_cast<double>(sq) / m;
+      plan.chirp[i] = Complex(std::cos(phase), std::sin(phase));
+    }
+    plan.length = 1;
+    while (plan.length < 2 * m - 1) plan.length *= 2;
+    plan.work.assign(plan.length, Complex(0.0, 0.0));
+    plan.work[0] = std::conj(plan.chirp[0]);
+    for (int i = 1; i < m; ++i) {
+      plan.work[i] = plan.work[plan.length - i] = std::conj(plan.chirp[i]);
+    }
+    CachedFft(plan.length).fwd(plan.chirp_transform, plan.work);
   }
-  int length = 1;
-  while (length < 2 * m - 1) length *= 2;
-  std::vector<Complex> a(length, Complex(0.0, 0.0));
-  std::vector<Complex> b(length, Complex(0.0, 0.0));
-  for (int i = 0; i < m; ++i) a[i] = x[i] * chirp[i];
-  b[0] = std::conj(chirp[0]);
-  for (int i = 1; i < m; ++i) b[i] = b[length - i] = std::conj(chirp[i]);
-  std::vector<Complex> fa;
-  std::vector<Complex> fb;
-  fft.fwd(fa, a);
-  fft.fwd(fb, b);
-  for (int i = 0; i < length; ++i) fa[i] *= fb[i];
-  std::vector<Complex> conv;
-  fft.inv(conv, fa);  // unscaled
+  const int length = plan.length;
+  Eigen::FFT<double>& fft = CachedFft(length);
+  std::vector<Complex>& a = plan.work;
+  for (int i = 0; i < m; ++i) a[i] = x[i] * plan.chirp[i];
+  std::fill(a.begin() + m, a.end(), Complex(0.0, 0.0));
+  fft.fwd(plan.work_transform, a);
+  for (int i = 0; i < length; ++i) plan.work_transform[i] *= plan.chirp_transform[i];
+  fft.inv(a, plan.work_transform);  // unscaled
   out.resize(m);
   const double scale = 1.0 / length;
-  for (int k = 0; k < m; ++k) out[k] = conv[k] * scale * chirp[k];
+  for (int k = 0; k < m; ++k) out[k] = a[k] * scale * plan.chirp[k];
   return out;
 }
 

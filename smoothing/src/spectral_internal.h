@@ -13,7 +13,7 @@ namespace kt::smoothing::internal {
 
 using Complex = std::complex<double>;
 
-// X_k = Σ_n x_n e^{−2πi kn/M} for any length M ≥ 1. Lengths whose largest prime factor exceeds 7
+// X_k = Σ_n x_n e^{−2πi kn/M} for any length M ≥ 1. Lengths whose largest prime factor exceeds 61
 // go through Bluestein's chirp-z algorithm on a power-of-two FFT (O(M log M) for primes).
 std::vector<Complex> ForwardDft(const std::vector<Complex>& x);
 // x_n = (1/M) Σ_k X_k e^{+2πi kn/M}.

@@ -20,14 +20,18 @@
 //   * kMirror: cosine series Σ c_k cos(π k n /(N−1)), i.e. signals whose odd derivatives vanish
 //     at both ends; otherwise the extension has a kink (slope sign flip) at each end, an error of
 //     order slope/ωc there, much smaller than the jump of the periodic wrap.
-//   * kMirror + a detrend: a line plus such a cosine series (removing the trend first makes the
-//     end slopes, hence the kinks, smaller for trending data).
+//   * kMirror + a detrend: a line plus such a cosine series. For other data it helps only if
+//     the detrended end slopes are smaller than the raw ones (not generally the case).
 //   * kPointSymmetric: a line plus a sine series Σ s_k sin(π k n /(N−1)), i.e. signals whose
 //     even derivatives of order ≥ 2 vanish at both ends; otherwise the extension is continuous in
 //     value and slope and only the curvature flips — the smallest end error of the three for
 //     smooth non-periodic data. The detrend option has no effect here (the end-point line is
 //     always removed).
 // Spectral derivatives of the line are added analytically (its slope to the first derivative).
+// Measured (tests/smoothing/spectral_test.cc, 3 s at 100 Hz of a quadratic trend + a 1.3 Hz
+// sinusoid, cutoff 8 Hz; max error over the first and last 10 %, value / acceleration):
+// kPeriodic 0.91 / 793, kPeriodic + kEndPoints 0.012 / 40, kMirror 0.015 / 38,
+// kMirror + kLeastSquares 0.024 / 61, kPointSymmetric 0.0004 / 4.0.
 //
 // Power normalisation used throughout (spectra, noise levels, Wiener spectra): for a transform
 // Y_k of M (extended) samples, the power of bin k is |Y_k|² / M, so white noise of variance σ²
@@ -94,7 +98,7 @@ struct IdealLowPassReport {
 
 // Smooths y (sampled at sample_rate_hz) with the ideal low-pass and returns the smoothed samples
 // and the requested derivatives (unit of y / s^k). O(M log M): lengths whose largest prime factor
-// is > 7 are transformed with Bluestein's algorithm on a power-of-two FFT.
+// is > 61 are transformed with Bluestein's algorithm on a power-of-two FFT.
 // Errors: kt::Error::Usage if N < 4, fs ≤ 0, cutoff_hz < 0 or not finite, derivatives ∉ [0, 6],
 // or a sample is not finite.
 SmoothedSignal IdealLowPass(const Eigen::VectorXd& y, double sample_rate_hz,
