@@ -35,9 +35,10 @@ struct Sinusoids {
 double MaxAbs(const Eigen::VectorXd& v) { return v.cwiseAbs().maxCoeff(); }
 
 // The sinusoids at DFT frequencies k·fs/N are reproduced exactly, with exact derivatives, for an
-// even length, an odd length and a prime length (Bluestein path).
+// even length, odd lengths with a large prime factor (201 = 3·67) and prime (211) — both on the
+// Bluestein path — and 106 = 2·53 (kissfft's generic radix).
 TEST(IdealLowPass, BandLimitedPeriodicSignalExactWithDerivatives) {
-  for (int n : {200, 201, 211}) {
+  for (int n : {200, 201, 211, 106}) {
     const double fs = 100.0;
     const double df = fs / n;
     const Sinusoids s{{1.0, 0.5, 0.25}, {2 * df, 7 * df, 15 * df}, {0.3, -1.0, 2.0}};
@@ -335,24 +336,28 @@ TEST(PezzackBenchmark, IdealLowPassWithGcvAndSnrCutoffs) {
   const testing::PezzackData data = testing::LoadPezzack();
   const double fs = 1.0 / data.dt;
   const double raw_rmse = testing::Rmse(testing::RawSecondDifference(data), data.accel);
-  const IdealLowPassGcvResult gcv = SelectCutoffGcv(data.noisy, fs);
-  const SnrCutoffResult snr = SelectCutoffSnr(data.noisy, fs);
-  IdealLowPassOptions options;
-  options.derivatives = 2;
-  options.cutoff_hz = gcv.cutoff_hz;
-  const double gcv_rmse =
-      testing::Rmse(IdealLowPass(data.noisy, fs, options).derivatives[1], data.accel);
-  options.cutoff_hz = snr.cutoff_hz;
-  const double snr_rmse =
-      testing::Rmse(IdealLowPass(data.noisy, fs, options).derivatives[1], data.accel);
-  std::printf(
-      "Pezzack accel RMSE (rad/s^2): raw 2nd difference %.3f | ideal LP GCV fc=%.3f Hz %.3f | "
-      "ideal LP SNR fc=%.3f Hz (noise %.3g) %.3f\n",
-      raw_rmse, gcv.cutoff_hz, gcv_rmse, snr.cutoff_hz, snr.noise_power, snr_rmse);
-  for (double rmse : {gcv_rmse, snr_rmse}) {
-    EXPECT_TRUE(std::isfinite(rmse));
-    EXPECT_LT(rmse, 15.0);
-    EXPECT_LT(rmse, raw_rmse);
+  for (const bool noisy : {true, false}) {
+    const Eigen::VectorXd& angle = noisy ? data.noisy : data.raw;
+    const IdealLowPassGcvResult gcv = SelectCutoffGcv(angle, fs);
+    const SnrCutoffResult snr = SelectCutoffSnr(angle, fs);
+    IdealLowPassOptions options;
+    options.derivatives = 2;
+    options.cutoff_hz = gcv.cutoff_hz;
+    const double gcv_rmse =
+        testing::Rmse(IdealLowPass(angle, fs, options).derivatives[1], data.accel);
+    options.cutoff_hz = snr.cutoff_hz;
+    const double snr_rmse =
+        testing::Rmse(IdealLowPass(angle, fs, options).derivatives[1], data.accel);
+    std::printf(
+        "Pezzack %s column, accel RMSE (rad/s^2): ideal LP GCV fc=%.3f Hz %.3f | ideal LP SNR "
+        "fc=%.3f Hz (noise %.3g) %.3f | raw 2nd difference of the noisy column %.3f\n",
+        noisy ? "noisy" : "raw", gcv.cutoff_hz, gcv_rmse, snr.cutoff_hz, snr.noise_power, snr_rmse,
+        raw_rmse);
+    for (double rmse : {gcv_rmse, snr_rmse}) {
+      EXPECT_TRUE(std::isfinite(rmse));
+      EXPECT_LT(rmse, 15.0);
+      EXPECT_LT(rmse, raw_rmse);
+    }
   }
 }
 

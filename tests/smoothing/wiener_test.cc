@@ -158,19 +158,24 @@ TEST(PezzackBenchmark, WienerAutomaticSpectra) {
   const testing::PezzackData data = testing::LoadPezzack();
   const double fs = 1.0 / data.dt;
   const double raw_rmse = testing::Rmse(testing::RawSecondDifference(data), data.accel);
-  WienerOptions options;
-  options.derivatives = 2;
-  WienerReport report;
-  const SmoothedSignal out = WienerFilter(data.noisy, fs, options, &report);
-  const double rmse = testing::Rmse(out.derivatives[1], data.accel);
-  options.zero_signal_above_snr_crossing = false;
-  std::printf("Pezzack Wiener without the SNR band limit: %.3f\n",
-              testing::Rmse(WienerFilter(data.noisy, fs, options).derivatives[1], data.accel));
-  std::printf("Pezzack accel RMSE (rad/s^2): Wiener %.3f (noise power %.3g), raw %.3f\n", rmse,
-              report.noise_power, raw_rmse);
-  EXPECT_TRUE(std::isfinite(rmse));
-  EXPECT_LT(rmse, 15.0);
-  EXPECT_LT(rmse, raw_rmse);
+  for (const bool noisy : {true, false}) {
+    const Eigen::VectorXd& angle = noisy ? data.noisy : data.raw;
+    WienerOptions options;
+    options.derivatives = 2;
+    WienerReport report;
+    const SmoothedSignal out = WienerFilter(angle, fs, options, &report);
+    const double rmse = testing::Rmse(out.derivatives[1], data.accel);
+    options.zero_signal_above_snr_crossing = false;
+    const double unlimited =
+        testing::Rmse(WienerFilter(angle, fs, options).derivatives[1], data.accel);
+    std::printf(
+        "Pezzack %s column, accel RMSE (rad/s^2): Wiener %.3f (noise power %.3g; without the SNR "
+        "band limit %.3f) | raw 2nd difference of the noisy column %.3f\n",
+        noisy ? "noisy" : "raw", rmse, report.noise_power, unlimited, raw_rmse);
+    EXPECT_TRUE(std::isfinite(rmse));
+    EXPECT_LT(rmse, 15.0);
+    EXPECT_LT(rmse, raw_rmse);
+  }
 }
 
 }  // namespace
