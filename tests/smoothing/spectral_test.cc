@@ -288,6 +288,32 @@ TEST(SelectCutoffSnr, NoiseLevelAndCutoff) {
   EXPECT_EQ(SelectCutoffSnr(y, fs, options).noise_power, 0.01);
 }
 
+// A spectrum with gaps: the mirror extension of a trend is a triangle wave (odd harmonics only),
+// plus two separated lines, so single bins dip under the noise well inside the signal band. The
+// persistence rule skips those dips; without it (fraction 0) the cutoff lands in the first one and
+// the lines would be removed.
+TEST(SelectCutoffSnr, PersistenceSkipsTheGapBetweenLines) {
+  const int n = 3000;
+  const double fs = 100.0;
+  Eigen::VectorXd y(n);
+  std::mt19937 rng(8);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  for (int i = 0; i < n; ++i) {
+    const double t = i / fs;
+    y[i] = 0.3 * t + std::sin(2 * kPi * 0.9 * t) + 0.4 * std::cos(2 * kPi * 2.3 * t + 0.7) +
+           noise(rng);
+  }
+  SnrCutoffOptions options;
+  options.ends = EndHandling::kMirror;
+  const double with_rule = SelectCutoffSnr(y, fs, options).cutoff_hz;
+  options.persistence_fraction = 0.0;
+  const double first_dip = SelectCutoffSnr(y, fs, options).cutoff_hz;
+  std::printf("SNR cutoff with persistence %.3f Hz, first dip %.3f Hz\n", with_rule, first_dip);
+  EXPECT_GT(with_rule, 2.3);
+  EXPECT_LT(with_rule, 6.0);
+  EXPECT_LT(first_dip, 2.3);
+}
+
 TEST(Spectrum, AmplitudeOfSinusoidsAndParseval) {
   const int n = 128;
   const double fs = 32.0;  // step 0.25 Hz

@@ -147,9 +147,10 @@ struct SnrCutoffOptions {
   // comparison (single periodogram bins scatter like an exponential variable).
   int smoothing_half_width = 1;
   // For a crossing to count, the mean SNR over the following bins spanning this fraction of
-  // [0, fs/2] (at least one bin) must be under 1 too: a spectrum made of separated lines dips
-  // under the noise between them, which is not the end of the signal band (single noise bins
-  // above the level do not break the run). 0: the first bin under 1.
+  // [0, fs/2] (at least one bin) must be under 1 too: a spectrum with gaps — separated lines, or
+  // the odd-harmonics-only spectrum of a trend under mirror extension (a triangle wave) — dips
+  // under the noise inside the signal band, which is not its end (single noise bins above the
+  // level do not break the run either). 0: the first bin under 1.
   double persistence_fraction = 0.05;
 };
 
