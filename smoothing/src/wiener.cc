@@ -67,6 +67,7 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
 
   // Signal spectrum.
   std::vector<double> signal(half + 1);
+  double band_limit_hz = 0.5 * p.fs;
   if (options.signal_power) {
     for (int j = 0; j <= half; ++j) signal[j] = checked(options.signal_power(j * step), "signal");
   } else {
@@ -82,7 +83,9 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
       std::vector<double> snr(half + 1);
       for (int j = 0; j <= half; ++j) snr[j] = noise[j] > 0.0 ? signal[j] / noise[j] : 2.0;
       const int run = internal::PersistenceRun(options.persistence_fraction, half);
-      for (int j = internal::FirstPersistentCrossing(snr, run); j <= half; ++j) signal[j] = 0.0;
+      const int first = internal::FirstPersistentCrossing(snr, run);
+      if (first <= half) band_limit_hz = first * step;
+      for (int j = first; j <= half; ++j) signal[j] = 0.0;
     }
   }
 
@@ -101,6 +104,7 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
     for (double v : noise) mean_noise += v;
     report->noise_power = mean_noise / (half + 1);
     report->transform_length = p.m;
+    report->signal_band_limit_hz = band_limit_hz;
     report->gain = internal::OneSidedCurve(p, "gain", "gain", gain);
     report->spectrum = internal::OneSidedCurve(p, "spectrum", "power", power);
     report->signal_power = internal::OneSidedCurve(p, "signal_power", "power", signal);

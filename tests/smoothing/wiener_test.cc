@@ -63,6 +63,9 @@ TEST(WienerFilter, EstimatesTheNoiseLevelAndReducesTheError) {
         EXPECT_NEAR(report.noise_power, sigma * sigma, 0.15 * sigma * sigma)
             << n << " " << static_cast<int>(ends);
         EXPECT_LT(Rms(out.value - truth), 0.35 * sigma) << n << " " << static_cast<int>(ends);
+        // The signal lines are at 0.9 and 2.3 Hz: the band limit lies above them.
+        EXPECT_GT(report.signal_band_limit_hz, 2.3);
+        EXPECT_LT(report.signal_band_limit_hz, 8.0);
       }
       for (double g : report.gain.y) {
         EXPECT_GE(g, 0.0);

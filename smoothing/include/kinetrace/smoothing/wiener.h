@@ -29,10 +29,10 @@ struct WienerOptions {
   double noise_band_fraction = 0.25;  // the band for the automatic noise floor, see above
   int smoothing_half_width = 1;       // bins each side for the automatic signal spectrum
   // Automatic signal spectrum only: S is set to 0 from the first bin above DC where the smoothed
-  // SNR = S/N falls under 1 (the signal is taken as band-limited there, the seed's §II-D
-  // criterion, as in SelectCutoffSnr). Without it, the many noise bins whose smoothed power
-  // happens to exceed the floor pass with a partial gain — noise that the (iω)ⁿ factor of a
-  // derivative amplifies.
+  // SNR = S/N falls under 1 and stays under 1 on average over the persistence run (the signal is
+  // taken as band-limited there: the seed's §II-D criterion, as in SelectCutoffSnr). Without it,
+  // the many noise bins whose smoothed power happens to exceed the floor pass with a partial gain —
+  // noise that the (iω)ⁿ factor of a derivative amplifies.
   bool zero_signal_above_snr_crossing = true;
   double persistence_fraction = 0.05;  // as SnrCutoffOptions::persistence_fraction
   // A known noise variance σ² (unit of y squared): white-noise floor N_k = σ².
@@ -46,10 +46,13 @@ struct WienerOptions {
 struct WienerReport {
   double noise_power = 0.0;  // the (mean) noise power per bin that was used (σ² if white)
   int transform_length = 0;  // M
-  Curve gain;                // "gain" H versus "frequency_hz", one-sided
-  Curve spectrum;            // "spectrum": observed power (unsmoothed), one-sided
-  Curve signal_power;        // "signal_power": S used
-  Curve noise_power_curve;   // "noise_power": N used
+  // The frequency from which S was set to 0 by zero_signal_above_snr_crossing (Hz); fs/2 when
+  // nothing was zeroed (also with caller spectra or the option off).
+  double signal_band_limit_hz = 0.0;
+  Curve gain;               // "gain" H versus "frequency_hz", one-sided
+  Curve spectrum;           // "spectrum": observed power (unsmoothed), one-sided
+  Curve signal_power;       // "signal_power": S used
+  Curve noise_power_curve;  // "noise_power": N used
 };
 
 // Filters y (sampled at sample_rate_hz) with the Wiener filter and returns the filtered samples
