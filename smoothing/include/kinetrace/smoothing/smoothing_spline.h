@@ -38,6 +38,8 @@ enum class SplineMode {
                    // p = (2πfc)^(−2m) / T, T = (t_N − t₁)/(N − 1)
 };
 
+// For non-unit weights p is defined with the weights as given; the cutoff conversions use the
+// weights normalised to mean 1 (p_normalised = p / mean(w)).
 // "given_p", "gcv", "given_variance", "given_dof", "given_cutoff" (for JSON and logs).
 const char* SplineModeName(SplineMode mode);
 
@@ -59,13 +61,14 @@ struct SplineReport {
   double dof_residual = 0.0;  // tr(I − A)
   // Estimated true mean squared error of the fitted values, per sample and set:
   //  - kGivenVariance: R(p) = msr − σ² + 2σ² tr(A)/n with the given σ²;
-  //  - other modes: the GCV-based estimate with σ² replaced by the Gauss–Markov estimate
-  //    variance_gm, i.e. msr − v + 2v·tr(A)/n = v·tr(A)/n with v = RSS/(K·tr(I−A))
+  //  - other modes: the GCV-based estimate gcv − variance_gm (GCV ≈ true MSE + σ², with σ²
+  //    estimated by the Gauss–Markov variance) = v·tr(A)/tr(I−A), v = variance_gm
   //    (0 when tr(I−A) = 0, i.e. interpolation).
   double mse_estimate = 0.0;
   double variance_gm = 0.0;  // Gauss–Markov error variance RSS/(K·tr(I−A)) (0 if tr(I−A) = 0)
-  double cutoff_hz = 0.0;  // equivalent Butterworth cutoff (1/2π)(pT)^(−1/(2m)), Hz (+∞ at p=0)
-  int evaluations = 0;     // number of p values for which the system was factorised
+  double cutoff_hz = 0.0;    // equivalent Butterworth cutoff (1/2π)(pT)^(−1/(2m)), Hz (with the
+                             // weights normalised to mean 1)
+  int evaluations = 0;       // number of p values for which the system was factorised
   // GCV versus p (x_label "p", log-spaced; every evaluated p, sorted by p). For kGivenP and
   // kGivenCutoff the single evaluated point.
   Curve gcv_curve;
@@ -78,7 +81,7 @@ class SmoothingSpline {
   // weights: N positive weights, or empty for all 1.
   // Errors (kt::Error, kind kUsage): m outside 1…5; N < 2m ("needs at least 2m samples");
   // K = 0; size mismatches; t not strictly increasing or non-finite; NaN/Inf in y or weights;
-  // weights ≤ 0; a mode value outside its range (p < 0, σ² ≤ 0, dof outside (0, N−m),
+  // weights ≤ 0; a mode value outside its range (p ≤ 0, σ² ≤ 0, dof outside (0, N−m),
   // cutoff ≤ 0). Never hangs: the p search uses a bounded number of evaluations (≤ 60).
   static SmoothingSpline Fit(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
                              const Eigen::VectorXd& weights, const SplineOptions& options);
@@ -108,7 +111,10 @@ class SmoothingSpline {
   double scale_ = 1.0;            // T (s): u = (t − t₁)/T
   Eigen::VectorXd times_;         // original times (s)
   Eigen::VectorXd knots_u_;       // normalised knots u₁…u_N
+  std::vector<double> tau_;       // B-spline knot vector in u (end knots repeated 2m times)
   Eigen::MatrixXd coefficients_;  // (N + 2m − 2) × K B-spline coefficients in u
+  // m × K coefficients of the least-squares polynomial part in x = 2u/(N−1) − 1 (monomials).
+  Eigen::MatrixXd poly_;
   SplineReport report_;
 };
 

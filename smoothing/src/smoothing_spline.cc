@@ -1,0 +1,717 @@
+// GCV smoothing splines of half-order m in the B-spline basis (see smoothing_spline.h).
+//
+// Numerical outline.
+//  * Times are mapped to u = (t − t₁)/T (T = mean interval) so that the knot spacing is ≈ 1,
+//    and the weights are divided by their mean. In u the penalty becomes
+//    p_u = p · T^(1−2m) / w̄, and every quantity below is independent of the time unit.
+//  * The weighted least-squares polynomial of degree m−1 (the null space of the penalty) is
+//    removed from the data first (Householder QR on Legendre-scaled abscissae). The smoother
+//    reproduces that polynomial exactly, so s = polynomial + spline fit of the residual data.
+//    This keeps the result exact for any p: for very large p the banded system loses the
+//    polynomial directions to rounding, but the deflated right-hand side has no component
+//    there and its solution tends to 0.
+//  * B = the N × (N+2m−2) collocation matrix of the order-2m B-splines on the knots u₁…u_N
+//    (end knots repeated 2m times); G = BᵀWB, Ω = ∫B⁽ᵐ⁾B⁽ᵐ⁾ᵀ (m-point Gauss–Legendre per
+//    interval, exact for the degree 2m−2 integrand), both with half-bandwidth 2m−1, built once.
+//    Per p: LDLᵀ of G + pΩ, K banded solves, and tr(A) = tr((G + pΩ)⁻¹G) from the band of the
+//    inverse (spline_banded.h).
+#include "kinetrace/smoothing/smoothing_spline.h"
+
+#include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <numbers>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "kinetrace/core/error.h"
+#include "spline_banded.h"
+
+namespace kt::smoothing {
+namespace {
+
+using Index = std::ptrdiff_t;
+constexpr int kMaxM = 5;
+constexpr int kMaxOrder = 2 * kMaxM;
+constexpr int kMaxEvaluations = 60;
+
+// Gauss–Legendre rule with q points on [0, 1] (Newton iteration on P_q).
+void GaussLegendre01(int q, double* x, double* w) {
+  for (int i = 0; i < q; ++i) {
+    double z = std::cos(std::numbers::pi * (i + 0.75) / (q + 0.5));
+    double dp = 1.0;
+    for (int it = 0; it < 100; ++it) {
+      double p0 = 1.0, p1 = z;
+      for (int j = 2; j <= q; ++j) {
+        const double p2 = ((2.0 * j - 1.0) * z * p1 - (j - 1.0) * p0) / j;
+        p0 = p1;
+        p1 = p2;
+      }
+      if (q == 1) p0 = 1.0;
+      // P_q = p1, P_{q−1} = p0; P_q'(z) = q (z P_q − P_{q−1}) / (z² − 1).
+      dp = q * (z * p1 - p0) / (z * z - 1.0);
+      const double dz = p1 / dp;
+      z -= dz;
+      if (std::abs(dz) < 1e-16) break;
+    }
+    x[i] = 0.5 * (1.0 - z);
+    w[i] = 1.0 / ((1.0 - z * z) * dp * dp);  // = ½ · 2/((1−z²)P'²)
+  }
+}
+
+// Values of the B-splines of order `order` that are nonzero on the knot span l
+// (tau[l] ≤ u ≤ tau[l+1], tau[l] < tau[l+1]): out[s] = B_{l−order+1+s}(u), s = 0…order−1.
+// Cox–de Boor recursion B_{i,r+1} = (u−τᵢ)/(τ_{i+r}−τᵢ) B_{i,r} + (τ_{i+r+1}−u)/(τ_{i+r+1}−τ_{i+1})
+// B_{i+1,r}; every denominator is positive on a nonempty span.
+void BasisValues(const double* tau, Index l, int order, double u, double* out) {
+  out[0] = 1.0;
+  for (int r = 1; r < order; ++r) {
+    // out[0…r−1] holds order r (globals l−r+1 …); build order r+1 (globals l−r … l).
+    out[r] = 0.0;
+    for (int s = r; s >= 0; --s) {
+      const Index i = l - r + s;
+      double v = 0.0;
+      if (s >= 1) v += (u - tau[i]) / (tau[i + r] - tau[i]) * out[s - 1];
+      if (s <= r - 1) v += (tau[i + r + 1] - u) / (tau[i + r + 1] - tau[i + 1]) * out[s];
+      out[s] = v;
+    }
+  }
+}
+
+// Differentiates, d times, a spline's local coefficients on span l: on entry a[0…k−1] are the
+// coefficients of the order-k B-splines l−k+1 … l; on return a[0…k−d−1] those of the derivative
+// in the order k−d B-splines l−k+d+1 … l: b_j = (r−1)(a_j − a_{j−1}) / (τ_{j+r−1} − τ_j).
+void DifferentiateLocal(const double* tau, Index l, int k, int d, double* a) {
+  for (int r = k; r > k - d; --r) {
+    for (int s = 0; s + 1 < r; ++s) {
+      const Index j = l - r + 2 + s;
+      a[s] = (r - 1) * (a[s + 1] - a[s]) / (tau[j + r - 1] - tau[j]);
+    }
+  }
+}
+
+// Everything about one fitting problem that does not depend on p, and the per-p evaluation.
+class SplineSystem {
+ public:
+  // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
+  SplineSystem(int m, const Eigen::VectorXd& u, const Eigen::VectorXd& w, const Eigen::MatrixXd& y)
+      : m_(m),
+        k_(2 * m),
+        bw_(2 * m - 1),
+        n_(u.size()),
+        nb_(u.size() + 2 * m - 2),
+        u_(u),
+        w_(w),
+        y_(y) {
+    const int k = k_;
+    const int s = bw_ + 1;
+    tau_.resize(nb_ + k);
+    for (int i = 0; i < k; ++i) {
+      tau_[i] = u[0];
+      tau_[nb_ + i] = u[n_ - 1];
+    }
+    for (Index i = 1; i + 1 < n_; ++i) tau_[k - 1 + i] = u[i];
+    g_.assign(nb_ * s, 0.0);
+    omega_.assign(nb_ * s, 0.0);
+    basis_.resize(n_ * k);
+    rhs_.setZero(nb_, y.cols());
+
+    double gx[kMaxM], gw[kMaxM];
+    GaussLegendre01(m, gx, gw);
+    // Element data depend only on the local knot spacings; equidistant stretches reuse them.
+    double spacing[2 * kMaxOrder], prev_spacing[2 * kMaxOrder];
+    bool have_prev = false;
+    double elem[kMaxOrder * kMaxOrder];
+    double bdata[kMaxOrder];
+    for (Index j = 0; j + 1 < n_; ++j) {
+      const Index l = k - 1 + j;
+      const double h = tau_[l + 1] - tau_[l];
+      bool same = have_prev;
+      for (int q = 0; q < 2 * k - 1; ++q) {
+        spacing[q] = tau_[l - k + 2 + q] - tau_[l - k + 1 + q];
+        if (same && std::abs(spacing[q] - prev_spacing[q]) > 1e-13 * h) same = false;
+      }
+      if (!same) {
+        std::copy(spacing, spacing + 2 * k - 1, prev_spacing);
+        have_prev = true;
+        // Ω element: Σ_q w_q h B_a⁽ᵐ⁾(u_q) B_b⁽ᵐ⁾(u_q).
+        std::fill(elem, elem + k * k, 0.0);
+        double dmat[kMaxOrder * kMaxOrder];  // dmat[a·(k−m) + s]: B_a⁽ᵐ⁾ in order-(k−m) basis
+        for (int a = 0; a < k; ++a) {
+          double coef[kMaxOrder] = {};
+          coef[a] = 1.0;
+          DifferentiateLocal(tau_.data(), l, k, m, coef);
+          for (int t = 0; t < k - m; ++t) dmat[a * (k - m) + t] = coef[t];
+        }
+        for (int q = 0; q < m; ++q) {
+          const double uq = tau_[l] + h * gx[q];
+          double low[kMaxOrder];
+          BasisValues(tau_.data(), l, k - m, uq, low);
+          double dm[kMaxOrder];
+          for (int a = 0; a < k; ++a) {
+            double v = 0.0;
+            for (int t = 0; t < k - m; ++t) v += dmat[a * (k - m) + t] * low[t];
+            dm[a] = v;
+          }
+          for (int a = 0; a < k; ++a) {
+            for (int b = 0; b <= a; ++b) elem[a * k + b] += gw[q] * h * dm[a] * dm[b];
+          }
+        }
+        BasisValues(tau_.data(), l, k, tau_[l], bdata);
+      }
+      for (int a = 0; a < k; ++a) {
+        for (int b = 0; b <= a; ++b) omega_[(j + a) * s + (a - b)] += elem[a * k + b];
+      }
+      std::copy(bdata, bdata + k, basis_.data() + j * k);
+    }
+    // The last datum sits at the right end of the last span.
+    BasisValues(tau_.data(), k - 1 + n_ - 2, k, tau_[k - 1 + n_ - 1], basis_.data() + (n_ - 1) * k);
+    for (Index i = 0; i < n_; ++i) {
+      const Index f = First(i);
+      const double* bv = basis_.data() + i * k;
+      for (int a = 0; a < k; ++a) {
+        for (int b = 0; b <= a; ++b) g_[(f + a) * s + (a - b)] += w[i] * bv[a] * bv[b];
+        for (Index c = 0; c < y.cols(); ++c) rhs_(f + a, c) += w[i] * bv[a] * y(i, c);
+      }
+    }
+    ldl_.resize(nb_ * s);
+    zband_.resize(nb_ * s);
+    coef_.resize(nb_, y.cols());
+  }
+
+  struct Result {
+    bool ok = false;
+    double rss = 0.0;      // Σ_sets Σᵢ wᵢ rᵢ²
+    double trace_a = 0.0;  // tr(A)
+  };
+
+  // Solves for the given p (in u-units); coefficients() then holds the spline part.
+  Result Evaluate(double p) {
+    switch (bw_) {
+      case 1:
+        return EvaluateT<1>(p);
+      case 3:
+        return EvaluateT<3>(p);
+      case 5:
+        return EvaluateT<5>(p);
+      case 7:
+        return EvaluateT<7>(p);
+      default:
+        return EvaluateT<9>(p);
+    }
+  }
+
+  const Eigen::MatrixXd& coefficients() const { return coef_; }
+
+  // Multiplies the current coefficients by f and returns the new weighted RSS.
+  double ScaleCoefficients(double f) {
+    coef_ *= f;
+    const int k = k_;
+    double rss = 0.0;
+    for (Index c = 0; c < coef_.cols(); ++c) {
+      for (Index i = 0; i < n_; ++i) {
+        const double* bv = basis_.data() + i * k;
+        double fit = 0.0;
+        for (int a = 0; a < k; ++a) fit += bv[a] * coef_(First(i) + a, c);
+        const double e = y_(i, c) - fit;
+        rss += w_[i] * e * e;
+      }
+    }
+    return rss;
+  }
+  const std::vector<double>& tau() const { return tau_; }
+  Index num_basis() const { return nb_; }
+  // tr(Ω) / tr(G): the natural scale of p in u-units.
+  double PenaltyToDataRatio() const {
+    double to = 0.0, tg = 0.0;
+    for (Index i = 0; i < nb_; ++i) {
+      to += omega_[i * (bw_ + 1)];
+      tg += g_[i * (bw_ + 1)];
+    }
+    return to / tg;
+  }
+
+ private:
+  Index First(Index i) const { return std::min<Index>(i, n_ - 2); }
+
+  template <int W>
+  Result EvaluateT(double p) {
+    Result r;
+    if (!internal::FactorBand<W>(g_.data(), omega_.data(), p, nb_, ldl_.data())) return r;
+    r.trace_a = internal::InverseBandTrace<W>(ldl_.data(), g_.data(), nb_, zband_.data());
+    constexpr int k = W + 1;
+    for (Index c = 0; c < coef_.cols(); ++c) {
+      double* x = coef_.col(c).data();
+      std::copy(rhs_.col(c).data(), rhs_.col(c).data() + nb_, x);
+      internal::SolveBand<W>(ldl_.data(), nb_, x);
+      const double* yc = y_.col(c).data();
+      double rss = 0.0;
+      for (Index i = 0; i < n_; ++i) {
+        const double* bv = basis_.data() + i * k;
+        const double* xc = x + First(i);
+        double f = 0.0;
+        for (int a = 0; a < k; ++a) f += bv[a] * xc[a];
+        const double e = yc[i] - f;
+        rss += w_[i] * e * e;
+      }
+      r.rss += rss;
+    }
+    r.ok = std::isfinite(r.rss) && std::isfinite(r.trace_a);
+    return r;
+  }
+
+  int m_, k_, bw_;
+  Index n_, nb_;
+  const Eigen::VectorXd& u_;
+  const Eigen::VectorXd& w_;
+  const Eigen::MatrixXd& y_;
+  std::vector<double> tau_;
+  std::vector<double> g_, omega_, basis_, ldl_, zband_;
+  Eigen::MatrixXd rhs_, coef_;
+};
+
+// Brent's minimisation (golden section with parabolic steps) of f on [a, b] to abscissa
+// tolerance tol, at most max_eval evaluations. Returns the best abscissa found.
+template <typename F>
+double BrentMinimize(F&& f, double a, double b, double x0, double f0, double tol, int max_eval) {
+  const double golden = 0.3819660112501051;
+  double x = x0, w = x0, v = x0;
+  double fx = f0, fw = f0, fv = f0;
+  double d = 0.0, e = 0.0;
+  for (int it = 0; it < max_eval; ++it) {
+    const double xm = 0.5 * (a + b);
+    const double tol1 = tol, tol2 = 2.0 * tol1;
+    if (std::abs(x - xm) <= tol2 - 0.5 * (b - a)) break;
+    bool parabolic = false;
+    if (std::abs(e) > tol1) {
+      double r = (x - w) * (fx - fv);
+      double q = (x - v) * (fx - fw);
+      double pp = (x - v) * q - (x - w) * r;
+      q = 2.0 * (q - r);
+      if (q > 0.0) pp = -pp;
+      q = std::abs(q);
+      const double etemp = e;
+      if (std::abs(pp) < std::abs(0.5 * q * etemp) && pp > q * (a - x) && pp < q * (b - x)) {
+        e = d;
+        d = pp / q;
+        const double un = x + d;
+        if (un - a < tol2 || b - un < tol2) d = xm >= x ? tol1 : -tol1;
+        parabolic = true;
+      }
+    }
+    if (!parabolic) {
+      e = (x >= xm ? a : b) - x;
+      d = golden * e;
+    }
+    const double un = std::abs(d) >= tol1 ? x + d : x + (d > 0 ? tol1 : -tol1);
+    const double fu = f(un);
+    if (fu <= fx) {
+      if (un >= x)
+        a = x;
+      else
+        b = x;
+      v = w;
+      fv = fw;
+      w = x;
+      fw = fx;
+      x = un;
+      fx = fu;
+    } else {
+      if (un < x)
+        a = un;
+      else
+        b = un;
+      if (fu <= fw || w == x) {
+        v = w;
+        fv = fw;
+        w = un;
+        fw = fu;
+      } else if (fu <= fv || v == x || v == w) {
+        v = un;
+        fv = fu;
+      }
+    }
+  }
+  return x;
+}
+
+[[noreturn]] void Fail(const std::string& msg) { throw Error::Usage("smoothing spline: " + msg); }
+
+}  // namespace
+
+const char* SplineModeName(SplineMode mode) {
+  switch (mode) {
+    case SplineMode::kGivenP:
+      return "given_p";
+    case SplineMode::kGcv:
+      return "gcv";
+    case SplineMode::kGivenVariance:
+      return "given_variance";
+    case SplineMode::kGivenDof:
+      return "given_dof";
+    case SplineMode::kGivenCutoff:
+      return "given_cutoff";
+  }
+  return "unknown";
+}
+
+SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
+                                     const Eigen::VectorXd& weights, const SplineOptions& options) {
+  const int m = options.m;
+  if (m < 1 || m > kMaxM) Fail("half-order m must be 1…5, got " + std::to_string(m));
+  const Index n = t.size();
+  if (n < 2 * m) {
+    Fail("half-order m = " + std::to_string(m) + " needs at least 2m = " + std::to_string(2 * m) +
+         " samples, got " + std::to_string(n));
+  }
+  if (y.cols() == 0) Fail("no data sets (K = 0)");
+  if (y.rows() != n) {
+    Fail("data have " + std::to_string(y.rows()) + " rows but there are " + std::to_string(n) +
+         " times");
+  }
+  if (weights.size() != 0 && weights.size() != n) {
+    Fail("weights have " + std::to_string(weights.size()) + " entries, expected " +
+         std::to_string(n) + " (or none)");
+  }
+  for (Index i = 0; i < n; ++i) {
+    if (!std::isfinite(t[i])) Fail("time " + std::to_string(i) + " is not finite");
+    if (i > 0 && !(t[i] > t[i - 1])) {
+      Fail("times must be strictly increasing (t[" + std::to_string(i) +
+           "] = " + std::to_string(t[i]) + " ≤ t[" + std::to_string(i - 1) + "])");
+    }
+  }
+  if (!y.allFinite()) Fail("data contain NaN or infinite values");
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(n);
+  if (weights.size() == n) {
+    for (Index i = 0; i < n; ++i) {
+      if (!std::isfinite(weights[i]) || !(weights[i] > 0.0)) {
+        Fail("weight " + std::to_string(i) + " must be positive and finite");
+      }
+    }
+    w = weights;
+  }
+  const double wmean = w.mean();
+  w /= wmean;
+  const double v = options.value;
+  switch (options.mode) {
+    case SplineMode::kGivenP:
+      if (!std::isfinite(v) || !(v > 0.0)) Fail("given p must be positive and finite");
+      break;
+    case SplineMode::kGivenVariance:
+      if (!std::isfinite(v) || !(v > 0.0)) Fail("given variance must be positive and finite");
+      break;
+    case SplineMode::kGivenDof:
+      if (!std::isfinite(v) || !(v > 0.0) || !(v < static_cast<double>(n - m))) {
+        Fail("given residual degrees of freedom must lie in (0, N − m) = (0, " +
+             std::to_string(n - m) + ")");
+      }
+      break;
+    case SplineMode::kGivenCutoff:
+      if (!std::isfinite(v) || !(v > 0.0)) Fail("given cutoff must be positive and finite (Hz)");
+      break;
+    case SplineMode::kGcv:
+      break;
+  }
+
+  SmoothingSpline s;
+  s.m_ = m;
+  s.t0_ = t[0];
+  s.scale_ = (t[n - 1] - t[0]) / static_cast<double>(n - 1);
+  s.times_ = t;
+  const double T = s.scale_;
+  s.knots_u_.resize(n);
+  for (Index i = 0; i < n; ++i) s.knots_u_[i] = (t[i] - t[0]) / T;
+  s.knots_u_[n - 1] = static_cast<double>(n - 1);
+  const Eigen::VectorXd& u = s.knots_u_;
+  const Index K = y.cols();
+
+  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1].
+  const double xscale = 2.0 / static_cast<double>(n - 1);
+  Eigen::MatrixXd vand(n, m);
+  Eigen::VectorXd sw = w.cwiseSqrt();
+  for (Index i = 0; i < n; ++i) {
+    const double x = u[i] * xscale - 1.0;
+    double pw = 1.0;
+    for (int j = 0; j < m; ++j) {
+      vand(i, j) = pw;
+      pw *= x;
+    }
+  }
+  Eigen::MatrixXd yw = sw.asDiagonal() * y;
+  s.poly_ = (sw.asDiagonal() * vand).householderQr().solve(yw);
+  Eigen::MatrixXd yr = y - vand * s.poly_;
+  const double yscale2 = (yw.squaredNorm() > 0.0) ? yw.squaredNorm() : 1.0;
+  const bool polynomial_data =
+      (sw.asDiagonal() * yr).squaredNorm() <= 1e-26 * yscale2 || yw.squaredNorm() == 0.0;
+
+  SplineSystem sys(m, u, w, yr);
+
+  // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
+  const double to_si = wmean * std::pow(T, 2.0 * m - 1.0);
+  const double two_pi = 2.0 * std::numbers::pi;
+  const double nd = static_cast<double>(n);
+  const double kd = static_cast<double>(K);
+
+  SplineReport& rep = s.report_;
+  rep.mode = options.mode;
+  rep.m = m;
+  rep.gcv_curve.name = "gcv";
+  rep.gcv_curve.x_label = "p";
+  rep.gcv_curve.y_label = "gcv";
+  std::vector<std::pair<double, double>> curve;
+
+  // Numerical reach of the normal equations: the assembled penalty loses the data term to
+  // rounding beyond roughly p_u = 10^(18.5 − 2.5m) (measured; see the header). Above it the fit is
+  // obtained from the largest stable p by the asymptotic 1/p law of the deviation from the
+  // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 at 10^(16.5 − 2.5m));
+  // otherwise the requested p is out of reach (Evaluated::ok = false).
+  const double x_num = 18.5 - 2.5 * m;
+  double last_x = std::numeric_limits<double>::quiet_NaN();
+  SplineSystem::Result last;
+  auto eval = [&](double x) -> SplineSystem::Result {
+    if (x == last_x) return last;
+    last_x = x;
+    double xf = x <= x_num ? x : x_num - 2.0;
+    for (int tries = 0;; ++tries) {
+      last = sys.Evaluate(std::pow(10.0, xf));
+      ++rep.evaluations;
+      if (last.ok || tries >= 12) break;
+      xf -= 1.0;
+    }
+    if (last.ok && xf < x) {
+      const double excess = std::max(0.0, last.trace_a - m);
+      if (excess <= 1e-2) {
+        const double shrink = std::pow(10.0, xf - x);
+        last.rss = sys.ScaleCoefficients(shrink);
+        last.trace_a = m + excess * shrink;
+      } else {
+        last.ok = false;
+      }
+    }
+    if (!last.ok && polynomial_data) {
+      // Exactly polynomial data: the fit is that polynomial for every p.
+      last.ok = true;
+      last.rss = sys.ScaleCoefficients(0.0);
+      last.trace_a = m;
+    }
+    if (!last.ok) {
+      last.rss = std::numeric_limits<double>::infinity();
+      last.trace_a = m;
+      return last;
+    }
+    last.trace_a = std::clamp(last.trace_a, static_cast<double>(m), nd);
+    const double dof = nd - last.trace_a;
+    const double gcv = dof > 0.0 ? (last.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
+                                 : std::numeric_limits<double>::infinity();
+    curve.emplace_back(std::pow(10.0, x) * to_si, gcv);
+    return last;
+  };
+  auto unreachable = [&](double x) {
+    Fail("p = " + std::to_string(std::pow(10.0, x) * to_si) + " (equivalent cutoff " +
+         std::to_string(std::pow(10.0, -x / (2.0 * m)) / (two_pi * T)) +
+         " Hz) is beyond the numerically stable range for m = " + std::to_string(m) +
+         "; use a lower m or a higher cutoff");
+  };
+  auto gcv_of = [&](const SplineSystem::Result& r) {
+    const double dof = nd - r.trace_a;
+    return dof > 0.0 ? (r.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
+                     : std::numeric_limits<double>::infinity();
+  };
+  auto risk_of = [&](const SplineSystem::Result& r) {
+    return r.rss / (nd * kd) - v + 2.0 * v * r.trace_a / nd;
+  };
+
+  // Search range in log10 p_u: from an equivalent cutoff of one cycle per (shortest) interval
+  // (interpolation) to 1/20 cycle over the record (the polynomial limit), capped where the
+  // banded system keeps ≥ 5 digits in tr(A).
+  double hmin = 1.0;
+  for (Index i = 1; i < n; ++i) hmin = std::min(hmin, u[i] - u[i - 1]);
+  hmin = std::max(hmin, 1e-3);
+  const double x_lo = -2.0 * m * std::log10(two_pi / hmin);
+  const double x_poly = -2.0 * m * std::log10(two_pi * 0.05 / static_cast<double>(n - 1));
+  const double x_hi = std::max(x_lo + 1.0, std::min(x_poly, x_num));
+
+  double x_best = 0.0;
+  switch (options.mode) {
+    case SplineMode::kGivenP:
+      x_best = std::log10(v / to_si);
+      break;
+    case SplineMode::kGivenCutoff:
+      x_best = -2.0 * m * std::log10(two_pi * v * T);
+      break;
+    case SplineMode::kGcv:
+    case SplineMode::kGivenVariance: {
+      if (polynomial_data) {
+        x_best = x_hi;
+        break;
+      }
+      auto objective = [&](double x) {
+        const auto r = eval(x);
+        return options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
+      };
+      // Coarse scan: steps of 10^0.35 in the equivalent cutoff, at most 24 points.
+      const double step0 = 0.7 * m;
+      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 24);
+      const double step = (x_hi - x_lo) / (npts - 1);
+      std::vector<double> fx(npts);
+      int ibest = 0;
+      for (int i = 0; i < npts; ++i) {
+        fx[i] = objective(x_lo + i * step);
+        if (fx[i] < fx[ibest]) ibest = i;
+      }
+      const double a = x_lo + std::max(0, ibest - 1) * step;
+      const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
+      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 2e-3,
+                             kMaxEvaluations - npts - 2);
+      break;
+    }
+    case SplineMode::kGivenDof: {
+      // tr(I − A) increases with p: bracket, then regula falsi (Illinois) in log p.
+      auto f = [&](double x) {
+        const auto r = eval(x);
+        if (!r.ok) unreachable(x);
+        return (nd - r.trace_a) - v;
+      };
+      double a = x_lo, b = x_hi;
+      double fa = f(a), fb = f(b);
+      for (int i = 0; i < 8 && fa > 0.0; ++i) fa = f(a -= 2.0 * m);
+      for (int i = 0; i < 4 && fb < 0.0; ++i) fb = f(b += 2.0 * m);
+      if (fa > 0.0) {
+        x_best = a;
+      } else if (fb < 0.0) {
+        x_best = b;
+      } else {
+        int side = 0;
+        x_best = a;
+        for (int it = 0; it < 45; ++it) {
+          double c = (a * fb - b * fa) / (fb - fa);
+          if (!(c > a && c < b)) c = 0.5 * (a + b);
+          const double fc = f(c);
+          x_best = c;
+          if (std::abs(fc) <= 1e-10 * std::max(1.0, v) || b - a < 1e-13) break;
+          if ((fc < 0.0) == (fa < 0.0)) {
+            a = c;
+            fa = fc;
+            if (side == -1) fb *= 0.5;
+            side = -1;
+          } else {
+            b = c;
+            fb = fc;
+            if (side == 1) fa *= 0.5;
+            side = 1;
+          }
+        }
+      }
+      break;
+    }
+  }
+  const SplineSystem::Result r = eval(x_best);
+  if (!r.ok) unreachable(x_best);
+  s.coefficients_ = sys.coefficients();
+
+  const double pu = std::pow(10.0, x_best);
+  const double dof = nd - r.trace_a;
+  rep.p = pu * to_si;
+  rep.msr = r.rss / (nd * kd);
+  rep.dof_residual = dof;
+  rep.gcv = gcv_of(r);
+  rep.variance_gm = dof > 0.0 ? r.rss / (kd * dof) : 0.0;
+  if (options.mode == SplineMode::kGivenVariance) {
+    rep.mse_estimate = risk_of(r);
+  } else {
+    rep.mse_estimate = dof > 0.0 ? rep.gcv - rep.variance_gm : 0.0;
+  }
+  rep.cutoff_hz = std::pow(pu, -1.0 / (2.0 * m)) / (two_pi * T);
+  std::sort(curve.begin(), curve.end());
+  curve.erase(std::unique(curve.begin(), curve.end(),
+                          [](const auto& p1, const auto& p2) { return p1.first == p2.first; }),
+              curve.end());
+  for (const auto& [px, gy] : curve) {
+    rep.gcv_curve.x.push_back(px);
+    rep.gcv_curve.y.push_back(gy);
+  }
+  s.tau_ = sys.tau();
+  return s;
+}
+
+double SmoothingSpline::EvaluateInside(double u, int set, int derivative) const {
+  const int k = 2 * m_;
+  const Index n = knots_u_.size();
+  const Index idx = std::upper_bound(knots_u_.data(), knots_u_.data() + n, u) - knots_u_.data();
+  const Index j = std::clamp<Index>(idx - 1, 0, n - 2);
+  const Index l = k - 1 + j;
+  double a[kMaxOrder];
+  for (int q = 0; q < k; ++q) a[q] = coefficients_(j + q, set);
+  DifferentiateLocal(tau_.data(), l, k, derivative, a);
+  double b[kMaxOrder];
+  BasisValues(tau_.data(), l, k - derivative, u, b);
+  double val = 0.0;
+  for (int q = 0; q < k - derivative; ++q) val += a[q] * b[q];
+  // Polynomial part Σ c_j x^j, x = 2u/(N−1) − 1: its derivative-th derivative in u.
+  const double xs = 2.0 / static_cast<double>(n - 1);
+  const double x = u * xs - 1.0;
+  double pv = 0.0;
+  double xp = 1.0;
+  for (int q = derivative; q < m_; ++q) {
+    double fac = 1.0;
+    for (int r = 0; r < derivative; ++r) fac *= (q - r);
+    pv += fac * poly_(q, set) * xp;
+    xp *= x;
+  }
+  pv *= std::pow(xs, derivative);
+  return val + pv;
+}
+
+double SmoothingSpline::Evaluate(double t, int set, int derivative) const {
+  if (set < 0 || set >= num_sets()) Fail("set index out of range: " + std::to_string(set));
+  if (derivative < 0 || derivative > 2 * m_ - 1) {
+    Fail("derivative order must be 0…2m−1 = " + std::to_string(2 * m_ - 1) + ", got " +
+         std::to_string(derivative));
+  }
+  if (!std::isfinite(t)) Fail("evaluation time is not finite");
+  const double u = (t - t0_) / scale_;
+  const double un = knots_u_[knots_u_.size() - 1];
+  double result = 0.0;
+  if (u >= 0.0 && u <= un) {
+    result = EvaluateInside(u, set, derivative);
+  } else {
+    // Natural extension: Taylor polynomial of degree m−1 at the end knot.
+    const double ue = u < 0.0 ? 0.0 : un;
+    const double du = u - ue;
+    double fact = 1.0;
+    double pw = 1.0;
+    for (int q = derivative; q < m_; ++q) {
+      result += EvaluateInside(ue, set, q) * pw / fact;
+      pw *= du;
+      fact *= (q - derivative + 1);
+    }
+  }
+  return result / std::pow(scale_, derivative);
+}
+
+Eigen::MatrixXd SmoothingSpline::EvaluateAt(const Eigen::VectorXd& times, int derivative) const {
+  Eigen::MatrixXd out(times.size(), num_sets());
+  for (Index c = 0; c < num_sets(); ++c) {
+    for (Index i = 0; i < times.size(); ++i)
+      out(i, c) = Evaluate(times[i], static_cast<int>(c), derivative);
+  }
+  return out;
+}
+
+SmoothedSignal SmoothSpline(const Eigen::VectorXd& t, const Eigen::VectorXd& y,
+                            const SplineOptions& options, int derivatives, SplineReport* report) {
+  if (derivatives < 0 || derivatives > 2 * options.m - 1) {
+    Fail("requested derivatives must be 0…2m−1, got " + std::to_string(derivatives));
+  }
+  const SmoothingSpline spline = SmoothingSpline::Fit(t, y, Eigen::VectorXd(), options);
+  SmoothedSignal out;
+  out.value = spline.EvaluateAt(t, 0).col(0);
+  for (int d = 1; d <= derivatives; ++d) out.derivatives.push_back(spline.EvaluateAt(t, d).col(0));
+  if (report) *report = spline.report();
+  return out;
+}
+
+}  // namespace kt::smoothing
