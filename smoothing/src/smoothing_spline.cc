@@ -132,7 +132,9 @@ class SplineSystem {
       bool same = have_prev;
       for (int q = 0; q < 2 * k - 1; ++q) {
         spacing[q] = tau_[l - k + 2 + q] - tau_[l - k + 1 + q];
-        if (same && std::abs(spacing[q] - prev_spacing[q]) > 1e-13 * h) same = false;
+        // Tolerance: the rounding of u itself (a few ulps of |u|), at least 1e-13 h.
+        const double tol = 1e-13 * h + 8.0 * std::numeric_limits<double>::epsilon() * tau_[l + 1];
+        if (same && std::abs(spacing[q] - prev_spacing[q]) > tol) same = false;
       }
       if (!same) {
         std::copy(spacing, spacing + 2 * k - 1, prev_spacing);
