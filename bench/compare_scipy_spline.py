@@ -2,12 +2,10 @@
 """Compare kinetrace's m = 2 smoothing spline with scipy 1.10 make_smoothing_spline.
 
 scipy minimises sum w_i (y_i - f(x_i))^2 + lam * int f''^2 (its docstring), so with unit weights
-lam equals kinetrace's p. This script writes a large non-equidistant test case, runs the
-kinetrace CLI-free helper program (built from the test-free bench helper below via a tiny C++
-driver compiled on the fly is avoided: instead we compare against values that the benchmark
-binary cannot print), so the comparison is done through a small C++ driver given on the command
-line: `compare_scipy_spline.py DRIVER` where DRIVER reads "N p" and N lines "x y" on stdin and
-prints N fitted values. Without a driver it only times scipy.
+lam equals kinetrace's p. Usage: compare_scipy_spline.py [DRIVER]. DRIVER is an optional program
+that reads "N p" and then N lines "x y" on stdin and prints the N fitted values of a given-p,
+m = 2 kinetrace fit; with it the script prints the max abs difference on N = 20000 uneven
+samples. It always times scipy (given lam, N = 20000; GCV, N = 100000).
 """
 import subprocess
 import sys
