@@ -93,187 +93,250 @@ void DifferentiateLocal(const double* tau, Index l, int k, int d, double* a) {
   }
 }
 
-// Everything about one fitting problem that does not depend on p, and the per-p evaluation.
+// Values of the d-th derivatives of the order-k B-splines nonzero on span l at u:
+// out[s] = B_{l−k+1+s}⁽ᵈ⁾(u), s = 0…k−1.
+void BasisDerivatives(const double* tau, Index l, int k, int d, double u, double* out) {
+  double low[kMaxOrder];
+  BasisValues(tau, l, k - d, u, low);
+  for (int a = 0; a < k; ++a) {
+    double coef[kMaxOrder] = {};
+    coef[a] = 1.0;
+    DifferentiateLocal(tau, l, k, d, coef);
+    double v = 0.0;
+    for (int t = 0; t < k - d; ++t) v += coef[t] * low[t];
+    out[a] = v;
+  }
+}
+
+// Everything about one fitting problem that does not depend on p, and the per-p evaluation, in
+// the generalised Reinsch form (Hutchinson & de Hoog 1985), derived as follows. For a natural
+// spline s of degree 2m−1 on the knots u₀…u_{N−1}, s⁽ᵐ⁾ is a spline of order m that vanishes
+// outside [u₀, u_{N−1}], hence s⁽ᵐ⁾ = Σⱼ γⱼ Mⱼ over the N−m order-m B-splines Mⱼ on the knots
+// uⱼ…u_{j+m}, normalised to ∫Mⱼ = 1. Peano's theorem for divided differences gives
+// ∫Mⱼ f⁽ᵐ⁾ = m!·f[uⱼ,…,u_{j+m}] =: (Qᵀf)ⱼ, so Qᵀs = Rγ with R = ∫MMᵀ (banded, half-bandwidth
+// m−1) and the penalty ∫(s⁽ᵐ⁾)² = γᵀRγ = sᵀQR⁻¹Qᵀs. Minimising Σwᵢ(yᵢ−sᵢ)² + p·sᵀQR⁻¹Qᵀs over
+// the values s gives W(y − s) = pQγ, and then Qᵀs = Rγ becomes
+//   (R + p QᵀW⁻¹Q) γ = Qᵀy,   s = y − p W⁻¹Qγ,
+// an SPD system of size N−m and half-bandwidth m whose matrices are formed from the data
+// abscissae directly (no squaring of a collocation matrix). The residual-dof trace is
+//   tr(I − A) = p tr(W⁻¹Q H⁻¹ Qᵀ) = p tr(H⁻¹ · QᵀW⁻¹Q),
+// from the band of H⁻¹ only. H is factorised as αR + βQᵀW⁻¹Q with β/α = p and
+// α + β·c = 1 (c = tr(QᵀW⁻¹Q)/tr(R)), which keeps its entries O(1) for every p.
 class SplineSystem {
  public:
   // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
   SplineSystem(int m, const Eigen::VectorXd& u, const Eigen::VectorXd& w, const Eigen::MatrixXd& y)
-      : m_(m),
-        k_(2 * m),
-        bw_(2 * m - 1),
-        n_(u.size()),
-        nb_(u.size() + 2 * m - 2),
-        u_(u),
-        w_(w),
-        y_(y) {
-    const int k = k_;
-    const int s = bw_ + 1;
-    tau_.resize(nb_ + k);
-    for (int i = 0; i < k; ++i) {
-      tau_[i] = u[0];
-      tau_[nb_ + i] = u[n_ - 1];
+      : m_(m), st_(m + 1), n_(u.size()), nq_(u.size() - m), w_(w), y_(y) {
+    const int s = st_;
+    q_.resize(nq_ * s);
+    double fact = 1.0;
+    for (int i = 2; i <= m; ++i) fact *= i;
+    for (Index j = 0; j < nq_; ++j) {
+      for (int k = 0; k <= m; ++k) {
+        double d = 1.0;
+        for (int l = 0; l <= m; ++l) {
+          if (l != k) d *= u[j + k] - u[j + l];
+        }
+        q_[j * s + k] = fact / d;
+      }
     }
-    for (Index i = 1; i + 1 < n_; ++i) tau_[k - 1 + i] = u[i];
-    g_.assign(nb_ * s, 0.0);
-    omega_.assign(nb_ * s, 0.0);
-    basis_.resize(n_ * k);
-    rhs_.setZero(nb_, y.cols());
-
+    // R: Gauss–Legendre with m points per knot interval (exact for the degree 2m−2 integrand).
+    // Knots padded by unit steps so that the recursion may touch B-splines outside 0…N−m−1,
+    // which are discarded.
+    std::vector<double> tau(n_ + 2 * m);
+    for (Index i = 0; i < n_; ++i) tau[m + i] = u[i];
+    for (int k = 0; k < m; ++k) {
+      tau[m - 1 - k] = u[0] - (k + 1);
+      tau[m + n_ + k] = u[n_ - 1] + (k + 1);
+    }
+    r_.assign(nq_ * s, 0.0);
     double gx[kMaxM], gw[kMaxM];
     GaussLegendre01(m, gx, gw);
-    // Element data depend only on the local knot spacings; equidistant stretches reuse them.
-    double spacing[2 * kMaxOrder], prev_spacing[2 * kMaxOrder];
-    bool have_prev = false;
-    double elem[kMaxOrder * kMaxOrder];
-    double bdata[kMaxOrder];
-    for (Index j = 0; j + 1 < n_; ++j) {
-      const Index l = k - 1 + j;
-      const double h = tau_[l + 1] - tau_[l];
-      bool same = have_prev;
-      for (int q = 0; q < 2 * k - 1; ++q) {
-        spacing[q] = tau_[l - k + 2 + q] - tau_[l - k + 1 + q];
-        // Tolerance: the rounding of u itself (a few ulps of |u|), at least 1e-13 h.
-        const double tol = 1e-13 * h + 8.0 * std::numeric_limits<double>::epsilon() * tau_[l + 1];
-        if (same && std::abs(spacing[q] - prev_spacing[q]) > tol) same = false;
-      }
-      if (!same) {
-        std::copy(spacing, spacing + 2 * k - 1, prev_spacing);
-        have_prev = true;
-        // Ω element: Σ_q w_q h B_a⁽ᵐ⁾(u_q) B_b⁽ᵐ⁾(u_q).
-        std::fill(elem, elem + k * k, 0.0);
-        double dmat[kMaxOrder * kMaxOrder];  // dmat[a·(k−m) + s]: B_a⁽ᵐ⁾ in order-(k−m) basis
-        for (int a = 0; a < k; ++a) {
-          double coef[kMaxOrder] = {};
-          coef[a] = 1.0;
-          DifferentiateLocal(tau_.data(), l, k, m, coef);
-          for (int t = 0; t < k - m; ++t) dmat[a * (k - m) + t] = coef[t];
+    for (Index i = 0; i + 1 < n_; ++i) {
+      const double h = u[i + 1] - u[i];
+      for (int g = 0; g < m; ++g) {
+        double v[kMaxOrder];
+        BasisValues(tau.data(), m + i, m, u[i] + h * gx[g], v);
+        for (int a = 0; a < m; ++a) {
+          const Index j = i - m + 1 + a;
+          v[a] = (j >= 0 && j < nq_) ? v[a] * m / (u[j + m] - u[j]) : 0.0;
         }
-        for (int q = 0; q < m; ++q) {
-          const double uq = tau_[l] + h * gx[q];
-          double low[kMaxOrder];
-          BasisValues(tau_.data(), l, k - m, uq, low);
-          double dm[kMaxOrder];
-          for (int a = 0; a < k; ++a) {
-            double v = 0.0;
-            for (int t = 0; t < k - m; ++t) v += dmat[a * (k - m) + t] * low[t];
-            dm[a] = v;
-          }
-          for (int a = 0; a < k; ++a) {
-            for (int b = 0; b <= a; ++b) elem[a * k + b] += gw[q] * h * dm[a] * dm[b];
-          }
+        const double wq = gw[g] * h;
+        for (int a = 0; a < m; ++a) {
+          if (v[a] == 0.0) continue;
+          const Index ja = i - m + 1 + a;
+          for (int b = 0; b <= a; ++b) r_[ja * s + (a - b)] += wq * v[a] * v[b];
         }
-        BasisValues(tau_.data(), l, k, tau_[l], bdata);
-      }
-      for (int a = 0; a < k; ++a) {
-        for (int b = 0; b <= a; ++b) omega_[(j + a) * s + (a - b)] += elem[a * k + b];
-      }
-      std::copy(bdata, bdata + k, basis_.data() + j * k);
-    }
-    // The last datum sits at the right end of the last span.
-    BasisValues(tau_.data(), k - 1 + n_ - 2, k, tau_[k - 1 + n_ - 1], basis_.data() + (n_ - 1) * k);
-    for (Index i = 0; i < n_; ++i) {
-      const Index f = First(i);
-      const double* bv = basis_.data() + i * k;
-      for (int a = 0; a < k; ++a) {
-        for (int b = 0; b <= a; ++b) g_[(f + a) * s + (a - b)] += w[i] * bv[a] * bv[b];
-        for (Index c = 0; c < y.cols(); ++c) rhs_(f + a, c) += w[i] * bv[a] * y(i, c);
       }
     }
-    ldl_.resize(nb_ * s);
-    zband_.resize(nb_ * s);
-    coef_.resize(nb_, y.cols());
+    // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
+    qwq_.assign(nq_ * s, 0.0);
+    for (Index j = 0; j < nq_; ++j) {
+      for (int d = 0; d <= std::min<Index>(m, j); ++d) {
+        double acc = 0.0;
+        for (int k = 0; k + d <= m; ++k) acc += q_[j * s + k] * q_[(j - d) * s + k + d] / w[j + k];
+        qwq_[j * s + d] = acc;
+      }
+    }
+    double tq = 0.0, tr = 0.0;
+    for (Index j = 0; j < nq_; ++j) {
+      tq += qwq_[j * s];
+      tr += r_[j * s];
+    }
+    c_ = tq / tr;
+    rhs_.setZero(nq_, y.cols());
+    for (Index c = 0; c < y.cols(); ++c) {
+      for (Index j = 0; j < nq_; ++j) {
+        double acc = 0.0;
+        for (int k = 0; k <= m; ++k) acc += q_[j * s + k] * y(j + k, c);
+        rhs_(j, c) = acc;
+      }
+    }
+    ldl_.resize(nq_ * s);
+    zband_.resize(nq_ * s);
+    gamma_.resize(nq_);
+    resid_.resize(n_);
+    fit_.resize(n_, y.cols());
   }
 
   struct Result {
     bool ok = false;
     double rss = 0.0;      // Σ_sets Σᵢ wᵢ rᵢ²
     double trace_a = 0.0;  // tr(A)
+    double dof = 0.0;      // tr(I − A), computed directly (no cancellation)
   };
 
-  // Solves for the given p (in u-units); coefficients() then holds the spline part.
+  // Solves for the given p (in u-units); fit() then holds the fitted values (deflated data).
   Result Evaluate(double p) {
-    switch (bw_) {
+    switch (m_) {
       case 1:
         return EvaluateT<1>(p);
+      case 2:
+        return EvaluateT<2>(p);
       case 3:
         return EvaluateT<3>(p);
-      case 5:
-        return EvaluateT<5>(p);
-      case 7:
-        return EvaluateT<7>(p);
+      case 4:
+        return EvaluateT<4>(p);
       default:
-        return EvaluateT<9>(p);
+        return EvaluateT<5>(p);
     }
   }
 
-  const Eigen::MatrixXd& coefficients() const { return coef_; }
+  // The natural scale of p in u-units: tr(R)/tr(QᵀW⁻¹Q).
+  double PScale() const { return 1.0 / c_; }
 
-  // Multiplies the current coefficients by f and returns the new weighted RSS.
-  double ScaleCoefficients(double f) {
-    coef_ *= f;
-    const int k = k_;
+  const Eigen::MatrixXd& fit() const { return fit_; }
+
+  // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
+  // asymptotic 1/p law of the deviation from the polynomial).
+  double ScaleFit(double f) {
+    fit_ *= f;
     double rss = 0.0;
-    for (Index c = 0; c < coef_.cols(); ++c) {
+    for (Index c = 0; c < fit_.cols(); ++c) {
       for (Index i = 0; i < n_; ++i) {
-        const double* bv = basis_.data() + i * k;
-        double fit = 0.0;
-        for (int a = 0; a < k; ++a) fit += bv[a] * coef_(First(i) + a, c);
-        const double e = y_(i, c) - fit;
+        const double e = y_(i, c) - fit_(i, c);
         rss += w_[i] * e * e;
       }
     }
     return rss;
   }
-  const std::vector<double>& tau() const { return tau_; }
-  Index num_basis() const { return nb_; }
-  // tr(Ω) / tr(G): the natural scale of p in u-units.
-  double PenaltyToDataRatio() const {
-    double to = 0.0, tg = 0.0;
-    for (Index i = 0; i < nb_; ++i) {
-      to += omega_[i * (bw_ + 1)];
-      tg += g_[i * (bw_ + 1)];
-    }
-    return to / tg;
-  }
 
  private:
-  Index First(Index i) const { return std::min<Index>(i, n_ - 2); }
-
   template <int W>
   Result EvaluateT(double p) {
+    constexpr int S = W + 1;
     Result r;
-    if (!internal::FactorBand<W>(g_.data(), omega_.data(), p, nb_, ldl_.data())) return r;
-    r.trace_a = internal::InverseBandTrace<W>(ldl_.data(), g_.data(), nb_, zband_.data());
-    constexpr int k = W + 1;
-    for (Index c = 0; c < coef_.cols(); ++c) {
-      double* x = coef_.col(c).data();
-      std::copy(rhs_.col(c).data(), rhs_.col(c).data() + nb_, x);
-      internal::SolveBand<W>(ldl_.data(), nb_, x);
+    const double pt = p * c_;
+    const double alpha = 1.0 / (1.0 + pt);
+    const double beta = p / (1.0 + pt);
+    if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) return r;
+    r.dof = beta * internal::InverseBandTrace<W>(ldl_.data(), qwq_.data(), nq_, zband_.data());
+    r.trace_a = static_cast<double>(n_) - r.dof;
+    for (Index c = 0; c < fit_.cols(); ++c) {
+      double* g = gamma_.data();
+      std::copy(rhs_.col(c).data(), rhs_.col(c).data() + nq_, g);
+      internal::SolveBand<W>(ldl_.data(), nq_, g);
+      double* e = resid_.data();
+      std::fill(e, e + n_, 0.0);
+      const double* q = q_.data();
+      for (Index j = 0; j < nq_; ++j) {
+        const double gj = g[j];
+        for (int k = 0; k < S; ++k) e[j + k] += q[j * S + k] * gj;
+      }
       const double* yc = y_.col(c).data();
+      double* fc = fit_.col(c).data();
       double rss = 0.0;
       for (Index i = 0; i < n_; ++i) {
-        const double* bv = basis_.data() + i * k;
-        const double* xc = x + First(i);
-        double f = 0.0;
-        for (int a = 0; a < k; ++a) f += bv[a] * xc[a];
-        const double e = yc[i] - f;
-        rss += w_[i] * e * e;
+        const double ei = beta * e[i] / w_[i];
+        fc[i] = yc[i] - ei;
+        rss += w_[i] * ei * ei;
       }
       r.rss += rss;
     }
-    r.ok = std::isfinite(r.rss) && std::isfinite(r.trace_a);
+    r.ok = std::isfinite(r.rss) && std::isfinite(r.dof);
     return r;
   }
 
-  int m_, k_, bw_;
-  Index n_, nb_;
-  const Eigen::VectorXd& u_;
+  int m_, st_;
+  Index n_, nq_;
   const Eigen::VectorXd& w_;
   const Eigen::MatrixXd& y_;
-  std::vector<double> tau_;
-  std::vector<double> g_, omega_, basis_, ldl_, zband_;
-  Eigen::MatrixXd rhs_, coef_;
+  double c_ = 1.0;
+  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, resid_;
+  Eigen::MatrixXd rhs_, fit_;
 };
+
+// The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
+// natural spline of degree 2m−1 that interpolates the values f (N×K) at the knots u: N
+// interpolation conditions and s⁽ʲ⁾ = 0 at both ends for j = m…2m−2, one banded LU with
+// partial pivoting, O(N·m²).
+Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
+                                   const Eigen::MatrixXd& f) {
+  const int k = 2 * m;
+  const Index n = u.size();
+  const Index nb = n + k - 2;
+  const int kl = std::max(1, k - 2), ku = kl;
+  const Index ld = 2 * kl + ku + 1;
+  std::vector<double> ab(ld * nb, 0.0);
+  std::vector<Index> piv(nb);
+  auto put = [&](Index row, Index col0, const double* v) {
+    for (int a = 0; a < k; ++a) {
+      if (v[a] != 0.0) ab[(kl + ku + row - (col0 + a)) + (col0 + a) * ld] = v[a];
+    }
+  };
+  // Row order (keeps the matrix banded): interpolation at u₀, the m−1 end conditions at u₀,
+  // interpolation at u₁…u_{N−2}, the end conditions at u_{N−1}, interpolation at u_{N−1}.
+  double v[kMaxOrder];
+  BasisValues(tau.data(), k - 1, k, u[0], v);
+  put(0, 0, v);
+  for (int r = 1; r < m; ++r) {
+    BasisDerivatives(tau.data(), k - 1, k, m - 1 + r, u[0], v);
+    put(r, 0, v);
+  }
+  for (Index i = 1; i + 1 < n; ++i) {
+    BasisValues(tau.data(), k - 1 + i, k, u[i], v);
+    put(m - 1 + i, i, v);
+  }
+  const Index last = k - 1 + n - 2;
+  for (int r = 0; r + 1 < m; ++r) {
+    BasisDerivatives(tau.data(), last, k, m + r, u[n - 1], v);
+    put(n + m - 2 + r, n - 2, v);
+  }
+  BasisValues(tau.data(), last, k, u[n - 1], v);
+  put(nb - 1, n - 2, v);
+  if (!internal::FactorGeneralBand(nb, kl, ku, ab.data(), piv.data())) {
+    throw Error::Usage("smoothing spline: singular natural interpolation system");
+  }
+  Eigen::MatrixXd coef = Eigen::MatrixXd::Zero(nb, f.cols());
+  for (Index c = 0; c < f.cols(); ++c) {
+    double* x = coef.col(c).data();
+    x[0] = f(0, c);
+    for (Index i = 1; i + 1 < n; ++i) x[m - 1 + i] = f(i, c);
+    x[nb - 1] = f(n - 1, c);
+    internal::SolveGeneralBand(nb, kl, ku, ab.data(), piv.data(), x);
+  }
+  return coef;
+}
 
 // Brent's minimisation (golden section with parabolic steps) of f on [a, b] to abscissa
 // tolerance tol, at most max_eval evaluations. Returns the best abscissa found.
@@ -465,12 +528,12 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   rep.gcv_curve.y_label = "gcv";
   std::vector<std::pair<double, double>> curve;
 
-  // Numerical reach of the normal equations: the assembled penalty loses the data term to
-  // rounding beyond roughly p_u = 10^(18.5 − 2.5m) (measured; see the header). Above it the fit is
-  // obtained from the largest stable p by the asymptotic 1/p law of the deviation from the
-  // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 at 10^(16.5 − 2.5m));
-  // otherwise the requested p is out of reach (Evaluated::ok = false).
-  const double x_num = 18.5 - 2.5 * m;
+  // Numerical reach: the factorised matrix is αR + βQᵀW⁻¹Q; beyond p̃ = p·c ≈ 1e12 the rounding
+  // of the (large, cancelling) βQᵀW⁻¹Q entries exceeds 1e−4 of the αR part. Above it the fit
+  // is obtained from p̃ = 1e10 by the asymptotic 1/p law of the deviation from the
+  // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
+  // the requested p is out of reach (Result::ok = false).
+  const double x_num = 12.0 + std::log10(sys.PScale());
   double last_x = std::numeric_limits<double>::quiet_NaN();
   SplineSystem::Result last;
   auto eval = [&](double x) -> SplineSystem::Result {
@@ -487,8 +550,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       const double excess = std::max(0.0, last.trace_a - m);
       if (excess <= 1e-2) {
         const double shrink = std::pow(10.0, xf - x);
-        last.rss = sys.ScaleCoefficients(shrink);
+        last.rss = sys.ScaleFit(shrink);
         last.trace_a = m + excess * shrink;
+        last.dof = nd - last.trace_a;
       } else {
         last.ok = false;
       }
@@ -496,16 +560,19 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     if (!last.ok && polynomial_data) {
       // Exactly polynomial data: the fit is that polynomial for every p.
       last.ok = true;
-      last.rss = sys.ScaleCoefficients(0.0);
+      last.rss = sys.ScaleFit(0.0);
       last.trace_a = m;
+      last.dof = nd - m;
     }
     if (!last.ok) {
       last.rss = std::numeric_limits<double>::infinity();
       last.trace_a = m;
+      last.dof = nd - m;
       return last;
     }
+    last.dof = std::clamp(last.dof, 0.0, nd - m);
     last.trace_a = std::clamp(last.trace_a, static_cast<double>(m), nd);
-    const double dof = nd - last.trace_a;
+    const double dof = last.dof;
     const double gcv = dof > 0.0 ? (last.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
                                  : std::numeric_limits<double>::infinity();
     curve.emplace_back(std::pow(10.0, x) * to_si, gcv);
@@ -518,7 +585,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
          "; use a lower m or a higher cutoff");
   };
   auto gcv_of = [&](const SplineSystem::Result& r) {
-    const double dof = nd - r.trace_a;
+    const double dof = r.dof;
     return dof > 0.0 ? (r.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
                      : std::numeric_limits<double>::infinity();
   };
@@ -575,7 +642,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       auto f = [&](double x) {
         const auto r = eval(x);
         if (!r.ok) unreachable(x);
-        return (nd - r.trace_a) - v;
+        return r.dof - v;
       };
       double a = x_lo, b = x_hi;
       double fa = f(a), fb = f(b);
@@ -612,10 +679,20 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   }
   const SplineSystem::Result r = eval(x_best);
   if (!r.ok) unreachable(x_best);
-  s.coefficients_ = sys.coefficients();
+  // The B-spline representation of the natural spline through the fitted values.
+  {
+    const int k = 2 * m;
+    s.tau_.resize(n + 2 * k - 2);
+    for (int i = 0; i < k; ++i) {
+      s.tau_[i] = u[0];
+      s.tau_[n + k - 2 + i] = u[n - 1];
+    }
+    for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
+    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
+  }
 
   const double pu = std::pow(10.0, x_best);
-  const double dof = nd - r.trace_a;
+  const double dof = r.dof;
   rep.p = pu * to_si;
   rep.msr = r.rss / (nd * kd);
   rep.dof_residual = dof;
@@ -635,7 +712,6 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     rep.gcv_curve.x.push_back(px);
     rep.gcv_curve.y.push_back(gy);
   }
-  s.tau_ = sys.tau();
   return s;
 }
 

@@ -7,15 +7,18 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
+#include <utility>
 
 namespace kt::smoothing::internal {
 
-// LDLᵀ of H = G + p·Ω (both lower bands as above). On return ldl[i·(W+1)] = D(i) and
+// LDLᵀ of H = a·G + b·Ω (both lower bands as above). On return ldl[i·(W+1)] = D(i) and
 // ldl[i·(W+1) + d] = L(i, i−d) for d ≥ 1 (L unit lower triangular). Returns false when a pivot
 // is not positive (H not numerically positive definite).
 template <int W>
-bool FactorBand(const double* g, const double* omega, double p, std::ptrdiff_t n, double* ldl) {
+bool FactorBand(const double* g, double a, const double* omega, double b, std::ptrdiff_t n,
+                double* ldl) {
   constexpr int S = W + 1;
   double t[W > 0 ? W : 1];  // t[j - lo] = L(i, j)·D(j) (the unscaled row)
   for (std::ptrdiff_t i = 0; i < n; ++i) {
@@ -25,12 +28,12 @@ bool FactorBand(const double* g, const double* omega, double p, std::ptrdiff_t n
     const double* orow = omega + i * S;
     for (std::ptrdiff_t j = lo; j < i; ++j) {
       const double* jrow = ldl + j * S;
-      double s = grow[i - j] + p * orow[i - j];
+      double s = a * grow[i - j] + b * orow[i - j];
       for (std::ptrdiff_t k = lo; k < j; ++k) s -= t[k - lo] * jrow[j - k];
       t[j - lo] = s;
       row[i - j] = s / jrow[0];
     }
-    double dii = grow[0] + p * orow[0];
+    double dii = a * grow[0] + b * orow[0];
     for (std::ptrdiff_t k = lo; k < i; ++k) dii -= t[k - lo] * row[i - k];
     if (!(dii > 0.0)) return false;
     row[0] = dii;
@@ -91,6 +94,63 @@ double InverseBandTrace(const double* ldl, const double* mband, std::ptrdiff_t n
     trace += acc;
   }
   return trace;
+}
+
+// LU factorisation with partial pivoting of a general n×n band matrix with kl sub- and ku
+// super-diagonals, stored column-major as LAPACK's gbtrf does: A(i, j) is
+// ab[(kl + ku + i − j) + j·ld], ld = 2·kl + ku + 1 (the top kl rows hold the fill-in of the
+// row interchanges and must be 0 on entry). piv[j] = row swapped with j. Returns false when the
+// matrix is singular (a zero pivot column).
+inline bool FactorGeneralBand(std::ptrdiff_t n, int kl, int ku, double* ab, std::ptrdiff_t* piv) {
+  const std::ptrdiff_t ld = 2 * kl + ku + 1;
+  auto at = [&](std::ptrdiff_t i, std::ptrdiff_t j) -> double& {
+    return ab[(kl + ku + i - j) + j * ld];
+  };
+  std::ptrdiff_t ju = 0;  // last column touched by U so far
+  for (std::ptrdiff_t j = 0; j < n; ++j) {
+    const std::ptrdiff_t km = std::min<std::ptrdiff_t>(kl, n - 1 - j);
+    std::ptrdiff_t p = 0;
+    double best = std::abs(at(j, j));
+    for (std::ptrdiff_t r = 1; r <= km; ++r) {
+      if (std::abs(at(j + r, j)) > best) {
+        best = std::abs(at(j + r, j));
+        p = r;
+      }
+    }
+    piv[j] = j + p;
+    if (!(best > 0.0)) return false;
+    ju = std::max(ju, std::min<std::ptrdiff_t>(j + ku + p, n - 1));
+    if (p != 0) {
+      for (std::ptrdiff_t c = j; c <= ju; ++c) std::swap(at(j, c), at(j + p, c));
+    }
+    const double inv = 1.0 / at(j, j);
+    for (std::ptrdiff_t r = 1; r <= km; ++r) at(j + r, j) *= inv;
+    for (std::ptrdiff_t c = j + 1; c <= ju; ++c) {
+      const double u = at(j, c);
+      if (u == 0.0) continue;
+      for (std::ptrdiff_t r = 1; r <= km; ++r) at(j + r, c) -= at(j + r, j) * u;
+    }
+  }
+  return true;
+}
+
+// Solves A x = b in place with the factor of FactorGeneralBand.
+inline void SolveGeneralBand(std::ptrdiff_t n, int kl, int ku, const double* ab,
+                             const std::ptrdiff_t* piv, double* x) {
+  const std::ptrdiff_t ld = 2 * kl + ku + 1;
+  auto at = [&](std::ptrdiff_t i, std::ptrdiff_t j) { return ab[(kl + ku + i - j) + j * ld]; };
+  for (std::ptrdiff_t j = 0; j < n; ++j) {
+    if (piv[j] != j) std::swap(x[j], x[piv[j]]);
+    const std::ptrdiff_t km = std::min<std::ptrdiff_t>(kl, n - 1 - j);
+    for (std::ptrdiff_t r = 1; r <= km; ++r) x[j + r] -= at(j + r, j) * x[j];
+  }
+  const std::ptrdiff_t wu = kl + ku;
+  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
+    double s = x[i];
+    const std::ptrdiff_t cmax = std::min<std::ptrdiff_t>(n - 1, i + wu);
+    for (std::ptrdiff_t c = i + 1; c <= cmax; ++c) s -= at(i, c) * x[c];
+    x[i] = s / at(i, i);
+  }
 }
 
 }  // namespace kt::smoothing::internal
