@@ -1,0 +1,156 @@
+// Internal: banded symmetric kernels used by the smoothing spline (not installed).
+//
+// Storage: a symmetric positive definite n×n matrix of half-bandwidth W is kept as its lower
+// band, row-major and contiguous: band[i·(W+1) + d] = A(i, i−d), d = 0…W (entries with i−d < 0
+// are unused and must be 0).
+#pragma once
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <utility>
+
+namespace kt::smoothing::internal {
+
+// LDLᵀ of H = a·G + b·Ω (both lower bands as above). On return ldl[i·(W+1)] = D(i) and
+// ldl[i·(W+1) + d] = L(i, i−d) for d ≥ 1 (L unit lower triangular). Returns false when a pivot
+// is not positive (H not numerically positive definite).
+template <int W>
+bool FactorBand(const double* g, double a, const double* omega, double b, std::ptrdiff_t n,
+                double* ldl) {
+  constexpr int S = W + 1;
+  double t[W > 0 ? W : 1];  // t[j - lo] = L(i, j)·D(j) (the unscaled row)
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const std::ptrdiff_t lo = std::max<std::ptrdiff_t>(0, i - W);
+    double* row = ldl + i * S;
+    const double* grow = g + i * S;
+    const double* orow = omega + i * S;
+    for (std::ptrdiff_t j = lo; j < i; ++j) {
+      const double* jrow = ldl + j * S;
+      double s = a * grow[i - j] + b * orow[i - j];
+      for (std::ptrdiff_t k = lo; k < j; ++k) s -= t[k - lo] * jrow[j - k];
+      t[j - lo] = s;
+      row[i - j] = s / jrow[0];
+    }
+    double dii = a * grow[0] + b * orow[0];
+    for (std::ptrdiff_t k = lo; k < i; ++k) dii -= t[k - lo] * row[i - k];
+    if (!(dii > 0.0)) return false;
+    row[0] = dii;
+  }
+  return true;
+}
+
+// Solves H x = b in place (b → x) for one right-hand side, with the factor from FactorBand.
+template <int W>
+void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
+  constexpr int S = W + 1;
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    const double* row = ldl + i * S;
+    const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, i);
+    double s = x[i];
+    for (std::ptrdiff_t d = 1; d <= dmax; ++d) s -= row[d] * x[i - d];
+    x[i] = s;
+  }
+  for (std::ptrdiff_t i = 0; i < n; ++i) x[i] /= ldl[i * S];
+  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
+    const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, n - 1 - i);
+    double s = x[i];
+    for (std::ptrdiff_t d = 1; d <= dmax; ++d) s -= ldl[(i + d) * S + d] * x[i + d];
+    x[i] = s;
+  }
+}
+
+// The band of Z = H⁻¹ (Hutchinson & de Hoog 1985, Erisman & Tinney 1975): from H = LDLᵀ,
+// Z = D⁻¹L⁻¹ + (I − Lᵀ)Z, so for j ≥ i
+//   Z(i, j) = δᵢⱼ/D(i) − Σ_{k=i+1}^{i+W} L(k, i) Z(k, j),
+// which for |i − j| ≤ W needs only band entries of rows below i. Evaluated from i = n−1 down.
+// zband[i·(W+1) + d] = Z(i, i+d) (upper band). Returns tr(Z·M) for a symmetric banded M (lower
+// band storage as above), i.e. Σᵢ Z(i,i)M(i,i) + 2 Σ_{d≥1} Z(i,i+d) M(i+d,i).
+template <int W>
+double InverseBandTrace(const double* ldl, const double* mband, std::ptrdiff_t n, double* zband) {
+  constexpr int S = W + 1;
+  double trace = 0.0;
+  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
+    const std::ptrdiff_t kmax = std::min<std::ptrdiff_t>(W, n - 1 - i);  // rows i+1 … i+kmax
+    double* zi = zband + i * S;
+    double lcol[W > 0 ? W : 1];  // lcol[k-1] = L(i+k, i)
+    for (std::ptrdiff_t k = 1; k <= kmax; ++k) lcol[k - 1] = ldl[(i + k) * S + k];
+    for (std::ptrdiff_t d = kmax; d >= 1; --d) {
+      // Z(i, i+d) = −Σ_k L(i+k, i) Z(i+k, i+d); Z(i+k, i+d) = Z(min, max) by symmetry.
+      double s = 0.0;
+      for (std::ptrdiff_t k = 1; k <= kmax; ++k) {
+        const double z = k <= d ? zband[(i + k) * S + (d - k)] : zband[(i + d) * S + (k - d)];
+        s -= lcol[k - 1] * z;
+      }
+      zi[d] = s;
+    }
+    for (std::ptrdiff_t d = kmax + 1; d <= W; ++d) zi[d] = 0.0;
+    double zii = 1.0 / ldl[i * S];
+    for (std::ptrdiff_t k = 1; k <= kmax; ++k) zii -= lcol[k - 1] * zi[k];
+    zi[0] = zii;
+    double acc = zii * mband[i * S];
+    for (std::ptrdiff_t d = 1; d <= kmax; ++d) acc += 2.0 * zi[d] * mband[(i + d) * S + d];
+    trace += acc;
+  }
+  return trace;
+}
+
+// LU factorisation with partial pivoting of a general n×n band matrix with kl sub- and ku
+// super-diagonals, stored column-major as LAPACK's gbtrf does: A(i, j) is
+// ab[(kl + ku + i − j) + j·ld], ld = 2·kl + ku + 1 (the top kl rows hold the fill-in of the
+// row interchanges and must be 0 on entry). piv[j] = row swapped with j. Returns false when the
+// matrix is singular (a zero pivot column).
+inline bool FactorGeneralBand(std::ptrdiff_t n, int kl, int ku, double* ab, std::ptrdiff_t* piv) {
+  const std::ptrdiff_t ld = 2 * kl + ku + 1;
+  auto at = [&](std::ptrdiff_t i, std::ptrdiff_t j) -> double& {
+    return ab[(kl + ku + i - j) + j * ld];
+  };
+  std::ptrdiff_t ju = 0;  // last column touched by U so far
+  for (std::ptrdiff_t j = 0; j < n; ++j) {
+    const std::ptrdiff_t km = std::min<std::ptrdiff_t>(kl, n - 1 - j);
+    std::ptrdiff_t p = 0;
+    double best = std::abs(at(j, j));
+    for (std::ptrdiff_t r = 1; r <= km; ++r) {
+      if (std::abs(at(j + r, j)) > best) {
+        best = std::abs(at(j + r, j));
+        p = r;
+      }
+    }
+    piv[j] = j + p;
+    if (!(best > 0.0)) return false;
+    ju = std::max(ju, std::min<std::ptrdiff_t>(j + ku + p, n - 1));
+    if (p != 0) {
+      for (std::ptrdiff_t c = j; c <= ju; ++c) std::swap(at(j, c), at(j + p, c));
+    }
+    const double inv = 1.0 / at(j, j);
+    for (std::ptrdiff_t r = 1; r <= km; ++r) at(j + r, j) *= inv;
+    for (std::ptrdiff_t c = j + 1; c <= ju; ++c) {
+      const double u = at(j, c);
+      if (u == 0.0) continue;
+      for (std::ptrdiff_t r = 1; r <= km; ++r) at(j + r, c) -= at(j + r, j) * u;
+    }
+  }
+  return true;
+}
+
+// Solves A x = b in place with the factor of FactorGeneralBand.
+inline void SolveGeneralBand(std::ptrdiff_t n, int kl, int ku, const double* ab,
+                             const std::ptrdiff_t* piv, double* x) {
+  const std::ptrdiff_t ld = 2 * kl + ku + 1;
+  auto at = [&](std::ptrdiff_t i, std::ptrdiff_t j) { return ab[(kl + ku + i - j) + j * ld]; };
+  for (std::ptrdiff_t j = 0; j < n; ++j) {
+    if (piv[j] != j) std::swap(x[j], x[piv[j]]);
+    const std::ptrdiff_t km = std::min<std::ptrdiff_t>(kl, n - 1 - j);
+    for (std::ptrdiff_t r = 1; r <= km; ++r) x[j + r] -= at(j + r, j) * x[j];
+  }
+  const std::ptrdiff_t wu = kl + ku;
+  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
+    double s = x[i];
+    const std::ptrdiff_t cmax = std::min<std::ptrdiff_t>(n - 1, i + wu);
+    for (std::ptrdiff_t c = i + 1; c <= cmax; ++c) s -= at(i, c) * x[c];
+    x[i] = s / at(i, i);
+  }
+}
+
+}  // namespace kt::smoothing::internal
