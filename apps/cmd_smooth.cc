@@ -203,6 +203,12 @@ int SmoothSignalTable(const SmoothOptions& o, const SeriesSmoothingOptions& so,
   if (!o.weights_column.empty() && weights.size() == 0) {
     throw Error::Usage("no column '" + o.weights_column + "' in " + o.in);
   }
+  if (weights.size() != 0 && so.method != Method::kSpline && so.method != Method::kPolynomial) {
+    std::cerr << "smooth: note: the " << smoothing::MethodName(so.method)
+              << " filter does not use sample weights; column '" << o.weights_column
+              << "' is ignored\n";
+    (*report)["weights_ignored"] = true;
+  }
   if (signals.empty()) throw Error::BadInput(o.in, "no signal columns");
   std::vector<double> times(t.data(), t.data() + t.size());
 

@@ -265,8 +265,8 @@ TEST(CliSmooth, ButterworthWithAutomaticCutoffReportsIt) {
   const std::string in = WriteSignalCsv(tmp);
   for (const char* sel : {"gcv", "challis", "challis1999", "winter", "snr"}) {
     const RunResult r = RunKinetrace("smooth " + Quote(in) + " " + Quote(tmp.file("b.csv")) +
-                                     " --method butterworth --selector " + sel + " --report " +
-                                     Quote(tmp.file("b.json")));
+                                     " --weights-column w --method butterworth --selector " + sel +
+                                     " --report " + Quote(tmp.file("b.json")));
     ASSERT_EQ(r.exit_code, 0) << sel << r.all;
     std::ifstream rep(tmp.file("b.json"));
     const nlohmann::json j = nlohmann::json::parse(rep);
