@@ -1,7 +1,7 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Compare kinetrace's dual-pass Butterworth with scipy.signal.butter + filtfilt.
 
-Usage: python3 bench/compare_scipy_butterworth.py [path/to/kt_bench]   (default build/bench/kt_bench)
+Usage: /usr/bin/python3 bench/compare_scipy_butterworth.py [path/to/kt_bench]   (default build/bench/kt_bench)
 
 1. Values: writes a long test signal and a list of cases (orders 2 and 4, several cutoffs, both
    pad-length conventions) to a temporary folder, lets kt_bench filter them (its
