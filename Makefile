@@ -3,12 +3,21 @@ BUILD_DIR ?= build
 JOBS ?= 2
 CMAKE_FLAGS ?=
 
-.PHONY: all deps configure build test demo fuzz sanitize install format clean
+.PHONY: all deps bench-deps bench configure build test demo fuzz sanitize install format clean
 
 all: build
 
 deps:
 	@bash scripts/install-deps.sh
+
+# Also the packages of the scipy comparison scripts in bench/.
+bench-deps:
+	@bash scripts/install-deps.sh --bench
+
+# Benchmarks and comparison tables (numbers go into bench/README.md).
+bench: bench-deps build
+	@$(BUILD_DIR)/bench/kt_bench --benchmark_min_time=1
+	@$(BUILD_DIR)/bench/kt_pezzack_table
 
 configure:
 	@cmake -S . -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) --log-level=WARNING

@@ -20,6 +20,17 @@ PACKAGES=(
   libbenchmark-dev
 )
 
+# Only for the comparison scripts in bench/ (`scripts/install-deps.sh --bench`).
+BENCH_PACKAGES=(
+  python3-numpy
+  python3-scipy
+)
+
+if [[ "${1:-}" == "--bench" ]]; then
+  PACKAGES+=("${BENCH_PACKAGES[@]}")
+  shift
+fi
+
 if [[ "${1:-}" == "--list" ]]; then
   printf '%s\n' "${PACKAGES[@]}"
   exit 0
