@@ -46,6 +46,7 @@ struct SmoothOptions {
   std::string report;
   std::string weights_column;
   std::string derivatives_out;
+  int threads = 0;
 };
 
 SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
@@ -95,6 +96,7 @@ SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
   s.derivatives =
       o.derivatives.value_or(s.method == Method::kSpline ? std::min(2, 2 * o.m - 1) : 2);
   s.max_gap_s = o.max_gap_s;
+  s.threads = o.threads;
   return s;
 }
 
@@ -384,6 +386,10 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
   cmd->add_option("--weights-column", o->weights_column, "CSV input: column with sample weights");
   cmd->add_option("--derivatives-out", o->derivatives_out,
                   "C3D/TRC output: also write positions and derivatives to this CSV");
+  cmd->add_option("--threads", o->threads,
+                  "threads across markers (0 = all cores); the result does not depend on it")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->callback([o, runner] { *runner = [o] { return RunSmooth(*o); }; });
 }
 

@@ -8,7 +8,7 @@ set_target_properties(kt_smoothing PROPERTIES EXPORT_NAME smoothing
 target_include_directories(kt_smoothing PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(kt_smoothing PUBLIC kinetrace::core Eigen3::Eigen
+target_link_libraries(kt_smoothing PUBLIC kinetrace::core Eigen3::Eigen Threads::Threads
   PRIVATE $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_smoothing EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <numeric>
 #include <string>
+#include <thread>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/smoothing/butterworth.h"
@@ -473,8 +475,11 @@ TrajectorySmoothingResult SmoothTrajectories(const MarkerTrajectories& data,
   Eigen::VectorXd t(static_cast<Eigen::Index>(T));
   for (std::size_t i = 0; i < T; ++i) t[static_cast<Eigen::Index>(i)] = data.time_base().time_s(i);
 
-  Eigen::MatrixXd y(static_cast<Eigen::Index>(T), 3);
-  for (std::size_t m = 0; m < M; ++m) {
+  // Markers are independent: each thread takes every n-th marker and writes only that
+  // marker's samples and report, so the result is the same for any thread count. The first
+  // error (in marker order) is rethrown.
+  auto smooth_marker = [&](std::size_t m) {
+    Eigen::MatrixXd y(static_cast<Eigen::Index>(T), 3);
     std::size_t valid = 0;
     for (std::size_t i = 0; i < T; ++i) {
       const auto r = static_cast<Eigen::Index>(i);
@@ -485,7 +490,7 @@ TrajectorySmoothingResult SmoothTrajectories(const MarkerTrajectories& data,
         y.row(r).setConstant(kNaN);
       }
     }
-    if (valid == 0) continue;  // nothing to smooth; the output stays missing
+    if (valid == 0) return;  // nothing to smooth; the output stays missing
     const SeriesSmoothing s = SmoothSeries(t, y, Eigen::VectorXd(), options);
     for (std::size_t i = 0; i < T; ++i) {
       if (!s.valid[i]) continue;
@@ -498,6 +503,29 @@ TrajectorySmoothingResult SmoothTrajectories(const MarkerTrajectories& data,
       }
     }
     result.reports[m] = s.reports;
+  };
+  std::size_t threads = options.threads > 0 ? static_cast<std::size_t>(options.threads)
+                                            : std::max(1u, std::thread::hardware_concurrency());
+  threads = std::min(threads, std::max<std::size_t>(M, 1));
+  std::vector<std::exception_ptr> errors(M);
+  auto worker = [&](std::size_t first) {
+    for (std::size_t m = first; m < M; m += threads) {
+      try {
+        smooth_marker(m);
+      } catch (...) {
+        errors[m] = std::current_exception();
+      }
+    }
+  };
+  if (threads <= 1) {
+    worker(0);
+  } else {
+    std::vector<std::thread> pool;
+    for (std::size_t k = 0; k < threads; ++k) pool.emplace_back(worker, k);
+    for (std::thread& th : pool) th.join();
+  }
+  for (const std::exception_ptr& e : errors) {
+    if (e) std::rethrow_exception(e);
   }
   return result;
 }

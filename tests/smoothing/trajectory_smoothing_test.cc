@@ -175,3 +175,35 @@ TEST(SmoothSeries, RejectsImpossibleRequests) {
 
 }  // namespace
 }  // namespace kt::smoothing
+
+namespace kt::smoothing {
+namespace {
+
+TEST(SmoothTrajectories, SameResultForAnyThreadCount) {
+  MarkerTrajectories d(300, {"A", "B", "C", "D", "E"}, TimeBase::Constant(kRate));
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.001);
+  for (std::size_t m = 0; m < 5; ++m) {
+    for (std::size_t i = 0; i < 300; ++i) {
+      if (m == 2 && i > 100 && i < 140) continue;  // a long gap in one marker
+      d.SetSample(i, m, Path(i / kRate + 0.3 * m) + Eigen::Vector3d(noise(rng), noise(rng), 0));
+    }
+  }
+  SeriesSmoothingOptions o;
+  o.threads = 1;
+  const TrajectorySmoothingResult one = SmoothTrajectories(d, o);
+  o.threads = 3;
+  const TrajectorySmoothingResult three = SmoothTrajectories(d, o);
+  for (std::size_t m = 0; m < 5; ++m) {
+    for (std::size_t i = 0; i < 300; ++i) {
+      ASSERT_EQ(one.positions.valid(i, m), three.positions.valid(i, m));
+      if (!one.positions.valid(i, m)) continue;
+      EXPECT_EQ(one.positions.position(i, m), three.positions.position(i, m));  // bit-exact
+      EXPECT_EQ(one.derivatives[1].position(i, m), three.derivatives[1].position(i, m));
+    }
+  }
+  EXPECT_FALSE(one.positions.valid(120, 2));
+}
+
+}  // namespace
+}  // namespace kt::smoothing

@@ -63,6 +63,9 @@ struct SeriesSmoothingOptions {
   int min_segment_samples = 16;
   // One shared parameter for the K signals of a set.
   bool joint = true;
+  // Threads for SmoothTrajectories (markers are independent; results do not depend on the
+  // count). 0 = one per hardware thread.
+  int threads = 0;
 };
 
 // What was chosen for one segment of one set (or one signal when not joint).
