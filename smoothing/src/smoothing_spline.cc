@@ -194,6 +194,9 @@ class SplineSystem {
     }
     ldl_.resize(nq_ * s);
     zband_.resize(nq_ * s);
+    ldl_r_.resize(nq_ * s);
+    ubuf_.resize(nq_ * s);
+    FactorR();
     gamma_.resize(nq_);
     resid_.resize(n_);
     fit_.resize(n_, y.cols());
@@ -242,6 +245,33 @@ class SplineSystem {
   }
 
  private:
+  // Above this p̃ = p·c the matrix is factorised by rotations instead of being formed.
+  static constexpr double kFormedLimit = 1e3;
+
+  void FactorR() {
+    bool ok = true;
+    switch (m_) {
+      case 1:
+        ok = internal::FactorBand<1>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 2:
+        ok = internal::FactorBand<2>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 3:
+        ok = internal::FactorBand<3>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 4:
+        ok = internal::FactorBand<4>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      default:
+        ok = internal::FactorBand<5>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+    }
+    // The Gram matrix of linearly independent B-splines is positive definite; failure means
+    // knots so close that the rounding of their differences dominates.
+    if (!ok) throw Error::Usage("smoothing spline: knots too close (Gram matrix not definite)");
+  }
+
   template <int W>
   Result EvaluateT(double p) {
     constexpr int S = W + 1;
@@ -249,8 +279,20 @@ class SplineSystem {
     const double pt = p * c_;
     const double alpha = 1.0 / (1.0 + pt);
     const double beta = p / (1.0 + pt);
-    if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) return r;
-    r.dof = beta * internal::InverseBandTrace<W>(ldl_.data(), qwq_.data(), nq_, zband_.data());
+    if (pt <= kFormedLimit) {
+      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) {
+        return r;
+      }
+    } else {
+      internal::FactorBandOrthogonal<W>(ldl_r_.data(), alpha, q_.data(), beta, w_.data(), nq_,
+                                        ubuf_.data(), ldl_.data());
+    }
+    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
+    double tq = 0.0, tr = 0.0;
+    internal::InverseBandTraces<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), &tq,
+                                   &tr);
+    const double nqd = static_cast<double>(nq_);
+    r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
     for (Index c = 0; c < fit_.cols(); ++c) {
       double* g = gamma_.data();
@@ -282,7 +324,7 @@ class SplineSystem {
   const Eigen::VectorXd& w_;
   const Eigen::MatrixXd& y_;
   double c_ = 1.0;
-  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, resid_;
+  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, resid_, ldl_r_, ubuf_;
   Eigen::MatrixXd rhs_, fit_;
 };
 
@@ -533,7 +575,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   // is obtained from p̃ = 1e10 by the asymptotic 1/p law of the deviation from the
   // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
   // the requested p is out of reach (Result::ok = false).
-  const double x_num = 12.0 + std::log10(sys.PScale());
+  const double x_num = 18.0 + std::log10(sys.PScale());
   double last_x = std::numeric_limits<double>::quiet_NaN();
   SplineSystem::Result last;
   auto eval = [&](double x) -> SplineSystem::Result {
@@ -621,9 +663,10 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
         const auto r = eval(x);
         return options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
       };
-      // Coarse scan: steps of 10^0.35 in the equivalent cutoff, at most 24 points.
-      const double step0 = 0.7 * m;
-      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 24);
+      // Coarse scan: steps of ≈ 10^0.5 in the equivalent cutoff, at most 12 points; then Brent
+      // on the bracket of the best point to 1e-5 in log10 p.
+      const double step0 = 1.0 * m;
+      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 12);
       const double step = (x_hi - x_lo) / (npts - 1);
       std::vector<double> fx(npts);
       int ibest = 0;
@@ -633,8 +676,25 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       }
       const double a = x_lo + std::max(0, ibest - 1) * step;
       const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
-      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 2e-3,
-                             kMaxEvaluations - npts - 2);
+      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 3e-4,
+                             kMaxEvaluations - npts - 6);
+      // Polish: one Newton step with five-point central differences (spacing h, truncation
+      // error O(h⁴)). Brent's comparisons make its end point jump by up to its tolerance under
+      // rounding-level changes of the data (time unit, data scale); this step depends smoothly
+      // on the objective values, so the chosen p, and the fit, are reproducible. From Brent's
+      // end point (within 3e-4 of the minimum) one step leaves an error ~1e-7 in log10 p.
+      if (ibest > 0 && ibest < npts - 1) {
+        const double h = 0.005 * m;
+        const double f0 = objective(x_best);
+        const double fm1 = objective(x_best - h), fp1 = objective(x_best + h);
+        const double fm2 = objective(x_best - 2.0 * h), fp2 = objective(x_best + 2.0 * h);
+        const double d1 = (8.0 * (fp1 - fm1) - (fp2 - fm2)) / (12.0 * h);
+        const double d2 = (16.0 * (fp1 + fm1) - (fp2 + fm2) - 30.0 * f0) / (12.0 * h * h);
+        if (std::isfinite(d1) && std::isfinite(d2) && d2 > 0.0) {
+          const double dx = -d1 / d2;
+          if (std::abs(dx) <= 2.0 * h) x_best += dx;
+        }
+      }
       break;
     }
     case SplineMode::kGivenDof: {

@@ -41,6 +41,71 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
   return true;
 }
 
+// Square-root (orthogonal) factorisation of H = a·R + Σᵢ vᵢvᵢᵀ without forming H, for when the
+// sum of the rank-one terms is so much larger than a·R that forming H would round a·R away.
+// R = L_R D_R L_Rᵀ is given as its LDLᵀ factor (lower band as above, half-bandwidth < W); the
+// rows vᵢ = √(b/wᵢ)·(row i of Q) come from q: q[j·(W+1) + k] = Q(j + k, j), k = 0…W, for the
+// n columns j, over N = n + W rows i. The stacked matrix [√a (L_R D_R^½)ᵀ; vᵢᵀ] is reduced by
+// Givens rotations in the order of the rows' leading columns (as in banded least-squares
+// accumulation), so the triangle U never has more than W super-diagonals and every row costs
+// O(W²). The result is written as the LDLᵀ factor of H (the FactorBand format): D = diag(U)²,
+// L(c+e, c) = U(c, c+e)/U(c, c). u must hold n·(W+1) doubles (workspace).
+template <int W>
+void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double b, const double* w,
+                          std::ptrdiff_t n, double* u, double* ldl) {
+  constexpr int S = W + 1;
+  std::fill(u, u + n * S, 0.0);
+  double v[S];
+  // Merges the row v (columns lead … lead+W, clipped to n) into U.
+  auto merge = [&](std::ptrdiff_t lead) {
+    const std::ptrdiff_t end = std::min<std::ptrdiff_t>(lead + W, n - 1);
+    for (std::ptrdiff_t c = lead; c <= end; ++c) {
+      const double x = v[c - lead];
+      if (x == 0.0) continue;
+      double* ur = u + c * S;
+      if (ur[0] == 0.0) {
+        for (std::ptrdiff_t col = c; col <= end; ++col) ur[col - c] = v[col - lead];
+        return;
+      }
+      const double r = std::hypot(ur[0], x);
+      const double cs = ur[0] / r, sn = x / r;
+      ur[0] = r;
+      v[c - lead] = 0.0;
+      for (std::ptrdiff_t col = c + 1; col <= end; ++col) {
+        const double uu = ur[col - c], vv = v[col - lead];
+        ur[col - c] = cs * uu + sn * vv;
+        v[col - lead] = cs * vv - sn * uu;
+      }
+    }
+  };
+  const double sa = std::sqrt(a);
+  auto q_row = [&](std::ptrdiff_t i, std::ptrdiff_t lead) {
+    std::fill(v, v + S, 0.0);
+    const double f = std::sqrt(b / w[i]);
+    const std::ptrdiff_t j1 = std::min<std::ptrdiff_t>(i, n - 1);
+    for (std::ptrdiff_t j = lead; j <= j1; ++j) v[j - lead] = f * q[j * S + (i - j)];
+    merge(lead);
+  };
+  for (std::ptrdiff_t j = 0; j < n; ++j) {
+    // Row j of (L_R D_R^½)ᵀ: √D_R(j)·L_R(j+e, j).
+    std::fill(v, v + S, 0.0);
+    const double dj = std::sqrt(ldl_r[j * S]) * sa;
+    v[0] = dj;
+    for (int e = 1; e < W && j + e < n; ++e) v[e] = dj * ldl_r[(j + e) * S + e];
+    merge(j);
+    if (j == 0) {
+      for (std::ptrdiff_t i = 0; i < W; ++i) q_row(i, 0);
+    }
+    q_row(j + W, j);
+  }
+  for (std::ptrdiff_t c = 0; c < n; ++c) {
+    const double* ur = u + c * S;
+    const double d = ur[0];
+    ldl[c * S] = d * d;
+    for (int e = 1; e <= W && c + e < n; ++e) ldl[(c + e) * S + e] = ur[e] / d;
+  }
+}
+
 // Solves H x = b in place (b → x) for one right-hand side, with the factor from FactorBand.
 template <int W>
 void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
@@ -65,12 +130,14 @@ void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
 // Z = D⁻¹L⁻¹ + (I − Lᵀ)Z, so for j ≥ i
 //   Z(i, j) = δᵢⱼ/D(i) − Σ_{k=i+1}^{i+W} L(k, i) Z(k, j),
 // which for |i − j| ≤ W needs only band entries of rows below i. Evaluated from i = n−1 down.
-// zband[i·(W+1) + d] = Z(i, i+d) (upper band). Returns tr(Z·M) for a symmetric banded M (lower
-// band storage as above), i.e. Σᵢ Z(i,i)M(i,i) + 2 Σ_{d≥1} Z(i,i+d) M(i+d,i).
+// zband[i·(W+1) + d] = Z(i, i+d) (upper band). Computes tr(Z·M1) and tr(Z·M2) for symmetric
+// banded M1, M2 (lower band storage as above), i.e. Σᵢ Z(i,i)M(i,i) + 2 Σ_{d≥1} Z(i,i+d)
+// M(i+d,i).
 template <int W>
-double InverseBandTrace(const double* ldl, const double* mband, std::ptrdiff_t n, double* zband) {
+void InverseBandTraces(const double* ldl, const double* m1, const double* m2, std::ptrdiff_t n,
+                       double* zband, double* trace1, double* trace2) {
   constexpr int S = W + 1;
-  double trace = 0.0;
+  double t1 = 0.0, t2 = 0.0;
   for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
     const std::ptrdiff_t kmax = std::min<std::ptrdiff_t>(W, n - 1 - i);  // rows i+1 … i+kmax
     double* zi = zband + i * S;
@@ -89,11 +156,16 @@ double InverseBandTrace(const double* ldl, const double* mband, std::ptrdiff_t n
     double zii = 1.0 / ldl[i * S];
     for (std::ptrdiff_t k = 1; k <= kmax; ++k) zii -= lcol[k - 1] * zi[k];
     zi[0] = zii;
-    double acc = zii * mband[i * S];
-    for (std::ptrdiff_t d = 1; d <= kmax; ++d) acc += 2.0 * zi[d] * mband[(i + d) * S + d];
-    trace += acc;
+    double a1 = zii * m1[i * S], a2 = zii * m2[i * S];
+    for (std::ptrdiff_t d = 1; d <= kmax; ++d) {
+      a1 += 2.0 * zi[d] * m1[(i + d) * S + d];
+      a2 += 2.0 * zi[d] * m2[(i + d) * S + d];
+    }
+    t1 += a1;
+    t2 += a2;
   }
-  return trace;
+  *trace1 = t1;
+  *trace2 = t2;
 }
 
 // LU factorisation with partial pivoting of a general n×n band matrix with kl sub- and ku

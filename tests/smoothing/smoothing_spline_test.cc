@@ -182,16 +182,6 @@ TEST(SmoothingSpline, HugePGivesLeastSquaresPolynomial) {
     const Eigen::VectorXd c =
         (sw.asDiagonal() * v).colPivHouseholderQr().solve(sw.asDiagonal() * y);
     const Eigen::VectorXd ls = v * c;
-    // Known limit: for m ≥ 4 the normal equations may not reach p this large (the deviation
-    // from the polynomial at the stable bound is not yet negligible); then the fit refuses.
-    if (m >= 4) {
-      try {
-        SmoothingSpline::Fit(t, y, w, Opt(m, SplineMode::kGivenP, 1e40));
-      } catch (const Error& e) {
-        EXPECT_NE(std::string(e.what()).find("stable range"), std::string::npos);
-        continue;
-      }
-    }
     const SmoothingSpline s = SmoothingSpline::Fit(t, y, w, Opt(m, SplineMode::kGivenP, 1e40));
     const Eigen::VectorXd fit = s.EvaluateAt(t, 0).col(0);
     EXPECT_LT((fit - ls).cwiseAbs().maxCoeff(), 1e-9 * ls.cwiseAbs().maxCoeff()) << "m=" << m;
@@ -239,9 +229,7 @@ TEST(SmoothingSpline, MatchesDenseTruncatedPowerSolution) {
         }
       }
       // Band-of-inverse trace versus the trace of the dense hat matrix.
-      // m = 5: the normal equations lose ~6 digits here (condition of G + pΩ).
-      EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), (m < 5 ? 1e-8 : 1e-5) * n)
-          << "m=" << m;
+      EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), 1e-9 * n) << "m=" << m;
       // Residual statistics against the dense fit (weights normalised to mean 1).
       double rss = 0.0;
       for (int i = 0; i < n; ++i) rss += w[i] / w.mean() * std::pow(y[i] - ref.Value(t[i], 0), 2);
@@ -356,21 +344,16 @@ TEST(SmoothingSpline, TimeUnitAndDataScaleInvariance) {
   const Eigen::VectorXd ts = Range(n, 0.01, 3.0);
   const Eigen::VectorXd tms = ts * 1000.0;
   const Eigen::VectorXd y = NoisySine(ts, 0.05, 3);
-  // m = 5 in cutoff mode: its GCV optimum here (≈ 3 Hz at 100 Hz) is beyond the stable range.
   for (int m : {1, 2, 3, 4, 5}) {
-    const SplineOptions o =
-        m < 5 ? Opt(m, SplineMode::kGcv) : Opt(m, SplineMode::kGivenCutoff, 6.0);
-    SplineOptions oms = o;
-    if (m == 5) oms.value = 6.0e-3;
+    const SplineOptions o = Opt(m, SplineMode::kGcv);
+    const SplineOptions oms = o;
     const SmoothingSpline a = SmoothingSpline::Fit(ts, y, {}, o);
     const SmoothingSpline b = SmoothingSpline::Fit(tms, y, {}, oms);
     const SmoothingSpline c = SmoothingSpline::Fit(ts, y * 1000.0, {}, o);
     const Eigen::VectorXd fa = a.EvaluateAt(ts, 0).col(0);
-    // m ≥ 4: the B-spline normal equations amplify the rounding of the knots (known limit).
-    const double tol = m <= 3 ? 1e-8 : 1e-3;
+    const double tol = 1e-8;
     EXPECT_LT(MaxAbs(fa - b.EvaluateAt(tms, 0).col(0)), tol * MaxAbs(fa)) << m;
     EXPECT_LT(MaxAbs(fa * 1000.0 - c.EvaluateAt(ts, 0).col(0)), tol * 1000.0 * MaxAbs(fa)) << m;
-    if (m > 3) continue;
     // Derivatives scale with the unit; p with T^(2m−1); gcv with the data scale².
     EXPECT_NEAR(a.Evaluate(4.0, 0, 1), 1000.0 * b.Evaluate(4000.0, 0, 1),
                 1e-8 * std::abs(a.Evaluate(4.0, 0, 1)));
@@ -378,6 +361,31 @@ TEST(SmoothingSpline, TimeUnitAndDataScaleInvariance) {
     EXPECT_NEAR(b.report().cutoff_hz * 1000.0, a.report().cutoff_hz, 1e-6 * a.report().cutoff_hz);
     EXPECT_NEAR(c.report().gcv, a.report().gcv * 1e6, 1e-8 * c.report().gcv);
     EXPECT_NEAR(c.report().p, a.report().p, 1e-6 * a.report().p);
+  }
+}
+
+// At one given p the fit does not depend on the time unit or data scale beyond rounding, for
+// every order (the Reinsch system is formed without squaring a collocation matrix).
+TEST(SmoothingSpline, FixedPTimeUnitAndScaleInvarianceToRounding) {
+  const int n = 500;
+  const Eigen::VectorXd ts = Range(n, 0.01, 3.0);
+  const Eigen::VectorXd tms = ts * 1000.0;
+  const Eigen::VectorXd y = NoisySine(ts, 0.05, 3);
+  for (int m : {1, 2, 3, 4, 5}) {
+    // p of a ≈ 2.4 Hz equivalent cutoff at 100 Hz (GCV's choice for m = 5 here).
+    const double p = std::pow(2 * std::numbers::pi * 2.4 * 0.01, -2.0 * m) * 0.01;
+    const SplineOptions o = Opt(m, SplineMode::kGivenP, std::pow(0.01, 2 * m - 1) * p / 0.01);
+    SplineOptions oms = o;
+    oms.value *= std::pow(1000.0, 2 * m - 1);
+    const SmoothingSpline a = SmoothingSpline::Fit(ts, y, {}, o);
+    const SmoothingSpline b = SmoothingSpline::Fit(tms, y, {}, oms);
+    const SmoothingSpline c = SmoothingSpline::Fit(ts, y * 1000.0, {}, o);
+    const Eigen::VectorXd fa = a.EvaluateAt(ts, 0).col(0);
+    EXPECT_LT(MaxAbs(fa - b.EvaluateAt(tms, 0).col(0)), 1e-10 * MaxAbs(fa)) << m;
+    EXPECT_LT(MaxAbs(fa * 1000.0 - c.EvaluateAt(ts, 0).col(0)), 1e-10 * 1000.0 * MaxAbs(fa)) << m;
+    EXPECT_NEAR(a.report().cutoff_hz, 2.4, 1e-9);
+    EXPECT_NEAR(c.report().gcv, a.report().gcv * 1e6, 1e-10 * c.report().gcv);
+    EXPECT_NEAR(b.report().dof_residual, a.report().dof_residual, 1e-9 * n) << m;
   }
 }
 
@@ -401,6 +409,37 @@ TEST(SmoothingSpline, GcvVarianceEstimateMatchesNoise) {
     double best = r.gcv_curve.y[0];
     for (double g : r.gcv_curve.y) best = std::min(best, g);
     EXPECT_LE(r.gcv, best * (1 + 1e-12));
+  }
+}
+
+// A low cutoff relative to the sampling rate (≈ 1 % of fs) is reachable for the highest order:
+// 1 Hz sinusoid at 200 Hz, m = 5, GCV. The optimum lies strictly inside the scanned range and
+// the fit is much closer to the truth than the noise.
+TEST(SmoothingSpline, NonicGcvReachesLowRelativeCutoff) {
+  const int n = 2000;
+  const double fs = 200.0, sigma = 0.05;
+  const Eigen::VectorXd t = Range(n, 1.0 / fs);
+  std::mt19937 rng(17);
+  std::normal_distribution<double> noise(0.0, sigma);
+  Eigen::VectorXd truth(n), y(n);
+  for (int i = 0; i < n; ++i) {
+    truth[i] = std::sin(2 * std::numbers::pi * 1.0 * t[i] + 0.4);
+    y[i] = truth[i] + noise(rng);
+  }
+  const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(5, SplineMode::kGcv));
+  const SplineReport& r = s.report();
+  EXPECT_GT(r.cutoff_hz, 1.0);
+  EXPECT_LT(r.cutoff_hz, 6.0);
+  ASSERT_GE(r.gcv_curve.x.size(), 3u);
+  EXPECT_GT(r.p, r.gcv_curve.x.front());
+  EXPECT_LT(r.p, r.gcv_curve.x.back());
+  const double rms = std::sqrt((s.EvaluateAt(t, 0).col(0) - truth).squaredNorm() / n);
+  EXPECT_LT(rms, 0.25 * sigma);
+  EXPECT_NEAR(r.variance_gm, sigma * sigma, 0.1 * sigma * sigma);
+  // First derivative against the closed form in the middle of the record.
+  for (int i = n / 4; i < 3 * n / 4; i += 97) {
+    const double d1 = 2 * std::numbers::pi * std::cos(2 * std::numbers::pi * t[i] + 0.4);
+    EXPECT_NEAR(s.Evaluate(t[i], 0, 1), d1, 0.05 * 2 * std::numbers::pi) << i;
   }
 }
 
