@@ -17,7 +17,7 @@
 //    inverse (spline_banded.h).
 #include "kinetrace/smoothing/smoothing_spline.h"
 
-#include <Eigen/QR>
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -184,21 +184,10 @@ class SplineSystem {
       tr += r_[j * s];
     }
     c_ = tq / tr;
-    rhs_.setZero(nq_, y.cols());
-    for (Index c = 0; c < y.cols(); ++c) {
-      for (Index j = 0; j < nq_; ++j) {
-        double acc = 0.0;
-        for (int k = 0; k <= m; ++k) acc += q_[j * s + k] * y(j + k, c);
-        rhs_(j, c) = acc;
-      }
-    }
     ldl_.resize(nq_ * s);
-    zband_.resize(nq_ * s);
-    ldl_r_.resize(nq_ * s);
-    ubuf_.resize(nq_ * s);
-    FactorR();
+    zband_.resize(s * s);
+    ubuf_.resize(s * s);
     gamma_.resize(nq_);
-    resid_.resize(n_);
     fit_.resize(n_, y.cols());
   }
 
@@ -246,9 +235,10 @@ class SplineSystem {
 
  private:
   // Above this p̃ = p·c the matrix is factorised by rotations instead of being formed.
-  static constexpr double kFormedLimit = 1e3;
+  static constexpr double kFormedLimit = 1e6;
 
   void FactorR() {
+    ldl_r_.resize(nq_ * st_);
     bool ok = true;
     switch (m_) {
       case 1:
@@ -284,6 +274,7 @@ class SplineSystem {
         return r;
       }
     } else {
+      if (ldl_r_.empty()) FactorR();
       internal::FactorBandOrthogonal<W>(ldl_r_.data(), alpha, q_.data(), beta, w_.data(), nq_,
                                         ubuf_.data(), ldl_.data());
     }
@@ -296,21 +287,24 @@ class SplineSystem {
     r.trace_a = static_cast<double>(n_) - r.dof;
     for (Index c = 0; c < fit_.cols(); ++c) {
       double* g = gamma_.data();
-      std::copy(rhs_.col(c).data(), rhs_.col(c).data() + nq_, g);
-      internal::SolveBand<W>(ldl_.data(), nq_, g);
-      double* e = resid_.data();
-      std::fill(e, e + n_, 0.0);
       const double* q = q_.data();
+      const double* yc = y_.col(c).data();
+      for (Index j = 0; j < nq_; ++j) {  // Qᵀy
+        double acc = 0.0;
+        for (int k = 0; k < S; ++k) acc += q[j * S + k] * yc[j + k];
+        g[j] = acc;
+      }
+      internal::SolveBand<W>(ldl_.data(), nq_, g);
+      double* e = fit_.col(c).data();  // first Qγ, then the fitted values
+      std::fill(e, e + n_, 0.0);
       for (Index j = 0; j < nq_; ++j) {
         const double gj = g[j];
         for (int k = 0; k < S; ++k) e[j + k] += q[j * S + k] * gj;
       }
-      const double* yc = y_.col(c).data();
-      double* fc = fit_.col(c).data();
       double rss = 0.0;
       for (Index i = 0; i < n_; ++i) {
         const double ei = beta * e[i] / w_[i];
-        fc[i] = yc[i] - ei;
+        e[i] = yc[i] - ei;
         rss += w_[i] * ei * ei;
       }
       r.rss += rss;
@@ -324,8 +318,8 @@ class SplineSystem {
   const Eigen::VectorXd& w_;
   const Eigen::MatrixXd& y_;
   double c_ = 1.0;
-  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, resid_, ldl_r_, ubuf_;
-  Eigen::MatrixXd rhs_, fit_;
+  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, ldl_r_, ubuf_;
+  Eigen::MatrixXd fit_;
 };
 
 // The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
@@ -334,20 +328,25 @@ class SplineSystem {
 // partial pivoting, O(N·m²).
 Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
                                    const Eigen::MatrixXd& f) {
+  if (m == 1) return f;  // linear B-splines: the coefficients are the values at the knots
   const int k = 2 * m;
   const Index n = u.size();
   const Index nb = n + k - 2;
-  const int kl = std::max(1, k - 2), ku = kl;
+  const int kl = m - 1, ku = m;
   const Index ld = 2 * kl + ku + 1;
   std::vector<double> ab(ld * nb, 0.0);
   std::vector<Index> piv(nb);
+  // Entries outside the band are zero in exact arithmetic (see the row order) and skipped.
   auto put = [&](Index row, Index col0, const double* v) {
     for (int a = 0; a < k; ++a) {
-      if (v[a] != 0.0) ab[(kl + ku + row - (col0 + a)) + (col0 + a) * ld] = v[a];
+      const Index col = col0 + a;
+      if (col - row <= ku && row - col <= kl) ab[(kl + ku + row - col) + col * ld] = v[a];
     }
   };
-  // Row order (keeps the matrix banded): interpolation at u₀, the m−1 end conditions at u₀,
-  // interpolation at u₁…u_{N−2}, the end conditions at u_{N−1}, interpolation at u_{N−1}.
+  // Row order (keeps the matrix within m−1 sub- and m super-diagonals): interpolation at u₀,
+  // the end conditions of orders m…2m−2 at u₀, interpolation at u₁…u_{N−2}, the end
+  // conditions of orders 2m−2…m at u_{N−1} (order m−1+t in row nb−1−t), interpolation at
+  // u_{N−1}. (The d-th derivative at an end involves only the d+1 outermost coefficients.)
   double v[kMaxOrder];
   BasisValues(tau.data(), k - 1, k, u[0], v);
   put(0, 0, v);
@@ -360,9 +359,9 @@ Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const 
     put(m - 1 + i, i, v);
   }
   const Index last = k - 1 + n - 2;
-  for (int r = 0; r + 1 < m; ++r) {
-    BasisDerivatives(tau.data(), last, k, m + r, u[n - 1], v);
-    put(n + m - 2 + r, n - 2, v);
+  for (int t = 1; t < m; ++t) {
+    BasisDerivatives(tau.data(), last, k, m - 1 + t, u[n - 1], v);
+    put(nb - 1 - t, n - 2, v);
   }
   BasisValues(tau.data(), last, k, u[n - 1], v);
   put(nb - 1, n - 2, v);
@@ -533,26 +532,59 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   for (Index i = 0; i < n; ++i) s.knots_u_[i] = (t[i] - t[0]) / T;
   s.knots_u_[n - 1] = static_cast<double>(n - 1);
   const Eigen::VectorXd& u = s.knots_u_;
-  const Index K = y.cols();
 
-  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1].
+  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
+  // equations of the m monomials (well conditioned on [−1, 1] for m ≤ 5) with one step of
+  // iterative refinement, without an N×m matrix.
   const double xscale = 2.0 / static_cast<double>(n - 1);
-  Eigen::MatrixXd vand(n, m);
-  Eigen::VectorXd sw = w.cwiseSqrt();
-  for (Index i = 0; i < n; ++i) {
-    const double x = u[i] * xscale - 1.0;
-    double pw = 1.0;
-    for (int j = 0; j < m; ++j) {
-      vand(i, j) = pw;
-      pw *= x;
+  const Index K = y.cols();
+  Eigen::MatrixXd yr = y;
+  s.poly_ = Eigen::MatrixXd::Zero(m, K);
+  {
+    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
+    for (Index i = 0; i < n; ++i) {
+      const double x = u[i] * xscale - 1.0;
+      double pw[kMaxM];
+      pw[0] = 1.0;
+      for (int j = 1; j < m; ++j) pw[j] = pw[j - 1] * x;
+      for (int a = 0; a < m; ++a) {
+        for (int b = 0; b <= a; ++b) gram(a, b) += w[i] * pw[a] * pw[b];
+      }
+    }
+    gram = gram.selfadjointView<Eigen::Lower>();
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(gram);
+    for (int pass = 0; pass < 2; ++pass) {
+      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
+      for (Index c = 0; c < K; ++c) {
+        for (Index i = 0; i < n; ++i) {
+          const double x = u[i] * xscale - 1.0;
+          double pw = w[i] * yr(i, c);
+          for (int j = 0; j < m; ++j) {
+            rhs(j, c) += pw;
+            pw *= x;
+          }
+        }
+      }
+      const Eigen::MatrixXd delta = ldlt.solve(rhs);
+      s.poly_ += delta;
+      for (Index c = 0; c < K; ++c) {
+        for (Index i = 0; i < n; ++i) {
+          const double x = u[i] * xscale - 1.0;
+          double v = delta(m - 1, c);
+          for (int j = m - 2; j >= 0; --j) v = v * x + delta(j, c);
+          yr(i, c) -= v;
+        }
+      }
     }
   }
-  Eigen::MatrixXd yw = sw.asDiagonal() * y;
-  s.poly_ = (sw.asDiagonal() * vand).householderQr().solve(yw);
-  Eigen::MatrixXd yr = y - vand * s.poly_;
-  const double yscale2 = (yw.squaredNorm() > 0.0) ? yw.squaredNorm() : 1.0;
-  const bool polynomial_data =
-      (sw.asDiagonal() * yr).squaredNorm() <= 1e-26 * yscale2 || yw.squaredNorm() == 0.0;
+  double yscale2 = 0.0, rscale2 = 0.0;
+  for (Index c = 0; c < K; ++c) {
+    for (Index i = 0; i < n; ++i) {
+      yscale2 += w[i] * y(i, c) * y(i, c);
+      rscale2 += w[i] * yr(i, c) * yr(i, c);
+    }
+  }
+  const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
   SplineSystem sys(m, u, w, yr);
 

@@ -49,25 +49,35 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
 // Givens rotations in the order of the rows' leading columns (as in banded least-squares
 // accumulation), so the triangle U never has more than W super-diagonals and every row costs
 // O(W²). The result is written as the LDLᵀ factor of H (the FactorBand format): D = diag(U)²,
-// L(c+e, c) = U(c, c+e)/U(c, c). u must hold n·(W+1) doubles (workspace).
+// L(c+e, c) = U(c, c+e)/U(c, c). u: workspace of (W+1)² doubles (the W+1 active rows of U, a
+// ring buffer).
 template <int W>
 void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double b, const double* w,
                           std::ptrdiff_t n, double* u, double* ldl) {
   constexpr int S = W + 1;
-  std::fill(u, u + n * S, 0.0);
+  std::fill(u, u + S * S, 0.0);
   double v[S];
+  auto row = [&](std::ptrdiff_t c) { return u + (c % S) * S; };
+  // Writes the final row c of U into the LDLᵀ factor and clears its slot.
+  auto finish = [&](std::ptrdiff_t c) {
+    double* ur = row(c);
+    const double d = ur[0];
+    ldl[c * S] = d * d;
+    for (int e = 1; e <= W && c + e < n; ++e) ldl[(c + e) * S + e] = ur[e] / d;
+    std::fill(ur, ur + S, 0.0);
+  };
   // Merges the row v (columns lead … lead+W, clipped to n) into U.
   auto merge = [&](std::ptrdiff_t lead) {
     const std::ptrdiff_t end = std::min<std::ptrdiff_t>(lead + W, n - 1);
     for (std::ptrdiff_t c = lead; c <= end; ++c) {
       const double x = v[c - lead];
       if (x == 0.0) continue;
-      double* ur = u + c * S;
+      double* ur = row(c);
       if (ur[0] == 0.0) {
         for (std::ptrdiff_t col = c; col <= end; ++col) ur[col - c] = v[col - lead];
         return;
       }
-      const double r = std::hypot(ur[0], x);
+      const double r = std::sqrt(ur[0] * ur[0] + x * x);
       const double cs = ur[0] / r, sn = x / r;
       ur[0] = r;
       v[c - lead] = 0.0;
@@ -87,6 +97,7 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
     merge(lead);
   };
   for (std::ptrdiff_t j = 0; j < n; ++j) {
+    if (j > 0) finish(j - 1);  // no later row has a leading column ≤ j − 1
     // Row j of (L_R D_R^½)ᵀ: √D_R(j)·L_R(j+e, j).
     std::fill(v, v + S, 0.0);
     const double dj = std::sqrt(ldl_r[j * S]) * sa;
@@ -98,12 +109,7 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
     }
     q_row(j + W, j);
   }
-  for (std::ptrdiff_t c = 0; c < n; ++c) {
-    const double* ur = u + c * S;
-    const double d = ur[0];
-    ldl[c * S] = d * d;
-    for (int e = 1; e <= W && c + e < n; ++e) ldl[(c + e) * S + e] = ur[e] / d;
-  }
+  finish(n - 1);
 }
 
 // Solves H x = b in place (b → x) for one right-hand side, with the factor from FactorBand.
@@ -130,7 +136,8 @@ void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
 // Z = D⁻¹L⁻¹ + (I − Lᵀ)Z, so for j ≥ i
 //   Z(i, j) = δᵢⱼ/D(i) − Σ_{k=i+1}^{i+W} L(k, i) Z(k, j),
 // which for |i − j| ≤ W needs only band entries of rows below i. Evaluated from i = n−1 down.
-// zband[i·(W+1) + d] = Z(i, i+d) (upper band). Computes tr(Z·M1) and tr(Z·M2) for symmetric
+// zband (workspace of (W+1)² doubles, a ring buffer of rows) holds Z(i, i+d) of the last W+1
+// rows. Computes tr(Z·M1) and tr(Z·M2) for symmetric
 // banded M1, M2 (lower band storage as above), i.e. Σᵢ Z(i,i)M(i,i) + 2 Σ_{d≥1} Z(i,i+d)
 // M(i+d,i).
 template <int W>
@@ -140,18 +147,22 @@ void InverseBandTraces(const double* ldl, const double* m1, const double* m2, st
   double t1 = 0.0, t2 = 0.0;
   for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
     const std::ptrdiff_t kmax = std::min<std::ptrdiff_t>(W, n - 1 - i);  // rows i+1 … i+kmax
-    double* zi = zband + i * S;
+    auto zrow = [&](std::ptrdiff_t r) { return zband + (r % S) * S; };
+    double* zi = zrow(i);
     double lcol[W > 0 ? W : 1];  // lcol[k-1] = L(i+k, i)
     for (std::ptrdiff_t k = 1; k <= kmax; ++k) lcol[k - 1] = ldl[(i + k) * S + k];
+    double znew[S];
     for (std::ptrdiff_t d = kmax; d >= 1; --d) {
       // Z(i, i+d) = −Σ_k L(i+k, i) Z(i+k, i+d); Z(i+k, i+d) = Z(min, max) by symmetry.
       double s = 0.0;
       for (std::ptrdiff_t k = 1; k <= kmax; ++k) {
-        const double z = k <= d ? zband[(i + k) * S + (d - k)] : zband[(i + d) * S + (k - d)];
+        const double z = k <= d ? zrow(i + k)[d - k] : zrow(i + d)[k - d];
         s -= lcol[k - 1] * z;
       }
-      zi[d] = s;
+      znew[d] = s;
     }
+    // Row i's slot is row i+W+1's, no longer needed.
+    for (std::ptrdiff_t d = 1; d <= kmax; ++d) zi[d] = znew[d];
     for (std::ptrdiff_t d = kmax + 1; d <= W; ++d) zi[d] = 0.0;
     double zii = 1.0 / ldl[i * S];
     for (std::ptrdiff_t k = 1; k <= kmax; ++k) zii -= lcol[k - 1] * zi[k];
