@@ -443,6 +443,49 @@ TEST(SmoothingSpline, NonicGcvReachesLowRelativeCutoff) {
   }
 }
 
+// The GCV search (coarse scan, Brent, Newton polish) stops early enough to be cheap but close
+// enough that the fit equals the fit at a tightly converged GCV minimum (golden section on
+// given-p fits to 1e-7 in log10 p) to 1e-6 relative. For m = 5 the reference itself is limited
+// by the GCV's rounding noise (~1e-10 relative at p̃ ~ 1e10, where the flat minimum moves the
+// golden-section end point by ~1e-4 in log10 p), hence 5e-6 there.
+TEST(SmoothingSpline, GcvFitMatchesTightlyConvergedOptimum) {
+  const int n = 1000;
+  const Eigen::VectorXd t = Range(n, 0.01);
+  for (int m : {2, 3, 5}) {
+    const Eigen::VectorXd y = NoisySine(t, 0.05, 40 + m);
+    const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGcv));
+    auto gcv = [&](double lp) {
+      return SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGivenP, std::pow(10.0, lp)))
+          .report()
+          .gcv;
+    };
+    const double g = 0.6180339887498949;
+    double a = std::log10(s.report().p) - 0.5 * m, b = std::log10(s.report().p) + 0.5 * m;
+    double c = b - g * (b - a), d = a + g * (b - a);
+    double fc = gcv(c), fd = gcv(d);
+    while (b - a > 1e-7) {
+      if (fc < fd) {
+        b = d;
+        d = c;
+        fd = fc;
+        c = b - g * (b - a);
+        fc = gcv(c);
+      } else {
+        a = c;
+        c = d;
+        fc = fd;
+        d = a + g * (b - a);
+        fd = gcv(d);
+      }
+    }
+    const SmoothingSpline tight =
+        SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGivenP, std::pow(10.0, 0.5 * (a + b))));
+    const Eigen::VectorXd f1 = s.EvaluateAt(t, 0).col(0), f2 = tight.EvaluateAt(t, 0).col(0);
+    EXPECT_LT(MaxAbs(f1 - f2), (m < 5 ? 1e-6 : 5e-6) * MaxAbs(f2)) << "m=" << m;
+    EXPECT_LT(s.report().evaluations, 30) << "m=" << m;
+  }
+}
+
 TEST(SmoothingSpline, SharedPForSeveralSets) {
   const int n = 300;
   const Eigen::VectorXd t = Range(n, 0.01);
