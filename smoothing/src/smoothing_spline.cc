@@ -22,6 +22,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <string>
 #include <utility>
@@ -217,7 +218,7 @@ class SplineSystem {
   // The natural scale of p in u-units: tr(R)/tr(QᵀW⁻¹Q).
   double PScale() const { return 1.0 / c_; }
 
-  const Eigen::MatrixXd& fit() const { return fit_; }
+  Eigen::MatrixXd& fit() { return fit_; }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -586,7 +587,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
-  SplineSystem sys(m, u, w, yr);
+  // Held by pointer so that its buffers can be released before the interpolation below.
+  auto sys_holder = std::make_unique<SplineSystem>(m, u, w, yr);
+  SplineSystem& sys = *sys_holder;
 
   // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
   const double to_si = wmean * std::pow(T, 2.0 * m - 1.0);
@@ -691,9 +694,15 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
         x_best = x_hi;
         break;
       }
+      std::vector<std::pair<double, double>> memo;  // every (x, objective) evaluated
       auto objective = [&](double x) {
+        for (const auto& [mx, mf] : memo) {
+          if (mx == x) return mf;
+        }
         const auto r = eval(x);
-        return options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
+        const double f = options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
+        memo.emplace_back(x, f);
+        return f;
       };
       // Coarse scan: steps of ≈ 10^0.5 in the equivalent cutoff, at most 12 points; then Brent
       // on the bracket of the best point to 1e-5 in log10 p.
@@ -780,7 +789,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       s.tau_[n + k - 2 + i] = u[n - 1];
     }
     for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
-    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
+    Eigen::MatrixXd fitted = std::move(sys.fit());
+    sys_holder.reset();
+    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, fitted);
   }
 
   const double pu = std::pow(10.0, x_best);

@@ -119,15 +119,18 @@ void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const double* row = ldl + i * S;
     const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, i);
+    // The older terms first, so that the dependency chain per row is one multiply-add.
     double s = x[i];
-    for (std::ptrdiff_t d = 1; d <= dmax; ++d) s -= row[d] * x[i - d];
+    for (std::ptrdiff_t d = dmax; d >= 2; --d) s -= row[d] * x[i - d];
+    if (dmax >= 1) s -= row[1] * x[i - 1];
     x[i] = s;
   }
   for (std::ptrdiff_t i = 0; i < n; ++i) x[i] /= ldl[i * S];
   for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
     const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, n - 1 - i);
     double s = x[i];
-    for (std::ptrdiff_t d = 1; d <= dmax; ++d) s -= ldl[(i + d) * S + d] * x[i + d];
+    for (std::ptrdiff_t d = dmax; d >= 2; --d) s -= ldl[(i + d) * S + d] * x[i + d];
+    if (dmax >= 1) s -= ldl[(i + 1) * S + 1] * x[i + 1];
     x[i] = s;
   }
 }
