@@ -1,20 +1,19 @@
-// GCV smoothing splines of half-order m in the B-spline basis (see smoothing_spline.h).
+// GCV smoothing splines of half-order m in the generalised Reinsch form (see
+// smoothing_spline.h).
 //
 // Numerical outline.
 //  * Times are mapped to u = (t − t₁)/T (T = mean interval) so that the knot spacing is ≈ 1,
 //    and the weights are divided by their mean. In u the penalty becomes
 //    p_u = p · T^(1−2m) / w̄, and every quantity below is independent of the time unit.
 //  * The weighted least-squares polynomial of degree m−1 (the null space of the penalty) is
-//    removed from the data first (Householder QR on Legendre-scaled abscissae). The smoother
-//    reproduces that polynomial exactly, so s = polynomial + spline fit of the residual data.
-//    This keeps the result exact for any p: for very large p the banded system loses the
-//    polynomial directions to rounding, but the deflated right-hand side has no component
-//    there and its solution tends to 0.
-//  * B = the N × (N+2m−2) collocation matrix of the order-2m B-splines on the knots u₁…u_N
-//    (end knots repeated 2m times); G = BᵀWB, Ω = ∫B⁽ᵐ⁾B⁽ᵐ⁾ᵀ (m-point Gauss–Legendre per
-//    interval, exact for the degree 2m−2 integrand), both with half-bandwidth 2m−1, built once.
-//    Per p: LDLᵀ of G + pΩ, K banded solves, and tr(A) = tr((G + pΩ)⁻¹G) from the band of the
-//    inverse (spline_banded.h).
+//    removed from the data first (normal equations in x ∈ [−1, 1] with one refinement step).
+//    The smoother reproduces that polynomial exactly, so s = polynomial + fit of the residual
+//    data, and the residual data have no component in the directions that large p leaves to
+//    rounding.
+//  * SplineSystem (below) holds Q, R, QᵀW⁻¹Q (all banded, built once in O(N·m²) with no
+//    per-p quadrature) and evaluates one p: factorisation, band-of-inverse traces, K solves.
+//  * The spline for evaluation is the natural spline through the fitted values in the order-2m
+//    B-spline basis on the knots (end knots repeated 2m times), NaturalInterpolant.
 #include "kinetrace/smoothing/smoothing_spline.h"
 
 #include <Eigen/Cholesky>

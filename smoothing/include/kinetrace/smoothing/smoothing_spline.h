@@ -10,13 +10,21 @@
 // Several data sets (the columns of an N×K matrix, e.g. x/y/z of one marker) share one p:
 // one factorisation per p, the criteria are summed over the sets.
 //
-// Implementation: the B-spline basis of order 2m on the data knots (end knots repeated) spans
-// the natural spline, so the minimiser solves (BᵀWB + pΩ)c = BᵀWy, Ωᵢⱼ = ∫Bᵢ⁽ᵐ⁾Bⱼ⁽ᵐ⁾, both
-// banded (half-bandwidth 2m−1). Each p costs one banded LDLᵀ factorisation, O(N·m²); the hat
-// matrix trace tr(A) = tr((BᵀWB + pΩ)⁻¹BᵀWB) uses only the band of the inverse, obtained from
-// the factor by the Hutchinson–de Hoog / Erisman–Tinney recursion, also O(N·m²). Internally the
-// time axis is mapped to u = (t − t₁)/T (T = mean sampling interval) and the weights to mean 1,
-// so every result is independent of the time unit and of the data scale.
+// Implementation (generalised Reinsch form, Hutchinson & de Hoog 1985): with Q the N×(N−m)
+// matrix of scaled m-th divided differences of the abscissae and R the (N−m)×(N−m) Gram matrix
+// of the order-m B-splines on the knots, the fitted values are s = y − pW⁻¹Qγ with
+// (R + pQᵀW⁻¹Q)γ = Qᵀy, a banded SPD system of half-bandwidth m formed directly from the data
+// abscissae. Each p costs one banded factorisation, O(N·m²): LDLᵀ of the formed matrix for
+// moderate p, and for large p an orthogonal (Givens) reduction of [R^½; √p W^−½Q] that never
+// forms the matrix, so the condition number is not squared (m = 5 reaches equivalent cutoffs
+// below 1 % of the sampling rate). tr(I − A) = p·tr(H⁻¹QᵀW⁻¹Q) = (N − m) − tr(H⁻¹R) uses only
+// the band of H⁻¹ (Hutchinson–de Hoog / Erisman–Tinney recursion), O(N·m²). The B-spline
+// representation used for evaluation (order 2m, end knots repeated) is the natural spline
+// through the fitted values, one banded LU solve. Internally the time axis is mapped to
+// u = (t − t₁)/T (T = mean sampling interval) and the weights to mean 1, so every result is
+// independent of the time unit and of the data scale (to ~1e−10 relative at a given p).
+// GCV / variance modes: a coarse scan of ≤ 12 points in log p, Brent's method on the best
+// bracket, then one Newton step from five-point differences (reproducible optimum).
 #pragma once
 
 #include <Eigen/Core>
