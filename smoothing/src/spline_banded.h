@@ -21,6 +21,7 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
                 double* ldl) {
   constexpr int S = W + 1;
   double t[W > 0 ? W : 1];  // t[j - lo] = L(i, j)·D(j) (the unscaled row)
+  double inv[S] = {};       // inv[j % S] = 1/D(j) for the last W + 1 rows
   for (std::ptrdiff_t i = 0; i < n; ++i) {
     const std::ptrdiff_t lo = std::max<std::ptrdiff_t>(0, i - W);
     double* row = ldl + i * S;
@@ -31,12 +32,13 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
       double s = a * grow[i - j] + b * orow[i - j];
       for (std::ptrdiff_t k = lo; k < j; ++k) s -= t[k - lo] * jrow[j - k];
       t[j - lo] = s;
-      row[i - j] = s / jrow[0];
+      row[i - j] = s * inv[j % S];
     }
     double dii = a * grow[0] + b * orow[0];
     for (std::ptrdiff_t k = lo; k < i; ++k) dii -= t[k - lo] * row[i - k];
     if (!(dii > 0.0)) return false;
     row[0] = dii;
+    inv[i % S] = 1.0 / dii;
   }
   return true;
 }
@@ -78,7 +80,8 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
         return;
       }
       const double r = std::sqrt(ur[0] * ur[0] + x * x);
-      const double cs = ur[0] / r, sn = x / r;
+      const double ir = 1.0 / r;
+      const double cs = ur[0] * ir, sn = x * ir;
       ur[0] = r;
       v[c - lead] = 0.0;
       for (std::ptrdiff_t col = c + 1; col <= end; ++col) {
