@@ -634,6 +634,26 @@ TEST(SmoothingSpline, RejectsBadInput) {
   expect_usage([&] { SmoothSpline(t, y, Opt(2, SplineMode::kGcv), 4); });
 }
 
+// Nearly coincident sample times (one interval 1e-9 of the others): every order either fits
+// with finite values that follow the data or refuses with a usage error; never NaN or a crash.
+TEST(SmoothingSpline, NearlyCoincidentTimes) {
+  const int n = 60;
+  Eigen::VectorXd t = Range(n, 0.01);
+  for (int i = 31; i < n; ++i) t[i] = t[i] - 0.01 + 1e-11;
+  Eigen::VectorXd y(n);
+  for (int i = 0; i < n; ++i) y[i] = std::sin(3.0 * t[i]);
+  for (int m = 1; m <= 5; ++m) {
+    try {
+      const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGcv));
+      const Eigen::VectorXd f = s.EvaluateAt(t, 0).col(0);
+      EXPECT_TRUE(f.allFinite()) << m;
+      EXPECT_LT(MaxAbs(f - y), 0.05) << m;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kUsage) << e.what();
+    }
+  }
+}
+
 TEST(SmoothingSpline, ConstantDataDoesNotHang) {
   const Eigen::VectorXd t = Range(300, 0.01);
   for (int m = 1; m <= 5; ++m) {
