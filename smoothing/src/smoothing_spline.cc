@@ -1,27 +1,27 @@
-// GCV smoothing splines of half-order m in the B-spline basis (see smoothing_spline.h).
+// GCV smoothing splines of half-order m in the generalised Reinsch form (see
+// smoothing_spline.h).
 //
 // Numerical outline.
 //  * Times are mapped to u = (t − t₁)/T (T = mean interval) so that the knot spacing is ≈ 1,
 //    and the weights are divided by their mean. In u the penalty becomes
 //    p_u = p · T^(1−2m) / w̄, and every quantity below is independent of the time unit.
 //  * The weighted least-squares polynomial of degree m−1 (the null space of the penalty) is
-//    removed from the data first (Householder QR on Legendre-scaled abscissae). The smoother
-//    reproduces that polynomial exactly, so s = polynomial + spline fit of the residual data.
-//    This keeps the result exact for any p: for very large p the banded system loses the
-//    polynomial directions to rounding, but the deflated right-hand side has no component
-//    there and its solution tends to 0.
-//  * B = the N × (N+2m−2) collocation matrix of the order-2m B-splines on the knots u₁…u_N
-//    (end knots repeated 2m times); G = BᵀWB, Ω = ∫B⁽ᵐ⁾B⁽ᵐ⁾ᵀ (m-point Gauss–Legendre per
-//    interval, exact for the degree 2m−2 integrand), both with half-bandwidth 2m−1, built once.
-//    Per p: LDLᵀ of G + pΩ, K banded solves, and tr(A) = tr((G + pΩ)⁻¹G) from the band of the
-//    inverse (spline_banded.h).
+//    removed from the data first (normal equations in x ∈ [−1, 1] with one refinement step).
+//    The smoother reproduces that polynomial exactly, so s = polynomial + fit of the residual
+//    data, and the residual data have no component in the directions that large p leaves to
+//    rounding.
+//  * SplineSystem (below) holds Q, R, QᵀW⁻¹Q (all banded, built once in O(N·m²) with no
+//    per-p quadrature) and evaluates one p: factorisation, band-of-inverse traces, K solves.
+//  * The spline for evaluation is the natural spline through the fitted values in the order-2m
+//    B-spline basis on the knots (end knots repeated 2m times), NaturalInterpolant.
 #include "kinetrace/smoothing/smoothing_spline.h"
 
-#include <Eigen/QR>
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <string>
 #include <utility>
@@ -184,18 +184,10 @@ class SplineSystem {
       tr += r_[j * s];
     }
     c_ = tq / tr;
-    rhs_.setZero(nq_, y.cols());
-    for (Index c = 0; c < y.cols(); ++c) {
-      for (Index j = 0; j < nq_; ++j) {
-        double acc = 0.0;
-        for (int k = 0; k <= m; ++k) acc += q_[j * s + k] * y(j + k, c);
-        rhs_(j, c) = acc;
-      }
-    }
     ldl_.resize(nq_ * s);
-    zband_.resize(nq_ * s);
+    zband_.resize(s * s);
+    ubuf_.resize(s * s);
     gamma_.resize(nq_);
-    resid_.resize(n_);
     fit_.resize(n_, y.cols());
   }
 
@@ -225,7 +217,7 @@ class SplineSystem {
   // The natural scale of p in u-units: tr(R)/tr(QᵀW⁻¹Q).
   double PScale() const { return 1.0 / c_; }
 
-  const Eigen::MatrixXd& fit() const { return fit_; }
+  Eigen::MatrixXd& fit() { return fit_; }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -242,6 +234,34 @@ class SplineSystem {
   }
 
  private:
+  // Above this p̃ = p·c the matrix is factorised by rotations instead of being formed.
+  static constexpr double kFormedLimit = 1e6;
+
+  void FactorR() {
+    ldl_r_.resize(nq_ * st_);
+    bool ok = true;
+    switch (m_) {
+      case 1:
+        ok = internal::FactorBand<1>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 2:
+        ok = internal::FactorBand<2>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 3:
+        ok = internal::FactorBand<3>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      case 4:
+        ok = internal::FactorBand<4>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+      default:
+        ok = internal::FactorBand<5>(r_.data(), 1.0, qwq_.data(), 0.0, nq_, ldl_r_.data());
+        break;
+    }
+    // The Gram matrix of linearly independent B-splines is positive definite; failure means
+    // knots so close that the rounding of their differences dominates.
+    if (!ok) throw Error::Usage("smoothing spline: knots too close (Gram matrix not definite)");
+  }
+
   template <int W>
   Result EvaluateT(double p) {
     constexpr int S = W + 1;
@@ -249,26 +269,42 @@ class SplineSystem {
     const double pt = p * c_;
     const double alpha = 1.0 / (1.0 + pt);
     const double beta = p / (1.0 + pt);
-    if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) return r;
-    r.dof = beta * internal::InverseBandTrace<W>(ldl_.data(), qwq_.data(), nq_, zband_.data());
+    if (pt <= kFormedLimit) {
+      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) {
+        return r;
+      }
+    } else {
+      if (ldl_r_.empty()) FactorR();
+      internal::FactorBandOrthogonal<W>(ldl_r_.data(), alpha, q_.data(), beta, w_.data(), nq_,
+                                        ubuf_.data(), ldl_.data());
+    }
+    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
+    double tq = 0.0, tr = 0.0;
+    internal::InverseBandTraces<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), &tq,
+                                   &tr);
+    const double nqd = static_cast<double>(nq_);
+    r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
     for (Index c = 0; c < fit_.cols(); ++c) {
       double* g = gamma_.data();
-      std::copy(rhs_.col(c).data(), rhs_.col(c).data() + nq_, g);
-      internal::SolveBand<W>(ldl_.data(), nq_, g);
-      double* e = resid_.data();
-      std::fill(e, e + n_, 0.0);
       const double* q = q_.data();
+      const double* yc = y_.col(c).data();
+      for (Index j = 0; j < nq_; ++j) {  // Qᵀy
+        double acc = 0.0;
+        for (int k = 0; k < S; ++k) acc += q[j * S + k] * yc[j + k];
+        g[j] = acc;
+      }
+      internal::SolveBand<W>(ldl_.data(), nq_, g);
+      double* e = fit_.col(c).data();  // first Qγ, then the fitted values
+      std::fill(e, e + n_, 0.0);
       for (Index j = 0; j < nq_; ++j) {
         const double gj = g[j];
         for (int k = 0; k < S; ++k) e[j + k] += q[j * S + k] * gj;
       }
-      const double* yc = y_.col(c).data();
-      double* fc = fit_.col(c).data();
       double rss = 0.0;
       for (Index i = 0; i < n_; ++i) {
         const double ei = beta * e[i] / w_[i];
-        fc[i] = yc[i] - ei;
+        e[i] = yc[i] - ei;
         rss += w_[i] * ei * ei;
       }
       r.rss += rss;
@@ -282,8 +318,8 @@ class SplineSystem {
   const Eigen::VectorXd& w_;
   const Eigen::MatrixXd& y_;
   double c_ = 1.0;
-  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, resid_;
-  Eigen::MatrixXd rhs_, fit_;
+  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, ldl_r_, ubuf_;
+  Eigen::MatrixXd fit_;
 };
 
 // The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
@@ -292,20 +328,25 @@ class SplineSystem {
 // partial pivoting, O(N·m²).
 Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
                                    const Eigen::MatrixXd& f) {
+  if (m == 1) return f;  // linear B-splines: the coefficients are the values at the knots
   const int k = 2 * m;
   const Index n = u.size();
   const Index nb = n + k - 2;
-  const int kl = std::max(1, k - 2), ku = kl;
+  const int kl = m - 1, ku = m;
   const Index ld = 2 * kl + ku + 1;
   std::vector<double> ab(ld * nb, 0.0);
   std::vector<Index> piv(nb);
+  // Entries outside the band are zero in exact arithmetic (see the row order) and skipped.
   auto put = [&](Index row, Index col0, const double* v) {
     for (int a = 0; a < k; ++a) {
-      if (v[a] != 0.0) ab[(kl + ku + row - (col0 + a)) + (col0 + a) * ld] = v[a];
+      const Index col = col0 + a;
+      if (col - row <= ku && row - col <= kl) ab[(kl + ku + row - col) + col * ld] = v[a];
     }
   };
-  // Row order (keeps the matrix banded): interpolation at u₀, the m−1 end conditions at u₀,
-  // interpolation at u₁…u_{N−2}, the end conditions at u_{N−1}, interpolation at u_{N−1}.
+  // Row order (keeps the matrix within m−1 sub- and m super-diagonals): interpolation at u₀,
+  // the end conditions of orders m…2m−2 at u₀, interpolation at u₁…u_{N−2}, the end
+  // conditions of orders 2m−2…m at u_{N−1} (order m−1+t in row nb−1−t), interpolation at
+  // u_{N−1}. (The d-th derivative at an end involves only the d+1 outermost coefficients.)
   double v[kMaxOrder];
   BasisValues(tau.data(), k - 1, k, u[0], v);
   put(0, 0, v);
@@ -318,9 +359,9 @@ Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const 
     put(m - 1 + i, i, v);
   }
   const Index last = k - 1 + n - 2;
-  for (int r = 0; r + 1 < m; ++r) {
-    BasisDerivatives(tau.data(), last, k, m + r, u[n - 1], v);
-    put(n + m - 2 + r, n - 2, v);
+  for (int t = 1; t < m; ++t) {
+    BasisDerivatives(tau.data(), last, k, m - 1 + t, u[n - 1], v);
+    put(nb - 1 - t, n - 2, v);
   }
   BasisValues(tau.data(), last, k, u[n - 1], v);
   put(nb - 1, n - 2, v);
@@ -491,28 +532,63 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   for (Index i = 0; i < n; ++i) s.knots_u_[i] = (t[i] - t[0]) / T;
   s.knots_u_[n - 1] = static_cast<double>(n - 1);
   const Eigen::VectorXd& u = s.knots_u_;
-  const Index K = y.cols();
 
-  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1].
+  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
+  // equations of the m monomials (well conditioned on [−1, 1] for m ≤ 5) with one step of
+  // iterative refinement, without an N×m matrix.
   const double xscale = 2.0 / static_cast<double>(n - 1);
-  Eigen::MatrixXd vand(n, m);
-  Eigen::VectorXd sw = w.cwiseSqrt();
-  for (Index i = 0; i < n; ++i) {
-    const double x = u[i] * xscale - 1.0;
-    double pw = 1.0;
-    for (int j = 0; j < m; ++j) {
-      vand(i, j) = pw;
-      pw *= x;
+  const Index K = y.cols();
+  Eigen::MatrixXd yr = y;
+  s.poly_ = Eigen::MatrixXd::Zero(m, K);
+  {
+    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
+    for (Index i = 0; i < n; ++i) {
+      const double x = u[i] * xscale - 1.0;
+      double pw[kMaxM];
+      pw[0] = 1.0;
+      for (int j = 1; j < m; ++j) pw[j] = pw[j - 1] * x;
+      for (int a = 0; a < m; ++a) {
+        for (int b = 0; b <= a; ++b) gram(a, b) += w[i] * pw[a] * pw[b];
+      }
+    }
+    gram = gram.selfadjointView<Eigen::Lower>();
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(gram);
+    for (int pass = 0; pass < 2; ++pass) {
+      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
+      for (Index c = 0; c < K; ++c) {
+        for (Index i = 0; i < n; ++i) {
+          const double x = u[i] * xscale - 1.0;
+          double pw = w[i] * yr(i, c);
+          for (int j = 0; j < m; ++j) {
+            rhs(j, c) += pw;
+            pw *= x;
+          }
+        }
+      }
+      const Eigen::MatrixXd delta = ldlt.solve(rhs);
+      s.poly_ += delta;
+      for (Index c = 0; c < K; ++c) {
+        for (Index i = 0; i < n; ++i) {
+          const double x = u[i] * xscale - 1.0;
+          double v = delta(m - 1, c);
+          for (int j = m - 2; j >= 0; --j) v = v * x + delta(j, c);
+          yr(i, c) -= v;
+        }
+      }
     }
   }
-  Eigen::MatrixXd yw = sw.asDiagonal() * y;
-  s.poly_ = (sw.asDiagonal() * vand).householderQr().solve(yw);
-  Eigen::MatrixXd yr = y - vand * s.poly_;
-  const double yscale2 = (yw.squaredNorm() > 0.0) ? yw.squaredNorm() : 1.0;
-  const bool polynomial_data =
-      (sw.asDiagonal() * yr).squaredNorm() <= 1e-26 * yscale2 || yw.squaredNorm() == 0.0;
+  double yscale2 = 0.0, rscale2 = 0.0;
+  for (Index c = 0; c < K; ++c) {
+    for (Index i = 0; i < n; ++i) {
+      yscale2 += w[i] * y(i, c) * y(i, c);
+      rscale2 += w[i] * yr(i, c) * yr(i, c);
+    }
+  }
+  const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
-  SplineSystem sys(m, u, w, yr);
+  // Held by pointer so that its buffers can be released before the interpolation below.
+  auto sys_holder = std::make_unique<SplineSystem>(m, u, w, yr);
+  SplineSystem& sys = *sys_holder;
 
   // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
   const double to_si = wmean * std::pow(T, 2.0 * m - 1.0);
@@ -533,7 +609,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   // is obtained from p̃ = 1e10 by the asymptotic 1/p law of the deviation from the
   // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
   // the requested p is out of reach (Result::ok = false).
-  const double x_num = 12.0 + std::log10(sys.PScale());
+  const double x_num = 18.0 + std::log10(sys.PScale());
   double last_x = std::numeric_limits<double>::quiet_NaN();
   SplineSystem::Result last;
   auto eval = [&](double x) -> SplineSystem::Result {
@@ -617,13 +693,20 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
         x_best = x_hi;
         break;
       }
+      std::vector<std::pair<double, double>> memo;  // every (x, objective) evaluated
       auto objective = [&](double x) {
+        for (const auto& [mx, mf] : memo) {
+          if (mx == x) return mf;
+        }
         const auto r = eval(x);
-        return options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
+        const double f = options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
+        memo.emplace_back(x, f);
+        return f;
       };
-      // Coarse scan: steps of 10^0.35 in the equivalent cutoff, at most 24 points.
-      const double step0 = 0.7 * m;
-      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 24);
+      // Coarse scan: steps of ≈ 10^0.5 in the equivalent cutoff, at most 12 points; then Brent
+      // on the bracket of the best point to 1e-5 in log10 p.
+      const double step0 = 1.0 * m;
+      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 12);
       const double step = (x_hi - x_lo) / (npts - 1);
       std::vector<double> fx(npts);
       int ibest = 0;
@@ -633,8 +716,25 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       }
       const double a = x_lo + std::max(0, ibest - 1) * step;
       const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
-      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 2e-3,
-                             kMaxEvaluations - npts - 2);
+      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 3e-4,
+                             kMaxEvaluations - npts - 6);
+      // Polish: one Newton step with five-point central differences (spacing h, truncation
+      // error O(h⁴)). Brent's comparisons make its end point jump by up to its tolerance under
+      // rounding-level changes of the data (time unit, data scale); this step depends smoothly
+      // on the objective values, so the chosen p, and the fit, are reproducible. From Brent's
+      // end point (within 3e-4 of the minimum) one step leaves an error ~1e-7 in log10 p.
+      if (ibest > 0 && ibest < npts - 1) {
+        const double h = 0.005 * m;
+        const double f0 = objective(x_best);
+        const double fm1 = objective(x_best - h), fp1 = objective(x_best + h);
+        const double fm2 = objective(x_best - 2.0 * h), fp2 = objective(x_best + 2.0 * h);
+        const double d1 = (8.0 * (fp1 - fm1) - (fp2 - fm2)) / (12.0 * h);
+        const double d2 = (16.0 * (fp1 + fm1) - (fp2 + fm2) - 30.0 * f0) / (12.0 * h * h);
+        if (std::isfinite(d1) && std::isfinite(d2) && d2 > 0.0) {
+          const double dx = -d1 / d2;
+          if (std::abs(dx) <= 2.0 * h) x_best += dx;
+        }
+      }
       break;
     }
     case SplineMode::kGivenDof: {
@@ -688,7 +788,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       s.tau_[n + k - 2 + i] = u[n - 1];
     }
     for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
-    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
+    Eigen::MatrixXd fitted = std::move(sys.fit());
+    sys_holder.reset();
+    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, fitted);
   }
 
   const double pu = std::pow(10.0, x_best);

@@ -182,16 +182,6 @@ TEST(SmoothingSpline, HugePGivesLeastSquaresPolynomial) {
     const Eigen::VectorXd c =
         (sw.asDiagonal() * v).colPivHouseholderQr().solve(sw.asDiagonal() * y);
     const Eigen::VectorXd ls = v * c;
-    // Known limit: for m ≥ 4 the normal equations may not reach p this large (the deviation
-    // from the polynomial at the stable bound is not yet negligible); then the fit refuses.
-    if (m >= 4) {
-      try {
-        SmoothingSpline::Fit(t, y, w, Opt(m, SplineMode::kGivenP, 1e40));
-      } catch (const Error& e) {
-        EXPECT_NE(std::string(e.what()).find("stable range"), std::string::npos);
-        continue;
-      }
-    }
     const SmoothingSpline s = SmoothingSpline::Fit(t, y, w, Opt(m, SplineMode::kGivenP, 1e40));
     const Eigen::VectorXd fit = s.EvaluateAt(t, 0).col(0);
     EXPECT_LT((fit - ls).cwiseAbs().maxCoeff(), 1e-9 * ls.cwiseAbs().maxCoeff()) << "m=" << m;
@@ -239,9 +229,7 @@ TEST(SmoothingSpline, MatchesDenseTruncatedPowerSolution) {
         }
       }
       // Band-of-inverse trace versus the trace of the dense hat matrix.
-      // m = 5: the normal equations lose ~6 digits here (condition of G + pΩ).
-      EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), (m < 5 ? 1e-8 : 1e-5) * n)
-          << "m=" << m;
+      EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), 1e-9 * n) << "m=" << m;
       // Residual statistics against the dense fit (weights normalised to mean 1).
       double rss = 0.0;
       for (int i = 0; i < n; ++i) rss += w[i] / w.mean() * std::pow(y[i] - ref.Value(t[i], 0), 2);
@@ -356,21 +344,16 @@ TEST(SmoothingSpline, TimeUnitAndDataScaleInvariance) {
   const Eigen::VectorXd ts = Range(n, 0.01, 3.0);
   const Eigen::VectorXd tms = ts * 1000.0;
   const Eigen::VectorXd y = NoisySine(ts, 0.05, 3);
-  // m = 5 in cutoff mode: its GCV optimum here (≈ 3 Hz at 100 Hz) is beyond the stable range.
   for (int m : {1, 2, 3, 4, 5}) {
-    const SplineOptions o =
-        m < 5 ? Opt(m, SplineMode::kGcv) : Opt(m, SplineMode::kGivenCutoff, 6.0);
-    SplineOptions oms = o;
-    if (m == 5) oms.value = 6.0e-3;
+    const SplineOptions o = Opt(m, SplineMode::kGcv);
+    const SplineOptions oms = o;
     const SmoothingSpline a = SmoothingSpline::Fit(ts, y, {}, o);
     const SmoothingSpline b = SmoothingSpline::Fit(tms, y, {}, oms);
     const SmoothingSpline c = SmoothingSpline::Fit(ts, y * 1000.0, {}, o);
     const Eigen::VectorXd fa = a.EvaluateAt(ts, 0).col(0);
-    // m ≥ 4: the B-spline normal equations amplify the rounding of the knots (known limit).
-    const double tol = m <= 3 ? 1e-8 : 1e-3;
+    const double tol = 1e-8;
     EXPECT_LT(MaxAbs(fa - b.EvaluateAt(tms, 0).col(0)), tol * MaxAbs(fa)) << m;
     EXPECT_LT(MaxAbs(fa * 1000.0 - c.EvaluateAt(ts, 0).col(0)), tol * 1000.0 * MaxAbs(fa)) << m;
-    if (m > 3) continue;
     // Derivatives scale with the unit; p with T^(2m−1); gcv with the data scale².
     EXPECT_NEAR(a.Evaluate(4.0, 0, 1), 1000.0 * b.Evaluate(4000.0, 0, 1),
                 1e-8 * std::abs(a.Evaluate(4.0, 0, 1)));
@@ -378,6 +361,31 @@ TEST(SmoothingSpline, TimeUnitAndDataScaleInvariance) {
     EXPECT_NEAR(b.report().cutoff_hz * 1000.0, a.report().cutoff_hz, 1e-6 * a.report().cutoff_hz);
     EXPECT_NEAR(c.report().gcv, a.report().gcv * 1e6, 1e-8 * c.report().gcv);
     EXPECT_NEAR(c.report().p, a.report().p, 1e-6 * a.report().p);
+  }
+}
+
+// At one given p the fit does not depend on the time unit or data scale beyond rounding, for
+// every order (the Reinsch system is formed without squaring a collocation matrix).
+TEST(SmoothingSpline, FixedPTimeUnitAndScaleInvarianceToRounding) {
+  const int n = 500;
+  const Eigen::VectorXd ts = Range(n, 0.01, 3.0);
+  const Eigen::VectorXd tms = ts * 1000.0;
+  const Eigen::VectorXd y = NoisySine(ts, 0.05, 3);
+  for (int m : {1, 2, 3, 4, 5}) {
+    // p of a ≈ 2.4 Hz equivalent cutoff at 100 Hz (GCV's choice for m = 5 here).
+    const double p = std::pow(2 * std::numbers::pi * 2.4 * 0.01, -2.0 * m) * 0.01;
+    const SplineOptions o = Opt(m, SplineMode::kGivenP, std::pow(0.01, 2 * m - 1) * p / 0.01);
+    SplineOptions oms = o;
+    oms.value *= std::pow(1000.0, 2 * m - 1);
+    const SmoothingSpline a = SmoothingSpline::Fit(ts, y, {}, o);
+    const SmoothingSpline b = SmoothingSpline::Fit(tms, y, {}, oms);
+    const SmoothingSpline c = SmoothingSpline::Fit(ts, y * 1000.0, {}, o);
+    const Eigen::VectorXd fa = a.EvaluateAt(ts, 0).col(0);
+    EXPECT_LT(MaxAbs(fa - b.EvaluateAt(tms, 0).col(0)), 1e-10 * MaxAbs(fa)) << m;
+    EXPECT_LT(MaxAbs(fa * 1000.0 - c.EvaluateAt(ts, 0).col(0)), 1e-10 * 1000.0 * MaxAbs(fa)) << m;
+    EXPECT_NEAR(a.report().cutoff_hz, 2.4, 1e-9);
+    EXPECT_NEAR(c.report().gcv, a.report().gcv * 1e6, 1e-10 * c.report().gcv);
+    EXPECT_NEAR(b.report().dof_residual, a.report().dof_residual, 1e-9 * n) << m;
   }
 }
 
@@ -401,6 +409,80 @@ TEST(SmoothingSpline, GcvVarianceEstimateMatchesNoise) {
     double best = r.gcv_curve.y[0];
     for (double g : r.gcv_curve.y) best = std::min(best, g);
     EXPECT_LE(r.gcv, best * (1 + 1e-12));
+  }
+}
+
+// A low cutoff relative to the sampling rate (≈ 1 % of fs) is reachable for the highest order:
+// 1 Hz sinusoid at 200 Hz, m = 5, GCV. The optimum lies strictly inside the scanned range and
+// the fit is much closer to the truth than the noise.
+TEST(SmoothingSpline, NonicGcvReachesLowRelativeCutoff) {
+  const int n = 2000;
+  const double fs = 200.0, sigma = 0.05;
+  const Eigen::VectorXd t = Range(n, 1.0 / fs);
+  std::mt19937 rng(17);
+  std::normal_distribution<double> noise(0.0, sigma);
+  Eigen::VectorXd truth(n), y(n);
+  for (int i = 0; i < n; ++i) {
+    truth[i] = std::sin(2 * std::numbers::pi * 1.0 * t[i] + 0.4);
+    y[i] = truth[i] + noise(rng);
+  }
+  const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(5, SplineMode::kGcv));
+  const SplineReport& r = s.report();
+  EXPECT_GT(r.cutoff_hz, 1.0);
+  EXPECT_LT(r.cutoff_hz, 6.0);
+  ASSERT_GE(r.gcv_curve.x.size(), 3u);
+  EXPECT_GT(r.p, r.gcv_curve.x.front());
+  EXPECT_LT(r.p, r.gcv_curve.x.back());
+  const double rms = std::sqrt((s.EvaluateAt(t, 0).col(0) - truth).squaredNorm() / n);
+  EXPECT_LT(rms, 0.25 * sigma);
+  EXPECT_NEAR(r.variance_gm, sigma * sigma, 0.1 * sigma * sigma);
+  // First derivative against the closed form in the middle of the record.
+  for (int i = n / 4; i < 3 * n / 4; i += 97) {
+    const double d1 = 2 * std::numbers::pi * std::cos(2 * std::numbers::pi * t[i] + 0.4);
+    EXPECT_NEAR(s.Evaluate(t[i], 0, 1), d1, 0.05 * 2 * std::numbers::pi) << i;
+  }
+}
+
+// The GCV search (coarse scan, Brent, Newton polish) stops early enough to be cheap but close
+// enough that the fit equals the fit at a tightly converged GCV minimum (golden section on
+// given-p fits to 1e-7 in log10 p) to 1e-6 relative. For m = 5 the reference itself is limited
+// by the GCV's rounding noise (~1e-10 relative at p̃ ~ 1e10, where the flat minimum moves the
+// golden-section end point by ~1e-4 in log10 p), hence 5e-6 there.
+TEST(SmoothingSpline, GcvFitMatchesTightlyConvergedOptimum) {
+  const int n = 1000;
+  const Eigen::VectorXd t = Range(n, 0.01);
+  for (int m : {2, 3, 5}) {
+    const Eigen::VectorXd y = NoisySine(t, 0.05, 40 + m);
+    const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGcv));
+    auto gcv = [&](double lp) {
+      return SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGivenP, std::pow(10.0, lp)))
+          .report()
+          .gcv;
+    };
+    const double g = 0.6180339887498949;
+    double a = std::log10(s.report().p) - 0.5 * m, b = std::log10(s.report().p) + 0.5 * m;
+    double c = b - g * (b - a), d = a + g * (b - a);
+    double fc = gcv(c), fd = gcv(d);
+    while (b - a > 1e-7) {
+      if (fc < fd) {
+        b = d;
+        d = c;
+        fd = fc;
+        c = b - g * (b - a);
+        fc = gcv(c);
+      } else {
+        a = c;
+        c = d;
+        fc = fd;
+        d = a + g * (b - a);
+        fd = gcv(d);
+      }
+    }
+    const SmoothingSpline tight =
+        SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGivenP, std::pow(10.0, 0.5 * (a + b))));
+    const Eigen::VectorXd f1 = s.EvaluateAt(t, 0).col(0), f2 = tight.EvaluateAt(t, 0).col(0);
+    EXPECT_LT(MaxAbs(f1 - f2), (m < 5 ? 1e-6 : 5e-6) * MaxAbs(f2)) << "m=" << m;
+    EXPECT_LT(s.report().evaluations, 30) << "m=" << m;
   }
 }
 
@@ -550,6 +632,26 @@ TEST(SmoothingSpline, RejectsBadInput) {
   expect_usage([&] { s.Evaluate(0.5, 1, 0); });
   expect_usage([&] { s.Evaluate(0.5, 0, 4); });
   expect_usage([&] { SmoothSpline(t, y, Opt(2, SplineMode::kGcv), 4); });
+}
+
+// Nearly coincident sample times (one interval 1e-9 of the others): every order either fits
+// with finite values that follow the data or refuses with a usage error; never NaN or a crash.
+TEST(SmoothingSpline, NearlyCoincidentTimes) {
+  const int n = 60;
+  Eigen::VectorXd t = Range(n, 0.01);
+  for (int i = 31; i < n; ++i) t[i] = t[i] - 0.01 + 1e-11;
+  Eigen::VectorXd y(n);
+  for (int i = 0; i < n; ++i) y[i] = std::sin(3.0 * t[i]);
+  for (int m = 1; m <= 5; ++m) {
+    try {
+      const SmoothingSpline s = SmoothingSpline::Fit(t, y, {}, Opt(m, SplineMode::kGcv));
+      const Eigen::VectorXd f = s.EvaluateAt(t, 0).col(0);
+      EXPECT_TRUE(f.allFinite()) << m;
+      EXPECT_LT(MaxAbs(f - y), 0.05) << m;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kUsage) << e.what();
+    }
+  }
 }
 
 TEST(SmoothingSpline, ConstantDataDoesNotHang) {
