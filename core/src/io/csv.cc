@@ -21,7 +21,6 @@ using io_detail::ParseUnsigned;
 using io_detail::Quote;
 using io_detail::Trim;
 
-
 bool IsSupportedDelimiter(char c) { return c == ',' || c == ';' || c == '\t'; }
 
 void AppendHeaderCell(std::string* out, const std::string& cell, char delimiter) {

@@ -25,7 +25,6 @@ using io_detail::ParseUnsigned;
 using io_detail::Quote;
 using io_detail::Trim;
 
-
 // Successive tab-separated cells of one line, without allocation.
 class CellCursor {
  public:
