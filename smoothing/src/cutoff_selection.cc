@@ -1,5 +1,7 @@
 #include "kinetrace/smoothing/cutoff_selection.h"
 
+#include "golden_section.h"
+
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -283,28 +285,10 @@ ButterworthGcvResult SelectCutoffGcv(const Eigen::VectorXd& y, double sample_rat
     // Golden-section search on the bracket formed by the grid neighbours of the minimum.
     double lo = grid[best == 0 ? 0 : best - 1];
     double hi = grid[std::min(best + 1, grid.size() - 1)];
-    const double ratio = (std::sqrt(5.0) - 1.0) / 2.0;
-    double x1 = hi - ratio * (hi - lo);
-    double x2 = lo + ratio * (hi - lo);
-    double f1 = evaluate(x1, nullptr);
-    double f2 = evaluate(x2, nullptr);
-    for (int it = 0; it < 40 && hi - lo > 1e-6 * hi; ++it) {
-      if (f1 < f2) {
-        hi = x2;
-        x2 = x1;
-        f2 = f1;
-        x1 = hi - ratio * (hi - lo);
-        f1 = evaluate(x1, nullptr);
-      } else {
-        lo = x1;
-        x1 = x2;
-        f1 = f2;
-        x2 = lo + ratio * (hi - lo);
-        f2 = evaluate(x2, nullptr);
-      }
-    }
-    const double xr = f1 < f2 ? x1 : x2;
-    const double fr = std::min(f1, f2);
+    const internal::Minimum refined = internal::GoldenSectionMinimize(
+        [&](double fc) { return evaluate(fc, nullptr); }, lo, hi, 1e-6 * hi, 42);
+    const double xr = refined.x;
+    const double fr = refined.f;
     if (fr < result.gcv) {
       result.cutoff_hz = xr;
       result.gcv = fr;

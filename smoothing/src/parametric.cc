@@ -1,5 +1,7 @@
 #include "kinetrace/smoothing/parametric.h"
 
+#include "golden_section.h"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
@@ -393,26 +395,8 @@ RegularizedFit FitRegularized(const Eigen::MatrixXd& design, const Eigen::Vector
     // Golden-section search on [best − 1, best + 1] grid steps.
     double left = lo + std::max(0, best - 1) * step;
     double right = lo + std::min(grid - 1, best + 1) * step;
-    const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
-    double x1 = right - golden * (right - left);
-    double x2 = left + golden * (right - left);
-    double f1 = evaluate(x1);
-    double f2 = evaluate(x2);
-    while (static_cast<int>(points.size()) < options.max_evaluations) {
-      if (f1 <= f2) {
-        right = x2;
-        x2 = x1;
-        f2 = f1;
-        x1 = right - golden * (right - left);
-        f1 = evaluate(x1);
-      } else {
-        left = x1;
-        x1 = x2;
-        f1 = f2;
-        x2 = left + golden * (right - left);
-        f2 = evaluate(x2);
-      }
-    }
+    internal::GoldenSectionMinimize(evaluate, left, right, 0.0,
+                                    options.max_evaluations - static_cast<int>(points.size()));
     std::sort(points.begin(), points.end());
     double best_log = lo + best * step;
     for (const auto& [log_rel, g] : points) {
