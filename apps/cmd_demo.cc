@@ -3,10 +3,11 @@
 // The embedded demo. The full pipeline demo (synthetic multi-camera footage → calibration →
 // reconstruction → diagnosis → smoothing → skeleton fit, scored against ground truth) needs the
 // later stages; until they exist, the demo runs the most complete part of the pipeline that
-// exists — the foundation: it reads the reference C3D trials of every processor/storage
-// variant, checks that they agree, converts them through TRC and C3D and back, and loads a real
-// four-camera rig and reprojects that rig's own triangulated board corners into every camera.
-// It says so when it starts.
+// exists — the foundation and the smoothing stage: it reads the reference C3D trials of every
+// processor/storage variant, checks that they agree, converts them through TRC and C3D and back,
+// loads a real four-camera rig and reprojects that rig's own triangulated board corners, scores
+// smoothing methods against the Pezzack accelerometer, and smooths a whole Vicon trial. It says
+// so when it starts.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -28,6 +29,7 @@
 #include "kinetrace/core/io/trc.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/core/trajectory_stats.h"
+#include "kinetrace/smoothing/trajectory_smoothing.h"
 
 namespace kt::app {
 namespace {
@@ -196,10 +198,97 @@ bool DemoRig(const fs::path& data) {
   return ok;
 }
 
+// Step 4: smoothing against truth — the Pezzack benchmark (angle filmed + accelerometer).
+bool DemoPezzack(const fs::path& data) {
+  std::cout << "\n[4] Smoothing against an accelerometer (Pezzack 1977, 142 frames at 49.75 Hz)\n";
+  std::istringstream in(ReadFileToString((data / "smoothing" / "pezzack.txt").string()));
+  std::string line;
+  std::vector<double> noisy, accel;
+  while (std::getline(in, line)) {
+    double t = 0, r = 0, n = 0, a = 0;
+    if (std::sscanf(line.c_str(), "%lf %lf %lf %lf", &t, &r, &n, &a) == 4) {
+      noisy.push_back(n);
+      accel.push_back(a);
+    }
+  }
+  const auto n = static_cast<Eigen::Index>(noisy.size());
+  const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(n, 0.0, 0.0201 * static_cast<double>(n - 1));
+  const Eigen::MatrixXd y = Eigen::Map<const Eigen::VectorXd>(noisy.data(), n);
+  const Eigen::VectorXd truth = Eigen::Map<const Eigen::VectorXd>(accel.data(), n);
+  std::printf("    %-34s %12s %18s\n", "method (automatic parameter)", "cutoff",
+              "accel RMSE rad/s2");
+  bool ok = true;
+  struct Config {
+    const char* name;
+    smoothing::Method method;
+    smoothing::CutoffSelector selector;
+  };
+  const Config configs[] = {
+      {"quintic GCV spline", smoothing::Method::kSpline, smoothing::CutoffSelector::kGcv},
+      {"Butterworth, Challis 1999 cutoff", smoothing::Method::kButterworth,
+       smoothing::CutoffSelector::kChallis1999},
+      {"Wiener filter", smoothing::Method::kWiener, smoothing::CutoffSelector::kGcv}};
+  for (const Config& c : configs) {
+    smoothing::SeriesSmoothingOptions so;
+    so.method = c.method;
+    so.selector = c.selector;
+    so.derivatives = 2;
+    const smoothing::SeriesSmoothing s = smoothing::SmoothSeries(t, y, Eigen::VectorXd(), so);
+    const double rmse =
+        std::sqrt((s.derivatives[1].col(0) - truth).squaredNorm() / static_cast<double>(n));
+    const smoothing::SeriesReport& r = s.reports[0];
+    const double fc = r.segments[static_cast<std::size_t>(r.main_segment)].cutoff_hz;
+    if (c.method == smoothing::Method::kWiener) {
+      std::printf("    %-34s %12s %18.2f\n", c.name, "(spectra)", rmse);
+    } else {
+      std::printf("    %-34s %9.2f Hz %18.2f\n", c.name, fc, rmse);
+    }
+    ok = ok && rmse < 5.0;
+  }
+  std::cout << "    (published: quintic GCV spline 4.37, Challis 4.83)\n";
+  return ok;
+}
+
+// Step 5: a whole Vicon trial, every marker smoothed (x/y/z share p), velocities and
+// accelerations.
+bool DemoSmoothTrial(const fs::path& data, const fs::path& out) {
+  std::cout << "\n[5] Smoothing a whole trial (vicon_zerowire.c3d): quintic GCV spline per "
+               "marker, x/y/z sharing p\n";
+  const C3dFile f = ReadC3d((data / "c3d" / "c3d_org_sample32" / "vicon_zerowire.c3d").string());
+  smoothing::SeriesSmoothingOptions so;
+  const auto t0 = std::chrono::steady_clock::now();
+  const smoothing::TrajectorySmoothingResult r = smoothing::SmoothTrajectories(f.data, so);
+  const double seconds = Seconds(t0);
+  std::vector<double> cutoffs;
+  double sum_sq = 0.0;
+  std::size_t samples = 0;
+  for (std::size_t m = 0; m < f.data.num_markers(); ++m) {
+    for (const smoothing::SeriesReport& rep : r.reports[m]) {
+      if (rep.main_segment >= 0) {
+        cutoffs.push_back(rep.segments[static_cast<std::size_t>(rep.main_segment)].cutoff_hz);
+      }
+    }
+    for (std::size_t i = 0; i < f.data.num_frames(); ++i) {
+      if (f.data.valid(i, m) && r.positions.valid(i, m)) {
+        sum_sq += (f.data.position(i, m) - r.positions.position(i, m)).squaredNorm();
+        ++samples;
+      }
+    }
+  }
+  const double rms_mm = samples ? std::sqrt(sum_sq / static_cast<double>(samples)) * 1e3 : NAN;
+  const std::optional<double> median_fc = Quantile(&cutoffs, 0.5);
+  WriteTrc((out / "vicon_zerowire.smoothed.trc").string(), r.positions);
+  std::printf(
+      "    %zu markers smoothed in %.1f ms; equivalent cutoff median %.1f Hz; raw-smoothed "
+      "RMS %.2f mm\n      -> vicon_zerowire.smoothed.trc\n",
+      cutoffs.size(), seconds * 1e3, median_fc.value_or(NAN), rms_mm);
+  return samples > 0 && rms_mm < 5.0;
+}
+
 int RunDemo(const DemoOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   std::cout
-      << "kinetrace demo — foundation stage.\n"
+      << "kinetrace demo — foundation and smoothing stages.\n"
          "The full demo (synthetic 4-camera footage -> calibration -> reconstruction -> diagnosis\n"
          "-> smoothing -> skeleton fit, scored against ground truth) needs stages that do not "
          "exist\n"
@@ -215,9 +304,11 @@ int RunDemo(const DemoOptions& o) {
   const bool ok1 = DemoProcessorVariants(data);
   const bool ok2 = DemoConversions(data, out);
   const bool ok3 = DemoRig(data);
-  std::printf("\n%s in %.2f s\n", ok1 && ok2 && ok3 ? "demo: all checks passed" : "demo: FAILED",
-              Seconds(start));
-  return ok1 && ok2 && ok3 ? 0 : 1;
+  const bool ok4 = DemoPezzack(data);
+  const bool ok5 = DemoSmoothTrial(data, out);
+  const bool ok = ok1 && ok2 && ok3 && ok4 && ok5;
+  std::printf("\n%s in %.2f s\n", ok ? "demo: all checks passed" : "demo: FAILED", Seconds(start));
+  return ok ? 0 : 1;
 }
 
 }  // namespace

@@ -206,7 +206,9 @@ TEST(Cli, DemoRunsItsChecksOnTheReferenceData) {
   TempDir tmp;
   const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")));
   ASSERT_EQ(r.exit_code, 0) << r.all;
-  EXPECT_NE(r.out.find("foundation stage"), std::string::npos);
+  EXPECT_NE(r.out.find("foundation and smoothing stages"), std::string::npos);
+  EXPECT_NE(r.out.find("quintic GCV spline"), std::string::npos);
+  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.smoothed.trc"));
   EXPECT_NE(r.out.find("all checks passed"), std::string::npos) << r.out;
   EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "gait-raw.trc"));
   EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.roundtrip.c3d"));
