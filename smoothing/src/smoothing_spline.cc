@@ -20,15 +20,22 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdlib>
 #include <limits>
 #include <memory>
+#include <new>
 #include <numbers>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "kinetrace/core/error.h"
 #include "spline_banded.h"
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace kt::smoothing {
 namespace {
@@ -37,6 +44,119 @@ using Index = std::ptrdiff_t;
 constexpr int kMaxM = 5;
 constexpr int kMaxOrder = 2 * kMaxM;
 constexpr int kMaxEvaluations = 60;
+
+// Large scratch blocks kept per thread between fits: a fit at large N is otherwise dominated
+// by first-touch page faults of its fresh O(N) buffers (glibc returns large blocks to the
+// system when they are freed). Freed blocks are kept, up to kPoolCap bytes per thread, and
+// handed out again to later requests that fit in them. Blocks are aligned to 2 MiB and, on
+// Linux, marked for transparent huge pages (one fault per 2 MiB on first touch).
+class BlockPool {
+ public:
+  static constexpr std::size_t kPoolCap = std::size_t{96} << 20;
+  static constexpr std::size_t kHuge = std::size_t{1} << 21;
+
+  ~BlockPool() {
+    for (const Block& b : free_) std::free(b.p);
+  }
+  // A block of at least `bytes` bytes; *capacity receives its size.
+  void* Get(std::size_t bytes, std::size_t* capacity) {
+    std::size_t best = free_.size();
+    for (std::size_t i = 0; i < free_.size(); ++i) {
+      if (free_[i].bytes >= bytes && (best == free_.size() || free_[i].bytes < free_[best].bytes)) {
+        best = i;
+      }
+    }
+    if (best < free_.size()) {
+      const Block b = free_[best];
+      free_.erase(free_.begin() + static_cast<std::ptrdiff_t>(best));
+      pooled_ -= b.bytes;
+      *capacity = b.bytes;
+      return b.p;
+    }
+    const std::size_t align = bytes >= kHuge ? kHuge : 64;
+    const std::size_t rounded = (std::max<std::size_t>(bytes, 1) + align - 1) / align * align;
+    void* p = std::aligned_alloc(align, rounded);
+    if (p == nullptr) throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (align == kHuge) madvise(p, rounded, MADV_HUGEPAGE);  // a hint: failure is harmless
+#endif
+    *capacity = rounded;
+    return p;
+  }
+  // Returns a block from Get: kept while the pool stays within kPoolCap, else freed (the
+  // smallest blocks are evicted first to make room for a larger one).
+  void Put(void* p, std::size_t bytes) {
+    if (bytes > kPoolCap) {
+      std::free(p);
+      return;
+    }
+    std::sort(free_.begin(), free_.end(), [](const Block& a, const Block& b) {
+      return a.bytes > b.bytes;  // largest first, evict from the back
+    });
+    while (pooled_ + bytes > kPoolCap && !free_.empty()) {
+      pooled_ -= free_.back().bytes;
+      std::free(free_.back().p);
+      free_.pop_back();
+    }
+    free_.push_back({p, bytes});
+    pooled_ += bytes;
+  }
+  static BlockPool& ForThisThread() {
+    thread_local BlockPool pool;
+    return pool;
+  }
+
+ private:
+  struct Block {
+    void* p;
+    std::size_t bytes;
+  };
+  std::vector<Block> free_;
+  std::size_t pooled_ = 0;
+};
+
+// An uninitialised array of n trivially copyable T from the thread's BlockPool (no
+// value-initialisation pass: every user writes before reading). Successive buffers start at
+// different offsets (multiples of 64 bytes) from their 2 MiB-aligned blocks: arrays that are
+// walked in step at the same alignment would otherwise map to the same cache sets.
+template <typename T>
+class RawBuffer {
+  static_assert(std::is_trivially_copyable_v<T>);
+
+ public:
+  RawBuffer() = default;
+  explicit RawBuffer(std::size_t n) { Reset(n); }
+  RawBuffer(const RawBuffer&) = delete;
+  RawBuffer& operator=(const RawBuffer&) = delete;
+  ~RawBuffer() { Release(); }
+  void Reset(std::size_t n) {
+    Release();
+    thread_local unsigned sequence = 0;
+    const std::size_t offset = 64 * (1 + 9 * (sequence++ % 13));  // < kSlack bytes
+    block_ = BlockPool::ForThisThread().Get(n * sizeof(T) + kSlack, &bytes_);
+    p_ = reinterpret_cast<T*>(static_cast<char*>(block_) + offset);
+    n_ = n;
+  }
+  T* data() { return p_; }
+  const T* data() const { return p_; }
+  T& operator[](std::size_t i) { return p_[i]; }
+  const T& operator[](std::size_t i) const { return p_[i]; }
+  std::size_t size() const { return n_; }
+  bool empty() const { return n_ == 0; }
+
+ private:
+  static constexpr std::size_t kSlack = 8192;
+  static_assert(alignof(T) <= 64);
+  void Release() {
+    if (block_ != nullptr) BlockPool::ForThisThread().Put(block_, bytes_);
+    block_ = nullptr;
+    p_ = nullptr;
+    n_ = 0;
+  }
+  void* block_ = nullptr;
+  T* p_ = nullptr;
+  std::size_t n_ = 0, bytes_ = 0;
+};
 
 // Gauss–Legendre rule with q points on [0, 1] (Newton iteration on P_q).
 void GaussLegendre01(int q, double* x, double* w) {
@@ -125,10 +245,18 @@ void BasisDerivatives(const double* tau, Index l, int k, int d, double u, double
 class SplineSystem {
  public:
   // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
-  SplineSystem(int m, const Eigen::VectorXd& u, const Eigen::VectorXd& w, const Eigen::MatrixXd& y)
-      : m_(m), st_(m + 1), n_(u.size()), nq_(u.size() - m), w_(w), y_(y) {
+  // w: N weights; y: N×K column-major; both must outlive the object.
+  SplineSystem(int m, const Eigen::VectorXd& u, const double* w, const double* y, Index k)
+      : m_(m),
+        st_(m + 1),
+        n_(u.size()),
+        nq_(u.size() - m),
+        w_(w, u.size()),
+        y_(y, u.size(), k),
+        fit_store_(static_cast<std::size_t>(u.size() * k)),
+        fit_(fit_store_.data(), u.size(), k) {
     const int s = st_;
-    q_.resize(nq_ * s);
+    q_.Reset(nq_ * s);
     double fact = 1.0;
     for (int i = 2; i <= m; ++i) fact *= i;
     for (Index j = 0; j < nq_; ++j) {
@@ -143,13 +271,14 @@ class SplineSystem {
     // R: Gauss–Legendre with m points per knot interval (exact for the degree 2m−2 integrand).
     // Knots padded by unit steps so that the recursion may touch B-splines outside 0…N−m−1,
     // which are discarded.
-    std::vector<double> tau(n_ + 2 * m);
+    RawBuffer<double> tau(n_ + 2 * m);
     for (Index i = 0; i < n_; ++i) tau[m + i] = u[i];
     for (int k = 0; k < m; ++k) {
       tau[m - 1 - k] = u[0] - (k + 1);
       tau[m + n_ + k] = u[n_ - 1] + (k + 1);
     }
-    r_.assign(nq_ * s, 0.0);
+    r_.Reset(nq_ * s);
+    std::fill(r_.data(), r_.data() + nq_ * s, 0.0);
     double gx[kMaxM], gw[kMaxM];
     GaussLegendre01(m, gx, gw);
     for (Index i = 0; i + 1 < n_; ++i) {
@@ -170,7 +299,8 @@ class SplineSystem {
       }
     }
     // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
-    qwq_.assign(nq_ * s, 0.0);
+    qwq_.Reset(nq_ * s);
+    std::fill(qwq_.data(), qwq_.data() + std::min<Index>(nq_, s) * s, 0.0);  // unused corner
     for (Index j = 0; j < nq_; ++j) {
       for (int d = 0; d <= std::min<Index>(m, j); ++d) {
         double acc = 0.0;
@@ -184,11 +314,10 @@ class SplineSystem {
       tr += r_[j * s];
     }
     c_ = tq / tr;
-    ldl_.resize(nq_ * s);
+    ldl_.Reset(nq_ * s);
     zband_.resize(s * s);
     ubuf_.resize(s * s);
-    gamma_.resize(nq_);
-    fit_.resize(n_, y.cols());
+    gamma_.Reset(nq_);
   }
 
   struct Result {
@@ -217,7 +346,7 @@ class SplineSystem {
   // The natural scale of p in u-units: tr(R)/tr(QᵀW⁻¹Q).
   double PScale() const { return 1.0 / c_; }
 
-  Eigen::MatrixXd& fit() { return fit_; }
+  const Eigen::Map<Eigen::MatrixXd>& fit() const { return fit_; }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -238,7 +367,7 @@ class SplineSystem {
   static constexpr double kFormedLimit = 1e6;
 
   void FactorR() {
-    ldl_r_.resize(nq_ * st_);
+    ldl_r_.Reset(nq_ * st_);
     bool ok = true;
     switch (m_) {
       case 1:
@@ -315,11 +444,12 @@ class SplineSystem {
 
   int m_, st_;
   Index n_, nq_;
-  const Eigen::VectorXd& w_;
-  const Eigen::MatrixXd& y_;
+  Eigen::Map<const Eigen::VectorXd> w_;
+  Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  std::vector<double> q_, r_, qwq_, ldl_, zband_, gamma_, ldl_r_, ubuf_;
-  Eigen::MatrixXd fit_;
+  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, fit_store_;
+  std::vector<double> zband_, ubuf_;
+  Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
 // The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
@@ -327,15 +457,16 @@ class SplineSystem {
 // interpolation conditions and s⁽ʲ⁾ = 0 at both ends for j = m…2m−2, one banded LU with
 // partial pivoting, O(N·m²).
 Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
-                                   const Eigen::MatrixXd& f) {
+                                   const Eigen::Map<Eigen::MatrixXd>& f) {
   if (m == 1) return f;  // linear B-splines: the coefficients are the values at the knots
   const int k = 2 * m;
   const Index n = u.size();
   const Index nb = n + k - 2;
   const int kl = m - 1, ku = m;
   const Index ld = 2 * kl + ku + 1;
-  std::vector<double> ab(ld * nb, 0.0);
-  std::vector<Index> piv(nb);
+  RawBuffer<double> ab(ld * nb);
+  std::fill(ab.data(), ab.data() + ld * nb, 0.0);
+  RawBuffer<Index> piv(nb);
   // Entries outside the band are zero in exact arithmetic (see the row order) and skipped.
   auto put = [&](Index row, Index col0, const double* v) {
     for (int a = 0; a < k; ++a) {
@@ -490,7 +621,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     }
   }
   if (!y.allFinite()) Fail("data contain NaN or infinite values");
-  Eigen::VectorXd w = Eigen::VectorXd::Ones(n);
+  RawBuffer<double> w_store(n);
+  Eigen::Map<Eigen::VectorXd> w(w_store.data(), n);
+  w.setOnes();
   if (weights.size() == n) {
     for (Index i = 0; i < n; ++i) {
       if (!std::isfinite(weights[i]) || !(weights[i] > 0.0)) {
@@ -538,7 +671,9 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   // iterative refinement, without an N×m matrix.
   const double xscale = 2.0 / static_cast<double>(n - 1);
   const Index K = y.cols();
-  Eigen::MatrixXd yr = y;
+  RawBuffer<double> yr_store(static_cast<std::size_t>(n * K));
+  Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
+  yr = y;
   s.poly_ = Eigen::MatrixXd::Zero(m, K);
   {
     Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
@@ -586,8 +721,8 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
-  // Held by pointer so that its buffers can be released before the interpolation below.
-  auto sys_holder = std::make_unique<SplineSystem>(m, u, w, yr);
+  // Held by pointer so that its buffers can be released right after the interpolation below.
+  auto sys_holder = std::make_unique<SplineSystem>(m, u, w.data(), yr.data(), K);
   SplineSystem& sys = *sys_holder;
 
   // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
@@ -788,9 +923,8 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       s.tau_[n + k - 2 + i] = u[n - 1];
     }
     for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
-    Eigen::MatrixXd fitted = std::move(sys.fit());
+    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
     sys_holder.reset();
-    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, fitted);
   }
 
   const double pu = std::pow(10.0, x_best);
