@@ -22,7 +22,8 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
   constexpr int S = W + 1;
   double t[W > 0 ? W : 1];  // t[j - lo] = L(i, j)·D(j) (the unscaled row)
   double inv[S] = {};       // inv[j % S] = 1/D(j) for the last W + 1 rows
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
+  const std::ptrdiff_t head = std::min<std::ptrdiff_t>(n, W);
+  for (std::ptrdiff_t i = 0; i < head; ++i) {
     const std::ptrdiff_t lo = std::max<std::ptrdiff_t>(0, i - W);
     double* row = ldl + i * S;
     const double* grow = g + i * S;
@@ -39,6 +40,29 @@ bool FactorBand(const double* g, double a, const double* omega, double b, std::p
     if (!(dii > 0.0)) return false;
     row[0] = dii;
     inv[i % S] = 1.0 / dii;
+  }
+  if (n <= W) return true;
+  // Full rows (i ≥ W): the same recurrence with compile-time bounds (unrolled); rinv[e] =
+  // 1/D(i−W+e) is shifted by one row per step.
+  double rinv[W > 0 ? W : 1];
+  for (int e = 0; e < W; ++e) rinv[e] = inv[e];
+  for (std::ptrdiff_t i = W; i < n; ++i) {
+    double* row = ldl + i * S;
+    const double* grow = g + i * S;
+    const double* orow = omega + i * S;
+    const double* base = ldl + (i - W) * S;  // row j = i − W + e is base + e·S
+    for (int e = 0; e < W; ++e) {
+      double s = a * grow[W - e] + b * orow[W - e];
+      for (int f = 0; f < e; ++f) s -= t[f] * base[e * S + (e - f)];
+      t[e] = s;
+      row[W - e] = s * rinv[e];
+    }
+    double dii = a * grow[0] + b * orow[0];
+    for (int f = 0; f < W; ++f) dii -= t[f] * row[W - f];
+    if (!(dii > 0.0)) return false;
+    row[0] = dii;
+    for (int e = 0; e + 1 < W; ++e) rinv[e] = rinv[e + 1];
+    if constexpr (W > 0) rinv[W - 1] = 1.0 / dii;
   }
   return true;
 }
@@ -151,7 +175,9 @@ void InverseBandTraces(const double* ldl, const double* m1, const double* m2, st
                        double* zband, double* trace1, double* trace2) {
   constexpr int S = W + 1;
   double t1 = 0.0, t2 = 0.0;
-  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
+  // The last W rows (fewer than W rows below them): general bounds, ring buffer of rows.
+  const std::ptrdiff_t tail_end = std::max<std::ptrdiff_t>(0, n - W);
+  for (std::ptrdiff_t i = n - 1; i >= tail_end; --i) {
     const std::ptrdiff_t kmax = std::min<std::ptrdiff_t>(W, n - 1 - i);  // rows i+1 … i+kmax
     auto zrow = [&](std::ptrdiff_t r) { return zband + (r % S) * S; };
     double* zi = zrow(i);
@@ -180,6 +206,44 @@ void InverseBandTraces(const double* ldl, const double* m1, const double* m2, st
     }
     t1 += a1;
     t2 += a2;
+  }
+  if constexpr (W > 0) {
+    if (n > W) {
+      // Rows with W rows below: compile-time bounds; zz[k−1][d] = Z(i+k, i+k+d) is shifted
+      // by one row per step.
+      double zz[W][S];
+      const std::ptrdiff_t i0 = n - 1 - W;
+      for (int k = 1; k <= W; ++k) {
+        for (int d = 0; d < S; ++d) zz[k - 1][d] = zband[((i0 + k) % S) * S + d];
+      }
+      for (std::ptrdiff_t i = i0; i >= 0; --i) {
+        double lcol[W];
+        for (int k = 1; k <= W; ++k) lcol[k - 1] = ldl[(i + k) * S + k];
+        double zi[S];
+        for (int d = W; d >= 1; --d) {
+          double s = 0.0;
+          for (int k = 1; k <= W; ++k) {
+            const double z = k <= d ? zz[k - 1][d - k] : zz[d - 1][k - d];
+            s -= lcol[k - 1] * z;
+          }
+          zi[d] = s;
+        }
+        double zii = 1.0 / ldl[i * S];
+        for (int k = 1; k <= W; ++k) zii -= lcol[k - 1] * zi[k];
+        zi[0] = zii;
+        double a1 = zii * m1[i * S], a2 = zii * m2[i * S];
+        for (int d = 1; d <= W; ++d) {
+          a1 += 2.0 * zi[d] * m1[(i + d) * S + d];
+          a2 += 2.0 * zi[d] * m2[(i + d) * S + d];
+        }
+        t1 += a1;
+        t2 += a2;
+        for (int k = W - 1; k >= 1; --k) {
+          for (int d = 0; d < S; ++d) zz[k][d] = zz[k - 1][d];
+        }
+        for (int d = 0; d < S; ++d) zz[0][d] = zi[d];
+      }
+    }
   }
   *trace1 = t1;
   *trace2 = t2;
