@@ -123,8 +123,8 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
     for (std::ptrdiff_t j = lead; j <= j1; ++j) v[j - lead] = f * q[j * S + (i - j)];
     merge(lead);
   };
-  for (std::ptrdiff_t j = 0; j < n; ++j) {
-    if (j > 0) finish(j - 1);  // no later row has a leading column ≤ j − 1
+  auto step = [&](std::ptrdiff_t j, bool finish_previous) {
+    if (finish_previous) finish(j - 1);  // no later row has a leading column ≤ j − 1
     // Row j of (L_R D_R^½)ᵀ: √D_R(j)·L_R(j+e, j).
     std::fill(v, v + S, 0.0);
     const double dj = std::sqrt(ldl_r[j * S]) * sa;
@@ -135,6 +135,61 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
       for (std::ptrdiff_t i = 0; i < W; ++i) q_row(i, 0);
     }
     q_row(j + W, j);
+  };
+  step(0, false);
+  // Columns 1 … n−1−W, whose rows all lie inside the band: the same rotations with
+  // compile-time bounds on the active rows uu[e] = row j+e of U (uu[e][f] = U(j+e, j+e+f)),
+  // shifted by one row per column.
+  const std::ptrdiff_t j_end = n - 1 - W;
+  if (j_end >= 1) {
+    finish(0);
+    double uu[S][S];
+    for (int e = 0; e < S; ++e) std::copy(row(1 + e), row(1 + e) + S, uu[e]);
+    // Rotates the row vv (columns j … j+W) into uu.
+    auto merge_full = [&](double* vv) {
+      for (int e = 0; e < S; ++e) {
+        const double x = vv[e];
+        if (x == 0.0) continue;
+        double* ur = uu[e];
+        if (ur[0] == 0.0) {
+          for (int f = 0; f < S - e; ++f) ur[f] = vv[e + f];
+          return;
+        }
+        const double r = std::sqrt(ur[0] * ur[0] + x * x);
+        const double ir = 1.0 / r;
+        const double cs = ur[0] * ir, sn = x * ir;
+        ur[0] = r;
+        for (int f = 1; f < S - e; ++f) {
+          const double a0 = ur[f], b0 = vv[e + f];
+          ur[f] = cs * a0 + sn * b0;
+          vv[e + f] = cs * b0 - sn * a0;
+        }
+      }
+    };
+    for (std::ptrdiff_t j = 1; j <= j_end; ++j) {
+      double vr[S];
+      const double dj = std::sqrt(ldl_r[j * S]) * sa;
+      vr[0] = dj;
+      for (int e = 1; e < W; ++e) vr[e] = dj * ldl_r[(j + e) * S + e];
+      vr[W] = 0.0;
+      merge_full(vr);
+      const std::ptrdiff_t i = j + W;
+      const double f = std::sqrt(b / w[i]);
+      double vq[S];
+      for (int e = 0; e < S; ++e) vq[e] = f * q[(j + e) * S + (W - e)];
+      merge_full(vq);
+      // Row j is final.
+      const double d = uu[0][0];
+      ldl[j * S] = d * d;
+      const double id = 1.0 / d;
+      for (int e = 1; e < S; ++e) ldl[(j + e) * S + e] = uu[0][e] * id;
+      for (int e = 0; e < W; ++e) std::copy(uu[e + 1], uu[e + 1] + S, uu[e]);
+      std::fill(uu[W], uu[W] + S, 0.0);
+    }
+    for (int e = 0; e < S; ++e) std::copy(uu[e], uu[e] + S, row(j_end + 1 + e));
+    for (std::ptrdiff_t j = j_end + 1; j < n; ++j) step(j, j != j_end + 1);
+  } else {
+    for (std::ptrdiff_t j = 1; j < n; ++j) step(j, true);
   }
   finish(n - 1);
 }
@@ -143,21 +198,32 @@ void FactorBandOrthogonal(const double* ldl_r, double a, const double* q, double
 template <int W>
 void SolveBand(const double* ldl, std::ptrdiff_t n, double* x) {
   constexpr int S = W + 1;
-  for (std::ptrdiff_t i = 0; i < n; ++i) {
+  const std::ptrdiff_t head = std::min<std::ptrdiff_t>(W, n);
+  for (std::ptrdiff_t i = 0; i < head; ++i) {
     const double* row = ldl + i * S;
-    const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, i);
+    double s = x[i];
+    for (std::ptrdiff_t d = i; d >= 1; --d) s -= row[d] * x[i - d];
+    x[i] = s;
+  }
+  for (std::ptrdiff_t i = head; i < n; ++i) {
+    const double* row = ldl + i * S;
     // The older terms first, so that the dependency chain per row is one multiply-add.
     double s = x[i];
-    for (std::ptrdiff_t d = dmax; d >= 2; --d) s -= row[d] * x[i - d];
-    if (dmax >= 1) s -= row[1] * x[i - 1];
+    for (int d = W; d >= 2; --d) s -= row[d] * x[i - d];
+    if constexpr (W >= 1) s -= row[1] * x[i - 1];
     x[i] = s;
   }
   for (std::ptrdiff_t i = 0; i < n; ++i) x[i] /= ldl[i * S];
-  for (std::ptrdiff_t i = n - 1; i >= 0; --i) {
-    const std::ptrdiff_t dmax = std::min<std::ptrdiff_t>(W, n - 1 - i);
+  const std::ptrdiff_t full_end = n - 1 - W;  // rows i ≤ full_end have W rows below
+  for (std::ptrdiff_t i = n - 1; i > full_end && i >= 0; --i) {
     double s = x[i];
-    for (std::ptrdiff_t d = dmax; d >= 2; --d) s -= ldl[(i + d) * S + d] * x[i + d];
-    if (dmax >= 1) s -= ldl[(i + 1) * S + 1] * x[i + 1];
+    for (std::ptrdiff_t d = n - 1 - i; d >= 1; --d) s -= ldl[(i + d) * S + d] * x[i + d];
+    x[i] = s;
+  }
+  for (std::ptrdiff_t i = full_end; i >= 0; --i) {
+    double s = x[i];
+    for (int d = W; d >= 2; --d) s -= ldl[(i + d) * S + d] * x[i + d];
+    if constexpr (W >= 1) s -= ldl[(i + 1) * S + 1] * x[i + 1];
     x[i] = s;
   }
 }
