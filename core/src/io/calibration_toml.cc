@@ -4,6 +4,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/rotation.h"
+#include "translation_unit.h"
 
 #include <algorithm>
 #include <charconv>
@@ -262,17 +263,8 @@ Rig ParseCalibrationToml(std::string_view text, const std::string& file_name,
       meta.adjusted = b->get();
     }
   }
-  if (file_unit && assume_unit && *file_unit != *assume_unit) {
-    throw Error::BadInput(file_name, "conflicting translation units: the file says " +
-                                         std::string(ToString(*file_unit)) +
-                                         ", the caller assumes " +
-                                         std::string(ToString(*assume_unit)));
-  }
-  const std::optional<LengthUnit> unit = file_unit ? file_unit : assume_unit;
-  if (!unit) {
-    throw Error::BadInput(file_name,
-                          "translation unit unknown: add metadata.length_unit or pass --units");
-  }
+  const std::optional<LengthUnit> unit =
+      io_detail::ResolveTranslationUnit(file_name, file_unit, assume_unit, "metadata.length_unit");
 
   Rig rig({}, *unit);
   for (const auto& [key, table] : internal::TablesInFileOrder(doc)) {

@@ -3,6 +3,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/rotation.h"
+#include "translation_unit.h"
 
 #include <charconv>
 #include <cmath>
@@ -659,16 +660,8 @@ Camera ParseOpenCvYamlCamera(std::string_view text, const std::string& file_name
       }
       file_unit = unit;
     }
-    if (file_unit && assume_unit && *file_unit != *assume_unit) {
-      throw Error::BadInput(file_name, "conflicting translation units: the file says " +
-                                           std::string(ToString(*file_unit)) +
-                                           ", the caller assumes " +
-                                           std::string(ToString(*assume_unit)));
-    }
-    const std::optional<LengthUnit> unit = file_unit ? file_unit : assume_unit;
-    if (!unit) {
-      throw Error::BadInput(file_name, "translation unit unknown: add length_unit or pass --units");
-    }
+    const std::optional<LengthUnit> unit =
+        io_detail::ResolveTranslationUnit(file_name, file_unit, assume_unit, "length_unit");
     t = ToVector3(file_name, tvec ? *tvec : *tmat, tvec ? "tvec" : "T") * MetresPer(*unit);
   }
 
