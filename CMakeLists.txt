@@ -50,9 +50,12 @@ find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
+find_package(pugixml REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(smoothing)
+add_subdirectory(skeleton)
 add_subdirectory(apps)
 
 if(KT_BUILD_TESTS)

@@ -18,6 +18,8 @@ PACKAGES=(
   libgtest-dev
   libgmock-dev
   libbenchmark-dev
+  libceres-dev
+  libpugixml-dev
 )
 
 # Only for the comparison scripts in bench/ (`scripts/install-deps.sh --bench`).

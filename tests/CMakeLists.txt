@@ -21,7 +21,8 @@ target_compile_definitions(kt_test_support INTERFACE
 
 kt_add_test_suite(kt_core_tests core kinetrace::core)
 kt_add_test_suite(kt_smoothing_tests smoothing kinetrace::smoothing)
-kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing nlohmann_json::nlohmann_json)
+kt_add_test_suite(kt_skeleton_tests skeleton kinetrace::skeleton Ceres::ceres)
+kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing kinetrace::skeleton nlohmann_json::nlohmann_json)
 add_dependencies(kt_apps_tests kinetrace)
 
 # cmake --install + find_package(kinetrace) from a separate project (plain builds only: a
