@@ -52,10 +52,13 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Ceres 2.1 REQUIRED)
 find_package(pugixml REQUIRED)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d aruco)
+find_package(apriltag REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(smoothing)
 add_subdirectory(skeleton)
+add_subdirectory(synthetic)
 add_subdirectory(apps)
 
 if(KT_BUILD_TESTS)

@@ -2,7 +2,8 @@
 file(GLOB KT_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cc)
 if(KT_BENCH_SOURCES)
   add_executable(kt_bench ${KT_BENCH_SOURCES})
-  target_link_libraries(kt_bench PRIVATE kinetrace::core kinetrace::smoothing kinetrace::skeleton benchmark::benchmark
+  target_link_libraries(kt_bench PRIVATE kinetrace::core kinetrace::smoothing kinetrace::skeleton
+    apriltag::apriltag apriltag::apriltag-utils opencv_core opencv_imgproc benchmark::benchmark
     benchmark::benchmark_main kt_warnings)
   target_compile_definitions(kt_bench PRIVATE KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")
 endif()

@@ -20,6 +20,10 @@ PACKAGES=(
   libbenchmark-dev
   libceres-dev
   libpugixml-dev
+  libopencv-dev
+  libopencv-contrib-dev
+  libapriltag-dev
+  ffmpeg
 )
 
 # Only for the comparison scripts in bench/ (`scripts/install-deps.sh --bench`).
