@@ -7,49 +7,12 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/rig_generator.h"
+#include "test_models.h"
 
 namespace kt::synthetic {
 namespace {
 
-// A hand-built chain with the built-in model's naming: pelvis free joint + right leg.
-skeleton::Model SmallLeg() {
-  using skeleton::Coordinate;
-  using skeleton::JointAxis;
-  skeleton::Model m;
-  const char* names[] = {"pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx",
-                         "pelvis_ty",   "pelvis_tz",   "hip_flexion_r",   "knee_angle_r"};
-  for (int i = 0; i < 8; ++i) {
-    Coordinate c;
-    c.name = names[i];
-    c.type = (i >= 3 && i <= 5) ? Coordinate::Type::kTranslational : Coordinate::Type::kRotational;
-    m.coordinates.push_back(c);
-  }
-  m.coordinates[7].range_min = -2.1;
-  m.coordinates[7].range_max = 0.17;
-  skeleton::Segment pelvis;
-  pelvis.name = "pelvis";
-  pelvis.joint.axes = {{JointAxis::Kind::kRotation, Eigen::Vector3d::UnitZ(), 0, {}},
-                       {JointAxis::Kind::kRotation, Eigen::Vector3d::UnitX(), 1, {}},
-                       {JointAxis::Kind::kRotation, Eigen::Vector3d::UnitY(), 2, {}},
-                       {JointAxis::Kind::kTranslation, Eigen::Vector3d::UnitX(), 3, {}},
-                       {JointAxis::Kind::kTranslation, Eigen::Vector3d::UnitY(), 4, {}},
-                       {JointAxis::Kind::kTranslation, Eigen::Vector3d::UnitZ(), 5, {}}};
-  skeleton::Segment femur;
-  femur.name = "femur_r";
-  femur.parent = 0;
-  femur.joint.parent_offset.translation = {0, -0.05, 0.08};
-  femur.joint.axes = {{JointAxis::Kind::kRotation, Eigen::Vector3d::UnitZ(), 6, {}}};
-  skeleton::Segment tibia;
-  tibia.name = "tibia_r";
-  tibia.parent = 1;
-  tibia.joint.parent_offset.translation = {0, -0.42, 0};
-  tibia.joint.axes = {{JointAxis::Kind::kRotation, Eigen::Vector3d::UnitZ(), 7, {}}};
-  m.segments = {pelvis, femur, tibia};
-  m.markers = {
-      {"asis", 0, {0.05, 0, 0.1}}, {"knee", 1, {0, -0.42, 0.05}}, {"ankle", 2, {0, -0.43, 0.04}}};
-  m.Validate();
-  return m;
-}
+using testing::SmallLeg;
 
 TEST(Motion, DerivativesAreExact) {
   const skeleton::Model m = SmallLeg();

@@ -1,0 +1,98 @@
+// A synthetic capture session with exact ground truth: a rig, a subject (model + motion)
+// carrying tags, the cameras' timing, and the injected faults — everything needed to render
+// footage and to score every later stage against truth.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "kinetrace/core/rig.h"
+#include "kinetrace/skeleton/model.h"
+#include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/motion.h"
+#include "kinetrace/synthetic/rig_generator.h"
+
+namespace kt::synthetic {
+
+struct SceneOptions {
+  RigOptions rig;
+  double fps = 60.0;
+  double seconds = 3.0;
+  std::string motion = "walk";  // "walk" or "impact"
+  WalkOptions walk;
+  double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
+  std::vector<Fault> faults;
+  std::uint64_t seed = 1;  // rig variation, fault randomness (noise, drops, outliers)
+};
+
+// A 2-D displacement of one tag in one camera frame (noise_px and outliers faults).
+struct TagDisplacement {
+  int camera = 0;
+  int frame = 0;
+  int tag = 0;  // index into Model::tags
+  Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();
+  bool outlier = false;  // from the outliers fault (else jitter from noise_px)
+};
+
+struct Scene {
+  skeleton::Model model;  // with tag landmark markers
+  Motion motion;
+  Rig true_rig;     // the cameras as they really are (bias faults included)
+  Rig claimed_rig;  // the lab's calibration (calibration faults applied)
+  double fps = 60.0;
+  int num_frames = 0;
+  std::vector<double> time_offset_s;           // per camera: exposure at f/fps + offset
+  std::vector<std::vector<int>> source_frame;  // [camera][frame]: frame actually shown (drops)
+  std::vector<TagDisplacement> displacements;  // sorted by camera, frame, tag
+  std::vector<Fault> faults;
+  std::uint64_t seed = 1;
+
+  double FrameTime(int frame) const { return frame / fps; }
+  // The time at which camera `camera` exposed the content of its frame `frame`.
+  double CaptureTime(int camera, int frame) const;
+};
+
+// Builds the scene: rig from options.rig (its seed replaced by options.seed), the motion, and
+// the faults' effects (claimed rig, time offsets, dropped frames, per-observation
+// displacements, all deterministic for the seed). The model must carry tags; its tag landmark
+// markers are added if missing. Throws kt::Error (kUsage) for a fault naming a camera the rig
+// does not have, a motion the model cannot perform, or seconds/fps ≤ 0.
+Scene GenerateScene(const skeleton::Model& model, const SceneOptions& options);
+
+// One tag as camera `camera` sees it in frame `frame`.
+struct TagView {
+  int tag = 0;                    // index into Model::tags
+  int id = 0;                     // tag id
+  skeleton::RigidTransform pose;  // tag frame in the world at the capture time (displacement
+                                  // faults applied: the tag is moved parallel to the image
+                                  // plane so that its centre's image moves by the offset)
+  double size_m = 0.0;
+  bool front_facing = false;  // the tag's front faces the camera (angle < 85°)
+  bool occluded = false;      // inside an occlusion fault window
+};
+std::vector<TagView> TagViews(const Scene& scene, int camera, int frame);
+
+// Ground-truth image positions of every landmark (clean geometry: true rig, capture time, no
+// displacement faults; positions rounded to float32 as truth/landmarks.c3d stores them).
+// `visible`: in front of the camera, inside the image, its tag front
+// facing, not hidden by another tag's quad (with its white border) nearer to the camera, and
+// not in an occlusion window.
+struct Projection {
+  int frame = 0;
+  int camera = 0;
+  int landmark = 0;         // index into Model::markers
+  double u = 0.0, v = 0.0;  // pixels, OpenCV convention; NaN behind the camera
+  bool visible = false;
+};
+std::vector<Projection> ComputeProjections(const Scene& scene);
+
+// Writes the ground truth into `dir` (created if missing): calibration_true.toml,
+// calibration_claimed.toml (metres), truth/landmarks.c3d (metres stated in the file),
+// truth/derivatives.csv (t, then per landmark x y z vx vy vz ax ay az in m, m/s, m/s²),
+// truth/coordinates.mot (degrees for rotations), truth/projections.csv
+// (frame,camera,landmark,u,v,visible), truth/faults.json. Every file written atomically.
+void WriteSceneTruth(const Scene& scene, const std::string& dir);
+
+}  // namespace kt::synthetic

@@ -1,0 +1,434 @@
+#include "kinetrace/synthetic/scene.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <string>
+#include <tuple>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/csv_table.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/mot.h"
+#include "kinetrace/core/marker_trajectories.h"
+#include "kinetrace/skeleton/kinematics.h"
+
+namespace kt::synthetic {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+// A tag36h11 tag is 10 cells wide including its white border; the black square (size_m) is 8.
+constexpr double kQuadScale = 10.0 / 8.0;
+// A tag is front-facing when the angle between its outward normal and the direction to the
+// camera is below 85°.
+const double kFrontFacingCos = std::cos(85.0 * kDeg);
+
+Camera WithPose(const Camera& c, const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
+  return Camera(c.name(), c.width(), c.height(), c.fx(), c.fy(), c.cx(), c.cy(), c.skew(),
+                c.model(), c.distortion(), r, t);
+}
+
+Camera WithIntrinsics(const Camera& c, double fx, double fy, double cx, double cy,
+                      std::vector<double> d) {
+  return Camera(c.name(), c.width(), c.height(), fx, fy, cx, cy, c.skew(), c.model(), std::move(d),
+                c.rotation(), c.translation());
+}
+
+// Which tag each model marker belongs to (−1: not a tag landmark).
+std::vector<int> MarkerTags(const skeleton::Model& model) {
+  std::vector<int> tag_of(model.markers.size(), -1);
+  for (std::size_t t = 0; t < model.tags.size(); ++t) {
+    const auto& tag = model.tags[t];
+    for (const std::string& n :
+         skeleton::TagLandmarkNames(model.segments[tag.segment].name, tag.id)) {
+      const int m = model.FindMarker(n);
+      if (m >= 0) tag_of[m] = static_cast<int>(t);
+    }
+  }
+  return tag_of;
+}
+
+std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
+  Eigen::VectorXd q, qd, qdd;
+  scene.motion.Evaluate(t, &q, &qd, &qdd);
+  std::vector<skeleton::Pose<double>> poses;
+  skeleton::ComputeSegmentPoses(scene.model, q.data(), &poses);
+  std::vector<skeleton::RigidTransform> out;
+  out.reserve(scene.model.tags.size());
+  for (const auto& tag : scene.model.tags) {
+    const auto& p = poses[tag.segment];
+    out.push_back(
+        {p.rotation * tag.pose.rotation, p.rotation * tag.pose.translation + p.translation});
+  }
+  return out;
+}
+
+bool Occluded(const Scene& scene, int camera, double t, int tag) {
+  for (const Fault& f : scene.faults) {
+    if (f.kind != Fault::Kind::kOcclusion || f.camera != camera) continue;
+    if (t < f.value[0] || t > f.value[1]) continue;
+    if (f.segment.empty() ||
+        scene.model.segments[scene.model.tags[tag].segment].name == f.segment) {
+      return true;
+    }
+  }
+  return false;
+}
+
+bool FrontFacing(const skeleton::RigidTransform& pose, const Eigen::Vector3d& centre) {
+  const Eigen::Vector3d outward = -pose.rotation.col(2);
+  const Eigen::Vector3d to_camera = (centre - pose.translation).normalized();
+  return outward.dot(to_camera) > kFrontFacingCos;
+}
+
+}  // namespace
+
+double Scene::CaptureTime(int camera, int frame) const {
+  const int shown = source_frame.at(camera).at(frame);
+  return FrameTime(shown) + time_offset_s.at(camera);
+}
+
+Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
+  if (!(o.fps > 0.0) || !(o.seconds > 0.0))
+    throw Error::Usage("scene: fps and seconds must be > 0");
+  if (model.tags.empty()) throw Error::Usage("scene: the model carries no tags");
+  Scene s;
+  s.model = model;
+  s.model.AddTagLandmarkMarkers();
+  s.model.Validate("scene model");
+  s.fps = o.fps;
+  s.num_frames = static_cast<int>(std::floor(o.seconds * o.fps + 1e-9));
+  if (s.num_frames < 2) throw Error::Usage("scene: fewer than 2 frames");
+  s.seed = o.seed;
+  s.faults = o.faults;
+  if (o.motion == "walk") {
+    s.motion = WalkMotion(s.model, o.walk);
+  } else if (o.motion == "impact") {
+    const double ti = o.impact_time_s >= 0.0 ? o.impact_time_s : 0.6 * o.seconds;
+    s.motion = ImpactMotion(s.model, o.walk, ti);
+  } else {
+    throw Error::Usage("scene: unknown motion '" + o.motion + "' (walk or impact)");
+  }
+  RigOptions ro = o.rig;
+  ro.seed = o.seed;
+  const Rig base = GenerateRig(ro);
+  const int nc = static_cast<int>(base.size());
+  for (const Fault& f : s.faults) {
+    if (f.camera >= nc) {
+      throw Error::Usage("fault '" + f.spec + "': the rig has only " + std::to_string(nc) +
+                         " cameras");
+    }
+  }
+  s.true_rig = base;
+  s.claimed_rig = base;
+  s.time_offset_s.assign(nc, 0.0);
+  s.source_frame.assign(nc, std::vector<int>(s.num_frames));
+  for (int c = 0; c < nc; ++c) {
+    for (int f = 0; f < s.num_frames; ++f) s.source_frame[c][f] = f;
+  }
+  for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
+    const Fault& f = s.faults[fi];
+    std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 7919 * (fi + 1));
+    std::uniform_real_distribution<double> uniform(0.0, 1.0);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const int c = f.camera;
+    switch (f.kind) {
+      case Fault::Kind::kRotate: {
+        const Camera& cam = s.claimed_rig.camera(c);
+        const Eigen::Vector3d axis = f.axis == 'x'   ? Eigen::Vector3d::UnitX()
+                                     : f.axis == 'z' ? Eigen::Vector3d::UnitZ()
+                                                     : Eigen::Vector3d::UnitY();
+        const Eigen::Matrix3d r =
+            Eigen::AngleAxisd(f.value[0] * kDeg, axis).toRotationMatrix() * cam.rotation();
+        s.claimed_rig.set_camera(c, WithPose(cam, r, -(r * cam.Centre())));
+        break;
+      }
+      case Fault::Kind::kTranslate: {
+        const Camera& cam = s.claimed_rig.camera(c);
+        const Eigen::Vector3d centre = cam.Centre() + 1e-3 * f.value;
+        s.claimed_rig.set_camera(c, WithPose(cam, cam.rotation(), -(cam.rotation() * centre)));
+        break;
+      }
+      case Fault::Kind::kFocal: {
+        const Camera& cam = s.claimed_rig.camera(c);
+        const double k = 1.0 + f.value[0] / 100.0;
+        s.claimed_rig.set_camera(c, WithIntrinsics(cam, cam.fx() * k, cam.fy() * k, cam.cx(),
+                                                   cam.cy(), cam.distortion()));
+        break;
+      }
+      case Fault::Kind::kPrincipalPoint: {
+        const Camera& cam = s.claimed_rig.camera(c);
+        s.claimed_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
+                                                   cam.cy() + f.value[1], cam.distortion()));
+        break;
+      }
+      case Fault::Kind::kOmitDistortion: {
+        const Camera& cam = s.claimed_rig.camera(c);
+        s.claimed_rig.set_camera(c,
+                                 WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx(), cam.cy(),
+                                                std::vector<double>(cam.distortion().size(), 0.0)));
+        break;
+      }
+      case Fault::Kind::kBias: {
+        const Camera& cam = s.true_rig.camera(c);
+        s.true_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
+                                                cam.cy() + f.value[1], cam.distortion()));
+        break;
+      }
+      case Fault::Kind::kTimeOffset:
+        s.time_offset_s[c] += f.value[0] / 1000.0;
+        break;
+      case Fault::Kind::kDrop:
+        for (int fr = 1; fr < s.num_frames; ++fr) {
+          if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
+        }
+        break;
+      case Fault::Kind::kPixelNoise:
+        for (int fr = 0; fr < s.num_frames; ++fr) {
+          for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
+            const double du = f.value[0] * normal(rng), dv = f.value[0] * normal(rng);
+            s.displacements.push_back({c, fr, t, {du, dv}, false});
+          }
+        }
+        break;
+      case Fault::Kind::kOutliers:
+        for (int cam = 0; cam < nc; ++cam) {
+          if (c >= 0 && cam != c) continue;
+          for (int fr = 0; fr < s.num_frames; ++fr) {
+            for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
+              if (uniform(rng) >= f.value[0]) continue;
+              const double mag = 4.0 + 8.0 * uniform(rng);
+              const double ang = 2.0 * std::numbers::pi * uniform(rng);
+              s.displacements.push_back(
+                  {cam, fr, t, {mag * std::cos(ang), mag * std::sin(ang)}, true});
+            }
+          }
+        }
+        break;
+      case Fault::Kind::kOcclusion:
+        break;  // applied at view time
+    }
+  }
+  std::stable_sort(s.displacements.begin(), s.displacements.end(),
+                   [](const TagDisplacement& a, const TagDisplacement& b) {
+                     return std::tie(a.camera, a.frame, a.tag) < std::tie(b.camera, b.frame, b.tag);
+                   });
+  return s;
+}
+
+std::vector<TagView> TagViews(const Scene& scene, int camera, int frame) {
+  const Camera& cam = scene.true_rig.camera(camera);
+  const double t = scene.CaptureTime(camera, frame);
+  const auto poses = TagPoses(scene, t);
+  const Eigen::Vector3d centre = cam.Centre();
+  std::vector<TagView> views(poses.size());
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    TagView& v = views[i];
+    v.tag = static_cast<int>(i);
+    v.id = scene.model.tags[i].id;
+    v.size_m = scene.model.tags[i].size_m;
+    v.pose = poses[i];
+    v.front_facing = FrontFacing(poses[i], centre);
+    v.occluded = Occluded(scene, camera, t, static_cast<int>(i));
+  }
+  // Displacements of this camera frame: move the tag parallel to the image plane.
+  const auto lo = std::lower_bound(
+      scene.displacements.begin(), scene.displacements.end(), std::make_pair(camera, frame),
+      [](const TagDisplacement& d, const std::pair<int, int>& k) {
+        return std::tie(d.camera, d.frame) < std::tie(k.first, k.second);
+      });
+  for (auto it = lo; it != scene.displacements.end() && it->camera == camera && it->frame == frame;
+       ++it) {
+    TagView& v = views[it->tag];
+    const double depth = cam.WorldToCamera(v.pose.translation).z();
+    if (!(depth > 0.0)) continue;
+    const Eigen::Vector3d shift_cam(it->offset_px.x() * depth / cam.fx(),
+                                    it->offset_px.y() * depth / cam.fy(), 0.0);
+    v.pose.translation += cam.rotation().transpose() * shift_cam;
+  }
+  return views;
+}
+
+std::vector<Projection> ComputeProjections(const Scene& scene) {
+  const auto tag_of = MarkerTags(scene.model);
+  const int nc = static_cast<int>(scene.true_rig.size());
+  const int nm = static_cast<int>(scene.model.markers.size());
+  std::vector<Projection> out;
+  out.reserve(static_cast<std::size_t>(nc) * scene.num_frames * nm);
+  Eigen::VectorXd q, qd, qdd;
+  std::vector<skeleton::Pose<double>> seg;
+  for (int f = 0; f < scene.num_frames; ++f) {
+    for (int c = 0; c < nc; ++c) {
+      const Camera& cam = scene.true_rig.camera(c);
+      const double t = scene.CaptureTime(c, f);
+      scene.motion.Evaluate(t, &q, &qd, &qdd);
+      // Rounded to float32 as truth/landmarks.c3d stores them, so that projecting the file's
+      // positions reproduces these projections exactly.
+      const Eigen::Matrix3Xd x =
+          skeleton::ComputeMarkerPositions(scene.model, q.data()).cast<float>().cast<double>();
+      const auto poses = TagPoses(scene, t);
+      const Eigen::Vector3d centre = cam.Centre();
+      for (int m = 0; m < nm; ++m) {
+        Projection p;
+        p.frame = f;
+        p.camera = c;
+        p.landmark = m;
+        p.u = p.v = std::numeric_limits<double>::quiet_NaN();
+        const auto px = cam.Project(x.col(m));
+        if (px) {
+          p.u = (*px)[0];
+          p.v = (*px)[1];
+        }
+        bool vis = px && p.u >= -0.5 && p.v >= -0.5 && p.u <= cam.width() - 0.5 &&
+                   p.v <= cam.height() - 0.5;
+        const int own = tag_of[m];
+        if (vis && own >= 0) {
+          vis = FrontFacing(poses[own], centre) && !Occluded(scene, c, t, own);
+        }
+        if (vis) {
+          // Hidden by another tag's quad between the camera and the landmark?
+          const Eigen::Vector3d dir = x.col(m) - centre;
+          for (std::size_t k = 0; k < poses.size() && vis; ++k) {
+            if (static_cast<int>(k) == own) continue;
+            const Eigen::Vector3d n = poses[k].rotation.col(2);
+            const double denom = n.dot(dir);
+            if (std::abs(denom) < 1e-12) continue;
+            const double s = n.dot(poses[k].translation - centre) / denom;
+            if (!(s > 0.0 && s < 1.0 - 1e-9)) continue;
+            const Eigen::Vector3d local =
+                poses[k].rotation.transpose() * (centre + s * dir - poses[k].translation);
+            const double h = 0.5 * kQuadScale * scene.model.tags[k].size_m;
+            if (std::abs(local.x()) <= h && std::abs(local.y()) <= h) vis = false;
+          }
+        }
+        p.visible = vis;
+        out.push_back(p);
+      }
+    }
+  }
+  return out;
+}
+
+void WriteSceneTruth(const Scene& scene, const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(fs::path(dir) / "truth", ec);
+  if (ec) throw Error::Io(dir, "cannot create the folder: " + ec.message());
+  const fs::path root(dir);
+  WriteCalibrationToml((root / "calibration_true.toml").string(), scene.true_rig);
+  WriteCalibrationToml((root / "calibration_claimed.toml").string(), scene.claimed_rig);
+
+  const skeleton::Model& model = scene.model;
+  const int nf = scene.num_frames;
+  const int nm = static_cast<int>(model.markers.size());
+  std::vector<double> times(nf);
+  for (int f = 0; f < nf; ++f) times[f] = scene.FrameTime(f);
+  const LandmarkTruth truth = EvaluateLandmarks(model, scene.motion, times);
+
+  std::vector<std::string> names;
+  for (const auto& m : model.markers) names.push_back(m.name);
+  MarkerTrajectories traj(nf, names, TimeBase::Constant(scene.fps));
+  traj.set_source_unit(LengthUnit::kMetre);
+  for (int f = 0; f < nf; ++f) {
+    for (int m = 0; m < nm; ++m) {
+      traj.SetSample(f, m, truth.position.block<1, 3>(f, 3 * m).transpose());
+    }
+  }
+  WriteC3d((root / "truth" / "landmarks.c3d").string(), traj);
+
+  Table deriv;
+  deriv.column_labels.push_back("t");
+  for (const std::string& n : names) {
+    for (const char* s : {"_x", "_y", "_z", "_vx", "_vy", "_vz", "_ax", "_ay", "_az"}) {
+      deriv.column_labels.push_back(n + s);
+    }
+  }
+  deriv.values.resize(nf, 1 + 9 * nm);
+  for (int f = 0; f < nf; ++f) {
+    deriv.values(f, 0) = times[f];
+    for (int m = 0; m < nm; ++m) {
+      for (int r = 0; r < 3; ++r) {
+        deriv.values(f, 1 + 9 * m + r) = truth.position(f, 3 * m + r);
+        deriv.values(f, 4 + 9 * m + r) = truth.velocity(f, 3 * m + r);
+        deriv.values(f, 7 + 9 * m + r) = truth.acceleration(f, 3 * m + r);
+      }
+    }
+  }
+  WriteCsvTable((root / "truth" / "derivatives.csv").string(), deriv);
+
+  Table mot;
+  mot.name = "Coordinates";
+  mot.in_degrees = true;
+  mot.column_labels.push_back("time");
+  for (const auto& c : model.coordinates) mot.column_labels.push_back(c.name);
+  mot.values.resize(nf, 1 + model.coordinates.size());
+  for (int f = 0; f < nf; ++f) {
+    mot.values(f, 0) = times[f];
+    for (std::size_t c = 0; c < model.coordinates.size(); ++c) {
+      const bool rot = model.coordinates[c].type == skeleton::Coordinate::Type::kRotational;
+      mot.values(f, 1 + c) = truth.coordinates(f, c) * (rot ? 180.0 / std::numbers::pi : 1.0);
+    }
+  }
+  WriteMot((root / "truth" / "coordinates.mot").string(), mot, {17});
+
+  const auto projections = ComputeProjections(scene);
+  WriteFileAtomically((root / "truth" / "projections.csv").string(), [&](std::ostream& os) {
+    os.precision(17);
+    os << "frame,camera,landmark,u,v,visible\n";
+    for (const Projection& p : projections) {
+      os << p.frame << ',' << scene.true_rig.camera(p.camera).name() << ','
+         << model.markers[p.landmark].name << ',' << p.u << ',' << p.v << ',' << (p.visible ? 1 : 0)
+         << '\n';
+    }
+  });
+
+  nlohmann::json j;
+  j["seed"] = scene.seed;
+  j["fps"] = scene.fps;
+  j["frames"] = nf;
+  j["faults"] = nlohmann::json::array();
+  for (const Fault& f : scene.faults) {
+    nlohmann::json jf;
+    jf["spec"] = FaultSpec(f);
+    jf["category"] = f.Category();
+    jf["systematic"] = f.IsSystematic();
+    jf["camera"] = f.camera >= 0 ? nlohmann::json(scene.true_rig.camera(f.camera).name())
+                                 : nlohmann::json(nullptr);
+    jf["camera_index"] = f.camera;
+    jf["value"] = {f.value[0], f.value[1], f.value[2]};
+    j["faults"].push_back(jf);
+  }
+  nlohmann::json cams = nlohmann::json::array();
+  for (int c = 0; c < static_cast<int>(scene.true_rig.size()); ++c) {
+    nlohmann::json jc;
+    jc["name"] = scene.true_rig.camera(c).name();
+    jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];
+    std::vector<int> dropped;
+    for (int f = 1; f < nf; ++f) {
+      if (scene.source_frame[c][f] != f) dropped.push_back(f);
+    }
+    jc["dropped_frames"] = dropped;
+    cams.push_back(jc);
+  }
+  j["cameras"] = cams;
+  nlohmann::json disp = nlohmann::json::array();
+  for (const TagDisplacement& d : scene.displacements) {
+    disp.push_back({{"camera", scene.true_rig.camera(d.camera).name()},
+                    {"frame", d.frame},
+                    {"tag_id", model.tags[d.tag].id},
+                    {"offset_px", {d.offset_px.x(), d.offset_px.y()}},
+                    {"outlier", d.outlier}});
+  }
+  j["displacements"] = disp;
+  WriteFileAtomically((root / "truth" / "faults.json").string(), j.dump(1) + "\n");
+}
+
+}  // namespace kt::synthetic

@@ -1,0 +1,245 @@
+#include "kinetrace/synthetic/scene.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/csv_table.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/synthetic/faults.h"
+#include "test_models.h"
+#include "test_support.h"
+
+namespace kt::synthetic {
+namespace {
+
+SceneOptions Small(double seconds = 0.5) {
+  SceneOptions o;
+  o.seconds = seconds;
+  o.rig.cameras = 4;
+  return o;
+}
+
+TEST(Faults, ParseAndPrint) {
+  const Fault r = ParseFault("camera=2,rotate_deg=0.3");
+  EXPECT_EQ(r.kind, Fault::Kind::kRotate);
+  EXPECT_EQ(r.camera, 2);
+  EXPECT_DOUBLE_EQ(r.value[0], 0.3);
+  EXPECT_TRUE(r.IsSystematic());
+  const Fault b = ParseFault("camera=1,bias_px=1.5,0");
+  EXPECT_EQ(b.kind, Fault::Kind::kBias);
+  EXPECT_DOUBLE_EQ(b.value[0], 1.5);
+  EXPECT_DOUBLE_EQ(b.value[1], 0.0);
+  EXPECT_EQ(b.Category(), "camera_bias");
+  EXPECT_EQ(ParseFault("outliers=0.01").camera, -1);
+  EXPECT_FALSE(ParseFault("outliers=0.01").IsSystematic());
+  for (const char* s : {"camera=3,time_offset_ms=8", "camera=0,noise_px=1", "camera=1,drop=0.05",
+                        "camera=2,occlude=0.1,0.4,segment=femur_r", "camera=0,translate_mm=5,0,-2",
+                        "camera=0,rotate_deg=0.2,axis=x", "camera=1,omit_distortion=1"}) {
+    const Fault f = ParseFault(s);
+    EXPECT_EQ(FaultSpec(f), s);
+  }
+  for (const char* bad :
+       {"rotate_deg=0.3", "camera=1,bias_px=1.5", "camera=1,wobble=2", "camera=1,rotate_deg=x",
+        "camera=1,rotate_deg=1,focal_pct=1", "camera=99,noise_px=1", "outliers=0.9", "camera=1"}) {
+    EXPECT_THROW(ParseFault(bad), kt::Error) << bad;
+  }
+}
+
+TEST(Scene, TruthFilesAreConsistent) {
+  const Scene scene = GenerateScene(testing::TaggedLeg(), Small());
+  kt::testing::TempDir dir;
+  WriteSceneTruth(scene, dir.path());
+  // projections.csv = landmarks.c3d projected through calibration_true.toml (clean scene).
+  const Rig rig = ReadCalibrationToml(dir.path().string() + "/calibration_true.toml");
+  const C3dFile c3d = ReadC3d(dir.path().string() + "/truth/landmarks.c3d");
+  const MarkerTrajectories& traj = c3d.data;
+  std::ifstream in(dir.path().string() + "/truth/projections.csv");
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "frame,camera,landmark,u,v,visible");
+  int rows = 0, visible = 0;
+  double worst = 0.0;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string f, cam, lm, u, v, vis;
+    std::getline(ss, f, ',');
+    std::getline(ss, cam, ',');
+    std::getline(ss, lm, ',');
+    std::getline(ss, u, ',');
+    std::getline(ss, v, ',');
+    std::getline(ss, vis, ',');
+    const auto m = traj.FindMarker(lm);
+    ASSERT_TRUE(m.has_value()) << lm;
+    const auto px = rig.camera(cam).Project(traj.position(std::stoi(f), *m));
+    if (!px) continue;
+    worst = std::max(worst, std::abs((*px)[0] - std::stod(u)));
+    worst = std::max(worst, std::abs((*px)[1] - std::stod(v)));
+    ++rows;
+    visible += vis == "1";
+  }
+  EXPECT_EQ(rows, scene.num_frames * 4 * static_cast<int>(scene.model.markers.size()));
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_GT(visible, rows / 4);  // every camera sees a good part of the subject
+  EXPECT_LT(visible, rows);      // back-facing tags are not visible
+
+  // derivatives.csv: central differences of its positions match its velocities to O(h²).
+  const Table d = ReadCsvTable(dir.path().string() + "/truth/derivatives.csv");
+  const std::size_t x = d.column(scene.model.markers[4].name + "_x");
+  const std::size_t vx = d.column(scene.model.markers[4].name + "_vx");
+  const double h = 1.0 / scene.fps;
+  double err = 0.0;
+  for (Eigen::Index f = 1; f + 1 < d.values.rows(); ++f) {
+    const double fd = (d.values(f + 1, x) - d.values(f - 1, x)) / (2 * h);
+    err = std::max(err, std::abs(fd - d.values(f, vx)));
+  }
+  EXPECT_LT(err, 5e-3);  // m/s; the h² term at 60 Hz
+  EXPECT_GT(err, 1e-7);  // and not zero: the velocities are analytic, not differences
+}
+
+TEST(Scene, DerivativesConvergeAtSecondOrder) {
+  // Halving the frame interval divides the central-difference error by ≈ 4.
+  auto max_err = [](double fps) {
+    SceneOptions o = Small(0.6);
+    o.fps = fps;
+    const Scene s = GenerateScene(testing::TaggedLeg(), o);
+    std::vector<double> t;
+    for (int f = 0; f < s.num_frames; ++f) t.push_back(s.FrameTime(f));
+    const LandmarkTruth tr = EvaluateLandmarks(s.model, s.motion, t);
+    double e = 0.0;
+    for (Eigen::Index f = 1; f + 1 < tr.position.rows(); ++f) {
+      for (Eigen::Index c = 0; c < tr.position.cols(); ++c) {
+        const double fd = (tr.position(f + 1, c) - tr.position(f - 1, c)) * fps / 2;
+        e = std::max(e, std::abs(fd - tr.velocity(f, c)));
+      }
+    }
+    return e;
+  };
+  const double ratio = max_err(60.0) / max_err(120.0);
+  EXPECT_GT(ratio, 3.5);
+  EXPECT_LT(ratio, 4.5);
+}
+
+TEST(Scene, DeterministicForASeed) {
+  SceneOptions o = Small();
+  o.faults = {ParseFault("camera=0,noise_px=1"), ParseFault("outliers=0.02"),
+              ParseFault("camera=1,drop=0.1")};
+  const Scene a = GenerateScene(testing::TaggedLeg(), o);
+  const Scene b = GenerateScene(testing::TaggedLeg(), o);
+  ASSERT_EQ(a.displacements.size(), b.displacements.size());
+  for (std::size_t i = 0; i < a.displacements.size(); ++i) {
+    EXPECT_EQ(a.displacements[i].offset_px, b.displacements[i].offset_px);
+  }
+  EXPECT_EQ(a.source_frame, b.source_frame);
+  o.seed = 2;
+  const Scene c = GenerateScene(testing::TaggedLeg(), o);
+  EXPECT_NE(c.displacements.front().offset_px, a.displacements.front().offset_px);
+}
+
+TEST(Scene, EachFaultChangesExactlyWhatItClaims) {
+  const Scene clean = GenerateScene(testing::TaggedLeg(), Small());
+  auto with = [](const std::string& spec) {
+    SceneOptions o = Small();
+    o.faults = {ParseFault(spec)};
+    return GenerateScene(testing::TaggedLeg(), o);
+  };
+  auto same_camera = [](const Camera& a, const Camera& b) {
+    return a.rotation() == b.rotation() && a.translation() == b.translation() && a.fx() == b.fx() &&
+           a.fy() == b.fy() && a.cx() == b.cx() && a.cy() == b.cy() &&
+           a.distortion() == b.distortion();
+  };
+  auto rigs_equal_except = [&](const Rig& a, const Rig& b, int except) {
+    for (std::size_t c = 0; c < a.size(); ++c) {
+      if (static_cast<int>(c) == except) continue;
+      if (!same_camera(a.camera(c), b.camera(c))) return false;
+    }
+    return true;
+  };
+  {
+    const Scene s = with("camera=2,rotate_deg=0.3");
+    EXPECT_TRUE(rigs_equal_except(s.true_rig, clean.true_rig, -1));
+    EXPECT_TRUE(rigs_equal_except(s.claimed_rig, clean.claimed_rig, 2));
+    const Eigen::Matrix3d d =
+        s.claimed_rig.camera(2).rotation() * clean.claimed_rig.camera(2).rotation().transpose();
+    EXPECT_NEAR(Eigen::AngleAxisd(d).angle() * 180 / M_PI, 0.3, 1e-9);
+    EXPECT_NEAR((s.claimed_rig.camera(2).Centre() - clean.claimed_rig.camera(2).Centre()).norm(),
+                0.0, 1e-12);
+  }
+  {
+    const Scene s = with("camera=1,bias_px=1.5,0");
+    EXPECT_TRUE(rigs_equal_except(s.claimed_rig, clean.claimed_rig, -1));
+    EXPECT_TRUE(rigs_equal_except(s.true_rig, clean.true_rig, 1));
+    EXPECT_DOUBLE_EQ(s.true_rig.camera(1).cx() - clean.true_rig.camera(1).cx(), 1.5);
+    EXPECT_DOUBLE_EQ(s.true_rig.camera(1).cy(), clean.true_rig.camera(1).cy());
+  }
+  {
+    const Scene s = with("camera=3,time_offset_ms=8");
+    EXPECT_TRUE(rigs_equal_except(s.true_rig, clean.true_rig, -1));
+    EXPECT_TRUE(rigs_equal_except(s.claimed_rig, clean.claimed_rig, -1));
+    EXPECT_NEAR(s.CaptureTime(3, 10) - clean.CaptureTime(3, 10), 0.008, 1e-15);
+    EXPECT_EQ(s.CaptureTime(2, 10), clean.CaptureTime(2, 10));
+  }
+  {
+    const Scene s = with("camera=0,noise_px=1.0");
+    double ss = 0.0;
+    for (const TagDisplacement& d : s.displacements) {
+      EXPECT_EQ(d.camera, 0);
+      ss += d.offset_px.squaredNorm();
+    }
+    ASSERT_FALSE(s.displacements.empty());
+    EXPECT_NEAR(std::sqrt(ss / (2.0 * s.displacements.size())), 1.0, 0.1);
+    // The displaced tag's centre moves by that offset in the image (to first order).
+    const auto a = TagViews(s, 0, 3), b = TagViews(clean, 0, 3);
+    for (const TagDisplacement& d : s.displacements) {
+      if (d.frame != 3) continue;
+      const auto pa = s.true_rig.camera(0).Project(a[d.tag].pose.translation);
+      const auto pb = clean.true_rig.camera(0).Project(b[d.tag].pose.translation);
+      if (!pa || !pb) continue;
+      EXPECT_NEAR(((*pa - *pb) - d.offset_px).norm(), 0.0, 0.05 * d.offset_px.norm() + 0.02);
+    }
+  }
+  {
+    const Scene s = with("outliers=0.05");
+    const double n = 4.0 * s.num_frames * s.model.tags.size();
+    EXPECT_NEAR(s.displacements.size() / n, 0.05, 0.02);
+    for (const TagDisplacement& d : s.displacements) {
+      EXPECT_TRUE(d.outlier);
+      EXPECT_GE(d.offset_px.norm(), 4.0 - 1e-12);
+      EXPECT_LE(d.offset_px.norm(), 12.0 + 1e-12);
+    }
+  }
+  {
+    const Scene s = with("camera=1,drop=0.2");
+    int dropped = 0;
+    for (int c = 0; c < 4; ++c) {
+      for (int f = 0; f < s.num_frames; ++f) {
+        if (c != 1) {
+          EXPECT_EQ(s.source_frame[c][f], f);
+        }
+        dropped += s.source_frame[c][f] != f;
+      }
+    }
+    EXPECT_GT(dropped, 0);
+  }
+  {
+    const Scene s = with("camera=2,occlude=0.1,0.2,segment=femur_r");
+    for (int f = 0; f < s.num_frames; ++f) {
+      for (const TagView& v : TagViews(s, 2, f)) {
+        const bool in_window = s.FrameTime(f) >= 0.1 && s.FrameTime(f) <= 0.2;
+        EXPECT_EQ(v.occluded, in_window && s.model.tags[v.tag].segment == 1);
+      }
+    }
+  }
+  EXPECT_THROW(with("camera=7,noise_px=1"), kt::Error);
+}
+
+}  // namespace
+}  // namespace kt::synthetic
