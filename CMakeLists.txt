@@ -58,6 +58,7 @@ find_package(apriltag REQUIRED)
 add_subdirectory(core)
 add_subdirectory(smoothing)
 add_subdirectory(skeleton)
+add_subdirectory(calib)
 add_subdirectory(synthetic)
 add_subdirectory(apps)
 

@@ -12,9 +12,9 @@ set_target_properties(kt_synthetic PROPERTIES EXPORT_NAME synthetic
 target_include_directories(kt_synthetic PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(kt_synthetic PUBLIC kinetrace::core kinetrace::skeleton Eigen3::Eigen
+target_link_libraries(kt_synthetic PUBLIC kinetrace::core kinetrace::skeleton kinetrace::calib Eigen3::Eigen
   Threads::Threads
-  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio apriltag::apriltag
+  PRIVATE opencv_core opencv_imgproc opencv_aruco opencv_imgcodecs opencv_videoio apriltag::apriltag
   tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_synthetic EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
