@@ -1,0 +1,118 @@
+#include "kinetrace/core/session.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "kinetrace/core/error.h"
+#include "test_support.h"
+
+namespace kt {
+namespace {
+
+constexpr const char* kExample = R"(
+[session]
+name = "walk01"
+fps = 60.0
+length_unit = "mm"
+
+[calibration]
+file = "calibration_claimed.toml"
+board = "board.toml"
+world_frame = "board:0"
+
+[[camera]]
+name = "cam_0"
+trial = "trial/cam_0.avi"
+calibration = "calibration/cam_0.avi"
+
+[[camera]]
+name = "cam_1"
+trial = "/data/lab/cam_1"
+frame_offset = -2
+time_offset_ms = 1.5
+
+[markers]
+family = "tag36h11"
+tag_size = 60
+tags = [ { id = 0, segment = "pelvis" }, { id = 7, segment = "femur_r" } ]
+
+[model]
+builtin = "lower_body"
+height = 1.8
+
+[smoothing]
+mode = "variance"
+m = 2
+
+[diagnose]
+fix = true
+)";
+
+TEST(Session, ParsesTheDocumentedExample) {
+  const Session s = ParseSessionToml(kExample, "/lab/s1/session.toml");
+  EXPECT_EQ(s.name, "walk01");
+  EXPECT_DOUBLE_EQ(s.fps, 60.0);
+  EXPECT_EQ(s.calibration_file, "/lab/s1/calibration_claimed.toml");
+  EXPECT_EQ(s.world_frame, "board:0");
+  ASSERT_EQ(s.cameras.size(), 2u);
+  EXPECT_EQ(s.cameras[0].trial, "/lab/s1/trial/cam_0.avi");
+  EXPECT_EQ(s.cameras[0].calibration, "/lab/s1/calibration/cam_0.avi");
+  EXPECT_EQ(s.cameras[1].trial, "/data/lab/cam_1");
+  EXPECT_EQ(s.cameras[1].frame_offset, -2);
+  EXPECT_DOUBLE_EQ(s.cameras[1].time_offset_s, 0.0015);
+  EXPECT_DOUBLE_EQ(s.tag_size_m, 0.06);  // 60 mm
+  EXPECT_EQ(s.SegmentOfTag(7), "femur_r");
+  EXPECT_EQ(s.SegmentOfTag(3), "");
+  EXPECT_EQ(s.model_builtin, "lower_body");
+  EXPECT_DOUBLE_EQ(s.model_height_m, 1.8);
+  EXPECT_EQ(s.smoothing_mode, "variance");
+  EXPECT_EQ(s.smoothing_m, 2);
+  EXPECT_TRUE(s.diagnose_fix);
+  EXPECT_FALSE(s.continue_on_systematic);
+}
+
+TEST(Session, RoundTripThroughAFile) {
+  kt::testing::TempDir dir;
+  const std::string path = (dir.path() / "session.toml").string();
+  Session s = ParseSessionToml(kExample, path);
+  WriteSessionToml(s, path);
+  const Session t = ReadSessionToml(path);
+  EXPECT_EQ(t.cameras[0].trial, s.cameras[0].trial);
+  EXPECT_EQ(t.cameras[1].trial, "/data/lab/cam_1");
+  EXPECT_EQ(t.cameras[1].frame_offset, -2);
+  EXPECT_DOUBLE_EQ(t.cameras[1].time_offset_s, 0.0015);
+  EXPECT_DOUBLE_EQ(t.tag_size_m, 0.06);
+  EXPECT_EQ(t.tags.size(), 2u);
+  EXPECT_EQ(t.smoothing_mode, "variance");
+  EXPECT_TRUE(t.diagnose_fix);
+  EXPECT_EQ(t.calibration_file, s.calibration_file);
+}
+
+TEST(Session, ErrorsNameFileAndLine) {
+  auto fails = [](const std::string& text, const std::string& what) {
+    try {
+      ParseSessionToml(text, "s.toml");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const kt::Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("s.toml"), std::string::npos) << m;
+      EXPECT_NE(m.find(what), std::string::npos) << m;
+    }
+  };
+  fails("[session]\nfps = 60\n", "no [[camera]]");
+  fails("[session]\n", "needs fps");
+  fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[[camera]]\nname = \"a\"\n", "unique");
+  fails("[session]\nfps = 60\nfsp = 3\n[[camera]]\nname = \"a\"\n", "unknown key 'fsp'");
+  fails(
+      "[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[markers]\ntags = [{id = 1, segment = "
+      "\"x\"}]\n",
+      "tag_size is required");
+  fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[smoothing]\nmode = \"magic\"\n",
+        "unknown smoothing.mode");
+  fails("[session]\nfps = \"sixty\"\n[[camera]]\nname = \"a\"\n", "number");
+}
+
+}  // namespace
+}  // namespace kt
