@@ -9,7 +9,8 @@ target_include_directories(kt_calib PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kt_calib PUBLIC kinetrace::core Eigen3::Eigen Threads::Threads
-  PRIVATE opencv_core opencv_imgproc opencv_calib3d opencv_aruco apriltag::apriltag Ceres::ceres
+  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_calib3d opencv_aruco
+  apriltag::apriltag Ceres::ceres
   tomlplusplus::tomlplusplus $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_calib EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

@@ -1,0 +1,87 @@
+// Camera footage on disk: video files (anything FFmpeg reads; FFV1 in .mkv is lossless) or
+// folders of numbered images (PNG, JPEG, TIFF, BMP), read and written one 8-bit grey frame at a
+// time (frames are streamed, never held all in memory).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace kt::calib {
+
+// An 8-bit grey frame, row-major, stride = width.
+struct Frame {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> pixels;
+};
+
+class FrameReader {
+ public:
+  // Opens a video file or an image folder (files sorted by name; non-image files ignored).
+  // Throws kt::Error (kIo / kBadInput, naming the path) when it cannot be opened, holds no
+  // frame, or (folders) the images differ in size.
+  explicit FrameReader(const std::string& path);
+  ~FrameReader();
+  FrameReader(FrameReader&&) noexcept;
+  FrameReader& operator=(FrameReader&&) noexcept;
+
+  const std::string& path() const { return path_; }
+  int width() const { return width_; }
+  int height() const { return height_; }
+  // Frame count (videos: as the container reports it, which may be approximate).
+  int frame_count() const { return frame_count_; }
+  double fps() const { return fps_; }  // 0 for image folders
+
+  // Reads the next frame into `frame`; false at the end. Colour frames are converted to grey
+  // (OpenCV's BGR → grey weights). Throws kt::Error (kBadInput) when a frame's size changes.
+  bool Next(Frame* frame);
+  // Index of the frame the next Next() returns.
+  int position() const { return position_; }
+  // Skips to frame `index` (sequential decoding for videos).
+  void SeekTo(int index);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string path_;
+  int width_ = 0, height_ = 0, frame_count_ = 0, position_ = 0;
+  double fps_ = 0.0;
+};
+
+enum class FootageFormat { kFfv1, kMp4, kPng };
+// "ffv1", "mp4", "png"; ParseFootageFormat throws kt::Error (kUsage) otherwise.
+const char* ToString(FootageFormat format);
+FootageFormat ParseFootageFormat(const std::string& name);
+// The path to write for a stem: "<stem>.mkv" (FFV1), "<stem>.mp4" (H.264 when the local FFmpeg
+// has an encoder, else MPEG-4 part 2), or the folder "<stem>" of numbered PNGs.
+std::string FootagePath(const std::string& stem, FootageFormat format);
+
+class FrameWriter {
+ public:
+  // Starts writing `path` (see FootagePath). Output goes to a temporary name beside it and is
+  // renamed into place by Close(), so an interrupted run leaves nothing half-written under the
+  // final name. Throws kt::Error (kIo) when the encoder or folder cannot be opened.
+  FrameWriter(const std::string& path, FootageFormat format, int width, int height, double fps);
+  ~FrameWriter();  // without Close(): removes the temporary output
+  FrameWriter(const FrameWriter&) = delete;
+  FrameWriter& operator=(const FrameWriter&) = delete;
+
+  // Appends a frame of the writer's size (kt::Error kUsage otherwise).
+  void Write(const Frame& frame);
+  void Write(const std::uint8_t* pixels, int width, int height);
+  // Finishes the file and renames it into place.
+  void Close();
+  int frames_written() const { return frames_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string path_, temp_;
+  FootageFormat format_;
+  int width_, height_, frames_ = 0;
+  bool closed_ = false;
+};
+
+}  // namespace kt::calib

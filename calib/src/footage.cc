@@ -1,0 +1,239 @@
+#include "kinetrace/calib/footage.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+#include <set>
+#include <string>
+
+#include "kinetrace/core/error.h"
+
+namespace kt::calib {
+namespace fs = std::filesystem;
+namespace {
+
+bool IsImageFile(const fs::path& p) {
+  static const std::set<std::string> kExt = {".png",  ".jpg", ".jpeg", ".tif",
+                                             ".tiff", ".bmp", ".pgm",  ".ppm"};
+  std::string e = p.extension().string();
+  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
+  return kExt.count(e) > 0;
+}
+
+void ToGray(const cv::Mat& in, Frame* out) {
+  cv::Mat g;
+  if (in.channels() == 1) {
+    g = in;
+  } else if (in.channels() == 3) {
+    cv::cvtColor(in, g, cv::COLOR_BGR2GRAY);
+  } else {
+    cv::cvtColor(in, g, cv::COLOR_BGRA2GRAY);
+  }
+  if (g.depth() != CV_8U) g.convertTo(g, CV_8U);
+  out->width = g.cols;
+  out->height = g.rows;
+  out->pixels.resize(static_cast<std::size_t>(g.cols) * g.rows);
+  for (int r = 0; r < g.rows; ++r) {
+    std::copy(g.ptr<std::uint8_t>(r), g.ptr<std::uint8_t>(r) + g.cols,
+              out->pixels.data() + static_cast<std::size_t>(r) * g.cols);
+  }
+}
+
+}  // namespace
+
+struct FrameReader::Impl {
+  cv::VideoCapture capture;
+  std::vector<std::string> images;  // empty for videos
+  cv::Mat scratch;
+};
+
+FrameReader::FrameReader(const std::string& path) : impl_(std::make_unique<Impl>()), path_(path) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    for (const auto& e : fs::directory_iterator(path, ec)) {
+      if (e.is_regular_file() && IsImageFile(e.path())) impl_->images.push_back(e.path().string());
+    }
+    std::sort(impl_->images.begin(), impl_->images.end());
+    if (impl_->images.empty()) throw Error::BadInput(path, "the folder holds no image files");
+    const cv::Mat first = cv::imread(impl_->images.front(), cv::IMREAD_UNCHANGED);
+    if (first.empty()) throw Error::BadInput(impl_->images.front(), "cannot decode the image");
+    width_ = first.cols;
+    height_ = first.rows;
+    frame_count_ = static_cast<int>(impl_->images.size());
+    return;
+  }
+  if (!fs::exists(path, ec)) throw Error::Io(path, "no such file or folder");
+  if (!impl_->capture.open(path, cv::CAP_FFMPEG) || !impl_->capture.isOpened()) {
+    throw Error::BadInput(path, "cannot open the video (not a format FFmpeg reads?)");
+  }
+  width_ = static_cast<int>(impl_->capture.get(cv::CAP_PROP_FRAME_WIDTH));
+  height_ = static_cast<int>(impl_->capture.get(cv::CAP_PROP_FRAME_HEIGHT));
+  frame_count_ = static_cast<int>(impl_->capture.get(cv::CAP_PROP_FRAME_COUNT));
+  fps_ = impl_->capture.get(cv::CAP_PROP_FPS);
+  if (width_ <= 0 || height_ <= 0) throw Error::BadInput(path, "the video has no frame size");
+}
+
+FrameReader::~FrameReader() = default;
+FrameReader::FrameReader(FrameReader&&) noexcept = default;
+FrameReader& FrameReader::operator=(FrameReader&&) noexcept = default;
+
+bool FrameReader::Next(Frame* frame) {
+  if (!impl_->images.empty()) {
+    if (position_ >= static_cast<int>(impl_->images.size())) return false;
+    const std::string& file = impl_->images[position_];
+    const cv::Mat m = cv::imread(file, cv::IMREAD_UNCHANGED);
+    if (m.empty()) throw Error::BadInput(file, "cannot decode the image");
+    if (m.cols != width_ || m.rows != height_) {
+      throw Error::BadInput(file, "image size " + std::to_string(m.cols) + "×" +
+                                      std::to_string(m.rows) +
+                                      " differs from the folder's first (" +
+                                      std::to_string(width_) + "×" + std::to_string(height_) + ")");
+    }
+    ToGray(m, frame);
+    ++position_;
+    return true;
+  }
+  if (!impl_->capture.read(impl_->scratch) || impl_->scratch.empty()) return false;
+  if (impl_->scratch.cols != width_ || impl_->scratch.rows != height_) {
+    throw Error::BadInput(path_, "frame " + std::to_string(position_) + " changes the frame size");
+  }
+  ToGray(impl_->scratch, frame);
+  ++position_;
+  return true;
+}
+
+void FrameReader::SeekTo(int index) {
+  if (index < 0) throw Error::Usage("FrameReader::SeekTo: negative frame index");
+  if (!impl_->images.empty()) {
+    position_ = index;
+    return;
+  }
+  if (index < position_) {
+    impl_->capture.release();
+    if (!impl_->capture.open(path_, cv::CAP_FFMPEG))
+      throw Error::Io(path_, "cannot reopen the video");
+    position_ = 0;
+  }
+  while (position_ < index && impl_->capture.grab()) ++position_;
+}
+
+const char* ToString(FootageFormat f) {
+  switch (f) {
+    case FootageFormat::kFfv1:
+      return "ffv1";
+    case FootageFormat::kMp4:
+      return "mp4";
+    case FootageFormat::kPng:
+      return "png";
+  }
+  return "unknown";
+}
+
+FootageFormat ParseFootageFormat(const std::string& name) {
+  if (name == "ffv1") return FootageFormat::kFfv1;
+  if (name == "mp4" || name == "h264" || name == "mp4v") return FootageFormat::kMp4;
+  if (name == "png") return FootageFormat::kPng;
+  throw Error::Usage("unknown footage format '" + name + "' (ffv1, mp4 or png)");
+}
+
+std::string FootagePath(const std::string& stem, FootageFormat format) {
+  switch (format) {
+    case FootageFormat::kFfv1:
+      return stem + ".mkv";
+    case FootageFormat::kMp4:
+      return stem + ".mp4";
+    case FootageFormat::kPng:
+      return stem;
+  }
+  return stem;
+}
+
+struct FrameWriter::Impl {
+  cv::VideoWriter writer;
+};
+
+FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int width, int height,
+                         double fps)
+    : impl_(std::make_unique<Impl>()),
+      path_(path),
+      format_(format),
+      width_(width),
+      height_(height) {
+  if (width <= 0 || height <= 0 || !(fps > 0.0)) {
+    throw Error::Usage("FrameWriter: frame size and fps must be positive");
+  }
+  const fs::path p(path);
+  std::error_code ec;
+  if (p.has_parent_path()) fs::create_directories(p.parent_path(), ec);
+  if (format == FootageFormat::kPng) {
+    temp_ = path + ".partial";
+    fs::remove_all(temp_, ec);
+    if (!fs::create_directories(temp_, ec)) throw Error::Io(temp_, "cannot create the folder");
+    return;
+  }
+  // Keep the extension so that FFmpeg picks the container.
+  temp_ = (p.parent_path() / (p.stem().string() + ".partial" + p.extension().string())).string();
+  const bool ffv1 = format == FootageFormat::kFfv1;
+  bool ok = false;
+  if (ffv1) {
+    ok = impl_->writer.open(temp_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('F', 'F', 'V', '1'), fps,
+                            cv::Size(width, height), false);
+  } else {
+    ok = impl_->writer.open(temp_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('a', 'v', 'c', '1'), fps,
+                            cv::Size(width, height), false);
+    if (!ok) {
+      ok = impl_->writer.open(temp_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
+                              fps, cv::Size(width, height), false);
+    }
+  }
+  if (!ok || !impl_->writer.isOpened()) {
+    std::remove(temp_.c_str());
+    throw Error::Io(path, std::string("cannot open the ") + ToString(format) + " encoder");
+  }
+}
+
+FrameWriter::~FrameWriter() {
+  if (closed_) return;
+  impl_->writer.release();
+  std::error_code ec;
+  fs::remove_all(temp_, ec);
+}
+
+void FrameWriter::Write(const Frame& frame) {
+  Write(frame.pixels.data(), frame.width, frame.height);
+}
+
+void FrameWriter::Write(const std::uint8_t* pixels, int width, int height) {
+  if (closed_) throw Error::Usage("FrameWriter: write after Close");
+  if (width != width_ || height != height_) {
+    throw Error::Usage("FrameWriter: frame size " + std::to_string(width) + "×" +
+                       std::to_string(height) + " differs from the footage's " +
+                       std::to_string(width_) + "×" + std::to_string(height_));
+  }
+  const cv::Mat m(height, width, CV_8UC1, const_cast<std::uint8_t*>(pixels));
+  if (format_ == FootageFormat::kPng) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%06d.png", frames_);
+    const std::string file = (fs::path(temp_) / name).string();
+    if (!cv::imwrite(file, m)) throw Error::Io(file, "cannot write the image");
+  } else {
+    impl_->writer.write(m);
+  }
+  ++frames_;
+}
+
+void FrameWriter::Close() {
+  if (closed_) return;
+  impl_->writer.release();
+  std::error_code ec;
+  fs::remove_all(path_, ec);
+  fs::rename(temp_, path_, ec);
+  if (ec) throw Error::Io(path_, "cannot move the footage into place: " + ec.message());
+  closed_ = true;
+}
+
+}  // namespace kt::calib
