@@ -48,7 +48,9 @@ struct IkSetup {
 IkSetup ParseIkSetup(std::string_view xml, const std::string& source);
 IkSetup ReadIkSetup(const std::string& path);
 
-// Parses a standalone IKTaskSet XML file (e.g. gait2354_IK_Tasks_uniform.xml).
+// Parses a standalone IKTaskSet XML file (e.g. gait2354_IK_Tasks_uniform.xml) and appends its
+// tasks to `setup`; a task whose name is already there replaces the earlier one (so inline
+// tasks of a setup override those of its task file).
 void ParseIkTaskSet(std::string_view xml, const std::string& source, IkSetup* setup);
 
 }  // namespace kt::skeleton
