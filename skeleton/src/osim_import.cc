@@ -7,6 +7,7 @@
 #include <initializer_list>
 #include <map>
 #include <pugixml.hpp>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -153,6 +154,7 @@ class Importer {
   std::vector<bool> coordinate_typed_;  // motion_type given in the file
   std::vector<bool> used_by_rotation_, used_by_translation_;
   std::map<std::string, int> coordinate_index_;
+  std::vector<int> segment_of_;  // body index → segment index
   OsimImportReport report_;
 };
 
@@ -559,6 +561,7 @@ std::vector<int> Importer::BuildOrder() const {
 void Importer::ReadMarkers(Model* model) {
   pugi::xml_node set = model_node_.child("MarkerSet");
   std::vector<pugi::xml_node> others;
+  std::set<std::string> marker_names;
   for (pugi::xml_node m : SetObjects(set)) {
     if (std::strcmp(m.name(), "Marker") != 0) {
       others.push_back(m);
@@ -577,11 +580,13 @@ void Importer::ReadMarkers(Model* model) {
       const auto it = body_index_.find(name);
       if (it == body_index_.end())
         Fail(body, "marker on body '" + name + "', which is not in the model");
-      marker.segment = model->FindSegment(name);
+      marker.segment = segment_of_[it->second];
     }
     marker.location = Vec3(m, "location", true);
     if (pugi::xml_node f = m.child("fixed")) marker.fixed = Bool(source_, f);
-    if (model->FindMarker(marker.name) >= 0) Fail(m, "duplicate marker name '" + marker.name + "'");
+    if (!marker_names.insert(marker.name).second) {
+      Fail(m, "duplicate marker name '" + marker.name + "'");
+    }
     model->markers.push_back(std::move(marker));
   }
   if (!others.empty()) report_.ignored.push_back("MarkerSet: " + CountKinds(others) + " ignored");
@@ -667,19 +672,19 @@ OsimModel Importer::Run() {
   model.name = model_node_.attribute("name").value();
   std::vector<int> joint_of(bodies_.size(), -1);
   for (std::size_t j = 0; j < joints_.size(); ++j) joint_of[joints_[j].child] = static_cast<int>(j);
-  std::vector<int> segment_of(bodies_.size(), -1);
+  segment_of_.assign(bodies_.size(), -1);
   for (int b : order) {
     const JointRecord& jr = joints_[joint_of[b]];
     Segment seg;
     seg.name = bodies_[b].name;
     seg.mass_kg = bodies_[b].mass;
-    seg.parent = jr.parent < 0 ? -1 : segment_of[jr.parent];
+    seg.parent = jr.parent < 0 ? -1 : segment_of_[jr.parent];
     seg.joint.name = jr.name;
     seg.joint.type = jr.type;
     seg.joint.parent_offset = jr.parent_offset;
     seg.joint.child_offset = jr.child_offset;
     ReadAxes(jr, &seg.joint);
-    segment_of[b] = static_cast<int>(model.segments.size());
+    segment_of_[b] = static_cast<int>(model.segments.size());
     model.segments.push_back(std::move(seg));
   }
   for (std::size_t c = 0; c < coordinates_.size(); ++c) {
