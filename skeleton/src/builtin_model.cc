@@ -76,6 +76,9 @@ RigidTransform TagPose(const Eigen::Vector3d& centre, const Eigen::Vector3d& dow
   pose.rotation.col(1) = y;
   pose.rotation.col(2) = z;
   pose.translation = centre;
+  // Round-off of cos(π/2) and the like to exact zeros (keeps the model files clean).
+  for (double& v : pose.rotation.reshaped()) v = std::abs(v) < 1e-15 ? 0.0 : v;
+  for (double& v : pose.translation) v = std::abs(v) < 1e-15 ? 0.0 : v;
   return pose;
 }
 

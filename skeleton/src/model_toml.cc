@@ -636,20 +636,50 @@ std::string Quoted(const std::string& s) {
   return out + "\"";
 }
 
-std::string NumList(const std::vector<double>& v) {
+// The shortest decimal text of the file value `file` that the reader maps back (through
+// `to_internal`) to exactly `internal`, so that converted values read back bit for bit and read
+// well (−30° rather than −29.999999999999996°); the plain shortest text of `file` when no
+// precision achieves it.
+template <typename ToInternal>
+std::string ExactNum(double file, double internal, ToInternal to_internal) {
+  if (!std::isfinite(file)) return Num(file);
+  for (int precision = 1; precision <= 17; ++precision) {
+    char buf[64];
+    const auto r =
+        std::to_chars(buf, buf + sizeof(buf), file, std::chars_format::general, precision);
+    double back = 0.0;
+    std::from_chars(buf, r.ptr, back);
+    if (to_internal(back) == internal) return Num(back);
+  }
+  return Num(file);
+}
+
+std::string Out(const Conversion& c, double internal) {
+  return ExactNum(c.ToFile(internal), internal, [&c](double v) { return c.ToInternal(v); });
+}
+
+std::string List(const std::vector<std::string>& items) {
   std::string out = "[";
-  for (std::size_t i = 0; i < v.size(); ++i) out += (i ? ", " : "") + Num(v[i]);
+  for (std::size_t i = 0; i < items.size(); ++i) out += (i ? ", " : "") + items[i];
   return out + "]";
 }
 
-std::string Vec(const Eigen::Vector3d& v) { return NumList({v.x(), v.y(), v.z()}); }
+std::string OutList(const Conversion& c, const std::vector<double>& internal) {
+  std::vector<std::string> items;
+  items.reserve(internal.size());
+  for (double v : internal) items.push_back(Out(c, v));
+  return List(items);
+}
+
+std::string Vec(const Eigen::Vector3d& v) { return List({Num(v.x()), Num(v.y()), Num(v.z())}); }
 
 // `key = …` entries of a rotation: body-fixed X-Y-Z degrees when they reproduce the matrix to
 // 1e-14, else the matrix itself (near gimbal lock the angles lose precision).
 std::string RotationEntry(const Eigen::Matrix3d& r, const std::string& sep) {
-  const Eigen::Vector3d deg = BodyFixedXyzFromRotation(r) / kRadiansPerDegree;
-  const Eigen::Matrix3d back = RotationFromBodyFixedXyz(deg * kRadiansPerDegree);
-  if ((back - r).cwiseAbs().maxCoeff() <= 1e-14) return "rotation_xyz_deg" + sep + Vec(deg);
+  const Eigen::Vector3d rad = BodyFixedXyzFromRotation(r);
+  if ((RotationFromBodyFixedXyz(rad) - r).cwiseAbs().maxCoeff() <= 1e-14) {
+    return "rotation_xyz_deg" + sep + OutList(kDegrees, {rad.x(), rad.y(), rad.z()});
+  }
   std::string out = "rotation_matrix" + sep + "[";
   for (int i = 0; i < 3; ++i) out += (i ? ", " : "") + Vec(r.row(i).transpose());
   return out + "]";
@@ -668,29 +698,35 @@ bool IsIdentityTransform(const RigidTransform& x) {
   return x.translation.isZero(0.0) && x.rotation == Eigen::Matrix3d::Identity();
 }
 
+// The inline table of a function; the inverse of Reader::Function's conversions.
 std::string FunctionInline(const CoordinateFunction& f, const Conversion& q, const Conversion& a) {
   using T = CoordinateFunction::Type;
   switch (f.type()) {
     case T::kConstant:
-      return "{ type = \"constant\", value = " + Num(a.ToFile(f.constant())) + " }";
-    case T::kLinear:
-      return "{ type = \"linear\", slope = " + Num(q.ToInternal(a.ToFile(f.slope()))) +
-             ", intercept = " + Num(a.ToFile(f.intercept())) + " }";
+      return "{ type = \"constant\", value = " + Out(a, f.constant()) + " }";
+    case T::kLinear: {
+      const std::string slope = ExactNum(q.ToInternal(a.ToFile(f.slope())), f.slope(),
+                                         [&](double v) { return a.ToInternal(q.ToFile(v)); });
+      return "{ type = \"linear\", slope = " + slope + ", intercept = " + Out(a, f.intercept()) +
+             " }";
+    }
     case T::kPolynomial: {
-      std::vector<double> c = f.coefficients();
-      const double per = q.ToInternal(1.0);  // internal units per file unit of the coordinate
+      const std::vector<double>& c = f.coefficients();
+      const double per_read = q.ToFile(1.0);  // as the reader scales
+      const double per = q.ToInternal(1.0);   // internal units per file unit of the coordinate
+      std::vector<std::string> items;
       for (std::size_t k = 0; k < c.size(); ++k) {
-        c[k] = a.ToFile(c[k]) * std::pow(per, static_cast<double>(c.size() - 1 - k));
+        const double power = static_cast<double>(c.size() - 1 - k);
+        items.push_back(ExactNum(a.ToFile(c[k]) * std::pow(per, power), c[k], [&](double v) {
+          return a.ToInternal(v * std::pow(per_read, power));
+        }));
       }
-      return "{ type = \"polynomial\", coefficients = " + NumList(c) + " }";
+      return "{ type = \"polynomial\", coefficients = " + List(items) + " }";
     }
     case T::kNaturalCubicSpline:
-    case T::kSimmSpline: {
-      std::vector<double> x = f.knots_x(), y = f.knots_y();
-      for (double& v : x) v = q.ToFile(v);
-      for (double& v : y) v = a.ToFile(v);
-      return "{ type = \"" + f.TypeName() + "\", x = " + NumList(x) + ", y = " + NumList(y) + " }";
-    }
+    case T::kSimmSpline:
+      return "{ type = \"" + f.TypeName() + "\", x = " + OutList(q, f.knots_x()) +
+             ", y = " + OutList(a, f.knots_y()) + " }";
     case T::kMultiplier:
       return "{ type = \"multiplier\", scale = " + Num(f.scale()) +
              ", function = " + FunctionInline(f.inner(), q, a) + " }";
@@ -780,9 +816,9 @@ std::string SerializeModelToml(const Model& model) {
     out += "\n[[coordinate]]\n";
     out += "name = " + Quoted(c.name) + "\n";
     out += "type = \"" + CoordinateTypeName(c.type) + "\"\n";
-    out += "default = " + Num(conv.ToFile(c.default_value)) + "\n";
+    out += "default = " + Out(conv, c.default_value) + "\n";
     if (c.range_min != Coordinate{}.range_min || c.range_max != Coordinate{}.range_max) {
-      out += "range = " + NumList({conv.ToFile(c.range_min), conv.ToFile(c.range_max)}) + "\n";
+      out += "range = " + OutList(conv, {c.range_min, c.range_max}) + "\n";
     }
     out += std::string("clamped = ") + (c.clamped ? "true" : "false") + "\n";
     out += std::string("locked = ") + (c.locked ? "true" : "false") + "\n";

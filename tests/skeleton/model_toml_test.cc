@@ -366,6 +366,10 @@ TEST(ModelToml, BuiltinModelRoundTripsThroughAFile) {
   const std::string text = SerializeModelToml(m);
   EXPECT_NE(text.find("tag_landmark_markers = true"), std::string::npos);
   EXPECT_EQ(text.find("[[marker]]"), std::string::npos);
+  // Ranges in degrees are written as the numbers they were made from.
+  EXPECT_NE(text.find("range = [-120.0, 10.0]"), std::string::npos);
+  // Rotations may move by an ulp per round trip; a second one stays within the tolerance.
+  ExpectModelsNear(m, ParseModelToml(SerializeModelToml(back), "again.toml"), 1e-12);
 }
 
 // Everything the OpenSim importer can produce: every function type (also nested), coupled
@@ -470,7 +474,12 @@ TEST(ModelToml, EveryFeatureRoundTrips) {
   const double q[3] = {0.7, -0.02, 0.4};
   EXPECT_LE((ComputeMarkerPositions(m, q) - ComputeMarkerPositions(back, q)).cwiseAbs().maxCoeff(),
             1e-12);
-  // A second round trip stays within the tolerance (angles may move by an ulp each time).
+  // Converted values read back bit for bit and are written as short as possible.
+  EXPECT_EQ(back.coordinates[0].range_min, m.coordinates[0].range_min);
+  EXPECT_EQ(back.segments[0].joint.axes[0].function.knots_x()[1], -1.0);
+  EXPECT_EQ(back.segments[1].joint.axes[4].function.slope(), -0.003);
+  EXPECT_NE(text.find("slope = 28.64788975654116,"), std::string::npos);
+  // A second round trip stays within the tolerance.
   ExpectModelsNear(m, ParseModelToml(SerializeModelToml(back), "every2.toml"), 1e-12);
 }
 
