@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "cli_support.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/trc.h"
 #include "test_support.h"
@@ -17,31 +18,11 @@
 namespace {
 
 namespace fs = std::filesystem;
+using kt::testing::Quote;
+using kt::testing::RunKinetrace;
+using kt::testing::RunResult;
 using kt::testing::SharedData;
 using kt::testing::TempDir;
-
-struct RunResult {
-  int exit_code;
-  std::string out;  // stdout
-  std::string all;  // stdout + stderr
-};
-
-RunResult RunKinetrace(const std::string& args) {
-  TempDir tmp;
-  const std::string err_file = tmp.file("stderr.txt");
-  const std::string cmd = std::string(KT_KINETRACE_BINARY) + " " + args + " 2>" + err_file;
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
-  const int status = pipe ? pclose(pipe) : -1;
-  std::ifstream err(err_file);
-  const std::string err_text((std::istreambuf_iterator<char>(err)),
-                             std::istreambuf_iterator<char>());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, out + err_text};
-}
-
-std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
 TEST(Cli, VersionAndHelp) {
   RunResult r = RunKinetrace("--version");

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/rig_generator.h"
 #include "test_models.h"
@@ -79,6 +80,28 @@ TEST(RigGenerator, CamerasSeeTheVolumeCentre) {
   EXPECT_EQ(GenerateRig(o).camera(2).fx(), rig.camera(2).fx());
   o.seed = 2;
   EXPECT_NE(GenerateRig(o).camera(2).fx(), rig.camera(2).fx());
+}
+
+}  // namespace
+}  // namespace kt::synthetic
+
+namespace kt::synthetic {
+namespace {
+
+TEST(Motion, BuiltinModelWalksAndImpactsInsideItsRanges) {
+  const skeleton::Model m = skeleton::BuiltinLowerBodyModel();
+  for (const Motion& motion : {WalkMotion(m), ImpactMotion(m)}) {
+    const LandmarkTruth t = EvaluateLandmarks(m, motion, {0.0, 0.5, 1.0, 1.5, 2.0});
+    // Feet stay near the floor (no ground contact is modelled, but the gait is plausible): the
+    // lowest landmark over the trial is within 15 cm of the floor, never below −5 cm.
+    double lowest = 1e9;
+    for (Eigen::Index f = 0; f < t.position.rows(); ++f) {
+      for (Eigen::Index k = 1; k < t.position.cols(); k += 3)
+        lowest = std::min(lowest, t.position(f, k));
+    }
+    EXPECT_GT(lowest, -0.05) << motion.name;
+    EXPECT_LT(lowest, 0.15) << motion.name;
+  }
 }
 
 }  // namespace
