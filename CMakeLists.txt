@@ -59,6 +59,7 @@ add_subdirectory(core)
 add_subdirectory(smoothing)
 add_subdirectory(skeleton)
 add_subdirectory(calib)
+add_subdirectory(reconstruct)
 add_subdirectory(synthetic)
 add_subdirectory(apps)
 
