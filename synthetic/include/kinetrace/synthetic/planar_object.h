@@ -1,0 +1,68 @@
+// Planar textured objects: the things the renderer draws (tags, calibration boards, walls).
+//
+// Every object is a rectangle in its own plane. Plane frame: x right, y down as seen from the
+// front, z into the surface (so a viewer in front of the object sits at negative z). The pose
+// maps plane to world coordinates: X_world = rotation·(x, y, 0) + translation, in metres. Only the
+// front face is drawn unless `two_sided` is set.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <functional>
+#include <variant>
+#include <vector>
+
+namespace kt::synthetic {
+
+// A piecewise-constant texture: `rows` × `cols` square cells of edge `cell_size` (metres), cell
+// (col, row) covering x ∈ [x0 + col·cell_size, x0 + (col+1)·cell_size), likewise y with y0. The
+// grid is also the object's extent. `values` holds rows·cols grey levels (DN, 0–255), row-major.
+struct GridTexture {
+  int cols = 0;
+  int rows = 0;
+  double cell_size = 0.0;
+  double x0 = 0.0;
+  double y0 = 0.0;
+  std::vector<float> values;
+};
+
+// A texture given as a function of the plane point (x, y) in metres, returning DN, on the
+// rectangle [x_min, x_max] × [y_min, y_max] (the object's extent). The function is point-sampled
+// at every sub-sample; it must be deterministic and safe to call from several threads at once.
+struct FunctionTexture {
+  std::function<float(double x, double y)> value;
+  double x_min = 0.0;
+  double x_max = 0.0;
+  double y_min = 0.0;
+  double y_max = 0.0;
+};
+
+struct PlanarObject {
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  // plane → world
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();   // metres
+  std::variant<GridTexture, FunctionTexture> texture;
+  bool two_sided = false;
+};
+
+// The extent of an object in plane coordinates (metres).
+struct PlaneExtent {
+  double x_min, x_max, y_min, y_max;
+};
+PlaneExtent ExtentOf(const PlanarObject& object);
+
+// Checks an object: finite pose with an orthonormal rotation (det +1, tolerance 1e-6); a grid
+// with cols, rows ≥ 1, cell_size > 0 and finite, finite origin and rows·cols finite values; or a
+// function texture with a callable and a finite, non-empty extent. Throws kt::Error (kBadInput)
+// naming the problem.
+void ValidateObject(const PlanarObject& object);
+
+// A deterministic textured wall: a `cols` × `rows` grid of square cells of edge `cell_size`
+// (metres), centred on the plane origin, each cell a grey level drawn uniformly from
+// [min_dn, max_dn] by a generator seeded with `seed` (std::mt19937_64, so the same seed gives
+// the same wall on every platform). Throws kt::Error for non-positive sizes.
+PlanarObject MakeRandomBlockWall(const Eigen::Matrix3d& rotation,
+                                 const Eigen::Vector3d& translation, int cols, int rows,
+                                 double cell_size, float min_dn, float max_dn, std::uint64_t seed);
+
+}  // namespace kt::synthetic

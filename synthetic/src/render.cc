@@ -1,0 +1,546 @@
+#include "kinetrace/synthetic/render.h"
+
+#include "kinetrace/core/error.h"
+
+#include <Eigen/LU>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <thread>
+
+namespace kt::synthetic {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// Boundary samples per object edge for the projected bounding box, and its margin (pixels).
+constexpr int kEdgeSamples = 64;
+constexpr double kBoxMargin = 2.0;
+// Margin of the corner shortcut, as a fraction of the pixel's footprint on the plane.
+constexpr double kShortcutMargin = 0.01;
+
+// Distortion Jacobian d(x_d, y_d)/d(x, y) (row-major J00, J01, J10, J11). Only the Newton step
+// direction uses it; the residual uses the camera's own forward model (kt::DistortNormalized).
+void DistortionJacobian(DistortionModel model, const double* d, double x, double y, double* J) {
+  const double s = x * x + y * y;
+  if (model == DistortionModel::kFisheye) {
+    double scale, dscale;  // θ_d / r and its derivative with respect to s = r²
+    if (s < 1e-10) {
+      scale = 1.0 + (d[0] - 1.0 / 3.0) * s;
+      dscale = d[0] - 1.0 / 3.0;
+    } else {
+      const double r = std::sqrt(s);
+      const double t = std::atan(r);
+      const double q = t * t;
+      const double td = t * (1.0 + q * (d[0] + q * (d[1] + q * (d[2] + q * d[3]))));
+      const double dtd =
+          1.0 + q * (3.0 * d[0] + q * (5.0 * d[1] + q * (7.0 * d[2] + q * 9.0 * d[3])));
+      scale = td / r;
+      dscale = (dtd / (1.0 + s) - scale) / (2.0 * s);
+    }
+    J[0] = scale + 2.0 * x * x * dscale;
+    J[1] = 2.0 * x * y * dscale;
+    J[2] = J[1];
+    J[3] = scale + 2.0 * y * y * dscale;
+    return;
+  }
+  const double num = 1.0 + s * (d[0] + s * (d[1] + s * d[4]));
+  const double dnum = d[0] + s * (2.0 * d[1] + s * 3.0 * d[4]);
+  const double den = 1.0 + s * (d[5] + s * (d[6] + s * d[7]));
+  const double dden = d[5] + s * (2.0 * d[6] + s * 3.0 * d[7]);
+  const double g = num / den;
+  const double dg = (dnum * den - num * dden) / (den * den);
+  const double p1 = d[2], p2 = d[3];
+  J[0] = g + 2.0 * x * x * dg + 2.0 * p1 * y + 6.0 * p2 * x;
+  J[1] = 2.0 * x * y * dg + 2.0 * p1 * x + 2.0 * p2 * y;
+  J[2] = J[1];
+  J[3] = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x;
+}
+
+// splitmix64: a bijective 64-bit mixer.
+inline std::uint64_t Mix(std::uint64_t z) {
+  z += 0x9e3779b97f4a7c15ull;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  return z ^ (z >> 31);
+}
+
+// Uniform in (−1, 1) from 53 random bits.
+inline double Signed(std::uint64_t bits) {
+  return (static_cast<double>(bits >> 11) + 0.5) * 0x1.0p-52 - 1.0;
+}
+
+// Two independent standard normal values for the pixel pair `pair` (Marsaglia's polar method
+// on a counter-based stream, so the values depend on (seed, pair) only).
+inline void NormalPair(std::uint64_t seed, std::uint64_t pair, double* a, double* b) {
+  const std::uint64_t base = Mix(seed ^ Mix(pair));
+  for (std::uint64_t attempt = 0;; ++attempt) {
+    const std::uint64_t h = Mix(base + 2 * attempt);
+    const double x = Signed(h);
+    const double y = Signed(Mix(base + 2 * attempt + 1));
+    const double s = x * x + y * y;
+    if (s < 1.0 && s > 0.0) {
+      const double f = std::sqrt(-2.0 * std::log(s) / s);
+      *a = x * f;
+      *b = y * f;
+      return;
+    }
+  }
+}
+
+void CheckOptions(const RenderOptions& o) {
+  if (o.supersampling < 1 || o.supersampling > 64) {
+    throw Error::BadInput("", "render: supersampling must be in [1, 64]");
+  }
+  if (!std::isfinite(o.background_dn) || !std::isfinite(o.blur_sigma_px) ||
+      !(o.blur_sigma_px >= 0.0) || o.blur_sigma_px > 100.0 || !std::isfinite(o.noise_sigma_dn) ||
+      !(o.noise_sigma_dn >= 0.0)) {
+    throw Error::BadInput("",
+                          "render: background, blur σ (0–100 px) and noise σ must be finite, "
+                          "σ ≥ 0");
+  }
+  if (o.threads < 1) throw Error::BadInput("", "render: threads must be ≥ 1");
+}
+
+// Runs body(begin, end) over [0, n) split into `threads` contiguous blocks.
+template <typename Body>
+void ParallelRows(int n, int threads, const Body& body) {
+  threads = std::max(1, std::min(threads, n));
+  if (threads == 1) {
+    body(0, n);
+    return;
+  }
+  std::vector<std::thread> pool;
+  pool.reserve(threads - 1);
+  for (int t = 1; t < threads; ++t) {
+    pool.emplace_back([&, t] { body(n * t / threads, n * (t + 1) / threads); });
+  }
+  body(0, n / threads);
+  for (auto& th : pool) th.join();
+}
+
+// One object, prepared for a frame.
+struct Prepared {
+  // (x/z, y/z, 1) ↦ (p_x/Z, p_y/Z, 1/Z): normalized camera coordinates to plane coordinates
+  // (p_x, p_y) over the depth Z of the hit.
+  double H[9];
+  PlaneExtent extent;
+  const GridTexture* grid = nullptr;  // else function
+  const FunctionTexture* function = nullptr;
+  double inv_cell = 0.0;
+  int u0, u1, v0, v1;  // inclusive pixel box
+};
+
+// The texture value at plane point (x, y), or false outside the extent.
+inline bool Sample(const Prepared& p, double x, double y, float* value) {
+  if (p.grid) {
+    const GridTexture& g = *p.grid;
+    const double fc = (x - g.x0) * p.inv_cell;
+    const double fr = (y - g.y0) * p.inv_cell;
+    if (!(fc >= 0.0 && fr >= 0.0 && fc < g.cols && fr < g.rows)) return false;
+    const int c = std::min(static_cast<int>(fc), g.cols - 1);
+    const int r = std::min(static_cast<int>(fr), g.rows - 1);
+    *value = g.values[static_cast<std::size_t>(r) * g.cols + c];
+    return true;
+  }
+  const PlaneExtent& e = p.extent;
+  if (!(x >= e.x_min && x < e.x_max && y >= e.y_min && y < e.y_max)) return false;
+  *value = p.function->value(x, y);
+  return true;
+}
+
+}  // namespace
+
+// The per-frame data shared by the row workers.
+struct Renderer::Work {
+  std::vector<Prepared> objects;
+  int n = 4;                                   // supersampling per axis
+  std::vector<std::array<double, 2>> offsets;  // pixel-local sub-sample offsets
+  float background = 180.0f;
+};
+
+Renderer::Renderer(const Camera& camera, int threads) : camera_(camera), threads_(threads) {
+  if (camera.width() <= 0 || camera.height() <= 0) {
+    throw Error::BadInput("", "renderer: camera '" + camera.name() + "' has no image size");
+  }
+  if (threads < 1) throw Error::BadInput("", "renderer: threads must be ≥ 1");
+  if (static_cast<double>(camera.width()) * camera.height() > 1e8) {
+    throw Error::BadInput("", "renderer: image larger than 1e8 pixels");
+  }
+  const auto& d = camera.distortion();
+  pinhole_ = true;
+  for (std::size_t i = 0; i < d.size() && i < 8; ++i) {
+    dist_[i] = d[i];
+    if (d[i] != 0.0) pinhole_ = false;
+  }
+  const int W = camera.width() + 1, H = camera.height() + 1;
+  map_.assign(static_cast<std::size_t>(W) * H * 2, kNaN);
+  ParallelRows(H, threads_, [&](int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+      for (int i = 0; i < W; ++i) {
+        const auto n = camera_.Undistort(Eigen::Vector2d(i - 0.5, j - 0.5));
+        if (!n) continue;
+        double* m = &map_[(static_cast<std::size_t>(j) * W + i) * 2];
+        m[0] = n->x();
+        m[1] = n->y();
+      }
+    }
+  });
+}
+
+void Renderer::set_pose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& translation) {
+  camera_.set_pose(rotation, translation);
+}
+
+std::optional<Eigen::Vector2d> Renderer::Undistort(double u, double v) const {
+  const int W = width(), H = height();
+  if (!(u >= -0.5 && u <= W - 0.5 && v >= -0.5 && v <= H - 0.5)) return std::nullopt;
+  const int i = std::min(static_cast<int>(std::floor(u + 0.5)), W - 1);
+  const int j = std::min(static_cast<int>(std::floor(v + 0.5)), H - 1);
+  const std::size_t stride = static_cast<std::size_t>(W) + 1;
+  const double* m00 = &map_[(j * stride + i) * 2];
+  const double* m10 = m00 + 2;
+  const double* m01 = m00 + 2 * stride;
+  const double* m11 = m01 + 2;
+  if (std::isnan(m00[0]) || std::isnan(m10[0]) || std::isnan(m01[0]) || std::isnan(m11[0])) {
+    return camera_.Undistort(Eigen::Vector2d(u, v));
+  }
+  const double a = u - (i - 0.5), b = v - (j - 0.5);
+  const double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
+  double x = w00 * m00[0] + w10 * m10[0] + w01 * m01[0] + w11 * m11[0];
+  double y = w00 * m00[1] + w10 * m10[1] + w01 * m01[1] + w11 * m11[1];
+  if (!pinhole_) {
+    const double yt = (v - camera_.cy()) / camera_.fy();
+    const double xt = (u - camera_.cx() - camera_.skew() * yt) / camera_.fx();
+    const int count = static_cast<int>(camera_.distortion().size());
+    double xd, yd, J[4];
+    DistortNormalized(camera_.model(), dist_, count, x, y, &xd, &yd);
+    DistortionJacobian(camera_.model(), dist_, x, y, J);
+    const double rx = xd - xt, ry = yd - yt;
+    const double inv = 1.0 / (J[0] * J[3] - J[1] * J[2]);
+    x -= inv * (J[3] * rx - J[1] * ry);
+    y -= inv * (-J[2] * rx + J[0] * ry);
+  }
+  return Eigen::Vector2d(x, y);
+}
+
+FloatImage Renderer::RenderRadiance(const std::vector<PlanarObject>& scene,
+                                    const RenderOptions& options) const {
+  CheckOptions(options);
+  Work work;
+  work.n = options.supersampling;
+  work.background = options.background_dn;
+  const int n = work.n;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      work.offsets.push_back({(i + (j + 0.5) / n) / n - 0.5, (j + (i + 0.5) / n) / n - 0.5});
+    }
+  }
+  const int W = width(), H = height();
+  const Eigen::Matrix3d& Rc = camera_.rotation();
+  const Eigen::Vector3d& tc = camera_.translation();
+  for (const PlanarObject& o : scene) {
+    ValidateObject(o);
+    const Eigen::Matrix3d R = Rc * o.rotation;  // plane → camera
+    const Eigen::Vector3d t = Rc * o.translation + tc;
+    // Front face: the camera (origin) on the plane's negative-z side, n·t > 0.
+    const double side = R.col(2).dot(t);
+    if (side == 0.0 || (!o.two_sided && side < 0.0)) continue;
+    Eigen::Matrix3d M;
+    M << R.col(0), R.col(1), t;
+    const Eigen::FullPivLU<Eigen::Matrix3d> lu(M);
+    if (!lu.isInvertible()) continue;
+    const Eigen::Matrix3d Hm = lu.inverse();
+    Prepared p;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) p.H[r * 3 + c] = Hm(r, c);
+    }
+    p.extent = ExtentOf(o);
+    if (const auto* g = std::get_if<GridTexture>(&o.texture)) {
+      p.grid = g;
+      p.inv_cell = 1.0 / g->cell_size;
+    } else {
+      p.function = &std::get<FunctionTexture>(o.texture);
+    }
+    // Projected bounding box of the boundary.
+    const PlaneExtent& e = p.extent;
+    const std::array<Eigen::Vector2d, 4> c = {
+        Eigen::Vector2d(e.x_min, e.y_min), Eigen::Vector2d(e.x_max, e.y_min),
+        Eigen::Vector2d(e.x_max, e.y_max), Eigen::Vector2d(e.x_min, e.y_max)};
+    double umin = std::numeric_limits<double>::infinity(), umax = -umin, vmin = umin, vmax = -umin;
+    bool whole = false;
+    for (int k = 0; k < 4 && !whole; ++k) {
+      for (int s = 0; s < kEdgeSamples; ++s) {
+        const Eigen::Vector2d q = c[k] + (c[(k + 1) % 4] - c[k]) * (double(s) / kEdgeSamples);
+        const auto px = camera_.ProjectCamera(R * Eigen::Vector3d(q.x(), q.y(), 0.0) + t);
+        if (!px) {
+          whole = true;
+          break;
+        }
+        umin = std::min(umin, px->x());
+        umax = std::max(umax, px->x());
+        vmin = std::min(vmin, px->y());
+        vmax = std::max(vmax, px->y());
+      }
+    }
+    if (whole) {
+      p.u0 = 0, p.u1 = W - 1, p.v0 = 0, p.v1 = H - 1;
+    } else {
+      const double lo_u = std::max(-1.0, std::floor(umin - kBoxMargin));
+      const double hi_u = std::min(double(W), std::ceil(umax + kBoxMargin));
+      const double lo_v = std::max(-1.0, std::floor(vmin - kBoxMargin));
+      const double hi_v = std::min(double(H), std::ceil(vmax + kBoxMargin));
+      if (hi_u < 0.0 || lo_u > W - 1 || hi_v < 0.0 || lo_v > H - 1) continue;
+      p.u0 = std::max(0, static_cast<int>(lo_u));
+      p.u1 = std::min(W - 1, static_cast<int>(hi_u));
+      p.v0 = std::max(0, static_cast<int>(lo_v));
+      p.v1 = std::min(H - 1, static_cast<int>(hi_v));
+    }
+    work.objects.push_back(p);
+  }
+
+  FloatImage out;
+  out.width = W;
+  out.height = H;
+  out.pixels.assign(static_cast<std::size_t>(W) * H, work.background);
+  ParallelRows(H, options.threads,
+               [&](int r0, int r1) { RenderRows(work, r0, r1, out.pixels.data()); });
+  return out;
+}
+
+void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* out) const {
+  const int W = width();
+  const std::size_t stride = static_cast<std::size_t>(W) + 1;
+  const double fx = camera_.fx(), fy = camera_.fy(), cx = camera_.cx(), cy = camera_.cy();
+  const double skew = camera_.skew();
+  const DistortionModel model = camera_.model();
+  const int count = static_cast<int>(camera_.distortion().size());
+  const int ns = static_cast<int>(work.offsets.size());
+  const float bg = work.background;
+
+  struct Active {
+    const Prepared* p;
+    bool uniform;
+    float value;
+    double w[4];
+  };
+  std::vector<const Prepared*> row_objects;
+  std::vector<Active> active;
+  std::vector<double> sx(ns), sy(ns);  // refined normalized sub-sample coordinates
+
+  for (int v = row_begin; v < row_end; ++v) {
+    row_objects.clear();
+    for (const Prepared& p : work.objects) {
+      if (v >= p.v0 && v <= p.v1) row_objects.push_back(&p);
+    }
+    if (row_objects.empty()) continue;
+    for (int u = 0; u < W; ++u) {
+      active.clear();
+      bool any = false;
+      for (const Prepared* p : row_objects) any |= (u >= p->u0 && u <= p->u1);
+      if (!any) continue;
+      const double* m[4] = {&map_[(v * stride + u) * 2], &map_[(v * stride + u + 1) * 2],
+                            &map_[((v + 1) * stride + u) * 2],
+                            &map_[((v + 1) * stride + u + 1) * 2]};
+      const bool corners_ok = !std::isnan(m[0][0]) && !std::isnan(m[1][0]) &&
+                              !std::isnan(m[2][0]) && !std::isnan(m[3][0]);
+      // Classify every candidate by the pixel's four corners.
+      for (const Prepared* p : row_objects) {
+        if (u < p->u0 || u > p->u1) continue;
+        Active a{p, false, 0.0f, {0, 0, 0, 0}};
+        if (!corners_ok) {
+          active.push_back(a);
+          continue;
+        }
+        const double* H = p->H;
+        double px[4], py[4];
+        bool front = true;
+        for (int k = 0; k < 4; ++k) {
+          const double x = m[k][0], y = m[k][1];
+          const double w = H[6] * x + H[7] * y + H[8];
+          a.w[k] = w;
+          if (!(w > 0.0)) {
+            front = false;
+            continue;
+          }
+          const double iw = 1.0 / w;
+          px[k] = (H[0] * x + H[1] * y + H[2]) * iw;
+          py[k] = (H[3] * x + H[4] * y + H[5]) * iw;
+        }
+        if (!front) {
+          active.push_back(a);
+          continue;
+        }
+        const double foot = std::max(std::hypot(px[0] - px[3], py[0] - py[3]),
+                                     std::hypot(px[1] - px[2], py[1] - py[2]));
+        const double mg = kShortcutMargin * foot;
+        const PlaneExtent& e = p->extent;
+        bool out_xl = true, out_xh = true, out_yl = true, out_yh = true;
+        for (int k = 0; k < 4; ++k) {
+          out_xl &= px[k] < e.x_min - mg;
+          out_xh &= px[k] > e.x_max + mg;
+          out_yl &= py[k] < e.y_min - mg;
+          out_yh &= py[k] > e.y_max + mg;
+        }
+        if (out_xl || out_xh || out_yl || out_yh) continue;  // misses the object entirely
+        if (p->grid) {
+          const GridTexture& g = *p->grid;
+          const double c0 = std::floor((px[0] - g.x0) * p->inv_cell);
+          const double r0 = std::floor((py[0] - g.y0) * p->inv_cell);
+          bool same = c0 >= 0.0 && r0 >= 0.0 && c0 < g.cols && r0 < g.rows;
+          const double xl = g.x0 + c0 * g.cell_size + mg, xh = xl + g.cell_size - 2.0 * mg;
+          const double yl = g.y0 + r0 * g.cell_size + mg, yh = yl + g.cell_size - 2.0 * mg;
+          for (int k = 0; k < 4 && same; ++k) {
+            same = px[k] > xl && px[k] < xh && py[k] > yl && py[k] < yh;
+          }
+          if (same) {
+            a.uniform = true;
+            a.value =
+                g.values[static_cast<std::size_t>(r0) * g.cols + static_cast<std::size_t>(c0)];
+          }
+        }
+        active.push_back(a);
+      }
+      if (active.empty()) continue;  // background
+      float* dst = &out[static_cast<std::size_t>(v) * W + u];
+
+      // Shortcut: a uniform candidate in front of all others at the four corners.
+      if (corners_ok) {
+        const Active* front = nullptr;
+        for (const Active& a : active) {
+          if (!a.uniform) continue;
+          bool ahead = true;
+          for (const Active& b : active) {
+            if (&b == &a) continue;
+            for (int k = 0; k < 4 && ahead; ++k) ahead = a.w[k] - b.w[k] > 1e-6 * a.w[k];
+            if (!ahead) break;
+          }
+          if (ahead) {
+            front = &a;
+            break;
+          }
+        }
+        if (front) {
+          *dst = front->value;
+          continue;
+        }
+      }
+
+      // Sub-sampling: refined normalized coordinates of every sub-sample.
+      if (corners_ok) {
+        for (int s = 0; s < ns; ++s) {
+          const double a = work.offsets[s][0] + 0.5, b = work.offsets[s][1] + 0.5;
+          const double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
+          double x = w00 * m[0][0] + w10 * m[1][0] + w01 * m[2][0] + w11 * m[3][0];
+          double y = w00 * m[0][1] + w10 * m[1][1] + w01 * m[2][1] + w11 * m[3][1];
+          if (!pinhole_) {
+            const double vv = v + work.offsets[s][1], uu = u + work.offsets[s][0];
+            const double yt = (vv - cy) / fy;
+            const double xt = (uu - cx - skew * yt) / fx;
+            double xd, yd, J[4];
+            DistortNormalized(model, dist_, count, x, y, &xd, &yd);
+            DistortionJacobian(model, dist_, x, y, J);
+            const double rx = xd - xt, ry = yd - yt;
+            const double inv = 1.0 / (J[0] * J[3] - J[1] * J[2]);
+            x -= inv * (J[3] * rx - J[1] * ry);
+            y -= inv * (-J[2] * rx + J[0] * ry);
+          }
+          sx[s] = x;
+          sy[s] = y;
+        }
+      } else {
+        for (int s = 0; s < ns; ++s) {
+          const auto q =
+              camera_.Undistort(Eigen::Vector2d(u + work.offsets[s][0], v + work.offsets[s][1]));
+          sx[s] = q ? q->x() : kNaN;
+          sy[s] = q ? q->y() : kNaN;
+        }
+      }
+      double sum = 0.0;
+      for (int s = 0; s < ns; ++s) {
+        float value = bg;
+        const double x = sx[s], y = sy[s];
+        if (std::isnan(x)) {
+          sum += bg;
+          continue;
+        }
+        double best = 0.0;
+        for (const Active& a : active) {
+          const double* H = a.p->H;
+          const double w = H[6] * x + H[7] * y + H[8];
+          if (!(w > best)) continue;
+          const double iw = 1.0 / w;
+          float t;
+          if (Sample(*a.p, (H[0] * x + H[1] * y + H[2]) * iw, (H[3] * x + H[4] * y + H[5]) * iw,
+                     &t)) {
+            best = w;
+            value = t;
+          }
+        }
+        sum += value;
+      }
+      *dst = static_cast<float>(sum / ns);
+    }
+  }
+}
+
+GrayImage FinishImage(const FloatImage& radiance, const RenderOptions& options) {
+  CheckOptions(options);
+  const int W = radiance.width, H = radiance.height;
+  if (W <= 0 || H <= 0 || radiance.pixels.size() != static_cast<std::size_t>(W) * H) {
+    throw Error::BadInput("", "render: radiance image is empty or inconsistent");
+  }
+  std::vector<float> buf = radiance.pixels;
+  if (options.blur_sigma_px > 0.0) {
+    const int radius = static_cast<int>(std::ceil(4.0 * options.blur_sigma_px));
+    cv::Mat m(H, W, CV_32F, buf.data());
+    cv::Mat blurred;
+    cv::GaussianBlur(m, blurred, cv::Size(2 * radius + 1, 2 * radius + 1), options.blur_sigma_px,
+                     options.blur_sigma_px, cv::BORDER_REPLICATE);
+    std::copy(blurred.ptr<float>(), blurred.ptr<float>() + buf.size(), buf.begin());
+  }
+  GrayImage out;
+  out.width = W;
+  out.height = H;
+  out.pixels.resize(buf.size());
+  const double sigma = options.noise_sigma_dn;
+  const std::size_t total = buf.size();
+  ParallelRows(static_cast<int>((total + 1) / 2), options.threads, [&](int p0, int p1) {
+    for (std::size_t pair = p0; pair < static_cast<std::size_t>(p1); ++pair) {
+      double a = 0.0, b = 0.0;
+      if (sigma > 0.0) NormalPair(options.seed, pair, &a, &b);
+      const std::size_t k = 2 * pair;
+      const double va = std::floor(buf[k] + sigma * a + 0.5);
+      out.pixels[k] = static_cast<std::uint8_t>(std::clamp(va, 0.0, 255.0));
+      if (k + 1 < total) {
+        const double vb = std::floor(buf[k + 1] + sigma * b + 0.5);
+        out.pixels[k + 1] = static_cast<std::uint8_t>(std::clamp(vb, 0.0, 255.0));
+      }
+    }
+  });
+  return out;
+}
+
+GrayImage Renderer::Render(const std::vector<PlanarObject>& scene,
+                           const RenderOptions& options) const {
+  return FinishImage(RenderRadiance(scene, options), options);
+}
+
+GrayImage Renderer::RenderMotionBlurred(const std::vector<std::vector<PlanarObject>>& sub_exposures,
+                                        const RenderOptions& options) const {
+  if (sub_exposures.empty()) throw Error::BadInput("", "render: no sub-exposures");
+  FloatImage acc = RenderRadiance(sub_exposures[0], options);
+  for (std::size_t i = 1; i < sub_exposures.size(); ++i) {
+    const FloatImage f = RenderRadiance(sub_exposures[i], options);
+    for (std::size_t k = 0; k < acc.pixels.size(); ++k) acc.pixels[k] += f.pixels[k];
+  }
+  const float inv = 1.0f / static_cast<float>(sub_exposures.size());
+  for (float& v : acc.pixels) v *= inv;
+  return FinishImage(acc, options);
+}
+
+}  // namespace kt::synthetic
