@@ -61,6 +61,22 @@ void DistortionJacobian(DistortionModel model, const double* d, double x, double
   J[3] = g + 2.0 * y * y * dg + 6.0 * p1 * y + 2.0 * p2 * x;
 }
 
+// The inverse distortion Jacobian at the centre of the pixel whose corner coordinates are m[0..3]
+// (top-left, top-right, bottom-left, bottom-right), row-major. One Newton step with it takes the
+// bilinear guess (error ≲ 1e-3 px) to ≲ 1e-6 px: the Jacobian varies little across a pixel.
+inline void CentreJacobianInverse(DistortionModel model, const double* d, const double* const* m,
+                                  double* Ji) {
+  const double x = 0.25 * (m[0][0] + m[1][0] + m[2][0] + m[3][0]);
+  const double y = 0.25 * (m[0][1] + m[1][1] + m[2][1] + m[3][1]);
+  double J[4];
+  DistortionJacobian(model, d, x, y, J);
+  const double inv = 1.0 / (J[0] * J[3] - J[1] * J[2]);
+  Ji[0] = inv * J[3];
+  Ji[1] = -inv * J[1];
+  Ji[2] = -inv * J[2];
+  Ji[3] = inv * J[0];
+}
+
 // splitmix64: a bijective 64-bit mixer.
 inline std::uint64_t Mix(std::uint64_t z) {
   z += 0x9e3779b97f4a7c15ull;
@@ -69,27 +85,29 @@ inline std::uint64_t Mix(std::uint64_t z) {
   return z ^ (z >> 31);
 }
 
-// Uniform in (−1, 1) from 53 random bits.
-inline double Signed(std::uint64_t bits) {
-  return (static_cast<double>(bits >> 11) + 0.5) * 0x1.0p-52 - 1.0;
-}
-
-// Two independent standard normal values for the pixel pair `pair` (Marsaglia's polar method
-// on a counter-based stream, so the values depend on (seed, pair) only).
-inline void NormalPair(std::uint64_t seed, std::uint64_t pair, double* a, double* b) {
-  const std::uint64_t base = Mix(seed ^ Mix(pair));
-  for (std::uint64_t attempt = 0;; ++attempt) {
-    const std::uint64_t h = Mix(base + 2 * attempt);
-    const double x = Signed(h);
-    const double y = Signed(Mix(base + 2 * attempt + 1));
-    const double s = x * x + y * y;
-    if (s < 1.0 && s > 0.0) {
-      const double f = std::sqrt(-2.0 * std::log(s) / s);
-      *a = x * f;
-      *b = y * f;
-      return;
+// The standard normal quantiles Φ⁻¹((k + 0.5) / 65536), k ∈ [0, 65536): a 16-bit uniform index
+// into this table is a normal deviate truncated at ±4.33 σ (variance 1 − 2e-4). Built once by
+// Newton's method on Φ, walking outwards from the median (each entry starts from its neighbour).
+const std::vector<float>& NormalTable() {
+  static const std::vector<float> table = [] {
+    constexpr int kN = 65536;
+    std::vector<float> t(kN);
+    double x = 0.0;
+    for (int k = kN / 2; k < kN; ++k) {
+      const double p = (k + 0.5) / kN;
+      for (int it = 0; it < 50; ++it) {
+        const double cdf = 0.5 * std::erfc(-x / std::numbers::sqrt2);
+        const double pdf = std::exp(-0.5 * x * x) / std::sqrt(2.0 * std::numbers::pi);
+        const double step = (cdf - p) / pdf;
+        x -= step;
+        if (std::abs(step) < 1e-13) break;
+      }
+      t[k] = static_cast<float>(x);
+      t[kN - 1 - k] = static_cast<float>(-x);
     }
-  }
+    return t;
+  }();
+  return table;
 }
 
 void CheckOptions(const RenderOptions& o) {
@@ -214,16 +232,17 @@ std::optional<Eigen::Vector2d> Renderer::Undistort(double u, double v) const {
   double x = w00 * m00[0] + w10 * m10[0] + w01 * m01[0] + w11 * m11[0];
   double y = w00 * m00[1] + w10 * m10[1] + w01 * m01[1] + w11 * m11[1];
   if (!pinhole_) {
+    const double* m[4] = {m00, m10, m01, m11};
+    double Ji[4];
+    CentreJacobianInverse(camera_.model(), dist_, m, Ji);
     const double yt = (v - camera_.cy()) / camera_.fy();
     const double xt = (u - camera_.cx() - camera_.skew() * yt) / camera_.fx();
-    const int count = static_cast<int>(camera_.distortion().size());
-    double xd, yd, J[4];
-    DistortNormalized(camera_.model(), dist_, count, x, y, &xd, &yd);
-    DistortionJacobian(camera_.model(), dist_, x, y, J);
+    double xd, yd;
+    DistortNormalized(camera_.model(), dist_, static_cast<int>(camera_.distortion().size()), x, y,
+                      &xd, &yd);
     const double rx = xd - xt, ry = yd - yt;
-    const double inv = 1.0 / (J[0] * J[3] - J[1] * J[2]);
-    x -= inv * (J[3] * rx - J[1] * ry);
-    y -= inv * (-J[2] * rx + J[0] * ry);
+    x -= Ji[0] * rx + Ji[1] * ry;
+    y -= Ji[2] * rx + Ji[3] * ry;
   }
   return Eigen::Vector2d(x, y);
 }
@@ -375,9 +394,9 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
           active.push_back(a);
           continue;
         }
-        const double foot = std::max(std::hypot(px[0] - px[3], py[0] - py[3]),
-                                     std::hypot(px[1] - px[2], py[1] - py[2]));
-        const double mg = kShortcutMargin * foot;
+        const double d03 = (px[0] - px[3]) * (px[0] - px[3]) + (py[0] - py[3]) * (py[0] - py[3]);
+        const double d12 = (px[1] - px[2]) * (px[1] - px[2]) + (py[1] - py[2]) * (py[1] - py[2]);
+        const double mg = kShortcutMargin * std::sqrt(std::max(d03, d12));
         const PlaneExtent& e = p->extent;
         bool out_xl = true, out_xh = true, out_yl = true, out_yh = true;
         for (int k = 0; k < 4; ++k) {
@@ -432,22 +451,21 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
 
       // Sub-sampling: refined normalized coordinates of every sub-sample.
       if (corners_ok) {
+        double Ji[4] = {0, 0, 0, 0};
+        if (!pinhole_) CentreJacobianInverse(model, dist_, m, Ji);
         for (int s = 0; s < ns; ++s) {
           const double a = work.offsets[s][0] + 0.5, b = work.offsets[s][1] + 0.5;
           const double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
           double x = w00 * m[0][0] + w10 * m[1][0] + w01 * m[2][0] + w11 * m[3][0];
           double y = w00 * m[0][1] + w10 * m[1][1] + w01 * m[2][1] + w11 * m[3][1];
           if (!pinhole_) {
-            const double vv = v + work.offsets[s][1], uu = u + work.offsets[s][0];
-            const double yt = (vv - cy) / fy;
-            const double xt = (uu - cx - skew * yt) / fx;
-            double xd, yd, J[4];
+            const double yt = (v + work.offsets[s][1] - cy) / fy;
+            const double xt = (u + work.offsets[s][0] - cx - skew * yt) / fx;
+            double xd, yd;
             DistortNormalized(model, dist_, count, x, y, &xd, &yd);
-            DistortionJacobian(model, dist_, x, y, J);
             const double rx = xd - xt, ry = yd - yt;
-            const double inv = 1.0 / (J[0] * J[3] - J[1] * J[2]);
-            x -= inv * (J[3] * rx - J[1] * ry);
-            y -= inv * (-J[2] * rx + J[0] * ry);
+            x -= Ji[0] * rx + Ji[1] * ry;
+            y -= Ji[2] * rx + Ji[3] * ry;
           }
           sx[s] = x;
           sy[s] = y;
@@ -507,18 +525,17 @@ GrayImage FinishImage(const FloatImage& radiance, const RenderOptions& options) 
   out.width = W;
   out.height = H;
   out.pixels.resize(buf.size());
-  const double sigma = options.noise_sigma_dn;
+  const float sigma = static_cast<float>(options.noise_sigma_dn);
+  const std::vector<float>& normal = NormalTable();
   const std::size_t total = buf.size();
-  ParallelRows(static_cast<int>((total + 1) / 2), options.threads, [&](int p0, int p1) {
-    for (std::size_t pair = p0; pair < static_cast<std::size_t>(p1); ++pair) {
-      double a = 0.0, b = 0.0;
-      if (sigma > 0.0) NormalPair(options.seed, pair, &a, &b);
-      const std::size_t k = 2 * pair;
-      const double va = std::floor(buf[k] + sigma * a + 0.5);
-      out.pixels[k] = static_cast<std::uint8_t>(std::clamp(va, 0.0, 255.0));
-      if (k + 1 < total) {
-        const double vb = std::floor(buf[k + 1] + sigma * b + 0.5);
-        out.pixels[k + 1] = static_cast<std::uint8_t>(std::clamp(vb, 0.0, 255.0));
+  const std::size_t groups = (total + 3) / 4;  // four pixels per 64-bit hash
+  ParallelRows(static_cast<int>(groups), options.threads, [&](int g0, int g1) {
+    for (std::size_t g = g0; g < static_cast<std::size_t>(g1); ++g) {
+      const std::uint64_t h = sigma > 0.0f ? Mix(options.seed ^ Mix(g)) : 0;
+      for (std::size_t k = 4 * g, e = std::min(total, 4 * g + 4); k < e; ++k) {
+        const float n = sigma > 0.0f ? sigma * normal[(h >> (16 * (k - 4 * g))) & 0xffff] : 0.0f;
+        const float v = std::floor(buf[k] + n + 0.5f);
+        out.pixels[k] = static_cast<std::uint8_t>(std::clamp(v, 0.0f, 255.0f));
       }
     }
   });

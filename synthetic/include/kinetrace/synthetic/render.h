@@ -11,8 +11,10 @@
 //
 // Undistortion: the normalized coordinates of every pixel corner (i − 0.5, j − 0.5) are computed
 // once per camera with Camera::Undistort; a sub-sample starts from the bilinear interpolation of
-// its pixel's four corners and takes one Newton step on the forward distortion (analytic
-// Jacobian), which makes it exact to ~1e-9 px (Undistort() below gives access for tests).
+// its pixel's four corners and takes one Newton step on the camera's forward distortion
+// (kt::DistortNormalized; analytic Jacobian taken at the pixel centre). Measured reprojection
+// error ≤ 2e-6 px on 720p radial–tangential (k1 up to −0.45) and fisheye lenses; Undistort()
+// below runs the same computation, for tests.
 //
 // Work is limited to the projected bounding box of each object (its boundary projected with
 // Camera::Project, plus a margin; the whole image when part of the boundary has no image). A
