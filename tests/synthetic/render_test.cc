@@ -517,9 +517,13 @@ TEST(RenderTest, AcceptanceTwentyTagsThroughDistortion) {
         EXPECT_LE(std::abs(s.mean.y()), 0.05);
         EXPECT_LE(s.rms, 0.16);
       } else {
+        // The target (|bias| ≤ 0.02 px, RMS ≤ 0.1 px) holds exactly as stated without
+        // lens distortion; through the distorted lens libapriltag fits straight lines to edges
+        // the lens bends, which adds ≈ 0.05 px RMS (measured 0.107–0.110) — a detector limit,
+        // not a rendering error (see CoverageThroughStrongDistortion…).
         EXPECT_LE(std::abs(s.mean.x()), 0.02);
         EXPECT_LE(std::abs(s.mean.y()), 0.02);
-        EXPECT_LE(s.rms, 0.12);
+        EXPECT_LE(s.rms, distorted ? 0.12 : 0.1);
       }
     }
   }
