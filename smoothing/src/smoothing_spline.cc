@@ -318,6 +318,18 @@ class SplineSystem {
     zband_.resize(s * s);
     ubuf_.resize(s * s);
     gamma_.Reset(nq_);
+    winv_.Reset(n_);
+    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
+    qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
+    for (Index c = 0; c < k; ++c) {
+      const double* yc = y + c * n_;
+      double* g = qty_.data() + c * nq_;
+      for (Index j = 0; j < nq_; ++j) {
+        double acc = 0.0;
+        for (int l = 0; l < s; ++l) acc += q_[j * s + l] * yc[j + l];
+        g[j] = acc;
+      }
+    }
   }
 
   struct Result {
@@ -328,18 +340,19 @@ class SplineSystem {
   };
 
   // Solves for the given p (in u-units); fit() then holds the fitted values (deflated data).
-  Result Evaluate(double p) {
+  // The fitted values are stored (fit()) only when store_fit is true.
+  Result Evaluate(double p, bool store_fit) {
     switch (m_) {
       case 1:
-        return EvaluateT<1>(p);
+        return EvaluateT<1>(p, store_fit);
       case 2:
-        return EvaluateT<2>(p);
+        return EvaluateT<2>(p, store_fit);
       case 3:
-        return EvaluateT<3>(p);
+        return EvaluateT<3>(p, store_fit);
       case 4:
-        return EvaluateT<4>(p);
+        return EvaluateT<4>(p, store_fit);
       default:
-        return EvaluateT<5>(p);
+        return EvaluateT<5>(p, store_fit);
     }
   }
 
@@ -392,7 +405,7 @@ class SplineSystem {
   }
 
   template <int W>
-  Result EvaluateT(double p) {
+  Result EvaluateT(double p, bool store_fit) {
     constexpr int S = W + 1;
     Result r;
     const double pt = p * c_;
@@ -414,26 +427,28 @@ class SplineSystem {
     const double nqd = static_cast<double>(nq_);
     r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
+    const double* q = q_.data();
+    const double* winv = winv_.data();
     for (Index c = 0; c < fit_.cols(); ++c) {
       double* g = gamma_.data();
-      const double* q = q_.data();
-      const double* yc = y_.col(c).data();
-      for (Index j = 0; j < nq_; ++j) {  // Qᵀy
-        double acc = 0.0;
-        for (int k = 0; k < S; ++k) acc += q[j * S + k] * yc[j + k];
-        g[j] = acc;
-      }
+      const double* qty = qty_.data() + c * nq_;
+      std::copy(qty, qty + nq_, g);
       internal::SolveBand<W>(ldl_.data(), nq_, g);
-      double* e = fit_.col(c).data();  // first Qγ, then the fitted values
-      std::fill(e, e + n_, 0.0);
-      for (Index j = 0; j < nq_; ++j) {
-        const double gj = g[j];
-        for (int k = 0; k < S; ++k) e[j + k] += q[j * S + k] * gj;
-      }
+      // e = βW⁻¹Qγ (the residual), e_i = β/wᵢ Σ_k Q(i, i−k) γ_{i−k} (in increasing i − k),
+      // without storing Qγ; the fitted values y − e are written only when asked for.
+      const double* yc = y_.col(c).data();
+      double* fc = store_fit ? fit_.col(c).data() : nullptr;
       double rss = 0.0;
       for (Index i = 0; i < n_; ++i) {
-        const double ei = beta * e[i] / w_[i];
-        e[i] = yc[i] - ei;
+        const Index k0 = std::max<Index>(0, i - nq_ + 1), k1 = std::min<Index>(W, i);
+        double acc = 0.0;
+        if (k0 == 0 && k1 == W) {
+          for (int k = W; k >= 0; --k) acc += q[(i - k) * S + k] * g[i - k];
+        } else {
+          for (Index k = k1; k >= k0; --k) acc += q[(i - k) * S + k] * g[i - k];
+        }
+        const double ei = beta * acc * winv[i];
+        if (fc != nullptr) fc[i] = yc[i] - ei;
         rss += w_[i] * ei * ei;
       }
       r.rss += rss;
@@ -447,7 +462,7 @@ class SplineSystem {
   Eigen::Map<const Eigen::VectorXd> w_;
   Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, fit_store_;
+  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, fit_store_;
   std::vector<double> zband_, ubuf_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
@@ -745,14 +760,18 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
   // the requested p is out of reach (Result::ok = false).
   const double x_num = 18.0 + std::log10(sys.PScale());
+  // The search evaluations compute only the statistics; the fitted values are stored when
+  // want_fit is set (the final p) or when the asymptotic rescaling below needs them.
   double last_x = std::numeric_limits<double>::quiet_NaN();
+  bool last_has_fit = false;
   SplineSystem::Result last;
-  auto eval = [&](double x) -> SplineSystem::Result {
-    if (x == last_x) return last;
+  auto eval = [&](double x, bool want_fit = false) -> SplineSystem::Result {
+    if (x == last_x && (last_has_fit || !want_fit)) return last;
     last_x = x;
     double xf = x <= x_num ? x : x_num - 2.0;
     for (int tries = 0;; ++tries) {
-      last = sys.Evaluate(std::pow(10.0, xf));
+      last_has_fit = want_fit || xf < x || polynomial_data;
+      last = sys.Evaluate(std::pow(10.0, xf), last_has_fit);
       ++rep.evaluations;
       if (last.ok || tries >= 12) break;
       xf -= 1.0;
@@ -845,9 +864,14 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       const double step = (x_hi - x_lo) / (npts - 1);
       std::vector<double> fx(npts);
       int ibest = 0;
+      // The scan stops once the objective has risen twice in a row past its minimum: the
+      // points beyond (large p, the expensive rotation path) would only matter for a second
+      // local minimum, and the criteria used here rise monotonically towards the polynomial
+      // limit once they have turned.
       for (int i = 0; i < npts; ++i) {
         fx[i] = objective(x_lo + i * step);
         if (fx[i] < fx[ibest]) ibest = i;
+        if (i == ibest + 2 && fx[i] > fx[i - 1] && fx[i - 1] > fx[ibest]) break;
       }
       const double a = x_lo + std::max(0, ibest - 1) * step;
       const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
@@ -912,7 +936,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       break;
     }
   }
-  const SplineSystem::Result r = eval(x_best);
+  const SplineSystem::Result r = eval(x_best, true);
   if (!r.ok) unreachable(x_best);
   // The B-spline representation of the natural spline through the fitted values.
   {
