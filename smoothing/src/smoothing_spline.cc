@@ -55,8 +55,16 @@ class BlockPool {
   static constexpr std::size_t kPoolCap = std::size_t{96} << 20;
   static constexpr std::size_t kHuge = std::size_t{1} << 21;
 
+  BlockPool() { Alive() = true; }
   ~BlockPool() {
+    Alive() = false;
     for (const Block& b : free_) std::free(b.p);
+  }
+  // Whether this thread's pool exists (false again during thread exit after its destruction,
+  // when a block must go straight back to the allocator).
+  static bool& Alive() {
+    thread_local bool alive = false;
+    return alive;
   }
   // A block of at least `bytes` bytes; *capacity receives its size.
   void* Get(std::size_t bytes, std::size_t* capacity) {
@@ -158,6 +166,21 @@ class RawBuffer {
   std::size_t n_ = 0, bytes_ = 0;
 };
 
+// An uninitialised block of n doubles from the thread's BlockPool, owned by a shared pointer
+// that returns it to the pool of the thread that releases it last (to the allocator when that
+// thread's pool is gone). Used for a fit's result, so that repeated fits reuse their memory.
+std::shared_ptr<double> PooledShared(std::size_t n) {
+  std::size_t bytes = 0;
+  void* block = BlockPool::ForThisThread().Get(n * sizeof(double), &bytes);
+  return std::shared_ptr<double>(static_cast<double*>(block), [bytes](double* p) {
+    if (BlockPool::Alive()) {
+      BlockPool::ForThisThread().Put(p, bytes);
+    } else {
+      std::free(p);
+    }
+  });
+}
+
 // Gauss–Legendre rule with q points on [0, 1] (Newton iteration on P_q).
 void GaussLegendre01(int q, double* x, double* w) {
   for (int i = 0; i < q; ++i) {
@@ -201,33 +224,6 @@ void BasisValues(const double* tau, Index l, int order, double u, double* out) {
   }
 }
 
-// Differentiates, d times, a spline's local coefficients on span l: on entry a[0…k−1] are the
-// coefficients of the order-k B-splines l−k+1 … l; on return a[0…k−d−1] those of the derivative
-// in the order k−d B-splines l−k+d+1 … l: b_j = (r−1)(a_j − a_{j−1}) / (τ_{j+r−1} − τ_j).
-void DifferentiateLocal(const double* tau, Index l, int k, int d, double* a) {
-  for (int r = k; r > k - d; --r) {
-    for (int s = 0; s + 1 < r; ++s) {
-      const Index j = l - r + 2 + s;
-      a[s] = (r - 1) * (a[s + 1] - a[s]) / (tau[j + r - 1] - tau[j]);
-    }
-  }
-}
-
-// Values of the d-th derivatives of the order-k B-splines nonzero on span l at u:
-// out[s] = B_{l−k+1+s}⁽ᵈ⁾(u), s = 0…k−1.
-void BasisDerivatives(const double* tau, Index l, int k, int d, double u, double* out) {
-  double low[kMaxOrder];
-  BasisValues(tau, l, k - d, u, low);
-  for (int a = 0; a < k; ++a) {
-    double coef[kMaxOrder] = {};
-    coef[a] = 1.0;
-    DifferentiateLocal(tau, l, k, d, coef);
-    double v = 0.0;
-    for (int t = 0; t < k - d; ++t) v += coef[t] * low[t];
-    out[a] = v;
-  }
-}
-
 // Everything about one fitting problem that does not depend on p, and the per-p evaluation, in
 // the generalised Reinsch form (Hutchinson & de Hoog 1985), derived as follows. For a natural
 // spline s of degree 2m−1 on the knots u₀…u_{N−1}, s⁽ᵐ⁾ is a spline of order m that vanishes
@@ -246,7 +242,8 @@ class SplineSystem {
  public:
   // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
   // w: N weights; y: N×K column-major; both must outlive the object.
-  SplineSystem(int m, const Eigen::VectorXd& u, const double* w, const double* y, Index k)
+  SplineSystem(int m, const Eigen::Map<const Eigen::VectorXd>& u, const double* w, const double* y,
+               Index k)
       : m_(m),
         st_(m + 1),
         n_(u.size()),
@@ -320,6 +317,7 @@ class SplineSystem {
     gamma_.Reset(nq_);
     winv_.Reset(n_);
     for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
+    gamma_fit_.Reset(nq_ * k);
     qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
     for (Index c = 0; c < k; ++c) {
       const double* yc = y + c * n_;
@@ -360,11 +358,19 @@ class SplineSystem {
   double PScale() const { return 1.0 / c_; }
 
   const Eigen::Map<Eigen::MatrixXd>& fit() const { return fit_; }
+  // γ of the stored fit (s⁽ᵐ⁾ = Σⱼ γⱼ Mⱼ), (N − m) per set, column-major.
+  const double* gamma() const { return gamma_fit_.data(); }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
   double ScaleFit(double f) {
-    fit_ *= f;
+    if (f == 0.0) {  // also when the evaluation failed before writing the fit
+      fit_.setZero();
+      std::fill(gamma_fit_.data(), gamma_fit_.data() + gamma_fit_.size(), 0.0);
+    } else {
+      fit_ *= f;
+      for (std::size_t j = 0; j < gamma_fit_.size(); ++j) gamma_fit_[j] *= f;
+    }
     double rss = 0.0;
     for (Index c = 0; c < fit_.cols(); ++c) {
       for (Index i = 0; i < n_; ++i) {
@@ -434,6 +440,10 @@ class SplineSystem {
       const double* qty = qty_.data() + c * nq_;
       std::copy(qty, qty + nq_, g);
       internal::SolveBand<W>(ldl_.data(), nq_, g);
+      if (store_fit) {  // γ = αγ̃ (the solution for R + pQᵀW⁻¹Q)
+        double* gs = gamma_fit_.data() + c * nq_;
+        for (Index j = 0; j < nq_; ++j) gs[j] = alpha * g[j];
+      }
       // e = βW⁻¹Qγ (the residual), e_i = β/wᵢ Σ_k Q(i, i−k) γ_{i−k} (in increasing i − k),
       // without storing Qγ; the fitted values y − e are written only when asked for.
       const double* yc = y_.col(c).data();
@@ -462,67 +472,130 @@ class SplineSystem {
   Eigen::Map<const Eigen::VectorXd> w_;
   Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, fit_store_;
+  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_, fit_store_;
   std::vector<double> zband_, ubuf_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
-// The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
-// natural spline of degree 2m−1 that interpolates the values f (N×K) at the knots u: N
-// interpolation conditions and s⁽ʲ⁾ = 0 at both ends for j = m…2m−2, one banded LU with
-// partial pivoting, O(N·m²).
-Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
-                                   const Eigen::Map<Eigen::MatrixXd>& f) {
-  if (m == 1) return f;  // linear B-splines: the coefficients are the values at the knots
-  const int k = 2 * m;
-  const Index n = u.size();
-  const Index nb = n + k - 2;
-  const int kl = m - 1, ku = m;
-  const Index ld = 2 * kl + ku + 1;
-  RawBuffer<double> ab(ld * nb);
-  std::fill(ab.data(), ab.data() + ld * nb, 0.0);
-  RawBuffer<Index> piv(nb);
-  // Entries outside the band are zero in exact arithmetic (see the row order) and skipped.
-  auto put = [&](Index row, Index col0, const double* v) {
-    for (int a = 0; a < k; ++a) {
-      const Index col = col0 + a;
-      if (col - row <= ku && row - col <= kl) ab[(kl + ku + row - col) + col * ld] = v[a];
+// Values at x = τ_l (the left end of the span) of the order-r B-splines nonzero on the span
+// [loc[M−1], loc[M]]: out[a] = B_{l−r+1+a}(x) (de Boor's BSPLVB recurrence, one division per
+// term).
+template <int M>
+void BasisAtLeft(const double* loc, int r, double* out) {
+  const double x = loc[M - 1];
+  out[0] = 1.0;
+  for (int j = 1; j < r; ++j) {
+    double saved = 0.0;
+    for (int q = 0; q < j; ++q) {
+      const double right = loc[M + q] - x, left = x - loc[M - j + q];
+      const double term = out[q] / (right + left);
+      out[q] = saved + right * term;
+      saved = left * term;
     }
+    out[j] = saved;
+  }
+}
+
+// The piecewise-polynomial form of the fitted natural spline, built from the solved quantities
+// directly: for every piece [u_i, u_{i+1}] the 2M Taylor coefficients out[i·2M + j] =
+// s⁽ʲ⁾(u_i⁺)/j!, j = 0…2M−1. s: the N fitted values; gam: γ (N − M values), s⁽ᴹ⁾ = Σⱼ γⱼMⱼ with
+// Mⱼ = M/(u_{j+M} − uⱼ)·Bⱼ (order-M B-splines on the knots).
+//  * Orders M…2M−1: derivatives of the B-spline series s⁽ᴹ⁾ at u_i (de Boor's differencing of
+//    the local coefficients, then BasisAtLeft).
+//  * Orders 1…M−1: s − (the part of order ≥ M) is a polynomial of degree M−1 near u_i. With
+//    T_i the top part of piece i and J_l = s⁽²ᴹ⁻¹⁾(u_l⁺) − s⁽²ᴹ⁻¹⁾(u_l⁻) the jumps, the truncated
+//    power form s(u) = P_i(u) + T_i(u) ± Σ J_l (u − u_l)^{2M−1}/(2M−1)! (l between u_i and u)
+//    holds exactly, so P_i is the interpolant of degree M−1 of those corrected values at the M
+//    knots around i (one small Newton divided-difference table). Everything is local (O(N·M²),
+//    no global solve) and the pieces join with the continuity of the spline up to rounding.
+template <int M>
+void BuildPieces(const double* u, Index n, const double* gam, const double* s, double* out) {
+  constexpr int P = 2 * M;
+  const Index nq = n - M;
+  double inv_fact[P];
+  inv_fact[0] = 1.0;
+  for (int j = 1; j < P; ++j) inv_fact[j] = inv_fact[j - 1] / j;
+  auto knot = [&](Index i) {  // knots continued by unit steps beyond the ends
+    if (i < 0) return u[0] + static_cast<double>(i);
+    if (i >= n) return u[n - 1] + static_cast<double>(i - n + 1);
+    return u[i];
   };
-  // Row order (keeps the matrix within m−1 sub- and m super-diagonals): interpolation at u₀,
-  // the end conditions of orders m…2m−2 at u₀, interpolation at u₁…u_{N−2}, the end
-  // conditions of orders 2m−2…m at u_{N−1} (order m−1+t in row nb−1−t), interpolation at
-  // u_{N−1}. (The d-th derivative at an end involves only the d+1 outermost coefficients.)
-  double v[kMaxOrder];
-  BasisValues(tau.data(), k - 1, k, u[0], v);
-  put(0, 0, v);
-  for (int r = 1; r < m; ++r) {
-    BasisDerivatives(tau.data(), k - 1, k, m - 1 + r, u[0], v);
-    put(r, 0, v);
+  for (Index i = 0; i + 1 < n; ++i) {
+    double loc[2 * M];  // loc[q] = u_{i−M+1+q}
+    if (i - M + 1 >= 0 && i + M < n) {
+      for (int q = 0; q < 2 * M; ++q) loc[q] = u[i - M + 1 + q];
+    } else {
+      for (int q = 0; q < 2 * M; ++q) loc[q] = knot(i - M + 1 + q);
+    }
+    double c[M];  // coefficients of the order-M B-splines i−M+1 … i
+    for (int a = 0; a < M; ++a) {
+      const Index j = i - M + 1 + a;
+      c[a] = (j >= 0 && j < nq) ? gam[j] * M / (loc[a + M] - loc[a]) : 0.0;
+    }
+    double* o = out + i * P;
+    for (int k = 0; k < M; ++k) {
+      const int r = M - k;  // c: the k-th derivative in the order-r B-splines
+      double b[M];
+      BasisAtLeft<M>(loc, r, b);
+      double v = 0.0;
+      for (int a = 0; a < r; ++a) v += c[a] * b[a];
+      o[M + k] = v * inv_fact[M + k];
+      for (int q = 0; q + 1 < r; ++q) {
+        c[q] = (r - 1) * (c[q + 1] - c[q]) / (loc[M + q] - loc[M + 1 - r + q]);
+      }
+    }
   }
-  for (Index i = 1; i + 1 < n; ++i) {
-    BasisValues(tau.data(), k - 1 + i, k, u[i], v);
-    put(m - 1 + i, i, v);
+  for (Index i = 0; i + 1 < n; ++i) {
+    double* o = out + i * P;
+    o[0] = s[i];
+    if constexpr (M > 1) {
+      const Index b0 = std::clamp<Index>(i - (M - 1) / 2, 0, n - M);
+      double xs[M], dd[M];
+      int cnt = 0;
+      for (Index k = b0; k < b0 + M; ++k) {
+        if (k == i) continue;
+        const double d = u[k] - u[i];
+        double top = o[P - 1];
+        for (int j = P - 2; j >= M; --j) top = top * d + o[j];
+        double dm = d;
+        for (int j = 1; j < M; ++j) dm *= d;
+        top *= dm;
+        double corr = 0.0;
+        if (k > i) {
+          for (Index l = i + 1; l < k; ++l) {
+            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+            const double e = u[k] - u[l];
+            double ep = e;
+            for (int j = 1; j < P - 1; ++j) ep *= e;
+            corr += jump * ep;
+          }
+        } else {
+          for (Index l = k + 1; l <= i; ++l) {
+            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+            const double e = u[k] - u[l];
+            double ep = e;
+            for (int j = 1; j < P - 1; ++j) ep *= e;
+            corr -= jump * ep;
+          }
+        }
+        xs[cnt] = d;
+        dd[cnt] = (s[k] - s[i] - top - corr) / d;
+        ++cnt;
+      }
+      // Newton divided differences of (xs, dd), then the monomial coefficients of the
+      // interpolant Q (degree M−2): P_i(u_i + d) − s_i = d·Q(d).
+      for (int lev = 1; lev < cnt; ++lev) {
+        for (int q = cnt - 1; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+      }
+      double mono[M] = {};
+      mono[0] = dd[cnt - 1];
+      for (int q = cnt - 2; q >= 0; --q) {
+        for (int e = cnt - 1 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
+        mono[0] = dd[q] - xs[q] * mono[0];
+      }
+      for (int j = 1; j < M; ++j) o[j] = mono[j - 1];
+    }
   }
-  const Index last = k - 1 + n - 2;
-  for (int t = 1; t < m; ++t) {
-    BasisDerivatives(tau.data(), last, k, m - 1 + t, u[n - 1], v);
-    put(nb - 1 - t, n - 2, v);
-  }
-  BasisValues(tau.data(), last, k, u[n - 1], v);
-  put(nb - 1, n - 2, v);
-  if (!internal::FactorGeneralBand(nb, kl, ku, ab.data(), piv.data())) {
-    throw Error::Usage("smoothing spline: singular natural interpolation system");
-  }
-  Eigen::MatrixXd coef = Eigen::MatrixXd::Zero(nb, f.cols());
-  for (Index c = 0; c < f.cols(); ++c) {
-    double* x = coef.col(c).data();
-    x[0] = f(0, c);
-    for (Index i = 1; i + 1 < n; ++i) x[m - 1 + i] = f(i, c);
-    x[nb - 1] = f(n - 1, c);
-    internal::SolveGeneralBand(nb, kl, ku, ab.data(), piv.data(), x);
-  }
-  return coef;
 }
 
 // Brent's minimisation (golden section with parabolic steps) of f on [a, b] to abscissa
@@ -674,18 +747,30 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   s.m_ = m;
   s.t0_ = t[0];
   s.scale_ = (t[n - 1] - t[0]) / static_cast<double>(n - 1);
-  s.times_ = t;
   const double T = s.scale_;
-  s.knots_u_.resize(n);
-  for (Index i = 0; i < n; ++i) s.knots_u_[i] = (t[i] - t[0]) / T;
-  s.knots_u_[n - 1] = static_cast<double>(n - 1);
-  const Eigen::VectorXd& u = s.knots_u_;
+  const Index K = y.cols();
+  s.n_ = n;
+  s.num_sets_ = static_cast<int>(K);
+  const std::shared_ptr<double> storage =
+      PooledShared(static_cast<std::size_t>(2 * n + K * (n - 1) * 2 * m));
+  s.storage_ = storage;
+  double* times_out = storage.get();
+  double* u_out = times_out + n;
+  double* pieces_out = u_out + n;
+  s.times_ = times_out;
+  s.knots_u_ = u_out;
+  s.pieces_ = pieces_out;
+  for (Index i = 0; i < n; ++i) {
+    times_out[i] = t[i];
+    u_out[i] = (t[i] - t[0]) / T;
+  }
+  u_out[n - 1] = static_cast<double>(n - 1);
+  const Eigen::Map<const Eigen::VectorXd> u(u_out, n);
 
   // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
   // equations of the m monomials (well conditioned on [−1, 1] for m ≤ 5) with one step of
   // iterative refinement, without an N×m matrix.
   const double xscale = 2.0 / static_cast<double>(n - 1);
-  const Index K = y.cols();
   RawBuffer<double> yr_store(static_cast<std::size_t>(n * K));
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
@@ -938,18 +1023,30 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   }
   const SplineSystem::Result r = eval(x_best, true);
   if (!r.ok) unreachable(x_best);
-  // The B-spline representation of the natural spline through the fitted values.
-  {
-    const int k = 2 * m;
-    s.tau_.resize(n + 2 * k - 2);
-    for (int i = 0; i < k; ++i) {
-      s.tau_[i] = u[0];
-      s.tau_[n + k - 2 + i] = u[n - 1];
+  // The piecewise-polynomial form of the fit, then the system's buffers go back to the pool.
+  for (Index c = 0; c < K; ++c) {
+    const double* gam = sys.gamma() + c * (n - m);
+    const double* fv = sys.fit().col(c).data();
+    double* out = pieces_out + c * (n - 1) * 2 * m;
+    switch (m) {
+      case 1:
+        BuildPieces<1>(u_out, n, gam, fv, out);
+        break;
+      case 2:
+        BuildPieces<2>(u_out, n, gam, fv, out);
+        break;
+      case 3:
+        BuildPieces<3>(u_out, n, gam, fv, out);
+        break;
+      case 4:
+        BuildPieces<4>(u_out, n, gam, fv, out);
+        break;
+      default:
+        BuildPieces<5>(u_out, n, gam, fv, out);
+        break;
     }
-    for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
-    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
-    sys_holder.reset();
   }
+  sys_holder.reset();
 
   const double pu = std::pow(10.0, x_best);
   const double dof = r.dof;
@@ -977,17 +1074,18 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
 
 double SmoothingSpline::EvaluateInside(double u, int set, int derivative) const {
   const int k = 2 * m_;
-  const Index n = knots_u_.size();
-  const Index idx = std::upper_bound(knots_u_.data(), knots_u_.data() + n, u) - knots_u_.data();
+  const Index n = n_;
+  const Index idx = std::upper_bound(knots_u_, knots_u_ + n, u) - knots_u_;
   const Index j = std::clamp<Index>(idx - 1, 0, n - 2);
-  const Index l = k - 1 + j;
-  double a[kMaxOrder];
-  for (int q = 0; q < k; ++q) a[q] = coefficients_(j + q, set);
-  DifferentiateLocal(tau_.data(), l, k, derivative, a);
-  double b[kMaxOrder];
-  BasisValues(tau_.data(), l, k - derivative, u, b);
+  const double* c = pieces_ + (set * (n - 1) + j) * k;
+  const double d = u - knots_u_[j];
+  // The derivative-th derivative of Σ_q c_q d^q.
   double val = 0.0;
-  for (int q = 0; q < k - derivative; ++q) val += a[q] * b[q];
+  for (int q = k - 1; q >= derivative; --q) {
+    double fac = 1.0;
+    for (int r = 0; r < derivative; ++r) fac *= (q - r);
+    val = val * d + fac * c[q];
+  }
   // Polynomial part Σ c_j x^j, x = 2u/(N−1) − 1: its derivative-th derivative in u.
   const double xs = 2.0 / static_cast<double>(n - 1);
   const double x = u * xs - 1.0;
@@ -1011,7 +1109,7 @@ double SmoothingSpline::Evaluate(double t, int set, int derivative) const {
   }
   if (!std::isfinite(t)) Fail("evaluation time is not finite");
   const double u = (t - t0_) / scale_;
-  const double un = knots_u_[knots_u_.size() - 1];
+  const double un = knots_u_[n_ - 1];
   double result = 0.0;
   if (u >= 0.0 && u <= un) {
     result = EvaluateInside(u, set, derivative);

@@ -18,16 +18,18 @@
 // moderate p, and for large p an orthogonal (Givens) reduction of [R^½; √p W^−½Q] that never
 // forms the matrix, so the condition number is not squared (m = 5 reaches equivalent cutoffs
 // below 1 % of the sampling rate). tr(I − A) = p·tr(H⁻¹QᵀW⁻¹Q) = (N − m) − tr(H⁻¹R) uses only
-// the band of H⁻¹ (Hutchinson–de Hoog / Erisman–Tinney recursion), O(N·m²). The B-spline
-// representation used for evaluation (order 2m, end knots repeated) is the natural spline
-// through the fitted values, one banded LU solve. Internally the time axis is mapped to
-// u = (t − t₁)/T (T = mean sampling interval) and the weights to mean 1, so every result is
+// the band of H⁻¹ (Hutchinson–de Hoog / Erisman–Tinney recursion), O(N·m²). The representation
+// used for evaluation (the Taylor coefficients of every piece) is built locally from the fitted
+// values and γ (s⁽ᵐ⁾ = Σⱼ γⱼMⱼ), O(N·m²) with no further solve. Internally the time axis is mapped
+// to u = (t − t₁)/T (T = mean sampling interval) and the weights to mean 1, so every result is
 // independent of the time unit and of the data scale (to ~1e−10 relative at a given p).
 // GCV / variance modes: a coarse scan of ≤ 12 points in log p, Brent's method on the best
 // bracket, then one Newton step from five-point differences (reproducible optimum).
 #pragma once
 
 #include <Eigen/Core>
+#include <cstddef>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -105,9 +107,12 @@ class SmoothingSpline {
   Eigen::MatrixXd EvaluateAt(const Eigen::VectorXd& times, int derivative) const;
 
   const SplineReport& report() const { return report_; }
-  int num_sets() const { return static_cast<int>(coefficients_.cols()); }
+  int num_sets() const { return num_sets_; }
   int m() const { return m_; }
-  const Eigen::VectorXd& knots() const { return times_; }  // the data times t₁…t_N (s)
+  // The data times t₁…t_N (s), a view valid while this object (or a copy) lives.
+  Eigen::Map<const Eigen::VectorXd> knots() const {
+    return Eigen::Map<const Eigen::VectorXd>(times_, n_);
+  }
 
  private:
   SmoothingSpline() = default;
@@ -115,12 +120,17 @@ class SmoothingSpline {
   double EvaluateInside(double u, int set, int derivative) const;
 
   int m_ = 3;
-  double t0_ = 0.0;               // t₁ (s)
-  double scale_ = 1.0;            // T (s): u = (t − t₁)/T
-  Eigen::VectorXd times_;         // original times (s)
-  Eigen::VectorXd knots_u_;       // normalised knots u₁…u_N
-  std::vector<double> tau_;       // B-spline knot vector in u (end knots repeated 2m times)
-  Eigen::MatrixXd coefficients_;  // (N + 2m − 2) × K B-spline coefficients in u
+  int num_sets_ = 0;
+  std::ptrdiff_t n_ = 0;  // number of knots N
+  double t0_ = 0.0;       // t₁ (s)
+  double scale_ = 1.0;    // T (s): u = (t − t₁)/T
+  // One immutable block shared by copies (reused between fits, see the .cc): the original
+  // times (N), the normalised knots u₁…u_N (N), then per set and piece [u_i, u_{i+1}] the 2m
+  // Taylor coefficients s⁽ʲ⁾(u_i⁺)/j! in u (K·(N−1)·2m).
+  std::shared_ptr<const double> storage_;
+  const double* times_ = nullptr;
+  const double* knots_u_ = nullptr;
+  const double* pieces_ = nullptr;
   // m × K coefficients of the least-squares polynomial part in x = 2u/(N−1) − 1 (monomials).
   Eigen::MatrixXd poly_;
   SplineReport report_;
