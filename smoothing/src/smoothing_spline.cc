@@ -42,7 +42,6 @@ namespace {
 
 using Index = std::ptrdiff_t;
 constexpr int kMaxM = 5;
-constexpr int kMaxOrder = 2 * kMaxM;
 constexpr int kMaxEvaluations = 60;
 
 // Large scratch blocks kept per thread between fits: a fit at large N is otherwise dominated
@@ -205,21 +204,73 @@ void GaussLegendre01(int q, double* x, double* w) {
   }
 }
 
-// Values of the B-splines of order `order` that are nonzero on the knot span l
-// (tau[l] ≤ u ≤ tau[l+1], tau[l] < tau[l+1]): out[s] = B_{l−order+1+s}(u), s = 0…order−1.
-// Cox–de Boor recursion B_{i,r+1} = (u−τᵢ)/(τ_{i+r}−τᵢ) B_{i,r} + (τ_{i+r+1}−u)/(τ_{i+r+1}−τ_{i+1})
-// B_{i+1,r}; every denominator is positive on a nonempty span.
-void BasisValues(const double* tau, Index l, int order, double u, double* out) {
+// The knots around piece i, continued by unit steps beyond the ends: loc[q] = u_{i−M+1+q},
+// q = 0…2M−1 (piece i is [loc[M−1], loc[M]]), and the reciprocal knot differences
+// rec[d][q] = 1/(loc[M+q] − loc[M+q−d]), d = 1…M−1, q < d: every denominator of the B-spline
+// recurrences on that piece (BSPLVB and de Boor's differencing), one division each.
+template <int M>
+void PieceKnots(const double* u, Index n, Index i, double* loc, double (*rec)[M > 1 ? M : 2]) {
+  if (i - M + 1 >= 0 && i + M < n) {
+    for (int q = 0; q < 2 * M; ++q) loc[q] = u[i - M + 1 + q];
+  } else {
+    for (int q = 0; q < 2 * M; ++q) {
+      const Index k = i - M + 1 + q;
+      loc[q] = k < 0 ? u[0] + static_cast<double>(k)
+                     : (k >= n ? u[n - 1] + static_cast<double>(k - n + 1) : u[k]);
+    }
+  }
+  for (int d = 1; d < M; ++d) {
+    for (int q = 0; q < d; ++q) rec[d][q] = 1.0 / (loc[M + q] - loc[M + q - d]);
+  }
+}
+
+// Values at x (in piece [loc[M−1], loc[M]]) of the order-r B-splines nonzero there:
+// out[a] = B_{l−r+1+a}(x), de Boor's BSPLVB recurrence with the reciprocals of PieceKnots.
+template <int M>
+void PieceBasis(const double* loc, const double (*rec)[M > 1 ? M : 2], int r, double x,
+                double* out) {
   out[0] = 1.0;
-  for (int r = 1; r < order; ++r) {
-    // out[0…r−1] holds order r (globals l−r+1 …); build order r+1 (globals l−r … l).
-    out[r] = 0.0;
-    for (int s = r; s >= 0; --s) {
-      const Index i = l - r + s;
-      double v = 0.0;
-      if (s >= 1) v += (u - tau[i]) / (tau[i + r] - tau[i]) * out[s - 1];
-      if (s <= r - 1) v += (tau[i + r + 1] - u) / (tau[i + r + 1] - tau[i + 1]) * out[s];
-      out[s] = v;
+  for (int j = 1; j < r; ++j) {
+    double saved = 0.0;
+    for (int q = 0; q < j; ++q) {
+      const double term = out[q] * rec[j][q];
+      out[q] = saved + (loc[M + q] - x) * term;
+      saved = (x - loc[M - j + q]) * term;
+    }
+    out[j] = saved;
+  }
+}
+
+// R = ∫MMᵀ (lower band, stride M + 1, N − M rows) by Gauss–Legendre with M points per knot
+// interval (exact for the degree 2M−2 integrand). norm[j] = M/(u_{j+M} − uⱼ).
+template <int M>
+void AssembleGram(const double* u, Index n, const double* norm, double* r) {
+  constexpr int S = M + 1;
+  const Index nq = n - M;
+  double gx[kMaxM], gw[kMaxM];
+  GaussLegendre01(M, gx, gw);
+  std::fill(r, r + nq * S, 0.0);
+  for (Index i = 0; i + 1 < n; ++i) {
+    double loc[2 * M];
+    double rec[M > 1 ? M : 2][M > 1 ? M : 2];
+    PieceKnots<M>(u, n, i, loc, rec);
+    double nv[M];
+    for (int a = 0; a < M; ++a) {
+      const Index j = i - M + 1 + a;
+      nv[a] = (j >= 0 && j < nq) ? norm[j] : 0.0;
+    }
+    const double h = loc[M] - loc[M - 1];
+    for (int g = 0; g < M; ++g) {
+      double v[M];
+      PieceBasis<M>(loc, rec, M, loc[M - 1] + h * gx[g], v);
+      for (int a = 0; a < M; ++a) v[a] *= nv[a];
+      const double wq = gw[g] * h;
+      for (int a = 0; a < M; ++a) {
+        if (nv[a] == 0.0) continue;
+        const Index ja = i - M + 1 + a;
+        const double wa = wq * v[a];
+        for (int b = 0; b <= a; ++b) r[ja * S + (a - b)] += wa * v[b];
+      }
     }
   }
 }
@@ -265,43 +316,38 @@ class SplineSystem {
         q_[j * s + k] = fact / d;
       }
     }
-    // R: Gauss–Legendre with m points per knot interval (exact for the degree 2m−2 integrand).
-    // Knots padded by unit steps so that the recursion may touch B-splines outside 0…N−m−1,
-    // which are discarded.
-    RawBuffer<double> tau(n_ + 2 * m);
-    for (Index i = 0; i < n_; ++i) tau[m + i] = u[i];
-    for (int k = 0; k < m; ++k) {
-      tau[m - 1 - k] = u[0] - (k + 1);
-      tau[m + n_ + k] = u[n_ - 1] + (k + 1);
-    }
+    // Mⱼ = m/(u_{j+m} − uⱼ)·Bⱼ; R by Gauss–Legendre (AssembleGram).
+    norm_.Reset(nq_);
+    for (Index j = 0; j < nq_; ++j) norm_[j] = m / (u[j + m] - u[j]);
     r_.Reset(nq_ * s);
-    std::fill(r_.data(), r_.data() + nq_ * s, 0.0);
-    double gx[kMaxM], gw[kMaxM];
-    GaussLegendre01(m, gx, gw);
-    for (Index i = 0; i + 1 < n_; ++i) {
-      const double h = u[i + 1] - u[i];
-      for (int g = 0; g < m; ++g) {
-        double v[kMaxOrder];
-        BasisValues(tau.data(), m + i, m, u[i] + h * gx[g], v);
-        for (int a = 0; a < m; ++a) {
-          const Index j = i - m + 1 + a;
-          v[a] = (j >= 0 && j < nq_) ? v[a] * m / (u[j + m] - u[j]) : 0.0;
-        }
-        const double wq = gw[g] * h;
-        for (int a = 0; a < m; ++a) {
-          if (v[a] == 0.0) continue;
-          const Index ja = i - m + 1 + a;
-          for (int b = 0; b <= a; ++b) r_[ja * s + (a - b)] += wq * v[a] * v[b];
-        }
-      }
+    switch (m) {
+      case 1:
+        AssembleGram<1>(u.data(), n_, norm_.data(), r_.data());
+        break;
+      case 2:
+        AssembleGram<2>(u.data(), n_, norm_.data(), r_.data());
+        break;
+      case 3:
+        AssembleGram<3>(u.data(), n_, norm_.data(), r_.data());
+        break;
+      case 4:
+        AssembleGram<4>(u.data(), n_, norm_.data(), r_.data());
+        break;
+      default:
+        AssembleGram<5>(u.data(), n_, norm_.data(), r_.data());
+        break;
     }
+    winv_.Reset(n_);
+    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
     // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
     qwq_.Reset(nq_ * s);
     std::fill(qwq_.data(), qwq_.data() + std::min<Index>(nq_, s) * s, 0.0);  // unused corner
     for (Index j = 0; j < nq_; ++j) {
       for (int d = 0; d <= std::min<Index>(m, j); ++d) {
         double acc = 0.0;
-        for (int k = 0; k + d <= m; ++k) acc += q_[j * s + k] * q_[(j - d) * s + k + d] / w[j + k];
+        for (int k = 0; k + d <= m; ++k) {
+          acc += q_[j * s + k] * q_[(j - d) * s + k + d] * winv_[j + k];
+        }
         qwq_[j * s + d] = acc;
       }
     }
@@ -315,8 +361,6 @@ class SplineSystem {
     zband_.resize(s * s);
     ubuf_.resize(s * s);
     gamma_.Reset(nq_);
-    winv_.Reset(n_);
-    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
     gamma_fit_.Reset(nq_ * k);
     qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
     for (Index c = 0; c < k; ++c) {
@@ -360,6 +404,8 @@ class SplineSystem {
   const Eigen::Map<Eigen::MatrixXd>& fit() const { return fit_; }
   // γ of the stored fit (s⁽ᵐ⁾ = Σⱼ γⱼ Mⱼ), (N − m) per set, column-major.
   const double* gamma() const { return gamma_fit_.data(); }
+  // m/(u_{j+m} − uⱼ), the normalisation of the order-m B-splines Mⱼ (N − m values).
+  const double* norm() const { return norm_.data(); }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -472,36 +518,17 @@ class SplineSystem {
   Eigen::Map<const Eigen::VectorXd> w_;
   Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_, fit_store_;
+  RawBuffer<double> q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_, fit_store_;
   std::vector<double> zband_, ubuf_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
-
-// Values at x = τ_l (the left end of the span) of the order-r B-splines nonzero on the span
-// [loc[M−1], loc[M]]: out[a] = B_{l−r+1+a}(x) (de Boor's BSPLVB recurrence, one division per
-// term).
-template <int M>
-void BasisAtLeft(const double* loc, int r, double* out) {
-  const double x = loc[M - 1];
-  out[0] = 1.0;
-  for (int j = 1; j < r; ++j) {
-    double saved = 0.0;
-    for (int q = 0; q < j; ++q) {
-      const double right = loc[M + q] - x, left = x - loc[M - j + q];
-      const double term = out[q] / (right + left);
-      out[q] = saved + right * term;
-      saved = left * term;
-    }
-    out[j] = saved;
-  }
-}
 
 // The piecewise-polynomial form of the fitted natural spline, built from the solved quantities
 // directly: for every piece [u_i, u_{i+1}] the 2M Taylor coefficients out[i·2M + j] =
 // s⁽ʲ⁾(u_i⁺)/j!, j = 0…2M−1. s: the N fitted values; gam: γ (N − M values), s⁽ᴹ⁾ = Σⱼ γⱼMⱼ with
 // Mⱼ = M/(u_{j+M} − uⱼ)·Bⱼ (order-M B-splines on the knots).
 //  * Orders M…2M−1: derivatives of the B-spline series s⁽ᴹ⁾ at u_i (de Boor's differencing of
-//    the local coefficients, then BasisAtLeft).
+//    the local coefficients, then PieceBasis at u_i).
 //  * Orders 1…M−1: s − (the part of order ≥ M) is a polynomial of degree M−1 near u_i. With
 //    T_i the top part of piece i and J_l = s⁽²ᴹ⁻¹⁾(u_l⁺) − s⁽²ᴹ⁻¹⁾(u_l⁻) the jumps, the truncated
 //    power form s(u) = P_i(u) + T_i(u) ± Σ J_l (u − u_l)^{2M−1}/(2M−1)! (l between u_i and u)
@@ -509,40 +536,31 @@ void BasisAtLeft(const double* loc, int r, double* out) {
 //    knots around i (one small Newton divided-difference table). Everything is local (O(N·M²),
 //    no global solve) and the pieces join with the continuity of the spline up to rounding.
 template <int M>
-void BuildPieces(const double* u, Index n, const double* gam, const double* s, double* out) {
+void BuildPieces(const double* u, Index n, const double* gam, const double* norm, const double* s,
+                 double* out) {
   constexpr int P = 2 * M;
   const Index nq = n - M;
   double inv_fact[P];
   inv_fact[0] = 1.0;
   for (int j = 1; j < P; ++j) inv_fact[j] = inv_fact[j - 1] / j;
-  auto knot = [&](Index i) {  // knots continued by unit steps beyond the ends
-    if (i < 0) return u[0] + static_cast<double>(i);
-    if (i >= n) return u[n - 1] + static_cast<double>(i - n + 1);
-    return u[i];
-  };
   for (Index i = 0; i + 1 < n; ++i) {
-    double loc[2 * M];  // loc[q] = u_{i−M+1+q}
-    if (i - M + 1 >= 0 && i + M < n) {
-      for (int q = 0; q < 2 * M; ++q) loc[q] = u[i - M + 1 + q];
-    } else {
-      for (int q = 0; q < 2 * M; ++q) loc[q] = knot(i - M + 1 + q);
-    }
+    double loc[2 * M];
+    double rec[M > 1 ? M : 2][M > 1 ? M : 2];
+    PieceKnots<M>(u, n, i, loc, rec);
     double c[M];  // coefficients of the order-M B-splines i−M+1 … i
     for (int a = 0; a < M; ++a) {
       const Index j = i - M + 1 + a;
-      c[a] = (j >= 0 && j < nq) ? gam[j] * M / (loc[a + M] - loc[a]) : 0.0;
+      c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
     }
     double* o = out + i * P;
     for (int k = 0; k < M; ++k) {
       const int r = M - k;  // c: the k-th derivative in the order-r B-splines
       double b[M];
-      BasisAtLeft<M>(loc, r, b);
+      PieceBasis<M>(loc, rec, r, loc[M - 1], b);
       double v = 0.0;
       for (int a = 0; a < r; ++a) v += c[a] * b[a];
       o[M + k] = v * inv_fact[M + k];
-      for (int q = 0; q + 1 < r; ++q) {
-        c[q] = (r - 1) * (c[q + 1] - c[q]) / (loc[M + q] - loc[M + 1 - r + q]);
-      }
+      for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
     }
   }
   for (Index i = 0; i + 1 < n; ++i) {
@@ -1030,19 +1048,19 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     double* out = pieces_out + c * (n - 1) * 2 * m;
     switch (m) {
       case 1:
-        BuildPieces<1>(u_out, n, gam, fv, out);
+        BuildPieces<1>(u_out, n, gam, sys.norm(), fv, out);
         break;
       case 2:
-        BuildPieces<2>(u_out, n, gam, fv, out);
+        BuildPieces<2>(u_out, n, gam, sys.norm(), fv, out);
         break;
       case 3:
-        BuildPieces<3>(u_out, n, gam, fv, out);
+        BuildPieces<3>(u_out, n, gam, sys.norm(), fv, out);
         break;
       case 4:
-        BuildPieces<4>(u_out, n, gam, fv, out);
+        BuildPieces<4>(u_out, n, gam, sys.norm(), fv, out);
         break;
       default:
-        BuildPieces<5>(u_out, n, gam, fv, out);
+        BuildPieces<5>(u_out, n, gam, sys.norm(), fv, out);
         break;
     }
   }

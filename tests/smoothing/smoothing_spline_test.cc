@@ -405,10 +405,13 @@ TEST(SmoothingSpline, GcvVarianceEstimateMatchesNoise) {
     EXPECT_NEAR(r.variance_gm, r.msr * n / r.dof_residual, 1e-12 * r.variance_gm);
     EXPECT_NEAR(r.cutoff_hz, std::pow(r.p * 0.01, -1.0 / (2 * m)) / (2 * std::numbers::pi),
                 1e-9 * r.cutoff_hz);
-    // The chosen p is a minimum of the reported curve.
+    // The chosen p is a minimum of the reported curve, to the rounding level of the GCV values
+    // themselves: for m = 5 the optimum lies at p̃ ≈ 1e11, where tr(A) from the rotated factor
+    // jitters by ≈ 1e-9 relative between p values 1e-4 apart in log10 p (measured), so curve
+    // points closer than the search tolerance differ by up to ≈ 5e-10 in either direction.
     double best = r.gcv_curve.y[0];
     for (double g : r.gcv_curve.y) best = std::min(best, g);
-    EXPECT_LE(r.gcv, best * (1 + 1e-12));
+    EXPECT_LE(r.gcv, best * (1 + 1e-9));
   }
 }
 
