@@ -209,7 +209,8 @@ void GaussLegendre01(int q, double* x, double* w) {
 // rec[d][q] = 1/(loc[M+q] − loc[M+q−d]), d = 1…M−1, q < d: every denominator of the B-spline
 // recurrences on that piece (BSPLVB and de Boor's differencing), one division each.
 template <int M>
-void PieceKnots(const double* u, Index n, Index i, double* loc, double (*rec)[M > 1 ? M : 2]) {
+void PieceKnots(const double* u, Index n, const double* rdiff, Index i, double* loc,
+                double (*rec)[M > 1 ? M : 2]) {
   if (i - M + 1 >= 0 && i + M < n) {
     for (int q = 0; q < 2 * M; ++q) loc[q] = u[i - M + 1 + q];
   } else {
@@ -220,7 +221,25 @@ void PieceKnots(const double* u, Index n, Index i, double* loc, double (*rec)[M 
     }
   }
   for (int d = 1; d < M; ++d) {
-    for (int q = 0; q < d; ++q) rec[d][q] = 1.0 / (loc[M + q] - loc[M + q - d]);
+    for (int q = 0; q < d; ++q) rec[d][q] = rdiff[(i + 1 + q) * M + (d - 1)];
+  }
+}
+
+// rdiff[i·M + d − 1] = 1/(u_i − u_{i−d}), d = 1…M, i = 0…N+M−1, with the knots continued by
+// unit steps beyond both ends: every knot-difference reciprocal the recurrences need, N·M
+// divisions in all.
+void ReciprocalDifferences(const double* u, Index n, int m, double* rdiff) {
+  auto knot = [&](Index k) {
+    return k < 0 ? u[0] + static_cast<double>(k)
+                 : (k >= n ? u[n - 1] + static_cast<double>(k - n + 1) : u[k]);
+  };
+  for (Index i = 0; i < n + m; ++i) {
+    double* r = rdiff + i * m;
+    if (i >= m && i < n) {
+      for (int d = 1; d <= m; ++d) r[d - 1] = 1.0 / (u[i] - u[i - d]);
+    } else {
+      for (int d = 1; d <= m; ++d) r[d - 1] = 1.0 / (knot(i) - knot(i - d));
+    }
   }
 }
 
@@ -244,7 +263,7 @@ void PieceBasis(const double* loc, const double (*rec)[M > 1 ? M : 2], int r, do
 // R = ∫MMᵀ (lower band, stride M + 1, N − M rows) by Gauss–Legendre with M points per knot
 // interval (exact for the degree 2M−2 integrand). norm[j] = M/(u_{j+M} − uⱼ).
 template <int M>
-void AssembleGram(const double* u, Index n, const double* norm, double* r) {
+void AssembleGram(const double* u, Index n, const double* rdiff, const double* norm, double* r) {
   constexpr int S = M + 1;
   const Index nq = n - M;
   double gx[kMaxM], gw[kMaxM];
@@ -253,7 +272,7 @@ void AssembleGram(const double* u, Index n, const double* norm, double* r) {
   for (Index i = 0; i + 1 < n; ++i) {
     double loc[2 * M];
     double rec[M > 1 ? M : 2][M > 1 ? M : 2];
-    PieceKnots<M>(u, n, i, loc, rec);
+    PieceKnots<M>(u, n, rdiff, i, loc, rec);
     double nv[M];
     for (int a = 0; a < M; ++a) {
       const Index j = i - M + 1 + a;
@@ -304,37 +323,40 @@ class SplineSystem {
         fit_store_(static_cast<std::size_t>(u.size() * k)),
         fit_(fit_store_.data(), u.size(), k) {
     const int s = st_;
+    rdiff_.Reset((n_ + m) * m);
+    ReciprocalDifferences(u.data(), n_, m, rdiff_.data());
+    const double* rd = rdiff_.data();
+    // Q(j+k, j) = m!/Π_{l≠k}(u_{j+k} − u_{j+l}), from the reciprocal differences.
     q_.Reset(nq_ * s);
     double fact = 1.0;
     for (int i = 2; i <= m; ++i) fact *= i;
     for (Index j = 0; j < nq_; ++j) {
       for (int k = 0; k <= m; ++k) {
-        double d = 1.0;
-        for (int l = 0; l <= m; ++l) {
-          if (l != k) d *= u[j + k] - u[j + l];
-        }
-        q_[j * s + k] = fact / d;
+        double v = (m - k) % 2 == 0 ? fact : -fact;
+        for (int l = 0; l < k; ++l) v *= rd[(j + k) * m + (k - l - 1)];
+        for (int l = k + 1; l <= m; ++l) v *= rd[(j + l) * m + (l - k - 1)];
+        q_[j * s + k] = v;
       }
     }
     // Mⱼ = m/(u_{j+m} − uⱼ)·Bⱼ; R by Gauss–Legendre (AssembleGram).
     norm_.Reset(nq_);
-    for (Index j = 0; j < nq_; ++j) norm_[j] = m / (u[j + m] - u[j]);
+    for (Index j = 0; j < nq_; ++j) norm_[j] = m * rd[(j + m) * m + (m - 1)];
     r_.Reset(nq_ * s);
     switch (m) {
       case 1:
-        AssembleGram<1>(u.data(), n_, norm_.data(), r_.data());
+        AssembleGram<1>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
         break;
       case 2:
-        AssembleGram<2>(u.data(), n_, norm_.data(), r_.data());
+        AssembleGram<2>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
         break;
       case 3:
-        AssembleGram<3>(u.data(), n_, norm_.data(), r_.data());
+        AssembleGram<3>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
         break;
       case 4:
-        AssembleGram<4>(u.data(), n_, norm_.data(), r_.data());
+        AssembleGram<4>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
         break;
       default:
-        AssembleGram<5>(u.data(), n_, norm_.data(), r_.data());
+        AssembleGram<5>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
         break;
     }
     winv_.Reset(n_);
@@ -406,6 +428,7 @@ class SplineSystem {
   const double* gamma() const { return gamma_fit_.data(); }
   // m/(u_{j+m} − uⱼ), the normalisation of the order-m B-splines Mⱼ (N − m values).
   const double* norm() const { return norm_.data(); }
+  const double* rdiff() const { return rdiff_.data(); }  // see ReciprocalDifferences
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -518,7 +541,8 @@ class SplineSystem {
   Eigen::Map<const Eigen::VectorXd> w_;
   Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  RawBuffer<double> q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_, fit_store_;
+  RawBuffer<double> rdiff_, q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_,
+      fit_store_;
   std::vector<double> zband_, ubuf_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
@@ -536,8 +560,8 @@ class SplineSystem {
 //    knots around i (one small Newton divided-difference table). Everything is local (O(N·M²),
 //    no global solve) and the pieces join with the continuity of the spline up to rounding.
 template <int M>
-void BuildPieces(const double* u, Index n, const double* gam, const double* norm, const double* s,
-                 double* out) {
+void BuildPieces(const double* u, Index n, const double* rdiff, const double* gam,
+                 const double* norm, const double* s, double* out) {
   constexpr int P = 2 * M;
   const Index nq = n - M;
   double inv_fact[P];
@@ -546,7 +570,7 @@ void BuildPieces(const double* u, Index n, const double* gam, const double* norm
   for (Index i = 0; i + 1 < n; ++i) {
     double loc[2 * M];
     double rec[M > 1 ? M : 2][M > 1 ? M : 2];
-    PieceKnots<M>(u, n, i, loc, rec);
+    PieceKnots<M>(u, n, rdiff, i, loc, rec);
     double c[M];  // coefficients of the order-M B-splines i−M+1 … i
     for (int a = 0; a < M; ++a) {
       const Index j = i - M + 1 + a;
@@ -1048,19 +1072,19 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     double* out = pieces_out + c * (n - 1) * 2 * m;
     switch (m) {
       case 1:
-        BuildPieces<1>(u_out, n, gam, sys.norm(), fv, out);
+        BuildPieces<1>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
         break;
       case 2:
-        BuildPieces<2>(u_out, n, gam, sys.norm(), fv, out);
+        BuildPieces<2>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
         break;
       case 3:
-        BuildPieces<3>(u_out, n, gam, sys.norm(), fv, out);
+        BuildPieces<3>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
         break;
       case 4:
-        BuildPieces<4>(u_out, n, gam, sys.norm(), fv, out);
+        BuildPieces<4>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
         break;
       default:
-        BuildPieces<5>(u_out, n, gam, sys.norm(), fv, out);
+        BuildPieces<5>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
         break;
     }
   }
