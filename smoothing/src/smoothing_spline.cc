@@ -42,7 +42,6 @@ namespace {
 
 using Index = std::ptrdiff_t;
 constexpr int kMaxM = 5;
-constexpr int kMaxOrder = 2 * kMaxM;
 constexpr int kMaxEvaluations = 60;
 
 // Large scratch blocks kept per thread between fits: a fit at large N is otherwise dominated
@@ -55,8 +54,16 @@ class BlockPool {
   static constexpr std::size_t kPoolCap = std::size_t{96} << 20;
   static constexpr std::size_t kHuge = std::size_t{1} << 21;
 
+  BlockPool() { Alive() = true; }
   ~BlockPool() {
+    Alive() = false;
     for (const Block& b : free_) std::free(b.p);
+  }
+  // Whether this thread's pool exists (false again during thread exit after its destruction,
+  // when a block must go straight back to the allocator).
+  static bool& Alive() {
+    thread_local bool alive = false;
+    return alive;
   }
   // A block of at least `bytes` bytes; *capacity receives its size.
   void* Get(std::size_t bytes, std::size_t* capacity) {
@@ -158,6 +165,21 @@ class RawBuffer {
   std::size_t n_ = 0, bytes_ = 0;
 };
 
+// An uninitialised block of n doubles from the thread's BlockPool, owned by a shared pointer
+// that returns it to the pool of the thread that releases it last (to the allocator when that
+// thread's pool is gone). Used for a fit's result, so that repeated fits reuse their memory.
+std::shared_ptr<double> PooledShared(std::size_t n) {
+  std::size_t bytes = 0;
+  void* block = BlockPool::ForThisThread().Get(n * sizeof(double), &bytes);
+  return std::shared_ptr<double>(static_cast<double*>(block), [bytes](double* p) {
+    if (BlockPool::Alive()) {
+      BlockPool::ForThisThread().Put(p, bytes);
+    } else {
+      std::free(p);
+    }
+  });
+}
+
 // Gauss–Legendre rule with q points on [0, 1] (Newton iteration on P_q).
 void GaussLegendre01(int q, double* x, double* w) {
   for (int i = 0; i < q; ++i) {
@@ -182,49 +204,93 @@ void GaussLegendre01(int q, double* x, double* w) {
   }
 }
 
-// Values of the B-splines of order `order` that are nonzero on the knot span l
-// (tau[l] ≤ u ≤ tau[l+1], tau[l] < tau[l+1]): out[s] = B_{l−order+1+s}(u), s = 0…order−1.
-// Cox–de Boor recursion B_{i,r+1} = (u−τᵢ)/(τ_{i+r}−τᵢ) B_{i,r} + (τ_{i+r+1}−u)/(τ_{i+r+1}−τ_{i+1})
-// B_{i+1,r}; every denominator is positive on a nonempty span.
-void BasisValues(const double* tau, Index l, int order, double u, double* out) {
+// The knots around piece i, continued by unit steps beyond the ends: loc[q] = u_{i−M+1+q},
+// q = 0…2M−1 (piece i is [loc[M−1], loc[M]]), and the reciprocal knot differences
+// rec[d][q] = 1/(loc[M+q] − loc[M+q−d]), d = 1…M−1, q < d: every denominator of the B-spline
+// recurrences on that piece (BSPLVB and de Boor's differencing), one division each.
+template <int M>
+void PieceKnots(const double* u, Index n, const double* rdiff, Index i, double* loc,
+                double (*rec)[M > 1 ? M : 2]) {
+  if (i - M + 1 >= 0 && i + M < n) {
+    for (int q = 0; q < 2 * M; ++q) loc[q] = u[i - M + 1 + q];
+  } else {
+    for (int q = 0; q < 2 * M; ++q) {
+      const Index k = i - M + 1 + q;
+      loc[q] = k < 0 ? u[0] + static_cast<double>(k)
+                     : (k >= n ? u[n - 1] + static_cast<double>(k - n + 1) : u[k]);
+    }
+  }
+  for (int d = 1; d < M; ++d) {
+    for (int q = 0; q < d; ++q) rec[d][q] = rdiff[(i + 1 + q) * M + (d - 1)];
+  }
+}
+
+// rdiff[i·M + d − 1] = 1/(u_i − u_{i−d}), d = 1…M, i = 0…N+M−1, with the knots continued by
+// unit steps beyond both ends: every knot-difference reciprocal the recurrences need, N·M
+// divisions in all.
+void ReciprocalDifferences(const double* u, Index n, int m, double* rdiff) {
+  auto knot = [&](Index k) {
+    return k < 0 ? u[0] + static_cast<double>(k)
+                 : (k >= n ? u[n - 1] + static_cast<double>(k - n + 1) : u[k]);
+  };
+  for (Index i = 0; i < n + m; ++i) {
+    double* r = rdiff + i * m;
+    if (i >= m && i < n) {
+      for (int d = 1; d <= m; ++d) r[d - 1] = 1.0 / (u[i] - u[i - d]);
+    } else {
+      for (int d = 1; d <= m; ++d) r[d - 1] = 1.0 / (knot(i) - knot(i - d));
+    }
+  }
+}
+
+// Values at x (in piece [loc[M−1], loc[M]]) of the order-r B-splines nonzero there:
+// out[a] = B_{l−r+1+a}(x), de Boor's BSPLVB recurrence with the reciprocals of PieceKnots.
+template <int M>
+void PieceBasis(const double* loc, const double (*rec)[M > 1 ? M : 2], int r, double x,
+                double* out) {
   out[0] = 1.0;
-  for (int r = 1; r < order; ++r) {
-    // out[0…r−1] holds order r (globals l−r+1 …); build order r+1 (globals l−r … l).
-    out[r] = 0.0;
-    for (int s = r; s >= 0; --s) {
-      const Index i = l - r + s;
-      double v = 0.0;
-      if (s >= 1) v += (u - tau[i]) / (tau[i + r] - tau[i]) * out[s - 1];
-      if (s <= r - 1) v += (tau[i + r + 1] - u) / (tau[i + r + 1] - tau[i + 1]) * out[s];
-      out[s] = v;
+  for (int j = 1; j < r; ++j) {
+    double saved = 0.0;
+    for (int q = 0; q < j; ++q) {
+      const double term = out[q] * rec[j][q];
+      out[q] = saved + (loc[M + q] - x) * term;
+      saved = (x - loc[M - j + q]) * term;
     }
+    out[j] = saved;
   }
 }
 
-// Differentiates, d times, a spline's local coefficients on span l: on entry a[0…k−1] are the
-// coefficients of the order-k B-splines l−k+1 … l; on return a[0…k−d−1] those of the derivative
-// in the order k−d B-splines l−k+d+1 … l: b_j = (r−1)(a_j − a_{j−1}) / (τ_{j+r−1} − τ_j).
-void DifferentiateLocal(const double* tau, Index l, int k, int d, double* a) {
-  for (int r = k; r > k - d; --r) {
-    for (int s = 0; s + 1 < r; ++s) {
-      const Index j = l - r + 2 + s;
-      a[s] = (r - 1) * (a[s + 1] - a[s]) / (tau[j + r - 1] - tau[j]);
+// R = ∫MMᵀ (lower band, stride M + 1, N − M rows) by Gauss–Legendre with M points per knot
+// interval (exact for the degree 2M−2 integrand). norm[j] = M/(u_{j+M} − uⱼ).
+template <int M>
+void AssembleGram(const double* u, Index n, const double* rdiff, const double* norm, double* r) {
+  constexpr int S = M + 1;
+  const Index nq = n - M;
+  double gx[kMaxM], gw[kMaxM];
+  GaussLegendre01(M, gx, gw);
+  std::fill(r, r + nq * S, 0.0);
+  for (Index i = 0; i + 1 < n; ++i) {
+    double loc[2 * M];
+    double rec[M > 1 ? M : 2][M > 1 ? M : 2];
+    PieceKnots<M>(u, n, rdiff, i, loc, rec);
+    double nv[M];
+    for (int a = 0; a < M; ++a) {
+      const Index j = i - M + 1 + a;
+      nv[a] = (j >= 0 && j < nq) ? norm[j] : 0.0;
     }
-  }
-}
-
-// Values of the d-th derivatives of the order-k B-splines nonzero on span l at u:
-// out[s] = B_{l−k+1+s}⁽ᵈ⁾(u), s = 0…k−1.
-void BasisDerivatives(const double* tau, Index l, int k, int d, double u, double* out) {
-  double low[kMaxOrder];
-  BasisValues(tau, l, k - d, u, low);
-  for (int a = 0; a < k; ++a) {
-    double coef[kMaxOrder] = {};
-    coef[a] = 1.0;
-    DifferentiateLocal(tau, l, k, d, coef);
-    double v = 0.0;
-    for (int t = 0; t < k - d; ++t) v += coef[t] * low[t];
-    out[a] = v;
+    const double h = loc[M] - loc[M - 1];
+    for (int g = 0; g < M; ++g) {
+      double v[M];
+      PieceBasis<M>(loc, rec, M, loc[M - 1] + h * gx[g], v);
+      for (int a = 0; a < M; ++a) v[a] *= nv[a];
+      const double wq = gw[g] * h;
+      for (int a = 0; a < M; ++a) {
+        if (nv[a] == 0.0) continue;
+        const Index ja = i - M + 1 + a;
+        const double wa = wq * v[a];
+        for (int b = 0; b <= a; ++b) r[ja * S + (a - b)] += wa * v[b];
+      }
+    }
   }
 }
 
@@ -246,7 +312,8 @@ class SplineSystem {
  public:
   // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
   // w: N weights; y: N×K column-major; both must outlive the object.
-  SplineSystem(int m, const Eigen::VectorXd& u, const double* w, const double* y, Index k)
+  SplineSystem(int m, const Eigen::Map<const Eigen::VectorXd>& u, const double* w, const double* y,
+               Index k)
       : m_(m),
         st_(m + 1),
         n_(u.size()),
@@ -256,55 +323,53 @@ class SplineSystem {
         fit_store_(static_cast<std::size_t>(u.size() * k)),
         fit_(fit_store_.data(), u.size(), k) {
     const int s = st_;
+    rdiff_.Reset((n_ + m) * m);
+    ReciprocalDifferences(u.data(), n_, m, rdiff_.data());
+    const double* rd = rdiff_.data();
+    // Q(j+k, j) = m!/Π_{l≠k}(u_{j+k} − u_{j+l}), from the reciprocal differences.
     q_.Reset(nq_ * s);
     double fact = 1.0;
     for (int i = 2; i <= m; ++i) fact *= i;
     for (Index j = 0; j < nq_; ++j) {
       for (int k = 0; k <= m; ++k) {
-        double d = 1.0;
-        for (int l = 0; l <= m; ++l) {
-          if (l != k) d *= u[j + k] - u[j + l];
-        }
-        q_[j * s + k] = fact / d;
+        double v = (m - k) % 2 == 0 ? fact : -fact;
+        for (int l = 0; l < k; ++l) v *= rd[(j + k) * m + (k - l - 1)];
+        for (int l = k + 1; l <= m; ++l) v *= rd[(j + l) * m + (l - k - 1)];
+        q_[j * s + k] = v;
       }
     }
-    // R: Gauss–Legendre with m points per knot interval (exact for the degree 2m−2 integrand).
-    // Knots padded by unit steps so that the recursion may touch B-splines outside 0…N−m−1,
-    // which are discarded.
-    RawBuffer<double> tau(n_ + 2 * m);
-    for (Index i = 0; i < n_; ++i) tau[m + i] = u[i];
-    for (int k = 0; k < m; ++k) {
-      tau[m - 1 - k] = u[0] - (k + 1);
-      tau[m + n_ + k] = u[n_ - 1] + (k + 1);
-    }
+    // Mⱼ = m/(u_{j+m} − uⱼ)·Bⱼ; R by Gauss–Legendre (AssembleGram).
+    norm_.Reset(nq_);
+    for (Index j = 0; j < nq_; ++j) norm_[j] = m * rd[(j + m) * m + (m - 1)];
     r_.Reset(nq_ * s);
-    std::fill(r_.data(), r_.data() + nq_ * s, 0.0);
-    double gx[kMaxM], gw[kMaxM];
-    GaussLegendre01(m, gx, gw);
-    for (Index i = 0; i + 1 < n_; ++i) {
-      const double h = u[i + 1] - u[i];
-      for (int g = 0; g < m; ++g) {
-        double v[kMaxOrder];
-        BasisValues(tau.data(), m + i, m, u[i] + h * gx[g], v);
-        for (int a = 0; a < m; ++a) {
-          const Index j = i - m + 1 + a;
-          v[a] = (j >= 0 && j < nq_) ? v[a] * m / (u[j + m] - u[j]) : 0.0;
-        }
-        const double wq = gw[g] * h;
-        for (int a = 0; a < m; ++a) {
-          if (v[a] == 0.0) continue;
-          const Index ja = i - m + 1 + a;
-          for (int b = 0; b <= a; ++b) r_[ja * s + (a - b)] += wq * v[a] * v[b];
-        }
-      }
+    switch (m) {
+      case 1:
+        AssembleGram<1>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        break;
+      case 2:
+        AssembleGram<2>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        break;
+      case 3:
+        AssembleGram<3>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        break;
+      case 4:
+        AssembleGram<4>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        break;
+      default:
+        AssembleGram<5>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        break;
     }
+    winv_.Reset(n_);
+    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
     // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
     qwq_.Reset(nq_ * s);
     std::fill(qwq_.data(), qwq_.data() + std::min<Index>(nq_, s) * s, 0.0);  // unused corner
     for (Index j = 0; j < nq_; ++j) {
       for (int d = 0; d <= std::min<Index>(m, j); ++d) {
         double acc = 0.0;
-        for (int k = 0; k + d <= m; ++k) acc += q_[j * s + k] * q_[(j - d) * s + k + d] / w[j + k];
+        for (int k = 0; k + d <= m; ++k) {
+          acc += q_[j * s + k] * q_[(j - d) * s + k + d] * winv_[j + k];
+        }
         qwq_[j * s + d] = acc;
       }
     }
@@ -318,6 +383,17 @@ class SplineSystem {
     zband_.resize(s * s);
     ubuf_.resize(s * s);
     gamma_.Reset(nq_);
+    gamma_fit_.Reset(nq_ * k);
+    qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
+    for (Index c = 0; c < k; ++c) {
+      const double* yc = y + c * n_;
+      double* g = qty_.data() + c * nq_;
+      for (Index j = 0; j < nq_; ++j) {
+        double acc = 0.0;
+        for (int l = 0; l < s; ++l) acc += q_[j * s + l] * yc[j + l];
+        g[j] = acc;
+      }
+    }
   }
 
   struct Result {
@@ -328,18 +404,19 @@ class SplineSystem {
   };
 
   // Solves for the given p (in u-units); fit() then holds the fitted values (deflated data).
-  Result Evaluate(double p) {
+  // The fitted values are stored (fit()) only when store_fit is true.
+  Result Evaluate(double p, bool store_fit) {
     switch (m_) {
       case 1:
-        return EvaluateT<1>(p);
+        return EvaluateT<1>(p, store_fit);
       case 2:
-        return EvaluateT<2>(p);
+        return EvaluateT<2>(p, store_fit);
       case 3:
-        return EvaluateT<3>(p);
+        return EvaluateT<3>(p, store_fit);
       case 4:
-        return EvaluateT<4>(p);
+        return EvaluateT<4>(p, store_fit);
       default:
-        return EvaluateT<5>(p);
+        return EvaluateT<5>(p, store_fit);
     }
   }
 
@@ -347,11 +424,22 @@ class SplineSystem {
   double PScale() const { return 1.0 / c_; }
 
   const Eigen::Map<Eigen::MatrixXd>& fit() const { return fit_; }
+  // γ of the stored fit (s⁽ᵐ⁾ = Σⱼ γⱼ Mⱼ), (N − m) per set, column-major.
+  const double* gamma() const { return gamma_fit_.data(); }
+  // m/(u_{j+m} − uⱼ), the normalisation of the order-m B-splines Mⱼ (N − m values).
+  const double* norm() const { return norm_.data(); }
+  const double* rdiff() const { return rdiff_.data(); }  // see ReciprocalDifferences
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
   double ScaleFit(double f) {
-    fit_ *= f;
+    if (f == 0.0) {  // also when the evaluation failed before writing the fit
+      fit_.setZero();
+      std::fill(gamma_fit_.data(), gamma_fit_.data() + gamma_fit_.size(), 0.0);
+    } else {
+      fit_ *= f;
+      for (std::size_t j = 0; j < gamma_fit_.size(); ++j) gamma_fit_[j] *= f;
+    }
     double rss = 0.0;
     for (Index c = 0; c < fit_.cols(); ++c) {
       for (Index i = 0; i < n_; ++i) {
@@ -392,7 +480,7 @@ class SplineSystem {
   }
 
   template <int W>
-  Result EvaluateT(double p) {
+  Result EvaluateT(double p, bool store_fit) {
     constexpr int S = W + 1;
     Result r;
     const double pt = p * c_;
@@ -414,26 +502,32 @@ class SplineSystem {
     const double nqd = static_cast<double>(nq_);
     r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
+    const double* q = q_.data();
+    const double* winv = winv_.data();
     for (Index c = 0; c < fit_.cols(); ++c) {
       double* g = gamma_.data();
-      const double* q = q_.data();
-      const double* yc = y_.col(c).data();
-      for (Index j = 0; j < nq_; ++j) {  // Qᵀy
-        double acc = 0.0;
-        for (int k = 0; k < S; ++k) acc += q[j * S + k] * yc[j + k];
-        g[j] = acc;
-      }
+      const double* qty = qty_.data() + c * nq_;
+      std::copy(qty, qty + nq_, g);
       internal::SolveBand<W>(ldl_.data(), nq_, g);
-      double* e = fit_.col(c).data();  // first Qγ, then the fitted values
-      std::fill(e, e + n_, 0.0);
-      for (Index j = 0; j < nq_; ++j) {
-        const double gj = g[j];
-        for (int k = 0; k < S; ++k) e[j + k] += q[j * S + k] * gj;
+      if (store_fit) {  // γ = αγ̃ (the solution for R + pQᵀW⁻¹Q)
+        double* gs = gamma_fit_.data() + c * nq_;
+        for (Index j = 0; j < nq_; ++j) gs[j] = alpha * g[j];
       }
+      // e = βW⁻¹Qγ (the residual), e_i = β/wᵢ Σ_k Q(i, i−k) γ_{i−k} (in increasing i − k),
+      // without storing Qγ; the fitted values y − e are written only when asked for.
+      const double* yc = y_.col(c).data();
+      double* fc = store_fit ? fit_.col(c).data() : nullptr;
       double rss = 0.0;
       for (Index i = 0; i < n_; ++i) {
-        const double ei = beta * e[i] / w_[i];
-        e[i] = yc[i] - ei;
+        const Index k0 = std::max<Index>(0, i - nq_ + 1), k1 = std::min<Index>(W, i);
+        double acc = 0.0;
+        if (k0 == 0 && k1 == W) {
+          for (int k = W; k >= 0; --k) acc += q[(i - k) * S + k] * g[i - k];
+        } else {
+          for (Index k = k1; k >= k0; --k) acc += q[(i - k) * S + k] * g[i - k];
+        }
+        const double ei = beta * acc * winv[i];
+        if (fc != nullptr) fc[i] = yc[i] - ei;
         rss += w_[i] * ei * ei;
       }
       r.rss += rss;
@@ -447,67 +541,103 @@ class SplineSystem {
   Eigen::Map<const Eigen::VectorXd> w_;
   Eigen::Map<const Eigen::MatrixXd> y_;
   double c_ = 1.0;
-  RawBuffer<double> q_, r_, qwq_, ldl_, gamma_, ldl_r_, fit_store_;
+  RawBuffer<double> rdiff_, q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_,
+      fit_store_;
   std::vector<double> zband_, ubuf_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
-// The B-spline coefficients (order 2m, knots tau with the end knots repeated 2m times) of the
-// natural spline of degree 2m−1 that interpolates the values f (N×K) at the knots u: N
-// interpolation conditions and s⁽ʲ⁾ = 0 at both ends for j = m…2m−2, one banded LU with
-// partial pivoting, O(N·m²).
-Eigen::MatrixXd NaturalInterpolant(int m, const std::vector<double>& tau, const Eigen::VectorXd& u,
-                                   const Eigen::Map<Eigen::MatrixXd>& f) {
-  if (m == 1) return f;  // linear B-splines: the coefficients are the values at the knots
-  const int k = 2 * m;
-  const Index n = u.size();
-  const Index nb = n + k - 2;
-  const int kl = m - 1, ku = m;
-  const Index ld = 2 * kl + ku + 1;
-  RawBuffer<double> ab(ld * nb);
-  std::fill(ab.data(), ab.data() + ld * nb, 0.0);
-  RawBuffer<Index> piv(nb);
-  // Entries outside the band are zero in exact arithmetic (see the row order) and skipped.
-  auto put = [&](Index row, Index col0, const double* v) {
-    for (int a = 0; a < k; ++a) {
-      const Index col = col0 + a;
-      if (col - row <= ku && row - col <= kl) ab[(kl + ku + row - col) + col * ld] = v[a];
+// The piecewise-polynomial form of the fitted natural spline, built from the solved quantities
+// directly: for every piece [u_i, u_{i+1}] the 2M Taylor coefficients out[i·2M + j] =
+// s⁽ʲ⁾(u_i⁺)/j!, j = 0…2M−1. s: the N fitted values; gam: γ (N − M values), s⁽ᴹ⁾ = Σⱼ γⱼMⱼ with
+// Mⱼ = M/(u_{j+M} − uⱼ)·Bⱼ (order-M B-splines on the knots).
+//  * Orders M…2M−1: derivatives of the B-spline series s⁽ᴹ⁾ at u_i (de Boor's differencing of
+//    the local coefficients, then PieceBasis at u_i).
+//  * Orders 1…M−1: s − (the part of order ≥ M) is a polynomial of degree M−1 near u_i. With
+//    T_i the top part of piece i and J_l = s⁽²ᴹ⁻¹⁾(u_l⁺) − s⁽²ᴹ⁻¹⁾(u_l⁻) the jumps, the truncated
+//    power form s(u) = P_i(u) + T_i(u) ± Σ J_l (u − u_l)^{2M−1}/(2M−1)! (l between u_i and u)
+//    holds exactly, so P_i is the interpolant of degree M−1 of those corrected values at the M
+//    knots around i (one small Newton divided-difference table). Everything is local (O(N·M²),
+//    no global solve) and the pieces join with the continuity of the spline up to rounding.
+template <int M>
+void BuildPieces(const double* u, Index n, const double* rdiff, const double* gam,
+                 const double* norm, const double* s, double* out) {
+  constexpr int P = 2 * M;
+  const Index nq = n - M;
+  double inv_fact[P];
+  inv_fact[0] = 1.0;
+  for (int j = 1; j < P; ++j) inv_fact[j] = inv_fact[j - 1] / j;
+  for (Index i = 0; i + 1 < n; ++i) {
+    double loc[2 * M];
+    double rec[M > 1 ? M : 2][M > 1 ? M : 2];
+    PieceKnots<M>(u, n, rdiff, i, loc, rec);
+    double c[M];  // coefficients of the order-M B-splines i−M+1 … i
+    for (int a = 0; a < M; ++a) {
+      const Index j = i - M + 1 + a;
+      c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
     }
-  };
-  // Row order (keeps the matrix within m−1 sub- and m super-diagonals): interpolation at u₀,
-  // the end conditions of orders m…2m−2 at u₀, interpolation at u₁…u_{N−2}, the end
-  // conditions of orders 2m−2…m at u_{N−1} (order m−1+t in row nb−1−t), interpolation at
-  // u_{N−1}. (The d-th derivative at an end involves only the d+1 outermost coefficients.)
-  double v[kMaxOrder];
-  BasisValues(tau.data(), k - 1, k, u[0], v);
-  put(0, 0, v);
-  for (int r = 1; r < m; ++r) {
-    BasisDerivatives(tau.data(), k - 1, k, m - 1 + r, u[0], v);
-    put(r, 0, v);
+    double* o = out + i * P;
+    for (int k = 0; k < M; ++k) {
+      const int r = M - k;  // c: the k-th derivative in the order-r B-splines
+      double b[M];
+      PieceBasis<M>(loc, rec, r, loc[M - 1], b);
+      double v = 0.0;
+      for (int a = 0; a < r; ++a) v += c[a] * b[a];
+      o[M + k] = v * inv_fact[M + k];
+      for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
+    }
   }
-  for (Index i = 1; i + 1 < n; ++i) {
-    BasisValues(tau.data(), k - 1 + i, k, u[i], v);
-    put(m - 1 + i, i, v);
+  for (Index i = 0; i + 1 < n; ++i) {
+    double* o = out + i * P;
+    o[0] = s[i];
+    if constexpr (M > 1) {
+      const Index b0 = std::clamp<Index>(i - (M - 1) / 2, 0, n - M);
+      double xs[M], dd[M];
+      int cnt = 0;
+      for (Index k = b0; k < b0 + M; ++k) {
+        if (k == i) continue;
+        const double d = u[k] - u[i];
+        double top = o[P - 1];
+        for (int j = P - 2; j >= M; --j) top = top * d + o[j];
+        double dm = d;
+        for (int j = 1; j < M; ++j) dm *= d;
+        top *= dm;
+        double corr = 0.0;
+        if (k > i) {
+          for (Index l = i + 1; l < k; ++l) {
+            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+            const double e = u[k] - u[l];
+            double ep = e;
+            for (int j = 1; j < P - 1; ++j) ep *= e;
+            corr += jump * ep;
+          }
+        } else {
+          for (Index l = k + 1; l <= i; ++l) {
+            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+            const double e = u[k] - u[l];
+            double ep = e;
+            for (int j = 1; j < P - 1; ++j) ep *= e;
+            corr -= jump * ep;
+          }
+        }
+        xs[cnt] = d;
+        dd[cnt] = (s[k] - s[i] - top - corr) / d;
+        ++cnt;
+      }
+      // Newton divided differences of (xs, dd), then the monomial coefficients of the
+      // interpolant Q (degree M−2): P_i(u_i + d) − s_i = d·Q(d).
+      for (int lev = 1; lev < cnt; ++lev) {
+        for (int q = cnt - 1; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+      }
+      double mono[M] = {};
+      mono[0] = dd[cnt - 1];
+      for (int q = cnt - 2; q >= 0; --q) {
+        for (int e = cnt - 1 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
+        mono[0] = dd[q] - xs[q] * mono[0];
+      }
+      for (int j = 1; j < M; ++j) o[j] = mono[j - 1];
+    }
   }
-  const Index last = k - 1 + n - 2;
-  for (int t = 1; t < m; ++t) {
-    BasisDerivatives(tau.data(), last, k, m - 1 + t, u[n - 1], v);
-    put(nb - 1 - t, n - 2, v);
-  }
-  BasisValues(tau.data(), last, k, u[n - 1], v);
-  put(nb - 1, n - 2, v);
-  if (!internal::FactorGeneralBand(nb, kl, ku, ab.data(), piv.data())) {
-    throw Error::Usage("smoothing spline: singular natural interpolation system");
-  }
-  Eigen::MatrixXd coef = Eigen::MatrixXd::Zero(nb, f.cols());
-  for (Index c = 0; c < f.cols(); ++c) {
-    double* x = coef.col(c).data();
-    x[0] = f(0, c);
-    for (Index i = 1; i + 1 < n; ++i) x[m - 1 + i] = f(i, c);
-    x[nb - 1] = f(n - 1, c);
-    internal::SolveGeneralBand(nb, kl, ku, ab.data(), piv.data(), x);
-  }
-  return coef;
 }
 
 // Brent's minimisation (golden section with parabolic steps) of f on [a, b] to abscissa
@@ -659,18 +789,30 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   s.m_ = m;
   s.t0_ = t[0];
   s.scale_ = (t[n - 1] - t[0]) / static_cast<double>(n - 1);
-  s.times_ = t;
   const double T = s.scale_;
-  s.knots_u_.resize(n);
-  for (Index i = 0; i < n; ++i) s.knots_u_[i] = (t[i] - t[0]) / T;
-  s.knots_u_[n - 1] = static_cast<double>(n - 1);
-  const Eigen::VectorXd& u = s.knots_u_;
+  const Index K = y.cols();
+  s.n_ = n;
+  s.num_sets_ = static_cast<int>(K);
+  const std::shared_ptr<double> storage =
+      PooledShared(static_cast<std::size_t>(2 * n + K * (n - 1) * 2 * m));
+  s.storage_ = storage;
+  double* times_out = storage.get();
+  double* u_out = times_out + n;
+  double* pieces_out = u_out + n;
+  s.times_ = times_out;
+  s.knots_u_ = u_out;
+  s.pieces_ = pieces_out;
+  for (Index i = 0; i < n; ++i) {
+    times_out[i] = t[i];
+    u_out[i] = (t[i] - t[0]) / T;
+  }
+  u_out[n - 1] = static_cast<double>(n - 1);
+  const Eigen::Map<const Eigen::VectorXd> u(u_out, n);
 
   // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
   // equations of the m monomials (well conditioned on [−1, 1] for m ≤ 5) with one step of
   // iterative refinement, without an N×m matrix.
   const double xscale = 2.0 / static_cast<double>(n - 1);
-  const Index K = y.cols();
   RawBuffer<double> yr_store(static_cast<std::size_t>(n * K));
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
@@ -745,14 +887,18 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
   // the requested p is out of reach (Result::ok = false).
   const double x_num = 18.0 + std::log10(sys.PScale());
+  // The search evaluations compute only the statistics; the fitted values are stored when
+  // want_fit is set (the final p) or when the asymptotic rescaling below needs them.
   double last_x = std::numeric_limits<double>::quiet_NaN();
+  bool last_has_fit = false;
   SplineSystem::Result last;
-  auto eval = [&](double x) -> SplineSystem::Result {
-    if (x == last_x) return last;
+  auto eval = [&](double x, bool want_fit = false) -> SplineSystem::Result {
+    if (x == last_x && (last_has_fit || !want_fit)) return last;
     last_x = x;
     double xf = x <= x_num ? x : x_num - 2.0;
     for (int tries = 0;; ++tries) {
-      last = sys.Evaluate(std::pow(10.0, xf));
+      last_has_fit = want_fit || xf < x || polynomial_data;
+      last = sys.Evaluate(std::pow(10.0, xf), last_has_fit);
       ++rep.evaluations;
       if (last.ok || tries >= 12) break;
       xf -= 1.0;
@@ -845,9 +991,14 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       const double step = (x_hi - x_lo) / (npts - 1);
       std::vector<double> fx(npts);
       int ibest = 0;
+      // The scan stops once the objective has risen twice in a row past its minimum: the
+      // points beyond (large p, the expensive rotation path) would only matter for a second
+      // local minimum, and the criteria used here rise monotonically towards the polynomial
+      // limit once they have turned.
       for (int i = 0; i < npts; ++i) {
         fx[i] = objective(x_lo + i * step);
         if (fx[i] < fx[ibest]) ibest = i;
+        if (i == ibest + 2 && fx[i] > fx[i - 1] && fx[i - 1] > fx[ibest]) break;
       }
       const double a = x_lo + std::max(0, ibest - 1) * step;
       const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
@@ -912,20 +1063,32 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
       break;
     }
   }
-  const SplineSystem::Result r = eval(x_best);
+  const SplineSystem::Result r = eval(x_best, true);
   if (!r.ok) unreachable(x_best);
-  // The B-spline representation of the natural spline through the fitted values.
-  {
-    const int k = 2 * m;
-    s.tau_.resize(n + 2 * k - 2);
-    for (int i = 0; i < k; ++i) {
-      s.tau_[i] = u[0];
-      s.tau_[n + k - 2 + i] = u[n - 1];
+  // The piecewise-polynomial form of the fit, then the system's buffers go back to the pool.
+  for (Index c = 0; c < K; ++c) {
+    const double* gam = sys.gamma() + c * (n - m);
+    const double* fv = sys.fit().col(c).data();
+    double* out = pieces_out + c * (n - 1) * 2 * m;
+    switch (m) {
+      case 1:
+        BuildPieces<1>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        break;
+      case 2:
+        BuildPieces<2>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        break;
+      case 3:
+        BuildPieces<3>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        break;
+      case 4:
+        BuildPieces<4>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        break;
+      default:
+        BuildPieces<5>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        break;
     }
-    for (Index i = 1; i + 1 < n; ++i) s.tau_[k - 1 + i] = u[i];
-    s.coefficients_ = NaturalInterpolant(m, s.tau_, u, sys.fit());
-    sys_holder.reset();
   }
+  sys_holder.reset();
 
   const double pu = std::pow(10.0, x_best);
   const double dof = r.dof;
@@ -953,17 +1116,18 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
 
 double SmoothingSpline::EvaluateInside(double u, int set, int derivative) const {
   const int k = 2 * m_;
-  const Index n = knots_u_.size();
-  const Index idx = std::upper_bound(knots_u_.data(), knots_u_.data() + n, u) - knots_u_.data();
+  const Index n = n_;
+  const Index idx = std::upper_bound(knots_u_, knots_u_ + n, u) - knots_u_;
   const Index j = std::clamp<Index>(idx - 1, 0, n - 2);
-  const Index l = k - 1 + j;
-  double a[kMaxOrder];
-  for (int q = 0; q < k; ++q) a[q] = coefficients_(j + q, set);
-  DifferentiateLocal(tau_.data(), l, k, derivative, a);
-  double b[kMaxOrder];
-  BasisValues(tau_.data(), l, k - derivative, u, b);
+  const double* c = pieces_ + (set * (n - 1) + j) * k;
+  const double d = u - knots_u_[j];
+  // The derivative-th derivative of Σ_q c_q d^q.
   double val = 0.0;
-  for (int q = 0; q < k - derivative; ++q) val += a[q] * b[q];
+  for (int q = k - 1; q >= derivative; --q) {
+    double fac = 1.0;
+    for (int r = 0; r < derivative; ++r) fac *= (q - r);
+    val = val * d + fac * c[q];
+  }
   // Polynomial part Σ c_j x^j, x = 2u/(N−1) − 1: its derivative-th derivative in u.
   const double xs = 2.0 / static_cast<double>(n - 1);
   const double x = u * xs - 1.0;
@@ -987,7 +1151,7 @@ double SmoothingSpline::Evaluate(double t, int set, int derivative) const {
   }
   if (!std::isfinite(t)) Fail("evaluation time is not finite");
   const double u = (t - t0_) / scale_;
-  const double un = knots_u_[knots_u_.size() - 1];
+  const double un = knots_u_[n_ - 1];
   double result = 0.0;
   if (u >= 0.0 && u <= un) {
     result = EvaluateInside(u, set, derivative);
