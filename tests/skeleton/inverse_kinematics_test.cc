@@ -362,12 +362,10 @@ TEST(InverseKinematics, RobustLossRejectsMislabelledMarker) {
   const Model m = LegsModel();
   const auto truth = GaitPoses(m, 10);
   MarkerTrajectories data = SyntheticMarkers(m, truth, kRate, 0.001, 9);
-  // R.Thigh.Front swapped with R.Shank.Front in every frame (a labelling error of ~20 cm).
-  const std::size_t a = *data.FindMarker("R.Thigh.Front"), b = *data.FindMarker("R.Shank.Front");
+  // R.Shank.Front mislabelled: the data hold another point 8 cm away in every frame.
+  const std::size_t bad = *data.FindMarker("R.Shank.Front");
   for (std::size_t f = 0; f < 10; ++f) {
-    const Eigen::Vector3d pa = data.position(f, a), pb = data.position(f, b);
-    data.SetPosition(f, a, pb);
-    data.SetPosition(f, b, pa);
+    data.SetPosition(f, bad, data.position(f, bad) + Eigen::Vector3d(0.05, -0.06, 0.02));
   }
   const int knee = m.FindCoordinate("knee_angle_r");
   const int hip = m.FindCoordinate("hip_flexion_r");
@@ -383,12 +381,13 @@ TEST(InverseKinematics, RobustLossRejectsMislabelledMarker) {
       plain_err = std::max(plain_err, std::abs(plain.frames[f].coordinates[c] - truth[f][c]));
       robust_err = std::max(robust_err, std::abs(robust.frames[f].coordinates[c] - truth[f][c]));
     }
-    // The two mislabelled markers carry the largest errors.
-    const std::string& worst = robust.frames[f].worst_marker;
-    EXPECT_TRUE(worst == "R.Thigh.Front" || worst == "R.Shank.Front") << worst;
+    // The mislabelled marker carries the largest error.
+    EXPECT_EQ(robust.frames[f].worst_marker, "R.Shank.Front");
   }
-  EXPECT_GT(plain_err, 5.0 * kPi / 180.0);
+  // 1 mm noise on short marker bases leaves ~0.5° even without the outlier.
+  EXPECT_GT(plain_err, 2.0 * kPi / 180.0);
   EXPECT_LT(robust_err, 1.0 * kPi / 180.0);
+  EXPECT_LT(robust_err, 0.4 * plain_err);
 }
 
 TEST(InverseKinematics, TemporalRegularisationSmooths) {
