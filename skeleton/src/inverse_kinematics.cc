@@ -24,6 +24,9 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kPi = std::numbers::pi;
+// Starting angles per rotational coordinate of a joint in the robust initialisation: the
+// default and the default + π (the other branch), in every combination.
+constexpr int kStartsPerRotation = 2;
 
 // Everything the chunk solvers share (read-only while solving).
 struct Setup {
@@ -455,7 +458,7 @@ class ChunkSolver {
     }
     const int nr = std::min<int>(static_cast<int>(rot.size()), 3);
     int starts = 1;
-    for (int k = 0; k < nr; ++k) starts *= 4;
+    for (int k = 0; k < nr; ++k) starts *= kStartsPerRotation;
     const Eigen::VectorXd base = *q;
     Eigen::VectorXd best = base;
     double best_cost = std::numeric_limits<double>::infinity();
@@ -466,8 +469,8 @@ class ChunkSolver {
       int code = st;
       for (int k = 0; k < nr; ++k) {
         const int c = s_.free[params[rot[k]]];
-        qs[c] += 0.5 * kPi * (code % 4);
-        code /= 4;
+        qs[c] += 2.0 * kPi / kStartsPerRotation * (code % kStartsPerRotation);
+        code /= kStartsPerRotation;
       }
       for (int k = 0; k < np; ++k) {
         const int c = s_.free[params[k]];
