@@ -158,8 +158,8 @@ struct IkSummary {
   double marker_rms_mean_m = 0.0;  // mean over valid frames of marker_error_rms (NaN if none)
   double marker_max_m = 0.0;       // max over valid frames of marker_error_max (NaN if none)
   double seconds = 0.0;            // wall-clock time of the solve
-  int threads = 1;
-  std::size_t chunks = 0;
+  int threads = 1;                 // worker threads used (at most the number of chunks)
+  std::size_t chunks = 0;          // chunks of IkOptions::chunk_frames frames
   std::vector<std::string> model_markers_without_data;  // never used
   std::vector<std::string> data_markers_not_in_model;   // ignored
   std::vector<std::string> unobserved_coordinates;      // held at their default
