@@ -19,7 +19,7 @@ struct RunResult {
   std::string all;  // stdout + stderr
 };
 
-RunResult RunKinetrace(const std::string& args) {
+inline RunResult RunKinetrace(const std::string& args) {
   kt::testing::TempDir tmp;
   const std::string err_file = tmp.file("stderr.txt");
   const std::string cmd = std::string(KT_KINETRACE_BINARY) + " " + args + " 2>" + err_file;
@@ -34,6 +34,6 @@ RunResult RunKinetrace(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, out + err_text};
 }
 
-std::string Quote(const std::string& s) { return "'" + s + "'"; }
+inline std::string Quote(const std::string& s) { return "'" + s + "'"; }
 
 }  // namespace kt::testing

@@ -1,0 +1,126 @@
+// kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
+//   [--motion walk|impact] [--noise DN] [--blur PX] [--format ffv1|mp4|png] [--fault SPEC ...]
+//   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
+//   [--threads N] [--quiet]
+#include <cstdio>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/session_writer.h"
+#include "progress.h"
+
+namespace kt::app {
+namespace {
+
+struct SynthCli {
+  std::string out;
+  int cameras = 4;
+  std::string resolution = "1280x720";
+  double fps = 60.0;
+  double seconds = 3.0;
+  std::string motion = "walk";
+  double noise = 2.0;
+  double blur = 0.8;
+  std::string format = "ffv1";
+  std::vector<std::string> faults;
+  std::uint64_t seed = 1;
+  std::string board = "aprilgrid";
+  double tag_size = 0.08;
+  double height = 1.75;
+  double calibration_seconds = 12.0;
+  bool no_footage = false;
+  int threads = 0;
+  bool quiet = false;
+};
+
+int RunSynth(const SynthCli& c) {
+  synthetic::SynthOptions o;
+  int w = 0, h = 0;
+  char x = 0;
+  if (std::sscanf(c.resolution.c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X') ||
+      w < 64 || h < 48 || w > 8192 || h > 8192) {
+    throw Error::Usage("--resolution must be WIDTHxHEIGHT, e.g. 1280x720");
+  }
+  o.scene.rig.cameras = c.cameras;
+  o.scene.rig.width = w;
+  o.scene.rig.height = h;
+  o.scene.fps = c.fps;
+  o.scene.seconds = c.seconds;
+  o.scene.motion = c.motion;
+  o.scene.seed = c.seed;
+  for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
+  o.render.noise_sigma_dn = c.noise;
+  o.render.blur_sigma_px = c.blur;
+  o.format = calib::ParseFootageFormat(c.format);
+  o.threads = c.threads;
+  o.render_footage = !c.no_footage;
+  o.calibration_seconds = c.calibration_seconds;
+  if (c.board == "charuco") {
+    calib::Board b;
+    b.type = calib::Board::Type::kCharuco;
+    b.rows = 7;
+    b.cols = 5;
+    b.square_size_m = 0.12;
+    b.marker_size_m = 0.09;
+    b.dictionary = "DICT_6X6_250";
+    o.board = b;
+  } else if (c.board != "aprilgrid") {
+    throw Error::Usage("--board must be aprilgrid or charuco");
+  }
+  skeleton::BuiltinModelOptions mo;
+  mo.height_m = c.height;
+  mo.tag_size_m = c.tag_size;
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
+  Progress progress("synth: rendering", c.quiet);
+  o.progress = [&](const std::string&, int done, int total) { progress.Update(done, total); };
+  const synthetic::SynthReport r = synthetic::WriteSyntheticSession(model, o, c.out);
+  if (o.render_footage) progress.Finish();
+  if (!c.quiet) {
+    std::cerr << "synth: " << r.cameras << " cameras, " << r.trial_frames << " trial frames and "
+              << r.calibration_frames << " calibration frames per camera, " << model.tags.size()
+              << " tags; rendering " << r.render_seconds << " s, total " << r.total_seconds
+              << " s\n"
+              << "synth: wrote " << c.out << "/session.toml\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterSynth(CLI::App& app, Runner* runner) {
+  auto opts = std::make_shared<SynthCli>();
+  CLI::App* cmd = app.add_subcommand(
+      "synth", "Render a synthetic capture session (footage, calibration, exact ground truth)");
+  cmd->add_option("--out", opts->out, "Output folder")->required();
+  cmd->add_option("--cameras", opts->cameras, "Number of cameras (1-16)")->check(CLI::Range(1, 16));
+  cmd->add_option("--resolution", opts->resolution, "Image size WIDTHxHEIGHT");
+  cmd->add_option("--fps", opts->fps, "Trial frame rate (Hz)")->check(CLI::PositiveNumber);
+  cmd->add_option("--seconds", opts->seconds, "Trial duration (s)")->check(CLI::PositiveNumber);
+  cmd->add_option("--motion", opts->motion, "walk or impact")
+      ->check(CLI::IsMember({"walk", "impact"}));
+  cmd->add_option("--noise", opts->noise, "Photometric noise sigma (DN)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--blur", opts->blur, "Defocus blur sigma (px)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--format", opts->format, "ffv1 (lossless .mkv), mp4 or png")
+      ->check(CLI::IsMember({"ffv1", "mp4", "png"}));
+  cmd->add_option("--fault", opts->faults,
+                  "Inject a fault, e.g. camera=2,rotate_deg=0.3 (repeatable; see README)");
+  cmd->add_option("--seed", opts->seed, "Random seed (same seed, same session)");
+  cmd->add_option("--board", opts->board, "Calibration board: aprilgrid or charuco");
+  cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(CLI::PositiveNumber);
+  cmd->add_option("--height", opts->height, "Subject height (m)")->check(CLI::Range(1.0, 2.3));
+  cmd->add_option("--calibration-seconds", opts->calibration_seconds,
+                  "Duration of the calibration sequence (s)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_flag("--no-footage", opts->no_footage, "Write session and truth only, no rendering");
+  cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
+  cmd->add_flag("--quiet", opts->quiet, "No progress output");
+  cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });
+}
+
+}  // namespace kt::app

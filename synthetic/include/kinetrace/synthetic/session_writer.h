@@ -1,0 +1,64 @@
+// Writes a complete synthetic capture session to a folder: rendered trial and calibration
+// footage for every camera, the session file, the board, the lab's (claimed) calibration, and
+// the exact ground truth (see the README, "Synthetic sessions").
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/skeleton/model.h"
+#include "kinetrace/synthetic/render.h"
+#include "kinetrace/synthetic/scene.h"
+
+namespace kt::synthetic {
+
+// The default calibration board: AprilGrid of 6 rows × 5 columns of tag36h11 tags of 8 cm, spacing
+// 0.3, ids 100…129 (never colliding with the subject's tags).
+calib::Board DefaultSynthBoard();
+// Default rendering: 4×4 supersampling, blur σ 0.8 px, noise σ 2 DN, background 180 DN.
+RenderOptions DefaultSynthRender();
+
+struct SynthOptions {
+  SceneOptions scene;
+  calib::Board board = DefaultSynthBoard();
+  double calibration_seconds = 12.0;  // board waved through the volume, then laid on the floor
+  double calibration_fps = 5.0;       // stills are enough for calibration
+  calib::FootageFormat format = calib::FootageFormat::kFfv1;
+  RenderOptions render = DefaultSynthRender();
+  // Exposure time for motion blur (s, 0 = none) and the number of sub-exposures averaged.
+  double exposure_s = 0.0;
+  int exposure_samples = 5;
+  int threads = 0;             // 0: all hardware threads (results do not depend on it)
+  bool render_footage = true;  // false: session, calibration files and truth only
+  bool render_calibration = true;
+  // Called from the calling thread as frames complete: (stage, done, total).
+  std::function<void(const std::string&, int, int)> progress;
+};
+
+struct SynthReport {
+  int cameras = 0;
+  int trial_frames = 0;        // per camera
+  int calibration_frames = 0;  // per camera
+  double render_seconds = 0.0;
+  double total_seconds = 0.0;
+};
+
+// The board→world pose during the calibration sequence at time t: waved on a loop through the
+// volume (height 0.7–1.6 m), turning through 360° so that every camera sees its front, tilted
+// ±35°; during the last 15 % of the sequence it lies flat on the floor face up with its origin
+// at the world origin, x along world X and y along world Z (the world frame "board:<frame>").
+skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, double t,
+                                              double duration_s);
+
+// Writes everything into `dir` (created; existing files of the same names replaced):
+// session.toml, board.toml, calibration_claimed.toml, calibration_true.toml,
+// calibration/cam_<i>.<ext>, trial/cam_<i>.<ext>, truth/* (see WriteSceneTruth) plus
+// truth/board_poses.csv (calibration frame, t, Rodrigues vector, translation in metres).
+// Throws kt::Error on bad options or I/O failure.
+SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& options,
+                                  const std::string& dir);
+
+}  // namespace kt::synthetic

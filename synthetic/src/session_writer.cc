@@ -1,0 +1,275 @@
+#include "kinetrace/synthetic/session_writer.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <mutex>
+#include <numbers>
+#include <sstream>
+#include <thread>
+
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/rotation.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/synthetic/board_texture.h"
+#include "kinetrace/synthetic/tag_texture.h"
+
+namespace kt::synthetic {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
+  std::uint64_t x = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
+  x ^= x >> 31;
+  x *= 0xBF58476D1CE4E5B9ull;
+  x ^= x >> 27;
+  return x;
+}
+
+// The objects of camera `camera` in trial frame `frame`: every non-occluded tag.
+std::vector<PlanarObject> TrialObjects(const Scene& scene, const std::vector<TagPattern>& patterns,
+                                       int camera, int frame) {
+  std::vector<PlanarObject> objects;
+  for (const TagView& v : TagViews(scene, camera, frame)) {
+    if (v.occluded) continue;
+    objects.push_back(
+        MakeTagObject(patterns[v.tag], v.size_m, v.pose.rotation, v.pose.translation));
+  }
+  return objects;
+}
+
+}  // namespace
+
+calib::Board DefaultSynthBoard() {
+  calib::Board b;
+  b.type = calib::Board::Type::kAprilGrid;
+  b.rows = 6;
+  b.cols = 5;
+  b.tag_size_m = 0.11;
+  b.tag_spacing = 0.3;
+  b.first_id = 100;
+  return b;
+}
+
+RenderOptions DefaultSynthRender() {
+  RenderOptions r;
+  r.supersampling = 4;
+  r.blur_sigma_px = 0.8;
+  r.noise_sigma_dn = 2.0;
+  r.background_dn = 180.0f;
+  return r;
+}
+
+skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, double t,
+                                              double duration_s) {
+  const double w = board.Width(), h = board.Height();
+  skeleton::RigidTransform pose;
+  if (t >= 0.85 * duration_s) {
+    // Flat on the floor, face up: x = world X, y = world Z, z = −world Y; origin at the world
+    // origin.
+    pose.rotation << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+    pose.translation.setZero();
+    return pose;
+  }
+  const double u = t / (0.85 * duration_s);
+  const Eigen::Vector3d centre(0.5 * std::cos(4 * kPi * u), 1.15 + 0.35 * std::sin(6 * kPi * u),
+                               0.4 * std::sin(4 * kPi * u));
+  const double yaw = 2 * kPi * u;
+  const double pitch = (15.0 + 20.0 * std::sin(10 * kPi * u)) * kPi / 180.0;  // tilt upwards
+  const double roll = 20.0 * std::sin(6 * kPi * u + 1.0) * kPi / 180.0;
+  // Front normal f: azimuth `yaw` (same convention as the rig: (sin, ·, cos)), tilted up.
+  const Eigen::Vector3d f(std::sin(yaw) * std::cos(pitch), std::sin(pitch),
+                          std::cos(yaw) * std::cos(pitch));
+  const Eigen::Vector3d z = -f;
+  const Eigen::Vector3d x0 = z.cross(Eigen::Vector3d::UnitY()).normalized();
+  const Eigen::Vector3d y0 = z.cross(x0);
+  const Eigen::Vector3d x = std::cos(roll) * x0 + std::sin(roll) * y0;
+  const Eigen::Vector3d y = z.cross(x);
+  pose.rotation.col(0) = x;
+  pose.rotation.col(1) = y;
+  pose.rotation.col(2) = z;
+  pose.translation = centre - pose.rotation * Eigen::Vector3d(0.5 * w, 0.5 * h, 0.0);
+  return pose;
+}
+
+SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& o,
+                                  const std::string& dir) {
+  const auto t0 = std::chrono::steady_clock::now();
+  o.board.Validate("synthetic board");
+  if (!(o.calibration_seconds > 0.0) || !(o.calibration_fps > 0.0)) {
+    throw Error::Usage("synth: calibration seconds and fps must be positive");
+  }
+  for (const auto& tag : model.tags) {
+    for (const auto& m : o.board.Markers()) {
+      if (m.id == tag.id && o.board.type == calib::Board::Type::kAprilGrid) {
+        throw Error::Usage("synth: tag id " + std::to_string(tag.id) +
+                           " is used by both the subject and the board");
+      }
+    }
+  }
+  const Scene scene = GenerateScene(model, o.scene);
+  const fs::path root(dir);
+  std::error_code ec;
+  fs::create_directories(root / "trial", ec);
+  fs::create_directories(root / "calibration", ec);
+  if (ec) throw Error::Io(dir, "cannot create the session folder: " + ec.message());
+  WriteSceneTruth(scene, dir);
+  calib::WriteBoardToml(o.board, (root / "board.toml").string());
+
+  const int nc = static_cast<int>(scene.true_rig.size());
+  const int cal_frames =
+      std::max(2, static_cast<int>(std::floor(o.calibration_seconds * o.calibration_fps + 1e-9)));
+  // Board poses of the calibration sequence (truth).
+  std::vector<skeleton::RigidTransform> board_poses(cal_frames);
+  {
+    std::ostringstream os;
+    os.precision(17);
+    os << "frame,t,rx,ry,rz,tx,ty,tz\n";
+    for (int f = 0; f < cal_frames; ++f) {
+      const double t = f / o.calibration_fps;
+      board_poses[f] = CalibrationBoardPose(o.board, t, o.calibration_seconds);
+      const Eigen::Vector3d r = RodriguesFromRotation(board_poses[f].rotation);
+      const Eigen::Vector3d& p = board_poses[f].translation;
+      os << f << ',' << t << ',' << r.x() << ',' << r.y() << ',' << r.z() << ',' << p.x() << ','
+         << p.y() << ',' << p.z() << '\n';
+    }
+    WriteFileAtomically((root / "truth" / "board_poses.csv").string(), os.str());
+  }
+  int floor_frame = 0;
+  while (floor_frame < cal_frames &&
+         floor_frame / o.calibration_fps < 0.85 * o.calibration_seconds) {
+    ++floor_frame;
+  }
+
+  // Session file.
+  Session s;
+  s.name = "synthetic " + scene.motion.name;
+  s.fps = scene.fps;
+  s.calibration_file = (root / "calibration_claimed.toml").string();
+  s.board_file = (root / "board.toml").string();
+  s.world_frame = "board:" + std::to_string(std::min(floor_frame, cal_frames - 1));
+  for (int c = 0; c < nc; ++c) {
+    SessionCamera sc;
+    sc.name = scene.true_rig.camera(c).name();
+    const std::string stem = "cam_" + std::to_string(c);
+    sc.trial = calib::FootagePath((root / "trial" / stem).string(), o.format);
+    if (o.render_calibration) {
+      sc.calibration = calib::FootagePath((root / "calibration" / stem).string(), o.format);
+    }
+    s.cameras.push_back(sc);
+  }
+  if (!model.tags.empty()) {
+    s.tag_size_m = model.tags.front().size_m;
+    for (const auto& tag : model.tags) {
+      if (tag.size_m != s.tag_size_m) {
+        throw Error::Usage("synth: the session format needs one tag size for all subject tags");
+      }
+      s.tags.push_back({tag.id, model.segments[tag.segment].name});
+    }
+  }
+  s.model_builtin = "lower_body";
+  WriteSessionToml(s, (root / "session.toml").string());
+
+  SynthReport report;
+  report.cameras = nc;
+  report.trial_frames = scene.num_frames;
+  report.calibration_frames = o.render_calibration ? cal_frames : 0;
+  if (o.render_footage) {
+    const auto r0 = std::chrono::steady_clock::now();
+    std::vector<TagPattern> patterns;
+    for (const auto& tag : scene.model.tags) patterns.push_back(MakeTagPattern(tag.family, tag.id));
+    const PlanarObject board_object =
+        MakeBoardObject(o.board, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+    const int total = nc * (scene.num_frames + (o.render_calibration ? cal_frames : 0));
+    std::atomic<int> done{0};
+    std::atomic<int> next_camera{0};
+    std::atomic<int> finished{0};
+    std::mutex error_mutex;
+    std::string first_error;
+    auto work = [&]() {
+      for (int c = next_camera++; c < nc; c = next_camera++) {
+        try {
+          const Camera& cam = scene.true_rig.camera(c);
+          const Renderer renderer(cam, 1);
+          const std::string stem = "cam_" + std::to_string(c);
+          {
+            calib::FrameWriter writer(
+                calib::FootagePath((root / "trial" / stem).string(), o.format), o.format,
+                cam.width(), cam.height(), scene.fps);
+            for (int f = 0; f < scene.num_frames; ++f) {
+              RenderOptions ro = o.render;
+              ro.threads = 1;
+              ro.seed = Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f);
+              GrayImage img;
+              if (o.exposure_s > 0.0 && o.exposure_samples > 1) {
+                // Sub-exposures: shift the scene's time by a fraction of the exposure.
+                std::vector<std::vector<PlanarObject>> subs;
+                for (int k = 0; k < o.exposure_samples; ++k) {
+                  Scene shifted = scene;
+                  const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
+                  for (auto& off : shifted.time_offset_s) off += dt;
+                  subs.push_back(TrialObjects(shifted, patterns, c, f));
+                }
+                img = renderer.RenderMotionBlurred(subs, ro);
+              } else {
+                img = renderer.Render(TrialObjects(scene, patterns, c, f), ro);
+              }
+              writer.Write(img.pixels.data(), img.width, img.height);
+              ++done;
+            }
+            writer.Close();
+          }
+          if (o.render_calibration) {
+            calib::FrameWriter writer(
+                calib::FootagePath((root / "calibration" / stem).string(), o.format), o.format,
+                cam.width(), cam.height(), o.calibration_fps);
+            for (int f = 0; f < cal_frames; ++f) {
+              RenderOptions ro = o.render;
+              ro.threads = 1;
+              ro.seed = Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f);
+              PlanarObject b = board_object;
+              b.rotation = board_poses[f].rotation;
+              b.translation = board_poses[f].translation;
+              const GrayImage img = renderer.Render({b}, ro);
+              writer.Write(img.pixels.data(), img.width, img.height);
+              ++done;
+            }
+            writer.Close();
+          }
+        } catch (const std::exception& e) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (first_error.empty()) first_error = e.what();
+          next_camera = nc;  // stop the other workers after their current camera
+          break;
+        }
+      }
+      ++finished;
+    };
+    int threads = o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
+    threads = std::clamp(threads, 1, nc);
+    std::vector<std::thread> pool;
+    for (int i = 0; i < threads; ++i) pool.emplace_back(work);
+    // Progress from the calling thread.
+    while (finished.load() < threads) {
+      if (o.progress) o.progress("render", done.load(), total);
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    }
+    for (auto& th : pool) th.join();
+    if (!first_error.empty()) throw Error::Io(dir, "rendering failed: " + first_error);
+    if (o.progress) o.progress("render", total, total);
+    report.render_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
+  }
+  report.total_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return report;
+}
+
+}  // namespace kt::synthetic
