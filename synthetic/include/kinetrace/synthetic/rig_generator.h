@@ -22,10 +22,10 @@ struct RigOptions {
   // Cameras stand on an ellipse `distance_margin_m` outside the volume's half-extents, at
   // `camera_height_m`, spread evenly in azimuth (first camera at +Z, i.e. beside the walking
   // line), all aimed at `target`.
-  double distance_margin_m = 1.2;
+  double distance_margin_m = 1.0;
   double camera_height_m = 2.2;
   Eigen::Vector3d target = Eigen::Vector3d(0.0, 0.9, 0.0);
-  double horizontal_fov_deg = 75.0;  // sets fx = fy; principal point near the image centre
+  double horizontal_fov_deg = 62.0;  // sets fx = fy; principal point near the image centre
   // Distortion per camera: radial–tangential [k1 k2 p1 p2 k3], varied per camera by the seed
   // around these values (±20 %).
   double k1 = -0.22;
