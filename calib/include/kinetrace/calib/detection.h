@@ -1,0 +1,168 @@
+// Calibration-board and AprilTag detection in 8-bit grey images.
+//
+// Pixel convention (every function here): OpenCV's — pixel centres at integer coordinates, (0, 0)
+// is the centre of the top-left pixel, so the image spans [−0.5, width − 0.5] × [−0.5, height −
+// 0.5]. The detectors underneath use other conventions and are converted here:
+//   * libapriltag 3.3 reports corners with (0, 0) at the top-left corner of the first pixel
+//     (+0.5 px in both axes, measured with quad_decimate 1 and refine_edges off); its corner order
+//     p[0..3] is bottom-left, bottom-right, top-right, top-left of the upright tag, so our corner k
+//     is libapriltag's p[3 − k] − (0.5, 0.5).
+//   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off; they are shifted back.
+// Tests on supersampled synthetic images with corners at known coordinates prove each conversion
+// (tests/calib/detection_test.cc).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/camera.h"
+
+namespace kt::calib {
+
+// One detected board in one image: the corners found, by Board::Corners() id (ascending ids).
+struct BoardObservation {
+  std::vector<int> corner_ids;
+  std::vector<Eigen::Vector2d> pixels;  // OpenCV convention, same order as corner_ids
+  // RMS (px) of the corners about the least-squares board-plane → image homography fitted to the
+  // corners kept. Large values mean lens distortion or a bent board as well as bad corners.
+  double homography_rms_px = std::numeric_limits<double>::quiet_NaN();
+  int markers_detected = 0;  // AprilGrid tags / ChArUco markers of this board (0 for chessboards)
+};
+
+struct DetectionOptions {
+  // libapriltag quad decimation (≥ 1; 2 is ≈ 5× faster but misses small tags). With decimation,
+  // libapriltag's corners mix conventions, so use refine_corners to get full-resolution corners.
+  double quad_decimate = 1.0;
+  int nthreads = 1;  // libapriltag worker threads
+  // Refine corners at full resolution: AprilGrid tags by edge-line fits (RefineTagCorners; tags
+  // found only in the second, dilated pass need it and are dropped without it), chessboards by
+  // cv::cornerSubPix. ChArUco corners are always refined by interpolateCornersCharuco. Measured on
+  // synthetic boards (blur σ 0.8 px, noise 2 DN): AprilGrid RMS 0.15 → 0.05 px, chessboard
+  // 0.13 → 0.06 px.
+  bool refine_corners = true;
+  // cv::cornerSubPix half window (the window is 2·h + 1 px wide); 0 = automatic, a tenth of the
+  // square (chessboard) or tag (AprilGrid) edge in the image, 2…15 px. Always capped so that the
+  // window stays clear of the neighbouring edges.
+  int refine_half_window_px = 0;
+  // AprilGrid: refine with cv::cornerSubPix at the X-junctions instead of edge-line fits
+  // (RefineTagCorners).
+  bool apriltag_corner_subpix = false;
+  // Homography check: corners whose residual exceeds max(this, 4 × the median residual) are
+  // dropped one at a time (worst first, refitting after each), and a view whose RMS then still
+  // exceeds this is rejected. (Lens distortion alone gives ≈ 1–1.5 px RMS on the Pose2Sim
+  // checkerboard frames, 1088×1920.)
+  double max_homography_rms_px = 2.0;
+  // Fewest corners for a view to count; ≤ 0 means the board-type default: AprilGrid 8 (two tags),
+  // ChArUco 6, chessboard all (cols − 1)·(rows − 1).
+  int min_corners = 0;
+  // ChArUco only: when set (radial–tangential model), interpolateCornersCharuco projects the
+  // corners through a board pose estimated with this camera instead of local homographies.
+  const kt::Camera* camera = nullptr;
+};
+
+// Detects `board` in `image`. std::nullopt when the image is empty or the board is not found
+// (too few corners, homography check failed) — never an exception for image content. Throws
+// kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
+// (quad_decimate < 1, nthreads < 1, refine_half_window_px < 0), or when the frame's pixel buffer
+// is smaller than width·height.
+//
+// Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in TagDetection::corners; ChArUco
+// OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
+// Chessboard orientation rule (a chessboard has no ids; this is a convention): square (r, c) of
+// the printed board is black when r + c is even, so square (0, 0) (top-left, beside corner 0) is
+// black. Among the orderings of OpenCV's corner grid that keep the board's handedness (seen from
+// the front) and its shape (the 180° rotation, plus ±90° for square grids), the one whose square
+// (0, 0) is black in the image is chosen when the colour tells them apart (rows + cols odd, e.g.
+// 5×8 squares); otherwise, and among equally coloured candidates, the one whose board +x axis
+// (corner 0 → 1) points most nearly along image +x.
+std::optional<BoardObservation> DetectBoard(const Board& board, const Frame& image,
+                                            const DetectionOptions& options = {});
+// The same on a raw grey buffer (row stride in bytes ≥ width).
+std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8_t* gray, int width,
+                                            int height, int stride,
+                                            const DetectionOptions& options = {});
+
+// One AprilTag.
+struct TagDetection {
+  int id = -1;
+  // Corners of the tag's black square, OpenCV convention. Order as the tag is seen from the
+  // front in its upright orientation (the tag's own frame: x right, y down): 0 = top-left,
+  // 1 = top-right, 2 = bottom-right, 3 = bottom-left.
+  std::array<Eigen::Vector2d, 4> corners;
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // libapriltag's centre, OpenCV convention
+  double decision_margin = 0.0;                      // libapriltag's decoding quality
+  int hamming = 0;                                   // bits corrected
+};
+
+struct AprilTagOptions {
+  double quad_decimate = 1.0;  // ≥ 1
+  int nthreads = 1;            // 1…256
+  // libapriltag's own edge snapping. It mixes pixel conventions (see the file comment): leave it
+  // off for corners in a known convention.
+  bool libapriltag_refine_edges = false;
+  // Full-resolution refinement (RefineTagCorners) of every detected tag; families with a
+  // reversed border (tagStandard*, tagCircle*, tagCustom*) are left unrefined.
+  bool refine_corners = true;
+};
+
+// libapriltag detector for one tag family. Owns the apriltag_detector_t and its family.
+// Thread-compatible (one Detect at a time per object); move-only.
+class AprilTagDetector {
+ public:
+  // Families: tag36h11, tag25h9, tag16h5, tag36h10, tagStandard41h12, tagStandard52h13,
+  // tagCircle21h7, tagCircle49h12, tagCustom48h12. Throws kt::Error (kBadInput) for an unknown
+  // family, kUsage for quad_decimate < 1 or nthreads outside 1…256.
+  explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
+  ~AprilTagDetector();
+  AprilTagDetector(AprilTagDetector&& other) noexcept;
+  AprilTagDetector& operator=(AprilTagDetector&& other) noexcept;
+  AprilTagDetector(const AprilTagDetector&) = delete;
+  AprilTagDetector& operator=(const AprilTagDetector&) = delete;
+
+  const std::string& family() const { return family_; }
+  const AprilTagOptions& options() const { return options_; }
+  // Cells across the tag's black square (8 for tag36h11) and whether the family's black border
+  // lies inside a white one (then RefineTagCorners does not apply).
+  int cells_across() const;
+  bool reversed_border() const;
+
+  // Detects every tag of the family (any id) in a grey image (row stride in bytes ≥ width).
+  // Returns no tags for an empty image; kt::Error (kUsage) for a null buffer with a non-zero size
+  // or stride < width, or a moved-from detector.
+  std::vector<TagDetection> Detect(const std::uint8_t* gray, int width, int height,
+                                   int stride) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string family_;
+  AprilTagOptions options_;
+};
+
+// Refines the four corners of a tag's black square at full resolution: each edge is located with
+// subpixel precision (mid-level crossing of the intensity profile across it, sampled ≈ every
+// pixel along the middle 70 % of the edge), a line is fitted to each edge (outliers > 0.75 px
+// dropped) and adjacent lines are intersected. The black square must be darker than what
+// surrounds it (a white ring or Kalibr gaps); `cells_across` (8 for tag36h11) bounds the profile
+// length so that it stays within the border cell. Unbiased under symmetric blur. Returns false
+// and leaves `corners` unchanged when an edge has too few usable samples or a corner would move
+// more than the profile half-length.
+bool RefineTagCorners(const std::uint8_t* gray, int width, int height, int stride, int cells_across,
+                      std::array<Eigen::Vector2d, 4>* corners);
+
+// Least-squares homography from board-plane points (x, y) to pixels and the RMS of the pixel
+// residuals (px); `residuals` (optional) receives each point's residual. Needs ≥ 4 points in
+// general position; returns NaN RMS otherwise.
+double FitHomographyRms(const std::vector<Eigen::Vector2d>& plane,
+                        const std::vector<Eigen::Vector2d>& pixels,
+                        std::vector<double>* residuals = nullptr);
+
+}  // namespace kt::calib

@@ -1,0 +1,673 @@
+// Detection adapters: pixel convention proofs on supersampled synthetic images (edges at known
+// coordinates), corner order, real photos against upstream reference corners, bad input.
+#include "kinetrace/calib/detection.h"
+
+#include <apriltag/apriltag.h>
+#include <apriltag/common/image_u8.h>
+#include <apriltag/tag36h11.h>
+#include <gtest/gtest.h>
+
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <Eigen/Dense>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+
+#include "kinetrace/core/error.h"
+#include "test_support.h"
+
+namespace kt::calib {
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// Synthetic rendering: texture(X, Y) ∈ [0, 1] (0 black, 1 white) on the board plane (metres),
+// seen through a homography H (board → pixel, OpenCV convention: pixel (u, v) covers
+// [u − 0.5, u + 0.5] × [v − 0.5, v + 0.5]). Exact area coverage by 16×16 supersampling (pixels
+// whose 5×5 probe grid is uniform are taken as uniform: every feature is several pixels wide).
+
+using Texture = std::function<double(double, double)>;
+
+Eigen::Vector2d Apply(const Eigen::Matrix3d& H, const Eigen::Vector2d& p) {
+  const Eigen::Vector3d q = H * Eigen::Vector3d(p.x(), p.y(), 1.0);
+  return q.head<2>() / q.z();
+}
+
+// Renders into a float image in DN (black 30, white 220), then blurs (σ px) and adds Gaussian
+// noise (σ DN, fixed seed); 8-bit result.
+cv::Mat Render(int width, int height, const Eigen::Matrix3d& H, const Texture& tex,
+               double blur_sigma, double noise_sigma, std::uint64_t seed = 1) {
+  const Eigen::Matrix3d Hi = H.inverse();
+  cv::Mat img(height, width, CV_32F);
+  constexpr int kS = 16;
+  for (int v = 0; v < height; ++v) {
+    for (int u = 0; u < width; ++u) {
+      auto sample = [&](double x, double y) {
+        const Eigen::Vector2d b = Apply(Hi, {x, y});
+        return tex(b.x(), b.y());
+      };
+      double probe_min = 2.0, probe_max = -1.0;
+      for (int j = 0; j < 5; ++j) {
+        for (int i = 0; i < 5; ++i) {
+          const double s = sample(u - 0.5 + 0.25 * i, v - 0.5 + 0.25 * j);
+          probe_min = std::min(probe_min, s);
+          probe_max = std::max(probe_max, s);
+        }
+      }
+      double val = probe_min;
+      if (probe_max != probe_min) {
+        double sum = 0.0;
+        for (int j = 0; j < kS; ++j) {
+          for (int i = 0; i < kS; ++i) {
+            sum += sample(u - 0.5 + (i + 0.5) / kS, v - 0.5 + (j + 0.5) / kS);
+          }
+        }
+        val = sum / (kS * kS);
+      }
+      img.at<float>(v, u) = static_cast<float>(30.0 + 190.0 * val);
+    }
+  }
+  if (blur_sigma > 0.0) cv::GaussianBlur(img, img, cv::Size(0, 0), blur_sigma);
+  if (noise_sigma > 0.0) {
+    cv::Mat noise(height, width, CV_32F);
+    cv::RNG rng(seed);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, noise_sigma);
+    img += noise;
+  }
+  cv::Mat out;
+  img.convertTo(out, CV_8U);  // rounds and saturates
+  return out;
+}
+
+// Homography taking the board rectangle [0, w] × [0, h] to the image quad q[0..3] (TL, TR, BR, BL).
+Eigen::Matrix3d QuadHomography(double w, double h, const std::array<Eigen::Vector2d, 4>& q) {
+  std::vector<cv::Point2d> src = {{0, 0}, {w, 0}, {w, h}, {0, h}}, dst;
+  for (const auto& p : q) dst.emplace_back(p.x(), p.y());
+  const cv::Mat m = cv::findHomography(src, dst, 0);
+  Eigen::Matrix3d H;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) H(r, c) = m.at<double>(r, c);
+  }
+  return H;
+}
+
+// tag36h11 cells of the black square (8×8, value 1 = white) from libapriltag's code book.
+std::vector<std::uint8_t> TagCells(const apriltag_family_t* f, int id) {
+  const int n = f->width_at_border;
+  std::vector<std::uint8_t> cells(n * n, 0);
+  // The family's bit coordinates count cells from the black border's outer edge (libapriltag
+  // places bit i at (bit_x, bit_y) + border_start in the full tag with its white ring).
+  const std::uint64_t code = f->codes[id];
+  for (std::uint32_t i = 0; i < f->nbits; ++i) {
+    const bool white = (code >> (f->nbits - 1 - i)) & 1u;
+    const int x = static_cast<int>(f->bit_x[i]), y = static_cast<int>(f->bit_y[i]);
+    cells[y * n + x] = white ? 1 : 0;
+  }
+  return cells;
+}
+
+struct FamilyHolder {
+  apriltag_family_t* f = tag36h11_create();
+  ~FamilyHolder() { tag36h11_destroy(f); }
+};
+
+// Texture of a Kalibr AprilGrid (white background, tags, black gap squares).
+Texture AprilGridTexture(const Board& b, const apriltag_family_t* fam) {
+  auto tags = std::make_shared<std::map<int, std::vector<std::uint8_t>>>();
+  for (const Board::Marker& m : b.Markers()) (*tags)[m.id] = TagCells(fam, m.id);
+  const auto markers = b.Markers();
+  const auto gaps = b.GapSquares();
+  const double g = b.tag_size_m * b.tag_spacing;
+  const int n = fam->width_at_border;
+  return [=](double x, double y) -> double {
+    for (const Eigen::Vector2d& s : gaps) {
+      if (x >= s.x() && x < s.x() + g && y >= s.y() && y < s.y() + g) return 0.0;
+    }
+    for (const Board::Marker& m : markers) {
+      const double cx = (x - m.top_left.x()) / m.size_m * n,
+                   cy = (y - m.top_left.y()) / m.size_m * n;
+      if (cx >= 0 && cx < n && cy >= 0 && cy < n) {
+        return (*tags).at(m.id)[static_cast<int>(cy) * n + static_cast<int>(cx)];
+      }
+    }
+    return 1.0;
+  };
+}
+
+// ChArUco (board.h layout: square (r, c) black when r + c even; markers in white squares with a
+// 1-cell black border; marker bits from the dictionary, 1 = white) with a white margin around.
+Texture CharucoTexture(const Board& b) {
+  cv::Ptr<cv::aruco::Dictionary> dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
+  const int ms = dict->markerSize;
+  auto bits = std::make_shared<std::map<int, cv::Mat>>();
+  for (const Board::Marker& m : b.Markers()) {
+    (*bits)[m.id] =
+        cv::aruco::Dictionary::getBitsFromByteList(dict->bytesList.rowRange(m.id, m.id + 1), ms);
+  }
+  const auto markers = b.Markers();
+  return [=](double x, double y) -> double {
+    if (x < 0 || y < 0 || x >= b.Width() || y >= b.Height()) return 1.0;
+    const int c = static_cast<int>(x / b.square_size_m), r = static_cast<int>(y / b.square_size_m);
+    if ((r + c) % 2 == 0) return 0.0;
+    for (const Board::Marker& m : markers) {
+      const double cx = (x - m.top_left.x()) / m.size_m * (ms + 2);
+      const double cy = (y - m.top_left.y()) / m.size_m * (ms + 2);
+      if (cx >= 0 && cx < ms + 2 && cy >= 0 && cy < ms + 2) {
+        const int ix = static_cast<int>(cx) - 1, iy = static_cast<int>(cy) - 1;
+        if (ix < 0 || iy < 0 || ix >= ms || iy >= ms) return 0.0;
+        return (*bits).at(m.id).at<std::uint8_t>(iy, ix) ? 1.0 : 0.0;
+      }
+    }
+    return 1.0;
+  };
+}
+
+Texture ChessTexture(const Board& b) {
+  return [=](double x, double y) -> double {
+    if (x < 0 || y < 0 || x >= b.Width() || y >= b.Height()) return 1.0;
+    const int c = static_cast<int>(x / b.square_size_m), r = static_cast<int>(y / b.square_size_m);
+    return (r + c) % 2 == 0 ? 0.0 : 1.0;
+  };
+}
+
+// Accumulates corner errors (detected − truth) over several views.
+struct ErrorStats {
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  double sum_sq = 0.0;
+  int n = 0;
+  void Add(const Eigen::Vector2d& e) {
+    sum += e;
+    sum_sq += e.squaredNorm();
+    ++n;
+  }
+  Eigen::Vector2d bias() const {
+    return n > 0 ? Eigen::Vector2d(sum / n) : Eigen::Vector2d::Zero();
+  }
+  double rms() const { return n > 0 ? std::sqrt(sum_sq / n) : 0.0; }
+};
+
+void Compare(const Board& b, const Eigen::Matrix3d& H, const BoardObservation& obs, ErrorStats* s) {
+  std::map<int, Eigen::Vector2d> truth;
+  for (const Board::Corner& c : b.Corners()) truth[c.id] = Apply(H, c.position.head<2>());
+  for (std::size_t i = 0; i < obs.corner_ids.size(); ++i) {
+    s->Add(obs.pixels[i] - truth.at(obs.corner_ids[i]));
+  }
+}
+
+void ExpectAccurate(const ErrorStats& s) {
+  EXPECT_LE(std::abs(s.bias().x()), 0.02);
+  EXPECT_LE(std::abs(s.bias().y()), 0.02);
+  EXPECT_LE(s.rms(), 0.1);
+}
+
+Frame ToFrame(const cv::Mat& m) {
+  Frame f;
+  f.width = m.cols;
+  f.height = m.rows;
+  f.pixels.assign(m.datastart, m.dataend);
+  return f;
+}
+
+Board AprilGridBoard() {
+  Board b;
+  b.type = Board::Type::kAprilGrid;
+  b.rows = 4;
+  b.cols = 5;
+  b.tag_size_m = 0.04;
+  b.tag_spacing = 0.3;
+  b.first_id = 3;
+  return b;
+}
+
+Board CharucoBoard() {
+  Board b;
+  b.type = Board::Type::kCharuco;
+  b.cols = 5;
+  b.rows = 7;
+  b.square_size_m = 0.04;
+  b.marker_size_m = 0.02;
+  b.dictionary = "DICT_6X6_250";
+  return b;
+}
+
+Board ChessBoard(int cols, int rows) {
+  Board b;
+  b.type = Board::Type::kChessboard;
+  b.cols = cols;
+  b.rows = rows;
+  b.square_size_m = 0.03;
+  return b;
+}
+
+// A mildly perspective view of a w × h board filling part of a W × Hh image; `turn` rotates the
+// quad's corner assignment (0: upright, 2: upside down).
+Eigen::Matrix3d View(double w, double h, int W, int Hh, int turn = 0, double tilt = 1.0,
+                     int jitter = 0) {
+  std::array<Eigen::Vector2d, 4> q = {Eigen::Vector2d(0.17 * W + 0.3, 0.12 * Hh + 0.7),
+                                      Eigen::Vector2d(0.83 * W - 0.2, 0.15 * Hh + 0.1),
+                                      Eigen::Vector2d(0.80 * W + 0.4, 0.86 * Hh - 0.3),
+                                      Eigen::Vector2d(0.15 * W - 0.6, 0.90 * Hh + 0.2)};
+  cv::RNG rng(100 + jitter);
+  for (auto& p : q) {
+    p = Eigen::Vector2d(W / 2.0, Hh / 2.0) + tilt * (p - Eigen::Vector2d(W / 2.0, Hh / 2.0));
+    if (jitter > 0) p += Eigen::Vector2d(rng.uniform(-6.0, 6.0), rng.uniform(-6.0, 6.0));
+  }
+  std::array<Eigen::Vector2d, 4> r;
+  for (int k = 0; k < 4; ++k) r[k] = q[(k + turn) % 4];
+  return QuadHomography(w, h, r);
+}
+
+void Report(const std::string& what, const ErrorStats& s) {
+  std::printf("  %-48s n=%4d bias=(%+.4f, %+.4f) px rms=%.4f px\n", what.c_str(), s.n, s.bias().x(),
+              s.bias().y(), s.rms());
+}
+
+constexpr int kViews = 3;  // views with random sub-pixel placement, to average phase effects
+
+// ---------------------------------------------------------------------------------------------
+
+TEST(TagRender, MatchesLibapriltagsOwnTagImage) {
+  FamilyHolder fam;
+  for (int id : {0, 1, 17, 586}) {
+    const std::vector<std::uint8_t> cells = TagCells(fam.f, id);
+    image_u8_t* im = apriltag_to_image(fam.f, id);
+    ASSERT_NE(im, nullptr);
+    ASSERT_EQ(im->width, fam.f->total_width);
+    const int off = (fam.f->total_width - fam.f->width_at_border) / 2;
+    const int n = fam.f->width_at_border;
+    for (int y = 0; y < im->height; ++y) {
+      for (int x = 0; x < im->width; ++x) {
+        const int cx = x - off, cy = y - off;
+        const bool inside = cx >= 0 && cy >= 0 && cx < n && cy < n;
+        const int expect = inside ? cells[cy * n + cx] * 255 : 255;  // white ring outside
+        EXPECT_EQ(im->buf[y * im->stride + x], expect) << "id " << id << " cell " << x << "," << y;
+      }
+    }
+    image_u8_destroy(im);
+  }
+}
+
+// Standalone tags at four rotations (several views each): corner order (corner 0 = top-left of
+// the upright tag's black square) and OpenCV's convention, raw libapriltag and refined.
+TEST(AprilTagDetector, CornerOrderAndPixelConventionOnSyntheticTags) {
+  FamilyHolder fam;
+  const int W = 480, Hh = 400;
+  const double cell = 1.0 / 8.0;  // black square = 1 × 1 board unit, white around it
+  AprilTagOptions raw_options;
+  raw_options.refine_corners = false;
+  const AprilTagDetector raw("tag36h11", raw_options);
+  const AprilTagDetector refined("tag36h11");
+  ErrorStats raw_stats, refined_stats;
+  for (int view = 0; view < 4 * kViews; ++view) {
+    const int turn = view % 4;
+    const int id = 5 + view;
+    const std::vector<std::uint8_t> cells = TagCells(fam.f, id);
+    const Texture tex = [&](double x, double y) -> double {
+      const double cx = x / cell, cy = y / cell;
+      if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
+        return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
+      }
+      return 1.0;
+    };
+    // Tag about 160 px, rotated by turn·90° + a view-dependent angle, mild perspective.
+    cv::RNG rng(view + 1);
+    const double a = turn * M_PI / 2 + rng.uniform(-0.4, 0.4);
+    const Eigen::Vector2d ctr(240 + rng.uniform(-3.0, 3.0), 200 + rng.uniform(-3.0, 3.0));
+    const Eigen::Vector2d base[4] = {{-80, -80}, {80, -76}, {78, 83}, {-82, 80}};
+    std::array<Eigen::Vector2d, 4> q;
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector2d& p = base[k];
+      q[k] = ctr + Eigen::Vector2d(std::cos(a) * p.x() - std::sin(a) * p.y(),
+                                   std::sin(a) * p.x() + std::cos(a) * p.y());
+    }
+    const Eigen::Matrix3d H = QuadHomography(1.0, 1.0, q);
+    const cv::Mat img = Render(W, Hh, H, tex, 0.8, 2.0, 10 + view);
+    for (const AprilTagDetector* det : {&raw, &refined}) {
+      const std::vector<TagDetection> tags = det->Detect(img.data, img.cols, img.rows, img.step);
+      ASSERT_EQ(tags.size(), 1u) << "view " << view;
+      EXPECT_EQ(tags[0].id, id);
+      EXPECT_EQ(tags[0].hamming, 0);
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector2d e = tags[0].corners[k] - q[k];
+        EXPECT_LT(e.norm(), 0.25) << "view " << view << " corner " << k;
+        (det == &raw ? raw_stats : refined_stats).Add(e);
+      }
+      EXPECT_LT((tags[0].centre - Apply(H, {0.5, 0.5})).norm(), 0.25);
+    }
+  }
+  const Eigen::Vector2d raw_offset = raw_stats.bias() + Eigen::Vector2d(0.5, 0.5);
+  std::printf("  libapriltag raw offset (before our -0.5 px shift): (%+.4f, %+.4f) px\n",
+              raw_offset.x(), raw_offset.y());
+  Report("standalone tag36h11, raw libapriltag", raw_stats);
+  Report("standalone tag36h11, edge-line refined", refined_stats);
+  // Raw libapriltag: +0.5 px up to a blur-dependent part (measured 0.03 px at σ 0.8).
+  EXPECT_LT(std::abs(raw_stats.bias().x()), 0.06);
+  EXPECT_LT(std::abs(raw_stats.bias().y()), 0.06);
+  ExpectAccurate(refined_stats);
+}
+
+TEST(DetectBoard, AprilGridPixelConvention) {
+  FamilyHolder fam;
+  const Board b = AprilGridBoard();
+  const int W = 800, Hh = 640;
+  const Texture tex = AprilGridTexture(b, fam.f);
+  struct Variant {
+    const char* name;
+    bool refine, subpix;
+  };
+  const Variant variants[] = {{"AprilGrid, raw libapriltag", false, false},
+                              {"AprilGrid, edge-line refined (default)", true, false},
+                              {"AprilGrid, cornerSubPix refined", true, true}};
+  ErrorStats stats[3];
+  for (int view = 0; view < kViews; ++view) {
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
+    const Frame f = ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 20 + view));
+    for (int v = 0; v < 3; ++v) {
+      DetectionOptions o;
+      o.refine_corners = variants[v].refine;
+      o.apriltag_corner_subpix = variants[v].subpix;
+      const auto obs = DetectBoard(b, f, o);
+      ASSERT_TRUE(obs.has_value()) << variants[v].name;
+      if (variants[v].refine) {
+        EXPECT_EQ(obs->markers_detected, b.rows * b.cols) << variants[v].name;
+        EXPECT_EQ(obs->corner_ids.size(), 4u * b.rows * b.cols) << variants[v].name;
+        EXPECT_LT(obs->homography_rms_px, 0.15);
+      } else {
+        std::printf("  raw libapriltag found %d of %d grid tags (view %d)\n", obs->markers_detected,
+                    b.rows * b.cols, view);
+      }
+      Compare(b, H, *obs, &stats[v]);
+    }
+  }
+  for (int v = 0; v < 3; ++v) Report(variants[v].name, stats[v]);
+  ExpectAccurate(stats[1]);
+  ExpectAccurate(stats[2]);
+}
+
+TEST(DetectBoard, CharucoPixelConvention) {
+  const Board b = CharucoBoard();
+  const int W = 640, Hh = 800;
+  const Texture tex = CharucoTexture(b);
+  ErrorStats stats;
+  for (int view = 0; view < kViews; ++view) {
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
+    const auto obs = DetectBoard(b, ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 30 + view)));
+    ASSERT_TRUE(obs.has_value());
+    EXPECT_EQ(obs->markers_detected, 17);
+    EXPECT_EQ(obs->corner_ids.size(), 24u);
+    Compare(b, H, *obs, &stats);
+  }
+  const Eigen::Vector2d raw = stats.bias() + Eigen::Vector2d(0.5, 0.5);
+  std::printf("  interpolateCornersCharuco raw offset: (%+.4f, %+.4f) px\n", raw.x(), raw.y());
+  Report("ChArUco, interpolateCornersCharuco - 0.5 px", stats);
+  ExpectAccurate(stats);
+}
+
+TEST(DetectBoard, ChessboardPixelConventionAndColourOrientation) {
+  // 8 × 5 squares: rows + cols odd, so square (0, 0)'s colour fixes the orientation even for an
+  // upside-down view.
+  const Board b = ChessBoard(8, 5);
+  const int W = 800, Hh = 600;
+  ErrorStats stats[2];
+  for (int view = 0; view < 2 * kViews; ++view) {
+    const int turn = 2 * (view % 2);
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, turn, 0.9, view);
+    const Frame f = ToFrame(Render(W, Hh, H, ChessTexture(b), 0.8, 2.0, 40 + view));
+    for (int refine = 0; refine < 2; ++refine) {
+      DetectionOptions o;
+      o.refine_corners = refine == 1;
+      const auto obs = DetectBoard(b, f, o);
+      ASSERT_TRUE(obs.has_value()) << "view " << view;
+      ASSERT_EQ(obs->corner_ids.size(), 28u);
+      Compare(b, H, *obs, &stats[refine]);
+    }
+  }
+  Report("chessboard, findChessboardCorners", stats[0]);
+  Report("chessboard, + cornerSubPix (default)", stats[1]);
+  EXPECT_LT(stats[0].rms(), 0.3);  // every id right (upright and upside down)
+  ExpectAccurate(stats[1]);
+}
+
+TEST(DetectBoard, SymmetricChessboardFollowsTheImageXRule) {
+  // 8 × 6 squares: symmetric under 180°, so an upside-down view gets id 0 at the truth's last
+  // corner (board +x is made to point along image +x).
+  const Board b = ChessBoard(8, 6);
+  const int W = 800, Hh = 600;
+  const int n = (b.cols - 1) * (b.rows - 1);
+  for (int turn : {0, 2}) {
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, turn, 0.9);
+    const auto obs = DetectBoard(b, ToFrame(Render(W, Hh, H, ChessTexture(b), 0.8, 2.0)));
+    ASSERT_TRUE(obs.has_value());
+    ASSERT_EQ(static_cast<int>(obs->corner_ids.size()), n);
+    std::map<int, Eigen::Vector2d> truth;
+    for (const Board::Corner& c : b.Corners()) truth[c.id] = Apply(H, c.position.head<2>());
+    for (int i = 0; i < n; ++i) {
+      const int expect = turn == 0 ? i : n - 1 - i;
+      EXPECT_LT((obs->pixels[i] - truth.at(expect)).norm(), 0.2) << "turn " << turn << " id " << i;
+    }
+    EXPECT_GT(obs->pixels[1].x() - obs->pixels[0].x(), 0.0);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Real photos.
+
+struct RefTag {
+  std::array<Eigen::Vector2d, 4> p;  // libapriltag order and convention
+};
+
+std::vector<RefTag> ReadReference(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<RefTag> out;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    RefTag t;
+    int id = -1;
+    double v[8];
+    const int got = std::sscanf(line.c_str(), "%d, (%lf %lf), (%lf %lf), (%lf %lf), (%lf %lf)", &id,
+                                &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6], &v[7]);
+    if (got != 9) continue;
+    for (int k = 0; k < 4; ++k) t.p[k] = Eigen::Vector2d(v[2 * k], v[2 * k + 1]);
+    out.push_back(t);
+  }
+  return out;
+}
+
+TEST(AprilTagDetector, ReproducesUpstreamReferenceCorners) {
+  const std::string dir = testing::SharedData("camera/apriltag_tag36h11_photos");
+  AprilTagOptions raw;
+  raw.refine_corners = false;  // the references are libapriltag's own corners
+  AprilTagDetector det("tag36h11", raw);
+  int files = 0, matched = 0;
+  double worst = 0.0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    if (e.path().extension() != ".jpg") continue;
+    std::filesystem::path txt = e.path();
+    txt.replace_extension(".txt");
+    const std::vector<RefTag> ref = ReadReference(txt.string());
+    ASSERT_FALSE(ref.empty()) << txt;
+    const cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty());
+    const std::vector<TagDetection> tags = det.Detect(img.data, img.cols, img.rows, img.step);
+    EXPECT_EQ(tags.size(), ref.size()) << e.path();
+    ++files;
+    for (const RefTag& r : ref) {
+      // Documented mapping: ours[k] = libapriltag p[3 − k] − (0.5, 0.5).
+      double best = 1e9;
+      for (const TagDetection& t : tags) {
+        double m = 0.0;
+        for (int k = 0; k < 4; ++k) {
+          m = std::max(m, (t.corners[k] - (r.p[3 - k] - Eigen::Vector2d(0.5, 0.5))).norm());
+        }
+        best = std::min(best, m);
+      }
+      EXPECT_LT(best, 0.25) << e.path();
+      if (best < 0.25) ++matched;
+      worst = std::max(worst, best);
+    }
+  }
+  EXPECT_EQ(files, 3);
+  std::printf("  upstream photos: %d reference tags matched, worst corner %.4f px\n", matched,
+              worst);
+  EXPECT_EQ(matched, 47);
+}
+
+TEST(DetectBoard, OpenCvCharucoTutorialPhotos) {
+  const Board b = CharucoBoard();
+  int images = 0;
+  for (int i = 0; i < 4; ++i) {
+    char name[64];
+    std::snprintf(name, sizeof name, "camera/opencv_charuco_tutorial/img_%02d.jpg", i);
+    const cv::Mat img = cv::imread(testing::SharedData(name), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty()) << name;
+    const auto obs = DetectBoard(b, img.data, img.cols, img.rows, img.step);
+    ASSERT_TRUE(obs.has_value()) << name;
+    std::printf("  %s: %zu corners, %d markers, homography rms %.3f px\n", name,
+                obs->corner_ids.size(), obs->markers_detected, obs->homography_rms_px);
+    EXPECT_GE(obs->corner_ids.size(), 12u);
+    EXPECT_LT(obs->homography_rms_px, 1.0);
+    ++images;
+  }
+  EXPECT_EQ(images, 4);
+}
+
+TEST(DetectBoard, Pose2SimCheckerboards) {
+  Board b = ChessBoard(5, 8);  // 4 × 7 inner corners, 60 mm squares
+  b.square_size_m = 0.06;
+  for (const char* cam : {"int_cam01_img", "int_cam02_img"}) {
+    const std::string dir =
+        testing::SharedData(std::string("camera/pose2sim_checkerboards/") + cam);
+    int total = 0, found = 0, found_raw = 0;
+    double worst_rms = 0.0, sum_rms = 0.0, sum_rms_raw = 0.0;
+    for (const auto& e : std::filesystem::directory_iterator(dir)) {
+      if (e.path().extension() != ".jpg") continue;
+      const cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_GRAYSCALE);
+      ASSERT_FALSE(img.empty());
+      ++total;
+      DetectionOptions raw;
+      raw.refine_corners = false;
+      const auto unrefined = DetectBoard(b, img.data, img.cols, img.rows, img.step, raw);
+      if (unrefined) {
+        ++found_raw;
+        sum_rms_raw += unrefined->homography_rms_px;
+      }
+      const auto obs = DetectBoard(b, img.data, img.cols, img.rows, img.step);
+      if (obs) {
+        ++found;
+        sum_rms += obs->homography_rms_px;
+        worst_rms = std::max(worst_rms, obs->homography_rms_px);
+        EXPECT_EQ(obs->corner_ids.size(), 28u);
+      }
+    }
+    std::printf(
+        "  %s: board found in %d of %d frames; homography rms mean %.3f px, worst %.3f px "
+        "(unrefined OpenCV corners: %d found, mean %.3f px)\n",
+        cam, found, total, sum_rms / std::max(found, 1), worst_rms, found_raw,
+        sum_rms_raw / std::max(found_raw, 1));
+    EXPECT_EQ(total, 7);
+    // OpenCV's detector itself misses cam02_06 (the board is cut by the image edge).
+    EXPECT_GE(found, 6);
+    EXPECT_LT(worst_rms, 0.6);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad input.
+
+TEST(DetectBoard, EmptyImageAndAbsentBoardGiveNullopt) {
+  const Frame empty;
+  EXPECT_FALSE(DetectBoard(AprilGridBoard(), empty).has_value());
+  EXPECT_FALSE(DetectBoard(CharucoBoard(), empty).has_value());
+  EXPECT_FALSE(DetectBoard(ChessBoard(8, 5), empty).has_value());
+  Frame grey;
+  grey.width = 320;
+  grey.height = 240;
+  grey.pixels.assign(320 * 240, 128);
+  for (std::size_t i = 0; i < grey.pixels.size(); i += 7) grey.pixels[i] = 90;
+  EXPECT_FALSE(DetectBoard(AprilGridBoard(), grey).has_value());
+  EXPECT_FALSE(DetectBoard(CharucoBoard(), grey).has_value());
+  EXPECT_FALSE(DetectBoard(ChessBoard(8, 5), grey).has_value());
+  Frame short_buffer = grey;
+  short_buffer.pixels.resize(100);
+  EXPECT_THROW(DetectBoard(ChessBoard(8, 5), short_buffer), Error);
+}
+
+TEST(AprilTagDetector, UnknownFamilyAndBadOptionsThrow) {
+  EXPECT_THROW(AprilTagDetector("tag99h99"), Error);
+  AprilTagOptions bad;
+  bad.quad_decimate = 0.5;
+  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
+  Board b = AprilGridBoard();
+  b.family = "nope";
+  Frame f;
+  f.width = 10;
+  f.height = 10;
+  f.pixels.assign(100, 0);
+  EXPECT_THROW(DetectBoard(b, f), Error);
+  AprilTagDetector det("tag36h11");
+  EXPECT_TRUE(det.Detect(nullptr, 0, 0, 0).empty());
+  EXPECT_THROW(det.Detect(nullptr, 10, 10, 10), Error);
+  AprilTagDetector moved = std::move(det);
+  EXPECT_EQ(moved.family(), "tag36h11");
+}
+
+TEST(FitHomographyRms, ExactForProjectedPoints) {
+  Eigen::Matrix3d H;
+  H << 800, 20, 100, -15, 790, 60, 0.05, 0.02, 1;
+  std::vector<Eigen::Vector2d> plane, px;
+  for (int i = 0; i < 5; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      plane.emplace_back(0.1 * i, 0.1 * j);
+      px.push_back(Apply(H, plane.back()));
+    }
+  }
+  EXPECT_LT(FitHomographyRms(plane, px), 1e-4);
+  px[3].x() += 3.0;
+  std::vector<double> res;
+  EXPECT_GT(FitHomographyRms(plane, px, &res), 0.3);
+  EXPECT_EQ(std::max_element(res.begin(), res.end()) - res.begin(), 3);
+  EXPECT_TRUE(std::isnan(FitHomographyRms({plane[0]}, {px[0]})));
+}
+
+TEST(AprilTagDetector, TimingOn720p) {
+  // Informational: a 1280×720 frame with a 6×6 AprilGrid and textured background.
+  FamilyHolder fam;
+  Board b = AprilGridBoard();
+  b.rows = 4;
+  b.cols = 5;
+  const Texture grid = AprilGridTexture(b, fam.f);
+  const Texture tex = [&](double x, double y) {
+    if (x < -0.02 || y < -0.02 || x > b.Width() + 0.02 || y > b.Height() + 0.02) {
+      return 0.5 + 0.4 * std::sin(90 * x) * std::cos(70 * y);
+    }
+    return grid(x, y);
+  };
+  const Eigen::Matrix3d H = View(b.Width(), b.Height(), 1280, 720, 0, 0.6);
+  const cv::Mat img = Render(1280, 720, H, tex, 0.8, 2.0);
+  for (double dec : {1.0, 2.0}) {
+    AprilTagOptions o;
+    o.quad_decimate = dec;
+    AprilTagDetector det("tag36h11", o);
+    det.Detect(img.data, img.cols, img.rows, img.step);
+    const auto t0 = std::chrono::steady_clock::now();
+    std::size_t n = 0;
+    constexpr int kRuns = 5;
+    for (int i = 0; i < kRuns; ++i) n = det.Detect(img.data, img.cols, img.rows, img.step).size();
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
+        kRuns;
+    std::printf("  720p AprilTag detect, quad_decimate %.0f: %.1f ms, %zu tags\n", dec, ms, n);
+    EXPECT_GE(n, 1u);
+  }
+}
+
+}  // namespace
+}  // namespace kt::calib
