@@ -309,15 +309,18 @@ std::optional<BoardObservation> DetectChessboard(const Board& board, const cv::M
                                                  const DetectionOptions& o) {
   const int w = board.cols - 1, h = board.rows - 1;
   std::vector<cv::Point2f> pts;
-  bool found = cv::findChessboardCorners(
-      gray, cv::Size(w, h), pts,
-      cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
-  bool from_sb = false;
-  if (!found) {
+  auto classic = [&] {
     pts.clear();
-    found = cv::findChessboardCornersSB(gray, cv::Size(w, h), pts, cv::CALIB_CB_NORMALIZE_IMAGE);
-    from_sb = found;
-  }
+    return cv::findChessboardCorners(
+        gray, cv::Size(w, h), pts,
+        cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK);
+  };
+  auto sector_based = [&] {
+    pts.clear();
+    return cv::findChessboardCornersSB(gray, cv::Size(w, h), pts, cv::CALIB_CB_NORMALIZE_IMAGE);
+  };
+  const bool found =
+      o.chessboard_sector_based ? (sector_based() || classic()) : (classic() || sector_based());
   if (!found || static_cast<int>(pts.size()) != w * h) return std::nullopt;
   // Grid as [r][c] in OpenCV's order.
   auto at = [&](const std::vector<Eigen::Vector2d>& g, int r, int c) { return g[r * w + c]; };
@@ -380,7 +383,7 @@ std::optional<BoardObservation> DetectChessboard(const Board& board, const cv::M
   for (std::size_t i = 0; i < g.size(); ++i) {
     out[i] = cv::Point2f(static_cast<float>(g[i].x()), static_cast<float>(g[i].y()));
   }
-  if (o.refine_corners && !from_sb) {
+  if (o.refine_corners) {
     // Window inside one square.
     double min_edge = 1e300;
     for (int r = 0; r < h; ++r) {

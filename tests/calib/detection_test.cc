@@ -22,6 +22,7 @@
 #include <sstream>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/opencv_yaml.h"
 #include "test_support.h"
 
 namespace kt::calib {
@@ -119,11 +120,17 @@ struct FamilyHolder {
 };
 
 // Texture of a Kalibr AprilGrid (white background, tags, black gap squares).
-Texture AprilGridTexture(const Board& b, const apriltag_family_t* fam) {
+// `gap_squares` false: standalone tags (white around each). `swap` exchanges the codes printed at
+// two tag positions (a board with misplaced tags).
+Texture AprilGridTexture(const Board& b, const apriltag_family_t* fam, bool gap_squares = true,
+                         std::pair<int, int> swap = {-1, -1}) {
   auto tags = std::make_shared<std::map<int, std::vector<std::uint8_t>>>();
-  for (const Board::Marker& m : b.Markers()) (*tags)[m.id] = TagCells(fam, m.id);
+  for (const Board::Marker& m : b.Markers()) {
+    const int printed = m.id == swap.first ? swap.second : m.id == swap.second ? swap.first : m.id;
+    (*tags)[m.id] = TagCells(fam, printed);
+  }
   const auto markers = b.Markers();
-  const auto gaps = b.GapSquares();
+  const auto gaps = gap_squares ? b.GapSquares() : std::vector<Eigen::Vector2d>{};
   const double g = b.tag_size_m * b.tag_spacing;
   const int n = fam->width_at_border;
   return [=](double x, double y) -> double {
@@ -391,6 +398,28 @@ TEST(DetectBoard, AprilGridPixelConvention) {
   ExpectAccurate(stats[2]);
 }
 
+// Two tags printed at each other's place: the homography check drops their 8 corners and keeps
+// every other corner.
+TEST(DetectBoard, AprilGridDropsMisplacedTags) {
+  FamilyHolder fam;
+  const Board b = AprilGridBoard();
+  const int W = 800, Hh = 640;
+  const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh);
+  const int a = b.first_id + 6, c = b.first_id + 13;
+  const auto obs =
+      DetectBoard(b, ToFrame(Render(W, Hh, H, AprilGridTexture(b, fam.f, true, {a, c}), 0.8, 2.0)));
+  ASSERT_TRUE(obs.has_value());
+  EXPECT_EQ(obs->corner_ids.size(), 4u * (b.rows * b.cols - 2));
+  for (int id : obs->corner_ids) {
+    EXPECT_NE(id / 4, a - b.first_id);
+    EXPECT_NE(id / 4, c - b.first_id);
+  }
+  EXPECT_LT(obs->homography_rms_px, 0.15);
+  ErrorStats s;
+  Compare(b, H, *obs, &s);
+  EXPECT_LT(s.rms(), 0.1);
+}
+
 TEST(DetectBoard, CharucoPixelConvention) {
   const Board b = CharucoBoard();
   const int W = 640, Hh = 800;
@@ -410,29 +439,64 @@ TEST(DetectBoard, CharucoPixelConvention) {
   ExpectAccurate(stats);
 }
 
+// interpolateCornersCharuco with a camera (board pose from the markers, corners projected and
+// refined): same convention shift.
+TEST(DetectBoard, CharucoWithCameraPixelConvention) {
+  const Board b = CharucoBoard();
+  const int W = 640, Hh = 800;
+  const Camera cam("synthetic", W, Hh, 800, 800, 320, 400, 0, DistortionModel::kRadialTangential,
+                   {0, 0, 0, 0, 0});
+  const Texture tex = CharucoTexture(b);
+  ErrorStats stats;
+  for (int view = 0; view < kViews; ++view) {
+    const Eigen::Matrix3d R = (Eigen::AngleAxisd(0.35 - 0.1 * view, Eigen::Vector3d::UnitX()) *
+                               Eigen::AngleAxisd(-0.2 + 0.15 * view, Eigen::Vector3d::UnitY()) *
+                               Eigen::AngleAxisd(0.1 * view - 0.05, Eigen::Vector3d::UnitZ()))
+                                  .toRotationMatrix();
+    const Eigen::Vector3d centre(0.5 * b.Width(), 0.5 * b.Height(), 0.0);
+    const Eigen::Vector3d t = Eigen::Vector3d(0.003 * view, -0.002, 0.5) - R * centre;
+    Eigen::Matrix3d Rt;
+    Rt << R.col(0), R.col(1), t;
+    const Eigen::Matrix3d H = cam.K() * Rt;
+    DetectionOptions o;
+    o.camera = &cam;
+    const auto obs = DetectBoard(b, ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 50 + view)), o);
+    ASSERT_TRUE(obs.has_value());
+    EXPECT_EQ(obs->corner_ids.size(), 24u);
+    Compare(b, H, *obs, &stats);
+  }
+  Report("ChArUco, interpolateCornersCharuco with camera", stats);
+  ExpectAccurate(stats);
+}
+
 TEST(DetectBoard, ChessboardPixelConventionAndColourOrientation) {
   // 8 × 5 squares: rows + cols odd, so square (0, 0)'s colour fixes the orientation even for an
   // upside-down view.
   const Board b = ChessBoard(8, 5);
   const int W = 800, Hh = 600;
-  ErrorStats stats[2];
+  const char* names[4] = {"chessboard, findChessboardCorners",
+                          "chessboard, + cornerSubPix (default)",
+                          "chessboard, findChessboardCornersSB", "chessboard, SB + cornerSubPix"};
+  ErrorStats stats[4];
   for (int view = 0; view < 2 * kViews; ++view) {
     const int turn = 2 * (view % 2);
     const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, turn, 0.9, view);
     const Frame f = ToFrame(Render(W, Hh, H, ChessTexture(b), 0.8, 2.0, 40 + view));
-    for (int refine = 0; refine < 2; ++refine) {
+    for (int v = 0; v < 4; ++v) {
       DetectionOptions o;
-      o.refine_corners = refine == 1;
+      o.refine_corners = v % 2 == 1;
+      o.chessboard_sector_based = v >= 2;
       const auto obs = DetectBoard(b, f, o);
       ASSERT_TRUE(obs.has_value()) << "view " << view;
       ASSERT_EQ(obs->corner_ids.size(), 28u);
-      Compare(b, H, *obs, &stats[refine]);
+      Compare(b, H, *obs, &stats[v]);
     }
   }
-  Report("chessboard, findChessboardCorners", stats[0]);
-  Report("chessboard, + cornerSubPix (default)", stats[1]);
+  for (int v = 0; v < 4; ++v) Report(names[v], stats[v]);
   EXPECT_LT(stats[0].rms(), 0.3);  // every id right (upright and upside down)
+  EXPECT_LT(stats[2].rms(), 0.3);
   ExpectAccurate(stats[1]);
+  ExpectAccurate(stats[3]);
 }
 
 TEST(DetectBoard, SymmetricChessboardFollowsTheImageXRule) {
@@ -522,6 +586,8 @@ TEST(AprilTagDetector, ReproducesUpstreamReferenceCorners) {
 
 TEST(DetectBoard, OpenCvCharucoTutorialPhotos) {
   const Board b = CharucoBoard();
+  const Camera cam = ReadOpenCvYamlCamera(
+      testing::SharedData("camera/opencv_charuco_tutorial/tutorial_camera_charuco.yml"));
   int images = 0;
   for (int i = 0; i < 4; ++i) {
     char name[64];
@@ -534,6 +600,27 @@ TEST(DetectBoard, OpenCvCharucoTutorialPhotos) {
                 obs->corner_ids.size(), obs->markers_detected, obs->homography_rms_px);
     EXPECT_GE(obs->corner_ids.size(), 12u);
     EXPECT_LT(obs->homography_rms_px, 1.0);
+    // With the reference intrinsics: the same corners to a fraction of a pixel.
+    DetectionOptions with_camera;
+    with_camera.camera = &cam;
+    const auto obs_k = DetectBoard(b, img.data, img.cols, img.rows, img.step, with_camera);
+    ASSERT_TRUE(obs_k.has_value()) << name;
+    std::map<int, Eigen::Vector2d> plain;
+    for (std::size_t k = 0; k < obs->corner_ids.size(); ++k)
+      plain[obs->corner_ids[k]] = obs->pixels[k];
+    double worst = 0.0;
+    int common = 0;
+    for (std::size_t k = 0; k < obs_k->corner_ids.size(); ++k) {
+      const auto it = plain.find(obs_k->corner_ids[k]);
+      if (it == plain.end()) continue;
+      worst = std::max(worst, (it->second - obs_k->pixels[k]).norm());
+      ++common;
+    }
+    std::printf(
+        "    with camera: %zu corners, rms %.3f px, worst difference %.3f px on %d common\n",
+        obs_k->corner_ids.size(), obs_k->homography_rms_px, worst, common);
+    EXPECT_GE(common, 12);
+    EXPECT_LT(worst, 0.5);
     ++images;
   }
   EXPECT_EQ(images, 4);
@@ -638,34 +725,51 @@ TEST(FitHomographyRms, ExactForProjectedPoints) {
 }
 
 TEST(AprilTagDetector, TimingOn720p) {
-  // Informational: a 1280×720 frame with a 6×6 AprilGrid and textured background.
+  // Informational: a 1280×720 frame with 20 standalone tags (≈ 55 px) on a textured background.
   FamilyHolder fam;
   Board b = AprilGridBoard();
   b.rows = 4;
   b.cols = 5;
-  const Texture grid = AprilGridTexture(b, fam.f);
+  const Texture grid = AprilGridTexture(b, fam.f, false);
   const Texture tex = [&](double x, double y) {
     if (x < -0.02 || y < -0.02 || x > b.Width() + 0.02 || y > b.Height() + 0.02) {
-      return 0.5 + 0.4 * std::sin(90 * x) * std::cos(70 * y);
+      // Blocky clutter (uniform blocks keep the supersampled rendering fast).
+      const int k =
+          static_cast<int>(std::floor(x * 130)) * 7 + static_cast<int>(std::floor(y * 90)) * 3;
+      return 0.2 + 0.3 * (((k % 5) + 5) % 5) / 2.0;
     }
     return grid(x, y);
   };
   const Eigen::Matrix3d H = View(b.Width(), b.Height(), 1280, 720, 0, 0.6);
   const cv::Mat img = Render(1280, 720, H, tex, 0.8, 2.0);
+  std::map<int, Eigen::Vector2d> truth;
+  for (const Board::Corner& c : b.Corners()) truth[c.id] = Apply(H, c.position.head<2>());
   for (double dec : {1.0, 2.0}) {
-    AprilTagOptions o;
-    o.quad_decimate = dec;
-    AprilTagDetector det("tag36h11", o);
-    det.Detect(img.data, img.cols, img.rows, img.step);
-    const auto t0 = std::chrono::steady_clock::now();
-    std::size_t n = 0;
-    constexpr int kRuns = 5;
-    for (int i = 0; i < kRuns; ++i) n = det.Detect(img.data, img.cols, img.rows, img.step).size();
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
-        kRuns;
-    std::printf("  720p AprilTag detect, quad_decimate %.0f: %.1f ms, %zu tags\n", dec, ms, n);
-    EXPECT_GE(n, 1u);
+    for (bool refine : {false, true}) {
+      AprilTagOptions o;
+      o.quad_decimate = dec;
+      o.refine_corners = refine;
+      const AprilTagDetector det("tag36h11", o);
+      det.Detect(img.data, img.cols, img.rows, img.step);
+      const auto t0 = std::chrono::steady_clock::now();
+      std::vector<TagDetection> tags;
+      constexpr int kRuns = 3;
+      for (int i = 0; i < kRuns; ++i) tags = det.Detect(img.data, img.cols, img.rows, img.step);
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
+          kRuns;
+      ErrorStats s;
+      for (const TagDetection& t : tags) {
+        for (int k = 0; k < 4; ++k) s.Add(t.corners[k] - truth.at(4 * (t.id - b.first_id) + k));
+      }
+      std::printf(
+          "  720p tag36h11, quad_decimate %.0f, %s: %.1f ms, %zu of 20 tags, corner rms %.3f px\n",
+          dec, refine ? "edge-line refined" : "raw", ms, tags.size(), s.rms());
+      EXPECT_GE(tags.size(), 15u);
+      if (refine) {
+        EXPECT_LT(s.rms(), 0.1);
+      }
+    }
   }
 }
 

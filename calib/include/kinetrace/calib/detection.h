@@ -63,6 +63,9 @@ struct DetectionOptions {
   // Fewest corners for a view to count; ≤ 0 means the board-type default: AprilGrid 8 (two tags),
   // ChArUco 6, chessboard all (cols − 1)·(rows − 1).
   int min_corners = 0;
+  // Chessboard: try cv::findChessboardCornersSB first (slower), the classic detector second; by
+  // default the other way round.
+  bool chessboard_sector_based = false;
   // ChArUco only: when set (radial–tangential model), interpolateCornersCharuco projects the
   // corners through a board pose estimated with this camera instead of local homographies.
   const kt::Camera* camera = nullptr;
