@@ -129,22 +129,26 @@ Texture AprilGridTexture(const Board& b, const apriltag_family_t* fam, bool gap_
     const int printed = m.id == swap.first ? swap.second : m.id == swap.second ? swap.first : m.id;
     (*tags)[m.id] = TagCells(fam, printed);
   }
-  const auto markers = b.Markers();
-  const auto gaps = gap_squares ? b.GapSquares() : std::vector<Eigen::Vector2d>{};
+  // Kalibr layout: pitch p = tag_size·(1 + spacing); tag (r, c) at (c·p, r·p); gap squares of
+  // edge g = spacing·tag_size at every gap crossing, including the outer ring, at (c·p − g, r·p −
+  // g) (Board::Markers / GapSquares). Indexed arithmetically for speed.
   const double g = b.tag_size_m * b.tag_spacing;
-  const int n = fam->width_at_border;
+  const double pitch = b.tag_size_m + g;
+  const double size = b.tag_size_m;
+  const int n = fam->width_at_border, rows = b.rows, cols = b.cols, first = b.first_id;
   return [=](double x, double y) -> double {
-    for (const Eigen::Vector2d& s : gaps) {
-      if (x >= s.x() && x < s.x() + g && y >= s.y() && y < s.y() + g) return 0.0;
-    }
-    for (const Board::Marker& m : markers) {
-      const double cx = (x - m.top_left.x()) / m.size_m * n,
-                   cy = (y - m.top_left.y()) / m.size_m * n;
-      if (cx >= 0 && cx < n && cy >= 0 && cy < n) {
-        return (*tags).at(m.id)[static_cast<int>(cy) * n + static_cast<int>(cx)];
-      }
-    }
-    return 1.0;
+    // Shifted so that a pitch period starts with its gap: [0, g) gap, [g, pitch) tag.
+    const double u = x + g, v = y + g;
+    const int i = static_cast<int>(std::floor(u / pitch)),
+              j = static_cast<int>(std::floor(v / pitch));
+    const double fu = u - i * pitch, fv = v - j * pitch;
+    const bool gap_u = fu < g, gap_v = fv < g;
+    if (gap_u && gap_v)
+      return gap_squares && i >= 0 && i <= cols && j >= 0 && j <= rows ? 0.0 : 1.0;
+    if (gap_u || gap_v || i < 0 || j < 0 || i >= cols || j >= rows) return 1.0;
+    const int cx = std::min(n - 1, static_cast<int>((fu - g) / size * n));
+    const int cy = std::min(n - 1, static_cast<int>((fv - g) / size * n));
+    return (*tags).at(first + j * cols + i)[cy * n + cx];
   };
 }
 
@@ -158,19 +162,26 @@ Texture CharucoTexture(const Board& b) {
     (*bits)[m.id] =
         cv::aruco::Dictionary::getBitsFromByteList(dict->bytesList.rowRange(m.id, m.id + 1), ms);
   }
-  const auto markers = b.Markers();
+  // Marker of each white square (r, c), from Board::Markers().
+  std::vector<Board::Marker> in_square(b.rows * b.cols, Board::Marker{-1, {0, 0}, 0});
+  for (const Board::Marker& m : b.Markers()) {
+    const int c = static_cast<int>(m.top_left.x() / b.square_size_m);
+    const int r = static_cast<int>(m.top_left.y() / b.square_size_m);
+    in_square[r * b.cols + c] = m;
+  }
+  const double width = b.Width(), height = b.Height(), sq = b.square_size_m;
+  const int cols = b.cols;
   return [=](double x, double y) -> double {
-    if (x < 0 || y < 0 || x >= b.Width() || y >= b.Height()) return 1.0;
-    const int c = static_cast<int>(x / b.square_size_m), r = static_cast<int>(y / b.square_size_m);
+    if (x < 0 || y < 0 || x >= width || y >= height) return 1.0;
+    const int c = static_cast<int>(x / sq), r = static_cast<int>(y / sq);
     if ((r + c) % 2 == 0) return 0.0;
-    for (const Board::Marker& m : markers) {
-      const double cx = (x - m.top_left.x()) / m.size_m * (ms + 2);
-      const double cy = (y - m.top_left.y()) / m.size_m * (ms + 2);
-      if (cx >= 0 && cx < ms + 2 && cy >= 0 && cy < ms + 2) {
-        const int ix = static_cast<int>(cx) - 1, iy = static_cast<int>(cy) - 1;
-        if (ix < 0 || iy < 0 || ix >= ms || iy >= ms) return 0.0;
-        return (*bits).at(m.id).at<std::uint8_t>(iy, ix) ? 1.0 : 0.0;
-      }
+    const Board::Marker& m = in_square[r * cols + c];
+    const double cx = (x - m.top_left.x()) / m.size_m * (ms + 2);
+    const double cy = (y - m.top_left.y()) / m.size_m * (ms + 2);
+    if (cx >= 0 && cx < ms + 2 && cy >= 0 && cy < ms + 2) {
+      const int ix = static_cast<int>(cx) - 1, iy = static_cast<int>(cy) - 1;
+      if (ix < 0 || iy < 0 || ix >= ms || iy >= ms) return 0.0;
+      return (*bits).at(m.id).at<std::uint8_t>(iy, ix) ? 1.0 : 0.0;
     }
     return 1.0;
   };

@@ -4,10 +4,15 @@
 // is the centre of the top-left pixel, so the image spans [−0.5, width − 0.5] × [−0.5, height −
 // 0.5]. The detectors underneath use other conventions and are converted here:
 //   * libapriltag 3.3 reports corners with (0, 0) at the top-left corner of the first pixel
-//     (+0.5 px in both axes, measured with quad_decimate 1 and refine_edges off); its corner order
-//     p[0..3] is bottom-left, bottom-right, top-right, top-left of the upright tag, so our corner k
-//     is libapriltag's p[3 − k] − (0.5, 0.5).
-//   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off; they are shifted back.
+//     (+0.5 px in both axes with quad_decimate 1 and refine_edges off); its corner order p[0..3]
+//     is bottom-left, bottom-right, top-right, top-left of the upright tag, so our corner k is
+//     libapriltag's p[3 − k] − (0.5, 0.5). Its raw corners keep a blur-dependent bias on top
+//     (measured offsets +0.437 / +0.466 / +0.484 px for blur σ 0 / 0.8 / 1.5 px), which the
+//     default full-resolution refinement (RefineTagCorners) removes (bias < 0.001 px, RMS
+//     0.06 → 0.01 px on 160 px tags; with quad_decimate 2 on a 720p frame, RMS 0.60 → 0.04 px).
+//   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off (measured +0.502,
+//     +0.497), with or without a camera matrix; they are shifted back.
+//   * findChessboardCorners / findChessboardCornersSB and cornerSubPix use OpenCV's convention.
 // Tests on supersampled synthetic images with corners at known coordinates prove each conversion
 // (tests/calib/detection_test.cc).
 #pragma once
@@ -38,15 +43,16 @@ struct BoardObservation {
 };
 
 struct DetectionOptions {
-  // libapriltag quad decimation (≥ 1; 2 is ≈ 5× faster but misses small tags). With decimation,
-  // libapriltag's corners mix conventions, so use refine_corners to get full-resolution corners.
+  // libapriltag quad decimation (≥ 1; 2 is 2.5–4× faster but misses small tags). With
+  // decimation libapriltag's corners mix conventions; refine_corners restores full accuracy.
   double quad_decimate = 1.0;
   int nthreads = 1;  // libapriltag worker threads
   // Refine corners at full resolution: AprilGrid tags by edge-line fits (RefineTagCorners; tags
   // found only in the second, dilated pass need it and are dropped without it), chessboards by
   // cv::cornerSubPix. ChArUco corners are always refined by interpolateCornersCharuco. Measured on
   // synthetic boards (blur σ 0.8 px, noise 2 DN): AprilGrid RMS 0.15 → 0.05 px, chessboard
-  // 0.13 → 0.06 px.
+  // 0.13 → 0.045 px; on the real 1088×1920 Pose2Sim checkerboard frames the homography RMS
+  // drops from ≈ 1.1 to ≈ 0.3 px.
   bool refine_corners = true;
   // cv::cornerSubPix half window (the window is 2·h + 1 px wide); 0 = automatic, a tenth of the
   // square (chessboard) or tag (AprilGrid) edge in the image, 2…15 px. Always capped so that the
@@ -76,6 +82,12 @@ struct DetectionOptions {
 // kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
 // (quad_decimate < 1, nthreads < 1, refine_half_window_px < 0), or when the frame's pixel buffer
 // is smaller than width·height.
+//
+// AprilGrid: libapriltag segments the thresholded image, and where Kalibr's gap squares touch a
+// tag's corners diagonally the black regions merge and the tag is lost (only 6–11 of 20 tags on
+// the synthetic test grids). When tags are missing and refine_corners is on, a second pass on the
+// image with white dilated by 1 px (3×3) separates them; those tags are kept only once their
+// corners are refined on the original image. Costs a second libapriltag run.
 //
 // Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in TagDetection::corners; ChArUco
 // OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
