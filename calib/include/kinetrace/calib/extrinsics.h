@@ -1,0 +1,132 @@
+// Extrinsic (multi-camera) calibration from synchronized planar-board observations.
+//
+// Pipeline (deterministic: inputs sorted by (frame, camera), no random numbers):
+//  1. Validation (kt::Error kBadInput naming the camera): every view's camera index must be one
+//     of `intrinsics`, its image size (when given) equal to the camera's, its pixels inside the
+//     image, its ids Board::Corners() ids. Every camera must see the board in at least one view
+//     with `min_corners_per_view` corners, and be connected to the reference camera through
+//     frames seen by two cameras.
+//  2. Per camera-frame board pose by PnP on undistorted normalized points (cv::solvePnP with
+//     SOLVEPNP_IPPE, then cv::solvePnPRefineLM).
+//  3. Camera graph: cameras are nodes; an edge joins two cameras that saw the board in the same
+//     frames, weighted by the number of those frames. Its relative pose is the medoid of the
+//     per-frame relative poses (the one with the least summed rotation-angle + distance to the
+//     others), and its spread is their median deviation from it.
+//  4. Initial camera poses by chaining the edge poses along the maximum spanning tree rooted at
+//     the reference camera; initial board poses from the camera seeing most corners in a frame.
+//  5. One Ceres bundle adjustment of all camera poses (the reference camera fixed: the gauge),
+//     all board poses and optionally the intrinsics, with a robust loss; outlier corners are
+//     dropped with a shrinking threshold (`outlier_thresholds_px`, each followed by a refit),
+//     then a final refit without the robust loss gives the covariance. Metric scale comes from
+//     the board geometry.
+//  6. World frame (see ExtrinsicsOptions::WorldFrame); the final rig and board poses are
+//     expressed in it.
+// num_threads changes only speed: the linear solver (DENSE_SCHUR) is deterministic, and the
+// result for 1 and 2 threads is tested to agree to 1e-9 (rotation, radians; translation, m).
+#pragma once
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/observations.h"
+#include "kinetrace/core/camera.h"
+#include "kinetrace/core/rig.h"
+
+#include <Eigen/Core>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace kt::calib {
+
+struct ExtrinsicsOptions {
+  enum class WorldFrame {
+    // World = the reference camera's frame (camera `reference_camera` gets R = I, t = 0).
+    kCamera,
+    // World = the board frame of frame `world_frame` (x right, y down, z into the board).
+    kBoard,
+    // World from a board lying face up on the floor at frame `world_frame`: origin at the board
+    // origin, X = board x, Y = −board z (up), Z = board y. Right-handed, Y up.
+    kBoardFloorYUp,
+  };
+  WorldFrame world = WorldFrame::kCamera;
+  int reference_camera = 0;  // gauge of the adjustment; world for kCamera
+  int world_frame = -1;      // frame index for kBoard / kBoardFloorYUp (must be solved)
+
+  // When false (default) the intrinsics are held fixed; when true they are refined jointly
+  // (fx, fy, cx, cy and every distortion coefficient; skew stays fixed).
+  bool refine_intrinsics = false;
+
+  enum class Loss { kNone, kHuber, kCauchy };
+  Loss loss = Loss::kHuber;
+  double loss_scale_px = 1.0;
+  // Rejection rounds: after each robust solve, corners with residual norm above the next
+  // threshold are dropped and the problem is solved again.
+  std::vector<double> outlier_thresholds_px = {10.0, 5.0, 3.0};
+  int min_corners_per_view = 6;
+
+  int max_iterations = 200;
+  int num_threads = 1;
+
+  // Verdict thresholds.
+  double max_rms_px = 1.0;    // overall or per-camera RMS above → "high residual"
+  int min_shared_frames = 3;  // a spanning-tree edge with fewer → "weak link"
+};
+
+struct ExtrinsicsCameraReport {
+  std::string name;
+  double rms_px = 0.0;   // RMS residual norm of its inlier corners
+  int observations = 0;  // inlier corners
+  int rejected = 0;      // outlier corners dropped
+  int views = 0;         // frames in which it saw the board (used)
+  // Standard deviations from the final covariance, relative to the reference camera (which
+  // has 0): total rotation uncertainty √(trace Σ_ω) in degrees, and the camera centre per world
+  // axis in mm.
+  double rotation_stddev_deg = 0.0;
+  Eigen::Vector3d position_stddev_mm = Eigen::Vector3d::Zero();
+};
+
+struct CameraGraphEdge {
+  int camera_a = 0;  // camera_a < camera_b
+  int camera_b = 0;
+  int shared_frames = 0;
+  double rotation_spread_deg = 0.0;  // median deviation of per-frame relative poses
+  double translation_spread_mm = 0.0;
+  bool in_spanning_tree = false;
+};
+
+struct BoardPose {
+  int frame = 0;
+  // Board → world: X_world = rotation · X_board + translation (metres).
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();
+};
+
+struct ExtrinsicsResult {
+  Rig rig;  // cameras in input order, with poses in the world frame
+  std::vector<ExtrinsicsCameraReport> cameras;
+  std::vector<CameraGraphEdge> graph;  // ordered by (camera_a, camera_b)
+  std::vector<BoardPose> board_poses;  // ordered by frame
+  double rms_px = 0.0;
+  double initial_rms_px = 0.0;  // at the initial estimate, over all corners
+  int observations = 0;
+  int rejected = 0;
+  CalibrationVerdict verdict;
+};
+
+// Calibrates the rig's extrinsics (see the file comment). `intrinsics[i]` is camera i (name,
+// image size — required —, K, distortion; its pose is ignored). Throws kt::Error (kBadInput)
+// naming the camera for: a camera that never sees the board, a camera not connected to the
+// reference camera, observations that do not match its image size; (kUsage) for invalid
+// options (reference camera out of range, world frame not solved).
+ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camera>& intrinsics,
+                                     const std::vector<ViewObservation>& views,
+                                     const ExtrinsicsOptions& options = {});
+
+// Linear (DLT) triangulation of one point from ≥ 2 calibrated cameras: pixels are undistorted to
+// normalized coordinates, then the homogeneous least-squares solution of the stacked
+// x·P₃ − P₁, y·P₃ − P₂ rows (P = [R | t]) is taken. std::nullopt when fewer than two pixels can
+// be undistorted or the point lies at infinity. `cameras` and `pixels` have equal length.
+std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<const Camera*>& cameras,
+                                              const std::vector<Eigen::Vector2d>& pixels);
+
+}  // namespace kt::calib

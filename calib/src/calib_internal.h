@@ -1,0 +1,84 @@
+// Shared pieces of intrinsic and extrinsic calibration (private to kinetrace::calib).
+#pragma once
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/observations.h"
+#include "kinetrace/core/camera.h"
+
+#include <ceres/rotation.h>
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+namespace kt::calib::internal {
+
+// Residual of one board corner: observed pixel − projection of the board point through
+//   board pose (angle-axis + translation, board → reference frame),
+//   camera pose (Eigen quaternion x y z w + translation, reference → camera),
+//   intrinsics [fx, fy, cx, cy] (skew 0; with aspect > 0, fy = aspect · fx and intr[1] unused)
+//   and 8 distortion slots of which the first `count` are used.
+struct BoardCornerCost {
+  BoardCornerCost(const Eigen::Vector2d& observed, const Eigen::Vector3d& board_point,
+                  DistortionModel model, int count, double aspect)
+      : observed(observed), board_point(board_point), model(model), count(count), aspect(aspect) {}
+
+  template <typename T>
+  bool operator()(const T* cam_q, const T* cam_t, const T* board_pose, const T* intr, const T* dist,
+                  T* residual) const {
+    const T Xb[3] = {T(board_point.x()), T(board_point.y()), T(board_point.z())};
+    T Xr[3];
+    ceres::AngleAxisRotatePoint(board_pose, Xb, Xr);
+    for (int k = 0; k < 3; ++k) Xr[k] += board_pose[3 + k];
+    const Eigen::Map<const Eigen::Quaternion<T>> q(cam_q);
+    const Eigen::Matrix<T, 3, 1> Xc = q * Eigen::Matrix<T, 3, 1>(Xr[0], Xr[1], Xr[2]) +
+                                      Eigen::Matrix<T, 3, 1>(cam_t[0], cam_t[1], cam_t[2]);
+    const T k5[5] = {intr[0], aspect > 0.0 ? intr[0] * T(aspect) : intr[1], intr[2], intr[3],
+                     T(0.0)};
+    T pixel[2];
+    if (!ProjectCameraPoint(k5, model, dist, count, Xc.data(), pixel)) return false;
+    residual[0] = pixel[0] - T(observed.x());
+    residual[1] = pixel[1] - T(observed.y());
+    return true;
+  }
+
+  Eigen::Vector2d observed;
+  Eigen::Vector3d board_point;
+  DistortionModel model;
+  int count;
+  double aspect;
+};
+
+// A rigid transform X_out = R·X_in + t.
+struct Pose {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+
+  Pose Inverse() const { return {R.transpose(), -(R.transpose() * t)}; }
+  Pose operator*(const Pose& o) const { return {R * o.R, R * o.t + t}; }
+};
+
+// Angle-axis + translation (6 values) ↔ Pose.
+Pose PoseFromArray(const double* p);
+void PoseToArray(const Pose& pose, double* p);
+
+// The rotation angle (radians) of R_a·R_bᵀ.
+double RotationAngleBetween(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b);
+
+// Id → board position of every corner.
+std::unordered_map<int, Eigen::Vector3d> CornerMap(const Board& board);
+
+// Checks one view against the corner map and the image size (throws kt::Error kBadInput naming
+// `camera_name` and the frame).
+void ValidateView(const ViewObservation& view, const std::unordered_map<int, Eigen::Vector3d>& map,
+                  int width, int height, const std::string& camera_name);
+
+// Root mean square of the residual norms (0 for none).
+double Rms(double sum_squared, int count);
+
+// "1.23" style formatting for reasons.
+std::string Fixed(double value, int decimals);
+
+}  // namespace kt::calib::internal

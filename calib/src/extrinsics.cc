@@ -1,0 +1,557 @@
+#include "kinetrace/calib/extrinsics.h"
+
+#include "calib_internal.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/rotation.h"
+
+#include <ceres/ceres.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <memory>
+#include <numeric>
+#include <set>
+
+namespace kt::calib {
+namespace {
+
+using internal::Pose;
+constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+
+// One usable view: the corners with a valid undistortion and its PnP board pose.
+struct Obs {
+  int camera = 0;
+  int frame = 0;
+  std::vector<int> ids;
+  std::vector<Eigen::Vector3d> object;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<char> inlier;
+  Pose cam_from_board;
+};
+
+std::string Name(const std::vector<Camera>& cams, int c) {
+  return cams[c].name().empty() ? "#" + std::to_string(c) : cams[c].name();
+}
+
+// PnP on undistorted normalized points; false when it fails.
+bool SolveBoardPose(const Camera& cam, Obs* obs) {
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  for (std::size_t i = 0; i < obs->object.size(); ++i) {
+    const auto n = cam.Undistort(obs->pixels[i]);
+    if (!n) continue;
+    object.emplace_back(obs->object[i].x(), obs->object[i].y(), obs->object[i].z());
+    image.emplace_back(n->x(), n->y());
+  }
+  if (object.size() < 4) return false;
+  cv::Mat rvec, tvec;
+  const cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
+  try {
+    if (!cv::solvePnP(object, image, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
+      return false;
+    }
+    cv::solvePnPRefineLM(object, image, K, cv::noArray(), rvec, tvec);
+  } catch (const cv::Exception&) {
+    return false;
+  }
+  double p[6];
+  for (int k = 0; k < 3; ++k) {
+    p[k] = rvec.at<double>(k);
+    p[3 + k] = tvec.at<double>(k);
+  }
+  for (double v : p) {
+    if (!std::isfinite(v)) return false;
+  }
+  if (!(p[5] > 0.0)) return false;
+  obs->cam_from_board = internal::PoseFromArray(p);
+  return true;
+}
+
+// The per-frame relative pose closest to all others (see the header), and the spreads.
+Pose Medoid(const std::vector<Pose>& poses, double* rot_spread_deg, double* trans_spread_mm) {
+  std::size_t best = 0;
+  double best_cost = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    const double scale = std::max(poses[i].t.norm(), 1e-9);
+    double cost = 0.0;
+    for (std::size_t j = 0; j < poses.size(); ++j) {
+      cost += internal::RotationAngleBetween(poses[i].R, poses[j].R) +
+              (poses[i].t - poses[j].t).norm() / scale;
+    }
+    if (cost < best_cost) {
+      best_cost = cost;
+      best = i;
+    }
+  }
+  std::vector<double> angles, dists;
+  for (const Pose& p : poses) {
+    angles.push_back(internal::RotationAngleBetween(poses[best].R, p.R));
+    dists.push_back((poses[best].t - p.t).norm());
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const std::size_t m = v.size() / 2;
+    return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+  };
+  *rot_spread_deg = median(angles) * kRadToDeg;
+  *trans_spread_mm = median(dists) * 1000.0;
+  return poses[best];
+}
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d S;
+  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return S;
+}
+
+void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams) {
+  if (cams.empty()) throw Error::Usage("CalibrateExtrinsics: no cameras given");
+  if (o.reference_camera < 0 || o.reference_camera >= static_cast<int>(cams.size())) {
+    throw Error::Usage("CalibrateExtrinsics: reference camera " +
+                       std::to_string(o.reference_camera) + " out of range (" +
+                       std::to_string(cams.size()) + " cameras)");
+  }
+  if (o.loss != ExtrinsicsOptions::Loss::kNone && !(o.loss_scale_px > 0.0)) {
+    throw Error::Usage("CalibrateExtrinsics: loss_scale_px must be positive");
+  }
+  for (double t : o.outlier_thresholds_px) {
+    if (!(t > 0.0)) throw Error::Usage("CalibrateExtrinsics: outlier thresholds must be positive");
+  }
+  if (o.max_iterations < 1 || o.num_threads < 1 || o.min_corners_per_view < 4) {
+    throw Error::Usage(
+        "CalibrateExtrinsics: max_iterations, num_threads ≥ 1 and min_corners_per_view ≥ 4");
+  }
+  for (std::size_t c = 0; c < cams.size(); ++c) {
+    if (cams[c].width() <= 0 || cams[c].height() <= 0) {
+      throw Error::BadInput(
+          {}, "camera " + Name(cams, static_cast<int>(c)) + ": the intrinsics have no image size");
+    }
+  }
+}
+
+}  // namespace
+
+ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camera>& intrinsics,
+                                     const std::vector<ViewObservation>& views,
+                                     const ExtrinsicsOptions& o) {
+  ValidateOptions(o, intrinsics);
+  board.Validate();
+  const auto map = internal::CornerMap(board);
+  const int ncam = static_cast<int>(intrinsics.size());
+  const int ref = o.reference_camera;
+
+  // 1. Validation, in (frame, camera) order.
+  std::vector<std::size_t> order(views.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return std::pair(views[a].frame, views[a].camera) < std::pair(views[b].frame, views[b].camera);
+  });
+  std::vector<Obs> obs;
+  std::vector<int> raw_views(ncam, 0);
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const ViewObservation& v = views[order[k]];
+    if (v.camera < 0 || v.camera >= ncam) {
+      throw Error::BadInput({}, "frame " + std::to_string(v.frame) + ": camera index " +
+                                    std::to_string(v.camera) + " out of range (" +
+                                    std::to_string(ncam) + " cameras)");
+    }
+    if (k > 0 && views[order[k - 1]].frame == v.frame && views[order[k - 1]].camera == v.camera) {
+      throw Error::BadInput({}, "camera " + Name(intrinsics, v.camera) + ", frame " +
+                                    std::to_string(v.frame) + ": two views of the same frame");
+    }
+    const Camera& cam = intrinsics[v.camera];
+    internal::ValidateView(v, map, cam.width(), cam.height(), Name(intrinsics, v.camera));
+    if (static_cast<int>(v.corner_ids.size()) < o.min_corners_per_view) continue;
+    ++raw_views[v.camera];
+    // 2. PnP.
+    Obs ob;
+    ob.camera = v.camera;
+    ob.frame = v.frame;
+    ob.ids = v.corner_ids;
+    ob.pixels = v.pixels;
+    for (int id : v.corner_ids) ob.object.push_back(map.at(id));
+    ob.inlier.assign(ob.ids.size(), 1);
+    if (SolveBoardPose(cam, &ob)) obs.push_back(std::move(ob));
+  }
+  std::vector<int> cam_views(ncam, 0);
+  for (const Obs& ob : obs) ++cam_views[ob.camera];
+  for (int c = 0; c < ncam; ++c) {
+    if (cam_views[c] == 0) {
+      throw Error::BadInput({}, "camera " + Name(intrinsics, c) + " never sees the board" +
+                                    (raw_views[c] > 0 ? " with a solvable pose" : "") +
+                                    " (no view with ≥ " + std::to_string(o.min_corners_per_view) +
+                                    " corners)");
+    }
+  }
+
+  // 3. Camera graph.
+  std::map<int, std::vector<int>> frames;  // frame → obs indices (camera order)
+  for (std::size_t i = 0; i < obs.size(); ++i) frames[obs[i].frame].push_back(static_cast<int>(i));
+  std::map<std::pair<int, int>, std::vector<Pose>> rel;  // (a, b) → poses b → a
+  for (const auto& [frame, list] : frames) {
+    for (std::size_t x = 0; x < list.size(); ++x) {
+      for (std::size_t y = x + 1; y < list.size(); ++y) {
+        const Obs& a = obs[list[x]];
+        const Obs& b = obs[list[y]];
+        rel[{a.camera, b.camera}].push_back(a.cam_from_board * b.cam_from_board.Inverse());
+      }
+    }
+  }
+  ExtrinsicsResult result;
+  std::map<std::pair<int, int>, Pose> edge_pose;
+  std::map<std::pair<int, int>, std::size_t> edge_index;
+  for (const auto& [key, poses] : rel) {
+    CameraGraphEdge e;
+    e.camera_a = key.first;
+    e.camera_b = key.second;
+    e.shared_frames = static_cast<int>(poses.size());
+    edge_pose[key] = Medoid(poses, &e.rotation_spread_deg, &e.translation_spread_mm);
+    edge_index[key] = result.graph.size();
+    result.graph.push_back(e);
+  }
+
+  // 4. Maximum spanning tree (Prim) from the reference camera.
+  std::vector<Pose> cam_from_ref(ncam);
+  std::vector<char> in_tree(ncam, 0);
+  in_tree[ref] = 1;
+  for (int added = 1; added < ncam; ++added) {
+    int best_w = 0;
+    std::pair<int, int> best_key{-1, -1};
+    for (const auto& e : result.graph) {
+      if (in_tree[e.camera_a] == in_tree[e.camera_b]) continue;
+      if (e.shared_frames > best_w) {
+        best_w = e.shared_frames;
+        best_key = {e.camera_a, e.camera_b};
+      }
+    }
+    if (best_w == 0) break;
+    const Pose& ab = edge_pose[best_key];  // X_a = ab · X_b
+    if (in_tree[best_key.first]) {
+      cam_from_ref[best_key.second] = ab.Inverse() * cam_from_ref[best_key.first];
+      in_tree[best_key.second] = 1;
+    } else {
+      cam_from_ref[best_key.first] = ab * cam_from_ref[best_key.second];
+      in_tree[best_key.first] = 1;
+    }
+    result.graph[edge_index[best_key]].in_spanning_tree = true;
+  }
+  for (int c = 0; c < ncam; ++c) {
+    if (!in_tree[c]) {
+      throw Error::BadInput({}, "camera " + Name(intrinsics, c) +
+                                    " is not connected to reference camera " +
+                                    Name(intrinsics, ref) +
+                                    ": it never sees the board in the same frame as a connected "
+                                    "camera");
+    }
+  }
+
+  // Initial board poses: from the camera seeing most corners in each frame.
+  std::map<int, std::array<double, 6>> board_param;
+  for (const auto& [frame, list] : frames) {
+    int best = list.front();
+    for (int i : list) {
+      if (obs[i].ids.size() > obs[best].ids.size()) best = i;
+    }
+    const Pose ref_from_board = cam_from_ref[obs[best].camera].Inverse() * obs[best].cam_from_board;
+    internal::PoseToArray(ref_from_board, board_param[frame].data());
+  }
+
+  // Parameter blocks.
+  std::vector<std::array<double, 4>> cam_q(ncam);
+  std::vector<std::array<double, 3>> cam_t(ncam);
+  std::vector<std::array<double, 4>> intr(ncam);
+  std::vector<std::array<double, 8>> dist(ncam);
+  for (int c = 0; c < ncam; ++c) {
+    const Eigen::Quaterniond q(cam_from_ref[c].R);
+    cam_q[c] = {q.x(), q.y(), q.z(), q.w()};
+    for (int k = 0; k < 3; ++k) cam_t[c][k] = cam_from_ref[c].t[k];
+    const Camera& cam = intrinsics[c];
+    if (std::abs(cam.skew()) > 0.0) {
+      throw Error::BadInput(
+          {}, "camera " + Name(intrinsics, c) + ": intrinsics with skew are not supported");
+    }
+    intr[c] = {cam.fx(), cam.fy(), cam.cx(), cam.cy()};
+    dist[c].fill(0.0);
+    std::copy(cam.distortion().begin(), cam.distortion().end(), dist[c].begin());
+  }
+
+  auto residual_of = [&](const Obs& ob, std::size_t i) {
+    const Camera& cam = intrinsics[ob.camera];
+    const internal::BoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(),
+                                         static_cast<int>(cam.distortion().size()), 0.0);
+    double r[2] = {std::numeric_limits<double>::infinity(),
+                   std::numeric_limits<double>::infinity()};
+    cost(cam_q[ob.camera].data(), cam_t[ob.camera].data(), board_param.at(ob.frame).data(),
+         intr[ob.camera].data(), dist[ob.camera].data(), r);
+    return Eigen::Vector2d(r[0], r[1]);
+  };
+  auto total_ss = [&](int* count) {
+    double ss = 0.0;
+    *count = 0;
+    for (const Obs& ob : obs) {
+      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+        if (!ob.inlier[i]) continue;
+        ss += residual_of(ob, i).squaredNorm();
+        ++*count;
+      }
+    }
+    return ss;
+  };
+  {
+    int n = 0;
+    const double ss = total_ss(&n);
+    result.initial_rms_px = internal::Rms(ss, n);
+  }
+
+  // 5. Bundle adjustment rounds.
+  auto solve = [&](bool robust, ceres::Problem* problem) {
+    std::set<int> used_cams, used_frames;
+    for (const Obs& ob : obs) {
+      const Camera& cam = intrinsics[ob.camera];
+      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+        if (!ob.inlier[i]) continue;
+        auto* cost = new ceres::AutoDiffCostFunction<internal::BoardCornerCost, 2, 4, 3, 6, 4, 8>(
+            new internal::BoardCornerCost(ob.pixels[i], ob.object[i], cam.model(),
+                                          static_cast<int>(cam.distortion().size()), 0.0));
+        ceres::LossFunction* loss = nullptr;
+        if (robust && o.loss == ExtrinsicsOptions::Loss::kHuber) {
+          loss = new ceres::HuberLoss(o.loss_scale_px);
+        } else if (robust && o.loss == ExtrinsicsOptions::Loss::kCauchy) {
+          loss = new ceres::CauchyLoss(o.loss_scale_px);
+        }
+        problem->AddResidualBlock(cost, loss, cam_q[ob.camera].data(), cam_t[ob.camera].data(),
+                                  board_param.at(ob.frame).data(), intr[ob.camera].data(),
+                                  dist[ob.camera].data());
+        used_cams.insert(ob.camera);
+        used_frames.insert(ob.frame);
+      }
+    }
+    auto* ordering = new ceres::ParameterBlockOrdering;
+    for (int f : used_frames) ordering->AddElementToGroup(board_param.at(f).data(), 0);
+    for (int c : used_cams) {
+      problem->SetManifold(cam_q[c].data(), new ceres::EigenQuaternionManifold);
+      if (c == ref) {
+        problem->SetParameterBlockConstant(cam_q[c].data());
+        problem->SetParameterBlockConstant(cam_t[c].data());
+      }
+      const int count = static_cast<int>(intrinsics[c].distortion().size());
+      if (o.refine_intrinsics) {
+        std::vector<int> fixed;
+        for (int k = count; k < 8; ++k) fixed.push_back(k);
+        if (!fixed.empty())
+          problem->SetManifold(dist[c].data(), new ceres::SubsetManifold(8, fixed));
+      } else {
+        problem->SetParameterBlockConstant(intr[c].data());
+        problem->SetParameterBlockConstant(dist[c].data());
+      }
+      for (double* p : {cam_q[c].data(), cam_t[c].data(), intr[c].data(), dist[c].data()}) {
+        ordering->AddElementToGroup(p, 1);
+      }
+    }
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_SCHUR;
+    so.linear_solver_ordering.reset(ordering);
+    so.max_num_iterations = o.max_iterations;
+    so.num_threads = o.num_threads;
+    so.function_tolerance = 1e-12;
+    so.gradient_tolerance = 1e-14;
+    so.parameter_tolerance = 1e-12;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, problem, &summary);
+    if (!summary.IsSolutionUsable()) {
+      throw Error::BadInput({}, "extrinsic bundle adjustment failed: " + summary.message);
+    }
+  };
+
+  for (double threshold : o.outlier_thresholds_px) {
+    ceres::Problem problem;
+    solve(o.loss != ExtrinsicsOptions::Loss::kNone, &problem);
+    for (Obs& ob : obs) {
+      int left = 0;
+      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+        if (ob.inlier[i] && residual_of(ob, i).norm() > threshold) ob.inlier[i] = 0;
+        left += ob.inlier[i];
+      }
+      if (left < o.min_corners_per_view) std::fill(ob.inlier.begin(), ob.inlier.end(), 0);
+    }
+  }
+  ceres::Problem problem;
+  solve(false, &problem);
+
+  // Reports.
+  result.cameras.resize(ncam);
+  std::vector<double> cam_ss(ncam, 0.0);
+  double ss = 0.0;
+  for (const Obs& ob : obs) {
+    ExtrinsicsCameraReport& rep = result.cameras[ob.camera];
+    int used = 0;
+    for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+      if (!ob.inlier[i]) {
+        ++rep.rejected;
+        continue;
+      }
+      const double e = residual_of(ob, i).squaredNorm();
+      cam_ss[ob.camera] += e;
+      ++used;
+    }
+    rep.observations += used;
+    rep.views += used > 0 ? 1 : 0;
+  }
+  for (int c = 0; c < ncam; ++c) {
+    ExtrinsicsCameraReport& rep = result.cameras[c];
+    rep.name = intrinsics[c].name();
+    rep.rms_px = internal::Rms(cam_ss[c], rep.observations);
+    result.observations += rep.observations;
+    result.rejected += rep.rejected;
+    ss += cam_ss[c];
+    if (rep.views == 0) {
+      throw Error::BadInput(
+          {}, "camera " + Name(intrinsics, c) + ": every observation was rejected as an outlier");
+    }
+  }
+  result.rms_px = internal::Rms(ss, result.observations);
+
+  // 6. World frame.
+  Pose world_from_ref;
+  if (o.world != ExtrinsicsOptions::WorldFrame::kCamera) {
+    const auto it = board_param.find(o.world_frame);
+    bool solved = it != board_param.end() && problem.HasParameterBlock(it->second.data());
+    if (!solved) {
+      throw Error::Usage("CalibrateExtrinsics: world frame " + std::to_string(o.world_frame) +
+                         " has no solved board pose");
+    }
+    world_from_ref = internal::PoseFromArray(it->second.data()).Inverse();
+    if (o.world == ExtrinsicsOptions::WorldFrame::kBoardFloorYUp) {
+      Pose floor;
+      floor.R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+      world_from_ref = floor * world_from_ref;
+    }
+  }
+  const Pose ref_from_world = world_from_ref.Inverse();
+  std::vector<Camera> out = intrinsics;
+  for (int c = 0; c < ncam; ++c) {
+    Pose cr;
+    cr.R = Eigen::Quaterniond(cam_q[c][3], cam_q[c][0], cam_q[c][1], cam_q[c][2])
+               .normalized()
+               .toRotationMatrix();
+    cr.t = Eigen::Vector3d(cam_t[c][0], cam_t[c][1], cam_t[c][2]);
+    const Pose cw = cr * ref_from_world;
+    out[c].set_intrinsics(intr[c][0], intr[c][1], intr[c][2], intr[c][3], 0.0);
+    out[c].set_distortion(
+        intrinsics[c].model(),
+        std::vector<double>(dist[c].begin(), dist[c].begin() + intrinsics[c].distortion().size()));
+    out[c].set_pose(cw.R, cw.t);
+  }
+  result.rig = Rig(std::move(out));
+  for (const auto& [frame, p] : board_param) {
+    if (!problem.HasParameterBlock(p.data())) continue;
+    const Pose wb = world_from_ref * internal::PoseFromArray(p.data());
+    result.board_poses.push_back({frame, wb.R, wb.t});
+  }
+
+  // Covariance of the camera poses.
+  int free_params = 6 * (ncam - 1) + 6 * static_cast<int>(result.board_poses.size());
+  if (o.refine_intrinsics) {
+    for (int c = 0; c < ncam; ++c) {
+      free_params += 4 + static_cast<int>(intrinsics[c].distortion().size());
+    }
+  }
+  const int n = 2 * result.observations;
+  bool cov_ok = n > free_params;
+  if (cov_ok && ncam > 1) {
+    const double sigma2 = ss / (n - free_params);
+    ceres::Covariance::Options co;
+    co.num_threads = o.num_threads;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double*, const double*>> blocks;
+    for (int c = 0; c < ncam; ++c) {
+      if (c == ref) continue;
+      blocks.push_back({cam_q[c].data(), cam_q[c].data()});
+      blocks.push_back({cam_q[c].data(), cam_t[c].data()});
+      blocks.push_back({cam_t[c].data(), cam_t[c].data()});
+    }
+    cov_ok = cov.Compute(blocks, &problem);
+    for (int c = 0; cov_ok && c < ncam; ++c) {
+      if (c == ref) continue;
+      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> qq, qt, tt;
+      cov.GetCovarianceBlockInTangentSpace(cam_q[c].data(), cam_q[c].data(), qq.data());
+      cov.GetCovarianceBlockInTangentSpace(cam_q[c].data(), cam_t[c].data(), qt.data());
+      cov.GetCovarianceBlockInTangentSpace(cam_t[c].data(), cam_t[c].data(), tt.data());
+      Eigen::Matrix<double, 6, 6> S;
+      S << qq, qt, qt.transpose(), tt;
+      S *= sigma2;
+      // Tangent δ of the quaternion: rotation vector ω = 2δ (left perturbation).
+      const Eigen::Matrix3d R = result.rig.camera(c).rotation() * world_from_ref.R;  // cam←ref
+      const Eigen::Vector3d t(cam_t[c][0], cam_t[c][1], cam_t[c][2]);
+      ExtrinsicsCameraReport& rep = result.cameras[c];
+      rep.rotation_stddev_deg = std::sqrt(4.0 * S.topLeftCorner<3, 3>().trace()) * kRadToDeg;
+      Eigen::Matrix<double, 3, 6> J;
+      J << -2.0 * R.transpose() * Skew(t), -R.transpose();
+      const Eigen::Matrix3d Sc =
+          world_from_ref.R * (J * S * J.transpose()) * world_from_ref.R.transpose();
+      rep.position_stddev_mm = Sc.diagonal().cwiseMax(0.0).cwiseSqrt() * 1000.0;
+    }
+  }
+  if (!cov_ok) {
+    for (int c = 0; c < ncam; ++c) {
+      if (c == ref) continue;
+      result.cameras[c].rotation_stddev_deg = std::numeric_limits<double>::quiet_NaN();
+      result.cameras[c].position_stddev_mm.setConstant(std::numeric_limits<double>::quiet_NaN());
+    }
+    result.verdict.Fail("pose covariance could not be computed (degenerate configuration)");
+  }
+
+  // Verdict.
+  if (result.rms_px > o.max_rms_px) {
+    result.verdict.Fail("high residual: RMS " + internal::Fixed(result.rms_px, 3) + " px > " +
+                        internal::Fixed(o.max_rms_px, 3) + " px");
+  }
+  for (int c = 0; c < ncam; ++c) {
+    if (result.cameras[c].rms_px > o.max_rms_px) {
+      result.verdict.Fail("camera " + Name(intrinsics, c) + ": high residual: RMS " +
+                          internal::Fixed(result.cameras[c].rms_px, 3) + " px");
+    }
+  }
+  for (const CameraGraphEdge& e : result.graph) {
+    if (e.in_spanning_tree && e.shared_frames < o.min_shared_frames) {
+      result.verdict.Fail("weak link: cameras " + Name(intrinsics, e.camera_a) + " and " +
+                          Name(intrinsics, e.camera_b) + " share only " +
+                          std::to_string(e.shared_frames) + " frames");
+    }
+  }
+  return result;
+}
+
+std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<const Camera*>& cameras,
+                                              const std::vector<Eigen::Vector2d>& pixels) {
+  if (cameras.size() != pixels.size()) {
+    throw Error::Usage("TriangulateDlt: " + std::to_string(cameras.size()) + " cameras but " +
+                       std::to_string(pixels.size()) + " pixels");
+  }
+  Eigen::MatrixXd A(2 * cameras.size(), 4);
+  int rows = 0;
+  for (std::size_t i = 0; i < cameras.size(); ++i) {
+    const auto n = cameras[i]->Undistort(pixels[i]);
+    if (!n) continue;
+    Eigen::Matrix<double, 3, 4> P;
+    P << cameras[i]->rotation(), cameras[i]->translation();
+    A.row(rows++) = n->x() * P.row(2) - P.row(0);
+    A.row(rows++) = n->y() * P.row(2) - P.row(1);
+  }
+  if (rows < 4) return std::nullopt;
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A.topRows(rows), Eigen::ComputeFullV);
+  const Eigen::Vector4d X = svd.matrixV().col(3);
+  if (!(std::abs(X[3]) > 1e-12 * X.head<3>().norm()) || !X.allFinite()) return std::nullopt;
+  return X.head<3>() / X[3];
+}
+
+}  // namespace kt::calib

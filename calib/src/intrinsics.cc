@@ -1,0 +1,534 @@
+#include "kinetrace/calib/intrinsics.h"
+
+#include "calib_internal.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/rotation.h"
+
+#include <ceres/ceres.h>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include <Eigen/Eigenvalues>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <memory>
+
+namespace kt::calib {
+namespace {
+
+using internal::Pose;
+
+// A view that passed validation, with what screening and selection need.
+struct Candidate {
+  int input = 0;  // index of the input view
+  std::vector<Eigen::Vector3d> object;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<int> ids;
+  std::array<Eigen::Vector2d, 4> outline;  // board rectangle mapped through the homography
+  Eigen::Matrix<double, 8, 1> shape;       // outline relative to its centroid, unit RMS radius
+  std::vector<int> cells;                  // sorted coverage cells of its corners
+};
+
+int CellOf(const Eigen::Vector2d& p, int width, int height, int cols, int rows) {
+  const int c = std::clamp(static_cast<int>(std::floor((p.x() + 0.5) / width * cols)), 0, cols - 1);
+  const int r =
+      std::clamp(static_cast<int>(std::floor((p.y() + 0.5) / height * rows)), 0, rows - 1);
+  return r * cols + c;
+}
+
+// Screens one view; returns the reason it is unusable, or an empty string (and fills `cand`).
+std::string Screen(const Board& board, const IntrinsicsOptions& o, int width, int height,
+                   Candidate* cand) {
+  const int n = static_cast<int>(cand->object.size());
+  if (n < std::max(o.min_corners_per_view, 4)) {
+    return "too few corners: " + std::to_string(n);
+  }
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& p : cand->object) mean += p.head<2>();
+  mean /= n;
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (const auto& p : cand->object) {
+    const Eigen::Vector2d d = p.head<2>() - mean;
+    cov += d * d.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov / n);
+  const double small = std::sqrt(std::max(eig.eigenvalues()[0], 0.0));
+  const double large = std::sqrt(std::max(eig.eigenvalues()[1], 0.0));
+  if (!(large > 0.0) || small < o.min_spread_ratio * large) return "near-collinear corners";
+
+  std::vector<cv::Point2d> src(n), dst(n);
+  for (int i = 0; i < n; ++i) {
+    src[i] = {cand->object[i].x(), cand->object[i].y()};
+    dst[i] = {cand->pixels[i].x(), cand->pixels[i].y()};
+  }
+  cv::Mat H;
+  try {
+    H = cv::findHomography(src, dst, 0);
+  } catch (const cv::Exception&) {
+    H.release();
+  }
+  if (H.empty() || H.rows != 3 || H.cols != 3) return "homography failed";
+  Eigen::Matrix3d h;
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) h(r, c) = H.at<double>(r, c);
+  }
+  if (!h.allFinite() || std::abs(h.determinant()) < 1e-12 * std::pow(h.norm(), 3)) {
+    return "homography failed";
+  }
+  const double bw = board.Width(), bh = board.Height();
+  const std::array<Eigen::Vector2d, 4> rect = {Eigen::Vector2d(0, 0), Eigen::Vector2d(bw, 0),
+                                               Eigen::Vector2d(bw, bh), Eigen::Vector2d(0, bh)};
+  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d q = h * rect[k].homogeneous();
+    if (!(std::abs(q.z()) > 1e-12)) return "homography failed";
+    cand->outline[k] = q.hnormalized();
+    centroid += cand->outline[k] / 4.0;
+  }
+  double radius2 = 0.0;
+  for (int k = 0; k < 4; ++k) radius2 += (cand->outline[k] - centroid).squaredNorm() / 4.0;
+  if (!(radius2 > 0.0) || !std::isfinite(radius2)) return "homography failed";
+  for (int k = 0; k < 4; ++k) {
+    cand->shape.segment<2>(2 * k) = (cand->outline[k] - centroid) / std::sqrt(radius2);
+  }
+  for (const auto& p : cand->pixels) {
+    cand->cells.push_back(CellOf(p, width, height, o.coverage_cols, o.coverage_rows));
+  }
+  std::sort(cand->cells.begin(), cand->cells.end());
+  cand->cells.erase(std::unique(cand->cells.begin(), cand->cells.end()), cand->cells.end());
+  return {};
+}
+
+void ValidateOptions(const IntrinsicsOptions& o, int width, int height) {
+  if (width <= 0 || height <= 0) {
+    throw Error::Usage("CalibrateIntrinsics: image size must be positive, got " +
+                       std::to_string(width) + "×" + std::to_string(height));
+  }
+  if (!IsValidDistortionCount(o.model, static_cast<std::size_t>(std::max(o.distortion_count, 0)))) {
+    throw Error::Usage(std::string("CalibrateIntrinsics: ") + std::to_string(o.distortion_count) +
+                       " distortion coefficients are not valid for the " + ToString(o.model) +
+                       " model");
+  }
+  if (o.max_views < 3 || o.coverage_cols < 1 || o.coverage_rows < 1 || o.outlier_factor <= 0 ||
+      o.view_outlier_factor <= 0 || o.max_iterations < 1 || o.num_threads < 1) {
+    throw Error::Usage(
+        "CalibrateIntrinsics: invalid options (max_views ≥ 3, coverage grid ≥ 1, "
+        "positive outlier factors, iterations and threads ≥ 1)");
+  }
+}
+
+// The initial estimate from OpenCV on the selected candidates. Fills intr, dist, poses (6 per
+// view) and returns OpenCV's RMS.
+double InitialEstimate(const std::vector<const Candidate*>& sel, int width, int height,
+                       const IntrinsicsOptions& o, double* intr, double* dist,
+                       std::vector<std::array<double, 6>>* poses) {
+  std::vector<cv::Mat> rvecs, tvecs;
+  cv::Mat K = cv::Mat::eye(3, 3, CV_64F), D;
+  double rms = 0.0;
+  try {
+    if (o.model == DistortionModel::kFisheye) {
+      std::vector<cv::Mat> obj, img;
+      for (const Candidate* c : sel) {
+        cv::Mat ob(1, static_cast<int>(c->object.size()), CV_64FC3);
+        cv::Mat im(1, static_cast<int>(c->pixels.size()), CV_64FC2);
+        for (std::size_t i = 0; i < c->object.size(); ++i) {
+          ob.at<cv::Vec3d>(0, static_cast<int>(i)) = {c->object[i].x(), c->object[i].y(), 0.0};
+          im.at<cv::Vec2d>(0, static_cast<int>(i)) = {c->pixels[i].x(), c->pixels[i].y()};
+        }
+        obj.push_back(ob);
+        img.push_back(im);
+      }
+      int flags = cv::fisheye::CALIB_RECOMPUTE_EXTRINSIC | cv::fisheye::CALIB_FIX_SKEW;
+      if (o.fix_principal_point) {
+        flags |= cv::fisheye::CALIB_FIX_PRINCIPAL_POINT | cv::fisheye::CALIB_USE_INTRINSIC_GUESS;
+        K.at<double>(0, 0) = K.at<double>(1, 1) = 0.5 * std::max(width, height);
+        K.at<double>(0, 2) = 0.5 * (width - 1);
+        K.at<double>(1, 2) = 0.5 * (height - 1);
+      }
+      D = cv::Mat::zeros(4, 1, CV_64F);
+      rms = cv::fisheye::calibrate(
+          obj, img, cv::Size(width, height), K, D, rvecs, tvecs, flags,
+          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
+    } else {
+      std::vector<std::vector<cv::Point3f>> obj;
+      std::vector<std::vector<cv::Point2f>> img;
+      for (const Candidate* c : sel) {
+        auto& ob = obj.emplace_back();
+        auto& im = img.emplace_back();
+        for (std::size_t i = 0; i < c->object.size(); ++i) {
+          ob.emplace_back(static_cast<float>(c->object[i].x()),
+                          static_cast<float>(c->object[i].y()), 0.0f);
+          im.emplace_back(static_cast<float>(c->pixels[i].x()),
+                          static_cast<float>(c->pixels[i].y()));
+        }
+      }
+      int flags = 0;
+      if (o.distortion_count == 4) flags |= cv::CALIB_FIX_K3;
+      if (o.distortion_count == 8) flags |= cv::CALIB_RATIONAL_MODEL;
+      if (o.fix_principal_point) flags |= cv::CALIB_FIX_PRINCIPAL_POINT;
+      if (o.fix_aspect_ratio) flags |= cv::CALIB_FIX_ASPECT_RATIO;
+      rms = cv::calibrateCamera(obj, img, cv::Size(width, height), K, D, rvecs, tvecs, flags);
+    }
+  } catch (const cv::Exception& e) {
+    throw Error::BadInput(
+        {}, "camera " + o.camera_name + ": initial calibration (OpenCV) failed: " + e.what());
+  }
+  intr[0] = K.at<double>(0, 0);
+  intr[1] = K.at<double>(1, 1);
+  intr[2] = o.fix_principal_point ? 0.5 * (width - 1) : K.at<double>(0, 2);
+  intr[3] = o.fix_principal_point ? 0.5 * (height - 1) : K.at<double>(1, 2);
+  if (o.fix_aspect_ratio) intr[1] = intr[0];
+  std::fill(dist, dist + 8, 0.0);
+  D = D.reshape(1, static_cast<int>(D.total()));
+  for (int k = 0; k < o.distortion_count && k < static_cast<int>(D.total()); ++k) {
+    dist[k] = D.at<double>(k);
+  }
+  poses->clear();
+  for (std::size_t v = 0; v < sel.size(); ++v) {
+    std::array<double, 6> p{};
+    cv::Mat r, t;
+    rvecs[v].convertTo(r, CV_64F);
+    tvecs[v].convertTo(t, CV_64F);
+    for (int k = 0; k < 3; ++k) {
+      p[k] = r.at<double>(k);
+      p[3 + k] = t.at<double>(k);
+    }
+    poses->push_back(p);
+  }
+  return rms;
+}
+
+}  // namespace
+
+IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
+                                     const std::vector<ViewObservation>& views,
+                                     const IntrinsicsOptions& o) {
+  ValidateOptions(o, width, height);
+  board.Validate();
+  const auto map = internal::CornerMap(board);
+
+  IntrinsicsResult result;
+  result.views.resize(views.size());
+  int camera_index = o.camera;
+  std::vector<Candidate> candidates;
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    const ViewObservation& v = views[i];
+    IntrinsicsViewReport& rep = result.views[i];
+    rep.camera = v.camera;
+    rep.frame = v.frame;
+    rep.corners = static_cast<int>(v.corner_ids.size());
+    if (o.camera >= 0 && v.camera != o.camera) {
+      rep.reason = "other camera";
+      continue;
+    }
+    if (camera_index < 0) camera_index = v.camera;
+    if (v.camera != camera_index) {
+      throw Error::Usage("CalibrateIntrinsics: views of cameras " + std::to_string(camera_index) +
+                         " and " + std::to_string(v.camera) +
+                         " given; set IntrinsicsOptions::camera to choose one");
+    }
+    internal::ValidateView(v, map, width, height, o.camera_name);
+    Candidate c;
+    c.input = static_cast<int>(i);
+    c.ids = v.corner_ids;
+    c.pixels = v.pixels;
+    for (int id : v.corner_ids) c.object.push_back(map.at(id));
+    rep.reason = Screen(board, o, width, height, &c);
+    if (rep.reason.empty()) candidates.push_back(std::move(c));
+  }
+
+  // Near-duplicates: keep the view with more corners (earlier on ties).
+  std::vector<int> order(candidates.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return candidates[a].object.size() > candidates[b].object.size();
+  });
+  std::vector<int> distinct;
+  for (int i : order) {
+    int dup_of = -1;
+    for (int j : distinct) {
+      double d = 0.0;
+      for (int k = 0; k < 4; ++k) {
+        d = std::max(d, (candidates[i].outline[k] - candidates[j].outline[k]).norm());
+      }
+      if (d < o.duplicate_px) {
+        dup_of = j;
+        break;
+      }
+    }
+    if (dup_of >= 0) {
+      result.views[candidates[i].input].reason =
+          "near-duplicate of frame " + std::to_string(views[candidates[dup_of].input].frame);
+    } else {
+      distinct.push_back(i);
+    }
+  }
+  std::sort(distinct.begin(), distinct.end());
+
+  // Greedy selection for coverage and pose diversity.
+  std::vector<int> selected;
+  if (static_cast<int>(distinct.size()) <= o.max_views) {
+    selected = distinct;
+  } else {
+    std::vector<char> covered(static_cast<std::size_t>(o.coverage_cols * o.coverage_rows), 0);
+    std::vector<char> taken(distinct.size(), 0);
+    while (static_cast<int>(selected.size()) < o.max_views) {
+      double best_score = -1.0;
+      int best = -1;
+      for (std::size_t k = 0; k < distinct.size(); ++k) {
+        if (taken[k]) continue;
+        const Candidate& c = candidates[distinct[k]];
+        int fresh = 0;
+        for (int cell : c.cells) fresh += covered[cell] ? 0 : 1;
+        double nearest = 0.0;
+        if (!selected.empty()) {
+          nearest = std::numeric_limits<double>::infinity();
+          for (int s : selected)
+            nearest = std::min(nearest, (c.shape - candidates[s].shape).norm());
+        }
+        const double score = fresh + o.diversity_weight * nearest;
+        if (score > best_score) {
+          best_score = score;
+          best = static_cast<int>(k);
+        }
+      }
+      taken[best] = 1;
+      selected.push_back(distinct[best]);
+      for (int cell : candidates[distinct[best]].cells) covered[cell] = 1;
+    }
+    for (std::size_t k = 0; k < distinct.size(); ++k) {
+      if (!taken[k]) result.views[candidates[distinct[k]].input].reason = "not selected";
+    }
+    std::sort(selected.begin(), selected.end());
+  }
+  if (selected.size() < 3) {
+    std::string why;
+    for (const auto& rep : result.views) {
+      if (!rep.reason.empty()) {
+        why += "; frame " + std::to_string(rep.frame) + ": " + rep.reason;
+      }
+    }
+    throw Error::BadInput({}, "camera " + o.camera_name + ": too few usable views (" +
+                                  std::to_string(selected.size()) + " of " +
+                                  std::to_string(views.size()) + ", at least 3 needed)" + why);
+  }
+
+  std::vector<const Candidate*> sel;
+  for (int s : selected) sel.push_back(&candidates[s]);
+  double intr[4], dist[8];
+  std::vector<std::array<double, 6>> poses;
+  result.initial_rms_px = InitialEstimate(sel, width, height, o, intr, dist, &poses);
+  const double aspect = o.fix_aspect_ratio ? 1.0 : 0.0;
+
+  // Inlier flags per selected view and corner; view flags.
+  std::vector<std::vector<char>> inlier(sel.size());
+  for (std::size_t v = 0; v < sel.size(); ++v) inlier[v].assign(sel[v]->object.size(), 1);
+  std::vector<char> view_used(sel.size(), 1);
+  std::vector<std::string> view_reason(sel.size());
+  double identity_q[4] = {0.0, 0.0, 0.0, 1.0};
+  double zero_t[3] = {0.0, 0.0, 0.0};
+
+  auto build_and_solve = [&](ceres::Problem* problem) {
+    problem->AddParameterBlock(identity_q, 4);
+    problem->AddParameterBlock(zero_t, 3);
+    problem->SetParameterBlockConstant(identity_q);
+    problem->SetParameterBlockConstant(zero_t);
+    problem->AddParameterBlock(intr, 4);
+    problem->AddParameterBlock(dist, 8);
+    for (std::size_t v = 0; v < sel.size(); ++v) {
+      if (!view_used[v]) continue;
+      for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
+        if (!inlier[v][i]) continue;
+        auto* cost = new ceres::AutoDiffCostFunction<internal::BoardCornerCost, 2, 4, 3, 6, 4, 8>(
+            new internal::BoardCornerCost(sel[v]->pixels[i], sel[v]->object[i], o.model,
+                                          o.distortion_count, aspect));
+        problem->AddResidualBlock(cost, nullptr, identity_q, zero_t, poses[v].data(), intr, dist);
+      }
+    }
+    std::vector<int> fixed_intr;
+    if (o.fix_aspect_ratio) fixed_intr.push_back(1);
+    if (o.fix_principal_point) {
+      fixed_intr.push_back(2);
+      fixed_intr.push_back(3);
+    }
+    if (!fixed_intr.empty()) problem->SetManifold(intr, new ceres::SubsetManifold(4, fixed_intr));
+    std::vector<int> fixed_dist;
+    for (int k = o.distortion_count; k < 8; ++k) fixed_dist.push_back(k);
+    if (!fixed_dist.empty()) problem->SetManifold(dist, new ceres::SubsetManifold(8, fixed_dist));
+
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_SCHUR;
+    so.max_num_iterations = o.max_iterations;
+    so.num_threads = o.num_threads;
+    so.function_tolerance = 1e-12;
+    so.gradient_tolerance = 1e-14;
+    so.parameter_tolerance = 1e-12;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, problem, &summary);
+    if (!summary.IsSolutionUsable()) {
+      throw Error::BadInput(
+          {}, "camera " + o.camera_name + ": intrinsic refinement failed: " + summary.message);
+    }
+  };
+
+  auto residual_of = [&](std::size_t v, std::size_t i) {
+    const internal::BoardCornerCost cost(sel[v]->pixels[i], sel[v]->object[i], o.model,
+                                         o.distortion_count, aspect);
+    double r[2] = {std::numeric_limits<double>::infinity(),
+                   std::numeric_limits<double>::infinity()};
+    cost(identity_q, zero_t, poses[v].data(), intr, dist, r);
+    return Eigen::Vector2d(r[0], r[1]);
+  };
+
+  std::unique_ptr<ceres::Problem> problem;
+  for (int round = 0;; ++round) {
+    problem = std::make_unique<ceres::Problem>();
+    build_and_solve(problem.get());
+    double ss = 0.0;
+    int n = 0;
+    for (std::size_t v = 0; v < sel.size(); ++v) {
+      if (!view_used[v]) continue;
+      for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
+        if (!inlier[v][i]) continue;
+        const double e = residual_of(v, i).squaredNorm();
+        ss += e;
+        ++n;
+      }
+    }
+    const double rms = internal::Rms(ss, n);
+    if (round >= o.max_rejection_rounds) break;
+    bool changed = false;
+    const double threshold = std::max(o.outlier_factor * rms, o.min_outlier_px);
+    int views_left = static_cast<int>(std::count(view_used.begin(), view_used.end(), 1));
+    for (std::size_t v = 0; v < sel.size(); ++v) {
+      if (!view_used[v]) continue;
+      // Corners first, then the view by the RMS of its remaining corners.
+      int left = 0;
+      double left_ss = 0.0;
+      for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
+        if (!inlier[v][i]) continue;
+        const double e = residual_of(v, i).norm();
+        if (e > threshold) {
+          inlier[v][i] = 0;
+          changed = true;
+        } else {
+          ++left;
+          left_ss += e * e;
+        }
+      }
+      const double vrms = internal::Rms(left_ss, left);
+      if (views_left > 3 && vrms > o.view_outlier_factor * rms && vrms > o.min_outlier_px) {
+        view_used[v] = 0;
+        view_reason[v] = "outlier view: RMS " + internal::Fixed(vrms, 2) + " px > " +
+                         internal::Fixed(o.view_outlier_factor, 1) + " × overall " +
+                         internal::Fixed(rms, 2) + " px";
+        --views_left;
+        changed = true;
+      } else if (left < std::max(o.min_corners_per_view, 4) && views_left > 3) {
+        view_used[v] = 0;
+        view_reason[v] = "too few inlier corners: " + std::to_string(left);
+        --views_left;
+        changed = true;
+      }
+    }
+    if (!changed) break;
+  }
+
+  // Results: residuals, per-view RMS, coverage.
+  std::vector<char> covered(static_cast<std::size_t>(o.coverage_cols * o.coverage_rows), 0);
+  double ss = 0.0;
+  for (std::size_t v = 0; v < sel.size(); ++v) {
+    IntrinsicsViewReport& rep = result.views[sel[v]->input];
+    rep.used = view_used[v] != 0;
+    rep.reason = view_reason[v];
+    double vss = 0.0;
+    int vn = 0;
+    for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
+      CornerResidual cr;
+      cr.view = sel[v]->input;
+      cr.corner_id = sel[v]->ids[i];
+      cr.residual = -residual_of(v, i);  // observed − projected
+      cr.inlier = rep.used && inlier[v][i];
+      result.residuals.push_back(cr);
+      if (!rep.used) continue;
+      if (!inlier[v][i]) {
+        ++rep.corners_rejected;
+        ++result.corners_rejected;
+        continue;
+      }
+      vss += cr.residual.squaredNorm();
+      ++vn;
+      covered[CellOf(sel[v]->pixels[i], width, height, o.coverage_cols, o.coverage_rows)] = 1;
+    }
+    if (!rep.used) continue;
+    rep.rms_px = internal::Rms(vss, vn);
+    const Pose pose = internal::PoseFromArray(poses[v].data());
+    rep.board_rotation = pose.R;
+    rep.board_translation = pose.t;
+    ss += vss;
+    result.corners_used += vn;
+    ++result.views_used;
+  }
+  result.rms_px = internal::Rms(ss, result.corners_used);
+  result.coverage = static_cast<double>(std::count(covered.begin(), covered.end(), 1)) /
+                    static_cast<double>(covered.size());
+
+  std::vector<double> coeffs(dist, dist + o.distortion_count);
+  result.camera =
+      Camera(o.camera_name, width, height, intr[0], o.fix_aspect_ratio ? intr[0] : intr[1], intr[2],
+             intr[3], 0.0, o.model, coeffs);
+
+  // Covariance.
+  const int free_intr = 4 - (o.fix_aspect_ratio ? 1 : 0) - (o.fix_principal_point ? 2 : 0);
+  const int p = free_intr + o.distortion_count + 6 * result.views_used;
+  const int n = 2 * result.corners_used;
+  result.stddev.distortion.assign(o.distortion_count, std::numeric_limits<double>::quiet_NaN());
+  result.stddev.fx = result.stddev.fy = result.stddev.cx = result.stddev.cy =
+      std::numeric_limits<double>::quiet_NaN();
+  if (n > p) {
+    const double sigma2 = ss / (n - p);
+    result.sigma_px = std::sqrt(sigma2);
+    ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
+    co.num_threads = o.num_threads;
+    ceres::Covariance cov(co);
+    std::vector<std::pair<const double*, const double*>> blocks = {{intr, intr}, {dist, dist}};
+    if (cov.Compute(blocks, problem.get())) {
+      double ci[16], cd[64];
+      cov.GetCovarianceBlock(intr, intr, ci);
+      cov.GetCovarianceBlock(dist, dist, cd);
+      result.stddev.fx = std::sqrt(sigma2 * ci[0]);
+      result.stddev.fy = o.fix_aspect_ratio ? result.stddev.fx : std::sqrt(sigma2 * ci[5]);
+      result.stddev.cx = std::sqrt(sigma2 * ci[10]);
+      result.stddev.cy = std::sqrt(sigma2 * ci[15]);
+      for (int k = 0; k < o.distortion_count; ++k) {
+        result.stddev.distortion[k] = std::sqrt(sigma2 * cd[k * 8 + k]);
+      }
+    } else {
+      result.verdict.Fail("parameter covariance is rank-deficient (degenerate views)");
+    }
+  } else {
+    result.verdict.Fail("fewer residuals than parameters");
+  }
+
+  if (result.views_used < o.min_views) {
+    result.verdict.Fail("too few views: " + std::to_string(result.views_used) + " < " +
+                        std::to_string(o.min_views));
+  }
+  if (result.coverage < o.min_coverage) {
+    result.verdict.Fail("poor coverage: " + internal::Fixed(100.0 * result.coverage, 0) +
+                        "% of the sensor cells hold a corner (< " +
+                        internal::Fixed(100.0 * o.min_coverage, 0) + "%)");
+  }
+  if (result.rms_px > o.max_rms_px) {
+    result.verdict.Fail("high residual: RMS " + internal::Fixed(result.rms_px, 3) + " px > " +
+                        internal::Fixed(o.max_rms_px, 3) + " px");
+  }
+  return result;
+}
+
+}  // namespace kt::calib

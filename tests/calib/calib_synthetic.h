@@ -1,0 +1,89 @@
+// Synthetic board observations for the calibration tests: Board::Corners() projected through
+// known cameras at known board poses, with Gaussian pixel noise.
+#pragma once
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/observations.h"
+#include "kinetrace/core/camera.h"
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+namespace kt::calib::testing {
+
+inline Board SyntheticBoard() {
+  Board b;
+  b.type = Board::Type::kCharuco;
+  b.rows = 7;
+  b.cols = 9;
+  b.square_size_m = 0.1;
+  b.marker_size_m = 0.07;
+  b.dictionary = "DICT_6X6_250";
+  return b;
+}
+
+// A camera at `centre` looking at `target` (world Y up), with the test's lens.
+inline Camera LookAtCamera(const std::string& name, const Eigen::Vector3d& centre,
+                           const Eigen::Vector3d& target, double fx, double cx, double cy,
+                           std::vector<double> distortion) {
+  const Eigen::Vector3d z = (target - centre).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitY()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d R;
+  R.row(0) = x;
+  R.row(1) = y;
+  R.row(2) = z;
+  return Camera(name, 1280, 720, fx, fx * 1.001, cx, cy, 0.0, DistortionModel::kRadialTangential,
+                std::move(distortion), R, -R * centre);
+}
+
+// The corners of `board` at world pose (R_wb, t_wb) as seen by `cam`: corners behind the
+// camera, outside the image or on a board facing away are dropped; noise σ px per axis.
+inline ViewObservation Observe(const Board& board, const Camera& cam, int camera, int frame,
+                               const Eigen::Matrix3d& R_wb, const Eigen::Vector3d& t_wb,
+                               double sigma, std::mt19937* rng) {
+  ViewObservation v;
+  v.camera = camera;
+  v.frame = frame;
+  v.image_width = cam.width();
+  v.image_height = cam.height();
+  const Eigen::Vector3d front = -R_wb.col(2);  // the printed side faces −z_board
+  const Eigen::Vector3d centre =
+      R_wb * Eigen::Vector3d(board.Width() / 2, board.Height() / 2, 0) + t_wb;
+  const Eigen::Vector3d to_cam = (cam.Centre() - centre).normalized();
+  if (front.dot(to_cam) < std::cos(75.0 * 3.14159265358979 / 180.0)) return v;
+  std::normal_distribution<double> noise(0.0, sigma);
+  for (const Board::Corner& c : board.Corners()) {
+    const auto px = cam.Project(R_wb * c.position + t_wb);
+    if (!px) continue;
+    const Eigen::Vector2d p = *px + Eigen::Vector2d(noise(*rng), noise(*rng));
+    if (p.x() < 2 || p.y() < 2 || p.x() > cam.width() - 3 || p.y() > cam.height() - 3) continue;
+    v.corner_ids.push_back(c.id);
+    v.pixels.push_back(p);
+  }
+  return v;
+}
+
+// A rotation from yaw (about world Y), pitch (about the new x) and roll (about the new z).
+inline Eigen::Matrix3d Ypr(double yaw, double pitch, double roll) {
+  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()) *
+          Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()))
+      .toRotationMatrix();
+}
+
+// The four test cameras around a 4 m × 3 m volume, 3 m from its centre, 2 m high.
+inline std::vector<Camera> RigCameras() {
+  const Eigen::Vector3d target(0, 1, 0);
+  return {
+      LookAtCamera("A", {3, 2, 0}, target, 900, 641.3, 358.2, {-0.2, 0.05, 0.001, -0.0005, 0}),
+      LookAtCamera("B", {0, 2, 3}, target, 905, 637.9, 362.4, {-0.21, 0.055, -0.0008, 0.0006, 0}),
+      LookAtCamera("C", {-3, 2, 0}, target, 895, 643.0, 355.1, {-0.19, 0.045, 0.0005, 0.0009, 0}),
+      LookAtCamera("D", {0, 2, -3}, target, 902, 639.5, 361.7, {-0.2, 0.05, -0.0012, -0.0003, 0})};
+}
+
+}  // namespace kt::calib::testing
