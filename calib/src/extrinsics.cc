@@ -185,10 +185,12 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   for (const Obs& ob : obs) ++cam_views[ob.camera];
   for (int c = 0; c < ncam; ++c) {
     if (cam_views[c] == 0) {
-      throw Error::BadInput({}, "camera " + Name(intrinsics, c) + " never sees the board" +
-                                    (raw_views[c] > 0 ? " with a solvable pose" : "") +
-                                    " (no view with ≥ " + std::to_string(o.min_corners_per_view) +
-                                    " corners)");
+      throw Error::BadInput(
+          {}, "camera " + Name(intrinsics, c) + " never sees the board" +
+                  (raw_views[c] > 0 ? " with a solvable pose (PnP failed in all its " +
+                                          std::to_string(raw_views[c]) + " views)"
+                                    : " (no view with ≥ " + std::to_string(o.min_corners_per_view) +
+                                          " corners)"));
     }
   }
 

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -336,6 +337,17 @@ TEST(CalibrateExtrinsics, CaliscopeRig) {
   std::printf("[caliscope] inter-corner distance RMS error: ours %.3f mm, caliscope's %.3f mm\n",
               ours, theirs);
   EXPECT_LE(ours, 1.2);
+
+  // Pixel convention probe (printed only): the same observations shifted by +0.5 px. With the
+  // intrinsics fixed, such a shift is mostly absorbed by the camera rotations, so the residuals
+  // cannot tell the conventions apart here (measured: 1.160 vs 1.165 px).
+  std::vector<ViewObservation> shifted = views;
+  for (auto& v : shifted) {
+    for (auto& p : v.pixels) p += Eigen::Vector2d(0.5, 0.5);
+  }
+  const ExtrinsicsResult rs = CalibrateExtrinsics(board, caliscope.cameras(), shifted, o);
+  std::printf("[caliscope] pixels +0.5 px: rms %.4f px (%d inliers) vs %.4f px (%d inliers)\n",
+              rs.rms_px, rs.observations, r.rms_px, r.observations);
 }
 
 }  // namespace
