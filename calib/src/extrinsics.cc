@@ -8,8 +8,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
-#include <Eigen/SVD>
 
 #include <algorithm>
 #include <array>
@@ -539,19 +539,23 @@ std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<const Camera*>& 
     throw Error::Usage("TriangulateDlt: " + std::to_string(cameras.size()) + " cameras but " +
                        std::to_string(pixels.size()) + " pixels");
   }
-  Eigen::MatrixXd A(2 * cameras.size(), 4);
+  // Normal matrix of the stacked rows; fixed-size (no heap, and no dynamic-size Eigen SVD
+  // template shared with the prebuilt Ceres, which clashes under AddressSanitizer).
+  Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
   int rows = 0;
   for (std::size_t i = 0; i < cameras.size(); ++i) {
     const auto n = cameras[i]->Undistort(pixels[i]);
     if (!n) continue;
     Eigen::Matrix<double, 3, 4> P;
     P << cameras[i]->rotation(), cameras[i]->translation();
-    A.row(rows++) = n->x() * P.row(2) - P.row(0);
-    A.row(rows++) = n->y() * P.row(2) - P.row(1);
+    const Eigen::Matrix<double, 1, 4> rx = n->x() * P.row(2) - P.row(0);
+    const Eigen::Matrix<double, 1, 4> ry = n->y() * P.row(2) - P.row(1);
+    M += rx.transpose() * rx + ry.transpose() * ry;
+    rows += 2;
   }
   if (rows < 4) return std::nullopt;
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A.topRows(rows), Eigen::ComputeFullV);
-  const Eigen::Vector4d X = svd.matrixV().col(3);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(M);
+  const Eigen::Vector4d X = eig.eigenvectors().col(0);  // smallest eigenvalue
   if (!(std::abs(X[3]) > 1e-12 * X.head<3>().norm()) || !X.allFinite()) return std::nullopt;
   return X.head<3>() / X[3];
 }

@@ -124,8 +124,9 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
 
 // Linear (DLT) triangulation of one point from ≥ 2 calibrated cameras: pixels are undistorted to
 // normalized coordinates, then the homogeneous least-squares solution of the stacked
-// x·P₃ − P₁, y·P₃ − P₂ rows (P = [R | t]) is taken. std::nullopt when fewer than two pixels can
-// be undistorted or the point lies at infinity. `cameras` and `pixels` have equal length.
+// x·P₃ − P₁, y·P₃ − P₂ rows (P = [R | t]) is taken (smallest eigenvector of the 4×4 normal matrix).
+// std::nullopt when fewer than two pixels can be undistorted or the point lies at infinity.
+// `cameras` and `pixels` have equal length.
 std::optional<Eigen::Vector3d> TriangulateDlt(const std::vector<const Camera*>& cameras,
                                               const std::vector<Eigen::Vector2d>& pixels);
 
