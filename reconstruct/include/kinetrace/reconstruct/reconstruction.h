@@ -1,0 +1,105 @@
+// The reconstruction stage: AprilTag detections of every camera → labelled 2-D landmarks →
+// triangulated 3-D landmarks with residuals and camera masks, plus the table of every 2-D
+// observation with its reprojection residual (what `diagnose` reads).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "kinetrace/calib/detection.h"
+#include "kinetrace/core/marker_trajectories.h"
+#include "kinetrace/core/rig.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/reconstruct/triangulation.h"
+
+namespace kt::reconstruct {
+
+// Which tags are markers and where: tag id → segment, the tag size and the landmarks taken from
+// each tag (centre and/or the 4 corners, named <segment>_<id>_c, _0 … _3 as in
+// kt::skeleton::TagLandmarkNames).
+struct MarkerMap {
+  std::string family = "tag36h11";
+  double tag_size_m = 0.0;
+  bool centre = true;
+  bool corners = true;
+  std::vector<SessionTag> tags;
+
+  static MarkerMap FromSession(const Session& session);
+  // Landmark names in order: tags in map order, per tag the centre then corners 0…3.
+  std::vector<std::string> LandmarkNames() const;
+  // Index of the tag with this id in `tags`, −1 when not a marker.
+  int TagIndex(int id) const;
+  int landmarks_per_tag() const { return (centre ? 1 : 0) + (corners ? 4 : 0); }
+};
+
+// One 2-D observation of a landmark and its fate.
+struct ObservationRecord {
+  int frame = 0;
+  int landmark = 0;
+  int camera = 0;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+  // Observed − projected of the triangulated point (px); NaN when the landmark was not
+  // triangulated in that frame.
+  Eigen::Vector2d residual = Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+  bool used = false;  // part of the triangulation (not dropped as an outlier)
+};
+
+struct ReconstructionSummary {
+  int frames = 0;
+  int landmarks = 0;
+  std::vector<long> detections_per_camera;  // tag detections of marker-map tags
+  double valid_fraction = 0.0;              // triangulated landmark samples / all
+  double median_rms_px = 0.0;
+  long dropped_observations = 0;  // rejected by the robust camera-subset selection
+  double seconds_detect = 0.0;
+  double seconds_triangulate = 0.0;
+};
+
+struct ReconstructionResult {
+  MarkerTrajectories landmarks;                 // metres; residual = ray distance (m); camera masks
+  std::vector<ObservationRecord> observations;  // by frame, landmark, camera
+  std::vector<double> angle_deg;                // frames × landmarks, NaN when invalid
+  ReconstructionSummary summary;
+};
+
+// Detections of every camera per frame: detections[frame][camera].
+using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>>>;
+
+// Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
+// A tag's centre landmark is the projection of the tag centre, computed from the 4 corners
+// (intersection of the diagonals in undistorted coordinates, distorted back), not the
+// detector's homography centre.
+ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
+                                           const FrameDetections& detections, double fps,
+                                           const TriangulationOptions& options = {});
+
+struct ReconstructOptions {
+  TriangulationOptions triangulation;
+  calib::AprilTagOptions detection;
+  int threads = 0;  // 0 = all cores; results do not depend on it
+  // (frames decoded, total) from the calling thread.
+  std::function<void(long, long)> progress;
+};
+
+// Reads every camera's trial footage (video or image folder), synchronised by frame index
+// plus each camera's frame_offset (frame k of a camera shows the instant of reference frame
+// k − frame_offset), detects the tags (cameras in parallel) and triangulates. Throws kt::Error
+// naming the camera when its footage cannot be read, its image size differs from the
+// calibration, or a camera of the session is missing from the rig.
+ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
+                                        const ReconstructOptions& options = {});
+
+// The observation table (CSV): frame,time_s,landmark,camera,u,v,residual_u,residual_v,used —
+// pixels in OpenCV's convention, one row per 2-D observation. Written atomically.
+void WriteObservationTable(const std::string& path, const ReconstructionResult& result,
+                           const Rig& rig);
+// Reads it back; landmark and camera names are mapped to the indices of `landmark_names` and
+// `rig` (kt::Error naming the file and line for unknown names or malformed rows).
+std::vector<ObservationRecord> ReadObservationTable(const std::string& path,
+                                                    const std::vector<std::string>& landmark_names,
+                                                    const Rig& rig);
+
+}  // namespace kt::reconstruct

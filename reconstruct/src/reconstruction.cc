@@ -1,0 +1,327 @@
+#include "kinetrace/reconstruct/reconstruction.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+#include <unordered_map>
+
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+
+namespace kt::reconstruct {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Intersection of two lines through (a, b) and (c, d) in the plane.
+bool Intersect(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
+               const Eigen::Vector2d& d, Eigen::Vector2d* x) {
+  const Eigen::Vector3d l1 =
+      Eigen::Vector3d(a.x(), a.y(), 1).cross(Eigen::Vector3d(b.x(), b.y(), 1));
+  const Eigen::Vector3d l2 =
+      Eigen::Vector3d(c.x(), c.y(), 1).cross(Eigen::Vector3d(d.x(), d.y(), 1));
+  const Eigen::Vector3d p = l1.cross(l2);
+  if (std::abs(p.z()) < 1e-15) return false;
+  *x = p.head<2>() / p.z();
+  return true;
+}
+
+// The image of the tag centre: diagonals intersected in undistorted coordinates.
+bool TagCentre(const Camera& cam, const calib::TagDetection& d, Eigen::Vector2d* centre) {
+  Eigen::Vector2d n[4];
+  for (int k = 0; k < 4; ++k) {
+    const auto u = cam.Undistort(d.corners[k]);
+    if (!u) return false;
+    n[k] = *u;
+  }
+  Eigen::Vector2d x;
+  if (!Intersect(n[0], n[2], n[1], n[3], &x)) return false;
+  *centre = cam.DistortToPixel(x);
+  return centre->allFinite();
+}
+
+}  // namespace
+
+MarkerMap MarkerMap::FromSession(const Session& s) {
+  MarkerMap m;
+  m.family = s.tag_family;
+  m.tag_size_m = s.tag_size_m;
+  m.centre = s.landmarks != "corners";
+  m.corners = s.landmarks != "centre";
+  m.tags = s.tags;
+  return m;
+}
+
+std::vector<std::string> MarkerMap::LandmarkNames() const {
+  std::vector<std::string> names;
+  for (const SessionTag& t : tags) {
+    const std::string base = t.segment + "_" + std::to_string(t.id) + "_";
+    if (centre) names.push_back(base + "c");
+    if (corners) {
+      for (int k = 0; k < 4; ++k) names.push_back(base + std::to_string(k));
+    }
+  }
+  return names;
+}
+
+int MarkerMap::TagIndex(int id) const {
+  for (std::size_t i = 0; i < tags.size(); ++i) {
+    if (tags[i].id == id) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
+                                           const FrameDetections& detections, double fps,
+                                           const TriangulationOptions& options) {
+  if (!(fps > 0.0)) throw Error::Usage("reconstruct: fps must be positive");
+  const int nf = static_cast<int>(detections.size());
+  const int nc = static_cast<int>(rig.size());
+  const std::vector<std::string> names = map.LandmarkNames();
+  const int nl = static_cast<int>(names.size());
+  const int per_tag = map.landmarks_per_tag();
+  std::unordered_map<int, int> tag_index;
+  for (std::size_t i = 0; i < map.tags.size(); ++i) tag_index[map.tags[i].id] = static_cast<int>(i);
+
+  ReconstructionResult out;
+  out.landmarks = MarkerTrajectories(nf, names, TimeBase::Constant(fps));
+  out.landmarks.set_source_unit(LengthUnit::kMetre);
+  out.angle_deg.assign(static_cast<std::size_t>(nf) * nl, kNaN);
+  out.summary.frames = nf;
+  out.summary.landmarks = nl;
+  out.summary.detections_per_camera.assign(nc, 0);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Triangulator tri(rig, options);
+  std::vector<double> rms;
+  std::vector<std::vector<Observation2D>> obs(nl);
+  long valid = 0;
+  for (int f = 0; f < nf; ++f) {
+    for (auto& o : obs) o.clear();
+    const auto& per_camera = detections[f];
+    for (int c = 0; c < nc && c < static_cast<int>(per_camera.size()); ++c) {
+      for (const calib::TagDetection& d : per_camera[c]) {
+        const auto it = tag_index.find(d.id);
+        if (it == tag_index.end()) continue;
+        ++out.summary.detections_per_camera[c];
+        int l = it->second * per_tag;
+        if (map.centre) {
+          Eigen::Vector2d centre;
+          if (TagCentre(rig.camera(c), d, &centre)) obs[l].push_back({c, centre});
+          ++l;
+        }
+        if (map.corners) {
+          for (int k = 0; k < 4; ++k) obs[l + k].push_back({c, d.corners[k]});
+        }
+      }
+    }
+    for (int l = 0; l < nl; ++l) {
+      if (obs[l].empty()) continue;
+      const TriangulatedPoint p = tri.Triangulate(obs[l]);
+      std::sort(obs[l].begin(), obs[l].end(),
+                [](const Observation2D& a, const Observation2D& b) { return a.camera < b.camera; });
+      for (const Observation2D& o : obs[l]) {
+        ObservationRecord r;
+        r.frame = f;
+        r.landmark = l;
+        r.camera = o.camera;
+        r.pixel = o.pixel;
+        if (p.valid) {
+          const auto used = std::find(p.cameras.begin(), p.cameras.end(), o.camera);
+          r.used = used != p.cameras.end();
+          if (r.used) {
+            r.residual = p.residuals[used - p.cameras.begin()];
+          } else if (const auto px = rig.camera(o.camera).Project(p.position)) {
+            r.residual = o.pixel - *px;
+            ++out.summary.dropped_observations;
+          }
+        }
+        out.observations.push_back(r);
+      }
+      if (!p.valid) continue;
+      out.landmarks.SetSample(f, l, p.position, p.ray_distance_m, p.camera_mask);
+      out.angle_deg[static_cast<std::size_t>(f) * nl + l] = p.angle_deg;
+      rms.push_back(p.rms_px);
+      ++valid;
+    }
+  }
+  out.summary.valid_fraction = nf * nl > 0 ? static_cast<double>(valid) / (double(nf) * nl) : 0.0;
+  if (!rms.empty()) {
+    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+    out.summary.median_rms_px = rms[rms.size() / 2];
+  }
+  out.summary.seconds_triangulate =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
+                                        const ReconstructOptions& options) {
+  const MarkerMap map = MarkerMap::FromSession(session);
+  if (map.tags.empty()) throw Error::BadInput(session.path, "the session has no marker map");
+  const int nc = static_cast<int>(session.cameras.size());
+  std::vector<int> rig_index(nc);
+  for (int c = 0; c < nc; ++c) {
+    const auto i = rig.IndexOf(session.cameras[c].name);
+    if (!i) {
+      throw Error::BadInput(session.path,
+                            "camera '" + session.cameras[c].name + "' is not in the calibration");
+    }
+    rig_index[c] = static_cast<int>(*i);
+    if (session.cameras[c].trial.empty()) {
+      throw Error::BadInput(session.path,
+                            "camera '" + session.cameras[c].name + "' has no trial footage");
+    }
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  // Detect per camera (cameras in parallel; each camera's frames in order).
+  std::vector<std::vector<std::vector<calib::TagDetection>>> per_camera(nc);
+  std::vector<long> counts(nc, 0);
+  long total = 0;
+  std::vector<calib::FrameReader> readers;
+  for (int c = 0; c < nc; ++c) {
+    readers.emplace_back(session.cameras[c].trial);
+    const Camera& cam = rig.camera(rig_index[c]);
+    if ((cam.width() > 0 && readers[c].width() != cam.width()) ||
+        (cam.height() > 0 && readers[c].height() != cam.height())) {
+      throw Error::BadInput(session.cameras[c].trial,
+                            "camera '" + cam.name() + "': footage is " +
+                                std::to_string(readers[c].width()) + "×" +
+                                std::to_string(readers[c].height()) + " but the calibration says " +
+                                std::to_string(cam.width()) + "×" + std::to_string(cam.height()));
+    }
+    total += std::max(0, readers[c].frame_count());
+  }
+  std::atomic<long> done{0};
+  std::atomic<int> next{0}, finished{0};
+  std::mutex error_mutex;
+  std::string first_error;
+  int threads =
+      options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
+  threads = std::clamp(threads, 1, nc);
+  auto work = [&]() {
+    for (int c = next++; c < nc; c = next++) {
+      try {
+        calib::AprilTagDetector detector(map.family, options.detection);
+        calib::Frame frame;
+        while (readers[c].Next(&frame)) {
+          per_camera[c].push_back(
+              detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width));
+          ++done;
+        }
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (first_error.empty()) first_error = e.what();
+        next = nc;
+        break;
+      }
+    }
+    ++finished;
+  };
+  std::vector<std::thread> pool;
+  for (int i = 0; i < threads; ++i) pool.emplace_back(work);
+  while (finished.load() < threads) {
+    if (options.progress) options.progress(done.load(), total);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  for (auto& t : pool) t.join();
+  if (!first_error.empty()) throw Error::BadInput(session.path, "detection failed: " + first_error);
+  if (options.progress) options.progress(done.load(), done.load());
+  const double seconds_detect =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // Align by frame offsets: reference frame f ↔ camera frame f + frame_offset.
+  int frames = 0;
+  for (int c = 0; c < nc; ++c) {
+    frames =
+        std::max(frames, static_cast<int>(per_camera[c].size()) - session.cameras[c].frame_offset);
+  }
+  FrameDetections aligned(std::max(0, frames),
+                          std::vector<std::vector<calib::TagDetection>>(rig.size()));
+  for (int c = 0; c < nc; ++c) {
+    for (int f = 0; f < frames; ++f) {
+      const int k = f + session.cameras[c].frame_offset;
+      if (k >= 0 && k < static_cast<int>(per_camera[c].size())) {
+        aligned[f][rig_index[c]] = std::move(per_camera[c][k]);
+      }
+    }
+  }
+  ReconstructionResult r =
+      TriangulateDetections(rig, map, aligned, session.fps, options.triangulation);
+  r.summary.seconds_detect = seconds_detect;
+  return r;
+}
+
+void WriteObservationTable(const std::string& path, const ReconstructionResult& result,
+                           const Rig& rig) {
+  const auto& names = result.landmarks.marker_names();
+  const double fps = result.landmarks.time_base().rate_hz();
+  WriteFileAtomically(path, [&](std::ostream& os) {
+    os.precision(10);
+    os << "frame,time_s,landmark,camera,u,v,residual_u,residual_v,used\n";
+    for (const ObservationRecord& r : result.observations) {
+      os << r.frame << ',' << r.frame / fps << ',' << names[r.landmark] << ','
+         << rig.camera(r.camera).name() << ',' << r.pixel.x() << ',' << r.pixel.y() << ',';
+      if (std::isfinite(r.residual.x())) {
+        os << r.residual.x() << ',' << r.residual.y();
+      } else {
+        os << ',';
+      }
+      os << ',' << (r.used ? 1 : 0) << '\n';
+    }
+  });
+}
+
+std::vector<ObservationRecord> ReadObservationTable(const std::string& path,
+                                                    const std::vector<std::string>& landmark_names,
+                                                    const Rig& rig) {
+  const std::string text = ReadFileToString(path);
+  std::unordered_map<std::string, int> landmark;
+  for (std::size_t i = 0; i < landmark_names.size(); ++i)
+    landmark[landmark_names[i]] = static_cast<int>(i);
+  std::istringstream in(text);
+  std::string line;
+  long line_no = 1;
+  if (!std::getline(in, line) || line.rfind("frame,time_s,landmark,camera,u,v", 0) != 0) {
+    throw Error::BadInputAtLine(path, 1, "not a kinetrace observation table (header)");
+  }
+  std::vector<ObservationRecord> out;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty()) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) f.push_back(cell);
+    if (line.back() == ',') f.push_back("");
+    if (f.size() != 9) throw Error::BadInputAtLine(path, line_no, "expected 9 columns");
+    ObservationRecord r;
+    try {
+      std::size_t used = 0;
+      r.frame = std::stoi(f[0], &used);
+      if (used != f[0].size() || r.frame < 0) throw std::invalid_argument("frame");
+      r.pixel = {std::stod(f[4]), std::stod(f[5])};
+      if (!f[6].empty()) r.residual = {std::stod(f[6]), std::stod(f[7])};
+      r.used = f[8] == "1";
+    } catch (const std::exception&) {
+      throw Error::BadInputAtLine(path, line_no, "malformed number");
+    }
+    const auto l = landmark.find(f[2]);
+    if (l == landmark.end())
+      throw Error::BadInputAtLine(path, line_no, "unknown landmark '" + f[2] + "'");
+    r.landmark = l->second;
+    const auto c = rig.IndexOf(f[3]);
+    if (!c) throw Error::BadInputAtLine(path, line_no, "unknown camera '" + f[3] + "'");
+    r.camera = static_cast<int>(*c);
+    out.push_back(r);
+  }
+  return out;
+}
+
+}  // namespace kt::reconstruct
