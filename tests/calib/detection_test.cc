@@ -42,28 +42,42 @@ Eigen::Vector2d Apply(const Eigen::Matrix3d& H, const Eigen::Vector2d& p) {
 }
 
 // Renders into a float image in DN (black 30, white 220), then blurs (σ px) and adds Gaussian
-// noise (σ DN, fixed seed); 8-bit result.
+// noise (σ DN, fixed seed); 8-bit result. A pixel is taken as uniform when the texture agrees at
+// all 16 pixel corners of its 3×3 neighbourhood (any feature larger than a pixel that reaches
+// into it crosses a neighbour's sides); every other pixel is supersampled 16×16.
 cv::Mat Render(int width, int height, const Eigen::Matrix3d& H, const Texture& tex,
                double blur_sigma, double noise_sigma, std::uint64_t seed = 1) {
   const Eigen::Matrix3d Hi = H.inverse();
+  double h[9];
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) h[3 * r + c] = Hi(r, c);
+  }
+  auto sample = [&](double x, double y) {
+    const double w = h[6] * x + h[7] * y + h[8];
+    return tex((h[0] * x + h[1] * y + h[2]) / w, (h[3] * x + h[4] * y + h[5]) / w);
+  };
+  // Texture at the pixel corners (u − 0.5, v − 0.5), u = 0…width, v = 0…height.
+  cv::Mat corner(height + 1, width + 1, CV_32F);
+  for (int v = 0; v <= height; ++v) {
+    for (int u = 0; u <= width; ++u)
+      corner.at<float>(v, u) = static_cast<float>(sample(u - 0.5, v - 0.5));
+  }
+  cv::Mat mixed(height, width, CV_8U);
+  for (int v = 0; v < height; ++v) {
+    for (int u = 0; u < width; ++u) {
+      const float a = corner.at<float>(v, u);
+      const bool same = a == corner.at<float>(v, u + 1) && a == corner.at<float>(v + 1, u) &&
+                        a == corner.at<float>(v + 1, u + 1);
+      mixed.at<std::uint8_t>(v, u) = same ? 0 : 1;
+    }
+  }
+  cv::dilate(mixed, mixed, cv::Mat::ones(3, 3, CV_8U));
   cv::Mat img(height, width, CV_32F);
   constexpr int kS = 16;
   for (int v = 0; v < height; ++v) {
     for (int u = 0; u < width; ++u) {
-      auto sample = [&](double x, double y) {
-        const Eigen::Vector2d b = Apply(Hi, {x, y});
-        return tex(b.x(), b.y());
-      };
-      double probe_min = 2.0, probe_max = -1.0;
-      for (int j = 0; j < 5; ++j) {
-        for (int i = 0; i < 5; ++i) {
-          const double s = sample(u - 0.5 + 0.25 * i, v - 0.5 + 0.25 * j);
-          probe_min = std::min(probe_min, s);
-          probe_max = std::max(probe_max, s);
-        }
-      }
-      double val = probe_min;
-      if (probe_max != probe_min) {
+      double val = corner.at<float>(v, u);
+      if (mixed.at<std::uint8_t>(v, u) != 0) {
         double sum = 0.0;
         for (int j = 0; j < kS; ++j) {
           for (int i = 0; i < kS; ++i) {
@@ -736,6 +750,9 @@ TEST(FitHomographyRms, ExactForProjectedPoints) {
 }
 
 TEST(AprilTagDetector, TimingOn720p) {
+#if defined(__SANITIZE_ADDRESS__) || !defined(NDEBUG)
+  GTEST_SKIP() << "timings only mean something in optimised builds";
+#endif
   // Informational: a 1280×720 frame with 20 standalone tags (≈ 55 px) on a textured background.
   FamilyHolder fam;
   Board b = AprilGridBoard();
