@@ -493,7 +493,6 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     const double sigma2 = ss / (n - p);
     result.sigma_px = std::sqrt(sigma2);
     ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
     co.num_threads = o.num_threads;
     ceres::Covariance cov(co);
     std::vector<std::pair<const double*, const double*>> blocks = {{intr, intr}, {dist, dist}};
