@@ -2,6 +2,8 @@
 // calib3d), all converted to OpenCV's pixel convention and validated with a board homography.
 #include "kinetrace/calib/detection.h"
 
+#include "kinetrace/calib/aruco_dictionary.h"
+
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -211,29 +213,8 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
 // ---- ChArUco ----
 
 cv::Ptr<cv::aruco::Dictionary> DictionaryByName(const std::string& name) {
-  static const std::pair<const char*, cv::aruco::PREDEFINED_DICTIONARY_NAME> kDicts[] = {
-      {"DICT_4X4_50", cv::aruco::DICT_4X4_50},
-      {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
-      {"DICT_4X4_250", cv::aruco::DICT_4X4_250},
-      {"DICT_4X4_1000", cv::aruco::DICT_4X4_1000},
-      {"DICT_5X5_50", cv::aruco::DICT_5X5_50},
-      {"DICT_5X5_100", cv::aruco::DICT_5X5_100},
-      {"DICT_5X5_250", cv::aruco::DICT_5X5_250},
-      {"DICT_5X5_1000", cv::aruco::DICT_5X5_1000},
-      {"DICT_6X6_50", cv::aruco::DICT_6X6_50},
-      {"DICT_6X6_100", cv::aruco::DICT_6X6_100},
-      {"DICT_6X6_250", cv::aruco::DICT_6X6_250},
-      {"DICT_6X6_1000", cv::aruco::DICT_6X6_1000},
-      {"DICT_7X7_50", cv::aruco::DICT_7X7_50},
-      {"DICT_7X7_100", cv::aruco::DICT_7X7_100},
-      {"DICT_7X7_250", cv::aruco::DICT_7X7_250},
-      {"DICT_7X7_1000", cv::aruco::DICT_7X7_1000},
-      {"DICT_ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL},
-  };
-  for (const auto& [n, d] : kDicts) {
-    if (name == n) return cv::aruco::getPredefinedDictionary(d);
-  }
-  throw Error::BadInput("", "unknown ArUco dictionary '" + name + "'");
+  return cv::aruco::getPredefinedDictionary(
+      static_cast<cv::aruco::PREDEFINED_DICTIONARY_NAME>(ArucoDictionaryId(name)));
 }
 
 std::optional<BoardObservation> DetectCharuco(const Board& board, const cv::Mat& gray,

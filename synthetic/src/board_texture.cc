@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "kinetrace/calib/aruco_dictionary.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/synthetic/tag_texture.h"
 
@@ -18,31 +19,6 @@ struct CellGrid {
   std::vector<std::uint8_t> black;
   bool IsBlack(int c, int r) const { return black[r * n + c] != 0; }
 };
-
-int OpenCvDictionaryId(const std::string& name) {
-  static const std::pair<const char*, int> kIds[] = {
-      {"DICT_4X4_50", cv::aruco::DICT_4X4_50},
-      {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
-      {"DICT_4X4_250", cv::aruco::DICT_4X4_250},
-      {"DICT_4X4_1000", cv::aruco::DICT_4X4_1000},
-      {"DICT_5X5_50", cv::aruco::DICT_5X5_50},
-      {"DICT_5X5_100", cv::aruco::DICT_5X5_100},
-      {"DICT_5X5_250", cv::aruco::DICT_5X5_250},
-      {"DICT_5X5_1000", cv::aruco::DICT_5X5_1000},
-      {"DICT_6X6_50", cv::aruco::DICT_6X6_50},
-      {"DICT_6X6_100", cv::aruco::DICT_6X6_100},
-      {"DICT_6X6_250", cv::aruco::DICT_6X6_250},
-      {"DICT_6X6_1000", cv::aruco::DICT_6X6_1000},
-      {"DICT_7X7_50", cv::aruco::DICT_7X7_50},
-      {"DICT_7X7_100", cv::aruco::DICT_7X7_100},
-      {"DICT_7X7_250", cv::aruco::DICT_7X7_250},
-      {"DICT_7X7_1000", cv::aruco::DICT_7X7_1000},
-      {"DICT_ARUCO_ORIGINAL", cv::aruco::DICT_ARUCO_ORIGINAL}};
-  for (const auto& [n, id] : kIds) {
-    if (name == n) return id;
-  }
-  throw Error::BadInput("", "unknown ArUco dictionary '" + name + "'");
-}
 
 // An ArUco marker with its 1-cell black border: (markerSize + 2)² cells.
 CellGrid ArucoCells(const cv::Ptr<cv::aruco::Dictionary>& dict, int id) {
@@ -110,8 +86,9 @@ PlanarObject MakeBoardObject(const calib::Board& board, const Eigen::Matrix3d& r
     auto square_marker = std::make_shared<std::vector<int>>(rows * cols, -1);
     double inset = 0.0, msize = 0.0;
     if (board.type == calib::Board::Type::kCharuco) {
-      const auto dict = cv::aruco::getPredefinedDictionary(
-          static_cast<cv::aruco::PREDEFINED_DICTIONARY_NAME>(OpenCvDictionaryId(board.dictionary)));
+      const auto dict =
+          cv::aruco::getPredefinedDictionary(static_cast<cv::aruco::PREDEFINED_DICTIONARY_NAME>(
+              calib::ArucoDictionaryId(board.dictionary)));
       int id = 0;
       for (int r = 0; r < rows; ++r) {
         for (int c = 0; c < cols; ++c) {
