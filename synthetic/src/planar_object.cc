@@ -10,7 +10,7 @@ namespace kt::synthetic {
 
 PlaneExtent ExtentOf(const PlanarObject& object) {
   if (const auto* g = std::get_if<GridTexture>(&object.texture)) {
-    return {g->x0, g->x0 + g->cols * g->cell_size, g->y0, g->y0 + g->rows * g->cell_size};
+    return {g->x0, g->x0 + g->cols * g->cell_size, g->y0, g->y0 + g->rows * g->CellHeight()};
   }
   const auto& f = std::get<FunctionTexture>(object.texture);
   return {f.x_min, f.x_max, f.y_min, f.y_max};
@@ -25,9 +25,11 @@ void ValidateObject(const PlanarObject& object) {
     if (g->cols < 1 || g->rows < 1) {
       throw Error::BadInput("", "grid texture: needs at least one row and one column");
     }
-    if (!std::isfinite(g->cell_size) || !(g->cell_size > 0.0) || !std::isfinite(g->x0) ||
-        !std::isfinite(g->y0)) {
-      throw Error::BadInput("", "grid texture: cell size must be positive, origin finite");
+    if (!std::isfinite(g->cell_size) || !(g->cell_size > 0.0) || !std::isfinite(g->cell_height) ||
+        !(g->cell_height >= 0.0) || !std::isfinite(g->x0) || !std::isfinite(g->y0)) {
+      throw Error::BadInput("",
+                            "grid texture: cell size must be positive, cell height ≥ 0, "
+                            "origin finite");
     }
     if (g->values.size() != static_cast<std::size_t>(g->cols) * static_cast<std::size_t>(g->rows)) {
       throw Error::BadInput("", "grid texture: " + std::to_string(g->values.size()) +

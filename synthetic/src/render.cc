@@ -149,8 +149,9 @@ struct Prepared {
   PlaneExtent extent;
   const GridTexture* grid = nullptr;  // else function
   const FunctionTexture* function = nullptr;
-  double inv_cell = 0.0;
-  int u0, u1, v0, v1;  // inclusive pixel box
+  double inv_cell = 0.0;    // 1 / cell width
+  double inv_cell_y = 0.0;  // 1 / cell height
+  int u0, u1, v0, v1;       // inclusive pixel box
 };
 
 // The texture value at plane point (x, y), or false outside the extent.
@@ -158,7 +159,7 @@ inline bool Sample(const Prepared& p, double x, double y, float* value) {
   if (p.grid) {
     const GridTexture& g = *p.grid;
     const double fc = (x - g.x0) * p.inv_cell;
-    const double fr = (y - g.y0) * p.inv_cell;
+    const double fr = (y - g.y0) * p.inv_cell_y;
     if (!(fc >= 0.0 && fr >= 0.0 && fc < g.cols && fr < g.rows)) return false;
     const int c = std::min(static_cast<int>(fc), g.cols - 1);
     const int r = std::min(static_cast<int>(fr), g.rows - 1);
@@ -282,6 +283,7 @@ FloatImage Renderer::RenderRadiance(const std::vector<PlanarObject>& scene,
     if (const auto* g = std::get_if<GridTexture>(&o.texture)) {
       p.grid = g;
       p.inv_cell = 1.0 / g->cell_size;
+      p.inv_cell_y = 1.0 / g->CellHeight();
     } else {
       p.function = &std::get<FunctionTexture>(o.texture);
     }
@@ -409,10 +411,11 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
         if (p->grid) {
           const GridTexture& g = *p->grid;
           const double c0 = std::floor((px[0] - g.x0) * p->inv_cell);
-          const double r0 = std::floor((py[0] - g.y0) * p->inv_cell);
+          const double r0 = std::floor((py[0] - g.y0) * p->inv_cell_y);
           bool same = c0 >= 0.0 && r0 >= 0.0 && c0 < g.cols && r0 < g.rows;
           const double xl = g.x0 + c0 * g.cell_size + mg, xh = xl + g.cell_size - 2.0 * mg;
-          const double yl = g.y0 + r0 * g.cell_size + mg, yh = yl + g.cell_size - 2.0 * mg;
+          const double ch = g.CellHeight();
+          const double yl = g.y0 + r0 * ch + mg, yh = yl + ch - 2.0 * mg;
           for (int k = 0; k < 4 && same; ++k) {
             same = px[k] > xl && px[k] < xh && py[k] > yl && py[k] < yh;
           }

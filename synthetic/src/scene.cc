@@ -56,11 +56,19 @@ std::vector<int> MarkerTags(const skeleton::Model& model) {
   return tag_of;
 }
 
-std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
+std::vector<skeleton::RigidTransform> SegmentPoses(const Scene& scene, double t) {
   Eigen::VectorXd q, qd, qdd;
   scene.motion.Evaluate(t, &q, &qd, &qdd);
   std::vector<skeleton::Pose<double>> poses;
   skeleton::ComputeSegmentPoses(scene.model, q.data(), &poses);
+  std::vector<skeleton::RigidTransform> out;
+  out.reserve(poses.size());
+  for (const auto& p : poses) out.push_back({p.rotation, p.translation});
+  return out;
+}
+
+std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene,
+                                               const std::vector<skeleton::RigidTransform>& poses) {
   std::vector<skeleton::RigidTransform> out;
   out.reserve(scene.model.tags.size());
   for (const auto& tag : scene.model.tags) {
@@ -69,6 +77,10 @@ std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
         {p.rotation * tag.pose.rotation, p.rotation * tag.pose.translation + p.translation});
   }
   return out;
+}
+
+std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
+  return TagPoses(scene, SegmentPoses(scene, t));
 }
 
 bool Occluded(const Scene& scene, int camera, double t, int tag) {
@@ -109,6 +121,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   if (s.num_frames < 2) throw Error::Usage("scene: fewer than 2 frames");
   s.seed = o.seed;
   s.faults = o.faults;
+  if (o.render_bodies) s.bodies = MakeSegmentBoxes(s.model);
   if (o.motion == "walk") {
     s.motion = WalkMotion(s.model, o.walk);
   } else if (o.motion == "impact") {
@@ -257,6 +270,17 @@ std::vector<TagView> TagViews(const Scene& scene, int camera, int frame) {
   return views;
 }
 
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame) {
+  std::vector<PlanarObject> out;
+  if (scene.bodies.empty()) return out;
+  const auto poses = SegmentPoses(scene, scene.CaptureTime(camera, frame));
+  out.reserve(6 * scene.bodies.size());
+  for (const SegmentBox& b : scene.bodies) {
+    for (PlanarObject& f : BoxFaces(b, poses[b.segment])) out.push_back(std::move(f));
+  }
+  return out;
+}
+
 std::vector<Projection> ComputeProjections(const Scene& scene) {
   const auto tag_of = MarkerTags(scene.model);
   const int nc = static_cast<int>(scene.true_rig.size());
@@ -274,7 +298,8 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
       // positions reproduces these projections exactly.
       const Eigen::Matrix3Xd x =
           skeleton::ComputeMarkerPositions(scene.model, q.data()).cast<float>().cast<double>();
-      const auto poses = TagPoses(scene, t);
+      const auto segment_poses = SegmentPoses(scene, t);
+      const auto poses = TagPoses(scene, segment_poses);
       const Eigen::Vector3d centre = cam.Centre();
       for (int m = 0; m < nm; ++m) {
         Projection p;
@@ -307,6 +332,13 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
                 poses[k].rotation.transpose() * (centre + s * dir - poses[k].translation);
             const double h = 0.5 * kQuadScale * scene.model.tags[k].size_m;
             if (std::abs(local.x()) <= h && std::abs(local.y()) <= h) vis = false;
+          }
+          // Hidden by a segment body? (A tag's own box lies behind the tag's plane.)
+          const int own_segment = scene.model.markers[m].segment;
+          for (std::size_t k = 0; k < scene.bodies.size() && vis; ++k) {
+            const SegmentBox& b = scene.bodies[k];
+            if (own < 0 && b.segment == own_segment) continue;
+            if (BoxBlocksPath(b, segment_poses[b.segment], centre, x.col(m))) vis = false;
           }
         }
         p.visible = vis;

@@ -33,10 +33,11 @@ std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
   return x;
 }
 
-// The objects of camera `camera` in trial frame `frame`: every non-occluded tag.
+// The objects of camera `camera` in trial frame `frame`: every segment body and every
+// non-occluded tag.
 std::vector<PlanarObject> TrialObjects(const Scene& scene, const std::vector<TagPattern>& patterns,
                                        int camera, int frame) {
-  std::vector<PlanarObject> objects;
+  std::vector<PlanarObject> objects = BodyObjects(scene, camera, frame);
   for (const TagView& v : TagViews(scene, camera, frame)) {
     if (v.occluded) continue;
     objects.push_back(

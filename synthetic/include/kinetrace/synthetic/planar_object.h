@@ -15,9 +15,11 @@
 
 namespace kt::synthetic {
 
-// A piecewise-constant texture: `rows` × `cols` square cells of edge `cell_size` (metres), cell
-// (col, row) covering x ∈ [x0 + col·cell_size, x0 + (col+1)·cell_size), likewise y with y0. The
-// grid is also the object's extent. `values` holds rows·cols grey levels (DN, 0–255), row-major.
+// A piecewise-constant texture: `rows` × `cols` cells of width `cell_size` and height
+// CellHeight() (metres; square unless `cell_height` is set), cell (col, row) covering
+// x ∈ [x0 + col·cell_size, x0 + (col+1)·cell_size), y ∈ [y0 + row·h, y0 + (row+1)·h) with
+// h = CellHeight(). The grid is also the object's extent. `values` holds rows·cols grey levels
+// (DN, 0–255), row-major. A 1×1 grid with cell_height set is a uniform rectangle.
 struct GridTexture {
   int cols = 0;
   int rows = 0;
@@ -25,6 +27,9 @@ struct GridTexture {
   double x0 = 0.0;
   double y0 = 0.0;
   std::vector<float> values;
+  double cell_height = 0.0;  // 0: square cells (height = cell_size)
+
+  double CellHeight() const { return cell_height > 0.0 ? cell_height : cell_size; }
 };
 
 // A texture given as a function of the plane point (x, y) in metres, returning DN, on the
@@ -52,9 +57,9 @@ struct PlaneExtent {
 PlaneExtent ExtentOf(const PlanarObject& object);
 
 // Checks an object: finite pose with an orthonormal rotation (det +1, tolerance 1e-6); a grid
-// with cols, rows ≥ 1, cell_size > 0 and finite, finite origin and rows·cols finite values; or a
-// function texture with a callable and a finite, non-empty extent. Throws kt::Error (kBadInput)
-// naming the problem.
+// with cols, rows ≥ 1, cell_size > 0 and finite, cell_height ≥ 0 and finite, finite origin and
+// rows·cols finite values; or a function texture with a callable and a finite, non-empty extent.
+// Throws kt::Error (kBadInput) naming the problem.
 void ValidateObject(const PlanarObject& object);
 
 // A deterministic textured wall: a `cols` × `rows` grid of square cells of edge `cell_size`

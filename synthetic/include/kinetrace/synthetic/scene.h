@@ -10,6 +10,7 @@
 
 #include "kinetrace/core/rig.h"
 #include "kinetrace/skeleton/model.h"
+#include "kinetrace/synthetic/bodies.h"
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/motion.h"
 #include "kinetrace/synthetic/rig_generator.h"
@@ -25,6 +26,9 @@ struct SceneOptions {
   double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
   std::vector<Fault> faults;
   std::uint64_t seed = 1;  // rig variation, fault randomness (noise, drops, outliers)
+  // Segment bodies (see bodies.h): drawn in the trial footage and hiding landmarks behind them
+  // in the truth's visibility. false: tags float in space (nothing but tags occludes tags).
+  bool render_bodies = true;
 };
 
 // A 2-D displacement of one tag in one camera frame (noise_px and outliers faults).
@@ -48,6 +52,7 @@ struct Scene {
   std::vector<TagDisplacement> displacements;  // sorted by camera, frame, tag
   std::vector<Fault> faults;
   std::uint64_t seed = 1;
+  std::vector<SegmentBox> bodies;  // empty unless SceneOptions::render_bodies
 
   double FrameTime(int frame) const { return frame / fps; }
   // The time at which camera `camera` exposed the content of its frame `frame`.
@@ -74,11 +79,17 @@ struct TagView {
 };
 std::vector<TagView> TagViews(const Scene& scene, int camera, int frame);
 
+// The faces of every segment body (Scene::bodies) as camera `camera` sees them in frame `frame`
+// (segments posed at the capture time; displacement and occlusion faults do not apply).
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame);
+
 // Ground-truth image positions of every landmark (clean geometry: true rig, capture time, no
 // displacement faults; positions rounded to float32 as truth/landmarks.c3d stores them).
 // `visible`: in front of the camera, inside the image, its tag front
-// facing, not hidden by another tag's quad (with its white border) nearer to the camera, and
-// not in an occlusion window.
+// facing, not hidden by another tag's quad (with its white border) nearer to the camera, not
+// hidden by a segment body (Scene::bodies; for a marker that is not a tag landmark, bodies of
+// other segments only, since such a marker may sit inside its own segment's box), and not in
+// an occlusion window.
 struct Projection {
   int frame = 0;
   int camera = 0;
