@@ -105,7 +105,7 @@ bool FrontFacing(const skeleton::RigidTransform& pose, const Eigen::Vector3d& ce
 
 double Scene::CaptureTime(int camera, int frame) const {
   const int shown = source_frame.at(camera).at(frame);
-  return FrameTime(shown) + time_offset_s.at(camera);
+  return shown / camera_fps.at(camera) + time_offset_s.at(camera);
 }
 
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
@@ -142,10 +142,26 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   }
   s.true_rig = base;
   s.claimed_rig = base;
+  if (!o.camera_fps.empty() && static_cast<int>(o.camera_fps.size()) != nc) {
+    throw Error::Usage("scene: " + std::to_string(o.camera_fps.size()) +
+                       " camera frame rates for " + std::to_string(nc) + " cameras");
+  }
+  s.camera_fps.assign(nc, o.fps);
+  for (int c = 0; c < static_cast<int>(o.camera_fps.size()); ++c) {
+    const double r = o.camera_fps[c];
+    if (!(r > 0.0) || !(r < 100000.0)) {
+      throw Error::Usage("scene: camera " + std::to_string(c) + " frame rate must be positive");
+    }
+    s.camera_fps[c] = r;
+  }
   s.time_offset_s.assign(nc, 0.0);
-  s.source_frame.assign(nc, std::vector<int>(s.num_frames));
+  s.source_frame.resize(nc);
   for (int c = 0; c < nc; ++c) {
-    for (int f = 0; f < s.num_frames; ++f) s.source_frame[c][f] = f;
+    const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
+    if (n < 2)
+      throw Error::Usage("scene: camera " + std::to_string(c) + " has fewer than 2 frames");
+    s.source_frame[c].resize(n);
+    for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
   }
   for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
     const Fault& f = s.faults[fi];
@@ -200,12 +216,12 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
         s.time_offset_s[c] += f.value[0] / 1000.0;
         break;
       case Fault::Kind::kDrop:
-        for (int fr = 1; fr < s.num_frames; ++fr) {
+        for (int fr = 1; fr < s.CameraFrames(c); ++fr) {
           if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
         }
         break;
       case Fault::Kind::kPixelNoise:
-        for (int fr = 0; fr < s.num_frames; ++fr) {
+        for (int fr = 0; fr < s.CameraFrames(c); ++fr) {
           for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
             const double du = f.value[0] * normal(rng), dv = f.value[0] * normal(rng);
             s.displacements.push_back({c, fr, t, {du, dv}, false});
@@ -215,7 +231,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
       case Fault::Kind::kOutliers:
         for (int cam = 0; cam < nc; ++cam) {
           if (c >= 0 && cam != c) continue;
-          for (int fr = 0; fr < s.num_frames; ++fr) {
+          for (int fr = 0; fr < s.CameraFrames(cam); ++fr) {
             for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
               if (uniform(rng) >= f.value[0]) continue;
               const double mag = 4.0 + 8.0 * uniform(rng);
@@ -286,11 +302,17 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
   const int nc = static_cast<int>(scene.true_rig.size());
   const int nm = static_cast<int>(scene.model.markers.size());
   std::vector<Projection> out;
-  out.reserve(static_cast<std::size_t>(nc) * scene.num_frames * nm);
+  int max_frames = 0;
+  std::size_t total = 0;
+  for (int c = 0; c < nc; ++c) {
+    max_frames = std::max(max_frames, scene.CameraFrames(c));
+    total += static_cast<std::size_t>(scene.CameraFrames(c)) * nm;
+  }
+  out.reserve(total);
   Eigen::VectorXd q, qd, qdd;
-  std::vector<skeleton::Pose<double>> seg;
-  for (int f = 0; f < scene.num_frames; ++f) {
+  for (int f = 0; f < max_frames; ++f) {
     for (int c = 0; c < nc; ++c) {
+      if (f >= scene.CameraFrames(c)) continue;
       const Camera& cam = scene.true_rig.camera(c);
       const double t = scene.CaptureTime(c, f);
       scene.motion.Evaluate(t, &q, &qd, &qdd);
@@ -442,9 +464,11 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
   for (int c = 0; c < static_cast<int>(scene.true_rig.size()); ++c) {
     nlohmann::json jc;
     jc["name"] = scene.true_rig.camera(c).name();
+    jc["fps"] = scene.camera_fps[c];
+    jc["frames"] = scene.CameraFrames(c);
     jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];
     std::vector<int> dropped;
-    for (int f = 1; f < nf; ++f) {
+    for (int f = 1; f < scene.CameraFrames(c); ++f) {
       if (scene.source_frame[c][f] != f) dropped.push_back(f);
     }
     jc["dropped_frames"] = dropped;

@@ -181,6 +181,7 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
   SynthReport report;
   report.cameras = nc;
   report.trial_frames = scene.num_frames;
+  for (int c = 0; c < nc; ++c) report.camera_trial_frames.push_back(scene.CameraFrames(c));
   report.calibration_frames = o.render_calibration ? cal_frames : 0;
   if (o.render_footage) {
     const auto r0 = std::chrono::steady_clock::now();
@@ -188,7 +189,10 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     for (const auto& tag : scene.model.tags) patterns.push_back(MakeTagPattern(tag.family, tag.id));
     const PlanarObject board_object =
         MakeBoardObject(o.board, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
-    const int total = nc * (scene.num_frames + (o.render_calibration ? cal_frames : 0));
+    int total = 0;
+    for (int c = 0; c < nc; ++c) {
+      total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
+    }
     std::atomic<int> done{0};
     std::atomic<int> next_camera{0};
     std::atomic<int> finished{0};
@@ -203,8 +207,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
           {
             calib::FrameWriter writer(
                 calib::FootagePath((root / "trial" / stem).string(), o.format), o.format,
-                cam.width(), cam.height(), scene.fps);
-            for (int f = 0; f < scene.num_frames; ++f) {
+                cam.width(), cam.height(), scene.camera_fps[c]);
+            for (int f = 0; f < scene.CameraFrames(c); ++f) {
               RenderOptions ro = o.render;
               ro.threads = 1;
               ro.seed = Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -14,6 +15,7 @@
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/faults.h"
 #include "test_models.h"
 #include "test_support.h"
@@ -103,6 +105,57 @@ TEST(Scene, TruthFilesAreConsistent) {
   }
   EXPECT_LT(err, 5e-3);  // m/s; the h² term at 60 Hz
   EXPECT_GT(err, 1e-7);  // and not zero: the velocities are analytic, not differences
+}
+
+TEST(Scene, EachCameraRunsAtItsOwnFrameRate) {
+  SceneOptions o = Small(0.5);
+  o.camera_fps = {60.0, 50.0, 60.0, 30.0};
+  o.faults.push_back(ParseFault("camera=1,time_offset_ms=3"));
+  const Scene scene = GenerateScene(testing::TaggedLeg(), o);
+  EXPECT_EQ(scene.num_frames, 30);  // the truth stays at the nominal rate
+  const int expected_frames[] = {30, 25, 30, 15};
+  for (int c = 0; c < 4; ++c) EXPECT_EQ(scene.CameraFrames(c), expected_frames[c]);
+  EXPECT_DOUBLE_EQ(scene.CaptureTime(1, 7), 7.0 / 50.0 + 0.003);
+  EXPECT_DOUBLE_EQ(scene.CaptureTime(3, 14), 14.0 / 30.0);
+  // Projections: each camera's own frames, each at its own capture time (independent check:
+  // forward kinematics at k/fps_c, float32 positions, the camera's projection).
+  const auto projections = ComputeProjections(scene);
+  const int nm = static_cast<int>(scene.model.markers.size());
+  int rows[4] = {0, 0, 0, 0};
+  double worst = 0.0;
+  Eigen::VectorXd q, qd, qdd;
+  for (const Projection& p : projections) {
+    ++rows[p.camera];
+    ASSERT_LT(p.frame, expected_frames[p.camera]);
+    if (p.camera != 1 || p.landmark != 3) continue;
+    scene.motion.Evaluate(p.frame / 50.0 + 0.003, &q, &qd, &qdd);
+    const Eigen::Vector3d x =
+        skeleton::ComputeMarkerPositions(scene.model, q.data()).col(3).cast<float>().cast<double>();
+    const auto px = scene.true_rig.camera(1).Project(x);
+    ASSERT_TRUE(px.has_value());
+    worst = std::max({worst, std::abs((*px)[0] - p.u), std::abs((*px)[1] - p.v)});
+  }
+  // float32 rounding of the positions (≤ 1 ulp ≈ 3e-5 px); the wrong rate would be ≳ 1 px off.
+  EXPECT_LT(worst, 1e-4);
+  for (int c = 0; c < 4; ++c) EXPECT_EQ(rows[c], expected_frames[c] * nm);
+  // faults.json records every camera's rate and frame count.
+  kt::testing::TempDir dir;
+  WriteSceneTruth(scene, dir.path());
+  std::ifstream in(dir.path().string() + "/truth/faults.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_DOUBLE_EQ(j["fps"].get<double>(), 60.0);
+  EXPECT_EQ(j["frames"].get<int>(), 30);
+  EXPECT_DOUBLE_EQ(j["cameras"][1]["fps"].get<double>(), 50.0);
+  EXPECT_EQ(j["cameras"][1]["frames"].get<int>(), 25);
+  EXPECT_EQ(j["cameras"][3]["frames"].get<int>(), 15);
+  EXPECT_EQ(ReadC3d(dir.path().string() + "/truth/landmarks.c3d").data.num_frames(), 30u);
+  // One rate per camera, each positive.
+  o.camera_fps = {60.0, 50.0};
+  EXPECT_THROW(GenerateScene(testing::TaggedLeg(), o), kt::Error);
+  o.camera_fps = {60.0, 50.0, 0.0, 60.0};
+  EXPECT_THROW(GenerateScene(testing::TaggedLeg(), o), kt::Error);
+  o.camera_fps = {60.0, 50.0, 2.0, 60.0};  // 1 frame in 0.5 s
+  EXPECT_THROW(GenerateScene(testing::TaggedLeg(), o), kt::Error);
 }
 
 TEST(Scene, DerivativesConvergeAtSecondOrder) {

@@ -19,7 +19,10 @@ namespace kt::synthetic {
 
 struct SceneOptions {
   RigOptions rig;
-  double fps = 60.0;
+  double fps = 60.0;  // nominal trial rate: truth landmarks, derivatives and coordinates
+  // Per-camera trial frame rates (Hz), one per rig camera; empty: every camera runs at `fps`.
+  // Camera c records floor(seconds·camera_fps[c]) frames, frame k exposed at k/camera_fps[c].
+  std::vector<double> camera_fps;
   double seconds = 3.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
@@ -43,19 +46,26 @@ struct TagDisplacement {
 struct Scene {
   skeleton::Model model;  // with tag landmark markers
   Motion motion;
-  Rig true_rig;     // the cameras as they really are (bias faults included)
-  Rig claimed_rig;  // the lab's calibration (calibration faults applied)
-  double fps = 60.0;
-  int num_frames = 0;
-  std::vector<double> time_offset_s;           // per camera: exposure at f/fps + offset
-  std::vector<std::vector<int>> source_frame;  // [camera][frame]: frame actually shown (drops)
+  Rig true_rig;                    // the cameras as they really are (bias faults included)
+  Rig claimed_rig;                 // the lab's calibration (calibration faults applied)
+  double fps = 60.0;               // nominal rate of the truth
+  int num_frames = 0;              // truth frames (at fps)
+  std::vector<double> camera_fps;  // per camera (Hz); equal to fps unless SceneOptions::camera_fps
+  std::vector<double> time_offset_s;  // per camera: frame f exposed at f/camera_fps + offset
+  // [camera][frame]: the camera frame actually shown (drops); its size is the camera's number
+  // of trial frames, floor(seconds·camera_fps + 1e-9).
+  std::vector<std::vector<int>> source_frame;
   std::vector<TagDisplacement> displacements;  // sorted by camera, frame, tag
   std::vector<Fault> faults;
   std::uint64_t seed = 1;
   std::vector<SegmentBox> bodies;  // empty unless SceneOptions::render_bodies
 
+  // The time of truth frame `frame` (nominal rate).
   double FrameTime(int frame) const { return frame / fps; }
-  // The time at which camera `camera` exposed the content of its frame `frame`.
+  // The number of trial frames of camera `camera`.
+  int CameraFrames(int camera) const { return static_cast<int>(source_frame.at(camera).size()); }
+  // The time at which camera `camera` exposed the content of its frame `frame` (at the
+  // camera's own rate).
   double CaptureTime(int camera, int frame) const;
 };
 
@@ -63,7 +73,8 @@ struct Scene {
 // the faults' effects (claimed rig, time offsets, dropped frames, per-observation
 // displacements, all deterministic for the seed). The model must carry tags; its tag landmark
 // markers are added if missing. Throws kt::Error (kUsage) for a fault naming a camera the rig
-// does not have, a motion the model cannot perform, or seconds/fps ≤ 0.
+// does not have, a motion the model cannot perform, seconds/fps ≤ 0, or camera_fps not empty
+// and not one positive rate per camera (or giving a camera fewer than 2 frames).
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& options);
 
 // One tag as camera `camera` sees it in frame `frame`.
@@ -83,10 +94,11 @@ std::vector<TagView> TagViews(const Scene& scene, int camera, int frame);
 // (segments posed at the capture time; displacement and occlusion faults do not apply).
 std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame);
 
-// Ground-truth image positions of every landmark (clean geometry: true rig, capture time, no
-// displacement faults; positions rounded to float32 as truth/landmarks.c3d stores them).
-// `visible`: in front of the camera, inside the image, its tag front
-// facing, not hidden by another tag's quad (with its white border) nearer to the camera, not
+// Ground-truth image positions of every landmark in every camera frame (frame-major, then
+// camera, then landmark; each camera has its own frames, Scene::CameraFrames; clean geometry:
+// true rig, capture time, no displacement faults; positions rounded to float32 as
+// truth/landmarks.c3d stores them). `visible`: in front of the camera, inside the image, its tag
+// front facing, not hidden by another tag's quad (with its white border) nearer to the camera, not
 // hidden by a segment body (Scene::bodies; for a marker that is not a tag landmark, bodies of
 // other segments only, since such a marker may sit inside its own segment's box), and not in
 // an occlusion window.
@@ -103,7 +115,9 @@ std::vector<Projection> ComputeProjections(const Scene& scene);
 // calibration_claimed.toml (metres), truth/landmarks.c3d (metres stated in the file),
 // truth/derivatives.csv (t, then per landmark x y z vx vy vz ax ay az in m, m/s, m/s²),
 // truth/coordinates.mot (degrees for rotations), truth/projections.csv
-// (frame,camera,landmark,u,v,visible), truth/faults.json. Every file written atomically.
+// (frame,camera,landmark,u,v,visible; the frame is the camera's own frame index),
+// truth/faults.json (its "cameras" entries carry each camera's fps and frame count). Every
+// file written atomically.
 void WriteSceneTruth(const Scene& scene, const std::string& dir);
 
 }  // namespace kt::synthetic

@@ -40,8 +40,9 @@ struct SynthOptions {
 
 struct SynthReport {
   int cameras = 0;
-  int trial_frames = 0;        // per camera
-  int calibration_frames = 0;  // per camera
+  int trial_frames = 0;                  // at the nominal fps (truth frames)
+  std::vector<int> camera_trial_frames;  // per camera, at its own rate
+  int calibration_frames = 0;            // per camera
   double render_seconds = 0.0;
   double total_seconds = 0.0;
 };
