@@ -1,8 +1,11 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format ffv1|mp4|png] [--fault SPEC ...]
 //   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
-//   [--threads N] [--quiet]
+//   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
+//   [--supersampling N] [--no-bodies] [--threads N] [--quiet]
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -34,9 +37,34 @@ struct SynthCli {
   double height = 1.75;
   double calibration_seconds = 12.0;
   bool no_footage = false;
+  std::string camera_fps;  // "" or one rate per camera, comma-separated
+  std::string background = "plain";
+  double exposure_ms = 0.0;
+  int supersampling = 4;
+  bool no_bodies = false;
   int threads = 0;
   bool quiet = false;
 };
+
+// "60,60,50" → {60, 60, 50}; every entry a positive finite number.
+std::vector<double> ParseRates(const std::string& text) {
+  std::vector<double> rates;
+  std::size_t begin = 0;
+  while (true) {
+    const std::size_t end = text.find(',', begin);
+    const std::string item = text.substr(begin, end == std::string::npos ? end : end - begin);
+    char* stop = nullptr;
+    const double r = std::strtod(item.c_str(), &stop);
+    if (item.empty() || stop != item.c_str() + item.size() || !std::isfinite(r) || !(r > 0.0)) {
+      throw Error::Usage("--camera-fps: '" + item +
+                         "' is not a positive frame rate (e.g. 60,60,50)");
+    }
+    rates.push_back(r);
+    if (end == std::string::npos) break;
+    begin = end + 1;
+  }
+  return rates;
+}
 
 int RunSynth(const SynthCli& c) {
   synthetic::SynthOptions o;
@@ -50,6 +78,17 @@ int RunSynth(const SynthCli& c) {
   o.scene.rig.width = w;
   o.scene.rig.height = h;
   o.scene.fps = c.fps;
+  if (!c.camera_fps.empty()) {
+    o.scene.camera_fps = ParseRates(c.camera_fps);
+    if (static_cast<int>(o.scene.camera_fps.size()) != c.cameras) {
+      throw Error::Usage("--camera-fps gives " + std::to_string(o.scene.camera_fps.size()) +
+                         " rates for " + std::to_string(c.cameras) + " cameras");
+    }
+  }
+  o.scene.render_bodies = !c.no_bodies;
+  o.textured_background = c.background == "textured";
+  o.exposure_s = c.exposure_ms / 1000.0;
+  o.render.supersampling = c.supersampling;
   o.scene.seconds = c.seconds;
   o.scene.motion = c.motion;
   o.scene.seed = c.seed;
@@ -81,10 +120,10 @@ int RunSynth(const SynthCli& c) {
   const synthetic::SynthReport r = synthetic::WriteSyntheticSession(model, o, c.out);
   if (o.render_footage) progress.Finish();
   if (!c.quiet) {
-    std::cerr << "synth: " << r.cameras << " cameras, " << r.trial_frames << " trial frames and "
-              << r.calibration_frames << " calibration frames per camera, " << model.tags.size()
-              << " tags; rendering " << r.render_seconds << " s, total " << r.total_seconds
-              << " s\n"
+    std::cerr << "synth: " << r.cameras << " cameras, " << r.trial_frames << " trial frames (at "
+              << c.fps << " Hz) and " << r.calibration_frames << " calibration frames per camera, "
+              << model.tags.size() << " tags; rendering " << r.render_seconds << " s, total "
+              << r.total_seconds << " s\n"
               << "synth: wrote " << c.out << "/session.toml\n";
   }
   return 0;
@@ -118,6 +157,20 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Duration of the calibration sequence (s)")
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--no-footage", opts->no_footage, "Write session and truth only, no rendering");
+  cmd->add_option(
+      "--camera-fps", opts->camera_fps,
+      "Per-camera trial frame rates, one per camera, e.g. 60,60,50,60 (default: --fps)");
+  cmd->add_option("--background", opts->background,
+                  "plain (uniform grey) or textured (random block walls 6 m around the volume)")
+      ->check(CLI::IsMember({"plain", "textured"}));
+  cmd->add_option("--exposure-ms", opts->exposure_ms,
+                  "Exposure time for motion blur (ms, 0 = none; 5 sub-exposures)")
+      ->check(CLI::Range(0.0, 1000.0));
+  cmd->add_option("--supersampling", opts->supersampling,
+                  "Anti-aliasing samples per pixel and axis (1-64)")
+      ->check(CLI::Range(1, 64));
+  cmd->add_flag("--no-bodies", opts->no_bodies,
+                "Do not draw segment bodies (tags float in space; only tags occlude tags)");
   cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
   cmd->add_flag("--quiet", opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });

@@ -33,11 +33,13 @@ std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
   return x;
 }
 
-// The objects of camera `camera` in trial frame `frame`: every segment body and every
-// non-occluded tag.
+// The objects of camera `camera` in trial frame `frame`: the backdrop, every segment body and
+// every non-occluded tag.
 std::vector<PlanarObject> TrialObjects(const Scene& scene, const std::vector<TagPattern>& patterns,
-                                       int camera, int frame) {
-  std::vector<PlanarObject> objects = BodyObjects(scene, camera, frame);
+                                       const std::vector<PlanarObject>& backdrop, int camera,
+                                       int frame) {
+  std::vector<PlanarObject> objects = backdrop;
+  for (PlanarObject& b : BodyObjects(scene, camera, frame)) objects.push_back(std::move(b));
   for (const TagView& v : TagViews(scene, camera, frame)) {
     if (v.occluded) continue;
     objects.push_back(
@@ -57,6 +59,33 @@ calib::Board DefaultSynthBoard() {
   b.tag_spacing = 0.3;
   b.first_id = 100;
   return b;
+}
+
+std::vector<PlanarObject> TexturedBackdrop(std::uint64_t seed) {
+  constexpr double kDistance = 6.0, kHeight = 4.0, kCell = 0.2;
+  constexpr int kCols = 60, kRows = 20;  // 12 m × 4 m
+  std::vector<PlanarObject> walls;
+  for (int k = 0; k < 4; ++k) {
+    // Wall k faces the origin from azimuth k·90° (0: the −Z wall). Plane frame: y down, z away
+    // from the origin (into the wall), x = y × z.
+    const Eigen::Matrix3d turn =
+        Eigen::AngleAxisd(0.5 * kPi * k, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    Eigen::Matrix3d r;
+    r.col(0) = Eigen::Vector3d::UnitX();
+    r.col(1) = -Eigen::Vector3d::UnitY();
+    r.col(2) = -Eigen::Vector3d::UnitZ();
+    walls.push_back(MakeRandomBlockWall(
+        turn * r, turn * Eigen::Vector3d(0.0, 0.5 * kHeight, -kDistance), kCols, kRows, kCell,
+        40.0f, 220.0f, Mix(seed ^ 0xBAC4D809ull, static_cast<std::uint64_t>(k))));
+  }
+  // The floor, 1 cm below y = 0 so that the calibration board lying at y = 0 stays in front.
+  Eigen::Matrix3d floor;
+  floor.col(0) = Eigen::Vector3d::UnitX();
+  floor.col(1) = Eigen::Vector3d::UnitZ();
+  floor.col(2) = -Eigen::Vector3d::UnitY();  // into the floor, seen from above
+  walls.push_back(MakeRandomBlockWall(floor, Eigen::Vector3d(0.0, -0.01, 0.0), kCols, kCols, kCell,
+                                      40.0f, 220.0f, Mix(seed ^ 0xBAC4D809ull, 4)));
+  return walls;
 }
 
 RenderOptions DefaultSynthRender() {
@@ -116,6 +145,15 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     }
   }
   const Scene scene = GenerateScene(model, o.scene);
+  if (!(o.exposure_s >= 0.0) || o.exposure_samples < 1 || o.exposure_samples > 64) {
+    throw Error::Usage("synth: exposure must be ≥ 0 s with 1–64 sub-exposures");
+  }
+  for (std::size_t c = 0; c < scene.camera_fps.size(); ++c) {
+    if (o.exposure_s > 1.0 / scene.camera_fps[c] + 1e-12) {
+      throw Error::Usage("synth: exposure of " + std::to_string(1000.0 * o.exposure_s) +
+                         " ms is longer than the frame interval of camera " + std::to_string(c));
+    }
+  }
   const fs::path root(dir);
   std::error_code ec;
   fs::create_directories(root / "trial", ec);
@@ -189,6 +227,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     for (const auto& tag : scene.model.tags) patterns.push_back(MakeTagPattern(tag.family, tag.id));
     const PlanarObject board_object =
         MakeBoardObject(o.board, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+    const std::vector<PlanarObject> backdrop =
+        o.textured_background ? TexturedBackdrop(scene.seed) : std::vector<PlanarObject>{};
     int total = 0;
     for (int c = 0; c < nc; ++c) {
       total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
@@ -220,11 +260,11 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
                   Scene shifted = scene;
                   const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
                   for (auto& off : shifted.time_offset_s) off += dt;
-                  subs.push_back(TrialObjects(shifted, patterns, c, f));
+                  subs.push_back(TrialObjects(shifted, patterns, backdrop, c, f));
                 }
                 img = renderer.RenderMotionBlurred(subs, ro);
               } else {
-                img = renderer.Render(TrialObjects(scene, patterns, c, f), ro);
+                img = renderer.Render(TrialObjects(scene, patterns, backdrop, c, f), ro);
               }
               writer.Write(img.pixels.data(), img.width, img.height);
               ++done;
@@ -242,7 +282,9 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
               PlanarObject b = board_object;
               b.rotation = board_poses[f].rotation;
               b.translation = board_poses[f].translation;
-              const GrayImage img = renderer.Render({b}, ro);
+              std::vector<PlanarObject> objects = backdrop;
+              objects.push_back(b);
+              const GrayImage img = renderer.Render(objects, ro);
               writer.Write(img.pixels.data(), img.width, img.height);
               ++done;
             }

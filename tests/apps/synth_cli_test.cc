@@ -1,12 +1,17 @@
 // End-to-end tests of `kinetrace synth`: the session folder, its truth, determinism.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
 
 #include "cli_support.h"
 #include "kinetrace/calib/footage.h"
+#include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
@@ -81,6 +86,141 @@ TEST(SynthCli, DeterministicForASeedWhateverTheThreads) {
             0);
   EXPECT_NE(kt::ReadFileToString(dir.file("a") + "/truth/faults.json"),
             kt::ReadFileToString(dir.file("c") + "/truth/faults.json"));
+}
+
+// The frames of one footage file or image folder.
+std::vector<kt::calib::Frame> ReadFrames(const std::string& path) {
+  kt::calib::FrameReader reader(path);
+  std::vector<kt::calib::Frame> frames;
+  kt::calib::Frame f;
+  while (reader.Next(&f)) frames.push_back(f);
+  return frames;
+}
+
+const char* const kSmall =
+    " --resolution 160x120 --seconds 0.1 --calibration-seconds 0.4 --noise 0 --blur 0 --quiet";
+
+TEST(SynthCli, PerCameraFrameRates) {
+  TempDir dir;
+  const std::string out = dir.file("s");
+  const auto r =
+      RunKinetrace("synth --out " + Quote(out) + " --cameras 3 --camera-fps 60,50,60" + kSmall);
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  // 0.1 s: 6 frames at 60 Hz, 5 at 50 Hz, each video at its camera's rate.
+  EXPECT_EQ(ReadFrames(out + "/trial/cam_0.mkv").size(), 6u);
+  EXPECT_EQ(ReadFrames(out + "/trial/cam_1.mkv").size(), 5u);
+  EXPECT_EQ(ReadFrames(out + "/trial/cam_2.mkv").size(), 6u);
+  EXPECT_NEAR(kt::calib::FrameReader(out + "/trial/cam_1.mkv").fps(), 50.0, 1e-6);
+  EXPECT_NEAR(kt::calib::FrameReader(out + "/trial/cam_0.mkv").fps(), 60.0, 1e-6);
+  std::ifstream in(out + "/truth/faults.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_DOUBLE_EQ(j["fps"].get<double>(), 60.0);
+  EXPECT_DOUBLE_EQ(j["cameras"][1]["fps"].get<double>(), 50.0);
+  EXPECT_EQ(j["cameras"][1]["frames"].get<int>(), 5);
+  EXPECT_DOUBLE_EQ(j["cameras"][2]["fps"].get<double>(), 60.0);
+  // projections.csv: camera 1 rows only for its frames 0…4.
+  std::ifstream csv(out + "/truth/projections.csv");
+  std::string line;
+  std::getline(csv, line);
+  int max_frame[3] = {-1, -1, -1};
+  while (std::getline(csv, line)) {
+    const int frame = std::stoi(line.substr(0, line.find(',')));
+    const std::string cam = line.substr(line.find(',') + 1, 5);
+    const int c = cam[4] - '0';
+    max_frame[c] = std::max(max_frame[c], frame);
+  }
+  EXPECT_EQ(max_frame[0], 5);
+  EXPECT_EQ(max_frame[1], 4);
+  EXPECT_EQ(max_frame[2], 5);
+  // One positive rate per camera.
+  EXPECT_EQ(RunKinetrace("synth --out " + Quote(dir.file("x")) +
+                         " --cameras 3 --camera-fps 60,50 --no-footage --quiet")
+                .exit_code,
+            2);
+  EXPECT_EQ(RunKinetrace("synth --out " + Quote(dir.file("x")) +
+                         " --cameras 2 --camera-fps 60,fast --no-footage --quiet")
+                .exit_code,
+            2);
+}
+
+// The fraction of the pixels of `f` equal to `value`.
+double FractionEqual(const kt::calib::Frame& f, int value) {
+  return static_cast<double>(std::count(f.pixels.begin(), f.pixels.end(), value)) /
+         static_cast<double>(f.pixels.size());
+}
+
+TEST(SynthCli, TexturedBackgroundBehindTheSubject) {
+  TempDir dir;
+  const std::string args = std::string(" --cameras 2 --format png") + kSmall;
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(dir.file("plain")) + args).exit_code, 0);
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(dir.file("tex")) + args + " --background textured")
+                .exit_code,
+            0);
+  for (const char* stem : {"trial/cam_0", "trial/cam_1", "calibration/cam_0"}) {
+    const auto plain = ReadFrames(dir.file("plain") + "/" + stem);
+    const auto tex = ReadFrames(dir.file("tex") + "/" + stem);
+    ASSERT_FALSE(plain.empty());
+    ASSERT_EQ(plain.size(), tex.size());
+    // Plain: most of the image is the background grey (180 DN, no noise); textured: walls of
+    // random blocks fill the upper part of the view.
+    EXPECT_GT(FractionEqual(plain[0], 180), 0.5) << stem;
+    EXPECT_LT(FractionEqual(tex[0], 180), 0.2) << stem;
+    std::set<int> values(tex[0].pixels.begin(), tex[0].pixels.begin() + 160 * 40);
+    EXPECT_GT(values.size(), 30u) << stem;
+  }
+  // The backdrop changes the pictures only, not the truth: every landmark stays above the floor.
+  const kt::MarkerTrajectories& traj = kt::ReadC3d(dir.file("tex") + "/truth/landmarks.c3d").data;
+  for (std::size_t f = 0; f < traj.num_frames(); ++f) {
+    for (std::size_t m = 0; m < traj.num_markers(); ++m) {
+      EXPECT_GT(traj.position(f, m).y(), 0.0);
+    }
+  }
+  EXPECT_EQ(kt::ReadFileToString(dir.file("plain") + "/truth/projections.csv"),
+            kt::ReadFileToString(dir.file("tex") + "/truth/projections.csv"));
+}
+
+TEST(SynthCli, SupersamplingAndExposure) {
+  TempDir dir;
+  const std::string args = std::string(" --cameras 1 --format png") + kSmall;
+  ASSERT_EQ(
+      RunKinetrace("synth --out " + Quote(dir.file("ss1")) + args + " --supersampling 1").exit_code,
+      0);
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(dir.file("ss4")) + args).exit_code, 0);
+  ASSERT_EQ(
+      RunKinetrace("synth --out " + Quote(dir.file("blur")) + args + " --exposure-ms 12").exit_code,
+      0);
+  // One sample per pixel: every pixel is a pure texture value (tag black 30 / white 230,
+  // background 180, segment bodies 78/86/94/102); 4×4 samples mix them along edges.
+  const std::set<int> pure = {30, 230, 180, 78, 86, 94, 102};
+  auto mixed = [&](const kt::calib::Frame& f) {
+    int n = 0;
+    for (const std::uint8_t p : f.pixels) n += pure.count(p) == 0;
+    return n;
+  };
+  const auto ss1 = ReadFrames(dir.file("ss1") + "/trial/cam_0");
+  const auto ss4 = ReadFrames(dir.file("ss4") + "/trial/cam_0");
+  const auto blur = ReadFrames(dir.file("blur") + "/trial/cam_0");
+  ASSERT_EQ(ss1.size(), 6u);
+  ASSERT_EQ(blur.size(), 6u);
+  EXPECT_EQ(mixed(ss1[3]), 0);
+  EXPECT_GT(mixed(ss4[3]), 20);
+  // Motion blur: moving edges are smeared (more mixed pixels), the static background is not.
+  EXPECT_GT(mixed(blur[3]), mixed(ss4[3]));
+  int changed = 0;
+  for (std::size_t k = 0; k < blur[3].pixels.size(); ++k) {
+    changed += blur[3].pixels[k] != ss4[3].pixels[k];
+    if (ss4[3].pixels[k] == 180 && blur[3].pixels[k] != 180) {
+      EXPECT_NE(blur[3].pixels[k], 0);  // (a pixel the subject moved into)
+    }
+  }
+  EXPECT_GT(changed, 20);
+  // An exposure longer than the frame interval (16.7 ms at 60 Hz) is refused.
+  EXPECT_EQ(
+      RunKinetrace("synth --out " + Quote(dir.file("x")) + args + " --exposure-ms 20").exit_code,
+      2);
+  EXPECT_EQ(
+      RunKinetrace("synth --out " + Quote(dir.file("x")) + args + " --supersampling 0").exit_code,
+      2);
 }
 
 TEST(SynthCli, BadOptionsAreUsageErrors) {

@@ -21,6 +21,16 @@ calib::Board DefaultSynthBoard();
 // Default rendering: 4×4 supersampling, blur σ 0.8 px, noise σ 2 DN, background 180 DN.
 RenderOptions DefaultSynthRender();
 
+// A textured backdrop (deterministic for the seed): four walls facing the volume, 6 m from the
+// origin along ±X and ±Z, each 12 m wide and 4 m tall standing on the floor (y = 0…4 m), and a
+// 12 m × 12 m floor 1 cm below y = 0 (so that the calibration board lying at y = 0 stays in
+// front of it), all made of 0.2 m blocks of random grey in [40, 220] DN (MakeRandomBlockWall,
+// seeds derived from `seed`). Every camera inside the walls sees texture behind and around the
+// subject. The backdrop never hides a landmark above y = −0.01 m from a camera inside the
+// walls (the line of sight stays above the floor and inside the walls), so the truth's
+// visibility ignores it.
+std::vector<PlanarObject> TexturedBackdrop(std::uint64_t seed);
+
 struct SynthOptions {
   SceneOptions scene;
   calib::Board board = DefaultSynthBoard();
@@ -28,7 +38,11 @@ struct SynthOptions {
   double calibration_fps = 5.0;       // stills are enough for calibration
   calib::FootageFormat format = calib::FootageFormat::kFfv1;
   RenderOptions render = DefaultSynthRender();
-  // Exposure time for motion blur (s, 0 = none) and the number of sub-exposures averaged.
+  // Textured walls behind the volume (TexturedBackdrop with the scene's seed) in the trial and
+  // calibration footage; false: the plain background grey (render.background_dn).
+  bool textured_background = false;
+  // Exposure time for motion blur (s, 0 = none; at most every camera's frame interval) and the
+  // number of sub-exposures averaged (1–64), centred on each frame's capture time.
   double exposure_s = 0.0;
   int exposure_samples = 5;
   int threads = 0;             // 0: all hardware threads (results do not depend on it)
