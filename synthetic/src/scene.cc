@@ -56,11 +56,19 @@ std::vector<int> MarkerTags(const skeleton::Model& model) {
   return tag_of;
 }
 
-std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
+std::vector<skeleton::RigidTransform> SegmentPoses(const Scene& scene, double t) {
   Eigen::VectorXd q, qd, qdd;
   scene.motion.Evaluate(t, &q, &qd, &qdd);
   std::vector<skeleton::Pose<double>> poses;
   skeleton::ComputeSegmentPoses(scene.model, q.data(), &poses);
+  std::vector<skeleton::RigidTransform> out;
+  out.reserve(poses.size());
+  for (const auto& p : poses) out.push_back({p.rotation, p.translation});
+  return out;
+}
+
+std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene,
+                                               const std::vector<skeleton::RigidTransform>& poses) {
   std::vector<skeleton::RigidTransform> out;
   out.reserve(scene.model.tags.size());
   for (const auto& tag : scene.model.tags) {
@@ -69,6 +77,10 @@ std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
         {p.rotation * tag.pose.rotation, p.rotation * tag.pose.translation + p.translation});
   }
   return out;
+}
+
+std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
+  return TagPoses(scene, SegmentPoses(scene, t));
 }
 
 bool Occluded(const Scene& scene, int camera, double t, int tag) {
@@ -93,7 +105,7 @@ bool FrontFacing(const skeleton::RigidTransform& pose, const Eigen::Vector3d& ce
 
 double Scene::CaptureTime(int camera, int frame) const {
   const int shown = source_frame.at(camera).at(frame);
-  return FrameTime(shown) + time_offset_s.at(camera);
+  return shown / camera_fps.at(camera) + time_offset_s.at(camera);
 }
 
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
@@ -109,6 +121,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   if (s.num_frames < 2) throw Error::Usage("scene: fewer than 2 frames");
   s.seed = o.seed;
   s.faults = o.faults;
+  if (o.render_bodies) s.bodies = MakeSegmentBoxes(s.model);
   if (o.motion == "walk") {
     s.motion = WalkMotion(s.model, o.walk);
   } else if (o.motion == "impact") {
@@ -129,10 +142,26 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   }
   s.true_rig = base;
   s.claimed_rig = base;
+  if (!o.camera_fps.empty() && static_cast<int>(o.camera_fps.size()) != nc) {
+    throw Error::Usage("scene: " + std::to_string(o.camera_fps.size()) +
+                       " camera frame rates for " + std::to_string(nc) + " cameras");
+  }
+  s.camera_fps.assign(nc, o.fps);
+  for (int c = 0; c < static_cast<int>(o.camera_fps.size()); ++c) {
+    const double r = o.camera_fps[c];
+    if (!(r > 0.0) || !(r < 100000.0)) {
+      throw Error::Usage("scene: camera " + std::to_string(c) + " frame rate must be positive");
+    }
+    s.camera_fps[c] = r;
+  }
   s.time_offset_s.assign(nc, 0.0);
-  s.source_frame.assign(nc, std::vector<int>(s.num_frames));
+  s.source_frame.resize(nc);
   for (int c = 0; c < nc; ++c) {
-    for (int f = 0; f < s.num_frames; ++f) s.source_frame[c][f] = f;
+    const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
+    if (n < 2)
+      throw Error::Usage("scene: camera " + std::to_string(c) + " has fewer than 2 frames");
+    s.source_frame[c].resize(n);
+    for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
   }
   for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
     const Fault& f = s.faults[fi];
@@ -187,12 +216,12 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
         s.time_offset_s[c] += f.value[0] / 1000.0;
         break;
       case Fault::Kind::kDrop:
-        for (int fr = 1; fr < s.num_frames; ++fr) {
+        for (int fr = 1; fr < s.CameraFrames(c); ++fr) {
           if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
         }
         break;
       case Fault::Kind::kPixelNoise:
-        for (int fr = 0; fr < s.num_frames; ++fr) {
+        for (int fr = 0; fr < s.CameraFrames(c); ++fr) {
           for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
             const double du = f.value[0] * normal(rng), dv = f.value[0] * normal(rng);
             s.displacements.push_back({c, fr, t, {du, dv}, false});
@@ -202,7 +231,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
       case Fault::Kind::kOutliers:
         for (int cam = 0; cam < nc; ++cam) {
           if (c >= 0 && cam != c) continue;
-          for (int fr = 0; fr < s.num_frames; ++fr) {
+          for (int fr = 0; fr < s.CameraFrames(cam); ++fr) {
             for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
               if (uniform(rng) >= f.value[0]) continue;
               const double mag = 4.0 + 8.0 * uniform(rng);
@@ -257,16 +286,33 @@ std::vector<TagView> TagViews(const Scene& scene, int camera, int frame) {
   return views;
 }
 
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame) {
+  std::vector<PlanarObject> out;
+  if (scene.bodies.empty()) return out;
+  const auto poses = SegmentPoses(scene, scene.CaptureTime(camera, frame));
+  out.reserve(6 * scene.bodies.size());
+  for (const SegmentBox& b : scene.bodies) {
+    for (PlanarObject& f : BoxFaces(b, poses[b.segment])) out.push_back(std::move(f));
+  }
+  return out;
+}
+
 std::vector<Projection> ComputeProjections(const Scene& scene) {
   const auto tag_of = MarkerTags(scene.model);
   const int nc = static_cast<int>(scene.true_rig.size());
   const int nm = static_cast<int>(scene.model.markers.size());
   std::vector<Projection> out;
-  out.reserve(static_cast<std::size_t>(nc) * scene.num_frames * nm);
+  int max_frames = 0;
+  std::size_t total = 0;
+  for (int c = 0; c < nc; ++c) {
+    max_frames = std::max(max_frames, scene.CameraFrames(c));
+    total += static_cast<std::size_t>(scene.CameraFrames(c)) * nm;
+  }
+  out.reserve(total);
   Eigen::VectorXd q, qd, qdd;
-  std::vector<skeleton::Pose<double>> seg;
-  for (int f = 0; f < scene.num_frames; ++f) {
+  for (int f = 0; f < max_frames; ++f) {
     for (int c = 0; c < nc; ++c) {
+      if (f >= scene.CameraFrames(c)) continue;
       const Camera& cam = scene.true_rig.camera(c);
       const double t = scene.CaptureTime(c, f);
       scene.motion.Evaluate(t, &q, &qd, &qdd);
@@ -274,7 +320,8 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
       // positions reproduces these projections exactly.
       const Eigen::Matrix3Xd x =
           skeleton::ComputeMarkerPositions(scene.model, q.data()).cast<float>().cast<double>();
-      const auto poses = TagPoses(scene, t);
+      const auto segment_poses = SegmentPoses(scene, t);
+      const auto poses = TagPoses(scene, segment_poses);
       const Eigen::Vector3d centre = cam.Centre();
       for (int m = 0; m < nm; ++m) {
         Projection p;
@@ -307,6 +354,13 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
                 poses[k].rotation.transpose() * (centre + s * dir - poses[k].translation);
             const double h = 0.5 * kQuadScale * scene.model.tags[k].size_m;
             if (std::abs(local.x()) <= h && std::abs(local.y()) <= h) vis = false;
+          }
+          // Hidden by a segment body? (A tag's own box lies behind the tag's plane.)
+          const int own_segment = scene.model.markers[m].segment;
+          for (std::size_t k = 0; k < scene.bodies.size() && vis; ++k) {
+            const SegmentBox& b = scene.bodies[k];
+            if (own < 0 && b.segment == own_segment) continue;
+            if (BoxBlocksPath(b, segment_poses[b.segment], centre, x.col(m))) vis = false;
           }
         }
         p.visible = vis;
@@ -410,9 +464,11 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
   for (int c = 0; c < static_cast<int>(scene.true_rig.size()); ++c) {
     nlohmann::json jc;
     jc["name"] = scene.true_rig.camera(c).name();
+    jc["fps"] = scene.camera_fps[c];
+    jc["frames"] = scene.CameraFrames(c);
     jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];
     std::vector<int> dropped;
-    for (int f = 1; f < nf; ++f) {
+    for (int f = 1; f < scene.CameraFrames(c); ++f) {
       if (scene.source_frame[c][f] != f) dropped.push_back(f);
     }
     jc["dropped_frames"] = dropped;

@@ -10,6 +10,7 @@
 
 #include "kinetrace/core/rig.h"
 #include "kinetrace/skeleton/model.h"
+#include "kinetrace/synthetic/bodies.h"
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/motion.h"
 #include "kinetrace/synthetic/rig_generator.h"
@@ -18,13 +19,19 @@ namespace kt::synthetic {
 
 struct SceneOptions {
   RigOptions rig;
-  double fps = 60.0;
+  double fps = 60.0;  // nominal trial rate: truth landmarks, derivatives and coordinates
+  // Per-camera trial frame rates (Hz), one per rig camera; empty: every camera runs at `fps`.
+  // Camera c records floor(seconds·camera_fps[c]) frames, frame k exposed at k/camera_fps[c].
+  std::vector<double> camera_fps;
   double seconds = 3.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
   double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
   std::vector<Fault> faults;
   std::uint64_t seed = 1;  // rig variation, fault randomness (noise, drops, outliers)
+  // Segment bodies (see bodies.h): drawn in the trial footage and hiding landmarks behind them
+  // in the truth's visibility. false: tags float in space (nothing but tags occludes tags).
+  bool render_bodies = true;
 };
 
 // A 2-D displacement of one tag in one camera frame (noise_px and outliers faults).
@@ -39,18 +46,26 @@ struct TagDisplacement {
 struct Scene {
   skeleton::Model model;  // with tag landmark markers
   Motion motion;
-  Rig true_rig;     // the cameras as they really are (bias faults included)
-  Rig claimed_rig;  // the lab's calibration (calibration faults applied)
-  double fps = 60.0;
-  int num_frames = 0;
-  std::vector<double> time_offset_s;           // per camera: exposure at f/fps + offset
-  std::vector<std::vector<int>> source_frame;  // [camera][frame]: frame actually shown (drops)
+  Rig true_rig;                    // the cameras as they really are (bias faults included)
+  Rig claimed_rig;                 // the lab's calibration (calibration faults applied)
+  double fps = 60.0;               // nominal rate of the truth
+  int num_frames = 0;              // truth frames (at fps)
+  std::vector<double> camera_fps;  // per camera (Hz); equal to fps unless SceneOptions::camera_fps
+  std::vector<double> time_offset_s;  // per camera: frame f exposed at f/camera_fps + offset
+  // [camera][frame]: the camera frame actually shown (drops); its size is the camera's number
+  // of trial frames, floor(seconds·camera_fps + 1e-9).
+  std::vector<std::vector<int>> source_frame;
   std::vector<TagDisplacement> displacements;  // sorted by camera, frame, tag
   std::vector<Fault> faults;
   std::uint64_t seed = 1;
+  std::vector<SegmentBox> bodies;  // empty unless SceneOptions::render_bodies
 
+  // The time of truth frame `frame` (nominal rate).
   double FrameTime(int frame) const { return frame / fps; }
-  // The time at which camera `camera` exposed the content of its frame `frame`.
+  // The number of trial frames of camera `camera`.
+  int CameraFrames(int camera) const { return static_cast<int>(source_frame.at(camera).size()); }
+  // The time at which camera `camera` exposed the content of its frame `frame` (at the
+  // camera's own rate).
   double CaptureTime(int camera, int frame) const;
 };
 
@@ -58,7 +73,8 @@ struct Scene {
 // the faults' effects (claimed rig, time offsets, dropped frames, per-observation
 // displacements, all deterministic for the seed). The model must carry tags; its tag landmark
 // markers are added if missing. Throws kt::Error (kUsage) for a fault naming a camera the rig
-// does not have, a motion the model cannot perform, or seconds/fps ≤ 0.
+// does not have, a motion the model cannot perform, seconds/fps ≤ 0, or camera_fps not empty
+// and not one positive rate per camera (or giving a camera fewer than 2 frames).
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& options);
 
 // One tag as camera `camera` sees it in frame `frame`.
@@ -74,11 +90,18 @@ struct TagView {
 };
 std::vector<TagView> TagViews(const Scene& scene, int camera, int frame);
 
-// Ground-truth image positions of every landmark (clean geometry: true rig, capture time, no
-// displacement faults; positions rounded to float32 as truth/landmarks.c3d stores them).
-// `visible`: in front of the camera, inside the image, its tag front
-// facing, not hidden by another tag's quad (with its white border) nearer to the camera, and
-// not in an occlusion window.
+// The faces of every segment body (Scene::bodies) as camera `camera` sees them in frame `frame`
+// (segments posed at the capture time; displacement and occlusion faults do not apply).
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame);
+
+// Ground-truth image positions of every landmark in every camera frame (frame-major, then
+// camera, then landmark; each camera has its own frames, Scene::CameraFrames; clean geometry:
+// true rig, capture time, no displacement faults; positions rounded to float32 as
+// truth/landmarks.c3d stores them). `visible`: in front of the camera, inside the image, its tag
+// front facing, not hidden by another tag's quad (with its white border) nearer to the camera, not
+// hidden by a segment body (Scene::bodies; for a marker that is not a tag landmark, bodies of
+// other segments only, since such a marker may sit inside its own segment's box), and not in
+// an occlusion window.
 struct Projection {
   int frame = 0;
   int camera = 0;
@@ -92,7 +115,9 @@ std::vector<Projection> ComputeProjections(const Scene& scene);
 // calibration_claimed.toml (metres), truth/landmarks.c3d (metres stated in the file),
 // truth/derivatives.csv (t, then per landmark x y z vx vy vz ax ay az in m, m/s, m/s²),
 // truth/coordinates.mot (degrees for rotations), truth/projections.csv
-// (frame,camera,landmark,u,v,visible), truth/faults.json. Every file written atomically.
+// (frame,camera,landmark,u,v,visible; the frame is the camera's own frame index),
+// truth/faults.json (its "cameras" entries carry each camera's fps and frame count). Every
+// file written atomically.
 void WriteSceneTruth(const Scene& scene, const std::string& dir);
 
 }  // namespace kt::synthetic
