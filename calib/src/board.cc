@@ -1,13 +1,13 @@
 #include "kinetrace/calib/board.h"
 
 #include <toml++/toml.h>
-#include <charconv>
 #include <cmath>
 #include <sstream>
 #include <string>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/toml_text.h"
 #include "kinetrace/core/units.h"
 
 namespace kt::calib {
@@ -35,12 +35,6 @@ int FamilySize(const std::string& family) {
   if (family == "tag16h5") return 30;
   if (family == "tagStandard41h12") return 2115;
   return 0;
-}
-
-std::string Num(double v) {
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
 }
 
 }  // namespace
@@ -254,12 +248,12 @@ std::string SerializeBoardToml(const Board& b) {
   os << "[board]\ntype = \"" << ToString(b.type) << "\"\nrows = " << b.rows << "\ncols = " << b.cols
      << "\n";
   if (b.type == Board::Type::kAprilGrid) {
-    os << "tag_size = " << Num(b.tag_size_m) << "\ntag_spacing = " << Num(b.tag_spacing)
+    os << "tag_size = " << TomlFloat(b.tag_size_m) << "\ntag_spacing = " << TomlFloat(b.tag_spacing)
        << "\nfamily = \"" << b.family << "\"\nfirst_id = " << b.first_id << "\n";
   } else {
-    os << "square_size = " << Num(b.square_size_m) << "\n";
+    os << "square_size = " << TomlFloat(b.square_size_m) << "\n";
     if (b.type == Board::Type::kCharuco) {
-      os << "marker_size = " << Num(b.marker_size_m) << "\ndictionary = \"" << b.dictionary
+      os << "marker_size = " << TomlFloat(b.marker_size_m) << "\ndictionary = \"" << b.dictionary
          << "\"\n";
     }
   }

@@ -1,6 +1,5 @@
 #include "kinetrace/core/session.h"
 
-#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <set>
@@ -10,6 +9,7 @@
 #include "io/calibration_toml_internal.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/toml_text.h"
 #include "kinetrace/core/units.h"
 
 namespace kt {
@@ -66,23 +66,6 @@ class Reader {
   std::string file_;
   fs::path folder_;
 };
-
-std::string Num(double v) {
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  std::string s(buf, r.ptr);
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string Quote(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
-  }
-  return out + "\"";
-}
 
 }  // namespace
 
@@ -269,43 +252,45 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
   };
   std::ostringstream os;
   os << "# kinetrace session (see README, \"Session file\")\n[session]\n";
-  if (!s.name.empty()) os << "name = " << Quote(s.name) << "\n";
-  os << "fps = " << Num(s.fps) << "\nlength_unit = \"m\"\n";
+  if (!s.name.empty()) os << "name = " << TomlString(s.name) << "\n";
+  os << "fps = " << TomlFloat(s.fps) << "\nlength_unit = \"m\"\n";
   if (!s.calibration_file.empty() || !s.board_file.empty() || s.world_frame != "camera:0") {
     os << "\n[calibration]\n";
-    if (!s.calibration_file.empty()) os << "file = " << Quote(rel(s.calibration_file)) << "\n";
-    if (!s.board_file.empty()) os << "board = " << Quote(rel(s.board_file)) << "\n";
-    os << "world_frame = " << Quote(s.world_frame) << "\n";
+    if (!s.calibration_file.empty()) os << "file = " << TomlString(rel(s.calibration_file)) << "\n";
+    if (!s.board_file.empty()) os << "board = " << TomlString(rel(s.board_file)) << "\n";
+    os << "world_frame = " << TomlString(s.world_frame) << "\n";
   }
   for (const SessionCamera& c : s.cameras) {
-    os << "\n[[camera]]\nname = " << Quote(c.name) << "\n";
-    if (!c.trial.empty()) os << "trial = " << Quote(rel(c.trial)) << "\n";
-    if (!c.calibration.empty()) os << "calibration = " << Quote(rel(c.calibration)) << "\n";
+    os << "\n[[camera]]\nname = " << TomlString(c.name) << "\n";
+    if (!c.trial.empty()) os << "trial = " << TomlString(rel(c.trial)) << "\n";
+    if (!c.calibration.empty()) os << "calibration = " << TomlString(rel(c.calibration)) << "\n";
     os << "frame_offset = " << c.frame_offset << "\n";
-    if (c.time_offset_s != 0.0) os << "time_offset_ms = " << Num(1000.0 * c.time_offset_s) << "\n";
+    if (c.time_offset_s != 0.0)
+      os << "time_offset_ms = " << TomlFloat(1000.0 * c.time_offset_s) << "\n";
   }
   if (!s.tags.empty() || s.tag_size_m > 0.0) {
-    os << "\n[markers]\nfamily = " << Quote(s.tag_family) << "\ntag_size = " << Num(s.tag_size_m)
-       << "\nlandmarks = " << Quote(s.landmarks) << "\ntags = [\n";
+    os << "\n[markers]\nfamily = " << TomlString(s.tag_family)
+       << "\ntag_size = " << TomlFloat(s.tag_size_m) << "\nlandmarks = " << TomlString(s.landmarks)
+       << "\ntags = [\n";
     for (const SessionTag& t : s.tags) {
-      os << "  { id = " << t.id << ", segment = " << Quote(t.segment) << " },\n";
+      os << "  { id = " << t.id << ", segment = " << TomlString(t.segment) << " },\n";
     }
     os << "]\n";
   }
   if (!s.model_builtin.empty() || !s.model_file.empty()) {
     os << "\n[model]\n";
     if (!s.model_builtin.empty()) {
-      os << "builtin = " << Quote(s.model_builtin) << "\nheight = " << Num(s.model_height_m)
-         << "\n";
+      os << "builtin = " << TomlString(s.model_builtin)
+         << "\nheight = " << TomlFloat(s.model_height_m) << "\n";
     } else {
-      os << "file = " << Quote(rel(s.model_file)) << "\n";
+      os << "file = " << TomlString(rel(s.model_file)) << "\n";
     }
   }
-  os << "\n[smoothing]\nmethod = " << Quote(s.smoothing_method) << "\nm = " << s.smoothing_m
-     << "\nmode = " << Quote(s.smoothing_mode) << "\n";
-  if (s.smoothing_value) os << "value = " << Num(*s.smoothing_value) << "\n";
+  os << "\n[smoothing]\nmethod = " << TomlString(s.smoothing_method) << "\nm = " << s.smoothing_m
+     << "\nmode = " << TomlString(s.smoothing_mode) << "\n";
+  if (s.smoothing_value) os << "value = " << TomlFloat(*s.smoothing_value) << "\n";
   os << "joint = " << (s.smoothing_joint ? "true" : "false")
-     << "\nmax_gap_s = " << Num(s.smoothing_max_gap_s) << "\n";
+     << "\nmax_gap_s = " << TomlFloat(s.smoothing_max_gap_s) << "\n";
   os << "\n[diagnose]\nfix = " << (s.diagnose_fix ? "true" : "false")
      << "\ncontinue_on_systematic = " << (s.continue_on_systematic ? "true" : "false") << "\n";
   return os.str();

@@ -31,6 +31,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/toml_text.h"
 #include "kinetrace/core/units.h"
 
 namespace kt::skeleton {
@@ -606,52 +607,22 @@ class Reader {
 // ---------------------------------------------------------------------------------------------
 // Writer
 
-std::string Num(double v) {
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  if (std::isnan(v)) return "nan";
-  char buf[64];
-  const auto result = std::to_chars(buf, buf + sizeof(buf), v);
-  std::string s(buf, result.ptr);
-  if (s.find_first_of(".e") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string Quoted(const std::string& s) {
-  std::string out = "\"";
-  for (char ch : s) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (c == '"') {
-      out += "\\\"";
-    } else if (c == '\\') {
-      out += "\\\\";
-    } else if (c < 0x20 || c == 0x7f) {
-      static const char* hex = "0123456789ABCDEF";
-      out += "\\u00";
-      out += hex[c >> 4];
-      out += hex[c & 15];
-    } else {
-      out += ch;
-    }
-  }
-  return out + "\"";
-}
-
 // The shortest decimal text of the file value `file` that the reader maps back (through
 // `to_internal`) to exactly `internal`, so that converted values read back bit for bit and read
 // well (−30° rather than −29.999999999999996°); the plain shortest text of `file` when no
 // precision achieves it.
 template <typename ToInternal>
 std::string ExactNum(double file, double internal, ToInternal to_internal) {
-  if (!std::isfinite(file)) return Num(file);
+  if (!std::isfinite(file)) return TomlFloat(file);
   for (int precision = 1; precision <= 17; ++precision) {
     char buf[64];
     const auto r =
         std::to_chars(buf, buf + sizeof(buf), file, std::chars_format::general, precision);
     double back = 0.0;
     std::from_chars(buf, r.ptr, back);
-    if (to_internal(back) == internal) return Num(back);
+    if (to_internal(back) == internal) return TomlFloat(back);
   }
-  return Num(file);
+  return TomlFloat(file);
 }
 
 std::string Out(const Conversion& c, double internal) {
@@ -671,7 +642,9 @@ std::string OutList(const Conversion& c, const std::vector<double>& internal) {
   return List(items);
 }
 
-std::string Vec(const Eigen::Vector3d& v) { return List({Num(v.x()), Num(v.y()), Num(v.z())}); }
+std::string Vec(const Eigen::Vector3d& v) {
+  return List({TomlFloat(v.x()), TomlFloat(v.y()), TomlFloat(v.z())});
+}
 
 // `key = …` entries of a rotation: body-fixed X-Y-Z degrees when they reproduce the matrix to
 // 1e-14, else the matrix itself (near gimbal lock the angles lose precision).
@@ -728,7 +701,7 @@ std::string FunctionInline(const CoordinateFunction& f, const Conversion& q, con
       return "{ type = \"" + f.TypeName() + "\", x = " + OutList(q, f.knots_x()) +
              ", y = " + OutList(a, f.knots_y()) + " }";
     case T::kMultiplier:
-      return "{ type = \"multiplier\", scale = " + Num(f.scale()) +
+      return "{ type = \"multiplier\", scale = " + TomlFloat(f.scale()) +
              ", function = " + FunctionInline(f.inner(), q, a) + " }";
   }
   return "{}";
@@ -804,17 +777,17 @@ std::string SerializeModelToml(const Model& model) {
   std::string out;
   out += "# kinetrace body model: lengths in metres, angles in degrees.\n";
   out += "[model]\n";
-  out += "name = " + Quoted(model.name) + "\n";
+  out += "name = " + TomlString(model.name) + "\n";
   out += "length_unit = \"m\"\n";
   if (landmark_split) {
     out += "tag_landmark_markers = true  # centre + 4 corners of every tag become markers\n";
-    out += "tag_landmark_weight = " + Num(landmark_split->second) + "\n";
+    out += "tag_landmark_weight = " + TomlFloat(landmark_split->second) + "\n";
   }
 
   for (const Coordinate& c : model.coordinates) {
     const Conversion conv = CoordinateConversion(c.type, metres);
     out += "\n[[coordinate]]\n";
-    out += "name = " + Quoted(c.name) + "\n";
+    out += "name = " + TomlString(c.name) + "\n";
     out += "type = \"" + CoordinateTypeName(c.type) + "\"\n";
     out += "default = " + Out(conv, c.default_value) + "\n";
     if (c.range_min != Coordinate{}.range_min || c.range_max != Coordinate{}.range_max) {
@@ -827,22 +800,22 @@ std::string SerializeModelToml(const Model& model) {
   for (const Segment& s : model.segments) {
     const Joint& j = s.joint;
     out += "\n[[segment]]\n";
-    out += "name = " + Quoted(s.name) + "\n";
-    out += "parent = " + Quoted(SegmentName(model, s.parent)) + "\n";
-    if (s.mass_kg != 0.0) out += "mass_kg = " + Num(s.mass_kg) + "\n";
+    out += "name = " + TomlString(s.name) + "\n";
+    out += "parent = " + TomlString(SegmentName(model, s.parent)) + "\n";
+    if (s.mass_kg != 0.0) out += "mass_kg = " + TomlFloat(s.mass_kg) + "\n";
     out += "[segment.joint]\n";
-    out += "name = " + Quoted(j.name) + "\n";
+    out += "name = " + TomlString(j.name) + "\n";
     const auto shorthand = ShorthandCoordinates(j, model);
     if (shorthand) {
-      out += "type = " + Quoted(j.type) + "\n";
+      out += "type = " + TomlString(j.type) + "\n";
       out += "coordinates = [";
       for (std::size_t k = 0; k < shorthand->size(); ++k) {
-        out += (k ? ", " : "") + Quoted(model.coordinates[(*shorthand)[k]].name);
+        out += (k ? ", " : "") + TomlString(model.coordinates[(*shorthand)[k]].name);
       }
       out += "]\n";
     } else {
       out += "type = \"custom\"\n";
-      if (j.type != "custom") out += "source_type = " + Quoted(j.type) + "\n";
+      if (j.type != "custom") out += "source_type = " + TomlString(j.type) + "\n";
     }
     if (!IsIdentityTransform(j.parent_offset)) {
       out += "parent_offset = " + OffsetInline(j.parent_offset) + "\n";
@@ -859,7 +832,7 @@ std::string SerializeModelToml(const Model& model) {
       Conversion q = kIdentityConversion;
       if (a.coordinate >= 0) {
         const Coordinate& c = model.coordinates[static_cast<std::size_t>(a.coordinate)];
-        out += "coordinate = " + Quoted(c.name) + "\n";
+        out += "coordinate = " + TomlString(c.name) + "\n";
         q = CoordinateConversion(c.type, metres);
       }
       const Conversion v = rot ? kDegrees : metres;
@@ -875,19 +848,19 @@ std::string SerializeModelToml(const Model& model) {
   for (std::size_t i = 0; i < explicit_markers; ++i) {
     const Marker& m = model.markers[i];
     out += "\n[[marker]]\n";
-    out += "name = " + Quoted(m.name) + "\n";
-    out += "segment = " + Quoted(SegmentName(model, m.segment)) + "\n";
+    out += "name = " + TomlString(m.name) + "\n";
+    out += "segment = " + TomlString(SegmentName(model, m.segment)) + "\n";
     out += "location = " + Vec(m.location) + "\n";
-    out += "weight = " + Num(m.weight) + "\n";
+    out += "weight = " + TomlFloat(m.weight) + "\n";
     if (m.fixed) out += "fixed = true\n";
   }
 
   for (const TagAttachment& t : model.tags) {
     out += "\n[[tag]]\n";
     out += "id = " + std::to_string(t.id) + "\n";
-    out += "family = " + Quoted(t.family) + "\n";
-    out += "segment = " + Quoted(SegmentName(model, t.segment)) + "\n";
-    out += "size = " + Num(t.size_m) + "\n";
+    out += "family = " + TomlString(t.family) + "\n";
+    out += "segment = " + TomlString(SegmentName(model, t.segment)) + "\n";
+    out += "size = " + TomlFloat(t.size_m) + "\n";
     out += "translation = " + Vec(t.pose.translation) + "\n";
     out += RotationEntry(t.pose.rotation, " = ") + "\n";
   }

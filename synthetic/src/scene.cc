@@ -253,9 +253,9 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   return s;
 }
 
-std::vector<TagView> TagViews(const Scene& scene, int camera, int frame) {
+std::vector<TagView> TagViews(const Scene& scene, int camera, int frame, double time_shift_s) {
   const Camera& cam = scene.true_rig.camera(camera);
-  const double t = scene.CaptureTime(camera, frame);
+  const double t = scene.CaptureTime(camera, frame) + time_shift_s;
   const auto poses = TagPoses(scene, t);
   const Eigen::Vector3d centre = cam.Centre();
   std::vector<TagView> views(poses.size());
@@ -286,10 +286,11 @@ std::vector<TagView> TagViews(const Scene& scene, int camera, int frame) {
   return views;
 }
 
-std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame) {
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame,
+                                      double time_shift_s) {
   std::vector<PlanarObject> out;
   if (scene.bodies.empty()) return out;
-  const auto poses = SegmentPoses(scene, scene.CaptureTime(camera, frame));
+  const auto poses = SegmentPoses(scene, scene.CaptureTime(camera, frame) + time_shift_s);
   out.reserve(6 * scene.bodies.size());
   for (const SegmentBox& b : scene.bodies) {
     for (PlanarObject& f : BoxFaces(b, poses[b.segment])) out.push_back(std::move(f));

@@ -37,10 +37,12 @@ std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
 // every non-occluded tag.
 std::vector<PlanarObject> TrialObjects(const Scene& scene, const std::vector<TagPattern>& patterns,
                                        const std::vector<PlanarObject>& backdrop, int camera,
-                                       int frame) {
+                                       int frame, double time_shift_s = 0.0) {
   std::vector<PlanarObject> objects = backdrop;
-  for (PlanarObject& b : BodyObjects(scene, camera, frame)) objects.push_back(std::move(b));
-  for (const TagView& v : TagViews(scene, camera, frame)) {
+  for (PlanarObject& b : BodyObjects(scene, camera, frame, time_shift_s)) {
+    objects.push_back(std::move(b));
+  }
+  for (const TagView& v : TagViews(scene, camera, frame, time_shift_s)) {
     if (v.occluded) continue;
     objects.push_back(
         MakeTagObject(patterns[v.tag], v.size_m, v.pose.rotation, v.pose.translation));
@@ -257,10 +259,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
                 // Sub-exposures: shift the scene's time by a fraction of the exposure.
                 std::vector<std::vector<PlanarObject>> subs;
                 for (int k = 0; k < o.exposure_samples; ++k) {
-                  Scene shifted = scene;
                   const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
-                  for (auto& off : shifted.time_offset_s) off += dt;
-                  subs.push_back(TrialObjects(shifted, patterns, backdrop, c, f));
+                  subs.push_back(TrialObjects(scene, patterns, backdrop, c, f, dt));
                 }
                 img = renderer.RenderMotionBlurred(subs, ro);
               } else {

@@ -1,4 +1,5 @@
 #include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/toml_text.h"
 
 #include "calibration_toml_internal.h"
 #include "kinetrace/core/error.h"
@@ -7,7 +8,6 @@
 #include "translation_unit.h"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <sstream>
 
@@ -199,35 +199,6 @@ bool IsCameraTable(const std::string& key, const toml::table& table) {
   return key.rfind("cam", 0) == 0 || table.contains("matrix");
 }
 
-std::string Number(double v) {
-  char buf[64];
-  const auto result = std::to_chars(buf, buf + sizeof(buf), v);
-  std::string s(buf, result.ptr);
-  if (s.find_first_of(".eEn") == std::string::npos) s += ".0";  // keep it a TOML float
-  return s;
-}
-
-std::string QuotedString(const std::string& s) {
-  std::string out = "\"";
-  for (char ch : s) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (c == '"') {
-      out += "\\\"";
-    } else if (c == '\\') {
-      out += "\\\\";
-    } else if (c < 0x20 || c == 0x7f) {
-      static const char* hex = "0123456789ABCDEF";
-      out += "\\u00";
-      out += hex[c >> 4];
-      out += hex[c & 15];
-    } else {
-      out += ch;
-    }
-  }
-  out += '"';
-  return out;
-}
-
 }  // namespace
 
 Rig ParseCalibrationToml(std::string_view text, const std::string& file_name,
@@ -307,20 +278,23 @@ std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit,
                          "' has no image size; the calibration TOML needs one");
     }
     out += "[cam_" + std::to_string(i) + "]\n";
-    out += "name = " + QuotedString(c.name()) + "\n";
+    out += "name = " + TomlString(c.name()) + "\n";
     out += "size = [" + std::to_string(c.width()) + ", " + std::to_string(c.height()) + "]\n";
-    out += "matrix = [[" + Number(c.fx()) + ", " + Number(c.skew()) + ", " + Number(c.cx()) +
-           "], [0.0, " + Number(c.fy()) + ", " + Number(c.cy()) + "], [0.0, 0.0, 1.0]]\n";
+    out += "matrix = [[" + TomlFloat(c.fx()) + ", " + TomlFloat(c.skew()) + ", " +
+           TomlFloat(c.cx()) + "], [0.0, " + TomlFloat(c.fy()) + ", " + TomlFloat(c.cy()) +
+           "], [0.0, 0.0, 1.0]]\n";
     out += "distortions = [";
     for (std::size_t k = 0; k < c.distortion().size(); ++k) {
       if (k) out += ", ";
-      out += Number(c.distortion()[k]);
+      out += TomlFloat(c.distortion()[k]);
     }
     out += "]\n";
     const Eigen::Vector3d r = RodriguesFromRotation(c.rotation());
-    out += "rotation = [" + Number(r.x()) + ", " + Number(r.y()) + ", " + Number(r.z()) + "]\n";
+    out += "rotation = [" + TomlFloat(r.x()) + ", " + TomlFloat(r.y()) + ", " + TomlFloat(r.z()) +
+           "]\n";
     const Eigen::Vector3d t = c.translation() * scale;
-    out += "translation = [" + Number(t.x()) + ", " + Number(t.y()) + ", " + Number(t.z()) + "]\n";
+    out += "translation = [" + TomlFloat(t.x()) + ", " + TomlFloat(t.y()) + ", " +
+           TomlFloat(t.z()) + "]\n";
     out += std::string("fisheye = ") + (c.model() == DistortionModel::kFisheye ? "true" : "false") +
            "\n\n";
   }
@@ -329,7 +303,7 @@ std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit,
   if (metadata && metadata->adjusted) {
     out += std::string("adjusted = ") + (*metadata->adjusted ? "true" : "false") + "\n";
   }
-  if (metadata && metadata->error_px) out += "error = " + Number(*metadata->error_px) + "\n";
+  if (metadata && metadata->error_px) out += "error = " + TomlFloat(*metadata->error_px) + "\n";
   return out;
 }
 

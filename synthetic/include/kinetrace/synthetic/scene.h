@@ -88,11 +88,14 @@ struct TagView {
   bool front_facing = false;  // the tag's front faces the camera (angle < 85°)
   bool occluded = false;      // inside an occlusion fault window
 };
-std::vector<TagView> TagViews(const Scene& scene, int camera, int frame);
+// `time_shift_s` moves the instant within the exposure (motion-blur sub-exposures); the
+// occlusion windows are tested at the shifted time as well.
+std::vector<TagView> TagViews(const Scene& scene, int camera, int frame, double time_shift_s = 0.0);
 
 // The faces of every segment body (Scene::bodies) as camera `camera` sees them in frame `frame`
 // (segments posed at the capture time; displacement and occlusion faults do not apply).
-std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame);
+std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame,
+                                      double time_shift_s = 0.0);
 
 // Ground-truth image positions of every landmark in every camera frame (frame-major, then
 // camera, then landmark; each camera has its own frames, Scene::CameraFrames; clean geometry:
