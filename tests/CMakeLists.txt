@@ -27,7 +27,7 @@ kt_add_test_suite(kt_calib_tests calib kinetrace::calib apriltag::apriltag april
 kt_add_test_suite(kt_reconstruct_tests reconstruct kinetrace::reconstruct kinetrace::synthetic)
 kt_add_test_suite(kt_synthetic_tests synthetic kinetrace::synthetic apriltag::apriltag
   apriltag::apriltag-utils opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
-kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing kinetrace::skeleton
+kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing kinetrace::skeleton kinetrace::reconstruct kinetrace::synthetic
   kinetrace::calib nlohmann_json::nlohmann_json)
 add_dependencies(kt_apps_tests kinetrace)
 
