@@ -2,7 +2,8 @@
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format ffv1|mp4|png] [--fault SPEC ...]
 //   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
-//   [--supersampling N] [--no-bodies] [--threads N] [--quiet]
+//   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
+//   [--camera-distance M] [--threads N] [--quiet]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -42,6 +43,10 @@ struct SynthCli {
   double exposure_ms = 0.0;
   int supersampling = 4;
   bool no_bodies = false;
+  std::string volume = "4x3";
+  double walk_speed = 1.2;
+  double fov = 62.0;
+  double camera_distance = 1.0;
   int threads = 0;
   bool quiet = false;
 };
@@ -74,6 +79,18 @@ int RunSynth(const SynthCli& c) {
       w < 64 || h < 48 || w > 8192 || h > 8192) {
     throw Error::Usage("--resolution must be WIDTHxHEIGHT, e.g. 1280x720");
   }
+  double vx = 0.0, vz = 0.0;
+  if (std::sscanf(c.volume.c_str(), "%lf%c%lf", &vx, &x, &vz) != 3 || (x != 'x' && x != 'X') ||
+      !(vx >= 0.5 && vx <= 20.0) || !(vz >= 0.5 && vz <= 20.0)) {
+    throw Error::Usage("--volume must be XxZ in metres (each 0.5-20), e.g. 4x3");
+  }
+  o.scene.rig.volume_x_m = vx;
+  o.scene.rig.volume_z_m = vz;
+  o.scene.rig.horizontal_fov_deg = c.fov;
+  o.scene.rig.distance_margin_m = c.camera_distance;
+  // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
+  o.scene.walk.speed_m_s = c.walk_speed;
+  o.scene.walk.start_x_m = -0.5 * c.walk_speed * c.seconds;
   o.scene.rig.cameras = c.cameras;
   o.scene.rig.width = w;
   o.scene.rig.height = h;
@@ -171,6 +188,16 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
       ->check(CLI::Range(1, 64));
   cmd->add_flag("--no-bodies", opts->no_bodies,
                 "Do not draw segment bodies (tags float in space; only tags occlude tags)");
+  cmd->add_option("--volume", opts->volume,
+                  "Capture volume XxZ on the floor (m); cameras stand around it (default 4x3)");
+  cmd->add_option("--walk-speed", opts->walk_speed,
+                  "Walking speed along X (m/s; 0 = walking in place, as on a treadmill)")
+      ->check(CLI::Range(0.0, 3.0));
+  cmd->add_option("--fov", opts->fov, "Horizontal field of view of the cameras (degrees)")
+      ->check(CLI::Range(20.0, 120.0));
+  cmd->add_option("--camera-distance", opts->camera_distance,
+                  "Distance of the cameras outside the volume's edges (m, default 1)")
+      ->check(CLI::Range(0.2, 20.0));
   cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
   cmd->add_flag("--quiet", opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });

@@ -14,6 +14,7 @@ void RegisterInfo(CLI::App& app, Runner* runner);
 void RegisterConvert(CLI::App& app, Runner* runner);
 void RegisterDemo(CLI::App& app, Runner* runner);
 void RegisterSmooth(CLI::App& app, Runner* runner);
+void RegisterReconstruct(CLI::App& app, Runner* runner);
 void RegisterFit(CLI::App& app, Runner* runner);
 void RegisterSynth(CLI::App& app, Runner* runner);
 

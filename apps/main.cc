@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   kt::app::RegisterInfo(app, &runner);
   kt::app::RegisterConvert(app, &runner);
   kt::app::RegisterSmooth(app, &runner);
+  kt::app::RegisterReconstruct(app, &runner);
   kt::app::RegisterFit(app, &runner);
   kt::app::RegisterSynth(app, &runner);
   kt::app::RegisterDemo(app, &runner);

@@ -67,6 +67,43 @@ class Reader {
   fs::path folder_;
 };
 
+// The [markers] table (`mn`), lengths in `unit` metres.
+void ParseMarkers(const Reader& r, const toml::node& mn, double unit, Session* s) {
+  const toml::table* m = mn.as_table();
+  if (m == nullptr) r.Fail(&mn, "markers must be a table");
+  r.OnlyKeys(*m, "[markers]", {"family", "tag_size", "landmarks", "tags"});
+  if (const auto* n = m->get("family")) s->tag_family = r.String(*n, "markers.family");
+  if (const auto* n = m->get("tag_size")) {
+    s->tag_size_m = r.Number(*n, "markers.tag_size") * unit;
+    if (!(s->tag_size_m > 0.0)) r.Fail(n, "markers.tag_size must be positive");
+  }
+  if (const auto* n = m->get("landmarks")) {
+    s->landmarks = r.String(*n, "markers.landmarks");
+    if (s->landmarks != "centre" && s->landmarks != "corners" && s->landmarks != "centre+corners") {
+      r.Fail(n, "markers.landmarks must be centre, corners or centre+corners");
+    }
+  }
+  if (const auto* n = m->get("tags")) {
+    const toml::array* tags = n->as_array();
+    if (tags == nullptr) r.Fail(n, "markers.tags must be an array of {id, segment}");
+    std::set<int> ids;
+    for (const toml::node& tn : *tags) {
+      const toml::table* t = tn.as_table();
+      if (t == nullptr) r.Fail(&tn, "markers.tags entries must be {id = …, segment = …}");
+      r.OnlyKeys(*t, "a markers.tags entry", {"id", "segment"});
+      SessionTag tag;
+      const auto* id = t->get("id");
+      const auto* seg = t->get("segment");
+      if (id == nullptr || seg == nullptr) r.Fail(&tn, "a tag needs id and segment");
+      tag.id = r.Integer(*id, "tag id");
+      if (tag.id < 0 || !ids.insert(tag.id).second) r.Fail(id, "tag ids must be ≥ 0 and unique");
+      tag.segment = r.String(*seg, "tag segment");
+      s->tags.push_back(tag);
+    }
+    if (!s->tags.empty() && !(s->tag_size_m > 0.0)) r.Fail(n, "markers.tag_size is required");
+  }
+}
+
 }  // namespace
 
 std::string Session::SegmentOfTag(int id) const {
@@ -144,41 +181,7 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
     s.cameras.push_back(c);
   }
 
-  if (const toml::node* mn = root.get("markers")) {
-    const toml::table* m = mn->as_table();
-    if (m == nullptr) r.Fail(mn, "markers must be a table");
-    r.OnlyKeys(*m, "[markers]", {"family", "tag_size", "landmarks", "tags"});
-    if (const auto* n = m->get("family")) s.tag_family = r.String(*n, "markers.family");
-    if (const auto* n = m->get("tag_size")) {
-      s.tag_size_m = r.Number(*n, "markers.tag_size") * unit;
-      if (!(s.tag_size_m > 0.0)) r.Fail(n, "markers.tag_size must be positive");
-    }
-    if (const auto* n = m->get("landmarks")) {
-      s.landmarks = r.String(*n, "markers.landmarks");
-      if (s.landmarks != "centre" && s.landmarks != "corners" && s.landmarks != "centre+corners") {
-        r.Fail(n, "markers.landmarks must be centre, corners or centre+corners");
-      }
-    }
-    if (const auto* n = m->get("tags")) {
-      const toml::array* tags = n->as_array();
-      if (tags == nullptr) r.Fail(n, "markers.tags must be an array of {id, segment}");
-      std::set<int> ids;
-      for (const toml::node& tn : *tags) {
-        const toml::table* t = tn.as_table();
-        if (t == nullptr) r.Fail(&tn, "markers.tags entries must be {id = …, segment = …}");
-        r.OnlyKeys(*t, "a markers.tags entry", {"id", "segment"});
-        SessionTag tag;
-        const auto* id = t->get("id");
-        const auto* seg = t->get("segment");
-        if (id == nullptr || seg == nullptr) r.Fail(&tn, "a tag needs id and segment");
-        tag.id = r.Integer(*id, "tag id");
-        if (tag.id < 0 || !ids.insert(tag.id).second) r.Fail(id, "tag ids must be ≥ 0 and unique");
-        tag.segment = r.String(*seg, "tag segment");
-        s.tags.push_back(tag);
-      }
-      if (!s.tags.empty() && !(s.tag_size_m > 0.0)) r.Fail(n, "markers.tag_size is required");
-    }
-  }
+  if (const toml::node* mn = root.get("markers")) ParseMarkers(r, *mn, unit, &s);
 
   if (const toml::node* mn = root.get("model")) {
     const toml::table* m = mn->as_table();
@@ -240,6 +243,31 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
 
 Session ReadSessionToml(const std::string& path) {
   return ParseSessionToml(ReadFileToString(path), path);
+}
+
+Session ParseMarkerMapToml(std::string_view text, const std::string& path) {
+  const toml::table root = internal::ParseTomlText(text, path);
+  Reader r(path, fs::path(path).parent_path());
+  r.OnlyKeys(root, "the marker-map file", {"length_unit", "markers"});
+  double unit = 1.0;
+  if (const auto* n = root.get("length_unit")) {
+    LengthUnit lu;
+    if (!ParseLengthUnit(r.String(*n, "length_unit"), &lu)) {
+      r.Fail(n, "unknown length unit (m, cm or mm)");
+    }
+    unit = MetresPer(lu);
+  }
+  const toml::node* mn = root.get("markers");
+  if (mn == nullptr) throw Error::BadInput(path, "marker-map file: no [markers] table");
+  Session s;
+  s.path = path;
+  ParseMarkers(r, *mn, unit, &s);
+  if (s.tags.empty()) throw Error::BadInput(path, "marker-map file: markers.tags lists no tag");
+  return s;
+}
+
+Session ReadMarkerMapToml(const std::string& path) {
+  return ParseMarkerMapToml(ReadFileToString(path), path);
 }
 
 std::string SerializeSessionToml(const Session& s, const std::string& relative_to) {

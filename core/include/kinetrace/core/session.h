@@ -107,6 +107,13 @@ struct Session {
 Session ParseSessionToml(std::string_view text, const std::string& path);
 Session ReadSessionToml(const std::string& path);
 
+// A marker-map file: the [markers] table of a session file on its own, with an optional
+// top-level `length_unit = "mm"` (default m). Returns a Session in which only the marker fields
+// (tag_family, tag_size_m, landmarks, tags) are set. Throws kt::Error (kBadInput, file and line)
+// as ParseSessionToml, and when no tag is listed.
+Session ParseMarkerMapToml(std::string_view text, const std::string& path);
+Session ReadMarkerMapToml(const std::string& path);
+
 // The TOML text of a session; paths are written relative to `relative_to` (a folder) when they
 // lie inside it, else absolute.
 std::string SerializeSessionToml(const Session& session, const std::string& relative_to);

@@ -1,0 +1,202 @@
+// kinetrace reconstruct (--session SESSION.toml [--calibration C.toml] |
+//   --calibration C.toml --footage F0 F1 ... --markers MAP.toml [--fps F])
+//   [--out landmarks.c3d] [--residuals FILE.csv] [--report FILE.json] [--unit mm|m]
+//   [--max-reprojection-px PX] [--threads N] [--quiet]
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/reconstruct/reconstruction.h"
+#include "progress.h"
+
+namespace kt::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ReconstructCli {
+  std::string session;
+  std::string calibration;
+  std::vector<std::string> footage;
+  std::string markers;
+  double fps = 0.0;
+  std::string out = "landmarks.c3d";
+  std::string residuals;
+  std::string report;
+  std::string unit = "mm";
+  double max_reprojection_px = -1.0;
+  int threads = 0;
+  bool quiet = false;
+};
+
+// The session to reconstruct: the given file, or one assembled from the calibration (camera
+// names, in rig order), the footage (one per camera, same order) and the marker map.
+Session BuildSession(const ReconstructCli& c, const Rig& rig) {
+  if (!c.session.empty()) {
+    if (!c.footage.empty() || !c.markers.empty()) {
+      throw Error::Usage("reconstruct: give either --session or --footage/--markers, not both");
+    }
+    return ReadSessionToml(c.session);
+  }
+  if (c.footage.empty() || c.markers.empty()) {
+    throw Error::Usage(
+        "reconstruct: give --session SESSION.toml, or --calibration, --footage (one per camera) "
+        "and --markers MAP.toml");
+  }
+  if (c.footage.size() != rig.size()) {
+    throw Error::Usage("reconstruct: --footage lists " + std::to_string(c.footage.size()) +
+                       " cameras but '" + c.calibration + "' has " + std::to_string(rig.size()));
+  }
+  Session s = ReadMarkerMapToml(c.markers);
+  s.path.clear();
+  s.fps = c.fps;
+  if (!(s.fps > 0.0)) {
+    const calib::FrameReader first(c.footage[0]);
+    s.fps = first.fps();
+    if (!(s.fps > 0.0)) {
+      throw Error::Usage("reconstruct: '" + c.footage[0] +
+                         "' has no frame rate (an image folder): give --fps");
+    }
+  }
+  for (std::size_t i = 0; i < rig.size(); ++i) {
+    SessionCamera cam;
+    cam.name = rig.camera(i).name();
+    cam.trial = c.footage[i];
+    s.cameras.push_back(cam);
+  }
+  return s;
+}
+
+std::string DefaultResidualsPath(const std::string& out) {
+  const fs::path p(out);
+  return (p.parent_path() / (p.stem().string() + "_residuals.csv")).string();
+}
+
+int RunReconstruct(const ReconstructCli& c) {
+  std::string calibration = c.calibration;
+  Session session;
+  Rig rig;
+  if (!c.session.empty()) {
+    session = BuildSession(c, rig);
+    if (calibration.empty()) calibration = session.calibration_file;
+    if (calibration.empty()) {
+      throw Error::Usage("reconstruct: '" + c.session +
+                         "' names no calibration file ([calibration] file): give --calibration");
+    }
+    rig = ReadCalibrationToml(calibration);
+  } else {
+    if (calibration.empty()) throw Error::Usage("reconstruct: --calibration is required");
+    rig = ReadCalibrationToml(calibration);
+    session = BuildSession(c, rig);
+  }
+  if (session.tags.empty()) {
+    throw Error::Usage("reconstruct: the marker map lists no tag ([markers] tags)");
+  }
+  LengthUnit unit;
+  if (!ParseLengthUnit(c.unit, &unit)) throw Error::Usage("reconstruct: --unit must be m or mm");
+  const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
+
+  // Output folders are created before the (long) run, so a typo fails at once.
+  for (const std::string& f : {c.out, residuals, c.report}) {
+    const fs::path parent = fs::path(f).parent_path();
+    std::error_code ec;
+    if (!f.empty() && !parent.empty()) fs::create_directories(parent, ec);
+    if (ec)
+      throw Error::Io(f, "cannot create the folder '" + parent.string() + "': " + ec.message());
+  }
+
+  reconstruct::ReconstructOptions options;
+  options.threads = c.threads;
+  if (c.max_reprojection_px > 0.0) {
+    options.triangulation.outlier_threshold_px = c.max_reprojection_px;
+  }
+  Progress progress("reconstruct", c.quiet);
+  options.progress = [&progress](long done, long total) { progress.Update(done, total); };
+  const reconstruct::ReconstructionResult r =
+      reconstruct::ReconstructSession(session, rig, options);
+  progress.Finish();
+
+  C3dWriteOptions c3d;
+  c3d.unit = unit;
+  WriteC3d(c.out, r.landmarks, c3d);
+  reconstruct::WriteObservationTable(residuals, r, rig);
+  const reconstruct::ReconstructionSummary& s = r.summary;
+  if (!c.report.empty()) {
+    nlohmann::json j;
+    j["calibration"] = calibration;
+    j["landmarks_file"] = c.out;
+    j["residuals_file"] = residuals;
+    j["frames"] = s.frames;
+    j["landmarks"] = s.landmarks;
+    nlohmann::json cams = nlohmann::json::array();
+    for (std::size_t i = 0; i < rig.size(); ++i) {
+      nlohmann::json cam;
+      cam["name"] = rig.camera(i).name();
+      cam["tag_detections"] = i < s.detections_per_camera.size() ? s.detections_per_camera[i] : 0L;
+      cams.push_back(cam);
+    }
+    j["cameras"] = cams;
+    j["valid_fraction"] = s.valid_fraction;
+    j["median_rms_px"] = s.median_rms_px;
+    j["dropped_observations"] = s.dropped_observations;
+    j["seconds_detect"] = s.seconds_detect;
+    j["seconds_triangulate"] = s.seconds_triangulate;
+    WriteFileAtomically(c.report, j.dump(2) + "\n");
+  }
+  if (!c.quiet) {
+    std::cerr << "reconstruct: " << s.frames << " frames, " << s.landmarks << " landmarks, "
+              << 100.0 * s.valid_fraction << " % triangulated, median reprojection RMS "
+              << s.median_rms_px << " px, " << s.dropped_observations
+              << " observations dropped as outliers; detection " << s.seconds_detect
+              << " s, triangulation " << s.seconds_triangulate << " s\n"
+              << "reconstruct: wrote " << c.out << " and " << residuals << "\n";
+  }
+  if (s.valid_fraction == 0.0) {
+    std::cerr << "reconstruct: no landmark was seen by two cameras\n";
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterReconstruct(CLI::App& app, Runner* runner) {
+  auto o = std::make_shared<ReconstructCli>();
+  CLI::App* cmd = app.add_subcommand(
+      "reconstruct",
+      "Detect the AprilTag markers in every camera's footage and triangulate the landmarks "
+      "(C3D with residuals and camera masks, plus the per-observation residual table)");
+  cmd->add_option("--session", o->session, "session file (cameras, footage, marker map)");
+  cmd->add_option("--calibration", o->calibration,
+                  "calibration TOML (default: the session's [calibration] file)");
+  cmd->add_option("--footage", o->footage,
+                  "trial footage, one video or image folder per camera in calibration order");
+  cmd->add_option("--markers", o->markers, "marker map TOML ([markers] table as in a session)");
+  cmd->add_option("--fps", o->fps, "frame rate (Hz; default: the first video's)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--out", o->out, "landmarks C3D (default landmarks.c3d)");
+  cmd->add_option("--residuals", o->residuals,
+                  "observation/residual table CSV (default <out>_residuals.csv)");
+  cmd->add_option("--report", o->report, "summary JSON");
+  cmd->add_option("--unit", o->unit, "length unit of the C3D (mm or m)")
+      ->check(CLI::IsMember({"mm", "m"}));
+  cmd->add_option("--max-reprojection-px", o->max_reprojection_px,
+                  "drop a camera's observation above this reprojection error (px)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("-q,--quiet", o->quiet, "print nothing on success");
+  cmd->callback([o, runner] { *runner = [o] { return RunReconstruct(*o); }; });
+}
+
+}  // namespace kt::app
