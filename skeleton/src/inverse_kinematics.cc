@@ -287,7 +287,9 @@ class ChunkSolver {
     state_.reg_scale = 0.0;
     if (opt_.temporal_weight > 0.0 && p1 != nullptr && p2 != nullptr) {
       for (int k = 0; k < nf; ++k) {
-        state_.prediction[k] = 2.0 * p1->coordinates[s_.free[k]] - p2->coordinates[s_.free[k]];
+        const double v = 2.0 * p1->coordinates[s_.free[k]] - p2->coordinates[s_.free[k]];
+        // A coordinate left undetermined in a previous frame (partial solution): no pull.
+        state_.prediction[k] = std::isfinite(v) ? v : x_[k];
       }
       state_.reg_scale = std::sqrt(opt_.temporal_weight);
     }
@@ -361,8 +363,33 @@ class ChunkSolver {
     if (state_.reg_scale > 0.0) {
       cost += 0.5 * opt_.temporal_weight * (x_ - state_.prediction).squaredNorm();
     }
-    std::string deficient = RankDeficiency(&jw);
+    // Columns of coordinates no valid marker or task depends on (partial solutions leave them
+    // out of the rank test and report them undetermined).
+    std::vector<int> coord_of_col;
+    std::vector<Eigen::Index> keep;
+    r->undetermined.clear();
+    for (int k = 0; k < nf; ++k) {
+      if (opt_.partial_solutions && !(jw.col(k).norm() > 1e-12)) {
+        r->undetermined.push_back(s_.model->coordinates[s_.free[k]].name);
+      } else {
+        keep.push_back(k);
+        coord_of_col.push_back(s_.free[k]);
+      }
+    }
+    std::string deficient;
+    if (!r->undetermined.empty() && keep.empty()) {
+      deficient = "every coordinate";
+    } else if (!r->undetermined.empty()) {
+      Eigen::MatrixXd jr(jw.rows(), static_cast<Eigen::Index>(keep.size()));
+      for (std::size_t k = 0; k < keep.size(); ++k) {
+        jr.col(static_cast<Eigen::Index>(k)) = jw.col(keep[k]);
+      }
+      deficient = RankDeficiency(&jr, coord_of_col);
+    } else {
+      deficient = RankDeficiency(&jw, coord_of_col);
+    }
     if (!deficient.empty()) {
+      r->undetermined.clear();
       Fail(IkFrameStatus::kRankDeficient,
            "Jacobian rank-deficient at the solution; undetermined: " + deficient, r);
       return;
@@ -372,6 +399,14 @@ class ChunkSolver {
                     ? IkFrameStatus::kSolved
                     : IkFrameStatus::kMaxIterations;
     r->reason = r->status == IkFrameStatus::kSolved ? "" : "iteration limit reached";
+    if (!r->undetermined.empty()) {
+      std::string names;
+      for (const std::string& n : r->undetermined) {
+        names += (names.empty() ? "" : ", ") + n;
+        r->coordinates[s_.model->FindCoordinate(n)] = kNaN;
+      }
+      r->reason += (r->reason.empty() ? "" : "; ") + ("partial: undetermined " + names);
+    }
     r->total_squared_error = sse;
     r->marker_error_rms = nvalid > 0 ? std::sqrt(sse / nvalid) : kNaN;
     r->marker_error_max = nvalid > 0 ? std::sqrt(dmax) : kNaN;
@@ -379,13 +414,14 @@ class ChunkSolver {
   }
 
   // Names of free coordinates the weighted Jacobian does not determine ("" = full rank).
-  std::string RankDeficiency(Eigen::MatrixXd* jw) const {
+  // `coord_of_col`: the model coordinate of each column.
+  std::string RankDeficiency(Eigen::MatrixXd* jw, const std::vector<int>& coord_of_col) const {
     const Eigen::Index nf = jw->cols();
     if (nf == 0) return {};
     std::string names;
     auto add = [&](Eigen::Index k) {
       if (!names.empty()) names += ", ";
-      names += s_.model->coordinates[s_.free[k]].name;
+      names += s_.model->coordinates[coord_of_col[static_cast<std::size_t>(k)]].name;
     };
     for (Eigen::Index k = 0; k < nf; ++k) {
       const double n = jw->col(k).norm();

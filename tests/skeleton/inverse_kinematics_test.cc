@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <numbers>
@@ -268,6 +269,48 @@ TEST(InverseKinematics, MissingMarkersAndUnmatchedNames) {
   EXPECT_TRUE(std::isnan(r.frames[3].marker_residuals(0, it - r.marker_names.begin())));
   EXPECT_EQ(r.frames[0].valid_markers, 31 - 3);  // Top.Head absent, L.Heel, R.Thigh.Front
   EXPECT_EQ(r.frames[1].valid_markers, 31 - 3);  // Top.Head, L.Heel, Sternum (NaN position)
+}
+
+TEST(InverseKinematics, PartialSolutionsLeaveUnobservedCoordinatesOut) {
+  const Model m = LegsModel();
+  const auto truth = GaitPoses(m, 30);
+  MarkerTrajectories data = SyntheticMarkers(m, truth, kRate);
+  // Frames 20–21: every right-shank and foot marker missing: knee, ankle and subtalar angles of
+  // the right leg depend on no valid marker; every other coordinate is determined.
+  for (const char* n : {"R.Shank.Upper", "R.Shank.Front", "R.Shank.Rear", "R.Heel", "R.Midfoot.Sup",
+                        "R.Midfoot.Lat", "R.Toe.Lat", "R.Toe.Med", "R.Toe.Tip"}) {
+    data.SetMissing(20, *data.FindMarker(n));
+    data.SetMissing(21, *data.FindMarker(n));
+  }
+  IkOptions opt;
+  opt.chunk_frames = 100;
+  opt.partial_solutions = true;
+  const IkResult r = SolveInverseKinematics(m, data, {}, opt);
+  EXPECT_EQ(r.summary.frames_failed, 0u);
+  const std::vector<std::string> expected = {"knee_angle_r", "ankle_angle_r", "subtalar_angle_r"};
+  for (int f : {20, 21}) {
+    const IkFrameResult& fr = r.frames[f];
+    ASSERT_TRUE(fr.valid) << fr.reason;
+    EXPECT_NE(fr.reason.find("partial: undetermined"), std::string::npos) << fr.reason;
+    std::vector<std::string> und = fr.undetermined;
+    std::sort(und.begin(), und.end());
+    std::vector<std::string> exp = expected;
+    std::sort(exp.begin(), exp.end());
+    EXPECT_EQ(und, exp);
+    for (std::size_t c = 0; c < m.coordinates.size(); ++c) {
+      const bool is_und = std::find(exp.begin(), exp.end(), m.coordinates[c].name) != exp.end();
+      if (is_und) {
+        EXPECT_TRUE(std::isnan(fr.coordinates[c])) << m.coordinates[c].name;
+      } else {
+        EXPECT_NEAR(fr.coordinates[c], truth[f][c], 1e-6) << m.coordinates[c].name;
+      }
+    }
+  }
+  // Frames with every marker are not affected.
+  EXPECT_TRUE(r.frames[22].undetermined.empty());
+  for (std::size_t c = 0; c < m.coordinates.size(); ++c) {
+    EXPECT_NEAR(r.frames[22].coordinates[c], truth[22][c], 1e-6);
+  }
 }
 
 TEST(InverseKinematics, TooFewMarkersAndRankDeficientFramesFail) {

@@ -112,6 +112,14 @@ struct IkOptions {
   // regularisation) with unit-norm columns must have full column rank under a column-pivoting
   // QR with this relative threshold, else the frame fails (kRankDeficient).
   double rank_tolerance = 1e-7;
+  // Partial solutions: coordinates on which no valid marker (and no coordinate task) depends in
+  // a frame — e.g. the ankle and subtalar angles while every tag of that foot is unseen — are
+  // left out of the rank test instead of failing the frame; the frame is solved for the others
+  // (valid, status kSolved/kMaxIterations), those coordinates are NaN in the output and named
+  // in IkFrameResult::undetermined and the reason ("partial: undetermined …"). The determined
+  // coordinates are exactly those of the full problem restricted to them. Off by default
+  // (every free coordinate must be determined, as the rank test above says).
+  bool partial_solutions = false;
 
   // Rotational coordinates are unwrapped over time (a 2π multiple added so that each value is
   // within π of the previous solved frame) when the shifted value stays inside the range of a
@@ -148,6 +156,9 @@ struct IkFrameResult {
   // Model − data (metres), one column per IkResult::marker_names entry; NaN columns for markers
   // missing in this frame (all NaN when !valid).
   Eigen::Matrix3Xd marker_residuals;
+  // Coordinates left undetermined by a partial solution (IkOptions::partial_solutions); NaN in
+  // `coordinates`.
+  std::vector<std::string> undetermined;
   int iterations = 0;  // Levenberg–Marquardt iterations (summed over IRLS passes)
   double cost = 0.0;   // final J(q) (including any regularisation), NaN when !valid
 };
