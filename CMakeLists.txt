@@ -60,6 +60,7 @@ add_subdirectory(smoothing)
 add_subdirectory(skeleton)
 add_subdirectory(calib)
 add_subdirectory(reconstruct)
+add_subdirectory(report)
 add_subdirectory(synthetic)
 add_subdirectory(apps)
 

@@ -24,6 +24,10 @@ PACKAGES=(
   libopencv-contrib-dev
   libapriltag-dev
   ffmpeg
+  # report/: npm installs uPlot at build time; the report test loads the page in Chromium.
+  nodejs
+  npm
+  chromium
 )
 
 # Only for the comparison scripts in bench/ (`scripts/install-deps.sh --bench`).
@@ -44,6 +48,9 @@ fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
+  # A Node.js from another source (NodeSource's nodejs) bundles npm and conflicts with Debian's
+  # npm package: an npm already on PATH counts as present.
+  if [[ "$p" == "npm" ]] && command -v npm > /dev/null; then continue; fi
   status=$(dpkg-query -W -f='${db:Status-Status}' "$p" 2>/dev/null || true)
   [[ "$status" == "installed" ]] || missing+=("$p")
 done

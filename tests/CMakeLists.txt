@@ -25,6 +25,7 @@ kt_add_test_suite(kt_skeleton_tests skeleton kinetrace::skeleton Ceres::ceres)
 kt_add_test_suite(kt_calib_tests calib kinetrace::calib apriltag::apriltag apriltag::apriltag-utils
   opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_calib3d opencv_aruco Ceres::ceres)
 kt_add_test_suite(kt_reconstruct_tests reconstruct kinetrace::reconstruct kinetrace::synthetic)
+kt_add_test_suite(kt_report_tests report kinetrace::report nlohmann_json::nlohmann_json)
 kt_add_test_suite(kt_synthetic_tests synthetic kinetrace::synthetic apriltag::apriltag
   apriltag::apriltag-utils opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
 kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing kinetrace::skeleton kinetrace::reconstruct kinetrace::synthetic
