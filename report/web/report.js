@@ -39,7 +39,10 @@
     if (v === null || v === undefined || typeof v !== 'number' || !isFinite(v)) return '\u2013';
     var d = digits === undefined ? 3 : digits;
     var a = Math.abs(v);
-    if (a !== 0 && (a < 1e-3 || a >= 1e5)) return v.toExponential(d - 1);
+    if (a !== 0 && (a < 1e-3 || a >= 1e5)) {
+      var parts = v.toExponential(d - 1).split('e');
+      return String(Number(parts[0])) + 'e' + parts[1];
+    }
     return String(Number(v.toPrecision(d)));
   }
 
@@ -83,6 +86,27 @@
     opts.height = opts.height || 300;
     var counted = false;
     opts.hooks = opts.hooks || {};
+    // Tick labels and legend values that keep small numbers readable (uPlot's defaults round
+    // 1e-4 to "0"); on log axes only the powers of ten are labelled.
+    opts.axes = opts.axes || [{}, {}];
+    opts.axes.forEach(function (ax, i) {
+      if (ax.values) return;
+      var scale = opts.scales && opts.scales[ax.scale || (i === 0 ? 'x' : 'y')];
+      var log = scale && scale.distr === 3;
+      ax.values = function (u, splits) {
+        return splits.map(function (v) {
+          if (v === null || v === undefined) return '';
+          if (log) {
+            var e = Math.log10(v);
+            if (Math.abs(e - Math.round(e)) > 1e-6) return '';
+          }
+          return fmt(v);
+        });
+      };
+    });
+    opts.series.forEach(function (s) {
+      if (!s.value) s.value = function (u, v) { return fmt(v, 4); };
+    });
     var draws = [function (u) {
       if (extraDraw) {
         var ctx = u.ctx;
@@ -191,7 +215,7 @@
       ],
       series: [
         {label: 'camera', value: function (u, v) { return v === null ? '' : names[v]; }},
-        {label: 'RMS (px)', stroke: '#7f7f7f', fill: 'rgba(127,127,127,0.35)',
+        {label: 'RMS (px)', stroke: '#7f7f7f', fill: 'rgba(127,127,127,0.35)', points: {show: false},
           paths: uPlot.paths.bars({size: [0.5, 80]})},
         {label: 'bias x (px)', stroke: color(0), paths: pointsOnly, points: {show: true, size: 12, fill: color(0)}},
         {label: 'bias y (px)', stroke: color(1), paths: pointsOnly, points: {show: true, size: 12, fill: color(1)}}

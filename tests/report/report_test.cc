@@ -291,6 +291,16 @@ TEST(ReportHtml, IsSelfContainedAndEscapesText) {
   EXPECT_NE(html.find("Permission is hereby granted"), std::string::npos);  // uPlot's licence
 }
 
+// The embedded assets are the source files byte for byte (the cmake -P embedding is exact).
+TEST(ReportHtml, EmbedsTheReportScriptAndStyleExactly) {
+  const std::string html = RenderReportHtml(ReportData{});
+  const std::string js = ReadFileToString(std::string(KT_SOURCE_DIR) + "/report/web/report.js");
+  const std::string css = ReadFileToString(std::string(KT_SOURCE_DIR) + "/report/web/report.css");
+  ASSERT_GT(js.size(), 1000u);
+  EXPECT_NE(html.find("<script>\n" + js + "\n</script>"), std::string::npos);
+  EXPECT_NE(html.find("<style>\n" + css + "\n</style>"), std::string::npos);
+}
+
 TEST(ReportHtml, PayloadCarriesTheData) {
   const ReportData data = FullReport(4, 3, 180, 5);
   const nlohmann::json p = Payload(RenderReportHtml(data));
