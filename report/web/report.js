@@ -9,8 +9,12 @@
   var state = {plots: 0, expected: 0, errors: []};
   window.ktReport = state;
 
+  var finished = false;
+
+  // Records a problem; after the page has finished, also updates the status on <body>.
   function fail(message) {
     state.errors.push(String(message));
+    if (finished) publish();
   }
   window.addEventListener('error', function (e) {
     fail((e && e.message ? e.message : 'script error') + (e && e.lineno ? ' (line ' + e.lineno + ')' : ''));
@@ -483,6 +487,11 @@
     if (state.errors.length === 0 && state.plots !== state.expected) {
       fail('drew ' + state.plots + ' of ' + state.expected + ' charts');
     }
+    finished = true;
+    publish();
+  }
+
+  function publish() {
     var ok = state.errors.length === 0;
     var body = document.body;
     body.setAttribute('data-kt-status', ok ? 'ok' : 'error');

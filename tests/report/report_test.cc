@@ -63,7 +63,8 @@ ReportData FullReport(int cameras, int markers, std::size_t frames, int coordina
   d.title = "Walking trial 03 </script><script>throw 1</script>";
   d.session = "lab/session_03.toml";
   d.generated = "2026-12-13 by kinetrace test";
-  d.notes = {"Closed-form data for the report test.", "A note with <b>markup</b> & ampersands."};
+  d.notes = {"Closed-form data for the report test.",
+             "A note with <b>markup</b> & ampersands </script><!-- <script>."};
 
   Decision decision;
   decision.overall_verdict = "random";
@@ -306,7 +307,8 @@ TEST(ReportHtml, PayloadCarriesTheData) {
   const nlohmann::json p = Payload(RenderReportHtml(data));
   EXPECT_EQ(p["expected_plots"].get<int>(), HandCountedPlots(4));
   EXPECT_EQ(ExpectedPlotCount(data), static_cast<std::size_t>(HandCountedPlots(4)));
-  EXPECT_EQ(p["notes"][1].get<std::string>(), "A note with <b>markup</b> & ampersands.");
+  EXPECT_EQ(p["notes"][1].get<std::string>(),
+            "A note with <b>markup</b> & ampersands </script><!-- <script>.");
   int fields = 0;
   for (const auto& s : p["sections"]) {
     const std::string kind = s["kind"];
@@ -413,6 +415,9 @@ TEST(ReportBrowser, EveryPlotRendersWithoutErrors) {
   // uPlot drew into the page: one canvas per chart, and the verdict text is there.
   EXPECT_EQ(Count(r.dom, "<canvas"), static_cast<std::size_t>(HandCountedPlots(4)));
   EXPECT_NE(r.dom.find("Overall verdict"), std::string::npos);
+  // The note's markup arrived as text, not as elements.
+  EXPECT_NE(r.dom.find("&amp; ampersands &lt;/script&gt;&lt;!-- &lt;script&gt;."),
+            std::string::npos);
 }
 
 TEST(ReportBrowser, EmptyReportIsOk) {
