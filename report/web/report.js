@@ -429,6 +429,19 @@
     }
     markerSel.addEventListener('change', update);
     axisSel.addEventListener('change', update);
+    // A link may preselect the marker and axis: report.html#marker=NAME&axis=y.
+    var wanted = {};
+    String(window.location.hash || '').replace(/^#/, '').split('&').forEach(function (kv) {
+      var i = kv.indexOf('=');
+      if (i > 0) wanted[decodeURIComponent(kv.slice(0, i))] = decodeURIComponent(kv.slice(i + 1));
+    });
+    var mi = d.markers.findIndex(function (m) { return m.name === wanted.marker; });
+    var ai = AXES.indexOf(wanted.axis);
+    if (mi >= 0) markerSel.value = String(mi);
+    if (ai >= 0) axisSel.value = String(ai);
+    if (mi >= 0 || ai >= 0) update();
+    document.body.setAttribute('data-kt-trajectory',
+      d.markers[+markerSel.value].name + ' ' + AXES[+axisSel.value]);
   };
 
   function timeSeriesGroups(d) {

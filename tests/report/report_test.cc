@@ -224,6 +224,7 @@ struct BrowserResult {
   int plots = -1;
   int expected = -1;
   int errors = -1;
+  std::string trajectory;  // "<marker> <axis>" shown in the trajectory charts
   std::string dom;
 };
 
@@ -236,9 +237,11 @@ std::string Attribute(const std::string& tag, const std::string& name) {
 }
 
 // Loads `html_path` in headless Chromium and reads the status the page put on <body>.
-BrowserResult LoadInChromium(const std::string& html_path, const testing::TempDir& dir) {
+BrowserResult LoadInChromium(const std::string& html_path, const testing::TempDir& dir,
+                             const std::string& fragment = "") {
   BrowserResult r;
-  const std::string profile = dir.file("chromium-profile");
+  static int runs = 0;  // a fresh, empty profile for every start
+  const std::string profile = dir.file("chromium-profile-" + std::to_string(++runs));
   std::filesystem::create_directories(profile);
   const std::string dom_path = dir.file("dom.html");
   const std::string command =
@@ -246,8 +249,8 @@ BrowserResult LoadInChromium(const std::string& html_path, const testing::TempDi
       " --headless --no-sandbox --disable-gpu --disable-quic --no-first-run"
       " --disable-background-networking --disable-component-update --disable-sync"
       " --user-data-dir='" +
-      profile + "' --virtual-time-budget=10000 --dump-dom 'file://" + html_path + "' > '" +
-      dom_path + "' 2> '" + dir.file("chromium.log") + "'";
+      profile + "' --virtual-time-budget=10000 --dump-dom 'file://" + html_path + fragment +
+      "' > '" + dom_path + "' 2> '" + dir.file("chromium.log") + "'";
   const int rc = std::system(command.c_str());
   EXPECT_EQ(rc, 0) << "chromium failed: " << command << "\n"
                    << ReadFileToString(dir.file("chromium.log"));
@@ -263,6 +266,7 @@ BrowserResult LoadInChromium(const std::string& html_path, const testing::TempDi
   r.plots = number("data-kt-plots");
   r.expected = number("data-kt-expected");
   r.errors = number("data-kt-errors");
+  r.trajectory = Attribute(tag, "data-kt-trajectory");
   return r;
 }
 
@@ -418,6 +422,21 @@ TEST(ReportBrowser, EveryPlotRendersWithoutErrors) {
   // The note's markup arrived as text, not as elements.
   EXPECT_NE(r.dom.find("&amp; ampersands &lt;/script&gt;&lt;!-- &lt;script&gt;."),
             std::string::npos);
+}
+
+// The marker / axis picker: a link preselects them, the charts are redrawn with that data.
+TEST(ReportBrowser, TrajectoryPickerFollowsTheLink) {
+  if (!HaveChromium()) return;
+  testing::TempDir dir;
+  const std::string path = dir.file("report.html");
+  WriteReportHtml(path, FullReport(2, 3, 60, 3));
+  const BrowserResult first = LoadInChromium(path, dir);
+  EXPECT_EQ(first.status, "ok");
+  EXPECT_EQ(first.trajectory, "M0 x");
+  const BrowserResult picked = LoadInChromium(path, dir, "#marker=M2&axis=z");
+  EXPECT_EQ(picked.status, "ok");
+  EXPECT_EQ(picked.errors, 0);
+  EXPECT_EQ(picked.trajectory, "M2 z");
 }
 
 TEST(ReportBrowser, EmptyReportIsOk) {
