@@ -1,0 +1,193 @@
+// End-to-end tests of `kinetrace reconstruct` on rendered synthetic footage: the landmarks C3D
+// (residuals, camera masks) and the observation table against the exact ground truth, both
+// invocation forms, and bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <tuple>
+
+#include "cli_support.h"
+#include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/reconstruct/reconstruction.h"
+#include "test_support.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using kt::testing::Quote;
+using kt::testing::RunKinetrace;
+using kt::testing::TempDir;
+
+// One small rendered session shared by the tests of this file (rendered once).
+class ReconstructCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    session_ = dir_->file("s");
+    const auto r = RunKinetrace("synth --out " + Quote(session_) +
+                                " --cameras 3 --resolution 640x480 --seconds 0.4 --volume 1.2x1.2 "
+                                "--walk-speed 0 --tag-size 0.08 --fov 50 --no-bodies "
+                                "--calibration-seconds 0.4 --quiet");
+    ASSERT_EQ(r.exit_code, 0) << r.all;
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    dir_ = nullptr;
+  }
+  static TempDir* dir_;
+  static std::string session_;
+};
+TempDir* ReconstructCli::dir_ = nullptr;
+std::string ReconstructCli::session_;
+
+TEST_F(ReconstructCli, SessionGivesLandmarksNearTheTruthWithResidualsAndMasks) {
+  const std::string out = dir_->file("out/landmarks.c3d");
+  const std::string report = dir_->file("out/report.json");
+  const auto r =
+      RunKinetrace("reconstruct --session " + Quote(session_ + "/session.toml") + " --out " +
+                   Quote(out) + " --report " + Quote(report) + " --threads 2 --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const kt::MarkerTrajectories got = kt::ReadMarkerFile(out).data;
+  const kt::MarkerTrajectories truth = kt::ReadMarkerFile(session_ + "/truth/landmarks.c3d").data;
+  ASSERT_EQ(got.num_frames(), truth.num_frames());
+  ASSERT_EQ(got.num_markers(), 120u);
+  EXPECT_EQ(got.source_unit(), kt::LengthUnit::kMillimetre);
+  double sum = 0.0;
+  long n = 0, with_residual = 0, with_mask = 0;
+  for (std::size_t m = 0; m < got.num_markers(); ++m) {
+    const auto t = truth.FindMarker(got.marker_names()[m]);
+    ASSERT_TRUE(t.has_value()) << got.marker_names()[m];
+    for (std::size_t f = 0; f < got.num_frames(); ++f) {
+      if (!got.valid(f, m)) continue;
+      sum += (got.position(f, m) - truth.position(f, *t)).squaredNorm();
+      ++n;
+      with_residual += std::isfinite(got.residual(f, m)) && got.residual(f, m) >= 0.0 ? 1 : 0;
+      // At least two cameras in the mask of every triangulated sample.
+      const std::uint64_t mask = got.camera_mask(f, m);
+      with_mask += (mask & (mask - 1)) != 0 ? 1 : 0;
+    }
+  }
+  ASSERT_GT(n, 150);  // 3 cameras 120° apart: a tag faces two of them only part of the time
+  EXPECT_EQ(with_residual, n);
+  EXPECT_EQ(with_mask, n);
+  // Rendered 640×480 footage, tags of 25–45 px: a few millimetres at most.
+  EXPECT_LT(std::sqrt(sum / n), 0.004);
+
+  // The observation table: one row per 2-D observation, in the OpenCV pixel convention, close
+  // to the truth projections.
+  const std::string residuals = dir_->file("out/landmarks_residuals.csv");
+  ASSERT_TRUE(fs::exists(residuals));
+  const kt::Rig rig = kt::ReadCalibrationToml(session_ + "/calibration_claimed.toml");
+  const auto obs = kt::reconstruct::ReadObservationTable(residuals, got.marker_names(), rig);
+  ASSERT_GT(obs.size(), 2u * static_cast<std::size_t>(n));
+  std::map<std::tuple<int, std::string, std::string>, std::pair<double, double>> proj;
+  {
+    std::ifstream in(session_ + "/truth/projections.csv");
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::stringstream ss(line);
+      std::string f, c, l, u, v, vis;
+      std::getline(ss, f, ',');
+      std::getline(ss, c, ',');
+      std::getline(ss, l, ',');
+      std::getline(ss, u, ',');
+      std::getline(ss, v, ',');
+      proj[{std::stoi(f), c, l}] = {std::stod(u), std::stod(v)};
+    }
+  }
+  long matched = 0, close = 0;
+  for (const auto& o : obs) {
+    const auto it =
+        proj.find({o.frame, rig.camera(o.camera).name(), got.marker_names()[o.landmark]});
+    ASSERT_NE(it, proj.end());
+    ++matched;
+    const double e = std::hypot(o.pixel.x() - it->second.first, o.pixel.y() - it->second.second);
+    close += e < 1.0 ? 1 : 0;
+  }
+  EXPECT_GT(close, 0.9 * matched);
+
+  const nlohmann::json j = nlohmann::json::parse(kt::ReadFileToString(report));
+  EXPECT_EQ(j["frames"], got.num_frames());
+  EXPECT_EQ(j["cameras"].size(), 3u);
+  EXPECT_GT(j["valid_fraction"].get<double>(), 0.0);
+  EXPECT_LT(j["median_rms_px"].get<double>(), 0.5);
+}
+
+// The session's marker map as a marker-map file (in millimetres).
+std::string WriteMarkerMap(const kt::Session& s, const std::string& path) {
+  std::string map = "length_unit = \"mm\"\n[markers]\nfamily = \"tag36h11\"\ntag_size = " +
+                    std::to_string(1000.0 * s.tag_size_m) +
+                    "\nlandmarks = \"centre+corners\"\ntags = [\n";
+  for (const kt::SessionTag& t : s.tags) {
+    map += "  { id = " + std::to_string(t.id) + ", segment = \"" + t.segment + "\" },\n";
+  }
+  map += "]\n";
+  kt::WriteFileAtomically(path, map);
+  return path;
+}
+
+TEST_F(ReconstructCli, CalibrationFootageAndMarkerMapFormMatchesTheSessionForm) {
+  const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  const std::string map_file = WriteMarkerMap(s, dir_->file("map.toml"));
+  std::string footage;
+  for (const kt::SessionCamera& c : s.cameras) footage += " " + Quote(c.trial);
+  const std::string a = dir_->file("a.c3d"), b = dir_->file("b.c3d");
+  auto r = RunKinetrace("reconstruct --calibration " +
+                        Quote(session_ + "/calibration_claimed.toml") + " --footage" + footage +
+                        " --markers " + Quote(map_file) + " --out " + Quote(a) + " --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  r = RunKinetrace("reconstruct --session " + Quote(session_ + "/session.toml") + " --out " +
+                   Quote(b) + " --threads 1 --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  // Same data whatever the form and the thread count.
+  EXPECT_EQ(kt::ReadFileToString(a), kt::ReadFileToString(b));
+}
+
+TEST_F(ReconstructCli, BadInputIsAClearErrorAndWritesNothing) {
+  const std::string out = dir_->file("bad/landmarks.c3d");
+  // Fewer footage files than cameras.
+  auto r =
+      RunKinetrace("reconstruct --calibration " + Quote(session_ + "/calibration_claimed.toml") +
+                   " --footage " + Quote(session_ + "/trial/cam_0.mkv") + " --markers " +
+                   Quote(WriteMarkerMap(kt::ReadSessionToml(session_ + "/session.toml"),
+                                        dir_->file("map1.toml"))) +
+                   " --out " + Quote(out));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.all.find("1 cameras"), std::string::npos) << r.all;
+  // A marker map that is not one.
+  const std::string bad_map = dir_->file("bad_map.toml");
+  kt::WriteFileAtomically(bad_map, "[markers]\ntag_size = 0.05\ntags = [ { id = 1 } ]\n");
+  std::string footage;
+  for (int i = 0; i < 3; ++i)
+    footage += " " + Quote(session_ + "/trial/cam_" + std::to_string(i) + ".mkv");
+  r = RunKinetrace("reconstruct --calibration " + Quote(session_ + "/calibration_claimed.toml") +
+                   " --footage" + footage + " --markers " + Quote(bad_map) + " --out " +
+                   Quote(out));
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.all.find("bad_map.toml"), std::string::npos) << r.all;
+  EXPECT_NE(r.all.find("id and segment"), std::string::npos) << r.all;
+  // Footage that does not exist names the file.
+  r = RunKinetrace("reconstruct --calibration " + Quote(session_ + "/calibration_claimed.toml") +
+                   " --footage " + Quote(dir_->file("none0.mkv")) + " " +
+                   Quote(dir_->file("none1.mkv")) + " " + Quote(dir_->file("none2.mkv")) +
+                   " --markers " +
+                   Quote(WriteMarkerMap(kt::ReadSessionToml(session_ + "/session.toml"),
+                                        dir_->file("map2.toml"))) +
+                   " --fps 60 --out " + Quote(out));
+  EXPECT_NE(r.all.find("none0.mkv"), std::string::npos) << r.all;
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
