@@ -1,0 +1,222 @@
+// The decision stage: tells systematic error (fix the cause) from random error (smooth it) using
+// the residuals that triangulation leaves, before smoothing runs.
+//
+// Inputs are what `kinetrace reconstruct` writes: the triangulated landmarks (C3D: positions,
+// camera masks), the per-observation residual table (ReadObservationTable) and the claimed
+// calibration, plus the tag size for the known rigid distances. Checks:
+//  * per camera, held out: every observation is compared with the point triangulated from the
+//    OTHER cameras (Gauss–Newton from the reconstructed position), so a biased camera does not
+//    smear its bias into its own residual. Mean signed held-out residual with a cluster-robust
+//    standard error (frames are the clusters), and the held-out residual regressed on the
+//    landmark's image velocity (px/s, central differences of the camera's own pixel track),
+//    which estimates the camera's time offset.
+//  * jointly (Ceres): small per-camera corrections — rotation about the camera centre (3),
+//    2-D pixel offset (2), time offset (1, times the image velocity) — with the 3-D points free.
+//    Gauge: the time offsets sum to zero (a common offset is a shift of the whole capture and
+//    unobservable); rotations and offsets have weak priors (σ 1.1°, 20 px) that pin nearly
+//    unobservable combinations. Reported time offsets are relative to the median camera. The
+//    covariance of the corrections comes from the Schur complement of the points; a camera is
+//    systematic when a correction is significant (Wald test) AND larger than its practical
+//    floor, kind = the component with the largest image effect (`camera_pose`, `camera_bias`,
+//    `time_offset`).
+//  * residual field over a grid of image cells after the joint corrections: significant
+//    spatial structure above a floor is `distortion`.
+//  * per landmark: lag-1 autocorrelation of the residual series (seed eq. 23; systematic when
+//    above the 10 % tolerance and significant), chi-square of the residuals normalized by the
+//    detector noise, robust outlier counts; the noise level σ per coordinate in metres (pixel
+//    noise propagated through the triangulation geometry, Cramér–Rao).
+//  * rigid distances: tag sides (= tag size) and diagonals (= √2·tag size) from the landmark
+//    names `<segment>_<id>_0..3`, and distances between tag centres of one segment (length
+//    unknown: spread and position dependence only). A pooled relative bias is `scale`, a pooled
+//    dependence on the position in the volume is `scale` (position dependent).
+//  * per time window: transient per-camera shifts of the held-out residual (`camera_bias`) and
+//    bursts of outliers (`outliers`).
+// Thresholds: every test runs at the level false_alarm_rate / (number of tests) (Bonferroni), so
+// a capture with random errors only gets a systematic verdict with probability at most
+// false_alarm_rate when the noise is independent between frames; practical-size floors keep
+// statistically significant but negligible effects random. Results do not depend on the thread
+// count.
+#pragma once
+
+#include <Eigen/Core>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "kinetrace/core/marker_trajectories.h"
+#include "kinetrace/core/rig.h"
+#include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/reconstruct/triangulation.h"
+
+namespace kt::reconstruct {
+
+struct DiagnoseOptions {
+  // Probability that data with random errors only gets any systematic verdict.
+  double false_alarm_rate = 0.001;
+  // Detector noise σ (px, per image coordinate). ≤ 0: estimated robustly from the residuals
+  // after the joint corrections.
+  double noise_px = 0.0;
+  // Practical-size floors: smaller effects stay random however significant.
+  double bias_floor_px = 0.25;           // |2-D offset| of a camera
+  double pose_floor_px = 0.25;           // RMS image displacement of a rotation correction
+  double time_offset_floor_ms = 2.0;     // |time offset| of a camera
+  double distortion_floor_px = 0.25;     // largest |mean residual| of a grid cell
+  double scale_floor = 0.003;            // |relative bias| of known distances (0.3 %)
+  double position_scale_floor = 0.003;   // relative distance change across the volume (±1 sd)
+  double autocorr_tolerance = 0.1;       // lag-1 autocorrelation tolerance (seed eq. 23)
+  double outlier_sigma = 5.0;            // residual beyond this many σ is an outlier
+  double outlier_fraction_floor = 0.01;  // fraction of outliers that counts as systematic
+  double transient_floor_px = 0.5;       // |shift| of a camera within a time window
+  int grid_cells = 4;                    // residual field: cells per image axis
+  int window_frames = 0;                 // time windows; ≤ 0: one second of frames (≥ 10)
+  int max_joint_points = 2500;           // points (frame, landmark) in the joint Ceres estimate
+  int threads = 0;                       // 0 = all cores; results do not depend on it
+};
+
+struct CameraDiagnosis {
+  std::string name;
+  bool systematic = false;
+  std::string kind;        // "" when random; camera_pose | camera_bias | time_offset | distortion |
+                           // outliers
+  double magnitude = 0.0;  // of `kind`: px (pose: RMS displacement), ms, px, fraction
+  long observations = 0;   // inlier observations with a held-out residual
+  // Held-out residuals (observed − projection of the point triangulated without this camera).
+  Eigen::Vector2d bias_px = Eigen::Vector2d::Zero();  // mean signed held-out residual
+  Eigen::Vector2d bias_se_px = Eigen::Vector2d::Zero();
+  double bias_chi2 = 0.0;  // mᵀ V⁻¹ m (2 dof)
+  double held_out_rms_px = 0.0;
+  double held_out_time_offset_ms = 0.0;  // regression on image velocity (with intercept)
+  double held_out_time_offset_se_ms = 0.0;
+  // Joint estimate (corrections that make the claimed calibration fit; camera exposes at
+  // t + time_offset_ms, relative to the median camera).
+  Eigen::Vector3d rotation_deg = Eigen::Vector3d::Zero();  // axis-angle, camera frame
+  Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();
+  double time_offset_ms = 0.0;
+  double time_offset_se_ms = 0.0;
+  double pose_effect_px = 0.0;  // RMS image displacement of the rotation correction
+  double pose_chi2 = 0.0;       // Wald, 3 dof
+  double offset_chi2 = 0.0;     // Wald, 2 dof
+  double time_chi2 = 0.0;       // Wald, 1 dof
+  double grid_max_px = 0.0;     // largest |mean residual| of a grid cell after corrections
+  double grid_chi2 = 0.0;       // Σ cells n·|mean|²/σ²
+  int grid_dof = 0;
+  long outliers = 0;
+  double outlier_fraction = 0.0;
+  std::vector<std::string> reasons;
+};
+
+struct LandmarkDiagnosis {
+  std::string name;
+  bool systematic = false;
+  std::string kind;  // "" when random; the camera kind that explains it, or outliers,
+                     // "unexplained"
+  long samples = 0;  // residual components used
+  double noise_sigma_px = std::numeric_limits<double>::quiet_NaN();
+  // Random noise per coordinate (m): the landmark's pixel noise through the geometry.
+  double noise_sigma_m = std::numeric_limits<double>::quiet_NaN();
+  double lag1_autocorr = std::numeric_limits<double>::quiet_NaN();
+  double chi2_ratio = std::numeric_limits<double>::quiet_NaN();  // (σ_landmark / σ_detector)²
+  double outlier_fraction = 0.0;
+  std::vector<std::string> reasons;
+};
+
+struct DistanceDiagnosis {
+  std::string pair;                                              // "A-B"
+  int a = 0, b = 0;                                              // landmark indices
+  double expected_m = std::numeric_limits<double>::quiet_NaN();  // NaN: unknown (segment pair)
+  long samples = 0;
+  double mean_m = std::numeric_limits<double>::quiet_NaN();
+  double bias_m = std::numeric_limits<double>::quiet_NaN();  // mean − expected
+  double sd_m = std::numeric_limits<double>::quiet_NaN();
+  Eigen::Vector3d slope = Eigen::Vector3d::Zero();  // d distance / d midpoint (m per m)
+  bool systematic = false;
+  std::string kind;
+  std::vector<std::string> reasons;
+};
+
+struct WindowDiagnosis {
+  int first_frame = 0, last_frame = 0;  // inclusive
+  double start_s = 0.0, end_s = 0.0;
+  bool systematic = false;
+  std::string kind;  // camera_bias (transient shift) | outliers
+  std::string camera;
+  double magnitude = 0.0;  // px or fraction
+  std::vector<std::string> reasons;
+};
+
+struct Diagnosis {
+  bool systematic = false;            // overall
+  std::vector<std::string> kinds;     // distinct systematic kinds found
+  std::vector<std::string> findings;  // reasons in words
+  double noise_px = 0.0;              // detector noise used (given or estimated)
+  double noise_px_estimated = 0.0;
+  double scale_bias = std::numeric_limits<double>::quiet_NaN();  // pooled relative bias
+  double scale_bias_se = std::numeric_limits<double>::quiet_NaN();
+  Eigen::Vector3d scale_slope = Eigen::Vector3d::Zero();  // relative error per metre
+  double threshold_alpha = 0.0;                           // per-test level
+  int tests = 0;
+  std::vector<CameraDiagnosis> cameras;
+  std::vector<LandmarkDiagnosis> landmarks;
+  std::vector<DistanceDiagnosis> distances;
+  std::vector<WindowDiagnosis> windows;  // every window (systematic or not)
+  double seconds = 0.0;
+};
+
+// Runs every check. `landmarks` are the reconstructed landmarks (positions in metres, the time
+// base gives the frame rate; names `<segment>_<id>_c|0..3` give the rigid distances),
+// `observations` their 2-D observations with residuals (landmark indices into
+// landmarks.marker_names(), camera indices into `claimed_rig`), `tag_size_m` the tag edge
+// (≤ 0: tag distances not checked). Throws kt::Error (kBadInput) when an observation refers to
+// a frame, landmark or camera outside the inputs, (kUsage) for invalid options.
+Diagnosis Diagnose(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
+                   const std::vector<ObservationRecord>& observations, double tag_size_m,
+                   const DiagnoseOptions& options = {});
+
+// Writes the report JSON atomically: overall (random|systematic), kinds, findings, noise_px,
+// scale, cameras [{name, verdict, kind, magnitude, bias_px [u,v], bias_se_px,
+// held_out_rms_px, time_offset_ms, time_offset_se_ms, held_out_time_offset_ms, rotation_deg,
+// offset_px, pose_effect_px, grid_max_px, outlier_fraction, observations, reasons}],
+// landmarks [{name, verdict, kind, noise_sigma_m, noise_sigma_px, lag1_autocorr, chi2_ratio,
+// outlier_fraction, reasons}], distances [{pair, expected_m, bias_m, sd_m, samples,
+// slope_m_per_m, verdict, kind, reasons}], windows [{first_frame, last_frame, start_s, end_s,
+// verdict, kind, camera, magnitude, reasons}]. Unknown numbers are null.
+void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis);
+// The same JSON as text.
+std::string DiagnosisJson(const Diagnosis& diagnosis);
+
+struct FixOptions {
+  TriangulationOptions triangulation;
+  bool drop_faulty_cameras = true;  // camera_pose, camera_bias, distortion verdicts
+  bool apply_time_offsets = true;   // time_offset verdicts
+};
+
+struct FixResult {
+  MarkerTrajectories landmarks;                 // re-triangulated
+  std::vector<ObservationRecord> observations;  // the corrected observations with residuals
+  std::vector<std::string> actions;             // what was done, in words
+  std::vector<int> dropped_cameras;
+  std::vector<double> time_shift_s;  // per camera: observations re-timed by this (s)
+  bool changed = false;
+};
+
+// Applies the safe corrections of `diagnosis`: cameras with a time_offset verdict get their
+// observations re-timed (the camera exposed at t + δ, so frame f's pixel is interpolated from
+// its own track at frame f − δ·fps: cubic Lagrange over 4 frames, linear at track ends,
+// dropped without a neighbour); cameras with a camera_pose, camera_bias or distortion verdict
+// are dropped (while at least 2 cameras remain; the worst first). Then every landmark is
+// re-triangulated with the claimed rig. Scale and outlier verdicts are not fixed (the
+// triangulator's robust camera subsets handle outliers).
+FixResult ApplyFixes(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
+                     const std::vector<ObservationRecord>& observations, const Diagnosis& diagnosis,
+                     const FixOptions& options = {});
+
+// Triangulates every (frame, landmark) of `observations` (which need not be sorted) with the
+// rig: positions, ray-distance residuals and camera masks in a MarkerTrajectories with
+// `names` at `fps`, and the observations (sorted by frame, landmark, camera) with their
+// residuals and used flags, as TriangulateDetections makes them.
+ReconstructionResult TriangulateObservations(const Rig& rig,
+                                             const std::vector<ObservationRecord>& observations,
+                                             int num_frames, const std::vector<std::string>& names,
+                                             double fps, const TriangulationOptions& options = {});
+
+}  // namespace kt::reconstruct

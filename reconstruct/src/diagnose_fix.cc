@@ -1,0 +1,228 @@
+// --fix: the safe corrections of a diagnosis (re-time a late camera, drop a faulty one) and
+// re-triangulation of the corrected observations.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/reconstruct/diagnose.h"
+
+namespace kt::reconstruct {
+
+ReconstructionResult TriangulateObservations(const Rig& rig,
+                                             const std::vector<ObservationRecord>& observations,
+                                             int num_frames, const std::vector<std::string>& names,
+                                             double fps, const TriangulationOptions& options) {
+  if (!(fps > 0.0)) throw Error::Usage("triangulate: fps must be positive");
+  const int nl = static_cast<int>(names.size());
+  const int nc = static_cast<int>(rig.size());
+  std::vector<ObservationRecord> sorted;
+  sorted.reserve(observations.size());
+  for (const ObservationRecord& r : observations) {
+    if (r.frame < 0 || r.frame >= num_frames || r.landmark < 0 || r.landmark >= nl ||
+        r.camera < 0 || r.camera >= nc) {
+      throw Error::Usage("triangulate: observation outside the frames, landmarks or cameras");
+    }
+    sorted.push_back(r);
+  }
+  std::stable_sort(
+      sorted.begin(), sorted.end(), [](const ObservationRecord& a, const ObservationRecord& b) {
+        return std::tie(a.frame, a.landmark, a.camera) < std::tie(b.frame, b.landmark, b.camera);
+      });
+  ReconstructionResult out;
+  out.landmarks = MarkerTrajectories(num_frames, names, TimeBase::Constant(fps));
+  out.landmarks.set_source_unit(LengthUnit::kMetre);
+  out.angle_deg.assign(static_cast<std::size_t>(num_frames) * nl,
+                       std::numeric_limits<double>::quiet_NaN());
+  out.summary.frames = num_frames;
+  out.summary.landmarks = nl;
+  out.summary.detections_per_camera.assign(nc, 0);
+  const Triangulator tri(rig, options);
+  std::vector<Observation2D> obs;
+  std::vector<double> rms;
+  long valid = 0;
+  for (std::size_t i = 0; i < sorted.size();) {
+    std::size_t j = i;
+    while (j < sorted.size() && sorted[j].frame == sorted[i].frame &&
+           sorted[j].landmark == sorted[i].landmark)
+      ++j;
+    obs.clear();
+    for (std::size_t k = i; k < j; ++k) obs.push_back({sorted[k].camera, sorted[k].pixel});
+    const TriangulatedPoint p = tri.Triangulate(obs);
+    for (std::size_t k = i; k < j; ++k) {
+      ObservationRecord r = sorted[k];
+      r.residual = Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
+      r.used = false;
+      if (p.valid) {
+        const auto used = std::find(p.cameras.begin(), p.cameras.end(), r.camera);
+        r.used = used != p.cameras.end();
+        if (r.used) {
+          r.residual = p.residuals[used - p.cameras.begin()];
+        } else if (const auto px = rig.camera(r.camera).Project(p.position)) {
+          r.residual = r.pixel - *px;
+          ++out.summary.dropped_observations;
+        }
+      }
+      out.observations.push_back(r);
+    }
+    if (p.valid) {
+      const int f = sorted[i].frame, l = sorted[i].landmark;
+      out.landmarks.SetSample(f, l, p.position, p.ray_distance_m, p.camera_mask);
+      out.angle_deg[static_cast<std::size_t>(f) * nl + l] = p.angle_deg;
+      rms.push_back(p.rms_px);
+      ++valid;
+    }
+    i = j;
+  }
+  out.summary.valid_fraction =
+      num_frames * nl > 0 ? static_cast<double>(valid) / (double(num_frames) * nl) : 0.0;
+  if (!rms.empty()) {
+    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+    out.summary.median_rms_px = rms[rms.size() / 2];
+  }
+  return out;
+}
+
+FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
+                     const std::vector<ObservationRecord>& observations, const Diagnosis& diagnosis,
+                     const FixOptions& options) {
+  const int nc = static_cast<int>(rig.size());
+  const int nf = static_cast<int>(landmarks.num_frames());
+  const double fps = landmarks.time_base().rate_hz();
+  if (static_cast<int>(diagnosis.cameras.size()) != nc) {
+    throw Error::Usage("fix: the diagnosis has " + std::to_string(diagnosis.cameras.size()) +
+                       " cameras, the rig " + std::to_string(nc));
+  }
+  FixResult out;
+  out.time_shift_s.assign(nc, 0.0);
+  std::vector<bool> drop(nc, false);
+  // Drop faulty cameras, the worst (largest image effect) first, keeping ≥ 2.
+  if (options.drop_faulty_cameras) {
+    std::vector<int> faulty;
+    for (int c = 0; c < nc; ++c) {
+      const CameraDiagnosis& cd = diagnosis.cameras[c];
+      if (cd.systematic &&
+          (cd.kind == "camera_pose" || cd.kind == "camera_bias" || cd.kind == "distortion"))
+        faulty.push_back(c);
+    }
+    auto effect = [&](int c) {
+      const CameraDiagnosis& cd = diagnosis.cameras[c];
+      return cd.kind == "camera_pose" ? cd.pose_effect_px : cd.magnitude;
+    };
+    std::stable_sort(faulty.begin(), faulty.end(),
+                     [&](int a, int b) { return effect(a) > effect(b); });
+    int remaining = nc;
+    for (int c : faulty) {
+      if (remaining <= 2) {
+        out.actions.push_back("kept " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
+                              "): dropping it would leave fewer than 2 cameras");
+        continue;
+      }
+      drop[c] = true;
+      --remaining;
+      out.dropped_cameras.push_back(c);
+      out.actions.push_back("dropped " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
+                            ")");
+    }
+  }
+  if (options.apply_time_offsets) {
+    for (int c = 0; c < nc; ++c) {
+      const CameraDiagnosis& cd = diagnosis.cameras[c];
+      if (drop[c] || !cd.systematic || cd.kind != "time_offset") continue;
+      out.time_shift_s[c] = -1e-3 * cd.time_offset_ms;
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "re-timed %s by %.2f ms (interpolated along its pixel tracks)",
+                    rig.camera(c).name().c_str(), -cd.time_offset_ms);
+      out.actions.push_back(buf);
+    }
+  }
+  for (const CameraDiagnosis& cd : diagnosis.cameras) {
+    if (cd.systematic && cd.kind == "outliers")
+      out.actions.push_back("left the outliers of " + cd.name +
+                            " to the robust camera-subset selection");
+  }
+  if (std::find(diagnosis.kinds.begin(), diagnosis.kinds.end(), "scale") != diagnosis.kinds.end())
+    out.actions.push_back("scale error not fixed: recalibrate (no safe correction)");
+
+  // Tracks per (landmark, camera), by frame.
+  std::vector<ObservationRecord> kept;
+  std::vector<std::size_t> order(observations.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    const auto& x = observations[a];
+    const auto& y = observations[b];
+    return std::tie(x.landmark, x.camera, x.frame) < std::tie(y.landmark, y.camera, y.frame);
+  });
+  long retimed = 0, lost = 0;
+  for (std::size_t s = 0; s < order.size();) {
+    std::size_t e = s;
+    const ObservationRecord& first = observations[order[s]];
+    while (e < order.size() && observations[order[e]].landmark == first.landmark &&
+           observations[order[e]].camera == first.camera)
+      ++e;
+    const int c = first.camera;
+    if (c < 0 || c >= nc || drop[c]) {
+      s = e;
+      continue;
+    }
+    const double shift_frames = out.time_shift_s[c] * fps;
+    if (shift_frames == 0.0) {
+      for (std::size_t k = s; k < e; ++k) kept.push_back(observations[order[k]]);
+      s = e;
+      continue;
+    }
+    // Pixel at frame f of this track, if present.
+    std::vector<const ObservationRecord*> at;
+    const int f0 = observations[order[s]].frame;
+    const int f1 = observations[order[e - 1]].frame;
+    at.assign(f1 - f0 + 1, nullptr);
+    for (std::size_t k = s; k < e; ++k)
+      at[observations[order[k]].frame - f0] = &observations[order[k]];
+    auto px = [&](int f) -> const Eigen::Vector2d* {
+      if (f < f0 || f > f1 || !at[f - f0] || !at[f - f0]->pixel.allFinite()) return nullptr;
+      return &at[f - f0]->pixel;
+    };
+    for (std::size_t k = s; k < e; ++k) {
+      ObservationRecord r = observations[order[k]];
+      // The camera exposed at t + δ: the instant of frame f is its own frame f − δ·fps, i.e.
+      // f + shift_frames with shift = −δ.
+      const double x = r.frame + shift_frames;
+      const int i0 = static_cast<int>(std::floor(x));
+      const double t = x - i0;
+      const Eigen::Vector2d *p0 = px(i0), *p1 = px(i0 + 1), *pm = px(i0 - 1), *p2 = px(i0 + 2);
+      if (p0 && p1 && pm && p2) {
+        // Cubic Lagrange through frames i0 − 1 … i0 + 2.
+        const double wm = -t * (t - 1.0) * (t - 2.0) / 6.0;
+        const double w0 = (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0;
+        const double w1 = -(t + 1.0) * t * (t - 2.0) / 2.0;
+        const double w2 = (t + 1.0) * t * (t - 1.0) / 6.0;
+        r.pixel = wm * *pm + w0 * *p0 + w1 * *p1 + w2 * *p2;
+      } else if (p0 && p1) {
+        r.pixel = (1.0 - t) * *p0 + t * *p1;
+      } else if (p0 && t < 1e-9) {
+        r.pixel = *p0;
+      } else {
+        ++lost;
+        continue;
+      }
+      ++retimed;
+      kept.push_back(r);
+    }
+    s = e;
+  }
+  if (retimed > 0 || lost > 0) {
+    out.actions.push_back(std::to_string(retimed) + " observations re-timed, " +
+                          std::to_string(lost) + " without neighbours dropped");
+  }
+  out.changed = !out.dropped_cameras.empty() || retimed > 0 || lost > 0;
+  ReconstructionResult r =
+      TriangulateObservations(rig, kept, nf, landmarks.marker_names(), fps, options.triangulation);
+  out.landmarks = std::move(r.landmarks);
+  out.landmarks.set_time_base(landmarks.time_base());
+  out.landmarks.set_source_unit(landmarks.source_unit());
+  out.observations = std::move(r.observations);
+  if (out.actions.empty()) out.actions.push_back("nothing to fix: re-triangulated as is");
+  return out;
+}
+
+}  // namespace kt::reconstruct

@@ -1,0 +1,109 @@
+// The diagnosis report JSON (keys documented in diagnose.h).
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/reconstruct/diagnose.h"
+
+namespace kt::reconstruct {
+namespace {
+
+using nlohmann::json;
+
+json Number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+template <typename V>
+json Vector(const V& v) {
+  json a = json::array();
+  for (int i = 0; i < v.size(); ++i) a.push_back(Number(v[i]));
+  return a;
+}
+
+const char* Verdict(bool systematic) { return systematic ? "systematic" : "random"; }
+
+json Kind(const std::string& kind) { return kind.empty() ? json(nullptr) : json(kind); }
+
+}  // namespace
+
+std::string DiagnosisJson(const Diagnosis& d) {
+  json j;
+  j["overall"] = Verdict(d.systematic);
+  j["kinds"] = d.kinds;
+  j["findings"] = d.findings;
+  j["noise_px"] = Number(d.noise_px);
+  j["noise_px_estimated"] = Number(d.noise_px_estimated);
+  j["scale"] = {{"relative_bias", Number(d.scale_bias)},
+                {"relative_bias_se", Number(d.scale_bias_se)},
+                {"relative_slope_per_m", Vector(d.scale_slope)}};
+  j["tests"] = d.tests;
+  j["test_alpha"] = Number(d.threshold_alpha);
+  j["seconds"] = Number(d.seconds);
+  json cams = json::array();
+  for (const CameraDiagnosis& c : d.cameras) {
+    cams.push_back({{"name", c.name},
+                    {"verdict", Verdict(c.systematic)},
+                    {"kind", Kind(c.kind)},
+                    {"magnitude", Number(c.magnitude)},
+                    {"bias_px", Vector(c.bias_px)},
+                    {"bias_se_px", Vector(c.bias_se_px)},
+                    {"held_out_rms_px", Number(c.held_out_rms_px)},
+                    {"time_offset_ms", Number(c.time_offset_ms)},
+                    {"time_offset_se_ms", Number(c.time_offset_se_ms)},
+                    {"held_out_time_offset_ms", Number(c.held_out_time_offset_ms)},
+                    {"held_out_time_offset_se_ms", Number(c.held_out_time_offset_se_ms)},
+                    {"rotation_deg", Vector(c.rotation_deg)},
+                    {"offset_px", Vector(c.offset_px)},
+                    {"pose_effect_px", Number(c.pose_effect_px)},
+                    {"grid_max_px", Number(c.grid_max_px)},
+                    {"outlier_fraction", Number(c.outlier_fraction)},
+                    {"observations", c.observations},
+                    {"reasons", c.reasons}});
+  }
+  j["cameras"] = cams;
+  json lms = json::array();
+  for (const LandmarkDiagnosis& l : d.landmarks) {
+    lms.push_back({{"name", l.name},
+                   {"verdict", Verdict(l.systematic)},
+                   {"kind", Kind(l.kind)},
+                   {"noise_sigma_m", Number(l.noise_sigma_m)},
+                   {"noise_sigma_px", Number(l.noise_sigma_px)},
+                   {"lag1_autocorr", Number(l.lag1_autocorr)},
+                   {"chi2_ratio", Number(l.chi2_ratio)},
+                   {"outlier_fraction", Number(l.outlier_fraction)},
+                   {"reasons", l.reasons}});
+  }
+  j["landmarks"] = lms;
+  json dists = json::array();
+  for (const DistanceDiagnosis& x : d.distances) {
+    dists.push_back({{"pair", x.pair},
+                     {"expected_m", Number(x.expected_m)},
+                     {"bias_m", Number(x.bias_m)},
+                     {"sd_m", Number(x.sd_m)},
+                     {"samples", x.samples},
+                     {"slope_m_per_m", Vector(x.slope)},
+                     {"verdict", Verdict(x.systematic)},
+                     {"kind", Kind(x.kind)},
+                     {"reasons", x.reasons}});
+  }
+  j["distances"] = dists;
+  json wins = json::array();
+  for (const WindowDiagnosis& w : d.windows) {
+    wins.push_back({{"first_frame", w.first_frame},
+                    {"last_frame", w.last_frame},
+                    {"start_s", Number(w.start_s)},
+                    {"end_s", Number(w.end_s)},
+                    {"verdict", Verdict(w.systematic)},
+                    {"kind", Kind(w.kind)},
+                    {"camera", w.camera.empty() ? json(nullptr) : json(w.camera)},
+                    {"magnitude", Number(w.magnitude)},
+                    {"reasons", w.reasons}});
+  }
+  j["windows"] = wins;
+  return j.dump(2) + "\n";
+}
+
+void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis) {
+  WriteFileAtomically(path, DiagnosisJson(diagnosis));
+}
+
+}  // namespace kt::reconstruct

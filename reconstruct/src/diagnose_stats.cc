@@ -1,0 +1,56 @@
+// Normal and chi-square tail probabilities and quantiles for the decision stage's thresholds.
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+#include "diagnose_internal.h"
+
+namespace kt::reconstruct::internal {
+namespace {
+
+// Bisection for a decreasing survival function s on [lo, hi]: the x with s(x) = alpha.
+template <typename F>
+double InvertSurvival(F s, double alpha, double lo, double hi) {
+  while (s(hi) > alpha && hi < 1e6) hi *= 2.0;
+  for (int i = 0; i < 200 && hi - lo > 1e-12 * std::max(1.0, hi); ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (s(mid) > alpha ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+}  // namespace
+
+double NormalSurvival(double z) { return 0.5 * std::erfc(z / std::numbers::sqrt2); }
+
+double NormalUpperQuantile(double alpha) {
+  alpha = std::clamp(alpha, 1e-300, 1.0 - 1e-16);
+  if (alpha >= 0.5) return -NormalUpperQuantile(1.0 - alpha);
+  return InvertSurvival(NormalSurvival, alpha, 0.0, 10.0);
+}
+
+double ChiSquareSurvival(double x, int k) {
+  if (!(x > 0.0)) return 1.0;
+  switch (k) {
+    case 1:
+      return std::erfc(std::sqrt(0.5 * x));
+    case 2:
+      return std::exp(-0.5 * x);
+    case 3:
+      return std::erfc(std::sqrt(0.5 * x)) +
+             std::sqrt(2.0 * x / std::numbers::pi) * std::exp(-0.5 * x);
+    default: {
+      // Wilson–Hilferty: (X/k)^(1/3) ≈ N(1 − 2/(9k), 2/(9k)).
+      const double v = 2.0 / (9.0 * k);
+      return NormalSurvival((std::cbrt(x / k) - (1.0 - v)) / std::sqrt(v));
+    }
+  }
+}
+
+double ChiSquareUpperQuantile(double alpha, int k) {
+  alpha = std::clamp(alpha, 1e-300, 1.0 - 1e-16);
+  return InvertSurvival([k](double x) { return ChiSquareSurvival(x, k); }, alpha, 0.0,
+                        std::max(10.0, 4.0 * k));
+}
+
+}  // namespace kt::reconstruct::internal

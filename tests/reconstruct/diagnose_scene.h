@@ -1,0 +1,86 @@
+// Synthetic scenes for the decision-stage tests, built without rendering: tag corners projected
+// through the TRUE rig at each camera's capture time (ComputeProjections), Gaussian pixel
+// noise as the rendered detector gives, triangulated with the CLAIMED rig.
+#pragma once
+
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/scene.h"
+
+namespace kt::reconstruct::diagtest {
+
+struct DiagScene {
+  synthetic::Scene scene;
+  Rig claimed;  // scene.claimed_rig, translations scaled when asked
+  MarkerMap map;
+  ReconstructionResult result;
+};
+
+inline const skeleton::Model& Model() {
+  static const skeleton::Model model = skeleton::BuiltinLowerBodyModel();
+  return model;
+}
+
+// `faults`: synthetic fault specifications; `scale`: claimed translations × scale.
+inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string>& faults = {},
+                               double scale = 1.0, double seconds = 2.0, double sigma_px = 0.1) {
+  synthetic::SceneOptions o;
+  o.seconds = seconds;
+  o.seed = seed;
+  for (const std::string& f : faults) o.faults.push_back(synthetic::ParseFault(f));
+  DiagScene s;
+  s.scene = synthetic::GenerateScene(Model(), o);
+  s.claimed = s.scene.claimed_rig;
+  if (scale != 1.0) {
+    for (std::size_t c = 0; c < s.claimed.size(); ++c) {
+      Camera cam = s.claimed.camera(c);
+      cam.set_pose(cam.rotation(), cam.translation() * scale);
+      s.claimed.set_camera(c, cam);
+    }
+  }
+  const skeleton::Model& model = s.scene.model;
+  s.map.tag_size_m = model.tags.front().size_m;
+  std::vector<std::array<int, 4>> corner_marker;
+  for (const auto& t : model.tags) {
+    const std::string seg = model.segments[t.segment].name;
+    s.map.tags.push_back({t.id, seg});
+    const auto names = skeleton::TagLandmarkNames(seg, t.id);
+    std::array<int, 4> k{};
+    for (int i = 0; i < 4; ++i) k[i] = model.FindMarker(names[i + 1]);
+    corner_marker.push_back(k);
+  }
+  const auto proj = synthetic::ComputeProjections(s.scene);
+  const int nc = static_cast<int>(s.scene.true_rig.size());
+  const int nm = static_cast<int>(model.markers.size());
+  const int nf = s.scene.num_frames;
+  // Index: frame-major, camera, landmark (every camera runs at the nominal rate here).
+  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 12345);
+  std::normal_distribution<double> noise(0.0, sigma_px);
+  FrameDetections det(nf, std::vector<std::vector<calib::TagDetection>>(nc));
+  for (int f = 0; f < nf; ++f) {
+    for (int c = 0; c < nc; ++c) {
+      const std::size_t base = (static_cast<std::size_t>(f) * nc + c) * nm;
+      for (std::size_t t = 0; t < model.tags.size(); ++t) {
+        calib::TagDetection d;
+        d.id = model.tags[t].id;
+        bool ok = true;
+        for (int k = 0; k < 4 && ok; ++k) {
+          const synthetic::Projection& p = proj[base + corner_marker[t][k]];
+          ok = p.visible;
+          d.corners[k] = Eigen::Vector2d(p.u + noise(rng), p.v + noise(rng));
+        }
+        if (ok) det[f][c].push_back(d);
+      }
+    }
+  }
+  s.result = TriangulateDetections(s.claimed, s.map, det, s.scene.fps);
+  return s;
+}
+
+}  // namespace kt::reconstruct::diagtest

@@ -1,0 +1,328 @@
+#include "kinetrace/reconstruct/diagnose.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <random>
+#include <thread>
+
+#include "diagnose_scene.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/synthetic/motion.h"
+#include "test_support.h"
+
+namespace kt::reconstruct {
+namespace {
+
+using diagtest::DiagScene;
+using diagtest::MakeDiagScene;
+
+Diagnosis DiagnoseScene(const DiagScene& s, int threads = 1) {
+  DiagnoseOptions o;
+  o.threads = threads;
+  return Diagnose(s.claimed, s.result.landmarks, s.result.observations, s.map.tag_size_m, o);
+}
+
+// Systematic cameras of a diagnosis.
+std::vector<int> Flagged(const Diagnosis& d) {
+  std::vector<int> out;
+  for (std::size_t c = 0; c < d.cameras.size(); ++c) {
+    if (d.cameras[c].systematic) out.push_back(static_cast<int>(c));
+  }
+  return out;
+}
+
+// RMS 3-D error of the landmarks against the truth (valid samples).
+double LandmarkRmsError(const DiagScene& s, const MarkerTrajectories& lm) {
+  std::vector<double> times;
+  for (int k = 0; k < s.scene.num_frames; ++k) times.push_back(s.scene.FrameTime(k));
+  const synthetic::LandmarkTruth truth =
+      synthetic::EvaluateLandmarks(s.scene.model, s.scene.motion, times);
+  double ss = 0.0;
+  long n = 0;
+  for (std::size_t m = 0; m < lm.num_markers(); ++m) {
+    const int tm = s.scene.model.FindMarker(lm.marker_names()[m]);
+    for (std::size_t k = 0; k < lm.num_frames(); ++k) {
+      if (!lm.valid(k, m)) continue;
+      ss += (lm.position(k, m) - truth.position.block<1, 3>(k, 3 * tm).transpose()).squaredNorm();
+      ++n;
+    }
+  }
+  return std::sqrt(ss / n);
+}
+
+int Seeds() {
+  const char* e = std::getenv("KT_DIAGNOSE_SEEDS");
+  return e ? std::max(1, std::atoi(e)) : 100;
+}
+
+struct CaseResult {
+  int runs = 0;
+  int overall_systematic = 0;
+  int attributed = 0;  // exactly the expected camera flagged, with the expected kind
+  double seconds_diagnose = 0.0;
+  std::vector<std::string> failures;
+};
+
+// Runs `seeds` scenes (2 worker threads over seeds, Diagnose single-threaded) with the fault
+// and checks the verdicts. expected_camera < 0: no camera must be flagged.
+CaseResult RunCase(const std::vector<std::string>& faults, double scale, int expected_camera,
+                   const std::string& expected_kind, int seeds, std::uint64_t first_seed) {
+  CaseResult r;
+  r.runs = seeds;
+  std::vector<int> systematic(seeds, 0), ok(seeds, 0);
+  std::vector<double> secs(seeds, 0.0);
+  std::vector<std::string> why(seeds);
+  std::atomic<int> next{0};
+  auto work = [&]() {
+    for (int i = next++; i < seeds; i = next++) {
+      const DiagScene s = MakeDiagScene(first_seed + i, faults, scale);
+      const Diagnosis d = DiagnoseScene(s);
+      secs[i] = d.seconds;
+      systematic[i] = d.systematic;
+      const std::vector<int> flagged = Flagged(d);
+      bool good;
+      if (expected_camera >= 0) {
+        good = flagged.size() == 1 && flagged[0] == expected_camera &&
+               d.cameras[expected_camera].kind == expected_kind;
+      } else {
+        good = flagged.empty();
+        if (!expected_kind.empty()) {
+          good = good && std::find(d.kinds.begin(), d.kinds.end(), expected_kind) != d.kinds.end();
+        }
+      }
+      ok[i] = good;
+      if (!good || (expected_kind.empty() && d.systematic)) {
+        why[i] = "seed " + std::to_string(first_seed + i) + ":";
+        for (const auto& f : d.findings) why[i] += " | " + f;
+      }
+    }
+  };
+  std::thread t(work);
+  work();
+  t.join();
+  for (int i = 0; i < seeds; ++i) {
+    r.overall_systematic += systematic[i];
+    r.attributed += ok[i];
+    r.seconds_diagnose += secs[i] / seeds;
+    if (!why[i].empty() && r.failures.size() < 5) r.failures.push_back(why[i]);
+  }
+  return r;
+}
+
+void Report(const char* name, const CaseResult& r) {
+  std::printf("[%s] runs %d, attributed %d, overall systematic %d, Diagnose %.1f ms/run\n", name,
+              r.runs, r.attributed, r.overall_systematic, 1e3 * r.seconds_diagnose);
+  for (const auto& f : r.failures) std::printf("  %s\n", f.c_str());
+}
+
+int AllowedMisses(int runs) { return runs / 100; }  // ≥ 99 % (≤ 1 % false alarms)
+
+TEST(DiagnoseReliability, CleanScenesAreRandom) {
+  const CaseResult r = RunCase({}, 1.0, -1, "", Seeds(), 1000);
+  Report("clean", r);
+  EXPECT_LE(r.overall_systematic, AllowedMisses(r.runs));
+}
+
+TEST(DiagnoseReliability, RotatedCameraIsCameraPose) {
+  const CaseResult r = RunCase({"camera=2,rotate_deg=0.2"}, 1.0, 2, "camera_pose", Seeds(), 2000);
+  Report("rotate 0.2°", r);
+  EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
+}
+
+TEST(DiagnoseReliability, BiasedCameraIsCameraBias) {
+  const CaseResult r = RunCase({"camera=1,bias_px=1,0"}, 1.0, 1, "camera_bias", Seeds(), 3000);
+  Report("bias 1 px", r);
+  EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
+}
+
+TEST(DiagnoseReliability, LateCameraIsTimeOffset) {
+  const CaseResult r = RunCase({"camera=3,time_offset_ms=8"}, 1.0, 3, "time_offset", Seeds(), 4000);
+  Report("time offset 8 ms", r);
+  EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
+}
+
+TEST(DiagnoseReliability, ScaledRigIsScale) {
+  const CaseResult r = RunCase({}, 1.01, -1, "scale", std::max(1, Seeds() / 4), 5000);
+  Report("scale 1 %", r);
+  EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
+}
+
+TEST(Diagnose, CleanSceneNoiseLevelsMatchTruth) {
+  const DiagScene s = MakeDiagScene(77);
+  const Diagnosis d = DiagnoseScene(s);
+  EXPECT_FALSE(d.systematic);
+  EXPECT_NEAR(d.noise_px, 0.1, 0.01);  // σ of the corners
+  // σ per coordinate in metres vs the actual error of each corner landmark against truth.
+  std::vector<double> times;
+  for (int k = 0; k < s.scene.num_frames; ++k) times.push_back(s.scene.FrameTime(k));
+  const auto truth = synthetic::EvaluateLandmarks(s.scene.model, s.scene.motion, times);
+  const MarkerTrajectories& lm = s.result.landmarks;
+  std::vector<double> ratio;
+  for (std::size_t m = 0; m < lm.num_markers(); ++m) {
+    if (lm.marker_names()[m].back() == 'c') continue;  // centres: from the corners
+    const int tm = s.scene.model.FindMarker(lm.marker_names()[m]);
+    double ss = 0.0;
+    long n = 0;
+    for (std::size_t k = 0; k < lm.num_frames(); ++k) {
+      if (!lm.valid(k, m)) continue;
+      ss += (lm.position(k, m) - truth.position.block<1, 3>(k, 3 * tm).transpose()).squaredNorm();
+      n += 3;
+    }
+    if (n < 150) continue;
+    ratio.push_back(d.landmarks[m].noise_sigma_m / std::sqrt(ss / n));
+  }
+  ASSERT_GT(ratio.size(), 20u);
+  std::sort(ratio.begin(), ratio.end());
+  EXPECT_NEAR(ratio[ratio.size() / 2], 1.0, 0.15);
+  // White residuals: lag-1 autocorrelation near 0 for every landmark with data.
+  for (const LandmarkDiagnosis& l : d.landmarks) {
+    if (l.samples > 200) {
+      EXPECT_LT(std::abs(l.lag1_autocorr), 0.2) << l.name;
+    }
+  }
+  // Tag sides unbiased within noise.
+  int known = 0;
+  for (const DistanceDiagnosis& x : d.distances) {
+    if (!std::isfinite(x.expected_m) || x.samples < 30) continue;
+    ++known;
+    EXPECT_LT(std::abs(x.bias_m), 4.0 * x.sd_m / std::sqrt(double(x.samples)) + 1e-5) << x.pair;
+  }
+  EXPECT_GT(known, 30);
+}
+
+TEST(Diagnose, EstimatesTheFaultMagnitudes) {
+  {
+    const Diagnosis d = DiagnoseScene(MakeDiagScene(11, {"camera=3,time_offset_ms=8"}));
+    EXPECT_NEAR(d.cameras[3].time_offset_ms, 8.0, 0.5);
+    EXPECT_NEAR(d.cameras[3].held_out_time_offset_ms, 8.0, 1.5);
+  }
+  {
+    const Diagnosis d = DiagnoseScene(MakeDiagScene(12, {"camera=1,bias_px=1,0"}));
+    // The true image is 1 px right of the claimed model: the correction is +1 px.
+    EXPECT_NEAR(d.cameras[1].offset_px.x(), 1.0, 0.05);
+    EXPECT_NEAR(d.cameras[1].offset_px.y(), 0.0, 0.05);
+    EXPECT_GT(d.cameras[1].bias_px.x(), 0.5);  // held-out mean shows the bias
+  }
+  {
+    const Diagnosis d = DiagnoseScene(MakeDiagScene(13, {"camera=2,rotate_deg=0.2"}));
+    EXPECT_NEAR(d.cameras[2].rotation_deg.norm(), 0.2, 0.02);
+    EXPECT_NEAR(std::abs(d.cameras[2].rotation_deg.y()), 0.2, 0.02);  // pan axis
+  }
+  {
+    const Diagnosis d = DiagnoseScene(MakeDiagScene(14, {}, 1.01));
+    EXPECT_NEAR(d.scale_bias, 0.01, 0.001);
+  }
+}
+
+TEST(Diagnose, OutlierCameraIsOutliers) {
+  DiagScene s = MakeDiagScene(21);
+  // Displace 5 % of camera 0's corner observations by 8 px and re-triangulate.
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<ObservationRecord> obs = s.result.observations;
+  for (ObservationRecord& r : obs) {
+    if (r.camera != 0 || u(rng) > 0.05) continue;
+    const double a = 2.0 * std::numbers::pi * u(rng);
+    r.pixel += 8.0 * Eigen::Vector2d(std::cos(a), std::sin(a));
+  }
+  const ReconstructionResult rr = TriangulateObservations(
+      s.claimed, obs, s.scene.num_frames, s.result.landmarks.marker_names(), s.scene.fps);
+  const Diagnosis d = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m);
+  EXPECT_TRUE(d.cameras[0].systematic);
+  EXPECT_EQ(d.cameras[0].kind, "outliers");
+  EXPECT_NEAR(d.cameras[0].outlier_fraction, 0.05, 0.02);
+  for (int c = 1; c < 4; ++c) EXPECT_FALSE(d.cameras[c].systematic) << c;
+}
+
+TEST(Diagnose, FixRetimesALateCamera) {
+  const DiagScene clean = MakeDiagScene(31);
+  const DiagScene late = MakeDiagScene(31, {"camera=3,time_offset_ms=8"});
+  const double e_clean = LandmarkRmsError(clean, clean.result.landmarks);
+  const double e_late = LandmarkRmsError(late, late.result.landmarks);
+  const Diagnosis d = DiagnoseScene(late);
+  ASSERT_TRUE(d.cameras[3].systematic);
+  ASSERT_EQ(d.cameras[3].kind, "time_offset");
+  const FixResult f = ApplyFixes(late.claimed, late.result.landmarks, late.result.observations, d);
+  EXPECT_TRUE(f.changed);
+  EXPECT_NEAR(f.time_shift_s[3], -0.008, 0.0005);
+  EXPECT_TRUE(f.dropped_cameras.empty());
+  const double e_fixed = LandmarkRmsError(late, f.landmarks);
+  std::printf("landmark RMS error: clean %.3f mm, late %.3f mm, fixed %.3f mm\n", 1e3 * e_clean,
+              1e3 * e_late, 1e3 * e_fixed);
+  EXPECT_GT(e_late, 2.0 * e_clean);
+  EXPECT_LT(e_fixed, 1.25 * e_clean);
+  // The fixed data diagnoses random.
+  const Diagnosis after = Diagnose(late.claimed, f.landmarks, f.observations, late.map.tag_size_m);
+  EXPECT_FALSE(after.systematic) << after.findings.front();
+}
+
+TEST(Diagnose, FixDropsABiasedCamera) {
+  const DiagScene s = MakeDiagScene(41, {"camera=1,bias_px=1,0"});
+  const Diagnosis d = DiagnoseScene(s);
+  ASSERT_EQ(d.cameras[1].kind, "camera_bias");
+  const FixResult f = ApplyFixes(s.claimed, s.result.landmarks, s.result.observations, d);
+  ASSERT_EQ(f.dropped_cameras, std::vector<int>{1});
+  for (const ObservationRecord& r : f.observations) ASSERT_NE(r.camera, 1);
+  EXPECT_LT(LandmarkRmsError(s, f.landmarks), LandmarkRmsError(s, s.result.landmarks));
+}
+
+TEST(Diagnose, DeterministicForAnyThreadCount) {
+  const DiagScene s = MakeDiagScene(51, {"camera=2,rotate_deg=0.2"});
+  Diagnosis a = DiagnoseScene(s, 1);
+  Diagnosis b = DiagnoseScene(s, 2);
+  Diagnosis c = DiagnoseScene(s, 7);
+  a.seconds = b.seconds = c.seconds = 0.0;
+  EXPECT_EQ(DiagnosisJson(a), DiagnosisJson(b));
+  EXPECT_EQ(DiagnosisJson(a), DiagnosisJson(c));
+}
+
+TEST(Diagnose, ReportJsonHasTheIssueKeys) {
+  const DiagScene s = MakeDiagScene(61, {"camera=1,bias_px=1,0"});
+  const Diagnosis d = DiagnoseScene(s);
+  kt::testing::TempDir dir;
+  const std::string path = dir.file("report.json");
+  WriteDiagnosisJson(path, d);
+  std::ifstream in(path);
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j.at("overall"), "systematic");
+  ASSERT_EQ(j.at("cameras").size(), 4u);
+  for (const auto& c : j.at("cameras")) {
+    for (const char* k :
+         {"name", "verdict", "kind", "bias_px", "held_out_rms_px", "time_offset_ms"})
+      EXPECT_TRUE(c.contains(k)) << k;
+  }
+  EXPECT_EQ(j["cameras"][1]["verdict"], "systematic");
+  EXPECT_EQ(j["cameras"][1]["kind"], "camera_bias");
+  EXPECT_EQ(j["cameras"][0]["verdict"], "random");
+  EXPECT_TRUE(j["cameras"][0]["kind"].is_null());
+  ASSERT_EQ(j.at("landmarks").size(), s.result.landmarks.num_markers());
+  for (const auto& l : j.at("landmarks")) {
+    for (const char* k : {"name", "verdict", "noise_sigma_m", "lag1_autocorr"})
+      EXPECT_TRUE(l.contains(k)) << k;
+  }
+  ASSERT_FALSE(j.at("distances").empty());
+  for (const auto& x : j.at("distances")) {
+    for (const char* k : {"pair", "bias_m", "sd_m"}) EXPECT_TRUE(x.contains(k)) << k;
+  }
+  EXPECT_TRUE(j.at("windows").is_array());
+}
+
+TEST(Diagnose, RejectsBadInput) {
+  const DiagScene s = MakeDiagScene(71, {}, 1.0, 0.5);
+  std::vector<ObservationRecord> obs = s.result.observations;
+  obs[3].camera = 9;
+  EXPECT_THROW(Diagnose(s.claimed, s.result.landmarks, obs, 0.06), kt::Error);
+  DiagnoseOptions o;
+  o.false_alarm_rate = 0.0;
+  EXPECT_THROW(Diagnose(s.claimed, s.result.landmarks, s.result.observations, 0.06, o), kt::Error);
+}
+
+}  // namespace
+}  // namespace kt::reconstruct
