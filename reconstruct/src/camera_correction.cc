@@ -7,6 +7,8 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <numbers>
 
@@ -150,7 +152,7 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_SCHUR;
   so.num_threads = 1;
-  so.max_num_iterations = 20;
+  so.max_num_iterations = 10;
   so.function_tolerance = 1e-12;
   so.gradient_tolerance = 1e-14;
   so.parameter_tolerance = 1e-12;
@@ -204,6 +206,19 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
     const Eigen::Matrix3d inv = hpp[p].inverse();
     if (!inv.allFinite()) continue;
     schur.noalias() -= hpc[p].transpose() * (inv * hpc[p]);
+  }
+  if (std::getenv("KT_DIAG_DEBUG")) {
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(schur);
+    std::fprintf(stderr, "schur eigenvalues:");
+    for (int i = 0; i < ncol; ++i) std::fprintf(stderr, " %.3g", es.eigenvalues()[i]);
+    std::fprintf(stderr, "\n smallest vector:");
+    for (int i = 0; i < ncol; ++i) std::fprintf(stderr, " %.2f", es.eigenvectors()(i, 0));
+    std::fprintf(stderr, "\n");
+    for (int c = 0; c < nc; ++c) {
+      std::fprintf(stderr, " cam %d:", c);
+      for (int k = 0; k < 6; ++k) std::fprintf(stderr, " %.4g", cams[6 * c + k]);
+      std::fprintf(stderr, "\n");
+    }
   }
   const double dof = std::max(1.0, 2.0 * no - 3.0 * np - 6.0 * nc + 1.0);
   out.reduced_chi2 = rss / dof;

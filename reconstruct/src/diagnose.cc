@@ -59,6 +59,8 @@ struct Obs {
   Eigen::Vector2d residual = Eigen::Vector2d::Constant(kNaN);  // from the table
   Eigen::Vector2d velocity = Eigen::Vector2d::Constant(kNaN);  // px/s
   Eigen::Vector2d held_out = Eigen::Vector2d::Constant(kNaN);
+  // held_out whitened by its predictive covariance (1 + J_c H⁻¹ J_cᵀ in units of σ²).
+  Eigen::Vector2d held_out_white = Eigen::Vector2d::Constant(kNaN);
   bool used = false;
   bool inlier = false;   // finite residual within the outlier bound (for the estimates)
   bool outlier = false;  // robust outlier count
@@ -140,10 +142,13 @@ TagName ParseTagName(const std::string& name) {
   return t;
 }
 
-// Gauss–Newton from x over the given observations (≥ 2), `iterations` steps.
-bool Refine(const Rig& rig, const Obs* const* obs, int n, Eigen::Vector3d* x, int iterations) {
+// Gauss–Newton from x over the given observations (≥ 2), `iterations` steps; `h` receives
+// Σ JᵀJ at the last linearisation.
+bool Refine(const Rig& rig, const Obs* const* obs, int n, Eigen::Vector3d* x, int iterations,
+            Eigen::Matrix3d* hessian) {
   for (int it = 0; it < iterations; ++it) {
-    Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+    Eigen::Matrix3d& h = *hessian;
+    h.setZero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
     for (int i = 0; i < n; ++i) {
       Eigen::Matrix<double, 2, 3> j;
@@ -309,7 +314,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     o.inlier = o.residual.allFinite() && o.residual.norm() <= opt.outlier_sigma * sigma_tri;
   }
 
-  // ---- held-out residuals: point from the other inlier cameras (≥ 2), projected.
+  // ---- held-out residuals: point from the other inlier cameras (≥ 2), projected (for every
+  // observation, inlier or not: the outlier count needs them too).
   ParallelFor(np, threads, [&](long begin, long end) {
     std::vector<const Obs*> others;
     for (long pi = begin; pi < end; ++pi) {
@@ -317,19 +323,27 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       if (!lm.valid(p.frame, p.landmark)) continue;
       int n = 0;
       for (int i = p.begin; i < p.end; ++i) n += obs[i].inlier;
-      if (n < 3) continue;
+      if (n < 2) continue;
       const Eigen::Vector3d x0 = lm.position(p.frame, p.landmark);
       if (!x0.allFinite()) continue;
       for (int i = p.begin; i < p.end; ++i) {
-        if (!obs[i].inlier) continue;
         others.clear();
         for (int k = p.begin; k < p.end; ++k) {
           if (k != i && obs[k].inlier) others.push_back(&obs[k]);
         }
+        if (others.size() < 2) continue;
         Eigen::Vector3d x = x0;
-        if (!Refine(rig, others.data(), static_cast<int>(others.size()), &x, 3)) continue;
-        const auto px = rig.camera(obs[i].camera).Project(x);
-        if (px) obs[i].held_out = obs[i].pixel - *px;
+        Eigen::Matrix3d h;
+        if (!Refine(rig, others.data(), static_cast<int>(others.size()), &x, 2, &h)) continue;
+        Eigen::Matrix<double, 2, 3> j;
+        const auto px = rig.camera(obs[i].camera).Project(x, &j);
+        if (!px) continue;
+        obs[i].held_out = obs[i].pixel - *px;
+        const Eigen::Matrix2d cov = Eigen::Matrix2d::Identity() + j * h.ldlt().solve(j.transpose());
+        const Eigen::LLT<Eigen::Matrix2d> llt(cov);
+        if (llt.info() == Eigen::Success) {
+          obs[i].held_out_white = llt.matrixL().solve(obs[i].held_out);
+        }
       }
     }
   });
@@ -367,31 +381,6 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   d.noise_px = opt.noise_px > 0.0 ? opt.noise_px : d.noise_px_estimated;
   const double sigma = d.noise_px;
 
-  // ---- robust outliers: per camera, distance from the camera's median residual beyond
-  // outlier_sigma × max(σ, the camera's robust spread).
-  std::vector<double> camera_spread(nc, sigma);
-  std::vector<Eigen::Vector2d> camera_median(nc, Eigen::Vector2d::Zero());
-  for (int c = 0; c < nc; ++c) {
-    std::vector<double> u, v;
-    for (const Obs& o : obs) {
-      if (o.camera == c && o.residual.allFinite()) {
-        u.push_back(o.residual.x());
-        v.push_back(o.residual.y());
-      }
-    }
-    if (u.size() < 10) continue;
-    camera_median[c] = {Median(u), Median(v)};
-    std::vector<double> dev;
-    for (std::size_t i = 0; i < u.size(); ++i) {
-      dev.push_back(std::abs(u[i] - camera_median[c].x()));
-      dev.push_back(std::abs(v[i] - camera_median[c].y()));
-    }
-    camera_spread[c] = std::max(sigma, 1.4826 * Median(dev));
-  }
-  for (Obs& o : obs) {
-    o.outlier = o.residual.allFinite() && (o.residual - camera_median[o.camera]).norm() >
-                                              opt.outlier_sigma * camera_spread[o.camera];
-  }
   const double p_outlier = std::exp(-0.5 * opt.outlier_sigma * opt.outlier_sigma);
 
   // ---- names: tags and distance pairs.
@@ -491,12 +480,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     Eigen::Vector3d atb = Eigen::Vector3d::Zero();
     long total = 0, outliers = 0;
     for (const Obs& o : obs) {
-      if (o.camera != c) continue;
-      if (o.residual.allFinite()) {
-        ++total;
-        outliers += o.outlier;
-      }
-      if (!o.held_out.allFinite()) continue;
+      if (o.camera != c || !o.inlier || !o.held_out.allFinite()) continue;
       cm.Add(o.frame, o.held_out);
       ss += o.held_out.squaredNorm();
       if (o.velocity.allFinite()) {
@@ -525,7 +509,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       int last = -1;
       long clusters = 0;
       for (const Obs& o : obs) {
-        if (o.camera != c || !o.held_out.allFinite() || !o.velocity.allFinite()) continue;
+        if (o.camera != c || !o.inlier || !o.held_out.allFinite() || !o.velocity.allFinite())
+          continue;
         if (o.frame != last) {
           meat += score * score.transpose();
           score.setZero();
@@ -541,6 +526,41 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       const Eigen::Matrix3d v = inv * meat * inv;
       cd.held_out_time_offset_ms = 1e3 * beta[2];
       cd.held_out_time_offset_se_ms = 1e3 * std::sqrt(std::max(0.0, v(2, 2)));
+    }
+    // Robust outliers: the held-out residual less the camera's fitted bias and time term,
+    // beyond outlier_sigma × max(σ, the camera's robust spread) from its median.
+    {
+      // Detrended and whitened: e·|white|/|held_out| keeps the direction, scales by the
+      // predictive spread of this observation's geometry.
+      auto detrended = [&](const Obs& o) -> Eigen::Vector2d {
+        const Eigen::Vector2d v = o.velocity.allFinite() ? o.velocity : Eigen::Vector2d::Zero();
+        const Eigen::Vector2d e = o.held_out - camera_fit_a[c] - v * camera_fit_delta[c];
+        const double n = o.held_out.norm();
+        const double w = n > 0.0 ? o.held_out_white.norm() / n : 1.0;
+        return e * w;
+      };
+      std::vector<double> eu, ev;
+      for (const Obs& o : obs) {
+        if (o.camera != c || !o.held_out_white.allFinite()) continue;
+        const Eigen::Vector2d e = detrended(o);
+        eu.push_back(e.x());
+        ev.push_back(e.y());
+      }
+      if (eu.size() >= 10) {
+        const Eigen::Vector2d med(Median(eu), Median(ev));
+        std::vector<double> dev;
+        for (std::size_t i = 0; i < eu.size(); ++i) {
+          dev.push_back(std::abs(eu[i] - med.x()));
+          dev.push_back(std::abs(ev[i] - med.y()));
+        }
+        const double spread = std::max(sigma, 1.4826 * Median(dev));
+        for (Obs& o : obs) {
+          if (o.camera != c || !o.held_out_white.allFinite()) continue;
+          o.outlier = (detrended(o) - med).norm() > opt.outlier_sigma * spread;
+          ++total;
+          outliers += o.outlier;
+        }
+      }
     }
     cd.outliers = outliers;
     cd.outlier_fraction = total > 0 ? static_cast<double>(outliers) / total : 0.0;
@@ -563,9 +583,25 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       cd.offset_chi2 = cd.offset_px.dot(co.ldlt().solve(cd.offset_px));
       cd.time_chi2 = dt_var > 0.0 ? dt * dt / dt_var : 0.0;
     }
-    // Effects in pixels over the camera's joint observations; grid of fitted residuals.
+    // Effects in pixels over the camera's joint observations; grid of fitted residuals. A
+    // pan/tilt rotation and a 2-D offset move the image almost alike (they differ by the
+    // rotation's second-order field only), so the split between them is weakly determined:
+    // the verdict uses the well-determined total field (its mean: the equivalent image shift),
+    // the roll (rotation about the optical axis, distinct from any shift) and the split only
+    // where it is significant.
     const Camera rotated = internal::RotatedCamera(cam, omega);
-    double pose_ss = 0.0, vel_ss = 0.0;
+    const Camera roll_only = internal::RotatedCamera(cam, Eigen::Vector3d(0.0, 0.0, omega.z()));
+    std::array<Camera, 3> perturbed = {cam, cam, cam};
+    constexpr double kStep = 1e-6;
+    for (int k = 0; k < 3; ++k) {
+      Eigen::Vector3d o = omega;
+      o[k] += kStep;
+      perturbed[k] = internal::RotatedCamera(cam, o);
+    }
+    Eigen::Matrix<double, 2, 6> lshift = Eigen::Matrix<double, 2, 6>::Zero();
+    lshift.block<2, 2>(0, 3).setIdentity();
+    Eigen::Vector2d shift_sum = Eigen::Vector2d::Zero();
+    double pose_ss = 0.0, vel_ss = 0.0, roll_ss = 0.0;
     long nj = 0;
     const double width = cam.width() > 0 ? cam.width() : 0.0;
     const double height = cam.height() > 0 ? cam.height() : 0.0;
@@ -585,7 +621,16 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       const Eigen::Vector3d& X = joint.points[jo.point];
       const auto p0 = cam.Project(X);
       const auto p1 = rotated.Project(X);
-      if (p0 && p1) pose_ss += (*p1 - *p0).squaredNorm();
+      const auto pr = roll_only.Project(X);
+      if (!p0 || !p1 || !pr) continue;
+      const Eigen::Vector2d field = *p1 - *p0 + cd.offset_px;
+      shift_sum += field;
+      pose_ss += field.squaredNorm();
+      roll_ss += (*pr - *p0).squaredNorm();
+      for (int a = 0; a < 3; ++a) {
+        const auto pp = perturbed[a].Project(X);
+        if (pp) lshift.col(a) += (*pp - *p1) / kStep;
+      }
       vel_ss += jo.velocity.squaredNorm();
       ++nj;
       const Eigen::Vector2d& r = joint.residual_px[k];
@@ -594,6 +639,20 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       const int cv = std::clamp(static_cast<int>(jo.pixel.y() / vmax * g), 0, g - 1);
       cell_sum[cv * g + cu] += r;
       ++cell_n[cv * g + cu];
+    }
+    if (nj > 0) {
+      cd.shift_px = shift_sum / static_cast<double>(nj);
+      lshift.leftCols<3>() /= static_cast<double>(nj);
+      const Eigen::Matrix<double, 6, 6> cc = joint.covariance.block<6, 6>(6 * c, 6 * c);
+      const Eigen::Matrix2d vs = lshift * cc * lshift.transpose();
+      cd.shift_chi2 = vs.determinant() > 0.0 ? cd.shift_px.dot(vs.ldlt().solve(cd.shift_px)) : 0.0;
+      cd.roll_deg = omega.z() * kRadToDeg;
+      cd.roll_chi2 = cc(2, 2) > 0.0 ? omega.z() * omega.z() / cc(2, 2) : 0.0;
+      cd.roll_effect_px = std::sqrt(roll_ss / nj);
+      cd.equivalent_rotation_deg =
+          std::atan(cd.shift_px.norm() / std::max(cam.fx(), cam.fy())) * kRadToDeg;
+      const Eigen::Vector2d pan_tilt = omega.head<2>();
+      cd.pan_tilt_chi2 = pan_tilt.dot(cc.block<2, 2>(0, 0).ldlt().solve(pan_tilt));
     }
     cd.pose_effect_px = nj > 0 ? std::sqrt(pose_ss / nj) : 0.0;
     const double time_effect_px = nj > 0 ? std::sqrt(vel_ss / nj) * std::abs(dt) : 0.0;
@@ -614,15 +673,30 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       std::string reason;
     };
     std::vector<Candidate> found;
-    if (joint.ok && cd.pose_chi2 > q3 && cd.pose_effect_px > opt.pose_floor_px) {
-      found.push_back({"camera_pose", cd.pose_effect_px, omega.norm() * kRadToDeg,
-                       Fmt("rotated by %.3f° (image displacement %.2f px RMS, Wald χ²₃ = %.0f)",
-                           omega.norm() * kRadToDeg, cd.pose_effect_px, cd.pose_chi2)});
+    const bool shift_found =
+        joint.ok && cd.shift_chi2 > q2 && cd.shift_px.norm() > opt.bias_floor_px;
+    const bool roll_found = joint.ok && cd.roll_chi2 > q1 && cd.roll_effect_px > opt.pose_floor_px;
+    if (roll_found) {
+      found.push_back({"camera_pose", cd.roll_effect_px, std::abs(cd.roll_deg),
+                       Fmt("rolled by %.3f° about the optical axis (%.2f px RMS, χ²₁ = %.0f)",
+                           cd.roll_deg, cd.roll_effect_px, cd.roll_chi2)});
     }
-    if (joint.ok && cd.offset_chi2 > q2 && cd.offset_px.norm() > opt.bias_floor_px) {
-      found.push_back({"camera_bias", cd.offset_px.norm(), cd.offset_px.norm(),
-                       Fmt("2-D offset (%.2f, %.2f) px (Wald χ²₂ = %.0f)", cd.offset_px.x(),
-                           cd.offset_px.y(), cd.offset_chi2)});
+    if (shift_found) {
+      const bool rotation_needed = cd.pan_tilt_chi2 > q2 && cd.offset_chi2 <= q2;
+      const bool offset_needed = cd.offset_chi2 > q2 && cd.pan_tilt_chi2 <= q2;
+      std::string what = Fmt("image shifted by (%.2f, %.2f) px", cd.shift_px.x(), cd.shift_px.y()) +
+                         Fmt(" (χ²₂ = %.0f), equivalent to a %.3f° pan/tilt", cd.shift_chi2,
+                             cd.equivalent_rotation_deg);
+      if (rotation_needed) {
+        found.push_back({"camera_pose", cd.shift_px.norm(), cd.equivalent_rotation_deg,
+                         what + "; the second-order field says rotation"});
+      } else {
+        cd.kind_ambiguous = !offset_needed;
+        found.push_back({"camera_bias", cd.shift_px.norm(), cd.shift_px.norm(),
+                         what + (offset_needed ? "; the second-order field says a 2-D offset"
+                                               : "; a pan/tilt error of the calibration fits "
+                                                 "as well (indistinguishable here)")});
+      }
     }
     if (joint.ok && cd.time_chi2 > q1 && std::abs(cd.time_offset_ms) > opt.time_offset_floor_ms) {
       found.push_back({"time_offset", time_effect_px, cd.time_offset_ms,
@@ -658,9 +732,21 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     }
     d.cameras.push_back(std::move(cd));
   }
-  // The systematic camera with the largest effect explains landmark symptoms.
+  // The systematic camera with the largest effect explains landmark symptoms; with such a
+  // camera, the other cameras' held-out residuals carry its error too, so their outlier counts
+  // are not evidence of their own.
   std::string camera_cause;
   {
+    bool any = false;
+    for (const CameraDiagnosis& cd : d.cameras) any |= cd.systematic && cd.kind != "outliers";
+    for (CameraDiagnosis& cd : d.cameras) {
+      if (any && cd.systematic && cd.kind == "outliers") {
+        cd.systematic = false;
+        cd.kind.clear();
+        cd.magnitude = 0.0;
+        cd.reasons.front() += " (may be the effect of the systematic camera)";
+      }
+    }
     double best = -1.0;
     for (const CameraDiagnosis& cd : d.cameras) {
       if (cd.systematic && cd.kind != "outliers" && cd.magnitude > best) {
@@ -672,13 +758,20 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
 
   // ---- landmarks: whiteness, noise, outliers.
   {
-    std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0);
-    std::vector<long> pairs_n(nl, 0), comps(nl, 0), outl(nl, 0), total(nl, 0);
+    std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0), pairs_n(nl, 0.0);
+    std::vector<long> comps(nl, 0), outl(nl, 0), total(nl, 0);
+    // Residual components of a point with n cameras carry (2n − 3) / (2n) independent parts.
+    std::vector<double> point_weight(np, 0.0);
+    for (int pi = 0; pi < np; ++pi) {
+      int n = 0;
+      for (int i = points[pi].begin; i < points[pi].end; ++i) n += obs[i].used && obs[i].inlier;
+      if (n >= 2) point_weight[pi] = (2.0 * n - 3.0) / (2.0 * n);
+    }
     for (const Point& p : points) {
       int n = 0;
       for (int i = p.begin; i < p.end; ++i) n += obs[i].used && obs[i].inlier;
       for (int i = p.begin; i < p.end; ++i) {
-        if (obs[i].residual.allFinite()) {
+        if (obs[i].held_out.allFinite()) {
           ++total[p.landmark];
           outl[p.landmark] += obs[i].outlier;
         }
@@ -713,7 +806,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
             const Obs& q = obs[track[i + 1]];
             if (q.frame == o.frame + 1 && q.inlier && q.used) {
               num[l] += (o.residual - mean).dot(q.residual - mean);
-              pairs_n[l] += 2;
+              pairs_n[l] += 2.0 * std::min(point_weight[o.point], point_weight[q.point]);
             }
           }
         }
@@ -737,7 +830,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       ld.outlier_fraction = total[l] > 0 ? static_cast<double>(outl[l]) / total[l] : 0.0;
       if (den[l] > 0.0 && pairs_n[l] > 0) {
         ld.lag1_autocorr = num[l] / den[l];
-        const double z = ld.lag1_autocorr * std::sqrt(static_cast<double>(pairs_n[l]));
+        const double z = ld.lag1_autocorr * std::sqrt(pairs_n[l]);
         if (ld.lag1_autocorr > opt.autocorr_tolerance && z > z_alpha) {
           ld.systematic = true;
           ld.kind = camera_cause.empty() ? "unexplained" : camera_cause;
@@ -944,11 +1037,10 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     std::vector<long> w_total(nw, 0), w_out(nw, 0);
     for (const Obs& o : obs) {
       const int w = std::min(nw - 1, o.frame / window);
-      if (o.residual.allFinite()) {
-        ++w_total[w];
-        w_out[w] += o.outlier;
-      }
       if (!o.held_out.allFinite()) continue;
+      ++w_total[w];
+      w_out[w] += o.outlier;
+      if (!o.inlier) continue;
       const Eigen::Vector2d v = o.velocity.allFinite() ? o.velocity : Eigen::Vector2d::Zero();
       shift[w][o.camera].Add(o.frame,
                              o.held_out - camera_fit_a[o.camera] - v * camera_fit_delta[o.camera]);
@@ -972,7 +1064,15 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
           wd.magnitude = m;
         }
       }
-      if (wd.systematic) {
+      if (wd.systematic && !camera_cause.empty()) {
+        // A known faulty camera moves every camera's held-out residual with the subject's
+        // position: not evidence of a separate transient.
+        wd.systematic = false;
+        wd.kind.clear();
+        wd.reasons.push_back(wd.camera + Fmt(" shifted by %.2f px in this window (may be the "
+                                             "effect of the systematic camera)",
+                                             best));
+      } else if (wd.systematic) {
         wd.reasons.push_back(Fmt("camera shifted by %.2f px in this window", best));
       } else if (outliers_significant(w_out[w], w_total[w])) {
         wd.systematic = true;

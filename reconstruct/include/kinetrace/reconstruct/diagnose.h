@@ -18,7 +18,12 @@
 //    covariance of the corrections comes from the Schur complement of the points; a camera is
 //    systematic when a correction is significant (Wald test) AND larger than its practical
 //    floor, kind = the component with the largest image effect (`camera_pose`, `camera_bias`,
-//    `time_offset`).
+//    `time_offset`). A pan/tilt rotation and a 2-D pixel offset move the image alike up to
+//    the rotation's second-order field, which for a subject filling a small part of the image
+//    is far below the noise: the verdict tests their well-determined sum (the equivalent image
+//    shift) and the roll (always `camera_pose`); a shift is `camera_pose` only when the
+//    second-order field demands a rotation, otherwise `camera_bias` with kind_ambiguous set
+//    unless the field demands an offset.
 //  * residual field over a grid of image cells after the joint corrections: significant
 //    spatial structure above a floor is `distortion`.
 //  * per landmark: lag-1 autocorrelation of the residual series (seed eq. 23; systematic when
@@ -57,8 +62,8 @@ struct DiagnoseOptions {
   // after the joint corrections.
   double noise_px = 0.0;
   // Practical-size floors: smaller effects stay random however significant.
-  double bias_floor_px = 0.25;           // |2-D offset| of a camera
-  double pose_floor_px = 0.25;           // RMS image displacement of a rotation correction
+  double bias_floor_px = 0.25;           // |equivalent image shift| of a camera
+  double pose_floor_px = 0.25;           // RMS image displacement of a roll correction
   double time_offset_floor_ms = 2.0;     // |time offset| of a camera
   double distortion_floor_px = 0.25;     // largest |mean residual| of a grid cell
   double scale_floor = 0.003;            // |relative bias| of known distances (0.3 %)
@@ -69,17 +74,19 @@ struct DiagnoseOptions {
   double transient_floor_px = 0.5;       // |shift| of a camera within a time window
   int grid_cells = 4;                    // residual field: cells per image axis
   int window_frames = 0;                 // time windows; ≤ 0: one second of frames (≥ 10)
-  int max_joint_points = 2500;           // points (frame, landmark) in the joint Ceres estimate
+  int max_joint_points = 800;            // points (frame, landmark) in the joint Ceres estimate
   int threads = 0;                       // 0 = all cores; results do not depend on it
 };
 
 struct CameraDiagnosis {
   std::string name;
   bool systematic = false;
-  std::string kind;        // "" when random; camera_pose | camera_bias | time_offset | distortion |
-                           // outliers
-  double magnitude = 0.0;  // of `kind`: px (pose: RMS displacement), ms, px, fraction
-  long observations = 0;   // inlier observations with a held-out residual
+  std::string kind;  // "" when random; camera_pose | camera_bias | time_offset | distortion |
+                     // outliers
+  // Of `kind`: camera_pose degrees, camera_bias px (equivalent shift), time_offset ms,
+  // distortion px (largest cell), outliers fraction.
+  double magnitude = 0.0;
+  long observations = 0;  // inlier observations with a held-out residual
   // Held-out residuals (observed − projection of the point triangulated without this camera).
   Eigen::Vector2d bias_px = Eigen::Vector2d::Zero();  // mean signed held-out residual
   Eigen::Vector2d bias_se_px = Eigen::Vector2d::Zero();
@@ -93,7 +100,19 @@ struct CameraDiagnosis {
   Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();
   double time_offset_ms = 0.0;
   double time_offset_se_ms = 0.0;
-  double pose_effect_px = 0.0;  // RMS image displacement of the rotation correction
+  // The well-determined summary of rotation + offset: the mean image displacement of the
+  // correction (px) with its Wald χ² (2 dof), the same as a pan/tilt angle, and the roll.
+  Eigen::Vector2d shift_px = Eigen::Vector2d::Zero();
+  double shift_chi2 = 0.0;
+  double equivalent_rotation_deg = 0.0;
+  double roll_deg = 0.0;
+  double roll_chi2 = 0.0;
+  double roll_effect_px = 0.0;
+  double pan_tilt_chi2 = 0.0;  // Wald on (ω_x, ω_y) alone: weakly determined
+  // camera_bias verdict where a pan/tilt error fits as well: the split between rotation and
+  // 2-D offset is not determined by the data (only the rotation's second-order field tells).
+  bool kind_ambiguous = false;
+  double pose_effect_px = 0.0;  // RMS image displacement of the rotation + offset correction
   double pose_chi2 = 0.0;       // Wald, 3 dof
   double offset_chi2 = 0.0;     // Wald, 2 dof
   double time_chi2 = 0.0;       // Wald, 1 dof
