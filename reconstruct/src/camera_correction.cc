@@ -7,8 +7,6 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <memory>
 #include <numbers>
 
@@ -206,19 +204,6 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
     const Eigen::Matrix3d inv = hpp[p].inverse();
     if (!inv.allFinite()) continue;
     schur.noalias() -= hpc[p].transpose() * (inv * hpc[p]);
-  }
-  if (std::getenv("KT_DIAG_DEBUG")) {
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(schur);
-    std::fprintf(stderr, "schur eigenvalues:");
-    for (int i = 0; i < ncol; ++i) std::fprintf(stderr, " %.3g", es.eigenvalues()[i]);
-    std::fprintf(stderr, "\n smallest vector:");
-    for (int i = 0; i < ncol; ++i) std::fprintf(stderr, " %.2f", es.eigenvectors()(i, 0));
-    std::fprintf(stderr, "\n");
-    for (int c = 0; c < nc; ++c) {
-      std::fprintf(stderr, " cam %d:", c);
-      for (int k = 0; k < 6; ++k) std::fprintf(stderr, " %.4g", cams[6 * c + k]);
-      std::fprintf(stderr, "\n");
-    }
   }
   const double dof = std::max(1.0, 2.0 * no - 3.0 * np - 6.0 * nc + 1.0);
   out.reduced_chi2 = rss / dof;
