@@ -17,5 +17,6 @@ void RegisterSmooth(CLI::App& app, Runner* runner);
 void RegisterReconstruct(CLI::App& app, Runner* runner);
 void RegisterFit(CLI::App& app, Runner* runner);
 void RegisterSynth(CLI::App& app, Runner* runner);
+void RegisterDiagnose(CLI::App& app, Runner* runner);
 
 }  // namespace kt::app
