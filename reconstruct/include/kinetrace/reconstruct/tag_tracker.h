@@ -1,0 +1,130 @@
+// Frame-to-frame AprilTag tracking for video: full-frame detection at reduced resolution now and
+// then, libapriltag on small regions of interest around each tag's predicted quad in between,
+// and full-resolution corner refinement (calib::RefineTagCorners) of every detection.
+//
+// Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
+//
+// Exactness of regions: libapriltag's pipeline is not translation invariant in general — it
+// subsamples the image on a grid of `quad_decimate` pixels anchored at the image origin and
+// thresholds in 4 × 4 tiles of the decimated image anchored there too. DetectTagsInRegion
+// therefore grows every region outward to multiples of kRegionAlignmentPx (= 4 · the largest
+// decimation used, 8), so that a tag whose neighbourhood (its quad plus one threshold tile) lies
+// inside the region gives bit-for-bit the same quad as a full-frame detection at the same
+// decimation; the corners are mapped back by adding the region's integer origin (exact), then
+// refined on the full frame. (Crops at arbitrary offsets differ from the full frame by up to
+// ≈ 0.1 px before refinement.)
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "kinetrace/calib/detection.h"
+
+namespace kt::reconstruct {
+
+// Alignment (px) of every region DetectTagsInRegion and TagTracker hand to libapriltag.
+inline constexpr int kRegionAlignmentPx = 8;
+
+// An axis-aligned pixel rectangle [x0, x1) × [y0, y1) (integer pixel indices).
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  int width() const { return x1 - x0; }
+  int height() const { return y1 - y0; }
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+};
+
+// Grows `r` outward to multiples of `alignment` (≥ 1) and clips it to [0, width) × [0, height).
+PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height);
+
+// Runs `detector` (whose refine_corners should be off: corners are refined here on the full
+// frame) on the region `roi` of a grey image (row stride in bytes ≥ width), after growing it by
+// AlignRect(roi, kRegionAlignmentPx, ...). Returns the tags found there with corners and centre
+// in full-frame coordinates, refined with calib::RefineTagCorners on the full image when
+// `refine` is set and the detector's family has a normal border (a tag whose refinement fails
+// keeps libapriltag's corners). Empty for an empty region. Errors as AprilTagDetector::Detect.
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi,
+                                                    bool refine = true);
+
+struct TagTrackerOptions {
+  // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
+  // passed since the last one (≥ 1; 1 = every frame).
+  int redetect_interval = 10;
+  // Also run a full-frame detection on the frame after a tracked tag was lost (not found in its
+  // region of interest).
+  bool redetect_on_loss = false;
+  // libapriltag decimation of the full-frame pass (≥ 1). Tags too small for it are still found
+  // once tracked (their regions run at decimation 1).
+  double full_frame_decimate = 2.0;
+  // Region of interest around a predicted quad: its bounding box grown by
+  // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px.
+  double roi_padding_px = 6.0;
+  double roi_padding_fraction = 0.35;
+  // A region whose smallest predicted tag edge is at least this many pixels runs at decimation
+  // 2, smaller ones at decimation 1.
+  double roi_decimate2_min_edge_px = 60.0;
+  // A tag not found in its region stays in the search (region grown by its unknown motion,
+  // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
+  int max_missed_frames = 2;
+  // Full-resolution refinement of every detection (calib::RefineTagCorners).
+  bool refine_corners = true;
+};
+
+// Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
+// depends only on the frames fed so far and the options); one thread. Move-only.
+class TagTracker {
+ public:
+  // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
+  // (redetect_interval < 1, full_frame_decimate < 1, negative paddings or max_missed_frames).
+  explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
+
+  // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
+  // OpenCV coordinates as calib::AprilTagDetector gives them. Identity check: a tag found in its
+  // region keeps its track only when its corner order matches the prediction (of the four cyclic
+  // orders, its own is nearest the predicted corners); otherwise the detection is discarded. A
+  // frame of another size than the previous one resets the tracker. kt::Error (kUsage) for a null
+  // buffer or stride < width.
+  std::vector<calib::TagDetection> Track(const std::uint8_t* gray, int width, int height,
+                                         int stride);
+
+  // Forgets every track; the next frame gets a full-frame detection.
+  void Reset();
+
+  struct Stats {
+    long frames = 0;
+    long full_frame_passes = 0;
+    long regions = 0;        // libapriltag runs on regions of interest
+    long region_pixels = 0;  // pixels of those regions
+    long lost = 0;           // tracks dropped after max_missed_frames
+  };
+  const Stats& stats() const { return stats_; }
+  const TagTrackerOptions& options() const { return options_; }
+
+ private:
+  struct TrackState {
+    int id = -1;
+    std::array<Eigen::Vector2d, 4> corners;   // last detection
+    std::array<Eigen::Vector2d, 4> velocity;  // px per frame
+    int missed = 0;                           // frames since the last detection − 1
+  };
+  std::vector<calib::TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
+                                                 int stride);
+
+  TagTrackerOptions options_;
+  calib::AprilTagDetector full_;  // full_frame_decimate, unrefined
+  calib::AprilTagDetector roi1_;  // decimation 1, unrefined
+  calib::AprilTagDetector roi2_;  // decimation 2, unrefined
+  std::vector<TrackState> tracks_;
+  int width_ = 0, height_ = 0;
+  long frame_ = 0;
+  long last_full_ = 0;
+  bool force_full_ = true;
+  Stats stats_;
+};
+
+}  // namespace kt::reconstruct

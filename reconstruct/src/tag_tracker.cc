@@ -1,0 +1,278 @@
+#include "kinetrace/reconstruct/tag_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <utility>
+
+#include "kinetrace/core/error.h"
+
+namespace kt::reconstruct {
+namespace {
+
+calib::AprilTagOptions Unrefined(double decimate) {
+  calib::AprilTagOptions o;
+  o.quad_decimate = decimate;
+  o.nthreads = 1;
+  o.libapriltag_refine_edges = false;
+  o.refine_corners = false;
+  return o;
+}
+
+int FloorTo(int v, int a) { return v >= 0 ? v / a * a : -((-v + a - 1) / a) * a; }
+int CeilTo(int v, int a) { return -FloorTo(-v, a); }
+
+bool Overlap(const PixelRect& a, const PixelRect& b) {
+  return a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;
+}
+
+double MeanEdge(const std::array<Eigen::Vector2d, 4>& c) {
+  double s = 0.0;
+  for (int k = 0; k < 4; ++k) s += (c[(k + 1) % 4] - c[k]).norm();
+  return 0.25 * s;
+}
+
+// True when, of the four cyclic orders of `found`, its own is nearest `predicted`.
+bool SameOrder(const std::array<Eigen::Vector2d, 4>& found,
+               const std::array<Eigen::Vector2d, 4>& predicted) {
+  double cost[4];
+  for (int r = 0; r < 4; ++r) {
+    cost[r] = 0.0;
+    for (int k = 0; k < 4; ++k) cost[r] += (found[(k + r) % 4] - predicted[k]).squaredNorm();
+  }
+  return cost[0] <= cost[1] && cost[0] <= cost[2] && cost[0] <= cost[3];
+}
+
+void SortById(std::vector<calib::TagDetection>* d) {
+  std::stable_sort(
+      d->begin(), d->end(),
+      [](const calib::TagDetection& a, const calib::TagDetection& b) { return a.id < b.id; });
+}
+
+}  // namespace
+
+PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height) {
+  const int a = std::max(1, alignment);
+  PixelRect out{FloorTo(r.x0, a), FloorTo(r.y0, a), CeilTo(r.x1, a), CeilTo(r.y1, a)};
+  out.x0 = std::clamp(out.x0, 0, std::max(0, width));
+  out.y0 = std::clamp(out.y0, 0, std::max(0, height));
+  out.x1 = std::clamp(out.x1, 0, std::max(0, width));
+  out.y1 = std::clamp(out.y1, 0, std::max(0, height));
+  return out;
+}
+
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi, bool refine) {
+  const PixelRect r = AlignRect(roi, kRegionAlignmentPx, width, height);
+  if (r.empty()) return {};
+  if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
+  if (stride < width) throw Error::Usage("DetectTagsInRegion: stride < width");
+  const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
+  std::vector<calib::TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
+  const Eigen::Vector2d shift(r.x0, r.y0);
+  const bool can_refine = refine && !detector.reversed_border();
+  const int cells = detector.cells_across();
+  for (calib::TagDetection& t : tags) {
+    for (Eigen::Vector2d& c : t.corners) c += shift;
+    t.centre += shift;
+    if (can_refine) calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+  }
+  return tags;
+}
+
+TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& options)
+    : options_(options),
+      full_(family, Unrefined(std::isfinite(options.full_frame_decimate) &&
+                                      options.full_frame_decimate >= 1.0
+                                  ? options.full_frame_decimate
+                                  : 1.0)),
+      roi1_(family, Unrefined(1.0)),
+      roi2_(family, Unrefined(2.0)) {
+  if (options.redetect_interval < 1)
+    throw Error::Usage("TagTracker: redetect_interval must be ≥ 1");
+  if (!(options.full_frame_decimate >= 1.0) || !std::isfinite(options.full_frame_decimate)) {
+    throw Error::Usage("TagTracker: full_frame_decimate must be ≥ 1");
+  }
+  if (!(options.roi_padding_px >= 0.0) || !(options.roi_padding_fraction >= 0.0) ||
+      !std::isfinite(options.roi_padding_px) || !std::isfinite(options.roi_padding_fraction)) {
+    throw Error::Usage("TagTracker: ROI paddings must be finite and ≥ 0");
+  }
+  if (options.max_missed_frames < 0)
+    throw Error::Usage("TagTracker: max_missed_frames must be ≥ 0");
+}
+
+void TagTracker::Reset() {
+  tracks_.clear();
+  force_full_ = true;
+}
+
+std::vector<calib::TagDetection> TagTracker::FullFramePass(const std::uint8_t* gray, int width,
+                                                           int height, int stride) {
+  ++stats_.full_frame_passes;
+  last_full_ = frame_;
+  std::vector<calib::TagDetection> tags = full_.Detect(gray, width, height, stride);
+  if (options_.refine_corners && !full_.reversed_border()) {
+    const int cells = full_.cells_across();
+    for (calib::TagDetection& t : tags) {
+      calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+    }
+  }
+  return tags;
+}
+
+std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int width, int height,
+                                                   int stride) {
+  if (width <= 0 || height <= 0) return {};
+  if (gray == nullptr) throw Error::Usage("TagTracker::Track: null image buffer");
+  if (stride < width) throw Error::Usage("TagTracker::Track: stride < width");
+  if (width != width_ || height != height_) {
+    Reset();
+    width_ = width;
+    height_ = height;
+  }
+  ++stats_.frames;
+  const bool full = force_full_ || frame_ - last_full_ >= options_.redetect_interval;
+  force_full_ = false;
+
+  // Predictions (constant velocity in pixels).
+  const int nt = static_cast<int>(tracks_.size());
+  std::vector<std::array<Eigen::Vector2d, 4>> predicted(nt);
+  for (int i = 0; i < nt; ++i) {
+    const double gap = tracks_[i].missed + 1.0;
+    for (int k = 0; k < 4; ++k) {
+      predicted[i][k] = tracks_[i].corners[k] + gap * tracks_[i].velocity[k];
+    }
+  }
+
+  std::vector<calib::TagDetection> found;
+  if (full) found = FullFramePass(gray, width, height, stride);
+  std::vector<char> matched(nt, 0);
+  auto find_track = [&](int id) {
+    for (int i = 0; i < nt; ++i) {
+      if (tracks_[i].id == id) return i;
+    }
+    return -1;
+  };
+  for (const calib::TagDetection& d : found) {
+    const int i = find_track(d.id);
+    if (i >= 0) matched[i] = 1;
+  }
+
+  // Regions of interest of the tracks the full-frame pass (if any) did not find.
+  struct Region {
+    PixelRect rect;
+    double min_edge;
+  };
+  std::vector<Region> regions;
+  for (int i = 0; i < nt; ++i) {
+    if (matched[i]) continue;
+    const TrackState& t = tracks_[i];
+    double motion = 0.0;
+    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+    const double edge = MeanEdge(predicted[i]);
+    // A missed tag may have changed its motion: widen by its speed once more per missed frame.
+    const double pad =
+        options_.roi_padding_px + options_.roi_padding_fraction * edge + motion * (1.0 + t.missed);
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const Eigen::Vector2d& p : predicted[i]) {
+      x0 = std::min(x0, p.x());
+      y0 = std::min(y0, p.y());
+      x1 = std::max(x1, p.x());
+      y1 = std::max(y1, p.y());
+    }
+    if (!(std::isfinite(x0) && std::isfinite(y0) && std::isfinite(x1) && std::isfinite(y1))) {
+      continue;
+    }
+    const auto lo = [](double v) { return static_cast<int>(std::floor(std::max(v, -1e6))); };
+    const auto hi = [](double v) { return static_cast<int>(std::ceil(std::min(v, 1e6))) + 1; };
+    const PixelRect r = AlignRect({lo(x0 - pad), lo(y0 - pad), hi(x1 + pad), hi(y1 + pad)},
+                                  kRegionAlignmentPx, width, height);
+    if (!r.empty()) regions.push_back({r, edge});
+  }
+  // Merge overlapping regions until none overlap (the union's bounding box, realigned).
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (std::size_t a = 0; a < regions.size() && !merged; ++a) {
+      for (std::size_t b = a + 1; b < regions.size() && !merged; ++b) {
+        if (!Overlap(regions[a].rect, regions[b].rect)) continue;
+        PixelRect& ra = regions[a].rect;
+        const PixelRect& rb = regions[b].rect;
+        ra = {std::min(ra.x0, rb.x0), std::min(ra.y0, rb.y0), std::max(ra.x1, rb.x1),
+              std::max(ra.y1, rb.y1)};
+        regions[a].min_edge = std::min(regions[a].min_edge, regions[b].min_edge);
+        regions.erase(regions.begin() + static_cast<std::ptrdiff_t>(b));
+        merged = true;
+      }
+    }
+  }
+  for (const Region& region : regions) {
+    const calib::AprilTagDetector& det =
+        region.min_edge >= options_.roi_decimate2_min_edge_px ? roi2_ : roi1_;
+    ++stats_.regions;
+    stats_.region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();
+    for (calib::TagDetection& d : DetectTagsInRegion(det, gray, width, height, stride, region.rect,
+                                                     options_.refine_corners)) {
+      const int i = find_track(d.id);
+      if (i >= 0) {
+        if (matched[i] || !SameOrder(d.corners, predicted[i])) continue;
+        matched[i] = 1;
+      } else if (std::any_of(found.begin(), found.end(),
+                             [&](const calib::TagDetection& f) { return f.id == d.id; })) {
+        continue;
+      }
+      found.push_back(std::move(d));
+    }
+  }
+
+  // One detection per id (the best decoded when libapriltag reports an id twice).
+  SortById(&found);
+  std::size_t kept = 0;
+  for (std::size_t j = 0; j < found.size(); ++j) {
+    if (kept > 0 && found[kept - 1].id == found[j].id) {
+      if (found[j].decision_margin > found[kept - 1].decision_margin) {
+        found[kept - 1] = found[j];
+      }
+      continue;
+    }
+    found[kept++] = found[j];
+  }
+  found.resize(kept);
+
+  // Update the tracks.
+  std::vector<TrackState> next;
+  next.reserve(found.size() + tracks_.size());
+  for (const calib::TagDetection& d : found) {
+    TrackState t;
+    t.id = d.id;
+    t.corners = d.corners;
+    const int i = find_track(d.id);
+    for (int k = 0; k < 4; ++k) {
+      t.velocity[k] =
+          i >= 0
+              ? Eigen::Vector2d((d.corners[k] - tracks_[i].corners[k]) / (tracks_[i].missed + 1.0))
+              : Eigen::Vector2d::Zero();
+    }
+    next.push_back(t);
+  }
+  for (int i = 0; i < nt; ++i) {
+    if (std::any_of(found.begin(), found.end(),
+                    [&](const calib::TagDetection& d) { return d.id == tracks_[i].id; })) {
+      continue;
+    }
+    TrackState t = tracks_[i];
+    if (t.missed == 0 && options_.redetect_on_loss) force_full_ = true;
+    if (++t.missed > options_.max_missed_frames) {
+      ++stats_.lost;
+      continue;
+    }
+    next.push_back(t);
+  }
+  std::stable_sort(next.begin(), next.end(),
+                   [](const TrackState& a, const TrackState& b) { return a.id < b.id; });
+  tracks_ = std::move(next);
+  ++frame_;
+  return found;
+}
+
+}  // namespace kt::reconstruct

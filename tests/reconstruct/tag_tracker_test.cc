@@ -1,0 +1,288 @@
+// TagTracker and DetectTagsInRegion on rendered footage, scored against the exact projections
+// (synthetic::ComputeProjections) and against plain libapriltag at decimation 1.
+#include "kinetrace/reconstruct/tag_tracker.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+#include "kinetrace/core/error.h"
+#include "rendered_clip.h"
+
+namespace kt::reconstruct {
+namespace {
+
+using kt::testing::ClipScore;
+using kt::testing::RenderedClip;
+
+calib::AprilTagOptions Plain(double decimate, bool refine) {
+  calib::AprilTagOptions o;
+  o.quad_decimate = decimate;
+  o.refine_corners = refine;
+  return o;
+}
+
+// Camera 0 of the walking scene, 0.5 s at 60 fps (30 frames, 12–20 px tags, textured backdrop).
+const RenderedClip& WalkClip() {
+  static const RenderedClip clip = [] {
+    kt::testing::ClipOptions o;
+    o.seconds = 0.5;
+    return kt::testing::RenderClip(o);
+  }();
+  return clip;
+}
+
+using Detections = std::vector<std::vector<calib::TagDetection>>;
+
+Detections RunPlain(const RenderedClip& clip, double decimate) {
+  const calib::AprilTagDetector det("tag36h11", Plain(decimate, true));
+  Detections out;
+  for (const auto& im : clip.frames) {
+    out.push_back(det.Detect(im.pixels.data(), im.width, im.height, im.width));
+  }
+  return out;
+}
+
+Detections RunTracker(const RenderedClip& clip, const TagTrackerOptions& o = {},
+                      TagTracker::Stats* stats = nullptr) {
+  TagTracker tracker("tag36h11", o);
+  Detections out;
+  for (const auto& im : clip.frames) {
+    out.push_back(tracker.Track(im.pixels.data(), im.width, im.height, im.width));
+  }
+  if (stats) *stats = tracker.stats();
+  return out;
+}
+
+ClipScore Score(const RenderedClip& clip, const Detections& d) {
+  ClipScore s;
+  for (std::size_t f = 0; f < d.size(); ++f) kt::testing::ScoreFrame(clip.truth[f], d[f], &s);
+  return kt::testing::FinishScore(s);
+}
+
+std::set<int> Ids(const std::vector<calib::TagDetection>& d) {
+  std::set<int> ids;
+  for (const auto& t : d) ids.insert(t.id);
+  return ids;
+}
+
+TEST(AlignRect, GrowsToTheGridAndClips) {
+  const PixelRect r = AlignRect({13, 7, 50, 41}, 8, 100, 60);
+  EXPECT_EQ(r.x0, 8);
+  EXPECT_EQ(r.y0, 0);
+  EXPECT_EQ(r.x1, 56);
+  EXPECT_EQ(r.y1, 48);
+  const PixelRect c = AlignRect({-13, -3, 130, 61}, 8, 100, 60);
+  EXPECT_EQ(c.x0, 0);
+  EXPECT_EQ(c.y0, 0);
+  EXPECT_EQ(c.x1, 100);
+  EXPECT_EQ(c.y1, 60);
+  EXPECT_TRUE(AlignRect({120, 0, 140, 10}, 8, 100, 60).empty());
+}
+
+// A region requested at odd offsets gives the full frame's corners (raw and refined) at
+// decimation 1 and 2: the +0.5 px conventions and the crop origin cancel exactly, up to
+// libapriltag's float32 coordinates (one float ulp: 4e-6 px at 64–128 px, 6e-5 px at 1280 px —
+// the crop's coordinates round differently from the frame's). Bound: 2 float ulps of the
+// coordinate; measured mean 3.8e-6 px, max 1.5e-5 px (≤ 1 ulp).
+TEST(DetectTagsInRegion, OddOffsetRegionEqualsFullFrame) {
+  const RenderedClip& clip = WalkClip();
+  const auto& im = clip.frames[0];
+  double sum_diff = 0.0, max_diff = 0.0;
+  long n_diff = 0;
+  for (const double dec : {1.0, 2.0}) {
+    const calib::AprilTagDetector det("tag36h11", Plain(dec, false));
+    const auto full = det.Detect(im.pixels.data(), im.width, im.height, im.width);
+    ASSERT_GE(full.size(), dec == 1.0 ? 5u : 3u);
+    for (const calib::TagDetection& t : full) {
+      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+      for (const auto& c : t.corners) {
+        x0 = std::min(x0, c.x());
+        y0 = std::min(y0, c.y());
+        x1 = std::max(x1, c.x());
+        y1 = std::max(y1, c.y());
+      }
+      // Odd origin and odd size.
+      const PixelRect roi{(static_cast<int>(x0) - 21) | 1, (static_cast<int>(y0) - 19) | 1,
+                          (static_cast<int>(x1) + 23) | 1, (static_cast<int>(y1) + 17) | 1};
+      std::array<Eigen::Vector2d, 4> refined = t.corners;
+      const bool refined_ok = calib::RefineTagCorners(im.pixels.data(), im.width, im.height,
+                                                      im.width, det.cells_across(), &refined);
+      for (const bool refine : {false, true}) {
+        const auto in_roi =
+            DetectTagsInRegion(det, im.pixels.data(), im.width, im.height, im.width, roi, refine);
+        const auto it = std::find_if(in_roi.begin(), in_roi.end(),
+                                     [&](const calib::TagDetection& d) { return d.id == t.id; });
+        ASSERT_NE(it, in_roi.end()) << "tag " << t.id << " decimate " << dec;
+        const auto& expected = refine && refined_ok ? refined : t.corners;
+        for (int k = 0; k < 4; ++k) {
+          for (int a = 0; a < 2; ++a) {
+            const double ulp = std::ldexp(1.0, -23) * std::max(64.0, std::abs(expected[k][a]));
+            EXPECT_NEAR(it->corners[k][a], expected[k][a], 2 * ulp) << t.id << " corner " << k;
+            sum_diff += std::abs(it->corners[k][a] - expected[k][a]);
+            max_diff = std::max(max_diff, std::abs(it->corners[k][a] - expected[k][a]));
+            ++n_diff;
+          }
+        }
+        EXPECT_LT((it->centre - t.centre).norm(), 1e-4);
+      }
+    }
+  }
+  ASSERT_GT(n_diff, 0);
+  std::printf("  region vs full frame: mean |Δ| %.2e px, max %.2e px over %ld coordinates\n",
+              sum_diff / n_diff, max_diff, n_diff);
+}
+
+// Tracking vs plain libapriltag on the walking clip (all tags moving; tags 12–20 px).
+TEST(TagTracker, WalkingClipRecallAndAccuracy) {
+  const RenderedClip& clip = WalkClip();
+  const Detections d1 = RunPlain(clip, 1.0);
+  const Detections d2 = RunPlain(clip, 2.0);
+  TagTracker::Stats st;
+  const Detections tr = RunTracker(clip, {}, &st);
+  const ClipScore s1 = Score(clip, d1), s2 = Score(clip, d2), st_score = Score(clip, tr);
+  std::printf(
+      "  truth-visible %ld; found: decimate 1 %ld, decimate 2 %ld, tracker %ld (%ld full-frame "
+      "passes, %ld regions)\n  corner bias/RMS px: decimate 1 (%.3f, %.3f)/%.3f, tracker "
+      "(%.3f, %.3f)/%.3f\n",
+      s1.visible, s1.detected, s2.detected, st_score.detected, st.full_frame_passes, st.regions,
+      s1.bias_x, s1.bias_y, s1.rms, st_score.bias_x, st_score.bias_y, st_score.rms);
+  EXPECT_EQ(st_score.spurious, 0);
+  EXPECT_EQ(st.frames, static_cast<long>(clip.frames.size()));
+  EXPECT_GE(st_score.detected, s2.detected);
+  // Once found, a tag is not lost while decimation 1 still finds it: every tag of frame f − 1's
+  // output that decimation 1 finds in frame f is in the tracker's output of frame f.
+  long continued = 0;
+  for (std::size_t f = 1; f < tr.size(); ++f) {
+    const std::set<int> prev = Ids(tr[f - 1]), now = Ids(tr[f]);
+    for (int id : Ids(d1[f])) {
+      if (!prev.count(id)) continue;
+      ++continued;
+      EXPECT_TRUE(now.count(id)) << "tag " << id << " lost in frame " << f;
+    }
+  }
+  EXPECT_GT(continued, 100);
+  // Same corner accuracy as full-frame decimation 1 (the same full-resolution refinement).
+  // Measured: RMS 0.28 px, bias ≤ 0.04 px for both — the refinement's limit on tags of 12–20 px
+  // (cells of 1.5–2.5 px), not the tracker's.
+  EXPECT_LT(st_score.rms, s1.rms + 0.03);
+  EXPECT_LT(std::abs(st_score.bias_x), 0.05);
+  EXPECT_LT(std::abs(st_score.bias_y), 0.05);
+  EXPECT_LT(st_score.rms, 0.35);
+}
+
+// With a full-frame decimation-1 pass in every frame the tracker finds at least what
+// decimation 1 finds, frame by frame (regions only add tags).
+TEST(TagTracker, EveryFrameRedetectionContainsDecimate1) {
+  const RenderedClip& clip = WalkClip();
+  const Detections d1 = RunPlain(clip, 1.0);
+  TagTrackerOptions o;
+  o.redetect_interval = 1;
+  o.full_frame_decimate = 1.0;
+  const Detections tr = RunTracker(clip, o);
+  for (std::size_t f = 0; f < tr.size(); ++f) {
+    const std::set<int> ids = Ids(tr[f]);
+    for (int id : Ids(d1[f])) EXPECT_TRUE(ids.count(id)) << "frame " << f << " tag " << id;
+  }
+}
+
+TEST(TagTracker, DeterministicAndOrderedById) {
+  const RenderedClip& clip = WalkClip();
+  const Detections a = RunTracker(clip), b = RunTracker(clip);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t f = 0; f < a.size(); ++f) {
+    ASSERT_EQ(a[f].size(), b[f].size());
+    for (std::size_t i = 0; i < a[f].size(); ++i) {
+      EXPECT_EQ(a[f][i].id, b[f][i].id);
+      if (i > 0) {
+        EXPECT_LT(a[f][i - 1].id, a[f][i].id);
+      }
+      for (int k = 0; k < 4; ++k) EXPECT_EQ(a[f][i].corners[k], b[f][i].corners[k]);
+    }
+  }
+}
+
+// Every tag hidden in camera 0 for 0.10–0.20 s (frames 6–12): the tracker reports nothing
+// there, drops the tracks, and finds the tags again — as new tags — by the next full-frame pass.
+TEST(TagTracker, RecoversTagsAfterOcclusion) {
+  kt::testing::ClipOptions co;
+  co.seconds = 0.5;
+  co.faults.push_back(synthetic::ParseFault("camera=0,occlude=0.095,0.205"));
+  const RenderedClip clip = kt::testing::RenderClip(co);
+  const Detections d1 = RunPlain(clip, 1.0);
+  TagTrackerOptions o;
+  o.redetect_interval = 10;
+  TagTracker::Stats st;
+  const Detections tr = RunTracker(clip, o, &st);
+  ASSERT_EQ(tr.size(), 30u);
+  EXPECT_GE(tr[5].size(), 3u);
+  for (int f = 6; f <= 12; ++f) {
+    EXPECT_TRUE(d1[f].empty()) << f;
+    EXPECT_TRUE(tr[f].empty()) << f;
+  }
+  EXPECT_GE(st.lost, static_cast<long>(tr[5].size()));
+  // Frames 13…19 only keep searching (tracks dropped); frame 20 is a full-frame pass.
+  EXPECT_GE(tr[20].size(), 3u);
+  ClipScore after;
+  for (std::size_t f = 20; f < tr.size(); ++f)
+    kt::testing::ScoreFrame(clip.truth[f], tr[f], &after);
+  after = kt::testing::FinishScore(after);
+  EXPECT_EQ(after.spurious, 0);
+  // From the pass on, the tags tracked again are not lost while decimation 1 sees them.
+  for (std::size_t f = 21; f < tr.size(); ++f) {
+    const std::set<int> prev = Ids(tr[f - 1]), now = Ids(tr[f]);
+    for (int id : Ids(d1[f])) {
+      if (prev.count(id)) {
+        EXPECT_TRUE(now.count(id)) << "tag " << id << " frame " << f;
+      }
+    }
+  }
+}
+
+// One segment's tags hidden (the others stay tracked); redetect_on_loss triggers a full-frame
+// pass right after the loss.
+TEST(TagTracker, SegmentOcclusionWithRedetectOnLoss) {
+  kt::testing::ClipOptions co;
+  co.seconds = 0.35;
+  co.faults.push_back(synthetic::ParseFault("camera=0,occlude=0.095,0.205,segment=pelvis"));
+  const RenderedClip clip = kt::testing::RenderClip(co);
+  const Detections d1 = RunPlain(clip, 1.0);
+  TagTrackerOptions o;
+  o.redetect_interval = 100;
+  o.redetect_on_loss = true;
+  TagTracker::Stats st;
+  const Detections tr = RunTracker(clip, o, &st);
+  // The first frame and the frames after the losses (hidden at frame 6, reappearing at 13).
+  EXPECT_GE(st.full_frame_passes, 2);
+  EXPECT_LE(st.full_frame_passes, 8);
+  const ClipScore s = Score(clip, tr), s1 = Score(clip, d1);
+  EXPECT_EQ(s.spurious, 0);
+  std::printf("  segment occlusion: tracker %ld, decimate 1 %ld of %ld, %ld full-frame passes\n",
+              s.detected, s1.detected, s1.visible, st.full_frame_passes);
+  EXPECT_GE(s.detected, s1.detected * 2 / 3);
+}
+
+TEST(TagTracker, RejectsBadOptionsAndInput) {
+  TagTrackerOptions o;
+  o.redetect_interval = 0;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  o = {};
+  o.full_frame_decimate = 0.5;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  o = {};
+  o.roi_padding_px = -1;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  EXPECT_THROW(TagTracker("tag99h99"), kt::Error);
+  TagTracker t("tag36h11");
+  EXPECT_THROW(t.Track(nullptr, 10, 10, 10), kt::Error);
+  std::vector<std::uint8_t> px(100, 128);
+  EXPECT_THROW(t.Track(px.data(), 10, 10, 5), kt::Error);
+  EXPECT_TRUE(t.Track(px.data(), 10, 10, 10).empty());
+  EXPECT_TRUE(t.Track(px.data(), 0, 0, 0).empty());
+}
+
+}  // namespace
+}  // namespace kt::reconstruct
