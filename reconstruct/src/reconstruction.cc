@@ -14,6 +14,7 @@
 #include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/reconstruct/tag_tracker.h"
 
 namespace kt::reconstruct {
 namespace {
@@ -208,12 +209,21 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   auto work = [&]() {
     for (int c = next++; c < nc; c = next++) {
       try {
-        calib::AprilTagDetector detector(map.family, options.detection);
         calib::Frame frame;
-        while (readers[c].Next(&frame)) {
-          per_camera[c].push_back(
-              detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width));
-          ++done;
+        if (options.track_tags) {
+          TagTracker tracker(map.family, options.tracking);
+          while (readers[c].Next(&frame)) {
+            per_camera[c].push_back(
+                tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
+            ++done;
+          }
+        } else {
+          calib::AprilTagDetector detector(map.family, options.detection);
+          while (readers[c].Next(&frame)) {
+            per_camera[c].push_back(
+                detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width));
+            ++done;
+          }
         }
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(error_mutex);

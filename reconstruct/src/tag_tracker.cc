@@ -10,13 +10,35 @@
 namespace kt::reconstruct {
 namespace {
 
-calib::AprilTagOptions Unrefined(double decimate) {
-  calib::AprilTagOptions o;
-  o.quad_decimate = decimate;
-  o.nthreads = 1;
-  o.libapriltag_refine_edges = false;
-  o.refine_corners = false;
+calib::TunedAprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
+  calib::TunedAprilTagOptions o;
+  o.base.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
+  o.base.nthreads = 1;
+  o.base.libapriltag_refine_edges = false;
+  o.base.refine_corners = false;
+  o.min_white_black_diff = std::clamp(min_white_black_diff, 0, 255);
   return o;
+}
+
+template <typename Detector>
+std::vector<calib::TagDetection> DetectInRegion(const Detector& detector, const std::uint8_t* gray,
+                                                int width, int height, int stride,
+                                                const PixelRect& roi, bool refine) {
+  const PixelRect r = AlignRect(roi, kRegionAlignmentPx, width, height);
+  if (r.empty()) return {};
+  if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
+  if (stride < width) throw Error::Usage("DetectTagsInRegion: stride < width");
+  const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
+  std::vector<calib::TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
+  const Eigen::Vector2d shift(r.x0, r.y0);
+  const bool can_refine = refine && !detector.reversed_border();
+  const int cells = detector.cells_across();
+  for (calib::TagDetection& t : tags) {
+    for (Eigen::Vector2d& c : t.corners) c += shift;
+    t.centre += shift;
+    if (can_refine) calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+  }
+  return tags;
 }
 
 int FloorTo(int v, int a) { return v >= 0 ? v / a * a : -((-v + a - 1) / a) * a; }
@@ -64,31 +86,20 @@ PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height) {
 std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
                                                     const std::uint8_t* gray, int width, int height,
                                                     int stride, const PixelRect& roi, bool refine) {
-  const PixelRect r = AlignRect(roi, kRegionAlignmentPx, width, height);
-  if (r.empty()) return {};
-  if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
-  if (stride < width) throw Error::Usage("DetectTagsInRegion: stride < width");
-  const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
-  std::vector<calib::TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
-  const Eigen::Vector2d shift(r.x0, r.y0);
-  const bool can_refine = refine && !detector.reversed_border();
-  const int cells = detector.cells_across();
-  for (calib::TagDetection& t : tags) {
-    for (Eigen::Vector2d& c : t.corners) c += shift;
-    t.centre += shift;
-    if (can_refine) calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
-  }
-  return tags;
+  return DetectInRegion(detector, gray, width, height, stride, roi, refine);
+}
+
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi, bool refine) {
+  return DetectInRegion(detector, gray, width, height, stride, roi, refine);
 }
 
 TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& options)
     : options_(options),
-      full_(family, Unrefined(std::isfinite(options.full_frame_decimate) &&
-                                      options.full_frame_decimate >= 1.0
-                                  ? options.full_frame_decimate
-                                  : 1.0)),
-      roi1_(family, Unrefined(1.0)),
-      roi2_(family, Unrefined(2.0)) {
+      full_(family, Unrefined(options.full_frame_decimate, options.min_white_black_diff)),
+      roi1_(family, Unrefined(1.0, options.min_white_black_diff)),
+      roi2_(family, Unrefined(2.0, options.min_white_black_diff)) {
   if (options.redetect_interval < 1)
     throw Error::Usage("TagTracker: redetect_interval must be ≥ 1");
   if (!(options.full_frame_decimate >= 1.0) || !std::isfinite(options.full_frame_decimate)) {
@@ -207,7 +218,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     }
   }
   for (const Region& region : regions) {
-    const calib::AprilTagDetector& det =
+    const calib::TunedAprilTagDetector& det =
         region.min_edge >= options_.roi_decimate2_min_edge_px ? roi2_ : roi1_;
     ++stats_.regions;
     stats_.region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();

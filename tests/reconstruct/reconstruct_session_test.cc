@@ -66,5 +66,53 @@ TEST(ReconstructSession, RenderedFootageGivesMillimetreLandmarks) {
   EXPECT_LT(r.summary.median_rms_px, 0.3);
 }
 
+// Tracked detection (TagTracker per camera): independent of the thread count, and close to the
+// plain decimation-1 result.
+TEST(ReconstructSession, TrackedDetectionIsThreadIndependent) {
+  kt::testing::TempDir dir;
+  synthetic::SynthOptions o;
+  o.scene.seconds = 0.25;
+  o.scene.rig.cameras = 3;
+  o.render_calibration = false;
+  o.textured_background = true;
+  o.threads = 2;
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
+  synthetic::WriteSyntheticSession(model, o, dir.path().string());
+  const Session session = ReadSessionToml(dir.file("session.toml"));
+  const Rig rig = ReadCalibrationToml(dir.file("calibration_true.toml"));
+  ReconstructOptions plain;
+  plain.threads = 2;
+  const ReconstructionResult p = ReconstructSession(session, rig, plain);
+  ReconstructOptions tracked = plain;
+  tracked.track_tags = true;
+  tracked.threads = 1;
+  const ReconstructionResult t1 = ReconstructSession(session, rig, tracked);
+  tracked.threads = 3;
+  const ReconstructionResult t3 = ReconstructSession(session, rig, tracked);
+  ASSERT_EQ(t1.observations.size(), t3.observations.size());
+  for (std::size_t i = 0; i < t1.observations.size(); ++i) {
+    EXPECT_EQ(t1.observations[i].frame, t3.observations[i].frame);
+    EXPECT_EQ(t1.observations[i].landmark, t3.observations[i].landmark);
+    EXPECT_EQ(t1.observations[i].camera, t3.observations[i].camera);
+    EXPECT_EQ(t1.observations[i].pixel, t3.observations[i].pixel);
+  }
+  EXPECT_EQ(t1.summary.detections_per_camera, t3.summary.detections_per_camera);
+  long np = 0, nt = 0;
+  for (int c = 0; c < 3; ++c) {
+    np += p.summary.detections_per_camera[c];
+    nt += t1.summary.detections_per_camera[c];
+  }
+  std::printf(
+      "  plain: %ld detections, valid %.0f %%, detect %.2f s; tracked: %ld, valid %.0f %%, "
+      "detect %.2f s (1 thread)\n",
+      np, 100 * p.summary.valid_fraction, p.summary.seconds_detect, nt,
+      100 * t1.summary.valid_fraction, t1.summary.seconds_detect);
+  EXPECT_GT(nt, 0);
+  EXPECT_LE(nt, np + np / 10);
+  EXPECT_GE(nt, np * 9 / 10);  // measured 295 of 304
+  EXPECT_GT(t1.summary.valid_fraction, 0.8 * p.summary.valid_fraction);
+  EXPECT_LT(t1.summary.median_rms_px, 0.5);
+}
+
 }  // namespace
 }  // namespace kt::reconstruct

@@ -13,6 +13,7 @@
 #include "kinetrace/core/marker_trajectories.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/reconstruct/tag_tracker.h"
 #include "kinetrace/reconstruct/triangulation.h"
 
 namespace kt::reconstruct {
@@ -78,7 +79,16 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
 
 struct ReconstructOptions {
   TriangulationOptions triangulation;
+  // Plain full-frame detection of every frame (when track_tags is off).
   calib::AprilTagOptions detection;
+  // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
+  // instead of a full-frame detection of every frame. Off by default: on the synthetic walking
+  // footage (textured backdrop, tags of 12–20 px) it is ≈ 15× faster than decimation 1 with the
+  // same corner accuracy, but finds 94–97 % of its tags (new tags wait for the next full-frame
+  // pass), and neither meets the reconstruction issue's corner target on tags this small (RMS
+  // ≈ 0.28 px vs truth, see tag_tracker.h). Results do not depend on `threads` either way.
+  bool track_tags = false;
+  TagTrackerOptions tracking;
   int threads = 0;  // 0 = all cores; results do not depend on it
   // (frames decoded, total) from the calling thread.
   std::function<void(long, long)> progress;

@@ -23,6 +23,7 @@
 #include <Eigen/Core>
 
 #include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/tuned_apriltag.h"
 
 namespace kt::reconstruct {
 
@@ -59,8 +60,11 @@ struct TagTrackerOptions {
   // region of interest).
   bool redetect_on_loss = false;
   // libapriltag decimation of the full-frame pass (≥ 1). Tags too small for it are still found
-  // once tracked (their regions run at decimation 1).
-  double full_frame_decimate = 2.0;
+  // once tracked (their regions run at decimation 1), but new small tags wait for a pass that
+  // can see them: libapriltag drops quads under ≈ 8 × 8 decimated pixels, so decimation 2 misses
+  // every tag under ≈ 16 px. Measured on the walking clip (12–20 px tags; recall relative to
+  // full-frame decimation 1): 1 → 94 %, 1.5 → 90 %, 2 → 75 % at K = 10.
+  double full_frame_decimate = 1.0;
   // Region of interest around a predicted quad: its bounding box grown by
   // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px.
   double roi_padding_px = 6.0;
@@ -71,6 +75,8 @@ struct TagTrackerOptions {
   // A tag not found in its region stays in the search (region grown by its unknown motion,
   // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
   int max_missed_frames = 2;
+  // libapriltag's qtp.min_white_black_diff for every pass (see calib::TunedAprilTagOptions; 0…255).
+  int min_white_black_diff = 40;
   // Full-resolution refinement of every detection (calib::RefineTagCorners).
   bool refine_corners = true;
 };
@@ -80,7 +86,8 @@ struct TagTrackerOptions {
 class TagTracker {
  public:
   // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
-  // (redetect_interval < 1, full_frame_decimate < 1, negative paddings or max_missed_frames).
+  // (redetect_interval < 1, full_frame_decimate < 1, negative paddings or max_missed_frames,
+  // min_white_black_diff outside 0…255).
   explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
 
   // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
@@ -116,9 +123,9 @@ class TagTracker {
                                                  int stride);
 
   TagTrackerOptions options_;
-  calib::AprilTagDetector full_;  // full_frame_decimate, unrefined
-  calib::AprilTagDetector roi1_;  // decimation 1, unrefined
-  calib::AprilTagDetector roi2_;  // decimation 2, unrefined
+  calib::TunedAprilTagDetector full_;  // full_frame_decimate, unrefined
+  calib::TunedAprilTagDetector roi1_;  // decimation 1, unrefined
+  calib::TunedAprilTagDetector roi2_;  // decimation 2, unrefined
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
   long frame_ = 0;
