@@ -90,6 +90,15 @@ TunedAprilTagDetector::TunedAprilTagDetector(TunedAprilTagDetector&& other) noex
 TunedAprilTagDetector& TunedAprilTagDetector::operator=(TunedAprilTagDetector&& other) noexcept =
     default;
 
+void TunedAprilTagDetector::set_quad_decimate(double quad_decimate) {
+  if (!(quad_decimate >= 1.0) || !std::isfinite(quad_decimate)) {
+    throw Error::Usage("AprilTag quad_decimate must be ≥ 1");
+  }
+  if (impl_ == nullptr) throw Error::Usage("TunedAprilTagDetector used after being moved from");
+  options_.base.quad_decimate = quad_decimate;
+  impl_->detector->quad_decimate = static_cast<float>(quad_decimate);
+}
+
 int TunedAprilTagDetector::cells_across() const {
   return impl_ != nullptr ? impl_->family->width_at_border : 0;
 }

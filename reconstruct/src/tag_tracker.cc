@@ -97,9 +97,7 @@ std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDe
 
 TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& options)
     : options_(options),
-      full_(family, Unrefined(options.full_frame_decimate, options.min_white_black_diff)),
-      roi1_(family, Unrefined(1.0, options.min_white_black_diff)),
-      roi2_(family, Unrefined(2.0, options.min_white_black_diff)) {
+      detector_(family, Unrefined(options.full_frame_decimate, options.min_white_black_diff)) {
   if (options.redetect_interval < 1)
     throw Error::Usage("TagTracker: redetect_interval must be ≥ 1");
   if (!(options.full_frame_decimate >= 1.0) || !std::isfinite(options.full_frame_decimate)) {
@@ -116,15 +114,17 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
 void TagTracker::Reset() {
   tracks_.clear();
   force_full_ = true;
+  stats_ = {};
 }
 
 std::vector<calib::TagDetection> TagTracker::FullFramePass(const std::uint8_t* gray, int width,
                                                            int height, int stride) {
   ++stats_.full_frame_passes;
   last_full_ = frame_;
-  std::vector<calib::TagDetection> tags = full_.Detect(gray, width, height, stride);
-  if (options_.refine_corners && !full_.reversed_border()) {
-    const int cells = full_.cells_across();
+  detector_.set_quad_decimate(options_.full_frame_decimate);
+  std::vector<calib::TagDetection> tags = detector_.Detect(gray, width, height, stride);
+  if (options_.refine_corners && !detector_.reversed_border()) {
+    const int cells = detector_.cells_across();
     for (calib::TagDetection& t : tags) {
       calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
     }
@@ -218,12 +218,11 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     }
   }
   for (const Region& region : regions) {
-    const calib::TunedAprilTagDetector& det =
-        region.min_edge >= options_.roi_decimate2_min_edge_px ? roi2_ : roi1_;
+    detector_.set_quad_decimate(region.min_edge >= options_.roi_decimate2_min_edge_px ? 2.0 : 1.0);
     ++stats_.regions;
     stats_.region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();
-    for (calib::TagDetection& d : DetectTagsInRegion(det, gray, width, height, stride, region.rect,
-                                                     options_.refine_corners)) {
+    for (calib::TagDetection& d : DetectTagsInRegion(detector_, gray, width, height, stride,
+                                                     region.rect, options_.refine_corners)) {
       const int i = find_track(d.id);
       if (i >= 0) {
         if (matched[i] || !SameOrder(d.corners, predicted[i])) continue;

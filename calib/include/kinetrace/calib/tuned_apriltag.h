@@ -42,6 +42,10 @@ class TunedAprilTagDetector {
   TunedAprilTagDetector& operator=(const TunedAprilTagDetector&) = delete;
 
   const TunedAprilTagOptions& options() const { return options_; }
+  // Changes the decimation of later Detect calls (≥ 1; kt::Error kUsage otherwise). Cheap, unlike
+  // constructing a detector (libapriltag builds its decoding table then: ≈ 0.4 M entries for
+  // tag36h11).
+  void set_quad_decimate(double quad_decimate);
   int cells_across() const;  // 8 for tag36h11
   bool reversed_border() const;
 

@@ -51,6 +51,11 @@ std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetecto
                                                     const std::uint8_t* gray, int width, int height,
                                                     int stride, const PixelRect& roi,
                                                     bool refine = true);
+// The same with a TunedAprilTagDetector.
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi,
+                                                    bool refine = true);
 
 struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
@@ -99,7 +104,7 @@ class TagTracker {
   std::vector<calib::TagDetection> Track(const std::uint8_t* gray, int width, int height,
                                          int stride);
 
-  // Forgets every track; the next frame gets a full-frame detection.
+  // Forgets every track and zeroes the stats; the next frame gets a full-frame detection.
   void Reset();
 
   struct Stats {
@@ -123,9 +128,8 @@ class TagTracker {
                                                  int stride);
 
   TagTrackerOptions options_;
-  calib::TunedAprilTagDetector full_;  // full_frame_decimate, unrefined
-  calib::TunedAprilTagDetector roi1_;  // decimation 1, unrefined
-  calib::TunedAprilTagDetector roi2_;  // decimation 2, unrefined
+  // One libapriltag detector (unrefined) for every pass, its decimation set per run.
+  calib::TunedAprilTagDetector detector_;
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
   long frame_ = 0;

@@ -1,0 +1,117 @@
+// AprilTag detection on rendered 720p footage: the TagTracker against plain libapriltag
+// (decimation 1 and 2, kinetrace's full-resolution refinement in both) on the same clip — one
+// camera of the synthetic walking scene (1 s at 60 fps, textured backdrop, segment bodies, blur
+// σ 0.8 px, noise 2 DN, 8 cm tags), rendered once into memory.
+// Counters: ms_per_frame (one core), recall (truth-visible tags found), bias_px (the larger
+// |mean signed corner error| of x and y) and rms_px (2-D RMS corner error) against the exact
+// projections.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "../tests/reconstruct/rendered_clip.h"
+#include "kinetrace/calib/tuned_apriltag.h"
+#include "kinetrace/reconstruct/tag_tracker.h"
+
+namespace {
+
+using kt::testing::ClipScore;
+using kt::testing::RenderedClip;
+
+const RenderedClip& Clip() {
+  static const RenderedClip clip = [] {
+    kt::testing::ClipOptions o;
+    o.seconds = 1.0;
+    o.threads = 2;
+    return kt::testing::RenderClip(o);
+  }();
+  return clip;
+}
+
+void Report(benchmark::State& state, const std::vector<std::vector<kt::calib::TagDetection>>& out) {
+  const RenderedClip& clip = Clip();
+  ClipScore s;
+  for (std::size_t f = 0; f < out.size(); ++f) kt::testing::ScoreFrame(clip.truth[f], out[f], &s);
+  s = kt::testing::FinishScore(s);
+  const double frames = static_cast<double>(clip.frames.size());
+  state.counters["ms_per_frame"] = benchmark::Counter(
+      frames * 1e-3, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["recall"] = s.recall();
+  state.counters["bias_px"] = std::max(std::abs(s.bias_x), std::abs(s.bias_y));
+  state.counters["rms_px"] = s.rms;
+  state.counters["spurious"] = static_cast<double>(s.spurious);
+}
+
+void BM_DetectVideo720p(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
+  kt::reconstruct::TagTrackerOptions o;
+  if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
+  kt::reconstruct::TagTracker::Stats stats;
+  kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
+  for (auto _ : state) {
+    tracker.Reset();
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = tracker.Track(im.pixels.data(), im.width, im.height, im.width);
+    }
+    benchmark::DoNotOptimize(out.data());
+    stats = tracker.stats();
+  }
+  Report(state, out);
+  const double frames = static_cast<double>(clip.frames.size());
+  state.counters["full_passes"] = static_cast<double>(stats.full_frame_passes);
+  state.counters["regions_per_frame"] = static_cast<double>(stats.regions) / frames;
+  state.counters["region_px_per_frame"] = static_cast<double>(stats.region_pixels) / frames;
+}
+
+void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  kt::calib::AprilTagOptions o;
+  o.quad_decimate = static_cast<double>(state.range(0));
+  o.nthreads = 1;
+  o.refine_corners = true;
+  const kt::calib::AprilTagDetector detector("tag36h11", o);
+  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
+  for (auto _ : state) {
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+  Report(state, out);
+}
+
+// Plain decimation 1 with the tracker's libapriltag setting qtp.min_white_black_diff = 40.
+void BM_DetectVideo720pTunedDecimate1(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  kt::calib::TunedAprilTagOptions o;
+  o.min_white_black_diff = 40;
+  const kt::calib::TunedAprilTagDetector detector("tag36h11", o);
+  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
+  for (auto _ : state) {
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+    }
+    benchmark::DoNotOptimize(out.data());
+  }
+  Report(state, out);
+}
+
+// Argument: redetect_interval (0 = the default, 10).
+BENCHMARK(BM_DetectVideo720p)
+    ->ArgName("redetect_interval")
+    ->Arg(0)
+    ->Arg(20)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectVideo720pTunedDecimate1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectVideo720pLibapriltag)
+    ->ArgName("quad_decimate")
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
