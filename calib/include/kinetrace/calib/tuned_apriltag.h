@@ -19,10 +19,11 @@ namespace kt::calib {
 struct TunedAprilTagOptions {
   AprilTagOptions base;  // decimation, threads, refinement (RefineTagCorners) as AprilTagDetector
   // libapriltag qtp.min_white_black_diff: a 4 × 4-pixel tile (decimated image) whose grey-level
-  // range (over its 3 × 3 tile neighbourhood) is below this is left out of the segmentation. The
-  // default 5 keeps nearly every background texture edge; 40 halves the time of a 720p frame on a
-  // textured background (segmentation dominates: ≈ 80 % of libapriltag's time) and still finds
-  // every tag of contrast ≳ 80 DN. 0…255.
+  // range over its 3 × 3 tile neighbourhood is below this is left out of the segmentation, so
+  // tags of lower contrast are lost. The default 5 segments nearly every texture edge of a busy
+  // background, and segmentation (union-find + clusters) is ≈ 80 % of libapriltag's time on a
+  // textured 720p frame; 40 cut decimation 1 from 59.6 to 21.6 ms CPU per frame on the rendered
+  // walking clip (bench/detect_bench.cc) with the same tags found. 0…255.
   int min_white_black_diff = 5;
   // libapriltag qtp.min_cluster_pixels (≥ 0): smaller boundary clusters are not fitted.
   int min_cluster_pixels = 5;

@@ -83,7 +83,7 @@ struct ReconstructOptions {
   calib::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
   // instead of a full-frame detection of every frame. Off by default: on the synthetic walking
-  // footage (textured backdrop, tags of 12–20 px) it is ≈ 15× faster than decimation 1 with the
+  // footage (textured backdrop, tags of 12–20 px) it is 13–17× faster than decimation 1 with the
   // same corner accuracy, but finds 94–97 % of its tags (new tags wait for the next full-frame
   // pass), and neither meets the reconstruction issue's corner target on tags this small (RMS
   // ≈ 0.28 px vs truth, see tag_tracker.h). Results do not depend on `threads` either way.

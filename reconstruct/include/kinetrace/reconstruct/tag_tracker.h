@@ -1,6 +1,15 @@
-// Frame-to-frame AprilTag tracking for video: full-frame detection at reduced resolution now and
-// then, libapriltag on small regions of interest around each tag's predicted quad in between,
-// and full-resolution corner refinement (calib::RefineTagCorners) of every detection.
+// Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
+// `redetect_interval` frames, libapriltag on small regions of interest around each tag's
+// predicted quad in between, and full-resolution corner refinement (calib::RefineTagCorners)
+// of every detection.
+//
+// Measured (bench/detect_bench.cc: 60 rendered 720p frames of camera 0 of the synthetic walking
+// scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core machine, two runs):
+// 3.1–4.5 ms per frame with the defaults vs 54–59 ms for plain libapriltag at decimation 1 (11–12
+// ms at decimation 2, which finds only 68 % of the tags), finding 97 % of decimation 1's tags
+// (recall vs truth 0.543 vs 0.559; the rest are tags that appear between full-frame passes) with
+// the same corner accuracy (bias 0.031 px, RMS 0.314 px vs the exact projections for both — the
+// refinement's limit on tags this small, far from 0.1 px).
 //
 // Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
 //
@@ -9,10 +18,10 @@
 // thresholds in 4 × 4 tiles of the decimated image anchored there too. DetectTagsInRegion
 // therefore grows every region outward to multiples of kRegionAlignmentPx (= 4 · the largest
 // decimation used, 8), so that a tag whose neighbourhood (its quad plus one threshold tile) lies
-// inside the region gives bit-for-bit the same quad as a full-frame detection at the same
-// decimation; the corners are mapped back by adding the region's integer origin (exact), then
-// refined on the full frame. (Crops at arbitrary offsets differ from the full frame by up to
-// ≈ 0.1 px before refinement.)
+// inside the region gives the quad of a full-frame detection at the same decimation; the corners
+// are mapped back by adding the region's integer origin, then refined on the full frame. The only
+// difference left is libapriltag's float32 rounding of crop vs frame coordinates (≤ 1 float ulp:
+// 4e-6 px at 64–128 px, measured mean 3.8e-6 px; tests/reconstruct/tag_tracker_test.cc).
 #pragma once
 
 #include <array>
