@@ -1,0 +1,150 @@
+// Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
+// `redetect_interval` frames, libapriltag on small regions of interest around each tag's
+// predicted quad in between, and full-resolution corner refinement (calib::RefineTagCorners)
+// of every detection.
+//
+// Measured (bench/detect_bench.cc: 60 rendered 720p frames of camera 0 of the synthetic walking
+// scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core machine, two runs):
+// 3.1–4.5 ms per frame with the defaults vs 54–59 ms for plain libapriltag at decimation 1 (11–12
+// ms at decimation 2, which finds only 68 % of the tags), finding 97 % of decimation 1's tags
+// (recall vs truth 0.543 vs 0.559; the rest are tags that appear between full-frame passes) with
+// the same corner accuracy (bias 0.031 px, RMS 0.314 px vs the exact projections for both — the
+// refinement's limit on tags this small, far from 0.1 px).
+//
+// Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
+//
+// Exactness of regions: libapriltag's pipeline is not translation invariant in general — it
+// subsamples the image on a grid of `quad_decimate` pixels anchored at the image origin and
+// thresholds in 4 × 4 tiles of the decimated image anchored there too. DetectTagsInRegion
+// therefore grows every region outward to multiples of kRegionAlignmentPx (= 4 · the largest
+// decimation used, 8), so that a tag whose neighbourhood (its quad plus one threshold tile) lies
+// inside the region gives the quad of a full-frame detection at the same decimation; the corners
+// are mapped back by adding the region's integer origin, then refined on the full frame. The only
+// difference left is libapriltag's float32 rounding of crop vs frame coordinates (≤ 1 float ulp:
+// 4e-6 px at 64–128 px, measured mean 3.8e-6 px; tests/reconstruct/tag_tracker_test.cc).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/tuned_apriltag.h"
+
+namespace kt::reconstruct {
+
+// Alignment (px) of every region DetectTagsInRegion and TagTracker hand to libapriltag.
+inline constexpr int kRegionAlignmentPx = 8;
+
+// An axis-aligned pixel rectangle [x0, x1) × [y0, y1) (integer pixel indices).
+struct PixelRect {
+  int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  int width() const { return x1 - x0; }
+  int height() const { return y1 - y0; }
+  bool empty() const { return x1 <= x0 || y1 <= y0; }
+};
+
+// Grows `r` outward to multiples of `alignment` (≥ 1) and clips it to [0, width) × [0, height).
+PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height);
+
+// Runs `detector` (whose refine_corners should be off: corners are refined here on the full
+// frame) on the region `roi` of a grey image (row stride in bytes ≥ width), after growing it by
+// AlignRect(roi, kRegionAlignmentPx, ...). Returns the tags found there with corners and centre
+// in full-frame coordinates, refined with calib::RefineTagCorners on the full image when
+// `refine` is set and the detector's family has a normal border (a tag whose refinement fails
+// keeps libapriltag's corners). Empty for an empty region. Errors as AprilTagDetector::Detect.
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi,
+                                                    bool refine = true);
+// The same with a TunedAprilTagDetector.
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi,
+                                                    bool refine = true);
+
+struct TagTrackerOptions {
+  // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
+  // passed since the last one (≥ 1; 1 = every frame).
+  int redetect_interval = 10;
+  // Also run a full-frame detection on the frame after a tracked tag was lost (not found in its
+  // region of interest).
+  bool redetect_on_loss = false;
+  // libapriltag decimation of the full-frame pass (≥ 1). Tags too small for it are still found
+  // once tracked (their regions run at decimation 1), but new small tags wait for a pass that
+  // can see them: libapriltag drops quads under ≈ 8 × 8 decimated pixels, so decimation 2 misses
+  // every tag under ≈ 16 px. Measured on the walking clip (12–20 px tags; recall relative to
+  // full-frame decimation 1): 1 → 94 %, 1.5 → 90 %, 2 → 75 % at K = 10.
+  double full_frame_decimate = 1.0;
+  // Region of interest around a predicted quad: its bounding box grown by
+  // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px.
+  double roi_padding_px = 6.0;
+  double roi_padding_fraction = 0.35;
+  // A region whose smallest predicted tag edge is at least this many pixels runs at decimation
+  // 2, smaller ones at decimation 1.
+  double roi_decimate2_min_edge_px = 60.0;
+  // A tag not found in its region stays in the search (region grown by its unknown motion,
+  // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
+  int max_missed_frames = 2;
+  // libapriltag's qtp.min_white_black_diff for every pass (see calib::TunedAprilTagOptions; 0…255).
+  int min_white_black_diff = 40;
+  // Full-resolution refinement of every detection (calib::RefineTagCorners).
+  bool refine_corners = true;
+};
+
+// Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
+// depends only on the frames fed so far and the options); one thread. Move-only.
+class TagTracker {
+ public:
+  // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
+  // (redetect_interval < 1, full_frame_decimate < 1, negative paddings or max_missed_frames,
+  // min_white_black_diff outside 0…255).
+  explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
+
+  // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
+  // OpenCV coordinates as calib::AprilTagDetector gives them. Identity check: a tag found in its
+  // region keeps its track only when its corner order matches the prediction (of the four cyclic
+  // orders, its own is nearest the predicted corners); otherwise the detection is discarded. A
+  // frame of another size than the previous one resets the tracker. kt::Error (kUsage) for a null
+  // buffer or stride < width.
+  std::vector<calib::TagDetection> Track(const std::uint8_t* gray, int width, int height,
+                                         int stride);
+
+  // Forgets every track and zeroes the stats; the next frame gets a full-frame detection.
+  void Reset();
+
+  struct Stats {
+    long frames = 0;
+    long full_frame_passes = 0;
+    long regions = 0;        // libapriltag runs on regions of interest
+    long region_pixels = 0;  // pixels of those regions
+    long lost = 0;           // tracks dropped after max_missed_frames
+  };
+  const Stats& stats() const { return stats_; }
+  const TagTrackerOptions& options() const { return options_; }
+
+ private:
+  struct TrackState {
+    int id = -1;
+    std::array<Eigen::Vector2d, 4> corners;   // last detection
+    std::array<Eigen::Vector2d, 4> velocity;  // px per frame
+    int missed = 0;                           // frames since the last detection − 1
+  };
+  std::vector<calib::TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
+                                                 int stride);
+
+  TagTrackerOptions options_;
+  // One libapriltag detector (unrefined) for every pass, its decimation set per run.
+  calib::TunedAprilTagDetector detector_;
+  std::vector<TrackState> tracks_;
+  int width_ = 0, height_ = 0;
+  long frame_ = 0;
+  long last_full_ = 0;
+  bool force_full_ = true;
+  Stats stats_;
+};
+
+}  // namespace kt::reconstruct
