@@ -381,8 +381,7 @@ class SplineSystem {
     c_ = tq / tr;
     ldl_.Reset(nq_ * s);
     zband_.resize(s * s);
-    ubuf_.resize(s * s);
-    gamma_.Reset(nq_);
+    gamma_.Reset(nq_ * k);
     gamma_fit_.Reset(nq_ * k);
     qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
     for (Index c = 0; c < k; ++c) {
@@ -486,52 +485,67 @@ class SplineSystem {
     const double pt = p * c_;
     const double alpha = 1.0 / (1.0 + pt);
     const double beta = p / (1.0 + pt);
+    const Index k = fit_.cols();
+    double* g = gamma_.data();  // L⁻¹Qᵀy, then γ̃ = H̃⁻¹Qᵀy, per set
+    // Two sweeps per p: factorisation with the forward substitution fused in, then one
+    // backward sweep for the band of the inverse (traces), the back substitution and the
+    // residuals.
     if (pt <= kFormedLimit) {
-      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) {
+      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data(),
+                                   qty_.data(), k, g)) {
         return r;
       }
     } else {
       if (ldl_r_.empty()) FactorR();
       internal::FactorBandOrthogonal<W>(ldl_r_.data(), alpha, q_.data(), beta, w_.data(), nq_,
-                                        ubuf_.data(), ldl_.data());
+                                        ldl_.data());
+      internal::ForwardBand<W>(ldl_.data(), nq_, qty_.data(), k, g);
     }
-    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
+    // e = βW⁻¹Qγ̃ (the residual), e_i = β/wᵢ Σ_q Q(i, i−q) γ̃_{i−q} (in increasing i − q),
+    // without storing Qγ̃: row i + W is complete once γ̃ᵢ is known (rows below W at the end).
+    // The fitted values y − e and γ = αγ̃ are written only when asked for.
+    const double* q = q_.data();
+    const double* winv = winv_.data();
+    const double* w = w_.data();
+    double rss = 0.0;
+    auto residual_row = [&](Index i, Index c, Index q0, Index q1) {
+      const double* gc = g + c * nq_;
+      double acc = 0.0;
+      for (Index l = q1; l >= q0; --l) acc += q[(i - l) * S + l] * gc[i - l];
+      const double ei = beta * acc * winv[i];
+      if (store_fit) fit_(i, c) = y_(i, c) - ei;
+      rss += w[i] * ei * ei;
+    };
+    auto row_done = [&](Index j) {
+      const Index i = j + W;  // Q(i, i−l) γ̃_{i−l}, l = 0…W, needs γ̃ⱼ … γ̃_{j+W}
+      for (Index c = 0; c < k; ++c) {
+        if (i < nq_) {
+          const double* gc = g + c * nq_ + j;
+          const double* qr = q + j * S + W;  // Q(i, j + e) = qr[e·(S − 1)]
+          double acc = 0.0;
+          for (int e = 0; e <= W; ++e) acc += qr[e * W] * gc[e];
+          const double ei = beta * acc * winv[i];
+          if (store_fit) fit_(i, c) = y_(i, c) - ei;
+          rss += w[i] * ei * ei;
+        } else {
+          residual_row(i, c, i - nq_ + 1, W);
+        }
+      }
+    };
     double tq = 0.0, tr = 0.0;
-    internal::InverseBandTraces<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), &tq,
-                                   &tr);
+    internal::BackwardSweep<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), g, k,
+                               row_done, &tq, &tr);
+    for (Index c = 0; c < k; ++c) {
+      for (Index i = 0; i < W; ++i) residual_row(i, c, 0, std::min<Index>(i, W));
+    }
+    if (store_fit) {
+      for (Index j = 0; j < nq_ * k; ++j) gamma_fit_[j] = alpha * g[j];
+    }
+    r.rss = rss;
+    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
     const double nqd = static_cast<double>(nq_);
     r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
-    const double* q = q_.data();
-    const double* winv = winv_.data();
-    for (Index c = 0; c < fit_.cols(); ++c) {
-      double* g = gamma_.data();
-      const double* qty = qty_.data() + c * nq_;
-      std::copy(qty, qty + nq_, g);
-      internal::SolveBand<W>(ldl_.data(), nq_, g);
-      if (store_fit) {  // γ = αγ̃ (the solution for R + pQᵀW⁻¹Q)
-        double* gs = gamma_fit_.data() + c * nq_;
-        for (Index j = 0; j < nq_; ++j) gs[j] = alpha * g[j];
-      }
-      // e = βW⁻¹Qγ (the residual), e_i = β/wᵢ Σ_k Q(i, i−k) γ_{i−k} (in increasing i − k),
-      // without storing Qγ; the fitted values y − e are written only when asked for.
-      const double* yc = y_.col(c).data();
-      double* fc = store_fit ? fit_.col(c).data() : nullptr;
-      double rss = 0.0;
-      for (Index i = 0; i < n_; ++i) {
-        const Index k0 = std::max<Index>(0, i - nq_ + 1), k1 = std::min<Index>(W, i);
-        double acc = 0.0;
-        if (k0 == 0 && k1 == W) {
-          for (int k = W; k >= 0; --k) acc += q[(i - k) * S + k] * g[i - k];
-        } else {
-          for (Index k = k1; k >= k0; --k) acc += q[(i - k) * S + k] * g[i - k];
-        }
-        const double ei = beta * acc * winv[i];
-        if (fc != nullptr) fc[i] = yc[i] - ei;
-        rss += w_[i] * ei * ei;
-      }
-      r.rss += rss;
-    }
     r.ok = std::isfinite(r.rss) && std::isfinite(r.dof);
     return r;
   }
@@ -543,7 +557,7 @@ class SplineSystem {
   double c_ = 1.0;
   RawBuffer<double> rdiff_, q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_,
       fit_store_;
-  std::vector<double> zband_, ubuf_;
+  std::vector<double> zband_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
