@@ -46,7 +46,7 @@ void BM_SplineFixedP(benchmark::State& state) {
 }
 
 void SplineArgs(benchmark::internal::Benchmark* b) {
-  for (int n : {1000, 2000, 10000, 200000, 1000000}) {
+  for (int n : {1000, 2000, 10000, 20000, 200000, 1000000}) {
     for (int m : {2, 3, 5}) b->Args({n, m});
   }
   b->Unit(benchmark::kMillisecond);

@@ -322,76 +322,33 @@ class SplineSystem {
         y_(y, u.size(), k),
         fit_store_(static_cast<std::size_t>(u.size() * k)),
         fit_(fit_store_.data(), u.size(), k) {
-    const int s = st_;
     rdiff_.Reset((n_ + m) * m);
-    ReciprocalDifferences(u.data(), n_, m, rdiff_.data());
-    const double* rd = rdiff_.data();
-    // Q(j+k, j) = m!/Π_{l≠k}(u_{j+k} − u_{j+l}), from the reciprocal differences.
-    q_.Reset(nq_ * s);
-    double fact = 1.0;
-    for (int i = 2; i <= m; ++i) fact *= i;
-    for (Index j = 0; j < nq_; ++j) {
-      for (int k = 0; k <= m; ++k) {
-        double v = (m - k) % 2 == 0 ? fact : -fact;
-        for (int l = 0; l < k; ++l) v *= rd[(j + k) * m + (k - l - 1)];
-        for (int l = k + 1; l <= m; ++l) v *= rd[(j + l) * m + (l - k - 1)];
-        q_[j * s + k] = v;
-      }
-    }
-    // Mⱼ = m/(u_{j+m} − uⱼ)·Bⱼ; R by Gauss–Legendre (AssembleGram).
+    q_.Reset(nq_ * st_);
     norm_.Reset(nq_);
-    for (Index j = 0; j < nq_; ++j) norm_[j] = m * rd[(j + m) * m + (m - 1)];
-    r_.Reset(nq_ * s);
-    switch (m) {
-      case 1:
-        AssembleGram<1>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
-        break;
-      case 2:
-        AssembleGram<2>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
-        break;
-      case 3:
-        AssembleGram<3>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
-        break;
-      case 4:
-        AssembleGram<4>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
-        break;
-      default:
-        AssembleGram<5>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
-        break;
-    }
+    r_.Reset(nq_ * st_);
     winv_.Reset(n_);
-    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
-    // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
-    qwq_.Reset(nq_ * s);
-    std::fill(qwq_.data(), qwq_.data() + std::min<Index>(nq_, s) * s, 0.0);  // unused corner
-    for (Index j = 0; j < nq_; ++j) {
-      for (int d = 0; d <= std::min<Index>(m, j); ++d) {
-        double acc = 0.0;
-        for (int k = 0; k + d <= m; ++k) {
-          acc += q_[j * s + k] * q_[(j - d) * s + k + d] * winv_[j + k];
-        }
-        qwq_[j * s + d] = acc;
-      }
-    }
-    double tq = 0.0, tr = 0.0;
-    for (Index j = 0; j < nq_; ++j) {
-      tq += qwq_[j * s];
-      tr += r_[j * s];
-    }
-    c_ = tq / tr;
-    ldl_.Reset(nq_ * s);
-    zband_.resize(s * s);
+    qwq_.Reset(nq_ * st_);
+    ldl_.Reset(nq_ * st_);
+    zband_.resize(st_ * st_);
     gamma_.Reset(nq_ * k);
     gamma_fit_.Reset(nq_ * k);
-    qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
-    for (Index c = 0; c < k; ++c) {
-      const double* yc = y + c * n_;
-      double* g = qty_.data() + c * nq_;
-      for (Index j = 0; j < nq_; ++j) {
-        double acc = 0.0;
-        for (int l = 0; l < s; ++l) acc += q_[j * s + l] * yc[j + l];
-        g[j] = acc;
-      }
+    qty_.Reset(nq_ * k);
+    switch (m) {
+      case 1:
+        Setup<1>(u.data(), w, y, k);
+        break;
+      case 2:
+        Setup<2>(u.data(), w, y, k);
+        break;
+      case 3:
+        Setup<3>(u.data(), w, y, k);
+        break;
+      case 4:
+        Setup<4>(u.data(), w, y, k);
+        break;
+      default:
+        Setup<5>(u.data(), w, y, k);
+        break;
     }
   }
 
@@ -452,6 +409,54 @@ class SplineSystem {
  private:
   // Above this p̃ = p·c the matrix is factorised by rotations instead of being formed.
   static constexpr double kFormedLimit = 1e6;
+
+  // The p-independent matrices (fixed bandwidth M, one sweep over the columns where possible):
+  // the reciprocal knot differences, Q, the B-spline normalisation, R, 1/w, QᵀW⁻¹Q, Qᵀy (per set)
+  // and c = tr(QᵀW⁻¹Q)/tr(R).
+  template <int M>
+  void Setup(const double* u, const double* w, const double* y, Index k) {
+    constexpr int S = M + 1;
+    ReciprocalDifferences(u, n_, M, rdiff_.data());
+    const double* rd = rdiff_.data();
+    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
+    double fact = 1.0;
+    for (int i = 2; i <= M; ++i) fact *= i;
+    double* q = q_.data();
+    double* qwq = qwq_.data();
+    double tq = 0.0;
+    for (Index j = 0; j < nq_; ++j) {
+      // Q(j+l, j) = M!/Π_{l'≠l}(u_{j+l} − u_{j+l'}), from the reciprocal differences.
+      double* qj = q + j * S;
+      for (int l = 0; l <= M; ++l) {
+        double v = (M - l) % 2 == 0 ? fact : -fact;
+        for (int e = 0; e < l; ++e) v *= rd[(j + l) * M + (l - e - 1)];
+        for (int e = l + 1; e <= M; ++e) v *= rd[(j + e) * M + (e - l - 1)];
+        qj[l] = v;
+      }
+      // Mⱼ = M/(u_{j+M} − uⱼ)·Bⱼ.
+      norm_[j] = M * rd[(j + M) * M + (M - 1)];
+      // QᵀW⁻¹Q: (j, j−d) = Σ_l Q(j+l, j) Q(j+l, j−d) / w_{j+l} (0 in the unused corner).
+      for (int d = 0; d <= M; ++d) {
+        double acc = 0.0;
+        if (d <= j) {
+          const double* qd = q + (j - d) * S + d;
+          for (int l = 0; l + d <= M; ++l) acc += qj[l] * qd[l] * winv_[j + l];
+        }
+        qwq[j * S + d] = acc;
+      }
+      tq += qwq[j * S];
+      for (Index c = 0; c < k; ++c) {
+        const double* yc = y + c * n_ + j;
+        double acc = 0.0;
+        for (int l = 0; l <= M; ++l) acc += qj[l] * yc[l];
+        qty_[c * nq_ + j] = acc;
+      }
+    }
+    AssembleGram<M>(u, n_, rd, norm_.data(), r_.data());
+    double tr = 0.0;
+    for (Index j = 0; j < nq_; ++j) tr += r_[j * S];
+    c_ = tq / tr;
+  }
 
   void FactorR() {
     ldl_r_.Reset(nq_ * st_);
@@ -831,48 +836,52 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
   s.poly_ = Eigen::MatrixXd::Zero(m, K);
+  // Three sweeps: (1) the Gram matrix and the first right-hand side; (2) the first correction
+  // subtracted and the refinement's right-hand side; (3) the refinement subtracted and the data
+  // and residual norms.
+  double yscale2 = 0.0, rscale2 = 0.0;
   {
-    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
-    for (Index i = 0; i < n; ++i) {
+    auto powers = [&](Index i, double* pw) {
       const double x = u[i] * xscale - 1.0;
-      double pw[kMaxM];
       pw[0] = 1.0;
       for (int j = 1; j < m; ++j) pw[j] = pw[j - 1] * x;
+    };
+    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
+    for (Index i = 0; i < n; ++i) {
+      double pw[kMaxM];
+      powers(i, pw);
       for (int a = 0; a < m; ++a) {
         for (int b = 0; b <= a; ++b) gram(a, b) += w[i] * pw[a] * pw[b];
+      }
+      for (Index c = 0; c < K; ++c) {
+        const double wy = w[i] * yr(i, c);
+        yscale2 += wy * yr(i, c);
+        for (int j = 0; j < m; ++j) rhs(j, c) += wy * pw[j];
       }
     }
     gram = gram.selfadjointView<Eigen::Lower>();
     const Eigen::LDLT<Eigen::MatrixXd> ldlt(gram);
     for (int pass = 0; pass < 2; ++pass) {
-      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
-      for (Index c = 0; c < K; ++c) {
-        for (Index i = 0; i < n; ++i) {
-          const double x = u[i] * xscale - 1.0;
-          double pw = w[i] * yr(i, c);
-          for (int j = 0; j < m; ++j) {
-            rhs(j, c) += pw;
-            pw *= x;
+      const Eigen::MatrixXd delta = ldlt.solve(rhs);
+      s.poly_ += delta;
+      rhs.setZero();
+      for (Index i = 0; i < n; ++i) {
+        double pw[kMaxM];
+        powers(i, pw);
+        for (Index c = 0; c < K; ++c) {
+          double v = 0.0;
+          for (int j = 0; j < m; ++j) v += delta(j, c) * pw[j];
+          const double r = yr(i, c) - v;
+          yr(i, c) = r;
+          const double wr = w[i] * r;
+          if (pass == 0) {
+            for (int j = 0; j < m; ++j) rhs(j, c) += wr * pw[j];
+          } else {
+            rscale2 += wr * r;
           }
         }
       }
-      const Eigen::MatrixXd delta = ldlt.solve(rhs);
-      s.poly_ += delta;
-      for (Index c = 0; c < K; ++c) {
-        for (Index i = 0; i < n; ++i) {
-          const double x = u[i] * xscale - 1.0;
-          double v = delta(m - 1, c);
-          for (int j = m - 2; j >= 0; --j) v = v * x + delta(j, c);
-          yr(i, c) -= v;
-        }
-      }
-    }
-  }
-  double yscale2 = 0.0, rscale2 = 0.0;
-  for (Index c = 0; c < K; ++c) {
-    for (Index i = 0; i < n; ++i) {
-      yscale2 += w[i] * y(i, c) * y(i, c);
-      rscale2 += w[i] * yr(i, c) * yr(i, c);
     }
   }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
