@@ -724,6 +724,79 @@ double BrentMinimize(F&& f, double a, double b, double x0, double f0, double tol
   return x;
 }
 
+// Removes the weighted least-squares polynomial of degree M−1 in x = u·xscale − 1 ∈ [−1, 1] from
+// the N×K data yr (column-major, in place): normal equations of the M monomials (well
+// conditioned on [−1, 1] for M ≤ 5) with one step of iterative refinement, without an N×M
+// matrix. poly (M×K, zero on entry) receives the monomial coefficients, *yscale2 the weighted
+// norm² of the data and *rscale2 that of the residual data.
+template <int M>
+void DeflatePolynomial(const double* u, double xscale, const double* w, Index n, Index K,
+                       double* yr, Eigen::MatrixXd* poly, double* yscale2, double* rscale2) {
+  // Local fixed-size accumulators (no aliasing with yr, kept in registers).
+  auto powers = [&](Index i, double* pw) {
+    const double x = u[i] * xscale - 1.0;
+    pw[0] = 1.0;
+    for (int j = 1; j < M; ++j) pw[j] = pw[j - 1] * x;
+  };
+  Eigen::Matrix<double, M, M> gram = Eigen::Matrix<double, M, M>::Zero();
+  {
+    double g[M][M] = {};
+    for (Index i = 0; i < n; ++i) {
+      double pw[M];
+      powers(i, pw);
+      for (int a = 0; a < M; ++a) {
+        for (int b = 0; b <= a; ++b) g[a][b] += w[i] * pw[a] * pw[b];
+      }
+    }
+    for (int a = 0; a < M; ++a) {
+      for (int b = 0; b <= a; ++b) gram(a, b) = gram(b, a) = g[a][b];
+    }
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, M, M>> ldlt(gram);
+  // Per set, three sweeps: (1) the first right-hand side; (2) the first correction subtracted
+  // and the refinement's right-hand side; (3) the refinement subtracted and the residual norm.
+  for (Index c = 0; c < K; ++c) {
+    double* yc = yr + c * n;
+    Eigen::Matrix<double, M, 1> rhs;
+    {
+      double acc[M] = {};
+      double ys = 0.0;
+      for (Index i = 0; i < n; ++i) {
+        double pw[M];
+        powers(i, pw);
+        const double wy = w[i] * yc[i];
+        ys += wy * yc[i];
+        for (int j = 0; j < M; ++j) acc[j] += wy * pw[j];
+      }
+      for (int j = 0; j < M; ++j) rhs[j] = acc[j];
+      *yscale2 += ys;
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+      const Eigen::Matrix<double, M, 1> delta = ldlt.solve(rhs);
+      poly->col(c) += delta;
+      double del[M], acc[M] = {};
+      for (int j = 0; j < M; ++j) del[j] = delta[j];
+      double rs = 0.0;
+      for (Index i = 0; i < n; ++i) {
+        double pw[M];
+        powers(i, pw);
+        double v = 0.0;
+        for (int j = 0; j < M; ++j) v += del[j] * pw[j];
+        const double r = yc[i] - v;
+        yc[i] = r;
+        const double wr = w[i] * r;
+        if (pass == 0) {
+          for (int j = 0; j < M; ++j) acc[j] += wr * pw[j];
+        } else {
+          rs += wr * r;
+        }
+      }
+      for (int j = 0; j < M; ++j) rhs[j] = acc[j];
+      if (pass == 1) *rscale2 += rs;
+    }
+  }
+}
+
 [[noreturn]] void Fail(const std::string& msg) { throw Error::Usage("smoothing spline: " + msg); }
 
 }  // namespace
@@ -836,53 +909,28 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
   s.poly_ = Eigen::MatrixXd::Zero(m, K);
-  // Three sweeps: (1) the Gram matrix and the first right-hand side; (2) the first correction
-  // subtracted and the refinement's right-hand side; (3) the refinement subtracted and the data
-  // and residual norms.
   double yscale2 = 0.0, rscale2 = 0.0;
-  {
-    auto powers = [&](Index i, double* pw) {
-      const double x = u[i] * xscale - 1.0;
-      pw[0] = 1.0;
-      for (int j = 1; j < m; ++j) pw[j] = pw[j - 1] * x;
-    };
-    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
-    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
-    for (Index i = 0; i < n; ++i) {
-      double pw[kMaxM];
-      powers(i, pw);
-      for (int a = 0; a < m; ++a) {
-        for (int b = 0; b <= a; ++b) gram(a, b) += w[i] * pw[a] * pw[b];
-      }
-      for (Index c = 0; c < K; ++c) {
-        const double wy = w[i] * yr(i, c);
-        yscale2 += wy * yr(i, c);
-        for (int j = 0; j < m; ++j) rhs(j, c) += wy * pw[j];
-      }
-    }
-    gram = gram.selfadjointView<Eigen::Lower>();
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(gram);
-    for (int pass = 0; pass < 2; ++pass) {
-      const Eigen::MatrixXd delta = ldlt.solve(rhs);
-      s.poly_ += delta;
-      rhs.setZero();
-      for (Index i = 0; i < n; ++i) {
-        double pw[kMaxM];
-        powers(i, pw);
-        for (Index c = 0; c < K; ++c) {
-          double v = 0.0;
-          for (int j = 0; j < m; ++j) v += delta(j, c) * pw[j];
-          const double r = yr(i, c) - v;
-          yr(i, c) = r;
-          const double wr = w[i] * r;
-          if (pass == 0) {
-            for (int j = 0; j < m; ++j) rhs(j, c) += wr * pw[j];
-          } else {
-            rscale2 += wr * r;
-          }
-        }
-      }
-    }
+  switch (m) {
+    case 1:
+      DeflatePolynomial<1>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 2:
+      DeflatePolynomial<2>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 3:
+      DeflatePolynomial<3>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 4:
+      DeflatePolynomial<4>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    default:
+      DeflatePolynomial<5>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
   }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
