@@ -11,7 +11,10 @@
 //    data, and the residual data have no component in the directions that large p leaves to
 //    rounding.
 //  * SplineSystem (below) holds Q, R, QᵀW⁻¹Q (all banded, built once in O(N·m²) with no
-//    per-p quadrature) and evaluates one p: factorisation, band-of-inverse traces, K solves.
+//    per-p quadrature) and evaluates one p in two sweeps over the band (kernels templated on
+//    the bandwidth m): the factorisation with the forward substitution of the K right-hand
+//    sides fused in, then one backward sweep for the band-of-inverse traces, the back
+//    substitution and the residuals.
 //  * The spline for evaluation is the natural spline through the fitted values in the order-2m
 //    B-spline basis on the knots (end knots repeated 2m times), NaturalInterpolant.
 #include "kinetrace/smoothing/smoothing_spline.h"
