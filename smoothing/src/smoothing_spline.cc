@@ -11,7 +11,10 @@
 //    data, and the residual data have no component in the directions that large p leaves to
 //    rounding.
 //  * SplineSystem (below) holds Q, R, QᵀW⁻¹Q (all banded, built once in O(N·m²) with no
-//    per-p quadrature) and evaluates one p: factorisation, band-of-inverse traces, K solves.
+//    per-p quadrature) and evaluates one p in two sweeps over the band (kernels templated on
+//    the bandwidth m): the factorisation with the forward substitution of the K right-hand
+//    sides fused in, then one backward sweep for the band-of-inverse traces, the back
+//    substitution and the residuals.
 //  * The spline for evaluation is the natural spline through the fitted values in the order-2m
 //    B-spline basis on the knots (end knots repeated 2m times), NaturalInterpolant.
 #include "kinetrace/smoothing/smoothing_spline.h"
@@ -322,77 +325,33 @@ class SplineSystem {
         y_(y, u.size(), k),
         fit_store_(static_cast<std::size_t>(u.size() * k)),
         fit_(fit_store_.data(), u.size(), k) {
-    const int s = st_;
     rdiff_.Reset((n_ + m) * m);
-    ReciprocalDifferences(u.data(), n_, m, rdiff_.data());
-    const double* rd = rdiff_.data();
-    // Q(j+k, j) = m!/Π_{l≠k}(u_{j+k} − u_{j+l}), from the reciprocal differences.
-    q_.Reset(nq_ * s);
-    double fact = 1.0;
-    for (int i = 2; i <= m; ++i) fact *= i;
-    for (Index j = 0; j < nq_; ++j) {
-      for (int k = 0; k <= m; ++k) {
-        double v = (m - k) % 2 == 0 ? fact : -fact;
-        for (int l = 0; l < k; ++l) v *= rd[(j + k) * m + (k - l - 1)];
-        for (int l = k + 1; l <= m; ++l) v *= rd[(j + l) * m + (l - k - 1)];
-        q_[j * s + k] = v;
-      }
-    }
-    // Mⱼ = m/(u_{j+m} − uⱼ)·Bⱼ; R by Gauss–Legendre (AssembleGram).
+    q_.Reset(nq_ * st_);
     norm_.Reset(nq_);
-    for (Index j = 0; j < nq_; ++j) norm_[j] = m * rd[(j + m) * m + (m - 1)];
-    r_.Reset(nq_ * s);
+    r_.Reset(nq_ * st_);
+    winv_.Reset(n_);
+    qwq_.Reset(nq_ * st_);
+    ldl_.Reset(nq_ * st_);
+    zband_.resize(st_ * st_);
+    gamma_.Reset(nq_ * k);
+    gamma_fit_.Reset(nq_ * k);
+    qty_.Reset(nq_ * k);
     switch (m) {
       case 1:
-        AssembleGram<1>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        Setup<1>(u.data(), w, y, k);
         break;
       case 2:
-        AssembleGram<2>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        Setup<2>(u.data(), w, y, k);
         break;
       case 3:
-        AssembleGram<3>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        Setup<3>(u.data(), w, y, k);
         break;
       case 4:
-        AssembleGram<4>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        Setup<4>(u.data(), w, y, k);
         break;
       default:
-        AssembleGram<5>(u.data(), n_, rdiff_.data(), norm_.data(), r_.data());
+        Setup<5>(u.data(), w, y, k);
         break;
-    }
-    winv_.Reset(n_);
-    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
-    // QᵀW⁻¹Q: (j, j−d) = Σ_k Q(j+k, j) Q(j+k, j−d) / w_{j+k}.
-    qwq_.Reset(nq_ * s);
-    std::fill(qwq_.data(), qwq_.data() + std::min<Index>(nq_, s) * s, 0.0);  // unused corner
-    for (Index j = 0; j < nq_; ++j) {
-      for (int d = 0; d <= std::min<Index>(m, j); ++d) {
-        double acc = 0.0;
-        for (int k = 0; k + d <= m; ++k) {
-          acc += q_[j * s + k] * q_[(j - d) * s + k + d] * winv_[j + k];
-        }
-        qwq_[j * s + d] = acc;
-      }
-    }
-    double tq = 0.0, tr = 0.0;
-    for (Index j = 0; j < nq_; ++j) {
-      tq += qwq_[j * s];
-      tr += r_[j * s];
-    }
-    c_ = tq / tr;
-    ldl_.Reset(nq_ * s);
-    zband_.resize(s * s);
-    ubuf_.resize(s * s);
-    gamma_.Reset(nq_);
-    gamma_fit_.Reset(nq_ * k);
-    qty_.Reset(nq_ * k);  // Qᵀy per set, independent of p
-    for (Index c = 0; c < k; ++c) {
-      const double* yc = y + c * n_;
-      double* g = qty_.data() + c * nq_;
-      for (Index j = 0; j < nq_; ++j) {
-        double acc = 0.0;
-        for (int l = 0; l < s; ++l) acc += q_[j * s + l] * yc[j + l];
-        g[j] = acc;
-      }
     }
   }
 
@@ -454,6 +413,54 @@ class SplineSystem {
   // Above this p̃ = p·c the matrix is factorised by rotations instead of being formed.
   static constexpr double kFormedLimit = 1e6;
 
+  // The p-independent matrices (fixed bandwidth M, one sweep over the columns where possible):
+  // the reciprocal knot differences, Q, the B-spline normalisation, R, 1/w, QᵀW⁻¹Q, Qᵀy (per set)
+  // and c = tr(QᵀW⁻¹Q)/tr(R).
+  template <int M>
+  void Setup(const double* u, const double* w, const double* y, Index k) {
+    constexpr int S = M + 1;
+    ReciprocalDifferences(u, n_, M, rdiff_.data());
+    const double* rd = rdiff_.data();
+    for (Index i = 0; i < n_; ++i) winv_[i] = 1.0 / w[i];
+    double fact = 1.0;
+    for (int i = 2; i <= M; ++i) fact *= i;
+    double* q = q_.data();
+    double* qwq = qwq_.data();
+    double tq = 0.0;
+    for (Index j = 0; j < nq_; ++j) {
+      // Q(j+l, j) = M!/Π_{l'≠l}(u_{j+l} − u_{j+l'}), from the reciprocal differences.
+      double* qj = q + j * S;
+      for (int l = 0; l <= M; ++l) {
+        double v = (M - l) % 2 == 0 ? fact : -fact;
+        for (int e = 0; e < l; ++e) v *= rd[(j + l) * M + (l - e - 1)];
+        for (int e = l + 1; e <= M; ++e) v *= rd[(j + e) * M + (e - l - 1)];
+        qj[l] = v;
+      }
+      // Mⱼ = M/(u_{j+M} − uⱼ)·Bⱼ.
+      norm_[j] = M * rd[(j + M) * M + (M - 1)];
+      // QᵀW⁻¹Q: (j, j−d) = Σ_l Q(j+l, j) Q(j+l, j−d) / w_{j+l} (0 in the unused corner).
+      for (int d = 0; d <= M; ++d) {
+        double acc = 0.0;
+        if (d <= j) {
+          const double* qd = q + (j - d) * S + d;
+          for (int l = 0; l + d <= M; ++l) acc += qj[l] * qd[l] * winv_[j + l];
+        }
+        qwq[j * S + d] = acc;
+      }
+      tq += qwq[j * S];
+      for (Index c = 0; c < k; ++c) {
+        const double* yc = y + c * n_ + j;
+        double acc = 0.0;
+        for (int l = 0; l <= M; ++l) acc += qj[l] * yc[l];
+        qty_[c * nq_ + j] = acc;
+      }
+    }
+    AssembleGram<M>(u, n_, rd, norm_.data(), r_.data());
+    double tr = 0.0;
+    for (Index j = 0; j < nq_; ++j) tr += r_[j * S];
+    c_ = tq / tr;
+  }
+
   void FactorR() {
     ldl_r_.Reset(nq_ * st_);
     bool ok = true;
@@ -486,52 +493,67 @@ class SplineSystem {
     const double pt = p * c_;
     const double alpha = 1.0 / (1.0 + pt);
     const double beta = p / (1.0 + pt);
+    const Index k = fit_.cols();
+    double* g = gamma_.data();  // L⁻¹Qᵀy, then γ̃ = H̃⁻¹Qᵀy, per set
+    // Two sweeps per p: factorisation with the forward substitution fused in, then one
+    // backward sweep for the band of the inverse (traces), the back substitution and the
+    // residuals.
     if (pt <= kFormedLimit) {
-      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data())) {
+      if (!internal::FactorBand<W>(r_.data(), alpha, qwq_.data(), beta, nq_, ldl_.data(),
+                                   qty_.data(), k, g)) {
         return r;
       }
     } else {
       if (ldl_r_.empty()) FactorR();
       internal::FactorBandOrthogonal<W>(ldl_r_.data(), alpha, q_.data(), beta, w_.data(), nq_,
-                                        ubuf_.data(), ldl_.data());
+                                        ldl_.data());
+      internal::ForwardBand<W>(ldl_.data(), nq_, qty_.data(), k, g);
     }
-    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
+    // e = βW⁻¹Qγ̃ (the residual), e_i = β/wᵢ Σ_q Q(i, i−q) γ̃_{i−q} (in increasing i − q),
+    // without storing Qγ̃: row i + W is complete once γ̃ᵢ is known (rows below W at the end).
+    // The fitted values y − e and γ = αγ̃ are written only when asked for.
+    const double* q = q_.data();
+    const double* winv = winv_.data();
+    const double* w = w_.data();
+    double rss = 0.0;
+    auto residual_row = [&](Index i, Index c, Index q0, Index q1) {
+      const double* gc = g + c * nq_;
+      double acc = 0.0;
+      for (Index l = q1; l >= q0; --l) acc += q[(i - l) * S + l] * gc[i - l];
+      const double ei = beta * acc * winv[i];
+      if (store_fit) fit_(i, c) = y_(i, c) - ei;
+      rss += w[i] * ei * ei;
+    };
+    auto row_done = [&](Index j) {
+      const Index i = j + W;  // Q(i, i−l) γ̃_{i−l}, l = 0…W, needs γ̃ⱼ … γ̃_{j+W}
+      for (Index c = 0; c < k; ++c) {
+        if (i < nq_) {
+          const double* gc = g + c * nq_ + j;
+          const double* qr = q + j * S + W;  // Q(i, j + e) = qr[e·(S − 1)]
+          double acc = 0.0;
+          for (int e = 0; e <= W; ++e) acc += qr[e * W] * gc[e];
+          const double ei = beta * acc * winv[i];
+          if (store_fit) fit_(i, c) = y_(i, c) - ei;
+          rss += w[i] * ei * ei;
+        } else {
+          residual_row(i, c, i - nq_ + 1, W);
+        }
+      }
+    };
     double tq = 0.0, tr = 0.0;
-    internal::InverseBandTraces<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), &tq,
-                                   &tr);
+    internal::BackwardSweep<W>(ldl_.data(), qwq_.data(), r_.data(), nq_, zband_.data(), g, k,
+                               row_done, &tq, &tr);
+    for (Index c = 0; c < k; ++c) {
+      for (Index i = 0; i < W; ++i) residual_row(i, c, 0, std::min<Index>(i, W));
+    }
+    if (store_fit) {
+      for (Index j = 0; j < nq_ * k; ++j) gamma_fit_[j] = alpha * g[j];
+    }
+    r.rss = rss;
+    // tr(I − A) = β tr(H̃⁻¹QᵀW⁻¹Q) = (N − m) − α tr(H̃⁻¹R): the form without cancellation.
     const double nqd = static_cast<double>(nq_);
     r.dof = beta * tq <= 0.5 * nqd ? beta * tq : nqd - alpha * tr;
     r.trace_a = static_cast<double>(n_) - r.dof;
-    const double* q = q_.data();
-    const double* winv = winv_.data();
-    for (Index c = 0; c < fit_.cols(); ++c) {
-      double* g = gamma_.data();
-      const double* qty = qty_.data() + c * nq_;
-      std::copy(qty, qty + nq_, g);
-      internal::SolveBand<W>(ldl_.data(), nq_, g);
-      if (store_fit) {  // γ = αγ̃ (the solution for R + pQᵀW⁻¹Q)
-        double* gs = gamma_fit_.data() + c * nq_;
-        for (Index j = 0; j < nq_; ++j) gs[j] = alpha * g[j];
-      }
-      // e = βW⁻¹Qγ (the residual), e_i = β/wᵢ Σ_k Q(i, i−k) γ_{i−k} (in increasing i − k),
-      // without storing Qγ; the fitted values y − e are written only when asked for.
-      const double* yc = y_.col(c).data();
-      double* fc = store_fit ? fit_.col(c).data() : nullptr;
-      double rss = 0.0;
-      for (Index i = 0; i < n_; ++i) {
-        const Index k0 = std::max<Index>(0, i - nq_ + 1), k1 = std::min<Index>(W, i);
-        double acc = 0.0;
-        if (k0 == 0 && k1 == W) {
-          for (int k = W; k >= 0; --k) acc += q[(i - k) * S + k] * g[i - k];
-        } else {
-          for (Index k = k1; k >= k0; --k) acc += q[(i - k) * S + k] * g[i - k];
-        }
-        const double ei = beta * acc * winv[i];
-        if (fc != nullptr) fc[i] = yc[i] - ei;
-        rss += w_[i] * ei * ei;
-      }
-      r.rss += rss;
-    }
     r.ok = std::isfinite(r.rss) && std::isfinite(r.dof);
     return r;
   }
@@ -543,7 +565,7 @@ class SplineSystem {
   double c_ = 1.0;
   RawBuffer<double> rdiff_, q_, norm_, r_, qwq_, ldl_, gamma_, ldl_r_, winv_, qty_, gamma_fit_,
       fit_store_;
-  std::vector<double> zband_, ubuf_;
+  std::vector<double> zband_;
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
@@ -705,6 +727,79 @@ double BrentMinimize(F&& f, double a, double b, double x0, double f0, double tol
   return x;
 }
 
+// Removes the weighted least-squares polynomial of degree M−1 in x = u·xscale − 1 ∈ [−1, 1] from
+// the N×K data yr (column-major, in place): normal equations of the M monomials (well
+// conditioned on [−1, 1] for M ≤ 5) with one step of iterative refinement, without an N×M
+// matrix. poly (M×K, zero on entry) receives the monomial coefficients, *yscale2 the weighted
+// norm² of the data and *rscale2 that of the residual data.
+template <int M>
+void DeflatePolynomial(const double* u, double xscale, const double* w, Index n, Index K,
+                       double* yr, Eigen::MatrixXd* poly, double* yscale2, double* rscale2) {
+  // Local fixed-size accumulators (no aliasing with yr, kept in registers).
+  auto powers = [&](Index i, double* pw) {
+    const double x = u[i] * xscale - 1.0;
+    pw[0] = 1.0;
+    for (int j = 1; j < M; ++j) pw[j] = pw[j - 1] * x;
+  };
+  Eigen::Matrix<double, M, M> gram = Eigen::Matrix<double, M, M>::Zero();
+  {
+    double g[M][M] = {};
+    for (Index i = 0; i < n; ++i) {
+      double pw[M];
+      powers(i, pw);
+      for (int a = 0; a < M; ++a) {
+        for (int b = 0; b <= a; ++b) g[a][b] += w[i] * pw[a] * pw[b];
+      }
+    }
+    for (int a = 0; a < M; ++a) {
+      for (int b = 0; b <= a; ++b) gram(a, b) = gram(b, a) = g[a][b];
+    }
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, M, M>> ldlt(gram);
+  // Per set, three sweeps: (1) the first right-hand side; (2) the first correction subtracted
+  // and the refinement's right-hand side; (3) the refinement subtracted and the residual norm.
+  for (Index c = 0; c < K; ++c) {
+    double* yc = yr + c * n;
+    Eigen::Matrix<double, M, 1> rhs;
+    {
+      double acc[M] = {};
+      double ys = 0.0;
+      for (Index i = 0; i < n; ++i) {
+        double pw[M];
+        powers(i, pw);
+        const double wy = w[i] * yc[i];
+        ys += wy * yc[i];
+        for (int j = 0; j < M; ++j) acc[j] += wy * pw[j];
+      }
+      for (int j = 0; j < M; ++j) rhs[j] = acc[j];
+      *yscale2 += ys;
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+      const Eigen::Matrix<double, M, 1> delta = ldlt.solve(rhs);
+      poly->col(c) += delta;
+      double del[M], acc[M] = {};
+      for (int j = 0; j < M; ++j) del[j] = delta[j];
+      double rs = 0.0;
+      for (Index i = 0; i < n; ++i) {
+        double pw[M];
+        powers(i, pw);
+        double v = 0.0;
+        for (int j = 0; j < M; ++j) v += del[j] * pw[j];
+        const double r = yc[i] - v;
+        yc[i] = r;
+        const double wr = w[i] * r;
+        if (pass == 0) {
+          for (int j = 0; j < M; ++j) acc[j] += wr * pw[j];
+        } else {
+          rs += wr * r;
+        }
+      }
+      for (int j = 0; j < M; ++j) rhs[j] = acc[j];
+      if (pass == 1) *rscale2 += rs;
+    }
+  }
+}
+
 [[noreturn]] void Fail(const std::string& msg) { throw Error::Usage("smoothing spline: " + msg); }
 
 }  // namespace
@@ -817,49 +912,28 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
   s.poly_ = Eigen::MatrixXd::Zero(m, K);
-  {
-    Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(m, m);
-    for (Index i = 0; i < n; ++i) {
-      const double x = u[i] * xscale - 1.0;
-      double pw[kMaxM];
-      pw[0] = 1.0;
-      for (int j = 1; j < m; ++j) pw[j] = pw[j - 1] * x;
-      for (int a = 0; a < m; ++a) {
-        for (int b = 0; b <= a; ++b) gram(a, b) += w[i] * pw[a] * pw[b];
-      }
-    }
-    gram = gram.selfadjointView<Eigen::Lower>();
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(gram);
-    for (int pass = 0; pass < 2; ++pass) {
-      Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(m, K);
-      for (Index c = 0; c < K; ++c) {
-        for (Index i = 0; i < n; ++i) {
-          const double x = u[i] * xscale - 1.0;
-          double pw = w[i] * yr(i, c);
-          for (int j = 0; j < m; ++j) {
-            rhs(j, c) += pw;
-            pw *= x;
-          }
-        }
-      }
-      const Eigen::MatrixXd delta = ldlt.solve(rhs);
-      s.poly_ += delta;
-      for (Index c = 0; c < K; ++c) {
-        for (Index i = 0; i < n; ++i) {
-          const double x = u[i] * xscale - 1.0;
-          double v = delta(m - 1, c);
-          for (int j = m - 2; j >= 0; --j) v = v * x + delta(j, c);
-          yr(i, c) -= v;
-        }
-      }
-    }
-  }
   double yscale2 = 0.0, rscale2 = 0.0;
-  for (Index c = 0; c < K; ++c) {
-    for (Index i = 0; i < n; ++i) {
-      yscale2 += w[i] * y(i, c) * y(i, c);
-      rscale2 += w[i] * yr(i, c) * yr(i, c);
-    }
+  switch (m) {
+    case 1:
+      DeflatePolynomial<1>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 2:
+      DeflatePolynomial<2>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 3:
+      DeflatePolynomial<3>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    case 4:
+      DeflatePolynomial<4>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
+    default:
+      DeflatePolynomial<5>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+                           &rscale2);
+      break;
   }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
