@@ -16,5 +16,6 @@ void RegisterDemo(CLI::App& app, Runner* runner);
 void RegisterSmooth(CLI::App& app, Runner* runner);
 void RegisterFit(CLI::App& app, Runner* runner);
 void RegisterSynth(CLI::App& app, Runner* runner);
+void RegisterCalibrate(CLI::App& app, Runner* runner);
 
 }  // namespace kt::app

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   kt::app::RegisterSmooth(app, &runner);
   kt::app::RegisterFit(app, &runner);
   kt::app::RegisterSynth(app, &runner);
+  kt::app::RegisterCalibrate(app, &runner);
   kt::app::RegisterDemo(app, &runner);
 
   try {

@@ -3,12 +3,42 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/rotation.h"
 
+#include <ceres/autodiff_cost_function.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <unordered_set>
 
 namespace kt::calib::internal {
+
+namespace {
+
+template <int kCount>
+ceres::CostFunction* NewSizedCost(const Eigen::Vector2d& observed,
+                                  const Eigen::Vector3d& board_point, DistortionModel model,
+                                  double aspect) {
+  return new ceres::AutoDiffCostFunction<BoardCornerCost, 2, 4, 3, 6, 4, kCount>(
+      new BoardCornerCost(observed, board_point, model, kCount, aspect));
+}
+
+}  // namespace
+
+ceres::CostFunction* NewBoardCornerCost(const Eigen::Vector2d& observed,
+                                        const Eigen::Vector3d& board_point, DistortionModel model,
+                                        int count, double aspect) {
+  switch (count) {
+    case 4:
+      return NewSizedCost<4>(observed, board_point, model, aspect);
+    case 5:
+      return NewSizedCost<5>(observed, board_point, model, aspect);
+    case 8:
+      return NewSizedCost<8>(observed, board_point, model, aspect);
+    default:
+      throw Error::Internal("board corner cost: unsupported distortion count " +
+                            std::to_string(count));
+  }
+}
 
 Pose PoseFromArray(const double* p) {
   Pose pose;

@@ -5,6 +5,7 @@
 #include "kinetrace/calib/observations.h"
 #include "kinetrace/core/camera.h"
 
+#include <ceres/cost_function.h>
 #include <ceres/rotation.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -50,6 +51,17 @@ struct BoardCornerCost {
   int count;
   double aspect;
 };
+
+// The Ceres cost of one BoardCornerCost, with parameter blocks sized 4 (camera quaternion),
+// 3 (camera translation), 6 (board pose), 4 (intrinsics) and `count` (distortion: exactly the
+// model's coefficients, 4, 5 or 8). Sizing the distortion block to the active coefficients
+// instead of padding it to 8 and freezing the rest with a ceres::SubsetManifold keeps manifolds
+// off that block: Debian's prebuilt Ceres 2.1 covariance code performs a bad free under
+// AddressSanitizer with a SubsetManifold there. Throws kt::Error (kInternal) for another count.
+// The caller owns the returned cost (usually by handing it to ceres::Problem).
+ceres::CostFunction* NewBoardCornerCost(const Eigen::Vector2d& observed,
+                                        const Eigen::Vector3d& board_point, DistortionModel model,
+                                        int count, double aspect);
 
 // A rigid transform X_out = R·X_in + t.
 struct Pose {

@@ -320,9 +320,9 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
       const Camera& cam = intrinsics[ob.camera];
       for (std::size_t i = 0; i < ob.ids.size(); ++i) {
         if (!ob.inlier[i]) continue;
-        auto* cost = new ceres::AutoDiffCostFunction<internal::BoardCornerCost, 2, 4, 3, 6, 4, 8>(
-            new internal::BoardCornerCost(ob.pixels[i], ob.object[i], cam.model(),
-                                          static_cast<int>(cam.distortion().size()), 0.0));
+        ceres::CostFunction* cost =
+            internal::NewBoardCornerCost(ob.pixels[i], ob.object[i], cam.model(),
+                                         static_cast<int>(cam.distortion().size()), 0.0);
         ceres::LossFunction* loss = nullptr;
         if (robust && o.loss == ExtrinsicsOptions::Loss::kHuber) {
           loss = new ceres::HuberLoss(o.loss_scale_px);
@@ -344,13 +344,7 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
         problem->SetParameterBlockConstant(cam_q[c].data());
         problem->SetParameterBlockConstant(cam_t[c].data());
       }
-      const int count = static_cast<int>(intrinsics[c].distortion().size());
-      if (o.refine_intrinsics) {
-        std::vector<int> fixed;
-        for (int k = count; k < 8; ++k) fixed.push_back(k);
-        if (!fixed.empty())
-          problem->SetManifold(dist[c].data(), new ceres::SubsetManifold(8, fixed));
-      } else {
+      if (!o.refine_intrinsics) {
         problem->SetParameterBlockConstant(intr[c].data());
         problem->SetParameterBlockConstant(dist[c].data());
       }

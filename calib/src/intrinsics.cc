@@ -337,14 +337,13 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     problem->SetParameterBlockConstant(identity_q);
     problem->SetParameterBlockConstant(zero_t);
     problem->AddParameterBlock(intr, 4);
-    problem->AddParameterBlock(dist, 8);
+    problem->AddParameterBlock(dist, o.distortion_count);
     for (std::size_t v = 0; v < sel.size(); ++v) {
       if (!view_used[v]) continue;
       for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
         if (!inlier[v][i]) continue;
-        auto* cost = new ceres::AutoDiffCostFunction<internal::BoardCornerCost, 2, 4, 3, 6, 4, 8>(
-            new internal::BoardCornerCost(sel[v]->pixels[i], sel[v]->object[i], o.model,
-                                          o.distortion_count, aspect));
+        ceres::CostFunction* cost = internal::NewBoardCornerCost(
+            sel[v]->pixels[i], sel[v]->object[i], o.model, o.distortion_count, aspect);
         problem->AddResidualBlock(cost, nullptr, identity_q, zero_t, poses[v].data(), intr, dist);
       }
     }
@@ -355,9 +354,6 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
       fixed_intr.push_back(3);
     }
     if (!fixed_intr.empty()) problem->SetManifold(intr, new ceres::SubsetManifold(4, fixed_intr));
-    std::vector<int> fixed_dist;
-    for (int k = o.distortion_count; k < 8; ++k) fixed_dist.push_back(k);
-    if (!fixed_dist.empty()) problem->SetManifold(dist, new ceres::SubsetManifold(8, fixed_dist));
 
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_SCHUR;
@@ -505,7 +501,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
       result.stddev.cx = std::sqrt(sigma2 * ci[10]);
       result.stddev.cy = std::sqrt(sigma2 * ci[15]);
       for (int k = 0; k < o.distortion_count; ++k) {
-        result.stddev.distortion[k] = std::sqrt(sigma2 * cd[k * 8 + k]);
+        result.stddev.distortion[k] = std::sqrt(sigma2 * cd[k * o.distortion_count + k]);
       }
     } else {
       result.verdict.Fail("parameter covariance is rank-deficient (degenerate views)");

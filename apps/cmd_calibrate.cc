@@ -1,0 +1,147 @@
+// kinetrace calibrate (--session SESSION.toml | --board BOARD.toml --footage DIR_OR_FILE...)
+//   [--intrinsics-only] [--fix-intrinsics FILE] [--world-frame board:N|camera:K]
+//   [--out calibration.toml] [--report FILE.json] [--threads N] [--quiet]
+//
+// Thin: kt::calib::CalibrateSession / CalibrateFootage do the work; this writes the anipose TOML
+// (metres) and the JSON report, each atomically, and only after the calibration succeeded.
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/calibrate_footage.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/session.h"
+#include "progress.h"
+
+namespace kt::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CalibrateCli {
+  std::string session;
+  std::string board;
+  std::vector<std::string> footage;
+  bool intrinsics_only = false;
+  std::string fix_intrinsics;
+  std::string world_frame;
+  std::string out = "calibration.toml";
+  std::string report;
+  int threads = 0;
+  bool quiet = false;
+};
+
+// Camera names for --footage: each path's stem (file) or name (folder) when these are non-empty
+// and unique, else cam_0 … cam_N−1.
+std::vector<calib::CameraFootage> NameFootage(const std::vector<std::string>& paths) {
+  std::vector<calib::CameraFootage> footage;
+  std::set<std::string> names;
+  bool usable = true;
+  for (const std::string& p : paths) {
+    fs::path path(p);
+    while (!path.empty() && path.filename().empty()) path = path.parent_path();  // "dir/"
+    const std::string name =
+        fs::is_directory(path) ? path.filename().string() : path.stem().string();
+    usable = usable && !name.empty() && names.insert(name).second;
+    footage.push_back({name, p});
+  }
+  if (!usable) {
+    for (std::size_t i = 0; i < footage.size(); ++i) footage[i].name = "cam_" + std::to_string(i);
+  }
+  return footage;
+}
+
+std::string Fixed(double v, int decimals) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
+  return buf;
+}
+
+int RunCalibrate(const CalibrateCli& c) {
+  const bool by_session = !c.session.empty();
+  if (by_session == (!c.board.empty() || !c.footage.empty())) {
+    throw Error::Usage("calibrate: give either --session, or --board with --footage");
+  }
+  if (!by_session && (c.board.empty() || c.footage.empty())) {
+    throw Error::Usage("calibrate: --board and --footage go together");
+  }
+  if (c.threads < 0) throw Error::Usage("calibrate: --threads must be ≥ 0");
+
+  calib::CalibrateFootageOptions o;
+  o.intrinsics_only = c.intrinsics_only;
+  o.threads = c.threads;
+  if (!c.world_frame.empty()) o.world_frame = calib::ParseWorldFrame(c.world_frame);
+  if (!c.fix_intrinsics.empty()) o.fixed_intrinsics = ReadCalibrationToml(c.fix_intrinsics);
+  Progress progress("calibrate: detecting the board", c.quiet);
+  o.progress = [&progress](long done, long total) { progress.Update(done, total); };
+
+  const calib::FootageCalibrationResult r =
+      by_session
+          ? calib::CalibrateSession(ReadSessionToml(c.session), o)
+          : calib::CalibrateFootage(calib::ReadBoardToml(c.board), NameFootage(c.footage), o);
+  progress.Finish();
+
+  CalibrationMetadata meta;
+  meta.error_px = r.rms_px;
+  meta.adjusted = r.extrinsics.has_value();
+  WriteCalibrationToml(c.out, r.rig, LengthUnit::kMetre, &meta);
+  if (!c.report.empty()) calib::WriteCalibrationReport(c.report, r);
+
+  if (!c.quiet) {
+    for (const calib::CameraCalibrationReport& cam : r.cameras) {
+      std::cout << cam.name << ": " << cam.views << " views (board in " << cam.detections << " of "
+                << cam.frames << " frames), RMS " << Fixed(cam.rms_px, 3) << " px, f "
+                << Fixed(cam.focal_px.x(), 1) << " / " << Fixed(cam.focal_px.y(), 1) << " px, c "
+                << Fixed(cam.principal_px.x(), 1) << " / " << Fixed(cam.principal_px.y(), 1)
+                << " px" << (cam.intrinsics_fixed ? " (intrinsics fixed)" : "") << "\n";
+    }
+    std::cout << "overall RMS " << Fixed(r.rms_px, 3) << " px"
+              << (r.extrinsics ? ", world frame " + calib::ToString(r.world_frame) : "") << "\n";
+    if (r.verdict.ok) {
+      std::cout << "verdict: ok\n";
+    } else {
+      std::cout << "verdict: NOT OK\n";
+      for (const std::string& why : r.verdict.reasons) std::cout << "  - " << why << "\n";
+    }
+    std::cerr << "calibrate: detection " << Fixed(r.detection_seconds, 1) << " s, calibration "
+              << Fixed(r.calibration_seconds, 1) << " s; wrote " << c.out
+              << (c.report.empty() ? "" : " and " + c.report) << "\n";
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterCalibrate(CLI::App& app, Runner* runner) {
+  auto o = std::make_shared<CalibrateCli>();
+  CLI::App* cmd = app.add_subcommand(
+      "calibrate", "Calibrate cameras (intrinsics, extrinsics) from calibration-board footage");
+  cmd->add_option("--session", o->session,
+                  "session.toml (board, calibration footage and world frame from it)");
+  cmd->add_option("--board", o->board, "board description (board.toml)");
+  cmd->add_option("--footage", o->footage,
+                  "one video file or image folder per camera, in rig order (cameras are named "
+                  "after the file stems or folder names)");
+  cmd->add_flag("--intrinsics-only", o->intrinsics_only,
+                "calibrate intrinsics only (cameras keep identity poses)");
+  cmd->add_option("--fix-intrinsics", o->fix_intrinsics,
+                  "calibration TOML whose intrinsics are used as they are (cameras by name)");
+  cmd->add_option("--world-frame", o->world_frame,
+                  "board:N (board on the floor in calibration frame N, Y up) or camera:K "
+                  "(default: the session's, else camera:0)");
+  cmd->add_option("--out", o->out, "calibration TOML to write (anipose format, metres)");
+  cmd->add_option("--report", o->report, "JSON report to write");
+  cmd->add_option("--threads", o->threads,
+                  "worker threads (0 = all cores; results do not depend on it)");
+  cmd->add_flag("-q,--quiet", o->quiet, "no progress or summary output");
+  cmd->callback([o, runner] { *runner = [o] { return RunCalibrate(*o); }; });
+}
+
+}  // namespace kt::app

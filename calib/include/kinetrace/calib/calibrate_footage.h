@@ -1,0 +1,173 @@
+// Calibration footage → calibrated rig: the library entry point behind `kinetrace calibrate`
+// (and the calibration stage of `kinetrace run`).
+//
+// Pipeline:
+//  1. Detection: every camera's footage (a video file or a folder of numbered images, read with
+//     FrameReader) is decoded frame by frame and the board is detected in each frame
+//     (DetectBoard). `threads` workers share the work over cameras and frames; each camera's
+//     frames are decoded in order, and every detection is stored under its (camera, frame) slot,
+//     so the result does not depend on the thread count or on scheduling. Frame k of every
+//     camera is taken to show the board at the same instant (synchronized footage).
+//  2. Intrinsics per camera (CalibrateIntrinsics) from its views, unless fixed intrinsics are
+//     given; cameras run in parallel, each with one Ceres thread (deterministic).
+//  3. Extrinsics (CalibrateExtrinsics) over all cameras in the requested world frame, unless
+//     intrinsics_only. The bundle adjustment runs on one Ceres thread so that the output is
+//     bit-identical for every `threads` value.
+// Nothing is written by these functions; WriteCalibrationReport writes the JSON report.
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/extrinsics.h"
+#include "kinetrace/calib/intrinsics.h"
+#include "kinetrace/calib/observations.h"
+#include "kinetrace/core/rig.h"
+#include "kinetrace/core/session.h"
+
+namespace kt::calib {
+
+// The world frame of a calibration.
+struct WorldFrameSpec {
+  enum class Kind {
+    kCamera,  // "camera:K": camera K's frame (R = I, t = 0)
+    kBoard,   // "board:N": the board lying face up on the floor in calibration frame N; origin
+              // at the board origin, X = board x, Y up (= −board z), Z = board y
+              // (ExtrinsicsOptions::WorldFrame::kBoardFloorYUp)
+  };
+  Kind kind = Kind::kCamera;
+  int index = 0;  // camera index or frame index
+};
+
+// Parses "camera:K" or "board:N" (K, N non-negative decimal integers). Throws kt::Error (kUsage)
+// quoting the text otherwise.
+WorldFrameSpec ParseWorldFrame(std::string_view text);
+// "camera:K" / "board:N".
+std::string ToString(const WorldFrameSpec& spec);
+
+// One camera's calibration footage.
+struct CameraFootage {
+  std::string name;  // the camera's name in the resulting rig (non-empty, unique)
+  std::string path;  // video file or image folder
+};
+
+// DetectionOptions{} with apriltag_corner_subpix = true (see CalibrateFootageOptions::detection).
+inline DetectionOptions CalibrationDetectionDefaults() {
+  DetectionOptions o;
+  o.apriltag_corner_subpix = true;
+  return o;
+}
+
+struct CalibrateFootageOptions {
+  // Only calibrate intrinsics: the rig's cameras keep identity poses, no extrinsics are run.
+  bool intrinsics_only = false;
+  // When set, every camera's intrinsics (K, distortion, image size) are taken from the camera of
+  // the same name in this rig instead of being calibrated (its pose is ignored); the footage
+  // must have that image size.
+  std::optional<Rig> fixed_intrinsics;
+  // World frame; std::nullopt = "camera:0" (CalibrateSession: the session's world_frame).
+  std::optional<WorldFrameSpec> world_frame;
+  // Intrinsic calibration settings, among them the lens model (model, distortion_count) and the
+  // verdict thresholds. camera_name, camera and num_threads are set per camera.
+  IntrinsicsOptions intrinsics;
+  // Extrinsic calibration settings; world, reference_camera, world_frame and num_threads are
+  // set from world_frame (the reference camera is the world camera, else camera 0).
+  ExtrinsicsOptions extrinsics;
+  // Board detection settings; nthreads is forced to 1 (parallelism is over frames). The
+  // default differs from DetectionOptions' in one point: AprilGrid corners are refined with
+  // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
+  // straight-line fits along whole tag edges, which lens distortion bends. Measured on rendered
+  // `kinetrace synth` calibration footage (4 cameras 1280×720, k1 ≈ −0.18, blur σ 0.8 px, noise
+  // 2 DN) against the true projections: corner RMS 0.062 px, bias < 0.001 px, instead of
+  // 0.388 px with edge-line fits.
+  DetectionOptions detection = CalibrationDetectionDefaults();
+  // Worker threads for detection and per-camera intrinsics (≥ 1; 0 = hardware threads).
+  int threads = 1;
+  // Called as frames are processed: (frames done, frames expected over all cameras). Calls are
+  // serialized (under a lock) but may come from worker threads. The expected total comes from
+  // the containers' frame counts and may be approximate for videos; the last call has
+  // done == total.
+  std::function<void(long done, long total)> progress;
+};
+
+// One camera's outcome.
+struct CameraCalibrationReport {
+  std::string name;
+  std::string footage;  // the footage path
+  int width = 0, height = 0;
+  int frames = 0;      // frames read
+  int detections = 0;  // frames in which the board was found
+  bool intrinsics_fixed = false;
+  // The final figures: from the extrinsic bundle adjustment when it ran, else from the
+  // intrinsic calibration. rms_px: RMS reprojection error norm of the inlier corners;
+  // observations: inlier corners; views: frames used.
+  double rms_px = 0.0;
+  int observations = 0;
+  int views = 0;
+  // Intrinsic calibration figures (NaN / 0 when the intrinsics were fixed).
+  double intrinsics_rms_px = 0.0;
+  double coverage = 0.0;  // fraction of the sensor's coverage cells holding an inlier corner
+  Eigen::Vector2d focal_px = Eigen::Vector2d::Zero();  // fx, fy
+  Eigen::Vector2d focal_sd_px = Eigen::Vector2d::Zero();
+  Eigen::Vector2d principal_px = Eigen::Vector2d::Zero();  // cx, cy
+  Eigen::Vector2d principal_sd_px = Eigen::Vector2d::Zero();
+  // Extrinsic uncertainty (0 for the reference camera or without extrinsics).
+  double rotation_sd_deg = 0.0;
+  Eigen::Vector3d position_sd_mm = Eigen::Vector3d::Zero();
+  CalibrationVerdict verdict;  // this camera's intrinsic verdict
+};
+
+struct FootageCalibrationResult {
+  Rig rig;  // cameras named and ordered as the footage
+  std::vector<CameraCalibrationReport> cameras;
+  std::optional<ExtrinsicsResult> extrinsics;  // absent for intrinsics_only
+  WorldFrameSpec world_frame;
+  double rms_px = 0.0;  // overall RMS (extrinsics, else the corner-weighted intrinsic RMS)
+  // Overall verdict: every camera's reasons prefixed "<camera>: ", then the extrinsic reasons.
+  CalibrationVerdict verdict;
+  double detection_seconds = 0.0;    // wall-clock time of stage 1
+  double calibration_seconds = 0.0;  // wall-clock time of stages 2–3
+};
+
+// Calibrates a rig from per-camera footage of `board` (see the file comment). Throws kt::Error:
+// kUsage for invalid options (no camera, empty or duplicate names, threads < 0, a world camera
+// out of range); kIo / kBadInput (prefixed with the camera's name) when footage cannot be read
+// or its frames change size; kBadInput naming the camera(s) when the board is found in no
+// frame of any camera, when a camera never sees the board, when a camera's footage does not
+// match the size of its fixed intrinsics or is missing from them, and from the calibrations
+// (too few usable views, cameras not connected through shared board sightings).
+FootageCalibrationResult CalibrateFootage(const Board& board,
+                                          const std::vector<CameraFootage>& footage,
+                                          const CalibrateFootageOptions& options = {});
+
+// The same for a session: the board is session.board_file, each camera's footage its
+// `calibration` path (cameras in session order), and the world frame options.world_frame or
+// else the session's world_frame. Throws kt::Error (kBadInput naming the session file) when the
+// session has no board file, a camera has no calibration footage or the world frame is
+// malformed, plus everything CalibrateFootage throws.
+FootageCalibrationResult CalibrateSession(const Session& session,
+                                          const CalibrateFootageOptions& options = {});
+
+// The JSON report of a calibration, e.g.
+//   {"world_frame": "board:51", "rms_px": 0.05, "intrinsics_only": false,
+//    "cameras": [{"name": "cam_0", "footage": "...", "width": 1280, "height": 720,
+//                 "frames": 60, "detections": 41, "intrinsics_fixed": false,
+//                 "rms_px": 0.05, "observations": 3012, "views": 41,
+//                 "intrinsics_rms_px": 0.05, "coverage": 0.8,
+//                 "focal_px": [fx, fy], "focal_sd_px": [..], "principal_px": [cx, cy],
+//                 "principal_sd_px": [..], "rotation_sd_deg": 0.01, "position_sd_mm": [x, y, z],
+//                 "verdict": {"ok": true, "reasons": []}}, ...],
+//    "verdict": {"ok": true, "reasons": []}}
+// Pixels in px, lengths in mm, angles in degrees; non-finite numbers are written as null.
+// Deterministic (no timings). Written atomically (kt::Error kIo on failure).
+std::string SerializeCalibrationReport(const FootageCalibrationResult& result);
+void WriteCalibrationReport(const std::string& path, const FootageCalibrationResult& result);
+
+}  // namespace kt::calib

@@ -1,0 +1,548 @@
+#include "kinetrace/calib/calibrate_footage.h"
+
+#include <algorithm>
+#include <atomic>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <utility>
+
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+
+namespace kt::calib {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// The same error with "camera <name>: " in front of its message.
+Error NameCamera(const Error& e, const std::string& name) {
+  return Error(e.kind(), "camera " + name + ": " + e.message(), e.file(), e.byte_offset(),
+               e.line());
+}
+
+// Runs body(i) for i in [0, count) on up to `threads` threads. Each index runs exactly once; an
+// exception thrown for index i is stored in errors[i] (the others still run).
+void ParallelFor(int count, int threads, const std::function<void(int)>& body,
+                 std::vector<std::exception_ptr>* errors) {
+  errors->assign(count, nullptr);
+  std::atomic<int> next{0};
+  auto work = [&]() {
+    for (int i = next++; i < count; i = next++) {
+      try {
+        body(i);
+      } catch (...) {
+        (*errors)[i] = std::current_exception();
+      }
+    }
+  };
+  const int n = std::max(1, std::min(threads, count));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
+}
+
+// Rethrows the first stored error (lowest index), naming its camera when it is a kt::Error.
+void RethrowFirst(const std::vector<std::exception_ptr>& errors,
+                  const std::vector<CameraFootage>& footage) {
+  for (std::size_t i = 0; i < errors.size(); ++i) {
+    if (!errors[i]) continue;
+    try {
+      std::rethrow_exception(errors[i]);
+    } catch (const Error& e) {
+      if (e.message().rfind("camera " + footage[i].name, 0) == 0) throw;
+      throw NameCamera(e, footage[i].name);
+    }
+  }
+}
+
+struct Detection {
+  int camera = 0;
+  int frame = 0;
+  BoardObservation board;
+};
+
+// One camera's footage being read by the workers.
+struct CameraJob {
+  std::mutex mutex;
+  std::unique_ptr<FrameReader> reader;
+  std::atomic<bool> done{false};
+  int next_frame = 0;  // frames read so far (guarded by mutex)
+  std::exception_ptr error;
+};
+
+struct DetectionOutput {
+  std::vector<std::vector<ViewObservation>> views;  // per camera, ascending frame
+  std::vector<int> frames;                          // frames read per camera
+};
+
+DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& footage,
+                          std::vector<std::unique_ptr<CameraJob>>& jobs,
+                          const CalibrateFootageOptions& o, int threads) {
+  const int n = static_cast<int>(jobs.size());
+  DetectionOptions det = o.detection;
+  det.nthreads = 1;
+  long total = 0;
+  for (const auto& j : jobs) total += std::max(0, j->reader->frame_count());
+  std::atomic<long> done{0};
+  std::mutex progress_mutex;
+  std::atomic<unsigned> round_robin{0};
+
+  // Takes the next frame of some camera that still has frames; false when all are exhausted.
+  auto grab = [&](Frame* frame, int* camera, int* index) {
+    while (true) {
+      const int start = static_cast<int>(round_robin++ % static_cast<unsigned>(n));
+      bool any_left = false;
+      for (int pass = 0; pass < 2; ++pass) {
+        for (int k = 0; k < n; ++k) {
+          const int c = (start + k) % n;
+          CameraJob& j = *jobs[c];
+          if (j.done) continue;
+          any_left = true;
+          std::unique_lock<std::mutex> lock(j.mutex, std::defer_lock);
+          if (pass == 0) {
+            if (!lock.try_lock()) continue;
+          } else {
+            lock.lock();
+          }
+          if (j.done) continue;
+          try {
+            if (!j.reader->Next(frame)) {
+              j.done = true;
+              continue;
+            }
+          } catch (...) {
+            j.error = std::current_exception();
+            j.done = true;
+            continue;
+          }
+          *camera = c;
+          *index = j.next_frame++;
+          return true;
+        }
+        if (!any_left) return false;
+      }
+    }
+  };
+
+  std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
+  std::vector<std::exception_ptr> detect_errors(found.size());
+  auto work = [&](int w) {
+    Frame frame;
+    int camera = 0, index = 0;
+    try {
+      while (grab(&frame, &camera, &index)) {
+        std::optional<BoardObservation> ob = DetectBoard(board, frame, det);
+        if (ob) found[w].push_back({camera, index, std::move(*ob)});
+        const long d = ++done;
+        if (o.progress) {
+          std::lock_guard<std::mutex> lock(progress_mutex);
+          o.progress(d, std::max(total, d));
+        }
+      }
+    } catch (...) {
+      // DetectBoard throws only for an invalid board or options, the same for every frame.
+      detect_errors[w] = std::current_exception();
+      for (auto& j : jobs) j->done = true;
+    }
+  };
+  {
+    std::vector<std::thread> pool;
+    for (int w = 1; w < static_cast<int>(found.size()); ++w) pool.emplace_back(work, w);
+    work(0);
+    for (std::thread& t : pool) t.join();
+  }
+  for (const auto& e : detect_errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  {
+    std::vector<std::exception_ptr> errors;
+    for (const auto& j : jobs) errors.push_back(j->error);
+    RethrowFirst(errors, footage);
+  }
+  if (o.progress) o.progress(done, done);
+
+  DetectionOutput out;
+  out.views.resize(n);
+  for (int c = 0; c < n; ++c) out.frames.push_back(jobs[c]->next_frame);
+  std::vector<Detection*> all;
+  for (auto& list : found) {
+    for (Detection& d : list) all.push_back(&d);
+  }
+  std::sort(all.begin(), all.end(), [](const Detection* a, const Detection* b) {
+    return a->camera != b->camera ? a->camera < b->camera : a->frame < b->frame;
+  });
+  for (Detection* d : all) {
+    ViewObservation v;
+    v.camera = d->camera;
+    v.frame = d->frame;
+    v.corner_ids = std::move(d->board.corner_ids);
+    v.pixels = std::move(d->board.pixels);
+    v.image_width = jobs[d->camera]->reader->width();
+    v.image_height = jobs[d->camera]->reader->height();
+    out.views[d->camera].push_back(std::move(v));
+  }
+  return out;
+}
+
+std::string JoinNames(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "" : ", ") + n;
+  return s;
+}
+
+// --- JSON writing.
+
+std::string JsonNumber(double v) {
+  if (!std::isfinite(v)) return "null";
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
+  return std::string(buf, r.ptr);
+}
+
+std::string JsonString(std::string_view s) {
+  std::string out = "\"";
+  for (const char ch : s) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '"') {
+      out += "\\\"";
+    } else if (c == '\\') {
+      out += "\\\\";
+    } else if (c == '\n') {
+      out += "\\n";
+    } else if (c == '\t') {
+      out += "\\t";
+    } else if (c < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof(buf), "\\u%04x", c);
+      out += buf;
+    } else {
+      out += ch;
+    }
+  }
+  return out + "\"";
+}
+
+template <typename Vec>
+std::string JsonArray(const Vec& v) {
+  std::string s = "[";
+  for (int i = 0; i < static_cast<int>(v.size()); ++i) {
+    s += (i ? ", " : "") + JsonNumber(v[i]);
+  }
+  return s + "]";
+}
+
+std::string JsonVerdict(const CalibrationVerdict& v) {
+  std::string s = std::string("{\"ok\": ") + (v.ok ? "true" : "false") + ", \"reasons\": [";
+  for (std::size_t i = 0; i < v.reasons.size(); ++i) {
+    s += (i ? ", " : "") + JsonString(v.reasons[i]);
+  }
+  return s + "]}";
+}
+
+}  // namespace
+
+WorldFrameSpec ParseWorldFrame(std::string_view text) {
+  WorldFrameSpec spec;
+  std::string_view rest;
+  if (text.rfind("camera:", 0) == 0) {
+    spec.kind = WorldFrameSpec::Kind::kCamera;
+    rest = text.substr(7);
+  } else if (text.rfind("board:", 0) == 0) {
+    spec.kind = WorldFrameSpec::Kind::kBoard;
+    rest = text.substr(6);
+  } else {
+    throw Error::Usage("world frame '" + std::string(text) +
+                       "' must be board:<frame> or camera:<index>, e.g. board:0 or camera:0");
+  }
+  int value = -1;
+  const auto r = std::from_chars(rest.data(), rest.data() + rest.size(), value);
+  if (rest.empty() || r.ec != std::errc() || r.ptr != rest.data() + rest.size() || value < 0) {
+    throw Error::Usage("world frame '" + std::string(text) +
+                       "': the index must be a non-negative integer");
+  }
+  spec.index = value;
+  return spec;
+}
+
+std::string ToString(const WorldFrameSpec& spec) {
+  return std::string(spec.kind == WorldFrameSpec::Kind::kCamera ? "camera:" : "board:") +
+         std::to_string(spec.index);
+}
+
+FootageCalibrationResult CalibrateFootage(const Board& board,
+                                          const std::vector<CameraFootage>& footage,
+                                          const CalibrateFootageOptions& options) {
+  const CalibrateFootageOptions& o = options;
+  const auto t0 = Clock::now();
+  const int n = static_cast<int>(footage.size());
+  if (n == 0) throw Error::Usage("calibration: no camera footage given");
+  {
+    std::set<std::string> names;
+    for (const CameraFootage& f : footage) {
+      if (f.name.empty()) throw Error::Usage("calibration: a camera has an empty name");
+      if (!names.insert(f.name).second) {
+        throw Error::Usage("calibration: camera name '" + f.name + "' given twice");
+      }
+    }
+  }
+  if (o.threads < 0) throw Error::Usage("calibration: threads must be ≥ 0");
+  if (o.intrinsics_only && o.fixed_intrinsics) {
+    throw Error::Usage("calibration: intrinsics only with fixed intrinsics leaves nothing to do");
+  }
+  const int threads = o.threads > 0
+                          ? o.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  FootageCalibrationResult result;
+  result.world_frame = o.world_frame.value_or(WorldFrameSpec{});
+  if (!o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kCamera &&
+      result.world_frame.index >= n) {
+    throw Error::Usage("world frame " + ToString(result.world_frame) + ": there are only " +
+                       std::to_string(n) + " cameras");
+  }
+  board.Validate();
+
+  // Open the footage and check it against the fixed intrinsics before any decoding.
+  std::vector<std::unique_ptr<CameraJob>> jobs;
+  std::vector<Camera> fixed(n);
+  for (int c = 0; c < n; ++c) {
+    auto job = std::make_unique<CameraJob>();
+    try {
+      job->reader = std::make_unique<FrameReader>(footage[c].path);
+    } catch (const Error& e) {
+      throw NameCamera(e, footage[c].name);
+    }
+    const int w = job->reader->width(), h = job->reader->height();
+    if (o.fixed_intrinsics) {
+      const auto index = o.fixed_intrinsics->IndexOf(footage[c].name);
+      if (!index) {
+        throw Error::BadInput(
+            {}, "camera " + footage[c].name + ": not in the fixed intrinsics (cameras there: " +
+                    [&] {
+                      std::vector<std::string> names;
+                      for (const Camera& cam : o.fixed_intrinsics->cameras()) {
+                        names.push_back(cam.name());
+                      }
+                      return JoinNames(names);
+                    }() +
+                    ")");
+      }
+      Camera cam = o.fixed_intrinsics->camera(*index);
+      if (cam.width() == 0 && cam.height() == 0) cam.set_image_size(w, h);
+      if (cam.width() != w || cam.height() != h) {
+        throw Error::BadInput(
+            {}, "camera " + footage[c].name + ": its footage is " + std::to_string(w) + "×" +
+                    std::to_string(h) + " px but the fixed intrinsics are for " +
+                    std::to_string(cam.width()) + "×" + std::to_string(cam.height()) + " px");
+      }
+      cam.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+      fixed[c] = std::move(cam);
+    }
+    jobs.push_back(std::move(job));
+  }
+
+  // 1. Detection.
+  DetectionOutput det = DetectAll(board, footage, jobs, o, threads);
+  result.detection_seconds = SecondsSince(t0);
+  const auto t1 = Clock::now();
+  {
+    std::vector<std::string> blind;
+    for (int c = 0; c < n; ++c) {
+      if (det.views[c].empty()) blind.push_back(footage[c].name);
+    }
+    if (static_cast<int>(blind.size()) == n) {
+      throw Error::BadInput({}, "no board found: the " + std::string(ToString(board.type)) +
+                                    " board was not detected in any frame of any camera (" +
+                                    JoinNames(blind) + ")");
+    }
+    if (!blind.empty()) {
+      throw Error::BadInput({}, std::string(blind.size() == 1 ? "camera " : "cameras ") +
+                                    JoinNames(blind) +
+                                    ": the board was never detected in the calibration footage");
+    }
+  }
+
+  result.cameras.resize(n);
+  for (int c = 0; c < n; ++c) {
+    CameraCalibrationReport& rep = result.cameras[c];
+    rep.name = footage[c].name;
+    rep.footage = footage[c].path;
+    rep.width = jobs[c]->reader->width();
+    rep.height = jobs[c]->reader->height();
+    rep.frames = det.frames[c];
+    rep.detections = static_cast<int>(det.views[c].size());
+    rep.intrinsics_fixed = o.fixed_intrinsics.has_value();
+  }
+
+  // 2. Intrinsics.
+  std::vector<Camera> cameras(n);
+  if (o.fixed_intrinsics) {
+    cameras = fixed;
+    for (int c = 0; c < n; ++c) {
+      CameraCalibrationReport& rep = result.cameras[c];
+      rep.intrinsics_rms_px = rep.coverage = std::numeric_limits<double>::quiet_NaN();
+      rep.focal_px = {cameras[c].fx(), cameras[c].fy()};
+      rep.principal_px = {cameras[c].cx(), cameras[c].cy()};
+    }
+  } else {
+    std::vector<IntrinsicsResult> intr(n);
+    std::vector<std::exception_ptr> errors;
+    ParallelFor(
+        n, threads,
+        [&](int c) {
+          IntrinsicsOptions io = o.intrinsics;
+          io.camera_name = footage[c].name;
+          io.camera = c;
+          io.num_threads = 1;
+          intr[c] = CalibrateIntrinsics(board, result.cameras[c].width, result.cameras[c].height,
+                                        det.views[c], io);
+        },
+        &errors);
+    RethrowFirst(errors, footage);
+    for (int c = 0; c < n; ++c) {
+      CameraCalibrationReport& rep = result.cameras[c];
+      const IntrinsicsResult& r = intr[c];
+      cameras[c] = r.camera;
+      rep.rms_px = rep.intrinsics_rms_px = r.rms_px;
+      rep.observations = r.corners_used;
+      rep.views = r.views_used;
+      rep.coverage = r.coverage;
+      rep.focal_px = {r.camera.fx(), r.camera.fy()};
+      rep.focal_sd_px = {r.stddev.fx, r.stddev.fy};
+      rep.principal_px = {r.camera.cx(), r.camera.cy()};
+      rep.principal_sd_px = {r.stddev.cx, r.stddev.cy};
+      rep.verdict = r.verdict;
+      for (const std::string& why : r.verdict.reasons) result.verdict.Fail(rep.name + ": " + why);
+    }
+  }
+
+  // 3. Extrinsics.
+  if (o.intrinsics_only) {
+    double ss = 0.0;
+    long count = 0;
+    for (const CameraCalibrationReport& rep : result.cameras) {
+      ss += rep.rms_px * rep.rms_px * rep.observations;
+      count += rep.observations;
+    }
+    result.rms_px = count > 0 ? std::sqrt(ss / static_cast<double>(count)) : 0.0;
+    result.rig = Rig(cameras);
+  } else {
+    std::vector<ViewObservation> all;
+    for (int c = 0; c < n; ++c) {
+      all.insert(all.end(), det.views[c].begin(), det.views[c].end());
+    }
+    ExtrinsicsOptions eo = o.extrinsics;
+    eo.num_threads = 1;
+    if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
+      eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
+      eo.reference_camera = result.world_frame.index;
+    } else {
+      eo.world = ExtrinsicsOptions::WorldFrame::kBoardFloorYUp;
+      eo.reference_camera = 0;
+      eo.world_frame = result.world_frame.index;
+      const bool seen = std::any_of(all.begin(), all.end(), [&](const ViewObservation& v) {
+        return v.frame == result.world_frame.index;
+      });
+      if (!seen) {
+        throw Error::BadInput({}, "world frame " + ToString(result.world_frame) +
+                                      ": no camera detected the board in calibration frame " +
+                                      std::to_string(result.world_frame.index) +
+                                      " (choose a frame in which the board is seen, or camera:0)");
+      }
+    }
+    ExtrinsicsResult ext = CalibrateExtrinsics(board, cameras, all, eo);
+    for (int c = 0; c < n; ++c) {
+      CameraCalibrationReport& rep = result.cameras[c];
+      const ExtrinsicsCameraReport& e = ext.cameras[c];
+      rep.rms_px = e.rms_px;
+      rep.observations = e.observations;
+      rep.views = e.views;
+      rep.rotation_sd_deg = e.rotation_stddev_deg;
+      rep.position_sd_mm = e.position_stddev_mm;
+    }
+    for (const std::string& why : ext.verdict.reasons) result.verdict.Fail(why);
+    result.rms_px = ext.rms_px;
+    result.rig = ext.rig;
+    result.extrinsics = std::move(ext);
+  }
+  result.calibration_seconds = SecondsSince(t1);
+  return result;
+}
+
+FootageCalibrationResult CalibrateSession(const Session& session,
+                                          const CalibrateFootageOptions& options) {
+  if (session.board_file.empty()) {
+    throw Error::BadInput(session.path,
+                          "no calibration board: add board = \"board.toml\" to [calibration]");
+  }
+  std::vector<CameraFootage> footage;
+  for (const SessionCamera& cam : session.cameras) {
+    if (cam.calibration.empty()) {
+      throw Error::BadInput(session.path,
+                            "camera " + cam.name + " has no calibration footage (calibration = …)");
+    }
+    footage.push_back({cam.name, cam.calibration});
+  }
+  CalibrateFootageOptions o = options;
+  if (!o.world_frame) {
+    try {
+      o.world_frame = ParseWorldFrame(session.world_frame);
+    } catch (const Error& e) {
+      throw Error::BadInput(session.path, e.message());
+    }
+  }
+  const Board board = ReadBoardToml(session.board_file);
+  return CalibrateFootage(board, footage, o);
+}
+
+std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
+  std::string s = "{\n";
+  s += "  \"world_frame\": " + JsonString(ToString(r.world_frame)) + ",\n";
+  s += std::string("  \"intrinsics_only\": ") + (r.extrinsics ? "false" : "true") + ",\n";
+  s += "  \"rms_px\": " + JsonNumber(r.rms_px) + ",\n";
+  s += "  \"cameras\": [";
+  for (std::size_t i = 0; i < r.cameras.size(); ++i) {
+    const CameraCalibrationReport& c = r.cameras[i];
+    s += i ? ",\n    {" : "\n    {";
+    s += "\"name\": " + JsonString(c.name) + ", \"footage\": " + JsonString(c.footage);
+    s += ", \"width\": " + std::to_string(c.width) + ", \"height\": " + std::to_string(c.height);
+    s += ", \"frames\": " + std::to_string(c.frames) +
+         ", \"detections\": " + std::to_string(c.detections);
+    s += std::string(", \"intrinsics_fixed\": ") + (c.intrinsics_fixed ? "true" : "false");
+    s += ",\n     \"rms_px\": " + JsonNumber(c.rms_px) +
+         ", \"observations\": " + std::to_string(c.observations) +
+         ", \"views\": " + std::to_string(c.views);
+    s += ", \"intrinsics_rms_px\": " + JsonNumber(c.intrinsics_rms_px) +
+         ", \"coverage\": " + JsonNumber(c.coverage);
+    s += ",\n     \"focal_px\": " + JsonArray(c.focal_px) +
+         ", \"focal_sd_px\": " + JsonArray(c.focal_sd_px);
+    s += ", \"principal_px\": " + JsonArray(c.principal_px) +
+         ", \"principal_sd_px\": " + JsonArray(c.principal_sd_px);
+    s += ",\n     \"rotation_sd_deg\": " + JsonNumber(c.rotation_sd_deg) +
+         ", \"position_sd_mm\": " + JsonArray(c.position_sd_mm);
+    s += ",\n     \"verdict\": " + JsonVerdict(c.verdict) + "}";
+  }
+  s += "\n  ],\n";
+  s += "  \"verdict\": " + JsonVerdict(r.verdict) + "\n}\n";
+  return s;
+}
+
+void WriteCalibrationReport(const std::string& path, const FootageCalibrationResult& result) {
+  WriteFileAtomically(path, SerializeCalibrationReport(result));
+}
+
+}  // namespace kt::calib

@@ -1,0 +1,257 @@
+// End-to-end tests of `kinetrace calibrate`: rendered synthetic calibration footage of a 4-camera
+// rig (`kinetrace synth`) calibrated and compared with the synthetic ground truth, the JSON
+// report, thread-count independence, and bad input.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cli_support.h"
+#include "kinetrace/calib/footage.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/session.h"
+#include "test_support.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using kt::testing::Quote;
+using kt::testing::RunKinetrace;
+using kt::testing::TempDir;
+
+constexpr double kPi = 3.14159265358979323846;
+
+double AngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  const double c = std::clamp(((a * b.transpose()).trace() - 1.0) / 2.0, -1.0, 1.0);
+  return std::acos(c) * 180.0 / kPi;
+}
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// One rendered session and its calibration (threads 2), shared by the tests of this suite.
+class CalibrateCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = std::make_unique<TempDir>();
+    session_ = dir_->file("s");
+    auto t0 = std::chrono::steady_clock::now();
+    const auto synth = RunKinetrace("synth --out " + Quote(session_) +
+                                    " --cameras 4 --seconds 0.05 --calibration-seconds 12 "
+                                    "--no-bodies --threads 2 --quiet");
+    ASSERT_EQ(synth.exit_code, 0) << synth.all;
+    synth_seconds_ = Seconds(t0);
+    t0 = std::chrono::steady_clock::now();
+    calibrated_ = RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
+                               " --world-frame camera:0 --out " + Quote(dir_->file("cal2.toml")) +
+                               " --report " + Quote(dir_->file("report2.json")) + " --threads 2");
+    calibrate_seconds_ = Seconds(t0);
+    std::printf("[calibrate cli] synth %.1f s, calibrate (2 threads) %.1f s\n%s", synth_seconds_,
+                calibrate_seconds_, calibrated_.out.c_str());
+  }
+  static void TearDownTestSuite() { dir_.reset(); }
+
+  static std::unique_ptr<TempDir> dir_;
+  static std::string session_;
+  static kt::testing::RunResult calibrated_;
+  static double synth_seconds_, calibrate_seconds_;
+};
+
+std::unique_ptr<TempDir> CalibrateCli::dir_;
+std::string CalibrateCli::session_;
+kt::testing::RunResult CalibrateCli::calibrated_;
+double CalibrateCli::synth_seconds_ = 0.0;
+double CalibrateCli::calibrate_seconds_ = 0.0;
+
+TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
+  ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.all;
+  const kt::Rig truth = kt::ReadCalibrationToml(session_ + "/calibration_true.toml");
+  const kt::Rig rig = kt::ReadCalibrationToml(dir_->file("cal2.toml"));
+  ASSERT_EQ(rig.size(), 4u);
+  // World frame camera:0 (the session's "board:N" floor frame is not used: in the rendered
+  // floor frames the board is too oblique and small for the AprilGrid detector). Truth expressed
+  // in camera 0's frame: R_c·R_0ᵀ and R_0·(C_c − C_0).
+  const kt::Camera& t0 = truth.camera(0);
+  for (std::size_t c = 0; c < rig.size(); ++c) {
+    const kt::Camera& t = truth.camera(c);
+    const kt::Camera& e = rig.camera(t.name());  // same names as the session
+    EXPECT_EQ(e.width(), t.width());
+    EXPECT_EQ(e.height(), t.height());
+    const double fx_err = std::abs(e.fx() / t.fx() - 1.0);
+    const double fy_err = std::abs(e.fy() / t.fy() - 1.0);
+    const double c_err = std::hypot(e.cx() - t.cx(), e.cy() - t.cy());
+    const double rot = AngleDeg(e.rotation(), t.rotation() * t0.rotation().transpose());
+    const Eigen::Vector3d centre_true = t0.rotation() * (t.Centre() - t0.Centre());
+    const double pos_mm = 1000.0 * (e.Centre() - centre_true).norm();
+    std::printf(
+        "[calibrate cli] %s: fx %.3f (true %.3f, %+.4f %%), fy %+.4f %%, principal point error "
+        "%.3f px, rotation error %.4f°, centre error %.3f mm (%.2f m from camera 0)\n",
+        t.name().c_str(), e.fx(), t.fx(), 100.0 * (e.fx() / t.fx() - 1.0),
+        100.0 * (e.fy() / t.fy() - 1.0), c_err, rot, pos_mm, centre_true.norm());
+    EXPECT_LT(fx_err, 1e-3) << t.name();
+    EXPECT_LT(fy_err, 1e-3) << t.name();
+    EXPECT_LT(c_err, 1.0) << t.name();
+    EXPECT_LT(rot, 0.05) << t.name();
+    EXPECT_LT(pos_mm, 1.0) << t.name();
+  }
+  kt::CalibrationMetadata meta;
+  kt::ReadCalibrationToml(dir_->file("cal2.toml"), std::nullopt, &meta);
+  ASSERT_TRUE(meta.error_px.has_value());
+  // Rendered with blur σ 0.8 px and noise σ 2 DN: refined AprilGrid corners are good to
+  // ≈ 0.05 px per axis (tests/calib/detection_test.cc), so the RMS residual norm is well below
+  // 0.2 px yet clearly not zero.
+  EXPECT_GT(*meta.error_px, 0.01);
+  EXPECT_LT(*meta.error_px, 0.2);
+}
+
+TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
+  ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.all;
+  std::ifstream in(dir_->file("report2.json"));
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const kt::Session session = kt::ReadSessionToml(session_ + "/session.toml");
+  EXPECT_EQ(j["world_frame"], "camera:0");
+  EXPECT_EQ(j["intrinsics_only"], false);
+  // The verdict is consistent (ok ⇔ no reasons) and every camera reason names its camera. (The
+  // synthetic board path covers only ≈ 25–36 % of each sensor, which the verdict reports as
+  // poor coverage.)
+  ASSERT_TRUE(j["verdict"]["ok"].is_boolean());
+  ASSERT_TRUE(j["verdict"]["reasons"].is_array());
+  EXPECT_EQ(j["verdict"]["ok"].get<bool>(), j["verdict"]["reasons"].empty());
+  for (const auto& why : j["verdict"]["reasons"]) {
+    EXPECT_EQ(why.get<std::string>().rfind("cam_", 0), 0u) << why;
+  }
+  ASSERT_EQ(j["cameras"].size(), 4u);
+  const kt::Rig truth = kt::ReadCalibrationToml(session_ + "/calibration_true.toml");
+  for (std::size_t c = 0; c < 4; ++c) {
+    const nlohmann::json& cam = j["cameras"][c];
+    EXPECT_EQ(cam["name"], session.cameras[c].name);
+    for (const char* key : {"rms_px", "observations", "views", "focal_px", "focal_sd_px",
+                            "principal_px", "principal_sd_px", "verdict"}) {
+      EXPECT_TRUE(cam.contains(key)) << key;
+    }
+    EXPECT_GT(cam["rms_px"].get<double>(), 0.0);
+    EXPECT_LT(cam["rms_px"].get<double>(), 0.2);
+    EXPECT_GE(cam["views"].get<int>(), 6);
+    EXPECT_GT(cam["observations"].get<int>(), 8 * cam["views"].get<int>());
+    EXPECT_LE(cam["views"].get<int>(), cam["detections"].get<int>());
+    // The focal length agrees with the truth within a few of its standard deviations (plus
+    // 0.05 % for the detector's residual bias).
+    const kt::Camera& t = truth.camera(cam["name"].get<std::string>());
+    const double fx = cam["focal_px"][0], fx_sd = cam["focal_sd_px"][0];
+    EXPECT_GT(fx_sd, 0.0);
+    EXPECT_LT(fx_sd, 1.0);
+    EXPECT_LT(std::abs(fx - t.fx()), 5.0 * fx_sd + 5e-4 * t.fx()) << t.name();
+    EXPECT_GT(cam["principal_sd_px"][1].get<double>(), 0.0);
+    EXPECT_EQ(cam["verdict"]["ok"].get<bool>(), cam["verdict"]["reasons"].empty());
+    for (const auto& why : cam["verdict"]["reasons"]) {
+      const std::string prefixed = cam["name"].get<std::string>() + ": " + why.get<std::string>();
+      EXPECT_NE(std::find(j["verdict"]["reasons"].begin(), j["verdict"]["reasons"].end(), prefixed),
+                j["verdict"]["reasons"].end())
+          << prefixed;
+    }
+  }
+}
+
+TEST_F(CalibrateCli, OneOrTwoThreadsGiveIdenticalFiles) {
+  // Two of the cameras (to keep the test short), calibrated with 1 and with 2 threads.
+  const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  const std::string args = "calibrate --board " + Quote(session_ + "/board.toml") + " --footage " +
+                           Quote(s.cameras[0].calibration) + " " + Quote(s.cameras[1].calibration) +
+                           " --quiet";
+  for (const char* threads : {"1", "2"}) {
+    const auto r =
+        RunKinetrace(args + " --threads " + threads + " --out " +
+                     Quote(dir_->file(std::string("pair") + threads + ".toml")) + " --report " +
+                     Quote(dir_->file(std::string("pair") + threads + ".json")));
+    ASSERT_EQ(r.exit_code, 0) << r.all;
+  }
+  const std::string toml = kt::ReadFileToString(dir_->file("pair1.toml"));
+  EXPECT_EQ(toml, kt::ReadFileToString(dir_->file("pair2.toml")));
+  EXPECT_EQ(kt::ReadFileToString(dir_->file("pair1.json")),
+            kt::ReadFileToString(dir_->file("pair2.json")));
+  // Cameras named after the footage files; the pose of cam_1 is a real calibration.
+  const kt::Rig pair = kt::ReadCalibrationToml(dir_->file("pair1.toml"));
+  ASSERT_EQ(pair.size(), 2u);
+  EXPECT_EQ(pair.camera(0).name(), "cam_0");
+  EXPECT_EQ(pair.camera(1).name(), "cam_1");
+  EXPECT_GT(pair.camera(1).Centre().norm(), 1.0);
+}
+
+// A folder of `frames` uniform grey PNG images (no board) of size w × h.
+void WriteBlankFolder(const std::string& path, int w, int h, int frames) {
+  kt::calib::FrameWriter writer(path, kt::calib::FootageFormat::kPng, w, h, 5.0);
+  std::vector<std::uint8_t> pixels(static_cast<std::size_t>(w) * h, 150);
+  for (int f = 0; f < frames; ++f) writer.Write(pixels.data(), w, h);
+  writer.Close();
+}
+
+void ExpectFailure(const kt::testing::RunResult& r, const std::string& needle,
+                   const std::string& out) {
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  EXPECT_NE(r.all.find(needle), std::string::npos) << r.all;
+  EXPECT_FALSE(fs::exists(out)) << out;
+}
+
+TEST_F(CalibrateCli, BadInputNamesTheCamera) {
+  TempDir tmp;
+  const std::string board = Quote(session_ + "/board.toml");
+  const std::string out = tmp.file("out.toml");
+  const std::string tail = " --out " + Quote(out) + " --report " + Quote(tmp.file("r.json"));
+
+  // No board anywhere.
+  WriteBlankFolder(tmp.file("blank"), 320, 240, 3);
+  ExpectFailure(
+      RunKinetrace("calibrate --board " + board + " --footage " + Quote(tmp.file("blank")) + tail),
+      "no board found", out);
+
+  // One camera never sees the board (the other is fine).
+  const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  ExpectFailure(
+      RunKinetrace("calibrate --board " + board + " --footage " + Quote(s.cameras[0].calibration) +
+                   " " + Quote(s.cameras[1].calibration) + " " + Quote(s.cameras[2].calibration) +
+                   " " + Quote(tmp.file("blank")) + tail),
+      "camera blank: the board was never detected", out);
+
+  // Image sizes changing within one camera's footage.
+  WriteBlankFolder(tmp.file("mixed"), 320, 240, 1);
+  WriteBlankFolder(tmp.file("other"), 160, 120, 2);
+  fs::rename(tmp.file("other") + "/000001.png", tmp.file("mixed") + "/000001.png");
+  ASSERT_EQ(std::distance(fs::directory_iterator(tmp.file("mixed")), fs::directory_iterator()), 2);
+  ExpectFailure(
+      RunKinetrace("calibrate --board " + board + " --footage " + Quote(s.cameras[0].calibration) +
+                   " " + Quote(tmp.file("mixed")) + tail),
+      "camera mixed:", out);
+
+  // Footage that does not match the size of the fixed intrinsics.
+  fs::create_directories(tmp.file("small"));
+  WriteBlankFolder(tmp.file("small/cam_0"), 320, 240, 2);
+  const auto r =
+      RunKinetrace("calibrate --board " + board + " --footage " + Quote(tmp.file("small/cam_0")) +
+                   " --fix-intrinsics " + Quote(session_ + "/calibration_true.toml") + tail);
+  ExpectFailure(r, "camera cam_0: its footage is 320×240 px but the fixed intrinsics are for", out);
+  EXPECT_FALSE(fs::exists(tmp.file("r.json")));
+
+  // Usage errors: both input modes, or neither.
+  EXPECT_EQ(RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") + " --board " +
+                         board + tail)
+                .exit_code,
+            2);
+  EXPECT_EQ(RunKinetrace("calibrate" + tail).exit_code, 2);
+  EXPECT_EQ(RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
+                         " --world-frame floor" + tail)
+                .exit_code,
+            2);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace

@@ -1,0 +1,133 @@
+// Unit tests of the footage-calibration entry point's small pieces: world-frame specs, option
+// and session validation, the JSON report text. (The rendered end-to-end runs are in
+// tests/apps/calibrate_cli_test.cc.)
+#include "kinetrace/calib/calibrate_footage.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "kinetrace/core/error.h"
+
+namespace kt::calib {
+namespace {
+
+TEST(ParseWorldFrame, AcceptsBoardAndCameraSpecs) {
+  const WorldFrameSpec b = ParseWorldFrame("board:51");
+  EXPECT_EQ(b.kind, WorldFrameSpec::Kind::kBoard);
+  EXPECT_EQ(b.index, 51);
+  const WorldFrameSpec c = ParseWorldFrame("camera:0");
+  EXPECT_EQ(c.kind, WorldFrameSpec::Kind::kCamera);
+  EXPECT_EQ(c.index, 0);
+  EXPECT_EQ(ToString(b), "board:51");
+  EXPECT_EQ(ToString(ParseWorldFrame("camera:3")), "camera:3");
+}
+
+TEST(ParseWorldFrame, RejectsMalformedSpecs) {
+  for (const char* bad : {"", "board", "board:", "board:-1", "board:1x", "camera:+1", "floor:0",
+                          "Board:0", "camera: 1", "board:99999999999999999999"}) {
+    try {
+      ParseWorldFrame(bad);
+      ADD_FAILURE() << "accepted '" << bad << "'";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kUsage) << bad;
+      EXPECT_NE(std::string(e.what()).find("world frame"), std::string::npos) << e.what();
+    }
+  }
+}
+
+Error::Kind KindOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.kind();
+  }
+  return Error::Kind::kInternal;  // nothing thrown: never the expected kind below
+}
+
+TEST(CalibrateFootage, RejectsInvalidOptionsBeforeReading) {
+  const Board board;
+  // Paths that do not exist: the option checks come first.
+  const std::vector<CameraFootage> two = {{"a", "/nonexistent/a.mkv"}, {"b", "/nonexistent/b"}};
+  EXPECT_EQ(KindOf([&] { CalibrateFootage(board, {}); }), Error::Kind::kUsage);
+  EXPECT_EQ(KindOf([&] {
+              CalibrateFootage(board, {{"a", "x"}, {"a", "y"}});
+            }),
+            Error::Kind::kUsage);
+  EXPECT_EQ(KindOf([&] { CalibrateFootage(board, {{"", "x"}}); }), Error::Kind::kUsage);
+  CalibrateFootageOptions o;
+  o.world_frame = WorldFrameSpec{WorldFrameSpec::Kind::kCamera, 2};
+  EXPECT_EQ(KindOf([&] { CalibrateFootage(board, two, o); }), Error::Kind::kUsage);
+  o = {};
+  o.threads = -1;
+  EXPECT_EQ(KindOf([&] { CalibrateFootage(board, two, o); }), Error::Kind::kUsage);
+  // Valid options: now the missing footage is reported, naming the camera.
+  try {
+    CalibrateFootage(board, two);
+    ADD_FAILURE() << "missing footage accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.message()).rfind("camera a: ", 0), 0u) << e.what();
+  }
+}
+
+TEST(CalibrateSession, NeedsABoardAndFootagePerCamera) {
+  Session s;
+  s.path = "/tmp/x/session.toml";
+  s.cameras.push_back({"cam_0", "", "/tmp/x/cal0.mkv", 0, 0.0});
+  try {
+    CalibrateSession(s);
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+    EXPECT_EQ(e.file(), s.path);
+    EXPECT_NE(e.message().find("board"), std::string::npos) << e.what();
+  }
+  s.board_file = "/tmp/x/board.toml";
+  s.cameras.push_back({"cam_1", "", "", 0, 0.0});
+  try {
+    CalibrateSession(s);
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+    EXPECT_NE(e.message().find("camera cam_1 has no calibration footage"), std::string::npos)
+        << e.what();
+  }
+  s.cameras.pop_back();
+  s.world_frame = "floor";
+  try {
+    CalibrateSession(s);
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+    EXPECT_EQ(e.file(), s.path);
+  }
+}
+
+TEST(CalibrationReport, WritesNullForNonFiniteAndEscapesStrings) {
+  FootageCalibrationResult r;
+  r.world_frame = ParseWorldFrame("board:7");
+  r.rms_px = 0.125;
+  CameraCalibrationReport cam;
+  cam.name = "cam \"0\"\\";
+  cam.intrinsics_rms_px = std::numeric_limits<double>::quiet_NaN();
+  cam.focal_px = {1000.5, 1001.25};
+  cam.verdict.Fail("too few views: 3 < 6");
+  r.cameras.push_back(cam);
+  r.verdict.Fail("cam: too few views: 3 < 6");
+  const std::string json = SerializeCalibrationReport(r);
+  EXPECT_NE(json.find("\"world_frame\": \"board:7\""), std::string::npos) << json;
+  EXPECT_NE(json.find("\"intrinsics_only\": true"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"rms_px\": 0.125"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"name\": \"cam \\\"0\\\"\\\\\""), std::string::npos) << json;
+  EXPECT_NE(json.find("\"intrinsics_rms_px\": null"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"focal_px\": [1000.5, 1001.25]"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"verdict\": {\"ok\": false, \"reasons\": [\"too few views: 3 < 6\"]}"),
+            std::string::npos)
+      << json;
+  EXPECT_EQ(json.find("nan"), std::string::npos) << json;
+}
+
+}  // namespace
+}  // namespace kt::calib
