@@ -447,6 +447,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     }
     ExtrinsicsOptions eo = o.extrinsics;
     eo.num_threads = 1;
+    if (o.fixed_intrinsics) eo.refine_intrinsics = false;
     if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
       eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
       eo.reference_camera = result.world_frame.index;
@@ -473,6 +474,11 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
       rep.views = e.views;
       rep.rotation_sd_deg = e.rotation_stddev_deg;
       rep.position_sd_mm = e.position_stddev_mm;
+      // Intrinsics refined by the bundle adjustment: report the final values (the standard
+      // deviations stay those of the single-camera calibration).
+      const Camera& final_cam = ext.rig.camera(c);
+      rep.focal_px = {final_cam.fx(), final_cam.fy()};
+      rep.principal_px = {final_cam.cx(), final_cam.cy()};
     }
     for (const std::string& why : ext.verdict.reasons) result.verdict.Fail(why);
     result.rms_px = ext.rms_px;

@@ -78,7 +78,11 @@ struct CalibrateFootageOptions {
   // verdict thresholds. camera_name, camera and num_threads are set per camera.
   IntrinsicsOptions intrinsics;
   // Extrinsic calibration settings; world, reference_camera, world_frame and num_threads are
-  // set from world_frame (the reference camera is the world camera, else camera 0).
+  // set from world_frame (the reference camera is the world camera, else camera 0);
+  // refine_intrinsics is ignored (off) with fixed intrinsics. On the rendered synth footage
+  // refine_intrinsics = true brought the focal errors from ≤ 0.072 % to ≤ 0.023 % and the
+  // camera-centre errors from ≤ 4.3 mm to ≤ 2.4 mm, but the rotation errors from ≤ 0.042° to
+  // ≤ 0.055°; it stays off by default.
   ExtrinsicsOptions extrinsics;
   // Board detection settings; nthreads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in one point: AprilGrid corners are refined with
