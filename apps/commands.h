@@ -18,5 +18,6 @@ void RegisterReconstruct(CLI::App& app, Runner* runner);
 void RegisterFit(CLI::App& app, Runner* runner);
 void RegisterSynth(CLI::App& app, Runner* runner);
 void RegisterDiagnose(CLI::App& app, Runner* runner);
+void RegisterCalibrate(CLI::App& app, Runner* runner);
 
 }  // namespace kt::app

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   kt::app::RegisterFit(app, &runner);
   kt::app::RegisterSynth(app, &runner);
   kt::app::RegisterDiagnose(app, &runner);
+  kt::app::RegisterCalibrate(app, &runner);
   kt::app::RegisterDemo(app, &runner);
 
   try {
