@@ -1,325 +1,324 @@
-// kinetrace demo [--out DIR] [--data DIR]
+// kinetrace demo [--out DIR] [--cameras N] [--resolution WxH] [--seconds S] [--seed K]
+//   [--fault SPEC ...] [--threads N] [--quiet]
 //
-// The embedded demo. The full pipeline demo (synthetic multi-camera footage → calibration →
-// reconstruction → diagnosis → smoothing → skeleton fit, scored against ground truth) needs the
-// later stages; until they exist, the demo runs the most complete part of the pipeline that
-// exists — the foundation and the smoothing stage: it reads the reference C3D trials of every
-// processor/storage variant, checks that they agree, converts them through TRC and C3D and back,
-// loads a real four-camera rig and reprojects that rig's own triangulated board corners, scores
-// smoothing methods against the Pezzack accelerometer, and smooths a whole Vicon trial. It says
-// so when it starts.
+// The embedded demo: renders a short synthetic walking trial with calibration footage
+// (kinetrace synth), runs the whole pipeline on it as if it were recorded footage (kinetrace run,
+// calibrating from the footage) and scores every stage against the exact ground truth.
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <numbers>
 #include <sstream>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
-#include "kinetrace/core/io/c3d.h"
-#include "kinetrace/core/io/caliscope.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
-#include "kinetrace/core/io/trc.h"
-#include "kinetrace/core/rig.h"
-#include "kinetrace/core/trajectory_stats.h"
-#include "kinetrace/smoothing/trajectory_smoothing.h"
+#include "kinetrace/core/io/mot.h"
+#include "kinetrace/core/rotation.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/session_writer.h"
+#include "pipeline.h"
+#include "progress.h"
 
 namespace kt::app {
 namespace {
 
 namespace fs = std::filesystem;
 
-struct DemoOptions {
+struct DemoCli {
   std::string out = "kinetrace-demo";
-  std::string data;
+  int cameras = 4;
+  std::string resolution = "1280x720";
+  double seconds = 2.5;
+  std::uint64_t seed = 1;
+  std::vector<std::string> faults;
+  int threads = 0;
+  bool quiet = false;
 };
 
-std::string FindSharedData(const std::string& given) {
-  std::vector<std::string> candidates;
-  if (!given.empty()) candidates.push_back(given);
-  if (const char* env = std::getenv("KT_SHARED_DATA_DIR"); env && *env) candidates.push_back(env);
-  candidates.push_back(KT_DEFAULT_SHARED_DATA_DIR);
-  candidates.push_back("../shared/data");
-  for (const std::string& c : candidates) {
-    if (fs::is_directory(fs::path(c) / "c3d")) return c;
-  }
-  throw Error(Error::Kind::kUsage,
-              "the reference data folder (../shared/data) was not found; pass --data DIR or set "
-              "KT_SHARED_DATA_DIR");
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
-// Largest distance (metres) between the valid samples of two trajectory sets of equal shape;
-// +inf when shape, validity or labels differ.
-double MaxDifference(const MarkerTrajectories& a, const MarkerTrajectories& b) {
-  if (a.num_frames() != b.num_frames() || a.marker_names() != b.marker_names()) {
-    return INFINITY;
-  }
-  double worst = 0.0;
-  for (std::size_t t = 0; t < a.num_frames(); ++t) {
-    for (std::size_t m = 0; m < a.num_markers(); ++m) {
-      if (a.valid(t, m) != b.valid(t, m)) return INFINITY;
-      if (a.valid(t, m)) worst = std::max(worst, (a.position(t, m) - b.position(t, m)).norm());
+// RMS of the differences over the samples where both are finite.
+struct Rms {
+  double sum = 0.0;
+  long n = 0;
+  void Add(double d) {
+    if (std::isfinite(d)) {
+      sum += d * d;
+      ++n;
     }
   }
-  return worst;
-}
+  double value() const { return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : NAN; }
+};
 
-// Step 1: the same trial stored six ways must decode to the same points.
-bool DemoProcessorVariants(const fs::path& data) {
-  std::cout << "\n[1] One trial, six encodings (c3d.org sample01: Intel/DEC/SGI x int16/float)\n";
-  std::printf("    %-12s %-6s %-6s %7s %7s %9s %12s %14s\n", "file", "cpu", "store", "points",
-              "frames", "valid %", "resid med", "max |d| vs pi");
-  const char* names[] = {"Eb015pi.c3d", "Eb015pr.c3d", "Eb015vi.c3d",
-                         "Eb015vr.c3d", "Eb015si.c3d", "Eb015sr.c3d"};
-  MarkerTrajectories reference;
-  bool all_ok = true;
-  for (const char* name : names) {
-    const C3dFile f = ReadC3d((data / "c3d" / "c3d_org_sample01" / name).string());
-    const TrajectoryStats s = ComputeTrajectoryStats(f.data);
-    if (reference.num_frames() == 0) reference = f.data;
-    const double d = MaxDifference(reference, f.data) * 1e3;
-    // int16 storage quantises to POINT:SCALE; the variants agree to well under a micrometre
-    // between equal storage types and to the quantisation step between int16 and float.
-    const bool ok = d < 1.0;
-    all_ok = all_ok && ok;
-    std::printf("    %-12s %-6s %-6s %7zu %7zu %9.1f %9.3f mm %11.5f mm%s\n", name,
-                std::string(ToString(f.processor)).c_str(),
-                std::string(ToString(f.storage)).c_str(), s.markers, s.frames,
-                100.0 * s.valid_fraction, s.residual_median_m ? *s.residual_median_m * 1e3 : NAN, d,
-                ok ? "" : "  MISMATCH");
+struct CalibrationError {
+  double focal_pct = 0.0, principal_px = 0.0, rotation_deg = 0.0, position_mm = 0.0;
+};
+
+CalibrationError CompareCalibration(const Rig& truth, const Rig& estimate) {
+  CalibrationError e;
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    const Camera& t = truth.camera(i);
+    const Camera* c = nullptr;
+    for (std::size_t k = 0; k < estimate.size(); ++k) {
+      if (estimate.camera(k).name() == t.name()) c = &estimate.camera(k);
+    }
+    if (c == nullptr) throw Error::BadInput("calibration.toml", "camera " + t.name() + " missing");
+    e.focal_pct = std::max({e.focal_pct, 100.0 * std::abs(c->fx() / t.fx() - 1.0),
+                            100.0 * std::abs(c->fy() / t.fy() - 1.0)});
+    e.principal_px = std::max(e.principal_px, std::hypot(c->cx() - t.cx(), c->cy() - t.cy()));
+    const Eigen::AngleAxisd d(c->rotation() * t.rotation().transpose());
+    e.rotation_deg = std::max(e.rotation_deg, d.angle() * 180.0 / std::numbers::pi);
+    e.position_mm = std::max(e.position_mm, 1000.0 * (c->Centre() - t.Centre()).norm());
   }
-  return all_ok;
+  return e;
 }
 
-// Step 2: real gait trials → statistics, and conversion C3D → TRC (OpenSim, Y-up) → C3D.
-bool DemoConversions(const fs::path& data, const fs::path& out) {
-  std::cout << "\n[2] Real gait trials: residuals, gaps, conversions through TRC and C3D\n";
-  bool all_ok = true;
-  const std::vector<fs::path> trials = {data / "c3d" / "c3d_org_sample03" / "gait-raw.c3d",
-                                        data / "c3d" / "c3d_org_sample32" / "vicon_zerowire.c3d"};
-  for (const fs::path& trial : trials) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const C3dFile f = ReadC3d(trial.string());
-    const double read_s = Seconds(t0);
-    const TrajectoryStats s = ComputeTrajectoryStats(f.data);
-    std::printf(
-        "    %s: %zu markers x %zu frames at %.0f Hz, %.1f %% valid, residual median %.3f mm, "
-        "%zu gaps (longest %zu frames), read in %.1f ms\n",
-        trial.filename().string().c_str(), s.markers, s.frames, f.data.time_base().rate_hz(),
-        100.0 * s.valid_fraction, s.residual_median_m ? *s.residual_median_m * 1e3 : NAN, s.gaps,
-        s.longest_gap_frames, read_s * 1e3);
-
-    const std::string stem = trial.stem().string();
-    const fs::path trc = out / (stem + ".trc");
-    const fs::path c3d = out / (stem + ".roundtrip.c3d");
-    WriteTrc(trc.string(), f.data);
-    const MarkerTrajectories from_trc = ReadTrc(trc.string());
-    WriteC3d(c3d.string(), f.data, {}, &f.parameters);
-    const C3dFile from_c3d = ReadC3d(c3d.string());
-    const double d_trc = MaxDifference(f.data, from_trc) * 1e3;
-    const double d_c3d = MaxDifference(f.data, from_c3d.data) * 1e3;
-    // TRC keeps 15 significant digits; float C3D keeps float32 (≈ 2.4e-4 mm at 4 m).
-    const bool ok = d_trc < 1e-6 && d_c3d < 1e-3;
-    all_ok = all_ok && ok;
-    std::printf("      -> %s: max |d| %.2e mm;  -> %s: max |d| %.2e mm%s\n",
-                trc.filename().string().c_str(), d_trc, c3d.filename().string().c_str(), d_c3d,
-                ok ? "" : "  MISMATCH");
+// Landmark position RMS (m) of `estimate` against `truth`, per matching name, valid samples.
+double PositionRms(const MarkerTrajectories& truth, const MarkerTrajectories& estimate,
+                   double* valid_fraction) {
+  Rms rms;
+  long total = 0;
+  std::map<std::string, std::size_t> index;
+  for (std::size_t m = 0; m < truth.num_markers(); ++m) index[truth.marker_names()[m]] = m;
+  const std::size_t nf = std::min(truth.num_frames(), estimate.num_frames());
+  for (std::size_t m = 0; m < estimate.num_markers(); ++m) {
+    const auto it = index.find(estimate.marker_names()[m]);
+    if (it == index.end()) continue;
+    for (std::size_t f = 0; f < nf; ++f) {
+      ++total;
+      if (!estimate.valid(f, m) || !truth.valid(f, it->second)) continue;
+      const Eigen::Vector3d d = estimate.position(f, m) - truth.position(f, it->second);
+      for (int a = 0; a < 3; ++a) rms.Add(d[a]);
+    }
   }
-  return all_ok;
+  if (valid_fraction) *valid_fraction = total > 0 ? static_cast<double>(rms.n / 3) / total : 0.0;
+  return rms.value() * std::sqrt(3.0);  // 3-D RMS
 }
 
-// Step 3: a real calibrated rig; reproject the rig's own triangulated board corners.
-bool DemoRig(const fs::path& data) {
-  std::cout << "\n[3] A real 4-camera rig (caliscope, 1280x720, ChArUco): reprojection of its "
-               "triangulated corners\n";
-  const fs::path dir = data / "camera" / "caliscope_4cam_charuco";
-  const Rig rig = ReadCaliscopeCameras((dir / "camera_array.toml").string());
+// 3-D RMS of the velocity and acceleration columns of derivatives.csv against the truth.
+void DerivativeRms(const Table& truth, const Table& estimate, double* velocity,
+                   double* acceleration) {
+  Rms v, a;
+  const auto rows = std::min(truth.values.rows(), estimate.values.rows());
+  for (std::size_t c = 1; c < estimate.column_labels.size(); ++c) {
+    const std::string& label = estimate.column_labels[c];
+    const bool is_v = label.size() > 3 && label.compare(label.size() - 3, 2, "_v") == 0;
+    const bool is_a = label.size() > 3 && label.compare(label.size() - 3, 2, "_a") == 0;
+    if (!is_v && !is_a) continue;
+    const auto tc = truth.FindColumn(label);
+    if (!tc) continue;
+    for (Eigen::Index r = 0; r < rows; ++r) {
+      const double d = estimate.values(r, static_cast<Eigen::Index>(c)) -
+                       truth.values(r, static_cast<Eigen::Index>(*tc));
+      (is_v ? v : a).Add(d);
+    }
+  }
+  *velocity = v.value() * std::sqrt(3.0);
+  *acceleration = a.value() * std::sqrt(3.0);
+}
 
-  // 3-D corners per (sync_index, keypoint_id).
-  std::map<std::pair<long, long>, Eigen::Vector3d> points;
+// RMS over the rotational coordinates (degrees) and the translations (m) of two MOT tables.
+void CoordinateRms(const skeleton::Model& model, const Table& truth, const Table& estimate,
+                   double* rotation_deg, double* translation_m, std::string* worst) {
+  Rms rot, tr;
+  double worst_rms = 0.0;
+  const auto rows = std::min(truth.values.rows(), estimate.values.rows());
+  for (const skeleton::Coordinate& c : model.coordinates) {
+    const auto ti = truth.FindColumn(c.name), ei = estimate.FindColumn(c.name);
+    if (!ti || !ei) continue;
+    const bool is_rot = c.type == skeleton::Coordinate::Type::kRotational;
+    Rms one;
+    for (Eigen::Index r = 0; r < rows; ++r) {
+      const double d = estimate.values(r, static_cast<Eigen::Index>(*ei)) -
+                       truth.values(r, static_cast<Eigen::Index>(*ti));
+      (is_rot ? rot : tr).Add(d);
+      one.Add(d);
+    }
+    if (is_rot && one.value() > worst_rms) {
+      worst_rms = one.value();
+      std::ostringstream os;
+      os << c.name << " " << std::fixed << std::setprecision(2) << worst_rms << "°";
+      *worst = os.str();
+    }
+  }
+  *rotation_deg = rot.value();
+  *translation_m = tr.value();
+}
+
+int RunDemo(const DemoCli& c) {
+  const auto t_all = std::chrono::steady_clock::now();
+  const fs::path root(c.out);
+  const std::string session_dir = (root / "session").string();
+  const std::string run_dir = (root / "run").string();
+  if (!c.quiet) {
+    std::cerr << "demo: synthetic " << c.cameras << "-camera walking trial (" << c.resolution
+              << ", " << c.seconds << " s at 60 fps) with calibration footage → " << session_dir
+              << "\n";
+  }
+  // 1. The synthetic session: a lab of 2 × 2 m with the subject walking in place (treadmill).
+  synthetic::SynthOptions o;
+  int w = 0, h = 0;
+  char x = 0;
+  if (std::sscanf(c.resolution.c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X') ||
+      w < 320 || h < 240 || w > 8192 || h > 8192) {
+    throw Error::Usage("--resolution must be WIDTHxHEIGHT, e.g. 1280x720");
+  }
+  o.scene.rig.cameras = c.cameras;
+  o.scene.rig.width = w;
+  o.scene.rig.height = h;
+  o.scene.rig.volume_x_m = 1.5;
+  o.scene.rig.volume_z_m = 1.5;
+  o.scene.rig.seed = c.seed;
+  o.scene.seconds = c.seconds;
+  o.scene.seed = c.seed;
+  o.scene.walk.speed_m_s = 0.0;
+  o.scene.walk.start_x_m = 0.0;
+  for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
+  o.threads = c.threads;
+  skeleton::BuiltinModelOptions mo;
+  mo.tag_size_m = 0.08;
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
+  const auto t_synth = std::chrono::steady_clock::now();
   {
-    std::istringstream in(ReadFileToString((dir / "xyz_CHARUCO.csv").string()));
-    std::string line;
-    std::getline(in, line);  // header: sync_index,object_id,keypoint_id,x,y,z,frame_time
-    while (std::getline(in, line)) {
-      long sync = 0, object = 0, key = 0;
-      double x = 0, y = 0, z = 0;
-      if (std::sscanf(line.c_str(), "%ld,%ld,%ld,%lf,%lf,%lf", &sync, &object, &key, &x, &y, &z) ==
-          6) {
-        points[{sync, key}] = Eigen::Vector3d(x, y, z);
-      }
-    }
+    Progress progress("demo: rendering", c.quiet);
+    o.progress = [&](const std::string&, int done, int total) { progress.Update(done, total); };
+    synthetic::WriteSyntheticSession(model, o, session_dir);
+    progress.Finish();
   }
-  std::vector<double> sum_sq(rig.size(), 0.0);
-  std::vector<std::size_t> count(rig.size(), 0);
-  {
-    std::istringstream in(ReadFileToString((dir / "xy_CHARUCO.csv").string()));
-    std::string line;
-    std::getline(in, line);  // sync_index,cam_id,object_id,keypoint_id,img_loc_x,img_loc_y,...
-    while (std::getline(in, line)) {
-      long sync = 0, cam = 0, object = 0, key = 0;
-      double u = 0, v = 0;
-      if (std::sscanf(line.c_str(), "%ld,%ld,%ld,%ld,%lf,%lf", &sync, &cam, &object, &key, &u,
-                      &v) != 6) {
-        continue;
-      }
-      const auto it = points.find({sync, key});
-      if (it == points.end() || cam < 0 || static_cast<std::size_t>(cam) >= rig.size()) continue;
-      const auto px = rig.camera(static_cast<std::size_t>(cam)).Project(it->second);
-      if (!px) continue;
-      sum_sq[cam] += (*px - Eigen::Vector2d(u, v)).squaredNorm();
-      ++count[cam];
-    }
-  }
-  bool ok = true;
-  std::printf("    %-8s %10s %10s %12s %14s\n", "camera", "fx px", "corners", "RMS px",
-              "centre (m)");
-  for (std::size_t i = 0; i < rig.size(); ++i) {
-    const Camera& c = rig.camera(i);
-    const double rms = count[i] ? std::sqrt(sum_sq[i] / static_cast<double>(count[i])) : NAN;
-    const Eigen::Vector3d C = c.Centre();
-    std::printf("    %-8s %10.1f %10zu %12.3f   (%5.2f %5.2f %5.2f)\n", c.name().c_str(),
-                c.K()(0, 0), count[i], rms, C.x(), C.y(), C.z());
-    // caliscope's own triangulated points reproject at 1.2–2.1 px per camera (its board
-    // poses and points were optimised jointly, not refit here).
-    ok = ok && count[i] > 100 && rms < 2.5;
-  }
-  return ok;
-}
+  const double synth_seconds = SecondsSince(t_synth);
 
-// Step 4: smoothing against truth — the Pezzack benchmark (angle filmed + accelerometer).
-bool DemoPezzack(const fs::path& data) {
-  std::cout << "\n[4] Smoothing against an accelerometer (Pezzack 1977, 142 frames at 49.75 Hz)\n";
-  std::istringstream in(ReadFileToString((data / "smoothing" / "pezzack.txt").string()));
-  std::string line;
-  std::vector<double> noisy, accel;
-  while (std::getline(in, line)) {
-    double t = 0, r = 0, n = 0, a = 0;
-    if (std::sscanf(line.c_str(), "%lf %lf %lf %lf", &t, &r, &n, &a) == 4) {
-      noisy.push_back(n);
-      accel.push_back(a);
+  // 2. The pipeline, exactly as `kinetrace run --recalibrate` runs it on recorded footage.
+  RunOptions ro;
+  ro.session = (fs::path(session_dir) / "session.toml").string();
+  ro.out_dir = run_dir;
+  // Calibrate from the footage, unless a fault was injected into the lab's claimed calibration
+  // (then the claimed calibration is what the lab would use, and what the decision stage tests).
+  ro.recalibrate = true;
+  for (const synthetic::Fault& f : o.scene.faults) {
+    using K = synthetic::Fault::Kind;
+    if (f.kind == K::kRotate || f.kind == K::kTranslate || f.kind == K::kFocal ||
+        f.kind == K::kPrincipalPoint || f.kind == K::kOmitDistortion) {
+      ro.recalibrate = false;
     }
   }
-  const auto n = static_cast<Eigen::Index>(noisy.size());
-  const Eigen::VectorXd t = Eigen::VectorXd::LinSpaced(n, 0.0, 0.0201 * static_cast<double>(n - 1));
-  const Eigen::MatrixXd y = Eigen::Map<const Eigen::VectorXd>(noisy.data(), n);
-  const Eigen::VectorXd truth = Eigen::Map<const Eigen::VectorXd>(accel.data(), n);
-  std::printf("    %-34s %12s %18s\n", "method (automatic parameter)", "cutoff",
-              "accel RMSE rad/s2");
-  bool ok = true;
-  struct Config {
-    const char* name;
-    smoothing::Method method;
-    smoothing::CutoffSelector selector;
-  };
-  const Config configs[] = {
-      {"quintic GCV spline", smoothing::Method::kSpline, smoothing::CutoffSelector::kGcv},
-      {"Butterworth, Challis 1999 cutoff", smoothing::Method::kButterworth,
-       smoothing::CutoffSelector::kChallis1999},
-      {"Wiener filter", smoothing::Method::kWiener, smoothing::CutoffSelector::kGcv}};
-  for (const Config& c : configs) {
-    smoothing::SeriesSmoothingOptions so;
-    so.method = c.method;
-    so.selector = c.selector;
-    so.derivatives = 2;
-    const smoothing::SeriesSmoothing s = smoothing::SmoothSeries(t, y, Eigen::VectorXd(), so);
-    const double rmse =
-        std::sqrt((s.derivatives[1].col(0) - truth).squaredNorm() / static_cast<double>(n));
-    const smoothing::SeriesReport& r = s.reports[0];
-    const double fc = r.segments[static_cast<std::size_t>(r.main_segment)].cutoff_hz;
-    if (c.method == smoothing::Method::kWiener) {
-      std::printf("    %-34s %12s %18.2f\n", c.name, "(spectra)", rmse);
-    } else {
-      std::printf("    %-34s %9.2f Hz %18.2f\n", c.name, fc, rmse);
-    }
-    ok = ok && rmse < 5.0;
+  ro.threads = c.threads;
+  ro.quiet = c.quiet;
+  const RunSummary run = RunPipeline(ro);
+
+  // 3. Scores against the ground truth.
+  const fs::path truth_dir = fs::path(session_dir) / "truth";
+  const CalibrationError ce = CompareCalibration(
+      ReadCalibrationToml((fs::path(session_dir) / "calibration_true.toml").string()),
+      ReadCalibrationToml(run.Path("calibration.toml")));
+  const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
+  double valid_raw = 0.0;
+  const double raw_rms =
+      PositionRms(truth, ReadMarkerFile(run.Path("landmarks_raw.c3d")).data, &valid_raw);
+  double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
+  std::string worst;
+  if (!run.stopped) {
+    smooth_rms =
+        PositionRms(truth, ReadMarkerFile(run.Path("landmarks_smoothed.c3d")).data, nullptr);
+    DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
+                  ReadCsvTable(run.Path("derivatives.csv")), &vel_rms, &acc_rms);
+    CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
+                  ReadMot(run.Path("coordinates.mot")), &rot_rms, &tr_rms, &worst);
   }
-  std::cout << "    (published: quintic GCV spline 4.37, Challis 4.83)\n";
-  return ok;
-}
 
-// Step 5: a whole Vicon trial, every marker smoothed (x/y/z share p), velocities and
-// accelerations.
-bool DemoSmoothTrial(const fs::path& data, const fs::path& out) {
-  std::cout << "\n[5] Smoothing a whole trial (vicon_zerowire.c3d): quintic GCV spline per "
-               "marker, x/y/z sharing p\n";
-  const C3dFile f = ReadC3d((data / "c3d" / "c3d_org_sample32" / "vicon_zerowire.c3d").string());
-  smoothing::SeriesSmoothingOptions so;
-  const auto t0 = std::chrono::steady_clock::now();
-  const smoothing::TrajectorySmoothingResult r = smoothing::SmoothTrajectories(f.data, so);
-  const double seconds = Seconds(t0);
-  std::vector<double> cutoffs;
-  double sum_sq = 0.0;
-  std::size_t samples = 0;
-  for (std::size_t m = 0; m < f.data.num_markers(); ++m) {
-    for (const smoothing::SeriesReport& rep : r.reports[m]) {
-      if (rep.main_segment >= 0) {
-        cutoffs.push_back(rep.segments[static_cast<std::size_t>(rep.main_segment)].cutoff_hz);
-      }
-    }
-    for (std::size_t i = 0; i < f.data.num_frames(); ++i) {
-      if (f.data.valid(i, m) && r.positions.valid(i, m)) {
-        sum_sq += (f.data.position(i, m) - r.positions.position(i, m)).squaredNorm();
-        ++samples;
-      }
-    }
+  std::ostringstream os;
+  os << std::fixed;
+  os << "\nkinetrace demo — synthetic session " << session_dir << ", pipeline outputs " << run_dir
+     << "\n\n";
+  os << "  stage                      result against ground truth\n";
+  os << "  calibration (from footage) focal " << std::setprecision(3) << ce.focal_pct
+     << " %, principal point " << std::setprecision(2) << ce.principal_px << " px, rotation "
+     << std::setprecision(3) << ce.rotation_deg << "°, position " << std::setprecision(2)
+     << ce.position_mm << " mm (worst camera)\n";
+  os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * raw_rms
+     << " mm over " << std::setprecision(1) << 100.0 * valid_raw << " % of the samples\n";
+  os << "  decision stage             " << (run.verdict.empty() ? "-" : run.verdict)
+     << (run.fixed ? " (fixes applied)" : "") << "\n";
+  if (run.stopped) {
+    os << "  stopped before smoothing:  " << run.stop_reason << "\n";
+  } else {
+    os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * smooth_rms
+       << " mm; velocity " << std::setprecision(1) << 1000.0 * vel_rms << " mm/s; acceleration "
+       << std::setprecision(2) << acc_rms << " m/s²\n";
+    os << "  joint angles (IK)          RMSE " << std::setprecision(2) << rot_rms << "° (worst "
+       << worst << "), pelvis translation " << 1000.0 * tr_rms << " mm\n";
   }
-  const double rms_mm = samples ? std::sqrt(sum_sq / static_cast<double>(samples)) * 1e3 : NAN;
-  const std::optional<double> median_fc = Quantile(&cutoffs, 0.5);
-  WriteTrc((out / "vicon_zerowire.smoothed.trc").string(), r.positions);
-  std::printf(
-      "    %zu markers smoothed in %.1f ms; equivalent cutoff median %.1f Hz; raw-smoothed "
-      "RMS %.2f mm\n      -> vicon_zerowire.smoothed.trc\n",
-      cutoffs.size(), seconds * 1e3, median_fc.value_or(NAN), rms_mm);
-  return samples > 0 && rms_mm < 5.0;
-}
+  os << "\n  time per stage\n";
+  os << "  " << std::left << std::setw(12) << "synthesize" << std::right << std::setw(8)
+     << std::setprecision(1) << synth_seconds << " s\n";
+  for (const StageRecord& r : run.stages) {
+    os << "  " << std::left << std::setw(12) << r.stage << std::right << std::setw(8)
+       << std::setprecision(1) << r.seconds << " s\n";
+  }
+  os << "  " << std::left << std::setw(12) << "total" << std::right << std::setw(8)
+     << std::setprecision(1) << SecondsSince(t_all) << " s\n";
+  os << "\n  report: " << run.Path("report.html") << "\n";
+  std::cout << os.str();
 
-int RunDemo(const DemoOptions& o) {
-  const auto start = std::chrono::steady_clock::now();
-  std::cout
-      << "kinetrace demo — foundation and smoothing stages.\n"
-         "The full demo (synthetic 4-camera footage -> calibration -> reconstruction -> diagnosis\n"
-         "-> smoothing -> skeleton fit, scored against ground truth) needs stages that do not "
-         "exist\n"
-         "yet. This run exercises what does: the file formats and the camera model, on the real\n"
-         "reference data in ../shared/data.\n";
-  const fs::path data = FindSharedData(o.data);
-  const fs::path out = o.out;
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec) throw Error::Io(o.out, "cannot create the output folder: " + ec.message());
-  std::cout << "data: " << data.string() << "\noutput: " << out.string() << "\n";
-
-  const bool ok1 = DemoProcessorVariants(data);
-  const bool ok2 = DemoConversions(data, out);
-  const bool ok3 = DemoRig(data);
-  const bool ok4 = DemoPezzack(data);
-  const bool ok5 = DemoSmoothTrial(data, out);
-  const bool ok = ok1 && ok2 && ok3 && ok4 && ok5;
-  std::printf("\n%s in %.2f s\n", ok ? "demo: all checks passed" : "demo: FAILED", Seconds(start));
-  return ok ? 0 : 1;
+  nlohmann::json j;
+  j["calibration"] = {{"focal_pct", ce.focal_pct},
+                      {"principal_px", ce.principal_px},
+                      {"rotation_deg", ce.rotation_deg},
+                      {"position_mm", ce.position_mm}};
+  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+  j["landmark_rmse_raw_mm"] = num(1000.0 * raw_rms);
+  j["landmark_valid_fraction"] = valid_raw;
+  j["landmark_rmse_smoothed_mm"] = num(1000.0 * smooth_rms);
+  j["velocity_rmse_m_s"] = num(vel_rms);
+  j["acceleration_rmse_m_s2"] = num(acc_rms);
+  j["joint_angle_rmse_deg"] = num(rot_rms);
+  j["pelvis_translation_rmse_m"] = num(tr_rms);
+  j["verdict"] = run.verdict;
+  j["fixed"] = run.fixed;
+  j["stopped"] = run.stopped;
+  nlohmann::json stages = nlohmann::json::object();
+  stages["synthesize"] = synth_seconds;
+  for (const StageRecord& r : run.stages) stages[r.stage] = r.seconds;
+  j["seconds"] = stages;
+  j["total_seconds"] = SecondsSince(t_all);
+  WriteFileAtomically((root / "demo.json").string(), j.dump(2) + "\n");
+  return 0;
 }
 
 }  // namespace
 
 void RegisterDemo(CLI::App& app, Runner* runner) {
-  auto opts = std::make_shared<DemoOptions>();
-  CLI::App* cmd = app.add_subcommand("demo", "Run the embedded demo on the reference data.");
-  cmd->add_option("--out", opts->out, "folder for the demo's output files")->capture_default_str();
-  cmd->add_option("--data", opts->data,
-                  "reference data folder (default: $KT_SHARED_DATA_DIR or ../shared/data)");
-  cmd->callback([opts, runner] { *runner = [opts] { return RunDemo(*opts); }; });
+  auto o = std::make_shared<DemoCli>();
+  CLI::App* cmd = app.add_subcommand(
+      "demo",
+      "Render a synthetic 4-camera walking trial with calibration footage, run the whole "
+      "pipeline on it and score every stage against the ground truth");
+  cmd->add_option("--out", o->out, "output folder (default kinetrace-demo)");
+  cmd->add_option("--cameras", o->cameras, "number of cameras (2-16)")->check(CLI::Range(2, 16));
+  cmd->add_option("--resolution", o->resolution, "image size WIDTHxHEIGHT (default 1280x720)");
+  cmd->add_option("--seconds", o->seconds, "trial duration (s)")->check(CLI::Range(0.5, 60.0));
+  cmd->add_option("--seed", o->seed, "random seed");
+  cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
+  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("-q,--quiet", o->quiet, "print only the result table");
+  cmd->callback([o, runner] { *runner = [o] { return RunDemo(*o); }; });
 }
 
 }  // namespace kt::app

@@ -3,7 +3,7 @@
 //   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
-//   [--camera-distance M] [--threads N] [--quiet]
+//   [--camera-distance M] [--camera-arc DEG] [--threads N] [--quiet]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -47,6 +47,7 @@ struct SynthCli {
   double walk_speed = 1.2;
   double fov = 62.0;
   double camera_distance = 1.0;
+  double camera_arc = 360.0;
   int threads = 0;
   bool quiet = false;
 };
@@ -88,6 +89,7 @@ int RunSynth(const SynthCli& c) {
   o.scene.rig.volume_z_m = vz;
   o.scene.rig.horizontal_fov_deg = c.fov;
   o.scene.rig.distance_margin_m = c.camera_distance;
+  o.scene.rig.arc_deg = c.camera_arc;
   // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
   o.scene.walk.speed_m_s = c.walk_speed;
   o.scene.walk.start_x_m = -0.5 * c.walk_speed * c.seconds;
@@ -198,6 +200,10 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--camera-distance", opts->camera_distance,
                   "Distance of the cameras outside the volume's edges (m, default 1)")
       ->check(CLI::Range(0.2, 20.0));
+  cmd->add_option("--camera-arc", opts->camera_arc,
+                  "Cameras evenly over this arc (degrees) beside the walking line instead of "
+                  "all round (360)")
+      ->check(CLI::Range(1.0, 360.0));
   cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
   cmd->add_flag("--quiet", opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });

@@ -12,6 +12,7 @@ using Runner = std::function<int()>;
 
 void RegisterInfo(CLI::App& app, Runner* runner);
 void RegisterConvert(CLI::App& app, Runner* runner);
+void RegisterRun(CLI::App& app, Runner* runner);
 void RegisterDemo(CLI::App& app, Runner* runner);
 void RegisterSmooth(CLI::App& app, Runner* runner);
 void RegisterReconstruct(CLI::App& app, Runner* runner);

@@ -16,7 +16,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("kinetrace ") + KT_VERSION);
   app.require_subcommand(1);
   app.footer(
-      "Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input.\n"
+      "Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input, 4 systematic error\n"
+      "found (diagnose, run).\n"
       "Run 'kinetrace SUBCOMMAND --help' for the options of a subcommand.");
 
   kt::app::Runner runner;
@@ -28,6 +29,7 @@ int main(int argc, char** argv) {
   kt::app::RegisterSynth(app, &runner);
   kt::app::RegisterDiagnose(app, &runner);
   kt::app::RegisterCalibrate(app, &runner);
+  kt::app::RegisterRun(app, &runner);
   kt::app::RegisterDemo(app, &runner);
 
   try {

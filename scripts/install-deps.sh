@@ -34,6 +34,7 @@ PACKAGES=(
 BENCH_PACKAGES=(
   python3-numpy
   python3-scipy
+  time                 # /usr/bin/time -v for bench/pipeline.sh (peak memory)
 )
 
 if [[ "${1:-}" == "--bench" ]]; then

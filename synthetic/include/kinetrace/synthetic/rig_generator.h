@@ -23,6 +23,9 @@ struct RigOptions {
   // `camera_height_m`, spread evenly in azimuth (first camera at +Z, i.e. beside the walking
   // line), all aimed at `target`.
   double distance_margin_m = 1.0;
+  // < 360: the cameras stand evenly over an arc of this many degrees centred on +Z (beside the
+  // walking line), the first and last at its ends — a one-sided lab (e.g. 120° for 3 cameras).
+  double arc_deg = 360.0;
   double camera_height_m = 2.2;
   Eigen::Vector3d target = Eigen::Vector3d(0.0, 0.9, 0.0);
   double horizontal_fov_deg = 62.0;  // sets fx = fy; principal point near the image centre

@@ -1,0 +1,80 @@
+// kinetrace run SESSION.toml [--out DIR] [--threads N] [--from STAGE] [--to STAGE]
+//   [--recalibrate] [--quiet] [--verbose]
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "commands.h"
+#include "kinetrace/core/error.h"
+#include "pipeline.h"
+
+namespace kt::app {
+namespace {
+
+struct RunCli {
+  std::string session;
+  std::string out = "kinetrace-out";
+  int threads = 0;
+  std::string from = "calibrate";
+  std::string to = "report";
+  bool recalibrate = false;
+  bool quiet = false;
+  bool verbose = false;
+};
+
+// Exit code when the run stopped on a systematic verdict (documented in --help).
+constexpr int kExitSystematic = 4;
+
+int RunRun(const RunCli& c) {
+  RunOptions o;
+  o.session = c.session;
+  o.out_dir = c.out;
+  o.threads = c.threads;
+  o.from = ParseStage(c.from);
+  o.to = ParseStage(c.to);
+  o.recalibrate = c.recalibrate;
+  o.quiet = c.quiet;
+  o.verbose = c.verbose;
+  const RunSummary s = RunPipeline(o);
+  if (!c.quiet) {
+    double total = 0.0;
+    for (const StageRecord& r : s.stages) total += r.seconds;
+    std::cerr << "run: " << s.stages.size() << " stage(s) in " << total << " s";
+    if (s.footage_seconds > 0.0 && total > 0.0) {
+      std::cerr << " (" << s.footage_seconds << " s of footage)";
+    }
+    std::cerr << "; outputs in " << c.out << "\n";
+  }
+  if (s.stopped) {
+    std::cerr << "run: " << s.stop_reason << "\n";
+    return kExitSystematic;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterRun(CLI::App& app, Runner* runner) {
+  auto o = std::make_shared<RunCli>();
+  CLI::App* cmd = app.add_subcommand(
+      "run",
+      "The whole pipeline on a session: calibrate, reconstruct, diagnose, smooth, fit, report. "
+      "Exit code 4 when it stopped before smoothing on a systematic verdict.");
+  cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
+  cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
+  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber);
+  const auto stages =
+      CLI::IsMember({"calibrate", "reconstruct", "diagnose", "smooth", "fit", "report"});
+  cmd->add_option("--from", o->from, "first stage (resume from the artefacts in --out)")
+      ->check(stages);
+  cmd->add_option("--to", o->to, "last stage")->check(stages);
+  cmd->add_flag("--recalibrate", o->recalibrate,
+                "calibrate from the calibration footage even when the session names a "
+                "calibration file");
+  cmd->add_flag("-q,--quiet", o->quiet, "print nothing but errors");
+  cmd->add_flag("-v,--verbose", o->verbose, "more detail per stage");
+  cmd->callback([o, runner] { *runner = [o] { return RunRun(*o); }; });
+}
+
+}  // namespace kt::app

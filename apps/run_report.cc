@@ -1,0 +1,391 @@
+// report.html of a pipeline run, built from the artefacts in the output folder (so it can be
+// rebuilt with `kinetrace run --from report`).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <iomanip>
+#include <map>
+#include <numbers>
+#include <sstream>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/csv_table.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/io/mot.h"
+#include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/report/report.h"
+#include "kinetrace/smoothing/cutoff_selection.h"
+#include "kinetrace/smoothing/spectral.h"
+#include "pipeline_stages.h"
+
+namespace kt::app {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr int kFieldColumns = 16, kFieldRows = 9;  // residual field grid per camera
+constexpr int kMaxLag = 20;                        // autocorrelation lags shown
+constexpr std::size_t kDetailLandmarks = 4;        // landmarks with spectra / GCV / residual plots
+
+json ReadJson(const std::string& path) {
+  try {
+    return json::parse(ReadFileToString(path));
+  } catch (const json::exception& e) {
+    throw Error::BadInput(path, std::string("not valid JSON: ") + e.what());
+  }
+}
+
+// The longest run of consecutive valid samples of a marker: [first, last).
+std::pair<std::size_t, std::size_t> LongestValidRun(const MarkerTrajectories& d, std::size_t m) {
+  std::size_t best_a = 0, best_b = 0, a = 0;
+  for (std::size_t f = 0; f <= d.num_frames(); ++f) {
+    const bool ok = f < d.num_frames() && d.valid(f, m);
+    if (!ok) {
+      if (f - a > best_b - best_a) best_a = a, best_b = f;
+      a = f + 1;
+    }
+  }
+  return {best_a, best_b};
+}
+
+void AddResidualStats(const Rig& rig, const std::vector<reconstruct::ObservationRecord>& obs,
+                      report::ReportData* data) {
+  struct Acc {
+    double sx = 0, sy = 0, ss = 0;
+    std::size_t n = 0;
+    std::vector<double> cx, cy;
+    std::vector<std::size_t> cn;
+  };
+  std::vector<Acc> acc(rig.size());
+  for (Acc& a : acc) {
+    a.cx.assign(kFieldColumns * kFieldRows, 0.0);
+    a.cy.assign(kFieldColumns * kFieldRows, 0.0);
+    a.cn.assign(kFieldColumns * kFieldRows, 0);
+  }
+  for (const reconstruct::ObservationRecord& o : obs) {
+    if (!o.used || !o.residual.allFinite()) continue;
+    if (o.camera < 0 || static_cast<std::size_t>(o.camera) >= rig.size()) continue;
+    Acc& a = acc[static_cast<std::size_t>(o.camera)];
+    a.sx += o.residual.x();
+    a.sy += o.residual.y();
+    a.ss += o.residual.squaredNorm();
+    ++a.n;
+    const Camera& cam = rig.camera(static_cast<std::size_t>(o.camera));
+    const int col = std::clamp(static_cast<int>(o.pixel.x() / cam.width() * kFieldColumns), 0,
+                               kFieldColumns - 1);
+    const int row =
+        std::clamp(static_cast<int>(o.pixel.y() / cam.height() * kFieldRows), 0, kFieldRows - 1);
+    const int k = row * kFieldColumns + col;
+    a.cx[k] += o.residual.x();
+    a.cy[k] += o.residual.y();
+    ++a.cn[k];
+  }
+  for (std::size_t c = 0; c < rig.size(); ++c) {
+    const Acc& a = acc[c];
+    const Camera& cam = rig.camera(c);
+    report::CameraResidualStats s;
+    s.camera = cam.name();
+    s.observations = a.n;
+    if (a.n > 0) {
+      s.bias_x_px = a.sx / a.n;
+      s.bias_y_px = a.sy / a.n;
+      s.rms_px = std::sqrt(a.ss / a.n);
+    }
+    data->camera_residuals.push_back(s);
+    report::ResidualField field;
+    field.camera = cam.name();
+    field.image_width_px = cam.width();
+    field.image_height_px = cam.height();
+    field.cell_width_px = static_cast<double>(cam.width()) / kFieldColumns;
+    field.cell_height_px = static_cast<double>(cam.height()) / kFieldRows;
+    for (int k = 0; k < kFieldColumns * kFieldRows; ++k) {
+      if (a.cn[k] == 0) continue;
+      report::ResidualFieldCell cell;
+      cell.x_px = (k % kFieldColumns + 0.5) * field.cell_width_px;
+      cell.y_px = (k / kFieldColumns + 0.5) * field.cell_height_px;
+      cell.mean_dx_px = a.cx[k] / a.cn[k];
+      cell.mean_dy_px = a.cy[k] / a.cn[k];
+      cell.observations = a.cn[k];
+      field.cells.push_back(cell);
+    }
+    data->residual_fields.push_back(field);
+  }
+}
+
+std::string Number(double v, int digits) {
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(digits) << v;
+  return os.str();
+}
+
+void AddDecision(const json& d, report::ReportData* data) {
+  report::Decision dec;
+  dec.overall_verdict = d.value("overall", "");
+  if (d.contains("summary") && d["summary"].is_string()) dec.summary = d["summary"];
+  if (d.contains("reasons") && d["reasons"].is_array()) {
+    for (const json& r : d["reasons"]) {
+      if (r.is_string()) dec.summary += (dec.summary.empty() ? "" : " ") + r.get<std::string>();
+    }
+  }
+  if (dec.summary.empty()) {
+    dec.summary = dec.overall_verdict == "random"
+                      ? "No systematic error found: the residuals are consistent with random "
+                        "detection noise, so smoothing is the right treatment."
+                      : "Systematic error found: fix its cause (see the cameras and landmarks "
+                        "below) before smoothing.";
+  }
+  auto explain = [](const json& o) {
+    std::string s;
+    if (o.contains("explanation") && o["explanation"].is_string())
+      return o["explanation"].get<std::string>();
+    if (o.contains("kind") && o["kind"].is_string() && !o["kind"].get<std::string>().empty()) {
+      s += "kind " + o["kind"].get<std::string>();
+    }
+    for (const char* key :
+         {"bias_px", "held_out_rms_px", "time_offset_ms", "noise_sigma_m", "lag1_autocorr"}) {
+      if (!o.contains(key)) continue;
+      const json& v = o[key];
+      std::string text;
+      if (v.is_number()) {
+        text = Number(v.get<double>(), std::string(key) == "noise_sigma_m" ? 6 : 3);
+      } else if (v.is_array()) {
+        for (const json& e : v) {
+          if (e.is_number()) text += (text.empty() ? "" : ", ") + Number(e.get<double>(), 3);
+        }
+        text = "(" + text + ")";
+      } else {
+        continue;
+      }
+      s += (s.empty() ? "" : "; ") + std::string(key) + " " + text;
+    }
+    return s;
+  };
+  if (d.contains("cameras") && d["cameras"].is_array()) {
+    for (const json& c : d["cameras"]) {
+      dec.cameras.push_back({c.value("name", ""), c.value("verdict", ""), explain(c)});
+    }
+  }
+  if (d.contains("landmarks") && d["landmarks"].is_array()) {
+    for (const json& l : d["landmarks"]) {
+      if (l.value("verdict", "") == "random" && dec.landmarks.size() > 40) continue;
+      dec.landmarks.push_back({l.value("name", ""), l.value("verdict", ""), explain(l)});
+    }
+  }
+  data->decision = dec;
+}
+
+}  // namespace
+
+std::string WriteRunReport(const Session& session, const std::string& dir,
+                           const nlohmann::json& state) {
+  auto path = [&](const std::string& a) { return (fs::path(dir) / a).string(); };
+  auto have = [&](const std::string& a) { return fs::exists(path(a)); };
+  report::ReportData data;
+  data.title = "kinetrace report — " + (session.name.empty() ? session.path : session.name);
+  data.session = session.path;
+  {
+    const std::time_t now = std::time(nullptr);
+    char buf[64];
+    std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
+    data.generated = std::string(buf) + " by kinetrace " + KT_VERSION;
+  }
+  if (state.value("stopped", false)) {
+    data.notes.push_back("The run stopped before smoothing: " +
+                         state.value("stop_reason", std::string("systematic error")));
+  }
+  if (state.contains("fixes") && state["fixes"].is_array()) {
+    for (const json& f : state["fixes"]) {
+      if (f.is_string()) data.notes.push_back("Correction applied: " + f.get<std::string>());
+    }
+  }
+  if (state.contains("stages") && state["stages"].is_object()) {
+    for (const char* s : {"calibrate", "reconstruct", "diagnose", "smooth", "fit", "report"}) {
+      if (!state["stages"].contains(s)) continue;
+      const json& st = state["stages"][s];
+      data.timings.push_back({s, st.value("seconds", 0.0), st.value("summary", "")});
+    }
+  }
+  if (have("diagnosis.json")) AddDecision(ReadJson(path("diagnosis.json")), &data);
+
+  // Residuals per camera and over the image (of the landmarks that went on to smoothing).
+  const bool fixed = state.value("fixed", false) && have("residuals_fixed.csv");
+  const std::string landmarks_file =
+      fixed && have("landmarks_fixed.c3d") ? "landmarks_fixed.c3d" : "landmarks_raw.c3d";
+  std::optional<MarkerTrajectories> raw;
+  if (have(landmarks_file)) raw = ReadMarkerFile(path(landmarks_file)).data;
+  if (raw && have("calibration.toml") && have(fixed ? "residuals_fixed.csv" : "residuals.csv")) {
+    const Rig rig = ReadCalibrationToml(path("calibration.toml"));
+    const auto obs = reconstruct::ReadObservationTable(
+        path(fixed ? "residuals_fixed.csv" : "residuals.csv"), raw->marker_names(), rig);
+    AddResidualStats(rig, obs, &data);
+  }
+
+  // Trajectories, residual autocorrelation, spectra, GCV and residual-analysis curves.
+  if (raw && have("landmarks_smoothed.c3d") && have("derivatives.csv")) {
+    const MarkerTrajectories sm = ReadMarkerFile(path("landmarks_smoothed.c3d")).data;
+    const Table der = ReadCsvTable(path("derivatives.csv"));
+    const std::size_t nf = std::min(raw->num_frames(), sm.num_frames());
+    report::Trajectories tr;
+    for (std::size_t f = 0; f < nf; ++f) tr.time_s.push_back(raw->time_base().time_s(f));
+    std::vector<std::pair<std::size_t, std::size_t>> by_samples;  // (valid run, marker)
+    const char* axes = "xyz";
+    for (std::size_t m = 0; m < raw->num_markers(); ++m) {
+      const std::string& name = raw->marker_names()[m];
+      const auto sm_index = sm.FindMarker(name);
+      if (!sm_index) continue;
+      report::MarkerTrajectory mt;
+      mt.name = name;
+      bool any = false;
+      for (int a = 0; a < 3; ++a) {
+        const auto vcol = der.FindColumn(name + "_v" + axes[a]);
+        const auto acol = der.FindColumn(name + "_a" + axes[a]);
+        for (std::size_t f = 0; f < nf; ++f) {
+          mt.raw[a].push_back(raw->valid(f, m) ? raw->position(f, m)[a] : kNaN);
+          const bool ok = sm.valid(f, *sm_index);
+          any = any || ok;
+          mt.smoothed[a].push_back(ok ? sm.position(f, *sm_index)[a] : kNaN);
+          const auto r = static_cast<Eigen::Index>(f);
+          mt.velocity[a].push_back(vcol && r < der.values.rows()
+                                       ? der.values(r, static_cast<Eigen::Index>(*vcol))
+                                       : kNaN);
+          mt.acceleration[a].push_back(acol && r < der.values.rows()
+                                           ? der.values(r, static_cast<Eigen::Index>(*acol))
+                                           : kNaN);
+        }
+      }
+      if (!any) continue;
+      tr.markers.push_back(std::move(mt));
+      const auto run = LongestValidRun(*raw, m);
+      by_samples.push_back({run.second - run.first, m});
+    }
+    if (!tr.markers.empty()) data.trajectories = std::move(tr);
+    std::stable_sort(by_samples.begin(), by_samples.end(),
+                     [](const auto& a, const auto& b) { return a.first > b.first; });
+    json smoothing_report;
+    if (have("smoothing.json")) smoothing_report = ReadJson(path("smoothing.json"));
+    const double fs_hz = raw->time_base().rate_hz();
+    report::Autocorrelation ac;
+    ac.lag_step_s = 1.0 / fs_hz;
+    ac.tolerance = 0.1;  // the seed's eq. 23: |r₁| < 0.1·r₀
+    for (std::size_t k = 0; k < by_samples.size() && k < 2 * kDetailLandmarks; ++k) {
+      const std::size_t m = by_samples[k].second;
+      const std::string& name = raw->marker_names()[m];
+      const auto run = LongestValidRun(*raw, m);
+      const std::size_t n = run.second - run.first;
+      if (n < 32) break;
+      const auto smi = sm.FindMarker(name);
+      // Residual raw − smoothed along the vertical axis (y up) over the longest valid run.
+      Eigen::VectorXd res(static_cast<Eigen::Index>(n)), y(static_cast<Eigen::Index>(n));
+      bool ok = true;
+      for (std::size_t i = 0; i < n; ++i) {
+        const std::size_t f = run.first + i;
+        ok = ok && sm.valid(f, *smi);
+        y[static_cast<Eigen::Index>(i)] = raw->position(f, m).y();
+        res[static_cast<Eigen::Index>(i)] =
+            ok ? raw->position(f, m).y() - sm.position(f, *smi).y() : 0.0;
+      }
+      if (!ok) continue;
+      const Eigen::VectorXd r = smoothing::NormalizedAutocorrelation(res);
+      report::Series s;
+      s.name = name + " y";
+      for (Eigen::Index l = 0; l < std::min<Eigen::Index>(r.size(), kMaxLag + 1); ++l) {
+        s.values.push_back(r[l]);
+      }
+      ac.series.push_back(s);
+      if (k >= kDetailLandmarks) continue;
+      const json* sig =
+          smoothing_report.contains("signals") && smoothing_report["signals"].contains(name)
+              ? &smoothing_report["signals"][name]
+              : nullptr;
+      const double cutoff =
+          sig && sig->contains("cutoff_hz") ? (*sig)["cutoff_hz"].get<double>() : kNaN;
+      const smoothing::Curve spec =
+          smoothing::Spectrum(y, fs_hz, smoothing::SpectrumScale::kAmplitude,
+                              smoothing::EndHandling::kPeriodic, smoothing::Detrend::kLeastSquares);
+      report::Spectrum sp;
+      sp.name = name + " y (raw)";
+      sp.unit = "m";
+      for (std::size_t i = 1; i < spec.x.size(); ++i) {  // DC left out (log axis)
+        sp.frequency_hz.push_back(spec.x[i]);
+        sp.amplitude.push_back(std::max(spec.y[i], 1e-12));
+      }
+      sp.cutoff_hz = cutoff;
+      data.spectra.push_back(sp);
+      if (sig && sig->contains("gcv_curve")) {
+        const json& g = (*sig)["gcv_curve"];
+        report::GcvCurve gc;
+        gc.name = name + " (x, y, z jointly)";
+        gc.parameter = g.value("p", std::vector<double>{});
+        gc.score = g.value("gcv", std::vector<double>{});
+        gc.chosen = sig->value("p", kNaN);
+        if (gc.parameter.size() >= 2 && gc.parameter.size() == gc.score.size()) {
+          data.gcv_curves.push_back(gc);
+        }
+      }
+      if (n >= 64) {
+        smoothing::ResidualAnalysisOptions ro;
+        ro.filter.order = 2;
+        const smoothing::ResidualAnalysisResult ra =
+            smoothing::SelectCutoffResidualAnalysis(y, fs_hz, ro);
+        report::ResidualAnalysisCurve rc;
+        rc.name = name + " y (Winter's residual analysis)";
+        rc.cutoff_hz = ra.curve.x;
+        rc.rms_residual = ra.curve.y;
+        rc.line_intercept = ra.intercept;
+        rc.line_slope_per_hz = ra.slope;
+        rc.chosen_cutoff_hz = ra.cutoff_hz;
+        data.residual_analysis.push_back(rc);
+      }
+    }
+    if (!ac.series.empty()) data.autocorrelation = ac;
+  }
+
+  // Joint angles and marker errors of the fit.
+  if (have("coordinates.mot")) {
+    const Table mot = ReadMot(path("coordinates.mot"));
+    report::TimeSeriesGroup g;
+    for (Eigen::Index r = 0; r < mot.values.rows(); ++r) g.time_s.push_back(mot.values(r, 0));
+    for (std::size_t c = 1; c < mot.column_labels.size(); ++c) {
+      const std::string& label = mot.column_labels[c];
+      const bool translation =
+          label.size() > 3 && (label.compare(label.size() - 3, 3, "_tx") == 0 ||
+                               label.compare(label.size() - 3, 3, "_ty") == 0 ||
+                               label.compare(label.size() - 3, 3, "_tz") == 0);
+      report::Series s;
+      s.name = label;
+      s.unit = translation ? "m" : "deg";
+      for (Eigen::Index r = 0; r < mot.values.rows(); ++r) {
+        s.values.push_back(mot.values(r, static_cast<Eigen::Index>(c)));
+      }
+      g.series.push_back(std::move(s));
+    }
+    if (!g.time_s.empty()) data.joint_angles = std::move(g);
+  }
+  if (have("marker_errors.sto")) {
+    const Table sto = ReadMot(path("marker_errors.sto"));
+    report::TimeSeriesGroup g;
+    for (Eigen::Index r = 0; r < sto.values.rows(); ++r) g.time_s.push_back(sto.values(r, 0));
+    for (const char* label : {"marker_error_RMS", "marker_error_max"}) {
+      const auto c = sto.FindColumn(label);
+      if (!c) continue;
+      report::Series s;
+      s.name = label;
+      s.unit = "m";
+      for (Eigen::Index r = 0; r < sto.values.rows(); ++r) {
+        s.values.push_back(sto.values(r, static_cast<Eigen::Index>(*c)));
+      }
+      g.series.push_back(std::move(s));
+    }
+    if (!g.time_s.empty() && !g.series.empty()) data.marker_errors = std::move(g);
+  }
+  report::WriteReportHtml(path("report.html"), data);
+  return std::to_string(report::ExpectedPlotCount(data)) + " plots in report.html";
+}
+
+}  // namespace kt::app
