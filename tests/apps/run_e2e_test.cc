@@ -1,0 +1,147 @@
+// End to end: `kinetrace run` on a small rendered synthetic session (2 s, 3 cameras, 640×480),
+// scored against the exact ground truth; and the same session with a rotated camera in the
+// claimed calibration: systematic, the right camera named, and after the fix within bounds.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <string>
+
+#include "cli_support.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/io/mot.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "test_support.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using kt::testing::Quote;
+using kt::testing::RunKinetrace;
+using kt::testing::TempDir;
+
+// The synthetic lab of the end-to-end tests: 3 cameras over a 120° arc beside a subject
+// walking in place, 640×480, 2 s at 60 fps.
+const char* kSynthArgs =
+    " --cameras 3 --resolution 640x480 --seconds 2 --volume 1.2x1.2 --walk-speed 0 "
+    "--tag-size 0.08 --fov 50 --camera-distance 1.0 --camera-arc 120 --no-bodies "
+    "--calibration-seconds 6 --quiet";
+
+struct Scores {
+  double landmark_rmse_m = NAN;  // 3-D, triangulated samples
+  long landmark_samples = 0;
+  double joint_angle_rmse_deg = NAN;  // rotational coordinates, frames and coordinates solved
+  long angle_samples = 0;
+};
+
+Scores Score(const std::string& session, const std::string& run, const std::string& landmarks) {
+  Scores s;
+  const kt::MarkerTrajectories truth = kt::ReadMarkerFile(session + "/truth/landmarks.c3d").data;
+  const kt::MarkerTrajectories got = kt::ReadMarkerFile(run + "/" + landmarks).data;
+  double sum = 0.0;
+  for (std::size_t m = 0; m < got.num_markers(); ++m) {
+    const auto t = truth.FindMarker(got.marker_names()[m]);
+    if (!t) continue;
+    for (std::size_t f = 0; f < got.num_frames() && f < truth.num_frames(); ++f) {
+      if (!got.valid(f, m)) continue;
+      sum += (got.position(f, m) - truth.position(f, *t)).squaredNorm();
+      ++s.landmark_samples;
+    }
+  }
+  if (s.landmark_samples > 0) s.landmark_rmse_m = std::sqrt(sum / s.landmark_samples);
+  if (!fs::exists(run + "/coordinates.mot")) return s;
+  const kt::Table tm = kt::ReadMot(session + "/truth/coordinates.mot");
+  const kt::Table gm = kt::ReadMot(run + "/coordinates.mot");
+  const kt::skeleton::Model model = kt::skeleton::BuiltinLowerBodyModel();
+  double asum = 0.0;
+  for (const auto& c : model.coordinates) {
+    if (c.type != kt::skeleton::Coordinate::Type::kRotational) continue;
+    const auto ti = tm.FindColumn(c.name), gi = gm.FindColumn(c.name);
+    if (!ti || !gi) continue;
+    for (Eigen::Index r = 0; r < gm.values.rows() && r < tm.values.rows(); ++r) {
+      const double d = gm.values(r, static_cast<Eigen::Index>(*gi)) -
+                       tm.values(r, static_cast<Eigen::Index>(*ti));
+      if (!std::isfinite(d)) continue;
+      asum += d * d;
+      ++s.angle_samples;
+    }
+  }
+  if (s.angle_samples > 0) s.joint_angle_rmse_deg = std::sqrt(asum / s.angle_samples);
+  return s;
+}
+
+nlohmann::json ReadJson(const std::string& path) {
+  return nlohmann::json::parse(kt::ReadFileToString(path));
+}
+
+TEST(RunEndToEnd, CleanSessionIsRandomAndWithinTheErrorBounds) {
+  TempDir dir;
+  const std::string session = dir.file("s");
+  auto r = RunKinetrace("synth --out " + Quote(session) + kSynthArgs);
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const std::string run = dir.file("run");
+  r = RunKinetrace("run " + Quote(session + "/session.toml") + " --out " + Quote(run) +
+                   " --recalibrate --threads 2 --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  for (const char* f : {"calibration.toml", "calibration_report.json", "landmarks_raw.c3d",
+                        "residuals.csv", "diagnosis.json", "landmarks_smoothed.c3d",
+                        "landmarks_smoothed.trc", "derivatives.csv", "coordinates.mot",
+                        "marker_errors.sto", "report.html", "run.json"}) {
+    EXPECT_TRUE(fs::exists(fs::path(run) / f)) << f;
+  }
+  const nlohmann::json diag = ReadJson(run + "/diagnosis.json");
+  EXPECT_EQ(diag["overall"], "random") << diag["findings"].dump();
+  const Scores s = Score(session, run, "landmarks_smoothed.c3d");
+  ASSERT_GT(s.landmark_samples, 1000);
+  EXPECT_LE(s.landmark_rmse_m, 0.001);
+  ASSERT_GT(s.angle_samples, 500);
+  EXPECT_LE(s.joint_angle_rmse_deg, 0.5);
+  // Resuming from a later stage reproduces that stage's artefacts.
+  const std::string mot = kt::ReadFileToString(run + "/coordinates.mot");
+  r = RunKinetrace("run " + Quote(session + "/session.toml") + " --out " + Quote(run) +
+                   " --from smooth --to fit --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_EQ(kt::ReadFileToString(run + "/coordinates.mot"), mot);
+}
+
+TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
+  TempDir dir;
+  const std::string session = dir.file("s");
+  auto r = RunKinetrace("synth --out " + Quote(session) + kSynthArgs +
+                        " --fault camera=1,rotate_deg=0.3");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  // The lab's (claimed) calibration has the fault; the run uses it as given.
+  const std::string run = dir.file("run");
+  r = RunKinetrace("run " + Quote(session + "/session.toml") + " --out " + Quote(run) +
+                   " --threads 2 --quiet");
+  EXPECT_EQ(r.exit_code, 4) << r.all;
+  const nlohmann::json diag = ReadJson(run + "/diagnosis.json");
+  EXPECT_EQ(diag["overall"], "systematic");
+  for (const auto& c : diag["cameras"]) {
+    EXPECT_EQ(c["verdict"] == "systematic", c["name"] == "cam_1") << c.dump();
+  }
+  EXPECT_FALSE(fs::exists(run + "/coordinates.mot"));  // stopped before smoothing
+  const nlohmann::json state = ReadJson(run + "/run.json");
+  EXPECT_TRUE(state["stopped"].get<bool>());
+  EXPECT_TRUE(fs::exists(run + "/report.html"));
+
+  // With the fix enabled in the session the run completes within the clean bounds.
+  kt::Session s = kt::ReadSessionToml(session + "/session.toml");
+  s.diagnose_fix = true;
+  kt::WriteSessionToml(s, session + "/session_fix.toml");
+  const std::string run2 = dir.file("run_fix");
+  r = RunKinetrace("run " + Quote(session + "/session_fix.toml") + " --out " + Quote(run2) +
+                   " --threads 2 --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_TRUE(ReadJson(run2 + "/run.json")["fixed"].get<bool>());
+  const Scores sc = Score(session, run2, "landmarks_smoothed.c3d");
+  EXPECT_LE(sc.landmark_rmse_m, 0.001);
+  EXPECT_LE(sc.joint_angle_rmse_deg, 0.5);
+}
+
+}  // namespace
