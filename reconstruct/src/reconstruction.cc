@@ -7,11 +7,13 @@
 #include <cmath>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <thread>
 #include <unordered_map>
 
 #include "kinetrace/calib/footage.h"
+#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
@@ -219,9 +221,22 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
           }
         } else {
           calib::AprilTagDetector detector(map.family, options.detection);
+          std::optional<calib::TagTemplateRefiner> refiner;
+          if (options.template_refine && options.detection.refine_corners &&
+              (map.family == "tag36h11" || map.family == "tag25h9" || map.family == "tag16h5" ||
+               map.family == "tag36h10")) {
+            refiner.emplace(map.family);
+          }
           while (readers[c].Next(&frame)) {
-            per_camera[c].push_back(
-                detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width));
+            std::vector<calib::TagDetection> tags =
+                detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
+            if (refiner) {
+              for (calib::TagDetection& t : tags) {
+                refiner->Refine(frame.pixels.data(), frame.width, frame.height, frame.width, t.id,
+                                &t.corners);
+              }
+            }
+            per_camera[c].push_back(std::move(tags));
             ++done;
           }
         }

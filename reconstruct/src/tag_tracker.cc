@@ -109,6 +109,11 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
   }
   if (options.max_missed_frames < 0)
     throw Error::Usage("TagTracker: max_missed_frames must be ≥ 0");
+  if (options.refine_corners && options.template_refine &&
+      (family == "tag36h11" || family == "tag25h9" || family == "tag16h5" ||
+       family == "tag36h10")) {
+    template_.emplace(family);
+  }
 }
 
 void TagTracker::Reset() {
@@ -248,6 +253,11 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     found[kept++] = found[j];
   }
   found.resize(kept);
+  if (template_) {
+    for (calib::TagDetection& d : found) {
+      template_->Refine(gray, width, height, stride, d.id, &d.corners);
+    }
+  }
 
   // Update the tracks.
   std::vector<TrackState> next;

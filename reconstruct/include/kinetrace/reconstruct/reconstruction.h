@@ -89,6 +89,12 @@ struct ReconstructOptions {
   // ≈ 0.28 px vs truth, see tag_tracker.h). Results do not depend on `threads` either way.
   bool track_tags = false;
   TagTrackerOptions tracking;
+  // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern
+  // (calib::TagTemplateRefiner) to every detection after the edge refinement, when
+  // detection.refine_corners is on and the family is supported. On the rendered walking clip it
+  // takes the corner RMS vs truth from 0.285 to 0.044 px (tests/reconstruct/
+  // tag_template_refine_test.cc).
+  bool template_refine = true;
   int threads = 0;  // 0 = all cores; results do not depend on it
   // (frames decoded, total) from the calling thread.
   std::function<void(long, long)> progress;

@@ -26,12 +26,14 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/calib/tuned_apriltag.h"
 
 namespace kt::reconstruct {
@@ -93,6 +95,11 @@ struct TagTrackerOptions {
   int min_white_black_diff = 40;
   // Full-resolution refinement of every detection (calib::RefineTagCorners).
   bool refine_corners = true;
+  // Then fit the whole tag pattern (calib::TagTemplateRefiner, families tag36h11, tag25h9,
+  // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a rejected fit keeps
+  // them. Needs refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
+  // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.6–0.9 ms per tag.
+  bool template_refine = true;
 };
 
 // Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
@@ -139,6 +146,7 @@ class TagTracker {
   TagTrackerOptions options_;
   // One libapriltag detector (unrefined) for every pass, its decimation set per run.
   calib::TunedAprilTagDetector detector_;
+  std::optional<calib::TagTemplateRefiner> template_;  // when options_.template_refine applies
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
   long frame_ = 0;

@@ -1,0 +1,94 @@
+// Model-based AprilTag corner refinement: the whole known tag pattern (black border, data bits and
+// the white ring, from libapriltag's code book) is fitted to the image by direct image alignment.
+//
+// Model of the grey level of pixel x (OpenCV convention: pixel centres at integers, the pixel
+// covers [x − 0.5, x + 0.5]²):  m(x) = lo + (hi − lo) · W(x), where W is the pattern's white
+// fraction (1 = white) seen through the homography H (pattern → image) and convolved with an
+// isotropic image-space Gaussian of variance σ² + 1/12 (σ = lens/defocus blur, 1/12 = the pixel's
+// box integration). The blur is carried into pattern coordinates with the local affine part of
+// H⁻¹ at the pixel (covariance σ_eff² A Aᵀ, A = ∂s/∂x), where the axis-aligned cells make the
+// Gaussian integral a sum of products of normal CDFs; the correlation of the two axes (oblique,
+// rotated views) is added by the tetrachoric series of the bivariate normal CDF up to ρ⁴.
+// H is parameterised by the four corners of the black square; the 11 unknowns (8 corner
+// coordinates, σ, lo, hi) are found by Levenberg–Marquardt with analytic derivatives of W.
+// Pixels used: those whose blur footprint (2.5 σ in pattern units) stays inside the pattern
+// (black square plus its white ring); what lies outside the ring is never modelled.
+//
+// Measured on the rendered 720p walking clip (tests/reconstruct/tag_template_refine_test.cc):
+// see that test for the numbers printed; on synthetic single tags (rotated, oblique, blur σ 0.8
+// px, noise 2 DN) the corners are reproduced to a few hundredths of a pixel.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace kt::calib {
+
+struct TemplateRefineOptions {
+  // A fit whose corners move further than this (px) from the starting corners is rejected.
+  double max_corner_shift_px = 1.5;
+  int max_iterations = 15;  // Levenberg–Marquardt iterations (≥ 1)
+  // Starting blur σ (px, image space); the fit estimates it (kept within [0.05, 3] px).
+  double initial_blur_px = 0.8;
+  // Tags whose black square is shorter than this (mean edge, px) are left unrefined.
+  double min_edge_px = 8.0;
+  // Fits whose RMS residual exceeds this fraction of the fitted contrast (hi − lo) are rejected
+  // (occlusion, wrong id, a pattern that is not there).
+  double max_rms_fraction = 0.12;
+};
+
+// What a fit found (filled also when it was rejected, as far as it got).
+struct TemplateRefineStats {
+  bool converged = false;
+  int iterations = 0;
+  int pixels = 0;             // pixels fitted
+  double blur_px = 0.0;       // fitted σ (px)
+  double black_dn = 0.0;      // fitted lo
+  double white_dn = 0.0;      // fitted hi
+  double rms_dn = 0.0;        // RMS residual (DN)
+  double max_shift_px = 0.0;  // largest corner move
+};
+
+// The cells of one tag, white ring included: total_width² values, row-major, 1 = white.
+struct TagCellPattern {
+  int total_width = 0;      // cells across the whole pattern (10 for tag36h11)
+  int width_at_border = 0;  // cells across the black square (8 for tag36h11)
+  std::vector<std::uint8_t> white;
+};
+
+// Refines AprilTag corners by fitting the tag's pattern. Holds the code book of one family with a
+// normal (black-inside-white) border. Thread-compatible; Refine is const and may run in parallel.
+class TagTemplateRefiner {
+ public:
+  // Families: tag36h11, tag25h9, tag16h5, tag36h10. Throws kt::Error (kBadInput) for another
+  // family, kUsage for impossible options (max_iterations < 1, non-positive or non-finite
+  // max_corner_shift_px / initial_blur_px, negative min_edge_px or max_rms_fraction ≤ 0).
+  explicit TagTemplateRefiner(const std::string& family, const TemplateRefineOptions& options = {});
+
+  const std::string& family() const { return family_; }
+  const TemplateRefineOptions& options() const { return options_; }
+  int codes() const { return static_cast<int>(patterns_.size()); }
+  // The pattern of tag `id` (kt::Error kUsage for an id outside [0, codes())).
+  const TagCellPattern& pattern(int id) const;
+
+  // Refines `corners` (OpenCV convention, order of TagDetection::corners: top-left, top-right,
+  // bottom-right, bottom-left of the upright tag) of tag `id` in a grey image (row stride in
+  // bytes ≥ width). Returns true and overwrites `corners` on an accepted fit; returns false and
+  // leaves them unchanged when the id is unknown, the tag is smaller than min_edge_px, its
+  // pattern (white ring included) is not wholly inside the image, too few pixels are usable, the
+  // fit does not converge, moves a corner more than max_corner_shift_px or fits badly (see the
+  // options). Never throws for image content; kt::Error (kUsage) for a null buffer or
+  // stride < width.
+  bool Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
+              std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr) const;
+
+ private:
+  std::string family_;
+  TemplateRefineOptions options_;
+  std::vector<TagCellPattern> patterns_;
+};
+
+}  // namespace kt::calib

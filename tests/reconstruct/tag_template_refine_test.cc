@@ -1,0 +1,216 @@
+// calib::TagTemplateRefiner: whole-pattern corner fit on images from the synthetic renderer
+// (single tags at known sub-pixel corners; the rendered walking clip against its exact
+// projections) compared with the edge-line refinement (calib::RefineTagCorners).
+#include "kinetrace/calib/tag_template_refine.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "kinetrace/core/error.h"
+#include "rendered_clip.h"
+
+namespace kt::calib {
+namespace {
+
+using kt::testing::ClipScore;
+using kt::testing::RenderedClip;
+
+// One tag36h11 tag in front of a pinhole camera (640 × 480, f = 600 px), tag centre at
+// (cx_m, cy_m, 1 m), rotated by `rotation` (tag → camera); plain grey background.
+struct SingleTag {
+  synthetic::GrayImage image;
+  std::array<Eigen::Vector2d, 4> truth;
+};
+
+SingleTag RenderSingleTag(int id, double size_m, const Eigen::Matrix3d& rotation, double cx_m,
+                          double cy_m, double blur, double noise, std::uint64_t seed) {
+  const Camera cam("c", 640, 480, 600.0, 600.0, 319.5, 239.5, 0.0,
+                   DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const synthetic::Renderer renderer(cam, 1);
+  const synthetic::TagPattern pattern = synthetic::MakeTagPattern("tag36h11", id);
+  const Eigen::Vector3d t(cx_m, cy_m, 1.0);
+  synthetic::RenderOptions ro;
+  ro.supersampling = 8;
+  ro.blur_sigma_px = blur;
+  ro.noise_sigma_dn = noise;
+  ro.seed = seed;
+  ro.background_dn = 120.0f;
+  SingleTag out;
+  out.image = renderer.Render({synthetic::MakeTagObject(pattern, size_m, rotation, t)}, ro);
+  const auto world = synthetic::TagCornersWorld(size_m, rotation, t);
+  for (int k = 0; k < 4; ++k) out.truth[k] = *cam.Project(world[k]);
+  return out;
+}
+
+Eigen::Matrix3d Rot(double about_z_deg, double tilt_x_deg, double tilt_y_deg) {
+  constexpr double d = 3.14159265358979323846 / 180.0;
+  return (Eigen::AngleAxisd(tilt_y_deg * d, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(tilt_x_deg * d, Eigen::Vector3d::UnitX()) *
+          Eigen::AngleAxisd(about_z_deg * d, Eigen::Vector3d::UnitZ()))
+      .toRotationMatrix();
+}
+
+// The refiner's cell patterns are the renderer's (synthetic::MakeTagPattern, built independently
+// from the same code book): white ring, black border, data bits in the same orientation.
+TEST(TagTemplateRefiner, PatternsMatchTheRenderer) {
+  const TagTemplateRefiner refiner("tag36h11");
+  EXPECT_EQ(refiner.codes(), synthetic::TagFamilySize("tag36h11"));
+  for (const int id : {0, 1, 7, 42, 586}) {
+    const TagCellPattern& p = refiner.pattern(id);
+    const synthetic::TagPattern s = synthetic::MakeTagPattern("tag36h11", id);
+    ASSERT_EQ(p.total_width, s.total_width);
+    ASSERT_EQ(p.width_at_border, s.width_at_border);
+    for (int r = 0; r < p.total_width; ++r) {
+      for (int c = 0; c < p.total_width; ++c) {
+        EXPECT_EQ(p.white[r * p.total_width + c] != 0, !s.IsBlack(c, r))
+            << "id " << id << " cell " << c << "," << r;
+      }
+    }
+  }
+  EXPECT_THROW(refiner.pattern(587), kt::Error);
+}
+
+// Rotated and oblique single tags (edges 20–45 px, blur σ 0.8 px, noise 2 DN) at known sub-pixel
+// corners, started 0.5 px off: corner RMS ≤ 0.03 px, every corner within 0.05 px (measured RMS
+// 0.018 px, worst 0.039 px on the 50° oblique 22 px tag — noise-limited with 2 DN).
+TEST(TagTemplateRefiner, SingleTagsAtKnownCorners) {
+  const TagTemplateRefiner refiner("tag36h11");
+  struct Case {
+    double size_m, about_z, tilt_x, tilt_y, cx, cy;
+  };
+  const Case cases[] = {
+      {0.04, 17.0, 0.0, 0.0, 0.0113, -0.0071},    // ≈ 24 px, rotated
+      {0.04, -33.0, 50.0, 0.0, -0.0207, 0.0139},  // oblique about x
+      {0.06, 61.0, 35.0, -40.0, 0.0311, 0.0057},  // oblique about both axes
+      {0.075, 8.0, -20.0, 55.0, -0.0402, -0.0263},
+      {0.035, 135.0, 45.0, 30.0, 0.0033, 0.0218},  // ≈ 20 px, strongly oblique
+  };
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> off(-0.5, 0.5);
+  double worst = 0.0, sum2 = 0.0;
+  int n = 0;
+  for (const Case& c : cases) {
+    const SingleTag tag = RenderSingleTag(3 + n, c.size_m, Rot(c.about_z, c.tilt_x, c.tilt_y), c.cx,
+                                          c.cy, 0.8, 2.0, 11 + n);
+    std::array<Eigen::Vector2d, 4> corners = tag.truth;
+    for (auto& p : corners) p += Eigen::Vector2d(off(rng), off(rng));
+    TemplateRefineStats st;
+    ASSERT_TRUE(refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                               tag.image.width, 3 + n, &corners, &st))
+        << "case " << n << " rms " << st.rms_dn << " shift " << st.max_shift_px;
+    double case_worst = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      const double e = (corners[k] - tag.truth[k]).norm();
+      case_worst = std::max(case_worst, e);
+      sum2 += e * e;
+    }
+    std::printf("  case %d: edge %.1f px, worst corner error %.4f px, blur %.3f px, %d px, %d it\n",
+                n, (tag.truth[1] - tag.truth[0]).norm(), case_worst, st.blur_px, st.pixels,
+                st.iterations);
+    EXPECT_LT(case_worst, 0.05) << "case " << n;
+    EXPECT_NEAR(st.blur_px, 0.8, 0.15) << "case " << n;
+    worst = std::max(worst, case_worst);
+    ++n;
+  }
+  std::printf("  single tags: RMS %.4f px, worst %.4f px\n", std::sqrt(sum2 / (4 * n)), worst);
+  EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.03);
+}
+
+// Bad inputs keep the previous corners: pattern cut by the image border, a tag too small, a
+// blank image, an unknown id; usage errors throw.
+TEST(TagTemplateRefiner, BadInputsKeepTheCorners) {
+  const TagTemplateRefiner refiner("tag36h11");
+  // Tag centred 3 px from the left border (most of it outside).
+  const SingleTag edge = RenderSingleTag(5, 0.04, Rot(10, 0, 0), -0.53, 0.0, 0.8, 2.0, 1);
+  std::array<Eigen::Vector2d, 4> c = edge.truth;
+  EXPECT_FALSE(refiner.Refine(edge.image.pixels.data(), 640, 480, 640, 5, &c));
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(c[k], edge.truth[k]);
+  // A tag of ≈ 5 px.
+  const SingleTag tiny = RenderSingleTag(5, 0.008, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
+  c = tiny.truth;
+  EXPECT_FALSE(refiner.Refine(tiny.image.pixels.data(), 640, 480, 640, 5, &c));
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(c[k], tiny.truth[k]);
+  // A blank image where the tag should be.
+  const std::vector<std::uint8_t> blank(640 * 480, 128);
+  const SingleTag good = RenderSingleTag(5, 0.04, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
+  c = good.truth;
+  EXPECT_FALSE(refiner.Refine(blank.data(), 640, 480, 640, 5, &c));
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(c[k], good.truth[k]);
+  // Unknown id, non-finite and degenerate corners.
+  EXPECT_FALSE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 9999, &c));
+  std::array<Eigen::Vector2d, 4> nan = good.truth;
+  nan[2].x() = std::nan("");
+  EXPECT_FALSE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 5, &nan));
+  std::array<Eigen::Vector2d, 4> flat;
+  for (int k = 0; k < 4; ++k) flat[k] = Eigen::Vector2d(100 + 10 * k, 100);
+  EXPECT_FALSE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 5, &flat));
+  EXPECT_FALSE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 5, nullptr));
+  // The right tag refines; a wrong id there is rejected by the fit quality.
+  c = good.truth;
+  EXPECT_TRUE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 5, &c));
+  c = good.truth;
+  TemplateRefineStats st;
+  EXPECT_FALSE(refiner.Refine(good.image.pixels.data(), 640, 480, 640, 6, &c, &st))
+      << "rms " << st.rms_dn;
+  EXPECT_THROW(refiner.Refine(nullptr, 640, 480, 640, 5, &c), kt::Error);
+  EXPECT_THROW(refiner.Refine(blank.data(), 640, 480, 600, 5, &c), kt::Error);
+  EXPECT_THROW(TagTemplateRefiner("tagStandard41h12"), kt::Error);
+  TemplateRefineOptions bad;
+  bad.max_iterations = 0;
+  EXPECT_THROW(TagTemplateRefiner("tag36h11", bad), kt::Error);
+}
+
+// The rendered walking clip (camera 0, 0.5 s, 12–20 px tags): libapriltag decimation 1, then the
+// edge refinement, then the template fit from the edge-refined corners; both scored against the
+// exact projections on the same tags.
+TEST(TagTemplateRefiner, WalkingClipBeatsEdgeRefinement) {
+  kt::testing::ClipOptions o;
+  o.seconds = 0.5;
+  const RenderedClip clip = kt::testing::RenderClip(o);
+  AprilTagOptions ao;
+  ao.refine_corners = true;
+  const AprilTagDetector det("tag36h11", ao);
+  const TagTemplateRefiner refiner("tag36h11");
+  ClipScore edges, templ;
+  long tags = 0, refined = 0;
+  double seconds = 0.0;
+  for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+    const auto& im = clip.frames[f];
+    const std::vector<TagDetection> d = det.Detect(im.pixels.data(), im.width, im.height, im.width);
+    std::vector<TagDetection> t = d;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (TagDetection& x : t) {
+      refined +=
+          refiner.Refine(im.pixels.data(), im.width, im.height, im.width, x.id, &x.corners) ? 1 : 0;
+    }
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    tags += static_cast<long>(t.size());
+    kt::testing::ScoreFrame(clip.truth[f], d, &edges);
+    kt::testing::ScoreFrame(clip.truth[f], t, &templ);
+  }
+  edges = kt::testing::FinishScore(edges);
+  templ = kt::testing::FinishScore(templ);
+  std::printf(
+      "  %ld tags, %ld template-refined (%.3f ms per tag)\n  edges:    bias (%.4f, %.4f) RMS "
+      "%.4f max %.3f px (%ld scored)\n  template: bias (%.4f, %.4f) RMS %.4f max %.3f px (%ld "
+      "scored)\n",
+      tags, refined, 1e3 * seconds / std::max(1L, tags), edges.bias_x, edges.bias_y, edges.rms,
+      edges.max_error, edges.detected, templ.bias_x, templ.bias_y, templ.rms, templ.max_error,
+      templ.detected);
+  EXPECT_EQ(templ.detected, edges.detected);
+  EXPECT_EQ(templ.spurious, edges.spurious);
+  EXPECT_GT(refined, tags * 9 / 10);
+  // Measured: edges bias (0.028, 0.031) RMS 0.285 px; template bias (−0.006, −0.002) RMS 0.044 px,
+  // max 0.18 px, every one of the 212 tags refined.
+  EXPECT_LE(templ.rms, 0.1);
+  EXPECT_LE(std::abs(templ.bias_x), 0.02);
+  EXPECT_LE(std::abs(templ.bias_y), 0.02);
+}
+
+}  // namespace
+}  // namespace kt::calib
