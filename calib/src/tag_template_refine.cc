@@ -70,8 +70,12 @@ const NormalTable& Table() {
   return table;
 }
 
-// Homography taking the pattern square [0, n]² (corners (0,0), (n,0), (n,n), (0,n)) to the quad.
-bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H) {
+// Homography taking the pattern square [0, n]² (corners (0,0), (n,0), (n,n), (0,n)) to the quad
+// q (x0, y0, …, x3, y3), with H(2, 2) = 1. When dH is set it receives ∂H/∂q_i (i = 0…7): from
+// A(q) h = b(q), ∂h/∂q_i = A⁻¹ (∂b/∂q_i − ∂A/∂q_i h) = (1 + x_k h6 + y_k h7) A⁻¹ e_i, where
+// (x_k, y_k) is the pattern point of row i.
+bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H,
+                  std::array<Eigen::Matrix3d, 8>* dH = nullptr) {
   const double src[4][2] = {{0, 0}, {n, 0}, {n, n}, {0, n}};
   Eigen::Matrix<double, 8, 8> A;
   Eigen::Matrix<double, 8, 1> b;
@@ -82,20 +86,38 @@ bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H) {
     b(2 * k) = u;
     b(2 * k + 1) = v;
   }
-  const Eigen::FullPivLU<Eigen::Matrix<double, 8, 8>> lu(A);
-  if (!lu.isInvertible()) return false;
+  const Eigen::PartialPivLU<Eigen::Matrix<double, 8, 8>> lu(A);
+  const double det = lu.determinant();
+  if (!std::isfinite(det) || std::abs(det) < 1e-12) return false;
   const Eigen::Matrix<double, 8, 1> h = lu.solve(b);
   *H << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), 1.0;
-  return H->allFinite();
+  if (!H->allFinite()) return false;
+  if (dH != nullptr) {
+    const Eigen::Matrix<double, 8, 8> Ai = lu.inverse();
+    for (int i = 0; i < 8; ++i) {
+      const int k = i / 2;
+      const double f = 1.0 + src[k][0] * h(6) + src[k][1] * h(7);
+      const Eigen::Matrix<double, 8, 1> d = f * Ai.col(i);
+      (*dH)[i] << d(0), d(1), d(2), d(3), d(4), d(5), d(6), d(7), 0.0;
+    }
+  }
+  return true;
 }
 
-bool InverseOf(double n, const double* q, Eigen::Matrix3d* G) {
+// G = H⁻¹ and, when dG is set, ∂G/∂q_i = −G (∂H/∂q_i) G.
+bool InverseOf(double n, const double* q, Eigen::Matrix3d* G,
+               std::array<Eigen::Matrix3d, 8>* dG = nullptr) {
   Eigen::Matrix3d H;
-  if (!SquareToQuad(n, q, &H)) return false;
+  std::array<Eigen::Matrix3d, 8> dH;
+  if (!SquareToQuad(n, q, &H, dG != nullptr ? &dH : nullptr)) return false;
   const double det = H.determinant();
   if (!std::isfinite(det) || std::abs(det) < 1e-12) return false;
   *G = H.inverse();
-  return G->allFinite();
+  if (!G->allFinite()) return false;
+  if (dG != nullptr) {
+    for (int i = 0; i < 8; ++i) (*dG)[i] = -(*G) * dH[i] * (*G);
+  }
+  return true;
 }
 
 constexpr int kParams = 11;  // 8 corner coordinates, σ, lo, hi
@@ -144,18 +166,9 @@ class Fit {
   bool Eval(const Vec& p, const std::vector<Pixel>& pixels, double* cost, Mat* JtJ, Vec* Jtr,
             std::vector<double>* white = nullptr) const {
     Eigen::Matrix3d G;
-    if (!InverseOf(n_, p.data(), &G)) return false;
     std::array<Eigen::Matrix3d, 8> dG;
+    if (!InverseOf(n_, p.data(), &G, JtJ != nullptr ? &dG : nullptr)) return false;
     if (JtJ != nullptr) {
-      constexpr double kEps = 1e-4;
-      for (int q = 0; q < 8; ++q) {
-        Vec a = p, b = p;
-        a(q) += kEps;
-        b(q) -= kEps;
-        Eigen::Matrix3d Ga, Gb;
-        if (!InverseOf(n_, a.data(), &Ga) || !InverseOf(n_, b.data(), &Gb)) return false;
-        dG[q] = (Ga - Gb) / (2 * kEps);
-      }
       JtJ->setZero();
       Jtr->setZero();
     }
@@ -179,10 +192,10 @@ class Fit {
       const double sy = std::sqrt(se2 * (a10 * a10 + a11 * a11));
       double rho = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
       rho = std::clamp(rho, -0.9, 0.9);
-      const int kx0 = std::max(lo_k_, static_cast<int>(std::floor(su - 3.5 * sx)));
-      const int kx1 = std::min(hi_k_, static_cast<int>(std::ceil(su + 3.5 * sx)));
-      const int ky0 = std::max(lo_k_, static_cast<int>(std::floor(sv - 3.5 * sy)));
-      const int ky1 = std::min(hi_k_, static_cast<int>(std::ceil(sv + 3.5 * sy)));
+      const int kx0 = std::max(lo_k_, static_cast<int>(std::floor(su - 3.2 * sx)));
+      const int kx1 = std::min(hi_k_, static_cast<int>(std::ceil(su + 3.2 * sx)));
+      const int ky0 = std::max(lo_k_, static_cast<int>(std::floor(sv - 3.2 * sy)));
+      const int ky1 = std::min(hi_k_, static_cast<int>(std::ceil(sv + 3.2 * sy)));
       const int nbx = kx1 - kx0 + 1, nby = ky1 - ky0 + 1;
       if (nbx < 2 || nby < 2 || nbx > kMaxBounds || nby > kMaxBounds) return false;
       for (int i = 0; i < nbx; ++i) {
@@ -237,21 +250,19 @@ class Fit {
       const double r = px.value - (lo + contrast * W);
       sum += r * r;
       if (JtJ == nullptr) continue;
-      double J[kParams];
+      Vec J;
       for (int q = 0; q < 8; ++q) {
         const Eigen::Matrix3d& D = dG[q];
         const double dw = D(2, 0) * px.x + D(2, 1) * px.y + D(2, 2);
         const double dsu = (D(0, 0) * px.x + D(0, 1) * px.y + D(0, 2) - su * dw) / wv;
         const double dsv = (D(1, 0) * px.x + D(1, 1) * px.y + D(1, 2) - sv * dw) / wv;
-        J[q] = contrast * (dWu * dsu + dWv * dsv);
+        J(q) = contrast * (dWu * dsu + dWv * dsv);
       }
-      J[8] = contrast * (sigma / se2) * (sx * dWsx + sy * dWsy);
-      J[9] = 1.0 - W;
-      J[10] = W;
-      for (int a = 0; a < kParams; ++a) {
-        (*Jtr)(a) += J[a] * r;
-        for (int b = 0; b <= a; ++b) (*JtJ)(a, b) += J[a] * J[b];
-      }
+      J(8) = contrast * (sigma / se2) * (sx * dWsx + sy * dWsy);
+      J(9) = 1.0 - W;
+      J(10) = W;
+      *Jtr += r * J;
+      JtJ->selfadjointView<Eigen::Lower>().rankUpdate(J);
     }
     if (JtJ != nullptr) {
       for (int a = 0; a < kParams; ++a) {
@@ -428,12 +439,12 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
       JtJ = JtJ_new;
       Jtr = Jtr_new;
       lambda = std::max(1e-7, lambda / 4.0);
-      if (step < 1e-3) {
+      if (step < 3e-3) {
         converged = true;
         break;
       }
     } else {
-      if (step < 1e-3) {
+      if (step < 3e-3) {
         converged = true;  // at the minimum: no smaller step lowers the cost
         break;
       }

@@ -6,9 +6,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
-#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <random>
 
 #include "kinetrace/core/error.h"
@@ -177,18 +177,23 @@ TEST(TagTemplateRefiner, WalkingClipBeatsEdgeRefinement) {
   const AprilTagDetector det("tag36h11", ao);
   const TagTemplateRefiner refiner("tag36h11");
   ClipScore edges, templ;
-  long tags = 0, refined = 0;
+  long tags = 0, refined = 0, pixel_sum = 0, iteration_sum = 0;
   double seconds = 0.0;
   for (std::size_t f = 0; f < clip.frames.size(); ++f) {
     const auto& im = clip.frames[f];
     const std::vector<TagDetection> d = det.Detect(im.pixels.data(), im.width, im.height, im.width);
     std::vector<TagDetection> t = d;
-    const auto t0 = std::chrono::steady_clock::now();
+    const std::clock_t t0 = std::clock();  // CPU time: the test machine is shared
     for (TagDetection& x : t) {
+      TemplateRefineStats st;
       refined +=
-          refiner.Refine(im.pixels.data(), im.width, im.height, im.width, x.id, &x.corners) ? 1 : 0;
+          refiner.Refine(im.pixels.data(), im.width, im.height, im.width, x.id, &x.corners, &st)
+              ? 1
+              : 0;
+      pixel_sum += st.pixels;
+      iteration_sum += st.iterations;
     }
-    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seconds += static_cast<double>(std::clock() - t0) / CLOCKS_PER_SEC;
     tags += static_cast<long>(t.size());
     kt::testing::ScoreFrame(clip.truth[f], d, &edges);
     kt::testing::ScoreFrame(clip.truth[f], t, &templ);
@@ -196,12 +201,15 @@ TEST(TagTemplateRefiner, WalkingClipBeatsEdgeRefinement) {
   edges = kt::testing::FinishScore(edges);
   templ = kt::testing::FinishScore(templ);
   std::printf(
-      "  %ld tags, %ld template-refined (%.3f ms per tag)\n  edges:    bias (%.4f, %.4f) RMS "
+      "  %ld tags, %ld template-refined (%.3f ms CPU per tag, %.0f px, %.1f iterations)\n  edges:  "
+      "  bias (%.4f, %.4f) RMS "
       "%.4f max %.3f px (%ld scored)\n  template: bias (%.4f, %.4f) RMS %.4f max %.3f px (%ld "
       "scored)\n",
-      tags, refined, 1e3 * seconds / std::max(1L, tags), edges.bias_x, edges.bias_y, edges.rms,
-      edges.max_error, edges.detected, templ.bias_x, templ.bias_y, templ.rms, templ.max_error,
-      templ.detected);
+      tags, refined, 1e3 * seconds / std::max(1L, tags),
+      static_cast<double>(pixel_sum) / std::max(1L, tags),
+      static_cast<double>(iteration_sum) / std::max(1L, tags), edges.bias_x, edges.bias_y,
+      edges.rms, edges.max_error, edges.detected, templ.bias_x, templ.bias_y, templ.rms,
+      templ.max_error, templ.detected);
   EXPECT_EQ(templ.detected, edges.detected);
   EXPECT_EQ(templ.spurious, edges.spurious);
   EXPECT_GT(refined, tags * 9 / 10);
