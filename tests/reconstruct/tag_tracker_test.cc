@@ -165,13 +165,16 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
     }
   }
   EXPECT_GT(continued, 100);
-  // Same corner accuracy as full-frame decimation 1 (the same full-resolution refinement).
-  // Measured: RMS 0.28 px, bias ≤ 0.04 px for both — the refinement's limit on tags of 12–20 px
-  // (cells of 1.5–2.5 px), not the tracker's.
+  // At least the corner accuracy of full-frame decimation 1 with the edge refinement (RMS 0.285
+  // px, bias ≤ 0.04 px — that refinement's limit on tags of 12–20 px); the tracker adds the
+  // whole-pattern fit (TagTrackerOptions::template_refine): measured RMS 0.043 px, bias ≤ 0.006 px.
   EXPECT_LT(st_score.rms, s1.rms + 0.03);
   EXPECT_LT(std::abs(st_score.bias_x), 0.05);
   EXPECT_LT(std::abs(st_score.bias_y), 0.05);
   EXPECT_LT(st_score.rms, 0.35);
+  EXPECT_LT(st_score.rms, 0.1);
+  EXPECT_LT(std::abs(st_score.bias_x), 0.02);
+  EXPECT_LT(std::abs(st_score.bias_y), 0.02);
 }
 
 // With a full-frame decimation-1 pass in every frame the tracker finds at least what

@@ -14,9 +14,13 @@
 // Pixels used: those whose blur footprint (2.5 σ in pattern units) stays inside the pattern
 // (black square plus its white ring); what lies outside the ring is never modelled.
 //
-// Measured on the rendered 720p walking clip (tests/reconstruct/tag_template_refine_test.cc):
-// see that test for the numbers printed; on synthetic single tags (rotated, oblique, blur σ 0.8
-// px, noise 2 DN) the corners are reproduced to a few hundredths of a pixel.
+// Measured (tests/reconstruct/tag_template_refine_test.cc) on the rendered 720p walking clip
+// (camera 0, 0.5 s, 212 tags of 12–20 px, blur σ 0.8 px, noise 2 DN), started from the
+// edge-refined corners (RefineTagCorners) of libapriltag at decimation 1: every tag refined,
+// corner error vs the exact projections bias (0.028, 0.031) → (−0.006, −0.002) px, RMS 0.285 →
+// 0.044 px, max 0.82 → 0.18 px; ≈ 320 pixels and 4 iterations per tag, 0.5–0.7 ms CPU per tag on
+// a loaded 2-core machine. Single rendered tags of 13–26 px, rotated and up to ≈ 60° oblique,
+// started 0.5 px off: RMS 0.017 px, worst corner 0.039 px.
 #pragma once
 
 #include <Eigen/Core>

@@ -1,15 +1,18 @@
 // Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
 // `redetect_interval` frames, libapriltag on small regions of interest around each tag's
-// predicted quad in between, and full-resolution corner refinement (calib::RefineTagCorners)
-// of every detection.
+// predicted quad in between, and full-resolution corner refinement (calib::RefineTagCorners,
+// then the whole-pattern fit calib::TagTemplateRefiner) of every detection.
 //
 // Measured (bench/detect_bench.cc: 60 rendered 720p frames of camera 0 of the synthetic walking
-// scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core machine, two runs):
-// 3.1–4.5 ms per frame with the defaults vs 54–59 ms for plain libapriltag at decimation 1 (11–12
-// ms at decimation 2, which finds only 68 % of the tags), finding 97 % of decimation 1's tags
-// (recall vs truth 0.543 vs 0.559; the rest are tags that appear between full-frame passes) with
-// the same corner accuracy (bias 0.031 px, RMS 0.314 px vs the exact projections for both — the
-// refinement's limit on tags this small, far from 0.1 px).
+// scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core machine, two runs), with
+// the edge refinement only (template_refine off): 3.1–4.5 ms per frame with the defaults vs 54–59
+// ms for plain libapriltag at decimation 1 (11–12 ms at decimation 2, which finds only 68 % of the
+// tags), finding 97 % of decimation 1's tags (recall vs truth 0.543 vs 0.559; the rest are tags
+// that appear between full-frame passes) with the same corner accuracy (bias 0.031 px, RMS 0.314
+// px vs the exact projections for both — the edge refinement's limit on tags this small). The
+// template fit (on by default) brings the tracker's corners to bias ≤ 0.006 px, RMS 0.043 px
+// (tests/reconstruct/tag_tracker_test.cc, 0.5 s clip) for ≈ 0.5–0.7 ms CPU per tag on top (not
+// re-benchmarked in bench/detect_bench.cc).
 //
 // Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
 //
