@@ -315,8 +315,10 @@ class SplineSystem {
  public:
   // u: normalised strictly increasing knots; w: weights (mean 1); y: deflated data (N×K).
   // w: N weights; y: N×K column-major; both must outlive the object.
+  // uniform: the knots are exactly uᵢ = i (then Q, R and the B-spline normalisation are the same
+  // for every column and are filled from one set of constants, see SetupUniform).
   SplineSystem(int m, const Eigen::Map<const Eigen::VectorXd>& u, const double* w, const double* y,
-               Index k)
+               Index k, bool uniform)
       : m_(m),
         st_(m + 1),
         n_(u.size()),
@@ -325,7 +327,7 @@ class SplineSystem {
         y_(y, u.size(), k),
         fit_store_(static_cast<std::size_t>(u.size() * k)),
         fit_(fit_store_.data(), u.size(), k) {
-    rdiff_.Reset((n_ + m) * m);
+    if (!uniform) rdiff_.Reset((n_ + m) * m);
     q_.Reset(nq_ * st_);
     norm_.Reset(nq_);
     r_.Reset(nq_ * st_);
@@ -338,19 +340,19 @@ class SplineSystem {
     qty_.Reset(nq_ * k);
     switch (m) {
       case 1:
-        Setup<1>(u.data(), w, y, k);
+        uniform ? SetupUniform<1>(w, y, k) : Setup<1>(u.data(), w, y, k);
         break;
       case 2:
-        Setup<2>(u.data(), w, y, k);
+        uniform ? SetupUniform<2>(w, y, k) : Setup<2>(u.data(), w, y, k);
         break;
       case 3:
-        Setup<3>(u.data(), w, y, k);
+        uniform ? SetupUniform<3>(w, y, k) : Setup<3>(u.data(), w, y, k);
         break;
       case 4:
-        Setup<4>(u.data(), w, y, k);
+        uniform ? SetupUniform<4>(w, y, k) : Setup<4>(u.data(), w, y, k);
         break;
       default:
-        Setup<5>(u.data(), w, y, k);
+        uniform ? SetupUniform<5>(w, y, k) : Setup<5>(u.data(), w, y, k);
         break;
     }
   }
@@ -387,7 +389,8 @@ class SplineSystem {
   const double* gamma() const { return gamma_fit_.data(); }
   // m/(u_{j+m} − uⱼ), the normalisation of the order-m B-splines Mⱼ (N − m values).
   const double* norm() const { return norm_.data(); }
-  const double* rdiff() const { return rdiff_.data(); }  // see ReciprocalDifferences
+  // See ReciprocalDifferences; not formed (nullptr) for uniform knots.
+  const double* rdiff() const { return rdiff_.data(); }
 
   // Replaces the fitted values by f·fit and returns the new weighted RSS (used for the
   // asymptotic 1/p law of the deviation from the polynomial).
@@ -459,6 +462,83 @@ class SplineSystem {
     double tr = 0.0;
     for (Index j = 0; j < nq_; ++j) tr += r_[j * S];
     c_ = tq / tr;
+  }
+
+  // Setup for the knots uᵢ = i exactly. Every column of Q then has the entries of the general
+  // formula on unit spacing, M!/Π_{l'≠l}(l − l') = (−1)^(M−l)·C(M, l); every Mⱼ has norm 1;
+  // R is Toeplitz, R(j, j−d) = r_d for d ≤ j, with r_d taken from AssembleGram on a short run
+  // of unit knots (so the values are those of the general path, to rounding); with unit
+  // weights QᵀW⁻¹Q is Toeplitz too. One pass writes all bands.
+  template <int M>
+  void SetupUniform(const double* w, const double* y, Index k) {
+    constexpr int S = M + 1;
+    double qc[S];
+    qc[0] = (M % 2 == 0) ? 1.0 : -1.0;
+    for (int l = 1; l <= M; ++l) qc[l] = -qc[l - 1] * static_cast<double>(M - l + 1) / l;
+    double rc[S];
+    {
+      constexpr Index ns = 3 * M + 2;
+      double us[ns], rds[(ns + M) * M], ns_norm[ns - M], rs[(ns - M) * S];
+      for (Index i = 0; i < ns; ++i) us[i] = static_cast<double>(i);
+      for (Index j = 0; j < ns - M; ++j) ns_norm[j] = 1.0;
+      ReciprocalDifferences(us, ns, M, rds);
+      AssembleGram<M>(us, ns, rds, ns_norm, rs);
+      for (int d = 0; d <= M; ++d) rc[d] = rs[M * S + d];
+    }
+    bool unit = true;
+    for (Index i = 0; i < n_; ++i) {
+      winv_[i] = 1.0 / w[i];
+      unit = unit && w[i] == 1.0;
+    }
+    double qq[S];  // Σ_l qc[l]·qc[l+d], the unit-weight QᵀW⁻¹Q
+    for (int d = 0; d <= M; ++d) {
+      qq[d] = 0.0;
+      for (int l = 0; l + d <= M; ++l) qq[d] += qc[l] * qc[l + d];
+    }
+    double* q = q_.data();
+    double* qwq = qwq_.data();
+    double* r = r_.data();
+    const double* winv = winv_.data();
+    double tq = 0.0;
+    for (Index j = 0; j < nq_; ++j) {
+      double* qj = q + j * S;
+      double* qwj = qwq + j * S;
+      double* rj = r + j * S;
+      for (int l = 0; l <= M; ++l) qj[l] = qc[l];
+      norm_[j] = 1.0;
+      if (j >= M) {
+        for (int d = 0; d <= M; ++d) rj[d] = d < M ? rc[d] : 0.0;
+        if (unit) {
+          for (int d = 0; d <= M; ++d) qwj[d] = qq[d];
+        } else {
+          for (int d = 0; d <= M; ++d) {
+            double acc = 0.0;
+            for (int l = 0; l + d <= M; ++l) acc += qc[l] * qc[l + d] * winv[j + l];
+            qwj[d] = acc;
+          }
+        }
+      } else {
+        for (int d = 0; d <= M; ++d) {
+          rj[d] = (d <= j && d < M) ? rc[d] : 0.0;
+          double acc = 0.0;
+          if (d <= j) {
+            for (int l = 0; l + d <= M; ++l) acc += qc[l] * qc[l + d] * winv[j + l];
+          }
+          qwj[d] = acc;
+        }
+      }
+      tq += qwj[0];
+    }
+    for (Index c = 0; c < k; ++c) {
+      const double* yc = y + c * n_;
+      double* qty = qty_.data() + c * nq_;
+      for (Index j = 0; j < nq_; ++j) {
+        double acc = 0.0;
+        for (int l = 0; l <= M; ++l) acc += qc[l] * yc[j + l];
+        qty[j] = acc;
+      }
+    }
+    c_ = tq / (static_cast<double>(nq_) * rc[0]);
   }
 
   void FactorR() {
@@ -581,40 +661,65 @@ class SplineSystem {
 //    holds exactly, so P_i is the interpolant of degree M−1 of those corrected values at the M
 //    knots around i (one small Newton divided-difference table). Everything is local (O(N·M²),
 //    no global solve) and the pieces join with the continuity of the spline up to rounding.
-template <int M>
+template <int M, bool kUniform>
 void BuildPieces(const double* u, Index n, const double* rdiff, const double* gam,
                  const double* norm, const double* s, double* out) {
   constexpr int P = 2 * M;
+  constexpr int R2 = M > 1 ? M : 2;
   const Index nq = n - M;
   double inv_fact[P];
   inv_fact[0] = 1.0;
   for (int j = 1; j < P; ++j) inv_fact[j] = inv_fact[j - 1] / j;
-  for (Index i = 0; i + 1 < n; ++i) {
+  // Uniform knots (uᵢ = i exactly): the local knots relative to uᵢ, the reciprocals and the
+  // basis values at the left end of a piece are the same for every piece; inv[d] = 1/d
+  // replaces the divisions by knot differences (all integers ≤ 2M).
+  double uloc[2 * M] = {}, urec[R2][R2] = {}, ubasis[M + 1][M] = {}, inv[2 * M + 1] = {};
+  if constexpr (kUniform) {
+    for (int q = 0; q < 2 * M; ++q) uloc[q] = static_cast<double>(q - M + 1);
+    for (int d = 1; d < M; ++d) {
+      for (int q = 0; q < d; ++q) urec[d][q] = 1.0 / d;
+    }
+    for (int r = 1; r <= M; ++r) PieceBasis<M>(uloc, urec, r, uloc[M - 1], ubasis[r]);
+    for (int d = 1; d <= 2 * M; ++d) inv[d] = 1.0 / d;
+  }
+  // Orders M…2M−1 of piece i.
+  auto upper = [&](Index i) {
     double loc[2 * M];
-    double rec[M > 1 ? M : 2][M > 1 ? M : 2];
-    PieceKnots<M>(u, n, rdiff, i, loc, rec);
+    double rec[R2][R2];
+    if constexpr (!kUniform) PieceKnots<M>(u, n, rdiff, i, loc, rec);
     double c[M];  // coefficients of the order-M B-splines i−M+1 … i
     for (int a = 0; a < M; ++a) {
       const Index j = i - M + 1 + a;
-      c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
+      if constexpr (kUniform) {
+        c[a] = (j >= 0 && j < nq) ? gam[j] : 0.0;
+      } else {
+        c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
+      }
     }
     double* o = out + i * P;
     for (int k = 0; k < M; ++k) {
       const int r = M - k;  // c: the k-th derivative in the order-r B-splines
-      double b[M];
-      PieceBasis<M>(loc, rec, r, loc[M - 1], b);
       double v = 0.0;
-      for (int a = 0; a < r; ++a) v += c[a] * b[a];
+      if constexpr (kUniform) {
+        for (int a = 0; a < r; ++a) v += c[a] * ubasis[r][a];
+        for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * urec[r - 1][q];
+      } else {
+        double b[M];
+        PieceBasis<M>(loc, rec, r, loc[M - 1], b);
+        for (int a = 0; a < r; ++a) v += c[a] * b[a];
+        for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
+      }
       o[M + k] = v * inv_fact[M + k];
-      for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
     }
-  }
-  for (Index i = 0; i + 1 < n; ++i) {
+  };
+  // Orders 0…M−1 of piece i; needs the upper orders of the pieces up to i + M − 2.
+  auto lower = [&](Index i) {
     double* o = out + i * P;
     o[0] = s[i];
     if constexpr (M > 1) {
       const Index b0 = std::clamp<Index>(i - (M - 1) / 2, 0, n - M);
       double xs[M], dd[M];
+      int ks[M];
       int cnt = 0;
       for (Index k = b0; k < b0 + M; ++k) {
         if (k == i) continue;
@@ -643,13 +748,25 @@ void BuildPieces(const double* u, Index n, const double* rdiff, const double* ga
           }
         }
         xs[cnt] = d;
-        dd[cnt] = (s[k] - s[i] - top - corr) / d;
+        ks[cnt] = static_cast<int>(k - i);
+        const double num = s[k] - s[i] - top - corr;
+        if constexpr (kUniform) {
+          dd[cnt] = k > i ? num * inv[k - i] : -(num * inv[i - k]);
+        } else {
+          dd[cnt] = num / d;
+        }
         ++cnt;
       }
       // Newton divided differences of (xs, dd), then the monomial coefficients of the
       // interpolant Q (degree M−2): P_i(u_i + d) − s_i = d·Q(d).
       for (int lev = 1; lev < cnt; ++lev) {
-        for (int q = cnt - 1; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+        for (int q = cnt - 1; q >= lev; --q) {
+          if constexpr (kUniform) {
+            dd[q] = (dd[q] - dd[q - 1]) * inv[ks[q] - ks[q - lev]];
+          } else {
+            dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+          }
+        }
       }
       double mono[M] = {};
       mono[0] = dd[cnt - 1];
@@ -659,6 +776,13 @@ void BuildPieces(const double* u, Index n, const double* rdiff, const double* ga
       }
       for (int j = 1; j < M; ++j) o[j] = mono[j - 1];
     }
+  };
+  // One pass: the lower orders of piece i − (M − 1) follow the upper orders of piece i, while
+  // the pieces they read are still in cache.
+  constexpr Index kLag = M - 1;
+  for (Index it = 0; it + 1 < n + kLag; ++it) {
+    if (it + 1 < n) upper(it);
+    if (it >= kLag) lower(it - kLag);
   }
 }
 
@@ -902,6 +1026,22 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     u_out[i] = (t[i] - t[0]) / T;
   }
   u_out[n - 1] = static_cast<double>(n - 1);
+  // Equidistant times (the common case): when every uᵢ lies within the rounding of the times
+  // themselves (a few ulp of max |t| in units of T) of i, the knots are set to i exactly, and
+  // the system and the pieces are built from per-interval constants (SetupUniform,
+  // BuildPieces<M, true>).
+  bool uniform = true;
+  {
+    const double tmax = std::max(std::abs(t[0]), std::abs(t[n - 1]));
+    const double tol =
+        16.0 * std::numeric_limits<double>::epsilon() * (tmax / T + static_cast<double>(n));
+    for (Index i = 0; i < n && uniform; ++i) {
+      uniform = std::abs(u_out[i] - static_cast<double>(i)) <= tol;
+    }
+    if (uniform) {
+      for (Index i = 0; i < n; ++i) u_out[i] = static_cast<double>(i);
+    }
+  }
   const Eigen::Map<const Eigen::VectorXd> u(u_out, n);
 
   // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
@@ -938,7 +1078,7 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
   // Held by pointer so that its buffers can be released right after the interpolation below.
-  auto sys_holder = std::make_unique<SplineSystem>(m, u, w.data(), yr.data(), K);
+  auto sys_holder = std::make_unique<SplineSystem>(m, u, w.data(), yr.data(), K, uniform);
   SplineSystem& sys = *sys_holder;
 
   // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
@@ -1146,19 +1286,39 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     double* out = pieces_out + c * (n - 1) * 2 * m;
     switch (m) {
       case 1:
-        BuildPieces<1>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        if (uniform) {
+          BuildPieces<1, true>(u_out, n, nullptr, gam, nullptr, fv, out);
+        } else {
+          BuildPieces<1, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        }
         break;
       case 2:
-        BuildPieces<2>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        if (uniform) {
+          BuildPieces<2, true>(u_out, n, nullptr, gam, nullptr, fv, out);
+        } else {
+          BuildPieces<2, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        }
         break;
       case 3:
-        BuildPieces<3>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        if (uniform) {
+          BuildPieces<3, true>(u_out, n, nullptr, gam, nullptr, fv, out);
+        } else {
+          BuildPieces<3, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        }
         break;
       case 4:
-        BuildPieces<4>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        if (uniform) {
+          BuildPieces<4, true>(u_out, n, nullptr, gam, nullptr, fv, out);
+        } else {
+          BuildPieces<4, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        }
         break;
       default:
-        BuildPieces<5>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        if (uniform) {
+          BuildPieces<5, true>(u_out, n, nullptr, gam, nullptr, fv, out);
+        } else {
+          BuildPieces<5, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
+        }
         break;
     }
   }
