@@ -682,6 +682,69 @@ void BuildPieces(const double* u, Index n, const double* rdiff, const double* ga
     for (int r = 1; r <= M; ++r) PieceBasis<M>(uloc, urec, r, uloc[M - 1], ubasis[r]);
     for (int d = 1; d <= 2 * M; ++d) inv[d] = 1.0 / d;
   }
+  // Uniform knots, pieces whose stencil b0 … b0+M−1 (see `lower`) is not clipped by the ends:
+  // the stencil offsets koff, the powers and the Newton table are the same for every piece, so
+  // the lower orders are a fixed linear map of the M − 1 corrected differences num_c:
+  // o[j] = Σ_c lmap[j−1][c]·num_c (lmap from the same table applied to unit vectors).
+  constexpr int H = (M - 1) / 2;
+  constexpr int L1 = M > 1 ? M - 1 : 1;
+  double lmap[L1][L1] = {}, kpow[L1] = {}, epow[2 * M + 1] = {};
+  int koff[L1] = {};
+  if constexpr (kUniform && M > 1) {
+    for (int c = 0; c < M - 1; ++c) {
+      koff[c] = c < H ? c - H : c - H + 1;
+      kpow[c] = 1.0;
+      for (int j = 0; j < M; ++j) kpow[c] *= koff[c];
+    }
+    for (int e = -M; e <= M; ++e) {
+      epow[e + M] = 1.0;
+      for (int j = 0; j < P - 1; ++j) epow[e + M] *= e;
+    }
+    for (int c0 = 0; c0 < M - 1; ++c0) {
+      double dd[L1], xs[L1];
+      for (int c = 0; c < M - 1; ++c) {
+        xs[c] = koff[c];
+        dd[c] = c == c0 ? 1.0 / koff[c] : 0.0;
+      }
+      for (int lev = 1; lev < M - 1; ++lev) {
+        for (int q = M - 2; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+      }
+      double mono[L1] = {};
+      mono[0] = dd[M - 2];
+      for (int q = M - 3; q >= 0; --q) {
+        for (int e = M - 2 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
+        mono[0] = dd[q] - xs[q] * mono[0];
+      }
+      for (int j = 0; j < M - 1; ++j) lmap[j][c0] = mono[j];
+    }
+  }
+  auto lower_uniform = [&](Index i) {
+    double* o = out + i * P;
+    o[0] = s[i];
+    if constexpr (M > 1) {
+      auto jump = [&](Index l) { return out[l * P + P - 1] - out[(l - 1) * P + P - 1]; };
+      double num[L1];
+      for (int c = 0; c < M - 1; ++c) {
+        const int kk = koff[c];
+        const double d = kk;
+        double top = o[P - 1];
+        for (int j = P - 2; j >= M; --j) top = top * d + o[j];
+        top *= kpow[c];
+        double corr = 0.0;
+        if (kk > 0) {
+          for (int l = 1; l < kk; ++l) corr += jump(i + l) * epow[kk - l + M];
+        } else {
+          for (int l = kk + 1; l <= 0; ++l) corr -= jump(i + l) * epow[kk - l + M];
+        }
+        num[c] = s[i + kk] - s[i] - top - corr;
+      }
+      for (int j = 1; j < M; ++j) {
+        double v = 0.0;
+        for (int c = 0; c < M - 1; ++c) v += lmap[j - 1][c] * num[c];
+        o[j] = v;
+      }
+    }
+  };
   // Orders M…2M−1 of piece i.
   auto upper = [&](Index i) {
     double loc[2 * M];
@@ -782,7 +845,14 @@ void BuildPieces(const double* u, Index n, const double* rdiff, const double* ga
   constexpr Index kLag = M - 1;
   for (Index it = 0; it + 1 < n + kLag; ++it) {
     if (it + 1 < n) upper(it);
-    if (it >= kLag) lower(it - kLag);
+    if (it >= kLag) {
+      const Index i = it - kLag;
+      if (kUniform && i >= H && i - H <= n - M) {
+        lower_uniform(i);
+      } else {
+        lower(i);
+      }
+    }
   }
 }
 

@@ -238,6 +238,43 @@ TEST(SmoothingSpline, MatchesDenseTruncatedPowerSolution) {
   }
 }
 
+// Equidistant times take the fast path (knots uᵢ = i, per-interval constants): against the
+// same dense reference, with unit weights (Toeplitz QᵀW⁻¹Q) and with uneven weights, and
+// continuous with the general path: times jittered by 1e-9 of the step (beyond the
+// snapping tolerance, so the general path) change the fit by no more than that order.
+TEST(SmoothingSpline, EquidistantFastPathMatchesDenseSolution) {
+  const int n = 15;
+  Eigen::VectorXd t(n), y(n), w(n), tj(n);
+  for (int i = 0; i < n; ++i) {
+    t[i] = 2.5 + 0.1 * i;
+    tj[i] = t[i] + 1e-10 * std::sin(1.7 * i);
+    y[i] = std::cos(3.0 * t[i]) + 0.1 * std::sin(13.0 * i);
+    w[i] = 0.3 + 0.25 * (i % 4);
+  }
+  for (int m = 1; m <= 5; ++m) {
+    for (bool weighted : {false, true}) {
+      const Eigen::VectorXd wv = weighted ? w : Eigen::VectorXd::Ones(n);
+      const double p = std::pow(0.1, 2 * m - 1);
+      const DenseSpline ref(t, y, wv, p, m);
+      const SmoothingSpline s = SmoothingSpline::Fit(t, y, wv, Opt(m, SplineMode::kGivenP, p));
+      const SmoothingSpline sj = SmoothingSpline::Fit(tj, y, wv, Opt(m, SplineMode::kGivenP, p));
+      const double scale = y.cwiseAbs().maxCoeff();
+      for (int i = 0; i + 1 < n; ++i) {
+        for (double frac : {0.0, 0.37, 0.81}) {
+          const double tt = t[i] + frac * (t[i + 1] - t[i]);
+          for (int d = 0; d <= std::min(2, 2 * m - 2); ++d) {
+            EXPECT_NEAR(s.Evaluate(tt, 0, d), ref.Value(tt, d),
+                        1e-8 * scale * std::pow(10.0, d) * (1 + 1e-8 * std::abs(ref.Value(tt, d))))
+                << "m=" << m << " weighted=" << weighted << " d=" << d << " t=" << tt;
+          }
+          EXPECT_NEAR(s.Evaluate(tt), sj.Evaluate(tt), 1e-7 * scale) << "m=" << m;
+        }
+      }
+      EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), 1e-9 * n) << "m=" << m;
+    }
+  }
+}
+
 TEST(SmoothingSpline, NaturalExtensionOutsideIsPolynomialOfDegreeMMinus1) {
   const int n = 20;
   Eigen::VectorXd t = Range(n, 0.05);
