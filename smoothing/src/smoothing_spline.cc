@@ -725,7 +725,7 @@ void BuildPieces(const double* u, Index n, const double* rdiff, const double* ga
       auto jump = [&](Index l) { return out[l * P + P - 1] - out[(l - 1) * P + P - 1]; };
       double num[L1];
       for (int c = 0; c < M - 1; ++c) {
-        const int kk = koff[c];
+        const int kk = c < H ? c - H : c - H + 1;  // = koff[c], known when unrolled
         const double d = kk;
         double top = o[P - 1];
         for (int j = P - 2; j >= M; --j) top = top * d + o[j];
