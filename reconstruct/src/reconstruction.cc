@@ -231,10 +231,20 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
             std::vector<calib::TagDetection> tags =
                 detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
             if (refiner) {
+              // A tag whose whole-pattern fit ran but was rejected (no convergence, corners
+              // moved too far, or a poor fit: typically a tag partly hidden by another) is not
+              // a reliable observation and is dropped; tags too small or at the image border
+              // for the fit keep their edge-refined corners.
+              std::vector<calib::TagDetection> kept;
+              kept.reserve(tags.size());
               for (calib::TagDetection& t : tags) {
-                refiner->Refine(frame.pixels.data(), frame.width, frame.height, frame.width, t.id,
-                                &t.corners);
+                calib::TemplateRefineStats st;
+                st.pixels = 0;
+                const bool ok = refiner->Refine(frame.pixels.data(), frame.width, frame.height,
+                                                frame.width, t.id, &t.corners, &st);
+                if (ok || st.pixels == 0) kept.push_back(std::move(t));
               }
+              tags = std::move(kept);
             }
             per_camera[c].push_back(std::move(tags));
             ++done;

@@ -183,16 +183,27 @@ TEST(Cli, FailedConvertLeavesNoOutput) {
 
 namespace {
 
-TEST(Cli, DemoRunsItsChecksOnTheReferenceData) {
+TEST(Cli, DemoRunsThePipelineOnASyntheticSessionAndScoresIt) {
   TempDir tmp;
-  const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")));
+  const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")) +
+                                   " --cameras 3 --resolution 640x480 --seconds 0.5 --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.all;
-  EXPECT_NE(r.out.find("foundation and smoothing stages"), std::string::npos);
-  EXPECT_NE(r.out.find("quintic GCV spline"), std::string::npos);
-  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.smoothed.trc"));
-  EXPECT_NE(r.out.find("all checks passed"), std::string::npos) << r.out;
-  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "gait-raw.trc"));
-  EXPECT_TRUE(fs::exists(tmp.path() / "demo" / "vicon_zerowire.roundtrip.c3d"));
+  for (const char* text : {"calibration (from footage)", "landmarks, raw", "decision stage",
+                           "time per stage", "report.html"}) {
+    EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
+  }
+  const fs::path d = tmp.path() / "demo";
+  EXPECT_TRUE(fs::exists(d / "session" / "session.toml"));
+  EXPECT_TRUE(fs::exists(d / "run" / "calibration.toml"));
+  EXPECT_TRUE(fs::exists(d / "run" / "report.html"));
+  std::ifstream in(d / "demo.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  // Calibrated from rendered footage: close to the truth.
+  EXPECT_LT(j["calibration"]["focal_pct"].get<double>(), 2.0);
+  EXPECT_LT(j["calibration"]["rotation_deg"].get<double>(), 2.0);  // 3 small cameras, 0.5 s
+  EXPECT_TRUE(j["landmark_rmse_raw_mm"].is_number());
+  EXPECT_LT(j["landmark_rmse_raw_mm"].get<double>(), 10.0);
+  EXPECT_TRUE(j["seconds"].contains("reconstruct"));
 }
 
 }  // namespace

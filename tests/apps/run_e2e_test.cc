@@ -33,14 +33,12 @@ const char* kSynthArgs =
     "--tag-size 0.08 --fov 50 --camera-distance 1.0 --camera-arc 120 --no-bodies "
     "--calibration-seconds 1 --quiet";
 
-// Measured on this scene (see the closing note of the end-to-end issue): smoothed landmarks
-// 1.20 mm RMSE clean, 2.03 mm after dropping the rotated camera (the issue's goal is 1 mm:
-// two-camera points of small oblique tags dominate), joint angles 4.2° / 3.5° RMSE (goal 0.5°:
-// only 15 % of the landmark samples are seen by two cameras of this 3-camera rig, so many
-// frames fit a segment on one tag), and a few tags whose corners are detected consistently off
-// by 1–2 px, which the decision stage rightly flags per landmark. The bounds below are the
-// measured levels with a margin — regressions fail, the goals are not yet met.
-constexpr double kLandmarkBoundM = 0.0025;
+// Measured on this scene (closing note of the end-to-end issue): smoothed landmarks 0.64 mm
+// RMSE clean, 0.24 mm after dropping the rotated camera (bound: the issue's 1 mm); joint angles
+// 2.9° / 4.9° RMSE — the issue's goal of 0.5° is not met yet (only 12 % of the landmark samples
+// are seen by two cameras of this 3-camera rig, so many frames fit a segment on one tag): the
+// bound is the measured level with a margin, so regressions fail.
+constexpr double kLandmarkBoundM = 0.001;
 constexpr double kJointAngleBoundDeg = 6.0;
 
 // Writes a copy of the session with the given [diagnose] settings.
@@ -116,6 +114,7 @@ TEST(RunEndToEnd, CleanSessionHasNoFaultyCameraAndIsWithinTheErrorBounds) {
     EXPECT_TRUE(fs::exists(fs::path(run) / f)) << f;
   }
   const nlohmann::json diag = ReadJson(run + "/diagnosis.json");
+  EXPECT_EQ(diag["overall"], "random") << diag["findings"].dump();
   for (const auto& c : diag["cameras"]) EXPECT_EQ(c["verdict"], "random") << c.dump();
   const Scores s = Score(session, run, "landmarks_smoothed.c3d");
   ASSERT_GT(s.landmark_samples, 1000);

@@ -96,6 +96,7 @@ struct ReconstructOptions {
   // detection.refine_corners is on and the family is supported. On the rendered walking clip it
   // takes the corner RMS vs truth from 0.285 to 0.044 px (tests/reconstruct/
   // tag_template_refine_test.cc).
+  // A tag whose fit ran but was rejected (see TagTemplateRefiner::Refine) is dropped.
   bool template_refine = true;
   int threads = 0;  // 0 = all cores; results do not depend on it
   // (frames decoded, total) from the calling thread.
