@@ -1,46 +1,19 @@
 // AprilTagDetector: libapriltag 3.3 behind OpenCV's pixel convention and our corner order.
-#include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-#include <apriltag/tagCircle21h7.h>
-#include <apriltag/tagCircle49h12.h>
-#include <apriltag/tagCustom48h12.h>
-#include <apriltag/tagStandard41h12.h>
-#include <apriltag/tagStandard52h13.h>
 
 #include <Eigen/Dense>
 #include <cmath>
 #include <cstddef>
 #include <utility>
 
+#include "apriltag_families.h"
 #include "kinetrace/calib/detection.h"
 #include "kinetrace/core/error.h"
 
 namespace kt::calib {
 namespace {
 
-struct FamilyFns {
-  const char* name;
-  apriltag_family_t* (*create)();
-  void (*destroy)(apriltag_family_t*);
-};
-
-constexpr FamilyFns kFamilies[] = {
-    {"tag36h11", tag36h11_create, tag36h11_destroy},
-    {"tag25h9", tag25h9_create, tag25h9_destroy},
-    {"tag16h5", tag16h5_create, tag16h5_destroy},
-    {"tag36h10", tag36h10_create, tag36h10_destroy},
-    {"tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy},
-    {"tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy},
-    {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy},
-    {"tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy},
-    {"tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy},
-};
-
-// libapriltag's origin is the top-left corner of the first pixel (measured, see detection.h).
-constexpr double kApriltagOffsetPx = 0.5;
+using internal::FindAprilTagFamily;
+constexpr double kApriltagOffsetPx = internal::kAprilTagOriginOffsetPx;
 
 // Bilinear intensity at (x, y) (OpenCV convention); the caller keeps (x, y) inside the image.
 double Bilinear(const std::uint8_t* g, int stride, double x, double y) {
@@ -178,10 +151,7 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
     : family_(family), options_(options) {
   const double quad_decimate = options.quad_decimate;
   const int nthreads = options.nthreads;
-  const FamilyFns* fns = nullptr;
-  for (const FamilyFns& f : kFamilies) {
-    if (family == f.name) fns = &f;
-  }
+  const internal::AprilTagFamilyFns* fns = FindAprilTagFamily(family);
   if (fns == nullptr) {
     throw Error::BadInput("", "unknown AprilTag family '" + family + "'");
   }

@@ -1,34 +1,20 @@
 // TagTemplateRefiner: whole-pattern AprilTag corner fit (see tag_template_refine.h).
 #include "kinetrace/calib/tag_template_refine.h"
 
-#include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <string_view>
 
+#include "apriltag_families.h"
 #include "kinetrace/core/error.h"
 
 namespace kt::calib {
 namespace {
 
-struct FamilyFns {
-  const char* name;
-  apriltag_family_t* (*create)();
-  void (*destroy)(apriltag_family_t*);
-};
-
-constexpr FamilyFns kFamilies[] = {
-    {"tag36h11", tag36h11_create, tag36h11_destroy},
-    {"tag25h9", tag25h9_create, tag25h9_destroy},
-    {"tag16h5", tag16h5_create, tag16h5_destroy},
-    {"tag36h10", tag36h10_create, tag36h10_destroy},
-};
+// The families with a normal (black outside) border, whose pattern the fit models.
+constexpr std::string_view kRefinableFamilies[] = {"tag36h11", "tag25h9", "tag16h5", "tag36h10"};
 
 // Standard normal CDF Φ and density φ tabulated on [−kTabMax, kTabMax] (linear interpolation:
 // error < 2e-6, i.e. < 0.001 DN at 200 DN contrast).
@@ -285,9 +271,9 @@ class Fit {
 TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
                                        const TemplateRefineOptions& options)
     : family_(family), options_(options) {
-  const FamilyFns* fns = nullptr;
-  for (const FamilyFns& f : kFamilies) {
-    if (family == f.name) fns = &f;
+  const internal::AprilTagFamilyFns* fns = nullptr;
+  for (std::string_view name : kRefinableFamilies) {
+    if (family == name) fns = internal::FindAprilTagFamily(name);
   }
   if (fns == nullptr) {
     throw Error::BadInput("", "TagTemplateRefiner: unsupported AprilTag family '" + family +

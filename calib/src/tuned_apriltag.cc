@@ -1,45 +1,16 @@
 // TunedAprilTagDetector: libapriltag 3.3 with its quad-threshold parameters exposed.
 #include "kinetrace/calib/tuned_apriltag.h"
 
-#include <apriltag/apriltag.h>
-#include <apriltag/tag16h5.h>
-#include <apriltag/tag25h9.h>
-#include <apriltag/tag36h10.h>
-#include <apriltag/tag36h11.h>
-#include <apriltag/tagCircle21h7.h>
-#include <apriltag/tagCircle49h12.h>
-#include <apriltag/tagCustom48h12.h>
-#include <apriltag/tagStandard41h12.h>
-#include <apriltag/tagStandard52h13.h>
-
 #include <cmath>
 #include <cstddef>
 
+#include "apriltag_families.h"
 #include "kinetrace/core/error.h"
 
 namespace kt::calib {
 namespace {
 
-struct Family {
-  const char* name;
-  apriltag_family_t* (*create)();
-  void (*destroy)(apriltag_family_t*);
-};
-
-constexpr Family kFamilyTable[] = {
-    {"tag36h11", tag36h11_create, tag36h11_destroy},
-    {"tag25h9", tag25h9_create, tag25h9_destroy},
-    {"tag16h5", tag16h5_create, tag16h5_destroy},
-    {"tag36h10", tag36h10_create, tag36h10_destroy},
-    {"tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy},
-    {"tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy},
-    {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy},
-    {"tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy},
-    {"tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy},
-};
-
-// libapriltag's origin: the top-left corner of the first pixel.
-constexpr double kOriginOffsetPx = 0.5;
+constexpr double kOriginOffsetPx = internal::kAprilTagOriginOffsetPx;
 
 }  // namespace
 
@@ -56,10 +27,7 @@ struct TunedAprilTagDetector::Impl {
 TunedAprilTagDetector::TunedAprilTagDetector(const std::string& family,
                                              const TunedAprilTagOptions& options)
     : options_(options) {
-  const Family* fam = nullptr;
-  for (const Family& f : kFamilyTable) {
-    if (family == f.name) fam = &f;
-  }
+  const internal::AprilTagFamilyFns* fam = internal::FindAprilTagFamily(family);
   if (fam == nullptr) throw Error::BadInput("", "unknown AprilTag family '" + family + "'");
   const AprilTagOptions& b = options.base;
   if (!(b.quad_decimate >= 1.0) || !std::isfinite(b.quad_decimate)) {
