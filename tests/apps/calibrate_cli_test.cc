@@ -200,12 +200,23 @@ TEST_F(CalibrateCli, OneOrTwoThreadsGiveIdenticalFiles) {
   std::ifstream in1(dir_->file("pair1.json")), in2(dir_->file("pair2.json"));
   const nlohmann::json j1 = nlohmann::json::parse(in1), j2 = nlohmann::json::parse(in2);
   for (std::size_t c = 0; c < 2; ++c) {
-    for (const char* key : {"detections", "views", "observations", "intrinsics_rms_px",
-                            "focal_sd_px", "principal_sd_px"}) {
+    for (const char* key : {"detections", "views", "observations"}) {
       EXPECT_EQ(j1["cameras"][c][key], j2["cameras"][c][key]) << key;
     }
-    EXPECT_NEAR(j1["cameras"][c]["rms_px"].get<double>(), j2["cameras"][c]["rms_px"].get<double>(),
-                1e-12);
+    // Solver outputs agree to Ceres' address-ordered rounding (see above).
+    auto near = [](const nlohmann::json& a, const nlohmann::json& b, const char* key) {
+      if (a.is_number()) {
+        EXPECT_NEAR(a.get<double>(), b.get<double>(), 1e-8) << key;
+      } else {
+        ASSERT_TRUE(a.is_array() && b.is_array() && a.size() == b.size()) << key;
+        for (std::size_t k = 0; k < a.size(); ++k) {
+          EXPECT_NEAR(a[k].get<double>(), b[k].get<double>(), 1e-8) << key;
+        }
+      }
+    };
+    for (const char* key : {"intrinsics_rms_px", "focal_sd_px", "principal_sd_px", "rms_px"}) {
+      near(j1["cameras"][c][key], j2["cameras"][c][key], key);
+    }
   }
   // Cameras named after the footage files; the pose of cam_1 is a real calibration.
   const kt::Rig pair = kt::ReadCalibrationToml(dir_->file("pair1.toml"));
