@@ -31,6 +31,7 @@ struct DiagnoseCli {
   bool fix = false;
   std::string out;
   std::string fixed_residuals;
+  std::string fixed_calibration;
   std::string report;
   double false_alarm_rate = 0.001;
   double noise_px = 0.0;
@@ -73,26 +74,30 @@ int RunDiagnose(const DiagnoseCli& o) {
   if (!o.report.empty()) reconstruct::WriteDiagnosisJson(o.report, d);
   if (!o.fix) return d.systematic ? kSystematicExitCode : 0;
 
-  const reconstruct::FixResult fixed = reconstruct::ApplyFixes(rig, c3d.data, observations, d);
+  reconstruct::Diagnosis after;
+  const reconstruct::FixResult fixed =
+      reconstruct::ApplyFixesVerified(rig, c3d.data, observations, d, tag_size, opt, &after);
   if (!o.quiet) {
     for (const std::string& a : fixed.actions) std::printf("fix: %s\n", a.c_str());
   }
   std::string out = o.out;
-  if (out.empty()) {
-    const auto dot = o.landmarks.rfind('.');
-    out = (dot == std::string::npos ? o.landmarks : o.landmarks.substr(0, dot)) + "_fixed.c3d";
-  }
+  const auto dot = o.landmarks.rfind('.');
+  const std::string stem = dot == std::string::npos ? o.landmarks : o.landmarks.substr(0, dot);
+  if (out.empty()) out = stem + "_fixed.c3d";
+  std::string calibration_out = o.fixed_calibration;
+  if (calibration_out.empty() && !fixed.reoriented_cameras.empty())
+    calibration_out = stem + "_fixed_calibration.toml";
   WriteC3d(out, fixed.landmarks);
   if (!o.fixed_residuals.empty()) {
     reconstruct::ReconstructionResult r;
     r.landmarks = fixed.landmarks;
     r.observations = fixed.observations;
-    reconstruct::WriteObservationTable(o.fixed_residuals, r, rig);
+    reconstruct::WriteObservationTable(o.fixed_residuals, r, fixed.rig);
   }
-  const reconstruct::Diagnosis after =
-      reconstruct::Diagnose(rig, fixed.landmarks, fixed.observations, tag_size, opt);
+  if (!calibration_out.empty()) WriteCalibrationToml(calibration_out, fixed.rig);
   if (!o.quiet) {
     std::printf("fix: wrote %s\n", out.c_str());
+    if (!calibration_out.empty()) std::printf("fix: wrote %s\n", calibration_out.c_str());
     PrintDiagnosis(after, "after --fix");
   }
   return after.systematic ? kSystematicExitCode : 0;
@@ -106,7 +111,8 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
       "diagnose",
       "Tell systematic error (camera pose, camera bias, time offset, scale, distortion, "
       "outliers) from random error in reconstructed landmarks, per camera, landmark and time "
-      "window; --fix drops faulty cameras / re-times late ones and re-triangulates.");
+      "window; --fix re-orients (or, if that does not verify, drops) cameras with a pose or bias "
+      "error, re-times late ones and re-triangulates.");
   cmd->add_option("landmarks", opts->landmarks, "Landmarks C3D written by 'reconstruct'")
       ->required();
   cmd->add_option("--residuals", opts->residuals, "Observation table written by 'reconstruct'")
@@ -120,6 +126,9 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
   cmd->add_option("--out", opts->out, "Fixed landmarks C3D (default: <landmarks>_fixed.c3d)");
   cmd->add_option("--fixed-residuals", opts->fixed_residuals,
                   "Observation table of the fixed reconstruction");
+  cmd->add_option("--fixed-calibration", opts->fixed_calibration,
+                  "Calibration TOML with the re-oriented cameras (default when a camera was "
+                  "re-oriented: <landmarks>_fixed_calibration.toml)");
   cmd->add_option("--report", opts->report, "Report JSON");
   cmd->add_option("--false-alarm-rate", opts->false_alarm_rate,
                   "Probability of a systematic verdict on random errors (default 0.001)")

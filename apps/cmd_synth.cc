@@ -3,7 +3,8 @@
 //   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
-//   [--camera-distance M] [--camera-arc DEG] [--threads N] [--quiet]
+//   [--camera-distance M] [--camera-arc DEG] [--camera-arc-centre DEG]
+//   [--camera-height M] [--threads N] [--quiet]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -48,6 +49,8 @@ struct SynthCli {
   double fov = 62.0;
   double camera_distance = 1.0;
   double camera_arc = 360.0;
+  double camera_arc_centre = 0.0;
+  double camera_height = 2.2;
   int threads = 0;
   bool quiet = false;
 };
@@ -90,6 +93,8 @@ int RunSynth(const SynthCli& c) {
   o.scene.rig.horizontal_fov_deg = c.fov;
   o.scene.rig.distance_margin_m = c.camera_distance;
   o.scene.rig.arc_deg = c.camera_arc;
+  o.scene.rig.arc_centre_deg = c.camera_arc_centre;
+  o.scene.rig.camera_height_m = c.camera_height;
   // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
   o.scene.walk.speed_m_s = c.walk_speed;
   o.scene.walk.start_x_m = -0.5 * c.walk_speed * c.seconds;
@@ -204,6 +209,13 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Cameras evenly over this arc (degrees) beside the walking line instead of "
                   "all round (360)")
       ->check(CLI::Range(1.0, 360.0));
+  cmd->add_option("--camera-arc-centre", opts->camera_arc_centre,
+                  "Azimuth of the camera arc's centre (degrees from beside the walking line "
+                  "towards ahead of the subject; default 0 = beside, 90 = in front)")
+      ->check(CLI::Range(-360.0, 360.0));
+  cmd->add_option("--camera-height", opts->camera_height,
+                  "Height of the cameras above the floor (m, default 2.2)")
+      ->check(CLI::Range(0.2, 10.0));
   cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
   cmd->add_flag("--quiet", opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });

@@ -155,10 +155,10 @@ void RunDiagnose(RunContext& c, StageRecord* record) {
   c.RequireArtefact("landmarks_raw.c3d", Stage::kReconstruct);
   c.RequireArtefact("residuals.csv", Stage::kReconstruct);
   const bool fix = c.session.diagnose_fix;
-  const DiagnoseStageResult r =
-      DiagnoseArtefacts(c.session, c.Path("calibration.toml"), c.Path("landmarks_raw.c3d"),
-                        c.Path("residuals.csv"), fix, c.options.threads, c.Path("diagnosis.json"),
-                        c.Path("landmarks_fixed.c3d"), c.Path("residuals_fixed.csv"));
+  const DiagnoseStageResult r = DiagnoseArtefacts(
+      c.session, c.Path("calibration.toml"), c.Path("landmarks_raw.c3d"), c.Path("residuals.csv"),
+      fix, c.options.threads, c.Path("diagnosis.json"), c.Path("landmarks_fixed.c3d"),
+      c.Path("residuals_fixed.csv"), c.Path("calibration_fixed.toml"));
   c.summary.verdict = r.verdict;
   c.summary.fixed = r.fixed;
   c.state["verdict"] = r.verdict;

@@ -5,7 +5,7 @@
 //
 //   calibration.toml, calibration_report.json      calibrate
 //   landmarks_raw.c3d, residuals.csv, reconstruct.json    reconstruct
-//   diagnosis.json (+ landmarks_fixed.c3d, residuals_fixed.csv with fixes)   diagnose
+//   diagnosis.json (+ landmarks_fixed.c3d, residuals_fixed.csv, calibration_fixed.toml)   diagnose
 //   landmarks_smoothed.c3d, landmarks_smoothed.trc, derivatives.csv, smoothing.json   smooth
 //   coordinates.mot, marker_errors.sto, fit.json    fit
 //   report.html                                     report

@@ -1,4 +1,5 @@
 // The pipeline's diagnose stage (reconstruct::Diagnose / ApplyFixes with their artefacts).
+#include <filesystem>
 #include <iomanip>
 #include <sstream>
 
@@ -31,7 +32,8 @@ DiagnoseStageResult DiagnoseArtefacts(const Session& session, const std::string&
                                       const std::string& landmarks, const std::string& residuals,
                                       bool fix, int threads, const std::string& diagnosis_path,
                                       const std::string& fixed_landmarks_path,
-                                      const std::string& fixed_residuals_path) {
+                                      const std::string& fixed_residuals_path,
+                                      const std::string& fixed_calibration_path) {
   const Rig rig = ReadCalibrationToml(calibration);
   const C3dFile c3d = ReadC3d(landmarks);
   const auto observations =
@@ -47,7 +49,9 @@ DiagnoseStageResult DiagnoseArtefacts(const Session& session, const std::string&
   out.summary = Summary(d);
   if (!fix || !d.systematic) return out;
 
-  const reconstruct::FixResult fixed = reconstruct::ApplyFixes(rig, c3d.data, observations, d);
+  reconstruct::Diagnosis after;
+  const reconstruct::FixResult fixed = reconstruct::ApplyFixesVerified(
+      rig, c3d.data, observations, d, session.tag_size_m, opt, &after);
   out.fixes = fixed.actions;
   if (!fixed.changed) {
     out.summary += "; no safe correction applies";
@@ -59,9 +63,11 @@ DiagnoseStageResult DiagnoseArtefacts(const Session& session, const std::string&
   reconstruct::ReconstructionResult r;
   r.landmarks = fixed.landmarks;
   r.observations = fixed.observations;
-  reconstruct::WriteObservationTable(fixed_residuals_path, r, rig);
-  const reconstruct::Diagnosis after =
-      reconstruct::Diagnose(rig, fixed.landmarks, fixed.observations, session.tag_size_m, opt);
+  reconstruct::WriteObservationTable(fixed_residuals_path, r, fixed.rig);
+  // A stale file of an earlier run must not be read as this run's rig.
+  std::error_code ec;
+  std::filesystem::remove(fixed_calibration_path, ec);
+  if (!fixed.reoriented_cameras.empty()) WriteCalibrationToml(fixed_calibration_path, fixed.rig);
   const std::string after_path =
       diagnosis_path.substr(0, diagnosis_path.size() - 5) + "_after_fix.json";
   reconstruct::WriteDiagnosisJson(after_path, after);

@@ -31,12 +31,14 @@ struct DiagnoseStageResult {
 };
 
 // The decision stage on the reconstruct artefacts; with `fix`, applies the safe corrections,
-// re-triangulates and writes the fixed landmarks and residuals.
+// re-triangulates and writes the fixed landmarks and residuals (and the calibration with the
+// re-oriented cameras, when a camera was re-oriented).
 DiagnoseStageResult DiagnoseArtefacts(const Session& session, const std::string& calibration,
                                       const std::string& landmarks, const std::string& residuals,
                                       bool fix, int threads, const std::string& diagnosis_path,
                                       const std::string& fixed_landmarks_path,
-                                      const std::string& fixed_residuals_path);
+                                      const std::string& fixed_residuals_path,
+                                      const std::string& fixed_calibration_path);
 
 // Builds report.html in `dir` from the artefacts there and the run state; returns a one-line
 // summary.

@@ -220,7 +220,9 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
   std::optional<MarkerTrajectories> raw;
   if (have(landmarks_file)) raw = ReadMarkerFile(path(landmarks_file)).data;
   if (raw && have("calibration.toml") && have(fixed ? "residuals_fixed.csv" : "residuals.csv")) {
-    const Rig rig = ReadCalibrationToml(path("calibration.toml"));
+    // The rig the fixed residuals were computed with (re-oriented cameras), else the claimed.
+    const Rig rig = ReadCalibrationToml(path(
+        fixed && have("calibration_fixed.toml") ? "calibration_fixed.toml" : "calibration.toml"));
     const auto obs = reconstruct::ReadObservationTable(
         path(fixed ? "residuals_fixed.csv" : "residuals.csv"), raw->marker_names(), rig);
     AddResidualStats(rig, obs, &data);

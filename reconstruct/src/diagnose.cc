@@ -183,6 +183,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   if (opt.grid_cells < 1 || opt.grid_cells > 64)
     throw Error::Usage("diagnose: grid_cells must be in 1..64");
   if (!(opt.outlier_sigma > 1.0)) throw Error::Usage("diagnose: outlier_sigma must be > 1");
+  if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0))
+    throw Error::Usage("diagnose: outlier_floor_px and distance_floor_m must be >= 0");
   const int nc = static_cast<int>(rig.size());
   const int nl = static_cast<int>(lm.num_markers());
   const int nf = static_cast<int>(lm.num_frames());
@@ -556,7 +558,10 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         const double spread = std::max(sigma, 1.4826 * Median(dev));
         for (Obs& o : obs) {
           if (o.camera != c || !o.held_out_white.allFinite()) continue;
-          o.outlier = (detrended(o) - med).norm() > opt.outlier_sigma * spread;
+          const Eigen::Vector2d v = o.velocity.allFinite() ? o.velocity : Eigen::Vector2d::Zero();
+          o.outlier = (detrended(o) - med).norm() > opt.outlier_sigma * spread &&
+                      (o.held_out - camera_fit_a[c] - v * camera_fit_delta[c]).norm() >
+                          opt.outlier_floor_px;
           ++total;
           outliers += o.outlier;
         }
@@ -926,7 +931,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         if (std::isfinite(ps.expected)) {
           dd.bias_m = mean - ps.expected;
           const double z = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(static_cast<double>(n)));
-          if (z > z_alpha && std::abs(dd.bias_m) / ps.expected > opt.scale_floor) {
+          if (z > z_alpha && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
+              std::abs(dd.bias_m) > opt.distance_floor_m) {
             dd.systematic = true;
             dd.kind = "scale";
             dd.reasons.push_back(

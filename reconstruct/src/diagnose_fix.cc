@@ -3,11 +3,34 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <numbers>
+#include <tuple>
 
+#include "diagnose_internal.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/reconstruct/diagnose.h"
 
 namespace kt::reconstruct {
+
+namespace {
+
+// The camera with the joint estimate's correction applied: rotated about its centre, the
+// principal point shifted; or (rotation_only) the offset o folded into the rotation as the
+// pan/tilt that moves the image centre by o (u shift fx·ω_y, v shift −fy·ω_x).
+Camera Reoriented(const Camera& camera, const CameraDiagnosis& cd, bool rotation_only) {
+  Eigen::Vector3d omega = cd.rotation_deg * std::numbers::pi / 180.0;
+  Eigen::Vector2d offset = cd.offset_px;
+  if (rotation_only) {
+    omega.x() -= offset.y() / camera.fy();
+    omega.y() += offset.x() / camera.fx();
+    offset.setZero();
+  }
+  Camera cam = internal::RotatedCamera(camera, omega);
+  cam.set_intrinsics(cam.fx(), cam.fy(), cam.cx() + offset.x(), cam.cy() + offset.y(), cam.skew());
+  return cam;
+}
+
+}  // namespace
 
 ReconstructionResult TriangulateObservations(const Rig& rig,
                                              const std::vector<ObservationRecord>& observations,
@@ -95,13 +118,35 @@ FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
   }
   FixResult out;
   out.time_shift_s.assign(nc, 0.0);
+  out.rig = rig;
   std::vector<bool> drop(nc, false);
+  // Re-orient cameras with a pose or bias verdict by the joint estimate.
+  std::vector<bool> reoriented(nc, false);
+  if (options.reorient != FixOptions::Reorientation::kOff) {
+    for (int c = 0; c < nc; ++c) {
+      const CameraDiagnosis& cd = diagnosis.cameras[c];
+      if (!cd.systematic || (cd.kind != "camera_pose" && cd.kind != "camera_bias")) continue;
+      if (!cd.rotation_deg.allFinite() || !cd.offset_px.allFinite()) continue;
+      out.rig.set_camera(c,
+                         Reoriented(rig.camera(c), cd,
+                                    options.reorient == FixOptions::Reorientation::kRotationOnly));
+      reoriented[c] = true;
+      out.reoriented_cameras.push_back(c);
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "re-oriented %s (%s): rotated %.3f° about its centre, principal point "
+                    "shifted (%+.2f, %+.2f) px",
+                    rig.camera(c).name().c_str(), cd.kind.c_str(), cd.rotation_deg.norm(),
+                    cd.offset_px.x(), cd.offset_px.y());
+      out.actions.push_back(buf);
+    }
+  }
   // Drop faulty cameras, the worst (largest image effect) first, keeping ≥ 2.
   if (options.drop_faulty_cameras) {
     std::vector<int> faulty;
     for (int c = 0; c < nc; ++c) {
       const CameraDiagnosis& cd = diagnosis.cameras[c];
-      if (cd.systematic &&
+      if (cd.systematic && !reoriented[c] &&
           (cd.kind == "camera_pose" || cd.kind == "camera_bias" || cd.kind == "distortion"))
         faulty.push_back(c);
     }
@@ -214,15 +259,74 @@ FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
     out.actions.push_back(std::to_string(retimed) + " observations re-timed, " +
                           std::to_string(lost) + " without neighbours dropped");
   }
-  out.changed = !out.dropped_cameras.empty() || retimed > 0 || lost > 0;
-  ReconstructionResult r =
-      TriangulateObservations(rig, kept, nf, landmarks.marker_names(), fps, options.triangulation);
+  out.changed =
+      !out.dropped_cameras.empty() || !out.reoriented_cameras.empty() || retimed > 0 || lost > 0;
+  ReconstructionResult r = TriangulateObservations(out.rig, kept, nf, landmarks.marker_names(), fps,
+                                                   options.triangulation);
   out.landmarks = std::move(r.landmarks);
   out.landmarks.set_time_base(landmarks.time_base());
   out.landmarks.set_source_unit(landmarks.source_unit());
   out.observations = std::move(r.observations);
   if (out.actions.empty()) out.actions.push_back("nothing to fix: re-triangulated as is");
   return out;
+}
+
+namespace {
+
+// Ordering of diagnoses after a fix: fewer systematic cameras, fewer findings, fewer outliers.
+std::tuple<int, std::size_t, double> FixScore(const Diagnosis& d) {
+  int cams = 0;
+  double outliers = 0.0;
+  for (const CameraDiagnosis& cd : d.cameras) {
+    cams += cd.systematic;
+    outliers += cd.outlier_fraction;
+  }
+  return {cams, d.findings.size(), outliers};
+}
+
+}  // namespace
+
+FixResult ApplyFixesVerified(const Rig& rig, const MarkerTrajectories& landmarks,
+                             const std::vector<ObservationRecord>& observations,
+                             const Diagnosis& diagnosis, double tag_size_m,
+                             const DiagnoseOptions& diagnose, Diagnosis* after,
+                             const FixOptions& options) {
+  FixOptions o = options;
+  o.reorient = FixOptions::Reorientation::kJointEstimate;
+  FixResult fixed = ApplyFixes(rig, landmarks, observations, diagnosis, o);
+  Diagnosis d = Diagnose(fixed.rig, fixed.landmarks, fixed.observations, tag_size_m, diagnose);
+  if (!fixed.reoriented_cameras.empty()) {
+    o.reorient = FixOptions::Reorientation::kRotationOnly;
+    FixResult alt = ApplyFixes(rig, landmarks, observations, diagnosis, o);
+    Diagnosis da = Diagnose(alt.rig, alt.landmarks, alt.observations, tag_size_m, diagnose);
+    if (FixScore(da) < FixScore(d)) {
+      for (std::string& a : alt.actions) {
+        const auto k = a.find(": rotated");
+        if (a.rfind("re-oriented ", 0) == 0 && k != std::string::npos)
+          a.insert(k, ", rotation only");
+      }
+      fixed = std::move(alt);
+      d = std::move(da);
+    }
+  }
+  bool still = false;
+  for (int c : fixed.reoriented_cameras) {
+    const CameraDiagnosis& cd = d.cameras[c];
+    still = still || (cd.systematic && (cd.kind == "camera_pose" || cd.kind == "camera_bias"));
+  }
+  if (still) {
+    std::vector<std::string> tried;
+    for (int c : fixed.reoriented_cameras) tried.push_back(rig.camera(c).name());
+    o.reorient = FixOptions::Reorientation::kOff;
+    fixed = ApplyFixes(rig, landmarks, observations, diagnosis, o);
+    for (const std::string& n : tried) {
+      fixed.actions.insert(fixed.actions.begin(),
+                           "re-orienting " + n + " left it systematic: dropped instead");
+    }
+    d = Diagnose(fixed.rig, fixed.landmarks, fixed.observations, tag_size_m, diagnose);
+  }
+  if (after) *after = std::move(d);
+  return fixed;
 }
 
 }  // namespace kt::reconstruct

@@ -368,8 +368,10 @@ class ChunkSolver {
     std::vector<int> coord_of_col;
     std::vector<Eigen::Index> keep;
     r->undetermined.clear();
+    const std::vector<char> ambiguous =
+        opt_.partial_solutions ? AmbiguousParameters() : std::vector<char>(nf, 0);
     for (int k = 0; k < nf; ++k) {
-      if (opt_.partial_solutions && !(jw.col(k).norm() > 1e-12)) {
+      if (opt_.partial_solutions && (ambiguous[k] || !(jw.col(k).norm() > 1e-12))) {
         r->undetermined.push_back(s_.model->coordinates[s_.free[k]].name);
       } else {
         keep.push_back(k);
@@ -411,6 +413,32 @@ class ChunkSolver {
     r->marker_error_rms = nvalid > 0 ? std::sqrt(sse / nvalid) : kNaN;
     r->marker_error_max = nvalid > 0 ? std::sqrt(dmax) : kNaN;
     r->cost = cost;
+  }
+
+  // Parameters a frame's data cannot tell apart from a mirrored solution (partial solutions):
+  // a chain of two or more segments without a valid marker above a segment with one (e.g. thigh
+  // and shank unseen, foot seen) reaches the same distal pose with the knee bent either way, so
+  // the joints of those segments and of the seen one are ambiguous. 1 per free parameter.
+  std::vector<char> AmbiguousParameters() const {
+    const Model& model = *s_.model;
+    const std::size_t ns = model.segments.size();
+    std::vector<char> seen(ns, 0), out(s_.free.size(), 0);
+    for (std::size_t g = 0; g < ns; ++g) {
+      for (int i : s_.seg_markers[g]) seen[g] = seen[g] || valid_[i];
+    }
+    for (std::size_t g = 0; g < ns; ++g) {
+      if (!seen[g]) continue;
+      std::vector<int> chain;  // unseen ancestors directly above g
+      for (int a = model.segments[g].parent; a >= 0 && !seen[a]; a = model.segments[a].parent) {
+        chain.push_back(a);
+      }
+      if (chain.size() < 2) continue;
+      chain.push_back(static_cast<int>(g));
+      for (int c : chain) {
+        for (int k : s_.joint_params[c]) out[k] = 1;
+      }
+    }
+    return out;
   }
 
   // Names of free coordinates the weighted Jacobian does not determine ("" = full rank).

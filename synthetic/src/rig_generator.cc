@@ -31,6 +31,7 @@ Rig GenerateRig(const RigOptions& o) {
   if (!(o.horizontal_fov_deg > 10.0 && o.horizontal_fov_deg < 150.0)) {
     throw Error::Usage("synthetic rig: horizontal field of view must be in (10°, 150°)");
   }
+  if (!std::isfinite(o.arc_centre_deg)) throw Error::Usage("synthetic rig: arc centre not finite");
   if (!(o.arc_deg > 0.0 && o.arc_deg <= 360.0)) {
     throw Error::Usage("synthetic rig: the camera arc must be in (0°, 360°]");
   }
@@ -45,9 +46,10 @@ Rig GenerateRig(const RigOptions& o) {
     // Evenly round the volume (offset by half a step), or evenly over an arc centred on +Z
     // with cameras at both ends.
     const double arc = o.arc_deg * std::numbers::pi / 180.0;
-    const double phi = o.arc_deg >= 360.0 || o.cameras == 1
-                           ? 2.0 * std::numbers::pi * i / o.cameras + std::numbers::pi / o.cameras
-                           : -0.5 * arc + arc * i / (o.cameras - 1);
+    const double phi = o.arc_centre_deg * std::numbers::pi / 180.0 +
+                       (o.arc_deg >= 360.0 || o.cameras == 1
+                            ? 2.0 * std::numbers::pi * i / o.cameras + std::numbers::pi / o.cameras
+                            : -0.5 * arc + arc * i / (o.cameras - 1));
     const Eigen::Vector3d centre(ax * std::sin(phi), o.camera_height_m, az * std::cos(phi));
     const Eigen::Matrix3d r = LookAtRotation(centre, o.target);
     const double f = f0 * (1.0 + 0.015 * unit(rng));

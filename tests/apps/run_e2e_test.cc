@@ -26,20 +26,18 @@ using kt::testing::Quote;
 using kt::testing::RunKinetrace;
 using kt::testing::TempDir;
 
-// The synthetic lab of the end-to-end tests: 3 cameras over a 120° arc beside a subject
-// walking in place, 640×480, 2 s at 60 fps.
+// The synthetic lab of the end-to-end tests: 3 cameras over a 120° arc from beside to ahead
+// of the subject walking in place (front and right side seen by two cameras), 640×480, 2 s at
+// 60 fps.
 const char* kSynthArgs =
     " --cameras 3 --resolution 640x480 --seconds 2 --volume 1.2x1.2 --walk-speed 0 "
-    "--tag-size 0.08 --fov 50 --camera-distance 1.0 --camera-arc 120 --no-bodies "
-    "--calibration-seconds 1 --quiet";
+    "--tag-size 0.08 --fov 50 --camera-distance 1.0 --camera-arc 120 --camera-arc-centre 60 "
+    "--no-bodies --calibration-seconds 1 --quiet";
 
-// Measured on this scene (closing note of the end-to-end issue): smoothed landmarks 0.64 mm
-// RMSE clean, 0.24 mm after dropping the rotated camera (bound: the issue's 1 mm); joint angles
-// 2.9° / 4.9° RMSE — the issue's goal of 0.5° is not met yet (only 12 % of the landmark samples
-// are seen by two cameras of this 3-camera rig, so many frames fit a segment on one tag): the
-// bound is the measured level with a margin, so regressions fail.
+// The issue's bounds: landmark RMSE 1 mm, joint angles 0.5° (measured: 0.09° clean, 0.10°
+// after re-orienting the rotated camera).
 constexpr double kLandmarkBoundM = 0.001;
-constexpr double kJointAngleBoundDeg = 6.0;
+constexpr double kJointAngleBoundDeg = 0.5;
 
 // Writes a copy of the session with the given [diagnose] settings.
 std::string SessionWith(const std::string& session, bool fix, bool continue_on_systematic,
@@ -136,7 +134,7 @@ TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
   TempDir dir;
   const std::string session = dir.file("s");
   auto r = RunKinetrace("synth --out " + Quote(session) + kSynthArgs +
-                        " --fault camera=1,rotate_deg=0.3");
+                        " --fault camera=2,rotate_deg=0.3");
   ASSERT_EQ(r.exit_code, 0) << r.all;
   // The lab's (claimed) calibration has the fault; the run uses it as given.
   const std::string run = dir.file("run");
@@ -146,14 +144,14 @@ TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
   const nlohmann::json diag = ReadJson(run + "/diagnosis.json");
   EXPECT_EQ(diag["overall"], "systematic");
   for (const auto& c : diag["cameras"]) {
-    EXPECT_EQ(c["verdict"] == "systematic", c["name"] == "cam_1") << c.dump();
+    EXPECT_EQ(c["verdict"] == "systematic", c["name"] == "cam_2") << c.dump();
   }
   EXPECT_FALSE(fs::exists(run + "/coordinates.mot"));  // stopped before smoothing
   EXPECT_TRUE(ReadJson(run + "/run.json")["stopped"].get<bool>());
   EXPECT_TRUE(fs::exists(run + "/report.html"));
 
-  // With the fix the faulty camera is dropped and the run completes within the clean bounds
-  // (the few per-landmark findings of the clean scene remain: continue_on_systematic).
+  // With the fix the faulty camera is re-oriented from the trial (dropping it would leave most
+  // landmarks seen by one camera) and the run completes within the clean bounds.
   const Scores before = Score(session, run, "landmarks_raw.c3d");
   const std::string run2 = dir.file("run_fix");
   r = RunKinetrace("run " + Quote(SessionWith(session, true, true, "session_fix.toml")) +
@@ -161,7 +159,15 @@ TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
   ASSERT_EQ(r.exit_code, 0) << r.all;
   const nlohmann::json state = ReadJson(run2 + "/run.json");
   EXPECT_TRUE(state["fixed"].get<bool>());
-  EXPECT_NE(state["fixes"].dump().find("cam_1"), std::string::npos) << state["fixes"].dump();
+  EXPECT_NE(state["fixes"].dump().find("re-oriented cam_2"), std::string::npos)
+      << state["fixes"].dump();
+  EXPECT_TRUE(fs::exists(run2 + "/calibration_fixed.toml"));
+  const nlohmann::json after = ReadJson(run2 + "/diagnosis_after_fix.json");
+  for (const auto& c : after["cameras"]) {
+    EXPECT_FALSE(c["verdict"] == "systematic" &&
+                 (c["kind"] == "camera_pose" || c["kind"] == "camera_bias"))
+        << c.dump();
+  }
   const Scores sc = Score(session, run2, "landmarks_smoothed.c3d");
   EXPECT_LE(sc.landmark_rmse_m, kLandmarkBoundM);
   EXPECT_LT(sc.landmark_rmse_m, 0.5 * before.landmark_rmse_m);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -287,6 +288,40 @@ TEST(Diagnose, FixDropsABiasedCamera) {
   ASSERT_EQ(f.dropped_cameras, std::vector<int>{1});
   for (const ObservationRecord& r : f.observations) ASSERT_NE(r.camera, 1);
   EXPECT_LT(LandmarkRmsError(s, f.landmarks), LandmarkRmsError(s, s.result.landmarks));
+}
+
+// The verified fix keeps a rotated camera and re-orients it from the trial itself: the error
+// comes back to the clean level with all 4 cameras, and the camera is no longer faulty.
+TEST(Diagnose, VerifiedFixReorientsARotatedCamera) {
+  const DiagScene clean = MakeDiagScene(2001);
+  const DiagScene s = MakeDiagScene(2001, {"camera=2,rotate_deg=0.2"});
+  const Diagnosis d = DiagnoseScene(s);
+  ASSERT_TRUE(d.cameras[2].systematic) << (d.findings.empty() ? "" : d.findings.front());
+  Diagnosis after;
+  const FixResult f = ApplyFixesVerified(s.claimed, s.result.landmarks, s.result.observations, d,
+                                         s.map.tag_size_m, {}, &after);
+  ASSERT_EQ(f.reoriented_cameras, std::vector<int>{2});
+  EXPECT_TRUE(f.dropped_cameras.empty());
+  EXPECT_FALSE(after.cameras[2].systematic) << after.cameras[2].kind;
+  // The re-oriented camera's pose is back near the truth: its optical axis within 0.05°.
+  const Eigen::Vector3d axis_true = s.scene.true_rig.camera(2).rotation().row(2);
+  const Eigen::Vector3d axis_claimed = s.claimed.camera(2).rotation().row(2);
+  const Eigen::Vector3d axis_fixed = f.rig.camera(2).rotation().row(2);
+  const auto deg = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return std::acos(std::clamp(a.dot(b), -1.0, 1.0)) * 180.0 / std::numbers::pi;
+  };
+  const double e_clean = LandmarkRmsError(clean, clean.result.landmarks);
+  const double e_fault = LandmarkRmsError(s, s.result.landmarks);
+  const double e_fixed = LandmarkRmsError(s, f.landmarks);
+  std::printf(
+      "re-orient: optical axis %.3f° → %.3f° off; landmarks clean %.3f, rotated %.3f, fixed %.3f "
+      "mm\n",
+      deg(axis_claimed, axis_true), deg(axis_fixed, axis_true), 1e3 * e_clean, 1e3 * e_fault,
+      1e3 * e_fixed);
+  EXPECT_GT(deg(axis_claimed, axis_true), 0.15);
+  EXPECT_LT(deg(axis_fixed, axis_true), 0.05);
+  EXPECT_GT(e_fault, 2.0 * e_clean);
+  EXPECT_LT(e_fixed, 1.25 * e_clean);
 }
 
 TEST(Diagnose, DeterministicForAnyThreadCount) {

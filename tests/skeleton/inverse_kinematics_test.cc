@@ -313,6 +313,45 @@ TEST(InverseKinematics, PartialSolutionsLeaveUnobservedCoordinatesOut) {
   }
 }
 
+// Thigh and shank unseen, foot seen: the foot's pose is reached with the knee bent either way
+// (two exact solutions), so the whole leg chain is undetermined rather than possibly mirrored.
+TEST(InverseKinematics, PartialSolutionsLeaveAmbiguousChainsOut) {
+  const Model m = LegsModel();
+  const auto truth = GaitPoses(m, 30);
+  MarkerTrajectories data = SyntheticMarkers(m, truth, kRate);
+  for (const char* n : {"R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear", "R.Shank.Upper",
+                        "R.Shank.Front", "R.Shank.Rear"}) {
+    data.SetMissing(20, *data.FindMarker(n));
+  }
+  IkOptions opt;
+  opt.chunk_frames = 100;
+  opt.partial_solutions = true;
+  const IkResult r = SolveInverseKinematics(m, data, {}, opt);
+  const IkFrameResult& fr = r.frames[20];
+  ASSERT_TRUE(fr.valid) << fr.reason;
+  std::vector<std::string> und = fr.undetermined;
+  std::sort(und.begin(), und.end());
+  const std::vector<std::string> expected = {"ankle_angle_r", "hip_adduction_r",
+                                             "hip_flexion_r", "hip_rotation_r",
+                                             "knee_angle_r",  "subtalar_angle_r"};
+  EXPECT_EQ(und, expected);
+  for (std::size_t c = 0; c < m.coordinates.size(); ++c) {
+    if (std::find(expected.begin(), expected.end(), m.coordinates[c].name) != expected.end()) {
+      EXPECT_TRUE(std::isnan(fr.coordinates[c])) << m.coordinates[c].name;
+    } else {
+      EXPECT_NEAR(fr.coordinates[c], truth[20][c], 1e-6) << m.coordinates[c].name;
+    }
+  }
+  // With only the thigh unseen the shank fixes the knee: nothing is left out.
+  MarkerTrajectories thigh = SyntheticMarkers(m, truth, kRate);
+  for (const char* n : {"R.Thigh.Upper", "R.Thigh.Front", "R.Thigh.Rear"}) {
+    thigh.SetMissing(20, *thigh.FindMarker(n));
+  }
+  const IkResult r2 = SolveInverseKinematics(m, thigh, {}, opt);
+  EXPECT_TRUE(r2.frames[20].undetermined.empty()) << r2.frames[20].reason;
+  EXPECT_LT(MaxCoordinateError(m, r2, truth), 1e-6);
+}
+
 TEST(InverseKinematics, TooFewMarkersAndRankDeficientFramesFail) {
   const Model m = LegsModel();
   const auto truth = GaitPoses(m, 30);

@@ -71,11 +71,19 @@ struct DiagnoseOptions {
   double autocorr_tolerance = 0.1;       // lag-1 autocorrelation tolerance (seed eq. 23)
   double outlier_sigma = 5.0;            // residual beyond this many σ is an outlier
   double outlier_fraction_floor = 0.01;  // fraction of outliers that counts as systematic
-  double transient_floor_px = 0.5;       // |shift| of a camera within a time window
-  int grid_cells = 4;                    // residual field: cells per image axis
-  int window_frames = 0;                 // time windows; ≤ 0: one second of frames (≥ 10)
-  int max_joint_points = 800;            // points (frame, landmark) in the joint Ceres estimate
-  int threads = 0;                       // 0 = all cores; results do not depend on it
+  // An outlier is also off by more than this (px; held-out residual less the camera's fitted
+  // bias and time terms): the few tenths of a pixel a detector errs on an oblique or partly
+  // hidden tag are beyond 5 σ of a precise detector's noise, but not a gross error.
+  double outlier_floor_px = 0.5;
+  // A known distance of one landmark pair is off only by more than this as well (m): the
+  // sub-millimetre bias one tag's corner detection can carry is not a calibration error (the
+  // pooled scale test over all pairs keeps the relative scale_floor alone).
+  double distance_floor_m = 0.0005;
+  double transient_floor_px = 0.5;  // |shift| of a camera within a time window
+  int grid_cells = 4;               // residual field: cells per image axis
+  int window_frames = 0;            // time windows; ≤ 0: one second of frames (≥ 10)
+  int max_joint_points = 800;       // points (frame, landmark) in the joint Ceres estimate
+  int threads = 0;                  // 0 = all cores; results do not depend on it
 };
 
 struct CameraDiagnosis {
@@ -208,6 +216,14 @@ struct FixOptions {
   TriangulationOptions triangulation;
   bool drop_faulty_cameras = true;  // camera_pose, camera_bias, distortion verdicts
   bool apply_time_offsets = true;   // time_offset verdicts
+  // camera_pose and camera_bias verdicts: re-orient the camera with the diagnosis' joint
+  // estimate instead of dropping it. kJointEstimate: as fitted — rotated about its centre by
+  // rotation_deg and the principal point shifted by offset_px (the model pixel
+  // π(exp(ω)(R X + t)) + o); kRotationOnly: the offset turned into the pan/tilt that moves the
+  // image centre alike (a bumped camera rotates; its principal point does not move). Only worth
+  // it when verified: see ApplyFixesVerified. kOff: such cameras are dropped.
+  enum class Reorientation { kOff, kJointEstimate, kRotationOnly };
+  Reorientation reorient = Reorientation::kOff;
 };
 
 struct FixResult {
@@ -215,7 +231,9 @@ struct FixResult {
   std::vector<ObservationRecord> observations;  // the corrected observations with residuals
   std::vector<std::string> actions;             // what was done, in words
   std::vector<int> dropped_cameras;
+  std::vector<int> reoriented_cameras;
   std::vector<double> time_shift_s;  // per camera: observations re-timed by this (s)
+  Rig rig;                           // the rig used for re-triangulation (re-oriented cameras)
   bool changed = false;
 };
 
@@ -229,6 +247,19 @@ struct FixResult {
 FixResult ApplyFixes(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
                      const std::vector<ObservationRecord>& observations, const Diagnosis& diagnosis,
                      const FixOptions& options = {});
+
+// ApplyFixes with re-oriented cameras where the diagnosis localises a pose or bias error (both
+// re-orientations tried; the one whose Diagnose of the result with the corrected rig has fewer
+// systematic cameras, then fewer findings, then the lower outlier fraction, is kept, into
+// *after). A re-oriented camera that is still systematic with a pose or bias error there is
+// dropped instead (ApplyFixes without re-orientation, diagnosed again). A lab's 3-camera rig
+// keeps all its cameras this way, where dropping one leaves most landmarks seen by a single
+// camera. `tag_size_m` and `diagnose` as for Diagnose; options.reorient is ignored.
+FixResult ApplyFixesVerified(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
+                             const std::vector<ObservationRecord>& observations,
+                             const Diagnosis& diagnosis, double tag_size_m,
+                             const DiagnoseOptions& diagnose, Diagnosis* after,
+                             const FixOptions& options = {});
 
 // Triangulates every (frame, landmark) of `observations` (which need not be sorted) with the
 // rig: positions, ray-distance residuals and camera masks in a MarkerTrajectories with

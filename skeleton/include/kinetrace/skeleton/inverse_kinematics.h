@@ -117,7 +117,9 @@ struct IkOptions {
   // left out of the rank test instead of failing the frame; the frame is solved for the others
   // (valid, status kSolved/kMaxIterations), those coordinates are NaN in the output and named
   // in IkFrameResult::undetermined and the reason ("partial: undetermined …"). The determined
-  // coordinates are exactly those of the full problem restricted to them. Off by default
+  // coordinates are exactly those of the full problem restricted to them. Also left out: the
+  // joints of a chain of two or more segments without a valid marker and of the seen segment
+  // below it (thigh and shank unseen, foot seen: the knee could be bent either way). Off by default
   // (every free coordinate must be determined, as the rank test above says).
   bool partial_solutions = false;
 

@@ -26,6 +26,9 @@ struct RigOptions {
   // < 360: the cameras stand evenly over an arc of this many degrees centred on +Z (beside the
   // walking line), the first and last at its ends — a one-sided lab (e.g. 120° for 3 cameras).
   double arc_deg = 360.0;
+  // Azimuth of the arc's centre in degrees from +Z towards +X: 0 = beside the walking line, 90 =
+  // ahead of the subject (the walking direction +X). Also turns an all-round ring.
+  double arc_centre_deg = 0.0;
   double camera_height_m = 2.2;
   Eigen::Vector3d target = Eigen::Vector3d(0.0, 0.9, 0.0);
   double horizontal_fov_deg = 62.0;  // sets fx = fy; principal point near the image centre
