@@ -115,6 +115,13 @@ Camera RotatedCamera(const Camera& camera, const Eigen::Vector3d& omega) {
   return out;
 }
 
+Camera CorrectedCamera(const Camera& camera, const Eigen::Matrix<double, 6, 1>& correction) {
+  Camera out = RotatedCamera(camera, correction.head<3>());
+  out.set_intrinsics(out.fx(), out.fy(), out.cx() + correction[3], out.cy() + correction[4],
+                     out.skew());
+  return out;
+}
+
 JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input) {
   JointEstimate out;
   const int nc = static_cast<int>(rig.size());
@@ -137,7 +144,9 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
   for (const JointObservation& o : input.observations) {
     auto* cost = new ceres::AutoDiffCostFunction<CorrectionCost, 2, 6, 3>(
         new CorrectionCost(rig.camera(o.camera), o.pixel, o.velocity, inv_sigma));
-    problem.AddResidualBlock(cost, nullptr, &cams[6 * o.camera], &pts[3 * o.point]);
+    ceres::LossFunction* loss =
+        input.huber_px > 0.0 ? new ceres::HuberLoss(input.huber_px * inv_sigma) : nullptr;
+    problem.AddResidualBlock(cost, loss, &cams[6 * o.camera], &pts[3 * o.point]);
   }
   std::vector<double*> blocks;
   for (int c = 0; c < nc; ++c) {

@@ -315,6 +315,128 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   for (Obs& o : obs) {
     o.inlier = o.residual.allFinite() && o.residual.norm() <= opt.outlier_sigma * sigma_tri;
   }
+  // A camera off by a few pixels (e.g. rotated by a few tenths of a degree) pushes its own
+  // residuals, and those of every camera it shares points with, beyond that bound, and the
+  // triangulator may have outvoted it altogether — the camera would then escape every test
+  // below. So the inlier test is made on a pre-corrected rig: a first joint estimate over every
+  // observation of a frame subsample (Huber loss beyond 3 px, so gross outliers barely pull),
+  // then each point re-triangulated from all its observations with that rig, and inliers those
+  // within the outlier bound of the corrected residuals' robust noise. The tests themselves
+  // still measure against the claimed rig.
+  {
+    const long point_count = std::count_if(points.begin(), points.end(), [&](const Point& p) {
+      return lm.valid(p.frame, p.landmark);
+    });
+    const int stride = std::max<long>(
+        1, (point_count + opt.max_joint_points - 1) / std::max(1, opt.max_joint_points));
+    internal::JointInput pre;
+    pre.sigma_px = sigma_tri;
+    pre.huber_px = 3.0;
+    for (const Point& p : points) {
+      if (p.frame % stride != 0 || !lm.valid(p.frame, p.landmark) || p.end - p.begin < 2) continue;
+      const Eigen::Vector3d x = lm.position(p.frame, p.landmark);
+      if (!x.allFinite()) continue;
+      const int index = static_cast<int>(pre.points.size());
+      pre.points.push_back(x);
+      for (int i = p.begin; i < p.end; ++i) {
+        internal::JointObservation jo;
+        jo.camera = obs[i].camera;
+        jo.point = index;
+        jo.pixel = obs[i].pixel;
+        jo.velocity = obs[i].velocity.allFinite() ? obs[i].velocity : Eigen::Vector2d::Zero();
+        pre.observations.push_back(jo);
+      }
+    }
+    const internal::JointEstimate pe = internal::EstimateCameraCorrections(rig, pre);
+    // Only where some camera is off by a practical amount (its correction moves the image by
+    // more than 1 px at the centre or corners); otherwise the claimed rig's test stands.
+    bool off = false;
+    for (int c = 0; pe.ok && c < nc; ++c) {
+      const Camera& cam = rig.camera(c);
+      const Eigen::Matrix<double, 6, 1>& k = pe.correction[c];
+      const double shift =
+          std::hypot(cam.fx() * k[1] + k[3], -cam.fy() * k[0] + k[4]);  // at the centre
+      const double roll = 0.5 * std::hypot(cam.width(), cam.height()) * std::abs(k[2]);
+      off = off || shift + roll > 1.0;
+    }
+    if (off) {
+      Rig corrected = rig;
+      for (int c = 0; c < nc; ++c) {
+        corrected.set_camera(c, internal::CorrectedCamera(rig.camera(c), pe.correction[c]));
+      }
+      std::vector<Eigen::Vector2d> res(no, Eigen::Vector2d::Constant(kNaN));
+      std::vector<double> lev(no, 0.0);
+      // Per point: observations with the time term taken off the pixel, triangulated with the
+      // corrected rig, the worst observation beyond the original bound dropped while ≥ 2 remain
+      // (a gross outlier must not drag the point onto the others).
+      const double drop_bound = opt.outlier_sigma * sigma_tri;
+      ParallelFor(np, threads, [&](long begin, long end) {
+        std::vector<Obs> local;
+        std::vector<const Obs*> ptrs;
+        for (long pi = begin; pi < end; ++pi) {
+          const Point& p = points[pi];
+          if (!lm.valid(p.frame, p.landmark) || p.end - p.begin < 2) continue;
+          Eigen::Vector3d x0 = lm.position(p.frame, p.landmark);
+          if (!x0.allFinite()) continue;
+          local.assign(obs.begin() + p.begin, obs.begin() + p.end);
+          for (Obs& o : local) {
+            if (o.velocity.allFinite()) o.pixel -= o.velocity * pe.correction[o.camera][5];
+          }
+          std::vector<char> active(local.size(), 1);
+          std::vector<Eigen::Vector2d> r(local.size());
+          Eigen::Vector3d x = x0;
+          bool ok = false;
+          for (;;) {
+            ptrs.clear();
+            for (std::size_t k = 0; k < local.size(); ++k) {
+              if (active[k]) ptrs.push_back(&local[k]);
+            }
+            x = x0;
+            Eigen::Matrix3d h;
+            ok = Refine(corrected, ptrs.data(), static_cast<int>(ptrs.size()), &x, 3, &h);
+            if (!ok) break;
+            int worst = -1;
+            double worst_norm = drop_bound;
+            for (std::size_t k = 0; k < local.size(); ++k) {
+              const auto px = corrected.camera(local[k].camera).Project(x);
+              r[k] = px ? Eigen::Vector2d(local[k].pixel - *px) : Eigen::Vector2d::Constant(kNaN);
+              if (active[k] && r[k].allFinite() && r[k].norm() > worst_norm) {
+                worst_norm = r[k].norm();
+                worst = static_cast<int>(k);
+              }
+            }
+            if (worst < 0 || ptrs.size() <= 2) break;
+            active[worst] = 0;
+          }
+          if (!ok) continue;
+          const double lv = 1.0 - 1.5 / static_cast<double>(ptrs.size());
+          for (std::size_t k = 0; k < local.size(); ++k) {
+            res[p.begin + k] = r[k];
+            lev[p.begin + k] = active[k] ? lv : 0.0;
+          }
+        }
+      });
+      std::vector<double> comps;
+      double leverage = 0.0;
+      long n = 0;
+      for (long i = 0; i < no; ++i) {
+        if (!res[i].allFinite() || !(lev[i] > 0.0)) continue;
+        comps.push_back(std::abs(res[i].x()));
+        comps.push_back(std::abs(res[i].y()));
+        leverage += lev[i];
+        ++n;
+      }
+      if (n > 0 && leverage > 0.0) {
+        // The corrected residuals' robust noise, or the claimed rig's where that is lower (the
+        // bound must not widen on clean data, where both estimate the same noise).
+        const double sigma_pre =
+            std::min(sigma_tri, std::max(1e-6, 1.4826 * Median(comps) / std::sqrt(leverage / n)));
+        for (long i = 0; i < no; ++i) {
+          obs[i].inlier = res[i].allFinite() && res[i].norm() <= opt.outlier_sigma * sigma_pre;
+        }
+      }
+    }
+  }
 
   // ---- held-out residuals: point from the other inlier cameras (≥ 2), projected (for every
   // observation, inlier or not: the outlier count needs them too).

@@ -31,6 +31,7 @@ struct JointInput {
   std::vector<Eigen::Vector3d> points;  // starting positions (m)
   std::vector<JointObservation> observations;
   double sigma_px = 0.1;  // noise used to normalise the residuals
+  double huber_px = 0.0;  // > 0: Huber loss beyond this residual (px); 0: least squares
 };
 
 // Per camera 6 parameters: rotation ω (rad, axis-angle applied in the camera frame about the
@@ -53,5 +54,8 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
 
 // exp(ω) applied to a camera pose about its centre: the corrected camera.
 Camera RotatedCamera(const Camera& camera, const Eigen::Vector3d& omega);
+// The camera with a JointEstimate correction's rotation and pixel offset applied (the offset as a
+// principal-point shift; the time offset is not part of a camera).
+Camera CorrectedCamera(const Camera& camera, const Eigen::Matrix<double, 6, 1>& correction);
 
 }  // namespace kt::reconstruct::internal
