@@ -11,7 +11,8 @@
 #include <cmath>
 
 #include "../tests/reconstruct/rendered_clip.h"
-#include "kinetrace/calib/tuned_apriltag.h"
+#include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
 
 namespace {
@@ -66,12 +67,9 @@ void BM_DetectVideo720p(benchmark::State& state) {
   state.counters["region_px_per_frame"] = static_cast<double>(stats.region_pixels) / frames;
 }
 
-void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
+// Plain libapriltag (one thread, kinetrace's edge refinement) on every frame.
+void DetectEveryFrame(benchmark::State& state, const kt::calib::AprilTagOptions& o) {
   const RenderedClip& clip = Clip();
-  kt::calib::AprilTagOptions o;
-  o.quad_decimate = static_cast<double>(state.range(0));
-  o.nthreads = 1;
-  o.refine_corners = true;
   const kt::calib::AprilTagDetector detector("tag36h11", o);
   std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
   for (auto _ : state) {
@@ -84,21 +82,59 @@ void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
   Report(state, out);
 }
 
+// Argument: quad_decimate.
+void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
+  kt::calib::AprilTagOptions o;
+  o.quad_decimate = static_cast<double>(state.range(0));
+  DetectEveryFrame(state, o);
+}
+
 // Plain decimation 1 with the tracker's libapriltag setting qtp.min_white_black_diff = 40.
-void BM_DetectVideo720pTunedDecimate1(benchmark::State& state) {
-  const RenderedClip& clip = Clip();
-  kt::calib::TunedAprilTagOptions o;
+void BM_DetectVideo720pDecimate1WhiteBlack40(benchmark::State& state) {
+  kt::calib::AprilTagOptions o;
   o.min_white_black_diff = 40;
-  const kt::calib::TunedAprilTagDetector detector("tag36h11", o);
-  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
-  for (auto _ : state) {
+  DetectEveryFrame(state, o);
+}
+
+// The whole-pattern fit alone (calib::TagTemplateRefiner) on every tag that plain decimation 1
+// (edge-refined) finds in the clip; the detections are made once, outside the timing. Counters:
+// us_per_tag (CPU, one core), refined (fraction of the tags accepted), bias_px / rms_px of the
+// refined corners (a rejected fit keeps the edge-refined corners) against the exact projections.
+void BM_TagTemplateRefine(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  static const std::vector<std::vector<kt::calib::TagDetection>> detected = [&] {
+    const kt::calib::AprilTagDetector detector("tag36h11");
+    std::vector<std::vector<kt::calib::TagDetection>> d(clip.frames.size());
     for (std::size_t f = 0; f < clip.frames.size(); ++f) {
       const auto& im = clip.frames[f];
-      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+      d[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+    }
+    return d;
+  }();
+  const kt::calib::TagTemplateRefiner refiner("tag36h11");
+  std::vector<std::vector<kt::calib::TagDetection>> out = detected;
+  long tags = 0, refined = 0;
+  for (auto _ : state) {
+    tags = 0;
+    refined = 0;
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      for (std::size_t i = 0; i < detected[f].size(); ++i) {
+        out[f][i].corners = detected[f][i].corners;
+        refined += refiner.Refine(im.pixels.data(), im.width, im.height, im.width, out[f][i].id,
+                                  &out[f][i].corners)
+                       ? 1
+                       : 0;
+        ++tags;
+      }
     }
     benchmark::DoNotOptimize(out.data());
   }
   Report(state, out);
+  state.counters["us_per_tag"] = benchmark::Counter(
+      static_cast<double>(tags) * 1e-6,
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["refined"] = static_cast<double>(refined) / std::max(1L, tags);
 }
 
 // Argument: redetect_interval (0 = the default, 10).
@@ -107,11 +143,12 @@ BENCHMARK(BM_DetectVideo720p)
     ->Arg(0)
     ->Arg(20)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_DetectVideo720pTunedDecimate1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectVideo720pDecimate1WhiteBlack40)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pLibapriltag)
     ->ArgName("quad_decimate")
     ->Arg(1)
     ->Arg(2)
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TagTemplateRefine)->Unit(benchmark::kMillisecond);
 
 }  // namespace

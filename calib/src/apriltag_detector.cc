@@ -159,6 +159,10 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
     throw Error::Usage("AprilTag quad_decimate must be ≥ 1");
   }
   if (nthreads < 1 || nthreads > 256) throw Error::Usage("AprilTag nthreads must be 1…256");
+  if (options.min_white_black_diff < 0 || options.min_white_black_diff > 255) {
+    throw Error::Usage("AprilTag min_white_black_diff must be 0…255");
+  }
+  if (options.min_cluster_pixels < 0) throw Error::Usage("AprilTag min_cluster_pixels must be ≥ 0");
   impl_ = std::make_unique<Impl>();
   impl_->destroy_family = fns->destroy;
   impl_->family = fns->create();
@@ -170,6 +174,17 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
   impl_->detector->quad_decimate = static_cast<float>(quad_decimate);
   impl_->detector->nthreads = nthreads;
   impl_->detector->refine_edges = options.libapriltag_refine_edges;
+  impl_->detector->qtp.min_white_black_diff = options.min_white_black_diff;
+  impl_->detector->qtp.min_cluster_pixels = options.min_cluster_pixels;
+}
+
+void AprilTagDetector::set_quad_decimate(double quad_decimate) {
+  if (!(quad_decimate >= 1.0) || !std::isfinite(quad_decimate)) {
+    throw Error::Usage("AprilTag quad_decimate must be ≥ 1");
+  }
+  if (impl_ == nullptr) throw Error::Usage("AprilTagDetector used after being moved from");
+  options_.quad_decimate = quad_decimate;
+  impl_->detector->quad_decimate = static_cast<float>(quad_decimate);
 }
 
 int AprilTagDetector::cells_across() const {

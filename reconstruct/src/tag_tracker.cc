@@ -10,20 +10,21 @@
 namespace kt::reconstruct {
 namespace {
 
-calib::TunedAprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
-  calib::TunedAprilTagOptions o;
-  o.base.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
-  o.base.nthreads = 1;
-  o.base.libapriltag_refine_edges = false;
-  o.base.refine_corners = false;
-  o.min_white_black_diff = std::clamp(min_white_black_diff, 0, 255);
+calib::AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
+  calib::AprilTagOptions o;
+  o.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
+  o.nthreads = 1;
+  o.libapriltag_refine_edges = false;
+  o.refine_corners = false;
+  o.min_white_black_diff = min_white_black_diff;
   return o;
 }
 
-template <typename Detector>
-std::vector<calib::TagDetection> DetectInRegion(const Detector& detector, const std::uint8_t* gray,
-                                                int width, int height, int stride,
-                                                const PixelRect& roi, bool refine) {
+}  // namespace
+
+std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
+                                                    const std::uint8_t* gray, int width, int height,
+                                                    int stride, const PixelRect& roi, bool refine) {
   const PixelRect r = AlignRect(roi, kRegionAlignmentPx, width, height);
   if (r.empty()) return {};
   if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
@@ -40,6 +41,8 @@ std::vector<calib::TagDetection> DetectInRegion(const Detector& detector, const 
   }
   return tags;
 }
+
+namespace {
 
 int FloorTo(int v, int a) { return v >= 0 ? v / a * a : -((-v + a - 1) / a) * a; }
 int CeilTo(int v, int a) { return -FloorTo(-v, a); }
@@ -81,18 +84,6 @@ PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height) {
   out.x1 = std::clamp(out.x1, 0, std::max(0, width));
   out.y1 = std::clamp(out.y1, 0, std::max(0, height));
   return out;
-}
-
-std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
-                                                    const std::uint8_t* gray, int width, int height,
-                                                    int stride, const PixelRect& roi, bool refine) {
-  return DetectInRegion(detector, gray, width, height, stride, roi, refine);
-}
-
-std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDetector& detector,
-                                                    const std::uint8_t* gray, int width, int height,
-                                                    int stride, const PixelRect& roi, bool refine) {
-  return DetectInRegion(detector, gray, width, height, stride, roi, refine);
 }
 
 TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& options)

@@ -731,6 +731,67 @@ TEST(AprilTagDetector, UnknownFamilyAndBadOptionsThrow) {
   EXPECT_EQ(moved.family(), "tag36h11");
 }
 
+// The quad-threshold options reach libapriltag: on a tag of contrast ≈ 200 DN, min_white_black_diff
+// 40 gives the default's detection bit for bit, 255 (no tile can pass) finds nothing; a
+// set_quad_decimate(2) detector finds the tag like one constructed with decimation 2.
+TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
+  FamilyHolder fam;
+  const std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
+  const double cell = 1.0 / 8.0;
+  const Texture tex = [&](double x, double y) -> double {
+    const double cx = x / cell, cy = y / cell;
+    if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
+      return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
+    }
+    return 1.0;
+  };
+  const std::array<Eigen::Vector2d, 4> q = {
+      Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
+  const cv::Mat img = Render(400, 360, QuadHomography(1.0, 1.0, q), tex, 0.8, 2.0, 3);
+  const AprilTagDetector plain("tag36h11");
+  AprilTagOptions o;
+  o.min_white_black_diff = 40;
+  const AprilTagDetector tuned("tag36h11", o);
+  o.min_white_black_diff = 255;
+  const AprilTagDetector blind("tag36h11", o);
+  const std::vector<TagDetection> a = plain.Detect(img.data, img.cols, img.rows, img.step);
+  const std::vector<TagDetection> b = tuned.Detect(img.data, img.cols, img.rows, img.step);
+  ASSERT_EQ(a.size(), 1u);
+  ASSERT_EQ(b.size(), 1u);
+  EXPECT_EQ(a[0].id, 17);
+  EXPECT_EQ(b[0].id, 17);
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_EQ(a[0].corners[k], b[0].corners[k]);
+    EXPECT_LT((a[0].corners[k] - q[k]).norm(), 0.1);
+  }
+  EXPECT_TRUE(blind.Detect(img.data, img.cols, img.rows, img.step).empty());
+
+  AprilTagOptions d2;
+  d2.quad_decimate = 2.0;
+  const AprilTagDetector built2("tag36h11", d2);
+  AprilTagDetector set2("tag36h11");
+  set2.set_quad_decimate(2.0);
+  EXPECT_EQ(set2.options().quad_decimate, 2.0);
+  const std::vector<TagDetection> c = built2.Detect(img.data, img.cols, img.rows, img.step);
+  const std::vector<TagDetection> d = set2.Detect(img.data, img.cols, img.rows, img.step);
+  ASSERT_EQ(c.size(), 1u);
+  ASSERT_EQ(d.size(), 1u);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(c[0].corners[k], d[0].corners[k]);
+
+  EXPECT_THROW(set2.set_quad_decimate(0.5), Error);
+  EXPECT_THROW(set2.set_quad_decimate(std::nan("")), Error);
+  AprilTagOptions bad;
+  bad.min_white_black_diff = 256;
+  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
+  bad.min_white_black_diff = -1;
+  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
+  bad = {};
+  bad.min_cluster_pixels = -1;
+  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
+  AprilTagDetector moved = std::move(set2);
+  EXPECT_THROW(set2.set_quad_decimate(1.0), Error);  // NOLINT(bugprone-use-after-move)
+}
+
 TEST(FitHomographyRms, ExactForProjectedPoints) {
   Eigen::Matrix3d H;
   H << 800, 20, 100, -15, 790, 60, 0.05, 0.02, 1;

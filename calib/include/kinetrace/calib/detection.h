@@ -126,6 +126,17 @@ struct AprilTagOptions {
   // Full-resolution refinement (RefineTagCorners) of every detected tag; families with a
   // reversed border (tagStandard*, tagCircle*, tagCustom*) are left unrefined.
   bool refine_corners = true;
+  // libapriltag's quad-threshold qtp.min_white_black_diff (0…255; default = libapriltag's, 5): a
+  // 4 × 4-pixel tile (of the decimated image) whose grey-level range over its 3 × 3 tile
+  // neighbourhood is below this is left out of the segmentation, so tags of lower contrast are
+  // lost. The default segments nearly every texture edge of a busy background, and segmentation
+  // (union-find + clusters) is ≈ 80 % of libapriltag's time on a textured 720p frame; 40 cut
+  // decimation 1 from 54 to 21 ms CPU per frame on the rendered walking clip
+  // (bench/detect_bench.cc) with the same tags found.
+  int min_white_black_diff = 5;
+  // libapriltag's qtp.min_cluster_pixels (≥ 0; default = libapriltag's, 5): smaller boundary
+  // clusters are not fitted.
+  int min_cluster_pixels = 5;
 };
 
 // libapriltag detector for one tag family. Owns the apriltag_detector_t and its family.
@@ -134,7 +145,8 @@ class AprilTagDetector {
  public:
   // Families: tag36h11, tag25h9, tag16h5, tag36h10, tagStandard41h12, tagStandard52h13,
   // tagCircle21h7, tagCircle49h12, tagCustom48h12. Throws kt::Error (kBadInput) for an unknown
-  // family, kUsage for quad_decimate < 1 or nthreads outside 1…256.
+  // family, kUsage for quad_decimate < 1, nthreads outside 1…256, min_white_black_diff outside
+  // 0…255 or min_cluster_pixels < 0.
   explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
   ~AprilTagDetector();
   AprilTagDetector(AprilTagDetector&& other) noexcept;
@@ -148,6 +160,10 @@ class AprilTagDetector {
   // lies inside a white one (then RefineTagCorners does not apply).
   int cells_across() const;
   bool reversed_border() const;
+  // Changes the decimation of later Detect calls (≥ 1; kt::Error kUsage otherwise, or for a
+  // moved-from detector). Cheap, unlike constructing a detector (libapriltag builds its decoding
+  // table then: ≈ 0.4 M entries for tag36h11).
+  void set_quad_decimate(double quad_decimate);
 
   // Detects every tag of the family (any id) in a grey image (row stride in bytes ≥ width).
   // Returns no tags for an empty image; kt::Error (kUsage) for a null buffer with a non-zero size

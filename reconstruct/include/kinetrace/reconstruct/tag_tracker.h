@@ -37,7 +37,6 @@
 
 #include "kinetrace/calib/detection.h"
 #include "kinetrace/calib/tag_template_refine.h"
-#include "kinetrace/calib/tuned_apriltag.h"
 
 namespace kt::reconstruct {
 
@@ -65,11 +64,6 @@ std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetecto
                                                     const std::uint8_t* gray, int width, int height,
                                                     int stride, const PixelRect& roi,
                                                     bool refine = true);
-// The same with a TunedAprilTagDetector.
-std::vector<calib::TagDetection> DetectTagsInRegion(const calib::TunedAprilTagDetector& detector,
-                                                    const std::uint8_t* gray, int width, int height,
-                                                    int stride, const PixelRect& roi,
-                                                    bool refine = true);
 
 struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
@@ -94,7 +88,7 @@ struct TagTrackerOptions {
   // A tag not found in its region stays in the search (region grown by its unknown motion,
   // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
   int max_missed_frames = 2;
-  // libapriltag's qtp.min_white_black_diff for every pass (see calib::TunedAprilTagOptions; 0…255).
+  // libapriltag's qtp.min_white_black_diff for every pass (see calib::AprilTagOptions; 0…255).
   int min_white_black_diff = 40;
   // Full-resolution refinement of every detection (calib::RefineTagCorners).
   bool refine_corners = true;
@@ -148,7 +142,7 @@ class TagTracker {
 
   TagTrackerOptions options_;
   // One libapriltag detector (unrefined) for every pass, its decimation set per run.
-  calib::TunedAprilTagDetector detector_;
+  calib::AprilTagDetector detector_;
   std::optional<calib::TagTemplateRefiner> template_;  // when options_.template_refine applies
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
