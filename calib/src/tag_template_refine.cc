@@ -32,18 +32,11 @@ struct NormalTable {
       pdf[i] = std::exp(-0.5 * h * h) / std::sqrt(2.0 * 3.14159265358979323846);
     }
   }
+  // Branch-free: beyond ±kTabMax the end entries (Φ = 0 / 1 to 1e-15, φ < 1e-14) are used; a NaN
+  // argument gives the low end.
   void Eval(double h, double* c, double* p) const {
-    if (h <= -kTabMax) {
-      *c = 0.0;
-      *p = 0.0;
-      return;
-    }
-    if (h >= kTabMax) {
-      *c = 1.0;
-      *p = 0.0;
-      return;
-    }
-    const double t = (h + kTabMax) * kTabPerUnit;
+    constexpr double kTop = kTabSize - 1.0 - 1e-9;
+    const double t = std::min(kTop, std::max(0.0, (h + kTabMax) * kTabPerUnit));
     const int i = static_cast<int>(t);
     const double f = t - i;
     *c = cdf[i] + f * (cdf[i + 1] - cdf[i]);
@@ -90,181 +83,353 @@ bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H,
   return true;
 }
 
-// G = H⁻¹ and, when dG is set, ∂G/∂q_i = −G (∂H/∂q_i) G.
-bool InverseOf(double n, const double* q, Eigen::Matrix3d* G,
-               std::array<Eigen::Matrix3d, 8>* dG = nullptr) {
-  Eigen::Matrix3d H;
-  std::array<Eigen::Matrix3d, 8> dH;
-  if (!SquareToQuad(n, q, &H, dG != nullptr ? &dH : nullptr)) return false;
+// G = H⁻¹.
+bool InverseOf(const Eigen::Matrix3d& H, Eigen::Matrix3d* G) {
   const double det = H.determinant();
   if (!std::isfinite(det) || std::abs(det) < 1e-12) return false;
   *G = H.inverse();
-  if (!G->allFinite()) return false;
-  if (dG != nullptr) {
-    for (int i = 0; i < 8; ++i) (*dG)[i] = -(*G) * dH[i] * (*G);
-  }
-  return true;
+  return G->allFinite();
 }
 
 constexpr int kParams = 11;  // 8 corner coordinates, σ, lo, hi
+constexpr int kShape = 9;    // the 8 homography entries (or corner coordinates) and σ
 constexpr int kMaxBounds = 24;
+constexpr int kPad = 4;
+constexpr int kMaxPadded = 10 + 2 * kPad;  // padded cells across (largest family: 10 + ring)
 constexpr double kMinBlur = 0.05, kMaxBlur = 3.0;
+constexpr double kLowRho = 0.1;
 using Vec = Eigen::Matrix<double, kParams, 1>;
 using Mat = Eigen::Matrix<double, kParams, kParams>;
+using ShapeVec = Eigen::Matrix<double, kShape, 1>;
+using ShapeMat = Eigen::Matrix<double, kShape, kShape>;
 
-struct Pixel {
-  double x, y, value;
+// Sums over the fitted pixels at one geometry (corners, σ) from which the cost, the Gauss–Newton
+// normal equations and the best grey levels follow for any (lo, hi) without another pass. With
+// model m = lo + (hi − lo)·W and g = ∂W/∂(h, σ) (h = the 8 free homography entries):
+struct PassSums {
+  ShapeMat gg = ShapeMat::Zero();  // Σ g gᵀ (lower triangle while accumulating)
+  ShapeVec g = ShapeVec::Zero();   // Σ g
+  ShapeVec gw = ShapeVec::Zero();  // Σ g W
+  ShapeVec gv = ShapeVec::Zero();  // Σ g v
+  double n = 0, w = 0, ww = 0, v = 0, vw = 0, vv = 0;
+
+  // Least-squares grey levels (lo, hi) for this geometry; false when W does not separate them.
+  bool BestLevels(double* lo, double* hi) const {
+    // Normal equations in (lo, hi) of r = v − lo (1 − W) − hi W.
+    const double a = n - 2 * w + ww, b = w - ww, c = ww;
+    const double r0 = v - vw, r1 = vw;
+    const double det = a * c - b * b;
+    if (!(det > 1e-9 * (a * c + 1e-300))) return false;
+    *lo = (c * r0 - b * r1) / det;
+    *hi = (a * r1 - b * r0) / det;
+    return std::isfinite(*lo) && std::isfinite(*hi);
+  }
+  double Cost(double lo, double hi) const {
+    return vv - 2 * lo * (v - vw) - 2 * hi * vw + lo * lo * (n - 2 * w + ww) +
+           2 * lo * hi * (w - ww) + hi * hi * ww;
+  }
 };
 
-// The fit of one tag: padded cell grid (white outside the pattern) and its vertex differences.
+struct Pixel {
+  double x, y, value;  // relative to the fit's origin
+};
+
+// The pass runs ≈ 1000 times per tag: GCC builds it also for Haswell-class CPUs (AVX2 + FMA) and
+// picks the variant at load time. FMA changes the last bits of the sums, so fitted corners can
+// differ from one CPU to another by ≈ 1e-12 px; on one machine the results are reproducible.
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
+    !defined(__SANITIZE_ADDRESS__)
+#define KT_PASS_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#else
+#define KT_PASS_CLONES
+#endif
+
+// A pixel's pattern position (su, sv), ∂s/∂x, blur footprint (σ_u, σ_v in cells, correlation)
+// and its first cell bounds.
+struct PixelGeometry {
+  double su, sv, a00, a01, a10, a11, sx, sy, rho;
+  int kx0, ky0;
+};
+
+// Per pass: the pixels' geometry; ∂W/∂(h, σ) (one column per pixel), W and the grey value.
+struct Scratch {
+  std::vector<PixelGeometry> geo;
+  Eigen::Matrix<double, kShape, Eigen::Dynamic> g;
+  Eigen::VectorXd w, v;
+};
+
+// floor / ceil for values well inside the int range, without a libm call.
+inline int FloorInt(double x) {
+  const int i = static_cast<int>(x);
+  return i - (static_cast<double>(i) > x ? 1 : 0);
+}
+inline int CeilInt(double x) {
+  const int i = static_cast<int>(x);
+  return i + (static_cast<double>(i) < x ? 1 : 0);
+}
+
+// The fit of one tag: padded cell grid (white outside the pattern) and its vertex differences,
+// on the stack.
 class Fit {
  public:
-  Fit(const TagCellPattern& p) : n_(p.width_at_border) {
+  explicit Fit(const TagCellPattern& p) : n_(p.width_at_border) {
     const int b = (p.total_width - p.width_at_border) / 2;
     np_ = p.total_width + 2 * kPad;
     off_ = b + kPad;
     lo_k_ = -off_ + 1;
     hi_k_ = np_ - off_ - 1;
-    ring_ = b;
-    cells_.assign(static_cast<std::size_t>(np_) * np_, 1.0);
+    std::fill(std::begin(cells_), std::end(cells_), 1.0);
     for (int r = 0; r < p.total_width; ++r) {
       for (int c = 0; c < p.total_width; ++c) {
-        cells_[(r + kPad) * np_ + c + kPad] = p.white[r * p.total_width + c];
+        cells_[(r + kPad) * kMaxPadded + c + kPad] = p.white[r * p.total_width + c];
       }
     }
-    const int nv = np_ + 1;
-    vertex_.assign(static_cast<std::size_t>(nv) * nv, 0.0);
+    std::fill(std::begin(vertex_), std::end(vertex_), 0.0);
     for (int r = 1; r < np_; ++r) {
       for (int c = 1; c < np_; ++c) {
-        vertex_[r * nv + c] = Cell(c - 1, r - 1) - Cell(c, r - 1) - Cell(c - 1, r) + Cell(c, r);
+        vertex_[r * (kMaxPadded + 1) + c] =
+            Cell(c - 1, r - 1) - Cell(c, r - 1) - Cell(c - 1, r) + Cell(c, r);
       }
     }
   }
 
   int n() const { return n_; }
-  int ring() const { return ring_; }
 
-  // Cell at padded indices.
-  double Cell(int c, int r) const { return cells_[r * np_ + c]; }
-
-  // Evaluates cost (and, when JtJ is set, the normal equations) at parameters p over `pixels`.
-  // Returns false when the homography is degenerate or a pixel's blur footprint is too wide.
-  bool Eval(const Vec& p, const std::vector<Pixel>& pixels, double* cost, Mat* JtJ, Vec* Jtr,
-            std::vector<double>* white = nullptr) const {
-    Eigen::Matrix3d G;
-    std::array<Eigen::Matrix3d, 8> dG;
-    if (!InverseOf(n_, p.data(), &G, JtJ != nullptr ? &dG : nullptr)) return false;
-    if (JtJ != nullptr) {
-      JtJ->setZero();
-      Jtr->setZero();
+  // One pass over `pixels` at homography H (pattern → image, H(2,2) = 1; G = H⁻¹) and blur σ:
+  // fills `sums` (the derivative sums only when `derivatives` is set).
+  // Returns false when a pixel's blur footprint is too wide or the geometry degenerate.
+  // `scratch` holds the per-pixel rows (reused between calls).
+  KT_PASS_CLONES bool Pass(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
+                           const Pixel* pixels, int count, bool derivatives, PassSums* sums,
+                           Scratch* scratch) const {
+    *sums = PassSums();
+    if (derivatives && scratch->g.cols() < count) {  // grows only: no allocation once warm
+      const Eigen::Index cap = std::max<Eigen::Index>(count, 2 * scratch->g.cols());
+      scratch->g.resize(kShape, cap);
+      scratch->w.resize(cap);
+      scratch->v.resize(cap);
     }
-    const double sigma = p(8), lo = p(9), hi = p(10), contrast = hi - lo;
     const double se2 = sigma * sigma + 1.0 / 12.0;
+    const double dsigma = sigma / se2;
     const NormalTable& tab = Table();
-    const int nv = np_ + 1;
-    double sum = 0.0;
-    if (white != nullptr) white->resize(pixels.size());
+    constexpr int nv = kMaxPadded + 1;
+    const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
+                 g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
+    const double h6 = H(2, 0), h7 = H(2, 1);
     double Cx[kMaxBounds], Px[kMaxBounds], Hx[kMaxBounds];
     double Cy[kMaxBounds], Py[kMaxBounds], Hy[kMaxBounds];
-    for (std::size_t k = 0; k < pixels.size(); ++k) {
+    double P1[kMaxBounds], P2[kMaxBounds], P3[kMaxBounds];
+    double Mx[kMaxBounds], Dx[kMaxBounds], Sx[kMaxBounds];
+    PassSums& S = *sums;
+    // Phase 1: each pixel's pattern position, local affine map and blur footprint. Phase 2 then
+    // runs every pixel with the same (largest) number of cell bounds, so that its loops have
+    // one trip count per pass (the extra bounds lie beyond 3.2 σ and only make the truncation
+    // of the Gaussian smaller).
+    if (static_cast<int>(scratch->geo.size()) < count) scratch->geo.resize(count);
+    int nbx = 2, nby = 2;
+    for (int k = 0; k < count; ++k) {
       const Pixel& px = pixels[k];
-      const double wv = G(2, 0) * px.x + G(2, 1) * px.y + G(2, 2);
+      PixelGeometry& q = scratch->geo[k];
+      const double wv = g20 * px.x + g21 * px.y + g22;
       if (!(std::abs(wv) > 1e-12)) return false;
-      const double su = (G(0, 0) * px.x + G(0, 1) * px.y + G(0, 2)) / wv;
-      const double sv = (G(1, 0) * px.x + G(1, 1) * px.y + G(1, 2)) / wv;
-      const double a00 = (G(0, 0) - su * G(2, 0)) / wv, a01 = (G(0, 1) - su * G(2, 1)) / wv;
-      const double a10 = (G(1, 0) - sv * G(2, 0)) / wv, a11 = (G(1, 1) - sv * G(2, 1)) / wv;
-      const double sx = std::sqrt(se2 * (a00 * a00 + a01 * a01));
-      const double sy = std::sqrt(se2 * (a10 * a10 + a11 * a11));
-      double rho = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
-      rho = std::clamp(rho, -0.9, 0.9);
-      const int kx0 = std::max(lo_k_, static_cast<int>(std::floor(su - 3.2 * sx)));
-      const int kx1 = std::min(hi_k_, static_cast<int>(std::ceil(su + 3.2 * sx)));
-      const int ky0 = std::max(lo_k_, static_cast<int>(std::floor(sv - 3.2 * sy)));
-      const int ky1 = std::min(hi_k_, static_cast<int>(std::ceil(sv + 3.2 * sy)));
-      const int nbx = kx1 - kx0 + 1, nby = ky1 - ky0 + 1;
-      if (nbx < 2 || nby < 2 || nbx > kMaxBounds || nby > kMaxBounds) return false;
+      const double iw = 1.0 / wv;
+      q.su = (g00 * px.x + g01 * px.y + g02) * iw;
+      q.sv = (g10 * px.x + g11 * px.y + g12) * iw;
+      q.a00 = (g00 - q.su * g20) * iw;
+      q.a01 = (g01 - q.su * g21) * iw;
+      q.a10 = (g10 - q.sv * g20) * iw;
+      q.a11 = (g11 - q.sv * g21) * iw;
+      q.sx = std::sqrt(se2 * (q.a00 * q.a00 + q.a01 * q.a01));
+      q.sy = std::sqrt(se2 * (q.a10 * q.a10 + q.a11 * q.a11));
+      q.rho = std::clamp(se2 * (q.a00 * q.a10 + q.a01 * q.a11) / (q.sx * q.sy), -0.9, 0.9);
+      // (Footprints beyond the padded grid are rejected below; clamp before converting.)
+      const double ux0 = std::max(q.su - 3.2 * q.sx, -1e6), ux1 = std::min(q.su + 3.2 * q.sx, 1e6);
+      const double uy0 = std::max(q.sv - 3.2 * q.sy, -1e6), uy1 = std::min(q.sv + 3.2 * q.sy, 1e6);
+      if (!(ux0 <= ux1 && uy0 <= uy1)) return false;
+      q.kx0 = FloorInt(ux0);
+      q.ky0 = FloorInt(uy0);
+      if (q.kx0 < lo_k_ || q.ky0 < lo_k_ || CeilInt(ux1) > hi_k_ || CeilInt(uy1) > hi_k_) {
+        return false;
+      }
+      nbx = std::max(nbx, CeilInt(ux1) - q.kx0 + 1);
+      nby = std::max(nby, CeilInt(uy1) - q.ky0 + 1);
+    }
+    if (nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
+        nby > hi_k_ - lo_k_ + 1) {
+      return false;
+    }
+    for (int k = 0; k < count; ++k) {
+      const Pixel& px = pixels[k];
+      const PixelGeometry& q = scratch->geo[k];
+      const double su = q.su, sv = q.sv, sx = q.sx, sy = q.sy, rho = q.rho;
+      const double a00 = q.a00, a01 = q.a01, a10 = q.a10, a11 = q.a11;
+      const double isx = 1.0 / sx, isy = 1.0 / sy;
+      // The window of nbx × nby bounds, shifted inward where it would leave the padded grid.
+      const int kx0 = std::min(q.kx0, hi_k_ - nbx + 1), ky0 = std::min(q.ky0, hi_k_ - nby + 1);
       for (int i = 0; i < nbx; ++i) {
-        Hx[i] = (kx0 + i - su) / sx;
+        Hx[i] = (kx0 + i - su) * isx;
         tab.Eval(Hx[i], &Cx[i], &Px[i]);
       }
       for (int j = 0; j < nby; ++j) {
-        Hy[j] = (ky0 + j - sv) / sy;
+        Hy[j] = (ky0 + j - sv) * isy;
         tab.Eval(Hy[j], &Cy[j], &Py[j]);
       }
-      // Separable part: W = Σ_j Py_j Σ_i c_ij Px_i (cell masses Px_i = Φ(h_{i+1}) − Φ(h_i)).
+      // Separable part: W = Σ_j my_j Σ_i c_ij mx_i (cell masses mx_i = Φ(h_{i+1}) − Φ(h_i)).
       double W = 0.0, dWu = 0.0, dWv = 0.0, dWsx = 0.0, dWsy = 0.0;
-      for (int j = 0; j + 1 < nby; ++j) {
-        const double* row = &cells_[(ky0 + j + off_) * np_ + kx0 + off_];
+      for (int i = 0; i + 1 < nbx; ++i) {
+        Mx[i] = Cx[i + 1] - Cx[i];
+        Dx[i] = Px[i + 1] - Px[i];
+        Sx[i] = Px[i + 1] * Hx[i + 1] - Px[i] * Hx[i];
+      }
+      const double* cell_row = &cells_[(ky0 + off_) * kMaxPadded + kx0 + off_];
+      for (int j = 0; j + 1 < nby; ++j, cell_row += kMaxPadded) {
         double R = 0.0, Du = 0.0, Ds = 0.0;
-        for (int i = 0; i + 1 < nbx; ++i) {
-          const double c = row[i];
-          R += c * (Cx[i + 1] - Cx[i]);
-          Du += c * (Px[i + 1] - Px[i]);
-          Ds += c * (Px[i + 1] * Hx[i + 1] - Px[i] * Hx[i]);
+        if (derivatives) {
+          for (int i = 0; i + 1 < nbx; ++i) {
+            const double c = cell_row[i];
+            R += c * Mx[i];
+            Du += c * Dx[i];
+            Ds += c * Sx[i];
+          }
+        } else {
+          for (int i = 0; i + 1 < nbx; ++i) R += cell_row[i] * Mx[i];
         }
         const double my = Cy[j + 1] - Cy[j];
-        const double dy = Py[j + 1] - Py[j];
-        const double dys = Py[j + 1] * Hy[j + 1] - Py[j] * Hy[j];
         W += my * R;
-        dWu -= my * Du / sx;
-        dWsx -= my * Ds / sx;
-        dWv -= dy * R / sy;
-        dWsy -= dys * R / sy;
+        if (derivatives) {
+          dWu += my * Du;
+          dWsx += my * Ds;
+          dWv += (Py[j + 1] - Py[j]) * R;
+          dWsy += (Py[j + 1] * Hy[j + 1] - Py[j] * Hy[j]) * R;
+        }
       }
-      // Correlation (tetrachoric series of the bivariate normal CDF at every grid vertex).
+      // Correlation (tetrachoric series of the bivariate normal CDF at every grid vertex, to ρ⁴):
+      // Σ_j φ(k_j) Σ_i d_ij φ(h_i) [ρ + ρ²/2 He1(h) He1(k) + ρ³/6 He2 He2 + ρ⁴/24 He3 He3].
+      // For |ρ| < kLowRho the ρ³ and ρ⁴ terms are dropped: |He2·φ| ≤ 0.4 and the vertex weights of
+      // a footprint sum to ≤ 4 in magnitude, so they change W by < 4 · 0.16 · 0.1³/6 ≈ 1e-4
+      // (0.02 DN at 200 DN contrast).
       if (rho != 0.0) {
-        const double r2 = rho * rho / 2.0, r3 = rho * rho * rho / 6.0,
-                     r4 = rho * rho * rho * rho / 24.0;
+        const double* vrow = &vertex_[(ky0 + off_) * nv + kx0 + off_];
+        const double r1 = rho, r2 = rho * rho / 2.0;
         double corr = 0.0;
-        for (int j = 0; j < nby; ++j) {
-          const double* vrow = &vertex_[(ky0 + j + off_) * nv + kx0 + off_];
-          const double k = Hy[j], k2 = k * k - 1.0, k3 = k * k * k - 3.0 * k;
-          double acc = 0.0;
-          for (int i = 0; i < nbx; ++i) {
-            const double d = vrow[i];
-            if (d == 0.0) continue;
-            const double h = Hx[i];
-            acc += d * Px[i] *
-                   (rho + r2 * h * k + r3 * (h * h - 1.0) * k2 + r4 * (h * h * h - 3.0 * h) * k3);
+        for (int i = 0; i < nbx; ++i) P1[i] = Px[i] * Hx[i];
+        if (std::abs(rho) < kLowRho) {
+          for (int j = 0; j < nby; ++j, vrow += nv) {
+            double s0 = 0.0, s1 = 0.0;
+            for (int i = 0; i < nbx; ++i) {
+              s0 += vrow[i] * Px[i];
+              s1 += vrow[i] * P1[i];
+            }
+            corr += Py[j] * (r1 * s0 + r2 * Hy[j] * s1);
           }
-          corr += Py[j] * acc;
+        } else {
+          for (int i = 0; i < nbx; ++i) {
+            const double h = Hx[i];
+            P2[i] = Px[i] * (h * h - 1.0);
+            P3[i] = Px[i] * (h * h * h - 3.0 * h);
+          }
+          const double r3 = rho * rho * rho / 6.0, r4 = rho * rho * rho * rho / 24.0;
+          for (int j = 0; j < nby; ++j, vrow += nv) {
+            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+            for (int i = 0; i < nbx; ++i) {
+              const double d = vrow[i];
+              s0 += d * Px[i];
+              s1 += d * P1[i];
+              s2 += d * P2[i];
+              s3 += d * P3[i];
+            }
+            const double kk = Hy[j];
+            corr += Py[j] * (r1 * s0 + r2 * kk * s1 + r3 * (kk * kk - 1.0) * s2 +
+                             r4 * (kk * kk * kk - 3.0 * kk) * s3);
+          }
         }
         W += corr;
       }
-      if (white != nullptr) (*white)[k] = W;
-      const double r = px.value - (lo + contrast * W);
-      sum += r * r;
-      if (JtJ == nullptr) continue;
-      Vec J;
-      for (int q = 0; q < 8; ++q) {
-        const Eigen::Matrix3d& D = dG[q];
-        const double dw = D(2, 0) * px.x + D(2, 1) * px.y + D(2, 2);
-        const double dsu = (D(0, 0) * px.x + D(0, 1) * px.y + D(0, 2) - su * dw) / wv;
-        const double dsv = (D(1, 0) * px.x + D(1, 1) * px.y + D(1, 2) - sv * dw) / wv;
-        J(q) = contrast * (dWu * dsu + dWv * dsv);
-      }
-      J(8) = contrast * (sigma / se2) * (sx * dWsx + sy * dWsy);
-      J(9) = 1.0 - W;
-      J(10) = W;
-      *Jtr += r * J;
-      JtJ->selfadjointView<Eigen::Lower>().rankUpdate(J);
+      const double v = px.value;
+      S.n += 1.0;
+      S.w += W;
+      S.ww += W * W;
+      S.v += v;
+      S.vw += v * W;
+      S.vv += v * v;
+      if (!derivatives) continue;
+      dWu *= -isx;
+      dWsx *= -isx;
+      dWv *= -isy;
+      dWsy *= -isy;
+      // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
+      // / (h6 su + h7 sv + 1).
+      const double ex = -(dWu * a00 + dWv * a10), ey = -(dWu * a01 + dWv * a11);
+      const double iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
+      const double fx = ex * iwh, fy = ey * iwh, fz = -(ex * px.x + ey * px.y) * iwh;
+      double* g = scratch->g.col(k).data();
+      g[0] = fx * su;
+      g[1] = fx * sv;
+      g[2] = fx;
+      g[3] = fy * su;
+      g[4] = fy * sv;
+      g[5] = fy;
+      g[6] = fz * su;
+      g[7] = fz * sv;
+      g[8] = dsigma * (sx * dWsx + sy * dWsy);
+      scratch->w(k) = W;
+      scratch->v(k) = v;
     }
-    if (JtJ != nullptr) {
-      for (int a = 0; a < kParams; ++a) {
-        for (int b = a + 1; b < kParams; ++b) (*JtJ)(a, b) = (*JtJ)(b, a);
-      }
+    if (derivatives) {
+      const auto J = scratch->g.leftCols(count);
+      S.gg.noalias() = J * J.transpose();
+      S.g = J.rowwise().sum();
+      S.gw.noalias() = J * scratch->w.head(count);
+      S.gv.noalias() = J * scratch->v.head(count);
     }
-    *cost = sum;
-    return std::isfinite(sum);
+    return std::isfinite(S.vv) && S.gg.allFinite();
   }
 
  private:
-  static constexpr int kPad = 4;
-  int n_ = 0, np_ = 0, off_ = 0, lo_k_ = 0, hi_k_ = 0, ring_ = 0;
-  std::vector<double> cells_;
-  std::vector<double> vertex_;
+  double Cell(int c, int r) const { return cells_[r * kMaxPadded + c]; }
+
+  int n_ = 0, np_ = 0, off_ = 0, lo_k_ = 0, hi_k_ = 0;
+  double cells_[kMaxPadded * kMaxPadded];
+  double vertex_[(kMaxPadded + 1) * (kMaxPadded + 1)];
 };
+
+// The geometry of one parameter vector: H, G and ∂h/∂q (columns i = 0…7).
+struct Geometry {
+  Eigen::Matrix3d H, G;
+  Eigen::Matrix<double, 8, 8> dh_dq;
+};
+
+bool MakeGeometry(double n, const Vec& p, Geometry* geo) {
+  std::array<Eigen::Matrix3d, 8> dH;
+  if (!SquareToQuad(n, p.data(), &geo->H, &dH) || !InverseOf(geo->H, &geo->G)) return false;
+  for (int i = 0; i < 8; ++i) {
+    for (int r = 0; r < 8; ++r) geo->dh_dq(r, i) = dH[i](r / 3, r % 3);
+  }
+  return geo->dh_dq.allFinite();
+}
+
+// Normal equations of the 11 parameters (q, σ, lo, hi) from a pass's sums at levels (lo, hi).
+void NormalEquations(const PassSums& S, const Geometry& geo, double lo, double hi, Mat* JtJ,
+                     Vec* Jtr) {
+  const double c = hi - lo;
+  Eigen::Matrix<double, kShape, kShape> T = Eigen::Matrix<double, kShape, kShape>::Zero();
+  T.topLeftCorner<8, 8>() = geo.dh_dq;
+  T(8, 8) = 1.0;
+  const ShapeMat gg = T.transpose() * S.gg * T;
+  const ShapeVec g = T.transpose() * S.g, gw = T.transpose() * S.gw, gv = T.transpose() * S.gv;
+  JtJ->topLeftCorner<kShape, kShape>() = c * c * gg;
+  const ShapeVec g_lo = c * (g - gw), g_hi = c * gw;
+  JtJ->block<kShape, 1>(0, 9) = g_lo;
+  JtJ->block<kShape, 1>(0, 10) = g_hi;
+  JtJ->block<1, kShape>(9, 0) = g_lo.transpose();
+  JtJ->block<1, kShape>(10, 0) = g_hi.transpose();
+  (*JtJ)(9, 9) = S.n - 2 * S.w + S.ww;
+  (*JtJ)(9, 10) = (*JtJ)(10, 9) = S.w - S.ww;
+  (*JtJ)(10, 10) = S.ww;
+  Jtr->head<kShape>() = c * (gv - lo * (g - gw) - hi * gw);
+  (*Jtr)(9) = (S.v - S.vw) - lo * (S.n - 2 * S.w + S.ww) - hi * (S.w - S.ww);
+  (*Jtr)(10) = S.vw - lo * (S.w - S.ww) - hi * S.ww;
+}
 
 }  // namespace
 
@@ -282,7 +447,8 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
   if (options.max_iterations < 1) throw Error::Usage("TagTemplateRefiner: max_iterations < 1");
   if (!(options.max_corner_shift_px > 0.0) || !std::isfinite(options.max_corner_shift_px) ||
       !(options.initial_blur_px > 0.0) || !std::isfinite(options.initial_blur_px) ||
-      !(options.min_edge_px >= 0.0) || !(options.max_rms_fraction > 0.0)) {
+      !(options.min_edge_px >= 0.0) || !(options.max_rms_fraction > 0.0) ||
+      !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px)) {
     throw Error::Usage("TagTemplateRefiner: impossible options");
   }
   apriltag_family_t* f = fns->create();
@@ -332,81 +498,78 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   const int n = fit.n();
   const int b = (pat.total_width - n) / 2;
   const double bd = b, nd = n;
+  // Everything is computed relative to an integer origin near the tag (translation invariant;
+  // keeps the homography well scaled).
+  for (int k = 0; k < 4; ++k) {
+    if (!(*corners)[k].allFinite()) return false;
+  }
+  if (!(std::abs((*corners)[0].x()) < 1e7 && std::abs((*corners)[0].y()) < 1e7)) return false;
+  const double ox = std::floor((*corners)[0].x()), oy = std::floor((*corners)[0].y());
   Vec p;
   double edge = 0.0;
   for (int k = 0; k < 4; ++k) {
-    if (!(*corners)[k].allFinite()) return false;
-    p(2 * k) = (*corners)[k].x();
-    p(2 * k + 1) = (*corners)[k].y();
+    p(2 * k) = (*corners)[k].x() - ox;
+    p(2 * k + 1) = (*corners)[k].y() - oy;
     edge += 0.25 * ((*corners)[(k + 1) % 4] - (*corners)[k]).norm();
   }
   if (!(edge >= options_.min_edge_px)) return false;
   p(8) = options_.initial_blur_px;
-  Eigen::Matrix3d H, G;
-  if (!SquareToQuad(n, p.data(), &H) || !InverseOf(n, p.data(), &G)) return false;
+  Geometry geo;
+  if (!MakeGeometry(n, p, &geo)) return false;
+  const Eigen::Matrix3d& H = geo.H;
+  const Eigen::Matrix3d& G = geo.G;
   // The whole pattern (white ring included) must be inside the image.
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
   const double ext[4][2] = {{-bd, -bd}, {nd + bd, -bd}, {nd + bd, nd + bd}, {-bd, nd + bd}};
   for (const auto& e : ext) {
     const Eigen::Vector3d q = H * Eigen::Vector3d(e[0], e[1], 1.0);
     if (!(q.z() > 0.0)) return false;
-    x0 = std::min(x0, q.x() / q.z());
-    y0 = std::min(y0, q.y() / q.z());
-    x1 = std::max(x1, q.x() / q.z());
-    y1 = std::max(y1, q.y() / q.z());
+    x0 = std::min(x0, q.x() / q.z() + ox);
+    y0 = std::min(y0, q.y() / q.z() + oy);
+    x1 = std::max(x1, q.x() / q.z() + ox);
+    y1 = std::max(y1, q.y() / q.z() + oy);
   }
   if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) return false;
   // Pixels whose blur footprint (2.5 σ, at the largest blur the fit starts from) stays inside.
+  // Scratch buffers are per thread (Refine is const and may run in parallel) and reused.
+  thread_local std::vector<Pixel> pixels;
+  pixels.clear();
   const double se = std::sqrt(std::max(1.0, p(8) * p(8)) + 1.0 / 12.0);
-  std::vector<Pixel> pixels;
   for (int y = static_cast<int>(std::ceil(y0)); y <= static_cast<int>(std::floor(y1)); ++y) {
     const std::uint8_t* row = gray + static_cast<std::ptrdiff_t>(y) * stride;
+    const double yr = y - oy;
     for (int x = static_cast<int>(std::ceil(x0)); x <= static_cast<int>(std::floor(x1)); ++x) {
-      const double wv = G(2, 0) * x + G(2, 1) * y + G(2, 2);
-      const double su = (G(0, 0) * x + G(0, 1) * y + G(0, 2)) / wv;
-      const double sv = (G(1, 0) * x + G(1, 1) * y + G(1, 2)) / wv;
+      const double xr = x - ox;
+      const double wv = G(2, 0) * xr + G(2, 1) * yr + G(2, 2);
+      const double su = (G(0, 0) * xr + G(0, 1) * yr + G(0, 2)) / wv;
+      const double sv = (G(1, 0) * xr + G(1, 1) * yr + G(1, 2)) / wv;
       const double a00 = (G(0, 0) - su * G(2, 0)) / wv, a01 = (G(0, 1) - su * G(2, 1)) / wv;
       const double a10 = (G(1, 0) - sv * G(2, 0)) / wv, a11 = (G(1, 1) - sv * G(2, 1)) / wv;
-      const double mx = 2.5 * se * std::hypot(a00, a01), my = 2.5 * se * std::hypot(a10, a11);
+      const double mx = 2.5 * se * std::sqrt(a00 * a00 + a01 * a01);
+      const double my = 2.5 * se * std::sqrt(a10 * a10 + a11 * a11);
       if (su < -b + mx || su > n + b - mx || sv < -b + my || sv > n + b - my) continue;
-      pixels.push_back(
-          {static_cast<double>(x), static_cast<double>(y), static_cast<double>(row[x])});
+      pixels.push_back({xr, yr, static_cast<double>(row[x])});
     }
   }
-  st.pixels = static_cast<int>(pixels.size());
+  const int count = static_cast<int>(pixels.size());
+  st.pixels = count;
   if (stats != nullptr) *stats = st;
-  if (pixels.size() < static_cast<std::size_t>(n * n + n * n / 4)) return false;
+  if (count < n * n + n * n / 4) return false;
 
-  // Photometric start: lo, hi by linear least squares on the starting geometry.
-  std::vector<double> white;
-  double cost = 0.0;
-  p(9) = 0.0;
-  p(10) = 1.0;
-  if (!fit.Eval(p, pixels, &cost, nullptr, nullptr, &white)) return false;
-  {
-    Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
-    Eigen::Vector2d r = Eigen::Vector2d::Zero();
-    for (std::size_t k = 0; k < pixels.size(); ++k) {
-      const double w = white[k];
-      A(0, 0) += (1 - w) * (1 - w);
-      A(0, 1) += (1 - w) * w;
-      A(1, 1) += w * w;
-      r(0) += (1 - w) * pixels[k].value;
-      r(1) += w * pixels[k].value;
-    }
-    A(1, 0) = A(0, 1);
-    if (!(std::abs(A.determinant()) > 1e-9)) return false;
-    const Eigen::Vector2d lh = A.inverse() * r;
-    p(9) = lh(0);
-    p(10) = lh(1);
-    if (!(p(10) - p(9) > 10.0)) return false;
-  }
+  // One pass per geometry; its sums give the best grey levels (the photometric start), the cost
+  // and the normal equations.
+  thread_local Scratch scratch;
+  PassSums sums;
+  if (!fit.Pass(geo.H, geo.G, p(8), pixels.data(), count, true, &sums, &scratch)) return false;
+  if (!sums.BestLevels(&p(9), &p(10)) || !(p(10) - p(9) > 10.0)) return false;
+  double cost = sums.Cost(p(9), p(10));
   Mat JtJ;
   Vec Jtr;
-  if (!fit.Eval(p, pixels, &cost, &JtJ, &Jtr)) return false;
+  NormalEquations(sums, geo, p(9), p(10), &JtJ, &Jtr);
   double lambda = 1e-3;
   bool converged = false;
   int it = 0;
+  const double tol = options_.step_tolerance_px;
   for (; it < options_.max_iterations; ++it) {
     Mat A = JtJ;
     for (int a = 0; a < kParams; ++a) A(a, a) *= 1.0 + lambda;
@@ -416,24 +579,36 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     q(8) = std::clamp(q(8), kMinBlur, kMaxBlur);
     double step = 0.0;
     for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
-    Mat JtJ_new;
-    Vec Jtr_new;
+    // A step below the tolerance ends the fit without another pass: it moves no corner by more
+    // than the tolerance, so whether it lowers the cost no longer matters (the cost reported is
+    // the one before it).
+    if (step < tol) {
+      Geometry geo_last;
+      if (MakeGeometry(n, q, &geo_last)) p = q;
+      converged = true;
+      break;
+    }
+    // The cost at the new geometry with its best grey levels (never above the step's levels).
+    Geometry geo_new;
+    PassSums sums_new;
+    bool ok = MakeGeometry(n, q, &geo_new) &&
+              fit.Pass(geo_new.H, geo_new.G, q(8), pixels.data(), count, true, &sums_new, &scratch);
     double cost_new = 0.0;
-    if (fit.Eval(q, pixels, &cost_new, &JtJ_new, &Jtr_new) && cost_new <= cost) {
+    if (ok) {
+      double lo = q(9), hi = q(10);
+      if (sums_new.BestLevels(&lo, &hi) && sums_new.Cost(lo, hi) <= sums_new.Cost(q(9), q(10))) {
+        q(9) = lo;
+        q(10) = hi;
+      }
+      cost_new = sums_new.Cost(q(9), q(10));
+      ok = std::isfinite(cost_new) && cost_new <= cost;
+    }
+    if (ok) {
       p = q;
       cost = cost_new;
-      JtJ = JtJ_new;
-      Jtr = Jtr_new;
+      NormalEquations(sums_new, geo_new, p(9), p(10), &JtJ, &Jtr);
       lambda = std::max(1e-7, lambda / 4.0);
-      if (step < 3e-3) {
-        converged = true;
-        break;
-      }
     } else {
-      if (step < 3e-3) {
-        converged = true;  // at the minimum: no smaller step lowers the cost
-        break;
-      }
       lambda *= 8.0;
       if (lambda > 1e8) break;
     }
@@ -441,7 +616,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   std::array<Eigen::Vector2d, 4> out;
   double shift = 0.0;
   for (int k = 0; k < 4; ++k) {
-    out[k] = Eigen::Vector2d(p(2 * k), p(2 * k + 1));
+    out[k] = Eigen::Vector2d(p(2 * k) + ox, p(2 * k + 1) + oy);
     shift = std::max(shift, (out[k] - (*corners)[k]).norm());
   }
   st.converged = converged;
@@ -449,7 +624,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   st.blur_px = p(8);
   st.black_dn = p(9);
   st.white_dn = p(10);
-  st.rms_dn = std::sqrt(cost / static_cast<double>(pixels.size()));
+  st.rms_dn = std::sqrt(std::max(0.0, cost) / static_cast<double>(count));
   st.max_shift_px = shift;
   if (stats != nullptr) *stats = st;
   if (!converged || !(shift <= options_.max_corner_shift_px) || !(p(10) - p(9) > 10.0) ||

@@ -163,6 +163,9 @@ TEST(TagTemplateRefiner, BadInputsKeepTheCorners) {
   TemplateRefineOptions bad;
   bad.max_iterations = 0;
   EXPECT_THROW(TagTemplateRefiner("tag36h11", bad), kt::Error);
+  bad = {};
+  bad.step_tolerance_px = 0.0;
+  EXPECT_THROW(TagTemplateRefiner("tag36h11", bad), kt::Error);
 }
 
 // The rendered walking clip (camera 0, 0.5 s, 12–20 px tags): libapriltag decimation 1, then the

@@ -11,6 +11,12 @@
 // rotated views) is added by the tetrachoric series of the bivariate normal CDF up to ρ⁴.
 // H is parameterised by the four corners of the black square; the 11 unknowns (8 corner
 // coordinates, σ, lo, hi) are found by Levenberg–Marquardt with analytic derivatives of W.
+// Cost per tag: one pass over the pixels per iteration gives sums from which the cost, the
+// normal equations and the best (lo, hi) for the geometry follow in closed form (no separate
+// photometric pass); derivatives are taken with respect to the 8 homography entries (cheap per
+// pixel: ∂s/∂h = −(∂s/∂x) ∂x/∂h) and mapped to the corners once per pass through the constant
+// ∂h/∂corners; the per-pixel rows are reduced with one matrix product; scratch buffers are
+// per thread and reused; the pass is also compiled for AVX2 + FMA (chosen at load time).
 // Pixels used: those whose blur footprint (2.5 σ in pattern units) stays inside the pattern
 // (black square plus its white ring); what lies outside the ring is never modelled.
 //
@@ -18,9 +24,11 @@
 // (camera 0, 0.5 s, 212 tags of 12–20 px, blur σ 0.8 px, noise 2 DN), started from the
 // edge-refined corners (RefineTagCorners) of libapriltag at decimation 1: every tag refined,
 // corner error vs the exact projections bias (0.028, 0.031) → (−0.006, −0.002) px, RMS 0.285 →
-// 0.044 px, max 0.82 → 0.18 px; ≈ 320 pixels and 4 iterations per tag, 0.5–0.7 ms CPU per tag on
-// a loaded 2-core machine. Single rendered tags of 13–26 px, rotated and up to ≈ 60° oblique,
-// started 0.5 px off: RMS 0.017 px, worst corner 0.039 px.
+// 0.044 px, max 0.82 → 0.18 px; ≈ 320 pixels and 2.8 iterations per tag. CPU time per tag
+// (bench/detect_bench.cc BM_TagTemplateRefine, 1 s clip, 488 tags, loaded 2-core machine, old
+// and new binaries in the same run): 410–610 µs before the rewrite above, 163–166 µs after.
+// Single rendered tags of 13–26 px, rotated and up to ≈ 60° oblique, started 0.5 px off: RMS
+// 0.017 px, worst corner 0.039 px.
 #pragma once
 
 #include <Eigen/Core>
@@ -35,6 +43,11 @@ struct TemplateRefineOptions {
   // A fit whose corners move further than this (px) from the starting corners is rejected.
   double max_corner_shift_px = 1.5;
   int max_iterations = 15;  // Levenberg–Marquardt iterations (≥ 1)
+  // Converged once a step would move no corner coordinate by more than this (px, > 0); that
+  // last step is taken without another evaluation. On the rendered walking clip 0.003 / 0.01 /
+  // 0.02 px give the same corner RMS (0.0436 / 0.0435 / 0.0436 px) in 4.0 / 3.3 / 2.8
+  // iterations.
+  double step_tolerance_px = 0.02;
   // Starting blur σ (px, image space); the fit estimates it (kept within [0.05, 3] px).
   double initial_blur_px = 0.8;
   // Tags whose black square is shorter than this (mean edge, px) are left unrefined.
@@ -69,7 +82,8 @@ class TagTemplateRefiner {
  public:
   // Families: tag36h11, tag25h9, tag16h5, tag36h10. Throws kt::Error (kBadInput) for another
   // family, kUsage for impossible options (max_iterations < 1, non-positive or non-finite
-  // max_corner_shift_px / initial_blur_px, negative min_edge_px or max_rms_fraction ≤ 0).
+  // max_corner_shift_px / initial_blur_px / step_tolerance_px, negative min_edge_px or
+  // max_rms_fraction ≤ 0).
   explicit TagTemplateRefiner(const std::string& family, const TemplateRefineOptions& options = {});
 
   const std::string& family() const { return family_; }
