@@ -30,8 +30,36 @@ const RenderedClip& Clip() {
   return clip;
 }
 
-void Report(benchmark::State& state, const std::vector<std::vector<kt::calib::TagDetection>>& out) {
+using Detections = std::vector<std::vector<kt::calib::TagDetection>>;
+
+// Plain libapriltag at decimation 1 (edge-refined) on every frame of the clip, computed once.
+const Detections& Decimate1() {
+  static const Detections d = [] {
+    const RenderedClip& clip = Clip();
+    const kt::calib::AprilTagDetector detector("tag36h11");
+    Detections out(clip.frames.size());
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+    }
+    return out;
+  }();
+  return d;
+}
+
+void Report(benchmark::State& state, const Detections& out) {
   const RenderedClip& clip = Clip();
+  // Fraction of the (frame, tag) found by plain decimation 1 that `out` finds too.
+  const Detections& d1 = Decimate1();
+  long in_d1 = 0, also = 0;
+  for (std::size_t f = 0; f < out.size() && f < d1.size(); ++f) {
+    for (const kt::calib::TagDetection& a : d1[f]) {
+      ++in_d1;
+      also += std::any_of(out[f].begin(), out[f].end(),
+                          [&](const kt::calib::TagDetection& b) { return b.id == a.id; });
+    }
+  }
+  state.counters["recall_vs_dec1"] = in_d1 > 0 ? static_cast<double>(also) / in_d1 : 0.0;
   ClipScore s;
   for (std::size_t f = 0; f < out.size(); ++f) kt::testing::ScoreFrame(clip.truth[f], out[f], &s);
   s = kt::testing::FinishScore(s);
@@ -49,6 +77,8 @@ void BM_DetectVideo720p(benchmark::State& state) {
   std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
   kt::reconstruct::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
+  if (state.range(1) > 0) o.region_search_interval = static_cast<int>(state.range(1));
+  if (state.range(1) < 0) o.fit_predicted = false;  // libapriltag on every track's region
   kt::reconstruct::TagTracker::Stats stats;
   kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
   for (auto _ : state) {
@@ -102,15 +132,7 @@ void BM_DetectVideo720pDecimate1WhiteBlack40(benchmark::State& state) {
 // refined corners (a rejected fit keeps the edge-refined corners) against the exact projections.
 void BM_TagTemplateRefine(benchmark::State& state) {
   const RenderedClip& clip = Clip();
-  static const std::vector<std::vector<kt::calib::TagDetection>> detected = [&] {
-    const kt::calib::AprilTagDetector detector("tag36h11");
-    std::vector<std::vector<kt::calib::TagDetection>> d(clip.frames.size());
-    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
-      const auto& im = clip.frames[f];
-      d[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
-    }
-    return d;
-  }();
+  const Detections& detected = Decimate1();
   const kt::calib::TagTemplateRefiner refiner("tag36h11");
   std::vector<std::vector<kt::calib::TagDetection>> out = detected;
   long tags = 0, refined = 0;
@@ -137,11 +159,15 @@ void BM_TagTemplateRefine(benchmark::State& state) {
   state.counters["refined"] = static_cast<double>(refined) / std::max(1L, tags);
 }
 
-// Argument: redetect_interval (0 = the default, 10).
+// Arguments: redetect_interval (0 = the default, 10); region_search_interval (0 = the default,
+// 1; −1 = fit_predicted off, i.e. libapriltag on every track's region as before).
 BENCHMARK(BM_DetectVideo720p)
-    ->ArgName("redetect_interval")
-    ->Arg(0)
-    ->Arg(20)
+    ->ArgNames({"redetect_interval", "region_search_interval"})
+    ->Args({0, 0})
+    ->Args({0, 2})
+    ->Args({0, 3})
+    ->Args({0, -1})
+    ->Args({20, 0})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pDecimate1WhiteBlack40)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pLibapriltag)

@@ -68,6 +68,16 @@ bool SameOrder(const std::array<Eigen::Vector2d, 4>& found,
   return cost[0] <= cost[1] && cost[0] <= cost[2] && cost[0] <= cost[3];
 }
 
+// Intersection of the quad's diagonals (the centre of the tag's homography); the mean of the
+// corners when they are parallel.
+Eigen::Vector2d DiagonalCrossing(const std::array<Eigen::Vector2d, 4>& c) {
+  const Eigen::Vector2d d1 = c[2] - c[0], d2 = c[3] - c[1], r = c[1] - c[0];
+  const double den = d1.x() * d2.y() - d1.y() * d2.x();
+  if (!(std::abs(den) > 1e-12)) return 0.25 * (c[0] + c[1] + c[2] + c[3]);
+  const double t = (r.x() * d2.y() - r.y() * d2.x()) / den;
+  return c[0] + t * d1;
+}
+
 void SortById(std::vector<calib::TagDetection>* d) {
   std::stable_sort(
       d->begin(), d->end(),
@@ -97,6 +107,9 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
   if (!(options.roi_padding_px >= 0.0) || !(options.roi_padding_fraction >= 0.0) ||
       !std::isfinite(options.roi_padding_px) || !std::isfinite(options.roi_padding_fraction)) {
     throw Error::Usage("TagTracker: ROI paddings must be finite and ≥ 0");
+  }
+  if (options.region_search_interval < 1) {
+    throw Error::Usage("TagTracker: region_search_interval must be ≥ 1");
   }
   if (options.max_missed_frames < 0)
     throw Error::Usage("TagTracker: max_missed_frames must be ≥ 0");
@@ -166,14 +179,44 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     if (i >= 0) matched[i] = 1;
   }
 
-  // Regions of interest of the tracks the full-frame pass (if any) did not find.
+  // Tracks seen in the previous frame and not found by a full-frame pass: fit the tag's pattern
+  // at its predicted corners first (edge refinement, then the whole-pattern fit, whose residual
+  // check rejects a wrong or missing tag); only the tracks that fail go to a region search.
+  std::vector<int> fitted;  // ids whose corners are already pattern-fitted
+  if (template_ && options_.fit_predicted && !detector_.reversed_border()) {
+    const int cells = detector_.cells_across();
+    for (int i = 0; i < nt; ++i) {
+      if (matched[i] || tracks_[i].missed != 0) continue;
+      std::array<Eigen::Vector2d, 4> c = predicted[i];
+      if (!calib::RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
+      if (!template_->Refine(gray, width, height, stride, tracks_[i].id, &c)) continue;
+      calib::TagDetection d;
+      d.id = tracks_[i].id;
+      d.corners = c;
+      d.centre = DiagonalCrossing(c);
+      d.decision_margin = tracks_[i].decision_margin;
+      d.hamming = tracks_[i].hamming;
+      matched[i] = 1;
+      ++stats_.fitted;
+      fitted.push_back(d.id);
+      found.push_back(d);
+    }
+  }
+
+  // Regions of interest of the tracks found neither by a full-frame pass nor by fitting.
   struct Region {
     PixelRect rect;
     double min_edge;
   };
   std::vector<Region> regions;
   for (int i = 0; i < nt; ++i) {
-    if (matched[i]) continue;
+    // A fitted track's region is still searched every region_search_interval frames (staggered
+    // by id): that finds new tags near the known ones (the same body) before the next full pass.
+    const bool was_fitted = std::find(fitted.begin(), fitted.end(), tracks_[i].id) != fitted.end();
+    if (matched[i] &&
+        !(was_fitted && (frame_ + tracks_[i].id) % options_.region_search_interval == 0)) {
+      continue;
+    }
     const TrackState& t = tracks_[i];
     double motion = 0.0;
     for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
@@ -246,6 +289,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
   found.resize(kept);
   if (template_) {
     for (calib::TagDetection& d : found) {
+      if (std::find(fitted.begin(), fitted.end(), d.id) != fitted.end()) continue;
       template_->Refine(gray, width, height, stride, d.id, &d.corners);
     }
   }
@@ -257,6 +301,8 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     TrackState t;
     t.id = d.id;
     t.corners = d.corners;
+    t.decision_margin = d.decision_margin;
+    t.hamming = d.hamming;
     const int i = find_track(d.id);
     for (int k = 0; k < 4; ++k) {
       t.velocity[k] =

@@ -150,8 +150,11 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
       "(%.3f, %.3f)/%.3f\n",
       s1.visible, s1.detected, s2.detected, st_score.detected, st.full_frame_passes, st.regions,
       s1.bias_x, s1.bias_y, s1.rms, st_score.bias_x, st_score.bias_y, st_score.rms);
+  std::printf("  tracker: %ld tags found by fitting at the predicted corners\n", st.fitted);
   EXPECT_EQ(st_score.spurious, 0);
   EXPECT_EQ(st.frames, static_cast<long>(clip.frames.size()));
+  // Most tags between full-frame passes are found by the pattern fit at the prediction.
+  EXPECT_GT(st.fitted, 100);
   EXPECT_GE(st_score.detected, s2.detected);
   // Once found, a tag is not lost while decimation 1 still finds it: every tag of frame f − 1's
   // output that decimation 1 finds in frame f is in the tracker's output of frame f.
@@ -277,6 +280,12 @@ TEST(TagTracker, RejectsBadOptionsAndInput) {
   EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
   o = {};
   o.roi_padding_px = -1;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  o = {};
+  o.region_search_interval = 0;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  o = {};
+  o.min_white_black_diff = 256;
   EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
   EXPECT_THROW(TagTracker("tag99h99"), kt::Error);
   TagTracker t("tag36h11");

@@ -97,6 +97,15 @@ struct TagTrackerOptions {
   // them. Needs refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
   // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.6–0.9 ms per tag.
   bool template_refine = true;
+  // With template_refine: a tag found in the previous frame is first looked for by fitting its
+  // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
+  // check rejects a wrong or absent tag); libapriltag searches its region only when that fails.
+  // Saves most region detections (Stats::fitted counts the tags found this way).
+  bool fit_predicted = true;
+  // A tag found by that fit still has its region searched by libapriltag every this many frames
+  // (≥ 1; staggered by tag id), which finds new tags near the known ones before the next
+  // full-frame pass.
+  int region_search_interval = 1;
 };
 
 // Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
@@ -104,7 +113,8 @@ struct TagTrackerOptions {
 class TagTracker {
  public:
   // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
-  // (redetect_interval < 1, full_frame_decimate < 1, negative paddings or max_missed_frames,
+  // (redetect_interval < 1, region_search_interval < 1, full_frame_decimate < 1, negative
+  // paddings or max_missed_frames,
   // min_white_black_diff outside 0…255).
   explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
 
@@ -126,6 +136,7 @@ class TagTracker {
     long regions = 0;        // libapriltag runs on regions of interest
     long region_pixels = 0;  // pixels of those regions
     long lost = 0;           // tracks dropped after max_missed_frames
+    long fitted = 0;         // tags found by fitting at the predicted corners (fit_predicted)
   };
   const Stats& stats() const { return stats_; }
   const TagTrackerOptions& options() const { return options_; }
@@ -136,6 +147,8 @@ class TagTracker {
     std::array<Eigen::Vector2d, 4> corners;   // last detection
     std::array<Eigen::Vector2d, 4> velocity;  // px per frame
     int missed = 0;                           // frames since the last detection − 1
+    double decision_margin = 0.0;             // of the last libapriltag detection
+    int hamming = 0;
   };
   std::vector<calib::TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
                                                  int stride);
