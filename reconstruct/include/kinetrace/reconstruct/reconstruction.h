@@ -83,12 +83,13 @@ struct ReconstructOptions {
   calib::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
   // instead of a full-frame detection of every frame. Off by default: on the synthetic walking
-  // footage (textured backdrop, tags of 12–20 px) it is 13–17× faster than decimation 1 with the
-  // same corner accuracy, but finds 94–97 % of its tags (new tags wait for the next full-frame
-  // pass). With the edge refinement alone neither meets the reconstruction issue's corner target
-  // on tags this small (RMS ≈ 0.28 px vs truth, see tag_tracker.h); with the whole-pattern fit
-  // (template_refine below, tracking.template_refine; both on by default) both reach RMS ≈ 0.044
-  // px. Results do not depend on `threads` either way.
+  // footage (textured backdrop, tags of 12–20 px), pattern fit included, it takes ≈ 4.6 ms CPU per
+  // 720p frame (plain decimation 1: ≈ 41 ms) at bias 0.004 px, RMS 0.076 px, but finds only
+  // 97.3 % of decimation 1's tags (new tags wait for the next full-frame pass; see tag_tracker.h).
+  // With the edge refinement alone neither meets the reconstruction issue's corner target on
+  // tags this small (RMS ≈ 0.28 px vs truth); with the whole-pattern fit (template_refine below,
+  // tracking.template_refine; both on by default) both reach RMS ≈ 0.044–0.08 px. Results do
+  // not depend on `threads` either way.
   bool track_tags = false;
   TagTrackerOptions tracking;
   // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern

@@ -1,18 +1,19 @@
 // Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
-// `redetect_interval` frames, libapriltag on small regions of interest around each tag's
-// predicted quad in between, and full-resolution corner refinement (calib::RefineTagCorners,
-// then the whole-pattern fit calib::TagTemplateRefiner) of every detection.
+// `redetect_interval` frames; in between, each tag seen in the previous frame is first fitted at
+// its predicted corners (calib::RefineTagCorners, then the whole-pattern fit
+// calib::TagTemplateRefiner, whose residual check rejects a wrong or absent tag), and libapriltag
+// runs on small regions of interest around the predicted quads (of the tags the fit did not
+// find, and every region_search_interval frames of the others, which finds new tags near them);
+// every detection gets the full-resolution corner refinement (edges, then the pattern fit).
 //
-// Measured (bench/detect_bench.cc: 60 rendered 720p frames of camera 0 of the synthetic walking
-// scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core machine, two runs), with
-// the edge refinement only (template_refine off): 3.1–4.5 ms per frame with the defaults vs 54–59
-// ms for plain libapriltag at decimation 1 (11–12 ms at decimation 2, which finds only 68 % of the
-// tags), finding 97 % of decimation 1's tags (recall vs truth 0.543 vs 0.559; the rest are tags
-// that appear between full-frame passes) with the same corner accuracy (bias 0.031 px, RMS 0.314
-// px vs the exact projections for both — the edge refinement's limit on tags this small). The
-// template fit (on by default) brings the tracker's corners to bias ≤ 0.006 px, RMS 0.043 px
-// (tests/reconstruct/tag_tracker_test.cc, 0.5 s clip) for ≈ 0.5–0.7 ms CPU per tag on top (not
-// re-benchmarked in bench/detect_bench.cc).
+// Measured (bench/detect_bench.cc BM_DetectVideo720p*: 60 rendered 720p frames of camera 0 of
+// the synthetic walking scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core
+// machine, all in one run, two repetitions), pattern fit included: 4.52–4.61 ms per frame with
+// the defaults, finding 97.3 % of the (frame, tag) that plain decimation 1 finds (the rest are
+// tags that appear between full-frame passes), corner bias 0.004 px, RMS 0.076 px vs the exact
+// projections; plain libapriltag at decimation 1 (edge refinement only) 40.5–41.5 ms, bias 0.031,
+// RMS 0.314 px. region_search_interval 2: 3.84 ms, 94.7 %; fit_predicted off (libapriltag on
+// every region, the previous behaviour): 4.32–4.43 ms, 96.9 %.
 //
 // Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
 //
@@ -95,7 +96,7 @@ struct TagTrackerOptions {
   // Then fit the whole tag pattern (calib::TagTemplateRefiner, families tag36h11, tag25h9,
   // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a rejected fit keeps
   // them. Needs refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
-  // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.6–0.9 ms per tag.
+  // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.15 ms CPU per tag.
   bool template_refine = true;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
