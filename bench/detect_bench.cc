@@ -11,7 +11,8 @@
 #include <cmath>
 
 #include "../tests/reconstruct/rendered_clip.h"
-#include "kinetrace/calib/tuned_apriltag.h"
+#include "kinetrace/calib/detection.h"
+#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
 
 namespace {
@@ -29,8 +30,36 @@ const RenderedClip& Clip() {
   return clip;
 }
 
-void Report(benchmark::State& state, const std::vector<std::vector<kt::calib::TagDetection>>& out) {
+using Detections = std::vector<std::vector<kt::calib::TagDetection>>;
+
+// Plain libapriltag at decimation 1 (edge-refined) on every frame of the clip, computed once.
+const Detections& Decimate1() {
+  static const Detections d = [] {
+    const RenderedClip& clip = Clip();
+    const kt::calib::AprilTagDetector detector("tag36h11");
+    Detections out(clip.frames.size());
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+    }
+    return out;
+  }();
+  return d;
+}
+
+void Report(benchmark::State& state, const Detections& out) {
   const RenderedClip& clip = Clip();
+  // Fraction of the (frame, tag) found by plain decimation 1 that `out` finds too.
+  const Detections& d1 = Decimate1();
+  long in_d1 = 0, also = 0;
+  for (std::size_t f = 0; f < out.size() && f < d1.size(); ++f) {
+    for (const kt::calib::TagDetection& a : d1[f]) {
+      ++in_d1;
+      also += std::any_of(out[f].begin(), out[f].end(),
+                          [&](const kt::calib::TagDetection& b) { return b.id == a.id; });
+    }
+  }
+  state.counters["recall_vs_dec1"] = in_d1 > 0 ? static_cast<double>(also) / in_d1 : 0.0;
   ClipScore s;
   for (std::size_t f = 0; f < out.size(); ++f) kt::testing::ScoreFrame(clip.truth[f], out[f], &s);
   s = kt::testing::FinishScore(s);
@@ -48,6 +77,8 @@ void BM_DetectVideo720p(benchmark::State& state) {
   std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
   kt::reconstruct::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
+  if (state.range(1) > 0) o.region_search_interval = static_cast<int>(state.range(1));
+  if (state.range(1) < 0) o.fit_predicted = false;  // libapriltag on every track's region
   kt::reconstruct::TagTracker::Stats stats;
   kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
   for (auto _ : state) {
@@ -66,12 +97,9 @@ void BM_DetectVideo720p(benchmark::State& state) {
   state.counters["region_px_per_frame"] = static_cast<double>(stats.region_pixels) / frames;
 }
 
-void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
+// Plain libapriltag (one thread, kinetrace's edge refinement) on every frame.
+void DetectEveryFrame(benchmark::State& state, const kt::calib::AprilTagOptions& o) {
   const RenderedClip& clip = Clip();
-  kt::calib::AprilTagOptions o;
-  o.quad_decimate = static_cast<double>(state.range(0));
-  o.nthreads = 1;
-  o.refine_corners = true;
   const kt::calib::AprilTagDetector detector("tag36h11", o);
   std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
   for (auto _ : state) {
@@ -84,34 +112,69 @@ void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
   Report(state, out);
 }
 
+// Argument: quad_decimate.
+void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
+  kt::calib::AprilTagOptions o;
+  o.quad_decimate = static_cast<double>(state.range(0));
+  DetectEveryFrame(state, o);
+}
+
 // Plain decimation 1 with the tracker's libapriltag setting qtp.min_white_black_diff = 40.
-void BM_DetectVideo720pTunedDecimate1(benchmark::State& state) {
-  const RenderedClip& clip = Clip();
-  kt::calib::TunedAprilTagOptions o;
+void BM_DetectVideo720pDecimate1WhiteBlack40(benchmark::State& state) {
+  kt::calib::AprilTagOptions o;
   o.min_white_black_diff = 40;
-  const kt::calib::TunedAprilTagDetector detector("tag36h11", o);
-  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
+  DetectEveryFrame(state, o);
+}
+
+// The whole-pattern fit alone (calib::TagTemplateRefiner) on every tag that plain decimation 1
+// (edge-refined) finds in the clip; the detections are made once, outside the timing. Counters:
+// us_per_tag (CPU, one core), refined (fraction of the tags accepted), bias_px / rms_px of the
+// refined corners (a rejected fit keeps the edge-refined corners) against the exact projections.
+void BM_TagTemplateRefine(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  const Detections& detected = Decimate1();
+  const kt::calib::TagTemplateRefiner refiner("tag36h11");
+  std::vector<std::vector<kt::calib::TagDetection>> out = detected;
+  long tags = 0, refined = 0;
   for (auto _ : state) {
+    tags = 0;
+    refined = 0;
     for (std::size_t f = 0; f < clip.frames.size(); ++f) {
       const auto& im = clip.frames[f];
-      out[f] = detector.Detect(im.pixels.data(), im.width, im.height, im.width);
+      for (std::size_t i = 0; i < detected[f].size(); ++i) {
+        out[f][i].corners = detected[f][i].corners;
+        refined += refiner.Refine(im.pixels.data(), im.width, im.height, im.width, out[f][i].id,
+                                  &out[f][i].corners)
+                       ? 1
+                       : 0;
+        ++tags;
+      }
     }
     benchmark::DoNotOptimize(out.data());
   }
   Report(state, out);
+  state.counters["us_per_tag"] = benchmark::Counter(
+      static_cast<double>(tags) * 1e-6,
+      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["refined"] = static_cast<double>(refined) / std::max(1L, tags);
 }
 
-// Argument: redetect_interval (0 = the default, 10).
+// Arguments: redetect_interval (0 = the default, 10); region_search_interval (0 = the default,
+// 1; −1 = fit_predicted off, i.e. libapriltag on every track's region as before).
 BENCHMARK(BM_DetectVideo720p)
-    ->ArgName("redetect_interval")
-    ->Arg(0)
-    ->Arg(20)
+    ->ArgNames({"redetect_interval", "region_search_interval"})
+    ->Args({0, 0})
+    ->Args({0, 2})
+    ->Args({0, 3})
+    ->Args({0, -1})
+    ->Args({20, 0})
     ->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_DetectVideo720pTunedDecimate1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectVideo720pDecimate1WhiteBlack40)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pLibapriltag)
     ->ArgName("quad_decimate")
     ->Arg(1)
     ->Arg(2)
     ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TagTemplateRefine)->Unit(benchmark::kMillisecond);
 
 }  // namespace
