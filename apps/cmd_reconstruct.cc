@@ -1,7 +1,7 @@
 // kinetrace reconstruct (--session SESSION.toml [--calibration C.toml] |
 //   --calibration C.toml --footage F0 F1 ... --markers MAP.toml [--fps F])
 //   [--out landmarks.c3d] [--residuals FILE.csv] [--report FILE.json] [--unit mm|m]
-//   [--max-reprojection-px PX] [--threads N] [--quiet]
+//   [--max-reprojection-px PX] [--track-tags] [--threads N] [--quiet]
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -35,6 +35,7 @@ struct ReconstructCli {
   std::string report;
   std::string unit = "mm";
   double max_reprojection_px = -1.0;
+  bool track_tags = false;
   int threads = 0;
   bool quiet = false;
 };
@@ -117,6 +118,7 @@ int RunReconstruct(const ReconstructCli& c) {
 
   reconstruct::ReconstructOptions options;
   options.threads = c.threads;
+  options.track_tags = c.track_tags || session.reconstruct_track_tags;
   if (c.max_reprojection_px > 0.0) {
     options.triangulation.outlier_threshold_px = c.max_reprojection_px;
   }
@@ -193,6 +195,9 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
   cmd->add_option("--max-reprojection-px", o->max_reprojection_px,
                   "drop a camera's observation above this reprojection error (px)")
       ->check(CLI::PositiveNumber);
+  cmd->add_flag("--track-tags", o->track_tags,
+                "track tags from frame to frame (about 9x faster, about 97 % of the detections; "
+                "also [reconstruct] track_tags in the session)");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("-q,--quiet", o->quiet, "print nothing on success");

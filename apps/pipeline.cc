@@ -116,6 +116,7 @@ void RunReconstruct(RunContext& c, StageRecord* record) {
   }
   reconstruct::ReconstructOptions options;
   options.threads = c.options.threads;
+  options.track_tags = c.session.reconstruct_track_tags;
   Progress progress("reconstruct", c.options.quiet);
   options.progress = [&progress](long done, long total) { progress.Update(done, total); };
   const reconstruct::ReconstructionResult r =

@@ -120,7 +120,8 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   Session s;
   s.path = path;
   r.OnlyKeys(root, "the session file",
-             {"session", "calibration", "camera", "markers", "model", "smoothing", "diagnose"});
+             {"session", "calibration", "camera", "markers", "model", "smoothing", "reconstruct",
+              "diagnose"});
   double unit = 1.0;
 
   const toml::table* sess = root["session"].as_table();
@@ -229,6 +230,15 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
     }
   }
 
+  if (const toml::node* rn = root.get("reconstruct")) {
+    const toml::table* t = rn->as_table();
+    if (t == nullptr) r.Fail(rn, "reconstruct must be a table");
+    r.OnlyKeys(*t, "[reconstruct]", {"track_tags"});
+    if (const auto* n = t->get("track_tags")) {
+      s.reconstruct_track_tags = r.Bool(*n, "reconstruct.track_tags");
+    }
+  }
+
   if (const toml::node* dn = root.get("diagnose")) {
     const toml::table* d = dn->as_table();
     if (d == nullptr) r.Fail(dn, "diagnose must be a table");
@@ -319,6 +329,7 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
   if (s.smoothing_value) os << "value = " << TomlFloat(*s.smoothing_value) << "\n";
   os << "joint = " << (s.smoothing_joint ? "true" : "false")
      << "\nmax_gap_s = " << TomlFloat(s.smoothing_max_gap_s) << "\n";
+  os << "\n[reconstruct]\ntrack_tags = " << (s.reconstruct_track_tags ? "true" : "false") << "\n";
   os << "\n[diagnose]\nfix = " << (s.diagnose_fix ? "true" : "false")
      << "\ncontinue_on_systematic = " << (s.continue_on_systematic ? "true" : "false") << "\n";
   return os.str();

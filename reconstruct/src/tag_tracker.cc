@@ -288,10 +288,23 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
   }
   found.resize(kept);
   if (template_) {
-    for (calib::TagDetection& d : found) {
-      if (std::find(fitted.begin(), fitted.end(), d.id) != fitted.end()) continue;
-      template_->Refine(gray, width, height, stride, d.id, &d.corners);
+    // As the plain reconstruct path: a tag whose pattern fit ran but was rejected (typically
+    // partly hidden) is dropped rather than kept with its edge-refined corners.
+    std::size_t n = 0;
+    for (std::size_t j = 0; j < found.size(); ++j) {
+      calib::TagDetection& d = found[j];
+      if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end()) {
+        calib::TemplateRefineStats st;
+        st.pixels = 0;
+        if (!template_->Refine(gray, width, height, stride, d.id, &d.corners, &st) &&
+            st.pixels > 0) {
+          continue;
+        }
+      }
+      if (n != j) found[n] = std::move(d);
+      ++n;
     }
+    found.resize(n);
   }
 
   // Update the tracks.

@@ -46,6 +46,9 @@ height = 1.8
 mode = "variance"
 m = 2
 
+[reconstruct]
+track_tags = true
+
 [diagnose]
 fix = true
 )";
@@ -71,6 +74,9 @@ TEST(Session, ParsesTheDocumentedExample) {
   EXPECT_EQ(s.smoothing_m, 2);
   EXPECT_TRUE(s.diagnose_fix);
   EXPECT_FALSE(s.continue_on_systematic);
+  EXPECT_TRUE(s.reconstruct_track_tags);
+  EXPECT_FALSE(ParseSessionToml("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n", "s.toml")
+                   .reconstruct_track_tags);
 }
 
 TEST(Session, RoundTripThroughAFile) {
@@ -87,6 +93,7 @@ TEST(Session, RoundTripThroughAFile) {
   EXPECT_EQ(t.tags.size(), 2u);
   EXPECT_EQ(t.smoothing_mode, "variance");
   EXPECT_TRUE(t.diagnose_fix);
+  EXPECT_TRUE(t.reconstruct_track_tags);
   EXPECT_EQ(t.calibration_file, s.calibration_file);
 }
 
@@ -112,6 +119,8 @@ TEST(Session, ErrorsNameFileAndLine) {
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[smoothing]\nmode = \"magic\"\n",
         "unknown smoothing.mode");
   fails("[session]\nfps = \"sixty\"\n[[camera]]\nname = \"a\"\n", "number");
+  fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[reconstruct]\ntrack = true\n",
+        "unknown key 'track'");
 }
 
 }  // namespace

@@ -39,6 +39,10 @@
 //   joint = true                        # x/y/z of a marker share one parameter
 //   max_gap_s = 0.1
 //
+//   [reconstruct]                       # optional
+//   track_tags = false                  # track tags between frames (≈ 9× faster detection;
+//                                       # ≈ 97 % of the full-frame detections)
+//
 //   [diagnose]
 //   fix = false                         # apply safe corrections and re-triangulate
 //   continue_on_systematic = false      # smooth and fit even after a systematic verdict
@@ -93,6 +97,7 @@ struct Session {
   bool smoothing_joint = true;
   double smoothing_max_gap_s = 0.1;
 
+  bool reconstruct_track_tags = false;
   bool diagnose_fix = false;
   bool continue_on_systematic = false;
 

@@ -94,8 +94,10 @@ struct TagTrackerOptions {
   // Full-resolution refinement of every detection (calib::RefineTagCorners).
   bool refine_corners = true;
   // Then fit the whole tag pattern (calib::TagTemplateRefiner, families tag36h11, tag25h9,
-  // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a rejected fit keeps
-  // them. Needs refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
+  // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a tag whose fit ran
+  // but was rejected (typically partly hidden) is dropped, as in ReconstructSession; a tag too
+  // small or too near the image edge to fit keeps its edge-refined corners. Needs
+  // refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
   // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.15 ms CPU per tag.
   bool template_refine = true;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
