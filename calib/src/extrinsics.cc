@@ -255,34 +255,45 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
     }
   }
 
+  // Parameter blocks, all in one buffer allocated once at fixed offsets: per camera its
+  // quaternion (x y z w), translation, intrinsics and 8 distortion slots, then one board pose
+  // per frame in ascending frame order. Ceres orders the blocks of an elimination group (and
+  // the covariance's blocks) by address; in one buffer that is the offset order, so the result
+  // does not depend on heap addresses (which differ with the thread count).
+  constexpr std::size_t kCamStride = 4 + 3 + 4 + 8;
+  std::map<int, std::size_t> board_slot;  // frame → offset of its board pose
+  for (const auto& entry : frames) {
+    board_slot.emplace(entry.first, ncam * kCamStride + 6 * board_slot.size());
+  }
+  std::vector<double> params(ncam * kCamStride + 6 * board_slot.size(), 0.0);
+  auto cam_q = [&](int c) { return params.data() + c * kCamStride; };
+  auto cam_t = [&](int c) { return params.data() + c * kCamStride + 4; };
+  auto intr = [&](int c) { return params.data() + c * kCamStride + 7; };
+  auto dist = [&](int c) { return params.data() + c * kCamStride + 11; };
+  auto board_param = [&](int frame) { return params.data() + board_slot.at(frame); };
+
   // Initial board poses: from the camera seeing most corners in each frame.
-  std::map<int, std::array<double, 6>> board_param;
   for (const auto& [frame, list] : frames) {
     int best = list.front();
     for (int i : list) {
       if (obs[i].ids.size() > obs[best].ids.size()) best = i;
     }
     const Pose ref_from_board = cam_from_ref[obs[best].camera].Inverse() * obs[best].cam_from_board;
-    internal::PoseToArray(ref_from_board, board_param[frame].data());
+    internal::PoseToArray(ref_from_board, board_param(frame));
   }
-
-  // Parameter blocks.
-  std::vector<std::array<double, 4>> cam_q(ncam);
-  std::vector<std::array<double, 3>> cam_t(ncam);
-  std::vector<std::array<double, 4>> intr(ncam);
-  std::vector<std::array<double, 8>> dist(ncam);
   for (int c = 0; c < ncam; ++c) {
     const Eigen::Quaterniond q(cam_from_ref[c].R);
-    cam_q[c] = {q.x(), q.y(), q.z(), q.w()};
-    for (int k = 0; k < 3; ++k) cam_t[c][k] = cam_from_ref[c].t[k];
+    const double qv[4] = {q.x(), q.y(), q.z(), q.w()};
+    std::copy(qv, qv + 4, cam_q(c));
+    for (int k = 0; k < 3; ++k) cam_t(c)[k] = cam_from_ref[c].t[k];
     const Camera& cam = intrinsics[c];
     if (std::abs(cam.skew()) > 0.0) {
       throw Error::BadInput(
           {}, "camera " + Name(intrinsics, c) + ": intrinsics with skew are not supported");
     }
-    intr[c] = {cam.fx(), cam.fy(), cam.cx(), cam.cy()};
-    dist[c].fill(0.0);
-    std::copy(cam.distortion().begin(), cam.distortion().end(), dist[c].begin());
+    const double k4[4] = {cam.fx(), cam.fy(), cam.cx(), cam.cy()};
+    std::copy(k4, k4 + 4, intr(c));
+    std::copy(cam.distortion().begin(), cam.distortion().end(), dist(c));
   }
 
   auto residual_of = [&](const Obs& ob, std::size_t i) {
@@ -291,8 +302,8 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
                                          static_cast<int>(cam.distortion().size()), 0.0);
     double r[2] = {std::numeric_limits<double>::infinity(),
                    std::numeric_limits<double>::infinity()};
-    cost(cam_q[ob.camera].data(), cam_t[ob.camera].data(), board_param.at(ob.frame).data(),
-         intr[ob.camera].data(), dist[ob.camera].data(), r);
+    cost(cam_q(ob.camera), cam_t(ob.camera), board_param(ob.frame), intr(ob.camera),
+         dist(ob.camera), r);
     return Eigen::Vector2d(r[0], r[1]);
   };
   auto total_ss = [&](int* count) {
@@ -329,26 +340,25 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
         } else if (robust && o.loss == ExtrinsicsOptions::Loss::kCauchy) {
           loss = new ceres::CauchyLoss(o.loss_scale_px);
         }
-        problem->AddResidualBlock(cost, loss, cam_q[ob.camera].data(), cam_t[ob.camera].data(),
-                                  board_param.at(ob.frame).data(), intr[ob.camera].data(),
-                                  dist[ob.camera].data());
+        problem->AddResidualBlock(cost, loss, cam_q(ob.camera), cam_t(ob.camera),
+                                  board_param(ob.frame), intr(ob.camera), dist(ob.camera));
         used_cams.insert(ob.camera);
         used_frames.insert(ob.frame);
       }
     }
     auto* ordering = new ceres::ParameterBlockOrdering;
-    for (int f : used_frames) ordering->AddElementToGroup(board_param.at(f).data(), 0);
+    for (int f : used_frames) ordering->AddElementToGroup(board_param(f), 0);
     for (int c : used_cams) {
-      problem->SetManifold(cam_q[c].data(), new ceres::EigenQuaternionManifold);
+      problem->SetManifold(cam_q(c), new ceres::EigenQuaternionManifold);
       if (c == ref) {
-        problem->SetParameterBlockConstant(cam_q[c].data());
-        problem->SetParameterBlockConstant(cam_t[c].data());
+        problem->SetParameterBlockConstant(cam_q(c));
+        problem->SetParameterBlockConstant(cam_t(c));
       }
       if (!o.refine_intrinsics) {
-        problem->SetParameterBlockConstant(intr[c].data());
-        problem->SetParameterBlockConstant(dist[c].data());
+        problem->SetParameterBlockConstant(intr(c));
+        problem->SetParameterBlockConstant(dist(c));
       }
-      for (double* p : {cam_q[c].data(), cam_t[c].data(), intr[c].data(), dist[c].data()}) {
+      for (double* p : {cam_q(c), cam_t(c), intr(c), dist(c)}) {
         ordering->AddElementToGroup(p, 1);
       }
     }
@@ -419,13 +429,13 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   // 6. World frame.
   Pose world_from_ref;
   if (o.world != ExtrinsicsOptions::WorldFrame::kCamera) {
-    const auto it = board_param.find(o.world_frame);
-    bool solved = it != board_param.end() && problem.HasParameterBlock(it->second.data());
+    const auto it = board_slot.find(o.world_frame);
+    bool solved = it != board_slot.end() && problem.HasParameterBlock(params.data() + it->second);
     if (!solved) {
       throw Error::Usage("CalibrateExtrinsics: world frame " + std::to_string(o.world_frame) +
                          " has no solved board pose");
     }
-    world_from_ref = internal::PoseFromArray(it->second.data()).Inverse();
+    world_from_ref = internal::PoseFromArray(params.data() + it->second).Inverse();
     if (o.world == ExtrinsicsOptions::WorldFrame::kBoardFloorYUp) {
       Pose floor;
       floor.R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
@@ -436,21 +446,21 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   std::vector<Camera> out = intrinsics;
   for (int c = 0; c < ncam; ++c) {
     Pose cr;
-    cr.R = Eigen::Quaterniond(cam_q[c][3], cam_q[c][0], cam_q[c][1], cam_q[c][2])
+    cr.R = Eigen::Quaterniond(cam_q(c)[3], cam_q(c)[0], cam_q(c)[1], cam_q(c)[2])
                .normalized()
                .toRotationMatrix();
-    cr.t = Eigen::Vector3d(cam_t[c][0], cam_t[c][1], cam_t[c][2]);
+    cr.t = Eigen::Vector3d(cam_t(c)[0], cam_t(c)[1], cam_t(c)[2]);
     const Pose cw = cr * ref_from_world;
-    out[c].set_intrinsics(intr[c][0], intr[c][1], intr[c][2], intr[c][3], 0.0);
+    out[c].set_intrinsics(intr(c)[0], intr(c)[1], intr(c)[2], intr(c)[3], 0.0);
     out[c].set_distortion(
         intrinsics[c].model(),
-        std::vector<double>(dist[c].begin(), dist[c].begin() + intrinsics[c].distortion().size()));
+        std::vector<double>(dist(c), dist(c) + intrinsics[c].distortion().size()));
     out[c].set_pose(cw.R, cw.t);
   }
   result.rig = Rig(std::move(out));
-  for (const auto& [frame, p] : board_param) {
-    if (!problem.HasParameterBlock(p.data())) continue;
-    const Pose wb = world_from_ref * internal::PoseFromArray(p.data());
+  for (const auto& [frame, slot] : board_slot) {
+    if (!problem.HasParameterBlock(params.data() + slot)) continue;
+    const Pose wb = world_from_ref * internal::PoseFromArray(params.data() + slot);
     result.board_poses.push_back({frame, wb.R, wb.t});
   }
 
@@ -471,23 +481,23 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
     std::vector<std::pair<const double*, const double*>> blocks;
     for (int c = 0; c < ncam; ++c) {
       if (c == ref) continue;
-      blocks.push_back({cam_q[c].data(), cam_q[c].data()});
-      blocks.push_back({cam_q[c].data(), cam_t[c].data()});
-      blocks.push_back({cam_t[c].data(), cam_t[c].data()});
+      blocks.push_back({cam_q(c), cam_q(c)});
+      blocks.push_back({cam_q(c), cam_t(c)});
+      blocks.push_back({cam_t(c), cam_t(c)});
     }
     cov_ok = cov.Compute(blocks, &problem);
     for (int c = 0; cov_ok && c < ncam; ++c) {
       if (c == ref) continue;
       Eigen::Matrix<double, 3, 3, Eigen::RowMajor> qq, qt, tt;
-      cov.GetCovarianceBlockInTangentSpace(cam_q[c].data(), cam_q[c].data(), qq.data());
-      cov.GetCovarianceBlockInTangentSpace(cam_q[c].data(), cam_t[c].data(), qt.data());
-      cov.GetCovarianceBlockInTangentSpace(cam_t[c].data(), cam_t[c].data(), tt.data());
+      cov.GetCovarianceBlockInTangentSpace(cam_q(c), cam_q(c), qq.data());
+      cov.GetCovarianceBlockInTangentSpace(cam_q(c), cam_t(c), qt.data());
+      cov.GetCovarianceBlockInTangentSpace(cam_t(c), cam_t(c), tt.data());
       Eigen::Matrix<double, 6, 6> S;
       S << qq, qt, qt.transpose(), tt;
       S *= sigma2;
       // Tangent δ of the quaternion: rotation vector ω = 2δ (left perturbation).
       const Eigen::Matrix3d R = result.rig.camera(c).rotation() * world_from_ref.R;  // cam←ref
-      const Eigen::Vector3d t(cam_t[c][0], cam_t[c][1], cam_t[c][2]);
+      const Eigen::Vector3d t(cam_t(c)[0], cam_t(c)[1], cam_t(c)[2]);
       ExtrinsicsCameraReport& rep = result.cameras[c];
       rep.rotation_stddev_deg = std::sqrt(4.0 * S.topLeftCorner<3, 3>().trace()) * kRadToDeg;
       Eigen::Matrix<double, 3, 6> J;

@@ -318,9 +318,26 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
 
   std::vector<const Candidate*> sel;
   for (int s : selected) sel.push_back(&candidates[s]);
-  double intr[4], dist[8];
-  std::vector<std::array<double, 6>> poses;
-  result.initial_rms_px = InitialEstimate(sel, width, height, o, intr, dist, &poses);
+  // Every parameter of the problem lives in one buffer, allocated once, at fixed offsets: the
+  // constant identity camera pose (quaternion x y z w, translation), the intrinsics, the
+  // distortion coefficients, then one board pose per selected view. Ceres orders parameter
+  // blocks by address in places (elimination groups, covariance); with one buffer the address
+  // order is the offset order, so the result does not depend on where the heap puts things
+  // (which differs between threads).
+  constexpr std::size_t kQ = 0, kT = 4, kIntr = 7, kDist = 11, kPoses = 19;
+  std::vector<double> params(kPoses + 6 * sel.size(), 0.0);
+  params[kQ + 3] = 1.0;
+  double* const identity_q = params.data() + kQ;
+  double* const zero_t = params.data() + kT;
+  double* const intr = params.data() + kIntr;
+  double* const dist = params.data() + kDist;
+  auto pose_of = [&](std::size_t v) { return params.data() + kPoses + 6 * v; };
+  {
+    std::vector<std::array<double, 6>> poses;
+    result.initial_rms_px = InitialEstimate(sel, width, height, o, intr, dist, &poses);
+    for (std::size_t v = 0; v < sel.size(); ++v)
+      std::copy(poses[v].begin(), poses[v].end(), pose_of(v));
+  }
   const double aspect = o.fix_aspect_ratio ? 1.0 : 0.0;
 
   // Inlier flags per selected view and corner; view flags.
@@ -328,8 +345,6 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
   for (std::size_t v = 0; v < sel.size(); ++v) inlier[v].assign(sel[v]->object.size(), 1);
   std::vector<char> view_used(sel.size(), 1);
   std::vector<std::string> view_reason(sel.size());
-  double identity_q[4] = {0.0, 0.0, 0.0, 1.0};
-  double zero_t[3] = {0.0, 0.0, 0.0};
 
   auto build_and_solve = [&](ceres::Problem* problem) {
     problem->AddParameterBlock(identity_q, 4);
@@ -344,7 +359,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
         if (!inlier[v][i]) continue;
         ceres::CostFunction* cost = internal::NewBoardCornerCost(
             sel[v]->pixels[i], sel[v]->object[i], o.model, o.distortion_count, aspect);
-        problem->AddResidualBlock(cost, nullptr, identity_q, zero_t, poses[v].data(), intr, dist);
+        problem->AddResidualBlock(cost, nullptr, identity_q, zero_t, pose_of(v), intr, dist);
       }
     }
     std::vector<int> fixed_intr;
@@ -376,7 +391,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
                                          o.distortion_count, aspect);
     double r[2] = {std::numeric_limits<double>::infinity(),
                    std::numeric_limits<double>::infinity()};
-    cost(identity_q, zero_t, poses[v].data(), intr, dist, r);
+    cost(identity_q, zero_t, pose_of(v), intr, dist, r);
     return Eigen::Vector2d(r[0], r[1]);
   };
 
@@ -462,7 +477,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     }
     if (!rep.used) continue;
     rep.rms_px = internal::Rms(vss, vn);
-    const Pose pose = internal::PoseFromArray(poses[v].data());
+    const Pose pose = internal::PoseFromArray(pose_of(v));
     rep.board_rotation = pose.R;
     rep.board_translation = pose.t;
     ss += vss;

@@ -8,9 +8,14 @@
 
 #include <Eigen/Geometry>
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <initializer_list>
+#include <memory>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace kt::calib::testing {
@@ -84,6 +89,34 @@ inline std::vector<Camera> RigCameras() {
       LookAtCamera("B", {0, 2, 3}, target, 905, 637.9, 362.4, {-0.21, 0.055, -0.0008, 0.0006, 0}),
       LookAtCamera("C", {-3, 2, 0}, target, 895, 643.0, 355.1, {-0.19, 0.045, 0.0005, 0.0009, 0}),
       LookAtCamera("D", {0, 2, -3}, target, 902, 639.5, 361.7, {-0.2, 0.05, -0.0012, -0.0003, 0})};
+}
+
+// Runs `f` on a new thread after fragmenting that thread's heap (blocks of many sizes, every
+// other one freed), so that anything `f` allocates lands at addresses unrelated to a run on
+// the calling thread. Returns f's result.
+template <typename F>
+auto OnOtherThreadWithFragmentedHeap(F f) -> decltype(f()) {
+  decltype(f()) out;
+  std::thread worker([&] {
+    std::vector<std::unique_ptr<char[]>> blocks;
+    for (int k = 0; k < 4000; ++k) blocks.emplace_back(new char[16 + (k * 7919) % 3000]);
+    for (std::size_t k = 0; k < blocks.size(); k += 2) blocks[k].reset();
+    out = f();
+  });
+  worker.join();
+  return out;
+}
+
+// Appends the bits of every value to `bits` (to compare doubles exactly, NaN included).
+inline void AppendBits(std::vector<std::uint64_t>* bits, std::initializer_list<double> values) {
+  for (double v : values) bits->push_back(std::bit_cast<std::uint64_t>(v));
+}
+
+inline void AppendCameraBits(std::vector<std::uint64_t>* bits, const Camera& c) {
+  AppendBits(bits, {c.fx(), c.fy(), c.cx(), c.cy(), c.skew()});
+  for (double d : c.distortion()) AppendBits(bits, {d});
+  for (int k = 0; k < 9; ++k) AppendBits(bits, {c.rotation()(k)});
+  for (int k = 0; k < 3; ++k) AppendBits(bits, {c.translation()(k)});
 }
 
 }  // namespace kt::calib::testing

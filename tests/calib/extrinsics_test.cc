@@ -137,6 +137,41 @@ TEST(CalibrateExtrinsics, SyntheticRingOfFourCameras) {
   EXPECT_LE(max_diff, 1e-9);
 }
 
+TEST(CalibrateExtrinsics, BitwiseReproducibleOnAnyThreadAndHeapLayout) {
+  // One Ceres thread: the same views give the same bits on the calling thread and on other
+  // threads with fragmented heaps, in a world frame from a board pose, with intrinsics refined
+  // (every parameter block free) and a gross outlier (rejection rounds).
+  const Board board = testing::SyntheticBoard();
+  const std::vector<Camera> truth = testing::RigCameras();
+  auto views = RigViews(board, truth, 60, 5);
+  views[7].pixels[3] += Eigen::Vector2d(12.0, 5.0);
+  ExtrinsicsOptions o;
+  o.world = ExtrinsicsOptions::WorldFrame::kBoardFloorYUp;
+  o.world_frame = 999;
+  o.refine_intrinsics = true;
+  auto run = [&] {
+    const ExtrinsicsResult r = CalibrateExtrinsics(board, WithoutPoses(truth), views, o);
+    std::vector<std::uint64_t> bits;
+    for (const Camera& c : r.rig.cameras()) testing::AppendCameraBits(&bits, c);
+    for (const ExtrinsicsCameraReport& c : r.cameras) {
+      testing::AppendBits(&bits, {c.rms_px, c.rotation_stddev_deg, c.position_stddev_mm.x(),
+                                  c.position_stddev_mm.y(), c.position_stddev_mm.z(),
+                                  static_cast<double>(c.observations)});
+    }
+    for (const BoardPose& p : r.board_poses) {
+      for (int k = 0; k < 9; ++k) testing::AppendBits(&bits, {p.rotation(k)});
+      for (int k = 0; k < 3; ++k) testing::AppendBits(&bits, {p.translation(k)});
+    }
+    testing::AppendBits(&bits, {r.rms_px, r.initial_rms_px, static_cast<double>(r.rejected)});
+    return bits;
+  };
+  const std::vector<std::uint64_t> reference = run();
+  ASSERT_GT(reference.size(), 500u);
+  EXPECT_EQ(run(), reference);
+  EXPECT_EQ(testing::OnOtherThreadWithFragmentedHeap(run), reference);
+  EXPECT_EQ(testing::OnOtherThreadWithFragmentedHeap(run), reference);
+}
+
 TEST(CalibrateExtrinsics, ChainAndFloorWorldFrame) {
   const Board board = testing::SyntheticBoard();
   const std::vector<Camera> truth = testing::RigCameras();

@@ -17,6 +17,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <random>
+#include <thread>
+#include <vector>
 
 namespace kt::calib {
 namespace {
@@ -96,6 +98,49 @@ TEST(CalibrateIntrinsics, SyntheticCamerasRecoverTheLens) {
     EXPECT_EQ(r.corners_rejected, 0);
     ++cam_index;
   }
+}
+
+// Every double of a result, as bits.
+std::vector<std::uint64_t> ResultBits(const IntrinsicsResult& r) {
+  std::vector<std::uint64_t> bits;
+  testing::AppendCameraBits(&bits, r.camera);
+  testing::AppendBits(&bits, {r.rms_px, r.initial_rms_px, r.coverage, r.sigma_px, r.stddev.fx,
+                              r.stddev.fy, r.stddev.cx, r.stddev.cy});
+  for (double d : r.stddev.distortion) testing::AppendBits(&bits, {d});
+  for (const IntrinsicsViewReport& v : r.views) {
+    testing::AppendBits(&bits, {v.rms_px, static_cast<double>(v.used)});
+    for (int k = 0; k < 9; ++k) testing::AppendBits(&bits, {v.board_rotation(k)});
+    for (int k = 0; k < 3; ++k) testing::AppendBits(&bits, {v.board_translation(k)});
+  }
+  for (const CornerResidual& c : r.residuals) {
+    testing::AppendBits(&bits, {c.residual.x(), c.residual.y(), static_cast<double>(c.inlier)});
+  }
+  return bits;
+}
+
+TEST(CalibrateIntrinsics, BitwiseReproducibleOnAnyThreadAndHeapLayout) {
+  // One Ceres thread: the same views give the same bits on the calling thread, on other
+  // threads with fragmented heaps, and on two threads at once (as CalibrateFootage runs the
+  // cameras). Outliers are planted so that rejection rounds (problem rebuilds) take part.
+  const Board board = SyntheticBoard();
+  Camera truth = testing::RigCameras()[2];
+  truth.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  auto views = IntrinsicViews(board, truth, 45, 0.2, 21);
+  views[5].pixels[2] += Eigen::Vector2d(7.0, -4.0);
+  IntrinsicsOptions o;
+  o.max_views = 30;  // selection takes part too
+  auto run = [&] { return ResultBits(CalibrateIntrinsics(board, 1280, 720, views, o)); };
+  const std::vector<std::uint64_t> reference = run();
+  ASSERT_GT(reference.size(), 1000u);
+  EXPECT_EQ(run(), reference);
+  EXPECT_EQ(testing::OnOtherThreadWithFragmentedHeap(run), reference);
+  std::vector<std::uint64_t> a, b;
+  std::thread ta([&] { a = testing::OnOtherThreadWithFragmentedHeap(run); });
+  std::thread tb([&] { b = testing::OnOtherThreadWithFragmentedHeap(run); });
+  ta.join();
+  tb.join();
+  EXPECT_EQ(a, reference);
+  EXPECT_EQ(b, reference);
 }
 
 TEST(CalibrateIntrinsics, RejectsOutliersAndDegenerateViews) {

@@ -21,8 +21,10 @@
 //     the board geometry.
 //  6. World frame (see ExtrinsicsOptions::WorldFrame); the final rig and board poses are
 //     expressed in it.
-// num_threads changes only speed: the linear solver (DENSE_SCHUR) is deterministic, and the
-// result for 1 and 2 threads is tested to agree to 1e-9 (rotation, radians; translation, m).
+// With num_threads = 1 the result is bitwise reproducible: all parameters live in one buffer at
+// fixed offsets (Ceres orders parameter blocks by address in places), so neither heap layout
+// nor the calling thread changes a bit (tested). More Ceres threads evaluate and eliminate in a
+// schedule-dependent order: the result then varies at rounding level (tested to 1e-9 rad / m).
 #pragma once
 
 #include "kinetrace/calib/board.h"
@@ -65,6 +67,7 @@ struct ExtrinsicsOptions {
   int min_corners_per_view = 6;
 
   int max_iterations = 200;
+  // Ceres threads; 1 = bitwise reproducible (see the file comment).
   int num_threads = 1;
 
   // Verdict thresholds.

@@ -67,7 +67,10 @@ struct IntrinsicsOptions {
   bool fix_principal_point = false;
   bool fix_aspect_ratio = false;
 
-  // Ceres.
+  // Ceres. With num_threads = 1 the result is bitwise reproducible, whatever the heap layout or
+  // the calling thread (all parameters sit in one buffer at fixed offsets, so Ceres' address
+  // orderings are fixed); more threads sum in a schedule-dependent order (rounding-level
+  // differences).
   int max_iterations = 100;
   int num_threads = 1;
 
