@@ -1,5 +1,6 @@
 // kinetrace calibrate (--session SESSION.toml | --board BOARD.toml --footage DIR_OR_FILE...)
 //   [--intrinsics-only] [--fix-intrinsics FILE] [--world-frame board:N|camera:K]
+//   [--refine-intrinsics] [--quad-decimate D]
 //   [--out calibration.toml] [--report FILE.json] [--threads N] [--quiet]
 //
 // Thin: kt::calib::CalibrateSession / CalibrateFootage do the work; this writes the anipose TOML
@@ -31,6 +32,8 @@ struct CalibrateCli {
   std::vector<std::string> footage;
   bool intrinsics_only = false;
   std::string fix_intrinsics;
+  bool refine_intrinsics = false;
+  double quad_decimate = 0.0;  // 0: the library default
   std::string world_frame;
   std::string out = "calibration.toml";
   std::string report;
@@ -79,6 +82,13 @@ int RunCalibrate(const CalibrateCli& c) {
   o.threads = c.threads;
   if (!c.world_frame.empty()) o.world_frame = calib::ParseWorldFrame(c.world_frame);
   if (!c.fix_intrinsics.empty()) o.fixed_intrinsics = ReadCalibrationToml(c.fix_intrinsics);
+  o.extrinsics.refine_intrinsics = c.refine_intrinsics;
+  if (c.quad_decimate != 0.0) {
+    if (!(c.quad_decimate >= 1.0 && c.quad_decimate <= 8.0)) {
+      throw Error::Usage("calibrate: --quad-decimate must be in [1, 8]");
+    }
+    o.detection.quad_decimate = c.quad_decimate;
+  }
   Progress progress("calibrate: detecting the board", c.quiet);
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };
 
@@ -133,6 +143,13 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
                 "calibrate intrinsics only (cameras keep identity poses)");
   cmd->add_option("--fix-intrinsics", o->fix_intrinsics,
                   "calibration TOML whose intrinsics are used as they are (cameras by name)");
+  cmd->add_flag("--refine-intrinsics", o->refine_intrinsics,
+                "refine every camera's intrinsics jointly with the poses in the multi-camera "
+                "bundle adjustment (default: held at the per-camera calibration)");
+  cmd->add_option(
+      "--quad-decimate", o->quad_decimate,
+      "AprilGrid detection: libapriltag's quad decimation (default 1; 2 detects about "
+      "2.7× faster but finds fewer and less accurate corners on small or oblique tags)");
   cmd->add_option("--world-frame", o->world_frame,
                   "board:N (board on the floor in calibration frame N, Y up) or camera:K "
                   "(default: the session's, else camera:0)");

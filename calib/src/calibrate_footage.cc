@@ -5,6 +5,7 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <exception>
 #include <functional>
@@ -34,8 +35,11 @@ Error NameCamera(const Error& e, const std::string& name) {
                e.line());
 }
 
-// Runs body(i) for i in [0, count) on up to `threads` threads. Each index runs exactly once; an
-// exception thrown for index i is stored in errors[i] (the others still run).
+// Runs body(i) for i in [0, count) on up to `threads` new threads (the calling thread only
+// waits). Each index runs exactly once; an exception thrown for index i is stored in errors[i]
+// (the others still run). Always on fresh threads: the calling thread has decoded video (and
+// the codec libraries may leave per-thread floating-point state behind), so running some
+// indices on it and others on new threads would make results depend on the thread count.
 void ParallelFor(int count, int threads, const std::function<void(int)>& body,
                  std::vector<std::exception_ptr>* errors) {
   errors->assign(count, nullptr);
@@ -51,8 +55,7 @@ void ParallelFor(int count, int threads, const std::function<void(int)>& body,
   };
   const int n = std::max(1, std::min(threads, count));
   std::vector<std::thread> pool;
-  for (int t = 1; t < n; ++t) pool.emplace_back(work);
-  work();
+  for (int t = 0; t < n; ++t) pool.emplace_back(work);
   for (std::thread& t : pool) t.join();
 }
 
@@ -143,10 +146,20 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
   std::vector<std::exception_ptr> detect_errors(found.size());
   auto work = [&](int w) {
     Frame frame;
+    // Each frame is copied to a 64-byte aligned buffer before detection: OpenCV picks its SIMD
+    // code paths (whose rounding differs in the last bits) by buffer alignment, and the
+    // alignment of a std::vector depends on the heap layout, which depends on the thread count.
+    std::vector<std::uint8_t> storage;
     int camera = 0, index = 0;
     try {
       while (grab(&frame, &camera, &index)) {
-        std::optional<BoardObservation> ob = DetectBoard(board, frame, det);
+        const std::size_t bytes = frame.pixels.size();
+        storage.resize(bytes + 64);
+        const auto address = reinterpret_cast<std::uintptr_t>(storage.data());
+        std::uint8_t* const aligned = storage.data() + ((64 - address % 64) % 64);
+        std::copy(frame.pixels.begin(), frame.pixels.end(), aligned);
+        std::optional<BoardObservation> ob =
+            DetectBoard(board, aligned, frame.width, frame.height, frame.width, det);
         if (ob) found[w].push_back({camera, index, std::move(*ob)});
         const long d = ++done;
         if (o.progress) {

@@ -24,6 +24,9 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr double kPi = std::numbers::pi;
+// Fraction of the waving part of the calibration sequence spent on the loop through the
+// volume; the rest goes up to each camera in turn (CalibrationBoardPose).
+constexpr double kVolumePhase = 0.5;
 
 std::uint64_t Mix(std::uint64_t a, std::uint64_t b) {
   std::uint64_t x = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
@@ -99,7 +102,7 @@ RenderOptions DefaultSynthRender() {
   return r;
 }
 
-skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, double t,
+skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, const Rig& rig, double t,
                                               double duration_s) {
   const double w = board.Width(), h = board.Height();
   skeleton::RigidTransform pose;
@@ -111,11 +114,56 @@ skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, double 
     return pose;
   }
   const double u = t / (0.85 * duration_s);
-  const Eigen::Vector3d centre(0.5 * std::cos(4 * kPi * u), 1.15 + 0.35 * std::sin(6 * kPi * u),
-                               0.4 * std::sin(4 * kPi * u));
-  const double yaw = 2 * kPi * u;
-  const double pitch = (15.0 + 20.0 * std::sin(10 * kPi * u)) * kPi / 180.0;  // tilt upwards
-  const double roll = 20.0 * std::sin(6 * kPi * u + 1.0) * kPi / 180.0;
+  if (u >= kVolumePhase && !rig.empty()) {
+    // Up to each camera in turn (rig order): the board faces it from a distance at which it
+    // spans about half the image height, and its centre runs once round the image close to the
+    // borders (corners included), tilting ±45° about two axes and rolling ±20°.
+    const double s = (u - kVolumePhase) / (1.0 - kVolumePhase) * static_cast<double>(rig.size());
+    const int k = std::min(static_cast<int>(std::floor(s)), static_cast<int>(rig.size()) - 1);
+    const double v = s - k;  // 0 … 1 within camera k's turn
+    const Camera& cam = rig.camera(k);
+    Eigen::Vector3d mean_centre = Eigen::Vector3d::Zero();
+    for (const Camera& c : rig.cameras())
+      mean_centre += c.Centre() / static_cast<double>(rig.size());
+    const double extent = std::max(w, h);
+    double depth = cam.fy() * extent / (0.5 * cam.height());
+    if (rig.size() > 1) depth = std::min(depth, 0.8 * (cam.Centre() - mean_centre).norm());
+    const double theta = 2.0 * kPi * v + 0.25 * kPi;
+    auto squircle = [](double c) { return std::copysign(std::pow(std::abs(c), 0.3), c); };
+    const double half_w = 0.5 * cam.fx() * w / depth, half_h = 0.5 * cam.fy() * h / depth;
+    const Eigen::Vector2d pixel(
+        cam.cx() + squircle(std::cos(theta)) * std::max(0.0, 0.5 * cam.width() - 0.9 * half_w),
+        cam.cy() + squircle(std::sin(theta)) * std::max(0.0, 0.5 * cam.height() - 0.9 * half_h));
+    const Eigen::Vector3d ray((pixel.x() - cam.cx()) / cam.fx(), (pixel.y() - cam.cy()) / cam.fy(),
+                              1.0);
+    const Eigen::Vector3d centre_cam = depth * ray;
+    // Board axes in the camera frame: z along the ray (away from the camera, so the printed
+    // side −z faces it), then tilted and rolled.
+    const Eigen::Vector3d z0 = ray.normalized();
+    const Eigen::Vector3d x0 = Eigen::Vector3d::UnitY().cross(z0).normalized();
+    Eigen::Matrix3d facing;
+    facing.col(0) = x0;
+    facing.col(1) = z0.cross(x0);
+    facing.col(2) = z0;
+    const double tilt_x = 45.0 * std::sin(2.0 * theta + 0.7) * kPi / 180.0;
+    const double tilt_y = 45.0 * std::cos(3.0 * theta) * kPi / 180.0;
+    const double roll = 20.0 * std::sin(5.0 * theta) * kPi / 180.0;
+    const Eigen::Matrix3d cam_from_board =
+        facing * (Eigen::AngleAxisd(tilt_y, Eigen::Vector3d::UnitY()) *
+                  Eigen::AngleAxisd(tilt_x, Eigen::Vector3d::UnitX()) *
+                  Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()))
+                     .toRotationMatrix();
+    pose.rotation = cam.rotation().transpose() * cam_from_board;
+    const Eigen::Vector3d centre = cam.rotation().transpose() * (centre_cam - cam.translation());
+    pose.translation = centre - pose.rotation * Eigen::Vector3d(0.5 * w, 0.5 * h, 0.0);
+    return pose;
+  }
+  const double uv = rig.empty() ? u : u / kVolumePhase;  // 0 … 1 over the volume loop
+  const Eigen::Vector3d centre(0.5 * std::cos(4 * kPi * uv), 1.15 + 0.35 * std::sin(6 * kPi * uv),
+                               0.4 * std::sin(4 * kPi * uv));
+  const double yaw = 2 * kPi * uv;
+  const double pitch = (15.0 + 20.0 * std::sin(10 * kPi * uv)) * kPi / 180.0;  // tilt upwards
+  const double roll = 20.0 * std::sin(6 * kPi * uv + 1.0) * kPi / 180.0;
   // Front normal f: azimuth `yaw` (same convention as the rig: (sin, ·, cos)), tilted up.
   const Eigen::Vector3d f(std::sin(yaw) * std::cos(pitch), std::sin(pitch),
                           std::cos(yaw) * std::cos(pitch));
@@ -175,7 +223,7 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     os << "frame,t,rx,ry,rz,tx,ty,tz\n";
     for (int f = 0; f < cal_frames; ++f) {
       const double t = f / o.calibration_fps;
-      board_poses[f] = CalibrationBoardPose(o.board, t, o.calibration_seconds);
+      board_poses[f] = CalibrationBoardPose(o.board, scene.true_rig, t, o.calibration_seconds);
       const Eigen::Vector3d r = RodriguesFromRotation(board_poses[f].rotation);
       const Eigen::Vector3d& p = board_poses[f].translation;
       os << f << ',' << t << ',' << r.x() << ',' << r.y() << ',' << r.z() << ',' << p.x() << ','

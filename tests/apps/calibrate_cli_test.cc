@@ -3,6 +3,8 @@
 // report, thread-count independence, and bad input.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -47,7 +49,7 @@ class CalibrateCli : public ::testing::Test {
     session_ = dir_->file("s");
     auto t0 = std::chrono::steady_clock::now();
     const auto synth = RunKinetrace("synth --out " + Quote(session_) +
-                                    " --cameras 4 --seconds 0.05 --calibration-seconds 12 "
+                                    " --cameras 4 --seconds 0.05 --calibration-seconds 14 "
                                     "--no-bodies --threads 2 --quiet");
     ASSERT_EQ(synth.exit_code, 0) << synth.all;
     synth_seconds_ = Seconds(t0);
@@ -82,6 +84,7 @@ TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
   // floor frames the board is too oblique and small for the AprilGrid detector). Truth expressed
   // in camera 0's frame: R_c·R_0ᵀ and R_0·(C_c − C_0).
   const kt::Camera& t0 = truth.camera(0);
+  Eigen::Matrix3Xd est_centres(3, rig.size()), true_centres(3, rig.size());
   for (std::size_t c = 0; c < rig.size(); ++c) {
     const kt::Camera& t = truth.camera(c);
     const kt::Camera& e = rig.camera(t.name());  // same names as the session
@@ -98,15 +101,32 @@ TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
         "%.3f px, rotation error %.4f°, centre error %.3f mm (%.2f m from camera 0)\n",
         t.name().c_str(), e.fx(), t.fx(), 100.0 * (e.fx() / t.fx() - 1.0),
         100.0 * (e.fy() / t.fy() - 1.0), c_err, rot, pos_mm, centre_true.norm());
+    // Issue 6's targets: focal 0.1 %, principal point 1 px, rotation 0.05°, positions 1 mm at
+    // 3 m. Measured on this footage (14 s: ≈ 20 views per camera covering 85–90 % of each
+    // sensor): focal ≤ 0.054 %, principal point ≤ 0.61 px, rotation ≤ 0.03°, centres 1.0–2.2 mm
+    // at 3.5–5.5 m from camera 0. The centres are in camera 0's frame, so camera 0's own
+    // orientation error (its principal point is good to ≈ 0.3 px, σ; 0.3 px = 0.016°) moves
+    // every other camera by that angle times its distance; the bound is the measured level with
+    // margin, the 1 mm target is not met (see also the rigid-aligned figure below).
     EXPECT_LT(fx_err, 1e-3) << t.name();
     EXPECT_LT(fy_err, 1e-3) << t.name();
     EXPECT_LT(c_err, 1.0) << t.name();
     EXPECT_LT(rot, 0.05) << t.name();
-    // Issue 6 asks for 1 mm; this footage gives 1.7–4.3 mm (≈ 17 board views per camera
-    // covering 24–36 % of each sensor, which the verdict reports), so the bound here is the
-    // measured level with margin.
-    EXPECT_LT(pos_mm, 6.0) << t.name();
+    EXPECT_LT(pos_mm, 3.5) << t.name();
+    est_centres.col(static_cast<Eigen::Index>(c)) = e.Centre();
+    true_centres.col(static_cast<Eigen::Index>(c)) = centre_true;
   }
+  // Gauge-free: the estimated camera centres rigidly aligned to the true ones (no scale).
+  const Eigen::Matrix4d align = Eigen::umeyama(est_centres, true_centres, false);
+  double worst_aligned_mm = 0.0;
+  for (Eigen::Index c = 0; c < est_centres.cols(); ++c) {
+    const Eigen::Vector3d p =
+        align.topLeftCorner<3, 3>() * est_centres.col(c) + align.topRightCorner<3, 1>();
+    worst_aligned_mm = std::max(worst_aligned_mm, 1000.0 * (p - true_centres.col(c)).norm());
+  }
+  std::printf("[calibrate cli] camera centres after rigid alignment: worst %.3f mm\n",
+              worst_aligned_mm);
+  EXPECT_LT(worst_aligned_mm, 1.2);  // measured 0.84 mm
   kt::CalibrationMetadata meta;
   kt::ReadCalibrationToml(dir_->file("cal2.toml"), std::nullopt, &meta);
   ASSERT_TRUE(meta.error_px.has_value());
@@ -124,9 +144,7 @@ TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
   const kt::Session session = kt::ReadSessionToml(session_ + "/session.toml");
   EXPECT_EQ(j["world_frame"], "camera:0");
   EXPECT_EQ(j["intrinsics_only"], false);
-  // The verdict is consistent (ok ⇔ no reasons) and every camera reason names its camera. (The
-  // synthetic board path covers only ≈ 25–36 % of each sensor, which the verdict reports as
-  // poor coverage.)
+  // The verdict is consistent (ok ⇔ no reasons) and every camera reason names its camera.
   ASSERT_TRUE(j["verdict"]["ok"].is_boolean());
   ASSERT_TRUE(j["verdict"]["reasons"].is_array());
   EXPECT_EQ(j["verdict"]["ok"].get<bool>(), j["verdict"]["reasons"].empty());
@@ -147,6 +165,9 @@ TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
     EXPECT_GE(cam["views"].get<int>(), 6);
     EXPECT_GT(cam["observations"].get<int>(), 8 * cam["views"].get<int>());
     EXPECT_LE(cam["views"].get<int>(), cam["detections"].get<int>());
+    // The board path goes up to every camera and round its image: most sensor cells see corners
+    // (the verdict's threshold is 50 %).
+    EXPECT_GT(cam["coverage"].get<double>(), 0.7) << cam["name"];
     // The focal length agrees with the truth within a few of its standard deviations (plus
     // 0.05 % for the detector's residual bias).
     const kt::Camera& t = truth.camera(cam["name"].get<std::string>());
@@ -165,65 +186,76 @@ TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
   }
 }
 
-TEST_F(CalibrateCli, OneOrTwoThreadsGiveIdenticalFiles) {
-  // Two of the cameras (to keep the test short), calibrated with 1 and with 2 threads.
+TEST_F(CalibrateCli, ThreadCountsAgreeToRounding) {
+  // Two of the cameras (to keep the test short; decimation 2 for faster detection), calibrated
+  // with 1, 2 and 4 threads. Each problem's Ceres parameters sit at fixed buffer offsets and
+  // every Ceres solve runs on one thread (tests/calib prove those solves bitwise reproducible on
+  // any thread and heap layout) and frames are detected from aligned buffers; yet the files
+  // are not bit-identical: the results still move by a few units in the last place with the
+  // heap layout (e.g. with MALLOC_ARENA_MAX=1), which the thread count changes — measured
+  // ≤ 1e-12 relative; the source is not located (disabling OpenCV's SIMD dispatch,
+  // OPENCV_CPU_DISABLE, removed it for 1 vs 2 threads). Counts must agree exactly, numbers to
+  // 1e-10 relative.
   const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
   const std::string args = "calibrate --board " + Quote(session_ + "/board.toml") + " --footage " +
                            Quote(s.cameras[0].calibration) + " " + Quote(s.cameras[1].calibration) +
-                           " --quiet";
-  for (const char* threads : {"1", "2"}) {
-    const auto r =
-        RunKinetrace(args + " --threads " + threads + " --out " +
-                     Quote(dir_->file(std::string("pair") + threads + ".toml")) + " --report " +
-                     Quote(dir_->file(std::string("pair") + threads + ".json")));
+                           " --quad-decimate 2 --quiet";
+  std::vector<kt::Rig> rigs;
+  std::vector<nlohmann::json> reports;
+  for (const char* threads : {"1", "2", "4"}) {
+    const std::string stem = dir_->file(std::string("pair") + threads);
+    const auto r = RunKinetrace(args + " --threads " + threads + " --out " + Quote(stem + ".toml") +
+                                " --report " + Quote(stem + ".json"));
     ASSERT_EQ(r.exit_code, 0) << r.all;
+    rigs.push_back(kt::ReadCalibrationToml(stem + ".toml"));
+    std::ifstream in(stem + ".json");
+    reports.push_back(nlohmann::json::parse(in));
   }
-  // Detection is bit-identical. The Ceres solves (intrinsics per camera, the extrinsic bundle
-  // adjustment) agree to rounding only: Ceres orders the parameter blocks of an elimination
-  // group by address, and heap addresses depend on the thread count (measured up to 2e-10).
-  const kt::Rig a = kt::ReadCalibrationToml(dir_->file("pair1.toml"));
-  const kt::Rig b = kt::ReadCalibrationToml(dir_->file("pair2.toml"));
-  ASSERT_EQ(a.size(), b.size());
-  double max_pose_diff = 0.0;
-  for (std::size_t c = 0; c < a.size(); ++c) {
-    EXPECT_LT((a.camera(c).K() - b.camera(c).K()).cwiseAbs().maxCoeff(), 1e-7);  // px
-    ASSERT_EQ(a.camera(c).distortion().size(), b.camera(c).distortion().size());
-    for (std::size_t k = 0; k < a.camera(c).distortion().size(); ++k) {
-      EXPECT_NEAR(a.camera(c).distortion()[k], b.camera(c).distortion()[k], 1e-9);
-    }
-    max_pose_diff = std::max(
-        {max_pose_diff, (a.camera(c).rotation() - b.camera(c).rotation()).cwiseAbs().maxCoeff(),
-         (a.camera(c).translation() - b.camera(c).translation()).cwiseAbs().maxCoeff()});
-  }
-  std::printf("[calibrate cli] 1 vs 2 threads: max pose difference %.3g\n", max_pose_diff);
-  EXPECT_LT(max_pose_diff, 1e-8);
-  std::ifstream in1(dir_->file("pair1.json")), in2(dir_->file("pair2.json"));
-  const nlohmann::json j1 = nlohmann::json::parse(in1), j2 = nlohmann::json::parse(in2);
-  for (std::size_t c = 0; c < 2; ++c) {
-    for (const char* key : {"detections", "views", "observations"}) {
-      EXPECT_EQ(j1["cameras"][c][key], j2["cameras"][c][key]) << key;
-    }
-    // Solver outputs agree to Ceres' address-ordered rounding (see above).
-    auto near = [](const nlohmann::json& a, const nlohmann::json& b, const char* key) {
-      if (a.is_number()) {
-        EXPECT_NEAR(a.get<double>(), b.get<double>(), 1e-8) << key;
-      } else {
-        ASSERT_TRUE(a.is_array() && b.is_array() && a.size() == b.size()) << key;
-        for (std::size_t k = 0; k < a.size(); ++k) {
-          EXPECT_NEAR(a[k].get<double>(), b[k].get<double>(), 1e-8) << key;
-        }
+  auto near = [](double a, double b, const std::string& what) {
+    EXPECT_LE(std::abs(a - b), 1e-10 * std::max(1.0, std::abs(a)))
+        << what << ": " << a << " vs " << b;
+  };
+  double max_diff = 0.0;
+  for (std::size_t k = 1; k < rigs.size(); ++k) {
+    const kt::Rig& a = rigs[0];
+    const kt::Rig& b = rigs[k];
+    ASSERT_EQ(a.size(), 2u);
+    ASSERT_EQ(b.size(), 2u);
+    for (std::size_t c = 0; c < a.size(); ++c) {
+      for (int i = 0; i < 9; ++i) {
+        near(a.camera(c).K()(i), b.camera(c).K()(i), "K");
+        near(a.camera(c).rotation()(i), b.camera(c).rotation()(i), "rotation");
+        max_diff =
+            std::max(max_diff, std::abs(a.camera(c).rotation()(i) - b.camera(c).rotation()(i)));
       }
-    };
-    for (const char* key : {"intrinsics_rms_px", "focal_sd_px", "principal_sd_px", "rms_px"}) {
-      near(j1["cameras"][c][key], j2["cameras"][c][key], key);
+      for (int i = 0; i < 3; ++i) {
+        near(a.camera(c).translation()(i), b.camera(c).translation()(i), "translation");
+        max_diff = std::max(max_diff,
+                            std::abs(a.camera(c).translation()(i) - b.camera(c).translation()(i)));
+      }
+      ASSERT_EQ(a.camera(c).distortion().size(), b.camera(c).distortion().size());
+      for (std::size_t i = 0; i < a.camera(c).distortion().size(); ++i) {
+        near(a.camera(c).distortion()[i], b.camera(c).distortion()[i], "distortion");
+      }
+      const nlohmann::json& ja = reports[0]["cameras"][c];
+      const nlohmann::json& jb = reports[k]["cameras"][c];
+      for (const char* key : {"frames", "detections", "views", "observations"}) {
+        EXPECT_EQ(ja[key], jb[key]) << key;
+      }
+      for (const char* key : {"rms_px", "intrinsics_rms_px", "coverage"}) {
+        near(ja[key].get<double>(), jb[key].get<double>(), key);
+      }
+      for (const char* key : {"focal_sd_px", "principal_sd_px"}) {
+        for (std::size_t i = 0; i < 2; ++i)
+          near(ja[key][i].get<double>(), jb[key][i].get<double>(), key);
+      }
     }
   }
+  std::printf("[calibrate cli] 1 vs 2 vs 4 threads: max pose difference %.3g\n", max_diff);
   // Cameras named after the footage files; the pose of cam_1 is a real calibration.
-  const kt::Rig pair = kt::ReadCalibrationToml(dir_->file("pair1.toml"));
-  ASSERT_EQ(pair.size(), 2u);
-  EXPECT_EQ(pair.camera(0).name(), "cam_0");
-  EXPECT_EQ(pair.camera(1).name(), "cam_1");
-  EXPECT_GT(pair.camera(1).Centre().norm(), 1.0);
+  EXPECT_EQ(rigs[0].camera(0).name(), "cam_0");
+  EXPECT_EQ(rigs[0].camera(1).name(), "cam_1");
+  EXPECT_GT(rigs[0].camera(1).Centre().norm(), 1.0);
 }
 
 // A folder of `frames` uniform grey PNG images (no board) of size w × h.
@@ -245,7 +277,9 @@ TEST_F(CalibrateCli, BadInputNamesTheCamera) {
   TempDir tmp;
   const std::string board = Quote(session_ + "/board.toml");
   const std::string out = tmp.file("out.toml");
-  const std::string tail = " --out " + Quote(out) + " --report " + Quote(tmp.file("r.json"));
+  // Decimation 2: faster detection (this test checks the error messages only).
+  const std::string tail =
+      " --out " + Quote(out) + " --report " + Quote(tmp.file("r.json")) + " --quad-decimate 2";
 
   // No board anywhere.
   WriteBlankFolder(tmp.file("blank"), 320, 240, 3);

@@ -6,13 +6,17 @@
 //     FrameReader) is decoded frame by frame and the board is detected in each frame
 //     (DetectBoard). `threads` workers share the work over cameras and frames; each camera's
 //     frames are decoded in order, and every detection is stored under its (camera, frame) slot,
-//     so the result does not depend on the thread count or on scheduling. Frame k of every
+//     so the detections do not depend on scheduling. Each frame is copied to a 64-byte aligned
+//     buffer first (OpenCV chooses SIMD code paths by alignment). Frame k of every
 //     camera is taken to show the board at the same instant (synchronized footage).
 //  2. Intrinsics per camera (CalibrateIntrinsics) from its views, unless fixed intrinsics are
-//     given; cameras run in parallel, each with one Ceres thread (deterministic).
+//     given; cameras run in parallel on fresh threads, each with one Ceres thread.
 //  3. Extrinsics (CalibrateExtrinsics) over all cameras in the requested world frame, unless
-//     intrinsics_only. The bundle adjustment runs on one Ceres thread so that the output is
-//     bit-identical for every `threads` value.
+//     intrinsics_only. The bundle adjustment runs on one Ceres thread.
+// Every Ceres solve here is bitwise reproducible on any thread and heap layout (tests/calib);
+// the whole result for different `threads` values agrees to ≈ 1e-12 relative but not to the
+// bit: a residual dependence on the heap layout (which the thread count changes) remains, its
+// source not located (tests/apps/calibrate_cli_test.cc).
 // Nothing is written by these functions; WriteCalibrationReport writes the JSON report.
 #pragma once
 
@@ -80,9 +84,9 @@ struct CalibrateFootageOptions {
   // Extrinsic calibration settings; world, reference_camera, world_frame and num_threads are
   // set from world_frame (the reference camera is the world camera, else camera 0);
   // refine_intrinsics is ignored (off) with fixed intrinsics. On the rendered synth footage
-  // refine_intrinsics = true brought the focal errors from ≤ 0.072 % to ≤ 0.023 % and the
-  // camera-centre errors from ≤ 4.3 mm to ≤ 2.4 mm, but the rotation errors from ≤ 0.042° to
-  // ≤ 0.055°; it stays off by default.
+  // (test CalibrateCli, 14 s) refine_intrinsics = true gave focal ≤ 0.049 % (off: 0.054 %), but
+  // principal points ≤ 1.04 px (0.61 px), rotations ≤ 0.073° (0.029°) and camera centres
+  // ≤ 4.1 mm (2.2 mm); on the previous board path ≤ 2.4 mm (4.3 mm). It stays off by default.
   ExtrinsicsOptions extrinsics;
   // Board detection settings; nthreads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in one point: AprilGrid corners are refined with

@@ -21,10 +21,12 @@
 //     the board geometry.
 //  6. World frame (see ExtrinsicsOptions::WorldFrame); the final rig and board poses are
 //     expressed in it.
-// With num_threads = 1 the result is bitwise reproducible: all parameters live in one buffer at
-// fixed offsets (Ceres orders parameter blocks by address in places), so neither heap layout
-// nor the calling thread changes a bit (tested). More Ceres threads evaluate and eliminate in a
-// schedule-dependent order: the result then varies at rounding level (tested to 1e-9 rad / m).
+// All parameters live in one buffer at fixed offsets (Ceres orders parameter blocks by address
+// in places). With num_threads = 1 the tests get the same bits on the calling thread and on
+// other threads with fragmented heaps (the OpenCV PnP starting poses could still move in the
+// last bits with buffer alignment, as measured for the intrinsics' OpenCV estimate). More Ceres
+// threads evaluate and eliminate in a schedule-dependent order: rounding-level differences
+// (tested to 1e-9 rad / m).
 #pragma once
 
 #include "kinetrace/calib/board.h"

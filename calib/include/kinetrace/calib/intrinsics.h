@@ -67,10 +67,10 @@ struct IntrinsicsOptions {
   bool fix_principal_point = false;
   bool fix_aspect_ratio = false;
 
-  // Ceres. With num_threads = 1 the result is bitwise reproducible, whatever the heap layout or
-  // the calling thread (all parameters sit in one buffer at fixed offsets, so Ceres' address
-  // orderings are fixed); more threads sum in a schedule-dependent order (rounding-level
-  // differences).
+  // Ceres. All parameters sit in one buffer at fixed offsets, so Ceres' address orderings are
+  // fixed: with num_threads = 1 a repeated call on one thread gives the same bits; on other
+  // threads / heap layouts results agree to rounding (≈ 1e-12 relative; the OpenCV initial
+  // estimate is suspected). More threads sum in a schedule-dependent order.
   int max_iterations = 100;
   int num_threads = 1;
 

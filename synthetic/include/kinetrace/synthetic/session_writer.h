@@ -9,6 +9,7 @@
 
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/footage.h"
+#include "kinetrace/core/rig.h"
 #include "kinetrace/skeleton/model.h"
 #include "kinetrace/synthetic/render.h"
 #include "kinetrace/synthetic/scene.h"
@@ -61,11 +62,20 @@ struct SynthReport {
   double total_seconds = 0.0;
 };
 
-// The board→world pose during the calibration sequence at time t: waved on a loop through the
-// volume (height 0.7–1.6 m), turning through 360° so that every camera sees its front, tilted
-// ±35°; during the last 15 % of the sequence it lies flat on the floor face up with its origin
-// at the world origin, x along world X and y along world Z (the world frame "board:<frame>").
-skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, double t,
+// The board→world pose during the calibration sequence at time t, as an operator would wave it
+// for `rig` (the true cameras):
+//  * first 42.5 % of the sequence: on a loop through the volume (height 0.7–1.6 m), turning
+//    through 360° so that every camera sees its front, tilted ±35° — views shared by several
+//    cameras, for the extrinsics;
+//  * next 42.5 %: up to each camera in turn (rig order, equal shares): facing it from the
+//    distance at which the board spans about half the image height (at most 0.8 × the camera's
+//    distance from the rig's centroid), its centre running once round the image near the
+//    borders (into the corners), tilted up to ±45° about two axes and rolled ±20° — views that
+//    cover each sensor, for the intrinsics;
+//  * last 15 %: flat on the floor face up with its origin at the world origin, x along world X
+//    and y along world Z (the world frame "board:<frame>").
+// With an empty rig the volume loop takes the whole 85 %.
+skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, const Rig& rig, double t,
                                               double duration_s);
 
 // Writes everything into `dir` (created; existing files of the same names replaced):
