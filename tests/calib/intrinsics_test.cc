@@ -12,11 +12,14 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <random>
+#include <thread>
+#include <vector>
 
 namespace kt::calib {
 namespace {
@@ -96,6 +99,67 @@ TEST(CalibrateIntrinsics, SyntheticCamerasRecoverTheLens) {
     EXPECT_EQ(r.corners_rejected, 0);
     ++cam_index;
   }
+}
+
+// Every double of a result, as bits.
+std::vector<std::uint64_t> ResultBits(const IntrinsicsResult& r) {
+  std::vector<std::uint64_t> bits;
+  testing::AppendCameraBits(&bits, r.camera);
+  testing::AppendBits(&bits, {r.rms_px, r.initial_rms_px, r.coverage, r.sigma_px, r.stddev.fx,
+                              r.stddev.fy, r.stddev.cx, r.stddev.cy});
+  for (double d : r.stddev.distortion) testing::AppendBits(&bits, {d});
+  for (const IntrinsicsViewReport& v : r.views) {
+    testing::AppendBits(&bits, {v.rms_px, static_cast<double>(v.used)});
+    for (int k = 0; k < 9; ++k) testing::AppendBits(&bits, {v.board_rotation(k)});
+    for (int k = 0; k < 3; ++k) testing::AppendBits(&bits, {v.board_translation(k)});
+  }
+  for (const CornerResidual& c : r.residuals) {
+    testing::AppendBits(&bits, {c.residual.x(), c.residual.y(), static_cast<double>(c.inlier)});
+  }
+  return bits;
+}
+
+// Largest difference between two ResultBits vectors, relative to max(1, |value|).
+double MaxRelativeDifference(const std::vector<std::uint64_t>& a,
+                             const std::vector<std::uint64_t>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < std::min(a.size(), b.size()); ++k) {
+    const double x = std::bit_cast<double>(a[k]), y = std::bit_cast<double>(b[k]);
+    if (std::isnan(x) && std::isnan(y)) continue;
+    worst = std::max(worst, std::abs(x - y) / std::max(1.0, std::abs(x)));
+  }
+  return worst;
+}
+
+TEST(CalibrateIntrinsics, ReproducibleOnAnyThreadAndHeapLayout) {
+  // One Ceres thread, all parameters in one buffer: the same views give the same bits when the
+  // call is repeated on one thread. On other threads with fragmented heaps, and on two threads
+  // at once (as CalibrateFootage runs the cameras), the results agree to rounding only: after
+  // other calibrations ran in the process they were measured to move in the last bits (the
+  // OpenCV initial estimate is the suspect: its SIMD code paths depend on buffer alignment).
+  // Outliers are planted so that rejection rounds (problem rebuilds) take part.
+  const Board board = SyntheticBoard();
+  Camera truth = testing::RigCameras()[2];
+  truth.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  auto views = IntrinsicViews(board, truth, 45, 0.2, 21);
+  views[5].pixels[2] += Eigen::Vector2d(7.0, -4.0);
+  IntrinsicsOptions o;
+  o.max_views = 30;  // selection takes part too
+  auto run = [&] { return ResultBits(CalibrateIntrinsics(board, 1280, 720, views, o)); };
+  const std::vector<std::uint64_t> reference = run();
+  ASSERT_GT(reference.size(), 1000u);
+  EXPECT_EQ(run(), reference);
+  EXPECT_LT(MaxRelativeDifference(testing::OnOtherThreadWithFragmentedHeap(run), reference), 1e-10);
+  std::vector<std::uint64_t> a, b;
+  std::thread ta([&] { a = testing::OnOtherThreadWithFragmentedHeap(run); });
+  std::thread tb([&] { b = testing::OnOtherThreadWithFragmentedHeap(run); });
+  ta.join();
+  tb.join();
+  const double diff =
+      std::max(MaxRelativeDifference(a, reference), MaxRelativeDifference(b, reference));
+  std::printf("[intrinsics] other threads vs calling thread: max relative difference %.3g\n", diff);
+  EXPECT_LT(diff, 1e-10);
 }
 
 TEST(CalibrateIntrinsics, RejectsOutliersAndDegenerateViews) {

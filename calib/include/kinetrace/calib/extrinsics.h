@@ -21,8 +21,12 @@
 //     the board geometry.
 //  6. World frame (see ExtrinsicsOptions::WorldFrame); the final rig and board poses are
 //     expressed in it.
-// num_threads changes only speed: the linear solver (DENSE_SCHUR) is deterministic, and the
-// result for 1 and 2 threads is tested to agree to 1e-9 (rotation, radians; translation, m).
+// All parameters live in one buffer at fixed offsets (Ceres orders parameter blocks by address
+// in places). With num_threads = 1 the tests get the same bits on the calling thread and on
+// other threads with fragmented heaps (the OpenCV PnP starting poses could still move in the
+// last bits with buffer alignment, as measured for the intrinsics' OpenCV estimate). More Ceres
+// threads evaluate and eliminate in a schedule-dependent order: rounding-level differences
+// (tested to 1e-9 rad / m).
 #pragma once
 
 #include "kinetrace/calib/board.h"
@@ -65,6 +69,7 @@ struct ExtrinsicsOptions {
   int min_corners_per_view = 6;
 
   int max_iterations = 200;
+  // Ceres threads; 1 = bitwise reproducible (see the file comment).
   int num_threads = 1;
 
   // Verdict thresholds.

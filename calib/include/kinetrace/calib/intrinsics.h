@@ -67,7 +67,10 @@ struct IntrinsicsOptions {
   bool fix_principal_point = false;
   bool fix_aspect_ratio = false;
 
-  // Ceres.
+  // Ceres. All parameters sit in one buffer at fixed offsets, so Ceres' address orderings are
+  // fixed: with num_threads = 1 a repeated call on one thread gives the same bits; on other
+  // threads / heap layouts results agree to rounding (≈ 1e-12 relative; the OpenCV initial
+  // estimate is suspected). More threads sum in a schedule-dependent order.
   int max_iterations = 100;
   int num_threads = 1;
 
