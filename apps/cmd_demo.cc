@@ -1,5 +1,5 @@
 // kinetrace demo [--out DIR] [--cameras N] [--resolution WxH] [--seconds S] [--seed K]
-//   [--fault SPEC ...] [--threads N] [--quiet]
+//   [--fault SPEC ...] [--threads N] [--track-tags] [--quiet]
 //
 // The embedded demo: renders a short synthetic walking trial with calibration footage
 // (kinetrace synth), runs the whole pipeline on it as if it were recorded footage (kinetrace run,
@@ -28,6 +28,7 @@
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/mot.h"
 #include "kinetrace/core/rotation.h"
+#include "kinetrace/core/session.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/session_writer.h"
@@ -47,6 +48,7 @@ struct DemoCli {
   std::uint64_t seed = 1;
   std::vector<std::string> faults;
   int threads = 0;
+  bool track_tags = false;
   bool quiet = false;
 };
 
@@ -202,6 +204,12 @@ int RunDemo(const DemoCli& c) {
     synthetic::WriteSyntheticSession(model, o, session_dir);
     progress.Finish();
   }
+  if (c.track_tags) {
+    const std::string path = (fs::path(session_dir) / "session.toml").string();
+    Session s = ReadSessionToml(path);
+    s.reconstruct_track_tags = true;
+    WriteSessionToml(s, path);
+  }
   const double synth_seconds = SecondsSince(t_synth);
 
   // 2. The pipeline, exactly as `kinetrace run --recalibrate` runs it on recorded footage.
@@ -317,6 +325,8 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--track-tags", o->track_tags,
+                "detect with the tag tracker ([reconstruct] track_tags; faster, fewer tags)");
   cmd->add_flag("-q,--quiet", o->quiet, "print only the result table");
   cmd->callback([o, runner] { *runner = [o] { return RunDemo(*o); }; });
 }

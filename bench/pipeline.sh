@@ -2,17 +2,20 @@
 # bench/pipeline: the demo trial at 4 × 1280×720, 60 fps (default 10 s) through the whole
 # pipeline; prints the time per stage, the real-time factor (footage seconds / processing
 # seconds, synthesis excluded, detection included) and the peak resident memory.
-#   bench/pipeline.sh [BUILD_DIR] [SECONDS] [THREADS]
+#   bench/pipeline.sh [BUILD_DIR] [SECONDS] [THREADS] [track]
+# (a 4th argument `track` detects with the tag tracker: `kinetrace demo --track-tags`).
 set -euo pipefail
 build=${1:-build}
 seconds=${2:-10}
 threads=${3:-0}
+track=()
+[[ "${4:-}" == track ]] && track=(--track-tags)
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 kinetrace="$build/apps/kinetrace"
 [[ -x "$kinetrace" ]] || { echo "bench/pipeline: $kinetrace not found (build first)" >&2; exit 1; }
 /usr/bin/time -v -o "$out/time.txt" "$kinetrace" demo --out "$out/demo" --seconds "$seconds" \
-  --threads "$threads" --quiet > "$out/table.txt"
+  --threads "$threads" "${track[@]}" --quiet > "$out/table.txt"
 cat "$out/table.txt"
 rss_kb=$(awk -F': ' '/Maximum resident set size/ {print $2}' "$out/time.txt")
 /usr/bin/python3 - "$out/demo/demo.json" "$seconds" "$rss_kb" <<'PY'
@@ -20,10 +23,12 @@ import json, sys
 j = json.load(open(sys.argv[1])); seconds = float(sys.argv[2]); rss = int(sys.argv[3])
 st = j["seconds"]
 proc = sum(v for k, v in st.items() if k != "synthesize")
+trial = proc - st.get("calibrate", 0.0)
 print("\nbench/pipeline: %.0f s of 4-camera footage" % seconds)
 for k, v in st.items():
     print("  %-12s %8.1f s" % (k, v))
 print("  processing   %8.1f s (synthesis excluded)" % proc)
-print("  real-time factor %.2f (footage s / processing s)" % (seconds / proc))
+print("  real-time factor %.2f (footage s / processing s); %.2f for the trial alone "
+      "(calibration excluded: done once per session)" % (seconds / proc, seconds / trial))
 print("  peak RSS %.0f MiB" % (rss / 1024.0))
 PY

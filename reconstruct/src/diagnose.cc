@@ -315,6 +315,19 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   for (Obs& o : obs) {
     o.inlier = o.residual.allFinite() && o.residual.norm() <= opt.outlier_sigma * sigma_tri;
   }
+  // The joint estimates run on a frame subsample of at most max_joint_points points.
+  const long point_count = std::count_if(
+      points.begin(), points.end(), [&](const Point& p) { return lm.valid(p.frame, p.landmark); });
+  const int stride = std::max<long>(
+      1, (point_count + opt.max_joint_points - 1) / std::max(1, opt.max_joint_points));
+  auto joint_observation = [&](int i, int point) {
+    internal::JointObservation jo;
+    jo.camera = obs[i].camera;
+    jo.point = point;
+    jo.pixel = obs[i].pixel;
+    jo.velocity = obs[i].velocity.allFinite() ? obs[i].velocity : Eigen::Vector2d::Zero();
+    return jo;
+  };
   // A camera off by a few pixels (e.g. rotated by a few tenths of a degree) pushes its own
   // residuals, and those of every camera it shares points with, beyond that bound, and the
   // triangulator may have outvoted it altogether — the camera would then escape every test
@@ -324,11 +337,6 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   // within the outlier bound of the corrected residuals' robust noise. The tests themselves
   // still measure against the claimed rig.
   {
-    const long point_count = std::count_if(points.begin(), points.end(), [&](const Point& p) {
-      return lm.valid(p.frame, p.landmark);
-    });
-    const int stride = std::max<long>(
-        1, (point_count + opt.max_joint_points - 1) / std::max(1, opt.max_joint_points));
     internal::JointInput pre;
     pre.sigma_px = sigma_tri;
     pre.huber_px = 3.0;
@@ -338,14 +346,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       if (!x.allFinite()) continue;
       const int index = static_cast<int>(pre.points.size());
       pre.points.push_back(x);
-      for (int i = p.begin; i < p.end; ++i) {
-        internal::JointObservation jo;
-        jo.camera = obs[i].camera;
-        jo.point = index;
-        jo.pixel = obs[i].pixel;
-        jo.velocity = obs[i].velocity.allFinite() ? obs[i].velocity : Eigen::Vector2d::Zero();
-        pre.observations.push_back(jo);
-      }
+      for (int i = p.begin; i < p.end; ++i) pre.observations.push_back(joint_observation(i, index));
     }
     const internal::JointEstimate pe = internal::EstimateCameraCorrections(rig, pre);
     // Only where some camera is off by a practical amount (its correction moves the image by
@@ -473,10 +474,6 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   });
 
   // ---- joint estimate on a frame subsample.
-  const long point_count = std::count_if(
-      points.begin(), points.end(), [&](const Point& p) { return lm.valid(p.frame, p.landmark); });
-  const int stride = std::max<long>(
-      1, (point_count + opt.max_joint_points - 1) / std::max(1, opt.max_joint_points));
   internal::JointInput joint_in;
   joint_in.sigma_px = sigma_tri;
   std::vector<int> joint_obs;  // index into obs per joint observation
@@ -489,12 +486,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     joint_in.points.push_back(lm.position(p.frame, p.landmark));
     for (int i = p.begin; i < p.end; ++i) {
       if (!obs[i].inlier) continue;
-      internal::JointObservation jo;
-      jo.camera = obs[i].camera;
-      jo.point = index;
-      jo.pixel = obs[i].pixel;
-      jo.velocity = obs[i].velocity.allFinite() ? obs[i].velocity : Eigen::Vector2d::Zero();
-      joint_in.observations.push_back(jo);
+      joint_in.observations.push_back(joint_observation(i, index));
       joint_obs.push_back(i);
     }
   }
