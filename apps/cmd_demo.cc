@@ -194,6 +194,10 @@ int RunDemo(const DemoCli& c) {
   o.scene.walk.start_x_m = 0.0;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
+  // The compact lab: the volume loop alone links and calibrates the cameras (measured, 4 × 720p:
+  // 1.32 mm / 0.018°; with the turns round each camera's image, 3 cameras at 640×480 link too
+  // sparsely).
+  o.calibration_camera_turns = false;
   skeleton::BuiltinModelOptions mo;
   mo.tag_size_m = 0.08;
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);

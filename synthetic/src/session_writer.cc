@@ -223,7 +223,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     os << "frame,t,rx,ry,rz,tx,ty,tz\n";
     for (int f = 0; f < cal_frames; ++f) {
       const double t = f / o.calibration_fps;
-      board_poses[f] = CalibrationBoardPose(o.board, scene.true_rig, t, o.calibration_seconds);
+      board_poses[f] = CalibrationBoardPose(
+          o.board, o.calibration_camera_turns ? scene.true_rig : Rig(), t, o.calibration_seconds);
       const Eigen::Vector3d r = RodriguesFromRotation(board_poses[f].rotation);
       const Eigen::Vector3d& p = board_poses[f].translation;
       os << f << ',' << t << ',' << r.x() << ',' << r.y() << ',' << r.z() << ',' << p.x() << ','

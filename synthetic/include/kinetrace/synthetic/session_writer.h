@@ -37,6 +37,10 @@ struct SynthOptions {
   calib::Board board = DefaultSynthBoard();
   double calibration_seconds = 12.0;  // board waved through the volume, then laid on the floor
   double calibration_fps = 5.0;       // stills are enough for calibration
+  // After the volume loop the board goes up to each camera and round its image (sensor
+  // coverage 85–90 % instead of 24–36 %); off: the loop takes the whole waving time (the
+  // camera-linking views twice as dense; what small rigs of few cameras need).
+  bool calibration_camera_turns = true;
   calib::FootageFormat format = calib::FootageFormat::kFfv1;
   RenderOptions render = DefaultSynthRender();
   // Textured walls behind the volume (TexturedBackdrop with the scene's seed) in the trial and
