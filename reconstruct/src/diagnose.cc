@@ -877,7 +877,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
 
   // ---- landmarks: whiteness, noise, outliers.
   {
-    std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0), pairs_n(nl, 0.0);
+    std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0), pairs_n(nl, 0.0),
+        used_components(nl, 0.0);
     std::vector<long> comps(nl, 0), outl(nl, 0), total(nl, 0);
     // Residual components of a point with n cameras carry (2n − 3) / (2n) independent parts.
     std::vector<double> point_weight(np, 0.0);
@@ -897,6 +898,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         if (n >= 2 && obs[i].used && obs[i].inlier) {
           ss[p.landmark] += obs[i].residual.squaredNorm();
           dof[p.landmark] += (2.0 * n - 3.0) / n;
+          used_components[p.landmark] += 2.0;
         }
       }
     }
@@ -950,11 +952,20 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       if (den[l] > 0.0 && pairs_n[l] > 0) {
         ld.lag1_autocorr = num[l] / den[l];
         const double z = ld.lag1_autocorr * std::sqrt(pairs_n[l]);
-        if (ld.lag1_autocorr > opt.autocorr_tolerance && z > z_alpha) {
+        // The correlated part of the residuals, as the image error it shows: a point seen by
+        // n cameras keeps (2n − 3) of its 2n image error components in the residuals.
+        const double correlated_px =
+            std::isfinite(ld.noise_sigma_px)
+                ? std::sqrt(std::max(ld.lag1_autocorr, 0.0) * used_components[l] / dof[l]) *
+                      ld.noise_sigma_px
+                : std::numeric_limits<double>::infinity();
+        if (ld.lag1_autocorr > opt.autocorr_tolerance && z > z_alpha &&
+            correlated_px > opt.landmark_floor_px) {
           ld.systematic = true;
           ld.kind = camera_cause.empty() ? "unexplained" : camera_cause;
-          ld.reasons.push_back(Fmt("residuals not white: lag-1 autocorrelation %.2f > %.2f",
-                                   ld.lag1_autocorr, opt.autocorr_tolerance));
+          ld.reasons.push_back(
+              Fmt("residuals not white: lag-1 autocorrelation %.2f > %.2f, correlated part %.2f px",
+                  ld.lag1_autocorr, opt.autocorr_tolerance, correlated_px));
         }
       }
       if (outliers_significant(outl[l], total[l])) {

@@ -248,6 +248,73 @@ TEST(Diagnose, EstimatesTheFaultMagnitudes) {
   }
 }
 
+// Adds to every observation a slow error per (camera, landmark): a sinusoid of `amplitude_px`
+// per axis with a period of 1.3–2.3 s and a random phase (what a tag that keeps its pixel phase
+// while it moves slowly gives a precise detector), only to landmarks whose name starts with
+// `prefix` (all when empty) and to `camera` (all when < 0), and re-triangulates.
+ReconstructionResult WithSlowDetectorError(const DiagScene& s, double amplitude_px,
+                                           const std::string& prefix, int camera,
+                                           std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const auto& names = s.result.landmarks.marker_names();
+  const int nc = static_cast<int>(s.claimed.size());
+  std::vector<std::array<double, 4>> wave(names.size() * nc);  // period, phase x, phase y
+  for (auto& w : wave)
+    w = {1.3 + u(rng), 2.0 * std::numbers::pi * u(rng), 2.0 * std::numbers::pi * u(rng), 0.0};
+  std::vector<ObservationRecord> obs = s.result.observations;
+  for (ObservationRecord& r : obs) {
+    if (names[r.landmark].rfind(prefix, 0) != 0 || (camera >= 0 && r.camera != camera)) continue;
+    const auto& w = wave[r.landmark * nc + r.camera];
+    const double t = r.frame / s.scene.fps;
+    r.pixel += amplitude_px * Eigen::Vector2d(std::sin(2.0 * std::numbers::pi * t / w[0] + w[1]),
+                                              std::sin(2.0 * std::numbers::pi * t / w[0] + w[2]));
+  }
+  return TriangulateObservations(s.claimed, obs, s.scene.num_frames, names, s.scene.fps);
+}
+
+// The 10 s demo trial's false alarm: a precise detector (σ 0.014 px) whose errors stay
+// correlated from frame to frame by a few hundredths of a pixel is not systematic error, however
+// long the trial; the same kind of error at practical size on one tag is.
+TEST(Diagnose, CorrelatedErrorNeedsPracticalSize) {
+  const DiagScene s = MakeDiagScene(31, {}, 1.0, 6.0, 0.015);
+  {
+    const ReconstructionResult rr = WithSlowDetectorError(s, 0.025, "", -1, 7);
+    const Diagnosis d = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m);
+    int correlated = 0;
+    for (const LandmarkDiagnosis& l : d.landmarks) {
+      EXPECT_FALSE(l.systematic) << l.name;
+      correlated += l.samples > 200 && l.lag1_autocorr > 0.3;
+    }
+    EXPECT_GT(correlated, 20);  // significant, far above the 0.1 tolerance, but tiny
+    EXPECT_FALSE(d.systematic);
+    DiagnoseOptions no_floor;
+    no_floor.landmark_floor_px = 0.0;
+    const Diagnosis d0 =
+        Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m, no_floor);
+    int flagged = 0;
+    for (const LandmarkDiagnosis& l : d0.landmarks) flagged += l.systematic;
+    EXPECT_GT(flagged, 20);  // what the floor keeps random
+  }
+  {
+    const std::string tag = s.map.tags[4].segment + "_" + std::to_string(s.map.tags[4].id) + "_";
+    const DiagScene s2 = MakeDiagScene(32);  // 2 s, σ 0.1 px
+    const ReconstructionResult rr = WithSlowDetectorError(s2, 0.5, tag, -1, 7);
+    const Diagnosis d = Diagnose(s2.claimed, rr.landmarks, rr.observations, s2.map.tag_size_m);
+    int flagged = 0, others = 0;
+    for (const LandmarkDiagnosis& l : d.landmarks) {
+      if (l.name.rfind(tag, 0) == 0) {
+        flagged += l.systematic && l.lag1_autocorr > 0.1;
+      } else {
+        others += l.systematic;
+      }
+    }
+    EXPECT_GE(flagged, 3) << tag;  // of the 5 landmarks
+    EXPECT_EQ(others, 0);
+    EXPECT_TRUE(d.systematic);
+  }
+}
+
 TEST(Diagnose, OutlierCameraIsOutliers) {
   DiagScene s = MakeDiagScene(21);
   // Displace 5 % of camera 0's corner observations by 8 px and re-triangulate.

@@ -27,7 +27,8 @@
 //  * residual field over a grid of image cells after the joint corrections: significant
 //    spatial structure above a floor is `distortion`.
 //  * per landmark: lag-1 autocorrelation of the residual series (seed eq. 23; systematic when
-//    above the 10 % tolerance and significant), chi-square of the residuals normalized by the
+//    above the 10 % tolerance, significant, and its correlated part above landmark_floor_px),
+//    chi-square of the residuals normalized by the
 //    detector noise, robust outlier counts; the noise level σ per coordinate in metres (pixel
 //    noise propagated through the triangulation geometry, Cramér–Rao).
 //  * rigid distances: tag sides (= tag size) and diagonals (= √2·tag size) from the landmark
@@ -62,13 +63,20 @@ struct DiagnoseOptions {
   // after the joint corrections.
   double noise_px = 0.0;
   // Practical-size floors: smaller effects stay random however significant.
-  double bias_floor_px = 0.25;           // |equivalent image shift| of a camera
-  double pose_floor_px = 0.25;           // RMS image displacement of a roll correction
-  double time_offset_floor_ms = 2.0;     // |time offset| of a camera
-  double distortion_floor_px = 0.25;     // largest |mean residual| of a grid cell
-  double scale_floor = 0.003;            // |relative bias| of known distances (0.3 %)
-  double position_scale_floor = 0.003;   // relative distance change across the volume (±1 sd)
-  double autocorr_tolerance = 0.1;       // lag-1 autocorrelation tolerance (seed eq. 23)
+  double bias_floor_px = 0.25;          // |equivalent image shift| of a camera
+  double pose_floor_px = 0.25;          // RMS image displacement of a roll correction
+  double time_offset_floor_ms = 2.0;    // |time offset| of a camera
+  double distortion_floor_px = 0.25;    // largest |mean residual| of a grid cell
+  double scale_floor = 0.003;           // |relative bias| of known distances (0.3 %)
+  double position_scale_floor = 0.003;  // relative distance change across the volume (±1 sd)
+  double autocorr_tolerance = 0.1;      // lag-1 autocorrelation tolerance (seed eq. 23)
+  // A landmark's residuals that are not white are systematic only when their correlated part
+  // is of practical size as well (px; its RMS √ρ₁ · RMS for a slow component under white noise,
+  // as the image error it shows: over √((2n − 3) / 2n) for points seen by n cameras):
+  // a precise detector's errors on a slowly moving tag keep their pixel phase from frame to
+  // frame, a few hundredths of a pixel that a long trial makes significant but that move the
+  // landmark by well under a tenth of a millimetre.
+  double landmark_floor_px = 0.1;
   double outlier_sigma = 5.0;            // residual beyond this many σ is an outlier
   double outlier_fraction_floor = 0.01;  // fraction of outliers that counts as systematic
   // An outlier is also off by more than this (px; held-out residual less the camera's fitted
