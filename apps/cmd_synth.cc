@@ -1,5 +1,5 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
-//   [--motion walk|impact] [--noise DN] [--blur PX] [--format ffv1|mp4|png] [--fault SPEC ...]
+//   [--motion walk|impact] [--noise DN] [--blur PX] [--format raw|ffv1|mp4|png] [--fault SPEC ...]
 //   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
@@ -31,7 +31,7 @@ struct SynthCli {
   std::string motion = "walk";
   double noise = 2.0;
   double blur = 0.8;
-  std::string format = "ffv1";
+  std::string format = "raw";
   std::vector<std::string> faults;
   std::uint64_t seed = 1;
   std::string board = "aprilgrid";
@@ -169,8 +169,10 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--noise", opts->noise, "Photometric noise sigma (DN)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--blur", opts->blur, "Defocus blur sigma (px)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--format", opts->format, "ffv1 (lossless .mkv), mp4 or png")
-      ->check(CLI::IsMember({"ffv1", "mp4", "png"}));
+  cmd->add_option("--format", opts->format,
+                  "raw (uncompressed grey .mkv, fastest to read), ffv1 (lossless, ≈ 2.3× smaller), "
+                  "mp4 or png")
+      ->check(CLI::IsMember({"raw", "ffv1", "mp4", "png"}));
   cmd->add_option("--fault", opts->faults,
                   "Inject a fault, e.g. camera=2,rotate_deg=0.3 (repeatable; see README)");
   cmd->add_option("--seed", opts->seed, "Random seed (same seed, same session)");

@@ -123,6 +123,8 @@ void FrameReader::SeekTo(int index) {
 
 const char* ToString(FootageFormat f) {
   switch (f) {
+    case FootageFormat::kRaw:
+      return "raw";
     case FootageFormat::kFfv1:
       return "ffv1";
     case FootageFormat::kMp4:
@@ -134,14 +136,16 @@ const char* ToString(FootageFormat f) {
 }
 
 FootageFormat ParseFootageFormat(const std::string& name) {
+  if (name == "raw") return FootageFormat::kRaw;
   if (name == "ffv1") return FootageFormat::kFfv1;
   if (name == "mp4" || name == "h264" || name == "mp4v") return FootageFormat::kMp4;
   if (name == "png") return FootageFormat::kPng;
-  throw Error::Usage("unknown footage format '" + name + "' (ffv1, mp4 or png)");
+  throw Error::Usage("unknown footage format '" + name + "' (raw, ffv1, mp4 or png)");
 }
 
 std::string FootagePath(const std::string& stem, FootageFormat format) {
   switch (format) {
+    case FootageFormat::kRaw:
     case FootageFormat::kFfv1:
       return stem + ".mkv";
     case FootageFormat::kMp4:
@@ -177,9 +181,12 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
   }
   // Keep the extension so that FFmpeg picks the container.
   temp_ = (p.parent_path() / (p.stem().string() + ".partial" + p.extension().string())).string();
-  const bool ffv1 = format == FootageFormat::kFfv1;
   bool ok = false;
-  if (ffv1) {
+  if (format == FootageFormat::kRaw) {
+    // 'Y800' is FFmpeg's rawvideo tag for 8-bit grey; OpenCV keeps grey input grey for rawvideo.
+    ok = impl_->writer.open(temp_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('Y', '8', '0', '0'), fps,
+                            cv::Size(width, height), false);
+  } else if (format == FootageFormat::kFfv1) {
     ok = impl_->writer.open(temp_, cv::CAP_FFMPEG, cv::VideoWriter::fourcc('F', 'F', 'V', '1'), fps,
                             cv::Size(width, height), false);
   } else {

@@ -25,9 +25,9 @@ Camera Reoriented(const Camera& camera, const CameraDiagnosis& cd, bool rotation
     omega.y() += offset.x() / camera.fx();
     offset.setZero();
   }
-  Camera cam = internal::RotatedCamera(camera, omega);
-  cam.set_intrinsics(cam.fx(), cam.fy(), cam.cx() + offset.x(), cam.cy() + offset.y(), cam.skew());
-  return cam;
+  Eigen::Matrix<double, 6, 1> correction;
+  correction << omega, offset, 0.0;
+  return internal::CorrectedCamera(camera, correction);
 }
 
 }  // namespace

@@ -52,8 +52,8 @@ TEST_P(FootageRoundTrip, WriteThenRead) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Formats, FootageRoundTrip,
-                         ::testing::Values(FootageFormat::kFfv1, FootageFormat::kMp4,
-                                           FootageFormat::kPng));
+                         ::testing::Values(FootageFormat::kRaw, FootageFormat::kFfv1,
+                                           FootageFormat::kMp4, FootageFormat::kPng));
 
 TEST(Footage, AbandonedWriterLeavesNothing) {
   kt::testing::TempDir dir;
