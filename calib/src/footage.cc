@@ -49,7 +49,44 @@ struct FrameReader::Impl {
   cv::VideoCapture capture;
   std::vector<std::string> images;  // empty for videos
   cv::Mat scratch;
+  // Uncompressed 8-bit grey video ('Y800', e.g. kRaw): the demuxed packets are the frames, read
+  // without decoding (OpenCV's raw mode), which skips a grey → BGR → grey round trip (≈ 2 ms per
+  // 720p frame). Set only after the first packet was verified equal to the decoded first frame.
+  bool raw_grey = false;
+
+  bool Open(const std::string& path) {
+    if (!capture.open(path, cv::CAP_FFMPEG) || !capture.isOpened()) return false;
+    if (raw_grey) capture.set(cv::CAP_PROP_FORMAT, -1);
+    return true;
+  }
 };
+
+namespace {
+
+bool IsGreyFourcc(int fourcc) {
+  return fourcc == cv::VideoWriter::fourcc('Y', '8', '0', '0') ||
+         fourcc == cv::VideoWriter::fourcc('G', 'R', 'E', 'Y') ||
+         fourcc == cv::VideoWriter::fourcc('Y', '8', ' ', ' ');
+}
+
+// Whether `path`'s packets are its grey frames, row after row: the first packet, read in raw
+// mode, has width × height bytes equal to the first decoded frame.
+bool PacketsAreGreyFrames(const std::string& path, int width, int height) {
+  cv::VideoCapture decoded(path, cv::CAP_FFMPEG), raw(path, cv::CAP_FFMPEG);
+  if (!decoded.isOpened() || !raw.isOpened() || !raw.set(cv::CAP_PROP_FORMAT, -1)) return false;
+  cv::Mat frame, packet;
+  if (!decoded.read(frame) || !raw.read(packet) || frame.empty()) return false;
+  const std::size_t n = static_cast<std::size_t>(width) * height;
+  if (frame.cols != width || frame.rows != height || !packet.isContinuous() ||
+      packet.total() * packet.elemSize() != n) {
+    return false;
+  }
+  Frame grey;
+  ToGray(frame, &grey);
+  return std::equal(grey.pixels.begin(), grey.pixels.end(), packet.ptr<std::uint8_t>());
+}
+
+}  // namespace
 
 FrameReader::FrameReader(const std::string& path) : impl_(std::make_unique<Impl>()), path_(path) {
   std::error_code ec;
@@ -67,7 +104,7 @@ FrameReader::FrameReader(const std::string& path) : impl_(std::make_unique<Impl>
     return;
   }
   if (!fs::exists(path, ec)) throw Error::Io(path, "no such file or folder");
-  if (!impl_->capture.open(path, cv::CAP_FFMPEG) || !impl_->capture.isOpened()) {
+  if (!impl_->Open(path)) {
     throw Error::BadInput(path, "cannot open the video (not a format FFmpeg reads?)");
   }
   width_ = static_cast<int>(impl_->capture.get(cv::CAP_PROP_FRAME_WIDTH));
@@ -75,11 +112,18 @@ FrameReader::FrameReader(const std::string& path) : impl_(std::make_unique<Impl>
   frame_count_ = static_cast<int>(impl_->capture.get(cv::CAP_PROP_FRAME_COUNT));
   fps_ = impl_->capture.get(cv::CAP_PROP_FPS);
   if (width_ <= 0 || height_ <= 0) throw Error::BadInput(path, "the video has no frame size");
+  if (IsGreyFourcc(static_cast<int>(impl_->capture.get(cv::CAP_PROP_FOURCC))) &&
+      PacketsAreGreyFrames(path, width_, height_)) {
+    impl_->raw_grey = true;
+    impl_->capture.set(cv::CAP_PROP_FORMAT, -1);
+  }
 }
 
 FrameReader::~FrameReader() = default;
 FrameReader::FrameReader(FrameReader&&) noexcept = default;
 FrameReader& FrameReader::operator=(FrameReader&&) noexcept = default;
+
+bool FrameReader::reads_packets() const { return impl_->raw_grey; }
 
 bool FrameReader::Next(Frame* frame) {
   if (!impl_->images.empty()) {
@@ -98,6 +142,21 @@ bool FrameReader::Next(Frame* frame) {
     return true;
   }
   if (!impl_->capture.read(impl_->scratch) || impl_->scratch.empty()) return false;
+  if (impl_->raw_grey) {
+    const std::size_t n = static_cast<std::size_t>(width_) * height_;
+    if (!impl_->scratch.isContinuous() || impl_->scratch.total() * impl_->scratch.elemSize() != n) {
+      throw Error::BadInput(path_, "frame " + std::to_string(position_) + ": " +
+                                       std::to_string(impl_->scratch.total()) +
+                                       " bytes of grey video for a " + std::to_string(width_) +
+                                       "×" + std::to_string(height_) + " frame");
+    }
+    frame->width = width_;
+    frame->height = height_;
+    frame->pixels.assign(impl_->scratch.ptr<std::uint8_t>(),
+                         impl_->scratch.ptr<std::uint8_t>() + n);
+    ++position_;
+    return true;
+  }
   if (impl_->scratch.cols != width_ || impl_->scratch.rows != height_) {
     throw Error::BadInput(path_, "frame " + std::to_string(position_) + " changes the frame size");
   }
@@ -114,8 +173,7 @@ void FrameReader::SeekTo(int index) {
   }
   if (index < position_) {
     impl_->capture.release();
-    if (!impl_->capture.open(path_, cv::CAP_FFMPEG))
-      throw Error::Io(path_, "cannot reopen the video");
+    if (!impl_->Open(path_)) throw Error::Io(path_, "cannot reopen the video");
     position_ = 0;
   }
   while (position_ < index && impl_->capture.grab()) ++position_;

@@ -32,6 +32,7 @@ TEST_P(FootageRoundTrip, WriteThenRead) {
   }
   ASSERT_TRUE(std::filesystem::exists(path));
   FrameReader r(path);
+  EXPECT_EQ(r.reads_packets(), GetParam() == FootageFormat::kRaw);
   EXPECT_EQ(r.width(), 64);
   EXPECT_EQ(r.height(), 48);
   Frame f;
