@@ -194,10 +194,12 @@ int RunDemo(const DemoCli& c) {
   o.scene.walk.start_x_m = 0.0;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
-  // The compact lab: the volume loop alone links and calibrates the cameras (measured, 4 × 720p:
-  // 1.32 mm / 0.018°; with the turns round each camera's image, 3 cameras at 640×480 link too
-  // sparsely).
-  o.calibration_camera_turns = false;
+  // The board runs round each camera's image after the volume loop (sensor coverage ≈ 85 %;
+  // the loop alone covers 49–62 % of the sensor cells, below the calibration's 50 % check for
+  // some cameras). The turns take half of the waving time, so the footage is twice the default
+  // length: the loop keeps the density of shared views that links 3 cameras at 640×480.
+  o.calibration_camera_turns = true;
+  o.calibration_seconds = 24.0;
   skeleton::BuiltinModelOptions mo;
   mo.tag_size_m = 0.08;
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
