@@ -202,6 +202,23 @@ TEST(SmoothingSpline, InterpolatesAsPGoesToZero) {
   }
 }
 
+// The spline and its first derivatives up to min(2, 2m − 2) equal the dense reference at the
+// knots and at two points inside every interval.
+void ExpectMatchesDense(const SmoothingSpline& s, const DenseSpline& ref, const Eigen::VectorXd& t,
+                        const Eigen::VectorXd& y, int m, const std::string& what) {
+  const double scale = y.cwiseAbs().maxCoeff();
+  for (int i = 0; i + 1 < t.size(); ++i) {
+    for (double frac : {0.0, 0.37, 0.81}) {
+      const double tt = t[i] + frac * (t[i + 1] - t[i]);
+      for (int d = 0; d <= std::min(2, 2 * m - 2); ++d) {
+        EXPECT_NEAR(s.Evaluate(tt, 0, d), ref.Value(tt, d),
+                    1e-8 * scale * std::pow(10.0, d) * (1 + 1e-8 * std::abs(ref.Value(tt, d))))
+            << "m=" << m << " " << what << " d=" << d << " t=" << tt;
+      }
+    }
+  }
+}
+
 // Dense, independent natural-spline solution with weights and uneven knots.
 TEST(SmoothingSpline, MatchesDenseTruncatedPowerSolution) {
   const int n = 12;
@@ -217,17 +234,7 @@ TEST(SmoothingSpline, MatchesDenseTruncatedPowerSolution) {
       const double p = pn * std::pow(0.1, 2 * m - 1);
       const DenseSpline ref(t, y, w, p, m);
       const SmoothingSpline s = SmoothingSpline::Fit(t, y, w, Opt(m, SplineMode::kGivenP, p));
-      const double scale = y.cwiseAbs().maxCoeff();
-      for (int i = 0; i + 1 < n; ++i) {
-        for (double frac : {0.0, 0.37, 0.81}) {
-          const double tt = t[i] + frac * (t[i + 1] - t[i]);
-          for (int d = 0; d <= std::min(2, 2 * m - 2); ++d) {
-            EXPECT_NEAR(s.Evaluate(tt, 0, d), ref.Value(tt, d),
-                        1e-8 * scale * std::pow(10.0, d) * (1 + 1e-8 * std::abs(ref.Value(tt, d))))
-                << "m=" << m << " p=" << p << " d=" << d << " t=" << tt;
-          }
-        }
-      }
+      ExpectMatchesDense(s, ref, t, y, m, "p=" + std::to_string(p));
       // Band-of-inverse trace versus the trace of the dense hat matrix.
       EXPECT_NEAR(s.report().dof_residual, n - ref.TraceHat(), 1e-9 * n) << "m=" << m;
       // Residual statistics against the dense fit (weights normalised to mean 1).
@@ -258,15 +265,11 @@ TEST(SmoothingSpline, EquidistantFastPathMatchesDenseSolution) {
       const DenseSpline ref(t, y, wv, p, m);
       const SmoothingSpline s = SmoothingSpline::Fit(t, y, wv, Opt(m, SplineMode::kGivenP, p));
       const SmoothingSpline sj = SmoothingSpline::Fit(tj, y, wv, Opt(m, SplineMode::kGivenP, p));
+      ExpectMatchesDense(s, ref, t, y, m, weighted ? "weighted" : "unit weights");
       const double scale = y.cwiseAbs().maxCoeff();
       for (int i = 0; i + 1 < n; ++i) {
         for (double frac : {0.0, 0.37, 0.81}) {
           const double tt = t[i] + frac * (t[i + 1] - t[i]);
-          for (int d = 0; d <= std::min(2, 2 * m - 2); ++d) {
-            EXPECT_NEAR(s.Evaluate(tt, 0, d), ref.Value(tt, d),
-                        1e-8 * scale * std::pow(10.0, d) * (1 + 1e-8 * std::abs(ref.Value(tt, d))))
-                << "m=" << m << " weighted=" << weighted << " d=" << d << " t=" << tt;
-          }
           EXPECT_NEAR(s.Evaluate(tt), sj.Evaluate(tt), 1e-7 * scale) << "m=" << m;
         }
       }
