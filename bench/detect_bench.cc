@@ -78,7 +78,8 @@ void BM_DetectVideo720p(benchmark::State& state) {
   kt::reconstruct::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
   if (state.range(1) > 0) o.region_search_interval = static_cast<int>(state.range(1));
-  if (state.range(1) < 0) o.fit_predicted = false;  // libapriltag on every track's region
+  if (state.range(1) < 0) o.fit_predicted = true;  // pattern fit at the prediction first
+  if (state.range(2) > 0) o.roi_padding_fraction = 0.01 * static_cast<double>(state.range(2));
   kt::reconstruct::TagTracker::Stats stats;
   kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
   for (auto _ : state) {
@@ -159,15 +160,17 @@ void BM_TagTemplateRefine(benchmark::State& state) {
   state.counters["refined"] = static_cast<double>(refined) / std::max(1L, tags);
 }
 
-// Arguments: redetect_interval (0 = the default, 10); region_search_interval (0 = the default,
-// 1; −1 = fit_predicted off, i.e. libapriltag on every track's region as before).
+// Arguments: redetect_interval (0 = the default, 60); region_search_interval (0 = the default,
+// 1; −1 = fit_predicted on: the pattern fit at the prediction first); roi_padding_fraction in
+// percent (0 = the default, 3.0). {10, -1, 35} is the previous default.
 BENCHMARK(BM_DetectVideo720p)
-    ->ArgNames({"redetect_interval", "region_search_interval"})
-    ->Args({0, 0})
-    ->Args({0, 2})
-    ->Args({0, 3})
-    ->Args({0, -1})
-    ->Args({20, 0})
+    ->ArgNames({"redetect_interval", "region_search_interval", "roi_padding_pct"})
+    ->Args({0, 0, 0})
+    ->Args({30, 0, 0})
+    ->Args({0, 2, 0})
+    ->Args({0, -1, 0})
+    ->Args({0, 0, 200})
+    ->Args({10, -1, 35})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pDecimate1WhiteBlack40)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pLibapriltag)

@@ -636,4 +636,19 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   return true;
 }
 
+TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray, int width,
+                                                       int height, int stride, int id,
+                                                       std::array<Eigen::Vector2d, 4>* corners,
+                                                       TemplateRefineStats* stats) const {
+  TemplateRefineStats st;
+  if (Refine(gray, width, height, stride, id, corners, &st)) {
+    if (stats != nullptr) *stats = st;
+    return TemplateFitOutcome::kFitted;
+  }
+  if (stats != nullptr) *stats = st;
+  // Refine counts the usable pixels only once the tag is known, large enough and wholly inside
+  // the image; every later failure is a fit that ran and was rejected.
+  return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;
+}
+
 }  // namespace kt::calib

@@ -231,18 +231,16 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
             std::vector<calib::TagDetection> tags =
                 detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
             if (refiner) {
-              // A tag whose whole-pattern fit ran but was rejected (no convergence, corners
-              // moved too far, or a poor fit: typically a tag partly hidden by another) is not
-              // a reliable observation and is dropped; tags too small or at the image border
-              // for the fit keep their edge-refined corners.
+              // The whole-pattern fit; a tag whose fit ran but was rejected is dropped (see
+              // calib::TemplateFitOutcome), as in TagTracker.
               std::vector<calib::TagDetection> kept;
               kept.reserve(tags.size());
               for (calib::TagDetection& t : tags) {
-                calib::TemplateRefineStats st;
-                st.pixels = 0;
-                const bool ok = refiner->Refine(frame.pixels.data(), frame.width, frame.height,
-                                                frame.width, t.id, &t.corners, &st);
-                if (ok || st.pixels == 0) kept.push_back(std::move(t));
+                if (refiner->RefineDetection(frame.pixels.data(), frame.width, frame.height,
+                                             frame.width, t.id,
+                                             &t.corners) != calib::TemplateFitOutcome::kRejected) {
+                  kept.push_back(std::move(t));
+                }
               }
               tags = std::move(kept);
             }

@@ -293,13 +293,10 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     std::size_t n = 0;
     for (std::size_t j = 0; j < found.size(); ++j) {
       calib::TagDetection& d = found[j];
-      if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end()) {
-        calib::TemplateRefineStats st;
-        st.pixels = 0;
-        if (!template_->Refine(gray, width, height, stride, d.id, &d.corners, &st) &&
-            st.pixels > 0) {
-          continue;
-        }
+      if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
+          template_->RefineDetection(gray, width, height, stride, d.id, &d.corners) ==
+              calib::TemplateFitOutcome::kRejected) {
+        continue;
       }
       if (n != j) found[n] = std::move(d);
       ++n;

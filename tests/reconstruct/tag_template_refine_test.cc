@@ -168,6 +168,54 @@ TEST(TagTemplateRefiner, BadInputsKeepTheCorners) {
   EXPECT_THROW(TagTemplateRefiner("tag36h11", bad), kt::Error);
 }
 
+// RefineDetection, the rule ReconstructSession and TagTracker share: a clean tag is fitted, a tag
+// the fit cannot run on (cut by the border, too small, unknown id) keeps its corners, a tag the
+// fit runs on but rejects (a third of it hidden by a bright block, the wrong id) is to be dropped.
+TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
+  const TagTemplateRefiner refiner("tag36h11");
+  const SingleTag good = RenderSingleTag(5, 0.04, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
+  const auto at = [&](const SingleTag& t, int id, std::array<Eigen::Vector2d, 4>* c) {
+    return refiner.RefineDetection(t.image.pixels.data(), t.image.width, t.image.height,
+                                   t.image.width, id, c);
+  };
+  std::array<Eigen::Vector2d, 4> start = good.truth;
+  for (auto& p : start) p += Eigen::Vector2d(0.3, -0.2);
+  std::array<Eigen::Vector2d, 4> c = start;
+  ASSERT_EQ(at(good, 5, &c), TemplateFitOutcome::kFitted);
+  for (int k = 0; k < 4; ++k) EXPECT_LT((c[k] - good.truth[k]).norm(), 0.05);
+  c = start;
+  EXPECT_EQ(at(good, 6, &c), TemplateFitOutcome::kRejected);
+  EXPECT_EQ(c, start);
+  c = start;
+  EXPECT_EQ(at(good, 9999, &c), TemplateFitOutcome::kKept);
+  EXPECT_EQ(c, start);
+  const SingleTag edge = RenderSingleTag(5, 0.04, Rot(10, 0, 0), -0.53, 0.0, 0.8, 2.0, 1);
+  c = edge.truth;
+  EXPECT_EQ(at(edge, 5, &c), TemplateFitOutcome::kKept);
+  EXPECT_EQ(c, edge.truth);
+  const SingleTag tiny = RenderSingleTag(5, 0.008, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
+  c = tiny.truth;
+  EXPECT_EQ(at(tiny, 5, &c), TemplateFitOutcome::kKept);
+  // The left third of the tag hidden behind a uniform bright block.
+  SingleTag hidden = good;
+  double x0 = 1e9, x1 = -1e9, y0 = 1e9, y1 = -1e9;
+  for (const auto& p : good.truth) {
+    x0 = std::min(x0, p.x());
+    x1 = std::max(x1, p.x());
+    y0 = std::min(y0, p.y());
+    y1 = std::max(y1, p.y());
+  }
+  const int cut = static_cast<int>(x0 + (x1 - x0) / 3.0);
+  for (int y = static_cast<int>(y0) - 6; y <= static_cast<int>(y1) + 6; ++y) {
+    for (int x = static_cast<int>(x0) - 6; x <= cut; ++x) {
+      hidden.image.pixels[static_cast<std::size_t>(y) * hidden.image.width + x] = 210;
+    }
+  }
+  c = start;
+  EXPECT_EQ(at(hidden, 5, &c), TemplateFitOutcome::kRejected);
+  EXPECT_EQ(c, start);
+}
+
 // The rendered walking clip (camera 0, 0.5 s, 12–20 px tags): libapriltag decimation 1, then the
 // edge refinement, then the template fit from the edge-refined corners; both scored against the
 // exact projections on the same tags.

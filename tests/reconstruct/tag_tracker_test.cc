@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <set>
 
+#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/core/error.h"
 #include "rendered_clip.h"
 
@@ -150,11 +151,19 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
       "(%.3f, %.3f)/%.3f\n",
       s1.visible, s1.detected, s2.detected, st_score.detected, st.full_frame_passes, st.regions,
       s1.bias_x, s1.bias_y, s1.rms, st_score.bias_x, st_score.bias_y, st_score.rms);
-  std::printf("  tracker: %ld tags found by fitting at the predicted corners\n", st.fitted);
+  // fit_predicted (off by default) finds most tags between passes by the pattern fit at the
+  // prediction.
+  TagTrackerOptions fp;
+  fp.fit_predicted = true;
+  TagTracker::Stats st_fp;
+  const Detections tr_fp = RunTracker(clip, fp, &st_fp);
+  std::printf("  fit_predicted: %ld tags found by fitting at the predicted corners\n",
+              st_fp.fitted);
+  EXPECT_EQ(st.fitted, 0);
+  EXPECT_GT(st_fp.fitted, 100);
+  EXPECT_GE(Score(clip, tr_fp).detected, s2.detected);
   EXPECT_EQ(st_score.spurious, 0);
   EXPECT_EQ(st.frames, static_cast<long>(clip.frames.size()));
-  // Most tags between full-frame passes are found by the pattern fit at the prediction.
-  EXPECT_GT(st.fitted, 100);
   EXPECT_GE(st_score.detected, s2.detected);
   // Once found, a tag is not lost while decimation 1 still finds it: every tag of frame f − 1's
   // output that decimation 1 finds in frame f is in the tracker's output of frame f.
@@ -178,6 +187,94 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
   EXPECT_LT(st_score.rms, 0.1);
   EXPECT_LT(std::abs(st_score.bias_x), 0.02);
   EXPECT_LT(std::abs(st_score.bias_y), 0.02);
+}
+
+// Plain decimation 1 (edge-refined) with the rule the tracker and ReconstructSession share: a
+// detection whose pattern fit ran and was rejected is dropped.
+Detections RunPlainAccepted(const RenderedClip& clip) {
+  const calib::TagTemplateRefiner refiner("tag36h11");
+  Detections d = RunPlain(clip, 1.0);
+  for (std::size_t f = 0; f < d.size(); ++f) {
+    const auto& im = clip.frames[f];
+    std::vector<calib::TagDetection> kept;
+    for (calib::TagDetection t : d[f]) {
+      if (refiner.RefineDetection(im.pixels.data(), im.width, im.height, im.width, t.id,
+                                  &t.corners) != calib::TemplateFitOutcome::kRejected) {
+        kept.push_back(t);
+      }
+    }
+    d[f] = std::move(kept);
+  }
+  return d;
+}
+
+// Tags that come into view between full-frame passes (on this clip: the feet and a torso tag,
+// turning or coming from behind the other leg, 30–85 px from a tracked tag) are found in the
+// frame they appear: with the defaults (one full-frame pass per second, regions of 3 tag edges
+// round the tracked tags) the tracker finds every (frame, tag) that plain decimation 1 finds and
+// keeps. The previous defaults (a pass every 10 frames, regions of 0.35 tag edges) missed 8 of
+// them here (tags 10 and 18, frames 2–9 and 17–19).
+TEST(TagTracker, FindsEveryTagDecimate1FindsOnTheWalkingClip) {
+  const RenderedClip& clip = WalkClip();
+  const Detections d1 = RunPlainAccepted(clip);
+  TagTracker::Stats st;
+  const Detections tr = RunTracker(clip, {}, &st);
+  ASSERT_EQ(tr.size(), d1.size());
+  long in_d1 = 0, missed = 0;
+  for (std::size_t f = 0; f < tr.size(); ++f) {
+    const std::set<int> ids = Ids(tr[f]);
+    for (int id : Ids(d1[f])) {
+      ++in_d1;
+      if (!ids.count(id)) {
+        ++missed;
+        ADD_FAILURE() << "frame " << f << " tag " << id;
+      }
+    }
+  }
+  std::printf("  %ld (frame, tag) of decimation 1, %ld missed; %ld full-frame passes\n", in_d1,
+              missed, st.full_frame_passes);
+  EXPECT_GT(in_d1, 200);
+  EXPECT_EQ(st.full_frame_passes, 1);  // every tag after frame 0 found by the regions
+  TagTrackerOptions old;
+  old.redetect_interval = 10;
+  old.roi_padding_fraction = 0.35;
+  old.fit_predicted = true;
+  const Detections tr_old = RunTracker(clip, old);
+  long missed_old = 0;
+  for (std::size_t f = 0; f < tr_old.size(); ++f) {
+    const std::set<int> ids = Ids(tr_old[f]);
+    for (int id : Ids(d1[f])) missed_old += ids.count(id) ? 0 : 1;
+  }
+  EXPECT_GT(missed_old, 0);  // the clip does test the appearing tags
+}
+
+// The tracker's corners carry no camera-wide bias: on camera 1 of the walking scene (the camera
+// the decision stage once flagged on the demo trial) the mean signed corner error against the
+// exact projections is within 0.02 px on both axes, and matches full-frame detection with the
+// same refinement (decimation 1, edge refinement, pattern fit) to 0.005 px.
+TEST(TagTracker, NoMeanCornerErrorOnAnotherCamera) {
+  kt::testing::ClipOptions co;
+  co.camera = 1;
+  co.seconds = 0.5;
+  const RenderedClip clip = kt::testing::RenderClip(co);
+  const Detections tr = RunTracker(clip);
+  Detections full = RunPlainAccepted(clip);
+  const calib::TagTemplateRefiner refiner("tag36h11");
+  for (std::size_t f = 0; f < full.size(); ++f) {
+    const auto& im = clip.frames[f];
+    for (calib::TagDetection& t : full[f]) {
+      refiner.Refine(im.pixels.data(), im.width, im.height, im.width, t.id, &t.corners);
+    }
+  }
+  const ClipScore s = Score(clip, tr), sf = Score(clip, full);
+  EXPECT_GT(s.detected, 100);
+  EXPECT_GE(s.detected, sf.detected);
+  EXPECT_LE(s.spurious, sf.spurious);
+  EXPECT_LE(std::abs(s.bias_x), 0.02);
+  EXPECT_LE(std::abs(s.bias_y), 0.02);
+  EXPECT_NEAR(s.bias_x, sf.bias_x, 0.005);
+  EXPECT_NEAR(s.bias_y, sf.bias_y, 0.005);
+  EXPECT_LE(s.rms, 0.1);
 }
 
 // With a full-frame decimation-1 pass in every frame the tracker finds at least what

@@ -76,6 +76,16 @@ struct TagCellPattern {
   std::vector<std::uint8_t> white;
 };
 
+// What TagTemplateRefiner::RefineDetection did with a detection.
+enum class TemplateFitOutcome {
+  kFitted,    // the fit was accepted; the corners are the fitted ones
+  kKept,      // the fit could not run (unknown id, tag smaller than min_edge_px, pattern with
+              // its white ring not wholly inside the image): edge-refined corners kept as given
+  kRejected,  // the fit ran and was rejected (too few usable pixels, no convergence, corners
+              // moved too far, poor fit: typically a tag partly hidden by another): the
+              // detection is not a reliable observation and should be dropped
+};
+
 // Refines AprilTag corners by fitting the tag's pattern. Holds the code book of one family with a
 // normal (black-inside-white) border. Thread-compatible; Refine is const and may run in parallel.
 class TagTemplateRefiner {
@@ -102,6 +112,14 @@ class TagTemplateRefiner {
   // stride < width.
   bool Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
               std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr) const;
+
+  // The one rule for detections (used by ReconstructSession and TagTracker): runs Refine and
+  // tells whether the detection is to be used with fitted corners (kFitted), used with its
+  // given corners because the fit could not run (kKept), or dropped (kRejected). `corners` is
+  // overwritten only for kFitted. Errors as Refine.
+  TemplateFitOutcome RefineDetection(const std::uint8_t* gray, int width, int height, int stride,
+                                     int id, std::array<Eigen::Vector2d, 4>* corners,
+                                     TemplateRefineStats* stats = nullptr) const;
 
  private:
   std::string family_;

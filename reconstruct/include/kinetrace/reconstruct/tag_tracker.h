@@ -68,8 +68,11 @@ std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetecto
 
 struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
-  // passed since the last one (≥ 1; 1 = every frame).
-  int redetect_interval = 10;
+  // passed since the last one (≥ 1; 1 = every frame). Tags appearing near tracked ones are found
+  // by the regions (roi_padding_fraction); the full-frame passes are for tags far from any
+  // tracked tag (another body, a body entering the image). A decimation-1 pass on 720p costs
+  // ≈ 42 ms, i.e. 0.7 ms per frame at 60.
+  int redetect_interval = 60;
   // Also run a full-frame detection on the frame after a tracked tag was lost (not found in its
   // region of interest).
   bool redetect_on_loss = false;
@@ -80,9 +83,17 @@ struct TagTrackerOptions {
   // full-frame decimation 1): 1 → 94 %, 1.5 → 90 %, 2 → 75 % at K = 10.
   double full_frame_decimate = 1.0;
   // Region of interest around a predicted quad: its bounding box grown by
-  // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px.
+  // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px; regions
+  // that overlap are merged into their bounding box. The region is also the search for new
+  // tags: a tag that comes into view (from behind a leg, turning towards the camera) within
+  // ≈ roi_padding_fraction tag edges of a tracked one is found in the frame it appears, not at
+  // the next full-frame pass. The cost grows with the area this covers (≈ 27 ns per pixel at
+  // decimation 1): on the walking clip of bench/detect_bench.cc (12–20 px tags) 0.35 → 33 k px
+  // per frame, 97.1 % of the (frame, tag) plain decimation 1 finds; 2 → 83 k px, 98.4 %;
+  // 3 → 118 k px, 99.8 % (the one left: a detection whose pattern fit is rejected, which the
+  // tracker drops as ReconstructSession does — 100 % of those it keeps).
   double roi_padding_px = 6.0;
-  double roi_padding_fraction = 0.35;
+  double roi_padding_fraction = 3.0;
   // A region whose smallest predicted tag edge is at least this many pixels runs at decimation
   // 2, smaller ones at decimation 1.
   double roi_decimate2_min_edge_px = 60.0;
@@ -103,8 +114,12 @@ struct TagTrackerOptions {
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
   // check rejects a wrong or absent tag); libapriltag searches its region only when that fails.
-  // Saves most region detections (Stats::fitted counts the tags found this way).
-  bool fit_predicted = true;
+  // Saves most region detections (Stats::fitted counts the tags found this way). Off by default:
+  // the fit also accepts tags libapriltag no longer decodes (blurred, a corner hidden), whose
+  // corners are worse — on camera 1 of the walking clip 6 such detections in 0.5 s, corner
+  // errors 0.1–0.4 px, one with a hidden corner — and with the regions every tracked tag's
+  // neighbourhood is searched by libapriltag each frame anyway.
+  bool fit_predicted = false;
   // A tag found by that fit still has its region searched by libapriltag every this many frames
   // (≥ 1; staggered by tag id), which finds new tags near the known ones before the next
   // full-frame pass.
