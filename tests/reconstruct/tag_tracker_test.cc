@@ -210,7 +210,7 @@ Detections RunPlainAccepted(const RenderedClip& clip) {
 
 // Tags that come into view between full-frame passes (on this clip: the feet and a torso tag,
 // turning or coming from behind the other leg, 30–85 px from a tracked tag) are found in the
-// frame they appear: with the defaults (one full-frame pass per second, regions of 3 tag edges
+// frame they appear: with the defaults (a full-frame pass every 30 frames, regions of 3 tag edges
 // round the tracked tags) the tracker finds every (frame, tag) that plain decimation 1 finds and
 // keeps. The previous defaults (a pass every 10 frames, regions of 0.35 tag edges) missed 8 of
 // them here (tags 10 and 18, frames 2–9 and 17–19).

@@ -8,12 +8,15 @@
 //
 // Measured (bench/detect_bench.cc BM_DetectVideo720p*: 60 rendered 720p frames of camera 0 of
 // the synthetic walking scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core
-// machine, all in one run, two repetitions), pattern fit included: 4.52–4.61 ms per frame with
-// the defaults, finding 97.3 % of the (frame, tag) that plain decimation 1 finds (the rest are
-// tags that appear between full-frame passes), corner bias 0.004 px, RMS 0.076 px vs the exact
-// projections; plain libapriltag at decimation 1 (edge refinement only) 40.5–41.5 ms, bias 0.031,
-// RMS 0.314 px. region_search_interval 2: 3.84 ms, 94.7 %; fit_predicted off (libapriltag on
-// every region, the previous behaviour): 4.32–4.43 ms, 96.9 %.
+// machine, all in one run, two repetitions), pattern fit included: the defaults find 99.8 % of
+// the (frame, tag) plain decimation 1 finds (the one left is a detection whose pattern fit is
+// rejected, which the tracker drops as ReconstructSession does), corner bias 0.003 px, RMS
+// 0.042 px vs the exact projections, 6.5–7.1 ms per frame (2 full-frame passes, 117 k region
+// pixels per frame); in the same run the previous defaults (redetect_interval 10,
+// roi_padding_fraction 0.35, fit_predicted on) 5.86 ms, 97.1 %, RMS 0.044 px, and plain
+// libapriltag at decimation 1 (edge refinement only) 52–54 ms, bias 0.031, RMS 0.314 px (the
+// machine was ≈ 25 % slower than in runs where decimation 1 took 42 ms and the previous
+// defaults 4.5 ms). roi_padding_fraction 2: 5.4 ms, 96.7 %.
 //
 // Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
 //
@@ -70,9 +73,11 @@ struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
   // passed since the last one (≥ 1; 1 = every frame). Tags appearing near tracked ones are found
   // by the regions (roi_padding_fraction); the full-frame passes are for tags far from any
-  // tracked tag (another body, a body entering the image). A decimation-1 pass on 720p costs
-  // ≈ 42 ms, i.e. 0.7 ms per frame at 60.
-  int redetect_interval = 60;
+  // tracked tag (another body, a body entering the image, or, on the demo trial's cam_3, a foot
+  // and a shank tag 270–290 px from the three tracked tags, which waited up to 60 frames at
+  // redetect_interval 60). A decimation-1 pass on 720p costs ≈ 42 ms, i.e. 1.4 ms per frame at
+  // 30.
+  int redetect_interval = 30;
   // Also run a full-frame detection on the frame after a tracked tag was lost (not found in its
   // region of interest).
   bool redetect_on_loss = false;
