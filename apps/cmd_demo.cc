@@ -48,7 +48,7 @@ struct DemoCli {
   std::uint64_t seed = 1;
   std::vector<std::string> faults;
   int threads = 0;
-  bool track_tags = false;
+  bool full_frame = false;
   bool quiet = false;
 };
 
@@ -210,10 +210,10 @@ int RunDemo(const DemoCli& c) {
     synthetic::WriteSyntheticSession(model, o, session_dir);
     progress.Finish();
   }
-  if (c.track_tags) {
+  if (c.full_frame) {
     const std::string path = (fs::path(session_dir) / "session.toml").string();
     Session s = ReadSessionToml(path);
-    s.reconstruct_track_tags = true;
+    s.reconstruct_track_tags = false;
     WriteSessionToml(s, path);
   }
   const double synth_seconds = SecondsSince(t_synth);
@@ -331,8 +331,9 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_flag("--track-tags", o->track_tags,
-                "detect with the tag tracker ([reconstruct] track_tags; faster, fewer tags)");
+  cmd->add_flag("--full-frame", o->full_frame,
+                "detect tags on the full frame of every frame ([reconstruct] track_tags = false; "
+                "about 8x slower than the default tracker)");
   cmd->add_flag("-q,--quiet", o->quiet, "print only the result table");
   cmd->callback([o, runner] { *runner = [o] { return RunDemo(*o); }; });
 }

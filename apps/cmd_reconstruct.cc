@@ -36,6 +36,7 @@ struct ReconstructCli {
   std::string unit = "mm";
   double max_reprojection_px = -1.0;
   bool track_tags = false;
+  bool full_frame = false;
   int threads = 0;
   bool quiet = false;
 };
@@ -118,7 +119,7 @@ int RunReconstruct(const ReconstructCli& c) {
 
   reconstruct::ReconstructOptions options;
   options.threads = c.threads;
-  options.track_tags = c.track_tags || session.reconstruct_track_tags;
+  options.track_tags = !c.full_frame && (c.track_tags || session.reconstruct_track_tags);
   if (c.max_reprojection_px > 0.0) {
     options.triangulation.outlier_threshold_px = c.max_reprojection_px;
   }
@@ -196,8 +197,10 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
                   "drop a camera's observation above this reprojection error (px)")
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--track-tags", o->track_tags,
-                "track tags from frame to frame (about 9x faster, about 97 % of the detections; "
-                "also [reconstruct] track_tags in the session)");
+                "track tags from frame to frame (the default, unless the session's [reconstruct] "
+                "track_tags = false; about 8x faster, 98-100 % of the full-frame detections)");
+  cmd->add_flag("--full-frame", o->full_frame,
+                "detect the tags on the full frame of every frame instead of tracking them");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("-q,--quiet", o->quiet, "print nothing on success");

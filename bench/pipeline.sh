@@ -2,14 +2,15 @@
 # bench/pipeline: the demo trial at 4 × 1280×720, 60 fps (default 10 s) through the whole
 # pipeline; prints the time per stage, the real-time factor (footage seconds / processing
 # seconds, synthesis excluded, detection included) and the peak resident memory.
-#   bench/pipeline.sh [BUILD_DIR] [SECONDS] [THREADS] [track]
-# (a 4th argument `track` detects with the tag tracker: `kinetrace demo --track-tags`).
+#   bench/pipeline.sh [BUILD_DIR] [SECONDS] [THREADS] [full]
+# (a 4th argument `full` detects on the full frame of every frame: `kinetrace demo --full-frame`;
+# the default tracks tags from frame to frame).
 set -euo pipefail
 build=${1:-build}
 seconds=${2:-10}
 threads=${3:-0}
 track=()
-[[ "${4:-}" == track ]] && track=(--track-tags)
+[[ "${4:-}" == full ]] && track=(--full-frame)
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 kinetrace="$build/apps/kinetrace"

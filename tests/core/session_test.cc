@@ -75,8 +75,13 @@ TEST(Session, ParsesTheDocumentedExample) {
   EXPECT_TRUE(s.diagnose_fix);
   EXPECT_FALSE(s.continue_on_systematic);
   EXPECT_TRUE(s.reconstruct_track_tags);
-  EXPECT_FALSE(ParseSessionToml("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n", "s.toml")
-                   .reconstruct_track_tags);
+  EXPECT_TRUE(ParseSessionToml("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n", "s.toml")
+                  .reconstruct_track_tags);  // the default
+  EXPECT_FALSE(
+      ParseSessionToml(
+          "[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[reconstruct]\ntrack_tags = false\n",
+          "s.toml")
+          .reconstruct_track_tags);
 }
 
 TEST(Session, RoundTripThroughAFile) {

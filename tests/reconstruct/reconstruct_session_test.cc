@@ -81,6 +81,7 @@ TEST(ReconstructSession, TrackedDetectionIsThreadIndependent) {
   const Session session = ReadSessionToml(dir.file("session.toml"));
   const Rig rig = ReadCalibrationToml(dir.file("calibration_true.toml"));
   ReconstructOptions plain;
+  plain.track_tags = false;  // full-frame detection of every frame
   plain.threads = 2;
   const ReconstructionResult p = ReconstructSession(session, rig, plain);
   ReconstructOptions tracked = plain;

@@ -40,8 +40,9 @@
 //   max_gap_s = 0.1
 //
 //   [reconstruct]                       # optional
-//   track_tags = false                  # track tags between frames (≈ 9× faster detection;
-//                                       # ≈ 97 % of the full-frame detections)
+//   track_tags = true                   # track tags between frames (≈ 8× faster detection,
+//                                       # 98–100 % of the full-frame detections); false:
+//                                       # full-frame detection of every frame
 //
 //   [diagnose]
 //   fix = false                         # apply safe corrections and re-triangulate
@@ -97,7 +98,7 @@ struct Session {
   bool smoothing_joint = true;
   double smoothing_max_gap_s = 0.1;
 
-  bool reconstruct_track_tags = false;
+  bool reconstruct_track_tags = true;
   bool diagnose_fix = false;
   bool continue_on_systematic = false;
 

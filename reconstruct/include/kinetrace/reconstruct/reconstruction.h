@@ -82,15 +82,16 @@ struct ReconstructOptions {
   // Plain full-frame detection of every frame (when track_tags is off).
   calib::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
-  // instead of a full-frame detection of every frame. Off by default: on the synthetic walking
-  // footage (textured backdrop, tags of 12–20 px), pattern fit included, it takes ≈ 4.6 ms CPU per
-  // 720p frame (plain decimation 1: ≈ 41 ms) at bias 0.004 px, RMS 0.076 px, but finds only
-  // 97.3 % of decimation 1's tags (new tags wait for the next full-frame pass; see tag_tracker.h).
+  // instead of a full-frame detection of every frame. On by default: on the synthetic walking
+  // footage (textured backdrop, tags of 12–20 px), pattern fit included, it takes ≈ 5.5 ms CPU per
+  // 720p frame (plain decimation 1: ≈ 41 ms) at bias 0.003 px, RMS 0.042 px, and finds 99.8 % of
+  // decimation 1's tags (98.4 % on the demo trial, where a tag far from every tracked one waits
+  // for the next full-frame pass, ≤ 30 frames; see tag_tracker.h).
   // With the edge refinement alone neither meets the reconstruction issue's corner target on
   // tags this small (RMS ≈ 0.28 px vs truth); with the whole-pattern fit (template_refine below,
   // tracking.template_refine; both on by default) both reach RMS ≈ 0.044–0.08 px. Results do
   // not depend on `threads` either way.
-  bool track_tags = false;
+  bool track_tags = true;
   TagTrackerOptions tracking;
   // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern
   // (calib::TagTemplateRefiner) to every detection after the edge refinement, when
