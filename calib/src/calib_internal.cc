@@ -4,6 +4,9 @@
 #include "kinetrace/core/rotation.h"
 
 #include <ceres/autodiff_cost_function.h>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SVD>
 
 #include <algorithm>
 #include <cmath>
@@ -101,6 +104,76 @@ void ValidateView(const ViewObservation& view, const std::unordered_map<int, Eig
                                     std::to_string(height) + " image (mismatched image size?)");
     }
   }
+}
+
+std::optional<Eigen::Matrix3d> PlaneHomography(const std::vector<Eigen::Vector2d>& plane,
+                                               const std::vector<Eigen::Vector2d>& image) {
+  const std::size_t n = plane.size();
+  if (n < 4 || image.size() != n) return std::nullopt;
+  // Hartley normalisation: centroid at the origin, mean distance √2.
+  auto normaliser = [n](const std::vector<Eigen::Vector2d>& pts) -> std::optional<Eigen::Matrix3d> {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (const auto& p : pts) mean += p;
+    mean /= static_cast<double>(n);
+    double dist = 0.0;
+    for (const auto& p : pts) dist += (p - mean).norm();
+    dist /= static_cast<double>(n);
+    if (!(dist > 0.0) || !std::isfinite(dist)) return std::nullopt;
+    const double s = std::sqrt(2.0) / dist;
+    Eigen::Matrix3d T;
+    T << s, 0, -s * mean.x(), 0, s, -s * mean.y(), 0, 0, 1;
+    return T;
+  };
+  const auto Tp = normaliser(plane);
+  const auto Ti = normaliser(image);
+  if (!Tp || !Ti) return std::nullopt;
+  Eigen::Matrix<double, 9, 9> M = Eigen::Matrix<double, 9, 9>::Zero();
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d X = *Tp * plane[i].homogeneous();
+    const Eigen::Vector3d u = *Ti * image[i].homogeneous();
+    Eigen::Matrix<double, 9, 1> a, b;
+    a << X.x(), X.y(), 1.0, 0.0, 0.0, 0.0, -u.x() * X.x(), -u.x() * X.y(), -u.x();
+    b << 0.0, 0.0, 0.0, X.x(), X.y(), 1.0, -u.y() * X.x(), -u.y() * X.y(), -u.y();
+    M += a * a.transpose() + b * b.transpose();
+  }
+  if (!M.allFinite()) return std::nullopt;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(M);
+  if (eig.info() != Eigen::Success) return std::nullopt;
+  // Degenerate (e.g. collinear points): a second null direction.
+  if (!(eig.eigenvalues()[1] > 1e-12 * eig.eigenvalues()[8])) return std::nullopt;
+  const Eigen::Matrix<double, 9, 1> h = eig.eigenvectors().col(0);
+  Eigen::Matrix3d Hn;
+  Hn << h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8];
+  Eigen::Matrix3d H = Ti->inverse() * Hn * *Tp;
+  const double norm = H.norm();
+  if (!(norm > 0.0) || !H.allFinite()) return std::nullopt;
+  H /= norm;
+  if (H(2, 2) < 0.0) H = -H;
+  return H;
+}
+
+std::optional<Pose> PoseFromPlaneHomography(const Eigen::Matrix3d& H) {
+  const double n1 = H.col(0).norm(), n2 = H.col(1).norm();
+  if (!(n1 > 0.0) || !(n2 > 0.0) || !H.allFinite()) return std::nullopt;
+  double scale = 2.0 / (n1 + n2);
+  // Depth of the plane origin (third column) must be positive.
+  if (H(2, 2) < 0.0) scale = -scale;
+  Eigen::Matrix3d R;
+  R.col(0) = scale * H.col(0);
+  R.col(1) = scale * H.col(1);
+  R.col(2) = R.col(0).cross(R.col(1));
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d Rn = svd.matrixU() * svd.matrixV().transpose();
+  if (Rn.determinant() < 0.0) {
+    Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+    D(2, 2) = -1.0;
+    Rn = svd.matrixU() * D * svd.matrixV().transpose();
+  }
+  Pose pose;
+  pose.R = Rn;
+  pose.t = scale * H.col(2);
+  if (!pose.R.allFinite() || !pose.t.allFinite() || !(pose.t.z() > 0.0)) return std::nullopt;
+  return pose;
 }
 
 double Rms(double sum_squared, int count) {

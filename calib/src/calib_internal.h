@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -71,6 +72,22 @@ struct Pose {
   Pose Inverse() const { return {R.transpose(), -(R.transpose() * t)}; }
   Pose operator*(const Pose& o) const { return {R * o.R, R * o.t + t}; }
 };
+
+// The homography H (‖H‖_F = 1, sign with H(2,2) ≥ 0) mapping plane points (x, y) to image points:
+// image ≃ H·(x, y, 1). Linear (DLT) on Hartley-normalised points, solved as the smallest
+// eigenvector of a fixed-size 9×9 normal matrix: a pure function of its input, bit for bit (no
+// iteration counts or tolerances that tiny differences could flip; OpenCV's estimators are not
+// bitwise reproducible across threads and allocation histories). nullopt for fewer than 4
+// points, a degenerate configuration or non-finite input.
+std::optional<Eigen::Matrix3d> PlaneHomography(const std::vector<Eigen::Vector2d>& plane,
+                                               const std::vector<Eigen::Vector2d>& image);
+
+// The pose (board → camera) of a plane z = 0 whose points map to normalised image coordinates
+// (x/z, y/z) through the homography H (as from PlaneHomography on normalised points): rotation
+// columns r1, r2 ∝ H's first two columns, translation ∝ the third, scaled by the mean norm of
+// r1 and r2, sign chosen for a positive depth, rotation projected onto SO(3) (fixed-size SVD).
+// nullopt for a degenerate H.
+std::optional<Pose> PoseFromPlaneHomography(const Eigen::Matrix3d& H);
 
 // Angle-axis + translation (6 values) ↔ Pose.
 Pose PoseFromArray(const double* p);

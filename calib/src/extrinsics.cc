@@ -5,9 +5,8 @@
 #include "kinetrace/core/rotation.h"
 
 #include <ceres/ceres.h>
-#include <opencv2/calib3d.hpp>
-#include <opencv2/core.hpp>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
@@ -18,6 +17,7 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <set>
 
 namespace kt::calib {
@@ -41,36 +41,60 @@ std::string Name(const std::vector<Camera>& cams, int c) {
   return cams[c].name().empty() ? "#" + std::to_string(c) : cams[c].name();
 }
 
-// PnP on undistorted normalized points; false when it fails.
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d S;
+  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return S;
+}
+
+// The board pose from undistorted normalised points: the plane homography's pose
+// (internal::PoseFromPlaneHomography), then Gauss–Newton on the normalised reprojection error
+// (rotation updated on the left, fixed-size 6×6 normal equations) for a fixed number of
+// iterations. A pure function of its input, bit for bit, unlike cv::solvePnP with
+// cv::solvePnPRefineLM (their iterations end on tolerances, and their results moved in the
+// last bits with the thread and allocation history). false when it fails.
 bool SolveBoardPose(const Camera& cam, Obs* obs) {
-  std::vector<cv::Point3d> object;
-  std::vector<cv::Point2d> image;
+  std::vector<Eigen::Vector3d> object;
+  std::vector<Eigen::Vector2d> plane, image;
   for (std::size_t i = 0; i < obs->object.size(); ++i) {
     const auto n = cam.Undistort(obs->pixels[i]);
     if (!n) continue;
-    object.emplace_back(obs->object[i].x(), obs->object[i].y(), obs->object[i].z());
-    image.emplace_back(n->x(), n->y());
+    object.push_back(obs->object[i]);
+    plane.push_back(obs->object[i].head<2>());
+    image.push_back(*n);
   }
   if (object.size() < 4) return false;
-  cv::Mat rvec, tvec;
-  const cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
-  try {
-    if (!cv::solvePnP(object, image, K, cv::noArray(), rvec, tvec, false, cv::SOLVEPNP_IPPE)) {
-      return false;
+  const std::optional<Eigen::Matrix3d> H = internal::PlaneHomography(plane, image);
+  if (!H) return false;
+  std::optional<Pose> pose = internal::PoseFromPlaneHomography(*H);
+  if (!pose) return false;
+  constexpr int kIterations = 8;
+  for (int it = 0; it < kIterations; ++it) {
+    Eigen::Matrix<double, 6, 6> JtJ = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> Jtr = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t i = 0; i < object.size(); ++i) {
+      const Eigen::Vector3d RX = pose->R * object[i];
+      const Eigen::Vector3d X = RX + pose->t;
+      if (!(X.z() > 0.0)) return false;
+      const double iz = 1.0 / X.z();
+      const Eigen::Vector2d r(X.x() * iz - image[i].x(), X.y() * iz - image[i].y());
+      Eigen::Matrix<double, 2, 3> P;
+      P << iz, 0.0, -X.x() * iz * iz, 0.0, iz, -X.y() * iz * iz;
+      Eigen::Matrix<double, 2, 6> J;
+      J.leftCols<3>() = -P * Skew(RX);  // ∂/∂ω of exp(ω)·R·X
+      J.rightCols<3>() = P;
+      JtJ += J.transpose() * J;
+      Jtr += J.transpose() * r;
     }
-    cv::solvePnPRefineLM(object, image, K, cv::noArray(), rvec, tvec);
-  } catch (const cv::Exception&) {
-    return false;
+    const Eigen::Matrix<double, 6, 1> step = JtJ.ldlt().solve(-Jtr);
+    if (!step.allFinite()) return false;
+    pose->R = RotationFromRodrigues(Eigen::Vector3d(step.head<3>())) * pose->R;
+    pose->t += step.tail<3>();
   }
+  if (!pose->R.allFinite() || !pose->t.allFinite() || !(pose->t.z() > 0.0)) return false;
+  // Through the angle-axis form the bundle adjustment starts from.
   double p[6];
-  for (int k = 0; k < 3; ++k) {
-    p[k] = rvec.at<double>(k);
-    p[3 + k] = tvec.at<double>(k);
-  }
-  for (double v : p) {
-    if (!std::isfinite(v)) return false;
-  }
-  if (!(p[5] > 0.0)) return false;
+  internal::PoseToArray(*pose, p);
   obs->cam_from_board = internal::PoseFromArray(p);
   return true;
 }
@@ -106,12 +130,6 @@ Pose Medoid(const std::vector<Pose>& poses, double* rot_spread_deg, double* tran
   return poses[best];
 }
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d S;
-  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return S;
-}
-
 void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams) {
   if (cams.empty()) throw Error::Usage("CalibrateExtrinsics: no cameras given");
   if (o.reference_camera < 0 || o.reference_camera >= static_cast<int>(cams.size())) {
@@ -135,6 +153,85 @@ void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams
           {}, "camera " + Name(cams, static_cast<int>(c)) + ": the intrinsics have no image size");
     }
   }
+}
+
+// The covariance (up to the residual variance) of the free camera parameters of a solved
+// problem, in the tangent spaces: rows/columns are, per camera other than `ref`, its rotation
+// tangent (3) and translation (3), then with `intrinsics_free` every camera's intrinsics (4)
+// and distortion. From the problem's Jacobian (ceres::Problem::Evaluate, one thread), the
+// board poses eliminated by their 6×6 Schur complements, the reduced matrix inverted by a
+// Cholesky factorisation; nullopt when it is singular or ill-conditioned (reciprocal condition
+// number < 1e-14). All on Eigen, in a fixed order: bit-identical on any thread and heap layout
+// (ceres::Covariance's sparse QR runs on SuiteSparse and the system BLAS, here ATLAS, whose
+// kernels round differently with the buffer alignment).
+// `params` is the problem's parameter buffer: per camera (stride `cam_stride`) quaternion,
+// translation, intrinsics, distortion at offsets 0, 4, 7, 11; board poses at `board_slot`.
+std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem, int ncam, int ref,
+                                                bool intrinsics_free,
+                                                const std::vector<Camera>& cams,
+                                                const std::map<int, std::size_t>& board_slot,
+                                                double* params, std::size_t cam_stride) {
+  auto cam_q = [&](int c) { return params + c * cam_stride; };
+  auto cam_t = [&](int c) { return params + c * cam_stride + 4; };
+  auto intr = [&](int c) { return params + c * cam_stride + 7; };
+  auto dist = [&](int c) { return params + c * cam_stride + 11; };
+  ceres::Problem::EvaluateOptions eo;
+  eo.num_threads = 1;
+  int m = 0;
+  for (int c = 0; c < ncam; ++c) {
+    if (c == ref) continue;
+    eo.parameter_blocks.push_back(cam_q(c));
+    eo.parameter_blocks.push_back(cam_t(c));
+    m += 6;
+  }
+  if (intrinsics_free) {
+    for (int c = 0; c < ncam; ++c) {
+      eo.parameter_blocks.push_back(intr(c));
+      eo.parameter_blocks.push_back(dist(c));
+      m += 4 + static_cast<int>(cams[c].distortion().size());
+    }
+  }
+  int frames = 0;
+  for (const auto& entry : board_slot) {
+    double* block = params + entry.second;
+    if (!problem->HasParameterBlock(block)) continue;
+    eo.parameter_blocks.push_back(block);
+    ++frames;
+  }
+  ceres::CRSMatrix J;
+  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &J)) return std::nullopt;
+  if (J.num_cols != m + 6 * frames) return std::nullopt;
+  // Normal matrix blocks: A (cameras), B (cameras × boards), D (board 6×6 diagonal blocks).
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, 6 * frames);
+  std::vector<Eigen::Matrix<double, 6, 6>> D(frames, Eigen::Matrix<double, 6, 6>::Zero());
+  for (int r = 0; r < J.num_rows; ++r) {
+    const int begin = J.rows[r], end = J.rows[r + 1];
+    for (int x = begin; x < end; ++x) {
+      const int i = J.cols[x];
+      const double vi = J.values[x];
+      for (int y = begin; y < end; ++y) {
+        const int j = J.cols[y];
+        const double v = vi * J.values[y];
+        if (i < m && j < m) {
+          A(i, j) += v;
+        } else if (i < m) {
+          B(i, j - m) += v;
+        } else if (j >= m && (i - m) / 6 == (j - m) / 6) {
+          D[(i - m) / 6]((i - m) % 6, (j - m) % 6) += v;
+        }
+      }
+    }
+  }
+  for (int f = 0; f < frames; ++f) {
+    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(D[f]);
+    if (llt.info() != Eigen::Success) return std::nullopt;
+    const Eigen::Matrix<double, Eigen::Dynamic, 6> Bf = B.middleCols<6>(6 * f);
+    A -= Bf * llt.solve(Bf.transpose());
+  }
+  const Eigen::LLT<Eigen::MatrixXd> llt(A);
+  if (llt.info() != Eigen::Success || !(llt.rcond() >= 1e-14)) return std::nullopt;
+  return llt.solve(Eigen::MatrixXd::Identity(m, m));
 }
 
 }  // namespace
@@ -475,23 +572,23 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   bool cov_ok = n > free_params;
   if (cov_ok && ncam > 1) {
     const double sigma2 = ss / (n - free_params);
-    ceres::Covariance::Options co;
-    co.num_threads = o.num_threads;
-    ceres::Covariance cov(co);
-    std::vector<std::pair<const double*, const double*>> blocks;
-    for (int c = 0; c < ncam; ++c) {
+    const std::optional<Eigen::MatrixXd> cam_cov =
+        CameraCovariance(&problem, ncam, ref, o.refine_intrinsics, intrinsics, board_slot,
+                         params.data(), kCamStride);
+    cov_ok = cam_cov.has_value();
+    // Offsets of each camera's pose (rotation tangent, translation) in cam_cov.
+    std::vector<int> pose_offset(ncam, -1);
+    for (int c = 0, k = 0; c < ncam; ++c) {
       if (c == ref) continue;
-      blocks.push_back({cam_q(c), cam_q(c)});
-      blocks.push_back({cam_q(c), cam_t(c)});
-      blocks.push_back({cam_t(c), cam_t(c)});
+      pose_offset[c] = k;
+      k += 6;
     }
-    cov_ok = cov.Compute(blocks, &problem);
     for (int c = 0; cov_ok && c < ncam; ++c) {
       if (c == ref) continue;
-      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> qq, qt, tt;
-      cov.GetCovarianceBlockInTangentSpace(cam_q(c), cam_q(c), qq.data());
-      cov.GetCovarianceBlockInTangentSpace(cam_q(c), cam_t(c), qt.data());
-      cov.GetCovarianceBlockInTangentSpace(cam_t(c), cam_t(c), tt.data());
+      const Eigen::Matrix<double, 6, 6> block =
+          cam_cov->block<6, 6>(pose_offset[c], pose_offset[c]);
+      const Eigen::Matrix3d qq = block.topLeftCorner<3, 3>(), qt = block.topRightCorner<3, 3>(),
+                            tt = block.bottomRightCorner<3, 3>();
       Eigen::Matrix<double, 6, 6> S;
       S << qq, qt, qt.transpose(), tt;
       S *= sigma2;

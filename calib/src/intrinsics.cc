@@ -59,22 +59,11 @@ std::string Screen(const Board& board, const IntrinsicsOptions& o, int width, in
   const double large = std::sqrt(std::max(eig.eigenvalues()[1], 0.0));
   if (!(large > 0.0) || small < o.min_spread_ratio * large) return "near-collinear corners";
 
-  std::vector<cv::Point2d> src(n), dst(n);
-  for (int i = 0; i < n; ++i) {
-    src[i] = {cand->object[i].x(), cand->object[i].y()};
-    dst[i] = {cand->pixels[i].x(), cand->pixels[i].y()};
-  }
-  cv::Mat H;
-  try {
-    H = cv::findHomography(src, dst, 0);
-  } catch (const cv::Exception&) {
-    H.release();
-  }
-  if (H.empty() || H.rows != 3 || H.cols != 3) return "homography failed";
-  Eigen::Matrix3d h;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) h(r, c) = H.at<double>(r, c);
-  }
+  std::vector<Eigen::Vector2d> plane(n);
+  for (int i = 0; i < n; ++i) plane[i] = cand->object[i].head<2>();
+  const std::optional<Eigen::Matrix3d> homography = internal::PlaneHomography(plane, cand->pixels);
+  if (!homography) return "homography failed";
+  const Eigen::Matrix3d& h = *homography;
   if (!h.allFinite() || std::abs(h.determinant()) < 1e-12 * std::pow(h.norm(), 3)) {
     return "homography failed";
   }
@@ -120,58 +109,95 @@ void ValidateOptions(const IntrinsicsOptions& o, int width, int height) {
   }
 }
 
-// The initial estimate from OpenCV on the selected candidates. Fills intr, dist, poses (6 per
-// view) and returns OpenCV's RMS.
-double InitialEstimate(const std::vector<const Candidate*>& sel, int width, int height,
-                       const IntrinsicsOptions& o, double* intr, double* dist,
-                       std::vector<std::array<double, 6>>* poses) {
+// The closed-form initial estimate of a pinhole camera (Zhang's method with the principal point
+// at the image centre and no skew, as cv::initCameraMatrix2D): from each view's board
+// homography the two constraints of the image of the absolute conic ω = diag(1/fx², 1/fy², 1)
+// (h1ᵀωh2 = 0, h1ᵀωh1 = h2ᵀωh2), solved in least squares; then each view's board pose from
+// K⁻¹H; distortion zero. Every step is closed form on fixed-size matrices, so the estimate is a
+// pure function of the views, bit for bit (OpenCV's cv::calibrateCamera is not: its iterative
+// refinement gave results differing by ≈ 1e-11 relative between threads and allocation
+// histories, which the refinement started from it carried into the calibration). Fills intr,
+// dist, poses (6 per view); throws kt::Error (kBadInput) when the views do not determine it.
+void ClosedFormEstimate(const std::vector<const Candidate*>& sel, int width, int height,
+                        const IntrinsicsOptions& o, double* intr, double* dist,
+                        std::vector<std::array<double, 6>>* poses) {
+  const Eigen::Vector2d centre(0.5 * (width - 1), 0.5 * (height - 1));
+  const double s0 = std::max(width, height);  // pixel scale: keeps the conic's terms near 1
+  auto fail = [&](const std::string& why) {
+    return Error::BadInput({}, "camera " + o.camera_name + ": initial calibration failed: " + why);
+  };
+  std::vector<Eigen::Matrix3d> hs;
+  Eigen::Matrix3d N = Eigen::Matrix3d::Zero();
+  for (const Candidate* c : sel) {
+    std::vector<Eigen::Vector2d> plane, image;
+    for (std::size_t i = 0; i < c->object.size(); ++i) {
+      plane.push_back(c->object[i].head<2>());
+      image.push_back((c->pixels[i] - centre) / s0);
+    }
+    const std::optional<Eigen::Matrix3d> H = internal::PlaneHomography(plane, image);
+    if (!H) throw fail("a view's board homography is degenerate");
+    hs.push_back(*H);
+    const Eigen::Vector3d h1 = H->col(0), h2 = H->col(1);
+    const Eigen::Vector3d a = h1.cwiseProduct(h2);
+    const Eigen::Vector3d b = h1.cwiseProduct(h1) - h2.cwiseProduct(h2);
+    N += a * a.transpose() + b * b.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(N);
+  Eigen::Vector3d w = eig.eigenvectors().col(0);
+  if (w.z() < 0.0) w = -w;
+  if (!(w.x() > 0.0) || !(w.y() > 0.0) || !(w.z() > 0.0) || !w.allFinite()) {
+    throw fail("the views do not determine the focal length (too little perspective)");
+  }
+  double fx = s0 * std::sqrt(w.z() / w.x());
+  double fy = s0 * std::sqrt(w.z() / w.y());
+  if (o.fix_aspect_ratio) fx = fy = std::sqrt(fx * fy);
+  intr[0] = fx;
+  intr[1] = fy;
+  intr[2] = centre.x();
+  intr[3] = centre.y();
+  std::fill(dist, dist + 8, 0.0);
+  poses->clear();
+  const Eigen::Vector3d to_normalised(s0 / fx, s0 / fy, 1.0);
+  for (const Eigen::Matrix3d& H : hs) {
+    const std::optional<internal::Pose> pose =
+        internal::PoseFromPlaneHomography(to_normalised.asDiagonal() * H);
+    if (!pose) throw fail("a view's board pose is degenerate");
+    std::array<double, 6> p{};
+    internal::PoseToArray(*pose, p.data());
+    poses->push_back(p);
+  }
+}
+
+// The initial estimate from OpenCV (cv::fisheye::calibrate) for the fisheye model, which the
+// closed form above does not cover (not bitwise reproducible: see ClosedFormEstimate).
+void FisheyeEstimate(const std::vector<const Candidate*>& sel, int width, int height,
+                     const IntrinsicsOptions& o, double* intr, double* dist,
+                     std::vector<std::array<double, 6>>* poses) {
   std::vector<cv::Mat> rvecs, tvecs;
   cv::Mat K = cv::Mat::eye(3, 3, CV_64F), D;
-  double rms = 0.0;
   try {
-    if (o.model == DistortionModel::kFisheye) {
-      std::vector<cv::Mat> obj, img;
-      for (const Candidate* c : sel) {
-        cv::Mat ob(1, static_cast<int>(c->object.size()), CV_64FC3);
-        cv::Mat im(1, static_cast<int>(c->pixels.size()), CV_64FC2);
-        for (std::size_t i = 0; i < c->object.size(); ++i) {
-          ob.at<cv::Vec3d>(0, static_cast<int>(i)) = {c->object[i].x(), c->object[i].y(), 0.0};
-          im.at<cv::Vec2d>(0, static_cast<int>(i)) = {c->pixels[i].x(), c->pixels[i].y()};
-        }
-        obj.push_back(ob);
-        img.push_back(im);
+    std::vector<cv::Mat> obj, img;
+    for (const Candidate* c : sel) {
+      cv::Mat ob(1, static_cast<int>(c->object.size()), CV_64FC3);
+      cv::Mat im(1, static_cast<int>(c->pixels.size()), CV_64FC2);
+      for (std::size_t i = 0; i < c->object.size(); ++i) {
+        ob.at<cv::Vec3d>(0, static_cast<int>(i)) = {c->object[i].x(), c->object[i].y(), 0.0};
+        im.at<cv::Vec2d>(0, static_cast<int>(i)) = {c->pixels[i].x(), c->pixels[i].y()};
       }
-      int flags = cv::fisheye::CALIB_RECOMPUTE_EXTRINSIC | cv::fisheye::CALIB_FIX_SKEW;
-      if (o.fix_principal_point) {
-        flags |= cv::fisheye::CALIB_FIX_PRINCIPAL_POINT | cv::fisheye::CALIB_USE_INTRINSIC_GUESS;
-        K.at<double>(0, 0) = K.at<double>(1, 1) = 0.5 * std::max(width, height);
-        K.at<double>(0, 2) = 0.5 * (width - 1);
-        K.at<double>(1, 2) = 0.5 * (height - 1);
-      }
-      D = cv::Mat::zeros(4, 1, CV_64F);
-      rms = cv::fisheye::calibrate(
-          obj, img, cv::Size(width, height), K, D, rvecs, tvecs, flags,
-          cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
-    } else {
-      std::vector<std::vector<cv::Point3f>> obj;
-      std::vector<std::vector<cv::Point2f>> img;
-      for (const Candidate* c : sel) {
-        auto& ob = obj.emplace_back();
-        auto& im = img.emplace_back();
-        for (std::size_t i = 0; i < c->object.size(); ++i) {
-          ob.emplace_back(static_cast<float>(c->object[i].x()),
-                          static_cast<float>(c->object[i].y()), 0.0f);
-          im.emplace_back(static_cast<float>(c->pixels[i].x()),
-                          static_cast<float>(c->pixels[i].y()));
-        }
-      }
-      int flags = 0;
-      if (o.distortion_count == 4) flags |= cv::CALIB_FIX_K3;
-      if (o.distortion_count == 8) flags |= cv::CALIB_RATIONAL_MODEL;
-      if (o.fix_principal_point) flags |= cv::CALIB_FIX_PRINCIPAL_POINT;
-      if (o.fix_aspect_ratio) flags |= cv::CALIB_FIX_ASPECT_RATIO;
-      rms = cv::calibrateCamera(obj, img, cv::Size(width, height), K, D, rvecs, tvecs, flags);
+      obj.push_back(ob);
+      img.push_back(im);
     }
+    int flags = cv::fisheye::CALIB_RECOMPUTE_EXTRINSIC | cv::fisheye::CALIB_FIX_SKEW;
+    if (o.fix_principal_point) {
+      flags |= cv::fisheye::CALIB_FIX_PRINCIPAL_POINT | cv::fisheye::CALIB_USE_INTRINSIC_GUESS;
+      K.at<double>(0, 0) = K.at<double>(1, 1) = 0.5 * std::max(width, height);
+      K.at<double>(0, 2) = 0.5 * (width - 1);
+      K.at<double>(1, 2) = 0.5 * (height - 1);
+    }
+    D = cv::Mat::zeros(4, 1, CV_64F);
+    cv::fisheye::calibrate(
+        obj, img, cv::Size(width, height), K, D, rvecs, tvecs, flags,
+        cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 100, 1e-12));
   } catch (const cv::Exception& e) {
     throw Error::BadInput(
         {}, "camera " + o.camera_name + ": initial calibration (OpenCV) failed: " + e.what());
@@ -198,7 +224,6 @@ double InitialEstimate(const std::vector<const Candidate*>& sel, int width, int 
     }
     poses->push_back(p);
   }
-  return rms;
 }
 
 }  // namespace
@@ -334,7 +359,11 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
   auto pose_of = [&](std::size_t v) { return params.data() + kPoses + 6 * v; };
   {
     std::vector<std::array<double, 6>> poses;
-    result.initial_rms_px = InitialEstimate(sel, width, height, o, intr, dist, &poses);
+    if (o.model == DistortionModel::kFisheye) {
+      FisheyeEstimate(sel, width, height, o, intr, dist, &poses);
+    } else {
+      ClosedFormEstimate(sel, width, height, o, intr, dist, &poses);
+    }
     for (std::size_t v = 0; v < sel.size(); ++v)
       std::copy(poses[v].begin(), poses[v].end(), pose_of(v));
   }
@@ -394,6 +423,18 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     cost(identity_q, zero_t, pose_of(v), intr, dist, r);
     return Eigen::Vector2d(r[0], r[1]);
   };
+
+  {
+    double ss = 0.0;
+    int n = 0;
+    for (std::size_t v = 0; v < sel.size(); ++v) {
+      for (std::size_t i = 0; i < sel[v]->object.size(); ++i) {
+        ss += residual_of(v, i).squaredNorm();
+        ++n;
+      }
+    }
+    result.initial_rms_px = internal::Rms(ss, n);
+  }
 
   std::unique_ptr<ceres::Problem> problem;
   for (int round = 0;; ++round) {
@@ -504,6 +545,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     const double sigma2 = ss / (n - p);
     result.sigma_px = std::sqrt(sigma2);
     ceres::Covariance::Options co;
+    co.algorithm_type = ceres::DENSE_SVD;
     co.num_threads = o.num_threads;
     ceres::Covariance cov(co);
     std::vector<std::pair<const double*, const double*>> blocks = {{intr, intr}, {dist, dist}};

@@ -186,76 +186,39 @@ TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
   }
 }
 
-TEST_F(CalibrateCli, ThreadCountsAgreeToRounding) {
+TEST_F(CalibrateCli, ThreadCountsGiveIdenticalFiles) {
   // Two of the cameras (to keep the test short; decimation 2 for faster detection), calibrated
-  // with 1, 2 and 4 threads. Each problem's Ceres parameters sit at fixed buffer offsets and
-  // every Ceres solve runs on one thread (tests/calib prove those solves bitwise reproducible on
-  // any thread and heap layout) and frames are detected from aligned buffers; yet the files
-  // are not bit-identical: the results still move by a few units in the last place with the
-  // heap layout (e.g. with MALLOC_ARENA_MAX=1), which the thread count changes — measured
-  // ≤ 1e-12 relative; the source is not located (disabling OpenCV's SIMD dispatch,
-  // OPENCV_CPU_DISABLE, removed it for 1 vs 2 threads). Counts must agree exactly, numbers to
-  // 1e-10 relative.
+  // with 1, 2 and 4 threads: the calibration TOML and the report JSON are byte-identical. Each
+  // Ceres problem keeps its parameters at fixed buffer offsets and solves on one thread, the
+  // initial estimates are closed form (not cv::calibrateCamera / cv::solvePnP, whose results
+  // moved in the last bits with the thread and allocation history) and the covariances are
+  // computed on Eigen (not SuiteSparse on the system BLAS, ATLAS, which rounds differently
+  // with the buffer alignment).
   const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
   const std::string args = "calibrate --board " + Quote(session_ + "/board.toml") + " --footage " +
                            Quote(s.cameras[0].calibration) + " " + Quote(s.cameras[1].calibration) +
                            " --quad-decimate 2 --quiet";
-  std::vector<kt::Rig> rigs;
-  std::vector<nlohmann::json> reports;
+  std::vector<std::string> tomls, reports;
   for (const char* threads : {"1", "2", "4"}) {
     const std::string stem = dir_->file(std::string("pair") + threads);
     const auto r = RunKinetrace(args + " --threads " + threads + " --out " + Quote(stem + ".toml") +
                                 " --report " + Quote(stem + ".json"));
     ASSERT_EQ(r.exit_code, 0) << r.all;
-    rigs.push_back(kt::ReadCalibrationToml(stem + ".toml"));
-    std::ifstream in(stem + ".json");
-    reports.push_back(nlohmann::json::parse(in));
+    tomls.push_back(kt::ReadFileToString(stem + ".toml"));
+    reports.push_back(kt::ReadFileToString(stem + ".json"));
   }
-  auto near = [](double a, double b, const std::string& what) {
-    EXPECT_LE(std::abs(a - b), 1e-10 * std::max(1.0, std::abs(a)))
-        << what << ": " << a << " vs " << b;
-  };
-  double max_diff = 0.0;
-  for (std::size_t k = 1; k < rigs.size(); ++k) {
-    const kt::Rig& a = rigs[0];
-    const kt::Rig& b = rigs[k];
-    ASSERT_EQ(a.size(), 2u);
-    ASSERT_EQ(b.size(), 2u);
-    for (std::size_t c = 0; c < a.size(); ++c) {
-      for (int i = 0; i < 9; ++i) {
-        near(a.camera(c).K()(i), b.camera(c).K()(i), "K");
-        near(a.camera(c).rotation()(i), b.camera(c).rotation()(i), "rotation");
-        max_diff =
-            std::max(max_diff, std::abs(a.camera(c).rotation()(i) - b.camera(c).rotation()(i)));
-      }
-      for (int i = 0; i < 3; ++i) {
-        near(a.camera(c).translation()(i), b.camera(c).translation()(i), "translation");
-        max_diff = std::max(max_diff,
-                            std::abs(a.camera(c).translation()(i) - b.camera(c).translation()(i)));
-      }
-      ASSERT_EQ(a.camera(c).distortion().size(), b.camera(c).distortion().size());
-      for (std::size_t i = 0; i < a.camera(c).distortion().size(); ++i) {
-        near(a.camera(c).distortion()[i], b.camera(c).distortion()[i], "distortion");
-      }
-      const nlohmann::json& ja = reports[0]["cameras"][c];
-      const nlohmann::json& jb = reports[k]["cameras"][c];
-      for (const char* key : {"frames", "detections", "views", "observations"}) {
-        EXPECT_EQ(ja[key], jb[key]) << key;
-      }
-      for (const char* key : {"rms_px", "intrinsics_rms_px", "coverage"}) {
-        near(ja[key].get<double>(), jb[key].get<double>(), key);
-      }
-      for (const char* key : {"focal_sd_px", "principal_sd_px"}) {
-        for (std::size_t i = 0; i < 2; ++i)
-          near(ja[key][i].get<double>(), jb[key][i].get<double>(), key);
-      }
-    }
+  for (std::size_t k = 1; k < tomls.size(); ++k) {
+    EXPECT_EQ(tomls[k], tomls[0]) << "thread run " << k;
+    EXPECT_EQ(reports[k], reports[0]) << "thread run " << k;
   }
-  std::printf("[calibrate cli] 1 vs 2 vs 4 threads: max pose difference %.3g\n", max_diff);
   // Cameras named after the footage files; the pose of cam_1 is a real calibration.
-  EXPECT_EQ(rigs[0].camera(0).name(), "cam_0");
-  EXPECT_EQ(rigs[0].camera(1).name(), "cam_1");
-  EXPECT_GT(rigs[0].camera(1).Centre().norm(), 1.0);
+  const kt::Rig rig = kt::ReadCalibrationToml(dir_->file("pair1.toml"));
+  ASSERT_EQ(rig.size(), 2u);
+  EXPECT_EQ(rig.camera(0).name(), "cam_0");
+  EXPECT_EQ(rig.camera(1).name(), "cam_1");
+  EXPECT_GT(rig.camera(1).Centre().norm(), 1.0);
+  const nlohmann::json j = nlohmann::json::parse(reports[0]);
+  EXPECT_GT(j["cameras"][1]["observations"].get<int>(), 100);
 }
 
 // A folder of `frames` uniform grey PNG images (no board) of size w × h.

@@ -119,26 +119,13 @@ std::vector<std::uint64_t> ResultBits(const IntrinsicsResult& r) {
   return bits;
 }
 
-// Largest difference between two ResultBits vectors, relative to max(1, |value|).
-double MaxRelativeDifference(const std::vector<std::uint64_t>& a,
-                             const std::vector<std::uint64_t>& b) {
-  EXPECT_EQ(a.size(), b.size());
-  double worst = 0.0;
-  for (std::size_t k = 0; k < std::min(a.size(), b.size()); ++k) {
-    const double x = std::bit_cast<double>(a[k]), y = std::bit_cast<double>(b[k]);
-    if (std::isnan(x) && std::isnan(y)) continue;
-    worst = std::max(worst, std::abs(x - y) / std::max(1.0, std::abs(x)));
-  }
-  return worst;
-}
-
-TEST(CalibrateIntrinsics, ReproducibleOnAnyThreadAndHeapLayout) {
-  // One Ceres thread, all parameters in one buffer: the same views give the same bits when the
-  // call is repeated on one thread. On other threads with fragmented heaps, and on two threads
-  // at once (as CalibrateFootage runs the cameras), the results agree to rounding only: after
-  // other calibrations ran in the process they were measured to move in the last bits (the
-  // OpenCV initial estimate is the suspect: its SIMD code paths depend on buffer alignment).
-  // Outliers are planted so that rejection rounds (problem rebuilds) take part.
+TEST(CalibrateIntrinsics, BitwiseReproducibleOnAnyThreadAndHeapLayout) {
+  // One Ceres thread, all parameters in one buffer, a closed-form initial estimate (not
+  // cv::calibrateCamera, whose results moved in the last bits with the thread and allocation
+  // history) and a covariance on Eigen (not SuiteSparse on the system BLAS): the same views
+  // give the same bits on the calling thread, on other threads with fragmented heaps, and on
+  // two threads at once (as CalibrateFootage runs the cameras). Outliers are planted so that
+  // rejection rounds (problem rebuilds) take part.
   const Board board = SyntheticBoard();
   Camera truth = testing::RigCameras()[2];
   truth.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
@@ -149,19 +136,16 @@ TEST(CalibrateIntrinsics, ReproducibleOnAnyThreadAndHeapLayout) {
   auto run = [&] { return ResultBits(CalibrateIntrinsics(board, 1280, 720, views, o)); };
   const std::vector<std::uint64_t> reference = run();
   ASSERT_GT(reference.size(), 1000u);
-  // Not bitwise even on one thread: OpenCV's alignment-dependent SIMD paths change last bits
-  // with the heap layout (make test once saw a 3-ulp difference here).
-  EXPECT_LT(MaxRelativeDifference(run(), reference), 1e-10);
-  EXPECT_LT(MaxRelativeDifference(testing::OnOtherThreadWithFragmentedHeap(run), reference), 1e-10);
+  EXPECT_EQ(run(), reference);
+  EXPECT_EQ(testing::OnOtherThreadWithFragmentedHeap(run), reference);
   std::vector<std::uint64_t> a, b;
   std::thread ta([&] { a = testing::OnOtherThreadWithFragmentedHeap(run); });
   std::thread tb([&] { b = testing::OnOtherThreadWithFragmentedHeap(run); });
   ta.join();
   tb.join();
-  const double diff =
-      std::max(MaxRelativeDifference(a, reference), MaxRelativeDifference(b, reference));
-  std::printf("[intrinsics] other threads vs calling thread: max relative difference %.3g\n", diff);
-  EXPECT_LT(diff, 1e-10);
+  EXPECT_EQ(a, reference);
+  EXPECT_EQ(b, reference);
+  EXPECT_EQ(run(), reference);  // after the other threads changed the heap
 }
 
 TEST(CalibrateIntrinsics, RejectsOutliersAndDegenerateViews) {

@@ -110,7 +110,8 @@ struct IntrinsicsStdDev {
 struct IntrinsicsResult {
   Camera camera;                // identity pose, image size width × height
   double rms_px = 0.0;          // RMS residual norm over the inlier corners
-  double initial_rms_px = 0.0;  // cv::calibrateCamera's RMS on the selected views
+  double initial_rms_px = 0.0;  // RMS at the initial estimate (cv::calibrateCamera's, on a
+                                // grid: internal::Quantize) over the selected views' corners
   int corners_used = 0;
   int corners_rejected = 0;
   int views_used = 0;
