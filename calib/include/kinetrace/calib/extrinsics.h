@@ -6,8 +6,9 @@
 //     image, its ids Board::Corners() ids. Every camera must see the board in at least one view
 //     with `min_corners_per_view` corners, and be connected to the reference camera through
 //     frames seen by two cameras.
-//  2. Per camera-frame board pose by PnP on undistorted normalized points (cv::solvePnP with
-//     SOLVEPNP_IPPE, then cv::solvePnPRefineLM).
+//  2. Per camera-frame board pose from undistorted normalized points: the plane homography's
+//     pose, then 8 Gauss–Newton steps on the normalized reprojection error (no cv::solvePnP,
+//     whose results are not bitwise reproducible).
 //  3. Camera graph: cameras are nodes; an edge joins two cameras that saw the board in the same
 //     frames, weighted by the number of those frames. Its relative pose is the medoid of the
 //     per-frame relative poses (the one with the least summed rotation-angle + distance to the
@@ -22,9 +23,10 @@
 //  6. World frame (see ExtrinsicsOptions::WorldFrame); the final rig and board poses are
 //     expressed in it.
 // All parameters live in one buffer at fixed offsets (Ceres orders parameter blocks by address
-// in places). With num_threads = 1 the tests get the same bits on the calling thread and on
-// other threads with fragmented heaps (the OpenCV PnP starting poses could still move in the
-// last bits with buffer alignment, as measured for the intrinsics' OpenCV estimate). More Ceres
+// in places); the pose covariance is computed on Eigen from the problem's Jacobian (board poses
+// eliminated), not by ceres::Covariance (SuiteSparse on the system BLAS, whose kernels round
+// with buffer alignment). With num_threads = 1 the result is bit-identical on the calling
+// thread and on other threads with fragmented heaps (tested). More Ceres
 // threads evaluate and eliminate in a schedule-dependent order: rounding-level differences
 // (tested to 1e-9 rad / m).
 #pragma once

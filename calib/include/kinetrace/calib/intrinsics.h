@@ -7,22 +7,26 @@
 //  2. View screening: a view is rejected (with its reason in IntrinsicsResult::views) when it has
 //     fewer than `min_corners_per_view` corners, its corners are near-collinear on the board
 //     (the smaller principal spread of their board positions is below `min_spread_ratio` times
-//     the larger), the board→image homography fails (cv::findHomography), or it nearly
+//     the larger), the board→image homography (a normalised DLT) fails, or it nearly
 //     duplicates a view with more corners (the board outline mapped through both homographies
 //     moves by less than `duplicate_px`, i.e. the same board pose).
 //  3. View selection: when more than `max_views` views remain, views are picked greedily: each
 //     step takes the view that covers the most sensor cells (a grid of `coverage_cols` ×
 //     `coverage_rows` cells) not yet covered, plus a pose-diversity bonus (the distance of its
 //     normalized board-outline shape to the nearest selected one); ties go to the earlier view.
-//  4. Initial estimate: cv::calibrateCamera (cv::fisheye::calibrate for the fisheye model).
+//  4. Initial estimate: closed form (Zhang's method with the principal point at the image centre,
+//     no skew and no distortion; board poses from the homographies), a pure function of the
+//     views bit for bit; cv::fisheye::calibrate for the fisheye model.
 //  5. Refinement: a Ceres bundle adjustment of all intrinsics (fx, fy, cx, cy, the distortion
 //     coefficients; skew fixed at 0) and every board pose jointly, with the templated
 //     ProjectCameraPoint of core/camera.h. Then iterative outlier rejection: corners whose
 //     residual norm exceeds max(`outlier_factor` × RMS, `min_outlier_px`), and views whose RMS
 //     exceeds `view_outlier_factor` × the overall RMS, are dropped and the problem refit, until
 //     nothing changes or `max_rejection_rounds` rounds.
-//  6. Uncertainty: the parameter covariance σ² (JᵀJ)⁻¹ at the optimum (ceres::Covariance) with
-//     σ² = RSS / (n − p), n = 2 × corners used, p = free parameters.
+//  6. Uncertainty: the parameter covariance σ² (JᵀJ)⁻¹ at the optimum (ceres::Covariance,
+//     DENSE_SVD on Eigen) with σ² = RSS / (n − p), n = 2 × corners used, p = free parameters.
+// With num_threads = 1 (and the radial–tangential model) the result is bit-identical on any
+// thread and heap layout (tested).
 #pragma once
 
 #include "kinetrace/calib/board.h"
@@ -110,8 +114,9 @@ struct IntrinsicsStdDev {
 struct IntrinsicsResult {
   Camera camera;                // identity pose, image size width × height
   double rms_px = 0.0;          // RMS residual norm over the inlier corners
-  double initial_rms_px = 0.0;  // RMS at the initial estimate (cv::calibrateCamera's, on a
-                                // grid: internal::Quantize) over the selected views' corners
+  double initial_rms_px = 0.0;  // RMS residual norm at the initial estimate (closed form;
+                                // cv::fisheye::calibrate's for the fisheye model) over the
+                                // selected views' corners
   int corners_used = 0;
   int corners_rejected = 0;
   int views_used = 0;
