@@ -734,6 +734,30 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     }
     std::vector<Eigen::Vector2d> cell_sum(g * g, Eigen::Vector2d::Zero());
     std::vector<long> cell_n(g * g, 0);
+    // Design effect of the camera's fitted residuals: the variance of their mean with frames as
+    // clusters over the variance it would have if they were independent. A tag's 5 landmarks
+    // (the centre from the corners) and a detector's errors on a slowly moving tag are
+    // correlated within and across frames; the joint estimate's covariance assumes independent
+    // noise, so its χ² tests are divided by this factor (≥ 1; ≈ 1 for independent noise).
+    ClusterMean fitted;
+    double fitted_ss = 0.0;
+    for (std::size_t k = 0; k < joint_in.observations.size(); ++k) {
+      const auto& jo = joint_in.observations[k];
+      if (jo.camera != c || !joint.ok || !joint.residual_px[k].allFinite()) continue;
+      fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
+      fitted_ss += joint.residual_px[k].squaredNorm();
+    }
+    double design_effect = 1.0;
+    if (fitted.n > 2 && fitted.clusters.size() > 10) {
+      const double naive =
+          (fitted_ss - static_cast<double>(fitted.n) * fitted.Mean().squaredNorm()) /
+          (static_cast<double>(fitted.n) - 1.0) / static_cast<double>(fitted.n);  // both axes
+      const Eigen::Matrix2d clustered = fitted.Covariance();
+      if (naive > 0.0 && clustered.allFinite()) {
+        design_effect = std::max(1.0, clustered.trace() / naive);
+      }
+    }
+    cd.design_effect = design_effect;
     for (std::size_t k = 0; k < joint_in.observations.size(); ++k) {
       const auto& jo = joint_in.observations[k];
       if (jo.camera != c || !joint.ok) continue;
@@ -764,9 +788,11 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       lshift.leftCols<3>() /= static_cast<double>(nj);
       const Eigen::Matrix<double, 6, 6> cc = joint.covariance.block<6, 6>(6 * c, 6 * c);
       const Eigen::Matrix2d vs = lshift * cc * lshift.transpose();
-      cd.shift_chi2 = vs.determinant() > 0.0 ? cd.shift_px.dot(vs.ldlt().solve(cd.shift_px)) : 0.0;
+      cd.shift_chi2 = vs.determinant() > 0.0
+                          ? cd.shift_px.dot(vs.ldlt().solve(cd.shift_px)) / design_effect
+                          : 0.0;
       cd.roll_deg = omega.z() * kRadToDeg;
-      cd.roll_chi2 = cc(2, 2) > 0.0 ? omega.z() * omega.z() / cc(2, 2) : 0.0;
+      cd.roll_chi2 = cc(2, 2) > 0.0 ? omega.z() * omega.z() / cc(2, 2) / design_effect : 0.0;
       cd.roll_effect_px = std::sqrt(roll_ss / nj);
       cd.equivalent_rotation_deg =
           std::atan(cd.shift_px.norm() / std::max(cam.fx(), cam.fy())) * kRadToDeg;

@@ -63,8 +63,11 @@ struct DiagnoseOptions {
   // after the joint corrections.
   double noise_px = 0.0;
   // Practical-size floors: smaller effects stay random however significant.
-  double bias_floor_px = 0.25;          // |equivalent image shift| of a camera
-  double pose_floor_px = 0.25;          // RMS image displacement of a roll correction
+  // |equivalent image shift| of a camera, and the RMS image displacement of a roll correction:
+  // a calibration from footage is right to ≈ 0.02° (≈ 0.3 px at f ≈ 1050 px; the demo's), which
+  // the joint estimate sees on long trials and which moves landmarks by a few tenths of a mm.
+  double bias_floor_px = 0.5;
+  double pose_floor_px = 0.5;
   double time_offset_floor_ms = 2.0;    // |time offset| of a camera
   double distortion_floor_px = 0.25;    // largest |mean residual| of a grid cell
   double scale_floor = 0.003;           // |relative bias| of known distances (0.3 %)
@@ -117,7 +120,10 @@ struct CameraDiagnosis {
   double time_offset_ms = 0.0;
   double time_offset_se_ms = 0.0;
   // The well-determined summary of rotation + offset: the mean image displacement of the
-  // correction (px) with its Wald χ² (2 dof), the same as a pan/tilt angle, and the roll.
+  // correction (px) with its Wald χ² (2 dof), the same as a pan/tilt angle, and the roll. Both
+  // χ² are divided by design_effect: the variance of the mean fitted residual with frames as
+  // clusters over its variance for independent residuals (≥ 1; correlated detector errors).
+  double design_effect = 1.0;
   Eigen::Vector2d shift_px = Eigen::Vector2d::Zero();
   double shift_chi2 = 0.0;
   double equivalent_rotation_deg = 0.0;
