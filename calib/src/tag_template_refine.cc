@@ -641,11 +641,9 @@ TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray,
                                                        std::array<Eigen::Vector2d, 4>* corners,
                                                        TemplateRefineStats* stats) const {
   TemplateRefineStats st;
-  if (Refine(gray, width, height, stride, id, corners, &st)) {
-    if (stats != nullptr) *stats = st;
-    return TemplateFitOutcome::kFitted;
-  }
+  const bool fitted = Refine(gray, width, height, stride, id, corners, &st);
   if (stats != nullptr) *stats = st;
+  if (fitted) return TemplateFitOutcome::kFitted;
   // Refine counts the usable pixels only once the tag is known, large enough and wholly inside
   // the image; every later failure is a fit that ran and was rejected.
   return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;

@@ -743,24 +743,11 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     double fitted_ss = 0.0;
     for (std::size_t k = 0; k < joint_in.observations.size(); ++k) {
       const auto& jo = joint_in.observations[k];
-      if (jo.camera != c || !joint.ok || !joint.residual_px[k].allFinite()) continue;
-      fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
-      fitted_ss += joint.residual_px[k].squaredNorm();
-    }
-    double design_effect = 1.0;
-    if (fitted.n > 2 && fitted.clusters.size() > 10) {
-      const double naive =
-          (fitted_ss - static_cast<double>(fitted.n) * fitted.Mean().squaredNorm()) /
-          (static_cast<double>(fitted.n) - 1.0) / static_cast<double>(fitted.n);  // both axes
-      const Eigen::Matrix2d clustered = fitted.Covariance();
-      if (naive > 0.0 && clustered.allFinite()) {
-        design_effect = std::max(1.0, clustered.trace() / naive);
-      }
-    }
-    cd.design_effect = design_effect;
-    for (std::size_t k = 0; k < joint_in.observations.size(); ++k) {
-      const auto& jo = joint_in.observations[k];
       if (jo.camera != c || !joint.ok) continue;
+      if (joint.residual_px[k].allFinite()) {
+        fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
+        fitted_ss += joint.residual_px[k].squaredNorm();
+      }
       const Eigen::Vector3d& X = joint.points[jo.point];
       const auto p0 = cam.Project(X);
       const auto p1 = rotated.Project(X);
@@ -783,6 +770,17 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       cell_sum[cv * g + cu] += r;
       ++cell_n[cv * g + cu];
     }
+    double design_effect = 1.0;
+    if (fitted.n > 2 && fitted.clusters.size() > 10) {
+      const double naive =
+          (fitted_ss - static_cast<double>(fitted.n) * fitted.Mean().squaredNorm()) /
+          (static_cast<double>(fitted.n) - 1.0) / static_cast<double>(fitted.n);  // both axes
+      const Eigen::Matrix2d clustered = fitted.Covariance();
+      if (naive > 0.0 && clustered.allFinite()) {
+        design_effect = std::max(1.0, clustered.trace() / naive);
+      }
+    }
+    cd.design_effect = design_effect;
     if (nj > 0) {
       cd.shift_px = shift_sum / static_cast<double>(nj);
       lshift.leftCols<3>() /= static_cast<double>(nj);
