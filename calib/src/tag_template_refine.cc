@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <string_view>
 
 #include "apriltag_families.h"
@@ -448,6 +449,7 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
   if (!(options.max_corner_shift_px > 0.0) || !std::isfinite(options.max_corner_shift_px) ||
       !(options.initial_blur_px > 0.0) || !std::isfinite(options.initial_blur_px) ||
       !(options.min_edge_px >= 0.0) || !(options.max_rms_fraction > 0.0) ||
+      !(options.max_quadrant_rms_fraction > 0.0) || !(options.min_quadrant_rms_ratio >= 1.0) ||
       !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px)) {
     throw Error::Usage("TagTemplateRefiner: impossible options");
   }
@@ -529,7 +531,11 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     x1 = std::max(x1, q.x() / q.z() + ox);
     y1 = std::max(y1, q.y() / q.z() + oy);
   }
-  if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) return false;
+  if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) {
+    st.cut_by_border = true;
+    if (stats != nullptr) *stats = st;
+    return false;
+  }
   // Pixels whose blur footprint (2.5 σ, at the largest blur the fit starts from) stays inside.
   // Scratch buffers are per thread (Refine is const and may run in parallel) and reused.
   thread_local std::vector<Pixel> pixels;
@@ -568,6 +574,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   NormalEquations(sums, geo, p(9), p(10), &JtJ, &Jtr);
   double lambda = 1e-3;
   bool converged = false;
+  bool scratch_at_p = true;  // the scratch holds the last pass at (about) the current geometry
   int it = 0;
   const double tol = options_.step_tolerance_px;
   for (; it < options_.max_iterations; ++it) {
@@ -602,6 +609,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
       }
       cost_new = sums_new.Cost(q(9), q(10));
       ok = std::isfinite(cost_new) && cost_new <= cost;
+      scratch_at_p = ok;
     }
     if (ok) {
       p = q;
@@ -626,10 +634,42 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   st.white_dn = p(10);
   st.rms_dn = std::sqrt(std::max(0.0, cost) / static_cast<double>(count));
   st.max_shift_px = shift;
+  // Quadrant residuals: a tag partly hidden by another object fits the rest of its pattern well
+  // and leaves its overall RMS low, but the hidden part's quadrant is poorly fitted, and the
+  // corners there are extrapolated. (The scratch's last pass is at the final geometry, or within
+  // the step tolerance of it, unless the last pass was a rejected step.)
+  if (converged) {
+    Geometry geo_final;
+    PassSums unused;
+    if (scratch_at_p ||
+        (MakeGeometry(n, p, &geo_final) &&
+         fit.Pass(geo_final.H, geo_final.G, p(8), pixels.data(), count, true, &unused, &scratch))) {
+      double ss[4] = {0.0, 0.0, 0.0, 0.0};
+      int nq[4] = {0, 0, 0, 0};
+      const double half = 0.5 * nd, lo = p(9), contrast = p(10) - p(9);
+      for (int k = 0; k < count; ++k) {
+        const PixelGeometry& q = scratch.geo[k];
+        const int quadrant = (q.su > half ? 1 : 0) + (q.sv > half ? 2 : 0);
+        const double r = scratch.v(k) - lo - contrast * scratch.w(k);
+        ss[quadrant] += r * r;
+        ++nq[quadrant];
+      }
+      st.min_quadrant_rms_dn = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < 4; ++k) {
+        if (nq[k] == 0) continue;
+        st.max_quadrant_rms_dn = std::max(st.max_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
+        st.min_quadrant_rms_dn = std::min(st.min_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
+      }
+    } else {
+      converged = false;
+    }
+  }
   if (stats != nullptr) *stats = st;
   if (!converged || !(shift <= options_.max_corner_shift_px) || !(p(10) - p(9) > 10.0) ||
-      !(st.rms_dn <= options_.max_rms_fraction * (p(10) - p(9))) || !out[0].allFinite() ||
-      !out[1].allFinite() || !out[2].allFinite() || !out[3].allFinite()) {
+      !(st.rms_dn <= options_.max_rms_fraction * (p(10) - p(9))) ||
+      (st.max_quadrant_rms_dn > options_.max_quadrant_rms_fraction * (p(10) - p(9)) &&
+       st.max_quadrant_rms_dn > options_.min_quadrant_rms_ratio * st.min_quadrant_rms_dn) ||
+      !out[0].allFinite() || !out[1].allFinite() || !out[2].allFinite() || !out[3].allFinite()) {
     return false;
   }
   *corners = out;
@@ -644,8 +684,12 @@ TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray,
   const bool fitted = Refine(gray, width, height, stride, id, corners, &st);
   if (stats != nullptr) *stats = st;
   if (fitted) return TemplateFitOutcome::kFitted;
-  // Refine counts the usable pixels only once the tag is known, large enough and wholly inside
-  // the image; every later failure is a fit that ran and was rejected.
+  // A tag cut by the image border cannot be checked against its pattern, and its corners are
+  // often poor (on the rendered 10 s demo trial, 97 of 389 such detections had a corner more
+  // than 0.5 px off the truth, against 1 of 83 among the other unfitted ones): it is dropped.
+  if (st.cut_by_border) return TemplateFitOutcome::kRejected;
+  // Refine counts the usable pixels only once the tag is known and large enough; every later
+  // failure is a fit that ran and was rejected.
   return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;
 }
 

@@ -63,8 +63,11 @@ struct Obs {
   Eigen::Vector2d held_out_white = Eigen::Vector2d::Constant(kNaN);
   bool used = false;
   bool inlier = false;   // finite residual within the outlier bound (for the estimates)
-  bool outlier = false;  // robust outlier count
-  int point = -1;        // index of its (frame, landmark)
+  bool outlier = false;  // robust outlier count (held-out residual)
+  // Of a point seen by two cameras (no held-out residual): tested by the pair's triangulation
+  // residual, and a gross error of either camera.
+  bool pair_tested = false, pair_outlier = false;
+  int point = -1;  // index of its (frame, landmark)
 };
 
 struct Point {
@@ -183,6 +186,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   if (opt.grid_cells < 1 || opt.grid_cells > 64)
     throw Error::Usage("diagnose: grid_cells must be in 1..64");
   if (!(opt.outlier_sigma > 1.0)) throw Error::Usage("diagnose: outlier_sigma must be > 1");
+  if (opt.min_outlier_points < 1) throw Error::Usage("diagnose: min_outlier_points must be >= 1");
   if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0))
     throw Error::Usage("diagnose: outlier_floor_px and distance_floor_m must be >= 0");
   const int nc = static_cast<int>(rig.size());
@@ -497,6 +501,54 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   d.noise_px = opt.noise_px > 0.0 ? opt.noise_px : d.noise_px_estimated;
   const double sigma = d.noise_px;
 
+  // ---- pair tests. A point seen by two cameras has no held-out residual, so without a test of
+  // its own a trial whose points are mostly seen by two cameras would be judged on its few
+  // points seen by more, a sample of particular poses rather than of the camera's detections.
+  // The pair's residuals have one degree of freedom (the epipolar distance): their root sum
+  // square s is |N(0, σ²)| under random error. s beyond outlier_sigma × max(σ, the robust spread
+  // of s) is a gross error in one of the two cameras; the observations whose residual is beyond
+  // the practical floor as well are flagged (the error splits between the two residuals, so each
+  // shows at most the error itself).
+  std::vector<std::array<int, 2>> pair_outlier_cameras;  // the two cameras of each outlier pair
+  {
+    std::vector<int> pair_points;
+    std::vector<double> s_pair;
+    for (int pi = 0; pi < np; ++pi) {
+      const Point& p = points[pi];
+      if (!lm.valid(p.frame, p.landmark)) continue;
+      int n = 0, held = 0;
+      double ss = 0.0;
+      for (int i = p.begin; i < p.end; ++i) {
+        if (obs[i].used && obs[i].residual.allFinite()) {
+          ++n;
+          ss += obs[i].residual.squaredNorm();
+        }
+        held += obs[i].held_out.allFinite();
+      }
+      if (n != 2 || held > 0) continue;
+      pair_points.push_back(pi);
+      s_pair.push_back(std::sqrt(ss));
+    }
+    if (s_pair.size() >= 10) {
+      const double spread = std::max(sigma, 1.4826 * Median(s_pair));
+      for (std::size_t k = 0; k < pair_points.size(); ++k) {
+        const Point& p = points[pair_points[k]];
+        std::array<int, 2> cams{};
+        int n = 0;
+        bool any = false;
+        for (int i = p.begin; i < p.end; ++i) {
+          if (!(obs[i].used && obs[i].residual.allFinite())) continue;
+          obs[i].pair_tested = true;
+          obs[i].pair_outlier = s_pair[k] > opt.outlier_sigma * spread &&
+                                obs[i].residual.norm() > opt.outlier_floor_px;
+          any |= obs[i].pair_outlier;
+          cams[n++] = obs[i].camera;
+        }
+        if (any) pair_outlier_cameras.push_back(cams);
+      }
+    }
+  }
+
   const double p_outlier = std::exp(-0.5 * opt.outlier_sigma * opt.outlier_sigma);
 
   // ---- names: tags and distance pairs.
@@ -557,9 +609,9 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   const double q1 = ChiSquareUpperQuantile(alpha, 1);
   const double q2 = ChiSquareUpperQuantile(alpha, 2);
   const double q3 = ChiSquareUpperQuantile(alpha, 3);
-  auto outliers_significant = [&](long count, long n) {
+  auto outliers_significant = [&](double count, long n) {
     const double lambda = n * p_outlier;
-    return n > 0 && static_cast<double>(count) / n > opt.outlier_fraction_floor &&
+    return n > 0 && count / n > opt.outlier_fraction_floor &&
            count > lambda + z_alpha * std::sqrt(lambda) + 1.0;
   };
 
@@ -585,6 +637,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   const int g = opt.grid_cells;
   std::vector<Eigen::Vector2d> camera_fit_a(nc, Eigen::Vector2d::Zero());
   std::vector<double> camera_fit_delta(nc, 0.0);
+  std::vector<long> outlier_tests(nc, 0);  // observations tested by held-out or pair residuals
   for (int c = 0; c < nc; ++c) {
     const Camera& cam = rig.camera(c);
     CameraDiagnosis cd;
@@ -681,8 +734,9 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         }
       }
     }
+    for (const Obs& o : obs) total += o.camera == c && o.pair_tested;
     cd.outliers = outliers;
-    cd.outlier_fraction = total > 0 ? static_cast<double>(outliers) / total : 0.0;
+    outlier_tests[c] = total;
 
     // Joint estimate.
     const Eigen::Matrix<double, 6, 1>& x = joint.correction[c];
@@ -862,18 +916,56 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       cd.kind = found.front().kind;
       cd.magnitude = found.front().magnitude;
       for (const Candidate& f : found) cd.reasons.push_back(std::string(f.kind) + ": " + f.reason);
-    } else if (outliers_significant(outliers, total)) {
-      cd.systematic = true;
-      cd.kind = "outliers";
-      cd.magnitude = cd.outlier_fraction;
-      cd.reasons.push_back(Fmt("outliers: %.1f %% of the observations beyond %.0f σ",
-                               100.0 * cd.outlier_fraction, opt.outlier_sigma));
     }
     if (cd.observations > 0) {
       cd.reasons.push_back(Fmt("held-out mean residual (%.3f, %.3f) px, χ²₂ = %.1f", cd.bias_px.x(),
                                cd.bias_px.y(), cd.bias_chi2));
     }
     d.cameras.push_back(std::move(cd));
+  }
+  // Camera outliers. A held-out outlier is the camera's own; a pair outlier is one of its two
+  // cameras', shared in proportion to their outlier rates: the maximum-likelihood rates of
+  // independent per-camera gross errors (P(pair outlier) ≈ p_a + p_b), by
+  // expectation–maximisation from an even split. A camera that errs alone then gets its pairs'
+  // outliers, and its partners keep their own low rates.
+  {
+    Eigen::MatrixXd pair_count = Eigen::MatrixXd::Zero(nc, nc);
+    for (const auto& [a, b] : pair_outlier_cameras) {
+      pair_count(a, b) += 1.0;
+      pair_count(b, a) += 1.0;
+    }
+    std::vector<double> count(nc, 0.0), rate(nc, 0.0);
+    for (int c = 0; c < nc; ++c) {
+      count[c] = static_cast<double>(d.cameras[c].outliers) + 0.5 * pair_count.row(c).sum();
+      rate[c] = outlier_tests[c] > 0 ? count[c] / outlier_tests[c] : 0.0;
+    }
+    for (int it = 0; it < 200; ++it) {
+      for (int c = 0; c < nc; ++c) {
+        count[c] = static_cast<double>(d.cameras[c].outliers);
+        for (int b = 0; b < nc; ++b) {
+          if (pair_count(c, b) == 0.0) continue;
+          const double sum = rate[c] + rate[b];
+          count[c] += pair_count(c, b) * (sum > 0.0 ? rate[c] / sum : 0.5);
+        }
+      }
+      for (int c = 0; c < nc; ++c)
+        rate[c] = outlier_tests[c] > 0 ? count[c] / outlier_tests[c] : 0.0;
+    }
+    for (int c = 0; c < nc; ++c) {
+      CameraDiagnosis& cd = d.cameras[c];
+      long pair_outliers = 0;
+      for (int b = 0; b < nc; ++b) pair_outliers += std::lround(pair_count(c, b));
+      cd.pair_outliers = pair_outliers;
+      cd.outlier_fraction = rate[c];
+      if (!cd.systematic && outliers_significant(count[c], outlier_tests[c])) {
+        cd.systematic = true;
+        cd.kind = "outliers";
+        cd.magnitude = cd.outlier_fraction;
+        cd.reasons.insert(cd.reasons.begin(),
+                          Fmt("outliers: %.1f %% of the observations beyond %.0f σ",
+                              100.0 * cd.outlier_fraction, opt.outlier_sigma));
+      }
+    }
   }
   // The systematic camera with the largest effect explains landmark symptoms; with such a
   // camera, the other cameras' held-out residuals carry its error too, so their outlier counts
@@ -903,7 +995,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   {
     std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0), pairs_n(nl, 0.0),
         used_components(nl, 0.0);
-    std::vector<long> comps(nl, 0), outl(nl, 0), total(nl, 0);
+    std::vector<long> comps(nl, 0), outl(nl, 0), total(nl, 0), outl_points(nl, 0);
     // Residual components of a point with n cameras carry (2n − 3) / (2n) independent parts.
     std::vector<double> point_weight(np, 0.0);
     for (int pi = 0; pi < np; ++pi) {
@@ -914,10 +1006,12 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     for (const Point& p : points) {
       int n = 0;
       for (int i = p.begin; i < p.end; ++i) n += obs[i].used && obs[i].inlier;
+      bool point_outlier = false;
       for (int i = p.begin; i < p.end; ++i) {
-        if (obs[i].held_out.allFinite()) {
+        point_outlier |= obs[i].outlier || obs[i].pair_outlier;
+        if (obs[i].held_out.allFinite() || obs[i].pair_tested) {
           ++total[p.landmark];
-          outl[p.landmark] += obs[i].outlier;
+          outl[p.landmark] += obs[i].outlier || obs[i].pair_outlier;
         }
         if (n >= 2 && obs[i].used && obs[i].inlier) {
           ss[p.landmark] += obs[i].residual.squaredNorm();
@@ -925,6 +1019,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
           used_components[p.landmark] += 2.0;
         }
       }
+      outl_points[p.landmark] += point_outlier;
     }
     // Lag-1 autocorrelation per (landmark, camera) series, pooled per landmark.
     for (long k = 0; k < no;) {
@@ -992,7 +1087,11 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                   ld.lag1_autocorr, opt.autocorr_tolerance, correlated_px));
         }
       }
-      if (outliers_significant(outl[l], total[l])) {
+      // Outliers of one landmark: also in at least min_outlier_points frames, so that a single
+      // awkward moment (a pose where two cameras' small calibration errors add up) is not a
+      // pattern.
+      if (outliers_significant(static_cast<double>(outl[l]), total[l]) &&
+          outl_points[l] >= opt.min_outlier_points) {
         if (!ld.systematic) ld.kind = "outliers";
         ld.systematic = true;
         ld.reasons.push_back(
@@ -1192,6 +1291,10 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     std::vector<long> w_total(nw, 0), w_out(nw, 0);
     for (const Obs& o : obs) {
       const int w = std::min(nw - 1, o.frame / window);
+      if (o.pair_tested) {
+        ++w_total[w];
+        w_out[w] += o.pair_outlier;
+      }
       if (!o.held_out.allFinite()) continue;
       ++w_total[w];
       w_out[w] += o.outlier;
@@ -1229,7 +1332,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                                              best));
       } else if (wd.systematic) {
         wd.reasons.push_back(Fmt("camera shifted by %.2f px in this window", best));
-      } else if (outliers_significant(w_out[w], w_total[w])) {
+      } else if (outliers_significant(static_cast<double>(w_out[w]), w_total[w])) {
         wd.systematic = true;
         wd.kind = "outliers";
         wd.magnitude = static_cast<double>(w_out[w]) / w_total[w];

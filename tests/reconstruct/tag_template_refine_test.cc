@@ -169,8 +169,9 @@ TEST(TagTemplateRefiner, BadInputsKeepTheCorners) {
 }
 
 // RefineDetection, the rule ReconstructSession and TagTracker share: a clean tag is fitted, a tag
-// the fit cannot run on (cut by the border, too small, unknown id) keeps its corners, a tag the
-// fit runs on but rejects (a third of it hidden by a bright block, the wrong id) is to be dropped.
+// the fit cannot run on (too small, unknown id) keeps its corners, a tag cut by the border or one
+// the fit runs on but rejects (a third of it hidden by a bright block, one corner hidden, the
+// wrong id) is to be dropped.
 TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
   const TagTemplateRefiner refiner("tag36h11");
   const SingleTag good = RenderSingleTag(5, 0.04, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
@@ -191,7 +192,7 @@ TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
   EXPECT_EQ(c, start);
   const SingleTag edge = RenderSingleTag(5, 0.04, Rot(10, 0, 0), -0.53, 0.0, 0.8, 2.0, 1);
   c = edge.truth;
-  EXPECT_EQ(at(edge, 5, &c), TemplateFitOutcome::kKept);
+  EXPECT_EQ(at(edge, 5, &c), TemplateFitOutcome::kRejected);
   EXPECT_EQ(c, edge.truth);
   const SingleTag tiny = RenderSingleTag(5, 0.008, Rot(10, 0, 0), 0.0, 0.0, 0.8, 2.0, 1);
   c = tiny.truth;
@@ -213,6 +214,29 @@ TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
   }
   c = start;
   EXPECT_EQ(at(hidden, 5, &c), TemplateFitOutcome::kRejected);
+  EXPECT_EQ(c, start);
+  // One corner hidden: a bright block over the top-left fifth of the tag in each direction. The
+  // rest of the pattern fits well enough to pass the overall RMS test; the quadrant test rejects.
+  SingleTag corner = good;
+  const int cx = static_cast<int>(x0 + (x1 - x0) / 5.0),
+            cy = static_cast<int>(y0 + (y1 - y0) / 5.0);
+  for (int y = static_cast<int>(y0) - 6; y <= cy; ++y) {
+    for (int x = static_cast<int>(x0) - 6; x <= cx; ++x) {
+      corner.image.pixels[static_cast<std::size_t>(y) * corner.image.width + x] = 210;
+    }
+  }
+  TemplateRefineOptions no_quadrants;
+  no_quadrants.max_quadrant_rms_fraction = 1e9;
+  const TagTemplateRefiner overall_only("tag36h11", no_quadrants);
+  c = start;
+  TemplateRefineStats st;
+  EXPECT_EQ(overall_only.RefineDetection(corner.image.pixels.data(), corner.image.width,
+                                         corner.image.height, corner.image.width, 5, &c, &st),
+            TemplateFitOutcome::kFitted);
+  EXPECT_LT(st.rms_dn, 0.12 * (st.white_dn - st.black_dn));
+  EXPECT_GT(st.max_quadrant_rms_dn, 2.5 * st.min_quadrant_rms_dn);
+  c = start;
+  EXPECT_EQ(at(corner, 5, &c), TemplateFitOutcome::kRejected);
   EXPECT_EQ(c, start);
 }
 

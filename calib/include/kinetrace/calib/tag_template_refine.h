@@ -55,18 +55,32 @@ struct TemplateRefineOptions {
   // Fits whose RMS residual exceeds this fraction of the fitted contrast (hi − lo) are rejected
   // (occlusion, wrong id, a pattern that is not there).
   double max_rms_fraction = 0.12;
+  // A tag with one corner hidden by another object fits the rest of its pattern well, so its
+  // overall RMS stays low while the hidden corner is extrapolated. Fits are also rejected when
+  // the RMS residual of one quadrant of the pattern exceeds max_quadrant_rms_fraction of the
+  // contrast and min_quadrant_rms_ratio times the best quadrant's (the ratio keeps fits in noisy
+  // footage, whose quadrants are all alike). Measured on the rendered 10 s demo trial (4 × 720p,
+  // 18 783 fitted tags): every one of the 158 fits with a corner more than 0.5 px off the truth
+  // (most of them partly hidden) has a worst quadrant above 0.06 of the contrast and above 3.7
+  // times its best; of the good fits, 18 (0.1 %) are rejected with them. Clean fits: worst
+  // quadrant median 0.015, 99.9th percentile 0.055 of the contrast.
+  double max_quadrant_rms_fraction = 0.06;
+  double min_quadrant_rms_ratio = 2.5;
 };
 
 // What a fit found (filled also when it was rejected, as far as it got).
 struct TemplateRefineStats {
   bool converged = false;
+  bool cut_by_border = false;  // the pattern with its white ring is not wholly inside the image
   int iterations = 0;
-  int pixels = 0;             // pixels fitted
-  double blur_px = 0.0;       // fitted σ (px)
-  double black_dn = 0.0;      // fitted lo
-  double white_dn = 0.0;      // fitted hi
-  double rms_dn = 0.0;        // RMS residual (DN)
-  double max_shift_px = 0.0;  // largest corner move
+  int pixels = 0;                    // pixels fitted
+  double blur_px = 0.0;              // fitted σ (px)
+  double black_dn = 0.0;             // fitted lo
+  double white_dn = 0.0;             // fitted hi
+  double rms_dn = 0.0;               // RMS residual (DN)
+  double max_quadrant_rms_dn = 0.0;  // largest RMS residual of a pattern quadrant (DN)
+  double min_quadrant_rms_dn = 0.0;  // smallest RMS residual of a pattern quadrant (DN)
+  double max_shift_px = 0.0;         // largest corner move
 };
 
 // The cells of one tag, white ring included: total_width² values, row-major, 1 = white.
@@ -79,11 +93,13 @@ struct TagCellPattern {
 // What TagTemplateRefiner::RefineDetection did with a detection.
 enum class TemplateFitOutcome {
   kFitted,    // the fit was accepted; the corners are the fitted ones
-  kKept,      // the fit could not run (unknown id, tag smaller than min_edge_px, pattern with
-              // its white ring not wholly inside the image): edge-refined corners kept as given
+  kKept,      // the fit could not run (unknown id, tag smaller than min_edge_px): the
+              // edge-refined corners are kept as given
   kRejected,  // the fit ran and was rejected (too few usable pixels, no convergence, corners
-              // moved too far, poor fit: typically a tag partly hidden by another): the
-              // detection is not a reliable observation and should be dropped
+              // moved too far, poor fit overall or in one quadrant: typically a tag partly
+              // hidden by another), or could not run because the pattern with its white ring is
+              // not wholly inside the image: the detection is not a reliable observation and
+              // should be dropped
 };
 
 // Refines AprilTag corners by fitting the tag's pattern. Holds the code book of one family with a

@@ -86,6 +86,8 @@ struct DiagnoseOptions {
   // bias and time terms): the few tenths of a pixel a detector errs on an oblique or partly
   // hidden tag are beyond 5 σ of a precise detector's noise, but not a gross error.
   double outlier_floor_px = 0.5;
+  // A landmark's outliers are systematic only when they occur in at least this many frames.
+  int min_outlier_points = 3;
   // A known distance of one landmark pair is off only by more than this as well (m): the
   // sub-millimetre bias one tag's corner detection can carry is not a calibration error (the
   // pooled scale test over all pairs keeps the relative scale_floor alone).
@@ -141,7 +143,13 @@ struct CameraDiagnosis {
   double grid_max_px = 0.0;     // largest |mean residual| of a grid cell after corrections
   double grid_chi2 = 0.0;       // Σ cells n·|mean|²/σ²
   int grid_dof = 0;
+  // Outliers: observations whose held-out residual is a gross error (`outliers`), and points
+  // seen by this camera and one other whose pair residual is (`pair_outliers`, the error of
+  // either camera). outlier_fraction: the camera's estimated rate of gross errors among its
+  // observations tested either way, with each pair outlier shared between its two cameras in
+  // proportion to their rates (maximum likelihood).
   long outliers = 0;
+  long pair_outliers = 0;
   double outlier_fraction = 0.0;
   std::vector<std::string> reasons;
 };
