@@ -13,3 +13,8 @@ endif()
 add_executable(kt_pezzack_table pezzack_table.cc)
 target_link_libraries(kt_pezzack_table PRIVATE kinetrace::core kinetrace::smoothing kt_warnings)
 target_compile_definitions(kt_pezzack_table PRIVATE KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")
+
+# AprilGrid corner accuracy against the exact projections, by board distance and obliquity.
+add_executable(kt_board_corner_table board_corner_table.cc)
+target_link_libraries(kt_board_corner_table PRIVATE kinetrace::core kinetrace::calib
+  kinetrace::synthetic kt_warnings)

@@ -2,6 +2,7 @@
 // calib3d), all converted to OpenCV's pixel convention and validated with a board homography.
 #include "kinetrace/calib/detection.h"
 
+#include "grid_tag_fit.h"
 #include "kinetrace/calib/aruco_dictionary.h"
 
 #include <opencv2/aruco/charuco.hpp>
@@ -198,8 +199,13 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
   const std::map<int, Eigen::Vector2d> positions = CornerPositions(board);
   std::vector<Candidate> c;
   int markers = 0;
-  for (const auto& [local, corners] : found) {
+  for (auto& [local, corners] : found) {
     if (!corners) continue;
+    if (o.apriltag_template_fit && can_refine &&
+        internal::FitGridTag(gray, board, board.first_id + local, &*corners) ==
+            TemplateFitOutcome::kRejected) {
+      continue;
+    }
     ++markers;
     for (int k = 0; k < 4; ++k) {
       const int id = 4 * local + k;

@@ -460,14 +460,17 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
     TagCellPattern& p = patterns_[id];
     p.total_width = tw;
     p.width_at_border = n;
-    // Black everywhere but the white ring just outside the black square and the 1-bits.
+    // Black everywhere but the white ring just outside the black square (its corner cells too
+    // unless grid_gap_squares) and the 1-bits.
     p.white.assign(static_cast<std::size_t>(tw) * tw, 0);
     const int ring = (tw - (n + 2)) / 2;
     for (int r = 0; r < tw; ++r) {
       for (int c = 0; c < tw; ++c) {
         const bool on_ring = (r == ring || r == tw - 1 - ring || c == ring || c == tw - 1 - ring) &&
                              r >= ring && r <= tw - 1 - ring && c >= ring && c <= tw - 1 - ring;
-        if (on_ring) p.white[r * tw + c] = 1;
+        const bool ring_corner =
+            (r == ring || r == tw - 1 - ring) && (c == ring || c == tw - 1 - ring);
+        if (on_ring && !(options.grid_gap_squares && ring_corner)) p.white[r * tw + c] = 1;
       }
     }
     const std::uint64_t code = f->codes[id];
@@ -478,6 +481,11 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
     }
   }
   fns->destroy(f);
+}
+
+bool TagTemplateRefiner::Supports(const std::string& family) {
+  return std::find(std::begin(kRefinableFamilies), std::end(kRefinableFamilies), family) !=
+         std::end(kRefinableFamilies);
 }
 
 const TagCellPattern& TagTemplateRefiner::pattern(int id) const {

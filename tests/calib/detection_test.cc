@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <Eigen/Dense>
+#include <Eigen/Geometry>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,6 +28,8 @@
 
 namespace kt::calib {
 namespace {
+
+constexpr double kPi = 3.14159265358979323846;
 
 // ---------------------------------------------------------------------------------------------
 // Synthetic rendering: texture(X, Y) ∈ [0, 1] (0 black, 1 white) on the board plane (metres),
@@ -392,19 +395,21 @@ TEST(DetectBoard, AprilGridPixelConvention) {
   const Texture tex = AprilGridTexture(b, fam.f);
   struct Variant {
     const char* name;
-    bool refine, subpix;
+    bool refine, subpix, template_fit;
   };
-  const Variant variants[] = {{"AprilGrid, raw libapriltag", false, false},
-                              {"AprilGrid, edge-line refined (default)", true, false},
-                              {"AprilGrid, cornerSubPix refined", true, true}};
-  ErrorStats stats[3];
+  const Variant variants[] = {{"AprilGrid, raw libapriltag", false, false, false},
+                              {"AprilGrid, edge-line refined (default)", true, false, false},
+                              {"AprilGrid, cornerSubPix refined", true, true, false},
+                              {"AprilGrid, cornerSubPix + template fit", true, true, true}};
+  ErrorStats stats[4];
   for (int view = 0; view < kViews; ++view) {
     const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
     const Frame f = ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 20 + view));
-    for (int v = 0; v < 3; ++v) {
+    for (int v = 0; v < 4; ++v) {
       DetectionOptions o;
       o.refine_corners = variants[v].refine;
       o.apriltag_corner_subpix = variants[v].subpix;
+      o.apriltag_template_fit = variants[v].template_fit;
       const auto obs = DetectBoard(b, f, o);
       ASSERT_TRUE(obs.has_value()) << variants[v].name;
       if (variants[v].refine) {
@@ -418,9 +423,60 @@ TEST(DetectBoard, AprilGridPixelConvention) {
       Compare(b, H, *obs, &stats[v]);
     }
   }
-  for (int v = 0; v < 3; ++v) Report(variants[v].name, stats[v]);
+  for (int v = 0; v < 4; ++v) Report(variants[v].name, stats[v]);
   ExpectAccurate(stats[1]);
   ExpectAccurate(stats[2]);
+  ExpectAccurate(stats[3]);
+}
+
+// Steep views (the board plane tilted 50–62° from the image plane, tags ≈ 40–70 px): cornerSubPix
+// at the X-junctions is biased by the foreshortened neighbouring cells (a few corners 1–2 px off);
+// the whole-tag template fit (apriltag_template_fit) starts from those corners and removes it.
+TEST(DetectBoard, AprilGridTemplateFitOnSteepViews) {
+  FamilyHolder fam;
+  const Board b = AprilGridBoard();
+  const int W = 800, Hh = 640;
+  const Texture tex = AprilGridTexture(b, fam.f);
+  ErrorStats subpix, fitted;
+  int tags_subpix = 0, tags_fitted = 0;
+  for (int view = 0; view < 4; ++view) {
+    // Board → camera: tilted about an in-plane axis, centred 0.62 m in front of a 900 px lens.
+    const double tilt = (50.0 + 4.0 * view) * kPi / 180.0 * (view % 2 == 0 ? 1.0 : -1.0);
+    const Eigen::Matrix3d R =
+        (Eigen::AngleAxisd(tilt, Eigen::Vector3d(std::cos(0.4 + view), std::sin(0.4 + view), 0.0)) *
+         Eigen::AngleAxisd(0.15 * view, Eigen::Vector3d::UnitZ()))
+            .toRotationMatrix();
+    const Eigen::Vector3d t = Eigen::Vector3d(0.01 * view, -0.005 * view, 0.62) -
+                              R * Eigen::Vector3d(0.5 * b.Width(), 0.5 * b.Height(), 0.0);
+    Eigen::Matrix3d K;
+    K << 900.0, 0.0, 0.5 * (W - 1) + 0.3, 0.0, 900.0, 0.5 * (Hh - 1) - 0.2, 0.0, 0.0, 1.0;
+    Eigen::Matrix3d Rt;
+    Rt.col(0) = R.col(0);
+    Rt.col(1) = R.col(1);
+    Rt.col(2) = t;
+    const Eigen::Matrix3d H = K * Rt;
+    const Frame f = ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 40 + view));
+    DetectionOptions o;
+    o.apriltag_corner_subpix = true;
+    const auto a = DetectBoard(b, f, o);
+    o.apriltag_template_fit = true;
+    const auto c = DetectBoard(b, f, o);
+    ASSERT_TRUE(a.has_value()) << view;
+    ASSERT_TRUE(c.has_value()) << view;
+    tags_subpix += a->markers_detected;
+    tags_fitted += c->markers_detected;
+    Compare(b, H, *a, &subpix);
+    Compare(b, H, *c, &fitted);
+  }
+  Report("steep AprilGrid, cornerSubPix", subpix);
+  Report("steep AprilGrid, cornerSubPix + template fit", fitted);
+  std::printf("  tags kept: %d with cornerSubPix, %d with the template fit\n", tags_subpix,
+              tags_fitted);
+  EXPECT_GE(tags_fitted, tags_subpix - 2);  // a rejected fit drops its tag: rare
+  EXPECT_LE(std::abs(fitted.bias().x()), 0.01);
+  EXPECT_LE(std::abs(fitted.bias().y()), 0.01);
+  EXPECT_LT(fitted.rms(), 0.05);
+  EXPECT_LT(fitted.rms(), 0.5 * subpix.rms());
 }
 
 // Two tags printed at each other's place: the homography check drops their 8 corners and keeps

@@ -62,10 +62,12 @@ struct CameraFootage {
   std::string path;  // video file or image folder
 };
 
-// DetectionOptions{} with apriltag_corner_subpix = true (see CalibrateFootageOptions::detection).
+// DetectionOptions{} with apriltag_corner_subpix and apriltag_template_fit on (see
+// CalibrateFootageOptions::detection).
 inline DetectionOptions CalibrationDetectionDefaults() {
   DetectionOptions o;
   o.apriltag_corner_subpix = true;
+  o.apriltag_template_fit = true;
   return o;
 }
 

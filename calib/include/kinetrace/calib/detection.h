@@ -61,6 +61,11 @@ struct DetectionOptions {
   // AprilGrid: refine with cv::cornerSubPix at the X-junctions instead of edge-line fits
   // (RefineTagCorners).
   bool apriltag_corner_subpix = false;
+  // AprilGrid: after that refinement, fit each tag's whole known pattern (black square, data
+  // bits, white ring, the gap squares at its corners) with one homography per tag
+  // (TagTemplateRefiner). A tag whose fit cannot run (too small, its white ring not wholly in
+  // the image) keeps the corners above; a tag whose fit is rejected is dropped.
+  bool apriltag_template_fit = false;
   // Homography check: corners whose residual exceeds max(this, 4 × the median residual) are
   // dropped one at a time (worst first, refitting after each), and a view whose RMS then still
   // exceeds this is rejected. (Lens distortion alone gives ≈ 1–1.5 px RMS on the Pose2Sim

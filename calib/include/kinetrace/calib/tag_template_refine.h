@@ -55,6 +55,10 @@ struct TemplateRefineOptions {
   // Fits whose RMS residual exceeds this fraction of the fitted contrast (hi − lo) are rejected
   // (occlusion, wrong id, a pattern that is not there).
   double max_rms_fraction = 0.12;
+  // AprilGrid (Kalibr) board tags: the four corner cells of the white ring are black, because
+  // the board's gap squares touch every tag corner diagonally (each black-square corner is then
+  // an X-junction). Needs a gap of at least one cell (tag_spacing · width_at_border ≥ 1).
+  bool grid_gap_squares = false;
 };
 
 // What a fit found (filled also when it was rejected, as far as it got).
@@ -95,6 +99,9 @@ class TagTemplateRefiner {
   // max_corner_shift_px / initial_blur_px / step_tolerance_px, negative min_edge_px or
   // max_rms_fraction ≤ 0).
   explicit TagTemplateRefiner(const std::string& family, const TemplateRefineOptions& options = {});
+
+  // Whether the constructor accepts `family`.
+  static bool Supports(const std::string& family);
 
   const std::string& family() const { return family_; }
   const TemplateRefineOptions& options() const { return options_; }

@@ -1,0 +1,55 @@
+// FitGridTag: AprilGrid tags refined with TagTemplateRefiner (see grid_tag_fit.h).
+#include "grid_tag_fit.h"
+
+#include <optional>
+#include <string>
+
+namespace kt::calib::internal {
+namespace {
+
+// One refiner per thread and family (building the code book's patterns costs ≈ 1 ms); null for a
+// family the refiner does not model (reversed borders).
+const TagTemplateRefiner* CachedRefiner(const std::string& family) {
+  struct Entry {
+    std::string family;
+    bool built = false;
+    std::optional<TagTemplateRefiner> refiner;
+  };
+  thread_local Entry e;
+  if (!e.built || e.family != family) {
+    e.refiner.reset();
+    e.family = family;
+    e.built = true;
+    if (TagTemplateRefiner::Supports(family)) {
+      TemplateRefineOptions o;
+      o.grid_gap_squares = true;
+      // Started from X-junction corners, which on steep views can be 1.5–2.5 px off at one
+      // corner while the other three are good: the fit (held by the whole pattern) moves them
+      // back. Good fits of the rendered boards leave 2.5–3.6 DN RMS at 200 DN contrast (noise
+      // 2 DN); wrong ones (a fit caught on a neighbouring edge) 6–30 DN.
+      o.max_corner_shift_px = 3.0;
+      o.max_rms_fraction = 0.03;
+      e.refiner.emplace(family, o);
+    }
+  }
+  return e.refiner ? &*e.refiner : nullptr;
+}
+
+}  // namespace
+
+TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_id,
+                              std::array<Eigen::Vector2d, 4>* corners) {
+  const TagTemplateRefiner* refiner = CachedRefiner(board.family);
+  if (refiner == nullptr || gray.type() != CV_8UC1 || gray.empty() || tag_id < 0 ||
+      tag_id >= refiner->codes()) {
+    return TemplateFitOutcome::kKept;
+  }
+  // The gap squares cover the ring's corner cells only when the gap is at least one cell wide.
+  if (board.tag_spacing * refiner->pattern(tag_id).width_at_border < 1.0) {
+    return TemplateFitOutcome::kKept;
+  }
+  return refiner->RefineDetection(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step),
+                                  tag_id, corners);
+}
+
+}  // namespace kt::calib::internal
