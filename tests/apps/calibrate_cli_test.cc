@@ -103,16 +103,17 @@ TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
         100.0 * (e.fy() / t.fy() - 1.0), c_err, rot, pos_mm, centre_true.norm());
     // Issue 6's targets: focal 0.1 %, principal point 1 px, rotation 0.05°, positions 1 mm at
     // 3 m. Measured on this footage (14 s: ≈ 20 views per camera covering 85–90 % of each
-    // sensor): focal ≤ 0.054 %, principal point ≤ 0.61 px, rotation ≤ 0.03°, centres 1.0–2.2 mm
-    // at 3.5–5.5 m from camera 0. The centres are in camera 0's frame, so camera 0's own
-    // orientation error (its principal point is good to ≈ 0.3 px, σ; 0.3 px = 0.016°) moves
-    // every other camera by that angle times its distance; the bound is the measured level with
-    // margin, the 1 mm target is not met (see also the rigid-aligned figure below).
-    EXPECT_LT(fx_err, 1e-3) << t.name();
-    EXPECT_LT(fy_err, 1e-3) << t.name();
-    EXPECT_LT(c_err, 1.0) << t.name();
-    EXPECT_LT(rot, 0.05) << t.name();
-    EXPECT_LT(pos_mm, 3.5) << t.name();
+    // sensor; AprilGrid corners from the whole-tag template fit, ≈ 0.03 px against the truth):
+    // focal ≤ 0.017 %, principal point ≤ 0.26 px, rotation ≤ 0.013°, centres 0.63 / 1.00 /
+    // 0.52 mm at 3.5 / 5.5 / 4.2 m from camera 0 — the 1 mm target is met (at 3 m the worst
+    // camera's error scaled by distance would be ≈ 0.55 mm). With cornerSubPix corners
+    // (0.06–0.3 px on steep views) it was 0.99 / 2.20 / 1.60 mm, rotations ≤ 0.029°, principal
+    // points ≤ 0.61 px. The bounds are the measured level with a margin of about 1.5×.
+    EXPECT_LT(fx_err, 4e-4) << t.name();
+    EXPECT_LT(fy_err, 4e-4) << t.name();
+    EXPECT_LT(c_err, 0.45) << t.name();
+    EXPECT_LT(rot, 0.02) << t.name();
+    EXPECT_LT(pos_mm, 1.5) << t.name();
     est_centres.col(static_cast<Eigen::Index>(c)) = e.Centre();
     true_centres.col(static_cast<Eigen::Index>(c)) = centre_true;
   }
@@ -126,15 +127,16 @@ TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
   }
   std::printf("[calibrate cli] camera centres after rigid alignment: worst %.3f mm\n",
               worst_aligned_mm);
-  EXPECT_LT(worst_aligned_mm, 1.2);  // measured 0.84 mm
+  EXPECT_LT(worst_aligned_mm, 0.8);  // measured 0.52 mm (0.84 mm with cornerSubPix corners)
   kt::CalibrationMetadata meta;
   kt::ReadCalibrationToml(dir_->file("cal2.toml"), std::nullopt, &meta);
   ASSERT_TRUE(meta.error_px.has_value());
-  // Rendered with blur σ 0.8 px and noise σ 2 DN: refined AprilGrid corners are good to
-  // ≈ 0.05 px per axis (tests/calib/detection_test.cc), so the RMS residual norm is well below
-  // 0.2 px yet clearly not zero.
+  // Rendered with blur σ 0.8 px and noise σ 2 DN: template-fitted AprilGrid corners are good to
+  // ≈ 0.02–0.05 px (bench/board_corner_table.cc; lens distortion inside a tag, which one
+  // homography per tag cannot follow, is most of it), so the RMS residual norm (measured
+  // 0.025 px; 0.094 px with cornerSubPix corners) is well below 0.05 px yet clearly not zero.
   EXPECT_GT(*meta.error_px, 0.01);
-  EXPECT_LT(*meta.error_px, 0.2);
+  EXPECT_LT(*meta.error_px, 0.05);
 }
 
 TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {

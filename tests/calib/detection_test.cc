@@ -427,6 +427,8 @@ TEST(DetectBoard, AprilGridPixelConvention) {
   ExpectAccurate(stats[1]);
   ExpectAccurate(stats[2]);
   ExpectAccurate(stats[3]);
+  // The template fit (measured 0.0055 px; cornerSubPix 0.043 px) on these mild views.
+  EXPECT_LT(stats[3].rms(), 0.015);
 }
 
 // Steep views (the board plane tilted 50–62° from the image plane, tags ≈ 40–70 px): cornerSubPix
@@ -473,10 +475,11 @@ TEST(DetectBoard, AprilGridTemplateFitOnSteepViews) {
   std::printf("  tags kept: %d with cornerSubPix, %d with the template fit\n", tags_subpix,
               tags_fitted);
   EXPECT_GE(tags_fitted, tags_subpix - 2);  // a rejected fit drops its tag: rare
-  EXPECT_LE(std::abs(fitted.bias().x()), 0.01);
-  EXPECT_LE(std::abs(fitted.bias().y()), 0.01);
-  EXPECT_LT(fitted.rms(), 0.05);
-  EXPECT_LT(fitted.rms(), 0.5 * subpix.rms());
+  // Measured: cornerSubPix RMS 0.105 px, the template fit 0.0085 px, bias < 0.001 px.
+  EXPECT_LE(std::abs(fitted.bias().x()), 0.005);
+  EXPECT_LE(std::abs(fitted.bias().y()), 0.005);
+  EXPECT_LT(fitted.rms(), 0.02);
+  EXPECT_LT(fitted.rms(), 0.25 * subpix.rms());
 }
 
 // Two tags printed at each other's place: the homography check drops their 8 corners and keeps
@@ -578,6 +581,8 @@ TEST(DetectBoard, ChessboardPixelConventionAndColourOrientation) {
   EXPECT_LT(stats[2].rms(), 0.3);
   ExpectAccurate(stats[1]);
   ExpectAccurate(stats[3]);
+  // The template fit (measured 0.0055 px; cornerSubPix 0.043 px) on these mild views.
+  EXPECT_LT(stats[3].rms(), 0.015);
 }
 
 TEST(DetectBoard, SymmetricChessboardFollowsTheImageXRule) {

@@ -86,17 +86,22 @@ struct CalibrateFootageOptions {
   // Extrinsic calibration settings; world, reference_camera, world_frame and num_threads are
   // set from world_frame (the reference camera is the world camera, else camera 0);
   // refine_intrinsics is ignored (off) with fixed intrinsics. On the rendered synth footage
-  // (test CalibrateCli, 14 s) refine_intrinsics = true gave focal ≤ 0.049 % (off: 0.054 %), but
-  // principal points ≤ 1.04 px (0.61 px), rotations ≤ 0.073° (0.029°) and camera centres
-  // ≤ 4.1 mm (2.2 mm); on the previous board path ≤ 2.4 mm (4.3 mm). It stays off by default.
+  // (test CalibrateCli, 14 s, cornerSubPix corners before the template fit) refine_intrinsics =
+  // true gave focal ≤ 0.049 % (off: 0.054 %), but principal points ≤ 1.04 px (0.61 px),
+  // rotations ≤ 0.073° (0.029°) and camera centres ≤ 4.1 mm (2.2 mm); on the previous board path
+  // ≤ 2.4 mm (4.3 mm). It stays off by default.
   ExtrinsicsOptions extrinsics;
   // Board detection settings; nthreads is forced to 1 (parallelism is over frames). The
-  // default differs from DetectionOptions' in one point: AprilGrid corners are refined with
+  // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
   // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
-  // straight-line fits along whole tag edges, which lens distortion bends. Measured on rendered
-  // `kinetrace synth` calibration footage (4 cameras 1280×720, k1 ≈ −0.18, blur σ 0.8 px, noise
-  // 2 DN) against the true projections: corner RMS 0.062 px, bias < 0.001 px, instead of
-  // 0.388 px with edge-line fits.
+  // straight-line fits along whole tag edges, which lens distortion bends; then each tag's whole
+  // pattern is fitted with one homography (apriltag_template_fit). Measured against the true
+  // projections on boards rendered like `kinetrace synth` calibration footage (1280×720,
+  // k1 −0.22, blur σ 0.8 px, noise 2 DN; bench/board_corner_table.cc, 1.6–4.5 m, tilts 0–65°):
+  // corner RMS 0.036 px, worst 0.15 px with the template fit; 0.125 px, worst 2.2 px with
+  // cornerSubPix alone (0.28–0.30 px on tilts ≥ 55°, tags there biased 0.07 px small); 0.27 px
+  // with edge-line fits. On the rendered 4-camera session (test CalibrateCli) camera centres
+  // 0.52–1.00 mm instead of 0.99–2.20 mm.
   DetectionOptions detection = CalibrationDetectionDefaults();
   // Worker threads for detection and per-camera intrinsics (≥ 1; 0 = hardware threads).
   int threads = 1;
