@@ -25,10 +25,12 @@ const TagTemplateRefiner* CachedRefiner(const std::string& family) {
       o.grid_gap_squares = true;
       // Started from X-junction corners, which on steep views can be 1.5–2.5 px off at one
       // corner while the other three are good: the fit (held by the whole pattern) moves them
-      // back. Good fits of the rendered boards leave 2.5–3.6 DN RMS at 200 DN contrast (noise
-      // 2 DN); wrong ones (a fit caught on a neighbouring edge) 6–30 DN.
+      // back. Wrong fits (caught on a neighbouring edge) moved corners 3–6 px. The RMS limit
+      // stays the refiner's (12 % of the contrast), which leaves room for noisier cameras: good
+      // fits of the rendered boards leave 2.5–3.6 DN at 200 DN contrast (noise 2 DN), and a
+      // 3 % limit rejected one more wrong fit (of ≈ 1 390, bench/board_corner_table.cc) but
+      // would reject every tag of a camera with 6 DN of noise.
       o.max_corner_shift_px = 3.0;
-      o.max_rms_fraction = 0.03;
       e.refiner.emplace(family, o);
     }
   }

@@ -18,7 +18,7 @@ namespace kt::calib::internal {
 // are the start, good to about a pixel, and are overwritten only when the fit is accepted
 // (kFitted). kKept, corners unchanged: the fit could not run (family not modelled, gap narrower
 // than one cell, tag under 8 px, pattern with its ring not wholly inside the image). kRejected:
-// the fit ran and failed (no convergence, a corner moved > 3 px, RMS residual > 3 % of the
+// the fit ran and failed (no convergence, a corner moved > 3 px, RMS residual > 12 % of the
 // contrast): the tag is not a reliable observation.
 TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_id,
                               std::array<Eigen::Vector2d, 4>* corners);

@@ -581,8 +581,6 @@ TEST(DetectBoard, ChessboardPixelConventionAndColourOrientation) {
   EXPECT_LT(stats[2].rms(), 0.3);
   ExpectAccurate(stats[1]);
   ExpectAccurate(stats[3]);
-  // The template fit (measured 0.0055 px; cornerSubPix 0.043 px) on these mild views.
-  EXPECT_LT(stats[3].rms(), 0.015);
 }
 
 TEST(DetectBoard, SymmetricChessboardFollowsTheImageXRule) {

@@ -98,7 +98,7 @@ struct CalibrateFootageOptions {
   // pattern is fitted with one homography (apriltag_template_fit). Measured against the true
   // projections on boards rendered like `kinetrace synth` calibration footage (1280×720,
   // k1 −0.22, blur σ 0.8 px, noise 2 DN; bench/board_corner_table.cc, 1.6–4.5 m, tilts 0–65°):
-  // corner RMS 0.036 px, worst 0.15 px with the template fit; 0.125 px, worst 2.2 px with
+  // corner RMS 0.036 px, worst 0.25 px with the template fit; 0.125 px, worst 2.2 px with
   // cornerSubPix alone (0.28–0.30 px on tilts ≥ 55°, tags there biased 0.07 px small); 0.27 px
   // with edge-line fits. On the rendered 4-camera session (test CalibrateCli) camera centres
   // 0.52–1.00 mm instead of 0.99–2.20 mm.
