@@ -2,6 +2,7 @@
 // calib3d), all converted to OpenCV's pixel convention and validated with a board homography.
 #include "kinetrace/calib/detection.h"
 
+#include "calib_internal.h"
 #include "kinetrace/calib/aruco_dictionary.h"
 
 #include <opencv2/aruco/charuco.hpp>
@@ -11,7 +12,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
+#include <memory>
 #include <numeric>
 #include <utility>
 
@@ -104,28 +107,29 @@ bool Inside(const cv::Mat& gray, const Eigen::Vector2d& p, double margin) {
 
 // ---- AprilGrid ----
 
-// One cached libapriltag detector per thread (creating a tag36h11 family and its decode table
-// costs milliseconds). Corners come unrefined; DetectAprilGrid refines them itself.
+// Cached libapriltag detectors per thread (creating a tag36h11 family and its decode table
+// costs milliseconds), one per (family, decimation, threads): DetectAprilGrid alternates between
+// two decimations. Corners come unrefined; DetectAprilGrid refines them itself.
 const AprilTagDetector& CachedDetector(const std::string& family, double decimate, int threads) {
   struct Entry {
     std::string family;
     double decimate = 0.0;
     int threads = 0;
-    std::optional<AprilTagDetector> detector;
+    std::unique_ptr<AprilTagDetector> detector;
   };
-  thread_local Entry e;
-  if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads) {
-    e.detector.reset();
-    AprilTagOptions o;
-    o.quad_decimate = decimate;
-    o.nthreads = threads;
-    o.refine_corners = false;
-    e.detector.emplace(family, o);
-    e.family = family;
-    e.decimate = decimate;
-    e.threads = threads;
+  thread_local std::vector<Entry> cache;
+  for (const Entry& e : cache) {
+    if (e.family == family && e.decimate == decimate && e.threads == threads) return *e.detector;
   }
-  return *e.detector;
+  // A handful of settings at most in practice; bounded so that a caller sweeping options does
+  // not grow it without limit.
+  if (cache.size() >= 4) cache.erase(cache.begin());
+  AprilTagOptions o;
+  o.quad_decimate = decimate;
+  o.nthreads = threads;
+  o.refine_corners = false;
+  cache.push_back({family, decimate, threads, std::make_unique<AprilTagDetector>(family, o)});
+  return *cache.back().detector;
 }
 
 // Refines a grid tag's corners on the full-resolution image; false when it could not.
@@ -159,43 +163,137 @@ bool RefineGridTag(const cv::Mat& gray, const Board& board, const DetectionOptio
   return true;
 }
 
+// The image region (x0, y0, x1, y1; half-open) in which the plain pass looks for the board's
+// missing tags: the bounding box of their quads projected through the homography of the tags
+// found, each grown by its own edge length (libapriltag's threshold needs the white margin round
+// a tag), clipped to the image. Missing tags that stick out of the image are left out. Empty
+// (x0 >= x1) when no missing tag lies in the image, e.g. a board partly outside it; the whole
+// image when the homography fails.
+std::array<int, 4> MissingTagRegion(
+    const Board& board, const std::map<int, std::optional<std::array<Eigen::Vector2d, 4>>>& found,
+    const std::map<int, Eigen::Vector2d>& positions, int width, int height) {
+  const std::array<int, 4> whole{0, 0, width, height};
+  std::vector<Eigen::Vector2d> plane, pixels;
+  for (const auto& [local, corners] : found) {
+    if (!corners) continue;
+    for (int k = 0; k < 4; ++k) {
+      plane.push_back(positions.at(4 * local + k));
+      pixels.push_back((*corners)[k]);
+    }
+  }
+  const std::optional<Eigen::Matrix3d> H = internal::PlaneHomography(plane, pixels);
+  if (!H) return whole;
+  double x0 = width, y0 = height, x1 = 0.0, y1 = 0.0;
+  for (int local = 0; local < board.rows * board.cols; ++local) {
+    if (found.count(local) != 0) continue;
+    Eigen::Vector2d lo(std::numeric_limits<double>::infinity(),
+                       std::numeric_limits<double>::infinity());
+    Eigen::Vector2d hi = -lo;
+    std::array<Eigen::Vector2d, 4> quad;
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector3d q = *H * positions.at(4 * local + k).homogeneous();
+      // A corner at or behind the horizon of the plane: the extrapolation is meaningless.
+      if (!(q.z() > 0.0)) return whole;
+      quad[k] = q.hnormalized();
+      lo = lo.cwiseMin(quad[k]);
+      hi = hi.cwiseMax(quad[k]);
+    }
+    double edge = 0.0;
+    for (int k = 0; k < 4; ++k) edge = std::max(edge, (quad[(k + 1) % 4] - quad[k]).norm());
+    if (!lo.allFinite() || !hi.allFinite() || !std::isfinite(edge)) return whole;
+    // libapriltag finds only whole tags: skip one that sticks out of the image by more than half
+    // its edge (the slack allows for the lens distortion the homography ignores).
+    const double slack = 0.5 * edge;
+    if (lo.x() < -slack || lo.y() < -slack || hi.x() > width - 1 + slack ||
+        hi.y() > height - 1 + slack) {
+      continue;
+    }
+    lo.array() -= edge;
+    hi.array() += edge;
+    x0 = std::min(x0, lo.x());
+    y0 = std::min(y0, lo.y());
+    x1 = std::max(x1, hi.x());
+    y1 = std::max(y1, hi.y());
+  }
+  if (x0 >= x1 || y0 >= y1) return {0, 0, 0, 0};
+  return {std::max(0, static_cast<int>(std::floor(x0))),
+          std::max(0, static_cast<int>(std::floor(y0))),
+          std::min(width, static_cast<int>(std::ceil(x1)) + 1),
+          std::min(height, static_cast<int>(std::ceil(y1)) + 1)};
+}
+
 std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Mat& gray,
                                                 const DetectionOptions& o) {
   const AprilTagDetector& det = CachedDetector(board.family, o.quad_decimate, o.nthreads);
   const int cells = det.cells_across();
   const bool can_refine = o.refine_corners && !det.reversed_border();
   const int n_tags = board.rows * board.cols;
-  // Tag id → corners; an id seen twice in a pass is ambiguous and dropped.
+  const std::map<int, Eigen::Vector2d> positions = CornerPositions(board);
+  // Tag id → corners; an id seen twice in a pass is ambiguous and dropped. Tags of a pass that
+  // needs refinement whose refinement fails stay unfound (a later pass may find them).
   std::map<int, std::optional<std::array<Eigen::Vector2d, 4>>> found;
-  auto collect = [&](const std::vector<TagDetection>& tags, bool needs_refinement) {
+  auto collect = [&](const std::vector<TagDetection>& tags, const Eigen::Vector2d& offset,
+                     bool needs_refinement) {
     std::map<int, std::optional<std::array<Eigen::Vector2d, 4>>> pass;
     for (const TagDetection& t : tags) {
       const int local = t.id - board.first_id;
       if (local < 0 || local >= n_tags || found.count(local) != 0) continue;
-      auto [it, fresh] = pass.emplace(local, t.corners);
+      std::array<Eigen::Vector2d, 4> corners = t.corners;
+      for (Eigen::Vector2d& p : corners) p += offset;
+      auto [it, fresh] = pass.emplace(local, corners);
       if (!fresh) it->second.reset();
     }
     for (auto& [local, corners] : pass) {
       if (corners && (can_refine || needs_refinement)) {
-        if (!RefineGridTag(gray, board, o, cells, &*corners) && needs_refinement) corners.reset();
+        if (!RefineGridTag(gray, board, o, cells, &*corners) && needs_refinement) continue;
       }
       found.emplace(local, corners);
     }
   };
-  collect(det.Detect(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step)), false);
-  // libapriltag segments thresholded regions: where Kalibr's gap squares touch a tag's corner
-  // diagonally, the black regions often merge and the tag is lost. A second pass on the image
-  // with white dilated by one pixel (black shrinks, the touching corners separate) finds those
-  // tags; their corners are 1–1.5 px inside and are only kept once refined on the original.
-  int n_found = 0;
-  for (const auto& [local, corners] : found) n_found += corners.has_value();
-  if (n_found < n_tags && can_refine) {
+  auto detect = [&](const AprilTagDetector& d, const cv::Mat& image, const std::array<int, 4>& r,
+                    bool needs_refinement) {
+    const cv::Mat roi = image(cv::Rect(r[0], r[1], r[2] - r[0], r[3] - r[1]));
+    collect(d.Detect(roi.data, roi.cols, roi.rows, static_cast<int>(roi.step)),
+            Eigen::Vector2d(r[0], r[1]), needs_refinement);
+  };
+  const std::array<int, 4> whole{0, 0, gray.cols, gray.rows};
+  if (!can_refine) {
+    detect(det, gray, whole, false);
+  } else {
+    // libapriltag segments thresholded regions: where Kalibr's gap squares touch a tag's corner
+    // diagonally, the black regions often merge and the tag is lost. On the image with white
+    // dilated by one pixel (black shrinks, the touching corners separate) it finds ~99 % of the
+    // tags, and the textured background's fine detail no longer forms candidate quads (3–4×
+    // faster than the plain image on the demo's footage). Its corners are 1–1.5 px inside and
+    // are only kept once refined on the original.
     cv::Mat dilated;
     cv::dilate(gray, dilated, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
-    collect(det.Detect(dilated.data, dilated.cols, dilated.rows, static_cast<int>(dilated.step)),
-            true);
+    detect(det, dilated, whole, true);
+    // The plain image adds small, distant tags that the dilation erodes away: only where the
+    // board's missing tags can be when some were found; when none were, only if a decimated pass
+    // (~4× cheaper) sees any board tag, since most such frames show no board at all.
+    std::array<int, 4> region{0, 0, 0, 0};
+    const auto n_found = std::count_if(found.begin(), found.end(),
+                                       [](const auto& tag) { return tag.second.has_value(); });
+    if (n_found == 0) {
+      const double probe_decimate = std::max(2.0, o.quad_decimate);
+      if (probe_decimate == o.quad_decimate) {
+        detect(det, gray, whole, false);
+      } else {
+        const AprilTagDetector& probe = CachedDetector(board.family, probe_decimate, o.nthreads);
+        const std::vector<TagDetection> tags =
+            probe.Detect(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step));
+        if (std::any_of(tags.begin(), tags.end(), [&](const TagDetection& t) {
+              return t.id >= board.first_id && t.id < board.first_id + n_tags;
+            })) {
+          region = whole;
+        }
+      }
+    } else if (static_cast<int>(found.size()) < n_tags) {  // (ambiguous ids are not missing)
+      region = MissingTagRegion(board, found, positions, gray.cols, gray.rows);
+    }
+    if (region[0] < region[2] && region[1] < region[3]) detect(det, gray, region, false);
   }
-  const std::map<int, Eigen::Vector2d> positions = CornerPositions(board);
   std::vector<Candidate> c;
   int markers = 0;
   for (const auto& [local, corners] : found) {

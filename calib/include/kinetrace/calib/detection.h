@@ -85,9 +85,13 @@ struct DetectionOptions {
 //
 // AprilGrid: libapriltag segments the thresholded image, and where Kalibr's gap squares touch a
 // tag's corners diagonally the black regions merge and the tag is lost (only 6–11 of 20 tags on
-// the synthetic test grids). When tags are missing and refine_corners is on, a second pass on the
-// image with white dilated by 1 px (3×3) separates them; those tags are kept only once their
-// corners are refined on the original image. Costs a second libapriltag run.
+// the synthetic test grids). With refine_corners on, the first pass therefore runs on the image
+// with white dilated by 1 px (3×3), which separates them (those tags are kept only once their
+// corners are refined on the original image); a pass on the original image then looks for the
+// small tags the dilation erodes, only in the region where the board's missing tags project
+// (through the homography of the tags found) inside the image, or, when the first pass found no
+// tag, on the whole image only if a pass with quad decimation 2 sees a board tag. Without
+// refine_corners, a single pass on the original image.
 //
 // Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in TagDetection::corners; ChArUco
 // OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
