@@ -17,6 +17,9 @@
 #include <utility>
 
 #include "kinetrace/calib/footage.h"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 
@@ -212,6 +215,53 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
   return out;
 }
 
+// The world frame board:N is the board lying on the floor, which cameras see steeply and near
+// their image border; at low resolution its tags are too small to detect (at 640×480 in the
+// demo's lab: ≈ 15 px, turned 45°, so the plain pass loses them to the merged gap squares and the
+// dilated one erodes their 2-px cells). When no camera found the board in that frame, each
+// camera's frame is searched again enlarged 1.5× and 2× (bilinear), keeping the detection with
+// the most corners, its corners mapped back to the original pixels. Only these few frames are
+// re-read, after all detection, so nothing depends on scheduling.
+void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& footage, int frame,
+                     const DetectionOptions& det, DetectionOutput* out) {
+  for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
+    if (frame >= out->frames[c]) continue;
+    FrameReader reader(footage[c].path);
+    reader.SeekTo(frame);
+    Frame f;
+    if (!reader.Next(&f)) continue;
+    const cv::Mat gray(f.height, f.width, CV_8U, f.pixels.data());
+    std::optional<BoardObservation> best;
+    double best_scale = 1.0;
+    for (const double scale : {1.5, 2.0}) {
+      cv::Mat big;  // OpenCV's allocator aligns to 64 bytes (see DetectAll)
+      cv::resize(gray, big, cv::Size(), scale, scale, cv::INTER_LINEAR);
+      std::optional<BoardObservation> ob =
+          DetectBoard(board, big.data, big.cols, big.rows, static_cast<int>(big.step), det);
+      if (ob && (!best || ob->corner_ids.size() > best->corner_ids.size())) {
+        best = std::move(ob);
+        best_scale = scale;
+      }
+    }
+    if (!best) continue;
+    ViewObservation v;
+    v.camera = c;
+    v.frame = frame;
+    v.corner_ids = std::move(best->corner_ids);
+    // Pixel centres: x_big + 0.5 = scale · (x + 0.5).
+    for (const Eigen::Vector2d& p : best->pixels) {
+      v.pixels.push_back((p.array() + 0.5) / best_scale - 0.5);
+    }
+    v.image_width = f.width;
+    v.image_height = f.height;
+    auto& views = out->views[c];
+    const auto at =
+        std::lower_bound(views.begin(), views.end(), frame,
+                         [](const ViewObservation& a, int value) { return a.frame < value; });
+    views.insert(at, std::move(v));
+  }
+}
+
 std::string JoinNames(const std::vector<std::string>& names) {
   std::string s;
   for (const std::string& n : names) s += (s.empty() ? "" : ", ") + n;
@@ -370,6 +420,18 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
 
   // 1. Detection.
   DetectionOutput det = DetectAll(board, footage, jobs, o, threads);
+  if (!o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kBoard) {
+    const int wf = result.world_frame.index;
+    const bool seen = std::any_of(det.views.begin(), det.views.end(), [&](const auto& views) {
+      return std::any_of(views.begin(), views.end(),
+                         [&](const ViewObservation& v) { return v.frame == wf; });
+    });
+    if (!seen) {
+      DetectionOptions d = o.detection;
+      d.nthreads = 1;
+      RetryWorldFrame(board, footage, wf, d, &det);
+    }
+  }
   result.detection_seconds = SecondsSince(t0);
   const auto t1 = Clock::now();
   {

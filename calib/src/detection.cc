@@ -14,7 +14,6 @@
 #include <cmath>
 #include <limits>
 #include <map>
-#include <memory>
 #include <numeric>
 #include <utility>
 
@@ -107,29 +106,28 @@ bool Inside(const cv::Mat& gray, const Eigen::Vector2d& p, double margin) {
 
 // ---- AprilGrid ----
 
-// Cached libapriltag detectors per thread (creating a tag36h11 family and its decode table
-// costs milliseconds), one per (family, decimation, threads): DetectAprilGrid alternates between
-// two decimations. Corners come unrefined; DetectAprilGrid refines them itself.
+// One cached libapriltag detector per thread (creating a tag36h11 family and its decode table
+// costs milliseconds). Corners come unrefined; DetectAprilGrid refines them itself.
 const AprilTagDetector& CachedDetector(const std::string& family, double decimate, int threads) {
   struct Entry {
     std::string family;
     double decimate = 0.0;
     int threads = 0;
-    std::unique_ptr<AprilTagDetector> detector;
+    std::optional<AprilTagDetector> detector;
   };
-  thread_local std::vector<Entry> cache;
-  for (const Entry& e : cache) {
-    if (e.family == family && e.decimate == decimate && e.threads == threads) return *e.detector;
+  thread_local Entry e;
+  if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads) {
+    e.detector.reset();
+    AprilTagOptions o;
+    o.quad_decimate = decimate;
+    o.nthreads = threads;
+    o.refine_corners = false;
+    e.detector.emplace(family, o);
+    e.family = family;
+    e.decimate = decimate;
+    e.threads = threads;
   }
-  // A handful of settings at most in practice; bounded so that a caller sweeping options does
-  // not grow it without limit.
-  if (cache.size() >= 4) cache.erase(cache.begin());
-  AprilTagOptions o;
-  o.quad_decimate = decimate;
-  o.nthreads = threads;
-  o.refine_corners = false;
-  cache.push_back({family, decimate, threads, std::make_unique<AprilTagDetector>(family, o)});
-  return *cache.back().detector;
+  return *e.detector;
 }
 
 // Refines a grid tag's corners on the full-resolution image; false when it could not.
@@ -270,25 +268,14 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
     cv::dilate(gray, dilated, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(3, 3)));
     detect(det, dilated, whole, true);
     // The plain image adds small, distant tags that the dilation erodes away: only where the
-    // board's missing tags can be when some were found; when none were, only if a decimated pass
-    // (~4× cheaper) sees any board tag, since most such frames show no board at all.
+    // board's missing tags can be when some were found, on the whole image when none were (a
+    // pass at quad decimation 2 as a cheap test for any board tag there lost 640×480 views
+    // that the full pass finds).
     std::array<int, 4> region{0, 0, 0, 0};
     const auto n_found = std::count_if(found.begin(), found.end(),
                                        [](const auto& tag) { return tag.second.has_value(); });
     if (n_found == 0) {
-      const double probe_decimate = std::max(2.0, o.quad_decimate);
-      if (probe_decimate == o.quad_decimate) {
-        detect(det, gray, whole, false);
-      } else {
-        const AprilTagDetector& probe = CachedDetector(board.family, probe_decimate, o.nthreads);
-        const std::vector<TagDetection> tags =
-            probe.Detect(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step));
-        if (std::any_of(tags.begin(), tags.end(), [&](const TagDetection& t) {
-              return t.id >= board.first_id && t.id < board.first_id + n_tags;
-            })) {
-          region = whole;
-        }
-      }
+      region = whole;
     } else if (static_cast<int>(found.size()) < n_tags) {  // (ambiguous ids are not missing)
       region = MissingTagRegion(board, found, positions, gray.cols, gray.rows);
     }

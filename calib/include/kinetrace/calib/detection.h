@@ -89,9 +89,8 @@ struct DetectionOptions {
 // with white dilated by 1 px (3×3), which separates them (those tags are kept only once their
 // corners are refined on the original image); a pass on the original image then looks for the
 // small tags the dilation erodes, only in the region where the board's missing tags project
-// (through the homography of the tags found) inside the image, or, when the first pass found no
-// tag, on the whole image only if a pass with quad decimation 2 sees a board tag. Without
-// refine_corners, a single pass on the original image.
+// (through the homography of the tags found) inside the image, or on the whole image when the
+// first pass found no tag. Without refine_corners, a single pass on the original image.
 //
 // Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in TagDetection::corners; ChArUco
 // OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
