@@ -19,7 +19,7 @@ namespace kt::calib::internal {
 // (kFitted). kKept, corners unchanged: the fit could not run (family not modelled, gap narrower
 // than one cell, tag under 8 px, pattern with its ring not wholly inside the image). kRejected:
 // the fit ran and failed (no convergence, a corner moved > 3 px, RMS residual > 12 % of the
-// contrast overall or over 6 % in one quadrant of the pattern): the tag is not reliable.
+// contrast overall, or one poorly fitted pattern quadrant): the tag is not a reliable observation.
 TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_id,
                               std::array<Eigen::Vector2d, 4>* corners);
 
