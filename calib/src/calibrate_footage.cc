@@ -16,10 +16,10 @@
 #include <thread>
 #include <utility>
 
-#include "kinetrace/calib/footage.h"
-
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 

@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <random>
 #include <thread>
 #include <vector>
@@ -146,6 +147,103 @@ TEST(CalibrateIntrinsics, BitwiseReproducibleOnAnyThreadAndHeapLayout) {
   EXPECT_EQ(a, reference);
   EXPECT_EQ(b, reference);
   EXPECT_EQ(run(), reference);  // after the other threads changed the heap
+}
+
+// Largest image distance between where `truth` and `est` project the same rays, over the part
+// of the view IntrinsicViews covers with board centres (x/z within ±0.5, y/z within ±0.28;
+// beyond it a lens model only extrapolates).
+double MaxProjectionDifferencePx(const Camera& truth, const Camera& est) {
+  double worst = 0.0;
+  for (int i = 0; i <= 20; ++i) {
+    for (int j = 0; j <= 20; ++j) {
+      const Eigen::Vector3d x(0.5 * (i - 10) / 10.0, 0.28 * (j - 10) / 10.0, 1.0);
+      const auto pt = truth.ProjectCamera(x);
+      const auto pe = est.ProjectCamera(x);
+      if (!pt || pt->x() < 0 || pt->y() < 0 || pt->x() > 1279 || pt->y() > 719) continue;
+      if (!pe) return std::numeric_limits<double>::infinity();
+      worst = std::max(worst, (*pt - *pe).norm());
+    }
+  }
+  return worst;
+}
+
+// The fisheye model (cv::fisheye::calibrate as the start, then the same refinement): a wide
+// lens with all four equidistant coefficients, recovered from noisy synthetic views.
+TEST(CalibrateIntrinsics, FisheyeLensIsRecovered) {
+  const Board board = SyntheticBoard();
+  const double sigma = 0.05;
+  const Camera truth("F", 1280, 720, 600.0, 600.6, 642.1, 357.4, 0.0, DistortionModel::kFisheye,
+                     {0.05, -0.02, 0.01, -0.003}, Eigen::Matrix3d::Identity(),
+                     Eigen::Vector3d::Zero());
+  const auto views = IntrinsicViews(board, truth, 60, sigma, 7);
+  ASSERT_EQ(views.size(), 60u);
+  IntrinsicsOptions o;
+  o.model = DistortionModel::kFisheye;
+  o.distortion_count = 4;
+  const IntrinsicsResult r = CalibrateIntrinsics(board, 1280, 720, views, o);
+  const Camera& c = r.camera;
+  ASSERT_EQ(c.model(), DistortionModel::kFisheye);
+  ASSERT_EQ(c.distortion().size(), 4u);
+  const double diff = MaxProjectionDifferencePx(truth, c);
+  std::printf(
+      "[intrinsics fisheye] fx err %.4f%%, fy err %.4f%%, pp err %.3f px, rms %.4f px, "
+      "projections within %.3f px\n",
+      100 * (c.fx() / truth.fx() - 1), 100 * (c.fy() / truth.fy() - 1),
+      std::hypot(c.cx() - truth.cx(), c.cy() - truth.cy()), r.rms_px, diff);
+  EXPECT_TRUE(r.verdict.ok) << (r.verdict.reasons.empty() ? "" : r.verdict.reasons[0]);
+  EXPECT_NEAR(c.fx(), truth.fx(), 1e-3 * truth.fx());
+  EXPECT_NEAR(c.fy(), truth.fy(), 1e-3 * truth.fy());
+  EXPECT_NEAR(c.cx(), truth.cx(), 1.0);
+  EXPECT_NEAR(c.cy(), truth.cy(), 1.0);
+  EXPECT_LT(std::abs(c.fx() - truth.fx()), 3 * r.stddev.fx);
+  EXPECT_LT(std::abs(c.cx() - truth.cx()), 3 * r.stddev.cx);
+  EXPECT_LT(std::abs(c.cy() - truth.cy()), 3 * r.stddev.cy);
+  EXPECT_LT(diff, 0.4);
+  // Residual norm RMS of σ-noise per axis is ≈ σ√2 less the fitted parameters' share.
+  EXPECT_NEAR(r.sigma_px, sigma, 0.1 * sigma);
+  // The radial–tangential model cannot follow this lens as well (the test can fail).
+  IntrinsicsOptions rt;
+  rt.distortion_count = 4;
+  const IntrinsicsResult wrong = CalibrateIntrinsics(board, 1280, 720, views, rt);
+  const double wrong_diff = MaxProjectionDifferencePx(truth, wrong.camera);
+  std::printf("[intrinsics fisheye] radial-tangential fit of the same views: within %.3f px\n",
+              wrong_diff);
+  EXPECT_GT(wrong_diff, 2.0 * diff);
+}
+
+// fix_principal_point and fix_aspect_ratio hold exactly, also when the lens does not obey them,
+// and leave a lens that does obey them as well recovered as the free fit.
+TEST(CalibrateIntrinsics, PrincipalPointAndAspectRatioConstraints) {
+  const Board board = SyntheticBoard();
+  const double centre_x = (1280 - 1) / 2.0, centre_y = (720 - 1) / 2.0;
+  const Camera obeying("P", 1280, 720, 900.0, 900.0, centre_x, centre_y, 0.0,
+                       DistortionModel::kRadialTangential, {-0.2, 0.05, 0.0, 0.0, 0.0},
+                       Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  IntrinsicsOptions fixed;
+  fixed.fix_principal_point = true;
+  fixed.fix_aspect_ratio = true;
+  const auto views = IntrinsicViews(board, obeying, 60, 0.05, 11);
+  ASSERT_EQ(views.size(), 60u);
+  const IntrinsicsResult r = CalibrateIntrinsics(board, 1280, 720, views, fixed);
+  EXPECT_EQ(r.camera.cx(), centre_x);
+  EXPECT_EQ(r.camera.cy(), centre_y);
+  EXPECT_DOUBLE_EQ(r.camera.fy(), r.camera.fx());
+  EXPECT_NEAR(r.camera.fx(), 900.0, 0.5e-3 * 900.0);
+  EXPECT_LT(MaxProjectionDifferencePx(obeying, r.camera), 0.15);
+  const IntrinsicsResult free_fit = CalibrateIntrinsics(board, 1280, 720, views, {});
+  EXPECT_NEAR(free_fit.camera.fx(), 900.0, 1e-3 * 900.0);
+  EXPECT_LE(r.stddev.fx, free_fit.stddev.fx);  // fewer free parameters, no less certain
+  // A lens off-centre by (1.8, −1.3) px with fy/fx = 1.001: the constraints still hold, and the
+  // fit is worse than the free one (so they were applied, not ignored).
+  Camera off = testing::RigCameras()[0];
+  off.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  const auto off_views = IntrinsicViews(board, off, 60, 0.2, 12);
+  const IntrinsicsResult c = CalibrateIntrinsics(board, 1280, 720, off_views, fixed);
+  EXPECT_EQ(c.camera.cx(), centre_x);
+  EXPECT_EQ(c.camera.cy(), centre_y);
+  EXPECT_DOUBLE_EQ(c.camera.fy(), c.camera.fx());
+  const IntrinsicsResult f = CalibrateIntrinsics(board, 1280, 720, off_views, {});
+  EXPECT_GT(c.rms_px, f.rms_px);
 }
 
 TEST(CalibrateIntrinsics, RejectsOutliersAndDegenerateViews) {
