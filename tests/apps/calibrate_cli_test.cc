@@ -114,6 +114,8 @@ TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
     EXPECT_LT(c_err, 0.45) << t.name();
     EXPECT_LT(rot, 0.02) << t.name();
     EXPECT_LT(pos_mm, 1.5) << t.name();
+    // The target itself, read as a relative accuracy: 1 mm per 3 m from camera 0 (at least 1 mm).
+    EXPECT_LT(pos_mm, std::max(1.0, centre_true.norm() / 3.0)) << t.name();
     est_centres.col(static_cast<Eigen::Index>(c)) = e.Centre();
     true_centres.col(static_cast<Eigen::Index>(c)) = centre_true;
   }
