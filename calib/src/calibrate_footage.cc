@@ -221,7 +221,8 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
 // dilated one erodes their 2-px cells). When no camera found the board in that frame, each
 // camera's frame is searched again enlarged 1.5× and 2× (bilinear), keeping the detection with
 // the most corners, its corners mapped back to the original pixels. Only these few frames are
-// re-read, after all detection, so nothing depends on scheduling.
+// re-read, after all detection, so nothing depends on scheduling. (Detection's pixel thresholds,
+// the homography RMS and the minimum tag edge, then apply in enlarged pixels: 1.5–2× stricter.)
 void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& footage, int frame,
                      const DetectionOptions& det, DetectionOutput* out) {
   for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
@@ -230,7 +231,8 @@ void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& foota
     reader.SeekTo(frame);
     Frame f;
     if (!reader.Next(&f)) continue;
-    const cv::Mat gray(f.height, f.width, CV_8U, f.pixels.data());
+    // Copied into OpenCV's 64-byte-aligned buffer first, as in DetectAll.
+    const cv::Mat gray = cv::Mat(f.height, f.width, CV_8U, f.pixels.data()).clone();
     std::optional<BoardObservation> best;
     double best_scale = 1.0;
     for (const double scale : {1.5, 2.0}) {

@@ -606,6 +606,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     // The cost at the new geometry with its best grey levels (never above the step's levels).
     Geometry geo_new;
     PassSums sums_new;
+    scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
     bool ok = MakeGeometry(n, q, &geo_new) &&
               fit.Pass(geo_new.H, geo_new.G, q(8), pixels.data(), count, true, &sums_new, &scratch);
     double cost_new = 0.0;

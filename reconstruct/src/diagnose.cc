@@ -924,22 +924,41 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     d.cameras.push_back(std::move(cd));
   }
   // Camera outliers. A held-out outlier is the camera's own; a pair outlier is one of its two
-  // cameras', shared in proportion to their outlier rates: the maximum-likelihood rates of
-  // independent per-camera gross errors (P(pair outlier) ≈ p_a + p_b), by
-  // expectation–maximisation from an even split. A camera that errs alone then gets its pairs'
-  // outliers, and its partners keep their own low rates.
+  // cameras', shared in proportion to their outlier rates. The rates are estimated for
+  // independent per-camera gross errors (P(pair outlier) ≈ p_a + p_b) by expectation–
+  // maximisation from an even split, with a weak prior (kPriorTests pseudo-tests at the pooled
+  // rate) so that a split the data cannot decide — pairs of only two cameras, whose likelihood
+  // depends on p_a + p_b alone — stays near even instead of drifting to one camera. Where the
+  // pairs of several cameras or held-out residuals tell them apart, a camera that errs alone
+  // gets its pairs' outliers and its partners keep their own low rates.
   {
+    constexpr double kPriorTests = 200.0;
     Eigen::MatrixXd pair_count = Eigen::MatrixXd::Zero(nc, nc);
     for (const auto& [a, b] : pair_outlier_cameras) {
       pair_count(a, b) += 1.0;
       pair_count(b, a) += 1.0;
     }
+    double pooled_count = static_cast<double>(pair_outlier_cameras.size()), pooled_tests = 0.0;
+    for (int c = 0; c < nc; ++c) {
+      pooled_count += static_cast<double>(d.cameras[c].outliers);
+      pooled_tests += static_cast<double>(outlier_tests[c]);
+    }
+    const double pooled = pooled_tests > 0.0 ? pooled_count / pooled_tests : 0.0;
     std::vector<double> count(nc, 0.0), rate(nc, 0.0);
+    auto update_rates = [&]() {
+      double change = 0.0;
+      for (int c = 0; c < nc; ++c) {
+        const double r = (count[c] + kPriorTests * pooled) / (outlier_tests[c] + kPriorTests);
+        change = std::max(change, std::abs(r - rate[c]));
+        rate[c] = r;
+      }
+      return change;
+    };
     for (int c = 0; c < nc; ++c) {
       count[c] = static_cast<double>(d.cameras[c].outliers) + 0.5 * pair_count.row(c).sum();
-      rate[c] = outlier_tests[c] > 0 ? count[c] / outlier_tests[c] : 0.0;
     }
-    for (int it = 0; it < 200; ++it) {
+    update_rates();
+    for (int it = 0; it < 10000; ++it) {
       for (int c = 0; c < nc; ++c) {
         count[c] = static_cast<double>(d.cameras[c].outliers);
         for (int b = 0; b < nc; ++b) {
@@ -948,15 +967,14 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
           count[c] += pair_count(c, b) * (sum > 0.0 ? rate[c] / sum : 0.5);
         }
       }
-      for (int c = 0; c < nc; ++c)
-        rate[c] = outlier_tests[c] > 0 ? count[c] / outlier_tests[c] : 0.0;
+      if (update_rates() <= 1e-12 * std::max(pooled, 1e-9)) break;
     }
     for (int c = 0; c < nc; ++c) {
       CameraDiagnosis& cd = d.cameras[c];
       long pair_outliers = 0;
       for (int b = 0; b < nc; ++b) pair_outliers += std::lround(pair_count(c, b));
       cd.pair_outliers = pair_outliers;
-      cd.outlier_fraction = rate[c];
+      cd.outlier_fraction = outlier_tests[c] > 0 ? count[c] / outlier_tests[c] : 0.0;
       if (!cd.systematic && outliers_significant(count[c], outlier_tests[c])) {
         cd.systematic = true;
         cd.kind = "outliers";

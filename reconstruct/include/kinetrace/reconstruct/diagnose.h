@@ -147,7 +147,7 @@ struct CameraDiagnosis {
   // seen by this camera and one other whose pair residual is (`pair_outliers`, the error of
   // either camera). outlier_fraction: the camera's estimated rate of gross errors among its
   // observations tested either way, with each pair outlier shared between its two cameras in
-  // proportion to their rates (maximum likelihood).
+  // proportion to their estimated rates (an even split where the data cannot tell them apart).
   long outliers = 0;
   long pair_outliers = 0;
   double outlier_fraction = 0.0;
