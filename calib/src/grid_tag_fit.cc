@@ -31,6 +31,7 @@ const TagTemplateRefiner* CachedRefiner(const std::string& family) {
       // 3 % limit rejected one more wrong fit (of ≈ 1 390, bench/board_corner_table.cc) but
       // would reject every tag of a camera with 6 DN of noise.
       o.max_corner_shift_px = 3.0;
+      o.reject_cut_by_border = false;
       e.refiner.emplace(family, o);
     }
   }
@@ -50,14 +51,8 @@ TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_i
   if (board.tag_spacing * refiner->pattern(tag_id).width_at_border < 1.0) {
     return TemplateFitOutcome::kKept;
   }
-  // Unlike RefineDetection, a tag cut by the image border keeps its X-junction corners: they do
-  // not depend on the pattern, and the board's tags at the border carry the lens distortion.
-  TemplateRefineStats st;
-  if (refiner->Refine(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step), tag_id, corners,
-                      &st)) {
-    return TemplateFitOutcome::kFitted;
-  }
-  return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;
+  return refiner->RefineDetection(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step),
+                                  tag_id, corners);
 }
 
 }  // namespace kt::calib::internal

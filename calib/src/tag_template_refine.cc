@@ -696,7 +696,7 @@ TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray,
   // A tag cut by the image border cannot be checked against its pattern, and its corners are
   // often poor (on the rendered 10 s demo trial, 97 of 389 such detections had a corner more
   // than 0.5 px off the truth, against 1 of 83 among the other unfitted ones): it is dropped.
-  if (st.cut_by_border) return TemplateFitOutcome::kRejected;
+  if (st.cut_by_border && options_.reject_cut_by_border) return TemplateFitOutcome::kRejected;
   // Refine counts the usable pixels only once the tag is known and large enough; every later
   // failure is a fit that ran and was rejected.
   return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;

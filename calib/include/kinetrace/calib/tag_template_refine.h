@@ -70,6 +70,10 @@ struct TemplateRefineOptions {
   // the board's gap squares touch every tag corner diagonally (each black-square corner is then
   // an X-junction). Needs a gap of at least one cell (tag_spacing · width_at_border ≥ 1).
   bool grid_gap_squares = false;
+  // RefineDetection drops a tag whose pattern is cut by the image border (its corners are often
+  // poor: a hidden ring cannot be checked). Off for board tags, whose X-junction corners do not
+  // depend on the pattern and which carry the lens distortion at the border.
+  bool reject_cut_by_border = true;
 };
 
 // What a fit found (filled also when it was rejected, as far as it got).
