@@ -135,12 +135,14 @@ struct Pixel {
   double x, y, value;  // relative to the fit's origin
 };
 
-// The pass runs ≈ 1000 times per tag: GCC builds it also for Haswell-class CPUs (AVX2 + FMA) and
-// picks the variant at load time. FMA changes the last bits of the sums, so fitted corners can
-// differ from one CPU to another by ≈ 1e-12 px; on one machine the results are reproducible.
+// The pass is the fit's inner loop (3–5 passes per tag, each over ≈ 1000 pixels): GCC also builds
+// it for x86-64-v3 CPUs (AVX2 + FMA) and picks the variant at load time from the CPU's features.
+// (Not `arch=haswell`: GCC dispatches that on the CPU model, so AMD CPUs always ran the generic
+// variant, 1.6× slower.) FMA changes the last bits of the sums, so fitted corners can differ from
+// one CPU to another by ≈ 1e-12 px; on one machine the results are reproducible.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
     !defined(__SANITIZE_ADDRESS__)
-#define KT_PASS_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#define KT_PASS_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define KT_PASS_CLONES
 #endif
