@@ -77,8 +77,9 @@ void BM_DetectVideo720p(benchmark::State& state) {
   std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
   kt::reconstruct::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
-  if (state.range(1) > 0) o.region_search_interval = static_cast<int>(state.range(1));
-  if (state.range(1) < 0) o.fit_predicted = true;  // pattern fit at the prediction first
+  if (state.range(1) != 0) o.region_search_interval = static_cast<int>(std::abs(state.range(1)));
+  if (state.range(1) > 0) o.fit_predicted = false;  // libapriltag on every region each frame
+  if (state.range(1) < 0) o.fit_predicted = true;   // pattern fit at the prediction first
   if (state.range(2) > 0) o.roi_padding_fraction = 0.01 * static_cast<double>(state.range(2));
   kt::reconstruct::TagTracker::Stats stats;
   kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
@@ -166,9 +167,11 @@ void BM_TagTemplateRefine(benchmark::State& state) {
 BENCHMARK(BM_DetectVideo720p)
     ->ArgNames({"redetect_interval", "region_search_interval", "roi_padding_pct"})
     ->Args({0, 0, 0})
-    ->Args({30, 0, 0})
-    ->Args({0, 2, 0})
+    ->Args({0, 1, 0})
     ->Args({0, -1, 0})
+    ->Args({0, -2, 0})
+    ->Args({0, -3, 0})
+    ->Args({0, -8, 0})
     ->Args({0, 0, 200})
     ->Args({10, -1, 35})
     ->Unit(benchmark::kMillisecond);

@@ -187,8 +187,11 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     throw Error::Usage("diagnose: grid_cells must be in 1..64");
   if (!(opt.outlier_sigma > 1.0)) throw Error::Usage("diagnose: outlier_sigma must be > 1");
   if (opt.min_outlier_points < 1) throw Error::Usage("diagnose: min_outlier_points must be >= 1");
-  if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0))
-    throw Error::Usage("diagnose: outlier_floor_px and distance_floor_m must be >= 0");
+  if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0) ||
+      !(opt.explained_floor_px >= 0.0)) {
+    throw Error::Usage(
+        "diagnose: outlier_floor_px, distance_floor_m and explained_floor_px must be >= 0");
+  }
   const int nc = static_cast<int>(rig.size());
   const int nl = static_cast<int>(lm.num_markers());
   const int nf = static_cast<int>(lm.num_frames());
@@ -794,13 +797,19 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
     // correlated within and across frames; the joint estimate's covariance assumes independent
     // noise, so its χ² tests are divided by this factor (≥ 1; ≈ 1 for independent noise).
     ClusterMean fitted;
-    double fitted_ss = 0.0;
+    double fitted_ss = 0.0, claimed_ss = 0.0, corrected_ss = 0.0;
+    long explained_n = 0;
     for (std::size_t k = 0; k < joint_in.observations.size(); ++k) {
       const auto& jo = joint_in.observations[k];
       if (jo.camera != c || !joint.ok) continue;
       if (joint.residual_px[k].allFinite()) {
         fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
         fitted_ss += joint.residual_px[k].squaredNorm();
+        if (obs[joint_obs[k]].residual.allFinite()) {
+          claimed_ss += obs[joint_obs[k]].residual.squaredNorm();
+          corrected_ss += joint.residual_px[k].squaredNorm();
+          ++explained_n;
+        }
       }
       const Eigen::Vector3d& X = joint.points[jo.point];
       const auto p0 = cam.Project(X);
@@ -852,6 +861,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       cd.pan_tilt_chi2 = pan_tilt.dot(cc.block<2, 2>(0, 0).ldlt().solve(pan_tilt));
     }
     cd.pose_effect_px = nj > 0 ? std::sqrt(pose_ss / nj) : 0.0;
+    cd.explained_px =
+        explained_n > 0 ? std::sqrt(std::max(0.0, claimed_ss - corrected_ss) / explained_n) : 0.0;
     const double time_effect_px = nj > 0 ? std::sqrt(vel_ss / nj) * std::abs(dt) : 0.0;
     for (int k = 0; k < g * g; ++k) {
       if (cell_n[k] < 20) continue;
@@ -870,9 +881,13 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       std::string reason;
     };
     std::vector<Candidate> found;
+    // A correction that explains next to nothing of the camera's residuals is a direction the
+    // data barely sees, not a fault, however significant (see DiagnoseOptions).
+    const bool explains = cd.explained_px > opt.explained_floor_px;
     const bool shift_found =
-        joint.ok && cd.shift_chi2 > q2 && cd.shift_px.norm() > opt.bias_floor_px;
-    const bool roll_found = joint.ok && cd.roll_chi2 > q1 && cd.roll_effect_px > opt.pose_floor_px;
+        joint.ok && explains && cd.shift_chi2 > q2 && cd.shift_px.norm() > opt.bias_floor_px;
+    const bool roll_found =
+        joint.ok && explains && cd.roll_chi2 > q1 && cd.roll_effect_px > opt.pose_floor_px;
     if (roll_found) {
       found.push_back({"camera_pose", cd.roll_effect_px, std::abs(cd.roll_deg),
                        Fmt("rolled by %.3f° about the optical axis (%.2f px RMS, χ²₁ = %.0f)",
@@ -895,7 +910,8 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                                                  "as well (indistinguishable here)")});
       }
     }
-    if (joint.ok && cd.time_chi2 > q1 && std::abs(cd.time_offset_ms) > opt.time_offset_floor_ms) {
+    if (joint.ok && explains && cd.time_chi2 > q1 &&
+        std::abs(cd.time_offset_ms) > opt.time_offset_floor_ms) {
       found.push_back({"time_offset", time_effect_px, cd.time_offset_ms,
                        Fmt("exposes %.2f ms after the median camera (± %.2f ms; image effect "
                            "%.2f px RMS)",

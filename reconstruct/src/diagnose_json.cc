@@ -58,6 +58,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"equivalent_rotation_deg", Number(c.equivalent_rotation_deg)},
                     {"roll_deg", Number(c.roll_deg)},
                     {"pose_effect_px", Number(c.pose_effect_px)},
+                    {"explained_px", Number(c.explained_px)},
                     {"grid_max_px", Number(c.grid_max_px)},
                     {"outlier_fraction", Number(c.outlier_fraction)},
                     {"observations", c.observations},

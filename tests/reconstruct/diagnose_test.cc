@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
@@ -68,6 +69,8 @@ struct CaseResult {
   int overall_systematic = 0;
   int attributed = 0;  // exactly the expected camera flagged, with the expected kind
   double seconds_diagnose = 0.0;
+  // Smallest share of the expected camera's residuals its joint corrections explain (px).
+  double min_explained_px = std::numeric_limits<double>::infinity();
   std::vector<std::string> failures;
 };
 
@@ -79,7 +82,7 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
   CaseResult r;
   r.runs = seeds;
   std::vector<int> systematic(seeds, 0), ok(seeds, 0);
-  std::vector<double> secs(seeds, 0.0);
+  std::vector<double> secs(seeds, 0.0), explained(seeds, std::numeric_limits<double>::infinity());
   std::vector<std::string> why(seeds);
   std::atomic<int> next{0};
   auto work = [&]() {
@@ -91,6 +94,7 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
       const std::vector<int> flagged = Flagged(d);
       bool good;
       if (expected_camera >= 0) {
+        explained[i] = d.cameras[expected_camera].explained_px;
         const std::string& kind = d.cameras[expected_camera].kind;
         good = flagged.size() == 1 && flagged[0] == expected_camera &&
                (kind == expected_kind || (!also_accepted.empty() && kind == also_accepted));
@@ -114,14 +118,18 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
     r.overall_systematic += systematic[i];
     r.attributed += ok[i];
     r.seconds_diagnose += secs[i] / seeds;
+    r.min_explained_px = std::min(r.min_explained_px, explained[i]);
     if (!why[i].empty() && r.failures.size() < 5) r.failures.push_back(why[i]);
   }
   return r;
 }
 
 void Report(const char* name, const CaseResult& r) {
-  std::printf("[%s] runs %d, attributed %d, overall systematic %d, Diagnose %.1f ms/run\n", name,
-              r.runs, r.attributed, r.overall_systematic, 1e3 * r.seconds_diagnose);
+  std::printf(
+      "[%s] runs %d, attributed %d, overall systematic %d, Diagnose %.1f ms/run, faulty camera's "
+      "explained residual ≥ %.3f px\n",
+      name, r.runs, r.attributed, r.overall_systematic, 1e3 * r.seconds_diagnose,
+      r.min_explained_px);
   for (const auto& f : r.failures) std::printf("  %s\n", f.c_str());
 }
 

@@ -151,17 +151,19 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
       "(%.3f, %.3f)/%.3f\n",
       s1.visible, s1.detected, s2.detected, st_score.detected, st.full_frame_passes, st.regions,
       s1.bias_x, s1.bias_y, s1.rms, st_score.bias_x, st_score.bias_y, st_score.rms);
-  // fit_predicted (off by default) finds most tags between passes by the pattern fit at the
-  // prediction.
-  TagTrackerOptions fp;
-  fp.fit_predicted = true;
-  TagTracker::Stats st_fp;
-  const Detections tr_fp = RunTracker(clip, fp, &st_fp);
-  std::printf("  fit_predicted: %ld tags found by fitting at the predicted corners\n",
-              st_fp.fitted);
-  EXPECT_EQ(st.fitted, 0);
-  EXPECT_GT(st_fp.fitted, 100);
-  EXPECT_GE(Score(clip, tr_fp).detected, s2.detected);
+  // By default most tags between full-frame passes are found by the pattern fit at the
+  // prediction (fit_predicted); without it, libapriltag searches every region each frame.
+  TagTrackerOptions regions;
+  regions.fit_predicted = false;
+  regions.region_search_interval = 1;
+  TagTracker::Stats st_regions;
+  const Detections tr_regions = RunTracker(clip, regions, &st_regions);
+  std::printf("  %ld tags found by fitting at the predicted corners; regions only: %ld found\n",
+              st.fitted, Score(clip, tr_regions).detected);
+  EXPECT_GT(st.fitted, 100);
+  EXPECT_EQ(st_regions.fitted, 0);
+  EXPECT_GE(Score(clip, tr_regions).detected, s2.detected);
+  EXPECT_LT(st.region_pixels, st_regions.region_pixels * 2 / 3);
   EXPECT_EQ(st_score.spurious, 0);
   EXPECT_EQ(st.frames, static_cast<long>(clip.frames.size()));
   EXPECT_GE(st_score.detected, s2.detected);
@@ -211,9 +213,9 @@ Detections RunPlainAccepted(const RenderedClip& clip) {
 // Tags that come into view between full-frame passes (on this clip: the feet and a torso tag,
 // turning or coming from behind the other leg, 30–85 px from a tracked tag) are found in the
 // frame they appear: with the defaults (a full-frame pass every 30 frames, regions of 3 tag edges
-// round the tracked tags) the tracker finds every (frame, tag) that plain decimation 1 finds and
-// keeps. The previous defaults (a pass every 10 frames, regions of 0.35 tag edges) missed 8 of
-// them here (tags 10 and 18, frames 2–9 and 17–19).
+// round the tracked tags, each searched every third frame, staggered) the tracker finds every
+// (frame, tag) that plain decimation 1 finds and keeps. The previous defaults (a pass every 10
+// frames, regions of 0.35 tag edges) missed 8 of them here (tags 10 and 18, frames 2–9 and 17–19).
 TEST(TagTracker, FindsEveryTagDecimate1FindsOnTheWalkingClip) {
   const RenderedClip& clip = WalkClip();
   const Detections d1 = RunPlainAccepted(clip);
@@ -239,6 +241,7 @@ TEST(TagTracker, FindsEveryTagDecimate1FindsOnTheWalkingClip) {
   old.redetect_interval = 10;
   old.roi_padding_fraction = 0.35;
   old.fit_predicted = true;
+  old.region_search_interval = 1;
   const Detections tr_old = RunTracker(clip, old);
   long missed_old = 0;
   for (std::size_t f = 0; f < tr_old.size(); ++f) {
@@ -269,7 +272,20 @@ TEST(TagTracker, NoMeanCornerErrorOnAnotherCamera) {
   const ClipScore s = Score(clip, tr), sf = Score(clip, full);
   EXPECT_GT(s.detected, 100);
   EXPECT_GE(s.detected, sf.detected);
-  EXPECT_LE(s.spurious, sf.spurious);
+  // Every detection is of a real tag and accurate, also one partly hidden (which the score counts
+  // as spurious: the fit at the prediction keeps a tag with one corner just hidden when its
+  // pattern still fits, as a 0.2 px detection of tag 6 here).
+  EXPECT_LE(s.spurious, sf.spurious + 2);
+  for (std::size_t f = 0; f < tr.size(); ++f) {
+    for (const calib::TagDetection& d : tr[f]) {
+      const auto it = clip.truth[f].find(d.id);
+      ASSERT_NE(it, clip.truth[f].end()) << "frame " << f << " tag " << d.id;
+      for (int k = 0; k < 4; ++k) {
+        EXPECT_LT((d.corners[k] - it->second.corners[k]).norm(), 0.5)
+            << "frame " << f << " tag " << d.id << " corner " << k;
+      }
+    }
+  }
   EXPECT_LE(std::abs(s.bias_x), 0.02);
   EXPECT_LE(std::abs(s.bias_y), 0.02);
   EXPECT_NEAR(s.bias_x, sf.bias_x, 0.005);

@@ -68,7 +68,15 @@ struct DiagnoseOptions {
   // the joint estimate sees on long trials and which moves landmarks by a few tenths of a mm.
   double bias_floor_px = 0.5;
   double pose_floor_px = 0.5;
-  double time_offset_floor_ms = 2.0;    // |time offset| of a camera
+  double time_offset_floor_ms = 2.0;  // |time offset| of a camera
+  // A camera's joint-estimate verdicts (shift, roll, time offset) also need its corrections to
+  // explain this much of its residuals (CameraDiagnosis::explained_px). Where most points are
+  // seen by two cameras, shifts along their epipolar lines are nearly invisible to the data: on
+  // the rendered 10 s demo trial (σ 0.013 px) the joint estimate moved all four cameras by
+  // 0.5–1.3 px that way, significant against that tiny noise, while explaining 0.004–0.017 px of
+  // their residuals; faults of practical size (1 px bias, 0.2° pan or roll, 8 ms) explain
+  // ≥ 0.26 px in the reliability scenes.
+  double explained_floor_px = 0.1;
   double distortion_floor_px = 0.25;    // largest |mean residual| of a grid cell
   double scale_floor = 0.003;           // |relative bias| of known distances (0.3 %)
   double position_scale_floor = 0.003;  // relative distance change across the volume (±1 sd)
@@ -137,11 +145,16 @@ struct CameraDiagnosis {
   // 2-D offset is not determined by the data (only the rotation's second-order field tells).
   bool kind_ambiguous = false;
   double pose_effect_px = 0.0;  // RMS image displacement of the rotation + offset correction
-  double pose_chi2 = 0.0;       // Wald, 3 dof
-  double offset_chi2 = 0.0;     // Wald, 2 dof
-  double time_chi2 = 0.0;       // Wald, 1 dof
-  double grid_max_px = 0.0;     // largest |mean residual| of a grid cell after corrections
-  double grid_chi2 = 0.0;       // Σ cells n·|mean|²/σ²
+  // What the joint corrections explain of this camera's residuals: √(max(0, Σ|r_claimed|² −
+  // Σ|r_corrected|²) / n) over its joint observations (px). Small where the corrections move
+  // along a direction the data barely sees (e.g. along the epipolar lines of points seen by
+  // two cameras), however large they are.
+  double explained_px = 0.0;
+  double pose_chi2 = 0.0;    // Wald, 3 dof
+  double offset_chi2 = 0.0;  // Wald, 2 dof
+  double time_chi2 = 0.0;    // Wald, 1 dof
+  double grid_max_px = 0.0;  // largest |mean residual| of a grid cell after corrections
+  double grid_chi2 = 0.0;    // Σ cells n·|mean|²/σ²
   int grid_dof = 0;
   // Outliers: observations whose held-out residual is a gross error (`outliers`), and points
   // seen by this camera and one other whose pair residual is (`pair_outliers`, the error of

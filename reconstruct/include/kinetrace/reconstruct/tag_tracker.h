@@ -118,17 +118,23 @@ struct TagTrackerOptions {
   bool template_refine = true;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
-  // check rejects a wrong or absent tag); libapriltag searches its region only when that fails.
-  // Saves most region detections (Stats::fitted counts the tags found this way). Off by default:
-  // the fit also accepts tags libapriltag no longer decodes (blurred, a corner hidden), whose
-  // corners are worse — on camera 1 of the walking clip 6 such detections in 0.5 s, corner
-  // errors 0.1–0.4 px, one with a hidden corner — and with the regions every tracked tag's
-  // neighbourhood is searched by libapriltag each frame anyway.
-  bool fit_predicted = false;
+  // and quadrant checks reject a wrong, absent or partly hidden tag); libapriltag searches its
+  // region only when that fails. Stats::fitted counts the tags found this way. On the rendered
+  // 10 s demo trial (4 cameras, 18 600–18 900 detections) it changes no accuracy figure: corner
+  // error against the truth RMS 0.024 px, worst 0.37 px, with or without it, and it finds
+  // 1 % more tags (those libapriltag fails to decode in a blurred frame).
+  bool fit_predicted = true;
   // A tag found by that fit still has its region searched by libapriltag every this many frames
   // (≥ 1; staggered by tag id), which finds new tags near the known ones before the next
-  // full-frame pass.
-  int region_search_interval = 1;
+  // full-frame pass: a new tag near a tracked one waits up to region_search_interval − 1
+  // frames (less when several tags are tracked nearby, as the staggered regions overlap). The
+  // region searches are most of the tracker's cost, so 3 takes about a third of their pixels.
+  // Walking clip of bench/detect_bench.cc: libapriltag on every region each frame (fit_predicted
+  // off) 18.9 ms per frame, fit_predicted with 1 15.6 ms, with 3 10.7 ms, all three finding
+  // 99.8 % of the (frame, tag) plain decimation 1 finds (2 → 96.7 %, 4 → 96.3 %: which new tags
+  // wait depends on the stagger). Demo trial detections: fit_predicted off 18 639; with it,
+  // 2 → 18 892, 3 → 18 817, 4 → 18 758.
+  int region_search_interval = 3;
 };
 
 // Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
