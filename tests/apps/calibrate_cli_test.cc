@@ -41,19 +41,25 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// The rendered session (4 cameras, 14 s of calibration footage, no bodies) into `dir`.
+std::string SynthesizeSession(const TempDir& dir, double* seconds) {
+  const std::string session = dir.file("s");
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto synth = RunKinetrace("synth --out " + Quote(session) +
+                                  " --cameras 4 --seconds 0.05 --calibration-seconds 14 "
+                                  "--no-bodies --threads 2 --quiet");
+  EXPECT_EQ(synth.exit_code, 0) << synth.all;
+  *seconds = Seconds(t0);
+  return session;
+}
+
 // One rendered session and its calibration (threads 2), shared by the tests of this suite.
 class CalibrateCli : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = std::make_unique<TempDir>();
-    session_ = dir_->file("s");
-    auto t0 = std::chrono::steady_clock::now();
-    const auto synth = RunKinetrace("synth --out " + Quote(session_) +
-                                    " --cameras 4 --seconds 0.05 --calibration-seconds 14 "
-                                    "--no-bodies --threads 2 --quiet");
-    ASSERT_EQ(synth.exit_code, 0) << synth.all;
-    synth_seconds_ = Seconds(t0);
-    t0 = std::chrono::steady_clock::now();
+    session_ = SynthesizeSession(*dir_, &synth_seconds_);
+    const auto t0 = std::chrono::steady_clock::now();
     calibrated_ = RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
                                " --world-frame camera:0 --out " + Quote(dir_->file("cal2.toml")) +
                                " --report " + Quote(dir_->file("report2.json")) + " --threads 2");
@@ -74,6 +80,24 @@ std::string CalibrateCli::session_;
 kt::testing::RunResult CalibrateCli::calibrated_;
 double CalibrateCli::synth_seconds_ = 0.0;
 double CalibrateCli::calibrate_seconds_ = 0.0;
+
+// The same rendered session without the full calibration, for the tests that run their own
+// (every test is its own process under ctest, so each suite's set-up runs once per test).
+class CalibrateCliFootage : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = std::make_unique<TempDir>();
+    double seconds = 0.0;
+    session_ = SynthesizeSession(*dir_, &seconds);
+  }
+  static void TearDownTestSuite() { dir_.reset(); }
+
+  static std::unique_ptr<TempDir> dir_;
+  static std::string session_;
+};
+
+std::unique_ptr<TempDir> CalibrateCliFootage::dir_;
+std::string CalibrateCliFootage::session_;
 
 TEST_F(CalibrateCli, RenderedSessionMatchesTheTruth) {
   ASSERT_EQ(calibrated_.exit_code, 0) << calibrated_.all;
@@ -190,7 +214,7 @@ TEST_F(CalibrateCli, ReportHasTheDocumentedKeys) {
   }
 }
 
-TEST_F(CalibrateCli, ThreadCountsGiveIdenticalFiles) {
+TEST_F(CalibrateCliFootage, ThreadCountsGiveIdenticalFiles) {
   // Two of the cameras (to keep the test short; decimation 2 for faster detection), calibrated
   // with 1, 2 and 4 threads: the calibration TOML and the report JSON are byte-identical. Each
   // Ceres problem keeps its parameters at fixed buffer offsets and solves on one thread, the
@@ -240,7 +264,7 @@ void ExpectFailure(const kt::testing::RunResult& r, const std::string& needle,
   EXPECT_FALSE(fs::exists(out)) << out;
 }
 
-TEST_F(CalibrateCli, BadInputNamesTheCamera) {
+TEST_F(CalibrateCliFootage, BadInputNamesTheCamera) {
   TempDir tmp;
   const std::string board = Quote(session_ + "/board.toml");
   const std::string out = tmp.file("out.toml");
