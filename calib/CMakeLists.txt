@@ -15,3 +15,9 @@ target_link_libraries(kt_calib PUBLIC kinetrace::core Eigen3::Eigen Threads::Thr
 
 install(TARGETS kt_calib EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# The whole-pattern tag fit's inner loops take square roots of non-negative values lane by lane:
+# without errno (never read) the compiler can use vector square roots there. Results unchanged.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set_source_files_properties(src/tag_template_refine.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
+endif()

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstring>
 #include <limits>
 #include <string_view>
 
@@ -23,25 +24,25 @@ constexpr double kTabMax = 8.0;
 constexpr int kTabPerUnit = 128;
 constexpr int kTabSize = static_cast<int>(2 * kTabMax * kTabPerUnit) + 2;
 
+// Interval i of the table: Φ and φ at its low end and their differences to the next knot, in one
+// 32-byte entry, so that an evaluation reads one entry (the differences are the ones the
+// interpolation would compute, so the values are those of interpolating two plain tables).
+struct alignas(32) TableEntry {
+  double c, dc, p, dp;
+};
+
 struct NormalTable {
-  double cdf[kTabSize];
-  double pdf[kTabSize];
+  TableEntry entry[kTabSize - 1];
   NormalTable() {
+    double cdf[kTabSize], pdf[kTabSize];
     for (int i = 0; i < kTabSize; ++i) {
       const double h = -kTabMax + static_cast<double>(i) / kTabPerUnit;
       cdf[i] = 0.5 * std::erfc(-h / std::sqrt(2.0));
       pdf[i] = std::exp(-0.5 * h * h) / std::sqrt(2.0 * 3.14159265358979323846);
     }
-  }
-  // Branch-free: beyond ±kTabMax the end entries (Φ = 0 / 1 to 1e-15, φ < 1e-14) are used; a NaN
-  // argument gives the low end.
-  void Eval(double h, double* c, double* p) const {
-    constexpr double kTop = kTabSize - 1.0 - 1e-9;
-    const double t = std::min(kTop, std::max(0.0, (h + kTabMax) * kTabPerUnit));
-    const int i = static_cast<int>(t);
-    const double f = t - i;
-    *c = cdf[i] + f * (cdf[i + 1] - cdf[i]);
-    *p = pdf[i] + f * (pdf[i + 1] - pdf[i]);
+    for (int i = 0; i + 1 < kTabSize; ++i) {
+      entry[i] = {cdf[i], cdf[i + 1] - cdf[i], pdf[i], pdf[i + 1] - pdf[i]};
+    }
   }
 };
 
@@ -108,7 +109,7 @@ using ShapeMat = Eigen::Matrix<double, kShape, kShape>;
 // normal equations and the best grey levels follow for any (lo, hi) without another pass. With
 // model m = lo + (hi − lo)·W and g = ∂W/∂(h, σ) (h = the 8 free homography entries):
 struct PassSums {
-  ShapeMat gg = ShapeMat::Zero();  // Σ g gᵀ (lower triangle while accumulating)
+  ShapeMat gg = ShapeMat::Zero();  // Σ g gᵀ
   ShapeVec g = ShapeVec::Zero();   // Σ g
   ShapeVec gw = ShapeVec::Zero();  // Σ g W
   ShapeVec gv = ShapeVec::Zero();  // Σ g v
@@ -131,45 +132,121 @@ struct PassSums {
   }
 };
 
-struct Pixel {
-  double x, y, value;  // relative to the fit's origin
+// The pass works on kLanes pixels at a time, one lane each, in loops over the lanes that the
+// compiler turns into vector instructions (4 doubles: one AVX2 register).
+constexpr int kLanes = 4;
+
+// The fitted pixels (relative to the fit's origin) as a structure of arrays, padded to whole
+// groups of lanes with copies of the last pixel, which the pass counts with weight 0. The arrays
+// only grow (no allocation once warm); entries from `padded` on are unused.
+struct PixelSet {
+  std::vector<double> x, y, value;
+  int count = 0;   // pixels, padding excluded
+  int padded = 0;  // pixels, padding included
+
+  // Room for n more pixels and the padding.
+  void Reserve(int n) {
+    const std::size_t size = static_cast<std::size_t>(count) + n + kLanes;
+    if (x.size() >= size) return;
+    x.resize(size);
+    y.resize(size);
+    value.resize(size);
+  }
+  void Pad() {
+    padded = count;
+    while (count > 0 && padded % kLanes != 0) {
+      x[padded] = x[count - 1];
+      y[padded] = y[count - 1];
+      value[padded] = value[count - 1];
+      ++padded;
+    }
+  }
 };
 
 // The pass is the fit's inner loop (3–5 passes per tag, each over ≈ 1000 pixels): GCC also builds
-// it for x86-64-v3 CPUs (AVX2 + FMA) and picks the variant at load time from the CPU's features.
-// (Not `arch=haswell`: GCC dispatches that on the CPU model, so AMD CPUs always ran the generic
-// variant, 1.6× slower.) FMA changes the last bits of the sums, so fitted corners can differ from
-// one CPU to another by ≈ 1e-12 px; on one machine the results are reproducible.
+// it (and the pixel selection) for x86-64-v3 CPUs (AVX2 + FMA) and picks the variant at load time
+// from the CPU's features. (Not `arch=haswell`: GCC dispatches that on the CPU model, so AMD CPUs
+// always ran the generic variant, 1.6× slower.) FMA changes the last bits of the sums, so fitted
+// corners can differ from one CPU to another by ≈ 1e-12 px; on one machine the results are
+// reproducible.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
     !defined(__SANITIZE_ADDRESS__)
 #define KT_PASS_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define KT_PASS_CLONES
 #endif
+// Helpers of the pass are inlined into it, so that they are built for each of its variants.
+#if defined(__GNUC__)
+#define KT_PASS_INLINE inline __attribute__((always_inline))
+#else
+#error "tag_template_refine.cc uses the GCC / Clang vector extensions (vector_size)"
+#endif
 
-// A pixel's pattern position (su, sv), ∂s/∂x, blur footprint (σ_u, σ_v in cells, correlation)
-// and its first cell bounds.
-struct PixelGeometry {
-  double su, sv, a00, a01, a10, a11, sx, sy, rho;
-  int kx0, ky0;
-};
-
-// Per pass: the pixels' geometry; ∂W/∂(h, σ) (one column per pixel), W and the grey value.
+// Per pass, per pixel (padding included): pattern position (su, sv), ∂s/∂x (a00 … a11), blur
+// footprint (σ_u, σ_v in cells, correlation), first cell bounds, and the model W.
 struct Scratch {
-  std::vector<PixelGeometry> geo;
-  Eigen::Matrix<double, kShape, Eigen::Dynamic> g;
-  Eigen::VectorXd w, v;
+  std::vector<double> su, sv, a00, a01, a10, a11, sx, sy, rho, w;
+  std::vector<int> kx0, ky0;
+
+  void Reserve(int n) {  // grows only: no allocation once warm
+    if (static_cast<int>(su.size()) >= n) return;
+    for (std::vector<double>* a : {&su, &sv, &a00, &a01, &a10, &a11, &sx, &sy, &rho, &w}) {
+      a->resize(n);
+    }
+    kx0.resize(n);
+    ky0.resize(n);
+  }
 };
 
-// floor / ceil for values well inside the int range, without a libm call.
-inline int FloorInt(double x) {
-  const int i = static_cast<int>(x);
-  return i - (static_cast<double>(i) > x ? 1 : 0);
+// kLanes doubles, one per pixel: a GCC / Clang vector, built as AVX2 instructions in the
+// x86-64-v3 variant and as pairs of SSE2 instructions otherwise. (Lanes are only passed by
+// reference: by value they would need AVX in the calling convention.)
+typedef double Lanes __attribute__((vector_size(kLanes * sizeof(double))));
+typedef int LaneInts __attribute__((vector_size(kLanes * sizeof(int))));
+
+KT_PASS_INLINE void Load(const double* p, Lanes& v) { std::memcpy(&v, p, sizeof v); }
+KT_PASS_INLINE void Store(const Lanes& v, double* p) { std::memcpy(p, &v, sizeof v); }
+
+// floor / ceil of each lane, for values well inside the int range (no libm call).
+KT_PASS_INLINE void FloorLanes(const Lanes& x, LaneInts& r) {
+  const LaneInts i = __builtin_convertvector(x, LaneInts);
+  r = i + __builtin_convertvector(__builtin_convertvector(i, Lanes) > x, LaneInts);  // −1 if i > x
 }
-inline int CeilInt(double x) {
-  const int i = static_cast<int>(x);
-  return i + (static_cast<double>(i) < x ? 1 : 0);
+KT_PASS_INLINE void CeilLanes(const Lanes& x, LaneInts& r) {
+  const LaneInts i = __builtin_convertvector(x, LaneInts);
+  r = i - __builtin_convertvector(__builtin_convertvector(i, Lanes) < x, LaneInts);  // +1 if i < x
 }
+
+// Φ(h) and φ(h) of each lane (linear interpolation in the table). Branch-free: beyond ±kTabMax
+// the end entries (Φ = 0 / 1 to 1e-15, φ < 1e-14) are used; a NaN argument gives the low end.
+KT_PASS_INLINE void EvalNormal(const NormalTable& tab, const Lanes& h, Lanes& c, Lanes& p) {
+  static_assert(kLanes == 4, "the entries are transposed 4 × 4");
+  const Lanes zero = {};
+  const Lanes top = zero + (kTabSize - 1.0 - 1e-9);
+  const Lanes u = (h + kTabMax) * kTabPerUnit;
+  const Lanes above = 0.0 < u ? u : zero;     // std::max(0.0, u)
+  const Lanes t = above < top ? above : top;  // std::min(top, above)
+  const LaneInts index = __builtin_convertvector(t, LaneInts);
+  const Lanes f = t - __builtin_convertvector(index, Lanes);
+  Lanes e0, e1, e2, e3;  // the entries (c, dc, p, dp) of the 4 lanes
+  std::memcpy(&e0, &tab.entry[index[0]], sizeof e0);
+  std::memcpy(&e1, &tab.entry[index[1]], sizeof e1);
+  std::memcpy(&e2, &tab.entry[index[2]], sizeof e2);
+  std::memcpy(&e3, &tab.entry[index[3]], sizeof e3);
+  const Lanes t0 = __builtin_shufflevector(e0, e1, 0, 4, 2, 6);  // c0 c1 p0 p1
+  const Lanes t1 = __builtin_shufflevector(e0, e1, 1, 5, 3, 7);  // dc0 dc1 dp0 dp1
+  const Lanes t2 = __builtin_shufflevector(e2, e3, 0, 4, 2, 6);
+  const Lanes t3 = __builtin_shufflevector(e2, e3, 1, 5, 3, 7);
+  c = __builtin_shufflevector(t0, t2, 0, 1, 4, 5) + f * __builtin_shufflevector(t1, t3, 0, 1, 4, 5);
+  p = __builtin_shufflevector(t0, t2, 2, 3, 6, 7) + f * __builtin_shufflevector(t1, t3, 2, 3, 6, 7);
+}
+
+// Lane sums of the pass: Σ g gᵀ (lower triangle, row by row), Σ g, Σ g W, Σ g v, then n, Σ W,
+// Σ W², Σ v, Σ v W, Σ v².
+constexpr int kTri = kShape * (kShape + 1) / 2;
+constexpr int kSumG = kTri, kSumGW = kSumG + kShape, kSumGV = kSumGW + kShape;
+constexpr int kSumN = kSumGV + kShape;
+constexpr int kSums = kSumN + 6;
 
 // The fit of one tag: padded cell grid (white outside the pattern) and its vertex differences,
 // on the stack.
@@ -199,19 +276,13 @@ class Fit {
   int n() const { return n_; }
 
   // One pass over `pixels` at homography H (pattern → image, H(2,2) = 1; G = H⁻¹) and blur σ:
-  // fills `sums` (the derivative sums only when `derivatives` is set).
-  // Returns false when a pixel's blur footprint is too wide or the geometry degenerate.
-  // `scratch` holds the per-pixel rows (reused between calls).
+  // fills `sums`. Returns false when a pixel's blur footprint is too wide or the geometry
+  // degenerate. `scratch` receives the per-pixel values (reused between calls).
   KT_PASS_CLONES bool Pass(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
-                           const Pixel* pixels, int count, bool derivatives, PassSums* sums,
-                           Scratch* scratch) const {
+                           const PixelSet& pixels, PassSums* sums, Scratch* scratch) const {
     *sums = PassSums();
-    if (derivatives && scratch->g.cols() < count) {  // grows only: no allocation once warm
-      const Eigen::Index cap = std::max<Eigen::Index>(count, 2 * scratch->g.cols());
-      scratch->g.resize(kShape, cap);
-      scratch->w.resize(cap);
-      scratch->v.resize(cap);
-    }
+    const int padded = pixels.padded;
+    scratch->Reserve(padded);
     const double se2 = sigma * sigma + 1.0 / 12.0;
     const double dsigma = sigma / se2;
     const NormalTable& tab = Table();
@@ -219,172 +290,234 @@ class Fit {
     const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
                  g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
     const double h6 = H(2, 0), h7 = H(2, 1);
-    double Cx[kMaxBounds], Px[kMaxBounds], Hx[kMaxBounds];
-    double Cy[kMaxBounds], Py[kMaxBounds], Hy[kMaxBounds];
-    double P1[kMaxBounds], P2[kMaxBounds], P3[kMaxBounds];
-    double Mx[kMaxBounds], Dx[kMaxBounds], Sx[kMaxBounds];
-    PassSums& S = *sums;
     // Phase 1: each pixel's pattern position, local affine map and blur footprint. Phase 2 then
     // runs every pixel with the same (largest) number of cell bounds, so that its loops have
     // one trip count per pass (the extra bounds lie beyond 3.2 σ and only make the truncation
     // of the Gaussian smaller).
-    if (static_cast<int>(scratch->geo.size()) < count) scratch->geo.resize(count);
     int nbx = 2, nby = 2;
-    for (int k = 0; k < count; ++k) {
-      const Pixel& px = pixels[k];
-      PixelGeometry& q = scratch->geo[k];
-      const double wv = g20 * px.x + g21 * px.y + g22;
-      if (!(std::abs(wv) > 1e-12)) return false;
-      const double iw = 1.0 / wv;
-      q.su = (g00 * px.x + g01 * px.y + g02) * iw;
-      q.sv = (g10 * px.x + g11 * px.y + g12) * iw;
-      q.a00 = (g00 - q.su * g20) * iw;
-      q.a01 = (g01 - q.su * g21) * iw;
-      q.a10 = (g10 - q.sv * g20) * iw;
-      q.a11 = (g11 - q.sv * g21) * iw;
-      q.sx = std::sqrt(se2 * (q.a00 * q.a00 + q.a01 * q.a01));
-      q.sy = std::sqrt(se2 * (q.a10 * q.a10 + q.a11 * q.a11));
-      q.rho = std::clamp(se2 * (q.a00 * q.a10 + q.a01 * q.a11) / (q.sx * q.sy), -0.9, 0.9);
-      // (Footprints beyond the padded grid are rejected below; clamp before converting.)
-      const double ux0 = std::max(q.su - 3.2 * q.sx, -1e6), ux1 = std::min(q.su + 3.2 * q.sx, 1e6);
-      const double uy0 = std::max(q.sv - 3.2 * q.sy, -1e6), uy1 = std::min(q.sv + 3.2 * q.sy, 1e6);
-      if (!(ux0 <= ux1 && uy0 <= uy1)) return false;
-      q.kx0 = FloorInt(ux0);
-      q.ky0 = FloorInt(uy0);
-      if (q.kx0 < lo_k_ || q.ky0 < lo_k_ || CeilInt(ux1) > hi_k_ || CeilInt(uy1) > hi_k_) {
-        return false;
+    bool inside = true;
+    const Lanes zero = {};
+    for (int k0 = 0; k0 < padded; k0 += kLanes) {
+      Lanes x, y;
+      Load(&pixels.x[k0], x);
+      Load(&pixels.y[k0], y);
+      const Lanes wv = g20 * x + g21 * y + g22;
+      const Lanes iw = 1.0 / wv;
+      const Lanes su = (g00 * x + g01 * y + g02) * iw;
+      const Lanes sv = (g10 * x + g11 * y + g12) * iw;
+      const Lanes a00 = (g00 - su * g20) * iw, a01 = (g01 - su * g21) * iw;
+      const Lanes a10 = (g10 - sv * g20) * iw, a11 = (g11 - sv * g21) * iw;
+      const Lanes qx = se2 * (a00 * a00 + a01 * a01), qy = se2 * (a10 * a10 + a11 * a11);
+      Lanes sx, sy;
+      for (int l = 0; l < kLanes; ++l) {
+        sx[l] = std::sqrt(qx[l]);
+        sy[l] = std::sqrt(qy[l]);
       }
-      nbx = std::max(nbx, CeilInt(ux1) - q.kx0 + 1);
-      nby = std::max(nby, CeilInt(uy1) - q.ky0 + 1);
+      // rho = std::clamp(cr, −0.9, 0.9) (a NaN stays NaN).
+      const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
+      const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
+      const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
+      // The footprint's bounds, as std::max(·, −1e6) and std::min(·, 1e6): footprints beyond the
+      // padded grid fail below; the clamps and the test before converting keep the conversions in
+      // the int range (a NaN footprint fails the test).
+      const Lanes ux0r = su - 3.2 * sx, ux1r = su + 3.2 * sx;
+      const Lanes uy0r = sv - 3.2 * sy, uy1r = sv + 3.2 * sy;
+      const Lanes ux0 = ux0r < -1e6 ? zero - 1e6 : ux0r, ux1 = 1e6 < ux1r ? zero + 1e6 : ux1r;
+      const Lanes uy0 = uy0r < -1e6 ? zero - 1e6 : uy0r, uy1 = 1e6 < uy1r ? zero + 1e6 : uy1r;
+      const auto ordered = ((wv > 1e-12) | (wv < -1e-12)) & (ux0 <= ux1) & (uy0 <= uy1);
+      LaneInts kx0, ky0, kx1, ky1;
+      FloorLanes(ordered ? ux0 : zero, kx0);
+      FloorLanes(ordered ? uy0 : zero, ky0);
+      CeilLanes(ordered ? ux1 : zero, kx1);
+      CeilLanes(ordered ? uy1 : zero, ky1);
+      for (int l = 0; l < kLanes; ++l) {
+        inside = inside & (ordered[l] != 0) & (kx0[l] >= lo_k_) & (ky0[l] >= lo_k_) &
+                 (kx1[l] <= hi_k_) & (ky1[l] <= hi_k_);
+        nbx = std::max(nbx, kx1[l] - kx0[l] + 1);
+        nby = std::max(nby, ky1[l] - ky0[l] + 1);
+      }
+      Store(su, &scratch->su[k0]);
+      Store(sv, &scratch->sv[k0]);
+      Store(a00, &scratch->a00[k0]);
+      Store(a01, &scratch->a01[k0]);
+      Store(a10, &scratch->a10[k0]);
+      Store(a11, &scratch->a11[k0]);
+      Store(sx, &scratch->sx[k0]);
+      Store(sy, &scratch->sy[k0]);
+      Store(rho, &scratch->rho[k0]);
+      std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
+      std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
     }
-    if (nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
+    if (!inside || nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
         nby > hi_k_ - lo_k_ + 1) {
       return false;
     }
-    for (int k = 0; k < count; ++k) {
-      const Pixel& px = pixels[k];
-      const PixelGeometry& q = scratch->geo[k];
-      const double su = q.su, sv = q.sv, sx = q.sx, sy = q.sy, rho = q.rho;
-      const double a00 = q.a00, a01 = q.a01, a10 = q.a10, a11 = q.a11;
-      const double isx = 1.0 / sx, isy = 1.0 / sy;
+    // Phase 2, kLanes pixels at a time (arrays over the bounds of lane vectors).
+    Lanes Hx[kMaxBounds], Cx[kMaxBounds], Px[kMaxBounds];
+    Lanes Hy[kMaxBounds], Cy[kMaxBounds], Py[kMaxBounds];
+    Lanes Mx[kMaxBounds], Dx[kMaxBounds], Sx[kMaxBounds];
+    Lanes P1[kMaxBounds], P2[kMaxBounds], P3[kMaxBounds];
+    Lanes acc[kSums] = {};
+    const int kx_last = hi_k_ - nbx + 1, ky_last = hi_k_ - nby + 1;
+    for (int k0 = 0; k0 < padded; k0 += kLanes) {
+      Lanes su, sv, sx, sy, rho;
+      Load(&scratch->su[k0], su);
+      Load(&scratch->sv[k0], sv);
+      Load(&scratch->sx[k0], sx);
+      Load(&scratch->sy[k0], sy);
+      Load(&scratch->rho[k0], rho);
+      const Lanes isx = 1.0 / sx, isy = 1.0 / sy;
       // The window of nbx × nby bounds, shifted inward where it would leave the padded grid.
-      const int kx0 = std::min(q.kx0, hi_k_ - nbx + 1), ky0 = std::min(q.ky0, hi_k_ - nby + 1);
+      int cell0[kLanes], vertex0[kLanes];
+      Lanes fkx, fky;
+      for (int l = 0; l < kLanes; ++l) {
+        const int kx0 = std::min(scratch->kx0[k0 + l], kx_last);
+        const int ky0 = std::min(scratch->ky0[k0 + l], ky_last);
+        fkx[l] = kx0;
+        fky[l] = ky0;
+        cell0[l] = (ky0 + off_) * kMaxPadded + kx0 + off_;
+        vertex0[l] = (ky0 + off_) * nv + kx0 + off_;
+      }
       for (int i = 0; i < nbx; ++i) {
-        Hx[i] = (kx0 + i - su) * isx;
-        tab.Eval(Hx[i], &Cx[i], &Px[i]);
+        Hx[i] = (fkx + i - su) * isx;
+        EvalNormal(tab, Hx[i], Cx[i], Px[i]);
       }
       for (int j = 0; j < nby; ++j) {
-        Hy[j] = (ky0 + j - sv) * isy;
-        tab.Eval(Hy[j], &Cy[j], &Py[j]);
+        Hy[j] = (fky + j - sv) * isy;
+        EvalNormal(tab, Hy[j], Cy[j], Py[j]);
       }
       // Separable part: W = Σ_j my_j Σ_i c_ij mx_i (cell masses mx_i = Φ(h_{i+1}) − Φ(h_i)).
-      double W = 0.0, dWu = 0.0, dWv = 0.0, dWsx = 0.0, dWsy = 0.0;
       for (int i = 0; i + 1 < nbx; ++i) {
         Mx[i] = Cx[i + 1] - Cx[i];
         Dx[i] = Px[i + 1] - Px[i];
         Sx[i] = Px[i + 1] * Hx[i + 1] - Px[i] * Hx[i];
       }
-      const double* cell_row = &cells_[(ky0 + off_) * kMaxPadded + kx0 + off_];
-      for (int j = 0; j + 1 < nby; ++j, cell_row += kMaxPadded) {
-        double R = 0.0, Du = 0.0, Ds = 0.0;
-        if (derivatives) {
-          for (int i = 0; i + 1 < nbx; ++i) {
-            const double c = cell_row[i];
-            R += c * Mx[i];
-            Du += c * Dx[i];
-            Ds += c * Sx[i];
-          }
-        } else {
-          for (int i = 0; i + 1 < nbx; ++i) R += cell_row[i] * Mx[i];
+      Lanes W = {}, dWu = {}, dWv = {}, dWsx = {}, dWsy = {};
+      for (int j = 0; j + 1 < nby; ++j) {
+        Lanes R = {}, Du = {}, Ds = {};
+        const double* row = &cells_[j * kMaxPadded];
+        for (int i = 0; i + 1 < nbx; ++i) {
+          const Lanes c = {row[cell0[0] + i], row[cell0[1] + i], row[cell0[2] + i],
+                           row[cell0[3] + i]};
+          R += c * Mx[i];
+          Du += c * Dx[i];
+          Ds += c * Sx[i];
         }
-        const double my = Cy[j + 1] - Cy[j];
+        const Lanes my = Cy[j + 1] - Cy[j];
         W += my * R;
-        if (derivatives) {
-          dWu += my * Du;
-          dWsx += my * Ds;
-          dWv += (Py[j + 1] - Py[j]) * R;
-          dWsy += (Py[j + 1] * Hy[j + 1] - Py[j] * Hy[j]) * R;
-        }
+        dWu += my * Du;
+        dWsx += my * Ds;
+        dWv += (Py[j + 1] - Py[j]) * R;
+        dWsy += (Py[j + 1] * Hy[j + 1] - Py[j] * Hy[j]) * R;
       }
       // Correlation (tetrachoric series of the bivariate normal CDF at every grid vertex, to ρ⁴):
       // Σ_j φ(k_j) Σ_i d_ij φ(h_i) [ρ + ρ²/2 He1(h) He1(k) + ρ³/6 He2 He2 + ρ⁴/24 He3 He3].
       // For |ρ| < kLowRho the ρ³ and ρ⁴ terms are dropped: |He2·φ| ≤ 0.4 and the vertex weights of
       // a footprint sum to ≤ 4 in magnitude, so they change W by < 4 · 0.16 · 0.1³/6 ≈ 1e-4
-      // (0.02 DN at 200 DN contrast).
-      if (rho != 0.0) {
-        const double* vrow = &vertex_[(ky0 + off_) * nv + kx0 + off_];
-        const double r1 = rho, r2 = rho * rho / 2.0;
-        double corr = 0.0;
+      // (0.02 DN at 200 DN contrast). A lane with ρ = 0 adds exact zeros; the ρ³ and ρ⁴ sums are
+      // formed when a lane needs them, with zero weights in the other lanes.
+      const auto nonzero = rho != 0.0;
+      const auto high = (rho >= kLowRho) | (rho <= -kLowRho);  // |ρ| ≥ kLowRho
+      if (nonzero[0] | nonzero[1] | nonzero[2] | nonzero[3]) {
+        const Lanes r1 = rho, r2 = rho * rho / 2.0;
+        Lanes corr = {};
         for (int i = 0; i < nbx; ++i) P1[i] = Px[i] * Hx[i];
-        if (std::abs(rho) < kLowRho) {
-          for (int j = 0; j < nby; ++j, vrow += nv) {
-            double s0 = 0.0, s1 = 0.0;
+        if (!(high[0] | high[1] | high[2] | high[3])) {
+          for (int j = 0; j < nby; ++j) {
+            Lanes s0 = {}, s1 = {};
+            const double* row = &vertex_[j * nv];
             for (int i = 0; i < nbx; ++i) {
-              s0 += vrow[i] * Px[i];
-              s1 += vrow[i] * P1[i];
+              const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
+                               row[vertex0[3] + i]};
+              s0 += d * Px[i];
+              s1 += d * P1[i];
             }
             corr += Py[j] * (r1 * s0 + r2 * Hy[j] * s1);
           }
         } else {
+          const Lanes r3 = high ? rho * rho * rho / 6.0 : zero;
+          const Lanes r4 = high ? rho * rho * rho * rho / 24.0 : zero;
           for (int i = 0; i < nbx; ++i) {
-            const double h = Hx[i];
+            const Lanes h = Hx[i];
             P2[i] = Px[i] * (h * h - 1.0);
             P3[i] = Px[i] * (h * h * h - 3.0 * h);
           }
-          const double r3 = rho * rho * rho / 6.0, r4 = rho * rho * rho * rho / 24.0;
-          for (int j = 0; j < nby; ++j, vrow += nv) {
-            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+          for (int j = 0; j < nby; ++j) {
+            Lanes s0 = {}, s1 = {}, s2 = {}, s3 = {};
+            const double* row = &vertex_[j * nv];
             for (int i = 0; i < nbx; ++i) {
-              const double d = vrow[i];
+              const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
+                               row[vertex0[3] + i]};
               s0 += d * Px[i];
               s1 += d * P1[i];
               s2 += d * P2[i];
               s3 += d * P3[i];
             }
-            const double kk = Hy[j];
+            const Lanes kk = Hy[j];
             corr += Py[j] * (r1 * s0 + r2 * kk * s1 + r3 * (kk * kk - 1.0) * s2 +
                              r4 * (kk * kk * kk - 3.0 * kk) * s3);
           }
         }
         W += corr;
       }
-      const double v = px.value;
-      S.n += 1.0;
-      S.w += W;
-      S.ww += W * W;
-      S.v += v;
-      S.vw += v * W;
-      S.vv += v * v;
-      if (!derivatives) continue;
-      dWu *= -isx;
-      dWsx *= -isx;
-      dWv *= -isy;
-      dWsy *= -isy;
+      Store(W, &scratch->w[k0]);
+      // ∂W/∂(h, σ); padding lanes get weight 0 in every sum.
+      Lanes x, y, v, a00, a01, a10, a11;
+      Load(&pixels.x[k0], x);
+      Load(&pixels.y[k0], y);
+      Load(&pixels.value[k0], v);
+      Load(&scratch->a00[k0], a00);
+      Load(&scratch->a01[k0], a01);
+      Load(&scratch->a10[k0], a10);
+      Load(&scratch->a11[k0], a11);
+      Lanes weight;
+      for (int l = 0; l < kLanes; ++l) weight[l] = k0 + l < pixels.count ? 1.0 : 0.0;
+      const Lanes wu = dWu * -isx, wsx = dWsx * -isx;
+      const Lanes wv = dWv * -isy, wsy = dWsy * -isy;
       // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
       // / (h6 su + h7 sv + 1).
-      const double ex = -(dWu * a00 + dWv * a10), ey = -(dWu * a01 + dWv * a11);
-      const double iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
-      const double fx = ex * iwh, fy = ey * iwh, fz = -(ex * px.x + ey * px.y) * iwh;
-      double* g = scratch->g.col(k).data();
-      g[0] = fx * su;
-      g[1] = fx * sv;
-      g[2] = fx;
-      g[3] = fy * su;
-      g[4] = fy * sv;
-      g[5] = fy;
-      g[6] = fz * su;
-      g[7] = fz * sv;
-      g[8] = dsigma * (sx * dWsx + sy * dWsy);
-      scratch->w(k) = W;
-      scratch->v(k) = v;
+      const Lanes ex = -(wu * a00 + wv * a10), ey = -(wu * a01 + wv * a11);
+      const Lanes iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
+      const Lanes fx = ex * iwh, fy = ey * iwh, fz = -(ex * x + ey * y) * iwh;
+      const Lanes g[kShape] = {
+          weight * (fx * su), weight * (fx * sv), weight * fx,
+          weight * (fy * su), weight * (fy * sv), weight * fy,
+          weight * (fz * su), weight * (fz * sv), weight * (dsigma * (sx * wsx + sy * wsy))};
+      W *= weight;
+      v *= weight;
+      int e = 0;
+      for (int a = 0; a < kShape; ++a) {
+        for (int b = 0; b <= a; ++b, ++e) acc[e] += g[a] * g[b];
+      }
+      for (int a = 0; a < kShape; ++a) {
+        acc[kSumG + a] += g[a];
+        acc[kSumGW + a] += g[a] * W;
+        acc[kSumGV + a] += g[a] * v;
+      }
+      acc[kSumN] += weight;
+      acc[kSumN + 1] += W;
+      acc[kSumN + 2] += W * W;
+      acc[kSumN + 3] += v;
+      acc[kSumN + 4] += v * W;
+      acc[kSumN + 5] += v * v;
     }
-    if (derivatives) {
-      const auto J = scratch->g.leftCols(count);
-      S.gg.noalias() = J * J.transpose();
-      S.g = J.rowwise().sum();
-      S.gw.noalias() = J * scratch->w.head(count);
-      S.gv.noalias() = J * scratch->v.head(count);
+    static_assert(kLanes == 4, "the lane sums below add 4 lanes");
+    double total[kSums];
+    for (int s = 0; s < kSums; ++s) total[s] = (acc[s][0] + acc[s][1]) + (acc[s][2] + acc[s][3]);
+    PassSums& S = *sums;
+    int e = 0;
+    for (int a = 0; a < kShape; ++a) {
+      for (int b = 0; b <= a; ++b, ++e) S.gg(a, b) = S.gg(b, a) = total[e];
+      S.g(a) = total[kSumG + a];
+      S.gw(a) = total[kSumGW + a];
+      S.gv(a) = total[kSumGV + a];
     }
+    S.n = total[kSumN];
+    S.w = total[kSumN + 1];
+    S.ww = total[kSumN + 2];
+    S.v = total[kSumN + 3];
+    S.vw = total[kSumN + 4];
+    S.vv = total[kSumN + 5];
     return std::isfinite(S.vv) && S.gg.allFinite();
   }
 
@@ -395,6 +528,50 @@ class Fit {
   double cells_[kMaxPadded * kMaxPadded];
   double vertex_[(kMaxPadded + 1) * (kMaxPadded + 1)];
 };
+
+// Adds to `pixels` the pixels of rows ya…yb, columns xa…xb whose blur footprint (2.5 se, in cells
+// through the local affine map of G = H⁻¹) stays inside the pattern and its border of b cells
+// around the n × n square. Coordinates relative to the origin (ox, oy); kLanes pixels at a time.
+KT_PASS_CLONES void SelectPixels(const std::uint8_t* gray, int stride, const Eigen::Matrix3d& G,
+                                 double ox, double oy, int xa, int xb, int ya, int yb, double se,
+                                 int b, int n, PixelSet* pixels) {
+  const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
+               g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
+  const double reach = 2.5 * se, lo = -b, hi = n + b;
+  if (xb < xa || yb < ya) return;
+  pixels->Reserve((xb - xa + 1) * (yb - ya + 1));
+  double* const px = pixels->x.data();
+  double* const py = pixels->y.data();
+  double* const pv = pixels->value.data();
+  int count = pixels->count;
+  for (int y = ya; y <= yb; ++y) {
+    const std::uint8_t* row = gray + static_cast<std::ptrdiff_t>(y) * stride;
+    const double yr = y - oy;
+    for (int x = xa; x <= xb; x += kLanes) {
+      Lanes xr;  // lanes beyond xb are computed and dropped
+      for (int l = 0; l < kLanes; ++l) xr[l] = (x + l) - ox;
+      const Lanes wv = g20 * xr + g21 * yr + g22;
+      const Lanes su = (g00 * xr + g01 * yr + g02) / wv;
+      const Lanes sv = (g10 * xr + g11 * yr + g12) / wv;
+      const Lanes a00 = (g00 - su * g20) / wv, a01 = (g01 - su * g21) / wv;
+      const Lanes a10 = (g10 - sv * g20) / wv, a11 = (g11 - sv * g21) / wv;
+      const Lanes qx = a00 * a00 + a01 * a01, qy = a10 * a10 + a11 * a11;
+      Lanes mx, my;
+      for (int l = 0; l < kLanes; ++l) {
+        mx[l] = reach * std::sqrt(qx[l]);
+        my[l] = reach * std::sqrt(qy[l]);
+      }
+      const auto out = (su < lo + mx) | (su > hi - mx) | (sv < lo + my) | (sv > hi - my);
+      for (int l = 0; l < kLanes && x + l <= xb; ++l) {  // written always, kept when inside
+        px[count] = xr[l];
+        py[count] = yr;
+        pv[count] = row[x + l];
+        count += out[l] ? 0 : 1;
+      }
+    }
+  }
+  pixels->count = count;
+}
 
 // The geometry of one parameter vector: H, G and ∂h/∂q (columns i = 0…7).
 struct Geometry {
@@ -548,26 +725,14 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   }
   // Pixels whose blur footprint (2.5 σ, at the largest blur the fit starts from) stays inside.
   // Scratch buffers are per thread (Refine is const and may run in parallel) and reused.
-  thread_local std::vector<Pixel> pixels;
-  pixels.clear();
+  thread_local PixelSet pixels;
+  pixels.count = 0;
   const double se = std::sqrt(std::max(1.0, p(8) * p(8)) + 1.0 / 12.0);
-  for (int y = static_cast<int>(std::ceil(y0)); y <= static_cast<int>(std::floor(y1)); ++y) {
-    const std::uint8_t* row = gray + static_cast<std::ptrdiff_t>(y) * stride;
-    const double yr = y - oy;
-    for (int x = static_cast<int>(std::ceil(x0)); x <= static_cast<int>(std::floor(x1)); ++x) {
-      const double xr = x - ox;
-      const double wv = G(2, 0) * xr + G(2, 1) * yr + G(2, 2);
-      const double su = (G(0, 0) * xr + G(0, 1) * yr + G(0, 2)) / wv;
-      const double sv = (G(1, 0) * xr + G(1, 1) * yr + G(1, 2)) / wv;
-      const double a00 = (G(0, 0) - su * G(2, 0)) / wv, a01 = (G(0, 1) - su * G(2, 1)) / wv;
-      const double a10 = (G(1, 0) - sv * G(2, 0)) / wv, a11 = (G(1, 1) - sv * G(2, 1)) / wv;
-      const double mx = 2.5 * se * std::sqrt(a00 * a00 + a01 * a01);
-      const double my = 2.5 * se * std::sqrt(a10 * a10 + a11 * a11);
-      if (su < -b + mx || su > n + b - mx || sv < -b + my || sv > n + b - my) continue;
-      pixels.push_back({xr, yr, static_cast<double>(row[x])});
-    }
-  }
-  const int count = static_cast<int>(pixels.size());
+  SelectPixels(gray, stride, G, ox, oy, static_cast<int>(std::ceil(x0)),
+               static_cast<int>(std::floor(x1)), static_cast<int>(std::ceil(y0)),
+               static_cast<int>(std::floor(y1)), se, b, n, &pixels);
+  pixels.Pad();
+  const int count = pixels.count;
   st.pixels = count;
   if (stats != nullptr) *stats = st;
   if (count < n * n + n * n / 4) return false;
@@ -576,7 +741,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   // and the normal equations.
   thread_local Scratch scratch;
   PassSums sums;
-  if (!fit.Pass(geo.H, geo.G, p(8), pixels.data(), count, true, &sums, &scratch)) return false;
+  if (!fit.Pass(geo.H, geo.G, p(8), pixels, &sums, &scratch)) return false;
   if (!sums.BestLevels(&p(9), &p(10)) || !(p(10) - p(9) > 10.0)) return false;
   double cost = sums.Cost(p(9), p(10));
   Mat JtJ;
@@ -610,7 +775,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     PassSums sums_new;
     scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
     bool ok = MakeGeometry(n, q, &geo_new) &&
-              fit.Pass(geo_new.H, geo_new.G, q(8), pixels.data(), count, true, &sums_new, &scratch);
+              fit.Pass(geo_new.H, geo_new.G, q(8), pixels, &sums_new, &scratch);
     double cost_new = 0.0;
     if (ok) {
       double lo = q(9), hi = q(10);
@@ -652,16 +817,14 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   if (converged) {
     Geometry geo_final;
     PassSums unused;
-    if (scratch_at_p ||
-        (MakeGeometry(n, p, &geo_final) &&
-         fit.Pass(geo_final.H, geo_final.G, p(8), pixels.data(), count, true, &unused, &scratch))) {
+    if (scratch_at_p || (MakeGeometry(n, p, &geo_final) &&
+                         fit.Pass(geo_final.H, geo_final.G, p(8), pixels, &unused, &scratch))) {
       double ss[4] = {0.0, 0.0, 0.0, 0.0};
       int nq[4] = {0, 0, 0, 0};
       const double half = 0.5 * nd, lo = p(9), contrast = p(10) - p(9);
       for (int k = 0; k < count; ++k) {
-        const PixelGeometry& q = scratch.geo[k];
-        const int quadrant = (q.su > half ? 1 : 0) + (q.sv > half ? 2 : 0);
-        const double r = scratch.v(k) - lo - contrast * scratch.w(k);
+        const int quadrant = (scratch.su[k] > half ? 1 : 0) + (scratch.sv[k] > half ? 2 : 0);
+        const double r = pixels.value[k] - lo - contrast * scratch.w[k];
         ss[quadrant] += r * r;
         ++nq[quadrant];
       }
