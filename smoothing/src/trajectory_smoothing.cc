@@ -51,27 +51,55 @@ struct Segment {
   std::size_t last;
 };
 
-// Valid-sample segments: consecutive valid samples separated by gaps of at most max_gap_s.
+// Valid-sample segments: consecutive valid samples separated by gaps of at most max_gap_s. At
+// either end of a segment, a run of fewer than min_run valid samples beyond a gap is split off
+// as its own segment (repeatedly), so that no gap is bridged towards a lone sample or two.
 std::vector<Segment> FindSegments(const Eigen::VectorXd& t, const std::vector<bool>& present,
-                                  double max_gap_s, double spacing) {
-  std::vector<Segment> out;
+                                  double max_gap_s, double spacing, int min_run) {
+  std::vector<Segment> joined;
   std::optional<std::size_t> prev;
   const double tolerance = 1e-9 * std::max(1.0, spacing);
   for (std::size_t i = 0; i < present.size(); ++i) {
     if (!present[i]) continue;
     if (!prev) {
-      out.push_back({i, i});
+      joined.push_back({i, i});
     } else {
       // Duration of the missing run between the two valid samples.
       const double gap =
           t[static_cast<Eigen::Index>(i)] - t[static_cast<Eigen::Index>(*prev)] - spacing;
       if (i > *prev + 1 && gap > max_gap_s + tolerance) {
-        out.push_back({i, i});
+        joined.push_back({i, i});
       } else {
-        out.back().last = i;
+        joined.back().last = i;
       }
     }
     prev = i;
+  }
+  const auto run = static_cast<std::size_t>(std::max(1, min_run));
+  std::vector<Segment> out;
+  for (Segment seg : joined) {
+    std::vector<Segment> tail;
+    for (;;) {
+      // The first and last runs of consecutive valid samples of the segment.
+      std::size_t a = seg.first;
+      while (a < seg.last && present[a + 1]) ++a;
+      std::size_t b = seg.last;
+      while (b > seg.first && present[b - 1]) --b;
+      if (a >= seg.last) break;  // no gap inside
+      if (a - seg.first + 1 < run) {
+        out.push_back({seg.first, a});
+        seg.first = a + 1;
+        while (!present[seg.first]) ++seg.first;
+      } else if (seg.last - b + 1 < run) {
+        tail.push_back({b, seg.last});
+        seg.last = b - 1;
+        while (!present[seg.last]) --seg.last;
+      } else {
+        break;
+      }
+    }
+    out.push_back(seg);
+    out.insert(out.end(), tail.rbegin(), tail.rend());
   }
   return out;
 }
@@ -257,6 +285,7 @@ void Validate(const Eigen::VectorXd& t, const Eigen::MatrixXd& y, const Eigen::V
   }
   if (o.cutoff_hz && !(*o.cutoff_hz > 0.0)) throw Error::Usage("cutoff must be > 0 Hz");
   if (!(o.max_gap_s >= 0.0)) throw Error::Usage("max gap must be >= 0 s");
+  if (o.min_bridge_run < 1) throw Error::Usage("min_bridge_run must be >= 1");
 }
 
 // Smooths all K columns of y jointly (one parameter set).
@@ -267,7 +296,8 @@ SeriesReport SmoothJoint(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
   SeriesReport report;
   report.method = o.method;
   const Eigen::Index K = y.cols();
-  const std::vector<Segment> segments = FindSegments(t, present, o.max_gap_s, spacing);
+  const std::vector<Segment> segments =
+      FindSegments(t, present, o.max_gap_s, spacing, o.min_bridge_run);
   std::size_t best_valid = 0;
   for (const Segment& seg : segments) {
     SegmentReport sr;

@@ -80,6 +80,50 @@ TEST(SmoothTrajectories, BridgesShortGapsKeepsLongGapsMissingAndMarksNonMeasurem
   }
 }
 
+// A gap is bridged at a segment's end only with min_bridge_run valid samples beyond it; inside a
+// segment a lone sample between two short gaps stays (both gaps have support on their far sides).
+TEST(SmoothTrajectories, NoBridgeTowardsALoneSampleAtASegmentEnd) {
+  MarkerTrajectories d = NoisyMarker(300, 0.0005, 4);
+  for (std::size_t i = 1; i < 5; ++i) d.SetMissing(i, 0);  // frame 0 alone before a gap
+  for (std::size_t i = 100; i < 103; ++i) d.SetMissing(i, 0);
+  for (std::size_t i = 104; i < 107; ++i) d.SetMissing(i, 0);  // frame 103 alone inside
+  for (std::size_t i = 280; i < 285; ++i) d.SetMissing(i, 0);
+  for (std::size_t i = 287; i < 300; ++i) d.SetMissing(i, 0);  // frames 285–286 at the end
+  SeriesSmoothingOptions o;
+  o.max_gap_s = 0.1;
+  for (Method method : {Method::kSpline, Method::kButterworth}) {
+    o.method = method;
+    o.cutoff_hz = 8.0;
+    o.min_bridge_run = 3;
+    SCOPED_TRACE(MethodName(method));
+    const TrajectorySmoothingResult r = SmoothTrajectories(d, o);
+    const SeriesReport& rep = r.reports[0][0];
+    ASSERT_EQ(rep.segments.size(), 3u);
+    EXPECT_EQ(rep.segments[0].first, 0u);
+    EXPECT_EQ(rep.segments[0].last, 0u);
+    EXPECT_FALSE(rep.segments[0].smoothed);
+    EXPECT_EQ(rep.segments[1].first, 5u);
+    EXPECT_EQ(rep.segments[1].last, 279u);
+    EXPECT_EQ(rep.segments[1].filled_samples, 6u);  // 100–102 and 104–106
+    EXPECT_EQ(rep.segments[2].first, 285u);
+    EXPECT_EQ(rep.segments[2].last, 286u);
+    for (std::size_t i = 0; i < 5; ++i) EXPECT_FALSE(r.positions.valid(i, 0)) << i;
+    for (std::size_t i = 100; i < 107; ++i) {
+      ASSERT_TRUE(r.positions.valid(i, 0)) << i;
+      EXPECT_LT((r.positions.position(i, 0) - Path(i / kRate)).norm(), 0.003);
+    }
+    for (std::size_t i = 280; i < 300; ++i) EXPECT_FALSE(r.positions.valid(i, 0)) << i;
+    // min_bridge_run 1: every gap up to max_gap_s bridged, as before the rule.
+    o.min_bridge_run = 1;
+    const TrajectorySmoothingResult all = SmoothTrajectories(d, o);
+    ASSERT_EQ(all.reports[0][0].segments.size(), 1u);
+    EXPECT_EQ(all.reports[0][0].segments[0].last, 286u);
+    for (std::size_t i = 0; i < 287; ++i) EXPECT_TRUE(all.positions.valid(i, 0)) << i;
+  }
+  o.min_bridge_run = 0;
+  EXPECT_THROW(SmoothTrajectories(d, o), kt::Error);
+}
+
 TEST(SmoothTrajectories, JointSplineIsRotationInvariant) {
   const MarkerTrajectories d = NoisyMarker(300, 0.001, 2);
   const Eigen::Matrix3d R =
