@@ -238,11 +238,11 @@ Diagnosis Diagnose(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
 // scale, cameras [{name, verdict, kind, magnitude, bias_px [u,v], bias_se_px,
 // held_out_rms_px, time_offset_ms, time_offset_se_ms, held_out_time_offset_ms,
 // held_out_time_offset_se_ms, rotation_deg, offset_px, kind_ambiguous, shift_px,
-// equivalent_rotation_deg, roll_deg, pose_effect_px, grid_max_px, outlier_fraction, observations,
-// reasons}], landmarks [{name, verdict, kind, noise_sigma_m, noise_sigma_px, lag1_autocorr,
-// chi2_ratio, outlier_fraction, reasons}], distances [{pair, expected_m, bias_m, sd_m, samples,
-// slope_m_per_m, verdict, kind, reasons}], windows [{first_frame, last_frame, start_s, end_s,
-// verdict, kind, camera, magnitude, reasons}]. Unknown numbers are null.
+// equivalent_rotation_deg, roll_deg, pose_effect_px, explained_px, grid_max_px, outlier_fraction,
+// observations, reasons}], landmarks [{name, verdict, kind, noise_sigma_m, noise_sigma_px,
+// lag1_autocorr, chi2_ratio, outlier_fraction, reasons}], distances [{pair, expected_m, bias_m,
+// sd_m, samples, slope_m_per_m, verdict, kind, reasons}], windows [{first_frame, last_frame,
+// start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Unknown numbers are null.
 void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis);
 // The same JSON as text.
 std::string DiagnosisJson(const Diagnosis& diagnosis);
