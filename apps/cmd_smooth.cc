@@ -1,6 +1,6 @@
 // kinetrace smooth IN OUT [--method ...] [--m 3] [--mode ...] [--value V] [--cutoff HZ|auto]
-//   [--selector ...] [--order N] [--joint] [--derivatives K] [--max-gap S] [--report FILE.json]
-//   [--weights-column NAME] [--derivatives-out FILE.csv]
+//   [--selector ...] [--order N] [--joint] [--derivatives K] [--max-gap S] [--min-bridge-run N]
+//   [--report FILE.json] [--weights-column NAME] [--derivatives-out FILE.csv]
 //
 // IN/OUT: C3D, TRC or CSV. A CSV input is a plain signal table (first column time in seconds,
 // each other column one signal); a CSV output has `t`, then for each signal NAME, NAME_d1 …
@@ -43,6 +43,7 @@ struct SmoothOptions {
   bool joint = false;
   std::optional<int> derivatives;
   double max_gap_s = 0.1;
+  int min_bridge_run = 3;
   std::string report;
   std::string weights_column;
   std::string derivatives_out;
@@ -96,6 +97,7 @@ SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
   s.derivatives =
       o.derivatives.value_or(s.method == Method::kSpline ? std::min(2, 2 * o.m - 1) : 2);
   s.max_gap_s = o.max_gap_s;
+  s.min_bridge_run = o.min_bridge_run;
   s.threads = o.threads;
   return s;
 }
@@ -330,6 +332,7 @@ int RunSmooth(const SmoothOptions& o) {
   report["joint"] = so.joint;
   report["derivatives"] = so.derivatives;
   report["max_gap_s"] = so.max_gap_s;
+  report["min_bridge_run"] = so.min_bridge_run;
   const bool csv_signals = MarkerFileFormatFromPath(o.in) == MarkerFileFormat::kCsv;
   if (csv_signals) {
     SmoothSignalTable(o, so, &report);
@@ -381,6 +384,11 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
   cmd->add_option("--max-gap", o->max_gap_s,
                   "bridge gaps up to this long (s); longer gaps stay missing")
       ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--min-bridge-run", o->min_bridge_run,
+                  "a gap of this many samples or more at a segment's end is bridged only with "
+                  "this many consecutive valid samples beyond it (1 = every gap up to --max-gap)")
+      ->check(CLI::PositiveNumber)
       ->capture_default_str();
   cmd->add_option("--report", o->report, "write a JSON report of the chosen parameters");
   cmd->add_option("--weights-column", o->weights_column, "CSV input: column with sample weights");

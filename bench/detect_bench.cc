@@ -163,7 +163,8 @@ void BM_TagTemplateRefine(benchmark::State& state) {
 
 // Arguments: redetect_interval (0 = the default, 30); region_search_interval (0 = the defaults:
 // fit_predicted, regions every 3rd frame; 1 = fit_predicted off: libapriltag searches every
-// region each frame; −k = fit_predicted with regions every k frames); roi_padding_fraction in percent (0 = the default, 3.0).
+// region each frame; −k = fit_predicted with regions every k frames); roi_padding_fraction in
+// percent (0 = the default, 3.0).
 // {10, -1, 35} are the defaults of two changes ago.
 BENCHMARK(BM_DetectVideo720p)
     ->ArgNames({"redetect_interval", "region_search_interval", "roi_padding_pct"})

@@ -167,8 +167,8 @@ struct PixelSet {
 // it (and the pixel selection) for x86-64-v3 CPUs (AVX2 + FMA) and picks the variant at load time
 // from the CPU's features. (Not `arch=haswell`: GCC dispatches that on the CPU model, so AMD CPUs
 // always ran the generic variant, 1.6× slower.) FMA changes the last bits of the sums, so fitted
-// corners can differ from one CPU to another by ≈ 1e-12 px; on one machine the results are
-// reproducible.
+// corners can differ from one CPU to another by ≈ 1e-12 px, more where it moves a pixel across
+// the selection's footprint bound; on one machine the results are reproducible.
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
     !defined(__SANITIZE_ADDRESS__)
 #define KT_PASS_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))

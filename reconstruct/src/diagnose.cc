@@ -805,7 +805,9 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       if (joint.residual_px[k].allFinite()) {
         fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
         fitted_ss += joint.residual_px[k].squaredNorm();
-        if (obs[joint_obs[k]].residual.allFinite()) {
+        // Only observations the claimed triangulation used: a left-out one's table residual
+        // is not a fitted residual and would count as explained.
+        if (obs[joint_obs[k]].used && obs[joint_obs[k]].residual.allFinite()) {
           claimed_ss += obs[joint_obs[k]].residual.squaredNorm();
           corrected_ss += joint.residual_px[k].squaredNorm();
           ++explained_n;

@@ -52,8 +52,9 @@ struct Segment {
 };
 
 // Valid-sample segments: consecutive valid samples separated by gaps of at most max_gap_s. At
-// either end of a segment, a run of fewer than min_run valid samples beyond a gap is split off
-// as its own segment (repeatedly), so that no gap is bridged towards a lone sample or two.
+// either end of a segment, a run of fewer than min_run valid samples beyond a gap of at least
+// min_run samples is split off as its own segment (repeatedly), so that no such gap is bridged
+// towards a lone sample or two.
 std::vector<Segment> FindSegments(const Eigen::VectorXd& t, const std::vector<bool>& present,
                                   double max_gap_s, double spacing, int min_run) {
   std::vector<Segment> joined;
@@ -78,25 +79,31 @@ std::vector<Segment> FindSegments(const Eigen::VectorXd& t, const std::vector<bo
   const auto run = static_cast<std::size_t>(std::max(1, min_run));
   std::vector<Segment> out;
   for (Segment seg : joined) {
+    // Head: while the first run of consecutive valid samples is shorter than `run` and the gap
+    // after it is at least `run` samples long, split it off. (Short gaps stay bridged: one
+    // frame lost now and then is interpolated between close neighbours.) Every scan covers a
+    // run that is split off, or ends the loop, so this is linear in the segment's length.
+    for (;;) {
+      std::size_t a = seg.first;
+      while (a < seg.last && present[a + 1]) ++a;  // last sample of the first run
+      if (a >= seg.last) break;                    // no gap left
+      std::size_t next = a + 1;
+      while (!present[next]) ++next;  // first sample after the gap
+      if (a - seg.first + 1 >= run || next - a - 1 < run) break;
+      out.push_back({seg.first, a});
+      seg.first = next;
+    }
+    // Tail, the same from the end.
     std::vector<Segment> tail;
     for (;;) {
-      // The first and last runs of consecutive valid samples of the segment.
-      std::size_t a = seg.first;
-      while (a < seg.last && present[a + 1]) ++a;
       std::size_t b = seg.last;
-      while (b > seg.first && present[b - 1]) --b;
-      if (a >= seg.last) break;  // no gap inside
-      if (a - seg.first + 1 < run) {
-        out.push_back({seg.first, a});
-        seg.first = a + 1;
-        while (!present[seg.first]) ++seg.first;
-      } else if (seg.last - b + 1 < run) {
-        tail.push_back({b, seg.last});
-        seg.last = b - 1;
-        while (!present[seg.last]) --seg.last;
-      } else {
-        break;
-      }
+      while (b > seg.first && present[b - 1]) --b;  // first sample of the last run
+      if (b <= seg.first) break;
+      std::size_t prev = b - 1;
+      while (!present[prev]) --prev;  // last sample before the gap
+      if (seg.last - b + 1 >= run || b - prev - 1 < run) break;
+      tail.push_back({b, seg.last});
+      seg.last = prev;
     }
     out.push_back(seg);
     out.insert(out.end(), tail.rbegin(), tail.rend());

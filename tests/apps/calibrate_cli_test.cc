@@ -42,15 +42,15 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 }
 
 // The rendered session (4 cameras, 14 s of calibration footage, no bodies) into `dir`.
+// Empty when synth failed.
 std::string SynthesizeSession(const TempDir& dir, double* seconds) {
   const std::string session = dir.file("s");
   const auto t0 = std::chrono::steady_clock::now();
   const auto synth = RunKinetrace("synth --out " + Quote(session) +
                                   " --cameras 4 --seconds 0.05 --calibration-seconds 14 "
                                   "--no-bodies --threads 2 --quiet");
-  EXPECT_EQ(synth.exit_code, 0) << synth.all;
   *seconds = Seconds(t0);
-  return session;
+  return synth.exit_code == 0 ? session : std::string();
 }
 
 // One rendered session and its calibration (threads 2), shared by the tests of this suite.
@@ -59,6 +59,7 @@ class CalibrateCli : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = std::make_unique<TempDir>();
     session_ = SynthesizeSession(*dir_, &synth_seconds_);
+    ASSERT_FALSE(session_.empty()) << "kinetrace synth failed";
     const auto t0 = std::chrono::steady_clock::now();
     calibrated_ = RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
                                " --world-frame camera:0 --out " + Quote(dir_->file("cal2.toml")) +
@@ -89,6 +90,7 @@ class CalibrateCliFootage : public ::testing::Test {
     dir_ = std::make_unique<TempDir>();
     double seconds = 0.0;
     session_ = SynthesizeSession(*dir_, &seconds);
+    ASSERT_FALSE(session_.empty()) << "kinetrace synth failed";
   }
   static void TearDownTestSuite() { dir_.reset(); }
 

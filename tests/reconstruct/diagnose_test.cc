@@ -131,6 +131,11 @@ void Report(const char* name, const CaseResult& r) {
       name, r.runs, r.attributed, r.overall_systematic, 1e3 * r.seconds_diagnose,
       r.min_explained_px);
   for (const auto& f : r.failures) std::printf("  %s\n", f.c_str());
+  // A fault of practical size explains its camera's residuals with a margin over the floor that
+  // gates the joint-estimate verdicts (measured ≥ 0.26 px over 10 seeds per case).
+  if (std::isfinite(r.min_explained_px)) {
+    EXPECT_GT(r.min_explained_px, 1.5 * DiagnoseOptions().explained_floor_px) << name;
+  }
 }
 
 int AllowedMisses(int runs) { return runs / 100; }  // ≥ 99 % (≤ 1 % false alarms)
@@ -434,6 +439,8 @@ TEST(Diagnose, ReportJsonHasTheIssueKeys) {
          {"name", "verdict", "kind", "bias_px", "held_out_rms_px", "time_offset_ms"})
       EXPECT_TRUE(c.contains(k)) << k;
   }
+  // The biased camera's corrections explain its residuals well above the floor.
+  EXPECT_GT(j["cameras"][1]["explained_px"].get<double>(), DiagnoseOptions().explained_floor_px);
   EXPECT_EQ(j["cameras"][1]["verdict"], "systematic");
   EXPECT_EQ(j["cameras"][1]["kind"], "camera_bias");
   EXPECT_EQ(j["cameras"][0]["verdict"], "random");
@@ -457,6 +464,9 @@ TEST(Diagnose, RejectsBadInput) {
   EXPECT_THROW(Diagnose(s.claimed, s.result.landmarks, obs, 0.06), kt::Error);
   DiagnoseOptions o;
   o.false_alarm_rate = 0.0;
+  EXPECT_THROW(Diagnose(s.claimed, s.result.landmarks, s.result.observations, 0.06, o), kt::Error);
+  o = {};
+  o.explained_floor_px = -1.0;
   EXPECT_THROW(Diagnose(s.claimed, s.result.landmarks, s.result.observations, 0.06, o), kt::Error);
 }
 

@@ -80,8 +80,9 @@ TEST(SmoothTrajectories, BridgesShortGapsKeepsLongGapsMissingAndMarksNonMeasurem
   }
 }
 
-// A gap is bridged at a segment's end only with min_bridge_run valid samples beyond it; inside a
-// segment a lone sample between two short gaps stays (both gaps have support on their far sides).
+// A gap of min_bridge_run samples or more is bridged at a segment's end only with that many valid
+// samples beyond it; inside a segment a lone sample between two gaps stays (both gaps have
+// support on their far sides).
 TEST(SmoothTrajectories, NoBridgeTowardsALoneSampleAtASegmentEnd) {
   MarkerTrajectories d = NoisyMarker(300, 0.0005, 4);
   for (std::size_t i = 1; i < 5; ++i) d.SetMissing(i, 0);  // frame 0 alone before a gap
@@ -120,6 +121,18 @@ TEST(SmoothTrajectories, NoBridgeTowardsALoneSampleAtASegmentEnd) {
     EXPECT_EQ(all.reports[0][0].segments[0].last, 286u);
     for (std::size_t i = 0; i < 287; ++i) EXPECT_TRUE(all.positions.valid(i, 0)) << i;
   }
+  // Frames lost now and then (every other frame at the start, every third at the end): short
+  // gaps, bridged however short the runs between them; one segment, every frame smoothed.
+  MarkerTrajectories sparse = NoisyMarker(300, 0.0005, 5);
+  for (std::size_t i = 1; i < 40; i += 2) sparse.SetMissing(i, 0);
+  for (std::size_t i = 262; i < 300; i += 3) sparse.SetMissing(i, 0);
+  o.method = Method::kSpline;
+  o.min_bridge_run = 3;
+  const TrajectorySmoothingResult r = SmoothTrajectories(sparse, o);
+  ASSERT_EQ(r.reports[0][0].segments.size(), 1u);
+  EXPECT_EQ(r.reports[0][0].segments[0].first, 0u);
+  EXPECT_EQ(r.reports[0][0].segments[0].last, 299u);
+  for (std::size_t i = 0; i < 300; ++i) EXPECT_TRUE(r.positions.valid(i, 0)) << i;
   o.min_bridge_run = 0;
   EXPECT_THROW(SmoothTrajectories(d, o), kt::Error);
 }

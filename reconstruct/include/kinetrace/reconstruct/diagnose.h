@@ -146,9 +146,9 @@ struct CameraDiagnosis {
   bool kind_ambiguous = false;
   double pose_effect_px = 0.0;  // RMS image displacement of the rotation + offset correction
   // What the joint corrections explain of this camera's residuals: √(max(0, Σ|r_claimed|² −
-  // Σ|r_corrected|²) / n) over its joint observations (px). Small where the corrections move
-  // along a direction the data barely sees (e.g. along the epipolar lines of points seen by
-  // two cameras), however large they are.
+  // Σ|r_corrected|²) / n) over its joint observations that the claimed triangulation used (px).
+  // Small where the corrections move along a direction the data barely sees (e.g. along the
+  // epipolar lines of points seen by two cameras), however large they are.
   double explained_px = 0.0;
   double pose_chi2 = 0.0;    // Wald, 3 dof
   double offset_chi2 = 0.0;  // Wald, 2 dof

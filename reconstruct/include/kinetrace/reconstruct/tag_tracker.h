@@ -7,17 +7,15 @@
 // every detection gets the full-resolution corner refinement (edges, then the pattern fit).
 //
 // Measured (bench/detect_bench.cc BM_DetectVideo720p*: 60 rendered 720p frames of camera 0 of
-// the synthetic walking scene, textured backdrop, 12–20 px tags, CPU time on a loaded 2-core
-// machine, all in one run, two repetitions), pattern fit included: the defaults find 99.8 % of
-// the (frame, tag) plain decimation 1 finds (the one left is a detection whose pattern fit is
-// rejected, which the tracker drops as ReconstructSession does), corner bias 0.003 px, RMS
-// 0.042 px vs the exact projections, 6.5–7.1 ms per frame (2 full-frame passes, 117 k region
-// pixels per frame); in the same run the previous defaults (redetect_interval 10,
-// roi_padding_fraction 0.35, fit_predicted on) 5.86 ms, 97.1 %, RMS 0.044 px, and plain
-// libapriltag at decimation 1 (edge refinement only) 52–54 ms, bias 0.031, RMS 0.314 px (the
-// machine was ≈ 25 % slower than in runs where decimation 1 took 42 ms and the previous
-// defaults 4.5 ms). roi_padding_fraction 2: 5.4 ms, 96.7 %.
-//
+// the synthetic walking scene, textured backdrop, 12–20 px tags, CPU time on the 2-core machine
+// of 2026-12-22, all in one run), pattern fit included: the defaults find 99.8 % of the
+// (frame, tag) plain decimation 1 finds (the one left is a detection whose pattern fit is
+// rejected, which the tracker drops as ReconstructSession does), corner RMS 0.044 px vs the
+// exact projections, 7.5 ms per frame (75 k region pixels per frame); libapriltag searching
+// every region each frame (fit_predicted off) 9.2 ms (117 k px); plain libapriltag at decimation
+// 1 (edge refinement only) 84.9 ms, RMS 0.314 px, at decimation 2 16.8 ms, 68 % of the tags.
+// (On a machine where decimation 1 took 41–53 ms the previous defaults took 4.5–7 ms.)
+
 // Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
 //
 // Exactness of regions: libapriltag's pipeline is not translation invariant in general — it
@@ -118,7 +116,9 @@ struct TagTrackerOptions {
   bool template_refine = true;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
-  // and quadrant checks reject a wrong, absent or partly hidden tag); libapriltag searches its
+  // and quadrant checks reject a wrong or absent tag, and one whose hidden part spoils a quadrant;
+  // one with just a corner tip hidden can pass, its corners within 0.2 px in the tests);
+  // libapriltag searches its
   // region only when that fails. Stats::fitted counts the tags found this way. On the rendered
   // 10 s demo trial (4 cameras, 18 600–18 900 detections) it changes no accuracy figure: corner
   // error against the truth RMS 0.024 px, worst 0.37 px, with or without it, and it finds

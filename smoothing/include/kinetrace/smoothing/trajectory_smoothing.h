@@ -3,8 +3,9 @@
 //
 // Gaps. A run of missing samples no longer than `max_gap_s` is bridged; a longer one splits the
 // record into independent segments and stays missing — no data are ever invented across it,
-// and leading/trailing missing samples stay missing too. Nor towards a lone sample: a gap at a
-// segment's end is bridged only with `min_bridge_run` valid samples beyond it.
+// and leading/trailing missing samples stay missing too. Nor towards a lone sample: a gap of
+// `min_bridge_run` samples or more at a segment's end is bridged only with that many valid
+// samples beyond it.
 //  * Splines fit the valid samples of each segment at their own times (non-equidistant), and
 //    evaluate the fit (value and derivatives) at every frame of the segment, bridged gaps
 //    included.
@@ -60,11 +61,13 @@ struct SeriesSmoothingOptions {
   int derivatives = 2;
   // Gaps up to this long (seconds) are bridged; longer ones split the record.
   double max_gap_s = 0.1;
-  // A gap at either end of a segment is bridged only when at least this many consecutive valid
-  // samples lie beyond it (≥ 1); a shorter run there becomes its own segment (too short to
-  // smooth: left missing). One or two samples past a gap say little about the motion inside
-  // it: on the rendered 10 s demo trial, foot tags detected in frame 0 and again from frame 5
-  // were bridged 2–4 mm off the truth.
+  // A gap of at least this many samples at either end of a segment is bridged only when at
+  // least this many consecutive valid samples lie beyond it (≥ 1; 1 = every gap up to
+  // max_gap_s); a shorter run there becomes its own segment (smoothed alone when long enough
+  // for the method, else left missing). One or two samples past a gap say little about the
+  // motion inside it: on the rendered 10 s demo trial, foot tags detected in frame 0 and again
+  // from frame 5 on were bridged 2–4 mm off the truth. Shorter gaps (a frame lost now and then)
+  // stay bridged.
   int min_bridge_run = 3;
   // Filters: shortest segment filtered (samples).
   int min_segment_samples = 16;
