@@ -198,6 +198,7 @@ smoothing::SeriesSmoothingOptions SmoothingOptions(const Session& s) {
   }
   o.joint = s.smoothing_joint;
   o.max_gap_s = s.smoothing_max_gap_s;
+  o.min_bridge_run = s.smoothing_min_bridge_run;
   o.derivatives = 2;
   return o;
 }

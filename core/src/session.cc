@@ -206,7 +206,8 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   if (const toml::node* sn = root.get("smoothing")) {
     const toml::table* m = sn->as_table();
     if (m == nullptr) r.Fail(sn, "smoothing must be a table");
-    r.OnlyKeys(*m, "[smoothing]", {"method", "m", "mode", "value", "joint", "max_gap_s"});
+    r.OnlyKeys(*m, "[smoothing]",
+               {"method", "m", "mode", "value", "joint", "max_gap_s", "min_bridge_run"});
     if (const auto* n = m->get("method")) {
       s.smoothing_method = r.String(*n, "smoothing.method");
       static const std::set<std::string> kMethods = {"spline", "butterworth", "fft", "wiener",
@@ -227,6 +228,10 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
     if (const auto* n = m->get("max_gap_s")) {
       s.smoothing_max_gap_s = r.Number(*n, "smoothing.max_gap_s");
       if (!(s.smoothing_max_gap_s >= 0.0)) r.Fail(n, "smoothing.max_gap_s must be ≥ 0");
+    }
+    if (const auto* n = m->get("min_bridge_run")) {
+      s.smoothing_min_bridge_run = r.Integer(*n, "smoothing.min_bridge_run");
+      if (s.smoothing_min_bridge_run < 1) r.Fail(n, "smoothing.min_bridge_run must be ≥ 1");
     }
   }
 
@@ -328,7 +333,8 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
      << "\nmode = " << TomlString(s.smoothing_mode) << "\n";
   if (s.smoothing_value) os << "value = " << TomlFloat(*s.smoothing_value) << "\n";
   os << "joint = " << (s.smoothing_joint ? "true" : "false")
-     << "\nmax_gap_s = " << TomlFloat(s.smoothing_max_gap_s) << "\n";
+     << "\nmax_gap_s = " << TomlFloat(s.smoothing_max_gap_s)
+     << "\nmin_bridge_run = " << s.smoothing_min_bridge_run << "\n";
   os << "\n[reconstruct]\ntrack_tags = " << (s.reconstruct_track_tags ? "true" : "false") << "\n";
   os << "\n[diagnose]\nfix = " << (s.diagnose_fix ? "true" : "false")
      << "\ncontinue_on_systematic = " << (s.continue_on_systematic ? "true" : "false") << "\n";

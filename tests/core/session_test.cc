@@ -45,6 +45,7 @@ height = 1.8
 [smoothing]
 mode = "variance"
 m = 2
+min_bridge_run = 5
 
 [reconstruct]
 track_tags = true
@@ -72,6 +73,10 @@ TEST(Session, ParsesTheDocumentedExample) {
   EXPECT_DOUBLE_EQ(s.model_height_m, 1.8);
   EXPECT_EQ(s.smoothing_mode, "variance");
   EXPECT_EQ(s.smoothing_m, 2);
+  EXPECT_EQ(s.smoothing_min_bridge_run, 5);
+  EXPECT_EQ(ParseSessionToml("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n", "s.toml")
+                .smoothing_min_bridge_run,
+            3);  // the default
   EXPECT_TRUE(s.diagnose_fix);
   EXPECT_FALSE(s.continue_on_systematic);
   EXPECT_TRUE(s.reconstruct_track_tags);
@@ -97,6 +102,7 @@ TEST(Session, RoundTripThroughAFile) {
   EXPECT_DOUBLE_EQ(t.tag_size_m, 0.06);
   EXPECT_EQ(t.tags.size(), 2u);
   EXPECT_EQ(t.smoothing_mode, "variance");
+  EXPECT_EQ(t.smoothing_min_bridge_run, 5);
   EXPECT_TRUE(t.diagnose_fix);
   EXPECT_TRUE(t.reconstruct_track_tags);
   EXPECT_EQ(t.calibration_file, s.calibration_file);
@@ -123,6 +129,8 @@ TEST(Session, ErrorsNameFileAndLine) {
       "tag_size is required");
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[smoothing]\nmode = \"magic\"\n",
         "unknown smoothing.mode");
+  fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[smoothing]\nmin_bridge_run = 0\n",
+        "smoothing.min_bridge_run must be");
   fails("[session]\nfps = \"sixty\"\n[[camera]]\nname = \"a\"\n", "number");
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[reconstruct]\ntrack = true\n",
         "unknown key 'track'");

@@ -97,6 +97,7 @@ struct Session {
   std::optional<double> smoothing_value;  // for the p / dof / cutoff / variance modes
   bool smoothing_joint = true;
   double smoothing_max_gap_s = 0.1;
+  int smoothing_min_bridge_run = 3;  // see smoothing::SeriesSmoothingOptions::min_bridge_run
 
   bool reconstruct_track_tags = true;
   bool diagnose_fix = false;
