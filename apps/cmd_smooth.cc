@@ -43,7 +43,7 @@ struct SmoothOptions {
   bool joint = false;
   std::optional<int> derivatives;
   double max_gap_s = 0.1;
-  int min_bridge_run = 3;
+  int min_bridge_run = smoothing::SeriesSmoothingOptions{}.min_bridge_run;
   std::string report;
   std::string weights_column;
   std::string derivatives_out;

@@ -803,12 +803,13 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       const auto& jo = joint_in.observations[k];
       if (jo.camera != c || !joint.ok) continue;
       if (joint.residual_px[k].allFinite()) {
-        fitted.Add(obs[joint_obs[k]].frame, joint.residual_px[k]);
+        const Obs& o = obs[joint_obs[k]];
+        fitted.Add(o.frame, joint.residual_px[k]);
         fitted_ss += joint.residual_px[k].squaredNorm();
         // Only observations the claimed triangulation used: a left-out one's table residual
         // is not a fitted residual and would count as explained.
-        if (obs[joint_obs[k]].used && obs[joint_obs[k]].residual.allFinite()) {
-          claimed_ss += obs[joint_obs[k]].residual.squaredNorm();
+        if (o.used && o.residual.allFinite()) {
+          claimed_ss += o.residual.squaredNorm();
           corrected_ss += joint.residual_px[k].squaredNorm();
           ++explained_n;
         }

@@ -57,56 +57,38 @@ struct Segment {
 // towards a lone sample or two.
 std::vector<Segment> FindSegments(const Eigen::VectorXd& t, const std::vector<bool>& present,
                                   double max_gap_s, double spacing, int min_run) {
-  std::vector<Segment> joined;
-  std::optional<std::size_t> prev;
-  const double tolerance = 1e-9 * std::max(1.0, spacing);
+  // Runs of consecutive valid samples.
+  std::vector<Segment> runs;
   for (std::size_t i = 0; i < present.size(); ++i) {
     if (!present[i]) continue;
-    if (!prev) {
-      joined.push_back({i, i});
+    if (runs.empty() || i > runs.back().last + 1) {
+      runs.push_back({i, i});
     } else {
-      // Duration of the missing run between the two valid samples.
-      const double gap =
-          t[static_cast<Eigen::Index>(i)] - t[static_cast<Eigen::Index>(*prev)] - spacing;
-      if (i > *prev + 1 && gap > max_gap_s + tolerance) {
-        joined.push_back({i, i});
-      } else {
-        joined.back().last = i;
-      }
+      runs.back().last = i;
     }
-    prev = i;
   }
+  const double tolerance = 1e-9 * std::max(1.0, spacing);
+  // Duration of the missing samples between runs r and r + 1.
+  auto gap_s = [&](std::size_t r) {
+    return t[static_cast<Eigen::Index>(runs[r + 1].first)] -
+           t[static_cast<Eigen::Index>(runs[r].last)] - spacing;
+  };
+  auto missing = [&](std::size_t r) { return runs[r + 1].first - runs[r].last - 1; };
+  auto length = [&](std::size_t r) { return runs[r].last - runs[r].first + 1; };
   const auto run = static_cast<std::size_t>(std::max(1, min_run));
   std::vector<Segment> out;
-  for (Segment seg : joined) {
-    // Head: while the first run of consecutive valid samples is shorter than `run` and the gap
-    // after it is at least `run` samples long, split it off. (Short gaps stay bridged: one
-    // frame lost now and then is interpolated between close neighbours.) Every scan covers a
-    // run that is split off, or ends the loop, so this is linear in the segment's length.
-    for (;;) {
-      std::size_t a = seg.first;
-      while (a < seg.last && present[a + 1]) ++a;  // last sample of the first run
-      if (a >= seg.last) break;                    // no gap left
-      std::size_t next = a + 1;
-      while (!present[next]) ++next;  // first sample after the gap
-      if (a - seg.first + 1 >= run || next - a - 1 < run) break;
-      out.push_back({seg.first, a});
-      seg.first = next;
-    }
-    // Tail, the same from the end.
-    std::vector<Segment> tail;
-    for (;;) {
-      std::size_t b = seg.last;
-      while (b > seg.first && present[b - 1]) --b;  // first sample of the last run
-      if (b <= seg.first) break;
-      std::size_t prev = b - 1;
-      while (!present[prev]) --prev;  // last sample before the gap
-      if (seg.last - b + 1 >= run || b - prev - 1 < run) break;
-      tail.push_back({b, seg.last});
-      seg.last = prev;
-    }
-    out.push_back(seg);
-    out.insert(out.end(), tail.rbegin(), tail.rend());
+  for (std::size_t r0 = 0; r0 < runs.size();) {
+    // Runs r0 … r1 are joined across gaps of at most max_gap_s.
+    std::size_t r1 = r0;
+    while (r1 + 1 < runs.size() && !(gap_s(r1) > max_gap_s + tolerance)) ++r1;
+    // At either end, a short run beyond a long gap is split off (short gaps stay bridged: one
+    // frame lost now and then is interpolated between close neighbours).
+    std::size_t lo = r0, hi = r1;
+    while (lo < hi && length(lo) < run && missing(lo) >= run) out.push_back(runs[lo++]);
+    while (hi > lo && length(hi) < run && missing(hi - 1) >= run) --hi;
+    out.push_back({runs[lo].first, runs[hi].last});
+    for (std::size_t r = hi + 1; r <= r1; ++r) out.push_back(runs[r]);
+    r0 = r1 + 1;
   }
   return out;
 }

@@ -50,6 +50,7 @@ std::string SynthesizeSession(const TempDir& dir, double* seconds) {
                                   " --cameras 4 --seconds 0.05 --calibration-seconds 14 "
                                   "--no-bodies --threads 2 --quiet");
   *seconds = Seconds(t0);
+  if (synth.exit_code != 0) std::printf("%s\n", synth.all.c_str());
   return synth.exit_code == 0 ? session : std::string();
 }
 

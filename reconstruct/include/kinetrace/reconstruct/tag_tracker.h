@@ -118,11 +118,10 @@ struct TagTrackerOptions {
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
   // and quadrant checks reject a wrong or absent tag, and one whose hidden part spoils a quadrant;
   // one with just a corner tip hidden can pass, its corners within 0.2 px in the tests);
-  // libapriltag searches its
-  // region only when that fails. Stats::fitted counts the tags found this way. On the rendered
-  // 10 s demo trial (4 cameras, 18 600–18 900 detections) it changes no accuracy figure: corner
-  // error against the truth RMS 0.024 px, worst 0.37 px, with or without it, and it finds
-  // 1 % more tags (those libapriltag fails to decode in a blurred frame).
+  // libapriltag searches its region only when that fails. Stats::fitted counts the tags found this
+  // way. On the rendered 10 s demo trial (4 cameras, 18 600–18 900 detections) it changes no
+  // accuracy figure: corner error against the truth RMS 0.024 px, worst 0.37 px, with or without
+  // it, and it finds 1 % more tags (those libapriltag fails to decode in a blurred frame).
   bool fit_predicted = true;
   // A tag found by that fit still has its region searched by libapriltag every this many frames
   // (≥ 1; staggered by tag id), which finds new tags near the known ones before the next
