@@ -34,6 +34,7 @@ struct CalibrateCli {
   std::string fix_intrinsics;
   bool refine_intrinsics = false;
   double quad_decimate = 0.0;  // 0: the library default
+  int min_contrast = -1;       // < 0: the library default
   std::string world_frame;
   std::string out = "calibration.toml";
   std::string report;
@@ -88,6 +89,10 @@ int RunCalibrate(const CalibrateCli& c) {
       throw Error::Usage("calibrate: --quad-decimate must be in [1, 8]");
     }
     o.detection.quad_decimate = c.quad_decimate;
+  }
+  if (c.min_contrast >= 0) {
+    if (c.min_contrast > 255) throw Error::Usage("calibrate: --min-contrast must be in [0, 255]");
+    o.detection.apriltag_min_white_black_diff = c.min_contrast;
   }
   Progress progress("calibrate: detecting the board", c.quiet);
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };
@@ -150,6 +155,11 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
       "--quad-decimate", o->quad_decimate,
       "AprilGrid detection: libapriltag's quad decimation (default 1; 2 detects about "
       "2.7× faster but finds fewer and less accurate corners on small or oblique tags)");
+  cmd->add_option(
+      "--min-contrast", o->min_contrast,
+      "AprilGrid detection: smallest black-white difference (grey levels, 0-255) libapriltag "
+      "segments (default 20; lower it only for very dark or washed-out footage, at up to 7x the "
+      "detection time on a textured background)");
   cmd->add_option("--world-frame", o->world_frame,
                   "board:N (board on the floor in calibration frame N, Y up) or camera:K "
                   "(default: the session's, else camera:0)");

@@ -109,24 +109,29 @@ bool Inside(const cv::Mat& gray, const Eigen::Vector2d& p, double margin) {
 
 // One cached libapriltag detector per thread (creating a tag36h11 family and its decode table
 // costs milliseconds). Corners come unrefined; DetectAprilGrid refines them itself.
-const AprilTagDetector& CachedDetector(const std::string& family, double decimate, int threads) {
+const AprilTagDetector& CachedDetector(const std::string& family, double decimate, int threads,
+                                       int min_white_black_diff) {
   struct Entry {
     std::string family;
     double decimate = 0.0;
     int threads = 0;
+    int min_white_black_diff = 0;
     std::optional<AprilTagDetector> detector;
   };
   thread_local Entry e;
-  if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads) {
+  if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads ||
+      e.min_white_black_diff != min_white_black_diff) {
     e.detector.reset();
     AprilTagOptions o;
     o.quad_decimate = decimate;
     o.nthreads = threads;
     o.refine_corners = false;
+    o.min_white_black_diff = min_white_black_diff;
     e.detector.emplace(family, o);
     e.family = family;
     e.decimate = decimate;
     e.threads = threads;
+    e.min_white_black_diff = min_white_black_diff;
   }
   return *e.detector;
 }
@@ -223,7 +228,8 @@ std::array<int, 4> MissingTagRegion(
 
 std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Mat& gray,
                                                 const DetectionOptions& o) {
-  const AprilTagDetector& det = CachedDetector(board.family, o.quad_decimate, o.nthreads);
+  const AprilTagDetector& det =
+      CachedDetector(board.family, o.quad_decimate, o.nthreads, o.apriltag_min_white_black_diff);
   const int cells = det.cells_across();
   const bool can_refine = o.refine_corners && !det.reversed_border();
   const int n_tags = board.rows * board.cols;
@@ -520,6 +526,9 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
   if (options.nthreads < 1) throw Error::Usage("DetectionOptions: nthreads must be ≥ 1");
   if (options.refine_half_window_px < 0) {
     throw Error::Usage("DetectionOptions: refine_half_window_px must be ≥ 0");
+  }
+  if (options.apriltag_min_white_black_diff < 0 || options.apriltag_min_white_black_diff > 255) {
+    throw Error::Usage("DetectionOptions: apriltag_min_white_black_diff must be in 0…255");
   }
   if (width <= 0 || height <= 0) return std::nullopt;
   if (gray == nullptr || stride < width) {

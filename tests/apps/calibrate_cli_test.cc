@@ -318,6 +318,11 @@ TEST_F(CalibrateCliFootage, BadInputNamesTheCamera) {
                          " --world-frame floor" + tail)
                 .exit_code,
             2);
+  const auto contrast = RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
+                                     " --min-contrast 256" + tail);
+  EXPECT_EQ(contrast.exit_code, 2);
+  EXPECT_NE(contrast.all.find("--min-contrast must be in [0, 255]"), std::string::npos)
+      << contrast.all;
   EXPECT_FALSE(fs::exists(out));
 }
 

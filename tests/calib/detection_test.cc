@@ -2,6 +2,8 @@
 // coordinates), corner order, real photos against upstream reference corners, bad input.
 #include "kinetrace/calib/detection.h"
 
+#include "kinetrace/calib/calibrate_footage.h"
+
 #include <apriltag/apriltag.h>
 #include <apriltag/common/image_u8.h>
 #include <apriltag/tag36h11.h>
@@ -429,6 +431,37 @@ TEST(DetectBoard, AprilGridPixelConvention) {
   ExpectAccurate(stats[3]);
   // The template fit (measured 0.0055 px; cornerSubPix 0.043 px) on these mild views.
   EXPECT_LT(stats[3].rms(), 0.015);
+}
+
+// Contrast threshold (DetectionOptions::apriltag_min_white_black_diff): the grid rendered at
+// 30 DN between black and white (110–140 DN, noise 2 DN on the original scale) is found whole with
+// the default 20 and its corners stay accurate; with 40 libapriltag segments none of it, so the
+// option reaches both passes.
+TEST(DetectBoard, AprilGridLowContrastAndItsThreshold) {
+  FamilyHolder fam;
+  const Board b = AprilGridBoard();
+  const int W = 800, Hh = 640;
+  const Texture tex = AprilGridTexture(b, fam.f);
+  ErrorStats stats;
+  for (int view = 0; view < kViews; ++view) {
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
+    cv::Mat low;
+    Render(W, Hh, H, tex, 0.8, 2.0, 60 + view)
+        .convertTo(low, CV_8U, 30.0 / 190.0, 110.0 - 30.0 * 30.0 / 190.0);
+    const Frame f = ToFrame(low);
+    DetectionOptions o = CalibrationDetectionDefaults();
+    ASSERT_EQ(o.apriltag_min_white_black_diff, 20);
+    const auto obs = DetectBoard(b, f, o);
+    ASSERT_TRUE(obs.has_value()) << "view " << view;
+    EXPECT_EQ(obs->markers_detected, b.rows * b.cols);
+    Compare(b, H, *obs, &stats);
+    o.apriltag_min_white_black_diff = 40;
+    EXPECT_FALSE(DetectBoard(b, f, o).has_value()) << "view " << view;
+    o.apriltag_min_white_black_diff = 256;
+    EXPECT_THROW(DetectBoard(b, f, o), Error);
+  }
+  Report("AprilGrid at 30 DN contrast", stats);
+  EXPECT_LT(stats.rms(), 0.05);
 }
 
 // Steep views (the board plane tilted 50–62° from the image plane, tags ≈ 40–70 px): cornerSubPix

@@ -66,6 +66,15 @@ struct DetectionOptions {
   // (TagTemplateRefiner). A tag whose fit cannot run (too small, its white ring not wholly in
   // the image) keeps the corners above; a tag whose fit is rejected is dropped.
   bool apriltag_template_fit = false;
+  // AprilGrid: libapriltag's qtp.min_white_black_diff (AprilTagOptions, 0…255): image tiles
+  // whose local grey-level range is below this many DN are left out of the segmentation, so a
+  // board of lower black–white contrast is not found. libapriltag's own default, 5, segments
+  // nearly every texture edge of a busy background: on the demo's calibration footage
+  // (1280×720, textured room, 4 × 120 frames) 20 gives the same corners bit for bit and takes
+  // 15.9 instead of 108 ms per frame (10–14 instead of 130–160 ms on the frames without the
+  // board); the real tag36h11 photos of ../shared/data lose no tag even at 40. A board of 30 DN
+  // contrast is still found (tests/calib/detection_test.cc).
+  int apriltag_min_white_black_diff = 20;
   // Homography check: corners whose residual exceeds max(this, 4 × the median residual) are
   // dropped one at a time (worst first, refitting after each), and a view whose RMS then still
   // exceeds this is rejected. (Lens distortion alone gives ≈ 1–1.5 px RMS on the Pose2Sim
