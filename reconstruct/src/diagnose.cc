@@ -1032,7 +1032,11 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   {
     std::vector<double> num(nl, 0.0), den(nl, 0.0), ss(nl, 0.0), dof(nl, 0.0), pairs_n(nl, 0.0),
         used_components(nl, 0.0);
-    std::vector<long> comps(nl, 0), outl(nl, 0), total(nl, 0), outl_points(nl, 0);
+    std::vector<long> comps(nl, 0), total(nl, 0), outl_points(nl, 0);
+    // Outliers per observation tested: a held-out outlier is one camera's; a pair outlier is a
+    // gross error of one of its two observations, so each counts half (the point is one error
+    // in two observations tested), which keeps the fraction a per-observation rate.
+    std::vector<double> outl(nl, 0.0);
     // Residual components of a point with n cameras carry (2n − 3) / (2n) independent parts.
     std::vector<double> point_weight(np, 0.0);
     for (int pi = 0; pi < np; ++pi) {
@@ -1048,7 +1052,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         point_outlier |= obs[i].outlier || obs[i].pair_outlier;
         if (obs[i].held_out.allFinite() || obs[i].pair_tested) {
           ++total[p.landmark];
-          outl[p.landmark] += obs[i].outlier || obs[i].pair_outlier;
+          outl[p.landmark] += obs[i].outlier ? 1.0 : obs[i].pair_outlier ? 0.5 : 0.0;
         }
         if (n >= 2 && obs[i].used && obs[i].inlier) {
           ss[p.landmark] += obs[i].residual.squaredNorm();
@@ -1104,7 +1108,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                                    std::sqrt(ld.chi2_ratio), ld.chi2_ratio));
         }
       }
-      ld.outlier_fraction = total[l] > 0 ? static_cast<double>(outl[l]) / total[l] : 0.0;
+      ld.outlier_fraction = total[l] > 0 ? outl[l] / total[l] : 0.0;
       if (den[l] > 0.0 && pairs_n[l] > 0) {
         ld.lag1_autocorr = num[l] / den[l];
         const double z = ld.lag1_autocorr * std::sqrt(pairs_n[l]);
@@ -1127,8 +1131,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       // Outliers of one landmark: also in at least min_outlier_points frames, so that a single
       // awkward moment (a pose where two cameras' small calibration errors add up) is not a
       // pattern.
-      if (outliers_significant(static_cast<double>(outl[l]), total[l]) &&
-          outl_points[l] >= opt.min_outlier_points) {
+      if (outliers_significant(outl[l], total[l]) && outl_points[l] >= opt.min_outlier_points) {
         if (!ld.systematic) ld.kind = "outliers";
         ld.systematic = true;
         ld.reasons.push_back(
@@ -1325,12 +1328,13 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   // regression) and bursts of outliers.
   {
     std::vector<std::vector<ClusterMean>> shift(nw, std::vector<ClusterMean>(nc));
-    std::vector<long> w_total(nw, 0), w_out(nw, 0);
+    std::vector<long> w_total(nw, 0);
+    std::vector<double> w_out(nw, 0.0);  // a pair outlier counts half, as for the landmarks
     for (const Obs& o : obs) {
       const int w = std::min(nw - 1, o.frame / window);
       if (o.pair_tested) {
         ++w_total[w];
-        w_out[w] += o.pair_outlier;
+        w_out[w] += o.pair_outlier ? 0.5 : 0.0;
       }
       if (!o.held_out.allFinite()) continue;
       ++w_total[w];
@@ -1369,10 +1373,10 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                                              best));
       } else if (wd.systematic) {
         wd.reasons.push_back(Fmt("camera shifted by %.2f px in this window", best));
-      } else if (outliers_significant(static_cast<double>(w_out[w]), w_total[w])) {
+      } else if (outliers_significant(w_out[w], w_total[w])) {
         wd.systematic = true;
         wd.kind = "outliers";
-        wd.magnitude = static_cast<double>(w_out[w]) / w_total[w];
+        wd.magnitude = w_out[w] / w_total[w];
         wd.reasons.push_back(Fmt("outliers: %.1f %% of the observations", 100.0 * wd.magnitude));
       }
       d.windows.push_back(std::move(wd));

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
@@ -334,10 +335,13 @@ TEST(Diagnose, OutlierCameraIsOutliers) {
   std::mt19937_64 rng(5);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::vector<ObservationRecord> obs = s.result.observations;
-  for (ObservationRecord& r : obs) {
+  std::vector<char> displaced(obs.size(), 0);
+  for (std::size_t i = 0; i < obs.size(); ++i) {
+    ObservationRecord& r = obs[i];
     if (r.camera != 0 || u(rng) > 0.05) continue;
     const double a = 2.0 * std::numbers::pi * u(rng);
     r.pixel += 8.0 * Eigen::Vector2d(std::cos(a), std::sin(a));
+    displaced[i] = 1;
   }
   const ReconstructionResult rr = TriangulateObservations(
       s.claimed, obs, s.scene.num_frames, s.result.landmarks.marker_names(), s.scene.fps);
@@ -346,6 +350,33 @@ TEST(Diagnose, OutlierCameraIsOutliers) {
   EXPECT_EQ(d.cameras[0].kind, "outliers");
   EXPECT_NEAR(d.cameras[0].outlier_fraction, 0.05, 0.02);
   for (int c = 1; c < 4; ++c) EXPECT_FALSE(d.cameras[c].systematic) << c;
+  // Per landmark the outlier fraction is a rate per observation: of the observations of points
+  // seen by ≥ 2 cameras, the share displaced (most points here are seen by two cameras, whose
+  // pair outlier is one displaced observation of the two).
+  std::map<std::pair<int, int>, int> cameras_seeing;
+  for (const ObservationRecord& r : obs) ++cameras_seeing[{r.frame, r.landmark}];
+  const std::size_t nl = rr.landmarks.num_markers();
+  std::vector<double> bad(nl, 0.0), tested(nl, 0.0);
+  for (std::size_t i = 0; i < obs.size(); ++i) {
+    if (cameras_seeing[{obs[i].frame, obs[i].landmark}] < 2) continue;
+    bad[obs[i].landmark] += displaced[i];
+    tested[obs[i].landmark] += 1.0;
+  }
+  double sum_found = 0.0, sum_truth = 0.0, sum_abs = 0.0;
+  int counted = 0;
+  for (std::size_t l = 0; l < nl; ++l) {
+    if (tested[l] < 100.0) continue;
+    const double truth = bad[l] / tested[l];
+    sum_found += d.landmarks[l].outlier_fraction;
+    sum_truth += truth;
+    sum_abs += std::abs(d.landmarks[l].outlier_fraction - truth);
+    ++counted;
+  }
+  ASSERT_GT(counted, 20);
+  std::printf("landmark outlier fractions: mean %.4f, truth %.4f, mean |difference| %.4f\n",
+              sum_found / counted, sum_truth / counted, sum_abs / counted);
+  EXPECT_NEAR(sum_found / sum_truth, 1.0, 0.15);
+  EXPECT_LT(sum_abs / counted, 0.006);
 }
 
 TEST(Diagnose, FixRetimesALateCamera) {

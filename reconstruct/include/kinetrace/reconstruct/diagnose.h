@@ -178,6 +178,8 @@ struct LandmarkDiagnosis {
   double noise_sigma_m = std::numeric_limits<double>::quiet_NaN();
   double lag1_autocorr = std::numeric_limits<double>::quiet_NaN();
   double chi2_ratio = std::numeric_limits<double>::quiet_NaN();  // (σ_landmark / σ_detector)²
+  // Gross errors per observation tested (held out, or by the pair residual of a point seen by
+  // two cameras, which counts as one error in its two observations).
   double outlier_fraction = 0.0;
   std::vector<std::string> reasons;
 };
@@ -202,7 +204,7 @@ struct WindowDiagnosis {
   bool systematic = false;
   std::string kind;  // camera_bias (transient shift) | outliers
   std::string camera;
-  double magnitude = 0.0;  // px or fraction
+  double magnitude = 0.0;  // px, or the outlier fraction (counted as for the landmarks)
   std::vector<std::string> reasons;
 };
 
