@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <set>
 #include <string>
@@ -26,6 +27,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
+constexpr int kNotGiven = std::numeric_limits<int>::min();
+
 struct CalibrateCli {
   std::string session;
   std::string board;
@@ -33,8 +36,9 @@ struct CalibrateCli {
   bool intrinsics_only = false;
   std::string fix_intrinsics;
   bool refine_intrinsics = false;
-  double quad_decimate = 0.0;  // 0: the library default
-  int min_contrast = -1;       // < 0: the library default
+  double quad_decimate = 0.0;    // 0: the library default
+  int min_contrast = kNotGiven;  // the library default
+  int frame_step = kNotGiven;    // the session's, else 1
   std::string world_frame;
   std::string out = "calibration.toml";
   std::string report;
@@ -90,8 +94,13 @@ int RunCalibrate(const CalibrateCli& c) {
     }
     o.detection.quad_decimate = c.quad_decimate;
   }
-  if (c.min_contrast >= 0) {
-    if (c.min_contrast > 255) throw Error::Usage("calibrate: --min-contrast must be in [0, 255]");
+  if (c.frame_step != kNotGiven) {
+    if (c.frame_step < 1) throw Error::Usage("calibrate: --frame-step must be ≥ 1");
+    o.frame_step = c.frame_step;
+  }
+  if (c.min_contrast != kNotGiven) {
+    if (c.min_contrast < 0 || c.min_contrast > 255)
+      throw Error::Usage("calibrate: --min-contrast must be in [0, 255]");
     o.detection.apriltag_min_white_black_diff = c.min_contrast;
   }
   Progress progress("calibrate: detecting the board", c.quiet);
@@ -112,8 +121,10 @@ int RunCalibrate(const CalibrateCli& c) {
   if (!c.quiet) {
     for (const calib::CameraCalibrationReport& cam : r.cameras) {
       std::cout << cam.name << ": " << cam.views << " views (board in " << cam.detections << " of "
-                << cam.frames << " frames), RMS " << Fixed(cam.rms_px, 3) << " px, f "
-                << Fixed(cam.focal_px.x(), 1) << " / " << Fixed(cam.focal_px.y(), 1) << " px, c "
+                << cam.frames_searched << " frames searched"
+                << (cam.frames_searched != cam.frames ? " of " + std::to_string(cam.frames) : "")
+                << "), RMS " << Fixed(cam.rms_px, 3) << " px, f " << Fixed(cam.focal_px.x(), 1)
+                << " / " << Fixed(cam.focal_px.y(), 1) << " px, c "
                 << Fixed(cam.principal_px.x(), 1) << " / " << Fixed(cam.principal_px.y(), 1)
                 << " px" << (cam.intrinsics_fixed ? " (intrinsics fixed)" : "") << "\n";
     }
@@ -155,6 +166,10 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
       "--quad-decimate", o->quad_decimate,
       "AprilGrid detection: libapriltag's quad decimation (default 1; 2 detects about "
       "2.7× faster but finds fewer and less accurate corners on small or oblique tags)");
+  cmd->add_option("--frame-step", o->frame_step,
+                  "search every Nth calibration frame for the board (and the world frame's "
+                  "board:N); e.g. 12 for 5 views per second of 60 fps footage (default: the "
+                  "session's [calibration] frame_step, else 1)");
   cmd->add_option(
       "--min-contrast", o->min_contrast,
       "AprilGrid detection: smallest black-white difference (grey levels, 0-255) libapriltag "

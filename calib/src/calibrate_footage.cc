@@ -88,22 +88,31 @@ struct CameraJob {
   std::unique_ptr<FrameReader> reader;
   std::atomic<bool> done{false};
   int next_frame = 0;  // frames read so far (guarded by mutex)
+  int searched = 0;    // of those, frames handed to detection (guarded by mutex)
   std::exception_ptr error;
 };
 
 struct DetectionOutput {
   std::vector<std::vector<ViewObservation>> views;  // per camera, ascending frame
   std::vector<int> frames;                          // frames read per camera
+  std::vector<int> searched;                        // frames searched per camera
 };
 
+// Detects the board in frames 0, step, 2·step, … of every camera, and in frame `keep_frame`
+// (≥ 0) too.
 DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& footage,
                           std::vector<std::unique_ptr<CameraJob>>& jobs,
-                          const CalibrateFootageOptions& o, int threads) {
+                          const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
   const int n = static_cast<int>(jobs.size());
   DetectionOptions det = o.detection;
   det.nthreads = 1;
+  auto selected = [&](int index) { return index % step == 0 || index == keep_frame; };
   long total = 0;
-  for (const auto& j : jobs) total += std::max(0, j->reader->frame_count());
+  for (const auto& j : jobs) {
+    const int frames = std::max(0, j->reader->frame_count());
+    total += (frames + step - 1) / step;
+    if (keep_frame >= 0 && keep_frame < frames && keep_frame % step != 0) ++total;
+  }
   std::atomic<long> done{0};
   std::mutex progress_mutex;
   std::atomic<unsigned> round_robin{0};
@@ -126,18 +135,20 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
             lock.lock();
           }
           if (j.done) continue;
+          // The next selected frame of this camera (the others are read and skipped).
+          bool got = false;
           try {
-            if (!j.reader->Next(frame)) {
-              j.done = true;
-              continue;
-            }
+            while (!got && j.reader->Next(frame)) got = selected(j.next_frame++);
           } catch (...) {
             j.error = std::current_exception();
+          }
+          if (!got) {
             j.done = true;
             continue;
           }
           *camera = c;
-          *index = j.next_frame++;
+          *index = j.next_frame - 1;
+          ++j.searched;
           return true;
         }
         if (!any_left) return false;
@@ -194,7 +205,10 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
 
   DetectionOutput out;
   out.views.resize(n);
-  for (int c = 0; c < n; ++c) out.frames.push_back(jobs[c]->next_frame);
+  for (int c = 0; c < n; ++c) {
+    out.frames.push_back(jobs[c]->next_frame);
+    out.searched.push_back(jobs[c]->searched);
+  }
   std::vector<Detection*> all;
   for (auto& list : found) {
     for (Detection& d : list) all.push_back(&d);
@@ -366,6 +380,9 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     }
   }
   if (o.threads < 0) throw Error::Usage("calibration: threads must be ≥ 0");
+  if (o.frame_step && *o.frame_step < 1) {
+    throw Error::Usage("calibration: frame_step must be ≥ 1");
+  }
   if (o.intrinsics_only && o.fixed_intrinsics) {
     throw Error::Usage("calibration: intrinsics only with fixed intrinsics leaves nothing to do");
   }
@@ -421,7 +438,13 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   }
 
   // 1. Detection.
-  DetectionOutput det = DetectAll(board, footage, jobs, o, threads);
+  const int step = o.frame_step.value_or(1);
+  const int keep_frame =
+      !o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kBoard
+          ? result.world_frame.index
+          : -1;
+  result.frame_step = step;
+  DetectionOutput det = DetectAll(board, footage, jobs, o, threads, step, keep_frame);
   if (!o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kBoard) {
     const int wf = result.world_frame.index;
     const bool seen = std::any_of(det.views.begin(), det.views.end(), [&](const auto& views) {
@@ -461,6 +484,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     rep.width = jobs[c]->reader->width();
     rep.height = jobs[c]->reader->height();
     rep.frames = det.frames[c];
+    rep.frames_searched = det.searched[c];
     rep.detections = static_cast<int>(det.views[c].size());
     rep.intrinsics_fixed = o.fixed_intrinsics.has_value();
   }
@@ -581,6 +605,7 @@ FootageCalibrationResult CalibrateSession(const Session& session,
     footage.push_back({cam.name, cam.calibration});
   }
   CalibrateFootageOptions o = options;
+  if (!o.frame_step) o.frame_step = session.calibration_frame_step;
   if (!o.world_frame) {
     try {
       o.world_frame = ParseWorldFrame(session.world_frame);
@@ -595,6 +620,7 @@ FootageCalibrationResult CalibrateSession(const Session& session,
 std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
   std::string s = "{\n";
   s += "  \"world_frame\": " + JsonString(ToString(r.world_frame)) + ",\n";
+  s += "  \"frame_step\": " + std::to_string(r.frame_step) + ",\n";
   s += std::string("  \"intrinsics_only\": ") + (r.extrinsics ? "false" : "true") + ",\n";
   s += "  \"rms_px\": " + JsonNumber(r.rms_px) + ",\n";
   s += "  \"cameras\": [";
@@ -604,6 +630,7 @@ std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
     s += "\"name\": " + JsonString(c.name) + ", \"footage\": " + JsonString(c.footage);
     s += ", \"width\": " + std::to_string(c.width) + ", \"height\": " + std::to_string(c.height);
     s += ", \"frames\": " + std::to_string(c.frames) +
+         ", \"frames_searched\": " + std::to_string(c.frames_searched) +
          ", \"detections\": " + std::to_string(c.detections);
     s += std::string(", \"intrinsics_fixed\": ") + (c.intrinsics_fixed ? "true" : "false");
     s += ",\n     \"rms_px\": " + JsonNumber(c.rms_px) +

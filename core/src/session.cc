@@ -143,7 +143,7 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   if (const toml::node* cn = root.get("calibration")) {
     const toml::table* c = cn->as_table();
     if (c == nullptr) r.Fail(cn, "calibration must be a table");
-    r.OnlyKeys(*c, "[calibration]", {"file", "board", "world_frame"});
+    r.OnlyKeys(*c, "[calibration]", {"file", "board", "world_frame", "frame_step"});
     if (const auto* n = c->get("file")) s.calibration_file = r.Path(*n, "calibration.file");
     if (const auto* n = c->get("board")) s.board_file = r.Path(*n, "calibration.board");
     if (const auto* n = c->get("world_frame")) {
@@ -151,6 +151,10 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
       const bool ok =
           s.world_frame.rfind("board:", 0) == 0 || s.world_frame.rfind("camera:", 0) == 0;
       if (!ok) r.Fail(n, "world_frame must be board:<frame> or camera:<index>");
+    }
+    if (const auto* n = c->get("frame_step")) {
+      s.calibration_frame_step = r.Integer(*n, "calibration.frame_step");
+      if (s.calibration_frame_step < 1) r.Fail(n, "calibration.frame_step must be ≥ 1");
     }
   }
 
@@ -297,11 +301,13 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
   os << "# kinetrace session (see README, \"Session file\")\n[session]\n";
   if (!s.name.empty()) os << "name = " << TomlString(s.name) << "\n";
   os << "fps = " << TomlFloat(s.fps) << "\nlength_unit = \"m\"\n";
-  if (!s.calibration_file.empty() || !s.board_file.empty() || s.world_frame != "camera:0") {
+  if (!s.calibration_file.empty() || !s.board_file.empty() || s.world_frame != "camera:0" ||
+      s.calibration_frame_step != 1) {
     os << "\n[calibration]\n";
     if (!s.calibration_file.empty()) os << "file = " << TomlString(rel(s.calibration_file)) << "\n";
     if (!s.board_file.empty()) os << "board = " << TomlString(rel(s.board_file)) << "\n";
     os << "world_frame = " << TomlString(s.world_frame) << "\n";
+    if (s.calibration_frame_step != 1) os << "frame_step = " << s.calibration_frame_step << "\n";
   }
   for (const SessionCamera& c : s.cameras) {
     os << "\n[[camera]]\nname = " << TomlString(c.name) << "\n";

@@ -252,6 +252,50 @@ TEST_F(CalibrateCliFootage, ThreadCountsGiveIdenticalFiles) {
   EXPECT_GT(j["cameras"][1]["observations"].get<int>(), 100);
 }
 
+// --frame-step: two cameras searched in every 3rd frame and in the world frame's (board:7, not
+// a multiple of 3); the report counts the frames searched and the relative pose of the pair
+// stays within the bounds (focal 0.1 %, rotation 0.05°, 1 mm per 3 m).
+TEST_F(CalibrateCliFootage, FrameStepSearchesEveryNthFrameAndTheWorldFrame) {
+  const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  const std::string stem = dir_->file("step3");
+  const auto r =
+      RunKinetrace("calibrate --board " + Quote(session_ + "/board.toml") + " --footage " +
+                   Quote(s.cameras[0].calibration) + " " + Quote(s.cameras[1].calibration) +
+                   " --frame-step 3 --world-frame board:7 --threads 2 --out " +
+                   Quote(stem + ".toml") + " --report " + Quote(stem + ".json"));
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const nlohmann::json j = nlohmann::json::parse(kt::ReadFileToString(stem + ".json"));
+  EXPECT_EQ(j["frame_step"].get<int>(), 3);
+  EXPECT_EQ(j["world_frame"].get<std::string>(), "board:7");
+  for (int c = 0; c < 2; ++c) {
+    const int frames = j["cameras"][c]["frames"].get<int>();
+    ASSERT_GT(frames, 7);
+    EXPECT_EQ(j["cameras"][c]["frames_searched"].get<int>(), (frames + 2) / 3 + 1) << c;
+    EXPECT_LE(j["cameras"][c]["detections"].get<int>(), (frames + 2) / 3 + 1) << c;
+  }
+  EXPECT_NE(r.all.find("frames searched of"), std::string::npos) << r.all;
+  const kt::Rig truth = kt::ReadCalibrationToml(session_ + "/calibration_true.toml");
+  const kt::Rig rig = kt::ReadCalibrationToml(stem + ".toml");
+  ASSERT_EQ(rig.size(), 2u);
+  const kt::Camera &t0 = truth.camera(0), &t1 = truth.camera(1);
+  const kt::Camera &e0 = rig.camera(t0.name()), &e1 = rig.camera(t1.name());
+  for (const auto& [e, t] : {std::pair{&e0, &t0}, std::pair{&e1, &t1}}) {
+    EXPECT_LT(std::abs(e->fx() / t->fx() - 1.0), 1e-3) << t->name();
+  }
+  // Camera 1 relative to camera 0 (gauge free): rotation R1·R0ᵀ, centre in camera 0's frame.
+  const double rot = AngleDeg(e1.rotation() * e0.rotation().transpose(),
+                              t1.rotation() * t0.rotation().transpose());
+  const Eigen::Vector3d rel_true = t0.rotation() * (t1.Centre() - t0.Centre());
+  const Eigen::Vector3d rel_est = e0.rotation() * (e1.Centre() - e0.Centre());
+  const double pos_mm = 1000.0 * (rel_est - rel_true).norm();
+  std::printf(
+      "[calibrate cli] frame step 3: relative rotation error %.4f°, centre error %.3f mm "
+      "(%.2f m apart)\n",
+      rot, pos_mm, rel_true.norm());
+  EXPECT_LT(rot, 0.05);
+  EXPECT_LT(pos_mm, std::max(1.0, rel_true.norm() / 3.0));
+}
+
 // A folder of `frames` uniform grey PNG images (no board) of size w × h.
 void WriteBlankFolder(const std::string& path, int w, int h, int frames) {
   kt::calib::FrameWriter writer(path, kt::calib::FootageFormat::kPng, w, h, 5.0);
@@ -316,6 +360,10 @@ TEST_F(CalibrateCliFootage, BadInputNamesTheCamera) {
   EXPECT_EQ(RunKinetrace("calibrate" + tail).exit_code, 2);
   EXPECT_EQ(RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
                          " --world-frame floor" + tail)
+                .exit_code,
+            2);
+  EXPECT_EQ(RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +
+                         " --frame-step 0" + tail)
                 .exit_code,
             2);
   const auto contrast = RunKinetrace("calibrate --session " + Quote(session_ + "/session.toml") +

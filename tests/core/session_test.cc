@@ -21,6 +21,7 @@ length_unit = "mm"
 file = "calibration_claimed.toml"
 board = "board.toml"
 world_frame = "board:0"
+frame_step = 12
 
 [[camera]]
 name = "cam_0"
@@ -60,6 +61,10 @@ TEST(Session, ParsesTheDocumentedExample) {
   EXPECT_DOUBLE_EQ(s.fps, 60.0);
   EXPECT_EQ(s.calibration_file, "/lab/s1/calibration_claimed.toml");
   EXPECT_EQ(s.world_frame, "board:0");
+  EXPECT_EQ(s.calibration_frame_step, 12);
+  EXPECT_EQ(ParseSessionToml("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n", "s.toml")
+                .calibration_frame_step,
+            1);  // the default
   ASSERT_EQ(s.cameras.size(), 2u);
   EXPECT_EQ(s.cameras[0].trial, "/lab/s1/trial/cam_0.avi");
   EXPECT_EQ(s.cameras[0].calibration, "/lab/s1/calibration/cam_0.avi");
@@ -106,6 +111,7 @@ TEST(Session, RoundTripThroughAFile) {
   EXPECT_TRUE(t.diagnose_fix);
   EXPECT_TRUE(t.reconstruct_track_tags);
   EXPECT_EQ(t.calibration_file, s.calibration_file);
+  EXPECT_EQ(t.calibration_frame_step, 12);
 }
 
 TEST(Session, ErrorsNameFileAndLine) {
@@ -131,6 +137,8 @@ TEST(Session, ErrorsNameFileAndLine) {
         "unknown smoothing.mode");
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[smoothing]\nmin_bridge_run = 0\n",
         "smoothing.min_bridge_run must be");
+  fails("[session]\nfps = 60\n[calibration]\nframe_step = 0\n[[camera]]\nname = \"a\"\n",
+        "calibration.frame_step must be ≥ 1");
   fails("[session]\nfps = \"sixty\"\n[[camera]]\nname = \"a\"\n", "number");
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[reconstruct]\ntrack = true\n",
         "unknown key 'track'");

@@ -80,6 +80,14 @@ struct CalibrateFootageOptions {
   std::optional<Rig> fixed_intrinsics;
   // World frame; std::nullopt = "camera:0" (CalibrateSession: the session's world_frame).
   std::optional<WorldFrameSpec> world_frame;
+  // The board is detected in every frame_step-th frame of each camera (frames 0, N, 2N, …; ≥ 1)
+  // and, for a world frame board:K, in frame K; the other frames are read but not searched.
+  // Footage filmed at the trial rate repeats nearly the same view in consecutive frames: a
+  // 60 fps calibration video with frame_step 12 gives the 5 views per second that `kinetrace
+  // synth` renders (Pose2Sim extracts one image per second for its intrinsics). Detection time
+  // falls by the step; the calibration uses at most IntrinsicsOptions::max_views views per
+  // camera anyway. std::nullopt = 1 (CalibrateSession: the session's frame_step).
+  std::optional<int> frame_step;
   // Intrinsic calibration settings, among them the lens model (model, distortion_count) and the
   // verdict thresholds. camera_name, camera and num_threads are set per camera.
   IntrinsicsOptions intrinsics;
@@ -117,8 +125,9 @@ struct CameraCalibrationReport {
   std::string name;
   std::string footage;  // the footage path
   int width = 0, height = 0;
-  int frames = 0;      // frames read
-  int detections = 0;  // frames in which the board was found
+  int frames = 0;           // frames read
+  int frames_searched = 0;  // of those, searched for the board (frame_step)
+  int detections = 0;       // frames in which the board was found
   bool intrinsics_fixed = false;
   // The final figures: from the extrinsic bundle adjustment when it ran, else from the
   // intrinsic calibration. rms_px: RMS reprojection error norm of the inlier corners;
@@ -144,6 +153,7 @@ struct FootageCalibrationResult {
   std::vector<CameraCalibrationReport> cameras;
   std::optional<ExtrinsicsResult> extrinsics;  // absent for intrinsics_only
   WorldFrameSpec world_frame;
+  int frame_step = 1;   // the step used (CalibrateFootageOptions::frame_step)
   double rms_px = 0.0;  // overall RMS (extrinsics, else the corner-weighted intrinsic RMS)
   // Overall verdict: every camera's reasons prefixed "<camera>: ", then the extrinsic reasons.
   CalibrationVerdict verdict;
@@ -152,9 +162,9 @@ struct FootageCalibrationResult {
 };
 
 // Calibrates a rig from per-camera footage of `board` (see the file comment). Throws kt::Error:
-// kUsage for invalid options (no camera, empty or duplicate names, threads < 0, a world camera
-// out of range); kIo / kBadInput (prefixed with the camera's name) when footage cannot be read
-// or its frames change size; kBadInput naming the camera(s) when the board is found in no
+// kUsage for invalid options (no camera, empty or duplicate names, threads < 0, frame_step < 1, a
+// world camera out of range); kIo / kBadInput (prefixed with the camera's name) when footage cannot
+// be read or its frames change size; kBadInput naming the camera(s) when the board is found in no
 // frame of any camera, when a camera never sees the board, when a camera's footage does not
 // match the size of its fixed intrinsics or is missing from them, and from the calibrations
 // (too few usable views, cameras not connected through shared board sightings).
@@ -163,10 +173,10 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
                                           const CalibrateFootageOptions& options = {});
 
 // The same for a session: the board is session.board_file, each camera's footage its
-// `calibration` path (cameras in session order), and the world frame options.world_frame or
-// else the session's world_frame. Throws kt::Error (kBadInput naming the session file) when the
-// session has no board file, a camera has no calibration footage or the world frame is
-// malformed, plus everything CalibrateFootage throws.
+// `calibration` path (cameras in session order), the world frame options.world_frame or else
+// the session's world_frame, and the frame step options.frame_step or else the session's. Throws
+// kt::Error (kBadInput naming the session file) when the session has no board file, a camera has no
+// calibration footage or the world frame is malformed, plus everything CalibrateFootage throws.
 FootageCalibrationResult CalibrateSession(const Session& session,
                                           const CalibrateFootageOptions& options = {});
 

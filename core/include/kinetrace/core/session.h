@@ -13,6 +13,8 @@
 //   file = "calibration_claimed.toml"   # an existing calibration (optional)
 //   board = "board.toml"                # the board seen in the calibration footage (optional)
 //   world_frame = "board:0"             # board:<frame> or camera:<index> (default camera:0)
+//   frame_step = 1                      # detect the board in every Nth calibration frame
+//                                       # (plus the world frame's); 12 = 5 Hz of 60 fps footage
 //
 //   [[camera]]                          # one table per camera, in rig order
 //   name = "cam_0"                      # must match the calibration's camera names
@@ -79,6 +81,7 @@ struct Session {
   std::string calibration_file;  // resolved path ("" = none)
   std::string board_file;        // resolved path ("" = none)
   std::string world_frame = "camera:0";
+  int calibration_frame_step = 1;  // see calib::CalibrateFootageOptions::frame_step
 
   std::vector<SessionCamera> cameras;
 
