@@ -287,6 +287,23 @@ int RunDemo(const DemoCli& c) {
   }
   os << "  " << std::left << std::setw(12) << "total" << std::right << std::setw(8)
      << std::setprecision(1) << SecondsSince(t_all) << " s\n";
+  // Real-time factor: footage seconds over processing seconds (synthesis excluded), for the
+  // whole session (trial and calibration footage through every stage) and for the trial alone
+  // (calibration, done once per session, excluded).
+  double processing = 0.0, calibrate_seconds = 0.0;
+  for (const StageRecord& r : run.stages) {
+    processing += r.seconds;
+    if (r.stage == "calibrate") calibrate_seconds = r.seconds;
+  }
+  const double calibration_footage_s = ro.recalibrate ? o.calibration_seconds : 0.0;
+  if (processing > 0.0 && processing > calibrate_seconds) {
+    os << "  real-time factor " << std::setprecision(2)
+       << (c.seconds + calibration_footage_s) / processing << " (" << std::setprecision(1)
+       << c.seconds + calibration_footage_s << " s of footage: the trial and "
+       << calibration_footage_s << " s of calibration footage at " << std::setprecision(0)
+       << o.calibration_fps << " fps); " << std::setprecision(2)
+       << c.seconds / (processing - calibrate_seconds) << " for the trial alone\n";
+  }
   os << "\n  report: " << run.Path("report.html") << "\n";
   std::cout << os.str();
 
@@ -310,6 +327,9 @@ int RunDemo(const DemoCli& c) {
   stages["synthesize"] = synth_seconds;
   for (const StageRecord& r : run.stages) stages[r.stage] = r.seconds;
   j["seconds"] = stages;
+  j["footage_seconds"] = {{"trial", c.seconds},
+                          {"calibration", ro.recalibrate ? o.calibration_seconds : 0.0},
+                          {"calibration_fps", o.calibration_fps}};
   j["total_seconds"] = SecondsSince(t_all);
   WriteFileAtomically((root / "demo.json").string(), j.dump(2) + "\n");
   return 0;

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # bench/pipeline: the demo trial at 4 × 1280×720, 60 fps (default 10 s) through the whole
 # pipeline; prints the time per stage, the real-time factor (footage seconds / processing
-# seconds, synthesis excluded, detection included) and the peak resident memory.
+# seconds, synthesis excluded, detection included: for the session, trial and calibration
+# footage through every stage, and for the trial alone) and the peak resident memory.
 #   bench/pipeline.sh [BUILD_DIR] [SECONDS] [THREADS] [full]
 # (a 4th argument `full` detects on the full frame of every frame: `kinetrace demo --full-frame`;
 # the default tracks tags from frame to frame).
@@ -25,11 +26,15 @@ j = json.load(open(sys.argv[1])); seconds = float(sys.argv[2]); rss = int(sys.ar
 st = j["seconds"]
 proc = sum(v for k, v in st.items() if k != "synthesize")
 trial = proc - st.get("calibrate", 0.0)
-print("\nbench/pipeline: %.0f s of 4-camera footage" % seconds)
+fs = j.get("footage_seconds", {})
+calib = float(fs.get("calibration", 0.0))
+print("\nbench/pipeline: %.0f s of 4-camera footage, %.0f s of calibration footage at %.0f fps"
+      % (seconds, calib, float(fs.get("calibration_fps", 0.0))))
 for k, v in st.items():
     print("  %-12s %8.1f s" % (k, v))
 print("  processing   %8.1f s (synthesis excluded)" % proc)
-print("  real-time factor %.2f (footage s / processing s); %.2f for the trial alone "
-      "(calibration excluded: done once per session)" % (seconds / proc, seconds / trial))
+print("  real-time factor %.2f for the session (%.0f s of footage / processing s); %.2f for the "
+      "trial alone (calibration excluded: done once per session)"
+      % ((seconds + calib) / proc, seconds + calib, seconds / trial))
 print("  peak RSS %.0f MiB" % (rss / 1024.0))
 PY
