@@ -134,6 +134,7 @@ void RunReconstruct(RunContext& c, StageRecord* record) {
   j["valid_fraction"] = s.valid_fraction;
   j["median_rms_px"] = s.median_rms_px;
   j["dropped_observations"] = s.dropped_observations;
+  j["retime_dropped_detections"] = s.retime_dropped_detections;
   j["seconds_detect"] = s.seconds_detect;
   j["seconds_triangulate"] = s.seconds_triangulate;
   WriteFileAtomically(c.Path("reconstruct.json"), j.dump(2) + "\n");

@@ -9,6 +9,7 @@
 #include "diagnose_internal.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/reconstruct/diagnose.h"
+#include "retime_internal.h"
 
 namespace kt::reconstruct {
 
@@ -231,22 +232,7 @@ FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
       ObservationRecord r = observations[order[k]];
       // The camera exposed at t + δ: the instant of frame f is its own frame f − δ·fps, i.e.
       // f + shift_frames with shift = −δ.
-      const double x = r.frame + shift_frames;
-      const int i0 = static_cast<int>(std::floor(x));
-      const double t = x - i0;
-      const Eigen::Vector2d *p0 = px(i0), *p1 = px(i0 + 1), *pm = px(i0 - 1), *p2 = px(i0 + 2);
-      if (p0 && p1 && pm && p2) {
-        // Cubic Lagrange through frames i0 − 1 … i0 + 2.
-        const double wm = -t * (t - 1.0) * (t - 2.0) / 6.0;
-        const double w0 = (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0;
-        const double w1 = -(t + 1.0) * t * (t - 2.0) / 2.0;
-        const double w2 = (t + 1.0) * t * (t - 1.0) / 6.0;
-        r.pixel = wm * *pm + w0 * *p0 + w1 * *p1 + w2 * *p2;
-      } else if (p0 && p1) {
-        r.pixel = (1.0 - t) * *p0 + t * *p1;
-      } else if (p0 && t < 1e-9) {
-        r.pixel = *p0;
-      } else {
+      if (!internal::InterpolateTrack(px, r.frame + shift_frames, &r.pixel)) {
         ++lost;
         continue;
       }

@@ -17,6 +17,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
+#include "retime_internal.h"
 
 namespace kt::reconstruct {
 namespace {
@@ -79,6 +80,52 @@ int MarkerMap::TagIndex(int id) const {
     if (tags[i].id == id) return static_cast<int>(i);
   }
   return -1;
+}
+
+long RetimeDetections(FrameDetections* detections, int camera, double time_offset_s, double fps) {
+  if (!(fps > 0.0) || !std::isfinite(fps) || !std::isfinite(time_offset_s)) {
+    throw Error::Usage("RetimeDetections: fps must be positive and the time offset finite");
+  }
+  const int nf = static_cast<int>(detections->size());
+  for (const auto& frame : *detections) {
+    if (camera < 0 || camera >= static_cast<int>(frame.size())) {
+      throw Error::Usage("RetimeDetections: camera " + std::to_string(camera) + " out of range");
+    }
+  }
+  if (time_offset_s == 0.0 || nf == 0) return 0;
+  // Each tag's detections by frame.
+  std::unordered_map<int, std::vector<const calib::TagDetection*>> track;
+  for (int f = 0; f < nf; ++f) {
+    for (const calib::TagDetection& d : (*detections)[f][camera]) {
+      auto& t = track[d.id];
+      if (t.empty()) t.assign(nf, nullptr);
+      t[f] = &d;
+    }
+  }
+  const double shift_frames = -time_offset_s * fps;
+  long dropped = 0;
+  std::vector<std::vector<calib::TagDetection>> retimed(nf);
+  for (int f = 0; f < nf; ++f) {
+    for (const calib::TagDetection& d : (*detections)[f][camera]) {
+      const auto& t = track.at(d.id);
+      calib::TagDetection r = d;
+      bool ok = true;
+      for (int k = 0; k < 5 && ok; ++k) {  // 4 corners, then the centre
+        auto at = [&](int g) -> const Eigen::Vector2d* {
+          if (g < 0 || g >= nf || t[g] == nullptr) return nullptr;
+          return k < 4 ? &t[g]->corners[k] : &t[g]->centre;
+        };
+        ok = internal::InterpolateTrack(at, f + shift_frames, k < 4 ? &r.corners[k] : &r.centre);
+      }
+      if (ok) {
+        retimed[f].push_back(r);
+      } else {
+        ++dropped;
+      }
+    }
+  }
+  for (int f = 0; f < nf; ++f) (*detections)[f][camera] = std::move(retimed[f]);
+  return dropped;
 }
 
 ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
@@ -285,9 +332,17 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
       }
     }
   }
+  long retime_dropped = 0;
+  for (int c = 0; c < nc; ++c) {
+    if (session.cameras[c].time_offset_s != 0.0) {
+      retime_dropped +=
+          RetimeDetections(&aligned, rig_index[c], session.cameras[c].time_offset_s, session.fps);
+    }
+  }
   ReconstructionResult r =
       TriangulateDetections(rig, map, aligned, session.fps, options.triangulation);
   r.summary.seconds_detect = seconds_detect;
+  r.summary.retime_dropped_detections = retime_dropped;
   return r;
 }
 

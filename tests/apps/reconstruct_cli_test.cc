@@ -124,6 +124,51 @@ TEST_F(ReconstructCli, SessionGivesLandmarksNearTheTruthWithResidualsAndMasks) {
   EXPECT_LT(j["median_rms_px"].get<double>(), 0.5);
 }
 
+// The session's time_offset_ms of a camera is applied: that camera's detections are re-timed
+// along each tag's track (its pixels change, the others' do not), and the report counts the
+// detections dropped at the ends of tracks.
+TEST_F(ReconstructCli, SessionTimeOffsetRetimesThatCamera) {
+  kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  s.cameras[1].time_offset_s = 0.004;
+  const std::string late = session_ + "/session_late.toml";
+  kt::WriteSessionToml(s, late);
+  auto run = [&](const std::string& session, const std::string& stem) {
+    const auto r = RunKinetrace("reconstruct --session " + Quote(session) + " --out " +
+                                Quote(dir_->file(stem + ".c3d")) + " --report " +
+                                Quote(dir_->file(stem + ".json")) + " --threads 2 --quiet");
+    EXPECT_EQ(r.exit_code, 0) << r.all;
+    return nlohmann::json::parse(kt::ReadFileToString(dir_->file(stem + ".json")));
+  };
+  const nlohmann::json a = run(session_ + "/session.toml", "sync");
+  const nlohmann::json b = run(late, "late");
+  EXPECT_EQ(a["retime_dropped_detections"].get<long>(), 0);
+  EXPECT_GT(b["retime_dropped_detections"].get<long>(), 0);
+  const kt::Rig rig = kt::ReadCalibrationToml(session_ + "/calibration_claimed.toml");
+  const auto names = kt::ReadMarkerFile(dir_->file("sync.c3d")).data.marker_names();
+  const auto oa =
+      kt::reconstruct::ReadObservationTable(dir_->file("sync_residuals.csv"), names, rig);
+  const auto ob =
+      kt::reconstruct::ReadObservationTable(dir_->file("late_residuals.csv"), names, rig);
+  std::map<std::tuple<int, int, int>, Eigen::Vector2d> pa;
+  for (const auto& o : oa) pa[{o.frame, o.landmark, o.camera}] = o.pixel;
+  long same_other = 0, other = 0, moved_late = 0, late_n = 0;
+  for (const auto& o : ob) {
+    const auto it = pa.find({o.frame, o.landmark, o.camera});
+    if (it == pa.end()) continue;
+    const double d = (o.pixel - it->second).norm();
+    if (o.camera == 1) {
+      ++late_n;
+      moved_late += d > 1e-9 ? 1 : 0;
+    } else {
+      ++other;
+      same_other += d == 0.0 ? 1 : 0;
+    }
+  }
+  ASSERT_GT(late_n, 20);
+  EXPECT_EQ(same_other, other);
+  EXPECT_GT(moved_late, late_n / 2);  // the moving tags (the subject walks in place)
+}
+
 // The session's marker map as a marker-map file (in millimetres).
 std::string WriteMarkerMap(const kt::Session& s, const std::string& path) {
   std::string map = "length_unit = \"mm\"\n[markers]\nfamily = \"tag36h11\"\ntag_size = " +

@@ -19,6 +19,7 @@ struct DiagScene {
   synthetic::Scene scene;
   Rig claimed;  // scene.claimed_rig, translations scaled when asked
   MarkerMap map;
+  FrameDetections detections;  // the noisy detections, [frame][camera]
   ReconstructionResult result;
 };
 
@@ -80,6 +81,7 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
     }
   }
   s.result = TriangulateDetections(s.claimed, s.map, det, s.scene.fps);
+  s.detections = std::move(det);
   return s;
 }
 

@@ -379,6 +379,42 @@ TEST(Diagnose, OutlierCameraIsOutliers) {
   EXPECT_LT(sum_abs / counted, 0.006);
 }
 
+// A camera known to expose 8 ms late (the session's time_offset_ms): re-timing its detections
+// along each tag's track brings the landmarks back to the accuracy of the synchronous scene, and
+// the decision stage then finds no time offset.
+TEST(RetimeDetections, KnownTimeOffsetRestoresTheSynchronousAccuracy) {
+  const DiagScene clean = MakeDiagScene(31);
+  DiagScene late = MakeDiagScene(31, {"camera=1,time_offset_ms=8"});
+  const double err_clean = LandmarkRmsError(clean, clean.result.landmarks);
+  const double err_late = LandmarkRmsError(late, late.result.landmarks);
+  FrameDetections det = late.detections;
+  long before = 0, after = 0;
+  for (const auto& f : det) before += static_cast<long>(f[1].size());
+  const long dropped = RetimeDetections(&det, 1, 0.008, late.scene.fps);
+  for (const auto& f : det) after += static_cast<long>(f[1].size());
+  EXPECT_EQ(before - after, dropped);
+  EXPECT_LT(dropped, before / 50);  // only the ends of tracks (no neighbour frame)
+  const ReconstructionResult rr =
+      TriangulateDetections(late.claimed, late.map, det, late.scene.fps);
+  const double err_fixed = LandmarkRmsError(late, rr.landmarks);
+  std::printf(
+      "landmark RMS error: synchronous %.3f mm, 8 ms late %.3f mm, re-timed %.3f mm; "
+      "%ld of %ld detections dropped\n",
+      1e3 * err_clean, 1e3 * err_late, 1e3 * err_fixed, dropped, before);
+  EXPECT_GT(err_late, 1.5 * err_clean);
+  EXPECT_LT(err_fixed, 1.1 * err_clean);
+  const Diagnosis d = Diagnose(late.claimed, rr.landmarks, rr.observations, late.map.tag_size_m);
+  for (const auto& c : d.cameras) EXPECT_NE(c.kind, "time_offset") << c.name;
+  EXPECT_FALSE(d.cameras[1].systematic);
+  // A zero offset leaves the detections as they are; bad arguments throw.
+  FrameDetections same = late.detections;
+  EXPECT_EQ(RetimeDetections(&same, 1, 0.0, late.scene.fps), 0);
+  EXPECT_EQ(same[10][1].size(), late.detections[10][1].size());
+  EXPECT_THROW(RetimeDetections(&same, 9, 0.008, late.scene.fps), Error);
+  EXPECT_THROW(RetimeDetections(&same, 1, 0.008, 0.0), Error);
+  EXPECT_THROW(RetimeDetections(&same, 1, std::nan(""), 60.0), Error);
+}
+
 TEST(Diagnose, FixRetimesALateCamera) {
   const DiagScene clean = MakeDiagScene(31);
   const DiagScene late = MakeDiagScene(31, {"camera=3,time_offset_ms=8"});

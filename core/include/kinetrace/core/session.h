@@ -22,7 +22,8 @@
 //   calibration = "calibration/cam_0.avi"   # optional calibration footage
 //   frame_offset = 0                    # trial frame k of this camera shows the instant of
 //                                       # reference frame k − frame_offset
-//   time_offset_ms = 0.0                # extra known sub-frame offset (+ = exposes later)
+//   time_offset_ms = 0.0                # extra known sub-frame offset (+ = exposes later);
+//                                       # reconstruct re-times the camera's detections
 //
 //   [markers]
 //   family = "tag36h11"

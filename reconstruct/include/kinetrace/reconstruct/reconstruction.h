@@ -55,6 +55,8 @@ struct ReconstructionSummary {
   double valid_fraction = 0.0;              // triangulated landmark samples / all
   double median_rms_px = 0.0;
   long dropped_observations = 0;  // rejected by the robust camera-subset selection
+  // Tag detections dropped in re-timing to the session's time offsets (RetimeDetections).
+  long retime_dropped_detections = 0;
   double seconds_detect = 0.0;
   double seconds_triangulate = 0.0;
 };
@@ -68,6 +70,14 @@ struct ReconstructionResult {
 
 // Detections of every camera per frame: detections[frame][camera].
 using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>>>;
+
+// Re-times one camera's detections for a known exposure offset: the camera exposes at
+// t + time_offset_s, so each tag's corners and centre at frame f are interpolated along the
+// tag's track at the camera's own frame f − time_offset_s · fps (cubic Lagrange through the four
+// frames around it, linear where the track has only the two neighbours); a detection without
+// those neighbours is dropped. Returns the number dropped. kt::Error (kUsage) for a camera index
+// out of range of any frame's detections, a non-finite offset or fps ≤ 0.
+long RetimeDetections(FrameDetections* detections, int camera, double time_offset_s, double fps);
 
 // Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
 // A tag's centre landmark is the projection of the tag centre, computed from the 4 corners
@@ -107,7 +117,8 @@ struct ReconstructOptions {
 
 // Reads every camera's trial footage (video or image folder), synchronised by frame index
 // plus each camera's frame_offset (frame k of a camera shows the instant of reference frame
-// k − frame_offset), detects the tags (cameras in parallel) and triangulates. Throws kt::Error
+// k − frame_offset), detects the tags (cameras in parallel), re-times the detections of cameras
+// with a known sub-frame time_offset_s (RetimeDetections) and triangulates. Throws kt::Error
 // naming the camera when its footage cannot be read, its image size differs from the
 // calibration, or a camera of the session is missing from the rig.
 ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
