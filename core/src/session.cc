@@ -168,7 +168,7 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
     const toml::table* t = node.as_table();
     if (t == nullptr) r.Fail(&node, "[[camera]] entries must be tables");
     r.OnlyKeys(*t, "[[camera]]",
-               {"name", "trial", "calibration", "frame_offset", "time_offset_ms"});
+               {"name", "trial", "calibration", "frame_offset", "time_offset_ms", "timestamps"});
     SessionCamera c;
     const auto* n = t->get("name");
     if (n == nullptr) r.Fail(&node, "a [[camera]] needs a name");
@@ -182,6 +182,12 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
       c.frame_offset = r.Integer(*v, "camera.frame_offset");
     if (const auto* v = t->get("time_offset_ms")) {
       c.time_offset_s = r.Number(*v, "camera.time_offset_ms") / 1000.0;
+    }
+    if (const auto* v = t->get("timestamps")) {
+      c.timestamps = r.Path(*v, "camera.timestamps");
+      if (c.frame_offset != 0) {
+        r.Fail(v, "camera '" + c.name + "': timestamps and frame_offset exclude each other");
+      }
     }
     s.cameras.push_back(c);
   }
@@ -316,6 +322,7 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
     os << "frame_offset = " << c.frame_offset << "\n";
     if (c.time_offset_s != 0.0)
       os << "time_offset_ms = " << TomlFloat(1000.0 * c.time_offset_s) << "\n";
+    if (!c.timestamps.empty()) os << "timestamps = " << TomlString(rel(c.timestamps)) << "\n";
   }
   if (!s.tags.empty() || s.tag_size_m > 0.0) {
     os << "\n[markers]\nfamily = " << TomlString(s.tag_family)

@@ -15,6 +15,7 @@
 #include "kinetrace/calib/footage.h"
 #include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
 #include "retime_internal.h"
@@ -51,6 +52,29 @@ bool TagCentre(const Camera& cam, const calib::TagDetection& d, Eigen::Vector2d*
   return centre->allFinite();
 }
 
+// The exposure times of a camera's trial frames: the time_s column (seconds) of a CSV table,
+// one row per frame; kt::Error (kBadInput naming the file) when the column is missing, a time is
+// not finite or not after the previous one, or the rows are not one per frame.
+std::vector<double> ReadTimestamps(const std::string& path, int frames, const std::string& camera) {
+  const Table t = ReadCsvTable(path);
+  const auto col = t.FindColumn("time_s");
+  if (!col) throw Error::BadInput(path, "timestamps need a column time_s");
+  std::vector<double> out(t.num_rows());
+  for (std::size_t k = 0; k < out.size(); ++k) {
+    out[k] = t.values(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(*col));
+    if (!std::isfinite(out[k]) || (k > 0 && !(out[k] > out[k - 1]))) {
+      throw Error::BadInput(path, "timestamp of frame " + std::to_string(k) +
+                                      " is missing or not after the previous one");
+    }
+  }
+  if (static_cast<int>(out.size()) != frames) {
+    throw Error::BadInput(path, std::to_string(out.size()) + " timestamps for the " +
+                                    std::to_string(frames) + " trial frames of camera '" + camera +
+                                    "'");
+  }
+  return out;
+}
+
 }  // namespace
 
 MarkerMap MarkerMap::FromSession(const Session& s) {
@@ -82,6 +106,70 @@ int MarkerMap::TagIndex(int id) const {
   return -1;
 }
 
+std::vector<std::vector<calib::TagDetection>> ResampleDetections(
+    const std::vector<std::vector<calib::TagDetection>>& camera_frames,
+    const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
+    long* lost) {
+  if (!(fps > 0.0) || !std::isfinite(fps) || frames < 0 || !(max_gap_s > 0.0)) {
+    throw Error::Usage("ResampleDetections: fps and max_gap_s must be positive, frames ≥ 0");
+  }
+  const int n = static_cast<int>(camera_frames.size());
+  if (static_cast<int>(frame_times_s.size()) != n) {
+    throw Error::Usage("ResampleDetections: " + std::to_string(frame_times_s.size()) +
+                       " frame times for " + std::to_string(n) + " frames");
+  }
+  for (int k = 0; k < n; ++k) {
+    if (!std::isfinite(frame_times_s[k]) || (k > 0 && !(frame_times_s[k] > frame_times_s[k - 1]))) {
+      throw Error::Usage(
+          "ResampleDetections: frame times must be finite and strictly increasing "
+          "(frame " +
+          std::to_string(k) + ")");
+    }
+  }
+  std::vector<std::vector<calib::TagDetection>> out(static_cast<std::size_t>(frames));
+  if (n == 0) return out;
+  // Each tag's detections by camera frame.
+  std::unordered_map<int, std::vector<const calib::TagDetection*>> track;
+  for (int k = 0; k < n; ++k) {
+    for (const calib::TagDetection& d : camera_frames[k]) {
+      auto& t = track[d.id];
+      if (t.empty()) t.assign(n, nullptr);
+      t[k] = &d;
+    }
+  }
+  auto time = [&](int k) { return frame_times_s[k]; };
+  long missing = 0;
+  for (int f = 0; f < frames; ++f) {
+    const double T = f / fps;
+    // The camera frame at or just before T.
+    const int i0 =
+        static_cast<int>(std::upper_bound(frame_times_s.begin(), frame_times_s.end(), T) -
+                         frame_times_s.begin()) -
+        1;
+    if (i0 < 0) continue;
+    for (const calib::TagDetection& d : camera_frames[i0]) {
+      const auto& t = track.at(d.id);
+      calib::TagDetection r = d;
+      bool ok = true;
+      for (int c = 0; c < 5 && ok; ++c) {  // 4 corners, then the centre
+        auto at = [&](int k) -> const Eigen::Vector2d* {
+          if (k < 0 || k >= n || t[k] == nullptr) return nullptr;
+          return c < 4 ? &t[k]->corners[c] : &t[k]->centre;
+        };
+        ok = internal::InterpolateTrackAt(at, time, i0, T, max_gap_s,
+                                          c < 4 ? &r.corners[c] : &r.centre);
+      }
+      if (ok) {
+        out[f].push_back(r);
+      } else {
+        ++missing;
+      }
+    }
+  }
+  if (lost != nullptr) *lost = missing;
+  return out;
+}
+
 long RetimeDetections(FrameDetections* detections, int camera, double time_offset_s, double fps) {
   if (!(fps > 0.0) || !std::isfinite(fps) || !std::isfinite(time_offset_s)) {
     throw Error::Usage("RetimeDetections: fps must be positive and the time offset finite");
@@ -93,39 +181,16 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
     }
   }
   if (time_offset_s == 0.0 || nf == 0) return 0;
-  // Each tag's detections by frame.
-  std::unordered_map<int, std::vector<const calib::TagDetection*>> track;
+  std::vector<std::vector<calib::TagDetection>> column(nf);
+  std::vector<double> times(nf);
   for (int f = 0; f < nf; ++f) {
-    for (const calib::TagDetection& d : (*detections)[f][camera]) {
-      auto& t = track[d.id];
-      if (t.empty()) t.assign(nf, nullptr);
-      t[f] = &d;
-    }
+    column[f] = std::move((*detections)[f][camera]);
+    times[f] = f / fps + time_offset_s;
   }
-  const double shift_frames = -time_offset_s * fps;
-  long dropped = 0;
-  std::vector<std::vector<calib::TagDetection>> retimed(nf);
-  for (int f = 0; f < nf; ++f) {
-    for (const calib::TagDetection& d : (*detections)[f][camera]) {
-      const auto& t = track.at(d.id);
-      calib::TagDetection r = d;
-      bool ok = true;
-      for (int k = 0; k < 5 && ok; ++k) {  // 4 corners, then the centre
-        auto at = [&](int g) -> const Eigen::Vector2d* {
-          if (g < 0 || g >= nf || t[g] == nullptr) return nullptr;
-          return k < 4 ? &t[g]->corners[k] : &t[g]->centre;
-        };
-        ok = internal::InterpolateTrack(at, f + shift_frames, k < 4 ? &r.corners[k] : &r.centre);
-      }
-      if (ok) {
-        retimed[f].push_back(r);
-      } else {
-        ++dropped;
-      }
-    }
-  }
-  for (int f = 0; f < nf; ++f) (*detections)[f][camera] = std::move(retimed[f]);
-  return dropped;
+  long lost = 0;
+  auto resampled = ResampleDetections(column, times, fps, nf, 1.5 / fps, &lost);
+  for (int f = 0; f < nf; ++f) (*detections)[f][camera] = std::move(resampled[f]);
+  return lost;
 }
 
 ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
@@ -316,27 +381,52 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   const double seconds_detect =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  // Align by frame offsets: reference frame f ↔ camera frame f + frame_offset.
+  // Onto the reference frames: by frame offset (reference frame f ↔ camera frame
+  // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
+  // timestamps, or its frame times shifted by a sub-frame time offset).
+  std::vector<std::vector<double>> times(nc);
   int frames = 0;
   for (int c = 0; c < nc; ++c) {
-    frames =
-        std::max(frames, static_cast<int>(per_camera[c].size()) - session.cameras[c].frame_offset);
-  }
-  FrameDetections aligned(std::max(0, frames),
-                          std::vector<std::vector<calib::TagDetection>>(rig.size()));
-  for (int c = 0; c < nc; ++c) {
-    for (int f = 0; f < frames; ++f) {
-      const int k = f + session.cameras[c].frame_offset;
-      if (k >= 0 && k < static_cast<int>(per_camera[c].size())) {
-        aligned[f][rig_index[c]] = std::move(per_camera[c][k]);
+    const SessionCamera& sc = session.cameras[c];
+    const int n = static_cast<int>(per_camera[c].size());
+    if (!sc.timestamps.empty()) {
+      times[c] = ReadTimestamps(sc.timestamps, n, sc.name);
+      for (double& t : times[c]) t += sc.time_offset_s;
+      if (n > 0 && times[c].back() >= 0.0) {
+        frames = std::max(frames,
+                          static_cast<int>(std::floor(times[c].back() * session.fps + 1e-9)) + 1);
+      }
+      continue;
+    }
+    frames = std::max(frames, n - sc.frame_offset);
+    if (sc.time_offset_s != 0.0) {
+      times[c].resize(n);
+      for (int k = 0; k < n; ++k) {
+        times[c][k] = (k - sc.frame_offset) / session.fps + sc.time_offset_s;
       }
     }
   }
+  FrameDetections aligned(std::max(0, frames),
+                          std::vector<std::vector<calib::TagDetection>>(rig.size()));
   long retime_dropped = 0;
   for (int c = 0; c < nc; ++c) {
-    if (session.cameras[c].time_offset_s != 0.0) {
-      retime_dropped +=
-          RetimeDetections(&aligned, rig_index[c], session.cameras[c].time_offset_s, session.fps);
+    const SessionCamera& sc = session.cameras[c];
+    if (!times[c].empty()) {
+      // Timestamps may skip dropped frames (up to two frame periods between neighbours); a
+      // known offset keeps the frames one period apart.
+      const double max_gap = (sc.timestamps.empty() ? 1.5 : 2.5) / session.fps;
+      long lost = 0;
+      auto resampled =
+          ResampleDetections(per_camera[c], times[c], session.fps, frames, max_gap, &lost);
+      retime_dropped += lost;
+      for (int f = 0; f < frames; ++f) aligned[f][rig_index[c]] = std::move(resampled[f]);
+      continue;
+    }
+    for (int f = 0; f < frames; ++f) {
+      const int k = f + sc.frame_offset;
+      if (k >= 0 && k < static_cast<int>(per_camera[c].size())) {
+        aligned[f][rig_index[c]] = std::move(per_camera[c][k]);
+      }
     }
   }
   ReconstructionResult r =

@@ -1,6 +1,6 @@
-// Re-timing a camera's pixel tracks: the value of a per-frame 2-D track at a fractional frame
-// (used by ReconstructSession for the session's known time offsets and by ApplyDiagnosisFixes
-// for estimated ones).
+// Re-timing a camera's pixel tracks: the value of a per-frame 2-D track at a time between its
+// frames (used by ReconstructSession for the session's known time offsets and timestamps, and by
+// ApplyDiagnosisFixes for estimated offsets).
 #pragma once
 
 #include <Eigen/Core>
@@ -8,29 +8,51 @@
 
 namespace kt::reconstruct::internal {
 
-// The track's pixel at fractional frame x, where at(f) returns a pointer to the pixel of frame f
-// or null when the track has none: cubic Lagrange through frames ⌊x⌋ − 1 … ⌊x⌋ + 2 when all four
-// exist, else linear between ⌊x⌋ and ⌊x⌋ + 1, else the pixel of frame x itself when x is an
-// integer (within 1e-9). False when none of these exists.
-template <typename At>
-bool InterpolateTrack(const At& at, double x, Eigen::Vector2d* out) {
-  const int i0 = static_cast<int>(std::floor(x));
-  const double t = x - i0;
-  const Eigen::Vector2d *p0 = at(i0), *p1 = at(i0 + 1), *pm = at(i0 - 1), *p2 = at(i0 + 2);
-  if (p0 && p1 && pm && p2) {
-    const double wm = -t * (t - 1.0) * (t - 2.0) / 6.0;
-    const double w0 = (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0;
-    const double w1 = -(t + 1.0) * t * (t - 2.0) / 2.0;
-    const double w2 = (t + 1.0) * t * (t - 1.0) / 6.0;
-    *out = wm * *pm + w0 * *p0 + w1 * *p1 + w2 * *p2;
-  } else if (p0 && p1) {
-    *out = (1.0 - t) * *p0 + t * *p1;
-  } else if (p0 && t < 1e-9) {
+// The track's pixel at time T, where at(i) points to the pixel of the camera's frame i (null
+// when the track has none there) and time(i) is that frame's time (increasing in i), and i0 is
+// the frame with time(i0) ≤ T < time(i0 + 1): cubic Lagrange through frames i0 − 1 … i0 + 2 when
+// all four exist, else linear between i0 and i0 + 1; the pixel of frame i0 itself when T is its
+// time (within 1e-9 · max_gap). False when none of these exists, or when frames i0 and i0 + 1
+// are more than max_gap apart (a gap of dropped frames).
+template <typename At, typename Time>
+bool InterpolateTrackAt(const At& at, const Time& time, int i0, double T, double max_gap,
+                        Eigen::Vector2d* out) {
+  const Eigen::Vector2d *p0 = at(i0), *p1 = at(i0 + 1);
+  if (p0 == nullptr) return false;
+  const double t0 = time(i0);
+  if (std::abs(T - t0) <= 1e-9 * max_gap) {
     *out = *p0;
+    return true;
+  }
+  if (p1 == nullptr) return false;
+  const double t1 = time(i0 + 1);
+  if (!(t1 - t0 <= max_gap)) return false;
+  const Eigen::Vector2d *pm = at(i0 - 1), *p2 = at(i0 + 2);
+  if (pm != nullptr && p2 != nullptr) {
+    const double ts[4] = {time(i0 - 1), t0, t1, time(i0 + 2)};
+    const Eigen::Vector2d* ps[4] = {pm, p0, p1, p2};
+    Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+    for (int j = 0; j < 4; ++j) {
+      double w = 1.0;
+      for (int m = 0; m < 4; ++m) {
+        if (m != j) w *= (T - ts[m]) / (ts[j] - ts[m]);
+      }
+      sum += w * *ps[j];
+    }
+    *out = sum;
   } else {
-    return false;
+    const double u = (T - t0) / (t1 - t0);
+    *out = (1.0 - u) * *p0 + u * *p1;
   }
   return true;
+}
+
+// The same on a track of consecutive frames with frame i at time i, at fractional frame x.
+template <typename At>
+bool InterpolateTrack(const At& at, double x, Eigen::Vector2d* out) {
+  return InterpolateTrackAt(
+      at, [](int i) { return static_cast<double>(i); }, static_cast<int>(std::floor(x)), x, 1.0,
+      out);
 }
 
 }  // namespace kt::reconstruct::internal

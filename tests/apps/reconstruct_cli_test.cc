@@ -3,7 +3,9 @@
 // invocation forms, and bad input.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -167,6 +169,45 @@ TEST_F(ReconstructCli, SessionTimeOffsetRetimesThatCamera) {
   ASSERT_GT(late_n, 20);
   EXPECT_EQ(same_other, other);
   EXPECT_GT(moved_late, late_n / 2);  // the moving tags (the subject walks in place)
+
+  // The same instants as timestamps (a CSV column time_s, one row per trial frame): camera 1's
+  // frame k at k / fps + 4 ms gives the pixels of the time offset (to rounding).
+  const int frames = a["frames"].get<int>();
+  std::string csv = "frame,time_s\n";
+  for (int k = 0; k < frames; ++k) {
+    char line[64];
+    std::snprintf(line, sizeof(line), "%d,%.17g\n", k, k / s.fps + 0.004);
+    csv += line;
+  }
+  kt::WriteFileAtomically(session_ + "/cam_1_times.csv", csv);
+  kt::Session st = kt::ReadSessionToml(session_ + "/session.toml");
+  st.cameras[1].timestamps = session_ + "/cam_1_times.csv";
+  kt::WriteSessionToml(st, session_ + "/session_times.toml");
+  ASSERT_EQ(kt::ReadSessionToml(session_ + "/session_times.toml").cameras[1].timestamps,
+            st.cameras[1].timestamps);
+  const nlohmann::json c = run(session_ + "/session_times.toml", "times");
+  EXPECT_EQ(c["retime_dropped_detections"].get<long>(), b["retime_dropped_detections"].get<long>());
+  const auto oc =
+      kt::reconstruct::ReadObservationTable(dir_->file("times_residuals.csv"), names, rig);
+  ASSERT_EQ(oc.size(), ob.size());
+  double worst = 0.0;
+  for (std::size_t i = 0; i < oc.size(); ++i) {
+    ASSERT_EQ(oc[i].frame, ob[i].frame);
+    ASSERT_EQ(oc[i].camera, ob[i].camera);
+    worst = std::max(worst, (oc[i].pixel - ob[i].pixel).norm());
+  }
+  EXPECT_LT(worst, 1e-6);
+
+  // A timestamp file with a row short names the file; nothing is written.
+  kt::WriteFileAtomically(session_ + "/cam_1_times.csv",
+                          csv.substr(0, csv.rfind('\n', csv.size() - 2) + 1));
+  const std::string out = dir_->file("short.c3d");
+  const auto bad = RunKinetrace("reconstruct --session " + Quote(session_ + "/session_times.toml") +
+                                " --out " + Quote(out) + " --quiet");
+  EXPECT_EQ(bad.exit_code, 3) << bad.all;
+  EXPECT_NE(bad.all.find("cam_1_times.csv"), std::string::npos) << bad.all;
+  EXPECT_NE(bad.all.find("timestamps for the"), std::string::npos) << bad.all;
+  EXPECT_FALSE(fs::exists(out));
 }
 
 // The session's marker map as a marker-map file (in millimetres).

@@ -75,7 +75,7 @@ TEST(CalibrateFootage, RejectsInvalidOptionsBeforeReading) {
 TEST(CalibrateSession, NeedsABoardAndFootagePerCamera) {
   Session s;
   s.path = "/tmp/x/session.toml";
-  s.cameras.push_back({"cam_0", "", "/tmp/x/cal0.mkv", 0, 0.0});
+  s.cameras.push_back({"cam_0", "", "/tmp/x/cal0.mkv", 0, 0.0, ""});
   try {
     CalibrateSession(s);
     ADD_FAILURE();
@@ -85,7 +85,7 @@ TEST(CalibrateSession, NeedsABoardAndFootagePerCamera) {
     EXPECT_NE(e.message().find("board"), std::string::npos) << e.what();
   }
   s.board_file = "/tmp/x/board.toml";
-  s.cameras.push_back({"cam_1", "", "", 0, 0.0});
+  s.cameras.push_back({"cam_1", "", "", 0, 0.0, ""});
   try {
     CalibrateSession(s);
     ADD_FAILURE();

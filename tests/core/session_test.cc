@@ -139,6 +139,8 @@ TEST(Session, ErrorsNameFileAndLine) {
         "smoothing.min_bridge_run must be");
   fails("[session]\nfps = 60\n[calibration]\nframe_step = 0\n[[camera]]\nname = \"a\"\n",
         "calibration.frame_step must be ≥ 1");
+  fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\nframe_offset = 2\ntimestamps = \"t.csv\"\n",
+        "timestamps and frame_offset exclude each other");
   fails("[session]\nfps = \"sixty\"\n[[camera]]\nname = \"a\"\n", "number");
   fails("[session]\nfps = 60\n[[camera]]\nname = \"a\"\n[reconstruct]\ntrack = true\n",
         "unknown key 'track'");

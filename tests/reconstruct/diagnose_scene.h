@@ -3,6 +3,7 @@
 // noise as the rendered detector gives, triangulated with the CLAIMED rig.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <random>
 #include <string>
@@ -28,12 +29,17 @@ inline const skeleton::Model& Model() {
   return model;
 }
 
-// `faults`: synthetic fault specifications; `scale`: claimed translations × scale.
+// `faults`: synthetic fault specifications; `scale`: claimed translations × scale;
+// `camera_fps`: per-camera rates (empty: all at the nominal 60 Hz) — a camera at another rate
+// has its detections resampled onto the nominal frames from its frame times k / rate
+// (ResampleDetections), as a session's timestamps do.
 inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string>& faults = {},
-                               double scale = 1.0, double seconds = 2.0, double sigma_px = 0.1) {
+                               double scale = 1.0, double seconds = 2.0, double sigma_px = 0.1,
+                               const std::vector<double>& camera_fps = {}) {
   synthetic::SceneOptions o;
   o.seconds = seconds;
   o.seed = seed;
+  o.camera_fps = camera_fps;
   for (const std::string& f : faults) o.faults.push_back(synthetic::ParseFault(f));
   DiagScene s;
   s.scene = synthetic::GenerateScene(Model(), o);
@@ -60,24 +66,51 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
   const int nc = static_cast<int>(s.scene.true_rig.size());
   const int nm = static_cast<int>(model.markers.size());
   const int nf = s.scene.num_frames;
-  // Index: frame-major, camera, landmark (every camera runs at the nominal rate here).
+  // Projections by (camera, camera frame, landmark); every camera has its own frames.
+  std::vector<std::vector<const synthetic::Projection*>> by_camera(nc);
+  for (int c = 0; c < nc; ++c) {
+    by_camera[c].assign(static_cast<std::size_t>(s.scene.CameraFrames(c)) * nm, nullptr);
+  }
+  for (const synthetic::Projection& p : proj) {
+    by_camera[p.camera][static_cast<std::size_t>(p.frame) * nm + p.landmark] = &p;
+  }
   std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 12345);
   std::normal_distribution<double> noise(0.0, sigma_px);
   FrameDetections det(nf, std::vector<std::vector<calib::TagDetection>>(nc));
-  for (int f = 0; f < nf; ++f) {
+  // Each camera's own frames [camera][frame]; noise drawn frame-major, then camera, then tag.
+  std::vector<std::vector<std::vector<calib::TagDetection>>> own(nc);
+  int max_frames = 0;
+  for (int c = 0; c < nc; ++c) {
+    own[c].resize(s.scene.CameraFrames(c));
+    max_frames = std::max(max_frames, s.scene.CameraFrames(c));
+  }
+  for (int f = 0; f < max_frames; ++f) {
     for (int c = 0; c < nc; ++c) {
-      const std::size_t base = (static_cast<std::size_t>(f) * nc + c) * nm;
+      if (f >= s.scene.CameraFrames(c)) continue;
       for (std::size_t t = 0; t < model.tags.size(); ++t) {
         calib::TagDetection d;
         d.id = model.tags[t].id;
         bool ok = true;
         for (int k = 0; k < 4 && ok; ++k) {
-          const synthetic::Projection& p = proj[base + corner_marker[t][k]];
+          const synthetic::Projection& p =
+              *by_camera[c][static_cast<std::size_t>(f) * nm + corner_marker[t][k]];
           ok = p.visible;
           d.corners[k] = Eigen::Vector2d(p.u + noise(rng), p.v + noise(rng));
         }
-        if (ok) det[f][c].push_back(d);
+        if (ok) own[c][f].push_back(d);
       }
+    }
+  }
+  for (int c = 0; c < nc; ++c) {
+    const int frames = s.scene.CameraFrames(c);
+    const double rate = camera_fps.empty() ? s.scene.fps : camera_fps[c];
+    if (rate == s.scene.fps) {
+      for (int f = 0; f < nf && f < frames; ++f) det[f][c] = std::move(own[c][f]);
+    } else {
+      std::vector<double> times(frames);
+      for (int k = 0; k < frames; ++k) times[k] = k / rate;
+      auto resampled = ResampleDetections(own[c], times, s.scene.fps, nf, 1.5 / rate);
+      for (int f = 0; f < nf; ++f) det[f][c] = std::move(resampled[f]);
     }
   }
   s.result = TriangulateDetections(s.claimed, s.map, det, s.scene.fps);

@@ -24,6 +24,10 @@
 //                                       # reference frame k − frame_offset
 //   time_offset_ms = 0.0                # extra known sub-frame offset (+ = exposes later);
 //                                       # reconstruct re-times the camera's detections
+//   timestamps = "trial/cam_0_times.csv"  # optional: exposure time of every trial frame
+//                                       # (CSV column time_s, s; reference frame f at f / fps)
+//                                       # instead of frame_offset: cameras at other or varying
+//                                       # rates, dropped frames
 //
 //   [markers]
 //   family = "tag36h11"
@@ -67,6 +71,10 @@ struct SessionCamera {
   std::string calibration;  // resolved path ("" = none)
   int frame_offset = 0;
   double time_offset_s = 0.0;
+  // Resolved path of the trial frames' exposure times ("" = none: frame k at
+  // (k − frame_offset) / fps): a CSV table with a column time_s (seconds on the reference clock,
+  // reference frame f at f / fps), one row per trial frame. Excludes frame_offset.
+  std::string timestamps;
 };
 
 struct SessionTag {

@@ -55,7 +55,8 @@ struct ReconstructionSummary {
   double valid_fraction = 0.0;              // triangulated landmark samples / all
   double median_rms_px = 0.0;
   long dropped_observations = 0;  // rejected by the robust camera-subset selection
-  // Tag detections dropped in re-timing to the session's time offsets (RetimeDetections).
+  // Tag samples lost in resampling cameras with timestamps or time offsets onto the reference
+  // frames (ResampleDetections: the ends of tracks, gaps of dropped frames).
   long retime_dropped_detections = 0;
   double seconds_detect = 0.0;
   double seconds_triangulate = 0.0;
@@ -71,12 +72,24 @@ struct ReconstructionResult {
 // Detections of every camera per frame: detections[frame][camera].
 using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>>>;
 
+// Resamples one camera's detections onto reference frames f = 0 … frames − 1 at times f / fps:
+// camera frame k (camera_frames[k]) was exposed at frame_times_s[k] (strictly increasing, same
+// clock). Each tag's corners and centre at time f / fps are interpolated along the tag's track —
+// cubic Lagrange through the four camera frames around that time, linear where the track has
+// only the two neighbours, nothing across neighbours more than max_gap_s apart (dropped frames)
+// — from the camera frame just before (or at) that time. Returns the detections per reference
+// frame; `lost` (optional) counts the samples of tags seen in the camera frame before that could
+// not be interpolated (the ends of tracks). kt::Error (kUsage) when the sizes differ, the times
+// are not finite and strictly increasing, fps ≤ 0, frames < 0 or max_gap_s ≤ 0.
+std::vector<std::vector<calib::TagDetection>> ResampleDetections(
+    const std::vector<std::vector<calib::TagDetection>>& camera_frames,
+    const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
+    long* lost = nullptr);
+
 // Re-times one camera's detections for a known exposure offset: the camera exposes at
-// t + time_offset_s, so each tag's corners and centre at frame f are interpolated along the
-// tag's track at the camera's own frame f − time_offset_s · fps (cubic Lagrange through the four
-// frames around it, linear where the track has only the two neighbours); a detection without
-// those neighbours is dropped. Returns the number dropped. kt::Error (kUsage) for a camera index
-// out of range of any frame's detections, a non-finite offset or fps ≤ 0.
+// t + time_offset_s (ResampleDetections with frame k at k / fps + time_offset_s, neighbours one
+// frame apart). Returns the number of samples lost at the ends of tracks. kt::Error (kUsage) for
+// a camera index out of range of any frame's detections, a non-finite offset or fps ≤ 0.
 long RetimeDetections(FrameDetections* detections, int camera, double time_offset_s, double fps);
 
 // Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
@@ -117,8 +130,11 @@ struct ReconstructOptions {
 
 // Reads every camera's trial footage (video or image folder), synchronised by frame index
 // plus each camera's frame_offset (frame k of a camera shows the instant of reference frame
-// k − frame_offset), detects the tags (cameras in parallel), re-times the detections of cameras
-// with a known sub-frame time_offset_s (RetimeDetections) and triangulates. Throws kt::Error
+// k − frame_offset) — or, for a camera with `timestamps`, by those exposure times (reference
+// frame f at f / session.fps; a timestamp file is a CSV table with a column time_s, one row per
+// trial frame) —, detects the tags (cameras in parallel), resamples the detections of cameras
+// with timestamps or a sub-frame time_offset_s onto the reference frames (ResampleDetections)
+// and triangulates. Throws kt::Error
 // naming the camera when its footage cannot be read, its image size differs from the
 // calibration, or a camera of the session is missing from the rig.
 ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
