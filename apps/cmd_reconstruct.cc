@@ -153,7 +153,6 @@ int RunReconstruct(const ReconstructCli& c) {
     j["median_rms_px"] = s.median_rms_px;
     j["dropped_observations"] = s.dropped_observations;
     j["retime_dropped_detections"] = s.retime_dropped_detections;
-    j["retime_dropped_detections"] = s.retime_dropped_detections;
     j["seconds_detect"] = s.seconds_detect;
     j["seconds_triangulate"] = s.seconds_triangulate;
     WriteFileAtomically(c.report, j.dump(2) + "\n");

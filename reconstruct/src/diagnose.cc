@@ -542,12 +542,16 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
         for (int i = p.begin; i < p.end; ++i) {
           if (!(obs[i].used && obs[i].residual.allFinite())) continue;
           obs[i].pair_tested = true;
-          obs[i].pair_outlier = s_pair[k] > opt.outlier_sigma * spread &&
-                                obs[i].residual.norm() > opt.outlier_floor_px;
-          any |= obs[i].pair_outlier;
+          any |= s_pair[k] > opt.outlier_sigma * spread &&
+                 obs[i].residual.norm() > opt.outlier_floor_px;
           cams[n++] = obs[i].camera;
         }
-        if (any) pair_outlier_cameras.push_back(cams);
+        // One gross error in the pair, of either observation: both are marked (each counts half
+        // in the landmark and window fractions).
+        if (any) {
+          pair_outlier_cameras.push_back(cams);
+          for (int i = p.begin; i < p.end; ++i) obs[i].pair_outlier = obs[i].pair_tested;
+        }
       }
     }
   }

@@ -53,9 +53,9 @@ bool TagCentre(const Camera& cam, const calib::TagDetection& d, Eigen::Vector2d*
 }
 
 // The exposure times of a camera's trial frames: the time_s column (seconds) of a CSV table,
-// one row per frame; kt::Error (kBadInput naming the file) when the column is missing, a time is
-// not finite or not after the previous one, or the rows are not one per frame.
-std::vector<double> ReadTimestamps(const std::string& path, int frames, const std::string& camera) {
+// one row per frame; kt::Error (kBadInput naming the file) when the column is missing or a time
+// is not finite or not after the previous one.
+std::vector<double> ReadTimestamps(const std::string& path) {
   const Table t = ReadCsvTable(path);
   const auto col = t.FindColumn("time_s");
   if (!col) throw Error::BadInput(path, "timestamps need a column time_s");
@@ -66,11 +66,6 @@ std::vector<double> ReadTimestamps(const std::string& path, int frames, const st
       throw Error::BadInput(path, "timestamp of frame " + std::to_string(k) +
                                       " is missing or not after the previous one");
     }
-  }
-  if (static_cast<int>(out.size()) != frames) {
-    throw Error::BadInput(path, std::to_string(out.size()) + " timestamps for the " +
-                                    std::to_string(frames) + " trial frames of camera '" + camera +
-                                    "'");
   }
   return out;
 }
@@ -110,8 +105,8 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
     const std::vector<std::vector<calib::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
     long* lost) {
-  if (!(fps > 0.0) || !std::isfinite(fps) || frames < 0 || !(max_gap_s > 0.0)) {
-    throw Error::Usage("ResampleDetections: fps and max_gap_s must be positive, frames ≥ 0");
+  if (!(fps > 0.0) || !std::isfinite(fps) || frames < 0 || !std::isfinite(max_gap_s)) {
+    throw Error::Usage("ResampleDetections: fps must be positive, max_gap_s finite, frames ≥ 0");
   }
   const int n = static_cast<int>(camera_frames.size());
   if (static_cast<int>(frame_times_s.size()) != n) {
@@ -128,41 +123,58 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
   }
   std::vector<std::vector<calib::TagDetection>> out(static_cast<std::size_t>(frames));
   if (n == 0) return out;
-  // Each tag's detections by camera frame.
+  if (max_gap_s <= 0.0) {  // 2.5 median frame intervals: one dropped frame is bridged
+    if (n < 2) {
+      max_gap_s = 1.0;  // a single frame: only its own time is placed (exact hit)
+    } else {
+      std::vector<double> d(n - 1);
+      for (int k = 0; k + 1 < n; ++k) d[k] = frame_times_s[k + 1] - frame_times_s[k];
+      std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+      max_gap_s = 2.5 * d[d.size() / 2];
+    }
+  }
+  // Each tag's detections by camera frame (the first of an id a frame reports twice).
   std::unordered_map<int, std::vector<const calib::TagDetection*>> track;
   for (int k = 0; k < n; ++k) {
     for (const calib::TagDetection& d : camera_frames[k]) {
       auto& t = track[d.id];
       if (t.empty()) t.assign(n, nullptr);
-      t[k] = &d;
+      if (t[k] == nullptr) t[k] = &d;
     }
   }
   auto time = [&](int k) { return frame_times_s[k]; };
   long missing = 0;
+  std::vector<int> done;  // ids placed in the current reference frame
   for (int f = 0; f < frames; ++f) {
     const double T = f / fps;
-    // The camera frame at or just before T.
+    // The camera frame at or just before T; tags seen there, or (at its exact time) in the next.
     const int i0 =
         static_cast<int>(std::upper_bound(frame_times_s.begin(), frame_times_s.end(), T) -
                          frame_times_s.begin()) -
         1;
-    if (i0 < 0) continue;
-    for (const calib::TagDetection& d : camera_frames[i0]) {
-      const auto& t = track.at(d.id);
-      calib::TagDetection r = d;
-      bool ok = true;
-      for (int c = 0; c < 5 && ok; ++c) {  // 4 corners, then the centre
-        auto at = [&](int k) -> const Eigen::Vector2d* {
-          if (k < 0 || k >= n || t[k] == nullptr) return nullptr;
-          return c < 4 ? &t[k]->corners[c] : &t[k]->centre;
-        };
-        ok = internal::InterpolateTrackAt(at, time, i0, T, max_gap_s,
-                                          c < 4 ? &r.corners[c] : &r.centre);
-      }
-      if (ok) {
-        out[f].push_back(r);
-      } else {
-        ++missing;
+    done.clear();
+    for (int side = 0; side < 2; ++side) {
+      const int k = i0 + side;
+      if (k < 0 || k >= n) continue;
+      for (const calib::TagDetection& d : camera_frames[k]) {
+        if (std::find(done.begin(), done.end(), d.id) != done.end()) continue;
+        done.push_back(d.id);
+        const auto& t = track.at(d.id);
+        calib::TagDetection r = d;
+        bool ok = true;
+        for (int c = 0; c < 5 && ok; ++c) {  // 4 corners, then the centre
+          auto at = [&](int j) -> const Eigen::Vector2d* {
+            if (j < 0 || j >= n || t[j] == nullptr) return nullptr;
+            return c < 4 ? &t[j]->corners[c] : &t[j]->centre;
+          };
+          ok = internal::InterpolateTrackAt(at, time, i0, T, max_gap_s,
+                                            c < 4 ? &r.corners[c] : &r.centre);
+        }
+        if (ok) {
+          out[f].push_back(r);
+        } else if (side == 0) {  // (a tag first seen in the next frame just starts later)
+          ++missing;
+        }
       }
     }
   }
@@ -294,6 +306,18 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                             "camera '" + session.cameras[c].name + "' has no trial footage");
     }
   }
+  // Exposure times from the cameras' timestamp files, read before the detection so that a bad
+  // file fails at once (their row counts are checked against the frames afterwards).
+  std::vector<std::vector<double>> times(nc);
+  for (int c = 0; c < nc; ++c) {
+    const SessionCamera& sc = session.cameras[c];
+    if (sc.timestamps.empty()) continue;
+    if (sc.frame_offset != 0) {
+      throw Error::BadInput(
+          session.path, "camera '" + sc.name + "': timestamps and frame_offset exclude each other");
+    }
+    times[c] = ReadTimestamps(sc.timestamps);
+  }
   const auto t0 = std::chrono::steady_clock::now();
   // Detect per camera (cameras in parallel; each camera's frames in order).
   std::vector<std::vector<std::vector<calib::TagDetection>>> per_camera(nc);
@@ -384,18 +408,30 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   // Onto the reference frames: by frame offset (reference frame f ↔ camera frame
   // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
   // timestamps, or its frame times shifted by a sub-frame time offset).
-  std::vector<std::vector<double>> times(nc);
-  int frames = 0;
+  int frames = 0, longest = 0;
+  for (int c = 0; c < nc; ++c) longest = std::max(longest, static_cast<int>(per_camera[c].size()));
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
     const int n = static_cast<int>(per_camera[c].size());
     if (!sc.timestamps.empty()) {
-      times[c] = ReadTimestamps(sc.timestamps, n, sc.name);
-      for (double& t : times[c]) t += sc.time_offset_s;
-      if (n > 0 && times[c].back() >= 0.0) {
-        frames = std::max(frames,
-                          static_cast<int>(std::floor(times[c].back() * session.fps + 1e-9)) + 1);
+      std::vector<double>& t = times[c];
+      if (static_cast<int>(t.size()) != n) {
+        throw Error::BadInput(sc.timestamps, std::to_string(t.size()) + " timestamps for the " +
+                                                 std::to_string(n) + " trial frames of camera '" +
+                                                 sc.name + "'");
       }
+      for (double& v : t) v += sc.time_offset_s;
+      // Seconds on the reference clock (reference frame f at f / fps): times far beyond the
+      // footage's length are another clock or unit (epoch seconds, milliseconds).
+      const double last_frame = n > 0 ? t.back() * session.fps : 0.0;
+      if (n > 0 && !(last_frame >= 0.0 && last_frame <= 4.0 * longest + 10.0 * session.fps)) {
+        throw Error::BadInput(
+            sc.timestamps,
+            "timestamps must be seconds on the reference clock (reference frame f at f / " +
+                std::to_string(session.fps) + " Hz): the last, " + std::to_string(t.back()) +
+                " s, is " + (last_frame < 0.0 ? "before its zero" : "far beyond the footage"));
+      }
+      if (n > 0) frames = std::max(frames, static_cast<int>(std::floor(last_frame + 1e-9)) + 1);
       continue;
     }
     frames = std::max(frames, n - sc.frame_offset);
@@ -412,9 +448,9 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
     if (!times[c].empty()) {
-      // Timestamps may skip dropped frames (up to two frame periods between neighbours); a
-      // known offset keeps the frames one period apart.
-      const double max_gap = (sc.timestamps.empty() ? 1.5 : 2.5) / session.fps;
+      // Timestamps may skip a dropped frame (up to 2.5 of the camera's median frame interval
+      // between neighbours); with a known offset the frames are one reference period apart.
+      const double max_gap = sc.timestamps.empty() ? 1.5 / session.fps : 0.0;
       long lost = 0;
       auto resampled =
           ResampleDetections(per_camera[c], times[c], session.fps, frames, max_gap, &lost);

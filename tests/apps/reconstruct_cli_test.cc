@@ -208,6 +208,16 @@ TEST_F(ReconstructCli, SessionTimeOffsetRetimesThatCamera) {
   EXPECT_NE(bad.all.find("cam_1_times.csv"), std::string::npos) << bad.all;
   EXPECT_NE(bad.all.find("timestamps for the"), std::string::npos) << bad.all;
   EXPECT_FALSE(fs::exists(out));
+  // Epoch seconds are another clock: an error saying what the times must be.
+  std::string epoch = "time_s\n";
+  for (int k = 0; k < frames; ++k) epoch += std::to_string(1.7e9 + k / s.fps) + "\n";
+  kt::WriteFileAtomically(session_ + "/cam_1_times.csv", epoch);
+  const auto clock =
+      RunKinetrace("reconstruct --session " + Quote(session_ + "/session_times.toml") + " --out " +
+                   Quote(out) + " --quiet");
+  EXPECT_EQ(clock.exit_code, 3) << clock.all;
+  EXPECT_NE(clock.all.find("seconds on the reference clock"), std::string::npos) << clock.all;
+  EXPECT_FALSE(fs::exists(out));
 }
 
 // The session's marker map as a marker-map file (in millimetres).

@@ -436,7 +436,7 @@ TEST(DetectBoard, AprilGridPixelConvention) {
 // Contrast threshold (DetectionOptions::apriltag_min_white_black_diff): the grid rendered at
 // 30 DN between black and white (110–140 DN, noise 2 DN on the original scale) is found whole with
 // the default 20 and its corners stay accurate; with 40 libapriltag segments none of it, so the
-// option reaches both passes.
+// option reaches the detector (which both passes share).
 TEST(DetectBoard, AprilGridLowContrastAndItsThreshold) {
   FamilyHolder fam;
   const Board b = AprilGridBoard();

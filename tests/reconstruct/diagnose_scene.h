@@ -109,7 +109,7 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
     } else {
       std::vector<double> times(frames);
       for (int k = 0; k < frames; ++k) times[k] = k / rate;
-      auto resampled = ResampleDetections(own[c], times, s.scene.fps, nf, 1.5 / rate);
+      auto resampled = ResampleDetections(own[c], times, s.scene.fps, nf, 0.0);
       for (int f = 0; f < nf; ++f) det[f][c] = std::move(resampled[f]);
     }
   }

@@ -409,33 +409,58 @@ TEST(RetimeDetections, KnownTimeOffsetRestoresTheSynchronousAccuracy) {
   // A zero offset leaves the detections as they are; bad arguments throw.
   FrameDetections same = late.detections;
   EXPECT_EQ(RetimeDetections(&same, 1, 0.0, late.scene.fps), 0);
-  EXPECT_EQ(same[10][1].size(), late.detections[10][1].size());
+  for (std::size_t f = 0; f < same.size(); ++f) {
+    ASSERT_EQ(same[f][1].size(), late.detections[f][1].size());
+    for (std::size_t i = 0; i < same[f][1].size(); ++i) {
+      EXPECT_EQ(same[f][1][i].id, late.detections[f][1][i].id);
+      for (int k = 0; k < 4; ++k) {
+        EXPECT_EQ(same[f][1][i].corners[k], late.detections[f][1][i].corners[k]);
+      }
+    }
+  }
   EXPECT_THROW(RetimeDetections(&same, 9, 0.008, late.scene.fps), Error);
   EXPECT_THROW(RetimeDetections(&same, 1, 0.008, 0.0), Error);
   EXPECT_THROW(RetimeDetections(&same, 1, std::nan(""), 60.0), Error);
 }
 
-// A camera at another rate (50 Hz among 60 Hz cameras), synchronised by its frames' exposure
-// times: its detections resampled onto the 60 Hz reference frames give landmarks as accurate as
-// the all-60 Hz scene's, and the decision stage finds nothing. ResampleDetections rejects bad
-// times, interpolates linearly between two frames and not across a gap.
+// A camera at another rate (50 or 24 Hz among 60 Hz cameras), synchronised by its frames'
+// exposure times: its detections resampled onto the 60 Hz reference frames give landmarks as
+// accurate as the all-60 Hz scene's, and at 50 Hz the decision stage finds nothing.
+// ResampleDetections rejects bad times, interpolates linearly between two frames and not across a
+// gap.
 TEST(ResampleDetections, CameraAtAnotherRateByItsTimestamps) {
   const DiagScene sync = MakeDiagScene(41);
-  const DiagScene mixed = MakeDiagScene(41, {}, 1.0, 2.0, 0.1, {60.0, 50.0, 60.0, 60.0});
   const double err_sync = LandmarkRmsError(sync, sync.result.landmarks);
-  const double err_mixed = LandmarkRmsError(mixed, mixed.result.landmarks);
-  std::printf("landmark RMS error: all at 60 Hz %.3f mm, camera 1 at 50 Hz resampled %.3f mm\n",
-              1e3 * err_sync, 1e3 * err_mixed);
-  EXPECT_LT(err_mixed, 1.15 * err_sync);
-  const Diagnosis d = DiagnoseScene(mixed);
-  EXPECT_FALSE(d.systematic);
-  for (const auto& f : d.findings) std::printf("  %s\n", f.c_str());
+  long sync_camera1 = 0;
+  for (const auto& f : sync.detections) sync_camera1 += static_cast<long>(f[1].size());
+  for (const double rate : {50.0, 24.0}) {
+    const DiagScene mixed = MakeDiagScene(41, {}, 1.0, 2.0, 0.1, {60.0, rate, 60.0, 60.0});
+    const double err_mixed = LandmarkRmsError(mixed, mixed.result.landmarks);
+    long camera1 = 0;
+    for (const auto& f : mixed.detections) camera1 += static_cast<long>(f[1].size());
+    std::printf(
+        "landmark RMS error: all at 60 Hz %.3f mm, camera 1 at %.0f Hz resampled %.3f mm "
+        "(its samples: %ld, at 60 Hz %ld)\n",
+        1e3 * err_sync, rate, 1e3 * err_mixed, camera1, sync_camera1);
+    // Every reference frame gets camera 1's tags (but at the ends of the tracks).
+    EXPECT_GT(camera1, 0.95 * sync_camera1) << rate;
+    EXPECT_LT(err_mixed, 1.15 * err_sync) << rate;
+    // At 50 Hz the decision stage finds nothing. At 24 Hz 2–3 reference frames share each pair
+    // of camera frames, so that camera's interpolated noise is correlated from frame to frame and
+    // the landmarks' whiteness test sees it (measured: 15 landmarks) — a real property of the
+    // resampled data, not a calibration error; only the accuracy is asserted there.
+    if (rate == 50.0) {
+      const Diagnosis d = DiagnoseScene(mixed);
+      EXPECT_FALSE(d.systematic);
+      for (const auto& f : d.findings) std::printf("  %s\n", f.c_str());
+    }
+  }
 
   const std::vector<std::vector<calib::TagDetection>> two(2);
-  EXPECT_THROW(ResampleDetections(two, {0.0}, 60.0, 2, 0.1), Error);        // sizes differ
-  EXPECT_THROW(ResampleDetections(two, {0.1, 0.1}, 60.0, 2, 0.1), Error);   // not increasing
-  EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 0.0, 2, 0.1), Error);   // fps
-  EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 60.0, 2, 0.0), Error);  // max gap
+  EXPECT_THROW(ResampleDetections(two, {0.0}, 60.0, 2, 0.1), Error);       // sizes differ
+  EXPECT_THROW(ResampleDetections(two, {0.1, 0.1}, 60.0, 2, 0.1), Error);  // not increasing
+  EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 0.0, 2, 0.1), Error);  // fps
+  EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 60.0, 2, std::nan("")), Error);
   // Linear between two frames, nothing across a gap wider than max_gap_s.
   std::vector<std::vector<calib::TagDetection>> frames(2);
   calib::TagDetection a;
@@ -454,7 +479,17 @@ TEST(ResampleDetections, CameraAtAnotherRateByItsTimestamps) {
   EXPECT_EQ(lost, 0);
   const auto g = ResampleDetections(frames, {0.0, 0.03}, 100.0, 4, 0.02, &lost);
   EXPECT_TRUE(g[1].empty());
-  EXPECT_EQ(lost, 2);  // frames 1 and 2 fall in the gap; frame 0 is frame 0 itself
+  EXPECT_EQ(g[0].size(), 1u);  // frames 0 and 3 are the camera's frames themselves
+  EXPECT_EQ(g[3].size(), 1u);
+  EXPECT_EQ(lost, 2);  // frames 1 and 2 fall in the gap
+  // Timestamps rounded to microseconds still hit their frames, the tag first seen in the later
+  // one included.
+  frames[0].clear();
+  const auto h = ResampleDetections(frames, {0.0, 0.030001}, 100.0, 4, 0.0, &lost);
+  EXPECT_TRUE(h[2].empty());
+  ASSERT_EQ(h[3].size(), 1u);
+  EXPECT_EQ(h[3][0].corners[2], b.corners[2]);
+  EXPECT_EQ(lost, 0);
 }
 
 TEST(Diagnose, FixRetimesALateCamera) {

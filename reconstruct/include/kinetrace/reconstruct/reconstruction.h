@@ -74,13 +74,15 @@ using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>
 
 // Resamples one camera's detections onto reference frames f = 0 … frames − 1 at times f / fps:
 // camera frame k (camera_frames[k]) was exposed at frame_times_s[k] (strictly increasing, same
-// clock). Each tag's corners and centre at time f / fps are interpolated along the tag's track —
-// cubic Lagrange through the four camera frames around that time, linear where the track has
-// only the two neighbours, nothing across neighbours more than max_gap_s apart (dropped frames)
-// — from the camera frame just before (or at) that time. Returns the detections per reference
-// frame; `lost` (optional) counts the samples of tags seen in the camera frame before that could
-// not be interpolated (the ends of tracks). kt::Error (kUsage) when the sizes differ, the times
-// are not finite and strictly increasing, fps ≤ 0, frames < 0 or max_gap_s ≤ 0.
+// clock). Each tag's corners and centre at time f / fps come from its track: the detection of
+// the camera frame at that time (within 1e-4 · max_gap_s), else cubic Lagrange through the four
+// camera frames around it, linear where the track has only the two neighbours, nothing across
+// neighbours more than max_gap_s apart (dropped frames; ≤ 0: 2.5 times the median frame
+// interval, which bridges one dropped frame). Returns the detections per reference frame (an id
+// a camera frame reports twice: its first); `lost` (optional) counts the samples of tags seen in
+// the camera frame before that could not be interpolated (the ends of tracks, gaps). kt::Error
+// (kUsage) when the sizes differ, the times are not finite and strictly increasing, fps ≤ 0,
+// frames < 0 or max_gap_s is not finite.
 std::vector<std::vector<calib::TagDetection>> ResampleDetections(
     const std::vector<std::vector<calib::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
@@ -136,7 +138,10 @@ struct ReconstructOptions {
 // with timestamps or a sub-frame time_offset_s onto the reference frames (ResampleDetections)
 // and triangulates. Throws kt::Error
 // naming the camera when its footage cannot be read, its image size differs from the
-// calibration, or a camera of the session is missing from the rig.
+// calibration, or a camera of the session is missing from the rig; naming a timestamp file that
+// has no column time_s, a time that is not finite or not after the previous one, not one row per
+// trial frame, or times that are not seconds on the reference clock (before its zero, or far
+// beyond the footage); naming the session for a camera with both timestamps and frame_offset.
 ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                                         const ReconstructOptions& options = {});
 
