@@ -92,9 +92,15 @@ CalibrationError CompareCalibration(const Rig& truth, const Rig& estimate) {
   return e;
 }
 
-// Landmark position RMS (m) of `estimate` against `truth`, per matching name, valid samples.
+// Which samples PositionRms scores: all valid ones, or only those where `raw` (the same markers
+// and frames) has a sample, or only those where it has none (gaps bridged by the smoothing).
+enum class Samples { kAll, kRawValid, kRawMissing };
+
+// Landmark position RMS (m) of `estimate` against `truth`, per matching name, valid samples
+// (of the kind `which`; `samples`: their number).
 double PositionRms(const MarkerTrajectories& truth, const MarkerTrajectories& estimate,
-                   double* valid_fraction) {
+                   double* valid_fraction, Samples which = Samples::kAll,
+                   const MarkerTrajectories* raw = nullptr, long* samples = nullptr) {
   Rms rms;
   long total = 0;
   std::map<std::string, std::size_t> index;
@@ -106,12 +112,17 @@ double PositionRms(const MarkerTrajectories& truth, const MarkerTrajectories& es
     for (std::size_t f = 0; f < nf; ++f) {
       ++total;
       if (!estimate.valid(f, m) || !truth.valid(f, it->second)) continue;
+      if (which != Samples::kAll && raw != nullptr) {
+        const bool in_raw = m < raw->num_markers() && f < raw->num_frames() && raw->valid(f, m);
+        if (in_raw != (which == Samples::kRawValid)) continue;
+      }
       const Eigen::Vector3d d = estimate.position(f, m) - truth.position(f, it->second);
       for (int a = 0; a < 3; ++a) rms.Add(d[a]);
     }
   }
   if (valid_fraction) *valid_fraction = total > 0 ? static_cast<double>(rms.n / 3) / total : 0.0;
-  return rms.value() * std::sqrt(3.0);  // 3-D RMS
+  if (samples) *samples = static_cast<long>(rms.n / 3);
+  return rms.n > 0 ? rms.value() * std::sqrt(3.0) : NAN;  // 3-D RMS
 }
 
 // 3-D RMS of the velocity and acceleration columns of derivatives.csv against the truth.
@@ -243,13 +254,17 @@ int RunDemo(const DemoCli& c) {
       ReadCalibrationToml(run.Path("calibration.toml")));
   const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
   double valid_raw = 0.0;
-  const double raw_rms =
-      PositionRms(truth, ReadMarkerFile(run.Path("landmarks_raw.c3d")).data, &valid_raw);
+  const MarkerTrajectories raw = ReadMarkerFile(run.Path("landmarks_raw.c3d")).data;
+  const double raw_rms = PositionRms(truth, raw, &valid_raw);
   double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
+  double smooth_on_raw_rms = NAN, bridged_rms = NAN;
+  long bridged = 0;
   std::string worst;
   if (!run.stopped) {
-    smooth_rms =
-        PositionRms(truth, ReadMarkerFile(run.Path("landmarks_smoothed.c3d")).data, nullptr);
+    const MarkerTrajectories smoothed = ReadMarkerFile(run.Path("landmarks_smoothed.c3d")).data;
+    smooth_rms = PositionRms(truth, smoothed, nullptr);
+    smooth_on_raw_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawValid, &raw);
+    bridged_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawMissing, &raw, &bridged);
     DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
                   ReadCsvTable(run.Path("derivatives.csv")), &vel_rms, &acc_rms);
     CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
@@ -273,7 +288,9 @@ int RunDemo(const DemoCli& c) {
     os << "  stopped before smoothing:  " << run.stop_reason << "\n";
   } else {
     os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * smooth_rms
-       << " mm; velocity " << std::setprecision(1) << 1000.0 * vel_rms << " mm/s; acceleration "
+       << " mm (" << 1000.0 * smooth_on_raw_rms << " mm on the raw samples";
+    if (bridged > 0) os << ", " << 1000.0 * bridged_rms << " mm on " << bridged << " bridged";
+    os << "); velocity " << std::setprecision(1) << 1000.0 * vel_rms << " mm/s; acceleration "
        << std::setprecision(2) << acc_rms << " m/s²\n";
     os << "  joint angles (IK)          RMSE " << std::setprecision(2) << rot_rms << "° (worst "
        << worst << "), pelvis translation " << 1000.0 * tr_rms << " mm\n";
@@ -316,6 +333,9 @@ int RunDemo(const DemoCli& c) {
   j["landmark_rmse_raw_mm"] = num(1000.0 * raw_rms);
   j["landmark_valid_fraction"] = valid_raw;
   j["landmark_rmse_smoothed_mm"] = num(1000.0 * smooth_rms);
+  j["landmark_rmse_smoothed_on_raw_mm"] = num(1000.0 * smooth_on_raw_rms);
+  j["landmark_rmse_bridged_mm"] = num(1000.0 * bridged_rms);
+  j["bridged_samples"] = bridged;
   j["velocity_rmse_m_s"] = num(vel_rms);
   j["acceleration_rmse_m_s2"] = num(acc_rms);
   j["joint_angle_rmse_deg"] = num(rot_rms);
