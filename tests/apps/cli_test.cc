@@ -188,8 +188,9 @@ TEST(Cli, DemoRunsThePipelineOnASyntheticSessionAndScoresIt) {
   const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")) +
                                    " --cameras 3 --resolution 640x480 --seconds 0.5 --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.all;
-  for (const char* text : {"calibration (from footage)", "landmarks, raw", "decision stage",
-                           "time per stage", "report.html"}) {
+  for (const char* text :
+       {"calibration (from footage)", "landmarks, raw", "decision stage", "time per stage",
+        "real-time factor", "for the trial alone", "report.html"}) {
     EXPECT_NE(r.out.find(text), std::string::npos) << text << "\n" << r.out;
   }
   const fs::path d = tmp.path() / "demo";
@@ -206,6 +207,10 @@ TEST(Cli, DemoRunsThePipelineOnASyntheticSessionAndScoresIt) {
   // 4 × 720p demo gets 0.017° and 0.7 mm): this checks the pipeline runs and scores, not accuracy.
   EXPECT_LT(j["landmark_rmse_raw_mm"].get<double>(), 15.0);
   EXPECT_TRUE(j["seconds"].contains("reconstruct"));
+  // The footage the real-time factor counts: the trial and the calibration footage it rendered.
+  EXPECT_DOUBLE_EQ(j["footage_seconds"]["trial"].get<double>(), 0.5);
+  EXPECT_GT(j["footage_seconds"]["calibration"].get<double>(), 0.0);
+  EXPECT_GT(j["footage_seconds"]["calibration_fps"].get<double>(), 0.0);
 }
 
 }  // namespace
