@@ -447,14 +447,20 @@ TEST(ResampleDetections, CameraAtAnotherRateByItsTimestamps) {
     EXPECT_LT(err_mixed, 1.15 * err_sync) << rate;
     // At 50 Hz the decision stage finds nothing. At 24 Hz 2–3 reference frames share each pair
     // of camera frames, so that camera's interpolated noise is correlated from frame to frame and
-    // the landmarks' whiteness test sees it (measured: 15 landmarks) — a real property of the
-    // resampled data, not a calibration error; only the accuracy is asserted there.
+    // the landmarks' whiteness test sees it at this σ of 0.1 px (measured: 15 landmarks) — a
+    // real property of the resampled data, not a calibration error; see below for σ 0.03 px.
     if (rate == 50.0) {
       const Diagnosis d = DiagnoseScene(mixed);
       EXPECT_FALSE(d.systematic);
       for (const auto& f : d.findings) std::printf("  %s\n", f.c_str());
     }
   }
+  // At the tracker's noise on rendered footage (σ ≈ 0.03 px) the correlated part of the 24 Hz
+  // camera's interpolated noise stays below the landmarks' practical floor: random.
+  const DiagScene slow = MakeDiagScene(41, {}, 1.0, 2.0, 0.03, {60.0, 24.0, 60.0, 60.0});
+  const Diagnosis d = DiagnoseScene(slow);
+  for (const auto& f : d.findings) std::printf("  24 Hz, σ 0.03 px: %s\n", f.c_str());
+  EXPECT_FALSE(d.systematic);
 
   const std::vector<std::vector<calib::TagDetection>> two(2);
   EXPECT_THROW(ResampleDetections(two, {0.0}, 60.0, 2, 0.1), Error);       // sizes differ
