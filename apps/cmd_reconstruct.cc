@@ -199,7 +199,7 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--track-tags", o->track_tags,
                 "track tags from frame to frame (the default, unless the session's [reconstruct] "
-                "track_tags = false; about 8x faster, 98-100 % of the full-frame detections)");
+                "track_tags = false; about 10x faster, 98-100 % of the full-frame detections)");
   cmd->add_flag("--full-frame", o->full_frame,
                 "detect the tags on the full frame of every frame instead of tracking them");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")

@@ -47,7 +47,7 @@
 //   max_gap_s = 0.1
 //
 //   [reconstruct]                       # optional
-//   track_tags = true                   # track tags between frames (≈ 8× faster detection,
+//   track_tags = true                   # track tags between frames (≈ 10× faster detection,
 //                                       # 98–100 % of the full-frame detections); false:
 //                                       # full-frame detection of every frame
 //
