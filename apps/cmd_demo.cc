@@ -348,7 +348,7 @@ int RunDemo(const DemoCli& c) {
   for (const StageRecord& r : run.stages) stages[r.stage] = r.seconds;
   j["seconds"] = stages;
   j["footage_seconds"] = {{"trial", c.seconds},
-                          {"calibration", ro.recalibrate ? o.calibration_seconds : 0.0},
+                          {"calibration", calibration_footage_s},
                           {"calibration_fps", o.calibration_fps}};
   j["total_seconds"] = SecondsSince(t_all);
   WriteFileAtomically((root / "demo.json").string(), j.dump(2) + "\n");

@@ -445,8 +445,8 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
           : -1;
   result.frame_step = step;
   DetectionOutput det = DetectAll(board, footage, jobs, o, threads, step, keep_frame);
-  if (!o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kBoard) {
-    const int wf = result.world_frame.index;
+  if (keep_frame >= 0) {
+    const int wf = keep_frame;
     const bool seen = std::any_of(det.views.begin(), det.views.end(), [&](const auto& views) {
       return std::any_of(views.begin(), views.end(),
                          [&](const ViewObservation& v) { return v.frame == wf; });

@@ -200,7 +200,7 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
     times[f] = f / fps + time_offset_s;
   }
   long lost = 0;
-  auto resampled = ResampleDetections(column, times, fps, nf, 1.5 / fps, &lost);
+  auto resampled = ResampleDetections(column, times, fps, nf, 0.0, &lost);
   for (int f = 0; f < nf; ++f) (*detections)[f][camera] = std::move(resampled[f]);
   return lost;
 }
@@ -448,12 +448,9 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
     if (!times[c].empty()) {
-      // Timestamps may skip a dropped frame (up to 2.5 of the camera's median frame interval
-      // between neighbours); with a known offset the frames are one reference period apart.
-      const double max_gap = sc.timestamps.empty() ? 1.5 / session.fps : 0.0;
+      // Neighbours up to 2.5 of the camera's median frame interval apart (one dropped frame).
       long lost = 0;
-      auto resampled =
-          ResampleDetections(per_camera[c], times[c], session.fps, frames, max_gap, &lost);
+      auto resampled = ResampleDetections(per_camera[c], times[c], session.fps, frames, 0.0, &lost);
       retime_dropped += lost;
       for (int f = 0; f < frames; ++f) aligned[f][rig_index[c]] = std::move(resampled[f]);
       continue;

@@ -89,9 +89,9 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
     long* lost = nullptr);
 
 // Re-times one camera's detections for a known exposure offset: the camera exposes at
-// t + time_offset_s (ResampleDetections with frame k at k / fps + time_offset_s, neighbours one
-// frame apart). Returns the number of samples lost at the ends of tracks. kt::Error (kUsage) for
-// a camera index out of range of any frame's detections, a non-finite offset or fps ≤ 0.
+// t + time_offset_s (ResampleDetections with frame k at k / fps + time_offset_s). Returns the
+// number of samples lost at the ends of tracks. kt::Error (kUsage) for a camera index out of range
+// of any frame's detections, a non-finite offset or fps ≤ 0.
 long RetimeDetections(FrameDetections* detections, int camera, double time_offset_s, double fps);
 
 // Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
