@@ -3,7 +3,7 @@ BUILD_DIR ?= build
 JOBS ?= 2
 CMAKE_FLAGS ?=
 
-.PHONY: all deps bench-deps bench configure build test demo fuzz sanitize install format clean
+.PHONY: all deps bench-deps bench configure build build-app test demo fuzz sanitize install format clean
 
 all: build
 
@@ -22,13 +22,18 @@ bench: bench-deps build
 configure:
 	@cmake -S . -B $(BUILD_DIR) -DCMAKE_BUILD_TYPE=Release $(CMAKE_FLAGS) --log-level=WARNING
 
+# Everything: libraries, the command line, tests, benchmarks.
 build: deps configure
 	@cmake --build $(BUILD_DIR) -j$(JOBS)
+
+# Only the command line and the libraries it links (what the demo needs).
+build-app: deps configure
+	@cmake --build $(BUILD_DIR) -j$(JOBS) --target kinetrace
 
 test: build
 	@cd $(BUILD_DIR) && ctest --output-on-failure -j$(JOBS)
 
-demo: build
+demo: build-app
 	@$(BUILD_DIR)/apps/kinetrace demo --out $(BUILD_DIR)/demo
 
 # Address + undefined-behaviour sanitizers over the whole test suite.

@@ -63,7 +63,7 @@ int RunFit(const FitCli& c) {
 
   skeleton::IkTasks tasks;
   skeleton::IkOptions options;
-  options.num_threads = c.threads;
+  options.threads = c.threads;
   if (have_setup) {
     Table coordinate_file;
     const Table* cf = nullptr;

@@ -382,7 +382,7 @@ void RunFit(RunContext& c, StageRecord* record) {
   const skeleton::Model model = SessionModel(c.session);
   const MarkerTrajectories markers = ReadMarkerFile(c.Path("landmarks_smoothed.c3d")).data;
   skeleton::IkOptions o;
-  o.num_threads = c.options.threads;
+  o.threads = c.options.threads;
   o.partial_solutions = true;  // a foot with no tag in view leaves only its own angles open
   const skeleton::IkResult r = skeleton::SolveInverseKinematics(model, markers, {}, o);
   skeleton::WriteIkCoordinates(c.Path("coordinates.mot"), model, r);

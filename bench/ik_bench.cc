@@ -45,7 +45,7 @@ const GaitData& Gait() {
 void Run(benchmark::State& state, int threads, int chunk) {
   const GaitData& g = Gait();
   kt::skeleton::IkOptions opt;
-  opt.num_threads = threads;
+  opt.threads = threads;
   opt.chunk_frames = chunk;
   std::size_t frames = 0, failed = 0;
   double iterations = 0.0;

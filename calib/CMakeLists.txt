@@ -11,7 +11,7 @@ target_include_directories(kt_calib PUBLIC
 target_link_libraries(kt_calib PUBLIC kinetrace::core Eigen3::Eigen Threads::Threads
   PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_calib3d opencv_aruco
   apriltag::apriltag Ceres::ceres
-  tomlplusplus::tomlplusplus $<BUILD_INTERFACE:kt_warnings>)
+  tomlplusplus::tomlplusplus $<BUILD_INTERFACE:kt_warnings> $<BUILD_INTERFACE:kt_json>)
 
 install(TARGETS kt_calib EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -13,3 +13,9 @@ target_compile_features(kt_core PUBLIC cxx_std_20)
 
 install(TARGETS kt_core EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# kt_json: the internal JSON helper (kinetrace/core/json.h, nlohmann::json), linked PRIVATE by
+# the libraries and the command line. Not installed: no public header exposes it.
+add_library(kt_json INTERFACE)
+target_include_directories(kt_json INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/json>)
+target_link_libraries(kt_json INTERFACE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)

@@ -150,7 +150,7 @@ struct AprilTagDetector::Impl {
 AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOptions& options)
     : family_(family), options_(options) {
   const double quad_decimate = options.quad_decimate;
-  const int nthreads = options.nthreads;
+  const int threads = options.threads;
   const internal::AprilTagFamilyFns* fns = FindAprilTagFamily(family);
   if (fns == nullptr) {
     throw Error::BadInput("", "unknown AprilTag family '" + family + "'");
@@ -158,7 +158,7 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
   if (!(quad_decimate >= 1.0) || !std::isfinite(quad_decimate)) {
     throw Error::Usage("AprilTag quad_decimate must be ≥ 1");
   }
-  if (nthreads < 1 || nthreads > 256) throw Error::Usage("AprilTag nthreads must be 1…256");
+  if (threads < 1 || threads > 256) throw Error::Usage("AprilTag threads must be 1…256");
   if (options.min_white_black_diff < 0 || options.min_white_black_diff > 255) {
     throw Error::Usage("AprilTag min_white_black_diff must be 0…255");
   }
@@ -172,7 +172,7 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
   }
   apriltag_detector_add_family(impl_->detector, impl_->family);
   impl_->detector->quad_decimate = static_cast<float>(quad_decimate);
-  impl_->detector->nthreads = nthreads;
+  impl_->detector->nthreads = threads;
   impl_->detector->refine_edges = options.libapriltag_refine_edges;
   impl_->detector->qtp.min_white_black_diff = options.min_white_black_diff;
   impl_->detector->qtp.min_cluster_pixels = options.min_cluster_pixels;

@@ -13,7 +13,6 @@
 #include <memory>
 #include <mutex>
 #include <set>
-#include <thread>
 #include <utility>
 
 #include <opencv2/core.hpp>
@@ -22,6 +21,8 @@
 #include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/json.h"
+#include "kinetrace/core/parallel.h"
 
 namespace kt::calib {
 namespace {
@@ -36,30 +37,6 @@ double SecondsSince(Clock::time_point start) {
 Error NameCamera(const Error& e, const std::string& name) {
   return Error(e.kind(), "camera " + name + ": " + e.message(), e.file(), e.byte_offset(),
                e.line());
-}
-
-// Runs body(i) for i in [0, count) on up to `threads` new threads (the calling thread only
-// waits). Each index runs exactly once; an exception thrown for index i is stored in errors[i]
-// (the others still run). Always on fresh threads: the calling thread has decoded video (and
-// the codec libraries may leave per-thread floating-point state behind), so running some
-// indices on it and others on new threads would make results depend on the thread count.
-void ParallelFor(int count, int threads, const std::function<void(int)>& body,
-                 std::vector<std::exception_ptr>* errors) {
-  errors->assign(count, nullptr);
-  std::atomic<int> next{0};
-  auto work = [&]() {
-    for (int i = next++; i < count; i = next++) {
-      try {
-        body(i);
-      } catch (...) {
-        (*errors)[i] = std::current_exception();
-      }
-    }
-  };
-  const int n = std::max(1, std::min(threads, count));
-  std::vector<std::thread> pool;
-  for (int t = 0; t < n; ++t) pool.emplace_back(work);
-  for (std::thread& t : pool) t.join();
 }
 
 // Rethrows the first stored error (lowest index), naming its camera when it is a kt::Error.
@@ -105,7 +82,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
                           const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
   const int n = static_cast<int>(jobs.size());
   DetectionOptions det = o.detection;
-  det.nthreads = 1;
+  det.threads = 1;
   auto selected = [&](int index) { return index % step == 0 || index == keep_frame; };
   long total = 0;
   for (const auto& j : jobs) {
@@ -187,12 +164,11 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
       for (auto& j : jobs) j->done = true;
     }
   };
-  {
-    std::vector<std::thread> pool;
-    for (int w = 1; w < static_cast<int>(found.size()); ++w) pool.emplace_back(work, w);
-    work(0);
-    for (std::thread& t : pool) t.join();
-  }
+  // One chunk per worker; each worker takes frames from the shared queue until it is empty.
+  ParallelFor(static_cast<long>(found.size()), static_cast<int>(found.size()), 1,
+              [&](long first, long last) {
+                for (long w = first; w < last; ++w) work(static_cast<int>(w));
+              });
   for (const auto& e : detect_errors) {
     if (e) std::rethrow_exception(e);
   }
@@ -284,53 +260,36 @@ std::string JoinNames(const std::vector<std::string>& names) {
   return s;
 }
 
-// --- JSON writing.
-
-std::string JsonNumber(double v) {
-  if (!std::isfinite(v)) return "null";
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
-  return std::string(buf, r.ptr);
+json::Json VerdictJson(const CalibrationVerdict& v) {
+  json::Json j;
+  j["ok"] = v.ok;
+  j["reasons"] = v.reasons;
+  return j;
 }
 
-std::string JsonString(std::string_view s) {
-  std::string out = "\"";
-  for (const char ch : s) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (c == '"') {
-      out += "\\\"";
-    } else if (c == '\\') {
-      out += "\\\\";
-    } else if (c == '\n') {
-      out += "\\n";
-    } else if (c == '\t') {
-      out += "\\t";
-    } else if (c < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof(buf), "\\u%04x", c);
-      out += buf;
-    } else {
-      out += ch;
-    }
-  }
-  return out + "\"";
-}
-
-template <typename Vec>
-std::string JsonArray(const Vec& v) {
-  std::string s = "[";
-  for (int i = 0; i < static_cast<int>(v.size()); ++i) {
-    s += (i ? ", " : "") + JsonNumber(v[i]);
-  }
-  return s + "]";
-}
-
-std::string JsonVerdict(const CalibrationVerdict& v) {
-  std::string s = std::string("{\"ok\": ") + (v.ok ? "true" : "false") + ", \"reasons\": [";
-  for (std::size_t i = 0; i < v.reasons.size(); ++i) {
-    s += (i ? ", " : "") + JsonString(v.reasons[i]);
-  }
-  return s + "]}";
+json::Json CameraReportJson(const CameraCalibrationReport& c) {
+  json::Json j;
+  j["name"] = c.name;
+  j["footage"] = c.footage;
+  j["width"] = c.width;
+  j["height"] = c.height;
+  j["frames"] = c.frames;
+  j["frames_searched"] = c.frames_searched;
+  j["detections"] = c.detections;
+  j["intrinsics_fixed"] = c.intrinsics_fixed;
+  j["rms_px"] = json::Number(c.rms_px);
+  j["observations"] = c.observations;
+  j["views"] = c.views;
+  j["intrinsics_rms_px"] = json::Number(c.intrinsics_rms_px);
+  j["coverage"] = json::Number(c.coverage);
+  j["focal_px"] = json::NumberArray(c.focal_px);
+  j["focal_sd_px"] = json::NumberArray(c.focal_sd_px);
+  j["principal_px"] = json::NumberArray(c.principal_px);
+  j["principal_sd_px"] = json::NumberArray(c.principal_sd_px);
+  j["rotation_sd_deg"] = json::Number(c.rotation_sd_deg);
+  j["position_sd_mm"] = json::NumberArray(c.position_sd_mm);
+  j["verdict"] = VerdictJson(c.verdict);
+  return j;
 }
 
 }  // namespace
@@ -386,9 +345,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   if (o.intrinsics_only && o.fixed_intrinsics) {
     throw Error::Usage("calibration: intrinsics only with fixed intrinsics leaves nothing to do");
   }
-  const int threads = o.threads > 0
-                          ? o.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ResolveThreads(o.threads);
   FootageCalibrationResult result;
   result.world_frame = o.world_frame.value_or(WorldFrameSpec{});
   if (!o.intrinsics_only && result.world_frame.kind == WorldFrameSpec::Kind::kCamera &&
@@ -453,7 +410,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     });
     if (!seen) {
       DetectionOptions d = o.detection;
-      d.nthreads = 1;
+      d.threads = 1;
       RetryWorldFrame(board, footage, wf, d, &det);
     }
   }
@@ -501,19 +458,27 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     }
   } else {
     std::vector<IntrinsicsResult> intr(n);
-    std::vector<std::exception_ptr> errors;
-    ParallelFor(
-        n, threads,
-        [&](int c) {
-          IntrinsicsOptions io = o.intrinsics;
-          io.camera_name = footage[c].name;
-          io.camera = c;
-          io.num_threads = 1;
+    // Always on new threads: the calling thread has decoded video (and the codec libraries may
+    // leave per-thread floating-point state behind), so running some cameras on it and others
+    // on new threads would make results depend on the thread count.
+    ParallelForOptions parallel;
+    parallel.threads = threads;
+    parallel.use_calling_thread = false;
+    ParallelFor(n, parallel, [&](long first, long last) {
+      for (long c = first; c < last; ++c) {
+        IntrinsicsOptions io = o.intrinsics;
+        io.camera_name = footage[c].name;
+        io.camera = static_cast<int>(c);
+        io.threads = 1;
+        try {
           intr[c] = CalibrateIntrinsics(board, result.cameras[c].width, result.cameras[c].height,
                                         det.views[c], io);
-        },
-        &errors);
-    RethrowFirst(errors, footage);
+        } catch (const Error& e) {
+          if (e.message().rfind("camera " + footage[c].name, 0) == 0) throw;
+          throw NameCamera(e, footage[c].name);
+        }
+      }
+    });
     for (int c = 0; c < n; ++c) {
       CameraCalibrationReport& rep = result.cameras[c];
       const IntrinsicsResult& r = intr[c];
@@ -547,7 +512,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
       all.insert(all.end(), det.views[c].begin(), det.views[c].end());
     }
     ExtrinsicsOptions eo = o.extrinsics;
-    eo.num_threads = 1;
+    eo.threads = 1;
     if (o.fixed_intrinsics) eo.refine_intrinsics = false;
     if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
       eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
@@ -618,37 +583,15 @@ FootageCalibrationResult CalibrateSession(const Session& session,
 }
 
 std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
-  std::string s = "{\n";
-  s += "  \"world_frame\": " + JsonString(ToString(r.world_frame)) + ",\n";
-  s += "  \"frame_step\": " + std::to_string(r.frame_step) + ",\n";
-  s += std::string("  \"intrinsics_only\": ") + (r.extrinsics ? "false" : "true") + ",\n";
-  s += "  \"rms_px\": " + JsonNumber(r.rms_px) + ",\n";
-  s += "  \"cameras\": [";
-  for (std::size_t i = 0; i < r.cameras.size(); ++i) {
-    const CameraCalibrationReport& c = r.cameras[i];
-    s += i ? ",\n    {" : "\n    {";
-    s += "\"name\": " + JsonString(c.name) + ", \"footage\": " + JsonString(c.footage);
-    s += ", \"width\": " + std::to_string(c.width) + ", \"height\": " + std::to_string(c.height);
-    s += ", \"frames\": " + std::to_string(c.frames) +
-         ", \"frames_searched\": " + std::to_string(c.frames_searched) +
-         ", \"detections\": " + std::to_string(c.detections);
-    s += std::string(", \"intrinsics_fixed\": ") + (c.intrinsics_fixed ? "true" : "false");
-    s += ",\n     \"rms_px\": " + JsonNumber(c.rms_px) +
-         ", \"observations\": " + std::to_string(c.observations) +
-         ", \"views\": " + std::to_string(c.views);
-    s += ", \"intrinsics_rms_px\": " + JsonNumber(c.intrinsics_rms_px) +
-         ", \"coverage\": " + JsonNumber(c.coverage);
-    s += ",\n     \"focal_px\": " + JsonArray(c.focal_px) +
-         ", \"focal_sd_px\": " + JsonArray(c.focal_sd_px);
-    s += ", \"principal_px\": " + JsonArray(c.principal_px) +
-         ", \"principal_sd_px\": " + JsonArray(c.principal_sd_px);
-    s += ",\n     \"rotation_sd_deg\": " + JsonNumber(c.rotation_sd_deg) +
-         ", \"position_sd_mm\": " + JsonArray(c.position_sd_mm);
-    s += ",\n     \"verdict\": " + JsonVerdict(c.verdict) + "}";
-  }
-  s += "\n  ],\n";
-  s += "  \"verdict\": " + JsonVerdict(r.verdict) + "\n}\n";
-  return s;
+  json::Json j;
+  j["world_frame"] = ToString(r.world_frame);
+  j["frame_step"] = r.frame_step;
+  j["intrinsics_only"] = !r.extrinsics;
+  j["rms_px"] = json::Number(r.rms_px);
+  j["cameras"] = json::Json::array();
+  for (const CameraCalibrationReport& c : r.cameras) j["cameras"].push_back(CameraReportJson(c));
+  j["verdict"] = VerdictJson(r.verdict);
+  return json::ToText(j);
 }
 
 void WriteCalibrationReport(const std::string& path, const FootageCalibrationResult& result) {

@@ -124,7 +124,7 @@ const AprilTagDetector& CachedDetector(const std::string& family, double decimat
     e.detector.reset();
     AprilTagOptions o;
     o.quad_decimate = decimate;
-    o.nthreads = threads;
+    o.threads = threads;
     o.refine_corners = false;
     o.min_white_black_diff = min_white_black_diff;
     e.detector.emplace(family, o);
@@ -229,7 +229,7 @@ std::array<int, 4> MissingTagRegion(
 std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Mat& gray,
                                                 const DetectionOptions& o) {
   const AprilTagDetector& det =
-      CachedDetector(board.family, o.quad_decimate, o.nthreads, o.apriltag_min_white_black_diff);
+      CachedDetector(board.family, o.quad_decimate, o.threads, o.apriltag_min_white_black_diff);
   const int cells = det.cells_across();
   const bool can_refine = o.refine_corners && !det.reversed_border();
   const int n_tags = board.rows * board.cols;
@@ -523,7 +523,7 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
   if (!(options.quad_decimate >= 1.0) || !std::isfinite(options.quad_decimate)) {
     throw Error::Usage("DetectionOptions: quad_decimate must be ≥ 1");
   }
-  if (options.nthreads < 1) throw Error::Usage("DetectionOptions: nthreads must be ≥ 1");
+  if (options.threads < 1) throw Error::Usage("DetectionOptions: threads must be ≥ 1");
   if (options.refine_half_window_px < 0) {
     throw Error::Usage("DetectionOptions: refine_half_window_px must be ≥ 0");
   }

@@ -143,9 +143,9 @@ void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams
   for (double t : o.outlier_thresholds_px) {
     if (!(t > 0.0)) throw Error::Usage("CalibrateExtrinsics: outlier thresholds must be positive");
   }
-  if (o.max_iterations < 1 || o.num_threads < 1 || o.min_corners_per_view < 4) {
+  if (o.max_iterations < 1 || o.threads < 1 || o.min_corners_per_view < 4) {
     throw Error::Usage(
-        "CalibrateExtrinsics: max_iterations, num_threads ≥ 1 and min_corners_per_view ≥ 4");
+        "CalibrateExtrinsics: max_iterations, threads ≥ 1 and min_corners_per_view ≥ 4");
   }
   for (std::size_t c = 0; c < cams.size(); ++c) {
     if (cams[c].width() <= 0 || cams[c].height() <= 0) {
@@ -463,7 +463,7 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
     so.linear_solver_type = ceres::DENSE_SCHUR;
     so.linear_solver_ordering.reset(ordering);
     so.max_num_iterations = o.max_iterations;
-    so.num_threads = o.num_threads;
+    so.num_threads = o.threads;
     so.function_tolerance = 1e-12;
     so.gradient_tolerance = 1e-14;
     so.parameter_tolerance = 1e-12;

@@ -102,7 +102,7 @@ void ValidateOptions(const IntrinsicsOptions& o, int width, int height) {
                        " model");
   }
   if (o.max_views < 3 || o.coverage_cols < 1 || o.coverage_rows < 1 || o.outlier_factor <= 0 ||
-      o.view_outlier_factor <= 0 || o.max_iterations < 1 || o.num_threads < 1) {
+      o.view_outlier_factor <= 0 || o.max_iterations < 1 || o.threads < 1) {
     throw Error::Usage(
         "CalibrateIntrinsics: invalid options (max_views ≥ 3, coverage grid ≥ 1, "
         "positive outlier factors, iterations and threads ≥ 1)");
@@ -402,7 +402,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_SCHUR;
     so.max_num_iterations = o.max_iterations;
-    so.num_threads = o.num_threads;
+    so.num_threads = o.threads;
     so.function_tolerance = 1e-12;
     so.gradient_tolerance = 1e-14;
     so.parameter_tolerance = 1e-12;
@@ -546,7 +546,7 @@ IntrinsicsResult CalibrateIntrinsics(const Board& board, int width, int height,
     result.sigma_px = std::sqrt(sigma2);
     ceres::Covariance::Options co;
     co.algorithm_type = ceres::DENSE_SVD;
-    co.num_threads = o.num_threads;
+    co.num_threads = o.threads;
     ceres::Covariance cov(co);
     std::vector<std::pair<const double*, const double*>> blocks = {{intr, intr}, {dist, dist}};
     if (cov.Compute(blocks, problem.get())) {

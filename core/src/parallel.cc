@@ -31,7 +31,8 @@ void ParallelFor(long n, const ParallelForOptions& options,
   const long chunks = (n + chunk - 1) / chunk;
   auto run_chunk = [&](long k) { body(k * chunk, std::min(n, (k + 1) * chunk)); };
 
-  if (!options.poll && (threads == 1 || chunks == 1)) {
+  const bool caller_works = options.use_calling_thread && !options.poll;
+  if (caller_works && (threads == 1 || chunks == 1)) {
     for (long k = 0; k < chunks; ++k) run_chunk(k);
     return;
   }
@@ -63,26 +64,26 @@ void ParallelFor(long n, const ParallelForOptions& options,
   };
 
   const int workers = static_cast<int>(std::min<long>(threads, chunks));
-  const int spawned = options.poll ? workers : workers - 1;
+  const int spawned = caller_works ? workers - 1 : workers;
   std::vector<std::thread> pool;
   pool.reserve(spawned);
   running = spawned;
   for (int i = 0; i < spawned; ++i) pool.emplace_back(work);
-  if (options.poll) {
-    std::unique_lock<std::mutex> lock(mutex);
-    while (running > 0) {
-      done_cv.wait_for(lock, std::chrono::milliseconds(std::max(1, options.poll_ms)));
-      if (running == 0) break;
-      lock.unlock();
-      options.poll();
-      lock.lock();
-    }
-  } else {
+  if (caller_works) {
     {
       std::lock_guard<std::mutex> lock(mutex);
       ++running;
     }
     work();
+  } else {
+    std::unique_lock<std::mutex> lock(mutex);
+    while (running > 0) {
+      done_cv.wait_for(lock, std::chrono::milliseconds(std::max(1, options.poll_ms)));
+      if (running == 0 || !options.poll) continue;
+      lock.unlock();
+      options.poll();
+      lock.lock();
+    }
   }
   for (std::thread& t : pool) t.join();
   if (error) std::rethrow_exception(error);

@@ -6,10 +6,8 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
-#include <mutex>
 #include <optional>
 #include <sstream>
-#include <thread>
 #include <unordered_map>
 
 #include "kinetrace/calib/footage.h"
@@ -17,6 +15,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/parallel.h"
 #include "kinetrace/reconstruct/tag_tracker.h"
 #include "retime_internal.h"
 
@@ -65,6 +64,51 @@ std::vector<double> ReadTimestamps(const std::string& path) {
     if (!std::isfinite(out[k]) || (k > 0 && !(out[k] > out[k - 1]))) {
       throw Error::BadInput(path, "timestamp of frame " + std::to_string(k) +
                                       " is missing or not after the previous one");
+    }
+  }
+  return out;
+}
+
+// Every frame of one camera's footage, in order: tracked (TagTracker) or detected per frame
+// with the optional whole-pattern fit. `done` counts the frames read.
+std::vector<std::vector<calib::TagDetection>> DetectCameraFootage(calib::FrameReader* reader,
+                                                                  const MarkerMap& map,
+                                                                  const ReconstructOptions& options,
+                                                                  std::atomic<long>* done) {
+  std::vector<std::vector<calib::TagDetection>> out;
+  calib::Frame frame;
+  if (options.track_tags) {
+    TagTracker tracker(map.family, options.tracking);
+    while (reader->Next(&frame)) {
+      out.push_back(tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
+      ++*done;
+    }
+  } else {
+    calib::AprilTagDetector detector(map.family, options.detection);
+    std::optional<calib::TagTemplateRefiner> refiner;
+    if (options.template_refine && options.detection.refine_corners &&
+        (map.family == "tag36h11" || map.family == "tag25h9" || map.family == "tag16h5" ||
+         map.family == "tag36h10")) {
+      refiner.emplace(map.family);
+    }
+    while (reader->Next(&frame)) {
+      std::vector<calib::TagDetection> tags =
+          detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
+      if (refiner) {
+        // The whole-pattern fit; a tag whose fit ran but was rejected is dropped (see
+        // calib::TemplateFitOutcome), as in TagTracker.
+        std::vector<calib::TagDetection> kept;
+        kept.reserve(tags.size());
+        for (calib::TagDetection& t : tags) {
+          if (refiner->RefineDetection(frame.pixels.data(), frame.width, frame.height, frame.width,
+                                       t.id, &t.corners) != calib::TemplateFitOutcome::kRejected) {
+            kept.push_back(std::move(t));
+          }
+        }
+        tags = std::move(kept);
+      }
+      out.push_back(std::move(tags));
+      ++*done;
     }
   }
   return out;
@@ -338,69 +382,18 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
     total += std::max(0, readers[c].frame_count());
   }
   std::atomic<long> done{0};
-  std::atomic<int> next{0}, finished{0};
-  std::mutex error_mutex;
-  std::string first_error;
-  int threads =
-      options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
-  threads = std::clamp(threads, 1, nc);
-  auto work = [&]() {
-    for (int c = next++; c < nc; c = next++) {
-      try {
-        calib::Frame frame;
-        if (options.track_tags) {
-          TagTracker tracker(map.family, options.tracking);
-          while (readers[c].Next(&frame)) {
-            per_camera[c].push_back(
-                tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
-            ++done;
-          }
-        } else {
-          calib::AprilTagDetector detector(map.family, options.detection);
-          std::optional<calib::TagTemplateRefiner> refiner;
-          if (options.template_refine && options.detection.refine_corners &&
-              (map.family == "tag36h11" || map.family == "tag25h9" || map.family == "tag16h5" ||
-               map.family == "tag36h10")) {
-            refiner.emplace(map.family);
-          }
-          while (readers[c].Next(&frame)) {
-            std::vector<calib::TagDetection> tags =
-                detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
-            if (refiner) {
-              // The whole-pattern fit; a tag whose fit ran but was rejected is dropped (see
-              // calib::TemplateFitOutcome), as in TagTracker.
-              std::vector<calib::TagDetection> kept;
-              kept.reserve(tags.size());
-              for (calib::TagDetection& t : tags) {
-                if (refiner->RefineDetection(frame.pixels.data(), frame.width, frame.height,
-                                             frame.width, t.id,
-                                             &t.corners) != calib::TemplateFitOutcome::kRejected) {
-                  kept.push_back(std::move(t));
-                }
-              }
-              tags = std::move(kept);
-            }
-            per_camera[c].push_back(std::move(tags));
-            ++done;
-          }
-        }
-      } catch (const std::exception& e) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (first_error.empty()) first_error = e.what();
-        next = nc;
-        break;
+  ParallelForOptions parallel;
+  parallel.threads = options.threads;
+  if (options.progress) parallel.poll = [&]() { options.progress(done.load(), total); };
+  try {
+    ParallelFor(nc, parallel, [&](long first, long last) {
+      for (long c = first; c < last; ++c) {
+        per_camera[c] = DetectCameraFootage(&readers[c], map, options, &done);
       }
-    }
-    ++finished;
-  };
-  std::vector<std::thread> pool;
-  for (int i = 0; i < threads; ++i) pool.emplace_back(work);
-  while (finished.load() < threads) {
-    if (options.progress) options.progress(done.load(), total);
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    });
+  } catch (const std::exception& e) {
+    throw Error::BadInput(session.path, std::string("detection failed: ") + e.what());
   }
-  for (auto& t : pool) t.join();
-  if (!first_error.empty()) throw Error::BadInput(session.path, "detection failed: " + first_error);
   if (options.progress) options.progress(done.load(), done.load());
   const double seconds_detect =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -13,7 +13,7 @@ namespace {
 calib::AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
   calib::AprilTagOptions o;
   o.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
-  o.nthreads = 1;
+  o.threads = 1;
   o.libapriltag_refine_edges = false;
   o.refine_corners = false;
   o.min_white_black_diff = min_white_black_diff;

@@ -5,7 +5,6 @@
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <exception>
@@ -13,9 +12,10 @@
 #include <mutex>
 #include <numbers>
 #include <set>
-#include <thread>
+#include <memory>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/parallel.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/skeleton/rigid_fit.h"
 
@@ -637,7 +637,7 @@ void CheckOptions(const IkOptions& o) {
   }
   if (o.max_iterations < 1) throw Error::Usage("inverse kinematics: max_iterations must be ≥ 1");
   if (o.chunk_frames < 1) throw Error::Usage("inverse kinematics: chunk_frames must be ≥ 1");
-  if (o.num_threads < 0) throw Error::Usage("inverse kinematics: num_threads must be ≥ 0");
+  if (o.threads < 0) throw Error::Usage("inverse kinematics: threads must be ≥ 0");
   if (o.max_gap_frames < 0) throw Error::Usage("inverse kinematics: max_gap_frames must be ≥ 0");
   if (o.robust_loss != IkOptions::RobustLoss::kNone &&
       (!(o.robust_scale_m > 0.0) || !std::isfinite(o.robust_scale_m))) {
@@ -822,33 +822,29 @@ IkResult SolveInverseKinematics(const Model& model, const MarkerTrajectories& ma
   result.frames.resize(n);
   const std::size_t chunk = static_cast<std::size_t>(options.chunk_frames);
   const std::size_t chunks = (n + chunk - 1) / chunk;
-  int threads = options.num_threads > 0
-                    ? options.num_threads
-                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  threads = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(chunks, 1)));
-  std::atomic<std::size_t> next{0};
-  std::exception_ptr error;
-  std::mutex error_mutex;
-  auto work = [&] {
-    try {
-      ChunkSolver solver(setup);
-      for (std::size_t c = next++; c < chunks; c = next++) {
-        solver.SolveChunk(c * chunk, std::min(n, (c + 1) * chunk), &result.frames);
+  const int threads = static_cast<int>(
+      std::min<std::size_t>(ResolveThreads(options.threads), std::max<std::size_t>(chunks, 1)));
+  // One solver per worker at a time: a chunk takes a free solver (or builds one) and returns
+  // it. Every chunk starts with the robust initialisation, so reuse does not change results.
+  std::mutex pool_mutex;
+  std::vector<std::unique_ptr<ChunkSolver>> free_solvers;
+  ParallelFor(static_cast<long>(chunks), threads, 1, [&](long begin, long end) {
+    std::unique_ptr<ChunkSolver> solver;
+    {
+      std::lock_guard<std::mutex> lock(pool_mutex);
+      if (!free_solvers.empty()) {
+        solver = std::move(free_solvers.back());
+        free_solvers.pop_back();
       }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (!error) error = std::current_exception();
     }
-  };
-  if (threads <= 1) {
-    work();
-  } else {
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<std::size_t>(threads));
-    for (int t = 0; t < threads; ++t) pool.emplace_back(work);
-    for (std::thread& t : pool) t.join();
-  }
-  if (error) std::rethrow_exception(error);
+    if (!solver) solver = std::make_unique<ChunkSolver>(setup);
+    for (long c = begin; c < end; ++c) {
+      const std::size_t first = static_cast<std::size_t>(c) * chunk;
+      solver->SolveChunk(first, std::min(n, first + chunk), &result.frames);
+    }
+    std::lock_guard<std::mutex> lock(pool_mutex);
+    free_solvers.push_back(std::move(solver));
+  });
   if (options.unwrap_angles) UnwrapAngles(model, &result.frames);
   IkSummary& sum = result.summary;
   sum.frames = n;

@@ -6,9 +6,9 @@
 #include <limits>
 #include <numeric>
 #include <string>
-#include <thread>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/parallel.h"
 #include "kinetrace/smoothing/butterworth.h"
 #include "kinetrace/smoothing/cutoff_selection.h"
 #include "kinetrace/smoothing/parametric.h"
@@ -523,29 +523,9 @@ TrajectorySmoothingResult SmoothTrajectories(const MarkerTrajectories& data,
     }
     result.reports[m] = s.reports;
   };
-  std::size_t threads = options.threads > 0 ? static_cast<std::size_t>(options.threads)
-                                            : std::max(1u, std::thread::hardware_concurrency());
-  threads = std::min(threads, std::max<std::size_t>(M, 1));
-  std::vector<std::exception_ptr> errors(M);
-  auto worker = [&](std::size_t first) {
-    for (std::size_t m = first; m < M; m += threads) {
-      try {
-        smooth_marker(m);
-      } catch (...) {
-        errors[m] = std::current_exception();
-      }
-    }
-  };
-  if (threads <= 1) {
-    worker(0);
-  } else {
-    std::vector<std::thread> pool;
-    for (std::size_t k = 0; k < threads; ++k) pool.emplace_back(worker, k);
-    for (std::thread& th : pool) th.join();
-  }
-  for (const std::exception_ptr& e : errors) {
-    if (e) std::rethrow_exception(e);
-  }
+  ParallelFor(static_cast<long>(M), options.threads, 1, [&](long begin, long end) {
+    for (long m = begin; m < end; ++m) smooth_marker(static_cast<std::size_t>(m));
+  });
   return result;
 }
 

@@ -1,6 +1,7 @@
 #include "kinetrace/synthetic/render.h"
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/parallel.h"
 
 #include <Eigen/LU>
 #include <opencv2/core.hpp>
@@ -11,7 +12,6 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <thread>
 
 namespace kt::synthetic {
 namespace {
@@ -121,25 +121,12 @@ void CheckOptions(const RenderOptions& o) {
                           "render: background, blur σ (0–100 px) and noise σ must be finite, "
                           "σ ≥ 0");
   }
-  if (o.threads < 1) throw Error::BadInput("", "render: threads must be ≥ 1");
+  if (o.threads < 0) throw Error::BadInput("", "render: threads must be ≥ 0 (0 = all cores)");
 }
 
-// Runs body(begin, end) over [0, n) split into `threads` contiguous blocks.
-template <typename Body>
-void ParallelRows(int n, int threads, const Body& body) {
-  threads = std::max(1, std::min(threads, n));
-  if (threads == 1) {
-    body(0, n);
-    return;
-  }
-  std::vector<std::thread> pool;
-  pool.reserve(threads - 1);
-  for (int t = 1; t < threads; ++t) {
-    pool.emplace_back([&, t] { body(n * t / threads, n * (t + 1) / threads); });
-  }
-  body(0, n / threads);
-  for (auto& th : pool) th.join();
-}
+// Rows (or pixel groups) per ParallelFor chunk: results are per row, so any size gives the same
+// image; 16 balances the load across threads.
+constexpr long kRowsPerChunk = 16;
 
 // One object, prepared for a frame.
 struct Prepared {
@@ -186,7 +173,7 @@ Renderer::Renderer(const Camera& camera, int threads) : camera_(camera), threads
   if (camera.width() <= 0 || camera.height() <= 0) {
     throw Error::BadInput("", "renderer: camera '" + camera.name() + "' has no image size");
   }
-  if (threads < 1) throw Error::BadInput("", "renderer: threads must be ≥ 1");
+  if (threads < 0) throw Error::BadInput("", "renderer: threads must be ≥ 0 (0 = all cores)");
   if (static_cast<double>(camera.width()) * camera.height() > 1e8) {
     throw Error::BadInput("", "renderer: image larger than 1e8 pixels");
   }
@@ -198,7 +185,7 @@ Renderer::Renderer(const Camera& camera, int threads) : camera_(camera), threads
   }
   const int W = camera.width() + 1, H = camera.height() + 1;
   map_.assign(static_cast<std::size_t>(W) * H * 2, kNaN);
-  ParallelRows(H, threads_, [&](int j0, int j1) {
+  ParallelFor(H, threads_, kRowsPerChunk, [&](long j0, long j1) {
     for (int j = j0; j < j1; ++j) {
       for (int i = 0; i < W; ++i) {
         const auto n = camera_.Undistort(Eigen::Vector2d(i - 0.5, j - 0.5));
@@ -328,8 +315,9 @@ FloatImage Renderer::RenderRadiance(const std::vector<PlanarObject>& scene,
   out.width = W;
   out.height = H;
   out.pixels.assign(static_cast<std::size_t>(W) * H, work.background);
-  ParallelRows(H, options.threads,
-               [&](int r0, int r1) { RenderRows(work, r0, r1, out.pixels.data()); });
+  ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
+    RenderRows(work, static_cast<int>(r0), static_cast<int>(r1), out.pixels.data());
+  });
   return out;
 }
 
@@ -532,16 +520,18 @@ GrayImage FinishImage(const FloatImage& radiance, const RenderOptions& options) 
   const std::vector<float>& normal = NormalTable();
   const std::size_t total = buf.size();
   const std::size_t groups = (total + 3) / 4;  // four pixels per 64-bit hash
-  ParallelRows(static_cast<int>(groups), options.threads, [&](int g0, int g1) {
-    for (std::size_t g = g0; g < static_cast<std::size_t>(g1); ++g) {
-      const std::uint64_t h = sigma > 0.0f ? Mix(options.seed ^ Mix(g)) : 0;
-      for (std::size_t k = 4 * g, e = std::min(total, 4 * g + 4); k < e; ++k) {
-        const float n = sigma > 0.0f ? sigma * normal[(h >> (16 * (k - 4 * g))) & 0xffff] : 0.0f;
-        const float v = std::floor(buf[k] + n + 0.5f);
-        out.pixels[k] = static_cast<std::uint8_t>(std::clamp(v, 0.0f, 255.0f));
-      }
-    }
-  });
+  ParallelFor(static_cast<long>(groups), options.threads, 64 * kRowsPerChunk,
+              [&](long g0, long g1) {
+                for (std::size_t g = g0; g < static_cast<std::size_t>(g1); ++g) {
+                  const std::uint64_t h = sigma > 0.0f ? Mix(options.seed ^ Mix(g)) : 0;
+                  for (std::size_t k = 4 * g, e = std::min(total, 4 * g + 4); k < e; ++k) {
+                    const float n =
+                        sigma > 0.0f ? sigma * normal[(h >> (16 * (k - 4 * g))) & 0xffff] : 0.0f;
+                    const float v = std::floor(buf[k] + n + 0.5f);
+                    out.pixels[k] = static_cast<std::uint8_t>(std::clamp(v, 0.0f, 255.0f));
+                  }
+                }
+              });
   return out;
 }
 

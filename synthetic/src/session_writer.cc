@@ -6,14 +6,13 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <mutex>
 #include <numbers>
 #include <sstream>
-#include <thread>
 
 #include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/parallel.h"
 #include "kinetrace/core/rotation.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/synthetic/board_texture.h"
@@ -285,13 +284,13 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
       total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
     }
     std::atomic<int> done{0};
-    std::atomic<int> next_camera{0};
-    std::atomic<int> finished{0};
-    std::mutex error_mutex;
-    std::string first_error;
-    auto work = [&]() {
-      for (int c = next_camera++; c < nc; c = next_camera++) {
-        try {
+    ParallelForOptions parallel;
+    parallel.threads = o.threads;
+    parallel.poll_ms = 200;
+    if (o.progress) parallel.poll = [&]() { o.progress("render", done.load(), total); };
+    try {
+      ParallelFor(nc, parallel, [&](long first, long last) {
+        for (long c = first; c < last; ++c) {
           const Camera& cam = scene.true_rig.camera(c);
           const Renderer renderer(cam, 1);
           const std::string stem = "cam_" + std::to_string(c);
@@ -339,26 +338,11 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
             }
             writer.Close();
           }
-        } catch (const std::exception& e) {
-          std::lock_guard<std::mutex> lock(error_mutex);
-          if (first_error.empty()) first_error = e.what();
-          next_camera = nc;  // stop the other workers after their current camera
-          break;
         }
-      }
-      ++finished;
-    };
-    int threads = o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency());
-    threads = std::clamp(threads, 1, nc);
-    std::vector<std::thread> pool;
-    for (int i = 0; i < threads; ++i) pool.emplace_back(work);
-    // Progress from the calling thread.
-    while (finished.load() < threads) {
-      if (o.progress) o.progress("render", done.load(), total);
-      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      });
+    } catch (const std::exception& e) {
+      throw Error::Io(dir, std::string("rendering failed: ") + e.what());
     }
-    for (auto& th : pool) th.join();
-    if (!first_error.empty()) throw Error::Io(dir, "rendering failed: " + first_error);
     if (o.progress) o.progress("render", total, total);
     report.render_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();

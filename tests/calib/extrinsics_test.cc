@@ -123,7 +123,7 @@ TEST(CalibrateExtrinsics, SyntheticRingOfFourCameras) {
 
   // Threads change nothing (beyond rounding).
   ExtrinsicsOptions o2 = o;
-  o2.num_threads = 2;
+  o2.threads = 2;
   const ExtrinsicsResult r2 = CalibrateExtrinsics(board, WithoutPoses(truth), views, o2);
   double max_diff = 0.0;
   for (std::size_t c = 0; c < truth.size(); ++c) {

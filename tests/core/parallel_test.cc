@@ -149,6 +149,23 @@ TEST(ParallelFor, PollRunsOnTheCallingThreadWhileWorkersRun) {
   EXPECT_EQ(last_seen, 6);  // the final poll sees everything done
 }
 
+TEST(ParallelFor, WithoutTheCallingThreadEveryChunkRunsOnANewThread) {
+  const std::thread::id caller = std::this_thread::get_id();
+  for (int threads : {1, 3}) {
+    std::atomic<int> on_caller{0};
+    std::atomic<int> runs{0};
+    ParallelForOptions o;
+    o.threads = threads;
+    o.use_calling_thread = false;
+    ParallelFor(5, o, [&](long, long) {
+      if (std::this_thread::get_id() == caller) ++on_caller;
+      ++runs;
+    });
+    EXPECT_EQ(runs.load(), 5);
+    EXPECT_EQ(on_caller.load(), 0) << threads << " threads";
+  }
+}
+
 TEST(ParallelFor, ResolveThreadsAndBadOptions) {
   EXPECT_EQ(ResolveThreads(3), 3);
   EXPECT_GE(ResolveThreads(0), 1);

@@ -403,7 +403,7 @@ TEST(InverseKinematics, BitwiseIdenticalForAnyThreadCount) {
   opt.robust_scale_m = 0.003;
   std::vector<IkResult> results;
   for (int threads : {1, 2, 3}) {
-    opt.num_threads = threads;
+    opt.threads = threads;
     results.push_back(SolveInverseKinematics(m, data, {}, opt));
     EXPECT_EQ(results.back().summary.threads, threads);
   }

@@ -636,10 +636,11 @@ TEST(RenderTest, NoiseIsDeterministicAndOnlyNoiseDependsOnTheSeed) {
   RenderOptions o;
   o.blur_sigma_px = 0.8;
   o.seed = 1;
+  o.threads = 1;
   const GrayImage a = r.Render(scene, o);
   const GrayImage a2 = r.Render(scene, o);
   RenderOptions o_threads = o;
-  o_threads.threads = 2;
+  o_threads.threads = 3;
   const GrayImage a3 = r.Render(scene, o_threads);
   EXPECT_EQ(a.pixels, a2.pixels);
   EXPECT_EQ(a.pixels, a3.pixels);

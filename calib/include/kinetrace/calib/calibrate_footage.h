@@ -89,9 +89,9 @@ struct CalibrateFootageOptions {
   // camera anyway. std::nullopt = 1 (CalibrateSession: the session's frame_step).
   std::optional<int> frame_step;
   // Intrinsic calibration settings, among them the lens model (model, distortion_count) and the
-  // verdict thresholds. camera_name, camera and num_threads are set per camera.
+  // verdict thresholds. camera_name, camera and threads are set per camera.
   IntrinsicsOptions intrinsics;
-  // Extrinsic calibration settings; world, reference_camera, world_frame and num_threads are
+  // Extrinsic calibration settings; world, reference_camera, world_frame and threads are
   // set from world_frame (the reference camera is the world camera, else camera 0);
   // refine_intrinsics is ignored (off) with fixed intrinsics. On the rendered synth footage
   // (test CalibrateCli, 14 s, cornerSubPix corners before the template fit) refine_intrinsics =
@@ -99,7 +99,7 @@ struct CalibrateFootageOptions {
   // rotations ≤ 0.073° (0.029°) and camera centres ≤ 4.1 mm (2.2 mm); on the previous board path
   // ≤ 2.4 mm (4.3 mm). It stays off by default.
   ExtrinsicsOptions extrinsics;
-  // Board detection settings; nthreads is forced to 1 (parallelism is over frames). The
+  // Board detection settings; threads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
   // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
   // straight-line fits along whole tag edges, which lens distortion bends; then each tag's whole

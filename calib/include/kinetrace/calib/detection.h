@@ -46,7 +46,7 @@ struct DetectionOptions {
   // libapriltag quad decimation (≥ 1; 2 is 2.5–4× faster but misses small tags). With
   // decimation libapriltag's corners mix conventions; refine_corners restores full accuracy.
   double quad_decimate = 1.0;
-  int nthreads = 1;  // libapriltag worker threads
+  int threads = 1;  // libapriltag worker threads
   // Refine corners at full resolution: AprilGrid tags by edge-line fits (RefineTagCorners; tags
   // found only in the second, dilated pass need it and are dropped without it), chessboards by
   // cv::cornerSubPix. ChArUco corners are always refined by interpolateCornersCharuco. Measured on
@@ -94,7 +94,7 @@ struct DetectionOptions {
 // Detects `board` in `image`. std::nullopt when the image is empty or the board is not found
 // (too few corners, homography check failed) — never an exception for image content. Throws
 // kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
-// (quad_decimate < 1, nthreads < 1, refine_half_window_px < 0), or when the frame's pixel buffer
+// (quad_decimate < 1, threads < 1, refine_half_window_px < 0), or when the frame's pixel buffer
 // is smaller than width·height.
 //
 // AprilGrid: libapriltag segments the thresholded image, and where Kalibr's gap squares touch a
@@ -136,7 +136,7 @@ struct TagDetection {
 
 struct AprilTagOptions {
   double quad_decimate = 1.0;  // ≥ 1
-  int nthreads = 1;            // 1…256
+  int threads = 1;            // 1…256
   // libapriltag's own edge snapping. It mixes pixel conventions (see the file comment): leave it
   // off for corners in a known convention.
   bool libapriltag_refine_edges = false;
@@ -162,7 +162,7 @@ class AprilTagDetector {
  public:
   // Families: tag36h11, tag25h9, tag16h5, tag36h10, tagStandard41h12, tagStandard52h13,
   // tagCircle21h7, tagCircle49h12, tagCustom48h12. Throws kt::Error (kBadInput) for an unknown
-  // family, kUsage for quad_decimate < 1, nthreads outside 1…256, min_white_black_diff outside
+  // family, kUsage for quad_decimate < 1, threads outside 1…256, min_white_black_diff outside
   // 0…255 or min_cluster_pixels < 0.
   explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
   ~AprilTagDetector();

@@ -25,7 +25,7 @@
 // All parameters live in one buffer at fixed offsets (Ceres orders parameter blocks by address
 // in places); the pose covariance is computed on Eigen from the problem's Jacobian (board poses
 // eliminated), not by ceres::Covariance (SuiteSparse on the system BLAS, whose kernels round
-// with buffer alignment). With num_threads = 1 the result is bit-identical on the calling
+// with buffer alignment). With threads = 1 the result is bit-identical on the calling
 // thread and on other threads with fragmented heaps (tested). More Ceres
 // threads evaluate and eliminate in a schedule-dependent order: rounding-level differences
 // (tested to 1e-9 rad / m).
@@ -72,7 +72,7 @@ struct ExtrinsicsOptions {
 
   int max_iterations = 200;
   // Ceres threads; 1 = bitwise reproducible (see the file comment).
-  int num_threads = 1;
+  int threads = 1;
 
   // Verdict thresholds.
   double max_rms_px = 1.0;    // overall or per-camera RMS above → "high residual"

@@ -25,7 +25,7 @@
 //     nothing changes or `max_rejection_rounds` rounds.
 //  6. Uncertainty: the parameter covariance σ² (JᵀJ)⁻¹ at the optimum (ceres::Covariance,
 //     DENSE_SVD on Eigen) with σ² = RSS / (n − p), n = 2 × corners used, p = free parameters.
-// With num_threads = 1 (and the radial–tangential model) the result is bit-identical on any
+// With threads = 1 (and the radial–tangential model) the result is bit-identical on any
 // thread and heap layout (tested).
 #pragma once
 
@@ -72,11 +72,11 @@ struct IntrinsicsOptions {
   bool fix_aspect_ratio = false;
 
   // Ceres. All parameters sit in one buffer at fixed offsets, so Ceres' address orderings are
-  // fixed: with num_threads = 1 a repeated call on one thread gives the same bits; on other
+  // fixed: with threads = 1 a repeated call on one thread gives the same bits; on other
   // threads / heap layouts results agree to rounding (≈ 1e-12 relative; the OpenCV initial
   // estimate is suspected). More threads sum in a schedule-dependent order.
   int max_iterations = 100;
-  int num_threads = 1;
+  int threads = 1;
 
   // Verdict thresholds.
   int min_views = 6;          // fewer used views → "too few views"

@@ -23,11 +23,15 @@ struct ParallelForOptions {
   // `threads` workers are started; without it the calling thread is one of the workers.
   std::function<void()> poll;
   int poll_ms = 100;
+  // false: the body never runs on the calling thread, only on new threads, even with one worker
+  // (for bodies whose results could depend on per-thread state the caller left behind, such
+  // as the floating-point state of codec libraries after decoding video).
+  bool use_calling_thread = true;
 };
 
 // Runs body(begin, end) for every chunk [k·chunk, min(n, (k+1)·chunk)) of [0, n), chunks taken
-// in increasing order by the workers. With one worker (or one chunk) and no poll everything
-// runs on the calling thread, in order. When a body throws, no further chunks are started; once
+// in increasing order by the workers. With one worker (or one chunk), no poll and
+// use_calling_thread everything runs on the calling thread, in order. When a body throws, no further chunks are started; once
 // all workers stopped, the exception of the lowest-numbered failing chunk is rethrown (so which
 // error surfaces does not depend on the thread count). n ≤ 0 runs nothing. Throws Error::Usage
 // for chunk < 1 or threads < 0.

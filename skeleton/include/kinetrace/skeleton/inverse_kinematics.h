@@ -79,10 +79,10 @@ struct IkOptions {
   double time_range_end_s = 1e300;
 
   // Frames per chunk; each chunk begins with the robust initialisation. Independent of
-  // num_threads, so the output does not depend on the thread count.
+  // threads, so the output does not depend on the thread count.
   int chunk_frames = 256;
-  // Worker threads (std::thread); 0 = std::thread::hardware_concurrency().
-  int num_threads = 1;
+  // Worker threads (kt::ParallelFor over chunks); 0 = all cores.
+  int threads = 0;
 
   // After failed frames, the next frame is warm-started from the last solution when at most
   // max_gap_frames frames in a row failed since it, else initialised robustly. Default 0: every
@@ -189,7 +189,7 @@ struct IkResult {
 // matched to model markers by name. Throws kt::Error (kBadInput, from Model::Validate) when the
 // model is invalid, and kt::Error (kUsage) when a task names an unknown marker or coordinate, a
 // weight is negative or not finite, per_frame has the wrong length, or an option is out of range
-// (accuracy ≤ 0, chunk_frames < 1, num_threads < 0, robust_scale_m ≤ 0 with a robust loss,
+// (accuracy ≤ 0, chunk_frames < 1, threads < 0, robust_scale_m ≤ 0 with a robust loss,
 // temporal_weight < 0). Failed frames are reported in the result, not thrown.
 IkResult SolveInverseKinematics(const Model& model, const kt::MarkerTrajectories& markers,
                                 const IkTasks& tasks = {}, const IkOptions& options = {});

@@ -70,16 +70,17 @@ struct RenderOptions {
   double noise_sigma_dn = 2.0;
   // Seed of the noise; the noise of pixel k is a function of (seed, k) only.
   std::uint64_t seed = 0;
-  // Worker threads (≥ 1) across image rows.
-  int threads = 1;
+  // Worker threads across image rows (kt::ParallelFor); 0 = all cores. The image does not
+  // depend on it.
+  int threads = 0;
 };
 
 class Renderer {
  public:
   // Precomputes the undistortion map of `camera`, whose image size must be known (> 0). The
   // camera's pose is the world→camera pose used for rendering. Throws kt::Error (kBadInput) for
-  // an unknown image size or threads < 1.
-  explicit Renderer(const Camera& camera, int threads = 1);
+  // an unknown image size or threads < 0. `threads` (0 = all cores) computes the undistortion map.
+  explicit Renderer(const Camera& camera, int threads = 0);
 
   const Camera& camera() const { return camera_; }
   int width() const { return camera_.width(); }
