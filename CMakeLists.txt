@@ -61,6 +61,7 @@ add_subdirectory(skeleton)
 add_subdirectory(calib)
 add_subdirectory(reconstruct)
 add_subdirectory(report)
+add_subdirectory(pipeline)
 add_subdirectory(synthetic)
 add_subdirectory(apps)
 

@@ -29,10 +29,10 @@
 #include "kinetrace/core/io/mot.h"
 #include "kinetrace/core/rotation.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/run.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/session_writer.h"
-#include "pipeline.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -230,7 +230,7 @@ int RunDemo(const DemoCli& c) {
   const double synth_seconds = SecondsSince(t_synth);
 
   // 2. The pipeline, exactly as `kinetrace run --recalibrate` runs it on recorded footage.
-  RunOptions ro;
+  pipeline::RunOptions ro;
   ro.session = (fs::path(session_dir) / "session.toml").string();
   ro.out_dir = run_dir;
   // Calibrate from the footage, unless a fault was injected into the lab's claimed calibration
@@ -244,31 +244,35 @@ int RunDemo(const DemoCli& c) {
     }
   }
   ro.threads = c.threads;
-  ro.quiet = c.quiet;
-  const RunSummary run = RunPipeline(ro);
+  AttachRunProgress(&ro, c.quiet);
+  const pipeline::RunSummary run = pipeline::RunPipeline(ro);
 
   // 3. Scores against the ground truth.
   const fs::path truth_dir = fs::path(session_dir) / "truth";
   const CalibrationError ce = CompareCalibration(
       ReadCalibrationToml((fs::path(session_dir) / "calibration_true.toml").string()),
-      ReadCalibrationToml(run.Path("calibration.toml")));
+      ReadCalibrationToml(run.layout.Path(pipeline::Artefact::kCalibration)));
   const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
   double valid_raw = 0.0;
-  const MarkerTrajectories raw = ReadMarkerFile(run.Path("landmarks_raw.c3d")).data;
+  const MarkerTrajectories raw =
+      ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksRaw)).data;
   const double raw_rms = PositionRms(truth, raw, &valid_raw);
   double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
   double smooth_on_raw_rms = NAN, bridged_rms = NAN;
   long bridged = 0;
   std::string worst;
   if (!run.stopped) {
-    const MarkerTrajectories smoothed = ReadMarkerFile(run.Path("landmarks_smoothed.c3d")).data;
+    const MarkerTrajectories smoothed =
+        ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksSmoothed)).data;
     smooth_rms = PositionRms(truth, smoothed, nullptr);
     smooth_on_raw_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawValid, &raw);
     bridged_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawMissing, &raw, &bridged);
     DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
-                  ReadCsvTable(run.Path("derivatives.csv")), &vel_rms, &acc_rms);
+                  ReadCsvTable(run.layout.Path(pipeline::Artefact::kDerivatives)), &vel_rms,
+                  &acc_rms);
     CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
-                  ReadMot(run.Path("coordinates.mot")), &rot_rms, &tr_rms, &worst);
+                  ReadMot(run.layout.Path(pipeline::Artefact::kCoordinates)), &rot_rms, &tr_rms,
+                  &worst);
   }
 
   std::ostringstream os;
@@ -298,7 +302,7 @@ int RunDemo(const DemoCli& c) {
   os << "\n  time per stage\n";
   os << "  " << std::left << std::setw(12) << "synthesize" << std::right << std::setw(8)
      << std::setprecision(1) << synth_seconds << " s\n";
-  for (const StageRecord& r : run.stages) {
+  for (const pipeline::StageRecord& r : run.stages) {
     os << "  " << std::left << std::setw(12) << r.stage << std::right << std::setw(8)
        << std::setprecision(1) << r.seconds << " s\n";
   }
@@ -308,7 +312,7 @@ int RunDemo(const DemoCli& c) {
   // whole session (trial and calibration footage through every stage) and for the trial alone
   // (calibration, done once per session, excluded).
   double processing = 0.0, calibrate_seconds = 0.0;
-  for (const StageRecord& r : run.stages) {
+  for (const pipeline::StageRecord& r : run.stages) {
     processing += r.seconds;
     if (r.stage == "calibrate") calibrate_seconds = r.seconds;
   }
@@ -321,7 +325,7 @@ int RunDemo(const DemoCli& c) {
        << o.calibration_fps << " fps); " << std::setprecision(2)
        << c.seconds / (processing - calibrate_seconds) << " for the trial alone\n";
   }
-  os << "\n  report: " << run.Path("report.html") << "\n";
+  os << "\n  report: " << run.layout.Path(pipeline::Artefact::kReport) << "\n";
   std::cout << os.str();
 
   nlohmann::json j;
@@ -345,7 +349,7 @@ int RunDemo(const DemoCli& c) {
   j["stopped"] = run.stopped;
   nlohmann::json stages = nlohmann::json::object();
   stages["synthesize"] = synth_seconds;
-  for (const StageRecord& r : run.stages) stages[r.stage] = r.seconds;
+  for (const pipeline::StageRecord& r : run.stages) stages[r.stage] = r.seconds;
   j["seconds"] = stages;
   j["footage_seconds"] = {{"trial", c.seconds},
                           {"calibration", calibration_footage_s},

@@ -6,7 +6,8 @@
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
-#include "pipeline.h"
+#include "kinetrace/pipeline/run.h"
+#include "progress.h"
 
 namespace kt::app {
 namespace {
@@ -26,19 +27,18 @@ struct RunCli {
 constexpr int kExitSystematic = 4;
 
 int RunRun(const RunCli& c) {
-  RunOptions o;
+  pipeline::RunOptions o;
   o.session = c.session;
   o.out_dir = c.out;
   o.threads = c.threads;
-  o.from = ParseStage(c.from);
-  o.to = ParseStage(c.to);
+  o.from = pipeline::ParseStage(c.from);
+  o.to = pipeline::ParseStage(c.to);
   o.recalibrate = c.recalibrate;
-  o.quiet = c.quiet;
-  o.verbose = c.verbose;
-  const RunSummary s = RunPipeline(o);
+  AttachRunProgress(&o, c.quiet);
+  const pipeline::RunSummary s = pipeline::RunPipeline(o);
   if (!c.quiet) {
     double total = 0.0;
-    for (const StageRecord& r : s.stages) total += r.seconds;
+    for (const pipeline::StageRecord& r : s.stages) total += r.seconds;
     std::cerr << "run: " << s.stages.size() << " stage(s) in " << total << " s";
     if (s.footage_seconds > 0.0 && total > 0.0) {
       std::cerr << " (" << s.footage_seconds << " s of footage)";

@@ -4,6 +4,8 @@
 
 #include <cstdio>
 #include <iostream>
+#include <memory>
+#include <optional>
 
 namespace kt::app {
 
@@ -56,6 +58,21 @@ void Progress::Finish() {
   if (tty_) std::cerr << "\r";
   std::cerr << label_ << ": " << total_ << "/" << total_ << buf
             << (tty_ ? "                              \n" : "\n");
+}
+
+void AttachRunProgress(pipeline::RunOptions* options, bool quiet) {
+  auto bar = std::make_shared<std::optional<Progress>>();
+  options->progress = [bar, quiet](pipeline::Stage stage, long done, long total) {
+    if (!*bar) bar->emplace(pipeline::StageName(stage), quiet);
+    (*bar)->Update(done, total);
+  };
+  options->stage_done = [bar](const pipeline::StageRecord&) {
+    if (*bar) (*bar)->Finish();
+    bar->reset();
+  };
+  options->message = [quiet](const std::string& line) {
+    if (!quiet) std::cerr << "run: " << line << "\n";
+  };
 }
 
 }  // namespace kt::app

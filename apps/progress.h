@@ -5,6 +5,8 @@
 #include <chrono>
 #include <string>
 
+#include "kinetrace/pipeline/run.h"
+
 namespace kt::app {
 
 class Progress {
@@ -25,5 +27,9 @@ class Progress {
   int last_decile_ = -1;
   std::chrono::steady_clock::time_point start_, last_draw_;
 };
+
+// Reports a pipeline run on stderr as `kinetrace run` does: a Progress per long stage, and
+// "run: <line>" per stage and on a stop (nothing with `quiet` but the bars' absence).
+void AttachRunProgress(pipeline::RunOptions* options, bool quiet);
 
 }  // namespace kt::app

@@ -1,5 +1,5 @@
-// report.html of a pipeline run, built from the artefacts in the output folder (so it can be
-// rebuilt with `kinetrace run --from report`).
+// The report stage: report.html of a pipeline run, built from the artefacts in the output folder
+// (so it can be rebuilt with `kinetrace run --from report`).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -16,13 +16,14 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/mot.h"
+#include "kinetrace/pipeline/stages.h"
 #include "kinetrace/reconstruct/reconstruction.h"
 #include "kinetrace/report/report.h"
 #include "kinetrace/smoothing/cutoff_selection.h"
 #include "kinetrace/smoothing/spectral.h"
-#include "pipeline_stages.h"
+#include "stage_util.h"
 
-namespace kt::app {
+namespace kt::pipeline {
 namespace {
 
 namespace fs = std::filesystem;
@@ -33,13 +34,7 @@ constexpr int kFieldColumns = 16, kFieldRows = 9;  // residual field grid per ca
 constexpr int kMaxLag = 20;                        // autocorrelation lags shown
 constexpr std::size_t kDetailLandmarks = 4;        // landmarks with spectra / GCV / residual plots
 
-json ReadJson(const std::string& path) {
-  try {
-    return json::parse(ReadFileToString(path));
-  } catch (const json::exception& e) {
-    throw Error::BadInput(path, std::string("not valid JSON: ") + e.what());
-  }
-}
+json ReadJson(const std::string& path) { return ReadJsonFile(path); }
 
 // The longest run of consecutive valid samples of a marker: [first, last).
 std::pair<std::size_t, std::size_t> LongestValidRun(const MarkerTrajectories& d, std::size_t m) {
@@ -182,10 +177,11 @@ void AddDecision(const json& d, report::ReportData* data) {
 
 }  // namespace
 
-std::string WriteRunReport(const Session& session, const std::string& dir,
-                           const nlohmann::json& state) {
-  auto path = [&](const std::string& a) { return (fs::path(dir) / a).string(); };
-  auto have = [&](const std::string& a) { return fs::exists(path(a)); };
+ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layout,
+                              const ReportStageOptions& state) {
+  using A = Artefact;
+  auto path = [&](Artefact a) { return layout.Path(a); };
+  auto have = [&](Artefact a) { return layout.Exists(a); };
   report::ReportData data;
   data.title = "kinetrace report — " + (session.name.empty() ? session.path : session.name);
   data.session = session.path;
@@ -195,43 +191,36 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
     std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
     data.generated = std::string(buf) + " by kinetrace " + KT_VERSION;
   }
-  if (state.value("stopped", false)) {
-    data.notes.push_back("The run stopped before smoothing: " +
-                         state.value("stop_reason", std::string("systematic error")));
+  if (state.stopped) {
+    data.notes.push_back(
+        "The run stopped before smoothing: " +
+        (state.stop_reason.empty() ? std::string("systematic error") : state.stop_reason));
   }
-  if (state.contains("fixes") && state["fixes"].is_array()) {
-    for (const json& f : state["fixes"]) {
-      if (f.is_string()) data.notes.push_back("Correction applied: " + f.get<std::string>());
-    }
+  for (const std::string& f : state.fixes) data.notes.push_back("Correction applied: " + f);
+  for (const StageRecord& st : state.stages) {
+    data.timings.push_back({st.stage, st.seconds, st.summary});
   }
-  if (state.contains("stages") && state["stages"].is_object()) {
-    for (const char* s : {"calibrate", "reconstruct", "diagnose", "smooth", "fit", "report"}) {
-      if (!state["stages"].contains(s)) continue;
-      const json& st = state["stages"][s];
-      data.timings.push_back({s, st.value("seconds", 0.0), st.value("summary", "")});
-    }
-  }
-  if (have("diagnosis.json")) AddDecision(ReadJson(path("diagnosis.json")), &data);
+  if (have(A::kDiagnosis)) AddDecision(ReadJson(path(A::kDiagnosis)), &data);
 
   // Residuals per camera and over the image (of the landmarks that went on to smoothing).
-  const bool fixed = state.value("fixed", false) && have("residuals_fixed.csv");
-  const std::string landmarks_file =
-      fixed && have("landmarks_fixed.c3d") ? "landmarks_fixed.c3d" : "landmarks_raw.c3d";
+  const bool fixed = state.fixed && have(A::kResidualsFixed);
+  const Artefact landmarks_file =
+      fixed && have(A::kLandmarksFixed) ? A::kLandmarksFixed : A::kLandmarksRaw;
   std::optional<MarkerTrajectories> raw;
   if (have(landmarks_file)) raw = ReadMarkerFile(path(landmarks_file)).data;
-  if (raw && have("calibration.toml") && have(fixed ? "residuals_fixed.csv" : "residuals.csv")) {
+  if (raw && have(A::kCalibration) && have(fixed ? A::kResidualsFixed : A::kResiduals)) {
     // The rig the fixed residuals were computed with (re-oriented cameras), else the claimed.
-    const Rig rig = ReadCalibrationToml(path(
-        fixed && have("calibration_fixed.toml") ? "calibration_fixed.toml" : "calibration.toml"));
+    const Rig rig = ReadCalibrationToml(
+        path(fixed && have(A::kCalibrationFixed) ? A::kCalibrationFixed : A::kCalibration));
     const auto obs = reconstruct::ReadObservationTable(
-        path(fixed ? "residuals_fixed.csv" : "residuals.csv"), raw->marker_names(), rig);
+        path(fixed ? A::kResidualsFixed : A::kResiduals), raw->marker_names(), rig);
     AddResidualStats(rig, obs, &data);
   }
 
   // Trajectories, residual autocorrelation, spectra, GCV and residual-analysis curves.
-  if (raw && have("landmarks_smoothed.c3d") && have("derivatives.csv")) {
-    const MarkerTrajectories sm = ReadMarkerFile(path("landmarks_smoothed.c3d")).data;
-    const Table der = ReadCsvTable(path("derivatives.csv"));
+  if (raw && have(A::kLandmarksSmoothed) && have(A::kDerivatives)) {
+    const MarkerTrajectories sm = ReadMarkerFile(path(A::kLandmarksSmoothed)).data;
+    const Table der = ReadCsvTable(path(A::kDerivatives));
     const std::size_t nf = std::min(raw->num_frames(), sm.num_frames());
     report::Trajectories tr;
     for (std::size_t f = 0; f < nf; ++f) tr.time_s.push_back(raw->time_base().time_s(f));
@@ -270,7 +259,7 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
     std::stable_sort(by_samples.begin(), by_samples.end(),
                      [](const auto& a, const auto& b) { return a.first > b.first; });
     json smoothing_report;
-    if (have("smoothing.json")) smoothing_report = ReadJson(path("smoothing.json"));
+    if (have(A::kSmoothingReport)) smoothing_report = ReadJson(path(A::kSmoothingReport));
     const double fs_hz = raw->time_base().rate_hz();
     report::Autocorrelation ac;
     ac.lag_step_s = 1.0 / fs_hz;
@@ -349,8 +338,8 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
   }
 
   // Joint angles and marker errors of the fit.
-  if (have("coordinates.mot")) {
-    const Table mot = ReadMot(path("coordinates.mot"));
+  if (have(A::kCoordinates)) {
+    const Table mot = ReadMot(path(A::kCoordinates));
     report::TimeSeriesGroup g;
     for (Eigen::Index r = 0; r < mot.values.rows(); ++r) g.time_s.push_back(mot.values(r, 0));
     for (std::size_t c = 1; c < mot.column_labels.size(); ++c) {
@@ -369,8 +358,8 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
     }
     if (!g.time_s.empty()) data.joint_angles = std::move(g);
   }
-  if (have("marker_errors.sto")) {
-    const Table sto = ReadMot(path("marker_errors.sto"));
+  if (have(A::kMarkerErrors)) {
+    const Table sto = ReadMot(path(A::kMarkerErrors));
     report::TimeSeriesGroup g;
     for (Eigen::Index r = 0; r < sto.values.rows(); ++r) g.time_s.push_back(sto.values(r, 0));
     for (const char* label : {"marker_error_RMS", "marker_error_max"}) {
@@ -386,8 +375,12 @@ std::string WriteRunReport(const Session& session, const std::string& dir,
     }
     if (!g.time_s.empty() && !g.series.empty()) data.marker_errors = std::move(g);
   }
-  report::WriteReportHtml(path("report.html"), data);
-  return std::to_string(report::ExpectedPlotCount(data)) + " plots in report.html";
+  report::WriteReportHtml(path(A::kReport), data);
+  ReportStageResult out;
+  out.plots = static_cast<int>(report::ExpectedPlotCount(data));
+  out.summary = std::to_string(report::ExpectedPlotCount(data)) + " plots in " +
+                ArtefactLayout::FileName(A::kReport);
+  return out;
 }
 
-}  // namespace kt::app
+}  // namespace kt::pipeline

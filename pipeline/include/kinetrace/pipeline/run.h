@@ -1,21 +1,16 @@
 // The whole pipeline behind `kinetrace run` and `kinetrace demo`: calibrate → reconstruct →
-// diagnose → smooth → fit → report, each stage reading its inputs from the artefacts of the
-// previous stages in the output folder (so any stage can be resumed with `from`) and writing
-// its own artefacts atomically:
-//
-//   calibration.toml, calibration_report.json      calibrate
-//   landmarks_raw.c3d, residuals.csv, reconstruct.json    reconstruct
-//   diagnosis.json (+ landmarks_fixed.c3d, residuals_fixed.csv, calibration_fixed.toml)   diagnose
-//   landmarks_smoothed.c3d, landmarks_smoothed.trc, derivatives.csv, smoothing.json   smooth
-//   coordinates.mot, marker_errors.sto, fit.json    fit
-//   report.html                                     report
-//   run.json                                        after every stage (timings, verdict, stop)
+// diagnose → smooth → fit → report (the stage functions of stages.h) over one output folder,
+// with the run state in run.json after every stage so that a later run can resume with `from`.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
-namespace kt::app {
+#include "kinetrace/pipeline/artefacts.h"
+#include "kinetrace/pipeline/stages.h"
+
+namespace kt::pipeline {
 
 enum class Stage { kCalibrate = 0, kReconstruct, kDiagnose, kSmooth, kFit, kReport };
 inline constexpr int kNumStages = 6;
@@ -28,18 +23,15 @@ struct RunOptions {
   std::string out_dir;  // created when missing
   Stage from = Stage::kCalibrate;
   Stage to = Stage::kReport;
-  // Calibrate from the session's calibration footage even when it names a calibration file
-  // (by default a given file is used as it is, and footage only when there is no file).
+  // Calibrate from the session's calibration footage even when it names a calibration file.
   bool recalibrate = false;
   int threads = 0;  // 0 = all cores
-  bool quiet = false;
-  bool verbose = false;
-};
-
-struct StageRecord {
-  std::string stage;
-  double seconds = 0.0;
-  std::string summary;  // one line in words
+  // Progress of the long stages (calibrate, reconstruct); may be empty.
+  std::function<void(Stage stage, long done, long total)> progress;
+  // Called after each stage ran (before `message`); may be empty.
+  std::function<void(const StageRecord& record)> stage_done;
+  // One line per stage run and on a stop, in words; may be empty.
+  std::function<void(const std::string& line)> message;
 };
 
 struct RunSummary {
@@ -49,15 +41,14 @@ struct RunSummary {
   bool stopped = false;             // stopped before smoothing on a systematic verdict
   std::string stop_reason;
   double footage_seconds = 0.0;  // trial length (for the real-time factor)
-  // Paths of the artefacts in out_dir.
-  std::string Path(const std::string& artefact) const { return out_dir + "/" + artefact; }
-  std::string out_dir;
+  ArtefactLayout layout;         // the artefacts of the output folder
 };
 
 // Runs the stages from `options.from` to `options.to`. Throws kt::Error naming the file and the
 // problem on bad input (missing artefacts of earlier stages when resuming, unreadable footage,
-// ...). A systematic verdict that was not fixed stops the run before smoothing unless the
+// a reconstruction with no triangulated landmark, ...) and kUsage when `from` comes after
+// `to`. A systematic verdict that was not fixed stops the run before smoothing unless the
 // session says continue_on_systematic; the summary (and run.json, report.html) say why.
 RunSummary RunPipeline(const RunOptions& options);
 
-}  // namespace kt::app
+}  // namespace kt::pipeline

@@ -1,0 +1,69 @@
+// The artefacts of a pipeline output folder, each named once. A stage reads its inputs from
+// the artefacts of earlier stages and writes its own, so any stage can be resumed from the
+// files left by an earlier run:
+//
+//   calibrate     calibration.toml, calibration_report.json (from footage only)
+//   reconstruct   landmarks_raw.c3d, residuals.csv, reconstruct.json
+//   diagnose      diagnosis.json (+ with fixes: diagnosis_after_fix.json, landmarks_fixed.c3d,
+//                 residuals_fixed.csv, calibration_fixed.toml when a camera was re-oriented)
+//   smooth        landmarks_smoothed.c3d, landmarks_smoothed.trc, derivatives.csv, smoothing.json
+//   fit           coordinates.mot, marker_errors.sto, fit.json
+//   report        report.html
+//   (the run)     run.json, after every stage (timings, verdict, stop)
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+
+namespace kt::pipeline {
+
+enum class Artefact {
+  kCalibration = 0,       // calibration.toml: the rig used (anipose TOML, metres)
+  kCalibrationReport,     // calibration_report.json (calib::WriteCalibrationReport)
+  kLandmarksRaw,          // landmarks_raw.c3d (mm; residuals, camera masks)
+  kResiduals,             // residuals.csv: the observation table
+  kReconstructReport,     // reconstruct.json (reconstruct::WriteReconstructionReport)
+  kDiagnosis,             // diagnosis.json (reconstruct::WriteDiagnosisJson)
+  kDiagnosisAfterFix,     // diagnosis_after_fix.json: the verdict on the fixed data
+  kLandmarksFixed,        // landmarks_fixed.c3d (mm)
+  kResidualsFixed,        // residuals_fixed.csv
+  kCalibrationFixed,      // calibration_fixed.toml: the rig with re-oriented cameras
+  kLandmarksSmoothed,     // landmarks_smoothed.c3d (mm)
+  kLandmarksSmoothedTrc,  // landmarks_smoothed.trc (mm)
+  kDerivatives,           // derivatives.csv: t, per landmark x y z vx vy vz ax ay az (SI)
+  kSmoothingReport,       // smoothing.json
+  kCoordinates,           // coordinates.mot (degrees for rotations)
+  kMarkerErrors,          // marker_errors.sto (m)
+  kFitReport,             // fit.json
+  kReport,                // report.html
+  kRunState,              // run.json
+};
+inline constexpr int kNumArtefacts = static_cast<int>(Artefact::kRunState) + 1;
+
+// The paths of the artefacts of one output folder. By default every artefact is the file
+// FileName(a) in `dir`; a single command can give any artefact a path of its own with Set (an
+// empty path: the artefact is not written by a stage that treats it as optional).
+class ArtefactLayout {
+ public:
+  explicit ArtefactLayout(std::string dir = ".");
+
+  // The artefact's file name in an output folder ("landmarks_raw.c3d", ...).
+  static const char* FileName(Artefact artefact);
+
+  const std::string& dir() const { return dir_; }
+  // The artefact's path: the one Set, else dir/FileName.
+  std::string Path(Artefact artefact) const;
+  // Path(artefact) is not empty.
+  bool Wanted(Artefact artefact) const { return !Path(artefact).empty(); }
+  // Path(artefact) names an existing file.
+  bool Exists(Artefact artefact) const;
+  // Gives the artefact its own path ("" = not written where optional).
+  void Set(Artefact artefact, std::string path);
+
+ private:
+  std::string dir_;
+  std::array<std::optional<std::string>, kNumArtefacts> paths_;
+};
+
+}  // namespace kt::pipeline

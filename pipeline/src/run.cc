@@ -1,0 +1,223 @@
+// RunPipeline: the stage functions in order over one output folder, with the run state in
+// run.json.
+#include "kinetrace/pipeline/run.h"
+
+#include <chrono>
+#include <filesystem>
+#include <iomanip>
+#include <sstream>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/session.h"
+#include "stage_util.h"
+
+namespace kt::pipeline {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+constexpr const char* kStageNames[kNumStages] = {"calibrate", "reconstruct", "diagnose",
+                                                 "smooth",    "fit",         "report"};
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The run state kept in run.json between stages (and runs, for `from`).
+struct RunContext {
+  RunOptions options;
+  Session session;
+  ArtefactLayout layout;
+  json state;  // run.json
+  RunSummary summary;
+
+  void SaveState() const { WriteJsonFile(layout.Path(Artefact::kRunState), state); }
+  void Say(const std::string& line) const {
+    if (options.message) options.message(line);
+  }
+  ProgressFn Progress(Stage stage) const {
+    if (!options.progress) return {};
+    return [this, stage](long done, long total) { options.progress(stage, done, total); };
+  }
+};
+
+void RunCalibrate(RunContext& c, StageRecord* record) {
+  CalibrateStageOptions o;
+  o.recalibrate = c.options.recalibrate;
+  o.threads = c.options.threads;
+  o.progress = c.Progress(Stage::kCalibrate);
+  const CalibrateStageResult r = CalibrateStage(c.session, c.layout, o);
+  record->summary = r.summary;
+  c.state["calibration_source"] = r.source;
+  if (r.from_footage) c.state["calibration_ok"] = r.ok;
+}
+
+void RunReconstruct(RunContext& c, StageRecord* record) {
+  RequireArtefact(c.layout, Artefact::kCalibration, StageName(Stage::kCalibrate));
+  ReconstructStageOptions o;
+  o.reconstruct.threads = c.options.threads;
+  o.reconstruct.track_tags = c.session.reconstruct_track_tags;
+  o.reconstruct.progress = c.Progress(Stage::kReconstruct);
+  const ReconstructStageResult r = ReconstructStage(c.session, c.layout, o);
+  record->summary = r.summary_line;
+  c.summary.footage_seconds = r.footage_seconds;
+  c.state["footage_seconds"] = c.summary.footage_seconds;
+  if (r.summary.valid_fraction == 0.0) {
+    throw Error::BadInput(c.session.path, "reconstruct: no landmark was seen by two cameras");
+  }
+}
+
+void RunDiagnose(RunContext& c, StageRecord* record) {
+  RequireArtefact(c.layout, Artefact::kLandmarksRaw, StageName(Stage::kReconstruct));
+  RequireArtefact(c.layout, Artefact::kResiduals, StageName(Stage::kReconstruct));
+  DiagnoseStageOptions o;
+  o.fix = c.session.diagnose_fix;
+  o.diagnose.threads = c.options.threads;
+  const DiagnoseStageResult r = DiagnoseStage(c.session, c.layout, o);
+  c.summary.verdict = r.verdict;
+  c.summary.fixed = r.fixed;
+  c.state["verdict"] = r.verdict;
+  c.state["verdict_after_fix"] = r.verdict_after_fix;
+  c.state["fixed"] = r.fixed;
+  c.state["fixes"] = r.fixes;
+  c.state["reasons"] = r.diagnosis.findings;
+  c.state["fixed_resolved"] = r.fixed && r.verdict_after_fix == "random";
+  c.state["landmarks_for_smoothing"] =
+      ArtefactLayout::FileName(r.fixed ? Artefact::kLandmarksFixed : Artefact::kLandmarksRaw);
+  record->summary = r.summary;
+}
+
+void RunSmooth(RunContext& c, StageRecord* record) {
+  const std::string raw = ArtefactLayout::FileName(Artefact::kLandmarksRaw);
+  const std::string input = c.state.value("landmarks_for_smoothing", raw);
+  SmoothStageOptions o;
+  o.input = input == raw ? Artefact::kLandmarksRaw : Artefact::kLandmarksFixed;
+  if (input != raw && input != ArtefactLayout::FileName(Artefact::kLandmarksFixed)) {
+    throw Error::BadInput(c.layout.Path(Artefact::kRunState),
+                          "landmarks_for_smoothing names neither " + raw + " nor " +
+                              ArtefactLayout::FileName(Artefact::kLandmarksFixed));
+  }
+  RequireArtefact(
+      c.layout, o.input,
+      StageName(o.input == Artefact::kLandmarksRaw ? Stage::kReconstruct : Stage::kDiagnose));
+  o.threads = c.options.threads;
+  record->summary = SmoothStage(c.session, c.layout, o).summary;
+}
+
+void RunFit(RunContext& c, StageRecord* record) {
+  RequireArtefact(c.layout, Artefact::kLandmarksSmoothed, StageName(Stage::kSmooth));
+  FitStageOptions o;
+  o.ik.num_threads = c.options.threads;
+  o.ik.partial_solutions = true;  // a foot with no tag in view leaves only its own angles open
+  record->summary = FitStage(c.session, c.layout, o).summary;
+}
+
+void RunReport(RunContext& c, StageRecord* record) {
+  ReportStageOptions o;
+  const json& st = c.state;
+  o.stopped = st.value("stopped", false);
+  o.stop_reason = st.value("stop_reason", std::string());
+  o.fixed = st.value("fixed", false);
+  if (st.contains("fixes") && st["fixes"].is_array()) {
+    for (const json& f : st["fixes"]) {
+      if (f.is_string()) o.fixes.push_back(f.get<std::string>());
+    }
+  }
+  if (st.contains("stages") && st["stages"].is_object()) {
+    for (const char* s : kStageNames) {
+      if (!st["stages"].contains(s)) continue;
+      const json& r = st["stages"][s];
+      o.stages.push_back({s, r.value("seconds", 0.0), r.value("summary", "")});
+    }
+  }
+  record->summary = ReportStage(c.session, c.layout, o).summary;
+}
+
+}  // namespace
+
+const char* StageName(Stage stage) { return kStageNames[static_cast<int>(stage)]; }
+
+Stage ParseStage(const std::string& name) {
+  for (int i = 0; i < kNumStages; ++i) {
+    if (name == kStageNames[i]) return static_cast<Stage>(i);
+  }
+  throw Error::Usage("unknown stage '" + name +
+                     "' (calibrate, reconstruct, diagnose, smooth, fit, report)");
+}
+
+RunSummary RunPipeline(const RunOptions& options) {
+  if (static_cast<int>(options.from) > static_cast<int>(options.to)) {
+    throw Error::Usage(std::string("run: --from ") + StageName(options.from) +
+                       " comes after --to " + StageName(options.to));
+  }
+  RunContext c;
+  c.options = options;
+  c.session = ReadSessionToml(options.session);
+  c.layout = ArtefactLayout(options.out_dir);
+  c.summary.layout = c.layout;
+  const std::string& dir = options.out_dir;
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) {
+    throw Error::Io(dir, "cannot create the output folder: " + ec.message());
+  }
+  if (options.from != Stage::kCalibrate && c.layout.Exists(Artefact::kRunState)) {
+    c.state = ReadJsonFile(c.layout.Path(Artefact::kRunState));
+    c.summary.verdict = c.state.value("verdict", "");
+    c.summary.fixed = c.state.value("fixed", false);
+    c.summary.footage_seconds = c.state.value("footage_seconds", 0.0);
+  }
+  c.state["session"] = fs::absolute(options.session).lexically_normal().string();
+  c.state.erase("stopped");
+  c.state.erase("stop_reason");
+  if (!c.state.contains("stages")) c.state["stages"] = json::object();
+
+  using StageFn = void (*)(RunContext&, StageRecord*);
+  const StageFn fns[kNumStages] = {RunCalibrate, RunReconstruct, RunDiagnose,
+                                   RunSmooth,    RunFit,         RunReport};
+  auto run_stage = [&](Stage stage) {
+    StageRecord record;
+    record.stage = StageName(stage);
+    const auto t0 = std::chrono::steady_clock::now();
+    fns[static_cast<int>(stage)](c, &record);
+    record.seconds = SecondsSince(t0);
+    c.summary.stages.push_back(record);
+    c.state["stages"][record.stage] = {{"seconds", record.seconds}, {"summary", record.summary}};
+    c.SaveState();
+    if (options.stage_done) options.stage_done(record);
+    return record;
+  };
+  for (int i = static_cast<int>(options.from); i <= static_cast<int>(options.to); ++i) {
+    const Stage stage = static_cast<Stage>(i);
+    if (stage == Stage::kSmooth && c.state.value("verdict", "") == "systematic" &&
+        !c.state.value("fixed_resolved", false) && !c.session.continue_on_systematic) {
+      c.summary.stopped = true;
+      c.summary.stop_reason =
+          "the decision stage found systematic error (see " +
+          std::string(ArtefactLayout::FileName(Artefact::kDiagnosis)) + ")" +
+          std::string(c.state.value("fixed", false)
+                          ? ", and the applied fixes did not resolve it"
+                          : "; set [diagnose] fix = true to apply the safe corrections, or "
+                            "continue_on_systematic = true to smooth anyway");
+      c.state["stopped"] = true;
+      c.state["stop_reason"] = c.summary.stop_reason;
+      c.SaveState();
+      c.Say("stopped before smoothing: " + c.summary.stop_reason);
+      // The report still tells what happened.
+      if (static_cast<int>(options.to) >= static_cast<int>(Stage::kReport)) {
+        run_stage(Stage::kReport);
+      }
+      return c.summary;
+    }
+    const StageRecord record = run_stage(stage);
+    std::ostringstream os;
+    os << std::left << std::setw(12) << record.stage << std::fixed << std::setprecision(1)
+       << std::right << std::setw(7) << record.seconds << " s  " << record.summary;
+    c.Say(os.str());
+  }
+  return c.summary;
+}
+
+}  // namespace kt::pipeline
