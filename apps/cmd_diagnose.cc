@@ -8,13 +8,13 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
-#include "kinetrace/core/io/c3d.h"
-#include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/stages.h"
 #include "kinetrace/reconstruct/diagnose.h"
 
 namespace kt::app {
@@ -55,49 +55,42 @@ void PrintDiagnosis(const reconstruct::Diagnosis& d, const char* title) {
 int RunDiagnose(const DiagnoseCli& o) {
   if (o.tag_size > 0.0 && !o.session.empty())
     throw Error::Usage("diagnose: give --tag-size or --session, not both");
-  double tag_size = o.tag_size;
-  if (!o.session.empty()) tag_size = ReadSessionToml(o.session).tag_size_m;
+  Session session;
+  session.tag_size_m = o.tag_size;
+  if (!o.session.empty()) session.tag_size_m = ReadSessionToml(o.session).tag_size_m;
   if (!o.fix && (!o.out.empty() || !o.fixed_residuals.empty()))
     throw Error::Usage("diagnose: --out and --fixed-residuals need --fix");
-  const C3dFile c3d = ReadC3d(o.landmarks);
-  const Rig rig = ReadCalibrationToml(o.calibration);
-  const auto observations =
-      reconstruct::ReadObservationTable(o.residuals, c3d.data.marker_names(), rig);
-  if (!(c3d.data.time_base().rate_hz() > 0.0)) throw Error::BadInput(o.landmarks, "no frame rate");
-  reconstruct::DiagnoseOptions opt;
-  opt.false_alarm_rate = o.false_alarm_rate;
-  opt.noise_px = o.noise_px;
-  opt.threads = o.threads;
-  const reconstruct::Diagnosis d =
-      reconstruct::Diagnose(rig, c3d.data, observations, tag_size, opt);
-  if (!o.quiet) PrintDiagnosis(d, "diagnose");
-  if (!o.report.empty()) reconstruct::WriteDiagnosisJson(o.report, d);
-  if (!o.fix) return d.systematic ? kSystematicExitCode : 0;
-
-  reconstruct::Diagnosis after;
-  const reconstruct::FixResult fixed =
-      reconstruct::ApplyFixesVerified(rig, c3d.data, observations, d, tag_size, opt, &after);
-  if (!o.quiet) {
-    for (const std::string& a : fixed.actions) std::printf("fix: %s\n", a.c_str());
-  }
-  std::string out = o.out;
   const auto dot = o.landmarks.rfind('.');
   const std::string stem = dot == std::string::npos ? o.landmarks : o.landmarks.substr(0, dot);
-  if (out.empty()) out = stem + "_fixed.c3d";
-  std::string calibration_out = o.fixed_calibration;
-  if (calibration_out.empty() && !fixed.reoriented_cameras.empty())
-    calibration_out = stem + "_fixed_calibration.toml";
-  WriteC3d(out, fixed.landmarks);
-  if (!o.fixed_residuals.empty()) {
-    reconstruct::ReconstructionResult r;
-    r.landmarks = fixed.landmarks;
-    r.observations = fixed.observations;
-    reconstruct::WriteObservationTable(o.fixed_residuals, r, fixed.rig);
-  }
-  if (!calibration_out.empty()) WriteCalibrationToml(calibration_out, fixed.rig);
+  using pipeline::Artefact;
+  pipeline::ArtefactLayout layout;
+  layout.Set(Artefact::kLandmarksRaw, o.landmarks);
+  layout.Set(Artefact::kResiduals, o.residuals);
+  layout.Set(Artefact::kCalibration, o.calibration);
+  layout.Set(Artefact::kDiagnosis, o.report);
+  layout.Set(Artefact::kDiagnosisAfterFix, "");
+  layout.Set(Artefact::kLandmarksFixed, o.out.empty() ? stem + "_fixed.c3d" : o.out);
+  layout.Set(Artefact::kResidualsFixed, o.fixed_residuals);
+  layout.Set(Artefact::kCalibrationFixed,
+             o.fixed_calibration.empty() ? stem + "_fixed_calibration.toml" : o.fixed_calibration);
+  pipeline::DiagnoseStageOptions opt;
+  opt.fix = o.fix;
+  opt.fix_always = true;
+  opt.write_unchanged_calibration = !o.fixed_calibration.empty();
+  opt.fixed_unit = std::nullopt;  // the input's unit
+  opt.diagnose.false_alarm_rate = o.false_alarm_rate;
+  opt.diagnose.noise_px = o.noise_px;
+  opt.diagnose.threads = o.threads;
+  const pipeline::DiagnoseStageResult r = pipeline::DiagnoseStage(session, layout, opt);
+  if (!o.quiet) PrintDiagnosis(r.diagnosis, "diagnose");
+  if (!r.fix) return r.diagnosis.systematic ? kSystematicExitCode : 0;
+
+  const reconstruct::Diagnosis& after = *r.after_fix;
   if (!o.quiet) {
-    std::printf("fix: wrote %s\n", out.c_str());
-    if (!calibration_out.empty()) std::printf("fix: wrote %s\n", calibration_out.c_str());
+    for (const std::string& a : r.fix->actions) std::printf("fix: %s\n", a.c_str());
+    std::printf("fix: wrote %s\n", layout.Path(Artefact::kLandmarksFixed).c_str());
+    if (!o.fixed_calibration.empty() || !r.fix->reoriented_cameras.empty())
+      std::printf("fix: wrote %s\n", layout.Path(Artefact::kCalibrationFixed).c_str());
     PrintDiagnosis(after, "after --fix");
   }
   return after.systematic ? kSystematicExitCode : 0;

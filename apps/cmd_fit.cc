@@ -4,7 +4,6 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
-#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -14,6 +13,8 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/mot.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/stages.h"
 #include "kinetrace/skeleton/ik_setup.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
 #include "kinetrace/skeleton/model_io.h"
@@ -35,8 +36,6 @@ struct FitCli {
   std::string data_up = "y";
   bool quiet = false;
 };
-
-double JsonNumber(double v) { return std::isfinite(v) ? v : 0.0; }
 
 int RunFit(const FitCli& c) {
   skeleton::IkSetup setup;
@@ -94,42 +93,25 @@ int RunFit(const FitCli& c) {
   }
   options.robust_scale_m = c.robust_scale;
 
-  const skeleton::IkResult r = skeleton::SolveInverseKinematics(model, data.data, tasks, options);
-  if (r.summary.frames == 0) {
-    throw Error::Usage("fit: no frame of '" + marker_path + "' lies in the time range");
-  }
-  if (!out.empty()) skeleton::WriteIkCoordinates(out, model, r);
   std::string errors = c.errors;
   if (errors.empty() && !out.empty()) {
     const std::filesystem::path p(out);
     errors = (p.parent_path() / (p.stem().string() + "_marker_errors.sto")).string();
   }
-  if (!errors.empty()) skeleton::WriteIkMarkerErrors(errors, r);
-  if (!c.report.empty()) {
-    nlohmann::json j;
-    j["model"] = model_path;
-    j["markers"] = marker_path;
-    j["frames"] = r.summary.frames;
-    j["frames_failed"] = r.summary.frames_failed;
-    j["marker_rms_mean_m"] = JsonNumber(r.summary.marker_rms_mean_m);
-    j["marker_max_m"] = JsonNumber(r.summary.marker_max_m);
-    j["coordinates"] = r.coordinate_names;
-    j["seconds"] = r.summary.seconds;
-    j["threads"] = r.summary.threads;
-    j["model_markers_without_data"] = r.summary.model_markers_without_data;
-    j["data_markers_not_in_model"] = r.summary.data_markers_not_in_model;
-    j["unobserved_coordinates"] = r.summary.unobserved_coordinates;
-    j["ignored_model_elements"] = ignored;
-    nlohmann::json failed = nlohmann::json::array();
-    for (const auto& f : r.frames) {
-      if (f.valid) continue;
-      failed.push_back({{"time_s", f.time_s},
-                        {"status", skeleton::IkFrameStatusName(f.status)},
-                        {"reason", f.reason}});
-    }
-    j["failed_frames"] = failed;
-    WriteFileAtomically(c.report, j.dump(2) + "\n");
-  }
+  pipeline::ArtefactLayout layout;
+  layout.Set(pipeline::Artefact::kCoordinates, out);
+  layout.Set(pipeline::Artefact::kMarkerErrors, errors);
+  layout.Set(pipeline::Artefact::kFitReport, c.report);
+  pipeline::FitStageOptions fit;
+  fit.model = model;
+  fit.model_source = model_path;
+  fit.ignored_model_elements = ignored;
+  fit.markers = &data.data;
+  fit.markers_source = marker_path;
+  fit.tasks = tasks;
+  fit.ik = options;
+  const pipeline::FitStageResult result = pipeline::FitStage(Session(), layout, fit);
+  const skeleton::IkResult& r = result.ik;
   if (!c.quiet) {
     std::cerr << "fit: " << r.summary.frames << " frames (" << r.summary.frames_failed
               << " failed), marker RMS mean " << 1000.0 * r.summary.marker_rms_mean_m << " mm, max "

@@ -5,18 +5,15 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
-#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "commands.h"
 #include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
-#include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
-#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
-#include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/pipeline/stages.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -117,46 +114,26 @@ int RunReconstruct(const ReconstructCli& c) {
       throw Error::Io(f, "cannot create the folder '" + parent.string() + "': " + ec.message());
   }
 
-  reconstruct::ReconstructOptions options;
-  options.threads = c.threads;
-  options.track_tags = !c.full_frame && (c.track_tags || session.reconstruct_track_tags);
+  pipeline::ArtefactLayout layout;
+  layout.Set(pipeline::Artefact::kCalibration, calibration);
+  layout.Set(pipeline::Artefact::kLandmarksRaw, c.out);
+  layout.Set(pipeline::Artefact::kResiduals, residuals);
+  layout.Set(pipeline::Artefact::kReconstructReport, c.report);
+  pipeline::ReconstructStageOptions options;
+  options.unit = unit;
+  options.reconstruct.threads = c.threads;
+  options.reconstruct.track_tags =
+      !c.full_frame && (c.track_tags || session.reconstruct_track_tags);
   if (c.max_reprojection_px > 0.0) {
-    options.triangulation.outlier_threshold_px = c.max_reprojection_px;
+    options.reconstruct.triangulation.outlier_threshold_px = c.max_reprojection_px;
   }
   Progress progress("reconstruct", c.quiet);
-  options.progress = [&progress](long done, long total) { progress.Update(done, total); };
-  const reconstruct::ReconstructionResult r =
-      reconstruct::ReconstructSession(session, rig, options);
+  options.reconstruct.progress = [&progress](long done, long total) {
+    progress.Update(done, total);
+  };
+  const pipeline::ReconstructStageResult r = pipeline::ReconstructStage(session, layout, options);
   progress.Finish();
-
-  C3dWriteOptions c3d;
-  c3d.unit = unit;
-  WriteC3d(c.out, r.landmarks, c3d);
-  reconstruct::WriteObservationTable(residuals, r, rig);
   const reconstruct::ReconstructionSummary& s = r.summary;
-  if (!c.report.empty()) {
-    nlohmann::json j;
-    j["calibration"] = calibration;
-    j["landmarks_file"] = c.out;
-    j["residuals_file"] = residuals;
-    j["frames"] = s.frames;
-    j["landmarks"] = s.landmarks;
-    nlohmann::json cams = nlohmann::json::array();
-    for (std::size_t i = 0; i < rig.size(); ++i) {
-      nlohmann::json cam;
-      cam["name"] = rig.camera(i).name();
-      cam["tag_detections"] = i < s.detections_per_camera.size() ? s.detections_per_camera[i] : 0L;
-      cams.push_back(cam);
-    }
-    j["cameras"] = cams;
-    j["valid_fraction"] = s.valid_fraction;
-    j["median_rms_px"] = s.median_rms_px;
-    j["dropped_observations"] = s.dropped_observations;
-    j["retime_dropped_detections"] = s.retime_dropped_detections;
-    j["seconds_detect"] = s.seconds_detect;
-    j["seconds_triangulate"] = s.seconds_triangulate;
-    WriteFileAtomically(c.report, j.dump(2) + "\n");
-  }
   if (!c.quiet) {
     std::cerr << "reconstruct: " << s.frames << " frames, " << s.landmarks << " landmarks, "
               << 100.0 * s.valid_fraction << " % triangulated, median reprojection RMS "
