@@ -31,6 +31,7 @@ kt_add_test_suite(kt_synthetic_tests synthetic kinetrace::synthetic apriltag::ap
 kt_add_test_suite(kt_apps_tests apps kinetrace::core kinetrace::smoothing kinetrace::skeleton kinetrace::reconstruct kinetrace::synthetic
   kinetrace::calib nlohmann_json::nlohmann_json)
 add_dependencies(kt_apps_tests kinetrace)
+kt_add_test_suite(kt_pipeline_tests pipeline kinetrace::pipeline kinetrace::synthetic)
 
 # cmake --install + find_package(kinetrace) from a separate project (plain builds only: a
 # sanitized or fuzzing static library needs the same flags in the consumer).

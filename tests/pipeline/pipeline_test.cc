@@ -1,0 +1,192 @@
+// The pipeline library in-process on small rendered synthetic sessions (3 cameras, 640×480,
+// 1.5 s, the lab of tests/apps/run_e2e_test.cc): a clean run through every stage, resuming
+// with `from` on the artefacts left by a run, the stop on a systematic verdict (a rotated
+// camera in the claimed calibration), and the fix path.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <memory>
+#include <set>
+#include <string>
+
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/artefacts.h"
+#include "kinetrace/pipeline/run.h"
+#include "kinetrace/pipeline/stages.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/session_writer.h"
+#include "test_support.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using kt::pipeline::Artefact;
+using kt::pipeline::ArtefactLayout;
+using kt::pipeline::Stage;
+
+// Renders a session into `dir` (footage and the claimed calibration, with `fault` if given).
+void Render(const std::string& dir, const std::string& fault) {
+  kt::synthetic::SynthOptions o;
+  o.scene.rig.cameras = 3;
+  o.scene.rig.width = 640;
+  o.scene.rig.height = 480;
+  o.scene.rig.volume_x_m = 1.2;
+  o.scene.rig.volume_z_m = 1.2;
+  o.scene.rig.horizontal_fov_deg = 50.0;
+  o.scene.rig.distance_margin_m = 1.0;
+  o.scene.rig.arc_deg = 120.0;
+  o.scene.rig.arc_centre_deg = 60.0;
+  o.scene.walk.speed_m_s = 0.0;
+  o.scene.walk.start_x_m = 0.0;
+  o.scene.render_bodies = false;
+  o.scene.seconds = 1.5;
+  if (!fault.empty()) o.scene.faults.push_back(kt::synthetic::ParseFault(fault));
+  o.calibration_seconds = 0.5;
+  o.threads = 2;
+  kt::skeleton::BuiltinModelOptions mo;
+  mo.tag_size_m = 0.08;
+  kt::synthetic::WriteSyntheticSession(kt::skeleton::BuiltinLowerBodyModel(mo), o, dir);
+}
+
+// Writes a copy of the session with [diagnose] fix set.
+std::string SessionWithFix(const std::string& dir) {
+  kt::Session s = kt::ReadSessionToml(dir + "/session.toml");
+  s.diagnose_fix = true;
+  const std::string path = dir + "/session_fix.toml";
+  kt::WriteSessionToml(s, path);
+  return path;
+}
+
+class PipelineTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new kt::testing::TempDir();
+    Render(root_->file("clean"), "");
+    Render(root_->file("rotated"), "camera=1,rotate_deg=0.5");
+  }
+  static void TearDownTestSuite() {
+    delete root_;
+    root_ = nullptr;
+  }
+  static std::string Dir(const std::string& name) { return root_->file(name); }
+
+  static kt::pipeline::RunSummary Run(const std::string& session, const std::string& out,
+                                      Stage from = Stage::kCalibrate) {
+    kt::pipeline::RunOptions o;
+    o.session = session;
+    o.out_dir = out;
+    o.from = from;
+    o.threads = 2;
+    return kt::pipeline::RunPipeline(o);
+  }
+
+  static kt::testing::TempDir* root_;
+};
+
+kt::testing::TempDir* PipelineTest::root_ = nullptr;
+
+TEST(ArtefactLayoutTest, NamesEveryArtefactOnceAndTakesOwnPaths) {
+  std::set<std::string> names;
+  for (int i = 0; i < kt::pipeline::kNumArtefacts; ++i) {
+    names.insert(ArtefactLayout::FileName(static_cast<Artefact>(i)));
+  }
+  EXPECT_EQ(names.size(), static_cast<std::size_t>(kt::pipeline::kNumArtefacts));
+  ArtefactLayout layout("out");
+  EXPECT_EQ(layout.Path(Artefact::kLandmarksRaw), (fs::path("out") / "landmarks_raw.c3d").string());
+  layout.Set(Artefact::kReconstructReport, "");
+  EXPECT_FALSE(layout.Wanted(Artefact::kReconstructReport));
+  layout.Set(Artefact::kLandmarksRaw, "elsewhere/l.c3d");
+  EXPECT_EQ(layout.Path(Artefact::kLandmarksRaw), "elsewhere/l.c3d");
+  EXPECT_EQ(kt::pipeline::ParseStage("smooth"), Stage::kSmooth);
+  EXPECT_THROW(kt::pipeline::ParseStage("nope"), kt::Error);
+}
+
+TEST_F(PipelineTest, CleanRunThenResumeFromSmooth) {
+  const std::string out = Dir("run_clean");
+  const kt::pipeline::RunSummary s = Run(Dir("clean") + "/session.toml", out);
+  EXPECT_FALSE(s.stopped) << s.stop_reason;
+  EXPECT_EQ(s.verdict, "random");
+  ASSERT_EQ(s.stages.size(), 6u);
+  EXPECT_GT(s.footage_seconds, 1.0);
+  for (Artefact a :
+       {Artefact::kCalibration, Artefact::kLandmarksRaw, Artefact::kResiduals,
+        Artefact::kReconstructReport, Artefact::kDiagnosis, Artefact::kLandmarksSmoothed,
+        Artefact::kLandmarksSmoothedTrc, Artefact::kDerivatives, Artefact::kSmoothingReport,
+        Artefact::kCoordinates, Artefact::kMarkerErrors, Artefact::kFitReport, Artefact::kReport,
+        Artefact::kRunState}) {
+    EXPECT_TRUE(s.layout.Exists(a)) << ArtefactLayout::FileName(a);
+  }
+  EXPECT_FALSE(s.layout.Exists(Artefact::kLandmarksFixed));
+
+  // Resume: the later stages reuse the artefacts and write the same results.
+  const std::string smoothed = kt::ReadFileToString(s.layout.Path(Artefact::kLandmarksSmoothed));
+  const std::string coordinates = kt::ReadFileToString(s.layout.Path(Artefact::kCoordinates));
+  const auto raw_time = fs::last_write_time(s.layout.Path(Artefact::kLandmarksRaw));
+  fs::remove(s.layout.Path(Artefact::kLandmarksSmoothed));
+  const kt::pipeline::RunSummary r = Run(Dir("clean") + "/session.toml", out, Stage::kSmooth);
+  ASSERT_EQ(r.stages.size(), 3u);
+  EXPECT_EQ(r.stages[0].stage, "smooth");
+  EXPECT_EQ(r.verdict, "random");  // from run.json
+  EXPECT_EQ(fs::last_write_time(r.layout.Path(Artefact::kLandmarksRaw)), raw_time);
+  EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kLandmarksSmoothed)), smoothed);
+  EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kCoordinates)), coordinates);
+
+  // Resuming without the earlier artefacts names the stage to run first.
+  const std::string empty = Dir("run_empty");
+  try {
+    Run(Dir("clean") + "/session.toml", empty, Stage::kDiagnose);
+    FAIL() << "expected an error";
+  } catch (const kt::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("reconstruct"), std::string::npos) << e.what();
+  }
+}
+
+TEST_F(PipelineTest, SystematicVerdictStopsThenFixResolves) {
+  const std::string out = Dir("run_rotated");
+  const kt::pipeline::RunSummary s = Run(Dir("rotated") + "/session.toml", out);
+  EXPECT_TRUE(s.stopped);
+  EXPECT_EQ(s.verdict, "systematic");
+  EXPECT_NE(s.stop_reason.find("systematic"), std::string::npos);
+  EXPECT_TRUE(s.layout.Exists(Artefact::kDiagnosis));
+  EXPECT_TRUE(s.layout.Exists(Artefact::kReport));  // the report tells why
+  EXPECT_FALSE(s.layout.Exists(Artefact::kLandmarksSmoothed));
+  ASSERT_FALSE(s.stages.empty());
+  EXPECT_EQ(s.stages.back().stage, "report");
+
+  // The diagnose stage on its own, with the fixes, into a layout of its own.
+  ArtefactLayout layout = s.layout;
+  const std::string fixed_dir = Dir("fixed_only");
+  fs::create_directories(fixed_dir);
+  for (Artefact a : {Artefact::kDiagnosis, Artefact::kDiagnosisAfterFix, Artefact::kLandmarksFixed,
+                     Artefact::kResidualsFixed, Artefact::kCalibrationFixed}) {
+    layout.Set(a, (fs::path(fixed_dir) / ArtefactLayout::FileName(a)).string());
+  }
+  kt::pipeline::DiagnoseStageOptions o;
+  o.fix = true;
+  o.diagnose.threads = 2;
+  const kt::pipeline::DiagnoseStageResult d =
+      kt::pipeline::DiagnoseStage(kt::ReadSessionToml(Dir("rotated") + "/session.toml"), layout, o);
+  EXPECT_EQ(d.verdict, "systematic");
+  EXPECT_TRUE(d.fixed);
+  EXPECT_EQ(d.verdict_after_fix, "random") << d.summary;
+  EXPECT_FALSE(d.fixes.empty());
+  for (Artefact a : {Artefact::kDiagnosis, Artefact::kDiagnosisAfterFix, Artefact::kLandmarksFixed,
+                     Artefact::kResidualsFixed}) {
+    EXPECT_TRUE(layout.Exists(a)) << ArtefactLayout::FileName(a);
+  }
+
+  // Resumed from diagnose with [diagnose] fix = true: the fixed landmarks go on to the end.
+  const kt::pipeline::RunSummary f = Run(SessionWithFix(Dir("rotated")), out, Stage::kDiagnose);
+  EXPECT_FALSE(f.stopped) << f.stop_reason;
+  EXPECT_TRUE(f.fixed);
+  EXPECT_TRUE(f.layout.Exists(Artefact::kLandmarksFixed));
+  EXPECT_TRUE(f.layout.Exists(Artefact::kCoordinates));
+  EXPECT_NE(kt::ReadFileToString(f.layout.Path(Artefact::kSmoothingReport))
+                .find(ArtefactLayout::FileName(Artefact::kLandmarksFixed)),
+            std::string::npos);
+}
+
+}  // namespace
