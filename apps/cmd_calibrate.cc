@@ -20,6 +20,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/artefacts.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -40,7 +41,7 @@ struct CalibrateCli {
   int min_contrast = kNotGiven;  // the library default
   int frame_step = kNotGiven;    // the session's, else 1
   std::string world_frame;
-  std::string out = "calibration.toml";
+  std::string out = pipeline::ArtefactLayout::FileName(pipeline::Artefact::kCalibration);
   std::string report;
   int threads = 0;
   bool quiet = false;

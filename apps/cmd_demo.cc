@@ -81,7 +81,9 @@ CalibrationError CompareCalibration(const Rig& truth, const Rig& estimate) {
     for (std::size_t k = 0; k < estimate.size(); ++k) {
       if (estimate.camera(k).name() == t.name()) c = &estimate.camera(k);
     }
-    if (c == nullptr) throw Error::BadInput("calibration.toml", "camera " + t.name() + " missing");
+    if (c == nullptr)
+      throw Error::BadInput(pipeline::ArtefactLayout::FileName(pipeline::Artefact::kCalibration),
+                            "camera " + t.name() + " missing");
     e.focal_pct = std::max({e.focal_pct, 100.0 * std::abs(c->fx() / t.fx() - 1.0),
                             100.0 * std::abs(c->fy() / t.fy() - 1.0)});
     e.principal_px = std::max(e.principal_px, std::hypot(c->cx() - t.cx(), c->cy() - t.cy()));
