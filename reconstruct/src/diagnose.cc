@@ -5,17 +5,16 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <map>
 #include <numbers>
 #include <set>
-#include <thread>
 
 #include "diagnose_internal.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/parallel.h"
 
 namespace kt::reconstruct {
 namespace {
@@ -32,26 +31,9 @@ std::string Fmt(const char* format, double a, double b = 0.0, double c = 0.0) {
   return buf;
 }
 
-// Runs fn(begin, end) over [0, n) in fixed chunks on up to `threads` threads; the chunks do not
-// depend on the thread count, so neither do results written per index.
-template <typename F>
-void ParallelFor(long n, int threads, F fn) {
-  constexpr long kChunk = 256;
-  const long chunks = (n + kChunk - 1) / kChunk;
-  if (threads <= 1 || chunks <= 1) {
-    fn(0L, n);
-    return;
-  }
-  std::atomic<long> next{0};
-  auto work = [&]() {
-    for (long k = next++; k < chunks; k = next++) fn(k * kChunk, std::min(n, (k + 1) * kChunk));
-  };
-  std::vector<std::thread> pool;
-  const int t = static_cast<int>(std::min<long>(threads, chunks));
-  for (int i = 1; i < t; ++i) pool.emplace_back(work);
-  work();
-  for (auto& th : pool) th.join();
-}
+// Observations and points per ParallelFor chunk: fixed, so results do not depend on the thread
+// count.
+constexpr long kChunk = 256;
 
 struct Obs {
   int frame = 0, landmark = 0, camera = 0;
@@ -198,9 +180,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   const double fps = lm.time_base().rate_hz();
   if (nc < 2) throw Error::Usage("diagnose: the rig needs at least 2 cameras");
   if (!(fps > 0.0)) throw Error::BadInput("landmarks", "no frame rate");
-  const int threads = opt.threads > 0
-                          ? opt.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ResolveThreads(opt.threads);
 
   // ---- observations sorted by (frame, landmark, camera), grouped into points.
   std::vector<Obs> obs;
@@ -378,7 +358,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       // corrected rig, the worst observation beyond the original bound dropped while ≥ 2 remain
       // (a gross outlier must not drag the point onto the others).
       const double drop_bound = opt.outlier_sigma * sigma_tri;
-      ParallelFor(np, threads, [&](long begin, long end) {
+      ParallelFor(np, threads, kChunk, [&](long begin, long end) {
         std::vector<Obs> local;
         std::vector<const Obs*> ptrs;
         for (long pi = begin; pi < end; ++pi) {
@@ -448,7 +428,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
 
   // ---- held-out residuals: point from the other inlier cameras (≥ 2), projected (for every
   // observation, inlier or not: the outlier count needs them too).
-  ParallelFor(np, threads, [&](long begin, long end) {
+  ParallelFor(np, threads, kChunk, [&](long begin, long end) {
     std::vector<const Obs*> others;
     for (long pi = begin; pi < end; ++pi) {
       const Point& p = points[pi];
@@ -1143,7 +1123,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
       }
     }
     // σ in metres per coordinate: the landmark's pixel noise through each frame's geometry.
-    ParallelFor(nl, threads, [&](long begin, long end) {
+    ParallelFor(nl, threads, kChunk, [&](long begin, long end) {
       for (long l = begin; l < end; ++l) {
         const double s_px = std::isfinite(out[l].noise_sigma_px) && out[l].samples >= 20
                                 ? out[l].noise_sigma_px
