@@ -1,8 +1,10 @@
-// Normal and chi-square tail probabilities and quantiles for the decision stage's thresholds.
+// Normal and chi-square tail probabilities and quantiles for the decision stage's thresholds,
+// and the median.
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 
+#include "diagnose_context.h"
 #include "diagnose_internal.h"
 
 namespace kt::reconstruct::internal {
@@ -51,6 +53,13 @@ double ChiSquareUpperQuantile(double alpha, int k) {
   alpha = std::clamp(alpha, 1e-300, 1.0 - 1e-16);
   return InvertSurvival([k](double x) { return ChiSquareSurvival(x, k); }, alpha, 0.0,
                         std::max(10.0, 4.0 * k));
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  const auto mid = v.begin() + v.size() / 2;
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
 }
 
 }  // namespace kt::reconstruct::internal

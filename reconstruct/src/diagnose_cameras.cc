@@ -1,0 +1,42 @@
+// Per-camera diagnosis: held-out statistics, joint-estimate effects, residual field, verdict
+// (see diagnose_context.h).
+#include "diagnose_context.h"
+
+namespace kt::reconstruct::internal {
+namespace {
+
+CameraDiagnosis DiagnoseCamera(DiagnoseContext* ctx, int c, std::pair<double, double> dt) {
+  CameraDiagnosis cd;
+  cd.name = ctx->rig.camera(c).name();
+  HeldOutBias(ctx->obs, c, &cd);
+  const TimeOffsetFit fit = HeldOutTimeOffset(ctx->obs, c);
+  if (fit.ok) {
+    ctx->camera_fit_a[c] = fit.a;
+    ctx->camera_fit_delta[c] = fit.delta_s;
+    cd.held_out_time_offset_ms = 1e3 * fit.delta_s;
+    cd.held_out_time_offset_se_ms = 1e3 * fit.delta_se_s;
+  }
+  auto [total, outliers] = CameraOutliers(ctx, c);
+  for (const Obs& o : ctx->obs) total += o.camera == c && o.pair_tested;
+  cd.outliers = outliers;
+  ctx->outlier_tests[c] = total;
+  const double time_effect_px = CameraJointEffects(*ctx, c, dt, &cd);
+  ResidualField(*ctx, c, &cd);
+  CameraVerdict(*ctx, time_effect_px, &cd);
+  return cd;
+}
+
+}  // namespace
+
+std::vector<CameraDiagnosis> DiagnoseCameras(DiagnoseContext* ctx) {
+  const int nc = ctx->nc;
+  const std::vector<std::pair<double, double>> dt = RelativeTimeOffsets(ctx->joint, nc);
+  ctx->camera_fit_a.assign(nc, Eigen::Vector2d::Zero());
+  ctx->camera_fit_delta.assign(nc, 0.0);
+  ctx->outlier_tests.assign(nc, 0);
+  std::vector<CameraDiagnosis> cameras;
+  for (int c = 0; c < nc; ++c) cameras.push_back(DiagnoseCamera(ctx, c, dt[c]));
+  return cameras;
+}
+
+}  // namespace kt::reconstruct::internal

@@ -1,0 +1,274 @@
+// Internals of Diagnose() (diagnose.cc): the state its steps share and the steps themselves, one
+// statistic per diagnose_*.cc file. Every step is deterministic and does not depend on the
+// thread count (parallel steps write per index, in chunks of kChunk).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdio>
+#include <limits>
+#include <numbers>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "diagnose_internal.h"
+#include "kinetrace/core/marker_trajectories.h"
+#include "kinetrace/core/rig.h"
+#include "kinetrace/reconstruct/diagnose.h"
+
+namespace kt::reconstruct::internal {
+
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+inline constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+// Observations, points or landmarks per ParallelFor chunk: fixed, so results do not depend on
+// the thread count.
+inline constexpr long kChunk = 256;
+
+// printf-style text of up to three numbers (at most 255 characters).
+inline std::string Fmt(const char* format, double a, double b = 0.0, double c = 0.0) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, format, a, b, c);
+  return buf;
+}
+
+// The median (upper median for an even count) of v; NaN when empty.
+double Median(std::vector<double> v);
+
+// One 2-D observation of a landmark in a camera, with what the steps derive from it.
+struct Obs {
+  int frame = 0, landmark = 0, camera = 0;
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+  Eigen::Vector2d residual = Eigen::Vector2d::Constant(kNaN);  // from the table (px)
+  Eigen::Vector2d velocity = Eigen::Vector2d::Constant(kNaN);  // image velocity (px/s)
+  Eigen::Vector2d held_out = Eigen::Vector2d::Constant(kNaN);  // px
+  // held_out whitened by its predictive covariance (1 + J_c H⁻¹ J_cᵀ in units of σ²).
+  Eigen::Vector2d held_out_white = Eigen::Vector2d::Constant(kNaN);
+  bool used = false;     // used by the claimed triangulation, with a finite residual
+  bool inlier = false;   // finite residual within the outlier bound (for the estimates)
+  bool outlier = false;  // robust outlier count (held-out residual)
+  // Of a point seen by two cameras (no held-out residual): tested by the pair's triangulation
+  // residual, and a gross error of either camera.
+  bool pair_tested = false, pair_outlier = false;
+  int point = -1;  // index of its (frame, landmark)
+};
+
+// One (frame, landmark): its observations are obs[begin, end).
+struct Point {
+  int frame = 0, landmark = 0;
+  int begin = 0, end = 0;
+};
+
+// Cluster-robust mean of 2-D values; values of one cluster are added consecutively (a new id
+// starts a new cluster).
+struct ClusterMean {
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  long n = 0;
+  std::vector<std::pair<Eigen::Vector2d, long>> clusters;  // (Σ v, count) per cluster
+  int last_id = -1;
+  void Add(int id, const Eigen::Vector2d& v);
+  // Σ v / n; zero when empty.
+  Eigen::Vector2d Mean() const;
+  // Cluster-robust covariance of the mean (with the G / (G − 1) correction); NaN for fewer
+  // than 2 clusters.
+  Eigen::Matrix2d Covariance() const;
+  // mᵀ V⁻¹ m; 0 when V is not finite and positive definite.
+  double Chi2() const;
+};
+
+// Gauss–Newton refinement of x over n ≥ 2 observations (pixels against rig cameras), at most
+// `iterations` steps (stops early below a 1e-10 m step). *hessian receives Σ JᵀJ at the last
+// linearisation. False when a projection fails or a step is not finite.
+bool RefinePoint(const Rig& rig, const Obs* const* obs, int n, Eigen::Vector3d* x, int iterations,
+                 Eigen::Matrix3d* hessian);
+
+// The per-test levels: false_alarm_rate / tests (Bonferroni) and its quantiles.
+struct Thresholds {
+  double alpha = 0.0;
+  double z_alpha = 0.0;                 // one-sided normal quantile
+  double q1 = 0.0, q2 = 0.0, q3 = 0.0;  // χ² quantiles with 1, 2, 3 dof
+  double p_outlier = 0.0;               // P(|z| > outlier_sigma) for a 2-D Gaussian: exp(−k²/2)
+  double outlier_fraction_floor = 0.0;
+  // `count` gross errors among n tests are systematic: fraction above the floor and count
+  // beyond the Poisson bound λ + z_α √λ + 1 with λ = n · p_outlier. False for n = 0.
+  bool OutliersSignificant(double count, long n) const;
+};
+Thresholds MakeThresholds(int tests, const DiagnoseOptions& options);
+
+// A known or unknown rigid distance between two landmarks.
+struct RigidPair {
+  int a, b;
+  double expected;  // m; NaN: unknown (distances between tag centres of one segment)
+};
+
+// Parsed tag landmark name `<segment>_<id>_<k>` (k = c, 0..3).
+struct TagName {
+  bool ok = false;
+  std::string segment, tag;  // tag = "<segment>_<id>"
+  int corner = -1;           // -1 = centre
+};
+TagName ParseTagName(const std::string& name);
+// The rigid pairs of tag landmarks: each tag's sides (tag_size_m) and diagonals (√2 ·
+// tag_size_m) when tag_size_m > 0, tags in lexicographic order; then per segment (lexicographic)
+// every pair of its tags in order of first appearance, by centre, else corner 0 (expected NaN).
+std::vector<RigidPair> RigidPairs(const std::vector<std::string>& names, double tag_size_m);
+
+// The state the steps share, filled in the order of Diagnose().
+struct DiagnoseContext {
+  // Validates the options and resolves threads (throws Error::Usage for invalid options, a rig
+  // of fewer than 2 cameras or threads < 0, Error::BadInput for landmarks without a frame rate).
+  DiagnoseContext(const Rig& rig, const MarkerTrajectories& landmarks,
+                  const DiagnoseOptions& options);
+
+  const Rig& rig;
+  const MarkerTrajectories& lm;
+  const DiagnoseOptions& opt;
+  int nc = 0, nl = 0, nf = 0;  // cameras, landmarks, frames
+  double fps = 0.0;
+  int threads = 1;  // resolved
+
+  std::vector<Obs> obs;        // sorted by (frame, landmark, camera), one per camera and point
+  std::vector<Point> points;   // in frame, landmark order
+  std::vector<int> track;      // obs indices sorted by (landmark, camera, frame)
+  double sigma_tri = 1.0;      // robust noise of the triangulation residuals (px)
+  int stride = 1;              // frame subsample of the joint estimates
+  JointInput joint_in;         // the joint estimate's input (inlier observations)
+  std::vector<int> joint_obs;  // obs index per joint observation
+  JointEstimate joint;
+  double sigma = 0.0;                                    // detector noise used by the tests (px)
+  std::vector<std::array<int, 2>> pair_outlier_cameras;  // the two cameras of each outlier pair
+  std::vector<RigidPair> pairs;
+  int window = 10, nw = 1;  // frames per time window, windows
+  Thresholds th;
+  // Per camera: the held-out regression r = a + v δ (zero when not estimable) and the number
+  // of observations tested for gross errors (held-out or pair residual).
+  std::vector<Eigen::Vector2d> camera_fit_a;
+  std::vector<double> camera_fit_delta;
+  std::vector<long> outlier_tests;
+  std::string camera_cause;  // kind of the systematic camera with the largest effect, or ""
+};
+
+// Observations from the table: throws Error::BadInput for an index outside the inputs; drops
+// non-finite pixels and repeated (frame, landmark, camera); fills obs and points.
+void CollectObservations(const std::vector<ObservationRecord>& records, DiagnoseContext* ctx);
+// True when obs[a] and obs[b] are of one (landmark, camera) track.
+bool SameTrack(const std::vector<Obs>& obs, int a, int b);
+// Fills ctx->track and each observation's image velocity (px/s): central differences of its
+// track at consecutive frames, one-sided at the track's ends, NaN without a neighbour frame.
+void ComputeImageVelocities(DiagnoseContext* ctx);
+
+// Robust noise σ (px per coordinate) of the triangulation residuals: 1.4826 · MAD over the
+// residual components of used observations of points with ≥ 2, corrected for the 2n − 3 dof,
+// then two passes of RMS over dof within outlier_sigma · σ. ≥ 1e-6; 1 without residuals.
+double EstimateTriangulationNoise(const std::vector<Obs>& obs, const std::vector<Point>& points,
+                                  double outlier_sigma);
+// 1.4826 · median(|components|) / √(leverage / n): the MAD noise of n residuals whose summed
+// leverage (dof fraction) is `leverage`.
+double RobustSigma(const std::vector<double>& components, double leverage, long n);
+
+// Sets Obs::inlier and ctx->stride: within outlier_sigma · σ of the claimed rig's residuals, or,
+// when a first Huber joint estimate finds a camera off by > 1 px, of the residuals of each point
+// re-triangulated with the pre-corrected rig (needs sigma_tri, velocities).
+void SelectInliers(DiagnoseContext* ctx);
+
+// Held-out residual (px) of every observation, inlier or not, of a valid point whose OTHER
+// inlier observations number ≥ 2: the point refined from those (2 Gauss–Newton steps from the
+// reconstructed position) and projected; also whitened by its predictive covariance. Others
+// stay NaN. Parallel over points.
+void ComputeHeldOutResiduals(DiagnoseContext* ctx);
+
+// Frame stride so that at most max_joint_points valid points enter a joint estimate.
+int JointStride(const MarkerTrajectories& lm, const std::vector<Point>& points,
+                int max_joint_points);
+// A joint-estimate observation (velocity 0 where unknown).
+JointObservation MakeJointObservation(const Obs& o, int point);
+// The joint estimate on the inlier observations of the subsampled points with ≥ 2 inliers:
+// fills joint_in, joint_obs and joint.
+void EstimateJoint(DiagnoseContext* ctx);
+// Per camera, the joint time offset relative to the median camera (two middle ones averaged
+// for an even count) and its variance: (dt s, var s²).
+std::vector<std::pair<double, double>> RelativeTimeOffsets(const JointEstimate& joint, int nc);
+
+// Pair tests of points whose two used observations have no held-out residual: sets
+// pair_tested, pair_outlier and ctx->pair_outlier_cameras (needs sigma). At least 10 pairs.
+void TestPairs(DiagnoseContext* ctx);
+
+// The held-out mean of camera c's inlier held-out residuals (frame clusters), RMS, count.
+void HeldOutBias(const std::vector<Obs>& obs, int c, CameraDiagnosis* cd);
+
+// Held-out residuals of camera c regressed on the image velocity, r = a + v δ per coordinate,
+// with a frame-cluster sandwich standard error of δ. ok false when the normal matrix is
+// singular (then a, δ and se are 0).
+struct TimeOffsetFit {
+  bool ok = false;
+  Eigen::Vector2d a = Eigen::Vector2d::Zero();  // px
+  double delta_s = 0.0;
+  double delta_se_s = 0.0;
+};
+TimeOffsetFit HeldOutTimeOffset(const std::vector<Obs>& obs, int c);
+
+// Robust held-out outliers of camera c (sets Obs::outlier): detrended by the camera's fit,
+// whitened, beyond outlier_sigma · max(σ, robust spread) from the median and beyond
+// outlier_floor_px. Needs ≥ 10 whitened residuals. Returns (tested, outliers).
+std::pair<long, long> CameraOutliers(DiagnoseContext* ctx, int c);
+
+// The joint estimate's corrections of camera c as CameraDiagnosis fields: rotation, offset,
+// relative time offset, Wald χ², shift / roll / pose effects, design effect, explained_px.
+// Returns the time offset's image effect (px RMS).
+double CameraJointEffects(const DiagnoseContext& ctx, int c, std::pair<double, double> dt,
+                          CameraDiagnosis* cd);
+// Variance of the mean of the fitted residuals with frame clusters over that for independent
+// residuals (≥ 1); 1 with ≤ 2 residuals or ≤ 10 clusters.
+double DesignEffect(const ClusterMean& fitted, double fitted_ss);
+
+// Residual field of camera c after the joint corrections: mean fitted residual per image cell
+// (grid_cells², cells with ≥ 20), grid_chi2, grid_dof (2 per cell − 5, ≥ 0), grid_max_px.
+void ResidualField(const DiagnoseContext& ctx, int c, CameraDiagnosis* cd);
+
+// Verdict of one camera from its joint-estimate statistics and residual field: the candidate
+// kinds that are significant and above their floors, the one with the largest image effect
+// first; the held-out mean as the last reason.
+void CameraVerdict(const DiagnoseContext& ctx, double time_effect_px, CameraDiagnosis* cd);
+// Every camera's diagnosis (fills camera_fit_*, outlier_tests; marks Obs::outlier).
+std::vector<CameraDiagnosis> DiagnoseCameras(DiagnoseContext* ctx);
+// Shares pair outliers between their cameras by EM on the per-camera rates, sets outlier
+// fractions, pair_outliers and `outliers` verdicts.
+void ShareOutlierRates(const DiagnoseContext& ctx, std::vector<CameraDiagnosis>* cameras);
+// Demotes outlier verdicts when another camera has a systematic non-outlier kind; returns the
+// kind of the systematic camera with the largest magnitude ("" if none).
+std::string ResolveCameraCause(std::vector<CameraDiagnosis>* cameras);
+
+// Per-landmark residual sums over inlier used observations of points with ≥ 2 such.
+struct LandmarkSums {
+  std::vector<double> ss, dof, used_components;  // χ²: Σ|r|², Σ (2n − 3)/n, components
+  std::vector<long> total;                       // observations tested for gross errors
+  std::vector<double> outl;                      // gross errors (pair outlier half)
+  std::vector<long> outl_points;                 // points with a gross error
+};
+LandmarkSums ChiSquareSums(const DiagnoseContext& ctx);
+// Lag-1 autocorrelation sums per landmark over its (camera) track series, each series about its
+// own mean: Σ products of consecutive frames (num), Σ squares (den), components, and the
+// effective count of pairs (pairs_n, weighted by (2n − 3)/(2n)).
+struct WhitenessSums {
+  std::vector<double> num, den, pairs_n;
+  std::vector<long> comps;
+};
+WhitenessSums Lag1Sums(const DiagnoseContext& ctx);
+// Landmark verdicts: chi-square noise, lag-1 whiteness, outliers (needs camera_cause).
+std::vector<LandmarkDiagnosis> DiagnoseLandmarks(const DiagnoseContext& ctx);
+// noise_sigma_m per landmark: its pixel noise (or σ when < 20 samples) through each valid
+// frame's Cramér–Rao covariance, RMS over frames, per coordinate (m).
+void LandmarkNoiseMetres(const DiagnoseContext& ctx, std::vector<LandmarkDiagnosis>* landmarks);
+
+// Rigid distances of ctx->pairs, and the pooled scale bias and position dependence into d
+// (scale_bias, scale_bias_se, scale_slope, kinds, findings).
+void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d);
+
+// Time windows: transient per-camera shifts of the detrended held-out residual, bursts of
+// outliers.
+std::vector<WindowDiagnosis> DiagnoseWindows(const DiagnoseContext& ctx);
+
+// Overall kinds and findings from the parts (after the distances' scale findings).
+void Summarize(const DiagnoseContext& ctx, Diagnosis* d);
+
+}  // namespace kt::reconstruct::internal

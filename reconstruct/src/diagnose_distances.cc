@@ -1,0 +1,203 @@
+// Rigid distances: per landmark pair (known length: bias; unknown: position dependence) and the
+// pooled relative scale of the known ones (see diagnose_context.h).
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "diagnose_context.h"
+
+namespace kt::reconstruct::internal {
+namespace {
+
+// One frame's relative error (distance − expected) / expected of a known pair, at the midpoint.
+struct ScaleSample {
+  int frame;
+  double e;
+  Eigen::Vector3d mid;
+};
+
+// Per-pair samples over the frames where both landmarks are valid.
+struct PairSeries {
+  std::vector<double> dist;
+  std::vector<Eigen::Vector3d> mids;
+  std::vector<int> frames;
+};
+
+PairSeries SeriesOf(const MarkerTrajectories& lm, const RigidPair& ps) {
+  PairSeries s;
+  for (int f = 0; f < static_cast<int>(lm.num_frames()); ++f) {
+    if (!lm.valid(f, ps.a) || !lm.valid(f, ps.b)) continue;
+    const Eigen::Vector3d& pa = lm.position(f, ps.a);
+    const Eigen::Vector3d& pb = lm.position(f, ps.b);
+    s.dist.push_back((pa - pb).norm());
+    s.mids.push_back(0.5 * (pa + pb));
+    s.frames.push_back(f);
+  }
+  return s;
+}
+
+// Distance regressed on the midpoint (> 10 samples): slope, and for an unknown length the
+// position-dependence verdict.
+void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries& s, double mean,
+               const Eigen::Vector3d& mmid, DistanceDiagnosis* dd) {
+  const long n = static_cast<long>(s.dist.size());
+  Eigen::Matrix3d mtm = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d mtd = Eigen::Vector3d::Zero();
+  for (long i = 0; i < n; ++i) {
+    const Eigen::Vector3d m = s.mids[i] - mmid;
+    mtm += m * m.transpose();
+    mtd += m * (s.dist[i] - mean);
+  }
+  if (!(std::abs(mtm.determinant()) > 1e-18 && n > 10)) return;
+  dd->slope = mtm.ldlt().solve(mtd);
+  double rss = 0.0;
+  for (long i = 0; i < n; ++i) {
+    const double r = s.dist[i] - mean - dd->slope.dot(s.mids[i] - mmid);
+    rss += r * r;
+  }
+  const double s2 = rss / (n - 4);
+  const double chi2 = dd->slope.dot(mtm * dd->slope) / s2;
+  const double effect = std::sqrt(dd->slope.dot(mtm * dd->slope) / n) / mean;
+  if (!std::isfinite(ps.expected) && chi2 > ctx.th.q3 && effect > ctx.opt.position_scale_floor) {
+    dd->systematic = true;
+    dd->kind = "scale";
+    dd->reasons.push_back(
+        Fmt("rigid distance varies with the position in the volume "
+            "(±%.2f %% over ±1 sd, χ²₃ = %.0f)",
+            100.0 * effect, chi2));
+  }
+}
+
+// One pair's statistics (≥ 5 samples); a known pair's relative errors appended to *pooled.
+DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps,
+                               std::vector<ScaleSample>* pooled) {
+  const std::vector<std::string>& names = ctx.lm.marker_names();
+  const DiagnoseOptions& opt = ctx.opt;
+  DistanceDiagnosis dd;
+  dd.pair = names[ps.a] + "-" + names[ps.b];
+  dd.a = ps.a;
+  dd.b = ps.b;
+  dd.expected_m = ps.expected;
+  const PairSeries s = SeriesOf(ctx.lm, ps);
+  const long n = static_cast<long>(s.dist.size());
+  dd.samples = n;
+  if (n < 5) return dd;
+  double mean = 0.0;
+  Eigen::Vector3d mmid = Eigen::Vector3d::Zero();
+  for (long i = 0; i < n; ++i) {
+    mean += s.dist[i];
+    mmid += s.mids[i];
+  }
+  mean /= n;
+  mmid /= static_cast<double>(n);
+  double var = 0.0;
+  for (long i = 0; i < n; ++i) var += (s.dist[i] - mean) * (s.dist[i] - mean);
+  dd.mean_m = mean;
+  dd.sd_m = std::sqrt(var / (n - 1));
+  if (std::isfinite(ps.expected)) {
+    dd.bias_m = mean - ps.expected;
+    const double z = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(static_cast<double>(n)));
+    if (z > ctx.th.z_alpha && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
+        std::abs(dd.bias_m) > opt.distance_floor_m) {
+      dd.systematic = true;
+      dd.kind = "scale";
+      dd.reasons.push_back(
+          Fmt("mean %.2f mm differs from the known %.2f mm", 1e3 * mean, 1e3 * ps.expected));
+    }
+    for (long i = 0; i < n; ++i) {
+      pooled->push_back({s.frames[i], (s.dist[i] - ps.expected) / ps.expected, s.mids[i]});
+    }
+  }
+  SlopeTest(ctx, ps, s, mean, mmid, &dd);
+  return dd;
+}
+
+// Pooled relative error regressed on the midpoint with a frame-cluster sandwich: slope into
+// d->scale_slope; returns whether it is systematic, with its effect and χ².
+bool PooledSlope(const DiagnoseContext& ctx, const std::vector<ScaleSample>& pooled, double mean,
+                 Diagnosis* d, double* effect, double* chi2) {
+  Eigen::Vector3d mmid = Eigen::Vector3d::Zero();
+  for (const ScaleSample& s : pooled) mmid += s.mid;
+  mmid /= static_cast<double>(pooled.size());
+  Eigen::Matrix3d mtm = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d mte = Eigen::Vector3d::Zero();
+  for (const ScaleSample& s : pooled) {
+    mtm += (s.mid - mmid) * (s.mid - mmid).transpose();
+    mte += (s.mid - mmid) * (s.e - mean);
+  }
+  if (!(std::abs(mtm.determinant()) > 1e-18)) return false;
+  const Eigen::Matrix3d inv = mtm.inverse();
+  d->scale_slope = inv * mte;
+  Eigen::Matrix3d meat = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d score = Eigen::Vector3d::Zero();
+  std::vector<std::size_t> order(pooled.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return pooled[a].frame < pooled[b].frame; });
+  int last = -1;
+  for (std::size_t i : order) {
+    const ScaleSample& s = pooled[i];
+    if (s.frame != last) {
+      meat += score * score.transpose();
+      score.setZero();
+      last = s.frame;
+    }
+    score += (s.mid - mmid) * (s.e - mean - d->scale_slope.dot(s.mid - mmid));
+  }
+  meat += score * score.transpose();
+  const Eigen::Matrix3d vs = inv * meat * inv;
+  *chi2 = d->scale_slope.dot(vs.ldlt().solve(d->scale_slope));
+  *effect = std::sqrt(d->scale_slope.dot(mtm * d->scale_slope) / pooled.size());
+  return *chi2 > ctx.th.q3 && *effect > ctx.opt.position_scale_floor;
+}
+
+// Pooled relative bias with frame clusters; pooled position dependence.
+void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& pooled, Diagnosis* d) {
+  double e_sum = 0.0;
+  const long e_n = static_cast<long>(pooled.size());
+  std::map<int, std::pair<double, long>> frame_e;  // frame → (Σ e, n)
+  for (const ScaleSample& s : pooled) {
+    e_sum += s.e;
+    auto& fe = frame_e[s.frame];
+    fe.first += s.e;
+    ++fe.second;
+  }
+  if (!(frame_e.size() >= 2 && e_n > 0)) return;
+  const double mean = e_sum / e_n;
+  double v = 0.0;
+  for (const auto& [f, se] : frame_e) {
+    const double r = se.first - se.second * mean;
+    v += r * r;
+  }
+  const double gcount = static_cast<double>(frame_e.size());
+  v = v / (static_cast<double>(e_n) * e_n) * gcount / (gcount - 1.0);
+  d->scale_bias = mean;
+  d->scale_bias_se = std::sqrt(v);
+  double effect = 0.0, chi2 = 0.0;
+  const bool slope_systematic = PooledSlope(ctx, pooled, mean, d, &effect, &chi2);
+  const double z = std::abs(mean) / d->scale_bias_se;
+  if (z > ctx.th.z_alpha && std::abs(mean) > ctx.opt.scale_floor) {
+    d->kinds.push_back("scale");
+    d->findings.push_back(Fmt("scale: known distances are %+.2f %% off (± %.2f %%)", 100.0 * mean,
+                              100.0 * d->scale_bias_se));
+  }
+  if (slope_systematic) {
+    if (std::find(d->kinds.begin(), d->kinds.end(), "scale") == d->kinds.end())
+      d->kinds.push_back("scale");
+    d->findings.push_back(
+        Fmt("scale: known distances vary with the position in the volume "
+            "(±%.2f %% over ±1 sd, χ²₃ = %.0f)",
+            100.0 * effect, chi2));
+  }
+}
+
+}  // namespace
+
+void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d) {
+  std::vector<ScaleSample> pooled;
+  for (const RigidPair& ps : ctx.pairs) d->distances.push_back(DiagnosePair(ctx, ps, &pooled));
+  PooledScale(ctx, pooled, d);
+}
+
+}  // namespace kt::reconstruct::internal
