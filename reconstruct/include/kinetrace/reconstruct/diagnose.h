@@ -104,7 +104,9 @@ struct DiagnoseOptions {
   int grid_cells = 4;               // residual field: cells per image axis
   int window_frames = 0;            // time windows; ≤ 0: one second of frames (≥ 10)
   int max_joint_points = 800;       // points (frame, landmark) in the joint Ceres estimate
-  int threads = 0;                  // 0 = all cores; results do not depend on it
+  // Worker threads: 0 = all cores (kt::ResolveThreads; < 0 is kUsage). Results do not depend on
+  // it.
+  int threads = 0;
 };
 
 struct CameraDiagnosis {
