@@ -1,0 +1,193 @@
+// Unit tests of the thresholds, rigid distances on a known rigid body, time windows, outlier
+// rates and the summary on constructed inputs.
+#include <gtest/gtest.h>
+
+#include "diagnose_steps_fixture.h"
+
+namespace kt::reconstruct {
+namespace {
+
+using internal::Obs;
+using steptest::CircleRig;
+using steptest::StepInputs;
+
+TEST(DiagnoseThresholds, BonferroniLevelAndOutlierBound) {
+  DiagnoseOptions o;
+  const internal::Thresholds t = internal::MakeThresholds(50, o);
+  EXPECT_DOUBLE_EQ(t.alpha, 0.001 / 50);
+  EXPECT_NEAR(internal::NormalSurvival(t.z_alpha), t.alpha, 1e-12);
+  EXPECT_NEAR(internal::ChiSquareSurvival(t.q2, 2), t.alpha, 1e-12);
+  EXPECT_NEAR(t.p_outlier, std::exp(-12.5), 1e-18);
+  // 10 000 tests: λ ≈ 0.037, the Poisson bound ≈ 1.8 gross errors; the fraction floor 1 %.
+  EXPECT_FALSE(t.OutliersSignificant(100.0, 10000));
+  EXPECT_TRUE(t.OutliersSignificant(101.0, 10000));
+  EXPECT_TRUE(t.OutliersSignificant(2.0, 100));
+  EXPECT_FALSE(t.OutliersSignificant(1.05, 100));  // above 1 %, below λ + z_α √λ + 1 ≈ 1.08
+  EXPECT_FALSE(t.OutliersSignificant(0.0, 0));
+}
+
+TEST(DiagnoseRigidPairs, TagNamesAndTheirDistances) {
+  const internal::TagName t = internal::ParseTagName("thigh_l_12_3");
+  EXPECT_TRUE(t.ok);
+  EXPECT_EQ(t.segment, "thigh_l");
+  EXPECT_EQ(t.tag, "thigh_l_12");
+  EXPECT_EQ(t.corner, 3);
+  EXPECT_EQ(internal::ParseTagName("shank_4_c").corner, -1);
+  EXPECT_FALSE(internal::ParseTagName("shank_4_5").ok);
+  EXPECT_FALSE(internal::ParseTagName("shank_x_0").ok);
+  EXPECT_FALSE(internal::ParseTagName("knee").ok);
+  const std::vector<std::string> names = {"seg_1_c", "seg_1_0", "seg_1_1", "seg_1_2",
+                                          "seg_1_3", "seg_2_0", "other"};
+  const auto pairs = internal::RigidPairs(names, 0.05);
+  ASSERT_EQ(pairs.size(), 7u);  // 4 sides, 2 diagonals, 1 tag pair (centre of 1, corner 0 of 2)
+  EXPECT_EQ(pairs[0].a, 1);
+  EXPECT_EQ(pairs[0].b, 2);
+  EXPECT_EQ(pairs[3].expected, 0.05);
+  EXPECT_NEAR(pairs[4].expected, 0.05 * std::sqrt(2.0), 1e-15);
+  EXPECT_EQ(pairs[6].a, 0);
+  EXPECT_EQ(pairs[6].b, 5);
+  EXPECT_TRUE(std::isnan(pairs[6].expected));
+  EXPECT_EQ(internal::RigidPairs(names, 0.0).size(), 1u);
+}
+
+// A square tag of side `side` × scale translating through the volume, 60 frames.
+StepInputs& SquareTag(StepInputs& in, double side, double scale) {
+  const double h = 0.5 * side * scale;
+  const Eigen::Vector3d corner[4] = {{-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}};
+  for (int f = 0; f < 60; ++f) {
+    const Eigen::Vector3d at(0.01 * f, 0.3 * std::sin(0.2 * f), 1.0);
+    for (int k = 0; k < 4; ++k) {
+      // ±10 µm along the side: a spread for the standard errors.
+      const double e = (f % 2 ? 1e-5 : -1e-5) * (k % 2 ? 1.0 : -1.0);
+      in.lm.SetSample(f, k, at + corner[k] * (1.0 + e / side));
+    }
+  }
+  auto& ctx = in.Context();
+  ctx.pairs = internal::RigidPairs(in.lm.marker_names(), side);
+  ctx.th = internal::MakeThresholds(20, in.opt);
+  return in;
+}
+
+TEST(DiagnoseDistances, KnownRigidBodyIsRandomScaledOneIsScale) {
+  const std::vector<std::string> names = {"s_1_0", "s_1_1", "s_1_2", "s_1_3"};
+  StepInputs rigid(CircleRig(2), 60, names);
+  Diagnosis d;
+  internal::DiagnoseDistances(*SquareTag(rigid, 0.06, 1.0).ctx, &d);
+  ASSERT_EQ(d.distances.size(), 6u);
+  for (const DistanceDiagnosis& dd : d.distances) {
+    EXPECT_EQ(dd.samples, 60);
+    EXPECT_FALSE(dd.systematic) << dd.pair;
+    EXPECT_LT(std::abs(dd.bias_m), 2e-5) << dd.pair;
+  }
+  EXPECT_EQ(d.distances[0].pair, "s_1_0-s_1_1");
+  EXPECT_LT(std::abs(d.scale_bias), 1e-3);
+  EXPECT_TRUE(d.kinds.empty());
+
+  StepInputs scaled(CircleRig(2), 60, names);
+  Diagnosis e;
+  internal::DiagnoseDistances(*SquareTag(scaled, 0.06, 1.01).ctx, &e);
+  EXPECT_NEAR(e.scale_bias, 0.01, 5e-4);
+  EXPECT_TRUE(e.distances[0].systematic);
+  EXPECT_EQ(e.distances[0].kind, "scale");
+  ASSERT_FALSE(e.kinds.empty());
+  EXPECT_EQ(e.kinds[0], "scale");
+}
+
+TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {
+  StepInputs in(CircleRig(3), 60, {"a"});
+  in.opt.window_frames = 20;
+  auto& ctx = in.Context();
+  ctx.window = 20;
+  ctx.nw = 3;
+  ctx.th = internal::MakeThresholds(20, in.opt);
+  ctx.camera_fit_a.assign(3, Eigen::Vector2d::Zero());
+  ctx.camera_fit_delta.assign(3, 0.0);
+  for (int f = 0; f < 60; ++f) {
+    for (int c = 0; c < 3; ++c) {
+      Obs o;
+      o.frame = f;
+      o.camera = c;
+      o.inlier = true;
+      const double e = 0.05 * (((f * 3 + c) % 5) - 2.0);
+      o.held_out = Eigen::Vector2d(e, -e) +
+                   (c == 1 && f >= 20 && f < 40 ? Eigen::Vector2d(0.8, 0) : Eigen::Vector2d(0, 0));
+      ctx.obs.push_back(o);
+    }
+  }
+  const std::vector<WindowDiagnosis> w = internal::DiagnoseWindows(ctx);
+  ASSERT_EQ(w.size(), 3u);
+  EXPECT_FALSE(w[0].systematic);
+  EXPECT_TRUE(w[1].systematic);
+  EXPECT_EQ(w[1].kind, "camera_bias");
+  EXPECT_EQ(w[1].camera, "cam1");
+  EXPECT_NEAR(w[1].magnitude, 0.8, 0.02);
+  EXPECT_EQ(w[1].first_frame, 20);
+  EXPECT_EQ(w[1].last_frame, 39);
+  EXPECT_DOUBLE_EQ(w[1].start_s, 0.2);
+  EXPECT_FALSE(w[2].systematic);
+  // With a systematic camera the shift is its effect, not a transient.
+  ctx.camera_cause = "camera_pose";
+  EXPECT_FALSE(internal::DiagnoseWindows(ctx)[1].systematic);
+}
+
+TEST(DiagnoseOutlierRates, PairOutliersOfTwoCamerasSplitEvenly) {
+  StepInputs in(CircleRig(3), 1, {"a"});
+  auto& ctx = in.Context();
+  ctx.th = internal::MakeThresholds(20, in.opt);
+  ctx.outlier_tests = {1000, 1000, 1000};
+  ctx.pair_outlier_cameras.assign(40, {0, 1});
+  std::vector<CameraDiagnosis> cams(3);
+  for (int c = 0; c < 3; ++c) cams[c].reasons.push_back("held-out");
+  internal::ShareOutlierRates(ctx, &cams);
+  EXPECT_NEAR(cams[0].outlier_fraction, 0.02, 1e-9);
+  EXPECT_NEAR(cams[1].outlier_fraction, 0.02, 1e-9);
+  EXPECT_EQ(cams[2].outlier_fraction, 0.0);
+  EXPECT_EQ(cams[0].pair_outliers, 40);
+  EXPECT_TRUE(cams[0].systematic);
+  EXPECT_EQ(cams[0].kind, "outliers");
+  EXPECT_FALSE(cams[2].systematic);
+  // Camera 0's own held-out outliers draw the shared ones to it.
+  std::vector<CameraDiagnosis> own(3);
+  own[0].outliers = 30;
+  internal::ShareOutlierRates(ctx, &own);
+  EXPECT_GT(own[0].outlier_fraction, 0.03 + 0.02);
+  EXPECT_LT(own[1].outlier_fraction, 0.02);
+  // A systematic camera of another kind demotes the outlier verdicts.
+  cams[2].systematic = true;
+  cams[2].kind = "time_offset";
+  cams[2].magnitude = 8.0;
+  EXPECT_EQ(internal::ResolveCameraCause(&cams), "time_offset");
+  EXPECT_FALSE(cams[0].systematic);
+}
+
+TEST(DiagnoseSummary, KindsOnceRandomFindingWithoutThem) {
+  StepInputs in(CircleRig(2), 1, {"a"});
+  auto& ctx = in.Context();
+  ctx.sigma = 0.25;
+  Diagnosis none;
+  none.cameras.resize(2);
+  internal::Summarize(ctx, &none);
+  EXPECT_FALSE(none.systematic);
+  ASSERT_EQ(none.findings.size(), 1u);
+  EXPECT_EQ(none.findings[0], "random: residuals consistent with detector noise σ = 0.250 px");
+
+  Diagnosis d;
+  d.kinds = {"scale"};
+  d.cameras.resize(2);
+  d.cameras[1].name = "cam1";
+  d.cameras[1].systematic = true;
+  d.cameras[1].kind = "camera_bias";
+  d.cameras[1].reasons = {"camera_bias: shifted"};
+  d.landmarks.resize(1);
+  d.landmarks[0].systematic = true;
+  d.landmarks[0].kind = "unexplained";
+  ctx.camera_cause = "camera_bias";
+  internal::Summarize(ctx, &d);
+  EXPECT_TRUE(d.systematic);
+  EXPECT_EQ(d.kinds, (std::vector<std::string>{"scale", "camera_bias"}));
+  EXPECT_EQ(d.findings[0], "cam1: camera_bias: shifted");
+  EXPECT_EQ(d.findings[1], "1 landmark(s) with systematic residuals");
+}
+
+}  // namespace
+}  // namespace kt::reconstruct
