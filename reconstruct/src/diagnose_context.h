@@ -229,10 +229,14 @@ void ResidualField(const DiagnoseContext& ctx, int c, CameraDiagnosis* cd);
 // kinds that are significant and above their floors, the one with the largest image effect
 // first; the held-out mean as the last reason.
 void CameraVerdict(const DiagnoseContext& ctx, double time_effect_px, CameraDiagnosis* cd);
-// Every camera's diagnosis (fills camera_fit_*, outlier_tests; marks Obs::outlier).
+// Every camera's diagnosis, in rig order: held-out bias and time-offset regression (fills
+// camera_fit_*), robust outliers (marks Obs::outlier, fills outlier_tests), joint effects,
+// residual field, verdict. Needs the held-out residuals, joint, sigma and th.
 std::vector<CameraDiagnosis> DiagnoseCameras(DiagnoseContext* ctx);
-// Shares pair outliers between their cameras by EM on the per-camera rates, sets outlier
-// fractions, pair_outliers and `outliers` verdicts.
+// Shares pair outliers between their cameras by EM on the per-camera rates (a weak prior of
+// 200 tests at the pooled rate), sets outlier_fraction (expected gross errors per observation
+// tested, in [0, 1]), pair_outliers, and an `outliers` verdict (first reason) for a camera not
+// yet systematic whose count is significant (th). Needs outlier_tests, pair_outlier_cameras.
 void ShareOutlierRates(const DiagnoseContext& ctx, std::vector<CameraDiagnosis>* cameras);
 // Demotes outlier verdicts when another camera has a systematic non-outlier kind; returns the
 // kind of the systematic camera with the largest magnitude ("" if none).
@@ -254,21 +258,35 @@ struct WhitenessSums {
   std::vector<long> comps;
 };
 WhitenessSums Lag1Sums(const DiagnoseContext& ctx);
-// Landmark verdicts: chi-square noise, lag-1 whiteness, outliers (needs camera_cause).
+// Landmark verdicts, in landmark order: noise_sigma_px and chi2_ratio (a reason when χ² is
+// significant at z_α and the ratio > 1.5), lag1_autocorr (systematic when above
+// autocorr_tolerance, significant at z_α and its correlated part > landmark_floor_px; kind
+// camera_cause or "unexplained"), outliers (significant and in ≥ min_outlier_points frames).
+// Needs sigma, th, camera_cause; noise_sigma_m is left to LandmarkNoiseMetres.
 std::vector<LandmarkDiagnosis> DiagnoseLandmarks(const DiagnoseContext& ctx);
 // noise_sigma_m per landmark: its pixel noise (or σ when < 20 samples) through each valid
 // frame's Cramér–Rao covariance, RMS over frames, per coordinate (m).
 void LandmarkNoiseMetres(const DiagnoseContext& ctx, std::vector<LandmarkDiagnosis>* landmarks);
 
-// Rigid distances of ctx->pairs, and the pooled scale bias and position dependence into d
-// (scale_bias, scale_bias_se, scale_slope, kinds, findings).
+// Appends one DistanceDiagnosis per ctx->pairs (in order; statistics from ≥ 5 frames where both
+// landmarks are valid): a known length is `scale` when its bias is significant at z_α and above
+// scale_floor (relative) and distance_floor_m; an unknown one when its dependence on the
+// midpoint (> 10 frames) is significant at q3 and above position_scale_floor. Pooled over the
+// known pairs' relative errors with frame clusters: scale_bias, scale_bias_se, scale_slope (per
+// m), and "scale" in d->kinds (once) with findings. Needs th.
 void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d);
 
-// Time windows: transient per-camera shifts of the detrended held-out residual, bursts of
-// outliers.
+// One WindowDiagnosis per window of ctx->window frames (ctx->nw, the last one shorter): a
+// transient `camera_bias` of the camera whose detrended held-out mean (≥ 20 inlier residuals in
+// ≥ 5 frames) is significant at q2 and largest above transient_floor_px (a reason only where a
+// systematic camera explains it), else `outliers` when the window's count is significant.
+// Needs camera_fit_*, th, camera_cause.
 std::vector<WindowDiagnosis> DiagnoseWindows(const DiagnoseContext& ctx);
 
-// Overall kinds and findings from the parts (after the distances' scale findings).
+// Overall verdict: appends the distinct kinds of systematic cameras, landmarks ("unexplained"
+// only without a systematic camera), distances and windows to d->kinds, the findings in words
+// (one per systematic camera, counts of the others, or the random finding at sigma), and sets
+// d->systematic = kinds non-empty. Runs after DiagnoseDistances (its scale kind comes first).
 void Summarize(const DiagnoseContext& ctx, Diagnosis* d);
 
 }  // namespace kt::reconstruct::internal
