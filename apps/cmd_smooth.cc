@@ -110,10 +110,10 @@ nlohmann::json NumberOrNull(double v) {
 nlohmann::json SeriesJson(const SeriesReport& r, const SeriesSmoothingOptions& o,
                           const std::vector<double>& times) {
   nlohmann::json j;
-  j["method"] = smoothing::MethodName(r.method);
+  j["method"] = smoothing::ToString(r.method);
   const bool is_filter = r.method != Method::kSpline && r.method != Method::kPolynomial;
   if (is_filter && r.method != Method::kWiener) {
-    j["cutoff_source"] = o.cutoff_hz ? "given" : smoothing::SelectorName(o.selector);
+    j["cutoff_source"] = o.cutoff_hz ? "given" : smoothing::ToString(o.selector);
   }
   auto keys = [&](const smoothing::SegmentReport& s, nlohmann::json* out) {
     if (s.spline) {
@@ -208,7 +208,7 @@ int SmoothSignalTable(const SmoothOptions& o, const SeriesSmoothingOptions& so,
     throw Error::Usage("no column '" + o.weights_column + "' in " + o.in);
   }
   if (weights.size() != 0 && so.method != Method::kSpline && so.method != Method::kPolynomial) {
-    std::cerr << "smooth: note: the " << smoothing::MethodName(so.method)
+    std::cerr << "smooth: note: the " << smoothing::ToString(so.method)
               << " filter does not use sample weights; column '" << o.weights_column
               << "' is ignored\n";
     (*report)["weights_ignored"] = true;
@@ -328,7 +328,7 @@ int RunSmooth(const SmoothOptions& o) {
   nlohmann::json report;
   report["input"] = o.in;
   report["output"] = o.out;
-  report["method"] = smoothing::MethodName(so.method);
+  report["method"] = smoothing::ToString(so.method);
   report["joint"] = so.joint;
   report["derivatives"] = so.derivatives;
   report["max_gap_s"] = so.max_gap_s;

@@ -74,13 +74,13 @@ int main(int argc, char** argv) {
     for (CutoffSelector s :
          {CutoffSelector::kGcv, CutoffSelector::kAutocorrelation, CutoffSelector::kChallis1999,
           CutoffSelector::kWinter, CutoffSelector::kSnr}) {
-      Row r{std::string("butterworth n=2 ") + SelectorName(s), {}};
+      Row r{std::string("butterworth n=2 ") + ToString(s), {}};
       r.options.method = Method::kButterworth;
       r.options.selector = s;
       rows.push_back(r);
     }
     for (CutoffSelector s : {CutoffSelector::kGcv, CutoffSelector::kSnr}) {
-      Row r{std::string("ideal low-pass ") + SelectorName(s), {}};
+      Row r{std::string("ideal low-pass ") + ToString(s), {}};
       r.options.method = Method::kIdealLowPass;
       r.options.selector = s;
       rows.push_back(r);

@@ -410,7 +410,7 @@ SeriesReport SmoothJoint(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
 
 }  // namespace
 
-const char* MethodName(Method method) {
+const char* ToString(Method method) {
   switch (method) {
     case Method::kSpline:
       return "spline";
@@ -426,7 +426,7 @@ const char* MethodName(Method method) {
   return "?";
 }
 
-const char* SelectorName(CutoffSelector selector) {
+const char* ToString(CutoffSelector selector) {
   switch (selector) {
     case CutoffSelector::kGcv:
       return "gcv";
@@ -440,6 +440,82 @@ const char* SelectorName(CutoffSelector selector) {
       return "snr";
   }
   return "?";
+}
+
+namespace {
+
+constexpr Method kMethods[] = {Method::kSpline, Method::kButterworth, Method::kIdealLowPass,
+                               Method::kWiener, Method::kPolynomial};
+constexpr CutoffSelector kSelectors[] = {CutoffSelector::kGcv, CutoffSelector::kAutocorrelation,
+                                         CutoffSelector::kChallis1999, CutoffSelector::kWinter,
+                                         CutoffSelector::kSnr};
+struct SplineModeSpelling {
+  const char* name;
+  SplineMode mode;
+};
+constexpr SplineModeSpelling kSplineModes[] = {{"gcv", SplineMode::kGcv},
+                                               {"p", SplineMode::kGivenP},
+                                               {"variance", SplineMode::kGivenVariance},
+                                               {"dof", SplineMode::kGivenDof},
+                                               {"cutoff", SplineMode::kGivenCutoff}};
+
+std::string Joined(const std::vector<std::string>& names) {
+  std::string s;
+  for (const std::string& n : names) s += (s.empty() ? "" : ", ") + n;
+  return s;
+}
+
+}  // namespace
+
+const std::vector<std::string>& MethodNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (Method m : kMethods) v.emplace_back(ToString(m));
+    return v;
+  }();
+  return names;
+}
+
+const std::vector<std::string>& SelectorNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (CutoffSelector c : kSelectors) v.emplace_back(ToString(c));
+    return v;
+  }();
+  return names;
+}
+
+const std::vector<std::string>& SplineModeOptionNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> v;
+    for (const SplineModeSpelling& m : kSplineModes) v.emplace_back(m.name);
+    return v;
+  }();
+  return names;
+}
+
+Method MethodFromString(std::string_view name) {
+  for (Method m : kMethods) {
+    if (name == ToString(m)) return m;
+  }
+  throw Error::Usage("unknown smoothing method '" + std::string(name) +
+                     "' (known: " + Joined(MethodNames()) + ")");
+}
+
+CutoffSelector SelectorFromString(std::string_view name) {
+  for (CutoffSelector c : kSelectors) {
+    if (name == ToString(c)) return c;
+  }
+  throw Error::Usage("unknown cutoff selector '" + std::string(name) +
+                     "' (known: " + Joined(SelectorNames()) + ")");
+}
+
+SplineMode SplineModeFromString(std::string_view name) {
+  for (const SplineModeSpelling& m : kSplineModes) {
+    if (name == m.name) return m.mode;
+  }
+  throw Error::Usage("unknown spline mode '" + std::string(name) +
+                     "' (known: " + Joined(SplineModeOptionNames()) + ")");
 }
 
 SeriesSmoothing SmoothSeries(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,

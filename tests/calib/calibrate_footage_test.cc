@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include <cmath>
 #include <limits>
 #include <string>
@@ -117,15 +119,18 @@ TEST(CalibrationReport, WritesNullForNonFiniteAndEscapesStrings) {
   r.cameras.push_back(cam);
   r.verdict.Fail("cam: too few views: 3 < 6");
   const std::string json = SerializeCalibrationReport(r);
-  EXPECT_NE(json.find("\"world_frame\": \"board:7\""), std::string::npos) << json;
-  EXPECT_NE(json.find("\"intrinsics_only\": true"), std::string::npos) << json;
-  EXPECT_NE(json.find("\"rms_px\": 0.125"), std::string::npos) << json;
-  EXPECT_NE(json.find("\"name\": \"cam \\\"0\\\"\\\\\""), std::string::npos) << json;
-  EXPECT_NE(json.find("\"intrinsics_rms_px\": null"), std::string::npos) << json;
-  EXPECT_NE(json.find("\"focal_px\": [1000.5, 1001.25]"), std::string::npos) << json;
-  EXPECT_NE(json.find("\"verdict\": {\"ok\": false, \"reasons\": [\"too few views: 3 < 6\"]}"),
-            std::string::npos)
-      << json;
+  const nlohmann::json j = nlohmann::json::parse(json);
+  EXPECT_EQ(j["world_frame"], "board:7") << json;
+  EXPECT_EQ(j["intrinsics_only"], true) << json;
+  EXPECT_EQ(j["rms_px"], 0.125) << json;
+  ASSERT_EQ(j["cameras"].size(), 1u) << json;
+  const nlohmann::json& c = j["cameras"][0];
+  EXPECT_EQ(c["name"], "cam \"0\"\\") << json;
+  EXPECT_NE(json.find("\"cam \\\"0\\\"\\\\\""), std::string::npos) << json;  // escaped
+  EXPECT_TRUE(c["intrinsics_rms_px"].is_null()) << json;
+  EXPECT_EQ(c["focal_px"], nlohmann::json::array({1000.5, 1001.25})) << json;
+  EXPECT_EQ(c["verdict"]["ok"], false) << json;
+  EXPECT_EQ(c["verdict"]["reasons"], nlohmann::json::array({"too few views: 3 < 6"})) << json;
   EXPECT_EQ(json.find("nan"), std::string::npos) << json;
 }
 

@@ -57,7 +57,7 @@ TEST(SmoothTrajectories, BridgesShortGapsKeepsLongGapsMissingAndMarksNonMeasurem
     o.method = method;
     o.cutoff_hz = 8.0;
     const TrajectorySmoothingResult r = SmoothTrajectories(d, o);
-    SCOPED_TRACE(MethodName(method));
+    SCOPED_TRACE(ToString(method));
     for (std::size_t i = 0; i < 5; ++i) EXPECT_FALSE(r.positions.valid(i, 0));
     for (std::size_t i = 100; i < 104; ++i) {
       ASSERT_TRUE(r.positions.valid(i, 0));
@@ -96,7 +96,7 @@ TEST(SmoothTrajectories, NoBridgeTowardsALoneSampleAtASegmentEnd) {
     o.method = method;
     o.cutoff_hz = 8.0;
     o.min_bridge_run = 3;
-    SCOPED_TRACE(MethodName(method));
+    SCOPED_TRACE(ToString(method));
     const TrajectorySmoothingResult r = SmoothTrajectories(d, o);
     const SeriesReport& rep = r.reports[0][0];
     ASSERT_EQ(rep.segments.size(), 3u);
@@ -260,6 +260,39 @@ TEST(SmoothTrajectories, SameResultForAnyThreadCount) {
     }
   }
   EXPECT_FALSE(one.positions.valid(120, 2));
+}
+
+}  // namespace
+}  // namespace kt::smoothing
+
+namespace kt::smoothing {
+namespace {
+
+TEST(SmoothingEnums, FromStringInvertsToStringAndNamesTheKnownOnes) {
+  for (Method m : {Method::kSpline, Method::kButterworth, Method::kIdealLowPass, Method::kWiener,
+                   Method::kPolynomial}) {
+    EXPECT_EQ(MethodFromString(ToString(m)), m);
+  }
+  for (CutoffSelector c :
+       {CutoffSelector::kGcv, CutoffSelector::kAutocorrelation, CutoffSelector::kChallis1999,
+        CutoffSelector::kWinter, CutoffSelector::kSnr}) {
+    EXPECT_EQ(SelectorFromString(ToString(c)), c);
+  }
+  EXPECT_EQ(MethodNames().size(), 5u);
+  EXPECT_EQ(SelectorNames().size(), 5u);
+  EXPECT_EQ(MethodFromString("fft"), Method::kIdealLowPass);
+  EXPECT_EQ(SelectorFromString("challis"), CutoffSelector::kAutocorrelation);
+  EXPECT_EQ(SplineModeFromString("variance"), SplineMode::kGivenVariance);
+  EXPECT_EQ(SplineModeFromString("p"), SplineMode::kGivenP);
+  try {
+    MethodFromString("Spline");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kUsage);
+    EXPECT_NE(std::string(e.what()).find("butterworth"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(SelectorFromString(""), Error);
+  EXPECT_THROW(SplineModeFromString("given_p"), Error);
 }
 
 }  // namespace

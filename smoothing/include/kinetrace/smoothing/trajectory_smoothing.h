@@ -24,6 +24,7 @@
 #include <Eigen/Core>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "kinetrace/core/marker_trajectories.h"
@@ -42,8 +43,19 @@ enum class CutoffSelector {
   kSnr,              // first frequency where SNR < 1 (§II-D)
 };
 
-const char* MethodName(Method method);              // "spline", "butterworth", "fft", ...
-const char* SelectorName(CutoffSelector selector);  // "gcv", "challis", "challis1999", ...
+// The one spelling of each enum in options, session files and reports. FromString is the
+// inverse of ToString; it throws kt::Error (kUsage) for any other name, listing the known ones.
+const char* ToString(Method method);  // "spline", "butterworth", "fft", "wiener", "polynomial"
+const char* ToString(CutoffSelector selector);  // "gcv", "challis", "challis1999", "winter", "snr"
+Method MethodFromString(std::string_view name);
+CutoffSelector SelectorFromString(std::string_view name);
+// The names of every method / selector, in declaration order (for help texts).
+const std::vector<std::string>& MethodNames();
+const std::vector<std::string>& SelectorNames();
+// The spelling of a spline mode in options and session files: "gcv", "p", "variance", "dof",
+// "cutoff" (SplineModeName gives the reports' spelling). Throws kt::Error (kUsage) otherwise.
+SplineMode SplineModeFromString(std::string_view name);
+const std::vector<std::string>& SplineModeOptionNames();
 
 struct SeriesSmoothingOptions {
   Method method = Method::kSpline;
