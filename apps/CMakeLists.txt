@@ -1,7 +1,7 @@
 # The kinetrace command line: thin — parse, call the libraries, report.
 file(GLOB KT_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_executable(kinetrace ${KT_APP_SOURCES})
-target_link_libraries(kinetrace PRIVATE kinetrace::core kinetrace::smoothing kinetrace::skeleton kinetrace::calib kinetrace::reconstruct kinetrace::synthetic kinetrace::report kinetrace::pipeline CLI11::CLI11 nlohmann_json::nlohmann_json
+target_link_libraries(kinetrace PRIVATE kinetrace::core kinetrace::smoothing kinetrace::skeleton kinetrace::calib kinetrace::reconstruct kinetrace::synthetic kinetrace::report kinetrace::pipeline CLI11::CLI11 kt_json
   Threads::Threads kt_warnings)
 target_compile_definitions(kinetrace PRIVATE KT_VERSION="${PROJECT_VERSION}"
   KT_DEFAULT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")

@@ -14,11 +14,11 @@
 #include <iostream>
 #include <map>
 #include <memory>
-#include <nlohmann/json.hpp>
 #include <numbers>
 #include <sstream>
 #include <string>
 #include <vector>
+#include "kinetrace/core/json.h"
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
@@ -32,6 +32,7 @@
 #include "kinetrace/pipeline/run.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/score.h"
 #include "kinetrace/synthetic/session_writer.h"
 #include "progress.h"
 
@@ -54,127 +55,6 @@ struct DemoCli {
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-// RMS of the differences over the samples where both are finite.
-struct Rms {
-  double sum = 0.0;
-  long n = 0;
-  void Add(double d) {
-    if (std::isfinite(d)) {
-      sum += d * d;
-      ++n;
-    }
-  }
-  double value() const { return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : NAN; }
-};
-
-struct CalibrationError {
-  double focal_pct = 0.0, principal_px = 0.0, rotation_deg = 0.0, position_mm = 0.0;
-};
-
-CalibrationError CompareCalibration(const Rig& truth, const Rig& estimate) {
-  CalibrationError e;
-  for (std::size_t i = 0; i < truth.size(); ++i) {
-    const Camera& t = truth.camera(i);
-    const Camera* c = nullptr;
-    for (std::size_t k = 0; k < estimate.size(); ++k) {
-      if (estimate.camera(k).name() == t.name()) c = &estimate.camera(k);
-    }
-    if (c == nullptr)
-      throw Error::BadInput(pipeline::ArtefactLayout::FileName(pipeline::Artefact::kCalibration),
-                            "camera " + t.name() + " missing");
-    e.focal_pct = std::max({e.focal_pct, 100.0 * std::abs(c->fx() / t.fx() - 1.0),
-                            100.0 * std::abs(c->fy() / t.fy() - 1.0)});
-    e.principal_px = std::max(e.principal_px, std::hypot(c->cx() - t.cx(), c->cy() - t.cy()));
-    const Eigen::AngleAxisd d(c->rotation() * t.rotation().transpose());
-    e.rotation_deg = std::max(e.rotation_deg, d.angle() * 180.0 / std::numbers::pi);
-    e.position_mm = std::max(e.position_mm, 1000.0 * (c->Centre() - t.Centre()).norm());
-  }
-  return e;
-}
-
-// Which samples PositionRms scores: all valid ones, or only those where `raw` (the same markers
-// and frames) has a sample, or only those where it has none (gaps bridged by the smoothing).
-enum class Samples { kAll, kRawValid, kRawMissing };
-
-// Landmark position RMS (m) of `estimate` against `truth`, per matching name, valid samples
-// (of the kind `which`; `samples`: their number).
-double PositionRms(const MarkerTrajectories& truth, const MarkerTrajectories& estimate,
-                   double* valid_fraction, Samples which = Samples::kAll,
-                   const MarkerTrajectories* raw = nullptr, long* samples = nullptr) {
-  Rms rms;
-  long total = 0;
-  std::map<std::string, std::size_t> index;
-  for (std::size_t m = 0; m < truth.num_markers(); ++m) index[truth.marker_names()[m]] = m;
-  const std::size_t nf = std::min(truth.num_frames(), estimate.num_frames());
-  for (std::size_t m = 0; m < estimate.num_markers(); ++m) {
-    const auto it = index.find(estimate.marker_names()[m]);
-    if (it == index.end()) continue;
-    for (std::size_t f = 0; f < nf; ++f) {
-      ++total;
-      if (!estimate.valid(f, m) || !truth.valid(f, it->second)) continue;
-      if (which != Samples::kAll && raw != nullptr) {
-        const bool in_raw = m < raw->num_markers() && f < raw->num_frames() && raw->valid(f, m);
-        if (in_raw != (which == Samples::kRawValid)) continue;
-      }
-      const Eigen::Vector3d d = estimate.position(f, m) - truth.position(f, it->second);
-      for (int a = 0; a < 3; ++a) rms.Add(d[a]);
-    }
-  }
-  if (valid_fraction) *valid_fraction = total > 0 ? static_cast<double>(rms.n / 3) / total : 0.0;
-  if (samples) *samples = static_cast<long>(rms.n / 3);
-  return rms.n > 0 ? rms.value() * std::sqrt(3.0) : NAN;  // 3-D RMS
-}
-
-// 3-D RMS of the velocity and acceleration columns of derivatives.csv against the truth.
-void DerivativeRms(const Table& truth, const Table& estimate, double* velocity,
-                   double* acceleration) {
-  Rms v, a;
-  const auto rows = std::min(truth.values.rows(), estimate.values.rows());
-  for (std::size_t c = 1; c < estimate.column_labels.size(); ++c) {
-    const std::string& label = estimate.column_labels[c];
-    const bool is_v = label.size() > 3 && label.compare(label.size() - 3, 2, "_v") == 0;
-    const bool is_a = label.size() > 3 && label.compare(label.size() - 3, 2, "_a") == 0;
-    if (!is_v && !is_a) continue;
-    const auto tc = truth.FindColumn(label);
-    if (!tc) continue;
-    for (Eigen::Index r = 0; r < rows; ++r) {
-      const double d = estimate.values(r, static_cast<Eigen::Index>(c)) -
-                       truth.values(r, static_cast<Eigen::Index>(*tc));
-      (is_v ? v : a).Add(d);
-    }
-  }
-  *velocity = v.value() * std::sqrt(3.0);
-  *acceleration = a.value() * std::sqrt(3.0);
-}
-
-// RMS over the rotational coordinates (degrees) and the translations (m) of two MOT tables.
-void CoordinateRms(const skeleton::Model& model, const Table& truth, const Table& estimate,
-                   double* rotation_deg, double* translation_m, std::string* worst) {
-  Rms rot, tr;
-  double worst_rms = 0.0;
-  const auto rows = std::min(truth.values.rows(), estimate.values.rows());
-  for (const skeleton::Coordinate& c : model.coordinates) {
-    const auto ti = truth.FindColumn(c.name), ei = estimate.FindColumn(c.name);
-    if (!ti || !ei) continue;
-    const bool is_rot = c.type == skeleton::Coordinate::Type::kRotational;
-    Rms one;
-    for (Eigen::Index r = 0; r < rows; ++r) {
-      const double d = estimate.values(r, static_cast<Eigen::Index>(*ei)) -
-                       truth.values(r, static_cast<Eigen::Index>(*ti));
-      (is_rot ? rot : tr).Add(d);
-      one.Add(d);
-    }
-    if (is_rot && one.value() > worst_rms) {
-      worst_rms = one.value();
-      std::ostringstream os;
-      os << c.name << " " << std::fixed << std::setprecision(2) << worst_rms << "°";
-      *worst = os.str();
-    }
-  }
-  *rotation_deg = rot.value();
-  *translation_m = tr.value();
 }
 
 int RunDemo(const DemoCli& c) {
@@ -251,14 +131,15 @@ int RunDemo(const DemoCli& c) {
 
   // 3. Scores against the ground truth.
   const fs::path truth_dir = fs::path(session_dir) / "truth";
-  const CalibrationError ce = CompareCalibration(
+  const std::string calibration_file = run.layout.Path(pipeline::Artefact::kCalibration);
+  const synthetic::CalibrationError ce = synthetic::CompareCalibration(
       ReadCalibrationToml((fs::path(session_dir) / "calibration_true.toml").string()),
-      ReadCalibrationToml(run.layout.Path(pipeline::Artefact::kCalibration)));
+      ReadCalibrationToml(calibration_file), calibration_file);
   const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
-  double valid_raw = 0.0;
   const MarkerTrajectories raw =
       ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksRaw)).data;
-  const double raw_rms = PositionRms(truth, raw, &valid_raw);
+  const synthetic::PositionScore raw_score = synthetic::PositionRms(truth, raw);
+  const double raw_rms = raw_score.rms_m, valid_raw = raw_score.valid_fraction;
   double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
   double smooth_on_raw_rms = NAN, bridged_rms = NAN;
   long bridged = 0;
@@ -266,15 +147,24 @@ int RunDemo(const DemoCli& c) {
   if (!run.stopped) {
     const MarkerTrajectories smoothed =
         ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksSmoothed)).data;
-    smooth_rms = PositionRms(truth, smoothed, nullptr);
-    smooth_on_raw_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawValid, &raw);
-    bridged_rms = PositionRms(truth, smoothed, nullptr, Samples::kRawMissing, &raw, &bridged);
-    DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
-                  ReadCsvTable(run.layout.Path(pipeline::Artefact::kDerivatives)), &vel_rms,
-                  &acc_rms);
-    CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
-                  ReadMot(run.layout.Path(pipeline::Artefact::kCoordinates)), &rot_rms, &tr_rms,
-                  &worst);
+    using synthetic::Samples;
+    smooth_rms = synthetic::PositionRms(truth, smoothed).rms_m;
+    smooth_on_raw_rms = synthetic::PositionRms(truth, smoothed, Samples::kRawValid, &raw).rms_m;
+    const synthetic::PositionScore bridged_score =
+        synthetic::PositionRms(truth, smoothed, Samples::kRawMissing, &raw);
+    bridged_rms = bridged_score.rms_m;
+    bridged = bridged_score.samples;
+    const synthetic::DerivativeScore ds =
+        synthetic::DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
+                                 ReadCsvTable(run.layout.Path(pipeline::Artefact::kDerivatives)));
+    vel_rms = ds.velocity_rms;
+    acc_rms = ds.acceleration_rms;
+    const synthetic::CoordinateScore cs =
+        synthetic::CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
+                                 ReadMot(run.layout.Path(pipeline::Artefact::kCoordinates)));
+    rot_rms = cs.rotation_deg;
+    tr_rms = cs.translation_m;
+    worst = cs.worst;
   }
 
   std::ostringstream os;
@@ -335,7 +225,7 @@ int RunDemo(const DemoCli& c) {
                       {"principal_px", ce.principal_px},
                       {"rotation_deg", ce.rotation_deg},
                       {"position_mm", ce.position_mm}};
-  auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); };
+  auto num = [](double v) { return kt::json::Number(v); };
   j["landmark_rmse_raw_mm"] = num(1000.0 * raw_rms);
   j["landmark_valid_fraction"] = valid_raw;
   j["landmark_rmse_smoothed_mm"] = num(1000.0 * smooth_rms);
@@ -357,7 +247,7 @@ int RunDemo(const DemoCli& c) {
                           {"calibration", calibration_footage_s},
                           {"calibration_fps", o.calibration_fps}};
   j["total_seconds"] = SecondsSince(t_all);
-  WriteFileAtomically((root / "demo.json").string(), j.dump(2) + "\n");
+  WriteFileAtomically((root / "demo.json").string(), kt::json::ToText(j));
   return 0;
 }
 

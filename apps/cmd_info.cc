@@ -3,8 +3,8 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
-#include <nlohmann/json.hpp>
 #include <string>
+#include "kinetrace/core/json.h"
 
 #include "commands.h"
 #include "kinetrace/core/io/marker_file.h"
@@ -79,7 +79,7 @@ int RunInfo(const InfoOptions& o) {
                          {"residual_median_mm", MmOrNull(m.residual_median_m)}});
     }
     j["markers"] = std::move(markers);
-    std::cout << j.dump(2) << "\n";
+    std::cout << kt::json::ToText(j);
     return 0;
   }
 

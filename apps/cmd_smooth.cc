@@ -8,11 +8,10 @@
 #include <cmath>
 #include <iostream>
 #include <limits>
-#include <map>
-#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
+#include "kinetrace/core/json.h"
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
@@ -52,19 +51,9 @@ struct SmoothOptions {
 
 SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
   SeriesSmoothingOptions s;
-  const std::map<std::string, Method> methods = {{"spline", Method::kSpline},
-                                                 {"butterworth", Method::kButterworth},
-                                                 {"fft", Method::kIdealLowPass},
-                                                 {"wiener", Method::kWiener},
-                                                 {"polynomial", Method::kPolynomial}};
-  s.method = methods.at(o.method);
+  s.method = smoothing::MethodFromString(o.method);
   s.spline.m = o.m;
-  const std::map<std::string, SplineMode> modes = {{"gcv", SplineMode::kGcv},
-                                                   {"p", SplineMode::kGivenP},
-                                                   {"variance", SplineMode::kGivenVariance},
-                                                   {"dof", SplineMode::kGivenDof},
-                                                   {"cutoff", SplineMode::kGivenCutoff}};
-  s.spline.mode = modes.at(o.mode);
+  s.spline.mode = smoothing::SplineModeFromString(o.mode);
   if (s.spline.mode != SplineMode::kGcv) {
     if (o.value) {
       s.spline.value = *o.value;
@@ -82,13 +71,7 @@ SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
     }
     s.cutoff_hz = hz;
   }
-  const std::map<std::string, CutoffSelector> selectors = {
-      {"gcv", CutoffSelector::kGcv},
-      {"challis", CutoffSelector::kAutocorrelation},
-      {"challis1999", CutoffSelector::kChallis1999},
-      {"winter", CutoffSelector::kWinter},
-      {"snr", CutoffSelector::kSnr}};
-  s.selector = selectors.at(o.selector);
+  s.selector = smoothing::SelectorFromString(o.selector);
   if (o.order) {
     s.butterworth_order = *o.order;
     s.polynomial_degree = *o.order;
@@ -100,11 +83,6 @@ SeriesSmoothingOptions ToSeriesOptions(const SmoothOptions& o) {
   s.min_bridge_run = o.min_bridge_run;
   s.threads = o.threads;
   return s;
-}
-
-nlohmann::json NumberOrNull(double v) {
-  if (!std::isfinite(v)) return nullptr;
-  return v;
 }
 
 nlohmann::json SeriesJson(const SeriesReport& r, const SeriesSmoothingOptions& o,
@@ -120,17 +98,17 @@ nlohmann::json SeriesJson(const SeriesReport& r, const SeriesSmoothingOptions& o
       const smoothing::SplineReport& p = *s.spline;
       (*out)["m"] = p.m;
       (*out)["mode"] = smoothing::SplineModeName(p.mode);
-      (*out)["p"] = NumberOrNull(p.p);
-      (*out)["gcv"] = NumberOrNull(p.gcv);
-      (*out)["msr"] = NumberOrNull(p.msr);
-      (*out)["dof_residual"] = NumberOrNull(p.dof_residual);
-      (*out)["mse_estimate"] = NumberOrNull(p.mse_estimate);
-      (*out)["variance_gm"] = NumberOrNull(p.variance_gm);
-      (*out)["cutoff_hz"] = NumberOrNull(p.cutoff_hz);
+      (*out)["p"] = kt::json::Number(p.p);
+      (*out)["gcv"] = kt::json::Number(p.gcv);
+      (*out)["msr"] = kt::json::Number(p.msr);
+      (*out)["dof_residual"] = kt::json::Number(p.dof_residual);
+      (*out)["mse_estimate"] = kt::json::Number(p.mse_estimate);
+      (*out)["variance_gm"] = kt::json::Number(p.variance_gm);
+      (*out)["cutoff_hz"] = kt::json::Number(p.cutoff_hz);
     } else if (r.method == Method::kPolynomial) {
       (*out)["degree"] = static_cast<int>(s.parameter);
     } else if (r.method != Method::kWiener) {
-      (*out)["cutoff_hz"] = NumberOrNull(s.cutoff_hz);
+      (*out)["cutoff_hz"] = kt::json::Number(s.cutoff_hz);
       if (r.method == Method::kButterworth) (*out)["order"] = o.butterworth_order;
     }
   };
@@ -175,7 +153,7 @@ void FinishTable(const std::vector<Eigen::VectorXd>& columns, Table* table) {
 }
 
 void WriteReport(const std::string& path, const nlohmann::json& report) {
-  WriteFileAtomically(path, report.dump(2) + "\n");
+  WriteFileAtomically(path, kt::json::ToText(report));
 }
 
 int SmoothSignalTable(const SmoothOptions& o, const SeriesSmoothingOptions& so,
@@ -355,7 +333,7 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
   cmd->add_option("out", o->out, "output: .c3d, .trc or .csv (CSV: t, NAME, NAME_d1 ... NAME_dK)")
       ->required();
   cmd->add_option("--method", o->method, "smoothing method")
-      ->check(CLI::IsMember({"spline", "butterworth", "fft", "wiener", "polynomial"}))
+      ->check(CLI::IsMember(smoothing::MethodNames()))
       ->capture_default_str();
   cmd->add_option("--m", o->m, "spline half-order 1..5 (degree 2m-1; 3 = quintic)")
       ->check(CLI::Range(1, 5))
@@ -363,14 +341,14 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
   cmd->add_option("--mode", o->mode,
                   "spline parameter: gcv, or given p / error variance / residual dof / cutoff Hz "
                   "(--value)")
-      ->check(CLI::IsMember({"gcv", "p", "variance", "dof", "cutoff"}))
+      ->check(CLI::IsMember(smoothing::SplineModeOptionNames()))
       ->capture_default_str();
   cmd->add_option("--value", o->value, "the value for --mode p|variance|dof|cutoff");
   cmd->add_option("--cutoff", o->cutoff, "filters: cutoff in Hz, or auto (see --selector)")
       ->capture_default_str();
   cmd->add_option("--selector", o->selector,
                   "automatic cutoff: gcv, challis (seed autocorrelation), challis1999, winter, snr")
-      ->check(CLI::IsMember({"gcv", "challis", "challis1999", "winter", "snr"}))
+      ->check(CLI::IsMember(smoothing::SelectorNames()))
       ->capture_default_str();
   cmd->add_option("--order", o->order,
                   "Butterworth order of each pass (default 2; as scipy butter(n) + filtfilt), or "

@@ -13,7 +13,7 @@ target_include_directories(kt_pipeline PUBLIC
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(kt_pipeline PUBLIC kinetrace::core kinetrace::calib kinetrace::reconstruct
   kinetrace::smoothing kinetrace::skeleton
-  PRIVATE kinetrace::report $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>
+  PRIVATE kinetrace::report $<BUILD_INTERFACE:kt_json>
   $<BUILD_INTERFACE:kt_warnings>)
 target_compile_definitions(kt_pipeline PRIVATE KT_VERSION="${PROJECT_VERSION}")
 

@@ -10,7 +10,7 @@ target_include_directories(kt_reconstruct PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kt_reconstruct PUBLIC kinetrace::core kinetrace::calib Eigen3::Eigen
   Threads::Threads
-  PRIVATE opencv_core opencv_imgproc apriltag::apriltag Ceres::ceres nlohmann_json::nlohmann_json
+  PRIVATE opencv_core opencv_imgproc apriltag::apriltag Ceres::ceres $<BUILD_INTERFACE:kt_json>
   $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_reconstruct EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

@@ -50,7 +50,7 @@ target_include_directories(kt_report PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(kt_report PUBLIC kinetrace::core
-  PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> $<BUILD_INTERFACE:kt_warnings>)
+  PRIVATE $<BUILD_INTERFACE:kt_json> $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_report EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -15,7 +15,7 @@ target_include_directories(kt_synthetic PUBLIC
 target_link_libraries(kt_synthetic PUBLIC kinetrace::core kinetrace::skeleton kinetrace::calib Eigen3::Eigen
   Threads::Threads
   PRIVATE opencv_core opencv_imgproc opencv_aruco opencv_imgcodecs opencv_videoio apriltag::apriltag
-  tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json $<BUILD_INTERFACE:kt_warnings>)
+  tomlplusplus::tomlplusplus $<BUILD_INTERFACE:kt_json> $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_synthetic EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

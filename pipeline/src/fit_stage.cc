@@ -6,6 +6,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/json.h"
 #include "kinetrace/pipeline/stages.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/skeleton/model_io.h"
@@ -34,8 +35,8 @@ void WriteFitReport(const std::string& path, const skeleton::IkResult& r,
   j["markers"] = options.markers_source;
   j["frames"] = r.summary.frames;
   j["frames_failed"] = r.summary.frames_failed;
-  j["marker_rms_mean_m"] = Finite(r.summary.marker_rms_mean_m);
-  j["marker_max_m"] = Finite(r.summary.marker_max_m);
+  j["marker_rms_mean_m"] = kt::json::Number(r.summary.marker_rms_mean_m);
+  j["marker_max_m"] = kt::json::Number(r.summary.marker_max_m);
   j["coordinates"] = r.coordinate_names;
   j["seconds"] = r.summary.seconds;
   j["threads"] = r.summary.threads;

@@ -294,8 +294,7 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
           smoothing_report.contains("signals") && smoothing_report["signals"].contains(name)
               ? &smoothing_report["signals"][name]
               : nullptr;
-      const double cutoff =
-          sig && sig->contains("cutoff_hz") ? (*sig)["cutoff_hz"].get<double>() : kNaN;
+      const double cutoff = sig ? kt::json::ReadNumber(*sig, "cutoff_hz") : kNaN;
       const smoothing::Curve spec =
           smoothing::Spectrum(y, fs_hz, smoothing::SpectrumScale::kAmplitude,
                               smoothing::EndHandling::kPeriodic, smoothing::Detrend::kLeastSquares);
@@ -314,7 +313,7 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
         gc.name = name + " (x, y, z jointly)";
         gc.parameter = g.value("p", std::vector<double>{});
         gc.score = g.value("gcv", std::vector<double>{});
-        gc.chosen = sig->value("p", kNaN);
+        gc.chosen = kt::json::ReadNumber(*sig, "p");
         if (gc.parameter.size() >= 2 && gc.parameter.size() == gc.score.size()) {
           data.gcv_curves.push_back(gc);
         }

@@ -10,6 +10,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/json.h"
 #include "kinetrace/pipeline/stages.h"
 #include "stage_util.h"
 
@@ -52,21 +53,9 @@ MarkerTrajectories Subset(const MarkerTrajectories& data, const std::vector<std:
 
 smoothing::SeriesSmoothingOptions SessionSmoothingOptions(const Session& s) {
   smoothing::SeriesSmoothingOptions o;
-  static const std::map<std::string, smoothing::Method> kMethods = {
-      {"spline", smoothing::Method::kSpline},
-      {"butterworth", smoothing::Method::kButterworth},
-      {"fft", smoothing::Method::kIdealLowPass},
-      {"wiener", smoothing::Method::kWiener},
-      {"polynomial", smoothing::Method::kPolynomial}};
-  static const std::map<std::string, smoothing::SplineMode> kModes = {
-      {"gcv", smoothing::SplineMode::kGcv},
-      {"p", smoothing::SplineMode::kGivenP},
-      {"variance", smoothing::SplineMode::kGivenVariance},
-      {"dof", smoothing::SplineMode::kGivenDof},
-      {"cutoff", smoothing::SplineMode::kGivenCutoff}};
-  o.method = kMethods.at(s.smoothing_method);
+  o.method = smoothing::MethodFromString(s.smoothing_method);
   o.spline.m = s.smoothing_m;
-  o.spline.mode = kModes.at(s.smoothing_mode);
+  o.spline.mode = smoothing::SplineModeFromString(s.smoothing_mode);
   if (s.smoothing_value) {
     o.spline.value = *s.smoothing_value;
     if (o.method != smoothing::Method::kSpline) o.cutoff_hz = *s.smoothing_value;
@@ -159,7 +148,7 @@ SmoothStageResult SmoothStage(const Session& session, const ArtefactLayout& layo
     if (!reports.empty() && reports[0].main_segment >= 0) {
       const smoothing::SegmentReport& seg =
           reports[0].segments[static_cast<std::size_t>(reports[0].main_segment)];
-      jm["cutoff_hz"] = Finite(seg.cutoff_hz);
+      jm["cutoff_hz"] = kt::json::Number(seg.cutoff_hz);
       cutoffs.push_back(seg.cutoff_hz);
       if (seg.spline) {
         jm["p"] = seg.spline->p;

@@ -24,7 +24,7 @@ nlohmann::json ReadJsonFile(const std::string& path) {
 }
 
 void WriteJsonFile(const std::string& path, const nlohmann::json& j) {
-  WriteFileAtomically(path, j.dump(2) + "\n");
+  WriteFileAtomically(path, kt::json::ToText(j));
 }
 
 }  // namespace kt::pipeline

@@ -2,8 +2,8 @@
 #pragma once
 
 #include <cmath>
-#include <nlohmann/json.hpp>
 #include <string>
+#include "kinetrace/core/json.h"
 
 #include "kinetrace/pipeline/artefacts.h"
 

@@ -1,6 +1,6 @@
 // The diagnosis report JSON (keys documented in diagnose.h).
 #include <cmath>
-#include <nlohmann/json.hpp>
+#include "kinetrace/core/json.h"
 
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/reconstruct/diagnose.h"
@@ -104,7 +104,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"reasons", w.reasons}});
   }
   j["windows"] = wins;
-  return j.dump(2) + "\n";
+  return kt::json::ToText(j);
 }
 
 void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis) {

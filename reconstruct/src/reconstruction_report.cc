@@ -1,6 +1,6 @@
 #include "kinetrace/reconstruct/reconstruction_report.h"
 
-#include <nlohmann/json.hpp>
+#include "kinetrace/core/json.h"
 
 #include "kinetrace/core/io/file_util.h"
 
@@ -38,7 +38,7 @@ void WriteReconstructionReport(const std::string& path, const ReconstructionSumm
   j["retime_dropped_detections"] = s.retime_dropped_detections;
   j["seconds_detect"] = s.seconds_detect;
   j["seconds_triangulate"] = s.seconds_triangulate;
-  WriteFileAtomically(path, j.dump(2) + "\n");
+  WriteFileAtomically(path, kt::json::ToText(j));
 }
 
 }  // namespace kt::reconstruct

@@ -6,7 +6,7 @@
 #include <string_view>
 #include <utility>
 
-#include <nlohmann/json.hpp>
+#include "kinetrace/core/json.h"
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
@@ -312,7 +312,7 @@ json BuildPayload(const ReportData& d, const Encoder& enc) {
 // strings) become \u escapes, so no "</script>" or "<!--" can end or confuse the element, and
 // '/' becomes "\/" so no address ("scheme://") appears in the file.
 std::string ScriptSafeJson(const json& j) {
-  const std::string raw = j.dump(-1, ' ', false, json::error_handler_t::replace);
+  const std::string raw = kt::json::ToCompactText(j);
   std::string out;
   out.reserve(raw.size() + raw.size() / 16);
   for (char c : raw) {

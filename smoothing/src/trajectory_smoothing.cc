@@ -459,6 +459,14 @@ constexpr SplineModeSpelling kSplineModes[] = {{"gcv", SplineMode::kGcv},
                                                {"dof", SplineMode::kGivenDof},
                                                {"cutoff", SplineMode::kGivenCutoff}};
 
+// ToString of every value of an enum list.
+template <typename Enum, std::size_t N>
+std::vector<std::string> NamesOf(const Enum (&values)[N]) {
+  std::vector<std::string> v;
+  for (Enum e : values) v.emplace_back(ToString(e));
+  return v;
+}
+
 std::string Joined(const std::vector<std::string>& names) {
   std::string s;
   for (const std::string& n : names) s += (s.empty() ? "" : ", ") + n;
@@ -468,20 +476,12 @@ std::string Joined(const std::vector<std::string>& names) {
 }  // namespace
 
 const std::vector<std::string>& MethodNames() {
-  static const std::vector<std::string> names = [] {
-    std::vector<std::string> v;
-    for (Method m : kMethods) v.emplace_back(ToString(m));
-    return v;
-  }();
+  static const std::vector<std::string> names = NamesOf(kMethods);
   return names;
 }
 
 const std::vector<std::string>& SelectorNames() {
-  static const std::vector<std::string> names = [] {
-    std::vector<std::string> v;
-    for (CutoffSelector c : kSelectors) v.emplace_back(ToString(c));
-    return v;
-  }();
+  static const std::vector<std::string> names = NamesOf(kSelectors);
   return names;
 }
 

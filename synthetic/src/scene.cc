@@ -5,12 +5,12 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
-#include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
 #include <sstream>
 #include <string>
 #include <tuple>
+#include "kinetrace/core/json.h"
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d.h"
@@ -485,7 +485,7 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
                     {"outlier", d.outlier}});
   }
   j["displacements"] = disp;
-  WriteFileAtomically((root / "truth" / "faults.json").string(), j.dump(1) + "\n");
+  WriteFileAtomically((root / "truth" / "faults.json").string(), kt::json::ToText(j));
 }
 
 }  // namespace kt::synthetic

@@ -36,6 +36,11 @@ inline std::string ToText(const Json& j) {
   return j.dump(2, ' ', false, Json::error_handler_t::replace) + "\n";
 }
 
+// The same on one line without whitespace and without the final newline (for embedding).
+inline std::string ToCompactText(const Json& j) {
+  return j.dump(-1, ' ', false, Json::error_handler_t::replace);
+}
+
 // j[key] as a double: NaN when the key is missing or null. Throws nlohmann's type_error when
 // it holds something else (callers that read user files catch it and name the file).
 inline double ReadNumber(const Json& j, const char* key) {
