@@ -13,10 +13,9 @@
 //     given; cameras run in parallel on fresh threads, each with one Ceres thread.
 //  3. Extrinsics (CalibrateExtrinsics) over all cameras in the requested world frame, unless
 //     intrinsics_only. The bundle adjustment runs on one Ceres thread.
-// Every Ceres solve here is bitwise reproducible on any thread and heap layout (tests/calib);
-// the whole result for different `threads` values agrees to ≈ 1e-12 relative but not to the
-// bit: a residual dependence on the heap layout (which the thread count changes) remains, its
-// source not located (tests/apps/calibrate_cli_test.cc).
+// Determinism: the detections do not depend on `threads`; the calibrated rig for different
+// `threads` values agrees to ≈ 1e-12 relative but is not guaranteed bit-identical (see
+// docs/decisions.md, "Calibration determinism").
 // Nothing is written by these functions; WriteCalibrationReport writes the JSON report.
 #pragma once
 
@@ -82,34 +81,24 @@ struct CalibrateFootageOptions {
   std::optional<WorldFrameSpec> world_frame;
   // The board is detected in every frame_step-th frame of each camera (frames 0, N, 2N, …; ≥ 1)
   // and, for a world frame board:K, in frame K; the other frames are read but not searched.
-  // Footage filmed at the trial rate repeats nearly the same view in consecutive frames: a
-  // 60 fps calibration video with frame_step 12 gives the 5 views per second that `kinetrace
-  // synth` renders (Pose2Sim extracts one image per second for its intrinsics). Detection time
-  // falls by the step; the calibration uses at most IntrinsicsOptions::max_views views per
-  // camera anyway. std::nullopt = 1 (CalibrateSession: the session's frame_step).
+  // Detection time falls by the step (consecutive frames repeat nearly the same view; the
+  // calibration uses at most IntrinsicsOptions::max_views views per camera): e.g. 12 gives 5
+  // views per second of 60 fps footage. std::nullopt = 1 (CalibrateSession: the session's).
   std::optional<int> frame_step;
   // Intrinsic calibration settings, among them the lens model (model, distortion_count) and the
   // verdict thresholds. camera_name, camera and threads are set per camera.
   IntrinsicsOptions intrinsics;
   // Extrinsic calibration settings; world, reference_camera, world_frame and threads are
   // set from world_frame (the reference camera is the world camera, else camera 0);
-  // refine_intrinsics is ignored (off) with fixed intrinsics. On the rendered synth footage
-  // (test CalibrateCli, 14 s, cornerSubPix corners before the template fit) refine_intrinsics =
-  // true gave focal ≤ 0.049 % (off: 0.054 %), but principal points ≤ 1.04 px (0.61 px),
-  // rotations ≤ 0.073° (0.029°) and camera centres ≤ 4.1 mm (2.2 mm); on the previous board path
-  // ≤ 2.4 mm (4.3 mm). It stays off by default.
+  // refine_intrinsics is ignored (off) with fixed intrinsics. It stays off by default: refining
+  // worsened principal points, rotations and camera centres (docs/decisions.md).
   ExtrinsicsOptions extrinsics;
   // Board detection settings; threads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
   // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
   // straight-line fits along whole tag edges, which lens distortion bends; then each tag's whole
-  // pattern is fitted with one homography (apriltag_template_fit). Measured against the true
-  // projections on boards rendered like `kinetrace synth` calibration footage (1280×720,
-  // k1 −0.22, blur σ 0.8 px, noise 2 DN; bench/board_corner_table.cc, 1.6–4.5 m, tilts 0–65°):
-  // corner RMS 0.036 px, worst 0.25 px with the template fit; 0.125 px, worst 2.2 px with
-  // cornerSubPix alone (0.28–0.30 px on tilts ≥ 55°, tags there biased 0.07 px small); 0.27 px
-  // with edge-line fits. On the rendered 4-camera session (test CalibrateCli) camera centres
-  // 0.52–1.00 mm instead of 0.99–2.20 mm.
+  // pattern is fitted with one homography (apriltag_template_fit). Together they cut the corner
+  // error about 7× on rendered boards (RMS ≈ 0.04 px; measurements in docs/decisions.md).
   DetectionOptions detection = CalibrationDetectionDefaults();
   // Worker threads for detection and per-camera intrinsics (≥ 1; 0 = hardware threads).
   int threads = 1;

@@ -71,10 +71,9 @@ struct IntrinsicsOptions {
   bool fix_principal_point = false;
   bool fix_aspect_ratio = false;
 
-  // Ceres. All parameters sit in one buffer at fixed offsets, so Ceres' address orderings are
-  // fixed: with threads = 1 a repeated call on one thread gives the same bits; on other
-  // threads / heap layouts results agree to rounding (≈ 1e-12 relative; the OpenCV initial
-  // estimate is suspected). More threads sum in a schedule-dependent order.
+  // Ceres. With threads = 1 a repeated call on one thread gives the same bits; on other
+  // threads / heap layouts results agree to ≈ 1e-12 relative (docs/decisions.md, "Calibration
+  // determinism"). More threads sum in a schedule-dependent order.
   int max_iterations = 100;
   int threads = 1;
 
