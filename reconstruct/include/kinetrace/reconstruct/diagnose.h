@@ -63,19 +63,15 @@ struct DiagnoseOptions {
   // after the joint corrections.
   double noise_px = 0.0;
   // Practical-size floors: smaller effects stay random however significant.
-  // |equivalent image shift| of a camera, and the RMS image displacement of a roll correction:
-  // a calibration from footage is right to ≈ 0.02° (≈ 0.3 px at f ≈ 1050 px; the demo's), which
-  // the joint estimate sees on long trials and which moves landmarks by a few tenths of a mm.
+  // |equivalent image shift| of a camera, and the RMS image displacement of a roll correction
+  // (px): above the ≈ 0.3 px a good calibration from footage leaves, which long trials resolve.
   double bias_floor_px = 0.5;
   double pose_floor_px = 0.5;
   double time_offset_floor_ms = 2.0;  // |time offset| of a camera
   // A camera's joint-estimate verdicts (shift, roll, time offset) also need its corrections to
-  // explain this much of its residuals (CameraDiagnosis::explained_px). Where most points are
-  // seen by two cameras, shifts along their epipolar lines are nearly invisible to the data: on
-  // the rendered 10 s demo trial (σ 0.013 px) the joint estimate moved all four cameras by
-  // 0.5–1.3 px that way, significant against that tiny noise, while explaining 0.004–0.017 px of
-  // their residuals; faults of practical size (1 px bias, 0.2° pan or roll, 8 ms) explain
-  // ≥ 0.26 px in the reliability scenes.
+  // explain this much of its residuals (CameraDiagnosis::explained_px, px): shifts along the
+  // epipolar lines of points seen by two cameras can be large and significant yet explain almost
+  // nothing (docs/decisions.md, "Diagnose: explained-residual floor").
   double explained_floor_px = 0.1;
   double distortion_floor_px = 0.25;    // largest |mean residual| of a grid cell
   double scale_floor = 0.003;           // |relative bias| of known distances (0.3 %)

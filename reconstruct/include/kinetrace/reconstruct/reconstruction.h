@@ -97,7 +97,7 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
 // Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
 // A tag's centre landmark is the projection of the tag centre, computed from the 4 corners
 // (intersection of the diagonals in undistorted coordinates, distorted back), not the
-// detector's homography centre.
+// detector's homography centre. Throws kt::Error (kUsage) for fps ≤ 0.
 ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
                                            const FrameDetections& detections, double fps,
                                            const TriangulationOptions& options = {});
@@ -107,23 +107,18 @@ struct ReconstructOptions {
   // Plain full-frame detection of every frame (when track_tags is off).
   calib::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
-  // instead of a full-frame detection of every frame. On by default: on the synthetic walking
-  // footage (textured backdrop, tags of 12–20 px), pattern fit included, it takes ≈ 5.5 ms CPU per
-  // 720p frame (plain decimation 1: ≈ 41 ms) at bias 0.003 px, RMS 0.042 px, and finds 99.8 % of
-  // decimation 1's tags (98.4 % on the demo trial, where a tag far from every tracked one waits
-  // for the next full-frame pass, ≤ 30 frames; see tag_tracker.h).
-  // With the edge refinement alone neither meets the reconstruction issue's corner target on
-  // tags this small (RMS ≈ 0.28 px vs truth); with the whole-pattern fit (template_refine below,
-  // tracking.template_refine; both on by default) both reach RMS ≈ 0.044–0.08 px. Results do
-  // not depend on `threads` either way.
+  // instead of a full-frame detection of every frame. On by default: it takes ≈ 8 % of the CPU
+  // time of full-frame detection at decimation 1 and finds ≥ 98 % of its tags at the same corner
+  // accuracy; a tag far from every tracked one waits for the next full-frame pass
+  // (tracking.redetect_interval frames). Timings: docs/decisions.md, "Tag tracking by default".
+  // Results do not depend on `threads` either way.
   bool track_tags = true;
   TagTrackerOptions tracking;
   // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern
   // (calib::TagTemplateRefiner) to every detection after the edge refinement, when
-  // detection.refine_corners is on and the family is supported. On the rendered walking clip it
-  // takes the corner RMS vs truth from 0.285 to 0.044 px (tests/reconstruct/
-  // tag_template_refine_test.cc).
-  // A tag whose fit ran but was rejected (see TagTemplateRefiner::Refine) is dropped.
+  // detection.refine_corners is on and the family is supported; on small tags (12–20 px) it cuts
+  // the corner error about 6× (RMS ≈ 0.28 → 0.044 px vs truth). A tag whose fit ran but was
+  // rejected (see TagTemplateRefiner::Refine) is dropped.
   bool template_refine = true;
   int threads = 0;  // 0 = all cores; results do not depend on it
   // (frames decoded, total) from the calling thread.
@@ -136,8 +131,8 @@ struct ReconstructOptions {
 // frame f at f / session.fps; a timestamp file is a CSV table with a column time_s, one row per
 // trial frame) —, detects the tags (cameras in parallel), resamples the detections of cameras
 // with timestamps or a sub-frame time_offset_s onto the reference frames (ResampleDetections)
-// and triangulates. Throws kt::Error
-// naming the camera when its footage cannot be read, its image size differs from the
+// and triangulates. Throws kt::Error (kBadInput; unreadable footage: what calib::FrameReader
+// throws) naming the camera when its footage cannot be read, its image size differs from the
 // calibration, or a camera of the session is missing from the rig; naming a timestamp file that
 // has no column time_s, a time that is not finite or not after the previous one, not one row per
 // trial frame, or times that are not seconds on the reference clock (before its zero, or far
@@ -150,7 +145,7 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
 void WriteObservationTable(const std::string& path, const ReconstructionResult& result,
                            const Rig& rig);
 // Reads it back; landmark and camera names are mapped to the indices of `landmark_names` and
-// `rig` (kt::Error naming the file and line for unknown names or malformed rows).
+// `rig` (kt::Error kBadInput naming the file and line for unknown names or malformed rows).
 std::vector<ObservationRecord> ReadObservationTable(const std::string& path,
                                                     const std::vector<std::string>& landmark_names,
                                                     const Rig& rig);
