@@ -13,8 +13,8 @@
 //     −3 dB point (gain 1/√2) of the dual pass lies at cutoff_hz. This is the division in Hz
 //     that Winter and Challis 1999 use; it is exact for the analog prototype and, through the
 //     bilinear warping, approximate in the digital filter: the true combined −3 dB point lies
-//     a little above cutoff_hz, for n = 2 by +0.07 % at fs/50, +0.5 % at fs/20, +1.8 % at
-//     fs/10, +7 % at fs/5 (n = 1: +0.2 %, +1.2 %, +4.8 %, +21 %).
+//     above cutoff_hz, for n = 2 by ≤ 0.5 % up to fs/20 and 7 % at fs/5 (more for n = 1; table
+//     in docs/decisions.md, "Butterworth double-pass correction").
 // All frequencies are in Hz, times in seconds.
 #pragma once
 

@@ -28,10 +28,7 @@
 //     smooth non-periodic data. The detrend option has no effect here (the end-point line is
 //     always removed).
 // Spectral derivatives of the line are added analytically (its slope to the first derivative).
-// Measured (tests/smoothing/spectral_test.cc, 3 s at 100 Hz of a quadratic trend + a 1.3 Hz
-// sinusoid, cutoff 8 Hz; max error over the first and last 10 %, value / acceleration):
-// kPeriodic 0.91 / 793, kPeriodic + kEndPoints 0.012 / 40, kMirror 0.015 / 38,
-// kMirror + kLeastSquares 0.024 / 61, kPointSymmetric 0.0004 / 4.0.
+// End errors of the combinations on a test signal: docs/decisions.md, "Spectral end handling".
 //
 // Power normalisation used throughout (spectra, noise levels, Wiener spectra): for a transform
 // Y_k of M (extended) samples, the power of bin k is |Y_k|² / M, so white noise of variance σ²

@@ -76,10 +76,8 @@ struct SeriesSmoothingOptions {
   // A gap of at least this many samples at either end of a segment is bridged only when at
   // least this many consecutive valid samples lie beyond it (≥ 1; 1 = every gap up to
   // max_gap_s); a shorter run there becomes its own segment (smoothed alone when long enough
-  // for the method, else left missing). One or two samples past a gap say little about the
-  // motion inside it: on the rendered 10 s demo trial, foot tags detected in frame 0 and again
-  // from frame 5 on were bridged 2–4 mm off the truth. Shorter gaps (a frame lost now and then)
-  // stay bridged.
+  // for the method, else left missing). Why: one or two samples past a gap say little about the
+  // motion inside it (docs/decisions.md). Shorter gaps (a frame lost now and then) stay bridged.
   int min_bridge_run = 3;
   // Filters: shortest segment filtered (samples).
   int min_segment_samples = 16;
