@@ -86,7 +86,7 @@ skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, const R
 // session.toml, board.toml, calibration_claimed.toml, calibration_true.toml,
 // calibration/cam_<i>.<ext>, trial/cam_<i>.<ext>, truth/* (see WriteSceneTruth) plus
 // truth/board_poses.csv (calibration frame, t, Rodrigues vector, translation in metres).
-// Throws kt::Error on bad options or I/O failure.
+// Throws kt::Error: kUsage for bad options, kIo when the folder cannot be created or written.
 SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& options,
                                   const std::string& dir);
 
