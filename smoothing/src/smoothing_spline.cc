@@ -649,6 +649,217 @@ class SplineSystem {
   Eigen::Map<Eigen::MatrixXd> fit_;  // the fitted values, N×K, in fit_store_
 };
 
+// Per-piece constants of BuildPieces on uniform knots (uᵢ = i exactly; all zero otherwise):
+// the local knots relative to uᵢ, the reciprocals and the basis values at the left end of a
+// piece are the same for every piece; inv[d] = 1/d replaces the divisions by knot differences
+// (all integers ≤ 2M). For pieces whose stencil b0 … b0+M−1 (see PieceLower) is not clipped
+// by the ends, the stencil offsets koff, the powers and the Newton table are the same for every
+// piece too, so the lower orders are a fixed linear map of the M − 1 corrected differences
+// num_c: o[j] = Σ_c lmap[j−1][c]·num_c (lmap from the same table applied to unit vectors).
+template <int M>
+struct UniformPieceTables {
+  static constexpr int R2 = M > 1 ? M : 2;
+  static constexpr int H = (M - 1) / 2;
+  static constexpr int L1 = M > 1 ? M - 1 : 1;
+  double uloc[2 * M] = {}, urec[R2][R2] = {}, ubasis[M + 1][M] = {}, inv[2 * M + 1] = {};
+  double lmap[L1][L1] = {}, kpow[L1] = {}, epow[2 * M + 1] = {};
+  int koff[L1] = {};
+};
+
+// Fills the tables of UniformPieceTables<M> (dimensionless, knots in u-units).
+template <int M>
+void FillUniformPieceTables(UniformPieceTables<M>& tb) {
+  constexpr int H = UniformPieceTables<M>::H;
+  constexpr int L1 = UniformPieceTables<M>::L1;
+  for (int q = 0; q < 2 * M; ++q) tb.uloc[q] = static_cast<double>(q - M + 1);
+  for (int d = 1; d < M; ++d) {
+    for (int q = 0; q < d; ++q) tb.urec[d][q] = 1.0 / d;
+  }
+  for (int r = 1; r <= M; ++r) PieceBasis<M>(tb.uloc, tb.urec, r, tb.uloc[M - 1], tb.ubasis[r]);
+  for (int d = 1; d <= 2 * M; ++d) tb.inv[d] = 1.0 / d;
+  if constexpr (M > 1) {
+    constexpr int P = 2 * M;
+    for (int c = 0; c < M - 1; ++c) {
+      tb.koff[c] = c < H ? c - H : c - H + 1;
+      tb.kpow[c] = 1.0;
+      for (int j = 0; j < M; ++j) tb.kpow[c] *= tb.koff[c];
+    }
+    for (int e = -M; e <= M; ++e) {
+      tb.epow[e + M] = 1.0;
+      for (int j = 0; j < P - 1; ++j) tb.epow[e + M] *= e;
+    }
+    for (int c0 = 0; c0 < M - 1; ++c0) {
+      double dd[L1], xs[L1];
+      for (int c = 0; c < M - 1; ++c) {
+        xs[c] = tb.koff[c];
+        dd[c] = c == c0 ? 1.0 / tb.koff[c] : 0.0;
+      }
+      for (int lev = 1; lev < M - 1; ++lev) {
+        for (int q = M - 2; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+      }
+      double mono[L1] = {};
+      mono[0] = dd[M - 2];
+      for (int q = M - 3; q >= 0; --q) {
+        for (int e = M - 2 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
+        mono[0] = dd[q] - xs[q] * mono[0];
+      }
+      for (int j = 0; j < M - 1; ++j) tb.lmap[j][c0] = mono[j];
+    }
+  }
+}
+
+// Orders 0…M−1 of piece i (uniform knots, stencil not clipped by the ends: H ≤ i ≤ n − M + H)
+// into out[i·2M …] from the fitted values s and the upper orders of pieces up to i + M − 2.
+template <int M>
+void PieceLowerUniform(Index i, const double* s, const UniformPieceTables<M>& tb, double* out) {
+  constexpr int P = 2 * M;
+  double* o = out + i * P;
+  o[0] = s[i];
+  if constexpr (M > 1) {
+    constexpr int H = UniformPieceTables<M>::H;
+    constexpr int L1 = UniformPieceTables<M>::L1;
+    auto jump = [&](Index l) { return out[l * P + P - 1] - out[(l - 1) * P + P - 1]; };
+    double num[L1];
+    for (int c = 0; c < M - 1; ++c) {
+      const int kk = c < H ? c - H : c - H + 1;  // = koff[c], known when unrolled
+      const double d = kk;
+      double top = o[P - 1];
+      for (int j = P - 2; j >= M; --j) top = top * d + o[j];
+      top *= tb.kpow[c];
+      double corr = 0.0;
+      if (kk > 0) {
+        for (int l = 1; l < kk; ++l) corr += jump(i + l) * tb.epow[kk - l + M];
+      } else {
+        for (int l = kk + 1; l <= 0; ++l) corr -= jump(i + l) * tb.epow[kk - l + M];
+      }
+      num[c] = s[i + kk] - s[i] - top - corr;
+    }
+    for (int j = 1; j < M; ++j) {
+      double v = 0.0;
+      for (int c = 0; c < M - 1; ++c) v += tb.lmap[j - 1][c] * num[c];
+      o[j] = v;
+    }
+  }
+}
+
+// Orders M…2M−1 of piece i (of n − 1, knots u) into out[i·2M + M …] from γ (gam, nq = n − M
+// values; scaled by norm on general knots); inv_fact[j] = 1/j!.
+template <int M, bool kUniform>
+void PieceUpper(Index i, const double* u, Index n, const double* rdiff, const double* gam,
+                const double* norm, const double* inv_fact, const UniformPieceTables<M>& tb,
+                double* out) {
+  constexpr int P = 2 * M;
+  constexpr int R2 = UniformPieceTables<M>::R2;
+  const Index nq = n - M;
+  double loc[2 * M];
+  double rec[R2][R2];
+  if constexpr (!kUniform) PieceKnots<M>(u, n, rdiff, i, loc, rec);
+  double c[M];  // coefficients of the order-M B-splines i−M+1 … i
+  for (int a = 0; a < M; ++a) {
+    const Index j = i - M + 1 + a;
+    if constexpr (kUniform) {
+      c[a] = (j >= 0 && j < nq) ? gam[j] : 0.0;
+    } else {
+      c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
+    }
+  }
+  double* o = out + i * P;
+  for (int k = 0; k < M; ++k) {
+    const int r = M - k;  // c: the k-th derivative in the order-r B-splines
+    double v = 0.0;
+    if constexpr (kUniform) {
+      for (int a = 0; a < r; ++a) v += c[a] * tb.ubasis[r][a];
+      for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * tb.urec[r - 1][q];
+    } else {
+      double b[M];
+      PieceBasis<M>(loc, rec, r, loc[M - 1], b);
+      for (int a = 0; a < r; ++a) v += c[a] * b[a];
+      for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
+    }
+    o[M + k] = v * inv_fact[M + k];
+  }
+}
+
+// Corrected difference (s_k − s_i − top − jumps) of the fitted values s between knot k and
+// piece i's knot, given the upper orders of the pieces between them (knots u, d = u_k − u_i).
+template <int M>
+double CorrectedDifference(Index i, Index k, double d, const double* u, const double* s,
+                           const double* out) {
+  constexpr int P = 2 * M;
+  const double* o = out + i * P;
+  double top = o[P - 1];
+  for (int j = P - 2; j >= M; --j) top = top * d + o[j];
+  double dm = d;
+  for (int j = 1; j < M; ++j) dm *= d;
+  top *= dm;
+  double corr = 0.0;
+  if (k > i) {
+    for (Index l = i + 1; l < k; ++l) {
+      const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+      const double e = u[k] - u[l];
+      double ep = e;
+      for (int j = 1; j < P - 1; ++j) ep *= e;
+      corr += jump * ep;
+    }
+  } else {
+    for (Index l = k + 1; l <= i; ++l) {
+      const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
+      const double e = u[k] - u[l];
+      double ep = e;
+      for (int j = 1; j < P - 1; ++j) ep *= e;
+      corr -= jump * ep;
+    }
+  }
+  return s[k] - s[i] - top - corr;
+}
+
+// Orders 0…M−1 of piece i (of n − 1, knots u) into out[i·2M …] from the fitted values s;
+// needs the upper orders of the pieces up to i + M − 2.
+template <int M, bool kUniform>
+void PieceLower(Index i, const double* u, Index n, const double* s, const UniformPieceTables<M>& tb,
+                double* out) {
+  constexpr int P = 2 * M;
+  double* o = out + i * P;
+  o[0] = s[i];
+  if constexpr (M > 1) {
+    const Index b0 = std::clamp<Index>(i - (M - 1) / 2, 0, n - M);
+    double xs[M], dd[M];
+    int ks[M];
+    int cnt = 0;
+    for (Index k = b0; k < b0 + M; ++k) {
+      if (k == i) continue;
+      const double d = u[k] - u[i];
+      xs[cnt] = d;
+      ks[cnt] = static_cast<int>(k - i);
+      const double num = CorrectedDifference<M>(i, k, d, u, s, out);
+      if constexpr (kUniform) {
+        dd[cnt] = k > i ? num * tb.inv[k - i] : -(num * tb.inv[i - k]);
+      } else {
+        dd[cnt] = num / d;
+      }
+      ++cnt;
+    }
+    // Newton divided differences of (xs, dd), then the monomial coefficients of the
+    // interpolant Q (degree M−2): P_i(u_i + d) − s_i = d·Q(d).
+    for (int lev = 1; lev < cnt; ++lev) {
+      for (int q = cnt - 1; q >= lev; --q) {
+        if constexpr (kUniform) {
+          dd[q] = (dd[q] - dd[q - 1]) * tb.inv[ks[q] - ks[q - lev]];
+        } else {
+          dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
+        }
+      }
+    }
+    double mono[M] = {};
+    mono[0] = dd[cnt - 1];
+    for (int q = cnt - 2; q >= 0; --q) {
+      for (int e = cnt - 1 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
+      mono[0] = dd[q] - xs[q] * mono[0];
+    }
+    for (int j = 1; j < M; ++j) o[j] = mono[j - 1];
+  }
+}
+
 // The piecewise-polynomial form of the fitted natural spline, built from the solved quantities
 // directly: for every piece [u_i, u_{i+1}] the 2M Taylor coefficients out[i·2M + j] =
 // s⁽ʲ⁾(u_i⁺)/j!, j = 0…2M−1. s: the N fitted values; gam: γ (N − M values), s⁽ᴹ⁾ = Σⱼ γⱼMⱼ with
@@ -665,192 +876,23 @@ template <int M, bool kUniform>
 void BuildPieces(const double* u, Index n, const double* rdiff, const double* gam,
                  const double* norm, const double* s, double* out) {
   constexpr int P = 2 * M;
-  constexpr int R2 = M > 1 ? M : 2;
-  const Index nq = n - M;
+  constexpr int H = UniformPieceTables<M>::H;
   double inv_fact[P];
   inv_fact[0] = 1.0;
   for (int j = 1; j < P; ++j) inv_fact[j] = inv_fact[j - 1] / j;
-  // Uniform knots (uᵢ = i exactly): the local knots relative to uᵢ, the reciprocals and the
-  // basis values at the left end of a piece are the same for every piece; inv[d] = 1/d
-  // replaces the divisions by knot differences (all integers ≤ 2M).
-  double uloc[2 * M] = {}, urec[R2][R2] = {}, ubasis[M + 1][M] = {}, inv[2 * M + 1] = {};
-  if constexpr (kUniform) {
-    for (int q = 0; q < 2 * M; ++q) uloc[q] = static_cast<double>(q - M + 1);
-    for (int d = 1; d < M; ++d) {
-      for (int q = 0; q < d; ++q) urec[d][q] = 1.0 / d;
-    }
-    for (int r = 1; r <= M; ++r) PieceBasis<M>(uloc, urec, r, uloc[M - 1], ubasis[r]);
-    for (int d = 1; d <= 2 * M; ++d) inv[d] = 1.0 / d;
-  }
-  // Uniform knots, pieces whose stencil b0 … b0+M−1 (see `lower`) is not clipped by the ends:
-  // the stencil offsets koff, the powers and the Newton table are the same for every piece, so
-  // the lower orders are a fixed linear map of the M − 1 corrected differences num_c:
-  // o[j] = Σ_c lmap[j−1][c]·num_c (lmap from the same table applied to unit vectors).
-  constexpr int H = (M - 1) / 2;
-  constexpr int L1 = M > 1 ? M - 1 : 1;
-  double lmap[L1][L1] = {}, kpow[L1] = {}, epow[2 * M + 1] = {};
-  int koff[L1] = {};
-  if constexpr (kUniform && M > 1) {
-    for (int c = 0; c < M - 1; ++c) {
-      koff[c] = c < H ? c - H : c - H + 1;
-      kpow[c] = 1.0;
-      for (int j = 0; j < M; ++j) kpow[c] *= koff[c];
-    }
-    for (int e = -M; e <= M; ++e) {
-      epow[e + M] = 1.0;
-      for (int j = 0; j < P - 1; ++j) epow[e + M] *= e;
-    }
-    for (int c0 = 0; c0 < M - 1; ++c0) {
-      double dd[L1], xs[L1];
-      for (int c = 0; c < M - 1; ++c) {
-        xs[c] = koff[c];
-        dd[c] = c == c0 ? 1.0 / koff[c] : 0.0;
-      }
-      for (int lev = 1; lev < M - 1; ++lev) {
-        for (int q = M - 2; q >= lev; --q) dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
-      }
-      double mono[L1] = {};
-      mono[0] = dd[M - 2];
-      for (int q = M - 3; q >= 0; --q) {
-        for (int e = M - 2 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
-        mono[0] = dd[q] - xs[q] * mono[0];
-      }
-      for (int j = 0; j < M - 1; ++j) lmap[j][c0] = mono[j];
-    }
-  }
-  auto lower_uniform = [&](Index i) {
-    double* o = out + i * P;
-    o[0] = s[i];
-    if constexpr (M > 1) {
-      auto jump = [&](Index l) { return out[l * P + P - 1] - out[(l - 1) * P + P - 1]; };
-      double num[L1];
-      for (int c = 0; c < M - 1; ++c) {
-        const int kk = c < H ? c - H : c - H + 1;  // = koff[c], known when unrolled
-        const double d = kk;
-        double top = o[P - 1];
-        for (int j = P - 2; j >= M; --j) top = top * d + o[j];
-        top *= kpow[c];
-        double corr = 0.0;
-        if (kk > 0) {
-          for (int l = 1; l < kk; ++l) corr += jump(i + l) * epow[kk - l + M];
-        } else {
-          for (int l = kk + 1; l <= 0; ++l) corr -= jump(i + l) * epow[kk - l + M];
-        }
-        num[c] = s[i + kk] - s[i] - top - corr;
-      }
-      for (int j = 1; j < M; ++j) {
-        double v = 0.0;
-        for (int c = 0; c < M - 1; ++c) v += lmap[j - 1][c] * num[c];
-        o[j] = v;
-      }
-    }
-  };
-  // Orders M…2M−1 of piece i.
-  auto upper = [&](Index i) {
-    double loc[2 * M];
-    double rec[R2][R2];
-    if constexpr (!kUniform) PieceKnots<M>(u, n, rdiff, i, loc, rec);
-    double c[M];  // coefficients of the order-M B-splines i−M+1 … i
-    for (int a = 0; a < M; ++a) {
-      const Index j = i - M + 1 + a;
-      if constexpr (kUniform) {
-        c[a] = (j >= 0 && j < nq) ? gam[j] : 0.0;
-      } else {
-        c[a] = (j >= 0 && j < nq) ? gam[j] * norm[j] : 0.0;
-      }
-    }
-    double* o = out + i * P;
-    for (int k = 0; k < M; ++k) {
-      const int r = M - k;  // c: the k-th derivative in the order-r B-splines
-      double v = 0.0;
-      if constexpr (kUniform) {
-        for (int a = 0; a < r; ++a) v += c[a] * ubasis[r][a];
-        for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * urec[r - 1][q];
-      } else {
-        double b[M];
-        PieceBasis<M>(loc, rec, r, loc[M - 1], b);
-        for (int a = 0; a < r; ++a) v += c[a] * b[a];
-        for (int q = 0; q + 1 < r; ++q) c[q] = (r - 1) * (c[q + 1] - c[q]) * rec[r - 1][q];
-      }
-      o[M + k] = v * inv_fact[M + k];
-    }
-  };
-  // Orders 0…M−1 of piece i; needs the upper orders of the pieces up to i + M − 2.
-  auto lower = [&](Index i) {
-    double* o = out + i * P;
-    o[0] = s[i];
-    if constexpr (M > 1) {
-      const Index b0 = std::clamp<Index>(i - (M - 1) / 2, 0, n - M);
-      double xs[M], dd[M];
-      int ks[M];
-      int cnt = 0;
-      for (Index k = b0; k < b0 + M; ++k) {
-        if (k == i) continue;
-        const double d = u[k] - u[i];
-        double top = o[P - 1];
-        for (int j = P - 2; j >= M; --j) top = top * d + o[j];
-        double dm = d;
-        for (int j = 1; j < M; ++j) dm *= d;
-        top *= dm;
-        double corr = 0.0;
-        if (k > i) {
-          for (Index l = i + 1; l < k; ++l) {
-            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
-            const double e = u[k] - u[l];
-            double ep = e;
-            for (int j = 1; j < P - 1; ++j) ep *= e;
-            corr += jump * ep;
-          }
-        } else {
-          for (Index l = k + 1; l <= i; ++l) {
-            const double jump = out[l * P + P - 1] - out[(l - 1) * P + P - 1];
-            const double e = u[k] - u[l];
-            double ep = e;
-            for (int j = 1; j < P - 1; ++j) ep *= e;
-            corr -= jump * ep;
-          }
-        }
-        xs[cnt] = d;
-        ks[cnt] = static_cast<int>(k - i);
-        const double num = s[k] - s[i] - top - corr;
-        if constexpr (kUniform) {
-          dd[cnt] = k > i ? num * inv[k - i] : -(num * inv[i - k]);
-        } else {
-          dd[cnt] = num / d;
-        }
-        ++cnt;
-      }
-      // Newton divided differences of (xs, dd), then the monomial coefficients of the
-      // interpolant Q (degree M−2): P_i(u_i + d) − s_i = d·Q(d).
-      for (int lev = 1; lev < cnt; ++lev) {
-        for (int q = cnt - 1; q >= lev; --q) {
-          if constexpr (kUniform) {
-            dd[q] = (dd[q] - dd[q - 1]) * inv[ks[q] - ks[q - lev]];
-          } else {
-            dd[q] = (dd[q] - dd[q - 1]) / (xs[q] - xs[q - lev]);
-          }
-        }
-      }
-      double mono[M] = {};
-      mono[0] = dd[cnt - 1];
-      for (int q = cnt - 2; q >= 0; --q) {
-        for (int e = cnt - 1 - q; e >= 1; --e) mono[e] = mono[e - 1] - xs[q] * mono[e];
-        mono[0] = dd[q] - xs[q] * mono[0];
-      }
-      for (int j = 1; j < M; ++j) o[j] = mono[j - 1];
-    }
-  };
+  UniformPieceTables<M> tb;
+  if constexpr (kUniform) FillUniformPieceTables<M>(tb);
   // One pass: the lower orders of piece i − (M − 1) follow the upper orders of piece i, while
   // the pieces they read are still in cache.
   constexpr Index kLag = M - 1;
   for (Index it = 0; it + 1 < n + kLag; ++it) {
-    if (it + 1 < n) upper(it);
+    if (it + 1 < n) PieceUpper<M, kUniform>(it, u, n, rdiff, gam, norm, inv_fact, tb, out);
     if (it >= kLag) {
       const Index i = it - kLag;
       if (kUniform && i >= H && i - H <= n - M) {
-        lower_uniform(i);
+        PieceLowerUniform<M>(i, s, tb, out);
       } else {
-        lower(i);
+        PieceLower<M, kUniform>(i, u, n, s, tb, out);
       }
     }
   }
@@ -996,27 +1038,10 @@ void DeflatePolynomial(const double* u, double xscale, const double* w, Index n,
 
 [[noreturn]] void Fail(const std::string& msg) { throw Error::Usage("smoothing spline: " + msg); }
 
-}  // namespace
-
-const char* SplineModeName(SplineMode mode) {
-  switch (mode) {
-    case SplineMode::kGivenP:
-      return "given_p";
-    case SplineMode::kGcv:
-      return "gcv";
-    case SplineMode::kGivenVariance:
-      return "given_variance";
-    case SplineMode::kGivenDof:
-      return "given_dof";
-    case SplineMode::kGivenCutoff:
-      return "given_cutoff";
-  }
-  return "unknown";
-}
-
-SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
-                                     const Eigen::VectorXd& weights, const SplineOptions& options) {
-  const int m = options.m;
+// Checks the shape of Fit's inputs: 1 ≤ m ≤ 5, N ≥ 2m times, K ≥ 1 data sets of N rows, N
+// weights or none, finite strictly increasing times, finite data; throws Error::Usage.
+void CheckFitInputs(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
+                    const Eigen::VectorXd& weights, int m) {
   if (m < 1 || m > kMaxM) Fail("half-order m must be 1…5, got " + std::to_string(m));
   const Index n = t.size();
   if (n < 2 * m) {
@@ -1040,8 +1065,12 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     }
   }
   if (!y.allFinite()) Fail("data contain NaN or infinite values");
-  RawBuffer<double> w_store(n);
-  Eigen::Map<Eigen::VectorXd> w(w_store.data(), n);
+}
+
+// Sets w (N entries) to the weights (all 1 when none are given; each must be positive and
+// finite, else Error::Usage) divided by their mean; returns that mean (> 0, the weights' unit).
+double NormaliseWeights(const Eigen::VectorXd& weights, Eigen::Map<Eigen::VectorXd>& w) {
+  const Index n = w.size();
   w.setOnes();
   if (weights.size() == n) {
     for (Index i = 0; i < n; ++i) {
@@ -1053,6 +1082,13 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   }
   const double wmean = w.mean();
   w /= wmean;
+  return wmean;
+}
+
+// Checks options.value for the given modes (p, error variance, cutoff in Hz: positive and
+// finite; residual dof: in (0, N − m)) for N = n samples; throws Error::Usage.
+void CheckModeValue(const SplineOptions& options, Index n) {
+  const int m = options.m;
   const double v = options.value;
   switch (options.mode) {
     case SplineMode::kGivenP:
@@ -1073,6 +1109,417 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
     case SplineMode::kGcv:
       break;
   }
+}
+
+// Copies the N times t (s) to times_out and writes the knots u = (t − t₁)/T (T: the mean
+// interval, s) to u_out, u_N = N − 1 exactly. Returns whether the times are equidistant: every
+// uᵢ within the rounding of the times themselves (a few ulp of max |t| in units of T) of i; the
+// knots are then set to i exactly, and the system and the pieces are built from per-interval
+// constants (SetupUniform, BuildPieces<M, true>).
+bool NormaliseTimes(const Eigen::VectorXd& t, double T, double* times_out, double* u_out) {
+  const Index n = t.size();
+  for (Index i = 0; i < n; ++i) {
+    times_out[i] = t[i];
+    u_out[i] = (t[i] - t[0]) / T;
+  }
+  u_out[n - 1] = static_cast<double>(n - 1);
+  bool uniform = true;
+  const double tmax = std::max(std::abs(t[0]), std::abs(t[n - 1]));
+  const double tol =
+      16.0 * std::numeric_limits<double>::epsilon() * (tmax / T + static_cast<double>(n));
+  for (Index i = 0; i < n && uniform; ++i) {
+    uniform = std::abs(u_out[i] - static_cast<double>(i)) <= tol;
+  }
+  if (uniform) {
+    for (Index i = 0; i < n; ++i) u_out[i] = static_cast<double>(i);
+  }
+  return uniform;
+}
+
+// DeflatePolynomial for the run-time half-order m = 1…5 (values above 4 use 5).
+void DeflatePolynomialOfOrder(int m, const double* u, double xscale, const double* w, Index n,
+                              Index K, double* yr, Eigen::MatrixXd* poly, double* yscale2,
+                              double* rscale2) {
+  switch (m) {
+    case 1:
+      DeflatePolynomial<1>(u, xscale, w, n, K, yr, poly, yscale2, rscale2);
+      break;
+    case 2:
+      DeflatePolynomial<2>(u, xscale, w, n, K, yr, poly, yscale2, rscale2);
+      break;
+    case 3:
+      DeflatePolynomial<3>(u, xscale, w, n, K, yr, poly, yscale2, rscale2);
+      break;
+    case 4:
+      DeflatePolynomial<4>(u, xscale, w, n, K, yr, poly, yscale2, rscale2);
+      break;
+    default:
+      DeflatePolynomial<5>(u, xscale, w, n, K, yr, poly, yscale2, rscale2);
+      break;
+  }
+}
+
+// The fit's statistics as a function of x = log10 p_u (p in u-units), with the fallbacks beyond
+// the numerical reach, the record of every (p in SI, GCV) evaluated, and the criteria.
+//
+// Numerical reach: the factorised matrix is αR + βQᵀW⁻¹Q; beyond p̃ = p·c ≈ 1e12 the rounding
+// of the (large, cancelling) βQᵀW⁻¹Q entries exceeds 1e−4 of the αR part. Above it the fit
+// is obtained from p̃ = 1e10 by the asymptotic 1/p law of the deviation from the
+// polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
+// the requested p is out of reach (Result::ok = false).
+class PenaltyPath {
+ public:
+  // sys: the system of the deflated data (N = n samples, K sets); to_si: p in SI per p in
+  // u-units; T: the mean interval (s); v: the given error variance (kGivenVariance); rep: its
+  // evaluation counter is incremented per factorisation.
+  PenaltyPath(SplineSystem& sys, int m, Index n, Index K, bool polynomial_data, double to_si,
+              double T, double v, SplineReport& rep)
+      : sys_(sys),
+        m_(m),
+        nd_(static_cast<double>(n)),
+        kd_(static_cast<double>(K)),
+        polynomial_data_(polynomial_data),
+        to_si_(to_si),
+        T_(T),
+        v_(v),
+        rep_(rep),
+        x_num_(18.0 + std::log10(sys.PScale())) {}
+
+  // The largest x solved directly (log10 p_u).
+  double x_num() const { return x_num_; }
+
+  // The statistics at x (log10 p_u); the fitted values are stored when want_fit is set (the
+  // final p) or when the asymptotic rescaling needs them. Not ok: rss = ∞ (out of reach).
+  SplineSystem::Result Eval(double x, bool want_fit = false) {
+    const int m = m_;
+    const double nd = nd_;
+    if (x == last_x_ && (last_has_fit_ || !want_fit)) return last_;
+    last_x_ = x;
+    double xf = x <= x_num_ ? x : x_num_ - 2.0;
+    for (int tries = 0;; ++tries) {
+      last_has_fit_ = want_fit || xf < x || polynomial_data_;
+      last_ = sys_.Evaluate(std::pow(10.0, xf), last_has_fit_);
+      ++rep_.evaluations;
+      if (last_.ok || tries >= 12) break;
+      xf -= 1.0;
+    }
+    if (last_.ok && xf < x) {
+      const double excess = std::max(0.0, last_.trace_a - m);
+      if (excess <= 1e-2) {
+        const double shrink = std::pow(10.0, xf - x);
+        last_.rss = sys_.ScaleFit(shrink);
+        last_.trace_a = m + excess * shrink;
+        last_.dof = nd - last_.trace_a;
+      } else {
+        last_.ok = false;
+      }
+    }
+    if (!last_.ok && polynomial_data_) {
+      // Exactly polynomial data: the fit is that polynomial for every p.
+      last_.ok = true;
+      last_.rss = sys_.ScaleFit(0.0);
+      last_.trace_a = m;
+      last_.dof = nd - m;
+    }
+    if (!last_.ok) {
+      last_.rss = std::numeric_limits<double>::infinity();
+      last_.trace_a = m;
+      last_.dof = nd - m;
+      return last_;
+    }
+    last_.dof = std::clamp(last_.dof, 0.0, nd - m);
+    last_.trace_a = std::clamp(last_.trace_a, static_cast<double>(m), nd);
+    curve_.emplace_back(std::pow(10.0, x) * to_si_, Gcv(last_));
+    return last_;
+  }
+
+  // Generalised cross-validation score of r (data units², ∞ at zero residual dof).
+  double Gcv(const SplineSystem::Result& r) const {
+    const double dof = r.dof;
+    return dof > 0.0 ? (r.rss / (nd_ * kd_)) / ((dof / nd_) * (dof / nd_))
+                     : std::numeric_limits<double>::infinity();
+  }
+
+  // Unbiased risk estimate of r for the given error variance v (data units²).
+  double Risk(const SplineSystem::Result& r) const {
+    return r.rss / (nd_ * kd_) - v_ + 2.0 * v_ * r.trace_a / nd_;
+  }
+
+  // Throws Error::Usage: p = 10^x (u-units) is beyond the numerically stable range.
+  [[noreturn]] void Unreachable(double x) const {
+    const double two_pi = 2.0 * std::numbers::pi;
+    Fail("p = " + std::to_string(std::pow(10.0, x) * to_si_) + " (equivalent cutoff " +
+         std::to_string(std::pow(10.0, -x / (2.0 * m_)) / (two_pi * T_)) +
+         " Hz) is beyond the numerically stable range for m = " + std::to_string(m_) +
+         "; use a lower m or a higher cutoff");
+  }
+
+  // Every (p in SI, GCV) evaluated so far, in evaluation order.
+  std::vector<std::pair<double, double>>& curve() { return curve_; }
+
+ private:
+  SplineSystem& sys_;
+  int m_;
+  double nd_, kd_;
+  bool polynomial_data_;
+  double to_si_, T_, v_;
+  SplineReport& rep_;
+  double x_num_;
+  double last_x_ = std::numeric_limits<double>::quiet_NaN();
+  bool last_has_fit_ = false;
+  SplineSystem::Result last_;
+  std::vector<std::pair<double, double>> curve_;
+};
+
+// Search range [lo, hi] in x = log10 p_u, lo < hi.
+struct SearchRange {
+  double lo, hi;
+};
+
+// The search range for knots u (N = n) and half-order m: from an equivalent cutoff of one cycle
+// per (shortest) interval (interpolation) to 1/20 cycle over the record (the polynomial limit),
+// capped at x_num where the banded system keeps ≥ 5 digits in tr(A).
+SearchRange PenaltySearchRange(const Eigen::Map<const Eigen::VectorXd>& u, Index n, int m,
+                               double x_num) {
+  const double two_pi = 2.0 * std::numbers::pi;
+  double hmin = 1.0;
+  for (Index i = 1; i < n; ++i) hmin = std::min(hmin, u[i] - u[i - 1]);
+  hmin = std::max(hmin, 1e-3);
+  const double x_lo = -2.0 * m * std::log10(two_pi / hmin);
+  const double x_poly = -2.0 * m * std::log10(two_pi * 0.05 / static_cast<double>(n - 1));
+  const double x_hi = std::max(x_lo + 1.0, std::min(x_poly, x_num));
+  return {x_lo, x_hi};
+}
+
+// Minimises the GCV score (use_gcv) or the risk estimate over x = log10 p_u in the range;
+// returns the minimising x. Coarse scan in steps of ≈ 10^0.5 in the equivalent cutoff (at most
+// 12 points), Brent on the bracket of the best point to 3e-4, then one polishing Newton step.
+double MinimiseCriterion(PenaltyPath& path, bool use_gcv, SearchRange range, int m) {
+  const double x_lo = range.lo, x_hi = range.hi;
+  std::vector<std::pair<double, double>> memo;  // every (x, objective) evaluated
+  auto objective = [&](double x) {
+    for (const auto& [mx, mf] : memo) {
+      if (mx == x) return mf;
+    }
+    const auto r = path.Eval(x);
+    const double f = use_gcv ? path.Gcv(r) : path.Risk(r);
+    memo.emplace_back(x, f);
+    return f;
+  };
+  const double step0 = 1.0 * m;
+  const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 12);
+  const double step = (x_hi - x_lo) / (npts - 1);
+  std::vector<double> fx(npts);
+  int ibest = 0;
+  // The scan stops once the objective has risen twice in a row past its minimum: the
+  // points beyond (large p, the expensive rotation path) would only matter for a second
+  // local minimum, and the criteria used here rise monotonically towards the polynomial
+  // limit once they have turned.
+  for (int i = 0; i < npts; ++i) {
+    fx[i] = objective(x_lo + i * step);
+    if (fx[i] < fx[ibest]) ibest = i;
+    if (i == ibest + 2 && fx[i] > fx[i - 1] && fx[i - 1] > fx[ibest]) break;
+  }
+  const double a = x_lo + std::max(0, ibest - 1) * step;
+  const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
+  double x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 3e-4,
+                                kMaxEvaluations - npts - 6);
+  // Polish: one Newton step with five-point central differences (spacing h, truncation
+  // error O(h⁴)). Brent's comparisons make its end point jump by up to its tolerance under
+  // rounding-level changes of the data (time unit, data scale); this step depends smoothly
+  // on the objective values, so the chosen p, and the fit, are reproducible. From Brent's
+  // end point (within 3e-4 of the minimum) one step leaves an error ~1e-7 in log10 p.
+  if (ibest > 0 && ibest < npts - 1) {
+    const double h = 0.005 * m;
+    const double f0 = objective(x_best);
+    const double fm1 = objective(x_best - h), fp1 = objective(x_best + h);
+    const double fm2 = objective(x_best - 2.0 * h), fp2 = objective(x_best + 2.0 * h);
+    const double d1 = (8.0 * (fp1 - fm1) - (fp2 - fm2)) / (12.0 * h);
+    const double d2 = (16.0 * (fp1 + fm1) - (fp2 + fm2) - 30.0 * f0) / (12.0 * h * h);
+    if (std::isfinite(d1) && std::isfinite(d2) && d2 > 0.0) {
+      const double dx = -d1 / d2;
+      if (std::abs(dx) <= 2.0 * h) x_best += dx;
+    }
+  }
+  return x_best;
+}
+
+// The x = log10 p_u whose residual degrees of freedom tr(I − A) equal v (0 < v < N − m; it
+// increases with p): bracket from the range outwards, then regula falsi (Illinois). When v
+// cannot be bracketed, the last bracket end. Throws Error::Usage where p is out of reach.
+double SolveGivenDof(PenaltyPath& path, double v, SearchRange range, int m) {
+  auto f = [&](double x) {
+    const auto r = path.Eval(x);
+    if (!r.ok) path.Unreachable(x);
+    return r.dof - v;
+  };
+  double a = range.lo, b = range.hi;
+  double fa = f(a), fb = f(b);
+  for (int i = 0; i < 8 && fa > 0.0; ++i) fa = f(a -= 2.0 * m);
+  for (int i = 0; i < 4 && fb < 0.0; ++i) fb = f(b += 2.0 * m);
+  if (fa > 0.0) return a;
+  if (fb < 0.0) return b;
+  int side = 0;
+  double x_best = a;
+  for (int it = 0; it < 45; ++it) {
+    double c = (a * fb - b * fa) / (fb - fa);
+    if (!(c > a && c < b)) c = 0.5 * (a + b);
+    const double fc = f(c);
+    x_best = c;
+    if (std::abs(fc) <= 1e-10 * std::max(1.0, v) || b - a < 1e-13) break;
+    if ((fc < 0.0) == (fa < 0.0)) {
+      a = c;
+      fa = fc;
+      if (side == -1) fb *= 0.5;
+      side = -1;
+    } else {
+      b = c;
+      fb = fc;
+      if (side == 1) fa *= 0.5;
+      side = 1;
+    }
+  }
+  return x_best;
+}
+
+// The x = log10 p_u for options.mode: from the given p (SI) or cutoff (Hz, T: mean interval
+// in s), the GCV or risk minimum (the polynomial limit range.hi for exactly polynomial data),
+// or the given residual dof.
+double ChooseLogP(PenaltyPath& path, const SplineOptions& options, SearchRange range,
+                  bool polynomial_data, double to_si, double T) {
+  const int m = options.m;
+  const double v = options.value;
+  const double two_pi = 2.0 * std::numbers::pi;
+  switch (options.mode) {
+    case SplineMode::kGivenP:
+      return std::log10(v / to_si);
+    case SplineMode::kGivenCutoff:
+      return -2.0 * m * std::log10(two_pi * v * T);
+    case SplineMode::kGcv:
+    case SplineMode::kGivenVariance:
+      if (polynomial_data) return range.hi;
+      return MinimiseCriterion(path, options.mode == SplineMode::kGcv, range, m);
+    case SplineMode::kGivenDof:
+      return SolveGivenDof(path, v, range, m);
+  }
+  return 0.0;
+}
+
+// BuildPieces of one set for the run-time half-order m = 1…5 (values above 4 use 5) on uniform
+// (rdiff, norm unused) or general knots u (N = n).
+void BuildPiecesOfOrder(int m, bool uniform, const double* u, Index n, const double* rdiff,
+                        const double* gam, const double* norm, const double* s, double* out) {
+  switch (m) {
+    case 1:
+      if (uniform) {
+        BuildPieces<1, true>(u, n, nullptr, gam, nullptr, s, out);
+      } else {
+        BuildPieces<1, false>(u, n, rdiff, gam, norm, s, out);
+      }
+      break;
+    case 2:
+      if (uniform) {
+        BuildPieces<2, true>(u, n, nullptr, gam, nullptr, s, out);
+      } else {
+        BuildPieces<2, false>(u, n, rdiff, gam, norm, s, out);
+      }
+      break;
+    case 3:
+      if (uniform) {
+        BuildPieces<3, true>(u, n, nullptr, gam, nullptr, s, out);
+      } else {
+        BuildPieces<3, false>(u, n, rdiff, gam, norm, s, out);
+      }
+      break;
+    case 4:
+      if (uniform) {
+        BuildPieces<4, true>(u, n, nullptr, gam, nullptr, s, out);
+      } else {
+        BuildPieces<4, false>(u, n, rdiff, gam, norm, s, out);
+      }
+      break;
+    default:
+      if (uniform) {
+        BuildPieces<5, true>(u, n, nullptr, gam, nullptr, s, out);
+      } else {
+        BuildPieces<5, false>(u, n, rdiff, gam, norm, s, out);
+      }
+      break;
+  }
+}
+
+// Writes the piecewise-polynomial form of every set's stored fit (K sets, N = n knots u) to
+// pieces_out: K blocks of (N − 1)·2m Taylor coefficients (u-units).
+void BuildAllPieces(const SplineSystem& sys, int m, bool uniform, const double* u, Index n, Index K,
+                    double* pieces_out) {
+  for (Index c = 0; c < K; ++c) {
+    const double* gam = sys.gamma() + c * (n - m);
+    const double* fv = sys.fit().col(c).data();
+    double* out = pieces_out + c * (n - 1) * 2 * m;
+    BuildPiecesOfOrder(m, uniform, u, n, sys.rdiff(), gam, sys.norm(), fv, out);
+  }
+}
+
+// Fills rep's statistics of the final fit r at x_best = log10 p_u (p in SI via to_si, cutoff in
+// Hz via the mean interval T in s; N = n samples, K sets) and its GCV curve (sorted by p,
+// duplicates removed) from path.
+void FillReport(SplineReport& rep, PenaltyPath& path, const SplineSystem::Result& r, double x_best,
+                const SplineOptions& options, Index n, Index K, double to_si, double T) {
+  const int m = options.m;
+  const double two_pi = 2.0 * std::numbers::pi;
+  const double nd = static_cast<double>(n);
+  const double kd = static_cast<double>(K);
+  const double pu = std::pow(10.0, x_best);
+  const double dof = r.dof;
+  rep.p = pu * to_si;
+  rep.msr = r.rss / (nd * kd);
+  rep.dof_residual = dof;
+  rep.gcv = path.Gcv(r);
+  rep.variance_gm = dof > 0.0 ? r.rss / (kd * dof) : 0.0;
+  if (options.mode == SplineMode::kGivenVariance) {
+    rep.mse_estimate = path.Risk(r);
+  } else {
+    rep.mse_estimate = dof > 0.0 ? rep.gcv - rep.variance_gm : 0.0;
+  }
+  rep.cutoff_hz = std::pow(pu, -1.0 / (2.0 * m)) / (two_pi * T);
+  std::vector<std::pair<double, double>>& curve = path.curve();
+  std::sort(curve.begin(), curve.end());
+  curve.erase(std::unique(curve.begin(), curve.end(),
+                          [](const auto& p1, const auto& p2) { return p1.first == p2.first; }),
+              curve.end());
+  for (const auto& [px, gy] : curve) {
+    rep.gcv_curve.x.push_back(px);
+    rep.gcv_curve.y.push_back(gy);
+  }
+}
+
+}  // namespace
+
+const char* SplineModeName(SplineMode mode) {
+  switch (mode) {
+    case SplineMode::kGivenP:
+      return "given_p";
+    case SplineMode::kGcv:
+      return "gcv";
+    case SplineMode::kGivenVariance:
+      return "given_variance";
+    case SplineMode::kGivenDof:
+      return "given_dof";
+    case SplineMode::kGivenCutoff:
+      return "given_cutoff";
+  }
+  return "unknown";
+}
+
+SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
+                                     const Eigen::VectorXd& weights, const SplineOptions& options) {
+  const int m = options.m;
+  CheckFitInputs(t, y, weights, m);
+  const Index n = t.size();
+  RawBuffer<double> w_store(n);
+  Eigen::Map<Eigen::VectorXd> w(w_store.data(), n);
+  const double wmean = NormaliseWeights(weights, w);
+  CheckModeValue(options, n);
 
   SmoothingSpline s;
   s.m_ = m;
@@ -1091,60 +1538,18 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
   s.times_ = times_out;
   s.knots_u_ = u_out;
   s.pieces_ = pieces_out;
-  for (Index i = 0; i < n; ++i) {
-    times_out[i] = t[i];
-    u_out[i] = (t[i] - t[0]) / T;
-  }
-  u_out[n - 1] = static_cast<double>(n - 1);
-  // Equidistant times (the common case): when every uᵢ lies within the rounding of the times
-  // themselves (a few ulp of max |t| in units of T) of i, the knots are set to i exactly, and
-  // the system and the pieces are built from per-interval constants (SetupUniform,
-  // BuildPieces<M, true>).
-  bool uniform = true;
-  {
-    const double tmax = std::max(std::abs(t[0]), std::abs(t[n - 1]));
-    const double tol =
-        16.0 * std::numeric_limits<double>::epsilon() * (tmax / T + static_cast<double>(n));
-    for (Index i = 0; i < n && uniform; ++i) {
-      uniform = std::abs(u_out[i] - static_cast<double>(i)) <= tol;
-    }
-    if (uniform) {
-      for (Index i = 0; i < n; ++i) u_out[i] = static_cast<double>(i);
-    }
-  }
+  const bool uniform = NormaliseTimes(t, T, times_out, u_out);
   const Eigen::Map<const Eigen::VectorXd> u(u_out, n);
 
-  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1]: normal
-  // equations of the m monomials (well conditioned on [−1, 1] for m ≤ 5) with one step of
-  // iterative refinement, without an N×m matrix.
+  // Weighted least-squares polynomial of degree m−1 in x = 2u/(N−1) − 1 ∈ [−1, 1] removed.
   const double xscale = 2.0 / static_cast<double>(n - 1);
   RawBuffer<double> yr_store(static_cast<std::size_t>(n * K));
   Eigen::Map<Eigen::MatrixXd> yr(yr_store.data(), n, K);
   yr = y;
   s.poly_ = Eigen::MatrixXd::Zero(m, K);
   double yscale2 = 0.0, rscale2 = 0.0;
-  switch (m) {
-    case 1:
-      DeflatePolynomial<1>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
+  DeflatePolynomialOfOrder(m, u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
                            &rscale2);
-      break;
-    case 2:
-      DeflatePolynomial<2>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
-                           &rscale2);
-      break;
-    case 3:
-      DeflatePolynomial<3>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
-                           &rscale2);
-      break;
-    case 4:
-      DeflatePolynomial<4>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
-                           &rscale2);
-      break;
-    default:
-      DeflatePolynomial<5>(u.data(), xscale, w.data(), n, K, yr_store.data(), &s.poly_, &yscale2,
-                           &rscale2);
-      break;
-  }
   const bool polynomial_data = yscale2 == 0.0 || rscale2 <= 1e-26 * yscale2;
 
   // Held by pointer so that its buffers can be released right after the interpolation below.
@@ -1153,268 +1558,22 @@ SmoothingSpline SmoothingSpline::Fit(const Eigen::VectorXd& t, const Eigen::Matr
 
   // p in SI (weights as given, time in s) ↔ p in u-units (weights of mean 1).
   const double to_si = wmean * std::pow(T, 2.0 * m - 1.0);
-  const double two_pi = 2.0 * std::numbers::pi;
-  const double nd = static_cast<double>(n);
-  const double kd = static_cast<double>(K);
-
   SplineReport& rep = s.report_;
   rep.mode = options.mode;
   rep.m = m;
   rep.gcv_curve.name = "gcv";
   rep.gcv_curve.x_label = "p";
   rep.gcv_curve.y_label = "gcv";
-  std::vector<std::pair<double, double>> curve;
+  PenaltyPath path(sys, m, n, K, polynomial_data, to_si, T, options.value, rep);
 
-  // Numerical reach: the factorised matrix is αR + βQᵀW⁻¹Q; beyond p̃ = p·c ≈ 1e12 the rounding
-  // of the (large, cancelling) βQᵀW⁻¹Q entries exceeds 1e−4 of the αR part. Above it the fit
-  // is obtained from p̃ = 1e10 by the asymptotic 1/p law of the deviation from the
-  // polynomial, valid when that deviation is already small (tr(A) − m ≤ 0.01 there); otherwise
-  // the requested p is out of reach (Result::ok = false).
-  const double x_num = 18.0 + std::log10(sys.PScale());
-  // The search evaluations compute only the statistics; the fitted values are stored when
-  // want_fit is set (the final p) or when the asymptotic rescaling below needs them.
-  double last_x = std::numeric_limits<double>::quiet_NaN();
-  bool last_has_fit = false;
-  SplineSystem::Result last;
-  auto eval = [&](double x, bool want_fit = false) -> SplineSystem::Result {
-    if (x == last_x && (last_has_fit || !want_fit)) return last;
-    last_x = x;
-    double xf = x <= x_num ? x : x_num - 2.0;
-    for (int tries = 0;; ++tries) {
-      last_has_fit = want_fit || xf < x || polynomial_data;
-      last = sys.Evaluate(std::pow(10.0, xf), last_has_fit);
-      ++rep.evaluations;
-      if (last.ok || tries >= 12) break;
-      xf -= 1.0;
-    }
-    if (last.ok && xf < x) {
-      const double excess = std::max(0.0, last.trace_a - m);
-      if (excess <= 1e-2) {
-        const double shrink = std::pow(10.0, xf - x);
-        last.rss = sys.ScaleFit(shrink);
-        last.trace_a = m + excess * shrink;
-        last.dof = nd - last.trace_a;
-      } else {
-        last.ok = false;
-      }
-    }
-    if (!last.ok && polynomial_data) {
-      // Exactly polynomial data: the fit is that polynomial for every p.
-      last.ok = true;
-      last.rss = sys.ScaleFit(0.0);
-      last.trace_a = m;
-      last.dof = nd - m;
-    }
-    if (!last.ok) {
-      last.rss = std::numeric_limits<double>::infinity();
-      last.trace_a = m;
-      last.dof = nd - m;
-      return last;
-    }
-    last.dof = std::clamp(last.dof, 0.0, nd - m);
-    last.trace_a = std::clamp(last.trace_a, static_cast<double>(m), nd);
-    const double dof = last.dof;
-    const double gcv = dof > 0.0 ? (last.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
-                                 : std::numeric_limits<double>::infinity();
-    curve.emplace_back(std::pow(10.0, x) * to_si, gcv);
-    return last;
-  };
-  auto unreachable = [&](double x) {
-    Fail("p = " + std::to_string(std::pow(10.0, x) * to_si) + " (equivalent cutoff " +
-         std::to_string(std::pow(10.0, -x / (2.0 * m)) / (two_pi * T)) +
-         " Hz) is beyond the numerically stable range for m = " + std::to_string(m) +
-         "; use a lower m or a higher cutoff");
-  };
-  auto gcv_of = [&](const SplineSystem::Result& r) {
-    const double dof = r.dof;
-    return dof > 0.0 ? (r.rss / (nd * kd)) / ((dof / nd) * (dof / nd))
-                     : std::numeric_limits<double>::infinity();
-  };
-  auto risk_of = [&](const SplineSystem::Result& r) {
-    return r.rss / (nd * kd) - v + 2.0 * v * r.trace_a / nd;
-  };
-
-  // Search range in log10 p_u: from an equivalent cutoff of one cycle per (shortest) interval
-  // (interpolation) to 1/20 cycle over the record (the polynomial limit), capped where the
-  // banded system keeps ≥ 5 digits in tr(A).
-  double hmin = 1.0;
-  for (Index i = 1; i < n; ++i) hmin = std::min(hmin, u[i] - u[i - 1]);
-  hmin = std::max(hmin, 1e-3);
-  const double x_lo = -2.0 * m * std::log10(two_pi / hmin);
-  const double x_poly = -2.0 * m * std::log10(two_pi * 0.05 / static_cast<double>(n - 1));
-  const double x_hi = std::max(x_lo + 1.0, std::min(x_poly, x_num));
-
-  double x_best = 0.0;
-  switch (options.mode) {
-    case SplineMode::kGivenP:
-      x_best = std::log10(v / to_si);
-      break;
-    case SplineMode::kGivenCutoff:
-      x_best = -2.0 * m * std::log10(two_pi * v * T);
-      break;
-    case SplineMode::kGcv:
-    case SplineMode::kGivenVariance: {
-      if (polynomial_data) {
-        x_best = x_hi;
-        break;
-      }
-      std::vector<std::pair<double, double>> memo;  // every (x, objective) evaluated
-      auto objective = [&](double x) {
-        for (const auto& [mx, mf] : memo) {
-          if (mx == x) return mf;
-        }
-        const auto r = eval(x);
-        const double f = options.mode == SplineMode::kGcv ? gcv_of(r) : risk_of(r);
-        memo.emplace_back(x, f);
-        return f;
-      };
-      // Coarse scan: steps of ≈ 10^0.5 in the equivalent cutoff, at most 12 points; then Brent
-      // on the bracket of the best point to 1e-5 in log10 p.
-      const double step0 = 1.0 * m;
-      const int npts = std::clamp(static_cast<int>(std::ceil((x_hi - x_lo) / step0)) + 1, 3, 12);
-      const double step = (x_hi - x_lo) / (npts - 1);
-      std::vector<double> fx(npts);
-      int ibest = 0;
-      // The scan stops once the objective has risen twice in a row past its minimum: the
-      // points beyond (large p, the expensive rotation path) would only matter for a second
-      // local minimum, and the criteria used here rise monotonically towards the polynomial
-      // limit once they have turned.
-      for (int i = 0; i < npts; ++i) {
-        fx[i] = objective(x_lo + i * step);
-        if (fx[i] < fx[ibest]) ibest = i;
-        if (i == ibest + 2 && fx[i] > fx[i - 1] && fx[i - 1] > fx[ibest]) break;
-      }
-      const double a = x_lo + std::max(0, ibest - 1) * step;
-      const double b = x_lo + std::min(npts - 1, ibest + 1) * step;
-      x_best = BrentMinimize(objective, a, b, x_lo + ibest * step, fx[ibest], 3e-4,
-                             kMaxEvaluations - npts - 6);
-      // Polish: one Newton step with five-point central differences (spacing h, truncation
-      // error O(h⁴)). Brent's comparisons make its end point jump by up to its tolerance under
-      // rounding-level changes of the data (time unit, data scale); this step depends smoothly
-      // on the objective values, so the chosen p, and the fit, are reproducible. From Brent's
-      // end point (within 3e-4 of the minimum) one step leaves an error ~1e-7 in log10 p.
-      if (ibest > 0 && ibest < npts - 1) {
-        const double h = 0.005 * m;
-        const double f0 = objective(x_best);
-        const double fm1 = objective(x_best - h), fp1 = objective(x_best + h);
-        const double fm2 = objective(x_best - 2.0 * h), fp2 = objective(x_best + 2.0 * h);
-        const double d1 = (8.0 * (fp1 - fm1) - (fp2 - fm2)) / (12.0 * h);
-        const double d2 = (16.0 * (fp1 + fm1) - (fp2 + fm2) - 30.0 * f0) / (12.0 * h * h);
-        if (std::isfinite(d1) && std::isfinite(d2) && d2 > 0.0) {
-          const double dx = -d1 / d2;
-          if (std::abs(dx) <= 2.0 * h) x_best += dx;
-        }
-      }
-      break;
-    }
-    case SplineMode::kGivenDof: {
-      // tr(I − A) increases with p: bracket, then regula falsi (Illinois) in log p.
-      auto f = [&](double x) {
-        const auto r = eval(x);
-        if (!r.ok) unreachable(x);
-        return r.dof - v;
-      };
-      double a = x_lo, b = x_hi;
-      double fa = f(a), fb = f(b);
-      for (int i = 0; i < 8 && fa > 0.0; ++i) fa = f(a -= 2.0 * m);
-      for (int i = 0; i < 4 && fb < 0.0; ++i) fb = f(b += 2.0 * m);
-      if (fa > 0.0) {
-        x_best = a;
-      } else if (fb < 0.0) {
-        x_best = b;
-      } else {
-        int side = 0;
-        x_best = a;
-        for (int it = 0; it < 45; ++it) {
-          double c = (a * fb - b * fa) / (fb - fa);
-          if (!(c > a && c < b)) c = 0.5 * (a + b);
-          const double fc = f(c);
-          x_best = c;
-          if (std::abs(fc) <= 1e-10 * std::max(1.0, v) || b - a < 1e-13) break;
-          if ((fc < 0.0) == (fa < 0.0)) {
-            a = c;
-            fa = fc;
-            if (side == -1) fb *= 0.5;
-            side = -1;
-          } else {
-            b = c;
-            fb = fc;
-            if (side == 1) fa *= 0.5;
-            side = 1;
-          }
-        }
-      }
-      break;
-    }
-  }
-  const SplineSystem::Result r = eval(x_best, true);
-  if (!r.ok) unreachable(x_best);
+  const SearchRange range = PenaltySearchRange(u, n, m, path.x_num());
+  const double x_best = ChooseLogP(path, options, range, polynomial_data, to_si, T);
+  const SplineSystem::Result r = path.Eval(x_best, true);
+  if (!r.ok) path.Unreachable(x_best);
   // The piecewise-polynomial form of the fit, then the system's buffers go back to the pool.
-  for (Index c = 0; c < K; ++c) {
-    const double* gam = sys.gamma() + c * (n - m);
-    const double* fv = sys.fit().col(c).data();
-    double* out = pieces_out + c * (n - 1) * 2 * m;
-    switch (m) {
-      case 1:
-        if (uniform) {
-          BuildPieces<1, true>(u_out, n, nullptr, gam, nullptr, fv, out);
-        } else {
-          BuildPieces<1, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
-        }
-        break;
-      case 2:
-        if (uniform) {
-          BuildPieces<2, true>(u_out, n, nullptr, gam, nullptr, fv, out);
-        } else {
-          BuildPieces<2, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
-        }
-        break;
-      case 3:
-        if (uniform) {
-          BuildPieces<3, true>(u_out, n, nullptr, gam, nullptr, fv, out);
-        } else {
-          BuildPieces<3, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
-        }
-        break;
-      case 4:
-        if (uniform) {
-          BuildPieces<4, true>(u_out, n, nullptr, gam, nullptr, fv, out);
-        } else {
-          BuildPieces<4, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
-        }
-        break;
-      default:
-        if (uniform) {
-          BuildPieces<5, true>(u_out, n, nullptr, gam, nullptr, fv, out);
-        } else {
-          BuildPieces<5, false>(u_out, n, sys.rdiff(), gam, sys.norm(), fv, out);
-        }
-        break;
-    }
-  }
+  BuildAllPieces(sys, m, uniform, u_out, n, K, pieces_out);
   sys_holder.reset();
-
-  const double pu = std::pow(10.0, x_best);
-  const double dof = r.dof;
-  rep.p = pu * to_si;
-  rep.msr = r.rss / (nd * kd);
-  rep.dof_residual = dof;
-  rep.gcv = gcv_of(r);
-  rep.variance_gm = dof > 0.0 ? r.rss / (kd * dof) : 0.0;
-  if (options.mode == SplineMode::kGivenVariance) {
-    rep.mse_estimate = risk_of(r);
-  } else {
-    rep.mse_estimate = dof > 0.0 ? rep.gcv - rep.variance_gm : 0.0;
-  }
-  rep.cutoff_hz = std::pow(pu, -1.0 / (2.0 * m)) / (two_pi * T);
-  std::sort(curve.begin(), curve.end());
-  curve.erase(std::unique(curve.begin(), curve.end(),
-                          [](const auto& p1, const auto& p2) { return p1.first == p2.first; }),
-              curve.end());
-  for (const auto& [px, gy] : curve) {
-    rep.gcv_curve.x.push_back(px);
-    rep.gcv_curve.y.push_back(gy);
-  }
+  FillReport(rep, path, r, x_best, options, n, K, to_si, T);
   return s;
 }
 
