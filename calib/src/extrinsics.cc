@@ -19,6 +19,7 @@
 #include <numeric>
 #include <optional>
 #include <set>
+#include <unordered_map>
 
 namespace kt::calib {
 namespace {
@@ -234,18 +235,14 @@ std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem, int nca
   return llt.solve(Eigen::MatrixXd::Identity(m, m));
 }
 
-}  // namespace
-
-ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camera>& intrinsics,
-                                     const std::vector<ViewObservation>& views,
-                                     const ExtrinsicsOptions& o) {
-  ValidateOptions(o, intrinsics);
-  board.Validate();
-  const auto map = internal::CornerMap(board);
+// The usable views of `views` in (frame, camera) order, each with its PnP board pose: views
+// with fewer than o.min_corners_per_view corners or no PnP solution are dropped. Throws
+// kt::Error (kBadInput) for an invalid or duplicate view and for a camera left without a view.
+std::vector<Obs> CollectViews(const std::vector<ViewObservation>& views,
+                              const std::vector<Camera>& intrinsics,
+                              const std::unordered_map<int, Eigen::Vector3d>& map,
+                              const ExtrinsicsOptions& o) {
   const int ncam = static_cast<int>(intrinsics.size());
-  const int ref = o.reference_camera;
-
-  // 1. Validation, in (frame, camera) order.
   std::vector<std::size_t> order(views.size());
   std::iota(order.begin(), order.end(), std::size_t{0});
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
@@ -268,7 +265,6 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
     internal::ValidateView(v, map, cam.width(), cam.height(), Name(intrinsics, v.camera));
     if (static_cast<int>(v.corner_ids.size()) < o.min_corners_per_view) continue;
     ++raw_views[v.camera];
-    // 2. PnP.
     Obs ob;
     ob.camera = v.camera;
     ob.frame = v.frame;
@@ -290,10 +286,23 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
                                           " corners)"));
     }
   }
+  return obs;
+}
 
-  // 3. Camera graph.
-  std::map<int, std::vector<int>> frames;  // frame → obs indices (camera order)
-  for (std::size_t i = 0; i < obs.size(); ++i) frames[obs[i].frame].push_back(static_cast<int>(i));
+// Frame → indices into obs of its views (camera order).
+using FrameViews = std::map<int, std::vector<int>>;
+
+// The camera graph's edges with their medoid relative poses.
+struct CameraGraph {
+  std::map<std::pair<int, int>, Pose> edge_pose;          // (a, b) → pose b → a
+  std::map<std::pair<int, int>, std::size_t> edge_index;  // (a, b) → index in result.graph
+};
+
+// Appends to result->graph one edge per camera pair (a < b) seeing the board in the same
+// frame: shared frames and the spreads (deg, mm) of the per-frame relative poses; returns the
+// edges' medoid poses.
+CameraGraph BuildCameraGraph(const std::vector<Obs>& obs, const FrameViews& frames,
+                             ExtrinsicsResult* result) {
   std::map<std::pair<int, int>, std::vector<Pose>> rel;  // (a, b) → poses b → a
   for (const auto& [frame, list] : frames) {
     for (std::size_t x = 0; x < list.size(); ++x) {
@@ -304,27 +313,32 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
       }
     }
   }
-  ExtrinsicsResult result;
-  std::map<std::pair<int, int>, Pose> edge_pose;
-  std::map<std::pair<int, int>, std::size_t> edge_index;
+  CameraGraph g;
   for (const auto& [key, poses] : rel) {
     CameraGraphEdge e;
     e.camera_a = key.first;
     e.camera_b = key.second;
     e.shared_frames = static_cast<int>(poses.size());
-    edge_pose[key] = Medoid(poses, &e.rotation_spread_deg, &e.translation_spread_mm);
-    edge_index[key] = result.graph.size();
-    result.graph.push_back(e);
+    g.edge_pose[key] = Medoid(poses, &e.rotation_spread_deg, &e.translation_spread_mm);
+    g.edge_index[key] = result->graph.size();
+    result->graph.push_back(e);
   }
+  return g;
+}
 
-  // 4. Maximum spanning tree (Prim) from the reference camera.
+// The pose (reference → camera) of every camera along the maximum spanning tree (Prim, by
+// shared frames) from camera `ref`; marks the tree's edges in result->graph. Throws
+// kt::Error (kBadInput) for a camera not connected to the reference.
+std::vector<Pose> SpanningTreePoses(CameraGraph& g, int ref, const std::vector<Camera>& intrinsics,
+                                    ExtrinsicsResult* result) {
+  const int ncam = static_cast<int>(intrinsics.size());
   std::vector<Pose> cam_from_ref(ncam);
   std::vector<char> in_tree(ncam, 0);
   in_tree[ref] = 1;
   for (int added = 1; added < ncam; ++added) {
     int best_w = 0;
     std::pair<int, int> best_key{-1, -1};
-    for (const auto& e : result.graph) {
+    for (const auto& e : result->graph) {
       if (in_tree[e.camera_a] == in_tree[e.camera_b]) continue;
       if (e.shared_frames > best_w) {
         best_w = e.shared_frames;
@@ -332,7 +346,7 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
       }
     }
     if (best_w == 0) break;
-    const Pose& ab = edge_pose[best_key];  // X_a = ab · X_b
+    const Pose& ab = g.edge_pose[best_key];  // X_a = ab · X_b
     if (in_tree[best_key.first]) {
       cam_from_ref[best_key.second] = ab.Inverse() * cam_from_ref[best_key.first];
       in_tree[best_key.second] = 1;
@@ -340,7 +354,7 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
       cam_from_ref[best_key.first] = ab * cam_from_ref[best_key.second];
       in_tree[best_key.first] = 1;
     }
-    result.graph[edge_index[best_key]].in_spanning_tree = true;
+    result->graph[g.edge_index[best_key]].in_spanning_tree = true;
   }
   for (int c = 0; c < ncam; ++c) {
     if (!in_tree[c]) {
@@ -351,158 +365,188 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
                                     "camera");
     }
   }
+  return cam_from_ref;
+}
 
-  // Parameter blocks, all in one buffer allocated once at fixed offsets: per camera its
-  // quaternion (x y z w), translation, intrinsics and 8 distortion slots, then one board pose
-  // per frame in ascending frame order. Ceres orders the blocks of an elimination group (and
-  // the covariance's blocks) by address; in one buffer that is the offset order, so the result
-  // does not depend on heap addresses (which differ with the thread count).
-  constexpr std::size_t kCamStride = 4 + 3 + 4 + 8;
-  std::map<int, std::size_t> board_slot;  // frame → offset of its board pose
-  for (const auto& entry : frames) {
-    board_slot.emplace(entry.first, ncam * kCamStride + 6 * board_slot.size());
+// Parameter blocks, all in one buffer allocated once at fixed offsets: per camera its
+// quaternion (x y z w), translation, intrinsics and 8 distortion slots, then one board pose
+// per frame in ascending frame order. Ceres orders the blocks of an elimination group (and
+// the covariance's blocks) by address; in one buffer that is the offset order, so the result
+// does not depend on heap addresses (which differ with the thread count).
+class BundleParams {
+ public:
+  static constexpr std::size_t kCamStride = 4 + 3 + 4 + 8;
+
+  // Zeroed blocks for ncam cameras and the frames of `frames`.
+  BundleParams(int ncam, const FrameViews& frames) {
+    for (const auto& entry : frames) {
+      board_slot_.emplace(entry.first, ncam * kCamStride + 6 * board_slot_.size());
+    }
+    params_.assign(ncam * kCamStride + 6 * board_slot_.size(), 0.0);
   }
-  std::vector<double> params(ncam * kCamStride + 6 * board_slot.size(), 0.0);
-  auto cam_q = [&](int c) { return params.data() + c * kCamStride; };
-  auto cam_t = [&](int c) { return params.data() + c * kCamStride + 4; };
-  auto intr = [&](int c) { return params.data() + c * kCamStride + 7; };
-  auto dist = [&](int c) { return params.data() + c * kCamStride + 11; };
-  auto board_param = [&](int frame) { return params.data() + board_slot.at(frame); };
+  double* cam_q(int c) { return params_.data() + c * kCamStride; }
+  double* cam_t(int c) { return params_.data() + c * kCamStride + 4; }
+  double* intr(int c) { return params_.data() + c * kCamStride + 7; }
+  double* dist(int c) { return params_.data() + c * kCamStride + 11; }
+  double* board(int frame) { return params_.data() + board_slot_.at(frame); }
+  double* data() { return params_.data(); }
+  // Frame → offset of its board pose in data().
+  const std::map<int, std::size_t>& board_slot() const { return board_slot_; }
 
-  // Initial board poses: from the camera seeing most corners in each frame.
+ private:
+  std::map<int, std::size_t> board_slot_;
+  std::vector<double> params_;
+};
+
+// Initial parameters: board poses (board → reference) from the camera seeing most corners in
+// each frame, camera poses cam_from_ref, the given intrinsics and distortion. Throws
+// kt::Error (kBadInput) for intrinsics with skew.
+void InitialiseParams(const std::vector<Obs>& obs, const FrameViews& frames,
+                      const std::vector<Pose>& cam_from_ref, const std::vector<Camera>& intrinsics,
+                      BundleParams& bp) {
   for (const auto& [frame, list] : frames) {
     int best = list.front();
     for (int i : list) {
       if (obs[i].ids.size() > obs[best].ids.size()) best = i;
     }
     const Pose ref_from_board = cam_from_ref[obs[best].camera].Inverse() * obs[best].cam_from_board;
-    internal::PoseToArray(ref_from_board, board_param(frame));
+    internal::PoseToArray(ref_from_board, bp.board(frame));
   }
-  for (int c = 0; c < ncam; ++c) {
+  for (int c = 0; c < static_cast<int>(intrinsics.size()); ++c) {
     const Eigen::Quaterniond q(cam_from_ref[c].R);
     const double qv[4] = {q.x(), q.y(), q.z(), q.w()};
-    std::copy(qv, qv + 4, cam_q(c));
-    for (int k = 0; k < 3; ++k) cam_t(c)[k] = cam_from_ref[c].t[k];
+    std::copy(qv, qv + 4, bp.cam_q(c));
+    for (int k = 0; k < 3; ++k) bp.cam_t(c)[k] = cam_from_ref[c].t[k];
     const Camera& cam = intrinsics[c];
     if (std::abs(cam.skew()) > 0.0) {
       throw Error::BadInput(
           {}, "camera " + Name(intrinsics, c) + ": intrinsics with skew are not supported");
     }
     const double k4[4] = {cam.fx(), cam.fy(), cam.cx(), cam.cy()};
-    std::copy(k4, k4 + 4, intr(c));
-    std::copy(cam.distortion().begin(), cam.distortion().end(), dist(c));
+    std::copy(k4, k4 + 4, bp.intr(c));
+    std::copy(cam.distortion().begin(), cam.distortion().end(), bp.dist(c));
   }
+}
 
-  auto residual_of = [&](const Obs& ob, std::size_t i) {
+// The reprojection residual (px; ∞ where the projection fails) of corner i of ob.
+Eigen::Vector2d CornerResidual(const Obs& ob, std::size_t i, const std::vector<Camera>& intrinsics,
+                               BundleParams& bp) {
+  const Camera& cam = intrinsics[ob.camera];
+  const internal::BoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(),
+                                       static_cast<int>(cam.distortion().size()), 0.0);
+  double r[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+  cost(bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
+       bp.dist(ob.camera), r);
+  return Eigen::Vector2d(r[0], r[1]);
+}
+
+// Sum of the squared inlier residuals (px²); *count receives their number.
+double InlierSquaredSum(const std::vector<Obs>& obs, const std::vector<Camera>& intrinsics,
+                        BundleParams& bp, int* count) {
+  double ss = 0.0;
+  *count = 0;
+  for (const Obs& ob : obs) {
+    for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+      if (!ob.inlier[i]) continue;
+      ss += CornerResidual(ob, i, intrinsics, bp).squaredNorm();
+      ++*count;
+    }
+  }
+  return ss;
+}
+
+// One bundle adjustment of the inlier corners into `problem` (empty on entry), with the
+// options' robust loss when `robust`; the reference camera's pose and, unless refined, the
+// intrinsics are held constant. Throws kt::Error (kBadInput) when the solution is unusable.
+void SolveBundle(const std::vector<Obs>& obs, const std::vector<Camera>& intrinsics,
+                 const ExtrinsicsOptions& o, bool robust, BundleParams& bp,
+                 ceres::Problem* problem) {
+  const int ref = o.reference_camera;
+  std::set<int> used_cams, used_frames;
+  for (const Obs& ob : obs) {
     const Camera& cam = intrinsics[ob.camera];
-    const internal::BoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(),
-                                         static_cast<int>(cam.distortion().size()), 0.0);
-    double r[2] = {std::numeric_limits<double>::infinity(),
-                   std::numeric_limits<double>::infinity()};
-    cost(cam_q(ob.camera), cam_t(ob.camera), board_param(ob.frame), intr(ob.camera),
-         dist(ob.camera), r);
-    return Eigen::Vector2d(r[0], r[1]);
-  };
-  auto total_ss = [&](int* count) {
-    double ss = 0.0;
-    *count = 0;
-    for (const Obs& ob : obs) {
-      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
-        if (!ob.inlier[i]) continue;
-        ss += residual_of(ob, i).squaredNorm();
-        ++*count;
+    for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+      if (!ob.inlier[i]) continue;
+      ceres::CostFunction* cost = internal::NewBoardCornerCost(
+          ob.pixels[i], ob.object[i], cam.model(), static_cast<int>(cam.distortion().size()), 0.0);
+      ceres::LossFunction* loss = nullptr;
+      if (robust && o.loss == ExtrinsicsOptions::Loss::kHuber) {
+        loss = new ceres::HuberLoss(o.loss_scale_px);
+      } else if (robust && o.loss == ExtrinsicsOptions::Loss::kCauchy) {
+        loss = new ceres::CauchyLoss(o.loss_scale_px);
       }
-    }
-    return ss;
-  };
-  {
-    int n = 0;
-    const double ss = total_ss(&n);
-    result.initial_rms_px = internal::Rms(ss, n);
-  }
-
-  // 5. Bundle adjustment rounds.
-  auto solve = [&](bool robust, ceres::Problem* problem) {
-    std::set<int> used_cams, used_frames;
-    for (const Obs& ob : obs) {
-      const Camera& cam = intrinsics[ob.camera];
-      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
-        if (!ob.inlier[i]) continue;
-        ceres::CostFunction* cost =
-            internal::NewBoardCornerCost(ob.pixels[i], ob.object[i], cam.model(),
-                                         static_cast<int>(cam.distortion().size()), 0.0);
-        ceres::LossFunction* loss = nullptr;
-        if (robust && o.loss == ExtrinsicsOptions::Loss::kHuber) {
-          loss = new ceres::HuberLoss(o.loss_scale_px);
-        } else if (robust && o.loss == ExtrinsicsOptions::Loss::kCauchy) {
-          loss = new ceres::CauchyLoss(o.loss_scale_px);
-        }
-        problem->AddResidualBlock(cost, loss, cam_q(ob.camera), cam_t(ob.camera),
-                                  board_param(ob.frame), intr(ob.camera), dist(ob.camera));
-        used_cams.insert(ob.camera);
-        used_frames.insert(ob.frame);
-      }
-    }
-    auto* ordering = new ceres::ParameterBlockOrdering;
-    for (int f : used_frames) ordering->AddElementToGroup(board_param(f), 0);
-    for (int c : used_cams) {
-      problem->SetManifold(cam_q(c), new ceres::EigenQuaternionManifold);
-      if (c == ref) {
-        problem->SetParameterBlockConstant(cam_q(c));
-        problem->SetParameterBlockConstant(cam_t(c));
-      }
-      if (!o.refine_intrinsics) {
-        problem->SetParameterBlockConstant(intr(c));
-        problem->SetParameterBlockConstant(dist(c));
-      }
-      for (double* p : {cam_q(c), cam_t(c), intr(c), dist(c)}) {
-        ordering->AddElementToGroup(p, 1);
-      }
-    }
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_SCHUR;
-    so.linear_solver_ordering.reset(ordering);
-    so.max_num_iterations = o.max_iterations;
-    so.num_threads = o.threads;
-    so.function_tolerance = 1e-12;
-    so.gradient_tolerance = 1e-14;
-    so.parameter_tolerance = 1e-12;
-    so.logging_type = ceres::SILENT;
-    ceres::Solver::Summary summary;
-    ceres::Solve(so, problem, &summary);
-    if (!summary.IsSolutionUsable()) {
-      throw Error::BadInput({}, "extrinsic bundle adjustment failed: " + summary.message);
-    }
-  };
-
-  for (double threshold : o.outlier_thresholds_px) {
-    ceres::Problem problem;
-    solve(o.loss != ExtrinsicsOptions::Loss::kNone, &problem);
-    for (Obs& ob : obs) {
-      int left = 0;
-      for (std::size_t i = 0; i < ob.ids.size(); ++i) {
-        if (ob.inlier[i] && residual_of(ob, i).norm() > threshold) ob.inlier[i] = 0;
-        left += ob.inlier[i];
-      }
-      if (left < o.min_corners_per_view) std::fill(ob.inlier.begin(), ob.inlier.end(), 0);
+      problem->AddResidualBlock(cost, loss, bp.cam_q(ob.camera), bp.cam_t(ob.camera),
+                                bp.board(ob.frame), bp.intr(ob.camera), bp.dist(ob.camera));
+      used_cams.insert(ob.camera);
+      used_frames.insert(ob.frame);
     }
   }
-  ceres::Problem problem;
-  solve(false, &problem);
+  auto* ordering = new ceres::ParameterBlockOrdering;
+  for (int f : used_frames) ordering->AddElementToGroup(bp.board(f), 0);
+  for (int c : used_cams) {
+    problem->SetManifold(bp.cam_q(c), new ceres::EigenQuaternionManifold);
+    if (c == ref) {
+      problem->SetParameterBlockConstant(bp.cam_q(c));
+      problem->SetParameterBlockConstant(bp.cam_t(c));
+    }
+    if (!o.refine_intrinsics) {
+      problem->SetParameterBlockConstant(bp.intr(c));
+      problem->SetParameterBlockConstant(bp.dist(c));
+    }
+    for (double* p : {bp.cam_q(c), bp.cam_t(c), bp.intr(c), bp.dist(c)}) {
+      ordering->AddElementToGroup(p, 1);
+    }
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_SCHUR;
+  so.linear_solver_ordering.reset(ordering);
+  so.max_num_iterations = o.max_iterations;
+  so.num_threads = o.threads;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-14;
+  so.parameter_tolerance = 1e-12;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, problem, &summary);
+  if (!summary.IsSolutionUsable()) {
+    throw Error::BadInput({}, "extrinsic bundle adjustment failed: " + summary.message);
+  }
+}
 
-  // Reports.
-  result.cameras.resize(ncam);
+// Marks the corners whose residual exceeds `threshold` (px) as outliers; a view left with
+// fewer than min_corners inliers loses all of them.
+void RejectOutliers(double threshold, int min_corners, const std::vector<Camera>& intrinsics,
+                    BundleParams& bp, std::vector<Obs>& obs) {
+  for (Obs& ob : obs) {
+    int left = 0;
+    for (std::size_t i = 0; i < ob.ids.size(); ++i) {
+      if (ob.inlier[i] && CornerResidual(ob, i, intrinsics, bp).norm() > threshold) {
+        ob.inlier[i] = 0;
+      }
+      left += ob.inlier[i];
+    }
+    if (left < min_corners) std::fill(ob.inlier.begin(), ob.inlier.end(), 0);
+  }
+}
+
+// Fills result's per-camera and overall observation counts and RMS residuals (px) of the
+// solved parameters; returns the total squared inlier residual (px²). Throws kt::Error
+// (kBadInput) for a camera whose observations were all rejected.
+double ReportResiduals(const std::vector<Obs>& obs, const std::vector<Camera>& intrinsics,
+                       BundleParams& bp, ExtrinsicsResult* result) {
+  const int ncam = static_cast<int>(intrinsics.size());
+  result->cameras.resize(ncam);
   std::vector<double> cam_ss(ncam, 0.0);
   double ss = 0.0;
   for (const Obs& ob : obs) {
-    ExtrinsicsCameraReport& rep = result.cameras[ob.camera];
+    ExtrinsicsCameraReport& rep = result->cameras[ob.camera];
     int used = 0;
     for (std::size_t i = 0; i < ob.ids.size(); ++i) {
       if (!ob.inlier[i]) {
         ++rep.rejected;
         continue;
       }
-      const double e = residual_of(ob, i).squaredNorm();
+      const double e = CornerResidual(ob, i, intrinsics, bp).squaredNorm();
       cam_ss[ob.camera] += e;
       ++used;
     }
@@ -510,71 +554,93 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
     rep.views += used > 0 ? 1 : 0;
   }
   for (int c = 0; c < ncam; ++c) {
-    ExtrinsicsCameraReport& rep = result.cameras[c];
+    ExtrinsicsCameraReport& rep = result->cameras[c];
     rep.name = intrinsics[c].name();
     rep.rms_px = internal::Rms(cam_ss[c], rep.observations);
-    result.observations += rep.observations;
-    result.rejected += rep.rejected;
+    result->observations += rep.observations;
+    result->rejected += rep.rejected;
     ss += cam_ss[c];
     if (rep.views == 0) {
       throw Error::BadInput(
           {}, "camera " + Name(intrinsics, c) + ": every observation was rejected as an outlier");
     }
   }
-  result.rms_px = internal::Rms(ss, result.observations);
+  result->rms_px = internal::Rms(ss, result->observations);
+  return ss;
+}
 
-  // 6. World frame.
+// The world frame (world ← reference) chosen by the options: the reference camera, or the
+// solved board pose of o.world_frame (turned floor-y-up when asked). Throws kt::Error (kUsage)
+// when that frame has no solved board pose.
+Pose WorldFromReference(const ExtrinsicsOptions& o, const ceres::Problem& problem,
+                        BundleParams& bp) {
   Pose world_from_ref;
   if (o.world != ExtrinsicsOptions::WorldFrame::kCamera) {
-    const auto it = board_slot.find(o.world_frame);
-    bool solved = it != board_slot.end() && problem.HasParameterBlock(params.data() + it->second);
+    const auto it = bp.board_slot().find(o.world_frame);
+    bool solved = it != bp.board_slot().end() && problem.HasParameterBlock(bp.data() + it->second);
     if (!solved) {
       throw Error::Usage("CalibrateExtrinsics: world frame " + std::to_string(o.world_frame) +
                          " has no solved board pose");
     }
-    world_from_ref = internal::PoseFromArray(params.data() + it->second).Inverse();
+    world_from_ref = internal::PoseFromArray(bp.data() + it->second).Inverse();
     if (o.world == ExtrinsicsOptions::WorldFrame::kBoardFloorYUp) {
       Pose floor;
       floor.R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
       world_from_ref = floor * world_from_ref;
     }
   }
+  return world_from_ref;
+}
+
+// Sets result->rig (the solved cameras, posed in the world frame) and result->board_poses
+// (world ← board, per solved frame in ascending order).
+void StoreRigAndBoards(const std::vector<Camera>& intrinsics, const ceres::Problem& problem,
+                       const Pose& world_from_ref, BundleParams& bp, ExtrinsicsResult* result) {
   const Pose ref_from_world = world_from_ref.Inverse();
   std::vector<Camera> out = intrinsics;
-  for (int c = 0; c < ncam; ++c) {
+  for (int c = 0; c < static_cast<int>(intrinsics.size()); ++c) {
+    const double* q = bp.cam_q(c);
+    const double* t = bp.cam_t(c);
+    const double* k = bp.intr(c);
     Pose cr;
-    cr.R = Eigen::Quaterniond(cam_q(c)[3], cam_q(c)[0], cam_q(c)[1], cam_q(c)[2])
-               .normalized()
-               .toRotationMatrix();
-    cr.t = Eigen::Vector3d(cam_t(c)[0], cam_t(c)[1], cam_t(c)[2]);
+    cr.R = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix();
+    cr.t = Eigen::Vector3d(t[0], t[1], t[2]);
     const Pose cw = cr * ref_from_world;
-    out[c].set_intrinsics(intr(c)[0], intr(c)[1], intr(c)[2], intr(c)[3], 0.0);
+    out[c].set_intrinsics(k[0], k[1], k[2], k[3], 0.0);
     out[c].set_distortion(
         intrinsics[c].model(),
-        std::vector<double>(dist(c), dist(c) + intrinsics[c].distortion().size()));
+        std::vector<double>(bp.dist(c), bp.dist(c) + intrinsics[c].distortion().size()));
     out[c].set_pose(cw.R, cw.t);
   }
-  result.rig = Rig(std::move(out));
-  for (const auto& [frame, slot] : board_slot) {
-    if (!problem.HasParameterBlock(params.data() + slot)) continue;
-    const Pose wb = world_from_ref * internal::PoseFromArray(params.data() + slot);
-    result.board_poses.push_back({frame, wb.R, wb.t});
+  result->rig = Rig(std::move(out));
+  for (const auto& [frame, slot] : bp.board_slot()) {
+    if (!problem.HasParameterBlock(bp.data() + slot)) continue;
+    const Pose wb = world_from_ref * internal::PoseFromArray(bp.data() + slot);
+    result->board_poses.push_back({frame, wb.R, wb.t});
   }
+}
 
-  // Covariance of the camera poses.
-  int free_params = 6 * (ncam - 1) + 6 * static_cast<int>(result.board_poses.size());
+// The standard deviations of every non-reference camera's rotation (deg) and position (mm,
+// world frame) from the solved problem's covariance scaled by the residual variance ss /
+// (2·observations − free parameters); NaN and a verdict failure when it cannot be computed.
+void ReportPoseCovariance(ceres::Problem* problem, const std::vector<Camera>& intrinsics,
+                          const ExtrinsicsOptions& o, double ss, const Pose& world_from_ref,
+                          BundleParams& bp, ExtrinsicsResult* result) {
+  const int ncam = static_cast<int>(intrinsics.size());
+  const int ref = o.reference_camera;
+  int free_params = 6 * (ncam - 1) + 6 * static_cast<int>(result->board_poses.size());
   if (o.refine_intrinsics) {
     for (int c = 0; c < ncam; ++c) {
       free_params += 4 + static_cast<int>(intrinsics[c].distortion().size());
     }
   }
-  const int n = 2 * result.observations;
+  const int n = 2 * result->observations;
   bool cov_ok = n > free_params;
   if (cov_ok && ncam > 1) {
     const double sigma2 = ss / (n - free_params);
     const std::optional<Eigen::MatrixXd> cam_cov =
-        CameraCovariance(&problem, ncam, ref, o.refine_intrinsics, intrinsics, board_slot,
-                         params.data(), kCamStride);
+        CameraCovariance(problem, ncam, ref, o.refine_intrinsics, intrinsics, bp.board_slot(),
+                         bp.data(), BundleParams::kCamStride);
     cov_ok = cam_cov.has_value();
     // Offsets of each camera's pose (rotation tangent, translation) in cam_cov.
     std::vector<int> pose_offset(ncam, -1);
@@ -593,9 +659,9 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
       S << qq, qt, qt.transpose(), tt;
       S *= sigma2;
       // Tangent δ of the quaternion: rotation vector ω = 2δ (left perturbation).
-      const Eigen::Matrix3d R = result.rig.camera(c).rotation() * world_from_ref.R;  // cam←ref
-      const Eigen::Vector3d t(cam_t(c)[0], cam_t(c)[1], cam_t(c)[2]);
-      ExtrinsicsCameraReport& rep = result.cameras[c];
+      const Eigen::Matrix3d R = result->rig.camera(c).rotation() * world_from_ref.R;  // cam←ref
+      const Eigen::Vector3d t(bp.cam_t(c)[0], bp.cam_t(c)[1], bp.cam_t(c)[2]);
+      ExtrinsicsCameraReport& rep = result->cameras[c];
       rep.rotation_stddev_deg = std::sqrt(4.0 * S.topLeftCorner<3, 3>().trace()) * kRadToDeg;
       Eigen::Matrix<double, 3, 6> J;
       J << -2.0 * R.transpose() * Skew(t), -R.transpose();
@@ -607,30 +673,75 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   if (!cov_ok) {
     for (int c = 0; c < ncam; ++c) {
       if (c == ref) continue;
-      result.cameras[c].rotation_stddev_deg = std::numeric_limits<double>::quiet_NaN();
-      result.cameras[c].position_stddev_mm.setConstant(std::numeric_limits<double>::quiet_NaN());
+      result->cameras[c].rotation_stddev_deg = std::numeric_limits<double>::quiet_NaN();
+      result->cameras[c].position_stddev_mm.setConstant(std::numeric_limits<double>::quiet_NaN());
     }
-    result.verdict.Fail("pose covariance could not be computed (degenerate configuration)");
+    result->verdict.Fail("pose covariance could not be computed (degenerate configuration)");
   }
+}
 
-  // Verdict.
-  if (result.rms_px > o.max_rms_px) {
-    result.verdict.Fail("high residual: RMS " + internal::Fixed(result.rms_px, 3) + " px > " +
-                        internal::Fixed(o.max_rms_px, 3) + " px");
+// Verdict failures for an overall or per-camera RMS above o.max_rms_px and for spanning-tree
+// edges sharing fewer than o.min_shared_frames frames.
+void JudgeExtrinsics(const std::vector<Camera>& intrinsics, const ExtrinsicsOptions& o,
+                     ExtrinsicsResult* result) {
+  if (result->rms_px > o.max_rms_px) {
+    result->verdict.Fail("high residual: RMS " + internal::Fixed(result->rms_px, 3) + " px > " +
+                         internal::Fixed(o.max_rms_px, 3) + " px");
   }
-  for (int c = 0; c < ncam; ++c) {
-    if (result.cameras[c].rms_px > o.max_rms_px) {
-      result.verdict.Fail("camera " + Name(intrinsics, c) + ": high residual: RMS " +
-                          internal::Fixed(result.cameras[c].rms_px, 3) + " px");
+  for (int c = 0; c < static_cast<int>(intrinsics.size()); ++c) {
+    if (result->cameras[c].rms_px > o.max_rms_px) {
+      result->verdict.Fail("camera " + Name(intrinsics, c) + ": high residual: RMS " +
+                           internal::Fixed(result->cameras[c].rms_px, 3) + " px");
     }
   }
-  for (const CameraGraphEdge& e : result.graph) {
+  for (const CameraGraphEdge& e : result->graph) {
     if (e.in_spanning_tree && e.shared_frames < o.min_shared_frames) {
-      result.verdict.Fail("weak link: cameras " + Name(intrinsics, e.camera_a) + " and " +
-                          Name(intrinsics, e.camera_b) + " share only " +
-                          std::to_string(e.shared_frames) + " frames");
+      result->verdict.Fail("weak link: cameras " + Name(intrinsics, e.camera_a) + " and " +
+                           Name(intrinsics, e.camera_b) + " share only " +
+                           std::to_string(e.shared_frames) + " frames");
     }
   }
+}
+
+}  // namespace
+
+ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camera>& intrinsics,
+                                     const std::vector<ViewObservation>& views,
+                                     const ExtrinsicsOptions& o) {
+  ValidateOptions(o, intrinsics);
+  board.Validate();
+  const auto map = internal::CornerMap(board);
+  const int ncam = static_cast<int>(intrinsics.size());
+
+  std::vector<Obs> obs = CollectViews(views, intrinsics, map, o);
+  FrameViews frames;
+  for (std::size_t i = 0; i < obs.size(); ++i) frames[obs[i].frame].push_back(static_cast<int>(i));
+  ExtrinsicsResult result;
+  CameraGraph graph = BuildCameraGraph(obs, frames, &result);
+  const std::vector<Pose> cam_from_ref =
+      SpanningTreePoses(graph, o.reference_camera, intrinsics, &result);
+
+  BundleParams bp(ncam, frames);
+  InitialiseParams(obs, frames, cam_from_ref, intrinsics, bp);
+  {
+    int n = 0;
+    const double ss = InlierSquaredSum(obs, intrinsics, bp, &n);
+    result.initial_rms_px = internal::Rms(ss, n);
+  }
+  // Bundle adjustment rounds, each followed by outlier rejection, then the final solve.
+  for (double threshold : o.outlier_thresholds_px) {
+    ceres::Problem problem;
+    SolveBundle(obs, intrinsics, o, o.loss != ExtrinsicsOptions::Loss::kNone, bp, &problem);
+    RejectOutliers(threshold, o.min_corners_per_view, intrinsics, bp, obs);
+  }
+  ceres::Problem problem;
+  SolveBundle(obs, intrinsics, o, false, bp, &problem);
+
+  const double ss = ReportResiduals(obs, intrinsics, bp, &result);
+  const Pose world_from_ref = WorldFromReference(o, problem, bp);
+  StoreRigAndBoards(intrinsics, problem, world_from_ref, bp, &result);
+  ReportPoseCovariance(&problem, intrinsics, o, ss, world_from_ref, bp, &result);
+  JudgeExtrinsics(intrinsics, o, &result);
   return result;
 }
 
