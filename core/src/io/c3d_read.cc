@@ -52,6 +52,38 @@ class C3dReader {
   C3dFile Read();
 
  private:
+  // A group record of the parameter section.
+  struct GroupRecord {
+    std::string name;
+    std::string description;
+    bool locked;
+  };
+  // A parameter record: its group id, its file offset and the parameter (group not yet set).
+  struct ParamRecord {
+    int group_id;
+    std::size_t offset;
+    C3dParameter parameter;
+  };
+  // The analog channel layout: channels, samples per point frame, values per point frame.
+  struct AnalogLayout {
+    int channels = 0;
+    std::int64_t samples_per_frame = 0;
+    std::int64_t values_per_frame = 0;
+  };
+  // Per channel: value = (raw − offset) · gain; raw values unsigned (ANALOG:FORMAT UNSIGNED).
+  struct AnalogScaling {
+    std::vector<double> offset, gain;
+    bool is_unsigned = false;
+  };
+  // The data section's layout as the sample decoder needs it.
+  struct SampleLayout {
+    std::size_t frames = 0, points = 0, channels = 0, samples_per_frame = 0;
+    std::size_t esize = 4;  // bytes per value: 4 (float) or 2 (int16)
+    bool is_float = true;
+    double scale = 1.0;       // POINT:SCALE (signed)
+    double m_per_unit = 1.0;  // metres per point unit
+  };
+
   [[noreturn]] void Fail(std::size_t offset, const std::string& message) const {
     throw Error::BadInputAtByte(file_, static_cast<std::int64_t>(offset), message);
   }
@@ -68,7 +100,58 @@ class C3dReader {
   std::uint16_t HeaderWord(int word) const { return codec_.U16(b_ + 2 * (word - 1)); }
   float HeaderFloat(int word) const { return codec_.F32(b_ + 2 * (word - 1)); }
 
+  // The processor named by the parameter section header at byte `section` (throws for an
+  // unknown one).
+  C3dProcessor ReadProcessor(std::size_t section) const;
   void ReadParameters(std::size_t section, C3dParameters* out);
+  // The type of the parameter record whose type byte is at q (throws for an unknown code).
+  C3dType ReadParameterType(std::size_t q, const std::string& name) const;
+  // The parameter record `name` whose type byte is at q: type, dimensions, data (host
+  // format) and description; bounds-checked.
+  C3dParameter ReadParameterBody(std::size_t q, std::string name, bool locked) const;
+  // Adds the groups and parameters to `out` in file order (a parameter without a group
+  // record under "GROUP<id>") and records their offsets.
+  void StoreParameters(const std::vector<std::pair<int, std::size_t>>& order,
+                       std::map<int, GroupRecord>& groups, std::vector<ParamRecord>& params,
+                       C3dParameters* out);
+
+  // Point count (POINT:USED, else header word 2; ≥ 0) and scale (POINT:SCALE, else header
+  // words 7-8; finite, non-zero, negative = float storage): sets out's point_scale, storage
+  // and max_interpolation_gap; returns the point count.
+  int ReadPointLayout(C3dFile* out) const;
+  // The byte offset of the first frame (DATA_START block from header word 9, else
+  // POINT:DATA_START; ≥ 2, inside the file); sets out->data_start_block.
+  std::size_t ReadDataStart(C3dFile* out) const;
+  // The point frame rate (Hz, positive): POINT:RATE, else header words 11-12.
+  double ReadRate() const;
+  // The frame count (≥ 1; see ParseC3d for the sources); sets out->first_frame (≥ 1).
+  std::int64_t ReadFrameCount(C3dFile* out) const;
+  // The analog layout from ANALOG:USED, header words 3 and 10 and ANALOG:RATE / rate (Hz).
+  AnalogLayout ReadAnalogLayout(double rate) const;
+  // Throws unless `frames` frames of `points` points and `analog_values` analog values of
+  // esize bytes fit between data_pos and the end of the file.
+  void CheckDataSize(std::int64_t frames, int points, std::int64_t analog_values, std::size_t esize,
+                     std::size_t data_pos) const;
+  // POINT:UNITS (millimetres when absent or empty; throws for an unknown unit).
+  LengthUnit ReadUnit() const;
+  // The scaling of nch channels from ANALOG:FORMAT, GEN_SCALE, SCALE and OFFSET.
+  AnalogScaling ReadAnalogScaling(std::size_t nch) const;
+  // Fills a's rate (Hz; ANALOG:RATE, else rate · samples per frame), labels, units and
+  // descriptions of nch channels and sizes its samples to frames × samples per frame rows.
+  void ReadAnalogDescription(std::size_t nch, double rate, std::int64_t spf, std::size_t frames,
+                             AnalogChannels* a) const;
+  // Decodes the W4 point record at p to its coordinates (file units) and W4 word (−1 for a
+  // non-finite or out-of-range float W4); returns whether the coordinates are finite.
+  bool DecodePoint(const std::uint8_t* p, bool is_float, double xyz[3], std::int64_t* w4) const;
+  // Decodes every frame's points (m, residuals in m, camera masks) and analog values from
+  // data_pos into data.
+  void ReadSamples(std::size_t data_pos, const SampleLayout& layout, const AnalogScaling& scaling,
+                   MarkerTrajectories* data) const;
+  // The header event table (at most 18 events) into out->header_events.
+  void ReadHeaderEvents(C3dFile* out) const;
+  // Events of the EVENT group when it holds any, else the header events, into out->data.
+  void ReadEvents(C3dFile* out) const;
+
   // Parameter accessors that name the file on failure.
   const C3dParameter* Param(std::string_view group, std::string_view name) const {
     return params_->Find(group, name);
@@ -164,16 +247,6 @@ std::vector<double> C3dReader::NumberList(std::string_view group, std::string_vi
 }
 
 void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
-  struct GroupRecord {
-    std::string name;
-    std::string description;
-    bool locked;
-  };
-  struct ParamRecord {
-    int group_id;
-    std::size_t offset;
-    C3dParameter parameter;
-  };
   std::map<int, GroupRecord> groups;
   // Records in file order: group id (< 0) or index into `params` (>= 0).
   std::vector<std::pair<int, std::size_t>> order;
@@ -204,72 +277,8 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
       order.emplace_back(id, 0);
       groups[-id] = std::move(g);
     } else {
-      Need(q, 2, "a parameter record");
-      const auto type_code = static_cast<std::int8_t>(b_[q]);
-      C3dType type;
-      switch (type_code) {
-        case -1:
-          type = C3dType::kChar;
-          break;
-        case 1:
-          type = C3dType::kByte;
-          break;
-        case 2:
-          type = C3dType::kInt16;
-          break;
-        case 4:
-          type = C3dType::kFloat;
-          break;
-        default:
-          Fail(q, "parameter '" + name + "' has unknown type code " + std::to_string(type_code));
-      }
-      const std::size_t ndims = b_[q + 1];
-      if (ndims > 7) {
-        Fail(q + 1,
-             "parameter '" + name + "' has " + std::to_string(ndims) + " dimensions (at most 7)");
-      }
-      Need(q + 2, ndims, "parameter dimensions");
-      std::vector<int> dims(ndims);
-      std::uint64_t count = 1;  // ≤ 255^7 · 4: no overflow in 64 bits
-      for (std::size_t k = 0; k < ndims; ++k) {
-        dims[k] = b_[q + 2 + k];
-        count *= static_cast<std::uint64_t>(dims[k]);
-      }
-      const std::size_t esize = C3dTypeSize(type);
-      const std::uint64_t nbytes = count * esize;
-      const std::size_t data_pos = q + 2 + ndims;
-      if (nbytes > size_ - std::min(data_pos, size_)) {
-        Fail(data_pos, "parameter '" + name + "' needs " + std::to_string(nbytes) +
-                           " data bytes, more than the file holds");
-      }
-      std::vector<std::uint8_t> data(static_cast<std::size_t>(nbytes));
-      const std::uint8_t* src = b_ + data_pos;
-      if (type == C3dType::kInt16) {
-        for (std::size_t i = 0; i < count; ++i) {
-          const std::int16_t v = codec_.I16(src + 2 * i);
-          std::memcpy(data.data() + 2 * i, &v, 2);
-        }
-      } else if (type == C3dType::kFloat) {
-        for (std::size_t i = 0; i < count; ++i) {
-          const float v = codec_.F32(src + 4 * i);
-          std::memcpy(data.data() + 4 * i, &v, 4);
-        }
-      } else if (nbytes > 0) {
-        std::memcpy(data.data(), src, static_cast<std::size_t>(nbytes));
-      }
-      const std::size_t desc_pos = data_pos + static_cast<std::size_t>(nbytes);
-      std::string description;
-      // The description is optional in practice at the very end of the section.
-      if (desc_pos < size_) {
-        const std::size_t desc_len = b_[desc_pos];
-        Need(desc_pos + 1, desc_len, "a parameter description");
-        description.assign(reinterpret_cast<const char*>(b_ + desc_pos + 1), desc_len);
-      }
       order.emplace_back(id, params.size());
-      params.push_back(
-          ParamRecord{id, pos,
-                      C3dParameter({}, std::move(name), type, std::move(dims), std::move(data),
-                                   std::move(description), nchar < 0)});
+      params.push_back(ParamRecord{id, pos, ReadParameterBody(q, std::move(name), nchar < 0)});
     }
     if (next_offset == 0) break;  // last record
     const std::size_t next = offset_pos + static_cast<std::size_t>(next_offset);
@@ -279,7 +288,77 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
     }
     pos = next;  // strictly forward: the loop ends
   }
+  StoreParameters(order, groups, params, out);
+}
 
+C3dType C3dReader::ReadParameterType(std::size_t q, const std::string& name) const {
+  const auto type_code = static_cast<std::int8_t>(b_[q]);
+  switch (type_code) {
+    case -1:
+      return C3dType::kChar;
+    case 1:
+      return C3dType::kByte;
+    case 2:
+      return C3dType::kInt16;
+    case 4:
+      return C3dType::kFloat;
+    default:
+      Fail(q, "parameter '" + name + "' has unknown type code " + std::to_string(type_code));
+  }
+}
+
+C3dParameter C3dReader::ReadParameterBody(std::size_t q, std::string name, bool locked) const {
+  Need(q, 2, "a parameter record");
+  const C3dType type = ReadParameterType(q, name);
+  const std::size_t ndims = b_[q + 1];
+  if (ndims > 7) {
+    Fail(q + 1,
+         "parameter '" + name + "' has " + std::to_string(ndims) + " dimensions (at most 7)");
+  }
+  Need(q + 2, ndims, "parameter dimensions");
+  std::vector<int> dims(ndims);
+  std::uint64_t count = 1;  // ≤ 255^7 · 4: no overflow in 64 bits
+  for (std::size_t k = 0; k < ndims; ++k) {
+    dims[k] = b_[q + 2 + k];
+    count *= static_cast<std::uint64_t>(dims[k]);
+  }
+  const std::size_t esize = C3dTypeSize(type);
+  const std::uint64_t nbytes = count * esize;
+  const std::size_t data_pos = q + 2 + ndims;
+  if (nbytes > size_ - std::min(data_pos, size_)) {
+    Fail(data_pos, "parameter '" + name + "' needs " + std::to_string(nbytes) +
+                       " data bytes, more than the file holds");
+  }
+  std::vector<std::uint8_t> data(static_cast<std::size_t>(nbytes));
+  const std::uint8_t* src = b_ + data_pos;
+  if (type == C3dType::kInt16) {
+    for (std::size_t i = 0; i < count; ++i) {
+      const std::int16_t v = codec_.I16(src + 2 * i);
+      std::memcpy(data.data() + 2 * i, &v, 2);
+    }
+  } else if (type == C3dType::kFloat) {
+    for (std::size_t i = 0; i < count; ++i) {
+      const float v = codec_.F32(src + 4 * i);
+      std::memcpy(data.data() + 4 * i, &v, 4);
+    }
+  } else if (nbytes > 0) {
+    std::memcpy(data.data(), src, static_cast<std::size_t>(nbytes));
+  }
+  const std::size_t desc_pos = data_pos + static_cast<std::size_t>(nbytes);
+  std::string description;
+  // The description is optional in practice at the very end of the section.
+  if (desc_pos < size_) {
+    const std::size_t desc_len = b_[desc_pos];
+    Need(desc_pos + 1, desc_len, "a parameter description");
+    description.assign(reinterpret_cast<const char*>(b_ + desc_pos + 1), desc_len);
+  }
+  return C3dParameter({}, std::move(name), type, std::move(dims), std::move(data),
+                      std::move(description), locked);
+}
+
+void C3dReader::StoreParameters(const std::vector<std::pair<int, std::size_t>>& order,
+                                std::map<int, GroupRecord>& groups,
+                                std::vector<ParamRecord>& params, C3dParameters* out) {
   for (const auto& [id, index] : order) {
     if (id < 0) {
       const GroupRecord& g = groups[-id];
@@ -298,36 +377,22 @@ void C3dReader::ReadParameters(std::size_t section, C3dParameters* out) {
   }
 }
 
-C3dFile C3dReader::Read() {
-  if (size_ < kBlock) Fail(0, "file is shorter than the 512-byte C3D header");
-  if (b_[1] != 0x50) {
-    Fail(1, "not a C3D file: header byte 2 is " + std::to_string(b_[1]) + ", expected 80 (0x50)");
-  }
-  const std::size_t param_block = b_[0];
-  if (param_block < 2) Fail(0, "parameter section block number is " + std::to_string(param_block));
-  const std::size_t section = (param_block - 1) * kBlock;
-  Need(section, 4, "the parameter section header");
+C3dProcessor C3dReader::ReadProcessor(std::size_t section) const {
   const int processor_code = static_cast<int>(b_[section + 3]) - 83;
-  C3dFile out;
   switch (processor_code) {
     case 1:
-      out.processor = C3dProcessor::kIntel;
-      break;
+      return C3dProcessor::kIntel;
     case 2:
-      out.processor = C3dProcessor::kDec;
-      break;
+      return C3dProcessor::kDec;
     case 3:
-      out.processor = C3dProcessor::kMips;
-      break;
+      return C3dProcessor::kMips;
     default:
       Fail(section + 3, "unknown C3D processor type " + std::to_string(b_[section + 3]) +
                             " (expected 84, 85 or 86)");
   }
-  codec_ = Codec(out.processor);
-  ReadParameters(section, &out.parameters);
-  params_ = &out.parameters;
+}
 
-  // --- Point counts, scale, storage.
+int C3dReader::ReadPointLayout(C3dFile* out) const {
   int points = HeaderWord(2);
   if (const C3dParameter* p = Param("POINT", "USED")) {
     points = ParamInt(*p);
@@ -342,12 +407,13 @@ C3dFile C3dReader::Read() {
   if (!std::isfinite(scale) || scale == 0.0) {
     Fail(scale_at, "POINT:SCALE is " + std::to_string(scale) + " (must be finite and non-zero)");
   }
-  out.point_scale = scale;
-  out.storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
-  const std::size_t esize = out.storage == C3dStorage::kFloat ? 4 : 2;
-  out.max_interpolation_gap = HeaderWord(6);
+  out->point_scale = scale;
+  out->storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
+  out->max_interpolation_gap = HeaderWord(6);
+  return points;
+}
 
-  // --- Data start.
+std::size_t C3dReader::ReadDataStart(C3dFile* out) const {
   int data_start = HeaderWord(9);
   if (data_start == 0) {
     if (const C3dParameter* p = Param("POINT", "DATA_START")) data_start = ParamUint16(*p);
@@ -357,9 +423,11 @@ C3dFile C3dReader::Read() {
   if (data_pos > size_) {
     Fail(16, "DATA_START block " + std::to_string(data_start) + " is beyond the end of the file");
   }
-  out.data_start_block = data_start;
+  out->data_start_block = data_start;
+  return data_pos;
+}
 
-  // --- Frame rate.
+double C3dReader::ReadRate() const {
   double rate = HeaderFloat(11);
   std::size_t rate_at = 20;
   if (const C3dParameter* p = Param("POINT", "RATE")) {
@@ -369,8 +437,11 @@ C3dFile C3dReader::Read() {
   if (!std::isfinite(rate) || rate <= 0.0) {
     Fail(rate_at, "frame rate is " + std::to_string(rate) + " (must be positive)");
   }
+  return rate;
+}
 
-  // --- Frames: POINT:FRAMES (65535 = see LONG_FRAMES / TRIAL), else the header range.
+std::int64_t C3dReader::ReadFrameCount(C3dFile* out) const {
+  // POINT:FRAMES (65535 = see LONG_FRAMES / TRIAL), else the header range.
   const int header_first = HeaderWord(4);
   const int header_last = HeaderWord(5);
   std::int64_t trial_start = -1;
@@ -414,13 +485,15 @@ C3dFile C3dReader::Read() {
   if (frames <= 0) {
     Fail(frames_at, "the file has no frames (frame count " + std::to_string(frames) + ")");
   }
-  out.first_frame =
+  out->first_frame =
       trial_valid
           ? static_cast<int>(std::min<std::int64_t>(trial_start, std::numeric_limits<int>::max()))
           : header_first;
-  if (out.first_frame < 1) out.first_frame = 1;
+  if (out->first_frame < 1) out->first_frame = 1;
+  return frames;
+}
 
-  // --- Analog layout.
+C3dReader::AnalogLayout C3dReader::ReadAnalogLayout(double rate) const {
   std::int64_t analog_per_frame = HeaderWord(3);
   int channels = 0;
   if (const C3dParameter* p = Param("ANALOG", "USED")) {
@@ -454,24 +527,22 @@ C3dFile C3dReader::Read() {
   } else {
     analog_per_frame = 0;  // no channels: the header word is inconsistent, trust ANALOG:USED
   }
-  out.analog_samples_per_frame = static_cast<int>(spf);
-  if (points == 0 && channels == 0) Fail(2, "the file holds neither points nor analog channels");
+  return {channels, spf, analog_per_frame};
+}
 
-  // --- Size check before any allocation.
+void C3dReader::CheckDataSize(std::int64_t frames, int points, std::int64_t analog_values,
+                              std::size_t esize, std::size_t data_pos) const {
   const std::uint64_t frame_bytes =
-      (4 * static_cast<std::uint64_t>(points) + static_cast<std::uint64_t>(analog_per_frame)) *
-      esize;
+      (4 * static_cast<std::uint64_t>(points) + static_cast<std::uint64_t>(analog_values)) * esize;
   const std::uint64_t available = size_ - data_pos;
   if (static_cast<std::uint64_t>(frames) > available / frame_bytes) {
     Fail(data_pos, std::to_string(frames) + " frames of " + std::to_string(frame_bytes) +
                        " bytes do not fit in the " + std::to_string(available) +
                        " bytes after DATA_START (file truncated?)");
   }
-  const auto nframes = static_cast<std::size_t>(frames);
-  out.last_frame = static_cast<int>(
-      std::min<std::int64_t>(out.first_frame + frames - 1, std::numeric_limits<int>::max()));
+}
 
-  // --- Units, labels.
+LengthUnit C3dReader::ReadUnit() const {
   LengthUnit unit = LengthUnit::kMillimetre;
   if (const C3dParameter* p = Param("POINT", "UNITS")) {
     const std::string text = p->type() == C3dType::kChar ? p->AsString() : std::string("?");
@@ -479,135 +550,132 @@ C3dFile C3dReader::Read() {
       Fail(At(*p), "unknown POINT:UNITS '" + text + "'");
     }
   }
-  const double m_per_unit = MetresPer(unit);
-  const auto npoints = static_cast<std::size_t>(points);
-  std::vector<std::string> labels = StringList("POINT", "LABELS", npoints);
-  for (std::size_t i = labels.size(); i < npoints; ++i) {
-    labels.push_back("POINT" + std::to_string(i + 1));
-  }
-  std::vector<std::string> descriptions = StringList("POINT", "DESCRIPTIONS", npoints);
+  return unit;
+}
 
-  MarkerTrajectories& data = out.data;
-  data = MarkerTrajectories(nframes, std::move(labels),
-                            TimeBase::Constant(rate, (out.first_frame - 1) / rate));
-  data.set_source_unit(unit);
-  for (std::size_t i = 0; i < descriptions.size(); ++i) {
-    data.set_marker_description(i, std::move(descriptions[i]));
+C3dReader::AnalogScaling C3dReader::ReadAnalogScaling(std::size_t nch) const {
+  AnalogScaling s{std::vector<double>(nch, 0.0), std::vector<double>(nch, 1.0), false};
+  if (const C3dParameter* f = Param("ANALOG", "FORMAT"); f && f->type() == C3dType::kChar) {
+    std::string fmt = f->AsString();
+    for (char& c : fmt) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    s.is_unsigned = fmt == "UNSIGNED";
   }
+  double gen_scale = 1.0;
+  if (const C3dParameter* g = Param("ANALOG", "GEN_SCALE")) gen_scale = ParamDouble(*g);
+  const std::vector<double> sc = NumberList("ANALOG", "SCALE");
+  std::vector<double> off;
+  if (const C3dParameter* o = Param("ANALOG", "OFFSET")) {
+    std::vector<int> v;
+    try {
+      v = s.is_unsigned ? o->AsUint16s() : o->AsInts();
+    } catch (const Error& e) {
+      Fail(At(*o), e.message());
+    }
+    off.assign(v.begin(), v.end());
+  }
+  for (std::size_t c = 0; c < nch; ++c) {
+    if (c < off.size()) s.offset[c] = off[c];
+    s.gain[c] = (c < sc.size() ? sc[c] : 1.0) * gen_scale;
+  }
+  return s;
+}
 
-  // --- Analog calibration.
-  const auto nch = static_cast<std::size_t>(channels);
+void C3dReader::ReadAnalogDescription(std::size_t nch, double rate, std::int64_t spf,
+                                      std::size_t frames, AnalogChannels* a) const {
   const auto nspf = static_cast<std::size_t>(spf);
-  std::vector<double> offset(nch, 0.0);
-  std::vector<double> gain(nch, 1.0);
-  bool analog_unsigned = false;
-  if (nch > 0) {
-    if (const C3dParameter* f = Param("ANALOG", "FORMAT"); f && f->type() == C3dType::kChar) {
-      std::string fmt = f->AsString();
-      for (char& c : fmt) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-      analog_unsigned = fmt == "UNSIGNED";
-    }
-    double gen_scale = 1.0;
-    if (const C3dParameter* g = Param("ANALOG", "GEN_SCALE")) gen_scale = ParamDouble(*g);
-    const std::vector<double> sc = NumberList("ANALOG", "SCALE");
-    std::vector<double> off;
-    if (const C3dParameter* o = Param("ANALOG", "OFFSET")) {
-      std::vector<int> v;
-      try {
-        v = analog_unsigned ? o->AsUint16s() : o->AsInts();
-      } catch (const Error& e) {
-        Fail(At(*o), e.message());
-      }
-      off.assign(v.begin(), v.end());
-    }
-    for (std::size_t c = 0; c < nch; ++c) {
-      if (c < off.size()) offset[c] = off[c];
-      gain[c] = (c < sc.size() ? sc[c] : 1.0) * gen_scale;
-    }
-    AnalogChannels& a = data.analog;
-    const std::vector<double> ar = NumberList("ANALOG", "RATE");
-    a.rate_hz = ar.empty() || !(ar.front() > 0) ? rate * static_cast<double>(spf) : ar.front();
-    a.labels = StringList("ANALOG", "LABELS", nch);
-    for (std::size_t c = a.labels.size(); c < nch; ++c) {
-      a.labels.push_back("ANALOG" + std::to_string(c + 1));
-    }
-    a.units = StringList("ANALOG", "UNITS", nch);
-    a.units.resize(nch);
-    a.descriptions = StringList("ANALOG", "DESCRIPTIONS", nch);
-    a.descriptions.resize(nch);
-    a.samples.resize(static_cast<Eigen::Index>(nframes * nspf), static_cast<Eigen::Index>(nch));
+  const std::vector<double> ar = NumberList("ANALOG", "RATE");
+  a->rate_hz = ar.empty() || !(ar.front() > 0) ? rate * static_cast<double>(spf) : ar.front();
+  a->labels = StringList("ANALOG", "LABELS", nch);
+  for (std::size_t c = a->labels.size(); c < nch; ++c) {
+    a->labels.push_back("ANALOG" + std::to_string(c + 1));
   }
+  a->units = StringList("ANALOG", "UNITS", nch);
+  a->units.resize(nch);
+  a->descriptions = StringList("ANALOG", "DESCRIPTIONS", nch);
+  a->descriptions.resize(nch);
+  a->samples.resize(static_cast<Eigen::Index>(frames * nspf), static_cast<Eigen::Index>(nch));
+}
 
-  // --- Samples.
+bool C3dReader::DecodePoint(const std::uint8_t* p, bool is_float, double xyz[3],
+                            std::int64_t* w4) const {
+  if (!is_float) {
+    xyz[0] = codec_.I16(p);
+    xyz[1] = codec_.I16(p + 2);
+    xyz[2] = codec_.I16(p + 4);
+    *w4 = codec_.I16(p + 6);
+    return true;
+  }
+  const float fx = codec_.F32(p), fy = codec_.F32(p + 4), fz = codec_.F32(p + 8);
+  const float fw = codec_.F32(p + 12);
+  xyz[0] = fx;
+  xyz[1] = fy;
+  xyz[2] = fz;
+  // W4 to an integer first; non-finite, negative or beyond 16 bits ⇒ invalid.
+  *w4 = std::isfinite(fw) && fw >= 0.0f && fw < 65536.0f
+            ? static_cast<std::int64_t>(std::lround(fw))
+            : -1;
+  return std::isfinite(fx) && std::isfinite(fy) && std::isfinite(fz);
+}
+
+void C3dReader::ReadSamples(std::size_t data_pos, const SampleLayout& layout,
+                            const AnalogScaling& scaling, MarkerTrajectories* data) const {
+  const double scale = layout.scale;
+  const std::size_t esize = layout.esize;
+  const bool is_float = layout.is_float;
   const double abs_scale = std::fabs(scale);
-  const double coord_factor = (out.storage == C3dStorage::kInt16 ? scale : 1.0) * m_per_unit;
-  const double residual_factor = abs_scale * m_per_unit;
+  const double coord_factor = (!is_float ? scale : 1.0) * layout.m_per_unit;
+  const double residual_factor = abs_scale * layout.m_per_unit;
   const std::uint8_t* p = b_ + data_pos;
-  const bool is_float = out.storage == C3dStorage::kFloat;
-  for (std::size_t f = 0; f < nframes; ++f) {
-    for (std::size_t m = 0; m < npoints; ++m, p += 4 * esize) {
-      double x, y, z;
+  for (std::size_t f = 0; f < layout.frames; ++f) {
+    for (std::size_t m = 0; m < layout.points; ++m, p += 4 * esize) {
+      double xyz[3];
       std::int64_t w4;
-      bool finite = true;
-      if (is_float) {
-        const float fx = codec_.F32(p), fy = codec_.F32(p + 4), fz = codec_.F32(p + 8);
-        const float fw = codec_.F32(p + 12);
-        x = fx;
-        y = fy;
-        z = fz;
-        finite = std::isfinite(fx) && std::isfinite(fy) && std::isfinite(fz);
-        // W4 to an integer first; non-finite, negative or beyond 16 bits ⇒ invalid.
-        w4 = std::isfinite(fw) && fw >= 0.0f && fw < 65536.0f
-                 ? static_cast<std::int64_t>(std::lround(fw))
-                 : -1;
-      } else {
-        x = codec_.I16(p);
-        y = codec_.I16(p + 2);
-        z = codec_.I16(p + 4);
-        w4 = codec_.I16(p + 6);
-      }
+      const bool finite = DecodePoint(p, is_float, xyz, &w4);
       if (w4 < 0 || (w4 & 0x8000) != 0 || w4 > 0xFFFF || !finite) continue;  // stays missing
       const auto residual_byte = static_cast<int>(w4 & 0xFF);
       const auto mask = static_cast<std::uint64_t>((w4 >> 8) & 0x7F);
       const double residual = residual_byte == 0 ? MarkerTrajectories::kUnknownResidual
                                                  : residual_byte * residual_factor;
-      data.SetSample(f, m, Eigen::Vector3d(x, y, z) * coord_factor, residual, mask);
+      data->SetSample(f, m, Eigen::Vector3d(xyz[0], xyz[1], xyz[2]) * coord_factor, residual, mask);
     }
-    for (std::size_t s = 0; s < nspf; ++s) {
-      const auto row = static_cast<Eigen::Index>(f * nspf + s);
-      for (std::size_t c = 0; c < nch; ++c, p += esize) {
+    for (std::size_t s = 0; s < layout.samples_per_frame; ++s) {
+      const auto row = static_cast<Eigen::Index>(f * layout.samples_per_frame + s);
+      for (std::size_t c = 0; c < layout.channels; ++c, p += esize) {
         double raw;
         if (is_float) {
           raw = codec_.F32(p);
-        } else if (analog_unsigned) {
+        } else if (scaling.is_unsigned) {
           raw = codec_.U16(p);
         } else {
           raw = codec_.I16(p);
         }
-        data.analog.samples(row, static_cast<Eigen::Index>(c)) = (raw - offset[c]) * gain[c];
+        data->analog.samples(row, static_cast<Eigen::Index>(c)) =
+            (raw - scaling.offset[c]) * scaling.gain[c];
       }
     }
   }
+}
 
-  // --- Header events.
+void C3dReader::ReadHeaderEvents(C3dFile* out) const {
   const int nev = static_cast<std::int16_t>(HeaderWord(151));
-  if (nev > 0) {
-    const int n = std::min(nev, kMaxHeaderEvents);
-    const bool four_char = HeaderWord(150) == kHeaderEventKey;
-    for (int i = 0; i < n; ++i) {
-      C3dHeaderEvent e;
-      e.time_s = HeaderFloat(153 + 2 * i);
-      e.displayed = b_[376 + i] != 0;
-      const std::size_t width = four_char ? 4 : 2;
-      const std::string_view label(reinterpret_cast<const char*>(b_ + 396 + 4 * i), width);
-      std::size_t end = label.size();
-      while (end > 0 && (label[end - 1] == ' ' || label[end - 1] == '\0')) --end;
-      e.label = std::string(label.substr(0, end));
-      out.header_events.push_back(std::move(e));
-    }
+  if (nev <= 0) return;
+  const int n = std::min(nev, kMaxHeaderEvents);
+  const bool four_char = HeaderWord(150) == kHeaderEventKey;
+  for (int i = 0; i < n; ++i) {
+    C3dHeaderEvent e;
+    e.time_s = HeaderFloat(153 + 2 * i);
+    e.displayed = b_[376 + i] != 0;
+    const std::size_t width = four_char ? 4 : 2;
+    const std::string_view label(reinterpret_cast<const char*>(b_ + 396 + 4 * i), width);
+    std::size_t end = label.size();
+    while (end > 0 && (label[end - 1] == ' ' || label[end - 1] == '\0')) --end;
+    e.label = std::string(label.substr(0, end));
+    out->header_events.push_back(std::move(e));
   }
+}
 
-  // --- Events: the EVENT group when it has any, else the header table.
+void C3dReader::ReadEvents(C3dFile* out) const {
+  MarkerTrajectories& data = out->data;
   int event_used = 0;
   if (const C3dParameter* u = Param("EVENT", "USED"); u && u->type() != C3dType::kChar) {
     event_used = std::max(0, ParamInt(*u));
@@ -626,10 +694,77 @@ C3dFile C3dReader::Read() {
       data.events.push_back(std::move(e));
     }
   } else {
-    for (const C3dHeaderEvent& h : out.header_events) {
+    for (const C3dHeaderEvent& h : out->header_events) {
       data.events.push_back(Event{h.label, {}, h.time_s});
     }
   }
+}
+
+C3dFile C3dReader::Read() {
+  if (size_ < kBlock) Fail(0, "file is shorter than the 512-byte C3D header");
+  if (b_[1] != 0x50) {
+    Fail(1, "not a C3D file: header byte 2 is " + std::to_string(b_[1]) + ", expected 80 (0x50)");
+  }
+  const std::size_t param_block = b_[0];
+  if (param_block < 2) Fail(0, "parameter section block number is " + std::to_string(param_block));
+  const std::size_t section = (param_block - 1) * kBlock;
+  Need(section, 4, "the parameter section header");
+  C3dFile out;
+  out.processor = ReadProcessor(section);
+  codec_ = Codec(out.processor);
+  ReadParameters(section, &out.parameters);
+  params_ = &out.parameters;
+
+  const int points = ReadPointLayout(&out);
+  const std::size_t esize = out.storage == C3dStorage::kFloat ? 4 : 2;
+  const std::size_t data_pos = ReadDataStart(&out);
+  const double rate = ReadRate();
+  const std::int64_t frames = ReadFrameCount(&out);
+  const AnalogLayout analog = ReadAnalogLayout(rate);
+  const int channels = analog.channels;
+  const std::int64_t spf = analog.samples_per_frame;
+  out.analog_samples_per_frame = static_cast<int>(spf);
+  if (points == 0 && channels == 0) Fail(2, "the file holds neither points nor analog channels");
+  CheckDataSize(frames, points, analog.values_per_frame, esize, data_pos);
+  const auto nframes = static_cast<std::size_t>(frames);
+  out.last_frame = static_cast<int>(
+      std::min<std::int64_t>(out.first_frame + frames - 1, std::numeric_limits<int>::max()));
+
+  // Units, labels, the trajectories' frame and time layout.
+  const LengthUnit unit = ReadUnit();
+  const double m_per_unit = MetresPer(unit);
+  const auto npoints = static_cast<std::size_t>(points);
+  std::vector<std::string> labels = StringList("POINT", "LABELS", npoints);
+  for (std::size_t i = labels.size(); i < npoints; ++i) {
+    labels.push_back("POINT" + std::to_string(i + 1));
+  }
+  std::vector<std::string> descriptions = StringList("POINT", "DESCRIPTIONS", npoints);
+  MarkerTrajectories& data = out.data;
+  data = MarkerTrajectories(nframes, std::move(labels),
+                            TimeBase::Constant(rate, (out.first_frame - 1) / rate));
+  data.set_source_unit(unit);
+  for (std::size_t i = 0; i < descriptions.size(); ++i) {
+    data.set_marker_description(i, std::move(descriptions[i]));
+  }
+
+  const auto nch = static_cast<std::size_t>(channels);
+  AnalogScaling scaling{std::vector<double>(nch, 0.0), std::vector<double>(nch, 1.0), false};
+  if (nch > 0) {
+    scaling = ReadAnalogScaling(nch);
+    ReadAnalogDescription(nch, rate, spf, nframes, &data.analog);
+  }
+  SampleLayout layout;
+  layout.frames = nframes;
+  layout.points = npoints;
+  layout.channels = nch;
+  layout.samples_per_frame = static_cast<std::size_t>(spf);
+  layout.esize = esize;
+  layout.is_float = out.storage == C3dStorage::kFloat;
+  layout.scale = out.point_scale;
+  layout.m_per_unit = m_per_unit;
+  ReadSamples(data_pos, layout, scaling, &data);
+  ReadHeaderEvents(&out);
+  ReadEvents(&out);
   return out;
 }
 
