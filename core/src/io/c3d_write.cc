@@ -196,11 +196,9 @@ std::string SerializeParameters(const C3dParameters& params, const Codec& codec)
   return out;
 }
 
-}  // namespace
-
-std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options,
-                         const C3dParameters* keep) {
-  const Codec codec(options.processor);
+// Throws kt::Error (kUsage) unless data fit a C3D file: 1 … 2^24 frames, at most 32767 points,
+// a constant frame rate.
+void CheckWritable(const MarkerTrajectories& data) {
   const std::size_t frames = data.num_frames();
   const std::size_t markers = data.num_markers();
   if (frames == 0) throw Error::Usage("cannot write a C3D file without frames");
@@ -209,98 +207,94 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   if (!data.time_base().is_constant()) {
     throw Error::Usage("C3D needs a constant frame rate; the data has explicit timestamps");
   }
-  const double rate = data.time_base().rate_hz();
-  const LengthUnit unit = options.unit.value_or(data.source_unit());
-  const double units_per_m = 1.0 / MetresPer(unit);
-  const bool is_float = options.storage == C3dStorage::kFloat;
-  const std::size_t esize = is_float ? 4 : 2;
+}
 
-  // --- Analog layout.
-  const AnalogChannels& analog = data.analog;
+// The analog samples per point frame (0 without channels): the analog rate must be a whole
+// multiple of the frame rate `rate` (Hz), the samples frames·spf × channels and finite, at most
+// 255 channels and 65535 values per frame; throws kt::Error (kUsage) otherwise.
+std::size_t AnalogSamplesPerFrame(const AnalogChannels& analog, double rate, std::size_t frames) {
   const std::size_t channels = analog.num_channels();
-  std::size_t spf = 0;
-  if (channels > 0) {
-    if (channels > kMaxPerParameter) {
-      throw Error::Usage("writing more than 255 analog channels is not supported");
-    }
-    const double ratio = analog.rate_hz / rate;
-    if (!std::isfinite(ratio) || ratio < 0.5 ||
-        std::fabs(ratio - std::round(ratio)) > 1e-6 * ratio) {
-      throw Error::Usage("analog rate " + std::to_string(analog.rate_hz) +
-                         " Hz is not a whole multiple of the frame rate " + std::to_string(rate) +
-                         " Hz");
-    }
-    if (ratio > 65535.0) throw Error::Usage("more than 65535 analog samples per frame");
-    spf = static_cast<std::size_t>(std::lround(ratio));
-    if (analog.num_samples() != frames * spf ||
-        static_cast<std::size_t>(analog.samples.cols()) != channels) {
-      throw Error::Usage("analog samples are " + std::to_string(analog.samples.rows()) + "×" +
-                         std::to_string(analog.samples.cols()) + ", expected " +
-                         std::to_string(frames * spf) + "×" + std::to_string(channels));
-    }
-    if (!analog.samples.allFinite()) throw Error::Usage("analog samples must be finite");
-    if (channels * spf > 65535) throw Error::Usage("more than 65535 analog values per frame");
+  if (channels == 0) return 0;
+  if (channels > kMaxPerParameter) {
+    throw Error::Usage("writing more than 255 analog channels is not supported");
   }
+  const double ratio = analog.rate_hz / rate;
+  if (!std::isfinite(ratio) || ratio < 0.5 || std::fabs(ratio - std::round(ratio)) > 1e-6 * ratio) {
+    throw Error::Usage("analog rate " + std::to_string(analog.rate_hz) +
+                       " Hz is not a whole multiple of the frame rate " + std::to_string(rate) +
+                       " Hz");
+  }
+  if (ratio > 65535.0) throw Error::Usage("more than 65535 analog samples per frame");
+  const auto spf = static_cast<std::size_t>(std::lround(ratio));
+  if (analog.num_samples() != frames * spf ||
+      static_cast<std::size_t>(analog.samples.cols()) != channels) {
+    throw Error::Usage("analog samples are " + std::to_string(analog.samples.rows()) + "×" +
+                       std::to_string(analog.samples.cols()) + ", expected " +
+                       std::to_string(frames * spf) + "×" + std::to_string(channels));
+  }
+  if (!analog.samples.allFinite()) throw Error::Usage("analog samples must be finite");
+  if (channels * spf > 65535) throw Error::Usage("more than 65535 analog values per frame");
+  return spf;
+}
 
-  // --- Point scale.
+// The largest absolute coordinate and residual of the valid finite samples, in output units.
+struct PointRange {
   double max_abs = 0.0;
   double max_residual = 0.0;
   bool any_residual = false;
-  for (std::size_t i = 0; i < frames * markers; ++i) {
+};
+
+// The PointRange of data with units_per_m output units per metre.
+PointRange ScanPointRange(const MarkerTrajectories& data, double units_per_m) {
+  PointRange range;
+  for (std::size_t i = 0; i < data.num_frames() * data.num_markers(); ++i) {
     if (!data.validity()[i]) continue;
     const Eigen::Vector3d& x = data.positions()[i];
     if (!x.allFinite()) continue;
-    max_abs = std::max(max_abs, x.cwiseAbs().maxCoeff() * units_per_m);
+    range.max_abs = std::max(range.max_abs, x.cwiseAbs().maxCoeff() * units_per_m);
     const double r = data.residuals()[i];
     if (std::isfinite(r)) {
-      any_residual = true;
-      max_residual = std::max(max_residual, std::fabs(r) * units_per_m);
+      range.any_residual = true;
+      range.max_residual = std::max(range.max_residual, std::fabs(r) * units_per_m);
     }
   }
+  return range;
+}
+
+// POINT:SCALE as stored (> 0 int16: output units per step over the coordinate range; < 0 float:
+// the residual step, at least 0.001 mm); throws kt::Error (kUsage) when the coordinates or the
+// analog samples exceed the float range or no scale fits.
+float ChoosePointScale(const PointRange& range, const AnalogChannels& analog, bool is_float,
+                       double units_per_m, LengthUnit unit) {
   constexpr double kFloatMax = std::numeric_limits<float>::max();
-  if (max_abs > kFloatMax) {
-    throw Error::Usage("a coordinate is too large for a C3D file (" + std::to_string(max_abs) +
-                       " " + std::string(ToString(unit)) + ")");
+  if (range.max_abs > kFloatMax) {
+    throw Error::Usage("a coordinate is too large for a C3D file (" +
+                       std::to_string(range.max_abs) + " " + std::string(ToString(unit)) + ")");
   }
-  if (channels > 0 && analog.samples.cwiseAbs().maxCoeff() > kFloatMax) {
+  if (analog.num_channels() > 0 && analog.samples.cwiseAbs().maxCoeff() > kFloatMax) {
     throw Error::Usage("an analog sample is too large for a C3D file");
   }
-  float scale;  // as stored: > 0 int16, < 0 float
+  float scale;
   if (is_float) {
     const double floor_scale = 1e-6 * units_per_m;  // 0.001 mm
-    const double s =
-        any_residual ? std::max(max_residual / 255.0, floor_scale) : 1e-5 * units_per_m;  // 0.01 mm
+    const double s = range.any_residual ? std::max(range.max_residual / 255.0, floor_scale)
+                                        : 1e-5 * units_per_m;  // 0.01 mm
     scale = -static_cast<float>(NiceCeil(s));
   } else {
     // At least 1 nm per step, so that the scale stays a normal float in every unit.
-    scale = static_cast<float>(max_abs > 0 ? std::max(max_abs / kInt16Range, 1e-9 * units_per_m)
-                                           : 1e-5 * units_per_m);
+    scale = static_cast<float>(range.max_abs > 0
+                                   ? std::max(range.max_abs / kInt16Range, 1e-9 * units_per_m)
+                                   : 1e-5 * units_per_m);
   }
   if (!std::isfinite(scale) || scale == 0.0f) {
     throw Error::Usage("no POINT:SCALE fits the data range (residuals too large?)");
   }
-  const double abs_scale = std::fabs(static_cast<double>(scale));
+  return scale;
+}
 
-  // --- Parameters.
-  C3dParameters params = keep ? *keep : C3dParameters();
-  params.AddGroup("POINT", "3-D point parameters");
-  params.AddGroup("ANALOG", "Analog data parameters");
-  params.AddGroup("TRIAL", "Trial parameters");
-  params.Set(C3dParameter::Int16("POINT", "USED", static_cast<std::int16_t>(markers)));
-  params.Set(C3dParameter::Float("POINT", "SCALE", scale));
-  params.Set(C3dParameter::Float("POINT", "RATE", static_cast<float>(rate)));
-  params.Set(C3dParameter::Int16("POINT", "DATA_START", 0));  // patched below
-  if (frames >= 65535) {
-    params.Set(Uint16Param("POINT", "FRAMES", 65535));
-    params.Set(C3dParameter::Float("POINT", "LONG_FRAMES", static_cast<float>(frames)));
-  } else {
-    params.Set(Uint16Param("POINT", "FRAMES", static_cast<std::uint32_t>(frames)));
-    params.Remove("POINT", "LONG_FRAMES");
-  }
-  SetStringList(&params, "POINT", "LABELS", data.marker_names(), 4);
-  SetStringList(&params, "POINT", "DESCRIPTIONS", data.marker_descriptions(), 1);
-  params.Set(C3dParameter::String("POINT", "UNITS", ToString(unit)));
-
+// Per channel ANALOG:SCALE (channel units per int16 step over its range; 1 for float storage).
+std::vector<float> AnalogScales(const AnalogChannels& analog, bool is_float) {
+  const std::size_t channels = analog.num_channels();
   std::vector<float> analog_scale(channels, 1.0f);
   if (!is_float) {
     for (std::size_t c = 0; c < channels; ++c) {
@@ -308,72 +302,107 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
       if (m > 0) analog_scale[c] = static_cast<float>(std::max(m / kInt16Range, 1e-30));
     }
   }
-  {
-    params.Set(C3dParameter::Int16("ANALOG", "USED", static_cast<std::int16_t>(channels)));
-    std::vector<std::string> labels = analog.labels;
-    std::vector<std::string> units = analog.units;
-    std::vector<std::string> descriptions = analog.descriptions;
-    units.resize(channels);
-    descriptions.resize(channels);
-    SetStringList(&params, "ANALOG", "LABELS", labels, 4);
-    SetStringList(&params, "ANALOG", "UNITS", units, 4);
-    SetStringList(&params, "ANALOG", "DESCRIPTIONS", descriptions, 1);
-    params.Set(C3dParameter::Floats("ANALOG", "SCALE", analog_scale));
-    params.Set(C3dParameter::Int16s("ANALOG", "OFFSET", std::vector<std::int16_t>(channels, 0)));
-    params.Set(C3dParameter::Float("ANALOG", "GEN_SCALE", 1.0f));
-    params.Set(C3dParameter::Float("ANALOG", "RATE",
-                                   static_cast<float>(channels > 0 ? analog.rate_hz : rate)));
-    params.Set(C3dParameter::String("ANALOG", "FORMAT", "SIGNED"));
-    params.Set(C3dParameter::Int16("ANALOG", "BITS", 16));
+  return analog_scale;
+}
+
+// The POINT parameters the writer owns (DATA_START 0, patched later; rate in Hz).
+void SetPointParameters(const MarkerTrajectories& data, float scale, double rate, LengthUnit unit,
+                        C3dParameters* params) {
+  const std::size_t frames = data.num_frames();
+  params->Set(C3dParameter::Int16("POINT", "USED", static_cast<std::int16_t>(data.num_markers())));
+  params->Set(C3dParameter::Float("POINT", "SCALE", scale));
+  params->Set(C3dParameter::Float("POINT", "RATE", static_cast<float>(rate)));
+  params->Set(C3dParameter::Int16("POINT", "DATA_START", 0));  // patched below
+  if (frames >= 65535) {
+    params->Set(Uint16Param("POINT", "FRAMES", 65535));
+    params->Set(C3dParameter::Float("POINT", "LONG_FRAMES", static_cast<float>(frames)));
+  } else {
+    params->Set(Uint16Param("POINT", "FRAMES", static_cast<std::uint32_t>(frames)));
+    params->Remove("POINT", "LONG_FRAMES");
   }
+  SetStringList(params, "POINT", "LABELS", data.marker_names(), 4);
+  SetStringList(params, "POINT", "DESCRIPTIONS", data.marker_descriptions(), 1);
+  params->Set(C3dParameter::String("POINT", "UNITS", ToString(unit)));
+}
 
-  // Clamped in double first: the start time may be anything finite.
-  const auto first_frame = static_cast<std::uint32_t>(
-      std::clamp(std::round(data.time_base().start_time_s() * rate) + 1.0, 1.0, 2147483647.0));
-  const std::uint32_t last_frame = first_frame + static_cast<std::uint32_t>(frames) - 1;
-  params.Set(C3dParameter::Int16s("TRIAL", "ACTUAL_START_FIELD",
-                                  {static_cast<std::int16_t>(first_frame & 0xFFFF),
-                                   static_cast<std::int16_t>(first_frame >> 16)}));
-  params.Set(C3dParameter::Int16s("TRIAL", "ACTUAL_END_FIELD",
-                                  {static_cast<std::int16_t>(last_frame & 0xFFFF),
-                                   static_cast<std::int16_t>(last_frame >> 16)}));
+// The ANALOG parameters the writer owns (rate in Hz: the analog rate, else the frame rate).
+void SetAnalogParameters(const AnalogChannels& analog, const std::vector<float>& analog_scale,
+                         double rate, C3dParameters* params) {
+  const std::size_t channels = analog.num_channels();
+  params->Set(C3dParameter::Int16("ANALOG", "USED", static_cast<std::int16_t>(channels)));
+  std::vector<std::string> labels = analog.labels;
+  std::vector<std::string> units = analog.units;
+  std::vector<std::string> descriptions = analog.descriptions;
+  units.resize(channels);
+  descriptions.resize(channels);
+  SetStringList(params, "ANALOG", "LABELS", labels, 4);
+  SetStringList(params, "ANALOG", "UNITS", units, 4);
+  SetStringList(params, "ANALOG", "DESCRIPTIONS", descriptions, 1);
+  params->Set(C3dParameter::Floats("ANALOG", "SCALE", analog_scale));
+  params->Set(C3dParameter::Int16s("ANALOG", "OFFSET", std::vector<std::int16_t>(channels, 0)));
+  params->Set(C3dParameter::Float("ANALOG", "GEN_SCALE", 1.0f));
+  params->Set(C3dParameter::Float("ANALOG", "RATE",
+                                  static_cast<float>(channels > 0 ? analog.rate_hz : rate)));
+  params->Set(C3dParameter::String("ANALOG", "FORMAT", "SIGNED"));
+  params->Set(C3dParameter::Int16("ANALOG", "BITS", 16));
+}
 
-  const std::size_t nev = data.events.size();
-  if (nev > 0 || params.FindGroup("EVENT")) {
-    if (nev > kMaxPerParameter) throw Error::Usage("a C3D file holds at most 255 events here");
-    std::vector<std::string> labels, contexts;
-    std::vector<float> times;
-    for (const Event& e : data.events) {
-      labels.push_back(e.label);
-      contexts.push_back(e.context);
-      const double minutes = std::floor(e.time_s / 60.0);
-      times.push_back(static_cast<float>(minutes));
-      times.push_back(static_cast<float>(e.time_s - 60.0 * minutes));
-    }
-    params.AddGroup("EVENT", "Event parameters");
-    params.Set(C3dParameter::Int16("EVENT", "USED", static_cast<std::int16_t>(nev)));
-    params.Set(C3dParameter::Strings("EVENT", "LABELS", labels, 4));
-    params.Set(C3dParameter::Strings("EVENT", "CONTEXTS", contexts, 4));
-    params.Set(C3dParameter::FloatArray("EVENT", "TIMES", {2, static_cast<int>(nev)}, times));
-    std::vector<std::string> stale;
-    for (const C3dParameter& p : params.parameters()) {
-      if (Upper(p.group()) != "EVENT") continue;
-      const std::string n = Upper(p.name());
-      if (n == "USED" || n == "LABELS" || n == "CONTEXTS" || n == "TIMES") continue;
-      if (p.dims().empty() || static_cast<std::size_t>(p.dims().back()) != nev) {
-        stale.push_back(p.name());
-      }
-    }
-    for (const std::string& s : stale) params.Remove("EVENT", s);
+// TRIAL:ACTUAL_START_FIELD and ACTUAL_END_FIELD (1-based frames, as two 16-bit halves).
+void SetTrialParameters(std::uint32_t first_frame, std::uint32_t last_frame,
+                        C3dParameters* params) {
+  params->Set(C3dParameter::Int16s("TRIAL", "ACTUAL_START_FIELD",
+                                   {static_cast<std::int16_t>(first_frame & 0xFFFF),
+                                    static_cast<std::int16_t>(first_frame >> 16)}));
+  params->Set(C3dParameter::Int16s("TRIAL", "ACTUAL_END_FIELD",
+                                   {static_cast<std::int16_t>(last_frame & 0xFFFF),
+                                    static_cast<std::int16_t>(last_frame >> 16)}));
+}
+
+// The EVENT group (USED, LABELS, CONTEXTS, TIMES as minutes and seconds) when there are events
+// or the kept parameters have the group; kept EVENT parameters not sized per event are removed.
+// Throws kt::Error (kUsage) for more than 255 events.
+void SetEventParameters(const std::vector<Event>& events, C3dParameters* params) {
+  const std::size_t nev = events.size();
+  if (nev == 0 && !params->FindGroup("EVENT")) return;
+  if (nev > kMaxPerParameter) throw Error::Usage("a C3D file holds at most 255 events here");
+  std::vector<std::string> labels, contexts;
+  std::vector<float> times;
+  for (const Event& e : events) {
+    labels.push_back(e.label);
+    contexts.push_back(e.context);
+    const double minutes = std::floor(e.time_s / 60.0);
+    times.push_back(static_cast<float>(minutes));
+    times.push_back(static_cast<float>(e.time_s - 60.0 * minutes));
   }
+  params->AddGroup("EVENT", "Event parameters");
+  params->Set(C3dParameter::Int16("EVENT", "USED", static_cast<std::int16_t>(nev)));
+  params->Set(C3dParameter::Strings("EVENT", "LABELS", labels, 4));
+  params->Set(C3dParameter::Strings("EVENT", "CONTEXTS", contexts, 4));
+  params->Set(C3dParameter::FloatArray("EVENT", "TIMES", {2, static_cast<int>(nev)}, times));
+  std::vector<std::string> stale;
+  for (const C3dParameter& p : params->parameters()) {
+    if (Upper(p.group()) != "EVENT") continue;
+    const std::string n = Upper(p.name());
+    if (n == "USED" || n == "LABELS" || n == "CONTEXTS" || n == "TIMES") continue;
+    if (p.dims().empty() || static_cast<std::size_t>(p.dims().back()) != nev) {
+      stale.push_back(p.name());
+    }
+  }
+  for (const std::string& s : stale) params->Remove("EVENT", s);
+}
 
-  // Serialise once to learn the section size, then with the right DATA_START.
-  std::string section = SerializeParameters(params, codec);
-  const std::size_t data_start = 2 + section.size() / kBlock;
-  params.Set(C3dParameter::Int16("POINT", "DATA_START", static_cast<std::int16_t>(data_start)));
-  section = SerializeParameters(params, codec);
+// What the 512-byte header records.
+struct HeaderFields {
+  std::size_t markers = 0, channels = 0, samples_per_frame = 0, data_start = 0;
+  std::uint32_t first_frame = 1, last_frame = 1;
+  float scale = -1.0f;
+  double rate = 0.0;  // Hz
+};
 
-  // --- Header.
+// The header block: key, counts, frame range, scale, DATA_START, rate and the first 18 events
+// (times in s, 4-character labels).
+std::string SerializeHeader(const HeaderFields& f, const std::vector<Event>& events,
+                            const Codec& codec) {
   std::string out(kBlock, '\0');
   auto* h = reinterpret_cast<std::uint8_t*>(out.data());
   const auto word = [&](int w, std::uint32_t v) {
@@ -381,63 +410,82 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   };
   h[0] = 2;
   h[1] = 0x50;
-  word(2, static_cast<std::uint32_t>(markers));
-  word(3, static_cast<std::uint32_t>(channels * spf));
-  word(4, first_frame);
-  word(5, last_frame);
+  word(2, static_cast<std::uint32_t>(f.markers));
+  word(3, static_cast<std::uint32_t>(f.channels * f.samples_per_frame));
+  word(4, f.first_frame);
+  word(5, f.last_frame);
   word(6, 0);
-  codec.PutF32(h + 12, scale);
-  word(9, static_cast<std::uint32_t>(data_start));
-  word(10, static_cast<std::uint32_t>(spf));
-  codec.PutF32(h + 20, static_cast<float>(rate));
+  codec.PutF32(h + 12, f.scale);
+  word(9, static_cast<std::uint32_t>(f.data_start));
+  word(10, static_cast<std::uint32_t>(f.samples_per_frame));
+  codec.PutF32(h + 20, static_cast<float>(f.rate));
   word(150, 12345);
-  const int header_events = static_cast<int>(std::min<std::size_t>(nev, kMaxHeaderEvents));
+  const int header_events =
+      static_cast<int>(std::min<std::size_t>(events.size(), kMaxHeaderEvents));
   word(151, static_cast<std::uint32_t>(header_events));
   for (int i = 0; i < header_events; ++i) {
-    const Event& e = data.events[static_cast<std::size_t>(i)];
+    const Event& e = events[static_cast<std::size_t>(i)];
     codec.PutF32(h + 304 + 4 * i, static_cast<float>(e.time_s));
     h[376 + i] = 1;  // displayed
     std::string label = e.label.substr(0, 4);
     label.resize(4, ' ');
     std::memcpy(h + 396 + 4 * i, label.data(), 4);
   }
-  out += section;
+  return out;
+}
 
-  // --- Data.
+// Encodes sample i of data at p (4 values of 4 bytes float or 2 bytes int16; coordinates times
+// coord_factor, residual bytes of residual_factor per metre; invalid: W4 = −1).
+void EncodePoint(const MarkerTrajectories& data, std::size_t i, bool is_float, double coord_factor,
+                 double residual_factor, const Codec& codec, std::uint8_t* p) {
+  const Eigen::Vector3d& x = data.positions()[i];
+  const bool valid = data.validity()[i] != 0 && x.allFinite();
+  std::uint32_t w4 = 0;
+  if (valid) {
+    const double r = data.residuals()[i];
+    std::uint32_t rb = 0;
+    if (std::isfinite(r)) {
+      rb = static_cast<std::uint32_t>(
+          std::clamp(std::round(std::fabs(r) * residual_factor), 1.0, 255.0));
+    }
+    w4 = static_cast<std::uint32_t>(data.camera_masks()[i] & 0x7F) << 8 | rb;
+  }
+  if (is_float) {
+    for (int k = 0; k < 3; ++k) {
+      codec.PutF32(p + 4 * k, valid ? static_cast<float>(x[k] * coord_factor) : 0.0f);
+    }
+    codec.PutF32(p + 12, valid ? static_cast<float>(w4) : -1.0f);
+  } else {
+    for (int k = 0; k < 3; ++k) {
+      const double v = valid ? std::round(x[k] * coord_factor) : 0.0;
+      codec.PutI16(p + 2 * k, static_cast<std::int16_t>(std::clamp(v, -32767.0, 32767.0)));
+    }
+    codec.PutI16(p + 6, valid ? static_cast<std::int16_t>(w4) : std::int16_t{-1});
+  }
+}
+
+// Appends the data section (every frame's points, then its spf analog samples per channel,
+// padded to whole blocks) to out; scale is POINT:SCALE as stored, units_per_m the output units
+// per metre.
+void AppendData(const MarkerTrajectories& data, std::size_t spf, bool is_float, float scale,
+                double units_per_m, const std::vector<float>& analog_scale, const Codec& codec,
+                std::string* out) {
+  const std::size_t frames = data.num_frames();
+  const std::size_t markers = data.num_markers();
+  const AnalogChannels& analog = data.analog;
+  const std::size_t channels = analog.num_channels();
+  const std::size_t esize = is_float ? 4 : 2;
+  const double abs_scale = std::fabs(static_cast<double>(scale));
   const std::size_t frame_bytes = (4 * markers + channels * spf) * esize;
   const std::size_t data_bytes = frames * frame_bytes;
-  const std::size_t data_pos = out.size();
-  out.resize(data_pos + (data_bytes + kBlock - 1) / kBlock * kBlock, '\0');
-  auto* p = reinterpret_cast<std::uint8_t*>(out.data()) + data_pos;
+  const std::size_t data_pos = out->size();
+  out->resize(data_pos + (data_bytes + kBlock - 1) / kBlock * kBlock, '\0');
+  auto* p = reinterpret_cast<std::uint8_t*>(out->data()) + data_pos;
   const double coord_factor = is_float ? units_per_m : units_per_m / static_cast<double>(scale);
   const double residual_factor = units_per_m / abs_scale;
   for (std::size_t f = 0; f < frames; ++f) {
     for (std::size_t m = 0; m < markers; ++m, p += 4 * esize) {
-      const std::size_t i = f * markers + m;
-      const Eigen::Vector3d& x = data.positions()[i];
-      const bool valid = data.validity()[i] != 0 && x.allFinite();
-      std::uint32_t w4 = 0;
-      if (valid) {
-        const double r = data.residuals()[i];
-        std::uint32_t rb = 0;
-        if (std::isfinite(r)) {
-          rb = static_cast<std::uint32_t>(
-              std::clamp(std::round(std::fabs(r) * residual_factor), 1.0, 255.0));
-        }
-        w4 = static_cast<std::uint32_t>(data.camera_masks()[i] & 0x7F) << 8 | rb;
-      }
-      if (is_float) {
-        for (int k = 0; k < 3; ++k) {
-          codec.PutF32(p + 4 * k, valid ? static_cast<float>(x[k] * coord_factor) : 0.0f);
-        }
-        codec.PutF32(p + 12, valid ? static_cast<float>(w4) : -1.0f);
-      } else {
-        for (int k = 0; k < 3; ++k) {
-          const double v = valid ? std::round(x[k] * coord_factor) : 0.0;
-          codec.PutI16(p + 2 * k, static_cast<std::int16_t>(std::clamp(v, -32767.0, 32767.0)));
-        }
-        codec.PutI16(p + 6, valid ? static_cast<std::int16_t>(w4) : std::int16_t{-1});
-      }
+      EncodePoint(data, f * markers + m, is_float, coord_factor, residual_factor, codec, p);
     }
     for (std::size_t s = 0; s < spf; ++s) {
       const auto row = static_cast<Eigen::Index>(f * spf + s);
@@ -452,6 +500,55 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
       }
     }
   }
+}
+
+}  // namespace
+
+std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options,
+                         const C3dParameters* keep) {
+  const Codec codec(options.processor);
+  CheckWritable(data);
+  const std::size_t frames = data.num_frames();
+  const double rate = data.time_base().rate_hz();
+  const LengthUnit unit = options.unit.value_or(data.source_unit());
+  const double units_per_m = 1.0 / MetresPer(unit);
+  const bool is_float = options.storage == C3dStorage::kFloat;
+  const std::size_t spf = AnalogSamplesPerFrame(data.analog, rate, frames);
+  const float scale =
+      ChoosePointScale(ScanPointRange(data, units_per_m), data.analog, is_float, units_per_m, unit);
+
+  C3dParameters params = keep ? *keep : C3dParameters();
+  params.AddGroup("POINT", "3-D point parameters");
+  params.AddGroup("ANALOG", "Analog data parameters");
+  params.AddGroup("TRIAL", "Trial parameters");
+  SetPointParameters(data, scale, rate, unit, &params);
+  const std::vector<float> analog_scale = AnalogScales(data.analog, is_float);
+  SetAnalogParameters(data.analog, analog_scale, rate, &params);
+  // Clamped in double first: the start time may be anything finite.
+  const auto first_frame = static_cast<std::uint32_t>(
+      std::clamp(std::round(data.time_base().start_time_s() * rate) + 1.0, 1.0, 2147483647.0));
+  const std::uint32_t last_frame = first_frame + static_cast<std::uint32_t>(frames) - 1;
+  SetTrialParameters(first_frame, last_frame, &params);
+  SetEventParameters(data.events, &params);
+
+  // Serialise once to learn the section size, then with the right DATA_START.
+  std::string section = SerializeParameters(params, codec);
+  const std::size_t data_start = 2 + section.size() / kBlock;
+  params.Set(C3dParameter::Int16("POINT", "DATA_START", static_cast<std::int16_t>(data_start)));
+  section = SerializeParameters(params, codec);
+
+  HeaderFields header;
+  header.markers = data.num_markers();
+  header.channels = data.analog.num_channels();
+  header.samples_per_frame = spf;
+  header.data_start = data_start;
+  header.first_frame = first_frame;
+  header.last_frame = last_frame;
+  header.scale = scale;
+  header.rate = rate;
+  std::string out = SerializeHeader(header, data.events, codec);
+  out += section;
+  AppendData(data, spf, is_float, scale, units_per_m, analog_scale, codec, &out);
   return out;
 }
 
