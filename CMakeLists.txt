@@ -56,6 +56,7 @@ find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib
 find_package(apriltag REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(vision)
 add_subdirectory(smoothing)
 add_subdirectory(skeleton)
 add_subdirectory(calib)

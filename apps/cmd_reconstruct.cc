@@ -10,13 +10,13 @@
 #include <vector>
 
 #include "commands.h"
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/vision/footage.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -63,7 +63,7 @@ Session BuildSession(const ReconstructCli& c, const Rig& rig) {
   s.path.clear();
   s.fps = c.fps;
   if (!(s.fps > 0.0)) {
-    const calib::FrameReader first(c.footage[0]);
+    const vision::FrameReader first(c.footage[0]);
     s.fps = first.fps();
     if (!(s.fps > 0.0)) {
       throw Error::Usage("reconstruct: '" + c.footage[0] +

@@ -119,7 +119,7 @@ int RunSynth(const SynthCli& c) {
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.render.noise_sigma_dn = c.noise;
   o.render.blur_sigma_px = c.blur;
-  o.format = calib::ParseFootageFormat(c.format);
+  o.format = vision::ParseFootageFormat(c.format);
   o.threads = c.threads;
   o.render_footage = !c.no_footage;
   o.calibration_seconds = c.calibration_seconds;

@@ -3,7 +3,7 @@ file(GLOB KT_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench
 if(KT_BENCH_SOURCES)
   add_executable(kt_bench ${KT_BENCH_SOURCES})
   target_link_libraries(kt_bench PRIVATE kinetrace::core kinetrace::smoothing kinetrace::skeleton
-    kinetrace::calib kinetrace::reconstruct kinetrace::synthetic
+    kinetrace::vision kinetrace::calib kinetrace::reconstruct kinetrace::synthetic
     apriltag::apriltag apriltag::apriltag-utils opencv_core opencv_imgproc benchmark::benchmark
     benchmark::benchmark_main kt_warnings)
   target_compile_definitions(kt_bench PRIVATE KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}")

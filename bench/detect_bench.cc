@@ -10,10 +10,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include "../tests/reconstruct/rendered_clip.h"
+#include "../tests/vision/rendered_clip.h"
 #include "kinetrace/calib/detection.h"
-#include "kinetrace/calib/tag_template_refine.h"
-#include "kinetrace/reconstruct/tag_tracker.h"
+#include "kinetrace/vision/tag_template_refine.h"
+#include "kinetrace/vision/tag_tracker.h"
 
 namespace {
 
@@ -30,13 +30,13 @@ const RenderedClip& Clip() {
   return clip;
 }
 
-using Detections = std::vector<std::vector<kt::calib::TagDetection>>;
+using Detections = std::vector<std::vector<kt::vision::TagDetection>>;
 
 // Plain libapriltag at decimation 1 (edge-refined) on every frame of the clip, computed once.
 const Detections& Decimate1() {
   static const Detections d = [] {
     const RenderedClip& clip = Clip();
-    const kt::calib::AprilTagDetector detector("tag36h11");
+    const kt::vision::AprilTagDetector detector("tag36h11");
     Detections out(clip.frames.size());
     for (std::size_t f = 0; f < clip.frames.size(); ++f) {
       const auto& im = clip.frames[f];
@@ -53,10 +53,10 @@ void Report(benchmark::State& state, const Detections& out) {
   const Detections& d1 = Decimate1();
   long in_d1 = 0, also = 0;
   for (std::size_t f = 0; f < out.size() && f < d1.size(); ++f) {
-    for (const kt::calib::TagDetection& a : d1[f]) {
+    for (const kt::vision::TagDetection& a : d1[f]) {
       ++in_d1;
       also += std::any_of(out[f].begin(), out[f].end(),
-                          [&](const kt::calib::TagDetection& b) { return b.id == a.id; });
+                          [&](const kt::vision::TagDetection& b) { return b.id == a.id; });
     }
   }
   state.counters["recall_vs_dec1"] = in_d1 > 0 ? static_cast<double>(also) / in_d1 : 0.0;
@@ -74,15 +74,15 @@ void Report(benchmark::State& state, const Detections& out) {
 
 void BM_DetectVideo720p(benchmark::State& state) {
   const RenderedClip& clip = Clip();
-  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
-  kt::reconstruct::TagTrackerOptions o;
+  std::vector<std::vector<kt::vision::TagDetection>> out(clip.frames.size());
+  kt::vision::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
   if (state.range(1) != 0) o.region_search_interval = static_cast<int>(std::abs(state.range(1)));
   if (state.range(1) > 0) o.fit_predicted = false;  // libapriltag on every region each frame
   if (state.range(1) < 0) o.fit_predicted = true;   // pattern fit at the prediction first
   if (state.range(2) > 0) o.roi_padding_fraction = 0.01 * static_cast<double>(state.range(2));
-  kt::reconstruct::TagTracker::Stats stats;
-  kt::reconstruct::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
+  kt::vision::TagTracker::Stats stats;
+  kt::vision::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
   for (auto _ : state) {
     tracker.Reset();
     for (std::size_t f = 0; f < clip.frames.size(); ++f) {
@@ -100,10 +100,10 @@ void BM_DetectVideo720p(benchmark::State& state) {
 }
 
 // Plain libapriltag (one thread, kinetrace's edge refinement) on every frame.
-void DetectEveryFrame(benchmark::State& state, const kt::calib::AprilTagOptions& o) {
+void DetectEveryFrame(benchmark::State& state, const kt::vision::AprilTagOptions& o) {
   const RenderedClip& clip = Clip();
-  const kt::calib::AprilTagDetector detector("tag36h11", o);
-  std::vector<std::vector<kt::calib::TagDetection>> out(clip.frames.size());
+  const kt::vision::AprilTagDetector detector("tag36h11", o);
+  std::vector<std::vector<kt::vision::TagDetection>> out(clip.frames.size());
   for (auto _ : state) {
     for (std::size_t f = 0; f < clip.frames.size(); ++f) {
       const auto& im = clip.frames[f];
@@ -116,27 +116,27 @@ void DetectEveryFrame(benchmark::State& state, const kt::calib::AprilTagOptions&
 
 // Argument: quad_decimate.
 void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
-  kt::calib::AprilTagOptions o;
+  kt::vision::AprilTagOptions o;
   o.quad_decimate = static_cast<double>(state.range(0));
   DetectEveryFrame(state, o);
 }
 
 // Plain decimation 1 with the tracker's libapriltag setting qtp.min_white_black_diff = 40.
 void BM_DetectVideo720pDecimate1WhiteBlack40(benchmark::State& state) {
-  kt::calib::AprilTagOptions o;
+  kt::vision::AprilTagOptions o;
   o.min_white_black_diff = 40;
   DetectEveryFrame(state, o);
 }
 
-// The whole-pattern fit alone (calib::TagTemplateRefiner) on every tag that plain decimation 1
+// The whole-pattern fit alone (vision::TagTemplateRefiner) on every tag that plain decimation 1
 // (edge-refined) finds in the clip; the detections are made once, outside the timing. Counters:
 // us_per_tag (CPU, one core), refined (fraction of the tags accepted), bias_px / rms_px of the
 // refined corners (a rejected fit keeps the edge-refined corners) against the exact projections.
 void BM_TagTemplateRefine(benchmark::State& state) {
   const RenderedClip& clip = Clip();
   const Detections& detected = Decimate1();
-  const kt::calib::TagTemplateRefiner refiner("tag36h11");
-  std::vector<std::vector<kt::calib::TagDetection>> out = detected;
+  const kt::vision::TagTemplateRefiner refiner("tag36h11");
+  std::vector<std::vector<kt::vision::TagDetection>> out = detected;
   long tags = 0, refined = 0;
   for (auto _ : state) {
     tags = 0;

@@ -1,4 +1,4 @@
-// Reading rendered 720p trial footage (calib::FrameReader, one core): the same 60 frames of the
+// Reading rendered 720p trial footage (vision::FrameReader, one core): the same 60 frames of the
 // synthetic walking scene (camera 0, textured backdrop) written once per format into a temporary
 // folder, then read frame by frame into grey Frames as reconstruct does. Counters: time_per_frame
 // (wall) and MB per frame on disk.
@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <system_error>
 
-#include "../tests/reconstruct/rendered_clip.h"
-#include "kinetrace/calib/footage.h"
+#include "../tests/vision/rendered_clip.h"
+#include "kinetrace/vision/footage.h"
 
 namespace {
 
@@ -40,13 +40,13 @@ BenchDir& Dir() {
 }
 
 // Writes the clip once per format; returns its path.
-std::string Footage(kt::calib::FootageFormat format) {
-  const std::string stem = (Dir().path / kt::calib::ToString(format)).string();
-  const std::string path = kt::calib::FootagePath(stem, format);
+std::string Footage(kt::vision::FootageFormat format) {
+  const std::string stem = (Dir().path / kt::vision::ToString(format)).string();
+  const std::string path = kt::vision::FootagePath(stem, format);
   if (!std::filesystem::exists(path)) {
     const auto& clip = Clip();
-    kt::calib::FrameWriter writer(path, format, clip.frames.front().width,
-                                  clip.frames.front().height, 60.0);
+    kt::vision::FrameWriter writer(path, format, clip.frames.front().width,
+                                   clip.frames.front().height, 60.0);
     for (const auto& f : clip.frames) writer.Write(f.pixels.data(), f.width, f.height);
     writer.Close();
   }
@@ -54,25 +54,25 @@ std::string Footage(kt::calib::FootageFormat format) {
 }
 
 void BM_ReadFootage720p(benchmark::State& state) {
-  const auto format = static_cast<kt::calib::FootageFormat>(state.range(0));
+  const auto format = static_cast<kt::vision::FootageFormat>(state.range(0));
   const std::string path = Footage(format);
   long frames = 0;
-  kt::calib::Frame frame;
+  kt::vision::Frame frame;
   for (auto _ : state) {
-    kt::calib::FrameReader reader(path);
+    kt::vision::FrameReader reader(path);
     while (reader.Next(&frame)) ++frames;
     benchmark::DoNotOptimize(frame.pixels.data());
   }
-  state.SetLabel(kt::calib::ToString(format));
+  state.SetLabel(kt::vision::ToString(format));
   state.counters["time_per_frame"] = benchmark::Counter(
       static_cast<double>(frames), benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
   state.counters["MB_per_frame"] =
       static_cast<double>(std::filesystem::file_size(path)) / 1e6 / Clip().frames.size();
 }
 BENCHMARK(BM_ReadFootage720p)
-    ->Arg(static_cast<int>(kt::calib::FootageFormat::kRaw))
-    ->Arg(static_cast<int>(kt::calib::FootageFormat::kFfv1))
-    ->Arg(static_cast<int>(kt::calib::FootageFormat::kMp4))
+    ->Arg(static_cast<int>(kt::vision::FootageFormat::kRaw))
+    ->Arg(static_cast<int>(kt::vision::FootageFormat::kFfv1))
+    ->Arg(static_cast<int>(kt::vision::FootageFormat::kMp4))
     ->Unit(benchmark::kMillisecond)
     ->MeasureProcessCPUTime()
     ->UseRealTime();

@@ -18,11 +18,11 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/json.h"
 #include "kinetrace/core/parallel.h"
+#include "kinetrace/vision/footage.h"
 
 namespace kt::calib {
 namespace {
@@ -62,7 +62,7 @@ struct Detection {
 // One camera's footage being read by the workers.
 struct CameraJob {
   std::mutex mutex;
-  std::unique_ptr<FrameReader> reader;
+  std::unique_ptr<vision::FrameReader> reader;
   std::atomic<bool> done{false};
   int next_frame = 0;  // frames read so far (guarded by mutex)
   int searched = 0;    // of those, frames handed to detection (guarded by mutex)
@@ -95,7 +95,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
   std::atomic<unsigned> round_robin{0};
 
   // Takes the next frame of some camera that still has frames; false when all are exhausted.
-  auto grab = [&](Frame* frame, int* camera, int* index) {
+  auto grab = [&](vision::Frame* frame, int* camera, int* index) {
     while (true) {
       const int start = static_cast<int>(round_robin++ % static_cast<unsigned>(n));
       bool any_left = false;
@@ -136,7 +136,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
   std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
   std::vector<std::exception_ptr> detect_errors(found.size());
   auto work = [&](int w) {
-    Frame frame;
+    vision::Frame frame;
     // Each frame is copied to a 64-byte aligned buffer before detection: OpenCV picks its SIMD
     // code paths (whose rounding differs in the last bits) by buffer alignment, and the
     // alignment of a std::vector depends on the heap layout, which depends on the thread count.
@@ -217,9 +217,9 @@ void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& foota
                      const DetectionOptions& det, DetectionOutput* out) {
   for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
     if (frame >= out->frames[c]) continue;
-    FrameReader reader(footage[c].path);
+    vision::FrameReader reader(footage[c].path);
     reader.SeekTo(frame);
-    Frame f;
+    vision::Frame f;
     if (!reader.Next(&f)) continue;
     // Copied into OpenCV's 64-byte-aligned buffer first, as in DetectAll.
     const cv::Mat gray = cv::Mat(f.height, f.width, CV_8U, f.pixels.data()).clone();
@@ -361,7 +361,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   for (int c = 0; c < n; ++c) {
     auto job = std::make_unique<CameraJob>();
     try {
-      job->reader = std::make_unique<FrameReader>(footage[c].path);
+      job->reader = std::make_unique<vision::FrameReader>(footage[c].path);
     } catch (const Error& e) {
       throw NameCamera(e, footage[c].name);
     }

@@ -109,20 +109,20 @@ bool Inside(const cv::Mat& gray, const Eigen::Vector2d& p, double margin) {
 
 // One cached libapriltag detector per thread (creating a tag36h11 family and its decode table
 // costs milliseconds). Corners come unrefined; DetectAprilGrid refines them itself.
-const AprilTagDetector& CachedDetector(const std::string& family, double decimate, int threads,
-                                       int min_white_black_diff) {
+const vision::AprilTagDetector& CachedDetector(const std::string& family, double decimate,
+                                               int threads, int min_white_black_diff) {
   struct Entry {
     std::string family;
     double decimate = 0.0;
     int threads = 0;
     int min_white_black_diff = 0;
-    std::optional<AprilTagDetector> detector;
+    std::optional<vision::AprilTagDetector> detector;
   };
   thread_local Entry e;
   if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads ||
       e.min_white_black_diff != min_white_black_diff) {
     e.detector.reset();
-    AprilTagOptions o;
+    vision::AprilTagOptions o;
     o.quad_decimate = decimate;
     o.threads = threads;
     o.refine_corners = false;
@@ -140,8 +140,8 @@ const AprilTagDetector& CachedDetector(const std::string& family, double decimat
 bool RefineGridTag(const cv::Mat& gray, const Board& board, const DetectionOptions& o, int cells,
                    std::array<Eigen::Vector2d, 4>* px) {
   if (!o.apriltag_corner_subpix) {
-    return RefineTagCorners(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step), cells,
-                            px);
+    return vision::RefineTagCorners(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step),
+                                    cells, px);
   }
   // X-junctions with the gap squares: the window must stay inside the tag's black border cell
   // and the gap square.
@@ -228,7 +228,7 @@ std::array<int, 4> MissingTagRegion(
 
 std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Mat& gray,
                                                 const DetectionOptions& o) {
-  const AprilTagDetector& det =
+  const vision::AprilTagDetector& det =
       CachedDetector(board.family, o.quad_decimate, o.threads, o.apriltag_min_white_black_diff);
   const int cells = det.cells_across();
   const bool can_refine = o.refine_corners && !det.reversed_border();
@@ -237,10 +237,10 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
   // Tag id → corners; an id seen twice in a pass is ambiguous and dropped. Tags of a pass that
   // needs refinement whose refinement fails stay unfound (a later pass may find them).
   std::map<int, std::optional<std::array<Eigen::Vector2d, 4>>> found;
-  auto collect = [&](const std::vector<TagDetection>& tags, const Eigen::Vector2d& offset,
+  auto collect = [&](const std::vector<vision::TagDetection>& tags, const Eigen::Vector2d& offset,
                      bool needs_refinement) {
     std::map<int, std::optional<std::array<Eigen::Vector2d, 4>>> pass;
-    for (const TagDetection& t : tags) {
+    for (const vision::TagDetection& t : tags) {
       const int local = t.id - board.first_id;
       if (local < 0 || local >= n_tags || found.count(local) != 0) continue;
       std::array<Eigen::Vector2d, 4> corners = t.corners;
@@ -255,8 +255,8 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
       found.emplace(local, corners);
     }
   };
-  auto detect = [&](const AprilTagDetector& d, const cv::Mat& image, const std::array<int, 4>& r,
-                    bool needs_refinement) {
+  auto detect = [&](const vision::AprilTagDetector& d, const cv::Mat& image,
+                    const std::array<int, 4>& r, bool needs_refinement) {
     const cv::Mat roi = image(cv::Rect(r[0], r[1], r[2] - r[0], r[3] - r[1]));
     collect(d.Detect(roi.data, roi.cols, roi.rows, static_cast<int>(roi.step)),
             Eigen::Vector2d(r[0], r[1]), needs_refinement);
@@ -294,7 +294,7 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
     if (!corners) continue;
     if (o.apriltag_template_fit && can_refine &&
         internal::FitGridTag(gray, board, board.first_id + local, &*corners) ==
-            TemplateFitOutcome::kRejected) {
+            vision::TemplateFitOutcome::kRejected) {
       continue;
     }
     ++markers;
@@ -548,7 +548,7 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
   return std::nullopt;
 }
 
-std::optional<BoardObservation> DetectBoard(const Board& board, const Frame& image,
+std::optional<BoardObservation> DetectBoard(const Board& board, const vision::Frame& image,
                                             const DetectionOptions& options) {
   if (image.width <= 0 || image.height <= 0) return std::nullopt;
   if (image.pixels.size() <

@@ -9,19 +9,19 @@ namespace {
 
 // One refiner per thread and family (building the code book's patterns costs ≈ 1 ms); null for a
 // family the refiner does not model (reversed borders).
-const TagTemplateRefiner* CachedRefiner(const std::string& family) {
+const vision::TagTemplateRefiner* CachedRefiner(const std::string& family) {
   struct Entry {
     std::string family;
     bool built = false;
-    std::optional<TagTemplateRefiner> refiner;
+    std::optional<vision::TagTemplateRefiner> refiner;
   };
   thread_local Entry e;
   if (!e.built || e.family != family) {
     e.refiner.reset();
     e.family = family;
     e.built = true;
-    if (TagTemplateRefiner::Supports(family)) {
-      TemplateRefineOptions o;
+    if (vision::TagTemplateRefiner::Supports(family)) {
+      vision::TemplateRefineOptions o;
       o.grid_gap_squares = true;
       // Started from X-junction corners, which on steep views can be 1.5–2.5 px off at one
       // corner while the other three are good: the fit (held by the whole pattern) moves them
@@ -40,16 +40,16 @@ const TagTemplateRefiner* CachedRefiner(const std::string& family) {
 
 }  // namespace
 
-TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_id,
-                              std::array<Eigen::Vector2d, 4>* corners) {
-  const TagTemplateRefiner* refiner = CachedRefiner(board.family);
+vision::TemplateFitOutcome FitGridTag(const cv::Mat& gray, const Board& board, int tag_id,
+                                      std::array<Eigen::Vector2d, 4>* corners) {
+  const vision::TagTemplateRefiner* refiner = CachedRefiner(board.family);
   if (refiner == nullptr || gray.type() != CV_8UC1 || gray.empty() || tag_id < 0 ||
       tag_id >= refiner->codes()) {
-    return TemplateFitOutcome::kKept;
+    return vision::TemplateFitOutcome::kKept;
   }
   // The gap squares cover the ring's corner cells only when the gap is at least one cell wide.
   if (board.tag_spacing * refiner->pattern(tag_id).width_at_border < 1.0) {
-    return TemplateFitOutcome::kKept;
+    return vision::TemplateFitOutcome::kKept;
   }
   return refiner->RefineDetection(gray.data, gray.cols, gray.rows, static_cast<int>(gray.step),
                                   tag_id, corners);

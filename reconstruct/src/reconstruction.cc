@@ -10,13 +10,13 @@
 #include <sstream>
 #include <unordered_map>
 
-#include "kinetrace/calib/footage.h"
-#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/parallel.h"
-#include "kinetrace/reconstruct/tag_tracker.h"
+#include "kinetrace/vision/footage.h"
+#include "kinetrace/vision/tag_template_refine.h"
+#include "kinetrace/vision/tag_tracker.h"
 #include "retime_internal.h"
 
 namespace kt::reconstruct {
@@ -38,7 +38,7 @@ bool Intersect(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::
 }
 
 // The image of the tag centre: diagonals intersected in undistorted coordinates.
-bool TagCentre(const Camera& cam, const calib::TagDetection& d, Eigen::Vector2d* centre) {
+bool TagCentre(const Camera& cam, const vision::TagDetection& d, Eigen::Vector2d* centre) {
   Eigen::Vector2d n[4];
   for (int k = 0; k < 4; ++k) {
     const auto u = cam.Undistort(d.corners[k]);
@@ -71,37 +71,36 @@ std::vector<double> ReadTimestamps(const std::string& path) {
 
 // Every frame of one camera's footage, in order: tracked (TagTracker) or detected per frame
 // with the optional whole-pattern fit. `done` counts the frames read.
-std::vector<std::vector<calib::TagDetection>> DetectCameraFootage(calib::FrameReader* reader,
-                                                                  const MarkerMap& map,
-                                                                  const ReconstructOptions& options,
-                                                                  std::atomic<long>* done) {
-  std::vector<std::vector<calib::TagDetection>> out;
-  calib::Frame frame;
+std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
+    vision::FrameReader* reader, const MarkerMap& map, const ReconstructOptions& options,
+    std::atomic<long>* done) {
+  std::vector<std::vector<vision::TagDetection>> out;
+  vision::Frame frame;
   if (options.track_tags) {
-    TagTracker tracker(map.family, options.tracking);
+    vision::TagTracker tracker(map.family, options.tracking);
     while (reader->Next(&frame)) {
       out.push_back(tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
       ++*done;
     }
   } else {
-    calib::AprilTagDetector detector(map.family, options.detection);
-    std::optional<calib::TagTemplateRefiner> refiner;
+    vision::AprilTagDetector detector(map.family, options.detection);
+    std::optional<vision::TagTemplateRefiner> refiner;
     if (options.template_refine && options.detection.refine_corners &&
         (map.family == "tag36h11" || map.family == "tag25h9" || map.family == "tag16h5" ||
          map.family == "tag36h10")) {
       refiner.emplace(map.family);
     }
     while (reader->Next(&frame)) {
-      std::vector<calib::TagDetection> tags =
+      std::vector<vision::TagDetection> tags =
           detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
       if (refiner) {
         // The whole-pattern fit; a tag whose fit ran but was rejected is dropped (see
-        // calib::TemplateFitOutcome), as in TagTracker.
-        std::vector<calib::TagDetection> kept;
+        // vision::TemplateFitOutcome), as in TagTracker.
+        std::vector<vision::TagDetection> kept;
         kept.reserve(tags.size());
-        for (calib::TagDetection& t : tags) {
+        for (vision::TagDetection& t : tags) {
           if (refiner->RefineDetection(frame.pixels.data(), frame.width, frame.height, frame.width,
-                                       t.id, &t.corners) != calib::TemplateFitOutcome::kRejected) {
+                                       t.id, &t.corners) != vision::TemplateFitOutcome::kRejected) {
             kept.push_back(std::move(t));
           }
         }
@@ -145,8 +144,8 @@ int MarkerMap::TagIndex(int id) const {
   return -1;
 }
 
-std::vector<std::vector<calib::TagDetection>> ResampleDetections(
-    const std::vector<std::vector<calib::TagDetection>>& camera_frames,
+std::vector<std::vector<vision::TagDetection>> ResampleDetections(
+    const std::vector<std::vector<vision::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
     long* lost) {
   if (!(fps > 0.0) || !std::isfinite(fps) || frames < 0 || !std::isfinite(max_gap_s)) {
@@ -165,7 +164,7 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
           std::to_string(k) + ")");
     }
   }
-  std::vector<std::vector<calib::TagDetection>> out(static_cast<std::size_t>(frames));
+  std::vector<std::vector<vision::TagDetection>> out(static_cast<std::size_t>(frames));
   if (n == 0) return out;
   if (max_gap_s <= 0.0) {  // 2.5 median frame intervals: one dropped frame is bridged
     if (n < 2) {
@@ -178,9 +177,9 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
     }
   }
   // Each tag's detections by camera frame (the first of an id a frame reports twice).
-  std::unordered_map<int, std::vector<const calib::TagDetection*>> track;
+  std::unordered_map<int, std::vector<const vision::TagDetection*>> track;
   for (int k = 0; k < n; ++k) {
-    for (const calib::TagDetection& d : camera_frames[k]) {
+    for (const vision::TagDetection& d : camera_frames[k]) {
       auto& t = track[d.id];
       if (t.empty()) t.assign(n, nullptr);
       if (t[k] == nullptr) t[k] = &d;
@@ -200,11 +199,11 @@ std::vector<std::vector<calib::TagDetection>> ResampleDetections(
     for (int side = 0; side < 2; ++side) {
       const int k = i0 + side;
       if (k < 0 || k >= n) continue;
-      for (const calib::TagDetection& d : camera_frames[k]) {
+      for (const vision::TagDetection& d : camera_frames[k]) {
         if (std::find(done.begin(), done.end(), d.id) != done.end()) continue;
         done.push_back(d.id);
         const auto& t = track.at(d.id);
-        calib::TagDetection r = d;
+        vision::TagDetection r = d;
         bool ok = true;
         for (int c = 0; c < 5 && ok; ++c) {  // 4 corners, then the centre
           auto at = [&](int j) -> const Eigen::Vector2d* {
@@ -237,7 +236,7 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
     }
   }
   if (time_offset_s == 0.0 || nf == 0) return 0;
-  std::vector<std::vector<calib::TagDetection>> column(nf);
+  std::vector<std::vector<vision::TagDetection>> column(nf);
   std::vector<double> times(nf);
   for (int f = 0; f < nf; ++f) {
     column[f] = std::move((*detections)[f][camera]);
@@ -277,7 +276,7 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
     for (auto& o : obs) o.clear();
     const auto& per_camera = detections[f];
     for (int c = 0; c < nc && c < static_cast<int>(per_camera.size()); ++c) {
-      for (const calib::TagDetection& d : per_camera[c]) {
+      for (const vision::TagDetection& d : per_camera[c]) {
         const auto it = tag_index.find(d.id);
         if (it == tag_index.end()) continue;
         ++out.summary.detections_per_camera[c];
@@ -364,10 +363,10 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   }
   const auto t0 = std::chrono::steady_clock::now();
   // Detect per camera (cameras in parallel; each camera's frames in order).
-  std::vector<std::vector<std::vector<calib::TagDetection>>> per_camera(nc);
+  std::vector<std::vector<std::vector<vision::TagDetection>>> per_camera(nc);
   std::vector<long> counts(nc, 0);
   long total = 0;
-  std::vector<calib::FrameReader> readers;
+  std::vector<vision::FrameReader> readers;
   for (int c = 0; c < nc; ++c) {
     readers.emplace_back(session.cameras[c].trial);
     const Camera& cam = rig.camera(rig_index[c]);
@@ -436,7 +435,7 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
     }
   }
   FrameDetections aligned(std::max(0, frames),
-                          std::vector<std::vector<calib::TagDetection>>(rig.size()));
+                          std::vector<std::vector<vision::TagDetection>>(rig.size()));
   long retime_dropped = 0;
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];

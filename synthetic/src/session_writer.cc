@@ -9,7 +9,6 @@
 #include <numbers>
 #include <sstream>
 
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/parallel.h"
@@ -17,6 +16,7 @@
 #include "kinetrace/core/session.h"
 #include "kinetrace/synthetic/board_texture.h"
 #include "kinetrace/synthetic/tag_texture.h"
+#include "kinetrace/vision/footage.h"
 
 namespace kt::synthetic {
 namespace fs = std::filesystem;
@@ -248,9 +248,9 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     SessionCamera sc;
     sc.name = scene.true_rig.camera(c).name();
     const std::string stem = "cam_" + std::to_string(c);
-    sc.trial = calib::FootagePath((root / "trial" / stem).string(), o.format);
+    sc.trial = vision::FootagePath((root / "trial" / stem).string(), o.format);
     if (o.render_calibration) {
-      sc.calibration = calib::FootagePath((root / "calibration" / stem).string(), o.format);
+      sc.calibration = vision::FootagePath((root / "calibration" / stem).string(), o.format);
     }
     s.cameras.push_back(sc);
   }
@@ -295,8 +295,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
           const Renderer renderer(cam, 1);
           const std::string stem = "cam_" + std::to_string(c);
           {
-            calib::FrameWriter writer(
-                calib::FootagePath((root / "trial" / stem).string(), o.format), o.format,
+            vision::FrameWriter writer(
+                vision::FootagePath((root / "trial" / stem).string(), o.format), o.format,
                 cam.width(), cam.height(), scene.camera_fps[c]);
             for (int f = 0; f < scene.CameraFrames(c); ++f) {
               RenderOptions ro = o.render;
@@ -320,8 +320,8 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
             writer.Close();
           }
           if (o.render_calibration) {
-            calib::FrameWriter writer(
-                calib::FootagePath((root / "calibration" / stem).string(), o.format), o.format,
+            vision::FrameWriter writer(
+                vision::FootagePath((root / "calibration" / stem).string(), o.format), o.format,
                 cam.width(), cam.height(), o.calibration_fps);
             for (int f = 0; f < cal_frames; ++f) {
               RenderOptions ro = o.render;

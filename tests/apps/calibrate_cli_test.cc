@@ -17,10 +17,10 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/vision/footage.h"
 #include "test_support.h"
 
 namespace {
@@ -298,7 +298,7 @@ TEST_F(CalibrateCliFootage, FrameStepSearchesEveryNthFrameAndTheWorldFrame) {
 
 // A folder of `frames` uniform grey PNG images (no board) of size w × h.
 void WriteBlankFolder(const std::string& path, int w, int h, int frames) {
-  kt::calib::FrameWriter writer(path, kt::calib::FootageFormat::kPng, w, h, 5.0);
+  kt::vision::FrameWriter writer(path, kt::vision::FootageFormat::kPng, w, h, 5.0);
   std::vector<std::uint8_t> pixels(static_cast<std::size_t>(w) * h, 150);
   for (int f = 0; f < frames; ++f) writer.Write(pixels.data(), w, h);
   writer.Close();

@@ -10,11 +10,11 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/vision/footage.h"
 #include "test_support.h"
 
 namespace {
@@ -43,11 +43,11 @@ TEST(SynthCli, WritesACompleteSession) {
   EXPECT_DOUBLE_EQ(s.fps, 60.0);
   EXPECT_EQ(s.tags.size(), 24u);
   EXPECT_TRUE(fs::exists(s.cameras[2].trial));
-  kt::calib::FrameReader video(s.cameras[0].trial);
+  kt::vision::FrameReader video(s.cameras[0].trial);
   EXPECT_EQ(video.width(), 320);
   EXPECT_EQ(video.height(), 240);
   int frames = 0;
-  kt::calib::Frame f;
+  kt::vision::Frame f;
   while (video.Next(&f)) ++frames;
   EXPECT_EQ(frames, 15);
   // The claimed calibration differs from the truth for camera 1 only.
@@ -89,10 +89,10 @@ TEST(SynthCli, DeterministicForASeedWhateverTheThreads) {
 }
 
 // The frames of one footage file or image folder.
-std::vector<kt::calib::Frame> ReadFrames(const std::string& path) {
-  kt::calib::FrameReader reader(path);
-  std::vector<kt::calib::Frame> frames;
-  kt::calib::Frame f;
+std::vector<kt::vision::Frame> ReadFrames(const std::string& path) {
+  kt::vision::FrameReader reader(path);
+  std::vector<kt::vision::Frame> frames;
+  kt::vision::Frame f;
   while (reader.Next(&f)) frames.push_back(f);
   return frames;
 }
@@ -110,8 +110,8 @@ TEST(SynthCli, PerCameraFrameRates) {
   EXPECT_EQ(ReadFrames(out + "/trial/cam_0.mkv").size(), 6u);
   EXPECT_EQ(ReadFrames(out + "/trial/cam_1.mkv").size(), 5u);
   EXPECT_EQ(ReadFrames(out + "/trial/cam_2.mkv").size(), 6u);
-  EXPECT_NEAR(kt::calib::FrameReader(out + "/trial/cam_1.mkv").fps(), 50.0, 1e-6);
-  EXPECT_NEAR(kt::calib::FrameReader(out + "/trial/cam_0.mkv").fps(), 60.0, 1e-6);
+  EXPECT_NEAR(kt::vision::FrameReader(out + "/trial/cam_1.mkv").fps(), 50.0, 1e-6);
+  EXPECT_NEAR(kt::vision::FrameReader(out + "/trial/cam_0.mkv").fps(), 60.0, 1e-6);
   std::ifstream in(out + "/truth/faults.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_DOUBLE_EQ(j["fps"].get<double>(), 60.0);
@@ -144,7 +144,7 @@ TEST(SynthCli, PerCameraFrameRates) {
 }
 
 // The fraction of the pixels of `f` equal to `value`.
-double FractionEqual(const kt::calib::Frame& f, int value) {
+double FractionEqual(const kt::vision::Frame& f, int value) {
   return static_cast<double>(std::count(f.pixels.begin(), f.pixels.end(), value)) /
          static_cast<double>(f.pixels.size());
 }
@@ -192,7 +192,7 @@ TEST(SynthCli, SupersamplingAndExposure) {
   // One sample per pixel: every pixel is a pure texture value (tag black 30 / white 230,
   // background 180, segment bodies 78/86/94/102); 4×4 samples mix them along edges.
   const std::set<int> pure = {30, 230, 180, 78, 86, 94, 102};
-  auto mixed = [&](const kt::calib::Frame& f) {
+  auto mixed = [&](const kt::vision::Frame& f) {
     int n = 0;
     for (const std::uint8_t p : f.pixels) n += pure.count(p) == 0;
     return n;

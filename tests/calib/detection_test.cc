@@ -1,12 +1,11 @@
-// Detection adapters: pixel convention proofs on supersampled synthetic images (edges at known
-// coordinates), corner order, real photos against upstream reference corners, bad input.
+// Board detection: pixel convention proofs on supersampled synthetic images (edges at known
+// coordinates), corner order, real board photos, bad input. The AprilTag detector itself:
+// tests/vision/apriltag_detector_test.cc.
 #include "kinetrace/calib/detection.h"
 
 #include "kinetrace/calib/calibrate_footage.h"
 
 #include <apriltag/apriltag.h>
-#include <apriltag/common/image_u8.h>
-#include <apriltag/tag36h11.h>
 #include <gtest/gtest.h>
 
 #include <opencv2/aruco/charuco.hpp>
@@ -27,116 +26,24 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/opencv_yaml.h"
 #include "test_support.h"
+#include "vision/tag_image.h"
 
 namespace kt::calib {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-// ---------------------------------------------------------------------------------------------
-// Synthetic rendering: texture(X, Y) ∈ [0, 1] (0 black, 1 white) on the board plane (metres),
-// seen through a homography H (board → pixel, OpenCV convention: pixel (u, v) covers
-// [u − 0.5, u + 0.5] × [v − 0.5, v + 0.5]). Exact area coverage by 16×16 supersampling (pixels
-// whose 5×5 probe grid is uniform are taken as uniform: every feature is several pixels wide).
-
-using Texture = std::function<double(double, double)>;
-
-Eigen::Vector2d Apply(const Eigen::Matrix3d& H, const Eigen::Vector2d& p) {
-  const Eigen::Vector3d q = H * Eigen::Vector3d(p.x(), p.y(), 1.0);
-  return q.head<2>() / q.z();
-}
-
-// Renders into a float image in DN (black 30, white 220), then blurs (σ px) and adds Gaussian
-// noise (σ DN, fixed seed); 8-bit result. A pixel is taken as uniform when the texture agrees at
-// all 16 pixel corners of its 3×3 neighbourhood (any feature larger than a pixel that reaches
-// into it crosses a neighbour's sides); every other pixel is supersampled 16×16.
-cv::Mat Render(int width, int height, const Eigen::Matrix3d& H, const Texture& tex,
-               double blur_sigma, double noise_sigma, std::uint64_t seed = 1) {
-  const Eigen::Matrix3d Hi = H.inverse();
-  double h[9];
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) h[3 * r + c] = Hi(r, c);
-  }
-  auto sample = [&](double x, double y) {
-    const double w = h[6] * x + h[7] * y + h[8];
-    return tex((h[0] * x + h[1] * y + h[2]) / w, (h[3] * x + h[4] * y + h[5]) / w);
-  };
-  // Texture at the pixel corners (u − 0.5, v − 0.5), u = 0…width, v = 0…height.
-  cv::Mat corner(height + 1, width + 1, CV_32F);
-  for (int v = 0; v <= height; ++v) {
-    for (int u = 0; u <= width; ++u)
-      corner.at<float>(v, u) = static_cast<float>(sample(u - 0.5, v - 0.5));
-  }
-  cv::Mat mixed(height, width, CV_8U);
-  for (int v = 0; v < height; ++v) {
-    for (int u = 0; u < width; ++u) {
-      const float a = corner.at<float>(v, u);
-      const bool same = a == corner.at<float>(v, u + 1) && a == corner.at<float>(v + 1, u) &&
-                        a == corner.at<float>(v + 1, u + 1);
-      mixed.at<std::uint8_t>(v, u) = same ? 0 : 1;
-    }
-  }
-  cv::dilate(mixed, mixed, cv::Mat::ones(3, 3, CV_8U));
-  cv::Mat img(height, width, CV_32F);
-  constexpr int kS = 16;
-  for (int v = 0; v < height; ++v) {
-    for (int u = 0; u < width; ++u) {
-      double val = corner.at<float>(v, u);
-      if (mixed.at<std::uint8_t>(v, u) != 0) {
-        double sum = 0.0;
-        for (int j = 0; j < kS; ++j) {
-          for (int i = 0; i < kS; ++i) {
-            sum += sample(u - 0.5 + (i + 0.5) / kS, v - 0.5 + (j + 0.5) / kS);
-          }
-        }
-        val = sum / (kS * kS);
-      }
-      img.at<float>(v, u) = static_cast<float>(30.0 + 190.0 * val);
-    }
-  }
-  if (blur_sigma > 0.0) cv::GaussianBlur(img, img, cv::Size(0, 0), blur_sigma);
-  if (noise_sigma > 0.0) {
-    cv::Mat noise(height, width, CV_32F);
-    cv::RNG rng(seed);
-    rng.fill(noise, cv::RNG::NORMAL, 0.0, noise_sigma);
-    img += noise;
-  }
-  cv::Mat out;
-  img.convertTo(out, CV_8U);  // rounds and saturates
-  return out;
-}
-
-// Homography taking the board rectangle [0, w] × [0, h] to the image quad q[0..3] (TL, TR, BR, BL).
-Eigen::Matrix3d QuadHomography(double w, double h, const std::array<Eigen::Vector2d, 4>& q) {
-  std::vector<cv::Point2d> src = {{0, 0}, {w, 0}, {w, h}, {0, h}}, dst;
-  for (const auto& p : q) dst.emplace_back(p.x(), p.y());
-  const cv::Mat m = cv::findHomography(src, dst, 0);
-  Eigen::Matrix3d H;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) H(r, c) = m.at<double>(r, c);
-  }
-  return H;
-}
-
-// tag36h11 cells of the black square (8×8, value 1 = white) from libapriltag's code book.
-std::vector<std::uint8_t> TagCells(const apriltag_family_t* f, int id) {
-  const int n = f->width_at_border;
-  std::vector<std::uint8_t> cells(n * n, 0);
-  // The family's bit coordinates count cells from the black border's outer edge (libapriltag
-  // places bit i at (bit_x, bit_y) + border_start in the full tag with its white ring).
-  const std::uint64_t code = f->codes[id];
-  for (std::uint32_t i = 0; i < f->nbits; ++i) {
-    const bool white = (code >> (f->nbits - 1 - i)) & 1u;
-    const int x = static_cast<int>(f->bit_x[i]), y = static_cast<int>(f->bit_y[i]);
-    cells[y * n + x] = white ? 1 : 0;
-  }
-  return cells;
-}
-
-struct FamilyHolder {
-  apriltag_family_t* f = tag36h11_create();
-  ~FamilyHolder() { tag36h11_destroy(f); }
-};
+using testing::Apply;
+using testing::ErrorStats;
+using testing::ExpectAccurate;
+using testing::FamilyHolder;
+using testing::kViews;
+using testing::QuadHomography;
+using testing::Render;
+using testing::Report;
+using testing::TagCells;
+using testing::Texture;
+using vision::Frame;
 
 // Texture of a Kalibr AprilGrid (white background, tags, black gap squares).
 // `gap_squares` false: standalone tags (white around each). `swap` exchanges the codes printed at
@@ -214,34 +121,12 @@ Texture ChessTexture(const Board& b) {
   };
 }
 
-// Accumulates corner errors (detected − truth) over several views.
-struct ErrorStats {
-  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
-  double sum_sq = 0.0;
-  int n = 0;
-  void Add(const Eigen::Vector2d& e) {
-    sum += e;
-    sum_sq += e.squaredNorm();
-    ++n;
-  }
-  Eigen::Vector2d bias() const {
-    return n > 0 ? Eigen::Vector2d(sum / n) : Eigen::Vector2d::Zero();
-  }
-  double rms() const { return n > 0 ? std::sqrt(sum_sq / n) : 0.0; }
-};
-
 void Compare(const Board& b, const Eigen::Matrix3d& H, const BoardObservation& obs, ErrorStats* s) {
   std::map<int, Eigen::Vector2d> truth;
   for (const Board::Corner& c : b.Corners()) truth[c.id] = Apply(H, c.position.head<2>());
   for (std::size_t i = 0; i < obs.corner_ids.size(); ++i) {
     s->Add(obs.pixels[i] - truth.at(obs.corner_ids[i]));
   }
-}
-
-void ExpectAccurate(const ErrorStats& s) {
-  EXPECT_LE(std::abs(s.bias().x()), 0.02);
-  EXPECT_LE(std::abs(s.bias().y()), 0.02);
-  EXPECT_LE(s.rms(), 0.1);
 }
 
 Frame ToFrame(const cv::Mat& m) {
@@ -301,94 +186,7 @@ Eigen::Matrix3d View(double w, double h, int W, int Hh, int turn = 0, double til
   return QuadHomography(w, h, r);
 }
 
-void Report(const std::string& what, const ErrorStats& s) {
-  std::printf("  %-48s n=%4d bias=(%+.4f, %+.4f) px rms=%.4f px\n", what.c_str(), s.n, s.bias().x(),
-              s.bias().y(), s.rms());
-}
-
-constexpr int kViews = 3;  // views with random sub-pixel placement, to average phase effects
-
 // ---------------------------------------------------------------------------------------------
-
-TEST(TagRender, MatchesLibapriltagsOwnTagImage) {
-  FamilyHolder fam;
-  for (int id : {0, 1, 17, 586}) {
-    const std::vector<std::uint8_t> cells = TagCells(fam.f, id);
-    image_u8_t* im = apriltag_to_image(fam.f, id);
-    ASSERT_NE(im, nullptr);
-    ASSERT_EQ(im->width, fam.f->total_width);
-    const int off = (fam.f->total_width - fam.f->width_at_border) / 2;
-    const int n = fam.f->width_at_border;
-    for (int y = 0; y < im->height; ++y) {
-      for (int x = 0; x < im->width; ++x) {
-        const int cx = x - off, cy = y - off;
-        const bool inside = cx >= 0 && cy >= 0 && cx < n && cy < n;
-        const int expect = inside ? cells[cy * n + cx] * 255 : 255;  // white ring outside
-        EXPECT_EQ(im->buf[y * im->stride + x], expect) << "id " << id << " cell " << x << "," << y;
-      }
-    }
-    image_u8_destroy(im);
-  }
-}
-
-// Standalone tags at four rotations (several views each): corner order (corner 0 = top-left of
-// the upright tag's black square) and OpenCV's convention, raw libapriltag and refined.
-TEST(AprilTagDetector, CornerOrderAndPixelConventionOnSyntheticTags) {
-  FamilyHolder fam;
-  const int W = 480, Hh = 400;
-  const double cell = 1.0 / 8.0;  // black square = 1 × 1 board unit, white around it
-  AprilTagOptions raw_options;
-  raw_options.refine_corners = false;
-  const AprilTagDetector raw("tag36h11", raw_options);
-  const AprilTagDetector refined("tag36h11");
-  ErrorStats raw_stats, refined_stats;
-  for (int view = 0; view < 4 * kViews; ++view) {
-    const int turn = view % 4;
-    const int id = 5 + view;
-    const std::vector<std::uint8_t> cells = TagCells(fam.f, id);
-    const Texture tex = [&](double x, double y) -> double {
-      const double cx = x / cell, cy = y / cell;
-      if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
-        return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
-      }
-      return 1.0;
-    };
-    // Tag about 160 px, rotated by turn·90° + a view-dependent angle, mild perspective.
-    cv::RNG rng(view + 1);
-    const double a = turn * M_PI / 2 + rng.uniform(-0.4, 0.4);
-    const Eigen::Vector2d ctr(240 + rng.uniform(-3.0, 3.0), 200 + rng.uniform(-3.0, 3.0));
-    const Eigen::Vector2d base[4] = {{-80, -80}, {80, -76}, {78, 83}, {-82, 80}};
-    std::array<Eigen::Vector2d, 4> q;
-    for (int k = 0; k < 4; ++k) {
-      const Eigen::Vector2d& p = base[k];
-      q[k] = ctr + Eigen::Vector2d(std::cos(a) * p.x() - std::sin(a) * p.y(),
-                                   std::sin(a) * p.x() + std::cos(a) * p.y());
-    }
-    const Eigen::Matrix3d H = QuadHomography(1.0, 1.0, q);
-    const cv::Mat img = Render(W, Hh, H, tex, 0.8, 2.0, 10 + view);
-    for (const AprilTagDetector* det : {&raw, &refined}) {
-      const std::vector<TagDetection> tags = det->Detect(img.data, img.cols, img.rows, img.step);
-      ASSERT_EQ(tags.size(), 1u) << "view " << view;
-      EXPECT_EQ(tags[0].id, id);
-      EXPECT_EQ(tags[0].hamming, 0);
-      for (int k = 0; k < 4; ++k) {
-        const Eigen::Vector2d e = tags[0].corners[k] - q[k];
-        EXPECT_LT(e.norm(), 0.25) << "view " << view << " corner " << k;
-        (det == &raw ? raw_stats : refined_stats).Add(e);
-      }
-      EXPECT_LT((tags[0].centre - Apply(H, {0.5, 0.5})).norm(), 0.25);
-    }
-  }
-  const Eigen::Vector2d raw_offset = raw_stats.bias() + Eigen::Vector2d(0.5, 0.5);
-  std::printf("  libapriltag raw offset (before our -0.5 px shift): (%+.4f, %+.4f) px\n",
-              raw_offset.x(), raw_offset.y());
-  Report("standalone tag36h11, raw libapriltag", raw_stats);
-  Report("standalone tag36h11, edge-line refined", refined_stats);
-  // Raw libapriltag: +0.5 px up to a blur-dependent part (measured 0.03 px at σ 0.8).
-  EXPECT_LT(std::abs(raw_stats.bias().x()), 0.06);
-  EXPECT_LT(std::abs(raw_stats.bias().y()), 0.06);
-  ExpectAccurate(refined_stats);
-}
 
 TEST(DetectBoard, AprilGridPixelConvention) {
   FamilyHolder fam;
@@ -640,67 +438,6 @@ TEST(DetectBoard, SymmetricChessboardFollowsTheImageXRule) {
 // ---------------------------------------------------------------------------------------------
 // Real photos.
 
-struct RefTag {
-  std::array<Eigen::Vector2d, 4> p;  // libapriltag order and convention
-};
-
-std::vector<RefTag> ReadReference(const std::string& path) {
-  std::ifstream in(path);
-  std::vector<RefTag> out;
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty()) continue;
-    RefTag t;
-    int id = -1;
-    double v[8];
-    const int got = std::sscanf(line.c_str(), "%d, (%lf %lf), (%lf %lf), (%lf %lf), (%lf %lf)", &id,
-                                &v[0], &v[1], &v[2], &v[3], &v[4], &v[5], &v[6], &v[7]);
-    if (got != 9) continue;
-    for (int k = 0; k < 4; ++k) t.p[k] = Eigen::Vector2d(v[2 * k], v[2 * k + 1]);
-    out.push_back(t);
-  }
-  return out;
-}
-
-TEST(AprilTagDetector, ReproducesUpstreamReferenceCorners) {
-  const std::string dir = testing::SharedData("camera/apriltag_tag36h11_photos");
-  AprilTagOptions raw;
-  raw.refine_corners = false;  // the references are libapriltag's own corners
-  AprilTagDetector det("tag36h11", raw);
-  int files = 0, matched = 0;
-  double worst = 0.0;
-  for (const auto& e : std::filesystem::directory_iterator(dir)) {
-    if (e.path().extension() != ".jpg") continue;
-    std::filesystem::path txt = e.path();
-    txt.replace_extension(".txt");
-    const std::vector<RefTag> ref = ReadReference(txt.string());
-    ASSERT_FALSE(ref.empty()) << txt;
-    const cv::Mat img = cv::imread(e.path().string(), cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(img.empty());
-    const std::vector<TagDetection> tags = det.Detect(img.data, img.cols, img.rows, img.step);
-    EXPECT_EQ(tags.size(), ref.size()) << e.path();
-    ++files;
-    for (const RefTag& r : ref) {
-      // Documented mapping: ours[k] = libapriltag p[3 − k] − (0.5, 0.5).
-      double best = 1e9;
-      for (const TagDetection& t : tags) {
-        double m = 0.0;
-        for (int k = 0; k < 4; ++k) {
-          m = std::max(m, (t.corners[k] - (r.p[3 - k] - Eigen::Vector2d(0.5, 0.5))).norm());
-        }
-        best = std::min(best, m);
-      }
-      EXPECT_LT(best, 0.25) << e.path();
-      if (best < 0.25) ++matched;
-      worst = std::max(worst, best);
-    }
-  }
-  EXPECT_EQ(files, 3);
-  std::printf("  upstream photos: %d reference tags matched, worst corner %.4f px\n", matched,
-              worst);
-  EXPECT_EQ(matched, 47);
-}
-
 TEST(DetectBoard, OpenCvCharucoTutorialPhotos) {
   const Board b = CharucoBoard();
   const Camera cam = ReadOpenCvYamlCamera(
@@ -804,11 +541,7 @@ TEST(DetectBoard, EmptyImageAndAbsentBoardGiveNullopt) {
   EXPECT_THROW(DetectBoard(ChessBoard(8, 5), short_buffer), Error);
 }
 
-TEST(AprilTagDetector, UnknownFamilyAndBadOptionsThrow) {
-  EXPECT_THROW(AprilTagDetector("tag99h99"), Error);
-  AprilTagOptions bad;
-  bad.quad_decimate = 0.5;
-  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
+TEST(DetectBoard, UnknownFamilyThrows) {
   Board b = AprilGridBoard();
   b.family = "nope";
   Frame f;
@@ -816,72 +549,6 @@ TEST(AprilTagDetector, UnknownFamilyAndBadOptionsThrow) {
   f.height = 10;
   f.pixels.assign(100, 0);
   EXPECT_THROW(DetectBoard(b, f), Error);
-  AprilTagDetector det("tag36h11");
-  EXPECT_TRUE(det.Detect(nullptr, 0, 0, 0).empty());
-  EXPECT_THROW(det.Detect(nullptr, 10, 10, 10), Error);
-  AprilTagDetector moved = std::move(det);
-  EXPECT_EQ(moved.family(), "tag36h11");
-}
-
-// The quad-threshold options reach libapriltag: on a tag of contrast ≈ 200 DN, min_white_black_diff
-// 40 gives the default's detection bit for bit, 255 (no tile can pass) finds nothing; a
-// set_quad_decimate(2) detector finds the tag like one constructed with decimation 2.
-TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
-  FamilyHolder fam;
-  const std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
-  const double cell = 1.0 / 8.0;
-  const Texture tex = [&](double x, double y) -> double {
-    const double cx = x / cell, cy = y / cell;
-    if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
-      return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
-    }
-    return 1.0;
-  };
-  const std::array<Eigen::Vector2d, 4> q = {
-      Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
-  const cv::Mat img = Render(400, 360, QuadHomography(1.0, 1.0, q), tex, 0.8, 2.0, 3);
-  const AprilTagDetector plain("tag36h11");
-  AprilTagOptions o;
-  o.min_white_black_diff = 40;
-  const AprilTagDetector tuned("tag36h11", o);
-  o.min_white_black_diff = 255;
-  const AprilTagDetector blind("tag36h11", o);
-  const std::vector<TagDetection> a = plain.Detect(img.data, img.cols, img.rows, img.step);
-  const std::vector<TagDetection> b = tuned.Detect(img.data, img.cols, img.rows, img.step);
-  ASSERT_EQ(a.size(), 1u);
-  ASSERT_EQ(b.size(), 1u);
-  EXPECT_EQ(a[0].id, 17);
-  EXPECT_EQ(b[0].id, 17);
-  for (int k = 0; k < 4; ++k) {
-    EXPECT_EQ(a[0].corners[k], b[0].corners[k]);
-    EXPECT_LT((a[0].corners[k] - q[k]).norm(), 0.1);
-  }
-  EXPECT_TRUE(blind.Detect(img.data, img.cols, img.rows, img.step).empty());
-
-  AprilTagOptions d2;
-  d2.quad_decimate = 2.0;
-  const AprilTagDetector built2("tag36h11", d2);
-  AprilTagDetector set2("tag36h11");
-  set2.set_quad_decimate(2.0);
-  EXPECT_EQ(set2.options().quad_decimate, 2.0);
-  const std::vector<TagDetection> c = built2.Detect(img.data, img.cols, img.rows, img.step);
-  const std::vector<TagDetection> d = set2.Detect(img.data, img.cols, img.rows, img.step);
-  ASSERT_EQ(c.size(), 1u);
-  ASSERT_EQ(d.size(), 1u);
-  for (int k = 0; k < 4; ++k) EXPECT_EQ(c[0].corners[k], d[0].corners[k]);
-
-  EXPECT_THROW(set2.set_quad_decimate(0.5), Error);
-  EXPECT_THROW(set2.set_quad_decimate(std::nan("")), Error);
-  AprilTagOptions bad;
-  bad.min_white_black_diff = 256;
-  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
-  bad.min_white_black_diff = -1;
-  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
-  bad = {};
-  bad.min_cluster_pixels = -1;
-  EXPECT_THROW(AprilTagDetector("tag36h11", bad), Error);
-  AprilTagDetector moved = std::move(set2);
-  EXPECT_THROW(set2.set_quad_decimate(1.0), Error);  // NOLINT(bugprone-use-after-move)
 }
 
 TEST(FitHomographyRms, ExactForProjectedPoints) {
@@ -927,20 +594,20 @@ TEST(AprilTagDetector, TimingOn720p) {
   for (const Board::Corner& c : b.Corners()) truth[c.id] = Apply(H, c.position.head<2>());
   for (double dec : {1.0, 2.0}) {
     for (bool refine : {false, true}) {
-      AprilTagOptions o;
+      vision::AprilTagOptions o;
       o.quad_decimate = dec;
       o.refine_corners = refine;
-      const AprilTagDetector det("tag36h11", o);
+      const vision::AprilTagDetector det("tag36h11", o);
       det.Detect(img.data, img.cols, img.rows, img.step);
       const auto t0 = std::chrono::steady_clock::now();
-      std::vector<TagDetection> tags;
+      std::vector<vision::TagDetection> tags;
       constexpr int kRuns = 3;
       for (int i = 0; i < kRuns; ++i) tags = det.Detect(img.data, img.cols, img.rows, img.step);
       const double ms =
           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
           kRuns;
       ErrorStats s;
-      for (const TagDetection& t : tags) {
+      for (const vision::TagDetection& t : tags) {
         for (int k = 0; k < 4; ++k) s.Add(t.corners[k] - truth.at(4 * (t.id - b.first_id) + k));
       }
       std::printf(

@@ -76,9 +76,9 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
   }
   std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 12345);
   std::normal_distribution<double> noise(0.0, sigma_px);
-  FrameDetections det(nf, std::vector<std::vector<calib::TagDetection>>(nc));
+  FrameDetections det(nf, std::vector<std::vector<vision::TagDetection>>(nc));
   // Each camera's own frames [camera][frame]; noise drawn frame-major, then camera, then tag.
-  std::vector<std::vector<std::vector<calib::TagDetection>>> own(nc);
+  std::vector<std::vector<std::vector<vision::TagDetection>>> own(nc);
   int max_frames = 0;
   for (int c = 0; c < nc; ++c) {
     own[c].resize(s.scene.CameraFrames(c));
@@ -88,7 +88,7 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
     for (int c = 0; c < nc; ++c) {
       if (f >= s.scene.CameraFrames(c)) continue;
       for (std::size_t t = 0; t < model.tags.size(); ++t) {
-        calib::TagDetection d;
+        vision::TagDetection d;
         d.id = model.tags[t].id;
         bool ok = true;
         for (int k = 0; k < 4 && ok; ++k) {

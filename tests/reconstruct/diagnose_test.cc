@@ -462,17 +462,17 @@ TEST(ResampleDetections, CameraAtAnotherRateByItsTimestamps) {
   for (const auto& f : d.findings) std::printf("  24 Hz, σ 0.03 px: %s\n", f.c_str());
   EXPECT_FALSE(d.systematic);
 
-  const std::vector<std::vector<calib::TagDetection>> two(2);
+  const std::vector<std::vector<vision::TagDetection>> two(2);
   EXPECT_THROW(ResampleDetections(two, {0.0}, 60.0, 2, 0.1), Error);       // sizes differ
   EXPECT_THROW(ResampleDetections(two, {0.1, 0.1}, 60.0, 2, 0.1), Error);  // not increasing
   EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 0.0, 2, 0.1), Error);  // fps
   EXPECT_THROW(ResampleDetections(two, {0.0, 0.02}, 60.0, 2, std::nan("")), Error);
   // Linear between two frames, nothing across a gap wider than max_gap_s.
-  std::vector<std::vector<calib::TagDetection>> frames(2);
-  calib::TagDetection a;
+  std::vector<std::vector<vision::TagDetection>> frames(2);
+  vision::TagDetection a;
   a.id = 5;
   for (int k = 0; k < 4; ++k) a.corners[k] = Eigen::Vector2d(10.0 * k, 0.0);
-  calib::TagDetection b = a;
+  vision::TagDetection b = a;
   for (int k = 0; k < 4; ++k) b.corners[k] += Eigen::Vector2d(3.0, 6.0);
   frames[0].push_back(a);
   frames[1].push_back(b);

@@ -33,14 +33,14 @@ Fixture Make(double sigma, std::uint64_t seed = 1) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> n(0.0, sigma);
   const int nc = static_cast<int>(f.scene.true_rig.size());
-  f.detections.resize(f.scene.num_frames, std::vector<std::vector<calib::TagDetection>>(nc));
+  f.detections.resize(f.scene.num_frames, std::vector<std::vector<vision::TagDetection>>(nc));
   for (int fr = 0; fr < f.scene.num_frames; ++fr) {
     for (int c = 0; c < nc; ++c) {
       const Camera& cam = f.scene.true_rig.camera(c);
       for (const synthetic::TagView& v : synthetic::TagViews(f.scene, c, fr)) {
         if (!v.front_facing || v.occluded) continue;
         const auto w = synthetic::TagCornersWorld(v.size_m, v.pose.rotation, v.pose.translation);
-        calib::TagDetection d;
+        vision::TagDetection d;
         d.id = v.id;
         bool ok = true;
         for (int k = 0; k < 4; ++k) {

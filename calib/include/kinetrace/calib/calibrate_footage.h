@@ -3,7 +3,7 @@
 //
 // Pipeline:
 //  1. Detection: every camera's footage (a video file or a folder of numbered images, read with
-//     FrameReader) is decoded frame by frame and the board is detected in each frame
+//     vision::FrameReader) is decoded frame by frame and the board is detected in each frame
 //     (DetectBoard). `threads` workers share the work over cameras and frames; each camera's
 //     frames are decoded in order, and every detection is stored under its (camera, frame) slot,
 //     so the detections do not depend on scheduling. Each frame is copied to a 64-byte aligned

@@ -1,15 +1,10 @@
-// Calibration-board and AprilTag detection in 8-bit grey images.
+// Calibration-board detection (AprilGrid, ChArUco, chessboard) in 8-bit grey images.
 //
 // Pixel convention (every function here): OpenCV's — pixel centres at integer coordinates, (0, 0)
 // is the centre of the top-left pixel, so the image spans [−0.5, width − 0.5] × [−0.5, height −
 // 0.5]. The detectors underneath use other conventions and are converted here:
-//   * libapriltag 3.3 reports corners with (0, 0) at the top-left corner of the first pixel
-//     (+0.5 px in both axes with quad_decimate 1 and refine_edges off); its corner order p[0..3]
-//     is bottom-left, bottom-right, top-right, top-left of the upright tag, so our corner k is
-//     libapriltag's p[3 − k] − (0.5, 0.5). Its raw corners keep a blur-dependent bias on top
-//     (measured offsets +0.437 / +0.466 / +0.484 px for blur σ 0 / 0.8 / 1.5 px), which the
-//     default full-resolution refinement (RefineTagCorners) removes (bias < 0.001 px, RMS
-//     0.06 → 0.01 px on 160 px tags; with quad_decimate 2 on a 720p frame, RMS 0.60 → 0.04 px).
+//   * AprilGrid tags come from vision::AprilTagDetector, already in OpenCV's convention (see
+//     kinetrace/vision/apriltag_detector.h), and are refined at full resolution by default.
 //   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off (measured +0.502,
 //     +0.497), with or without a camera matrix; they are shifted back.
 //   * findChessboardCorners / findChessboardCornersSB and cornerSubPix use OpenCV's convention.
@@ -27,8 +22,9 @@
 #include <vector>
 
 #include "kinetrace/calib/board.h"
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/camera.h"
+#include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/footage.h"
 
 namespace kt::calib {
 
@@ -47,8 +43,8 @@ struct DetectionOptions {
   // decimation libapriltag's corners mix conventions; refine_corners restores full accuracy.
   double quad_decimate = 1.0;
   int threads = 1;  // libapriltag worker threads
-  // Refine corners at full resolution: AprilGrid tags by edge-line fits (RefineTagCorners; tags
-  // found only in the second, dilated pass need it and are dropped without it), chessboards by
+  // Refine corners at full resolution: AprilGrid tags by edge-line fits (vision::RefineTagCorners;
+  // tags found only in the second, dilated pass need it and are dropped without it), chessboards by
   // cv::cornerSubPix. ChArUco corners are always refined by interpolateCornersCharuco. Measured on
   // synthetic boards (blur σ 0.8 px, noise 2 DN): AprilGrid RMS 0.15 → 0.05 px, chessboard
   // 0.13 → 0.045 px; on the real 1088×1920 Pose2Sim checkerboard frames the homography RMS
@@ -59,12 +55,12 @@ struct DetectionOptions {
   // window stays clear of the neighbouring edges.
   int refine_half_window_px = 0;
   // AprilGrid: refine with cv::cornerSubPix at the X-junctions instead of edge-line fits
-  // (RefineTagCorners).
+  // (vision::RefineTagCorners).
   bool apriltag_corner_subpix = false;
   // AprilGrid: after that refinement, fit each tag's whole known pattern (black square, data
   // bits, white ring, the gap squares at its corners) with one homography per tag
-  // (TagTemplateRefiner). A tag whose fit cannot run (too small, its white ring not wholly in
-  // the image) keeps the corners above; a tag whose fit is rejected is dropped.
+  // (vision::TagTemplateRefiner). A tag whose fit cannot run (too small, its white ring not wholly
+  // in the image) keeps the corners above; a tag whose fit is rejected is dropped.
   bool apriltag_template_fit = false;
   // AprilGrid: libapriltag's qtp.min_white_black_diff (AprilTagOptions, 0…255): image tiles
   // whose local grey-level range is below this many DN are left out of the segmentation, so a
@@ -106,8 +102,8 @@ struct DetectionOptions {
 // (through the homography of the tags found) inside the image, or on the whole image when the
 // first pass found no tag. Without refine_corners, a single pass on the original image.
 //
-// Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in TagDetection::corners; ChArUco
-// OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
+// Corner ids: AprilGrid 4·(tag id − first_id) + k with k as in vision::TagDetection::corners;
+// ChArUco OpenCV's charuco ids; chessboard row-major inner corners, id = r·(cols − 1) + c.
 // Chessboard orientation rule (a chessboard has no ids; this is a convention): square (r, c) of
 // the printed board is black when r + c is even, so square (0, 0) (top-left, beside corner 0) is
 // black. Among the orderings of OpenCV's corner grid that keep the board's handedness (seen from
@@ -115,96 +111,12 @@ struct DetectionOptions {
 // (0, 0) is black in the image is chosen when the colour tells them apart (rows + cols odd, e.g.
 // 5×8 squares); otherwise, and among equally coloured candidates, the one whose board +x axis
 // (corner 0 → 1) points most nearly along image +x.
-std::optional<BoardObservation> DetectBoard(const Board& board, const Frame& image,
+std::optional<BoardObservation> DetectBoard(const Board& board, const vision::Frame& image,
                                             const DetectionOptions& options = {});
 // The same on a raw grey buffer (row stride in bytes ≥ width).
 std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8_t* gray, int width,
                                             int height, int stride,
                                             const DetectionOptions& options = {});
-
-// One AprilTag.
-struct TagDetection {
-  int id = -1;
-  // Corners of the tag's black square, OpenCV convention. Order as the tag is seen from the
-  // front in its upright orientation (the tag's own frame: x right, y down): 0 = top-left,
-  // 1 = top-right, 2 = bottom-right, 3 = bottom-left.
-  std::array<Eigen::Vector2d, 4> corners;
-  Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // libapriltag's centre, OpenCV convention
-  double decision_margin = 0.0;                      // libapriltag's decoding quality
-  int hamming = 0;                                   // bits corrected
-};
-
-struct AprilTagOptions {
-  double quad_decimate = 1.0;  // ≥ 1
-  int threads = 1;            // 1…256
-  // libapriltag's own edge snapping. It mixes pixel conventions (see the file comment): leave it
-  // off for corners in a known convention.
-  bool libapriltag_refine_edges = false;
-  // Full-resolution refinement (RefineTagCorners) of every detected tag; families with a
-  // reversed border (tagStandard*, tagCircle*, tagCustom*) are left unrefined.
-  bool refine_corners = true;
-  // libapriltag's quad-threshold qtp.min_white_black_diff (0…255; default = libapriltag's, 5): a
-  // 4 × 4-pixel tile (of the decimated image) whose grey-level range over its 3 × 3 tile
-  // neighbourhood is below this is left out of the segmentation, so tags of lower contrast are
-  // lost. The default segments nearly every texture edge of a busy background, and segmentation
-  // (union-find + clusters) is ≈ 80 % of libapriltag's time on a textured 720p frame; 40 cut
-  // decimation 1 from 54 to 21 ms CPU per frame on the rendered walking clip
-  // (bench/detect_bench.cc) with the same tags found.
-  int min_white_black_diff = 5;
-  // libapriltag's qtp.min_cluster_pixels (≥ 0; default = libapriltag's, 5): smaller boundary
-  // clusters are not fitted.
-  int min_cluster_pixels = 5;
-};
-
-// libapriltag detector for one tag family. Owns the apriltag_detector_t and its family.
-// Thread-compatible (one Detect at a time per object); move-only.
-class AprilTagDetector {
- public:
-  // Families: tag36h11, tag25h9, tag16h5, tag36h10, tagStandard41h12, tagStandard52h13,
-  // tagCircle21h7, tagCircle49h12, tagCustom48h12. Throws kt::Error (kBadInput) for an unknown
-  // family, kUsage for quad_decimate < 1, threads outside 1…256, min_white_black_diff outside
-  // 0…255 or min_cluster_pixels < 0.
-  explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
-  ~AprilTagDetector();
-  AprilTagDetector(AprilTagDetector&& other) noexcept;
-  AprilTagDetector& operator=(AprilTagDetector&& other) noexcept;
-  AprilTagDetector(const AprilTagDetector&) = delete;
-  AprilTagDetector& operator=(const AprilTagDetector&) = delete;
-
-  const std::string& family() const { return family_; }
-  const AprilTagOptions& options() const { return options_; }
-  // Cells across the tag's black square (8 for tag36h11) and whether the family's black border
-  // lies inside a white one (then RefineTagCorners does not apply).
-  int cells_across() const;
-  bool reversed_border() const;
-  // Changes the decimation of later Detect calls (≥ 1; kt::Error kUsage otherwise, or for a
-  // moved-from detector). Cheap, unlike constructing a detector (libapriltag builds its decoding
-  // table then: ≈ 0.4 M entries for tag36h11).
-  void set_quad_decimate(double quad_decimate);
-
-  // Detects every tag of the family (any id) in a grey image (row stride in bytes ≥ width).
-  // Returns no tags for an empty image; kt::Error (kUsage) for a null buffer with a non-zero size
-  // or stride < width, or a moved-from detector.
-  std::vector<TagDetection> Detect(const std::uint8_t* gray, int width, int height,
-                                   int stride) const;
-
- private:
-  struct Impl;
-  std::unique_ptr<Impl> impl_;
-  std::string family_;
-  AprilTagOptions options_;
-};
-
-// Refines the four corners of a tag's black square at full resolution: each edge is located with
-// subpixel precision (mid-level crossing of the intensity profile across it, sampled ≈ every
-// pixel along the middle 70 % of the edge), a line is fitted to each edge (outliers > 0.75 px
-// dropped) and adjacent lines are intersected. The black square must be darker than what
-// surrounds it (a white ring or Kalibr gaps); `cells_across` (8 for tag36h11) bounds the profile
-// length so that it stays within the border cell. Unbiased under symmetric blur. Returns false
-// and leaves `corners` unchanged when an edge has too few usable samples or a corner would move
-// more than the profile half-length.
-bool RefineTagCorners(const std::uint8_t* gray, int width, int height, int stride, int cells_across,
-                      std::array<Eigen::Vector2d, 4>* corners);
 
 // Least-squares homography from board-plane points (x, y) to pixels and the RMS of the pixel
 // residuals (px); `residuals` (optional) receives each point's residual. Needs ≥ 4 points in

@@ -9,12 +9,12 @@
 #include <string>
 #include <vector>
 
-#include "kinetrace/calib/detection.h"
 #include "kinetrace/core/marker_trajectories.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/core/session.h"
-#include "kinetrace/reconstruct/tag_tracker.h"
 #include "kinetrace/reconstruct/triangulation.h"
+#include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/tag_tracker.h"
 
 namespace kt::reconstruct {
 
@@ -70,7 +70,7 @@ struct ReconstructionResult {
 };
 
 // Detections of every camera per frame: detections[frame][camera].
-using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>>>;
+using FrameDetections = std::vector<std::vector<std::vector<vision::TagDetection>>>;
 
 // Resamples one camera's detections onto reference frames f = 0 … frames − 1 at times f / fps:
 // camera frame k (camera_frames[k]) was exposed at frame_times_s[k] (strictly increasing, same
@@ -83,8 +83,8 @@ using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>
 // the camera frame before that could not be interpolated (the ends of tracks, gaps). kt::Error
 // (kUsage) when the sizes differ, the times are not finite and strictly increasing, fps ≤ 0,
 // frames < 0 or max_gap_s is not finite.
-std::vector<std::vector<calib::TagDetection>> ResampleDetections(
-    const std::vector<std::vector<calib::TagDetection>>& camera_frames,
+std::vector<std::vector<vision::TagDetection>> ResampleDetections(
+    const std::vector<std::vector<vision::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
     long* lost = nullptr);
 
@@ -105,7 +105,7 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
 struct ReconstructOptions {
   TriangulationOptions triangulation;
   // Plain full-frame detection of every frame (when track_tags is off).
-  calib::AprilTagOptions detection;
+  vision::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
   // instead of a full-frame detection of every frame. On by default: on the synthetic walking
   // footage (textured backdrop, tags of 12–20 px), pattern fit included, it takes ≈ 5.5 ms CPU per
@@ -117,9 +117,9 @@ struct ReconstructOptions {
   // tracking.template_refine; both on by default) both reach RMS ≈ 0.044–0.08 px. Results do
   // not depend on `threads` either way.
   bool track_tags = true;
-  TagTrackerOptions tracking;
+  vision::TagTrackerOptions tracking;
   // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern
-  // (calib::TagTemplateRefiner) to every detection after the edge refinement, when
+  // (vision::TagTemplateRefiner) to every detection after the edge refinement, when
   // detection.refine_corners is on and the family is supported. On the rendered walking clip it
   // takes the corner RMS vs truth from 0.285 to 0.044 px (tests/reconstruct/
   // tag_template_refine_test.cc).

@@ -8,11 +8,11 @@
 #include <vector>
 
 #include "kinetrace/calib/board.h"
-#include "kinetrace/calib/footage.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/skeleton/model.h"
 #include "kinetrace/synthetic/render.h"
 #include "kinetrace/synthetic/scene.h"
+#include "kinetrace/vision/footage.h"
 
 namespace kt::synthetic {
 
@@ -41,7 +41,7 @@ struct SynthOptions {
   // coverage 85–90 % instead of 24–36 %); off: the loop takes the whole waving time (the
   // camera-linking views twice as dense; what small rigs of few cameras need).
   bool calibration_camera_turns = true;
-  calib::FootageFormat format = calib::FootageFormat::kRaw;
+  vision::FootageFormat format = vision::FootageFormat::kRaw;
   RenderOptions render = DefaultSynthRender();
   // Textured walls behind the volume (TexturedBackdrop with the scene's seed) in the trial and
   // calibration footage; false: the plain background grey (render.background_dn).

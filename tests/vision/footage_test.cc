@@ -1,4 +1,4 @@
-#include "kinetrace/calib/footage.h"
+#include "kinetrace/vision/footage.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 #include "kinetrace/core/error.h"
 #include "test_support.h"
 
-namespace kt::calib {
+namespace kt::vision {
 namespace {
 
 Frame Pattern(int w, int h, int k) {
@@ -80,4 +80,4 @@ TEST(Footage, BadInputs) {
 }
 
 }  // namespace
-}  // namespace kt::calib
+}  // namespace kt::vision

@@ -1,5 +1,5 @@
 // TagTemplateRefiner: whole-pattern AprilTag corner fit (see tag_template_refine.h).
-#include "kinetrace/calib/tag_template_refine.h"
+#include "kinetrace/vision/tag_template_refine.h"
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -12,7 +12,7 @@
 #include "apriltag_families.h"
 #include "kinetrace/core/error.h"
 
-namespace kt::calib {
+namespace kt::vision {
 namespace {
 
 // The families with a normal (black outside) border, whose pattern the fit models.
@@ -867,4 +867,4 @@ TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray,
   return st.pixels == 0 ? TemplateFitOutcome::kKept : TemplateFitOutcome::kRejected;
 }
 
-}  // namespace kt::calib
+}  // namespace kt::vision

@@ -1,6 +1,6 @@
 // TagTracker and DetectTagsInRegion on rendered footage, scored against the exact projections
 // (synthetic::ComputeProjections) and against plain libapriltag at decimation 1.
-#include "kinetrace/reconstruct/tag_tracker.h"
+#include "kinetrace/vision/tag_tracker.h"
 
 #include <gtest/gtest.h>
 
@@ -9,18 +9,18 @@
 #include <cstdio>
 #include <set>
 
-#include "kinetrace/calib/tag_template_refine.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/vision/tag_template_refine.h"
 #include "rendered_clip.h"
 
-namespace kt::reconstruct {
+namespace kt::vision {
 namespace {
 
 using kt::testing::ClipScore;
 using kt::testing::RenderedClip;
 
-calib::AprilTagOptions Plain(double decimate, bool refine) {
-  calib::AprilTagOptions o;
+AprilTagOptions Plain(double decimate, bool refine) {
+  AprilTagOptions o;
   o.quad_decimate = decimate;
   o.refine_corners = refine;
   return o;
@@ -36,10 +36,10 @@ const RenderedClip& WalkClip() {
   return clip;
 }
 
-using Detections = std::vector<std::vector<calib::TagDetection>>;
+using Detections = std::vector<std::vector<TagDetection>>;
 
 Detections RunPlain(const RenderedClip& clip, double decimate) {
-  const calib::AprilTagDetector det("tag36h11", Plain(decimate, true));
+  const AprilTagDetector det("tag36h11", Plain(decimate, true));
   Detections out;
   for (const auto& im : clip.frames) {
     out.push_back(det.Detect(im.pixels.data(), im.width, im.height, im.width));
@@ -64,7 +64,7 @@ ClipScore Score(const RenderedClip& clip, const Detections& d) {
   return kt::testing::FinishScore(s);
 }
 
-std::set<int> Ids(const std::vector<calib::TagDetection>& d) {
+std::set<int> Ids(const std::vector<TagDetection>& d) {
   std::set<int> ids;
   for (const auto& t : d) ids.insert(t.id);
   return ids;
@@ -95,10 +95,10 @@ TEST(DetectTagsInRegion, OddOffsetRegionEqualsFullFrame) {
   double sum_diff = 0.0, max_diff = 0.0;
   long n_diff = 0;
   for (const double dec : {1.0, 2.0}) {
-    const calib::AprilTagDetector det("tag36h11", Plain(dec, false));
+    const AprilTagDetector det("tag36h11", Plain(dec, false));
     const auto full = det.Detect(im.pixels.data(), im.width, im.height, im.width);
     ASSERT_GE(full.size(), dec == 1.0 ? 5u : 3u);
-    for (const calib::TagDetection& t : full) {
+    for (const TagDetection& t : full) {
       double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
       for (const auto& c : t.corners) {
         x0 = std::min(x0, c.x());
@@ -110,13 +110,13 @@ TEST(DetectTagsInRegion, OddOffsetRegionEqualsFullFrame) {
       const PixelRect roi{(static_cast<int>(x0) - 21) | 1, (static_cast<int>(y0) - 19) | 1,
                           (static_cast<int>(x1) + 23) | 1, (static_cast<int>(y1) + 17) | 1};
       std::array<Eigen::Vector2d, 4> refined = t.corners;
-      const bool refined_ok = calib::RefineTagCorners(im.pixels.data(), im.width, im.height,
-                                                      im.width, det.cells_across(), &refined);
+      const bool refined_ok = RefineTagCorners(im.pixels.data(), im.width, im.height, im.width,
+                                               det.cells_across(), &refined);
       for (const bool refine : {false, true}) {
         const auto in_roi =
             DetectTagsInRegion(det, im.pixels.data(), im.width, im.height, im.width, roi, refine);
         const auto it = std::find_if(in_roi.begin(), in_roi.end(),
-                                     [&](const calib::TagDetection& d) { return d.id == t.id; });
+                                     [&](const TagDetection& d) { return d.id == t.id; });
         ASSERT_NE(it, in_roi.end()) << "tag " << t.id << " decimate " << dec;
         const auto& expected = refine && refined_ok ? refined : t.corners;
         for (int k = 0; k < 4; ++k) {
@@ -194,14 +194,14 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
 // Plain decimation 1 (edge-refined) with the rule the tracker and ReconstructSession share: a
 // detection whose pattern fit ran and was rejected is dropped.
 Detections RunPlainAccepted(const RenderedClip& clip) {
-  const calib::TagTemplateRefiner refiner("tag36h11");
+  const TagTemplateRefiner refiner("tag36h11");
   Detections d = RunPlain(clip, 1.0);
   for (std::size_t f = 0; f < d.size(); ++f) {
     const auto& im = clip.frames[f];
-    std::vector<calib::TagDetection> kept;
-    for (calib::TagDetection t : d[f]) {
+    std::vector<TagDetection> kept;
+    for (TagDetection t : d[f]) {
       if (refiner.RefineDetection(im.pixels.data(), im.width, im.height, im.width, t.id,
-                                  &t.corners) != calib::TemplateFitOutcome::kRejected) {
+                                  &t.corners) != TemplateFitOutcome::kRejected) {
         kept.push_back(t);
       }
     }
@@ -262,10 +262,10 @@ TEST(TagTracker, NoMeanCornerErrorOnAnotherCamera) {
   const RenderedClip clip = kt::testing::RenderClip(co);
   const Detections tr = RunTracker(clip);
   Detections full = RunPlainAccepted(clip);
-  const calib::TagTemplateRefiner refiner("tag36h11");
+  const TagTemplateRefiner refiner("tag36h11");
   for (std::size_t f = 0; f < full.size(); ++f) {
     const auto& im = clip.frames[f];
-    for (calib::TagDetection& t : full[f]) {
+    for (TagDetection& t : full[f]) {
       refiner.Refine(im.pixels.data(), im.width, im.height, im.width, t.id, &t.corners);
     }
   }
@@ -277,7 +277,7 @@ TEST(TagTracker, NoMeanCornerErrorOnAnotherCamera) {
   // pattern still fits, as a 0.2 px detection of tag 6 here).
   EXPECT_LE(s.spurious, sf.spurious + 2);
   for (std::size_t f = 0; f < tr.size(); ++f) {
-    for (const calib::TagDetection& d : tr[f]) {
+    for (const TagDetection& d : tr[f]) {
       const auto it = clip.truth[f].find(d.id);
       ASSERT_NE(it, clip.truth[f].end()) << "frame " << f << " tag " << d.id;
       for (int k = 0; k < 4; ++k) {
@@ -410,4 +410,4 @@ TEST(TagTracker, RejectsBadOptionsAndInput) {
 }
 
 }  // namespace
-}  // namespace kt::reconstruct
+}  // namespace kt::vision

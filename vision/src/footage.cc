@@ -1,4 +1,4 @@
-#include "kinetrace/calib/footage.h"
+#include "kinetrace/vision/footage.h"
 
 #include <algorithm>
 #include <cstdio>
@@ -12,7 +12,7 @@
 
 #include "kinetrace/core/error.h"
 
-namespace kt::calib {
+namespace kt::vision {
 namespace fs = std::filesystem;
 namespace {
 
@@ -301,4 +301,4 @@ void FrameWriter::Close() {
   closed_ = true;
 }
 
-}  // namespace kt::calib
+}  // namespace kt::vision

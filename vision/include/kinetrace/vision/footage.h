@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-namespace kt::calib {
+namespace kt::vision {
 
 // An 8-bit grey frame, row-major, stride = width.
 struct Frame {
@@ -91,4 +91,4 @@ class FrameWriter {
   bool closed_ = false;
 };
 
-}  // namespace kt::calib
+}  // namespace kt::vision

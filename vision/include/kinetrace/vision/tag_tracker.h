@@ -1,7 +1,7 @@
 // Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
 // `redetect_interval` frames; in between, each tag seen in the previous frame is first fitted at
-// its predicted corners (calib::RefineTagCorners, then the whole-pattern fit
-// calib::TagTemplateRefiner, whose residual check rejects a wrong or absent tag), and libapriltag
+// its predicted corners (RefineTagCorners, then the whole-pattern fit
+// TagTemplateRefiner, whose residual check rejects a wrong or absent tag), and libapriltag
 // runs on small regions of interest around the predicted quads (of the tags the fit did not
 // find, and every region_search_interval frames of the others, which finds new tags near them);
 // every detection gets the full-resolution corner refinement (edges, then the pattern fit).
@@ -16,7 +16,7 @@
 // 1 (edge refinement only) 84.9 ms, RMS 0.314 px, at decimation 2 16.8 ms, 68 % of the tags.
 // (On a machine where decimation 1 took 41–53 ms the previous defaults took 4.5–7 ms.)
 
-// Pixel convention: OpenCV's (pixel centres at integers), as calib::TagDetection.
+// Pixel convention: OpenCV's (pixel centres at integers), as TagDetection.
 //
 // Exactness of regions: libapriltag's pipeline is not translation invariant in general — it
 // subsamples the image on a grid of `quad_decimate` pixels anchored at the image origin and
@@ -26,7 +26,7 @@
 // inside the region gives the quad of a full-frame detection at the same decimation; the corners
 // are mapped back by adding the region's integer origin, then refined on the full frame. The only
 // difference left is libapriltag's float32 rounding of crop vs frame coordinates (≤ 1 float ulp:
-// 4e-6 px at 64–128 px, measured mean 3.8e-6 px; tests/reconstruct/tag_tracker_test.cc).
+// 4e-6 px at 64–128 px, measured mean 3.8e-6 px; tests/vision/tag_tracker_test.cc).
 #pragma once
 
 #include <array>
@@ -37,10 +37,10 @@
 
 #include <Eigen/Core>
 
-#include "kinetrace/calib/detection.h"
-#include "kinetrace/calib/tag_template_refine.h"
+#include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/tag_template_refine.h"
 
-namespace kt::reconstruct {
+namespace kt::vision {
 
 // Alignment (px) of every region DetectTagsInRegion and TagTracker hand to libapriltag.
 inline constexpr int kRegionAlignmentPx = 8;
@@ -59,13 +59,12 @@ PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height);
 // Runs `detector` (whose refine_corners should be off: corners are refined here on the full
 // frame) on the region `roi` of a grey image (row stride in bytes ≥ width), after growing it by
 // AlignRect(roi, kRegionAlignmentPx, ...). Returns the tags found there with corners and centre
-// in full-frame coordinates, refined with calib::RefineTagCorners on the full image when
+// in full-frame coordinates, refined with RefineTagCorners on the full image when
 // `refine` is set and the detector's family has a normal border (a tag whose refinement fails
 // keeps libapriltag's corners). Empty for an empty region. Errors as AprilTagDetector::Detect.
-std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
-                                                    const std::uint8_t* gray, int width, int height,
-                                                    int stride, const PixelRect& roi,
-                                                    bool refine = true);
+std::vector<TagDetection> DetectTagsInRegion(const AprilTagDetector& detector,
+                                             const std::uint8_t* gray, int width, int height,
+                                             int stride, const PixelRect& roi, bool refine = true);
 
 struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
@@ -103,11 +102,11 @@ struct TagTrackerOptions {
   // A tag not found in its region stays in the search (region grown by its unknown motion,
   // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
   int max_missed_frames = 2;
-  // libapriltag's qtp.min_white_black_diff for every pass (see calib::AprilTagOptions; 0…255).
+  // libapriltag's qtp.min_white_black_diff for every pass (see AprilTagOptions; 0…255).
   int min_white_black_diff = 40;
-  // Full-resolution refinement of every detection (calib::RefineTagCorners).
+  // Full-resolution refinement of every detection (RefineTagCorners).
   bool refine_corners = true;
-  // Then fit the whole tag pattern (calib::TagTemplateRefiner, families tag36h11, tag25h9,
+  // Then fit the whole tag pattern (TagTemplateRefiner, families tag36h11, tag25h9,
   // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a tag whose fit ran
   // but was rejected (typically partly hidden) is dropped, as in ReconstructSession; a tag too
   // small or too near the image edge to fit keeps its edge-refined corners. Needs
@@ -147,13 +146,12 @@ class TagTracker {
   explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
 
   // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
-  // OpenCV coordinates as calib::AprilTagDetector gives them. Identity check: a tag found in its
+  // OpenCV coordinates as AprilTagDetector gives them. Identity check: a tag found in its
   // region keeps its track only when its corner order matches the prediction (of the four cyclic
   // orders, its own is nearest the predicted corners); otherwise the detection is discarded. A
   // frame of another size than the previous one resets the tracker. kt::Error (kUsage) for a null
   // buffer or stride < width.
-  std::vector<calib::TagDetection> Track(const std::uint8_t* gray, int width, int height,
-                                         int stride);
+  std::vector<TagDetection> Track(const std::uint8_t* gray, int width, int height, int stride);
 
   // Forgets every track and zeroes the stats; the next frame gets a full-frame detection.
   void Reset();
@@ -178,13 +176,13 @@ class TagTracker {
     double decision_margin = 0.0;             // of the last libapriltag detection
     int hamming = 0;
   };
-  std::vector<calib::TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
-                                                 int stride);
+  std::vector<TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
+                                          int stride);
 
   TagTrackerOptions options_;
   // One libapriltag detector (unrefined) for every pass, its decimation set per run.
-  calib::AprilTagDetector detector_;
-  std::optional<calib::TagTemplateRefiner> template_;  // when options_.template_refine applies
+  AprilTagDetector detector_;
+  std::optional<TagTemplateRefiner> template_;  // when options_.template_refine applies
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
   long frame_ = 0;
@@ -193,4 +191,4 @@ class TagTracker {
   Stats stats_;
 };
 
-}  // namespace kt::reconstruct
+}  // namespace kt::vision

@@ -6,10 +6,10 @@
 #include <utility>
 
 #include "apriltag_families.h"
-#include "kinetrace/calib/detection.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/vision/apriltag_detector.h"
 
-namespace kt::calib {
+namespace kt::vision {
 namespace {
 
 using internal::FindAprilTagFamily;
@@ -234,4 +234,4 @@ std::vector<TagDetection> AprilTagDetector::Detect(const std::uint8_t* gray, int
   return out;
 }
 
-}  // namespace kt::calib
+}  // namespace kt::vision

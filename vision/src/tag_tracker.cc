@@ -1,4 +1,4 @@
-#include "kinetrace/reconstruct/tag_tracker.h"
+#include "kinetrace/vision/tag_tracker.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,11 +7,11 @@
 
 #include "kinetrace/core/error.h"
 
-namespace kt::reconstruct {
+namespace kt::vision {
 namespace {
 
-calib::AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
-  calib::AprilTagOptions o;
+AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
+  AprilTagOptions o;
   o.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
   o.threads = 1;
   o.libapriltag_refine_edges = false;
@@ -22,22 +22,22 @@ calib::AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
 
 }  // namespace
 
-std::vector<calib::TagDetection> DetectTagsInRegion(const calib::AprilTagDetector& detector,
-                                                    const std::uint8_t* gray, int width, int height,
-                                                    int stride, const PixelRect& roi, bool refine) {
+std::vector<TagDetection> DetectTagsInRegion(const AprilTagDetector& detector,
+                                             const std::uint8_t* gray, int width, int height,
+                                             int stride, const PixelRect& roi, bool refine) {
   const PixelRect r = AlignRect(roi, kRegionAlignmentPx, width, height);
   if (r.empty()) return {};
   if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
   if (stride < width) throw Error::Usage("DetectTagsInRegion: stride < width");
   const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
-  std::vector<calib::TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
+  std::vector<TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
   const Eigen::Vector2d shift(r.x0, r.y0);
   const bool can_refine = refine && !detector.reversed_border();
   const int cells = detector.cells_across();
-  for (calib::TagDetection& t : tags) {
+  for (TagDetection& t : tags) {
     for (Eigen::Vector2d& c : t.corners) c += shift;
     t.centre += shift;
-    if (can_refine) calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+    if (can_refine) RefineTagCorners(gray, width, height, stride, cells, &t.corners);
   }
   return tags;
 }
@@ -78,10 +78,9 @@ Eigen::Vector2d DiagonalCrossing(const std::array<Eigen::Vector2d, 4>& c) {
   return c[0] + t * d1;
 }
 
-void SortById(std::vector<calib::TagDetection>* d) {
-  std::stable_sort(
-      d->begin(), d->end(),
-      [](const calib::TagDetection& a, const calib::TagDetection& b) { return a.id < b.id; });
+void SortById(std::vector<TagDetection>* d) {
+  std::stable_sort(d->begin(), d->end(),
+                   [](const TagDetection& a, const TagDetection& b) { return a.id < b.id; });
 }
 
 }  // namespace
@@ -126,23 +125,23 @@ void TagTracker::Reset() {
   stats_ = {};
 }
 
-std::vector<calib::TagDetection> TagTracker::FullFramePass(const std::uint8_t* gray, int width,
-                                                           int height, int stride) {
+std::vector<TagDetection> TagTracker::FullFramePass(const std::uint8_t* gray, int width, int height,
+                                                    int stride) {
   ++stats_.full_frame_passes;
   last_full_ = frame_;
   detector_.set_quad_decimate(options_.full_frame_decimate);
-  std::vector<calib::TagDetection> tags = detector_.Detect(gray, width, height, stride);
+  std::vector<TagDetection> tags = detector_.Detect(gray, width, height, stride);
   if (options_.refine_corners && !detector_.reversed_border()) {
     const int cells = detector_.cells_across();
-    for (calib::TagDetection& t : tags) {
-      calib::RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+    for (TagDetection& t : tags) {
+      RefineTagCorners(gray, width, height, stride, cells, &t.corners);
     }
   }
   return tags;
 }
 
-std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int width, int height,
-                                                   int stride) {
+std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width, int height,
+                                            int stride) {
   if (width <= 0 || height <= 0) return {};
   if (gray == nullptr) throw Error::Usage("TagTracker::Track: null image buffer");
   if (stride < width) throw Error::Usage("TagTracker::Track: stride < width");
@@ -165,7 +164,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     }
   }
 
-  std::vector<calib::TagDetection> found;
+  std::vector<TagDetection> found;
   if (full) found = FullFramePass(gray, width, height, stride);
   std::vector<char> matched(nt, 0);
   auto find_track = [&](int id) {
@@ -174,7 +173,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     }
     return -1;
   };
-  for (const calib::TagDetection& d : found) {
+  for (const TagDetection& d : found) {
     const int i = find_track(d.id);
     if (i >= 0) matched[i] = 1;
   }
@@ -188,9 +187,9 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     for (int i = 0; i < nt; ++i) {
       if (matched[i] || tracks_[i].missed != 0) continue;
       std::array<Eigen::Vector2d, 4> c = predicted[i];
-      if (!calib::RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
+      if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
       if (!template_->Refine(gray, width, height, stride, tracks_[i].id, &c)) continue;
-      calib::TagDetection d;
+      TagDetection d;
       d.id = tracks_[i].id;
       d.corners = c;
       d.centre = DiagonalCrossing(c);
@@ -260,14 +259,14 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     detector_.set_quad_decimate(region.min_edge >= options_.roi_decimate2_min_edge_px ? 2.0 : 1.0);
     ++stats_.regions;
     stats_.region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();
-    for (calib::TagDetection& d : DetectTagsInRegion(detector_, gray, width, height, stride,
-                                                     region.rect, options_.refine_corners)) {
+    for (TagDetection& d : DetectTagsInRegion(detector_, gray, width, height, stride, region.rect,
+                                              options_.refine_corners)) {
       const int i = find_track(d.id);
       if (i >= 0) {
         if (matched[i] || !SameOrder(d.corners, predicted[i])) continue;
         matched[i] = 1;
       } else if (std::any_of(found.begin(), found.end(),
-                             [&](const calib::TagDetection& f) { return f.id == d.id; })) {
+                             [&](const TagDetection& f) { return f.id == d.id; })) {
         continue;
       }
       found.push_back(std::move(d));
@@ -292,10 +291,10 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
     // partly hidden) is dropped rather than kept with its edge-refined corners.
     std::size_t n = 0;
     for (std::size_t j = 0; j < found.size(); ++j) {
-      calib::TagDetection& d = found[j];
+      TagDetection& d = found[j];
       if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
           template_->RefineDetection(gray, width, height, stride, d.id, &d.corners) ==
-              calib::TemplateFitOutcome::kRejected) {
+              TemplateFitOutcome::kRejected) {
         continue;
       }
       if (n != j) found[n] = std::move(d);
@@ -307,7 +306,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
   // Update the tracks.
   std::vector<TrackState> next;
   next.reserve(found.size() + tracks_.size());
-  for (const calib::TagDetection& d : found) {
+  for (const TagDetection& d : found) {
     TrackState t;
     t.id = d.id;
     t.corners = d.corners;
@@ -324,7 +323,7 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
   }
   for (int i = 0; i < nt; ++i) {
     if (std::any_of(found.begin(), found.end(),
-                    [&](const calib::TagDetection& d) { return d.id == tracks_[i].id; })) {
+                    [&](const TagDetection& d) { return d.id == tracks_[i].id; })) {
       continue;
     }
     TrackState t = tracks_[i];
@@ -342,4 +341,4 @@ std::vector<calib::TagDetection> TagTracker::Track(const std::uint8_t* gray, int
   return found;
 }
 
-}  // namespace kt::reconstruct
+}  // namespace kt::vision

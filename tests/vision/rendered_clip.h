@@ -13,12 +13,12 @@
 #include <thread>
 #include <vector>
 
-#include "kinetrace/calib/detection.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/render.h"
 #include "kinetrace/synthetic/scene.h"
 #include "kinetrace/synthetic/session_writer.h"
 #include "kinetrace/synthetic/tag_texture.h"
+#include "kinetrace/vision/apriltag_detector.h"
 
 namespace kt::testing {
 
@@ -133,10 +133,10 @@ struct ClipScore {
 };
 
 inline ClipScore ScoreFrame(const std::map<int, TruthTag>& truth,
-                            const std::vector<calib::TagDetection>& detections, ClipScore* acc,
+                            const std::vector<vision::TagDetection>& detections, ClipScore* acc,
                             std::vector<int>* detected_ids = nullptr) {
   for (const auto& [id, t] : truth) acc->visible += t.visible ? 1 : 0;
-  for (const calib::TagDetection& d : detections) {
+  for (const vision::TagDetection& d : detections) {
     const auto it = truth.find(d.id);
     if (it == truth.end() || !it->second.visible) {
       ++acc->spurious;

@@ -1,7 +1,7 @@
-// calib::TagTemplateRefiner: whole-pattern corner fit on images from the synthetic renderer
+// TagTemplateRefiner: whole-pattern corner fit on images from the synthetic renderer
 // (single tags at known sub-pixel corners; the rendered walking clip against its exact
-// projections) compared with the edge-line refinement (calib::RefineTagCorners).
-#include "kinetrace/calib/tag_template_refine.h"
+// projections) compared with the edge-line refinement (RefineTagCorners).
+#include "kinetrace/vision/tag_template_refine.h"
 
 #include <gtest/gtest.h>
 
@@ -14,7 +14,7 @@
 #include "kinetrace/core/error.h"
 #include "rendered_clip.h"
 
-namespace kt::calib {
+namespace kt::vision {
 namespace {
 
 using kt::testing::ClipScore;
@@ -296,4 +296,4 @@ TEST(TagTemplateRefiner, WalkingClipBeatsEdgeRefinement) {
 }
 
 }  // namespace
-}  // namespace kt::calib
+}  // namespace kt::vision

@@ -20,7 +20,7 @@
 // Pixels used: those whose blur footprint (2.5 σ in pattern units) stays inside the pattern
 // (black square plus its white ring); what lies outside the ring is never modelled.
 //
-// Measured (tests/reconstruct/tag_template_refine_test.cc) on the rendered 720p walking clip
+// Measured (tests/vision/tag_template_refine_test.cc) on the rendered 720p walking clip
 // (camera 0, 0.5 s, 212 tags of 12–20 px, blur σ 0.8 px, noise 2 DN), started from the
 // edge-refined corners (RefineTagCorners) of libapriltag at decimation 1: every tag refined,
 // corner error vs the exact projections bias (0.028, 0.031) → (−0.006, −0.002) px, RMS 0.285 →
@@ -37,7 +37,7 @@
 #include <string>
 #include <vector>
 
-namespace kt::calib {
+namespace kt::vision {
 
 struct TemplateRefineOptions {
   // A fit whose corners move further than this (px) from the starting corners is rejected.
@@ -154,4 +154,4 @@ class TagTemplateRefiner {
   std::vector<TagCellPattern> patterns_;
 };
 
-}  // namespace kt::calib
+}  // namespace kt::vision

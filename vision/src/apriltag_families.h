@@ -1,4 +1,4 @@
-// libapriltag's tag families by name, and its pixel origin (internal to calib/).
+// libapriltag's tag families by name, and its pixel origin (internal to vision/).
 #pragma once
 
 #include <apriltag/apriltag.h>
@@ -14,7 +14,7 @@
 
 #include <string_view>
 
-namespace kt::calib::internal {
+namespace kt::vision::internal {
 
 struct AprilTagFamilyFns {
   const char* name;
@@ -42,8 +42,8 @@ inline const AprilTagFamilyFns* FindAprilTagFamily(std::string_view name) {
   return nullptr;
 }
 
-// libapriltag's origin is the top-left corner of the first pixel (measured, see detection.h):
-// its coordinates minus this are OpenCV's.
+// libapriltag's origin is the top-left corner of the first pixel (measured, see
+// apriltag_detector.h): its coordinates minus this are OpenCV's.
 inline constexpr double kAprilTagOriginOffsetPx = 0.5;
 
-}  // namespace kt::calib::internal
+}  // namespace kt::vision::internal
