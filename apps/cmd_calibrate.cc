@@ -92,7 +92,7 @@ int RunCalibrate(const CalibrateCli& c) {
     if (!(c.quad_decimate >= 1.0 && c.quad_decimate <= 8.0)) {
       throw Error::Usage("calibrate: --quad-decimate must be in [1, 8]");
     }
-    o.detection.quad_decimate = c.quad_decimate;
+    o.detection.apriltag.quad_decimate = c.quad_decimate;
   }
   if (c.frame_step != kNotGiven) {
     if (c.frame_step < 1) throw Error::Usage("calibrate: --frame-step must be ≥ 1");
@@ -101,7 +101,7 @@ int RunCalibrate(const CalibrateCli& c) {
   if (c.min_contrast != kNotGiven) {
     if (c.min_contrast < 0 || c.min_contrast > 255)
       throw Error::Usage("calibrate: --min-contrast must be in [0, 255]");
-    o.detection.apriltag_min_white_black_diff = c.min_contrast;
+    o.detection.apriltag.min_white_black_diff = c.min_contrast;
   }
   Progress progress("calibrate: detecting the board", c.quiet);
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };

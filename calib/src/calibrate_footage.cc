@@ -82,7 +82,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
                           const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
   const int n = static_cast<int>(jobs.size());
   DetectionOptions det = o.detection;
-  det.threads = 1;
+  det.apriltag.threads = 1;
   auto selected = [&](int index) { return index % step == 0 || index == keep_frame; };
   long total = 0;
   for (const auto& j : jobs) {
@@ -410,7 +410,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
     });
     if (!seen) {
       DetectionOptions d = o.detection;
-      d.threads = 1;
+      d.apriltag.threads = 1;
       RetryWorldFrame(board, footage, wf, d, &det);
     }
   }

@@ -109,29 +109,25 @@ bool Inside(const cv::Mat& gray, const Eigen::Vector2d& p, double margin) {
 
 // One cached libapriltag detector per thread (creating a tag36h11 family and its decode table
 // costs milliseconds). Corners come unrefined; DetectAprilGrid refines them itself.
-const vision::AprilTagDetector& CachedDetector(const std::string& family, double decimate,
-                                               int threads, int min_white_black_diff) {
+const vision::AprilTagDetector& CachedDetector(const std::string& family,
+                                               const vision::AprilTagOptions& options) {
   struct Entry {
     std::string family;
-    double decimate = 0.0;
-    int threads = 0;
-    int min_white_black_diff = 0;
+    vision::AprilTagOptions options;
     std::optional<vision::AprilTagDetector> detector;
   };
   thread_local Entry e;
-  if (!e.detector || e.family != family || e.decimate != decimate || e.threads != threads ||
-      e.min_white_black_diff != min_white_black_diff) {
+  vision::AprilTagOptions o = options;
+  o.refine_corners = false;
+  if (!e.detector || e.family != family || e.options.quad_decimate != o.quad_decimate ||
+      e.options.threads != o.threads ||
+      e.options.libapriltag_refine_edges != o.libapriltag_refine_edges ||
+      e.options.min_white_black_diff != o.min_white_black_diff ||
+      e.options.min_cluster_pixels != o.min_cluster_pixels) {
     e.detector.reset();
-    vision::AprilTagOptions o;
-    o.quad_decimate = decimate;
-    o.threads = threads;
-    o.refine_corners = false;
-    o.min_white_black_diff = min_white_black_diff;
     e.detector.emplace(family, o);
     e.family = family;
-    e.decimate = decimate;
-    e.threads = threads;
-    e.min_white_black_diff = min_white_black_diff;
+    e.options = o;
   }
   return *e.detector;
 }
@@ -228,8 +224,7 @@ std::array<int, 4> MissingTagRegion(
 
 std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Mat& gray,
                                                 const DetectionOptions& o) {
-  const vision::AprilTagDetector& det =
-      CachedDetector(board.family, o.quad_decimate, o.threads, o.apriltag_min_white_black_diff);
+  const vision::AprilTagDetector& det = CachedDetector(board.family, o.apriltag);
   const int cells = det.cells_across();
   const bool can_refine = o.refine_corners && !det.reversed_border();
   const int n_tags = board.rows * board.cols;
@@ -520,15 +515,17 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
                                             int height, int stride,
                                             const DetectionOptions& options) {
   board.Validate();
-  if (!(options.quad_decimate >= 1.0) || !std::isfinite(options.quad_decimate)) {
-    throw Error::Usage("DetectionOptions: quad_decimate must be ≥ 1");
+  if (!(options.apriltag.quad_decimate >= 1.0) || !std::isfinite(options.apriltag.quad_decimate)) {
+    throw Error::Usage("DetectionOptions: apriltag.quad_decimate must be ≥ 1");
   }
-  if (options.threads < 1) throw Error::Usage("DetectionOptions: threads must be ≥ 1");
+  if (options.apriltag.threads < 1) {
+    throw Error::Usage("DetectionOptions: apriltag.threads must be ≥ 1");
+  }
   if (options.refine_half_window_px < 0) {
     throw Error::Usage("DetectionOptions: refine_half_window_px must be ≥ 0");
   }
-  if (options.apriltag_min_white_black_diff < 0 || options.apriltag_min_white_black_diff > 255) {
-    throw Error::Usage("DetectionOptions: apriltag_min_white_black_diff must be in 0…255");
+  if (options.apriltag.min_white_black_diff < 0 || options.apriltag.min_white_black_diff > 255) {
+    throw Error::Usage("DetectionOptions: apriltag.min_white_black_diff must be in 0…255");
   }
   if (width <= 0 || height <= 0) return std::nullopt;
   if (gray == nullptr || stride < width) {

@@ -231,7 +231,7 @@ TEST(DetectBoard, AprilGridPixelConvention) {
   EXPECT_LT(stats[3].rms(), 0.015);
 }
 
-// Contrast threshold (DetectionOptions::apriltag_min_white_black_diff): the grid rendered at
+// Contrast threshold (DetectionOptions::apriltag.min_white_black_diff): the grid rendered at
 // 30 DN between black and white (110–140 DN, noise 2 DN on the original scale) is found whole with
 // the default 20 and its corners stay accurate; with 40 libapriltag segments none of it, so the
 // option reaches the detector (which both passes share).
@@ -248,14 +248,14 @@ TEST(DetectBoard, AprilGridLowContrastAndItsThreshold) {
         .convertTo(low, CV_8U, 30.0 / 190.0, 110.0 - 30.0 * 30.0 / 190.0);
     const Frame f = ToFrame(low);
     DetectionOptions o = CalibrationDetectionDefaults();
-    ASSERT_EQ(o.apriltag_min_white_black_diff, 20);
+    ASSERT_EQ(o.apriltag.min_white_black_diff, 20);
     const auto obs = DetectBoard(b, f, o);
     ASSERT_TRUE(obs.has_value()) << "view " << view;
     EXPECT_EQ(obs->markers_detected, b.rows * b.cols);
     Compare(b, H, *obs, &stats);
-    o.apriltag_min_white_black_diff = 40;
+    o.apriltag.min_white_black_diff = 40;
     EXPECT_FALSE(DetectBoard(b, f, o).has_value()) << "view " << view;
-    o.apriltag_min_white_black_diff = 256;
+    o.apriltag.min_white_black_diff = 256;
     EXPECT_THROW(DetectBoard(b, f, o), Error);
   }
   Report("AprilGrid at 30 DN contrast", stats);

@@ -99,7 +99,7 @@ struct CalibrateFootageOptions {
   // rotations ≤ 0.073° (0.029°) and camera centres ≤ 4.1 mm (2.2 mm); on the previous board path
   // ≤ 2.4 mm (4.3 mm). It stays off by default.
   ExtrinsicsOptions extrinsics;
-  // Board detection settings; threads is forced to 1 (parallelism is over frames). The
+  // Board detection settings; apriltag.threads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
   // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
   // straight-line fits along whole tag edges, which lens distortion bends; then each tag's whole

@@ -39,10 +39,20 @@ struct BoardObservation {
 };
 
 struct DetectionOptions {
-  // libapriltag quad decimation (≥ 1; 2 is 2.5–4× faster but misses small tags). With
-  // decimation libapriltag's corners mix conventions; refine_corners restores full accuracy.
-  double quad_decimate = 1.0;
-  int threads = 1;  // libapriltag worker threads
+  // libapriltag's settings for AprilGrid tags: quad_decimate (≥ 1; 2 is 2.5–4× faster but
+  // misses small tags; with decimation libapriltag's corners mix conventions and refine_corners
+  // restores full accuracy), threads (≥ 1), min_white_black_diff (0…255), min_cluster_pixels,
+  // libapriltag_refine_edges. apriltag.refine_corners is not used: board corners are refined as
+  // refine_corners below says.
+  // min_white_black_diff: image tiles whose local grey-level range is below this many DN are left
+  // out of the segmentation, so a board of lower black–white contrast is not found. Boards use 20,
+  // not libapriltag's own default 5, which segments nearly every texture edge of a busy
+  // background: on the demo's calibration footage (1280×720, textured room, 4 × 120 frames) 20
+  // gives the same corners bit for bit and takes 15.9 instead of 108 ms per frame (10–14 instead
+  // of 130–160 ms on the frames without the board); the real tag36h11 photos of ../shared/data
+  // lose no tag even at 40. A board of 30 DN contrast is still found
+  // (tests/calib/detection_test.cc).
+  vision::AprilTagOptions apriltag{.min_white_black_diff = 20};
   // Refine corners at full resolution: AprilGrid tags by edge-line fits (vision::RefineTagCorners;
   // tags found only in the second, dilated pass need it and are dropped without it), chessboards by
   // cv::cornerSubPix. ChArUco corners are always refined by interpolateCornersCharuco. Measured on
@@ -62,15 +72,6 @@ struct DetectionOptions {
   // (vision::TagTemplateRefiner). A tag whose fit cannot run (too small, its white ring not wholly
   // in the image) keeps the corners above; a tag whose fit is rejected is dropped.
   bool apriltag_template_fit = false;
-  // AprilGrid: libapriltag's qtp.min_white_black_diff (AprilTagOptions, 0…255): image tiles
-  // whose local grey-level range is below this many DN are left out of the segmentation, so a
-  // board of lower black–white contrast is not found. libapriltag's own default, 5, segments
-  // nearly every texture edge of a busy background: on the demo's calibration footage
-  // (1280×720, textured room, 4 × 120 frames) 20 gives the same corners bit for bit and takes
-  // 15.9 instead of 108 ms per frame (10–14 instead of 130–160 ms on the frames without the
-  // board); the real tag36h11 photos of ../shared/data lose no tag even at 40. A board of 30 DN
-  // contrast is still found (tests/calib/detection_test.cc).
-  int apriltag_min_white_black_diff = 20;
   // Homography check: corners whose residual exceeds max(this, 4 × the median residual) are
   // dropped one at a time (worst first, refitting after each), and a view whose RMS then still
   // exceeds this is rejected. (Lens distortion alone gives ≈ 1–1.5 px RMS on the Pose2Sim
@@ -90,7 +91,8 @@ struct DetectionOptions {
 // Detects `board` in `image`. std::nullopt when the image is empty or the board is not found
 // (too few corners, homography check failed) — never an exception for image content. Throws
 // kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
-// (quad_decimate < 1, threads < 1, refine_half_window_px < 0), or when the frame's pixel buffer
+// (apriltag.quad_decimate < 1, apriltag.threads < 1, apriltag.min_white_black_diff outside
+// 0…255, refine_half_window_px < 0), or when the frame's pixel buffer
 // is smaller than width·height.
 //
 // AprilGrid: libapriltag segments the thresholded image, and where Kalibr's gap squares touch a
