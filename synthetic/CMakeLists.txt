@@ -1,6 +1,6 @@
 # kinetrace::synthetic — simulated rigs, motions and rendered footage with exact ground truth.
-# Depends on kinetrace::core, kinetrace::skeleton, kinetrace::vision (footage writing), Eigen,
-# OpenCV and libapriltag (the tag36h11 code book).
+# Depends on kinetrace::core, kinetrace::skeleton, kinetrace::vision (footage writing, the AprilTag
+# family table), Eigen and OpenCV.
 file(GLOB_RECURSE KT_SYNTHETIC_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 if(NOT KT_SYNTHETIC_SOURCES)
   return()  # the library is being written; nothing to build yet
@@ -14,7 +14,7 @@ target_include_directories(kt_synthetic PUBLIC
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(kt_synthetic PUBLIC kinetrace::core kinetrace::skeleton kinetrace::vision kinetrace::calib Eigen3::Eigen
   Threads::Threads
-  PRIVATE opencv_core opencv_imgproc opencv_aruco opencv_imgcodecs opencv_videoio apriltag::apriltag
+  PRIVATE opencv_core opencv_imgproc opencv_aruco opencv_imgcodecs opencv_videoio
   tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json $<BUILD_INTERFACE:kt_warnings>)
 
 install(TARGETS kt_synthetic EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

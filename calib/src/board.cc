@@ -9,6 +9,7 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/toml_text.h"
 #include "kinetrace/core/units.h"
+#include "kinetrace/vision/apriltag_family.h"
 
 namespace kt::calib {
 namespace {
@@ -29,13 +30,8 @@ int DictionarySize(const std::string& name) {
   return 0;
 }
 
-int FamilySize(const std::string& family) {
-  if (family == "tag36h11") return 587;
-  if (family == "tag25h9") return 35;
-  if (family == "tag16h5") return 30;
-  if (family == "tagStandard41h12") return 2115;
-  return 0;
-}
+// Number of codes of an AprilTag family (vision's family table); 0 for an unknown name.
+int FamilySize(const std::string& family) { return vision::AprilTagFamilyCodes(family); }
 
 }  // namespace
 

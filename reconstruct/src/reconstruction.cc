@@ -86,8 +86,7 @@ std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
     vision::AprilTagDetector detector(map.family, options.detection);
     std::optional<vision::TagTemplateRefiner> refiner;
     if (options.template_refine && options.detection.refine_corners &&
-        (map.family == "tag36h11" || map.family == "tag25h9" || map.family == "tag16h5" ||
-         map.family == "tag36h10")) {
+        vision::TagTemplateRefiner::Supports(map.family)) {
       refiner.emplace(map.family);
     }
     while (reader->Next(&frame)) {

@@ -12,7 +12,6 @@
 namespace kt::vision {
 namespace {
 
-using internal::FindAprilTagFamily;
 constexpr double kApriltagOffsetPx = internal::kAprilTagOriginOffsetPx;
 
 // Bilinear intensity at (x, y) (OpenCV convention); the caller keeps (x, y) inside the image.
@@ -151,7 +150,7 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
     : family_(family), options_(options) {
   const double quad_decimate = options.quad_decimate;
   const int threads = options.threads;
-  const internal::AprilTagFamilyFns* fns = FindAprilTagFamily(family);
+  const internal::AprilTagFamilyFns* fns = internal::FindFamilyFns(family);
   if (fns == nullptr) {
     throw Error::BadInput("", "unknown AprilTag family '" + family + "'");
   }

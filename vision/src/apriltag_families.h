@@ -1,4 +1,6 @@
-// libapriltag's tag families by name, and its pixel origin (internal to vision/).
+// The one table of libapriltag's tag families (name, constructor, destructor, whether the
+// template fit models it) and libapriltag's pixel origin (internal to vision/; the public view is
+// kinetrace/vision/apriltag_family.h).
 #pragma once
 
 #include <apriltag/apriltag.h>
@@ -20,22 +22,24 @@ struct AprilTagFamilyFns {
   const char* name;
   apriltag_family_t* (*create)();
   void (*destroy)(apriltag_family_t*);
+  bool template_fit;  // TagTemplateRefiner models it (a normal, black-outside border)
 };
 
+// tag36h11 first (AprilTagFamilyNames() lists them in this order).
 inline constexpr AprilTagFamilyFns kAprilTagFamilies[] = {
-    {"tag36h11", tag36h11_create, tag36h11_destroy},
-    {"tag25h9", tag25h9_create, tag25h9_destroy},
-    {"tag16h5", tag16h5_create, tag16h5_destroy},
-    {"tag36h10", tag36h10_create, tag36h10_destroy},
-    {"tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy},
-    {"tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy},
-    {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy},
-    {"tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy},
-    {"tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy},
+    {"tag36h11", tag36h11_create, tag36h11_destroy, true},
+    {"tag36h10", tag36h10_create, tag36h10_destroy, true},
+    {"tag25h9", tag25h9_create, tag25h9_destroy, true},
+    {"tag16h5", tag16h5_create, tag16h5_destroy, true},
+    {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy, false},
+    {"tagCircle49h12", tagCircle49h12_create, tagCircle49h12_destroy, false},
+    {"tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy, false},
+    {"tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy, false},
+    {"tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy, false},
 };
 
 // The family called `name`, or nullptr.
-inline const AprilTagFamilyFns* FindAprilTagFamily(std::string_view name) {
+inline const AprilTagFamilyFns* FindFamilyFns(std::string_view name) {
   for (const AprilTagFamilyFns& f : kAprilTagFamilies) {
     if (name == f.name) return &f;
   }

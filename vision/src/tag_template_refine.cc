@@ -15,9 +15,6 @@
 namespace kt::vision {
 namespace {
 
-// The families with a normal (black outside) border, whose pattern the fit models.
-constexpr std::string_view kRefinableFamilies[] = {"tag36h11", "tag25h9", "tag16h5", "tag36h10"};
-
 // Standard normal CDF Φ and density φ tabulated on [−kTabMax, kTabMax] (linear interpolation:
 // error < 2e-6, i.e. < 0.001 DN at 200 DN contrast).
 constexpr double kTabMax = 8.0;
@@ -616,11 +613,8 @@ void NormalEquations(const PassSums& S, const Geometry& geo, double lo, double h
 TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
                                        const TemplateRefineOptions& options)
     : family_(family), options_(options) {
-  const internal::AprilTagFamilyFns* fns = nullptr;
-  for (std::string_view name : kRefinableFamilies) {
-    if (family == name) fns = internal::FindAprilTagFamily(name);
-  }
-  if (fns == nullptr) {
+  const internal::AprilTagFamilyFns* fns = internal::FindFamilyFns(family);
+  if (fns == nullptr || !fns->template_fit) {
     throw Error::BadInput("", "TagTemplateRefiner: unsupported AprilTag family '" + family +
                                   "' (tag36h11, tag25h9, tag16h5, tag36h10)");
   }
@@ -665,8 +659,8 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
 }
 
 bool TagTemplateRefiner::Supports(const std::string& family) {
-  return std::find(std::begin(kRefinableFamilies), std::end(kRefinableFamilies), family) !=
-         std::end(kRefinableFamilies);
+  const internal::AprilTagFamilyFns* fns = internal::FindFamilyFns(family);
+  return fns != nullptr && fns->template_fit;
 }
 
 const TagCellPattern& TagTemplateRefiner::pattern(int id) const {

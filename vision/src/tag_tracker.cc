@@ -112,9 +112,7 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
   }
   if (options.max_missed_frames < 0)
     throw Error::Usage("TagTracker: max_missed_frames must be ≥ 0");
-  if (options.refine_corners && options.template_refine &&
-      (family == "tag36h11" || family == "tag25h9" || family == "tag16h5" ||
-       family == "tag36h10")) {
+  if (options.refine_corners && options.template_refine && TagTemplateRefiner::Supports(family)) {
     template_.emplace(family);
   }
 }
