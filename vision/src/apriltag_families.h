@@ -46,8 +46,8 @@ inline const AprilTagFamilyFns* FindFamilyFns(std::string_view name) {
   return nullptr;
 }
 
-// libapriltag's origin is the top-left corner of the first pixel (measured, see
-// apriltag_detector.h): its coordinates minus this are OpenCV's.
+// libapriltag's origin is the top-left corner of the first pixel (measured; docs/decisions.md):
+// its coordinates minus this are OpenCV's.
 inline constexpr double kAprilTagOriginOffsetPx = 0.5;
 
 }  // namespace kt::vision::internal

@@ -3,10 +3,10 @@
 // Pixel convention (every function here): OpenCV's — pixel centres at integer coordinates, (0, 0)
 // is the centre of the top-left pixel, so the image spans [−0.5, width − 0.5] × [−0.5, height −
 // 0.5]. The detectors underneath use other conventions and are converted here:
-//   * AprilGrid tags come from vision::AprilTagDetector, already in OpenCV's convention (see
-//     kinetrace/vision/apriltag_detector.h), and are refined at full resolution by default.
-//   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off (measured +0.502,
-//     +0.497), with or without a camera matrix; they are shifted back.
+//   * AprilGrid tags come from vision::AprilTagDetector, already in OpenCV's convention, and are
+//     refined at full resolution (vision::RefineTagCorners) by default.
+//   * OpenCV 4.6 interpolateCornersCharuco returns its corners +0.5 px off; they are shifted back
+//     (docs/decisions.md, "OpenCV's ChArUco corner offset").
 //   * findChessboardCorners / findChessboardCornersSB and cornerSubPix use OpenCV's convention.
 // Tests on supersampled synthetic images with corners at known coordinates prove each conversion
 // (tests/calib/detection_test.cc).
@@ -39,19 +39,12 @@ struct BoardObservation {
 };
 
 struct DetectionOptions {
-  // libapriltag's settings for AprilGrid tags: quad_decimate (≥ 1; 2 is 2.5–4× faster but
-  // misses small tags; with decimation libapriltag's corners mix conventions and refine_corners
-  // restores full accuracy), threads (≥ 1), min_white_black_diff (0…255), min_cluster_pixels,
-  // libapriltag_refine_edges. apriltag.refine_corners is not used: board corners are refined as
-  // refine_corners below says.
-  // min_white_black_diff: image tiles whose local grey-level range is below this many DN are left
-  // out of the segmentation, so a board of lower black–white contrast is not found. Boards use 20,
-  // not libapriltag's own default 5, which segments nearly every texture edge of a busy
-  // background: on the demo's calibration footage (1280×720, textured room, 4 × 120 frames) 20
-  // gives the same corners bit for bit and takes 15.9 instead of 108 ms per frame (10–14 instead
-  // of 130–160 ms on the frames without the board); the real tag36h11 photos of ../shared/data
-  // lose no tag even at 40. A board of 30 DN contrast is still found
-  // (tests/calib/detection_test.cc).
+  // libapriltag's settings for AprilGrid tags: quad_decimate (≥ 1; 2 is faster but misses
+  // small tags; refine_corners restores full accuracy), threads (≥ 1), min_white_black_diff
+  // (0…255), min_cluster_pixels, libapriltag_refine_edges. apriltag.refine_corners is not used:
+  // board corners are refined as refine_corners below says.
+  // Boards use a contrast threshold of 20, not libapriltag's 5: same corners, ≈ 7× faster on
+  // textured footage (docs/decisions.md, "The libapriltag contrast threshold").
   vision::AprilTagOptions apriltag{.min_white_black_diff = 20};
   // Refine corners at full resolution: AprilGrid tags by edge-line fits (vision::RefineTagCorners;
   // tags found only in the second, dilated pass need it and are dropped without it), chessboards by
@@ -92,8 +85,8 @@ struct DetectionOptions {
 // (too few corners, homography check failed) — never an exception for image content. Throws
 // kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
 // (apriltag.quad_decimate < 1, apriltag.threads < 1, apriltag.min_white_black_diff outside
-// 0…255, refine_half_window_px < 0), or when the frame's pixel buffer
-// is smaller than width·height.
+// 0…255, refine_half_window_px < 0), or when the frame's pixel buffer is smaller than
+// width·height.
 //
 // AprilGrid: libapriltag segments the thresholded image, and where Kalibr's gap squares touch a
 // tag's corners diagonally the black regions merge and the tag is lost (only 6–11 of 20 tags on

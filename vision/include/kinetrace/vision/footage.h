@@ -1,6 +1,8 @@
 // Camera footage on disk: video files (anything FFmpeg reads; FFV1 in .mkv is lossless) or
 // folders of numbered images (PNG, JPEG, TIFF, BMP), read and written one 8-bit grey frame at a
-// time (frames are streamed, never held all in memory).
+// time (frames are streamed, never held all in memory). Sizes are in pixels, frame indices
+// 0-based, rates in frames per second. Why the raw format is the default: docs/decisions.md,
+// "Footage formats".
 #pragma once
 
 #include <cstdint>
@@ -40,9 +42,10 @@ class FrameReader {
   // Index of the frame the next Next() returns.
   int position() const { return position_; }
   // True when the video's packets are read as the frames without decoding (uncompressed 8-bit
-  // grey, 'Y800', verified on the first frame; ≈ 0.3 ms per 720p frame instead of ≈ 2.4 ms).
+  // grey, 'Y800', verified on the first frame; several times faster than decoding).
   bool reads_packets() const;
-  // Skips to frame `index` (sequential decoding for videos).
+  // Skips to frame `index` (≥ 0; kt::Error kUsage otherwise). Videos decode sequentially and are
+  // reopened to go back (kt::Error kIo when that fails); past the end, Next() returns false.
   void SeekTo(int index);
 
  private:
@@ -54,9 +57,8 @@ class FrameReader {
 };
 
 // kRaw: uncompressed 8-bit grey frames in Matroska (FFmpeg rawvideo, pix_fmt gray; 0.9 MB per
-// 1280×720 frame), the fastest to read (≈ 2.4 ms per 720p frame through OpenCV, against ≈ 17 ms
-// for FFV1, whose range coder dominates a tracked reconstruction); kFfv1: lossless FFV1, ≈ 2.3×
-// smaller on rendered footage.
+// 1280×720 frame), the fastest to read; kFfv1: lossless FFV1, smaller but far slower to decode;
+// kMp4: lossy (H.264 or MPEG-4 part 2); kPng: a folder of numbered lossless PNGs.
 enum class FootageFormat { kRaw, kFfv1, kMp4, kPng };
 // "raw", "ffv1", "mp4", "png"; ParseFootageFormat throws kt::Error (kUsage) otherwise.
 const char* ToString(FootageFormat format);

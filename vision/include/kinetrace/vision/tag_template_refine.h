@@ -20,15 +20,11 @@
 // Pixels used: those whose blur footprint (2.5 σ in pattern units) stays inside the pattern
 // (black square plus its white ring); what lies outside the ring is never modelled.
 //
-// Measured (tests/vision/tag_template_refine_test.cc) on the rendered 720p walking clip
-// (camera 0, 0.5 s, 212 tags of 12–20 px, blur σ 0.8 px, noise 2 DN), started from the
-// edge-refined corners (RefineTagCorners) of libapriltag at decimation 1: every tag refined,
-// corner error vs the exact projections bias (0.028, 0.031) → (−0.006, −0.002) px, RMS 0.285 →
-// 0.044 px, max 0.82 → 0.18 px; ≈ 320 pixels and 2.8 iterations per tag. CPU time per tag
-// (bench/detect_bench.cc BM_TagTemplateRefine, 1 s clip, 488 tags, loaded 2-core machine, old
-// and new binaries in the same run): 410–610 µs before the rewrite above, 163–166 µs after.
-// Single rendered tags of 13–26 px, rotated and up to ≈ 60° oblique, started 0.5 px off: RMS
-// 0.017 px, worst corner 0.039 px.
+// Accuracy and cost on rendered footage: docs/decisions.md, "The whole-pattern template fit".
+//
+// Images: 8-bit grey, row-major, row stride in bytes ≥ width, only read. Corners: px, OpenCV
+// convention, in TagDetection order. Families: those whose AprilTagFamily::template_fit is set
+// (apriltag_family.h).
 #pragma once
 
 #include <Eigen/Core>
@@ -44,26 +40,20 @@ struct TemplateRefineOptions {
   double max_corner_shift_px = 1.5;
   int max_iterations = 15;  // Levenberg–Marquardt iterations (≥ 1)
   // Converged once a step would move no corner coordinate by more than this (px, > 0); that
-  // last step is taken without another evaluation. On the rendered walking clip 0.003 / 0.01 /
-  // 0.02 px give the same corner RMS (0.0436 / 0.0435 / 0.0436 px) in 4.0 / 3.3 / 2.8
-  // iterations.
+  // last step is taken without another evaluation.
   double step_tolerance_px = 0.02;
   // Starting blur σ (px, image space); the fit estimates it (kept within [0.05, 3] px).
   double initial_blur_px = 0.8;
-  // Tags whose black square is shorter than this (mean edge, px) are left unrefined.
+  // Tags whose black square is shorter than this (mean edge, px, ≥ 0) are left unrefined.
   double min_edge_px = 8.0;
-  // Fits whose RMS residual exceeds this fraction of the fitted contrast (hi − lo) are rejected
-  // (occlusion, wrong id, a pattern that is not there).
+  // Fits whose RMS residual exceeds this fraction (> 0) of the fitted contrast (hi − lo) are
+  // rejected (occlusion, wrong id, a pattern that is not there).
   double max_rms_fraction = 0.12;
   // A tag with one corner hidden by another object fits the rest of its pattern well, so its
   // overall RMS stays low while the hidden corner is extrapolated. Fits are also rejected when
   // the RMS residual of one quadrant of the pattern exceeds max_quadrant_rms_fraction of the
   // contrast and min_quadrant_rms_ratio times the best quadrant's (the ratio keeps fits in noisy
-  // footage, whose quadrants are all alike). Measured on the rendered 10 s demo trial (4 × 720p,
-  // 18 783 fitted tags): every one of the 158 fits with a corner more than 0.5 px off the truth
-  // (most of them partly hidden) has a worst quadrant above 0.06 of the contrast and above 3.7
-  // times its best; of the good fits, 18 (0.1 %) are rejected with them. Clean fits: worst
-  // quadrant median 0.015, 99.9th percentile 0.055 of the contrast.
+  // footage, whose quadrants are all alike). Fractions of the contrast, > 0; ratio ≥ 1.
   double max_quadrant_rms_fraction = 0.06;
   double min_quadrant_rms_ratio = 2.5;
   // AprilGrid (Kalibr) board tags: the four corner cells of the white ring are black, because

@@ -6,17 +6,10 @@
 // find, and every region_search_interval frames of the others, which finds new tags near them);
 // every detection gets the full-resolution corner refinement (edges, then the pattern fit).
 //
-// Measured (bench/detect_bench.cc BM_DetectVideo720p*: 60 rendered 720p frames of camera 0 of
-// the synthetic walking scene, textured backdrop, 12–20 px tags, CPU time on the 2-core machine
-// of 2026-12-22, all in one run), pattern fit included: the defaults find 99.8 % of the
-// (frame, tag) plain decimation 1 finds (the one left is a detection whose pattern fit is
-// rejected, which the tracker drops as ReconstructSession does), corner RMS 0.044 px vs the
-// exact projections, 7.5 ms per frame (75 k region pixels per frame); libapriltag searching
-// every region each frame (fit_predicted off) 9.2 ms (117 k px); plain libapriltag at decimation
-// 1 (edge refinement only) 84.9 ms, RMS 0.314 px, at decimation 2 16.8 ms, 68 % of the tags.
-// (On a machine where decimation 1 took 41–53 ms the previous defaults took 4.5–7 ms.)
+// Recall, accuracy and cost on rendered footage: docs/decisions.md, "The tag tracker".
 
-// Pixel convention: OpenCV's (pixel centres at integers), as TagDetection.
+// Pixel convention: OpenCV's (pixel centres at integers), as TagDetection. Images: 8-bit grey,
+// row-major, row stride in bytes ≥ width, only read.
 //
 // Exactness of regions: libapriltag's pipeline is not translation invariant in general — it
 // subsamples the image on a grid of `quad_decimate` pixels anchored at the image origin and
@@ -24,9 +17,9 @@
 // therefore grows every region outward to multiples of kRegionAlignmentPx (= 4 · the largest
 // decimation used, 8), so that a tag whose neighbourhood (its quad plus one threshold tile) lies
 // inside the region gives the quad of a full-frame detection at the same decimation; the corners
-// are mapped back by adding the region's integer origin, then refined on the full frame. The only
-// difference left is libapriltag's float32 rounding of crop vs frame coordinates (≤ 1 float ulp:
-// 4e-6 px at 64–128 px, measured mean 3.8e-6 px; tests/vision/tag_tracker_test.cc).
+// are mapped back by adding the region's integer origin, then refined on the full frame. What
+// is left differs from a full-frame detection only by libapriltag's float32 rounding of crop vs
+// frame coordinates (≤ 1 float ulp; docs/decisions.md, "Region exactness").
 #pragma once
 
 #include <array>
@@ -70,10 +63,7 @@ struct TagTrackerOptions {
   // A full-frame detection runs on the first frame, then whenever `redetect_interval` frames have
   // passed since the last one (≥ 1; 1 = every frame). Tags appearing near tracked ones are found
   // by the regions (roi_padding_fraction); the full-frame passes are for tags far from any
-  // tracked tag (another body, a body entering the image, or, on the demo trial's cam_3, a foot
-  // and a shank tag 270–290 px from the three tracked tags, which waited up to 60 frames at
-  // redetect_interval 60). A decimation-1 pass on 720p costs ≈ 42 ms, i.e. 1.4 ms per frame at
-  // 30.
+  // tracked tag (another body, a body entering the image).
   int redetect_interval = 30;
   // Also run a full-frame detection on the frame after a tracked tag was lost (not found in its
   // region of interest).
@@ -81,19 +71,14 @@ struct TagTrackerOptions {
   // libapriltag decimation of the full-frame pass (≥ 1). Tags too small for it are still found
   // once tracked (their regions run at decimation 1), but new small tags wait for a pass that
   // can see them: libapriltag drops quads under ≈ 8 × 8 decimated pixels, so decimation 2 misses
-  // every tag under ≈ 16 px. Measured on the walking clip (12–20 px tags; recall relative to
-  // full-frame decimation 1): 1 → 94 %, 1.5 → 90 %, 2 → 75 % at K = 10.
+  // every tag under ≈ 16 px.
   double full_frame_decimate = 1.0;
   // Region of interest around a predicted quad: its bounding box grown by
   // roi_padding_px + roi_padding_fraction · (tag edge in px) + |predicted motion| px; regions
   // that overlap are merged into their bounding box. The region is also the search for new
   // tags: a tag that comes into view (from behind a leg, turning towards the camera) within
   // ≈ roi_padding_fraction tag edges of a tracked one is found in the frame it appears, not at
-  // the next full-frame pass. The cost grows with the area this covers (≈ 27 ns per pixel at
-  // decimation 1): on the walking clip of bench/detect_bench.cc (12–20 px tags) 0.35 → 33 k px
-  // per frame, 97.1 % of the (frame, tag) plain decimation 1 finds; 2 → 83 k px, 98.4 %;
-  // 3 → 118 k px, 99.8 % (the one left: a detection whose pattern fit is rejected, which the
-  // tracker drops as ReconstructSession does — 100 % of those it keeps).
+  // the next full-frame pass. The cost grows with the area this covers. Both ≥ 0 (px; tag edges).
   double roi_padding_px = 6.0;
   double roi_padding_fraction = 3.0;
   // A region whose smallest predicted tag edge is at least this many pixels runs at decimation
@@ -102,36 +87,29 @@ struct TagTrackerOptions {
   // A tag not found in its region stays in the search (region grown by its unknown motion,
   // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
   int max_missed_frames = 2;
-  // libapriltag's qtp.min_white_black_diff for every pass (see AprilTagOptions; 0…255).
+  // libapriltag's qtp.min_white_black_diff for every pass (see AprilTagOptions; 0…255). 40, not
+  // libapriltag's 5: the same tags on the rendered footage in less than half the time
+  // (docs/decisions.md, "The libapriltag contrast threshold").
   int min_white_black_diff = 40;
   // Full-resolution refinement of every detection (RefineTagCorners).
   bool refine_corners = true;
-  // Then fit the whole tag pattern (TagTemplateRefiner, families tag36h11, tag25h9,
-  // tag16h5, tag36h10; ignored for others) from the edge-refined corners; a tag whose fit ran
-  // but was rejected (typically partly hidden) is dropped, as in ReconstructSession; a tag too
-  // small or too near the image edge to fit keeps its edge-refined corners. Needs
-  // refine_corners. Measured on the rendered walking clip (12–20 px tags): corner RMS
-  // vs truth 0.285 → 0.044 px, bias 0.03 → 0.006 px, for ≈ 0.15 ms CPU per tag.
+  // Then fit the whole tag pattern (TagTemplateRefiner; families with AprilTagFamily::template_fit,
+  // ignored for others) from the edge-refined corners; a tag whose fit ran but was rejected
+  // (typically partly hidden) is dropped, as in reconstruct::ReconstructSession; a tag too small
+  // or too near the image edge to fit keeps its edge-refined corners. Needs refine_corners.
   bool template_refine = true;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
   // and quadrant checks reject a wrong or absent tag, and one whose hidden part spoils a quadrant;
   // one with just a corner tip hidden can pass, its corners within 0.2 px in the tests);
   // libapriltag searches its region only when that fails. Stats::fitted counts the tags found this
-  // way. On the rendered 10 s demo trial (4 cameras, 18 600–18 900 detections) it changes no
-  // accuracy figure: corner error against the truth RMS 0.024 px, worst 0.37 px, with or without
-  // it, and it finds 1 % more tags (those libapriltag fails to decode in a blurred frame).
+  // way.
   bool fit_predicted = true;
   // A tag found by that fit still has its region searched by libapriltag every this many frames
   // (≥ 1; staggered by tag id), which finds new tags near the known ones before the next
   // full-frame pass: a new tag near a tracked one waits up to region_search_interval − 1
   // frames (less when several tags are tracked nearby, as the staggered regions overlap). The
   // region searches are most of the tracker's cost, so 3 takes about a third of their pixels.
-  // Walking clip of bench/detect_bench.cc: libapriltag on every region each frame (fit_predicted
-  // off) 18.9 ms per frame, fit_predicted with 1 15.6 ms, with 3 10.7 ms, all three finding
-  // 99.8 % of the (frame, tag) plain decimation 1 finds (2 → 96.7 %, 4 → 96.3 %: which new tags
-  // wait depends on the stagger). Demo trial detections: fit_predicted off 18 639; with it,
-  // 2 → 18 892, 3 → 18 817, 4 → 18 758.
   int region_search_interval = 3;
 };
 
