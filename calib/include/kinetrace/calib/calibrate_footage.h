@@ -3,7 +3,7 @@
 //
 // Pipeline:
 //  1. Detection: every camera's footage (a video file or a folder of numbered images, read with
-//     FrameReader) is decoded frame by frame and the board is detected in each frame
+//     vision::FrameReader) is decoded frame by frame and the board is detected in each frame
 //     (DetectBoard). `threads` workers share the work over cameras and frames; each camera's
 //     frames are decoded in order, and every detection is stored under its (camera, frame) slot,
 //     so the detections do not depend on scheduling. Each frame is copied to a 64-byte aligned
@@ -93,7 +93,7 @@ struct CalibrateFootageOptions {
   // refine_intrinsics is ignored (off) with fixed intrinsics. It stays off by default: refining
   // worsened principal points, rotations and camera centres (docs/decisions.md).
   ExtrinsicsOptions extrinsics;
-  // Board detection settings; threads is forced to 1 (parallelism is over frames). The
+  // Board detection settings; apriltag.threads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
   // cv::cornerSubPix at the X-junctions (apriltag_corner_subpix), which stays local, instead of
   // straight-line fits along whole tag edges, which lens distortion bends; then each tag's whole

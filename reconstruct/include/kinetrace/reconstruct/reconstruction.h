@@ -9,12 +9,12 @@
 #include <string>
 #include <vector>
 
-#include "kinetrace/calib/detection.h"
 #include "kinetrace/core/marker_trajectories.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/core/session.h"
-#include "kinetrace/reconstruct/tag_tracker.h"
 #include "kinetrace/reconstruct/triangulation.h"
+#include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/tag_tracker.h"
 
 namespace kt::reconstruct {
 
@@ -70,7 +70,7 @@ struct ReconstructionResult {
 };
 
 // Detections of every camera per frame: detections[frame][camera].
-using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>>>;
+using FrameDetections = std::vector<std::vector<std::vector<vision::TagDetection>>>;
 
 // Resamples one camera's detections onto reference frames f = 0 … frames − 1 at times f / fps:
 // camera frame k (camera_frames[k]) was exposed at frame_times_s[k] (strictly increasing, same
@@ -83,8 +83,8 @@ using FrameDetections = std::vector<std::vector<std::vector<calib::TagDetection>
 // the camera frame before that could not be interpolated (the ends of tracks, gaps). kt::Error
 // (kUsage) when the sizes differ, the times are not finite and strictly increasing, fps ≤ 0,
 // frames < 0 or max_gap_s is not finite.
-std::vector<std::vector<calib::TagDetection>> ResampleDetections(
-    const std::vector<std::vector<calib::TagDetection>>& camera_frames,
+std::vector<std::vector<vision::TagDetection>> ResampleDetections(
+    const std::vector<std::vector<vision::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
     long* lost = nullptr);
 
@@ -105,7 +105,7 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
 struct ReconstructOptions {
   TriangulationOptions triangulation;
   // Plain full-frame detection of every frame (when track_tags is off).
-  calib::AprilTagOptions detection;
+  vision::AprilTagOptions detection;
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
   // instead of a full-frame detection of every frame. On by default: it takes ≈ 8 % of the CPU
   // time of full-frame detection at decimation 1 and finds ≥ 98 % of its tags at the same corner
@@ -113,9 +113,9 @@ struct ReconstructOptions {
   // (tracking.redetect_interval frames). Timings: docs/decisions.md, "Tag tracking by default".
   // Results do not depend on `threads` either way.
   bool track_tags = true;
-  TagTrackerOptions tracking;
+  vision::TagTrackerOptions tracking;
   // Plain detection only (the tracker has tracking.template_refine): fit the whole tag pattern
-  // (calib::TagTemplateRefiner) to every detection after the edge refinement, when
+  // (vision::TagTemplateRefiner) to every detection after the edge refinement, when
   // detection.refine_corners is on and the family is supported; on small tags (12–20 px) it cuts
   // the corner error about 6× (RMS ≈ 0.28 → 0.044 px vs truth). A tag whose fit ran but was
   // rejected (see TagTemplateRefiner::Refine) is dropped.
@@ -131,7 +131,7 @@ struct ReconstructOptions {
 // frame f at f / session.fps; a timestamp file is a CSV table with a column time_s, one row per
 // trial frame) —, detects the tags (cameras in parallel), resamples the detections of cameras
 // with timestamps or a sub-frame time_offset_s onto the reference frames (ResampleDetections)
-// and triangulates. Throws kt::Error (kBadInput; unreadable footage: what calib::FrameReader
+// and triangulates. Throws kt::Error (kBadInput; unreadable footage: what vision::FrameReader
 // throws) naming the camera when its footage cannot be read, its image size differs from the
 // calibration, or a camera of the session is missing from the rig; naming a timestamp file that
 // has no column time_s, a time that is not finite or not after the previous one, not one row per
