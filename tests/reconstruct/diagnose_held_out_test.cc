@@ -38,7 +38,9 @@ TEST(DiagnoseHeldOut, BiasedCameraShowsItsOffsetAgainstTheOthers) {
     EXPECT_TRUE(o.held_out_white.allFinite());
     // Whitening by 1 + J H⁻¹ Jᵀ ≥ 1 shrinks the residual.
     EXPECT_LE(o.held_out_white.norm(), o.held_out.norm() + 1e-12);
-    if (o.camera == 2) EXPECT_LT((o.held_out - Eigen::Vector2d(1.0, -0.5)).norm(), 1e-6);
+    if (o.camera == 2) {
+      EXPECT_LT((o.held_out - Eigen::Vector2d(1.0, -0.5)).norm(), 1e-6);
+    }
   }
   CameraDiagnosis cd;
   internal::HeldOutBias(ctx.obs, 2, &cd);

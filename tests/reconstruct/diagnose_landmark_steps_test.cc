@@ -28,7 +28,7 @@ TEST(DiagnoseClusterMean, MeanAndClusterCovariance) {
   internal::ClusterMean star;
   const Eigen::Vector2d m(0.5, 0.0);
   int id = 0;
-  for (const Eigen::Vector2d e : {Eigen::Vector2d(1, 0), Eigen::Vector2d(-1, 0),
+  for (const Eigen::Vector2d& e : {Eigen::Vector2d(1, 0), Eigen::Vector2d(-1, 0),
                                   Eigen::Vector2d(0, 1), Eigen::Vector2d(0, -1)}) {
     star.Add(id++, m + e);
   }
