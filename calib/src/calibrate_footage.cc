@@ -75,110 +75,112 @@ struct DetectionOutput {
   std::vector<int> searched;                        // frames searched per camera
 };
 
-// Detects the board in frames 0, step, 2·step, … of every camera, and in frame `keep_frame`
-// (≥ 0) too.
-DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& footage,
-                          std::vector<std::unique_ptr<CameraJob>>& jobs,
-                          const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
-  const int n = static_cast<int>(jobs.size());
-  DetectionOptions det = o.detection;
-  det.apriltag.threads = 1;
-  auto selected = [&](int index) { return index % step == 0 || index == keep_frame; };
+// Frames searched over all cameras: frames 0, step, 2·step, … of each, plus `keep_frame` (≥ 0)
+// where it is in range and not already on the step grid (step ≥ 1).
+long CountSelectedFrames(const std::vector<std::unique_ptr<CameraJob>>& jobs, int step,
+                         int keep_frame) {
   long total = 0;
   for (const auto& j : jobs) {
     const int frames = std::max(0, j->reader->frame_count());
     total += (frames + step - 1) / step;
     if (keep_frame >= 0 && keep_frame < frames && keep_frame % step != 0) ++total;
   }
+  return total;
+}
+
+// State shared by the detection workers: the cameras' frame queues (frames `index` with
+// index % step == 0 or index == keep_frame are searched) and the progress count (frames).
+struct DetectionQueue {
+  std::vector<std::unique_ptr<CameraJob>>& jobs;
+  int step = 1;
+  int keep_frame = -1;
+  long total = 0;
   std::atomic<long> done{0};
   std::mutex progress_mutex;
   std::atomic<unsigned> round_robin{0};
+};
 
-  // Takes the next frame of some camera that still has frames; false when all are exhausted.
-  auto grab = [&](vision::Frame* frame, int* camera, int* index) {
-    while (true) {
-      const int start = static_cast<int>(round_robin++ % static_cast<unsigned>(n));
-      bool any_left = false;
-      for (int pass = 0; pass < 2; ++pass) {
-        for (int k = 0; k < n; ++k) {
-          const int c = (start + k) % n;
-          CameraJob& j = *jobs[c];
-          if (j.done) continue;
-          any_left = true;
-          std::unique_lock<std::mutex> lock(j.mutex, std::defer_lock);
-          if (pass == 0) {
-            if (!lock.try_lock()) continue;
-          } else {
-            lock.lock();
-          }
-          if (j.done) continue;
-          // The next selected frame of this camera (the others are read and skipped).
-          bool got = false;
-          try {
-            while (!got && j.reader->Next(frame)) got = selected(j.next_frame++);
-          } catch (...) {
-            j.error = std::current_exception();
-          }
-          if (!got) {
-            j.done = true;
-            continue;
-          }
-          *camera = c;
-          *index = j.next_frame - 1;
-          ++j.searched;
-          return true;
+// Takes the next selected frame of some camera that still has frames into `frame`, with its
+// camera and frame index; false when all are exhausted (a reader's error is stored in its job).
+bool GrabFrame(DetectionQueue& q, vision::Frame* frame, int* camera, int* index) {
+  auto& jobs = q.jobs;
+  const int n = static_cast<int>(jobs.size());
+  auto selected = [&](int i) { return i % q.step == 0 || i == q.keep_frame; };
+  while (true) {
+    const int start = static_cast<int>(q.round_robin++ % static_cast<unsigned>(n));
+    bool any_left = false;
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int k = 0; k < n; ++k) {
+        const int c = (start + k) % n;
+        CameraJob& j = *jobs[c];
+        if (j.done) continue;
+        any_left = true;
+        std::unique_lock<std::mutex> lock(j.mutex, std::defer_lock);
+        if (pass == 0) {
+          if (!lock.try_lock()) continue;
+        } else {
+          lock.lock();
         }
-        if (!any_left) return false;
+        if (j.done) continue;
+        // The next selected frame of this camera (the others are read and skipped).
+        bool got = false;
+        try {
+          while (!got && j.reader->Next(frame)) got = selected(j.next_frame++);
+        } catch (...) {
+          j.error = std::current_exception();
+        }
+        if (!got) {
+          j.done = true;
+          continue;
+        }
+        *camera = c;
+        *index = j.next_frame - 1;
+        ++j.searched;
+        return true;
+      }
+      if (!any_left) return false;
+    }
+  }
+}
+
+// One detection worker: searches frames from the queue for the board until it is empty,
+// appending the detections (pixels) to `found`; a detection error goes to `error` and stops all.
+void DetectWorker(const Board& board, const DetectionOptions& det, const CalibrateFootageOptions& o,
+                  DetectionQueue& q, std::vector<Detection>* found, std::exception_ptr* error) {
+  vision::Frame frame;
+  // Each frame is copied to a 64-byte aligned buffer before detection: OpenCV picks its SIMD
+  // code paths (whose rounding differs in the last bits) by buffer alignment, and the
+  // alignment of a std::vector depends on the heap layout, which depends on the thread count.
+  std::vector<std::uint8_t> storage;
+  int camera = 0, index = 0;
+  try {
+    while (GrabFrame(q, &frame, &camera, &index)) {
+      const std::size_t bytes = frame.pixels.size();
+      storage.resize(bytes + 64);
+      const auto address = reinterpret_cast<std::uintptr_t>(storage.data());
+      std::uint8_t* const aligned = storage.data() + ((64 - address % 64) % 64);
+      std::copy(frame.pixels.begin(), frame.pixels.end(), aligned);
+      std::optional<BoardObservation> ob =
+          DetectBoard(board, aligned, frame.width, frame.height, frame.width, det);
+      if (ob) found->push_back({camera, index, std::move(*ob)});
+      const long d = ++q.done;
+      if (o.progress) {
+        std::lock_guard<std::mutex> lock(q.progress_mutex);
+        o.progress(d, std::max(q.total, d));
       }
     }
-  };
-
-  std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
-  std::vector<std::exception_ptr> detect_errors(found.size());
-  auto work = [&](int w) {
-    vision::Frame frame;
-    // Each frame is copied to a 64-byte aligned buffer before detection: OpenCV picks its SIMD
-    // code paths (whose rounding differs in the last bits) by buffer alignment, and the
-    // alignment of a std::vector depends on the heap layout, which depends on the thread count.
-    std::vector<std::uint8_t> storage;
-    int camera = 0, index = 0;
-    try {
-      while (grab(&frame, &camera, &index)) {
-        const std::size_t bytes = frame.pixels.size();
-        storage.resize(bytes + 64);
-        const auto address = reinterpret_cast<std::uintptr_t>(storage.data());
-        std::uint8_t* const aligned = storage.data() + ((64 - address % 64) % 64);
-        std::copy(frame.pixels.begin(), frame.pixels.end(), aligned);
-        std::optional<BoardObservation> ob =
-            DetectBoard(board, aligned, frame.width, frame.height, frame.width, det);
-        if (ob) found[w].push_back({camera, index, std::move(*ob)});
-        const long d = ++done;
-        if (o.progress) {
-          std::lock_guard<std::mutex> lock(progress_mutex);
-          o.progress(d, std::max(total, d));
-        }
-      }
-    } catch (...) {
-      // DetectBoard throws only for an invalid board or options, the same for every frame.
-      detect_errors[w] = std::current_exception();
-      for (auto& j : jobs) j->done = true;
-    }
-  };
-  // One chunk per worker; each worker takes frames from the shared queue until it is empty.
-  ParallelFor(static_cast<long>(found.size()), static_cast<int>(found.size()), 1,
-              [&](long first, long last) {
-                for (long w = first; w < last; ++w) work(static_cast<int>(w));
-              });
-  for (const auto& e : detect_errors) {
-    if (e) std::rethrow_exception(e);
+  } catch (...) {
+    // DetectBoard throws only for an invalid board or options, the same for every frame.
+    *error = std::current_exception();
+    for (auto& j : q.jobs) j->done = true;
   }
-  {
-    std::vector<std::exception_ptr> errors;
-    for (const auto& j : jobs) errors.push_back(j->error);
-    RethrowFirst(errors, footage);
-  }
-  if (o.progress) o.progress(done, done);
+}
 
+// The detections of all workers as per-camera views in ascending frame order (pixels), with
+// the frames read and searched per camera.
+DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs,
+                             std::vector<std::vector<Detection>>& found) {
+  const int n = static_cast<int>(jobs.size());
   DetectionOutput out;
   out.views.resize(n);
   for (int c = 0; c < n; ++c) {
@@ -203,6 +205,36 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
     out.views[d->camera].push_back(std::move(v));
   }
   return out;
+}
+
+// Detects the board in frames 0, step, 2·step, … of every camera, and in frame `keep_frame`
+// (≥ 0) too.
+DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& footage,
+                          std::vector<std::unique_ptr<CameraJob>>& jobs,
+                          const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
+  DetectionOptions det = o.detection;
+  det.apriltag.threads = 1;
+  DetectionQueue q{jobs, step, keep_frame, CountSelectedFrames(jobs, step, keep_frame)};
+
+  std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
+  std::vector<std::exception_ptr> detect_errors(found.size());
+  // One chunk per worker; each worker takes frames from the shared queue until it is empty.
+  ParallelFor(static_cast<long>(found.size()), static_cast<int>(found.size()), 1,
+              [&](long first, long last) {
+                for (long w = first; w < last; ++w) {
+                  DetectWorker(board, det, o, q, &found[w], &detect_errors[w]);
+                }
+              });
+  for (const auto& e : detect_errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  {
+    std::vector<std::exception_ptr> errors;
+    for (const auto& j : jobs) errors.push_back(j->error);
+    RethrowFirst(errors, footage);
+  }
+  if (o.progress) o.progress(q.done, q.done);
+  return CollectViews(jobs, found);
 }
 
 // The world frame board:N is the board lying on the floor, which cameras see steeply and near
@@ -292,6 +324,268 @@ json::Json CameraReportJson(const CameraCalibrationReport& c) {
   return j;
 }
 
+// Throws a usage error for no footage, an empty or repeated camera name, threads < 0,
+// frame_step < 1, or intrinsics only with fixed intrinsics.
+void CheckFootageAndOptions(const std::vector<CameraFootage>& footage,
+                            const CalibrateFootageOptions& o) {
+  if (footage.empty()) throw Error::Usage("calibration: no camera footage given");
+  {
+    std::set<std::string> names;
+    for (const CameraFootage& f : footage) {
+      if (f.name.empty()) throw Error::Usage("calibration: a camera has an empty name");
+      if (!names.insert(f.name).second) {
+        throw Error::Usage("calibration: camera name '" + f.name + "' given twice");
+      }
+    }
+  }
+  if (o.threads < 0) throw Error::Usage("calibration: threads must be ≥ 0");
+  if (o.frame_step && *o.frame_step < 1) {
+    throw Error::Usage("calibration: frame_step must be ≥ 1");
+  }
+  if (o.intrinsics_only && o.fixed_intrinsics) {
+    throw Error::Usage("calibration: intrinsics only with fixed intrinsics leaves nothing to do");
+  }
+}
+
+// The fixed intrinsics of camera `f` (its pose reset to identity), checked against its footage
+// size w × h (px); a camera there without an image size takes w × h.
+Camera FixedCamera(const Rig& fixed_intrinsics, const CameraFootage& f, int w, int h) {
+  const auto index = fixed_intrinsics.IndexOf(f.name);
+  if (!index) {
+    throw Error::BadInput(
+        {}, "camera " + f.name + ": not in the fixed intrinsics (cameras there: " + [&] {
+          std::vector<std::string> names;
+          for (const Camera& cam : fixed_intrinsics.cameras()) {
+            names.push_back(cam.name());
+          }
+          return JoinNames(names);
+        }() + ")");
+  }
+  Camera cam = fixed_intrinsics.camera(*index);
+  if (cam.width() == 0 && cam.height() == 0) cam.set_image_size(w, h);
+  if (cam.width() != w || cam.height() != h) {
+    throw Error::BadInput({}, "camera " + f.name + ": its footage is " + std::to_string(w) + "×" +
+                                  std::to_string(h) + " px but the fixed intrinsics are for " +
+                                  std::to_string(cam.width()) + "×" + std::to_string(cam.height()) +
+                                  " px");
+  }
+  cam.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  return cam;
+}
+
+// Opens every camera's footage (one job each, in footage order) and, with fixed intrinsics,
+// fills `fixed` (size n) with each camera's checked against its footage, before any decoding.
+std::vector<std::unique_ptr<CameraJob>> OpenFootage(const std::vector<CameraFootage>& footage,
+                                                    const CalibrateFootageOptions& o,
+                                                    std::vector<Camera>* fixed) {
+  const int n = static_cast<int>(footage.size());
+  std::vector<std::unique_ptr<CameraJob>> jobs;
+  for (int c = 0; c < n; ++c) {
+    auto job = std::make_unique<CameraJob>();
+    try {
+      job->reader = std::make_unique<vision::FrameReader>(footage[c].path);
+    } catch (const Error& e) {
+      throw NameCamera(e, footage[c].name);
+    }
+    const int w = job->reader->width(), h = job->reader->height();
+    if (o.fixed_intrinsics) (*fixed)[c] = FixedCamera(*o.fixed_intrinsics, footage[c], w, h);
+    jobs.push_back(std::move(job));
+  }
+  return jobs;
+}
+
+// Detection in all cameras (DetectAll); when no camera saw the board in the world frame
+// `keep_frame` (≥ 0), that frame is searched again enlarged (RetryWorldFrame).
+DetectionOutput DetectWithWorldFrame(const Board& board, const std::vector<CameraFootage>& footage,
+                                     std::vector<std::unique_ptr<CameraJob>>& jobs,
+                                     const CalibrateFootageOptions& o, int threads, int step,
+                                     int keep_frame) {
+  DetectionOutput det = DetectAll(board, footage, jobs, o, threads, step, keep_frame);
+  if (keep_frame >= 0) {
+    const int wf = keep_frame;
+    const bool seen = std::any_of(det.views.begin(), det.views.end(), [&](const auto& views) {
+      return std::any_of(views.begin(), views.end(),
+                         [&](const ViewObservation& v) { return v.frame == wf; });
+    });
+    if (!seen) {
+      DetectionOptions d = o.detection;
+      d.apriltag.threads = 1;
+      RetryWorldFrame(board, footage, wf, d, &det);
+    }
+  }
+  return det;
+}
+
+// Throws bad input naming the cameras that never detected the board.
+void CheckEveryCameraSawBoard(const Board& board, const std::vector<CameraFootage>& footage,
+                              const DetectionOutput& det) {
+  const int n = static_cast<int>(footage.size());
+  std::vector<std::string> blind;
+  for (int c = 0; c < n; ++c) {
+    if (det.views[c].empty()) blind.push_back(footage[c].name);
+  }
+  if (static_cast<int>(blind.size()) == n) {
+    throw Error::BadInput({}, "no board found: the " + std::string(ToString(board.type)) +
+                                  " board was not detected in any frame of any camera (" +
+                                  JoinNames(blind) + ")");
+  }
+  if (!blind.empty()) {
+    throw Error::BadInput({}, std::string(blind.size() == 1 ? "camera " : "cameras ") +
+                                  JoinNames(blind) +
+                                  ": the board was never detected in the calibration footage");
+  }
+}
+
+// One report per camera with its footage, image size (px) and frame and detection counts.
+void ReportDetections(const std::vector<CameraFootage>& footage,
+                      const std::vector<std::unique_ptr<CameraJob>>& jobs,
+                      const DetectionOutput& det, const CalibrateFootageOptions& o,
+                      FootageCalibrationResult* result) {
+  const int n = static_cast<int>(footage.size());
+  result->cameras.resize(n);
+  for (int c = 0; c < n; ++c) {
+    CameraCalibrationReport& rep = result->cameras[c];
+    rep.name = footage[c].name;
+    rep.footage = footage[c].path;
+    rep.width = jobs[c]->reader->width();
+    rep.height = jobs[c]->reader->height();
+    rep.frames = det.frames[c];
+    rep.frames_searched = det.searched[c];
+    rep.detections = static_cast<int>(det.views[c].size());
+    rep.intrinsics_fixed = o.fixed_intrinsics.has_value();
+  }
+}
+
+// Reports the fixed intrinsics `cameras` (focal length, principal point in px; no RMS or
+// coverage: NaN).
+void ReportFixedIntrinsics(const std::vector<Camera>& cameras, FootageCalibrationResult* result) {
+  const int n = static_cast<int>(cameras.size());
+  for (int c = 0; c < n; ++c) {
+    CameraCalibrationReport& rep = result->cameras[c];
+    rep.intrinsics_rms_px = rep.coverage = std::numeric_limits<double>::quiet_NaN();
+    rep.focal_px = {cameras[c].fx(), cameras[c].fy()};
+    rep.principal_px = {cameras[c].cx(), cameras[c].cy()};
+  }
+}
+
+// Calibrates each camera's intrinsics from its views into `cameras` (size n), always on new
+// threads, and reports them (px) with their verdicts.
+void CalibrateAllIntrinsics(const Board& board, const std::vector<CameraFootage>& footage,
+                            const CalibrateFootageOptions& o, int threads,
+                            const DetectionOutput& det, std::vector<Camera>* cameras,
+                            FootageCalibrationResult* result) {
+  const int n = static_cast<int>(footage.size());
+  std::vector<IntrinsicsResult> intr(n);
+  // Always on new threads: the calling thread has decoded video (and the codec libraries may
+  // leave per-thread floating-point state behind), so running some cameras on it and others
+  // on new threads would make results depend on the thread count.
+  ParallelForOptions parallel;
+  parallel.threads = threads;
+  parallel.use_calling_thread = false;
+  ParallelFor(n, parallel, [&](long first, long last) {
+    for (long c = first; c < last; ++c) {
+      IntrinsicsOptions io = o.intrinsics;
+      io.camera_name = footage[c].name;
+      io.camera = static_cast<int>(c);
+      io.threads = 1;
+      try {
+        intr[c] = CalibrateIntrinsics(board, result->cameras[c].width, result->cameras[c].height,
+                                      det.views[c], io);
+      } catch (const Error& e) {
+        if (e.message().rfind("camera " + footage[c].name, 0) == 0) throw;
+        throw NameCamera(e, footage[c].name);
+      }
+    }
+  });
+  for (int c = 0; c < n; ++c) {
+    CameraCalibrationReport& rep = result->cameras[c];
+    const IntrinsicsResult& r = intr[c];
+    (*cameras)[c] = r.camera;
+    rep.rms_px = rep.intrinsics_rms_px = r.rms_px;
+    rep.observations = r.corners_used;
+    rep.views = r.views_used;
+    rep.coverage = r.coverage;
+    rep.focal_px = {r.camera.fx(), r.camera.fy()};
+    rep.focal_sd_px = {r.stddev.fx, r.stddev.fy};
+    rep.principal_px = {r.camera.cx(), r.camera.cy()};
+    rep.principal_sd_px = {r.stddev.cx, r.stddev.cy};
+    rep.verdict = r.verdict;
+    for (const std::string& why : r.verdict.reasons) result->verdict.Fail(rep.name + ": " + why);
+  }
+}
+
+// Intrinsics only: the rig of `cameras` as calibrated, its RMS (px) pooled over the cameras'
+// observations.
+void FinishIntrinsicsOnly(const std::vector<Camera>& cameras, FootageCalibrationResult* result) {
+  double ss = 0.0;
+  long count = 0;
+  for (const CameraCalibrationReport& rep : result->cameras) {
+    ss += rep.rms_px * rep.rms_px * rep.observations;
+    count += rep.observations;
+  }
+  result->rms_px = count > 0 ? std::sqrt(ss / static_cast<double>(count)) : 0.0;
+  result->rig = Rig(cameras);
+}
+
+// The extrinsics options for the result's world frame; throws bad input when a board world
+// frame is a calibration frame in which no view `all` saw the board.
+ExtrinsicsOptions ExtrinsicsFor(const CalibrateFootageOptions& o,
+                                const std::vector<ViewObservation>& all,
+                                const FootageCalibrationResult& result) {
+  ExtrinsicsOptions eo = o.extrinsics;
+  eo.threads = 1;
+  if (o.fixed_intrinsics) eo.refine_intrinsics = false;
+  if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
+    eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
+    eo.reference_camera = result.world_frame.index;
+  } else {
+    eo.world = ExtrinsicsOptions::WorldFrame::kBoardFloorYUp;
+    eo.reference_camera = 0;
+    eo.world_frame = result.world_frame.index;
+    const bool seen = std::any_of(all.begin(), all.end(), [&](const ViewObservation& v) {
+      return v.frame == result.world_frame.index;
+    });
+    if (!seen) {
+      throw Error::BadInput({}, "world frame " + ToString(result.world_frame) +
+                                    ": no camera detected the board in calibration frame " +
+                                    std::to_string(result.world_frame.index) +
+                                    " (choose a frame in which the board is seen, or camera:0)");
+    }
+  }
+  return eo;
+}
+
+// Calibrates the rig's extrinsics from all views, starting from the intrinsics `cameras`, and
+// reports the final per-camera RMS (px), pose deviations (°, mm) and refined intrinsics (px).
+void CalibrateRigExtrinsics(const Board& board, const CalibrateFootageOptions& o,
+                            const std::vector<Camera>& cameras, const DetectionOutput& det,
+                            FootageCalibrationResult* result) {
+  const int n = static_cast<int>(cameras.size());
+  std::vector<ViewObservation> all;
+  for (int c = 0; c < n; ++c) {
+    all.insert(all.end(), det.views[c].begin(), det.views[c].end());
+  }
+  const ExtrinsicsOptions eo = ExtrinsicsFor(o, all, *result);
+  ExtrinsicsResult ext = CalibrateExtrinsics(board, cameras, all, eo);
+  for (int c = 0; c < n; ++c) {
+    CameraCalibrationReport& rep = result->cameras[c];
+    const ExtrinsicsCameraReport& e = ext.cameras[c];
+    rep.rms_px = e.rms_px;
+    rep.observations = e.observations;
+    rep.views = e.views;
+    rep.rotation_sd_deg = e.rotation_stddev_deg;
+    rep.position_sd_mm = e.position_stddev_mm;
+    // Intrinsics refined by the bundle adjustment: report the final values (the standard
+    // deviations stay those of the single-camera calibration).
+    const Camera& final_cam = ext.rig.camera(c);
+    rep.focal_px = {final_cam.fx(), final_cam.fy()};
+    rep.principal_px = {final_cam.cx(), final_cam.cy()};
+  }
+  for (const std::string& why : ext.verdict.reasons) result->verdict.Fail(why);
+  result->rms_px = ext.rms_px;
+  result->rig = ext.rig;
+  result->extrinsics = std::move(ext);
+}
 }  // namespace
 
 WorldFrameSpec ParseWorldFrame(std::string_view text) {
@@ -328,23 +622,7 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   const CalibrateFootageOptions& o = options;
   const auto t0 = Clock::now();
   const int n = static_cast<int>(footage.size());
-  if (n == 0) throw Error::Usage("calibration: no camera footage given");
-  {
-    std::set<std::string> names;
-    for (const CameraFootage& f : footage) {
-      if (f.name.empty()) throw Error::Usage("calibration: a camera has an empty name");
-      if (!names.insert(f.name).second) {
-        throw Error::Usage("calibration: camera name '" + f.name + "' given twice");
-      }
-    }
-  }
-  if (o.threads < 0) throw Error::Usage("calibration: threads must be ≥ 0");
-  if (o.frame_step && *o.frame_step < 1) {
-    throw Error::Usage("calibration: frame_step must be ≥ 1");
-  }
-  if (o.intrinsics_only && o.fixed_intrinsics) {
-    throw Error::Usage("calibration: intrinsics only with fixed intrinsics leaves nothing to do");
-  }
+  CheckFootageAndOptions(footage, o);
   const int threads = ResolveThreads(o.threads);
   FootageCalibrationResult result;
   result.world_frame = o.world_frame.value_or(WorldFrameSpec{});
@@ -356,43 +634,8 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   board.Validate();
 
   // Open the footage and check it against the fixed intrinsics before any decoding.
-  std::vector<std::unique_ptr<CameraJob>> jobs;
   std::vector<Camera> fixed(n);
-  for (int c = 0; c < n; ++c) {
-    auto job = std::make_unique<CameraJob>();
-    try {
-      job->reader = std::make_unique<vision::FrameReader>(footage[c].path);
-    } catch (const Error& e) {
-      throw NameCamera(e, footage[c].name);
-    }
-    const int w = job->reader->width(), h = job->reader->height();
-    if (o.fixed_intrinsics) {
-      const auto index = o.fixed_intrinsics->IndexOf(footage[c].name);
-      if (!index) {
-        throw Error::BadInput(
-            {}, "camera " + footage[c].name + ": not in the fixed intrinsics (cameras there: " +
-                    [&] {
-                      std::vector<std::string> names;
-                      for (const Camera& cam : o.fixed_intrinsics->cameras()) {
-                        names.push_back(cam.name());
-                      }
-                      return JoinNames(names);
-                    }() +
-                    ")");
-      }
-      Camera cam = o.fixed_intrinsics->camera(*index);
-      if (cam.width() == 0 && cam.height() == 0) cam.set_image_size(w, h);
-      if (cam.width() != w || cam.height() != h) {
-        throw Error::BadInput(
-            {}, "camera " + footage[c].name + ": its footage is " + std::to_string(w) + "×" +
-                    std::to_string(h) + " px but the fixed intrinsics are for " +
-                    std::to_string(cam.width()) + "×" + std::to_string(cam.height()) + " px");
-      }
-      cam.set_pose(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
-      fixed[c] = std::move(cam);
-    }
-    jobs.push_back(std::move(job));
-  }
+  std::vector<std::unique_ptr<CameraJob>> jobs = OpenFootage(footage, o, &fixed);
 
   // 1. Detection.
   const int step = o.frame_step.value_or(1);
@@ -401,155 +644,26 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
           ? result.world_frame.index
           : -1;
   result.frame_step = step;
-  DetectionOutput det = DetectAll(board, footage, jobs, o, threads, step, keep_frame);
-  if (keep_frame >= 0) {
-    const int wf = keep_frame;
-    const bool seen = std::any_of(det.views.begin(), det.views.end(), [&](const auto& views) {
-      return std::any_of(views.begin(), views.end(),
-                         [&](const ViewObservation& v) { return v.frame == wf; });
-    });
-    if (!seen) {
-      DetectionOptions d = o.detection;
-      d.apriltag.threads = 1;
-      RetryWorldFrame(board, footage, wf, d, &det);
-    }
-  }
+  DetectionOutput det = DetectWithWorldFrame(board, footage, jobs, o, threads, step, keep_frame);
   result.detection_seconds = SecondsSince(t0);
   const auto t1 = Clock::now();
-  {
-    std::vector<std::string> blind;
-    for (int c = 0; c < n; ++c) {
-      if (det.views[c].empty()) blind.push_back(footage[c].name);
-    }
-    if (static_cast<int>(blind.size()) == n) {
-      throw Error::BadInput({}, "no board found: the " + std::string(ToString(board.type)) +
-                                    " board was not detected in any frame of any camera (" +
-                                    JoinNames(blind) + ")");
-    }
-    if (!blind.empty()) {
-      throw Error::BadInput({}, std::string(blind.size() == 1 ? "camera " : "cameras ") +
-                                    JoinNames(blind) +
-                                    ": the board was never detected in the calibration footage");
-    }
-  }
-
-  result.cameras.resize(n);
-  for (int c = 0; c < n; ++c) {
-    CameraCalibrationReport& rep = result.cameras[c];
-    rep.name = footage[c].name;
-    rep.footage = footage[c].path;
-    rep.width = jobs[c]->reader->width();
-    rep.height = jobs[c]->reader->height();
-    rep.frames = det.frames[c];
-    rep.frames_searched = det.searched[c];
-    rep.detections = static_cast<int>(det.views[c].size());
-    rep.intrinsics_fixed = o.fixed_intrinsics.has_value();
-  }
+  CheckEveryCameraSawBoard(board, footage, det);
+  ReportDetections(footage, jobs, det, o, &result);
 
   // 2. Intrinsics.
   std::vector<Camera> cameras(n);
   if (o.fixed_intrinsics) {
     cameras = fixed;
-    for (int c = 0; c < n; ++c) {
-      CameraCalibrationReport& rep = result.cameras[c];
-      rep.intrinsics_rms_px = rep.coverage = std::numeric_limits<double>::quiet_NaN();
-      rep.focal_px = {cameras[c].fx(), cameras[c].fy()};
-      rep.principal_px = {cameras[c].cx(), cameras[c].cy()};
-    }
+    ReportFixedIntrinsics(cameras, &result);
   } else {
-    std::vector<IntrinsicsResult> intr(n);
-    // Always on new threads: the calling thread has decoded video (and the codec libraries may
-    // leave per-thread floating-point state behind), so running some cameras on it and others
-    // on new threads would make results depend on the thread count.
-    ParallelForOptions parallel;
-    parallel.threads = threads;
-    parallel.use_calling_thread = false;
-    ParallelFor(n, parallel, [&](long first, long last) {
-      for (long c = first; c < last; ++c) {
-        IntrinsicsOptions io = o.intrinsics;
-        io.camera_name = footage[c].name;
-        io.camera = static_cast<int>(c);
-        io.threads = 1;
-        try {
-          intr[c] = CalibrateIntrinsics(board, result.cameras[c].width, result.cameras[c].height,
-                                        det.views[c], io);
-        } catch (const Error& e) {
-          if (e.message().rfind("camera " + footage[c].name, 0) == 0) throw;
-          throw NameCamera(e, footage[c].name);
-        }
-      }
-    });
-    for (int c = 0; c < n; ++c) {
-      CameraCalibrationReport& rep = result.cameras[c];
-      const IntrinsicsResult& r = intr[c];
-      cameras[c] = r.camera;
-      rep.rms_px = rep.intrinsics_rms_px = r.rms_px;
-      rep.observations = r.corners_used;
-      rep.views = r.views_used;
-      rep.coverage = r.coverage;
-      rep.focal_px = {r.camera.fx(), r.camera.fy()};
-      rep.focal_sd_px = {r.stddev.fx, r.stddev.fy};
-      rep.principal_px = {r.camera.cx(), r.camera.cy()};
-      rep.principal_sd_px = {r.stddev.cx, r.stddev.cy};
-      rep.verdict = r.verdict;
-      for (const std::string& why : r.verdict.reasons) result.verdict.Fail(rep.name + ": " + why);
-    }
+    CalibrateAllIntrinsics(board, footage, o, threads, det, &cameras, &result);
   }
 
   // 3. Extrinsics.
   if (o.intrinsics_only) {
-    double ss = 0.0;
-    long count = 0;
-    for (const CameraCalibrationReport& rep : result.cameras) {
-      ss += rep.rms_px * rep.rms_px * rep.observations;
-      count += rep.observations;
-    }
-    result.rms_px = count > 0 ? std::sqrt(ss / static_cast<double>(count)) : 0.0;
-    result.rig = Rig(cameras);
+    FinishIntrinsicsOnly(cameras, &result);
   } else {
-    std::vector<ViewObservation> all;
-    for (int c = 0; c < n; ++c) {
-      all.insert(all.end(), det.views[c].begin(), det.views[c].end());
-    }
-    ExtrinsicsOptions eo = o.extrinsics;
-    eo.threads = 1;
-    if (o.fixed_intrinsics) eo.refine_intrinsics = false;
-    if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
-      eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
-      eo.reference_camera = result.world_frame.index;
-    } else {
-      eo.world = ExtrinsicsOptions::WorldFrame::kBoardFloorYUp;
-      eo.reference_camera = 0;
-      eo.world_frame = result.world_frame.index;
-      const bool seen = std::any_of(all.begin(), all.end(), [&](const ViewObservation& v) {
-        return v.frame == result.world_frame.index;
-      });
-      if (!seen) {
-        throw Error::BadInput({}, "world frame " + ToString(result.world_frame) +
-                                      ": no camera detected the board in calibration frame " +
-                                      std::to_string(result.world_frame.index) +
-                                      " (choose a frame in which the board is seen, or camera:0)");
-      }
-    }
-    ExtrinsicsResult ext = CalibrateExtrinsics(board, cameras, all, eo);
-    for (int c = 0; c < n; ++c) {
-      CameraCalibrationReport& rep = result.cameras[c];
-      const ExtrinsicsCameraReport& e = ext.cameras[c];
-      rep.rms_px = e.rms_px;
-      rep.observations = e.observations;
-      rep.views = e.views;
-      rep.rotation_sd_deg = e.rotation_stddev_deg;
-      rep.position_sd_mm = e.position_stddev_mm;
-      // Intrinsics refined by the bundle adjustment: report the final values (the standard
-      // deviations stay those of the single-camera calibration).
-      const Camera& final_cam = ext.rig.camera(c);
-      rep.focal_px = {final_cam.fx(), final_cam.fy()};
-      rep.principal_px = {final_cam.cx(), final_cam.cy()};
-    }
-    for (const std::string& why : ext.verdict.reasons) result.verdict.Fail(why);
-    result.rms_px = ext.rms_px;
-    result.rig = ext.rig;
-    result.extrinsics = std::move(ext);
+    CalibrateRigExtrinsics(board, o, cameras, det, &result);
   }
   result.calibration_seconds = SecondsSince(t1);
   return result;
