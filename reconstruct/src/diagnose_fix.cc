@@ -107,89 +107,103 @@ ReconstructionResult TriangulateObservations(const Rig& rig,
   return out;
 }
 
-FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
-                     const std::vector<ObservationRecord>& observations, const Diagnosis& diagnosis,
-                     const FixOptions& options) {
+namespace {
+
+// Re-orients (in out->rig) the cameras with a systematic pose or bias verdict and a finite
+// joint estimate, marking them in `reoriented` (size nc) and saying so in out->actions.
+void ReorientCameras(const Rig& rig, const Diagnosis& diagnosis, const FixOptions& options,
+                     std::vector<bool>* reoriented, FixResult* out) {
   const int nc = static_cast<int>(rig.size());
-  const int nf = static_cast<int>(landmarks.num_frames());
-  const double fps = landmarks.time_base().rate_hz();
-  if (static_cast<int>(diagnosis.cameras.size()) != nc) {
-    throw Error::Usage("fix: the diagnosis has " + std::to_string(diagnosis.cameras.size()) +
-                       " cameras, the rig " + std::to_string(nc));
-  }
-  FixResult out;
-  out.time_shift_s.assign(nc, 0.0);
-  out.rig = rig;
-  std::vector<bool> drop(nc, false);
-  // Re-orient cameras with a pose or bias verdict by the joint estimate.
-  std::vector<bool> reoriented(nc, false);
   if (options.reorient != FixOptions::Reorientation::kOff) {
     for (int c = 0; c < nc; ++c) {
       const CameraDiagnosis& cd = diagnosis.cameras[c];
       if (!cd.systematic || (cd.kind != "camera_pose" && cd.kind != "camera_bias")) continue;
       if (!cd.rotation_deg.allFinite() || !cd.offset_px.allFinite()) continue;
-      out.rig.set_camera(c,
-                         Reoriented(rig.camera(c), cd,
-                                    options.reorient == FixOptions::Reorientation::kRotationOnly));
-      reoriented[c] = true;
-      out.reoriented_cameras.push_back(c);
+      out->rig.set_camera(c,
+                          Reoriented(rig.camera(c), cd,
+                                     options.reorient == FixOptions::Reorientation::kRotationOnly));
+      (*reoriented)[c] = true;
+      out->reoriented_cameras.push_back(c);
       char buf[200];
       std::snprintf(buf, sizeof buf,
                     "re-oriented %s (%s): rotated %.3f° about its centre, principal point "
                     "shifted (%+.2f, %+.2f) px",
                     rig.camera(c).name().c_str(), cd.kind.c_str(), cd.rotation_deg.norm(),
                     cd.offset_px.x(), cd.offset_px.y());
-      out.actions.push_back(buf);
+      out->actions.push_back(buf);
     }
   }
-  // Drop faulty cameras, the worst (largest image effect) first, keeping ≥ 2.
-  if (options.drop_faulty_cameras) {
-    std::vector<int> faulty;
-    for (int c = 0; c < nc; ++c) {
-      const CameraDiagnosis& cd = diagnosis.cameras[c];
-      if (cd.systematic && !reoriented[c] &&
-          (cd.kind == "camera_pose" || cd.kind == "camera_bias" || cd.kind == "distortion"))
-        faulty.push_back(c);
-    }
-    auto effect = [&](int c) {
-      const CameraDiagnosis& cd = diagnosis.cameras[c];
-      return cd.kind == "camera_pose" ? cd.pose_effect_px : cd.magnitude;
-    };
-    std::stable_sort(faulty.begin(), faulty.end(),
-                     [&](int a, int b) { return effect(a) > effect(b); });
-    int remaining = nc;
-    for (int c : faulty) {
-      if (remaining <= 2) {
-        out.actions.push_back("kept " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
-                              "): dropping it would leave fewer than 2 cameras");
-        continue;
-      }
-      drop[c] = true;
-      --remaining;
-      out.dropped_cameras.push_back(c);
-      out.actions.push_back("dropped " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
-                            ")");
-    }
+}
+
+// Marks in `drop` (size nc) the faulty cameras not re-oriented, the worst (largest image effect,
+// px) first, keeping ≥ 2 cameras; says so in out->actions.
+void DropFaultyCameras(const Rig& rig, const Diagnosis& diagnosis,
+                       const std::vector<bool>& reoriented, std::vector<bool>* drop,
+                       FixResult* out) {
+  const int nc = static_cast<int>(rig.size());
+  std::vector<int> faulty;
+  for (int c = 0; c < nc; ++c) {
+    const CameraDiagnosis& cd = diagnosis.cameras[c];
+    if (cd.systematic && !reoriented[c] &&
+        (cd.kind == "camera_pose" || cd.kind == "camera_bias" || cd.kind == "distortion"))
+      faulty.push_back(c);
   }
-  if (options.apply_time_offsets) {
-    for (int c = 0; c < nc; ++c) {
-      const CameraDiagnosis& cd = diagnosis.cameras[c];
-      if (drop[c] || !cd.systematic || cd.kind != "time_offset") continue;
-      out.time_shift_s[c] = -1e-3 * cd.time_offset_ms;
-      char buf[160];
-      std::snprintf(buf, sizeof buf, "re-timed %s by %.2f ms (interpolated along its pixel tracks)",
-                    rig.camera(c).name().c_str(), -cd.time_offset_ms);
-      out.actions.push_back(buf);
+  auto effect = [&](int c) {
+    const CameraDiagnosis& cd = diagnosis.cameras[c];
+    return cd.kind == "camera_pose" ? cd.pose_effect_px : cd.magnitude;
+  };
+  std::stable_sort(faulty.begin(), faulty.end(),
+                   [&](int a, int b) { return effect(a) > effect(b); });
+  int remaining = nc;
+  for (int c : faulty) {
+    if (remaining <= 2) {
+      out->actions.push_back("kept " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
+                             "): dropping it would leave fewer than 2 cameras");
+      continue;
     }
+    (*drop)[c] = true;
+    --remaining;
+    out->dropped_cameras.push_back(c);
+    out->actions.push_back("dropped " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
+                           ")");
   }
+}
+
+// Sets out->time_shift_s (s) of each kept camera with a systematic time offset to minus the
+// offset, saying so in out->actions.
+void RetimeLateCameras(const Rig& rig, const Diagnosis& diagnosis, const std::vector<bool>& drop,
+                       FixResult* out) {
+  const int nc = static_cast<int>(rig.size());
+  for (int c = 0; c < nc; ++c) {
+    const CameraDiagnosis& cd = diagnosis.cameras[c];
+    if (drop[c] || !cd.systematic || cd.kind != "time_offset") continue;
+    out->time_shift_s[c] = -1e-3 * cd.time_offset_ms;
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "re-timed %s by %.2f ms (interpolated along its pixel tracks)",
+                  rig.camera(c).name().c_str(), -cd.time_offset_ms);
+    out->actions.push_back(buf);
+  }
+}
+
+// Adds to `actions` the findings left unfixed: outliers (left to the subset selection) and scale.
+void NoteUnfixed(const Diagnosis& diagnosis, std::vector<std::string>* actions) {
   for (const CameraDiagnosis& cd : diagnosis.cameras) {
     if (cd.systematic && cd.kind == "outliers")
-      out.actions.push_back("left the outliers of " + cd.name +
-                            " to the robust camera-subset selection");
+      actions->push_back("left the outliers of " + cd.name +
+                         " to the robust camera-subset selection");
   }
   if (std::find(diagnosis.kinds.begin(), diagnosis.kinds.end(), "scale") != diagnosis.kinds.end())
-    out.actions.push_back("scale error not fixed: recalibrate (no safe correction)");
+    actions->push_back("scale error not fixed: recalibrate (no safe correction)");
+}
 
+// The observations of the cameras not dropped, each camera's pixels re-timed by time_shift_s
+// (s; fps in Hz) along its (landmark, camera) track; counts the re-timed ones and those lost
+// without neighbours.
+std::vector<ObservationRecord> ShiftObservations(const std::vector<ObservationRecord>& observations,
+                                                 const std::vector<bool>& drop,
+                                                 const std::vector<double>& time_shift_s,
+                                                 double fps, long* retimed_out, long* lost_out) {
+  const int nc = static_cast<int>(drop.size());
   // Tracks per (landmark, camera), by frame.
   std::vector<ObservationRecord> kept;
   std::vector<std::size_t> order(observations.size());
@@ -211,7 +225,7 @@ FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
       s = e;
       continue;
     }
-    const double shift_frames = out.time_shift_s[c] * fps;
+    const double shift_frames = time_shift_s[c] * fps;
     if (shift_frames == 0.0) {
       for (std::size_t k = s; k < e; ++k) kept.push_back(observations[order[k]]);
       s = e;
@@ -241,6 +255,38 @@ FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
     }
     s = e;
   }
+  *retimed_out = retimed;
+  *lost_out = lost;
+  return kept;
+}
+
+}  // namespace
+
+FixResult ApplyFixes(const Rig& rig, const MarkerTrajectories& landmarks,
+                     const std::vector<ObservationRecord>& observations, const Diagnosis& diagnosis,
+                     const FixOptions& options) {
+  const int nc = static_cast<int>(rig.size());
+  const int nf = static_cast<int>(landmarks.num_frames());
+  const double fps = landmarks.time_base().rate_hz();
+  if (static_cast<int>(diagnosis.cameras.size()) != nc) {
+    throw Error::Usage("fix: the diagnosis has " + std::to_string(diagnosis.cameras.size()) +
+                       " cameras, the rig " + std::to_string(nc));
+  }
+  FixResult out;
+  out.time_shift_s.assign(nc, 0.0);
+  out.rig = rig;
+  std::vector<bool> drop(nc, false);
+  // Re-orient cameras with a pose or bias verdict by the joint estimate.
+  std::vector<bool> reoriented(nc, false);
+  ReorientCameras(rig, diagnosis, options, &reoriented, &out);
+  // Drop faulty cameras, the worst (largest image effect) first, keeping ≥ 2.
+  if (options.drop_faulty_cameras) DropFaultyCameras(rig, diagnosis, reoriented, &drop, &out);
+  if (options.apply_time_offsets) RetimeLateCameras(rig, diagnosis, drop, &out);
+  NoteUnfixed(diagnosis, &out.actions);
+
+  long retimed = 0, lost = 0;
+  const std::vector<ObservationRecord> kept =
+      ShiftObservations(observations, drop, out.time_shift_s, fps, &retimed, &lost);
   if (retimed > 0 || lost > 0) {
     out.actions.push_back(std::to_string(retimed) + " observations re-timed, " +
                           std::to_string(lost) + " without neighbours dropped");
