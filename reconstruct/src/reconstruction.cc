@@ -330,10 +330,13 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
   return out;
 }
 
-ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
-                                        const ReconstructOptions& options) {
-  const MarkerMap map = MarkerMap::FromSession(session);
-  if (map.tags.empty()) throw Error::BadInput(session.path, "the session has no marker map");
+namespace {
+
+using PerCameraDetections = std::vector<std::vector<std::vector<vision::TagDetection>>>;
+
+// Each session camera's index in the rig; throws bad input for a camera not in the calibration
+// or without trial footage.
+std::vector<int> RigIndices(const Session& session, const Rig& rig) {
   const int nc = static_cast<int>(session.cameras.size());
   std::vector<int> rig_index(nc);
   for (int c = 0; c < nc; ++c) {
@@ -348,8 +351,13 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                             "camera '" + session.cameras[c].name + "' has no trial footage");
     }
   }
-  // Exposure times from the cameras' timestamp files, read before the detection so that a bad
-  // file fails at once (their row counts are checked against the frames afterwards).
+  return rig_index;
+}
+
+// Exposure times (s) per session camera from its timestamp file (empty without one), read
+// before the detection so that a bad file fails at once.
+std::vector<std::vector<double>> ReadSessionTimestamps(const Session& session) {
+  const int nc = static_cast<int>(session.cameras.size());
   std::vector<std::vector<double>> times(nc);
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
@@ -360,11 +368,14 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
     }
     times[c] = ReadTimestamps(sc.timestamps);
   }
-  const auto t0 = std::chrono::steady_clock::now();
-  // Detect per camera (cameras in parallel; each camera's frames in order).
-  std::vector<std::vector<std::vector<vision::TagDetection>>> per_camera(nc);
-  std::vector<long> counts(nc, 0);
-  long total = 0;
+  return times;
+}
+
+// Opens each session camera's trial footage, checked against the calibrated image size (px);
+// adds the frame counts to `total`.
+std::vector<vision::FrameReader> OpenTrialFootage(const Session& session, const Rig& rig,
+                                                  const std::vector<int>& rig_index, long* total) {
+  const int nc = static_cast<int>(session.cameras.size());
   std::vector<vision::FrameReader> readers;
   for (int c = 0; c < nc; ++c) {
     readers.emplace_back(session.cameras[c].trial);
@@ -377,8 +388,18 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                                 std::to_string(readers[c].height()) + " but the calibration says " +
                                 std::to_string(cam.width()) + "×" + std::to_string(cam.height()));
     }
-    total += std::max(0, readers[c].frame_count());
+    *total += std::max(0, readers[c].frame_count());
   }
+  return readers;
+}
+
+// Detects the tags per camera (cameras in parallel; each camera's frames in order), reporting
+// progress against `total` frames.
+PerCameraDetections DetectTrialFootage(const Session& session, const MarkerMap& map,
+                                       const ReconstructOptions& options,
+                                       std::vector<vision::FrameReader>& readers, long total) {
+  const int nc = static_cast<int>(readers.size());
+  PerCameraDetections per_camera(nc);
   std::atomic<long> done{0};
   ParallelForOptions parallel;
   parallel.threads = options.threads;
@@ -393,19 +414,22 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
     throw Error::BadInput(session.path, std::string("detection failed: ") + e.what());
   }
   if (options.progress) options.progress(done.load(), done.load());
-  const double seconds_detect =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return per_camera;
+}
 
-  // Onto the reference frames: by frame offset (reference frame f ↔ camera frame
-  // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
-  // timestamps, or its frame times shifted by a sub-frame time offset).
+// The number of reference frames covered by the cameras (≥ 0); turns `times` into each
+// resampled camera's frame exposure times on the reference clock (s): its timestamps plus its
+// time offset, or its frame times shifted by a sub-frame time offset (left empty without).
+int ReferenceFrames(const Session& session, const PerCameraDetections& per_camera,
+                    std::vector<std::vector<double>>* times) {
+  const int nc = static_cast<int>(per_camera.size());
   int frames = 0, longest = 0;
   for (int c = 0; c < nc; ++c) longest = std::max(longest, static_cast<int>(per_camera[c].size()));
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
     const int n = static_cast<int>(per_camera[c].size());
     if (!sc.timestamps.empty()) {
-      std::vector<double>& t = times[c];
+      std::vector<double>& t = (*times)[c];
       if (static_cast<int>(t.size()) != n) {
         throw Error::BadInput(sc.timestamps, std::to_string(t.size()) + " timestamps for the " +
                                                  std::to_string(n) + " trial frames of camera '" +
@@ -427,22 +451,32 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
     }
     frames = std::max(frames, n - sc.frame_offset);
     if (sc.time_offset_s != 0.0) {
-      times[c].resize(n);
+      (*times)[c].resize(n);
       for (int k = 0; k < n; ++k) {
-        times[c][k] = (k - sc.frame_offset) / session.fps + sc.time_offset_s;
+        (*times)[c][k] = (k - sc.frame_offset) / session.fps + sc.time_offset_s;
       }
     }
   }
+  return frames;
+}
+
+// The detections on `frames` reference frames, by rig camera: resampled at f / fps from the
+// exposure times `times` (s) where given, else by frame offset (reference frame f ↔ camera
+// frame f + frame_offset); adds the detections lost in resampling to `retime_dropped`.
+FrameDetections AlignDetections(const Session& session, const Rig& rig,
+                                const std::vector<int>& rig_index, PerCameraDetections& per_camera,
+                                const std::vector<std::vector<double>>& times, int frames,
+                                long* retime_dropped) {
+  const int nc = static_cast<int>(per_camera.size());
   FrameDetections aligned(std::max(0, frames),
                           std::vector<std::vector<vision::TagDetection>>(rig.size()));
-  long retime_dropped = 0;
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
     if (!times[c].empty()) {
       // Neighbours up to 2.5 of the camera's median frame interval apart (one dropped frame).
       long lost = 0;
       auto resampled = ResampleDetections(per_camera[c], times[c], session.fps, frames, 0.0, &lost);
-      retime_dropped += lost;
+      *retime_dropped += lost;
       for (int f = 0; f < frames; ++f) aligned[f][rig_index[c]] = std::move(resampled[f]);
       continue;
     }
@@ -453,6 +487,34 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
       }
     }
   }
+  return aligned;
+}
+
+}  // namespace
+
+ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
+                                        const ReconstructOptions& options) {
+  const MarkerMap map = MarkerMap::FromSession(session);
+  if (map.tags.empty()) throw Error::BadInput(session.path, "the session has no marker map");
+  const std::vector<int> rig_index = RigIndices(session, rig);
+  // Exposure times from the cameras' timestamp files, read before the detection so that a bad
+  // file fails at once (their row counts are checked against the frames afterwards).
+  std::vector<std::vector<double>> times = ReadSessionTimestamps(session);
+  const auto t0 = std::chrono::steady_clock::now();
+  // Detect per camera (cameras in parallel; each camera's frames in order).
+  long total = 0;
+  std::vector<vision::FrameReader> readers = OpenTrialFootage(session, rig, rig_index, &total);
+  PerCameraDetections per_camera = DetectTrialFootage(session, map, options, readers, total);
+  const double seconds_detect =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  // Onto the reference frames: by frame offset (reference frame f ↔ camera frame
+  // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
+  // timestamps, or its frame times shifted by a sub-frame time offset).
+  const int frames = ReferenceFrames(session, per_camera, &times);
+  long retime_dropped = 0;
+  const FrameDetections aligned =
+      AlignDetections(session, rig, rig_index, per_camera, times, frames, &retime_dropped);
   ReconstructionResult r =
       TriangulateDetections(rig, map, aligned, session.fps, options.triangulation);
   r.summary.seconds_detect = seconds_detect;
