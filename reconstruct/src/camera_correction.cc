@@ -104,6 +104,88 @@ class TimeGaugeCost : public ceres::CostFunction {
   int cameras_;
 };
 
+// Adds to `problem` one residual per observation (Huber-robust when huber_px > 0, in units of
+// sigma_px) on the camera corrections `cams` (6 per camera) and points `pts` (3 per point, m),
+// a prior per camera and the time gauge; returns the camera blocks in camera order.
+std::vector<double*> AddCorrectionResiduals(const Rig& rig, const JointInput& input,
+                                            double inv_sigma, std::vector<double>& cams,
+                                            std::vector<double>& pts, ceres::Problem* problem) {
+  const int nc = static_cast<int>(rig.size());
+  for (const JointObservation& o : input.observations) {
+    auto* cost = new ceres::AutoDiffCostFunction<CorrectionCost, 2, 6, 3>(
+        new CorrectionCost(rig.camera(o.camera), o.pixel, o.velocity, inv_sigma));
+    ceres::LossFunction* loss =
+        input.huber_px > 0.0 ? new ceres::HuberLoss(input.huber_px * inv_sigma) : nullptr;
+    problem->AddResidualBlock(cost, loss, &cams[6 * o.camera], &pts[3 * o.point]);
+  }
+  std::vector<double*> blocks;
+  for (int c = 0; c < nc; ++c) {
+    blocks.push_back(&cams[6 * c]);
+    problem->AddResidualBlock(new ceres::AutoDiffCostFunction<PriorCost, 6, 6>(new PriorCost),
+                              nullptr, &cams[6 * c]);
+  }
+  problem->AddResidualBlock(new TimeGaugeCost(nc), nullptr, blocks);
+  return blocks;
+}
+
+// Solves `problem` (≤ 10 iterations, points eliminated first by the dense Schur solver) for
+// the nc camera blocks in `cams` and np point blocks in `pts`; true when the solution is usable.
+bool SolveCorrections(ceres::Problem* problem, std::vector<double>& cams, std::vector<double>& pts,
+                      int nc, int np) {
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_SCHUR;
+  so.num_threads = 1;
+  so.max_num_iterations = 10;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-14;
+  so.parameter_tolerance = 1e-12;
+  so.logging_type = ceres::SILENT;
+  auto* ordering = new ceres::ParameterBlockOrdering;
+  for (int p = 0; p < np; ++p) ordering->AddElementToGroup(&pts[3 * p], 0);
+  for (int c = 0; c < nc; ++c) ordering->AddElementToGroup(&cams[6 * c], 1);
+  so.linear_solver_ordering.reset(ordering);
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, problem, &summary);
+  return summary.IsSolutionUsable();
+}
+
+// The Gauss-Newton normal matrix of the ncol = 6·nc camera parameters with the np points
+// eliminated (Schur complement), from the Jacobian `jac` (columns: cameras, then points).
+Eigen::MatrixXd CameraSchurComplement(const ceres::CRSMatrix& jac, int ncol, int np) {
+  Eigen::MatrixXd hcc = Eigen::MatrixXd::Zero(ncol, ncol);
+  std::vector<Eigen::Matrix3d> hpp(np, Eigen::Matrix3d::Zero());
+  std::vector<Eigen::MatrixXd> hpc(np);
+  Eigen::VectorXd a(ncol);
+  for (int row = 0; row < jac.num_rows; ++row) {
+    a.setZero();
+    Eigen::Vector3d b = Eigen::Vector3d::Zero();
+    int point = -1;
+    for (int k = jac.rows[row]; k < jac.rows[row + 1]; ++k) {
+      const int col = jac.cols[k];
+      if (col < ncol) {
+        a[col] = jac.values[k];
+      } else {
+        point = (col - ncol) / 3;
+        b[(col - ncol) % 3] = jac.values[k];
+      }
+    }
+    hcc.noalias() += a * a.transpose();
+    if (point >= 0) {
+      if (hpc[point].size() == 0) hpc[point] = Eigen::MatrixXd::Zero(3, ncol);
+      hpp[point] += b * b.transpose();
+      hpc[point].noalias() += b * a.transpose();
+    }
+  }
+  Eigen::MatrixXd schur = hcc;
+  for (int p = 0; p < np; ++p) {
+    if (hpc[p].size() == 0) continue;
+    const Eigen::Matrix3d inv = hpp[p].inverse();
+    if (!inv.allFinite()) continue;
+    schur.noalias() -= hpc[p].transpose() * (inv * hpc[p]);
+  }
+  return schur;
+}
+
 }  // namespace
 
 Camera RotatedCamera(const Camera& camera, const Eigen::Vector3d& omega) {
@@ -141,36 +223,9 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
   }
   ceres::Problem::Options po;
   ceres::Problem problem(po);
-  for (const JointObservation& o : input.observations) {
-    auto* cost = new ceres::AutoDiffCostFunction<CorrectionCost, 2, 6, 3>(
-        new CorrectionCost(rig.camera(o.camera), o.pixel, o.velocity, inv_sigma));
-    ceres::LossFunction* loss =
-        input.huber_px > 0.0 ? new ceres::HuberLoss(input.huber_px * inv_sigma) : nullptr;
-    problem.AddResidualBlock(cost, loss, &cams[6 * o.camera], &pts[3 * o.point]);
-  }
-  std::vector<double*> blocks;
-  for (int c = 0; c < nc; ++c) {
-    blocks.push_back(&cams[6 * c]);
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PriorCost, 6, 6>(new PriorCost),
-                             nullptr, &cams[6 * c]);
-  }
-  problem.AddResidualBlock(new TimeGaugeCost(nc), nullptr, blocks);
-
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.num_threads = 1;
-  so.max_num_iterations = 10;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-14;
-  so.parameter_tolerance = 1e-12;
-  so.logging_type = ceres::SILENT;
-  auto* ordering = new ceres::ParameterBlockOrdering;
-  for (int p = 0; p < np; ++p) ordering->AddElementToGroup(&pts[3 * p], 0);
-  for (int c = 0; c < nc; ++c) ordering->AddElementToGroup(&cams[6 * c], 1);
-  so.linear_solver_ordering.reset(ordering);
-  ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
-  if (!summary.IsSolutionUsable()) return out;
+  const std::vector<double*> blocks =
+      AddCorrectionResiduals(rig, input, inv_sigma, cams, pts, &problem);
+  if (!SolveCorrections(&problem, cams, pts, nc, np)) return out;
 
   // Residuals and Jacobian at the solution: columns = cameras (6 each), then points (3 each).
   ceres::Problem::EvaluateOptions eo;
@@ -181,39 +236,9 @@ JointEstimate EstimateCameraCorrections(const Rig& rig, const JointInput& input)
   ceres::CRSMatrix jac;
   problem.Evaluate(eo, nullptr, &residuals, nullptr, &jac);
   const int ncol = 6 * nc;
-  Eigen::MatrixXd hcc = Eigen::MatrixXd::Zero(ncol, ncol);
-  std::vector<Eigen::Matrix3d> hpp(np, Eigen::Matrix3d::Zero());
-  std::vector<Eigen::MatrixXd> hpc(np);
   double rss = 0.0;
   for (int i = 0; i < 2 * no; ++i) rss += residuals[i] * residuals[i];
-  Eigen::VectorXd a(ncol);
-  for (int row = 0; row < jac.num_rows; ++row) {
-    a.setZero();
-    Eigen::Vector3d b = Eigen::Vector3d::Zero();
-    int point = -1;
-    for (int k = jac.rows[row]; k < jac.rows[row + 1]; ++k) {
-      const int col = jac.cols[k];
-      if (col < ncol) {
-        a[col] = jac.values[k];
-      } else {
-        point = (col - ncol) / 3;
-        b[(col - ncol) % 3] = jac.values[k];
-      }
-    }
-    hcc.noalias() += a * a.transpose();
-    if (point >= 0) {
-      if (hpc[point].size() == 0) hpc[point] = Eigen::MatrixXd::Zero(3, ncol);
-      hpp[point] += b * b.transpose();
-      hpc[point].noalias() += b * a.transpose();
-    }
-  }
-  Eigen::MatrixXd schur = hcc;
-  for (int p = 0; p < np; ++p) {
-    if (hpc[p].size() == 0) continue;
-    const Eigen::Matrix3d inv = hpp[p].inverse();
-    if (!inv.allFinite()) continue;
-    schur.noalias() -= hpc[p].transpose() * (inv * hpc[p]);
-  }
+  const Eigen::MatrixXd schur = CameraSchurComplement(jac, ncol, np);
   const double dof = std::max(1.0, 2.0 * no - 3.0 * np - 6.0 * nc + 1.0);
   out.reduced_chi2 = rss / dof;
   out.sigma_px = input.sigma_px * std::sqrt(out.reduced_chi2);
