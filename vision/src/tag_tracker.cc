@@ -117,6 +117,248 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
   }
 }
 
+namespace {
+
+using Quad = std::array<Eigen::Vector2d, 4>;
+
+// A region of interest (px, aligned) and the smallest predicted mean tag edge in it (px).
+struct Region {
+  PixelRect rect;
+  double min_edge;
+};
+
+// The steps below take the tracker's (private) track type as a template parameter `Track`:
+// id, corners and velocity (px, px per frame), missed (frames), decision_margin, hamming.
+
+// Index of the track with tag `id` in `tracks`, −1 when none.
+template <typename Track>
+int FindTrack(const std::vector<Track>& tracks, int id) {
+  const int nt = static_cast<int>(tracks.size());
+  for (int i = 0; i < nt; ++i) {
+    if (tracks[i].id == id) return i;
+  }
+  return -1;
+}
+
+// Each track's corners predicted for this frame (px), at constant velocity over its missed
+// frames + 1.
+template <typename Track>
+std::vector<Quad> PredictCorners(const std::vector<Track>& tracks) {
+  const int nt = static_cast<int>(tracks.size());
+  std::vector<Quad> predicted(nt);
+  for (int i = 0; i < nt; ++i) {
+    const double gap = tracks[i].missed + 1.0;
+    for (int k = 0; k < 4; ++k) {
+      predicted[i][k] = tracks[i].corners[k] + gap * tracks[i].velocity[k];
+    }
+  }
+  return predicted;
+}
+
+// Fits the tag's pattern (`cells` across) at the predicted corners of the tracks seen in the
+// previous frame and not yet matched; each fit is appended to `found`, marked in `matched` and
+// counted in `fitted_count`. Returns the fitted ids.
+template <typename Track>
+std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
+                                  const std::uint8_t* gray, int width, int height, int stride,
+                                  const std::vector<Track>& tracks,
+                                  const std::vector<Quad>& predicted, std::vector<char>* matched,
+                                  std::vector<TagDetection>* found, long* fitted_count) {
+  const int nt = static_cast<int>(tracks.size());
+  std::vector<int> fitted;
+  for (int i = 0; i < nt; ++i) {
+    if ((*matched)[i] || tracks[i].missed != 0) continue;
+    Quad c = predicted[i];
+    if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
+    if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c)) continue;
+    TagDetection d;
+    d.id = tracks[i].id;
+    d.corners = c;
+    d.centre = DiagonalCrossing(c);
+    d.decision_margin = tracks[i].decision_margin;
+    d.hamming = tracks[i].hamming;
+    (*matched)[i] = 1;
+    ++*fitted_count;
+    fitted.push_back(d.id);
+    found->push_back(d);
+  }
+  return fitted;
+}
+
+// Regions of interest (px, within width × height) of the tracks found neither by a full-frame
+// pass nor by fitting, plus a fitted track's every region_search_interval frames.
+template <typename Track>
+std::vector<Region> RegionsOfInterest(const std::vector<Track>& tracks,
+                                      const std::vector<Quad>& predicted,
+                                      const std::vector<char>& matched,
+                                      const std::vector<int>& fitted, long frame,
+                                      const TagTrackerOptions& options, int width, int height) {
+  const int nt = static_cast<int>(tracks.size());
+  std::vector<Region> regions;
+  for (int i = 0; i < nt; ++i) {
+    // A fitted track's region is still searched every region_search_interval frames (staggered
+    // by id): that finds new tags near the known ones (the same body) before the next full pass.
+    const bool was_fitted = std::find(fitted.begin(), fitted.end(), tracks[i].id) != fitted.end();
+    if (matched[i] &&
+        !(was_fitted && (frame + tracks[i].id) % options.region_search_interval == 0)) {
+      continue;
+    }
+    const Track& t = tracks[i];
+    double motion = 0.0;
+    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+    const double edge = MeanEdge(predicted[i]);
+    // A missed tag may have changed its motion: widen by its speed once more per missed frame.
+    const double pad =
+        options.roi_padding_px + options.roi_padding_fraction * edge + motion * (1.0 + t.missed);
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const Eigen::Vector2d& p : predicted[i]) {
+      x0 = std::min(x0, p.x());
+      y0 = std::min(y0, p.y());
+      x1 = std::max(x1, p.x());
+      y1 = std::max(y1, p.y());
+    }
+    if (!(std::isfinite(x0) && std::isfinite(y0) && std::isfinite(x1) && std::isfinite(y1))) {
+      continue;
+    }
+    const auto lo = [](double v) { return static_cast<int>(std::floor(std::max(v, -1e6))); };
+    const auto hi = [](double v) { return static_cast<int>(std::ceil(std::min(v, 1e6))) + 1; };
+    const PixelRect r = AlignRect({lo(x0 - pad), lo(y0 - pad), hi(x1 + pad), hi(y1 + pad)},
+                                  kRegionAlignmentPx, width, height);
+    if (!r.empty()) regions.push_back({r, edge});
+  }
+  return regions;
+}
+
+// Merges overlapping regions until none overlap (the union's bounding box, realigned).
+void MergeOverlapping(std::vector<Region>* regions_in) {
+  std::vector<Region>& regions = *regions_in;
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (std::size_t a = 0; a < regions.size() && !merged; ++a) {
+      for (std::size_t b = a + 1; b < regions.size() && !merged; ++b) {
+        if (!Overlap(regions[a].rect, regions[b].rect)) continue;
+        PixelRect& ra = regions[a].rect;
+        const PixelRect& rb = regions[b].rect;
+        ra = {std::min(ra.x0, rb.x0), std::min(ra.y0, rb.y0), std::max(ra.x1, rb.x1),
+              std::max(ra.y1, rb.y1)};
+        regions[a].min_edge = std::min(regions[a].min_edge, regions[b].min_edge);
+        regions.erase(regions.begin() + static_cast<std::ptrdiff_t>(b));
+        merged = true;
+      }
+    }
+  }
+}
+
+// Runs the detector on each region (decimated 2× when its smallest edge is
+// ≥ roi_decimate2_min_edge_px), appending to `found` the unmatched tracks' tags in their
+// predicted corner order and tags of new ids; counts regions and their pixels in `stats`.
+template <typename Track>
+void SearchRegions(AprilTagDetector& detector, const std::vector<Region>& regions,
+                   const TagTrackerOptions& options, const std::uint8_t* gray, int width,
+                   int height, int stride, const std::vector<Track>& tracks,
+                   const std::vector<Quad>& predicted, std::vector<char>* matched,
+                   std::vector<TagDetection>* found, TagTracker::Stats* stats) {
+  for (const Region& region : regions) {
+    detector.set_quad_decimate(region.min_edge >= options.roi_decimate2_min_edge_px ? 2.0 : 1.0);
+    ++stats->regions;
+    stats->region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();
+    for (TagDetection& d : DetectTagsInRegion(detector, gray, width, height, stride, region.rect,
+                                              options.refine_corners)) {
+      const int i = FindTrack(tracks, d.id);
+      if (i >= 0) {
+        if ((*matched)[i] || !SameOrder(d.corners, predicted[i])) continue;
+        (*matched)[i] = 1;
+      } else if (std::any_of(found->begin(), found->end(),
+                             [&](const TagDetection& f) { return f.id == d.id; })) {
+        continue;
+      }
+      found->push_back(std::move(d));
+    }
+  }
+}
+
+// Sorts `found` by id, keeping one detection per id (the best decoded when libapriltag reports
+// an id twice).
+void KeepBestPerId(std::vector<TagDetection>* found_in) {
+  std::vector<TagDetection>& found = *found_in;
+  SortById(&found);
+  std::size_t kept = 0;
+  for (std::size_t j = 0; j < found.size(); ++j) {
+    if (kept > 0 && found[kept - 1].id == found[j].id) {
+      if (found[j].decision_margin > found[kept - 1].decision_margin) {
+        found[kept - 1] = found[j];
+      }
+      continue;
+    }
+    found[kept++] = found[j];
+  }
+  found.resize(kept);
+}
+
+// Pattern-fits the detections not yet fitted, dropping those whose fit ran but was rejected
+// (typically partly hidden), as the plain reconstruct path does.
+void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gray, int width,
+                      int height, int stride, const std::vector<int>& fitted,
+                      std::vector<TagDetection>* found_in) {
+  std::vector<TagDetection>& found = *found_in;
+  std::size_t n = 0;
+  for (std::size_t j = 0; j < found.size(); ++j) {
+    TagDetection& d = found[j];
+    if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
+        refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners) ==
+            TemplateFitOutcome::kRejected) {
+      continue;
+    }
+    if (n != j) found[n] = std::move(d);
+    ++n;
+  }
+  found.resize(n);
+}
+
+// The tracks after this frame, by id: one per detection in `found` (velocity in px per frame
+// from its previous track), then the missed tracks kept up to max_missed_frames (the others
+// counted in `lost`); sets `force_full` when a track is first missed and redetect_on_loss.
+template <typename Track>
+std::vector<Track> NextTracks(const std::vector<Track>& tracks,
+                              const std::vector<TagDetection>& found,
+                              const TagTrackerOptions& options, bool* force_full, long* lost) {
+  const int nt = static_cast<int>(tracks.size());
+  std::vector<Track> next;
+  next.reserve(found.size() + tracks.size());
+  for (const TagDetection& d : found) {
+    Track t;
+    t.id = d.id;
+    t.corners = d.corners;
+    t.decision_margin = d.decision_margin;
+    t.hamming = d.hamming;
+    const int i = FindTrack(tracks, d.id);
+    for (int k = 0; k < 4; ++k) {
+      t.velocity[k] =
+          i >= 0 ? Eigen::Vector2d((d.corners[k] - tracks[i].corners[k]) / (tracks[i].missed + 1.0))
+                 : Eigen::Vector2d::Zero();
+    }
+    next.push_back(t);
+  }
+  for (int i = 0; i < nt; ++i) {
+    if (std::any_of(found.begin(), found.end(),
+                    [&](const TagDetection& d) { return d.id == tracks[i].id; })) {
+      continue;
+    }
+    Track t = tracks[i];
+    if (t.missed == 0 && options.redetect_on_loss) *force_full = true;
+    if (++t.missed > options.max_missed_frames) {
+      ++*lost;
+      continue;
+    }
+    next.push_back(t);
+  }
+  std::stable_sort(next.begin(), next.end(),
+                   [](const Track& a, const Track& b) { return a.id < b.id; });
+  return next;
+}
+
+}  // namespace
+
 void TagTracker::Reset() {
   tracks_.clear();
   force_full_ = true;
@@ -154,25 +396,13 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
 
   // Predictions (constant velocity in pixels).
   const int nt = static_cast<int>(tracks_.size());
-  std::vector<std::array<Eigen::Vector2d, 4>> predicted(nt);
-  for (int i = 0; i < nt; ++i) {
-    const double gap = tracks_[i].missed + 1.0;
-    for (int k = 0; k < 4; ++k) {
-      predicted[i][k] = tracks_[i].corners[k] + gap * tracks_[i].velocity[k];
-    }
-  }
+  const std::vector<Quad> predicted = PredictCorners(tracks_);
 
   std::vector<TagDetection> found;
   if (full) found = FullFramePass(gray, width, height, stride);
   std::vector<char> matched(nt, 0);
-  auto find_track = [&](int id) {
-    for (int i = 0; i < nt; ++i) {
-      if (tracks_[i].id == id) return i;
-    }
-    return -1;
-  };
   for (const TagDetection& d : found) {
-    const int i = find_track(d.id);
+    const int i = FindTrack(tracks_, d.id);
     if (i >= 0) matched[i] = 1;
   }
 
@@ -181,160 +411,23 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
   // check rejects a wrong or missing tag); only the tracks that fail go to a region search.
   std::vector<int> fitted;  // ids whose corners are already pattern-fitted
   if (template_ && options_.fit_predicted && !detector_.reversed_border()) {
-    const int cells = detector_.cells_across();
-    for (int i = 0; i < nt; ++i) {
-      if (matched[i] || tracks_[i].missed != 0) continue;
-      std::array<Eigen::Vector2d, 4> c = predicted[i];
-      if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
-      if (!template_->Refine(gray, width, height, stride, tracks_[i].id, &c)) continue;
-      TagDetection d;
-      d.id = tracks_[i].id;
-      d.corners = c;
-      d.centre = DiagonalCrossing(c);
-      d.decision_margin = tracks_[i].decision_margin;
-      d.hamming = tracks_[i].hamming;
-      matched[i] = 1;
-      ++stats_.fitted;
-      fitted.push_back(d.id);
-      found.push_back(d);
-    }
+    fitted = FitAtPredictions(*template_, detector_.cells_across(), gray, width, height, stride,
+                              tracks_, predicted, &matched, &found, &stats_.fitted);
   }
 
   // Regions of interest of the tracks found neither by a full-frame pass nor by fitting.
-  struct Region {
-    PixelRect rect;
-    double min_edge;
-  };
-  std::vector<Region> regions;
-  for (int i = 0; i < nt; ++i) {
-    // A fitted track's region is still searched every region_search_interval frames (staggered
-    // by id): that finds new tags near the known ones (the same body) before the next full pass.
-    const bool was_fitted = std::find(fitted.begin(), fitted.end(), tracks_[i].id) != fitted.end();
-    if (matched[i] &&
-        !(was_fitted && (frame_ + tracks_[i].id) % options_.region_search_interval == 0)) {
-      continue;
-    }
-    const TrackState& t = tracks_[i];
-    double motion = 0.0;
-    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
-    const double edge = MeanEdge(predicted[i]);
-    // A missed tag may have changed its motion: widen by its speed once more per missed frame.
-    const double pad =
-        options_.roi_padding_px + options_.roi_padding_fraction * edge + motion * (1.0 + t.missed);
-    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-    for (const Eigen::Vector2d& p : predicted[i]) {
-      x0 = std::min(x0, p.x());
-      y0 = std::min(y0, p.y());
-      x1 = std::max(x1, p.x());
-      y1 = std::max(y1, p.y());
-    }
-    if (!(std::isfinite(x0) && std::isfinite(y0) && std::isfinite(x1) && std::isfinite(y1))) {
-      continue;
-    }
-    const auto lo = [](double v) { return static_cast<int>(std::floor(std::max(v, -1e6))); };
-    const auto hi = [](double v) { return static_cast<int>(std::ceil(std::min(v, 1e6))) + 1; };
-    const PixelRect r = AlignRect({lo(x0 - pad), lo(y0 - pad), hi(x1 + pad), hi(y1 + pad)},
-                                  kRegionAlignmentPx, width, height);
-    if (!r.empty()) regions.push_back({r, edge});
-  }
-  // Merge overlapping regions until none overlap (the union's bounding box, realigned).
-  for (bool merged = true; merged;) {
-    merged = false;
-    for (std::size_t a = 0; a < regions.size() && !merged; ++a) {
-      for (std::size_t b = a + 1; b < regions.size() && !merged; ++b) {
-        if (!Overlap(regions[a].rect, regions[b].rect)) continue;
-        PixelRect& ra = regions[a].rect;
-        const PixelRect& rb = regions[b].rect;
-        ra = {std::min(ra.x0, rb.x0), std::min(ra.y0, rb.y0), std::max(ra.x1, rb.x1),
-              std::max(ra.y1, rb.y1)};
-        regions[a].min_edge = std::min(regions[a].min_edge, regions[b].min_edge);
-        regions.erase(regions.begin() + static_cast<std::ptrdiff_t>(b));
-        merged = true;
-      }
-    }
-  }
-  for (const Region& region : regions) {
-    detector_.set_quad_decimate(region.min_edge >= options_.roi_decimate2_min_edge_px ? 2.0 : 1.0);
-    ++stats_.regions;
-    stats_.region_pixels += static_cast<long>(region.rect.width()) * region.rect.height();
-    for (TagDetection& d : DetectTagsInRegion(detector_, gray, width, height, stride, region.rect,
-                                              options_.refine_corners)) {
-      const int i = find_track(d.id);
-      if (i >= 0) {
-        if (matched[i] || !SameOrder(d.corners, predicted[i])) continue;
-        matched[i] = 1;
-      } else if (std::any_of(found.begin(), found.end(),
-                             [&](const TagDetection& f) { return f.id == d.id; })) {
-        continue;
-      }
-      found.push_back(std::move(d));
-    }
-  }
+  std::vector<Region> regions =
+      RegionsOfInterest(tracks_, predicted, matched, fitted, frame_, options_, width, height);
+  MergeOverlapping(&regions);
+  SearchRegions(detector_, regions, options_, gray, width, height, stride, tracks_, predicted,
+                &matched, &found, &stats_);
 
   // One detection per id (the best decoded when libapriltag reports an id twice).
-  SortById(&found);
-  std::size_t kept = 0;
-  for (std::size_t j = 0; j < found.size(); ++j) {
-    if (kept > 0 && found[kept - 1].id == found[j].id) {
-      if (found[j].decision_margin > found[kept - 1].decision_margin) {
-        found[kept - 1] = found[j];
-      }
-      continue;
-    }
-    found[kept++] = found[j];
-  }
-  found.resize(kept);
-  if (template_) {
-    // As the plain reconstruct path: a tag whose pattern fit ran but was rejected (typically
-    // partly hidden) is dropped rather than kept with its edge-refined corners.
-    std::size_t n = 0;
-    for (std::size_t j = 0; j < found.size(); ++j) {
-      TagDetection& d = found[j];
-      if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
-          template_->RefineDetection(gray, width, height, stride, d.id, &d.corners) ==
-              TemplateFitOutcome::kRejected) {
-        continue;
-      }
-      if (n != j) found[n] = std::move(d);
-      ++n;
-    }
-    found.resize(n);
-  }
+  KeepBestPerId(&found);
+  if (template_) DropRejectedFits(*template_, gray, width, height, stride, fitted, &found);
 
   // Update the tracks.
-  std::vector<TrackState> next;
-  next.reserve(found.size() + tracks_.size());
-  for (const TagDetection& d : found) {
-    TrackState t;
-    t.id = d.id;
-    t.corners = d.corners;
-    t.decision_margin = d.decision_margin;
-    t.hamming = d.hamming;
-    const int i = find_track(d.id);
-    for (int k = 0; k < 4; ++k) {
-      t.velocity[k] =
-          i >= 0
-              ? Eigen::Vector2d((d.corners[k] - tracks_[i].corners[k]) / (tracks_[i].missed + 1.0))
-              : Eigen::Vector2d::Zero();
-    }
-    next.push_back(t);
-  }
-  for (int i = 0; i < nt; ++i) {
-    if (std::any_of(found.begin(), found.end(),
-                    [&](const TagDetection& d) { return d.id == tracks_[i].id; })) {
-      continue;
-    }
-    TrackState t = tracks_[i];
-    if (t.missed == 0 && options_.redetect_on_loss) force_full_ = true;
-    if (++t.missed > options_.max_missed_frames) {
-      ++stats_.lost;
-      continue;
-    }
-    next.push_back(t);
-  }
-  std::stable_sort(next.begin(), next.end(),
-                   [](const TrackState& a, const TrackState& b) { return a.id < b.id; });
-  tracks_ = std::move(next);
+  tracks_ = NextTracks(tracks_, found, options_, &force_full_, &stats_.lost);
   ++frame_;
   return found;
 }
