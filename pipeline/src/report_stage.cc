@@ -175,13 +175,10 @@ void AddDecision(const json& d, report::ReportData* data) {
   data->decision = dec;
 }
 
-}  // namespace
+using A = Artefact;
 
-ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layout,
-                              const ReportStageOptions& state) {
-  using A = Artefact;
-  auto path = [&](Artefact a) { return layout.Path(a); };
-  auto have = [&](Artefact a) { return layout.Exists(a); };
+// The report's header: title, session, generation time, run notes and stage timings.
+report::ReportData NewReportData(const Session& session, const ReportStageOptions& state) {
   report::ReportData data;
   data.title = "kinetrace report — " + (session.name.empty() ? session.path : session.name);
   data.session = session.path;
@@ -200,6 +197,208 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
   for (const StageRecord& st : state.stages) {
     data.timings.push_back({st.stage, st.seconds, st.summary});
   }
+  return data;
+}
+
+// Residual statistics per camera and over the image, from the (fixed, if `fixed`) residuals.
+void AddResiduals(const ArtefactLayout& layout, bool fixed, const MarkerTrajectories& raw,
+                  report::ReportData* data) {
+  auto path = [&](Artefact a) { return layout.Path(a); };
+  auto have = [&](Artefact a) { return layout.Exists(a); };
+  if (have(A::kCalibration) && have(fixed ? A::kResidualsFixed : A::kResiduals)) {
+    // The rig the fixed residuals were computed with (re-oriented cameras), else the claimed.
+    const Rig rig = ReadCalibrationToml(
+        path(fixed && have(A::kCalibrationFixed) ? A::kCalibrationFixed : A::kCalibration));
+    const auto obs = reconstruct::ReadObservationTable(
+        path(fixed ? A::kResidualsFixed : A::kResiduals), raw.marker_names(), rig);
+    AddResidualStats(rig, obs, data);
+  }
+}
+
+// Raw, smoothed, velocity and acceleration curves of every smoothed marker; returns
+// (longest valid run, marker) of each marker shown, longest first.
+std::vector<std::pair<std::size_t, std::size_t>> AddTrajectories(const MarkerTrajectories& raw,
+                                                                 const MarkerTrajectories& sm,
+                                                                 const Table& der,
+                                                                 report::ReportData* data) {
+  const std::size_t nf = std::min(raw.num_frames(), sm.num_frames());
+  report::Trajectories tr;
+  for (std::size_t f = 0; f < nf; ++f) tr.time_s.push_back(raw.time_base().time_s(f));
+  std::vector<std::pair<std::size_t, std::size_t>> by_samples;  // (valid run, marker)
+  const char* axes = "xyz";
+  for (std::size_t m = 0; m < raw.num_markers(); ++m) {
+    const std::string& name = raw.marker_names()[m];
+    const auto sm_index = sm.FindMarker(name);
+    if (!sm_index) continue;
+    report::MarkerTrajectory mt;
+    mt.name = name;
+    bool any = false;
+    for (int a = 0; a < 3; ++a) {
+      const auto vcol = der.FindColumn(name + "_v" + axes[a]);
+      const auto acol = der.FindColumn(name + "_a" + axes[a]);
+      for (std::size_t f = 0; f < nf; ++f) {
+        mt.raw[a].push_back(raw.valid(f, m) ? raw.position(f, m)[a] : kNaN);
+        const bool ok = sm.valid(f, *sm_index);
+        any = any || ok;
+        mt.smoothed[a].push_back(ok ? sm.position(f, *sm_index)[a] : kNaN);
+        const auto r = static_cast<Eigen::Index>(f);
+        mt.velocity[a].push_back(
+            vcol && r < der.values.rows() ? der.values(r, static_cast<Eigen::Index>(*vcol)) : kNaN);
+        mt.acceleration[a].push_back(
+            acol && r < der.values.rows() ? der.values(r, static_cast<Eigen::Index>(*acol)) : kNaN);
+      }
+    }
+    if (!any) continue;
+    tr.markers.push_back(std::move(mt));
+    const auto run = LongestValidRun(raw, m);
+    by_samples.push_back({run.second - run.first, m});
+  }
+  if (!tr.markers.empty()) data->trajectories = std::move(tr);
+  std::stable_sort(by_samples.begin(), by_samples.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  return by_samples;
+}
+
+// Spectrum, GCV curve and Winter's residual analysis of one landmark's vertical signal `y`
+// (n samples), with its smoothing-report entry `sig` (may be null).
+void AddLandmarkDetail(const std::string& name, const Eigen::VectorXd& y, std::size_t n,
+                       double fs_hz, const json* sig, report::ReportData* data) {
+  const double cutoff = sig ? kt::json::ReadNumber(*sig, "cutoff_hz") : kNaN;
+  const smoothing::Curve spec =
+      smoothing::Spectrum(y, fs_hz, smoothing::SpectrumScale::kAmplitude,
+                          smoothing::EndHandling::kPeriodic, smoothing::Detrend::kLeastSquares);
+  report::Spectrum sp;
+  sp.name = name + " y (raw)";
+  sp.unit = "m";
+  for (std::size_t i = 1; i < spec.x.size(); ++i) {  // DC left out (log axis)
+    sp.frequency_hz.push_back(spec.x[i]);
+    sp.amplitude.push_back(std::max(spec.y[i], 1e-12));
+  }
+  sp.cutoff_hz = cutoff;
+  data->spectra.push_back(sp);
+  if (sig && sig->contains("gcv_curve")) {
+    const json& g = (*sig)["gcv_curve"];
+    report::GcvCurve gc;
+    gc.name = name + " (x, y, z jointly)";
+    gc.parameter = g.value("p", std::vector<double>{});
+    gc.score = g.value("gcv", std::vector<double>{});
+    gc.chosen = kt::json::ReadNumber(*sig, "p");
+    if (gc.parameter.size() >= 2 && gc.parameter.size() == gc.score.size()) {
+      data->gcv_curves.push_back(gc);
+    }
+  }
+  if (n >= 64) {
+    smoothing::ResidualAnalysisOptions ro;
+    ro.filter.order = 2;
+    const smoothing::ResidualAnalysisResult ra =
+        smoothing::SelectCutoffResidualAnalysis(y, fs_hz, ro);
+    report::ResidualAnalysisCurve rc;
+    rc.name = name + " y (Winter's residual analysis)";
+    rc.cutoff_hz = ra.curve.x;
+    rc.rms_residual = ra.curve.y;
+    rc.line_intercept = ra.intercept;
+    rc.line_slope_per_hz = ra.slope;
+    rc.chosen_cutoff_hz = ra.cutoff_hz;
+    data->residual_analysis.push_back(rc);
+  }
+}
+
+// Residual autocorrelation of the landmarks with the longest valid runs (`by_samples`), and
+// detail plots (spectrum, GCV, residual analysis) of the first few of them.
+void AddResidualDetail(const ArtefactLayout& layout, const MarkerTrajectories& raw,
+                       const MarkerTrajectories& sm,
+                       const std::vector<std::pair<std::size_t, std::size_t>>& by_samples,
+                       report::ReportData* data) {
+  json smoothing_report;
+  if (layout.Exists(A::kSmoothingReport)) {
+    smoothing_report = ReadJson(layout.Path(A::kSmoothingReport));
+  }
+  const double fs_hz = raw.time_base().rate_hz();
+  report::Autocorrelation ac;
+  ac.lag_step_s = 1.0 / fs_hz;
+  ac.tolerance = 0.1;  // the seed's eq. 23: |r₁| < 0.1·r₀
+  for (std::size_t k = 0; k < by_samples.size() && k < 2 * kDetailLandmarks; ++k) {
+    const std::size_t m = by_samples[k].second;
+    const std::string& name = raw.marker_names()[m];
+    const auto run = LongestValidRun(raw, m);
+    const std::size_t n = run.second - run.first;
+    if (n < 32) break;
+    const auto smi = sm.FindMarker(name);
+    // Residual raw − smoothed along the vertical axis (y up) over the longest valid run.
+    Eigen::VectorXd res(static_cast<Eigen::Index>(n)), y(static_cast<Eigen::Index>(n));
+    bool ok = true;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t f = run.first + i;
+      ok = ok && sm.valid(f, *smi);
+      y[static_cast<Eigen::Index>(i)] = raw.position(f, m).y();
+      res[static_cast<Eigen::Index>(i)] =
+          ok ? raw.position(f, m).y() - sm.position(f, *smi).y() : 0.0;
+    }
+    if (!ok) continue;
+    const Eigen::VectorXd r = smoothing::NormalizedAutocorrelation(res);
+    report::Series s;
+    s.name = name + " y";
+    for (Eigen::Index l = 0; l < std::min<Eigen::Index>(r.size(), kMaxLag + 1); ++l) {
+      s.values.push_back(r[l]);
+    }
+    ac.series.push_back(s);
+    if (k >= kDetailLandmarks) continue;
+    const json* sig =
+        smoothing_report.contains("signals") && smoothing_report["signals"].contains(name)
+            ? &smoothing_report["signals"][name]
+            : nullptr;
+    AddLandmarkDetail(name, y, n, fs_hz, sig, data);
+  }
+  if (!ac.series.empty()) data->autocorrelation = ac;
+}
+
+// Joint angles (deg) and translations (m) of the fitted model, from the .mot file.
+void AddJointAngles(const ArtefactLayout& layout, report::ReportData* data) {
+  const Table mot = ReadMot(layout.Path(A::kCoordinates));
+  report::TimeSeriesGroup g;
+  for (Eigen::Index r = 0; r < mot.values.rows(); ++r) g.time_s.push_back(mot.values(r, 0));
+  for (std::size_t c = 1; c < mot.column_labels.size(); ++c) {
+    const std::string& label = mot.column_labels[c];
+    const bool translation = label.size() > 3 && (label.compare(label.size() - 3, 3, "_tx") == 0 ||
+                                                  label.compare(label.size() - 3, 3, "_ty") == 0 ||
+                                                  label.compare(label.size() - 3, 3, "_tz") == 0);
+    report::Series s;
+    s.name = label;
+    s.unit = translation ? "m" : "deg";
+    for (Eigen::Index r = 0; r < mot.values.rows(); ++r) {
+      s.values.push_back(mot.values(r, static_cast<Eigen::Index>(c)));
+    }
+    g.series.push_back(std::move(s));
+  }
+  if (!g.time_s.empty()) data->joint_angles = std::move(g);
+}
+
+// RMS and maximum marker errors of the fit, from the .sto file.
+void AddMarkerErrors(const ArtefactLayout& layout, report::ReportData* data) {
+  const Table sto = ReadMot(layout.Path(A::kMarkerErrors));
+  report::TimeSeriesGroup g;
+  for (Eigen::Index r = 0; r < sto.values.rows(); ++r) g.time_s.push_back(sto.values(r, 0));
+  for (const char* label : {"marker_error_RMS", "marker_error_max"}) {
+    const auto c = sto.FindColumn(label);
+    if (!c) continue;
+    report::Series s;
+    s.name = label;
+    s.unit = "m";
+    for (Eigen::Index r = 0; r < sto.values.rows(); ++r) {
+      s.values.push_back(sto.values(r, static_cast<Eigen::Index>(*c)));
+    }
+    g.series.push_back(std::move(s));
+  }
+  if (!g.time_s.empty() && !g.series.empty()) data->marker_errors = std::move(g);
+}
+
+}  // namespace
+
+ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layout,
+                              const ReportStageOptions& state) {
+  auto path = [&](Artefact a) { return layout.Path(a); };
+  auto have = [&](Artefact a) { return layout.Exists(a); };
+  report::ReportData data = NewReportData(session, state);
   if (have(A::kDiagnosis)) AddDecision(ReadJson(path(A::kDiagnosis)), &data);
 
   // Residuals per camera and over the image (of the landmarks that went on to smoothing).
@@ -208,172 +407,19 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
       fixed && have(A::kLandmarksFixed) ? A::kLandmarksFixed : A::kLandmarksRaw;
   std::optional<MarkerTrajectories> raw;
   if (have(landmarks_file)) raw = ReadMarkerFile(path(landmarks_file)).data;
-  if (raw && have(A::kCalibration) && have(fixed ? A::kResidualsFixed : A::kResiduals)) {
-    // The rig the fixed residuals were computed with (re-oriented cameras), else the claimed.
-    const Rig rig = ReadCalibrationToml(
-        path(fixed && have(A::kCalibrationFixed) ? A::kCalibrationFixed : A::kCalibration));
-    const auto obs = reconstruct::ReadObservationTable(
-        path(fixed ? A::kResidualsFixed : A::kResiduals), raw->marker_names(), rig);
-    AddResidualStats(rig, obs, &data);
-  }
+  if (raw) AddResiduals(layout, fixed, *raw, &data);
 
   // Trajectories, residual autocorrelation, spectra, GCV and residual-analysis curves.
   if (raw && have(A::kLandmarksSmoothed) && have(A::kDerivatives)) {
     const MarkerTrajectories sm = ReadMarkerFile(path(A::kLandmarksSmoothed)).data;
     const Table der = ReadCsvTable(path(A::kDerivatives));
-    const std::size_t nf = std::min(raw->num_frames(), sm.num_frames());
-    report::Trajectories tr;
-    for (std::size_t f = 0; f < nf; ++f) tr.time_s.push_back(raw->time_base().time_s(f));
-    std::vector<std::pair<std::size_t, std::size_t>> by_samples;  // (valid run, marker)
-    const char* axes = "xyz";
-    for (std::size_t m = 0; m < raw->num_markers(); ++m) {
-      const std::string& name = raw->marker_names()[m];
-      const auto sm_index = sm.FindMarker(name);
-      if (!sm_index) continue;
-      report::MarkerTrajectory mt;
-      mt.name = name;
-      bool any = false;
-      for (int a = 0; a < 3; ++a) {
-        const auto vcol = der.FindColumn(name + "_v" + axes[a]);
-        const auto acol = der.FindColumn(name + "_a" + axes[a]);
-        for (std::size_t f = 0; f < nf; ++f) {
-          mt.raw[a].push_back(raw->valid(f, m) ? raw->position(f, m)[a] : kNaN);
-          const bool ok = sm.valid(f, *sm_index);
-          any = any || ok;
-          mt.smoothed[a].push_back(ok ? sm.position(f, *sm_index)[a] : kNaN);
-          const auto r = static_cast<Eigen::Index>(f);
-          mt.velocity[a].push_back(vcol && r < der.values.rows()
-                                       ? der.values(r, static_cast<Eigen::Index>(*vcol))
-                                       : kNaN);
-          mt.acceleration[a].push_back(acol && r < der.values.rows()
-                                           ? der.values(r, static_cast<Eigen::Index>(*acol))
-                                           : kNaN);
-        }
-      }
-      if (!any) continue;
-      tr.markers.push_back(std::move(mt));
-      const auto run = LongestValidRun(*raw, m);
-      by_samples.push_back({run.second - run.first, m});
-    }
-    if (!tr.markers.empty()) data.trajectories = std::move(tr);
-    std::stable_sort(by_samples.begin(), by_samples.end(),
-                     [](const auto& a, const auto& b) { return a.first > b.first; });
-    json smoothing_report;
-    if (have(A::kSmoothingReport)) smoothing_report = ReadJson(path(A::kSmoothingReport));
-    const double fs_hz = raw->time_base().rate_hz();
-    report::Autocorrelation ac;
-    ac.lag_step_s = 1.0 / fs_hz;
-    ac.tolerance = 0.1;  // the seed's eq. 23: |r₁| < 0.1·r₀
-    for (std::size_t k = 0; k < by_samples.size() && k < 2 * kDetailLandmarks; ++k) {
-      const std::size_t m = by_samples[k].second;
-      const std::string& name = raw->marker_names()[m];
-      const auto run = LongestValidRun(*raw, m);
-      const std::size_t n = run.second - run.first;
-      if (n < 32) break;
-      const auto smi = sm.FindMarker(name);
-      // Residual raw − smoothed along the vertical axis (y up) over the longest valid run.
-      Eigen::VectorXd res(static_cast<Eigen::Index>(n)), y(static_cast<Eigen::Index>(n));
-      bool ok = true;
-      for (std::size_t i = 0; i < n; ++i) {
-        const std::size_t f = run.first + i;
-        ok = ok && sm.valid(f, *smi);
-        y[static_cast<Eigen::Index>(i)] = raw->position(f, m).y();
-        res[static_cast<Eigen::Index>(i)] =
-            ok ? raw->position(f, m).y() - sm.position(f, *smi).y() : 0.0;
-      }
-      if (!ok) continue;
-      const Eigen::VectorXd r = smoothing::NormalizedAutocorrelation(res);
-      report::Series s;
-      s.name = name + " y";
-      for (Eigen::Index l = 0; l < std::min<Eigen::Index>(r.size(), kMaxLag + 1); ++l) {
-        s.values.push_back(r[l]);
-      }
-      ac.series.push_back(s);
-      if (k >= kDetailLandmarks) continue;
-      const json* sig =
-          smoothing_report.contains("signals") && smoothing_report["signals"].contains(name)
-              ? &smoothing_report["signals"][name]
-              : nullptr;
-      const double cutoff = sig ? kt::json::ReadNumber(*sig, "cutoff_hz") : kNaN;
-      const smoothing::Curve spec =
-          smoothing::Spectrum(y, fs_hz, smoothing::SpectrumScale::kAmplitude,
-                              smoothing::EndHandling::kPeriodic, smoothing::Detrend::kLeastSquares);
-      report::Spectrum sp;
-      sp.name = name + " y (raw)";
-      sp.unit = "m";
-      for (std::size_t i = 1; i < spec.x.size(); ++i) {  // DC left out (log axis)
-        sp.frequency_hz.push_back(spec.x[i]);
-        sp.amplitude.push_back(std::max(spec.y[i], 1e-12));
-      }
-      sp.cutoff_hz = cutoff;
-      data.spectra.push_back(sp);
-      if (sig && sig->contains("gcv_curve")) {
-        const json& g = (*sig)["gcv_curve"];
-        report::GcvCurve gc;
-        gc.name = name + " (x, y, z jointly)";
-        gc.parameter = g.value("p", std::vector<double>{});
-        gc.score = g.value("gcv", std::vector<double>{});
-        gc.chosen = kt::json::ReadNumber(*sig, "p");
-        if (gc.parameter.size() >= 2 && gc.parameter.size() == gc.score.size()) {
-          data.gcv_curves.push_back(gc);
-        }
-      }
-      if (n >= 64) {
-        smoothing::ResidualAnalysisOptions ro;
-        ro.filter.order = 2;
-        const smoothing::ResidualAnalysisResult ra =
-            smoothing::SelectCutoffResidualAnalysis(y, fs_hz, ro);
-        report::ResidualAnalysisCurve rc;
-        rc.name = name + " y (Winter's residual analysis)";
-        rc.cutoff_hz = ra.curve.x;
-        rc.rms_residual = ra.curve.y;
-        rc.line_intercept = ra.intercept;
-        rc.line_slope_per_hz = ra.slope;
-        rc.chosen_cutoff_hz = ra.cutoff_hz;
-        data.residual_analysis.push_back(rc);
-      }
-    }
-    if (!ac.series.empty()) data.autocorrelation = ac;
+    const auto by_samples = AddTrajectories(*raw, sm, der, &data);
+    AddResidualDetail(layout, *raw, sm, by_samples, &data);
   }
 
   // Joint angles and marker errors of the fit.
-  if (have(A::kCoordinates)) {
-    const Table mot = ReadMot(path(A::kCoordinates));
-    report::TimeSeriesGroup g;
-    for (Eigen::Index r = 0; r < mot.values.rows(); ++r) g.time_s.push_back(mot.values(r, 0));
-    for (std::size_t c = 1; c < mot.column_labels.size(); ++c) {
-      const std::string& label = mot.column_labels[c];
-      const bool translation =
-          label.size() > 3 && (label.compare(label.size() - 3, 3, "_tx") == 0 ||
-                               label.compare(label.size() - 3, 3, "_ty") == 0 ||
-                               label.compare(label.size() - 3, 3, "_tz") == 0);
-      report::Series s;
-      s.name = label;
-      s.unit = translation ? "m" : "deg";
-      for (Eigen::Index r = 0; r < mot.values.rows(); ++r) {
-        s.values.push_back(mot.values(r, static_cast<Eigen::Index>(c)));
-      }
-      g.series.push_back(std::move(s));
-    }
-    if (!g.time_s.empty()) data.joint_angles = std::move(g);
-  }
-  if (have(A::kMarkerErrors)) {
-    const Table sto = ReadMot(path(A::kMarkerErrors));
-    report::TimeSeriesGroup g;
-    for (Eigen::Index r = 0; r < sto.values.rows(); ++r) g.time_s.push_back(sto.values(r, 0));
-    for (const char* label : {"marker_error_RMS", "marker_error_max"}) {
-      const auto c = sto.FindColumn(label);
-      if (!c) continue;
-      report::Series s;
-      s.name = label;
-      s.unit = "m";
-      for (Eigen::Index r = 0; r < sto.values.rows(); ++r) {
-        s.values.push_back(sto.values(r, static_cast<Eigen::Index>(*c)));
-      }
-      g.series.push_back(std::move(s));
-    }
-    if (!g.time_s.empty() && !g.series.empty()) data.marker_errors = std::move(g);
-  }
+  if (have(A::kCoordinates)) AddJointAngles(layout, &data);
+  if (have(A::kMarkerErrors)) AddMarkerErrors(layout, &data);
   report::WriteReportHtml(path(A::kReport), data);
   ReportStageResult out;
   out.plots = static_cast<int>(report::ExpectedPlotCount(data));
