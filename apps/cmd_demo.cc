@@ -57,17 +57,9 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-int RunDemo(const DemoCli& c) {
-  const auto t_all = std::chrono::steady_clock::now();
-  const fs::path root(c.out);
-  const std::string session_dir = (root / "session").string();
-  const std::string run_dir = (root / "run").string();
-  if (!c.quiet) {
-    std::cerr << "demo: synthetic " << c.cameras << "-camera walking trial (" << c.resolution
-              << ", " << c.seconds << " s at 60 fps) with calibration footage → " << session_dir
-              << "\n";
-  }
-  // 1. The synthetic session: a lab of 2 × 2 m with the subject walking in place (treadmill).
+// The synthetic-session options of the demo: the lab, the treadmill walk, the faults and the
+// calibration footage. Throws kt::Error (usage) on a bad --resolution.
+synthetic::SynthOptions DemoSynthOptions(const DemoCli& c) {
   synthetic::SynthOptions o;
   int w = 0, h = 0;
   char x = 0;
@@ -93,10 +85,13 @@ int RunDemo(const DemoCli& c) {
   // length: the loop keeps the density of shared views that links 3 cameras at 640×480.
   o.calibration_camera_turns = true;
   o.calibration_seconds = 24.0;
-  skeleton::BuiltinModelOptions mo;
-  mo.tag_size_m = 0.08;
-  const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
-  const auto t_synth = std::chrono::steady_clock::now();
+  return o;
+}
+
+// Renders the synthetic session into `session_dir` (with a progress bar), switching tag
+// tracking off in its session.toml for --full-frame.
+void WriteDemoSession(const DemoCli& c, const skeleton::Model& model, synthetic::SynthOptions o,
+                      const std::string& session_dir) {
   {
     Progress progress("demo: rendering", c.quiet);
     o.progress = [&](const std::string&, int done, int total) { progress.Update(done, total); };
@@ -109,9 +104,12 @@ int RunDemo(const DemoCli& c) {
     s.reconstruct_track_tags = false;
     WriteSessionToml(s, path);
   }
-  const double synth_seconds = SecondsSince(t_synth);
+}
 
-  // 2. The pipeline, exactly as `kinetrace run --recalibrate` runs it on recorded footage.
+// The pipeline options of the demo: `kinetrace run --recalibrate` on the synthetic session,
+// except with the claimed calibration when a calibration fault was injected.
+pipeline::RunOptions DemoRunOptions(const DemoCli& c, const synthetic::SynthOptions& o,
+                                    const std::string& session_dir, const std::string& run_dir) {
   pipeline::RunOptions ro;
   ro.session = (fs::path(session_dir) / "session.toml").string();
   ro.out_dir = run_dir;
@@ -127,69 +125,90 @@ int RunDemo(const DemoCli& c) {
   }
   ro.threads = c.threads;
   AttachRunProgress(&ro, c.quiet);
-  const pipeline::RunSummary run = pipeline::RunPipeline(ro);
+  return ro;
+}
 
-  // 3. Scores against the ground truth.
+// The demo's scores against the ground truth (NaN where the run stopped before smoothing).
+struct DemoScores {
+  synthetic::CalibrationError ce;
+  double raw_rms = NAN, valid_raw = NAN;
+  double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
+  double smooth_on_raw_rms = NAN, bridged_rms = NAN;
+  long bridged = 0;
+  std::string worst;
+};
+
+// Scores the run's calibration, landmarks, derivatives and joint angles against the truth in
+// `session_dir`.
+DemoScores ScoreDemo(const skeleton::Model& model, const std::string& session_dir,
+                     const pipeline::RunSummary& run) {
+  DemoScores s;
   const fs::path truth_dir = fs::path(session_dir) / "truth";
   const std::string calibration_file = run.layout.Path(pipeline::Artefact::kCalibration);
-  const synthetic::CalibrationError ce = synthetic::CompareCalibration(
+  s.ce = synthetic::CompareCalibration(
       ReadCalibrationToml((fs::path(session_dir) / "calibration_true.toml").string()),
       ReadCalibrationToml(calibration_file), calibration_file);
   const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
   const MarkerTrajectories raw =
       ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksRaw)).data;
   const synthetic::PositionScore raw_score = synthetic::PositionRms(truth, raw);
-  const double raw_rms = raw_score.rms_m, valid_raw = raw_score.valid_fraction;
-  double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
-  double smooth_on_raw_rms = NAN, bridged_rms = NAN;
-  long bridged = 0;
-  std::string worst;
+  s.raw_rms = raw_score.rms_m;
+  s.valid_raw = raw_score.valid_fraction;
   if (!run.stopped) {
     const MarkerTrajectories smoothed =
         ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksSmoothed)).data;
     using synthetic::Samples;
-    smooth_rms = synthetic::PositionRms(truth, smoothed).rms_m;
-    smooth_on_raw_rms = synthetic::PositionRms(truth, smoothed, Samples::kRawValid, &raw).rms_m;
+    s.smooth_rms = synthetic::PositionRms(truth, smoothed).rms_m;
+    s.smooth_on_raw_rms = synthetic::PositionRms(truth, smoothed, Samples::kRawValid, &raw).rms_m;
     const synthetic::PositionScore bridged_score =
         synthetic::PositionRms(truth, smoothed, Samples::kRawMissing, &raw);
-    bridged_rms = bridged_score.rms_m;
-    bridged = bridged_score.samples;
+    s.bridged_rms = bridged_score.rms_m;
+    s.bridged = bridged_score.samples;
     const synthetic::DerivativeScore ds =
         synthetic::DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
                                  ReadCsvTable(run.layout.Path(pipeline::Artefact::kDerivatives)));
-    vel_rms = ds.velocity_rms;
-    acc_rms = ds.acceleration_rms;
+    s.vel_rms = ds.velocity_rms;
+    s.acc_rms = ds.acceleration_rms;
     const synthetic::CoordinateScore cs =
         synthetic::CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
                                  ReadMot(run.layout.Path(pipeline::Artefact::kCoordinates)));
-    rot_rms = cs.rotation_deg;
-    tr_rms = cs.translation_m;
-    worst = cs.worst;
+    s.rot_rms = cs.rotation_deg;
+    s.tr_rms = cs.translation_m;
+    s.worst = cs.worst;
   }
+  return s;
+}
 
+// Prints the result table (scores, time per stage, real-time factor) to stdout.
+void PrintDemoTable(const DemoCli& c, const synthetic::SynthOptions& o,
+                    const std::string& session_dir, const std::string& run_dir,
+                    const pipeline::RunSummary& run, const DemoScores& s, double synth_seconds,
+                    double calibration_footage_s, std::chrono::steady_clock::time_point t_all) {
   std::ostringstream os;
   os << std::fixed;
   os << "\nkinetrace demo — synthetic session " << session_dir << ", pipeline outputs " << run_dir
      << "\n\n";
   os << "  stage                      result against ground truth\n";
-  os << "  calibration (from footage) focal " << std::setprecision(3) << ce.focal_pct
-     << " %, principal point " << std::setprecision(2) << ce.principal_px << " px, rotation "
-     << std::setprecision(3) << ce.rotation_deg << "°, position " << std::setprecision(2)
-     << ce.position_mm << " mm (worst camera)\n";
-  os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * raw_rms
-     << " mm over " << std::setprecision(1) << 100.0 * valid_raw << " % of the samples\n";
+  os << "  calibration (from footage) focal " << std::setprecision(3) << s.ce.focal_pct
+     << " %, principal point " << std::setprecision(2) << s.ce.principal_px << " px, rotation "
+     << std::setprecision(3) << s.ce.rotation_deg << "°, position " << std::setprecision(2)
+     << s.ce.position_mm << " mm (worst camera)\n";
+  os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * s.raw_rms
+     << " mm over " << std::setprecision(1) << 100.0 * s.valid_raw << " % of the samples\n";
   os << "  decision stage             " << (run.verdict.empty() ? "-" : run.verdict)
      << (run.fixed ? " (fixes applied)" : "") << "\n";
   if (run.stopped) {
     os << "  stopped before smoothing:  " << run.stop_reason << "\n";
   } else {
-    os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * smooth_rms
-       << " mm (" << 1000.0 * smooth_on_raw_rms << " mm on the raw samples";
-    if (bridged > 0) os << ", " << 1000.0 * bridged_rms << " mm on " << bridged << " bridged";
-    os << "); velocity " << std::setprecision(1) << 1000.0 * vel_rms << " mm/s; acceleration "
-       << std::setprecision(2) << acc_rms << " m/s²\n";
-    os << "  joint angles (IK)          RMSE " << std::setprecision(2) << rot_rms << "° (worst "
-       << worst << "), pelvis translation " << 1000.0 * tr_rms << " mm\n";
+    os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * s.smooth_rms
+       << " mm (" << 1000.0 * s.smooth_on_raw_rms << " mm on the raw samples";
+    if (s.bridged > 0) {
+      os << ", " << 1000.0 * s.bridged_rms << " mm on " << s.bridged << " bridged";
+    }
+    os << "); velocity " << std::setprecision(1) << 1000.0 * s.vel_rms << " mm/s; acceleration "
+       << std::setprecision(2) << s.acc_rms << " m/s²\n";
+    os << "  joint angles (IK)          RMSE " << std::setprecision(2) << s.rot_rms << "° (worst "
+       << s.worst << "), pelvis translation " << 1000.0 * s.tr_rms << " mm\n";
   }
   os << "\n  time per stage\n";
   os << "  " << std::left << std::setw(12) << "synthesize" << std::right << std::setw(8)
@@ -208,7 +227,6 @@ int RunDemo(const DemoCli& c) {
     processing += r.seconds;
     if (r.stage == "calibrate") calibrate_seconds = r.seconds;
   }
-  const double calibration_footage_s = ro.recalibrate ? o.calibration_seconds : 0.0;
   if (processing > 0.0 && processing > calibrate_seconds) {
     os << "  real-time factor " << std::setprecision(2)
        << (c.seconds + calibration_footage_s) / processing << " (" << std::setprecision(1)
@@ -219,23 +237,28 @@ int RunDemo(const DemoCli& c) {
   }
   os << "\n  report: " << run.layout.Path(pipeline::Artefact::kReport) << "\n";
   std::cout << os.str();
+}
 
+// Writes the scores and timings to `root`/demo.json.
+void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs::path& root,
+                   const pipeline::RunSummary& run, const DemoScores& s, double synth_seconds,
+                   double calibration_footage_s, std::chrono::steady_clock::time_point t_all) {
   nlohmann::json j;
-  j["calibration"] = {{"focal_pct", ce.focal_pct},
-                      {"principal_px", ce.principal_px},
-                      {"rotation_deg", ce.rotation_deg},
-                      {"position_mm", ce.position_mm}};
+  j["calibration"] = {{"focal_pct", s.ce.focal_pct},
+                      {"principal_px", s.ce.principal_px},
+                      {"rotation_deg", s.ce.rotation_deg},
+                      {"position_mm", s.ce.position_mm}};
   auto num = [](double v) { return kt::json::Number(v); };
-  j["landmark_rmse_raw_mm"] = num(1000.0 * raw_rms);
-  j["landmark_valid_fraction"] = valid_raw;
-  j["landmark_rmse_smoothed_mm"] = num(1000.0 * smooth_rms);
-  j["landmark_rmse_smoothed_on_raw_mm"] = num(1000.0 * smooth_on_raw_rms);
-  j["landmark_rmse_bridged_mm"] = num(1000.0 * bridged_rms);
-  j["bridged_samples"] = bridged;
-  j["velocity_rmse_m_s"] = num(vel_rms);
-  j["acceleration_rmse_m_s2"] = num(acc_rms);
-  j["joint_angle_rmse_deg"] = num(rot_rms);
-  j["pelvis_translation_rmse_m"] = num(tr_rms);
+  j["landmark_rmse_raw_mm"] = num(1000.0 * s.raw_rms);
+  j["landmark_valid_fraction"] = s.valid_raw;
+  j["landmark_rmse_smoothed_mm"] = num(1000.0 * s.smooth_rms);
+  j["landmark_rmse_smoothed_on_raw_mm"] = num(1000.0 * s.smooth_on_raw_rms);
+  j["landmark_rmse_bridged_mm"] = num(1000.0 * s.bridged_rms);
+  j["bridged_samples"] = s.bridged;
+  j["velocity_rmse_m_s"] = num(s.vel_rms);
+  j["acceleration_rmse_m_s2"] = num(s.acc_rms);
+  j["joint_angle_rmse_deg"] = num(s.rot_rms);
+  j["pelvis_translation_rmse_m"] = num(s.tr_rms);
   j["verdict"] = run.verdict;
   j["fixed"] = run.fixed;
   j["stopped"] = run.stopped;
@@ -248,6 +271,36 @@ int RunDemo(const DemoCli& c) {
                           {"calibration_fps", o.calibration_fps}};
   j["total_seconds"] = SecondsSince(t_all);
   WriteFileAtomically((root / "demo.json").string(), kt::json::ToText(j));
+}
+
+int RunDemo(const DemoCli& c) {
+  const auto t_all = std::chrono::steady_clock::now();
+  const fs::path root(c.out);
+  const std::string session_dir = (root / "session").string();
+  const std::string run_dir = (root / "run").string();
+  if (!c.quiet) {
+    std::cerr << "demo: synthetic " << c.cameras << "-camera walking trial (" << c.resolution
+              << ", " << c.seconds << " s at 60 fps) with calibration footage → " << session_dir
+              << "\n";
+  }
+  // 1. The synthetic session: a lab of 2 × 2 m with the subject walking in place (treadmill).
+  const synthetic::SynthOptions o = DemoSynthOptions(c);
+  skeleton::BuiltinModelOptions mo;
+  mo.tag_size_m = 0.08;
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
+  const auto t_synth = std::chrono::steady_clock::now();
+  WriteDemoSession(c, model, o, session_dir);
+  const double synth_seconds = SecondsSince(t_synth);
+
+  // 2. The pipeline, exactly as `kinetrace run --recalibrate` runs it on recorded footage.
+  const pipeline::RunOptions ro = DemoRunOptions(c, o, session_dir, run_dir);
+  const pipeline::RunSummary run = pipeline::RunPipeline(ro);
+
+  // 3. Scores against the ground truth, printed and written to demo.json.
+  const DemoScores s = ScoreDemo(model, session_dir, run);
+  const double calibration_footage_s = ro.recalibrate ? o.calibration_seconds : 0.0;
+  PrintDemoTable(c, o, session_dir, run_dir, run, s, synth_seconds, calibration_footage_s, t_all);
+  WriteDemoJson(c, o, root, run, s, synth_seconds, calibration_footage_s, t_all);
   return 0;
 }
 
