@@ -178,9 +178,11 @@ skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, const R
   return pose;
 }
 
-SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& o,
-                                  const std::string& dir) {
-  const auto t0 = std::chrono::steady_clock::now();
+namespace {
+
+// Throws kt::Error (usage) on a bad board, calibration timing, or a tag id shared by the
+// subject and the board.
+void CheckSynthOptions(const skeleton::Model& model, const SynthOptions& o) {
   o.board.Validate("synthetic board");
   if (!(o.calibration_seconds > 0.0) || !(o.calibration_fps > 0.0)) {
     throw Error::Usage("synth: calibration seconds and fps must be positive");
@@ -193,7 +195,11 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
       }
     }
   }
-  const Scene scene = GenerateScene(model, o.scene);
+}
+
+// Throws kt::Error (usage) on an exposure outside 0 s … the frame interval of any camera, or
+// a sub-exposure count outside 1–64.
+void CheckExposure(const SynthOptions& o, const Scene& scene) {
   if (!(o.exposure_s >= 0.0) || o.exposure_samples < 1 || o.exposure_samples > 64) {
     throw Error::Usage("synth: exposure must be ≥ 0 s with 1–64 sub-exposures");
   }
@@ -203,18 +209,12 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
                          " ms is longer than the frame interval of camera " + std::to_string(c));
     }
   }
-  const fs::path root(dir);
-  std::error_code ec;
-  fs::create_directories(root / "trial", ec);
-  fs::create_directories(root / "calibration", ec);
-  if (ec) throw Error::Io(dir, "cannot create the session folder: " + ec.message());
-  WriteSceneTruth(scene, dir);
-  calib::WriteBoardToml(o.board, (root / "board.toml").string());
+}
 
-  const int nc = static_cast<int>(scene.true_rig.size());
-  const int cal_frames =
-      std::max(2, static_cast<int>(std::floor(o.calibration_seconds * o.calibration_fps + 1e-9)));
-  // Board poses of the calibration sequence (truth).
+// Board poses of the calibration sequence (truth), also written to truth/board_poses.csv.
+std::vector<skeleton::RigidTransform> CalibrationBoardPoses(const SynthOptions& o,
+                                                            const Scene& scene,
+                                                            const fs::path& root, int cal_frames) {
   std::vector<skeleton::RigidTransform> board_poses(cal_frames);
   {
     std::ostringstream os;
@@ -231,13 +231,14 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
     }
     WriteFileAtomically((root / "truth" / "board_poses.csv").string(), os.str());
   }
-  int floor_frame = 0;
-  while (floor_frame < cal_frames &&
-         floor_frame / o.calibration_fps < 0.85 * o.calibration_seconds) {
-    ++floor_frame;
-  }
+  return board_poses;
+}
 
-  // Session file.
+// Writes session.toml: cameras, footage paths, the world frame (the board lying on the floor in
+// frame `floor_frame`) and the subject's tags.
+void WriteSessionFile(const skeleton::Model& model, const SynthOptions& o, const Scene& scene,
+                      const fs::path& root, int floor_frame, int cal_frames) {
+  const int nc = static_cast<int>(scene.true_rig.size());
   Session s;
   s.name = "synthetic " + scene.motion.name;
   s.fps = scene.fps;
@@ -265,6 +266,133 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
   }
   s.model_builtin = "lower_body";
   WriteSessionToml(s, (root / "session.toml").string());
+}
+
+// Renders and writes the trial footage of camera `c` (counting frames in `done`).
+void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
+                        const std::vector<TagPattern>& patterns,
+                        const std::vector<PlanarObject>& backdrop, const fs::path& root, long c,
+                        const Camera& cam, const Renderer& renderer, std::atomic<int>& done) {
+  const std::string stem = "cam_" + std::to_string(c);
+  vision::FrameWriter writer(vision::FootagePath((root / "trial" / stem).string(), o.format),
+                             o.format, cam.width(), cam.height(), scene.camera_fps[c]);
+  for (int f = 0; f < scene.CameraFrames(c); ++f) {
+    RenderOptions ro = o.render;
+    ro.threads = 1;
+    ro.seed = Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f);
+    GrayImage img;
+    if (o.exposure_s > 0.0 && o.exposure_samples > 1) {
+      // Sub-exposures: shift the scene's time by a fraction of the exposure.
+      std::vector<std::vector<PlanarObject>> subs;
+      for (int k = 0; k < o.exposure_samples; ++k) {
+        const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
+        subs.push_back(TrialObjects(scene, patterns, backdrop, c, f, dt));
+      }
+      img = renderer.RenderMotionBlurred(subs, ro);
+    } else {
+      img = renderer.Render(TrialObjects(scene, patterns, backdrop, c, f), ro);
+    }
+    writer.Write(img.pixels.data(), img.width, img.height);
+    ++done;
+  }
+  writer.Close();
+}
+
+// Renders and writes the calibration footage (board at `board_poses`) of camera `c` (counting
+// frames in `done`).
+void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
+                              const PlanarObject& board_object,
+                              const std::vector<PlanarObject>& backdrop,
+                              const std::vector<skeleton::RigidTransform>& board_poses,
+                              const fs::path& root, long c, int cal_frames, const Camera& cam,
+                              const Renderer& renderer, std::atomic<int>& done) {
+  const std::string stem = "cam_" + std::to_string(c);
+  vision::FrameWriter writer(vision::FootagePath((root / "calibration" / stem).string(), o.format),
+                             o.format, cam.width(), cam.height(), o.calibration_fps);
+  for (int f = 0; f < cal_frames; ++f) {
+    RenderOptions ro = o.render;
+    ro.threads = 1;
+    ro.seed = Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f);
+    PlanarObject b = board_object;
+    b.rotation = board_poses[f].rotation;
+    b.translation = board_poses[f].translation;
+    std::vector<PlanarObject> objects = backdrop;
+    objects.push_back(b);
+    const GrayImage img = renderer.Render(objects, ro);
+    writer.Write(img.pixels.data(), img.width, img.height);
+    ++done;
+  }
+  writer.Close();
+}
+
+// Renders the footage of every camera (cameras in parallel) into `root`; returns the seconds
+// taken. Throws kt::Error (I/O, naming `dir`) when rendering fails.
+double RenderFootage(const SynthOptions& o, const Scene& scene, const fs::path& root,
+                     const std::string& dir, int cal_frames,
+                     const std::vector<skeleton::RigidTransform>& board_poses) {
+  const int nc = static_cast<int>(scene.true_rig.size());
+  const auto r0 = std::chrono::steady_clock::now();
+  std::vector<TagPattern> patterns;
+  for (const auto& tag : scene.model.tags) patterns.push_back(MakeTagPattern(tag.family, tag.id));
+  const PlanarObject board_object =
+      MakeBoardObject(o.board, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  const std::vector<PlanarObject> backdrop =
+      o.textured_background ? TexturedBackdrop(scene.seed) : std::vector<PlanarObject>{};
+  int total = 0;
+  for (int c = 0; c < nc; ++c) {
+    total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
+  }
+  std::atomic<int> done{0};
+  ParallelForOptions parallel;
+  parallel.threads = o.threads;
+  parallel.poll_ms = 200;
+  if (o.progress) parallel.poll = [&]() { o.progress("render", done.load(), total); };
+  try {
+    ParallelFor(nc, parallel, [&](long first, long last) {
+      for (long c = first; c < last; ++c) {
+        const Camera& cam = scene.true_rig.camera(c);
+        const Renderer renderer(cam, 1);
+        RenderTrialFootage(o, scene, patterns, backdrop, root, c, cam, renderer, done);
+        if (o.render_calibration) {
+          RenderCalibrationFootage(o, scene, board_object, backdrop, board_poses, root, c,
+                                   cal_frames, cam, renderer, done);
+        }
+      }
+    });
+  } catch (const std::exception& e) {
+    throw Error::Io(dir, std::string("rendering failed: ") + e.what());
+  }
+  if (o.progress) o.progress("render", total, total);
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
+}
+
+}  // namespace
+
+SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& o,
+                                  const std::string& dir) {
+  const auto t0 = std::chrono::steady_clock::now();
+  CheckSynthOptions(model, o);
+  const Scene scene = GenerateScene(model, o.scene);
+  CheckExposure(o, scene);
+  const fs::path root(dir);
+  std::error_code ec;
+  fs::create_directories(root / "trial", ec);
+  fs::create_directories(root / "calibration", ec);
+  if (ec) throw Error::Io(dir, "cannot create the session folder: " + ec.message());
+  WriteSceneTruth(scene, dir);
+  calib::WriteBoardToml(o.board, (root / "board.toml").string());
+
+  const int nc = static_cast<int>(scene.true_rig.size());
+  const int cal_frames =
+      std::max(2, static_cast<int>(std::floor(o.calibration_seconds * o.calibration_fps + 1e-9)));
+  const std::vector<skeleton::RigidTransform> board_poses =
+      CalibrationBoardPoses(o, scene, root, cal_frames);
+  int floor_frame = 0;
+  while (floor_frame < cal_frames &&
+         floor_frame / o.calibration_fps < 0.85 * o.calibration_seconds) {
+    ++floor_frame;
+  }
+  WriteSessionFile(model, o, scene, root, floor_frame, cal_frames);
 
   SynthReport report;
   report.cameras = nc;
@@ -272,80 +400,7 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
   for (int c = 0; c < nc; ++c) report.camera_trial_frames.push_back(scene.CameraFrames(c));
   report.calibration_frames = o.render_calibration ? cal_frames : 0;
   if (o.render_footage) {
-    const auto r0 = std::chrono::steady_clock::now();
-    std::vector<TagPattern> patterns;
-    for (const auto& tag : scene.model.tags) patterns.push_back(MakeTagPattern(tag.family, tag.id));
-    const PlanarObject board_object =
-        MakeBoardObject(o.board, Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
-    const std::vector<PlanarObject> backdrop =
-        o.textured_background ? TexturedBackdrop(scene.seed) : std::vector<PlanarObject>{};
-    int total = 0;
-    for (int c = 0; c < nc; ++c) {
-      total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
-    }
-    std::atomic<int> done{0};
-    ParallelForOptions parallel;
-    parallel.threads = o.threads;
-    parallel.poll_ms = 200;
-    if (o.progress) parallel.poll = [&]() { o.progress("render", done.load(), total); };
-    try {
-      ParallelFor(nc, parallel, [&](long first, long last) {
-        for (long c = first; c < last; ++c) {
-          const Camera& cam = scene.true_rig.camera(c);
-          const Renderer renderer(cam, 1);
-          const std::string stem = "cam_" + std::to_string(c);
-          {
-            vision::FrameWriter writer(
-                vision::FootagePath((root / "trial" / stem).string(), o.format), o.format,
-                cam.width(), cam.height(), scene.camera_fps[c]);
-            for (int f = 0; f < scene.CameraFrames(c); ++f) {
-              RenderOptions ro = o.render;
-              ro.threads = 1;
-              ro.seed = Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f);
-              GrayImage img;
-              if (o.exposure_s > 0.0 && o.exposure_samples > 1) {
-                // Sub-exposures: shift the scene's time by a fraction of the exposure.
-                std::vector<std::vector<PlanarObject>> subs;
-                for (int k = 0; k < o.exposure_samples; ++k) {
-                  const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
-                  subs.push_back(TrialObjects(scene, patterns, backdrop, c, f, dt));
-                }
-                img = renderer.RenderMotionBlurred(subs, ro);
-              } else {
-                img = renderer.Render(TrialObjects(scene, patterns, backdrop, c, f), ro);
-              }
-              writer.Write(img.pixels.data(), img.width, img.height);
-              ++done;
-            }
-            writer.Close();
-          }
-          if (o.render_calibration) {
-            vision::FrameWriter writer(
-                vision::FootagePath((root / "calibration" / stem).string(), o.format), o.format,
-                cam.width(), cam.height(), o.calibration_fps);
-            for (int f = 0; f < cal_frames; ++f) {
-              RenderOptions ro = o.render;
-              ro.threads = 1;
-              ro.seed = Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f);
-              PlanarObject b = board_object;
-              b.rotation = board_poses[f].rotation;
-              b.translation = board_poses[f].translation;
-              std::vector<PlanarObject> objects = backdrop;
-              objects.push_back(b);
-              const GrayImage img = renderer.Render(objects, ro);
-              writer.Write(img.pixels.data(), img.width, img.height);
-              ++done;
-            }
-            writer.Close();
-          }
-        }
-      });
-    } catch (const std::exception& e) {
-      throw Error::Io(dir, std::string("rendering failed: ") + e.what());
-    }
-    if (o.progress) o.progress("render", total, total);
-    report.render_seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
+    report.render_seconds = RenderFootage(o, scene, root, dir, cal_frames, board_poses);
   }
   report.total_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
