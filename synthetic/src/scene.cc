@@ -108,6 +108,123 @@ double Scene::CaptureTime(int camera, int frame) const {
   return shown / camera_fps.at(camera) + time_offset_s.at(camera);
 }
 
+namespace {
+
+// The frame rate, time offset (none yet) and source frame (itself) of every camera's frames.
+// Throws kt::Error (usage) on bad frame rates or a camera with fewer than 2 frames.
+void SetUpCameraTiming(const SceneOptions& o, int nc, Scene* sp) {
+  Scene& s = *sp;
+  if (!o.camera_fps.empty() && static_cast<int>(o.camera_fps.size()) != nc) {
+    throw Error::Usage("scene: " + std::to_string(o.camera_fps.size()) +
+                       " camera frame rates for " + std::to_string(nc) + " cameras");
+  }
+  s.camera_fps.assign(nc, o.fps);
+  for (int c = 0; c < static_cast<int>(o.camera_fps.size()); ++c) {
+    const double r = o.camera_fps[c];
+    if (!(r > 0.0) || !(r < 100000.0)) {
+      throw Error::Usage("scene: camera " + std::to_string(c) + " frame rate must be positive");
+    }
+    s.camera_fps[c] = r;
+  }
+  s.time_offset_s.assign(nc, 0.0);
+  s.source_frame.resize(nc);
+  for (int c = 0; c < nc; ++c) {
+    const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
+    if (n < 2)
+      throw Error::Usage("scene: camera " + std::to_string(c) + " has fewer than 2 frames");
+    s.source_frame[c].resize(n);
+    for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
+  }
+}
+
+// Applies fault `f` (the `fi`-th of the scene) to the claimed or true rig, the camera timing or
+// the tag displacements of `s`, drawing from its own generator seeded with `seed` and `fi`.
+void ApplyFault(const Fault& f, std::size_t fi, std::uint64_t seed, int nc, Scene* sp) {
+  Scene& s = *sp;
+  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 7919 * (fi + 1));
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const int c = f.camera;
+  switch (f.kind) {
+    case Fault::Kind::kRotate: {
+      const Camera& cam = s.claimed_rig.camera(c);
+      const Eigen::Vector3d axis = f.axis == 'x'   ? Eigen::Vector3d::UnitX()
+                                   : f.axis == 'z' ? Eigen::Vector3d::UnitZ()
+                                                   : Eigen::Vector3d::UnitY();
+      const Eigen::Matrix3d r =
+          Eigen::AngleAxisd(f.value[0] * kDeg, axis).toRotationMatrix() * cam.rotation();
+      s.claimed_rig.set_camera(c, WithPose(cam, r, -(r * cam.Centre())));
+      break;
+    }
+    case Fault::Kind::kTranslate: {
+      const Camera& cam = s.claimed_rig.camera(c);
+      const Eigen::Vector3d centre = cam.Centre() + 1e-3 * f.value;
+      s.claimed_rig.set_camera(c, WithPose(cam, cam.rotation(), -(cam.rotation() * centre)));
+      break;
+    }
+    case Fault::Kind::kFocal: {
+      const Camera& cam = s.claimed_rig.camera(c);
+      const double k = 1.0 + f.value[0] / 100.0;
+      s.claimed_rig.set_camera(
+          c, WithIntrinsics(cam, cam.fx() * k, cam.fy() * k, cam.cx(), cam.cy(), cam.distortion()));
+      break;
+    }
+    case Fault::Kind::kPrincipalPoint: {
+      const Camera& cam = s.claimed_rig.camera(c);
+      s.claimed_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
+                                                 cam.cy() + f.value[1], cam.distortion()));
+      break;
+    }
+    case Fault::Kind::kOmitDistortion: {
+      const Camera& cam = s.claimed_rig.camera(c);
+      s.claimed_rig.set_camera(c,
+                               WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx(), cam.cy(),
+                                              std::vector<double>(cam.distortion().size(), 0.0)));
+      break;
+    }
+    case Fault::Kind::kBias: {
+      const Camera& cam = s.true_rig.camera(c);
+      s.true_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
+                                              cam.cy() + f.value[1], cam.distortion()));
+      break;
+    }
+    case Fault::Kind::kTimeOffset:
+      s.time_offset_s[c] += f.value[0] / 1000.0;
+      break;
+    case Fault::Kind::kDrop:
+      for (int fr = 1; fr < s.CameraFrames(c); ++fr) {
+        if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
+      }
+      break;
+    case Fault::Kind::kPixelNoise:
+      for (int fr = 0; fr < s.CameraFrames(c); ++fr) {
+        for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
+          const double du = f.value[0] * normal(rng), dv = f.value[0] * normal(rng);
+          s.displacements.push_back({c, fr, t, {du, dv}, false});
+        }
+      }
+      break;
+    case Fault::Kind::kOutliers:
+      for (int cam = 0; cam < nc; ++cam) {
+        if (c >= 0 && cam != c) continue;
+        for (int fr = 0; fr < s.CameraFrames(cam); ++fr) {
+          for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
+            if (uniform(rng) >= f.value[0]) continue;
+            const double mag = 4.0 + 8.0 * uniform(rng);
+            const double ang = 2.0 * std::numbers::pi * uniform(rng);
+            s.displacements.push_back(
+                {cam, fr, t, {mag * std::cos(ang), mag * std::sin(ang)}, true});
+          }
+        }
+      }
+      break;
+    case Fault::Kind::kOcclusion:
+      break;  // applied at view time
+  }
+}
+
+}  // namespace
+
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   if (!(o.fps > 0.0) || !(o.seconds > 0.0))
     throw Error::Usage("scene: fps and seconds must be > 0");
@@ -142,109 +259,9 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   }
   s.true_rig = base;
   s.claimed_rig = base;
-  if (!o.camera_fps.empty() && static_cast<int>(o.camera_fps.size()) != nc) {
-    throw Error::Usage("scene: " + std::to_string(o.camera_fps.size()) +
-                       " camera frame rates for " + std::to_string(nc) + " cameras");
-  }
-  s.camera_fps.assign(nc, o.fps);
-  for (int c = 0; c < static_cast<int>(o.camera_fps.size()); ++c) {
-    const double r = o.camera_fps[c];
-    if (!(r > 0.0) || !(r < 100000.0)) {
-      throw Error::Usage("scene: camera " + std::to_string(c) + " frame rate must be positive");
-    }
-    s.camera_fps[c] = r;
-  }
-  s.time_offset_s.assign(nc, 0.0);
-  s.source_frame.resize(nc);
-  for (int c = 0; c < nc; ++c) {
-    const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
-    if (n < 2)
-      throw Error::Usage("scene: camera " + std::to_string(c) + " has fewer than 2 frames");
-    s.source_frame[c].resize(n);
-    for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
-  }
+  SetUpCameraTiming(o, nc, &s);
   for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
-    const Fault& f = s.faults[fi];
-    std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 7919 * (fi + 1));
-    std::uniform_real_distribution<double> uniform(0.0, 1.0);
-    std::normal_distribution<double> normal(0.0, 1.0);
-    const int c = f.camera;
-    switch (f.kind) {
-      case Fault::Kind::kRotate: {
-        const Camera& cam = s.claimed_rig.camera(c);
-        const Eigen::Vector3d axis = f.axis == 'x'   ? Eigen::Vector3d::UnitX()
-                                     : f.axis == 'z' ? Eigen::Vector3d::UnitZ()
-                                                     : Eigen::Vector3d::UnitY();
-        const Eigen::Matrix3d r =
-            Eigen::AngleAxisd(f.value[0] * kDeg, axis).toRotationMatrix() * cam.rotation();
-        s.claimed_rig.set_camera(c, WithPose(cam, r, -(r * cam.Centre())));
-        break;
-      }
-      case Fault::Kind::kTranslate: {
-        const Camera& cam = s.claimed_rig.camera(c);
-        const Eigen::Vector3d centre = cam.Centre() + 1e-3 * f.value;
-        s.claimed_rig.set_camera(c, WithPose(cam, cam.rotation(), -(cam.rotation() * centre)));
-        break;
-      }
-      case Fault::Kind::kFocal: {
-        const Camera& cam = s.claimed_rig.camera(c);
-        const double k = 1.0 + f.value[0] / 100.0;
-        s.claimed_rig.set_camera(c, WithIntrinsics(cam, cam.fx() * k, cam.fy() * k, cam.cx(),
-                                                   cam.cy(), cam.distortion()));
-        break;
-      }
-      case Fault::Kind::kPrincipalPoint: {
-        const Camera& cam = s.claimed_rig.camera(c);
-        s.claimed_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
-                                                   cam.cy() + f.value[1], cam.distortion()));
-        break;
-      }
-      case Fault::Kind::kOmitDistortion: {
-        const Camera& cam = s.claimed_rig.camera(c);
-        s.claimed_rig.set_camera(c,
-                                 WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx(), cam.cy(),
-                                                std::vector<double>(cam.distortion().size(), 0.0)));
-        break;
-      }
-      case Fault::Kind::kBias: {
-        const Camera& cam = s.true_rig.camera(c);
-        s.true_rig.set_camera(c, WithIntrinsics(cam, cam.fx(), cam.fy(), cam.cx() + f.value[0],
-                                                cam.cy() + f.value[1], cam.distortion()));
-        break;
-      }
-      case Fault::Kind::kTimeOffset:
-        s.time_offset_s[c] += f.value[0] / 1000.0;
-        break;
-      case Fault::Kind::kDrop:
-        for (int fr = 1; fr < s.CameraFrames(c); ++fr) {
-          if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
-        }
-        break;
-      case Fault::Kind::kPixelNoise:
-        for (int fr = 0; fr < s.CameraFrames(c); ++fr) {
-          for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
-            const double du = f.value[0] * normal(rng), dv = f.value[0] * normal(rng);
-            s.displacements.push_back({c, fr, t, {du, dv}, false});
-          }
-        }
-        break;
-      case Fault::Kind::kOutliers:
-        for (int cam = 0; cam < nc; ++cam) {
-          if (c >= 0 && cam != c) continue;
-          for (int fr = 0; fr < s.CameraFrames(cam); ++fr) {
-            for (int t = 0; t < static_cast<int>(s.model.tags.size()); ++t) {
-              if (uniform(rng) >= f.value[0]) continue;
-              const double mag = 4.0 + 8.0 * uniform(rng);
-              const double ang = 2.0 * std::numbers::pi * uniform(rng);
-              s.displacements.push_back(
-                  {cam, fr, t, {mag * std::cos(ang), mag * std::sin(ang)}, true});
-            }
-          }
-        }
-        break;
-      case Fault::Kind::kOcclusion:
-        break;  // applied at view time
-    }
+    ApplyFault(s.faults[fi], fi, o.seed, nc, &s);
   }
   std::stable_sort(s.displacements.begin(), s.displacements.end(),
                    [](const TagDisplacement& a, const TagDisplacement& b) {
@@ -372,24 +389,13 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
   return out;
 }
 
-void WriteSceneTruth(const Scene& scene, const std::string& dir) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  fs::create_directories(fs::path(dir) / "truth", ec);
-  if (ec) throw Error::Io(dir, "cannot create the folder: " + ec.message());
-  const fs::path root(dir);
-  WriteCalibrationToml((root / "calibration_true.toml").string(), scene.true_rig);
-  WriteCalibrationToml((root / "calibration_claimed.toml").string(), scene.claimed_rig);
+namespace {
 
-  const skeleton::Model& model = scene.model;
+// Writes truth/landmarks.c3d: the true landmark positions (m) of every frame.
+void WriteLandmarksC3d(const Scene& scene, const std::filesystem::path& root,
+                       const std::vector<std::string>& names, const LandmarkTruth& truth) {
   const int nf = scene.num_frames;
-  const int nm = static_cast<int>(model.markers.size());
-  std::vector<double> times(nf);
-  for (int f = 0; f < nf; ++f) times[f] = scene.FrameTime(f);
-  const LandmarkTruth truth = EvaluateLandmarks(model, scene.motion, times);
-
-  std::vector<std::string> names;
-  for (const auto& m : model.markers) names.push_back(m.name);
+  const int nm = static_cast<int>(names.size());
   MarkerTrajectories traj(nf, names, TimeBase::Constant(scene.fps));
   traj.set_source_unit(LengthUnit::kMetre);
   for (int f = 0; f < nf; ++f) {
@@ -398,7 +404,13 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
     }
   }
   WriteC3d((root / "truth" / "landmarks.c3d").string(), traj);
+}
 
+// Writes truth/derivatives.csv: t, then per landmark x y z vx vy vz ax ay az (m, m/s, m/s²).
+void WriteDerivativesCsv(const std::filesystem::path& root, const std::vector<std::string>& names,
+                         const std::vector<double>& times, const LandmarkTruth& truth) {
+  const int nf = static_cast<int>(times.size());
+  const int nm = static_cast<int>(names.size());
   Table deriv;
   deriv.column_labels.push_back("t");
   for (const std::string& n : names) {
@@ -418,7 +430,12 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
     }
   }
   WriteCsvTable((root / "truth" / "derivatives.csv").string(), deriv);
+}
 
+// Writes truth/coordinates.mot: the true model coordinates (rotations in degrees).
+void WriteCoordinatesMot(const skeleton::Model& model, const std::filesystem::path& root,
+                         const std::vector<double>& times, const LandmarkTruth& truth) {
+  const int nf = static_cast<int>(times.size());
   Table mot;
   mot.name = "Coordinates";
   mot.in_degrees = true;
@@ -433,7 +450,11 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
     }
   }
   WriteMot((root / "truth" / "coordinates.mot").string(), mot, {17});
+}
 
+// Writes truth/projections.csv: the true image position and visibility of every landmark.
+void WriteProjectionsCsv(const Scene& scene, const std::filesystem::path& root) {
+  const skeleton::Model& model = scene.model;
   const auto projections = ComputeProjections(scene);
   WriteFileAtomically((root / "truth" / "projections.csv").string(), [&](std::ostream& os) {
     os.precision(17);
@@ -444,7 +465,12 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
          << '\n';
     }
   });
+}
 
+// Writes truth/faults.json: the injected faults, camera timing and tag displacements.
+void WriteFaultsJson(const Scene& scene, const std::filesystem::path& root) {
+  const skeleton::Model& model = scene.model;
+  const int nf = scene.num_frames;
   nlohmann::json j;
   j["seed"] = scene.seed;
   j["fps"] = scene.fps;
@@ -486,6 +512,32 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
   }
   j["displacements"] = disp;
   WriteFileAtomically((root / "truth" / "faults.json").string(), kt::json::ToText(j));
+}
+
+}  // namespace
+
+void WriteSceneTruth(const Scene& scene, const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(fs::path(dir) / "truth", ec);
+  if (ec) throw Error::Io(dir, "cannot create the folder: " + ec.message());
+  const fs::path root(dir);
+  WriteCalibrationToml((root / "calibration_true.toml").string(), scene.true_rig);
+  WriteCalibrationToml((root / "calibration_claimed.toml").string(), scene.claimed_rig);
+
+  const skeleton::Model& model = scene.model;
+  const int nf = scene.num_frames;
+  std::vector<double> times(nf);
+  for (int f = 0; f < nf; ++f) times[f] = scene.FrameTime(f);
+  const LandmarkTruth truth = EvaluateLandmarks(model, scene.motion, times);
+
+  std::vector<std::string> names;
+  for (const auto& m : model.markers) names.push_back(m.name);
+  WriteLandmarksC3d(scene, root, names, truth);
+  WriteDerivativesCsv(root, names, times, truth);
+  WriteCoordinatesMot(model, root, times, truth);
+  WriteProjectionsCsv(scene, root);
+  WriteFaultsJson(scene, root);
 }
 
 }  // namespace kt::synthetic
