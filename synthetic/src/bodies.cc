@@ -25,131 +25,200 @@ std::array<Eigen::Vector3d, 8> Corners(const Eigen::Vector3d& lo, const Eigen::V
   return c;
 }
 
+using Tags = std::vector<const skeleton::TagAttachment*>;
+
+// The tags of the model attached to segment `s`.
+Tags SegmentTags(const skeleton::Model& model, int s) {
+  Tags tags;
+  for (const auto& t : model.tags) {
+    if (t.segment == s) tags.push_back(&t);
+  }
+  return tags;
+}
+
+// The long axis of segment `s` (not normalised), a point `origin` of it and its `length` (the
+// longest child offset; 0 when the axis comes from the tags).
+void LongAxis(const skeleton::Model& model, int s, const Tags& tags, Eigen::Vector3d* axis_out,
+              Eigen::Vector3d* origin_out, double* length_out) {
+  const int ns = static_cast<int>(model.segments.size());
+  Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // a point of the axis
+  double length = 0.0;
+  for (int c = 0; c < ns; ++c) {
+    if (model.segments[c].parent != s) continue;
+    const Eigen::Vector3d& off = model.segments[c].joint.parent_offset.translation;
+    if (off.norm() > length) {
+      length = off.norm();
+      axis = off;
+    }
+  }
+  if (length < kMinAxisOffset) {
+    length = 0.0;
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const auto* t : tags) centroid += t->pose.translation;
+    centroid /= static_cast<double>(tags.size());
+    // The segment frame axis best aligned with the centroid (its sign), else +y.
+    axis = Eigen::Vector3d::UnitY();
+    if (centroid.norm() >= kMinAxisOffset) {
+      Eigen::Index k = 0;
+      centroid.cwiseAbs().maxCoeff(&k);
+      axis = Eigen::Vector3d::Unit(k) * (centroid[k] >= 0.0 ? 1.0 : -1.0);
+    }
+    // The axis passes through the body's estimated core: the mean of the tag centres pushed
+    // into the body (along their z axes) by 0.9 × their smallest distance from the centroid.
+    double rho = std::numeric_limits<double>::infinity();
+    for (const auto* t : tags) rho = std::min(rho, (t->pose.translation - centroid).norm());
+    Eigen::Vector3d core = Eigen::Vector3d::Zero();
+    for (const auto* t : tags) {
+      core += t->pose.translation + kWidthFraction * rho * t->pose.rotation.col(2);
+    }
+    core /= static_cast<double>(tags.size());
+    origin = core - core.dot(axis) * axis;  // axial coordinates still count from the origin
+  }
+  *axis_out = axis;
+  *origin_out = origin;
+  *length_out = length;
+}
+
+// The box frame: cross axes e1, e2 (columns 0, 1) perpendicular to the unit long axis `a`
+// (column 2).
+Eigen::Matrix3d BoxFrame(const Eigen::Vector3d& a) {
+  Eigen::Vector3d e1 = Eigen::Vector3d::UnitZ();
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Vector3d u = Eigen::Vector3d::Unit(k);
+    if (std::abs(u.dot(a)) < 0.8) {
+      e1 = (u - u.dot(a) * a).normalized();
+      break;
+    }
+  }
+  const Eigen::Vector3d e2 = a.cross(e1);
+  Eigen::Matrix3d R;
+  R.col(0) = e1;
+  R.col(1) = e2;
+  R.col(2) = a;
+  return R;
+}
+
+// Half-widths per face (+e1, −e1, +e2, −e2) inside the tags, and the axial span [l0, l1]
+// covering the axis and the tags.
+void FaceBounds(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d& origin,
+                double length, double (&face)[4], double* l0_out, double* l1_out) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double l0 = 0.0, l1 = length;
+  for (const auto* t : tags) {
+    const Eigen::Vector3d p = R.transpose() * (t->pose.translation - origin);
+    const double h = kBorderHalf * t->size_m;
+    l0 = std::min(l0, p.z() - h);
+    l1 = std::max(l1, p.z() + h);
+    if (std::abs(p.x()) >= std::abs(p.y())) {
+      double& f = face[p.x() >= 0.0 ? 0 : 1];
+      f = std::min(f, kWidthFraction * std::abs(p.x()));
+    } else {
+      double& f = face[p.y() >= 0.0 ? 2 : 3];
+      f = std::min(f, kWidthFraction * std::abs(p.y()));
+    }
+  }
+  for (int axis_k = 0; axis_k < 2; ++axis_k) {
+    double& fp = face[2 * axis_k];
+    double& fm = face[2 * axis_k + 1];
+    if (fp == kInf) fp = fm;
+    if (fm == kInf) fm = fp;
+  }
+  const double any = std::min(std::min(face[0], face[1]), std::min(face[2], face[3]));
+  for (double& f : face) {
+    if (f == kInf) f = any;
+  }
+  *l0_out = l0;
+  *l1_out = l1;
+}
+
+// K of a tag normal `n`: Σ over both cross axes of |n·e|·(the face bound n points away from).
+double CrossK(const Eigen::Vector3d& n, const Eigen::Vector3d& e1, const Eigen::Vector3d& e2,
+              const double (&face)[4]) {
+  const double n1 = n.dot(e1), n2 = n.dot(e2);
+  return (n1 < 0.0 ? face[0] * -n1 : face[1] * n1) + (n2 < 0.0 ? face[2] * -n2 : face[3] * n2);
+}
+
+// Clearance behind every tag plane (n = tag z, into the body): n·(v − c) ≥ δ. For the axis
+// point l·a the worst corner of the cross-section gives n·(l·a − c) − K (CrossK). Trims the
+// axial span [l0, l1] so that half the cross-section fits (n·(l·a − c) ≥ δ + K/2).
+void TrimAxis(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d& origin,
+              const double (&face)[4], double* l0, double* l1) {
+  const Eigen::Vector3d e1 = R.col(0), e2 = R.col(1), a = R.col(2);
+  for (const auto* t : tags) {
+    const Eigen::Vector3d n = t->pose.rotation.col(2);
+    const double K = CrossK(n, e1, e2, face);
+    const double na = n.dot(a);
+    const double base = n.dot(origin - t->pose.translation);
+    const double need = kTagClearance + 0.5 * K;
+    if (na > 1e-12) {
+      *l0 = std::max(*l0, (need - base) / na);
+    } else if (na < -1e-12) {
+      *l1 = std::min(*l1, (need - base) / na);
+    } else if (base < need) {
+      *l1 = *l0;  // infeasible: no box
+    }
+  }
+}
+
+// Shrinks, tag by tag, only the face bounds that tag's plane cuts (those its normal points
+// away from); bounds only shrink, so tags already satisfied stay satisfied.
+void ShrinkFaces(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d& origin,
+                 double l0, double l1, double (&face)[4]) {
+  const Eigen::Vector3d e1 = R.col(0), e2 = R.col(1), a = R.col(2);
+  for (const auto* t : tags) {
+    const Eigen::Vector3d n = t->pose.rotation.col(2);
+    const double K = CrossK(n, e1, e2, face);
+    if (!(K > 0.0)) continue;
+    const double na = n.dot(a);
+    const double axial = n.dot(origin - t->pose.translation) + std::min(l0 * na, l1 * na);
+    if (axial - kTagClearance >= K) continue;
+    const double f = std::max(0.0, (axial - kTagClearance) / K);
+    const double n1 = n.dot(e1), n2 = n.dot(e2);
+    face[n1 < 0.0 ? 0 : 1] *= n1 != 0.0 ? f : 1.0;
+    face[n2 < 0.0 ? 2 : 3] *= n2 != 0.0 ? f : 1.0;
+  }
+}
+
+// Whether every corner of `box` keeps the clearance behind every tag plane (guards the
+// construction).
+bool CornersClear(const SegmentBox& box, const Tags& tags) {
+  const Eigen::Matrix3d& R = box.frame.rotation;
+  const Eigen::Vector3d& origin = box.frame.translation;
+  bool clear = true;
+  for (const Eigen::Vector3d& v : Corners(box.lo, box.hi)) {
+    const Eigen::Vector3d x = R * v + origin;
+    for (const auto* t : tags) {
+      clear &= t->pose.rotation.col(2).dot(x - t->pose.translation) >= kTagClearance - 1e-9;
+    }
+  }
+  return clear;
+}
+
 }  // namespace
 
 std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model) {
   std::vector<SegmentBox> boxes;
   const int ns = static_cast<int>(model.segments.size());
   for (int s = 0; s < ns; ++s) {
-    std::vector<const skeleton::TagAttachment*> tags;
-    for (const auto& t : model.tags) {
-      if (t.segment == s) tags.push_back(&t);
-    }
+    const Tags tags = SegmentTags(model, s);
     if (tags.empty()) continue;
     // 1. Long axis.
-    Eigen::Vector3d axis = Eigen::Vector3d::Zero();
-    Eigen::Vector3d origin = Eigen::Vector3d::Zero();  // a point of the axis
+    Eigen::Vector3d axis, origin;
     double length = 0.0;
-    for (int c = 0; c < ns; ++c) {
-      if (model.segments[c].parent != s) continue;
-      const Eigen::Vector3d& off = model.segments[c].joint.parent_offset.translation;
-      if (off.norm() > length) {
-        length = off.norm();
-        axis = off;
-      }
-    }
-    if (length < kMinAxisOffset) {
-      length = 0.0;
-      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-      for (const auto* t : tags) centroid += t->pose.translation;
-      centroid /= static_cast<double>(tags.size());
-      // The segment frame axis best aligned with the centroid (its sign), else +y.
-      axis = Eigen::Vector3d::UnitY();
-      if (centroid.norm() >= kMinAxisOffset) {
-        Eigen::Index k = 0;
-        centroid.cwiseAbs().maxCoeff(&k);
-        axis = Eigen::Vector3d::Unit(k) * (centroid[k] >= 0.0 ? 1.0 : -1.0);
-      }
-      // The axis passes through the body's estimated core: the mean of the tag centres pushed
-      // into the body (along their z axes) by 0.9 × their smallest distance from the centroid.
-      double rho = std::numeric_limits<double>::infinity();
-      for (const auto* t : tags) rho = std::min(rho, (t->pose.translation - centroid).norm());
-      Eigen::Vector3d core = Eigen::Vector3d::Zero();
-      for (const auto* t : tags) {
-        core += t->pose.translation + kWidthFraction * rho * t->pose.rotation.col(2);
-      }
-      core /= static_cast<double>(tags.size());
-      origin = core - core.dot(axis) * axis;  // axial coordinates still count from the origin
-    }
+    LongAxis(model, s, tags, &axis, &origin, &length);
     const Eigen::Vector3d a = axis.normalized();
     // 2. Cross axes.
-    Eigen::Vector3d e1 = Eigen::Vector3d::UnitZ();
-    for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3d u = Eigen::Vector3d::Unit(k);
-      if (std::abs(u.dot(a)) < 0.8) {
-        e1 = (u - u.dot(a) * a).normalized();
-        break;
-      }
-    }
-    const Eigen::Vector3d e2 = a.cross(e1);
-    Eigen::Matrix3d R;
-    R.col(0) = e1;
-    R.col(1) = e2;
-    R.col(2) = a;
+    const Eigen::Matrix3d R = BoxFrame(a);
     // 3. Half-widths per face (+e1, −e1, +e2, −e2) and the axial span.
     constexpr double kInf = std::numeric_limits<double>::infinity();
     double face[4] = {kInf, kInf, kInf, kInf};
-    double l0 = 0.0, l1 = length;
-    for (const auto* t : tags) {
-      const Eigen::Vector3d p = R.transpose() * (t->pose.translation - origin);
-      const double h = kBorderHalf * t->size_m;
-      l0 = std::min(l0, p.z() - h);
-      l1 = std::max(l1, p.z() + h);
-      if (std::abs(p.x()) >= std::abs(p.y())) {
-        double& f = face[p.x() >= 0.0 ? 0 : 1];
-        f = std::min(f, kWidthFraction * std::abs(p.x()));
-      } else {
-        double& f = face[p.y() >= 0.0 ? 2 : 3];
-        f = std::min(f, kWidthFraction * std::abs(p.y()));
-      }
-    }
-    for (int axis_k = 0; axis_k < 2; ++axis_k) {
-      double& fp = face[2 * axis_k];
-      double& fm = face[2 * axis_k + 1];
-      if (fp == kInf) fp = fm;
-      if (fm == kInf) fm = fp;
-    }
-    const double any = std::min(std::min(face[0], face[1]), std::min(face[2], face[3]));
-    for (double& f : face) {
-      if (f == kInf) f = any;
-    }
-    // 4. Clearance behind every tag plane (n = tag z, into the body): n·(v − c) ≥ δ.
-    // For the axis point l·a the worst corner of the cross-section gives n·(l·a − c) − K, with
-    // K = Σ over both cross axes of |n·e|·(the face bound the normal points away from). The
-    // axis is first trimmed so that half the cross-section fits (n·(l·a − c) ≥ δ + K/2).
-    auto cross_k = [&](const Eigen::Vector3d& n) {
-      const double n1 = n.dot(e1), n2 = n.dot(e2);
-      return (n1 < 0.0 ? face[0] * -n1 : face[1] * n1) + (n2 < 0.0 ? face[2] * -n2 : face[3] * n2);
-    };
-    for (const auto* t : tags) {
-      const Eigen::Vector3d n = t->pose.rotation.col(2);
-      const double K = cross_k(n);
-      const double na = n.dot(a);
-      const double base = n.dot(origin - t->pose.translation);
-      const double need = kTagClearance + 0.5 * K;
-      if (na > 1e-12) {
-        l0 = std::max(l0, (need - base) / na);
-      } else if (na < -1e-12) {
-        l1 = std::min(l1, (need - base) / na);
-      } else if (base < need) {
-        l1 = l0;  // infeasible: no box
-      }
-    }
+    double l0 = 0.0, l1 = 0.0;
+    FaceBounds(tags, R, origin, length, face, &l0, &l1);
+    // 4. Clearance behind every tag plane: trim the axis, then shrink the faces.
+    TrimAxis(tags, R, origin, face, &l0, &l1);
     if (!(l1 - l0 >= kMinLength)) continue;
-    // Shrink, tag by tag, only the face bounds that tag's plane cuts (those its normal points
-    // away from); bounds only shrink, so tags already satisfied stay satisfied.
-    for (const auto* t : tags) {
-      const Eigen::Vector3d n = t->pose.rotation.col(2);
-      const double K = cross_k(n);
-      if (!(K > 0.0)) continue;
-      const double na = n.dot(a);
-      const double axial = n.dot(origin - t->pose.translation) + std::min(l0 * na, l1 * na);
-      if (axial - kTagClearance >= K) continue;
-      const double f = std::max(0.0, (axial - kTagClearance) / K);
-      const double n1 = n.dot(e1), n2 = n.dot(e2);
-      face[n1 < 0.0 ? 0 : 1] *= n1 != 0.0 ? f : 1.0;
-      face[n2 < 0.0 ? 2 : 3] *= n2 != 0.0 ? f : 1.0;
-    }
+    ShrinkFaces(tags, R, origin, l0, l1, face);
     SegmentBox box;
     box.segment = s;
     box.frame.rotation = R;
@@ -160,14 +229,7 @@ std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model) {
       continue;
     }
     // Verify the clearance of every corner (guards the construction above).
-    bool clear = true;
-    for (const Eigen::Vector3d& v : Corners(box.lo, box.hi)) {
-      const Eigen::Vector3d x = R * v + origin;
-      for (const auto* t : tags) {
-        clear &= t->pose.rotation.col(2).dot(x - t->pose.translation) >= kTagClearance - 1e-9;
-      }
-    }
-    if (!clear) continue;
+    if (!CornersClear(box, tags)) continue;
     box.grey_dn = 78.0f + 8.0f * static_cast<float>(s % 4);
     boxes.push_back(box);
   }
