@@ -91,6 +91,9 @@ long CountSelectedFrames(const std::vector<std::unique_ptr<CameraJob>>& jobs, in
 // State shared by the detection workers: the cameras' frame queues (frames `index` with
 // index % step == 0 or index == keep_frame are searched) and the progress count (frames).
 struct DetectionQueue {
+  DetectionQueue(std::vector<std::unique_ptr<CameraJob>>& jobs_, int step_, int keep_frame_,
+                 long total_)
+      : jobs(jobs_), step(step_), keep_frame(keep_frame_), total(total_) {}
   std::vector<std::unique_ptr<CameraJob>>& jobs;
   int step = 1;
   int keep_frame = -1;
@@ -214,7 +217,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
                           const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
   DetectionOptions det = o.detection;
   det.apriltag.threads = 1;
-  DetectionQueue q{jobs, step, keep_frame, CountSelectedFrames(jobs, step, keep_frame)};
+  DetectionQueue q(jobs, step, keep_frame, CountSelectedFrames(jobs, step, keep_frame));
 
   std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
   std::vector<std::exception_ptr> detect_errors(found.size());

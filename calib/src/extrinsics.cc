@@ -1,5 +1,6 @@
 #include "kinetrace/calib/extrinsics.h"
 
+#include "bundle_solver.h"
 #include "calib_internal.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/rotation.h"
@@ -497,15 +498,8 @@ void SolveBundle(const std::vector<Obs>& obs, const std::vector<Camera>& intrins
       ordering->AddElementToGroup(p, 1);
     }
   }
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
+  ceres::Solver::Options so = internal::BundleSolverOptions(o.max_iterations, o.threads);
   so.linear_solver_ordering.reset(ordering);
-  so.max_num_iterations = o.max_iterations;
-  so.num_threads = o.threads;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-14;
-  so.parameter_tolerance = 1e-12;
-  so.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(so, problem, &summary);
   if (!summary.IsSolutionUsable()) {

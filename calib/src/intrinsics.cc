@@ -1,5 +1,6 @@
 #include "kinetrace/calib/intrinsics.h"
 
+#include "bundle_solver.h"
 #include "calib_internal.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/rotation.h"
@@ -451,14 +452,7 @@ void BuildAndSolve(const std::vector<const Candidate*>& sel, const IntrinsicsOpt
   }
   if (!fixed_intr.empty()) problem->SetManifold(intr, new ceres::SubsetManifold(4, fixed_intr));
 
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.max_num_iterations = o.max_iterations;
-  so.num_threads = o.threads;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-14;
-  so.parameter_tolerance = 1e-12;
-  so.logging_type = ceres::SILENT;
+  const ceres::Solver::Options so = internal::BundleSolverOptions(o.max_iterations, o.threads);
   ceres::Solver::Summary summary;
   ceres::Solve(so, problem, &summary);
   if (!summary.IsSolutionUsable()) {
