@@ -9,10 +9,10 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <numbers>
 #include <set>
-#include <memory>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/parallel.h"
@@ -233,17 +233,51 @@ class ChunkSolver {
     return q;
   }
 
-  void SolveFrame(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
-                  IkFrameResult* r) {
-    const MarkerTrajectories& data = *s_.data;
-    const std::size_t nm = s_.markers.size();
-    const int nf = static_cast<int>(s_.free.size());
-    r->data_frame = f;
-    r->time_s = data.time_base().time_s(f);
-    r->iterations = 0;
-    // Marker targets and the frame's weight sum.
+  // Weight sum and counts of a frame's valid markers and active coordinate tasks.
+  struct FrameCounts {
     double wsum = 0.0;
     int nvalid = 0;
+    int ngoals = 0;
+  };
+
+  // Marker errors, cost and the weighted Jacobian of a solution.
+  struct SolutionErrors {
+    double sse = 0.0, dmax = -1.0, cost = 0.0;
+    Eigen::MatrixXd jw;
+  };
+
+  // Solves data frame f into *r: targets, start, solve, evaluate, rank test, result.
+  void SolveFrame(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
+                  IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    r->data_frame = f;
+    r->time_s = s_.data->time_base().time_s(f);
+    r->iterations = 0;
+    const FrameCounts n = LoadFrameTargets(f, r);
+    if (3 * n.nvalid + n.ngoals < nf) {
+      Fail(IkFrameStatus::kTooFewMarkers,
+           std::to_string(n.nvalid) + " valid markers and " + std::to_string(n.ngoals) +
+               " coordinate tasks cannot determine " + std::to_string(nf) + " free coordinates",
+           r);
+      return;
+    }
+    SetStartingPoint(f, init, p1, p2, r);
+    ceres::Solver::Summary summary;
+    if (!SolvePasses(n.wsum, &summary, r)) return;
+    SolutionErrors e = EvaluateSolution(n, r);
+    if (!DetermineCoordinates(&e.jw, r)) return;
+    FinishResult(n.nvalid, e, summary, r);
+  }
+
+  // Fills state_ targets/scales and valid_ for frame f; sets r->valid_markers; returns counts.
+  FrameCounts LoadFrameTargets(std::size_t f, IkFrameResult* r) {
+    const MarkerTrajectories& data = *s_.data;
+    const std::size_t nm = s_.markers.size();
+    FrameCounts n;
+    double& wsum = n.wsum;
+    int& nvalid = n.nvalid;
+    int& ngoals = n.ngoals;
+    // Marker targets and the frame's weight sum.
     for (std::size_t i = 0; i < nm; ++i) {
       const std::size_t d = s_.data_index[i];
       const Eigen::Vector3d& x = data.position(f, d);
@@ -259,7 +293,6 @@ class ChunkSolver {
       state_.scale[i] = 0.0;
     }
     r->valid_markers = nvalid;
-    int ngoals = 0;
     for (std::size_t g = 0; g < s_.goals.size(); ++g) {
       const Setup::Goal& goal = s_.goals[g];
       const double v = goal.per_frame != nullptr ? (*goal.per_frame)[f] : goal.value;
@@ -268,13 +301,13 @@ class ChunkSolver {
       state_.goal_scale[g] = on ? std::sqrt(goal.weight) : 0.0;
       ngoals += on ? 1 : 0;
     }
-    if (3 * nvalid + ngoals < nf) {
-      Fail(IkFrameStatus::kTooFewMarkers,
-           std::to_string(nvalid) + " valid markers and " + std::to_string(ngoals) +
-               " coordinate tasks cannot determine " + std::to_string(nf) + " free coordinates",
-           r);
-      return;
-    }
+    return n;
+  }
+
+  // Sets x_ (robust initialisation when init, clamped) and the temporal prediction from p1, p2.
+  void SetStartingPoint(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
+                        IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
     // Starting point.
     r->initialised = init;
     if (init) {
@@ -293,11 +326,17 @@ class ChunkSolver {
       }
       state_.reg_scale = std::sqrt(opt_.temporal_weight);
     }
+  }
+
+  // Runs Ceres (reweighted passes with a robust loss); false after Fail() on a solver failure.
+  bool SolvePasses(double wsum, ceres::Solver::Summary* summary_out, IkFrameResult* r) {
+    const std::size_t nm = s_.markers.size();
+    const int nf = static_cast<int>(s_.free.size());
+    ceres::Solver::Summary& summary = *summary_out;
     // Solve; with a robust loss, iteratively reweighted.
     std::fill(robust_.begin(), robust_.end(), 1.0);
     const bool robust = opt_.robust_loss != IkOptions::RobustLoss::kNone;
     const int passes = robust ? std::max(1, opt_.robust_max_passes) : 1;
-    ceres::Solver::Summary summary;
     for (int pass = 0; pass < passes; ++pass) {
       for (std::size_t i = 0; i < nm; ++i) {
         state_.scale[i] =
@@ -309,7 +348,7 @@ class ChunkSolver {
         if (summary.termination_type == ceres::FAILURE ||
             summary.termination_type == ceres::USER_FAILURE) {
           Fail(IkFrameStatus::kSolverFailed, "Ceres: " + summary.message, r);
-          return;
+          return false;
         }
       }
       if (!robust) break;
@@ -326,14 +365,27 @@ class ChunkSolver {
       }
       if (change <= 1e-6) break;
     }
+    return true;
+  }
+
+  // Sets r's coordinates, marker residuals and worst marker; returns errors, cost and Jacobian.
+  SolutionErrors EvaluateSolution(const FrameCounts& n, IkFrameResult* r) {
+    const std::size_t nm = s_.markers.size();
+    const int nf = static_cast<int>(s_.free.size());
+    const double wsum = n.wsum;
+    SolutionErrors out;
+    double& sse = out.sse;
+    double& dmax = out.dmax;
+    double& cost = out.cost;
     // Evaluate the solution: marker errors, cost, rank.
     const Eigen::VectorXd q = FullQ(x_);
     kin_.Evaluate(q, s_.markers, &pos_, &jac_);
     r->coordinates = q;
     r->marker_residuals.setConstant(3, static_cast<Eigen::Index>(nm), kNaN);
-    double sse = 0.0, dmax = -1.0, marker_cost = 0.0;
+    double marker_cost = 0.0;
     r->worst_marker.clear();
-    Eigen::MatrixXd jw = Eigen::MatrixXd::Zero(3 * nvalid + ngoals, nf);
+    out.jw = Eigen::MatrixXd::Zero(3 * n.nvalid + n.ngoals, nf);
+    Eigen::MatrixXd& jw = out.jw;
     int row = 0;
     for (std::size_t i = 0; i < nm; ++i) {
       if (valid_[i] == 0) continue;
@@ -352,7 +404,7 @@ class ChunkSolver {
         for (int k = 0; k < nf; ++k) jw(row, k) = sc * jac_(3 * c + a, s_.free[k]);
       }
     }
-    double cost = wsum > 0.0 ? 0.5 * marker_cost / wsum : 0.0;
+    cost = wsum > 0.0 ? 0.5 * marker_cost / wsum : 0.0;
     for (std::size_t g = 0; g < s_.goals.size(); ++g) {
       if (state_.goal_scale[g] == 0.0) continue;
       const int k = s_.goals[g].param;
@@ -363,6 +415,13 @@ class ChunkSolver {
     if (state_.reg_scale > 0.0) {
       cost += 0.5 * opt_.temporal_weight * (x_ - state_.prediction).squaredNorm();
     }
+    return out;
+  }
+
+  // Lists undetermined coordinates, rank-tests *jw_io (clobbered); false after Fail() if deficient.
+  bool DetermineCoordinates(Eigen::MatrixXd* jw_io, IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    Eigen::MatrixXd& jw = *jw_io;
     // Columns of coordinates no valid marker or task depends on (partial solutions leave them
     // out of the rank test and report them undetermined).
     std::vector<int> coord_of_col;
@@ -394,8 +453,16 @@ class ChunkSolver {
       r->undetermined.clear();
       Fail(IkFrameStatus::kRankDeficient,
            "Jacobian rank-deficient at the solution; undetermined: " + deficient, r);
-      return;
+      return false;
     }
+    return true;
+  }
+
+  // Marks r valid with its status, reason (partial coordinates set NaN) and error summary.
+  void FinishResult(int nvalid, const SolutionErrors& e, const ceres::Solver::Summary& summary,
+                    IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    const double sse = e.sse, dmax = e.dmax, cost = e.cost;
     r->valid = true;
     r->status = nf == 0 || summary.termination_type == ceres::CONVERGENCE
                     ? IkFrameStatus::kSolved
