@@ -725,13 +725,11 @@ void CheckOptions(const IkOptions& o) {
 // Whether the axis moves anything (a coordinate and a non-constant function).
 bool MovingAxis(const JointAxis& a) { return a.coordinate >= 0 && !a.function.IsConstant(); }
 
-Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
-                 const IkOptions& options, IkSummary* summary) {
-  Setup s;
-  s.model = &model;
-  s.data = &data;
-  s.options = &options;
-  const std::size_t nc = model.coordinates.size();
+// Sets s->markers, data_index and weight from the model's and the tasks' marker weights (marker
+// task errors thrown); lists markers without data / not in the model in *summary.
+void SelectMarkers(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
+                   IkSummary* summary, Setup* out) {
+  Setup& s = *out;
   // Marker weights.
   std::vector<double> w(model.markers.size());
   std::vector<bool> tasked(model.markers.size(), false);
@@ -761,6 +759,11 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
   for (const std::string& name : data.marker_names()) {
     if (model.FindMarker(name) < 0) summary->data_markers_not_in_model.push_back(name);
   }
+}
+
+// Per coordinate: whether a used marker's segment chain (s.markers) depends on it.
+std::vector<bool> ObservedCoordinates(const Model& model, const Setup& s) {
+  const std::size_t nc = model.coordinates.size();
   // Coordinates moving each segment.
   std::vector<std::set<int>> chain(model.segments.size());
   for (std::size_t g = 0; g < model.segments.size(); ++g) {
@@ -777,6 +780,16 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       for (int c : chain[seg]) observed[c] = true;
     }
   }
+  return observed;
+}
+
+// Per coordinate its weighted coordinate task or null (task errors thrown); marks them observed.
+std::vector<const IkCoordinateGoal*> CoordinateGoals(const Model& model,
+                                                     const MarkerTrajectories& data,
+                                                     const IkTasks& tasks,
+                                                     std::vector<bool>* observed_io) {
+  const std::size_t nc = model.coordinates.size();
+  std::vector<bool>& observed = *observed_io;
   std::vector<const IkCoordinateGoal*> goal_of(nc, nullptr);
   for (const IkCoordinateGoal& g : tasks.coordinate_goals) {
     const int c = model.FindCoordinate(g.name);
@@ -796,6 +809,15 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       observed[c] = true;
     }
   }
+  return goal_of;
+}
+
+// Sets s->q_fixed, free parameters with bounds and goals; lists unobserved ones in *summary.
+void FreeParameters(const Model& model, const std::vector<bool>& observed,
+                    const std::vector<const IkCoordinateGoal*>& goal_of, IkSummary* summary,
+                    Setup* out) {
+  Setup& s = *out;
+  const std::size_t nc = model.coordinates.size();
   s.q_fixed = model.DefaultCoordinates();
   s.param_of.assign(nc, -1);
   for (std::size_t c = 0; c < nc; ++c) {
@@ -816,6 +838,11 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
     s.goals.push_back(
         {s.param_of[c], g.weight, g.value, g.per_frame.empty() ? nullptr : &g.per_frame});
   }
+}
+
+// Sets s->seg_markers and s->joint_params per segment.
+void SegmentTables(const Model& model, Setup* out) {
+  Setup& s = *out;
   s.seg_markers.resize(model.segments.size());
   for (std::size_t i = 0; i < s.markers.size(); ++i) {
     const int seg = model.markers[s.markers[i]].segment;
@@ -831,12 +858,33 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       }
     }
   }
+}
+
+// Sets s->frames: the data frames inside options' time range.
+void FramesInRange(const MarkerTrajectories& data, const IkOptions& options, Setup* out) {
+  Setup& s = *out;
   for (std::size_t f = 0; f < data.num_frames(); ++f) {
     const double t = data.time_base().time_s(f);
     if (t >= options.time_range_begin_s - 1e-6 && t <= options.time_range_end_s + 1e-6) {
       s.frames.push_back(f);
     }
   }
+}
+
+// Solver setup from model, data, tasks and options; ignored elements listed in *summary.
+Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
+                 const IkOptions& options, IkSummary* summary) {
+  Setup s;
+  s.model = &model;
+  s.data = &data;
+  s.options = &options;
+  SelectMarkers(model, data, tasks, summary, &s);
+  std::vector<bool> observed = ObservedCoordinates(model, s);
+  const std::vector<const IkCoordinateGoal*> goal_of =
+      CoordinateGoals(model, data, tasks, &observed);
+  FreeParameters(model, observed, goal_of, summary, &s);
+  SegmentTables(model, &s);
+  FramesInRange(data, options, &s);
   return s;
 }
 
