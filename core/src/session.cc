@@ -104,26 +104,11 @@ void ParseMarkers(const Reader& r, const toml::node& mn, double unit, Session* s
   }
 }
 
-}  // namespace
-
-std::string Session::SegmentOfTag(int id) const {
-  for (const SessionTag& t : tags) {
-    if (t.id == id) return t.segment;
-  }
-  return {};
-}
-
-Session ParseSessionToml(std::string_view text, const std::string& path) {
-  const toml::table root = internal::ParseTomlText(text, path);
-  const fs::path folder = fs::path(path).parent_path();
-  Reader r(path, folder);
-  Session s;
-  s.path = path;
-  r.OnlyKeys(root, "the session file",
-             {"session", "calibration", "camera", "markers", "model", "smoothing", "reconstruct",
-              "diagnose"});
+// The [session] table of `root` into *out (name, fps); returns the length unit in metres.
+double ParseSessionTable(const Reader& r, const toml::table& root, const std::string& path,
+                         Session* out) {
+  Session& s = *out;
   double unit = 1.0;
-
   const toml::table* sess = root["session"].as_table();
   if (sess == nullptr) throw Error::BadInput(path, "session file: no [session] table");
   r.OnlyKeys(*sess, "[session]", {"name", "fps", "length_unit"});
@@ -139,25 +124,31 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   if (fps == nullptr) throw Error::BadInput(path, "session file: [session] needs fps");
   s.fps = r.Number(*fps, "session.fps");
   if (!(s.fps > 0.0 && s.fps < 100000.0)) r.Fail(fps, "session.fps must be positive");
+  return unit;
+}
 
-  if (const toml::node* cn = root.get("calibration")) {
-    const toml::table* c = cn->as_table();
-    if (c == nullptr) r.Fail(cn, "calibration must be a table");
-    r.OnlyKeys(*c, "[calibration]", {"file", "board", "world_frame", "frame_step"});
-    if (const auto* n = c->get("file")) s.calibration_file = r.Path(*n, "calibration.file");
-    if (const auto* n = c->get("board")) s.board_file = r.Path(*n, "calibration.board");
-    if (const auto* n = c->get("world_frame")) {
-      s.world_frame = r.String(*n, "calibration.world_frame");
-      const bool ok =
-          s.world_frame.rfind("board:", 0) == 0 || s.world_frame.rfind("camera:", 0) == 0;
-      if (!ok) r.Fail(n, "world_frame must be board:<frame> or camera:<index>");
-    }
-    if (const auto* n = c->get("frame_step")) {
-      s.calibration_frame_step = r.Integer(*n, "calibration.frame_step");
-      if (s.calibration_frame_step < 1) r.Fail(n, "calibration.frame_step must be ≥ 1");
-    }
+// The [calibration] table (`*cn`) into *out.
+void ParseCalibration(const Reader& r, const toml::node* cn, Session* out) {
+  Session& s = *out;
+  const toml::table* c = cn->as_table();
+  if (c == nullptr) r.Fail(cn, "calibration must be a table");
+  r.OnlyKeys(*c, "[calibration]", {"file", "board", "world_frame", "frame_step"});
+  if (const auto* n = c->get("file")) s.calibration_file = r.Path(*n, "calibration.file");
+  if (const auto* n = c->get("board")) s.board_file = r.Path(*n, "calibration.board");
+  if (const auto* n = c->get("world_frame")) {
+    s.world_frame = r.String(*n, "calibration.world_frame");
+    const bool ok = s.world_frame.rfind("board:", 0) == 0 || s.world_frame.rfind("camera:", 0) == 0;
+    if (!ok) r.Fail(n, "world_frame must be board:<frame> or camera:<index>");
   }
+  if (const auto* n = c->get("frame_step")) {
+    s.calibration_frame_step = r.Integer(*n, "calibration.frame_step");
+    if (s.calibration_frame_step < 1) r.Fail(n, "calibration.frame_step must be ≥ 1");
+  }
+}
 
+// The [[camera]] tables of `root` into out->cameras (at least one required).
+void ParseCameras(const Reader& r, const toml::table& root, const std::string& path, Session* out) {
+  Session& s = *out;
   const toml::node* cams = root.get("camera");
   const toml::array* arr = cams != nullptr ? cams->as_array() : nullptr;
   if (arr == nullptr || arr->empty()) {
@@ -191,78 +182,112 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
     }
     s.cameras.push_back(c);
   }
+}
 
+// The [model] table (`*mn`) into *out.
+void ParseModel(const Reader& r, const toml::node* mn, Session* out) {
+  Session& s = *out;
+  const toml::table* m = mn->as_table();
+  if (m == nullptr) r.Fail(mn, "model must be a table");
+  r.OnlyKeys(*m, "[model]", {"builtin", "file", "height"});
+  if (const auto* n = m->get("builtin")) {
+    s.model_builtin = r.String(*n, "model.builtin");
+    if (s.model_builtin != "lower_body") r.Fail(n, "the only built-in model is lower_body");
+  }
+  if (const auto* n = m->get("file")) s.model_file = r.Path(*n, "model.file");
+  if (const auto* n = m->get("height")) {
+    s.model_height_m = r.Number(*n, "model.height");
+    if (!(s.model_height_m > 0.5 && s.model_height_m < 2.6))
+      r.Fail(n, "model.height (m) out of range");
+  }
+  if (!s.model_builtin.empty() && !s.model_file.empty()) {
+    r.Fail(mn, "give either model.builtin or model.file");
+  }
+}
+
+// The [smoothing] table (`*sn`) into *out.
+void ParseSmoothing(const Reader& r, const toml::node* sn, Session* out) {
+  Session& s = *out;
+  const toml::table* m = sn->as_table();
+  if (m == nullptr) r.Fail(sn, "smoothing must be a table");
+  r.OnlyKeys(*m, "[smoothing]",
+             {"method", "m", "mode", "value", "joint", "max_gap_s", "min_bridge_run"});
+  if (const auto* n = m->get("method")) {
+    s.smoothing_method = r.String(*n, "smoothing.method");
+    static const std::set<std::string> kMethods = {"spline", "butterworth", "fft", "wiener",
+                                                   "polynomial"};
+    if (!kMethods.count(s.smoothing_method)) r.Fail(n, "unknown smoothing.method");
+  }
+  if (const auto* n = m->get("m")) {
+    s.smoothing_m = r.Integer(*n, "smoothing.m");
+    if (s.smoothing_m < 1 || s.smoothing_m > 5) r.Fail(n, "smoothing.m must be 1…5");
+  }
+  if (const auto* n = m->get("mode")) {
+    s.smoothing_mode = r.String(*n, "smoothing.mode");
+    static const std::set<std::string> kModes = {"gcv", "variance", "p", "dof", "cutoff"};
+    if (!kModes.count(s.smoothing_mode)) r.Fail(n, "unknown smoothing.mode");
+  }
+  if (const auto* n = m->get("value")) s.smoothing_value = r.Number(*n, "smoothing.value");
+  if (const auto* n = m->get("joint")) s.smoothing_joint = r.Bool(*n, "smoothing.joint");
+  if (const auto* n = m->get("max_gap_s")) {
+    s.smoothing_max_gap_s = r.Number(*n, "smoothing.max_gap_s");
+    if (!(s.smoothing_max_gap_s >= 0.0)) r.Fail(n, "smoothing.max_gap_s must be ≥ 0");
+  }
+  if (const auto* n = m->get("min_bridge_run")) {
+    s.smoothing_min_bridge_run = r.Integer(*n, "smoothing.min_bridge_run");
+    if (s.smoothing_min_bridge_run < 1) r.Fail(n, "smoothing.min_bridge_run must be ≥ 1");
+  }
+}
+
+// The [reconstruct] table (`*rn`) into *out.
+void ParseReconstruct(const Reader& r, const toml::node* rn, Session* out) {
+  Session& s = *out;
+  const toml::table* t = rn->as_table();
+  if (t == nullptr) r.Fail(rn, "reconstruct must be a table");
+  r.OnlyKeys(*t, "[reconstruct]", {"track_tags"});
+  if (const auto* n = t->get("track_tags")) {
+    s.reconstruct_track_tags = r.Bool(*n, "reconstruct.track_tags");
+  }
+}
+
+// The [diagnose] table (`*dn`) into *out.
+void ParseDiagnose(const Reader& r, const toml::node* dn, Session* out) {
+  Session& s = *out;
+  const toml::table* d = dn->as_table();
+  if (d == nullptr) r.Fail(dn, "diagnose must be a table");
+  r.OnlyKeys(*d, "[diagnose]", {"fix", "continue_on_systematic"});
+  if (const auto* n = d->get("fix")) s.diagnose_fix = r.Bool(*n, "diagnose.fix");
+  if (const auto* n = d->get("continue_on_systematic")) {
+    s.continue_on_systematic = r.Bool(*n, "diagnose.continue_on_systematic");
+  }
+}
+
+}  // namespace
+
+std::string Session::SegmentOfTag(int id) const {
+  for (const SessionTag& t : tags) {
+    if (t.id == id) return t.segment;
+  }
+  return {};
+}
+
+Session ParseSessionToml(std::string_view text, const std::string& path) {
+  const toml::table root = internal::ParseTomlText(text, path);
+  const fs::path folder = fs::path(path).parent_path();
+  Reader r(path, folder);
+  Session s;
+  s.path = path;
+  r.OnlyKeys(root, "the session file",
+             {"session", "calibration", "camera", "markers", "model", "smoothing", "reconstruct",
+              "diagnose"});
+  const double unit = ParseSessionTable(r, root, path, &s);
+  if (const toml::node* cn = root.get("calibration")) ParseCalibration(r, cn, &s);
+  ParseCameras(r, root, path, &s);
   if (const toml::node* mn = root.get("markers")) ParseMarkers(r, *mn, unit, &s);
-
-  if (const toml::node* mn = root.get("model")) {
-    const toml::table* m = mn->as_table();
-    if (m == nullptr) r.Fail(mn, "model must be a table");
-    r.OnlyKeys(*m, "[model]", {"builtin", "file", "height"});
-    if (const auto* n = m->get("builtin")) {
-      s.model_builtin = r.String(*n, "model.builtin");
-      if (s.model_builtin != "lower_body") r.Fail(n, "the only built-in model is lower_body");
-    }
-    if (const auto* n = m->get("file")) s.model_file = r.Path(*n, "model.file");
-    if (const auto* n = m->get("height")) {
-      s.model_height_m = r.Number(*n, "model.height");
-      if (!(s.model_height_m > 0.5 && s.model_height_m < 2.6))
-        r.Fail(n, "model.height (m) out of range");
-    }
-    if (!s.model_builtin.empty() && !s.model_file.empty()) {
-      r.Fail(mn, "give either model.builtin or model.file");
-    }
-  }
-
-  if (const toml::node* sn = root.get("smoothing")) {
-    const toml::table* m = sn->as_table();
-    if (m == nullptr) r.Fail(sn, "smoothing must be a table");
-    r.OnlyKeys(*m, "[smoothing]",
-               {"method", "m", "mode", "value", "joint", "max_gap_s", "min_bridge_run"});
-    if (const auto* n = m->get("method")) {
-      s.smoothing_method = r.String(*n, "smoothing.method");
-      static const std::set<std::string> kMethods = {"spline", "butterworth", "fft", "wiener",
-                                                     "polynomial"};
-      if (!kMethods.count(s.smoothing_method)) r.Fail(n, "unknown smoothing.method");
-    }
-    if (const auto* n = m->get("m")) {
-      s.smoothing_m = r.Integer(*n, "smoothing.m");
-      if (s.smoothing_m < 1 || s.smoothing_m > 5) r.Fail(n, "smoothing.m must be 1…5");
-    }
-    if (const auto* n = m->get("mode")) {
-      s.smoothing_mode = r.String(*n, "smoothing.mode");
-      static const std::set<std::string> kModes = {"gcv", "variance", "p", "dof", "cutoff"};
-      if (!kModes.count(s.smoothing_mode)) r.Fail(n, "unknown smoothing.mode");
-    }
-    if (const auto* n = m->get("value")) s.smoothing_value = r.Number(*n, "smoothing.value");
-    if (const auto* n = m->get("joint")) s.smoothing_joint = r.Bool(*n, "smoothing.joint");
-    if (const auto* n = m->get("max_gap_s")) {
-      s.smoothing_max_gap_s = r.Number(*n, "smoothing.max_gap_s");
-      if (!(s.smoothing_max_gap_s >= 0.0)) r.Fail(n, "smoothing.max_gap_s must be ≥ 0");
-    }
-    if (const auto* n = m->get("min_bridge_run")) {
-      s.smoothing_min_bridge_run = r.Integer(*n, "smoothing.min_bridge_run");
-      if (s.smoothing_min_bridge_run < 1) r.Fail(n, "smoothing.min_bridge_run must be ≥ 1");
-    }
-  }
-
-  if (const toml::node* rn = root.get("reconstruct")) {
-    const toml::table* t = rn->as_table();
-    if (t == nullptr) r.Fail(rn, "reconstruct must be a table");
-    r.OnlyKeys(*t, "[reconstruct]", {"track_tags"});
-    if (const auto* n = t->get("track_tags")) {
-      s.reconstruct_track_tags = r.Bool(*n, "reconstruct.track_tags");
-    }
-  }
-
-  if (const toml::node* dn = root.get("diagnose")) {
-    const toml::table* d = dn->as_table();
-    if (d == nullptr) r.Fail(dn, "diagnose must be a table");
-    r.OnlyKeys(*d, "[diagnose]", {"fix", "continue_on_systematic"});
-    if (const auto* n = d->get("fix")) s.diagnose_fix = r.Bool(*n, "diagnose.fix");
-    if (const auto* n = d->get("continue_on_systematic")) {
-      s.continue_on_systematic = r.Bool(*n, "diagnose.continue_on_systematic");
-    }
-  }
+  if (const toml::node* mn = root.get("model")) ParseModel(r, mn, &s);
+  if (const toml::node* sn = root.get("smoothing")) ParseSmoothing(r, sn, &s);
+  if (const toml::node* rn = root.get("reconstruct")) ParseReconstruct(r, rn, &s);
+  if (const toml::node* dn = root.get("diagnose")) ParseDiagnose(r, dn, &s);
   return s;
 }
 
