@@ -165,15 +165,11 @@ TrcHeader ParseHeader(LineReader* lines, const std::string& file) {
   return header;
 }
 
-}  // namespace
-
-MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
-  LineReader lines(io_detail::StripBom(text));
-  TrcHeader header = ParseHeader(&lines, file);
-  const std::size_t num_markers = header.names.size();
-
+// Consumes the optional X1 Y1 Z1 … line after the labels (checking its count) from *lines_io.
+void SkipComponentLine(LineReader* lines_io, std::size_t num_markers, const std::string& file) {
   // Line 5 is normally the X1 Y1 Z1 ... line; some writers leave it out. Recognise it by its
   // first cell, which is a component label, not a frame number.
+  LineReader& lines = *lines_io;
   LineReader after_labels = lines;
   std::string_view line;
   if (lines.Next(&line) && !IsBlank(line)) {
@@ -191,7 +187,11 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
       lines = after_labels;  // no component line: this is already data
     }
   }
+}
 
+// The number of data rows left in `lines`, checked against the header and the text size.
+std::size_t CountDataRows(const LineReader& lines, const TrcHeader& header, std::size_t num_markers,
+                          std::string_view text, const std::string& file) {
   // Size the result by what the text holds, never by the header alone.
   const std::size_t num_rows = io_detail::CountNonBlankLines(lines.rest());
   if (header.num_frames != num_rows) {
@@ -208,12 +208,17 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
                                     std::to_string(num_markers) +
                                     " markers is far more than the rows of this file hold");
   }
+  return num_rows;
+}
 
-  MarkerTrajectories data(num_rows, std::move(header.names), TimeBase());
-  data.set_source_unit(header.unit);
-  const double units_per_metre = UnitsPerMetre(header.unit);
-  std::vector<double> times(num_rows);
-
+// Parses the data rows of *lines_io into *out (positions in metres) and times[frame].
+void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_per_metre,
+                   const std::string& file, std::vector<double>* times_out,
+                   MarkerTrajectories* out) {
+  LineReader& lines = *lines_io;
+  std::vector<double>& times = *times_out;
+  MarkerTrajectories& data = *out;
+  std::string_view line;
   std::size_t frame = 0;
   std::string_view cell;
   while (lines.Next(&line)) {
@@ -273,7 +278,12 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
     }
     ++frame;
   }
+}
 
+// Sets out's time base: constant at header.data_rate when every time fits it, else `times`.
+void SetTimeBase(const TrcHeader& header, std::size_t num_rows, std::vector<double> times,
+                 MarkerTrajectories* out) {
+  MarkerTrajectories& data = *out;
   // Constant rate when every time matches it within rounding (files often print 3 decimals).
   bool constant = header.data_rate > 0.0;
   if (constant && num_rows > 0) {
@@ -288,6 +298,23 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
   } else if (num_rows > 0) {
     data.set_time_base(TimeBase::Explicit(std::move(times)));
   }
+}
+
+}  // namespace
+
+MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
+  LineReader lines(io_detail::StripBom(text));
+  TrcHeader header = ParseHeader(&lines, file);
+  const std::size_t num_markers = header.names.size();
+  SkipComponentLine(&lines, num_markers, file);
+  const std::size_t num_rows = CountDataRows(lines, header, num_markers, text, file);
+
+  MarkerTrajectories data(num_rows, std::move(header.names), TimeBase());
+  data.set_source_unit(header.unit);
+  const double units_per_metre = UnitsPerMetre(header.unit);
+  std::vector<double> times(num_rows);
+  ParseDataRows(&lines, num_markers, units_per_metre, file, &times, &data);
+  SetTimeBase(header, num_rows, std::move(times), &data);
   return data;
 }
 
