@@ -82,35 +82,14 @@ void ParseRows(LineReader lines, std::size_t num_columns, const std::string& fil
   }
 }
 
-}  // namespace
-
-std::optional<std::size_t> Table::FindColumn(std::string_view label) const {
-  for (std::size_t i = 0; i < column_labels.size(); ++i) {
-    if (column_labels[i] == label) return i;
-  }
-  return std::nullopt;
-}
-
-std::size_t Table::column(std::string_view label) const {
-  const std::optional<std::size_t> index = FindColumn(label);
-  if (!index) {
-    throw Error::BadInput(name, "the table has no column '" + std::string(label) + "'");
-  }
-  return *index;
-}
-
-std::optional<std::string> Table::HeaderValue(std::string_view key) const {
-  for (const auto& [k, v] : header) {
-    if (EqualsIgnoreCase(k, key)) return v;
-  }
-  return std::nullopt;
-}
-
-Table ParseMot(std::string_view text, const std::string& file) {
-  LineReader lines(io_detail::StripBom(text));
-  Table table;
-  std::vector<DeclaredCount> row_counts;
-  std::vector<DeclaredCount> column_counts;
+// Reads the header up to 'endheader' into *table_out and the declared counts; returns its line.
+std::int64_t ParseMotHeader(LineReader* lines_io, const std::string& file, Table* table_out,
+                            std::vector<DeclaredCount>* row_counts_out,
+                            std::vector<DeclaredCount>* column_counts_out) {
+  LineReader& lines = *lines_io;
+  Table& table = *table_out;
+  std::vector<DeclaredCount>& row_counts = *row_counts_out;
+  std::vector<DeclaredCount>& column_counts = *column_counts_out;
   std::vector<std::string_view> tokens;
   std::string_view line;
   bool found_end = false;
@@ -167,8 +146,16 @@ Table ParseMot(std::string_view text, const std::string& file) {
                                 "no 'endheader' line: reached the end of the file while reading "
                                 "the MOT/STO header");
   }
-  const std::int64_t endheader_line = lines.line_number();
+  return lines.line_number();
+}
 
+// Reads the column label line after endheader into table_out->column_labels; returns its line.
+std::int64_t ParseLabelLine(LineReader* lines_io, std::int64_t endheader_line,
+                            const std::string& file, Table* table_out) {
+  LineReader& lines = *lines_io;
+  Table& table = *table_out;
+  std::vector<std::string_view> tokens;
+  std::string_view line;
   // The column label line: the first non-blank line after endheader.
   bool have_labels = false;
   while (lines.Next(&line)) {
@@ -196,7 +183,12 @@ Table ParseMot(std::string_view text, const std::string& file) {
   }
   table.column_labels.reserve(tokens.size());
   for (std::string_view label : tokens) table.column_labels.emplace_back(label);
-  const std::size_t num_columns = table.column_labels.size();
+  return label_line;
+}
+
+// Throws unless every declared column count equals num_columns.
+void CheckColumnCounts(const std::vector<DeclaredCount>& column_counts, std::size_t num_columns,
+                       std::int64_t label_line, const std::string& file) {
   for (const DeclaredCount& count : column_counts) {
     if (count.value != num_columns) {
       throw Error::BadInputAtLine(file, count.line,
@@ -205,7 +197,13 @@ Table ParseMot(std::string_view text, const std::string& file) {
                                       ") has " + std::to_string(num_columns) + " columns");
     }
   }
+}
 
+// Checks the declared row counts and parses the data rows of `lines` into table_out->values.
+void ParseDataSection(const LineReader& lines, const std::vector<DeclaredCount>& row_counts,
+                      std::size_t num_columns, std::int64_t label_line, const std::string& file,
+                      Table* table_out) {
+  Table& table = *table_out;
   const std::string_view data_text = lines.rest();
   const std::size_t num_rows = io_detail::CountNonBlankLines(data_text);
   for (const DeclaredCount& count : row_counts) {
@@ -225,6 +223,43 @@ Table ParseMot(std::string_view text, const std::string& file) {
   }
   table.values.resize(static_cast<Eigen::Index>(num_rows), static_cast<Eigen::Index>(num_columns));
   ParseRows(lines, num_columns, file, /*store=*/true, &table.values);
+}
+
+}  // namespace
+
+std::optional<std::size_t> Table::FindColumn(std::string_view label) const {
+  for (std::size_t i = 0; i < column_labels.size(); ++i) {
+    if (column_labels[i] == label) return i;
+  }
+  return std::nullopt;
+}
+
+std::size_t Table::column(std::string_view label) const {
+  const std::optional<std::size_t> index = FindColumn(label);
+  if (!index) {
+    throw Error::BadInput(name, "the table has no column '" + std::string(label) + "'");
+  }
+  return *index;
+}
+
+std::optional<std::string> Table::HeaderValue(std::string_view key) const {
+  for (const auto& [k, v] : header) {
+    if (EqualsIgnoreCase(k, key)) return v;
+  }
+  return std::nullopt;
+}
+
+Table ParseMot(std::string_view text, const std::string& file) {
+  LineReader lines(io_detail::StripBom(text));
+  Table table;
+  std::vector<DeclaredCount> row_counts;
+  std::vector<DeclaredCount> column_counts;
+  const std::int64_t endheader_line =
+      ParseMotHeader(&lines, file, &table, &row_counts, &column_counts);
+  const std::int64_t label_line = ParseLabelLine(&lines, endheader_line, file, &table);
+  const std::size_t num_columns = table.column_labels.size();
+  CheckColumnCounts(column_counts, num_columns, label_line, file);
+  ParseDataSection(lines, row_counts, num_columns, label_line, file, &table);
   return table;
 }
 
