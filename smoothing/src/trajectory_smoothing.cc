@@ -277,6 +277,123 @@ void Validate(const Eigen::VectorXd& t, const Eigen::MatrixXd& y, const Eigen::V
   if (o.min_bridge_run < 1) throw Error::Usage("min_bridge_run must be >= 1");
 }
 
+// Spline or polynomial fit of y's valid samples idx into values (on ts_all); false if too short.
+bool FitSegmentParametric(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
+                          const Eigen::VectorXd& w, const SeriesSmoothingOptions& o,
+                          const std::vector<Eigen::Index>& idx, const Eigen::VectorXd& ts_all,
+                          SegmentReport* sr_out, std::vector<Eigen::MatrixXd>* values_out) {
+  SegmentReport& sr = *sr_out;
+  std::vector<Eigen::MatrixXd>& values = *values_out;
+  const Eigen::Index K = y.cols();
+  const Eigen::Index len = ts_all.size();
+  const auto n = static_cast<Eigen::Index>(idx.size());
+  Eigen::VectorXd ts(n);
+  Eigen::MatrixXd ys(n, K);
+  Eigen::VectorXd ws(w.size() ? n : 0);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    ts[i] = t[idx[static_cast<std::size_t>(i)]];
+    ys.row(i) = y.row(idx[static_cast<std::size_t>(i)]);
+    if (w.size()) ws[i] = w[idx[static_cast<std::size_t>(i)]];
+  }
+  if (o.method == Method::kSpline) {
+    if (n < 2 * o.spline.m) {
+      sr.note = "too short: " + std::to_string(n) + " valid samples, a spline of half-order " +
+                std::to_string(o.spline.m) + " needs " + std::to_string(2 * o.spline.m);
+      return false;
+    }
+    const SmoothingSpline spline = SmoothingSpline::Fit(ts, ys, ws, o.spline);
+    for (int k = 0; k <= o.derivatives; ++k) {
+      values[static_cast<std::size_t>(k)] = spline.EvaluateAt(ts_all, k);
+    }
+    sr.spline = spline.report();
+    sr.parameter = spline.report().p;
+    sr.cutoff_hz = spline.report().cutoff_hz;
+    sr.curves.push_back(spline.report().gcv_curve);
+  } else {
+    if (n <= o.polynomial_degree + 1) {
+      sr.note = "too short: " + std::to_string(n) + " valid samples for a polynomial of degree " +
+                std::to_string(o.polynomial_degree);
+      return false;
+    }
+    PolynomialFitOptions po;
+    po.degree = o.polynomial_degree;
+    for (Eigen::Index k = 0; k < K; ++k) {
+      const PolynomialFit fit = FitPolynomial(ts, ys.col(k), po);
+      for (int d = 0; d <= o.derivatives; ++d) {
+        for (Eigen::Index i = 0; i < len; ++i) {
+          values[static_cast<std::size_t>(d)](i, k) =
+              EvaluatePolynomial(fit.fit.coefficients, fit.centre, fit.scale, ts_all[i], d);
+        }
+      }
+    }
+    sr.parameter = o.polynomial_degree;
+  }
+  return true;
+}
+
+// Filters segment seg of y (gaps filled linearly) into values; false if too short.
+bool FilterSegment(const Eigen::MatrixXd& y, const SeriesSmoothingOptions& o,
+                   const std::vector<bool>& present, const Segment& seg, double spacing,
+                   const Eigen::VectorXd& ts_all, SegmentReport* sr_out,
+                   std::vector<Eigen::MatrixXd>* values_out) {
+  SegmentReport& sr = *sr_out;
+  std::vector<Eigen::MatrixXd>& values = *values_out;
+  const Eigen::Index K = y.cols();
+  const Eigen::Index len = ts_all.size();
+  // Filters: equidistant, gap-free segment.
+  if (static_cast<std::size_t>(len) < MinimumFilterLength(o)) {
+    sr.note = "too short: " + std::to_string(len) + " samples, the filter needs " +
+              std::to_string(MinimumFilterLength(o));
+    return false;
+  }
+  for (Eigen::Index i = 1; i < len; ++i) {
+    const double d = ts_all[i] - ts_all[i - 1];
+    if (std::abs(d - spacing) > 1e-6 * spacing) {
+      throw Error::Usage(
+          "filters need a constant sampling rate; the times are not equidistant near "
+          "t = " +
+          std::to_string(ts_all[i]) + " s (use the spline method)");
+    }
+  }
+  const double fs = 1.0 / spacing;
+  Eigen::MatrixXd ys = y.middleRows(static_cast<Eigen::Index>(seg.first), len);
+  FillLinear(present, seg.first, &ys);
+  double cutoff = 0.0;
+  if (o.method != Method::kWiener) {
+    cutoff = o.cutoff_hz ? *o.cutoff_hz : SelectJointCutoff(ys, fs, o, &sr.curves);
+  }
+  double noise_power = 0.0;
+  for (Eigen::Index k = 0; k < K; ++k) {
+    const SmoothedSignal s = ApplyFilter(ys.col(k), fs, cutoff, o, &noise_power);
+    values[0].col(k) = s.value;
+    for (int d = 1; d <= o.derivatives; ++d) {
+      values[static_cast<std::size_t>(d)].col(k) = s.derivatives[static_cast<std::size_t>(d - 1)];
+    }
+  }
+  sr.cutoff_hz = cutoff;
+  sr.parameter = cutoff;
+  if (o.method == Method::kWiener) {
+    sr.note = "Wiener filter: noise power per bin " + std::to_string(noise_power);
+  }
+  return true;
+}
+
+// Writes a segment's values (rows seg.first…, columns col0…col0+K) into out.
+void StoreSegment(const Segment& seg, const SeriesSmoothingOptions& o,
+                  const std::vector<Eigen::MatrixXd>& values, SeriesSmoothing* out,
+                  Eigen::Index col0) {
+  const Eigen::Index K = values[0].cols();
+  const Eigen::Index len = values[0].rows();
+  for (Eigen::Index i = 0; i < len; ++i) {
+    const auto row = static_cast<Eigen::Index>(seg.first) + i;
+    out->value.block(row, col0, 1, K) = values[0].row(i);
+    for (int d = 1; d <= o.derivatives; ++d) {
+      out->derivatives[static_cast<std::size_t>(d - 1)].block(row, col0, 1, K) =
+          values[static_cast<std::size_t>(d)].row(i);
+    }
+  }
+}
+
 // Smooths all K columns of y jointly (one parameter set).
 SeriesReport SmoothJoint(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
                          const Eigen::VectorXd& w, const SeriesSmoothingOptions& o,
@@ -304,101 +421,16 @@ SeriesReport SmoothJoint(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
     std::vector<Eigen::MatrixXd> values(static_cast<std::size_t>(o.derivatives) + 1,
                                         Eigen::MatrixXd(len, K));
 
-    if (o.method == Method::kSpline || o.method == Method::kPolynomial) {
-      const auto n = static_cast<Eigen::Index>(idx.size());
-      Eigen::VectorXd ts(n);
-      Eigen::MatrixXd ys(n, K);
-      Eigen::VectorXd ws(w.size() ? n : 0);
-      for (Eigen::Index i = 0; i < n; ++i) {
-        ts[i] = t[idx[static_cast<std::size_t>(i)]];
-        ys.row(i) = y.row(idx[static_cast<std::size_t>(i)]);
-        if (w.size()) ws[i] = w[idx[static_cast<std::size_t>(i)]];
-      }
-      if (o.method == Method::kSpline) {
-        if (n < 2 * o.spline.m) {
-          sr.note = "too short: " + std::to_string(n) + " valid samples, a spline of half-order " +
-                    std::to_string(o.spline.m) + " needs " + std::to_string(2 * o.spline.m);
-          report.segments.push_back(std::move(sr));
-          continue;
-        }
-        const SmoothingSpline spline = SmoothingSpline::Fit(ts, ys, ws, o.spline);
-        for (int k = 0; k <= o.derivatives; ++k) {
-          values[static_cast<std::size_t>(k)] = spline.EvaluateAt(ts_all, k);
-        }
-        sr.spline = spline.report();
-        sr.parameter = spline.report().p;
-        sr.cutoff_hz = spline.report().cutoff_hz;
-        sr.curves.push_back(spline.report().gcv_curve);
-      } else {
-        if (n <= o.polynomial_degree + 1) {
-          sr.note = "too short: " + std::to_string(n) +
-                    " valid samples for a polynomial of degree " +
-                    std::to_string(o.polynomial_degree);
-          report.segments.push_back(std::move(sr));
-          continue;
-        }
-        PolynomialFitOptions po;
-        po.degree = o.polynomial_degree;
-        for (Eigen::Index k = 0; k < K; ++k) {
-          const PolynomialFit fit = FitPolynomial(ts, ys.col(k), po);
-          for (int d = 0; d <= o.derivatives; ++d) {
-            for (Eigen::Index i = 0; i < len; ++i) {
-              values[static_cast<std::size_t>(d)](i, k) =
-                  EvaluatePolynomial(fit.fit.coefficients, fit.centre, fit.scale, ts_all[i], d);
-            }
-          }
-        }
-        sr.parameter = o.polynomial_degree;
-      }
-    } else {
-      // Filters: equidistant, gap-free segment.
-      if (static_cast<std::size_t>(len) < MinimumFilterLength(o)) {
-        sr.note = "too short: " + std::to_string(len) + " samples, the filter needs " +
-                  std::to_string(MinimumFilterLength(o));
-        report.segments.push_back(std::move(sr));
-        continue;
-      }
-      for (Eigen::Index i = 1; i < len; ++i) {
-        const double d = ts_all[i] - ts_all[i - 1];
-        if (std::abs(d - spacing) > 1e-6 * spacing) {
-          throw Error::Usage(
-              "filters need a constant sampling rate; the times are not equidistant near "
-              "t = " +
-              std::to_string(ts_all[i]) + " s (use the spline method)");
-        }
-      }
-      const double fs = 1.0 / spacing;
-      Eigen::MatrixXd ys = y.middleRows(static_cast<Eigen::Index>(seg.first), len);
-      FillLinear(present, seg.first, &ys);
-      double cutoff = 0.0;
-      if (o.method != Method::kWiener) {
-        cutoff = o.cutoff_hz ? *o.cutoff_hz : SelectJointCutoff(ys, fs, o, &sr.curves);
-      }
-      double noise_power = 0.0;
-      for (Eigen::Index k = 0; k < K; ++k) {
-        const SmoothedSignal s = ApplyFilter(ys.col(k), fs, cutoff, o, &noise_power);
-        values[0].col(k) = s.value;
-        for (int d = 1; d <= o.derivatives; ++d) {
-          values[static_cast<std::size_t>(d)].col(k) =
-              s.derivatives[static_cast<std::size_t>(d - 1)];
-        }
-      }
-      sr.cutoff_hz = cutoff;
-      sr.parameter = cutoff;
-      if (o.method == Method::kWiener) {
-        sr.note = "Wiener filter: noise power per bin " + std::to_string(noise_power);
-      }
+    const bool fitted = o.method == Method::kSpline || o.method == Method::kPolynomial
+                            ? FitSegmentParametric(t, y, w, o, idx, ts_all, &sr, &values)
+                            : FilterSegment(y, o, present, seg, spacing, ts_all, &sr, &values);
+    if (!fitted) {
+      report.segments.push_back(std::move(sr));
+      continue;
     }
 
     sr.smoothed = true;
-    for (Eigen::Index i = 0; i < len; ++i) {
-      const auto row = static_cast<Eigen::Index>(seg.first) + i;
-      out->value.block(row, col0, 1, K) = values[0].row(i);
-      for (int d = 1; d <= o.derivatives; ++d) {
-        out->derivatives[static_cast<std::size_t>(d - 1)].block(row, col0, 1, K) =
-            values[static_cast<std::size_t>(d)].row(i);
-      }
-    }
+    StoreSegment(seg, o, values, out, col0);
     if (sr.valid_samples > best_valid) {
       best_valid = sr.valid_samples;
       report.main_segment = static_cast<int>(report.segments.size());
