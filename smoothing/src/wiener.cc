@@ -9,9 +9,10 @@
 
 namespace kt::smoothing {
 
-SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
-                            const WienerOptions& options, WienerReport* report) {
-  internal::ValidateSignal(y, sample_rate_hz, "WienerFilter");
+namespace {
+
+// Throws unless options are in range (derivatives, noise band, smoothing, persistence, variance).
+void ValidateWienerOptions(const WienerOptions& options) {
   if (options.derivatives < 0 || options.derivatives > 6) {
     throw Error::Usage("WienerFilter: derivatives must be in 0 … 6, got " +
                        std::to_string(options.derivatives));
@@ -29,20 +30,21 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
       !(std::isfinite(*options.noise_variance) && *options.noise_variance > 0.0)) {
     throw Error::Usage("WienerFilter: noise_variance must be finite and > 0");
   }
-  const internal::Prepared p = internal::Prepare(y, sample_rate_hz, options.ends, options.detrend);
-  const std::vector<double> power = internal::OneSidedPower(p);
-  const int half = p.m / 2;
-  const double step = p.fs / p.m;
+}
 
-  auto checked = [](double v, const char* what) {
-    if (!std::isfinite(v) || v < 0.0) {
-      throw Error::Usage(std::string("WienerFilter: the caller's ") + what +
-                         " spectrum returned a negative or non-finite value");
-    }
-    return v;
-  };
+// v, or throws when a caller's `what` spectrum gave a negative or non-finite value.
+double Checked(double v, const char* what) {
+  if (!std::isfinite(v) || v < 0.0) {
+    throw Error::Usage(std::string("WienerFilter: the caller's ") + what +
+                       " spectrum returned a negative or non-finite value");
+  }
+  return v;
+}
 
-  // Noise spectrum.
+// Noise power per bin 0…half: the caller's spectrum, a given variance or the top band's mean.
+std::vector<double> NoiseSpectrum(const internal::Prepared& p, const std::vector<double>& power,
+                                  const WienerOptions& options, int half, double step) {
+  const auto checked = Checked;
   std::vector<double> noise(half + 1);
   if (options.noise_power) {
     for (int j = 0; j <= half; ++j) noise[j] = checked(options.noise_power(j * step), "noise");
@@ -64,10 +66,17 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
     }
     std::fill(noise.begin(), noise.end(), level);
   }
+  return noise;
+}
 
-  // Signal spectrum.
+// Signal power per bin (caller's, or smoothed power − noise, cut above the SNR crossing).
+std::vector<double> SignalSpectrum(const internal::Prepared& p, const std::vector<double>& power,
+                                   const std::vector<double>& noise, const WienerOptions& options,
+                                   int half, double step, double* band_limit_hz_out) {
+  const auto checked = Checked;
   std::vector<double> signal(half + 1);
-  double band_limit_hz = 0.5 * p.fs;
+  double& band_limit_hz = *band_limit_hz_out;
+  band_limit_hz = 0.5 * p.fs;
   if (options.signal_power) {
     for (int j = 0; j <= half; ++j) signal[j] = checked(options.signal_power(j * step), "signal");
   } else {
@@ -88,7 +97,12 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
       for (int j = first; j <= half; ++j) signal[j] = 0.0;
     }
   }
+  return signal;
+}
 
+// The Wiener gain S/(S+N) per bin; throws where S + N is 0.
+std::vector<double> WienerGain(const std::vector<double>& signal, const std::vector<double>& noise,
+                               int half, double step) {
   std::vector<double> gain(half + 1);
   for (int j = 0; j <= half; ++j) {
     const double denominator = signal[j] + noise[j];
@@ -98,18 +112,45 @@ SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
     }
     gain[j] = signal[j] / denominator;
   }
+  return gain;
+}
+
+// Fills *report with the noise level, transform length, band limit and the spectra.
+void FillReport(const internal::Prepared& p, const std::vector<double>& power,
+                const std::vector<double>& noise, const std::vector<double>& signal,
+                const std::vector<double>& gain, int half, double band_limit_hz,
+                WienerReport* report) {
+  double mean_noise = 0.0;
+  for (double v : noise) mean_noise += v;
+  report->noise_power = mean_noise / (half + 1);
+  report->transform_length = p.m;
+  report->signal_band_limit_hz = band_limit_hz;
+  report->gain = internal::OneSidedCurve(p, "gain", "gain", gain);
+  report->spectrum = internal::OneSidedCurve(p, "spectrum", "power", power);
+  report->signal_power = internal::OneSidedCurve(p, "signal_power", "power", signal);
+  report->noise_power_curve = internal::OneSidedCurve(p, "noise_power", "power", noise);
+}
+
+}  // namespace
+
+SmoothedSignal WienerFilter(const Eigen::VectorXd& y, double sample_rate_hz,
+                            const WienerOptions& options, WienerReport* report) {
+  internal::ValidateSignal(y, sample_rate_hz, "WienerFilter");
+  ValidateWienerOptions(options);
+  const internal::Prepared p = internal::Prepare(y, sample_rate_hz, options.ends, options.detrend);
+  const std::vector<double> power = internal::OneSidedPower(p);
+  const int half = p.m / 2;
+  const double step = p.fs / p.m;
+
+  // Noise spectrum.
+  const std::vector<double> noise = NoiseSpectrum(p, power, options, half, step);
+  // Signal spectrum.
+  double band_limit_hz = 0.0;  // set by SignalSpectrum
+  const std::vector<double> signal =
+      SignalSpectrum(p, power, noise, options, half, step, &band_limit_hz);
+  const std::vector<double> gain = WienerGain(signal, noise, half, step);
   SmoothedSignal out = internal::ApplyGain(p, gain, options.derivatives);
-  if (report != nullptr) {
-    double mean_noise = 0.0;
-    for (double v : noise) mean_noise += v;
-    report->noise_power = mean_noise / (half + 1);
-    report->transform_length = p.m;
-    report->signal_band_limit_hz = band_limit_hz;
-    report->gain = internal::OneSidedCurve(p, "gain", "gain", gain);
-    report->spectrum = internal::OneSidedCurve(p, "spectrum", "power", power);
-    report->signal_power = internal::OneSidedCurve(p, "signal_power", "power", signal);
-    report->noise_power_curve = internal::OneSidedCurve(p, "noise_power", "power", noise);
-  }
+  if (report != nullptr) FillReport(p, power, noise, signal, gain, half, band_limit_hz, report);
   return out;
 }
 
