@@ -312,14 +312,11 @@ Eigen::MatrixXd UniformBSplineDesign(const Eigen::VectorXd& t, double t_min, dou
   return design;
 }
 
-RegularizedFit FitRegularized(const Eigen::MatrixXd& design, const Eigen::VectorXd& y,
-                              const Eigen::MatrixXd& constraints,
-                              const RegularizedFitOptions& options,
-                              const std::vector<Eigen::MatrixXd>& derivative_designs) {
-  const char* who = "FitRegularized";
-  ValidateModel(design, y, derivative_designs, who);
-  const Eigen::Index n = design.rows();
-  const Eigen::Index m = design.cols();
+namespace {
+
+// Throws unless the constraint matrix has m finite columns and the α options are valid.
+void ValidateRegularizedOptions(const Eigen::MatrixXd& constraints, Eigen::Index m,
+                                const RegularizedFitOptions& options) {
   if (constraints.cols() != m || !AllFinite(constraints)) {
     throw Error::Usage("FitRegularized: the constraint matrix needs m columns and finite values");
   }
@@ -333,6 +330,64 @@ RegularizedFit FitRegularized(const Eigen::MatrixXd& design, const Eigen::Vector
   if (options.max_evaluations < 5) {
     throw Error::Usage("FitRegularized: max_evaluations must be ≥ 5");
   }
+}
+
+// Chooses fit->alpha by GCV over score(α, trace) (grid, golden section); records the curve.
+template <class Score>
+void SearchAlphaByGcv(const Score& score, double alpha_scale, const RegularizedFitOptions& options,
+                      RegularizedFit* fit_out) {
+  RegularizedFit& fit = *fit_out;
+  fit.gcv_curve.name = "gcv";
+  fit.gcv_curve.x_label = "log10_alpha";
+  fit.gcv_curve.y_label = "gcv";
+  std::vector<std::pair<double, double>> points;  // (log10 α_rel, gcv)
+  auto evaluate = [&](double log_rel) {
+    const double g = score(alpha_scale * std::pow(10.0, log_rel), nullptr);
+    points.emplace_back(log_rel, g);
+    return g;
+  };
+  const int grid = std::min(41, options.max_evaluations / 2);
+  const double lo = options.log10_alpha_min;
+  const double hi = options.log10_alpha_max;
+  const double step = (hi - lo) / (grid - 1);
+  int best = 0;
+  double best_gcv = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < grid; ++i) {
+    const double g = evaluate(lo + i * step);
+    if (g < best_gcv) {
+      best_gcv = g;
+      best = i;
+    }
+  }
+  // Golden-section search on [best − 1, best + 1] grid steps.
+  double left = lo + std::max(0, best - 1) * step;
+  double right = lo + std::min(grid - 1, best + 1) * step;
+  internal::GoldenSectionMinimize(evaluate, left, right, 0.0,
+                                  options.max_evaluations - static_cast<int>(points.size()));
+  std::sort(points.begin(), points.end());
+  double best_log = lo + best * step;
+  for (const auto& [log_rel, g] : points) {
+    if (g < best_gcv) {
+      best_gcv = g;
+      best_log = log_rel;
+    }
+    fit.gcv_curve.x.push_back(std::log10(alpha_scale) + log_rel);
+    fit.gcv_curve.y.push_back(g);
+  }
+  fit.alpha = alpha_scale * std::pow(10.0, best_log);
+}
+
+}  // namespace
+
+RegularizedFit FitRegularized(const Eigen::MatrixXd& design, const Eigen::VectorXd& y,
+                              const Eigen::MatrixXd& constraints,
+                              const RegularizedFitOptions& options,
+                              const std::vector<Eigen::MatrixXd>& derivative_designs) {
+  const char* who = "FitRegularized";
+  ValidateModel(design, y, derivative_designs, who);
+  const Eigen::Index n = design.rows();
+  const Eigen::Index m = design.cols();
+  ValidateRegularizedOptions(constraints, m, options);
   const Whitener whitener(options.noise, n, who);
   Eigen::MatrixXd a = design;
   whitener.Apply(&a);
@@ -370,44 +425,7 @@ RegularizedFit FitRegularized(const Eigen::MatrixXd& design, const Eigen::Vector
   if (options.alpha) {
     fit.alpha = *options.alpha;
   } else {
-    fit.gcv_curve.name = "gcv";
-    fit.gcv_curve.x_label = "log10_alpha";
-    fit.gcv_curve.y_label = "gcv";
-    std::vector<std::pair<double, double>> points;  // (log10 α_rel, gcv)
-    auto evaluate = [&](double log_rel) {
-      const double g = score(alpha_scale * std::pow(10.0, log_rel), nullptr);
-      points.emplace_back(log_rel, g);
-      return g;
-    };
-    const int grid = std::min(41, options.max_evaluations / 2);
-    const double lo = options.log10_alpha_min;
-    const double hi = options.log10_alpha_max;
-    const double step = (hi - lo) / (grid - 1);
-    int best = 0;
-    double best_gcv = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < grid; ++i) {
-      const double g = evaluate(lo + i * step);
-      if (g < best_gcv) {
-        best_gcv = g;
-        best = i;
-      }
-    }
-    // Golden-section search on [best − 1, best + 1] grid steps.
-    double left = lo + std::max(0, best - 1) * step;
-    double right = lo + std::min(grid - 1, best + 1) * step;
-    internal::GoldenSectionMinimize(evaluate, left, right, 0.0,
-                                    options.max_evaluations - static_cast<int>(points.size()));
-    std::sort(points.begin(), points.end());
-    double best_log = lo + best * step;
-    for (const auto& [log_rel, g] : points) {
-      if (g < best_gcv) {
-        best_gcv = g;
-        best_log = log_rel;
-      }
-      fit.gcv_curve.x.push_back(std::log10(alpha_scale) + log_rel);
-      fit.gcv_curve.y.push_back(g);
-    }
-    fit.alpha = alpha_scale * std::pow(10.0, best_log);
+    SearchAlphaByGcv(score, alpha_scale, options, &fit);
   }
   fit.gcv = score(fit.alpha, &fit.trace);
   Eigen::VectorXd shrunk(m);
