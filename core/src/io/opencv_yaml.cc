@@ -574,6 +574,49 @@ void WriteMatrix(std::string* out, const std::string& key, int rows, int cols,
   *out += " ]\n";
 }
 
+// The optional pose (rvec or R, with tvec or T in length_unit) of `root` into *R_out, *t_out.
+void ParseCameraPose(const YamlNode& root, const std::string& file_name,
+                     std::optional<LengthUnit> assume_unit, Eigen::Matrix3d* R_out,
+                     Eigen::Vector3d* t_out) {
+  Eigen::Matrix3d& R = *R_out;
+  Eigen::Vector3d& t = *t_out;
+  const YamlNode* rvec = root.Find("rvec");
+  const YamlNode* rmat = root.Find("R");
+  const YamlNode* tvec = root.Find("tvec");
+  const YamlNode* tmat = root.Find("T");
+  if (rvec && rmat) throw Error::BadInput(file_name, "both rvec and R are given");
+  if (tvec && tmat) throw Error::BadInput(file_name, "both tvec and T are given");
+  if ((rvec || rmat) != (tvec || tmat)) {
+    throw Error::BadInput(file_name,
+                          "a pose needs both a rotation (rvec or R) and a translation "
+                          "(tvec or T)");
+  }
+  if (rvec) R = RotationFromRodrigues(ToVector3(file_name, *rvec, "rvec"));
+  if (rmat) {
+    const Matrix m = ToMatrix(file_name, *rmat, "R");
+    if (m.rows != 3 || m.cols != 3) FailAt(file_name, *rmat, "R must be 3×3");
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) R(i, j) = m.data[static_cast<std::size_t>(3 * i + j)];
+    }
+    if (!IsRotationMatrix(R, 1e-6)) {
+      FailAt(file_name, *rmat, "R is not a rotation matrix (orthonormal, det +1)");
+    }
+  }
+  if (tvec || tmat) {
+    std::optional<LengthUnit> file_unit;
+    if (const YamlNode* u = root.Find("length_unit")) {
+      LengthUnit unit;
+      if (u->kind != YamlNode::Kind::kScalar || !ParseLengthUnit(u->scalar, &unit)) {
+        FailAt(file_name, *u, "length_unit must be \"m\", \"cm\" or \"mm\"");
+      }
+      file_unit = unit;
+    }
+    const std::optional<LengthUnit> unit =
+        io_detail::ResolveTranslationUnit(file_name, file_unit, assume_unit, "length_unit");
+    t = ToVector3(file_name, tvec ? *tvec : *tmat, tvec ? "tvec" : "T") * MetresPer(*unit);
+  }
+}
+
 }  // namespace
 
 Camera ParseOpenCvYamlCamera(std::string_view text, const std::string& file_name,
@@ -629,41 +672,7 @@ Camera ParseOpenCvYamlCamera(std::string_view text, const std::string& file_name
   // Pose.
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   Eigen::Vector3d t = Eigen::Vector3d::Zero();
-  const YamlNode* rvec = root.Find("rvec");
-  const YamlNode* rmat = root.Find("R");
-  const YamlNode* tvec = root.Find("tvec");
-  const YamlNode* tmat = root.Find("T");
-  if (rvec && rmat) throw Error::BadInput(file_name, "both rvec and R are given");
-  if (tvec && tmat) throw Error::BadInput(file_name, "both tvec and T are given");
-  if ((rvec || rmat) != (tvec || tmat)) {
-    throw Error::BadInput(file_name,
-                          "a pose needs both a rotation (rvec or R) and a translation "
-                          "(tvec or T)");
-  }
-  if (rvec) R = RotationFromRodrigues(ToVector3(file_name, *rvec, "rvec"));
-  if (rmat) {
-    const Matrix m = ToMatrix(file_name, *rmat, "R");
-    if (m.rows != 3 || m.cols != 3) FailAt(file_name, *rmat, "R must be 3×3");
-    for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) R(i, j) = m.data[static_cast<std::size_t>(3 * i + j)];
-    }
-    if (!IsRotationMatrix(R, 1e-6)) {
-      FailAt(file_name, *rmat, "R is not a rotation matrix (orthonormal, det +1)");
-    }
-  }
-  if (tvec || tmat) {
-    std::optional<LengthUnit> file_unit;
-    if (const YamlNode* u = root.Find("length_unit")) {
-      LengthUnit unit;
-      if (u->kind != YamlNode::Kind::kScalar || !ParseLengthUnit(u->scalar, &unit)) {
-        FailAt(file_name, *u, "length_unit must be \"m\", \"cm\" or \"mm\"");
-      }
-      file_unit = unit;
-    }
-    const std::optional<LengthUnit> unit =
-        io_detail::ResolveTranslationUnit(file_name, file_unit, assume_unit, "length_unit");
-    t = ToVector3(file_name, tvec ? *tvec : *tmat, tvec ? "tvec" : "T") * MetresPer(*unit);
-  }
+  ParseCameraPose(root, file_name, assume_unit, &R, &t);
 
   Eigen::Matrix3d Km;
   for (int i = 0; i < 3; ++i) {
