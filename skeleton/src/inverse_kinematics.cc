@@ -9,10 +9,10 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <mutex>
 #include <numbers>
 #include <set>
-#include <memory>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/parallel.h"
@@ -233,17 +233,51 @@ class ChunkSolver {
     return q;
   }
 
-  void SolveFrame(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
-                  IkFrameResult* r) {
-    const MarkerTrajectories& data = *s_.data;
-    const std::size_t nm = s_.markers.size();
-    const int nf = static_cast<int>(s_.free.size());
-    r->data_frame = f;
-    r->time_s = data.time_base().time_s(f);
-    r->iterations = 0;
-    // Marker targets and the frame's weight sum.
+  // Weight sum and counts of a frame's valid markers and active coordinate tasks.
+  struct FrameCounts {
     double wsum = 0.0;
     int nvalid = 0;
+    int ngoals = 0;
+  };
+
+  // Marker errors, cost and the weighted Jacobian of a solution.
+  struct SolutionErrors {
+    double sse = 0.0, dmax = -1.0, cost = 0.0;
+    Eigen::MatrixXd jw;
+  };
+
+  // Solves data frame f into *r: targets, start, solve, evaluate, rank test, result.
+  void SolveFrame(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
+                  IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    r->data_frame = f;
+    r->time_s = s_.data->time_base().time_s(f);
+    r->iterations = 0;
+    const FrameCounts n = LoadFrameTargets(f, r);
+    if (3 * n.nvalid + n.ngoals < nf) {
+      Fail(IkFrameStatus::kTooFewMarkers,
+           std::to_string(n.nvalid) + " valid markers and " + std::to_string(n.ngoals) +
+               " coordinate tasks cannot determine " + std::to_string(nf) + " free coordinates",
+           r);
+      return;
+    }
+    SetStartingPoint(f, init, p1, p2, r);
+    ceres::Solver::Summary summary;
+    if (!SolvePasses(n.wsum, &summary, r)) return;
+    SolutionErrors e = EvaluateSolution(n, r);
+    if (!DetermineCoordinates(&e.jw, r)) return;
+    FinishResult(n.nvalid, e, summary, r);
+  }
+
+  // Fills state_ targets/scales and valid_ for frame f; sets r->valid_markers; returns counts.
+  FrameCounts LoadFrameTargets(std::size_t f, IkFrameResult* r) {
+    const MarkerTrajectories& data = *s_.data;
+    const std::size_t nm = s_.markers.size();
+    FrameCounts n;
+    double& wsum = n.wsum;
+    int& nvalid = n.nvalid;
+    int& ngoals = n.ngoals;
+    // Marker targets and the frame's weight sum.
     for (std::size_t i = 0; i < nm; ++i) {
       const std::size_t d = s_.data_index[i];
       const Eigen::Vector3d& x = data.position(f, d);
@@ -259,7 +293,6 @@ class ChunkSolver {
       state_.scale[i] = 0.0;
     }
     r->valid_markers = nvalid;
-    int ngoals = 0;
     for (std::size_t g = 0; g < s_.goals.size(); ++g) {
       const Setup::Goal& goal = s_.goals[g];
       const double v = goal.per_frame != nullptr ? (*goal.per_frame)[f] : goal.value;
@@ -268,13 +301,13 @@ class ChunkSolver {
       state_.goal_scale[g] = on ? std::sqrt(goal.weight) : 0.0;
       ngoals += on ? 1 : 0;
     }
-    if (3 * nvalid + ngoals < nf) {
-      Fail(IkFrameStatus::kTooFewMarkers,
-           std::to_string(nvalid) + " valid markers and " + std::to_string(ngoals) +
-               " coordinate tasks cannot determine " + std::to_string(nf) + " free coordinates",
-           r);
-      return;
-    }
+    return n;
+  }
+
+  // Sets x_ (robust initialisation when init, clamped) and the temporal prediction from p1, p2.
+  void SetStartingPoint(std::size_t f, bool init, const IkFrameResult* p1, const IkFrameResult* p2,
+                        IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
     // Starting point.
     r->initialised = init;
     if (init) {
@@ -293,11 +326,17 @@ class ChunkSolver {
       }
       state_.reg_scale = std::sqrt(opt_.temporal_weight);
     }
+  }
+
+  // Runs Ceres (reweighted passes with a robust loss); false after Fail() on a solver failure.
+  bool SolvePasses(double wsum, ceres::Solver::Summary* summary_out, IkFrameResult* r) {
+    const std::size_t nm = s_.markers.size();
+    const int nf = static_cast<int>(s_.free.size());
+    ceres::Solver::Summary& summary = *summary_out;
     // Solve; with a robust loss, iteratively reweighted.
     std::fill(robust_.begin(), robust_.end(), 1.0);
     const bool robust = opt_.robust_loss != IkOptions::RobustLoss::kNone;
     const int passes = robust ? std::max(1, opt_.robust_max_passes) : 1;
-    ceres::Solver::Summary summary;
     for (int pass = 0; pass < passes; ++pass) {
       for (std::size_t i = 0; i < nm; ++i) {
         state_.scale[i] =
@@ -309,7 +348,7 @@ class ChunkSolver {
         if (summary.termination_type == ceres::FAILURE ||
             summary.termination_type == ceres::USER_FAILURE) {
           Fail(IkFrameStatus::kSolverFailed, "Ceres: " + summary.message, r);
-          return;
+          return false;
         }
       }
       if (!robust) break;
@@ -326,14 +365,27 @@ class ChunkSolver {
       }
       if (change <= 1e-6) break;
     }
+    return true;
+  }
+
+  // Sets r's coordinates, marker residuals and worst marker; returns errors, cost and Jacobian.
+  SolutionErrors EvaluateSolution(const FrameCounts& n, IkFrameResult* r) {
+    const std::size_t nm = s_.markers.size();
+    const int nf = static_cast<int>(s_.free.size());
+    const double wsum = n.wsum;
+    SolutionErrors out;
+    double& sse = out.sse;
+    double& dmax = out.dmax;
+    double& cost = out.cost;
     // Evaluate the solution: marker errors, cost, rank.
     const Eigen::VectorXd q = FullQ(x_);
     kin_.Evaluate(q, s_.markers, &pos_, &jac_);
     r->coordinates = q;
     r->marker_residuals.setConstant(3, static_cast<Eigen::Index>(nm), kNaN);
-    double sse = 0.0, dmax = -1.0, marker_cost = 0.0;
+    double marker_cost = 0.0;
     r->worst_marker.clear();
-    Eigen::MatrixXd jw = Eigen::MatrixXd::Zero(3 * nvalid + ngoals, nf);
+    out.jw = Eigen::MatrixXd::Zero(3 * n.nvalid + n.ngoals, nf);
+    Eigen::MatrixXd& jw = out.jw;
     int row = 0;
     for (std::size_t i = 0; i < nm; ++i) {
       if (valid_[i] == 0) continue;
@@ -352,7 +404,7 @@ class ChunkSolver {
         for (int k = 0; k < nf; ++k) jw(row, k) = sc * jac_(3 * c + a, s_.free[k]);
       }
     }
-    double cost = wsum > 0.0 ? 0.5 * marker_cost / wsum : 0.0;
+    cost = wsum > 0.0 ? 0.5 * marker_cost / wsum : 0.0;
     for (std::size_t g = 0; g < s_.goals.size(); ++g) {
       if (state_.goal_scale[g] == 0.0) continue;
       const int k = s_.goals[g].param;
@@ -363,6 +415,13 @@ class ChunkSolver {
     if (state_.reg_scale > 0.0) {
       cost += 0.5 * opt_.temporal_weight * (x_ - state_.prediction).squaredNorm();
     }
+    return out;
+  }
+
+  // Lists undetermined coordinates, rank-tests *jw_io (clobbered); false after Fail() if deficient.
+  bool DetermineCoordinates(Eigen::MatrixXd* jw_io, IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    Eigen::MatrixXd& jw = *jw_io;
     // Columns of coordinates no valid marker or task depends on (partial solutions leave them
     // out of the rank test and report them undetermined).
     std::vector<int> coord_of_col;
@@ -394,8 +453,16 @@ class ChunkSolver {
       r->undetermined.clear();
       Fail(IkFrameStatus::kRankDeficient,
            "Jacobian rank-deficient at the solution; undetermined: " + deficient, r);
-      return;
+      return false;
     }
+    return true;
+  }
+
+  // Marks r valid with its status, reason (partial coordinates set NaN) and error summary.
+  void FinishResult(int nvalid, const SolutionErrors& e, const ceres::Solver::Summary& summary,
+                    IkFrameResult* r) {
+    const int nf = static_cast<int>(s_.free.size());
+    const double sse = e.sse, dmax = e.dmax, cost = e.cost;
     r->valid = true;
     r->status = nf == 0 || summary.termination_type == ceres::CONVERGENCE
                     ? IkFrameStatus::kSolved
@@ -658,13 +725,11 @@ void CheckOptions(const IkOptions& o) {
 // Whether the axis moves anything (a coordinate and a non-constant function).
 bool MovingAxis(const JointAxis& a) { return a.coordinate >= 0 && !a.function.IsConstant(); }
 
-Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
-                 const IkOptions& options, IkSummary* summary) {
-  Setup s;
-  s.model = &model;
-  s.data = &data;
-  s.options = &options;
-  const std::size_t nc = model.coordinates.size();
+// Sets s->markers, data_index and weight from the model's and the tasks' marker weights (marker
+// task errors thrown); lists markers without data / not in the model in *summary.
+void SelectMarkers(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
+                   IkSummary* summary, Setup* out) {
+  Setup& s = *out;
   // Marker weights.
   std::vector<double> w(model.markers.size());
   std::vector<bool> tasked(model.markers.size(), false);
@@ -694,6 +759,11 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
   for (const std::string& name : data.marker_names()) {
     if (model.FindMarker(name) < 0) summary->data_markers_not_in_model.push_back(name);
   }
+}
+
+// Per coordinate: whether a used marker's segment chain (s.markers) depends on it.
+std::vector<bool> ObservedCoordinates(const Model& model, const Setup& s) {
+  const std::size_t nc = model.coordinates.size();
   // Coordinates moving each segment.
   std::vector<std::set<int>> chain(model.segments.size());
   for (std::size_t g = 0; g < model.segments.size(); ++g) {
@@ -710,6 +780,16 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       for (int c : chain[seg]) observed[c] = true;
     }
   }
+  return observed;
+}
+
+// Per coordinate its weighted coordinate task or null (task errors thrown); marks them observed.
+std::vector<const IkCoordinateGoal*> CoordinateGoals(const Model& model,
+                                                     const MarkerTrajectories& data,
+                                                     const IkTasks& tasks,
+                                                     std::vector<bool>* observed_io) {
+  const std::size_t nc = model.coordinates.size();
+  std::vector<bool>& observed = *observed_io;
   std::vector<const IkCoordinateGoal*> goal_of(nc, nullptr);
   for (const IkCoordinateGoal& g : tasks.coordinate_goals) {
     const int c = model.FindCoordinate(g.name);
@@ -729,6 +809,15 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       observed[c] = true;
     }
   }
+  return goal_of;
+}
+
+// Sets s->q_fixed, free parameters with bounds and goals; lists unobserved ones in *summary.
+void FreeParameters(const Model& model, const std::vector<bool>& observed,
+                    const std::vector<const IkCoordinateGoal*>& goal_of, IkSummary* summary,
+                    Setup* out) {
+  Setup& s = *out;
+  const std::size_t nc = model.coordinates.size();
   s.q_fixed = model.DefaultCoordinates();
   s.param_of.assign(nc, -1);
   for (std::size_t c = 0; c < nc; ++c) {
@@ -749,6 +838,11 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
     s.goals.push_back(
         {s.param_of[c], g.weight, g.value, g.per_frame.empty() ? nullptr : &g.per_frame});
   }
+}
+
+// Sets s->seg_markers and s->joint_params per segment.
+void SegmentTables(const Model& model, Setup* out) {
+  Setup& s = *out;
   s.seg_markers.resize(model.segments.size());
   for (std::size_t i = 0; i < s.markers.size(); ++i) {
     const int seg = model.markers[s.markers[i]].segment;
@@ -764,12 +858,33 @@ Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTas
       }
     }
   }
+}
+
+// Sets s->frames: the data frames inside options' time range.
+void FramesInRange(const MarkerTrajectories& data, const IkOptions& options, Setup* out) {
+  Setup& s = *out;
   for (std::size_t f = 0; f < data.num_frames(); ++f) {
     const double t = data.time_base().time_s(f);
     if (t >= options.time_range_begin_s - 1e-6 && t <= options.time_range_end_s + 1e-6) {
       s.frames.push_back(f);
     }
   }
+}
+
+// Solver setup from model, data, tasks and options; ignored elements listed in *summary.
+Setup BuildSetup(const Model& model, const MarkerTrajectories& data, const IkTasks& tasks,
+                 const IkOptions& options, IkSummary* summary) {
+  Setup s;
+  s.model = &model;
+  s.data = &data;
+  s.options = &options;
+  SelectMarkers(model, data, tasks, summary, &s);
+  std::vector<bool> observed = ObservedCoordinates(model, s);
+  const std::vector<const IkCoordinateGoal*> goal_of =
+      CoordinateGoals(model, data, tasks, &observed);
+  FreeParameters(model, observed, goal_of, summary, &s);
+  SegmentTables(model, &s);
+  FramesInRange(data, options, &s);
   return s;
 }
 
