@@ -18,6 +18,7 @@ set(KT_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+include(cmake/KtLibrary.cmake)
 
 # Warnings: -Wall -Wextra -Wpedantic everywhere; errors when the CI environment variable is set.
 add_library(kt_warnings INTERFACE)

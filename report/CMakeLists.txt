@@ -40,17 +40,7 @@ add_custom_command(OUTPUT ${KT_REPORT_ASSETS_CC}
   COMMENT "report: embedding uPlot and the report scripts"
   VERBATIM)
 
-file(GLOB_RECURSE KT_REPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
-add_library(kt_report STATIC ${KT_REPORT_SOURCES} ${KT_REPORT_ASSETS_CC})
-add_library(kinetrace::report ALIAS kt_report)
-set_target_properties(kt_report PROPERTIES EXPORT_NAME report OUTPUT_NAME kinetrace_report
-  POSITION_INDEPENDENT_CODE ON)
-target_include_directories(kt_report PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
-  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+kt_add_library(report PRIVATE_SOURCE_INCLUDES EXTRA_SOURCES ${KT_REPORT_ASSETS_CC})
 target_link_libraries(kt_report PUBLIC kinetrace::core
   PRIVATE $<BUILD_INTERFACE:kt_json> $<BUILD_INTERFACE:kt_warnings>)
 
-install(TARGETS kt_report EXPORT kinetraceTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
