@@ -195,7 +195,7 @@ void PrintDemoTable(const DemoCli& c, const synthetic::SynthOptions& o,
      << s.ce.position_mm << " mm (worst camera)\n";
   os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * s.raw_rms
      << " mm over " << std::setprecision(1) << 100.0 * s.valid_raw << " % of the samples\n";
-  os << "  decision stage             " << (run.verdict.empty() ? "-" : run.verdict)
+  os << "  decision stage             " << (run.verdict ? reconstruct::ToString(*run.verdict) : "-")
      << (run.fixed ? " (fixes applied)" : "") << "\n";
   if (run.stopped) {
     os << "  stopped before smoothing:  " << run.stop_reason << "\n";
@@ -259,7 +259,7 @@ void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs:
   j["acceleration_rmse_m_s2"] = num(s.acc_rms);
   j["joint_angle_rmse_deg"] = num(s.rot_rms);
   j["pelvis_translation_rmse_m"] = num(s.tr_rms);
-  j["verdict"] = run.verdict;
+  j["verdict"] = run.verdict ? reconstruct::ToString(*run.verdict) : "";
   j["fixed"] = run.fixed;
   j["stopped"] = run.stopped;
   nlohmann::json stages = nlohmann::json::object();

@@ -44,7 +44,7 @@ DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& 
   if (layout.Wanted(Artefact::kDiagnosis)) {
     reconstruct::WriteDiagnosisJson(layout.Path(Artefact::kDiagnosis), d);
   }
-  out.verdict = d.systematic ? "systematic" : "random";
+  out.verdict = reconstruct::VerdictOf(d.systematic);
   out.summary = Summary(d);
   if (!options.fix || (!d.systematic && !options.fix_always)) return out;
 
@@ -79,7 +79,7 @@ DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& 
     reconstruct::WriteDiagnosisJson(layout.Path(Artefact::kDiagnosisAfterFix), after);
   }
   out.fixed = true;
-  out.verdict_after_fix = after.systematic ? "systematic" : "random";
+  out.verdict_after_fix = reconstruct::VerdictOf(after.systematic);
   out.summary += "; fixed (";
   for (std::size_t i = 0; i < fixed.actions.size(); ++i) {
     out.summary += (i ? "; " : "") + fixed.actions[i];

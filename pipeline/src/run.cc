@@ -43,6 +43,20 @@ struct RunContext {
   }
 };
 
+// The verdict recorded in run.json; none when the decision stage has not run. Throws kt::Error
+// (kBadInput, naming run.json) for a verdict that is not ToString's.
+std::optional<reconstruct::Verdict> StateVerdict(const RunContext& c) {
+  const auto it = c.state.find("verdict");
+  if (it == c.state.end() || !it->is_string() || it->get<std::string>().empty()) {
+    return std::nullopt;
+  }
+  try {
+    return reconstruct::VerdictFromString(it->get<std::string>());
+  } catch (const Error& e) {
+    throw Error::BadInput(c.layout.Path(Artefact::kRunState), e.message());
+  }
+}
+
 void RunCalibrate(RunContext& c, StageRecord* record) {
   CalibrateStageOptions o;
   o.recalibrate = c.options.recalibrate;
@@ -78,12 +92,13 @@ void RunDiagnose(RunContext& c, StageRecord* record) {
   const DiagnoseStageResult r = DiagnoseStage(c.session, c.layout, o);
   c.summary.verdict = r.verdict;
   c.summary.fixed = r.fixed;
-  c.state["verdict"] = r.verdict;
-  c.state["verdict_after_fix"] = r.verdict_after_fix;
+  c.state["verdict"] = reconstruct::ToString(r.verdict);
+  c.state["verdict_after_fix"] =
+      r.verdict_after_fix ? reconstruct::ToString(*r.verdict_after_fix) : "";
   c.state["fixed"] = r.fixed;
   c.state["fixes"] = r.fixes;
   c.state["reasons"] = r.diagnosis.findings;
-  c.state["fixed_resolved"] = r.fixed && r.verdict_after_fix == "random";
+  c.state["fixed_resolved"] = r.fixed && r.verdict_after_fix == reconstruct::Verdict::kRandom;
   c.state["landmarks_for_smoothing"] =
       ArtefactLayout::FileName(r.fixed ? Artefact::kLandmarksFixed : Artefact::kLandmarksRaw);
   record->summary = r.summary;
@@ -165,7 +180,7 @@ RunSummary RunPipeline(const RunOptions& options) {
   }
   if (options.from != Stage::kCalibrate && c.layout.Exists(Artefact::kRunState)) {
     c.state = ReadJsonFile(c.layout.Path(Artefact::kRunState));
-    c.summary.verdict = c.state.value("verdict", "");
+    c.summary.verdict = StateVerdict(c);
     c.summary.fixed = c.state.value("fixed", false);
     c.summary.footage_seconds = c.state.value("footage_seconds", 0.0);
   }
@@ -191,7 +206,7 @@ RunSummary RunPipeline(const RunOptions& options) {
   };
   for (int i = static_cast<int>(options.from); i <= static_cast<int>(options.to); ++i) {
     const Stage stage = static_cast<Stage>(i);
-    if (stage == Stage::kSmooth && c.state.value("verdict", "") == "systematic" &&
+    if (stage == Stage::kSmooth && StateVerdict(c) == reconstruct::Verdict::kSystematic &&
         !c.state.value("fixed_resolved", false) && !c.session.continue_on_systematic) {
       c.summary.stopped = true;
       c.summary.stop_reason =

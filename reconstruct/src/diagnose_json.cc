@@ -1,5 +1,6 @@
 // The diagnosis report JSON (keys documented in diagnose.h).
 #include <cmath>
+#include "kinetrace/core/error.h"
 #include "kinetrace/core/json.h"
 
 #include "kinetrace/core/io/file_util.h"
@@ -19,7 +20,7 @@ json Vector(const V& v) {
   return a;
 }
 
-const char* Verdict(bool systematic) { return systematic ? "systematic" : "random"; }
+const char* VerdictText(bool systematic) { return ToString(VerdictOf(systematic)); }
 
 json Kind(const std::string& kind) { return kind.empty() ? json(nullptr) : json(kind); }
 
@@ -27,7 +28,7 @@ json Kind(const std::string& kind) { return kind.empty() ? json(nullptr) : json(
 
 std::string DiagnosisJson(const Diagnosis& d) {
   json j;
-  j["overall"] = Verdict(d.systematic);
+  j["overall"] = VerdictText(d.systematic);
   j["kinds"] = d.kinds;
   j["findings"] = d.findings;
   j["noise_px"] = Number(d.noise_px);
@@ -41,7 +42,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
   json cams = json::array();
   for (const CameraDiagnosis& c : d.cameras) {
     cams.push_back({{"name", c.name},
-                    {"verdict", Verdict(c.systematic)},
+                    {"verdict", VerdictText(c.systematic)},
                     {"kind", Kind(c.kind)},
                     {"magnitude", Number(c.magnitude)},
                     {"bias_px", Vector(c.bias_px)},
@@ -68,7 +69,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
   json lms = json::array();
   for (const LandmarkDiagnosis& l : d.landmarks) {
     lms.push_back({{"name", l.name},
-                   {"verdict", Verdict(l.systematic)},
+                   {"verdict", VerdictText(l.systematic)},
                    {"kind", Kind(l.kind)},
                    {"noise_sigma_m", Number(l.noise_sigma_m)},
                    {"noise_sigma_px", Number(l.noise_sigma_px)},
@@ -86,7 +87,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                      {"sd_m", Number(x.sd_m)},
                      {"samples", x.samples},
                      {"slope_m_per_m", Vector(x.slope)},
-                     {"verdict", Verdict(x.systematic)},
+                     {"verdict", VerdictText(x.systematic)},
                      {"kind", Kind(x.kind)},
                      {"reasons", x.reasons}});
   }
@@ -97,7 +98,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"last_frame", w.last_frame},
                     {"start_s", Number(w.start_s)},
                     {"end_s", Number(w.end_s)},
-                    {"verdict", Verdict(w.systematic)},
+                    {"verdict", VerdictText(w.systematic)},
                     {"kind", Kind(w.kind)},
                     {"camera", w.camera.empty() ? json(nullptr) : json(w.camera)},
                     {"magnitude", Number(w.magnitude)},
@@ -109,6 +110,22 @@ std::string DiagnosisJson(const Diagnosis& d) {
 
 void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis) {
   WriteFileAtomically(path, DiagnosisJson(diagnosis));
+}
+
+const char* ToString(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kRandom:
+      return "random";
+    case Verdict::kSystematic:
+      return "systematic";
+  }
+  return "?";
+}
+
+Verdict VerdictFromString(std::string_view text) {
+  if (text == "random") return Verdict::kRandom;
+  if (text == "systematic") return Verdict::kSystematic;
+  throw Error::BadInput("", "unknown verdict '" + std::string(text) + "' (random, systematic)");
 }
 
 }  // namespace kt::reconstruct

@@ -108,7 +108,7 @@ TEST_F(PipelineTest, CleanRunThenResumeFromSmooth) {
   const std::string out = Dir("run_clean");
   const kt::pipeline::RunSummary s = Run(Dir("clean") + "/session.toml", out);
   EXPECT_FALSE(s.stopped) << s.stop_reason;
-  EXPECT_EQ(s.verdict, "random");
+  EXPECT_EQ(s.verdict, kt::reconstruct::Verdict::kRandom);
   ASSERT_EQ(s.stages.size(), 6u);
   EXPECT_GT(s.footage_seconds, 1.0);
   for (Artefact a :
@@ -129,7 +129,7 @@ TEST_F(PipelineTest, CleanRunThenResumeFromSmooth) {
   const kt::pipeline::RunSummary r = Run(Dir("clean") + "/session.toml", out, Stage::kSmooth);
   ASSERT_EQ(r.stages.size(), 3u);
   EXPECT_EQ(r.stages[0].stage, "smooth");
-  EXPECT_EQ(r.verdict, "random");  // from run.json
+  EXPECT_EQ(r.verdict, kt::reconstruct::Verdict::kRandom);  // from run.json
   EXPECT_EQ(fs::last_write_time(r.layout.Path(Artefact::kLandmarksRaw)), raw_time);
   EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kLandmarksSmoothed)), smoothed);
   EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kCoordinates)), coordinates);
@@ -148,7 +148,7 @@ TEST_F(PipelineTest, SystematicVerdictStopsThenFixResolves) {
   const std::string out = Dir("run_rotated");
   const kt::pipeline::RunSummary s = Run(Dir("rotated") + "/session.toml", out);
   EXPECT_TRUE(s.stopped);
-  EXPECT_EQ(s.verdict, "systematic");
+  EXPECT_EQ(s.verdict, kt::reconstruct::Verdict::kSystematic);
   EXPECT_NE(s.stop_reason.find("systematic"), std::string::npos);
   EXPECT_TRUE(s.layout.Exists(Artefact::kDiagnosis));
   EXPECT_TRUE(s.layout.Exists(Artefact::kReport));  // the report tells why
@@ -169,9 +169,9 @@ TEST_F(PipelineTest, SystematicVerdictStopsThenFixResolves) {
   o.diagnose.threads = 2;
   const kt::pipeline::DiagnoseStageResult d =
       kt::pipeline::DiagnoseStage(kt::ReadSessionToml(Dir("rotated") + "/session.toml"), layout, o);
-  EXPECT_EQ(d.verdict, "systematic");
+  EXPECT_EQ(d.verdict, kt::reconstruct::Verdict::kSystematic);
   EXPECT_TRUE(d.fixed);
-  EXPECT_EQ(d.verdict_after_fix, "random") << d.summary;
+  EXPECT_EQ(d.verdict_after_fix, kt::reconstruct::Verdict::kRandom) << d.summary;
   EXPECT_FALSE(d.fixes.empty());
   for (Artefact a : {Artefact::kDiagnosis, Artefact::kDiagnosisAfterFix, Artefact::kLandmarksFixed,
                      Artefact::kResidualsFixed}) {

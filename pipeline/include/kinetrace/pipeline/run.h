@@ -4,6 +4,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,10 +36,10 @@ struct RunOptions {
 };
 
 struct RunSummary {
-  std::vector<StageRecord> stages;  // the stages run now, in order
-  std::string verdict;              // "random", "systematic" or "" (diagnose not run)
-  bool fixed = false;               // diagnose applied corrections
-  bool stopped = false;             // stopped before smoothing on a systematic verdict
+  std::vector<StageRecord> stages;              // the stages run now, in order
+  std::optional<reconstruct::Verdict> verdict;  // none when the decision stage did not run
+  bool fixed = false;                           // diagnose applied corrections
+  bool stopped = false;                         // stopped before smoothing on a systematic verdict
   std::string stop_reason;
   double footage_seconds = 0.0;  // trial length (for the real-time factor)
   ArtefactLayout layout;         // the artefacts of the output folder

@@ -97,11 +97,11 @@ struct DiagnoseStageResult {
   reconstruct::Diagnosis diagnosis;                 // on the input landmarks
   std::optional<reconstruct::Diagnosis> after_fix;  // when the fixer ran
   std::optional<reconstruct::FixResult> fix;        // when the fixer ran
-  bool fixed = false;              // corrections applied and the fixed landmarks written
-  std::string verdict;             // "random" | "systematic" (before any fix)
-  std::string verdict_after_fix;   // after the fixes ("" when none were applied)
-  std::vector<std::string> fixes;  // what was done, in words
-  std::string summary;             // one line in words
+  bool fixed = false;  // corrections applied and the fixed landmarks written
+  reconstruct::Verdict verdict = reconstruct::Verdict::kRandom;  // before any fix
+  std::optional<reconstruct::Verdict> verdict_after_fix;         // after the fixes, when applied
+  std::vector<std::string> fixes;                                // what was done, in words
+  std::string summary;                                           // one line in words
 };
 
 // Throws kt::Error (kBadInput) for missing or malformed inputs, landmarks without a frame rate.

@@ -47,6 +47,7 @@
 #include <Eigen/Core>
 #include <limits>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "kinetrace/core/marker_trajectories.h"
@@ -55,6 +56,16 @@
 #include "kinetrace/reconstruct/triangulation.h"
 
 namespace kt::reconstruct {
+
+// The decision stage's verdict: the residuals are consistent with random detection noise, or
+// they show a systematic error. One spelling in reports and run state: ToString / FromString.
+enum class Verdict { kRandom, kSystematic };
+const char* ToString(Verdict verdict);  // "random", "systematic"
+// The inverse of ToString; throws kt::Error (kBadInput, no file) for any other text.
+Verdict VerdictFromString(std::string_view text);
+inline Verdict VerdictOf(bool systematic) {
+  return systematic ? Verdict::kSystematic : Verdict::kRandom;
+}
 
 struct DiagnoseOptions {
   // Probability that data with random errors only gets any systematic verdict.
