@@ -29,7 +29,7 @@ TEST(DiagnoseClusterMean, MeanAndClusterCovariance) {
   const Eigen::Vector2d m(0.5, 0.0);
   int id = 0;
   for (const Eigen::Vector2d& e : {Eigen::Vector2d(1, 0), Eigen::Vector2d(-1, 0),
-                                  Eigen::Vector2d(0, 1), Eigen::Vector2d(0, -1)}) {
+                                   Eigen::Vector2d(0, 1), Eigen::Vector2d(0, -1)}) {
     star.Add(id++, m + e);
   }
   EXPECT_NEAR(star.Chi2(), 1.5, 1e-12);

@@ -31,10 +31,10 @@ struct ParallelForOptions {
 
 // Runs body(begin, end) for every chunk [k·chunk, min(n, (k+1)·chunk)) of [0, n), chunks taken
 // in increasing order by the workers. With one worker (or one chunk), no poll and
-// use_calling_thread everything runs on the calling thread, in order. When a body throws, no further chunks are started; once
-// all workers stopped, the exception of the lowest-numbered failing chunk is rethrown (so which
-// error surfaces does not depend on the thread count). n ≤ 0 runs nothing. Throws Error::Usage
-// for chunk < 1 or threads < 0.
+// use_calling_thread everything runs on the calling thread, in order. When a body throws, no
+// further chunks are started; once all workers stopped, the exception of the lowest-numbered
+// failing chunk is rethrown (so which error surfaces does not depend on the thread count). n ≤ 0
+// runs nothing. Throws Error::Usage for chunk < 1 or threads < 0.
 void ParallelFor(long n, const ParallelForOptions& options,
                  const std::function<void(long begin, long end)>& body);
 
