@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <mutex>
 #include <set>
 #include <stdexcept>
@@ -112,16 +113,20 @@ TEST(ParallelFor, TheLowestFailingChunksErrorIsRethrownForAnyThreadCount) {
 }
 
 TEST(ParallelFor, NoChunkStartsAfterAFailureAboveIt) {
+  // Chunks after the failing one take 1 ms each, so even when the failing thread is descheduled
+  // for a while between its throw and the failure being recorded, the other worker gets through
+  // only a few of them; without the stop all 20 000 would run (10 s on 2 threads).
   std::atomic<long> highest{-1};
-  EXPECT_THROW(ParallelFor(100000, 2, 1,
+  EXPECT_THROW(ParallelFor(20000, 2, 1,
                            [&](long b, long) {
                              long h = highest.load();
                              while (b > h && !highest.compare_exchange_weak(h, b)) {
                              }
                              if (b == 3) throw std::runtime_error("stop");
+                             if (b > 3) std::this_thread::sleep_for(std::chrono::milliseconds(1));
                            }),
                std::runtime_error);
-  EXPECT_LT(highest.load(), 1000);
+  EXPECT_LT(highest.load(), 2000);
 }
 
 TEST(ParallelFor, PollRunsOnTheCallingThreadWhileWorkersRun) {
