@@ -6,11 +6,9 @@
 // Thin: kt::calib::CalibrateSession / CalibrateFootage do the work; this writes the anipose TOML
 // (metres) and the JSON report, each atomically, and only after the calibration succeeded.
 #include <cstdio>
-#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <memory>
-#include <set>
 #include <string>
 #include <vector>
 
@@ -25,8 +23,6 @@
 
 namespace kt::app {
 namespace {
-
-namespace fs = std::filesystem;
 
 constexpr int kNotGiven = std::numeric_limits<int>::min();
 
@@ -46,26 +42,6 @@ struct CalibrateCli {
   int threads = 0;
   bool quiet = false;
 };
-
-// Camera names for --footage: each path's stem (file) or name (folder) when these are non-empty
-// and unique, else cam_0 … cam_N−1.
-std::vector<calib::CameraFootage> NameFootage(const std::vector<std::string>& paths) {
-  std::vector<calib::CameraFootage> footage;
-  std::set<std::string> names;
-  bool usable = true;
-  for (const std::string& p : paths) {
-    fs::path path(p);
-    while (!path.empty() && path.filename().empty()) path = path.parent_path();  // "dir/"
-    const std::string name =
-        fs::is_directory(path) ? path.filename().string() : path.stem().string();
-    usable = usable && !name.empty() && names.insert(name).second;
-    footage.push_back({name, p});
-  }
-  if (!usable) {
-    for (std::size_t i = 0; i < footage.size(); ++i) footage[i].name = "cam_" + std::to_string(i);
-  }
-  return footage;
-}
 
 std::string Fixed(double v, int decimals) {
   char buf[64];
@@ -108,9 +84,9 @@ int RunCalibrate(const CalibrateCli& c) {
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };
 
   const calib::FootageCalibrationResult r =
-      by_session
-          ? calib::CalibrateSession(ReadSessionToml(c.session), o)
-          : calib::CalibrateFootage(calib::ReadBoardToml(c.board), NameFootage(c.footage), o);
+      by_session ? calib::CalibrateSession(ReadSessionToml(c.session), o)
+                 : calib::CalibrateFootage(calib::ReadBoardToml(c.board),
+                                           calib::FootageNamedAfterPaths(c.footage), o);
   progress.Finish();
 
   CalibrationMetadata meta;

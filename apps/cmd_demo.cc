@@ -128,87 +128,56 @@ pipeline::RunOptions DemoRunOptions(const DemoCli& c, const synthetic::SynthOpti
   return ro;
 }
 
-// The demo's scores against the ground truth (NaN where the run stopped before smoothing).
-struct DemoScores {
-  synthetic::CalibrationError ce;
-  double raw_rms = NAN, valid_raw = NAN;
-  double smooth_rms = NAN, vel_rms = NAN, acc_rms = NAN, rot_rms = NAN, tr_rms = NAN;
-  double smooth_on_raw_rms = NAN, bridged_rms = NAN;
-  long bridged = 0;
-  std::string worst;
-};
-
-// Scores the run's calibration, landmarks, derivatives and joint angles against the truth in
-// `session_dir`.
-DemoScores ScoreDemo(const skeleton::Model& model, const std::string& session_dir,
-                     const pipeline::RunSummary& run) {
-  DemoScores s;
-  const fs::path truth_dir = fs::path(session_dir) / "truth";
-  const std::string calibration_file = run.layout.Path(pipeline::Artefact::kCalibration);
-  s.ce = synthetic::CompareCalibration(
-      ReadCalibrationToml((fs::path(session_dir) / "calibration_true.toml").string()),
-      ReadCalibrationToml(calibration_file), calibration_file);
-  const MarkerTrajectories truth = ReadMarkerFile((truth_dir / "landmarks.c3d").string()).data;
-  const MarkerTrajectories raw =
-      ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksRaw)).data;
-  const synthetic::PositionScore raw_score = synthetic::PositionRms(truth, raw);
-  s.raw_rms = raw_score.rms_m;
-  s.valid_raw = raw_score.valid_fraction;
+// The demo's scores against the ground truth (smoothing and fit NaN where the run stopped
+// before smoothing).
+synthetic::RunScores ScoreDemo(const skeleton::Model& model, const std::string& session_dir,
+                               const pipeline::RunSummary& run) {
+  using pipeline::Artefact;
+  synthetic::RunOutputFiles files;
+  files.calibration = run.layout.Path(Artefact::kCalibration);
+  files.landmarks_raw = run.layout.Path(Artefact::kLandmarksRaw);
   if (!run.stopped) {
-    const MarkerTrajectories smoothed =
-        ReadMarkerFile(run.layout.Path(pipeline::Artefact::kLandmarksSmoothed)).data;
-    using synthetic::Samples;
-    s.smooth_rms = synthetic::PositionRms(truth, smoothed).rms_m;
-    s.smooth_on_raw_rms = synthetic::PositionRms(truth, smoothed, Samples::kRawValid, &raw).rms_m;
-    const synthetic::PositionScore bridged_score =
-        synthetic::PositionRms(truth, smoothed, Samples::kRawMissing, &raw);
-    s.bridged_rms = bridged_score.rms_m;
-    s.bridged = bridged_score.samples;
-    const synthetic::DerivativeScore ds =
-        synthetic::DerivativeRms(ReadCsvTable((truth_dir / "derivatives.csv").string()),
-                                 ReadCsvTable(run.layout.Path(pipeline::Artefact::kDerivatives)));
-    s.vel_rms = ds.velocity_rms;
-    s.acc_rms = ds.acceleration_rms;
-    const synthetic::CoordinateScore cs =
-        synthetic::CoordinateRms(model, ReadMot((truth_dir / "coordinates.mot").string()),
-                                 ReadMot(run.layout.Path(pipeline::Artefact::kCoordinates)));
-    s.rot_rms = cs.rotation_deg;
-    s.tr_rms = cs.translation_m;
-    s.worst = cs.worst;
+    files.landmarks_smoothed = run.layout.Path(Artefact::kLandmarksSmoothed);
+    files.derivatives = run.layout.Path(Artefact::kDerivatives);
+    files.coordinates = run.layout.Path(Artefact::kCoordinates);
   }
-  return s;
+  return synthetic::ScoreRun(model, session_dir, files);
 }
 
 // Prints the result table (scores, time per stage, real-time factor) to stdout.
 void PrintDemoTable(const DemoCli& c, const synthetic::SynthOptions& o,
                     const std::string& session_dir, const std::string& run_dir,
-                    const pipeline::RunSummary& run, const DemoScores& s, double synth_seconds,
-                    double calibration_footage_s, std::chrono::steady_clock::time_point t_all) {
+                    const pipeline::RunSummary& run, const synthetic::RunScores& s,
+                    double synth_seconds, double calibration_footage_s,
+                    std::chrono::steady_clock::time_point t_all) {
   std::ostringstream os;
   os << std::fixed;
   os << "\nkinetrace demo — synthetic session " << session_dir << ", pipeline outputs " << run_dir
      << "\n\n";
   os << "  stage                      result against ground truth\n";
-  os << "  calibration (from footage) focal " << std::setprecision(3) << s.ce.focal_pct
-     << " %, principal point " << std::setprecision(2) << s.ce.principal_px << " px, rotation "
-     << std::setprecision(3) << s.ce.rotation_deg << "°, position " << std::setprecision(2)
-     << s.ce.position_mm << " mm (worst camera)\n";
-  os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * s.raw_rms
-     << " mm over " << std::setprecision(1) << 100.0 * s.valid_raw << " % of the samples\n";
+  os << "  calibration (from footage) focal " << std::setprecision(3) << s.calibration.focal_pct
+     << " %, principal point " << std::setprecision(2) << s.calibration.principal_px
+     << " px, rotation " << std::setprecision(3) << s.calibration.rotation_deg << "°, position "
+     << std::setprecision(2) << s.calibration.position_mm << " mm (worst camera)\n";
+  os << "  landmarks, raw             RMSE " << std::setprecision(2) << 1000.0 * s.raw.rms_m
+     << " mm over " << std::setprecision(1) << 100.0 * s.raw.valid_fraction
+     << " % of the samples\n";
   os << "  decision stage             " << (run.verdict ? reconstruct::ToString(*run.verdict) : "-")
      << (run.fixed ? " (fixes applied)" : "") << "\n";
   if (run.stopped) {
     os << "  stopped before smoothing:  " << run.stop_reason << "\n";
   } else {
-    os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * s.smooth_rms
-       << " mm (" << 1000.0 * s.smooth_on_raw_rms << " mm on the raw samples";
-    if (s.bridged > 0) {
-      os << ", " << 1000.0 * s.bridged_rms << " mm on " << s.bridged << " bridged";
+    os << "  landmarks, smoothed        RMSE " << std::setprecision(2) << 1000.0 * s.smoothed.rms_m
+       << " mm (" << 1000.0 * s.smoothed_on_raw.rms_m << " mm on the raw samples";
+    if (s.bridged.samples > 0) {
+      os << ", " << 1000.0 * s.bridged.rms_m << " mm on " << s.bridged.samples << " bridged";
     }
-    os << "); velocity " << std::setprecision(1) << 1000.0 * s.vel_rms << " mm/s; acceleration "
-       << std::setprecision(2) << s.acc_rms << " m/s²\n";
-    os << "  joint angles (IK)          RMSE " << std::setprecision(2) << s.rot_rms << "° (worst "
-       << s.worst << "), pelvis translation " << 1000.0 * s.tr_rms << " mm\n";
+    os << "); velocity " << std::setprecision(1) << 1000.0 * s.derivatives.velocity_rms
+       << " mm/s; acceleration " << std::setprecision(2) << s.derivatives.acceleration_rms
+       << " m/s²\n";
+    os << "  joint angles (IK)          RMSE " << std::setprecision(2) << s.coordinates.rotation_deg
+       << "° (worst " << s.coordinates.worst << "), pelvis translation "
+       << 1000.0 * s.coordinates.translation_m << " mm\n";
   }
   os << "\n  time per stage\n";
   os << "  " << std::left << std::setw(12) << "synthesize" << std::right << std::setw(8)
@@ -241,24 +210,25 @@ void PrintDemoTable(const DemoCli& c, const synthetic::SynthOptions& o,
 
 // Writes the scores and timings to `root`/demo.json.
 void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs::path& root,
-                   const pipeline::RunSummary& run, const DemoScores& s, double synth_seconds,
-                   double calibration_footage_s, std::chrono::steady_clock::time_point t_all) {
+                   const pipeline::RunSummary& run, const synthetic::RunScores& s,
+                   double synth_seconds, double calibration_footage_s,
+                   std::chrono::steady_clock::time_point t_all) {
   nlohmann::json j;
-  j["calibration"] = {{"focal_pct", s.ce.focal_pct},
-                      {"principal_px", s.ce.principal_px},
-                      {"rotation_deg", s.ce.rotation_deg},
-                      {"position_mm", s.ce.position_mm}};
+  j["calibration"] = {{"focal_pct", s.calibration.focal_pct},
+                      {"principal_px", s.calibration.principal_px},
+                      {"rotation_deg", s.calibration.rotation_deg},
+                      {"position_mm", s.calibration.position_mm}};
   auto num = [](double v) { return kt::json::Number(v); };
-  j["landmark_rmse_raw_mm"] = num(1000.0 * s.raw_rms);
-  j["landmark_valid_fraction"] = s.valid_raw;
-  j["landmark_rmse_smoothed_mm"] = num(1000.0 * s.smooth_rms);
-  j["landmark_rmse_smoothed_on_raw_mm"] = num(1000.0 * s.smooth_on_raw_rms);
-  j["landmark_rmse_bridged_mm"] = num(1000.0 * s.bridged_rms);
-  j["bridged_samples"] = s.bridged;
-  j["velocity_rmse_m_s"] = num(s.vel_rms);
-  j["acceleration_rmse_m_s2"] = num(s.acc_rms);
-  j["joint_angle_rmse_deg"] = num(s.rot_rms);
-  j["pelvis_translation_rmse_m"] = num(s.tr_rms);
+  j["landmark_rmse_raw_mm"] = num(1000.0 * s.raw.rms_m);
+  j["landmark_valid_fraction"] = s.raw.valid_fraction;
+  j["landmark_rmse_smoothed_mm"] = num(1000.0 * s.smoothed.rms_m);
+  j["landmark_rmse_smoothed_on_raw_mm"] = num(1000.0 * s.smoothed_on_raw.rms_m);
+  j["landmark_rmse_bridged_mm"] = num(1000.0 * s.bridged.rms_m);
+  j["bridged_samples"] = s.bridged.samples;
+  j["velocity_rmse_m_s"] = num(s.derivatives.velocity_rms);
+  j["acceleration_rmse_m_s2"] = num(s.derivatives.acceleration_rms);
+  j["joint_angle_rmse_deg"] = num(s.coordinates.rotation_deg);
+  j["pelvis_translation_rmse_m"] = num(s.coordinates.translation_m);
   j["verdict"] = run.verdict ? reconstruct::ToString(*run.verdict) : "";
   j["fixed"] = run.fixed;
   j["stopped"] = run.stopped;
@@ -297,7 +267,7 @@ int RunDemo(const DemoCli& c) {
   const pipeline::RunSummary run = pipeline::RunPipeline(ro);
 
   // 3. Scores against the ground truth, printed and written to demo.json.
-  const DemoScores s = ScoreDemo(model, session_dir, run);
+  const synthetic::RunScores s = ScoreDemo(model, session_dir, run);
   const double calibration_footage_s = ro.recalibrate ? o.calibration_seconds : 0.0;
   PrintDemoTable(c, o, session_dir, run_dir, run, s, synth_seconds, calibration_footage_s, t_all);
   WriteDemoJson(c, o, root, run, s, synth_seconds, calibration_footage_s, t_all);

@@ -1,23 +1,15 @@
 // kinetrace fit --model MODEL(.osim|.toml) --markers IN(.trc|.c3d|.csv) [--setup IK_SETUP.xml]
 //   [--time-range A B] [--out OUT.mot] [--errors OUT_errors.sto] [--report FILE.json]
 //   [--threads N] [--robust huber|cauchy] [--robust-scale M] [--data-up y|z] [--quiet]
-#include <cmath>
-#include <filesystem>
 #include <iostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "commands.h"
-#include "kinetrace/core/axes.h"
 #include "kinetrace/core/error.h"
-#include "kinetrace/core/io/file_util.h"
-#include "kinetrace/core/io/marker_file.h"
-#include "kinetrace/core/io/mot.h"
-#include "kinetrace/core/session.h"
-#include "kinetrace/pipeline/stages.h"
-#include "kinetrace/skeleton/ik_setup.h"
+#include "kinetrace/pipeline/fit_file.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
-#include "kinetrace/skeleton/model_io.h"
 
 namespace kt::app {
 namespace {
@@ -38,80 +30,30 @@ struct FitCli {
 };
 
 int RunFit(const FitCli& c) {
-  skeleton::IkSetup setup;
-  const bool have_setup = !c.setup.empty();
-  if (have_setup) setup = skeleton::ReadIkSetup(c.setup);
-  const std::string model_path = !c.model.empty() ? c.model : setup.model_file;
-  const std::string marker_path = !c.markers.empty() ? c.markers : setup.marker_file;
-  if (model_path.empty()) throw Error::Usage("fit: no model (--model, or model_file in --setup)");
-  if (marker_path.empty()) {
-    throw Error::Usage("fit: no marker data (--markers, or marker_file in --setup)");
-  }
-  std::string out = c.out;
-  if (out.empty() && have_setup && !setup.output_motion_file.empty()) {
-    out = setup.output_motion_file;
-  }
-  if (!out.empty() && FileExtension(out) != "mot" && FileExtension(out) != "sto") {
-    throw Error::Usage("fit: --out must be a .mot or .sto file");
-  }
-
-  std::vector<std::string> ignored;
-  const skeleton::Model model = skeleton::ReadModelFile(model_path, &ignored);
-  MarkerFile data = ReadMarkerFile(marker_path);
-  if (c.data_up == "z") RotatePositions(UpAxisRotation(UpAxis::kZ, UpAxis::kY), &data.data);
-
-  skeleton::IkTasks tasks;
-  skeleton::IkOptions options;
-  options.threads = c.threads;
-  if (have_setup) {
-    Table coordinate_file;
-    const Table* cf = nullptr;
-    if (!setup.coordinate_file.empty()) {
-      coordinate_file = ReadMot(setup.coordinate_file);
-      cf = &coordinate_file;
-    }
-    std::vector<double> times(data.data.num_frames());
-    for (std::size_t f = 0; f < times.size(); ++f) times[f] = data.data.time_base().time_s(f);
-    tasks = skeleton::IkTasksFromSetup(setup, model, cf, times);
-    options.accuracy = setup.accuracy;
-    if (setup.time_range) {
-      options.time_range_begin_s = setup.time_range->first;
-      options.time_range_end_s = setup.time_range->second;
-    }
-  }
+  pipeline::FitFileOptions o;
+  o.model = c.model;
+  o.markers = c.markers;
+  o.setup = c.setup;
+  o.out = c.out;
+  o.errors = c.errors;
+  o.report = c.report;
   if (!c.time_range.empty()) {
-    if (c.time_range.size() != 2 || !(c.time_range[0] <= c.time_range[1])) {
+    if (c.time_range.size() != 2) {
       throw Error::Usage("fit: --time-range takes two times A ≤ B (seconds)");
     }
-    options.time_range_begin_s = c.time_range[0];
-    options.time_range_end_s = c.time_range[1];
+    o.time_range = std::make_pair(c.time_range[0], c.time_range[1]);
   }
+  o.data_z_up = c.data_up == "z";
+  o.ik.threads = c.threads;
   if (c.robust == "huber") {
-    options.robust_loss = skeleton::IkOptions::RobustLoss::kHuber;
+    o.ik.robust_loss = skeleton::IkOptions::RobustLoss::kHuber;
   } else if (c.robust == "cauchy") {
-    options.robust_loss = skeleton::IkOptions::RobustLoss::kCauchy;
+    o.ik.robust_loss = skeleton::IkOptions::RobustLoss::kCauchy;
   }
-  options.robust_scale_m = c.robust_scale;
-
-  std::string errors = c.errors;
-  if (errors.empty() && !out.empty()) {
-    const std::filesystem::path p(out);
-    errors = (p.parent_path() / (p.stem().string() + "_marker_errors.sto")).string();
-  }
-  pipeline::ArtefactLayout layout;
-  layout.Set(pipeline::Artefact::kCoordinates, out);
-  layout.Set(pipeline::Artefact::kMarkerErrors, errors);
-  layout.Set(pipeline::Artefact::kFitReport, c.report);
-  pipeline::FitStageOptions fit;
-  fit.model = model;
-  fit.model_source = model_path;
-  fit.ignored_model_elements = ignored;
-  fit.markers = &data.data;
-  fit.markers_source = marker_path;
-  fit.tasks = tasks;
-  fit.ik = options;
-  const pipeline::FitStageResult result = pipeline::FitStage(Session(), layout, fit);
-  const skeleton::IkResult& r = result.ik;
+  o.ik.robust_scale_m = c.robust_scale;
+  const pipeline::FitFileResult result = pipeline::FitFile(o);
+  const std::vector<std::string>& ignored = result.ignored_model_elements;
+  const skeleton::IkResult& r = result.fit.ik;
   if (!c.quiet) {
     std::cerr << "fit: " << r.summary.frames << " frames (" << r.summary.frames_failed
               << " failed), marker RMS mean " << 1000.0 * r.summary.marker_rms_mean_m << " mm, max "

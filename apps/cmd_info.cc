@@ -1,13 +1,12 @@
 // kinetrace info FILE [--json]: what a marker file holds.
-#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <string>
-#include "kinetrace/core/json.h"
 
 #include "commands.h"
 #include "kinetrace/core/io/marker_file.h"
+#include "kinetrace/core/io/marker_file_summary.h"
 #include "kinetrace/core/trajectory_stats.h"
 
 namespace kt::app {
@@ -18,11 +17,6 @@ struct InfoOptions {
   bool json = false;
   bool markers = false;
 };
-
-nlohmann::json MmOrNull(const std::optional<double>& metres) {
-  if (!metres) return nullptr;
-  return *metres * 1000.0;
-}
 
 std::string Fixed(double v, int decimals) {
   char buf[64];
@@ -38,48 +32,7 @@ int RunInfo(const InfoOptions& o) {
   const std::string units(ToString(d.source_unit()));
 
   if (o.json) {
-    nlohmann::json j;
-    j["file"] = o.file;
-    j["format"] = std::string(ToString(f.format));
-    j["points"] = s.markers;
-    j["frames"] = s.frames;
-    j["rate_hz"] = rate;
-    j["start_time_s"] = d.time_base().start_time_s();
-    j["duration_s"] =
-        s.frames > 1 ? d.time_base().time_s(s.frames - 1) - d.time_base().time_s(0) : 0.0;
-    j["units"] = units;
-    j["labels"] = d.marker_names();
-    j["valid_fraction"] = s.valid_fraction;
-    j["residual_samples"] = s.residual_samples;
-    j["residual_median_mm"] = MmOrNull(s.residual_median_m);
-    j["residual_p95_mm"] = MmOrNull(s.residual_p95_m);
-    j["residual_max_mm"] = MmOrNull(s.residual_max_m);
-    j["gaps"] = s.gaps;
-    j["longest_gap_frames"] = s.longest_gap_frames;
-    j["markers_never_valid"] = s.markers_never_valid;
-    j["analog_channels"] = d.analog.num_channels();
-    j["analog_rate_hz"] =
-        d.analog.empty() ? nlohmann::json(nullptr) : nlohmann::json(d.analog.rate_hz);
-    j["events"] = d.events.size();
-    if (f.c3d) {
-      std::string processor(ToString(f.c3d->processor));  // "Intel", "DEC", "MIPS"
-      for (char& c : processor) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-      j["processor"] = processor;
-      j["storage"] = std::string(ToString(f.c3d->storage));
-    } else {
-      j["processor"] = nullptr;
-      j["storage"] = nullptr;
-    }
-    nlohmann::json markers = nlohmann::json::array();
-    for (const MarkerStats& m : s.per_marker) {
-      markers.push_back({{"name", m.name},
-                         {"valid_fraction", m.valid_fraction},
-                         {"gaps", m.gaps},
-                         {"longest_gap_frames", m.longest_gap_frames},
-                         {"residual_median_mm", MmOrNull(m.residual_median_m)}});
-    }
-    j["markers"] = std::move(markers);
-    std::cout << kt::json::ToText(j);
+    std::cout << MarkerFileSummaryJson(o.file, f, s);
     return 0;
   }
 

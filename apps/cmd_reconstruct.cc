@@ -12,8 +12,8 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/footage_session.h"
 #include "kinetrace/pipeline/stages.h"
-#include "kinetrace/vision/footage.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -52,28 +52,7 @@ Session BuildSession(const ReconstructCli& c, const Rig& rig) {
         "reconstruct: give --session SESSION.toml, or --calibration, --footage (one per camera) "
         "and --markers MAP.toml");
   }
-  if (c.footage.size() != rig.size()) {
-    throw Error::Usage("reconstruct: --footage lists " + std::to_string(c.footage.size()) +
-                       " cameras but '" + c.calibration + "' has " + std::to_string(rig.size()));
-  }
-  Session s = ReadMarkerMapToml(c.markers);
-  s.path.clear();
-  s.fps = c.fps;
-  if (!(s.fps > 0.0)) {
-    const vision::FrameReader first(c.footage[0]);
-    s.fps = first.fps();
-    if (!(s.fps > 0.0)) {
-      throw Error::Usage("reconstruct: '" + c.footage[0] +
-                         "' has no frame rate (an image folder): give --fps");
-    }
-  }
-  for (std::size_t i = 0; i < rig.size(); ++i) {
-    SessionCamera cam;
-    cam.name = rig.camera(i).name();
-    cam.trial = c.footage[i];
-    s.cameras.push_back(cam);
-  }
-  return s;
+  return pipeline::SessionFromFootage(rig, c.calibration, c.footage, c.markers, c.fps);
 }
 
 std::string DefaultResidualsPath(const std::string& out) {
@@ -106,13 +85,7 @@ int RunReconstruct(const ReconstructCli& c) {
   const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
 
   // Output folders are created before the (long) run, so a typo fails at once.
-  for (const std::string& f : {c.out, residuals, c.report}) {
-    const fs::path parent = fs::path(f).parent_path();
-    std::error_code ec;
-    if (!f.empty() && !parent.empty()) fs::create_directories(parent, ec);
-    if (ec)
-      throw Error::Io(f, "cannot create the folder '" + parent.string() + "': " + ec.message());
-  }
+  pipeline::CreateParentFolders({c.out, residuals, c.report});
 
   pipeline::ArtefactLayout layout;
   layout.Set(pipeline::Artefact::kCalibration, calibration);

@@ -1,6 +1,6 @@
 # kinetrace::core — value types, units, errors and file formats. Depends on nothing of ours.
 kt_add_library(core)
-target_link_libraries(kt_core PUBLIC Eigen3::Eigen PRIVATE tomlplusplus::tomlplusplus
+target_link_libraries(kt_core PUBLIC Eigen3::Eigen PRIVATE tomlplusplus::tomlplusplus $<BUILD_INTERFACE:kt_json>
   $<BUILD_INTERFACE:kt_warnings>)
 target_compile_features(kt_core PUBLIC cxx_std_20)
 

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -590,6 +591,26 @@ void CalibrateRigExtrinsics(const Board& board, const CalibrateFootageOptions& o
   result->extrinsics = std::move(ext);
 }
 }  // namespace
+
+std::vector<CameraFootage> FootageNamedAfterPaths(const std::vector<std::string>& paths) {
+  namespace fs = std::filesystem;
+  std::vector<CameraFootage> footage;
+  std::set<std::string> names;
+  bool usable = true;
+  for (const std::string& p : paths) {
+    fs::path path(p);
+    while (!path.empty() && path.filename().empty()) path = path.parent_path();  // "dir/"
+    std::error_code ec;
+    const std::string name =
+        fs::is_directory(path, ec) ? path.filename().string() : path.stem().string();
+    usable = usable && !name.empty() && names.insert(name).second;
+    footage.push_back({name, p});
+  }
+  if (!usable) {
+    for (std::size_t i = 0; i < footage.size(); ++i) footage[i].name = "cam_" + std::to_string(i);
+  }
+  return footage;
+}
 
 WorldFrameSpec ParseWorldFrame(std::string_view text) {
   WorldFrameSpec spec;

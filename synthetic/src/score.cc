@@ -10,6 +10,9 @@
 #include <sstream>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/csv_table.h"
+#include "kinetrace/core/io/marker_file.h"
 
 namespace kt::synthetic {
 namespace {
@@ -125,6 +128,34 @@ CoordinateScore CoordinateRms(const skeleton::Model& model, const Table& truth,
   }
   s.rotation_deg = rot.value();
   s.translation_m = tr.value();
+  return s;
+}
+
+RunScores ScoreRun(const skeleton::Model& model, const std::string& session_dir,
+                   const RunOutputFiles& outputs) {
+  const std::string truth_dir = session_dir + "/truth/";
+  RunScores s;
+  s.calibration = CompareCalibration(ReadCalibrationToml(session_dir + "/calibration_true.toml"),
+                                     ReadCalibrationToml(outputs.calibration), outputs.calibration);
+  const MarkerTrajectories truth = ReadMarkerFile(truth_dir + "landmarks.c3d").data;
+  const MarkerTrajectories raw = ReadMarkerFile(outputs.landmarks_raw).data;
+  s.raw = PositionRms(truth, raw);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  s.smoothed = s.smoothed_on_raw = s.bridged = PositionScore{nan, 0.0, 0};
+  if (!outputs.landmarks_smoothed.empty()) {
+    const MarkerTrajectories smoothed = ReadMarkerFile(outputs.landmarks_smoothed).data;
+    s.smoothed = PositionRms(truth, smoothed);
+    s.smoothed_on_raw = PositionRms(truth, smoothed, Samples::kRawValid, &raw);
+    s.bridged = PositionRms(truth, smoothed, Samples::kRawMissing, &raw);
+  }
+  if (!outputs.derivatives.empty()) {
+    s.derivatives = DerivativeRms(ReadCsvTable(truth_dir + "derivatives.csv"),
+                                  ReadCsvTable(outputs.derivatives));
+  }
+  if (!outputs.coordinates.empty()) {
+    s.coordinates =
+        CoordinateRms(model, ReadMot(truth_dir + "coordinates.mot"), ReadMot(outputs.coordinates));
+  }
   return s;
 }
 

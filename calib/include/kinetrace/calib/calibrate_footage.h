@@ -61,6 +61,11 @@ struct CameraFootage {
   std::string path;  // video file or image folder
 };
 
+// One camera per path, named after the path's stem (a file) or name (a folder, trailing slashes
+// ignored) when these are non-empty and unique, else cam_0 … cam_N−1. Never throws for a path
+// that does not exist (the footage reader names it later).
+std::vector<CameraFootage> FootageNamedAfterPaths(const std::vector<std::string>& paths);
+
 // DetectionOptions{} with apriltag_corner_subpix and apriltag_template_fit on (see
 // CalibrateFootageOptions::detection).
 inline DetectionOptions CalibrationDetectionDefaults() {

@@ -3,6 +3,7 @@
 // the benchmarks. Every RMS is over the samples where both sides are finite; NaN when none.
 #pragma once
 
+#include <limits>
 #include <string>
 
 #include "kinetrace/core/io/mot.h"
@@ -51,5 +52,33 @@ struct CoordinateScore {
 };
 CoordinateScore CoordinateRms(const skeleton::Model& model, const Table& truth,
                               const Table& estimate);
+
+// The files a pipeline run wrote on a synthetic session. The last three are empty when the
+// run stopped before smoothing.
+struct RunOutputFiles {
+  std::string calibration;         // calibration TOML
+  std::string landmarks_raw;       // triangulated landmarks (C3D)
+  std::string landmarks_smoothed;  // smoothed landmarks (C3D)
+  std::string derivatives;         // derivatives.csv (t, then x y z vx … az per landmark)
+  std::string coordinates;         // joint coordinates (MOT)
+};
+
+// Every score of a run against the truth of the session in `session_dir`
+// (calibration_true.toml, truth/landmarks.c3d, truth/derivatives.csv, truth/coordinates.mot).
+// The scores of the smoothing and fit are NaN (0 samples) when their files are not given.
+struct RunScores {
+  CalibrationError calibration;
+  PositionScore raw;                 // raw landmarks, every valid sample
+  PositionScore smoothed;            // smoothed landmarks, every valid sample
+  PositionScore smoothed_on_raw;     // smoothed, where the raw landmarks have a sample
+  PositionScore bridged;             // smoothed, in the gaps of the raw landmarks
+  DerivativeScore derivatives{std::numeric_limits<double>::quiet_NaN(),
+                              std::numeric_limits<double>::quiet_NaN()};
+  CoordinateScore coordinates{std::numeric_limits<double>::quiet_NaN(),
+                              std::numeric_limits<double>::quiet_NaN(), ""};
+};
+// Throws the readers' kt::Error for a missing or malformed file.
+RunScores ScoreRun(const skeleton::Model& model, const std::string& session_dir,
+                   const RunOutputFiles& outputs);
 
 }  // namespace kt::synthetic
