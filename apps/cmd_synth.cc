@@ -22,36 +22,22 @@
 namespace kt::app {
 namespace {
 
+// The options bound straight into SynthOptions, plus those that are parsed or combined.
 struct SynthCli {
+  synthetic::SynthOptions o;
   std::string out;
-  int cameras = 4;
   std::string resolution = "1280x720";
-  double fps = 60.0;
-  double seconds = 3.0;
-  std::string motion = "walk";
-  double noise = 2.0;
-  double blur = 0.8;
+  std::string volume = "4x3";
   std::string format = "raw";
   std::vector<std::string> faults;
-  std::uint64_t seed = 1;
   std::string board = "aprilgrid";
   double tag_size = 0.08;
   double height = 1.75;
-  double calibration_seconds = 12.0;
   bool no_footage = false;
   std::string camera_fps;  // "" or one rate per camera, comma-separated
   std::string background = "plain";
   double exposure_ms = 0.0;
-  int supersampling = 4;
   bool no_bodies = false;
-  std::string volume = "4x3";
-  double walk_speed = 1.2;
-  double fov = 62.0;
-  double camera_distance = 1.0;
-  double camera_arc = 360.0;
-  double camera_arc_centre = 0.0;
-  double camera_height = 2.2;
-  int threads = 0;
   bool quiet = false;
 };
 
@@ -76,7 +62,7 @@ std::vector<double> ParseRates(const std::string& text) {
 }
 
 int RunSynth(const SynthCli& c) {
-  synthetic::SynthOptions o;
+  synthetic::SynthOptions o = c.o;
   int w = 0, h = 0;
   char x = 0;
   if (std::sscanf(c.resolution.c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X') ||
@@ -90,48 +76,25 @@ int RunSynth(const SynthCli& c) {
   }
   o.scene.rig.volume_x_m = vx;
   o.scene.rig.volume_z_m = vz;
-  o.scene.rig.horizontal_fov_deg = c.fov;
-  o.scene.rig.distance_margin_m = c.camera_distance;
-  o.scene.rig.arc_deg = c.camera_arc;
-  o.scene.rig.arc_centre_deg = c.camera_arc_centre;
-  o.scene.rig.camera_height_m = c.camera_height;
-  // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
-  o.scene.walk.speed_m_s = c.walk_speed;
-  o.scene.walk.start_x_m = -0.5 * c.walk_speed * c.seconds;
-  o.scene.rig.cameras = c.cameras;
   o.scene.rig.width = w;
   o.scene.rig.height = h;
-  o.scene.fps = c.fps;
+  // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
+  o.scene.walk.start_x_m = -0.5 * o.scene.walk.speed_m_s * o.scene.seconds;
   if (!c.camera_fps.empty()) {
     o.scene.camera_fps = ParseRates(c.camera_fps);
-    if (static_cast<int>(o.scene.camera_fps.size()) != c.cameras) {
+    if (static_cast<int>(o.scene.camera_fps.size()) != o.scene.rig.cameras) {
       throw Error::Usage("--camera-fps gives " + std::to_string(o.scene.camera_fps.size()) +
-                         " rates for " + std::to_string(c.cameras) + " cameras");
+                         " rates for " + std::to_string(o.scene.rig.cameras) + " cameras");
     }
   }
   o.scene.render_bodies = !c.no_bodies;
   o.textured_background = c.background == "textured";
   o.exposure_s = c.exposure_ms / 1000.0;
-  o.render.supersampling = c.supersampling;
-  o.scene.seconds = c.seconds;
-  o.scene.motion = c.motion;
-  o.scene.seed = c.seed;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
-  o.render.noise_sigma_dn = c.noise;
-  o.render.blur_sigma_px = c.blur;
   o.format = vision::ParseFootageFormat(c.format);
-  o.threads = c.threads;
   o.render_footage = !c.no_footage;
-  o.calibration_seconds = c.calibration_seconds;
   if (c.board == "charuco") {
-    calib::Board b;
-    b.type = calib::Board::Type::kCharuco;
-    b.rows = 7;
-    b.cols = 5;
-    b.square_size_m = 0.12;
-    b.marker_size_m = 0.09;
-    b.dictionary = "DICT_6X6_250";
-    o.board = b;
+    o.board = synthetic::DefaultSynthCharucoBoard();
   } else if (c.board != "aprilgrid") {
     throw Error::Usage("--board must be aprilgrid or charuco");
   }
@@ -145,9 +108,9 @@ int RunSynth(const SynthCli& c) {
   if (o.render_footage) progress.Finish();
   if (!c.quiet) {
     std::cerr << "synth: " << r.cameras << " cameras, " << r.trial_frames << " trial frames (at "
-              << c.fps << " Hz) and " << r.calibration_frames << " calibration frames per camera, "
-              << model.tags.size() << " tags; rendering " << r.render_seconds << " s, total "
-              << r.total_seconds << " s\n"
+              << o.scene.fps << " Hz) and " << r.calibration_frames
+              << " calibration frames per camera, " << model.tags.size() << " tags; rendering "
+              << r.render_seconds << " s, total " << r.total_seconds << " s\n"
               << "synth: wrote " << c.out << "/session.toml\n";
   }
   return 0;
@@ -160,26 +123,29 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "synth", "Render a synthetic capture session (footage, calibration, exact ground truth)");
   cmd->add_option("--out", opts->out, "Output folder")->required();
-  cmd->add_option("--cameras", opts->cameras, "Number of cameras (1-16)")->check(CLI::Range(1, 16));
+  cmd->add_option("--cameras", opts->o.scene.rig.cameras, "Number of cameras (1-16)")
+      ->check(CLI::Range(1, 16));
   cmd->add_option("--resolution", opts->resolution, "Image size WIDTHxHEIGHT");
-  cmd->add_option("--fps", opts->fps, "Trial frame rate (Hz)")->check(CLI::PositiveNumber);
-  cmd->add_option("--seconds", opts->seconds, "Trial duration (s)")->check(CLI::PositiveNumber);
-  cmd->add_option("--motion", opts->motion, "walk or impact")
+  cmd->add_option("--fps", opts->o.scene.fps, "Trial frame rate (Hz)")->check(CLI::PositiveNumber);
+  cmd->add_option("--seconds", opts->o.scene.seconds, "Trial duration (s)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--motion", opts->o.scene.motion, "walk or impact")
       ->check(CLI::IsMember({"walk", "impact"}));
-  cmd->add_option("--noise", opts->noise, "Photometric noise sigma (DN)")
+  cmd->add_option("--noise", opts->o.render.noise_sigma_dn, "Photometric noise sigma (DN)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--blur", opts->blur, "Defocus blur sigma (px)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--blur", opts->o.render.blur_sigma_px, "Defocus blur sigma (px)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--format", opts->format,
                   "raw (uncompressed grey .mkv, fastest to read), ffv1 (lossless, ≈ 2.3× smaller), "
                   "mp4 or png")
       ->check(CLI::IsMember({"raw", "ffv1", "mp4", "png"}));
   cmd->add_option("--fault", opts->faults,
                   "Inject a fault, e.g. camera=2,rotate_deg=0.3 (repeatable; see README)");
-  cmd->add_option("--seed", opts->seed, "Random seed (same seed, same session)");
+  cmd->add_option("--seed", opts->o.scene.seed, "Random seed (same seed, same session)");
   cmd->add_option("--board", opts->board, "Calibration board: aprilgrid or charuco");
   cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(CLI::PositiveNumber);
   cmd->add_option("--height", opts->height, "Subject height (m)")->check(CLI::Range(1.0, 2.3));
-  cmd->add_option("--calibration-seconds", opts->calibration_seconds,
+  cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,
                   "Duration of the calibration sequence (s)")
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--no-footage", opts->no_footage, "Write session and truth only, no rendering");
@@ -192,33 +158,34 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--exposure-ms", opts->exposure_ms,
                   "Exposure time for motion blur (ms, 0 = none; 5 sub-exposures)")
       ->check(CLI::Range(0.0, 1000.0));
-  cmd->add_option("--supersampling", opts->supersampling,
+  cmd->add_option("--supersampling", opts->o.render.supersampling,
                   "Anti-aliasing samples per pixel and axis (1-64)")
       ->check(CLI::Range(1, 64));
   cmd->add_flag("--no-bodies", opts->no_bodies,
                 "Do not draw segment bodies (tags float in space; only tags occlude tags)");
   cmd->add_option("--volume", opts->volume,
                   "Capture volume XxZ on the floor (m); cameras stand around it (default 4x3)");
-  cmd->add_option("--walk-speed", opts->walk_speed,
+  cmd->add_option("--walk-speed", opts->o.scene.walk.speed_m_s,
                   "Walking speed along X (m/s; 0 = walking in place, as on a treadmill)")
       ->check(CLI::Range(0.0, 3.0));
-  cmd->add_option("--fov", opts->fov, "Horizontal field of view of the cameras (degrees)")
+  cmd->add_option("--fov", opts->o.scene.rig.horizontal_fov_deg,
+                  "Horizontal field of view of the cameras (degrees)")
       ->check(CLI::Range(20.0, 120.0));
-  cmd->add_option("--camera-distance", opts->camera_distance,
+  cmd->add_option("--camera-distance", opts->o.scene.rig.distance_margin_m,
                   "Distance of the cameras outside the volume's edges (m, default 1)")
       ->check(CLI::Range(0.2, 20.0));
-  cmd->add_option("--camera-arc", opts->camera_arc,
+  cmd->add_option("--camera-arc", opts->o.scene.rig.arc_deg,
                   "Cameras evenly over this arc (degrees) beside the walking line instead of "
                   "all round (360)")
       ->check(CLI::Range(1.0, 360.0));
-  cmd->add_option("--camera-arc-centre", opts->camera_arc_centre,
+  cmd->add_option("--camera-arc-centre", opts->o.scene.rig.arc_centre_deg,
                   "Azimuth of the camera arc's centre (degrees from beside the walking line "
                   "towards ahead of the subject; default 0 = beside, 90 = in front)")
       ->check(CLI::Range(-360.0, 360.0));
-  cmd->add_option("--camera-height", opts->camera_height,
+  cmd->add_option("--camera-height", opts->o.scene.rig.camera_height_m,
                   "Height of the cameras above the floor (m, default 2.2)")
       ->check(CLI::Range(0.2, 10.0));
-  cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
+  cmd->add_option("--threads", opts->o.threads, "Worker threads (0 = all cores)");
   cmd->add_flag("--quiet", opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });
 }

@@ -65,6 +65,17 @@ calib::Board DefaultSynthBoard() {
   return b;
 }
 
+calib::Board DefaultSynthCharucoBoard() {
+  calib::Board b;
+  b.type = calib::Board::Type::kCharuco;
+  b.rows = 7;
+  b.cols = 5;
+  b.square_size_m = 0.12;
+  b.marker_size_m = 0.09;
+  b.dictionary = "DICT_6X6_250";
+  return b;
+}
+
 std::vector<PlanarObject> TexturedBackdrop(std::uint64_t seed) {
   constexpr double kDistance = 6.0, kHeight = 4.0, kCell = 0.2;
   constexpr int kCols = 60, kRows = 20;  // 12 m × 4 m

@@ -16,9 +16,11 @@
 
 namespace kt::synthetic {
 
-// The default calibration board: AprilGrid of 6 rows × 5 columns of tag36h11 tags of 8 cm, spacing
-// 0.3, ids 100…129 (never colliding with the subject's tags).
+// The default calibration board: AprilGrid of 6 rows × 5 columns of tag36h11 tags of 11 cm,
+// spacing 0.3, ids 100…129 (never colliding with the subject's tags).
 calib::Board DefaultSynthBoard();
+// The ChArUco alternative: 7 rows × 5 columns of 12 cm squares with 9 cm DICT_6X6_250 markers.
+calib::Board DefaultSynthCharucoBoard();
 // Default rendering: 4×4 supersampling, blur σ 0.8 px, noise σ 2 DN, background 180 DN.
 RenderOptions DefaultSynthRender();
 
