@@ -8,13 +8,31 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <string>
 
 #include "kinetrace/core/error.h"
+#include "test_support.h"
 
 namespace kt::calib {
 namespace {
+
+TEST(FootageNamedAfterPaths, StemsOrFolderNamesElseNumbered) {
+  kt::testing::TempDir dir;
+  std::filesystem::create_directories(dir.file("left"));
+  const auto named = kt::calib::FootageNamedAfterPaths({dir.file("left") + "/", "x/right.mkv"});
+  ASSERT_EQ(named.size(), 2u);
+  EXPECT_EQ(named[0].name, "left");
+  EXPECT_EQ(named[0].path, dir.file("left") + "/");
+  EXPECT_EQ(named[1].name, "right");
+  // Two files with one stem: numbered in order.
+  const auto numbered = kt::calib::FootageNamedAfterPaths({"a/cam.mkv", "b/cam.mkv", "c.mkv"});
+  ASSERT_EQ(numbered.size(), 3u);
+  EXPECT_EQ(numbered[0].name, "cam_0");
+  EXPECT_EQ(numbered[2].name, "cam_2");
+  EXPECT_EQ(numbered[1].path, "b/cam.mkv");
+}
 
 TEST(ParseWorldFrame, AcceptsBoardAndCameraSpecs) {
   const WorldFrameSpec b = ParseWorldFrame("board:51");
