@@ -57,34 +57,18 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// The synthetic-session options of the demo: the lab, the treadmill walk, the faults and the
-// calibration footage. Throws kt::Error (usage) on a bad --resolution.
+// The synthetic-session options of the demo (synthetic::DemoLabOptions with the faults and
+// threads). Throws kt::Error (usage) on a bad --resolution.
 synthetic::SynthOptions DemoSynthOptions(const DemoCli& c) {
-  synthetic::SynthOptions o;
   int w = 0, h = 0;
   char x = 0;
   if (std::sscanf(c.resolution.c_str(), "%d%c%d", &w, &x, &h) != 3 || (x != 'x' && x != 'X') ||
       w < 320 || h < 240 || w > 8192 || h > 8192) {
     throw Error::Usage("--resolution must be WIDTHxHEIGHT, e.g. 1280x720");
   }
-  o.scene.rig.cameras = c.cameras;
-  o.scene.rig.width = w;
-  o.scene.rig.height = h;
-  o.scene.rig.volume_x_m = 1.5;
-  o.scene.rig.volume_z_m = 1.5;
-  o.scene.rig.seed = c.seed;
-  o.scene.seconds = c.seconds;
-  o.scene.seed = c.seed;
-  o.scene.walk.speed_m_s = 0.0;
-  o.scene.walk.start_x_m = 0.0;
+  synthetic::SynthOptions o = synthetic::DemoLabOptions(c.cameras, w, h, c.seconds, c.seed);
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
-  // The board runs round each camera's image after the volume loop (sensor coverage ≈ 85 %;
-  // the loop alone covers 49–62 % of the sensor cells, below the calibration's 50 % check for
-  // some cameras). The turns take half of the waving time, so the footage is twice the default
-  // length: the loop keeps the density of shared views that links 3 cameras at 640×480.
-  o.calibration_camera_turns = true;
-  o.calibration_seconds = 24.0;
   return o;
 }
 

@@ -76,6 +76,24 @@ calib::Board DefaultSynthCharucoBoard() {
   return b;
 }
 
+SynthOptions DemoLabOptions(int cameras, int width, int height, double seconds,
+                            std::uint64_t seed) {
+  SynthOptions o;
+  o.scene.rig.cameras = cameras;
+  o.scene.rig.width = width;
+  o.scene.rig.height = height;
+  o.scene.rig.volume_x_m = 1.5;
+  o.scene.rig.volume_z_m = 1.5;
+  o.scene.rig.seed = seed;
+  o.scene.seconds = seconds;
+  o.scene.seed = seed;
+  o.scene.walk.speed_m_s = 0.0;
+  o.scene.walk.start_x_m = 0.0;
+  o.calibration_camera_turns = true;
+  o.calibration_seconds = 24.0;
+  return o;
+}
+
 std::vector<PlanarObject> TexturedBackdrop(std::uint64_t seed) {
   constexpr double kDistance = 6.0, kHeight = 4.0, kCell = 0.2;
   constexpr int kCols = 60, kRows = 20;  // 12 m × 4 m

@@ -59,6 +59,14 @@ struct SynthOptions {
   std::function<void(const std::string&, int, int)> progress;
 };
 
+// The lab of `kinetrace demo`: `cameras` cameras of width × height px round a 1.5 m × 1.5 m
+// volume (rig variation from `seed`), the subject walking in place (treadmill) for `seconds`,
+// and 24 s of calibration footage with the board running round each camera's image after the
+// volume loop (the turns take half of the waving time, so the loop keeps the density of shared
+// views that links small rigs). No faults; all threads.
+SynthOptions DemoLabOptions(int cameras, int width, int height, double seconds,
+                            std::uint64_t seed);
+
 struct SynthReport {
   int cameras = 0;
   int trial_frames = 0;                  // at the nominal fps (truth frames)
