@@ -245,6 +245,100 @@ constexpr int kSumG = kTri, kSumGW = kSumG + kShape, kSumGV = kSumGW + kShape;
 constexpr int kSumN = kSumGV + kShape;
 constexpr int kSums = kSumN + 6;
 
+// The cell bounds of one axis for a group of lanes: h_i = (k_i − s) / σ (k_i the bound, s the
+// pattern position, σ the footprint width, cells), Φ(h_i) and φ(h_i).
+struct BoundValues {
+  Lanes h[kMaxBounds], c[kMaxBounds], p[kMaxBounds];
+};
+
+// h_i, Φ(h_i), φ(h_i) of bounds i = 0 … nb − 1 at k_i = k + i, for pattern position s and is = 1/σ.
+KT_PASS_INLINE void EvalBounds(const NormalTable& tab, const Lanes& k, const Lanes& s,
+                               const Lanes& is, int nb, BoundValues& b) {
+  for (int i = 0; i < nb; ++i) {
+    b.h[i] = (k + i - s) * is;
+    EvalNormal(tab, b.h[i], b.c[i], b.p[i]);
+  }
+}
+
+// The model W of a group of lanes and the bound sums of its separable part: du = Σ_j my_j Σ_i c_ij
+// (φ(h_{i+1}) − φ(h_i)), dsx = Σ_j my_j Σ_i c_ij (φ(h_{i+1}) h_{i+1} − φ(h_i) h_i), and dv, dsy the
+// same in v,
+// so that ∂W/∂su = −du/σ_u, ∂W/∂σ_u = −dsx/σ_u, ∂W/∂sv = −dv/σ_v, ∂W/∂σ_v = −dsy/σ_v.
+struct ModelLanes {
+  Lanes w, du, dv, dsx, dsy;
+};
+
+// Adds the lane group at pixel k0 (model m; pattern position (su, sv), footprint (sx, sy) and
+// isx = 1/sx, isy = 1/sy, cells) to the lane sums `acc`: g = ∂W/∂(h, σ) (h6, h7 from the pass's
+// homography; dsigma = σ / (σ² + 1/12), 1/px) and the sums listed above kTri. Padding lanes get
+// weight 0 in every sum.
+KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch, int k0, double h6,
+                                 double h7, double dsigma, const Lanes& su, const Lanes& sv,
+                                 const Lanes& sx, const Lanes& sy, const Lanes& isx,
+                                 const Lanes& isy, const ModelLanes& m, Lanes* acc) {
+  Lanes x, y, v, a00, a01, a10, a11;
+  Load(&pixels.x[k0], x);
+  Load(&pixels.y[k0], y);
+  Load(&pixels.value[k0], v);
+  Load(&scratch.a00[k0], a00);
+  Load(&scratch.a01[k0], a01);
+  Load(&scratch.a10[k0], a10);
+  Load(&scratch.a11[k0], a11);
+  Lanes weight;
+  for (int l = 0; l < kLanes; ++l) weight[l] = k0 + l < pixels.count ? 1.0 : 0.0;
+  const Lanes wu = m.du * -isx, wsx = m.dsx * -isx;
+  const Lanes wv = m.dv * -isy, wsy = m.dsy * -isy;
+  // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
+  // / (h6 su + h7 sv + 1).
+  const Lanes ex = -(wu * a00 + wv * a10), ey = -(wu * a01 + wv * a11);
+  const Lanes iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
+  const Lanes fx = ex * iwh, fy = ey * iwh, fz = -(ex * x + ey * y) * iwh;
+  const Lanes g[kShape] = {
+      weight * (fx * su), weight * (fx * sv), weight * fx,
+      weight * (fy * su), weight * (fy * sv), weight * fy,
+      weight * (fz * su), weight * (fz * sv), weight * (dsigma * (sx * wsx + sy * wsy))};
+  const Lanes W = m.w * weight;
+  v *= weight;
+  int e = 0;
+  for (int a = 0; a < kShape; ++a) {
+    for (int b = 0; b <= a; ++b, ++e) acc[e] += g[a] * g[b];
+  }
+  for (int a = 0; a < kShape; ++a) {
+    acc[kSumG + a] += g[a];
+    acc[kSumGW + a] += g[a] * W;
+    acc[kSumGV + a] += g[a] * v;
+  }
+  acc[kSumN] += weight;
+  acc[kSumN + 1] += W;
+  acc[kSumN + 2] += W * W;
+  acc[kSumN + 3] += v;
+  acc[kSumN + 4] += v * W;
+  acc[kSumN + 5] += v * v;
+}
+
+// The pass's sums from its lane sums (kSums entries, kLanes lanes each). Returns false when they
+// are not finite.
+KT_PASS_INLINE bool ReduceSums(const Lanes* acc, PassSums* sums) {
+  static_assert(kLanes == 4, "the lane sums below add 4 lanes");
+  double total[kSums];
+  for (int s = 0; s < kSums; ++s) total[s] = (acc[s][0] + acc[s][1]) + (acc[s][2] + acc[s][3]);
+  PassSums& S = *sums;
+  int e = 0;
+  for (int a = 0; a < kShape; ++a) {
+    for (int b = 0; b <= a; ++b, ++e) S.gg(a, b) = S.gg(b, a) = total[e];
+    S.g(a) = total[kSumG + a];
+    S.gw(a) = total[kSumGW + a];
+    S.gv(a) = total[kSumGV + a];
+  }
+  S.n = total[kSumN];
+  S.w = total[kSumN + 1];
+  S.ww = total[kSumN + 2];
+  S.v = total[kSumN + 3];
+  S.vw = total[kSumN + 4];
+  S.vv = total[kSumN + 5];
+  return std::isfinite(S.vv) && S.gg.allFinite();
+}
+
 // The fit of one tag: padded cell grid (white outside the pattern) and its vertex differences,
 // on the stack.
 class Fit {
@@ -278,20 +372,34 @@ class Fit {
   KT_PASS_CLONES bool Pass(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
                            const PixelSet& pixels, PassSums* sums, Scratch* scratch) const {
     *sums = PassSums();
-    const int padded = pixels.padded;
-    scratch->Reserve(padded);
+    scratch->Reserve(pixels.padded);
     const double se2 = sigma * sigma + 1.0 / 12.0;
-    const double dsigma = sigma / se2;
-    const NormalTable& tab = Table();
-    constexpr int nv = kMaxPadded + 1;
-    const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
-                 g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
-    const double h6 = H(2, 0), h7 = H(2, 1);
     // Phase 1: each pixel's pattern position, local affine map and blur footprint. Phase 2 then
     // runs every pixel with the same (largest) number of cell bounds, so that its loops have
     // one trip count per pass (the extra bounds lie beyond 3.2 σ and only make the truncation
     // of the Gaussian smaller).
     int nbx = 2, nby = 2;
+    const bool inside = Footprints(G, se2, pixels, scratch, nbx, nby);
+    if (!inside || nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
+        nby > hi_k_ - lo_k_ + 1) {
+      return false;
+    }
+    Lanes acc[kSums] = {};
+    ModelSums(H, sigma / se2, nbx, nby, pixels, scratch, acc);
+    return ReduceSums(acc, sums);
+  }
+
+ private:
+  // Phase 1 of Pass, over every pixel (padding included): stores in `scratch` the pattern position
+  // (su, sv), ∂s/∂x (a00 … a11), the blur footprint in cells (σ_u, σ_v, correlation ρ in
+  // [−0.9, 0.9] or NaN) for an image blur variance se2 (px²), and the first cell bounds of the
+  // 3.2 σ footprint; raises nbx, nby to at least the bounds across the widest footprint. Returns
+  // false when a footprint is degenerate (w ≈ 0, NaN) or leaves the padded grid.
+  KT_PASS_INLINE bool Footprints(const Eigen::Matrix3d& G, double se2, const PixelSet& pixels,
+                                 Scratch* scratch, int& nbx, int& nby) const {
+    const int padded = pixels.padded;
+    const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
+                 g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
     bool inside = true;
     const Lanes zero = {};
     for (int k0 = 0; k0 < padded; k0 += kLanes) {
@@ -314,25 +422,8 @@ class Fit {
       const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
       const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
       const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
-      // The footprint's bounds, as std::max(·, −1e6) and std::min(·, 1e6): footprints beyond the
-      // padded grid fail below; the clamps and the test before converting keep the conversions in
-      // the int range (a NaN footprint fails the test).
-      const Lanes ux0r = su - 3.2 * sx, ux1r = su + 3.2 * sx;
-      const Lanes uy0r = sv - 3.2 * sy, uy1r = sv + 3.2 * sy;
-      const Lanes ux0 = ux0r < -1e6 ? zero - 1e6 : ux0r, ux1 = 1e6 < ux1r ? zero + 1e6 : ux1r;
-      const Lanes uy0 = uy0r < -1e6 ? zero - 1e6 : uy0r, uy1 = 1e6 < uy1r ? zero + 1e6 : uy1r;
-      const auto ordered = ((wv > 1e-12) | (wv < -1e-12)) & (ux0 <= ux1) & (uy0 <= uy1);
-      LaneInts kx0, ky0, kx1, ky1;
-      FloorLanes(ordered ? ux0 : zero, kx0);
-      FloorLanes(ordered ? uy0 : zero, ky0);
-      CeilLanes(ordered ? ux1 : zero, kx1);
-      CeilLanes(ordered ? uy1 : zero, ky1);
-      for (int l = 0; l < kLanes; ++l) {
-        inside = inside & (ordered[l] != 0) & (kx0[l] >= lo_k_) & (ky0[l] >= lo_k_) &
-                 (kx1[l] <= hi_k_) & (ky1[l] <= hi_k_);
-        nbx = std::max(nbx, kx1[l] - kx0[l] + 1);
-        nby = std::max(nby, ky1[l] - ky0[l] + 1);
-      }
+      LaneInts kx0, ky0;
+      CellBounds(wv, su, sv, sx, sy, kx0, ky0, inside, nbx, nby);
       Store(su, &scratch->su[k0]);
       Store(sv, &scratch->sv[k0]);
       Store(a00, &scratch->a00[k0]);
@@ -345,16 +436,49 @@ class Fit {
       std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
       std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
     }
-    if (!inside || nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
-        nby > hi_k_ - lo_k_ + 1) {
-      return false;
+    return inside;
+  }
+
+  // The 3.2 σ footprints of a group of lanes centred at (su, sv) (cells; σ_u = sx, σ_v = sy; wv the
+  // homogeneous w of the pixels): their first cell bounds go to kx0, ky0 (0 in a lane whose
+  // footprint is degenerate); `inside` is cleared when a footprint is degenerate (w ≈ 0, NaN) or
+  // leaves the padded grid; nbx, nby are raised to the widest footprint (bounds).
+  KT_PASS_INLINE void CellBounds(const Lanes& wv, const Lanes& su, const Lanes& sv, const Lanes& sx,
+                                 const Lanes& sy, LaneInts& kx0, LaneInts& ky0, bool& inside,
+                                 int& nbx, int& nby) const {
+    const Lanes zero = {};
+    // The footprint's bounds, as std::max(·, −1e6) and std::min(·, 1e6): footprints beyond the
+    // padded grid fail below; the clamps and the test before converting keep the conversions in
+    // the int range (a NaN footprint fails the test).
+    const Lanes ux0r = su - 3.2 * sx, ux1r = su + 3.2 * sx;
+    const Lanes uy0r = sv - 3.2 * sy, uy1r = sv + 3.2 * sy;
+    const Lanes ux0 = ux0r < -1e6 ? zero - 1e6 : ux0r, ux1 = 1e6 < ux1r ? zero + 1e6 : ux1r;
+    const Lanes uy0 = uy0r < -1e6 ? zero - 1e6 : uy0r, uy1 = 1e6 < uy1r ? zero + 1e6 : uy1r;
+    const auto ordered = ((wv > 1e-12) | (wv < -1e-12)) & (ux0 <= ux1) & (uy0 <= uy1);
+    LaneInts kx1, ky1;
+    FloorLanes(ordered ? ux0 : zero, kx0);
+    FloorLanes(ordered ? uy0 : zero, ky0);
+    CeilLanes(ordered ? ux1 : zero, kx1);
+    CeilLanes(ordered ? uy1 : zero, ky1);
+    for (int l = 0; l < kLanes; ++l) {
+      inside = inside & (ordered[l] != 0) & (kx0[l] >= lo_k_) & (ky0[l] >= lo_k_) &
+               (kx1[l] <= hi_k_) & (ky1[l] <= hi_k_);
+      nbx = std::max(nbx, kx1[l] - kx0[l] + 1);
+      nby = std::max(nby, ky1[l] - ky0[l] + 1);
     }
-    // Phase 2, kLanes pixels at a time (arrays over the bounds of lane vectors).
-    Lanes Hx[kMaxBounds], Cx[kMaxBounds], Px[kMaxBounds];
-    Lanes Hy[kMaxBounds], Cy[kMaxBounds], Py[kMaxBounds];
-    Lanes Mx[kMaxBounds], Dx[kMaxBounds], Sx[kMaxBounds];
-    Lanes P1[kMaxBounds], P2[kMaxBounds], P3[kMaxBounds];
-    Lanes acc[kSums] = {};
+  }
+
+  // Phase 2 of Pass, kLanes pixels at a time with nbx × nby cell bounds each (neither above
+  // kMaxBounds nor the bounds of the padded grid): the model W of every pixel (stored in
+  // scratch->w) and its derivatives, added to the lane sums `acc` (kSums entries). H is the pass's
+  // homography, dsigma = σ / (σ² + 1/12) (1/px).
+  KT_PASS_INLINE void ModelSums(const Eigen::Matrix3d& H, double dsigma, int nbx, int nby,
+                                const PixelSet& pixels, Scratch* scratch, Lanes* acc) const {
+    const int padded = pixels.padded;
+    const NormalTable& tab = Table();
+    constexpr int nv = kMaxPadded + 1;
+    const double h6 = H(2, 0), h7 = H(2, 1);
+    BoundValues bx, by;
     const int kx_last = hi_k_ - nbx + 1, ky_last = hi_k_ - nby + 1;
     for (int k0 = 0; k0 < padded; k0 += kLanes) {
       Lanes su, sv, sx, sy, rho;
@@ -375,150 +499,126 @@ class Fit {
         cell0[l] = (ky0 + off_) * kMaxPadded + kx0 + off_;
         vertex0[l] = (ky0 + off_) * nv + kx0 + off_;
       }
-      for (int i = 0; i < nbx; ++i) {
-        Hx[i] = (fkx + i - su) * isx;
-        EvalNormal(tab, Hx[i], Cx[i], Px[i]);
-      }
-      for (int j = 0; j < nby; ++j) {
-        Hy[j] = (fky + j - sv) * isy;
-        EvalNormal(tab, Hy[j], Cy[j], Py[j]);
-      }
-      // Separable part: W = Σ_j my_j Σ_i c_ij mx_i (cell masses mx_i = Φ(h_{i+1}) − Φ(h_i)).
-      for (int i = 0; i + 1 < nbx; ++i) {
-        Mx[i] = Cx[i + 1] - Cx[i];
-        Dx[i] = Px[i + 1] - Px[i];
-        Sx[i] = Px[i + 1] * Hx[i + 1] - Px[i] * Hx[i];
-      }
-      Lanes W = {}, dWu = {}, dWv = {}, dWsx = {}, dWsy = {};
-      for (int j = 0; j + 1 < nby; ++j) {
-        Lanes R = {}, Du = {}, Ds = {};
-        const double* row = &cells_[j * kMaxPadded];
-        for (int i = 0; i + 1 < nbx; ++i) {
-          const Lanes c = {row[cell0[0] + i], row[cell0[1] + i], row[cell0[2] + i],
-                           row[cell0[3] + i]};
-          R += c * Mx[i];
-          Du += c * Dx[i];
-          Ds += c * Sx[i];
-        }
-        const Lanes my = Cy[j + 1] - Cy[j];
-        W += my * R;
-        dWu += my * Du;
-        dWsx += my * Ds;
-        dWv += (Py[j + 1] - Py[j]) * R;
-        dWsy += (Py[j + 1] * Hy[j + 1] - Py[j] * Hy[j]) * R;
-      }
-      // Correlation (tetrachoric series of the bivariate normal CDF at every grid vertex, to ρ⁴):
-      // Σ_j φ(k_j) Σ_i d_ij φ(h_i) [ρ + ρ²/2 He1(h) He1(k) + ρ³/6 He2 He2 + ρ⁴/24 He3 He3].
-      // For |ρ| < kLowRho the ρ³ and ρ⁴ terms are dropped: |He2·φ| ≤ 0.4 and the vertex weights of
-      // a footprint sum to ≤ 4 in magnitude, so they change W by < 4 · 0.16 · 0.1³/6 ≈ 1e-4
-      // (0.02 DN at 200 DN contrast). A lane with ρ = 0 adds exact zeros; the ρ³ and ρ⁴ sums are
-      // formed when a lane needs them, with zero weights in the other lanes.
-      const auto nonzero = rho != 0.0;
-      const auto high = (rho >= kLowRho) | (rho <= -kLowRho);  // |ρ| ≥ kLowRho
-      if (nonzero[0] | nonzero[1] | nonzero[2] | nonzero[3]) {
-        const Lanes r1 = rho, r2 = rho * rho / 2.0;
-        Lanes corr = {};
-        for (int i = 0; i < nbx; ++i) P1[i] = Px[i] * Hx[i];
-        if (!(high[0] | high[1] | high[2] | high[3])) {
-          for (int j = 0; j < nby; ++j) {
-            Lanes s0 = {}, s1 = {};
-            const double* row = &vertex_[j * nv];
-            for (int i = 0; i < nbx; ++i) {
-              const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
-                               row[vertex0[3] + i]};
-              s0 += d * Px[i];
-              s1 += d * P1[i];
-            }
-            corr += Py[j] * (r1 * s0 + r2 * Hy[j] * s1);
-          }
-        } else {
-          const Lanes r3 = high ? rho * rho * rho / 6.0 : zero;
-          const Lanes r4 = high ? rho * rho * rho * rho / 24.0 : zero;
-          for (int i = 0; i < nbx; ++i) {
-            const Lanes h = Hx[i];
-            P2[i] = Px[i] * (h * h - 1.0);
-            P3[i] = Px[i] * (h * h * h - 3.0 * h);
-          }
-          for (int j = 0; j < nby; ++j) {
-            Lanes s0 = {}, s1 = {}, s2 = {}, s3 = {};
-            const double* row = &vertex_[j * nv];
-            for (int i = 0; i < nbx; ++i) {
-              const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
-                               row[vertex0[3] + i]};
-              s0 += d * Px[i];
-              s1 += d * P1[i];
-              s2 += d * P2[i];
-              s3 += d * P3[i];
-            }
-            const Lanes kk = Hy[j];
-            corr += Py[j] * (r1 * s0 + r2 * kk * s1 + r3 * (kk * kk - 1.0) * s2 +
-                             r4 * (kk * kk * kk - 3.0 * kk) * s3);
-          }
-        }
-        W += corr;
-      }
-      Store(W, &scratch->w[k0]);
-      // ∂W/∂(h, σ); padding lanes get weight 0 in every sum.
-      Lanes x, y, v, a00, a01, a10, a11;
-      Load(&pixels.x[k0], x);
-      Load(&pixels.y[k0], y);
-      Load(&pixels.value[k0], v);
-      Load(&scratch->a00[k0], a00);
-      Load(&scratch->a01[k0], a01);
-      Load(&scratch->a10[k0], a10);
-      Load(&scratch->a11[k0], a11);
-      Lanes weight;
-      for (int l = 0; l < kLanes; ++l) weight[l] = k0 + l < pixels.count ? 1.0 : 0.0;
-      const Lanes wu = dWu * -isx, wsx = dWsx * -isx;
-      const Lanes wv = dWv * -isy, wsy = dWsy * -isy;
-      // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
-      // / (h6 su + h7 sv + 1).
-      const Lanes ex = -(wu * a00 + wv * a10), ey = -(wu * a01 + wv * a11);
-      const Lanes iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
-      const Lanes fx = ex * iwh, fy = ey * iwh, fz = -(ex * x + ey * y) * iwh;
-      const Lanes g[kShape] = {
-          weight * (fx * su), weight * (fx * sv), weight * fx,
-          weight * (fy * su), weight * (fy * sv), weight * fy,
-          weight * (fz * su), weight * (fz * sv), weight * (dsigma * (sx * wsx + sy * wsy))};
-      W *= weight;
-      v *= weight;
-      int e = 0;
-      for (int a = 0; a < kShape; ++a) {
-        for (int b = 0; b <= a; ++b, ++e) acc[e] += g[a] * g[b];
-      }
-      for (int a = 0; a < kShape; ++a) {
-        acc[kSumG + a] += g[a];
-        acc[kSumGW + a] += g[a] * W;
-        acc[kSumGV + a] += g[a] * v;
-      }
-      acc[kSumN] += weight;
-      acc[kSumN + 1] += W;
-      acc[kSumN + 2] += W * W;
-      acc[kSumN + 3] += v;
-      acc[kSumN + 4] += v * W;
-      acc[kSumN + 5] += v * v;
+      EvalBounds(tab, fkx, su, isx, nbx, bx);
+      EvalBounds(tab, fky, sv, isy, nby, by);
+      ModelLanes m;
+      SeparableModel(cell0, bx, by, nbx, nby, m);
+      AddCorrelation(vertex0, rho, bx, by, nbx, nby, m.w);
+      Store(m.w, &scratch->w[k0]);
+      AddPixelSums(pixels, *scratch, k0, h6, h7, dsigma, su, sv, sx, sy, isx, isy, m, acc);
     }
-    static_assert(kLanes == 4, "the lane sums below add 4 lanes");
-    double total[kSums];
-    for (int s = 0; s < kSums; ++s) total[s] = (acc[s][0] + acc[s][1]) + (acc[s][2] + acc[s][3]);
-    PassSums& S = *sums;
-    int e = 0;
-    for (int a = 0; a < kShape; ++a) {
-      for (int b = 0; b <= a; ++b, ++e) S.gg(a, b) = S.gg(b, a) = total[e];
-      S.g(a) = total[kSumG + a];
-      S.gw(a) = total[kSumGW + a];
-      S.gv(a) = total[kSumGV + a];
-    }
-    S.n = total[kSumN];
-    S.w = total[kSumN + 1];
-    S.ww = total[kSumN + 2];
-    S.v = total[kSumN + 3];
-    S.vw = total[kSumN + 4];
-    S.vv = total[kSumN + 5];
-    return std::isfinite(S.vv) && S.gg.allFinite();
   }
 
- private:
+  // The separable part of the model of a group of lanes, W = Σ_j my_j Σ_i c_ij mx_i (cell masses
+  // mx_i = Φ(h_{i+1}) − Φ(h_i), my_j likewise in k), over the window of cells starting at cell0
+  // (each lane's index into cells_), and its bound sums (see ModelLanes).
+  KT_PASS_INLINE void SeparableModel(const int* cell0, const BoundValues& bx, const BoundValues& by,
+                                     int nbx, int nby, ModelLanes& m) const {
+    Lanes Mx[kMaxBounds], Dx[kMaxBounds], Sx[kMaxBounds];
+    for (int i = 0; i + 1 < nbx; ++i) {
+      Mx[i] = bx.c[i + 1] - bx.c[i];
+      Dx[i] = bx.p[i + 1] - bx.p[i];
+      Sx[i] = bx.p[i + 1] * bx.h[i + 1] - bx.p[i] * bx.h[i];
+    }
+    Lanes W = {}, dWu = {}, dWv = {}, dWsx = {}, dWsy = {};
+    for (int j = 0; j + 1 < nby; ++j) {
+      Lanes R = {}, Du = {}, Ds = {};
+      const double* row = &cells_[j * kMaxPadded];
+      for (int i = 0; i + 1 < nbx; ++i) {
+        const Lanes c = {row[cell0[0] + i], row[cell0[1] + i], row[cell0[2] + i],
+                         row[cell0[3] + i]};
+        R += c * Mx[i];
+        Du += c * Dx[i];
+        Ds += c * Sx[i];
+      }
+      const Lanes my = by.c[j + 1] - by.c[j];
+      W += my * R;
+      dWu += my * Du;
+      dWsx += my * Ds;
+      dWv += (by.p[j + 1] - by.p[j]) * R;
+      dWsy += (by.p[j + 1] * by.h[j + 1] - by.p[j] * by.h[j]) * R;
+    }
+    m.w = W;
+    m.du = dWu;
+    m.dv = dWv;
+    m.dsx = dWsx;
+    m.dsy = dWsy;
+  }
+
+  // Correlation (tetrachoric series of the bivariate normal CDF at every grid vertex, to ρ⁴):
+  // Σ_j φ(k_j) Σ_i d_ij φ(h_i) [ρ + ρ²/2 He1(h) He1(k) + ρ³/6 He2 He2 + ρ⁴/24 He3 He3], added to W,
+  // over the window of vertices starting at vertex0 (each lane's index into vertex_).
+  // For |ρ| < kLowRho the ρ³ and ρ⁴ terms are dropped: |He2·φ| ≤ 0.4 and the vertex weights of
+  // a footprint sum to ≤ 4 in magnitude, so they change W by < 4 · 0.16 · 0.1³/6 ≈ 1e-4
+  // (0.02 DN at 200 DN contrast). A lane with ρ = 0 adds exact zeros; the ρ³ and ρ⁴ sums are
+  // formed when a lane needs them, with zero weights in the other lanes.
+  KT_PASS_INLINE void AddCorrelation(const int* vertex0, const Lanes& rho, const BoundValues& bx,
+                                     const BoundValues& by, int nbx, int nby, Lanes& W) const {
+    const auto nonzero = rho != 0.0;
+    const auto high = (rho >= kLowRho) | (rho <= -kLowRho);  // |ρ| ≥ kLowRho
+    if (!(nonzero[0] | nonzero[1] | nonzero[2] | nonzero[3])) return;
+    const Lanes r1 = rho, r2 = rho * rho / 2.0;
+    Lanes P1[kMaxBounds];
+    for (int i = 0; i < nbx; ++i) P1[i] = bx.p[i] * bx.h[i];
+    Lanes corr = {};
+    if (!(high[0] | high[1] | high[2] | high[3])) {
+      CorrelationLow(vertex0, r1, r2, bx, by, P1, nbx, nby, corr);
+    } else {
+      const Lanes zero = {};
+      const Lanes r3 = high ? rho * rho * rho / 6.0 : zero;
+      const Lanes r4 = high ? rho * rho * rho * rho / 24.0 : zero;
+      CorrelationHigh(vertex0, r1, r2, r3, r4, bx, by, P1, nbx, nby, corr);
+    }
+    W += corr;
+  }
+
+  // The correlation series to ρ² (coefficients r1 = ρ, r2 = ρ²/2; P1_i = φ(h_i) h_i), into corr.
+  KT_PASS_INLINE void CorrelationLow(const int* vertex0, const Lanes& r1, const Lanes& r2,
+                                     const BoundValues& bx, const BoundValues& by, const Lanes* P1,
+                                     int nbx, int nby, Lanes& corr) const {
+    constexpr int nv = kMaxPadded + 1;
+    for (int j = 0; j < nby; ++j) {
+      Lanes s0 = {}, s1 = {};
+      const double* row = &vertex_[j * nv];
+      for (int i = 0; i < nbx; ++i) {
+        const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
+                         row[vertex0[3] + i]};
+        s0 += d * bx.p[i];
+        s1 += d * P1[i];
+      }
+      corr += by.p[j] * (r1 * s0 + r2 * by.h[j] * s1);
+    }
+  }
+
+  // The correlation series to ρ⁴ (coefficients r1 … r4 = ρ, ρ²/2, ρ³/6, ρ⁴/24, the last two 0 in
+  // lanes with |ρ| < kLowRho; P1_i = φ(h_i) h_i), into corr.
+  KT_PASS_INLINE void CorrelationHigh(const int* vertex0, const Lanes& r1, const Lanes& r2,
+                                      const Lanes& r3, const Lanes& r4, const BoundValues& bx,
+                                      const BoundValues& by, const Lanes* P1, int nbx, int nby,
+                                      Lanes& corr) const {
+    constexpr int nv = kMaxPadded + 1;
+    Lanes P2[kMaxBounds], P3[kMaxBounds];
+    for (int i = 0; i < nbx; ++i) {
+      const Lanes h = bx.h[i];
+      P2[i] = bx.p[i] * (h * h - 1.0);
+      P3[i] = bx.p[i] * (h * h * h - 3.0 * h);
+    }
+    for (int j = 0; j < nby; ++j) {
+      Lanes s0 = {}, s1 = {}, s2 = {}, s3 = {};
+      const double* row = &vertex_[j * nv];
+      for (int i = 0; i < nbx; ++i) {
+        const Lanes d = {row[vertex0[0] + i], row[vertex0[1] + i], row[vertex0[2] + i],
+                         row[vertex0[3] + i]};
+        s0 += d * bx.p[i];
+        s1 += d * P1[i];
+        s2 += d * P2[i];
+        s3 += d * P3[i];
+      }
+      const Lanes kk = by.h[j];
+      corr += by.p[j] * (r1 * s0 + r2 * kk * s1 + r3 * (kk * kk - 1.0) * s2 +
+                         r4 * (kk * kk * kk - 3.0 * kk) * s3);
+    }
+  }
   double Cell(int c, int r) const { return cells_[r * kMaxPadded + c]; }
 
   int n_ = 0, np_ = 0, off_ = 0, lo_k_ = 0, hi_k_ = 0;
@@ -608,6 +708,166 @@ void NormalEquations(const PassSums& S, const Geometry& geo, double lo, double h
   (*Jtr)(10) = S.vw - lo * (S.w - S.ww) - hi * S.ww;
 }
 
+// The fit's start from the detected corners: an integer origin (ox, oy) near corner 0 and the
+// corners relative to it in p(0 … 7). False when a corner is not finite, corner 0 is not within
+// 1e7 px of the image origin, or the mean edge is shorter than min_edge_px.
+bool StartCorners(const std::array<Eigen::Vector2d, 4>& corners, double min_edge_px, double* ox,
+                  double* oy, Vec* p) {
+  for (int k = 0; k < 4; ++k) {
+    if (!corners[k].allFinite()) return false;
+  }
+  if (!(std::abs(corners[0].x()) < 1e7 && std::abs(corners[0].y()) < 1e7)) return false;
+  *ox = std::floor(corners[0].x());
+  *oy = std::floor(corners[0].y());
+  double edge = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    (*p)(2 * k) = corners[k].x() - *ox;
+    (*p)(2 * k + 1) = corners[k].y() - *oy;
+    edge += 0.25 * (corners[(k + 1) % 4] - corners[k]).norm();
+  }
+  return edge >= min_edge_px;
+}
+
+// Image bounding box [x0, x1] × [y0, y1] (px, origin (ox, oy) added back) of the whole pattern,
+// white ring included (the square [−b, n + b]² in cells), through H. False when a corner of it
+// maps to w ≤ 0.
+bool PatternBox(const Eigen::Matrix3d& H, double b, double n, double ox, double oy, double* x0,
+                double* y0, double* x1, double* y1) {
+  *x0 = 1e300;
+  *y0 = 1e300;
+  *x1 = -1e300;
+  *y1 = -1e300;
+  const double ext[4][2] = {{-b, -b}, {n + b, -b}, {n + b, n + b}, {-b, n + b}};
+  for (const auto& e : ext) {
+    const Eigen::Vector3d q = H * Eigen::Vector3d(e[0], e[1], 1.0);
+    if (!(q.z() > 0.0)) return false;
+    *x0 = std::min(*x0, q.x() / q.z() + ox);
+    *y0 = std::min(*y0, q.y() / q.z() + oy);
+    *x1 = std::max(*x1, q.x() / q.z() + ox);
+    *y1 = std::max(*y1, q.y() / q.z() + oy);
+  }
+  return true;
+}
+
+// The Levenberg–Marquardt fit of the parameters p (corners relative to the origin, px; σ, px;
+// lo, hi, DN): the cost and normal equations at p, and the damping.
+struct LmState {
+  Vec p;
+  double cost = 0.0;
+  Mat JtJ;
+  Vec Jtr;
+  double lambda = 1e-3;
+  bool converged = false;
+  bool scratch_at_p = true;  // the scratch holds the last pass at (about) the current geometry
+};
+
+// The photometric start at p's geometry geo (one pass, whose sums give the best grey levels, the
+// cost and the normal equations). False when the pass fails or the levels are not > 10 DN apart.
+bool StartFit(const Fit& fit, const Geometry& geo, const PixelSet& pixels, Scratch* scratch,
+              LmState* s) {
+  PassSums sums;
+  if (!fit.Pass(geo.H, geo.G, s->p(8), pixels, &sums, scratch)) return false;
+  if (!sums.BestLevels(&s->p(9), &s->p(10)) || !(s->p(10) - s->p(9) > 10.0)) return false;
+  s->cost = sums.Cost(s->p(9), s->p(10));
+  NormalEquations(sums, geo, s->p(9), s->p(10), &s->JtJ, &s->Jtr);
+  return true;
+}
+
+// One iteration: the damped step; a step that moves no corner by tol px or more ends the fit
+// (converged; p takes it if its geometry is valid), any other is kept when the cost at it (with
+// its best grey levels) is not higher. Returns false when the fit ends: converged, a non-finite
+// step, or damping above 1e8.
+bool LmIteration(const Fit& fit, const PixelSet& pixels, double tol, Scratch* scratch, LmState* s) {
+  const int n = fit.n();
+  Mat A = s->JtJ;
+  for (int a = 0; a < kParams; ++a) A(a, a) *= 1.0 + s->lambda;
+  const Vec delta = A.ldlt().solve(s->Jtr);
+  if (!delta.allFinite()) return false;
+  Vec q = s->p + delta;
+  q(8) = std::clamp(q(8), kMinBlur, kMaxBlur);
+  double step = 0.0;
+  for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
+  // A step below the tolerance ends the fit without another pass: it moves no corner by more
+  // than the tolerance, so whether it lowers the cost no longer matters (the cost reported is
+  // the one before it).
+  if (step < tol) {
+    Geometry geo_last;
+    if (MakeGeometry(n, q, &geo_last)) s->p = q;
+    s->converged = true;
+    return false;
+  }
+  // The cost at the new geometry with its best grey levels (never above the step's levels).
+  Geometry geo_new;
+  PassSums sums_new;
+  s->scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
+  bool ok = MakeGeometry(n, q, &geo_new) &&
+            fit.Pass(geo_new.H, geo_new.G, q(8), pixels, &sums_new, scratch);
+  double cost_new = 0.0;
+  if (ok) {
+    double lo = q(9), hi = q(10);
+    if (sums_new.BestLevels(&lo, &hi) && sums_new.Cost(lo, hi) <= sums_new.Cost(q(9), q(10))) {
+      q(9) = lo;
+      q(10) = hi;
+    }
+    cost_new = sums_new.Cost(q(9), q(10));
+    ok = std::isfinite(cost_new) && cost_new <= s->cost;
+    s->scratch_at_p = ok;
+  }
+  if (ok) {
+    s->p = q;
+    s->cost = cost_new;
+    NormalEquations(sums_new, geo_new, s->p(9), s->p(10), &s->JtJ, &s->Jtr);
+    s->lambda = std::max(1e-7, s->lambda / 4.0);
+    return true;
+  }
+  s->lambda *= 8.0;
+  return !(s->lambda > 1e8);
+}
+
+// Quadrant residuals of the fit at s->p: st's max_quadrant_rms_dn and min_quadrant_rms_dn (DN)
+// over the pattern's four quadrants. A tag partly hidden by another object fits the rest of its
+// pattern well and leaves its overall RMS low, but the hidden part's quadrant is poorly fitted,
+// and the corners there are extrapolated. Uses the scratch's last pass when it is at the final
+// geometry (or within the step tolerance of it), else runs one; false when that pass fails.
+bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s, Scratch* scratch,
+                       TemplateRefineStats* st) {
+  const Vec& p = s.p;
+  Geometry geo_final;
+  PassSums unused;
+  if (!s.scratch_at_p && !(MakeGeometry(fit.n(), p, &geo_final) &&
+                           fit.Pass(geo_final.H, geo_final.G, p(8), pixels, &unused, scratch))) {
+    return false;
+  }
+  double ss[4] = {0.0, 0.0, 0.0, 0.0};
+  int nq[4] = {0, 0, 0, 0};
+  const double half = 0.5 * fit.n(), lo = p(9), contrast = p(10) - p(9);
+  for (int k = 0; k < pixels.count; ++k) {
+    const int quadrant = (scratch->su[k] > half ? 1 : 0) + (scratch->sv[k] > half ? 2 : 0);
+    const double r = pixels.value[k] - lo - contrast * scratch->w[k];
+    ss[quadrant] += r * r;
+    ++nq[quadrant];
+  }
+  st->min_quadrant_rms_dn = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 4; ++k) {
+    if (nq[k] == 0) continue;
+    st->max_quadrant_rms_dn = std::max(st->max_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
+    st->min_quadrant_rms_dn = std::min(st->min_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
+  }
+  return true;
+}
+
+// The acceptance tests of a converged fit with parameters p, statistics st and corners `out`:
+// corner shift, contrast (> 10 DN), overall and quadrant RMS within the options, finite corners.
+bool Acceptable(const TemplateRefineOptions& o, const Vec& p, const TemplateRefineStats& st,
+                const std::array<Eigen::Vector2d, 4>& out) {
+  const double contrast = p(10) - p(9);
+  return st.max_shift_px <= o.max_corner_shift_px && contrast > 10.0 &&
+         st.rms_dn <= o.max_rms_fraction * contrast &&
+         !(st.max_quadrant_rms_dn > o.max_quadrant_rms_fraction * contrast &&
+           st.max_quadrant_rms_dn > o.min_quadrant_rms_ratio * st.min_quadrant_rms_dn) &&
+         out[0].allFinite() && out[1].allFinite() && out[2].allFinite() && out[3].allFinite();
+}
+
 }  // namespace
 
 TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
@@ -680,38 +940,17 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   const Fit fit(pat);
   const int n = fit.n();
   const int b = (pat.total_width - n) / 2;
-  const double bd = b, nd = n;
   // Everything is computed relative to an integer origin near the tag (translation invariant;
   // keeps the homography well scaled).
-  for (int k = 0; k < 4; ++k) {
-    if (!(*corners)[k].allFinite()) return false;
-  }
-  if (!(std::abs((*corners)[0].x()) < 1e7 && std::abs((*corners)[0].y()) < 1e7)) return false;
-  const double ox = std::floor((*corners)[0].x()), oy = std::floor((*corners)[0].y());
-  Vec p;
-  double edge = 0.0;
-  for (int k = 0; k < 4; ++k) {
-    p(2 * k) = (*corners)[k].x() - ox;
-    p(2 * k + 1) = (*corners)[k].y() - oy;
-    edge += 0.25 * ((*corners)[(k + 1) % 4] - (*corners)[k]).norm();
-  }
-  if (!(edge >= options_.min_edge_px)) return false;
-  p(8) = options_.initial_blur_px;
+  double ox = 0.0, oy = 0.0;
+  LmState lm;
+  if (!StartCorners(*corners, options_.min_edge_px, &ox, &oy, &lm.p)) return false;
+  lm.p(8) = options_.initial_blur_px;
   Geometry geo;
-  if (!MakeGeometry(n, p, &geo)) return false;
-  const Eigen::Matrix3d& H = geo.H;
-  const Eigen::Matrix3d& G = geo.G;
+  if (!MakeGeometry(n, lm.p, &geo)) return false;
   // The whole pattern (white ring included) must be inside the image.
-  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-  const double ext[4][2] = {{-bd, -bd}, {nd + bd, -bd}, {nd + bd, nd + bd}, {-bd, nd + bd}};
-  for (const auto& e : ext) {
-    const Eigen::Vector3d q = H * Eigen::Vector3d(e[0], e[1], 1.0);
-    if (!(q.z() > 0.0)) return false;
-    x0 = std::min(x0, q.x() / q.z() + ox);
-    y0 = std::min(y0, q.y() / q.z() + oy);
-    x1 = std::max(x1, q.x() / q.z() + ox);
-    y1 = std::max(y1, q.y() / q.z() + oy);
-  }
+  double x0, y0, x1, y1;
+  if (!PatternBox(geo.H, b, n, ox, oy, &x0, &y0, &x1, &y1)) return false;
   if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) {
     st.cut_by_border = true;
     if (stats != nullptr) *stats = st;
@@ -721,8 +960,8 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   // Scratch buffers are per thread (Refine is const and may run in parallel) and reused.
   thread_local PixelSet pixels;
   pixels.count = 0;
-  const double se = std::sqrt(std::max(1.0, p(8) * p(8)) + 1.0 / 12.0);
-  SelectPixels(gray, stride, G, ox, oy, static_cast<int>(std::ceil(x0)),
+  const double se = std::sqrt(std::max(1.0, lm.p(8) * lm.p(8)) + 1.0 / 12.0);
+  SelectPixels(gray, stride, geo.G, ox, oy, static_cast<int>(std::ceil(x0)),
                static_cast<int>(std::floor(x1)), static_cast<int>(std::ceil(y0)),
                static_cast<int>(std::floor(y1)), se, b, n, &pixels);
   pixels.Pad();
@@ -734,112 +973,29 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   // One pass per geometry; its sums give the best grey levels (the photometric start), the cost
   // and the normal equations.
   thread_local Scratch scratch;
-  PassSums sums;
-  if (!fit.Pass(geo.H, geo.G, p(8), pixels, &sums, &scratch)) return false;
-  if (!sums.BestLevels(&p(9), &p(10)) || !(p(10) - p(9) > 10.0)) return false;
-  double cost = sums.Cost(p(9), p(10));
-  Mat JtJ;
-  Vec Jtr;
-  NormalEquations(sums, geo, p(9), p(10), &JtJ, &Jtr);
-  double lambda = 1e-3;
-  bool converged = false;
-  bool scratch_at_p = true;  // the scratch holds the last pass at (about) the current geometry
+  if (!StartFit(fit, geo, pixels, &scratch, &lm)) return false;
   int it = 0;
-  const double tol = options_.step_tolerance_px;
-  for (; it < options_.max_iterations; ++it) {
-    Mat A = JtJ;
-    for (int a = 0; a < kParams; ++a) A(a, a) *= 1.0 + lambda;
-    const Vec delta = A.ldlt().solve(Jtr);
-    if (!delta.allFinite()) break;
-    Vec q = p + delta;
-    q(8) = std::clamp(q(8), kMinBlur, kMaxBlur);
-    double step = 0.0;
-    for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
-    // A step below the tolerance ends the fit without another pass: it moves no corner by more
-    // than the tolerance, so whether it lowers the cost no longer matters (the cost reported is
-    // the one before it).
-    if (step < tol) {
-      Geometry geo_last;
-      if (MakeGeometry(n, q, &geo_last)) p = q;
-      converged = true;
-      break;
-    }
-    // The cost at the new geometry with its best grey levels (never above the step's levels).
-    Geometry geo_new;
-    PassSums sums_new;
-    scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
-    bool ok = MakeGeometry(n, q, &geo_new) &&
-              fit.Pass(geo_new.H, geo_new.G, q(8), pixels, &sums_new, &scratch);
-    double cost_new = 0.0;
-    if (ok) {
-      double lo = q(9), hi = q(10);
-      if (sums_new.BestLevels(&lo, &hi) && sums_new.Cost(lo, hi) <= sums_new.Cost(q(9), q(10))) {
-        q(9) = lo;
-        q(10) = hi;
-      }
-      cost_new = sums_new.Cost(q(9), q(10));
-      ok = std::isfinite(cost_new) && cost_new <= cost;
-      scratch_at_p = ok;
-    }
-    if (ok) {
-      p = q;
-      cost = cost_new;
-      NormalEquations(sums_new, geo_new, p(9), p(10), &JtJ, &Jtr);
-      lambda = std::max(1e-7, lambda / 4.0);
-    } else {
-      lambda *= 8.0;
-      if (lambda > 1e8) break;
-    }
+  while (it < options_.max_iterations &&
+         LmIteration(fit, pixels, options_.step_tolerance_px, &scratch, &lm)) {
+    ++it;
   }
+  const Vec& p = lm.p;
   std::array<Eigen::Vector2d, 4> out;
   double shift = 0.0;
   for (int k = 0; k < 4; ++k) {
     out[k] = Eigen::Vector2d(p(2 * k) + ox, p(2 * k + 1) + oy);
     shift = std::max(shift, (out[k] - (*corners)[k]).norm());
   }
-  st.converged = converged;
-  st.iterations = it + (converged ? 1 : 0);
+  st.converged = lm.converged;
+  st.iterations = it + (lm.converged ? 1 : 0);
   st.blur_px = p(8);
   st.black_dn = p(9);
   st.white_dn = p(10);
-  st.rms_dn = std::sqrt(std::max(0.0, cost) / static_cast<double>(count));
+  st.rms_dn = std::sqrt(std::max(0.0, lm.cost) / static_cast<double>(count));
   st.max_shift_px = shift;
-  // Quadrant residuals: a tag partly hidden by another object fits the rest of its pattern well
-  // and leaves its overall RMS low, but the hidden part's quadrant is poorly fitted, and the
-  // corners there are extrapolated. (The scratch's last pass is at the final geometry, or within
-  // the step tolerance of it, unless the last pass was a rejected step.)
-  if (converged) {
-    Geometry geo_final;
-    PassSums unused;
-    if (scratch_at_p || (MakeGeometry(n, p, &geo_final) &&
-                         fit.Pass(geo_final.H, geo_final.G, p(8), pixels, &unused, &scratch))) {
-      double ss[4] = {0.0, 0.0, 0.0, 0.0};
-      int nq[4] = {0, 0, 0, 0};
-      const double half = 0.5 * nd, lo = p(9), contrast = p(10) - p(9);
-      for (int k = 0; k < count; ++k) {
-        const int quadrant = (scratch.su[k] > half ? 1 : 0) + (scratch.sv[k] > half ? 2 : 0);
-        const double r = pixels.value[k] - lo - contrast * scratch.w[k];
-        ss[quadrant] += r * r;
-        ++nq[quadrant];
-      }
-      st.min_quadrant_rms_dn = std::numeric_limits<double>::infinity();
-      for (int k = 0; k < 4; ++k) {
-        if (nq[k] == 0) continue;
-        st.max_quadrant_rms_dn = std::max(st.max_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
-        st.min_quadrant_rms_dn = std::min(st.min_quadrant_rms_dn, std::sqrt(ss[k] / nq[k]));
-      }
-    } else {
-      converged = false;
-    }
-  }
+  const bool converged = lm.converged && QuadrantResiduals(fit, pixels, lm, &scratch, &st);
   if (stats != nullptr) *stats = st;
-  if (!converged || !(shift <= options_.max_corner_shift_px) || !(p(10) - p(9) > 10.0) ||
-      !(st.rms_dn <= options_.max_rms_fraction * (p(10) - p(9))) ||
-      (st.max_quadrant_rms_dn > options_.max_quadrant_rms_fraction * (p(10) - p(9)) &&
-       st.max_quadrant_rms_dn > options_.min_quadrant_rms_ratio * st.min_quadrant_rms_dn) ||
-      !out[0].allFinite() || !out[1].allFinite() || !out[2].allFinite() || !out[3].allFinite()) {
-    return false;
-  }
+  if (!converged || !Acceptable(options_, p, st, out)) return false;
   *corners = out;
   return true;
 }
