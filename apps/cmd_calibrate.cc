@@ -17,6 +17,7 @@
 #include "kinetrace/calib/calibrate_footage.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/artefacts.h"
 #include "progress.h"
@@ -80,11 +81,17 @@ int RunCalibrate(const CalibrateCli& c) {
       throw Error::Usage("calibrate: --min-contrast must be in [0, 255]");
     o.detection.apriltag.min_white_black_diff = c.min_contrast;
   }
+  const Session session = by_session ? ReadSessionToml(c.session) : Session();
+  std::vector<NamedPath> inputs = pipeline::SessionInputFiles(session);
+  inputs.push_back({"--board", c.board});
+  inputs.push_back({"--fix-intrinsics", c.fix_intrinsics});
+  for (const std::string& f : c.footage) inputs.push_back({"--footage", f});
+  CheckOutputsDistinct(inputs, {{"--out", c.out}, {"--report", c.report}});
+
   Progress progress("calibrate: detecting the board", c.quiet);
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };
-
   const calib::FootageCalibrationResult r =
-      by_session ? calib::CalibrateSession(ReadSessionToml(c.session), o)
+      by_session ? calib::CalibrateSession(session, o)
                  : calib::CalibrateFootage(calib::ReadBoardToml(c.board),
                                            calib::FootageNamedAfterPaths(c.footage), o);
   progress.Finish();

@@ -6,6 +6,7 @@
 #include "commands.h"
 #include "kinetrace/core/axes.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
 
 namespace kt::app {
@@ -32,6 +33,7 @@ UpAxis DefaultUp(MarkerFileFormat format) {
 int RunConvert(const ConvertOptions& o) {
   // Validate the output type before reading anything.
   MarkerFileFormatFromPath(o.out);
+  CheckOutputsDistinct({{"input", o.in}}, {{"output", o.out}});
   MarkerFile f = ReadMarkerFile(o.in);
 
   if (!o.up.empty()) {

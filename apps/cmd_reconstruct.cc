@@ -11,7 +11,9 @@
 #include "commands.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/artefacts.h"
 #include "kinetrace/pipeline/footage_session.h"
 #include "kinetrace/pipeline/stages.h"
 #include "progress.h"
@@ -84,6 +86,11 @@ int RunReconstruct(const ReconstructCli& c) {
   if (!ParseLengthUnit(c.unit, &unit)) throw Error::Usage("reconstruct: --unit must be m or mm");
   const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
 
+  std::vector<NamedPath> inputs = pipeline::SessionInputFiles(session);
+  inputs.push_back({"--calibration", calibration});
+  inputs.push_back({"--markers", c.markers});
+  CheckOutputsDistinct(inputs,
+                       {{"--out", c.out}, {"--residuals", residuals}, {"--report", c.report}});
   // Output folders are created before the (long) run, so a typo fails at once.
   pipeline::CreateParentFolders({c.out, residuals, c.report});
 

@@ -49,4 +49,28 @@ void ArtefactLayout::Set(Artefact artefact, std::string path) {
   paths_[static_cast<std::size_t>(artefact)] = std::move(path);
 }
 
+std::vector<NamedPath> ArtefactPaths(const ArtefactLayout& layout) {
+  std::vector<NamedPath> paths;
+  for (int a = 0; a < kNumArtefacts; ++a) {
+    const auto artefact = static_cast<Artefact>(a);
+    if (layout.Wanted(artefact)) {
+      paths.push_back({ArtefactLayout::FileName(artefact), layout.Path(artefact)});
+    }
+  }
+  return paths;
+}
+
+std::vector<NamedPath> SessionInputFiles(const Session& session) {
+  std::vector<NamedPath> files = {{"the session file", session.path},
+                                  {"the session's calibration file", session.calibration_file},
+                                  {"the session's board file", session.board_file},
+                                  {"the session's model file", session.model_file}};
+  for (const SessionCamera& c : session.cameras) {
+    files.push_back({c.name + " trial footage", c.trial});
+    files.push_back({c.name + " calibration footage", c.calibration});
+    files.push_back({c.name + " timestamps", c.timestamps});
+  }
+  return files;
+}
+
 }  // namespace kt::pipeline

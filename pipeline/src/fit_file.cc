@@ -57,6 +57,17 @@ FitFileResult FitFile(const FitFileOptions& o) {
     throw Error::Usage("fit: --out must be a .mot or .sto file");
   }
 
+  std::string errors = o.errors;
+  if (errors.empty() && !out.empty()) {
+    const std::filesystem::path p(out);
+    errors = (p.parent_path() / (p.stem().string() + "_marker_errors.sto")).string();
+  }
+  CheckOutputsDistinct({{"--model", model_path},
+                        {"--markers", marker_path},
+                        {"--setup", o.setup},
+                        {"the setup's coordinate file", setup.coordinate_file}},
+                       {{"--out", out}, {"--errors", errors}, {"--report", o.report}});
+
   FitFileResult result;
   const skeleton::Model model = skeleton::ReadModelFile(model_path, &result.ignored_model_elements);
   MarkerFile data = ReadMarkerFile(marker_path);
@@ -71,11 +82,6 @@ FitFileResult FitFile(const FitFileOptions& o) {
     }
     fit.ik.time_range_begin_s = o.time_range->first;
     fit.ik.time_range_end_s = o.time_range->second;
-  }
-  std::string errors = o.errors;
-  if (errors.empty() && !out.empty()) {
-    const std::filesystem::path p(out);
-    errors = (p.parent_path() / (p.stem().string() + "_marker_errors.sto")).string();
   }
   ArtefactLayout layout;
   layout.Set(Artefact::kCoordinates, out);

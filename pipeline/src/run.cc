@@ -172,6 +172,7 @@ RunSummary RunPipeline(const RunOptions& options) {
   c.session = ReadSessionToml(options.session);
   c.layout = ArtefactLayout(options.out_dir);
   c.summary.layout = c.layout;
+  CheckOutputsDistinct(SessionInputFiles(c.session), ArtefactPaths(c.layout));
   const std::string& dir = options.out_dir;
   std::error_code ec;
   fs::create_directories(dir, ec);

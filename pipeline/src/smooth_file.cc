@@ -235,6 +235,9 @@ std::size_t SmoothMarkerFile(const std::string& in_path, const std::string& out_
 SmoothFileResult SmoothFile(const std::string& in, const std::string& out,
                             const SmoothFileOptions& options) {
   const SeriesSmoothingOptions& so = options.series;
+  CheckOutputsDistinct({{"input", in}}, {{"output", out},
+                                         {"--derivatives-out", options.derivatives_out},
+                                         {"--report", options.report}});
   if (!options.derivatives_out.empty() && FileExtension(options.derivatives_out) != "csv") {
     throw Error::Usage("--derivatives-out must name a .csv file");
   }

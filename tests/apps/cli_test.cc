@@ -12,6 +12,7 @@
 
 #include "cli_support.h"
 #include "kinetrace/core/io/c3d.h"
+#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/trc.h"
 #include "test_support.h"
 
@@ -182,6 +183,59 @@ TEST(Cli, FailedConvertLeavesNoOutput) {
 }  // namespace
 
 namespace {
+
+TEST(Cli, OutputsNeverReplaceInputs) {
+  // Each would have replaced a user's file: convert onto its input, smooth's report onto its
+  // input, fit's errors onto its coordinates. Exit 2, the input untouched, nothing written.
+  kt::testing::TempDir dir;
+  const std::string trc = dir.file("m.trc");
+  fs::copy_file(SharedData("opensim/gait2354_synthetic/subject01_synthetic_marker_data.trc"), trc);
+  const auto size = fs::file_size(trc);
+  RunResult r = RunKinetrace("convert " + Quote(trc) + " " + Quote(dir.file("./m.trc")));
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("would overwrite input"), std::string::npos) << r.all;
+  r = RunKinetrace("smooth " + Quote(trc) + " " + Quote(dir.file("s.trc")) + " --report " +
+                   Quote(trc));
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_FALSE(fs::exists(dir.file("s.trc")));
+  const std::string g = SharedData("opensim/gait2354_synthetic/");
+  r = RunKinetrace("fit --model " + Quote(g + "subject01_simbody.osim") + " --markers " +
+                   Quote(trc) + " --out " + Quote(dir.file("x.mot")) + " --errors " +
+                   Quote(dir.file("x.mot")) + " -q");
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("--errors and --out are the same file"), std::string::npos) << r.all;
+  EXPECT_FALSE(fs::exists(dir.file("x.mot")));
+  EXPECT_EQ(fs::file_size(trc), size);
+
+  // reconstruct's landmarks onto a camera's footage; a run whose artefact is the session's own
+  // calibration file.
+  const std::string s = dir.file("s");
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(s) +
+                         " --cameras 2 --seconds 0.5 --no-footage "
+                         "--quiet")
+                .exit_code,
+            0);
+  std::ofstream(dir.file("map.toml")) << "[markers]\ntag_size = 0.08\n"
+                                         "tags = [{ id = 0, segment = \"pelvis\" }]\n";
+  r = RunKinetrace("reconstruct --calibration " + Quote(s + "/calibration_claimed.toml") +
+                   " --footage " + Quote(s + "/trial/cam_0.mkv") + " " +
+                   Quote(s + "/trial/cam_1.mkv") + " --markers " + Quote(dir.file("map.toml")) +
+                   " --fps 60 --out " + Quote(s + "/trial/cam_1.mkv") + " -q");
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("would overwrite cam_1 trial footage"), std::string::npos) << r.all;
+  fs::copy_file(s + "/calibration_claimed.toml", s + "/calibration.toml");
+  const std::string session = kt::ReadFileToString(s + "/session.toml");
+  const std::string claimed = "file = \"calibration_claimed.toml\"";
+  ASSERT_NE(session.find(claimed), std::string::npos);
+  std::string edited = session;
+  edited.replace(session.find(claimed), claimed.size(), "file = \"calibration.toml\"");
+  std::ofstream(s + "/session.toml") << edited;
+  r = RunKinetrace("run " + Quote(s + "/session.toml") + " --out " + Quote(s) + " -q");
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("would overwrite the session's calibration file"), std::string::npos)
+      << r.all;
+  EXPECT_FALSE(fs::exists(s + "/run.json"));
+}
 
 TEST(Cli, DemoRunsThePipelineOnASyntheticSessionAndScoresIt) {
   TempDir tmp;

@@ -80,4 +80,39 @@ std::string FileExtension(const std::string& path) {
   return ext;
 }
 
+namespace {
+
+// Whether `a` and `b` name one file: the same resolved path, or one existing file.
+bool SameFile(const std::string& a, const std::string& b) {
+  namespace fs = std::filesystem;
+  std::error_code ec_a, ec_b;
+  const fs::path ra = fs::weakly_canonical(fs::absolute(a, ec_a), ec_a);
+  const fs::path rb = fs::weakly_canonical(fs::absolute(b, ec_b), ec_b);
+  if (!ec_a && !ec_b && ra == rb) return true;
+  std::error_code ec;
+  return fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec) && !ec;
+}
+
+}  // namespace
+
+void CheckOutputsDistinct(const std::vector<NamedPath>& inputs,
+                          const std::vector<NamedPath>& outputs) {
+  for (std::size_t o = 0; o < outputs.size(); ++o) {
+    const NamedPath& out = outputs[o];
+    if (out.path.empty()) continue;
+    for (const NamedPath& in : inputs) {
+      if (!in.path.empty() && SameFile(out.path, in.path)) {
+        throw Error::Usage(out.role + " '" + out.path + "' would overwrite " + in.role + " '" +
+                           in.path + "' (an input)");
+      }
+    }
+    for (std::size_t k = 0; k < o; ++k) {
+      if (!outputs[k].path.empty() && SameFile(out.path, outputs[k].path)) {
+        throw Error::Usage(out.role + " and " + outputs[k].role + " are the same file '" +
+                           out.path + "'");
+      }
+    }
+  }
+}
+
 }  // namespace kt

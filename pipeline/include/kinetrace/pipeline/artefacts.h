@@ -15,6 +15,10 @@
 #include <array>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/session.h"
 
 namespace kt::pipeline {
 
@@ -65,5 +69,14 @@ class ArtefactLayout {
   std::string dir_;
   std::array<std::optional<std::string>, kNumArtefacts> paths_;
 };
+
+// Every artefact path of `layout` that is written (non-empty), named by its file name
+// ("landmarks_raw.c3d"), for CheckOutputsDistinct.
+std::vector<NamedPath> ArtefactPaths(const ArtefactLayout& layout);
+
+// Every file a session reads: the session file itself, its calibration file, board, body model
+// and per camera the trial and calibration footage and timestamps (empty ones left out), named
+// by their role ("cam_0 trial footage"), for CheckOutputsDistinct.
+std::vector<NamedPath> SessionInputFiles(const Session& session);
 
 }  // namespace kt::pipeline

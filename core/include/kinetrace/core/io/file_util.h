@@ -7,6 +7,7 @@
 #include <ostream>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace kt {
 
@@ -20,6 +21,20 @@ void WriteFileAtomically(const std::string& path, std::string_view content);
 // Calls `write` with a stream on a temporary file next to `path`, then renames it over
 // `path`. If `write` throws, the temporary is removed and the exception propagates.
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write);
+
+// A file a command reads or writes, with the option or role that names it in messages
+// ("--out", "the session's calibration file").
+struct NamedPath {
+  std::string role;
+  std::string path;  // empty: not used (skipped)
+};
+
+// Refuses a command whose outputs would replace one of its inputs or each other: two paths are
+// the same file when they resolve to the same absolute path (symbolic links and `..` followed,
+// the file need not exist) or name one existing file (hard links). Throws kt::Error (kUsage)
+// naming both roles and paths. Empty paths are skipped.
+void CheckOutputsDistinct(const std::vector<NamedPath>& inputs,
+                          const std::vector<NamedPath>& outputs);
 
 // Lower-case file extension without the dot ("c3d", "trc"); empty when there is none.
 std::string FileExtension(const std::string& path);
