@@ -5,6 +5,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/pipeline/session_check.h"
 #include "kinetrace/pipeline/stages.h"
 #include "kinetrace/reconstruct/reconstruction_report.h"
 
@@ -16,6 +17,7 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
   if (session.tags.empty()) {
     throw Error::BadInput(session.path, "the marker map lists no tag ([markers] tags)");
   }
+  CheckMarkerMap(session);
   const reconstruct::ReconstructionResult r =
       reconstruct::ReconstructSession(session, rig, options.reconstruct);
   C3dWriteOptions c3d;

@@ -10,6 +10,8 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/pipeline/session_check.h"
+#include "run_manifest.h"
 #include "stage_util.h"
 
 namespace kt::pipeline {
@@ -55,6 +57,53 @@ std::optional<reconstruct::Verdict> StateVerdict(const RunContext& c) {
   } catch (const Error& e) {
     throw Error::BadInput(c.layout.Path(Artefact::kRunState), e.message());
   }
+}
+
+// Whether the recorded verdict stops the run before smoothing: systematic, not resolved by the
+// fixes, and the session does not say continue_on_systematic.
+bool GateStops(const RunContext& c) {
+  return StateVerdict(c) == reconstruct::Verdict::kSystematic &&
+         !c.state.value("fixed_resolved", false) && !c.session.continue_on_systematic;
+}
+
+// Reads run.json of the run to resume and checks that every stage before `from` can be reused
+// (the stages a stopped run never reached excepted). Throws kt::Error (kBadInput) naming
+// run.json and the stage to run from otherwise.
+void LoadResumedState(RunContext& c, Stage from) {
+  if (!c.layout.Exists(Artefact::kRunState)) {
+    throw Error::BadInput(c.layout.Path(Artefact::kRunState),
+                          std::string("no earlier run in this folder to resume from ") +
+                              StageName(from) + "; run from calibrate");
+  }
+  c.state = ReadJsonFile(c.layout.Path(Artefact::kRunState));
+  if (!c.state.is_object()) {
+    throw Error::BadInput(c.layout.Path(Artefact::kRunState), "not a run state (a JSON object)");
+  }
+  for (int t = 0; t < static_cast<int>(from); ++t) {
+    const Stage stage = static_cast<Stage>(t);
+    if (stage >= Stage::kSmooth && GateStops(c)) break;
+    CheckReusable(stage, c.state, c.session, c.layout);
+  }
+  c.summary.verdict = StateVerdict(c);
+  c.summary.fixed = c.state.value("fixed", false);
+  c.summary.footage_seconds = c.state.value("footage_seconds", 0.0);
+}
+
+// Before `stage` runs: its artefacts and those of every later stage are stale; they are
+// removed and their records dropped from run.json (with the verdict when the decision stage
+// will run again).
+void ForgetFrom(RunContext& c, Stage stage) {
+  for (int t = static_cast<int>(stage); t < kNumStages; ++t) {
+    RemoveStageArtefacts(static_cast<Stage>(t), c.layout);
+    c.state["stages"].erase(StageName(static_cast<Stage>(t)));
+  }
+  if (stage <= Stage::kDiagnose) {
+    for (const char* key : {"verdict", "verdict_after_fix", "fixed", "fixes", "reasons",
+                            "fixed_resolved", "landmarks_for_smoothing"}) {
+      c.state.erase(key);
+    }
+  }
+  c.SaveState();
 }
 
 void RunCalibrate(RunContext& c, StageRecord* record) {
@@ -173,18 +222,16 @@ RunSummary RunPipeline(const RunOptions& options) {
   c.layout = ArtefactLayout(options.out_dir);
   c.summary.layout = c.layout;
   CheckOutputsDistinct(SessionInputFiles(c.session), ArtefactPaths(c.layout));
+  CheckMarkerMap(c.session);
+  if (options.to >= Stage::kFit) CheckModelCoversTags(c.session, SessionModel(c.session));
   const std::string& dir = options.out_dir;
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) {
     throw Error::Io(dir, "cannot create the output folder: " + ec.message());
   }
-  if (options.from != Stage::kCalibrate && c.layout.Exists(Artefact::kRunState)) {
-    c.state = ReadJsonFile(c.layout.Path(Artefact::kRunState));
-    c.summary.verdict = StateVerdict(c);
-    c.summary.fixed = c.state.value("fixed", false);
-    c.summary.footage_seconds = c.state.value("footage_seconds", 0.0);
-  }
+  const OutputFolderLock lock(dir);
+  if (options.from != Stage::kCalibrate) LoadResumedState(c, options.from);
   c.state["session"] = fs::absolute(options.session).lexically_normal().string();
   c.state.erase("stopped");
   c.state.erase("stop_reason");
@@ -196,19 +243,28 @@ RunSummary RunPipeline(const RunOptions& options) {
   auto run_stage = [&](Stage stage) {
     StageRecord record;
     record.stage = StageName(stage);
+    ForgetFrom(c, stage);
     const auto t0 = std::chrono::steady_clock::now();
-    fns[static_cast<int>(stage)](c, &record);
+    try {
+      fns[static_cast<int>(stage)](c, &record);
+    } catch (...) {
+      RemoveStageArtefacts(stage, c.layout);  // never a partial set
+      throw;
+    }
     record.seconds = SecondsSince(t0);
     c.summary.stages.push_back(record);
-    c.state["stages"][record.stage] = {{"seconds", record.seconds}, {"summary", record.summary}};
+    json entry = StageManifest(stage, c.session, c.layout);
+    entry["seconds"] = record.seconds;
+    entry["summary"] = record.summary;
+    c.state["stages"][record.stage] = std::move(entry);
     c.SaveState();
     if (options.stage_done) options.stage_done(record);
     return record;
   };
   for (int i = static_cast<int>(options.from); i <= static_cast<int>(options.to); ++i) {
     const Stage stage = static_cast<Stage>(i);
-    if (stage == Stage::kSmooth && StateVerdict(c) == reconstruct::Verdict::kSystematic &&
-        !c.state.value("fixed_resolved", false) && !c.session.continue_on_systematic) {
+    if (stage >= Stage::kSmooth && GateStops(c)) {
+      ForgetFrom(c, Stage::kSmooth);  // no smoothed data of an earlier run stays beside it
       c.summary.stopped = true;
       c.summary.stop_reason =
           "the decision stage found systematic error (see " +

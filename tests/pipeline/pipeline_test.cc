@@ -2,9 +2,14 @@
 // 1.5 s, the lab of tests/apps/run_e2e_test.cc): a clean run through every stage, resuming
 // with `from` on the artefacts left by a run, the stop on a systematic verdict (a rotated
 // camera in the claimed calibration), and the fix path.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/file.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <set>
 #include <string>
@@ -60,6 +65,27 @@ std::string SessionWithFix(const std::string& dir) {
   return path;
 }
 
+// Writes a copy of the session with [diagnose] continue_on_systematic set.
+std::string SessionContinuing(const std::string& dir) {
+  kt::Session s = kt::ReadSessionToml(dir + "/session.toml");
+  s.continue_on_systematic = true;
+  const std::string path = dir + "/session_continue.toml";
+  kt::WriteSessionToml(s, path);
+  return path;
+}
+
+// The message of the kt::Error `f` throws ("" and a failure when none).
+template <typename F>
+std::string ErrorOf(F f) {
+  try {
+    f();
+  } catch (const kt::Error& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected an error";
+  return "";
+}
+
 class PipelineTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -74,11 +100,12 @@ class PipelineTest : public ::testing::Test {
   static std::string Dir(const std::string& name) { return root_->file(name); }
 
   static kt::pipeline::RunSummary Run(const std::string& session, const std::string& out,
-                                      Stage from = Stage::kCalibrate) {
+                                      Stage from = Stage::kCalibrate, Stage to = Stage::kReport) {
     kt::pipeline::RunOptions o;
     o.session = session;
     o.out_dir = out;
     o.from = from;
+    o.to = to;
     o.threads = 2;
     return kt::pipeline::RunPipeline(o);
   }
@@ -134,14 +161,66 @@ TEST_F(PipelineTest, CleanRunThenResumeFromSmooth) {
   EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kLandmarksSmoothed)), smoothed);
   EXPECT_EQ(kt::ReadFileToString(r.layout.Path(Artefact::kCoordinates)), coordinates);
 
-  // Resuming without the earlier artefacts names the stage to run first.
-  const std::string empty = Dir("run_empty");
-  try {
-    Run(Dir("clean") + "/session.toml", empty, Stage::kDiagnose);
-    FAIL() << "expected an error";
-  } catch (const kt::Error& e) {
-    EXPECT_NE(std::string(e.what()).find("reconstruct"), std::string::npos) << e.what();
+  // Resuming without an earlier run names the stage to run first.
+  const std::string m =
+      ErrorOf([&] { Run(Dir("clean") + "/session.toml", Dir("run_empty"), Stage::kDiagnose); });
+  EXPECT_NE(m.find("run from calibrate"), std::string::npos) << m;
+
+  // A stage whose input changed is not reused: a camera's footage touched, a landmark file
+  // edited. Each names the stage to run from.
+  const std::string trial = kt::ReadSessionToml(Dir("clean") + "/session.toml").cameras[0].trial;
+  const auto trial_time = fs::last_write_time(trial);
+  fs::last_write_time(trial, trial_time + std::chrono::hours(1));
+  std::string e = ErrorOf([&] { Run(Dir("clean") + "/session.toml", out, Stage::kDiagnose); });
+  fs::last_write_time(trial, trial_time);
+  EXPECT_NE(e.find("cannot reuse the reconstruct stage"), std::string::npos) << e;
+  EXPECT_NE(e.find("--from reconstruct"), std::string::npos) << e;
+  std::ofstream(s.layout.Path(Artefact::kLandmarksRaw), std::ios::app) << " ";
+  e = ErrorOf([&] { Run(Dir("clean") + "/session.toml", out, Stage::kSmooth); });
+  EXPECT_NE(e.find("landmarks_raw.c3d changed since"), std::string::npos) << e;
+  // A failed resume leaves the folder as it was: the later artefacts are still there.
+  EXPECT_TRUE(s.layout.Exists(Artefact::kCoordinates));
+}
+
+TEST_F(PipelineTest, TheSystematicGateCannotBeBypassedAndLeavesNoStaleResults) {
+  // A run that smooths and fits although systematic (continue_on_systematic), then the same
+  // footage without it resumed from smooth: the run stops, and the smoothed data and joint
+  // angles of the earlier run are gone rather than reported beside the new verdict.
+  const std::string out = Dir("run_gate");
+  const kt::pipeline::RunSummary first = Run(SessionContinuing(Dir("rotated")), out);
+  EXPECT_FALSE(first.stopped);
+  ASSERT_TRUE(first.layout.Exists(Artefact::kCoordinates));
+  const kt::pipeline::RunSummary stopped =
+      Run(Dir("rotated") + "/session.toml", out, Stage::kSmooth);
+  EXPECT_TRUE(stopped.stopped);
+  for (Artefact a : {Artefact::kLandmarksSmoothed, Artefact::kLandmarksSmoothedTrc,
+                     Artefact::kDerivatives, Artefact::kCoordinates, Artefact::kFitReport}) {
+    EXPECT_FALSE(stopped.layout.Exists(a)) << ArtefactLayout::FileName(a);
   }
+  EXPECT_TRUE(stopped.layout.Exists(Artefact::kReport));
+
+  // Re-running only the calibration forgets the verdict and everything after it, so resuming
+  // from smooth cannot skip the decision stage.
+  Run(Dir("rotated") + "/session.toml", out, Stage::kCalibrate, Stage::kCalibrate);
+  EXPECT_FALSE(stopped.layout.Exists(Artefact::kLandmarksRaw));
+  EXPECT_FALSE(stopped.layout.Exists(Artefact::kDiagnosis));
+  const std::string e =
+      ErrorOf([&] { Run(Dir("rotated") + "/session.toml", out, Stage::kSmooth); });
+  EXPECT_NE(e.find("cannot reuse the reconstruct stage: it has not completed"), std::string::npos)
+      << e;
+  EXPECT_FALSE(stopped.layout.Exists(Artefact::kCoordinates));
+}
+
+TEST_F(PipelineTest, OneRunPerOutputFolder) {
+  const std::string out = Dir("run_locked");
+  fs::create_directories(out);
+  const int fd = ::open((out + "/.kinetrace.lock").c_str(), O_RDWR | O_CREAT, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);  // another run holds the folder
+  const std::string e = ErrorOf([&] { Run(Dir("clean") + "/session.toml", out); });
+  ::close(fd);
+  EXPECT_NE(e.find("another kinetrace run is using the output folder"), std::string::npos) << e;
+  EXPECT_FALSE(fs::exists(out + "/run.json"));
 }
 
 TEST_F(PipelineTest, SystematicVerdictStopsThenFixResolves) {
