@@ -46,8 +46,8 @@ void PrintDiagnosis(const reconstruct::Diagnosis& d, const char* title) {
   for (const reconstruct::CameraDiagnosis& c : d.cameras) {
     std::printf("  %-12s %-10s %-12s held-out bias (%+.3f, %+.3f) px, rms %.3f px, time %+.2f ms\n",
                 c.name.c_str(), c.systematic ? "systematic" : "random",
-                c.kind.empty() ? "-" : c.kind.c_str(), c.bias_px.x(), c.bias_px.y(),
-                c.held_out_rms_px, c.time_offset_ms);
+                c.kind == reconstruct::ErrorKind::kNone ? "-" : reconstruct::ToString(c.kind),
+                c.bias_px.x(), c.bias_px.y(), c.held_out_rms_px, c.time_offset_ms);
   }
   for (const std::string& f : d.findings) std::printf("  - %s\n", f.c_str());
 }

@@ -18,10 +18,10 @@ std::string Summary(const reconstruct::Diagnosis& d) {
   os << (d.systematic ? "systematic" : "random") << " (noise " << std::fixed << std::setprecision(3)
      << d.noise_px << " px";
   for (const reconstruct::CameraDiagnosis& c : d.cameras) {
-    if (c.systematic) os << "; " << c.name << ": " << c.kind;
+    if (c.systematic) os << "; " << c.name << ": " << reconstruct::ToString(c.kind);
   }
   if (d.systematic) {
-    for (const std::string& k : d.kinds) os << "; " << k;
+    for (reconstruct::ErrorKind k : d.kinds) os << "; " << reconstruct::ToString(k);
   }
   os << ")";
   return os.str();

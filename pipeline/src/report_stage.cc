@@ -17,6 +17,7 @@
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/mot.h"
 #include "kinetrace/pipeline/stages.h"
+#include "kinetrace/reconstruct/diagnose.h"
 #include "kinetrace/reconstruct/reconstruction.h"
 #include "kinetrace/report/report.h"
 #include "kinetrace/smoothing/cutoff_selection.h"
@@ -119,9 +120,19 @@ std::string Number(double v, int digits) {
   return os.str();
 }
 
-void AddDecision(const json& d, report::ReportData* data) {
+// `path`: the diagnosis JSON `d` was read from (named in errors). Throws kt::Error (kBadInput)
+// for an overall verdict that is not reconstruct::ToString's.
+void AddDecision(const json& d, const std::string& path, report::ReportData* data) {
   report::Decision dec;
   dec.overall_verdict = d.value("overall", "");
+  bool random = false;  // no verdict: the systematic summary
+  if (!dec.overall_verdict.empty()) {
+    try {
+      random = reconstruct::VerdictFromString(dec.overall_verdict) == reconstruct::Verdict::kRandom;
+    } catch (const Error& e) {
+      throw Error::BadInput(path, e.message());
+    }
+  }
   if (d.contains("summary") && d["summary"].is_string()) dec.summary = d["summary"];
   if (d.contains("reasons") && d["reasons"].is_array()) {
     for (const json& r : d["reasons"]) {
@@ -129,11 +140,10 @@ void AddDecision(const json& d, report::ReportData* data) {
     }
   }
   if (dec.summary.empty()) {
-    dec.summary = dec.overall_verdict == "random"
-                      ? "No systematic error found: the residuals are consistent with random "
-                        "detection noise, so smoothing is the right treatment."
-                      : "Systematic error found: fix its cause (see the cameras and landmarks "
-                        "below) before smoothing.";
+    dec.summary = random ? "No systematic error found: the residuals are consistent with random "
+                           "detection noise, so smoothing is the right treatment."
+                         : "Systematic error found: fix its cause (see the cameras and landmarks "
+                           "below) before smoothing.";
   }
   auto explain = [](const json& o) {
     std::string s;
@@ -399,7 +409,7 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
   auto path = [&](Artefact a) { return layout.Path(a); };
   auto have = [&](Artefact a) { return layout.Exists(a); };
   report::ReportData data = NewReportData(session, state);
-  if (have(A::kDiagnosis)) AddDecision(ReadJson(path(A::kDiagnosis)), &data);
+  if (have(A::kDiagnosis)) AddDecision(ReadJson(path(A::kDiagnosis)), path(A::kDiagnosis), &data);
 
   // Residuals per camera and over the image (of the landmarks that went on to smoothing).
   const bool fixed = state.fixed && have(A::kResidualsFixed);

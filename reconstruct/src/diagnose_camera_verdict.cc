@@ -9,7 +9,7 @@ namespace kt::reconstruct::internal {
 namespace {
 
 struct Candidate {
-  const char* kind;
+  ErrorKind kind;
   double effect_px;
   double magnitude;
   std::string reason;
@@ -24,11 +24,11 @@ Candidate ShiftCandidate(const Thresholds& th, CameraDiagnosis* cd) {
                      Fmt(" (χ²₂ = %.0f), equivalent to a %.3f° pan/tilt", cd->shift_chi2,
                          cd->equivalent_rotation_deg);
   if (rotation_needed) {
-    return {"camera_pose", cd->shift_px.norm(), cd->equivalent_rotation_deg,
+    return {ErrorKind::kCameraPose, cd->shift_px.norm(), cd->equivalent_rotation_deg,
             what + "; the second-order field says rotation"};
   }
   cd->kind_ambiguous = !offset_needed;
-  return {"camera_bias", cd->shift_px.norm(), cd->shift_px.norm(),
+  return {ErrorKind::kCameraBias, cd->shift_px.norm(), cd->shift_px.norm(),
           what + (offset_needed ? "; the second-order field says a 2-D offset"
                                 : "; a pan/tilt error of the calibration fits "
                                   "as well (indistinguishable here)")};
@@ -49,21 +49,21 @@ void CameraVerdict(const DiagnoseContext& ctx, double time_effect_px, CameraDiag
   const bool roll_found =
       ok && explains && cd->roll_chi2 > th.q1 && cd->roll_effect_px > opt.pose_floor_px;
   if (roll_found) {
-    found.push_back({"camera_pose", cd->roll_effect_px, std::abs(cd->roll_deg),
+    found.push_back({ErrorKind::kCameraPose, cd->roll_effect_px, std::abs(cd->roll_deg),
                      Fmt("rolled by %.3f° about the optical axis (%.2f px RMS, χ²₁ = %.0f)",
                          cd->roll_deg, cd->roll_effect_px, cd->roll_chi2)});
   }
   if (shift_found) found.push_back(ShiftCandidate(th, cd));
   if (ok && explains && cd->time_chi2 > th.q1 &&
       std::abs(cd->time_offset_ms) > opt.time_offset_floor_ms) {
-    found.push_back({"time_offset", time_effect_px, cd->time_offset_ms,
+    found.push_back({ErrorKind::kTimeOffset, time_effect_px, cd->time_offset_ms,
                      Fmt("exposes %.2f ms after the median camera (± %.2f ms; image effect "
                          "%.2f px RMS)",
                          cd->time_offset_ms, cd->time_offset_se_ms, time_effect_px)});
   }
   if (cd->grid_dof > 0 && cd->grid_chi2 > ChiSquareUpperQuantile(th.alpha, cd->grid_dof) &&
       cd->grid_max_px > opt.distortion_floor_px) {
-    found.push_back({"distortion", cd->grid_max_px, cd->grid_max_px,
+    found.push_back({ErrorKind::kDistortion, cd->grid_max_px, cd->grid_max_px,
                      Fmt("residual field varies over the image after corrections (largest "
                          "cell mean %.2f px, χ² = %.0f)",
                          cd->grid_max_px, cd->grid_chi2)});
@@ -75,7 +75,8 @@ void CameraVerdict(const DiagnoseContext& ctx, double time_effect_px, CameraDiag
     cd->systematic = true;
     cd->kind = found.front().kind;
     cd->magnitude = found.front().magnitude;
-    for (const Candidate& f : found) cd->reasons.push_back(std::string(f.kind) + ": " + f.reason);
+    for (const Candidate& f : found)
+      cd->reasons.push_back(std::string(ToString(f.kind)) + ": " + f.reason);
   }
   if (cd->observations > 0) {
     cd->reasons.push_back(Fmt("held-out mean residual (%.3f, %.3f) px, χ²₂ = %.1f", cd->bias_px.x(),
@@ -83,23 +84,24 @@ void CameraVerdict(const DiagnoseContext& ctx, double time_effect_px, CameraDiag
   }
 }
 
-std::string ResolveCameraCause(std::vector<CameraDiagnosis>* cameras) {
+ErrorKind ResolveCameraCause(std::vector<CameraDiagnosis>* cameras) {
   // With a camera systematic for another reason, the other cameras' held-out residuals carry
   // its error too, so their outlier counts are not evidence of their own.
   bool any = false;
-  for (const CameraDiagnosis& cd : *cameras) any |= cd.systematic && cd.kind != "outliers";
+  for (const CameraDiagnosis& cd : *cameras)
+    any |= cd.systematic && cd.kind != ErrorKind::kOutliers;
   for (CameraDiagnosis& cd : *cameras) {
-    if (any && cd.systematic && cd.kind == "outliers") {
+    if (any && cd.systematic && cd.kind == ErrorKind::kOutliers) {
       cd.systematic = false;
-      cd.kind.clear();
+      cd.kind = ErrorKind::kNone;
       cd.magnitude = 0.0;
       cd.reasons.front() += " (may be the effect of the systematic camera)";
     }
   }
-  std::string camera_cause;
+  ErrorKind camera_cause = ErrorKind::kNone;
   double best = -1.0;
   for (const CameraDiagnosis& cd : *cameras) {
-    if (cd.systematic && cd.kind != "outliers" && cd.magnitude > best) {
+    if (cd.systematic && cd.kind != ErrorKind::kOutliers && cd.magnitude > best) {
       best = cd.magnitude;
       camera_cause = cd.kind;
     }

@@ -145,7 +145,8 @@ struct DiagnoseContext {
   std::vector<Eigen::Vector2d> camera_fit_a;
   std::vector<double> camera_fit_delta;
   std::vector<long> outlier_tests;
-  std::string camera_cause;  // kind of the systematic camera with the largest effect, or ""
+  ErrorKind camera_cause = ErrorKind::kNone;  // kind of the systematic camera with the largest
+                                              // effect, or kNone
 };
 
 // Observations from the table: throws Error::BadInput for an index outside the inputs; drops
@@ -239,8 +240,8 @@ std::vector<CameraDiagnosis> DiagnoseCameras(DiagnoseContext* ctx);
 // yet systematic whose count is significant (th). Needs outlier_tests, pair_outlier_cameras.
 void ShareOutlierRates(const DiagnoseContext& ctx, std::vector<CameraDiagnosis>* cameras);
 // Demotes outlier verdicts when another camera has a systematic non-outlier kind; returns the
-// kind of the systematic camera with the largest magnitude ("" if none).
-std::string ResolveCameraCause(std::vector<CameraDiagnosis>* cameras);
+// kind of the systematic camera with the largest magnitude (kNone if none).
+ErrorKind ResolveCameraCause(std::vector<CameraDiagnosis>* cameras);
 
 // Per-landmark residual sums over inlier used observations of points with ≥ 2 such.
 struct LandmarkSums {

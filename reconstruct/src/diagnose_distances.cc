@@ -61,7 +61,7 @@ void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries
   const double effect = std::sqrt(dd->slope.dot(mtm * dd->slope) / n) / mean;
   if (!std::isfinite(ps.expected) && chi2 > ctx.th.q3 && effect > ctx.opt.position_scale_floor) {
     dd->systematic = true;
-    dd->kind = "scale";
+    dd->kind = ErrorKind::kScale;
     dd->reasons.push_back(
         Fmt("rigid distance varies with the position in the volume "
             "(±%.2f %% over ±1 sd, χ²₃ = %.0f)",
@@ -101,7 +101,7 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps,
     if (z > ctx.th.z_alpha && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
         std::abs(dd.bias_m) > opt.distance_floor_m) {
       dd.systematic = true;
-      dd.kind = "scale";
+      dd.kind = ErrorKind::kScale;
       dd.reasons.push_back(
           Fmt("mean %.2f mm differs from the known %.2f mm", 1e3 * mean, 1e3 * ps.expected));
     }
@@ -178,13 +178,13 @@ void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& poo
   const bool slope_systematic = PooledSlope(ctx, pooled, mean, d, &effect, &chi2);
   const double z = std::abs(mean) / d->scale_bias_se;
   if (z > ctx.th.z_alpha && std::abs(mean) > ctx.opt.scale_floor) {
-    d->kinds.push_back("scale");
+    d->kinds.push_back(ErrorKind::kScale);
     d->findings.push_back(Fmt("scale: known distances are %+.2f %% off (± %.2f %%)", 100.0 * mean,
                               100.0 * d->scale_bias_se));
   }
   if (slope_systematic) {
-    if (std::find(d->kinds.begin(), d->kinds.end(), "scale") == d->kinds.end())
-      d->kinds.push_back("scale");
+    if (std::find(d->kinds.begin(), d->kinds.end(), ErrorKind::kScale) == d->kinds.end())
+      d->kinds.push_back(ErrorKind::kScale);
     d->findings.push_back(
         Fmt("scale: known distances vary with the position in the volume "
             "(±%.2f %% over ±1 sd, χ²₃ = %.0f)",

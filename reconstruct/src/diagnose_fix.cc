@@ -117,7 +117,9 @@ void ReorientCameras(const Rig& rig, const Diagnosis& diagnosis, const FixOption
   if (options.reorient != FixOptions::Reorientation::kOff) {
     for (int c = 0; c < nc; ++c) {
       const CameraDiagnosis& cd = diagnosis.cameras[c];
-      if (!cd.systematic || (cd.kind != "camera_pose" && cd.kind != "camera_bias")) continue;
+      if (!cd.systematic ||
+          (cd.kind != ErrorKind::kCameraPose && cd.kind != ErrorKind::kCameraBias))
+        continue;
       if (!cd.rotation_deg.allFinite() || !cd.offset_px.allFinite()) continue;
       out->rig.set_camera(c,
                           Reoriented(rig.camera(c), cd,
@@ -128,7 +130,7 @@ void ReorientCameras(const Rig& rig, const Diagnosis& diagnosis, const FixOption
       std::snprintf(buf, sizeof buf,
                     "re-oriented %s (%s): rotated %.3f° about its centre, principal point "
                     "shifted (%+.2f, %+.2f) px",
-                    rig.camera(c).name().c_str(), cd.kind.c_str(), cd.rotation_deg.norm(),
+                    rig.camera(c).name().c_str(), ToString(cd.kind), cd.rotation_deg.norm(),
                     cd.offset_px.x(), cd.offset_px.y());
       out->actions.push_back(buf);
     }
@@ -145,27 +147,29 @@ void DropFaultyCameras(const Rig& rig, const Diagnosis& diagnosis,
   for (int c = 0; c < nc; ++c) {
     const CameraDiagnosis& cd = diagnosis.cameras[c];
     if (cd.systematic && !reoriented[c] &&
-        (cd.kind == "camera_pose" || cd.kind == "camera_bias" || cd.kind == "distortion"))
+        (cd.kind == ErrorKind::kCameraPose || cd.kind == ErrorKind::kCameraBias ||
+         cd.kind == ErrorKind::kDistortion))
       faulty.push_back(c);
   }
   auto effect = [&](int c) {
     const CameraDiagnosis& cd = diagnosis.cameras[c];
-    return cd.kind == "camera_pose" ? cd.pose_effect_px : cd.magnitude;
+    return cd.kind == ErrorKind::kCameraPose ? cd.pose_effect_px : cd.magnitude;
   };
   std::stable_sort(faulty.begin(), faulty.end(),
                    [&](int a, int b) { return effect(a) > effect(b); });
   int remaining = nc;
   for (int c : faulty) {
     if (remaining <= 2) {
-      out->actions.push_back("kept " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
+      out->actions.push_back("kept " + rig.camera(c).name() + " (" +
+                             ToString(diagnosis.cameras[c].kind) +
                              "): dropping it would leave fewer than 2 cameras");
       continue;
     }
     (*drop)[c] = true;
     --remaining;
     out->dropped_cameras.push_back(c);
-    out->actions.push_back("dropped " + rig.camera(c).name() + " (" + diagnosis.cameras[c].kind +
-                           ")");
+    out->actions.push_back("dropped " + rig.camera(c).name() + " (" +
+                           ToString(diagnosis.cameras[c].kind) + ")");
   }
 }
 
@@ -176,7 +180,7 @@ void RetimeLateCameras(const Rig& rig, const Diagnosis& diagnosis, const std::ve
   const int nc = static_cast<int>(rig.size());
   for (int c = 0; c < nc; ++c) {
     const CameraDiagnosis& cd = diagnosis.cameras[c];
-    if (drop[c] || !cd.systematic || cd.kind != "time_offset") continue;
+    if (drop[c] || !cd.systematic || cd.kind != ErrorKind::kTimeOffset) continue;
     out->time_shift_s[c] = -1e-3 * cd.time_offset_ms;
     char buf[160];
     std::snprintf(buf, sizeof buf, "re-timed %s by %.2f ms (interpolated along its pixel tracks)",
@@ -188,11 +192,12 @@ void RetimeLateCameras(const Rig& rig, const Diagnosis& diagnosis, const std::ve
 // Adds to `actions` the findings left unfixed: outliers (left to the subset selection) and scale.
 void NoteUnfixed(const Diagnosis& diagnosis, std::vector<std::string>* actions) {
   for (const CameraDiagnosis& cd : diagnosis.cameras) {
-    if (cd.systematic && cd.kind == "outliers")
+    if (cd.systematic && cd.kind == ErrorKind::kOutliers)
       actions->push_back("left the outliers of " + cd.name +
                          " to the robust camera-subset selection");
   }
-  if (std::find(diagnosis.kinds.begin(), diagnosis.kinds.end(), "scale") != diagnosis.kinds.end())
+  if (std::find(diagnosis.kinds.begin(), diagnosis.kinds.end(), ErrorKind::kScale) !=
+      diagnosis.kinds.end())
     actions->push_back("scale error not fixed: recalibrate (no safe correction)");
 }
 
@@ -344,7 +349,8 @@ FixResult ApplyFixesVerified(const Rig& rig, const MarkerTrajectories& landmarks
   bool still = false;
   for (int c : fixed.reoriented_cameras) {
     const CameraDiagnosis& cd = d.cameras[c];
-    still = still || (cd.systematic && (cd.kind == "camera_pose" || cd.kind == "camera_bias"));
+    still = still || (cd.systematic &&
+                      (cd.kind == ErrorKind::kCameraPose || cd.kind == ErrorKind::kCameraBias));
   }
   if (still) {
     std::vector<std::string> tried;

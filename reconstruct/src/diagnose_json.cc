@@ -22,14 +22,19 @@ json Vector(const V& v) {
 
 const char* VerdictText(bool systematic) { return ToString(VerdictOf(systematic)); }
 
-json Kind(const std::string& kind) { return kind.empty() ? json(nullptr) : json(kind); }
+// Every kind in the report goes through here: its ToString spelling, null for kNone.
+json Kind(ErrorKind kind) {
+  return kind == ErrorKind::kNone ? json(nullptr) : json(ToString(kind));
+}
 
 }  // namespace
 
 std::string DiagnosisJson(const Diagnosis& d) {
   json j;
   j["overall"] = VerdictText(d.systematic);
-  j["kinds"] = d.kinds;
+  json kinds = json::array();
+  for (ErrorKind k : d.kinds) kinds.push_back(Kind(k));  // never kNone
+  j["kinds"] = kinds;
   j["findings"] = d.findings;
   j["noise_px"] = Number(d.noise_px);
   j["noise_px_estimated"] = Number(d.noise_px_estimated);

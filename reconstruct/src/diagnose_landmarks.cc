@@ -37,7 +37,7 @@ void WhitenessTest(const DiagnoseContext& ctx, double num, double den, double pa
   if (ld->lag1_autocorr > opt.autocorr_tolerance && z > ctx.th.z_alpha &&
       correlated_px > opt.landmark_floor_px) {
     ld->systematic = true;
-    ld->kind = ctx.camera_cause.empty() ? "unexplained" : ctx.camera_cause;
+    ld->kind = ctx.camera_cause == ErrorKind::kNone ? ErrorKind::kUnexplained : ctx.camera_cause;
     ld->reasons.push_back(
         Fmt("residuals not white: lag-1 autocorrelation %.2f > %.2f, correlated part %.2f px",
             ld->lag1_autocorr, opt.autocorr_tolerance, correlated_px));
@@ -63,7 +63,7 @@ std::vector<LandmarkDiagnosis> DiagnoseLandmarks(const DiagnoseContext& ctx) {
     // pattern.
     if (ctx.th.OutliersSignificant(s.outl[l], s.total[l]) &&
         s.outl_points[l] >= ctx.opt.min_outlier_points) {
-      if (!ld.systematic) ld.kind = "outliers";
+      if (!ld.systematic) ld.kind = ErrorKind::kOutliers;
       ld.systematic = true;
       ld.reasons.push_back(
           Fmt("outliers: %.1f %% of the observations", 100.0 * ld.outlier_fraction));

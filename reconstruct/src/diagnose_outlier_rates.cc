@@ -79,7 +79,7 @@ void ShareOutlierRates(const DiagnoseContext& ctx, std::vector<CameraDiagnosis>*
     cd.outlier_fraction = tests[c] > 0 ? count[c] / tests[c] : 0.0;
     if (!cd.systematic && ctx.th.OutliersSignificant(count[c], tests[c])) {
       cd.systematic = true;
-      cd.kind = "outliers";
+      cd.kind = ErrorKind::kOutliers;
       cd.magnitude = cd.outlier_fraction;
       cd.reasons.insert(cd.reasons.begin(),
                         Fmt("outliers: %.1f %% of the observations beyond %.0f σ",

@@ -6,7 +6,7 @@
 namespace kt::reconstruct::internal {
 
 void Summarize(const DiagnoseContext& ctx, Diagnosis* d) {
-  auto add_kind = [&](const std::string& k) {
+  auto add_kind = [&](ErrorKind k) {
     if (std::find(d->kinds.begin(), d->kinds.end(), k) == d->kinds.end()) d->kinds.push_back(k);
   };
   for (const CameraDiagnosis& cd : d->cameras) {
@@ -19,7 +19,8 @@ void Summarize(const DiagnoseContext& ctx, Diagnosis* d) {
     if (!ld.systematic) continue;
     ++sys_landmarks;
     // An unexplained landmark is the systematic camera's symptom where there is one.
-    if (ld.kind != "unexplained" || ctx.camera_cause.empty()) add_kind(ld.kind);
+    if (ld.kind != ErrorKind::kUnexplained || ctx.camera_cause == ErrorKind::kNone)
+      add_kind(ld.kind);
   }
   for (const DistanceDiagnosis& dd : d->distances) {
     if (dd.systematic) {

@@ -48,16 +48,16 @@ void WindowVerdict(const DiagnoseContext& ctx, const WindowSums& s, int w, Windo
     if (cm.Chi2() > ctx.th.q2 && m > ctx.opt.transient_floor_px && m > best) {
       best = m;
       wd->systematic = true;
-      wd->kind = "camera_bias";
+      wd->kind = ErrorKind::kCameraBias;
       wd->camera = ctx.rig.camera(c).name();
       wd->magnitude = m;
     }
   }
-  if (wd->systematic && !ctx.camera_cause.empty()) {
+  if (wd->systematic && ctx.camera_cause != ErrorKind::kNone) {
     // A known faulty camera moves every camera's held-out residual with the subject's
     // position: not evidence of a separate transient.
     wd->systematic = false;
-    wd->kind.clear();
+    wd->kind = ErrorKind::kNone;
     wd->reasons.push_back(wd->camera + Fmt(" shifted by %.2f px in this window (may be the "
                                            "effect of the systematic camera)",
                                            best));
@@ -65,7 +65,7 @@ void WindowVerdict(const DiagnoseContext& ctx, const WindowSums& s, int w, Windo
     wd->reasons.push_back(Fmt("camera shifted by %.2f px in this window", best));
   } else if (ctx.th.OutliersSignificant(s.out[w], s.total[w])) {
     wd->systematic = true;
-    wd->kind = "outliers";
+    wd->kind = ErrorKind::kOutliers;
     wd->magnitude = s.out[w] / s.total[w];
     wd->reasons.push_back(Fmt("outliers: %.1f %% of the observations", 100.0 * wd->magnitude));
   }

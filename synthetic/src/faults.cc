@@ -72,30 +72,45 @@ bool Fault::IsSystematic() const {
   }
 }
 
-std::string Fault::Category() const {
+std::optional<reconstruct::ErrorKind> Fault::ExpectedKind() const {
+  using reconstruct::ErrorKind;
   switch (kind) {
     case Kind::kRotate:
     case Kind::kTranslate:
-      return "camera_pose";
+      return ErrorKind::kCameraPose;
+    case Kind::kOmitDistortion:
+      return ErrorKind::kDistortion;
+    case Kind::kBias:
+      return ErrorKind::kCameraBias;
+    case Kind::kTimeOffset:
+      return ErrorKind::kTimeOffset;
+    case Kind::kOutliers:
+      return ErrorKind::kOutliers;
+    case Kind::kFocal:
+    case Kind::kPrincipalPoint:
+    case Kind::kPixelNoise:
+    case Kind::kDrop:
+    case Kind::kOcclusion:
+      return std::nullopt;
+  }
+  return std::nullopt;
+}
+
+std::string Fault::Category() const {
+  if (const auto expected = ExpectedKind()) return reconstruct::ToString(*expected);
+  switch (kind) {
     case Kind::kFocal:
     case Kind::kPrincipalPoint:
       return "intrinsics";
-    case Kind::kOmitDistortion:
-      return "distortion";
-    case Kind::kBias:
-      return "camera_bias";
-    case Kind::kTimeOffset:
-      return "time_offset";
     case Kind::kPixelNoise:
       return "noise";
     case Kind::kDrop:
       return "dropped_frames";
     case Kind::kOcclusion:
       return "occlusion";
-    case Kind::kOutliers:
-      return "outliers";
+    default:
+      return "unknown";  // every other fault has an ExpectedKind
   }
-  return "unknown";
 }
 
 Fault ParseFault(const std::string& spec) {

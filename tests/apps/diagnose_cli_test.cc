@@ -9,6 +9,8 @@
 #include "cli_support.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
+#include "kinetrace/reconstruct/diagnose.h"
+#include "kinetrace/synthetic/faults.h"
 #include "reconstruct/diagnose_scene.h"
 
 namespace kt {
@@ -35,7 +37,8 @@ std::string Args(const Inputs& in) {
 }
 
 TEST(DiagnoseCli, LateCameraIsSystematicAndFixIsRandom) {
-  const auto s = reconstruct::diagtest::MakeDiagScene(101, {"camera=3,time_offset_ms=8"});
+  const std::string fault = "camera=3,time_offset_ms=8";
+  const auto s = reconstruct::diagtest::MakeDiagScene(101, {fault});
   kt::testing::TempDir dir;
   const Inputs in = WriteInputs(s, dir);
   const std::string report = dir.file("report.json");
@@ -46,7 +49,9 @@ TEST(DiagnoseCli, LateCameraIsSystematicAndFixIsRandom) {
   const nlohmann::json j = nlohmann::json::parse(f);
   EXPECT_EQ(j["overall"], "systematic");
   EXPECT_EQ(j["cameras"][3]["name"], "cam_3");
-  EXPECT_EQ(j["cameras"][3]["kind"], "time_offset");
+  ASSERT_TRUE(j["cameras"][3]["kind"].is_string());
+  EXPECT_EQ(reconstruct::ErrorKindFromString(j["cameras"][3]["kind"].get<std::string>()),
+            synthetic::ParseFault(fault).ExpectedKind());
   EXPECT_NEAR(j["cameras"][3]["time_offset_ms"].get<double>(), 8.0, 0.5);
   for (int c = 0; c < 3; ++c) EXPECT_EQ(j["cameras"][c]["verdict"], "random");
 

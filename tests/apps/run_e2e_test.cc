@@ -16,6 +16,7 @@
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/mot.h"
 #include "kinetrace/core/session.h"
+#include "kinetrace/reconstruct/diagnose.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "test_support.h"
 
@@ -164,8 +165,13 @@ TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
   EXPECT_TRUE(fs::exists(run2 + "/calibration_fixed.toml"));
   const nlohmann::json after = ReadJson(run2 + "/diagnosis_after_fix.json");
   for (const auto& c : after["cameras"]) {
-    EXPECT_FALSE(c["verdict"] == "systematic" &&
-                 (c["kind"] == "camera_pose" || c["kind"] == "camera_bias"))
+    using kt::reconstruct::ErrorKind;
+    const ErrorKind kind = c["kind"].is_null()
+                               ? ErrorKind::kNone
+                               : kt::reconstruct::ErrorKindFromString(c["kind"].get<std::string>());
+    EXPECT_FALSE(kt::reconstruct::VerdictFromString(c["verdict"].get<std::string>()) ==
+                     kt::reconstruct::Verdict::kSystematic &&
+                 (kind == ErrorKind::kCameraPose || kind == ErrorKind::kCameraBias))
         << c.dump();
   }
   const Scores sc = Score(session, run2, "landmarks_smoothed.c3d");

@@ -116,14 +116,14 @@ TEST(DiagnoseCameraVerdict, LargestSignificantEffectFirst) {
   CameraDiagnosis bias = cd;
   internal::CameraVerdict(ctx, 1.0, &bias);
   EXPECT_TRUE(bias.systematic);
-  EXPECT_EQ(bias.kind, "camera_bias");
+  EXPECT_EQ(bias.kind, ErrorKind::kCameraBias);
   EXPECT_FALSE(bias.kind_ambiguous);
   EXPECT_DOUBLE_EQ(bias.magnitude, 2.0);
   ASSERT_EQ(bias.reasons.size(), 3u);  // shift, time offset, held-out mean
   EXPECT_EQ(bias.reasons[1].rfind("time_offset: ", 0), 0u);
   CameraDiagnosis late = cd;
   internal::CameraVerdict(ctx, 3.0, &late);  // the time offset moves the image more
-  EXPECT_EQ(late.kind, "time_offset");
+  EXPECT_EQ(late.kind, ErrorKind::kTimeOffset);
   EXPECT_DOUBLE_EQ(late.magnitude, 8.0);
   CameraDiagnosis unexplained = cd;
   unexplained.explained_px = 0.05;  // below explained_floor_px

@@ -141,7 +141,7 @@ TEST(DiagnoseLandmarks, WhiteNoiseAtTheDetectorLevelIsRandomCorrelatedIsNot) {
   const LandmarkDiagnosis slow =
       verdict([](int f) { return 0.2 * std::cos(2.0 * std::numbers::pi * f / 100.0); });
   EXPECT_TRUE(slow.systematic);
-  EXPECT_EQ(slow.kind, "unexplained");
+  EXPECT_EQ(slow.kind, ErrorKind::kUnexplained);
   EXPECT_GT(slow.lag1_autocorr, 0.9);
 }
 

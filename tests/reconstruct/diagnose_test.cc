@@ -17,6 +17,7 @@
 
 #include "diagnose_scene.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/motion.h"
 #include "test_support.h"
 
@@ -75,11 +76,21 @@ struct CaseResult {
   std::vector<std::string> failures;
 };
 
+// The kind the decision stage should report for the one fault of `faults`.
+ErrorKind InjectedKind(const std::vector<std::string>& faults) {
+  EXPECT_EQ(faults.size(), 1u);
+  const std::optional<ErrorKind> kind = synthetic::ParseFault(faults.at(0)).ExpectedKind();
+  EXPECT_TRUE(kind.has_value()) << faults.at(0);
+  return kind.value_or(ErrorKind::kNone);
+}
+
 // Runs `seeds` scenes (2 worker threads over seeds, Diagnose single-threaded) with the fault
-// and checks the verdicts. expected_camera < 0: no camera must be flagged.
+// and checks the verdicts. expected_camera < 0: no camera must be flagged (and expected_kind,
+// unless kNone, among the overall kinds). also_accepted: another kind that counts as found
+// (kNone: none).
 CaseResult RunCase(const std::vector<std::string>& faults, double scale, int expected_camera,
-                   const std::string& expected_kind, int seeds, std::uint64_t first_seed,
-                   const std::string& also_accepted = "") {
+                   ErrorKind expected_kind, int seeds, std::uint64_t first_seed,
+                   ErrorKind also_accepted = ErrorKind::kNone) {
   CaseResult r;
   r.runs = seeds;
   std::vector<int> systematic(seeds, 0), ok(seeds, 0);
@@ -96,17 +107,18 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
       bool good;
       if (expected_camera >= 0) {
         explained[i] = d.cameras[expected_camera].explained_px;
-        const std::string& kind = d.cameras[expected_camera].kind;
-        good = flagged.size() == 1 && flagged[0] == expected_camera &&
-               (kind == expected_kind || (!also_accepted.empty() && kind == also_accepted));
+        const ErrorKind kind = d.cameras[expected_camera].kind;
+        good =
+            flagged.size() == 1 && flagged[0] == expected_camera &&
+            (kind == expected_kind || (also_accepted != ErrorKind::kNone && kind == also_accepted));
       } else {
         good = flagged.empty();
-        if (!expected_kind.empty()) {
+        if (expected_kind != ErrorKind::kNone) {
           good = good && std::find(d.kinds.begin(), d.kinds.end(), expected_kind) != d.kinds.end();
         }
       }
       ok[i] = good;
-      if (!good || (expected_kind.empty() && d.systematic)) {
+      if (!good || (expected_kind == ErrorKind::kNone && d.systematic)) {
         why[i] = "seed " + std::to_string(first_seed + i) + ":";
         for (const auto& f : d.findings) why[i] += " | " + f;
       }
@@ -142,7 +154,7 @@ void Report(const char* name, const CaseResult& r) {
 int AllowedMisses(int runs) { return runs / 100; }  // ≥ 99 % (≤ 1 % false alarms)
 
 TEST(DiagnoseReliability, CleanScenesAreRandom) {
-  const CaseResult r = RunCase({}, 1.0, -1, "", Seeds(), 1000);
+  const CaseResult r = RunCase({}, 1.0, -1, ErrorKind::kNone, Seeds(), 1000);
   Report("clean", r);
   EXPECT_LE(r.overall_systematic, AllowedMisses(r.runs));
 }
@@ -151,8 +163,9 @@ TEST(DiagnoseReliability, CleanScenesAreRandom) {
 // second-order field, is far below the noise for this geometry): found as the camera's image
 // shift, camera_pose or camera_bias (ambiguous).
 TEST(DiagnoseReliability, PannedCameraIsFoundAsAShift) {
+  const std::vector<std::string> fault = {"camera=2,rotate_deg=0.2"};
   const CaseResult r =
-      RunCase({"camera=2,rotate_deg=0.2"}, 1.0, 2, "camera_pose", Seeds(), 2000, "camera_bias");
+      RunCase(fault, 1.0, 2, InjectedKind(fault), Seeds(), 2000, ErrorKind::kCameraBias);
   Report("pan 0.2°", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
@@ -161,33 +174,36 @@ TEST(DiagnoseReliability, PannedCameraIsFoundAsAShift) {
 // triangulator, and its residuals and those of its partner cameras exceed the outlier bound of
 // the claimed rig; the pre-corrected inlier test keeps it visible (without it: 0 of 20 found).
 TEST(DiagnoseReliability, LargerPanIsFoundToo) {
+  const std::vector<std::string> fault = {"camera=2,rotate_deg=0.4"};
   const CaseResult r =
-      RunCase({"camera=2,rotate_deg=0.4"}, 1.0, 2, "camera_pose", Seeds() / 2, 2700, "camera_bias");
+      RunCase(fault, 1.0, 2, InjectedKind(fault), Seeds() / 2, 2700, ErrorKind::kCameraBias);
   Report("pan 0.4°", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
 
 TEST(DiagnoseReliability, RolledCameraIsCameraPose) {
-  const CaseResult r =
-      RunCase({"camera=2,rotate_deg=0.2,axis=z"}, 1.0, 2, "camera_pose", Seeds() / 2, 2500);
+  const std::vector<std::string> fault = {"camera=2,rotate_deg=0.2,axis=z"};
+  const CaseResult r = RunCase(fault, 1.0, 2, InjectedKind(fault), Seeds() / 2, 2500);
   Report("roll 0.2°", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
 
 TEST(DiagnoseReliability, BiasedCameraIsCameraBias) {
-  const CaseResult r = RunCase({"camera=1,bias_px=1,0"}, 1.0, 1, "camera_bias", Seeds(), 3000);
+  const std::vector<std::string> fault = {"camera=1,bias_px=1,0"};
+  const CaseResult r = RunCase(fault, 1.0, 1, InjectedKind(fault), Seeds(), 3000);
   Report("bias 1 px", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
 
 TEST(DiagnoseReliability, LateCameraIsTimeOffset) {
-  const CaseResult r = RunCase({"camera=3,time_offset_ms=8"}, 1.0, 3, "time_offset", Seeds(), 4000);
+  const std::vector<std::string> fault = {"camera=3,time_offset_ms=8"};
+  const CaseResult r = RunCase(fault, 1.0, 3, InjectedKind(fault), Seeds(), 4000);
   Report("time offset 8 ms", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
 
 TEST(DiagnoseReliability, ScaledRigIsScale) {
-  const CaseResult r = RunCase({}, 1.01, -1, "scale", std::max(1, Seeds() / 4), 5000);
+  const CaseResult r = RunCase({}, 1.01, -1, ErrorKind::kScale, std::max(1, Seeds() / 4), 5000);
   Report("scale 1 %", r);
   EXPECT_GE(r.attributed, r.runs - AllowedMisses(r.runs));
 }
@@ -347,7 +363,7 @@ TEST(Diagnose, OutlierCameraIsOutliers) {
       s.claimed, obs, s.scene.num_frames, s.result.landmarks.marker_names(), s.scene.fps);
   const Diagnosis d = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m);
   EXPECT_TRUE(d.cameras[0].systematic);
-  EXPECT_EQ(d.cameras[0].kind, "outliers");
+  EXPECT_EQ(d.cameras[0].kind, ErrorKind::kOutliers);
   EXPECT_NEAR(d.cameras[0].outlier_fraction, 0.05, 0.02);
   for (int c = 1; c < 4; ++c) EXPECT_FALSE(d.cameras[c].systematic) << c;
   // Per landmark the outlier fraction is a rate per observation: of the observations of points
@@ -404,7 +420,7 @@ TEST(RetimeDetections, KnownTimeOffsetRestoresTheSynchronousAccuracy) {
   EXPECT_GT(err_late, 1.5 * err_clean);
   EXPECT_LT(err_fixed, 1.1 * err_clean);
   const Diagnosis d = Diagnose(late.claimed, rr.landmarks, rr.observations, late.map.tag_size_m);
-  for (const auto& c : d.cameras) EXPECT_NE(c.kind, "time_offset") << c.name;
+  for (const auto& c : d.cameras) EXPECT_NE(c.kind, ErrorKind::kTimeOffset) << c.name;
   EXPECT_FALSE(d.cameras[1].systematic);
   // A zero offset leaves the detections as they are; bad arguments throw.
   FrameDetections same = late.detections;
@@ -505,7 +521,7 @@ TEST(Diagnose, FixRetimesALateCamera) {
   const double e_late = LandmarkRmsError(late, late.result.landmarks);
   const Diagnosis d = DiagnoseScene(late);
   ASSERT_TRUE(d.cameras[3].systematic);
-  ASSERT_EQ(d.cameras[3].kind, "time_offset");
+  ASSERT_EQ(d.cameras[3].kind, ErrorKind::kTimeOffset);
   const FixResult f = ApplyFixes(late.claimed, late.result.landmarks, late.result.observations, d);
   EXPECT_TRUE(f.changed);
   EXPECT_NEAR(f.time_shift_s[3], -0.008, 0.0005);
@@ -523,7 +539,7 @@ TEST(Diagnose, FixRetimesALateCamera) {
 TEST(Diagnose, FixDropsABiasedCamera) {
   const DiagScene s = MakeDiagScene(41, {"camera=1,bias_px=1,0"});
   const Diagnosis d = DiagnoseScene(s);
-  ASSERT_EQ(d.cameras[1].kind, "camera_bias");
+  ASSERT_EQ(d.cameras[1].kind, ErrorKind::kCameraBias);
   const FixResult f = ApplyFixes(s.claimed, s.result.landmarks, s.result.observations, d);
   ASSERT_EQ(f.dropped_cameras, std::vector<int>{1});
   for (const ObservationRecord& r : f.observations) ASSERT_NE(r.camera, 1);
@@ -542,7 +558,7 @@ TEST(Diagnose, VerifiedFixReorientsARotatedCamera) {
                                          s.map.tag_size_m, {}, &after);
   ASSERT_EQ(f.reoriented_cameras, std::vector<int>{2});
   EXPECT_TRUE(f.dropped_cameras.empty());
-  EXPECT_FALSE(after.cameras[2].systematic) << after.cameras[2].kind;
+  EXPECT_FALSE(after.cameras[2].systematic) << ToString(after.cameras[2].kind);
   // The re-oriented camera's pose is back near the truth: its optical axis within 0.06°.
   const Eigen::Vector3d axis_true = s.scene.true_rig.camera(2).rotation().row(2);
   const Eigen::Vector3d axis_claimed = s.claimed.camera(2).rotation().row(2);

@@ -88,9 +88,9 @@ TEST(DiagnoseDistances, KnownRigidBodyIsRandomScaledOneIsScale) {
   internal::DiagnoseDistances(*SquareTag(scaled, 0.06, 1.01).ctx, &e);
   EXPECT_NEAR(e.scale_bias, 0.01, 5e-4);
   EXPECT_TRUE(e.distances[0].systematic);
-  EXPECT_EQ(e.distances[0].kind, "scale");
+  EXPECT_EQ(e.distances[0].kind, ErrorKind::kScale);
   ASSERT_FALSE(e.kinds.empty());
-  EXPECT_EQ(e.kinds[0], "scale");
+  EXPECT_EQ(e.kinds[0], ErrorKind::kScale);
 }
 
 TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {
@@ -118,7 +118,7 @@ TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {
   ASSERT_EQ(w.size(), 3u);
   EXPECT_FALSE(w[0].systematic);
   EXPECT_TRUE(w[1].systematic);
-  EXPECT_EQ(w[1].kind, "camera_bias");
+  EXPECT_EQ(w[1].kind, ErrorKind::kCameraBias);
   EXPECT_EQ(w[1].camera, "cam1");
   EXPECT_NEAR(w[1].magnitude, 0.8, 0.02);
   EXPECT_EQ(w[1].first_frame, 20);
@@ -126,7 +126,7 @@ TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {
   EXPECT_DOUBLE_EQ(w[1].start_s, 0.2);
   EXPECT_FALSE(w[2].systematic);
   // With a systematic camera the shift is its effect, not a transient.
-  ctx.camera_cause = "camera_pose";
+  ctx.camera_cause = ErrorKind::kCameraPose;
   EXPECT_FALSE(internal::DiagnoseWindows(ctx)[1].systematic);
 }
 
@@ -144,7 +144,7 @@ TEST(DiagnoseOutlierRates, PairOutliersOfTwoCamerasSplitEvenly) {
   EXPECT_EQ(cams[2].outlier_fraction, 0.0);
   EXPECT_EQ(cams[0].pair_outliers, 40);
   EXPECT_TRUE(cams[0].systematic);
-  EXPECT_EQ(cams[0].kind, "outliers");
+  EXPECT_EQ(cams[0].kind, ErrorKind::kOutliers);
   EXPECT_FALSE(cams[2].systematic);
   // Camera 0's own held-out outliers draw the shared ones to it.
   std::vector<CameraDiagnosis> own(3);
@@ -154,9 +154,9 @@ TEST(DiagnoseOutlierRates, PairOutliersOfTwoCamerasSplitEvenly) {
   EXPECT_LT(own[1].outlier_fraction, 0.02);
   // A systematic camera of another kind demotes the outlier verdicts.
   cams[2].systematic = true;
-  cams[2].kind = "time_offset";
+  cams[2].kind = ErrorKind::kTimeOffset;
   cams[2].magnitude = 8.0;
-  EXPECT_EQ(internal::ResolveCameraCause(&cams), "time_offset");
+  EXPECT_EQ(internal::ResolveCameraCause(&cams), ErrorKind::kTimeOffset);
   EXPECT_FALSE(cams[0].systematic);
 }
 
@@ -172,19 +172,19 @@ TEST(DiagnoseSummary, KindsOnceRandomFindingWithoutThem) {
   EXPECT_EQ(none.findings[0], "random: residuals consistent with detector noise σ = 0.250 px");
 
   Diagnosis d;
-  d.kinds = {"scale"};
+  d.kinds = {ErrorKind::kScale};
   d.cameras.resize(2);
   d.cameras[1].name = "cam1";
   d.cameras[1].systematic = true;
-  d.cameras[1].kind = "camera_bias";
+  d.cameras[1].kind = ErrorKind::kCameraBias;
   d.cameras[1].reasons = {"camera_bias: shifted"};
   d.landmarks.resize(1);
   d.landmarks[0].systematic = true;
-  d.landmarks[0].kind = "unexplained";
-  ctx.camera_cause = "camera_bias";
+  d.landmarks[0].kind = ErrorKind::kUnexplained;
+  ctx.camera_cause = ErrorKind::kCameraBias;
   internal::Summarize(ctx, &d);
   EXPECT_TRUE(d.systematic);
-  EXPECT_EQ(d.kinds, (std::vector<std::string>{"scale", "camera_bias"}));
+  EXPECT_EQ(d.kinds, (std::vector<ErrorKind>{ErrorKind::kScale, ErrorKind::kCameraBias}));
   EXPECT_EQ(d.findings[0], "cam1: camera_bias: shifted");
   EXPECT_EQ(d.findings[1], "1 landmark(s) with systematic residuals");
 }

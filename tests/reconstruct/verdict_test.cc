@@ -1,5 +1,9 @@
 #include <gtest/gtest.h>
 
+#include <iterator>
+#include <set>
+#include <string>
+
 #include "kinetrace/core/error.h"
 #include "kinetrace/reconstruct/diagnose.h"
 
@@ -19,6 +23,31 @@ TEST(Verdict, FromStringInvertsToStringAndRejectsOtherText) {
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
       EXPECT_NE(std::string(e.what()).find("random, systematic"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(ErrorKind, FromStringInvertsToStringAndRejectsOtherText) {
+  const ErrorKind all[] = {ErrorKind::kNone,       ErrorKind::kCameraPose, ErrorKind::kCameraBias,
+                           ErrorKind::kTimeOffset, ErrorKind::kDistortion, ErrorKind::kOutliers,
+                           ErrorKind::kScale,      ErrorKind::kUnexplained};
+  std::set<std::string> spellings;
+  for (ErrorKind k : all) {
+    EXPECT_EQ(ErrorKindFromString(ToString(k)), k) << ToString(k);
+    spellings.insert(ToString(k));
+  }
+  EXPECT_EQ(spellings.size(), std::size(all));
+  EXPECT_STREQ(ToString(ErrorKind::kNone), "");  // the JSON writes null
+  EXPECT_STREQ(ToString(ErrorKind::kCameraPose), "camera_pose");
+  EXPECT_STREQ(ToString(ErrorKind::kUnexplained), "unexplained");
+  for (const char* bad : {"Camera_Pose", "camera-bias", "intrinsics", "random", " scale"}) {
+    try {
+      ErrorKindFromString(bad);
+      ADD_FAILURE() << "accepted '" << bad << "'";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+      EXPECT_NE(std::string(e.what()).find("camera_pose, camera_bias"), std::string::npos)
+          << e.what();
     }
   }
 }

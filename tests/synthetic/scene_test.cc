@@ -7,14 +7,18 @@
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/reconstruct/error_kind.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/faults.h"
 #include "test_models.h"
@@ -54,6 +58,39 @@ TEST(Faults, ParseAndPrint) {
         "camera=1,rotate_deg=1,focal_pct=1", "camera=99,noise_px=1", "outliers=0.9", "camera=1"}) {
     EXPECT_THROW(ParseFault(bad), kt::Error) << bad;
   }
+}
+
+// Each fault type's kind in the decision stage's vocabulary, and the truth file's category
+// spelled alike where there is one.
+TEST(Faults, ExpectedKindOfEachFaultType) {
+  using reconstruct::ErrorKind;
+  const std::vector<std::pair<const char*, std::optional<ErrorKind>>> cases = {
+      {"camera=2,rotate_deg=0.3", ErrorKind::kCameraPose},
+      {"camera=2,rotate_deg=0.3,axis=z", ErrorKind::kCameraPose},
+      {"camera=0,translate_mm=5,0,-2", ErrorKind::kCameraPose},
+      {"camera=1,focal_pct=1", std::nullopt},
+      {"camera=1,principal_px=3,0", std::nullopt},
+      {"camera=1,omit_distortion=1", ErrorKind::kDistortion},
+      {"camera=1,bias_px=1.5,0", ErrorKind::kCameraBias},
+      {"camera=3,time_offset_ms=8", ErrorKind::kTimeOffset},
+      {"camera=0,noise_px=1", std::nullopt},
+      {"camera=1,drop=0.05", std::nullopt},
+      {"camera=2,occlude=0.1,0.4", std::nullopt},
+      {"outliers=0.01", ErrorKind::kOutliers},
+      {"camera=1,outliers=0.01", ErrorKind::kOutliers},
+  };
+  for (const auto& [spec, expected] : cases) {
+    const Fault f = ParseFault(spec);
+    EXPECT_EQ(f.ExpectedKind(), expected) << spec;
+    if (expected) {
+      EXPECT_EQ(f.Category(), reconstruct::ToString(*expected)) << spec;
+    }
+  }
+  EXPECT_EQ(ParseFault("camera=1,focal_pct=1").Category(), "intrinsics");
+  EXPECT_EQ(ParseFault("camera=1,principal_px=3,0").Category(), "intrinsics");
+  EXPECT_EQ(ParseFault("camera=0,noise_px=1").Category(), "noise");
+  EXPECT_EQ(ParseFault("camera=1,drop=0.05").Category(), "dropped_frames");
+  EXPECT_EQ(ParseFault("camera=2,occlude=0.1,0.4").Category(), "occlusion");
 }
 
 TEST(Scene, TruthFilesAreConsistent) {

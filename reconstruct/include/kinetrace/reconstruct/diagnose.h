@@ -52,6 +52,7 @@
 
 #include "kinetrace/core/marker_trajectories.h"
 #include "kinetrace/core/rig.h"
+#include "kinetrace/reconstruct/error_kind.h"
 #include "kinetrace/reconstruct/reconstruction.h"
 #include "kinetrace/reconstruct/triangulation.h"
 
@@ -119,8 +120,8 @@ struct DiagnoseOptions {
 struct CameraDiagnosis {
   std::string name;
   bool systematic = false;
-  std::string kind;  // "" when random; camera_pose | camera_bias | time_offset | distortion |
-                     // outliers
+  // kNone when random; else kCameraPose, kCameraBias, kTimeOffset, kDistortion or kOutliers.
+  ErrorKind kind = ErrorKind::kNone;
   // Of `kind`: camera_pose degrees, camera_bias px (equivalent shift), time_offset ms,
   // distortion px (largest cell), outliers fraction.
   double magnitude = 0.0;
@@ -179,8 +180,9 @@ struct CameraDiagnosis {
 struct LandmarkDiagnosis {
   std::string name;
   bool systematic = false;
-  std::string kind;  // "" when random; the camera kind that explains it, or outliers,
-                     // "unexplained"
+  // kNone when random; else the kind of the systematic camera that explains it, kOutliers or
+  // kUnexplained.
+  ErrorKind kind = ErrorKind::kNone;
   long samples = 0;  // residual components used
   double noise_sigma_px = std::numeric_limits<double>::quiet_NaN();
   // Random noise per coordinate (m): the landmark's pixel noise through the geometry.
@@ -203,7 +205,7 @@ struct DistanceDiagnosis {
   double sd_m = std::numeric_limits<double>::quiet_NaN();
   Eigen::Vector3d slope = Eigen::Vector3d::Zero();  // d distance / d midpoint (m per m)
   bool systematic = false;
-  std::string kind;
+  ErrorKind kind = ErrorKind::kNone;  // kNone when random, else kScale
   std::vector<std::string> reasons;
 };
 
@@ -211,7 +213,8 @@ struct WindowDiagnosis {
   int first_frame = 0, last_frame = 0;  // inclusive
   double start_s = 0.0, end_s = 0.0;
   bool systematic = false;
-  std::string kind;  // camera_bias (transient shift) | outliers
+  // kNone when random; kCameraBias (transient shift of `camera`) or kOutliers.
+  ErrorKind kind = ErrorKind::kNone;
   std::string camera;
   double magnitude = 0.0;  // px, or the outlier fraction (counted as for the landmarks)
   std::vector<std::string> reasons;
@@ -219,7 +222,7 @@ struct WindowDiagnosis {
 
 struct Diagnosis {
   bool systematic = false;            // overall
-  std::vector<std::string> kinds;     // distinct systematic kinds found
+  std::vector<ErrorKind> kinds;       // distinct systematic kinds found (never kNone)
   std::vector<std::string> findings;  // reasons in words
   double noise_px = 0.0;              // detector noise used (given or estimated)
   double noise_px_estimated = 0.0;
@@ -245,7 +248,8 @@ Diagnosis Diagnose(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
                    const std::vector<ObservationRecord>& observations, double tag_size_m,
                    const DiagnoseOptions& options = {});
 
-// Writes the report JSON atomically: overall (random|systematic), kinds, findings, noise_px,
+// Writes the report JSON atomically: overall (random|systematic), kinds (ToString of each),
+// findings, noise_px,
 // scale, cameras [{name, verdict, kind, magnitude, bias_px [u,v], bias_se_px,
 // held_out_rms_px, time_offset_ms, time_offset_se_ms, held_out_time_offset_ms,
 // held_out_time_offset_se_ms, rotation_deg, offset_px, kind_ambiguous, shift_px,
@@ -253,7 +257,8 @@ Diagnosis Diagnose(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
 // observations, reasons}], landmarks [{name, verdict, kind, noise_sigma_m, noise_sigma_px,
 // lag1_autocorr, chi2_ratio, outlier_fraction, reasons}], distances [{pair, expected_m, bias_m,
 // sd_m, samples, slope_m_per_m, verdict, kind, reasons}], windows [{first_frame, last_frame,
-// start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Unknown numbers are null.
+// start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Every kind is its ToString
+// spelling, null for kNone. Unknown numbers are null.
 void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis);
 // The same JSON as text.
 std::string DiagnosisJson(const Diagnosis& diagnosis);

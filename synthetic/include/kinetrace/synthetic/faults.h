@@ -24,8 +24,11 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
+
+#include "kinetrace/reconstruct/error_kind.h"
 
 namespace kt::synthetic {
 
@@ -53,8 +56,12 @@ struct Fault {
   // True for faults that make the claimed calibration or timing wrong or bias a camera, i.e.
   // the systematic errors the decision stage must find (not noise, drops, outliers).
   bool IsSystematic() const;
-  // "camera_pose", "camera_bias", "intrinsics", "distortion", "time_offset", "noise",
-  // "dropped_frames", "occlusion", "outliers": the decision stage's vocabulary.
+  // The kind the decision stage should report for this fault: kCameraPose (rotate, translate),
+  // kCameraBias (bias_px), kTimeOffset, kDistortion (omit_distortion), kOutliers; nullopt for
+  // faults that are none of its kinds (claimed intrinsics off, noise, drops, occlusion).
+  std::optional<reconstruct::ErrorKind> ExpectedKind() const;
+  // The category recorded in truth/faults.json: reconstruct::ToString(ExpectedKind()) where
+  // there is one, else "intrinsics", "noise", "dropped_frames" or "occlusion".
   std::string Category() const;
 };
 
