@@ -1,7 +1,9 @@
 // kinetrace fit --model MODEL(.osim|.toml) --markers IN(.trc|.c3d|.csv) [--setup IK_SETUP.xml]
 //   [--time-range A B] [--out OUT.mot] [--errors OUT_errors.sto] [--report FILE.json]
 //   [--threads N] [--robust huber|cauchy] [--robust-scale M] [--data-up y|z] [--quiet]
+#include <cmath>
 #include <iostream>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -13,6 +15,17 @@
 
 namespace kt::app {
 namespace {
+
+// Exit code when the fit failed: more than half of its frames failed (documented in --help).
+constexpr int kExitFitFailed = 1;
+
+// Metres as "X mm", or "-" when undefined.
+std::string Millimetres(double metres) {
+  if (!std::isfinite(metres)) return "-";
+  std::ostringstream os;
+  os << 1000.0 * metres << " mm";
+  return os.str();
+}
 
 struct FitCli {
   std::string model;
@@ -56,19 +69,30 @@ int RunFit(const FitCli& c) {
   const skeleton::IkResult& r = result.fit.ik;
   if (!c.quiet) {
     std::cerr << "fit: " << r.summary.frames << " frames (" << r.summary.frames_failed
-              << " failed), marker RMS mean " << 1000.0 * r.summary.marker_rms_mean_m << " mm, max "
-              << 1000.0 * r.summary.marker_max_m << " mm, " << r.summary.seconds << " s on "
-              << r.summary.threads << " thread(s)\n";
+              << " failed), marker RMS mean " << Millimetres(r.summary.marker_rms_mean_m)
+              << ", max " << Millimetres(r.summary.marker_max_m) << ", " << r.summary.seconds
+              << " s on " << r.summary.threads << " thread(s)\n";
     for (const std::string& s : ignored) std::cerr << "fit: model: " << s << "\n";
     if (!r.summary.model_markers_without_data.empty()) {
       std::cerr << "fit: " << r.summary.model_markers_without_data.size()
                 << " model markers have no data\n";
     }
+    if (!r.summary.unobserved_coordinates.empty()) {
+      const std::size_t n = r.summary.unobserved_coordinates.size();
+      std::cerr << "fit: " << n << (n == 1 ? " coordinate" : " coordinates")
+                << " no marker moves, written as NaN:";
+      for (const std::string& name : r.summary.unobserved_coordinates) std::cerr << " " << name;
+      std::cerr << "\n";
+    }
     for (const auto& f : r.frames) {
       if (!f.valid) std::cerr << "fit: frame at " << f.time_s << " s failed: " << f.reason << "\n";
     }
   }
-  return r.summary.frames_failed == r.summary.frames ? 1 : 0;
+  if (!result.fit.ok) {
+    std::cerr << "fit: the fit failed: " << result.fit.failure << "\n";
+    return kExitFitFailed;
+  }
+  return 0;
 }
 
 }  // namespace
@@ -77,7 +101,9 @@ void RegisterFit(CLI::App& app, Runner* runner) {
   auto o = std::make_shared<FitCli>();
   CLI::App* cmd = app.add_subcommand(
       "fit",
-      "Inverse kinematics: fit a skeleton model to marker trajectories (OpenSim's objective)");
+      "Inverse kinematics: fit a skeleton model to marker trajectories (OpenSim's objective). "
+      "Exit code 1 when the fit failed (more than half of the frames failed; the outputs are "
+      "written), 3 when no model marker matches a label of the marker data.");
   cmd->add_option("--model", o->model, "body model (.osim or .toml)");
   cmd->add_option("--markers", o->markers, "marker trajectories (.trc, .c3d, .csv)");
   cmd->add_option("--setup", o->setup, "OpenSim IK setup XML (tasks, time range, files)");

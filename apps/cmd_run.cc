@@ -25,6 +25,8 @@ struct RunCli {
 
 // Exit code when the run stopped on a systematic verdict (documented in --help).
 constexpr int kExitSystematic = 4;
+// Exit code when the fit stage failed: more than half of its frames failed (as `fit`).
+constexpr int kExitFitFailed = 1;
 
 int RunRun(const RunCli& c) {
   pipeline::RunOptions o;
@@ -49,6 +51,11 @@ int RunRun(const RunCli& c) {
     std::cerr << "run: " << s.stop_reason << "\n";
     return kExitSystematic;
   }
+  if (s.fit_failed) {
+    std::cerr << "run: the fit failed: " << s.fit_failure << " (see "
+              << s.layout.Path(pipeline::Artefact::kFitReport) << ")\n";
+    return kExitFitFailed;
+  }
   return 0;
 }
 
@@ -59,7 +66,9 @@ void RegisterRun(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "run",
       "The whole pipeline on a session: calibrate, reconstruct, diagnose, smooth, fit, report. "
-      "Exit code 4 when it stopped before smoothing on a systematic verdict.");
+      "Exit code 4 when it stopped before smoothing on a systematic verdict, 1 when the fit "
+      "failed (more than half of its frames failed; the report is still written), 3 when no "
+      "model marker matches a landmark (bad input).");
   cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
   cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")

@@ -1,6 +1,7 @@
 // kinetrace — command line entry point. Thin: parse, call the libraries, report.
 //
-// Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input.
+// Exit codes: 0 success, 1 a failed fit or another failure, 2 usage error, 3 bad input,
+// 4 systematic error found.
 #include <CLI/CLI.hpp>
 #include <exception>
 #include <iostream>
@@ -16,8 +17,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("kinetrace ") + KT_VERSION);
   app.require_subcommand(1);
   app.footer(
-      "Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input, 4 systematic error\n"
-      "found (diagnose, run).\n"
+      "Exit codes: 0 success, 1 the fit failed (fit, run) or another failure, 2 usage error,\n"
+      "3 bad input, 4 systematic error found (diagnose, run).\n"
       "Run 'kinetrace SUBCOMMAND --help' for the options of a subcommand.");
 
   kt::app::Runner runner;

@@ -1,5 +1,6 @@
 // The fit stage: skeleton::SolveInverseKinematics with its artefacts.
 #include <algorithm>
+#include <cmath>
 #include <iomanip>
 #include <limits>
 #include <sstream>
@@ -13,6 +14,56 @@
 #include "stage_util.h"
 
 namespace kt::pipeline {
+namespace {
+
+// "a, b, c, … (N in all)": the first few names of a list.
+std::string SomeNames(const std::vector<std::string>& names) {
+  constexpr std::size_t kShown = 5;
+  std::string out;
+  for (std::size_t i = 0; i < names.size() && i < kShown; ++i) {
+    out += (i > 0 ? ", " : "") + names[i];
+  }
+  if (names.size() > kShown) out += ", …";
+  return out + " (" + std::to_string(names.size()) + " in all)";
+}
+
+// Throws kt::Error (kBadInput, naming `source`) when no model marker has data in `markers`.
+void RequireMatchingMarkers(const skeleton::Model& model, const MarkerTrajectories& markers,
+                            const std::string& source) {
+  const std::string where = source.empty() ? std::string("the marker data") : source;
+  if (model.markers.empty()) {
+    throw Error::BadInput(where, "fit: no model marker matches a marker label: the model '" +
+                                     model.name + "' has no markers");
+  }
+  std::vector<std::string> model_names;
+  for (const skeleton::Marker& m : model.markers) {
+    if (markers.FindMarker(m.name)) return;
+    model_names.push_back(m.name);
+  }
+  const std::vector<std::string>& data_names = markers.marker_names();
+  throw Error::BadInput(where,
+                        "fit: no model marker matches a marker label of the data; model "
+                        "markers: " +
+                            SomeNames(model_names) + "; data labels: " +
+                            (data_names.empty() ? std::string("none") : SomeNames(data_names)));
+}
+
+// The mean marker RMS of a summary in mm with two decimals, or "-" when undefined.
+std::string RmsText(double metres) {
+  if (!std::isfinite(metres)) return "-";
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(2) << 1000.0 * metres << " mm";
+  return os.str();
+}
+
+}  // namespace
+
+std::string FitFailure(const skeleton::IkSummary& s) {
+  if (s.frames == 0 || 2 * s.frames_failed <= s.frames) return {};
+  if (s.frames_failed == s.frames) return "every frame failed (" + std::to_string(s.frames) + ")";
+  return std::to_string(s.frames_failed) + " of " + std::to_string(s.frames) +
+         " frames failed (more than half)";
+}
 
 skeleton::Model SessionModel(const Session& s) {
   if (!s.model_file.empty()) return skeleton::ReadModelFile(s.model_file);
@@ -35,6 +86,10 @@ void WriteFitReport(const std::string& path, const skeleton::IkResult& r,
   j["markers"] = options.markers_source;
   j["frames"] = r.summary.frames;
   j["frames_failed"] = r.summary.frames_failed;
+  const std::string failure = FitFailure(r.summary);
+  j["verdict"] = {{"ok", failure.empty()},
+                  {"reasons", failure.empty() ? std::vector<std::string>{}
+                                              : std::vector<std::string>{failure}}};
   j["marker_rms_mean_m"] = kt::json::Number(r.summary.marker_rms_mean_m);
   j["marker_max_m"] = kt::json::Number(r.summary.marker_max_m);
   j["coordinates"] = r.coordinate_names;
@@ -72,6 +127,7 @@ FitStageResult FitStage(const Session& session, const ArtefactLayout& layout,
     markers = &read;
     if (o.markers_source.empty()) o.markers_source = layout.Path(Artefact::kLandmarksSmoothed);
   }
+  RequireMatchingMarkers(*o.model, *markers, o.markers_source);
   FitStageResult out;
   out.ik = skeleton::SolveInverseKinematics(*o.model, *markers, o.tasks, o.ik);
   const skeleton::IkResult& r = out.ik;
@@ -85,9 +141,16 @@ FitStageResult FitStage(const Session& session, const ArtefactLayout& layout,
     skeleton::WriteIkMarkerErrors(layout.Path(Artefact::kMarkerErrors), r);
   }
   if (layout.Wanted(Artefact::kFitReport)) WriteFitReport(layout.Path(Artefact::kFitReport), r, o);
+  out.failure = FitFailure(r.summary);
+  out.ok = out.failure.empty();
   std::ostringstream os;
   os << r.summary.frames << " frames (" << r.summary.frames_failed << " failed), marker RMS "
-     << std::fixed << std::setprecision(2) << 1000.0 * Finite(r.summary.marker_rms_mean_m) << " mm";
+     << RmsText(r.summary.marker_rms_mean_m);
+  if (!r.summary.unobserved_coordinates.empty()) {
+    const std::size_t n = r.summary.unobserved_coordinates.size();
+    os << ", " << n << (n == 1 ? " coordinate" : " coordinates") << " no marker moves (NaN)";
+  }
+  if (!out.ok) os << "; the fit failed: " << out.failure;
   out.summary = os.str();
   return out;
 }

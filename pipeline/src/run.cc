@@ -126,7 +126,22 @@ void RunFit(RunContext& c, StageRecord* record) {
   FitStageOptions o;
   o.ik.threads = c.options.threads;
   o.ik.partial_solutions = true;  // a foot with no tag in view leaves only its own angles open
-  record->summary = FitStage(c.session, c.layout, o).summary;
+  // run.json records the fit's outcome: fit_ok, and fit_failure (the failure or the error).
+  FitStageResult r;
+  try {
+    r = FitStage(c.session, c.layout, o);
+  } catch (const Error& e) {
+    c.state["fit_ok"] = false;
+    c.state["fit_failure"] = e.what();
+    c.state["stages"].erase("fit");
+    c.SaveState();
+    throw;
+  }
+  c.state["fit_ok"] = r.ok;
+  c.state["fit_failure"] = r.failure;
+  c.summary.fit_failed = !r.ok;
+  c.summary.fit_failure = r.failure;
+  record->summary = r.summary;
 }
 
 void RunReport(RunContext& c, StageRecord* record) {

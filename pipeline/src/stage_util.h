@@ -19,6 +19,4 @@ nlohmann::json ReadJsonFile(const std::string& path);
 // Writes `j` (indented by 2, newline-terminated) atomically.
 void WriteJsonFile(const std::string& path, const nlohmann::json& j);
 
-inline double Finite(double v) { return std::isfinite(v) ? v : 0.0; }
-
 }  // namespace kt::pipeline

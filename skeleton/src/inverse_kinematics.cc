@@ -39,6 +39,7 @@ struct Setup {
   std::vector<int> free;                // model coordinate index of each parameter
   std::vector<int> param_of;            // parameter index of each coordinate, −1 if fixed
   Eigen::VectorXd q_fixed;              // defaults (locked and unobserved stay there)
+  std::vector<int> unobserved;          // unlocked coordinates no used marker or task moves
   std::vector<double> lower, upper;     // per parameter (±inf when not clamped)
   struct Goal {
     int param;
@@ -254,6 +255,13 @@ class ChunkSolver {
     r->time_s = s_.data->time_base().time_s(f);
     r->iterations = 0;
     const FrameCounts n = LoadFrameTargets(f, r);
+    if (nf == 0 && !s_.unobserved.empty()) {
+      Fail(IkFrameStatus::kTooFewMarkers,
+           "no used marker and no coordinate task moves any of the " +
+               std::to_string(s_.unobserved.size()) + " unlocked coordinates",
+           r);
+      return;
+    }
     if (3 * n.nvalid + n.ngoals < nf) {
       Fail(IkFrameStatus::kTooFewMarkers,
            std::to_string(n.nvalid) + " valid markers and " + std::to_string(n.ngoals) +
@@ -476,6 +484,7 @@ class ChunkSolver {
       }
       r->reason += (r->reason.empty() ? "" : "; ") + ("partial: undetermined " + names);
     }
+    for (int c : s_.unobserved) r->coordinates[c] = kNaN;
     r->total_squared_error = sse;
     r->marker_error_rms = nvalid > 0 ? std::sqrt(sse / nvalid) : kNaN;
     r->marker_error_max = nvalid > 0 ? std::sqrt(dmax) : kNaN;
@@ -825,6 +834,7 @@ void FreeParameters(const Model& model, const std::vector<bool>& observed,
     if (co.locked) continue;
     if (!observed[c]) {
       summary->unobserved_coordinates.push_back(co.name);
+      s.unobserved.push_back(static_cast<int>(c));
       continue;
     }
     s.param_of[c] = static_cast<int>(s.free.size());

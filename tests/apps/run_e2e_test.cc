@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <string>
+#include <vector>
 
 #include "cli_support.h"
 #include "kinetrace/core/io/file_util.h"
@@ -95,6 +96,82 @@ Scores Score(const std::string& session, const std::string& run, const std::stri
 
 nlohmann::json ReadJson(const std::string& path) {
   return nlohmann::json::parse(kt::ReadFileToString(path));
+}
+
+// A folder for `run --from fit`: session.toml with a tiny model (a free pelvis with markers
+// P1–P3) and out/landmarks_smoothed.c3d holding `labels` over 10 frames at 100 Hz, missing in
+// the first `missing` frames.
+std::string FitOnlySession(const TempDir& dir, const std::vector<std::string>& labels,
+                           std::size_t missing) {
+  std::ofstream(dir.file("session.toml"))
+      << "[session]\nname = \"fit_only\"\nfps = 100.0\n\n"
+         "[[camera]]\nname = \"cam_0\"\ntrial = \"cam_0.mkv\"\n\n"
+         "[model]\nfile = \"tiny.toml\"\n";
+  std::ofstream(dir.file("tiny.toml"))
+      << "[model]\nname = \"tiny\"\n\n"
+         "[[coordinate]]\nname = \"rx\"\n[[coordinate]]\nname = \"ry\"\n"
+         "[[coordinate]]\nname = \"rz\"\n"
+         "[[coordinate]]\nname = \"tx\"\ntype = \"translational\"\n"
+         "[[coordinate]]\nname = \"ty\"\ntype = \"translational\"\n"
+         "[[coordinate]]\nname = \"tz\"\ntype = \"translational\"\n\n"
+         "[[segment]]\nname = \"pelvis\"\nparent = \"ground\"\n[segment.joint]\n"
+         "type = \"free\"\ncoordinates = [\"rx\", \"ry\", \"rz\", \"tx\", \"ty\", \"tz\"]\n\n"
+         "[[marker]]\nname = \"P1\"\nsegment = \"pelvis\"\nlocation = [0.1, 0, 0.1]\n"
+         "[[marker]]\nname = \"P2\"\nsegment = \"pelvis\"\nlocation = [0.1, 0, -0.1]\n"
+         "[[marker]]\nname = \"P3\"\nsegment = \"pelvis\"\nlocation = [-0.1, 0.05, 0]\n";
+  const std::vector<Eigen::Vector3d> at = {{0.1, 0, 0.1}, {0.1, 0, -0.1}, {-0.1, 0.05, 0}};
+  kt::MarkerTrajectories data(10, labels, kt::TimeBase::Constant(100.0));
+  for (std::size_t f = 0; f < 10; ++f) {
+    for (std::size_t i = 0; i < labels.size(); ++i) {
+      if (f < missing) {
+        data.SetMissing(f, i);
+      } else {
+        data.SetSample(f, i, at[i % 3] + Eigen::Vector3d(0.01 * static_cast<double>(f), 0.9, 0));
+      }
+    }
+  }
+  fs::create_directories(dir.file("out"));
+  kt::WriteMarkerFile(dir.file("out/landmarks_smoothed.c3d"), data);
+  return "run " + Quote(dir.file("session.toml")) + " --out " + Quote(dir.file("out")) +
+         " --from fit --threads 1";
+}
+
+// Issue "Trust" 1 and 3 through `run`: no model marker matching a landmark ends the run with
+// the fit's bad-input error (exit 3, recorded in run.json); a fit whose frames all fail exits
+// 1 (as `fit` does), with the undefined marker RMS shown as "-", and run.json says why.
+TEST(RunFit, AFailedFitFailsTheRun) {
+  {
+    TempDir dir;
+    const auto r = RunKinetrace(FitOnlySession(dir, {"LASI", "RASI", "SACR"}, 0));
+    EXPECT_EQ(r.exit_code, 3) << r.all;
+    EXPECT_NE(r.all.find("no model marker matches"), std::string::npos) << r.all;
+    EXPECT_NE(r.all.find("landmarks_smoothed.c3d"), std::string::npos) << r.all;
+    EXPECT_FALSE(fs::exists(dir.file("out/coordinates.mot")));
+    const nlohmann::json j = ReadJson(dir.file("out/run.json"));
+    EXPECT_EQ(j["fit_ok"], false);
+    EXPECT_NE(j["fit_failure"].get<std::string>().find("no model marker matches"),
+              std::string::npos);
+  }
+  {
+    TempDir dir;
+    const auto r = RunKinetrace(FitOnlySession(dir, {"P1", "P2", "P3"}, 10));
+    EXPECT_EQ(r.exit_code, 1) << r.all;
+    EXPECT_NE(r.all.find("marker RMS -"), std::string::npos) << r.all;
+    EXPECT_EQ(r.all.find("0.00 mm"), std::string::npos) << r.all;
+    EXPECT_NE(r.all.find("the fit failed: every frame failed (10)"), std::string::npos) << r.all;
+    EXPECT_TRUE(fs::exists(dir.file("out/coordinates.mot")));
+    EXPECT_TRUE(fs::exists(dir.file("out/report.html")));
+    const nlohmann::json j = ReadJson(dir.file("out/run.json"));
+    EXPECT_EQ(j["fit_ok"], false);
+    EXPECT_EQ(j["fit_failure"], "every frame failed (10)");
+  }
+  {
+    // 4 of 10 frames without data: the fit stands.
+    TempDir dir;
+    const auto r = RunKinetrace(FitOnlySession(dir, {"P1", "P2", "P3"}, 4));
+    EXPECT_EQ(r.exit_code, 0) << r.all;
+    EXPECT_EQ(ReadJson(dir.file("out/run.json"))["fit_ok"], true);
+  }
 }
 
 TEST(RunEndToEnd, CleanSessionHasNoFaultyCameraAndIsWithinTheErrorBounds) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "kinetrace/core/error.h"
@@ -18,6 +19,7 @@
 #include "kinetrace/pipeline/footage_session.h"
 #include "kinetrace/pipeline/smooth_file.h"
 #include "kinetrace/pipeline/stages.h"
+#include "kinetrace/skeleton/model_io.h"
 #include "test_support.h"
 
 namespace {
@@ -150,6 +152,209 @@ TEST(FitFile, ResolvesTheSetupAndRejectsBadRequests) {
   EXPECT_LE(mot.values(mot.values.rows() - 1, 0), 0.6 + 1e-9);
   EXPECT_TRUE(fs::exists(dir.file("ik_marker_errors.sto")));
   EXPECT_LT(r.fit.ik.summary.marker_rms_mean_m, 0.005);  // synthetic markers: a near-exact fit
+}
+
+// A tiny model TOML: a free pelvis with markers P1–P3 and a shank on a knee pin with marker
+// "ankle" (or no markers at all).
+std::string WriteTinyModel(const kt::testing::TempDir& dir, bool with_markers) {
+  std::string text = R"(
+[model]
+name = "tiny"
+
+[[coordinate]]
+name = "rx"
+[[coordinate]]
+name = "ry"
+[[coordinate]]
+name = "rz"
+[[coordinate]]
+name = "tx"
+type = "translational"
+[[coordinate]]
+name = "ty"
+type = "translational"
+[[coordinate]]
+name = "tz"
+type = "translational"
+[[coordinate]]
+name = "knee"
+
+[[segment]]
+name = "pelvis"
+parent = "ground"
+[segment.joint]
+name = "ground_pelvis"
+type = "free"
+coordinates = ["rx", "ry", "rz", "tx", "ty", "tz"]
+
+[[segment]]
+name = "shank"
+parent = "pelvis"
+[segment.joint]
+name = "knee_joint"
+type = "pin"
+coordinates = ["knee"]
+parent_offset = { translation = [0, -0.1, 0] }
+)";
+  if (with_markers) {
+    text += R"(
+[[marker]]
+name = "P1"
+segment = "pelvis"
+location = [0.1, 0, 0.1]
+[[marker]]
+name = "P2"
+segment = "pelvis"
+location = [0.1, 0, -0.1]
+[[marker]]
+name = "P3"
+segment = "pelvis"
+location = [-0.1, 0.05, 0]
+[[marker]]
+name = "ankle"
+segment = "shank"
+location = [0, -0.4, 0]
+)";
+  }
+  const std::string path = dir.file(with_markers ? "tiny.toml" : "tiny_no_markers.toml");
+  std::ofstream(path) << text;
+  return path;
+}
+
+// `frames` frames at 100 Hz of markers `names` on the tiny model's pelvis (P1–P3 at their
+// locations) translated by (0.1·f, 0.9, 0) m, no rotation; other names at the origin.
+kt::MarkerTrajectories TinyData(std::size_t frames, const std::vector<std::string>& names) {
+  kt::MarkerTrajectories data(frames, names, kt::TimeBase::Constant(100.0));
+  for (std::size_t f = 0; f < frames; ++f) {
+    const Eigen::Vector3d shift(0.1 * static_cast<double>(f), 0.9, 0.0);
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      Eigen::Vector3d at = Eigen::Vector3d::Zero();
+      if (names[i] == "P1") at = {0.1, 0, 0.1};
+      if (names[i] == "P2") at = {0.1, 0, -0.1};
+      if (names[i] == "P3") at = {-0.1, 0.05, 0};
+      data.SetSample(f, i, at + shift);
+    }
+  }
+  return data;
+}
+
+kt::pipeline::FitStageOptions TinyFit(const std::string& model_path,
+                                      const kt::MarkerTrajectories* data) {
+  kt::pipeline::FitStageOptions o;
+  o.model = kt::skeleton::ReadModelFile(model_path);
+  o.model_source = model_path;
+  o.markers = data;
+  o.markers_source = "walk.trc";
+  return o;
+}
+
+nlohmann::json ReadJson(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+TEST(FitStage, NoModelMarkerMatchingADataLabelIsBadInput) {
+  kt::testing::TempDir dir;
+  const kt::pipeline::ArtefactLayout layout(dir.path().string());
+  // Names that match no model marker: an error naming the marker data and listing labels of
+  // both, nothing written.
+  const kt::MarkerTrajectories other = TinyData(5, {"LASI", "RASI", "SACR"});
+  ExpectError(
+      [&] { kt::pipeline::FitStage({}, layout, TinyFit(WriteTinyModel(dir, true), &other)); },
+      Error::Kind::kBadInput, "no model marker matches");
+  try {
+    kt::pipeline::FitStage({}, layout, TinyFit(WriteTinyModel(dir, true), &other));
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    for (const char* text : {"walk.trc", "P1", "ankle", "LASI", "SACR"}) {
+      EXPECT_NE(what.find(text), std::string::npos) << text << ": " << what;
+    }
+  }
+  // A model without markers.
+  const kt::MarkerTrajectories pelvis = TinyData(5, {"P1", "P2", "P3"});
+  ExpectError(
+      [&] { kt::pipeline::FitStage({}, layout, TinyFit(WriteTinyModel(dir, false), &pelvis)); },
+      Error::Kind::kBadInput, "has no markers");
+  EXPECT_FALSE(layout.Exists(kt::pipeline::Artefact::kCoordinates));
+  EXPECT_FALSE(layout.Exists(kt::pipeline::Artefact::kFitReport));
+
+  // The reproducer: Gait2354's markers against a C3D of another marker set.
+  kt::pipeline::FitFileOptions o;
+  o.model = kt::testing::SharedData("opensim/gait2354_synthetic/subject01_simbody.osim");
+  o.markers = kt::testing::SharedData("c3d/c3d_org_sample03/gait-raw.c3d");
+  o.out = dir.file("x.mot");
+  ExpectError([&] { kt::pipeline::FitFile(o); }, Error::Kind::kBadInput, "gait-raw.c3d");
+  ExpectError([&] { kt::pipeline::FitFile(o); }, Error::Kind::kBadInput, "no model marker matches");
+  EXPECT_FALSE(fs::exists(dir.file("x.mot")));
+}
+
+// Only the pelvis markers have data: the knee moves no observed marker and is NaN in the MOT
+// (the pelvis pose as constructed), listed in fit.json and the summary.
+TEST(FitStage, ACoordinateNoMarkerMovesIsNaN) {
+  kt::testing::TempDir dir;
+  const kt::pipeline::ArtefactLayout layout(dir.path().string());
+  const kt::MarkerTrajectories data = TinyData(8, {"P1", "P2", "P3"});
+  const kt::pipeline::FitStageResult r =
+      kt::pipeline::FitStage({}, layout, TinyFit(WriteTinyModel(dir, true), &data));
+  EXPECT_EQ(r.ik.summary.frames_failed, 0u);
+  EXPECT_NE(r.summary.find("1 coordinate no marker moves (NaN)"), std::string::npos) << r.summary;
+  const kt::Table mot = kt::ReadMot(layout.Path(kt::pipeline::Artefact::kCoordinates));
+  ASSERT_EQ(mot.values.rows(), 8);
+  for (Eigen::Index f = 0; f < 8; ++f) {
+    EXPECT_TRUE(std::isnan(mot.values(f, Column(mot, "knee")))) << f;
+    EXPECT_NEAR(mot.values(f, Column(mot, "tx")), 0.1 * static_cast<double>(f), 1e-6);
+    EXPECT_NEAR(mot.values(f, Column(mot, "ty")), 0.9, 1e-6);
+    EXPECT_NEAR(mot.values(f, Column(mot, "rz")), 0.0, 1e-4);  // degrees
+  }
+  const nlohmann::json j = ReadJson(layout.Path(kt::pipeline::Artefact::kFitReport));
+  EXPECT_EQ(j["unobserved_coordinates"], nlohmann::json::array({"knee"}));
+  EXPECT_EQ(j["verdict"]["ok"], true);
+}
+
+// Most or all frames failing: the summary and fit.json say the fit failed; an undefined marker
+// RMS is "-" in the summary and null in fit.json, never 0.
+TEST(FitStage, AFailedFitSaysSoAndUndefinedErrorsStayUndefined) {
+  kt::testing::TempDir dir;
+  const kt::pipeline::ArtefactLayout layout(dir.path().string());
+  const std::string model = WriteTinyModel(dir, true);
+  kt::MarkerTrajectories none = TinyData(10, {"P1", "P2", "P3"});
+  for (std::size_t f = 0; f < 10; ++f) {
+    for (std::size_t i = 0; i < 3; ++i) none.SetMissing(f, i);
+  }
+  kt::pipeline::FitStageResult r = kt::pipeline::FitStage({}, layout, TinyFit(model, &none));
+  EXPECT_EQ(r.ik.summary.frames_failed, 10u);
+  EXPECT_NE(r.summary.find("marker RMS -"), std::string::npos) << r.summary;
+  EXPECT_EQ(r.summary.find("0.00 mm"), std::string::npos) << r.summary;
+  EXPECT_NE(r.summary.find("the fit failed: every frame failed (10)"), std::string::npos)
+      << r.summary;
+  nlohmann::json j = ReadJson(layout.Path(kt::pipeline::Artefact::kFitReport));
+  EXPECT_TRUE(j["marker_rms_mean_m"].is_null()) << j["marker_rms_mean_m"];
+  EXPECT_TRUE(j["marker_max_m"].is_null()) << j["marker_max_m"];
+  EXPECT_EQ(j["verdict"]["ok"], false);
+  EXPECT_EQ(j["verdict"]["reasons"], nlohmann::json::array({"every frame failed (10)"}));
+
+  // 6 of 10 frames without data: failed; 5 of 10: not.
+  kt::MarkerTrajectories most = TinyData(10, {"P1", "P2", "P3"});
+  for (std::size_t f = 0; f < 6; ++f) {
+    most.SetMissing(f, 0);
+    most.SetMissing(f, 1);
+  }
+  r = kt::pipeline::FitStage({}, layout, TinyFit(model, &most));
+  EXPECT_NE(r.summary.find("the fit failed: 6 of 10 frames failed (more than half)"),
+            std::string::npos)
+      << r.summary;
+  EXPECT_NE(r.summary.find(" mm"), std::string::npos) << r.summary;  // 4 frames solved
+  j = ReadJson(layout.Path(kt::pipeline::Artefact::kFitReport));
+  EXPECT_EQ(j["verdict"]["ok"], false);
+  EXPECT_TRUE(j["marker_rms_mean_m"].is_number());
+  kt::MarkerTrajectories half = TinyData(10, {"P1", "P2", "P3"});
+  for (std::size_t f = 0; f < 5; ++f) {
+    half.SetMissing(f, 0);
+    half.SetMissing(f, 1);
+  }
+  r = kt::pipeline::FitStage({}, layout, TinyFit(model, &half));
+  EXPECT_EQ(r.summary.find("failed:"), std::string::npos) << r.summary;
+  EXPECT_EQ(ReadJson(layout.Path(kt::pipeline::Artefact::kFitReport))["verdict"]["ok"], true);
 }
 
 TEST(FootageSession, OneCameraPerFootageInRigOrder) {

@@ -12,6 +12,7 @@
 
 #include "ik_test_model.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/mot.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/skeleton/rigid_fit.h"
@@ -390,6 +391,81 @@ TEST(InverseKinematics, TooFewMarkersAndRankDeficientFramesFail) {
     for (std::size_t c = 0; c < m.coordinates.size(); ++c) {
       EXPECT_NEAR(f.coordinates[c], truth[f.data_frame][c], 1e-6);
     }
+  }
+}
+
+// Only the three pelvis markers have data: the pelvis pose is determined, every other unlocked
+// coordinate moves no observed marker and must come out NaN (not its default), in every frame;
+// the locked mtp angles keep their default.
+TEST(InverseKinematics, CoordinatesNoMarkerMovesAreNaN) {
+  const Model m = LegsModel();
+  const auto truth = GaitPoses(m, 12);
+  MarkerTrajectories data = SyntheticMarkers(m, truth, kRate);
+  const std::vector<std::string> pelvis_markers = {"R.ASIS", "L.ASIS", "V.Sacral"};
+  for (std::size_t i = 0; i < data.num_markers(); ++i) {
+    const std::string name = data.marker_names()[i];
+    if (std::find(pelvis_markers.begin(), pelvis_markers.end(), name) == pelvis_markers.end()) {
+      data.set_marker_name(i, "Other." + name);
+    }
+  }
+  const std::vector<std::string> pelvis = {"pelvis_tilt", "pelvis_list", "pelvis_rotation",
+                                           "pelvis_tx",   "pelvis_ty",   "pelvis_tz"};
+  // The truth: the pelvis coordinates are determined; the locked ones stay; all others not.
+  std::vector<std::string> expected_unobserved;
+  for (const Coordinate& c : m.coordinates) {
+    if (!c.locked && std::find(pelvis.begin(), pelvis.end(), c.name) == pelvis.end()) {
+      expected_unobserved.push_back(c.name);
+    }
+  }
+  ASSERT_EQ(expected_unobserved.size(), 23u - 6u - 2u);
+  for (bool partial : {false, true}) {
+    IkOptions opt;
+    opt.partial_solutions = partial;
+    const IkResult r = SolveInverseKinematics(m, data, {}, opt);
+    EXPECT_EQ(r.summary.frames_failed, 0u);
+    EXPECT_EQ(r.summary.unobserved_coordinates, expected_unobserved);
+    for (const IkFrameResult& f : r.frames) {
+      ASSERT_TRUE(f.valid) << f.reason;
+      for (std::size_t c = 0; c < m.coordinates.size(); ++c) {
+        const Coordinate& co = m.coordinates[c];
+        if (co.locked) {
+          EXPECT_EQ(f.coordinates[c], co.default_value) << co.name;
+        } else if (std::find(pelvis.begin(), pelvis.end(), co.name) != pelvis.end()) {
+          EXPECT_NEAR(f.coordinates[c], truth[f.data_frame][c], 1e-6) << co.name;
+        } else {
+          EXPECT_TRUE(std::isnan(f.coordinates[c])) << co.name << " = " << f.coordinates[c];
+        }
+      }
+      EXPECT_LT(f.marker_error_rms, 1e-9);
+    }
+    // The MOT says so too: "nan", read back as NaN; the pelvis as solved.
+    kt::testing::TempDir dir;
+    WriteIkCoordinates(dir.file("ik.mot"), m, r);
+    EXPECT_NE(kt::ReadFileToString(dir.file("ik.mot")).find("nan"), std::string::npos);
+    const kt::Table mot = kt::ReadMot(dir.file("ik.mot"));
+    EXPECT_TRUE(std::isnan(mot.values(3, mot.column("knee_angle_r"))));
+    EXPECT_NEAR(mot.values(3, mot.column("pelvis_tx")), truth[3][m.FindCoordinate("pelvis_tx")],
+                1e-6);
+  }
+}
+
+// No model marker has data: no coordinate can be determined, so no frame is solved (not a pose
+// of defaults reported as solved).
+TEST(InverseKinematics, NoObservedMarkerFailsEveryFrame) {
+  const Model m = LegsModel();
+  MarkerTrajectories data = SyntheticMarkers(m, GaitPoses(m, 5), kRate);
+  for (std::size_t i = 0; i < data.num_markers(); ++i) {
+    data.set_marker_name(i, "Other." + data.marker_names()[i]);
+  }
+  const IkResult r = SolveInverseKinematics(m, data);
+  EXPECT_EQ(r.summary.frames, 5u);
+  EXPECT_EQ(r.summary.frames_failed, 5u);
+  EXPECT_TRUE(std::isnan(r.summary.marker_rms_mean_m));
+  for (const IkFrameResult& f : r.frames) {
+    EXPECT_FALSE(f.valid);
+    EXPECT_EQ(f.status, IkFrameStatus::kTooFewMarkers);
+    EXPECT_NE(f.reason.find("moves any"), std::string::npos) << f.reason;
+    EXPECT_TRUE(f.coordinates.array().isNaN().all());
   }
 }
 

@@ -41,6 +41,10 @@ struct RunSummary {
   bool fixed = false;                           // diagnose applied corrections
   bool stopped = false;                         // stopped before smoothing on a systematic verdict
   std::string stop_reason;
+  // The fit stage ran now and failed (FitStageResult::ok false: more than half of its frames
+  // failed); the later stages still ran. run.json holds fit_ok and fit_failure.
+  bool fit_failed = false;
+  std::string fit_failure;       // FitFailure's words
   double footage_seconds = 0.0;  // trial length (for the real-time factor)
   ArtefactLayout layout;         // the artefacts of the output folder
 };
@@ -49,7 +53,10 @@ struct RunSummary {
 // problem on bad input (missing artefacts of earlier stages when resuming, unreadable footage,
 // a reconstruction with no triangulated landmark, ...) and kUsage when `from` comes after
 // `to`. A systematic verdict that was not fixed stops the run before smoothing unless the
-// session says continue_on_systematic; the summary (and run.json, report.html) say why.
+// session says continue_on_systematic; the summary (and run.json, report.html) say why. An
+// error of the fit stage (e.g. no model marker matches a landmark) is recorded in run.json
+// (fit_ok false, fit_failure the message) before it is rethrown; a fit with more than half of
+// its frames failed is recorded there and in the summary (fit_failed), and the run goes on.
 RunSummary RunPipeline(const RunOptions& options);
 
 }  // namespace kt::pipeline

@@ -151,8 +151,18 @@ struct FitStageOptions {
 
 struct FitStageResult {
   skeleton::IkResult ik;
-  std::string summary;  // one line in words
+  // False when the fit failed (FitFailure): more than half of its frames failed. The artefacts
+  // are written all the same.
+  bool ok = true;
+  std::string failure;  // FitFailure's words; empty when ok
+  // One line in words: frames, failed frames, mean marker RMS ("-" when undefined), the
+  // coordinates no marker moves, and the failure.
+  std::string summary;
 };
+
+// Why a fit failed, in words ("every frame failed (N)", "K of N frames failed (more than
+// half)"), or "" when at most half of its frames failed.
+std::string FitFailure(const skeleton::IkSummary& summary);
 
 // The session's body model: its [model] file, or the builtin lower-body model scaled to the
 // subject with the session's tag size and first tag id. Throws kt::Error (kBadInput) when the
@@ -160,15 +170,18 @@ struct FitStageResult {
 skeleton::Model SessionModel(const Session& session);
 
 // Throws kt::Error (kUsage) when no frame lies in the time range, (kBadInput) for a missing
-// input.
+// input, and kt::Error (kBadInput, naming the marker data) when the model has no markers or no
+// model marker's name matches a marker label of the data (the message lists some of both).
+// A fit in which more than half of the frames fail is not thrown: the artefacts are written
+// and the result says so (ok, failure).
 FitStageResult FitStage(const Session& session, const ArtefactLayout& layout,
                         const FitStageOptions& options);
 
 // Writes the fit report JSON atomically: `model`, `markers` (the sources as given), `frames`,
-// `frames_failed`, `marker_rms_mean_m`, `marker_max_m` (m; 0 when undefined), `coordinates`,
-// `seconds`, `threads`, `model_markers_without_data`, `data_markers_not_in_model`,
-// `unobserved_coordinates`, `ignored_model_elements`, `failed_frames` [{`time_s`, `status`,
-// `reason`}].
+// `frames_failed`, `verdict` {`ok`, `reasons`} (not ok: FitFailure's words), `marker_rms_mean_m`,
+// `marker_max_m` (m; null when undefined: no valid frame), `coordinates`, `seconds`, `threads`,
+// `model_markers_without_data`, `data_markers_not_in_model`, `unobserved_coordinates` (NaN in
+// every frame), `ignored_model_elements`, `failed_frames` [{`time_s`, `status`, `reason`}].
 void WriteFitReport(const std::string& path, const skeleton::IkResult& result,
                     const FitStageOptions& options);
 

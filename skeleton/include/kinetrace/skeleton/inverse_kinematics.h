@@ -8,8 +8,20 @@
 // coordinate tasks j with a target in that frame. Each valid marker contributes the residual
 // sqrt(wᵢ/Σwᵢ)·(pᵢ(q) − xᵢ), each coordinate task sqrt(ωⱼ)·(qⱼ − q̂ⱼ). Clamped coordinates are
 // bounded to [range_min, range_max]; locked coordinates stay at their default value and are not
-// parameters. Free coordinates that no used marker and no coordinate task can move at all are
-// held at their default and listed in IkSummary::unobserved_coordinates.
+// parameters. Unlocked coordinates that no used marker and no coordinate task can move at all
+// are not parameters either: they are listed in IkSummary::unobserved_coordinates, the
+// kinematics evaluate them at their default, and they are NaN in every frame's result.
+//
+// Determined coordinates: the result never reports a value of an unlocked coordinate that the
+// data do not determine. An unlocked coordinate is determined in a frame when (structurally) some
+// used marker's segment chain or a weighted coordinate task depends on it, and (at the solution)
+// its column of the weighted Jacobian of the frame's residuals — the markers valid in that frame
+// and the active coordinate tasks — has norm > 1e-12 and the columns pass the rank test
+// (IkOptions::rank_tolerance). Structurally unobserved coordinates are NaN in every valid frame;
+// a frame where some other coordinate is undetermined fails (kRankDeficient), or with
+// IkOptions::partial_solutions leaves exactly those coordinates NaN; a frame in which no
+// coordinate can be determined fails (kTooFewMarkers). The rule changes no determined value:
+// those are the minimiser of the objective above, with or without undetermined coordinates.
 //
 // Frames are solved in fixed-size chunks (IkOptions::chunk_frames), in parallel over
 // std::threads; every chunk starts with the robust initialisation, and a frame warm-starts from
@@ -132,7 +144,8 @@ struct IkOptions {
 enum class IkFrameStatus {
   kSolved,         // converged to the accuracy
   kMaxIterations,  // usable solution, iteration limit reached
-  kTooFewMarkers,  // 3·valid markers + active coordinate tasks < free coordinates
+  kTooFewMarkers,  // 3·valid markers + active coordinate tasks < free coordinates, or no used
+                   // marker or task moves any unlocked coordinate (none is a parameter)
   kRankDeficient,  // Jacobian at the solution rank-deficient (see reason)
   kSolverFailed,   // Ceres reported a failure (see reason)
 };
@@ -145,10 +158,13 @@ struct IkFrameResult {
   double time_s = 0.0;
   bool valid = false;  // status is kSolved or kMaxIterations
   IkFrameStatus status = IkFrameStatus::kSolverFailed;
-  std::string reason;           // empty when solved; else what went wrong, naming coordinates
-  bool initialised = false;     // the robust initialisation ran before this frame's solve
-  Eigen::VectorXd coordinates;  // all model coordinates (rad / m); NaN when !valid
-  int valid_markers = 0;        // used markers with valid data in this frame
+  std::string reason;        // empty when solved; else what went wrong, naming coordinates
+  bool initialised = false;  // the robust initialisation ran before this frame's solve
+  // All model coordinates (rad / m), model order. NaN when !valid; when valid, NaN exactly for
+  // the coordinates the frame does not determine (`undetermined` and
+  // IkSummary::unobserved_coordinates); locked coordinates hold their default.
+  Eigen::VectorXd coordinates;
+  int valid_markers = 0;  // used markers with valid data in this frame
   // OpenSim's _ik_marker_errors.sto, over the used markers with valid data (metres; NaN when
   // !valid): Σ dᵢ², sqrt(Σ dᵢ² / n), max dᵢ, and the marker with the largest dᵢ.
   double total_squared_error = 0.0;
@@ -175,7 +191,8 @@ struct IkSummary {
   std::size_t chunks = 0;          // chunks of IkOptions::chunk_frames frames
   std::vector<std::string> model_markers_without_data;  // never used
   std::vector<std::string> data_markers_not_in_model;   // ignored
-  std::vector<std::string> unobserved_coordinates;      // held at their default
+  // Unlocked coordinates no used marker and no coordinate task moves: NaN in every frame.
+  std::vector<std::string> unobserved_coordinates;
 };
 
 struct IkResult {
@@ -196,7 +213,8 @@ IkResult SolveInverseKinematics(const Model& model, const kt::MarkerTrajectories
 
 // The coordinates as an OpenSim-compatible table: name "Coordinates", "time" then every model
 // coordinate in model order, rotational coordinates in degrees, in_degrees = yes; failed frames
-// are rows of NaN coordinates.
+// are rows of NaN coordinates, and undetermined coordinates of valid frames are NaN (written
+// "nan" by kt::WriteMot).
 kt::Table IkCoordinatesTable(const Model& model, const IkResult& result);
 // The marker errors as OpenSim's _ik_marker_errors.sto: name "Model Marker Errors from IK",
 // columns time, total_squared_error (m²), marker_error_RMS (m), marker_error_max (m);
