@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <string>
 
+#include "kinetrace/core/error.h"
+
 namespace kt::testing {
 
 // Absolute path of a file under ../shared/data (the reference data beside the project).
@@ -46,5 +48,19 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// The message of the kt::Error that `f` throws, after checking its kind; "" and a test failure
+// when `f` throws none.
+template <typename F>
+std::string ErrorMessage(F&& f, kt::Error::Kind kind) {
+  try {
+    f();
+  } catch (const kt::Error& e) {
+    EXPECT_EQ(e.kind(), kind) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no kt::Error thrown";
+  return "";
+}
 
 }  // namespace kt::testing

@@ -87,6 +87,10 @@ void LoadResumedState(RunContext& c, Stage from) {
   c.summary.verdict = StateVerdict(c);
   c.summary.fixed = c.state.value("fixed", false);
   c.summary.footage_seconds = c.state.value("footage_seconds", 0.0);
+  if (from > Stage::kFit && !c.state.value("fit_ok", true)) {
+    c.summary.fit_failed = true;
+    c.summary.fit_failure = c.state.value("fit_failure", std::string());
+  }
 }
 
 // Before `stage` runs: its artefacts and those of every later stage are stale; they are
@@ -96,6 +100,10 @@ void ForgetFrom(RunContext& c, Stage stage) {
   for (int t = static_cast<int>(stage); t < kNumStages; ++t) {
     RemoveStageArtefacts(static_cast<Stage>(t), c.layout);
     c.state["stages"].erase(StageName(static_cast<Stage>(t)));
+  }
+  if (stage <= Stage::kFit) {
+    c.state.erase("fit_ok");
+    c.state.erase("fit_failure");
   }
   if (stage <= Stage::kDiagnose) {
     for (const char* key : {"verdict", "verdict_after_fix", "fixed", "fixes", "reasons",

@@ -137,42 +137,17 @@ std::string FitOnlySession(const TempDir& dir, const std::vector<std::string>& l
          " --from fit --threads 1";
 }
 
-// Issue "Trust" 1 and 3 through `run`: no model marker matching a landmark ends the run with
-// the fit's bad-input error (exit 3, recorded in run.json); a fit whose frames all fail exits
-// 1 (as `fit` does), with the undefined marker RMS shown as "-", and run.json says why.
-TEST(RunFit, AFailedFitFailsTheRun) {
-  {
-    TempDir dir;
-    const auto r = RunKinetrace(FitOnlySession(dir, {"LASI", "RASI", "SACR"}, 0));
-    EXPECT_EQ(r.exit_code, 3) << r.all;
-    EXPECT_NE(r.all.find("no model marker matches"), std::string::npos) << r.all;
-    EXPECT_NE(r.all.find("landmarks_smoothed.c3d"), std::string::npos) << r.all;
-    EXPECT_FALSE(fs::exists(dir.file("out/coordinates.mot")));
-    const nlohmann::json j = ReadJson(dir.file("out/run.json"));
-    EXPECT_EQ(j["fit_ok"], false);
-    EXPECT_NE(j["fit_failure"].get<std::string>().find("no model marker matches"),
-              std::string::npos);
-  }
-  {
-    TempDir dir;
-    const auto r = RunKinetrace(FitOnlySession(dir, {"P1", "P2", "P3"}, 10));
-    EXPECT_EQ(r.exit_code, 1) << r.all;
-    EXPECT_NE(r.all.find("marker RMS -"), std::string::npos) << r.all;
-    EXPECT_EQ(r.all.find("0.00 mm"), std::string::npos) << r.all;
-    EXPECT_NE(r.all.find("the fit failed: every frame failed (10)"), std::string::npos) << r.all;
-    EXPECT_TRUE(fs::exists(dir.file("out/coordinates.mot")));
-    EXPECT_TRUE(fs::exists(dir.file("out/report.html")));
-    const nlohmann::json j = ReadJson(dir.file("out/run.json"));
-    EXPECT_EQ(j["fit_ok"], false);
-    EXPECT_EQ(j["fit_failure"], "every frame failed (10)");
-  }
-  {
-    // 4 of 10 frames without data: the fit stands.
-    TempDir dir;
-    const auto r = RunKinetrace(FitOnlySession(dir, {"P1", "P2", "P3"}, 4));
-    EXPECT_EQ(r.exit_code, 0) << r.all;
-    EXPECT_EQ(ReadJson(dir.file("out/run.json"))["fit_ok"], true);
-  }
+// `run --from fit` in a folder that no run wrote (only a landmarks file put there by hand) is
+// refused before the fit: the fit's failures through `run` are tested in-process
+// (tests/pipeline) and through `fit` (fit_cli_test.cc).
+TEST(RunFit, ResumingAFolderNoRunWroteIsRefused) {
+  TempDir dir;
+  const auto r = RunKinetrace(FitOnlySession(dir, {"P1", "P2", "P3"}, 0));
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  EXPECT_NE(r.all.find("no earlier run in this folder to resume from fit"), std::string::npos)
+      << r.all;
+  EXPECT_FALSE(fs::exists(dir.file("out/coordinates.mot")));
+  EXPECT_TRUE(fs::exists(dir.file("out/landmarks_smoothed.c3d")));
 }
 
 TEST(RunEndToEnd, CleanSessionHasNoFaultyCameraAndIsWithinTheErrorBounds) {

@@ -14,17 +14,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The message of the kUsage error `f` throws ("" and a failure when it throws none).
+// The message of the kUsage error `f` throws.
 template <typename F>
 std::string UsageMessage(F f) {
-  try {
-    f();
-  } catch (const kt::Error& e) {
-    EXPECT_EQ(e.kind(), kt::Error::Kind::kUsage) << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "no error";
-  return "";
+  return kt::testing::ErrorMessage(f, kt::Error::Kind::kUsage);
 }
 
 TEST(CheckOutputsDistinct, RefusesAnOutputThatIsAnInputByAnySpelling) {

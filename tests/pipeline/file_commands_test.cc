@@ -30,13 +30,8 @@ using kt::Error;
 // Expects `f` to throw kt::Error of `kind` whose message contains `text`.
 template <typename F>
 void ExpectError(F f, Error::Kind kind, const std::string& text) {
-  try {
-    f();
-    ADD_FAILURE() << "no error; expected one containing '" << text << "'";
-  } catch (const Error& e) {
-    EXPECT_EQ(e.kind(), kind) << e.what();
-    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
-  }
+  const std::string m = kt::testing::ErrorMessage(f, kind);
+  EXPECT_NE(m.find(text), std::string::npos) << m << " (expected '" << text << "')";
 }
 
 // A signal table t, y = 3t² − t + 0.5, w = 1 at 100 Hz over 1 s.

@@ -74,16 +74,10 @@ std::string SessionContinuing(const std::string& dir) {
   return path;
 }
 
-// The message of the kt::Error `f` throws ("" and a failure when none).
+// The message of the kt::Error of `kind` that `f` throws.
 template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const kt::Error& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an error";
-  return "";
+std::string ErrorOf(F f, kt::Error::Kind kind = kt::Error::Kind::kBadInput) {
+  return kt::testing::ErrorMessage(f, kind);
 }
 
 class PipelineTest : public ::testing::Test {
@@ -217,7 +211,8 @@ TEST_F(PipelineTest, OneRunPerOutputFolder) {
   const int fd = ::open((out + "/.kinetrace.lock").c_str(), O_RDWR | O_CREAT, 0644);
   ASSERT_GE(fd, 0);
   ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);  // another run holds the folder
-  const std::string e = ErrorOf([&] { Run(Dir("clean") + "/session.toml", out); });
+  const std::string e =
+      ErrorOf([&] { Run(Dir("clean") + "/session.toml", out); }, kt::Error::Kind::kUsage);
   ::close(fd);
   EXPECT_NE(e.find("another kinetrace run is using the output folder"), std::string::npos) << e;
   EXPECT_FALSE(fs::exists(out + "/run.json"));

@@ -4,10 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <string>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/skeleton/builtin_model.h"
+#include "test_support.h"
 
 namespace {
 
@@ -20,14 +22,7 @@ kt::Session WithTags(std::vector<kt::SessionTag> tags) {
 }
 
 std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const kt::Error& e) {
-    EXPECT_EQ(e.kind(), kt::Error::Kind::kBadInput) << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "no error";
-  return "";
+  return kt::testing::ErrorMessage(f, kt::Error::Kind::kBadInput);
 }
 
 TEST(CheckMarkerMap, TagIdsMustExistInTheFamily) {
