@@ -92,7 +92,7 @@ int RunReconstruct(const ReconstructCli& c) {
   CheckOutputsDistinct(inputs,
                        {{"--out", c.out}, {"--residuals", residuals}, {"--report", c.report}});
   // Output folders are created before the (long) run, so a typo fails at once.
-  pipeline::CreateParentFolders({c.out, residuals, c.report});
+  CreateParentFolders({c.out, residuals, c.report});
 
   pipeline::ArtefactLayout layout;
   layout.Set(pipeline::Artefact::kCalibration, calibration);
@@ -144,7 +144,7 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
                   "trial footage, one video or image folder per camera in calibration order");
   cmd->add_option("--markers", o->markers, "marker map TOML ([markers] table as in a session)");
   cmd->add_option("--fps", o->fps, "frame rate (Hz; default: the first video's)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(0.001, 100000.0));
   cmd->add_option("--out", o->out, "landmarks C3D (default landmarks.c3d)");
   cmd->add_option("--residuals", o->residuals,
                   "observation/residual table CSV (default <out>_residuals.csv)");

@@ -123,7 +123,9 @@ double ParseSessionTable(const Reader& r, const toml::table& root, const std::st
   const auto* fps = sess->get("fps");
   if (fps == nullptr) throw Error::BadInput(path, "session file: [session] needs fps");
   s.fps = r.Number(*fps, "session.fps");
-  if (!(s.fps > 0.0 && s.fps < 100000.0)) r.Fail(fps, "session.fps must be positive");
+  if (!(s.fps >= 0.001 && s.fps <= 100000.0)) {
+    r.Fail(fps, "session.fps must be between 0.001 and 100000 Hz");
+  }
   return unit;
 }
 

@@ -67,6 +67,7 @@ FitFileResult FitFile(const FitFileOptions& o) {
                         {"--setup", o.setup},
                         {"the setup's coordinate file", setup.coordinate_file}},
                        {{"--out", out}, {"--errors", errors}, {"--report", o.report}});
+  CreateParentFolders({out, errors, o.report});  // a bad folder fails before any file is written
 
   FitFileResult result;
   const skeleton::Model model = skeleton::ReadModelFile(model_path, &result.ignored_model_elements);

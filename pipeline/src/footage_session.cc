@@ -1,8 +1,5 @@
 #include "kinetrace/pipeline/footage_session.h"
 
-#include <filesystem>
-#include <system_error>
-
 #include "kinetrace/core/error.h"
 #include "kinetrace/vision/footage.h"
 
@@ -33,18 +30,6 @@ Session SessionFromFootage(const Rig& rig, const std::string& calibration_file,
     s.cameras.push_back(cam);
   }
   return s;
-}
-
-void CreateParentFolders(const std::vector<std::string>& paths) {
-  namespace fs = std::filesystem;
-  for (const std::string& f : paths) {
-    const fs::path parent = fs::path(f).parent_path();
-    std::error_code ec;
-    if (!f.empty() && !parent.empty()) fs::create_directories(parent, ec);
-    if (ec) {
-      throw Error::Io(f, "cannot create the folder '" + parent.string() + "': " + ec.message());
-    }
-  }
 }
 
 }  // namespace kt::pipeline

@@ -241,6 +241,7 @@ SmoothFileResult SmoothFile(const std::string& in, const std::string& out,
   if (!options.derivatives_out.empty() && FileExtension(options.derivatives_out) != "csv") {
     throw Error::Usage("--derivatives-out must name a .csv file");
   }
+  CreateParentFolders({out, options.derivatives_out, options.report});
   nlohmann::json report;
   report["input"] = in;
   report["output"] = out;

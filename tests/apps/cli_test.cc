@@ -184,6 +184,31 @@ TEST(Cli, FailedConvertLeavesNoOutput) {
 
 namespace {
 
+TEST(Cli, NoOutputOurReaderWouldReject) {
+  // A frame rate a C3D file cannot hold (Δt = 1e-50 s: 1e50 Hz overflows its float) is refused
+  // naming the output, not written as rate inf.
+  TempDir dir;
+  std::ofstream(dir.file("fast.csv"))
+      << "frame,time_s,m_x_m,m_y_m,m_z_m\n1,0,1,2,3\n2,1e-50,1,2,3\n3,2e-50,1,2,3\n";
+  RunResult r =
+      RunKinetrace("convert " + Quote(dir.file("fast.csv")) + " " + Quote(dir.file("fast.c3d")));
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find(dir.file("fast.c3d")), std::string::npos) << r.all;
+  EXPECT_NE(r.all.find("cannot be stored in a C3D file"), std::string::npos) << r.all;
+  EXPECT_FALSE(fs::exists(dir.file("fast.c3d")));
+  // fit with its report under a path that cannot be a folder: nothing written, not the .mot
+  // alone.
+  std::ofstream(dir.file("plain")) << "x";
+  const std::string g = SharedData("opensim/gait2354_synthetic/");
+  r = RunKinetrace("fit --model " + Quote(g + "subject01_simbody.osim") + " --markers " +
+                   Quote(g + "subject01_synthetic_marker_data.trc") +
+                   " --time-range 0.5 0.6 --out " + Quote(dir.file("ik.mot")) + " --report " +
+                   Quote(dir.file("plain/r.json")) + " -q");
+  EXPECT_EQ(r.exit_code, 1) << r.all;
+  EXPECT_NE(r.all.find("cannot create the folder"), std::string::npos) << r.all;
+  EXPECT_FALSE(fs::exists(dir.file("ik.mot")));
+}
+
 TEST(Cli, OutputsNeverReplaceInputs) {
   // Each would have replaced a user's file: convert onto its input, smooth's report onto its
   // input, fit's errors onto its coordinates. Exit 2, the input untouched, nothing written.

@@ -377,10 +377,10 @@ TEST(FootageSession, OneCameraPerFootageInRigOrder) {
 
 TEST(CreateParentFolders, CreatesNestedFoldersAndNamesTheOneItCannot) {
   kt::testing::TempDir dir;
-  kt::pipeline::CreateParentFolders({dir.file("a/b/c.c3d"), "", dir.file("d.json")});
+  kt::CreateParentFolders({dir.file("a/b/c.c3d"), "", dir.file("d.json")});
   EXPECT_TRUE(fs::is_directory(dir.file("a/b")));
   std::ofstream(dir.file("file")) << "x";
-  ExpectError([&] { kt::pipeline::CreateParentFolders({dir.file("file/sub/x.csv")}); },
+  ExpectError([&] { kt::CreateParentFolders({dir.file("file/sub/x.csv")}); },
               Error::Kind::kIo, "cannot create the folder");
 }
 

@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <string>
@@ -206,6 +207,14 @@ void CheckWritable(const MarkerTrajectories& data) {
   if (markers > 32767) throw Error::Usage("a C3D file holds at most 32767 points");
   if (!data.time_base().is_constant()) {
     throw Error::Usage("C3D needs a constant frame rate; the data has explicit timestamps");
+  }
+  // The rate is stored as a 32-bit float; the reader requires it positive and finite.
+  const float rate = static_cast<float>(data.time_base().rate_hz());
+  if (!std::isfinite(rate) || !(rate > 0.0f)) {
+    char text[64];
+    std::snprintf(text, sizeof text, "%g", data.time_base().rate_hz());
+    throw Error::Usage(std::string("the frame rate ") + text +
+                       " Hz cannot be stored in a C3D file (a positive 32-bit float)");
   }
 }
 
@@ -554,7 +563,13 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
 
 void WriteC3d(const std::string& path, const MarkerTrajectories& data,
               const C3dWriteOptions& options, const C3dParameters* keep) {
-  WriteFileAtomically(path, SerializeC3d(data, options, keep));
+  std::string content;
+  try {
+    content = SerializeC3d(data, options, keep);
+  } catch (const Error& e) {
+    throw e.WithFile(path);  // the file the data could not be written to
+  }
+  WriteFileAtomically(path, content);
 }
 
 }  // namespace kt

@@ -115,4 +115,16 @@ void CheckOutputsDistinct(const std::vector<NamedPath>& inputs,
   }
 }
 
+void CreateParentFolders(const std::vector<std::string>& paths) {
+  namespace fs = std::filesystem;
+  for (const std::string& f : paths) {
+    const fs::path parent = fs::path(f).parent_path();
+    std::error_code ec;
+    if (!f.empty() && !parent.empty()) fs::create_directories(parent, ec);
+    if (ec) {
+      throw Error::Io(f, "cannot create the folder '" + parent.string() + "': " + ec.message());
+    }
+  }
+}
+
 }  // namespace kt

@@ -20,8 +20,4 @@ Session SessionFromFootage(const Rig& rig, const std::string& calibration_file,
                            const std::vector<std::string>& footage, const std::string& marker_map,
                            double fps);
 
-// Creates the parent folders of every non-empty path, so that a mistyped output folder fails
-// before a long stage. Throws kt::Error (kIo) naming the path and the folder.
-void CreateParentFolders(const std::vector<std::string>& paths);
-
 }  // namespace kt::pipeline

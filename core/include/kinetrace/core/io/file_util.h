@@ -36,6 +36,10 @@ struct NamedPath {
 void CheckOutputsDistinct(const std::vector<NamedPath>& inputs,
                           const std::vector<NamedPath>& outputs);
 
+// Creates the parent folders of every non-empty path, so that a mistyped output folder fails
+// before any output is written. Throws kt::Error (kIo) naming the path and the folder.
+void CreateParentFolders(const std::vector<std::string>& paths);
+
 // Lower-case file extension without the dot ("c3d", "trc"); empty when there is none.
 std::string FileExtension(const std::string& path);
 
