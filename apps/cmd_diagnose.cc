@@ -3,8 +3,9 @@
 //   [--report FILE.json] [--false-alarm-rate P] [--noise-px S] [--threads N] [--quiet]
 //
 // Tells systematic from random error in a reconstruction (see reconstruct/diagnose.h). Exit
-// code 0 when the errors are random, 4 when they are systematic (with --fix: the verdict on
-// the fixed data), other codes as for every command (1 failure, 2 usage, 3 bad input).
+// code 0 when the errors are random, 4 when they are systematic, 5 when there are too few
+// observations to test (insufficient; with --fix: the verdict on the fixed data), other codes
+// as for every command (1 failure, 2 usage, 3 bad input).
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -21,6 +22,19 @@ namespace kt::app {
 namespace {
 
 constexpr int kSystematicExitCode = 4;
+constexpr int kInsufficientExitCode = 5;
+
+int ExitCode(const reconstruct::Diagnosis& d) {
+  switch (reconstruct::VerdictOf(d)) {
+    case reconstruct::Verdict::kRandom:
+      return 0;
+    case reconstruct::Verdict::kSystematic:
+      return kSystematicExitCode;
+    case reconstruct::Verdict::kInsufficient:
+      return kInsufficientExitCode;
+  }
+  return 1;
+}
 
 struct DiagnoseCli {
   std::string landmarks;
@@ -40,12 +54,15 @@ struct DiagnoseCli {
 };
 
 void PrintDiagnosis(const reconstruct::Diagnosis& d, const char* title) {
+  const reconstruct::Verdict v = reconstruct::VerdictOf(d);
   std::printf("%s: %s (noise %.3f px, %d tests at α = %.2g, %.2f s)\n", title,
-              d.systematic ? "SYSTEMATIC" : "random", d.noise_px, d.tests, d.threshold_alpha,
-              d.seconds);
+              v == reconstruct::Verdict::kSystematic     ? "SYSTEMATIC"
+              : v == reconstruct::Verdict::kInsufficient ? "INSUFFICIENT"
+                                                         : "random",
+              d.noise_px, d.tests, d.threshold_alpha, d.seconds);
   for (const reconstruct::CameraDiagnosis& c : d.cameras) {
     std::printf("  %-12s %-10s %-12s held-out bias (%+.3f, %+.3f) px, rms %.3f px, time %+.2f ms\n",
-                c.name.c_str(), c.systematic ? "systematic" : "random",
+                c.name.c_str(), reconstruct::ToString(reconstruct::VerdictOf(c)),
                 c.kind == reconstruct::ErrorKind::kNone ? "-" : reconstruct::ToString(c.kind),
                 c.bias_px.x(), c.bias_px.y(), c.held_out_rms_px, c.time_offset_ms);
   }
@@ -83,7 +100,7 @@ int RunDiagnose(const DiagnoseCli& o) {
   opt.diagnose.threads = o.threads;
   const pipeline::DiagnoseStageResult r = pipeline::DiagnoseStage(session, layout, opt);
   if (!o.quiet) PrintDiagnosis(r.diagnosis, "diagnose");
-  if (!r.fix) return r.diagnosis.systematic ? kSystematicExitCode : 0;
+  if (!r.fix) return ExitCode(r.diagnosis);
 
   const reconstruct::Diagnosis& after = *r.after_fix;
   if (!o.quiet) {
@@ -93,7 +110,7 @@ int RunDiagnose(const DiagnoseCli& o) {
       std::printf("fix: wrote %s\n", layout.Path(Artefact::kCalibrationFixed).c_str());
     PrintDiagnosis(after, "after --fix");
   }
-  return after.systematic ? kSystematicExitCode : 0;
+  return ExitCode(after);
 }
 
 }  // namespace
@@ -133,7 +150,9 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
   cmd->add_flag("--quiet", opts->quiet, "No summary on stdout");
   cmd->footer(
       "Exit codes: 0 random errors only; 4 systematic errors found (with --fix: still "
-      "systematic after the fix); 1 failure, 2 usage error, 3 bad input.");
+      "systematic after the fix); 5 insufficient: too few observations to test the run or a "
+      "camera (with --fix: after the fix); 1 failure, 2 usage error, 3 bad input (also "
+      "landmarks and residual table that do not belong together).");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunDiagnose(*opts); }; });
 }
 

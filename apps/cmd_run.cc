@@ -7,6 +7,7 @@
 #include "commands.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/run.h"
+#include "kinetrace/reconstruct/diagnose.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -23,8 +24,10 @@ struct RunCli {
   bool verbose = false;
 };
 
-// Exit code when the run stopped on a systematic verdict (documented in --help).
+// Exit codes when the run stopped on a systematic or an insufficient verdict (documented in
+// --help).
 constexpr int kExitSystematic = 4;
+constexpr int kExitInsufficient = 5;
 
 int RunRun(const RunCli& c) {
   pipeline::RunOptions o;
@@ -47,7 +50,7 @@ int RunRun(const RunCli& c) {
   }
   if (s.stopped) {
     std::cerr << "run: " << s.stop_reason << "\n";
-    return kExitSystematic;
+    return s.verdict == reconstruct::Verdict::kInsufficient ? kExitInsufficient : kExitSystematic;
   }
   return 0;
 }
@@ -59,7 +62,8 @@ void RegisterRun(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "run",
       "The whole pipeline on a session: calibrate, reconstruct, diagnose, smooth, fit, report. "
-      "Exit code 4 when it stopped before smoothing on a systematic verdict.");
+      "Exit code 4 when it stopped before smoothing on a systematic verdict, 5 when on an "
+      "insufficient one (too few observations to test).");
   cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
   cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")

@@ -1,6 +1,7 @@
 // kinetrace — command line entry point. Thin: parse, call the libraries, report.
 //
-// Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input.
+// Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input, 4 systematic error
+// found, 5 insufficient observations to test (diagnose, run).
 #include <CLI/CLI.hpp>
 #include <exception>
 #include <iostream>
@@ -17,7 +18,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.footer(
       "Exit codes: 0 success, 1 other failure, 2 usage error, 3 bad input, 4 systematic error\n"
-      "found (diagnose, run).\n"
+      "found (diagnose, run), 5 too few observations to test for it (insufficient: diagnose,\n"
+      "run).\n"
       "Run 'kinetrace SUBCOMMAND --help' for the options of a subcommand.");
 
   kt::app::Runner runner;

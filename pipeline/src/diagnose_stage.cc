@@ -15,10 +15,11 @@ namespace {
 
 std::string Summary(const reconstruct::Diagnosis& d) {
   std::ostringstream os;
-  os << (d.systematic ? "systematic" : "random") << " (noise " << std::fixed << std::setprecision(3)
-     << d.noise_px << " px";
+  os << reconstruct::ToString(reconstruct::VerdictOf(d)) << " (noise " << std::fixed
+     << std::setprecision(3) << d.noise_px << " px";
   for (const reconstruct::CameraDiagnosis& c : d.cameras) {
     if (c.systematic) os << "; " << c.name << ": " << reconstruct::ToString(c.kind);
+    if (c.insufficient) os << "; " << c.name << ": insufficient";
   }
   if (d.systematic) {
     for (reconstruct::ErrorKind k : d.kinds) os << "; " << reconstruct::ToString(k);
@@ -37,6 +38,9 @@ DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& 
   const auto observations = reconstruct::ReadObservationTable(layout.Path(Artefact::kResiduals),
                                                               c3d.data.marker_names(), rig);
   if (!(c3d.data.time_base().rate_hz() > 0.0)) throw Error::BadInput(landmarks, "no frame rate");
+  reconstruct::CheckLandmarksMatchObservations(rig, c3d.data, observations,
+                                               options.diagnose.landmark_tolerance_m, landmarks,
+                                               layout.Path(Artefact::kResiduals));
   DiagnoseStageResult out;
   out.diagnosis =
       reconstruct::Diagnose(rig, c3d.data, observations, session.tag_size_m, options.diagnose);
@@ -44,7 +48,7 @@ DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& 
   if (layout.Wanted(Artefact::kDiagnosis)) {
     reconstruct::WriteDiagnosisJson(layout.Path(Artefact::kDiagnosis), d);
   }
-  out.verdict = reconstruct::VerdictOf(d.systematic);
+  out.verdict = reconstruct::VerdictOf(d);
   out.summary = Summary(d);
   if (!options.fix || (!d.systematic && !options.fix_always)) return out;
 
@@ -79,7 +83,7 @@ DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& 
     reconstruct::WriteDiagnosisJson(layout.Path(Artefact::kDiagnosisAfterFix), after);
   }
   out.fixed = true;
-  out.verdict_after_fix = reconstruct::VerdictOf(after.systematic);
+  out.verdict_after_fix = reconstruct::VerdictOf(after);
   out.summary += "; fixed (";
   for (std::size_t i = 0; i < fixed.actions.size(); ++i) {
     out.summary += (i ? "; " : "") + fixed.actions[i];

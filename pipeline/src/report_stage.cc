@@ -125,10 +125,11 @@ std::string Number(double v, int digits) {
 void AddDecision(const json& d, const std::string& path, report::ReportData* data) {
   report::Decision dec;
   dec.overall_verdict = d.value("overall", "");
-  bool random = false;  // no verdict: the systematic summary
+  // No verdict: the systematic summary.
+  reconstruct::Verdict verdict = reconstruct::Verdict::kSystematic;
   if (!dec.overall_verdict.empty()) {
     try {
-      random = reconstruct::VerdictFromString(dec.overall_verdict) == reconstruct::Verdict::kRandom;
+      verdict = reconstruct::VerdictFromString(dec.overall_verdict);
     } catch (const Error& e) {
       throw Error::BadInput(path, e.message());
     }
@@ -140,10 +141,24 @@ void AddDecision(const json& d, const std::string& path, report::ReportData* dat
     }
   }
   if (dec.summary.empty()) {
-    dec.summary = random ? "No systematic error found: the residuals are consistent with random "
-                           "detection noise, so smoothing is the right treatment."
-                         : "Systematic error found: fix its cause (see the cameras and landmarks "
-                           "below) before smoothing.";
+    switch (verdict) {
+      case reconstruct::Verdict::kRandom:
+        dec.summary =
+            "No systematic error found: the residuals are consistent with random detection "
+            "noise, so smoothing is the right treatment.";
+        break;
+      case reconstruct::Verdict::kSystematic:
+        dec.summary =
+            "Systematic error found: fix its cause (see the cameras and landmarks below) before "
+            "smoothing.";
+        break;
+      case reconstruct::Verdict::kInsufficient:
+        dec.summary =
+            "Too few observations to tell systematic from random error: the cameras (or the "
+            "run) marked insufficient below could not be checked, so nothing says the data are "
+            "fit to smooth. Record more footage those cameras see.";
+        break;
+    }
   }
   auto explain = [](const json& o) {
     std::string s;

@@ -59,11 +59,13 @@ std::optional<reconstruct::Verdict> StateVerdict(const RunContext& c) {
   }
 }
 
-// Whether the recorded verdict stops the run before smoothing: systematic, not resolved by the
-// fixes, and the session does not say continue_on_systematic.
+// Whether the recorded verdict stops the run before smoothing: systematic and not resolved by
+// the fixes, or insufficient, and the session does not say continue_on_systematic.
 bool GateStops(const RunContext& c) {
-  return StateVerdict(c) == reconstruct::Verdict::kSystematic &&
-         !c.state.value("fixed_resolved", false) && !c.session.continue_on_systematic;
+  const std::optional<reconstruct::Verdict> v = StateVerdict(c);
+  return ((v == reconstruct::Verdict::kSystematic && !c.state.value("fixed_resolved", false)) ||
+          v == reconstruct::Verdict::kInsufficient) &&
+         !c.session.continue_on_systematic;
 }
 
 // Reads run.json of the run to resume and checks that every stage before `from` can be reused
@@ -273,6 +275,13 @@ RunSummary RunPipeline(const RunOptions& options) {
                           ? ", and the applied fixes did not resolve it"
                           : "; set [diagnose] fix = true to apply the safe corrections, or "
                             "continue_on_systematic = true to smooth anyway");
+      if (StateVerdict(c) == reconstruct::Verdict::kInsufficient) {
+        c.summary.stop_reason =
+            "the decision stage had too few observations to test for "
+            "systematic error (insufficient, see " +
+            std::string(ArtefactLayout::FileName(Artefact::kDiagnosis)) +
+            "); set continue_on_systematic = true to smooth anyway";
+      }
       c.state["stopped"] = true;
       c.state["stop_reason"] = c.summary.stop_reason;
       c.SaveState();

@@ -51,6 +51,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   LandmarkNoiseMetres(ctx, &d.landmarks);
   DiagnoseDistances(ctx, &d);
   d.windows = DiagnoseWindows(ctx);
+  CheckEvidence(ctx, &d);
   Summarize(ctx, &d);
   d.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return d;

@@ -14,6 +14,8 @@ const DiagnoseOptions& Validated(const DiagnoseOptions& opt) {
     throw Error::Usage("diagnose: grid_cells must be in 1..64");
   if (!(opt.outlier_sigma > 1.0)) throw Error::Usage("diagnose: outlier_sigma must be > 1");
   if (opt.min_outlier_points < 1) throw Error::Usage("diagnose: min_outlier_points must be >= 1");
+  if (opt.min_camera_observations < 0 || opt.min_noise_points < 0 || opt.min_landmark_samples < 0)
+    throw Error::Usage("diagnose: the minimum observation counts must be >= 0");
   if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0) ||
       !(opt.explained_floor_px >= 0.0)) {
     throw Error::Usage(

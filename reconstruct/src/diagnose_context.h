@@ -284,10 +284,20 @@ void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d);
 // Needs camera_fit_*, th, camera_cause.
 std::vector<WindowDiagnosis> DiagnoseWindows(const DiagnoseContext& ctx);
 
+// Marks as insufficient (first reason: the count and the minimum) every camera not systematic
+// and not dropped with fewer than min_camera_observations joint observations (none without a
+// joint estimate)
+// and every landmark not systematic with fewer than min_landmark_samples samples; sets
+// joint_observations and d->noise_points. Needs the camera and landmark diagnoses.
+void CheckEvidence(const DiagnoseContext& ctx, Diagnosis* d);
+
 // Overall verdict: appends the distinct kinds of systematic cameras, landmarks ("unexplained"
 // only without a systematic camera), distances and windows to d->kinds, the findings in words
-// (one per systematic camera, counts of the others, or the random finding at sigma), and sets
-// d->systematic = kinds non-empty. Runs after DiagnoseDistances (its scale kind comes first).
+// (one per systematic camera, counts of the others), one per insufficient camera and the noise
+// estimate's shortfall (noise_points < min_noise_points with noise_px ≤ 0), and sets
+// d->systematic = kinds non-empty, d->insufficient = not systematic and a shortfall or an
+// insufficient camera; else the random finding at sigma. Runs after DiagnoseDistances (its
+// scale kind comes first) and CheckEvidence.
 void Summarize(const DiagnoseContext& ctx, Diagnosis* d);
 
 }  // namespace kt::reconstruct::internal

@@ -330,12 +330,18 @@ FixResult ApplyFixesVerified(const Rig& rig, const MarkerTrajectories& landmarks
                              const FixOptions& options) {
   FixOptions o = options;
   o.reorient = FixOptions::Reorientation::kJointEstimate;
+  // The cameras a fix dropped are not part of what is diagnosed after it.
+  auto diagnose_fixed = [&](const FixResult& f) {
+    DiagnoseOptions without = diagnose;
+    without.dropped_cameras = f.dropped_cameras;
+    return Diagnose(f.rig, f.landmarks, f.observations, tag_size_m, without);
+  };
   FixResult fixed = ApplyFixes(rig, landmarks, observations, diagnosis, o);
-  Diagnosis d = Diagnose(fixed.rig, fixed.landmarks, fixed.observations, tag_size_m, diagnose);
+  Diagnosis d = diagnose_fixed(fixed);
   if (!fixed.reoriented_cameras.empty()) {
     o.reorient = FixOptions::Reorientation::kRotationOnly;
     FixResult alt = ApplyFixes(rig, landmarks, observations, diagnosis, o);
-    Diagnosis da = Diagnose(alt.rig, alt.landmarks, alt.observations, tag_size_m, diagnose);
+    Diagnosis da = diagnose_fixed(alt);
     if (FixScore(da) < FixScore(d)) {
       for (std::string& a : alt.actions) {
         const auto k = a.find(": rotated");
@@ -361,7 +367,7 @@ FixResult ApplyFixesVerified(const Rig& rig, const MarkerTrajectories& landmarks
       fixed.actions.insert(fixed.actions.begin(),
                            "re-orienting " + n + " left it systematic: dropped instead");
     }
-    d = Diagnose(fixed.rig, fixed.landmarks, fixed.observations, tag_size_m, diagnose);
+    d = diagnose_fixed(fixed);
   }
   if (after) *after = std::move(d);
   return fixed;

@@ -31,13 +31,14 @@ json Kind(ErrorKind kind) {
 
 std::string DiagnosisJson(const Diagnosis& d) {
   json j;
-  j["overall"] = VerdictText(d.systematic);
+  j["overall"] = ToString(VerdictOf(d));
   json kinds = json::array();
   for (ErrorKind k : d.kinds) kinds.push_back(Kind(k));  // never kNone
   j["kinds"] = kinds;
   j["findings"] = d.findings;
   j["noise_px"] = Number(d.noise_px);
   j["noise_px_estimated"] = Number(d.noise_px_estimated);
+  j["noise_points"] = d.noise_points;
   j["scale"] = {{"relative_bias", Number(d.scale_bias)},
                 {"relative_bias_se", Number(d.scale_bias_se)},
                 {"relative_slope_per_m", Vector(d.scale_slope)}};
@@ -47,7 +48,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
   json cams = json::array();
   for (const CameraDiagnosis& c : d.cameras) {
     cams.push_back({{"name", c.name},
-                    {"verdict", VerdictText(c.systematic)},
+                    {"verdict", ToString(VerdictOf(c))},
                     {"kind", Kind(c.kind)},
                     {"magnitude", Number(c.magnitude)},
                     {"bias_px", Vector(c.bias_px)},
@@ -68,19 +69,21 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"grid_max_px", Number(c.grid_max_px)},
                     {"outlier_fraction", Number(c.outlier_fraction)},
                     {"observations", c.observations},
+                    {"joint_observations", c.joint_observations},
                     {"reasons", c.reasons}});
   }
   j["cameras"] = cams;
   json lms = json::array();
   for (const LandmarkDiagnosis& l : d.landmarks) {
     lms.push_back({{"name", l.name},
-                   {"verdict", VerdictText(l.systematic)},
+                   {"verdict", ToString(VerdictOf(l))},
                    {"kind", Kind(l.kind)},
                    {"noise_sigma_m", Number(l.noise_sigma_m)},
                    {"noise_sigma_px", Number(l.noise_sigma_px)},
                    {"lag1_autocorr", Number(l.lag1_autocorr)},
                    {"chi2_ratio", Number(l.chi2_ratio)},
                    {"outlier_fraction", Number(l.outlier_fraction)},
+                   {"samples", l.samples},
                    {"reasons", l.reasons}});
   }
   j["landmarks"] = lms;
@@ -123,6 +126,8 @@ const char* ToString(Verdict verdict) {
       return "random";
     case Verdict::kSystematic:
       return "systematic";
+    case Verdict::kInsufficient:
+      return "insufficient";
   }
   return "?";
 }
@@ -130,7 +135,9 @@ const char* ToString(Verdict verdict) {
 Verdict VerdictFromString(std::string_view text) {
   if (text == "random") return Verdict::kRandom;
   if (text == "systematic") return Verdict::kSystematic;
-  throw Error::BadInput("", "unknown verdict '" + std::string(text) + "' (random, systematic)");
+  if (text == "insufficient") return Verdict::kInsufficient;
+  throw Error::BadInput(
+      "", "unknown verdict '" + std::string(text) + "' (random, systematic, insufficient)");
 }
 
 }  // namespace kt::reconstruct

@@ -42,7 +42,24 @@ void Summarize(const DiagnoseContext& ctx, Diagnosis* d) {
   if (sys_windows > 0)
     d->findings.push_back(std::to_string(sys_windows) + " time window(s) with transient errors");
   d->systematic = !d->kinds.empty();
-  if (!d->systematic) {
+  // What could not be tested: listed beside evidence of an error, the verdict without it.
+  bool untested = false;
+  for (const CameraDiagnosis& cd : d->cameras) {
+    if (!cd.insufficient) continue;
+    untested = true;
+    d->findings.push_back(cd.name + ": " + cd.reasons.front());
+  }
+  if (ctx.opt.noise_px <= 0.0 && d->noise_points < ctx.opt.min_noise_points) {
+    untested = true;
+    d->findings.push_back("noise estimate: " + std::to_string(d->noise_points) +
+                          " points seen by ≥ 2 cameras (needs ≥ " +
+                          std::to_string(ctx.opt.min_noise_points) + ")");
+  }
+  d->insufficient = !d->systematic && untested;
+  if (d->insufficient) {
+    d->findings.insert(d->findings.begin(),
+                       "insufficient: too few observations to tell systematic from random error");
+  } else if (!d->systematic) {
     d->findings.push_back(
         Fmt("random: residuals consistent with detector noise σ = %.3f px", ctx.sigma));
   }

@@ -79,10 +79,54 @@ TEST(DiagnoseCli, CleanSceneExitsZero) {
   EXPECT_NE(r.out.find("random"), std::string::npos);
 }
 
+TEST(DiagnoseCli, HeaderOnlyResidualTableIsInsufficient) {
+  const auto s = reconstruct::diagtest::MakeDiagScene(104, {}, 1.0, 0.5);
+  kt::testing::TempDir dir;
+  const Inputs in = WriteInputs(s, dir);
+  {
+    std::ofstream header(in.table);
+    header << "frame,time_s,landmark,camera,u,v,residual_u,residual_v,used\n";
+  }
+  const std::string report = dir.file("report.json");
+  const auto r = RunKinetrace(Args(in) + " --report " + Quote(report));
+  EXPECT_EQ(r.exit_code, 5) << r.all;
+  EXPECT_NE(r.out.find("INSUFFICIENT"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("consistent with detector noise"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("cam_0: 0 observations (needs ≥ 30)"), std::string::npos) << r.out;
+  std::ifstream f(report);
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["overall"], "insufficient");
+  for (const auto& c : j["cameras"]) EXPECT_EQ(c["verdict"], "insufficient") << c.dump();
+}
+
+TEST(DiagnoseCli, LandmarksShiftedAgainstTheirTableAreBadInput) {
+  const auto s = reconstruct::diagtest::MakeDiagScene(105, {}, 1.0, 0.5);
+  kt::testing::TempDir dir;
+  const Inputs in = WriteInputs(s, dir);
+  MarkerTrajectories shifted = s.result.landmarks;
+  for (std::size_t f = 0; f < shifted.num_frames(); ++f) {
+    for (std::size_t m = 0; m < shifted.num_markers(); ++m) {
+      if (!shifted.valid(f, m)) continue;
+      shifted.SetSample(f, m, shifted.position(f, m) + Eigen::Vector3d(0.3, 0.0, 0.0),
+                        shifted.residual(f, m), shifted.camera_mask(f, m));
+    }
+  }
+  WriteC3d(in.c3d, shifted);
+  const auto r = RunKinetrace(Args(in));
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  EXPECT_NE(r.all.find("landmarks and residual table do not belong together"), std::string::npos)
+      << r.all;
+  EXPECT_NE(r.all.find(in.c3d), std::string::npos) << r.all;
+  EXPECT_NE(r.all.find(in.table), std::string::npos) << r.all;
+}
+
 TEST(DiagnoseCli, HelpDocumentsTheExitCodeAndErrorsAreBadInput) {
   const auto help = RunKinetrace("diagnose --help");
   EXPECT_EQ(help.exit_code, 0);
   EXPECT_NE(help.out.find("4 systematic"), std::string::npos) << help.out;
+  EXPECT_NE(help.out.find("5 insufficient"), std::string::npos) << help.out;
+  const auto run_help = RunKinetrace("run --help");
+  EXPECT_NE(run_help.out.find("5 when on an insufficient"), std::string::npos) << run_help.out;
   const auto s = reconstruct::diagtest::MakeDiagScene(103, {}, 1.0, 0.5);
   kt::testing::TempDir dir;
   const Inputs in = WriteInputs(s, dir);

@@ -223,6 +223,29 @@ TEST_F(PipelineTest, OneRunPerOutputFolder) {
   EXPECT_FALSE(fs::exists(out + "/run.json"));
 }
 
+TEST_F(PipelineTest, InsufficientVerdictStopsUnlessTheSessionContinues) {
+  // Camera 2 sees no tag during the whole trial (as a black video): it cannot be tested, so the
+  // run must not smooth as if the decision stage had found the errors random.
+  Render(Dir("blind"), "camera=2,occlude=0,10");
+  const std::string out = Dir("run_blind");
+  const kt::pipeline::RunSummary s = Run(Dir("blind") + "/session.toml", out);
+  EXPECT_TRUE(s.stopped);
+  EXPECT_EQ(s.verdict, kt::reconstruct::Verdict::kInsufficient);
+  EXPECT_NE(s.stop_reason.find("insufficient"), std::string::npos) << s.stop_reason;
+  EXPECT_TRUE(s.layout.Exists(Artefact::kReport));
+  EXPECT_FALSE(s.layout.Exists(Artefact::kLandmarksSmoothed));
+  const std::string diagnosis = kt::ReadFileToString(s.layout.Path(Artefact::kDiagnosis));
+  EXPECT_NE(diagnosis.find("\"overall\": \"insufficient\""), std::string::npos) << diagnosis;
+  EXPECT_NE(diagnosis.find("cam_2: 0 observations"), std::string::npos) << diagnosis;
+  EXPECT_NE(kt::ReadFileToString(s.layout.Path(Artefact::kReport)).find("Too few observations"),
+            std::string::npos);
+
+  // continue_on_systematic covers an insufficient verdict as well.
+  const kt::pipeline::RunSummary c = Run(SessionContinuing(Dir("blind")), out, Stage::kSmooth);
+  EXPECT_FALSE(c.stopped) << c.stop_reason;
+  EXPECT_TRUE(c.layout.Exists(Artefact::kLandmarksSmoothed));
+}
+
 TEST_F(PipelineTest, SystematicVerdictStopsThenFixResolves) {
   const std::string out = Dir("run_rotated");
   const kt::pipeline::RunSummary s = Run(Dir("rotated") + "/session.toml", out);

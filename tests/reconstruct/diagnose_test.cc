@@ -70,6 +70,9 @@ struct CaseResult {
   int runs = 0;
   int overall_systematic = 0;
   int attributed = 0;  // exactly the expected camera flagged, with the expected kind
+  // Runs where the run or a camera had too few observations to test (a realistic scene has
+  // plenty: none expected).
+  int insufficient = 0;
   double seconds_diagnose = 0.0;
   // Smallest share of the expected camera's residuals its joint corrections explain (px).
   double min_explained_px = std::numeric_limits<double>::infinity();
@@ -93,7 +96,7 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
                    ErrorKind also_accepted = ErrorKind::kNone) {
   CaseResult r;
   r.runs = seeds;
-  std::vector<int> systematic(seeds, 0), ok(seeds, 0);
+  std::vector<int> systematic(seeds, 0), ok(seeds, 0), insufficient(seeds, 0);
   std::vector<double> secs(seeds, 0.0), explained(seeds, std::numeric_limits<double>::infinity());
   std::vector<std::string> why(seeds);
   std::atomic<int> next{0};
@@ -103,6 +106,8 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
       const Diagnosis d = DiagnoseScene(s);
       secs[i] = d.seconds;
       systematic[i] = d.systematic;
+      insufficient[i] = d.insufficient;
+      for (const CameraDiagnosis& c : d.cameras) insufficient[i] |= c.insufficient;
       const std::vector<int> flagged = Flagged(d);
       bool good;
       if (expected_camera >= 0) {
@@ -118,7 +123,7 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
         }
       }
       ok[i] = good;
-      if (!good || (expected_kind == ErrorKind::kNone && d.systematic)) {
+      if (!good || insufficient[i] || (expected_kind == ErrorKind::kNone && d.systematic)) {
         why[i] = "seed " + std::to_string(first_seed + i) + ":";
         for (const auto& f : d.findings) why[i] += " | " + f;
       }
@@ -129,6 +134,7 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
   t.join();
   for (int i = 0; i < seeds; ++i) {
     r.overall_systematic += systematic[i];
+    r.insufficient += insufficient[i];
     r.attributed += ok[i];
     r.seconds_diagnose += secs[i] / seeds;
     r.min_explained_px = std::min(r.min_explained_px, explained[i]);
@@ -139,11 +145,14 @@ CaseResult RunCase(const std::vector<std::string>& faults, double scale, int exp
 
 void Report(const char* name, const CaseResult& r) {
   std::printf(
-      "[%s] runs %d, attributed %d, overall systematic %d, Diagnose %.1f ms/run, faulty camera's "
-      "explained residual ≥ %.3f px\n",
-      name, r.runs, r.attributed, r.overall_systematic, 1e3 * r.seconds_diagnose,
+      "[%s] runs %d, attributed %d, overall systematic %d, insufficient %d, Diagnose %.1f ms/run, "
+      "faulty camera's explained residual ≥ %.3f px\n",
+      name, r.runs, r.attributed, r.overall_systematic, r.insufficient, 1e3 * r.seconds_diagnose,
       r.min_explained_px);
   for (const auto& f : r.failures) std::printf("  %s\n", f.c_str());
+  // Realistic scenes have the evidence every test needs: a minimum too strict would turn clean
+  // runs insufficient.
+  EXPECT_EQ(r.insufficient, 0) << name;
   // A fault of practical size explains its camera's residuals with a margin over the floor that
   // gates the joint-estimate verdicts (measured ≥ 0.26 px over 10 seeds per case).
   if (std::isfinite(r.min_explained_px)) {
@@ -621,6 +630,127 @@ TEST(Diagnose, ReportJsonHasTheIssueKeys) {
     for (const char* k : {"pair", "bias_m", "sd_m"}) EXPECT_TRUE(x.contains(k)) << k;
   }
   EXPECT_TRUE(j.at("windows").is_array());
+}
+
+// The scene's observations without those of `camera`, re-triangulated (as a reconstruction
+// where that camera saw nothing, e.g. a black video).
+ReconstructionResult WithoutCamera(const DiagScene& s, int camera) {
+  std::vector<ObservationRecord> obs;
+  for (const ObservationRecord& o : s.result.observations) {
+    if (o.camera != camera) obs.push_back(o);
+  }
+  return TriangulateObservations(s.claimed, obs, s.scene.num_frames,
+                                 s.result.landmarks.marker_names(), s.scene.fps);
+}
+
+bool HasFinding(const Diagnosis& d, const std::string& text) {
+  return std::any_of(d.findings.begin(), d.findings.end(),
+                     [&](const std::string& f) { return f.find(text) != std::string::npos; });
+}
+
+TEST(Diagnose, CameraWithoutObservationsIsInsufficient) {
+  const DiagScene s = MakeDiagScene(81);
+  const ReconstructionResult rr = WithoutCamera(s, 2);
+  const Diagnosis d = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m);
+  ASSERT_EQ(d.cameras.size(), 4u);
+  EXPECT_TRUE(d.cameras[2].insufficient);
+  EXPECT_FALSE(d.cameras[2].systematic);
+  EXPECT_EQ(d.cameras[2].joint_observations, 0);
+  EXPECT_EQ(VerdictOf(d.cameras[2]), Verdict::kInsufficient);
+  for (int c : {0, 1, 3}) {
+    EXPECT_EQ(VerdictOf(d.cameras[c]), Verdict::kRandom) << c;
+    EXPECT_GE(d.cameras[c].joint_observations, DiagnoseOptions().min_camera_observations) << c;
+  }
+  EXPECT_FALSE(d.systematic);
+  EXPECT_TRUE(d.insufficient);
+  EXPECT_EQ(VerdictOf(d), Verdict::kInsufficient);
+  EXPECT_TRUE(HasFinding(d, "cam_2: 0 observations (needs ≥ 30)")) << d.findings.front();
+  EXPECT_FALSE(HasFinding(d, "random:"));
+  const nlohmann::json j = nlohmann::json::parse(DiagnosisJson(d));
+  EXPECT_EQ(j["overall"], "insufficient");
+  EXPECT_EQ(j["cameras"][2]["verdict"], "insufficient");
+  EXPECT_EQ(j["cameras"][2]["joint_observations"], 0);
+  EXPECT_EQ(j["cameras"][0]["verdict"], "random");
+
+  // A camera a fix dropped on purpose is not part of what is diagnosed.
+  DiagnoseOptions o;
+  o.dropped_cameras = {2};
+  const Diagnosis dropped = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m, o);
+  EXPECT_FALSE(dropped.cameras[2].insufficient);
+  EXPECT_EQ(dropped.cameras[2].reasons.front(), "dropped: not tested");
+  EXPECT_EQ(VerdictOf(dropped), Verdict::kRandom) << dropped.findings.front();
+}
+
+TEST(Diagnose, EvidenceOfAnErrorStaysSystematicBesideAnUntestedCamera) {
+  const DiagScene s = MakeDiagScene(82, {"camera=1,bias_px=1,0"});
+  const ReconstructionResult rr = WithoutCamera(s, 3);
+  const Diagnosis d = Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m);
+  EXPECT_TRUE(d.cameras[1].systematic);
+  EXPECT_TRUE(d.cameras[3].insufficient);
+  EXPECT_EQ(VerdictOf(d), Verdict::kSystematic);
+  EXPECT_FALSE(d.insufficient);
+  EXPECT_TRUE(HasFinding(d, "cam_3: 0 observations")) << d.findings.front();
+}
+
+TEST(Diagnose, NoObservationsIsInsufficientNotRandom) {
+  const DiagScene s = MakeDiagScene(83, {}, 1.0, 0.5);
+  for (double noise_px : {0.0, 0.1}) {
+    DiagnoseOptions o;
+    o.noise_px = noise_px;
+    const Diagnosis d = Diagnose(s.claimed, s.result.landmarks, {}, s.map.tag_size_m, o);
+    EXPECT_EQ(VerdictOf(d), Verdict::kInsufficient) << noise_px;
+    EXPECT_EQ(d.noise_points, 0);
+    for (const CameraDiagnosis& c : d.cameras) {
+      EXPECT_TRUE(c.insufficient) << c.name;
+      ASSERT_FALSE(c.reasons.empty());
+    }
+    EXPECT_EQ(HasFinding(d, "noise estimate: 0 points seen by ≥ 2 cameras (needs ≥ 100)"),
+              noise_px == 0.0);
+    EXPECT_FALSE(HasFinding(d, "random:"));
+    for (const LandmarkDiagnosis& l : d.landmarks) EXPECT_TRUE(l.insufficient) << l.name;
+  }
+}
+
+TEST(Diagnose, CleanSceneHasEvidenceEverywhere) {
+  const DiagScene s = MakeDiagScene(84);
+  const Diagnosis d = DiagnoseScene(s);
+  EXPECT_EQ(VerdictOf(d), Verdict::kRandom) << d.findings.front();
+  EXPECT_GE(d.noise_points, DiagnoseOptions().min_noise_points);
+  for (const CameraDiagnosis& c : d.cameras) EXPECT_FALSE(c.insufficient) << c.name;
+}
+
+TEST(Diagnose, LandmarksMustBelongToTheResidualTable) {
+  const DiagScene s = MakeDiagScene(85, {}, 1.0, 0.5);
+  const double tol = DiagnoseOptions().landmark_tolerance_m;
+  // A reconstruction and its own table (also re-triangulated from the table) agree.
+  EXPECT_NO_THROW(CheckLandmarksMatchObservations(s.claimed, s.result.landmarks,
+                                                  s.result.observations, tol, "lm.c3d", "t.csv"));
+  const ReconstructionResult rr = WithoutCamera(s, 0);
+  EXPECT_NO_THROW(
+      CheckLandmarksMatchObservations(s.claimed, rr.landmarks, rr.observations, tol, "a", "b"));
+  // Landmarks shifted 300 mm (and 2 mm) against the table do not.
+  for (double shift_m : {0.3, 0.002}) {
+    MarkerTrajectories shifted = s.result.landmarks;
+    for (std::size_t f = 0; f < shifted.num_frames(); ++f) {
+      for (std::size_t m = 0; m < shifted.num_markers(); ++m) {
+        if (!shifted.valid(f, m)) continue;
+        shifted.SetSample(f, m, shifted.position(f, m) + Eigen::Vector3d(shift_m, 0.0, 0.0),
+                          shifted.residual(f, m), shifted.camera_mask(f, m));
+      }
+    }
+    try {
+      CheckLandmarksMatchObservations(s.claimed, shifted, s.result.observations, tol, "lm.c3d",
+                                      "t.csv");
+      ADD_FAILURE() << "accepted landmarks shifted by " << shift_m << " m";
+    } catch (const kt::Error& e) {
+      EXPECT_EQ(e.kind(), kt::Error::Kind::kBadInput);
+      EXPECT_EQ(e.file(), "lm.c3d");
+      const std::string what = e.what();
+      EXPECT_NE(what.find("landmarks and residual table do not belong together"), std::string::npos)
+          << what;
+      EXPECT_NE(what.find("t.csv"), std::string::npos) << what;
+    }
+  }
 }
 
 TEST(Diagnose, RejectsBadInput) {

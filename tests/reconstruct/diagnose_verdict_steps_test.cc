@@ -166,10 +166,31 @@ TEST(DiagnoseSummary, KindsOnceRandomFindingWithoutThem) {
   ctx.sigma = 0.25;
   Diagnosis none;
   none.cameras.resize(2);
+  none.noise_points = in.opt.min_noise_points;  // enough for the noise estimate
   internal::Summarize(ctx, &none);
   EXPECT_FALSE(none.systematic);
+  EXPECT_FALSE(none.insufficient);
   ASSERT_EQ(none.findings.size(), 1u);
   EXPECT_EQ(none.findings[0], "random: residuals consistent with detector noise σ = 0.250 px");
+
+  // Too few points for the noise estimate, or a camera that could not be tested: insufficient.
+  for (bool camera_untested : {false, true}) {
+    Diagnosis few;
+    few.cameras.resize(2);
+    few.cameras[0].name = "cam0";
+    few.noise_points = camera_untested ? in.opt.min_noise_points : 99;
+    if (camera_untested) {
+      few.cameras[0].insufficient = true;
+      few.cameras[0].reasons = {"0 observations (needs ≥ 30)"};
+    }
+    internal::Summarize(ctx, &few);
+    EXPECT_FALSE(few.systematic);
+    EXPECT_TRUE(few.insufficient);
+    ASSERT_EQ(few.findings.size(), 2u);
+    EXPECT_EQ(few.findings[1], camera_untested
+                                   ? "cam0: 0 observations (needs ≥ 30)"
+                                   : "noise estimate: 99 points seen by ≥ 2 cameras (needs ≥ 100)");
+  }
 
   Diagnosis d;
   d.kinds = {ErrorKind::kScale};
@@ -187,6 +208,7 @@ TEST(DiagnoseSummary, KindsOnceRandomFindingWithoutThem) {
   EXPECT_EQ(d.kinds, (std::vector<ErrorKind>{ErrorKind::kScale, ErrorKind::kCameraBias}));
   EXPECT_EQ(d.findings[0], "cam1: camera_bias: shifted");
   EXPECT_EQ(d.findings[1], "1 landmark(s) with systematic residuals");
+  EXPECT_FALSE(d.insufficient);  // evidence of an error stays evidence (0 noise points here)
 }
 
 }  // namespace

@@ -11,18 +11,22 @@ namespace kt::reconstruct {
 namespace {
 
 TEST(Verdict, FromStringInvertsToStringAndRejectsOtherText) {
-  for (Verdict v : {Verdict::kRandom, Verdict::kSystematic}) {
+  for (Verdict v : {Verdict::kRandom, Verdict::kSystematic, Verdict::kInsufficient}) {
     EXPECT_EQ(VerdictFromString(ToString(v)), v);
   }
+  EXPECT_STREQ(ToString(Verdict::kInsufficient), "insufficient");
   EXPECT_STREQ(ToString(VerdictOf(true)), "systematic");
   EXPECT_STREQ(ToString(VerdictOf(false)), "random");
-  for (const char* bad : {"", "Random", "SYSTEMATIC", "insufficient"}) {
+  EXPECT_STREQ(ToString(VerdictOf(false, true)), "insufficient");
+  EXPECT_STREQ(ToString(VerdictOf(true, true)), "systematic");  // evidence stays evidence
+  for (const char* bad : {"", "Random", "SYSTEMATIC", "Insufficient", "insufficient data"}) {
     try {
       VerdictFromString(bad);
       ADD_FAILURE() << "accepted '" << bad << "'";
     } catch (const Error& e) {
       EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
-      EXPECT_NE(std::string(e.what()).find("random, systematic"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("random, systematic, insufficient"), std::string::npos)
+          << e.what();
     }
   }
 }

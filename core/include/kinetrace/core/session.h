@@ -53,7 +53,8 @@
 //
 //   [diagnose]
 //   fix = false                         # apply safe corrections and re-triangulate
-//   continue_on_systematic = false      # smooth and fit even after a systematic verdict
+//   continue_on_systematic = false      # smooth and fit even after a systematic or insufficient
+//                                       # verdict
 //
 // Relative paths are resolved against the session file's folder.
 #pragma once

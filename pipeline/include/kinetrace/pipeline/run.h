@@ -39,7 +39,7 @@ struct RunSummary {
   std::vector<StageRecord> stages;              // the stages run now, in order
   std::optional<reconstruct::Verdict> verdict;  // none when the decision stage did not run
   bool fixed = false;                           // diagnose applied corrections
-  bool stopped = false;                         // stopped before smoothing on a systematic verdict
+  bool stopped = false;  // stopped before smoothing on a systematic or insufficient verdict
   std::string stop_reason;
   double footage_seconds = 0.0;  // trial length (for the real-time factor)
   ArtefactLayout layout;         // the artefacts of the output folder
@@ -48,8 +48,9 @@ struct RunSummary {
 // Runs the stages from `options.from` to `options.to`. Throws kt::Error naming the file and the
 // problem on bad input (missing artefacts of earlier stages when resuming, unreadable footage,
 // a reconstruction with no triangulated landmark, ...) and kUsage when `from` comes after
-// `to`. A systematic verdict that was not fixed stops the run before smoothing unless the
-// session says continue_on_systematic; the summary (and run.json, report.html) say why.
+// `to`. A systematic verdict that was not fixed, and an insufficient one (nothing to fix), stop
+// the run before smoothing unless the session says continue_on_systematic; the summary (and
+// run.json, report.html) say why.
 RunSummary RunPipeline(const RunOptions& options);
 
 }  // namespace kt::pipeline

@@ -104,7 +104,9 @@ struct DiagnoseStageResult {
   std::string summary;                                           // one line in words
 };
 
-// Throws kt::Error (kBadInput) for missing or malformed inputs, landmarks without a frame rate.
+// Throws kt::Error (kBadInput) for missing or malformed inputs, landmarks without a frame rate,
+// and landmarks and residuals that do not belong together
+// (reconstruct::CheckLandmarksMatchObservations with the calibration, naming both files).
 DiagnoseStageResult DiagnoseStage(const Session& session, const ArtefactLayout& layout,
                                   const DiagnoseStageOptions& options);
 

@@ -37,6 +37,12 @@
 //    dependence on the position in the volume is `scale` (position dependent).
 //  * per time window: transient per-camera shifts of the held-out residual (`camera_bias`) and
 //    bursts of outliers (`outliers`).
+// Evidence: a camera whose tests rest on fewer than min_camera_observations observations, a
+// landmark with fewer than min_landmark_samples residual components, and a run whose noise
+// estimate rests on fewer than min_noise_points points are `insufficient`, never `random`: what
+// could not be checked is not reported as fine. The overall verdict is systematic when anything
+// is systematic (evidence of an error stays evidence), else insufficient when the run or any
+// camera could not be tested (a landmark alone does not decide it), else random.
 // Thresholds: every test runs at the level false_alarm_rate / (number of tests) (Bonferroni), so
 // a capture with random errors only gets a systematic verdict with probability at most
 // false_alarm_rate when the noise is independent between frames; practical-size floors keep
@@ -58,14 +64,17 @@
 
 namespace kt::reconstruct {
 
-// The decision stage's verdict: the residuals are consistent with random detection noise, or
-// they show a systematic error. One spelling in reports and run state: ToString / FromString.
-enum class Verdict { kRandom, kSystematic };
-const char* ToString(Verdict verdict);  // "random", "systematic"
+// The decision stage's verdict: the residuals are consistent with random detection noise, they
+// show a systematic error, or there are too few observations to tell. One spelling in reports
+// and run state: ToString / FromString.
+enum class Verdict { kRandom, kSystematic, kInsufficient };
+const char* ToString(Verdict verdict);  // "random", "systematic", "insufficient"
 // The inverse of ToString; throws kt::Error (kBadInput, no file) for any other text.
 Verdict VerdictFromString(std::string_view text);
-inline Verdict VerdictOf(bool systematic) {
-  return systematic ? Verdict::kSystematic : Verdict::kRandom;
+// Systematic wins over insufficient: evidence of an error stays evidence.
+inline Verdict VerdictOf(bool systematic, bool insufficient = false) {
+  return systematic ? Verdict::kSystematic
+                    : (insufficient ? Verdict::kInsufficient : Verdict::kRandom);
 }
 
 struct DiagnoseOptions {
@@ -112,6 +121,27 @@ struct DiagnoseOptions {
   int grid_cells = 4;               // residual field: cells per image axis
   int window_frames = 0;            // time windows; ≤ 0: one second of frames (≥ 10)
   int max_joint_points = 800;       // points (frame, landmark) in the joint Ceres estimate
+  // Minimum evidence (see above; < 0 is kUsage). A camera's pose, bias and time-offset tests
+  // are Wald tests on its 6 joint corrections from its observations in the joint estimate
+  // (joint_observations): where each point is seen by only two cameras a point leaves 1 residual
+  // dof, so 30 observations over-determine the 6 corrections five times, and its robust outlier
+  // test needs ≥ 10 held-out residuals.
+  int min_camera_observations = 30;
+  // The estimated noise σ scales every χ² test: from points seen by ≥ 2 cameras (2n − 3 dof
+  // each, ≥ 1), 100 points give ≥ 100 dof, σ to ≈ ±10 % (robust MAD); needed only when
+  // noise_px ≤ 0 (estimated).
+  int min_noise_points = 100;
+  // A landmark's χ², whiteness and outlier tests need this many residual components (the same
+  // 20 below which its metric noise falls back to the detector σ).
+  int min_landmark_samples = 20;
+  // Rig indices of cameras left out of the reconstruction on purpose (FixResult::
+  // dropped_cameras; ApplyFixesVerified sets it for its diagnoses): not tested and not
+  // insufficient, their first reason says so.
+  std::vector<int> dropped_cameras;
+  // CheckLandmarksMatchObservations (> 0): the largest distance (m) between a landmark position
+  // and the point its observations' residuals imply: well above the table's and the C3D's
+  // rounding (≈ 1e-6 m), well below any mix-up of files.
+  double landmark_tolerance_m = 0.001;
   // Worker threads: 0 = all cores (kt::ResolveThreads; < 0 is kUsage). Results do not depend on
   // it.
   int threads = 0;
@@ -120,12 +150,17 @@ struct DiagnoseOptions {
 struct CameraDiagnosis {
   std::string name;
   bool systematic = false;
+  // Not systematic, and fewer than min_camera_observations joint_observations (or no joint
+  // estimate): untested; the first reason says what is missing.
+  bool insufficient = false;
   // kNone when random; else kCameraPose, kCameraBias, kTimeOffset, kDistortion or kOutliers.
   ErrorKind kind = ErrorKind::kNone;
   // Of `kind`: camera_pose degrees, camera_bias px (equivalent shift), time_offset ms,
   // distortion px (largest cell), outliers fraction.
   double magnitude = 0.0;
   long observations = 0;  // inlier observations with a held-out residual
+  // Inlier observations in the joint estimate: what its pose, bias and time-offset tests use.
+  long joint_observations = 0;
   // Held-out residuals (observed − projection of the point triangulated without this camera).
   Eigen::Vector2d bias_px = Eigen::Vector2d::Zero();  // mean signed held-out residual
   Eigen::Vector2d bias_se_px = Eigen::Vector2d::Zero();
@@ -180,6 +215,8 @@ struct CameraDiagnosis {
 struct LandmarkDiagnosis {
   std::string name;
   bool systematic = false;
+  // Not systematic, and fewer than min_landmark_samples samples: untested (first reason).
+  bool insufficient = false;
   // kNone when random; else the kind of the systematic camera that explains it, kOutliers or
   // kUnexplained.
   ErrorKind kind = ErrorKind::kNone;
@@ -221,7 +258,11 @@ struct WindowDiagnosis {
 };
 
 struct Diagnosis {
-  bool systematic = false;            // overall
+  bool systematic = false;  // overall
+  // Overall, not systematic, and the run (noise_points < min_noise_points with the noise
+  // estimated) or a camera could not be tested; findings say what is missing.
+  bool insufficient = false;
+  long noise_points = 0;              // points with ≥ 2 used observations (the noise estimate)
   std::vector<ErrorKind> kinds;       // distinct systematic kinds found (never kNone)
   std::vector<std::string> findings;  // reasons in words
   double noise_px = 0.0;              // detector noise used (given or estimated)
@@ -238,27 +279,50 @@ struct Diagnosis {
   double seconds = 0.0;
 };
 
+inline Verdict VerdictOf(const Diagnosis& d) { return VerdictOf(d.systematic, d.insufficient); }
+inline Verdict VerdictOf(const CameraDiagnosis& c) {
+  return VerdictOf(c.systematic, c.insufficient);
+}
+inline Verdict VerdictOf(const LandmarkDiagnosis& l) {
+  return VerdictOf(l.systematic, l.insufficient);
+}
+
 // Runs every check. `landmarks` are the reconstructed landmarks (positions in metres, the time
 // base gives the frame rate; names `<segment>_<id>_c|0..3` give the rigid distances),
 // `observations` their 2-D observations with residuals (landmark indices into
 // landmarks.marker_names(), camera indices into `claimed_rig`), `tag_size_m` the tag edge
 // (≤ 0: tag distances not checked). Throws kt::Error (kBadInput) when an observation refers to
-// a frame, landmark or camera outside the inputs, (kUsage) for invalid options.
+// a frame, landmark or camera outside the inputs, (kUsage) for invalid options. The residuals
+// are taken to be those of `landmarks` under `claimed_rig` (CheckLandmarksMatchObservations
+// verifies it; DiagnoseStage calls it).
 Diagnosis Diagnose(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
                    const std::vector<ObservationRecord>& observations, double tag_size_m,
                    const DiagnoseOptions& options = {});
 
-// Writes the report JSON atomically: overall (random|systematic), kinds (ToString of each),
-// findings, noise_px,
+// Checks that `observations` are the observation table of `landmarks` under `rig`: the table
+// does not store the triangulated point, but its residuals do (observed − projected), so for
+// every (frame, landmark) with ≥ 2 observations with a finite residual the point whose
+// projections are pixel − residual (Gauss–Newton from the landmark position, ≤ 10 steps) must
+// be within tolerance_m of the landmark position, and the landmark must be valid there. Throws
+// kt::Error (kBadInput, file landmarks_file) naming both files, the count of disagreeing points
+// and the worst otherwise: "landmarks and residual table do not belong together". Observations
+// outside the inputs are skipped (Diagnose rejects them).
+void CheckLandmarksMatchObservations(const Rig& rig, const MarkerTrajectories& landmarks,
+                                     const std::vector<ObservationRecord>& observations,
+                                     double tolerance_m, const std::string& landmarks_file,
+                                     const std::string& observations_file);
+
+// Writes the report JSON atomically: overall (random|systematic|insufficient), kinds (ToString of
+// each), findings, noise_px, noise_points,
 // scale, cameras [{name, verdict, kind, magnitude, bias_px [u,v], bias_se_px,
 // held_out_rms_px, time_offset_ms, time_offset_se_ms, held_out_time_offset_ms,
 // held_out_time_offset_se_ms, rotation_deg, offset_px, kind_ambiguous, shift_px,
 // equivalent_rotation_deg, roll_deg, pose_effect_px, explained_px, grid_max_px, outlier_fraction,
-// observations, reasons}], landmarks [{name, verdict, kind, noise_sigma_m, noise_sigma_px,
-// lag1_autocorr, chi2_ratio, outlier_fraction, reasons}], distances [{pair, expected_m, bias_m,
-// sd_m, samples, slope_m_per_m, verdict, kind, reasons}], windows [{first_frame, last_frame,
-// start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Every kind is its ToString
-// spelling, null for kNone. Unknown numbers are null.
+// observations, joint_observations, reasons}], landmarks [{name, verdict, kind, noise_sigma_m,
+// noise_sigma_px, lag1_autocorr, chi2_ratio, outlier_fraction, samples, reasons}], distances
+// [{pair, expected_m, bias_m, sd_m, samples, slope_m_per_m, verdict, kind, reasons}], windows
+// [{first_frame, last_frame, start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Every
+// kind is its ToString spelling, null for kNone. Unknown numbers are null.
 void WriteDiagnosisJson(const std::string& path, const Diagnosis& diagnosis);
 // The same JSON as text.
 std::string DiagnosisJson(const Diagnosis& diagnosis);
@@ -305,7 +369,8 @@ FixResult ApplyFixes(const Rig& claimed_rig, const MarkerTrajectories& landmarks
 // *after). A re-oriented camera that is still systematic with a pose or bias error there is
 // dropped instead (ApplyFixes without re-orientation, diagnosed again). A lab's 3-camera rig
 // keeps all its cameras this way, where dropping one leaves most landmarks seen by a single
-// camera. `tag_size_m` and `diagnose` as for Diagnose; options.reorient is ignored.
+// camera. `tag_size_m` and `diagnose` as for Diagnose (its dropped_cameras replaced by those of
+// the fix diagnosed); options.reorient is ignored.
 FixResult ApplyFixesVerified(const Rig& claimed_rig, const MarkerTrajectories& landmarks,
                              const std::vector<ObservationRecord>& observations,
                              const Diagnosis& diagnosis, double tag_size_m,
