@@ -7,6 +7,7 @@
 #include "commands.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/run.h"
+#include "kinetrace/reconstruct/diagnose.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -23,10 +24,12 @@ struct RunCli {
   bool verbose = false;
 };
 
-// Exit code when the run stopped on a systematic verdict (documented in --help).
+// Exit codes when the run stopped on a systematic or an insufficient verdict (documented in
+// --help).
 constexpr int kExitSystematic = 4;
 // Exit code when the fit stage failed: more than half of its frames failed (as `fit`).
 constexpr int kExitFitFailed = 1;
+constexpr int kExitInsufficient = 5;
 
 int RunRun(const RunCli& c) {
   pipeline::RunOptions o;
@@ -49,7 +52,7 @@ int RunRun(const RunCli& c) {
   }
   if (s.stopped) {
     std::cerr << "run: " << s.stop_reason << "\n";
-    return kExitSystematic;
+    return s.verdict == reconstruct::Verdict::kInsufficient ? kExitInsufficient : kExitSystematic;
   }
   if (s.fit_failed) {
     std::cerr << "run: the fit failed: " << s.fit_failure << " (see "
@@ -66,9 +69,10 @@ void RegisterRun(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "run",
       "The whole pipeline on a session: calibrate, reconstruct, diagnose, smooth, fit, report. "
-      "Exit code 4 when it stopped before smoothing on a systematic verdict, 1 when the fit "
-      "failed (more than half of its frames failed; the report is still written), 3 when no "
-      "model marker matches a landmark (bad input).");
+      "Exit code 4 when it stopped before smoothing on a systematic verdict, 5 when on an "
+      "insufficient one (too few observations to test), 1 when the fit failed (more than half "
+      "of its frames failed; the report is still written), 3 when no model marker matches a "
+      "landmark (bad input).");
   cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
   cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
   cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
