@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/calibrate_footage.h"
 #include "kinetrace/core/error.h"
@@ -44,11 +45,6 @@ struct CalibrateCli {
   bool quiet = false;
 };
 
-std::string Fixed(double v, int decimals) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
-  return buf;
-}
 
 int RunCalibrate(const CalibrateCli& c) {
   const bool by_session = !c.session.empty();
@@ -164,9 +160,8 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
                   "(default: the session's, else camera:0)");
   cmd->add_option("--out", o->out, "calibration TOML to write (anipose format, metres)");
   cmd->add_option("--report", o->report, "JSON report to write");
-  cmd->add_option("--threads", o->threads,
-                  "worker threads (0 = all cores; results do not depend on it)");
-  cmd->add_flag("-q,--quiet", o->quiet, "no progress or summary output");
+  AddThreadsOption(cmd, &o->threads);
+  AddQuietFlag(cmd, &o->quiet, "no progress or summary output");
   cmd->callback([o, runner] { *runner = [o] { return RunCalibrate(*o); }; });
 }
 

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/axes.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
@@ -91,7 +92,7 @@ void RegisterConvert(CLI::App& app, Runner* runner) {
       ->check(CLI::IsMember({"y", "z"}));
   cmd->add_option("--storage", opts->storage, "C3D output: float (default) or int16")
       ->check(CLI::IsMember({"float", "int16"}));
-  cmd->add_flag("-q,--quiet", opts->quiet, "print nothing on success");
+  AddQuietFlag(cmd, &opts->quiet, "print nothing on success");
   cmd->callback([opts, runner] { *runner = [opts] { return RunConvert(*opts); }; });
 }
 

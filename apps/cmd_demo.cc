@@ -21,6 +21,7 @@
 #include "kinetrace/core/json.h"
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/csv_table.h"
@@ -272,12 +273,11 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
   cmd->add_option("--seconds", o->seconds, "trial duration (s)")->check(CLI::Range(0.5, 60.0));
   cmd->add_option("--seed", o->seed, "random seed");
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
-  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(cmd, &o->threads);
   cmd->add_flag("--full-frame", o->full_frame,
                 "detect tags on the full frame of every frame ([reconstruct] track_tags = false; "
                 "about 8x slower than the default tracker)");
-  cmd->add_flag("-q,--quiet", o->quiet, "print only the result table");
+  AddQuietFlag(cmd, &o->quiet, "print only the result table");
   cmd->callback([o, runner] { *runner = [o] { return RunDemo(*o); }; });
 }
 

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/stages.h"
@@ -146,8 +147,8 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
   cmd->add_option("--noise-px", opts->noise_px,
                   "Detector noise sigma (px); default: estimated from the data")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--threads", opts->threads, "Worker threads (0 = all cores)");
-  cmd->add_flag("--quiet", opts->quiet, "No summary on stdout");
+  AddThreadsOption(cmd, &opts->threads);
+  AddQuietFlag(cmd, &opts->quiet, "No summary on stdout");
   cmd->footer(
       "Exit codes: 0 random errors only; 4 systematic errors found (with --fix: still "
       "systematic after the fix); 5 insufficient: too few observations to test the run or a "

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/fit_file.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
@@ -112,15 +113,14 @@ void RegisterFit(CLI::App& app, Runner* runner) {
   cmd->add_option("--errors", o->errors,
                   "marker errors (.sto; default <out>_marker_errors.sto beside --out)");
   cmd->add_option("--report", o->report, "summary JSON");
-  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(cmd, &o->threads);
   cmd->add_option("--robust", o->robust, "robust loss against mislabelled markers")
       ->check(CLI::IsMember({"huber", "cauchy"}));
   cmd->add_option("--robust-scale", o->robust_scale, "robust loss scale (m)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--data-up", o->data_up, "up axis of the marker data (z: rotated to Y-up)")
       ->check(CLI::IsMember({"y", "z"}));
-  cmd->add_flag("-q,--quiet", o->quiet, "print nothing on success");
+  AddQuietFlag(cmd, &o->quiet, "print nothing on success");
   cmd->callback([o, runner] { *runner = [o] { return RunFit(*o); }; });
 }
 

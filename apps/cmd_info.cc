@@ -5,6 +5,7 @@
 #include <string>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/marker_file_summary.h"
 #include "kinetrace/core/trajectory_stats.h"
@@ -18,11 +19,6 @@ struct InfoOptions {
   bool markers = false;
 };
 
-std::string Fixed(double v, int decimals) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
-  return buf;
-}
 
 int RunInfo(const InfoOptions& o) {
   const MarkerFile f = ReadMarkerFile(o.file);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
@@ -159,9 +160,8 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
                 "track_tags = false; about 10x faster, 98-100 % of the full-frame detections)");
   cmd->add_flag("--full-frame", o->full_frame,
                 "detect the tags on the full frame of every frame instead of tracking them");
-  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_flag("-q,--quiet", o->quiet, "print nothing on success");
+  AddThreadsOption(cmd, &o->threads);
+  AddQuietFlag(cmd, &o->quiet, "print nothing on success");
   cmd->callback([o, runner] { *runner = [o] { return RunReconstruct(*o); }; });
 }
 

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/run.h"
 #include "kinetrace/reconstruct/diagnose.h"
@@ -75,8 +76,7 @@ void RegisterRun(CLI::App& app, Runner* runner) {
       "landmark (bad input).");
   cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
   cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
-  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(cmd, &o->threads);
   const auto stages =
       CLI::IsMember({"calibrate", "reconstruct", "diagnose", "smooth", "fit", "report"});
   cmd->add_option("--from", o->from, "first stage (resume from the artefacts in --out)")
@@ -85,7 +85,7 @@ void RegisterRun(CLI::App& app, Runner* runner) {
   cmd->add_flag("--recalibrate", o->recalibrate,
                 "calibrate from the calibration footage even when the session names a "
                 "calibration file");
-  cmd->add_flag("-q,--quiet", o->quiet, "print nothing but errors");
+  AddQuietFlag(cmd, &o->quiet, "print nothing but errors");
   cmd->add_flag("-v,--verbose", o->verbose, "more detail per stage");
   cmd->callback([o, runner] { *runner = [o] { return RunRun(*o); }; });
 }

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/smooth_file.h"
 #include "kinetrace/smoothing/trajectory_smoothing.h"
@@ -144,10 +145,7 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
   cmd->add_option("--weights-column", o->weights_column, "CSV input: column with sample weights");
   cmd->add_option("--derivatives-out", o->derivatives_out,
                   "C3D/TRC output: also write positions and derivatives to this CSV");
-  cmd->add_option("--threads", o->threads,
-                  "threads across markers (0 = all cores); the result does not depend on it")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  AddThreadsOption(cmd, &o->threads);
   cmd->callback([o, runner] { *runner = [o] { return RunSmooth(*o); }; });
 }
 

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
@@ -185,8 +186,8 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--camera-height", opts->o.scene.rig.camera_height_m,
                   "Height of the cameras above the floor (m, default 2.2)")
       ->check(CLI::Range(0.2, 10.0));
-  cmd->add_option("--threads", opts->o.threads, "Worker threads (0 = all cores)");
-  cmd->add_flag("--quiet", opts->quiet, "No progress output");
+  AddThreadsOption(cmd, &opts->o.threads);
+  AddQuietFlag(cmd, &opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });
 }
 

@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <exception>
 #include <iostream>
+#include <string>
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
@@ -43,6 +44,19 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
+    // A first word that is neither an option nor a subcommand: name it and the subcommands.
+    const CLI::App& commands = app;
+    std::string names;
+    bool known = false;
+    for (const CLI::App* sub : commands.get_subcommands([](const CLI::App*) { return true; })) {
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+      known = known || (argc > 1 && sub->get_name() == argv[1]);
+    }
+    if (argc > 1 && argv[1][0] != '-' && !known) {
+      std::cerr << "kinetrace: error: unknown subcommand '" << argv[1] << "' (" << names
+                << ")\n";
+      return 2;
+    }
     app.exit(e);
     return 2;
   }

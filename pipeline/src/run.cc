@@ -68,6 +68,40 @@ bool GateStops(const RunContext& c) {
          !c.session.continue_on_systematic;
 }
 
+// Throws kt::Error (kBadInput, naming run.json) unless the run state is an object whose keys
+// have the types the run reads.
+void CheckStateTypes(const RunContext& c) {
+  const std::string path = c.layout.Path(Artefact::kRunState);
+  if (!c.state.is_object()) throw Error::BadInput(path, "not a run state (a JSON object)");
+  auto expect = [&](const char* key, bool ok, const char* what) {
+    if (c.state.contains(key) && !ok) {
+      throw Error::BadInput(path, std::string("'") + key + "' must be " + what);
+    }
+  };
+  auto is = [&](const char* key, bool (json::*test)() const) {
+    return !c.state.contains(key) || (c.state[key].*test)();
+  };
+  for (const char* key : {"fixed", "fixed_resolved", "fit_ok", "stopped"}) {
+    expect(key, is(key, &json::is_boolean), "true or false");
+  }
+  for (const char* key :
+       {"fit_failure", "stop_reason", "landmarks_for_smoothing", "verdict", "session"}) {
+    expect(key, is(key, &json::is_string), "a string");
+  }
+  expect("footage_seconds", is("footage_seconds", &json::is_number), "a number");
+  expect("stages", is("stages", &json::is_object), "an object");
+  if (c.state.contains("stages")) {
+    for (const auto& [name, record] : c.state["stages"].items()) {
+      if (!record.is_object() || (record.contains("seconds") && !record["seconds"].is_number()) ||
+          (record.contains("summary") && !record["summary"].is_string())) {
+        throw Error::BadInput(path, "stages." + name +
+                                        " must be an object with a number 'seconds' and a "
+                                        "string 'summary'");
+      }
+    }
+  }
+}
+
 // Reads run.json of the run to resume and checks that every stage before `from` can be reused
 // (the stages a stopped run never reached excepted). Throws kt::Error (kBadInput) naming
 // run.json and the stage to run from otherwise.
@@ -78,9 +112,7 @@ void LoadResumedState(RunContext& c, Stage from) {
                               StageName(from) + "; run from calibrate");
   }
   c.state = ReadJsonFile(c.layout.Path(Artefact::kRunState));
-  if (!c.state.is_object()) {
-    throw Error::BadInput(c.layout.Path(Artefact::kRunState), "not a run state (a JSON object)");
-  }
+  CheckStateTypes(c);
   for (int t = 0; t < static_cast<int>(from); ++t) {
     const Stage stage = static_cast<Stage>(t);
     if (stage >= Stage::kSmooth && GateStops(c)) break;

@@ -42,6 +42,12 @@ void MarkerSettings(const Session& s, std::ostringstream& os) {
   for (const SessionTag& t : s.tags) os << "tag " << t.id << " " << t.segment << "\n";
 }
 
+// record[key] when it is a string, else "".
+std::string Text(const json& record, const char* key) {
+  const auto it = record.find(key);
+  return it != record.end() && it->is_string() ? it->get<std::string>() : std::string();
+}
+
 }  // namespace
 
 std::vector<Artefact> StageArtefacts(Stage stage) {
@@ -152,11 +158,11 @@ void CheckReusable(Stage stage, const json& state, const Session& session,
   if (!record.is_object() || !record.contains("artefacts") || !record["artefacts"].is_object()) {
     refuse("its record has no artefact fingerprints (written by an older kinetrace)");
   }
-  if (record.value("version", std::string()) != KT_VERSION) {
-    refuse("it was run by kinetrace " + record.value("version", std::string("?")) + ", this is " +
+  if (Text(record, "version") != KT_VERSION) {
+    refuse("it was run by kinetrace " + Text(record, "version") + ", this is " +
            KT_VERSION);
   }
-  if (record.value("settings", std::string()) != StageSettings(stage, session)) {
+  if (Text(record, "settings") != StageSettings(stage, session)) {
     refuse("the session's settings or input files it depends on changed since");
   }
   for (Artefact a : StageArtefacts(stage)) {
@@ -165,7 +171,8 @@ void CheckReusable(Stage stage, const json& state, const Session& session,
     if (recorded != layout.Exists(a)) {
       refuse(std::string(file) + (recorded ? " is missing" : " was not written by it"));
     }
-    if (recorded && record["artefacts"][file] != FileDigest(layout.Path(a))) {
+    if (recorded && (!record["artefacts"][file].is_string() ||
+                     record["artefacts"][file].get<std::string>() != FileDigest(layout.Path(a)))) {
       refuse(std::string(file) + " changed since");
     }
   }

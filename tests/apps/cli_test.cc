@@ -53,6 +53,16 @@ TEST(Cli, UsageErrorsExitTwo) {
   EXPECT_NE(r.all.find("out.xyz"), std::string::npos) << r.all;
 }
 
+TEST(Cli, UnknownSubcommandIsNamed) {
+  const RunResult r = RunKinetrace("frobnicate x");
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("unknown subcommand 'frobnicate' (info, convert"), std::string::npos)
+      << r.all;
+  EXPECT_EQ(RunKinetrace("synth --out /nonexistent/x -q --no-footage --seconds 0.1").all.find(
+                "-q"),
+            std::string::npos);  // synth takes -q like every other command
+}
+
 TEST(Cli, BadInputExitsThreeAndNamesTheFile) {
   TempDir tmp;
   const std::string bad = tmp.file("broken.c3d");

@@ -174,6 +174,15 @@ TEST_F(PipelineTest, CleanRunThenResumeFromSmooth) {
   EXPECT_NE(e.find("landmarks_raw.c3d changed since"), std::string::npos) << e;
   // A failed resume leaves the folder as it was: the later artefacts are still there.
   EXPECT_TRUE(s.layout.Exists(Artefact::kCoordinates));
+  // A run state with a wrong type is bad input naming run.json, not a JSON library error.
+  std::string state = kt::ReadFileToString(s.layout.Path(Artefact::kRunState));
+  const std::size_t at = state.find("\"fixed\": false");
+  ASSERT_NE(at, std::string::npos);
+  state.replace(at, std::string("\"fixed\": false").size(), "\"fixed\": \"no\"");
+  std::ofstream(s.layout.Path(Artefact::kRunState)) << state;
+  e = ErrorOf([&] { Run(Dir("clean") + "/session.toml", out, Stage::kReport); });
+  EXPECT_NE(e.find("run.json"), std::string::npos) << e;
+  EXPECT_NE(e.find("'fixed' must be true or false"), std::string::npos) << e;
 }
 
 TEST_F(PipelineTest, TheSystematicGateCannotBeBypassedAndLeavesNoStaleResults) {

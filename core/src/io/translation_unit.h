@@ -25,7 +25,7 @@ inline LengthUnit ResolveTranslationUnit(const std::string& file_name,
   if (file_unit) return *file_unit;
   if (assume_unit) return *assume_unit;
   throw Error::BadInput(file_name,
-                        "translation unit unknown: add " + unit_key + " or pass --units");
+                        "translation unit unknown: add " + unit_key + " (\"m\", \"cm\" or \"mm\")");
 }
 
 }  // namespace kt::io_detail
