@@ -24,6 +24,7 @@
 #include "kinetrace/core/json.h"
 #include "kinetrace/core/parallel.h"
 #include "kinetrace/vision/footage.h"
+#include "kinetrace/vision/footage_check.h"
 
 namespace kt::calib {
 namespace {
@@ -64,6 +65,7 @@ struct Detection {
 struct CameraJob {
   std::mutex mutex;
   std::unique_ptr<vision::FrameReader> reader;
+  std::unique_ptr<vision::FootageInspector> inspector;  // fed every frame read (guarded by mutex)
   std::atomic<bool> done{false};
   int next_frame = 0;  // frames read so far (guarded by mutex)
   int searched = 0;    // of those, frames handed to detection (guarded by mutex)
@@ -74,6 +76,7 @@ struct DetectionOutput {
   std::vector<std::vector<ViewObservation>> views;  // per camera, ascending frame
   std::vector<int> frames;                          // frames read per camera
   std::vector<int> searched;                        // frames searched per camera
+  std::vector<vision::FootageCheck> footage;        // per camera (vision::FootageInspector)
 };
 
 // Frames searched over all cameras: frames 0, step, 2·step, … of each, plus `keep_frame` (≥ 0)
@@ -129,7 +132,10 @@ bool GrabFrame(DetectionQueue& q, vision::Frame* frame, int* camera, int* index)
         // The next selected frame of this camera (the others are read and skipped).
         bool got = false;
         try {
-          while (!got && j.reader->Next(frame)) got = selected(j.next_frame++);
+          while (!got && j.reader->Next(frame)) {
+            j.inspector->Add(*frame);
+            got = selected(j.next_frame++);
+          }
         } catch (...) {
           j.error = std::current_exception();
         }
@@ -191,6 +197,13 @@ DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs
     out.frames.push_back(jobs[c]->next_frame);
     out.searched.push_back(jobs[c]->searched);
   }
+  // The footage checks in camera order (frame k of every camera is the same instant, so their
+  // frame counts must agree).
+  for (int c = 0; c < n; ++c) out.footage.push_back(jobs[c]->inspector->Finish());
+  vision::CheckDistinctFootage(out.footage);
+  std::vector<double> spans;
+  for (const vision::FootageCheck& f : out.footage) spans.push_back(f.frames);
+  vision::CheckFrameSpans(spans, &out.footage);
   std::vector<Detection*> all;
   for (auto& list : found) {
     for (Detection& d : list) all.push_back(&d);
@@ -310,6 +323,9 @@ json::Json CameraReportJson(const CameraCalibrationReport& c) {
   j["width"] = c.width;
   j["height"] = c.height;
   j["frames"] = c.frames;
+  j["container_frames"] = c.container_frames;
+  j["constant_frames"] = c.constant_frames;
+  j["warnings"] = c.warnings;
   j["frames_searched"] = c.frames_searched;
   j["detections"] = c.detections;
   j["intrinsics_fixed"] = c.intrinsics_fixed;
@@ -388,6 +404,7 @@ std::vector<std::unique_ptr<CameraJob>> OpenFootage(const std::vector<CameraFoot
     auto job = std::make_unique<CameraJob>();
     try {
       job->reader = std::make_unique<vision::FrameReader>(footage[c].path);
+      job->inspector = std::make_unique<vision::FootageInspector>(footage[c].name, *job->reader);
     } catch (const Error& e) {
       throw NameCamera(e, footage[c].name);
     }
@@ -454,6 +471,10 @@ void ReportDetections(const std::vector<CameraFootage>& footage,
     rep.width = jobs[c]->reader->width();
     rep.height = jobs[c]->reader->height();
     rep.frames = det.frames[c];
+    rep.container_frames = det.footage[c].container_frames;
+    rep.constant_frames = det.footage[c].constant_frames;
+    rep.warnings = det.footage[c].warnings;
+    result->warnings.insert(result->warnings.end(), rep.warnings.begin(), rep.warnings.end());
     rep.frames_searched = det.searched[c];
     rep.detections = static_cast<int>(det.views[c].size());
     rep.intrinsics_fixed = o.fixed_intrinsics.has_value();
@@ -729,6 +750,7 @@ std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
   j["cameras"] = json::Json::array();
   for (const CameraCalibrationReport& c : r.cameras) j["cameras"].push_back(CameraReportJson(c));
   j["verdict"] = VerdictJson(r.verdict);
+  j["warnings"] = r.warnings;
   return json::ToText(j);
 }
 

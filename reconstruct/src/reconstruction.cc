@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <optional>
 #include <sstream>
 #include <unordered_map>
@@ -15,6 +16,7 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/parallel.h"
 #include "kinetrace/vision/footage.h"
+#include "kinetrace/vision/footage_check.h"
 #include "kinetrace/vision/tag_template_refine.h"
 #include "kinetrace/vision/tag_tracker.h"
 #include "retime_internal.h"
@@ -70,15 +72,17 @@ std::vector<double> ReadTimestamps(const std::string& path) {
 }
 
 // Every frame of one camera's footage, in order: tracked (TagTracker) or detected per frame
-// with the optional whole-pattern fit. `done` counts the frames read.
+// with the optional whole-pattern fit. Every frame also goes to `inspector`; `done` counts the
+// frames read.
 std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
     vision::FrameReader* reader, const MarkerMap& map, const ReconstructOptions& options,
-    std::atomic<long>* done) {
+    vision::FootageInspector* inspector, std::atomic<long>* done) {
   std::vector<std::vector<vision::TagDetection>> out;
   vision::Frame frame;
   if (options.track_tags) {
     vision::TagTracker tracker(map.family, options.tracking);
     while (reader->Next(&frame)) {
+      inspector->Add(frame);
       out.push_back(tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
       ++*done;
     }
@@ -90,6 +94,7 @@ std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
       refiner.emplace(map.family);
     }
     while (reader->Next(&frame)) {
+      inspector->Add(frame);
       std::vector<vision::TagDetection> tags =
           detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
       if (refiner) {
@@ -394,12 +399,16 @@ std::vector<vision::FrameReader> OpenTrialFootage(const Session& session, const 
 }
 
 // Detects the tags per camera (cameras in parallel; each camera's frames in order), reporting
-// progress against `total` frames.
+// progress against `total` frames; `checks` receives each camera's footage check
+// (vision::FootageInspector over the same decode pass; its errors are thrown in camera order).
 PerCameraDetections DetectTrialFootage(const Session& session, const MarkerMap& map,
                                        const ReconstructOptions& options,
-                                       std::vector<vision::FrameReader>& readers, long total) {
+                                       std::vector<vision::FrameReader>& readers, long total,
+                                       std::vector<vision::FootageCheck>* checks) {
   const int nc = static_cast<int>(readers.size());
   PerCameraDetections per_camera(nc);
+  std::vector<vision::FootageInspector> inspectors;
+  for (int c = 0; c < nc; ++c) inspectors.emplace_back(session.cameras[c].name, readers[c]);
   std::atomic<long> done{0};
   ParallelForOptions parallel;
   parallel.threads = options.threads;
@@ -407,14 +416,75 @@ PerCameraDetections DetectTrialFootage(const Session& session, const MarkerMap& 
   try {
     ParallelFor(nc, parallel, [&](long first, long last) {
       for (long c = first; c < last; ++c) {
-        per_camera[c] = DetectCameraFootage(&readers[c], map, options, &done);
+        per_camera[c] = DetectCameraFootage(&readers[c], map, options, &inspectors[c], &done);
       }
     });
   } catch (const std::exception& e) {
     throw Error::BadInput(session.path, std::string("detection failed: ") + e.what());
   }
   if (options.progress) options.progress(done.load(), done.load());
+  checks->clear();
+  for (int c = 0; c < nc; ++c) checks->push_back(inspectors[c].Finish());
   return per_camera;
+}
+
+// Throws bad input naming the camera when a frame_offset is not within ± its `frames` trial
+// frames (frames > 0).
+void CheckFrameOffsetBound(const Session& session, int c, int frames) {
+  const SessionCamera& sc = session.cameras[c];
+  if (frames > 0 && std::abs(static_cast<long>(sc.frame_offset)) >= frames) {
+    throw Error::BadInput(session.path, "camera '" + sc.name + "': frame_offset " +
+                                            std::to_string(sc.frame_offset) + " is beyond its " +
+                                            std::to_string(frames) + " trial frames");
+  }
+}
+
+// Cross-camera checks of the decoded footage: distinct footage, frame_offset within the
+// footage, lengths that agree on the reference clock (timestamps spans for cameras with
+// timestamps, else frame counts) and, per camera, at least half of its reference frames (or of
+// the others', when shorter) overlapping the other cameras'. `times`: as ReferenceFrames leaves
+// them (a timestamp camera's exposure times on the reference clock, s, one per decoded frame).
+void CheckSessionFootage(const Session& session, const std::vector<std::vector<double>>& times,
+                         std::vector<vision::FootageCheck>* checks) {
+  vision::CheckDistinctFootage(*checks);
+  const int nc = static_cast<int>(checks->size());
+  std::vector<double> spans(nc), begin(nc), end(nc);
+  for (int c = 0; c < nc; ++c) {
+    const SessionCamera& sc = session.cameras[c];
+    const int n = (*checks)[c].frames;
+    if (!sc.timestamps.empty()) {
+      const std::vector<double>& t = times[c];
+      begin[c] = t.front() * session.fps;
+      end[c] = t.back() * session.fps + 1.0;
+    } else {
+      CheckFrameOffsetBound(session, c, n);
+      begin[c] = -sc.frame_offset + sc.time_offset_s * session.fps;
+      end[c] = begin[c] + n;
+    }
+    spans[c] = end[c] - begin[c];
+  }
+  vision::CheckFrameSpans(spans, checks);
+  if (nc < 2) return;
+  for (int c = 0; c < nc; ++c) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (int o = 0; o < nc; ++o) {
+      if (o == c) continue;
+      lo = std::min(lo, begin[o]);
+      hi = std::max(hi, end[o]);
+    }
+    const double overlap = std::max(0.0, std::min(end[c], hi) - std::max(begin[c], lo));
+    if (overlap < 0.5 * std::min(spans[c], hi - lo)) {
+      const SessionCamera& sc = session.cameras[c];
+      const std::string how = sc.timestamps.empty()
+                                  ? "frame_offset " + std::to_string(sc.frame_offset)
+                                  : "its timestamps";
+      throw Error::BadInput(
+          session.path, "camera '" + sc.name + "': " + how + " leaves " +
+                            std::to_string(static_cast<long>(std::lround(overlap))) + " of its " +
+                            std::to_string((*checks)[c].frames) +
+                            " frames overlapping the other cameras' (at least half must)");
+    }
+  }
 }
 
 // The number of reference frames covered by the cameras (≥ 0); turns `times` into each
@@ -504,7 +574,16 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   // Detect per camera (cameras in parallel; each camera's frames in order).
   long total = 0;
   std::vector<vision::FrameReader> readers = OpenTrialFootage(session, rig, rig_index, &total);
-  PerCameraDetections per_camera = DetectTrialFootage(session, map, options, readers, total);
+  // A frame_offset beyond the container's count fails before the decoding; the exact checks
+  // follow it (CheckSessionFootage).
+  for (int c = 0; c < static_cast<int>(readers.size()); ++c) {
+    if (session.cameras[c].timestamps.empty()) {
+      CheckFrameOffsetBound(session, c, readers[c].frame_count());
+    }
+  }
+  std::vector<vision::FootageCheck> checks;
+  PerCameraDetections per_camera =
+      DetectTrialFootage(session, map, options, readers, total, &checks);
   const double seconds_detect =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -512,6 +591,7 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
   // timestamps, or its frame times shifted by a sub-frame time offset).
   const int frames = ReferenceFrames(session, per_camera, &times);
+  CheckSessionFootage(session, times, &checks);
   long retime_dropped = 0;
   const FrameDetections aligned =
       AlignDetections(session, rig, rig_index, per_camera, times, frames, &retime_dropped);
@@ -519,6 +599,10 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
       TriangulateDetections(rig, map, aligned, session.fps, options.triangulation);
   r.summary.seconds_detect = seconds_detect;
   r.summary.retime_dropped_detections = retime_dropped;
+  for (vision::FootageCheck& c : checks) {
+    r.summary.warnings.insert(r.summary.warnings.end(), c.warnings.begin(), c.warnings.end());
+  }
+  r.summary.footage = std::move(checks);
   return r;
 }
 

@@ -28,6 +28,14 @@ void WriteReconstructionReport(const std::string& path, const ReconstructionSumm
     nlohmann::json cam;
     cam["name"] = rig.camera(i).name();
     cam["tag_detections"] = i < s.detections_per_camera.size() ? s.detections_per_camera[i] : 0L;
+    for (const vision::FootageCheck& f : s.footage) {
+      if (f.camera != rig.camera(i).name()) continue;
+      cam["footage"] = f.path;
+      cam["frames"] = f.frames;
+      cam["container_frames"] = f.container_frames;
+      cam["constant_frames"] = f.constant_frames;
+      cam["warnings"] = f.warnings;
+    }
     cams.push_back(cam);
   }
   j["cameras"] = cams;
@@ -36,6 +44,7 @@ void WriteReconstructionReport(const std::string& path, const ReconstructionSumm
   j["median_rms_px"] = s.median_rms_px;
   j["dropped_observations"] = s.dropped_observations;
   j["retime_dropped_detections"] = s.retime_dropped_detections;
+  j["warnings"] = s.warnings;
   j["seconds_detect"] = s.seconds_detect;
   j["seconds_triangulate"] = s.seconds_triangulate;
   WriteFileAtomically(path, kt::json::ToText(j));

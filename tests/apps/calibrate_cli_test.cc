@@ -296,10 +296,15 @@ TEST_F(CalibrateCliFootage, FrameStepSearchesEveryNthFrameAndTheWorldFrame) {
   EXPECT_LT(pos_mm, std::max(1.0, rel_true.norm() / 3.0));
 }
 
-// A folder of `frames` uniform grey PNG images (no board) of size w × h.
-void WriteBlankFolder(const std::string& path, int w, int h, int frames) {
+// A folder of `frames` PNG images of size w × h showing no board: a smooth grey ramp, or
+// (uniform) one grey level.
+void WriteBlankFolder(const std::string& path, int w, int h, int frames, bool uniform = false) {
   kt::vision::FrameWriter writer(path, kt::vision::FootageFormat::kPng, w, h, 5.0);
   std::vector<std::uint8_t> pixels(static_cast<std::size_t>(w) * h, 150);
+  for (int y = 0; y < h && !uniform; ++y) {
+    for (int x = 0; x < w; ++x)
+      pixels[static_cast<std::size_t>(y) * w + x] = 60 + (x + y) * 120 / (w + h);
+  }
   for (int f = 0; f < frames; ++f) writer.Write(pixels.data(), w, h);
   writer.Close();
 }
@@ -325,8 +330,16 @@ TEST_F(CalibrateCliFootage, BadInputNamesTheCamera) {
       RunKinetrace("calibrate --board " + board + " --footage " + Quote(tmp.file("blank")) + tail),
       "no board found", out);
 
-  // One camera never sees the board (the other is fine).
+  // Footage whose every frame is one grey level.
+  WriteBlankFolder(tmp.file("grey"), 320, 240, 3, true);
+  ExpectFailure(
+      RunKinetrace("calibrate --board " + board + " --footage " + Quote(tmp.file("grey")) + tail),
+      "grey: every frame is black/constant", out);
+
+  // One camera never sees the board (the other is fine; all with the same frame count).
   const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  WriteBlankFolder(tmp.file("blank"), 320, 240,
+                   kt::vision::FrameReader(s.cameras[0].calibration).frame_count());
   ExpectFailure(
       RunKinetrace("calibrate --board " + board + " --footage " + Quote(s.cameras[0].calibration) +
                    " " + Quote(s.cameras[1].calibration) + " " + Quote(s.cameras[2].calibration) +

@@ -8,11 +8,14 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/vision/footage.h"
 #include "test_support.h"
 
 namespace kt::calib {
@@ -150,6 +153,52 @@ TEST(CalibrationReport, WritesNullForNonFiniteAndEscapesStrings) {
   EXPECT_EQ(c["verdict"]["ok"], false) << json;
   EXPECT_EQ(c["verdict"]["reasons"], nlohmann::json::array({"too few views: 3 < 6"})) << json;
   EXPECT_EQ(json.find("nan"), std::string::npos) << json;
+}
+
+// `frames` frames of pseudo-random grey levels (no board), 64×48 raw MKV.
+std::string NoiseFootage(const std::string& stem, int frames, std::uint32_t seed) {
+  const std::string path = vision::FootagePath(stem, vision::FootageFormat::kRaw);
+  vision::FrameWriter w(path, vision::FootageFormat::kRaw, 64, 48, 60.0);
+  std::vector<std::uint8_t> pixels(64 * 48);
+  for (int k = 0; k < frames; ++k) {
+    for (auto& p : pixels) {
+      seed = seed * 1664525u + 1013904223u;
+      p = static_cast<std::uint8_t>(seed >> 24);
+    }
+    w.Write(pixels.data(), 64, 48);
+  }
+  w.Close();
+  return path;
+}
+
+// The footage is checked before the board: the same video for two cameras, or a camera with
+// half the frames of the others, is an error naming the cameras.
+TEST(CalibrateFootage, RejectsDuplicateAndShortFootage) {
+  kt::testing::TempDir dir;
+  const Board board;
+  const std::string a = NoiseFootage(dir.file("a"), 6, 1), b = NoiseFootage(dir.file("b"), 6, 2);
+  std::filesystem::copy_file(a, dir.file("a_copy.mkv"));
+  CalibrateFootageOptions o;
+  o.threads = 2;
+  auto message = [&](const std::vector<CameraFootage>& footage) {
+    try {
+      CalibrateFootage(board, footage, o);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kBadInput) << e.what();
+      return std::string(e.what());
+    }
+    ADD_FAILURE() << "no error";
+    return std::string();
+  };
+  std::string m = message({{"cam_0", a}, {"cam_1", b}, {"cam_2", a}});
+  EXPECT_NE(m.find("cam_0 and cam_2 are given the same footage"), std::string::npos) << m;
+  m = message({{"cam_0", a}, {"cam_1", dir.file("a_copy.mkv")}, {"cam_2", b}});
+  EXPECT_NE(m.find("cam_0 and cam_1 show identical frames"), std::string::npos) << m;
+  m = message({{"cam_0", a}, {"cam_1", NoiseFootage(dir.file("short"), 3, 3)}});
+  EXPECT_NE(m.find("cam_1: 3 frames but cam_0 has 6"), std::string::npos) << m;
+  // Distinct footage of one length gets past the footage checks (to the board search).
+  m = message({{"cam_0", a}, {"cam_1", b}});
+  EXPECT_NE(m.find("no board found"), std::string::npos) << m;
 }
 
 }  // namespace

@@ -119,9 +119,12 @@ struct CameraCalibrationReport {
   std::string name;
   std::string footage;  // the footage path
   int width = 0, height = 0;
-  int frames = 0;           // frames read
-  int frames_searched = 0;  // of those, searched for the board (frame_step)
-  int detections = 0;       // frames in which the board was found
+  int frames = 0;                     // frames read
+  int container_frames = 0;           // the frame count the container reports (0 = unknown)
+  int constant_frames = 0;            // frames read that are (nearly) black/constant
+  std::vector<std::string> warnings;  // this camera's footage warnings (vision::FootageCheck)
+  int frames_searched = 0;            // of those, searched for the board (frame_step)
+  int detections = 0;                 // frames in which the board was found
   bool intrinsics_fixed = false;
   // The final figures: from the extrinsic bundle adjustment when it ran, else from the
   // intrinsic calibration. rms_px: RMS reprojection error norm of the inlier corners;
@@ -151,6 +154,9 @@ struct FootageCalibrationResult {
   double rms_px = 0.0;  // overall RMS (extrinsics, else the corner-weighted intrinsic RMS)
   // Overall verdict: every camera's reasons prefixed "<camera>: ", then the extrinsic reasons.
   CalibrationVerdict verdict;
+  // Every camera's footage warnings ("<camera>: …"): some constant frames, a camera somewhat
+  // shorter than the others.
+  std::vector<std::string> warnings;
   double detection_seconds = 0.0;    // wall-clock time of stage 1
   double calibration_seconds = 0.0;  // wall-clock time of stages 2–3
 };
@@ -158,10 +164,14 @@ struct FootageCalibrationResult {
 // Calibrates a rig from per-camera footage of `board` (see the file comment). Throws kt::Error:
 // kUsage for invalid options (no camera, empty or duplicate names, threads < 0, frame_step < 1, a
 // world camera out of range); kIo / kBadInput (prefixed with the camera's name) when footage cannot
-// be read or its frames change size; kBadInput naming the camera(s) when the board is found in no
-// frame of any camera, when a camera never sees the board, when a camera's footage does not
-// match the size of its fixed intrinsics or is missing from them, and from the calibrations
-// (too few usable views, cameras not connected through shared board sightings).
+// be read or its frames change size; kBadInput naming the camera(s), checked on the detection's
+// decode pass before any board check (vision::FootageInspector, CheckDistinctFootage,
+// CheckFrameSpans), for footage that stops decoding before its container's frame count, whose
+// every frame is black/constant, that two cameras share (same file, or identical frames), or
+// that has at most half of another camera's frames; kBadInput naming the camera(s) when the board
+// is found in no frame of any camera, when a camera never sees the board, when a camera's footage
+// does not match the size of its fixed intrinsics or is missing from them, and from the
+// calibrations (too few usable views, cameras not connected through shared board sightings).
 FootageCalibrationResult CalibrateFootage(const Board& board,
                                           const std::vector<CameraFootage>& footage,
                                           const CalibrateFootageOptions& options = {});
@@ -177,13 +187,14 @@ FootageCalibrationResult CalibrateSession(const Session& session,
 // The JSON report of a calibration, e.g.
 //   {"world_frame": "board:51", "rms_px": 0.05, "intrinsics_only": false,
 //    "cameras": [{"name": "cam_0", "footage": "...", "width": 1280, "height": 720,
-//                 "frames": 60, "detections": 41, "intrinsics_fixed": false,
+//                 "frames": 60, "container_frames": 60, "constant_frames": 0,
+//                 "warnings": [], "detections": 41, "intrinsics_fixed": false,
 //                 "rms_px": 0.05, "observations": 3012, "views": 41,
 //                 "intrinsics_rms_px": 0.05, "coverage": 0.8,
 //                 "focal_px": [fx, fy], "focal_sd_px": [..], "principal_px": [cx, cy],
 //                 "principal_sd_px": [..], "rotation_sd_deg": 0.01, "position_sd_mm": [x, y, z],
 //                 "verdict": {"ok": true, "reasons": []}}, ...],
-//    "verdict": {"ok": true, "reasons": []}}
+//    "verdict": {"ok": true, "reasons": []}, "warnings": []}
 // Pixels in px, lengths in mm, angles in degrees; non-finite numbers are written as null.
 // Deterministic (no timings). Written atomically (kt::Error kIo on failure).
 std::string SerializeCalibrationReport(const FootageCalibrationResult& result);

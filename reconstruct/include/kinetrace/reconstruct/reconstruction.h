@@ -14,6 +14,7 @@
 #include "kinetrace/core/session.h"
 #include "kinetrace/reconstruct/triangulation.h"
 #include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/footage_check.h"
 #include "kinetrace/vision/tag_tracker.h"
 
 namespace kt::reconstruct {
@@ -60,6 +61,11 @@ struct ReconstructionSummary {
   long retime_dropped_detections = 0;
   double seconds_detect = 0.0;
   double seconds_triangulate = 0.0;
+  // ReconstructSession: each session camera's footage check (session order; frames decoded,
+  // constant frames, warnings), and all their warnings (input that still gives results but
+  // weaker ones: some black/constant frames, a camera somewhat shorter than the others).
+  std::vector<vision::FootageCheck> footage;
+  std::vector<std::string> warnings;
 };
 
 struct ReconstructionResult {
@@ -137,6 +143,13 @@ struct ReconstructOptions {
 // has no column time_s, a time that is not finite or not after the previous one, not one row per
 // trial frame, or times that are not seconds on the reference clock (before its zero, or far
 // beyond the footage); naming the session for a camera with both timestamps and frame_offset.
+// The footage is checked on the detection's decode pass (vision::FootageInspector,
+// CheckDistinctFootage, CheckFrameSpans) — kt::Error (kBadInput) naming the camera for footage
+// that stops decoding before the container's frame count, whose every frame is black/constant,
+// that another camera was given too, that covers at most half of another camera's frames, for a
+// frame_offset not within ± the camera's frame count, and for a frame_offset (or timestamps)
+// leaving less than half of the camera's frames (or of the others', when shorter) overlapping
+// the other cameras'; weaker footage gives warnings in summary.warnings.
 ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                                         const ReconstructOptions& options = {});
 

@@ -27,9 +27,11 @@ struct ReconstructionReportFiles {
 
 // Writes the summary JSON of a reconstruction atomically: `calibration`, `landmarks_file`,
 // `residuals_file`, `frames`, `landmarks`, `cameras` (per camera of `rig`: `name`,
-// `tag_detections`), `detections_per_camera` (the same counts in rig order),
-// `valid_fraction` (0–1), `median_rms_px`, `dropped_observations`,
-// `retime_dropped_detections`, `seconds_detect`, `seconds_triangulate` (wall-clock seconds).
+// `tag_detections`, and for a camera with a footage check in the summary `footage`, `frames`
+// (decoded), `container_frames`, `constant_frames`, `warnings`), `detections_per_camera` (the
+// same counts in rig order), `valid_fraction` (0–1), `median_rms_px`, `dropped_observations`,
+// `retime_dropped_detections`, `warnings` (the summary's), `seconds_detect`,
+// `seconds_triangulate` (wall-clock seconds).
 // Throws kt::Error (kIo) when the file cannot be written.
 void WriteReconstructionReport(const std::string& path, const ReconstructionSummary& summary,
                                const Rig& rig, const ReconstructionReportFiles& files);
