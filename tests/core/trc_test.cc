@@ -324,5 +324,48 @@ TEST(Trc, WriterRejectsNamesThatCannotBeReadBack) {
   EXPECT_THROW(SerializeTrc(data, options), Error);
 }
 
+// A file cut in its last data row (a copy or write that stopped): the row count still matches
+// NumFrames, so the cut row must be recognised by the missing line break at the end — a final
+// number shorter than its column's others, or missing cells — and is an error at that line.
+TEST(Trc, LastRowCutShortIsAnErrorNamingTheLine) {
+  MarkerTrajectories data(3, {"A", "B"}, TimeBase::Constant(100.0));
+  for (std::size_t f = 0; f < 3; ++f) {
+    for (std::size_t m = 0; m < 2; ++m) {
+      const double s = 0.1 + 0.0123456789 * static_cast<double>(f + 3 * m + 1);
+      data.SetSample(f, m, Eigen::Vector3d(s, -s, s + 0.0471));
+    }
+  }
+  data.set_source_unit(LengthUnit::kMillimetre);
+  TrcWriteOptions six;
+  six.significant_digits = 6;
+  const std::string text = SerializeTrc(data, six);  // rows "…\t<z>\t\n", data on lines 7–9
+  ASSERT_EQ(text.substr(text.size() - 2), "\t\n");
+  // Complete files without the final line break (or its tab) read as before.
+  for (const std::size_t drop : {1, 2}) {
+    const MarkerTrajectories back = ParseTrc(text.substr(0, text.size() - drop), "t.trc");
+    EXPECT_NEAR(back.position(2, 1).z(), data.position(2, 1).z(), 1e-6);
+  }
+  auto expect_cut = [&](const std::string& cut, const std::string& what) {
+    try {
+      ParseTrc(cut, "t.trc");
+      ADD_FAILURE() << "accepted a file cut in its last row: ..." << cut.substr(cut.size() - 30);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+      EXPECT_EQ(e.file(), "t.trc");
+      EXPECT_EQ(e.line(), 9) << e.what();
+      EXPECT_NE(e.message().find(what), std::string::npos) << e.what();
+    }
+  };
+  // The final number cut mid-way ("198.765" → "198.7").
+  const std::size_t last_tab = text.rfind('\t', text.size() - 3);
+  const std::string last_number = text.substr(last_tab + 1, text.size() - 3 - last_tab);
+  ASSERT_EQ(last_number.size(), 7u) << last_number;
+  expect_cut(text.substr(0, text.size() - 4), "final number");
+  // Cut inside a marker, and at the boundary after marker A.
+  expect_cut(text.substr(0, last_tab), "cut short");
+  const std::size_t b_start = text.rfind('\t', text.rfind('\t', last_tab - 1) - 1);
+  expect_cut(text.substr(0, b_start), "the last row has 5 of the 8 cells");
+}
+
 }  // namespace
 }  // namespace kt

@@ -19,6 +19,7 @@ namespace {
 
 using io_detail::EqualsIgnoreCase;
 using io_detail::IsBlank;
+using io_detail::IsSpace;
 using io_detail::LineReader;
 using io_detail::ParseDouble;
 using io_detail::ParseUnsigned;
@@ -211,19 +212,82 @@ std::size_t CountDataRows(const LineReader& lines, const TrcHeader& header, std:
   return num_rows;
 }
 
-// Parses the data rows of *lines_io into *out (positions in metres) and times[frame].
+// True when the text's last line ends with a line break (trailing spaces and tabs aside).
+bool EndsWithLineBreak(std::string_view text) {
+  std::size_t end = text.size();
+  while (end > 0 && (text[end - 1] == ' ' || text[end - 1] == '\t')) --end;
+  return end > 0 && (text[end - 1] == '\n' || text[end - 1] == '\r');
+}
+
+// The decimal digits of a number cell ("-0.0412" and "4.12e-2": 5).
+std::size_t CountDigits(std::string_view cell) {
+  return static_cast<std::size_t>(
+      std::count_if(cell.begin(), cell.end(), [](char c) { return c >= '0' && c <= '9'; }));
+}
+
+// Per coordinate column, over the data rows read so far: the fewest digits of its numbers and
+// how many rows had a number there.
+struct ColumnDigits {
+  std::size_t fewest = std::numeric_limits<std::size_t>::max();
+  std::size_t rows = 0;
+};
+
+// The last data row of a file that ends without a line break may be cut short (a copy or
+// write that stopped): it must hold every cell (2 + 3 · markers; rows elsewhere may end early at
+// a marker boundary), and its final number must not have fewer digits than every number of its
+// column in the rows before (when at least two rows before have one: a column written with a
+// fixed number of digits loses some when cut).
+void CheckUnterminatedLastRow(std::string_view line, std::size_t num_markers,
+                              const std::vector<ColumnDigits>& columns, const std::string& file,
+                              std::int64_t line_number) {
+  const std::size_t expected = 2 + 3 * num_markers;
+  std::string_view body = line;
+  while (!body.empty() && (body.back() == ' ' || body.back() == '\r')) body.remove_suffix(1);
+  const std::size_t cells =
+      static_cast<std::size_t>(std::count(body.begin(), body.end(), '\t')) + 1;
+  if (cells < expected) {
+    throw Error::BadInputAtLine(file, line_number,
+                                "the last row has " + std::to_string(cells) + " of the " +
+                                    std::to_string(expected) +
+                                    " cells and the file ends without a line break: it is cut "
+                                    "short");
+  }
+  std::string_view content = body;
+  while (!content.empty() && IsSpace(content.back())) content.remove_suffix(1);
+  const std::size_t column =
+      static_cast<std::size_t>(std::count(content.begin(), content.end(), '\t'));  // 0-based
+  const std::size_t tab = content.rfind('\t');
+  const std::string_view last =
+      Trim(tab == std::string_view::npos ? content : content.substr(tab + 1));
+  if (column >= 2 && column - 2 < columns.size() && columns[column - 2].rows >= 2 &&
+      CountDigits(last) < columns[column - 2].fewest) {
+    throw Error::BadInputAtLine(
+        file, line_number,
+        "the last row's final number " + Quote(last) + " (column " + std::to_string(column + 1) +
+            ") has fewer digits than that column's numbers in every other row and the file ends "
+            "without a line break: it is cut short");
+  }
+}
+
+// Parses the data rows of *lines_io into *out (positions in metres) and times[frame]; the last
+// of the num_rows rows is checked as cut short when `unterminated` (CheckUnterminatedLastRow).
 void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_per_metre,
-                   const std::string& file, std::vector<double>* times_out,
-                   MarkerTrajectories* out) {
+                   const std::string& file, std::size_t num_rows, bool unterminated,
+                   std::vector<double>* times_out, MarkerTrajectories* out) {
   LineReader& lines = *lines_io;
   std::vector<double>& times = *times_out;
   MarkerTrajectories& data = *out;
   std::string_view line;
   std::size_t frame = 0;
   std::string_view cell;
+  std::vector<ColumnDigits> columns;
+  if (unterminated) columns.resize(3 * num_markers);
   while (lines.Next(&line)) {
     if (IsBlank(line)) continue;
     const std::int64_t line_number = lines.line_number();
+    if (unterminated && frame + 1 == num_rows) {
+      CheckUnterminatedLastRow(line, num_markers, columns, file, line_number);
+    }
     CellCursor cells(line);
     cells.Next(&cell);  // the frame number: informational, but must be a number when present
     double ignored;
@@ -264,7 +328,13 @@ void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_p
       Eigen::Vector3d p;
       bool valid = true;
       for (int k = 0; k < 3; ++k) {
-        valid = ParseCoordinate(xyz[k], file, line_number, first_column + k, &p[k]) && valid;
+        const bool number = ParseCoordinate(xyz[k], file, line_number, first_column + k, &p[k]);
+        if (number && unterminated) {
+          ColumnDigits& d = columns[3 * m + k];
+          d.fewest = std::min(d.fewest, CountDigits(xyz[k]));
+          ++d.rows;
+        }
+        valid = number && valid;
       }
       if (valid) data.SetSample(frame, m, p / units_per_metre);
     }
@@ -313,7 +383,8 @@ MarkerTrajectories ParseTrc(std::string_view text, const std::string& file) {
   data.set_source_unit(header.unit);
   const double units_per_metre = UnitsPerMetre(header.unit);
   std::vector<double> times(num_rows);
-  ParseDataRows(&lines, num_markers, units_per_metre, file, &times, &data);
+  ParseDataRows(&lines, num_markers, units_per_metre, file, num_rows, !EndsWithLineBreak(text),
+                &times, &data);
   SetTimeBase(header, num_rows, std::move(times), &data);
   return data;
 }

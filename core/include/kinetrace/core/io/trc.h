@@ -21,6 +21,10 @@
 //  * a sample is missing (invalid, NaN) when any of its x/y/z cells is empty or "nan"; a row may
 //    end early at a marker boundary (the remaining markers are missing); a row that ends inside a
 //    marker's x/y/z triple, or has more non-empty cells than 2 + 3·NumMarkers, is an error;
+//  * a file that ends without a line break may have been cut in its last row (NumFrames still
+//    matches): that row must then hold all 2 + 3·NumMarkers cells (no early end), and its final
+//    number must not have fewer digits than every number of its column in the rows before (when
+//    two or more rows have one there) — else an error at that line, not a shortened value;
 //  * NumFrames must equal the number of data rows (checked before any per-frame allocation);
 //  * times must be strictly increasing. When every time t_i matches t_0 + i / DataRate within
 //    rounding — 1 ms (files often print 3 decimals, and t_0 itself may be rounded), but at most a
