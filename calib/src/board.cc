@@ -35,6 +35,17 @@ int FamilySize(const std::string& family) { return vision::AprilTagFamilyCodes(f
 
 }  // namespace
 
+Board CharucoBoard(int rows, int cols, double square_m, double marker_m, std::string dictionary) {
+  Board b;
+  b.type = Board::Type::kCharuco;
+  b.rows = rows;
+  b.cols = cols;
+  b.square_size_m = square_m;
+  b.marker_size_m = marker_m;
+  b.dictionary = std::move(dictionary);
+  return b;
+}
+
 const char* ToString(Board::Type type) {
   switch (type) {
     case Board::Type::kAprilGrid:

@@ -65,16 +65,7 @@ calib::Board DefaultSynthBoard() {
   return b;
 }
 
-calib::Board DefaultSynthCharucoBoard() {
-  calib::Board b;
-  b.type = calib::Board::Type::kCharuco;
-  b.rows = 7;
-  b.cols = 5;
-  b.square_size_m = 0.12;
-  b.marker_size_m = 0.09;
-  b.dictionary = "DICT_6X6_250";
-  return b;
-}
+calib::Board DefaultSynthCharucoBoard() { return calib::CharucoBoard(7, 5, 0.12, 0.09); }
 
 SynthOptions DemoLabOptions(int cameras, int width, int height, double seconds,
                             std::uint64_t seed) {

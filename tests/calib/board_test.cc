@@ -11,12 +11,7 @@ namespace kt::calib {
 namespace {
 
 TEST(Board, CharucoGeometryMatchesOpenCv) {
-  Board b;
-  b.type = Board::Type::kCharuco;
-  b.cols = 5;
-  b.rows = 7;
-  b.square_size_m = 0.04;
-  b.marker_size_m = 0.02;
+  Board b = CharucoBoard(7, 5, 0.04, 0.02);
   b.Validate();
   const auto cv_board = cv::aruco::CharucoBoard::create(
       5, 7, 0.04f, 0.02f, cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250));

@@ -21,13 +21,7 @@
 namespace kt::calib::testing {
 
 inline Board SyntheticBoard() {
-  Board b;
-  b.type = Board::Type::kCharuco;
-  b.rows = 7;
-  b.cols = 9;
-  b.square_size_m = 0.1;
-  b.marker_size_m = 0.07;
-  b.dictionary = "DICT_6X6_250";
+  Board b = CharucoBoard(7, 9, 0.1, 0.07);
   return b;
 }
 

@@ -149,13 +149,7 @@ Board AprilGridBoard() {
 }
 
 Board CharucoBoard() {
-  Board b;
-  b.type = Board::Type::kCharuco;
-  b.cols = 5;
-  b.rows = 7;
-  b.square_size_m = 0.04;
-  b.marker_size_m = 0.02;
-  b.dictionary = "DICT_6X6_250";
+  Board b = kt::calib::CharucoBoard(7, 5, 0.04, 0.02);
   return b;
 }
 

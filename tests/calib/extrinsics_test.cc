@@ -262,13 +262,7 @@ TEST(CalibrateExtrinsics, CaliscopeRig) {
   const Rig caliscope = ReadCaliscopeCameras(dir + "camera_array.toml");
   ASSERT_EQ(caliscope.size(), 4u);
   // charuco.toml: 4 columns × 5 rows, square_size_override_cm = 5.4, aruco_scale = 0.75.
-  Board board;
-  board.type = Board::Type::kCharuco;
-  board.cols = 4;
-  board.rows = 5;
-  board.square_size_m = 0.054;
-  board.marker_size_m = 0.75 * 0.054;
-  board.dictionary = "DICT_4X4_1000";
+  Board board = CharucoBoard(5, 4, 0.054, 0.75 * 0.054, "DICT_4X4_1000");
   std::map<int, Eigen::Vector3d> corner_pos;
   for (const auto& c : board.Corners()) corner_pos[c.id] = c.position;
 

@@ -312,13 +312,7 @@ TEST(CalibrateIntrinsics, TooFewViews) {
 
 // OpenCV's ChArUco tutorial photos: detection with OpenCV's aruco module directly.
 TEST(CalibrateIntrinsics, OpenCvCharucoTutorial) {
-  Board board;
-  board.type = Board::Type::kCharuco;
-  board.cols = 5;
-  board.rows = 7;
-  board.square_size_m = 0.04;
-  board.marker_size_m = 0.02;
-  board.dictionary = "DICT_6X6_250";
+  Board board = CharucoBoard(7, 5, 0.04, 0.02);
   const auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
   const auto cv_board = cv::aruco::CharucoBoard::create(5, 7, 0.04f, 0.02f, dict);
   const auto params = cv::aruco::DetectorParameters::create();

@@ -115,7 +115,8 @@ TEST(CalibrationTomlTest, MissingUnitIsAnErrorNamingTheFile) {
   } catch (const Error& e) {
     EXPECT_EQ(e.file(), "freemocap_calib.toml");
     EXPECT_NE(e.message().find("translation unit unknown"), std::string::npos) << e.what();
-    EXPECT_NE(e.message().find("--units"), std::string::npos);
+    EXPECT_NE(e.message().find("add metadata.length_unit"), std::string::npos) << e.what();
+    EXPECT_EQ(e.message().find("--units"), std::string::npos);  // no command has that option
     EXPECT_EQ(e.exit_code(), 3);
   }
 }

@@ -32,8 +32,9 @@ using kt::pipeline::Artefact;
 using kt::pipeline::ArtefactLayout;
 using kt::pipeline::Stage;
 
-// Renders a session into `dir` (footage and the claimed calibration, with `fault` if given).
-void Render(const std::string& dir, const std::string& fault) {
+// Renders a session into `dir` (footage and the claimed calibration, with `fault` if given;
+// textured walls behind the subject with `textured`).
+void Render(const std::string& dir, const std::string& fault, bool textured = false) {
   kt::synthetic::SynthOptions o;
   o.scene.rig.cameras = 3;
   o.scene.rig.width = 640;
@@ -50,28 +51,32 @@ void Render(const std::string& dir, const std::string& fault) {
   o.scene.seconds = 1.5;
   if (!fault.empty()) o.scene.faults.push_back(kt::synthetic::ParseFault(fault));
   o.calibration_seconds = 0.5;
+  o.textured_background = textured;
   o.threads = 2;
   kt::skeleton::BuiltinModelOptions mo;
   mo.tag_size_m = 0.08;
   kt::synthetic::WriteSyntheticSession(kt::skeleton::BuiltinLowerBodyModel(mo), o, dir);
 }
 
-// Writes a copy of the session with [diagnose] fix set.
-std::string SessionWithFix(const std::string& dir) {
+// Writes a copy of the session in `dir` changed by `change` as `name`, returning its path.
+template <typename F>
+std::string SessionCopy(const std::string& dir, const char* name, F change) {
   kt::Session s = kt::ReadSessionToml(dir + "/session.toml");
-  s.diagnose_fix = true;
-  const std::string path = dir + "/session_fix.toml";
+  change(&s);
+  const std::string path = dir + "/" + name;
   kt::WriteSessionToml(s, path);
   return path;
 }
 
-// Writes a copy of the session with [diagnose] continue_on_systematic set.
+// The session with [diagnose] fix set.
+std::string SessionWithFix(const std::string& dir) {
+  return SessionCopy(dir, "session_fix.toml", [](kt::Session* s) { s->diagnose_fix = true; });
+}
+
+// The session with [diagnose] continue_on_systematic set.
 std::string SessionContinuing(const std::string& dir) {
-  kt::Session s = kt::ReadSessionToml(dir + "/session.toml");
-  s.continue_on_systematic = true;
-  const std::string path = dir + "/session_continue.toml";
-  kt::WriteSessionToml(s, path);
-  return path;
+  return SessionCopy(dir, "session_continue.toml",
+                     [](kt::Session* s) { s->continue_on_systematic = true; });
 }
 
 // The message of the kt::Error of `kind` that `f` throws.
@@ -228,9 +233,9 @@ TEST_F(PipelineTest, OneRunPerOutputFolder) {
 }
 
 TEST_F(PipelineTest, InsufficientVerdictStopsUnlessTheSessionContinues) {
-  // Camera 2 sees no tag during the whole trial (as a black video): it cannot be tested, so the
-  // run must not smooth as if the decision stage had found the errors random.
-  Render(Dir("blind"), "camera=2,occlude=0,10");
+  // Camera 2 sees no tag during the whole trial (only the textured walls): it cannot be tested,
+  // so the run must not smooth as if the decision stage had found the errors random.
+  Render(Dir("blind"), "camera=2,occlude=0,10", true);
   const std::string out = Dir("run_blind");
   const kt::pipeline::RunSummary s = Run(Dir("blind") + "/session.toml", out);
   EXPECT_TRUE(s.stopped);

@@ -6,9 +6,17 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/reconstruct/diagnose.h"
+#include "test_support.h"
 
 namespace kt::reconstruct {
 namespace {
+
+// `parse` (of the spelling `bad`) must fail with bad input listing the valid spellings.
+template <typename F>
+void ExpectRejected(F parse, const char* bad, const char* listed) {
+  const std::string m = kt::testing::ErrorMessage(parse, Error::Kind::kBadInput);
+  EXPECT_NE(m.find(listed), std::string::npos) << "'" << bad << "': " << m;
+}
 
 TEST(Verdict, FromStringInvertsToStringAndRejectsOtherText) {
   for (Verdict v : {Verdict::kRandom, Verdict::kSystematic, Verdict::kInsufficient}) {
@@ -20,14 +28,7 @@ TEST(Verdict, FromStringInvertsToStringAndRejectsOtherText) {
   EXPECT_STREQ(ToString(VerdictOf(false, true)), "insufficient");
   EXPECT_STREQ(ToString(VerdictOf(true, true)), "systematic");  // evidence stays evidence
   for (const char* bad : {"", "Random", "SYSTEMATIC", "Insufficient", "insufficient data"}) {
-    try {
-      VerdictFromString(bad);
-      ADD_FAILURE() << "accepted '" << bad << "'";
-    } catch (const Error& e) {
-      EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
-      EXPECT_NE(std::string(e.what()).find("random, systematic, insufficient"), std::string::npos)
-          << e.what();
-    }
+    ExpectRejected([&] { VerdictFromString(bad); }, bad, "random, systematic, insufficient");
   }
 }
 
@@ -45,14 +46,7 @@ TEST(ErrorKind, FromStringInvertsToStringAndRejectsOtherText) {
   EXPECT_STREQ(ToString(ErrorKind::kCameraPose), "camera_pose");
   EXPECT_STREQ(ToString(ErrorKind::kUnexplained), "unexplained");
   for (const char* bad : {"Camera_Pose", "camera-bias", "intrinsics", "random", " scale"}) {
-    try {
-      ErrorKindFromString(bad);
-      ADD_FAILURE() << "accepted '" << bad << "'";
-    } catch (const Error& e) {
-      EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
-      EXPECT_NE(std::string(e.what()).find("camera_pose, camera_bias"), std::string::npos)
-          << e.what();
-    }
+    ExpectRejected([&] { ErrorKindFromString(bad); }, bad, "camera_pose, camera_bias");
   }
 }
 

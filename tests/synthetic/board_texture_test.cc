@@ -63,12 +63,7 @@ TEST(BoardTexture, RenderedAprilGridIsDetectedAtTheTrueCorners) {
 }
 
 TEST(BoardTexture, RenderedCharucoIsDetectedAtTheTrueCorners) {
-  calib::Board b;
-  b.type = calib::Board::Type::kCharuco;
-  b.rows = 7;
-  b.cols = 5;
-  b.square_size_m = 0.08;
-  b.marker_size_m = 0.06;
+  calib::Board b = calib::CharucoBoard(7, 5, 0.08, 0.06);
   CheckBoard(b);
 }
 

@@ -78,6 +78,11 @@ struct Board {
 
 const char* ToString(Board::Type type);
 
+// A ChArUco board of rows × cols squares of `square_m` with ArUco markers of `marker_m` (m) from
+// `dictionary` (OpenCV's name). Not validated (Board::Validate).
+Board CharucoBoard(int rows, int cols, double square_m, double marker_m,
+                   std::string dictionary = "DICT_6X6_250");
+
 // Parses / reads a board TOML (see the file comment); kt::Error with file and line.
 Board ParseBoardToml(std::string_view text, const std::string& source);
 Board ReadBoardToml(const std::string& path);
