@@ -129,7 +129,7 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--resolution", opts->resolution, "Image size WIDTHxHEIGHT");
   cmd->add_option("--fps", opts->o.scene.fps, "Trial frame rate (Hz)")->check(CLI::PositiveNumber);
   cmd->add_option("--seconds", opts->o.scene.seconds, "Trial duration (s)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(0.01, 3600.0));
   cmd->add_option("--motion", opts->o.scene.motion, "walk or impact")
       ->check(CLI::IsMember({"walk", "impact"}));
   cmd->add_option("--noise", opts->o.render.noise_sigma_dn, "Photometric noise sigma (DN)")

@@ -230,6 +230,11 @@ TEST(SynthCli, BadOptionsAreUsageErrors) {
             2);
   EXPECT_EQ(RunKinetrace("synth --out " + Quote(dir.file("x")) + " --fault wobble=1").exit_code, 2);
   EXPECT_EQ(RunKinetrace("synth --out " + Quote(dir.file("x")) + " --resolution 12").exit_code, 2);
+  // A duration whose frame count would overflow is refused by name, not as "fewer than 2 frames".
+  const auto r = RunKinetrace("synth --out " + Quote(dir.file("x")) + " --seconds 3.6e7");
+  EXPECT_EQ(r.exit_code, 2) << r.all;
+  EXPECT_NE(r.all.find("--seconds"), std::string::npos) << r.all;
+  EXPECT_EQ(r.all.find("fewer than 2 frames"), std::string::npos) << r.all;
 }
 
 }  // namespace

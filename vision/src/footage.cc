@@ -1,7 +1,10 @@
 #include "kinetrace/vision/footage.h"
 
+#include <unistd.h>
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -104,6 +107,9 @@ FrameReader::FrameReader(const std::string& path) : impl_(std::make_unique<Impl>
     return;
   }
   if (!fs::exists(path, ec)) throw Error::Io(path, "no such file or folder");
+  if (::access(path.c_str(), R_OK) != 0) {
+    throw Error::Io(path, std::string("cannot read the video: ") + std::strerror(errno));
+  }
   if (!impl_->Open(path)) {
     throw Error::BadInput(path, "cannot open the video (not a format FFmpeg reads?)");
   }
