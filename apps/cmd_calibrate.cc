@@ -13,7 +13,6 @@
 #include <vector>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/calibrate_footage.h"
 #include "kinetrace/core/error.h"
@@ -21,6 +20,7 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/artefacts.h"
+#include "options.h"
 #include "progress.h"
 
 namespace kt::app {
@@ -44,7 +44,6 @@ struct CalibrateCli {
   int threads = 0;
   bool quiet = false;
 };
-
 
 int RunCalibrate(const CalibrateCli& c) {
   const bool by_session = !c.session.empty();

@@ -4,11 +4,11 @@
 #include <string>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/axes.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
+#include "options.h"
 
 namespace kt::app {
 namespace {

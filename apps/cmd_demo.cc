@@ -21,7 +21,6 @@
 #include "kinetrace/core/json.h"
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/csv_table.h"
@@ -35,6 +34,7 @@
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/score.h"
 #include "kinetrace/synthetic/session_writer.h"
+#include "options.h"
 #include "progress.h"
 
 namespace kt::app {

@@ -13,11 +13,11 @@
 #include <string>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/stages.h"
 #include "kinetrace/reconstruct/diagnose.h"
+#include "options.h"
 
 namespace kt::app {
 namespace {

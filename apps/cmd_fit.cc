@@ -9,10 +9,10 @@
 #include <vector>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/fit_file.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
+#include "options.h"
 
 namespace kt::app {
 namespace {

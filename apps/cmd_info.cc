@@ -5,10 +5,10 @@
 #include <string>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/core/io/marker_file_summary.h"
 #include "kinetrace/core/trajectory_stats.h"
+#include "options.h"
 
 namespace kt::app {
 namespace {
@@ -18,7 +18,6 @@ struct InfoOptions {
   bool json = false;
   bool markers = false;
 };
-
 
 int RunInfo(const InfoOptions& o) {
   const MarkerFile f = ReadMarkerFile(o.file);

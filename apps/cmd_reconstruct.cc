@@ -9,7 +9,6 @@
 #include <vector>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
@@ -17,6 +16,7 @@
 #include "kinetrace/pipeline/artefacts.h"
 #include "kinetrace/pipeline/footage_session.h"
 #include "kinetrace/pipeline/stages.h"
+#include "options.h"
 #include "progress.h"
 
 namespace kt::app {

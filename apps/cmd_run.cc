@@ -5,10 +5,10 @@
 #include <string>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/run.h"
 #include "kinetrace/reconstruct/diagnose.h"
+#include "options.h"
 #include "progress.h"
 
 namespace kt::app {

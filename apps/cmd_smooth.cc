@@ -11,10 +11,10 @@
 #include <string>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/pipeline/smooth_file.h"
 #include "kinetrace/smoothing/trajectory_smoothing.h"
+#include "options.h"
 
 namespace kt::app {
 namespace {

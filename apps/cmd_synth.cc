@@ -13,11 +13,11 @@
 #include <vector>
 
 #include "commands.h"
-#include "options.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
 #include "kinetrace/synthetic/session_writer.h"
+#include "options.h"
 #include "progress.h"
 
 namespace kt::app {

@@ -53,8 +53,7 @@ int main(int argc, char** argv) {
       known = known || (argc > 1 && sub->get_name() == argv[1]);
     }
     if (argc > 1 && argv[1][0] != '-' && !known) {
-      std::cerr << "kinetrace: error: unknown subcommand '" << argv[1] << "' (" << names
-                << ")\n";
+      std::cerr << "kinetrace: error: unknown subcommand '" << argv[1] << "' (" << names << ")\n";
       return 2;
     }
     app.exit(e);

@@ -159,8 +159,7 @@ void CheckReusable(Stage stage, const json& state, const Session& session,
     refuse("its record has no artefact fingerprints (written by an older kinetrace)");
   }
   if (Text(record, "version") != KT_VERSION) {
-    refuse("it was run by kinetrace " + Text(record, "version") + ", this is " +
-           KT_VERSION);
+    refuse("it was run by kinetrace " + Text(record, "version") + ", this is " + KT_VERSION);
   }
   if (Text(record, "settings") != StageSettings(stage, session)) {
     refuse("the session's settings or input files it depends on changed since");

@@ -58,8 +58,7 @@ TEST(Cli, UnknownSubcommandIsNamed) {
   EXPECT_EQ(r.exit_code, 2) << r.all;
   EXPECT_NE(r.all.find("unknown subcommand 'frobnicate' (info, convert"), std::string::npos)
       << r.all;
-  EXPECT_EQ(RunKinetrace("synth --out /nonexistent/x -q --no-footage --seconds 0.1").all.find(
-                "-q"),
+  EXPECT_EQ(RunKinetrace("synth --out /nonexistent/x -q --no-footage --seconds 0.1").all.find("-q"),
             std::string::npos);  // synth takes -q like every other command
 }
 

@@ -380,8 +380,8 @@ TEST(CreateParentFolders, CreatesNestedFoldersAndNamesTheOneItCannot) {
   kt::CreateParentFolders({dir.file("a/b/c.c3d"), "", dir.file("d.json")});
   EXPECT_TRUE(fs::is_directory(dir.file("a/b")));
   std::ofstream(dir.file("file")) << "x";
-  ExpectError([&] { kt::CreateParentFolders({dir.file("file/sub/x.csv")}); },
-              Error::Kind::kIo, "cannot create the folder");
+  ExpectError([&] { kt::CreateParentFolders({dir.file("file/sub/x.csv")}); }, Error::Kind::kIo,
+              "cannot create the folder");
 }
 
 TEST(SessionSmoothing, EverySessionMethodAndModeIsTheSmoothingLibrarys) {

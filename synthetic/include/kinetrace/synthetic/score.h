@@ -68,10 +68,10 @@ struct RunOutputFiles {
 // The scores of the smoothing and fit are NaN (0 samples) when their files are not given.
 struct RunScores {
   CalibrationError calibration;
-  PositionScore raw;                 // raw landmarks, every valid sample
-  PositionScore smoothed;            // smoothed landmarks, every valid sample
-  PositionScore smoothed_on_raw;     // smoothed, where the raw landmarks have a sample
-  PositionScore bridged;             // smoothed, in the gaps of the raw landmarks
+  PositionScore raw;              // raw landmarks, every valid sample
+  PositionScore smoothed;         // smoothed landmarks, every valid sample
+  PositionScore smoothed_on_raw;  // smoothed, where the raw landmarks have a sample
+  PositionScore bridged;          // smoothed, in the gaps of the raw landmarks
   DerivativeScore derivatives{std::numeric_limits<double>::quiet_NaN(),
                               std::numeric_limits<double>::quiet_NaN()};
   CoordinateScore coordinates{std::numeric_limits<double>::quiet_NaN(),

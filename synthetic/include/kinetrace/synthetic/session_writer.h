@@ -64,8 +64,7 @@ struct SynthOptions {
 // and 24 s of calibration footage with the board running round each camera's image after the
 // volume loop (the turns take half of the waving time, so the loop keeps the density of shared
 // views that links small rigs). No faults; all threads.
-SynthOptions DemoLabOptions(int cameras, int width, int height, double seconds,
-                            std::uint64_t seed);
+SynthOptions DemoLabOptions(int cameras, int width, int height, double seconds, std::uint64_t seed);
 
 struct SynthReport {
   int cameras = 0;
