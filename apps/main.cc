@@ -9,6 +9,7 @@
 
 #include "commands.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/interrupt_cleanup.h"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -23,6 +24,7 @@ int main(int argc, char** argv) {
       "for it (insufficient: diagnose, run).\n"
       "Run 'kinetrace SUBCOMMAND --help' for the options of a subcommand.");
 
+  kt::InstallInterruptCleanup();
   kt::app::Runner runner;
   kt::app::RegisterInfo(app, &runner);
   kt::app::RegisterConvert(app, &runner);

@@ -1,12 +1,17 @@
 // End-to-end tests of `kinetrace synth`: the session folder, its truth, determinism.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "cli_support.h"
@@ -221,6 +226,50 @@ TEST(SynthCli, SupersamplingAndExposure) {
   EXPECT_EQ(
       RunKinetrace("synth --out " + Quote(dir.file("x")) + args + " --supersampling 0").exit_code,
       2);
+}
+
+// Files under `dir` whose name contains `part`.
+std::vector<std::string> FilesContaining(const std::string& dir, const std::string& part) {
+  std::vector<std::string> found;
+  std::error_code ec;
+  for (auto it = std::filesystem::recursive_directory_iterator(dir, ec);
+       !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
+    if (it->path().filename().string().find(part) != std::string::npos) {
+      found.push_back(it->path().string());
+    }
+  }
+  return found;
+}
+
+TEST(SynthCli, AnInterruptRemovesThePartialVideosAndExits130) {
+  // synth is interrupted (SIGINT) while a camera's video is being encoded: the partial video
+  // and any temporary of an atomic write are removed, and the exit code is 130.
+  TempDir dir;
+  const std::string out = dir.file("s");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string bin = KT_KINETRACE_BINARY;
+    execl(bin.c_str(), bin.c_str(), "synth", "--out", out.c_str(), "--cameras", "2", "--seconds",
+          "20", "--resolution", "320x240", "--supersampling", "1", "--threads", "1", "-q",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  bool partial = false;
+  for (int i = 0; i < 600 && !partial; ++i) {  // up to 60 s for the first video to start
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    partial = !FilesContaining(out, ".partial").empty();
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) FAIL() << "synth ended before it was interrupted";
+  }
+  ASSERT_TRUE(partial) << "no video was being written";
+  ASSERT_EQ(kill(pid, SIGINT), 0);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  EXPECT_TRUE(FilesContaining(out, ".partial").empty());
+  EXPECT_TRUE(FilesContaining(out, ".tmp.").empty());
 }
 
 TEST(SynthCli, BadOptionsAreUsageErrors) {

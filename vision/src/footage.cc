@@ -10,10 +10,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <optional>
 #include <set>
 #include <string>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/interrupt_cleanup.h"
 
 namespace kt::vision {
 namespace fs = std::filesystem;
@@ -222,6 +224,7 @@ std::string FootagePath(const std::string& stem, FootageFormat format) {
 
 struct FrameWriter::Impl {
   cv::VideoWriter writer;
+  std::optional<ScopedTemporaryFile> temporary;  // the video file being encoded
 };
 
 FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int width, int height,
@@ -261,6 +264,7 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
                               fps, cv::Size(width, height), false);
     }
   }
+  impl_->temporary.emplace(temp_);  // removed if the process is interrupted
   if (!ok || !impl_->writer.isOpened()) {
     std::remove(temp_.c_str());
     throw Error::Io(path, std::string("cannot open the ") + ToString(format) + " encoder");
@@ -304,6 +308,7 @@ void FrameWriter::Close() {
   fs::remove_all(path_, ec);
   fs::rename(temp_, path_, ec);
   if (ec) throw Error::Io(path_, "cannot move the footage into place: " + ec.message());
+  impl_->temporary.reset();
   closed_ = true;
 }
 

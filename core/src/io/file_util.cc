@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/interrupt_cleanup.h"
 
 namespace kt {
 
@@ -44,6 +45,7 @@ void WriteFileAtomically(const std::string& path, std::string_view content) {
 
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write) {
   const std::string tmp = TemporaryPathFor(path);
+  const ScopedTemporaryFile registered(tmp);  // removed if the process is interrupted
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) {
