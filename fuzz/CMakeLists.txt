@@ -5,6 +5,7 @@ foreach(src ${KT_FUZZ_SOURCES})
   get_filename_component(stem ${src} NAME_WE)
   string(REGEX REPLACE "_fuzz$" "" name ${stem})
   add_executable(kt_fuzz_${name} ${src})
-  target_link_libraries(kt_fuzz_${name} PRIVATE kinetrace::core kinetrace::skeleton kt_warnings)
+  target_link_libraries(kt_fuzz_${name} PRIVATE kinetrace::core kinetrace::skeleton kinetrace::calib
+    kinetrace::reconstruct kt_warnings)
   target_link_options(kt_fuzz_${name} PRIVATE -fsanitize=fuzzer)
 endforeach()

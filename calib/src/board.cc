@@ -185,8 +185,9 @@ Board ParseBoardToml(std::string_view text, const std::string& source) {
     unit = MetresPer(lu);
   }
   bool have_type = false;
-  for (const auto& [key, node] : *t) {
-    const std::string k(key.str());
+  for (const auto& entry : *t) {
+    const std::string k(entry.first.str());
+    const toml::node& node = entry.second;  // a plain reference: lambdas may capture it
     auto number = [&]() {
       const auto v = node.value<double>();
       if (!v) throw Error::BadInputAtLine(source, line(node), "'" + k + "' must be a number");

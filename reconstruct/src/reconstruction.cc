@@ -629,11 +629,16 @@ void WriteObservationTable(const std::string& path, const ReconstructionResult& 
 std::vector<ObservationRecord> ReadObservationTable(const std::string& path,
                                                     const std::vector<std::string>& landmark_names,
                                                     const Rig& rig) {
-  const std::string text = ReadFileToString(path);
+  return ParseObservationTable(ReadFileToString(path), path, landmark_names, rig);
+}
+
+std::vector<ObservationRecord> ParseObservationTable(std::string_view text, const std::string& path,
+                                                     const std::vector<std::string>& landmark_names,
+                                                     const Rig& rig) {
   std::unordered_map<std::string, int> landmark;
   for (std::size_t i = 0; i < landmark_names.size(); ++i)
     landmark[landmark_names[i]] = static_cast<int>(i);
-  std::istringstream in(text);
+  std::istringstream in{std::string(text)};
   std::string line;
   long line_no = 1;
   if (!std::getline(in, line) || line.rfind("frame,time_s,landmark,camera,u,v", 0) != 0) {

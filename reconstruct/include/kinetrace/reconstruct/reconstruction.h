@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "kinetrace/core/marker_trajectories.h"
@@ -162,5 +163,9 @@ void WriteObservationTable(const std::string& path, const ReconstructionResult& 
 std::vector<ObservationRecord> ReadObservationTable(const std::string& path,
                                                     const std::vector<std::string>& landmark_names,
                                                     const Rig& rig);
+// The same on the table's text; `path` names it in errors.
+std::vector<ObservationRecord> ParseObservationTable(std::string_view text, const std::string& path,
+                                                     const std::vector<std::string>& landmark_names,
+                                                     const Rig& rig);
 
 }  // namespace kt::reconstruct
