@@ -224,7 +224,6 @@ void RunFit(RunContext& c, StageRecord* record) {
   } catch (const Error& e) {
     c.state["fit_ok"] = false;
     c.state["fit_failure"] = e.what();
-    c.state["stages"].erase("fit");
     c.SaveState();
     throw;
   }

@@ -84,32 +84,53 @@ std::string FileExtension(const std::string& path) {
 
 namespace {
 
-// Whether `a` and `b` name one file: the same resolved path, or one existing file.
-bool SameFile(const std::string& a, const std::string& b) {
+// A path resolved once: absolute, symbolic links and `..` followed (empty when it cannot be),
+// and whether the file exists (for the hard-link test).
+struct ResolvedPath {
+  std::filesystem::path resolved;
+  bool exists = false;
+};
+
+ResolvedPath Resolve(const std::string& path) {
   namespace fs = std::filesystem;
-  std::error_code ec_a, ec_b;
-  const fs::path ra = fs::weakly_canonical(fs::absolute(a, ec_a), ec_a);
-  const fs::path rb = fs::weakly_canonical(fs::absolute(b, ec_b), ec_b);
-  if (!ec_a && !ec_b && ra == rb) return true;
+  ResolvedPath r;
   std::error_code ec;
-  return fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec) && !ec;
+  const fs::path absolute = fs::absolute(path, ec);
+  if (!ec) r.resolved = fs::weakly_canonical(absolute, ec);
+  if (ec) r.resolved.clear();
+  r.exists = fs::exists(path, ec) && !ec;
+  return r;
+}
+
+// Whether `a` and `b` (resolved as `ra`, `rb`) name one file: the same resolved path, or one
+// existing file.
+bool SameFile(const std::string& a, const ResolvedPath& ra, const std::string& b,
+              const ResolvedPath& rb) {
+  if (!ra.resolved.empty() && ra.resolved == rb.resolved) return true;
+  std::error_code ec;
+  return ra.exists && rb.exists && std::filesystem::equivalent(a, b, ec) && !ec;
 }
 
 }  // namespace
 
 void CheckOutputsDistinct(const std::vector<NamedPath>& inputs,
                           const std::vector<NamedPath>& outputs) {
+  std::vector<ResolvedPath> in_resolved, out_resolved;
+  for (const NamedPath& in : inputs) in_resolved.push_back(Resolve(in.path));
+  for (const NamedPath& out : outputs) out_resolved.push_back(Resolve(out.path));
   for (std::size_t o = 0; o < outputs.size(); ++o) {
     const NamedPath& out = outputs[o];
     if (out.path.empty()) continue;
-    for (const NamedPath& in : inputs) {
-      if (!in.path.empty() && SameFile(out.path, in.path)) {
+    for (std::size_t i = 0; i < inputs.size(); ++i) {
+      const NamedPath& in = inputs[i];
+      if (!in.path.empty() && SameFile(out.path, out_resolved[o], in.path, in_resolved[i])) {
         throw Error::Usage(out.role + " '" + out.path + "' would overwrite " + in.role + " '" +
                            in.path + "' (an input)");
       }
     }
     for (std::size_t k = 0; k < o; ++k) {
-      if (!outputs[k].path.empty() && SameFile(out.path, outputs[k].path)) {
+      if (!outputs[k].path.empty() &&
+          SameFile(out.path, out_resolved[o], outputs[k].path, out_resolved[k])) {
         throw Error::Usage(out.role + " and " + outputs[k].role + " are the same file '" +
                            out.path + "'");
       }
