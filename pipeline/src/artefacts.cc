@@ -2,6 +2,8 @@
 
 #include <filesystem>
 
+#include "kinetrace/core/error.h"
+
 namespace kt::pipeline {
 
 namespace {
@@ -35,6 +37,11 @@ const char* ArtefactLayout::FileName(Artefact artefact) {
 }
 
 std::string ArtefactLayout::Path(Artefact artefact) const {
+  const auto& staged = staged_[static_cast<std::size_t>(artefact)];
+  return staged ? *staged : FinalPath(artefact);
+}
+
+std::string ArtefactLayout::FinalPath(Artefact artefact) const {
   const auto& own = paths_[static_cast<std::size_t>(artefact)];
   if (own) return *own;
   return (std::filesystem::path(dir_) / FileName(artefact)).string();
@@ -47,6 +54,24 @@ bool ArtefactLayout::Exists(Artefact artefact) const {
 
 void ArtefactLayout::Set(Artefact artefact, std::string path) {
   paths_[static_cast<std::size_t>(artefact)] = std::move(path);
+}
+
+void ArtefactLayout::StageAt(Artefact artefact, std::string path) {
+  if (Wanted(artefact)) staged_[static_cast<std::size_t>(artefact)] = std::move(path);
+}
+
+void CommitStaged(ArtefactLayout& layout) {
+  for (int a = 0; a < kNumArtefacts; ++a) {
+    auto& staged = layout.staged_[static_cast<std::size_t>(a)];
+    if (!staged) continue;
+    const std::string to = layout.FinalPath(static_cast<Artefact>(a));
+    std::error_code ec;
+    if (std::filesystem::exists(*staged, ec)) {
+      std::filesystem::rename(*staged, to, ec);
+      if (ec) throw Error::Io(to, "cannot move the artefact into place: " + ec.message());
+    }
+    staged.reset();
+  }
 }
 
 std::vector<NamedPath> ArtefactPaths(const ArtefactLayout& layout) {

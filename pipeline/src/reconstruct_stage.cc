@@ -28,8 +28,8 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
   if (layout.Wanted(Artefact::kReconstructReport)) {
     reconstruct::WriteReconstructionReport(
         layout.Path(Artefact::kReconstructReport), s, rig,
-        {layout.Path(Artefact::kCalibration), layout.Path(Artefact::kLandmarksRaw),
-         layout.Path(Artefact::kResiduals)});
+        {layout.FinalPath(Artefact::kCalibration), layout.FinalPath(Artefact::kLandmarksRaw),
+         layout.FinalPath(Artefact::kResiduals)});
   }
   ReconstructStageResult out;
   out.summary = s;

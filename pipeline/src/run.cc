@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/interrupt_cleanup.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/session_check.h"
@@ -255,6 +256,31 @@ void RunReport(RunContext& c, StageRecord* record) {
   record->summary = ReportStage(c.session, c.layout, o).summary;
 }
 
+// The folder `<out>/.staging` a stage writes its artefacts into before they are committed:
+// emptied when created, removed (with whatever is left in it) when destroyed or on an interrupt.
+struct StagingFolder {
+  explicit StagingFolder(const std::string& out)
+      : path((fs::path(out) / ".staging").string()), registered(path, TemporaryKind::kFolder) {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+    fs::create_directories(path, ec);
+    if (ec) throw Error::Io(path, "cannot create the staging folder: " + ec.message());
+  }
+  ~StagingFolder() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  StagingFolder(const StagingFolder&) = delete;
+  StagingFolder& operator=(const StagingFolder&) = delete;
+  std::string path;
+  ScopedTemporaryFile registered;
+};
+
+// The test hook's name of a point in a stage: "run:<stage>:<when>".
+std::string InterruptPointName(Stage stage, const char* when) {
+  return std::string("run:") + StageName(stage) + ":" + when;
+}
+
 }  // namespace
 
 const char* StageName(Stage stage) { return kStageNames[static_cast<int>(stage)]; }
@@ -300,20 +326,31 @@ RunSummary RunPipeline(const RunOptions& options) {
     StageRecord record;
     record.stage = StageName(stage);
     ForgetFrom(c, stage);
+    const StagingFolder staging(c.layout.dir());
+    for (Artefact a : StageArtefacts(stage)) {
+      c.layout.StageAt(a, staging.path + "/" + ArtefactLayout::FileName(a));
+    }
     const auto t0 = std::chrono::steady_clock::now();
     try {
       fns[static_cast<int>(stage)](c, &record);
+      InterruptPoint(InterruptPointName(stage, "written").c_str());
     } catch (...) {
-      RemoveStageArtefacts(stage, c.layout);  // never a partial set
+      c.layout = c.summary.layout;  // the staged files go with the staging folder
       throw;
     }
     record.seconds = SecondsSince(t0);
     c.summary.stages.push_back(record);
-    json entry = StageManifest(stage, c.session, c.layout);
-    entry["seconds"] = record.seconds;
-    entry["summary"] = record.summary;
-    c.state["stages"][record.stage] = std::move(entry);
-    c.SaveState();
+    {
+      // The stage's artefacts and its record in run.json, as one unit.
+      const InterruptDeferral deferral;
+      InterruptPoint(InterruptPointName(stage, "commit").c_str());
+      CommitStaged(c.layout);
+      json entry = StageManifest(stage, c.session, c.layout);
+      entry["seconds"] = record.seconds;
+      entry["summary"] = record.summary;
+      c.state["stages"][record.stage] = std::move(entry);
+      c.SaveState();
+    }
     if (options.stage_done) options.stage_done(record);
     return record;
   };

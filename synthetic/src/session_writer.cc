@@ -1,5 +1,7 @@
 #include "kinetrace/synthetic/session_writer.h"
 
+#include <unistd.h>
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <atomic>
@@ -10,6 +12,7 @@
 #include <sstream>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/interrupt_cleanup.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/parallel.h"
 #include "kinetrace/core/rotation.h"
@@ -386,18 +389,13 @@ double RenderFootage(const SynthOptions& o, const Scene& scene, const fs::path& 
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
 }
 
-}  // namespace
-
-SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& o,
-                                  const std::string& dir) {
-  const auto t0 = std::chrono::steady_clock::now();
-  CheckSynthOptions(model, o);
-  const Scene scene = GenerateScene(model, o.scene);
-  CheckExposure(o, scene);
-  const fs::path root(dir);
+// Writes the whole session into `root` (a fresh folder).
+SynthReport WriteSessionInto(const skeleton::Model& model, const SynthOptions& o,
+                             const Scene& scene, const fs::path& root) {
+  const std::string dir = root.string();
   std::error_code ec;
   fs::create_directories(root / "trial", ec);
-  fs::create_directories(root / "calibration", ec);
+  if (!ec) fs::create_directories(root / "calibration", ec);
   if (ec) throw Error::Io(dir, "cannot create the session folder: " + ec.message());
   WriteSceneTruth(scene, dir);
   calib::WriteBoardToml(o.board, (root / "board.toml").string());
@@ -421,6 +419,106 @@ SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptio
   report.calibration_frames = o.render_calibration ? cal_frames : 0;
   if (o.render_footage) {
     report.render_seconds = RenderFootage(o, scene, root, dir, cal_frames, board_poses);
+  }
+  return report;
+}
+
+// The folder the session is written into before it is moved to `root`: inside `root` when it
+// exists (the same file system, whatever the parent allows), else beside it.
+fs::path StagingFolder(const fs::path& root) {
+  const std::string name = ".synth-" + std::to_string(::getpid());
+  std::error_code ec;
+  if (fs::is_directory(root, ec)) return root / name;
+  return root.parent_path() / ("." + root.filename().string() + name);
+}
+
+// `e` with every mention of the staging folder replaced by the session folder.
+Error Renamed(const Error& e, const fs::path& staging, const fs::path& root) {
+  auto fix = [&](std::string text) {
+    const std::string from = staging.string(), to = root.string();
+    for (std::size_t at = text.find(from); at != std::string::npos;
+         at = text.find(from, at + to.size())) {
+      text.replace(at, from.size(), to);
+    }
+    return text;
+  };
+  return Error(e.kind(), fix(e.message()), fix(e.file()), e.byte_offset(), e.line());
+}
+
+// Moves the session in `staging` to `root` with interrupts deferred: one rename when `root` does
+// not exist; otherwise each entry of `staging` replaces the entry of the same name in `root`
+// (entries synth does not write stay). Throws kt::Error (kIo) when a rename fails, after putting
+// back what was moved.
+void CommitSession(const fs::path& staging, const fs::path& root) {
+  const InterruptDeferral deferral;
+  InterruptPoint("synth:commit");
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) {
+    fs::rename(staging, root, ec);
+    if (ec) throw Error::Io(root.string(), "cannot move the session into place: " + ec.message());
+    return;
+  }
+  const fs::path old = staging.string() + ".old";
+  fs::create_directories(old, ec);
+  std::vector<std::string> names;
+  for (fs::directory_iterator it(staging, ec), end; !ec && it != end; it.increment(ec)) {
+    names.push_back(it->path().filename().string());
+  }
+  std::vector<std::string> moved_aside, moved_in;
+  auto undo = [&]() {
+    std::error_code ignored;
+    for (const std::string& n : moved_in) fs::rename(root / n, staging / n, ignored);
+    for (const std::string& n : moved_aside) fs::rename(old / n, root / n, ignored);
+    fs::remove_all(old, ignored);
+  };
+  for (const std::string& n : names) {
+    std::error_code missing;
+    if (!fs::exists(fs::symlink_status(root / n, missing))) continue;
+    fs::rename(root / n, old / n, ec);
+    if (ec) break;
+    moved_aside.push_back(n);
+  }
+  for (std::size_t i = 0; !ec && i < names.size(); ++i) {
+    fs::rename(staging / names[i], root / names[i], ec);
+    if (!ec) moved_in.push_back(names[i]);
+  }
+  if (ec) {
+    const std::string why = ec.message();
+    undo();
+    throw Error::Io(root.string(), "cannot move the session into place: " + why);
+  }
+  fs::remove_all(old, ec);
+  fs::remove_all(staging, ec);
+}
+
+}  // namespace
+
+SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& o,
+                                  const std::string& dir) {
+  const auto t0 = std::chrono::steady_clock::now();
+  CheckSynthOptions(model, o);
+  const Scene scene = GenerateScene(model, o.scene);
+  CheckExposure(o, scene);
+  const fs::path root = fs::absolute(fs::path(dir)).lexically_normal();
+  const fs::path clean = root.has_filename() ? root : root.parent_path();
+  std::error_code ec;
+  if (fs::exists(clean, ec) && !fs::is_directory(clean, ec)) {
+    throw Error::Io(dir, "exists and is not a folder");
+  }
+  const fs::path staging = StagingFolder(clean);
+  fs::remove_all(staging, ec);
+  const ScopedTemporaryFile registered(staging.string(), TemporaryKind::kFolder);
+  SynthReport report;
+  try {
+    report = WriteSessionInto(model, o, scene, staging);
+    InterruptPoint("synth:written");
+    CommitSession(staging, clean);
+  } catch (const Error& e) {
+    fs::remove_all(staging, ec);
+    throw Renamed(e, staging, clean);
+  } catch (...) {
+    fs::remove_all(staging, ec);
+    throw;
   }
   report.total_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

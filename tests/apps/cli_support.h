@@ -19,10 +19,13 @@ struct RunResult {
   std::string all;  // stdout + stderr
 };
 
-inline RunResult RunKinetrace(const std::string& args) {
+// Runs `prefix kinetrace args` through /bin/sh: `prefix` can set environment variables
+// ("VAR=value") or limits ("ulimit -f 64; exec").
+inline RunResult RunKinetraceWith(const std::string& prefix, const std::string& args) {
   kt::testing::TempDir tmp;
   const std::string err_file = tmp.file("stderr.txt");
-  const std::string cmd = std::string(KT_KINETRACE_BINARY) + " " + args + " 2>" + err_file;
+  const std::string cmd =
+      prefix + " " + std::string(KT_KINETRACE_BINARY) + " " + args + " 2>" + err_file;
   FILE* pipe = popen(cmd.c_str(), "r");
   std::string out;
   std::array<char, 4096> buf;
@@ -33,6 +36,8 @@ inline RunResult RunKinetrace(const std::string& args) {
                              std::istreambuf_iterator<char>());
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, out + err_text};
 }
+
+inline RunResult RunKinetrace(const std::string& args) { return RunKinetraceWith("", args); }
 
 inline std::string Quote(const std::string& s) { return "'" + s + "'"; }
 

@@ -258,7 +258,7 @@ TEST(SynthCli, AnInterruptRemovesThePartialVideosAndExits130) {
   bool partial = false;
   for (int i = 0; i < 600 && !partial; ++i) {  // up to 60 s for the first video to start
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    partial = !FilesContaining(out, ".partial").empty();
+    partial = !FilesContaining(dir.path().string(), ".partial").empty();
     int status = 0;
     if (waitpid(pid, &status, WNOHANG) == pid) FAIL() << "synth ended before it was interrupted";
   }
@@ -268,8 +268,8 @@ TEST(SynthCli, AnInterruptRemovesThePartialVideosAndExits130) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 130);
-  EXPECT_TRUE(FilesContaining(out, ".partial").empty());
-  EXPECT_TRUE(FilesContaining(out, ".tmp.").empty());
+  // The session is atomic as a whole: nothing of it is left, not even its staging folder.
+  EXPECT_TRUE(fs::is_empty(dir.path())) << FilesContaining(dir.path().string(), "").size();
 }
 
 TEST(SynthCli, BadOptionsAreUsageErrors) {

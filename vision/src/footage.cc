@@ -244,6 +244,7 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
     temp_ = path + ".partial";
     fs::remove_all(temp_, ec);
     if (!fs::create_directories(temp_, ec)) throw Error::Io(temp_, "cannot create the folder");
+    impl_->temporary.emplace(temp_, TemporaryKind::kFolder);  // removed on an interrupt
     return;
   }
   // Keep the extension so that FFmpeg picks the container.
@@ -301,10 +302,38 @@ void FrameWriter::Write(const std::uint8_t* pixels, int width, int height) {
   ++frames_;
 }
 
+namespace {
+
+// The number of frames in the finished temporary output `temp`: decoded images for a video,
+// image files for a PNG folder.
+int CountWrittenFrames(const std::string& temp, FootageFormat format) {
+  int n = 0;
+  std::error_code ec;
+  if (format == FootageFormat::kPng) {
+    for (fs::directory_iterator it(temp, ec), end; !ec && it != end; it.increment(ec)) {
+      if (it->path().extension() == ".png" && it->file_size(ec) > 0) ++n;
+    }
+    return n;
+  }
+  cv::VideoCapture capture(temp, cv::CAP_FFMPEG);
+  if (!capture.isOpened()) return 0;
+  while (capture.grab()) ++n;
+  return n;
+}
+
+}  // namespace
+
 void FrameWriter::Close() {
   if (closed_) return;
   impl_->writer.release();
   std::error_code ec;
+  const int readable = CountWrittenFrames(temp_, format_);
+  if (readable != frames_) {
+    fs::remove_all(temp_, ec);
+    throw Error::Io(path_, std::to_string(frames_) + " frames written but " +
+                               std::to_string(readable) +
+                               " read back (disk full, or a file size limit?)");
+  }
   fs::remove_all(path_, ec);
   fs::rename(temp_, path_, ec);
   if (ec) throw Error::Io(path_, "cannot move the footage into place: " + ec.message());

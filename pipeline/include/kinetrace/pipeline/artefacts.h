@@ -56,19 +56,31 @@ class ArtefactLayout {
   static const char* FileName(Artefact artefact);
 
   const std::string& dir() const { return dir_; }
-  // The artefact's path: the one Set, else dir/FileName.
+  // The path the artefact is written to and read from: the one given to StageAt, else
+  // FinalPath.
   std::string Path(Artefact artefact) const;
+  // The artefact's path once committed: the one Set, else dir/FileName.
+  std::string FinalPath(Artefact artefact) const;
   // Path(artefact) is not empty.
   bool Wanted(Artefact artefact) const { return !Path(artefact).empty(); }
   // Path(artefact) names an existing file.
   bool Exists(Artefact artefact) const;
   // Gives the artefact its own path ("" = not written where optional).
   void Set(Artefact artefact, std::string path);
+  // Writes the artefact to `path` (a staging file) until CommitStaged moves it to FinalPath.
+  // No effect when the artefact is not Wanted.
+  void StageAt(Artefact artefact, std::string path);
 
  private:
+  friend void CommitStaged(ArtefactLayout& layout);
   std::string dir_;
   std::array<std::optional<std::string>, kNumArtefacts> paths_;
+  std::array<std::optional<std::string>, kNumArtefacts> staged_;
 };
+
+// Renames every staged artefact file that exists to its FinalPath (replacing what is there) and
+// ends the staging. Throws kt::Error (kIo, naming the artefact's path) when a rename fails.
+void CommitStaged(ArtefactLayout& layout);
 
 // Every artefact path of `layout` that is written (non-empty), named by its file name
 // ("landmarks_raw.c3d"), for CheckOutputsDistinct.

@@ -91,11 +91,15 @@ struct SynthReport {
 skeleton::RigidTransform CalibrationBoardPose(const calib::Board& board, const Rig& rig, double t,
                                               double duration_s);
 
-// Writes everything into `dir` (created; existing files of the same names replaced):
-// session.toml, board.toml, calibration_claimed.toml, calibration_true.toml,
-// calibration/cam_<i>.<ext>, trial/cam_<i>.<ext>, truth/* (see WriteSceneTruth) plus
-// truth/board_poses.csv (calibration frame, t, Rodrigues vector, translation in metres).
-// Throws kt::Error: kUsage for bad options, kIo when the folder cannot be created or written.
+// Writes everything into `dir`: session.toml, board.toml, calibration_claimed.toml,
+// calibration_true.toml, calibration/, trial/ (cam_<i>.<ext> each), truth/* (see
+// WriteSceneTruth) plus truth/board_poses.csv (calibration frame, t, Rodrigues vector,
+// translation in metres). The session is atomic as a whole: it is written into a staging folder
+// (removed on failure or interrupt) and moved into place at the end — `dir` renamed into being
+// when it did not exist, else these entries of `dir` replaced (its other entries stay). Every
+// write is checked; each video decodes back to the frames written. Throws kt::Error: kUsage for
+// bad options, kIo when a file cannot be written (disk full, a file size limit) or moved into
+// place — `dir` then is as it was.
 SynthReport WriteSyntheticSession(const skeleton::Model& model, const SynthOptions& options,
                                   const std::string& dir);
 

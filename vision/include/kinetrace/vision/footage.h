@@ -80,7 +80,10 @@ class FrameWriter {
   // Appends a frame of the writer's size (kt::Error kUsage otherwise).
   void Write(const Frame& frame);
   void Write(const std::uint8_t* pixels, int width, int height);
-  // Finishes the file and renames it into place.
+  // Finishes the file, checks it — a video must decode back to every frame written, a PNG
+  // folder must hold one image per frame — and renames it into place. Throws kt::Error (kIo,
+  // naming the path; the temporary output removed) when the check fails: a full disk, a file
+  // size limit or an encoder that gave up.
   void Close();
   int frames_written() const { return frames_; }
 
