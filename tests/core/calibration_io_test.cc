@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <fstream>
 #include <functional>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -599,6 +600,82 @@ TEST(OpenCvYamlTest, ParsesOtherFileStorageConstructs) {
   const Camera c = ParseOpenCvYamlCamera(extra, "extra.yml");
   EXPECT_EQ(c.name(), "cam \"q\"");
   EXPECT_TRUE(c.translation().isApprox(Vec3(0.1, 0.2, 3.0), 1e-15));
+}
+
+// ---------------------------------------------------------------------------------------------
+// The missing-value rule (README "Missing values"): in calibration parameters NaN and infinity
+// are always errors naming the file and line.
+
+// Expects ParseCalibrationToml(text) to throw kBadInput naming `file` and `line`.
+void ExpectCalibrationError(const std::string& text, const std::string& file, int line) {
+  try {
+    ParseCalibrationToml(text, file, LengthUnit::kMetre);
+    ADD_FAILURE() << "no error for:\n" << text;
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput) << e.what();
+    EXPECT_EQ(e.file(), file) << e.what();
+    EXPECT_EQ(e.line(), line) << e.what();
+  }
+}
+
+TEST(MissingValueRule, CalibrationTomlRejectsNaNAndInfinityEverywhere) {
+  ExpectCalibrationError(WithLine("error", "error = nan"), "err.toml", 11);
+  ExpectCalibrationError(WithLine("error", "error = -inf"), "err.toml", 11);
+  ExpectCalibrationError(WithLine("matrix",
+                                  "matrix = [[nan, 0.0, 960.0], [0.0, 1000.0, 540.0], "
+                                  "[0.0, 0.0, 1.0]]"),
+                         "k.toml", 4);
+  ExpectCalibrationError(WithLine("translation", "translation = [1.0, inf, 3.0]"), "t.toml", 7);
+}
+
+TEST(MissingValueRule, CalibrationTomlWriterLeavesOutAnUnknownError) {
+  const Rig rig = ParseCalibrationToml(kNoUnit, "x.toml", LengthUnit::kMetre);
+  CalibrationMetadata meta;
+  meta.error_px = std::numeric_limits<double>::quiet_NaN();
+  const std::string text = SerializeCalibrationToml(rig, LengthUnit::kMetre, &meta);
+  EXPECT_EQ(text.find("error ="), std::string::npos) << text;
+  CalibrationMetadata back;
+  ParseCalibrationToml(text, "x.toml", std::nullopt, &back);
+  EXPECT_FALSE(back.error_px.has_value());
+}
+
+TEST(MissingValueRule, CaliscopeRejectsNaNAndInfinity) {
+  const std::string head = "[cameras.0]\nsize = [1280, 720]\n";
+  const std::string tail =
+      "distortions = [0.0, 0.0, 0.0, 0.0, 0.0]\n"
+      "rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]\n"
+      "translation = [0.0, 0.0, 0.0]\n";
+  for (const char* bad : {"nan", "inf", "-inf"}) {
+    const std::string text = head + "matrix = [[900.0, 0.0, 640.0], [0.0, " + bad +
+                             ", 360.0], [0.0, 0.0, 1.0]]\n" + tail;
+    try {
+      ParseCaliscopeCameras(text, "cs.toml");
+      ADD_FAILURE() << bad;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.file(), "cs.toml") << e.what();
+      EXPECT_EQ(e.line(), 3) << e.what();
+    }
+  }
+}
+
+TEST(MissingValueRule, OpenCvYamlRejectsNaNInfinityAndOverflow) {
+  for (const char* bad : {".nan", "nan", ".inf", "-.Inf", "inf", "1e999"}) {
+    const std::string text = YamlWith("data: [ -0.2,", std::string("data: [ ") + bad + ",");
+    try {
+      ParseOpenCvYamlCamera(text, "cv.yml", LengthUnit::kMetre);
+      ADD_FAILURE() << bad;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kBadInput) << e.what();
+      EXPECT_EQ(e.file(), "cv.yml") << e.what();
+      EXPECT_EQ(e.line(), 15) << bad << ": " << e.what();
+    }
+  }
+  try {
+    ParseOpenCvYamlCamera(YamlWith("image_width: 640", "image_width: .nan"), "cv.yml");
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.line(), 3) << e.what();
+  }
 }
 
 }  // namespace

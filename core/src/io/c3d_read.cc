@@ -17,6 +17,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/file_util.h"
+#include "text_parse.h"
 
 namespace kt {
 
@@ -405,7 +406,8 @@ int C3dReader::ReadPointLayout(C3dFile* out) const {
     scale_at = At(*p);
   }
   if (!std::isfinite(scale) || scale == 0.0) {
-    Fail(scale_at, "POINT:SCALE is " + std::to_string(scale) + " (must be finite and non-zero)");
+    Fail(scale_at,
+         "POINT:SCALE is " + io_detail::FormatNumber(scale) + " (must be finite and non-zero)");
   }
   out->point_scale = scale;
   out->storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
@@ -435,7 +437,7 @@ double C3dReader::ReadRate() const {
     rate_at = At(*p);
   }
   if (!std::isfinite(rate) || rate <= 0.0) {
-    Fail(rate_at, "frame rate is " + std::to_string(rate) + " (must be positive)");
+    Fail(rate_at, "frame rate is " + io_detail::FormatNumber(rate) + " (must be finite and > 0)");
   }
   return rate;
 }
@@ -470,7 +472,8 @@ std::int64_t C3dReader::ReadFrameCount(C3dFile* out) const {
         const double v = ParamDouble(*lf);
         frames_at = At(*lf);
         if (!std::isfinite(v) || v < 0 || v > 4294967295.0) {
-          Fail(frames_at, "POINT:LONG_FRAMES is " + std::to_string(v));
+          Fail(frames_at, "POINT:LONG_FRAMES is " + io_detail::FormatNumber(v) +
+                              " (must be a whole number from 0 to 4294967295)");
         }
         frames = static_cast<std::int64_t>(std::llround(v));
       } else if (trial_valid) {
@@ -573,8 +576,17 @@ C3dReader::AnalogScaling C3dReader::ReadAnalogScaling(std::size_t nch) const {
     }
     off.assign(v.begin(), v.end());
   }
+  if (!std::isfinite(gen_scale)) {
+    Fail(At(*Param("ANALOG", "GEN_SCALE")),
+         "ANALOG:GEN_SCALE is " + io_detail::FormatNumber(gen_scale) + " (must be finite)");
+  }
   for (std::size_t c = 0; c < nch; ++c) {
     if (c < off.size()) s.offset[c] = off[c];
+    if (c < sc.size() && !std::isfinite(sc[c])) {
+      Fail(At(*Param("ANALOG", "SCALE")), "ANALOG:SCALE of channel " + std::to_string(c + 1) +
+                                              " is " + io_detail::FormatNumber(sc[c]) +
+                                              " (must be finite)");
+    }
     s.gain[c] = (c < sc.size() ? sc[c] : 1.0) * gen_scale;
   }
   return s;
@@ -631,12 +643,22 @@ void C3dReader::ReadSamples(std::size_t data_pos, const SampleLayout& layout,
       double xyz[3];
       std::int64_t w4;
       const bool finite = DecodePoint(p, is_float, xyz, &w4);
-      if (w4 < 0 || (w4 & 0x8000) != 0 || w4 > 0xFFFF || !finite) continue;  // stays missing
+      if (w4 < 0 || (w4 & 0x8000) != 0 || w4 > 0xFFFF) continue;  // invalid: stays missing
+      if (!finite && !std::isinf(xyz[0]) && !std::isinf(xyz[1]) && !std::isinf(xyz[2])) {
+        continue;  // a NaN coordinate: missing
+      }
+      const Eigen::Vector3d position = Eigen::Vector3d(xyz[0], xyz[1], xyz[2]) * coord_factor;
+      if (!position.allFinite()) {
+        Fail(static_cast<std::size_t>(p - b_),
+             "frame " + std::to_string(f + 1) + ", point " + data->marker_names()[m] +
+                 ": a valid point with an infinite coordinate (a missing point has a negative "
+                 "residual word or a NaN coordinate)");
+      }
       const auto residual_byte = static_cast<int>(w4 & 0xFF);
       const auto mask = static_cast<std::uint64_t>((w4 >> 8) & 0x7F);
       const double residual = residual_byte == 0 ? MarkerTrajectories::kUnknownResidual
                                                  : residual_byte * residual_factor;
-      data->SetSample(f, m, Eigen::Vector3d(xyz[0], xyz[1], xyz[2]) * coord_factor, residual, mask);
+      data->SetSample(f, m, position, residual, mask);
     }
     for (std::size_t s = 0; s < layout.samples_per_frame; ++s) {
       const auto row = static_cast<Eigen::Index>(f * layout.samples_per_frame + s);
@@ -649,8 +671,13 @@ void C3dReader::ReadSamples(std::size_t data_pos, const SampleLayout& layout,
         } else {
           raw = codec_.I16(p);
         }
-        data->analog.samples(row, static_cast<Eigen::Index>(c)) =
-            (raw - scaling.offset[c]) * scaling.gain[c];
+        const double value = (raw - scaling.offset[c]) * scaling.gain[c];
+        if (std::isinf(value)) {
+          Fail(static_cast<std::size_t>(p - b_),
+               "frame " + std::to_string(f + 1) + ", analog channel " + data->analog.labels[c] +
+                   ": an infinite sample (a missing sample is NaN)");
+        }
+        data->analog.samples(row, static_cast<Eigen::Index>(c)) = value;
       }
     }
   }

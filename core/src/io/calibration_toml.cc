@@ -220,13 +220,7 @@ Rig ParseCalibrationToml(std::string_view text, const std::string& file_name,
       file_unit = unit;
     }
     if (const toml::node* e = mt->get("error")) {
-      if (const auto* f = e->as_floating_point()) {
-        meta.error_px = f->get();
-      } else if (const auto* i = e->as_integer()) {
-        meta.error_px = static_cast<double>(i->get());
-      } else {
-        throw internal::TomlNodeError(file_name, e, "metadata.error must be a number");
-      }
+      meta.error_px = internal::NumberOf(*e, file_name, "metadata.error");
     }
     if (const toml::node* a = mt->get("adjusted")) {
       const auto* b = a->as_boolean();
@@ -303,7 +297,8 @@ std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit,
   if (metadata && metadata->adjusted) {
     out += std::string("adjusted = ") + (*metadata->adjusted ? "true" : "false") + "\n";
   }
-  if (metadata && metadata->error_px) out += "error = " + TomlFloat(*metadata->error_px) + "\n";
+  if (metadata && metadata->error_px && std::isfinite(*metadata->error_px))
+    out += "error = " + TomlFloat(*metadata->error_px) + "\n";
   return out;
 }
 

@@ -84,10 +84,16 @@ struct MarkerColumns {
   std::size_t cameras = 0;   // 0 = absent
 };
 
-// Parses (or, when `data` is null, only checks) the rows.
-void ParseRows(LineReader lines, char delimiter, std::size_t num_cells,
-               const std::vector<MarkerColumns>& markers, double units_per_metre,
-               const std::string& file, MarkerTrajectories* data, std::vector<double>* times) {
+// "column 3 (A_x_mm)": the 1-based column and its header cell, for messages.
+std::string CellName(const std::vector<std::string>& header, std::size_t column) {
+  return "column " + std::to_string(column + 1) + " (" + header[column] + ")";
+}
+
+// Parses (or, when `data` is null, only checks) the rows. `header` holds the header cells.
+void ParseRows(LineReader lines, char delimiter, const std::vector<std::string>& header,
+               std::size_t num_cells, const std::vector<MarkerColumns>& markers,
+               double units_per_metre, const std::string& file, MarkerTrajectories* data,
+               std::vector<double>* times) {
   std::vector<std::string_view> cells;
   std::string_view line;
   std::size_t frame = 0;
@@ -118,20 +124,21 @@ void ParseRows(LineReader lines, char delimiter, std::size_t num_cells,
     for (std::size_t m = 0; m < markers.size(); ++m) {
       const MarkerColumns& columns = markers[m];
       int empty = 0;
+      int nan = 0;
       Eigen::Vector3d p;
       for (int k = 0; k < 3; ++k) {
-        const std::string_view cell = Trim(cells[columns.x + k]);
-        if (cell.empty()) {
-          ++empty;
-          continue;
-        }
-        if (!ParseDouble(cell, &p[k]) || !std::isfinite(p[k])) {
-          throw Error::BadInputAtLine(file, at,
-                                      "column " + std::to_string(columns.x + k + 1) + ": " +
-                                          Quote(cell) + " is not a finite number");
+        const std::size_t column = columns.x + static_cast<std::size_t>(k);
+        const std::string_view cell = Trim(cells[column]);
+        const io_detail::SampleCell kind = io_detail::ParseSampleCell(cell, &p[k]);
+        if (kind == io_detail::SampleCell::kMissing) {
+          ++(cell.empty() ? empty : nan);
+        } else if (kind != io_detail::SampleCell::kNumber) {
+          throw Error::BadInputAtLine(
+              file, at, CellName(header, column) + ": " + io_detail::SampleCellProblem(kind, cell));
         }
       }
-      if (empty == 3) continue;
+      // NaN in any of x, y, z: the sample is missing; empty cells: all three or none.
+      if (empty == 3 || nan != 0) continue;
       if (empty != 0) {
         throw Error::BadInputAtLine(file, at,
                                     "marker " + columns.name + " has some but not all of x, y, z");
@@ -139,10 +146,11 @@ void ParseRows(LineReader lines, char delimiter, std::size_t num_cells,
       double residual = MarkerTrajectories::kUnknownResidual;
       if (columns.residual != 0) {
         const std::string_view cell = Trim(cells[columns.residual]);
-        if (!cell.empty() && !ParseDouble(cell, &residual)) {
-          throw Error::BadInputAtLine(file, at,
-                                      "column " + std::to_string(columns.residual + 1) + ": " +
-                                          Quote(cell) + " is not a number");
+        const io_detail::SampleCell kind = io_detail::ParseSampleCell(cell, &residual);
+        if (kind != io_detail::SampleCell::kNumber && kind != io_detail::SampleCell::kMissing) {
+          throw Error::BadInputAtLine(
+              file, at,
+              CellName(header, columns.residual) + ": " + io_detail::SampleCellProblem(kind, cell));
         }
         residual /= units_per_metre;
       }
@@ -150,9 +158,9 @@ void ParseRows(LineReader lines, char delimiter, std::size_t num_cells,
       if (columns.cameras != 0) {
         const std::string_view cell = Trim(cells[columns.cameras]);
         if (!cell.empty() && !ParseUnsigned(cell, &mask)) {
-          throw Error::BadInputAtLine(file, at,
-                                      "column " + std::to_string(columns.cameras + 1) + ": " +
-                                          Quote(cell) + " is not a camera mask");
+          throw Error::BadInputAtLine(
+              file, at,
+              CellName(header, columns.cameras) + ": " + Quote(cell) + " is not a camera mask");
         }
       }
       if (data != nullptr) data->SetSample(frame, m, p / units_per_metre, residual, mask);
@@ -215,7 +223,8 @@ std::string SerializeTrajectoriesCsv(const MarkerTrajectories& data,
         if (!valid) continue;
         const double value = p[k] * units_per_metre;
         if (!std::isfinite(value)) {
-          throw Error::Usage("coordinate " + std::to_string(p[k]) + " m overflows in " + unit);
+          throw Error::Usage("coordinate " + io_detail::FormatNumber(p[k]) + " m overflows in " +
+                             unit);
         }
         io_detail::AppendGeneral(&out, value, kDigits);
       }
@@ -312,7 +321,8 @@ MarkerTrajectories ParseTrajectoriesCsv(std::string_view text, const std::string
   // row is short. Find it without allocating by the count.
   if (static_cast<double>(num_rows) * static_cast<double>(num_cells - 1) >
       static_cast<double>(data_text.size())) {
-    ParseRows(lines, delimiter, num_cells, markers, units_per_metre, file, nullptr, nullptr);
+    ParseRows(lines, delimiter, header, num_cells, markers, units_per_metre, file, nullptr,
+              nullptr);
     throw Error::BadInputAtLine(file, 1, "the rows are shorter than the header");
   }
 
@@ -322,7 +332,7 @@ MarkerTrajectories ParseTrajectoriesCsv(std::string_view text, const std::string
   MarkerTrajectories data(num_rows, std::move(names), TimeBase());
   if (!markers.empty()) data.set_source_unit(unit);
   std::vector<double> times(num_rows);
-  ParseRows(lines, delimiter, num_cells, markers, units_per_metre, file, &data, &times);
+  ParseRows(lines, delimiter, header, num_cells, markers, units_per_metre, file, &data, &times);
 
   if (num_rows >= 2) {
     const double rate = static_cast<double>(num_rows - 1) / (times.back() - times.front());

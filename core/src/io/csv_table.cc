@@ -91,11 +91,13 @@ Table ParseCsvTable(std::string_view text, const std::string& file) {
                                       " cells, the header " + std::to_string(columns));
     }
     for (std::size_t c = 0; c < columns; ++c) {
-      double v = std::numeric_limits<double>::quiet_NaN();
-      if (!io_detail::IsBlank(cells[c]) && !io_detail::ParseDouble(cells[c], &v)) {
+      double v;
+      const io_detail::SampleCell kind = io_detail::ParseSampleCell(cells[c], &v);
+      if (kind != io_detail::SampleCell::kNumber && kind != io_detail::SampleCell::kMissing) {
         throw Error::BadInputAtLine(file, lines.line_number(),
-                                    "column " + io_detail::Quote(table.column_labels[c]) +
-                                        ": not a number: " + io_detail::Quote(cells[c]));
+                                    "column " + std::to_string(c + 1) + " (" +
+                                        table.column_labels[c] +
+                                        "): " + io_detail::SampleCellProblem(kind, cells[c]));
       }
       table.values(row, static_cast<Eigen::Index>(c)) = v;
     }

@@ -40,12 +40,13 @@ std::uint64_t ParseCount(std::string_view text, const std::string& file, std::in
 
 // Parses the data rows in `lines` into `values` (R × C, preallocated) when `store`, else only
 // checks them. Throws at the first malformed row.
-void ParseRows(LineReader lines, std::size_t num_columns, const std::string& file, bool store,
-               Eigen::MatrixXd* values) {
+void ParseRows(LineReader lines, const std::vector<std::string>* labels, const std::string& file,
+               bool store, Eigen::MatrixXd* values) {
   std::string_view line;
   std::size_t row = 0;
   const std::size_t num_rows = store ? static_cast<std::size_t>(values->rows()) : 0;
   double* out = store ? values->data() : nullptr;
+  const std::size_t num_columns = labels->size();
   while (lines.Next(&line)) {
     if (IsBlank(line)) continue;
     std::size_t column = 0;
@@ -63,10 +64,14 @@ void ParseRows(LineReader lines, std::size_t num_columns, const std::string& fil
       }
       const std::string_view token = line.substr(start, i - start);
       double value;
-      if (!ParseDouble(token, &value)) {
-        throw Error::BadInputAtLine(
-            file, lines.line_number(),
-            "column " + std::to_string(column + 1) + ": " + Quote(token) + " is not a number");
+      io_detail::SampleCell kind = io_detail::ParseSampleCell(token, &value);
+      // NaN is a value here (kinetrace writes it for coordinates no marker determines).
+      if (kind == io_detail::SampleCell::kMissing) kind = io_detail::SampleCell::kNumber;
+      if (kind != io_detail::SampleCell::kNumber) {
+        throw Error::BadInputAtLine(file, lines.line_number(),
+                                    "column " + std::to_string(column + 1) + " (" +
+                                        (*labels)[column] +
+                                        "): " + io_detail::SampleCellProblem(kind, token));
       }
       if (store) out[column * num_rows + row] = value;
       ++column;
@@ -218,11 +223,11 @@ void ParseDataSection(const LineReader& lines, const std::vector<DeclaredCount>&
   // be in the text, so some row is short — find it without allocating.
   if (static_cast<double>(num_rows) * static_cast<double>(num_columns) * 2.0 >
       static_cast<double>(data_text.size()) + 1.0) {
-    ParseRows(lines, num_columns, file, /*store=*/false, nullptr);
+    ParseRows(lines, &table.column_labels, file, /*store=*/false, nullptr);
     throw Error::BadInputAtLine(file, label_line, "the data rows are shorter than the label line");
   }
   table.values.resize(static_cast<Eigen::Index>(num_rows), static_cast<Eigen::Index>(num_columns));
-  ParseRows(lines, num_columns, file, /*store=*/true, &table.values);
+  ParseRows(lines, &table.column_labels, file, /*store=*/true, &table.values);
 }
 
 }  // namespace

@@ -1,7 +1,9 @@
 #include "text_parse.h"
 
 #include <charconv>
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <system_error>
 
 #include "kinetrace/core/error.h"
@@ -67,6 +69,39 @@ bool ParseDouble(std::string_view cell, double* value) {
   const auto result = std::from_chars(first, last, *value, std::chars_format::general);
   // Out-of-range values (1e999) are rejected: no finite double represents them faithfully.
   return result.ec == std::errc() && result.ptr == last;
+}
+
+SampleCell ParseSampleCell(std::string_view cell, double* value) {
+  cell = Trim(cell);
+  *value = std::numeric_limits<double>::quiet_NaN();
+  if (cell.empty()) return SampleCell::kMissing;
+  const char* first = cell.data();
+  const char* last = cell.data() + cell.size();
+  if (*first == '+') {
+    ++first;
+    if (first == last || *first == '-' || *first == '+') return SampleCell::kNotNumber;
+  }
+  double parsed = 0.0;
+  const auto result = std::from_chars(first, last, parsed, std::chars_format::general);
+  if (result.ptr != last) return SampleCell::kNotNumber;
+  if (result.ec == std::errc::result_out_of_range) return SampleCell::kOutOfRange;
+  if (result.ec != std::errc()) return SampleCell::kNotNumber;
+  if (std::isnan(parsed)) return SampleCell::kMissing;
+  if (std::isinf(parsed)) return SampleCell::kInfinite;
+  *value = parsed;
+  return SampleCell::kNumber;
+}
+
+std::string SampleCellProblem(SampleCell kind, std::string_view cell) {
+  const std::string quoted = Quote(Trim(cell));
+  switch (kind) {
+    case SampleCell::kInfinite:
+      return quoted + " is infinite (a missing sample is an empty cell or nan)";
+    case SampleCell::kOutOfRange:
+      return quoted + " is outside the range of a double";
+    default:
+      return quoted + " is not a number";
+  }
 }
 
 bool ParseUnsigned(std::string_view cell, std::uint64_t* value) {
@@ -137,6 +172,12 @@ void AppendFixed(std::string* out, double value, int decimals) {
       std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::fixed, decimals);
   if (result.ec != std::errc()) throw Error::Internal("fixed-point formatting overflowed");
   out->append(buffer, result.ptr);
+}
+
+std::string FormatNumber(double value) {
+  std::string out;
+  AppendGeneral(&out, value, 6);
+  return out;
 }
 
 void AppendUnsigned(std::string* out, std::uint64_t value) {

@@ -42,6 +42,18 @@ bool EqualsIgnoreCase(std::string_view a, std::string_view b);
 // (including '+'), "nan"/"inf"/"infinity" in any case. False when anything else is present or
 // the cell is empty.
 bool ParseDouble(std::string_view cell, double* value);
+// What a sample cell (a marker coordinate, residual or signal value) holds under the
+// missing-value rule of the text readers (README "Missing values"): an empty cell or NaN in any
+// case ("nan", "NaN", "-nan") is a missing sample; "inf"/"infinity" (any sign or case), a number
+// that overflows (or underflows to zero) a double, and any other text are errors.
+enum class SampleCell { kNumber, kMissing, kInfinite, kOutOfRange, kNotNumber };
+// Classifies the (trimmed) cell; *value is the number for kNumber and NaN for kMissing.
+SampleCell ParseSampleCell(std::string_view cell, double* value);
+// The problem with a cell that ParseSampleCell classified as kInfinite, kOutOfRange or
+// kNotNumber, for an error message ("'inf' is infinite (a missing sample is an empty cell or
+// nan)").
+std::string SampleCellProblem(SampleCell kind, std::string_view cell);
+
 // Parses the whole (trimmed) cell as an unsigned decimal integer (optional '+'). False on
 // overflow, an empty cell or any other character.
 bool ParseUnsigned(std::string_view cell, std::uint64_t* value);
@@ -63,6 +75,8 @@ std::size_t CountNonBlankLines(std::string_view text);
 void AppendGeneral(std::string* out, double value, int significant_digits);
 // Appends `value` formatted like printf("%.<decimals>f"); decimals in [0, 17].
 void AppendFixed(std::string* out, double value, int decimals);
+// `value` like printf("%g") (6 significant digits; "nan", "inf", "-inf"), for messages.
+std::string FormatNumber(double value);
 // Appends the decimal digits of `value`.
 void AppendUnsigned(std::string* out, std::uint64_t value);
 

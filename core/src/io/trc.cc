@@ -55,23 +55,17 @@ class CellCursor {
   bool done_ = false;
 };
 
-// Parses a coordinate cell. Returns false for "missing" (empty or NaN); throws for text that is
-// not a number.
+// Parses a coordinate cell (x, y or z of `marker` by `axis` 0–2) at the 1-based `column`.
+// Returns false for "missing" (empty or NaN); throws for an infinite value, one that overflows a
+// double, or text that is not a number.
 bool ParseCoordinate(std::string_view cell, const std::string& file, std::int64_t line,
-                     std::size_t column, double* value) {
-  const std::string_view trimmed = Trim(cell);
-  if (trimmed.empty()) return false;
-  if (!ParseDouble(trimmed, value)) {
-    throw Error::BadInputAtLine(
-        file, line,
-        "column " + std::to_string(column) + ": " + Quote(trimmed) + " is not a number");
-  }
-  if (std::isnan(*value)) return false;
-  if (!std::isfinite(*value)) {
-    throw Error::BadInputAtLine(file, line,
-                                "column " + std::to_string(column) + ": infinite coordinate");
-  }
-  return true;
+                     std::size_t column, const std::string& marker, int axis, double* value) {
+  const io_detail::SampleCell kind = io_detail::ParseSampleCell(cell, value);
+  if (kind == io_detail::SampleCell::kNumber) return true;
+  if (kind == io_detail::SampleCell::kMissing) return false;
+  throw Error::BadInputAtLine(file, line,
+                              "column " + std::to_string(column) + " (" + marker + " " +
+                                  "XYZ"[axis] + "): " + io_detail::SampleCellProblem(kind, cell));
 }
 
 struct TrcHeader {
@@ -305,7 +299,7 @@ void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_p
     if (frame > 0 && !(time > times[frame - 1])) {
       throw Error::BadInputAtLine(
           file, line_number,
-          "time " + std::to_string(time) + " s is not after the previous row's time");
+          "time " + io_detail::FormatNumber(time) + " s is not after the previous row's time");
     }
     times[frame] = time;
 
@@ -328,7 +322,8 @@ void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_p
       Eigen::Vector3d p;
       bool valid = true;
       for (int k = 0; k < 3; ++k) {
-        const bool number = ParseCoordinate(xyz[k], file, line_number, first_column + k, &p[k]);
+        const bool number = ParseCoordinate(xyz[k], file, line_number, first_column + k,
+                                            data.marker_names()[m], k, &p[k]);
         if (number && unterminated) {
           ColumnDigits& d = columns[3 * m + k];
           d.fewest = std::min(d.fewest, CountDigits(xyz[k]));

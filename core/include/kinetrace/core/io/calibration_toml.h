@@ -41,9 +41,10 @@ struct CalibrationMetadata {
 // and `assume_unit` is given and differs, that is an error (conflicting units). Throws
 // kt::Error (kBadInput) naming the file — with the line when toml++ or the node gives one — on
 // malformed TOML, a missing unit ("translation unit unknown: add metadata.length_unit or pass
-// --units"), missing or wrongly shaped keys, invalid cameras, duplicate names, or no camera.
-// The returned rig's source_unit() is the unit used. `metadata`, when given, receives the
-// [metadata] values.
+// --units"), missing or wrongly shaped keys, a number (matrix, distortion, rotation,
+// translation, size, metadata.error) that is NaN or infinite, invalid cameras, duplicate names,
+// or no camera. The returned rig's source_unit() is the unit used. `metadata`, when given, receives
+// the [metadata] values.
 Rig ParseCalibrationToml(std::string_view text, const std::string& file_name,
                          std::optional<LengthUnit> assume_unit = std::nullopt,
                          CalibrationMetadata* metadata = nullptr);
@@ -56,7 +57,8 @@ Rig ReadCalibrationToml(const std::string& path,
 // The TOML text of `rig`: tables [cam_0] … [cam_N−1] in rig order, translation converted to
 // `unit`, rotation as a Rodrigues vector, every number printed in its shortest form that reads
 // back exactly (std::to_chars; at most max_digits10 = 17 significant digits), then [metadata]
-// with length_unit = ToString(unit) and the given metadata values. Throws kt::Error (kUsage)
+// with length_unit = ToString(unit) and the given metadata values (a non-finite error_px is left
+// out). Throws kt::Error (kUsage)
 // when a camera's image size is unknown (0×0).
 std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit = LengthUnit::kMetre,
                                      const CalibrationMetadata* metadata = nullptr);

@@ -24,7 +24,8 @@ namespace kt {
 
 // Parses caliscope TOML `text` (camera_array.toml or config.toml layout); `file_name` is for
 // error messages. Throws kt::Error (kBadInput) naming the file (and line) on malformed TOML,
-// wrongly shaped keys, invalid cameras, or when no camera is found.
+// wrongly shaped keys, a number that is NaN or infinite, invalid cameras, or when no camera is
+// found.
 Rig ParseCaliscopeCameras(std::string_view text, const std::string& file_name);
 
 // Reads and parses the file at `path` (kt::Error kIo when it cannot be read).

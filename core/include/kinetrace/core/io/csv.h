@@ -10,7 +10,9 @@
 //  * <M>_residual_<u> (optional, all markers or none) is the residual; empty when unknown;
 //  * <M>_cameras (optional, all markers or none) is the camera mask as an unsigned decimal
 //    integer (bit k = camera k contributed; 0 = unknown);
-//  * a missing sample has all its cells empty;
+//  * a missing sample has all its cells empty (as written), or NaN ("nan", any case or sign) in
+//    any of x, y, z; empty cells for some but not all of x, y, z are an error; a residual cell
+//    that is empty or NaN is an unknown residual;
 //  * a header cell that contains the delimiter, a double quote or a line break is quoted
 //    ("..." with "" for a quote, RFC 4180); data cells never need quoting;
 //  * numbers carry 15 significant digits (%.15g, trailing zeros dropped), so write → read is
@@ -49,7 +51,8 @@ void WriteTrajectoriesCsv(const std::string& path, const MarkerTrajectories& dat
 // 1e-12 relative, else explicit (strictly increasing required); a single frame gives an explicit
 // time base with one timestamp. Throws kt::Error (kBadInput, file and line) on anything else:
 // unknown header cells, mixed units, a row with the wrong number of cells, non-numeric cells,
-// partially empty samples, empty input.
+// partially empty samples, empty input, and (naming the column and its header cell) a
+// coordinate or residual that is infinite ("inf", "infinity") or overflows a double.
 MarkerTrajectories ParseTrajectoriesCsv(std::string_view text,
                                         const std::string& file_name_for_errors);
 

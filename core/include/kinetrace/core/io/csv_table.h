@@ -8,7 +8,8 @@
 //
 //  * the delimiter is the first of ',', ';' or tab found in the header line (',' when none);
 //  * a header cell may be quoted ("...", with "" for a quote); blanks around cells are ignored;
-//  * an empty data cell (or "nan") is a missing value: NaN in the table;
+//  * an empty data cell or NaN ("nan", any case or sign) is a missing value: NaN in the table;
+//    "inf"/"infinity" (any sign or case) and numbers that overflow a double are errors;
 //  * lines may end with CRLF; blank lines are skipped.
 #pragma once
 
@@ -21,7 +22,8 @@ namespace kt {
 
 // Parses the text into a Table (name and header empty, in_degrees unset). Throws kt::Error
 // (kBadInput, with file and line) for an empty file, empty or duplicate column names, rows with
-// a different number of cells than the header, or cells that are not numbers.
+// a different number of cells than the header, or cells that are not numbers, are infinite or
+// overflow a double (naming the column and its label).
 Table ParseCsvTable(std::string_view text, const std::string& file_name_for_errors);
 Table ReadCsvTable(const std::string& path);
 

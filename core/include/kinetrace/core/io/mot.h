@@ -21,7 +21,10 @@
 // true/false); other lines (comments, "range ...", "Units are S.I. units ...") are skipped.
 // Then one label line (tab-separated when it holds a tab, else whitespace-separated; trailing
 // empty cells dropped), then rows of whitespace-separated numbers, each with exactly one number
-// per label ("nan"/"inf" accepted). Blank lines are skipped. nColumns counts the time column.
+// per label. NaN ("nan", any case or sign) is read as NaN (kinetrace writes it for coordinates
+// no marker determines); "inf"/"infinity" (any sign or case) and numbers that overflow a double
+// are errors naming the line, column and label. Blank lines are skipped. nColumns counts the
+// time column.
 // Line endings LF or CRLF.
 //
 // Errors: malformed input throws kt::Error (kBadInput) naming the file and the 1-based line

@@ -42,7 +42,8 @@ namespace kt {
 // `length_unit` when the file has it, else from `assume_unit`; when neither is known and a
 // translation is present, throws kt::Error ("translation unit unknown: add length_unit or pass
 // --units"); when both are given and differ, throws too. Throws kt::Error (kBadInput) with the
-// line on malformed YAML, missing or wrongly shaped matrices, or an invalid camera.
+// line on malformed YAML, missing or wrongly shaped matrices, a matrix value or size that is NaN
+// (.nan, nan), infinite (.inf, inf) or overflows a double, or an invalid camera.
 Camera ParseOpenCvYamlCamera(std::string_view text, const std::string& file_name,
                              std::optional<LengthUnit> assume_unit = std::nullopt);
 

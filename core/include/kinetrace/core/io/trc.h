@@ -18,7 +18,9 @@
 //    "name\t\t\t" and the older "\tname\t" spacing work); their count must equal NumMarkers;
 //  * the key line may carry extra keys (e.g. StartTime); DataRate, NumFrames, NumMarkers and
 //    Units are required; Units is "mm", "cm" or "m" (or a long spelling, see ParseLengthUnit);
-//  * a sample is missing (invalid, NaN) when any of its x/y/z cells is empty or "nan"; a row may
+//  * a sample is missing (invalid, NaN) when any of its x/y/z cells is empty or NaN ("nan", any
+//    case or sign); "inf"/"infinity" and numbers that overflow a double are errors naming the
+//    line, column and marker; DataRate and the times must be finite; a row may
 //    end early at a marker boundary (the remaining markers are missing); a row that ends inside a
 //    marker's x/y/z triple, or has more non-empty cells than 2 + 3·NumMarkers, is an error;
 //  * a file that ends without a line break may have been cut in its last row (NumFrames still
