@@ -270,7 +270,7 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
   cmd->add_option("--out", o->out, "output folder (default kinetrace-demo)");
   cmd->add_option("--cameras", o->cameras, "number of cameras (2-16)")->check(CLI::Range(2, 16));
   cmd->add_option("--resolution", o->resolution, "image size WIDTHxHEIGHT (default 1280x720)");
-  cmd->add_option("--seconds", o->seconds, "trial duration (s)")->check(CLI::Range(0.5, 60.0));
+  cmd->add_option("--seconds", o->seconds, "trial duration (s)")->check(NumberWithin(0.5, 60.0));
   cmd->add_option("--seed", o->seed, "random seed");
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   AddThreadsOption(cmd, &o->threads);

@@ -131,7 +131,7 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
   cmd->add_option("--calibration", opts->calibration, "Calibration TOML (the claimed rig)")
       ->required();
   cmd->add_option("--tag-size", opts->tag_size, "Tag edge (m) for the known rigid distances")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   cmd->add_option("--session", opts->session, "Session TOML (tag size from [markers])");
   cmd->add_flag("--fix", opts->fix, "Apply the safe corrections and re-triangulate");
   cmd->add_option("--out", opts->out, "Fixed landmarks C3D (default: <landmarks>_fixed.c3d)");
@@ -143,10 +143,10 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
   cmd->add_option("--report", opts->report, "Report JSON");
   cmd->add_option("--false-alarm-rate", opts->false_alarm_rate,
                   "Probability of a systematic verdict on random errors (default 0.001)")
-      ->check(CLI::Range(1e-12, 0.5));
+      ->check(NumberWithin(1e-12, 0.5));
   cmd->add_option("--noise-px", opts->noise_px,
                   "Detector noise sigma (px); default: estimated from the data")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   AddThreadsOption(cmd, &opts->threads);
   AddQuietFlag(cmd, &opts->quiet, "No summary on stdout");
   cmd->footer(

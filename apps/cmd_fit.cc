@@ -117,7 +117,7 @@ void RegisterFit(CLI::App& app, Runner* runner) {
   cmd->add_option("--robust", o->robust, "robust loss against mislabelled markers")
       ->check(CLI::IsMember({"huber", "cauchy"}));
   cmd->add_option("--robust-scale", o->robust_scale, "robust loss scale (m)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   cmd->add_option("--data-up", o->data_up, "up axis of the marker data (z: rotated to Y-up)")
       ->check(CLI::IsMember({"y", "z"}));
   AddQuietFlag(cmd, &o->quiet, "print nothing on success");

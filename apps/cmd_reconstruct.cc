@@ -145,7 +145,7 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
                   "trial footage, one video or image folder per camera in calibration order");
   cmd->add_option("--markers", o->markers, "marker map TOML ([markers] table as in a session)");
   cmd->add_option("--fps", o->fps, "frame rate (Hz; default: the first video's)")
-      ->check(CLI::Range(0.001, 100000.0));
+      ->check(NumberWithin(0.001, 100000.0));
   cmd->add_option("--out", o->out, "landmarks C3D (default landmarks.c3d)");
   cmd->add_option("--residuals", o->residuals,
                   "observation/residual table CSV (default <out>_residuals.csv)");
@@ -154,7 +154,7 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
       ->check(CLI::IsMember({"mm", "m"}));
   cmd->add_option("--max-reprojection-px", o->max_reprojection_px,
                   "drop a camera's observation above this reprojection error (px)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   cmd->add_flag("--track-tags", o->track_tags,
                 "track tags from frame to frame (the default, unless the session's [reconstruct] "
                 "track_tags = false; about 10x faster, 98-100 % of the full-frame detections)");

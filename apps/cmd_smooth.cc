@@ -134,12 +134,12 @@ void RegisterSmooth(CLI::App& app, Runner* runner) {
       ->check(CLI::Range(0, 9));
   cmd->add_option("--max-gap", o->max_gap_s,
                   "bridge gaps up to this long (s); longer gaps stay missing")
-      ->check(CLI::NonNegativeNumber)
+      ->check(NonNegativeNumber())
       ->capture_default_str();
   cmd->add_option("--min-bridge-run", o->min_bridge_run,
                   "a gap of this many samples or more at a segment's end is bridged only with "
                   "this many consecutive valid samples beyond it (1 = every gap up to --max-gap)")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveNumber())
       ->capture_default_str();
   cmd->add_option("--report", o->report, "write a JSON report of the chosen parameters");
   cmd->add_option("--weights-column", o->weights_column, "CSV input: column with sample weights");

@@ -127,15 +127,15 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--cameras", opts->o.scene.rig.cameras, "Number of cameras (1-16)")
       ->check(CLI::Range(1, 16));
   cmd->add_option("--resolution", opts->resolution, "Image size WIDTHxHEIGHT");
-  cmd->add_option("--fps", opts->o.scene.fps, "Trial frame rate (Hz)")->check(CLI::PositiveNumber);
+  cmd->add_option("--fps", opts->o.scene.fps, "Trial frame rate (Hz)")->check(PositiveNumber());
   cmd->add_option("--seconds", opts->o.scene.seconds, "Trial duration (s)")
-      ->check(CLI::Range(0.01, 3600.0));
+      ->check(NumberWithin(0.01, 3600.0));
   cmd->add_option("--motion", opts->o.scene.motion, "walk or impact")
       ->check(CLI::IsMember({"walk", "impact"}));
   cmd->add_option("--noise", opts->o.render.noise_sigma_dn, "Photometric noise sigma (DN)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   cmd->add_option("--blur", opts->o.render.blur_sigma_px, "Defocus blur sigma (px)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   cmd->add_option("--format", opts->format,
                   "raw (uncompressed grey .mkv, fastest to read), ffv1 (lossless, ≈ 2.3× smaller), "
                   "mp4 or png")
@@ -144,11 +144,11 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Inject a fault, e.g. camera=2,rotate_deg=0.3 (repeatable; see README)");
   cmd->add_option("--seed", opts->o.scene.seed, "Random seed (same seed, same session)");
   cmd->add_option("--board", opts->board, "Calibration board: aprilgrid or charuco");
-  cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(CLI::PositiveNumber);
-  cmd->add_option("--height", opts->height, "Subject height (m)")->check(CLI::Range(1.0, 2.3));
+  cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(PositiveNumber());
+  cmd->add_option("--height", opts->height, "Subject height (m)")->check(NumberWithin(1.0, 2.3));
   cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,
                   "Duration of the calibration sequence (s)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   cmd->add_flag("--no-footage", opts->no_footage, "Write session and truth only, no rendering");
   cmd->add_option(
       "--camera-fps", opts->camera_fps,
@@ -158,7 +158,7 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
       ->check(CLI::IsMember({"plain", "textured"}));
   cmd->add_option("--exposure-ms", opts->exposure_ms,
                   "Exposure time for motion blur (ms, 0 = none; 5 sub-exposures)")
-      ->check(CLI::Range(0.0, 1000.0));
+      ->check(NumberWithin(0.0, 1000.0));
   cmd->add_option("--supersampling", opts->o.render.supersampling,
                   "Anti-aliasing samples per pixel and axis (1-64)")
       ->check(CLI::Range(1, 64));
@@ -168,24 +168,24 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Capture volume XxZ on the floor (m); cameras stand around it (default 4x3)");
   cmd->add_option("--walk-speed", opts->o.scene.walk.speed_m_s,
                   "Walking speed along X (m/s; 0 = walking in place, as on a treadmill)")
-      ->check(CLI::Range(0.0, 3.0));
+      ->check(NumberWithin(0.0, 3.0));
   cmd->add_option("--fov", opts->o.scene.rig.horizontal_fov_deg,
                   "Horizontal field of view of the cameras (degrees)")
-      ->check(CLI::Range(20.0, 120.0));
+      ->check(NumberWithin(20.0, 120.0));
   cmd->add_option("--camera-distance", opts->o.scene.rig.distance_margin_m,
                   "Distance of the cameras outside the volume's edges (m, default 1)")
-      ->check(CLI::Range(0.2, 20.0));
+      ->check(NumberWithin(0.2, 20.0));
   cmd->add_option("--camera-arc", opts->o.scene.rig.arc_deg,
                   "Cameras evenly over this arc (degrees) beside the walking line instead of "
                   "all round (360)")
-      ->check(CLI::Range(1.0, 360.0));
+      ->check(NumberWithin(1.0, 360.0));
   cmd->add_option("--camera-arc-centre", opts->o.scene.rig.arc_centre_deg,
                   "Azimuth of the camera arc's centre (degrees from beside the walking line "
                   "towards ahead of the subject; default 0 = beside, 90 = in front)")
-      ->check(CLI::Range(-360.0, 360.0));
+      ->check(NumberWithin(-360.0, 360.0));
   cmd->add_option("--camera-height", opts->o.scene.rig.camera_height_m,
                   "Height of the cameras above the floor (m, default 2.2)")
-      ->check(CLI::Range(0.2, 10.0));
+      ->check(NumberWithin(0.2, 10.0));
   AddThreadsOption(cmd, &opts->o.threads);
   AddQuietFlag(cmd, &opts->quiet, "No progress output");
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });

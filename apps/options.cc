@@ -1,13 +1,59 @@
 #include "options.h"
 
+#include <cmath>
 #include <cstdio>
+#include <functional>
+#include <utility>
 
 namespace kt::app {
+
+namespace {
+
+std::string General(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", v);
+  return buf;
+}
+
+// The option's text for a message: at most 40 characters, quoted.
+std::string Shown(const std::string& input) {
+  return "'" + (input.size() > 40 ? input.substr(0, 40) + "..." : input) + "'";
+}
+
+// A validator accepting the finite numbers for which `ok` holds; `bound` says which ("> 0").
+CLI::Validator FiniteNumber(std::function<bool(double)> ok, const std::string& bound,
+                            const std::string& description) {
+  return CLI::Validator(
+      [ok = std::move(ok), bound](std::string& input) -> std::string {
+        double v = 0.0;
+        if (!CLI::detail::lexical_cast(input, v) || !std::isfinite(v) || !ok(v)) {
+          return "must be a finite number " + bound + ", got " + Shown(input);
+        }
+        return {};
+      },
+      description);
+}
+
+}  // namespace
+
+CLI::Validator PositiveNumber() {
+  return FiniteNumber([](double v) { return v > 0.0; }, "> 0", "POSITIVE");
+}
+
+CLI::Validator NonNegativeNumber() {
+  return FiniteNumber([](double v) { return v >= 0.0; }, ">= 0", "NONNEGATIVE");
+}
+
+CLI::Validator NumberWithin(double lo, double hi) {
+  const std::string range = General(lo) + " to " + General(hi);
+  return FiniteNumber([lo, hi](double v) { return v >= lo && v <= hi; }, "from " + range,
+                      "FLOAT in [" + General(lo) + ", " + General(hi) + "]");
+}
 
 void AddThreadsOption(CLI::App* cmd, int* threads) {
   cmd->add_option("--threads", *threads,
                   "worker threads (0 = all cores; the results do not depend on it)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
 }
 
 void AddQuietFlag(CLI::App* cmd, bool* quiet, const std::string& what) {

@@ -12,6 +12,13 @@ void AddThreadsOption(CLI::App* cmd, int* threads);
 // -q,--quiet, `what` saying what it silences.
 void AddQuietFlag(CLI::App* cmd, bool* quiet, const std::string& what);
 
+// Validators of floating-point options. Each accepts only a finite number (NaN and infinity are
+// rejected) in its range; the message names the bound with %g ("must be a finite number > 0,
+// got '-1'"), and CLI11 prefixes the option's name.
+CLI::Validator PositiveNumber();                    // > 0
+CLI::Validator NonNegativeNumber();                 // >= 0
+CLI::Validator NumberWithin(double lo, double hi);  // lo <= v <= hi
+
 // `v` with `decimals` digits after the point ("%.*f").
 std::string Fixed(double v, int decimals);
 

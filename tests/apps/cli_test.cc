@@ -395,4 +395,34 @@ TEST(CliSmooth, MarkerFileToTrcAndUsageErrors) {
   EXPECT_FALSE(fs::exists(tmp.file("x.trc")));
 }
 
+// Out-of-range, NaN or infinite option values: a short usage error naming the option and the
+// bound (%g), not DBL_MAX in 309 digits.
+TEST(Cli, OptionRangeErrorsAreShortAndNameTheOption) {
+  const struct {
+    std::string args, option, bound;
+  } cases[] = {
+      {"reconstruct --calibration c.toml --footage a.mp4 b.mp4 --markers m.toml --out o.c3d "
+       "--max-reprojection-px -1",
+       "--max-reprojection-px", "> 0"},
+      {"reconstruct --calibration c.toml --footage a.mp4 b.mp4 --markers m.toml --out o.c3d "
+       "--fps nan",
+       "--fps", "from 0.001 to 100000"},
+      {"diagnose l.c3d --residuals r.csv --calibration c.toml --false-alarm-rate 0.9",
+       "--false-alarm-rate", "from 1e-12 to 0.5"},
+      {"diagnose l.c3d --residuals r.csv --calibration c.toml --noise-px inf", "--noise-px",
+       ">= 0"},
+      {"smooth a.csv b.csv --max-gap -1e308", "--max-gap", ">= 0"},
+      {"fit --model m.osim --markers m.trc --out o.mot --threads -1", "--threads", ">= 0"},
+      {"synth --out s --fps 0", "--fps", "> 0"},
+      {"synth --out s --height 3", "--height", "from 1 to 2.3"},
+  };
+  for (const auto& c : cases) {
+    const RunResult r = RunKinetrace(c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.all;
+    EXPECT_LT(r.all.size(), 200u) << r.all;
+    EXPECT_NE(r.all.find(c.option + ": must be a finite number " + c.bound), std::string::npos)
+        << r.all;
+  }
+}
+
 }  // namespace

@@ -455,7 +455,7 @@ std::string SerializeTrc(const MarkerTrajectories& data, const TrcWriteOptions& 
         for (int k = 0; k < 3; ++k) {
           const double value = p[k] * units_per_metre;
           if (!std::isfinite(value)) {
-            throw Error::Usage("coordinate " + std::to_string(p[k]) +
+            throw Error::Usage("coordinate " + io_detail::FormatNumber(p[k]) +
                                " m overflows in the TRC unit " + std::string(ToString(unit)));
           }
           io_detail::AppendGeneral(&out, value, digits);
