@@ -2,7 +2,9 @@
 //
 // Exit codes: 0 success, 1 a failed fit or another failure, 2 usage error, 3 bad input,
 // 4 systematic error found, 5 insufficient observations to test (diagnose, run).
+#include <glog/logging.h>
 #include <CLI/CLI.hpp>
+
 #include <exception>
 #include <iostream>
 #include <string>
@@ -11,7 +13,21 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/interrupt_cleanup.h"
 
+namespace {
+
+// glog (Ceres logs through it): messages at WARNING and above go to stderr, nothing below, and
+// no log file is written.
+void InitLogging(const char* argv0) {
+  FLAGS_logtostderr = true;
+  FLAGS_minloglevel = google::GLOG_WARNING;
+  FLAGS_stderrthreshold = google::GLOG_WARNING;
+  google::InitGoogleLogging(argv0);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  InitLogging(argc > 0 ? argv[0] : "kinetrace");
   CLI::App app{
       "kinetrace — multi-camera motion capture for biomechanics: calibrate, detect, triangulate, "
       "diagnose, smooth, fit.",

@@ -19,6 +19,7 @@ PACKAGES=(
   libgmock-dev
   libbenchmark-dev
   libceres-dev
+  libgoogle-glog-dev   # apps/ initialise glog (Ceres logs through it)
   libpugixml-dev
   libopencv-dev
   libopencv-contrib-dev

@@ -214,4 +214,20 @@ TEST(FitCli, MostFramesFailingIsAFailedFit) {
   EXPECT_EQ(r.exit_code, 0) << r.all;
 }
 
+// Ceres logs through glog: a frame whose fit fails on a huge coordinate (1e300 m) gets Ceres's
+// message on stderr, but never glog's "Logging before InitGoogleLogging()" preamble.
+TEST(FitCli, CeresMessagesComeWithoutGlogsPreamble) {
+  TempDir dir;
+  const std::string trc = EditedGaitMarkers(dir, "huge.trc", [](kt::MarkerTrajectories* d) {
+    d->SetSample(3, 0, Eigen::Vector3d(1e300, 1.0, 0.0));
+  });
+  const auto r = RunKinetrace(
+      "fit --model " + Quote(SharedData("opensim/gait2354_synthetic/subject01_simbody.osim")) +
+      " --markers " + Quote(trc) + " --out " + Quote(dir.file("h.mot")) + " --threads 2");
+  EXPECT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.all.find("1 failed"), std::string::npos) << r.all;  // Ceres did run and fail
+  EXPECT_EQ(r.all.find("InitGoogleLogging"), std::string::npos) << r.all;
+  EXPECT_EQ(r.all.find("WARNING: Logging before"), std::string::npos) << r.all;
+}
+
 }  // namespace
