@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <functional>
+#include <limits>
 #include <string>
 
 #include "kinetrace/core/error.h"
@@ -228,6 +229,18 @@ TEST(MissingValueRule, C3dNonFiniteAnalogScaleIsAnError) {
     EXPECT_EQ(e.file(), "g.c3d");
     EXPECT_NE(std::string(e.what()).find("ANALOG:GEN_SCALE is nan"), std::string::npos) << e.what();
   }
+}
+
+// The writers print 15 digits; the largest doubles must still read back (15 digits of DBL_MAX
+// would be 1.79769313486232e308, beyond it).
+TEST(MissingValueRule, WrittenExtremesReadBack) {
+  Table t;
+  t.column_labels = {"t", "a"};
+  t.values.resize(2, 2);
+  t.values << 0.0, std::numeric_limits<double>::max(), 1.0, -std::numeric_limits<double>::max();
+  const Table back = ParseCsvTable(SerializeCsvTable(t), "x.csv");
+  EXPECT_EQ(back.values(0, 1), std::numeric_limits<double>::max());
+  EXPECT_EQ(back.values(1, 1), -std::numeric_limits<double>::max());
 }
 
 }  // namespace

@@ -159,6 +159,9 @@ std::size_t CountNonBlankLines(std::string_view text) {
 }
 
 void AppendGeneral(std::string* out, double value, int significant_digits) {
+  // Near the largest double, fewer than 17 digits may round beyond it (1.79769313486232e308 at
+  // 15) and would not read back.
+  if (std::fabs(value) > 1.79769313486231e308) significant_digits = 17;
   char buffer[64];
   const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value,
                                     std::chars_format::general, significant_digits);

@@ -71,7 +71,8 @@ std::string_view StripBom(std::string_view text);
 std::size_t CountNonBlankLines(std::string_view text);
 
 // Appends `value` formatted like printf("%.<significant_digits>g") (trailing zeros dropped;
-// "nan"/"inf"/"-inf" for non-finite values). significant_digits must be in [1, 17].
+// "nan"/"inf"/"-inf" for non-finite values). significant_digits must be in [1, 17]. Finite values
+// above 1.79769313486231e308 in magnitude get 17 digits, so that they read back as finite.
 void AppendGeneral(std::string* out, double value, int significant_digits);
 // Appends `value` formatted like printf("%.<decimals>f"); decimals in [0, 17].
 void AppendFixed(std::string* out, double value, int decimals);
