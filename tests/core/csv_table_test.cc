@@ -78,5 +78,30 @@ TEST(CsvTable, WriteIsAtomicAndReadable) {
   EXPECT_THROW(ReadCsvTable(dir.file("missing.csv")), Error);
 }
 
+// Labels holding another delimiter the reader could detect, quotes or edge blanks come back.
+TEST(CsvTable, LabelsWithDelimitersQuotesAndBlanksRoundTrip) {
+  Table t;
+  t.column_labels = {"\xEF\xBB\xBFt;x", "a\tb", " c ", "d\"e,f"};
+  t.values = Eigen::MatrixXd::Constant(1, 4, 1.5);
+  const Table back = ParseCsvTable(SerializeCsvTable(t), "r.csv");
+  EXPECT_EQ(back.column_labels, t.column_labels);
+  // A delimiter inside a quoted header cell is not the file's delimiter.
+  const Table q = ParseCsvTable("\"a,b\";c\n1;2\n", "q.csv");
+  ASSERT_EQ(q.column_labels.size(), 2u);
+  EXPECT_EQ(q.column_labels[0], "a,b");
+}
+
+// A one-column table's missing value is not written as a blank line (which would be skipped).
+TEST(CsvTable, OneColumnMissingValuesKeepTheirRows) {
+  Table t;
+  t.column_labels = {"x"};
+  t.values.resize(3, 1);
+  t.values << 1.0, std::nan(""), 3.0;
+  const Table back = ParseCsvTable(SerializeCsvTable(t), "one.csv");
+  ASSERT_EQ(back.num_rows(), 3u);
+  EXPECT_TRUE(std::isnan(back.values(1, 0)));
+  EXPECT_EQ(back.values(2, 0), 3.0);
+}
+
 }  // namespace
 }  // namespace kt

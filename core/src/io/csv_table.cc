@@ -15,11 +15,24 @@ using io_detail::LineReader;
 
 namespace {
 
+// The first ',', ';' or tab of the header line outside double quotes; ',' when none.
 char DetectDelimiter(std::string_view header) {
+  bool quoted = false;
   for (char c : header) {
-    if (c == ',' || c == ';' || c == '\t') return c;
+    if (c == '"') quoted = !quoted;
+    if (!quoted && (c == ',' || c == ';' || c == '\t')) return c;
   }
   return ',';
+}
+
+// Whether the writer must quote `label` for the reader to get it back: it holds a delimiter the
+// reader may detect, a quote or a line break, starts or ends with a blank (cells are trimmed),
+// or starts with a UTF-8 byte order mark (stripped at the start of the file).
+bool NeedsQuotes(const std::string& label) {
+  return label.find_first_of(",;\t\"\r\n") != std::string::npos ||
+         (!label.empty() &&
+          (io_detail::IsSpace(label.front()) || io_detail::IsSpace(label.back()))) ||
+         label.rfind("\xEF\xBB\xBF", 0) == 0;
 }
 
 std::string Unquote(std::string_view cell) {
@@ -114,7 +127,7 @@ std::string SerializeCsvTable(const Table& table) {
   for (std::size_t c = 0; c < table.column_labels.size(); ++c) {
     const std::string& label = table.column_labels[c];
     if (c) out.push_back(',');
-    if (label.find_first_of(",\"\r\n") != std::string::npos) {
+    if (NeedsQuotes(label)) {
       out.push_back('"');
       for (char ch : label) {
         if (ch == '"') out.push_back('"');
@@ -130,7 +143,11 @@ std::string SerializeCsvTable(const Table& table) {
     for (Eigen::Index c = 0; c < table.values.cols(); ++c) {
       if (c) out.push_back(',');
       const double v = table.values(r, c);
-      if (!std::isnan(v)) io_detail::AppendGeneral(&out, v, 15);
+      if (!std::isnan(v)) {
+        io_detail::AppendGeneral(&out, v, 15);
+      } else if (table.values.cols() == 1) {
+        out += "nan";  // an empty cell would make a blank line, which the reader skips
+      }
     }
     out.push_back('\n');
   }

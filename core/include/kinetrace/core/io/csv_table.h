@@ -6,7 +6,8 @@
 //   0.00,12.5,3.1
 //   0.01,12.7,
 //
-//  * the delimiter is the first of ',', ';' or tab found in the header line (',' when none);
+//  * the delimiter is the first of ',', ';' or tab found in the header line outside double
+//    quotes (',' when none);
 //  * a header cell may be quoted ("...", with "" for a quote); blanks around cells are ignored;
 //  * an empty data cell or NaN ("nan", any case or sign) is a missing value: NaN in the table;
 //    "inf"/"infinity" (any sign or case) and numbers that overflow a double are errors;
@@ -28,7 +29,8 @@ Table ParseCsvTable(std::string_view text, const std::string& file_name_for_erro
 Table ReadCsvTable(const std::string& path);
 
 // Writes the column labels and values with ',' and 15 significant digits; NaN as an empty
-// cell. Labels holding a comma, a quote or a line break are quoted.
+// cell ("nan" in a table of one column, where an empty cell would be a blank line). Labels holding ',', ';', a tab, a quote or a line break, starting or ending with a
+// blank, or starting with a byte order mark, are quoted.
 std::string SerializeCsvTable(const Table& table);
 void WriteCsvTable(const std::string& path, const Table& table);  // atomic
 
