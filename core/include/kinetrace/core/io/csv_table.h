@@ -29,8 +29,9 @@ Table ParseCsvTable(std::string_view text, const std::string& file_name_for_erro
 Table ReadCsvTable(const std::string& path);
 
 // Writes the column labels and values with ',' and 15 significant digits; NaN as an empty
-// cell ("nan" in a table of one column, where an empty cell would be a blank line). Labels holding ',', ';', a tab, a quote or a line break, starting or ending with a
-// blank, or starting with a byte order mark, are quoted.
+// cell ("nan" in a table of one column, where an empty cell would be a blank line). Labels holding
+// ',', ';', a tab, a quote or a line break, starting or ending with a blank, or starting with a
+// byte order mark, are quoted.
 std::string SerializeCsvTable(const Table& table);
 void WriteCsvTable(const std::string& path, const Table& table);  // atomic
 
