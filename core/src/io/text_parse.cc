@@ -1,7 +1,9 @@
 #include "text_parse.h"
 
 #include <charconv>
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <system_error>
 
 #include "kinetrace/core/error.h"
@@ -69,6 +71,39 @@ bool ParseDouble(std::string_view cell, double* value) {
   return result.ec == std::errc() && result.ptr == last;
 }
 
+SampleCell ParseSampleCell(std::string_view cell, double* value) {
+  cell = Trim(cell);
+  *value = std::numeric_limits<double>::quiet_NaN();
+  if (cell.empty()) return SampleCell::kMissing;
+  const char* first = cell.data();
+  const char* last = cell.data() + cell.size();
+  if (*first == '+') {
+    ++first;
+    if (first == last || *first == '-' || *first == '+') return SampleCell::kNotNumber;
+  }
+  double parsed = 0.0;
+  const auto result = std::from_chars(first, last, parsed, std::chars_format::general);
+  if (result.ptr != last) return SampleCell::kNotNumber;
+  if (result.ec == std::errc::result_out_of_range) return SampleCell::kOutOfRange;
+  if (result.ec != std::errc()) return SampleCell::kNotNumber;
+  if (std::isnan(parsed)) return SampleCell::kMissing;
+  if (std::isinf(parsed)) return SampleCell::kInfinite;
+  *value = parsed;
+  return SampleCell::kNumber;
+}
+
+std::string SampleCellProblem(SampleCell kind, std::string_view cell) {
+  const std::string quoted = Quote(Trim(cell));
+  switch (kind) {
+    case SampleCell::kInfinite:
+      return quoted + " is infinite (a missing sample is an empty cell or nan)";
+    case SampleCell::kOutOfRange:
+      return quoted + " is outside the range of a double";
+    default:
+      return quoted + " is not a number";
+  }
+}
+
 bool ParseUnsigned(std::string_view cell, std::uint64_t* value) {
   cell = Trim(cell);
   if (cell.empty()) return false;
@@ -124,6 +159,9 @@ std::size_t CountNonBlankLines(std::string_view text) {
 }
 
 void AppendGeneral(std::string* out, double value, int significant_digits) {
+  // Near the largest double, fewer than 17 digits may round beyond it (1.79769313486232e308 at
+  // 15) and would not read back.
+  if (std::fabs(value) > 1.79769313486231e308) significant_digits = 17;
   char buffer[64];
   const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value,
                                     std::chars_format::general, significant_digits);
@@ -137,6 +175,12 @@ void AppendFixed(std::string* out, double value, int decimals) {
       std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::fixed, decimals);
   if (result.ec != std::errc()) throw Error::Internal("fixed-point formatting overflowed");
   out->append(buffer, result.ptr);
+}
+
+std::string FormatNumber(double value) {
+  std::string out;
+  AppendGeneral(&out, value, 6);
+  return out;
 }
 
 void AppendUnsigned(std::string* out, std::uint64_t value) {
