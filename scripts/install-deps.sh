@@ -25,6 +25,7 @@ PACKAGES=(
   libopencv-contrib-dev
   libapriltag-dev
   ffmpeg
+  libavutil-dev        # vision/ counts FFmpeg's decoding errors through its log callback
   # report/: npm installs uPlot at build time; the report test loads the page in Chromium.
   nodejs
   npm

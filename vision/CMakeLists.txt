@@ -6,6 +6,10 @@ kt_add_library(vision)
 target_link_libraries(kt_vision PUBLIC kinetrace::core Eigen3::Eigen Threads::Threads
   PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio apriltag::apriltag
   $<BUILD_INTERFACE:kt_warnings>)
+# libavutil: the log callback that counts FFmpeg's decoding errors per video (OpenCV decodes
+# through FFmpeg but reports no decoding error).
+# Linked by name (libavutil-dev), so that consumers of the installed static library link it too.
+target_link_libraries(kt_vision PRIVATE avutil)
 
 # The whole-pattern tag fit's inner loops take square roots of non-negative values lane by lane:
 # without errno (never read) the compiler can use vector square roots there. Results unchanged.

@@ -6,8 +6,10 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <string>
+#include <thread>
 
 #include "kinetrace/core/error.h"
 #include "test_support.h"
@@ -75,6 +77,52 @@ TEST(FootageCheck, CompleteFootagePasses) {
     EXPECT_EQ(c.constant_frames, 0) << ToString(format);
     EXPECT_EQ(c.first_content_frame, 0);
     EXPECT_TRUE(c.warnings.empty()) << ToString(format) << ": " << c.warnings.front();
+  }
+}
+
+// `path` with bytes overwritten at a few places in its middle half (the headers intact).
+void Garble(const std::string& path) {
+  std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+  const auto size = static_cast<std::streamoff>(fs::file_size(path));
+  for (int i = 0; i < 24; ++i) {
+    f.seekp(size / 4 + (size / 2) * i / 24);
+    const char junk[3] = {'\x5a', '\xa5', '\x00'};
+    f.write(junk, 3);
+  }
+}
+
+// Reads `path` to the end; returns the decoding errors counted for it.
+int DecodeErrorsOf(const std::string& path) {
+  FrameReader reader(path);
+  Frame f;
+  while (reader.Next(&f)) {
+  }
+  return reader.decode_errors();
+}
+
+TEST(FootageCheck, DamagedVideoIsNamedByItsDecodingErrors) {
+  kt::testing::TempDir dir;
+  const std::string clean = Write(dir.file("clean"), FootageFormat::kMp4, 60);
+  const std::string damaged = Write(dir.file("damaged"), FootageFormat::kMp4, 60);
+  Garble(damaged);
+  EXPECT_EQ(DecodeErrorsOf(clean), 0);
+  // Both decoded at once, in two threads: the errors are the damaged video's only.
+  int errors[2] = {-1, -1};
+  std::thread a([&] { errors[0] = DecodeErrorsOf(clean); });
+  std::thread b([&] { errors[1] = DecodeErrorsOf(damaged); });
+  a.join();
+  b.join();
+  EXPECT_EQ(errors[0], 0);
+  EXPECT_GT(errors[1], 0);
+  // The footage check warns by camera (or, when frames were lost too, it is an error).
+  try {
+    const FootageCheck c = Inspect("cam_2", damaged);
+    EXPECT_GT(c.decode_errors, 0);
+    ASSERT_FALSE(c.warnings.empty());
+    EXPECT_NE(c.warnings.back().find("cam_2: FFmpeg reported "), std::string::npos)
+        << c.warnings.back();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cam_2: decoding stopped"), std::string::npos) << e.what();
   }
 }
 

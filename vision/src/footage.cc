@@ -1,5 +1,7 @@
 #include "kinetrace/vision/footage.h"
 
+#include "decode_errors.h"
+
 #include <unistd.h>
 #include <algorithm>
 #include <cerrno>
@@ -51,6 +53,15 @@ void ToGray(const cv::Mat& in, Frame* out) {
 }  // namespace
 
 struct FrameReader::Impl {
+  Impl() : error_slot(internal::AcquireDecodeErrorSlot()) {}
+  ~Impl() {
+    capture.release();  // ends the decoder's threads before the slot is freed
+    internal::ReleaseDecodeErrorSlot(error_slot);
+  }
+  Impl(const Impl&) = delete;
+  Impl& operator=(const Impl&) = delete;
+
+  int error_slot;  // counts FFmpeg's decoding errors for this video
   cv::VideoCapture capture;
   std::vector<std::string> images;  // empty for videos
   cv::Mat scratch;
@@ -60,7 +71,9 @@ struct FrameReader::Impl {
   bool raw_grey = false;
 
   bool Open(const std::string& path) {
-    if (!capture.open(path, cv::CAP_FFMPEG) || !capture.isOpened()) return false;
+    const bool opened = internal::OpenAttributed(
+        error_slot, [&] { return capture.open(path, cv::CAP_FFMPEG) && capture.isOpened(); });
+    if (!opened) return false;
     if (raw_grey) capture.set(cv::CAP_PROP_FORMAT, -1);
     return true;
   }
@@ -133,6 +146,8 @@ FrameReader& FrameReader::operator=(FrameReader&&) noexcept = default;
 
 bool FrameReader::reads_packets() const { return impl_->raw_grey; }
 
+int FrameReader::decode_errors() const { return internal::DecodeErrors(impl_->error_slot); }
+
 bool FrameReader::Next(Frame* frame) {
   if (!impl_->images.empty()) {
     if (position_ >= static_cast<int>(impl_->images.size())) return false;
@@ -149,7 +164,10 @@ bool FrameReader::Next(Frame* frame) {
     ++position_;
     return true;
   }
-  if (!impl_->capture.read(impl_->scratch) || impl_->scratch.empty()) return false;
+  {
+    const internal::DecodeAttribution attribution(impl_->error_slot);
+    if (!impl_->capture.read(impl_->scratch) || impl_->scratch.empty()) return false;
+  }
   if (impl_->raw_grey) {
     const std::size_t n = static_cast<std::size_t>(width_) * height_;
     if (!impl_->scratch.isContinuous() || impl_->scratch.total() * impl_->scratch.elemSize() != n) {
@@ -184,6 +202,7 @@ void FrameReader::SeekTo(int index) {
     if (!impl_->Open(path_)) throw Error::Io(path_, "cannot reopen the video");
     position_ = 0;
   }
+  const internal::DecodeAttribution attribution(impl_->error_slot);
   while (position_ < index && impl_->capture.grab()) ++position_;
 }
 

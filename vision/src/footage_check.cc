@@ -59,7 +59,7 @@ bool IsConstantFrame(const Frame& frame, const FootageCheckOptions& options) {
 
 FootageInspector::FootageInspector(std::string camera, const FrameReader& reader,
                                    const FootageCheckOptions& options)
-    : options_(options) {
+    : options_(options), reader_(&reader) {
   check_.camera = std::move(camera);
   check_.path = reader.path();
   check_.width = reader.width();
@@ -101,6 +101,11 @@ FootageCheck FootageInspector::Finish() const {
   if (constant_ > 0) {
     c.warnings.push_back(cam + ": " + std::to_string(constant_) + " of " + std::to_string(frames_) +
                          " frames are black/constant");
+  }
+  c.decode_errors = reader_->decode_errors();
+  if (c.decode_errors > 0) {
+    c.warnings.push_back(cam + ": FFmpeg reported " + std::to_string(c.decode_errors) +
+                         " decoding errors (a damaged video: parts of some frames may be wrong)");
   }
   if (c.container_frames > 0 && frames_ > c.container_frames + slack) {
     c.warnings.push_back(cam + ": " + std::to_string(frames_) +

@@ -44,6 +44,10 @@ class FrameReader {
   // True when the video's packets are read as the frames without decoding (uncompressed 8-bit
   // grey, 'Y800', verified on the first frame; several times faster than decoding).
   bool reads_packets() const;
+  // The errors FFmpeg reported while decoding this video so far (corrupt slices, bad NAL units,
+  // missing references): > 0 for a damaged file whose frames the decoder patched up. Always 0
+  // for image folders and packet-read videos.
+  int decode_errors() const;
   // Skips to frame `index` (≥ 0; kt::Error kUsage otherwise). Videos decode sequentially and are
   // reopened to go back (kt::Error kIo when that fails); past the end, Next() returns false.
   void SeekTo(int index);

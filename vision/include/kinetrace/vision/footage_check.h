@@ -34,6 +34,7 @@ struct FootageCheck {
   int frames = 0;                  // frames decoded to the end
   int constant_frames = 0;         // of those, (nearly) constant (FootageCheckOptions)
   int first_content_frame = -1;    // the first frame that is not constant (−1: none)
+  int decode_errors = 0;           // errors FFmpeg reported while decoding (a damaged video)
   std::uint64_t content_hash = 0;  // hash of that frame's pixels (0 when none)
   std::vector<std::string> warnings;  // "<camera>: …", weaker input that still gives results
 };
@@ -53,13 +54,16 @@ class FootageInspector {
   // container reports (a truncated or corrupt file: the message names the frame where decoding
   // stopped; container counts derived from a duration are allowed one frame of rounding), or when
   // every frame is constant ("<camera>: every frame is black/constant"). Warns, in the result,
-  // for some constant frames (with their count) and for more frames than the container reports.
+  // for some constant frames (with their count), for more frames than the container reports and
+  // for decoding errors (a damaged video the decoder patched up: its frames are usable but parts
+  // of them may be wrong). The reader given to the constructor must still exist.
   FootageCheck Finish() const;
   int frames() const { return frames_; }
 
  private:
   FootageCheckOptions options_;
   FootageCheck check_;
+  const FrameReader* reader_;
   int frames_ = 0;
   int constant_ = 0;
 };
