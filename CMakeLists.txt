@@ -36,6 +36,14 @@ if(KT_SANITIZE)
   message(STATUS "kinetrace: sanitizers ${KT_SANITIZE}")
   add_compile_options(-fsanitize=${KT_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${KT_SANITIZE})
+  if(KT_SANITIZE MATCHES "address")
+    # Eigen's aligned allocator must agree with Debian's prebuilt Ceres, which is not sanitized:
+    # Eigen turns its handmade (offset-pointer) aligned malloc on when __SANITIZE_ADDRESS__ is
+    # defined, and Eigen templates instantiated on both sides would then free each other's blocks
+    # the wrong way. glibc's and ASan's malloc both return 16-byte-aligned memory on x86-64
+    # (Eigen's debug assertion checks it), so plain malloc/free is correct here too.
+    add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+  endif()
 endif()
 
 if(KT_FUZZ)
