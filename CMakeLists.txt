@@ -35,6 +35,10 @@ endif()
 if(KT_SANITIZE)
   message(STATUS "kinetrace: sanitizers ${KT_SANITIZE}")
   add_compile_options(-fsanitize=${KT_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  # Debug keeps its assertions and -g but optimises at -O1 (ASan's recommended level): Eigen's
+  # templates at -O0 under ASan run ~50x slower than Release, ~7x slower than at -O1, which puts
+  # the test suite out of reach of a person waiting.
+  add_compile_options($<$<CONFIG:Debug>:-O1>)
   add_link_options(-fsanitize=${KT_SANITIZE})
   if(KT_SANITIZE MATCHES "address")
     # Eigen's aligned allocator must agree with Debian's prebuilt Ceres, which is not sanitized:
