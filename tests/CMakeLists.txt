@@ -18,6 +18,11 @@ target_compile_definitions(kt_test_support INTERFACE
   KT_SHARED_DATA_DIR="${KT_SHARED_DATA_DIR}"
   KT_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   KT_KINETRACE_BINARY="$<TARGET_FILE:kinetrace>")
+# Sanitized builds run ~10x slower: the long statistical suites then run fewer seeded runs
+# with the same per-run assertions (tests read KT_SANITIZER_BUILD).
+if(KT_SANITIZE)
+  target_compile_definitions(kt_test_support INTERFACE KT_SANITIZER_BUILD=1)
+endif()
 
 kt_add_test_suite(kt_core_tests core kinetrace::core)
 kt_add_test_suite(kt_smoothing_tests smoothing kinetrace::smoothing)

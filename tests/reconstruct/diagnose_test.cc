@@ -61,9 +61,17 @@ double LandmarkRmsError(const DiagScene& s, const MarkerTrajectories& lm) {
   return std::sqrt(ss / n);
 }
 
+// Seeded scenes per reliability case: 40, in sanitizer builds 4 (each scene there takes ~30 s;
+// the same per-run assertions and allowed-miss rate over fewer scenes). KT_DIAGNOSE_SEEDS
+// overrides both.
 int Seeds() {
+#ifdef KT_SANITIZER_BUILD
+  constexpr int kDefaultSeeds = 4;
+#else
+  constexpr int kDefaultSeeds = 40;
+#endif
   const char* e = std::getenv("KT_DIAGNOSE_SEEDS");
-  return e ? std::max(1, std::atoi(e)) : 40;
+  return e ? std::max(1, std::atoi(e)) : kDefaultSeeds;
 }
 
 struct CaseResult {
