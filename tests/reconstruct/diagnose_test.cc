@@ -61,9 +61,9 @@ double LandmarkRmsError(const DiagScene& s, const MarkerTrajectories& lm) {
   return std::sqrt(ss / n);
 }
 
-// Seeded scenes per reliability case: 40, in sanitizer builds 4 (each scene there takes ~30 s;
-// the same per-run assertions and allowed-miss rate over fewer scenes). KT_DIAGNOSE_SEEDS
-// overrides both.
+// Seeded scenes per reliability case: 40, in sanitizer builds 4 (a scene there takes ~5 s, 40
+// would take > 3 min per case; the same per-run assertions and allowed-miss rate over fewer
+// scenes). KT_DIAGNOSE_SEEDS overrides both.
 int Seeds() {
 #ifdef KT_SANITIZER_BUILD
   constexpr int kDefaultSeeds = 4;
