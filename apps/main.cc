@@ -15,13 +15,16 @@
 
 namespace {
 
-// glog (Ceres logs through it): messages at WARNING and above go to stderr, nothing below, and
-// no log file is written.
+// glog (Ceres logs through it): only FATAL messages (a failed CHECK) reach stderr and no log file
+// is written. A solver that gives up on a frame is reported by kinetrace itself (the frame counted
+// as failed and named), so Ceres's own ERROR line would only repeat it. glog's flags are set
+// through its functions: Debian's libglog keeps its own copy of the FLAGS_ variables.
 void InitLogging(const char* argv0) {
-  FLAGS_logtostderr = true;
-  FLAGS_minloglevel = google::GLOG_WARNING;
-  FLAGS_stderrthreshold = google::GLOG_WARNING;
   google::InitGoogleLogging(argv0);
+  google::SetStderrLogging(google::GLOG_FATAL);
+  for (google::LogSeverity s : {google::GLOG_INFO, google::GLOG_WARNING, google::GLOG_ERROR}) {
+    google::SetLogDestination(s, "");  // no log file
+  }
 }
 
 }  // namespace

@@ -228,6 +228,7 @@ TEST(FitCli, CeresMessagesComeWithoutGlogsPreamble) {
   EXPECT_NE(r.all.find("1 failed"), std::string::npos) << r.all;  // Ceres did run and fail
   EXPECT_EQ(r.all.find("InitGoogleLogging"), std::string::npos) << r.all;
   EXPECT_EQ(r.all.find("WARNING: Logging before"), std::string::npos) << r.all;
+  EXPECT_EQ(r.all.find("Terminating:"), std::string::npos) << r.all;  // Ceres's own ERROR line
 }
 
 }  // namespace
