@@ -60,6 +60,12 @@ void RememberThread(long tid, int slot) {
   }
 }
 
+void ForgetThreadsOf(int slot) {
+  for (int i = 0; i < kThreads; ++i) {
+    if (g_thread_id[i].load() > 0 && g_thread_slot[i].load() == slot) g_thread_id[i].store(0);
+  }
+}
+
 extern "C" void CountDecodeErrors(void* context, int level, const char* format, va_list args) {
   if (level <= AV_LOG_ERROR) {
     const int slot = t_slot >= 0 ? t_slot : SlotOfThread(ThreadId());
@@ -92,9 +98,7 @@ int AcquireDecodeErrorSlot() {
 
 void ReleaseDecodeErrorSlot(int slot) {
   if (slot < 0 || slot >= kSlots) return;
-  for (int i = 0; i < kThreads; ++i) {
-    if (g_thread_id[i].load() > 0 && g_thread_slot[i].load() == slot) g_thread_id[i].store(0);
-  }
+  ForgetThreadsOf(slot);
   g_slot_used[slot].store(false);
 }
 
@@ -106,9 +110,7 @@ bool OpenAttributed(int slot, const std::function<bool()>& open) {
   const DecodeAttribution here(slot);
   if (slot < 0) return open();
   const std::lock_guard<std::mutex> lock(g_open_mutex);
-  for (int i = 0; i < kThreads; ++i) {  // the threads of an earlier open have ended
-    if (g_thread_id[i].load() > 0 && g_thread_slot[i].load() == slot) g_thread_id[i].store(0);
-  }
+  ForgetThreadsOf(slot);  // the threads of an earlier open have ended
   const std::set<long> before = ProcessThreads();
   const bool ok = open();
   for (long tid : ProcessThreads()) {
