@@ -38,7 +38,7 @@ demo: build-app
 
 # Address + undefined-behaviour sanitizers over the whole test suite.
 sanitize: deps
-	@cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DKT_SANITIZE=address,undefined -DKT_BUILD_BENCH=OFF
+	@cmake -S . -B build-sanitize -DCMAKE_BUILD_TYPE=Debug -DKT_SANITIZE=address,undefined -DKT_BUILD_BENCH=OFF $(CMAKE_FLAGS)
 	@cmake --build build-sanitize -j$(JOBS)
 	@cd build-sanitize && ctest --output-on-failure -j$(JOBS)
 
@@ -46,7 +46,7 @@ sanitize: deps
 FUZZ_SECONDS ?= 60
 fuzz: deps
 	@cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
-	  -DKT_FUZZ=ON -DKT_BUILD_TESTS=OFF -DKT_BUILD_BENCH=OFF
+	  -DKT_FUZZ=ON -DKT_BUILD_TESTS=OFF -DKT_BUILD_BENCH=OFF $(CMAKE_FLAGS)
 	@cmake --build build-fuzz -j$(JOBS)
 	@bash fuzz/run-all.sh build-fuzz $(FUZZ_SECONDS)
 

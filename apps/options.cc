@@ -5,15 +5,11 @@
 #include <functional>
 #include <utility>
 
+#include "kinetrace/core/error.h"
+
 namespace kt::app {
 
 namespace {
-
-std::string General(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
 
 // The option's text for a message: at most 40 characters, quoted.
 std::string Shown(const std::string& input) {
@@ -45,9 +41,9 @@ CLI::Validator NonNegativeNumber() {
 }
 
 CLI::Validator NumberWithin(double lo, double hi) {
-  const std::string range = General(lo) + " to " + General(hi);
+  const std::string range = FormatNumber(lo) + " to " + FormatNumber(hi);
   return FiniteNumber([lo, hi](double v) { return v >= lo && v <= hi; }, "from " + range,
-                      "FLOAT in [" + General(lo) + ", " + General(hi) + "]");
+                      "FLOAT in [" + FormatNumber(lo) + ", " + FormatNumber(hi) + "]");
 }
 
 void AddThreadsOption(CLI::App* cmd, int* threads) {

@@ -1,5 +1,6 @@
 #include "kinetrace/core/error.h"
 
+#include <charconv>
 #include <utility>
 
 namespace kt {
@@ -67,6 +68,13 @@ std::string Error::Format(const std::string& message, const std::string& file,
   }
   out += message;
   return out;
+}
+
+std::string FormatNumber(double value) {
+  char buffer[32];
+  const auto result =
+      std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::general, 6);
+  return std::string(buffer, result.ptr);
 }
 
 }  // namespace kt

@@ -10,7 +10,7 @@ namespace kt {
 
 TimeBase TimeBase::Constant(double rate_hz, double start_time_s) {
   if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) {
-    throw Error::Usage("frame rate must be positive and finite, got " + std::to_string(rate_hz));
+    throw Error::Usage("frame rate must be positive and finite, got " + FormatNumber(rate_hz));
   }
   if (!std::isfinite(start_time_s)) throw Error::Usage("start time must be finite");
   TimeBase tb;

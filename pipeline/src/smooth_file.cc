@@ -98,9 +98,15 @@ std::size_t SmoothSignalTable(const std::string& in_path, const std::string& out
     throw Error::BadInput(in_path, "needs a time column and a signal column");
   const Eigen::VectorXd t = in.values.col(0);
   for (Eigen::Index i = 0; i < t.size(); ++i) {
-    if (!std::isfinite(t[i]) || (i > 0 && !(t[i] > t[i - 1]))) {
-      throw Error::BadInputAtLine(in_path, i + 2,
-                                  "time (first column) must be strictly increasing");
+    const std::string row = "data row " + std::to_string(i + 1);
+    if (!std::isfinite(t[i])) {
+      throw Error::BadInput(in_path,
+                            row + " has no finite time (first column): " + FormatNumber(t[i]));
+    }
+    if (i > 0 && !(t[i] > t[i - 1])) {
+      throw Error::BadInput(in_path, "time (first column) must be strictly increasing: " + row +
+                                         " has " + FormatNumber(t[i]) + " s after " +
+                                         FormatNumber(t[i - 1]) + " s");
     }
   }
   Eigen::VectorXd weights;

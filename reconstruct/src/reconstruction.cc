@@ -513,7 +513,7 @@ int ReferenceFrames(const Session& session, const PerCameraDetections& per_camer
         throw Error::BadInput(
             sc.timestamps,
             "timestamps must be seconds on the reference clock (reference frame f at f / " +
-                std::to_string(session.fps) + " Hz): the last, " + std::to_string(t.back()) +
+                FormatNumber(session.fps) + " Hz): the last, " + FormatNumber(t.back()) +
                 " s, is " + (last_frame < 0.0 ? "before its zero" : "far beyond the footage"));
       }
       if (n > 0) frames = std::max(frames, static_cast<int>(std::floor(last_frame + 1e-9)) + 1);

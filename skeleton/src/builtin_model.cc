@@ -126,11 +126,11 @@ struct TagAdder {
 void ValidateOptions(const BuiltinModelOptions& options) {
   const double H = options.height_m;
   if (!(H >= 0.5 && H <= 2.5)) {
-    throw Error::Usage("builtin model: height_m must be in [0.5, 2.5] m, got " + std::to_string(H));
+    throw Error::Usage("builtin model: height_m must be in [0.5, 2.5] m, got " + FormatNumber(H));
   }
   if (!(options.tag_size_m >= 0.005 && options.tag_size_m <= 0.08)) {
     throw Error::Usage("builtin model: tag_size_m must be in [0.005, 0.08] m, got " +
-                       std::to_string(options.tag_size_m));
+                       FormatNumber(options.tag_size_m));
   }
   if (options.first_tag_id < 0 || options.first_tag_id > 1000000) {
     throw Error::Usage("builtin model: first_tag_id must be in [0, 1000000]");
@@ -315,9 +315,9 @@ void CheckTagSpacing(const Model& m, double size, double H) {
     for (std::size_t k = i + 1; k < m.tags.size(); ++k) {
       if (m.tags[i].segment == m.tags[k].segment &&
           (m.tags[i].pose.translation - m.tags[k].pose.translation).norm() < 1.2 * size) {
-        throw Error::Usage("builtin model: tags of " + std::to_string(size) +
+        throw Error::Usage("builtin model: tags of " + FormatNumber(size) +
                            " m do not fit on segment '" + m.segments[m.tags[i].segment].name +
-                           "' of a " + std::to_string(H) + " m subject");
+                           "' of a " + FormatNumber(H) + " m subject");
       }
     }
   }

@@ -63,8 +63,8 @@ std::vector<double> CutoffGridValues(const CutoffGrid& grid, double default_max_
     throw Error::Usage("cutoff grid step must be > 0 Hz");
   }
   if (!(max_hz >= grid.min_hz) || !std::isfinite(max_hz)) {
-    throw Error::Usage("cutoff grid maximum must be >= its minimum " + std::to_string(grid.min_hz) +
-                       " Hz (got " + std::to_string(max_hz) + " Hz)");
+    throw Error::Usage("cutoff grid maximum must be >= its minimum " + FormatNumber(grid.min_hz) +
+                       " Hz (got " + FormatNumber(max_hz) + " Hz)");
   }
   const double count = std::floor((max_hz - grid.min_hz) / grid.step_hz + 1e-9) + 1.0;
   if (count > 1e6) throw Error::Usage("cutoff grid has more than 1e6 values");
@@ -202,8 +202,8 @@ ResidualAnalysisResult SelectCutoffResidualAnalysis(const Eigen::VectorXd& y, do
     ++count;
   }
   if (count < 2) {
-    throw Error::Usage("residual analysis: the tail [" + std::to_string(result.tail_min_hz) + ", " +
-                       std::to_string(result.tail_max_hz) + "] Hz holds fewer than 2 grid cutoffs");
+    throw Error::Usage("residual analysis: the tail [" + FormatNumber(result.tail_min_hz) + ", " +
+                       FormatNumber(result.tail_max_hz) + "] Hz holds fewer than 2 grid cutoffs");
   }
   const double denom = count * sxx - sx * sx;
   result.slope = denom > 0.0 ? (count * sxy - sx * sy) / denom : 0.0;

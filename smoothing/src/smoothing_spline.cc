@@ -1061,7 +1061,7 @@ void CheckFitInputs(const Eigen::VectorXd& t, const Eigen::MatrixXd& y,
     if (!std::isfinite(t[i])) Fail("time " + std::to_string(i) + " is not finite");
     if (i > 0 && !(t[i] > t[i - 1])) {
       Fail("times must be strictly increasing (t[" + std::to_string(i) +
-           "] = " + std::to_string(t[i]) + " ≤ t[" + std::to_string(i - 1) + "])");
+           "] = " + FormatNumber(t[i]) + " ≤ t[" + std::to_string(i - 1) + "])");
     }
   }
   if (!y.allFinite()) Fail("data contain NaN or infinite values");
@@ -1248,8 +1248,8 @@ class PenaltyPath {
   // Throws Error::Usage: p = 10^x (u-units) is beyond the numerically stable range.
   [[noreturn]] void Unreachable(double x) const {
     const double two_pi = 2.0 * std::numbers::pi;
-    Fail("p = " + std::to_string(std::pow(10.0, x) * to_si_) + " (equivalent cutoff " +
-         std::to_string(std::pow(10.0, -x / (2.0 * m_)) / (two_pi * T_)) +
+    Fail("p = " + FormatNumber(std::pow(10.0, x) * to_si_) + " (equivalent cutoff " +
+         FormatNumber(std::pow(10.0, -x / (2.0 * m_)) / (two_pi * T_)) +
          " Hz) is beyond the numerically stable range for m = " + std::to_string(m_) +
          "; use a lower m or a higher cutoff");
   }

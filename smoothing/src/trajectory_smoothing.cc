@@ -352,7 +352,7 @@ bool FilterSegment(const Eigen::MatrixXd& y, const SeriesSmoothingOptions& o,
       throw Error::Usage(
           "filters need a constant sampling rate; the times are not equidistant near "
           "t = " +
-          std::to_string(ts_all[i]) + " s (use the spline method)");
+          FormatNumber(ts_all[i]) + " s (use the spline method)");
     }
   }
   const double fs = 1.0 / spacing;
@@ -373,7 +373,7 @@ bool FilterSegment(const Eigen::MatrixXd& y, const SeriesSmoothingOptions& o,
   sr.cutoff_hz = cutoff;
   sr.parameter = cutoff;
   if (o.method == Method::kWiener) {
-    sr.note = "Wiener filter: noise power per bin " + std::to_string(noise_power);
+    sr.note = "Wiener filter: noise power per bin " + FormatNumber(noise_power);
   }
   return true;
 }

@@ -107,7 +107,7 @@ std::vector<double> WienerGain(const std::vector<double>& signal, const std::vec
   for (int j = 0; j <= half; ++j) {
     const double denominator = signal[j] + noise[j];
     if (!(denominator > 0.0)) {
-      throw Error::Usage("WienerFilter: signal + noise power is 0 at " + std::to_string(j * step) +
+      throw Error::Usage("WienerFilter: signal + noise power is 0 at " + FormatNumber(j * step) +
                          " Hz");
     }
     gain[j] = signal[j] / denominator;

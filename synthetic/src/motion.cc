@@ -159,7 +159,7 @@ Motion WalkMotion(const skeleton::Model& model, const WalkOptions& o) {
       motion.coordinates[i].Evaluate(t, &q, &qd, &qdd);
       if (q < c.range_min - 1e-12 || q > c.range_max + 1e-12) {
         throw Error::Usage("walk motion leaves the range of coordinate '" + c.name + "' (" +
-                           std::to_string(q) + " at t = " + std::to_string(t) + " s)");
+                           FormatNumber(q) + " at t = " + FormatNumber(t) + " s)");
       }
     }
   }

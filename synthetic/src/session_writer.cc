@@ -228,7 +228,7 @@ void CheckExposure(const SynthOptions& o, const Scene& scene) {
   }
   for (std::size_t c = 0; c < scene.camera_fps.size(); ++c) {
     if (o.exposure_s > 1.0 / scene.camera_fps[c] + 1e-12) {
-      throw Error::Usage("synth: exposure of " + std::to_string(1000.0 * o.exposure_s) +
+      throw Error::Usage("synth: exposure of " + FormatNumber(1000.0 * o.exposure_s) +
                          " ms is longer than the frame interval of camera " + std::to_string(c));
     }
   }

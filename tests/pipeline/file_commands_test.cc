@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -116,7 +117,12 @@ TEST(SmoothFile, FiltersIgnoreWeightsAndBadTablesAreErrors) {
   back.values << 0.0, 1.0, 0.02, 2.0, 0.01, 3.0;
   kt::WriteCsvTable(dir.file("back.csv"), back);
   ExpectError([&] { kt::pipeline::SmoothFile(dir.file("back.csv"), dir.file("e.csv"), o); },
-              Error::Kind::kBadInput, "strictly increasing");
+              Error::Kind::kBadInput, "data row 3 has 0.01 s after 0.02 s");
+  EXPECT_FALSE(fs::exists(dir.file("e.csv")));
+  back.values(1, 0) = std::numeric_limits<double>::quiet_NaN();
+  kt::WriteCsvTable(dir.file("nan.csv"), back);
+  ExpectError([&] { kt::pipeline::SmoothFile(dir.file("nan.csv"), dir.file("e.csv"), o); },
+              Error::Kind::kBadInput, "data row 2 has no finite time");
   EXPECT_FALSE(fs::exists(dir.file("e.csv")));
 }
 

@@ -253,5 +253,38 @@ TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
   EXPECT_THROW(set2.set_quad_decimate(1.0), Error);  // NOLINT(bugprone-use-after-move)
 }
 
+// max_bits_corrected reaches libapriltag: a tag with one data cell flipped decodes (hamming 1)
+// at the default 2 and is rejected at 0; values outside 0…3 throw.
+TEST(AprilTagDetector, MaxBitsCorrected) {
+  FamilyHolder fam;
+  std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
+  cells[3 * 8 + 4] ^= 1;  // a data cell (the border ring is cells 0 and 7)
+  const double cell = 1.0 / 8.0;
+  const Texture tex = [&](double x, double y) -> double {
+    const double cx = x / cell, cy = y / cell;
+    if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
+      return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
+    }
+    return 1.0;
+  };
+  const std::array<Eigen::Vector2d, 4> q = {
+      Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
+  const cv::Mat img = Render(400, 360, QuadHomography(1.0, 1.0, q), tex, 0.8, 2.0, 3);
+  const std::vector<TagDetection> a =
+      AprilTagDetector("tag36h11").Detect(img.data, img.cols, img.rows, img.step);
+  ASSERT_EQ(a.size(), 1u);
+  EXPECT_EQ(a[0].id, 17);
+  EXPECT_EQ(a[0].hamming, 1);
+  AprilTagOptions exact;
+  exact.max_bits_corrected = 0;
+  EXPECT_TRUE(
+      AprilTagDetector("tag36h11", exact).Detect(img.data, img.cols, img.rows, img.step).empty());
+  for (int bad : {-1, 4}) {
+    AprilTagOptions o;
+    o.max_bits_corrected = bad;
+    EXPECT_THROW(AprilTagDetector("tag36h11", o), Error) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace kt::vision

@@ -30,7 +30,10 @@ TEST(AprilTagFamily, NamesAndCodeCounts) {
   EXPECT_EQ(AprilTagFamilyCodes("tag99h99"), 0);
   EXPECT_EQ(FindAprilTagFamily("tag99h99"), nullptr);
   EXPECT_THROW(GetAprilTagFamily("tag99h99"), Error);
-  // Every family opens a detector; the template fit accepts exactly the flagged ones.
+  // Every family opens a detector; the template fit accepts exactly the flagged ones. Without bit
+  // correction: the correction table of the large families takes tens of seconds to build.
+  AprilTagOptions exact;
+  exact.max_bits_corrected = 0;
   for (const std::string& name : names) {
     const AprilTagFamily& f = GetAprilTagFamily(name);
     EXPECT_EQ(f.name, name);
@@ -38,7 +41,7 @@ TEST(AprilTagFamily, NamesAndCodeCounts) {
     EXPECT_EQ(static_cast<int>(f.code_words.size()), f.codes);
     EXPECT_EQ(TagTemplateRefiner::Supports(name), f.template_fit) << name;
     EXPECT_EQ(f.template_fit, !f.reversed_border) << name;
-    const AprilTagDetector det(name);
+    const AprilTagDetector det(name, exact);
     EXPECT_EQ(det.cells_across(), f.width_at_border) << name;
     EXPECT_EQ(det.reversed_border(), f.reversed_border) << name;
   }

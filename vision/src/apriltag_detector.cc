@@ -162,6 +162,9 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
     throw Error::Usage("AprilTag min_white_black_diff must be 0…255");
   }
   if (options.min_cluster_pixels < 0) throw Error::Usage("AprilTag min_cluster_pixels must be ≥ 0");
+  if (options.max_bits_corrected < 0 || options.max_bits_corrected > 3) {
+    throw Error::Usage("AprilTag max_bits_corrected must be 0…3");
+  }
   impl_ = std::make_unique<Impl>();
   impl_->destroy_family = fns->destroy;
   impl_->family = fns->create();
@@ -169,7 +172,7 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
   if (impl_->family == nullptr || impl_->detector == nullptr) {
     throw Error::Internal("libapriltag could not create the detector");
   }
-  apriltag_detector_add_family(impl_->detector, impl_->family);
+  apriltag_detector_add_family_bits(impl_->detector, impl_->family, options.max_bits_corrected);
   impl_->detector->quad_decimate = static_cast<float>(quad_decimate);
   impl_->detector->nthreads = threads;
   impl_->detector->refine_edges = options.libapriltag_refine_edges;

@@ -117,7 +117,7 @@ class Codec {
     const double m = std::frexp(std::fabs(static_cast<double>(v)), &ex);  // |v| = m·2^ex
     const int exponent = ex + 128;
     if (exponent <= 0 || exponent > 255) {
-      throw Error::Usage("value " + io_detail::FormatNumber(v) + " is outside the DEC float range");
+      throw Error::Usage("value " + FormatNumber(v) + " is outside the DEC float range");
     }
     const auto fraction = static_cast<std::uint32_t>(std::ldexp(2.0 * m - 1.0, 23));
     return (v < 0 ? 0x80000000u : 0u) | static_cast<std::uint32_t>(exponent) << 23 | fraction;

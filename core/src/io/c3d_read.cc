@@ -406,8 +406,7 @@ int C3dReader::ReadPointLayout(C3dFile* out) const {
     scale_at = At(*p);
   }
   if (!std::isfinite(scale) || scale == 0.0) {
-    Fail(scale_at,
-         "POINT:SCALE is " + io_detail::FormatNumber(scale) + " (must be finite and non-zero)");
+    Fail(scale_at, "POINT:SCALE is " + FormatNumber(scale) + " (must be finite and non-zero)");
   }
   out->point_scale = scale;
   out->storage = scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16;
@@ -437,7 +436,7 @@ double C3dReader::ReadRate() const {
     rate_at = At(*p);
   }
   if (!std::isfinite(rate) || rate <= 0.0) {
-    Fail(rate_at, "frame rate is " + io_detail::FormatNumber(rate) + " (must be finite and > 0)");
+    Fail(rate_at, "frame rate is " + FormatNumber(rate) + " (must be finite and > 0)");
   }
   return rate;
 }
@@ -472,7 +471,7 @@ std::int64_t C3dReader::ReadFrameCount(C3dFile* out) const {
         const double v = ParamDouble(*lf);
         frames_at = At(*lf);
         if (!std::isfinite(v) || v < 0 || v > 4294967295.0) {
-          Fail(frames_at, "POINT:LONG_FRAMES is " + io_detail::FormatNumber(v) +
+          Fail(frames_at, "POINT:LONG_FRAMES is " + FormatNumber(v) +
                               " (must be a whole number from 0 to 4294967295)");
         }
         frames = static_cast<std::int64_t>(std::llround(v));
@@ -578,14 +577,13 @@ C3dReader::AnalogScaling C3dReader::ReadAnalogScaling(std::size_t nch) const {
   }
   if (!std::isfinite(gen_scale)) {
     Fail(At(*Param("ANALOG", "GEN_SCALE")),
-         "ANALOG:GEN_SCALE is " + io_detail::FormatNumber(gen_scale) + " (must be finite)");
+         "ANALOG:GEN_SCALE is " + FormatNumber(gen_scale) + " (must be finite)");
   }
   for (std::size_t c = 0; c < nch; ++c) {
     if (c < off.size()) s.offset[c] = off[c];
     if (c < sc.size() && !std::isfinite(sc[c])) {
       Fail(At(*Param("ANALOG", "SCALE")), "ANALOG:SCALE of channel " + std::to_string(c + 1) +
-                                              " is " + io_detail::FormatNumber(sc[c]) +
-                                              " (must be finite)");
+                                              " is " + FormatNumber(sc[c]) + " (must be finite)");
     }
     s.gain[c] = (c < sc.size() ? sc[c] : 1.0) * gen_scale;
   }

@@ -230,9 +230,9 @@ std::size_t AnalogSamplesPerFrame(const AnalogChannels& analog, double rate, std
   }
   const double ratio = analog.rate_hz / rate;
   if (!std::isfinite(ratio) || ratio < 0.5 || std::fabs(ratio - std::round(ratio)) > 1e-6 * ratio) {
-    throw Error::Usage("analog rate " + io_detail::FormatNumber(analog.rate_hz) +
-                       " Hz is not a whole multiple of the frame rate " +
-                       io_detail::FormatNumber(rate) + " Hz");
+    throw Error::Usage("analog rate " + FormatNumber(analog.rate_hz) +
+                       " Hz is not a whole multiple of the frame rate " + FormatNumber(rate) +
+                       " Hz");
   }
   if (ratio > 65535.0) throw Error::Usage("more than 65535 analog samples per frame");
   const auto spf = static_cast<std::size_t>(std::lround(ratio));
@@ -278,9 +278,8 @@ float ChoosePointScale(const PointRange& range, const AnalogChannels& analog, bo
                        double units_per_m, LengthUnit unit) {
   constexpr double kFloatMax = std::numeric_limits<float>::max();
   if (range.max_abs > kFloatMax) {
-    throw Error::Usage("a coordinate is too large for a C3D file (" +
-                       io_detail::FormatNumber(range.max_abs) + " " + std::string(ToString(unit)) +
-                       ")");
+    throw Error::Usage("a coordinate is too large for a C3D file (" + FormatNumber(range.max_abs) +
+                       " " + std::string(ToString(unit)) + ")");
   }
   if (analog.num_channels() > 0 && analog.samples.cwiseAbs().maxCoeff() > kFloatMax) {
     throw Error::Usage("an analog sample is too large for a C3D file");

@@ -223,8 +223,7 @@ std::string SerializeTrajectoriesCsv(const MarkerTrajectories& data,
         if (!valid) continue;
         const double value = p[k] * units_per_metre;
         if (!std::isfinite(value)) {
-          throw Error::Usage("coordinate " + io_detail::FormatNumber(p[k]) + " m overflows in " +
-                             unit);
+          throw Error::Usage("coordinate " + FormatNumber(p[k]) + " m overflows in " + unit);
         }
         io_detail::AppendGeneral(&out, value, kDigits);
       }

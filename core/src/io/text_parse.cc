@@ -177,12 +177,6 @@ void AppendFixed(std::string* out, double value, int decimals) {
   out->append(buffer, result.ptr);
 }
 
-std::string FormatNumber(double value) {
-  std::string out;
-  AppendGeneral(&out, value, 6);
-  return out;
-}
-
 void AppendUnsigned(std::string* out, std::uint64_t value) {
   char buffer[24];
   const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value);

@@ -76,8 +76,6 @@ std::size_t CountNonBlankLines(std::string_view text);
 void AppendGeneral(std::string* out, double value, int significant_digits);
 // Appends `value` formatted like printf("%.<decimals>f"); decimals in [0, 17].
 void AppendFixed(std::string* out, double value, int decimals);
-// `value` like printf("%g") (6 significant digits; "nan", "inf", "-inf"), for messages.
-std::string FormatNumber(double value);
 // Appends the decimal digits of `value`.
 void AppendUnsigned(std::string* out, std::uint64_t value);
 

@@ -299,7 +299,7 @@ void ParseDataRows(LineReader* lines_io, std::size_t num_markers, double units_p
     if (frame > 0 && !(time > times[frame - 1])) {
       throw Error::BadInputAtLine(
           file, line_number,
-          "time " + io_detail::FormatNumber(time) + " s is not after the previous row's time");
+          "time " + FormatNumber(time) + " s is not after the previous row's time");
     }
     times[frame] = time;
 
@@ -455,7 +455,7 @@ std::string SerializeTrc(const MarkerTrajectories& data, const TrcWriteOptions& 
         for (int k = 0; k < 3; ++k) {
           const double value = p[k] * units_per_metre;
           if (!std::isfinite(value)) {
-            throw Error::Usage("coordinate " + io_detail::FormatNumber(p[k]) +
+            throw Error::Usage("coordinate " + FormatNumber(p[k]) +
                                " m overflows in the TRC unit " + std::string(ToString(unit)));
           }
           io_detail::AppendGeneral(&out, value, digits);

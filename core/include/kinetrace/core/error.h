@@ -60,4 +60,8 @@ class Error : public std::runtime_error {
   std::optional<std::int64_t> line_;
 };
 
+// `value` for a message, like printf("%g"): 6 significant digits, "nan", "inf", "-inf"; the same
+// in every locale.
+std::string FormatNumber(double value);
+
 }  // namespace kt

@@ -55,6 +55,11 @@ struct AprilTagOptions {
   int min_white_black_diff = 5;
   // libapriltag's qtp.min_cluster_pixels (≥ 0): smaller boundary clusters are not fitted.
   int min_cluster_pixels = 5;
+  // Bit errors a decode may correct, 0…3 (libapriltag's default 2). libapriltag builds a table of
+  // every code word with up to this many bits flipped when the detector is made: at 2 that takes
+  // seconds and hundreds of MB for the families of tens of thousands of codes (tagStandard52h13,
+  // tagCircle49h12, tagCustom48h12), and 3 is only practical for small families.
+  int max_bits_corrected = 2;
 };
 
 // libapriltag detector for one tag family. Owns the apriltag_detector_t and its family.
@@ -63,7 +68,7 @@ class AprilTagDetector {
  public:
   // Families: AprilTagFamilyNames() (apriltag_family.h). Throws kt::Error (kBadInput) for an
   // unknown family, kUsage for quad_decimate < 1 (or not finite), threads outside 1…256,
-  // min_white_black_diff outside 0…255 or min_cluster_pixels < 0.
+  // min_white_black_diff outside 0…255, min_cluster_pixels < 0 or max_bits_corrected outside 0…3.
   explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
   ~AprilTagDetector();
   AprilTagDetector(AprilTagDetector&& other) noexcept;
