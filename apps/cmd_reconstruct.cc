@@ -1,5 +1,7 @@
 // kinetrace reconstruct (--session SESSION.toml [--calibration C.toml] |
-//   --calibration C.toml --footage F0 F1 ... --markers MAP.toml [--fps F])
+//   --calibration C.toml --footage F0 F1 ... --markers MAP.toml [--fps F] |
+//   --observations TABLE.csv --pixels opencv|corner|one-based (--session S | --calibration C.toml
+//   --fps F [--markers MAP.toml]))
 //   [--out landmarks.c3d] [--residuals FILE.csv] [--report FILE.json] [--unit mm|m]
 //   [--max-reprojection-px PX] [--track-tags] [--threads N] [--quiet]
 #include <filesystem>
@@ -15,6 +17,7 @@
 #include "kinetrace/core/session.h"
 #include "kinetrace/pipeline/artefacts.h"
 #include "kinetrace/pipeline/footage_session.h"
+#include "kinetrace/pipeline/session_check.h"
 #include "kinetrace/pipeline/stages.h"
 #include "options.h"
 #include "progress.h"
@@ -29,6 +32,8 @@ struct ReconstructCli {
   std::string calibration;
   std::vector<std::string> footage;
   std::string markers;
+  std::string observations;
+  std::string pixels;
   double fps = 0.0;
   std::string out = "landmarks.c3d";
   std::string residuals;
@@ -63,7 +68,92 @@ std::string DefaultResidualsPath(const std::string& out) {
   return (p.parent_path() / (p.stem().string() + "_residuals.csv")).string();
 }
 
+// Prints the summary; 1 when no landmark was triangulated.
+int Finish(const ReconstructCli& c, const std::string& residuals,
+           const pipeline::ReconstructStageResult& r) {
+  const reconstruct::ReconstructionSummary& s = r.summary;
+  if (!c.quiet) {
+    std::cerr << "reconstruct: " << s.frames << " frames, " << s.landmarks << " landmarks, "
+              << 100.0 * s.valid_fraction << " % triangulated, median reprojection RMS "
+              << s.median_rms_px << " px, " << s.dropped_observations
+              << " observations dropped as outliers; detection " << s.seconds_detect
+              << " s, triangulation " << s.seconds_triangulate << " s\n";
+    for (const std::string& w : s.warnings) std::cerr << "reconstruct: warning: " << w << "\n";
+    std::cerr << "reconstruct: wrote " << c.out << " and " << residuals << "\n";
+  }
+  if (s.valid_fraction == 0.0) {
+    std::cerr << "reconstruct: no landmark was seen by two cameras\n";
+    return 1;
+  }
+  return 0;
+}
+
+// --observations: another detector's 2-D observations instead of footage.
+int RunFromObservations(const ReconstructCli& c) {
+  if (!c.footage.empty()) {
+    throw Error::Usage("reconstruct: give either --observations or --footage, not both");
+  }
+  if (c.track_tags || c.full_frame) {
+    throw Error::Usage(
+        "reconstruct: --track-tags and --full-frame are for footage, not for "
+        "--observations");
+  }
+  const auto pixels = reconstruct::PixelConventionFromString(c.pixels);
+  if (!pixels) {
+    throw Error::Usage(
+        "reconstruct: --observations needs --pixels: opencv (pixel (0,0) is the centre of the "
+        "top-left pixel), corner (its top-left corner) or one-based (its centre is (1,1))");
+  }
+  pipeline::ObservationsInput input;
+  input.table = c.observations;
+  input.pixels = *pixels;
+  input.fps = c.fps;
+  std::string calibration = c.calibration;
+  std::vector<NamedPath> inputs = {{"--observations", c.observations}};
+  if (!c.session.empty()) {
+    const Session session = ReadSessionToml(c.session);
+    inputs.push_back({"--session", c.session});
+    if (calibration.empty()) calibration = session.calibration_file;
+    if (!(input.fps > 0.0)) input.fps = session.fps;
+    if (!session.tags.empty()) {
+      pipeline::CheckMarkerMap(session);
+      input.markers = reconstruct::MarkerMap::FromSession(session);
+    }
+  } else if (!c.markers.empty()) {
+    const Session map = ReadMarkerMapToml(c.markers);
+    pipeline::CheckMarkerMap(map);
+    input.markers = reconstruct::MarkerMap::FromSession(map);
+    inputs.push_back({"--markers", c.markers});
+  }
+  if (calibration.empty()) throw Error::Usage("reconstruct: --calibration is required");
+  if (!(input.fps > 0.0)) {
+    throw Error::Usage("reconstruct: an observation table has no frame rate: give --fps");
+  }
+  LengthUnit unit;
+  if (!ParseLengthUnit(c.unit, &unit)) throw Error::Usage("reconstruct: --unit must be m or mm");
+  const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
+  inputs.push_back({"--calibration", calibration});
+  CheckOutputsDistinct(inputs,
+                       {{"--out", c.out}, {"--residuals", residuals}, {"--report", c.report}});
+  CreateParentFolders({c.out, residuals, c.report});
+  pipeline::ArtefactLayout layout;
+  layout.Set(pipeline::Artefact::kCalibration, calibration);
+  layout.Set(pipeline::Artefact::kLandmarksRaw, c.out);
+  layout.Set(pipeline::Artefact::kResiduals, residuals);
+  layout.Set(pipeline::Artefact::kReconstructReport, c.report);
+  pipeline::ReconstructStageOptions options;
+  options.unit = unit;
+  if (c.max_reprojection_px > 0.0) {
+    options.reconstruct.triangulation.outlier_threshold_px = c.max_reprojection_px;
+  }
+  return Finish(c, residuals, pipeline::ReconstructObservationsStage(input, layout, options));
+}
+
 int RunReconstruct(const ReconstructCli& c) {
+  if (!c.observations.empty()) return RunFromObservations(c);
+  if (!c.pixels.empty()) {
+    throw Error::Usage("reconstruct: --pixels is the convention of an --observations table");
+  }
   std::string calibration = c.calibration;
   Session session;
   Rig rig;
@@ -114,20 +204,7 @@ int RunReconstruct(const ReconstructCli& c) {
   };
   const pipeline::ReconstructStageResult r = pipeline::ReconstructStage(session, layout, options);
   progress.Finish();
-  const reconstruct::ReconstructionSummary& s = r.summary;
-  if (!c.quiet) {
-    std::cerr << "reconstruct: " << s.frames << " frames, " << s.landmarks << " landmarks, "
-              << 100.0 * s.valid_fraction << " % triangulated, median reprojection RMS "
-              << s.median_rms_px << " px, " << s.dropped_observations
-              << " observations dropped as outliers; detection " << s.seconds_detect
-              << " s, triangulation " << s.seconds_triangulate << " s\n"
-              << "reconstruct: wrote " << c.out << " and " << residuals << "\n";
-  }
-  if (s.valid_fraction == 0.0) {
-    std::cerr << "reconstruct: no landmark was seen by two cameras\n";
-    return 1;
-  }
-  return 0;
+  return Finish(c, residuals, r);
 }
 
 }  // namespace
@@ -144,7 +221,14 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
   cmd->add_option("--footage", o->footage,
                   "trial footage, one video or image folder per camera in calibration order");
   cmd->add_option("--markers", o->markers, "marker map TOML ([markers] table as in a session)");
-  cmd->add_option("--fps", o->fps, "frame rate (Hz; default: the first video's)")
+  cmd->add_option("--observations", o->observations,
+                  "2-D observations of another detector instead of footage: a CSV table "
+                  "frame,camera,tag,corner,u,v or frame,camera,landmark,u,v (README)");
+  cmd->add_option("--pixels", o->pixels,
+                  "pixel convention of the --observations table: opencv (pixel (0,0) is the "
+                  "centre of the top-left pixel), corner (its top-left corner), one-based")
+      ->check(CLI::IsMember({"opencv", "corner", "one-based"}));
+  cmd->add_option("--fps", o->fps, "frame rate (Hz; default: the first video's, or the session's)")
       ->check(NumberWithin(0.001, 100000.0));
   cmd->add_option("--out", o->out, "landmarks C3D (default landmarks.c3d)");
   cmd->add_option("--residuals", o->residuals,

@@ -1,4 +1,6 @@
 // The reconstruct stage: reconstruct::ReconstructSession with its artefacts.
+#include <algorithm>
+#include <cmath>
 #include <iomanip>
 #include <sstream>
 
@@ -11,15 +13,14 @@
 
 namespace kt::pipeline {
 
-ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLayout& layout,
-                                        const ReconstructStageOptions& options) {
-  const Rig rig = ReadCalibrationToml(layout.Path(Artefact::kCalibration));
-  if (session.tags.empty()) {
-    throw Error::BadInput(session.path, "the marker map lists no tag ([markers] tags)");
-  }
-  CheckMarkerMap(session);
-  const reconstruct::ReconstructionResult r =
-      reconstruct::ReconstructSession(session, rig, options.reconstruct);
+namespace {
+
+// Writes the landmarks, the observation table and (when wanted) the report of `r`, and says in
+// one line what the reconstruction gave.
+ReconstructStageResult WriteReconstruction(const reconstruct::ReconstructionResult& r,
+                                           const Rig& rig, const std::string& observations,
+                                           const ArtefactLayout& layout,
+                                           const ReconstructStageOptions& options) {
   C3dWriteOptions c3d;
   c3d.unit = options.unit;
   WriteC3d(layout.Path(Artefact::kLandmarksRaw), r.landmarks, c3d);
@@ -29,17 +30,59 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
     reconstruct::WriteReconstructionReport(
         layout.Path(Artefact::kReconstructReport), s, rig,
         {layout.FinalPath(Artefact::kCalibration), layout.FinalPath(Artefact::kLandmarksRaw),
-         layout.FinalPath(Artefact::kResiduals)});
+         layout.FinalPath(Artefact::kResiduals), observations});
   }
   ReconstructStageResult out;
   out.summary = s;
-  out.footage_seconds = s.frames / session.fps;
+  out.footage_seconds = s.frames / r.landmarks.time_base().rate_hz();
   std::ostringstream os;
   os << s.frames << " frames, " << s.landmarks << " landmarks, " << std::fixed
      << std::setprecision(1) << 100.0 * s.valid_fraction << " % triangulated, median RMS "
      << std::setprecision(3) << s.median_rms_px << " px";
   out.summary_line = os.str();
   return out;
+}
+
+}  // namespace
+
+ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLayout& layout,
+                                        const ReconstructStageOptions& options) {
+  const Rig rig = ReadCalibrationToml(layout.Path(Artefact::kCalibration));
+  if (session.tags.empty()) {
+    throw Error::BadInput(session.path, "the marker map lists no tag ([markers] tags)");
+  }
+  CheckMarkerMap(session);
+  const reconstruct::ReconstructionResult r =
+      reconstruct::ReconstructSession(session, rig, options.reconstruct);
+  return WriteReconstruction(r, rig, "", layout, options);
+}
+
+ReconstructStageResult ReconstructObservationsStage(const ObservationsInput& input,
+                                                    const ArtefactLayout& layout,
+                                                    const ReconstructStageOptions& options) {
+  if (!(input.fps > 0.0) || !std::isfinite(input.fps)) {
+    throw Error::Usage("reconstruct: the frame rate of an observation table must be > 0 Hz");
+  }
+  const Rig rig = ReadCalibrationToml(layout.Path(Artefact::kCalibration));
+  const reconstruct::ImportedObservations imported =
+      reconstruct::ReadObservationImport(input.table, rig, input.pixels);
+  const reconstruct::MarkerMap map =
+      input.markers ? *input.markers : reconstruct::MarkerMapOfTags(imported);
+  if (imported.kind == reconstruct::ObservationTableKind::kTagCorners) {
+    const bool any = std::any_of(imported.tag_ids.begin(), imported.tag_ids.end(),
+                                 [&](int id) { return map.TagIndex(id) >= 0; });
+    if (!any) {
+      throw Error::BadInput(input.table, "none of the table's tags is in the marker map");
+    }
+  }
+  reconstruct::ReconstructionResult r = reconstruct::TriangulateImported(
+      imported, rig, map, input.fps, options.reconstruct.triangulation);
+  if (imported.missing_observations > 0) {
+    r.summary.warnings.push_back(std::to_string(imported.missing_observations) +
+                                 " observation(s) of '" + input.table +
+                                 "' skipped: an empty or NaN u or v (for a tag, in any corner)");
+  }
+  return WriteReconstruction(r, rig, input.table, layout, options);
 }
 
 }  // namespace kt::pipeline

@@ -252,30 +252,98 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
   return lost;
 }
 
+namespace {
+
+// Triangulates frame after frame into one ReconstructionResult: the landmarks (metres), the
+// observation records with their residuals and the summary counts.
+class FrameTriangulator {
+ public:
+  FrameTriangulator(const Rig& rig, const std::vector<std::string>& names, int frames, double fps,
+                    const TriangulationOptions& options)
+      : rig_(rig), tri_(rig, options), nl_(static_cast<int>(names.size())) {
+    if (!(fps > 0.0)) throw Error::Usage("reconstruct: fps must be positive");
+    out_.landmarks = MarkerTrajectories(frames, names, TimeBase::Constant(fps));
+    out_.landmarks.set_source_unit(LengthUnit::kMetre);
+    out_.angle_deg.assign(static_cast<std::size_t>(frames) * nl_, kNaN);
+    out_.summary.frames = frames;
+    out_.summary.landmarks = nl_;
+    out_.summary.detections_per_camera.assign(rig.size(), 0);
+  }
+
+  long& detections(int camera) { return out_.summary.detections_per_camera[camera]; }
+
+  // Triangulates frame f from obs[l], the observations of landmark l (reordered by camera).
+  void Frame(int f, std::vector<std::vector<Observation2D>>* obs) {
+    for (int l = 0; l < nl_; ++l) {
+      std::vector<Observation2D>& o = (*obs)[l];
+      if (o.empty()) continue;
+      const TriangulatedPoint p = tri_.Triangulate(o);
+      std::sort(o.begin(), o.end(),
+                [](const Observation2D& a, const Observation2D& b) { return a.camera < b.camera; });
+      for (const Observation2D& ob : o) Record(f, l, ob, p);
+      if (!p.valid) continue;
+      out_.landmarks.SetSample(f, l, p.position, p.ray_distance_m, p.camera_mask);
+      out_.angle_deg[static_cast<std::size_t>(f) * nl_ + l] = p.angle_deg;
+      rms_.push_back(p.rms_px);
+      ++valid_;
+    }
+  }
+
+  ReconstructionResult Finish() {
+    const double samples = static_cast<double>(out_.summary.frames) * nl_;
+    out_.summary.valid_fraction = samples > 0 ? static_cast<double>(valid_) / samples : 0.0;
+    if (!rms_.empty()) {
+      std::nth_element(rms_.begin(), rms_.begin() + rms_.size() / 2, rms_.end());
+      out_.summary.median_rms_px = rms_[rms_.size() / 2];
+    }
+    out_.summary.seconds_triangulate =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+    return std::move(out_);
+  }
+
+ private:
+  void Record(int f, int l, const Observation2D& o, const TriangulatedPoint& p) {
+    ObservationRecord r;
+    r.frame = f;
+    r.landmark = l;
+    r.camera = o.camera;
+    r.pixel = o.pixel;
+    if (p.valid) {
+      const auto used = std::find(p.cameras.begin(), p.cameras.end(), o.camera);
+      r.used = used != p.cameras.end();
+      if (r.used) {
+        r.residual = p.residuals[used - p.cameras.begin()];
+      } else if (const auto px = rig_.camera(o.camera).Project(p.position)) {
+        r.residual = o.pixel - *px;
+        ++out_.summary.dropped_observations;
+      }
+    }
+    out_.observations.push_back(r);
+  }
+
+  const Rig& rig_;
+  const Triangulator tri_;
+  const int nl_;
+  const std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
+  ReconstructionResult out_;
+  std::vector<double> rms_;
+  long valid_ = 0;
+};
+
+}  // namespace
+
 ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
                                            const FrameDetections& detections, double fps,
                                            const TriangulationOptions& options) {
-  if (!(fps > 0.0)) throw Error::Usage("reconstruct: fps must be positive");
   const int nf = static_cast<int>(detections.size());
   const int nc = static_cast<int>(rig.size());
   const std::vector<std::string> names = map.LandmarkNames();
-  const int nl = static_cast<int>(names.size());
   const int per_tag = map.landmarks_per_tag();
   std::unordered_map<int, int> tag_index;
   for (std::size_t i = 0; i < map.tags.size(); ++i) tag_index[map.tags[i].id] = static_cast<int>(i);
 
-  ReconstructionResult out;
-  out.landmarks = MarkerTrajectories(nf, names, TimeBase::Constant(fps));
-  out.landmarks.set_source_unit(LengthUnit::kMetre);
-  out.angle_deg.assign(static_cast<std::size_t>(nf) * nl, kNaN);
-  out.summary.frames = nf;
-  out.summary.landmarks = nl;
-  out.summary.detections_per_camera.assign(nc, 0);
-  const auto t0 = std::chrono::steady_clock::now();
-  const Triangulator tri(rig, options);
-  std::vector<double> rms;
-  std::vector<std::vector<Observation2D>> obs(nl);
-  long valid = 0;
+  FrameTriangulator frames(rig, names, nf, fps, options);
+  std::vector<std::vector<Observation2D>> obs(names.size());
   for (int f = 0; f < nf; ++f) {
     for (auto& o : obs) o.clear();
     const auto& per_camera = detections[f];
@@ -283,7 +351,7 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
       for (const vision::TagDetection& d : per_camera[c]) {
         const auto it = tag_index.find(d.id);
         if (it == tag_index.end()) continue;
-        ++out.summary.detections_per_camera[c];
+        ++frames.detections(c);
         int l = it->second * per_tag;
         if (map.centre) {
           Eigen::Vector2d centre;
@@ -295,44 +363,44 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
         }
       }
     }
-    for (int l = 0; l < nl; ++l) {
-      if (obs[l].empty()) continue;
-      const TriangulatedPoint p = tri.Triangulate(obs[l]);
-      std::sort(obs[l].begin(), obs[l].end(),
-                [](const Observation2D& a, const Observation2D& b) { return a.camera < b.camera; });
-      for (const Observation2D& o : obs[l]) {
-        ObservationRecord r;
-        r.frame = f;
-        r.landmark = l;
-        r.camera = o.camera;
-        r.pixel = o.pixel;
-        if (p.valid) {
-          const auto used = std::find(p.cameras.begin(), p.cameras.end(), o.camera);
-          r.used = used != p.cameras.end();
-          if (r.used) {
-            r.residual = p.residuals[used - p.cameras.begin()];
-          } else if (const auto px = rig.camera(o.camera).Project(p.position)) {
-            r.residual = o.pixel - *px;
-            ++out.summary.dropped_observations;
-          }
-        }
-        out.observations.push_back(r);
-      }
-      if (!p.valid) continue;
-      out.landmarks.SetSample(f, l, p.position, p.ray_distance_m, p.camera_mask);
-      out.angle_deg[static_cast<std::size_t>(f) * nl + l] = p.angle_deg;
-      rms.push_back(p.rms_px);
-      ++valid;
+    frames.Frame(f, &obs);
+  }
+  return frames.Finish();
+}
+
+ReconstructionResult TriangulateObservations(const Rig& rig, const std::vector<std::string>& names,
+                                             int frames,
+                                             const std::vector<LandmarkObservation>& observations,
+                                             double fps, const TriangulationOptions& options) {
+  if (frames < 0) throw Error::Usage("reconstruct: frames must be ≥ 0");
+  const int nl = static_cast<int>(names.size());
+  const int nc = static_cast<int>(rig.size());
+  std::vector<std::size_t> order(observations.size());
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const LandmarkObservation& o = observations[i];
+    if (o.frame < 0 || o.frame >= frames || o.landmark < 0 || o.landmark >= nl ||
+        o.observation.camera < 0 || o.observation.camera >= nc) {
+      throw Error::Usage("TriangulateObservations: observation " + std::to_string(i) +
+                         " has a frame, landmark or camera out of range");
     }
+    order[i] = i;
   }
-  out.summary.valid_fraction = nf * nl > 0 ? static_cast<double>(valid) / (double(nf) * nl) : 0.0;
-  if (!rms.empty()) {
-    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
-    out.summary.median_rms_px = rms[rms.size() / 2];
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    return observations[a].frame < observations[b].frame;
+  });
+  FrameTriangulator triangulator(rig, names, frames, fps, options);
+  std::vector<std::vector<Observation2D>> obs(names.size());
+  std::size_t next = 0;
+  for (int f = 0; f < frames; ++f) {
+    for (auto& o : obs) o.clear();
+    for (; next < order.size() && observations[order[next]].frame == f; ++next) {
+      const LandmarkObservation& o = observations[order[next]];
+      obs[o.landmark].push_back(o.observation);
+      ++triangulator.detections(o.observation.camera);
+    }
+    triangulator.Frame(f, &obs);
   }
-  out.summary.seconds_triangulate =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  return out;
+  return triangulator.Finish();
 }
 
 namespace {

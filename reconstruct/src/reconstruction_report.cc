@@ -21,6 +21,7 @@ void WriteReconstructionReport(const std::string& path, const ReconstructionSumm
   j["calibration"] = files.calibration;
   j["landmarks_file"] = files.landmarks;
   j["residuals_file"] = files.residuals;
+  if (!files.observations.empty()) j["observations_file"] = files.observations;
   j["frames"] = s.frames;
   j["landmarks"] = s.landmarks;
   nlohmann::json cams = nlohmann::json::array();

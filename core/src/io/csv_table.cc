@@ -63,32 +63,51 @@ std::vector<std::string> SplitHeaderCells(std::string_view line, char delimiter)
   return cells;
 }
 
-}  // namespace
-
-Table ParseCsvTable(std::string_view text, const std::string& file) {
-  text = io_detail::StripBom(text);
-  LineReader lines(text);
+// Reads the header line (the first non-blank one) of `lines`: its column labels, checked (none
+// empty, no duplicate), and the delimiter. Throws kt::Error (kBadInput) naming `file`.
+std::vector<std::string> ReadHeader(LineReader* lines, const std::string& file, char* delimiter) {
   std::string_view line;
   bool have_header = false;
-  while (lines.Next(&line)) {
+  while (lines->Next(&line)) {
     if (!io_detail::IsBlank(line)) {
       have_header = true;
       break;
     }
   }
   if (!have_header) throw Error::BadInput(file, "empty CSV file: no header line");
-  const std::int64_t header_line = lines.line_number();
-  const char delimiter = DetectDelimiter(line);
-  Table table;
-  table.column_labels = SplitHeaderCells(line, delimiter);
+  const std::int64_t header_line = lines->line_number();
+  *delimiter = DetectDelimiter(line);
+  std::vector<std::string> labels = SplitHeaderCells(line, *delimiter);
   std::set<std::string> seen;
-  for (const std::string& label : table.column_labels) {
+  for (const std::string& label : labels) {
     if (label.empty()) throw Error::BadInputAtLine(file, header_line, "empty column name");
     if (!seen.insert(label).second) {
       throw Error::BadInputAtLine(file, header_line,
                                   "duplicate column name " + io_detail::Quote(label));
     }
   }
+  return labels;
+}
+
+// Throws kt::Error (kBadInput) at `line` of `file` unless a row has `columns` cells.
+void CheckRowWidth(const std::string& file, std::int64_t line, std::size_t cells,
+                   std::size_t columns) {
+  if (cells != columns) {
+    throw Error::BadInputAtLine(
+        file, line,
+        "row has " + std::to_string(cells) + " cells, the header " + std::to_string(columns));
+  }
+}
+
+}  // namespace
+
+Table ParseCsvTable(std::string_view text, const std::string& file) {
+  text = io_detail::StripBom(text);
+  LineReader lines(text);
+  char delimiter = ',';
+  Table table;
+  table.column_labels = ReadHeader(&lines, file, &delimiter);
+  std::string_view line;
   const std::size_t columns = table.column_labels.size();
   // Rows are at most the non-blank lines left; count them once so the matrix is allocated once.
   const std::size_t max_rows = io_detail::CountNonBlankLines(lines.rest());
@@ -98,11 +117,7 @@ Table ParseCsvTable(std::string_view text, const std::string& file) {
   while (lines.Next(&line)) {
     if (io_detail::IsBlank(line)) continue;
     io_detail::SplitOn(line, delimiter, &cells);
-    if (cells.size() != columns) {
-      throw Error::BadInputAtLine(file, lines.line_number(),
-                                  "row has " + std::to_string(cells.size()) +
-                                      " cells, the header " + std::to_string(columns));
-    }
+    CheckRowWidth(file, lines.line_number(), cells.size(), columns);
     for (std::size_t c = 0; c < columns; ++c) {
       double v;
       const io_detail::SampleCell kind = io_detail::ParseSampleCell(cells[c], &v);
@@ -161,6 +176,74 @@ void WriteCsvTable(const std::string& path, const Table& table) {
                           " labels");
   }
   WriteFileAtomically(path, SerializeCsvTable(table));
+}
+
+TextTable ParseCsvTextTable(std::string_view text, const std::string& file) {
+  text = io_detail::StripBom(text);
+  LineReader lines(text);
+  char delimiter = ',';
+  TextTable table;
+  table.file = file;
+  table.column_labels = ReadHeader(&lines, file, &delimiter);
+  std::string_view line;
+  std::vector<std::string_view> cells;
+  while (lines.Next(&line)) {
+    if (io_detail::IsBlank(line)) continue;
+    io_detail::SplitOn(line, delimiter, &cells);
+    CheckRowWidth(file, lines.line_number(), cells.size(), table.column_labels.size());
+    std::vector<std::string>& row = table.rows.emplace_back();
+    row.reserve(cells.size());
+    for (std::string_view cell : cells) row.emplace_back(io_detail::Trim(cell));
+    table.row_lines.push_back(lines.line_number());
+  }
+  return table;
+}
+
+TextTable ReadCsvTextTable(const std::string& path) {
+  return ParseCsvTextTable(ReadFileToString(path), path);
+}
+
+std::optional<std::size_t> TextTable::FindColumn(std::string_view label) const {
+  for (std::size_t c = 0; c < column_labels.size(); ++c) {
+    if (column_labels[c] == label) return c;
+  }
+  return std::nullopt;
+}
+
+std::size_t TextTable::Column(std::string_view label) const {
+  if (const std::optional<std::size_t> c = FindColumn(label)) return *c;
+  throw Error::BadInput(file, "no column " + io_detail::Quote(label));
+}
+
+std::int64_t TextTable::Integer(std::size_t row, std::size_t column, std::int64_t lo,
+                                std::int64_t hi) const {
+  std::string_view digits = rows[row][column];
+  const bool negative = digits.starts_with('-');
+  if (negative) digits.remove_prefix(1);
+  std::uint64_t magnitude = 0;
+  const bool parsed = !(negative && digits.starts_with('+')) &&
+                      io_detail::ParseUnsigned(digits, &magnitude) && magnitude <= (1ull << 62);
+  const double value = negative ? -static_cast<double>(magnitude) : static_cast<double>(magnitude);
+  if (!parsed || value < static_cast<double>(lo) || value > static_cast<double>(hi)) {
+    throw Error::BadInputAtLine(
+        file, row_lines[row],
+        "column " + std::to_string(column + 1) + " (" + column_labels[column] +
+            "): " + io_detail::Quote(rows[row][column]) + " is not an integer in [" +
+            std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  }
+  return negative ? -static_cast<std::int64_t>(magnitude) : static_cast<std::int64_t>(magnitude);
+}
+
+double TextTable::Sample(std::size_t row, std::size_t column) const {
+  double v = 0.0;
+  const io_detail::SampleCell kind = io_detail::ParseSampleCell(rows[row][column], &v);
+  if (kind != io_detail::SampleCell::kNumber && kind != io_detail::SampleCell::kMissing) {
+    throw Error::BadInputAtLine(file, row_lines[row],
+                                "column " + std::to_string(column + 1) + " (" +
+                                    column_labels[column] +
+                                    "): " + io_detail::SampleCellProblem(kind, rows[row][column]));
+  }
+  return v;
 }
 
 }  // namespace kt

@@ -15,6 +15,7 @@
 #include "kinetrace/core/units.h"
 #include "kinetrace/pipeline/artefacts.h"
 #include "kinetrace/reconstruct/diagnose.h"
+#include "kinetrace/reconstruct/observation_import.h"
 #include "kinetrace/reconstruct/reconstruction.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
 #include "kinetrace/skeleton/model.h"
@@ -70,6 +71,25 @@ struct ReconstructStageResult {
 // A reconstruction with no triangulated landmark is written and returned (valid_fraction 0).
 ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLayout& layout,
                                         const ReconstructStageOptions& options);
+
+// The reconstruct stage on 2-D observations from another detector (an observation table, see
+// reconstruct/observation_import.h) instead of footage: reads kCalibration and the table;
+// writes kLandmarksRaw, kResiduals and, when wanted, kReconstructReport.
+struct ObservationsInput {
+  std::string table;  // the observation table CSV
+  reconstruct::PixelConvention pixels = reconstruct::PixelConvention::kOpenCv;
+  double fps = 0.0;  // Hz, > 0: frame f at f / fps
+  // A tag-corner table's marker map; nullopt: every tag of the table (MarkerMapOfTags). Unused
+  // for a landmark table.
+  std::optional<reconstruct::MarkerMap> markers;
+};
+
+// Throws kt::Error (kBadInput) as reconstruct::ReadObservationImport, for a missing
+// kCalibration, and for a tag table none of whose tags is in `markers`; kUsage for fps ≤ 0.
+// Observations skipped for a missing u or v are a warning in the summary.
+ReconstructStageResult ReconstructObservationsStage(const ObservationsInput& input,
+                                                    const ArtefactLayout& layout,
+                                                    const ReconstructStageOptions& options);
 
 // ---------------------------------------------------------------------------------------------
 // diagnose: reads kCalibration, kLandmarksRaw, kResiduals; writes kDiagnosis (when wanted) and,

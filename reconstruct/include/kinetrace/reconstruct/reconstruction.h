@@ -109,6 +109,23 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
                                            const FrameDetections& detections, double fps,
                                            const TriangulationOptions& options = {});
 
+// One 2-D observation of a named landmark (TriangulateObservations).
+struct LandmarkObservation {
+  int frame = 0;     // 0 … frames − 1
+  int landmark = 0;  // index into the landmark names
+  Observation2D observation;
+};
+
+// Triangulates 2-D observations of the landmarks `names` over `frames` frames at `fps`, in any
+// order (at most one per frame, landmark and camera: a second is ignored), as
+// TriangulateDetections does; summary.detections_per_camera counts the observations. Throws
+// kt::Error (kUsage) for fps ≤ 0, frames < 0, or an observation whose frame, landmark or camera
+// is out of range.
+ReconstructionResult TriangulateObservations(const Rig& rig, const std::vector<std::string>& names,
+                                             int frames,
+                                             const std::vector<LandmarkObservation>& observations,
+                                             double fps, const TriangulationOptions& options = {});
+
 struct ReconstructOptions {
   TriangulationOptions triangulation;
   // Plain full-frame detection of every frame (when track_tags is off).

@@ -23,16 +23,18 @@ struct ReconstructionReportFiles {
   std::string calibration;  // the calibration TOML the landmarks were triangulated with
   std::string landmarks;    // the landmarks C3D
   std::string residuals;    // the observation table CSV
+  // The imported 2-D observations (`reconstruct --observations`); "" when detected from footage.
+  std::string observations;
 };
 
 // Writes the summary JSON of a reconstruction atomically: `calibration`, `landmarks_file`,
-// `residuals_file`, `frames`, `landmarks`, `cameras` (per camera of `rig`: `name`,
-// `tag_detections`, and for a camera with a footage check in the summary `footage`, `frames`
-// (decoded), `container_frames`, `constant_frames`, `warnings`), `detections_per_camera` (the
-// same counts in rig order), `valid_fraction` (0–1), `median_rms_px`, `dropped_observations`,
-// `retime_dropped_detections`, `warnings` (the summary's), `seconds_detect`,
-// `seconds_triangulate` (wall-clock seconds).
-// Throws kt::Error (kIo) when the file cannot be written.
+// `residuals_file`, `observations_file` (only for imported observations), `frames`, `landmarks`,
+// `cameras` (per camera of `rig`: `name`, `tag_detections`, and for a camera with a footage check
+// in the summary `footage`, `frames` (decoded), `container_frames`, `constant_frames`, `warnings`),
+// `detections_per_camera` (the same counts in rig order), `valid_fraction` (0–1), `median_rms_px`,
+// `dropped_observations`, `retime_dropped_detections`, `warnings` (the summary's),
+// `seconds_detect`, `seconds_triangulate` (wall-clock seconds). Throws kt::Error (kIo) when the
+// file cannot be written.
 void WriteReconstructionReport(const std::string& path, const ReconstructionSummary& summary,
                                const Rig& rig, const ReconstructionReportFiles& files);
 

@@ -14,8 +14,12 @@
 //  * lines may end with CRLF; blank lines are skipped.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "kinetrace/core/io/mot.h"
 
@@ -34,5 +38,33 @@ Table ReadCsvTable(const std::string& path);
 // byte order mark, are quoted.
 std::string SerializeCsvTable(const Table& table);
 void WriteCsvTable(const std::string& path, const Table& table);  // atomic
+
+// A CSV table of text cells (names, ids and numbers mixed), read with the header rules above;
+// each row keeps its line number, so that a caller converting cells names the line. Cells are
+// trimmed; a data cell is taken as written (no quoting).
+struct TextTable {
+  std::string file;  // for error messages
+  std::vector<std::string> column_labels;
+  std::vector<std::vector<std::string>> rows;  // each with column_labels.size() cells
+  std::vector<std::int64_t> row_lines;         // 1-based line of each row
+
+  std::size_t num_rows() const { return rows.size(); }
+  std::optional<std::size_t> FindColumn(std::string_view label) const;
+  // Throws kt::Error (kBadInput naming the file) when there is no such column.
+  std::size_t Column(std::string_view label) const;
+  const std::string& Text(std::size_t row, std::size_t column) const { return rows[row][column]; }
+  // The cell as a decimal integer (optional sign) in [lo, hi]. Throws kt::Error (kBadInput
+  // naming the file, line and column) for anything else, an empty cell included.
+  std::int64_t Integer(std::size_t row, std::size_t column, std::int64_t lo, std::int64_t hi) const;
+  // The cell under the missing-value rule of sample data: NaN for an empty cell or NaN, the
+  // number otherwise. Throws kt::Error (kBadInput naming the file, line and column) for infinity,
+  // overflow and text.
+  double Sample(std::size_t row, std::size_t column) const;
+};
+
+// Throws kt::Error (kBadInput, with file and line) for an empty file, empty or duplicate column
+// names and rows with a different number of cells than the header.
+TextTable ParseCsvTextTable(std::string_view text, const std::string& file_name_for_errors);
+TextTable ReadCsvTextTable(const std::string& path);
 
 }  // namespace kt
