@@ -42,6 +42,7 @@ int RunConvert(const ConvertOptions& o) {
     const UpAxis to = ParseUp(o.up);
     if (from != to) {
       RotatePositions(UpAxisRotation(from, to), &f.data);
+      if (f.c3d) RotateRotations(UpAxisRotation(from, to), &f.c3d->rotations);
       if (!o.quiet) {
         std::cerr
             << (from == UpAxis::kZ
@@ -61,12 +62,25 @@ int RunConvert(const ConvertOptions& o) {
     w.unit = u;
   }
   w.c3d_storage = o.storage == "int16" ? C3dStorage::kInt16 : C3dStorage::kFloat;
-  if (f.c3d) w.c3d_keep = &f.c3d->parameters;
+  if (f.c3d) {
+    w.c3d_keep = &f.c3d->parameters;
+    w.c3d_rotations = &f.c3d->rotations;
+    if (!f.c3d->rotations.empty() && MarkerFileFormatFromPath(o.out) != MarkerFileFormat::kC3d &&
+        !o.quiet) {
+      std::cerr << "convert: warning: the " << f.c3d->rotations.num_rotations()
+                << " rotations (C3D ROTATION group) of " << o.in << " are not carried into "
+                << ToString(MarkerFileFormatFromPath(o.out)) << " output\n";
+    }
+  }
   WriteMarkerFile(o.out, f.data, w);
   if (!o.quiet) {
     std::cerr << "convert: wrote " << o.out << " (" << f.data.num_markers() << " markers x "
-              << f.data.num_frames() << " frames, "
-              << ToString(w.unit.value_or(f.data.source_unit())) << ")\n";
+              << f.data.num_frames() << " frames, ";
+    if (f.c3d && !f.c3d->rotations.empty() &&
+        MarkerFileFormatFromPath(o.out) == MarkerFileFormat::kC3d) {
+      std::cerr << f.c3d->rotations.num_rotations() << " rotations, ";
+    }
+    std::cerr << ToString(w.unit.value_or(f.data.source_unit())) << ")\n";
   }
   return 0;
 }

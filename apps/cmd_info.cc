@@ -59,6 +59,13 @@ int RunInfo(const InfoOptions& o) {
   } else {
     std::cout << "analog     none\n";
   }
+  if (f.c3d && !f.c3d->rotations.empty()) {
+    const C3dRotations& r = f.c3d->rotations;
+    std::cout << "rotations  " << r.num_rotations() << " at " << Fixed(r.rate_hz, 3) << " Hz, "
+              << Fixed(100.0 * r.valid_fraction(), 1) << " % of samples valid:";
+    for (const std::string& label : r.labels) std::cout << " " << label;
+    std::cout << "\n";
+  }
   if (!d.events.empty()) std::cout << "events     " << d.events.size() << "\n";
   if (o.markers) {
     std::printf("\n%-24s %8s %6s %8s %14s\n", "marker", "valid %", "gaps", "longest",
@@ -85,7 +92,7 @@ void RegisterInfo(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "info",
       "Summarise a marker file (C3D, TRC or CSV): points, frames, rate, units, labels, "
-      "valid fraction, residuals, gaps.");
+      "valid fraction, residuals, gaps, analog channels, C3D rotations.");
   cmd->add_option("file", opts->file, "C3D, TRC or CSV file")->required();
   cmd->add_flag("--json", opts->json, "print one JSON object instead of text");
   cmd->add_flag("--markers", opts->markers, "text output: a table per marker");

@@ -72,6 +72,7 @@ FitFileResult FitFile(const FitFileOptions& o) {
   FitFileResult result;
   const skeleton::Model model = skeleton::ReadModelFile(model_path, &result.ignored_model_elements);
   MarkerFile data = ReadMarkerFile(marker_path);
+  RequireMarkers(data, marker_path);  // a C3D file of analog channels or rotations only
   if (o.data_z_up) RotatePositions(UpAxisRotation(UpAxis::kZ, UpAxis::kY), &data.data);
 
   FitStageOptions fit;

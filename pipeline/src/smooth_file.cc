@@ -207,6 +207,7 @@ std::size_t SmoothMarkerFile(const std::string& in_path, const std::string& out_
     throw Error::Usage("--weights-column applies to CSV signal tables only");
   }
   const MarkerFile f = ReadMarkerFile(in_path);
+  RequireMarkers(f, in_path);  // a C3D file of analog channels or rotations only
   const smoothing::TrajectorySmoothingResult r = smoothing::SmoothTrajectories(f.data, so);
   std::vector<double> times(f.data.num_frames());
   for (std::size_t i = 0; i < times.size(); ++i) times[i] = f.data.time_base().time_s(i);

@@ -50,6 +50,18 @@ struct Case {
 
 std::string Minimal() { return MinimalC3d(2, 3, 1.0f, 0x0101).Build(); }
 
+// A valid rotation-only file (2 rotations, 3 frames, 2 samples per frame) and one whose
+// ROTATION:DATA_START is `block`.
+testing::RotationC3d Rotations() {
+  return testing::BuildRotationC3d(C3dProcessor::kIntel, 0, -1.0f, 3, 2);
+}
+std::string RotationsWithDataStart(int block) {
+  testing::RotationC3d r = Rotations();
+  r.builder.PutU16(&r.bytes, r.builder.value_offset(r.data_start_record),
+                   static_cast<std::uint16_t>(block));
+  return r.bytes;
+}
+
 const std::vector<Case>& Cases() {
   static const std::vector<Case> cases = {
       {"empty file", [] { return std::string(); }},
@@ -270,6 +282,63 @@ const std::vector<Case>& Cases() {
          const std::string s = MinimalC3d(2, 3, -1.0f).Build();
          return s.substr(0, s.size() - 6);
        }},
+      {"no points, analog channels or rotations",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 6), 0);
+         return r.bytes;
+       }},
+      {"ROTATION:DATA_START beyond the file", [] { return RotationsWithDataStart(60000); }},
+      {"ROTATION:DATA_START 1 (the header)", [] { return RotationsWithDataStart(1); }},
+      {"ROTATION:DATA_START 0", [] { return RotationsWithDataStart(0); }},
+      {"ROTATION:DATA_START inside the point data",
+       [] {
+         testing::RotationC3d r = testing::BuildRotationC3d(C3dProcessor::kIntel, 40, -1.0f, 4, 1);
+         r.builder.PutU16(&r.bytes, r.builder.value_offset(r.data_start_record),
+                          static_cast<std::uint16_t>(r.builder.data_start_block()));
+         return r.bytes;
+       }},
+      {"ROTATION:DATA_START missing",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.bytes[r.builder.offset_field(r.data_start_record) - 1] = 'X';  // DATA_STARX
+         return r.bytes;
+       }},
+      {"ROTATION:RATIO 0",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 5), 0);
+         return r.bytes;
+       }},
+      {"ROTATION:RATIO negative",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 5), -2);
+         return r.bytes;
+       }},
+      {"ROTATION:RATIO too large for the file",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 5), 3);
+         return r.bytes;
+       }},
+      {"ROTATION:USED negative",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 6), -1);
+         return r.bytes;
+       }},
+      {"ROTATION:USED too large for the file",
+       [] {
+         testing::RotationC3d r = Rotations();
+         r.builder.PutI16(&r.bytes, r.builder.value_offset(r.data_start_record - 6), 32767);
+         return r.bytes;
+       }},
+      {"rotation data truncated mid-sample",
+       [] {
+         const std::string s = Rotations().bytes;
+         return s.substr(0, s.size() - 10);
+       }},
   };
   return cases;
 }
@@ -278,7 +347,40 @@ TEST(C3dMalformed, EveryCaseThrowsBadInputNamingTheFile) {
   // The unmodified base file parses: the cases fail for the reason they name.
   EXPECT_NO_THROW(ParseC3d(Minimal(), kName));
   EXPECT_NO_THROW(ParseC3d(MinimalC3d(2, 3, -1.0f).Build(), kName));
+  EXPECT_NO_THROW(ParseC3d(Rotations().bytes, kName));
+  EXPECT_NO_THROW(
+      ParseC3d(testing::BuildRotationC3d(C3dProcessor::kIntel, 40, -1.0f, 4, 1).bytes, kName));
   for (const Case& c : Cases()) ExpectBadInput(c.make(), c.name);
+}
+
+TEST(C3dMalformed, RotationErrorsGiveTheParameterOffset) {
+  // The error points at the parameter record at fault (its first byte) and names it.
+  const auto expect_at = [](const std::string& bytes, std::size_t offset, const char* text) {
+    try {
+      ParseC3d(bytes, kName);
+      ADD_FAILURE() << text << ": no error";
+    } catch (const Error& e) {
+      ASSERT_TRUE(e.byte_offset().has_value()) << e.what();
+      EXPECT_EQ(*e.byte_offset(), static_cast<std::int64_t>(offset)) << e.what();
+      EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    }
+  };
+  testing::RotationC3d r = Rotations();
+  // A record starts 2 + name length bytes before its offset field.
+  const auto record_start = [&](std::size_t record, std::size_t name_length) {
+    return r.builder.offset_field(record) - 2 - name_length;
+  };
+  expect_at(RotationsWithDataStart(60000), record_start(r.data_start_record, 10),
+            "ROTATION:DATA_START block 60000 is beyond the end of the file");
+  std::string s = r.bytes;
+  r.builder.PutI16(&s, r.builder.value_offset(r.data_start_record - 5), 0);
+  expect_at(s, record_start(r.data_start_record - 5, 5), "ROTATION:RATIO is 0");
+  s = r.bytes;
+  r.builder.PutI16(&s, r.builder.value_offset(r.data_start_record - 6), -1);
+  expect_at(s, record_start(r.data_start_record - 6, 4), "ROTATION:USED is negative");
+  s = r.bytes;
+  r.builder.PutI16(&s, r.builder.value_offset(r.data_start_record - 6), 3);
+  expect_at(s, record_start(r.data_start_record, 10), "do not fit");
 }
 
 TEST(C3dMalformed, ErrorsGiveTheByteOffset) {
@@ -396,7 +498,10 @@ TEST(C3dMalformed, DISABLED_RegenerateFuzzCorpus) {
     b.Group(3, "LATE", "group after its parameter", true);
     WriteFileAtomically((dir / "good_quirks_mips.c3d").string(), b.Build());
   }
+  WriteFileAtomically((dir / "good_rotations_intel.c3d").string(),
+                      testing::BuildRotationC3d(C3dProcessor::kIntel, 1, -1.0f, 2, 2).bytes);
   const std::vector<std::string> picked = {"shorter than the header",
+                                           "ROTATION:DATA_START beyond the file",
                                            "bad key byte",
                                            "unknown processor byte",
                                            "parameter offset outside the file",

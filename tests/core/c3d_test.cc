@@ -814,5 +814,254 @@ TEST(C3dWrite, RejectsWhatC3dCannotHold) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("x.c3d")));
 }
 
+// ---------------------------------------------------------------------------------------------
+// ROTATION group (docs/decisions.md "C3D rotations"): files built byte by byte with known
+// matrices, read back exactly; written back by the writer in every processor and storage.
+
+constexpr C3dProcessor kProcessors[] = {C3dProcessor::kIntel, C3dProcessor::kDec,
+                                        C3dProcessor::kMips};
+
+// The pose the reader must return for KnownRotationSample: the stored floats, translation
+// from millimetres to metres; NaN for the invalid samples.
+Eigen::Matrix4d ExpectedPose(int sample, int rotation, bool ieee, bool* valid) {
+  const testing::RotationSample s = testing::KnownRotationSample(sample, rotation, ieee);
+  Eigen::Matrix4d m;
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) m(i, j) = static_cast<double>(s.m[i][j]);
+  }
+  *valid = s.reliability >= 0 && m.allFinite();
+  if (!*valid) return Eigen::Matrix4d::Constant(std::numeric_limits<double>::quiet_NaN());
+  m.topRightCorner<3, 1>() *= 0.001;
+  return m;
+}
+
+// Every sample of `r` equals KnownRotationSample (exactly; NaN where invalid).
+void ExpectKnownRotations(const C3dRotations& r, int frames, int ratio, bool ieee) {
+  ASSERT_EQ(r.num_rotations(), 2u);
+  EXPECT_EQ(r.labels, (std::vector<std::string>{"PELVIS", "THIGH"}));
+  EXPECT_EQ(r.descriptions, (std::vector<std::string>{"PELVIS pose", "THIGH pose"}));
+  EXPECT_EQ(r.samples_per_frame, ratio);
+  EXPECT_DOUBLE_EQ(r.rate_hz, 50.0 * ratio);
+  ASSERT_EQ(r.num_samples(), static_cast<std::size_t>(frames * ratio));
+  ASSERT_EQ(r.reliability.size(), r.poses.size());
+  for (int s = 0; s < frames * ratio; ++s) {
+    for (int k = 0; k < 2; ++k) {
+      SCOPED_TRACE("sample " + std::to_string(s) + " rotation " + std::to_string(k));
+      bool valid = false;
+      const Eigen::Matrix4d want = ExpectedPose(s, k, ieee, &valid);
+      const std::size_t i = static_cast<std::size_t>(s) * 2 + static_cast<std::size_t>(k);
+      EXPECT_EQ(r.valid(static_cast<std::size_t>(s), static_cast<std::size_t>(k)), valid);
+      if (valid) {
+        EXPECT_EQ(r.poses[i], want) << r.poses[i];
+        EXPECT_EQ(r.reliability[i], 0.25 * s);
+      } else {
+        EXPECT_TRUE(r.poses[i].array().isNaN().all()) << r.poses[i];
+        EXPECT_EQ(r.reliability[i], -1.0);
+      }
+    }
+  }
+}
+
+TEST(C3dRotations, RotationOnlyFileReadsKnownMatricesEveryProcessor) {
+  for (C3dProcessor p : kProcessors) {
+    SCOPED_TRACE(std::string(ToString(p)));
+    const testing::RotationC3d built = testing::BuildRotationC3d(p, 0, -1.0f, 3, 2);
+    const C3dFile f = ParseC3d(built.bytes, "rot.c3d");
+    EXPECT_EQ(f.processor, p);
+    EXPECT_EQ(f.data.num_markers(), 0u);
+    EXPECT_EQ(f.data.num_frames(), 3u);
+    EXPECT_TRUE(f.data.analog.empty());
+    ExpectKnownRotations(f.rotations, 3, 2, p != C3dProcessor::kDec);
+    // Sample 0 of rotation 0, element (0, 1) = −1 is the 5th stored float (column-major).
+    EXPECT_EQ(f.rotations.poses[0](0, 1), -1.0);
+    EXPECT_EQ(f.rotations.poses[0](1, 0), 1.0);
+  }
+}
+
+TEST(C3dRotations, FloatsAfterInt16AndFloatPointAndAnalogData) {
+  for (C3dProcessor p : kProcessors) {
+    for (float scale : {0.5f, -1.0f}) {
+      SCOPED_TRACE(std::string(ToString(p)) + " scale " + std::to_string(scale));
+      const testing::RotationC3d built = testing::BuildRotationC3d(p, 3, scale, 4, 1, true);
+      const C3dFile f = ParseC3d(built.bytes, "rot.c3d");
+      EXPECT_EQ(f.storage, scale < 0 ? C3dStorage::kFloat : C3dStorage::kInt16);
+      ASSERT_EQ(f.data.num_markers(), 3u);
+      ASSERT_EQ(f.data.num_frames(), 4u);
+      const double step = scale < 0 ? 1e-3 : 0.5e-3;
+      for (std::size_t fr = 0; fr < 4; ++fr) {
+        for (std::size_t m = 0; m < 3; ++m) {
+          ASSERT_TRUE(f.data.valid(fr, m));
+          EXPECT_NEAR(f.data.position(fr, m).x(), step * fr, 1e-12);
+          EXPECT_NEAR(f.data.position(fr, m).y(), step * m, 1e-12);
+        }
+      }
+      ASSERT_EQ(f.data.analog.num_channels(), 1u);
+      EXPECT_EQ(f.data.analog.samples(7, 0), 3.0);
+      ExpectKnownRotations(f.rotations, 4, 1, p != C3dProcessor::kDec);
+    }
+  }
+}
+
+TEST(C3dRotations, RoundTripEveryProcessorAndStorage) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 2, -1.0f, 3, 2, true);
+  const C3dFile in = ParseC3d(built.bytes, "rot.c3d");
+  for (C3dProcessor p : kProcessors) {
+    for (C3dStorage s : {C3dStorage::kFloat, C3dStorage::kInt16}) {
+      SCOPED_TRACE(std::string(ToString(p)) + " " + std::string(ToString(s)));
+      C3dWriteOptions o;
+      o.processor = p;
+      o.storage = s;
+      const std::string bytes = SerializeC3d(in.data, o, &in.parameters, &in.rotations);
+      const C3dFile out = ParseC3d(bytes, "out.c3d");
+      // IEEE NaNs and DEC zeros both read back as invalid: the same samples in every case.
+      ExpectKnownRotations(out.rotations, 3, 2, true);
+      EXPECT_EQ(out.data.num_markers(), 2u);
+      EXPECT_NEAR(out.data.position(2, 1).x(), 2e-3, 1e-9);
+      EXPECT_NEAR(out.data.analog.samples(5, 0), 2.0, 1e-3);  // int16: scaled
+      // The rotation section starts at the block after the point/analog data.
+      const C3dParameter* start = out.parameters.Find("ROTATION", "DATA_START");
+      ASSERT_NE(start, nullptr);
+      const std::size_t esize = s == C3dStorage::kFloat ? 4 : 2;
+      const std::size_t point_bytes = 3 * (4 * 2 + 2) * esize;
+      EXPECT_EQ(start->AsUint16s().front(),
+                static_cast<int>(out.data_start_block + (point_bytes + 511) / 512));
+      EXPECT_EQ(out.parameters.Find("ROTATION", "RATIO")->AsInt(), 2);
+      EXPECT_EQ(out.parameters.Find("ROTATION", "USED")->AsInt(), 2);
+      EXPECT_EQ(out.parameters.Find("ROTATION", "FRAMES")->AsInt(), 3);
+      EXPECT_FLOAT_EQ(static_cast<float>(out.parameters.Find("ROTATION", "RATE")->AsDouble()),
+                      100.0f);
+    }
+  }
+}
+
+TEST(C3dRotations, WrittenBytesAreColumnMajorFloats) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 0, -1.0f, 2, 1);
+  const C3dFile in = ParseC3d(built.bytes, "rot.c3d");
+  const std::string bytes = SerializeC3d(in.data, {}, &in.parameters, &in.rotations);
+  const int block = in.parameters.Find("ROTATION", "DATA_START")->AsUint16s().front();
+  const C3dFile out = ParseC3d(bytes, "out.c3d");
+  const std::size_t pos = (static_cast<std::size_t>(
+                               out.parameters.Find("ROTATION", "DATA_START")->AsUint16s().front()) -
+                           1) *
+                          512;
+  EXPECT_GE(block, 2);
+  // Intel float: every stored value of the first sample of rotation 0, then of rotation 1.
+  for (int k = 0; k < 2; ++k) {
+    const testing::RotationSample want = testing::KnownRotationSample(0, k, true);
+    for (int v = 0; v < 17; ++v) {
+      float got;
+      std::memcpy(&got, bytes.data() + pos + 68 * k + 4 * v, 4);
+      const float expected = v < 16 ? want.m[v % 4][v / 4] : want.reliability;
+      EXPECT_EQ(got, expected) << "rotation " << k << " value " << v;
+    }
+  }
+  // The original builder's bytes for the same samples are the same.
+  EXPECT_EQ(bytes.substr(pos, 2 * 2 * 68), built.bytes.substr(built.rotation_data, 2 * 2 * 68));
+}
+
+TEST(C3dRotations, OutputUnitAppliesToTranslationsOnly) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 0, -1.0f, 2, 1);
+  const C3dFile in = ParseC3d(built.bytes, "rot.c3d");
+  C3dWriteOptions o;
+  o.unit = LengthUnit::kMetre;
+  const C3dFile out = ParseC3d(SerializeC3d(in.data, o, &in.parameters, &in.rotations), "m.c3d");
+  EXPECT_EQ(out.data.source_unit(), LengthUnit::kMetre);
+  ASSERT_EQ(out.rotations.poses.size(), in.rotations.poses.size());
+  for (std::size_t i = 0; i < in.rotations.poses.size(); ++i) {
+    if (in.rotations.reliability[i] < 0) continue;
+    EXPECT_TRUE(out.rotations.poses[i].isApprox(in.rotations.poses[i], 1e-7))
+        << out.rotations.poses[i];
+    EXPECT_EQ(Eigen::Matrix3d(out.rotations.poses[i].topLeftCorner<3, 3>()),
+              Eigen::Matrix3d(in.rotations.poses[i].topLeftCorner<3, 3>()));
+  }
+  // The translation is stored in metres: 0.0005 m, not 0.5.
+  const std::size_t pos = (static_cast<std::size_t>(
+                               out.parameters.Find("ROTATION", "DATA_START")->AsUint16s().front()) -
+                           1) *
+                          512;
+  float tx;
+  std::memcpy(&tx, SerializeC3d(in.data, o, &in.parameters, &in.rotations).data() + pos + 48, 4);
+  EXPECT_FLOAT_EQ(tx, 0.0005f);
+}
+
+TEST(C3dRotations, WithoutRotationsTheKeptGroupIsDropped) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 2, -1.0f, 2, 1);
+  const C3dFile in = ParseC3d(built.bytes, "rot.c3d");
+  const C3dFile out = ParseC3d(SerializeC3d(in.data, {}, &in.parameters), "out.c3d");
+  EXPECT_EQ(out.parameters.FindGroup("ROTATION"), nullptr);
+  EXPECT_EQ(out.parameters.Find("ROTATION", "DATA_START"), nullptr);
+  EXPECT_TRUE(out.rotations.empty());
+  EXPECT_EQ(out.data.num_markers(), 2u);
+  // Rotation-only data without its rotations is a file with nothing in it: the writer makes it,
+  // the reader rejects it as before.
+  const C3dFile rot_only =
+      ParseC3d(testing::BuildRotationC3d(C3dProcessor::kIntel, 0, -1.0f, 2, 1).bytes, "r.c3d");
+  const std::string empty = SerializeC3d(rot_only.data, {}, &rot_only.parameters);
+  try {
+    ParseC3d(empty, "empty.c3d");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+    EXPECT_NE(std::string(e.what()).find("neither points nor analog channels"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(C3dRotations, WriterRejectsRotationsThatDoNotFitTheFrames) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 1, -1.0f, 2, 2);
+  const C3dFile in = ParseC3d(built.bytes, "rot.c3d");
+  const auto expect_usage = [&](const C3dRotations& r, const char* what) {
+    try {
+      SerializeC3d(in.data, {}, &in.parameters, &r);
+      ADD_FAILURE() << what << ": no error";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), Error::Kind::kUsage) << what << ": " << e.what();
+    }
+  };
+  C3dRotations r = in.rotations;
+  r.rate_hz = 75.0;
+  expect_usage(r, "rate not ratio × frame rate");
+  r = in.rotations;
+  r.poses.pop_back();
+  expect_usage(r, "one pose missing");
+  r = in.rotations;
+  r.reliability.push_back(0.0);
+  expect_usage(r, "one reliability too many");
+  r = in.rotations;
+  r.samples_per_frame = 0;
+  expect_usage(r, "ratio 0");
+  r = in.rotations;
+  r.poses[0](0, 3) = 1e300;
+  expect_usage(r, "translation beyond the float range");
+  EXPECT_NO_THROW(SerializeC3d(in.data, {}, &in.parameters, &in.rotations));
+}
+
+TEST(C3dRotations, RotateRotationsTurnsValidPosesInTheLabFrame) {
+  const testing::RotationC3d built =
+      testing::BuildRotationC3d(C3dProcessor::kIntel, 0, -1.0f, 2, 2);
+  C3dRotations r = ParseC3d(built.bytes, "rot.c3d").rotations;
+  const C3dRotations before = r;
+  Eigen::Matrix3d R;
+  R << 1, 0, 0, 0, 0, 1, 0, -1, 0;  // Z-up to Y-up: (x, y, z) -> (x, z, -y)
+  RotateRotations(R, &r);
+  for (std::size_t i = 0; i < r.poses.size(); ++i) {
+    if (before.reliability[i] < 0) {
+      EXPECT_TRUE(r.poses[i].array().isNaN().all());
+      continue;
+    }
+    const Eigen::Vector3d t = before.poses[i].topRightCorner<3, 1>();
+    EXPECT_EQ(Eigen::Vector3d(r.poses[i].topRightCorner<3, 1>()),
+              Eigen::Vector3d(t.x(), t.z(), -t.y()));
+    EXPECT_EQ(Eigen::Matrix3d(r.poses[i].topLeftCorner<3, 3>()),
+              Eigen::Matrix3d(R * before.poses[i].topLeftCorner<3, 3>()));
+    EXPECT_EQ(r.poses[i].row(3), before.poses[i].row(3));
+  }
+}
+
 }  // namespace
 }  // namespace kt

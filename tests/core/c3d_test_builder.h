@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -88,6 +89,8 @@ class C3dBuilder {
   // Data section values, in file order.
   void DataI16(int v) { data_.push_back({false, static_cast<double>(v)}); }
   void DataF32(float v) { data_.push_back({true, static_cast<double>(v)}); }
+  // Zero bytes up to the next 512-byte block boundary of the file (a new data section).
+  void DataPadToBlock() { data_.push_back({false, 0.0, true}); }
 
   std::string Build() {
     std::string params(4, '\0');
@@ -95,6 +98,8 @@ class C3dBuilder {
     params[1] = 0x50;
     params[3] = static_cast<char>(83 + ProcessorCode());
     offset_fields_.clear();
+    value_offsets_.clear();
+    pad_ends_.clear();
     for (std::size_t i = 0; i < records_.size(); ++i) {
       const Record& r = records_[i];
       const int n = static_cast<int>(r.name.size());
@@ -104,10 +109,12 @@ class C3dBuilder {
       const std::size_t offset_pos = params.size();
       offset_fields_.push_back(512 + offset_pos);
       params.append(2, '\0');
+      value_offsets_.push_back(0);
       if (!r.is_group) {
         params.push_back(static_cast<char>(r.type));
         params.push_back(static_cast<char>(r.dims.size()));
         for (int d : r.dims) params.push_back(static_cast<char>(d));
+        value_offsets_.back() = 512 + params.size();
         for (int v : r.ints) AppendI16(&params, v);
         for (float v : r.floats) AppendF32(&params, v);
         params.append(r.raw.begin(), r.raw.end());
@@ -142,7 +149,10 @@ class C3dBuilder {
     std::string out = header + params;
     data_offset_ = out.size();
     for (const Value& v : data_) {
-      if (v.is_float) {
+      if (v.pad) {
+        out.resize((out.size() + 511) / 512 * 512, '\0');
+        pad_ends_.push_back(out.size());
+      } else if (v.is_float) {
         AppendF32(&out, static_cast<float>(v.value));
       } else {
         AppendI16(&out, static_cast<int>(v.value));
@@ -154,6 +164,12 @@ class C3dBuilder {
   // After Build(): byte offset of record i's next-record offset field, of the data section,
   // and the 1-based DATA_START block.
   std::size_t offset_field(std::size_t record) const { return offset_fields_.at(record); }
+  // After Build(): byte offset of the first value of parameter record i, and the 1-based
+  // block that starts after the k-th DataPadToBlock().
+  std::size_t value_offset(std::size_t record) const { return value_offsets_.at(record); }
+  std::size_t block_after_pad(std::size_t k) const { return pad_ends_.at(k) / 512 + 1; }
+  // The number of records added so far (the index the next one will get).
+  std::size_t record_count() const { return records_.size(); }
   std::size_t data_offset() const { return data_offset_; }
   std::size_t data_start_block() const { return data_start_block_; }
 
@@ -206,6 +222,7 @@ class C3dBuilder {
   struct Value {
     bool is_float;
     double value;
+    bool pad = false;
   };
   struct HeaderEventRecord {
     float time;
@@ -241,6 +258,8 @@ class C3dBuilder {
   std::vector<Record> records_;
   std::vector<Value> data_;
   std::vector<std::size_t> offset_fields_;
+  std::vector<std::size_t> value_offsets_;
+  std::vector<std::size_t> pad_ends_;
   std::size_t data_offset_ = 0;
   std::size_t data_start_block_ = 0;
 };
@@ -281,6 +300,146 @@ inline C3dBuilder MinimalC3d(int points, int frames, float scale, int w4 = 0,
     }
   }
   return b;
+}
+
+// One rotation sample as C3D stores it: a 4×4 matrix (row-major here, for readability; the
+// file holds it column by column) and the reliability.
+struct RotationSample {
+  float m[4][4];
+  float reliability;
+};
+
+// Appends a sample in C3D order: column 0 top to bottom, column 1, ..., then the reliability.
+inline void AddRotationSample(C3dBuilder* b, const RotationSample& s) {
+  for (int col = 0; col < 4; ++col) {
+    for (int row = 0; row < 4; ++row) b->DataF32(s.m[row][col]);
+  }
+  b->DataF32(s.reliability);
+}
+
+// The ROTATION group (id 5) as Theia/Visual3D write it: USED, RATIO, RATE, FRAMES, LABELS,
+// DESCRIPTIONS and DATA_START (0 here; patch the returned record's value after Build() with
+// PutU16(&bytes, b.value_offset(record), block)). Returns the DATA_START record index.
+inline std::size_t AddRotationGroup(C3dBuilder* b, int used, int ratio, float rate, int frames,
+                                    const std::vector<std::string>& labels) {
+  b->Group(5, "ROTATION", "rotation parameters");
+  b->Int16s(5, "USED", {used});
+  b->Int16s(5, "RATIO", {ratio});
+  b->Floats(5, "RATE", {rate});
+  b->Int16s(5, "FRAMES", {frames});
+  b->Strings(5, "LABELS", labels, 8);
+  std::vector<std::string> descriptions;
+  for (const std::string& l : labels) descriptions.push_back(l + " pose");
+  b->Strings(5, "DESCRIPTIONS", descriptions, 16);
+  const std::size_t record = b->record_count();
+  b->Int16s(5, "DATA_START", {0});
+  return record;
+}
+
+// Known rotation sample `sample` (0-based over frames × ratio) of rotation `rotation` (0 or 1):
+// rotation 0 turns 90° about z, rotation 1 90° about x (neither matrix is symmetric, so a
+// transposed read is caught), translation (100·rotation + 10·sample + 0.5, −20.5, 7.25 +
+// sample) in file units, reliability 0.25·sample. Sample 3 of rotation 1 is invalid
+// (reliability −1; matrix NaN, or 0 when `ieee` is false — DEC floats have no NaN); with
+// `ieee`, sample 2 of rotation 0 has reliability 2 but a NaN element (invalid too).
+inline RotationSample KnownRotationSample(int sample, int rotation, bool ieee) {
+  RotationSample s{};
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float r0[3][3] = {{0, -1, 0}, {1, 0, 0}, {0, 0, 1}};
+  const float r1[3][3] = {{1, 0, 0}, {0, 0, -1}, {0, 1, 0}};
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) s.m[i][j] = rotation == 0 ? r0[i][j] : r1[i][j];
+  }
+  s.m[0][3] = 100.0f * static_cast<float>(rotation) + 10.0f * static_cast<float>(sample) + 0.5f;
+  s.m[1][3] = -20.5f;
+  s.m[2][3] = 7.25f + static_cast<float>(sample);
+  s.m[3][3] = 1.0f;
+  s.reliability = 0.25f * static_cast<float>(sample);
+  if (sample == 3 && rotation == 1) {
+    for (auto& row : s.m) {
+      for (float& v : row) v = ieee ? nan : 0.0f;
+    }
+    s.reliability = -1.0f;
+  }
+  if (ieee && sample == 2 && rotation == 0) {
+    s.m[1][1] = nan;
+    s.reliability = 2.0f;
+  }
+  return s;
+}
+
+// A file built byte by byte with `points` points (POINT:SCALE `scale`: > 0 int16, < 0 float;
+// coordinates (f, m, 1) × steps, W4 0), one analog channel when `analog` (2 samples per frame,
+// value f), `frames` frames at 50 Hz in mm, and the ROTATION group (labels "PELVIS",
+// "THIGH") with `ratio` samples per frame of KnownRotationSample in a data section of its
+// own after the point/analog data.
+struct RotationC3d {
+  std::string bytes;
+  C3dBuilder builder;
+  std::size_t data_start_record = 0;  // ROTATION:DATA_START; USED is record − 6, RATIO − 5
+  std::size_t rotation_data = 0;      // byte offset of the first rotation sample
+};
+
+inline RotationC3d BuildRotationC3d(C3dProcessor processor, int points, float scale, int frames,
+                                    int ratio, bool analog = false) {
+  const bool ieee = processor != C3dProcessor::kDec;
+  RotationC3d out{std::string(), C3dBuilder(processor)};
+  C3dBuilder& b = out.builder;
+  b.Word(2, static_cast<std::uint16_t>(points));
+  b.Word(3, analog ? 2 : 0);
+  b.Word(4, 1);
+  b.Word(5, static_cast<std::uint16_t>(frames));
+  b.HeaderFloat(7, scale);
+  b.Word(10, analog ? 2 : 0);
+  b.HeaderFloat(11, 50.0f);
+  b.Group(1, "POINT", "3-D point parameters");
+  b.Int16s(1, "USED", {points});
+  b.Int16s(1, "FRAMES", {frames});
+  b.Floats(1, "SCALE", {scale});
+  b.Floats(1, "RATE", {50.0f});
+  b.String(1, "UNITS", "mm");
+  std::vector<std::string> labels;
+  for (int m = 0; m < points; ++m) labels.push_back("P" + std::to_string(m + 1));
+  if (points > 0) b.Strings(1, "LABELS", labels, 4);
+  b.Group(2, "ANALOG", "analog parameters");
+  b.Int16s(2, "USED", {analog ? 1 : 0});
+  if (analog) {
+    b.Floats(2, "RATE", {100.0f});
+    b.Strings(2, "LABELS", {"FZ"}, 4);
+  }
+  out.data_start_record = AddRotationGroup(&b, 2, ratio, 50.0f * static_cast<float>(ratio), frames,
+                                           {"PELVIS", "THIGH"});
+  for (int f = 0; f < frames; ++f) {
+    for (int m = 0; m < points; ++m) {
+      if (scale < 0) {
+        b.DataF32(static_cast<float>(f));
+        b.DataF32(static_cast<float>(m));
+        b.DataF32(1.0f);
+        b.DataF32(0.0f);
+      } else {
+        b.DataI16(f);
+        b.DataI16(m);
+        b.DataI16(1);
+        b.DataI16(0);
+      }
+    }
+    for (int k = 0; analog && k < 2; ++k) {
+      if (scale < 0) {
+        b.DataF32(static_cast<float>(f));
+      } else {
+        b.DataI16(f);
+      }
+    }
+  }
+  b.DataPadToBlock();
+  for (int s = 0; s < frames * ratio; ++s) {
+    for (int r = 0; r < 2; ++r) AddRotationSample(&b, KnownRotationSample(s, r, ieee));
+  }
+  out.bytes = b.Build();
+  out.rotation_data = (b.block_after_pad(0) - 1) * 512;
+  b.PutU16(&out.bytes, b.value_offset(out.data_start_record),
+           static_cast<std::uint16_t>(b.block_after_pad(0)));
+  return out;
 }
 
 }  // namespace kt::testing

@@ -259,6 +259,21 @@ bool C3dParameters::Remove(std::string_view group, std::string_view name) {
   return true;
 }
 
+bool C3dParameters::RemoveGroup(std::string_view group) {
+  const std::string key = Key(group, {});
+  const auto before_groups = groups_.size();
+  const auto before_parameters = parameters_.size();
+  groups_.erase(std::remove_if(groups_.begin(), groups_.end(),
+                               [&](const C3dGroup& g) { return Key(g.name, {}) == key; }),
+                groups_.end());
+  parameters_.erase(
+      std::remove_if(parameters_.begin(), parameters_.end(),
+                     [&](const C3dParameter& p) { return Key(p.group(), {}) == key; }),
+      parameters_.end());
+  Reindex();
+  return groups_.size() != before_groups || parameters_.size() != before_parameters;
+}
+
 void C3dParameters::Reindex() {
   index_.clear();
   for (std::size_t i = 0; i < parameters_.size(); ++i) {

@@ -37,6 +37,21 @@ std::string_view ToString(C3dStorage storage) {
   return storage == C3dStorage::kInt16 ? "int16" : "float";
 }
 
+double C3dRotations::valid_fraction() const {
+  if (reliability.empty()) return 0.0;
+  const auto valid =
+      std::count_if(reliability.begin(), reliability.end(), [](double r) { return r >= 0.0; });
+  return static_cast<double>(valid) / static_cast<double>(reliability.size());
+}
+
+void RotateRotations(const Eigen::Matrix3d& R, C3dRotations* rotations) {
+  Eigen::Matrix4d t = Eigen::Matrix4d::Identity();
+  t.topLeftCorner<3, 3>() = R;
+  for (std::size_t i = 0; i < rotations->poses.size(); ++i) {
+    if (rotations->reliability[i] >= 0.0) rotations->poses[i] = t * rotations->poses[i];
+  }
+}
+
 namespace {
 
 using c3d_internal::Codec;
@@ -75,6 +90,14 @@ class C3dReader {
   struct AnalogScaling {
     std::vector<double> offset, gain;
     bool is_unsigned = false;
+  };
+  // The rotation section: rotations, samples per point frame, byte offset of its first sample
+  // and the byte offset reported for errors in its size (the DATA_START record).
+  struct RotationLayout {
+    int used = 0;
+    std::int64_t ratio = 1;
+    std::size_t data_pos = 0;
+    std::size_t data_start_at = 0;
   };
   // The data section's layout as the sample decoder needs it.
   struct SampleLayout {
@@ -129,6 +152,16 @@ class C3dReader {
   std::int64_t ReadFrameCount(C3dFile* out) const;
   // The analog layout from ANALOG:USED, header words 3 and 10 and ANALOG:RATE / rate (Hz).
   AnalogLayout ReadAnalogLayout(double rate) const;
+  // The rotation layout from ROTATION:USED (0 when absent), RATIO (else RATE / rate, else 1)
+  // and DATA_START (required when USED > 0; ≥ 2, inside the file); rate in Hz.
+  RotationLayout ReadRotationLayout(double rate) const;
+  // Throws unless the rotation section starts at or after `point_data_end` (the end of the
+  // point/analog frames) and `frames` frames of rotation samples fit before the end of the file.
+  void CheckRotationData(const RotationLayout& layout, std::int64_t frames,
+                         std::size_t point_data_end) const;
+  // Decodes every rotation sample (translations times m_per_unit) into out; rate in Hz.
+  void ReadRotations(const RotationLayout& layout, std::size_t frames, double rate,
+                     double m_per_unit, C3dRotations* out) const;
   // Throws unless `frames` frames of `points` points and `analog_values` analog values of
   // esize bytes fit between data_pos and the end of the file.
   void CheckDataSize(std::int64_t frames, int points, std::int64_t analog_values, std::size_t esize,
@@ -532,11 +565,99 @@ C3dReader::AnalogLayout C3dReader::ReadAnalogLayout(double rate) const {
   return {channels, spf, analog_per_frame};
 }
 
+C3dReader::RotationLayout C3dReader::ReadRotationLayout(double rate) const {
+  RotationLayout layout;
+  const C3dParameter* used = Param("ROTATION", "USED");
+  if (!used) return layout;
+  layout.used = ParamInt(*used);
+  if (layout.used < 0) {
+    Fail(At(*used), "ROTATION:USED is negative (" + std::to_string(layout.used) + ")");
+  }
+  if (layout.used == 0) return layout;
+  if (const C3dParameter* ratio = Param("ROTATION", "RATIO")) {
+    layout.ratio = ParamInt(*ratio);
+    if (layout.ratio < 1 || layout.ratio > 32767) {
+      Fail(At(*ratio), "ROTATION:RATIO is " + std::to_string(layout.ratio) +
+                           " (rotation samples per frame must be 1 to 32767)");
+    }
+  } else if (const C3dParameter* r = Param("ROTATION", "RATE")) {
+    const double v = ParamDouble(*r) / rate;
+    if (!std::isfinite(v) || v < 0.5 || v >= 32767.5) {
+      Fail(At(*r), "ROTATION:RATE is " + io_detail::FormatNumber(ParamDouble(*r)) +
+                       " Hz: not 1 to 32767 samples per frame at " + io_detail::FormatNumber(rate) +
+                       " Hz");
+    }
+    layout.ratio = std::llround(v);
+  }
+  const C3dParameter* start = Param("ROTATION", "DATA_START");
+  if (!start)
+    Fail(At(*used),
+         "ROTATION:USED is " + std::to_string(layout.used) + " but ROTATION:DATA_START is missing");
+  const int block = ParamUint16(*start);
+  layout.data_start_at = At(*start);
+  if (block < 2) {
+    Fail(layout.data_start_at, "ROTATION:DATA_START block is " + std::to_string(block));
+  }
+  layout.data_pos = static_cast<std::size_t>(block - 1) * kBlock;
+  if (layout.data_pos > size_) {
+    Fail(layout.data_start_at,
+         "ROTATION:DATA_START block " + std::to_string(block) + " is beyond the end of the file");
+  }
+  return layout;
+}
+
+void C3dReader::CheckRotationData(const RotationLayout& layout, std::int64_t frames,
+                                  std::size_t point_data_end) const {
+  if (layout.data_pos < point_data_end) {
+    Fail(layout.data_start_at, "ROTATION:DATA_START (byte " + std::to_string(layout.data_pos) +
+                                   ") lies inside the point/analog data, which end at byte " +
+                                   std::to_string(point_data_end));
+  }
+  // ≤ 65535 · 32767 · 68 bytes: no overflow in 64 bits.
+  const std::uint64_t frame_bytes =
+      static_cast<std::uint64_t>(layout.ratio) * static_cast<std::uint64_t>(layout.used) * 17 * 4;
+  const std::uint64_t available = size_ - layout.data_pos;
+  if (static_cast<std::uint64_t>(frames) > available / frame_bytes) {
+    Fail(layout.data_start_at,
+         std::to_string(frames) + " frames of " + std::to_string(frame_bytes) +
+             " rotation bytes do not fit in the " + std::to_string(available) +
+             " bytes after ROTATION:DATA_START (file truncated, or ROTATION:USED too large?)");
+  }
+}
+
+void C3dReader::ReadRotations(const RotationLayout& layout, std::size_t frames, double rate,
+                              double m_per_unit, C3dRotations* out) const {
+  const auto used = static_cast<std::size_t>(layout.used);
+  const auto ratio = static_cast<std::size_t>(layout.ratio);
+  out->samples_per_frame = static_cast<int>(layout.ratio);
+  out->rate_hz = rate * static_cast<double>(layout.ratio);
+  out->labels = StringList("ROTATION", "LABELS", used);
+  for (std::size_t r = out->labels.size(); r < used; ++r) {
+    out->labels.push_back("ROTATION" + std::to_string(r + 1));
+  }
+  out->descriptions = StringList("ROTATION", "DESCRIPTIONS", used);
+  out->descriptions.resize(used);
+  const std::size_t n = frames * ratio * used;
+  out->poses.assign(n, Eigen::Matrix4d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  out->reliability.assign(n, -1.0);
+  const std::uint8_t* p = b_ + layout.data_pos;
+  for (std::size_t i = 0; i < n; ++i, p += 17 * 4) {
+    Eigen::Matrix4d m;
+    for (int k = 0; k < 16; ++k) m(k % 4, k / 4) = codec_.F32(p + 4 * k);  // column-major
+    const double reliability = codec_.F32(p + 64);
+    if (!m.allFinite() || !std::isfinite(reliability) || reliability < 0.0) continue;
+    m.topRightCorner<3, 1>() *= m_per_unit;
+    out->poses[i] = m;
+    out->reliability[i] = reliability;
+  }
+}
+
 void C3dReader::CheckDataSize(std::int64_t frames, int points, std::int64_t analog_values,
                               std::size_t esize, std::size_t data_pos) const {
   const std::uint64_t frame_bytes =
       (4 * static_cast<std::uint64_t>(points) + static_cast<std::uint64_t>(analog_values)) * esize;
   const std::uint64_t available = size_ - data_pos;
+  if (frame_bytes == 0) return;  // rotations only: checked by CheckRotationData
   if (static_cast<std::uint64_t>(frames) > available / frame_bytes) {
     Fail(data_pos, std::to_string(frames) + " frames of " + std::to_string(frame_bytes) +
                        " bytes do not fit in the " + std::to_string(available) +
@@ -749,8 +870,19 @@ C3dFile C3dReader::Read() {
   const int channels = analog.channels;
   const std::int64_t spf = analog.samples_per_frame;
   out.analog_samples_per_frame = static_cast<int>(spf);
-  if (points == 0 && channels == 0) Fail(2, "the file holds neither points nor analog channels");
+  const RotationLayout rotation = ReadRotationLayout(rate);
+  if (points == 0 && channels == 0 && rotation.used == 0) {
+    Fail(2, "the file holds neither points nor analog channels (nor rotations)");
+  }
   CheckDataSize(frames, points, analog.values_per_frame, esize, data_pos);
+  if (rotation.used > 0) {
+    const std::size_t point_data_end =
+        data_pos + static_cast<std::size_t>(frames) *
+                       (4 * static_cast<std::size_t>(points) +
+                        static_cast<std::size_t>(analog.values_per_frame)) *
+                       esize;
+    CheckRotationData(rotation, frames, point_data_end);
+  }
   const auto nframes = static_cast<std::size_t>(frames);
   out.last_frame = static_cast<int>(
       std::min<std::int64_t>(out.first_frame + frames - 1, std::numeric_limits<int>::max()));
@@ -788,6 +920,7 @@ C3dFile C3dReader::Read() {
   layout.scale = out.point_scale;
   layout.m_per_unit = m_per_unit;
   ReadSamples(data_pos, layout, scaling, &data);
+  if (rotation.used > 0) ReadRotations(rotation, nframes, rate, m_per_unit, &out.rotations);
   ReadHeaderEvents(&out);
   ReadEvents(&out);
   return out;

@@ -512,10 +512,84 @@ void AppendData(const MarkerTrajectories& data, std::size_t spf, bool is_float, 
   }
 }
 
+// Throws kt::Error (kUsage) unless `rot` (non-empty) fits the frames: rate = samples per frame
+// × frame rate, frames · samples per frame · rotations poses and reliabilities, at most 32767
+// rotations, labels and descriptions per rotation.
+void CheckRotations(const C3dRotations& rot, double rate, std::size_t frames) {
+  const std::size_t n = rot.num_rotations();
+  if (n > 32767) throw Error::Usage("a C3D file holds at most 32767 rotations");
+  if (rot.samples_per_frame < 1 || rot.samples_per_frame > 32767) {
+    throw Error::Usage("rotation samples per frame must be 1 to 32767, not " +
+                       std::to_string(rot.samples_per_frame));
+  }
+  const double expected = rate * rot.samples_per_frame;
+  if (!(std::fabs(rot.rate_hz - expected) <= 1e-6 * expected)) {
+    throw Error::Usage("rotation rate " + io_detail::FormatNumber(rot.rate_hz) + " Hz is not " +
+                       std::to_string(rot.samples_per_frame) + " × the frame rate " +
+                       io_detail::FormatNumber(rate) + " Hz");
+  }
+  const std::size_t samples = frames * static_cast<std::size_t>(rot.samples_per_frame) * n;
+  if (rot.poses.size() != samples || rot.reliability.size() != samples) {
+    throw Error::Usage("rotations hold " + std::to_string(rot.poses.size()) + " poses and " +
+                       std::to_string(rot.reliability.size()) + " reliabilities, expected " +
+                       std::to_string(samples) + " (frames × samples per frame × rotations)");
+  }
+  if (rot.descriptions.size() > n) {
+    throw Error::Usage("more rotation descriptions than rotations");
+  }
+}
+
+// The ROTATION parameters the writer owns (DATA_START 0, patched later; rate in Hz).
+void SetRotationParameters(const C3dRotations& rot, std::size_t frames, C3dParameters* params) {
+  params->AddGroup("ROTATION", "Rotation (4x4 pose) parameters");
+  params->Set(
+      C3dParameter::Int16("ROTATION", "USED", static_cast<std::int16_t>(rot.num_rotations())));
+  params->Set(C3dParameter::Int16("ROTATION", "DATA_START", 0));  // patched below
+  params->Set(
+      C3dParameter::Int16("ROTATION", "RATIO", static_cast<std::int16_t>(rot.samples_per_frame)));
+  params->Set(C3dParameter::Float("ROTATION", "RATE", static_cast<float>(rot.rate_hz)));
+  params->Set(Uint16Param("ROTATION", "FRAMES",
+                          static_cast<std::uint32_t>(std::min<std::size_t>(frames, 65535))));
+  std::vector<std::string> descriptions = rot.descriptions;
+  descriptions.resize(rot.num_rotations());
+  SetStringList(params, "ROTATION", "LABELS", rot.labels, 4);
+  SetStringList(params, "ROTATION", "DESCRIPTIONS", descriptions, 1);
+}
+
+// Appends the rotation section (every sample's rotations: 16 matrix values column by column,
+// translations times units_per_m, then the reliability, all float32; invalid samples 16 NaN, or
+// 0 for DEC, and −1), padded to whole blocks, to out. Throws kt::Error (kUsage) for a value
+// beyond the float range.
+void AppendRotations(const C3dRotations& rot, double units_per_m, const Codec& codec,
+                     std::string* out) {
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  const std::size_t n = rot.poses.size();
+  const std::size_t pos = out->size();
+  out->resize(pos + (n * 68 + kBlock - 1) / kBlock * kBlock, '\0');
+  auto* p = reinterpret_cast<std::uint8_t*>(out->data()) + pos;
+  const float invalid_value =
+      codec.processor() == C3dProcessor::kDec ? 0.0f : std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t i = 0; i < n; ++i, p += 68) {
+    Eigen::Matrix4d m = rot.poses[i];
+    const double reliability = rot.reliability[i];
+    const bool valid = std::isfinite(reliability) && reliability >= 0.0 && m.allFinite();
+    if (valid) {
+      m.topRightCorner<3, 1>() *= units_per_m;
+      if (m.cwiseAbs().maxCoeff() > kFloatMax || reliability > kFloatMax) {
+        throw Error::Usage("a rotation value is too large for a C3D file");
+      }
+    }
+    for (int k = 0; k < 16; ++k) {
+      codec.PutF32(p + 4 * k, valid ? static_cast<float>(m(k % 4, k / 4)) : invalid_value);
+    }
+    codec.PutF32(p + 64, valid ? static_cast<float>(reliability) : -1.0f);
+  }
+}
+
 }  // namespace
 
 std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options,
-                         const C3dParameters* keep) {
+                         const C3dParameters* keep, const C3dRotations* rotations) {
   const Codec codec(options.processor);
   CheckWritable(data);
   const std::size_t frames = data.num_frames();
@@ -526,6 +600,8 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   const std::size_t spf = AnalogSamplesPerFrame(data.analog, rate, frames);
   const float scale =
       ChoosePointScale(ScanPointRange(data, units_per_m), data.analog, is_float, units_per_m, unit);
+  const bool has_rotations = rotations && !rotations->empty();
+  if (has_rotations) CheckRotations(*rotations, rate, frames);
 
   C3dParameters params = keep ? *keep : C3dParameters();
   params.AddGroup("POINT", "3-D point parameters");
@@ -540,11 +616,25 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   const std::uint32_t last_frame = first_frame + static_cast<std::uint32_t>(frames) - 1;
   SetTrialParameters(first_frame, last_frame, &params);
   SetEventParameters(data.events, &params);
+  if (has_rotations) {
+    SetRotationParameters(*rotations, frames, &params);
+  } else {
+    params.RemoveGroup("ROTATION");
+  }
 
-  // Serialise once to learn the section size, then with the right DATA_START.
+  // Serialise once to learn the section size, then with the right DATA_STARTs (same size).
   std::string section = SerializeParameters(params, codec);
   const std::size_t data_start = 2 + section.size() / kBlock;
   params.Set(C3dParameter::Int16("POINT", "DATA_START", static_cast<std::int16_t>(data_start)));
+  if (has_rotations) {
+    const std::size_t point_bytes =
+        frames * (4 * data.num_markers() + data.analog.num_channels() * spf) * (is_float ? 4 : 2);
+    const std::size_t rotation_start = data_start + (point_bytes + kBlock - 1) / kBlock;
+    if (rotation_start > 65535) {
+      throw Error::Usage("the rotation data would start beyond block 65535 of the C3D file");
+    }
+    params.Set(Uint16Param("ROTATION", "DATA_START", static_cast<std::uint32_t>(rotation_start)));
+  }
   section = SerializeParameters(params, codec);
 
   HeaderFields header;
@@ -559,14 +649,16 @@ std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& 
   std::string out = SerializeHeader(header, data.events, codec);
   out += section;
   AppendData(data, spf, is_float, scale, units_per_m, analog_scale, codec, &out);
+  if (has_rotations) AppendRotations(*rotations, units_per_m, codec, &out);
   return out;
 }
 
 void WriteC3d(const std::string& path, const MarkerTrajectories& data,
-              const C3dWriteOptions& options, const C3dParameters* keep) {
+              const C3dWriteOptions& options, const C3dParameters* keep,
+              const C3dRotations* rotations) {
   std::string content;
   try {
-    content = SerializeC3d(data, options, keep);
+    content = SerializeC3d(data, options, keep, rotations);
   } catch (const Error& e) {
     throw e.WithFile(path);  // the file the data could not be written to
   }

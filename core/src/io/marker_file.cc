@@ -51,6 +51,20 @@ MarkerFile ReadMarkerFile(const std::string& path) {
   return out;
 }
 
+void RequireMarkers(const MarkerFile& file, const std::string& path) {
+  if (file.data.num_markers() > 0) return;
+  std::string what;
+  if (!file.data.analog.empty()) {
+    what = std::to_string(file.data.analog.num_channels()) + " analog channels";
+  }
+  if (file.c3d && !file.c3d->rotations.empty()) {
+    what += (what.empty() ? "" : " and ") + std::to_string(file.c3d->rotations.num_rotations()) +
+            " rotations";
+  }
+  throw Error::BadInput(path, "no markers in the file" +
+                                  (what.empty() ? std::string() : " (it holds only " + what + ")"));
+}
+
 void WriteMarkerFile(const std::string& path, const MarkerTrajectories& data,
                      const MarkerFileWriteOptions& options) {
   switch (MarkerFileFormatFromPath(path)) {
@@ -58,7 +72,7 @@ void WriteMarkerFile(const std::string& path, const MarkerTrajectories& data,
       C3dWriteOptions o;
       o.storage = options.c3d_storage;
       o.unit = options.unit;
-      WriteC3d(path, data, o, options.c3d_keep);
+      WriteC3d(path, data, o, options.c3d_keep, options.c3d_rotations);
       break;
     }
     case MarkerFileFormat::kTrc: {

@@ -2,6 +2,8 @@
 
 #include <cctype>
 #include <optional>
+#include <string>
+#include <vector>
 
 #include "kinetrace/core/json.h"
 
@@ -42,6 +44,14 @@ std::string MarkerFileSummaryJson(const std::string& path, const MarkerFile& fil
   j["analog_rate_hz"] =
       data.analog.empty() ? nlohmann::json(nullptr) : nlohmann::json(data.analog.rate_hz);
   j["events"] = data.events.size();
+  const C3dRotations* rotations = file.c3d ? &file.c3d->rotations : nullptr;
+  const bool has_rotations = rotations && !rotations->empty();
+  j["rotations"] = has_rotations ? rotations->num_rotations() : 0;
+  j["rotation_rate_hz"] =
+      has_rotations ? nlohmann::json(rotations->rate_hz) : nlohmann::json(nullptr);
+  j["rotation_labels"] = has_rotations ? rotations->labels : std::vector<std::string>();
+  j["rotation_valid_fraction"] =
+      has_rotations ? nlohmann::json(rotations->valid_fraction()) : nlohmann::json(nullptr);
   if (file.c3d) {
     std::string processor(ToString(file.c3d->processor));  // "Intel", "DEC", "MIPS"
     for (char& c : processor) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));

@@ -2,7 +2,8 @@
 //
 // Reading accepts all three processor types (Intel, DEC, SGI/MIPS) with int16 or float
 // storage, keeps every parameter group, and decodes POINT, ANALOG, TRIAL and the header
-// events into a MarkerTrajectories (metres, SI) plus the file's bookkeeping in C3dFile.
+// events into a MarkerTrajectories (metres, SI), the ROTATION group into C3dRotations, plus
+// the file's bookkeeping in C3dFile.
 //
 // Residual word W4 of each point (formats.md, NOT ezc3d's byte order): in float files W4 is
 // first converted to an integer. The point is invalid when W4 is not finite, negative or has
@@ -26,6 +27,8 @@
 // is then that scale, and residuals above 255 × scale are clamped.
 #pragma once
 
+#include <Eigen/Core>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -62,6 +65,48 @@ struct C3dHeaderEvent {
   bool displayed = true;
 };
 
+// Rigid-body poses of the ROTATION group (C-Motion's ROTATION data type, written by Theia,
+// Visual3D, KinaTrax and others; read by ezc3d, Vicon): per rotation and sample a 4×4
+// homogeneous matrix that maps the body's local coordinates to the lab's,
+// [x_lab; 1] = pose · [x_local; 1], and a reliability value.
+//
+// File layout (docs/decisions.md "C3D rotations"): a data section of its own starting at
+// block ROTATION:DATA_START; per point frame ROTATION:RATIO samples, per sample
+// ROTATION:USED rotations of 17 32-bit floats in the file's processor format — the matrix
+// column by column, then the reliability. Always floats, whatever the sign of POINT:SCALE.
+struct C3dRotations {
+  // Sample rate: samples_per_frame × the point frame rate (Hz).
+  double rate_hz = 0.0;
+  // ROTATION:RATIO, rotation samples per point frame (1 to 32767).
+  int samples_per_frame = 1;
+  // From ROTATION:LABELS, LABELS2, ... (trimmed; missing ones "ROTATION<n>", n 1-based) and
+  // DESCRIPTIONS, DESCRIPTIONS2, ... (missing ones empty). One entry per rotation.
+  std::vector<std::string> labels;
+  std::vector<std::string> descriptions;
+  // poses[s · num_rotations() + r]: sample s (s = frame · samples_per_frame + k) of rotation
+  // r. The 3×3 rotation part and the bottom row are unitless, as stored; the translation
+  // column is in metres (converted with the POINT:UNITS length unit, mm when absent). An
+  // invalid sample's pose is all NaN.
+  std::vector<Eigen::Matrix4d> poses;
+  // The stored reliability of each sample, same index. A sample is valid when its stored
+  // reliability is finite and ≥ 0 and all 16 stored values are finite (ezc3d: reliability
+  // < 0 = invalid); the reader sets an invalid sample's reliability to −1.
+  std::vector<double> reliability;
+
+  std::size_t num_rotations() const { return labels.size(); }
+  std::size_t num_samples() const { return labels.empty() ? 0 : poses.size() / labels.size(); }
+  bool empty() const { return labels.empty(); }
+  // The fraction of valid samples (0 when there are none).
+  double valid_fraction() const;
+  bool valid(std::size_t sample, std::size_t rotation) const {
+    return reliability[sample * labels.size() + rotation] >= 0.0;
+  }
+};
+
+// Left-multiplies every valid pose by [R 0; 0 1] (R a lab-frame rotation, as RotatePositions
+// applies to marker positions), so that poses and markers stay in the same lab frame.
+void RotateRotations(const Eigen::Matrix3d& R, C3dRotations* rotations);
+
 // Everything read from one C3D file.
 struct C3dFile {
   // Marker positions (m), residuals (m, NaN = unknown), camera masks, validity; analog
@@ -84,6 +129,9 @@ struct C3dFile {
   int max_interpolation_gap = 0;  // header word 6
   int data_start_block = 0;       // 1-based block of the first frame
   std::vector<C3dHeaderEvent> header_events;
+  // The ROTATION group's poses (empty when the file has no ROTATION group or ROTATION:USED
+  // is 0).
+  C3dRotations rotations;
 };
 
 // Parses a C3D file held in memory. Sources, in order of preference: points POINT:USED
@@ -91,11 +139,17 @@ struct C3dFile {
 // header word 9 (POINT:DATA_START when the word is 0); frames POINT:FRAMES, when 65535
 // POINT:LONG_FRAMES or TRIAL:ACTUAL_START_FIELD/ACTUAL_END_FIELD, without POINT:FRAMES the
 // TRIAL fields or header words 5 − 4 + 1; first frame TRIAL:ACTUAL_START_FIELD (word 4);
-// analog channels ANALOG:USED with samples per frame = header word 3 / ANALOG:USED. Throws
-// kt::Error (kBadInput) naming `file_name_for_errors` and the byte offset for every malformed or
-// inconsistent input: bad key byte, unknown processor, parameter records outside the file or not
-// moving forward, dimensions larger than the file could hold, missing or non-positive counts and
-// rates, DATA_START or frames beyond the end of the file, unknown POINT:UNITS.
+// analog channels ANALOG:USED with samples per frame = header word 3 / ANALOG:USED;
+// rotations ROTATION:USED (none without it), ROTATION:RATIO (else ROTATION:RATE / frame rate,
+// rounded; else 1), ROTATION:DATA_START, for as many point frames as the points (ROTATION:FRAMES is
+// not used). A file needs points, analog channels or rotations. Throws kt::Error (kBadInput)
+// naming `file_name_for_errors` and the byte offset for every malformed or inconsistent input:
+// bad key byte, unknown processor, parameter records outside the file or not moving forward,
+// dimensions larger than the file could hold, missing or non-positive counts and rates,
+// DATA_START or frames beyond the end of the file, unknown POINT:UNITS; ROTATION:USED negative,
+// ROTATION:RATIO (or RATE / frame rate) below 1 or above 32767, ROTATION:DATA_START missing,
+// below block 2, inside the point/analog data or beyond the end of the file, rotation samples
+// that do not fit between it and the end of the file.
 C3dFile ParseC3d(std::string_view bytes, const std::string& file_name_for_errors);
 
 // Reads and parses `path`. Throws kt::Error (kIo when the file cannot be read, kBadInput as
@@ -131,17 +185,32 @@ struct C3dWriteOptions {
 // The header first frame is round(start_time × rate) + 1 (at least 1); the reader's start time
 // (first_frame − 1) / rate then reproduces the time base.
 //
+// Rotations (`rotations` non-null and not empty) go to a data section of their own after the
+// point/analog data, starting at a block boundary, as float32 in the output processor's format
+// (for int16 files too); the writer then owns ROTATION:USED, DATA_START, RATIO, RATE, FRAMES
+// (the point frame count), LABELS, DESCRIPTIONS and their continuations; other ROTATION
+// parameters of `keep` are kept. Translations are written in the output length unit. An
+// invalid sample (reliability < 0 or a non-finite value) is written as 16 NaNs (0 in DEC files,
+// which have no NaN) and reliability −1. Without rotations the ROTATION group of `keep` is
+// dropped (its DATA_START would point at nothing). Rotations need rate_hz = samples_per_frame ×
+// frame rate (within 1e-6 relative), 1 ≤ samples_per_frame ≤ 32767, frames × samples_per_frame
+// samples, one reliability per pose, at most 32767 rotations; the header's DATA_START and the
+// data must stay within the first 65535 blocks.
+//
 // Throws kt::Error (kUsage) when `data` cannot be represented: no frames, more than 32767
 // markers, more than 255 analog channels or events, more than 2^24 frames, labels longer
 // than 255 characters, coordinates or analog samples beyond the float range,
 // no constant frame rate, analog rate or sample count inconsistent with the frames, non-finite
-// analog samples, a value outside the DEC float range, a parameter section over 255 blocks.
+// analog samples, a value outside the DEC float range, a parameter section over 255 blocks,
+// rotations inconsistent with the frames as above or with a pose value beyond the float range.
 std::string SerializeC3d(const MarkerTrajectories& data, const C3dWriteOptions& options = {},
-                         const C3dParameters* keep = nullptr);
+                         const C3dParameters* keep = nullptr,
+                         const C3dRotations* rotations = nullptr);
 
 // SerializeC3d, written atomically to `path` (WriteFileAtomically). Throws kt::Error as
 // SerializeC3d, kIo when the file cannot be written.
 void WriteC3d(const std::string& path, const MarkerTrajectories& data,
-              const C3dWriteOptions& options = {}, const C3dParameters* keep = nullptr);
+              const C3dWriteOptions& options = {}, const C3dParameters* keep = nullptr,
+              const C3dRotations* rotations = nullptr);
 
 }  // namespace kt

@@ -122,6 +122,9 @@ class C3dParameters {
   void Set(C3dParameter parameter);
   // Removes group:name; returns whether it existed.
   bool Remove(std::string_view group, std::string_view name);
+  // Removes the group and all its parameters; returns whether the group or any of its
+  // parameters existed.
+  bool RemoveGroup(std::string_view group);
 
   // Groups in file order (a group first referenced by a parameter comes where it was first
   // seen).

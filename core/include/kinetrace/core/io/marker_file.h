@@ -22,7 +22,7 @@ MarkerFileFormat MarkerFileFormatFromPath(const std::string& path);
 struct MarkerFile {
   MarkerFileFormat format = MarkerFileFormat::kC3d;
   MarkerTrajectories data;
-  // Only for C3D input: processor, storage and every parameter of the file.
+  // Only for C3D input: processor, storage, every parameter and the rotations of the file.
   std::optional<C3dFile> c3d;
 };
 
@@ -36,7 +36,14 @@ struct MarkerFileWriteOptions {
   // C3D only: storage type and parameters to carry over (from a C3D input).
   C3dStorage c3d_storage = C3dStorage::kFloat;
   const C3dParameters* c3d_keep = nullptr;
+  // C3D only: rotations to write (typically C3dFile::rotations of a C3D input; see
+  // SerializeC3d). TRC and CSV have no place for them: they are not written there.
+  const C3dRotations* c3d_rotations = nullptr;
 };
+
+// Throws kt::Error (kBadInput) naming `path` when `file` holds no markers (a C3D file with
+// only analog channels or rotations), for commands that work on marker trajectories.
+void RequireMarkers(const MarkerFile& file, const std::string& path);
 
 // Writes atomically in the format named by the extension of `path`.
 void WriteMarkerFile(const std::string& path, const MarkerTrajectories& data,
