@@ -1,6 +1,7 @@
 // libFuzzer target for the C3D reader (and, on inputs it accepts, the writer): parse from
 // memory; kt::Error is the expected outcome for malformed input, anything else crashes. When
-// the input parses, the trial is written back and must read again with the same shape.
+// the input parses, the trial (with its rotations) is written back and must read again with the
+// same shape.
 #include <cstdint>
 #include <cstdlib>
 #include <string>
@@ -22,7 +23,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   options.processor = static_cast<kt::C3dProcessor>(size / 2 % 3);
   std::string written;
   try {
-    written = kt::SerializeC3d(file.data, options, &file.parameters);
+    written = kt::SerializeC3d(file.data, options, &file.parameters, &file.rotations);
   } catch (const kt::Error& e) {
     // Only "cannot be represented" is acceptable from the writer.
     if (e.kind() != kt::Error::Kind::kUsage) std::abort();
@@ -33,7 +34,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (again.data.num_frames() != file.data.num_frames() ||
       again.data.marker_names() != file.data.marker_names() ||
       again.data.analog.num_channels() != file.data.analog.num_channels() ||
-      again.data.validity() != file.data.validity()) {
+      again.data.validity() != file.data.validity() ||
+      again.rotations.labels != file.rotations.labels ||
+      again.rotations.reliability.size() != file.rotations.reliability.size()) {
     std::abort();
   }
   return 0;
