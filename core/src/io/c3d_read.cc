@@ -583,9 +583,8 @@ C3dReader::RotationLayout C3dReader::ReadRotationLayout(double rate) const {
   } else if (const C3dParameter* r = Param("ROTATION", "RATE")) {
     const double v = ParamDouble(*r) / rate;
     if (!std::isfinite(v) || v < 0.5 || v >= 32767.5) {
-      Fail(At(*r), "ROTATION:RATE is " + io_detail::FormatNumber(ParamDouble(*r)) +
-                       " Hz: not 1 to 32767 samples per frame at " + io_detail::FormatNumber(rate) +
-                       " Hz");
+      Fail(At(*r), "ROTATION:RATE is " + FormatNumber(ParamDouble(*r)) +
+                       " Hz: not 1 to 32767 samples per frame at " + FormatNumber(rate) + " Hz");
     }
     layout.ratio = std::llround(v);
   }

@@ -524,9 +524,9 @@ void CheckRotations(const C3dRotations& rot, double rate, std::size_t frames) {
   }
   const double expected = rate * rot.samples_per_frame;
   if (!(std::fabs(rot.rate_hz - expected) <= 1e-6 * expected)) {
-    throw Error::Usage("rotation rate " + io_detail::FormatNumber(rot.rate_hz) + " Hz is not " +
+    throw Error::Usage("rotation rate " + FormatNumber(rot.rate_hz) + " Hz is not " +
                        std::to_string(rot.samples_per_frame) + " × the frame rate " +
-                       io_detail::FormatNumber(rate) + " Hz");
+                       FormatNumber(rate) + " Hz");
   }
   const std::size_t samples = frames * static_cast<std::size_t>(rot.samples_per_frame) * n;
   if (rot.poses.size() != samples || rot.reliability.size() != samples) {
