@@ -1,5 +1,5 @@
 // kinetrace calibrate (--session SESSION.toml | --board BOARD.toml --footage DIR_OR_FILE...)
-//   [--intrinsics-only] [--fix-intrinsics FILE] [--world-frame board:N|camera:K]
+//   [--intrinsics-only] [--fix-intrinsics FILE...] [--world-frame board:N|camera:K]
 //   [--refine-intrinsics] [--quad-decimate D]
 //   [--out calibration.toml] [--report FILE.json] [--threads N] [--quiet]
 //
@@ -16,6 +16,7 @@
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/calibrate_footage.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_file.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/session.h"
@@ -33,7 +34,7 @@ struct CalibrateCli {
   std::string board;
   std::vector<std::string> footage;
   bool intrinsics_only = false;
-  std::string fix_intrinsics;
+  std::vector<std::string> fix_intrinsics;
   bool refine_intrinsics = false;
   double quad_decimate = 0.0;    // 0: the library default
   int min_contrast = kNotGiven;  // the library default
@@ -59,7 +60,7 @@ int RunCalibrate(const CalibrateCli& c) {
   o.intrinsics_only = c.intrinsics_only;
   o.threads = c.threads;
   if (!c.world_frame.empty()) o.world_frame = calib::ParseWorldFrame(c.world_frame);
-  if (!c.fix_intrinsics.empty()) o.fixed_intrinsics = ReadCalibrationToml(c.fix_intrinsics);
+  if (!c.fix_intrinsics.empty()) o.fixed_intrinsics = ReadCameraIntrinsics(c.fix_intrinsics);
   o.extrinsics.refine_intrinsics = c.refine_intrinsics;
   if (c.quad_decimate != 0.0) {
     if (!(c.quad_decimate >= 1.0 && c.quad_decimate <= 8.0)) {
@@ -79,7 +80,7 @@ int RunCalibrate(const CalibrateCli& c) {
   const Session session = by_session ? ReadSessionToml(c.session) : Session();
   std::vector<NamedPath> inputs = pipeline::SessionInputFiles(session);
   inputs.push_back({"--board", c.board});
-  inputs.push_back({"--fix-intrinsics", c.fix_intrinsics});
+  for (const std::string& f : c.fix_intrinsics) inputs.push_back({"--fix-intrinsics", f});
   for (const std::string& f : c.footage) inputs.push_back({"--footage", f});
   CheckOutputsDistinct(inputs, {{"--out", c.out}, {"--report", c.report}});
 
@@ -137,7 +138,9 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
   cmd->add_flag("--intrinsics-only", o->intrinsics_only,
                 "calibrate intrinsics only (cameras keep identity poses)");
   cmd->add_option("--fix-intrinsics", o->fix_intrinsics,
-                  "calibration TOML whose intrinsics are used as they are (cameras by name)");
+                  "calibration files whose intrinsics are used as they are, cameras by name: "
+                  "calibration TOML, caliscope camera_array.toml/config.toml, or OpenCV YAML "
+                  "(one camera per file)");
   cmd->add_flag("--refine-intrinsics", o->refine_intrinsics,
                 "refine every camera's intrinsics jointly with the poses in the multi-camera "
                 "bundle adjustment (default: held at the per-camera calibration)");

@@ -13,12 +13,14 @@
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "cli_support.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/opencv_yaml.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/vision/footage.h"
 #include "test_support.h"
@@ -294,6 +296,59 @@ TEST_F(CalibrateCliFootage, FrameStepSearchesEveryNthFrameAndTheWorldFrame) {
       rot, pos_mm, rel_true.norm());
   EXPECT_LT(rot, 0.05);
   EXPECT_LT(pos_mm, std::max(1.0, rel_true.norm() / 3.0));
+}
+
+// --fix-intrinsics takes every calibration format kinetrace reads: the true intrinsics as a
+// caliscope camera_array.toml (metres by definition, no unit key), and as OpenCV YAML files
+// without a length_unit, one per camera; the written calibration keeps them exactly.
+TEST_F(CalibrateCliFootage, FixIntrinsicsFromEveryFormat) {
+  const kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
+  const kt::Rig truth = kt::ReadCalibrationToml(session_ + "/calibration_true.toml");
+  std::ostringstream caliscope;
+  caliscope.precision(17);
+  std::vector<std::string> yaml;
+  for (int c = 0; c < 2; ++c) {
+    const kt::Camera& t = truth.camera(c);
+    ASSERT_EQ(t.name(), "cam_" + std::to_string(c));
+    const Eigen::Matrix3d& k = t.K();
+    const Eigen::Matrix3d& r = t.rotation();
+    caliscope << "[cameras." << c << "]\ncam_id = " << c << "\nsize = [" << t.width() << ", "
+              << t.height() << "]\nmatrix = [[" << k(0, 0) << ", " << k(0, 1) << ", " << k(0, 2)
+              << "], [0.0, " << k(1, 1) << ", " << k(1, 2) << "], [0.0, 0.0, 1.0]]\n"
+              << "distortions = [";
+    for (std::size_t i = 0; i < t.distortion().size(); ++i) {
+      caliscope << (i ? ", " : "") << t.distortion()[i];
+    }
+    caliscope << "]\nrotation = [";
+    for (int i = 0; i < 3; ++i) {
+      caliscope << (i ? ", " : "") << "[" << r(i, 0) << ", " << r(i, 1) << ", " << r(i, 2) << "]";
+    }
+    caliscope << "]\ntranslation = [" << t.translation().x() << ", " << t.translation().y() << ", "
+              << t.translation().z() << "]\n\n";
+    std::string y = kt::SerializeOpenCvYamlCamera(t);
+    y.erase(y.find("length_unit"));
+    yaml.push_back(dir_->file(t.name() + ".yml"));
+    kt::WriteFileAtomically(yaml.back(), y);
+  }
+  const std::string array = dir_->file("camera_array.toml");
+  kt::WriteFileAtomically(array, caliscope.str());
+  const std::string footage =
+      " --footage " + Quote(s.cameras[0].calibration) + " " + Quote(s.cameras[1].calibration);
+  for (const std::string& fixed : {Quote(array), Quote(yaml[0]) + " " + Quote(yaml[1])}) {
+    const std::string out = dir_->file("fixed.toml");
+    const auto r = RunKinetrace("calibrate --board " + Quote(session_ + "/board.toml") + footage +
+                                " --frame-step 3 --threads 2 -q --fix-intrinsics " + fixed +
+                                " --out " + Quote(out));
+    ASSERT_EQ(r.exit_code, 0) << r.all;
+    const kt::Rig rig = kt::ReadCalibrationToml(out);
+    for (int c = 0; c < 2; ++c) {
+      const kt::Camera& e = rig.camera(truth.camera(c).name());
+      EXPECT_LT((e.K() - truth.camera(c).K()).cwiseAbs().maxCoeff(), 1e-9) << fixed;
+      for (std::size_t i = 0; i < e.distortion().size(); ++i) {
+        EXPECT_NEAR(e.distortion()[i], truth.camera(c).distortion()[i], 1e-12) << fixed;
+      }
+    }
+  }
 }
 
 // A folder of `frames` PNG images of size w × h showing no board: a smooth grey ramp, or

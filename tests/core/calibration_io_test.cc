@@ -2,6 +2,7 @@
 // The caliscope rig is checked against that tool's own independent data: its 3-D ChArUco points
 // reprojected with the loaded cameras must land on the observed 2-D corners.
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_file.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/caliscope.h"
 #include "kinetrace/core/io/file_util.h"
@@ -676,6 +677,73 @@ TEST(MissingValueRule, OpenCvYamlRejectsNaNInfinityAndOverflow) {
   } catch (const Error& e) {
     EXPECT_EQ(e.line(), 3) << e.what();
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Any calibration format, for intrinsics (calibration_file.h).
+
+TEST(CalibrationFileTest, DetectsEveryFormat) {
+  for (const char* name : {"camera_array.toml", "config.toml"}) {
+    const std::string path = CaliscopeFile(name);
+    EXPECT_EQ(DetectCalibrationFormat(path, ReadFileToString(path)), CalibrationFormat::kCaliscope)
+        << name;
+  }
+  EXPECT_EQ(DetectCalibrationFormat("a.toml", SerializeCalibrationToml(SampleRig())),
+            CalibrationFormat::kCalibrationToml);
+  EXPECT_EQ(DetectCalibrationFormat("cam.yml", ""), CalibrationFormat::kOpenCvYaml);
+  EXPECT_EQ(DetectCalibrationFormat("cam.YAML", ""), CalibrationFormat::kOpenCvYaml);
+  // A calibration TOML that merely mentions "cameras." in a string stays a calibration TOML.
+  EXPECT_EQ(DetectCalibrationFormat("a.toml", "[cam_0]\nname = \"[cameras.0]\"\n"),
+            CalibrationFormat::kCalibrationToml);
+  const std::string e =
+      testing::ErrorMessage([] { DetectCalibrationFormat("cam.json", "{}"); }, Error::Kind::kUsage);
+  EXPECT_NE(e.find("cam.json"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown calibration file type '.json'"), std::string::npos) << e;
+}
+
+// caliscope's files (metres by definition), a TOML and an OpenCV YAML camera without a stated
+// unit, and several files at once give the cameras their own readers give.
+TEST(CalibrationFileTest, ReadsIntrinsicsFromEveryFormat) {
+  const Rig caliscope = ReadCaliscopeCameras(CaliscopeFile("camera_array.toml"));
+  ExpectSameRig(ReadCameraIntrinsics({CaliscopeFile("camera_array.toml")}), caliscope, 0.0);
+  ExpectSameRig(ReadCameraIntrinsics({CaliscopeFile("config.toml")}),
+                ReadCaliscopeCameras(CaliscopeFile("config.toml")), 0.0);
+
+  testing::TempDir dir;
+  std::string toml = SerializeCalibrationToml(SampleRig(), LengthUnit::kMillimetre);
+  toml.erase(toml.find("length_unit"),
+             toml.find('\n', toml.find("length_unit")) - toml.find("length_unit"));
+  ASSERT_EQ(toml.find("length_unit"), std::string::npos);
+  WriteFileAtomically(dir.file("nounit.toml"), toml);
+  EXPECT_THROW(ReadCalibrationToml(dir.file("nounit.toml")), Error);
+  const Rig from_toml = ReadCameraIntrinsics({dir.file("nounit.toml")});
+  ASSERT_EQ(from_toml.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(from_toml.camera(i).K(), SampleRig().camera(i).K());
+    EXPECT_EQ(from_toml.camera(i).distortion(), SampleRig().camera(i).distortion());
+  }
+
+  const std::string tutorial =
+      testing::SharedData("camera/opencv_charuco_tutorial/tutorial_camera_charuco.yml");
+  std::string yaml = SerializeOpenCvYamlCamera(SampleRig().camera(1));
+  yaml.erase(yaml.find("length_unit"));
+  WriteFileAtomically(dir.file("b.yaml"), yaml);
+  const Rig several = ReadCameraIntrinsics({tutorial, dir.file("b.yaml")});
+  ASSERT_EQ(several.size(), 2u);
+  EXPECT_EQ(several.camera(0).name(), "tutorial_camera_charuco");
+  EXPECT_EQ(several.camera(0).K(), ReadOpenCvYamlCamera(tutorial).K());
+  EXPECT_EQ(several.camera(1).name(), "B");
+  EXPECT_EQ(several.camera(1).K(), SampleRig().camera(1).K());
+  EXPECT_EQ(several.camera(1).distortion(), SampleRig().camera(1).distortion());
+
+  const std::string twice = testing::ErrorMessage(
+      [&] {
+        ReadCameraIntrinsics({dir.file("b.yaml"), dir.file("nounit.toml")});
+      },
+      Error::Kind::kBadInput);
+  EXPECT_NE(twice.find("camera 'B' is in '" + dir.file("b.yaml") + "' too"), std::string::npos)
+      << twice;
+  EXPECT_THROW(ReadCameraIntrinsics({}), Error);
 }
 
 }  // namespace
