@@ -116,6 +116,7 @@ int RunCalibrate(const CalibrateCli& c) {
       std::cout << "verdict: NOT OK\n";
       for (const std::string& why : r.verdict.reasons) std::cout << "  - " << why << "\n";
     }
+    for (const std::string& w : r.warnings) std::cerr << "calibrate: warning: " << w << "\n";
     std::cerr << "calibrate: detection " << Fixed(r.detection_seconds, 1) << " s, calibration "
               << Fixed(r.calibration_seconds, 1) << " s; wrote " << c.out
               << (c.report.empty() ? "" : " and " + c.report) << "\n";

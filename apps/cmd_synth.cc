@@ -1,6 +1,7 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format raw|ffv1|mp4|png] [--fault SPEC ...]
-//   [--seed K] [--board aprilgrid|charuco] [--tag-size M] [--height M] [--no-footage]
+//   [--seed K] [--board aprilgrid|charuco] [--inverted-board] [--tag-size M] [--height M]
+//   [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
 //   [--camera-distance M] [--camera-arc DEG] [--camera-arc-centre DEG]
@@ -32,6 +33,7 @@ struct SynthCli {
   std::string format = "raw";
   std::vector<std::string> faults;
   std::string board = "aprilgrid";
+  bool inverted_board = false;
   double tag_size = 0.08;
   double height = 1.75;
   bool no_footage = false;
@@ -99,6 +101,7 @@ int RunSynth(const SynthCli& c) {
   } else if (c.board != "aprilgrid") {
     throw Error::Usage("--board must be aprilgrid or charuco");
   }
+  o.board.inverted = c.inverted_board;
   skeleton::BuiltinModelOptions mo;
   mo.height_m = c.height;
   mo.tag_size_m = c.tag_size;
@@ -144,6 +147,8 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Inject a fault, e.g. camera=2,rotate_deg=0.3 (repeatable; see README)");
   cmd->add_option("--seed", opts->o.scene.seed, "Random seed (same seed, same session)");
   cmd->add_option("--board", opts->board, "Calibration board: aprilgrid or charuco");
+  cmd->add_flag("--inverted-board", opts->inverted_board,
+                "Print the calibration board inverted (white on black; board.toml says so)");
   cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(PositiveNumber());
   cmd->add_option("--height", opts->height, "Subject height (m)")->check(NumberWithin(1.0, 2.3));
   cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,

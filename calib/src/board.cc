@@ -236,6 +236,10 @@ Board ParseBoardToml(std::string_view text, const std::string& source) {
       b.marker_size_m = number() * unit;
     } else if (k == "dictionary") {
       b.dictionary = string();
+    } else if (k == "inverted") {
+      const auto v = node.value<bool>();
+      if (!v) throw Error::BadInputAtLine(source, line(node), "'inverted' must be true or false");
+      b.inverted = *v;
     } else if (k == "length_unit") {
       continue;
     } else {
@@ -265,6 +269,7 @@ std::string SerializeBoardToml(const Board& b) {
          << "\"\n";
     }
   }
+  if (b.inverted) os << "inverted = true\n";
   os << "length_unit = \"m\"\n";
   return os.str();
 }

@@ -329,6 +329,7 @@ json::Json CameraReportJson(const CameraCalibrationReport& c) {
   j["frames_searched"] = c.frames_searched;
   j["detections"] = c.detections;
   j["intrinsics_fixed"] = c.intrinsics_fixed;
+  j["board_colours_swapped"] = c.board_colours_swapped;
   j["rms_px"] = json::Number(c.rms_px);
   j["observations"] = c.observations;
   j["views"] = c.views;
@@ -437,6 +438,38 @@ DetectionOutput DetectWithWorldFrame(const Board& board, const std::vector<Camer
   return det;
 }
 
+// When some cameras never detected `board`, their footage is searched again, whole, for the
+// board with black and white swapped against its file (printed white on black, or the file
+// wrongly saying so); returns the cameras found that way (their views fill det's empty ones). A
+// second pass after the first, so nothing depends on scheduling.
+std::vector<int> RetrySwappedColours(const Board& board, const std::vector<CameraFootage>& footage,
+                                     const CalibrateFootageOptions& o, int threads, int step,
+                                     int keep_frame, DetectionOutput* det) {
+  std::vector<int> blind;
+  for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
+    if (det->views[c].empty()) blind.push_back(c);
+  }
+  if (blind.empty()) return {};
+  std::vector<CameraFootage> again;
+  for (int c : blind) again.push_back(footage[c]);
+  CalibrateFootageOptions ao = o;
+  ao.fixed_intrinsics.reset();  // checked in the first pass
+  ao.progress = nullptr;
+  std::vector<Camera> unused(again.size());
+  std::vector<std::unique_ptr<CameraJob>> jobs = OpenFootage(again, ao, &unused);
+  Board swapped = board;
+  swapped.inverted = !board.inverted;
+  DetectionOutput found = DetectWithWorldFrame(swapped, again, jobs, ao, threads, step, keep_frame);
+  std::vector<int> out;
+  for (std::size_t i = 0; i < blind.size(); ++i) {
+    if (found.views[i].empty()) continue;
+    for (ViewObservation& v : found.views[i]) v.camera = blind[i];
+    det->views[blind[i]] = std::move(found.views[i]);
+    out.push_back(blind[i]);
+  }
+  return out;
+}
+
 // Throws bad input naming the cameras that never detected the board.
 void CheckEveryCameraSawBoard(const Board& board, const std::vector<CameraFootage>& footage,
                               const DetectionOutput& det) {
@@ -448,7 +481,8 @@ void CheckEveryCameraSawBoard(const Board& board, const std::vector<CameraFootag
   if (static_cast<int>(blind.size()) == n) {
     throw Error::BadInput({}, "no board found: the " + std::string(ToString(board.type)) +
                                   " board was not detected in any frame of any camera (" +
-                                  JoinNames(blind) + ")");
+                                  JoinNames(blind) +
+                                  "), as its file describes it nor with black and white swapped");
   }
   if (!blind.empty()) {
     throw Error::BadInput({}, std::string(blind.size() == 1 ? "camera " : "cameras ") +
@@ -690,10 +724,20 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
           : -1;
   result.frame_step = step;
   DetectionOutput det = DetectWithWorldFrame(board, footage, jobs, o, threads, step, keep_frame);
+  const std::vector<int> swapped =
+      RetrySwappedColours(board, footage, o, threads, step, keep_frame, &det);
   result.detection_seconds = SecondsSince(t0);
   const auto t1 = Clock::now();
   CheckEveryCameraSawBoard(board, footage, det);
   ReportDetections(footage, jobs, det, o, &result);
+  for (int c : swapped) {
+    result.cameras[c].board_colours_swapped = true;
+    result.warnings.push_back(
+        footage[c].name + ": the board was found only with black and white swapped (" +
+        (board.inverted ? "printed black on white" : "printed white on black") +
+        "): set inverted = " + (board.inverted ? "false" : "true") +
+        " in the board file to skip the first search");
+  }
 
   // 2. Intrinsics.
   std::vector<Camera> cameras(n);

@@ -532,8 +532,11 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
     throw Error::Usage("DetectBoard: null image buffer or stride < width");
   }
   // OpenCV only reads the buffer here.
-  const cv::Mat mat(height, width, CV_8UC1, const_cast<std::uint8_t*>(gray),
-                    static_cast<std::size_t>(stride));
+  const cv::Mat given(height, width, CV_8UC1, const_cast<std::uint8_t*>(gray),
+                      static_cast<std::size_t>(stride));
+  cv::Mat negative;  // OpenCV's allocation: 64-byte aligned, as the callers' copies are
+  if (board.inverted) cv::bitwise_not(given, negative);
+  const cv::Mat& mat = board.inverted ? negative : given;
   switch (board.type) {
     case Board::Type::kAprilGrid:
       return DetectAprilGrid(board, mat, options);

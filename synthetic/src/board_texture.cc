@@ -4,6 +4,7 @@
 #include <memory>
 #include <opencv2/aruco.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kinetrace/calib/aruco_dictionary.h"
@@ -44,6 +45,7 @@ PlanarObject MakeBoardObject(const calib::Board& board, const Eigen::Matrix3d& r
   if (!(margin_m >= 0.0) || !std::isfinite(margin_m)) {
     throw Error::BadInput("board", "margin must be ≥ 0");
   }
+  if (board.inverted) std::swap(black_dn, white_dn);
   FunctionTexture tex;
   const double w = board.Width(), h = board.Height();
   if (board.type == calib::Board::Type::kAprilGrid) {

@@ -351,6 +351,64 @@ TEST_F(CalibrateCliFootage, FixIntrinsicsFromEveryFormat) {
   }
 }
 
+// A board printed inverted (white on black): found when the board file says so, and found by the
+// second search with black and white swapped when it does not (or when it says inverted but the
+// print is not) — a warning, the report's board_colours_swapped, the same calibration.
+TEST(CalibrateCliInverted, BoardFoundAsDescribedOrWithColoursSwapped) {
+  TempDir tmp;
+  const std::string s = tmp.file("s");
+  const auto synth = RunKinetrace("synth --out " + Quote(s) +
+                                  " --cameras 2 --seconds 0.05 --calibration-seconds 6 "
+                                  "--no-bodies --threads 2 --quiet --inverted-board");
+  ASSERT_EQ(synth.exit_code, 0) << synth.all;
+  const std::string board = kt::ReadFileToString(s + "/board.toml");
+  ASSERT_NE(board.find("inverted = true"), std::string::npos) << board;
+  auto calibrate = [&](const std::string& name) {
+    return RunKinetrace("calibrate --session " + Quote(s + "/session.toml") +
+                        " --threads 2 --out " + Quote(tmp.file(name + ".toml")) + " --report " +
+                        Quote(tmp.file(name + ".json")));
+  };
+  auto swapped = [&](const std::string& name) {
+    const nlohmann::json j = nlohmann::json::parse(kt::ReadFileToString(tmp.file(name + ".json")));
+    int n = 0;
+    for (const auto& cam : j["cameras"]) n += cam["board_colours_swapped"].get<bool>() ? 1 : 0;
+    return n;
+  };
+  const auto marked = calibrate("marked");
+  ASSERT_EQ(marked.exit_code, 0) << marked.all;
+  EXPECT_EQ(swapped("marked"), 0);
+  EXPECT_EQ(marked.all.find("swapped"), std::string::npos) << marked.all;
+
+  std::string unmarked = board;
+  unmarked.erase(unmarked.find("inverted = true\n"), std::string("inverted = true\n").size());
+  kt::WriteFileAtomically(s + "/board.toml", unmarked);
+  const auto found = calibrate("found");
+  ASSERT_EQ(found.exit_code, 0) << found.all;
+  EXPECT_EQ(swapped("found"), 2);
+  EXPECT_NE(found.all.find("cam_0: the board was found only with black and white swapped "
+                           "(printed white on black): set inverted = true"),
+            std::string::npos)
+      << found.all;
+  const kt::Rig a = kt::ReadCalibrationToml(tmp.file("marked.toml"));
+  const kt::Rig b = kt::ReadCalibrationToml(tmp.file("found.toml"));
+  for (std::size_t c = 0; c < a.size(); ++c) EXPECT_EQ(a.camera(c).K(), b.camera(c).K());
+
+  // A usual print whose board file wrongly says inverted.
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(s) +
+                         " --cameras 2 --seconds 0.05 --calibration-seconds 6 --no-bodies "
+                         "--threads 2 --quiet")
+                .exit_code,
+            0);
+  std::string wrong = kt::ReadFileToString(s + "/board.toml");
+  wrong.insert(wrong.find("length_unit"), "inverted = true\n");
+  kt::WriteFileAtomically(s + "/board.toml", wrong);
+  const auto usual = calibrate("usual");
+  ASSERT_EQ(usual.exit_code, 0) << usual.all;
+  EXPECT_EQ(swapped("usual"), 2);
+  EXPECT_NE(usual.all.find("(printed black on white): set inverted = false"), std::string::npos)
+      << usual.all;
+}
+
 // A folder of `frames` PNG images of size w × h showing no board: a smooth grey ramp, or
 // (uniform) one grey level.
 void WriteBlankFolder(const std::string& path, int w, int h, int frames, bool uniform = false) {

@@ -58,6 +58,10 @@ TEST(Board, TomlRoundTripAndErrors) {
   const Board c = ParseBoardToml(SerializeBoardToml(b), "c.toml");
   EXPECT_EQ(c.rows, 7);
   EXPECT_DOUBLE_EQ(c.marker_size_m, 0.02);
+  EXPECT_FALSE(c.inverted);
+  Board inv = b;
+  inv.inverted = true;
+  EXPECT_TRUE(ParseBoardToml(SerializeBoardToml(inv), "i.toml").inverted);
   auto fails = [](const std::string& text, const std::string& what) {
     try {
       ParseBoardToml(text, "bad.toml");
@@ -75,6 +79,8 @@ TEST(Board, TomlRoundTripAndErrors) {
   fails("[board]\ntype = \"charuco\"\nsquare_size = 0.02\nmarker_size = 0.03\nrows = 5\n",
         "smaller than square_size");
   fails("[board\n", "bad.toml");
+  fails("[board]\ntype = \"charuco\"\nrows = 5\ninverted = 1\n",
+        "'inverted' must be true or false");
 }
 
 }  // namespace

@@ -348,6 +348,34 @@ TEST(DetectBoard, CharucoPixelConvention) {
   ExpectAccurate(stats);
 }
 
+// Boards printed inverted (white on black, as caliscope prints its ChArUco boards): the negative of
+// the usual render is not found as printed, and is found whole and as accurately with
+// Board::inverted.
+TEST(DetectBoard, InvertedBoardsAreFoundWhenMarked) {
+  FamilyHolder fam;
+  for (Board b : {AprilGridBoard(), CharucoBoard()}) {
+    const bool grid = b.type == Board::Type::kAprilGrid;
+    const int W = grid ? 800 : 640, Hh = grid ? 640 : 800;
+    const Texture tex = grid ? AprilGridTexture(b, fam.f) : CharucoTexture(b);
+    ErrorStats stats;
+    for (int view = 0; view < 3; ++view) {
+      const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
+      Frame f = ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 70 + view));
+      for (std::uint8_t& p : f.pixels) p = static_cast<std::uint8_t>(255 - p);
+      b.inverted = false;
+      EXPECT_FALSE(DetectBoard(b, f).has_value()) << ToString(b.type) << " view " << view;
+      b.inverted = true;
+      const auto obs = DetectBoard(b, f);
+      ASSERT_TRUE(obs.has_value()) << ToString(b.type) << " view " << view;
+      EXPECT_EQ(obs->markers_detected, grid ? b.rows * b.cols : 17);
+      EXPECT_EQ(obs->corner_ids.size(), grid ? 4u * b.rows * b.cols : 24u);
+      Compare(b, H, *obs, &stats);
+    }
+    Report(grid ? "AprilGrid, inverted" : "ChArUco, inverted", stats);
+    ExpectAccurate(stats);
+  }
+}
+
 // interpolateCornersCharuco with a camera (board pose from the markers, corners projected and
 // refined): same convention shift.
 TEST(DetectBoard, CharucoWithCameraPixelConvention) {

@@ -17,6 +17,7 @@
 //   square_size = 0.04        # charuco / chessboard
 //   marker_size = 0.02        # charuco: edge of an ArUco marker (with its 1-cell black border)
 //   dictionary = "DICT_6X6_250"  # charuco: any OpenCV predefined dictionary name
+//   inverted = false          # printed with black and white swapped (white on black)
 //   length_unit = "m"
 #pragma once
 
@@ -39,6 +40,9 @@ struct Board {
   double square_size_m = 0.04;
   double marker_size_m = 0.02;
   std::string dictionary = "DICT_6X6_250";
+  // Printed with black and white swapped (caliscope's ChArUco boards, white on black): detection
+  // runs on the negative of the image. Detection geometry (corner ids, positions) is unchanged.
+  bool inverted = false;
 
   // Throws kt::Error (kBadInput, naming `source`) on impossible values: sizes ≤ 0, a ChArUco
   // marker not smaller than its square, an even number of ChArUco rows (OpenCV 4.6 changed the

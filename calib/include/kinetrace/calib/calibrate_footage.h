@@ -126,6 +126,9 @@ struct CameraCalibrationReport {
   int frames_searched = 0;            // of those, searched for the board (frame_step)
   int detections = 0;                 // frames in which the board was found
   bool intrinsics_fixed = false;
+  // The board was found only by the second search, for it with black and white swapped against
+  // its file (Board::inverted).
+  bool board_colours_swapped = false;
   // The final figures: from the extrinsic bundle adjustment when it ran, else from the
   // intrinsic calibration. rms_px: RMS reprojection error norm of the inlier corners;
   // observations: inlier corners; views: frames used.
@@ -169,7 +172,9 @@ struct FootageCalibrationResult {
 // CheckFrameSpans), for footage that stops decoding before its container's frame count, whose
 // every frame is black/constant, that two cameras share (same file, or identical frames), or
 // that has at most half of another camera's frames; kBadInput naming the camera(s) when the board
-// is found in no frame of any camera, when a camera never sees the board, when a camera's footage
+// is found in no frame of any camera (a camera that found none is searched again for the board
+// with black and white swapped against Board::inverted; a camera found that way is a warning and
+// board_colours_swapped in its report), when a camera never sees the board, when a camera's footage
 // does not match the size of its fixed intrinsics or is missing from them, and from the
 // calibrations (too few usable views, cameras not connected through shared board sightings).
 FootageCalibrationResult CalibrateFootage(const Board& board,
@@ -189,11 +194,11 @@ FootageCalibrationResult CalibrateSession(const Session& session,
 //    "cameras": [{"name": "cam_0", "footage": "...", "width": 1280, "height": 720,
 //                 "frames": 60, "container_frames": 60, "constant_frames": 0,
 //                 "warnings": [], "detections": 41, "intrinsics_fixed": false,
-//                 "rms_px": 0.05, "observations": 3012, "views": 41,
-//                 "intrinsics_rms_px": 0.05, "coverage": 0.8,
-//                 "focal_px": [fx, fy], "focal_sd_px": [..], "principal_px": [cx, cy],
-//                 "principal_sd_px": [..], "rotation_sd_deg": 0.01, "position_sd_mm": [x, y, z],
-//                 "verdict": {"ok": true, "reasons": []}}, ...],
+//                 "board_colours_swapped": false, "rms_px": 0.05, "observations": 3012, "views":
+//                 41, "intrinsics_rms_px": 0.05, "coverage": 0.8, "focal_px": [fx, fy],
+//                 "focal_sd_px": [..], "principal_px": [cx, cy], "principal_sd_px": [..],
+//                 "rotation_sd_deg": 0.01, "position_sd_mm": [x, y, z], "verdict": {"ok": true,
+//                 "reasons": []}}, ...],
 //    "verdict": {"ok": true, "reasons": []}, "warnings": []}
 // Pixels in px, lengths in mm, angles in degrees; non-finite numbers are written as null.
 // Deterministic (no timings). Written atomically (kt::Error kIo on failure).

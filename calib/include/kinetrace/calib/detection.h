@@ -81,7 +81,8 @@ struct DetectionOptions {
   const kt::Camera* camera = nullptr;
 };
 
-// Detects `board` in `image`. std::nullopt when the image is empty or the board is not found
+// Detects `board` in `image` (in its negative for a board printed inverted, Board::inverted).
+// std::nullopt when the image is empty or the board is not found
 // (too few corners, homography check failed) — never an exception for image content. Throws
 // kt::Error (kBadInput) when the board is invalid (Board::Validate), kUsage for impossible options
 // (apriltag.quad_decimate < 1, apriltag.threads < 1, apriltag.min_white_black_diff outside
