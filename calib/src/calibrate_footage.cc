@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <functional>
 #include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -586,6 +587,25 @@ void FinishIntrinsicsOnly(const std::vector<Camera>& cameras, FootageCalibration
   result->rig = Rig(cameras);
 }
 
+// Words naming the frames nearest to `frame` (one before, one after) in which views `all` saw the
+// board, with how many cameras saw it there: "the board is seen nearest in frames 48 (3 cameras)
+// and 54 (1 camera)".
+std::string NearestBoardFrames(const std::vector<ViewObservation>& all, int frame) {
+  std::map<int, int> cameras;  // frame → cameras that saw the board
+  for (const ViewObservation& v : all) ++cameras[v.frame];
+  std::vector<std::string> near;
+  auto say = [&](const std::pair<const int, int>& f) {
+    near.push_back(std::to_string(f.first) + " (" + std::to_string(f.second) +
+                   (f.second == 1 ? " camera)" : " cameras)"));
+  };
+  const auto after = cameras.upper_bound(frame);
+  if (after != cameras.begin()) say(*std::prev(after));
+  if (after != cameras.end()) say(*after);
+  if (near.empty()) return "the board is seen in no frame";
+  return "the board is seen nearest in frame" + std::string(near.size() > 1 ? "s " : " ") +
+         near[0] + (near.size() > 1 ? " and " + near[1] : "");
+}
+
 // The extrinsics options for the result's world frame; throws bad input when a board world
 // frame is a calibration frame in which no view `all` saw the board.
 ExtrinsicsOptions ExtrinsicsFor(const CalibrateFootageOptions& o,
@@ -607,8 +627,10 @@ ExtrinsicsOptions ExtrinsicsFor(const CalibrateFootageOptions& o,
     if (!seen) {
       throw Error::BadInput({}, "world frame " + ToString(result.world_frame) +
                                     ": no camera detected the board in calibration frame " +
-                                    std::to_string(result.world_frame.index) +
-                                    " (choose a frame in which the board is seen, or camera:0)");
+                                    std::to_string(result.world_frame.index) + "; " +
+                                    NearestBoardFrames(all, result.world_frame.index) +
+                                    " (the world frame is the board lying face up on the floor: "
+                                    "choose such a frame, or camera:0)");
     }
   }
   return eo;

@@ -409,6 +409,32 @@ TEST(CalibrateCliInverted, BoardFoundAsDescribedOrWithColoursSwapped) {
       << usual.all;
 }
 
+// A board world frame in which no camera saw the board: the error names the nearest frame that
+// has it, and that frame works.
+TEST(CalibrateCliWorldFrame, NamesTheNearestFrameWithTheBoard) {
+  TempDir tmp;
+  const std::string s = tmp.file("s");
+  ASSERT_EQ(RunKinetrace("synth --out " + Quote(s) +
+                         " --cameras 2 --seconds 0.05 --calibration-seconds 6 --no-bodies "
+                         "--threads 2 --quiet")
+                .exit_code,
+            0);
+  const std::string args = "calibrate --session " + Quote(s + "/session.toml") +
+                           " --threads 2 -q --out " + Quote(tmp.file("c.toml")) + " --world-frame ";
+  const auto r = RunKinetrace(args + "board:100000");
+  EXPECT_EQ(r.exit_code, 3) << r.all;
+  const std::string said =
+      "no camera detected the board in calibration frame 100000; the board "
+      "is seen nearest in frame ";
+  const std::size_t at = r.all.find(said);
+  ASSERT_NE(at, std::string::npos) << r.all;
+  const int nearest = std::stoi(r.all.substr(at + said.size()));
+  EXPECT_GT(nearest, 0);
+  EXPECT_FALSE(fs::exists(tmp.file("c.toml")));
+  const auto ok = RunKinetrace(args + "board:" + std::to_string(nearest));
+  EXPECT_EQ(ok.exit_code, 0) << ok.all;
+}
+
 // A folder of `frames` PNG images of size w × h showing no board: a smooth grey ramp, or
 // (uniform) one grey level.
 void WriteBlankFolder(const std::string& path, int w, int h, int frames, bool uniform = false) {
