@@ -112,7 +112,8 @@ std::vector<Board::Marker> Board::Markers() const {
     const double pitch = tag_size_m * (1.0 + tag_spacing);
     for (int r = 0; r < rows; ++r) {
       for (int c = 0; c < cols; ++c) {
-        out.push_back({first_id + r * cols + c, {c * pitch, r * pitch}, tag_size_m});
+        const int row = ids_from_bottom ? rows - 1 - r : r;
+        out.push_back({first_id + row * cols + c, {c * pitch, r * pitch}, tag_size_m});
       }
     }
   } else if (type == Type::kCharuco) {
@@ -236,10 +237,17 @@ Board ParseBoardToml(std::string_view text, const std::string& source) {
       b.marker_size_m = number() * unit;
     } else if (k == "dictionary") {
       b.dictionary = string();
+    } else if (k == "id_origin") {
+      const std::string s = string();
+      if (s != "top-left" && s != "bottom-left") {
+        throw Error::BadInputAtLine(source, line(node),
+                                    "'id_origin' must be \"top-left\" or \"bottom-left\"");
+      }
+      b.ids_from_bottom = s == "bottom-left";
     } else if (k == "inverted") {
-      const auto v = node.value<bool>();
+      const auto* v = node.as_boolean();  // (value<bool>() would take 1 as true)
       if (!v) throw Error::BadInputAtLine(source, line(node), "'inverted' must be true or false");
-      b.inverted = *v;
+      b.inverted = v->get();
     } else if (k == "length_unit") {
       continue;
     } else {
@@ -262,6 +270,7 @@ std::string SerializeBoardToml(const Board& b) {
   if (b.type == Board::Type::kAprilGrid) {
     os << "tag_size = " << TomlFloat(b.tag_size_m) << "\ntag_spacing = " << TomlFloat(b.tag_spacing)
        << "\nfamily = \"" << b.family << "\"\nfirst_id = " << b.first_id << "\n";
+    if (b.ids_from_bottom) os << "id_origin = \"bottom-left\"\n";
   } else {
     os << "square_size = " << TomlFloat(b.square_size_m) << "\n";
     if (b.type == Board::Type::kCharuco) {

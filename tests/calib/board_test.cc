@@ -62,6 +62,19 @@ TEST(Board, TomlRoundTripAndErrors) {
   Board inv = b;
   inv.inverted = true;
   EXPECT_TRUE(ParseBoardToml(SerializeBoardToml(inv), "i.toml").inverted);
+  // Kalibr's id order: the first tag at the bottom-left, ids rising row by row upwards.
+  const Board k = ParseBoardToml(
+      "[board]\ntype = \"aprilgrid\"\nrows = 3\ncols = 2\nfamily = \"tag36h11b2\"\n"
+      "first_id = 10\nid_origin = \"bottom-left\"\n",
+      "k.toml");
+  EXPECT_TRUE(k.ids_from_bottom);
+  const std::vector<Board::Marker> m = k.Markers();
+  ASSERT_EQ(m.size(), 6u);
+  EXPECT_EQ(m[0].id, 14);  // top-left
+  EXPECT_EQ(m[0].top_left.y(), 0.0);
+  EXPECT_EQ(m[4].id, 10);  // bottom-left
+  EXPECT_EQ(m[5].id, 11);
+  EXPECT_TRUE(ParseBoardToml(SerializeBoardToml(k), "k2.toml").ids_from_bottom);
   auto fails = [](const std::string& text, const std::string& what) {
     try {
       ParseBoardToml(text, "bad.toml");
@@ -81,6 +94,7 @@ TEST(Board, TomlRoundTripAndErrors) {
   fails("[board\n", "bad.toml");
   fails("[board]\ntype = \"charuco\"\nrows = 5\ninverted = 1\n",
         "'inverted' must be true or false");
+  fails("[board]\ntype = \"aprilgrid\"\nid_origin = \"top\"\n", "'id_origin' must be");
 }
 
 }  // namespace

@@ -348,6 +348,36 @@ TEST(DetectBoard, CharucoPixelConvention) {
   ExpectAccurate(stats);
 }
 
+// Kalibr's AprilGrid tags have a black border two cells wide (family tag36h11b2): a grid of them
+// rendered from tag36h11's code words (every bit one cell further in, built here independently of
+// the library's family table) is found whole and as accurately as the usual grid.
+TEST(DetectBoard, KalibrWideBorderAprilGrid) {
+  apriltag_family_t* wide = tag36h11_create();
+  for (std::uint32_t i = 0; i < wide->nbits; ++i) {
+    ++wide->bit_x[i];
+    ++wide->bit_y[i];
+  }
+  wide->width_at_border += 2;
+  wide->total_width += 2;
+  Board b = AprilGridBoard();
+  b.family = "tag36h11b2";
+  const int W = 800, Hh = 640;
+  const Texture tex = AprilGridTexture(b, wide);
+  ErrorStats stats;
+  for (int view = 0; view < 3; ++view) {
+    const Eigen::Matrix3d H = View(b.Width(), b.Height(), W, Hh, 0, 1.0, view);
+    const Frame f = ToFrame(Render(W, Hh, H, tex, 0.8, 2.0, 80 + view));
+    const auto obs = DetectBoard(b, f);
+    ASSERT_TRUE(obs.has_value()) << "view " << view;
+    EXPECT_EQ(obs->markers_detected, b.rows * b.cols);
+    EXPECT_EQ(obs->corner_ids.size(), 4u * b.rows * b.cols);
+    Compare(b, H, *obs, &stats);
+  }
+  tag36h11_destroy(wide);
+  Report("AprilGrid, Kalibr 2-cell border", stats);
+  ExpectAccurate(stats);
+}
+
 // Boards printed inverted (white on black, as caliscope prints its ChArUco boards): the negative of
 // the usual render is not found as printed, and is found whole and as accurately with
 // Board::inverted.

@@ -1,8 +1,8 @@
 // Board detection and intrinsic calibration on the real board photos of ../shared/data/camera/
 // that the other suites do not use (their reference values: ../shared/data/README.md):
-//   * aprilgrid_photos/ — Kalibr AprilGrids with 2-bit tag borders, which kinetrace's tag36h11
-//     (libapriltag's, 1-bit border) cannot decode; the tests pin that down and prove with an
-//     independent detector (OpenCV's ArUco, 2 border bits) that the photos hold the grids;
+//   * aprilgrid_photos/ — Kalibr AprilGrids with 2-cell tag borders (family tag36h11b2, ids from
+//     the bottom-left), against the README's counts and an independent detector (OpenCV's ArUco,
+//     2 border bits);
 //   * boofcv_mono_checkerboards/ — intrinsics against BoofCV's (pinhole and fisheye);
 //   * pycamset_charuco_3cam/ — a 20 × 20 ChArUco board in OpenCV's legacy (pre-4.6) layout,
 //     which kinetrace rejects (Board::Validate: even rows).
@@ -64,33 +64,36 @@ struct GridPhoto {
   int rows, cols, first_id;
   int tags;          // tags the data README lists (its upstream tests' expectation)
   int opencv_found;  // tags OpenCV 4.6's ArUco detector finds with 2 border bits (measured)
-  int kt_decoded;    // grid tags libapriltag decodes anyway (measured; all at 2 bit errors)
+  int kt_decoded;    // grid tags the 1-cell tag36h11 decodes anyway (measured; all at 2 bit errors)
+  int kt_found;      // grid tags DetectBoard finds as tag36h11b2 (measured)
+  bool distorted;    // a strongly distorting lens: the homography check must be relaxed
 };
 
 // Layouts (rows × cols, ids row-major from first_id) read off the tag ids and positions that the
 // ArUco detector reports; the counts in `tags` are the data README's.
 constexpr GridPhoto kGridPhotos[] = {
-    {"EuRoC.png", 6, 6, 0, 36, 26, 1},
-    {"TUM_VI.png", 6, 6, 0, 36, 28, 0},
-    {"right.png", 6, 6, 0, 36, 18, 0},
-    {"r45.png", 6, 6, 0, 36, 35, 0},
-    {"top.png", 6, 6, 0, 36, 14, 0},
-    {"iphone.png", 6, 11, 0, 66, 66, 0},
-    {"two_boards.png", 6, 6, 0, 72, 71, 2},  // ids 0…35 and 36…71 (a second grid, first_id 36)
-    {"t36h11_2bit_margin.jpg", 6, 6, 0, 36, 36, 0},
+    {"EuRoC.png", 6, 6, 0, 36, 26, 1, 36, false},
+    {"TUM_VI.png", 6, 6, 0, 36, 28, 0, 36, true},
+    {"right.png", 6, 6, 0, 36, 18, 0, 16, true},
+    {"r45.png", 6, 6, 0, 36, 35, 0, 28, true},
+    {"top.png", 6, 6, 0, 36, 14, 0, 27, true},
+    {"iphone.png", 6, 11, 0, 66, 66, 0, 66, true},  // homography RMS 2.16 px
+    // ids 0…35 and 36…71: a second grid, first_id 36; each DetectBoard finds one grid.
+    {"two_boards.png", 6, 6, 0, 72, 71, 2, 36, false},
+    {"t36h11_2bit_margin.jpg", 6, 6, 0, 36, 36, 0, 36, false},
 };
 
 // Kalibr prints its tags with a black border two cells wide (a 10-cell black square around the
-// 6 × 6 data bits); libapriltag's tag36h11, the family kinetrace's AprilGrid uses, has a 1-cell
-// border (8 cells, vision::AprilTagFamily::width_at_border). Its decoder samples the data bits in
-// the wrong cells of every Kalibr tag, so kinetrace finds no tag of these grids. OpenCV's ArUco
+// 6 × 6 data bits) and numbers them from the bottom-left tag upwards: kinetrace's family
+// "tag36h11b2" with id_origin bottom-left. Read as libapriltag's tag36h11 (1-cell border, 8
+// cells) the data bits are sampled in the wrong cells and no board is found. OpenCV's ArUco
 // detector with DICT_APRILTAG_36h11 and markerBorderBits = 2 — the same code words behind the
 // wider border — is the independent check that the images (16-bit ones scaled as ReadGrey8 says)
 // show the grids with the ids and layouts of kGridPhotos. libapriltag still decodes a few of the
 // wrongly sampled tags, each only at the largest correction it allows (2 bit errors) and too few
-// for a board; DetectBoard with the photo's layout finds no board in any photo, two_boards.png
-// included.
-TEST(RealBoards, KalibrAprilGridPhotosHaveTwoBitBordersKinetraceCannotDecode) {
+// for a board. As tag36h11b2, kinetrace finds every tag of the sharp photos and more than OpenCV
+// on three of the fisheye frames (kt_found, measured; OpenCV's counts in opencv_found).
+TEST(RealBoards, KalibrAprilGridPhotos) {
   const auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
   const vision::AprilTagDetector detector("tag36h11", {.min_white_black_diff = 5});
   for (const GridPhoto& p : kGridPhotos) {
@@ -127,6 +130,24 @@ TEST(RealBoards, KalibrAprilGridPhotosHaveTwoBitBordersKinetraceCannotDecode) {
     board.cols = p.cols;
     board.first_id = p.first_id;
     const auto obs = DetectBoard(board, grey.data, grey.cols, grey.rows, grey.step);
+    // As Kalibr prints them: tag36h11b2, ids from the bottom-left tag upwards. Through a
+    // distorting lens a plane's image is no homography: the check is relaxed to 15 px there.
+    Board kalibr = board;
+    kalibr.family = "tag36h11b2";
+    kalibr.ids_from_bottom = true;
+    DetectionOptions relaxed;
+    if (p.distorted) relaxed.max_homography_rms_px = 15.0;
+    const auto wide = DetectBoard(kalibr, grey.data, grey.cols, grey.rows, grey.step, relaxed);
+    ASSERT_TRUE(wide.has_value()) << p.file;
+    EXPECT_GE(wide->markers_detected, p.kt_found) << p.file;
+    if (!p.distorted) {
+      EXPECT_LT(wide->homography_rms_px, 2.0) << p.file;
+      Board top_ids = kalibr;  // ids from the top-left: the layout does not fit
+      top_ids.ids_from_bottom = false;
+      EXPECT_FALSE(DetectBoard(top_ids, grey.data, grey.cols, grey.rows, grey.step)) << p.file;
+    }
+    std::printf("  %s: kinetrace tag36h11b2 %d tags (homography RMS %.2f px)\n", p.file,
+                wide->markers_detected, wide->homography_rms_px);
     std::printf(
         "  %s (%d×%d): README %d tags; OpenCV ArUco 2-bit border %d (1-bit %d); kinetrace "
         "libapriltag %d, DetectBoard %s\n",

@@ -20,7 +20,7 @@ namespace {
 
 TEST(AprilTagFamily, NamesAndCodeCounts) {
   const std::vector<std::string>& names = AprilTagFamilyNames();
-  ASSERT_EQ(names.size(), 9u);
+  ASSERT_EQ(names.size(), 10u);
   EXPECT_EQ(names.front(), "tag36h11");
   EXPECT_EQ(std::set<std::string>(names.begin(), names.end()).size(), names.size());
   EXPECT_EQ(AprilTagFamilyCodes("tag36h11"), 587);
@@ -73,6 +73,24 @@ TEST(AprilTagFamily, LayoutIsLibapriltags) {
       EXPECT_EQ(f.Bit(id, 0), ((lib->codes[id] >> (lib->nbits - 1)) & 1u) != 0);
     }
     r.destroy(lib);
+  }
+}
+
+// Kalibr's wide-border tag36h11: the same code words, every bit one cell further in, a 10-cell
+// quad in a 12-cell pattern.
+TEST(AprilTagFamily, KalibrWideBorderTag36h11) {
+  const AprilTagFamily& narrow = GetAprilTagFamily("tag36h11");
+  const AprilTagFamily& wide = GetAprilTagFamily("tag36h11b2");
+  EXPECT_EQ(wide.code_words, narrow.code_words);
+  EXPECT_EQ(wide.width_at_border, 10);
+  EXPECT_EQ(wide.total_width, 12);
+  EXPECT_FALSE(wide.reversed_border);
+  ASSERT_EQ(wide.bits(), 36);
+  for (int i = 0; i < 36; ++i) {
+    EXPECT_EQ(wide.bit_cells[i][0], narrow.bit_cells[i][0] + 1);
+    EXPECT_EQ(wide.bit_cells[i][1], narrow.bit_cells[i][1] + 1);
+    EXPECT_GE(wide.bit_cells[i][0], 2);
+    EXPECT_LE(wide.bit_cells[i][0], 7);
   }
 }
 

@@ -1,6 +1,6 @@
-// The one table of libapriltag's tag families (name, constructor, destructor, whether the
-// template fit models it) and libapriltag's pixel origin (internal to vision/; the public view is
-// kinetrace/vision/apriltag_family.h).
+// The one table of libapriltag's tag families (and Kalibr's wide-border tag36h11) (name,
+// constructor, destructor, whether the template fit models it) and libapriltag's pixel origin
+// (internal to vision/; the public view is kinetrace/vision/apriltag_family.h).
 #pragma once
 
 #include <apriltag/apriltag.h>
@@ -18,6 +18,22 @@
 
 namespace kt::vision::internal {
 
+// Kalibr's AprilGrid tags ("tag36h11b2"): tag36h11's code words behind a black border two cells
+// wide — a 10-cell black square, 12 cells with the white ring — as Kalibr's target generator
+// prints them (its tag detector is set to a black border of 2). libapriltag decodes any layout
+// its family struct describes, so this is tag36h11 with every bit one cell further in.
+inline apriltag_family_t* Tag36h11Border2Create() {
+  apriltag_family_t* f = tag36h11_create();
+  if (f == nullptr) return nullptr;
+  for (uint32_t i = 0; i < f->nbits; ++i) {
+    f->bit_x[i] += 1;
+    f->bit_y[i] += 1;
+  }
+  f->width_at_border += 2;
+  f->total_width += 2;
+  return f;
+}
+
 struct AprilTagFamilyFns {
   const char* name;
   apriltag_family_t* (*create)();
@@ -29,6 +45,7 @@ struct AprilTagFamilyFns {
 inline constexpr AprilTagFamilyFns kAprilTagFamilies[] = {
     {"tag36h11", tag36h11_create, tag36h11_destroy, true},
     {"tag36h10", tag36h10_create, tag36h10_destroy, true},
+    {"tag36h11b2", Tag36h11Border2Create, tag36h11_destroy, true},
     {"tag25h9", tag25h9_create, tag25h9_destroy, true},
     {"tag16h5", tag16h5_create, tag16h5_destroy, true},
     {"tagCircle21h7", tagCircle21h7_create, tagCircle21h7_destroy, false},

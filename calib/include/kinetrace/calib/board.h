@@ -12,8 +12,10 @@
 //   cols = 6                  # aprilgrid: tag columns; charuco/chessboard: square columns
 //   tag_size = 0.088          # aprilgrid: edge of a tag's black square
 //   tag_spacing = 0.3         # aprilgrid: gap between tags / tag_size (Kalibr's tagSpacing)
-//   family = "tag36h11"       # aprilgrid
-//   first_id = 0              # aprilgrid: id of the top-left tag (row-major)
+//   family = "tag36h11"       # aprilgrid; "tag36h11b2": Kalibr's tags (2-cell black border)
+//   first_id = 0              # aprilgrid: id of the first tag (row-major)
+//   id_origin = "top-left"    # aprilgrid: where the first tag is; "bottom-left": rows upwards
+//                             # (Kalibr's order)
 //   square_size = 0.04        # charuco / chessboard
 //   marker_size = 0.02        # charuco: edge of an ArUco marker (with its 1-cell black border)
 //   dictionary = "DICT_6X6_250"  # charuco: any OpenCV predefined dictionary name
@@ -37,6 +39,9 @@ struct Board {
   double tag_spacing = 0.3;
   std::string family = "tag36h11";
   int first_id = 0;
+  // AprilGrid: tag ids start at the bottom-left tag, row by row upwards (Kalibr's order), instead
+  // of the top-left tag, row by row downwards.
+  bool ids_from_bottom = false;
   double square_size_m = 0.04;
   double marker_size_m = 0.02;
   std::string dictionary = "DICT_6X6_250";

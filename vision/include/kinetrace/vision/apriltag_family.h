@@ -1,5 +1,7 @@
-// The AprilTag families kinetrace knows: the nine built into libapriltag 3.3, one table for the
-// detector, the template fit, board validation and the synthetic tag textures.
+// The AprilTag families kinetrace knows: the nine built into libapriltag 3.3 and "tag36h11b2",
+// Kalibr's AprilGrid tags (tag36h11's code words behind a black border two cells wide: 10 cells
+// across the black square, 12 with the white ring); one table for the detector, the template fit,
+// board validation and the synthetic tag textures.
 //
 // Cell layout (libapriltag's): the whole pattern is total_width cells across (10 for tag36h11);
 // the detection quad, the black square of a normal-border family (the white-to-black boundary of
