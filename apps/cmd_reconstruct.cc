@@ -68,6 +68,36 @@ std::string DefaultResidualsPath(const std::string& out) {
   return (p.parent_path() / (p.stem().string() + "_residuals.csv")).string();
 }
 
+// What both input modes write: the artefact layout and the stage options of the shared flags,
+// with the outputs checked against `inputs` and their folders created before the (long) run, so
+// that a typo fails at once.
+struct Outputs {
+  pipeline::ArtefactLayout layout;
+  pipeline::ReconstructStageOptions options;
+  std::string residuals;
+};
+
+Outputs PrepareOutputs(const ReconstructCli& c, const std::string& calibration,
+                       std::vector<NamedPath> inputs) {
+  Outputs out;
+  if (!ParseLengthUnit(c.unit, &out.options.unit)) {
+    throw Error::Usage("reconstruct: --unit must be m or mm");
+  }
+  out.residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
+  inputs.push_back({"--calibration", calibration});
+  CheckOutputsDistinct(inputs,
+                       {{"--out", c.out}, {"--residuals", out.residuals}, {"--report", c.report}});
+  CreateParentFolders({c.out, out.residuals, c.report});
+  out.layout.Set(pipeline::Artefact::kCalibration, calibration);
+  out.layout.Set(pipeline::Artefact::kLandmarksRaw, c.out);
+  out.layout.Set(pipeline::Artefact::kResiduals, out.residuals);
+  out.layout.Set(pipeline::Artefact::kReconstructReport, c.report);
+  if (c.max_reprojection_px > 0.0) {
+    out.options.reconstruct.triangulation.outlier_threshold_px = c.max_reprojection_px;
+  }
+  return out;
+}
+
 // Prints the summary; 1 when no landmark was triangulated.
 int Finish(const ReconstructCli& c, const std::string& residuals,
            const pipeline::ReconstructStageResult& r) {
@@ -129,24 +159,8 @@ int RunFromObservations(const ReconstructCli& c) {
   if (!(input.fps > 0.0)) {
     throw Error::Usage("reconstruct: an observation table has no frame rate: give --fps");
   }
-  LengthUnit unit;
-  if (!ParseLengthUnit(c.unit, &unit)) throw Error::Usage("reconstruct: --unit must be m or mm");
-  const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
-  inputs.push_back({"--calibration", calibration});
-  CheckOutputsDistinct(inputs,
-                       {{"--out", c.out}, {"--residuals", residuals}, {"--report", c.report}});
-  CreateParentFolders({c.out, residuals, c.report});
-  pipeline::ArtefactLayout layout;
-  layout.Set(pipeline::Artefact::kCalibration, calibration);
-  layout.Set(pipeline::Artefact::kLandmarksRaw, c.out);
-  layout.Set(pipeline::Artefact::kResiduals, residuals);
-  layout.Set(pipeline::Artefact::kReconstructReport, c.report);
-  pipeline::ReconstructStageOptions options;
-  options.unit = unit;
-  if (c.max_reprojection_px > 0.0) {
-    options.reconstruct.triangulation.outlier_threshold_px = c.max_reprojection_px;
-  }
-  return Finish(c, residuals, pipeline::ReconstructObservationsStage(input, layout, options));
+  const Outputs o = PrepareOutputs(c, calibration, inputs);
+  return Finish(c, o.residuals, pipeline::ReconstructObservationsStage(input, o.layout, o.options));
 }
 
 int RunReconstruct(const ReconstructCli& c) {
@@ -173,38 +187,20 @@ int RunReconstruct(const ReconstructCli& c) {
   if (session.tags.empty()) {
     throw Error::Usage("reconstruct: the marker map lists no tag ([markers] tags)");
   }
-  LengthUnit unit;
-  if (!ParseLengthUnit(c.unit, &unit)) throw Error::Usage("reconstruct: --unit must be m or mm");
-  const std::string residuals = c.residuals.empty() ? DefaultResidualsPath(c.out) : c.residuals;
-
   std::vector<NamedPath> inputs = pipeline::SessionInputFiles(session);
-  inputs.push_back({"--calibration", calibration});
   inputs.push_back({"--markers", c.markers});
-  CheckOutputsDistinct(inputs,
-                       {{"--out", c.out}, {"--residuals", residuals}, {"--report", c.report}});
-  // Output folders are created before the (long) run, so a typo fails at once.
-  CreateParentFolders({c.out, residuals, c.report});
-
-  pipeline::ArtefactLayout layout;
-  layout.Set(pipeline::Artefact::kCalibration, calibration);
-  layout.Set(pipeline::Artefact::kLandmarksRaw, c.out);
-  layout.Set(pipeline::Artefact::kResiduals, residuals);
-  layout.Set(pipeline::Artefact::kReconstructReport, c.report);
-  pipeline::ReconstructStageOptions options;
-  options.unit = unit;
+  Outputs o = PrepareOutputs(c, calibration, inputs);
+  pipeline::ReconstructStageOptions& options = o.options;
   options.reconstruct.threads = c.threads;
   options.reconstruct.track_tags =
       !c.full_frame && (c.track_tags || session.reconstruct_track_tags);
-  if (c.max_reprojection_px > 0.0) {
-    options.reconstruct.triangulation.outlier_threshold_px = c.max_reprojection_px;
-  }
   Progress progress("reconstruct", c.quiet);
   options.reconstruct.progress = [&progress](long done, long total) {
     progress.Update(done, total);
   };
-  const pipeline::ReconstructStageResult r = pipeline::ReconstructStage(session, layout, options);
+  const pipeline::ReconstructStageResult r = pipeline::ReconstructStage(session, o.layout, options);
   progress.Finish();
-  return Finish(c, residuals, r);
+  return Finish(c, o.residuals, r);
 }
 
 }  // namespace
