@@ -115,7 +115,9 @@ int RunSynth(const SynthCli& c) {
               << o.scene.fps << " Hz) and " << r.calibration_frames
               << " calibration frames per camera, " << model.tags.size() << " tags; rendering "
               << r.render_seconds << " s, total " << r.total_seconds << " s\n"
-              << "synth: wrote " << c.out << "/session.toml\n";
+              << "synth: wrote " << c.out << "/session.toml (world frame " << r.world_frame
+              << ")\n";
+    for (const std::string& w : r.warnings) std::cerr << "synth: warning: " << w << "\n";
   }
   return 0;
 }

@@ -271,29 +271,14 @@ void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& foota
     reader.SeekTo(frame);
     vision::Frame f;
     if (!reader.Next(&f)) continue;
-    // Copied into OpenCV's 64-byte-aligned buffer first, as in DetectAll.
-    const cv::Mat gray = cv::Mat(f.height, f.width, CV_8U, f.pixels.data()).clone();
-    std::optional<BoardObservation> best;
-    double best_scale = 1.0;
-    for (const double scale : {1.5, 2.0}) {
-      cv::Mat big;  // OpenCV's allocator aligns to 64 bytes (see DetectAll)
-      cv::resize(gray, big, cv::Size(), scale, scale, cv::INTER_LINEAR);
-      std::optional<BoardObservation> ob =
-          DetectBoard(board, big.data, big.cols, big.rows, static_cast<int>(big.step), det);
-      if (ob && (!best || ob->corner_ids.size() > best->corner_ids.size())) {
-        best = std::move(ob);
-        best_scale = scale;
-      }
-    }
+    std::optional<BoardObservation> best =
+        DetectBoardEnlarged(board, f.pixels.data(), f.width, f.height, f.width, det);
     if (!best) continue;
     ViewObservation v;
     v.camera = c;
     v.frame = frame;
     v.corner_ids = std::move(best->corner_ids);
-    // Pixel centres: x_big + 0.5 = scale · (x + 0.5).
-    for (const Eigen::Vector2d& p : best->pixels) {
-      v.pixels.push_back((p.array() + 0.5) / best_scale - 0.5);
-    }
+    v.pixels = std::move(best->pixels);
     v.image_width = f.width;
     v.image_height = f.height;
     auto& views = out->views[c];

@@ -548,6 +548,35 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
   return std::nullopt;
 }
 
+std::optional<BoardObservation> DetectBoardEnlarged(const Board& board, const std::uint8_t* gray,
+                                                    int width, int height, int stride,
+                                                    const DetectionOptions& options) {
+  if (width <= 0 || height <= 0) return std::nullopt;
+  if (gray == nullptr || stride < width) {
+    throw Error::Usage("DetectBoardEnlarged: null image buffer or stride < width");
+  }
+  // Copied into OpenCV's 64-byte-aligned buffer first: OpenCV picks its SIMD paths by alignment.
+  const cv::Mat image = cv::Mat(height, width, CV_8U, const_cast<std::uint8_t*>(gray),
+                                static_cast<std::size_t>(stride))
+                            .clone();
+  std::optional<BoardObservation> best;
+  double best_scale = 1.0;
+  for (const double scale : {1.5, 2.0}) {
+    cv::Mat big;  // OpenCV's allocator aligns to 64 bytes
+    cv::resize(image, big, cv::Size(), scale, scale, cv::INTER_LINEAR);
+    std::optional<BoardObservation> ob =
+        DetectBoard(board, big.data, big.cols, big.rows, static_cast<int>(big.step), options);
+    if (ob && (!best || ob->corner_ids.size() > best->corner_ids.size())) {
+      best = std::move(ob);
+      best_scale = scale;
+    }
+  }
+  if (!best) return std::nullopt;
+  // Pixel centres: x_big + 0.5 = scale · (x + 0.5).
+  for (Eigen::Vector2d& p : best->pixels) p = (p.array() + 0.5) / best_scale - 0.5;
+  return best;
+}
+
 std::optional<BoardObservation> DetectBoard(const Board& board, const vision::Frame& image,
                                             const DetectionOptions& options) {
   if (image.width <= 0 || image.height <= 0) return std::nullopt;

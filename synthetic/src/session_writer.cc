@@ -11,6 +11,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "kinetrace/calib/detection.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/interrupt_cleanup.h"
 #include "kinetrace/core/io/file_util.h"
@@ -389,6 +390,55 @@ double RenderFootage(const SynthOptions& o, const Scene& scene, const fs::path& 
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - r0).count();
 }
 
+// The world frame as the written footage shows it: among up to 3 frames of the span in which the
+// board lies on the floor (floor_frame … cal_frames − 1, the first of them first, then evenly
+// spaced), the first in which every camera detects the board (as calibrate searches its world
+// frame: as it is, else enlarged), else the one in which the most do
+// (the earliest of those). `floor_frame` when no camera detects it there (a warning) or when no
+// calibration footage was rendered.
+int DetectedFloorFrame(const SynthOptions& o, const fs::path& root, int floor_frame, int cal_frames,
+                       int cameras, std::vector<std::string>* warnings) {
+  if (!o.render_footage || !o.render_calibration || floor_frame >= cal_frames) return floor_frame;
+  const int span = cal_frames - floor_frame;
+  const int candidates = std::min(span, 3);
+  std::vector<int> seen(candidates, 0);  // cameras detecting the board in each candidate
+  std::vector<int> frames(candidates);
+  for (int k = 0; k < candidates; ++k) frames[k] = floor_frame + k * span / candidates;
+  for (int c = 0; c < cameras; ++c) {
+    const std::string stem = "cam_" + std::to_string(c);
+    vision::FrameReader reader(
+        vision::FootagePath((root / "calibration" / stem).string(), o.format));
+    vision::Frame frame;
+    for (int k = 0; k < candidates; ++k) {
+      reader.SeekTo(frames[k]);
+      if (!reader.Next(&frame)) continue;
+      // As calibrate searches the world frame: as it is, else enlarged.
+      if (calib::DetectBoard(o.board, frame) ||
+          calib::DetectBoardEnlarged(o.board, frame.pixels.data(), frame.width, frame.height,
+                                     frame.width)) {
+        ++seen[k];
+      }
+    }
+  }
+  int best = 0;
+  for (int k = 0; k < candidates; ++k) {
+    if (seen[k] == cameras) return frames[k];
+    if (seen[k] > seen[best]) best = k;
+  }
+  if (seen[best] == 0) {
+    warnings->push_back("no camera detects the board lying on the floor (calibration frames " +
+                        std::to_string(floor_frame) + "–" + std::to_string(cal_frames - 1) +
+                        "): calibrate with world_frame = \"camera:0\"");
+    return floor_frame;
+  }
+  if (seen[best] < cameras) {
+    warnings->push_back("the board lying on the floor is detected by " +
+                        std::to_string(seen[best]) + " of " + std::to_string(cameras) +
+                        " cameras in the world frame board:" + std::to_string(frames[best]));
+  }
+  return frames[best];
+}
+
 // Writes the whole session into `root` (a fresh folder).
 SynthReport WriteSessionInto(const skeleton::Model& model, const SynthOptions& o,
                              const Scene& scene, const fs::path& root) {
@@ -410,8 +460,6 @@ SynthReport WriteSessionInto(const skeleton::Model& model, const SynthOptions& o
          floor_frame / o.calibration_fps < 0.85 * o.calibration_seconds) {
     ++floor_frame;
   }
-  WriteSessionFile(model, o, scene, root, floor_frame, cal_frames);
-
   SynthReport report;
   report.cameras = nc;
   report.trial_frames = scene.num_frames;
@@ -420,6 +468,9 @@ SynthReport WriteSessionInto(const skeleton::Model& model, const SynthOptions& o
   if (o.render_footage) {
     report.render_seconds = RenderFootage(o, scene, root, dir, cal_frames, board_poses);
   }
+  floor_frame = DetectedFloorFrame(o, root, floor_frame, cal_frames, nc, &report.warnings);
+  WriteSessionFile(model, o, scene, root, floor_frame, cal_frames);
+  report.world_frame = "board:" + std::to_string(std::min(floor_frame, cal_frames - 1));
   return report;
 }
 

@@ -17,6 +17,8 @@
 #include <apriltag/tagStandard52h13.h>
 #include <gtest/gtest.h>
 
+#include <cstdint>
+
 #include <algorithm>
 #include <iterator>
 
@@ -55,6 +57,19 @@ TEST(TagTextureTest, DataBitsSpellTheCode) {
   tag36h11_destroy(fam);
 }
 
+// Kalibr's tags, built independently of vision's family table: tag36h11 with every bit one cell
+// further in and the quad two cells wider.
+apriltag_family_t* KalibrTag36h11Create() {
+  apriltag_family_t* f = tag36h11_create();
+  for (std::uint32_t i = 0; i < f->nbits; ++i) {
+    ++f->bit_x[i];
+    ++f->bit_y[i];
+  }
+  f->width_at_border += 2;
+  f->total_width += 2;
+  return f;
+}
+
 TEST(TagTextureTest, MatchesApriltagToImageForEveryFamily) {
   struct Fam {
     const char* name;
@@ -71,6 +86,7 @@ TEST(TagTextureTest, MatchesApriltagToImageForEveryFamily) {
       {"tagCustom48h12", tagCustom48h12_create, tagCustom48h12_destroy},
       {"tagStandard41h12", tagStandard41h12_create, tagStandard41h12_destroy},
       {"tagStandard52h13", tagStandard52h13_create, tagStandard52h13_destroy},
+      {"tag36h11b2", KalibrTag36h11Create, tag36h11_destroy},
   };
   ASSERT_EQ(TagFamilyNames().size(), std::size(fams));
   for (const Fam& f : fams) {

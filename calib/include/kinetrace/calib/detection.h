@@ -114,6 +114,16 @@ std::optional<BoardObservation> DetectBoard(const Board& board, const std::uint8
                                             int height, int stride,
                                             const DetectionOptions& options = {});
 
+// DetectBoard on the image enlarged 1.5× and 2× (bilinear), for a board whose tags are too small
+// at the original resolution (the world frame board:N lying on the floor, seen steeply and far
+// away): the detection with the most corners, its pixels mapped back to the original image's
+// (OpenCV convention). Detection's pixel thresholds (homography RMS, smallest tag edge) then apply
+// in enlarged pixels: 1.5–2× stricter. std::nullopt when neither finds the board; throws as
+// DetectBoard does.
+std::optional<BoardObservation> DetectBoardEnlarged(const Board& board, const std::uint8_t* gray,
+                                                    int width, int height, int stride,
+                                                    const DetectionOptions& options = {});
+
 // Least-squares homography from board-plane points (x, y) to pixels and the RMS of the pixel
 // residuals (px); `residuals` (optional) receives each point's residual. Needs ≥ 4 points in
 // general position; returns NaN RMS otherwise.

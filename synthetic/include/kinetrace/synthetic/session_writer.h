@@ -73,6 +73,10 @@ struct SynthReport {
   int calibration_frames = 0;            // per camera
   double render_seconds = 0.0;
   double total_seconds = 0.0;
+  // The session's world frame: "board:N", the calibration frame in which the board lies on the
+  // floor and the most cameras detect it in the written footage.
+  std::string world_frame;
+  std::vector<std::string> warnings;  // e.g. no camera detects the board on the floor
 };
 
 // The board→world pose during the calibration sequence at time t, as an operator would wave it
