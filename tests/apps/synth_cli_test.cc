@@ -15,6 +15,8 @@
 #include <vector>
 
 #include "cli_support.h"
+#include "kinetrace/calib/board.h"
+#include "kinetrace/calib/detection.h"
 #include "kinetrace/core/io/c3d.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
@@ -65,6 +67,39 @@ TEST(SynthCli, WritesACompleteSession) {
   ASSERT_EQ(j["faults"].size(), 1u);
   EXPECT_EQ(j["faults"][0]["category"], "camera_pose");
   EXPECT_EQ(j["faults"][0]["camera"], "cam_1");
+}
+
+// The session's world frame is one its own footage detects: the cameras that find the board in
+// it, searched as calibrate searches a world frame (as is, else enlarged), are as many as synth
+// says — all of them, or the k of its warning "detected by k of n cameras".
+TEST(SynthCli, WorldFrameIsDetectedInItsOwnFootage) {
+  TempDir dir;
+  const std::string out = dir.file("s");
+  const auto r = RunKinetrace("synth --out " + Quote(out) +
+                              " --cameras 4 --seconds 0.05 --calibration-seconds 6 --no-bodies "
+                              "--threads 2");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  const kt::Session s = kt::ReadSessionToml(out + "/session.toml");
+  ASSERT_EQ(s.world_frame.rfind("board:", 0), 0u) << s.world_frame;
+  EXPECT_NE(r.all.find("(world frame " + s.world_frame + ")"), std::string::npos) << r.all;
+  const int frame = std::stoi(s.world_frame.substr(6));
+  const kt::calib::Board board = kt::calib::ReadBoardToml(out + "/board.toml");
+  int seen = 0;
+  for (const kt::SessionCamera& cam : s.cameras) {
+    kt::vision::FrameReader reader(cam.calibration);
+    reader.SeekTo(frame);
+    kt::vision::Frame f;
+    ASSERT_TRUE(reader.Next(&f)) << cam.name;
+    if (kt::calib::DetectBoard(board, f) ||
+        kt::calib::DetectBoardEnlarged(board, f.pixels.data(), f.width, f.height, f.width)) {
+      ++seen;
+    }
+  }
+  const std::string said = "detected by ";
+  const std::size_t at = r.all.find(said);
+  const int expected = at == std::string::npos ? 4 : std::stoi(r.all.substr(at + said.size()));
+  EXPECT_GE(seen, 1) << r.all;
+  EXPECT_EQ(seen, expected) << r.all;
 }
 
 TEST(SynthCli, DeterministicForASeedWhateverTheThreads) {
