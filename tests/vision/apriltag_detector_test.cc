@@ -192,12 +192,12 @@ TEST(AprilTagDetector, UnknownFamilyAndBadOptionsThrow) {
   EXPECT_EQ(moved.family(), "tag36h11");
 }
 
-// The quad-threshold options reach libapriltag: on a tag of contrast ≈ 200 DN, min_white_black_diff
-// 40 gives the default's detection bit for bit, 255 (no tile can pass) finds nothing; a
-// set_quad_decimate(2) detector finds the tag like one constructed with decimation 2.
-TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
-  FamilyHolder fam;
-  const std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
+// A 400 × 360 image of one tag's 8 × 8 cells (1 = white) on the quad kTagQuad (blur 0.8 px,
+// noise 2 DN, seed 3).
+const std::array<Eigen::Vector2d, 4> kTagQuad = {
+    Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
+
+cv::Mat RenderTagCells(const std::vector<std::uint8_t>& cells) {
   const double cell = 1.0 / 8.0;
   const Texture tex = [&](double x, double y) -> double {
     const double cx = x / cell, cy = y / cell;
@@ -206,9 +206,17 @@ TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
     }
     return 1.0;
   };
-  const std::array<Eigen::Vector2d, 4> q = {
-      Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
-  const cv::Mat img = Render(400, 360, QuadHomography(1.0, 1.0, q), tex, 0.8, 2.0, 3);
+  return Render(400, 360, QuadHomography(1.0, 1.0, kTagQuad), tex, 0.8, 2.0, 3);
+}
+
+// The quad-threshold options reach libapriltag: on a tag of contrast ≈ 200 DN, min_white_black_diff
+// 40 gives the default's detection bit for bit, 255 (no tile can pass) finds nothing; a
+// set_quad_decimate(2) detector finds the tag like one constructed with decimation 2.
+TEST(AprilTagDetector, QuadThresholdOptionsAndDecimationSetter) {
+  FamilyHolder fam;
+  const std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
+  const std::array<Eigen::Vector2d, 4>& q = kTagQuad;
+  const cv::Mat img = RenderTagCells(cells);
   const AprilTagDetector plain("tag36h11");
   AprilTagOptions o;
   o.min_white_black_diff = 40;
@@ -259,17 +267,7 @@ TEST(AprilTagDetector, MaxBitsCorrected) {
   FamilyHolder fam;
   std::vector<std::uint8_t> cells = TagCells(fam.f, 17);
   cells[3 * 8 + 4] ^= 1;  // a data cell (the border ring is cells 0 and 7)
-  const double cell = 1.0 / 8.0;
-  const Texture tex = [&](double x, double y) -> double {
-    const double cx = x / cell, cy = y / cell;
-    if (cx >= 0 && cx < 8 && cy >= 0 && cy < 8) {
-      return cells[static_cast<int>(cy) * 8 + static_cast<int>(cx)];
-    }
-    return 1.0;
-  };
-  const std::array<Eigen::Vector2d, 4> q = {
-      Eigen::Vector2d(150.3, 120.8), {271.6, 126.1}, {266.2, 244.7}, {146.9, 239.4}};
-  const cv::Mat img = Render(400, 360, QuadHomography(1.0, 1.0, q), tex, 0.8, 2.0, 3);
+  const cv::Mat img = RenderTagCells(cells);
   const std::vector<TagDetection> a =
       AprilTagDetector("tag36h11").Detect(img.data, img.cols, img.rows, img.step);
   ASSERT_EQ(a.size(), 1u);

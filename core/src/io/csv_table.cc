@@ -1,5 +1,6 @@
 #include "kinetrace/core/io/csv_table.h"
 
+#include <charconv>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -215,33 +216,31 @@ std::size_t TextTable::Column(std::string_view label) const {
   throw Error::BadInput(file, "no column " + io_detail::Quote(label));
 }
 
+Error TextTable::CellError(std::size_t row, std::size_t column, const std::string& problem) const {
+  return Error::BadInputAtLine(
+      file, row_lines[row],
+      "column " + std::to_string(column + 1) + " (" + column_labels[column] + "): " + problem);
+}
+
 std::int64_t TextTable::Integer(std::size_t row, std::size_t column, std::int64_t lo,
                                 std::int64_t hi) const {
-  std::string_view digits = rows[row][column];
-  const bool negative = digits.starts_with('-');
-  if (negative) digits.remove_prefix(1);
-  std::uint64_t magnitude = 0;
-  const bool parsed = !(negative && digits.starts_with('+')) &&
-                      io_detail::ParseUnsigned(digits, &magnitude) && magnitude <= (1ull << 62);
-  const double value = negative ? -static_cast<double>(magnitude) : static_cast<double>(magnitude);
-  if (!parsed || value < static_cast<double>(lo) || value > static_cast<double>(hi)) {
-    throw Error::BadInputAtLine(
-        file, row_lines[row],
-        "column " + std::to_string(column + 1) + " (" + column_labels[column] +
-            "): " + io_detail::Quote(rows[row][column]) + " is not an integer in [" +
-            std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  std::string_view cell = rows[row][column];
+  if (cell.size() > 1 && cell[0] == '+' && cell[1] != '-') cell.remove_prefix(1);
+  std::int64_t value = 0;
+  const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), value);
+  if (ec != std::errc() || end != cell.data() + cell.size() || value < lo || value > hi) {
+    throw CellError(row, column,
+                    io_detail::Quote(rows[row][column]) + " is not an integer in [" +
+                        std::to_string(lo) + ", " + std::to_string(hi) + "]");
   }
-  return negative ? -static_cast<std::int64_t>(magnitude) : static_cast<std::int64_t>(magnitude);
+  return value;
 }
 
 double TextTable::Sample(std::size_t row, std::size_t column) const {
   double v = 0.0;
   const io_detail::SampleCell kind = io_detail::ParseSampleCell(rows[row][column], &v);
   if (kind != io_detail::SampleCell::kNumber && kind != io_detail::SampleCell::kMissing) {
-    throw Error::BadInputAtLine(file, row_lines[row],
-                                "column " + std::to_string(column + 1) + " (" +
-                                    column_labels[column] +
-                                    "): " + io_detail::SampleCellProblem(kind, rows[row][column]));
+    throw CellError(row, column, io_detail::SampleCellProblem(kind, rows[row][column]));
   }
   return v;
 }

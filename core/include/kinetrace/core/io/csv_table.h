@@ -21,6 +21,7 @@
 #include <string_view>
 #include <vector>
 
+#include "kinetrace/core/error.h"
 #include "kinetrace/core/io/mot.h"
 
 namespace kt {
@@ -60,6 +61,8 @@ struct TextTable {
   // number otherwise. Throws kt::Error (kBadInput naming the file, line and column) for infinity,
   // overflow and text.
   double Sample(std::size_t row, std::size_t column) const;
+  // kt::Error (kBadInput) at the row's line naming the column: "column 3 (u): <problem>".
+  Error CellError(std::size_t row, std::size_t column, const std::string& problem) const;
 };
 
 // Throws kt::Error (kBadInput, with file and line) for an empty file, empty or duplicate column
