@@ -26,6 +26,8 @@ PACKAGES=(
   libapriltag-dev
   ffmpeg
   libavutil-dev        # vision/ counts FFmpeg's decoding errors through its log callback
+  libavcodec-dev       # vision/ encodes H.264 / H.265 footage at a chosen bitrate (libx264, libx265)
+  libavformat-dev      # ... into mp4 files
   # report/: npm installs uPlot at build time; the report test loads the page in Chromium.
   nodejs
   npm

@@ -28,7 +28,8 @@ kt_add_test_suite(kt_core_tests core kinetrace::core)
 kt_add_test_suite(kt_smoothing_tests smoothing kinetrace::smoothing)
 kt_add_test_suite(kt_skeleton_tests skeleton kinetrace::skeleton Ceres::ceres)
 kt_add_test_suite(kt_vision_tests vision kinetrace::vision kinetrace::synthetic apriltag::apriltag
-  apriltag::apriltag-utils opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+  apriltag::apriltag-utils opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
+  avformat avcodec avutil)  # video_encoder_test.cc reads the written files' codec
 kt_add_test_suite(kt_calib_tests calib kinetrace::calib nlohmann_json::nlohmann_json apriltag::apriltag apriltag::apriltag-utils
   opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_calib3d opencv_aruco Ceres::ceres)
 kt_add_test_suite(kt_reconstruct_tests reconstruct kinetrace::reconstruct kinetrace::synthetic)

@@ -10,6 +10,9 @@ target_link_libraries(kt_vision PUBLIC kinetrace::core Eigen3::Eigen Threads::Th
 # through FFmpeg but reports no decoding error).
 # Linked by name (libavutil-dev), so that consumers of the installed static library link it too.
 target_link_libraries(kt_vision PRIVATE avutil)
+# libavcodec, libavformat: H.264 / H.265 footage at a chosen bitrate through libx264 / libx265
+# (OpenCV's writer cannot set one). Linked by name (libavcodec-dev, libavformat-dev) likewise.
+target_link_libraries(kt_vision PRIVATE avformat avcodec)
 
 # The whole-pattern tag fit's inner loops take square roots of non-negative values lane by lane:
 # without errno (never read) the compiler can use vector square roots there. Results unchanged.

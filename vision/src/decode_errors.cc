@@ -9,8 +9,10 @@
 #include <filesystem>
 #include <mutex>
 #include <set>
+#include <string>
 
 extern "C" {
+#include <libavcodec/avcodec.h>
 #include <libavutil/log.h>
 }
 
@@ -26,6 +28,7 @@ std::atomic<int> g_errors[kSlots];
 std::atomic<long> g_thread_id[kThreads];
 std::atomic<int> g_thread_slot[kThreads];
 thread_local int t_slot = -1;
+thread_local EncodeScope* t_encode = nullptr;
 std::mutex g_open_mutex;
 
 long ThreadId() { return static_cast<long>(::syscall(SYS_gettid)); }
@@ -66,7 +69,29 @@ void ForgetThreadsOf(int slot) {
   }
 }
 
+// Whether `context` (the object a message is logged for) is an encoder's codec context.
+bool IsEncoderContext(void* context) {
+  if (context == nullptr || *static_cast<const AVClass* const*>(context) != avcodec_get_class()) {
+    return false;
+  }
+  const AVCodec* codec = static_cast<const AVCodecContext*>(context)->codec;
+  return codec != nullptr && av_codec_is_encoder(codec);
+}
+
 extern "C" void CountDecodeErrors(void* context, int level, const char* format, va_list args) {
+  if (t_encode != nullptr || IsEncoderContext(context)) {
+    if (t_encode != nullptr && level <= AV_LOG_ERROR) {
+      char line[1024];
+      int print_prefix = 1;
+      av_log_format_line2(context, level, format, args, line, sizeof line, &print_prefix);
+      std::string message(line);
+      while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) {
+        message.pop_back();
+      }
+      t_encode->SetLastError(std::move(message));
+    }
+    return;
+  }
   if (level <= AV_LOG_ERROR) {
     const int slot = t_slot >= 0 ? t_slot : SlotOfThread(ThreadId());
     if (slot >= 0) {
@@ -121,5 +146,11 @@ bool OpenAttributed(int slot, const std::function<bool()>& open) {
 
 DecodeAttribution::DecodeAttribution(int slot) : previous_(t_slot) { t_slot = slot; }
 DecodeAttribution::~DecodeAttribution() { t_slot = previous_; }
+
+EncodeScope::EncodeScope() : previous_(t_encode) {
+  InstallCallback();
+  t_encode = this;
+}
+EncodeScope::~EncodeScope() { t_encode = previous_; }
 
 }  // namespace kt::vision::internal

@@ -4,9 +4,12 @@
 // message is the reader's when it is logged in a thread that is reading its frames (see
 // DecodeAttribution) or in a decoder thread created while the reader opened its video (see
 // OpenAttributed). Messages no reader can be given are printed as FFmpeg prints them.
+// Encoding (see EncodeScope) is never counted: its messages are dropped, errors kept for the
+// encoder's own error message.
 #pragma once
 
 #include <functional>
+#include <string>
 
 namespace kt::vision::internal {
 
@@ -31,6 +34,26 @@ class DecodeAttribution {
 
  private:
   int previous_;
+};
+
+// Marks the calling thread as encoding while alive (and installs the log callback): FFmpeg's
+// messages logged in it, and any message of an encoder's codec context in whatever thread, are
+// an encoder's or a muxer's, never counted as decoding errors nor printed. The last message at
+// error level or worse logged in this thread is kept (last_error()) for the caller's kt::Error.
+class EncodeScope {
+ public:
+  EncodeScope();
+  ~EncodeScope();
+  EncodeScope(const EncodeScope&) = delete;
+  EncodeScope& operator=(const EncodeScope&) = delete;
+
+  // "" when none was logged.
+  const std::string& last_error() const { return last_error_; }
+  void SetLastError(std::string message) { last_error_ = std::move(message); }
+
+ private:
+  EncodeScope* previous_;
+  std::string last_error_;
 };
 
 }  // namespace kt::vision::internal

@@ -1,10 +1,12 @@
 #include "kinetrace/vision/footage.h"
 
 #include "decode_errors.h"
+#include "video_encoder.h"
 
 #include <unistd.h>
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -241,13 +243,30 @@ std::string FootagePath(const std::string& stem, FootageFormat format) {
   return stem;
 }
 
+const char* ToString(VideoCodec codec) {
+  switch (codec) {
+    case VideoCodec::kH264:
+      return "h264";
+    case VideoCodec::kH265:
+      return "h265";
+  }
+  return "unknown";
+}
+
+VideoCodec ParseVideoCodec(const std::string& name) {
+  if (name == "h264") return VideoCodec::kH264;
+  if (name == "h265") return VideoCodec::kH265;
+  throw Error::Usage("unknown video codec '" + name + "' (h264 or h265)");
+}
+
 struct FrameWriter::Impl {
   cv::VideoWriter writer;
-  std::optional<ScopedTemporaryFile> temporary;  // the video file being encoded
+  std::unique_ptr<internal::VideoEncoder> encoder;  // kMp4 at a chosen bitrate
+  std::optional<ScopedTemporaryFile> temporary;     // the video file being encoded
 };
 
 FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int width, int height,
-                         double fps)
+                         double fps, const VideoEncoding& encoding)
     : impl_(std::make_unique<Impl>()),
       path_(path),
       format_(format),
@@ -255,6 +274,20 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
       height_(height) {
   if (width <= 0 || height <= 0 || !(fps > 0.0)) {
     throw Error::Usage("FrameWriter: frame size and fps must be positive");
+  }
+  if (encoding.bitrate_bps != 0.0 && !(encoding.bitrate_bps > 1e4 && encoding.bitrate_bps < 1e9)) {
+    throw Error::Usage("FrameWriter: bitrate " + FormatNumber(encoding.bitrate_bps) +
+                       " bit/s is outside (1e4, 1e9) (0: the encoder's default)");
+  }
+  if (encoding.keyframe_interval < 0) {
+    throw Error::Usage("FrameWriter: negative keyframe interval " +
+                       std::to_string(encoding.keyframe_interval));
+  }
+  const bool libav = format == FootageFormat::kMp4 && encoding.bitrate_bps > 0.0;
+  if (libav && (width % 2 != 0 || height % 2 != 0)) {
+    throw Error::Usage("FrameWriter: " + std::string(ToString(encoding.codec)) +
+                       " footage needs an even frame size, not " + std::to_string(width) + "×" +
+                       std::to_string(height));
   }
   const fs::path p(path);
   std::error_code ec;
@@ -268,6 +301,18 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
   }
   // Keep the extension so that FFmpeg picks the container.
   temp_ = (p.parent_path() / (p.stem().string() + ".partial" + p.extension().string())).string();
+  if (libav) {
+    impl_->temporary.emplace(temp_);  // removed if the process is interrupted
+    try {
+      impl_->encoder =
+          std::make_unique<internal::VideoEncoder>(temp_, path, width, height, fps, encoding);
+    } catch (...) {
+      impl_->encoder.reset();
+      std::remove(temp_.c_str());
+      throw;
+    }
+    return;
+  }
   bool ok = false;
   if (format == FootageFormat::kRaw) {
     // 'Y800' is FFmpeg's rawvideo tag for 8-bit grey; OpenCV keeps grey input grey for rawvideo.
@@ -293,6 +338,7 @@ FrameWriter::FrameWriter(const std::string& path, FootageFormat format, int widt
 
 FrameWriter::~FrameWriter() {
   if (closed_) return;
+  impl_->encoder.reset();
   impl_->writer.release();
   std::error_code ec;
   fs::remove_all(temp_, ec);
@@ -315,6 +361,8 @@ void FrameWriter::Write(const std::uint8_t* pixels, int width, int height) {
     std::snprintf(name, sizeof name, "%06d.png", frames_);
     const std::string file = (fs::path(temp_) / name).string();
     if (!cv::imwrite(file, m)) throw Error::Io(file, "cannot write the image");
+  } else if (impl_->encoder) {
+    impl_->encoder->Write(pixels);
   } else {
     impl_->writer.write(m);
   }
@@ -344,8 +392,18 @@ int CountWrittenFrames(const std::string& temp, FootageFormat format) {
 
 void FrameWriter::Close() {
   if (closed_) return;
-  impl_->writer.release();
   std::error_code ec;
+  if (impl_->encoder) {
+    try {
+      impl_->encoder->Finish();
+    } catch (...) {
+      impl_->encoder.reset();
+      fs::remove_all(temp_, ec);
+      throw;
+    }
+    impl_->encoder.reset();
+  }
+  impl_->writer.release();
   const int readable = CountWrittenFrames(temp_, format_);
   if (readable != frames_) {
     fs::remove_all(temp_, ec);

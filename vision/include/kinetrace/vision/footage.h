@@ -71,17 +71,41 @@ FootageFormat ParseFootageFormat(const std::string& name);
 // has an encoder, else MPEG-4 part 2), or the folder "<stem>" of numbered PNGs.
 std::string FootagePath(const std::string& stem, FootageFormat format);
 
+// Lossy video codecs for kMp4 footage at a chosen bitrate, encoded by FFmpeg's libx264 (preset
+// "veryfast") and libx265 (preset "fast"), neither with a tune.
+enum class VideoCodec { kH264, kH265 };
+// "h264", "h265"; ParseVideoCodec throws kt::Error (kUsage, naming the valid values) otherwise.
+const char* ToString(VideoCodec codec);
+VideoCodec ParseVideoCodec(const std::string& name);
+
+// How kMp4 footage is encoded (ignored by the other formats). bitrate_bps 0 keeps the default
+// encoder (H.264 through OpenCV when the local FFmpeg has one, else MPEG-4 part 2) at its own
+// rate. bitrate_bps in (1e4, 1e9) bit/s encodes `codec` through libavcodec at that average rate
+// (ABR, capped at twice the rate over a 1 s buffer): 4:2:0 with the grey frame as luma (full
+// range, tagged so) and neutral chroma, one encoder thread, so the same frames give a
+// byte-identical file on every machine and run; nothing printed. keyframe_interval: frames from
+// one key frame to the next (≥ 0; 0: round(fps), at least 1); the encoder may add more at scene
+// cuts.
+struct VideoEncoding {
+  VideoCodec codec = VideoCodec::kH264;
+  double bitrate_bps = 0.0;
+  int keyframe_interval = 0;
+};
+
 class FrameWriter {
  public:
   // Starts writing `path` (see FootagePath). Output goes to a temporary name beside it and is
   // renamed into place by Close(), so an interrupted run leaves nothing half-written under the
-  // final name. Throws kt::Error (kIo) when the encoder or folder cannot be opened.
-  FrameWriter(const std::string& path, FootageFormat format, int width, int height, double fps);
+  // final name. Throws kt::Error (kIo, naming the path) when the encoder (e.g. libx265 missing
+  // from the local FFmpeg), file or folder cannot be opened, and (kUsage) for a non-positive size
+  // or fps, a bitrate outside (1e4, 1e9) other than 0 or a negative keyframe interval.
+  FrameWriter(const std::string& path, FootageFormat format, int width, int height, double fps,
+              const VideoEncoding& encoding = {});
   ~FrameWriter();  // without Close(): removes the temporary output
   FrameWriter(const FrameWriter&) = delete;
   FrameWriter& operator=(const FrameWriter&) = delete;
 
-  // Appends a frame of the writer's size (kt::Error kUsage otherwise).
+  // Appends a frame of the writer's size (kt::Error kUsage otherwise; kIo when the encoder fails).
   void Write(const Frame& frame);
   void Write(const std::uint8_t* pixels, int width, int height);
   // Finishes the file, checks it — a video must decode back to every frame written, a PNG
