@@ -82,10 +82,11 @@ VideoCodec ParseVideoCodec(const std::string& name);
 // encoder (H.264 through OpenCV when the local FFmpeg has one, else MPEG-4 part 2) at its own
 // rate. bitrate_bps in (1e4, 1e9) bit/s encodes `codec` through libavcodec at that average rate
 // (ABR, capped at twice the rate over a 1 s buffer): 4:2:0 with the grey frame as luma (full
-// range, tagged so) and neutral chroma, one encoder thread, so the same frames give a
-// byte-identical file on every machine and run; nothing printed. keyframe_interval: frames from
-// one key frame to the next (≥ 0; 0: round(fps), at least 1); the encoder may add more at scene
-// cuts.
+// range, tagged so) and neutral chroma, so the frame size must be even; one encoder thread and
+// no wall-clock metadata, so the same frames give a byte-identical file in every run whatever
+// the machine's core count (with the same FFmpeg, x264 and x265); nothing printed.
+// keyframe_interval: frames from one key frame to the next (≥ 0; 0: round(fps), at least 1); the
+// encoder may add more at scene cuts.
 struct VideoEncoding {
   VideoCodec codec = VideoCodec::kH264;
   double bitrate_bps = 0.0;
@@ -98,7 +99,8 @@ class FrameWriter {
   // renamed into place by Close(), so an interrupted run leaves nothing half-written under the
   // final name. Throws kt::Error (kIo, naming the path) when the encoder (e.g. libx265 missing
   // from the local FFmpeg), file or folder cannot be opened, and (kUsage) for a non-positive size
-  // or fps, a bitrate outside (1e4, 1e9) other than 0 or a negative keyframe interval.
+  // or fps, a bitrate outside (1e4, 1e9) other than 0, a negative keyframe interval or (libav
+  // encoding) an odd frame size.
   FrameWriter(const std::string& path, FootageFormat format, int width, int height, double fps,
               const VideoEncoding& encoding = {});
   ~FrameWriter();  // without Close(): removes the temporary output
