@@ -5,7 +5,10 @@
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
 //   [--camera-distance M] [--camera-arc DEG] [--camera-arc-centre DEG]
-//   [--camera-height M] [--threads N] [--quiet]
+//   [--camera-height M] [--realism ideal|lab|webcam|phone] [--line-delay-us D[,D...]]
+//   [--codec h264|h265] [--bitrate-mbps R] [--f-number N] [--focus-m M] [--pixel-pitch-um P]
+//   [--vignetting V] [--full-well-e E] [--read-noise-e E] [--gain G] [--adc-bits B]
+//   [--flicker F] [--threads N] [--quiet]
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -17,6 +20,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/realism.h"
 #include "kinetrace/synthetic/session_writer.h"
 #include "options.h"
 #include "progress.h"
@@ -42,10 +46,57 @@ struct SynthCli {
   double exposure_ms = 0.0;
   bool no_bodies = false;
   bool quiet = false;
+  std::string realism = "ideal";
+  std::string line_delay_us;  // "" or one delay for all cameras or one per camera
+  std::string codec = "h264";
+  double bitrate_mbps = 0.0;
+  CLI::App* command = nullptr;  // to tell given options from defaults
+
+  bool Given(const char* option) const { return command->get_option(option)->count() > 0; }
 };
 
-// "60,60,50" → {60, 60, 50}; every entry a positive finite number.
-std::vector<double> ParseRates(const std::string& text) {
+// The options a realism preset sets, each taken from the preset unless given on the command line.
+struct PresetField {
+  const char* option;
+  void (*take)(synthetic::SynthOptions& to, const synthetic::SynthOptions& from);
+};
+constexpr PresetField kPresetFields[] = {
+    {"--fps", [](auto& to, const auto& from) { to.scene.fps = from.scene.fps; }},
+    {"--blur",
+     [](auto& to, const auto& from) { to.render.blur_sigma_px = from.render.blur_sigma_px; }},
+    {"--exposure-ms", [](auto& to, const auto& from) { to.exposure_s = from.exposure_s; }},
+    {"--format", [](auto& to, const auto& from) { to.format = from.format; }},
+    {"--background",
+     [](auto& to, const auto& from) { to.textured_background = from.textured_background; }},
+    {"--line-delay-us",
+     [](auto& to, const auto& from) { to.scene.line_delay_s = from.scene.line_delay_s; }},
+    {"--codec", [](auto& to, const auto& from) { to.encoding.codec = from.encoding.codec; }},
+    {"--bitrate-mbps",
+     [](auto& to, const auto& from) { to.encoding.bitrate_bps = from.encoding.bitrate_bps; }},
+    {"--f-number", [](auto& to, const auto& from) { to.lens.f_number = from.lens.f_number; }},
+    {"--focus-m",
+     [](auto& to, const auto& from) { to.lens.focus_distance_m = from.lens.focus_distance_m; }},
+    {"--pixel-pitch-um",
+     [](auto& to, const auto& from) { to.lens.pixel_pitch_um = from.lens.pixel_pitch_um; }},
+    {"--vignetting",
+     [](auto& to, const auto& from) {
+       to.lens.corner_illumination = from.lens.corner_illumination;
+     }},
+    {"--full-well-e",
+     [](auto& to, const auto& from) { to.sensor.full_well_e = from.sensor.full_well_e; }},
+    {"--read-noise-e",
+     [](auto& to, const auto& from) { to.sensor.read_noise_e = from.sensor.read_noise_e; }},
+    {"--gain", [](auto& to, const auto& from) { to.sensor.gain = from.sensor.gain; }},
+    {"--adc-bits", [](auto& to, const auto& from) { to.sensor.adc_bits = from.sensor.adc_bits; }},
+    {"--flicker",
+     [](auto& to, const auto& from) { to.sensor.flicker_sigma = from.sensor.flicker_sigma; }},
+};
+constexpr const char* kSensorOptions[] = {"--full-well-e", "--read-noise-e", "--gain", "--adc-bits",
+                                          "--flicker"};
+
+// "60,60,50" → {60, 60, 50}; every entry a finite number, > 0 (or ≥ 0 with `allow_zero`).
+std::vector<double> ParseNumbers(const std::string& text, const std::string& option,
+                                 const std::string& what, bool allow_zero) {
   std::vector<double> rates;
   std::size_t begin = 0;
   while (true) {
@@ -53,9 +104,9 @@ std::vector<double> ParseRates(const std::string& text) {
     const std::string item = text.substr(begin, end == std::string::npos ? end : end - begin);
     char* stop = nullptr;
     const double r = std::strtod(item.c_str(), &stop);
-    if (item.empty() || stop != item.c_str() + item.size() || !std::isfinite(r) || !(r > 0.0)) {
-      throw Error::Usage("--camera-fps: '" + item +
-                         "' is not a positive frame rate (e.g. 60,60,50)");
+    if (item.empty() || stop != item.c_str() + item.size() || !std::isfinite(r) ||
+        !(allow_zero ? r >= 0.0 : r > 0.0)) {
+      throw Error::Usage(option + ": '" + item + "' is not " + what);
     }
     rates.push_back(r);
     if (end == std::string::npos) break;
@@ -84,7 +135,8 @@ int RunSynth(const SynthCli& c) {
   // The walk is centred in the volume: from −speed·T/2 to +speed·T/2 (0: on a treadmill).
   o.scene.walk.start_x_m = -0.5 * o.scene.walk.speed_m_s * o.scene.seconds;
   if (!c.camera_fps.empty()) {
-    o.scene.camera_fps = ParseRates(c.camera_fps);
+    o.scene.camera_fps =
+        ParseNumbers(c.camera_fps, "--camera-fps", "a positive frame rate (e.g. 60,60,50)", false);
     if (static_cast<int>(o.scene.camera_fps.size()) != o.scene.rig.cameras) {
       throw Error::Usage("--camera-fps gives " + std::to_string(o.scene.camera_fps.size()) +
                          " rates for " + std::to_string(o.scene.rig.cameras) + " cameras");
@@ -93,9 +145,46 @@ int RunSynth(const SynthCli& c) {
   o.scene.render_bodies = !c.no_bodies;
   o.textured_background = c.background == "textured";
   o.exposure_s = c.exposure_ms / 1000.0;
+  o.calibration_motion_blur = false;
+  if (!c.line_delay_us.empty()) {
+    o.scene.line_delay_s.clear();
+    for (double d : ParseNumbers(c.line_delay_us, "--line-delay-us",
+                                 "a line delay in µs ≥ 0 (e.g. 30 or 30,0,30)", true)) {
+      o.scene.line_delay_s.push_back(1e-6 * d);
+    }
+    if (o.scene.line_delay_s.size() > 1 &&
+        static_cast<int>(o.scene.line_delay_s.size()) != o.scene.rig.cameras) {
+      throw Error::Usage("--line-delay-us gives " + std::to_string(o.scene.line_delay_s.size()) +
+                         " delays for " + std::to_string(o.scene.rig.cameras) + " cameras");
+    }
+  }
+  o.encoding.codec = vision::ParseVideoCodec(c.codec);
+  o.encoding.bitrate_bps = 1e6 * c.bitrate_mbps;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.format = vision::ParseFootageFormat(c.format);
   o.render_footage = !c.no_footage;
+  for (const char* option : kSensorOptions) o.sensor.enabled |= c.Given(option);
+  const synthetic::Realism realism = synthetic::ParseRealism(c.realism);
+  if (realism != synthetic::Realism::kIdeal) {
+    synthetic::SynthOptions preset = o;
+    synthetic::ApplyRealism(realism, &preset);
+    for (const PresetField& f : kPresetFields) {
+      if (!c.Given(f.option)) f.take(o, preset);
+    }
+    o.sensor.enabled = true;
+    o.calibration_motion_blur = true;  // the board is waved in front of real cameras
+  }
+  if (o.sensor.enabled && c.Given("--noise")) {
+    throw Error::Usage(
+        "--noise is the ideal images' Gaussian noise; with a sensor model (--realism lab, "
+        "webcam or phone, or a sensor option) set --read-noise-e, --full-well-e and --gain");
+  }
+  if (o.encoding.bitrate_bps > 0.0 && o.format != vision::FootageFormat::kMp4) {
+    throw Error::Usage("--bitrate-mbps needs --format mp4");
+  }
+  if (c.Given("--codec") && o.encoding.bitrate_bps == 0.0) {
+    throw Error::Usage("--codec needs --bitrate-mbps");
+  }
   if (c.board == "charuco") {
     o.board = synthetic::DefaultSynthCharucoBoard();
   } else if (c.board != "aprilgrid") {
@@ -115,11 +204,55 @@ int RunSynth(const SynthCli& c) {
               << o.scene.fps << " Hz) and " << r.calibration_frames
               << " calibration frames per camera, " << model.tags.size() << " tags; rendering "
               << r.render_seconds << " s, total " << r.total_seconds << " s\n"
-              << "synth: wrote " << c.out << "/session.toml (world frame " << r.world_frame
-              << ")\n";
+              << "synth: wrote " << c.out << "/session.toml (world frame " << r.world_frame << ")\n"
+              << "synth: realism " << c.realism << ": " << synthetic::DescribeImageFormation(o)
+              << "\n";
     for (const std::string& w : r.warnings) std::cerr << "synth: warning: " << w << "\n";
   }
   return 0;
+}
+
+// The image-formation options: the preset and every parameter it sets.
+void AddRealismOptions(CLI::App* cmd, SynthCli* opts) {
+  cmd->add_option("--realism", opts->realism,
+                  "Image formation preset: ideal (default; the renderer at its ideal), lab "
+                  "(global shutter, 2 ms, H.264 8 Mbit/s), webcam (rolling shutter 30 us/row, "
+                  "8 ms, H.264 2 Mbit/s, 30 fps) or phone (rolling shutter 25 us/row, 4 ms, "
+                  "H.265 15 Mbit/s, 30 fps); options given alone override the preset")
+      ->check(CLI::IsMember({"ideal", "lab", "webcam", "phone"}));
+  cmd->add_option("--line-delay-us", opts->line_delay_us,
+                  "Rolling shutter: time between the exposures of successive rows (us; one for "
+                  "all cameras or one per camera, e.g. 30,0,30; 0 = global shutter)");
+  cmd->add_option("--codec", opts->codec, "mp4 encoder with --bitrate-mbps: h264 or h265")
+      ->check(CLI::IsMember({"h264", "h265"}));
+  cmd->add_option("--bitrate-mbps", opts->bitrate_mbps,
+                  "mp4 average bitrate (Mbit/s) through libx264/libx265 (0 = FFmpeg's default)")
+      ->check(NumberWithin(0.0, 500.0));
+  cmd->add_option("--f-number", opts->o.lens.f_number,
+                  "Thin-lens defocus by depth: aperture f-number (0 = everything sharp)")
+      ->check(NumberWithin(0.0, 64.0));
+  cmd->add_option("--focus-m", opts->o.lens.focus_distance_m, "Focus distance (m)")
+      ->check(NumberWithin(0.1, 1000.0));
+  cmd->add_option("--pixel-pitch-um", opts->o.lens.pixel_pitch_um,
+                  "Sensor pixel pitch (um; the focal length in metres for the defocus)")
+      ->check(NumberWithin(0.5, 30.0));
+  cmd->add_option("--vignetting", opts->o.lens.corner_illumination,
+                  "Relative illumination at the image corners (0.2-1; 1 = none)")
+      ->check(NumberWithin(0.2, 1.0));
+  cmd->add_option("--full-well-e", opts->o.sensor.full_well_e,
+                  "Sensor model: electrons at full scale (shot noise; 100-1e6)")
+      ->check(NumberWithin(100.0, 1e6));
+  cmd->add_option("--read-noise-e", opts->o.sensor.read_noise_e,
+                  "Sensor model: read noise (electrons RMS)")
+      ->check(NumberWithin(0.0, 100.0));
+  cmd->add_option("--gain", opts->o.sensor.gain,
+                  "Sensor model: analogue gain (1-64; less light, same level, more noise)")
+      ->check(NumberWithin(1.0, 64.0));
+  cmd->add_option("--adc-bits", opts->o.sensor.adc_bits, "Sensor model: ADC bits (8-12)")
+      ->check(CLI::Range(8, 12));
+  cmd->add_option("--flicker", opts->o.sensor.flicker_sigma,
+                  "Sensor model: per-frame relative brightness change of auto exposure (0-0.5)")
+      ->check(NumberWithin(0.0, 0.5));
 }
 
 }  // namespace
@@ -193,8 +326,10 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_option("--camera-height", opts->o.scene.rig.camera_height_m,
                   "Height of the cameras above the floor (m, default 2.2)")
       ->check(NumberWithin(0.2, 10.0));
+  AddRealismOptions(cmd, opts.get());
   AddThreadsOption(cmd, &opts->o.threads);
   AddQuietFlag(cmd, &opts->quiet, "No progress output");
+  opts->command = cmd;
   cmd->callback([runner, opts]() { *runner = [opts]() { return RunSynth(*opts); }; });
 }
 

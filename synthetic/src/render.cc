@@ -2,6 +2,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/parallel.h"
+#include "random.h"
 
 #include <Eigen/LU>
 #include <opencv2/core.hpp>
@@ -14,7 +15,40 @@
 #include <numbers>
 
 namespace kt::synthetic {
+
+namespace internal {
+
+// The standard normal quantiles Φ⁻¹((k + 0.5) / 65536), k ∈ [0, 65536): a 16-bit uniform index
+// into this table is a normal deviate truncated at ±4.33 σ (variance 1 − 2e-4). Built once by
+// Newton's method on Φ, walking outwards from the median (each entry starts from its neighbour).
+const std::vector<float>& NormalTable() {
+  static const std::vector<float> table = [] {
+    constexpr int kN = 65536;
+    std::vector<float> t(kN);
+    double x = 0.0;
+    for (int k = kN / 2; k < kN; ++k) {
+      const double p = (k + 0.5) / kN;
+      for (int it = 0; it < 50; ++it) {
+        const double cdf = 0.5 * std::erfc(-x / std::numbers::sqrt2);
+        const double pdf = std::exp(-0.5 * x * x) / std::sqrt(2.0 * std::numbers::pi);
+        const double step = (cdf - p) / pdf;
+        x -= step;
+        if (std::abs(step) < 1e-13) break;
+      }
+      t[k] = static_cast<float>(x);
+      t[kN - 1 - k] = static_cast<float>(-x);
+    }
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace internal
+
 namespace {
+
+using internal::Mix;
+using internal::NormalTable;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Boundary samples per object edge for the projected bounding box, and its margin (pixels).
@@ -75,39 +109,6 @@ inline void CentreJacobianInverse(DistortionModel model, const double* d, const 
   Ji[1] = -inv * J[1];
   Ji[2] = -inv * J[2];
   Ji[3] = inv * J[0];
-}
-
-// splitmix64: a bijective 64-bit mixer.
-inline std::uint64_t Mix(std::uint64_t z) {
-  z += 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
-
-// The standard normal quantiles Φ⁻¹((k + 0.5) / 65536), k ∈ [0, 65536): a 16-bit uniform index
-// into this table is a normal deviate truncated at ±4.33 σ (variance 1 − 2e-4). Built once by
-// Newton's method on Φ, walking outwards from the median (each entry starts from its neighbour).
-const std::vector<float>& NormalTable() {
-  static const std::vector<float> table = [] {
-    constexpr int kN = 65536;
-    std::vector<float> t(kN);
-    double x = 0.0;
-    for (int k = kN / 2; k < kN; ++k) {
-      const double p = (k + 0.5) / kN;
-      for (int it = 0; it < 50; ++it) {
-        const double cdf = 0.5 * std::erfc(-x / std::numbers::sqrt2);
-        const double pdf = std::exp(-0.5 * x * x) / std::sqrt(2.0 * std::numbers::pi);
-        const double step = (cdf - p) / pdf;
-        x -= step;
-        if (std::abs(step) < 1e-13) break;
-      }
-      t[k] = static_cast<float>(x);
-      t[kN - 1 - k] = static_cast<float>(-x);
-    }
-    return t;
-  }();
-  return table;
 }
 
 void CheckOptions(const RenderOptions& o) {
@@ -235,88 +236,257 @@ std::optional<Eigen::Vector2d> Renderer::Undistort(double u, double v) const {
   return Eigen::Vector2d(x, y);
 }
 
+namespace {
+
+// The homography, texture and extent of `o` seen from `camera` (world→camera pose); false when it
+// cannot be seen (back face of a one-sided object, a plane through the camera's centre).
+bool PrepareObject(const Camera& camera, const PlanarObject& o, Prepared* p) {
+  ValidateObject(o);
+  const Eigen::Matrix3d R = camera.rotation() * o.rotation;  // plane → camera
+  const Eigen::Vector3d t = camera.rotation() * o.translation + camera.translation();
+  // Front face: the camera (origin) on the plane's negative-z side, n·t > 0.
+  const double side = R.col(2).dot(t);
+  if (side == 0.0 || (!o.two_sided && side < 0.0)) return false;
+  Eigen::Matrix3d M;
+  M << R.col(0), R.col(1), t;
+  const Eigen::FullPivLU<Eigen::Matrix3d> lu(M);
+  if (!lu.isInvertible()) return false;
+  const Eigen::Matrix3d Hm = lu.inverse();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) p->H[r * 3 + c] = Hm(r, c);
+  }
+  p->extent = ExtentOf(o);
+  p->grid = nullptr;
+  p->function = nullptr;
+  if (const auto* g = std::get_if<GridTexture>(&o.texture)) {
+    p->grid = g;
+    p->inv_cell = 1.0 / g->cell_size;
+    p->inv_cell_y = 1.0 / g->CellHeight();
+  } else {
+    p->function = &std::get<FunctionTexture>(o.texture);
+  }
+  p->u0 = 0, p->u1 = camera.width() - 1, p->v0 = 0, p->v1 = camera.height() - 1;
+  return true;
+}
+
+// Sets the pixel box of a prepared `o` to the projected bounding box of its boundary (plus a
+// margin; the whole image when part of the boundary has no image); false when it misses the image.
+bool SetProjectedBox(const Camera& camera, const PlanarObject& o, Prepared* p) {
+  const int W = camera.width(), H = camera.height();
+  const Eigen::Matrix3d R = camera.rotation() * o.rotation;
+  const Eigen::Vector3d t = camera.rotation() * o.translation + camera.translation();
+  const PlaneExtent& e = p->extent;
+  const std::array<Eigen::Vector2d, 4> c = {
+      Eigen::Vector2d(e.x_min, e.y_min), Eigen::Vector2d(e.x_max, e.y_min),
+      Eigen::Vector2d(e.x_max, e.y_max), Eigen::Vector2d(e.x_min, e.y_max)};
+  double umin = std::numeric_limits<double>::infinity(), umax = -umin, vmin = umin, vmax = -umin;
+  for (int k = 0; k < 4; ++k) {
+    for (int s = 0; s < kEdgeSamples; ++s) {
+      const Eigen::Vector2d q = c[k] + (c[(k + 1) % 4] - c[k]) * (double(s) / kEdgeSamples);
+      const auto px = camera.ProjectCamera(R * Eigen::Vector3d(q.x(), q.y(), 0.0) + t);
+      if (!px) {
+        p->u0 = 0, p->u1 = W - 1, p->v0 = 0, p->v1 = H - 1;
+        return true;
+      }
+      umin = std::min(umin, px->x());
+      umax = std::max(umax, px->x());
+      vmin = std::min(vmin, px->y());
+      vmax = std::max(vmax, px->y());
+    }
+  }
+  const double lo_u = std::max(-1.0, std::floor(umin - kBoxMargin));
+  const double hi_u = std::min(double(W), std::ceil(umax + kBoxMargin));
+  const double lo_v = std::max(-1.0, std::floor(vmin - kBoxMargin));
+  const double hi_v = std::min(double(H), std::ceil(vmax + kBoxMargin));
+  if (hi_u < 0.0 || lo_u > W - 1 || hi_v < 0.0 || lo_v > H - 1) return false;
+  p->u0 = std::max(0, static_cast<int>(lo_u));
+  p->u1 = std::min(W - 1, static_cast<int>(hi_u));
+  p->v0 = std::max(0, static_cast<int>(lo_v));
+  p->v1 = std::min(H - 1, static_cast<int>(hi_v));
+  return true;
+}
+
+void CheckTiming(const ExposureTiming& t) {
+  if (!std::isfinite(t.time_s) || !std::isfinite(t.exposure_s) || !(t.exposure_s >= 0.0) ||
+      t.exposure_samples < 1 || t.exposure_samples > 64 || !std::isfinite(t.line_delay_s) ||
+      !(t.line_delay_s >= 0.0) || t.line_delay_s > 1e-3) {
+    throw Error::BadInput("",
+                          "render: exposure must be ≥ 0 s with 1–64 sub-exposures and the line "
+                          "delay within 0–1 ms");
+  }
+}
+
+}  // namespace
+
+void Renderer::InitWork(const RenderOptions& options, Work* work) const {
+  work->n = options.supersampling;
+  work->background = options.background_dn;
+  const int n = work->n;
+  work->offsets.clear();
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      work->offsets.push_back({(i + (j + 0.5) / n) / n - 0.5, (j + (i + 0.5) / n) / n - 0.5});
+    }
+  }
+}
+
 FloatImage Renderer::RenderRadiance(const std::vector<PlanarObject>& scene,
                                     const RenderOptions& options) const {
   CheckOptions(options);
   Work work;
-  work.n = options.supersampling;
-  work.background = options.background_dn;
-  const int n = work.n;
-  for (int i = 0; i < n; ++i) {
-    for (int j = 0; j < n; ++j) {
-      work.offsets.push_back({(i + (j + 0.5) / n) / n - 0.5, (j + (i + 0.5) / n) / n - 0.5});
+  InitWork(options, &work);
+  for (const PlanarObject& o : scene) {
+    Prepared p;
+    if (PrepareObject(camera_, o, &p) && SetProjectedBox(camera_, o, &p)) {
+      work.objects.push_back(p);
     }
   }
   const int W = width(), H = height();
-  const Eigen::Matrix3d& Rc = camera_.rotation();
-  const Eigen::Vector3d& tc = camera_.translation();
-  for (const PlanarObject& o : scene) {
-    ValidateObject(o);
-    const Eigen::Matrix3d R = Rc * o.rotation;  // plane → camera
-    const Eigen::Vector3d t = Rc * o.translation + tc;
-    // Front face: the camera (origin) on the plane's negative-z side, n·t > 0.
-    const double side = R.col(2).dot(t);
-    if (side == 0.0 || (!o.two_sided && side < 0.0)) continue;
-    Eigen::Matrix3d M;
-    M << R.col(0), R.col(1), t;
-    const Eigen::FullPivLU<Eigen::Matrix3d> lu(M);
-    if (!lu.isInvertible()) continue;
-    const Eigen::Matrix3d Hm = lu.inverse();
-    Prepared p;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) p.H[r * 3 + c] = Hm(r, c);
-    }
-    p.extent = ExtentOf(o);
-    if (const auto* g = std::get_if<GridTexture>(&o.texture)) {
-      p.grid = g;
-      p.inv_cell = 1.0 / g->cell_size;
-      p.inv_cell_y = 1.0 / g->CellHeight();
-    } else {
-      p.function = &std::get<FunctionTexture>(o.texture);
-    }
-    // Projected bounding box of the boundary.
-    const PlaneExtent& e = p.extent;
-    const std::array<Eigen::Vector2d, 4> c = {
-        Eigen::Vector2d(e.x_min, e.y_min), Eigen::Vector2d(e.x_max, e.y_min),
-        Eigen::Vector2d(e.x_max, e.y_max), Eigen::Vector2d(e.x_min, e.y_max)};
-    double umin = std::numeric_limits<double>::infinity(), umax = -umin, vmin = umin, vmax = -umin;
-    bool whole = false;
-    for (int k = 0; k < 4 && !whole; ++k) {
-      for (int s = 0; s < kEdgeSamples; ++s) {
-        const Eigen::Vector2d q = c[k] + (c[(k + 1) % 4] - c[k]) * (double(s) / kEdgeSamples);
-        const auto px = camera_.ProjectCamera(R * Eigen::Vector3d(q.x(), q.y(), 0.0) + t);
-        if (!px) {
-          whole = true;
-          break;
-        }
-        umin = std::min(umin, px->x());
-        umax = std::max(umax, px->x());
-        vmin = std::min(vmin, px->y());
-        vmax = std::max(vmax, px->y());
-      }
-    }
-    if (whole) {
-      p.u0 = 0, p.u1 = W - 1, p.v0 = 0, p.v1 = H - 1;
-    } else {
-      const double lo_u = std::max(-1.0, std::floor(umin - kBoxMargin));
-      const double hi_u = std::min(double(W), std::ceil(umax + kBoxMargin));
-      const double lo_v = std::max(-1.0, std::floor(vmin - kBoxMargin));
-      const double hi_v = std::min(double(H), std::ceil(vmax + kBoxMargin));
-      if (hi_u < 0.0 || lo_u > W - 1 || hi_v < 0.0 || lo_v > H - 1) continue;
-      p.u0 = std::max(0, static_cast<int>(lo_u));
-      p.u1 = std::min(W - 1, static_cast<int>(hi_u));
-      p.v0 = std::max(0, static_cast<int>(lo_v));
-      p.v1 = std::min(H - 1, static_cast<int>(hi_v));
-    }
-    work.objects.push_back(p);
-  }
-
   FloatImage out;
   out.width = W;
   out.height = H;
   out.pixels.assign(static_cast<std::size_t>(W) * H, work.background);
   ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
-    RenderRows(work, static_cast<int>(r0), static_cast<int>(r1), out.pixels.data());
+    RenderRows(work, static_cast<int>(r0), static_cast<int>(r1),
+               out.pixels.data() + static_cast<std::size_t>(r0) * W);
+  });
+  return out;
+}
+
+double ExposureTiming::RowTime(int row, int height) const {
+  return time_s + (row - 0.5 * (height - 1)) * line_delay_s;
+}
+
+FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
+                                    const RenderOptions& options) const {
+  CheckOptions(options);
+  CheckTiming(timing);
+  const int ns = timing.exposure_s > 0.0 ? timing.exposure_samples : 1;
+  std::vector<double> shifts(ns);
+  for (int k = 0; k < ns; ++k) shifts[k] = timing.exposure_s * ((k + 0.5) / ns - 0.5);
+  const float inv = 1.0f / static_cast<float>(ns);
+  if (timing.line_delay_s == 0.0) {  // global shutter: whole images, averaged
+    FloatImage acc = RenderRadiance(scene_at(timing.time_s + shifts[0]), options);
+    for (int k = 1; k < ns; ++k) {
+      const FloatImage f = RenderRadiance(scene_at(timing.time_s + shifts[k]), options);
+      for (std::size_t i = 0; i < acc.pixels.size(); ++i) acc.pixels[i] += f.pixels[i];
+    }
+    if (ns > 1) {
+      for (float& v : acc.pixels) v *= inv;
+    }
+    return acc;
+  }
+  // Rolling shutter: every row rendered from the scene at its own times. The pixel boxes come from
+  // the scenes at the first and last instants of the frame and its middle (union, widened by a
+  // quarter of the boxes' travel): the objects move little and smoothly within one frame. When
+  // the scene's object list changes within the frame, every row computes its own boxes.
+  const int W = width(), H = height();
+  const double t_first = timing.RowTime(0, H) + shifts.front();
+  const double t_last = timing.RowTime(H - 1, H) + shifts.back();
+  std::vector<std::vector<PlanarObject>> refs;
+  for (double t : {t_first, 0.5 * (t_first + t_last), t_last}) refs.push_back(scene_at(t));
+  bool stable = refs[0].size() == refs[1].size() && refs[0].size() == refs[2].size();
+  std::vector<std::array<int, 4>> boxes;  // u0, u1, v0, v1; v0 > v1: never visible
+  if (stable) {
+    for (std::size_t i = 0; i < refs[0].size(); ++i) {
+      std::array<int, 4> b = {W, -1, H, -1};
+      std::array<double, 2> lo_centre = {0, 0}, hi_centre = {0, 0};
+      int seen = 0;
+      double travel = 0.0;
+      for (const auto& ref : refs) {
+        Prepared p;
+        if (!(PrepareObject(camera_, ref[i], &p) && SetProjectedBox(camera_, ref[i], &p))) {
+          continue;
+        }
+        const std::array<double, 2> centre = {0.5 * (p.u0 + p.u1), 0.5 * (p.v0 + p.v1)};
+        if (seen == 0) lo_centre = centre;
+        hi_centre = centre;
+        ++seen;
+        b = {std::min(b[0], p.u0), std::max(b[1], p.u1), std::min(b[2], p.v0),
+             std::max(b[3], p.v1)};
+      }
+      if (seen > 0 && seen < 3) {
+        // Seen at some instants only (it turns or leaves the image): its whole image.
+        b = {0, W - 1, 0, H - 1};
+      } else if (seen == 3) {
+        travel = std::hypot(hi_centre[0] - lo_centre[0], hi_centre[1] - lo_centre[1]);
+        const int m = static_cast<int>(std::ceil(0.25 * travel)) + 1;
+        b = {std::max(0, b[0] - m), std::min(W - 1, b[1] + m), std::max(0, b[2] - m),
+             std::min(H - 1, b[3] + m)};
+      }
+      boxes.push_back(b);
+    }
+  }
+  FloatImage out;
+  out.width = W;
+  out.height = H;
+  out.pixels.assign(static_cast<std::size_t>(W) * H, 0.0f);
+  Work base;
+  InitWork(options, &base);
+  ParallelFor(H, options.threads, 1, [&](long r0, long r1) {
+    Work work = base;
+    std::vector<float> row(W);
+    for (int v = static_cast<int>(r0); v < r1; ++v) {
+      float* acc = out.pixels.data() + static_cast<std::size_t>(v) * W;
+      for (int k = 0; k < ns; ++k) {
+        const std::vector<PlanarObject> scene = scene_at(timing.RowTime(v, H) + shifts[k]);
+        const bool use_boxes = stable && scene.size() == boxes.size();
+        work.objects.clear();
+        for (std::size_t i = 0; i < scene.size(); ++i) {
+          Prepared p;
+          if (use_boxes && boxes[i][2] > boxes[i][3]) continue;
+          if (!PrepareObject(camera_, scene[i], &p)) continue;
+          if (use_boxes) {
+            p.u0 = boxes[i][0], p.u1 = boxes[i][1], p.v0 = boxes[i][2], p.v1 = boxes[i][3];
+          } else if (!SetProjectedBox(camera_, scene[i], &p)) {
+            continue;
+          }
+          if (v < p.v0 || v > p.v1) continue;
+          work.objects.push_back(p);
+        }
+        std::fill(row.begin(), row.end(), base.background);
+        RenderRows(work, v, v + 1, row.data());
+        for (int u = 0; u < W; ++u) acc[u] = k == 0 ? row[u] : acc[u] + row[u];
+      }
+      if (ns > 1) {
+        for (int u = 0; u < W; ++u) acc[u] *= inv;
+      }
+    }
+  });
+  return out;
+}
+
+FloatImage Renderer::RenderDepth(const std::vector<PlanarObject>& scene) const {
+  std::vector<Prepared> objects;
+  for (const PlanarObject& o : scene) {
+    Prepared p;
+    if (PrepareObject(camera_, o, &p) && SetProjectedBox(camera_, o, &p)) objects.push_back(p);
+  }
+  const int W = width(), H = height();
+  FloatImage out;
+  out.width = W;
+  out.height = H;
+  out.pixels.assign(static_cast<std::size_t>(W) * H, std::numeric_limits<float>::infinity());
+  ParallelFor(H, threads_, kRowsPerChunk, [&](long r0, long r1) {
+    for (int v = static_cast<int>(r0); v < r1; ++v) {
+      for (int u = 0; u < W; ++u) {
+        const auto n = Undistort(u, v);
+        if (!n) continue;
+        double best = 0.0;  // 1/Z of the nearest hit
+        for (const Prepared& p : objects) {
+          if (u < p.u0 || u > p.u1 || v < p.v0 || v > p.v1) continue;
+          const double* Hm = p.H;
+          const double w = Hm[6] * n->x() + Hm[7] * n->y() + Hm[8];
+          if (!(w > best)) continue;
+          const double x = (Hm[0] * n->x() + Hm[1] * n->y() + Hm[2]) / w;
+          const double y = (Hm[3] * n->x() + Hm[4] * n->y() + Hm[5]) / w;
+          const PlaneExtent& e = p.extent;
+          if (x >= e.x_min && x < e.x_max && y >= e.y_min && y < e.y_max) best = w;
+        }
+        if (best > 0.0)
+          out.pixels[static_cast<std::size_t>(v) * W + u] = static_cast<float>(1.0 / best);
+      }
+    }
   });
   return out;
 }
@@ -416,7 +586,7 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
         active.push_back(a);
       }
       if (active.empty()) continue;  // background
-      float* dst = &out[static_cast<std::size_t>(v) * W + u];
+      float* dst = &out[static_cast<std::size_t>(v - row_begin) * W + u];
 
       // Shortcut: a uniform candidate in front of all others at the four corners.
       if (corners_ok) {

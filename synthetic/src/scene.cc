@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
@@ -127,6 +128,22 @@ void SetUpCameraTiming(const SceneOptions& o, int nc, Scene* sp) {
     s.camera_fps[c] = r;
   }
   s.time_offset_s.assign(nc, 0.0);
+  if (o.line_delay_s.size() > 1 && static_cast<int>(o.line_delay_s.size()) != nc) {
+    throw Error::Usage("scene: " + std::to_string(o.line_delay_s.size()) +
+                       " rolling-shutter line delays for " + std::to_string(nc) + " cameras");
+  }
+  s.line_delay_s.assign(nc, o.line_delay_s.size() == 1 ? o.line_delay_s[0] : 0.0);
+  for (int c = 0; c < static_cast<int>(o.line_delay_s.size()) && o.line_delay_s.size() > 1; ++c) {
+    s.line_delay_s[c] = o.line_delay_s[c];
+  }
+  for (int c = 0; c < nc; ++c) {
+    const double d = s.line_delay_s[c];
+    if (!(d >= 0.0) || d * o.rig.height > 1.0 / s.camera_fps[c] + 1e-12) {
+      throw Error::Usage("scene: camera " + std::to_string(c) +
+                         " line delay must be ≥ 0 and its readout (line delay × rows) at most "
+                         "the frame interval");
+    }
+  }
   s.source_frame.resize(nc);
   for (int c = 0; c < nc; ++c) {
     const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
@@ -315,6 +332,35 @@ std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame,
   return out;
 }
 
+namespace {
+
+// The image of landmark `m` in camera `c` with a rolling shutter: the point at the time of the row
+// it lands on, t + (v − (height − 1)/2)·line delay (fixed-point iteration; it contracts by
+// line delay × the image's vertical speed, a small fraction). Float32-rounded positions as in
+// ComputeProjections.
+std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int c, double t,
+                                                        int m) {
+  const Camera& cam = scene.true_rig.camera(c);
+  const double delay = scene.line_delay_s[c];
+  const double mid = 0.5 * (cam.height() - 1);
+  Eigen::VectorXd q, qd, qdd;
+  std::optional<Eigen::Vector2d> px;
+  double tr = t;
+  for (int it = 0; it < 8; ++it) {
+    scene.motion.Evaluate(tr, &q, &qd, &qdd);
+    const Eigen::Vector3d x =
+        skeleton::ComputeMarkerPositions(scene.model, q.data()).col(m).cast<float>().cast<double>();
+    px = cam.Project(x);
+    if (!px) return px;
+    const double next = t + ((*px)[1] - mid) * delay;
+    if (std::abs(next - tr) < 1e-10) break;
+    tr = next;
+  }
+  return px;
+}
+
+}  // namespace
+
 std::vector<Projection> ComputeProjections(const Scene& scene) {
   const auto tag_of = MarkerTags(scene.model);
   const int nc = static_cast<int>(scene.true_rig.size());
@@ -347,7 +393,8 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
         p.camera = c;
         p.landmark = m;
         p.u = p.v = std::numeric_limits<double>::quiet_NaN();
-        const auto px = cam.Project(x.col(m));
+        const auto px = scene.line_delay_s[c] > 0.0 ? RollingShutterProjection(scene, c, t, m)
+                                                    : cam.Project(x.col(m));
         if (px) {
           p.u = (*px)[0];
           p.v = (*px)[1];
@@ -494,6 +541,7 @@ void WriteFaultsJson(const Scene& scene, const std::filesystem::path& root) {
     jc["fps"] = scene.camera_fps[c];
     jc["frames"] = scene.CameraFrames(c);
     jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];
+    jc["line_delay_us"] = 1e6 * scene.line_delay_s[c];
     std::vector<int> dropped;
     for (int f = 1; f < scene.CameraFrames(c); ++f) {
       if (scene.source_frame[c][f] != f) dropped.push_back(f);

@@ -19,6 +19,7 @@
 #include "kinetrace/core/rotation.h"
 #include "kinetrace/core/session.h"
 #include "kinetrace/synthetic/board_texture.h"
+#include "kinetrace/synthetic/image_formation.h"
 #include "kinetrace/synthetic/tag_texture.h"
 #include "kinetrace/vision/footage.h"
 
@@ -224,6 +225,8 @@ void CheckSynthOptions(const skeleton::Model& model, const SynthOptions& o) {
 // Throws kt::Error (usage) on an exposure outside 0 s … the frame interval of any camera, or
 // a sub-exposure count outside 1–64.
 void CheckExposure(const SynthOptions& o, const Scene& scene) {
+  ValidateLens(o.lens);
+  ValidateSensor(o.sensor);
   if (!(o.exposure_s >= 0.0) || o.exposure_samples < 1 || o.exposure_samples > 64) {
     throw Error::Usage("synth: exposure must be ≥ 0 s with 1–64 sub-exposures");
   }
@@ -292,6 +295,27 @@ void WriteSessionFile(const skeleton::Model& model, const SynthOptions& o, const
   WriteSessionToml(s, (root / "session.toml").string());
 }
 
+// One frame as the camera records it: the exposure's radiance (sub-exposures, rolling shutter),
+// then the lens (defocus by depth, vignetting) and the sensor — or, without lens effects and
+// sensor model, the renderer's blur and Gaussian noise (the ideal images).
+GrayImage FormImage(const SynthOptions& o, const Renderer& renderer, const SceneAtTime& scene_at,
+                    const ExposureTiming& timing, std::uint64_t seed) {
+  RenderOptions ro = o.render;
+  ro.threads = 1;
+  ro.seed = seed;
+  FloatImage radiance = renderer.RenderExposure(scene_at, timing, ro);
+  const bool lens = o.lens.defocus() || o.lens.corner_illumination < 1.0;
+  if (!lens && !o.sensor.enabled) return FinishImage(radiance, ro);
+  FloatImage depth;
+  if (o.lens.defocus()) depth = renderer.RenderDepth(scene_at(timing.time_s));
+  radiance = ApplyLens(radiance, depth, renderer.camera(), o.lens, ro.blur_sigma_px, 1);
+  if (!o.sensor.enabled) {
+    ro.blur_sigma_px = 0.0;
+    return FinishImage(radiance, ro);
+  }
+  return SenseImage(radiance, o.sensor, FlickerFactor(o.sensor, seed), seed, 1);
+}
+
 // Renders and writes the trial footage of camera `c` (counting frames in `done`).
 void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
                         const std::vector<TagPattern>& patterns,
@@ -299,31 +323,26 @@ void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
                         const Camera& cam, const Renderer& renderer, std::atomic<int>& done) {
   const std::string stem = "cam_" + std::to_string(c);
   vision::FrameWriter writer(vision::FootagePath((root / "trial" / stem).string(), o.format),
-                             o.format, cam.width(), cam.height(), scene.camera_fps[c]);
+                             o.format, cam.width(), cam.height(), scene.camera_fps[c], o.encoding);
   for (int f = 0; f < scene.CameraFrames(c); ++f) {
-    RenderOptions ro = o.render;
-    ro.threads = 1;
-    ro.seed = Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f);
-    GrayImage img;
-    if (o.exposure_s > 0.0 && o.exposure_samples > 1) {
-      // Sub-exposures: shift the scene's time by a fraction of the exposure.
-      std::vector<std::vector<PlanarObject>> subs;
-      for (int k = 0; k < o.exposure_samples; ++k) {
-        const double dt = o.exposure_s * ((k + 0.5) / o.exposure_samples - 0.5);
-        subs.push_back(TrialObjects(scene, patterns, backdrop, c, f, dt));
-      }
-      img = renderer.RenderMotionBlurred(subs, ro);
-    } else {
-      img = renderer.Render(TrialObjects(scene, patterns, backdrop, c, f), ro);
-    }
+    ExposureTiming timing;
+    timing.time_s = scene.CaptureTime(static_cast<int>(c), f);
+    timing.exposure_s = o.exposure_samples > 1 ? o.exposure_s : 0.0;
+    timing.exposure_samples = o.exposure_samples;
+    timing.line_delay_s = scene.line_delay_s[c];
+    const SceneAtTime scene_at = [&](double t) {
+      return TrialObjects(scene, patterns, backdrop, static_cast<int>(c), f, t - timing.time_s);
+    };
+    const GrayImage img = FormImage(o, renderer, scene_at, timing,
+                                    Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f));
     writer.Write(img.pixels.data(), img.width, img.height);
     ++done;
   }
   writer.Close();
 }
 
-// Renders and writes the calibration footage (board at `board_poses`) of camera `c` (counting
-// frames in `done`).
+// Renders and writes the calibration footage (the board on its path, `board_poses` at the frame
+// times) of camera `c` (counting frames in `done`).
 void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
                               const PlanarObject& board_object,
                               const std::vector<PlanarObject>& backdrop,
@@ -332,17 +351,31 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
                               const Renderer& renderer, std::atomic<int>& done) {
   const std::string stem = "cam_" + std::to_string(c);
   vision::FrameWriter writer(vision::FootagePath((root / "calibration" / stem).string(), o.format),
-                             o.format, cam.width(), cam.height(), o.calibration_fps);
+                             o.format, cam.width(), cam.height(), o.calibration_fps, o.encoding);
   for (int f = 0; f < cal_frames; ++f) {
-    RenderOptions ro = o.render;
-    ro.threads = 1;
-    ro.seed = Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f);
-    PlanarObject b = board_object;
-    b.rotation = board_poses[f].rotation;
-    b.translation = board_poses[f].translation;
-    std::vector<PlanarObject> objects = backdrop;
-    objects.push_back(b);
-    const GrayImage img = renderer.Render(objects, ro);
+    ExposureTiming timing;
+    timing.time_s = f / o.calibration_fps;
+    if (o.calibration_motion_blur && o.exposure_samples > 1) {
+      timing.exposure_s = o.exposure_s;
+      timing.exposure_samples = o.exposure_samples;
+    }
+    timing.line_delay_s = scene.line_delay_s[c];
+    const SceneAtTime scene_at = [&](double t) {
+      PlanarObject b = board_object;
+      const skeleton::RigidTransform pose =
+          t == timing.time_s
+              ? board_poses[f]
+              : CalibrationBoardPose(o.board, o.calibration_camera_turns ? scene.true_rig : Rig(),
+                                     t, o.calibration_seconds);
+      b.rotation = pose.rotation;
+      b.translation = pose.translation;
+      std::vector<PlanarObject> objects = backdrop;
+      objects.push_back(std::move(b));
+      return objects;
+    };
+    const GrayImage img =
+        FormImage(o, renderer, scene_at, timing,
+                  Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f));
     writer.Write(img.pixels.data(), img.width, img.height);
     ++done;
   }

@@ -31,6 +31,7 @@
 #include <Eigen/Core>
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -75,6 +76,27 @@ struct RenderOptions {
   int threads = 0;
 };
 
+// The scene at time t (s). For a rolling-shutter exposure it is called from several threads at
+// once and should return the same objects in the same order at nearby times (objects that appear
+// or vanish within a frame are handled, at a cost in speed).
+using SceneAtTime = std::function<std::vector<PlanarObject>(double t)>;
+
+// When each image row collects light.
+struct ExposureTiming {
+  // The frame's time (s): the centre of the exposure of the middle row, (height − 1)/2.
+  double time_s = 0.0;
+  // Exposure time (s, ≥ 0; 0 = an instant) and the sub-exposures averaged over it (1–64),
+  // centred on each row's time: sub-exposure k of n at exposure·((k + 0.5)/n − 0.5).
+  double exposure_s = 0.0;
+  int exposure_samples = 1;
+  // Rolling shutter: row r is exposed (r − (height − 1)/2)·line_delay_s after the frame's time
+  // (s per row, 0–1 ms; 0 = global shutter).
+  double line_delay_s = 0.0;
+
+  // The exposure centre of `row` in an image `height` rows tall.
+  double RowTime(int row, int height) const;
+};
+
 class Renderer {
  public:
   // Precomputes the undistortion map of `camera`, whose image size must be known (> 0). The
@@ -97,6 +119,17 @@ class Renderer {
   // RenderRadiance, then blur, noise and rounding to 8 bits (clamped to [0, 255]).
   GrayImage Render(const std::vector<PlanarObject>& scene, const RenderOptions& options) const;
 
+  // The radiance of an exposure (before blur, noise and quantisation): every row the mean of its
+  // sub-exposures (equal weights), each rendered from scene_at(row time + shift). With a global
+  // shutter the result equals the mean of RenderRadiance over the sub-exposure scenes. Throws
+  // kt::Error (kBadInput) for invalid options or timing.
+  FloatImage RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
+                            const RenderOptions& options) const;
+
+  // The depth (camera z, metres) of the nearest front-facing surface through every pixel centre;
+  // +inf where the ray hits nothing.
+  FloatImage RenderDepth(const std::vector<PlanarObject>& scene) const;
+
   // Motion blur: the mean of the radiance of every sub-exposure scene (equal weights), then blur,
   // noise and quantisation as Render. Throws kt::Error for an empty list.
   GrayImage RenderMotionBlurred(const std::vector<std::vector<PlanarObject>>& sub_exposures,
@@ -109,6 +142,9 @@ class Renderer {
 
  private:
   struct Work;
+  void InitWork(const RenderOptions& options, Work* work) const;
+  // Renders rows [row_begin, row_end) into `out` (row row_begin first, stride = width), leaving
+  // pixels that no object covers as they are.
   void RenderRows(const Work& work, int row_begin, int row_end, float* out) const;
 
   Camera camera_;

@@ -23,6 +23,10 @@ struct SceneOptions {
   // Per-camera trial frame rates (Hz), one per rig camera; empty: every camera runs at `fps`.
   // Camera c records floor(seconds·camera_fps[c]) frames, frame k exposed at k/camera_fps[c].
   std::vector<double> camera_fps;
+  // Rolling shutter (see ExposureTiming): per-camera line delay (s per row); empty: global
+  // shutters, one value: every camera, else one per camera. A camera's readout (delay × rows)
+  // is at most its frame interval.
+  std::vector<double> line_delay_s;
   double seconds = 3.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
@@ -52,6 +56,9 @@ struct Scene {
   int num_frames = 0;              // truth frames (at fps)
   std::vector<double> camera_fps;  // per camera (Hz); equal to fps unless SceneOptions::camera_fps
   std::vector<double> time_offset_s;  // per camera: frame f exposed at f/camera_fps + offset
+  // Per camera: rolling-shutter line delay (s per row; 0 = global shutter). The capture time is
+  // the exposure centre of the middle row; row r is exposed (r − (height − 1)/2)·delay later.
+  std::vector<double> line_delay_s;
   // [camera][frame]: the camera frame actually shown (drops); its size is the camera's number
   // of trial frames, floor(seconds·camera_fps + 1e-9).
   std::vector<std::vector<int>> source_frame;
@@ -99,7 +106,8 @@ std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame,
 
 // Ground-truth image positions of every landmark in every camera frame (frame-major, then
 // camera, then landmark; each camera has its own frames, Scene::CameraFrames; clean geometry:
-// true rig, capture time, no displacement faults; positions rounded to float32 as
+// true rig, capture time — with a rolling shutter the time of the row the landmark's image lies
+// on — no displacement faults; positions rounded to float32 as
 // truth/landmarks.c3d stores them). `visible`: in front of the camera, inside the image, its tag
 // front facing, not hidden by another tag's quad (with its white border) nearer to the camera, not
 // hidden by a segment body (Scene::bodies; for a marker that is not a tag landmark, bodies of

@@ -10,6 +10,7 @@
 #include "kinetrace/calib/board.h"
 #include "kinetrace/core/rig.h"
 #include "kinetrace/skeleton/model.h"
+#include "kinetrace/synthetic/image_formation.h"
 #include "kinetrace/synthetic/render.h"
 #include "kinetrace/synthetic/scene.h"
 #include "kinetrace/vision/footage.h"
@@ -52,6 +53,14 @@ struct SynthOptions {
   // number of sub-exposures averaged (1–64), centred on each frame's capture time.
   double exposure_s = 0.0;
   int exposure_samples = 5;
+  // The calibration footage with the same motion blur (the board is waved); false: stills.
+  bool calibration_motion_blur = false;
+  // Lens (defocus by depth, vignetting) and sensor (shot and read noise, gain, ADC, flicker) of
+  // every camera, applied after the exposure; the defaults leave the ideal images unchanged.
+  LensOptions lens;
+  SensorOptions sensor;
+  // Encoder of kMp4 footage (codec, bitrate); the default keeps FFmpeg's default H.264.
+  vision::VideoEncoding encoding;
   int threads = 0;             // 0: all hardware threads (results do not depend on it)
   bool render_footage = true;  // false: session, calibration files and truth only
   bool render_calibration = true;
