@@ -32,6 +32,7 @@
 #include "kinetrace/pipeline/run.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/faults.h"
+#include "kinetrace/synthetic/realism.h"
 #include "kinetrace/synthetic/score.h"
 #include "kinetrace/synthetic/session_writer.h"
 #include "options.h"
@@ -52,6 +53,7 @@ struct DemoCli {
   int threads = 0;
   bool full_frame = false;
   bool quiet = false;
+  std::string realism = "lab";
 };
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
@@ -68,6 +70,7 @@ synthetic::SynthOptions DemoSynthOptions(const DemoCli& c) {
     throw Error::Usage("--resolution must be WIDTHxHEIGHT, e.g. 1280x720");
   }
   synthetic::SynthOptions o = synthetic::DemoLabOptions(c.cameras, w, h, c.seconds, c.seed);
+  synthetic::ApplyRealism(synthetic::ParseRealism(c.realism), &o);
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
   return o;
@@ -139,6 +142,8 @@ void PrintDemoTable(const DemoCli& c, const synthetic::SynthOptions& o,
   os << std::fixed;
   os << "\nkinetrace demo — synthetic session " << session_dir << ", pipeline outputs " << run_dir
      << "\n\n";
+  os << "  footage                    realism " << c.realism << ": "
+     << synthetic::DescribeImageFormation(o) << "\n";
   os << "  stage                      result against ground truth\n";
   os << "  calibration (from footage) focal " << std::setprecision(3) << s.calibration.focal_pct
      << " %, principal point " << std::setprecision(2) << s.calibration.principal_px
@@ -214,6 +219,8 @@ void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs:
   j["acceleration_rmse_m_s2"] = num(s.derivatives.acceleration_rms);
   j["joint_angle_rmse_deg"] = num(s.coordinates.rotation_deg);
   j["pelvis_translation_rmse_m"] = num(s.coordinates.translation_m);
+  j["realism"] = c.realism;
+  j["image_formation"] = synthetic::DescribeImageFormation(o);
   j["verdict"] = run.verdict ? reconstruct::ToString(*run.verdict) : "";
   j["fixed"] = run.fixed;
   j["stopped"] = run.stopped;
@@ -233,13 +240,13 @@ int RunDemo(const DemoCli& c) {
   const fs::path root(c.out);
   const std::string session_dir = (root / "session").string();
   const std::string run_dir = (root / "run").string();
-  if (!c.quiet) {
-    std::cerr << "demo: synthetic " << c.cameras << "-camera walking trial (" << c.resolution
-              << ", " << c.seconds << " s at 60 fps) with calibration footage → " << session_dir
-              << "\n";
-  }
   // 1. The synthetic session: a lab of 2 × 2 m with the subject walking in place (treadmill).
   const synthetic::SynthOptions o = DemoSynthOptions(c);
+  if (!c.quiet) {
+    std::cerr << "demo: synthetic " << c.cameras << "-camera walking trial (" << c.resolution
+              << ", " << c.seconds << " s at " << o.scene.fps << " fps, realism " << c.realism
+              << ") with calibration footage → " << session_dir << "\n";
+  }
   skeleton::BuiltinModelOptions mo;
   mo.tag_size_m = 0.08;
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel(mo);
@@ -272,6 +279,10 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
   cmd->add_option("--resolution", o->resolution, "image size WIDTHxHEIGHT (default 1280x720)");
   cmd->add_option("--seconds", o->seconds, "trial duration (s)")->check(NumberWithin(0.5, 60.0));
   cmd->add_option("--seed", o->seed, "random seed");
+  cmd->add_option("--realism", o->realism,
+                  "image formation of the footage: lab (default: global shutter, 2 ms exposure, "
+                  "H.264 8 Mbit/s), webcam, phone or ideal (see synth --realism)")
+      ->check(CLI::IsMember({"ideal", "lab", "webcam", "phone"}));
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   AddThreadsOption(cmd, &o->threads);
   cmd->add_flag("--full-frame", o->full_frame,

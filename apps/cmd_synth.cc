@@ -179,6 +179,17 @@ int RunSynth(const SynthCli& c) {
         "--noise is the ideal images' Gaussian noise; with a sensor model (--realism lab, "
         "webcam or phone, or a sensor option) set --read-noise-e, --full-well-e and --gain");
   }
+  for (std::size_t k = 0; k < o.scene.line_delay_s.size(); ++k) {
+    const double fps = o.scene.camera_fps.empty() ? o.scene.fps : o.scene.camera_fps.at(k);
+    const double readout = o.scene.line_delay_s[k] * o.scene.rig.height;
+    if (readout > 1.0 / fps + 1e-12) {
+      throw Error::Usage("--line-delay-us " + FormatNumber(1e6 * o.scene.line_delay_s[k]) +
+                         " reads " + std::to_string(o.scene.rig.height) + " rows out in " +
+                         FormatNumber(1e3 * readout) + " ms, longer than the frame interval (" +
+                         FormatNumber(1e3 / fps) + " ms at " + FormatNumber(fps) +
+                         " fps): lower it or --fps");
+    }
+  }
   if (o.encoding.bitrate_bps > 0.0 && o.format != vision::FootageFormat::kMp4) {
     throw Error::Usage("--bitrate-mbps needs --format mp4");
   }

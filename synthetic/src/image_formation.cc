@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <map>
 #include <string>
 #include <vector>
 
@@ -54,14 +53,14 @@ Kernel MakeKernel(int level) {
 // One pass of the separable blur with every output pixel's own kernel (`levels`), along x
 // (horizontal) or y, borders replicated.
 std::vector<float> BlurPass(const std::vector<float>& in, int W, int H,
-                            const std::vector<int>& levels, const std::map<int, Kernel>& kernels,
+                            const std::vector<int>& levels, const std::vector<Kernel>& kernels,
                             bool horizontal, int threads) {
   std::vector<float> out(in.size());
   ParallelFor(H, threads, kRowsPerChunk, [&](long r0, long r1) {
     for (int y = static_cast<int>(r0); y < r1; ++y) {
       for (int x = 0; x < W; ++x) {
         const std::size_t k = static_cast<std::size_t>(y) * W + x;
-        const Kernel& kern = kernels.at(levels[k]);
+        const Kernel& kern = kernels[levels[k]];
         double sum = 0.0;
         for (int i = -kern.radius; i <= kern.radius; ++i) {
           const int xi = horizontal ? std::clamp(x + i, 0, W - 1) : x;
@@ -114,19 +113,35 @@ double DefocusSigmaPx(const LensOptions& lens, double fx_px, double depth_m) {
   return std::min(kMaxSigmaPx, 0.25 * c_m / pitch);
 }
 
+namespace {
+
+// V(r) = (1 + a r²)^−2 of a camera, r² from the principal point over the farthest corner's.
+class VignettingModel {
+ public:
+  VignettingModel(const LensOptions& lens, const Camera& camera)
+      : cx_(camera.cx()), cy_(camera.cy()) {
+    double r2_max = 0.0;
+    for (double cu : {-0.5, camera.width() - 0.5}) {
+      for (double cv : {-0.5, camera.height() - 0.5}) {
+        r2_max = std::max(r2_max, (cu - cx_) * (cu - cx_) + (cv - cy_) * (cv - cy_));
+      }
+    }
+    a_over_r2_ = (1.0 / std::sqrt(lens.corner_illumination) - 1.0) / r2_max;
+  }
+  double operator()(double u, double v) const {
+    const double q = 1.0 + a_over_r2_ * ((u - cx_) * (u - cx_) + (v - cy_) * (v - cy_));
+    return 1.0 / (q * q);
+  }
+
+ private:
+  double cx_, cy_, a_over_r2_;
+};
+
+}  // namespace
+
 double Vignetting(const LensOptions& lens, const Camera& camera, double u, double v) {
   if (lens.corner_illumination >= 1.0) return 1.0;
-  const double W = camera.width(), H = camera.height();
-  double r_max = 0.0;
-  for (double cu : {-0.5, W - 0.5}) {
-    for (double cv : {-0.5, H - 0.5}) {
-      r_max = std::max(r_max, std::hypot(cu - camera.cx(), cv - camera.cy()));
-    }
-  }
-  const double r = std::hypot(u - camera.cx(), v - camera.cy()) / r_max;
-  const double a = 1.0 / std::sqrt(lens.corner_illumination) - 1.0;
-  const double q = 1.0 + a * r * r;
-  return 1.0 / (q * q);
+  return VignettingModel(lens, camera)(u, v);
 }
 
 FloatImage ApplyLens(const FloatImage& radiance, const FloatImage& depth, const Camera& camera,
@@ -146,25 +161,28 @@ FloatImage ApplyLens(const FloatImage& radiance, const FloatImage& depth, const 
   FloatImage out = radiance;
   // Every pixel's blur level, and one kernel per level present.
   std::vector<int> levels(n);
-  std::map<int, Kernel> kernels;
+  std::vector<Kernel> kernels;  // by level; empty taps: level not present
   const double base2 = base_blur_sigma_px * base_blur_sigma_px;
   for (std::size_t k = 0; k < n; ++k) {
     const double d = lens.defocus() ? DefocusSigmaPx(lens, camera.fx(), depth.pixels[k]) : 0.0;
     levels[k] = static_cast<int>(std::lround(std::sqrt(base2 + d * d) / kSigmaStep));
   }
+  bool blur = false;
   for (int l : levels) {
-    if (!kernels.count(l)) kernels.emplace(l, MakeKernel(l));
+    if (l >= static_cast<int>(kernels.size())) kernels.resize(l + 1);
+    if (kernels[l].taps.empty()) kernels[l] = MakeKernel(l);
+    blur |= l != 0;
   }
-  if (kernels.size() > 1 || kernels.begin()->first != 0) {
+  if (blur) {
     out.pixels = BlurPass(out.pixels, W, H, levels, kernels, true, threads);
     out.pixels = BlurPass(out.pixels, W, H, levels, kernels, false, threads);
   }
   if (lens.corner_illumination < 1.0) {
+    const VignettingModel model(lens, camera);
     ParallelFor(H, threads, kRowsPerChunk, [&](long r0, long r1) {
       for (int y = static_cast<int>(r0); y < r1; ++y) {
         for (int x = 0; x < W; ++x) {
-          out.pixels[static_cast<std::size_t>(y) * W + x] *=
-              static_cast<float>(Vignetting(lens, camera, x, y));
+          out.pixels[static_cast<std::size_t>(y) * W + x] *= static_cast<float>(model(x, y));
         }
       }
     });
@@ -211,7 +229,7 @@ GrayImage SenseImage(const FloatImage& radiance, const SensorOptions& sensor, do
             electrons + std::sqrt(electrons) * n_shot + sensor.read_noise_e * n_read;
         const double code =
             std::clamp(std::floor(noisy / e_per_dn * code_per_dn + 0.5), 0.0, levels);
-        out.pixels[k] = static_cast<std::uint8_t>(std::lround(code / code_per_dn));
+        out.pixels[k] = static_cast<std::uint8_t>(code / code_per_dn + 0.5);
       }
     }
   });

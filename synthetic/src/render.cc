@@ -165,6 +165,8 @@ inline bool Sample(const Prepared& p, double x, double y, float* value) {
 // The per-frame data shared by the row workers.
 struct Renderer::Work {
   std::vector<Prepared> objects;
+  // Per image row, the pixel spans [u0, u1] to render (sorted, disjoint); null: whole rows.
+  const std::vector<std::vector<std::array<int, 2>>>* spans = nullptr;
   int n = 4;                                   // supersampling per axis
   std::vector<std::array<double, 2>> offsets;  // pixel-local sub-sample offsets
   float background = 180.0f;
@@ -357,6 +359,49 @@ double ExposureTiming::RowTime(int row, int height) const {
   return time_s + (row - 0.5 * (height - 1)) * line_delay_s;
 }
 
+namespace {
+
+// The same object: pose, sidedness and grid texture equal (function textures never compare equal).
+bool SameObject(const PlanarObject& a, const PlanarObject& b) {
+  if (a.two_sided != b.two_sided || a.rotation != b.rotation || a.translation != b.translation) {
+    return false;
+  }
+  const auto* ga = std::get_if<GridTexture>(&a.texture);
+  const auto* gb = std::get_if<GridTexture>(&b.texture);
+  return ga && gb && ga->cols == gb->cols && ga->rows == gb->rows &&
+         ga->cell_size == gb->cell_size && ga->cell_height == gb->cell_height && ga->x0 == gb->x0 &&
+         ga->y0 == gb->y0 && ga->values == gb->values;
+}
+
+bool SamePose(const PlanarObject& a, const PlanarObject& b) {
+  return a.rotation == b.rotation && a.translation == b.translation;
+}
+
+using Spans = std::vector<std::vector<std::array<int, 2>>>;  // per row: sorted disjoint [u0, u1]
+
+// Adds the box [u0, u1] × [v0, v1] to the per-row spans.
+void AddBox(Spans* spans, int u0, int u1, int v0, int v1) {
+  for (int v = v0; v <= v1; ++v) (*spans)[v].push_back({u0, u1});
+}
+
+// Sorts and merges every row's spans.
+void MergeSpans(Spans* spans) {
+  for (auto& row : *spans) {
+    std::sort(row.begin(), row.end());
+    std::vector<std::array<int, 2>> merged;
+    for (const auto& s : row) {
+      if (!merged.empty() && s[0] <= merged.back()[1] + 1) {
+        merged.back()[1] = std::max(merged.back()[1], s[1]);
+      } else {
+        merged.push_back(s);
+      }
+    }
+    row = std::move(merged);
+  }
+}
+
+}  // namespace
+
 FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
                                     const RenderOptions& options) const {
   CheckOptions(options);
@@ -365,10 +410,25 @@ FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureT
   std::vector<double> shifts(ns);
   for (int k = 0; k < ns; ++k) shifts[k] = timing.exposure_s * ((k + 0.5) / ns - 0.5);
   const float inv = 1.0f / static_cast<float>(ns);
-  if (timing.line_delay_s == 0.0) {  // global shutter: whole images, averaged
-    FloatImage acc = RenderRadiance(scene_at(timing.time_s + shifts[0]), options);
+  const int W = width(), H = height();
+  const bool rolling = timing.line_delay_s > 0.0;
+  // Reference scenes: every sub-exposure (global shutter), or the first, middle and last instants
+  // of the frame (rolling shutter).
+  std::vector<std::vector<PlanarObject>> refs;
+  if (!rolling) {
+    for (double dt : shifts) refs.push_back(scene_at(timing.time_s + dt));
+  } else {
+    const double t0 = timing.RowTime(0, H) + shifts.front();
+    const double t1 = timing.RowTime(H - 1, H) + shifts.back();
+    for (double t : {t0, 0.5 * (t0 + t1), t1}) refs.push_back(scene_at(t));
+  }
+  bool stable = true;
+  for (const auto& r : refs) stable &= r.size() == refs[0].size();
+  const std::size_t count = refs[0].size();
+  if (!rolling && (ns == 1 || !stable)) {  // whole images, averaged
+    FloatImage acc = RenderRadiance(refs[0], options);
     for (int k = 1; k < ns; ++k) {
-      const FloatImage f = RenderRadiance(scene_at(timing.time_s + shifts[k]), options);
+      const FloatImage f = RenderRadiance(refs[k], options);
       for (std::size_t i = 0; i < acc.pixels.size(); ++i) acc.pixels[i] += f.pixels[i];
     }
     if (ns > 1) {
@@ -376,76 +436,149 @@ FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureT
     }
     return acc;
   }
-  // Rolling shutter: every row rendered from the scene at its own times. The pixel boxes come from
-  // the scenes at the first and last instants of the frame and its middle (union, widened by a
-  // quarter of the boxes' travel): the objects move little and smoothly within one frame. When
-  // the scene's object list changes within the frame, every row computes its own boxes.
-  const int W = width(), H = height();
-  const double t_first = timing.RowTime(0, H) + shifts.front();
-  const double t_last = timing.RowTime(H - 1, H) + shifts.back();
-  std::vector<std::vector<PlanarObject>> refs;
-  for (double t : {t_first, 0.5 * (t_first + t_last), t_last}) refs.push_back(scene_at(t));
-  bool stable = refs[0].size() == refs[1].size() && refs[0].size() == refs[2].size();
-  std::vector<std::array<int, 4>> boxes;  // u0, u1, v0, v1; v0 > v1: never visible
+  // Objects that stand still (the same in every reference scene) are rendered once, into `base`;
+  // only the pixels that a moving object may cover (`dirty`) are rendered per sub-exposure and
+  // row. A pixel outside every moving object's box gets the same value from a full render.
+  std::vector<char> moving(count, 1);
   if (stable) {
-    for (std::size_t i = 0; i < refs[0].size(); ++i) {
-      std::array<int, 4> b = {W, -1, H, -1};
-      std::array<double, 2> lo_centre = {0, 0}, hi_centre = {0, 0};
-      int seen = 0;
-      double travel = 0.0;
-      for (const auto& ref : refs) {
-        Prepared p;
-        if (!(PrepareObject(camera_, ref[i], &p) && SetProjectedBox(camera_, ref[i], &p))) {
-          continue;
-        }
-        const std::array<double, 2> centre = {0.5 * (p.u0 + p.u1), 0.5 * (p.v0 + p.v1)};
-        if (seen == 0) lo_centre = centre;
-        hi_centre = centre;
-        ++seen;
-        b = {std::min(b[0], p.u0), std::max(b[1], p.u1), std::min(b[2], p.v0),
-             std::max(b[3], p.v1)};
-      }
-      if (seen > 0 && seen < 3) {
-        // Seen at some instants only (it turns or leaves the image): its whole image.
-        b = {0, W - 1, 0, H - 1};
-      } else if (seen == 3) {
-        travel = std::hypot(hi_centre[0] - lo_centre[0], hi_centre[1] - lo_centre[1]);
-        const int m = static_cast<int>(std::ceil(0.25 * travel)) + 1;
-        b = {std::max(0, b[0] - m), std::min(W - 1, b[1] + m), std::max(0, b[2] - m),
-             std::min(H - 1, b[3] + m)};
-      }
-      boxes.push_back(b);
+    for (std::size_t i = 0; i < count; ++i) {
+      bool same = true;
+      for (std::size_t r = 1; r < refs.size() && same; ++r)
+        same = SameObject(refs[0][i], refs[r][i]);
+      moving[i] = !same;
     }
   }
-  FloatImage out;
-  out.width = W;
-  out.height = H;
-  out.pixels.assign(static_cast<std::size_t>(W) * H, 0.0f);
-  Work base;
-  InitWork(options, &base);
+  Work statics;
+  InitWork(options, &statics);
+  for (std::size_t i = 0; i < count && stable; ++i) {
+    Prepared p;
+    if (!moving[i] && PrepareObject(camera_, refs[0][i], &p) &&
+        SetProjectedBox(camera_, refs[0][i], &p)) {
+      statics.objects.push_back(p);
+    }
+  }
+  FloatImage base;
+  base.width = W;
+  base.height = H;
+  base.pixels.assign(static_cast<std::size_t>(W) * H, statics.background);
+  ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
+    RenderRows(statics, static_cast<int>(r0), static_cast<int>(r1),
+               base.pixels.data() + static_cast<std::size_t>(r0) * W);
+  });
+  FloatImage out = base;
+  if (!rolling) {
+    // Every sub-exposure's moving objects with their own boxes; the dirty pixels their union.
+    std::vector<Work> works(ns, statics);
+    Spans dirty(H);
+    for (int k = 0; k < ns; ++k) {
+      for (std::size_t i = 0; i < count; ++i) {
+        Prepared p;
+        if (moving[i] && PrepareObject(camera_, refs[k][i], &p) &&
+            SetProjectedBox(camera_, refs[k][i], &p)) {
+          works[k].objects.push_back(p);
+          AddBox(&dirty, p.u0, p.u1, p.v0, p.v1);
+        }
+      }
+    }
+    MergeSpans(&dirty);
+    ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
+      std::vector<float> row(W);
+      for (int v = static_cast<int>(r0); v < r1; ++v) {
+        const std::size_t at = static_cast<std::size_t>(v) * W;
+        float* acc = out.pixels.data() + at;
+        for (int k = 0; k < ns; ++k) {
+          std::copy(base.pixels.begin() + at, base.pixels.begin() + at + W, row.begin());
+          for (const auto& s : dirty[v]) {
+            std::fill(row.begin() + s[0], row.begin() + s[1] + 1, statics.background);
+          }
+          Work& w = works[k];
+          const Spans* keep = w.spans;
+          w.spans = &dirty;
+          RenderRows(w, v, v + 1, row.data());
+          w.spans = keep;
+          for (int u = 0; u < W; ++u) acc[u] = k == 0 ? row[u] : acc[u] + row[u];
+        }
+        for (int u = 0; u < W; ++u) acc[u] *= inv;
+      }
+    });
+    return out;
+  }
+  // Rolling shutter: every row from the scene at its own times. The moving objects' pixel boxes
+  // are the union over the reference instants, widened by a quarter of the boxes' travel and a
+  // pixel: the objects move little and smoothly within one frame. An object seen at some
+  // reference instants only may be anywhere; a row whose scene differs from the references in
+  // its object list or its still objects is rendered whole.
+  std::vector<std::array<int, 4>> boxes(count, {0, W - 1, 0, H - 1});  // u0, u1, v0, v1
+  Spans dirty(H);
+  for (std::size_t i = 0; i < count && stable; ++i) {
+    if (!moving[i]) continue;
+    std::array<int, 4> b = {W, -1, H, -1};
+    std::array<double, 2> first = {0, 0}, last = {0, 0};
+    int seen = 0;
+    for (const auto& ref : refs) {
+      Prepared p;
+      if (!(PrepareObject(camera_, ref[i], &p) && SetProjectedBox(camera_, ref[i], &p))) continue;
+      const std::array<double, 2> centre = {0.5 * (p.u0 + p.u1), 0.5 * (p.v0 + p.v1)};
+      if (seen == 0) first = centre;
+      last = centre;
+      ++seen;
+      b = {std::min(b[0], p.u0), std::max(b[1], p.u1), std::min(b[2], p.v0), std::max(b[3], p.v1)};
+    }
+    if (seen > 0 && seen < static_cast<int>(refs.size())) {
+      b = {0, W - 1, 0, H - 1};
+    } else if (seen > 0) {
+      const double travel = std::hypot(last[0] - first[0], last[1] - first[1]);
+      const int m = static_cast<int>(std::ceil(0.25 * travel)) + 1;
+      b = {std::max(0, b[0] - m), std::min(W - 1, b[1] + m), std::max(0, b[2] - m),
+           std::min(H - 1, b[3] + m)};
+    }
+    boxes[i] = b;
+    if (b[2] <= b[3]) AddBox(&dirty, b[0], b[1], b[2], b[3]);
+  }
+  MergeSpans(&dirty);
   ParallelFor(H, options.threads, 1, [&](long r0, long r1) {
-    Work work = base;
+    Work work = statics;
+    Work whole;
+    InitWork(options, &whole);
     std::vector<float> row(W);
     for (int v = static_cast<int>(r0); v < r1; ++v) {
-      float* acc = out.pixels.data() + static_cast<std::size_t>(v) * W;
+      const std::size_t at = static_cast<std::size_t>(v) * W;
+      float* acc = out.pixels.data() + at;
       for (int k = 0; k < ns; ++k) {
         const std::vector<PlanarObject> scene = scene_at(timing.RowTime(v, H) + shifts[k]);
-        const bool use_boxes = stable && scene.size() == boxes.size();
-        work.objects.clear();
-        for (std::size_t i = 0; i < scene.size(); ++i) {
-          Prepared p;
-          if (use_boxes && boxes[i][2] > boxes[i][3]) continue;
-          if (!PrepareObject(camera_, scene[i], &p)) continue;
-          if (use_boxes) {
-            p.u0 = boxes[i][0], p.u1 = boxes[i][1], p.v0 = boxes[i][2], p.v1 = boxes[i][3];
-          } else if (!SetProjectedBox(camera_, scene[i], &p)) {
-            continue;
-          }
-          if (v < p.v0 || v > p.v1) continue;
-          work.objects.push_back(p);
+        bool layered = stable && scene.size() == count;
+        for (std::size_t i = 0; i < count && layered; ++i) {
+          layered = moving[i] || SamePose(scene[i], refs[0][i]);
         }
-        std::fill(row.begin(), row.end(), base.background);
-        RenderRows(work, v, v + 1, row.data());
+        if (layered) {
+          work.objects.resize(statics.objects.size());
+          for (std::size_t i = 0; i < count; ++i) {
+            Prepared p;
+            if (!moving[i] || boxes[i][2] > boxes[i][3] || v < boxes[i][2] || v > boxes[i][3] ||
+                !PrepareObject(camera_, scene[i], &p)) {
+              continue;
+            }
+            p.u0 = boxes[i][0], p.u1 = boxes[i][1], p.v0 = boxes[i][2], p.v1 = boxes[i][3];
+            work.objects.push_back(p);
+          }
+          std::copy(base.pixels.begin() + at, base.pixels.begin() + at + W, row.begin());
+          for (const auto& s : dirty[v]) {
+            std::fill(row.begin() + s[0], row.begin() + s[1] + 1, statics.background);
+          }
+          work.spans = &dirty;
+          RenderRows(work, v, v + 1, row.data());
+        } else {
+          whole.objects.clear();
+          for (const PlanarObject& o : scene) {
+            Prepared p;
+            if (PrepareObject(camera_, o, &p) && SetProjectedBox(camera_, o, &p) && v >= p.v0 &&
+                v <= p.v1) {
+              whole.objects.push_back(p);
+            }
+          }
+          std::fill(row.begin(), row.end(), statics.background);
+          RenderRows(whole, v, v + 1, row.data());
+        }
         for (int u = 0; u < W; ++u) acc[u] = k == 0 ? row[u] : acc[u] + row[u];
       }
       if (ns > 1) {
@@ -456,35 +589,53 @@ FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureT
   return out;
 }
 
-FloatImage Renderer::RenderDepth(const std::vector<PlanarObject>& scene) const {
+FloatImage Renderer::RenderDepth(const std::vector<PlanarObject>& scene, int step) const {
+  if (step < 1 || step > 64) throw Error::BadInput("", "render: depth step must be 1–64 px");
   std::vector<Prepared> objects;
   for (const PlanarObject& o : scene) {
     Prepared p;
     if (PrepareObject(camera_, o, &p) && SetProjectedBox(camera_, o, &p)) objects.push_back(p);
   }
   const int W = width(), H = height();
+  const std::size_t stride = static_cast<std::size_t>(W) + 1;
   FloatImage out;
   out.width = W;
   out.height = H;
   out.pixels.assign(static_cast<std::size_t>(W) * H, std::numeric_limits<float>::infinity());
-  ParallelFor(H, threads_, kRowsPerChunk, [&](long r0, long r1) {
-    for (int v = static_cast<int>(r0); v < r1; ++v) {
-      for (int u = 0; u < W; ++u) {
-        const auto n = Undistort(u, v);
-        if (!n) continue;
+  const int rows = (H + step - 1) / step;
+  ParallelFor(rows, threads_, kRowsPerChunk, [&](long r0, long r1) {
+    for (int gv = static_cast<int>(r0); gv < r1; ++gv) {
+      const int v = std::min(H - 1, gv * step + step / 2);
+      for (int gu = 0; gu * step < W; ++gu) {
+        const int u = std::min(W - 1, gu * step + step / 2);
+        // The pixel centre's ray: the mean of its corners' (≲ 1e-3 px from the exact one).
+        const double* m[4] = {&map_[(v * stride + u) * 2], &map_[(v * stride + u + 1) * 2],
+                              &map_[((v + 1) * stride + u) * 2],
+                              &map_[((v + 1) * stride + u + 1) * 2]};
+        if (std::isnan(m[0][0]) || std::isnan(m[1][0]) || std::isnan(m[2][0]) ||
+            std::isnan(m[3][0])) {
+          continue;
+        }
+        const double nx = 0.25 * (m[0][0] + m[1][0] + m[2][0] + m[3][0]);
+        const double ny = 0.25 * (m[0][1] + m[1][1] + m[2][1] + m[3][1]);
         double best = 0.0;  // 1/Z of the nearest hit
         for (const Prepared& p : objects) {
           if (u < p.u0 || u > p.u1 || v < p.v0 || v > p.v1) continue;
           const double* Hm = p.H;
-          const double w = Hm[6] * n->x() + Hm[7] * n->y() + Hm[8];
+          const double w = Hm[6] * nx + Hm[7] * ny + Hm[8];
           if (!(w > best)) continue;
-          const double x = (Hm[0] * n->x() + Hm[1] * n->y() + Hm[2]) / w;
-          const double y = (Hm[3] * n->x() + Hm[4] * n->y() + Hm[5]) / w;
+          const double x = (Hm[0] * nx + Hm[1] * ny + Hm[2]) / w;
+          const double y = (Hm[3] * nx + Hm[4] * ny + Hm[5]) / w;
           const PlaneExtent& e = p.extent;
           if (x >= e.x_min && x < e.x_max && y >= e.y_min && y < e.y_max) best = w;
         }
-        if (best > 0.0)
-          out.pixels[static_cast<std::size_t>(v) * W + u] = static_cast<float>(1.0 / best);
+        if (!(best > 0.0)) continue;
+        const float z = static_cast<float>(1.0 / best);
+        for (int y = gv * step; y < std::min(H, (gv + 1) * step); ++y) {
+          for (int x = gu * step; x < std::min(W, (gu + 1) * step); ++x) {
+            out.pixels[static_cast<std::size_t>(y) * W + x] = z;
+          }
+        }
       }
     }
   });
@@ -517,153 +668,157 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
       if (v >= p.v0 && v <= p.v1) row_objects.push_back(&p);
     }
     if (row_objects.empty()) continue;
-    for (int u = 0; u < W; ++u) {
-      active.clear();
-      bool any = false;
-      for (const Prepared* p : row_objects) any |= (u >= p->u0 && u <= p->u1);
-      if (!any) continue;
-      const double* m[4] = {&map_[(v * stride + u) * 2], &map_[(v * stride + u + 1) * 2],
-                            &map_[((v + 1) * stride + u) * 2],
-                            &map_[((v + 1) * stride + u + 1) * 2]};
-      const bool corners_ok = !std::isnan(m[0][0]) && !std::isnan(m[1][0]) &&
-                              !std::isnan(m[2][0]) && !std::isnan(m[3][0]);
-      // Classify every candidate by the pixel's four corners.
-      for (const Prepared* p : row_objects) {
-        if (u < p->u0 || u > p->u1) continue;
-        Active a{p, false, 0.0f, {0, 0, 0, 0}};
-        if (!corners_ok) {
-          active.push_back(a);
-          continue;
-        }
-        const double* H = p->H;
-        double px[4], py[4];
-        bool front = true;
-        for (int k = 0; k < 4; ++k) {
-          const double x = m[k][0], y = m[k][1];
-          const double w = H[6] * x + H[7] * y + H[8];
-          a.w[k] = w;
-          if (!(w > 0.0)) {
-            front = false;
+    const std::array<int, 2> whole_row = {0, W - 1};
+    const std::array<int, 2>* spans = work.spans ? (*work.spans)[v].data() : &whole_row;
+    const std::size_t span_count = work.spans ? (*work.spans)[v].size() : 1;
+    for (std::size_t si = 0; si < span_count; ++si)
+      for (int u = spans[si][0]; u <= spans[si][1]; ++u) {
+        active.clear();
+        bool any = false;
+        for (const Prepared* p : row_objects) any |= (u >= p->u0 && u <= p->u1);
+        if (!any) continue;
+        const double* m[4] = {&map_[(v * stride + u) * 2], &map_[(v * stride + u + 1) * 2],
+                              &map_[((v + 1) * stride + u) * 2],
+                              &map_[((v + 1) * stride + u + 1) * 2]};
+        const bool corners_ok = !std::isnan(m[0][0]) && !std::isnan(m[1][0]) &&
+                                !std::isnan(m[2][0]) && !std::isnan(m[3][0]);
+        // Classify every candidate by the pixel's four corners.
+        for (const Prepared* p : row_objects) {
+          if (u < p->u0 || u > p->u1) continue;
+          Active a{p, false, 0.0f, {0, 0, 0, 0}};
+          if (!corners_ok) {
+            active.push_back(a);
             continue;
           }
-          const double iw = 1.0 / w;
-          px[k] = (H[0] * x + H[1] * y + H[2]) * iw;
-          py[k] = (H[3] * x + H[4] * y + H[5]) * iw;
-        }
-        if (!front) {
+          const double* H = p->H;
+          double px[4], py[4];
+          bool front = true;
+          for (int k = 0; k < 4; ++k) {
+            const double x = m[k][0], y = m[k][1];
+            const double w = H[6] * x + H[7] * y + H[8];
+            a.w[k] = w;
+            if (!(w > 0.0)) {
+              front = false;
+              continue;
+            }
+            const double iw = 1.0 / w;
+            px[k] = (H[0] * x + H[1] * y + H[2]) * iw;
+            py[k] = (H[3] * x + H[4] * y + H[5]) * iw;
+          }
+          if (!front) {
+            active.push_back(a);
+            continue;
+          }
+          const double d03 = (px[0] - px[3]) * (px[0] - px[3]) + (py[0] - py[3]) * (py[0] - py[3]);
+          const double d12 = (px[1] - px[2]) * (px[1] - px[2]) + (py[1] - py[2]) * (py[1] - py[2]);
+          const double mg = kShortcutMargin * std::sqrt(std::max(d03, d12));
+          const PlaneExtent& e = p->extent;
+          bool out_xl = true, out_xh = true, out_yl = true, out_yh = true;
+          for (int k = 0; k < 4; ++k) {
+            out_xl &= px[k] < e.x_min - mg;
+            out_xh &= px[k] > e.x_max + mg;
+            out_yl &= py[k] < e.y_min - mg;
+            out_yh &= py[k] > e.y_max + mg;
+          }
+          if (out_xl || out_xh || out_yl || out_yh) continue;  // misses the object entirely
+          if (p->grid) {
+            const GridTexture& g = *p->grid;
+            const double c0 = std::floor((px[0] - g.x0) * p->inv_cell);
+            const double r0 = std::floor((py[0] - g.y0) * p->inv_cell_y);
+            bool same = c0 >= 0.0 && r0 >= 0.0 && c0 < g.cols && r0 < g.rows;
+            const double xl = g.x0 + c0 * g.cell_size + mg, xh = xl + g.cell_size - 2.0 * mg;
+            const double ch = g.CellHeight();
+            const double yl = g.y0 + r0 * ch + mg, yh = yl + ch - 2.0 * mg;
+            for (int k = 0; k < 4 && same; ++k) {
+              same = px[k] > xl && px[k] < xh && py[k] > yl && py[k] < yh;
+            }
+            if (same) {
+              a.uniform = true;
+              a.value =
+                  g.values[static_cast<std::size_t>(r0) * g.cols + static_cast<std::size_t>(c0)];
+            }
+          }
           active.push_back(a);
-          continue;
         }
-        const double d03 = (px[0] - px[3]) * (px[0] - px[3]) + (py[0] - py[3]) * (py[0] - py[3]);
-        const double d12 = (px[1] - px[2]) * (px[1] - px[2]) + (py[1] - py[2]) * (py[1] - py[2]);
-        const double mg = kShortcutMargin * std::sqrt(std::max(d03, d12));
-        const PlaneExtent& e = p->extent;
-        bool out_xl = true, out_xh = true, out_yl = true, out_yh = true;
-        for (int k = 0; k < 4; ++k) {
-          out_xl &= px[k] < e.x_min - mg;
-          out_xh &= px[k] > e.x_max + mg;
-          out_yl &= py[k] < e.y_min - mg;
-          out_yh &= py[k] > e.y_max + mg;
-        }
-        if (out_xl || out_xh || out_yl || out_yh) continue;  // misses the object entirely
-        if (p->grid) {
-          const GridTexture& g = *p->grid;
-          const double c0 = std::floor((px[0] - g.x0) * p->inv_cell);
-          const double r0 = std::floor((py[0] - g.y0) * p->inv_cell_y);
-          bool same = c0 >= 0.0 && r0 >= 0.0 && c0 < g.cols && r0 < g.rows;
-          const double xl = g.x0 + c0 * g.cell_size + mg, xh = xl + g.cell_size - 2.0 * mg;
-          const double ch = g.CellHeight();
-          const double yl = g.y0 + r0 * ch + mg, yh = yl + ch - 2.0 * mg;
-          for (int k = 0; k < 4 && same; ++k) {
-            same = px[k] > xl && px[k] < xh && py[k] > yl && py[k] < yh;
-          }
-          if (same) {
-            a.uniform = true;
-            a.value =
-                g.values[static_cast<std::size_t>(r0) * g.cols + static_cast<std::size_t>(c0)];
-          }
-        }
-        active.push_back(a);
-      }
-      if (active.empty()) continue;  // background
-      float* dst = &out[static_cast<std::size_t>(v - row_begin) * W + u];
+        if (active.empty()) continue;  // background
+        float* dst = &out[static_cast<std::size_t>(v - row_begin) * W + u];
 
-      // Shortcut: a uniform candidate in front of all others at the four corners.
-      if (corners_ok) {
-        const Active* front = nullptr;
-        for (const Active& a : active) {
-          if (!a.uniform) continue;
-          bool ahead = true;
-          for (const Active& b : active) {
-            if (&b == &a) continue;
-            for (int k = 0; k < 4 && ahead; ++k) ahead = a.w[k] - b.w[k] > 1e-6 * a.w[k];
-            if (!ahead) break;
+        // Shortcut: a uniform candidate in front of all others at the four corners.
+        if (corners_ok) {
+          const Active* front = nullptr;
+          for (const Active& a : active) {
+            if (!a.uniform) continue;
+            bool ahead = true;
+            for (const Active& b : active) {
+              if (&b == &a) continue;
+              for (int k = 0; k < 4 && ahead; ++k) ahead = a.w[k] - b.w[k] > 1e-6 * a.w[k];
+              if (!ahead) break;
+            }
+            if (ahead) {
+              front = &a;
+              break;
+            }
           }
-          if (ahead) {
-            front = &a;
-            break;
+          if (front) {
+            *dst = front->value;
+            continue;
           }
         }
-        if (front) {
-          *dst = front->value;
-          continue;
-        }
-      }
 
-      // Sub-sampling: refined normalized coordinates of every sub-sample.
-      if (corners_ok) {
-        double Ji[4] = {0, 0, 0, 0};
-        if (!pinhole_) CentreJacobianInverse(model, dist_, m, Ji);
-        for (int s = 0; s < ns; ++s) {
-          const double a = work.offsets[s][0] + 0.5, b = work.offsets[s][1] + 0.5;
-          const double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
-          double x = w00 * m[0][0] + w10 * m[1][0] + w01 * m[2][0] + w11 * m[3][0];
-          double y = w00 * m[0][1] + w10 * m[1][1] + w01 * m[2][1] + w11 * m[3][1];
-          if (!pinhole_) {
-            const double yt = (v + work.offsets[s][1] - cy) / fy;
-            const double xt = (u + work.offsets[s][0] - cx - skew * yt) / fx;
-            double xd, yd;
-            DistortNormalized(model, dist_, count, x, y, &xd, &yd);
-            const double rx = xd - xt, ry = yd - yt;
-            x -= Ji[0] * rx + Ji[1] * ry;
-            y -= Ji[2] * rx + Ji[3] * ry;
+        // Sub-sampling: refined normalized coordinates of every sub-sample.
+        if (corners_ok) {
+          double Ji[4] = {0, 0, 0, 0};
+          if (!pinhole_) CentreJacobianInverse(model, dist_, m, Ji);
+          for (int s = 0; s < ns; ++s) {
+            const double a = work.offsets[s][0] + 0.5, b = work.offsets[s][1] + 0.5;
+            const double w00 = (1 - a) * (1 - b), w10 = a * (1 - b), w01 = (1 - a) * b, w11 = a * b;
+            double x = w00 * m[0][0] + w10 * m[1][0] + w01 * m[2][0] + w11 * m[3][0];
+            double y = w00 * m[0][1] + w10 * m[1][1] + w01 * m[2][1] + w11 * m[3][1];
+            if (!pinhole_) {
+              const double yt = (v + work.offsets[s][1] - cy) / fy;
+              const double xt = (u + work.offsets[s][0] - cx - skew * yt) / fx;
+              double xd, yd;
+              DistortNormalized(model, dist_, count, x, y, &xd, &yd);
+              const double rx = xd - xt, ry = yd - yt;
+              x -= Ji[0] * rx + Ji[1] * ry;
+              y -= Ji[2] * rx + Ji[3] * ry;
+            }
+            sx[s] = x;
+            sy[s] = y;
           }
-          sx[s] = x;
-          sy[s] = y;
-        }
-      } else {
-        for (int s = 0; s < ns; ++s) {
-          const auto q =
-              camera_.Undistort(Eigen::Vector2d(u + work.offsets[s][0], v + work.offsets[s][1]));
-          sx[s] = q ? q->x() : kNaN;
-          sy[s] = q ? q->y() : kNaN;
-        }
-      }
-      double sum = 0.0;
-      for (int s = 0; s < ns; ++s) {
-        float value = bg;
-        const double x = sx[s], y = sy[s];
-        if (std::isnan(x)) {
-          sum += bg;
-          continue;
-        }
-        double best = 0.0;
-        for (const Active& a : active) {
-          const double* H = a.p->H;
-          const double w = H[6] * x + H[7] * y + H[8];
-          if (!(w > best)) continue;
-          const double iw = 1.0 / w;
-          float t;
-          if (Sample(*a.p, (H[0] * x + H[1] * y + H[2]) * iw, (H[3] * x + H[4] * y + H[5]) * iw,
-                     &t)) {
-            best = w;
-            value = t;
+        } else {
+          for (int s = 0; s < ns; ++s) {
+            const auto q =
+                camera_.Undistort(Eigen::Vector2d(u + work.offsets[s][0], v + work.offsets[s][1]));
+            sx[s] = q ? q->x() : kNaN;
+            sy[s] = q ? q->y() : kNaN;
           }
         }
-        sum += value;
+        double sum = 0.0;
+        for (int s = 0; s < ns; ++s) {
+          float value = bg;
+          const double x = sx[s], y = sy[s];
+          if (std::isnan(x)) {
+            sum += bg;
+            continue;
+          }
+          double best = 0.0;
+          for (const Active& a : active) {
+            const double* H = a.p->H;
+            const double w = H[6] * x + H[7] * y + H[8];
+            if (!(w > best)) continue;
+            const double iw = 1.0 / w;
+            float t;
+            if (Sample(*a.p, (H[0] * x + H[1] * y + H[2]) * iw, (H[3] * x + H[4] * y + H[5]) * iw,
+                       &t)) {
+              best = w;
+              value = t;
+            }
+          }
+          sum += value;
+        }
+        *dst = static_cast<float>(sum / ns);
       }
-      *dst = static_cast<float>(sum / ns);
-    }
   }
 }
 

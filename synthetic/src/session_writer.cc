@@ -307,7 +307,8 @@ GrayImage FormImage(const SynthOptions& o, const Renderer& renderer, const Scene
   const bool lens = o.lens.defocus() || o.lens.corner_illumination < 1.0;
   if (!lens && !o.sensor.enabled) return FinishImage(radiance, ro);
   FloatImage depth;
-  if (o.lens.defocus()) depth = renderer.RenderDepth(scene_at(timing.time_s));
+  // Depth on a 4-pixel grid: the defocus σ changes little within 4 pixels except at depth edges.
+  if (o.lens.defocus()) depth = renderer.RenderDepth(scene_at(timing.time_s), 4);
   radiance = ApplyLens(radiance, depth, renderer.camera(), o.lens, ro.blur_sigma_px, 1);
   if (!o.sensor.enabled) {
     ro.blur_sigma_px = 0.0;
@@ -341,6 +342,31 @@ void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
   writer.Close();
 }
 
+// The sub-exposures that resolve the board's motion in camera `cam` during the exposure centred
+// on `t`: one per half pixel that a board corner's image travels, plus one (at most
+// o.exposure_samples). The board moves slowly for most of the sequence; this keeps its blur
+// sampled as finely as a moving tag's at a fraction of the cost.
+int CalibrationSubExposures(const SynthOptions& o, const Scene& scene,
+                            const PlanarObject& board_object, const Camera& cam, double t) {
+  const Rig& rig = o.calibration_camera_turns ? scene.true_rig : Rig();
+  const PlaneExtent e = ExtentOf(board_object);
+  const skeleton::RigidTransform a =
+      CalibrationBoardPose(o.board, rig, t - 0.5 * o.exposure_s, o.calibration_seconds);
+  const skeleton::RigidTransform b =
+      CalibrationBoardPose(o.board, rig, t + 0.5 * o.exposure_s, o.calibration_seconds);
+  double travel = 0.0;
+  for (double x : {e.x_min, e.x_max}) {
+    for (double y : {e.y_min, e.y_max}) {
+      const Eigen::Vector3d corner(x, y, 0.0);
+      const auto pa = cam.Project(a.rotation * corner + a.translation);
+      const auto pb = cam.Project(b.rotation * corner + b.translation);
+      if (!pa || !pb) return o.exposure_samples;
+      travel = std::max(travel, (*pa - *pb).norm());
+    }
+  }
+  return std::clamp(1 + static_cast<int>(std::ceil(travel / 0.5)), 1, o.exposure_samples);
+}
+
 // Renders and writes the calibration footage (the board on its path, `board_poses` at the frame
 // times) of camera `c` (counting frames in `done`).
 void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
@@ -355,9 +381,9 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
   for (int f = 0; f < cal_frames; ++f) {
     ExposureTiming timing;
     timing.time_s = f / o.calibration_fps;
-    if (o.calibration_motion_blur && o.exposure_samples > 1) {
+    if (o.calibration_motion_blur && o.exposure_samples > 1 && o.exposure_s > 0.0) {
       timing.exposure_s = o.exposure_s;
-      timing.exposure_samples = o.exposure_samples;
+      timing.exposure_samples = CalibrationSubExposures(o, scene, board_object, cam, timing.time_s);
     }
     timing.line_delay_s = scene.line_delay_s[c];
     const SceneAtTime scene_at = [&](double t) {

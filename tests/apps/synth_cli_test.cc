@@ -322,3 +322,70 @@ TEST(SynthCli, BadOptionsAreUsageErrors) {
 }
 
 }  // namespace
+
+namespace {
+
+nlohmann::json FaultsJson(const std::string& session) {
+  std::ifstream in(session + "/truth/faults.json");
+  return nlohmann::json::parse(in);
+}
+
+}  // namespace
+
+// A realism preset sets its parameters (fps, rolling shutter, the description printed) and an
+// option given alone overrides it.
+TEST(SynthCli, RealismPresetAndOverrides) {
+  TempDir dir;
+  const std::string web = dir.file("web");
+  auto r = RunKinetrace("synth --out " + Quote(web) +
+                        " --cameras 2 --seconds 0.2 --realism webcam --no-footage");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.all.find("realism webcam: rolling shutter 30 µs/row, 8 ms exposure"),
+            std::string::npos)
+      << r.all;
+  EXPECT_NE(r.all.find("mp4 h264 2 Mbit/s"), std::string::npos) << r.all;
+  nlohmann::json j = FaultsJson(web);
+  EXPECT_NEAR(j["cameras"][0]["line_delay_us"].get<double>(), 30.0, 1e-9);
+  EXPECT_NEAR(j["cameras"][1]["fps"].get<double>(), 30.0, 1e-9);
+  EXPECT_EQ(
+      kt::ReadSessionToml(web + "/session.toml")
+          .cameras[0]
+          .trial.substr(kt::ReadSessionToml(web + "/session.toml").cameras[0].trial.size() - 4),
+      ".mp4");
+
+  const std::string lab = dir.file("lab");
+  r = RunKinetrace("synth --out " + Quote(lab) +
+                   " --cameras 2 --seconds 0.2 --realism lab --exposure-ms 1 "
+                   "--line-delay-us 10,0 --codec h265 --no-footage");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.all.find("realism lab: rolling shutter 10 µs/row, 1 ms exposure"), std::string::npos)
+      << r.all;
+  EXPECT_NE(r.all.find("mp4 h265 8 Mbit/s"), std::string::npos) << r.all;
+  j = FaultsJson(lab);
+  EXPECT_NEAR(j["cameras"][0]["line_delay_us"].get<double>(), 10.0, 1e-9);
+  EXPECT_NEAR(j["cameras"][1]["line_delay_us"].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(j["cameras"][1]["fps"].get<double>(), 60.0, 1e-9);
+}
+
+TEST(SynthCli, RealismOptionsThatCannotWorkAreUsageErrors) {
+  TempDir dir;
+  const std::string base = "synth --out " + Quote(dir.file("s")) + " --cameras 2 --no-footage ";
+  struct Case {
+    std::string args, message;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"--realism lab --noise 3", "--read-noise-e"},
+           {"--full-well-e 5000 --noise 3", "--noise is the ideal images' Gaussian noise"},
+           {"--bitrate-mbps 4", "--bitrate-mbps needs --format mp4"},
+           {"--format mp4 --codec h265", "--codec needs --bitrate-mbps"},
+           {"--line-delay-us 30,0,30", "--line-delay-us gives 3 delays for 2 cameras"},
+           {"--line-delay-us 40 --fps 60", "longer than the frame interval"},
+           {"--line-delay-us x", "--line-delay-us: 'x' is not a line delay"},
+           {"--realism studio", "--realism"},
+       }) {
+    const auto r = RunKinetrace(base + c.args);
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.all;
+    EXPECT_NE(r.all.find(c.message), std::string::npos) << c.args << "\n" << r.all;
+    EXPECT_FALSE(fs::exists(dir.file("s"))) << c.args;
+  }
+}

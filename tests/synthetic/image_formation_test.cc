@@ -259,6 +259,56 @@ TEST(RollingShutterTest, AStaticSceneIsTheGlobalShutterImage) {
   EXPECT_THROW(r.RenderExposure(moving, timing, o), Error);
 }
 
+// A static textured wall at 3 m behind a bar moving right at `speed` px/s, starting at `edge`.
+SceneAtTime WallAndBar(const Camera& cam, double edge, double speed) {
+  const PlanarObject wall = MakeRandomBlockWall(Eigen::Matrix3d::Identity(), Vec3(-3, -2, 3), 30,
+                                                20, 0.2, 40.0f, 220.0f, 5);
+  const SceneAtTime bar = MovingBar(cam, edge, speed);
+  return [wall, bar](double t) {
+    std::vector<PlanarObject> objects = {wall};
+    for (PlanarObject& o : bar(t)) objects.push_back(std::move(o));
+    return objects;
+  };
+}
+
+TEST(RollingShutterTest, EveryRowEqualsTheWholeImageRenderedAtTheRowsTime) {
+  // The still wall is rendered once and the bar per row: each row must be the row of a full render
+  // of the scene at that row's time.
+  const Camera cam = Pinhole(320, 240);
+  const Renderer r(cam, 1);
+  RenderOptions o;
+  o.noise_sigma_dn = 0.0;
+  const SceneAtTime scene = WallAndBar(cam, 120.0, 3000.0);
+  ExposureTiming timing;
+  timing.time_s = 0.02;
+  timing.line_delay_s = 60e-6;
+  const FloatImage rs = r.RenderExposure(scene, timing, o);
+  for (int v : {0, 41, 119, 120, 200, 239}) {
+    const FloatImage full = r.RenderRadiance(scene(timing.RowTime(v, 240)), o);
+    for (int u = 0; u < 320; ++u) ASSERT_EQ(rs.at(u, v), full.at(u, v)) << u << "," << v;
+  }
+}
+
+TEST(MotionBlurTest, StillObjectsRenderedOnceGiveTheMeanOfTheSubExposures) {
+  const Camera cam = Pinhole(320, 240);
+  const Renderer r(cam, 1);
+  RenderOptions o;
+  o.noise_sigma_dn = 0.0;
+  const SceneAtTime scene = WallAndBar(cam, 120.0, 3000.0);
+  ExposureTiming timing;
+  timing.time_s = 0.01;
+  timing.exposure_s = 4e-3;
+  timing.exposure_samples = 5;
+  const FloatImage blurred = r.RenderExposure(scene, timing, o);
+  FloatImage mean = r.RenderRadiance(scene(timing.time_s - 1.6e-3), o);
+  for (int k = 1; k < 5; ++k) {
+    const FloatImage f = r.RenderRadiance(scene(timing.time_s + 4e-3 * ((k + 0.5) / 5 - 0.5)), o);
+    for (std::size_t i = 0; i < f.pixels.size(); ++i) mean.pixels[i] += f.pixels[i];
+  }
+  for (float& v : mean.pixels) v *= 0.2f;
+  EXPECT_EQ(blurred.pixels, mean.pixels);
+}
+
 TEST(RenderDepthTest, DepthOfTheNearestSurfaceOrInfinity) {
   const Camera cam = Pinhole(320, 240);
   const Renderer r(cam, 1);

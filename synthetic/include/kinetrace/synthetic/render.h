@@ -126,9 +126,10 @@ class Renderer {
   FloatImage RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
                             const RenderOptions& options) const;
 
-  // The depth (camera z, metres) of the nearest front-facing surface through every pixel centre;
-  // +inf where the ray hits nothing.
-  FloatImage RenderDepth(const std::vector<PlanarObject>& scene) const;
+  // The depth (camera z, metres) of the nearest front-facing surface through pixel centres; +inf
+  // where the ray hits nothing. `step` > 1 (≤ 64): one ray per step × step block (its middle
+  // pixel), the block filled with it. Throws kt::Error (kBadInput) for a step outside 1–64.
+  FloatImage RenderDepth(const std::vector<PlanarObject>& scene, int step = 1) const;
 
   // Motion blur: the mean of the radiance of every sub-exposure scene (equal weights), then blur,
   // noise and quantisation as Render. Throws kt::Error for an empty list.

@@ -1,0 +1,189 @@
+// Footage of the synth realism presets, detected and scored against the session's exact truth:
+// with a rolling shutter the truth's projections are those at each row's own time (a detector
+// lands on them, not on the projections at the frame's time), and the presets' footage is what
+// they say (codec, rate).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "../test_support.h"
+#include "kinetrace/skeleton/builtin_model.h"
+#include "kinetrace/synthetic/realism.h"
+#include "kinetrace/synthetic/scene.h"
+#include "kinetrace/synthetic/session_writer.h"
+#include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/footage.h"
+#include "rendered_clip.h"
+
+namespace kt::vision {
+namespace {
+
+using kt::testing::ClipScore;
+using kt::testing::TruthTag;
+namespace fs = std::filesystem;
+
+// Per frame of camera `camera`: tag id → truth corners (from ComputeProjections of `scene`).
+std::vector<std::map<int, TruthTag>> TruthOf(const synthetic::Scene& scene, int camera) {
+  std::map<int, std::pair<int, int>> corner_of;
+  for (const auto& tag : scene.model.tags) {
+    const auto names = skeleton::TagLandmarkNames(scene.model.segments[tag.segment].name, tag.id);
+    for (int k = 0; k < 4; ++k) {
+      const int m = scene.model.FindMarker(names[1 + k]);
+      if (m >= 0) corner_of[m] = {tag.id, k};
+    }
+  }
+  const int n = scene.CameraFrames(camera);
+  std::vector<std::map<int, TruthTag>> truth(n);
+  std::vector<std::map<int, int>> visible(n);
+  for (const synthetic::Projection& p : synthetic::ComputeProjections(scene)) {
+    if (p.camera != camera) continue;
+    const auto it = corner_of.find(p.landmark);
+    if (it == corner_of.end()) continue;
+    truth[p.frame][it->second.first].corners[it->second.second] = Eigen::Vector2d(p.u, p.v);
+    if (p.visible) ++visible[p.frame][it->second.first];
+  }
+  for (int f = 0; f < n; ++f) {
+    for (auto& [id, t] : truth[f]) t.visible = visible[f][id] == 4;
+  }
+  return truth;
+}
+
+struct PresetRun {
+  synthetic::SynthOptions options;
+  synthetic::Scene scene;
+  std::string dir;
+};
+
+// A 2-camera 640×480 walking session of 0.6 s with the preset, trial footage only.
+PresetRun WritePreset(const kt::testing::TempDir& tmp, synthetic::Realism realism,
+                      const std::string& name, double walk_speed_m_s = 0.0,
+                      const std::function<void(synthetic::SynthOptions*)>& edit = {}) {
+  PresetRun run;
+  synthetic::SynthOptions& o = run.options;
+  o.scene.rig.cameras = 2;
+  o.scene.rig.width = 640;
+  o.scene.rig.height = 480;
+  o.scene.rig.volume_x_m = 1.5;
+  o.scene.rig.volume_z_m = 1.5;
+  o.scene.seconds = 0.6;
+  o.scene.seed = 3;
+  o.scene.walk.speed_m_s = walk_speed_m_s;  // through the volume's centre (0: in place)
+  o.scene.walk.start_x_m = -0.5 * walk_speed_m_s * o.scene.seconds;
+  o.render_calibration = false;
+  o.threads = 2;
+  synthetic::ApplyRealism(realism, &o);
+  if (edit) edit(&o);
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
+  run.dir = tmp.file(name);
+  synthetic::WriteSyntheticSession(model, o, run.dir);
+  run.scene = synthetic::GenerateScene(model, o.scene);
+  return run;
+}
+
+ClipScore Score(const PresetRun& run, int camera,
+                const std::vector<std::map<int, TruthTag>>& truth) {
+  FrameReader reader(
+      FootagePath(run.dir + "/trial/cam_" + std::to_string(camera), run.options.format));
+  const AprilTagDetector detector("tag36h11");
+  ClipScore score;
+  Frame frame;
+  for (int f = 0; reader.Next(&frame); ++f) {
+    const auto detections =
+        detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width);
+    kt::testing::ScoreFrame(truth.at(f), detections, &score);
+  }
+  return kt::testing::FinishScore(score);
+}
+
+// Corner errors of the detections against two truths, over the corners where the truths differ
+// by more than `min_shift_px`.
+struct TwoTruths {
+  int corners = 0;
+  double error_a = 0.0, error_b = 0.0;  // mean corner error against each truth (px)
+};
+
+TwoTruths CompareTruths(const PresetRun& run, int camera,
+                        const std::vector<std::map<int, TruthTag>>& a,
+                        const std::vector<std::map<int, TruthTag>>& b, double min_shift_px) {
+  FrameReader reader(
+      FootagePath(run.dir + "/trial/cam_" + std::to_string(camera), run.options.format));
+  const AprilTagDetector detector("tag36h11");
+  TwoTruths t;
+  Frame frame;
+  for (int f = 0; reader.Next(&frame); ++f) {
+    for (const TagDetection& d :
+         detector.Detect(frame.pixels.data(), frame.width, frame.height, frame.width)) {
+      const auto ia = a.at(f).find(d.id);
+      const auto ib = b.at(f).find(d.id);
+      if (ia == a.at(f).end() || ib == b.at(f).end() || !ia->second.visible) continue;
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector2d& ta = ia->second.corners[k];
+        const Eigen::Vector2d& tb = ib->second.corners[k];
+        if ((ta - tb).norm() <= min_shift_px || (d.corners[k] - ta).norm() > 5.0) continue;
+        ++t.corners;
+        t.error_a += (d.corners[k] - ta).norm();
+        t.error_b += (d.corners[k] - tb).norm();
+      }
+    }
+  }
+  if (t.corners > 0) {
+    t.error_a /= t.corners;
+    t.error_b /= t.corners;
+  }
+  return t;
+}
+
+TEST(RealismFootage, RollingShutterTruthIsWhereTheDetectorFindsTheTags) {
+  kt::testing::TempDir tmp;
+  // The webcam preset with a slower readout (60 µs per row: 29 ms) and a short exposure, so that
+  // the moving tags are sharp enough to detect and shift far between rows.
+  const PresetRun web =
+      WritePreset(tmp, synthetic::Realism::kWebcam, "webcam", 1.2, [](synthetic::SynthOptions* o) {
+        o->scene.line_delay_s = {60e-6};
+        o->exposure_s = 1e-3;
+        o->scene.rig.cameras = 4;
+      });
+  EXPECT_DOUBLE_EQ(web.scene.line_delay_s[3], 60e-6);
+  // The truth at the frame's time: the same scene with global shutters.
+  synthetic::SceneOptions global = web.options.scene;
+  global.line_delay_s.clear();
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
+  const synthetic::Scene at_frame_time = synthetic::GenerateScene(model, global);
+  int corners = 0;
+  for (int c = 0; c < 4; ++c) {
+    // Where the row-time truth is more than 1 px from the frame-time one (a tag moving ≥ 1 px over
+    // its row's offset from the middle row, up to ±7 ms), the detector lands on the row-time one.
+    const TwoTruths t =
+        CompareTruths(web, c, TruthOf(web.scene, c), TruthOf(at_frame_time, c), 1.0);
+    corners += t.corners;
+    if (t.corners == 0) continue;
+    EXPECT_LT(t.error_a, 0.6) << c;
+    EXPECT_GT(t.error_b, 2.0 * t.error_a) << c << ": " << t.error_b << " vs " << t.error_a;
+  }
+  EXPECT_GE(corners, 20);
+}
+
+TEST(RealismFootage, PresetsWriteTheirCodecAtTheirRate) {
+  kt::testing::TempDir tmp;
+  const PresetRun lab = WritePreset(tmp, synthetic::Realism::kLab, "lab");
+  EXPECT_EQ(lab.options.format, FootageFormat::kMp4);
+  FrameReader reader(lab.dir + "/trial/cam_0.mp4");
+  EXPECT_NEAR(reader.fps(), 60.0, 1e-6);
+  EXPECT_EQ(reader.frame_count(), 36);
+  // 8 Mbit/s average (the encoder may stay below the target on easy content).
+  const double bits = 8.0 * static_cast<double>(fs::file_size(lab.dir + "/trial/cam_0.mp4"));
+  EXPECT_LT(bits / 0.6, 1.35 * 8e6);
+  EXPECT_GT(bits / 0.6, 0.5e6);
+  // Detections on lab footage sit at a few tenths of a pixel from the truth.
+  const ClipScore s = Score(lab, 0, TruthOf(lab.scene, 0));
+  EXPECT_GT(s.detected, 60);
+  EXPECT_LT(s.rms, 0.4);
+}
+
+}  // namespace
+}  // namespace kt::vision
