@@ -21,6 +21,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/json.h"
 #include "kinetrace/core/parallel.h"
@@ -761,8 +762,19 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
   } else {
     CalibrateRigExtrinsics(board, o, cameras, det, &result);
   }
+  if (o.fixed_intrinsics) CarryLineDelays(*o.fixed_intrinsics, &result.rig);
   result.calibration_seconds = SecondsSince(t1);
   return result;
+}
+
+void CarryLineDelays(const Rig& from, Rig* to) {
+  for (std::size_t c = 0; c < to->size(); ++c) {
+    const auto i = from.IndexOf(to->camera(c).name());
+    if (!i || from.camera(*i).line_delay_s() == 0.0) continue;
+    Camera cam = to->camera(c);
+    cam.set_line_delay(from.camera(*i).line_delay_s());
+    to->set_camera(c, std::move(cam));
+  }
 }
 
 FootageCalibrationResult CalibrateSession(const Session& session,
@@ -789,7 +801,18 @@ FootageCalibrationResult CalibrateSession(const Session& session,
     }
   }
   const Board board = ReadBoardToml(session.board_file);
-  return CalibrateFootage(board, footage, o);
+  FootageCalibrationResult r = CalibrateFootage(board, footage, o);
+  // The cameras' rolling shutters, which footage calibration does not estimate, from the
+  // session's calibration file when there is one.
+  if (!session.calibration_file.empty() && std::filesystem::exists(session.calibration_file)) {
+    try {
+      CarryLineDelays(ReadCalibrationToml(session.calibration_file), &r.rig);
+    } catch (const Error& e) {
+      r.warnings.push_back("the session's calibration file gives no rolling-shutter line delays: " +
+                           e.message());
+    }
+  }
+  return r;
 }
 
 std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {

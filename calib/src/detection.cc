@@ -60,7 +60,13 @@ double PruneByHomography(std::vector<Candidate>* c, double max_px) {
 }
 
 std::optional<BoardObservation> Finish(std::vector<Candidate> c, int markers, int min_corners,
-                                       double max_rms) {
+                                       double max_rms, const cv::Mat& gray) {
+  // A corner of a marker cut by the image border can be extrapolated beyond it: not observed.
+  const double x_max = gray.cols - 0.5, y_max = gray.rows - 0.5;
+  std::erase_if(c, [&](const Candidate& k) {
+    return !(k.pixel.x() >= -0.5 && k.pixel.y() >= -0.5 && k.pixel.x() <= x_max &&
+             k.pixel.y() <= y_max);
+  });
   if (static_cast<int>(c.size()) < std::max(min_corners, 4)) return std::nullopt;
   const double rms = PruneByHomography(&c, max_rms);
   if (!std::isfinite(rms) || rms > max_rms) return std::nullopt;
@@ -299,7 +305,7 @@ std::optional<BoardObservation> DetectAprilGrid(const Board& board, const cv::Ma
     }
   }
   const int min_corners = o.min_corners > 0 ? o.min_corners : 8;
-  return Finish(std::move(c), markers, min_corners, o.max_homography_rms_px);
+  return Finish(std::move(c), markers, min_corners, o.max_homography_rms_px, gray);
 }
 
 // ---- ChArUco ----
@@ -356,7 +362,8 @@ std::optional<BoardObservation> DetectCharuco(const Board& board, const cv::Mat&
          Eigen::Vector2d(corners[i].x - kCharucoOffsetPx, corners[i].y - kCharucoOffsetPx)});
   }
   const int min_corners = o.min_corners > 0 ? o.min_corners : 6;
-  return Finish(std::move(c), static_cast<int>(mi.size()), min_corners, o.max_homography_rms_px);
+  return Finish(std::move(c), static_cast<int>(mi.size()), min_corners, o.max_homography_rms_px,
+                gray);
 }
 
 // ---- Chessboard ----
@@ -475,7 +482,7 @@ std::optional<BoardObservation> DetectChessboard(const Board& board, const cv::M
   for (int i = 0; i < w * h; ++i)
     c.push_back({i, positions.at(i), Eigen::Vector2d(out[i].x, out[i].y)});
   const int min_corners = o.min_corners > 0 ? o.min_corners : w * h;
-  return Finish(std::move(c), 0, min_corners, o.max_homography_rms_px);
+  return Finish(std::move(c), 0, min_corners, o.max_homography_rms_px, gray);
 }
 
 }  // namespace

@@ -227,6 +227,14 @@ void Camera::set_pose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& tr
   *this = std::move(c);
 }
 
+void Camera::set_line_delay(double line_delay_s) {
+  if (!std::isfinite(line_delay_s) || line_delay_s < 0.0 || line_delay_s > 1e-3) {
+    Fail(name_, "rolling-shutter line delay must be 0–1000 µs per row, got " +
+                    FormatNumber(1e6 * line_delay_s) + " µs");
+  }
+  line_delay_s_ = line_delay_s;
+}
+
 void Camera::Validate() const {
   if (width_ < 0 || height_ < 0 || ((width_ == 0) != (height_ == 0))) {
     Fail(name_, "image size must be positive (or 0×0 for unknown), got " + std::to_string(width_) +

@@ -150,11 +150,17 @@ int MarkerMap::TagIndex(int id) const {
 
 std::vector<std::vector<vision::TagDetection>> ResampleDetections(
     const std::vector<std::vector<vision::TagDetection>>& camera_frames,
-    const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
-    long* lost) {
+    const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s, long* lost,
+    double line_delay_s, int image_height) {
   if (!(fps > 0.0) || !std::isfinite(fps) || frames < 0 || !std::isfinite(max_gap_s)) {
     throw Error::Usage("ResampleDetections: fps must be positive, max_gap_s finite, frames ≥ 0");
   }
+  if (!std::isfinite(line_delay_s) || line_delay_s < 0.0 ||
+      (line_delay_s > 0.0 && image_height <= 0)) {
+    throw Error::Usage(
+        "ResampleDetections: the line delay must be finite and ≥ 0, with the image height");
+  }
+  const double middle_row = 0.5 * (image_height - 1);
   const int n = static_cast<int>(camera_frames.size());
   if (static_cast<int>(frame_times_s.size()) != n) {
     throw Error::Usage("ResampleDetections: " + std::to_string(frame_times_s.size()) +
@@ -214,8 +220,20 @@ std::vector<std::vector<vision::TagDetection>> ResampleDetections(
             if (j < 0 || j >= n || t[j] == nullptr) return nullptr;
             return c < 4 ? &t[j]->corners[c] : &t[j]->centre;
           };
-          ok = internal::InterpolateTrackAt(at, time, i0, T, max_gap_s,
-                                            c < 4 ? &r.corners[c] : &r.centre);
+          Eigen::Vector2d* out_px = c < 4 ? &r.corners[c] : &r.centre;
+          if (line_delay_s == 0.0) {
+            ok = internal::InterpolateTrackAt(at, time, i0, T, max_gap_s, out_px);
+            continue;
+          }
+          // Rolling shutter: each sample at the time its row was exposed.
+          auto row_time = [&](int j) {
+            const Eigen::Vector2d* p = at(j);
+            return frame_times_s[j] + (p ? (p->y() - middle_row) * line_delay_s : 0.0);
+          };
+          int j0 = i0;
+          if (j0 >= 0 && at(j0) && row_time(j0) > T && j0 > 0 && at(j0 - 1)) --j0;
+          if (j0 + 1 < n && at(j0 + 1) && row_time(j0 + 1) <= T) ++j0;
+          ok = internal::InterpolateTrackAt(at, row_time, j0, T, max_gap_s, out_px);
         }
         if (ok) {
           out[f].push_back(r);
@@ -599,7 +617,8 @@ int ReferenceFrames(const Session& session, const PerCameraDetections& per_camer
 }
 
 // The detections on `frames` reference frames, by rig camera: resampled at f / fps from the
-// exposure times `times` (s) where given, else by frame offset (reference frame f ↔ camera
+// exposure times `times` (s) where given or the camera has a rolling shutter (then each row at
+// its own time), else by frame offset (reference frame f ↔ camera
 // frame f + frame_offset); adds the detections lost in resampling to `retime_dropped`.
 FrameDetections AlignDetections(const Session& session, const Rig& rig,
                                 const std::vector<int>& rig_index, PerCameraDetections& per_camera,
@@ -610,10 +629,20 @@ FrameDetections AlignDetections(const Session& session, const Rig& rig,
                           std::vector<std::vector<vision::TagDetection>>(rig.size()));
   for (int c = 0; c < nc; ++c) {
     const SessionCamera& sc = session.cameras[c];
-    if (!times[c].empty()) {
+    const Camera& cam = rig.camera(rig_index[c]);
+    // A rolling shutter: resampled from its frame times (and each row's offset) as well.
+    std::vector<double> frame_times = times[c];
+    if (frame_times.empty() && cam.line_delay_s() > 0.0) {
+      frame_times.resize(per_camera[c].size());
+      for (std::size_t k = 0; k < frame_times.size(); ++k) {
+        frame_times[k] = (static_cast<double>(k) - sc.frame_offset) / session.fps;
+      }
+    }
+    if (!frame_times.empty()) {
       // Neighbours up to 2.5 of the camera's median frame interval apart (one dropped frame).
       long lost = 0;
-      auto resampled = ResampleDetections(per_camera[c], times[c], session.fps, frames, 0.0, &lost);
+      auto resampled = ResampleDetections(per_camera[c], frame_times, session.fps, frames, 0.0,
+                                          &lost, cam.line_delay_s(), cam.height());
       *retime_dropped += lost;
       for (int f = 0; f < frames; ++f) aligned[f][rig_index[c]] = std::move(resampled[f]);
       continue;

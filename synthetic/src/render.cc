@@ -403,7 +403,7 @@ void MergeSpans(Spans* spans) {
 }  // namespace
 
 FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
-                                    const RenderOptions& options) const {
+                                    const RenderOptions& options, StillLayer* still) const {
   CheckOptions(options);
   CheckTiming(timing);
   const int ns = timing.exposure_s > 0.0 ? timing.exposure_samples : 1;
@@ -457,14 +457,35 @@ FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureT
       statics.objects.push_back(p);
     }
   }
+  // The still layer: from `still` when it holds the same objects rendered with the same options.
+  std::vector<PlanarObject> still_objects;
+  for (std::size_t i = 0; i < count && stable; ++i) {
+    if (!moving[i]) still_objects.push_back(refs[0][i]);
+  }
+  const bool reuse =
+      still != nullptr && still->objects.size() == still_objects.size() &&
+      still->image.width == W && still->image.height == H &&
+      still->supersampling == options.supersampling &&
+      still->background_dn == options.background_dn &&
+      std::equal(still_objects.begin(), still_objects.end(), still->objects.begin(), SameObject);
   FloatImage base;
-  base.width = W;
-  base.height = H;
-  base.pixels.assign(static_cast<std::size_t>(W) * H, statics.background);
-  ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
-    RenderRows(statics, static_cast<int>(r0), static_cast<int>(r1),
-               base.pixels.data() + static_cast<std::size_t>(r0) * W);
-  });
+  if (reuse) {
+    base = still->image;
+  } else {
+    base.width = W;
+    base.height = H;
+    base.pixels.assign(static_cast<std::size_t>(W) * H, statics.background);
+    ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
+      RenderRows(statics, static_cast<int>(r0), static_cast<int>(r1),
+                 base.pixels.data() + static_cast<std::size_t>(r0) * W);
+    });
+    if (still != nullptr) {
+      still->objects = std::move(still_objects);
+      still->image = base;
+      still->supersampling = options.supersampling;
+      still->background_dn = options.background_dn;
+    }
+  }
   FloatImage out = base;
   if (!rolling) {
     // Every sub-exposure's moving objects with their own boxes; the dirty pixels their union.

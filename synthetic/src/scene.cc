@@ -277,6 +277,14 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   s.true_rig = base;
   s.claimed_rig = base;
   SetUpCameraTiming(o, nc, &s);
+  // The cameras' rolling shutter, in the truth and in the lab's calibration (it measured it).
+  for (int c = 0; c < nc; ++c) {
+    for (Rig* rig : {&s.true_rig, &s.claimed_rig}) {
+      Camera cam = rig->camera(c);
+      cam.set_line_delay(s.line_delay_s[c]);
+      rig->set_camera(c, std::move(cam));
+    }
+  }
   for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
     ApplyFault(s.faults[fi], fi, o.seed, nc, &s);
   }

@@ -299,11 +299,11 @@ void WriteSessionFile(const skeleton::Model& model, const SynthOptions& o, const
 // then the lens (defocus by depth, vignetting) and the sensor — or, without lens effects and
 // sensor model, the renderer's blur and Gaussian noise (the ideal images).
 GrayImage FormImage(const SynthOptions& o, const Renderer& renderer, const SceneAtTime& scene_at,
-                    const ExposureTiming& timing, std::uint64_t seed) {
+                    const ExposureTiming& timing, std::uint64_t seed, StillLayer* still) {
   RenderOptions ro = o.render;
   ro.threads = 1;
   ro.seed = seed;
-  FloatImage radiance = renderer.RenderExposure(scene_at, timing, ro);
+  FloatImage radiance = renderer.RenderExposure(scene_at, timing, ro, still);
   const bool lens = o.lens.defocus() || o.lens.corner_illumination < 1.0;
   if (!lens && !o.sensor.enabled) return FinishImage(radiance, ro);
   FloatImage depth;
@@ -325,6 +325,7 @@ void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
   const std::string stem = "cam_" + std::to_string(c);
   vision::FrameWriter writer(vision::FootagePath((root / "trial" / stem).string(), o.format),
                              o.format, cam.width(), cam.height(), scene.camera_fps[c], o.encoding);
+  StillLayer still;  // the room, rendered once
   for (int f = 0; f < scene.CameraFrames(c); ++f) {
     ExposureTiming timing;
     timing.time_s = scene.CaptureTime(static_cast<int>(c), f);
@@ -335,7 +336,7 @@ void RenderTrialFootage(const SynthOptions& o, const Scene& scene,
       return TrialObjects(scene, patterns, backdrop, static_cast<int>(c), f, t - timing.time_s);
     };
     const GrayImage img = FormImage(o, renderer, scene_at, timing,
-                                    Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f));
+                                    Mix(Mix(scene.seed, static_cast<std::uint64_t>(c)), f), &still);
     writer.Write(img.pixels.data(), img.width, img.height);
     ++done;
   }
@@ -378,6 +379,7 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
   const std::string stem = "cam_" + std::to_string(c);
   vision::FrameWriter writer(vision::FootagePath((root / "calibration" / stem).string(), o.format),
                              o.format, cam.width(), cam.height(), o.calibration_fps, o.encoding);
+  StillLayer still;  // the room, rendered once
   for (int f = 0; f < cal_frames; ++f) {
     ExposureTiming timing;
     timing.time_s = f / o.calibration_fps;
@@ -401,7 +403,7 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
     };
     const GrayImage img =
         FormImage(o, renderer, scene_at, timing,
-                  Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f));
+                  Mix(Mix(scene.seed ^ 0xC0FFEEull, static_cast<std::uint64_t>(c)), f), &still);
     writer.Write(img.pixels.data(), img.width, img.height);
     ++done;
   }

@@ -273,8 +273,9 @@ TEST(Cli, OutputsNeverReplaceInputs) {
 
 TEST(Cli, DemoRunsThePipelineOnASyntheticSessionAndScoresIt) {
   TempDir tmp;
-  const RunResult r = RunKinetrace("demo --out " + Quote(tmp.file("demo")) +
-                                   " --cameras 3 --resolution 640x480 --seconds 0.5 --quiet");
+  const RunResult r =
+      RunKinetrace("demo --out " + Quote(tmp.file("demo")) +
+                   " --cameras 3 --resolution 640x480 --seconds 0.5 --realism ideal --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.all;
   for (const char* text :
        {"calibration (from footage)", "landmarks, raw", "decision stage", "time per stage",

@@ -307,6 +307,24 @@ TEST(MotionBlurTest, StillObjectsRenderedOnceGiveTheMeanOfTheSubExposures) {
   }
   for (float& v : mean.pixels) v *= 0.2f;
   EXPECT_EQ(blurred.pixels, mean.pixels);
+  // The still wall kept for the next exposure: the same images with it, and it is reused only
+  // for the same still objects.
+  StillLayer still;
+  EXPECT_EQ(r.RenderExposure(scene, timing, o, &still).pixels, blurred.pixels);
+  ASSERT_EQ(still.objects.size(), 1u);
+  timing.time_s = 0.03;
+  const FloatImage later = r.RenderExposure(scene, timing, o);
+  EXPECT_EQ(r.RenderExposure(scene, timing, o, &still).pixels, later.pixels);
+  const SceneAtTime other_wall = [&](double t) {
+    std::vector<PlanarObject> objects = scene(t);
+    objects[0].translation.z() += 0.5;
+    return objects;
+  };
+  EXPECT_EQ(r.RenderExposure(other_wall, timing, o, &still).pixels,
+            r.RenderExposure(other_wall, timing, o).pixels);
+  timing.line_delay_s = 30e-6;  // rolling shutter: the same layer
+  EXPECT_EQ(r.RenderExposure(scene, timing, o, &still).pixels,
+            r.RenderExposure(scene, timing, o).pixels);
 }
 
 TEST(RenderDepthTest, DepthOfTheNearestSurfaceOrInfinity) {

@@ -177,6 +177,15 @@ Camera CameraFromToml(const toml::table& table, std::string name, const std::str
     throw TomlNodeError(file, &t_node, where + " translation overflows in metres");
   }
 
+  double line_delay_s = 0.0;
+  const toml::node* delay_node = table.get("line_delay_us");
+  if (delay_node) {
+    line_delay_s = 1e-6 * NumberOf(*delay_node, file, where + " line_delay_us");
+    if (!(line_delay_s >= 0.0 && line_delay_s <= 1e-3)) {
+      throw TomlNodeError(file, delay_node,
+                          where + " line_delay_us (rolling shutter, µs per row) must be 0–1000");
+    }
+  }
   try {
     Camera camera;
     camera.set_name(std::move(name));
@@ -184,6 +193,7 @@ Camera CameraFromToml(const toml::table& table, std::string name, const std::str
     camera.set_K(K);
     camera.set_distortion(model, std::move(dist));
     camera.set_pose(R, translation);
+    camera.set_line_delay(line_delay_s);
     return camera;
   } catch (const Error& e) {
     throw TomlNodeError(file, &table, where + ": " + e.message());
@@ -290,7 +300,10 @@ std::string SerializeCalibrationToml(const Rig& rig, LengthUnit unit,
     out += "translation = [" + TomlFloat(t.x()) + ", " + TomlFloat(t.y()) + ", " +
            TomlFloat(t.z()) + "]\n";
     out += std::string("fisheye = ") + (c.model() == DistortionModel::kFisheye ? "true" : "false") +
-           "\n\n";
+           "\n";
+    if (c.line_delay_s() > 0.0)
+      out += "line_delay_us = " + TomlFloat(1e6 * c.line_delay_s()) + "\n";
+    out += "\n";
   }
   out += "[metadata]\n";
   out += "length_unit = \"" + std::string(ToString(unit)) + "\"\n";

@@ -181,9 +181,15 @@ FootageCalibrationResult CalibrateFootage(const Board& board,
                                           const std::vector<CameraFootage>& footage,
                                           const CalibrateFootageOptions& options = {});
 
-// The same for a session: the board is session.board_file, each camera's footage its
+// Sets the rolling-shutter line delay of every camera of `to` that `from` has (by name) with a
+// delay: footage calibration does not estimate it, so it comes from the user's calibration.
+void CarryLineDelays(const Rig& from, Rig* to);
+
+// CalibrateFootage for a session: the board is session.board_file, each camera's footage its
 // `calibration` path (cameras in session order), the world frame options.world_frame or else
-// the session's world_frame, and the frame step options.frame_step or else the session's. Throws
+// the session's world_frame, and the frame step options.frame_step or else the session's; the
+// cameras' line delays come from the session's calibration file when it exists (CarryLineDelays;
+// a warning when it cannot be read). Throws
 // kt::Error (kBadInput naming the session file) when the session has no board file, a camera has no
 // calibration footage or the world frame is malformed, plus everything CalibrateFootage throws.
 FootageCalibrationResult CalibrateSession(const Session& session,

@@ -131,6 +131,10 @@ class Camera {
 
   // --- Accessors.
   const std::string& name() const { return name_; }
+  // Rolling-shutter line delay (s per row; 0 = global shutter), see set_line_delay.
+  double line_delay_s() const { return line_delay_s_; }
+  // The exposure time of image row position v (pixels) relative to the frame's time (s).
+  double RowTimeOffset(double v) const { return (v - 0.5 * (height_ - 1)) * line_delay_s_; }
   // Image size in pixels; 0×0 when unknown (e.g. an intrinsics file without the size).
   int width() const { return width_; }
   int height() const { return height_; }
@@ -172,6 +176,10 @@ class Camera {
   void set_distortion(DistortionModel model, std::vector<double> coefficients);
   // R must be a rotation matrix (IsRotationMatrix, tolerance 1e-6); t in metres, finite.
   void set_pose(const Eigen::Matrix3d& rotation, const Eigen::Vector3d& translation);
+  // Rolling shutter: row r of a frame is exposed (r − (height − 1)/2) · line_delay_s after the
+  // frame's time (the exposure centre of the middle row); 0 = global shutter. Seconds per row,
+  // finite, 0 … 1e-3.
+  void set_line_delay(double line_delay_s);
 
   // Checks every invariant: finite values, fx, fy > 0, width, height ≥ 0 and both zero or both
   // positive, coefficient count valid for the model, R orthonormal with det +1 (tolerance 1e-6).
@@ -216,6 +224,7 @@ class Camera {
   void UpdateMonotoneRadius();
 
   std::string name_;
+  double line_delay_s_ = 0.0;
   int width_ = 0;
   int height_ = 0;
   double fx_ = 1.0;

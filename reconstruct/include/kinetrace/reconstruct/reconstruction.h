@@ -90,10 +90,15 @@ using FrameDetections = std::vector<std::vector<std::vector<vision::TagDetection
 // the camera frame before that could not be interpolated (the ends of tracks, gaps). kt::Error
 // (kUsage) when the sizes differ, the times are not finite and strictly increasing, fps ≤ 0,
 // frames < 0 or max_gap_s is not finite.
+// Rolling shutter (line_delay_s > 0, s per row, with the image's height in rows): a pixel at row
+// position v of camera frame k was exposed at frame_times_s[k] + (v − (height − 1)/2) ·
+// line_delay_s, and each corner and centre is interpolated through its samples at their own
+// times (kt::Camera::RowTimeOffset); kt::Error (kUsage) for a negative or non-finite delay or a
+// delay without a height.
 std::vector<std::vector<vision::TagDetection>> ResampleDetections(
     const std::vector<std::vector<vision::TagDetection>>& camera_frames,
     const std::vector<double>& frame_times_s, double fps, int frames, double max_gap_s,
-    long* lost = nullptr);
+    long* lost = nullptr, double line_delay_s = 0.0, int image_height = 0);
 
 // Re-times one camera's detections for a known exposure offset: the camera exposes at
 // t + time_offset_s (ResampleDetections with frame k at k / fps + time_offset_s). Returns the

@@ -97,6 +97,17 @@ struct ExposureTiming {
   double RowTime(int row, int height) const;
 };
 
+// The image of the objects that stood still in an exposure (the same pose and grid texture at
+// every instant), kept by RenderExposure for the next exposure of the same camera: a later
+// exposure whose still objects are the same (and rendered with the same supersampling and
+// background) reuses it. Not shared between threads.
+struct StillLayer {
+  std::vector<PlanarObject> objects;
+  FloatImage image;
+  int supersampling = 0;
+  float background_dn = 0.0f;
+};
+
 class Renderer {
  public:
   // Precomputes the undistortion map of `camera`, whose image size must be known (> 0). The
@@ -123,8 +134,10 @@ class Renderer {
   // sub-exposures (equal weights), each rendered from scene_at(row time + shift). With a global
   // shutter the result equals the mean of RenderRadiance over the sub-exposure scenes. Throws
   // kt::Error (kBadInput) for invalid options or timing.
+  // `still` (optional) keeps the still objects' image between exposures of this renderer's camera
+  // (see StillLayer); the result is the same with or without it.
   FloatImage RenderExposure(const SceneAtTime& scene_at, const ExposureTiming& timing,
-                            const RenderOptions& options) const;
+                            const RenderOptions& options, StillLayer* still = nullptr) const;
 
   // The depth (camera z, metres) of the nearest front-facing surface through pixel centres; +inf
   // where the ray hits nothing. `step` > 1 (≤ 64): one ray per step × step block (its middle
