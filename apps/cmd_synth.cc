@@ -1,6 +1,7 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format raw|ffv1|mp4|png] [--fault SPEC ...]
-//   [--seed K] [--board aprilgrid|charuco] [--inverted-board] [--tag-size M] [--height M]
+//   [--seed K] [--board aprilgrid|charuco] [--inverted-board] [--tag-size M] [--print-scale S]
+//   [--height M]
 //   [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
@@ -296,6 +297,10 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
   cmd->add_flag("--inverted-board", opts->inverted_board,
                 "Print the calibration board inverted (white on black; board.toml says so)");
   cmd->add_option("--tag-size", opts->tag_size, "Subject tag size (m)")->check(PositiveNumber());
+  cmd->add_option("--print-scale", opts->o.scene.print_scale,
+                  "Tags as printed: size over --tag-size (0.8-1.2, e.g. 0.97 for a printer's fit "
+                  "to page); the session keeps --tag-size, the footage and truth the printed size")
+      ->check(NumberWithin(0.8, 1.2));
   cmd->add_option("--height", opts->height, "Subject height (m)")->check(NumberWithin(1.0, 2.3));
   cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,
                   "Duration of the calibration sequence (s)")

@@ -249,6 +249,20 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   Scene s;
   s.model = model;
   s.model.AddTagLandmarkMarkers();
+  if (!(o.print_scale >= 0.8 && o.print_scale <= 1.2)) {
+    throw Error::Usage("scene: the tags' print scale must be 0.8–1.2");
+  }
+  if (o.print_scale != 1.0) {  // the tags as printed: every size and landmark scaled
+    for (skeleton::TagAttachment& t : s.model.tags) {
+      t.size_m *= o.print_scale;
+      const auto names = skeleton::TagLandmarkNames(s.model.segments.at(t.segment).name, t.id);
+      const auto offsets = skeleton::TagLandmarkOffsets(t.size_m);
+      for (std::size_t k = 0; k < names.size(); ++k) {
+        const int m = s.model.FindMarker(names[k]);
+        if (m >= 0) s.model.markers[m].location = t.pose * offsets[k];
+      }
+    }
+  }
   s.model.Validate("scene model");
   s.fps = o.fps;
   s.num_frames = static_cast<int>(std::floor(o.seconds * o.fps + 1e-9));

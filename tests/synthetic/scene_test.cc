@@ -234,6 +234,28 @@ TEST(Scene, DeterministicForASeed) {
   EXPECT_NE(c.displacements.front().offset_px, a.displacements.front().offset_px);
 }
 
+// Tags printed 3 % too large: the scene's tags and their landmarks are 3 % larger about each tag's
+// centre, so the truth's corner distances are 1.03 × the nominal edge.
+TEST(Scene, PrintScaleScalesTheTagsAndTheirLandmarks) {
+  SceneOptions o = Small();
+  o.print_scale = 1.03;
+  const skeleton::Model nominal = testing::TaggedLeg();
+  const Scene s = GenerateScene(nominal, o);
+  ASSERT_FALSE(s.model.tags.empty());
+  for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+    const skeleton::TagAttachment& t = s.model.tags[i];
+    EXPECT_DOUBLE_EQ(t.size_m, 1.03 * nominal.tags[i].size_m);
+    const auto names = skeleton::TagLandmarkNames(s.model.segments[t.segment].name, t.id);
+    const Eigen::Vector3d c = s.model.markers[s.model.FindMarker(names[0])].location;
+    const Eigen::Vector3d p0 = s.model.markers[s.model.FindMarker(names[1])].location;
+    const Eigen::Vector3d p1 = s.model.markers[s.model.FindMarker(names[2])].location;
+    EXPECT_NEAR((p1 - p0).norm(), t.size_m, 1e-12);
+    EXPECT_NEAR((t.pose.translation - c).norm(), 0.0, 1e-12);
+  }
+  o.print_scale = 1.5;
+  EXPECT_THROW(GenerateScene(nominal, o), Error);
+}
+
 TEST(Scene, EachFaultChangesExactlyWhatItClaims) {
   const Scene clean = GenerateScene(testing::TaggedLeg(), Small());
   auto with = [](const std::string& spec) {

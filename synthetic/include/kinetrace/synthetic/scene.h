@@ -28,6 +28,10 @@ struct SceneOptions {
   // is at most its frame interval.
   std::vector<double> line_delay_s;
   double seconds = 3.0;
+  // The tags as printed: their size over the nominal one the model (and the session) gives, e.g.
+  // 0.97 for a printer's "fit to page" (0.8–1.2). The scene's model, footage and truth carry the
+  // printed size; the session file keeps the nominal one.
+  double print_scale = 1.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
   double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
