@@ -54,6 +54,7 @@ struct DemoCli {
   bool full_frame = false;
   bool quiet = false;
   std::string realism = "lab";
+  double soft_tissue = 0.0;
 };
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
@@ -71,6 +72,7 @@ synthetic::SynthOptions DemoSynthOptions(const DemoCli& c) {
   }
   synthetic::SynthOptions o = synthetic::DemoLabOptions(c.cameras, w, h, c.seconds, c.seed);
   synthetic::ApplyRealism(synthetic::ParseRealism(c.realism), &o);
+  o.scene.soft_tissue = c.soft_tissue;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
   return o;
@@ -220,6 +222,7 @@ void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs:
   j["joint_angle_rmse_deg"] = num(s.coordinates.rotation_deg);
   j["pelvis_translation_rmse_m"] = num(s.coordinates.translation_m);
   j["realism"] = c.realism;
+  j["soft_tissue"] = c.soft_tissue;
   j["image_formation"] = synthetic::DescribeImageFormation(o);
   j["verdict"] = run.verdict ? reconstruct::ToString(*run.verdict) : "";
   j["fixed"] = run.fixed;
@@ -283,6 +286,10 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
                   "image formation of the footage: lab (default: global shutter, 2 ms exposure, "
                   "H.264 8 Mbit/s), webcam, phone or ideal (see synth --realism)")
       ->check(CLI::IsMember({"ideal", "lab", "webcam", "phone"}));
+  cmd->add_option("--soft-tissue", o->soft_tissue,
+                  "tags moving against their bones (0 = rigid, 1 = typical walking; see synth "
+                  "--soft-tissue); the scores stay against the bone-fixed truth")
+      ->check(NumberWithin(0.0, 5.0));
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   AddThreadsOption(cmd, &o->threads);
   cmd->add_flag("--full-frame", o->full_frame,

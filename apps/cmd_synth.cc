@@ -1,7 +1,7 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format raw|ffv1|mp4|png] [--fault SPEC ...]
 //   [--seed K] [--board aprilgrid|charuco] [--inverted-board] [--tag-size M] [--print-scale S]
-//   [--height M]
+//   [--soft-tissue S] [--height M]
 //   [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
 //   [--supersampling N] [--no-bodies] [--volume XxZ] [--walk-speed M/S] [--fov DEG]
@@ -301,6 +301,11 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Tags as printed: size over --tag-size (0.8-1.2, e.g. 0.97 for a printer's fit "
                   "to page); the session keeps --tag-size, the footage and truth the printed size")
       ->check(NumberWithin(0.8, 1.2));
+  cmd->add_option("--soft-tissue", opts->o.scene.soft_tissue,
+                  "Soft-tissue artefact: tags move against their bones with the joint angles "
+                  "(0 = rigid, 1 = typical walking: 5-10 mm on the thigh; 0-5); the skin's "
+                  "landmarks in truth/landmarks_skin.c3d")
+      ->check(NumberWithin(0.0, 5.0));
   cmd->add_option("--height", opts->height, "Subject height (m)")->check(NumberWithin(1.0, 2.3));
   cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,
                   "Duration of the calibration sequence (s)")

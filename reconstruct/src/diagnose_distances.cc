@@ -192,12 +192,49 @@ void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& poo
   }
 }
 
+// Soft tissue: a pair of unknown length (tags of one segment) whose distance varies with the
+// position while the known distances (every tag's own edges) show no scale error and vary at most
+// a third as much (relative slope): the markers move against each other on the skin, not the
+// measurement. The pair is then reported as kSoftTissue, not systematic.
+void ReclassifySoftTissue(const std::vector<ScaleSample>& pooled, Diagnosis* d) {
+  if (pooled.empty() ||
+      std::find(d->kinds.begin(), d->kinds.end(), ErrorKind::kScale) != d->kinds.end()) {
+    return;
+  }
+  for (const DistanceDiagnosis& dd : d->distances) {
+    if (std::isfinite(dd.expected_m) && dd.systematic) return;  // a known length is off
+  }
+  const double known_slope = d->scale_slope.norm();
+  int moved = 0;
+  double largest = 0.0;
+  for (DistanceDiagnosis& dd : d->distances) {
+    if (!dd.systematic || dd.kind != ErrorKind::kScale || std::isfinite(dd.expected_m)) continue;
+    const double relative_slope = dd.slope.norm() / dd.mean_m;
+    if (!(relative_slope > 3.0 * known_slope)) continue;
+    dd.systematic = false;
+    dd.kind = ErrorKind::kSoftTissue;
+    dd.reasons.push_back(
+        "while every tag keeps its size: markers moving on the skin (soft-tissue artefact), not "
+        "a camera or scale error");
+    ++moved;
+    largest = std::max(largest, dd.sd_m);
+  }
+  if (moved > 0) {
+    d->findings.push_back(
+        Fmt("soft tissue: %d distance(s) between tags of one segment change "
+            "with the motion (sd up to %.1f mm) while every tag keeps its "
+            "size — markers moving on the skin, not a measurement error",
+            moved, 1e3 * largest));
+  }
+}
+
 }  // namespace
 
 void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d) {
   std::vector<ScaleSample> pooled;
   for (const RigidPair& ps : ctx.pairs) d->distances.push_back(DiagnosePair(ctx, ps, &pooled));
   PooledScale(ctx, pooled, d);
+  ReclassifySoftTissue(pooled, d);
 }
 
 }  // namespace kt::reconstruct::internal

@@ -8,8 +8,9 @@ namespace kt::reconstruct {
 namespace {
 
 constexpr ErrorKind kAllKinds[] = {
-    ErrorKind::kNone,       ErrorKind::kCameraPose, ErrorKind::kCameraBias, ErrorKind::kTimeOffset,
-    ErrorKind::kDistortion, ErrorKind::kOutliers,   ErrorKind::kScale,      ErrorKind::kUnexplained,
+    ErrorKind::kNone,       ErrorKind::kCameraPose,  ErrorKind::kCameraBias,
+    ErrorKind::kTimeOffset, ErrorKind::kDistortion,  ErrorKind::kOutliers,
+    ErrorKind::kScale,      ErrorKind::kUnexplained, ErrorKind::kSoftTissue,
 };
 
 }  // namespace
@@ -32,6 +33,8 @@ const char* ToString(ErrorKind kind) {
       return "scale";
     case ErrorKind::kUnexplained:
       return "unexplained";
+    case ErrorKind::kSoftTissue:
+      return "soft_tissue";
   }
   return "?";
 }

@@ -68,20 +68,26 @@ std::vector<skeleton::RigidTransform> SegmentPoses(const Scene& scene, double t)
   return out;
 }
 
+// The tags' world poses from the segments' at coordinates `q` (soft-tissue offsets applied).
 std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene,
-                                               const std::vector<skeleton::RigidTransform>& poses) {
+                                               const std::vector<skeleton::RigidTransform>& poses,
+                                               const double* q) {
   std::vector<skeleton::RigidTransform> out;
   out.reserve(scene.model.tags.size());
-  for (const auto& tag : scene.model.tags) {
+  for (std::size_t i = 0; i < scene.model.tags.size(); ++i) {
+    const auto& tag = scene.model.tags[i];
     const auto& p = poses[tag.segment];
-    out.push_back(
-        {p.rotation * tag.pose.rotation, p.rotation * tag.pose.translation + p.translation});
+    const Eigen::Vector3d local =
+        tag.pose.translation + SoftTissueOffset(scene, static_cast<int>(i), q);
+    out.push_back({p.rotation * tag.pose.rotation, p.rotation * local + p.translation});
   }
   return out;
 }
 
 std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
-  return TagPoses(scene, SegmentPoses(scene, t));
+  Eigen::VectorXd q, qd, qdd;
+  scene.motion.Evaluate(t, &q, &qd, &qdd);
+  return TagPoses(scene, SegmentPoses(scene, t), q.data());
 }
 
 bool Occluded(const Scene& scene, int camera, double t, int tag) {
@@ -103,6 +109,15 @@ bool FrontFacing(const skeleton::RigidTransform& pose, const Eigen::Vector3d& ce
 }
 
 }  // namespace
+
+Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q) {
+  Eigen::Vector3d d = Eigen::Vector3d::Zero();
+  if (scene.soft_tissue.empty()) return d;
+  for (const SoftTissueTerm& t : scene.soft_tissue.at(tag)) {
+    d += t.gain_m_per_rad * (q[t.coordinate] - t.reference);
+  }
+  return d;
+}
 
 double Scene::CaptureTime(int camera, int frame) const {
   const int shown = source_frame.at(camera).at(frame);
@@ -242,6 +257,74 @@ void ApplyFault(const Fault& f, std::size_t fi, std::uint64_t seed, int nc, Scen
 
 }  // namespace
 
+namespace {
+
+// The rotational coordinates that drive segment `seg`'s own joint.
+std::vector<int> JointRotations(const skeleton::Model& m, int seg) {
+  std::vector<int> out;
+  for (const skeleton::JointAxis& a : m.segments[seg].joint.axes) {
+    if (a.kind == skeleton::JointAxis::Kind::kRotation && a.coordinate >= 0 &&
+        m.coordinates[a.coordinate].type == skeleton::Coordinate::Type::kRotational &&
+        std::find(out.begin(), out.end(), a.coordinate) == out.end()) {
+      out.push_back(a.coordinate);
+    }
+  }
+  return out;
+}
+
+// Scene::soft_tissue from SceneOptions::soft_tissue (see there): per tag, the rotations of its
+// segment's joint (not the root's: that is the body's orientation in the room) and of its child
+// segments' joints, each with the cluster's and the tag's own random gain, along the skin (in the
+// tag's plane).
+void SetUpSoftTissue(const SceneOptions& o, Scene* s) {
+  if (!(o.soft_tissue >= 0.0 && o.soft_tissue <= 5.0)) {
+    throw Error::Usage("scene: soft tissue must be 0–5 (1 = typical walking)");
+  }
+  if (o.soft_tissue == 0.0) return;
+  constexpr double kClusterGain = 0.008, kTagGain = 0.002;  // metres per radian at 1
+  const skeleton::Model& m = s->model;
+  Eigen::VectorXd q, qd, qdd;
+  s->motion.Evaluate(0.0, &q, &qd, &qdd);
+  std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 0x50F7115ull);
+  std::normal_distribution<double> normal;
+  auto direction = [&]() {
+    Eigen::Vector3d v(normal(rng), normal(rng), normal(rng));
+    return v.normalized();
+  };
+  const int ns = static_cast<int>(m.segments.size());
+  std::vector<std::vector<int>> drivers(ns);
+  std::vector<std::vector<Eigen::Vector3d>> cluster(ns);
+  for (int seg = 0; seg < ns; ++seg) {
+    if (m.segments[seg].parent >= 0) drivers[seg] = JointRotations(m, seg);
+    for (int child = 0; child < ns; ++child) {
+      if (m.segments[child].parent != seg) continue;
+      for (int c : JointRotations(m, child)) {
+        if (std::find(drivers[seg].begin(), drivers[seg].end(), c) == drivers[seg].end()) {
+          drivers[seg].push_back(c);
+        }
+      }
+    }
+    for (std::size_t k = 0; k < drivers[seg].size(); ++k) {
+      cluster[seg].push_back(o.soft_tissue * kClusterGain * direction());
+    }
+  }
+  s->soft_tissue.assign(m.tags.size(), {});
+  for (std::size_t i = 0; i < m.tags.size(); ++i) {
+    const int seg = m.tags[i].segment;
+    for (std::size_t k = 0; k < drivers[seg].size(); ++k) {
+      const int c = drivers[seg][k];
+      // Along the skin: the component along the tag's normal removed (a tag does not sink into
+      // its segment or lift off it).
+      const Eigen::Vector3d n = m.tags[i].pose.rotation.col(2);
+      Eigen::Vector3d g = cluster[seg][k] + o.soft_tissue * kTagGain * direction();
+      g -= n * n.dot(g);
+      s->soft_tissue[i].push_back({c, q[c], g});
+    }
+  }
+}
+
+}  // namespace
+
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   if (!(o.fps > 0.0) || !(o.seconds > 0.0))
     throw Error::Usage("scene: fps and seconds must be > 0");
@@ -278,6 +361,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
   } else {
     throw Error::Usage("scene: unknown motion '" + o.motion + "' (walk or impact)");
   }
+  SetUpSoftTissue(o, &s);
   RigOptions ro = o.rig;
   ro.seed = o.seed;
   const Rig base = GenerateRig(ro);
@@ -356,12 +440,19 @@ std::vector<PlanarObject> BodyObjects(const Scene& scene, int camera, int frame,
 
 namespace {
 
+// The world displacement of a landmark of tag `tag` (−1: not a tag landmark) by soft tissue.
+Eigen::Vector3d SkinShift(const Scene& scene, const std::vector<skeleton::RigidTransform>& poses,
+                          int tag, const double* q) {
+  if (tag < 0 || scene.soft_tissue.empty()) return Eigen::Vector3d::Zero();
+  return poses[scene.model.tags[tag].segment].rotation * SoftTissueOffset(scene, tag, q);
+}
+
 // The image of landmark `m` in camera `c` with a rolling shutter: the point at the time of the row
 // it lands on, t + (v − (height − 1)/2)·line delay (fixed-point iteration; it contracts by
 // line delay × the image's vertical speed, a small fraction). Float32-rounded positions as in
 // ComputeProjections.
-std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int c, double t,
-                                                        int m) {
+std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int c, double t, int m,
+                                                        int tag) {
   const Camera& cam = scene.true_rig.camera(c);
   const double delay = scene.line_delay_s[c];
   const double mid = 0.5 * (cam.height() - 1);
@@ -372,7 +463,7 @@ std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int 
     scene.motion.Evaluate(tr, &q, &qd, &qdd);
     const Eigen::Vector3d x =
         skeleton::ComputeMarkerPositions(scene.model, q.data()).col(m).cast<float>().cast<double>();
-    px = cam.Project(x);
+    px = cam.Project(x + SkinShift(scene, SegmentPoses(scene, tr), tag, q.data()));
     if (!px) return px;
     const double next = t + ((*px)[1] - mid) * delay;
     if (std::abs(next - tr) < 1e-10) break;
@@ -407,7 +498,7 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
       const Eigen::Matrix3Xd x =
           skeleton::ComputeMarkerPositions(scene.model, q.data()).cast<float>().cast<double>();
       const auto segment_poses = SegmentPoses(scene, t);
-      const auto poses = TagPoses(scene, segment_poses);
+      const auto poses = TagPoses(scene, segment_poses, q.data());
       const Eigen::Vector3d centre = cam.Centre();
       for (int m = 0; m < nm; ++m) {
         Projection p;
@@ -415,8 +506,11 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
         p.camera = c;
         p.landmark = m;
         p.u = p.v = std::numeric_limits<double>::quiet_NaN();
-        const auto px = scene.line_delay_s[c] > 0.0 ? RollingShutterProjection(scene, c, t, m)
-                                                    : cam.Project(x.col(m));
+        // Where the landmark is: on its bone, moved by the skin when it is a tag's.
+        const Eigen::Vector3d xm = x.col(m) + SkinShift(scene, segment_poses, tag_of[m], q.data());
+        const auto px = scene.line_delay_s[c] > 0.0
+                            ? RollingShutterProjection(scene, c, t, m, tag_of[m])
+                            : cam.Project(xm);
         if (px) {
           p.u = (*px)[0];
           p.v = (*px)[1];
@@ -429,7 +523,7 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
         }
         if (vis) {
           // Hidden by another tag's quad between the camera and the landmark?
-          const Eigen::Vector3d dir = x.col(m) - centre;
+          const Eigen::Vector3d dir = xm - centre;
           for (std::size_t k = 0; k < poses.size() && vis; ++k) {
             if (static_cast<int>(k) == own) continue;
             const Eigen::Vector3d n = poses[k].rotation.col(2);
@@ -447,7 +541,7 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
           for (std::size_t k = 0; k < scene.bodies.size() && vis; ++k) {
             const SegmentBox& b = scene.bodies[k];
             if (own < 0 && b.segment == own_segment) continue;
-            if (BoxBlocksPath(b, segment_poses[b.segment], centre, x.col(m))) vis = false;
+            if (BoxBlocksPath(b, segment_poses[b.segment], centre, xm)) vis = false;
           }
         }
         p.visible = vis;
@@ -473,6 +567,29 @@ void WriteLandmarksC3d(const Scene& scene, const std::filesystem::path& root,
     }
   }
   WriteC3d((root / "truth" / "landmarks.c3d").string(), traj);
+}
+
+// With soft tissue, writes truth/landmarks_skin.c3d: the landmarks where the skin carried them
+// (tag landmarks moved by their tag's soft-tissue offset), every frame (m).
+void WriteSkinLandmarksC3d(const Scene& scene, const std::filesystem::path& root,
+                           const std::vector<std::string>& names, const LandmarkTruth& truth) {
+  if (scene.soft_tissue.empty()) return;
+  const std::vector<int> tag_of = MarkerTags(scene.model);
+  const int nf = scene.num_frames;
+  const int nm = static_cast<int>(names.size());
+  MarkerTrajectories traj(nf, names, TimeBase::Constant(scene.fps));
+  traj.set_source_unit(LengthUnit::kMetre);
+  Eigen::VectorXd q, qd, qdd;
+  for (int f = 0; f < nf; ++f) {
+    const double t = scene.FrameTime(f);
+    scene.motion.Evaluate(t, &q, &qd, &qdd);
+    const auto poses = SegmentPoses(scene, t);
+    for (int m = 0; m < nm; ++m) {
+      const Eigen::Vector3d bone = truth.position.block<1, 3>(f, 3 * m).transpose();
+      traj.SetSample(f, m, bone + SkinShift(scene, poses, tag_of[m], q.data()));
+    }
+  }
+  WriteC3d((root / "truth" / "landmarks_skin.c3d").string(), traj);
 }
 
 // Writes truth/derivatives.csv: t, then per landmark x y z vx vy vz ax ay az (m, m/s, m/s²).
@@ -604,6 +721,7 @@ void WriteSceneTruth(const Scene& scene, const std::string& dir) {
   std::vector<std::string> names;
   for (const auto& m : model.markers) names.push_back(m.name);
   WriteLandmarksC3d(scene, root, names, truth);
+  WriteSkinLandmarksC3d(scene, root, names, truth);
   WriteDerivativesCsv(root, names, times, truth);
   WriteCoordinatesMot(model, root, times, truth);
   WriteProjectionsCsv(scene, root);

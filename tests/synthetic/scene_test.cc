@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -18,6 +19,7 @@
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/csv_table.h"
 #include "kinetrace/core/io/file_util.h"
+#include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/reconstruct/error_kind.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/faults.h"
@@ -254,6 +256,69 @@ TEST(Scene, PrintScaleScalesTheTagsAndTheirLandmarks) {
   }
   o.print_scale = 1.5;
   EXPECT_THROW(GenerateScene(nominal, o), Error);
+}
+
+// Soft tissue: the tags move against their bones by a few millimetres, rigidly (a tag keeps its
+// shape), from zero at time 0; the truth's projections are those of the skin's landmarks
+// (truth/landmarks_skin.c3d), while truth/landmarks.c3d stays on the bones.
+TEST(Scene, SoftTissueMovesTagsAgainstTheirBonesAndTheTruthSaysWhere) {
+  SceneOptions o = Small(1.0);
+  o.soft_tissue = 1.0;
+  const skeleton::Model model = testing::TaggedLeg();
+  const Scene s = GenerateScene(model, o);
+  ASSERT_EQ(s.soft_tissue.size(), s.model.tags.size());
+  Eigen::VectorXd q0, q, qd, qdd;
+  s.motion.Evaluate(0.0, &q0, &qd, &qdd);
+  double sum2 = 0.0, largest = 0.0;
+  int n = 0;
+  for (int f = 0; f < s.num_frames; ++f) {
+    s.motion.Evaluate(s.FrameTime(f), &q, &qd, &qdd);
+    for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+      const double d = SoftTissueOffset(s, static_cast<int>(i), q.data()).norm();
+      sum2 += d * d;
+      largest = std::max(largest, d);
+      ++n;
+    }
+  }
+  for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+    EXPECT_NEAR(SoftTissueOffset(s, static_cast<int>(i), q0.data()).norm(), 0.0, 1e-15);
+  }
+  const double rms = std::sqrt(sum2 / n);
+  EXPECT_GT(rms, 0.001);
+  EXPECT_LT(largest, 0.03);
+  // The truth files.
+  kt::testing::TempDir dir;
+  WriteSceneTruth(s, dir.path().string());
+  const MarkerTrajectories bone = ReadMarkerFile(dir.file("truth/landmarks.c3d")).data;
+  const MarkerTrajectories skin = ReadMarkerFile(dir.file("truth/landmarks_skin.c3d")).data;
+  double moved = 0.0;
+  int checked = 0;
+  for (const Projection& p : ComputeProjections(s)) {
+    if (!p.visible || p.camera != 0) continue;
+    const Camera& cam = s.true_rig.camera(0);
+    const auto at_skin = cam.Project(skin.position(p.frame, p.landmark));
+    const auto at_bone = cam.Project(bone.position(p.frame, p.landmark));
+    ASSERT_TRUE(at_skin && at_bone);
+    EXPECT_NEAR((*at_skin - Eigen::Vector2d(p.u, p.v)).norm(), 0.0, 1e-3);
+    moved = std::max(moved, (*at_bone - Eigen::Vector2d(p.u, p.v)).norm());
+    ++checked;
+  }
+  EXPECT_GT(checked, 100);
+  EXPECT_GT(moved, 1.0);  // px: the skin's landmarks are not the bone's
+  // A tag keeps its shape: its corners move together.
+  const auto names = skeleton::TagLandmarkNames(s.model.segments[s.model.tags[0].segment].name,
+                                                s.model.tags[0].id);
+  const auto i0 = skin.FindMarker(names[1]), i2 = skin.FindMarker(names[3]);
+  ASSERT_TRUE(i0 && i2);
+  const std::size_t c0 = *i0, c2 = *i2;
+  for (int f = 0; f < s.num_frames; f += 7) {
+    EXPECT_NEAR((skin.position(f, c0) - skin.position(f, c2)).norm(),
+                (bone.position(f, c0) - bone.position(f, c2)).norm(), 1e-6);
+  }
+  // Without soft tissue no skin file.
+  kt::testing::TempDir rigid;
+  WriteSceneTruth(GenerateScene(model, Small(1.0)), rigid.path().string());
+  EXPECT_FALSE(std::filesystem::exists(rigid.file("truth/landmarks_skin.c3d")));
 }
 
 TEST(Scene, EachFaultChangesExactlyWhatItClaims) {

@@ -25,6 +25,10 @@ enum class ErrorKind {
                  // (the relative bias is Diagnosis::scale_bias)
   kUnexplained,  // "unexplained": a landmark's residuals are not white and no systematic camera
                  // explains them
+  kSoftTissue,   // "soft_tissue": distances between tags of one segment change with the motion
+                 // while every tag keeps its size and the cameras agree — the skin moving the
+                 // markers against the bone. Not a measurement error: reported, never
+                 // systematic (never in Diagnosis::kinds); the relative change over ±1 sd
 };
 
 // The report spelling: "" for kNone (the JSON writes it as null), else the quoted names above.

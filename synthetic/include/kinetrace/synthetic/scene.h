@@ -32,6 +32,15 @@ struct SceneOptions {
   // 0.97 for a printer's "fit to page" (0.8–1.2). The scene's model, footage and truth carry the
   // printed size; the session file keeps the nominal one.
   double print_scale = 1.0;
+  // Soft-tissue artefact: each tag moves against its bone as the skin does, by a translation that
+  // is a linear function of the joint angles of its segment's joint and of its child segments'
+  // joints (relative to the first frame): per rotational coordinate a random direction
+  // (deterministic for the seed) of soft_tissue × 8 mm per radian shared by the segment's tags
+  // (the cluster's rigid part) plus soft_tissue × 2 mm per radian of the tag's own, each along
+  // the skin (the part along the tag's normal removed) (0 = tags rigid on their bones; 1 gives a
+  // few millimetres, up to about 1 cm, in walking). The truth's landmarks stay
+  // bone-fixed; the skin's are written separately (truth/landmarks_skin.c3d).
+  double soft_tissue = 0.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
   double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
@@ -49,6 +58,13 @@ struct TagDisplacement {
   int tag = 0;  // index into Model::tags
   Eigen::Vector2d offset_px = Eigen::Vector2d::Zero();
   bool outlier = false;  // from the outliers fault (else jitter from noise_px)
+};
+
+// One term of a tag's soft-tissue offset (segment frame): gain × (q[coordinate] − reference).
+struct SoftTissueTerm {
+  int coordinate = 0;
+  double reference = 0.0;  // radians: the coordinate at time 0
+  Eigen::Vector3d gain_m_per_rad = Eigen::Vector3d::Zero();
 };
 
 struct Scene {
@@ -70,6 +86,8 @@ struct Scene {
   std::vector<Fault> faults;
   std::uint64_t seed = 1;
   std::vector<SegmentBox> bodies;  // empty unless SceneOptions::render_bodies
+  // Per tag (Model::tags order): its soft-tissue terms; empty without soft tissue.
+  std::vector<std::vector<SoftTissueTerm>> soft_tissue;
 
   // The time of truth frame `frame` (nominal rate).
   double FrameTime(int frame) const { return frame / fps; }
@@ -87,6 +105,10 @@ struct Scene {
 // does not have, a motion the model cannot perform, seconds/fps ≤ 0, or camera_fps not empty
 // and not one positive rate per camera (or giving a camera fewer than 2 frames).
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& options);
+
+// Tag `tag`'s soft-tissue offset from its bone-fixed place (metres, in its segment's frame) at
+// coordinates `q` (Model::coordinates order); zero without soft tissue.
+Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q);
 
 // One tag as camera `camera` sees it in frame `frame`.
 struct TagView {
