@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "../small_lab.h"
 #include "../test_support.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
@@ -100,18 +101,7 @@ TEST(RollingShutterReconstruction, ModelledShutterRemovesTheRowTimeError) {
   // 4 cameras of 640×480 with a 60 µs/row shutter (29 ms readout at 30 fps), 1 ms exposure, the
   // subject walking through the volume at 1.2 m/s.
   kt::testing::TempDir tmp;
-  synthetic::SynthOptions o;
-  o.scene.rig.cameras = 4;
-  o.scene.rig.width = 640;
-  o.scene.rig.height = 480;
-  o.scene.rig.volume_x_m = 1.5;
-  o.scene.rig.volume_z_m = 1.5;
-  o.scene.seconds = 0.8;
-  o.scene.seed = 5;
-  o.scene.walk.speed_m_s = 1.2;
-  o.scene.walk.start_x_m = -0.48;
-  o.render_calibration = false;
-  o.threads = 2;
+  synthetic::SynthOptions o = kt::testing::SmallLabOptions(4, 0.8, 5, 1.2);
   synthetic::ApplyRealism(synthetic::Realism::kWebcam, &o);
   o.scene.line_delay_s = {60e-6};
   o.exposure_s = 1e-3;

@@ -5,6 +5,7 @@
 
 #include <string>
 
+#include "../small_lab.h"
 #include "../test_support.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/core/io/marker_file.h"
@@ -25,19 +26,8 @@ struct SoftTissueRun {
 
 SoftTissueRun RunScene(double soft_tissue) {
   kt::testing::TempDir tmp;
-  synthetic::SynthOptions o;
-  o.scene.rig.cameras = 4;
-  o.scene.rig.width = 640;
-  o.scene.rig.height = 480;
-  o.scene.rig.volume_x_m = 1.5;
-  o.scene.rig.volume_z_m = 1.5;
-  o.scene.seconds = 1.0;
-  o.scene.seed = 2;
-  o.scene.walk.speed_m_s = 0.0;
-  o.scene.walk.start_x_m = 0.0;
+  synthetic::SynthOptions o = kt::testing::SmallLabOptions(4, 1.0, 2);
   o.scene.soft_tissue = soft_tissue;
-  o.render_calibration = false;
-  o.threads = 2;
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
   const std::string dir = tmp.file("s");
   synthetic::WriteSyntheticSession(model, o, dir);

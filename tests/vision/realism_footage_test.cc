@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "../small_lab.h"
 #include "../test_support.h"
 #include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/synthetic/realism.h"
@@ -27,32 +28,6 @@ using kt::testing::ClipScore;
 using kt::testing::TruthTag;
 namespace fs = std::filesystem;
 
-// Per frame of camera `camera`: tag id → truth corners (from ComputeProjections of `scene`).
-std::vector<std::map<int, TruthTag>> TruthOf(const synthetic::Scene& scene, int camera) {
-  std::map<int, std::pair<int, int>> corner_of;
-  for (const auto& tag : scene.model.tags) {
-    const auto names = skeleton::TagLandmarkNames(scene.model.segments[tag.segment].name, tag.id);
-    for (int k = 0; k < 4; ++k) {
-      const int m = scene.model.FindMarker(names[1 + k]);
-      if (m >= 0) corner_of[m] = {tag.id, k};
-    }
-  }
-  const int n = scene.CameraFrames(camera);
-  std::vector<std::map<int, TruthTag>> truth(n);
-  std::vector<std::map<int, int>> visible(n);
-  for (const synthetic::Projection& p : synthetic::ComputeProjections(scene)) {
-    if (p.camera != camera) continue;
-    const auto it = corner_of.find(p.landmark);
-    if (it == corner_of.end()) continue;
-    truth[p.frame][it->second.first].corners[it->second.second] = Eigen::Vector2d(p.u, p.v);
-    if (p.visible) ++visible[p.frame][it->second.first];
-  }
-  for (int f = 0; f < n; ++f) {
-    for (auto& [id, t] : truth[f]) t.visible = visible[f][id] == 4;
-  }
-  return truth;
-}
-
 struct PresetRun {
   synthetic::SynthOptions options;
   synthetic::Scene scene;
@@ -65,17 +40,7 @@ PresetRun WritePreset(const kt::testing::TempDir& tmp, synthetic::Realism realis
                       const std::function<void(synthetic::SynthOptions*)>& edit = {}) {
   PresetRun run;
   synthetic::SynthOptions& o = run.options;
-  o.scene.rig.cameras = 2;
-  o.scene.rig.width = 640;
-  o.scene.rig.height = 480;
-  o.scene.rig.volume_x_m = 1.5;
-  o.scene.rig.volume_z_m = 1.5;
-  o.scene.seconds = 0.6;
-  o.scene.seed = 3;
-  o.scene.walk.speed_m_s = walk_speed_m_s;  // through the volume's centre (0: in place)
-  o.scene.walk.start_x_m = -0.5 * walk_speed_m_s * o.scene.seconds;
-  o.render_calibration = false;
-  o.threads = 2;
+  o = kt::testing::SmallLabOptions(2, 0.6, 3, walk_speed_m_s);
   synthetic::ApplyRealism(realism, &o);
   if (edit) edit(&o);
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
@@ -158,8 +123,8 @@ TEST(RealismFootage, RollingShutterTruthIsWhereTheDetectorFindsTheTags) {
   for (int c = 0; c < 4; ++c) {
     // Where the row-time truth is more than 1 px from the frame-time one (a tag moving ≥ 1 px over
     // its row's offset from the middle row, up to ±7 ms), the detector lands on the row-time one.
-    const TwoTruths t =
-        CompareTruths(web, c, TruthOf(web.scene, c), TruthOf(at_frame_time, c), 1.0);
+    const TwoTruths t = CompareTruths(web, c, kt::testing::TruthTags(web.scene, c),
+                                      kt::testing::TruthTags(at_frame_time, c), 1.0);
     corners += t.corners;
     if (t.corners == 0) continue;
     EXPECT_LT(t.error_a, 0.6) << c;
@@ -180,7 +145,7 @@ TEST(RealismFootage, PresetsWriteTheirCodecAtTheirRate) {
   EXPECT_LT(bits / 0.6, 1.35 * 8e6);
   EXPECT_GT(bits / 0.6, 0.5e6);
   // Detections on lab footage sit at a few tenths of a pixel from the truth.
-  const ClipScore s = Score(lab, 0, TruthOf(lab.scene, 0));
+  const ClipScore s = Score(lab, 0, kt::testing::TruthTags(lab.scene, 0));
   EXPECT_GT(s.detected, 60);
   EXPECT_LT(s.rms, 0.4);
 }

@@ -52,6 +52,34 @@ inline std::uint64_t ClipSeed(std::uint64_t a, std::uint64_t b) {
   return x ^ (x >> 27);
 }
 
+// Per camera frame of `camera`: tag id → its truth corners (synthetic::ComputeProjections of
+// `scene`), visible when all four corners are.
+inline std::vector<std::map<int, TruthTag>> TruthTags(const synthetic::Scene& scene, int camera) {
+  std::map<int, std::pair<int, int>> corner_of;  // landmark index → (tag id, corner)
+  for (const auto& tag : scene.model.tags) {
+    const auto names = skeleton::TagLandmarkNames(scene.model.segments[tag.segment].name, tag.id);
+    for (int k = 0; k < 4; ++k) {
+      const int m = scene.model.FindMarker(names[1 + k]);
+      if (m >= 0) corner_of[m] = {tag.id, k};
+    }
+  }
+  const int n = scene.CameraFrames(camera);
+  std::vector<std::map<int, TruthTag>> truth(n);
+  std::vector<std::map<int, int>> visible_count(n);
+  for (const synthetic::Projection& p : synthetic::ComputeProjections(scene)) {
+    if (p.camera != camera || p.frame < 0 || p.frame >= n) continue;
+    const auto it = corner_of.find(p.landmark);
+    if (it == corner_of.end()) continue;
+    TruthTag& t = truth[p.frame][it->second.first];
+    t.corners[it->second.second] = Eigen::Vector2d(p.u, p.v);
+    if (p.visible) ++visible_count[p.frame][it->second.first];
+  }
+  for (int f = 0; f < n; ++f) {
+    for (auto& [id, t] : truth[f]) t.visible = visible_count[f][id] == 4;
+  }
+  return truth;
+}
+
 inline RenderedClip RenderClip(const ClipOptions& o) {
   RenderedClip clip;
   clip.camera = o.camera;
@@ -94,28 +122,7 @@ inline RenderedClip RenderClip(const ClipOptions& o) {
   for (int i = 0; i < std::max(1, o.threads); ++i) pool.emplace_back(work);
   for (auto& t : pool) t.join();
 
-  // Truth: landmark index → (tag id, corner).
-  std::map<int, std::pair<int, int>> corner_of;
-  for (const auto& tag : scene.model.tags) {
-    const auto names = skeleton::TagLandmarkNames(scene.model.segments[tag.segment].name, tag.id);
-    for (int k = 0; k < 4; ++k) {
-      const int m = scene.model.FindMarker(names[1 + k]);
-      if (m >= 0) corner_of[m] = {tag.id, k};
-    }
-  }
-  clip.truth.resize(n);
-  std::vector<std::map<int, int>> visible_count(n);
-  for (const synthetic::Projection& p : synthetic::ComputeProjections(scene)) {
-    if (p.camera != o.camera || p.frame < 0 || p.frame >= n) continue;
-    const auto it = corner_of.find(p.landmark);
-    if (it == corner_of.end()) continue;
-    TruthTag& t = clip.truth[p.frame][it->second.first];
-    t.corners[it->second.second] = Eigen::Vector2d(p.u, p.v);
-    if (p.visible) ++visible_count[p.frame][it->second.first];
-  }
-  for (int f = 0; f < n; ++f) {
-    for (auto& [id, t] : clip.truth[f]) t.visible = visible_count[f][id] == 4;
-  }
+  clip.truth = TruthTags(scene, o.camera);
   return clip;
 }
 
