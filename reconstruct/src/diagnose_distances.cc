@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <string>
 
 #include "diagnose_context.h"
 
@@ -193,13 +194,20 @@ void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& poo
 }
 
 // Soft tissue: a pair of unknown length (tags of one segment) whose distance varies with the
-// position while the known distances (every tag's own edges) show no scale error and vary at most
-// a third as much (relative slope): the markers move against each other on the skin, not the
-// measurement. The pair is then reported as kSoftTissue, not systematic.
+// position while every camera and every landmark's residuals are random (the cameras agree on
+// where the tags are) and the known distances (every tag's own edges) show no scale error and
+// vary at most a third as much (relative slope): the markers move against each other on the
+// skin, not the measurement. The pair is then reported as kSoftTissue, not systematic.
 void ReclassifySoftTissue(const std::vector<ScaleSample>& pooled, Diagnosis* d) {
   if (pooled.empty() ||
       std::find(d->kinds.begin(), d->kinds.end(), ErrorKind::kScale) != d->kinds.end()) {
     return;
+  }
+  for (const CameraDiagnosis& c : d->cameras) {
+    if (c.systematic) return;
+  }
+  for (const LandmarkDiagnosis& l : d->landmarks) {
+    if (l.systematic) return;
   }
   for (const DistanceDiagnosis& dd : d->distances) {
     if (std::isfinite(dd.expected_m) && dd.systematic) return;  // a known length is off
@@ -220,11 +228,11 @@ void ReclassifySoftTissue(const std::vector<ScaleSample>& pooled, Diagnosis* d) 
     largest = std::max(largest, dd.sd_m);
   }
   if (moved > 0) {
-    d->findings.push_back(
-        Fmt("soft tissue: %d distance(s) between tags of one segment change "
-            "with the motion (sd up to %.1f mm) while every tag keeps its "
-            "size — markers moving on the skin, not a measurement error",
-            moved, 1e3 * largest));
+    d->findings.push_back("soft tissue: " + std::to_string(moved) +
+                          " distance(s) between tags of one segment change with the motion" +
+                          Fmt(" (sd up to %.1f mm)", 1e3 * largest) +
+                          " while every tag keeps its size — markers moving on the skin, not a "
+                          "measurement error");
   }
 }
 

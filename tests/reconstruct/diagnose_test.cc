@@ -607,6 +607,17 @@ TEST(Diagnose, DeterministicForAnyThreadCount) {
   EXPECT_EQ(DiagnosisJson(a), DiagnosisJson(c));
 }
 
+// A rotated camera also makes segment distances vary with the position, but the cameras disagree
+// where the tags are: that is the camera's error, never soft tissue.
+TEST(Diagnose, ASystematicCameraIsNeverCalledSoftTissue) {
+  const Diagnosis d = DiagnoseScene(MakeDiagScene(51, {"camera=2,rotate_deg=0.2"}));
+  EXPECT_TRUE(d.systematic);
+  for (const DistanceDiagnosis& dd : d.distances) {
+    EXPECT_NE(dd.kind, ErrorKind::kSoftTissue) << dd.pair;
+  }
+  for (const std::string& f : d.findings) EXPECT_EQ(f.find("soft tissue"), std::string::npos) << f;
+}
+
 TEST(Diagnose, ReportJsonHasTheIssueKeys) {
   const DiagScene s = MakeDiagScene(61, {"camera=1,bias_px=1,0"});
   const Diagnosis d = DiagnoseScene(s);
