@@ -8,8 +8,15 @@ function(kt_add_test_suite name folder)
   endif()
   add_executable(${name} ${_srcs})
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main kt_warnings kt_test_support)
+  # Sanitized builds: LeakSanitizer ignores the leaks inside system libraries listed in
+  # lsan.supp (also for the kinetrace processes the tests start, which inherit it).
+  set(_lsan "")
+  if(KT_SANITIZE MATCHES "address")
+    set(_lsan "LSAN_OPTIONS=set:suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp")
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "KT_SHARED_DATA_DIR=${KT_SHARED_DATA_DIR}")
+    PROPERTIES ENVIRONMENT "KT_SHARED_DATA_DIR=${KT_SHARED_DATA_DIR}"
+    ENVIRONMENT_MODIFICATION "${_lsan}")
 endfunction()
 
 add_library(kt_test_support INTERFACE)
