@@ -557,7 +557,8 @@ FloatImage Renderer::RenderExposure(const SceneAtTime& scene_at, const ExposureT
     if (b[2] <= b[3]) AddBox(&dirty, b[0], b[1], b[2], b[3]);
   }
   MergeSpans(&dirty);
-  ParallelFor(H, options.threads, 1, [&](long r0, long r1) {
+  // Chunks of rows: each row is independent, the per-chunk work buffers are set up once.
+  ParallelFor(H, options.threads, kRowsPerChunk, [&](long r0, long r1) {
     Work work = statics;
     Work whole;
     InitWork(options, &whole);
