@@ -1,5 +1,8 @@
 // FrameWriter's H.264 / H.265 footage at a chosen bitrate (libx264 / libx265 through libavcodec).
 #include <gtest/gtest.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include <chrono>
 #include <cmath>
@@ -177,6 +180,27 @@ TEST_P(VideoEncoderTest, SameFramesGiveTheSameBytes) {
   ASSERT_GT(a.size(), 1000u);
   EXPECT_TRUE(a == b) << a.size() << " vs " << b.size() << " bytes";
 }
+
+#ifdef __GLIBC__
+// Encoded twice, with the bytes that malloc hands out before they are written set to two
+// different patterns (glibc's M_PERTURB): an encoder that reads memory it has not written gives
+// different files (as libx264's macroblock-tree rate control did, so that one synth session
+// differed from the next).
+TEST_P(VideoEncoderTest, SameBytesWhateverTheHeapHeld) {
+  kt::testing::TempDir dir;
+  const std::vector<Frame> source = MovingTexture(960, 540, 8);
+  std::vector<char> bytes[2];
+  for (int run = 0; run < 2; ++run) {
+    ASSERT_EQ(mallopt(M_PERTURB, run == 0 ? 0x11 : 0xEE), 1);
+    const std::string file = dir.file("run" + std::to_string(run) + ".mp4");
+    Encode(file, source, kFps, At(GetParam(), 2e6));
+    mallopt(M_PERTURB, 0);
+    bytes[run] = Bytes(file);
+  }
+  ASSERT_GT(bytes[0].size(), 1000u);
+  EXPECT_TRUE(bytes[0] == bytes[1]) << bytes[0].size() << " vs " << bytes[1].size() << " bytes";
+}
+#endif
 
 TEST_P(VideoEncoderTest, NonIntegerFrameRate) {
   kt::testing::TempDir dir;

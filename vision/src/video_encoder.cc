@@ -140,6 +140,11 @@ VideoEncoder::VideoEncoder(const std::string& file, const std::string& error_pat
             "cannot set the x265 parameters", scope);
   } else {
     m.Check(av_opt_set(c.priv_data, "preset", "veryfast", 0), "cannot set the x264 preset", scope);
+    // Macroblock-tree rate control reads memory it has not written, so that the same frames
+    // encoded after different heap contents give different files (docs/decisions.md); cameras'
+    // hardware encoders have no such look-ahead either.
+    m.Check(av_opt_set(c.priv_data, "x264-params", "mbtree=0", 0), "cannot set the x264 parameters",
+            scope);
   }
   {
     const std::lock_guard<std::mutex> lock(EncoderOpenMutex());
