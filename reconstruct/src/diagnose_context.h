@@ -290,11 +290,17 @@ std::vector<LandmarkDiagnosis> DiagnoseLandmarks(const DiagnoseContext& ctx);
 void LandmarkNoiseMetres(const DiagnoseContext& ctx, std::vector<LandmarkDiagnosis>* landmarks);
 
 // Appends one DistanceDiagnosis per ctx->pairs (in order; statistics from ≥ 5 frames where both
-// landmarks are valid): a known length is `scale` when its bias is significant at z_α and above
+// landmarks are valid). Errors of neighbouring frames are correlated (compression, tracking,
+// warm-started fits): every test's variance is inflated by (1 + ρ)/(1 − ρ) for the lag-1
+// autocorrelation ρ of its series, and its sample size deflated as much — for a known length its
+// own ρ with ≥ 10 neighbouring frames, at least the one of all known distances together; for an
+// unknown one (which the skin may move) the pooled known one. A known length is
+// `scale` when its bias is significant at α (Student t on effective_samples − 1 dof) and above
 // scale_floor (relative) and distance_floor_m; an unknown one when its dependence on the
-// midpoint (> 10 frames) is significant at q3 and above position_scale_floor. Pooled over the
-// known pairs' relative errors with frame clusters: scale_bias, scale_bias_se, scale_slope (per
-// m), and "scale" in d->kinds (once) with findings. Needs th.
+// midpoint (> 10 effective samples) is significant at q3 and above position_scale_floor. Pooled
+// over the known pairs' relative errors with frame clusters (inflated by the frame means'
+// autocorrelation): scale_bias, scale_bias_se, scale_slope (per m), and "scale" in d->kinds
+// (once) with findings. Needs th.
 void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d);
 
 // One WindowDiagnosis per window of ctx->window frames (ctx->nw, the last one shorter): a

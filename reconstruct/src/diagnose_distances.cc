@@ -7,6 +7,7 @@
 #include <string>
 
 #include "diagnose_context.h"
+#include "diagnose_internal.h"
 
 namespace kt::reconstruct::internal {
 namespace {
@@ -38,10 +39,47 @@ PairSeries SeriesOf(const MarkerTrajectories& lm, const RigidPair& ps) {
   return s;
 }
 
-// Distance regressed on the midpoint (> 10 samples): slope, and for an unknown length the
-// position-dependence verdict.
+// Lag-1 products of a series over consecutive frames (frames ascending): the correlation of the
+// errors of neighbouring frames that compression, tracking and warm-started corner fits give.
+struct Lag1 {
+  double xy = 0.0, xx = 0.0, yy = 0.0;
+  long pairs = 0;
+  void Add(const std::vector<int>& frames, const std::vector<double>& r) {
+    for (std::size_t i = 0; i + 1 < r.size(); ++i) {
+      if (frames[i + 1] != frames[i] + 1) continue;
+      xy += r[i] * r[i + 1];
+      xx += r[i] * r[i];
+      yy += r[i + 1] * r[i + 1];
+      ++pairs;
+    }
+  }
+  // The autocorrelation in [0, kMaxLag1] (negative: 0), NaN with fewer than kMinLag1Pairs.
+  double Rho() const {
+    if (pairs < kMinLag1Pairs || !(xx > 0.0 && yy > 0.0)) return kNaN;
+    return std::clamp(xy / std::sqrt(xx * yy), 0.0, kMaxLag1);
+  }
+  static constexpr long kMinLag1Pairs = 10;
+  static constexpr double kMaxLag1 = 0.9;
+};
+
+// The variance of a mean of samples with lag-1 autocorrelation rho (AR(1)) over that of as many
+// independent ones: n / n_effective = (1 + ρ) / (1 − ρ).
+double Inflation(double rho) { return std::isfinite(rho) ? (1.0 + rho) / (1.0 - rho) : 1.0; }
+
+// The larger of the series' own autocorrelation (when it has enough neighbouring frames) and the
+// one the known distances show together.
+double PairRho(const Lag1& own, double pooled_rho) {
+  const double r = own.Rho();
+  if (!std::isfinite(r)) return pooled_rho;
+  return std::isfinite(pooled_rho) ? std::max(r, pooled_rho) : r;
+}
+
+// Distance regressed on the midpoint (> 10 effective samples): slope, and for an unknown length
+// the position-dependence verdict, its χ² over the inflation of the known distances' pooled
+// autocorrelation — the measurement's; a pair of unknown length has its own residuals move with
+// the skin, which is what the test is to find, not noise to discount.
 void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries& s, double mean,
-               const Eigen::Vector3d& mmid, DistanceDiagnosis* dd) {
+               const Eigen::Vector3d& mmid, double pooled_rho, DistanceDiagnosis* dd) {
   const long n = static_cast<long>(s.dist.size());
   Eigen::Matrix3d mtm = Eigen::Matrix3d::Zero();
   Eigen::Vector3d mtd = Eigen::Vector3d::Zero();
@@ -57,8 +95,10 @@ void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries
     const double r = s.dist[i] - mean - dd->slope.dot(s.mids[i] - mmid);
     rss += r * r;
   }
+  const double inflation = Inflation(pooled_rho);
+  if (!(n / inflation > 10.0)) return;
   const double s2 = rss / (n - 4);
-  const double chi2 = dd->slope.dot(mtm * dd->slope) / s2;
+  const double chi2 = dd->slope.dot(mtm * dd->slope) / (s2 * inflation);
   const double effect = std::sqrt(dd->slope.dot(mtm * dd->slope) / n) / mean;
   if (!std::isfinite(ps.expected) && chi2 > ctx.th.q3 && effect > ctx.opt.position_scale_floor) {
     dd->systematic = true;
@@ -70,8 +110,10 @@ void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries
   }
 }
 
-// One pair's statistics (≥ 5 samples); a known pair's relative errors appended to *pooled.
-DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps,
+// One pair's statistics (≥ 5 samples); a known pair's relative errors appended to *pooled. Its
+// mean is tested with the samples' lag-1 autocorrelation (its own, at least the pooled one): a
+// Student-t test on the effective sample size.
+DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, double pooled_rho,
                                std::vector<ScaleSample>* pooled) {
   const std::vector<std::string>& names = ctx.lm.marker_names();
   const DiagnoseOptions& opt = ctx.opt;
@@ -96,10 +138,17 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps,
   for (long i = 0; i < n; ++i) var += (s.dist[i] - mean) * (s.dist[i] - mean);
   dd.mean_m = mean;
   dd.sd_m = std::sqrt(var / (n - 1));
+  std::vector<double> deviations(n);
+  for (long i = 0; i < n; ++i) deviations[i] = s.dist[i] - mean;
+  Lag1 own;
+  own.Add(s.frames, deviations);
+  dd.effective_samples = n / Inflation(PairRho(own, pooled_rho));
   if (std::isfinite(ps.expected)) {
     dd.bias_m = mean - ps.expected;
-    const double z = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(static_cast<double>(n)));
-    if (z > ctx.th.z_alpha && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
+    const double t = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(dd.effective_samples));
+    const double critical =
+        StudentTUpperQuantile(ctx.th.alpha, std::max(1.0, dd.effective_samples - 1.0));
+    if (t > critical && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
         std::abs(dd.bias_m) > opt.distance_floor_m) {
       dd.systematic = true;
       dd.kind = ErrorKind::kScale;
@@ -110,14 +159,33 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps,
       pooled->push_back({s.frames[i], (s.dist[i] - ps.expected) / ps.expected, s.mids[i]});
     }
   }
-  SlopeTest(ctx, ps, s, mean, mmid, &dd);
+  SlopeTest(ctx, ps, s, mean, mmid, pooled_rho, &dd);
   return dd;
+}
+
+// The lag-1 autocorrelation of the known distances' errors about each pair's mean, over all
+// pairs together (NaN with fewer than Lag1::kMinLag1Pairs neighbouring frames): a bias of one
+// pair shifts its mean, not this.
+double PooledKnownRho(const DiagnoseContext& ctx) {
+  Lag1 all;
+  for (const RigidPair& ps : ctx.pairs) {
+    if (!std::isfinite(ps.expected)) continue;
+    const PairSeries s = SeriesOf(ctx.lm, ps);
+    if (s.dist.size() < 2) continue;
+    double mean = 0.0;
+    for (double x : s.dist) mean += x;
+    mean /= static_cast<double>(s.dist.size());
+    std::vector<double> deviations;
+    for (double x : s.dist) deviations.push_back(x - mean);
+    all.Add(s.frames, deviations);
+  }
+  return all.Rho();
 }
 
 // Pooled relative error regressed on the midpoint with a frame-cluster sandwich: slope into
 // d->scale_slope; returns whether it is systematic, with its effect and χ².
 bool PooledSlope(const DiagnoseContext& ctx, const std::vector<ScaleSample>& pooled, double mean,
-                 Diagnosis* d, double* effect, double* chi2) {
+                 double inflation, Diagnosis* d, double* effect, double* chi2) {
   Eigen::Vector3d mmid = Eigen::Vector3d::Zero();
   for (const ScaleSample& s : pooled) mmid += s.mid;
   mmid /= static_cast<double>(pooled.size());
@@ -147,13 +215,15 @@ bool PooledSlope(const DiagnoseContext& ctx, const std::vector<ScaleSample>& poo
     score += (s.mid - mmid) * (s.e - mean - d->scale_slope.dot(s.mid - mmid));
   }
   meat += score * score.transpose();
-  const Eigen::Matrix3d vs = inv * meat * inv;
+  const Eigen::Matrix3d vs = inflation * (inv * meat * inv);
   *chi2 = d->scale_slope.dot(vs.ldlt().solve(d->scale_slope));
   *effect = std::sqrt(d->scale_slope.dot(mtm * d->scale_slope) / pooled.size());
   return *chi2 > ctx.th.q3 && *effect > ctx.opt.position_scale_floor;
 }
 
-// Pooled relative bias with frame clusters; pooled position dependence.
+// Pooled relative bias with frame clusters, their variance inflated by the lag-1
+// autocorrelation of the frames' mean errors (neighbouring frames are not independent either),
+// a Student-t test on the effective number of frames; pooled position dependence.
 void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& pooled, Diagnosis* d) {
   double e_sum = 0.0;
   const long e_n = static_cast<long>(pooled.size());
@@ -171,14 +241,25 @@ void PooledScale(const DiagnoseContext& ctx, const std::vector<ScaleSample>& poo
     const double r = se.first - se.second * mean;
     v += r * r;
   }
+  std::vector<int> frames;
+  std::vector<double> frame_means;
+  for (const auto& [f, se] : frame_e) {
+    frames.push_back(f);
+    frame_means.push_back(se.first / se.second - mean);
+  }
+  Lag1 lag;
+  lag.Add(frames, frame_means);
+  const double inflation = Inflation(lag.Rho());
   const double gcount = static_cast<double>(frame_e.size());
-  v = v / (static_cast<double>(e_n) * e_n) * gcount / (gcount - 1.0);
+  v = v / (static_cast<double>(e_n) * e_n) * gcount / (gcount - 1.0) * inflation;
   d->scale_bias = mean;
   d->scale_bias_se = std::sqrt(v);
   double effect = 0.0, chi2 = 0.0;
-  const bool slope_systematic = PooledSlope(ctx, pooled, mean, d, &effect, &chi2);
-  const double z = std::abs(mean) / d->scale_bias_se;
-  if (z > ctx.th.z_alpha && std::abs(mean) > ctx.opt.scale_floor) {
+  const bool slope_systematic = PooledSlope(ctx, pooled, mean, inflation, d, &effect, &chi2);
+  const double t = std::abs(mean) / d->scale_bias_se;
+  const double critical =
+      StudentTUpperQuantile(ctx.th.alpha, std::max(1.0, gcount / inflation - 1.0));
+  if (t > critical && std::abs(mean) > ctx.opt.scale_floor) {
     d->kinds.push_back(ErrorKind::kScale);
     d->findings.push_back(Fmt("scale: known distances are %+.2f %% off (± %.2f %%)", 100.0 * mean,
                               100.0 * d->scale_bias_se));
@@ -240,7 +321,10 @@ void ReclassifySoftTissue(const std::vector<ScaleSample>& pooled, Diagnosis* d) 
 
 void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d) {
   std::vector<ScaleSample> pooled;
-  for (const RigidPair& ps : ctx.pairs) d->distances.push_back(DiagnosePair(ctx, ps, &pooled));
+  const double pooled_rho = PooledKnownRho(ctx);
+  for (const RigidPair& ps : ctx.pairs) {
+    d->distances.push_back(DiagnosePair(ctx, ps, pooled_rho, &pooled));
+  }
   PooledScale(ctx, pooled, d);
   ReclassifySoftTissue(pooled, d);
 }

@@ -18,6 +18,12 @@ double NormalUpperQuantile(double alpha);
 double ChiSquareSurvival(double x, int k);
 // x with P(X > x) = alpha for X ~ χ²_k (bisection on ChiSquareSurvival).
 double ChiSquareUpperQuantile(double alpha, int k);
+// P(T > t) for T Student-t with `dof` > 0 degrees of freedom (not necessarily whole: effective
+// sample sizes), from the regularised incomplete beta function; NaN for dof ≤ 0.
+double StudentTSurvival(double t, double dof);
+// t ≥ 0 with P(T > t) = alpha (0 < alpha ≤ 0.5; bisection, capped near 1e6 for dof ≈ 1 and
+// tiny alpha).
+double StudentTUpperQuantile(double alpha, double dof);
 
 // One observation in the joint estimate.
 struct JointObservation {

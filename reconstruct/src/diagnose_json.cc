@@ -98,6 +98,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                      {"bias_m", Number(x.bias_m)},
                      {"sd_m", Number(x.sd_m)},
                      {"samples", x.samples},
+                     {"effective_samples", Number(x.effective_samples)},
                      {"slope_m_per_m", Vector(x.slope)},
                      {"verdict", VerdictText(x.systematic)},
                      {"kind", Kind(x.kind)},

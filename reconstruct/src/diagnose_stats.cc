@@ -1,5 +1,5 @@
-// Normal and chi-square tail probabilities and quantiles for the decision stage's thresholds,
-// and the median.
+// Normal, Student-t and chi-square tail probabilities and quantiles for the decision stage's
+// thresholds, and the median.
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -53,6 +53,54 @@ double ChiSquareUpperQuantile(double alpha, int k) {
   alpha = std::clamp(alpha, 1e-300, 1.0 - 1e-16);
   return InvertSurvival([k](double x) { return ChiSquareSurvival(x, k); }, alpha, 0.0,
                         std::max(10.0, 4.0 * k));
+}
+
+namespace {
+
+// The continued fraction of the regularised incomplete beta function I_x(a, b) (modified Lentz),
+// accurate for x < (a + 1) / (a + b + 2).
+double BetaContinuedFraction(double x, double a, double b) {
+  constexpr double kTiny = 1e-300;
+  double c = 1.0, d = 1.0 - (a + b) * x / (a + 1.0);
+  d = 1.0 / (std::abs(d) < kTiny ? kTiny : d);
+  double h = d;
+  for (int m = 1; m <= 500; ++m) {
+    for (int half = 0; half < 2; ++half) {
+      const double num = half == 0
+                             ? m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m))
+                             : -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0));
+      d = 1.0 + num * d;
+      d = 1.0 / (std::abs(d) < kTiny ? kTiny : d);
+      c = 1.0 + num / c;
+      if (std::abs(c) < kTiny) c = kTiny;
+      h *= c * d;
+      if (half == 1 && std::abs(c * d - 1.0) < 1e-15) return h;
+    }
+  }
+  return h;
+}
+
+// I_x(a, b) for 0 ≤ x ≤ 1, a, b > 0.
+double RegularizedIncompleteBeta(double x, double a, double b) {
+  if (!(x > 0.0)) return 0.0;
+  if (!(x < 1.0)) return 1.0;
+  const double front = std::exp(std::lgamma(a + b) - std::lgamma(a) - std::lgamma(b) +
+                                a * std::log(x) + b * std::log1p(-x));
+  if (x < (a + 1.0) / (a + b + 2.0)) return front * BetaContinuedFraction(x, a, b) / a;
+  return 1.0 - front * BetaContinuedFraction(1.0 - x, b, a) / b;
+}
+
+}  // namespace
+
+double StudentTSurvival(double t, double dof) {
+  if (!(dof > 0.0)) return kNaN;
+  if (t < 0.0) return 1.0 - StudentTSurvival(-t, dof);
+  return 0.5 * RegularizedIncompleteBeta(dof / (dof + t * t), 0.5 * dof, 0.5);
+}
+
+double StudentTUpperQuantile(double alpha, double dof) {
+  alpha = std::clamp(alpha, 1e-300, 0.5);
+  return InvertSurvival([dof](double t) { return StudentTSurvival(t, dof); }, alpha, 0.0, 10.0);
 }
 
 double Median(std::vector<double> v) {

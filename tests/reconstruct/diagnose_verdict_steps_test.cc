@@ -2,6 +2,9 @@
 // rates and the summary on constructed inputs.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "diagnose_steps_fixture.h"
 
 namespace kt::reconstruct {
@@ -24,6 +27,28 @@ TEST(DiagnoseThresholds, BonferroniLevelAndOutlierBound) {
   EXPECT_TRUE(t.OutliersSignificant(2.0, 100));
   EXPECT_FALSE(t.OutliersSignificant(1.05, 100));  // above 1 %, below λ + z_α √λ + 1 ≈ 1.08
   EXPECT_FALSE(t.OutliersSignificant(0.0, 0));
+}
+
+TEST(DiagnoseThresholds, StudentTAgainstClosedForms) {
+  const double pi = std::acos(-1.0);
+  for (double t : {0.0, 0.5, 2.0, 30.0, 1e4}) {
+    // 1 dof (Cauchy): 1/2 − atan(t)/π; 2 dof: 1/2 − t / (2 √(2 + t²)).
+    EXPECT_NEAR(internal::StudentTSurvival(t, 1.0), 0.5 - std::atan(t) / pi,
+                1e-12 + 1e-9 * (0.5 - std::atan(t) / pi))
+        << t;
+    const double s2 = 0.5 - t / (2.0 * std::sqrt(2.0 + t * t));
+    EXPECT_NEAR(internal::StudentTSurvival(t, 2.0), s2, 1e-12 + 1e-8 * s2) << t;
+  }
+  EXPECT_NEAR(internal::StudentTSurvival(-2.0, 2.0), 1.0 - internal::StudentTSurvival(2.0, 2.0),
+              1e-14);
+  // Many dof: the normal tail.
+  EXPECT_NEAR(internal::StudentTSurvival(4.0, 1e6) / internal::NormalSurvival(4.0), 1.0, 1e-4);
+  // 5 dof, two-sided 1 %: 4.032 (tables); 10 dof, one-sided 1e-6: far beyond the normal 4.75.
+  EXPECT_NEAR(internal::StudentTUpperQuantile(0.005, 5.0), 4.0321, 1e-3);
+  EXPECT_NEAR(internal::StudentTSurvival(internal::StudentTUpperQuantile(1e-6, 10.0), 10.0), 1e-6,
+              1e-12);
+  EXPECT_GT(internal::StudentTUpperQuantile(1e-6, 10.0), 2.0 * internal::NormalUpperQuantile(1e-6));
+  EXPECT_NEAR(internal::StudentTUpperQuantile(0.25, 1.0), 1.0, 1e-9);  // tan(π/4)
 }
 
 TEST(DiagnoseRigidPairs, TagNamesAndTheirDistances) {
@@ -91,6 +116,50 @@ TEST(DiagnoseDistances, KnownRigidBodyIsRandomScaledOneIsScale) {
   EXPECT_EQ(e.distances[0].kind, ErrorKind::kScale);
   ASSERT_FALSE(e.kinds.empty());
   EXPECT_EQ(e.kinds[0], ErrorKind::kScale);
+}
+
+// A tag side whose error drifts slowly (1.5 mm × sin over 80 frames, plus 0.1 mm of white
+// noise: a detection that keeps its bias from one frame to the next) about the true length, seen
+// in 40 frames: its mean misses by many independent standard errors, yet over its few effective
+// samples it is random. The same tag 1 % too large with white noise is `scale`.
+TEST(DiagnoseDistances, CorrelatedErrorsAreJudgedOnTheirEffectiveSamples) {
+  const std::vector<std::string> names = {"s_1_0", "s_1_1"};
+  const double side = 0.08, pi = std::acos(-1.0);
+  auto make = [&](StepInputs& in, double scale, double drift_m) {
+    std::mt19937 rng(11);
+    std::normal_distribution<double> n01;
+    for (int f = 0; f < static_cast<int>(in.lm.num_frames()); ++f) {
+      const double e = drift_m * std::sin(2.0 * pi * f / 80.0) + 1e-4 * n01(rng);
+      const Eigen::Vector3d at(0.002 * f, 0.3 * std::sin(0.02 * f), 1.0);
+      in.lm.SetSample(f, 0, at);
+      in.lm.SetSample(f, 1, at + Eigen::Vector3d(side * scale + e, 0.0, 0.0));
+    }
+    auto& ctx = in.Context();
+    ctx.pairs = internal::RigidPairs(in.lm.marker_names(), side);
+    ctx.th = internal::MakeThresholds(20, in.opt);
+    return &ctx;
+  };
+  StepInputs drift(CircleRig(2), 40, names);
+  Diagnosis d;
+  internal::DiagnoseDistances(*make(drift, 1.0, 0.0015), &d);
+  ASSERT_EQ(d.distances.size(), 1u);
+  const DistanceDiagnosis& x = d.distances[0];
+  EXPECT_EQ(x.samples, 40);
+  // The test on independent samples would call it: |bias| over sd/√n far beyond z_α, above
+  // both floors.
+  const double naive_z = std::abs(x.bias_m) / (x.sd_m / std::sqrt(40.0));
+  EXPECT_GT(naive_z, 2.0 * internal::MakeThresholds(20, drift.opt).z_alpha);
+  EXPECT_GT(std::abs(x.bias_m), 0.0005);
+  EXPECT_LT(x.effective_samples, 4.0);
+  EXPECT_FALSE(x.systematic);
+  EXPECT_TRUE(d.kinds.empty());
+
+  StepInputs biased(CircleRig(2), 100, names);
+  Diagnosis e;
+  internal::DiagnoseDistances(*make(biased, 1.01, 0.0), &e);
+  EXPECT_GT(e.distances[0].effective_samples, 60.0);
+  EXPECT_TRUE(e.distances[0].systematic);
+  EXPECT_EQ(e.distances[0].kind, ErrorKind::kScale);
 }
 
 TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {

@@ -250,6 +250,10 @@ struct DistanceDiagnosis {
   int a = 0, b = 0;                                              // landmark indices
   double expected_m = std::numeric_limits<double>::quiet_NaN();  // NaN: unknown (segment pair)
   long samples = 0;
+  // samples over the variance inflation of their lag-1 autocorrelation (AR(1): n (1 − ρ)/(1 + ρ),
+  // ρ the pair's own about its mean, at least the known distances' pooled one, clamped to
+  // [0, 0.9]); the known-length test is a Student-t test on this many.
+  double effective_samples = 0.0;
   double mean_m = std::numeric_limits<double>::quiet_NaN();
   double bias_m = std::numeric_limits<double>::quiet_NaN();  // mean − expected
   double sd_m = std::numeric_limits<double>::quiet_NaN();
