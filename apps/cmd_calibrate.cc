@@ -159,7 +159,8 @@ void RegisterCalibrate(CLI::App& app, Runner* runner) {
   CLI::App* cmd = app.add_subcommand(
       "calibrate", "Calibrate cameras (intrinsics, extrinsics) from calibration-board footage");
   cmd->add_option("--session", o->session,
-                  "session.toml (board, calibration footage and world frame from it)");
+                  "session.toml or its folder (board, calibration footage and world frame from it)")
+      ->transform(SessionFile());
   cmd->add_option("--board", o->board, "board description (board.toml)");
   cmd->add_option("--footage", o->footage,
                   "one video file or image folder per camera, in rig order (cameras are named "

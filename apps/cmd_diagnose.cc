@@ -132,7 +132,9 @@ void RegisterDiagnose(CLI::App& app, Runner* runner) {
       ->required();
   cmd->add_option("--tag-size", opts->tag_size, "Tag edge (m) for the known rigid distances")
       ->check(PositiveNumber());
-  cmd->add_option("--session", opts->session, "Session TOML (tag size from [markers])");
+  cmd->add_option("--session", opts->session,
+                  "Session TOML or its folder (tag size from [markers])")
+      ->transform(SessionFile());
   cmd->add_flag("--fix", opts->fix, "Apply the safe corrections and re-triangulate");
   cmd->add_option("--out", opts->out, "Fixed landmarks C3D (default: <landmarks>_fixed.c3d)");
   cmd->add_option("--fixed-residuals", opts->fixed_residuals,

@@ -211,7 +211,9 @@ void RegisterReconstruct(CLI::App& app, Runner* runner) {
       "reconstruct",
       "Detect the AprilTag markers in every camera's footage and triangulate the landmarks "
       "(C3D with residuals and camera masks, plus the per-observation residual table)");
-  cmd->add_option("--session", o->session, "session file (cameras, footage, marker map)");
+  cmd->add_option("--session", o->session,
+                  "session file or its folder (cameras, footage, marker map)")
+      ->transform(SessionFile());
   cmd->add_option("--calibration", o->calibration,
                   "calibration TOML (default: the session's [calibration] file)");
   cmd->add_option("--footage", o->footage,

@@ -74,7 +74,10 @@ void RegisterRun(CLI::App& app, Runner* runner) {
       "insufficient one (too few observations to test), 1 when the fit failed (more than half "
       "of its frames failed; the report is still written), 3 when no model marker matches a "
       "landmark (bad input).");
-  cmd->add_option("session", o->session, "session file (see README, \"Session file\")")->required();
+  cmd->add_option("session", o->session,
+                  "session file or its folder (see README, \"Session file\")")
+      ->required()
+      ->transform(SessionFile());
   cmd->add_option("--out", o->out, "output folder (default kinetrace-out)");
   AddThreadsOption(cmd, &o->threads);
   const auto stages =

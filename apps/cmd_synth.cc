@@ -193,6 +193,9 @@ int RunSynth(const SynthCli& c) {
                          " fps): lower it or --fps");
     }
   }
+  if (o.format != vision::FootageFormat::kMp4 && !c.Given("--bitrate-mbps")) {
+    o.encoding.bitrate_bps = 0.0;  // a preset's compression: for mp4 only (lossless otherwise)
+  }
   if (o.encoding.bitrate_bps > 0.0 && o.format != vision::FootageFormat::kMp4) {
     throw Error::Usage("--bitrate-mbps needs --format mp4");
   }

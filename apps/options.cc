@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <functional>
 #include <utility>
 
@@ -31,6 +32,22 @@ CLI::Validator FiniteNumber(std::function<bool(double)> ok, const std::string& b
 }
 
 }  // namespace
+
+CLI::Validator SessionFile() {
+  return CLI::Validator(
+      [](std::string& input) -> std::string {
+        namespace fs = std::filesystem;
+        std::error_code ec;
+        if (!fs::is_directory(input, ec)) return {};
+        const fs::path file = fs::path(input) / "session.toml";
+        if (!fs::is_regular_file(file, ec)) {
+          return "'" + input + "' is a folder without a session.toml";
+        }
+        input = file.string();
+        return {};
+      },
+      "SESSION.toml or its folder");
+}
 
 CLI::Validator PositiveNumber() {
   return FiniteNumber([](double v) { return v > 0.0; }, "> 0", "POSITIVE");

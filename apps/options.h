@@ -12,6 +12,10 @@ void AddThreadsOption(CLI::App* cmd, int* threads);
 // -q,--quiet, `what` saying what it silences.
 void AddQuietFlag(CLI::App* cmd, bool* quiet, const std::string& what);
 
+// A session file, or a folder holding one as session.toml (replaced by that file's path); a
+// folder without one is an error naming it.
+CLI::Validator SessionFile();
+
 // Validators of floating-point options. Each accepts only a finite number (NaN and infinity are
 // rejected) in its range; the message names the bound with %g ("must be a finite number > 0,
 // got '-1'"), and CLI11 prefixes the option's name.

@@ -150,6 +150,21 @@ TEST(RunFit, ResumingAFolderNoRunWroteIsRefused) {
   EXPECT_TRUE(fs::exists(dir.file("out/landmarks_smoothed.c3d")));
 }
 
+// A folder is read as the session.toml it holds; one without is a usage error naming it, and
+// nothing is written.
+TEST(RunSession, AFolderWithoutASessionFileIsNamed) {
+  TempDir dir;
+  fs::create_directories(dir.file("empty"));
+  for (const std::string& args :
+       {"run " + Quote(dir.file("empty")) + " --out " + Quote(dir.file("out")),
+        "calibrate --session " + Quote(dir.file("empty")) + " --out " + Quote(dir.file("out"))}) {
+    const auto r = RunKinetrace(args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.all;
+    EXPECT_NE(r.all.find("empty' is a folder without a session.toml"), std::string::npos) << r.all;
+    EXPECT_FALSE(fs::exists(dir.file("out"))) << args;
+  }
+}
+
 TEST(RunEndToEnd, CleanSessionHasNoFaultyCameraAndIsWithinTheErrorBounds) {
   TempDir dir;
   const std::string session = dir.file("s");
@@ -189,10 +204,10 @@ TEST(RunEndToEnd, RotatedCameraIsSystematicNamedAndFixed) {
   auto r = RunKinetrace("synth --out " + Quote(session) + kSynthArgs +
                         " --fault camera=2,rotate_deg=0.3");
   ASSERT_EQ(r.exit_code, 0) << r.all;
-  // The lab's (claimed) calibration has the fault; the run uses it as given.
+  // The lab's (claimed) calibration has the fault; the run uses it as given (the session named
+  // by its folder).
   const std::string run = dir.file("run");
-  r = RunKinetrace("run " + Quote(session + "/session.toml") + " --out " + Quote(run) +
-                   " --threads 2 --quiet");
+  r = RunKinetrace("run " + Quote(session) + " --out " + Quote(run) + " --threads 2 --quiet");
   EXPECT_EQ(r.exit_code, 4) << r.all;
   const nlohmann::json diag = ReadJson(run + "/diagnosis.json");
   EXPECT_EQ(diag["overall"], "systematic");

@@ -353,6 +353,13 @@ TEST(SynthCli, RealismPresetAndOverrides) {
           .trial.substr(kt::ReadSessionToml(web + "/session.toml").cameras[0].trial.size() - 4),
       ".mp4");
 
+  // A lossless format with a preset: the preset's images without its compression.
+  r = RunKinetrace("synth --out " + Quote(dir.file("web_ffv1")) +
+                   " --cameras 2 --seconds 0.2 --realism webcam --format ffv1 --no-footage");
+  ASSERT_EQ(r.exit_code, 0) << r.all;
+  EXPECT_NE(r.all.find("realism webcam: rolling shutter 30 µs/row"), std::string::npos) << r.all;
+  EXPECT_EQ(r.all.find("Mbit/s"), std::string::npos) << r.all;
+
   const std::string lab = dir.file("lab");
   r = RunKinetrace("synth --out " + Quote(lab) +
                    " --cameras 2 --seconds 0.2 --realism lab --exposure-ms 1 "
