@@ -281,7 +281,8 @@ struct WhitenessSums {
 WhitenessSums Lag1Sums(const DiagnoseContext& ctx);
 // Landmark verdicts, in landmark order: noise_sigma_px and chi2_ratio (a reason when χ² is
 // significant at z_α and the ratio > 1.5), lag1_autocorr (systematic when above
-// autocorr_tolerance, significant at z_α and its correlated part > landmark_floor_px; kind
+// autocorr_tolerance, significant at z_α and its correlated part > landmark_floor_px and
+// > landmark_floor_sigmas · sigma; kind
 // camera_cause or "unexplained"), outliers (significant and in ≥ min_outlier_points frames).
 // Needs sigma, th, camera_cause; noise_sigma_m is left to LandmarkNoiseMetres.
 std::vector<LandmarkDiagnosis> DiagnoseLandmarks(const DiagnoseContext& ctx);

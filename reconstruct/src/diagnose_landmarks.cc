@@ -21,7 +21,8 @@ void NoiseTest(const DiagnoseContext& ctx, double ss, double dof, LandmarkDiagno
 }
 
 // Residuals not white: lag-1 autocorrelation above the tolerance, significant, and its
-// correlated part of practical size.
+// correlated part of practical size — above landmark_floor_px and landmark_floor_sigmas times
+// the footage's detector noise.
 void WhitenessTest(const DiagnoseContext& ctx, double num, double den, double pairs_n,
                    double used_components, double dof, LandmarkDiagnosis* ld) {
   if (!(den > 0.0 && pairs_n > 0)) return;
@@ -34,8 +35,9 @@ void WhitenessTest(const DiagnoseContext& ctx, double num, double den, double pa
       std::isfinite(ld->noise_sigma_px)
           ? std::sqrt(std::max(ld->lag1_autocorr, 0.0) * used_components / dof) * ld->noise_sigma_px
           : std::numeric_limits<double>::infinity();
+  const double floor_px = std::max(opt.landmark_floor_px, opt.landmark_floor_sigmas * ctx.sigma);
   if (ld->lag1_autocorr > opt.autocorr_tolerance && z > ctx.th.z_alpha &&
-      correlated_px > opt.landmark_floor_px) {
+      correlated_px > floor_px) {
     ld->systematic = true;
     ld->kind = ctx.camera_cause == ErrorKind::kNone ? ErrorKind::kUnexplained : ctx.camera_cause;
     ld->reasons.push_back(

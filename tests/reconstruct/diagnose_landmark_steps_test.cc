@@ -138,8 +138,14 @@ TEST(DiagnoseLandmarks, WhiteNoiseAtTheDetectorLevelIsRandomCorrelatedIsNot) {
   EXPECT_FALSE(white.systematic);
   EXPECT_NEAR(white.chi2_ratio, 1.0, 1e-12);
   EXPECT_NEAR(white.noise_sigma_px, 0.1 * std::sqrt(2.0), 1e-12);
-  const LandmarkDiagnosis slow =
+  // A slow error of the detector noise's size: what clean compressed footage shows (its
+  // correlated part 0.2 px, below 3 σ), random; 0.8 px is not.
+  const LandmarkDiagnosis small =
       verdict([](int f) { return 0.2 * std::cos(2.0 * std::numbers::pi * f / 100.0); });
+  EXPECT_GT(small.lag1_autocorr, 0.9);
+  EXPECT_FALSE(small.systematic);
+  const LandmarkDiagnosis slow =
+      verdict([](int f) { return 0.8 * std::cos(2.0 * std::numbers::pi * f / 100.0); });
   EXPECT_TRUE(slow.systematic);
   EXPECT_EQ(slow.kind, ErrorKind::kUnexplained);
   EXPECT_GT(slow.lag1_autocorr, 0.9);

@@ -337,6 +337,7 @@ TEST(Diagnose, CorrelatedErrorNeedsPracticalSize) {
     EXPECT_FALSE(d.systematic);
     DiagnoseOptions no_floor;
     no_floor.landmark_floor_px = 0.0;
+    no_floor.landmark_floor_sigmas = 0.0;
     const Diagnosis d0 =
         Diagnose(s.claimed, rr.landmarks, rr.observations, s.map.tag_size_m, no_floor);
     int flagged = 0;
