@@ -202,6 +202,37 @@ TEST_P(VideoEncoderTest, SameBytesWhateverTheHeapHeld) {
 }
 #endif
 
+// A clip of fewer frames than the encoder's B-frame look-ahead, at 5 fps, after a longer clip in
+// the same process (synth's calibration stills after its trial footage): libx265's B-frame
+// timing then gave a decode time after the presentation time, and the mp4 muxer refused the
+// packet.
+TEST_P(VideoEncoderTest, AShortClipAfterALongOne) {
+  kt::testing::TempDir dir;
+  // A still, smooth room with a dark square crossing it, and sensor noise (the encoder then
+  // places B-frames).
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 2.0);
+  std::vector<Frame> source(60);
+  for (int k = 0; k < 60; ++k) {
+    Frame& f = source[k];
+    f.width = 960;
+    f.height = 540;
+    f.pixels.resize(960 * 540);
+    for (int y = 0; y < 540; ++y) {
+      for (int x = 0; x < 960; ++x) {
+        double v = 100.0 + 60.0 * std::sin(0.01 * x) * std::cos(0.013 * y);
+        if (std::abs(x - 300 - 3 * k) < 40 && std::abs(y - 270) < 40) v = 20.0;
+        f.pixels[static_cast<std::size_t>(y) * 960 + x] =
+            static_cast<std::uint8_t>(std::clamp(v + noise(rng), 0.0, 255.0));
+      }
+    }
+  }
+  Encode(dir.file("long.mp4"), source, kFps, At(GetParam(), 15e6));
+  const std::vector<Frame> two(source.begin() + 20, source.begin() + 22);
+  Encode(dir.file("short.mp4"), two, 5.0, At(GetParam(), 15e6));
+  EXPECT_EQ(Decode(dir.file("short.mp4")).size(), 2u);
+}
+
 TEST_P(VideoEncoderTest, NonIntegerFrameRate) {
   kt::testing::TempDir dir;
   const std::vector<Frame> source = MovingTexture(320, 240, 31);

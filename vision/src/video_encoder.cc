@@ -136,7 +136,11 @@ VideoEncoder::VideoEncoder(const std::string& file, const std::string& error_pat
   if (m.format->oformat->flags & AVFMT_GLOBALHEADER) c.flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
   if (h265) {
     m.Check(av_opt_set(c.priv_data, "preset", "fast", 0), "cannot set the x265 preset", scope);
-    m.Check(av_opt_set(c.priv_data, "x265-params", "pools=none:frame-threads=1:log-level=error", 0),
+    // No B-frames: a clip shorter than libx265's B-frame look-ahead encoded after another clip
+    // in the same process got a decode time after its presentation time, which the mp4 muxer
+    // refuses (docs/decisions.md); phones' hardware encoders mostly use none either.
+    m.Check(av_opt_set(c.priv_data, "x265-params",
+                       "pools=none:frame-threads=1:bframes=0:log-level=error", 0),
             "cannot set the x265 parameters", scope);
   } else {
     m.Check(av_opt_set(c.priv_data, "preset", "veryfast", 0), "cannot set the x264 preset", scope);
