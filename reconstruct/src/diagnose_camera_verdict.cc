@@ -65,8 +65,22 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
   // line_delay_us), and rows read top to bottom only: a negative delay is what another camera's
   // error leaves in this one's held-out residuals far more often than a camera mounted upside
   // down.
-  if (ctx.rig.camera(c).line_delay_s() == 0.0 && cd->line_delay_chi2 > th.q1 &&
-      cd->line_delay_effect_px > opt.rolling_shutter_floor_px && cd->line_delay_us > 0.0) {
+  // A sensor reads its rows out within one frame interval, and this estimate is good to a
+  // factor 2 (it weighs the other cameras equally): a readout beyond two frame intervals is what
+  // other errors leave in the delay's column, not a shutter.
+  std::string unreadable_note;
+  const double readout_s = 1e-6 * cd->line_delay_us * ctx.rig.camera(c).height();
+  const bool readable = !(ctx.fps > 0.0) || readout_s <= 2.0 / ctx.fps;
+  const bool shutter = ctx.rig.camera(c).line_delay_s() == 0.0 && cd->line_delay_chi2 > th.q1 &&
+                       cd->line_delay_effect_px > opt.rolling_shutter_floor_px &&
+                       cd->line_delay_us > 0.0;
+  if (shutter && !readable) {
+    unreadable_note =
+        Fmt("line delay %.1f µs would read the frame out in %.1f ms, more than twice the frame "
+            "interval (%.1f ms): not taken for a rolling shutter",
+            cd->line_delay_us, 1e3 * readout_s, 1e3 / ctx.fps);
+  }
+  if (shutter && readable) {
     found.push_back({ErrorKind::kRollingShutter, cd->line_delay_effect_px, cd->line_delay_us,
                      Fmt("rows exposed %.1f µs apart (± %.1f µs, image effect %.2f px RMS): ",
                          cd->line_delay_us, cd->line_delay_se_us, cd->line_delay_effect_px) +
@@ -95,6 +109,7 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
     for (const Candidate& f : found)
       cd->reasons.push_back(std::string(ToString(f.kind)) + ": " + f.reason);
   }
+  if (!unreadable_note.empty()) cd->reasons.push_back(unreadable_note);
   if (cd->observations > 0) {
     cd->reasons.push_back(Fmt("held-out mean residual (%.3f, %.3f) px, χ²₂ = %.1f", cd->bias_px.x(),
                               cd->bias_px.y(), cd->bias_chi2));

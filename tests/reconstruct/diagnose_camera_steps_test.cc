@@ -101,7 +101,7 @@ TEST(DiagnoseCameraOutliers, GrossHeldOutResidualsOnly) {
 }
 
 TEST(DiagnoseCameraVerdict, LargestSignificantEffectFirst) {
-  StepInputs in(CircleRig(2), 1, {"a"});
+  StepInputs in(CircleRig(2), 1, {"a"}, 30.0);
   auto& ctx = in.Context();
   ctx.joint.ok = true;
   ctx.th = internal::MakeThresholds(20, in.opt);
@@ -146,6 +146,23 @@ TEST(DiagnoseCameraVerdict, LargestSignificantEffectFirst) {
   faint.reasons.clear();
   internal::CameraVerdict(ctx, 1, 3.0, &faint);
   EXPECT_EQ(faint.kind, ErrorKind::kTimeOffset);
+  // A delay that would read the rows out in more than two frame intervals is no shutter: said
+  // so.
+  const double rows = ctx.rig.camera(1).height();
+  CameraDiagnosis slow = rolling;
+  slow.reasons.clear();
+  slow.line_delay_us = 2.2e6 / (ctx.fps * rows);  // 2.2 frame intervals
+  internal::CameraVerdict(ctx, 1, 3.0, &slow);
+  EXPECT_EQ(slow.kind, ErrorKind::kTimeOffset);
+  bool said = false;
+  for (const std::string& r : slow.reasons)
+    said |= r.find("more than twice the frame interval") != std::string::npos;
+  EXPECT_TRUE(said);
+  CameraDiagnosis fits = rolling;
+  fits.reasons.clear();
+  fits.line_delay_us = 1.6e6 / (ctx.fps * rows);
+  internal::CameraVerdict(ctx, 1, 3.0, &fits);
+  EXPECT_EQ(fits.kind, ErrorKind::kRollingShutter);
 }
 
 }  // namespace
