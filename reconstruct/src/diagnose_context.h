@@ -307,7 +307,8 @@ void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d);
 // One WindowDiagnosis per window of ctx->window frames (ctx->nw, the last one shorter): a
 // transient `camera_bias` of the camera whose detrended held-out mean (≥ 20 inlier residuals in
 // ≥ 5 frames) is significant at q2 and largest above transient_floor_px (a reason only where a
-// systematic camera explains it), else `outliers` when the window's count is significant.
+// systematic camera explains it), else `outliers` when the window's count is significant and
+// its outliers lie in ≥ min_outlier_points frames.
 // Needs camera_fit_*, th, camera_cause.
 std::vector<WindowDiagnosis> DiagnoseWindows(const DiagnoseContext& ctx);
 

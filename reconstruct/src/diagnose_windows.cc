@@ -11,7 +11,8 @@ namespace {
 struct WindowSums {
   std::vector<std::vector<ClusterMean>> shift;
   std::vector<long> total;
-  std::vector<double> out;  // a pair outlier counts half, as for the landmarks
+  std::vector<double> out;      // a pair outlier counts half, as for the landmarks
+  std::vector<int> out_frames;  // frames with an outlier
 };
 
 WindowSums SumWindows(const DiagnoseContext& ctx) {
@@ -20,15 +21,23 @@ WindowSums SumWindows(const DiagnoseContext& ctx) {
   s.shift.assign(nw, std::vector<ClusterMean>(ctx.nc));
   s.total.assign(nw, 0);
   s.out.assign(nw, 0.0);
-  for (const Obs& o : ctx.obs) {
+  s.out_frames.assign(nw, 0);
+  std::vector<int> last_out_frame(nw, -1);
+  auto count_frame = [&](int w, int frame) {
+    if (last_out_frame[w] != frame) ++s.out_frames[w];
+    last_out_frame[w] = frame;
+  };
+  for (const Obs& o : ctx.obs) {  // in frame order
     const int w = std::min(nw - 1, o.frame / ctx.window);
     if (o.pair_tested) {
       ++s.total[w];
       s.out[w] += o.pair_outlier ? 0.5 : 0.0;
+      if (o.pair_outlier) count_frame(w, o.frame);
     }
     if (!o.held_out.allFinite()) continue;
     ++s.total[w];
     s.out[w] += o.outlier;
+    if (o.outlier) count_frame(w, o.frame);
     if (!o.inlier) continue;
     const Eigen::Vector2d v = o.velocity.allFinite() ? o.velocity : Eigen::Vector2d::Zero();
     s.shift[w][o.camera].Add(
@@ -63,7 +72,9 @@ void WindowVerdict(const DiagnoseContext& ctx, const WindowSums& s, int w, Windo
                                            best));
   } else if (wd->systematic) {
     wd->reasons.push_back(Fmt("camera shifted by %.2f px in this window", best));
-  } else if (ctx.th.OutliersSignificant(s.out[w], s.total[w])) {
+  } else if (ctx.th.OutliersSignificant(s.out[w], s.total[w]) &&
+             s.out_frames[w] >= ctx.opt.min_outlier_points) {
+    // As for a landmark: outliers in at least min_outlier_points frames, not one awkward moment.
     wd->systematic = true;
     wd->kind = ErrorKind::kOutliers;
     wd->magnitude = s.out[w] / s.total[w];

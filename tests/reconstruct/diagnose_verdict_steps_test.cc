@@ -2,6 +2,7 @@
 // rates and the summary on constructed inputs.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -197,6 +198,46 @@ TEST(DiagnoseWindows, TransientShiftOfOneCameraInOneWindow) {
   // With a systematic camera the shift is its effect, not a transient.
   ctx.camera_cause = ErrorKind::kCameraPose;
   EXPECT_FALSE(internal::DiagnoseWindows(ctx)[1].systematic);
+}
+
+// A window's outliers: significant by count, yet one or two awkward frames are not a burst; the
+// same count spread over four frames is.
+TEST(DiagnoseWindows, OutlierBurstNeedsSeveralFrames) {
+  auto window = [](const std::vector<int>& outlier_frames) {
+    StepInputs in(CircleRig(3), 30, {"a", "b"});
+    in.opt.window_frames = 30;
+    auto& ctx = in.Context();
+    ctx.window = 30;
+    ctx.nw = 1;
+    ctx.th = internal::MakeThresholds(20, in.opt);
+    ctx.camera_fit_a.assign(3, Eigen::Vector2d::Zero());
+    ctx.camera_fit_delta.assign(3, 0.0);
+    std::vector<int> left = outlier_frames;  // one outlier per listed frame (listed twice: two)
+    for (int f = 0; f < 30; ++f) {
+      for (int l = 0; l < 2; ++l) {
+        for (int c = 0; c < 3; ++c) {
+          Obs o;
+          o.frame = f;
+          o.landmark = l;
+          o.camera = c;
+          o.held_out = Eigen::Vector2d(0.01 * c, -0.01 * l);
+          const auto it = std::find(left.begin(), left.end(), f);
+          o.outlier = it != left.end();
+          if (o.outlier) left.erase(it);
+          o.inlier = !o.outlier;
+          ctx.obs.push_back(o);
+        }
+      }
+    }
+    return internal::DiagnoseWindows(ctx)[0];
+  };
+  // 180 observations: 4 outliers are 2.2 %, far beyond the Poisson bound.
+  const WindowDiagnosis two_frames = window({3, 3, 17, 17});
+  EXPECT_FALSE(two_frames.systematic);
+  const WindowDiagnosis four_frames = window({3, 9, 17, 25});
+  EXPECT_TRUE(four_frames.systematic);
+  EXPECT_EQ(four_frames.kind, ErrorKind::kOutliers);
+  EXPECT_NEAR(four_frames.magnitude, 4.0 / 180.0, 1e-12);
 }
 
 TEST(DiagnoseOutlierRates, PairOutliersOfTwoCamerasSplitEvenly) {

@@ -118,7 +118,8 @@ struct DiagnoseOptions {
   // bias and time terms): the few tenths of a pixel a detector errs on an oblique or partly
   // hidden tag are beyond 5 σ of a precise detector's noise, but not a gross error.
   double outlier_floor_px = 0.5;
-  // A landmark's outliers are systematic only when they occur in at least this many frames.
+  // A landmark's, or a time window's, outliers are systematic only when they occur in at least
+  // this many frames.
   int min_outlier_points = 3;
   // A known distance of one landmark pair is off only by more than this as well (m): the
   // sub-millimetre bias one tag's corner detection can carry is not a calibration error (the
