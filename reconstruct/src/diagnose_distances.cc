@@ -39,6 +39,17 @@ PairSeries SeriesOf(const MarkerTrajectories& lm, const RigidPair& ps) {
   return s;
 }
 
+// The series' distances less their mean (in *mean).
+std::vector<double> Deviations(const PairSeries& s, double* mean) {
+  *mean = 0.0;
+  for (double x : s.dist) *mean += x;
+  *mean /= static_cast<double>(s.dist.size());
+  std::vector<double> d;
+  d.reserve(s.dist.size());
+  for (double x : s.dist) d.push_back(x - *mean);
+  return d;
+}
+
 // Lag-1 products of a series over consecutive frames (frames ascending): the correlation of the
 // errors of neighbouring frames that compression, tracking and warm-started corner fits give.
 struct Lag1 {
@@ -113,8 +124,8 @@ void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries
 // One pair's statistics (≥ 5 samples); a known pair's relative errors appended to *pooled. Its
 // mean is tested with the samples' lag-1 autocorrelation (its own, at least the pooled one): a
 // Student-t test on the effective sample size.
-DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, double pooled_rho,
-                               std::vector<ScaleSample>* pooled) {
+DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries& s,
+                               double pooled_rho, std::vector<ScaleSample>* pooled) {
   const std::vector<std::string>& names = ctx.lm.marker_names();
   const DiagnoseOptions& opt = ctx.opt;
   DistanceDiagnosis dd;
@@ -122,34 +133,28 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, 
   dd.a = ps.a;
   dd.b = ps.b;
   dd.expected_m = ps.expected;
-  const PairSeries s = SeriesOf(ctx.lm, ps);
   const long n = static_cast<long>(s.dist.size());
   dd.samples = n;
   if (n < 5) return dd;
   double mean = 0.0;
+  const std::vector<double> deviations = Deviations(s, &mean);
   Eigen::Vector3d mmid = Eigen::Vector3d::Zero();
-  for (long i = 0; i < n; ++i) {
-    mean += s.dist[i];
-    mmid += s.mids[i];
-  }
-  mean /= n;
+  for (const Eigen::Vector3d& m : s.mids) mmid += m;
   mmid /= static_cast<double>(n);
   double var = 0.0;
-  for (long i = 0; i < n; ++i) var += (s.dist[i] - mean) * (s.dist[i] - mean);
+  for (double x : deviations) var += x * x;
   dd.mean_m = mean;
   dd.sd_m = std::sqrt(var / (n - 1));
-  std::vector<double> deviations(n);
-  for (long i = 0; i < n; ++i) deviations[i] = s.dist[i] - mean;
   Lag1 own;
   own.Add(s.frames, deviations);
   dd.effective_samples = n / Inflation(PairRho(own, pooled_rho));
   if (std::isfinite(ps.expected)) {
     dd.bias_m = mean - ps.expected;
+    const bool practical = std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
+                           std::abs(dd.bias_m) > opt.distance_floor_m;
     const double t = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(dd.effective_samples));
-    const double critical =
-        StudentTUpperQuantile(ctx.th.alpha, std::max(1.0, dd.effective_samples - 1.0));
-    if (t > critical && std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
-        std::abs(dd.bias_m) > opt.distance_floor_m) {
+    if (practical &&
+        t > StudentTUpperQuantile(ctx.th.alpha, std::max(1.0, dd.effective_samples - 1.0))) {
       dd.systematic = true;
       dd.kind = ErrorKind::kScale;
       dd.reasons.push_back(
@@ -166,18 +171,12 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, 
 // The lag-1 autocorrelation of the known distances' errors about each pair's mean, over all
 // pairs together (NaN with fewer than Lag1::kMinLag1Pairs neighbouring frames): a bias of one
 // pair shifts its mean, not this.
-double PooledKnownRho(const DiagnoseContext& ctx) {
+double PooledKnownRho(const std::vector<RigidPair>& pairs, const std::vector<PairSeries>& series) {
   Lag1 all;
-  for (const RigidPair& ps : ctx.pairs) {
-    if (!std::isfinite(ps.expected)) continue;
-    const PairSeries s = SeriesOf(ctx.lm, ps);
-    if (s.dist.size() < 2) continue;
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    if (!std::isfinite(pairs[k].expected) || series[k].dist.size() < 2) continue;
     double mean = 0.0;
-    for (double x : s.dist) mean += x;
-    mean /= static_cast<double>(s.dist.size());
-    std::vector<double> deviations;
-    for (double x : s.dist) deviations.push_back(x - mean);
-    all.Add(s.frames, deviations);
+    all.Add(series[k].frames, Deviations(series[k], &mean));
   }
   return all.Rho();
 }
@@ -321,9 +320,12 @@ void ReclassifySoftTissue(const std::vector<ScaleSample>& pooled, Diagnosis* d) 
 
 void DiagnoseDistances(const DiagnoseContext& ctx, Diagnosis* d) {
   std::vector<ScaleSample> pooled;
-  const double pooled_rho = PooledKnownRho(ctx);
-  for (const RigidPair& ps : ctx.pairs) {
-    d->distances.push_back(DiagnosePair(ctx, ps, pooled_rho, &pooled));
+  std::vector<PairSeries> series;
+  series.reserve(ctx.pairs.size());
+  for (const RigidPair& ps : ctx.pairs) series.push_back(SeriesOf(ctx.lm, ps));
+  const double pooled_rho = PooledKnownRho(ctx.pairs, series);
+  for (std::size_t k = 0; k < ctx.pairs.size(); ++k) {
+    d->distances.push_back(DiagnosePair(ctx, ctx.pairs[k], series[k], pooled_rho, &pooled));
   }
   PooledScale(ctx, pooled, d);
   ReclassifySoftTissue(pooled, d);
