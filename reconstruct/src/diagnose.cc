@@ -23,6 +23,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
   // Noise and inliers, held-out residuals, the joint camera corrections.
   ctx.sigma_tri = EstimateTriangulationNoise(ctx.obs, ctx.points, opt.outlier_sigma);
   SelectInliers(&ctx);
+  ctx.camera_noise = EstimateCameraNoise(ctx);
   ComputeHeldOutResiduals(&ctx);
   EstimateJoint(&ctx);
 
@@ -38,7 +39,7 @@ Diagnosis Diagnose(const Rig& rig, const MarkerTrajectories& lm,
                                      : std::max(10, static_cast<int>(std::lround(ctx.fps)));
   ctx.nw = std::max(1, (ctx.nf + ctx.window - 1) / ctx.window);
   d.tests =
-      5 * ctx.nc + 2 * ctx.nl + static_cast<int>(ctx.pairs.size()) + 2 + ctx.nw * (ctx.nc + 1);
+      6 * ctx.nc + 2 * ctx.nl + static_cast<int>(ctx.pairs.size()) + 2 + ctx.nw * (ctx.nc + 1);
   ctx.th = MakeThresholds(d.tests, opt);
   d.threshold_alpha = ctx.th.alpha;
 

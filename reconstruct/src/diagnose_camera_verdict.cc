@@ -34,6 +34,28 @@ Candidate ShiftCandidate(const Thresholds& th, CameraDiagnosis* cd) {
                                   "as well (indistinguishable here)")};
 }
 
+// The camera's noise in words: σ, the ratio to the other cameras and what it compares.
+std::string NoiseNote(const CameraNoise& n) {
+  if (!std::isfinite(n.sigma_px)) return "";
+  std::string s = Fmt("detection noise σ %.3f px per coordinate", n.sigma_px);
+  if (std::isfinite(n.ratio)) {
+    s += Fmt(", %.2f× (± %.2f) the other cameras' ", n.ratio, n.ratio_se) +
+         (n.matched ? "at the same tag size and image speed" : "overall (too few alike cells)");
+  }
+  if (std::isfinite(n.lag1)) s += Fmt("; lag-1 autocorrelation %.2f", n.lag1);
+  return s;
+}
+
+// A camera noisier than the others: ratio above camera_noise_ratio_floor and the log of its
+// variance ratio above 0 by more than the Student-t quantile at α on clusters − 1 dof (the log:
+// the ratio's standard error grows with the ratio, its relative error does not).
+bool NoiseFound(const DiagnoseContext& ctx, const CameraNoise& n) {
+  if (!(n.ratio > ctx.opt.camera_noise_ratio_floor) || !(n.ratio_se > 0.0) || n.clusters < 3)
+    return false;
+  const double log_r2 = 2.0 * std::log(n.ratio), se_log_r2 = 2.0 * n.ratio_se / n.ratio;
+  return log_r2 / se_log_r2 > StudentTUpperQuantile(ctx.th.alpha, n.clusters - 1.0);
+}
+
 }  // namespace
 
 void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, CameraDiagnosis* cd) {
@@ -94,6 +116,16 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
                          "cell mean %.2f px, χ² = %.0f)",
                          cd->grid_max_px, cd->grid_chi2)});
   }
+  // A noisier camera: only where no other finding explains its larger residuals.
+  const CameraNoise unknown;
+  const CameraNoise& n =
+      c < static_cast<int>(ctx.camera_noise.size()) ? ctx.camera_noise[c] : unknown;
+  std::string noise_note = NoiseNote(n);
+  if (found.empty() && NoiseFound(ctx, n)) {
+    found.push_back({ErrorKind::kCameraNoise, n.sigma_px, n.sigma_px,
+                     noise_note + ": check its focus, exposure, compression and mount"});
+    noise_note.clear();
+  }
   if (!found.empty()) {
     // A rolling shutter also shifts the image (the mean row's time) and moves it with the
     // velocity: found, it explains those and comes first; else the largest effect first.
@@ -110,6 +142,7 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
       cd->reasons.push_back(std::string(ToString(f.kind)) + ": " + f.reason);
   }
   if (!unreadable_note.empty()) cd->reasons.push_back(unreadable_note);
+  if (!noise_note.empty()) cd->reasons.push_back(noise_note);
   if (cd->observations > 0) {
     cd->reasons.push_back(Fmt("held-out mean residual (%.3f, %.3f) px, χ²₂ = %.1f", cd->bias_px.x(),
                               cd->bias_px.y(), cd->bias_chi2));
@@ -117,18 +150,23 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
 }
 
 ErrorKind ResolveCameraCause(std::vector<CameraDiagnosis>* cameras) {
-  // With a camera systematic for another reason, the other cameras' held-out residuals carry
-  // its error too, so their outlier counts are not evidence of their own.
+  auto demote = [](CameraDiagnosis& cd) {
+    cd.systematic = false;
+    cd.kind = ErrorKind::kNone;
+    cd.magnitude = 0.0;
+    cd.effect_px = 0.0;
+    cd.reasons.front() += " (may be the effect of the systematic camera)";
+  };
+  auto noise_or_outliers = [](const CameraDiagnosis& cd) {
+    return cd.kind == ErrorKind::kOutliers || cd.kind == ErrorKind::kCameraNoise;
+  };
   bool any = false;
-  for (const CameraDiagnosis& cd : *cameras)
-    any |= cd.systematic && cd.kind != ErrorKind::kOutliers;
+  for (const CameraDiagnosis& cd : *cameras) any |= cd.systematic && !noise_or_outliers(cd);
+  // With a camera systematic for another reason, the other cameras' held-out residuals carry
+  // its error too, so their outlier counts are not evidence of their own. (A camera's noise is
+  // read from its own pixel tracks: no other camera's error is in it.)
   for (CameraDiagnosis& cd : *cameras) {
-    if (any && cd.systematic && cd.kind == ErrorKind::kOutliers) {
-      cd.systematic = false;
-      cd.kind = ErrorKind::kNone;
-      cd.magnitude = 0.0;
-      cd.reasons.front() += " (may be the effect of the systematic camera)";
-    }
+    if (any && cd.systematic && cd.kind == ErrorKind::kOutliers) demote(cd);
   }
   // Likewise a rolling shutter read from held-out residuals: another camera's pose or time error
   // moves them with the velocity too. A shutter found in one camera alone stands only when no
@@ -138,23 +176,18 @@ ErrorKind ResolveCameraCause(std::vector<CameraDiagnosis>* cameras) {
   int shutters = 0;
   for (const CameraDiagnosis& cd : *cameras) {
     shutters += cd.systematic && cd.kind == ErrorKind::kRollingShutter;
-    if (cd.systematic && cd.kind != ErrorKind::kRollingShutter && cd.kind != ErrorKind::kOutliers)
+    if (cd.systematic && cd.kind != ErrorKind::kRollingShutter && !noise_or_outliers(cd))
       other_effect = std::max(other_effect, cd.effect_px);
   }
   for (CameraDiagnosis& cd : *cameras) {
     if (shutters == 1 && cd.systematic && cd.kind == ErrorKind::kRollingShutter &&
-        other_effect > 2.0 * cd.line_delay_effect_px) {
-      cd.systematic = false;
-      cd.kind = ErrorKind::kNone;
-      cd.magnitude = 0.0;
-      cd.effect_px = 0.0;
-      cd.reasons.front() += " (may be the effect of the systematic camera)";
-    }
+        other_effect > 2.0 * cd.line_delay_effect_px)
+      demote(cd);
   }
   ErrorKind camera_cause = ErrorKind::kNone;
   double best = -1.0;
   for (const CameraDiagnosis& cd : *cameras) {
-    if (cd.systematic && cd.kind != ErrorKind::kOutliers && cd.magnitude > best) {
+    if (cd.systematic && !noise_or_outliers(cd) && cd.magnitude > best) {
       best = cd.magnitude;
       camera_cause = cd.kind;
     }

@@ -32,6 +32,14 @@ CameraDiagnosis DiagnoseCamera(DiagnoseContext* ctx, int c, std::pair<double, do
         rs.delta_se_s > 0.0 ? std::pow(rs.delta_s / rs.delta_se_s, 2) / cd.design_effect : 0.0;
     cd.line_delay_effect_px = rs.effect_px;
   }
+  if (c < static_cast<int>(ctx->camera_noise.size())) {
+    const CameraNoise& noise = ctx->camera_noise[c];
+    cd.noise_sigma_px = noise.sigma_px;
+    cd.noise_ratio = noise.ratio;
+    cd.noise_ratio_se = noise.ratio_se;
+    cd.noise_lag1 = noise.lag1;
+    cd.noise_cells = noise.cells;
+  }
   ResidualField(*ctx, c, &cd);
   CameraVerdict(*ctx, c, time_effect_px, &cd);
   return cd;

@@ -113,6 +113,16 @@ TagName ParseTagName(const std::string& name);
 // every pair of its tags in order of first appearance, by centre, else corner 0 (expected NaN).
 std::vector<RigidPair> RigidPairs(const std::vector<std::string>& names, double tag_size_m);
 
+// One camera's detection-noise model (EstimateCameraNoise).
+struct CameraNoise {
+  double sigma_px = kNaN;  // per coordinate, the camera's cells weighted by their observations
+  double ratio = kNaN, ratio_se = kNaN;  // see CameraDiagnosis::noise_ratio
+  bool matched = false;  // ratio from cells the other cameras fill (else their pooled noise)
+  double lag1 = kNaN;
+  int clusters = 0;  // frame blocks of the sandwich
+  std::vector<NoiseCell> cells;
+};
+
 // The state the steps share, filled in the order of Diagnose().
 struct DiagnoseContext {
   // Validates the options and resolves threads (throws Error::Usage for invalid options, a rig
@@ -145,6 +155,7 @@ struct DiagnoseContext {
   std::vector<Eigen::Vector2d> camera_fit_a;
   std::vector<double> camera_fit_delta;
   std::vector<long> outlier_tests;
+  std::vector<CameraNoise> camera_noise;  // per camera (EstimateCameraNoise; empty: not estimated)
   ErrorKind camera_cause = ErrorKind::kNone;  // kind of the systematic camera with the largest
                                               // effect, or kNone
 };
@@ -166,6 +177,20 @@ double EstimateTriangulationNoise(const std::vector<Obs>& obs, const std::vector
 // 1.4826 · median(|components|) / √(leverage / n): the MAD noise of n residuals whose summed
 // leverage (dof fraction) is `leverage`.
 double RobustSigma(const std::vector<double>& components, double leverage, long n);
+
+// Every camera's detection-noise model (CameraDiagnosis::noise_*) from its own pixel tracks,
+// so that no other camera's error is in it: at every frame with two neighbours on each side in
+// the track, the high-pass h = (3, −12, 18, −12, 3)/35 · p (what a cubic fit over the 5 frames
+// leaves; motion up to a cubic leaves nothing), |h|² / (2 · 18/35) an unbiased σ² of the part of
+// the error that is new in each frame. Cells: tag side by half octaves (its four corners in
+// that camera and frame) × image speed (0.5 / 2 / 8 px per frame) with ≥
+// min_noise_cell_observations samples, the camera's rest pooled; a sample beyond 20 × its cell's
+// median is a gross error and dropped. The ratio: camera c's summed samples over another
+// camera's in the cells both fill, each cell weighted by c's count (over the other's pooled when
+// those cells hold under a fifth of c's samples), its standard error by the sandwich over blocks
+// of 6 frames; of the other cameras, the lower-median one. lag1: of the used inlier
+// triangulation residuals along each track.
+std::vector<CameraNoise> EstimateCameraNoise(const DiagnoseContext& ctx);
 
 // Sets Obs::inlier and ctx->stride: within outlier_sigma · σ of the claimed rig's residuals, or,
 // when a first Huber joint estimate finds a camera off by > 1 px, of the residuals of each point
@@ -248,7 +273,9 @@ void ResidualField(const DiagnoseContext& ctx, int c, CameraDiagnosis* cd);
 
 // Verdict of one camera from its joint-estimate statistics and residual field: the candidate
 // kinds that are significant and above their floors, a rolling shutter first, else the one with
-// the largest image effect; the held-out mean as the last reason.
+// the largest image effect; without one, camera_noise when its noise ratio exceeds
+// camera_noise_ratio_floor and the log of its variance ratio exceeds 0 at the Student-t
+// quantile (α, clusters − 1 dof). Its noise in words, then the held-out mean, as the last reasons.
 void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, CameraDiagnosis* cd);
 // Every camera's diagnosis, in rig order: held-out bias and time-offset regression (fills
 // camera_fit_*), robust outliers (marks Obs::outlier, fills outlier_tests), joint effects,
@@ -259,8 +286,10 @@ std::vector<CameraDiagnosis> DiagnoseCameras(DiagnoseContext* ctx);
 // tested, in [0, 1]), pair_outliers, and an `outliers` verdict (first reason) for a camera not
 // yet systematic whose count is significant (th). Needs outlier_tests, pair_outlier_cameras.
 void ShareOutlierRates(const DiagnoseContext& ctx, std::vector<CameraDiagnosis>* cameras);
-// Demotes outlier verdicts when another camera has a systematic non-outlier kind; returns the
-// kind of the systematic camera with the largest magnitude (kNone if none).
+// Demotes outlier verdicts when another camera has a systematic kind other than outliers and
+// camera_noise, and a lone rolling shutter beside a larger finding; returns the kind of the
+// systematic camera with the largest magnitude that is neither outliers nor camera_noise (kNone
+// if none).
 ErrorKind ResolveCameraCause(std::vector<CameraDiagnosis>* cameras);
 
 // Per-landmark residual sums over inlier used observations of points with ≥ 2 such.

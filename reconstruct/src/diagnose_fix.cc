@@ -189,12 +189,21 @@ void RetimeLateCameras(const Rig& rig, const Diagnosis& diagnosis, const std::ve
   }
 }
 
-// Adds to `actions` the findings left unfixed: outliers (left to the subset selection) and scale.
+// Adds to `actions` the findings left unfixed: outliers (left to the subset selection), a noisy
+// camera and scale.
 void NoteUnfixed(const Diagnosis& diagnosis, std::vector<std::string>* actions) {
   for (const CameraDiagnosis& cd : diagnosis.cameras) {
     if (cd.systematic && cd.kind == ErrorKind::kOutliers)
       actions->push_back("left the outliers of " + cd.name +
                          " to the robust camera-subset selection");
+    if (cd.systematic && cd.kind == ErrorKind::kCameraNoise) {
+      char buf[200];
+      std::snprintf(buf, sizeof buf,
+                    "%s's noise not fixed (σ %.2f px, %.1f× the other cameras'): check its "
+                    "focus, exposure, compression and mount (no safe correction)",
+                    cd.name.c_str(), cd.noise_sigma_px, cd.noise_ratio);
+      actions->push_back(buf);
+    }
   }
   if (std::find(diagnosis.kinds.begin(), diagnosis.kinds.end(), ErrorKind::kScale) !=
       diagnosis.kinds.end())

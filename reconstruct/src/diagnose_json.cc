@@ -27,6 +27,24 @@ json Kind(ErrorKind kind) {
   return kind == ErrorKind::kNone ? json(nullptr) : json(ToString(kind));
 }
 
+// A camera's noise model: σ, the ratio to the other cameras, lag-1 and its cells (an open upper
+// end is null).
+json NoiseModel(const CameraDiagnosis& c) {
+  json cells = json::array();
+  for (const NoiseCell& n : c.noise_cells) {
+    cells.push_back({{"tag_px", {Number(n.tag_px_min), Number(n.tag_px_max)}},
+                     {"speed_px_per_frame", {Number(n.speed_min), Number(n.speed_max)}},
+                     {"pooled", n.pooled},
+                     {"observations", n.observations},
+                     {"sigma_px", Number(n.sigma_px)}});
+  }
+  return {{"sigma_px", Number(c.noise_sigma_px)},
+          {"ratio", Number(c.noise_ratio)},
+          {"ratio_se", Number(c.noise_ratio_se)},
+          {"lag1", Number(c.noise_lag1)},
+          {"cells", cells}};
+}
+
 }  // namespace
 
 std::string DiagnosisJson(const Diagnosis& d) {
@@ -72,6 +90,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"explained_px", Number(c.explained_px)},
                     {"grid_max_px", Number(c.grid_max_px)},
                     {"outlier_fraction", Number(c.outlier_fraction)},
+                    {"noise", NoiseModel(c)},
                     {"observations", c.observations},
                     {"joint_observations", c.joint_observations},
                     {"reasons", c.reasons}});

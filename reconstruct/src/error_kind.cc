@@ -11,7 +11,7 @@ constexpr ErrorKind kAllKinds[] = {
     ErrorKind::kNone,       ErrorKind::kCameraPose,  ErrorKind::kCameraBias,
     ErrorKind::kTimeOffset, ErrorKind::kDistortion,  ErrorKind::kOutliers,
     ErrorKind::kScale,      ErrorKind::kUnexplained, ErrorKind::kRollingShutter,
-    ErrorKind::kSoftTissue,
+    ErrorKind::kSoftTissue, ErrorKind::kCameraNoise,
 };
 
 }  // namespace
@@ -38,6 +38,8 @@ const char* ToString(ErrorKind kind) {
       return "rolling_shutter";
     case ErrorKind::kSoftTissue:
       return "soft_tissue";
+    case ErrorKind::kCameraNoise:
+      return "camera_noise";
   }
   return "?";
 }

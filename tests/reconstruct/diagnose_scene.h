@@ -1,6 +1,7 @@
 // Synthetic scenes for the decision-stage tests, built without rendering: tag corners projected
 // through the TRUE rig at each camera's capture time (ComputeProjections), Gaussian pixel
-// noise as the rendered detector gives, triangulated with the CLAIMED rig.
+// noise as the rendered detector gives, the faults' tag displacements, triangulated with the
+// CLAIMED rig.
 #pragma once
 
 #include <algorithm>
@@ -107,6 +108,14 @@ inline DiagScene MakeDiagScene(std::uint64_t seed, const std::vector<std::string
         }
         if (ok) own[c][f].push_back(d);
       }
+    }
+  }
+  // The faults' tag displacements (noise_px, outliers) move a tag's image as synth renders it.
+  for (const synthetic::TagDisplacement& d : s.scene.displacements) {
+    if (d.frame >= static_cast<int>(own[d.camera].size())) continue;
+    for (vision::TagDetection& t : own[d.camera][d.frame]) {
+      if (t.id != model.tags[d.tag].id) continue;
+      for (auto& p : t.corners) p += d.offset_px;
     }
   }
   for (int c = 0; c < nc; ++c) {

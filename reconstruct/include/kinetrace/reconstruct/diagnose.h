@@ -97,7 +97,14 @@ struct DiagnoseOptions {
   // epipolar lines of points seen by two cameras can be large and significant yet explain almost
   // nothing (docs/decisions.md, "Diagnose: explained-residual floor").
   double explained_floor_px = 0.1;
-  double distortion_floor_px = 0.25;    // largest |mean residual| of a grid cell
+  double distortion_floor_px = 0.25;  // largest |mean residual| of a grid cell
+  // A camera's detection noise over the other cameras' at the same tag size and image speed
+  // (CameraDiagnosis::noise_ratio) above this is `camera_noise` (when significant): cameras of
+  // one make in one rig differ by well under this where focus, exposure and mount are right.
+  double camera_noise_ratio_floor = 2.0;
+  // The noise model's cells (tag side in px by half octaves × image speed) hold at least this
+  // many observations of a camera; the rest of its observations share one cell.
+  int min_noise_cell_observations = 30;
   double scale_floor = 0.003;           // |relative bias| of known distances (0.3 %)
   double position_scale_floor = 0.003;  // relative distance change across the volume (±1 sd)
   double autocorr_tolerance = 0.1;      // lag-1 autocorrelation tolerance (seed eq. 23)
@@ -155,6 +162,18 @@ struct DiagnoseOptions {
   int threads = 0;
 };
 
+// One cell of a camera's detection-noise model: observations whose tag side in the image lies
+// in [tag_px_min, tag_px_max) px and whose image speed lies in [speed_min, speed_max) px per
+// frame. The cell of a camera's remaining observations (pooled = true; any size, any speed, also
+// tags without all four corners and landmarks that are not tag corners) has 0 and infinity.
+struct NoiseCell {
+  double tag_px_min = 0.0, tag_px_max = std::numeric_limits<double>::infinity();
+  double speed_min = 0.0, speed_max = std::numeric_limits<double>::infinity();
+  bool pooled = false;
+  long observations = 0;
+  double sigma_px = std::numeric_limits<double>::quiet_NaN();  // per coordinate
+};
+
 struct CameraDiagnosis {
   std::string name;
   bool systematic = false;
@@ -162,10 +181,10 @@ struct CameraDiagnosis {
   // estimate): untested; the first reason says what is missing.
   bool insufficient = false;
   // kNone when random; else kCameraPose, kCameraBias, kTimeOffset, kRollingShutter,
-  // kDistortion or kOutliers.
+  // kDistortion, kCameraNoise or kOutliers.
   ErrorKind kind = ErrorKind::kNone;
   // Of `kind`: camera_pose degrees, camera_bias px (equivalent shift), time_offset ms,
-  // distortion px (largest cell), outliers fraction.
+  // distortion px (largest cell), camera_noise px (noise_sigma_px), outliers fraction.
   double magnitude = 0.0;
   long observations = 0;  // inlier observations with a held-out residual
   // Inlier observations in the joint estimate: what its pose, bias and time-offset tests use.
@@ -227,6 +246,23 @@ struct CameraDiagnosis {
   long outliers = 0;
   long pair_outliers = 0;
   double outlier_fraction = 0.0;
+  // Detection noise of this camera from its own pixel tracks — what a cubic through 5
+  // consecutive frames does not follow, so no other camera's error and no calibration error is
+  // in it: the part of each detection's error that is new in its frame (an error kept from frame
+  // to frame, as compression and tracking keep part of it, is not in it). By cells of tag size in
+  // the image and image speed (blur); px per coordinate, NaN where no track has 5 consecutive
+  // frames.
+  double noise_sigma_px = std::numeric_limits<double>::quiet_NaN();
+  // Its σ over another camera's in the cells both fill (the other's pooled where they share too
+  // few) — of the other cameras the (lower) median one, so a second noisy camera does not hide
+  // the first — with the standard error of that ratio (frame blocks as clusters); NaN when there
+  // is nothing to compare.
+  double noise_ratio = std::numeric_limits<double>::quiet_NaN();
+  double noise_ratio_se = std::numeric_limits<double>::quiet_NaN();
+  // Lag-1 autocorrelation of its triangulation residuals along each landmark's track (each
+  // track about its own mean): how much of a residual the next frame keeps.
+  double noise_lag1 = std::numeric_limits<double>::quiet_NaN();
+  std::vector<NoiseCell> noise_cells;
   std::vector<std::string> reasons;
 };
 
@@ -341,8 +377,10 @@ void CheckLandmarksMatchObservations(const Rig& rig, const MarkerTrajectories& l
 // held_out_time_offset_se_ms, line_delay_us, line_delay_se_us, line_delay_effect_px, effect_px,
 // rotation_deg, offset_px, kind_ambiguous, shift_px,
 // equivalent_rotation_deg, roll_deg, pose_effect_px, explained_px, grid_max_px, outlier_fraction,
-// observations, joint_observations, reasons}], landmarks [{name, verdict, kind, noise_sigma_m,
-// noise_sigma_px, lag1_autocorr, chi2_ratio, outlier_fraction, samples, reasons}], distances
+// noise {sigma_px, ratio, ratio_se, lag1, cells [{tag_px [min, max], speed_px_per_frame [min,
+// max], pooled, observations, sigma_px}]}, observations, joint_observations, reasons}], landmarks
+// [{name, verdict, kind, noise_sigma_m, noise_sigma_px, lag1_autocorr, chi2_ratio,
+// outlier_fraction, samples, reasons}], distances
 // [{pair, expected_m, bias_m, sd_m, samples, slope_m_per_m, verdict, kind, reasons}], windows
 // [{first_frame, last_frame, start_s, end_s, verdict, kind, camera, magnitude, reasons}]. Every
 // kind is its ToString spelling, null for kNone. Unknown numbers are null.

@@ -32,6 +32,9 @@ enum class ErrorKind {
                     // while every tag keeps its size and the cameras agree — the skin moving the
                     // markers against the bone. Not a measurement error: reported, never
                     // systematic (never in Diagnosis::kinds); the relative change over ±1 sd
+  kCameraNoise,     // "camera_noise": the camera's detections scatter more than the other
+                    // cameras' at the same tag size and image speed (defocus, a shaking mount,
+                    // heavy compression, a poorer camera); px, its noise σ per coordinate
 };
 
 // The report spelling: "" for kNone (the JSON writes it as null), else the quoted names above.
