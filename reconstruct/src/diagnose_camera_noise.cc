@@ -122,20 +122,24 @@ struct Sample {
   double q;  // |h|² / (2 · gain): an unbiased σ² for white noise
 };
 
-std::vector<Sample> HighPassSamples(const DiagnoseContext& ctx, const std::vector<int>& keys) {
+// The high-pass over every `spacing`-th frame (5 frames of the track, `spacing` apart, all
+// present).
+std::vector<Sample> HighPassSamples(const DiagnoseContext& ctx, const std::vector<int>& keys,
+                                    int spacing) {
   std::vector<Sample> out;
   const std::vector<int>& track = ctx.track;
   const long n = static_cast<long>(track.size());
-  for (long k = 2; k + 2 < n; ++k) {
+  const long reach = 2L * spacing;
+  for (long k = reach; k + reach < n; ++k) {
     const Obs& mid = ctx.obs[track[k]];
     bool ok = true;
     for (int j = -2; j <= 2 && ok; ++j) {
-      const int o = track[k + j];
-      ok = SameTrack(ctx.obs, track[k], o) && ctx.obs[o].frame == mid.frame + j;
+      const int o = track[k + j * spacing];
+      ok = SameTrack(ctx.obs, track[k], o) && ctx.obs[o].frame == mid.frame + j * spacing;
     }
     if (!ok) continue;
     Eigen::Vector2d h = Eigen::Vector2d::Zero();
-    for (int j = 0; j < 5; ++j) h += kHighPass[j] * ctx.obs[track[k + j - 2]].pixel;
+    for (int j = 0; j < 5; ++j) h += kHighPass[j] * ctx.obs[track[k + (j - 2) * spacing]].pixel;
     out.push_back({mid.camera, keys[track[k]], mid.frame, h.squaredNorm() / (2.0 * kHighPassGain)});
   }
   return out;
@@ -260,8 +264,10 @@ std::vector<CameraNoise> EstimateCameraNoise(const DiagnoseContext& ctx) {
     in[i] = ctx.obs[i].used && ctx.obs[i].inlier;
   }
   const std::vector<double> lag1 = TrackLag1(ctx, in);
-  std::vector<Sample> samples = HighPassSamples(ctx, keys);
+  std::vector<Sample> samples = HighPassSamples(ctx, keys, 1);
   AssignCells(ctx.opt.min_noise_cell_observations, &samples);
+  std::vector<Sample> spaced = HighPassSamples(ctx, keys, 2);
+  AssignCells(ctx.opt.min_noise_cell_observations, &spaced);
   std::map<std::pair<int, int>, std::pair<double, long>> cells;  // Σ q, count
   for (const Sample& s : samples) {
     auto& [sum, n] = cells[{s.camera, s.key}];
@@ -283,13 +289,18 @@ std::vector<CameraNoise> EstimateCameraNoise(const DiagnoseContext& ctx) {
     std::stable_partition(cn.cells.begin(), cn.cells.end(),
                           [](const NoiseCell& x) { return !x.pooled; });
     if (n > 0) cn.sigma_px = std::sqrt(sum / n);
-    const PairRatio p = MedianRatio(samples, c, ctx.nc, ctx.nf);
-    if (std::isfinite(p.r2) && p.r2 > 0.0) {
+    // Interpolated detections (a camera re-timed or resampled onto the reference frames) scatter
+    // far less from one frame to the next than from one frame to the next but one; white noise
+    // alike at both spacings. The smaller ratio of the two.
+    const PairRatio p1 = MedianRatio(samples, c, ctx.nc, ctx.nf);
+    const PairRatio p2 = MedianRatio(spaced, c, ctx.nc, ctx.nf);
+    const PairRatio& p = !std::isfinite(p2.r2) || p1.r2 <= p2.r2 ? p1 : p2;
+    if (std::isfinite(p.r2) && p.r2 > 0.0 && std::isfinite(p2.r2)) {
       cn.ratio = std::sqrt(p.r2);
       cn.ratio_se = p.se_r2 / (2.0 * cn.ratio);
+      cn.matched = p.matched;
+      cn.clusters = p.clusters;
     }
-    cn.matched = p.matched;
-    cn.clusters = p.clusters;
   }
   return out;
 }

@@ -85,6 +85,38 @@ TEST(DiagnoseCameraNoise, TwoNoisyCamerasAreBothNamed) {
   }
 }
 
+// Half the rig at 30 Hz, resampled onto the 60 Hz frames (interpolated detections scatter less
+// from frame to frame): no camera is named, neither the smooth ones nor those compared with
+// them.
+TEST(DiagnoseCameraNoise, ResampledCamerasAreNotFaults) {
+  const Diagnosis d = DiagnoseScene(MakeDiagScene(96, {}, 1.0, 2.0, 0.1, {60.0, 30.0, 60.0, 30.0}));
+  for (const CameraDiagnosis& c : d.cameras) {
+    EXPECT_NE(c.kind, ErrorKind::kCameraNoise) << c.name << " ratio " << c.noise_ratio;
+    EXPECT_LT(c.noise_ratio, 1.6) << c.name;
+  }
+}
+
+// Two of four cameras exposing half a frame late, re-timed onto the reference frames as a
+// session with timestamps is (their detections interpolated at every frame): the cameras
+// compared with them scatter more from one frame to the next, not at two frames' spacing, and
+// none is named.
+TEST(DiagnoseCameraNoise, ReTimedCamerasAreNotFaults) {
+  const double half_frame_ms = 1e3 / 120.0;
+  DiagScene s = MakeDiagScene(97, {"camera=1,time_offset_ms=" + std::to_string(half_frame_ms),
+                                   "camera=3,time_offset_ms=" + std::to_string(half_frame_ms)});
+  FrameDetections det = s.detections;
+  for (int c : {1, 3}) RetimeDetections(&det, c, 1e-3 * half_frame_ms, s.scene.fps);
+  const ReconstructionResult r = TriangulateDetections(s.claimed, s.map, det, s.scene.fps);
+  const Diagnosis d = DiagnoseResult(s, r);
+  for (const CameraDiagnosis& c : d.cameras) {
+    EXPECT_NE(c.kind, ErrorKind::kCameraNoise) << c.name << " ratio " << c.noise_ratio;
+    EXPECT_LT(c.noise_ratio, 1.6) << c.name;
+  }
+  // Frame to frame, the re-timed cameras' detections are smoother by far.
+  EXPECT_LT(d.cameras[1].noise_sigma_px, 0.6 * d.cameras[0].noise_sigma_px);
+  EXPECT_LT(d.cameras[3].noise_sigma_px, 0.6 * d.cameras[2].noise_sigma_px);
+}
+
 // A calibration error is in the triangulation residuals, not in a camera's own pixel tracks:
 // the rotated camera's noise is the others', and its verdict is its pose.
 TEST(DiagnoseCameraNoise, ACalibrationErrorIsNoNoise) {
