@@ -21,6 +21,10 @@ const DiagnoseOptions& Validated(const DiagnoseOptions& opt) {
     throw Error::Usage(
         "diagnose: outlier_floor_px, distance_floor_m and explained_floor_px must be >= 0");
   }
+  if (!(opt.camera_noise_ratio_floor >= 1.0))
+    throw Error::Usage("diagnose: camera_noise_ratio_floor must be >= 1");
+  if (opt.min_noise_cell_observations < 1)
+    throw Error::Usage("diagnose: min_noise_cell_observations must be >= 1");
   return opt;
 }
 

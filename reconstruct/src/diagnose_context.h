@@ -179,17 +179,20 @@ double EstimateTriangulationNoise(const std::vector<Obs>& obs, const std::vector
 double RobustSigma(const std::vector<double>& components, double leverage, long n);
 
 // Every camera's detection-noise model (CameraDiagnosis::noise_*) from its own pixel tracks,
-// so that no other camera's error is in it: at every frame with two neighbours on each side in
-// the track, the high-pass h = (3, −12, 18, −12, 3)/35 · p (what a cubic fit over the 5 frames
-// leaves; motion up to a cubic leaves nothing), |h|² / (2 · 18/35) an unbiased σ² of the part of
-// the error that is new in each frame. Cells: tag side by half octaves (its four corners in
-// that camera and frame) × image speed (0.5 / 2 / 8 px per frame) with ≥
-// min_noise_cell_observations samples, the camera's rest pooled; a sample beyond 20 × its cell's
-// median is a gross error and dropped. The ratio: camera c's summed samples over another
-// camera's in the cells both fill, each cell weighted by c's count (over the other's pooled when
-// those cells hold under a fifth of c's samples), its standard error by the sandwich over blocks
-// of 6 frames; of the other cameras, the lower-median one. lag1: of the used inlier
-// triangulation residuals along each track.
+// so that no other camera's error is in it: at every frame f of a track (tag centres left out:
+// they are the corners' mean) whose frames f ± s and f ± 2s are in it too, the high-pass
+// h = (3, −12, 18, −12, 3)/35 · p over those 5 frames (what a cubic fit leaves; motion up to a
+// cubic leaves nothing), |h|² / (2 · 18/35) an unbiased σ² of white noise; at spacings s = 1 and
+// 2. Cells: tag side by half octaves (its four corners in that camera and frame; none: any
+// size) × image speed (0.5 / 2 / 8 px per frame, from the camera's own track) with ≥
+// min_noise_cell_observations samples, the camera's rest pooled. A sample beyond 20 × its
+// cell's positive median is a gross error and goes, with its track's samples within ± 2s
+// frames. Ratio at each spacing: camera c's summed samples over another camera's in the cells
+// both fill, each cell weighted by c's count (over the other's pooled when those cells hold
+// under a fifth of c's samples), its standard error by the sandwich over blocks of 8 frames;
+// of the other cameras, the lower-median one. The ratio reported is the smaller of the two
+// spacings' (both needed; an interpolated camera's detections scatter far less from one frame
+// to the next only). σ and cells: spacing 1. lag1: CameraResidualLag1 of the used inliers.
 std::vector<CameraNoise> EstimateCameraNoise(const DiagnoseContext& ctx);
 
 // Sets Obs::inlier and ctx->stride: within outlier_sigma · σ of the claimed rig's residuals, or,
@@ -308,6 +311,10 @@ struct WhitenessSums {
   std::vector<long> comps;
 };
 WhitenessSums Lag1Sums(const DiagnoseContext& ctx);
+// Per camera, the lag-1 autocorrelation of the residuals of the observations marked in `in`
+// (size obs) along its tracks: each track of ≥ 3 such observations about its own mean, products
+// of consecutive frames over squares, pooled over the camera's tracks; NaN without any.
+std::vector<double> CameraResidualLag1(const DiagnoseContext& ctx, const std::vector<char>& in);
 // Landmark verdicts, in landmark order: noise_sigma_px and chi2_ratio (a reason when χ² is
 // significant at z_α and the ratio > 1.5), lag1_autocorr (systematic when above
 // autocorr_tolerance, significant at z_α and its correlated part > landmark_floor_px and

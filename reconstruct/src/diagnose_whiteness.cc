@@ -1,5 +1,8 @@
-// Lag-1 autocorrelation sums of the residual series per landmark (see diagnose_context.h).
+// Lag-1 autocorrelation of the residual series, per landmark and per camera (see
+// diagnose_context.h).
+#include <Eigen/Core>
 #include <algorithm>
+#include <vector>
 
 #include "diagnose_context.h"
 
@@ -57,6 +60,40 @@ WhitenessSums Lag1Sums(const DiagnoseContext& ctx) {
     k = e;
   }
   return s;
+}
+
+std::vector<double> CameraResidualLag1(const DiagnoseContext& ctx, const std::vector<char>& in) {
+  std::vector<double> num(ctx.nc, 0.0), den(ctx.nc, 0.0);
+  const std::vector<int>& track = ctx.track;
+  for (std::size_t a = 0; a < track.size();) {
+    std::size_t b = a;
+    while (b < track.size() && SameTrack(ctx.obs, track[a], track[b])) ++b;
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    int n = 0;
+    for (std::size_t k = a; k < b; ++k) {
+      if (in[track[k]]) {
+        mean += ctx.obs[track[k]].residual;
+        ++n;
+      }
+    }
+    if (n >= 3) {
+      mean /= n;
+      const int c = ctx.obs[track[a]].camera;
+      for (std::size_t k = a; k < b; ++k) {
+        if (!in[track[k]]) continue;
+        const Obs& o = ctx.obs[track[k]];
+        den[c] += (o.residual - mean).squaredNorm();
+        if (k + 1 < b && in[track[k + 1]] && ctx.obs[track[k + 1]].frame == o.frame + 1)
+          num[c] += (o.residual - mean).dot(ctx.obs[track[k + 1]].residual - mean);
+      }
+    }
+    a = b;
+  }
+  std::vector<double> rho(ctx.nc, kNaN);
+  for (int c = 0; c < ctx.nc; ++c) {
+    if (den[c] > 0.0) rho[c] = num[c] / den[c];
+  }
+  return rho;
 }
 
 }  // namespace kt::reconstruct::internal

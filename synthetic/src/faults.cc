@@ -86,9 +86,10 @@ std::optional<reconstruct::ErrorKind> Fault::ExpectedKind() const {
       return ErrorKind::kTimeOffset;
     case Kind::kOutliers:
       return ErrorKind::kOutliers;
+    case Kind::kPixelNoise:
+      return ErrorKind::kCameraNoise;
     case Kind::kFocal:
     case Kind::kPrincipalPoint:
-    case Kind::kPixelNoise:
     case Kind::kDrop:
     case Kind::kOcclusion:
       return std::nullopt;
@@ -102,8 +103,6 @@ std::string Fault::Category() const {
     case Kind::kFocal:
     case Kind::kPrincipalPoint:
       return "intrinsics";
-    case Kind::kPixelNoise:
-      return "noise";
     case Kind::kDrop:
       return "dropped_frames";
     case Kind::kOcclusion:

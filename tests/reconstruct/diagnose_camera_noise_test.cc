@@ -44,7 +44,7 @@ TEST(DiagnoseCameraNoise, CleanSceneGivesTheDetectorsNoise) {
     long n = 0;
     for (const NoiseCell& cell : c.noise_cells) {
       n += cell.observations;
-      EXPECT_GE(cell.observations, DiagnoseOptions().min_noise_cell_observations * !cell.pooled);
+      EXPECT_GT(cell.observations, 0);
       if (!cell.pooled && std::isfinite(cell.tag_px_max)) {
         EXPECT_NEAR(cell.tag_px_max / cell.tag_px_min, std::sqrt(2.0), 1e-9);
       }
@@ -94,6 +94,36 @@ TEST(DiagnoseCameraNoise, ResampledCamerasAreNotFaults) {
     EXPECT_NE(c.kind, ErrorKind::kCameraNoise) << c.name << " ratio " << c.noise_ratio;
     EXPECT_LT(c.noise_ratio, 1.6) << c.name;
   }
+}
+
+// Gross errors are not noise: a camera with 5 % of its tags 4–12 px off (synth's outliers
+// fault) keeps the detector's noise, and its verdict is its outliers.
+TEST(DiagnoseCameraNoise, OutliersAreNoNoise) {
+  const Diagnosis d = DiagnoseScene(MakeDiagScene(98, {"camera=1,outliers=0.05"}));
+  ASSERT_TRUE(d.systematic);
+  EXPECT_EQ(d.cameras[1].kind, ErrorKind::kOutliers);
+  for (const CameraDiagnosis& c : d.cameras) {
+    EXPECT_NEAR(c.noise_sigma_px, 0.1, 0.015) << c.name;
+    EXPECT_LT(c.noise_ratio, 1.25) << c.name;
+  }
+}
+
+// Three cameras, one noisy: named against either of the other two.
+TEST(DiagnoseCameraNoise, ThreeCamerasOneNoisy) {
+  DiagScene s = MakeDiagScene(99, {"camera=0,noise_px=0.5"});
+  std::vector<ObservationRecord> obs;
+  for (const ObservationRecord& o : s.result.observations) {
+    if (o.camera != 3) obs.push_back(o);
+  }
+  const Rig three({s.claimed.camera(0), s.claimed.camera(1), s.claimed.camera(2)});
+  const ReconstructionResult r = TriangulateObservations(
+      three, obs, s.scene.num_frames, s.result.landmarks.marker_names(), s.scene.fps);
+  DiagnoseOptions o;
+  o.threads = 1;
+  const Diagnosis d = Diagnose(three, r.landmarks, r.observations, s.map.tag_size_m, o);
+  ASSERT_EQ(d.cameras.size(), 3u);
+  EXPECT_EQ(d.cameras[0].kind, ErrorKind::kCameraNoise) << d.cameras[0].reasons.front();
+  for (int c : {1, 2}) EXPECT_NE(d.cameras[c].kind, ErrorKind::kCameraNoise) << c;
 }
 
 // Two of four cameras exposing half a frame late, re-timed onto the reference frames as a

@@ -640,6 +640,23 @@ TEST(Diagnose, ReportJsonHasTheIssueKeys) {
   EXPECT_EQ(j["cameras"][1]["kind"], "camera_bias");
   EXPECT_EQ(j["cameras"][0]["verdict"], "random");
   EXPECT_TRUE(j["cameras"][0]["kind"].is_null());
+  // Each camera's noise model, with its cells (an open end null).
+  for (const auto& c : j.at("cameras")) {
+    const auto& n = c.at("noise");
+    EXPECT_NEAR(n.at("sigma_px").get<double>(), 0.1, 0.02);
+    EXPECT_GT(n.at("ratio").get<double>(), 0.8);
+    EXPECT_TRUE(n.at("ratio_se").is_number());
+    EXPECT_TRUE(n.at("lag1").is_number());
+    ASSERT_FALSE(n.at("cells").empty());
+    bool open_end = false;
+    for (const auto& cell : n.at("cells")) {
+      ASSERT_EQ(cell.at("tag_px").size(), 2u);
+      ASSERT_EQ(cell.at("speed_px_per_frame").size(), 2u);
+      EXPECT_GT(cell.at("observations").get<long>(), 0);
+      open_end |= cell.at("speed_px_per_frame")[1].is_null();
+    }
+    EXPECT_TRUE(open_end);  // the fastest speeds, [8, ∞)
+  }
   ASSERT_EQ(j.at("landmarks").size(), s.result.landmarks.num_markers());
   for (const auto& l : j.at("landmarks")) {
     for (const char* k : {"name", "verdict", "noise_sigma_m", "lag1_autocorr"})

@@ -237,6 +237,17 @@ TEST_F(TagslamWand, DecisionStageOnRealNoise) {
   std::cout << "verdict " << ToString(VerdictOf(d)) << ", noise " << d.noise_px_estimated
             << " px over " << d.noise_points << " points; cam2+cam3 rays " << Median(rays_23)
             << " m apart" << findings << "\n";
+  // Eight cameras of one make: compared at the same tag size and image speed, their detections
+  // scatter alike (whatever each one's pooled noise, which its own mix of near, far, slow and
+  // fast tags sets), and no camera is a noisy one.
+  for (const CameraDiagnosis& c : d.cameras) {
+    EXPECT_NE(c.kind, ErrorKind::kCameraNoise) << c.name;
+    EXPECT_GT(c.noise_ratio, 0.5) << c.name;
+    EXPECT_LT(c.noise_ratio, 1.5) << c.name;
+    std::cout << "  " << c.name << ": kind " << ToString(c.kind) << ", frame-to-frame noise "
+              << c.noise_sigma_px << " px, " << c.noise_ratio << " ± " << c.noise_ratio_se
+              << " × the median other camera's, residual lag-1 " << c.noise_lag1 << "\n";
+  }
 }
 
 }  // namespace

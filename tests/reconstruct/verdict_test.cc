@@ -33,9 +33,11 @@ TEST(Verdict, FromStringInvertsToStringAndRejectsOtherText) {
 }
 
 TEST(ErrorKind, FromStringInvertsToStringAndRejectsOtherText) {
-  const ErrorKind all[] = {ErrorKind::kNone,       ErrorKind::kCameraPose, ErrorKind::kCameraBias,
-                           ErrorKind::kTimeOffset, ErrorKind::kDistortion, ErrorKind::kOutliers,
-                           ErrorKind::kScale,      ErrorKind::kUnexplained};
+  const ErrorKind all[] = {
+      ErrorKind::kNone,       ErrorKind::kCameraPose,  ErrorKind::kCameraBias,
+      ErrorKind::kTimeOffset, ErrorKind::kDistortion,  ErrorKind::kOutliers,
+      ErrorKind::kScale,      ErrorKind::kUnexplained, ErrorKind::kRollingShutter,
+      ErrorKind::kSoftTissue, ErrorKind::kCameraNoise};
   std::set<std::string> spellings;
   for (ErrorKind k : all) {
     EXPECT_EQ(ErrorKindFromString(ToString(k)), k) << ToString(k);

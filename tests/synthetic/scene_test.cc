@@ -75,7 +75,7 @@ TEST(Faults, ExpectedKindOfEachFaultType) {
       {"camera=1,omit_distortion=1", ErrorKind::kDistortion},
       {"camera=1,bias_px=1.5,0", ErrorKind::kCameraBias},
       {"camera=3,time_offset_ms=8", ErrorKind::kTimeOffset},
-      {"camera=0,noise_px=1", std::nullopt},
+      {"camera=0,noise_px=1", ErrorKind::kCameraNoise},
       {"camera=1,drop=0.05", std::nullopt},
       {"camera=2,occlude=0.1,0.4", std::nullopt},
       {"outliers=0.01", ErrorKind::kOutliers},
@@ -90,7 +90,6 @@ TEST(Faults, ExpectedKindOfEachFaultType) {
   }
   EXPECT_EQ(ParseFault("camera=1,focal_pct=1").Category(), "intrinsics");
   EXPECT_EQ(ParseFault("camera=1,principal_px=3,0").Category(), "intrinsics");
-  EXPECT_EQ(ParseFault("camera=0,noise_px=1").Category(), "noise");
   EXPECT_EQ(ParseFault("camera=1,drop=0.05").Category(), "dropped_frames");
   EXPECT_EQ(ParseFault("camera=2,occlude=0.1,0.4").Category(), "occlusion");
 }

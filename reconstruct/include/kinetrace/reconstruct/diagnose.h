@@ -164,8 +164,10 @@ struct DiagnoseOptions {
 
 // One cell of a camera's detection-noise model: observations whose tag side in the image lies
 // in [tag_px_min, tag_px_max) px and whose image speed lies in [speed_min, speed_max) px per
-// frame. The cell of a camera's remaining observations (pooled = true; any size, any speed, also
-// tags without all four corners and landmarks that are not tag corners) has 0 and infinity.
+// frame; a tag without all four corners in that frame, or a landmark that is no tag corner, has
+// the size range [0, ∞), an unknown speed [0, ∞). The cell of a camera's remaining observations
+// (pooled = true: cells of too few samples) has 0 and ∞ for both. observations: the frames
+// whose high-pass it holds (gross ones removed).
 struct NoiseCell {
   double tag_px_min = 0.0, tag_px_max = std::numeric_limits<double>::infinity();
   double speed_min = 0.0, speed_max = std::numeric_limits<double>::infinity();
@@ -254,9 +256,13 @@ struct CameraDiagnosis {
   // frames.
   double noise_sigma_px = std::numeric_limits<double>::quiet_NaN();
   // Its σ over another camera's in the cells both fill (the other's pooled where they share too
-  // few) — of the other cameras the (lower) median one, so a second noisy camera does not hide
-  // the first — with the standard error of that ratio (frame blocks as clusters); NaN when there
-  // is nothing to compare.
+  // few) — of the other cameras the (lower) median one, so that with ≥ 4 cameras a second noisy
+  // camera does not hide the first — with the standard error of that ratio (frame blocks as
+  // clusters). Measured from one frame to the next and from one frame to the next but one (a
+  // camera whose detections were interpolated onto the reference frames scatters far less at
+  // the first only), the smaller of the two; NaN unless both can be compared. The image speed of
+  // a cell is the camera's own: a noisier camera's slow tags read faster, which biases its
+  // ratio down, not up.
   double noise_ratio = std::numeric_limits<double>::quiet_NaN();
   double noise_ratio_se = std::numeric_limits<double>::quiet_NaN();
   // Lag-1 autocorrelation of its triangulation residuals along each landmark's track (each

@@ -57,11 +57,12 @@ struct Fault {
   // the systematic errors the decision stage must find (not noise, drops, outliers).
   bool IsSystematic() const;
   // The kind the decision stage should report for this fault: kCameraPose (rotate, translate),
-  // kCameraBias (bias_px), kTimeOffset, kDistortion (omit_distortion), kOutliers; nullopt for
-  // faults that are none of its kinds (claimed intrinsics off, noise, drops, occlusion).
+  // kCameraBias (bias_px), kTimeOffset, kDistortion (omit_distortion), kCameraNoise (noise_px),
+  // kOutliers; nullopt for faults that are none of its kinds (claimed intrinsics off, drops,
+  // occlusion).
   std::optional<reconstruct::ErrorKind> ExpectedKind() const;
   // The category recorded in truth/faults.json: reconstruct::ToString(ExpectedKind()) where
-  // there is one, else "intrinsics", "noise", "dropped_frames" or "occlusion".
+  // there is one, else "intrinsics", "dropped_frames" or "occlusion".
   std::string Category() const;
 };
 
