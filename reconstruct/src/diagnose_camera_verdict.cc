@@ -95,6 +95,7 @@ void CameraVerdict(const DiagnoseContext& ctx, int c, double time_effect_px, Cam
   const bool readable = !(ctx.fps > 0.0) || readout_s <= 2.0 / ctx.fps;
   const bool shutter = ctx.rig.camera(c).line_delay_s() == 0.0 && cd->line_delay_chi2 > th.q1 &&
                        cd->line_delay_effect_px > opt.rolling_shutter_floor_px &&
+                       cd->line_delay_unique_px > opt.rolling_shutter_unique_floor_px &&
                        cd->line_delay_us > 0.0;
   if (shutter && !readable) {
     unreadable_note =

@@ -31,6 +31,7 @@ CameraDiagnosis DiagnoseCamera(DiagnoseContext* ctx, int c, std::pair<double, do
     cd.line_delay_chi2 =
         rs.delta_se_s > 0.0 ? std::pow(rs.delta_s / rs.delta_se_s, 2) / cd.design_effect : 0.0;
     cd.line_delay_effect_px = rs.effect_px;
+    cd.line_delay_unique_px = rs.unique_px;
   }
   if (c < static_cast<int>(ctx->camera_noise.size())) {
     const CameraNoise& noise = ctx->camera_noise[c];

@@ -247,12 +247,15 @@ TimeOffsetFit HeldOutTimeOffset(const std::vector<Obs>& obs, int c);
 // swing shows it, one in stance does not. A shutter all cameras share shows only where the
 // cameras see a point at different rows. Solved by least squares (the common shift of τ left
 // free: a pseudo-inverse), with frame-cluster sandwich standard errors; effect_px: the RMS image
-// displacement of camera c's own term (v − c)·w·Δd_c. ok false when Δd_c is not determined.
+// displacement of camera c's own term (v − c)·w·Δd_c; unique_px: the same of what the delay
+// explains that no other column could (√(2 β² / (XᵀX)⁻¹_jj / rows of c)). ok false when Δd_c is
+// not determined.
 struct RollingShutterFit {
   bool ok = false;
   double delta_s = 0.0;
   double delta_se_s = 0.0;
   double effect_px = 0.0;
+  double unique_px = 0.0;
 };
 std::vector<RollingShutterFit> HeldOutRollingShutter(const DiagnoseContext& ctx);
 

@@ -79,6 +79,7 @@ std::string DiagnosisJson(const Diagnosis& d) {
                     {"line_delay_us", Number(c.line_delay_us)},
                     {"line_delay_se_us", Number(c.line_delay_se_us)},
                     {"line_delay_effect_px", Number(c.line_delay_effect_px)},
+                    {"line_delay_unique_px", Number(c.line_delay_unique_px)},
                     {"effect_px", Number(c.effect_px)},
                     {"rotation_deg", Vector(c.rotation_deg)},
                     {"offset_px", Vector(c.offset_px)},

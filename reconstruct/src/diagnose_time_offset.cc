@@ -150,6 +150,10 @@ std::vector<RollingShutterFit> HeldOutRollingShutter(const DiagnoseContext& ctx)
     fits[c].delta_s = beta[j];
     fits[c].delta_se_s = std::sqrt(std::max(0.0, cov(j, j)));
     fits[c].effect_px = std::sqrt(2.0 * effect_ss[c] / static_cast<double>(count[c]));
+    // What the delay explains beyond the other columns: β² over its inverse normal-matrix
+    // diagonal is the rise of the residual sum of squares without it.
+    const double unique_ss = inv(j, j) > 0.0 ? beta[j] * beta[j] / inv(j, j) : 0.0;
+    fits[c].unique_px = std::sqrt(2.0 * unique_ss / static_cast<double>(count[c]));
   }
   return fits;
 }

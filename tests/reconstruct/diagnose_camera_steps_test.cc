@@ -137,6 +137,7 @@ TEST(DiagnoseCameraVerdict, LargestSignificantEffectFirst) {
   rolling.line_delay_se_us = 1.0;
   rolling.line_delay_chi2 = 961.0;
   rolling.line_delay_effect_px = 4.0;
+  rolling.line_delay_unique_px = 1.0;
   internal::CameraVerdict(ctx, 1, 3.0, &rolling);
   EXPECT_EQ(rolling.kind, ErrorKind::kRollingShutter);
   EXPECT_DOUBLE_EQ(rolling.magnitude, 31.0);
@@ -146,6 +147,13 @@ TEST(DiagnoseCameraVerdict, LargestSignificantEffectFirst) {
   faint.reasons.clear();
   internal::CameraVerdict(ctx, 1, 3.0, &faint);
   EXPECT_EQ(faint.kind, ErrorKind::kTimeOffset);
+  // A large delay whose effect the fit's other terms explain as well (its column nearly their
+  // combination: few points seen by three cameras) is no shutter either.
+  CameraDiagnosis echo = rolling;
+  echo.line_delay_unique_px = 0.03;  // below rolling_shutter_unique_floor_px
+  echo.reasons.clear();
+  internal::CameraVerdict(ctx, 1, 3.0, &echo);
+  EXPECT_EQ(echo.kind, ErrorKind::kTimeOffset);
   // A delay that would read the rows out in more than two frame intervals is no shutter: said
   // so.
   const double rows = ctx.rig.camera(1).height();

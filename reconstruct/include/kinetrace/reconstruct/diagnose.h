@@ -92,6 +92,11 @@ struct DiagnoseOptions {
   // RMS image displacement of a camera's rolling-shutter misfit (px; see ErrorKind
   // kRollingShutter).
   double rolling_shutter_floor_px = 0.3;
+  // … and the part of it that the fit's other terms (offsets, affine image fields, time offsets)
+  // could not explain as well (CameraDiagnosis::line_delay_unique_px): where few points are seen
+  // by three cameras, the delay's column is nearly a combination of the others, and a large
+  // delay that those cancel is no shutter.
+  double rolling_shutter_unique_floor_px = 0.1;
   // A camera's joint-estimate verdicts (shift, roll, time offset) also need its corrections to
   // explain this much of its residuals (CameraDiagnosis::explained_px, px): shifts along the
   // epipolar lines of points seen by two cameras can be large and significant yet explain almost
@@ -205,6 +210,7 @@ struct CameraDiagnosis {
   double line_delay_se_us = 0.0;
   double line_delay_chi2 = 0.0;
   double line_delay_effect_px = 0.0;
+  double line_delay_unique_px = 0.0;  // of it, what no other term of the fit explains (px RMS)
   // Joint estimate (corrections that make the claimed calibration fit; camera exposes at
   // t + time_offset_ms, relative to the median camera).
   Eigen::Vector3d rotation_deg = Eigen::Vector3d::Zero();  // axis-angle, camera frame
@@ -380,7 +386,8 @@ void CheckLandmarksMatchObservations(const Rig& rig, const MarkerTrajectories& l
 // each), findings, noise_px, noise_points,
 // scale, cameras [{name, verdict, kind, magnitude, bias_px [u,v], bias_se_px,
 // held_out_rms_px, time_offset_ms, time_offset_se_ms, held_out_time_offset_ms,
-// held_out_time_offset_se_ms, line_delay_us, line_delay_se_us, line_delay_effect_px, effect_px,
+// held_out_time_offset_se_ms, line_delay_us, line_delay_se_us, line_delay_effect_px,
+// line_delay_unique_px, effect_px,
 // rotation_deg, offset_px, kind_ambiguous, shift_px,
 // equivalent_rotation_deg, roll_deg, pose_effect_px, explained_px, grid_max_px, outlier_fraction,
 // noise {sigma_px, ratio, ratio_se, lag1, cells [{tag_px [min, max], speed_px_per_frame [min,
