@@ -268,9 +268,7 @@ NoiseCell CellOf(int key, long count, double variance) {
 
 std::vector<CameraNoise> EstimateCameraNoise(const DiagnoseContext& ctx) {
   std::vector<CameraNoise> out(ctx.nc);
-  std::vector<char> in(ctx.obs.size(), 0);
-  for (std::size_t i = 0; i < ctx.obs.size(); ++i) in[i] = ctx.obs[i].used && ctx.obs[i].inlier;
-  const std::vector<double> lag1 = CameraResidualLag1(ctx, in);
+  const std::vector<double> lag1 = CameraResidualLag1(ctx);
   const std::vector<int> keys = CellKeys(ctx);
   // At one and at two frames' spacing.
   std::vector<Sample> samples = HighPassSamples(ctx, keys, 1);

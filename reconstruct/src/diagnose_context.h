@@ -314,10 +314,10 @@ struct WhitenessSums {
   std::vector<long> comps;
 };
 WhitenessSums Lag1Sums(const DiagnoseContext& ctx);
-// Per camera, the lag-1 autocorrelation of the residuals of the observations marked in `in`
-// (size obs) along its tracks: each track of ≥ 3 such observations about its own mean, products
-// of consecutive frames over squares, pooled over the camera's tracks; NaN without any.
-std::vector<double> CameraResidualLag1(const DiagnoseContext& ctx, const std::vector<char>& in);
+// Per camera, the lag-1 autocorrelation of the used inlier residuals along its tracks: the same
+// series as Lag1Sums (each track of ≥ 3 about its own mean), products of consecutive frames over
+// squares, pooled over the camera's tracks; NaN without any.
+std::vector<double> CameraResidualLag1(const DiagnoseContext& ctx);
 // Landmark verdicts, in landmark order: noise_sigma_px and chi2_ratio (a reason when χ² is
 // significant at z_α and the ratio > 1.5), lag1_autocorr (systematic when above
 // autocorr_tolerance, significant at z_α and its correlated part > landmark_floor_px and
