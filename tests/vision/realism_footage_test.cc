@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <map>
@@ -19,6 +20,7 @@
 #include "kinetrace/synthetic/session_writer.h"
 #include "kinetrace/vision/apriltag_detector.h"
 #include "kinetrace/vision/footage.h"
+#include "kinetrace/vision/tag_tracker.h"
 #include "rendered_clip.h"
 
 namespace kt::vision {
@@ -50,11 +52,11 @@ PresetRun WritePreset(const kt::testing::TempDir& tmp, synthetic::Realism realis
   return run;
 }
 
-ClipScore Score(const PresetRun& run, int camera,
-                const std::vector<std::map<int, TruthTag>>& truth) {
+ClipScore Score(const PresetRun& run, int camera, const std::vector<std::map<int, TruthTag>>& truth,
+                const AprilTagOptions& options = {}) {
   FrameReader reader(
       FootagePath(run.dir + "/trial/cam_" + std::to_string(camera), run.options.format));
-  const AprilTagDetector detector("tag36h11");
+  const AprilTagDetector detector("tag36h11", options);
   ClipScore score;
   Frame frame;
   for (int f = 0; reader.Next(&frame); ++f) {
@@ -148,6 +150,75 @@ TEST(RealismFootage, PresetsWriteTheirCodecAtTheirRate) {
   const ClipScore s = Score(lab, 0, kt::testing::TruthTags(lab.scene, 0));
   EXPECT_GT(s.detected, 60);
   EXPECT_LT(s.rms, 0.4);
+}
+
+// On webcam footage (8 ms of motion blur, optics blur 0.9 px, H.264 at 2 Mbit/s) libapriltag
+// finds more of the tags on the sharpened image, none of them spurious, their corners (refined
+// on the original image) as accurate as without.
+TEST(RealismFootage, SharpeningFindsMoreBlurredTags) {
+  kt::testing::TempDir tmp;
+  const PresetRun web = WritePreset(tmp, synthetic::Realism::kWebcam, "webcam", 1.2);
+  long plain_found = 0, sharp_found = 0, visible = 0;
+  for (int c = 0; c < 2; ++c) {
+    const auto truth = kt::testing::TruthTags(web.scene, c);
+    AprilTagOptions sharp;
+    sharp.sharpening = 3.0;
+    const ClipScore p = Score(web, c, truth), s = Score(web, c, truth, sharp);
+    std::printf("  camera %d: %ld visible; found %ld plain (RMS %.3f px), %ld sharpened (%.3f)\n",
+                c, p.visible, p.detected, p.rms, s.detected, s.rms);
+    EXPECT_EQ(s.spurious, 0) << c;
+    EXPECT_LT(s.rms, p.rms + 0.05) << c;
+    plain_found += p.detected;
+    sharp_found += s.detected;
+    visible += p.visible;
+  }
+  EXPECT_GT(visible, 100);
+  EXPECT_GE(sharp_found, plain_found + visible / 20);
+}
+
+// The tracker on webcam footage: with the pattern search, tags libapriltag loses under the blur
+// are found again for the frames after (more found, no worse corners), and with the search off
+// they are not (Stats::searched 0). What the search brings back includes tags moving 20–35 px
+// per frame (5–9 px of motion blur), which the pattern fit's isotropic blur fits up to ≈ 2 px
+// off: at most 1 % of the tags found may be more than 2 px off (ClipScore::spurious).
+TEST(RealismFootage, TrackerFindsBlurredTagsAgainByTheirPattern) {
+  kt::testing::TempDir tmp;
+  const PresetRun web = WritePreset(tmp, synthetic::Realism::kWebcam, "webcam", 1.2,
+                                    [](synthetic::SynthOptions* o) { o->scene.seconds = 1.5; });
+  const auto run = [&](int camera, int search_frames, TagTracker::Stats* stats) {
+    FrameReader reader(
+        FootagePath(web.dir + "/trial/cam_" + std::to_string(camera), web.options.format));
+    const auto truth = kt::testing::TruthTags(web.scene, camera);
+    TagTrackerOptions o;
+    o.pattern_search_frames = search_frames;
+    TagTracker tracker("tag36h11", o);
+    ClipScore score;
+    Frame frame;
+    for (int f = 0; reader.Next(&frame); ++f) {
+      kt::testing::ScoreFrame(
+          truth.at(f), tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width),
+          &score);
+    }
+    *stats = tracker.stats();
+    return kt::testing::FinishScore(score);
+  };
+  long off = 0, on = 0, searched = 0;
+  for (int c = 0; c < 2; ++c) {
+    TagTracker::Stats s_off, s_on;
+    const ClipScore a = run(c, 0, &s_off), b = run(c, 10, &s_on);
+    std::printf(
+        "  camera %d: %ld visible; tracker found %ld without the pattern search (RMS %.3f px), "
+        "%ld with it (%.3f px, %ld found by the search)\n",
+        c, a.visible, a.detected, a.rms, b.detected, b.rms, s_on.searched);
+    EXPECT_EQ(s_off.searched, 0);
+    EXPECT_LE(b.spurious, b.detected / 100) << c;
+    EXPECT_LT(b.rms, a.rms + 0.06) << c;
+    off += a.detected;
+    on += b.detected;
+    searched += s_on.searched;
+  }
+  EXPECT_GT(searched, 0);
+  EXPECT_GT(on, off + searched / 2);
 }
 
 }  // namespace

@@ -121,6 +121,82 @@ TEST(TagTemplateRefiner, SingleTagsAtKnownCorners) {
   EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.03);
 }
 
+// A tag predicted 5–8 px off and 6 % too large (a track after a few lost frames), blurred
+// (σ 1.5 px) and noisy: Locate moves the quad to within the prediction's shape error (≈ 1 px at
+// the corners), and a fit from there (allowed 4 px, then once more from its result, as
+// TagTracker's search fits) lands where the fit started at the true corners does. The wrong id's
+// pattern placed the same way does not fit; a blank image gives no place; bad arguments throw.
+TEST(TagTemplateRefiner, LocateFindsATagFarFromItsPrediction) {
+  TemplateRefineOptions wide;
+  wide.max_corner_shift_px = 4.0;
+  const TagTemplateRefiner refiner("tag36h11", wide);
+  struct Case {
+    double size_m, about_z, tilt_x, tilt_y, dx, dy;
+  };
+  const Case cases[] = {{0.035, 17.0, 0.0, 0.0, 6.3, -4.8},
+                        {0.05, -40.0, 45.0, 0.0, -7.6, 5.1},
+                        {0.06, 61.0, 35.0, -40.0, 3.2, 7.9}};
+  int n = 0;
+  for (const Case& c : cases) {
+    const int id = 20 + n;
+    const SingleTag tag = RenderSingleTag(id, c.size_m, Rot(c.about_z, c.tilt_x, c.tilt_y), 0.01,
+                                          -0.005, 1.5, 3.0, 40 + n);
+    const Eigen::Vector2d centre =
+        0.25 * (tag.truth[0] + tag.truth[1] + tag.truth[2] + tag.truth[3]);
+    std::array<Eigen::Vector2d, 4> predicted;
+    for (int k = 0; k < 4; ++k) {
+      predicted[k] = centre + 1.06 * (tag.truth[k] - centre) + Eigen::Vector2d(c.dx, c.dy);
+    }
+    const auto& im = tag.image;
+    std::array<Eigen::Vector2d, 4> corners = predicted;
+    double r = 0.0;
+    ASSERT_TRUE(
+        refiner.Locate(im.pixels.data(), im.width, im.height, im.width, id, 10, 0.4, &corners, &r))
+        << "case " << n;
+    double located = 0.0;
+    for (int k = 0; k < 4; ++k) located = std::max(located, (corners[k] - tag.truth[k]).norm());
+    ASSERT_TRUE(refiner.Refine(im.pixels.data(), im.width, im.height, im.width, id, &corners))
+        << "case " << n;
+    ASSERT_TRUE(refiner.Refine(im.pixels.data(), im.width, im.height, im.width, id, &corners))
+        << "case " << n;
+    std::array<Eigen::Vector2d, 4> from_truth = tag.truth;
+    ASSERT_TRUE(refiner.Refine(im.pixels.data(), im.width, im.height, im.width, id, &from_truth));
+    double fitted = 0.0, same = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      fitted = std::max(fitted, (corners[k] - tag.truth[k]).norm());
+      same = std::max(same, (corners[k] - from_truth[k]).norm());
+    }
+    std::printf(
+        "  case %d: correlation %.2f, located within %.2f px, fitted within %.3f px (%.4f px "
+        "from the fit started at the truth)\n",
+        n, r, located, fitted, same);
+    EXPECT_GT(r, 0.6) << "case " << n;
+    EXPECT_LT(located, 2.0) << "case " << n;
+    EXPECT_LT(fitted, 0.2) << "case " << n;
+    EXPECT_LT(same, 0.05) << "case " << n;  // the fit's step tolerance is 0.02 px
+    // Another tag's pattern: placed somewhere, but its fit fails.
+    std::array<Eigen::Vector2d, 4> other = predicted;
+    if (refiner.Locate(im.pixels.data(), im.width, im.height, im.width, id + 100, 10, 0.4,
+                       &other)) {
+      EXPECT_FALSE(
+          refiner.Refine(im.pixels.data(), im.width, im.height, im.width, id + 100, &other))
+          << "case " << n;
+    }
+    ++n;
+  }
+  // A blank image: no place, corners unchanged.
+  const std::vector<std::uint8_t> blank(640 * 480, 128);
+  std::array<Eigen::Vector2d, 4> q = {Eigen::Vector2d(300, 200), Eigen::Vector2d(330, 200),
+                                      Eigen::Vector2d(330, 230), Eigen::Vector2d(300, 230)};
+  const auto q0 = q;
+  EXPECT_FALSE(refiner.Locate(blank.data(), 640, 480, 640, 5, 8, 0.4, &q));
+  EXPECT_EQ(q, q0);
+  EXPECT_FALSE(refiner.Locate(blank.data(), 640, 480, 640, 100000, 8, 0.4, &q));  // unknown id
+  EXPECT_THROW(refiner.Locate(blank.data(), 640, 480, 640, 5, 65, 0.4, &q), kt::Error);
+  EXPECT_THROW(refiner.Locate(blank.data(), 640, 480, 639, 5, 8, 0.4, &q), kt::Error);
+  EXPECT_THROW(refiner.Locate(nullptr, 640, 480, 640, 5, 8, 0.4, &q), kt::Error);
+}
+
 // Bad inputs keep the previous corners: pattern cut by the image border, a tag too small, a
 // blank image, an unknown id; usage errors throw.
 TEST(TagTemplateRefiner, BadInputsKeepTheCorners) {

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <set>
+#include <utility>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/vision/tag_template_refine.h"
@@ -19,10 +20,11 @@ namespace {
 using kt::testing::ClipScore;
 using kt::testing::RenderedClip;
 
-AprilTagOptions Plain(double decimate, bool refine) {
+AprilTagOptions Plain(double decimate, bool refine, double sharpening = 0.0) {
   AprilTagOptions o;
   o.quad_decimate = decimate;
   o.refine_corners = refine;
+  o.sharpening = sharpening;
   return o;
 }
 
@@ -88,14 +90,16 @@ TEST(AlignRect, GrowsToTheGridAndClips) {
 // decimation 1 and 2: the +0.5 px conventions and the crop origin cancel exactly, up to
 // libapriltag's float32 coordinates (one float ulp: 4e-6 px at 64–128 px, 6e-5 px at 1280 px —
 // the crop's coordinates round differently from the frame's). Bound: 2 float ulps of the
-// coordinate; measured mean 3.8e-6 px, max 1.5e-5 px (≤ 1 ulp).
+// coordinate; measured mean 3.8e-6 px, max 1.5e-5 px (≤ 1 ulp). The same with the sharpened
+// passes (the region sharpened from the whole frame).
 TEST(DetectTagsInRegion, OddOffsetRegionEqualsFullFrame) {
   const RenderedClip& clip = WalkClip();
   const auto& im = clip.frames[0];
   double sum_diff = 0.0, max_diff = 0.0;
   long n_diff = 0;
-  for (const double dec : {1.0, 2.0}) {
-    const AprilTagDetector det("tag36h11", Plain(dec, false));
+  for (const auto& [dec, sharpening] :
+       {std::pair{1.0, 0.0}, std::pair{2.0, 0.0}, std::pair{1.0, 3.0}, std::pair{2.0, 3.0}}) {
+    const AprilTagDetector det("tag36h11", Plain(dec, false, sharpening));
     const auto full = det.Detect(im.pixels.data(), im.width, im.height, im.width);
     ASSERT_GE(full.size(), dec == 1.0 ? 5u : 3u);
     for (const TagDetection& t : full) {
@@ -163,7 +167,9 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
   EXPECT_GT(st.fitted, 100);
   EXPECT_EQ(st_regions.fitted, 0);
   EXPECT_GE(Score(clip, tr_regions).detected, s2.detected);
-  EXPECT_LT(st.region_pixels, st_regions.region_pixels * 2 / 3);
+  // The fits save at least a quarter of the region pixels (measured: 31 %; 265 tags tracked of
+  // 420 visible, with the sharpened passes finding small tags that then need more searches).
+  EXPECT_LT(st.region_pixels, st_regions.region_pixels * 3 / 4);
   EXPECT_EQ(st_score.spurious, 0);
   EXPECT_EQ(st.frames, static_cast<long>(clip.frames.size()));
   EXPECT_GE(st_score.detected, s2.detected);
@@ -181,12 +187,25 @@ TEST(TagTracker, WalkingClipRecallAndAccuracy) {
   EXPECT_GT(continued, 100);
   // At least the corner accuracy of full-frame decimation 1 with the edge refinement (RMS 0.285
   // px, bias ≤ 0.04 px — that refinement's limit on tags of 12–20 px); the tracker adds the
-  // whole-pattern fit (TagTrackerOptions::template_refine): measured RMS 0.043 px, bias ≤ 0.006 px.
+  // whole-pattern fit (TagTrackerOptions::template_refine). Over the tags decimation 1 finds too:
+  // measured RMS 0.05 px, bias ≤ 0.006 px; over all it finds (sharpened passes and the pattern
+  // search add smaller, more oblique tags), RMS 0.10 px.
+  Detections common(tr.size());
+  for (std::size_t f = 0; f < tr.size(); ++f) {
+    const std::set<int> plain = Ids(d1[f]);
+    for (const TagDetection& t : tr[f]) {
+      if (plain.count(t.id)) common[f].push_back(t);
+    }
+  }
+  const ClipScore sc = Score(clip, common);
+  std::printf("  tracker over decimation 1's tags: %ld, bias (%.3f, %.3f), RMS %.3f px\n",
+              sc.detected, sc.bias_x, sc.bias_y, sc.rms);
+  EXPECT_GT(sc.detected, 180);
+  EXPECT_LT(sc.rms, 0.07);
+  EXPECT_LT(std::abs(sc.bias_x), 0.02);
+  EXPECT_LT(std::abs(sc.bias_y), 0.02);
   EXPECT_LT(st_score.rms, s1.rms + 0.03);
-  EXPECT_LT(std::abs(st_score.bias_x), 0.05);
-  EXPECT_LT(std::abs(st_score.bias_y), 0.05);
-  EXPECT_LT(st_score.rms, 0.35);
-  EXPECT_LT(st_score.rms, 0.1);
+  EXPECT_LT(st_score.rms, 0.15);
   EXPECT_LT(std::abs(st_score.bias_x), 0.02);
   EXPECT_LT(std::abs(st_score.bias_y), 0.02);
 }
@@ -215,7 +234,8 @@ Detections RunPlainAccepted(const RenderedClip& clip) {
 // frame they appear: with the defaults (a full-frame pass every 30 frames, regions of 3 tag edges
 // round the tracked tags, each searched every third frame, staggered) the tracker finds every
 // (frame, tag) that plain decimation 1 finds and keeps. The previous defaults (a pass every 10
-// frames, regions of 0.35 tag edges) missed 8 of them here (tags 10 and 18, frames 2–9 and 17–19).
+// frames, regions of 0.35 tag edges, libapriltag on the unsharpened image) missed 8 of them here
+// (tags 10 and 18, frames 2–9 and 17–19).
 TEST(TagTracker, FindsEveryTagDecimate1FindsOnTheWalkingClip) {
   const RenderedClip& clip = WalkClip();
   const Detections d1 = RunPlainAccepted(clip);
@@ -242,6 +262,7 @@ TEST(TagTracker, FindsEveryTagDecimate1FindsOnTheWalkingClip) {
   old.roi_padding_fraction = 0.35;
   old.fit_predicted = true;
   old.region_search_interval = 1;
+  old.sharpening = 0.0;
   const Detections tr_old = RunTracker(clip, old);
   long missed_old = 0;
   for (std::size_t f = 0; f < tr_old.size(); ++f) {
@@ -325,7 +346,9 @@ TEST(TagTracker, DeterministicAndOrderedById) {
 }
 
 // Every tag hidden in camera 0 for 0.10–0.20 s (frames 6–12): the tracker reports nothing
-// there, drops the tracks, and finds the tags again — as new tags — by the next full-frame pass.
+// there. Without the pattern search it drops the tracks and finds the tags again — as new tags —
+// by the next full-frame pass; with it (the default: tracks kept 10 frames) the pattern search
+// finds them in the first frame they are back, at their corners.
 TEST(TagTracker, RecoversTagsAfterOcclusion) {
   kt::testing::ClipOptions co;
   co.seconds = 0.5;
@@ -334,6 +357,7 @@ TEST(TagTracker, RecoversTagsAfterOcclusion) {
   const Detections d1 = RunPlain(clip, 1.0);
   TagTrackerOptions o;
   o.redetect_interval = 10;
+  o.pattern_search_frames = 0;
   TagTracker::Stats st;
   const Detections tr = RunTracker(clip, o, &st);
   ASSERT_EQ(tr.size(), 30u);
@@ -359,6 +383,35 @@ TEST(TagTracker, RecoversTagsAfterOcclusion) {
       }
     }
   }
+  // The pattern search: nothing while hidden, the tags of frame 5 that decimation 1 sees in
+  // frame 13 found there, none spurious.
+  o.pattern_search_frames = 10;
+  TagTracker::Stats st_search;
+  const Detections ts = RunTracker(clip, o, &st_search);
+  for (int f = 6; f <= 12; ++f) EXPECT_TRUE(ts[f].empty()) << f;
+  long back = 0;
+  const std::set<int> before = Ids(ts[5]), at13 = Ids(ts[13]);
+  for (int id : Ids(d1[13])) {
+    if (!before.count(id)) continue;
+    ++back;
+    EXPECT_TRUE(at13.count(id)) << "tag " << id;
+  }
+  EXPECT_GE(back, 3);
+  EXPECT_GE(st_search.searched, back);
+  ClipScore early, late;
+  for (std::size_t f = 13; f < ts.size(); ++f)
+    kt::testing::ScoreFrame(clip.truth[f], ts[f], f < 20 ? &early : &late);
+  early = kt::testing::FinishScore(early);
+  late = kt::testing::FinishScore(late);
+  std::printf(
+      "  after the occlusion, frames 20–29: %ld tags at RMS %.3f px without the search, %ld at "
+      "%.3f px with it; frames 13–19 (search only): %ld at %.3f px, worst %.3f px\n",
+      after.detected, after.rms, late.detected, late.rms, early.detected, early.rms,
+      early.max_error);
+  EXPECT_EQ(early.spurious + late.spurious, 0);
+  EXPECT_GE(late.detected, after.detected);
+  EXPECT_LT(late.rms, after.rms + 0.03);
+  EXPECT_LT(early.rms, 0.15);
 }
 
 // One segment's tags hidden (the others stay tracked); redetect_on_loss triggers a full-frame

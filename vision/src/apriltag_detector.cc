@@ -8,6 +8,7 @@
 #include "apriltag_families.h"
 #include "kinetrace/core/error.h"
 #include "kinetrace/vision/apriltag_detector.h"
+#include "kinetrace/vision/detection_sharpening.h"
 
 namespace kt::vision {
 namespace {
@@ -165,6 +166,9 @@ AprilTagDetector::AprilTagDetector(const std::string& family, const AprilTagOpti
   if (options.max_bits_corrected < 0 || options.max_bits_corrected > 3) {
     throw Error::Usage("AprilTag max_bits_corrected must be 0…3");
   }
+  if (!(options.sharpening >= 0.0 && options.sharpening <= 16.0)) {
+    throw Error::Usage("AprilTag sharpening must be 0…16");
+  }
   impl_ = std::make_unique<Impl>();
   impl_->destroy_family = fns->destroy;
   impl_->family = fns->create();
@@ -201,21 +205,19 @@ AprilTagDetector::~AprilTagDetector() = default;
 AprilTagDetector::AprilTagDetector(AprilTagDetector&& other) noexcept = default;
 AprilTagDetector& AprilTagDetector::operator=(AprilTagDetector&& other) noexcept = default;
 
-std::vector<TagDetection> AprilTagDetector::Detect(const std::uint8_t* gray, int width, int height,
-                                                   int stride) const {
+std::vector<TagDetection> AprilTagDetector::DetectPrepared(const std::uint8_t* image, int width,
+                                                           int height, int stride) const {
   std::vector<TagDetection> out;
   if (impl_ == nullptr) throw Error::Usage("AprilTagDetector used after being moved from");
   if (width <= 0 || height <= 0) return out;
-  if (gray == nullptr) throw Error::Usage("AprilTagDetector::Detect: null image buffer");
+  if (image == nullptr) throw Error::Usage("AprilTagDetector::Detect: null image buffer");
   if (stride < width) throw Error::Usage("AprilTagDetector::Detect: stride < width");
   // libapriltag only reads the buffer; image_u8_t's pointer is non-const.
-  image_u8_t im{width, height, stride, const_cast<std::uint8_t*>(gray)};
+  image_u8_t im{width, height, stride, const_cast<std::uint8_t*>(image)};
   zarray_t* detections = apriltag_detector_detect(impl_->detector, &im);
   if (detections == nullptr) return out;
   const int n = zarray_size(detections);
   out.reserve(static_cast<std::size_t>(n));
-  const bool refine = options_.refine_corners && !impl_->family->reversed_border;
-  const int cells = impl_->family->width_at_border;
   for (int i = 0; i < n; ++i) {
     apriltag_detection_t* det = nullptr;
     zarray_get(detections, i, &det);
@@ -229,10 +231,31 @@ std::vector<TagDetection> AprilTagDetector::Detect(const std::uint8_t* gray, int
                                      det->p[3 - k][1] - kApriltagOffsetPx);
     }
     t.centre = Eigen::Vector2d(det->c[0] - kApriltagOffsetPx, det->c[1] - kApriltagOffsetPx);
-    if (refine) RefineTagCorners(gray, width, height, stride, cells, &t.corners);
     out.push_back(t);
   }
   apriltag_detections_destroy(detections);
+  return out;
+}
+
+std::vector<TagDetection> AprilTagDetector::Detect(const std::uint8_t* gray, int width, int height,
+                                                   int stride) const {
+  if (impl_ == nullptr) throw Error::Usage("AprilTagDetector used after being moved from");
+  if (width <= 0 || height <= 0) return {};
+  if (gray == nullptr) throw Error::Usage("AprilTagDetector::Detect: null image buffer");
+  if (stride < width) throw Error::Usage("AprilTagDetector::Detect: stride < width");
+  std::vector<TagDetection> out;
+  if (options_.sharpening > 0.0) {
+    std::vector<std::uint8_t> sharpened;
+    SharpenForDetection(gray, width, height, stride, 0, 0, width, height, options_.sharpening,
+                        &sharpened);
+    out = DetectPrepared(sharpened.data(), width, height, width);
+  } else {
+    out = DetectPrepared(gray, width, height, stride);
+  }
+  if (options_.refine_corners && !impl_->family->reversed_border) {
+    const int cells = impl_->family->width_at_border;
+    for (TagDetection& t : out) RefineTagCorners(gray, width, height, stride, cells, &t.corners);
+  }
   return out;
 }
 

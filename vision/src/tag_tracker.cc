@@ -6,17 +6,19 @@
 #include <utility>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/vision/detection_sharpening.h"
 
 namespace kt::vision {
 namespace {
 
-AprilTagOptions Unrefined(double decimate, int min_white_black_diff) {
+AprilTagOptions Unrefined(double decimate, int min_white_black_diff, double sharpening) {
   AprilTagOptions o;
   o.quad_decimate = std::isfinite(decimate) && decimate >= 1.0 ? decimate : 1.0;
   o.threads = 1;
   o.libapriltag_refine_edges = false;
   o.refine_corners = false;
   o.min_white_black_diff = min_white_black_diff;
+  o.sharpening = sharpening;
   return o;
 }
 
@@ -29,8 +31,16 @@ std::vector<TagDetection> DetectTagsInRegion(const AprilTagDetector& detector,
   if (r.empty()) return {};
   if (gray == nullptr) throw Error::Usage("DetectTagsInRegion: null image buffer");
   if (stride < width) throw Error::Usage("DetectTagsInRegion: stride < width");
-  const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
-  std::vector<TagDetection> tags = detector.Detect(origin, r.width(), r.height(), stride);
+  std::vector<TagDetection> tags;
+  if (detector.options().sharpening > 0.0) {
+    std::vector<std::uint8_t> crop;
+    SharpenForDetection(gray, width, height, stride, r.x0, r.y0, r.width(), r.height(),
+                        detector.options().sharpening, &crop);
+    tags = detector.DetectPrepared(crop.data(), r.width(), r.height(), r.width());
+  } else {
+    const std::uint8_t* origin = gray + static_cast<std::ptrdiff_t>(r.y0) * stride + r.x0;
+    tags = detector.DetectPrepared(origin, r.width(), r.height(), stride);
+  }
   const Eigen::Vector2d shift(r.x0, r.y0);
   const bool can_refine = refine && !detector.reversed_border();
   const int cells = detector.cells_across();
@@ -97,7 +107,8 @@ PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height) {
 
 TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& options)
     : options_(options),
-      detector_(family, Unrefined(options.full_frame_decimate, options.min_white_black_diff)) {
+      detector_(family, Unrefined(options.full_frame_decimate, options.min_white_black_diff,
+                                  options.sharpening)) {
   if (options.redetect_interval < 1)
     throw Error::Usage("TagTracker: redetect_interval must be ≥ 1");
   if (!(options.full_frame_decimate >= 1.0) || !std::isfinite(options.full_frame_decimate)) {
@@ -112,8 +123,17 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
   }
   if (options.max_missed_frames < 0)
     throw Error::Usage("TagTracker: max_missed_frames must be ≥ 0");
+  if (options.pattern_search_frames < 0)
+    throw Error::Usage("TagTracker: pattern_search_frames must be ≥ 0");
+  if (!(options.pattern_search_min_correlation >= -1.0 &&
+        options.pattern_search_min_correlation <= 1.0)) {
+    throw Error::Usage("TagTracker: pattern_search_min_correlation must be in −1…1");
+  }
   if (options.refine_corners && options.template_refine && TagTemplateRefiner::Supports(family)) {
     template_.emplace(family);
+    TemplateRefineOptions wide;
+    wide.max_corner_shift_px = kSearchFitShiftPx;
+    search_template_.emplace(family, wide);
   }
 }
 
@@ -204,6 +224,7 @@ std::vector<Region> RegionsOfInterest(const std::vector<Track>& tracks,
       continue;
     }
     const Track& t = tracks[i];
+    if (t.missed > options.max_missed_frames) continue;  // kept for the pattern search only
     double motion = 0.0;
     for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
     const double edge = MeanEdge(predicted[i]);
@@ -277,6 +298,58 @@ void SearchRegions(AprilTagDetector& detector, const std::vector<Region>& region
   }
 }
 
+// The tracks found by none of the passes above and missed for fewer than pattern_search_frames
+// frames: their pattern is placed near the predicted corners (TagTemplateRefiner::Locate within
+// 3 px + half the track's largest corner motion over the frames since it was found, at most one
+// predicted tag edge) and fitted there (first by `wide`, which allows larger corner moves, then by
+// `refiner`); each accepted fit is appended to `found` and `fitted`,
+// marked in `matched` and counted in `searched`.
+template <typename Track>
+void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRefiner& wide,
+                         const TagTrackerOptions& options, const std::uint8_t* gray, int width,
+                         int height, int stride, const std::vector<Track>& tracks,
+                         const std::vector<Quad>& predicted, std::vector<char>* matched,
+                         std::vector<TagDetection>* found, std::vector<int>* fitted,
+                         long* searched) {
+  const int nt = static_cast<int>(tracks.size());
+  for (int i = 0; i < nt; ++i) {
+    const Track& t = tracks[i];
+    if ((*matched)[i] || t.missed >= options.pattern_search_frames) continue;
+    if (std::any_of(found->begin(), found->end(),
+                    [&](const TagDetection& d) { return d.id == t.id; })) {
+      continue;
+    }
+    double motion = 0.0;
+    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+    const double edge = MeanEdge(predicted[i]);
+    const double radius = std::min(3.0 + 0.5 * motion * (t.missed + 1.0), std::max(3.0, edge));
+    if (!std::isfinite(radius)) continue;
+    Quad c = predicted[i];
+    if (!refiner.Locate(gray, width, height, stride, t.id,
+                        std::min(64, static_cast<int>(std::ceil(radius))),
+                        options.pattern_search_min_correlation, &c)) {
+      continue;
+    }
+    // The predicted shape may be more than refiner's max_corner_shift_px off: a first fit allowed
+    // kSearchFitShiftPx, then the tracker's own from its result (the pixels it fits are chosen
+    // from the starting corners).
+    if (!wide.Refine(gray, width, height, stride, t.id, &c) ||
+        !refiner.Refine(gray, width, height, stride, t.id, &c)) {
+      continue;
+    }
+    TagDetection d;
+    d.id = t.id;
+    d.corners = c;
+    d.centre = DiagonalCrossing(c);
+    d.decision_margin = t.decision_margin;
+    d.hamming = t.hamming;
+    (*matched)[i] = 1;
+    ++*searched;
+    fitted->push_back(d.id);
+    found->push_back(d);
+  }
+}
+
 // Sorts `found` by id, keeping one detection per id (the best decoded when libapriltag reports
 // an id twice).
 void KeepBestPerId(std::vector<TagDetection>* found_in) {
@@ -316,15 +389,18 @@ void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gra
 }
 
 // The tracks after this frame, by id: one per detection in `found` (velocity in px per frame
-// from its previous track), then the missed tracks kept up to max_missed_frames (the others
-// counted in `lost`); sets `force_full` when a track is first missed and redetect_on_loss.
+// from its previous track), then the missed tracks kept up to max(max_missed_frames,
+// pattern_search_frames) frames (the others counted in `lost`); sets `force_full` when a track is
+// first missed and redetect_on_loss.
 template <typename Track>
 std::vector<Track> NextTracks(const std::vector<Track>& tracks,
                               const std::vector<TagDetection>& found,
-                              const TagTrackerOptions& options, bool* force_full, long* lost) {
+                              const TagTrackerOptions& options, int pattern_search_frames,
+                              bool* force_full, long* lost) {
   const int nt = static_cast<int>(tracks.size());
   std::vector<Track> next;
   next.reserve(found.size() + tracks.size());
+  const int keep_frames = std::max(options.max_missed_frames, pattern_search_frames);
   for (const TagDetection& d : found) {
     Track t;
     t.id = d.id;
@@ -346,7 +422,7 @@ std::vector<Track> NextTracks(const std::vector<Track>& tracks,
     }
     Track t = tracks[i];
     if (t.missed == 0 && options.redetect_on_loss) *force_full = true;
-    if (++t.missed > options.max_missed_frames) {
+    if (++t.missed > keep_frames) {
       ++*lost;
       continue;
     }
@@ -422,12 +498,21 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
   SearchRegions(detector_, regions, options_, gray, width, height, stride, tracks_, predicted,
                 &matched, &found, &stats_);
 
+  // Tracks that neither found: their pattern near the prediction (blurred tags libapriltag
+  // cannot decode).
+  const bool search_lost = template_ && !detector_.reversed_border();
+  if (search_lost) {
+    SearchLostByPattern(*template_, *search_template_, options_, gray, width, height, stride,
+                        tracks_, predicted, &matched, &found, &fitted, &stats_.searched);
+  }
+
   // One detection per id (the best decoded when libapriltag reports an id twice).
   KeepBestPerId(&found);
   if (template_) DropRejectedFits(*template_, gray, width, height, stride, fitted, &found);
 
   // Update the tracks.
-  tracks_ = NextTracks(tracks_, found, options_, &force_full_, &stats_.lost);
+  tracks_ = NextTracks(tracks_, found, options_, search_lost ? options_.pattern_search_frames : 0,
+                       &force_full_, &stats_.lost);
   ++frame_;
   return found;
 }

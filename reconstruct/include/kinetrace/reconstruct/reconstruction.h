@@ -133,8 +133,9 @@ ReconstructionResult TriangulateObservations(const Rig& rig, const std::vector<s
 
 struct ReconstructOptions {
   TriangulationOptions triangulation;
-  // Plain full-frame detection of every frame (when track_tags is off).
-  vision::AprilTagOptions detection;
+  // Plain full-frame detection of every frame (when track_tags is off); libapriltag sees the
+  // sharpened image as the tracker's passes do (vision::TagTrackerOptions::sharpening).
+  vision::AprilTagOptions detection{.sharpening = 3.0};
   // Detect with a TagTracker per camera (options in `tracking`; `detection` is then unused)
   // instead of a full-frame detection of every frame. On by default: it takes ≈ 8 % of the CPU
   // time of full-frame detection at decimation 1 and finds ≥ 98 % of its tags at the same corner

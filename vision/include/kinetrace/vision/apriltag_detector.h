@@ -60,6 +60,11 @@ struct AprilTagOptions {
   // seconds and hundreds of MB for the families of tens of thousands of codes (tagStandard52h13,
   // tagCircle49h12, tagCustom48h12), and 3 is only practical for small families.
   int max_bits_corrected = 2;
+  // Unsharp-mask amount (0…16) of the copy of the image libapriltag segments and decodes
+  // (SharpenForDetection, detection_sharpening.h); corners are refined on the original. 0 =
+  // libapriltag on the image as given. Blurred, compressed small tags form quads and decode
+  // more often when sharpened (docs/decisions.md, "Sharpening the image libapriltag sees").
+  double sharpening = 0.0;
 };
 
 // libapriltag detector for one tag family. Owns the apriltag_detector_t and its family.
@@ -68,7 +73,8 @@ class AprilTagDetector {
  public:
   // Families: AprilTagFamilyNames() (apriltag_family.h). Throws kt::Error (kBadInput) for an
   // unknown family, kUsage for quad_decimate < 1 (or not finite), threads outside 1…256,
-  // min_white_black_diff outside 0…255, min_cluster_pixels < 0 or max_bits_corrected outside 0…3.
+  // min_white_black_diff outside 0…255, min_cluster_pixels < 0, max_bits_corrected outside 0…3
+  // or sharpening outside 0…16 (or not finite).
   explicit AprilTagDetector(const std::string& family, const AprilTagOptions& options = {});
   ~AprilTagDetector();
   AprilTagDetector(AprilTagDetector&& other) noexcept;
@@ -92,6 +98,12 @@ class AprilTagDetector {
   // non-zero size or stride < width, or a moved-from detector. Never throws for image content.
   std::vector<TagDetection> Detect(const std::uint8_t* gray, int width, int height,
                                    int stride) const;
+  // libapriltag's detections in `image` exactly as given: no sharpening and no corner
+  // refinement whatever the options say, corners and centre in the image's own coordinates
+  // (OpenCV convention). For callers that prepare the image themselves (DetectTagsInRegion
+  // sharpens a crop from the whole frame). Errors as Detect.
+  std::vector<TagDetection> DetectPrepared(const std::uint8_t* image, int width, int height,
+                                           int stride) const;
 
  private:
   struct Impl;

@@ -130,6 +130,21 @@ class TagTemplateRefiner {
   bool Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
               std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr) const;
 
+  // Places tag `id` near `corners` (a predicted quad: px, OpenCV convention, TagDetection
+  // order) for a later Refine: the quad is moved by every integer offset within ±radius_px on
+  // both axes, and the offset where the pattern (white ring included, one value per cell at each
+  // pixel centre, unblurred) correlates best with the image (Pearson correlation over the
+  // pattern's pixels inside the image) is refined by a parabola through its neighbours along
+  // each axis; `corners` are moved by that offset and `correlation` (optional) receives the best
+  // correlation (−1…1). Returns false and leaves `corners` unchanged when the id is unknown,
+  // the quad is degenerate or its mean edge under min_edge_px, fewer than half of the pattern's
+  // pixels lie inside the image at the best offset, or the best correlation is below
+  // `min_correlation`. Only a fit (Refine) tells whether the tag is there. Never throws for image
+  // content; kt::Error (kUsage) for a null buffer, stride < width or radius_px outside 0…64.
+  bool Locate(const std::uint8_t* gray, int width, int height, int stride, int id, int radius_px,
+              double min_correlation, std::array<Eigen::Vector2d, 4>* corners,
+              double* correlation = nullptr) const;
+
   // The one rule for detections (used by ReconstructSession and TagTracker): runs Refine and
   // tells whether the detection is to be used with fitted corners (kFitted), used with its
   // given corners because the fit could not run (kKept), or dropped (kRejected). `corners` is

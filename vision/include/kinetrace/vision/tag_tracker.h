@@ -37,6 +37,9 @@ namespace kt::vision {
 
 // Alignment (px) of every region DetectTagsInRegion and TagTracker hand to libapriltag.
 inline constexpr int kRegionAlignmentPx = 8;
+// How far (px) the pattern search's first fit may move a corner from where Locate placed it (a
+// predicted shape after lost frames is off by more than a fit at the prediction allows).
+inline constexpr double kSearchFitShiftPx = 4.0;
 
 // An axis-aligned pixel rectangle [x0, x1) × [y0, y1) (integer pixel indices).
 struct PixelRect {
@@ -49,12 +52,14 @@ struct PixelRect {
 // Grows `r` outward to multiples of `alignment` (≥ 1) and clips it to [0, width) × [0, height).
 PixelRect AlignRect(const PixelRect& r, int alignment, int width, int height);
 
-// Runs `detector` (whose refine_corners should be off: corners are refined here on the full
-// frame) on the region `roi` of a grey image (row stride in bytes ≥ width), after growing it by
-// AlignRect(roi, kRegionAlignmentPx, ...). Returns the tags found there with corners and centre
-// in full-frame coordinates, refined with RefineTagCorners on the full image when
-// `refine` is set and the detector's family has a normal border (a tag whose refinement fails
-// keeps libapriltag's corners). Empty for an empty region. Errors as AprilTagDetector::Detect.
+// Runs `detector` (its refine_corners is not used: corners are refined here on the full frame)
+// on the region `roi` of a grey image (row stride in bytes ≥ width), after growing it by
+// AlignRect(roi, kRegionAlignmentPx, ...); with detector.options().sharpening the region is
+// sharpened from the whole frame (SharpenForDetection), as a full-frame Detect sharpens it. Returns
+// the tags found there with corners and centre in full-frame coordinates, refined with
+// RefineTagCorners on the full image when `refine` is set and the detector's family has a normal
+// border (a tag whose refinement fails keeps libapriltag's corners). Empty for an empty region.
+// Errors as AprilTagDetector::Detect.
 std::vector<TagDetection> DetectTagsInRegion(const AprilTagDetector& detector,
                                              const std::uint8_t* gray, int width, int height,
                                              int stride, const PixelRect& roi, bool refine = true);
@@ -84,13 +89,19 @@ struct TagTrackerOptions {
   // A region whose smallest predicted tag edge is at least this many pixels runs at decimation
   // 2, smaller ones at decimation 1.
   double roi_decimate2_min_edge_px = 60.0;
-  // A tag not found in its region stays in the search (region grown by its unknown motion,
-  // predicted with zero velocity) for this many frames before it is dropped (≥ 0).
+  // A tag not found in its region stays in the region search (the region grown by its motion
+  // once more per missed frame) for this many frames (≥ 0); the pattern search
+  // (pattern_search_frames) may keep its track longer.
   int max_missed_frames = 2;
   // libapriltag's qtp.min_white_black_diff for every pass (see AprilTagOptions; 0…255). 40, not
   // libapriltag's 5: the same tags on the rendered footage in less than half the time
   // (docs/decisions.md, "The libapriltag contrast threshold").
   int min_white_black_diff = 40;
+  // Unsharp-mask amount of the image every libapriltag pass sees (AprilTagOptions::sharpening,
+  // 0…16; corners are fitted on the original). 3, not libapriltag's 0: more blurred and
+  // compressed small tags are found, on sharp footage too (docs/decisions.md, "Sharpening the
+  // image libapriltag sees").
+  double sharpening = 3.0;
   // Full-resolution refinement of every detection (RefineTagCorners).
   bool refine_corners = true;
   // Then fit the whole tag pattern (TagTemplateRefiner; families with AprilTagFamily::template_fit,
@@ -111,6 +122,16 @@ struct TagTrackerOptions {
   // frames (less when several tags are tracked nearby, as the staggered regions overlap). The
   // region searches are most of the tracker's cost, so 3 takes about a third of their pixels.
   int region_search_interval = 3;
+  // With template_refine: a tag found neither by its fit at the prediction nor in its region
+  // (libapriltag loses blurred tags it cannot decode) is looked for by its pattern for up to
+  // this many frames after it was last found (≥ 0; 0 = never): TagTemplateRefiner::Locate
+  // within 3 px plus half the track's motion over the gap (at most one tag edge) of the
+  // predicted corners, then the pattern fit with its checks. Stats::searched counts the tags
+  // found this way. Tracks are kept for max(max_missed_frames, this) frames; regions are searched
+  // for max_missed_frames.
+  int pattern_search_frames = 10;
+  // Locate's correlation a place needs before the pattern is fitted there (−1…1).
+  double pattern_search_min_correlation = 0.4;
 };
 
 // Per-camera tracker: feed it the camera's frames in order. Deterministic (the output for a frame
@@ -119,8 +140,8 @@ class TagTracker {
  public:
   // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
   // (redetect_interval < 1, region_search_interval < 1, full_frame_decimate < 1, negative
-  // paddings or max_missed_frames,
-  // min_white_black_diff outside 0…255).
+  // paddings, max_missed_frames or pattern_search_frames, min_white_black_diff outside 0…255,
+  // sharpening outside 0…16, pattern_search_min_correlation outside −1…1).
   explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
 
   // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
@@ -141,6 +162,7 @@ class TagTracker {
     long region_pixels = 0;  // pixels of those regions
     long lost = 0;           // tracks dropped after max_missed_frames
     long fitted = 0;         // tags found by fitting at the predicted corners (fit_predicted)
+    long searched = 0;       // tags found by the pattern search (pattern_search_frames)
   };
   const Stats& stats() const { return stats_; }
   const TagTrackerOptions& options() const { return options_; }
@@ -161,6 +183,8 @@ class TagTracker {
   // One libapriltag detector (unrefined) for every pass, its decimation set per run.
   AprilTagDetector detector_;
   std::optional<TagTemplateRefiner> template_;  // when options_.template_refine applies
+  // The pattern search's first fit, allowed kSearchFitShiftPx (with template_).
+  std::optional<TagTemplateRefiner> search_template_;
   std::vector<TrackState> tracks_;
   int width_ = 0, height_ = 0;
   long frame_ = 0;
