@@ -99,6 +99,30 @@ void BM_DetectVideo720p(benchmark::State& state) {
   state.counters["region_px_per_frame"] = static_cast<double>(stats.region_pixels) / frames;
 }
 
+// The tracker's two means of finding tags through blur, each on and off. Arguments: libapriltag's
+// sharpening × 10 (TagTrackerOptions::sharpening; 30 = the default) and pattern_search_frames
+// (10 = the default); {0, 0} is the tracker before either.
+void BM_DetectVideo720pThroughBlur(benchmark::State& state) {
+  const RenderedClip& clip = Clip();
+  std::vector<std::vector<kt::vision::TagDetection>> out(clip.frames.size());
+  kt::vision::TagTrackerOptions o;
+  o.sharpening = 0.1 * static_cast<double>(state.range(0));
+  o.pattern_search_frames = static_cast<int>(state.range(1));
+  kt::vision::TagTracker::Stats stats;
+  kt::vision::TagTracker tracker("tag36h11", o);
+  for (auto _ : state) {
+    tracker.Reset();
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      out[f] = tracker.Track(im.pixels.data(), im.width, im.height, im.width);
+    }
+    benchmark::DoNotOptimize(out.data());
+    stats = tracker.stats();
+  }
+  Report(state, out);
+  state.counters["searched"] = static_cast<double>(stats.searched);
+}
+
 // Plain libapriltag (one thread, kinetrace's edge refinement) on every frame.
 void DetectEveryFrame(benchmark::State& state, const kt::vision::AprilTagOptions& o) {
   const RenderedClip& clip = Clip();
@@ -114,10 +138,11 @@ void DetectEveryFrame(benchmark::State& state, const kt::vision::AprilTagOptions
   Report(state, out);
 }
 
-// Argument: quad_decimate.
+// Arguments: quad_decimate, sharpening × 10 (AprilTagOptions::sharpening).
 void BM_DetectVideo720pLibapriltag(benchmark::State& state) {
   kt::vision::AprilTagOptions o;
   o.quad_decimate = static_cast<double>(state.range(0));
+  o.sharpening = 0.1 * static_cast<double>(state.range(1));
   DetectEveryFrame(state, o);
 }
 
@@ -178,10 +203,18 @@ BENCHMARK(BM_DetectVideo720p)
     ->Args({10, -1, 35})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pDecimate1WhiteBlack40)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_DetectVideo720pThroughBlur)
+    ->ArgNames({"sharpening_x10", "pattern_search_frames"})
+    ->Args({0, 0})
+    ->Args({30, 0})
+    ->Args({0, 10})
+    ->Args({30, 10})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectVideo720pLibapriltag)
-    ->ArgName("quad_decimate")
-    ->Arg(1)
-    ->Arg(2)
+    ->ArgNames({"quad_decimate", "sharpening_x10"})
+    ->Args({1, 0})
+    ->Args({1, 30})
+    ->Args({2, 0})
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_TagTemplateRefine)->Unit(benchmark::kMillisecond);
 

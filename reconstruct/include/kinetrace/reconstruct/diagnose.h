@@ -121,9 +121,10 @@ struct DiagnoseOptions {
   // landmark by well under a tenth of a millimetre.
   double landmark_floor_px = 0.1;
   // … and above this many times the detector noise σ (noise_px, or the one estimated): the
-  // detections of clean compressed footage keep their error from frame to frame (compression,
-  // tracking, warm-started fits), single landmarks a correlated part of up to about 2.5 σ.
-  double landmark_floor_sigmas = 3.0;
+  // detections of clean footage keep their error from frame to frame (compression, tracking,
+  // warm-started fits), single landmarks a correlated part of up to about 3.3 σ
+  // (docs/decisions.md, "Sharpening the image libapriltag sees…").
+  double landmark_floor_sigmas = 4.0;
   double outlier_sigma = 5.0;            // residual beyond this many σ is an outlier
   double outlier_fraction_floor = 0.01;  // fraction of outliers that counts as systematic
   // An outlier is also off by more than this (px; held-out residual less the camera's fitted
