@@ -129,7 +129,9 @@ const vision::AprilTagDetector& CachedDetector(const std::string& family,
       e.options.threads != o.threads ||
       e.options.libapriltag_refine_edges != o.libapriltag_refine_edges ||
       e.options.min_white_black_diff != o.min_white_black_diff ||
-      e.options.min_cluster_pixels != o.min_cluster_pixels) {
+      e.options.min_cluster_pixels != o.min_cluster_pixels ||
+      e.options.max_bits_corrected != o.max_bits_corrected ||
+      e.options.sharpening != o.sharpening) {
     e.detector.reset();
     e.detector.emplace(family, o);
     e.family = family;

@@ -41,7 +41,8 @@ struct BoardObservation {
 struct DetectionOptions {
   // libapriltag's settings for AprilGrid tags: quad_decimate (≥ 1; 2 is faster but misses
   // small tags; refine_corners restores full accuracy), threads (≥ 1), min_white_black_diff
-  // (0…255), min_cluster_pixels, libapriltag_refine_edges. apriltag.refine_corners is not used:
+  // (0…255), min_cluster_pixels, libapriltag_refine_edges, max_bits_corrected, sharpening
+  // (0 here: libapriltag on the image as given). apriltag.refine_corners is not used:
   // board corners are refined as refine_corners below says.
   // Boards use a contrast threshold of 20, not libapriltag's 5: same corners, ≈ 7× faster on
   // textured footage (docs/decisions.md, "The libapriltag contrast threshold").
