@@ -72,26 +72,37 @@ void Report(benchmark::State& state, const Detections& out) {
   state.counters["spurious"] = static_cast<double>(s.spurious);
 }
 
+// The timed loop of the tracker benchmarks: the clip through a tracker with options `o` (built
+// once, as the plain detectors), reset at each iteration; its detections per frame into `out`.
+// Returns the tracker's stats of the last iteration.
+kt::vision::TagTracker::Stats TrackClip(benchmark::State& state,
+                                        const kt::vision::TagTrackerOptions& o, Detections* out) {
+  const RenderedClip& clip = Clip();
+  out->assign(clip.frames.size(), {});
+  kt::vision::TagTracker::Stats stats;
+  kt::vision::TagTracker tracker("tag36h11", o);
+  for (auto _ : state) {
+    tracker.Reset();
+    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
+      const auto& im = clip.frames[f];
+      (*out)[f] = tracker.Track(im.pixels.data(), im.width, im.height, im.width);
+    }
+    benchmark::DoNotOptimize(out->data());
+    stats = tracker.stats();
+  }
+  return stats;
+}
+
 void BM_DetectVideo720p(benchmark::State& state) {
   const RenderedClip& clip = Clip();
-  std::vector<std::vector<kt::vision::TagDetection>> out(clip.frames.size());
+  Detections out;
   kt::vision::TagTrackerOptions o;
   if (state.range(0) > 0) o.redetect_interval = static_cast<int>(state.range(0));
   if (state.range(1) != 0) o.region_search_interval = static_cast<int>(std::abs(state.range(1)));
   if (state.range(1) > 0) o.fit_predicted = false;  // libapriltag on every region each frame
   if (state.range(1) < 0) o.fit_predicted = true;   // pattern fit at the prediction first
   if (state.range(2) > 0) o.roi_padding_fraction = 0.01 * static_cast<double>(state.range(2));
-  kt::vision::TagTracker::Stats stats;
-  kt::vision::TagTracker tracker("tag36h11", o);  // built once, as the plain detectors
-  for (auto _ : state) {
-    tracker.Reset();
-    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
-      const auto& im = clip.frames[f];
-      out[f] = tracker.Track(im.pixels.data(), im.width, im.height, im.width);
-    }
-    benchmark::DoNotOptimize(out.data());
-    stats = tracker.stats();
-  }
+  const kt::vision::TagTracker::Stats stats = TrackClip(state, o, &out);
   Report(state, out);
   const double frames = static_cast<double>(clip.frames.size());
   state.counters["full_passes"] = static_cast<double>(stats.full_frame_passes);
@@ -103,22 +114,11 @@ void BM_DetectVideo720p(benchmark::State& state) {
 // sharpening × 10 (TagTrackerOptions::sharpening; 30 = the default) and pattern_search_frames
 // (10 = the default); {0, 0} is the tracker before either.
 void BM_DetectVideo720pThroughBlur(benchmark::State& state) {
-  const RenderedClip& clip = Clip();
-  std::vector<std::vector<kt::vision::TagDetection>> out(clip.frames.size());
+  Detections out;
   kt::vision::TagTrackerOptions o;
   o.sharpening = 0.1 * static_cast<double>(state.range(0));
   o.pattern_search_frames = static_cast<int>(state.range(1));
-  kt::vision::TagTracker::Stats stats;
-  kt::vision::TagTracker tracker("tag36h11", o);
-  for (auto _ : state) {
-    tracker.Reset();
-    for (std::size_t f = 0; f < clip.frames.size(); ++f) {
-      const auto& im = clip.frames[f];
-      out[f] = tracker.Track(im.pixels.data(), im.width, im.height, im.width);
-    }
-    benchmark::DoNotOptimize(out.data());
-    stats = tracker.stats();
-  }
+  const kt::vision::TagTracker::Stats stats = TrackClip(state, o, &out);
   Report(state, out);
   state.counters["searched"] = static_cast<double>(stats.searched);
 }
