@@ -68,17 +68,18 @@ std::vector<skeleton::RigidTransform> SegmentPoses(const Scene& scene, double t)
   return out;
 }
 
-// The tags' world poses from the segments' at coordinates `q` (soft-tissue offsets applied).
+// The tags' world poses from the segments' at coordinates `q` and time `t` (s; soft-tissue
+// offsets applied).
 std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene,
                                                const std::vector<skeleton::RigidTransform>& poses,
-                                               const double* q) {
+                                               const double* q, double t) {
   std::vector<skeleton::RigidTransform> out;
   out.reserve(scene.model.tags.size());
   for (std::size_t i = 0; i < scene.model.tags.size(); ++i) {
     const auto& tag = scene.model.tags[i];
     const auto& p = poses[tag.segment];
     const Eigen::Vector3d local =
-        tag.pose.translation + SoftTissueOffset(scene, static_cast<int>(i), q);
+        tag.pose.translation + SoftTissueOffset(scene, static_cast<int>(i), q, t);
     out.push_back({p.rotation * tag.pose.rotation, p.rotation * local + p.translation});
   }
   return out;
@@ -87,7 +88,7 @@ std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene,
 std::vector<skeleton::RigidTransform> TagPoses(const Scene& scene, double t) {
   Eigen::VectorXd q, qd, qdd;
   scene.motion.Evaluate(t, &q, &qd, &qdd);
-  return TagPoses(scene, SegmentPoses(scene, t), q.data());
+  return TagPoses(scene, SegmentPoses(scene, t), q.data(), t);
 }
 
 bool Occluded(const Scene& scene, int camera, double t, int tag) {
@@ -110,13 +111,70 @@ bool FrontFacing(const skeleton::RigidTransform& pose, const Eigen::Vector3d& ce
 
 }  // namespace
 
-Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q) {
+Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q, double t_s) {
   Eigen::Vector3d d = Eigen::Vector3d::Zero();
   if (scene.soft_tissue.empty()) return d;
   for (const SoftTissueTerm& t : scene.soft_tissue.at(tag)) {
     d += t.gain_m_per_rad * (q[t.coordinate] - t.reference);
   }
+  if (static_cast<std::size_t>(tag) < scene.soft_tissue_wobble.size()) {
+    for (const SoftTissueWobble& w : scene.soft_tissue_wobble[tag]) {
+      const double dt = t_s - w.time_s;
+      if (!(dt > 0.0)) continue;
+      d += w.amplitude_m *
+           (std::exp(-dt / w.decay_s) * std::sin(2.0 * std::numbers::pi * w.frequency_hz * dt));
+    }
+  }
   return d;
+}
+
+std::vector<FootStrike> FindFootStrikes(const skeleton::Model& model, const Motion& motion,
+                                        double seconds, double impact_time_s) {
+  const int ns = static_cast<int>(model.segments.size());
+  std::vector<int> leaves;
+  for (int seg = 0; seg < ns; ++seg) {
+    if (model.segments[seg].parent < 0) continue;
+    bool leaf = true;
+    for (int c = 0; c < ns; ++c) leaf = leaf && model.segments[c].parent != seg;
+    if (leaf) leaves.push_back(seg);
+  }
+  std::vector<FootStrike> out;
+  if (leaves.empty() || !(seconds > 0.0)) return out;
+  constexpr double kStep = 0.001;
+  const int steps = static_cast<int>(std::floor(seconds / kStep)) + 1;
+  std::vector<std::vector<double>> height(leaves.size(), std::vector<double>(steps));
+  Eigen::VectorXd q, qd, qdd;
+  std::vector<skeleton::Pose<double>> poses;
+  for (int k = 0; k < steps; ++k) {
+    motion.Evaluate(k * kStep, &q, &qd, &qdd);
+    skeleton::ComputeSegmentPoses(model, q.data(), &poses);
+    for (std::size_t j = 0; j < leaves.size(); ++j) height[j][k] = poses[leaves[j]].translation.y();
+  }
+  double floor = std::numeric_limits<double>::infinity();
+  for (const std::vector<double>& h : height)
+    floor = std::min(floor, *std::min_element(h.begin(), h.end()));
+  for (std::size_t j = 0; j < leaves.size(); ++j) {
+    const std::vector<double>& h = height[j];
+    const double lowest = *std::min_element(h.begin(), h.end());
+    if (lowest > floor + 0.15) continue;  // not a foot: never near the floor
+    const int window = static_cast<int>(std::lround(0.1 / kStep));
+    for (int k = 1; k < steps; ++k) {
+      const double v = (h[k] - h[k - 1]) / kStep;
+      const double v_before = (h[k - 1] - h[std::max(0, k - 2)]) / kStep;
+      if (!(v >= -0.05 && v_before < -0.05) || h[k] > lowest + 0.05) continue;
+      double fastest = 0.0;
+      for (int i = std::max(1, k - window); i < k; ++i) {
+        fastest = std::min(fastest, (h[i] - h[i - 1]) / kStep);
+      }
+      if (fastest < -0.3) out.push_back({k * kStep, leaves[j]});
+    }
+    if (impact_time_s >= 0.0 && impact_time_s <= seconds && h.front() <= lowest + 0.05) {
+      out.push_back({impact_time_s, leaves[j]});
+    }
+  }
+  std::stable_sort(out.begin(), out.end(),
+                   [](const FootStrike& a, const FootStrike& b) { return a.time_s < b.time_s; });
+  return out;
 }
 
 double Scene::CaptureTime(int camera, int frame) const {
@@ -272,6 +330,47 @@ std::vector<int> JointRotations(const skeleton::Model& m, int seg) {
   return out;
 }
 
+// Scene::foot_strikes and Scene::soft_tissue_wobble from SceneOptions::soft_tissue (see there):
+// per struck leg segment a frequency, and per tag and strike an amplitude along the skin (the
+// segment's random direction, a third of the tag's own), drawn from their own random stream.
+void SetUpWobble(const SceneOptions& o, Scene* s) {
+  constexpr double kPeak = 0.003, kDecay = 0.06;  // metres at soft_tissue 1; seconds
+  const skeleton::Model& m = s->model;
+  const double impact =
+      o.motion == "impact" ? (o.impact_time_s >= 0.0 ? o.impact_time_s : 0.6 * o.seconds) : -1.0;
+  s->foot_strikes = FindFootStrikes(m, s->motion, o.seconds, impact);
+  s->soft_tissue_wobble.assign(m.tags.size(), {});
+  std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 0x30BB1Eull);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  auto direction = [&]() {
+    Eigen::Vector3d v(normal(rng), normal(rng), normal(rng));
+    return v.normalized();
+  };
+  const int ns = static_cast<int>(m.segments.size());
+  std::vector<double> frequency(ns);
+  for (double& f : frequency) f = 12.0 + 6.0 * uniform(rng);
+  for (const FootStrike& strike : s->foot_strikes) {
+    // The struck leg: the foot's ancestors below the root.
+    std::vector<char> struck(ns, 0);
+    for (int seg = m.segments[strike.segment].parent; seg >= 0 && m.segments[seg].parent >= 0;
+         seg = m.segments[seg].parent) {
+      struck[seg] = 1;
+    }
+    std::vector<Eigen::Vector3d> shared(ns);
+    for (Eigen::Vector3d& d : shared) d = direction();
+    for (std::size_t i = 0; i < m.tags.size(); ++i) {
+      const int seg = m.tags[i].segment;
+      const Eigen::Vector3d own = direction();
+      if (!struck[seg]) continue;
+      const Eigen::Vector3d n = m.tags[i].pose.rotation.col(2);
+      Eigen::Vector3d a = o.soft_tissue * kPeak * (shared[seg] + own / 3.0);
+      a -= n * n.dot(a);
+      s->soft_tissue_wobble[i].push_back({strike.time_s, frequency[seg], kDecay, a});
+    }
+  }
+}
+
 // Scene::soft_tissue from SceneOptions::soft_tissue (see there): per tag, the rotations of its
 // segment's joint (not the root's: that is the body's orientation in the room) and of its child
 // segments' joints, each with the cluster's and the tag's own random gain, along the skin (in the
@@ -321,6 +420,7 @@ void SetUpSoftTissue(const SceneOptions& o, Scene* s) {
       s->soft_tissue[i].push_back({c, q[c], g});
     }
   }
+  SetUpWobble(o, s);
 }
 
 }  // namespace
@@ -442,9 +542,9 @@ namespace {
 
 // The world displacement of a landmark of tag `tag` (−1: not a tag landmark) by soft tissue.
 Eigen::Vector3d SkinShift(const Scene& scene, const std::vector<skeleton::RigidTransform>& poses,
-                          int tag, const double* q) {
+                          int tag, const double* q, double t) {
   if (tag < 0 || scene.soft_tissue.empty()) return Eigen::Vector3d::Zero();
-  return poses[scene.model.tags[tag].segment].rotation * SoftTissueOffset(scene, tag, q);
+  return poses[scene.model.tags[tag].segment].rotation * SoftTissueOffset(scene, tag, q, t);
 }
 
 // The image of landmark `m` in camera `c` with a rolling shutter: the point at the time of the row
@@ -463,7 +563,7 @@ std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int 
     scene.motion.Evaluate(tr, &q, &qd, &qdd);
     const Eigen::Vector3d x =
         skeleton::ComputeMarkerPositions(scene.model, q.data()).col(m).cast<float>().cast<double>();
-    px = cam.Project(x + SkinShift(scene, SegmentPoses(scene, tr), tag, q.data()));
+    px = cam.Project(x + SkinShift(scene, SegmentPoses(scene, tr), tag, q.data(), tr));
     if (!px) return px;
     const double next = t + ((*px)[1] - mid) * delay;
     if (std::abs(next - tr) < 1e-10) break;
@@ -498,7 +598,7 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
       const Eigen::Matrix3Xd x =
           skeleton::ComputeMarkerPositions(scene.model, q.data()).cast<float>().cast<double>();
       const auto segment_poses = SegmentPoses(scene, t);
-      const auto poses = TagPoses(scene, segment_poses, q.data());
+      const auto poses = TagPoses(scene, segment_poses, q.data(), t);
       const Eigen::Vector3d centre = cam.Centre();
       for (int m = 0; m < nm; ++m) {
         Projection p;
@@ -507,7 +607,8 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
         p.landmark = m;
         p.u = p.v = std::numeric_limits<double>::quiet_NaN();
         // Where the landmark is: on its bone, moved by the skin when it is a tag's.
-        const Eigen::Vector3d xm = x.col(m) + SkinShift(scene, segment_poses, tag_of[m], q.data());
+        const Eigen::Vector3d xm =
+            x.col(m) + SkinShift(scene, segment_poses, tag_of[m], q.data(), t);
         const auto px = scene.line_delay_s[c] > 0.0
                             ? RollingShutterProjection(scene, c, t, m, tag_of[m])
                             : cam.Project(xm);
@@ -586,7 +687,7 @@ void WriteSkinLandmarksC3d(const Scene& scene, const std::filesystem::path& root
     const auto poses = SegmentPoses(scene, t);
     for (int m = 0; m < nm; ++m) {
       const Eigen::Vector3d bone = truth.position.block<1, 3>(f, 3 * m).transpose();
-      traj.SetSample(f, m, bone + SkinShift(scene, poses, tag_of[m], q.data()));
+      traj.SetSample(f, m, bone + SkinShift(scene, poses, tag_of[m], q.data(), t));
     }
   }
   WriteC3d((root / "truth" / "landmarks_skin.c3d").string(), traj);

@@ -21,6 +21,7 @@
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/io/marker_file.h"
 #include "kinetrace/reconstruct/error_kind.h"
+#include "kinetrace/skeleton/builtin_model.h"
 #include "kinetrace/skeleton/kinematics.h"
 #include "kinetrace/synthetic/faults.h"
 #include "test_models.h"
@@ -257,6 +258,83 @@ TEST(Scene, PrintScaleScalesTheTagsAndTheirLandmarks) {
   EXPECT_THROW(GenerateScene(nominal, o), Error);
 }
 
+// Foot strikes of the walk: each foot strikes once per gait cycle (1.1 s), when it is low; the
+// impact motion's impact strikes both feet. After a strike the struck leg's tags (thigh and
+// shank, not the foot or the pelvis) wobble along the skin: nothing before it, a damped
+// 12–18 Hz oscillation of up to soft_tissue × 3 mm (the part of a random direction along the
+// skin) after it, gone 0.3 s later.
+TEST(Scene, FootStrikesMakeTheStruckLegsTagsWobble) {
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
+  SceneOptions o = Small(3.0);
+  o.soft_tissue = 1.0;
+  const Scene s = GenerateScene(model, o);
+  std::vector<double> right, left;
+  for (const FootStrike& f : s.foot_strikes) {
+    const std::string& name = s.model.segments[f.segment].name;
+    EXPECT_TRUE(name.rfind("toes", 0) == 0 || name.rfind("calcn", 0) == 0 ||
+                name.rfind("foot", 0) == 0)
+        << name;
+    (name.back() == 'r' ? right : left).push_back(f.time_s);
+  }
+  ASSERT_GE(right.size(), 2u);
+  ASSERT_GE(left.size(), 2u);
+  for (const auto* side : {&right, &left}) {
+    for (std::size_t k = 1; k < side->size(); ++k) {
+      EXPECT_NEAR((*side)[k] - (*side)[k - 1], o.walk.cycle_s, 0.05);
+    }
+  }
+  // Half a cycle between the feet.
+  EXPECT_NEAR(std::fmod(std::abs(left[0] - right[0]), o.walk.cycle_s), 0.5 * o.walk.cycle_s, 0.05);
+  const double t0 = s.foot_strikes.front().time_s;
+  const int struck_foot = s.foot_strikes.front().segment;
+  Eigen::VectorXd q, qd, qdd;
+  int wobbling = 0;
+  for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+    const int g = s.model.tags[i].segment;
+    const std::string& name = s.model.segments[g].name;
+    const bool on_leg = (name.rfind("femur", 0) == 0 || name.rfind("tibia", 0) == 0);
+    const auto& w = s.soft_tissue_wobble[i];
+    if (!on_leg) {
+      EXPECT_TRUE(w.empty()) << name;
+      continue;
+    }
+    EXPECT_EQ(w.size(), name.back() == 'r' ? right.size() : left.size()) << name;
+    if (w.empty() || w.front().time_s != t0) continue;
+    EXPECT_EQ(name.back(), s.model.segments[struck_foot].name.back());
+    ++wobbling;
+    // The wobble: the offset less its joint-angle part, just before, a quarter period after and
+    // 0.3 s after the first strike.
+    const auto wobble = [&](double t) {
+      s.motion.Evaluate(t, &q, &qd, &qdd);
+      Eigen::Vector3d linear = Eigen::Vector3d::Zero();
+      for (const SoftTissueTerm& term : s.soft_tissue[i]) {
+        linear += term.gain_m_per_rad * (q[term.coordinate] - term.reference);
+      }
+      return (SoftTissueOffset(s, static_cast<int>(i), q.data(), t) - linear).norm();
+    };
+    const double f = w.front().frequency_hz;
+    EXPECT_GE(f, 12.0);
+    EXPECT_LE(f, 18.0);
+    EXPECT_LT(wobble(t0 - 1e-3), 1e-12) << name;
+    const double peak = wobble(t0 + 0.25 / f);
+    EXPECT_GT(peak, 0.0005) << name;
+    EXPECT_LT(peak, 0.0045) << name;
+    EXPECT_LT(wobble(t0 + 0.3), 0.02 * peak) << name;
+    // Along the skin.
+    const Eigen::Vector3d n = s.model.tags[i].pose.rotation.col(2);
+    EXPECT_LT(std::abs(n.dot(w.front().amplitude_m)), 1e-12);
+  }
+  EXPECT_GE(wobbling, 2);
+  // The impact motion: both feet strike at the impact.
+  SceneOptions io = o;
+  io.motion = "impact";
+  io.impact_time_s = 1.5;
+  const Scene si = GenerateScene(model, io);
+  int at_impact = 0;
+  for (const FootStrike& f : si.foot_strikes) at_impact += f.time_s == 1.5;
+  EXPECT_EQ(at_impact, 2);
+}
+
 // Soft tissue: the tags move against their bones by a few millimetres, rigidly (a tag keeps its
 // shape), from zero at time 0; the truth's projections are those of the skin's landmarks
 // (truth/landmarks_skin.c3d), while truth/landmarks.c3d stays on the bones.
@@ -273,14 +351,14 @@ TEST(Scene, SoftTissueMovesTagsAgainstTheirBonesAndTheTruthSaysWhere) {
   for (int f = 0; f < s.num_frames; ++f) {
     s.motion.Evaluate(s.FrameTime(f), &q, &qd, &qdd);
     for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
-      const double d = SoftTissueOffset(s, static_cast<int>(i), q.data()).norm();
+      const double d = SoftTissueOffset(s, static_cast<int>(i), q.data(), s.FrameTime(f)).norm();
       sum2 += d * d;
       largest = std::max(largest, d);
       ++n;
     }
   }
   for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
-    EXPECT_NEAR(SoftTissueOffset(s, static_cast<int>(i), q0.data()).norm(), 0.0, 1e-15);
+    EXPECT_NEAR(SoftTissueOffset(s, static_cast<int>(i), q0.data(), 0.0).norm(), 0.0, 1e-15);
   }
   const double rms = std::sqrt(sum2 / n);
   EXPECT_GT(rms, 0.001);

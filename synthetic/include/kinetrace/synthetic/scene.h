@@ -38,7 +38,11 @@ struct SceneOptions {
   // (deterministic for the seed) of soft_tissue × 8 mm per radian shared by the segment's tags
   // (the cluster's rigid part) plus soft_tissue × 2 mm per radian of the tag's own, each along
   // the skin (the part along the tag's normal removed) (0 = tags rigid on their bones; 1 gives a
-  // few millimetres, up to about 1 cm, in walking). The truth's landmarks stay
+  // few millimetres, up to about 1 cm, in walking). Impacts add a wobble: after every foot
+  // strike (Scene::foot_strikes) the tags of the struck leg (the segments between the foot and the
+  // root, neither included) oscillate along the skin, damped — per segment a frequency of
+  // 12–18 Hz and a decay time of 60 ms, a peak of soft_tissue × 3 mm (random directions shared by
+  // the segment's tags, plus a third of that of the tag's own). The truth's landmarks stay
   // bone-fixed; the skin's are written separately (truth/landmarks_skin.c3d).
   double soft_tissue = 0.0;
   std::string motion = "walk";  // "walk" or "impact"
@@ -67,6 +71,21 @@ struct SoftTissueTerm {
   Eigen::Vector3d gain_m_per_rad = Eigen::Vector3d::Zero();
 };
 
+// A tag's wobble after one impact (segment frame): zero before time_s, then
+// amplitude · exp(−(t − time_s) / decay_s) · sin(2π · frequency_hz · (t − time_s)).
+struct SoftTissueWobble {
+  double time_s = 0.0;
+  double frequency_hz = 15.0;
+  double decay_s = 0.06;
+  Eigen::Vector3d amplitude_m = Eigen::Vector3d::Zero();
+};
+
+// A foot strike: when and which foot (the leaf segment that struck the floor).
+struct FootStrike {
+  double time_s = 0.0;
+  int segment = 0;  // index into Model::segments
+};
+
 struct Scene {
   skeleton::Model model;  // with tag landmark markers
   Motion motion;
@@ -88,6 +107,10 @@ struct Scene {
   std::vector<SegmentBox> bodies;  // empty unless SceneOptions::render_bodies
   // Per tag (Model::tags order): its soft-tissue terms; empty without soft tissue.
   std::vector<std::vector<SoftTissueTerm>> soft_tissue;
+  // With soft tissue: the foot strikes of the motion (time order) and, per tag, its wobbles
+  // (one per strike of its leg; empty for a tag on no struck leg).
+  std::vector<FootStrike> foot_strikes;
+  std::vector<std::vector<SoftTissueWobble>> soft_tissue_wobble;
 
   // The time of truth frame `frame` (nominal rate).
   double FrameTime(int frame) const { return frame / fps; }
@@ -107,8 +130,18 @@ struct Scene {
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& options);
 
 // Tag `tag`'s soft-tissue offset from its bone-fixed place (metres, in its segment's frame) at
-// coordinates `q` (Model::coordinates order); zero without soft tissue.
-Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q);
+// coordinates `q` (Model::coordinates order) and time `t_s` (s, for the wobbles after foot
+// strikes); zero without soft tissue.
+Eigen::Vector3d SoftTissueOffset(const Scene& scene, int tag, const double* q, double t_s);
+
+// The foot strikes of a motion over [0, seconds] (s). Feet: the leaf segments (without children,
+// not the root) whose origin comes within 15 cm of the lowest any leaf's origin reaches (world +Y
+// up). A strike: the foot's origin within 5 cm of its own lowest height, having descended faster
+// than 0.3 m/s within the last 0.1 s, slows to under 0.05 m/s downward (sampled every
+// millisecond); for the impact motion also `impact_time_s` (≥ 0) for each foot that is within
+// 5 cm of its lowest at time 0. Sorted by time.
+std::vector<FootStrike> FindFootStrikes(const skeleton::Model& model, const Motion& motion,
+                                        double seconds, double impact_time_s = -1.0);
 
 // One tag as camera `camera` sees it in frame `frame`.
 struct TagView {
