@@ -308,8 +308,8 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
       ->check(NumberWithin(0.8, 1.2));
   cmd->add_option("--soft-tissue", opts->o.scene.soft_tissue,
                   "Soft-tissue artefact: tags move against their bones with the joint angles "
-                  "(0 = rigid, 1 = typical walking: 5-10 mm on the thigh; 0-5); the skin's "
-                  "landmarks in truth/landmarks_skin.c3d")
+                  "and wobble after foot strikes (0 = rigid, 1 = typical walking: 5-10 mm on "
+                  "the thigh; 0-5); the skin's landmarks in truth/landmarks_skin.c3d")
       ->check(NumberWithin(0.0, 5.0));
   cmd->add_option("--height", opts->height, "Subject height (m)")->check(NumberWithin(1.0, 2.3));
   cmd->add_option("--calibration-seconds", opts->o.calibration_seconds,
