@@ -17,9 +17,10 @@ const DiagnoseOptions& Validated(const DiagnoseOptions& opt) {
   if (opt.min_camera_observations < 0 || opt.min_noise_points < 0 || opt.min_landmark_samples < 0)
     throw Error::Usage("diagnose: the minimum observation counts must be >= 0");
   if (!(opt.outlier_floor_px >= 0.0) || !(opt.distance_floor_m >= 0.0) ||
-      !(opt.explained_floor_px >= 0.0)) {
+      !(opt.distance_floor_px >= 0.0) || !(opt.explained_floor_px >= 0.0)) {
     throw Error::Usage(
-        "diagnose: outlier_floor_px, distance_floor_m and explained_floor_px must be >= 0");
+        "diagnose: outlier_floor_px, distance_floor_m, distance_floor_px and explained_floor_px "
+        "must be >= 0");
   }
   if (!(opt.camera_noise_ratio_floor >= 1.0))
     throw Error::Usage("diagnose: camera_noise_ratio_floor must be >= 1");

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <map>
 #include <string>
 
@@ -121,6 +122,27 @@ void SlopeTest(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries
   }
 }
 
+// Pixels per metre of the pair in the image: the mean over its samples and the cameras that
+// see both its landmarks of (fx + fy) / 2 over the midpoint's depth; NaN when no camera does.
+double PixelsPerMetre(const DiagnoseContext& ctx, const RigidPair& ps, const PairSeries& s) {
+  double sum = 0.0;
+  long n = 0;
+  const int nc = static_cast<int>(ctx.rig.size());
+  for (std::size_t i = 0; i < s.frames.size(); ++i) {
+    const std::uint64_t both =
+        ctx.lm.camera_mask(s.frames[i], ps.a) & ctx.lm.camera_mask(s.frames[i], ps.b);
+    for (int c = 0; c < nc && c < 64; ++c) {
+      if (!(both & (std::uint64_t{1} << c))) continue;
+      const Camera& cam = ctx.rig.camera(c);
+      const double z = cam.WorldToCamera(s.mids[i]).z();
+      if (!(z > 0.0)) continue;
+      sum += 0.5 * (cam.fx() + cam.fy()) / z;
+      ++n;
+    }
+  }
+  return n > 0 ? sum / n : kNaN;
+}
+
 // One pair's statistics (≥ 5 samples); a known pair's relative errors appended to *pooled. Its
 // mean is tested with the samples' lag-1 autocorrelation (its own, at least the pooled one): a
 // Student-t test on the effective sample size.
@@ -150,15 +172,18 @@ DistanceDiagnosis DiagnosePair(const DiagnoseContext& ctx, const RigidPair& ps, 
   dd.effective_samples = n / Inflation(PairRho(own, pooled_rho));
   if (std::isfinite(ps.expected)) {
     dd.bias_m = mean - ps.expected;
+    // In the image: a bias the corner detection of one tag can carry is no calibration error.
+    const double bias_px = std::abs(dd.bias_m) * PixelsPerMetre(ctx, ps, s);
     const bool practical = std::abs(dd.bias_m) / ps.expected > opt.scale_floor &&
-                           std::abs(dd.bias_m) > opt.distance_floor_m;
+                           std::abs(dd.bias_m) > opt.distance_floor_m &&
+                           !(bias_px <= opt.distance_floor_px);
     const double t = std::abs(dd.bias_m) / (dd.sd_m / std::sqrt(dd.effective_samples));
     if (practical &&
         t > StudentTUpperQuantile(ctx.th.alpha, std::max(1.0, dd.effective_samples - 1.0))) {
       dd.systematic = true;
       dd.kind = ErrorKind::kScale;
-      dd.reasons.push_back(
-          Fmt("mean %.2f mm differs from the known %.2f mm", 1e3 * mean, 1e3 * ps.expected));
+      dd.reasons.push_back(Fmt("mean %.2f mm differs from the known %.2f mm (%.2f px in the image)",
+                               1e3 * mean, 1e3 * ps.expected, bias_px));
     }
     for (long i = 0; i < n; ++i) {
       pooled->push_back({s.frames[i], (s.dist[i] - ps.expected) / ps.expected, s.mids[i]});

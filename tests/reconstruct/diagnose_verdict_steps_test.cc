@@ -76,8 +76,9 @@ TEST(DiagnoseRigidPairs, TagNamesAndTheirDistances) {
   EXPECT_EQ(internal::RigidPairs(names, 0.0).size(), 1u);
 }
 
-// A square tag of side `side` × scale translating through the volume, 60 frames.
-StepInputs& SquareTag(StepInputs& in, double side, double scale) {
+// A square tag of side `side` × scale translating through the volume, 60 frames; `mask`: the
+// cameras recorded as seeing its corners (0 = unknown).
+StepInputs& SquareTag(StepInputs& in, double side, double scale, std::uint64_t mask = 0) {
   const double h = 0.5 * side * scale;
   const Eigen::Vector3d corner[4] = {{-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}};
   for (int f = 0; f < 60; ++f) {
@@ -85,7 +86,8 @@ StepInputs& SquareTag(StepInputs& in, double side, double scale) {
     for (int k = 0; k < 4; ++k) {
       // ±10 µm along the side: a spread for the standard errors.
       const double e = (f % 2 ? 1e-5 : -1e-5) * (k % 2 ? 1.0 : -1.0);
-      in.lm.SetSample(f, k, at + corner[k] * (1.0 + e / side));
+      in.lm.SetSample(f, k, at + corner[k] * (1.0 + e / side), MarkerTrajectories::kUnknownResidual,
+                      mask);
     }
   }
   auto& ctx = in.Context();
@@ -117,6 +119,32 @@ TEST(DiagnoseDistances, KnownRigidBodyIsRandomScaledOneIsScale) {
   EXPECT_EQ(e.distances[0].kind, ErrorKind::kScale);
   ASSERT_FALSE(e.kinds.empty());
   EXPECT_EQ(e.kinds[0], ErrorKind::kScale);
+}
+
+// The same tag seen by both cameras (f = 1000 px, about 3 m away: ≈ 350 px per metre): 0.9 % of
+// its 60 mm side is 0.54 mm and of its diagonal 0.76 mm — above distance_floor_m — but 0.19 and
+// 0.27 px in the image, less than one tag's corner detection can be off (distance_floor_px 0.3):
+// random. 3 % (0.6 px on a side) is scale; without the pixel floor the 0.9 % is too.
+TEST(DiagnoseDistances, ABiasOneTagsCornersCanCarryIsRandom) {
+  const std::vector<std::string> names = {"s_1_0", "s_1_1", "s_1_2", "s_1_3"};
+  StepInputs small(CircleRig(2), 60, names);
+  Diagnosis d;
+  internal::DiagnoseDistances(*SquareTag(small, 0.06, 1.009, 0b11).ctx, &d);
+  ASSERT_EQ(d.distances.size(), 6u);
+  EXPECT_NEAR(d.distances[0].bias_m, 0.00054, 2e-5);
+  for (const DistanceDiagnosis& dd : d.distances) EXPECT_FALSE(dd.systematic) << dd.pair;
+  StepInputs large(CircleRig(2), 60, names);
+  Diagnosis e;
+  internal::DiagnoseDistances(*SquareTag(large, 0.06, 1.03, 0b11).ctx, &e);
+  EXPECT_TRUE(e.distances[0].systematic);
+  EXPECT_EQ(e.distances[0].kind, ErrorKind::kScale);
+  ASSERT_FALSE(e.distances[0].reasons.empty());
+  EXPECT_NE(e.distances[0].reasons[0].find("px in the image"), std::string::npos);
+  StepInputs no_floor(CircleRig(2), 60, names);
+  no_floor.opt.distance_floor_px = 0.0;
+  Diagnosis g;
+  internal::DiagnoseDistances(*SquareTag(no_floor, 0.06, 1.009, 0b11).ctx, &g);
+  EXPECT_TRUE(g.distances[0].systematic);
 }
 
 // A tag side whose error drifts slowly (1.5 mm × sin over 80 frames, plus 0.1 mm of white

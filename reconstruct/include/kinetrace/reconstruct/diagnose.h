@@ -138,6 +138,10 @@ struct DiagnoseOptions {
   // sub-millimetre bias one tag's corner detection can carry is not a calibration error (the
   // pooled scale test over all pairs keeps the relative scale_floor alone).
   double distance_floor_m = 0.0005;
+  // … and by more than this in the image (px: the bias times the mean of (fx + fy)/2 over depth
+  // of the cameras that see the pair): 0.3 px of a tag's side is 0.15 px at each corner, what a
+  // detector's bias on a small, blurred, compressed tag can be.
+  double distance_floor_px = 0.3;
   double transient_floor_px = 0.5;  // |shift| of a camera within a time window
   int grid_cells = 4;               // residual field: cells per image axis
   int window_frames = 0;            // time windows; ≤ 0: one second of frames (≥ 10)
