@@ -330,6 +330,19 @@ std::vector<int> JointRotations(const skeleton::Model& m, int seg) {
   return out;
 }
 
+// A random unit vector (three normal draws, normalised).
+Eigen::Vector3d RandomDirection(std::mt19937_64& rng, std::normal_distribution<double>& normal) {
+  Eigen::Vector3d v(normal(rng), normal(rng), normal(rng));
+  return v.normalized();
+}
+
+// `v` along the skin under tag `tag`: its component along the tag's normal removed (a tag does not
+// sink into its segment or lift off it).
+Eigen::Vector3d AlongSkin(const skeleton::Model& m, int tag, const Eigen::Vector3d& v) {
+  const Eigen::Vector3d n = m.tags[tag].pose.rotation.col(2);
+  return v - n * n.dot(v);
+}
+
 // Scene::foot_strikes and Scene::soft_tissue_wobble from SceneOptions::soft_tissue (see there):
 // per struck leg segment a frequency, and per tag and strike an amplitude along the skin (the
 // segment's random direction, a third of the tag's own), drawn from their own random stream.
@@ -343,10 +356,7 @@ void SetUpWobble(const SceneOptions& o, Scene* s) {
   std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 0x30BB1Eull);
   std::normal_distribution<double> normal;
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  auto direction = [&]() {
-    Eigen::Vector3d v(normal(rng), normal(rng), normal(rng));
-    return v.normalized();
-  };
+  auto direction = [&]() { return RandomDirection(rng, normal); };
   const int ns = static_cast<int>(m.segments.size());
   std::vector<double> frequency(ns);
   for (double& f : frequency) f = 12.0 + 6.0 * uniform(rng);
@@ -363,9 +373,8 @@ void SetUpWobble(const SceneOptions& o, Scene* s) {
       const int seg = m.tags[i].segment;
       const Eigen::Vector3d own = direction();
       if (!struck[seg]) continue;
-      const Eigen::Vector3d n = m.tags[i].pose.rotation.col(2);
-      Eigen::Vector3d a = o.soft_tissue * kPeak * (shared[seg] + own / 3.0);
-      a -= n * n.dot(a);
+      const Eigen::Vector3d a =
+          AlongSkin(m, static_cast<int>(i), o.soft_tissue * kPeak * (shared[seg] + own / 3.0));
       s->soft_tissue_wobble[i].push_back({strike.time_s, frequency[seg], kDecay, a});
     }
   }
@@ -386,10 +395,7 @@ void SetUpSoftTissue(const SceneOptions& o, Scene* s) {
   s->motion.Evaluate(0.0, &q, &qd, &qdd);
   std::mt19937_64 rng(o.seed * 0x9E3779B97F4A7C15ull + 0x50F7115ull);
   std::normal_distribution<double> normal;
-  auto direction = [&]() {
-    Eigen::Vector3d v(normal(rng), normal(rng), normal(rng));
-    return v.normalized();
-  };
+  auto direction = [&]() { return RandomDirection(rng, normal); };
   const int ns = static_cast<int>(m.segments.size());
   std::vector<std::vector<int>> drivers(ns);
   std::vector<std::vector<Eigen::Vector3d>> cluster(ns);
@@ -412,11 +418,8 @@ void SetUpSoftTissue(const SceneOptions& o, Scene* s) {
     const int seg = m.tags[i].segment;
     for (std::size_t k = 0; k < drivers[seg].size(); ++k) {
       const int c = drivers[seg][k];
-      // Along the skin: the component along the tag's normal removed (a tag does not sink into
-      // its segment or lift off it).
-      const Eigen::Vector3d n = m.tags[i].pose.rotation.col(2);
-      Eigen::Vector3d g = cluster[seg][k] + o.soft_tissue * kTagGain * direction();
-      g -= n * n.dot(g);
+      const Eigen::Vector3d g = AlongSkin(m, static_cast<int>(i),
+                                          cluster[seg][k] + o.soft_tissue * kTagGain * direction());
       s->soft_tissue[i].push_back({c, q[c], g});
     }
   }

@@ -9,7 +9,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/vision/tag_template_refine.h"
-#include "square_to_quad.h"
+#include "pattern_geometry.h"
 
 namespace kt::vision {
 namespace {
@@ -26,19 +26,9 @@ std::vector<PatternPixel> PatternPixels(const TagCellPattern& p, const Eigen::Ma
   const int n = p.width_at_border, b = (p.total_width - p.width_at_border) / 2;
   std::vector<PatternPixel> out;
   Eigen::Matrix3d G;
-  const double det = H.determinant();
-  if (!std::isfinite(det) || std::abs(det) < 1e-12) return out;
-  G = H.inverse();
-  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-  for (const double u : {-1.0 * b, 1.0 * (n + b)}) {
-    for (const double v : {-1.0 * b, 1.0 * (n + b)}) {
-      const Eigen::Vector3d q = H * Eigen::Vector3d(u, v, 1.0);
-      if (!(std::abs(q.z()) > 1e-12)) return out;
-      x0 = std::min(x0, q.x() / q.z());
-      x1 = std::max(x1, q.x() / q.z());
-      y0 = std::min(y0, q.y() / q.z());
-      y1 = std::max(y1, q.y() / q.z());
-    }
+  double x0, y0, x1, y1;
+  if (!internal::InverseOf(H, &G) || !internal::PatternBox(H, b, n, 0.0, 0.0, &x0, &y0, &x1, &y1)) {
+    return out;
   }
   if (!(std::isfinite(x0) && std::isfinite(x1) && std::isfinite(y0) && std::isfinite(y1)) ||
       x1 - x0 > 4096 || y1 - y0 > 4096) {

@@ -11,7 +11,7 @@
 
 #include "apriltag_families.h"
 #include "kinetrace/core/error.h"
-#include "square_to_quad.h"
+#include "pattern_geometry.h"
 
 namespace kt::vision {
 namespace {
@@ -49,15 +49,9 @@ const NormalTable& Table() {
   return table;
 }
 
+using internal::InverseOf;
+using internal::PatternBox;
 using internal::SquareToQuad;
-
-// G = H⁻¹.
-bool InverseOf(const Eigen::Matrix3d& H, Eigen::Matrix3d* G) {
-  const double det = H.determinant();
-  if (!std::isfinite(det) || std::abs(det) < 1e-12) return false;
-  *G = H.inverse();
-  return G->allFinite();
-}
 
 constexpr int kParams = 11;  // 8 corner coordinates, σ, lo, hi
 constexpr int kShape = 9;    // the 8 homography entries (or corner coordinates) and σ
@@ -695,27 +689,6 @@ bool StartCorners(const std::array<Eigen::Vector2d, 4>& corners, double min_edge
     edge += 0.25 * (corners[(k + 1) % 4] - corners[k]).norm();
   }
   return edge >= min_edge_px;
-}
-
-// Image bounding box [x0, x1] × [y0, y1] (px, origin (ox, oy) added back) of the whole pattern,
-// white ring included (the square [−b, n + b]² in cells), through H. False when a corner of it
-// maps to w ≤ 0.
-bool PatternBox(const Eigen::Matrix3d& H, double b, double n, double ox, double oy, double* x0,
-                double* y0, double* x1, double* y1) {
-  *x0 = 1e300;
-  *y0 = 1e300;
-  *x1 = -1e300;
-  *y1 = -1e300;
-  const double ext[4][2] = {{-b, -b}, {n + b, -b}, {n + b, n + b}, {-b, n + b}};
-  for (const auto& e : ext) {
-    const Eigen::Vector3d q = H * Eigen::Vector3d(e[0], e[1], 1.0);
-    if (!(q.z() > 0.0)) return false;
-    *x0 = std::min(*x0, q.x() / q.z() + ox);
-    *y0 = std::min(*y0, q.y() / q.z() + oy);
-    *x1 = std::max(*x1, q.x() / q.z() + ox);
-    *y1 = std::max(*y1, q.y() / q.z() + oy);
-  }
-  return true;
 }
 
 // The Levenberg–Marquardt fit of the parameters p (corners relative to the origin, px; σ, px;

@@ -160,6 +160,27 @@ int FindTrack(const std::vector<Track>& tracks, int id) {
   return -1;
 }
 
+// The largest of a track's corner speeds (px per frame).
+template <typename Track>
+double MaxCornerSpeed(const Track& t) {
+  double motion = 0.0;
+  for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+  return motion;
+}
+
+// The detection of a track's tag found by a pattern fit at corners `c` (px): its decoding figures
+// are those of the track's last libapriltag detection.
+template <typename Track>
+TagDetection FittedDetection(const Track& t, const Quad& c) {
+  TagDetection d;
+  d.id = t.id;
+  d.corners = c;
+  d.centre = DiagonalCrossing(c);
+  d.decision_margin = t.decision_margin;
+  d.hamming = t.hamming;
+  return d;
+}
+
 // Each track's corners predicted for this frame (px), at constant velocity over its missed
 // frames + 1.
 template <typename Track>
@@ -191,16 +212,10 @@ std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
     Quad c = predicted[i];
     if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
     if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c)) continue;
-    TagDetection d;
-    d.id = tracks[i].id;
-    d.corners = c;
-    d.centre = DiagonalCrossing(c);
-    d.decision_margin = tracks[i].decision_margin;
-    d.hamming = tracks[i].hamming;
     (*matched)[i] = 1;
     ++*fitted_count;
-    fitted.push_back(d.id);
-    found->push_back(d);
+    fitted.push_back(tracks[i].id);
+    found->push_back(FittedDetection(tracks[i], c));
   }
   return fitted;
 }
@@ -225,8 +240,7 @@ std::vector<Region> RegionsOfInterest(const std::vector<Track>& tracks,
     }
     const Track& t = tracks[i];
     if (t.missed > options.max_missed_frames) continue;  // kept for the pattern search only
-    double motion = 0.0;
-    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+    const double motion = MaxCornerSpeed(t);
     const double edge = MeanEdge(predicted[i]);
     // A missed tag may have changed its motion: widen by its speed once more per missed frame.
     const double pad =
@@ -314,13 +328,10 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
   const int nt = static_cast<int>(tracks.size());
   for (int i = 0; i < nt; ++i) {
     const Track& t = tracks[i];
+    // (An unmatched track's id is not in `found`: the passes above add a track's tag only when
+    // they match it.)
     if ((*matched)[i] || t.missed >= options.pattern_search_frames) continue;
-    if (std::any_of(found->begin(), found->end(),
-                    [&](const TagDetection& d) { return d.id == t.id; })) {
-      continue;
-    }
-    double motion = 0.0;
-    for (int k = 0; k < 4; ++k) motion = std::max(motion, t.velocity[k].norm());
+    const double motion = MaxCornerSpeed(t);
     const double edge = MeanEdge(predicted[i]);
     const double radius = std::min(3.0 + 0.5 * motion * (t.missed + 1.0), std::max(3.0, edge));
     if (!std::isfinite(radius)) continue;
@@ -337,16 +348,10 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
         !refiner.Refine(gray, width, height, stride, t.id, &c)) {
       continue;
     }
-    TagDetection d;
-    d.id = t.id;
-    d.corners = c;
-    d.centre = DiagonalCrossing(c);
-    d.decision_margin = t.decision_margin;
-    d.hamming = t.hamming;
     (*matched)[i] = 1;
     ++*searched;
-    fitted->push_back(d.id);
-    found->push_back(d);
+    fitted->push_back(t.id);
+    found->push_back(FittedDetection(t, c));
   }
 }
 

@@ -1,9 +1,11 @@
-// Internal to kt_vision: the homography of a tag's pattern square onto an image quad, shared by
-// the whole-pattern fit and the pattern search (TagTemplateRefiner).
+// Internal to kt_vision: the geometry of a tag's pattern square seen through a homography (the
+// square onto an image quad, its inverse, the pattern's image bounding box), shared by the
+// whole-pattern fit and the pattern search (TagTemplateRefiner).
 #pragma once
 
 #include <Eigen/Core>
 #include <Eigen/LU>
+#include <algorithm>
 #include <array>
 #include <cmath>
 
@@ -39,6 +41,35 @@ inline bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H,
       const Eigen::Matrix<double, 8, 1> d = f * Ai.col(i);
       (*dH)[i] << d(0), d(1), d(2), d(3), d(4), d(5), d(6), d(7), 0.0;
     }
+  }
+  return true;
+}
+
+// G = H⁻¹.
+inline bool InverseOf(const Eigen::Matrix3d& H, Eigen::Matrix3d* G) {
+  const double det = H.determinant();
+  if (!std::isfinite(det) || std::abs(det) < 1e-12) return false;
+  *G = H.inverse();
+  return G->allFinite();
+}
+
+// Image bounding box [x0, x1] × [y0, y1] (px, origin (ox, oy) added back) of the whole pattern,
+// white ring included (the square [−b, n + b]² in cells), through H. False when a corner of it
+// maps to w ≤ 0.
+inline bool PatternBox(const Eigen::Matrix3d& H, double b, double n, double ox, double oy,
+                       double* x0, double* y0, double* x1, double* y1) {
+  *x0 = 1e300;
+  *y0 = 1e300;
+  *x1 = -1e300;
+  *y1 = -1e300;
+  const double ext[4][2] = {{-b, -b}, {n + b, -b}, {n + b, n + b}, {-b, n + b}};
+  for (const auto& e : ext) {
+    const Eigen::Vector3d q = H * Eigen::Vector3d(e[0], e[1], 1.0);
+    if (!(q.z() > 0.0)) return false;
+    *x0 = std::min(*x0, q.x() / q.z() + ox);
+    *y0 = std::min(*y0, q.y() / q.z() + oy);
+    *x1 = std::max(*x1, q.x() / q.z() + ox);
+    *y1 = std::max(*y1, q.y() / q.z() + oy);
   }
   return true;
 }
