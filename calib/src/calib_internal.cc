@@ -25,7 +25,50 @@ ceres::CostFunction* NewSizedCost(const Eigen::Vector2d& observed,
       new BoardCornerCost(observed, board_point, model, kCount, aspect));
 }
 
+template <int kCount>
+ceres::CostFunction* NewSizedMovingCost(const Eigen::Vector2d& observed,
+                                        const Eigen::Vector3d& board_point, DistortionModel model,
+                                        double row_time_s) {
+  return new ceres::AutoDiffCostFunction<MovingBoardCornerCost, 2, 4, 3, 12, 4, kCount>(
+      new MovingBoardCornerCost(observed, board_point, model, kCount, row_time_s));
+}
+
+struct BoardMotionPrior {
+  template <typename T>
+  bool operator()(const T* board, T* residual) const {
+    const T* motion = board + 6;
+    for (int k = 0; k < 3; ++k) {
+      residual[k] = motion[k] * T(1.0 / turn_sd);
+      residual[3 + k] = motion[3 + k] * T(1.0 / speed_sd);
+    }
+    return true;
+  }
+  double turn_sd;
+  double speed_sd;
+};
+
 }  // namespace
+
+ceres::CostFunction* NewMovingBoardCornerCost(const Eigen::Vector2d& observed,
+                                              const Eigen::Vector3d& board_point,
+                                              DistortionModel model, int count, double row_time_s) {
+  switch (count) {
+    case 4:
+      return NewSizedMovingCost<4>(observed, board_point, model, row_time_s);
+    case 5:
+      return NewSizedMovingCost<5>(observed, board_point, model, row_time_s);
+    case 8:
+      return NewSizedMovingCost<8>(observed, board_point, model, row_time_s);
+    default:
+      throw Error::Internal("moving board corner cost: unsupported distortion count " +
+                            std::to_string(count));
+  }
+}
+
+ceres::CostFunction* NewBoardMotionPrior(double turn_sd_rad_s, double speed_sd_m_s) {
+  return new ceres::AutoDiffCostFunction<BoardMotionPrior, 6, 12>(
+      new BoardMotionPrior{turn_sd_rad_s, speed_sd_m_s});
+}
 
 ceres::CostFunction* NewBoardCornerCost(const Eigen::Vector2d& observed,
                                         const Eigen::Vector3d& board_point, DistortionModel model,

@@ -53,6 +53,62 @@ struct BoardCornerCost {
   double aspect;
 };
 
+// BoardCornerCost for a board moving during a rolling-shutter readout: the corner is seen
+// `row_time_s` after the frame's time (its row's offset, kt::Camera::RowTimeOffset), when the
+// board has moved by its motion (angular velocity ω, rad/s, then linear velocity v of the board
+// origin, m/s; both in the reference frame), to first order:
+//   X_ref = R·X + t + row_time_s · (ω × (R·X) + v).
+// `board` holds 12 values: the pose (angle-axis, translation) and then ω, v.
+struct MovingBoardCornerCost {
+  MovingBoardCornerCost(const Eigen::Vector2d& observed, const Eigen::Vector3d& board_point,
+                        DistortionModel model, int count, double row_time_s)
+      : observed(observed),
+        board_point(board_point),
+        model(model),
+        count(count),
+        row_time_s(row_time_s) {}
+
+  template <typename T>
+  bool operator()(const T* cam_q, const T* cam_t, const T* board, const T* intr, const T* dist,
+                  T* residual) const {
+    const T* board_pose = board;
+    const T* motion = board + 6;
+    const T Xb[3] = {T(board_point.x()), T(board_point.y()), T(board_point.z())};
+    T RX[3];
+    ceres::AngleAxisRotatePoint(board_pose, Xb, RX);
+    T turn[3];
+    ceres::CrossProduct(motion, RX, turn);
+    const T tau(row_time_s);
+    const Eigen::Matrix<T, 3, 1> Xr(RX[0] + board_pose[3] + tau * (turn[0] + motion[3]),
+                                    RX[1] + board_pose[4] + tau * (turn[1] + motion[4]),
+                                    RX[2] + board_pose[5] + tau * (turn[2] + motion[5]));
+    const Eigen::Map<const Eigen::Quaternion<T>> q(cam_q);
+    const Eigen::Matrix<T, 3, 1> Xc = q * Xr + Eigen::Matrix<T, 3, 1>(cam_t[0], cam_t[1], cam_t[2]);
+    const T k5[5] = {intr[0], intr[1], intr[2], intr[3], T(0.0)};
+    T pixel[2];
+    if (!ProjectCameraPoint(k5, model, dist, count, Xc.data(), pixel)) return false;
+    residual[0] = pixel[0] - T(observed.x());
+    residual[1] = pixel[1] - T(observed.y());
+    return true;
+  }
+
+  Eigen::Vector2d observed;
+  Eigen::Vector3d board_point;
+  DistortionModel model;
+  int count;
+  double row_time_s;
+};
+
+// The Ceres cost of one MovingBoardCornerCost: blocks sized 4, 3, 12 (board pose and motion), 4
+// and `count` (4, 5 or 8; else kt::Error kInternal). The caller owns the cost.
+ceres::CostFunction* NewMovingBoardCornerCost(const Eigen::Vector2d& observed,
+                                              const Eigen::Vector3d& board_point,
+                                              DistortionModel model, int count, double row_time_s);
+
+// A zero-mean Gaussian prior on a board's motion (the 12-value block of MovingBoardCornerCost):
+// residuals ω / turn_sd_rad_s and v / speed_sd_m_s (both sd > 0). The caller owns the cost.
+ceres::CostFunction* NewBoardMotionPrior(double turn_sd_rad_s, double speed_sd_m_s);
+
 // The Ceres cost of one BoardCornerCost, with parameter blocks sized 4 (camera quaternion),
 // 3 (camera translation), 6 (board pose), 4 (intrinsics) and `count` (distortion: exactly the
 // model's coefficients, 4, 5 or 8). Sizing the distortion block to the active coefficients

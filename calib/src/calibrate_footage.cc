@@ -654,12 +654,42 @@ std::string NearestBoardFrames(const std::vector<ViewObservation>& all, int fram
 
 // The extrinsics options for the result's world frame; throws bad input when a board world
 // frame is a calibration frame in which no view `all` saw the board.
+// Whether some rolling-shutter camera (line delay > 0) has views but none with corner
+// velocities (stills): its single-camera intrinsics were fitted to a moving board read row by
+// row, which no pose of a rigid board explains and which shifts the principal point (by 20–30 px
+// on rendered webcam stills); the rig's bundle adjustment, where each frame's board motion is
+// fitted from every camera that sees it, refines them.
+bool RefinesIntrinsicsForShutter(const std::vector<ViewObservation>& all,
+                                 const std::vector<double>& line_delays_s) {
+  std::vector<int> views(line_delays_s.size(), 0), moved(line_delays_s.size(), 0);
+  for (const ViewObservation& v : all) {
+    const auto c = static_cast<std::size_t>(v.camera);
+    if (c >= views.size()) continue;
+    ++views[c];
+    if (!v.velocities_px_s.empty()) ++moved[c];
+  }
+  for (std::size_t c = 0; c < views.size(); ++c) {
+    if (line_delays_s[c] > 0.0 && views[c] > 0 && moved[c] == 0) return true;
+  }
+  return false;
+}
+
 ExtrinsicsOptions ExtrinsicsFor(const CalibrateFootageOptions& o,
                                 const std::vector<ViewObservation>& all,
                                 const FootageCalibrationResult& result) {
   ExtrinsicsOptions eo = o.extrinsics;
   eo.threads = 1;
   if (o.fixed_intrinsics) eo.refine_intrinsics = false;
+  // Corners not moved to their frame's time (no velocity: stills, or a view without its
+  // neighbour) are fitted at their rows' times; with stills of a rolling-shutter camera its
+  // intrinsics are refined there too (RefinesIntrinsicsForShutter).
+  eo.line_delays_s.clear();
+  for (const CameraCalibrationReport& rep : result.cameras) {
+    eo.line_delays_s.push_back(rep.line_delay_s);
+  }
+  if (!o.fixed_intrinsics && RefinesIntrinsicsForShutter(all, eo.line_delays_s)) {
+    eo.refine_intrinsics = true;
+  }
   if (result.world_frame.kind == WorldFrameSpec::Kind::kCamera) {
     eo.world = ExtrinsicsOptions::WorldFrame::kCamera;
     eo.reference_camera = result.world_frame.index;
@@ -698,6 +728,7 @@ void CalibrateRigExtrinsics(const Board& board, const CalibrateFootageOptions& o
   const std::vector<ViewObservation> all = AllViews(det);
   const ExtrinsicsOptions eo = ExtrinsicsFor(o, all, *result);
   ExtrinsicsResult ext = CalibrateExtrinsics(board, cameras, all, eo);
+  result->intrinsics_refined = eo.refine_intrinsics;
   for (int c = 0; c < n; ++c) {
     CameraCalibrationReport& rep = result->cameras[c];
     const ExtrinsicsCameraReport& e = ext.cameras[c];
@@ -773,10 +804,16 @@ ShutterState PrepareRollingShutter(const std::vector<CameraFootage>& footage,
     if ((given != o.line_delays_s.end() && given->second != 0.0) || fixed_delay != 0.0) {
       state.delay_s[c] = given != o.line_delays_s.end() ? given->second : fixed_delay;
       rep.line_delay_source = DelaySource::kGiven;
-      if (!video) {
+      if (!video && o.intrinsics_only) {
         rep.line_delay_note = NoVelocities(fps) + ": its corners are not moved for it";
         result->warnings.push_back(footage[c].name + ": the given line delay " +
                                    rep.line_delay_note);
+        state.delay_s[c] = 0.0;
+      } else if (!video) {
+        // Stills: the rig's bundle adjustment fits each frame's board motion instead.
+        rep.line_delay_note = NoVelocities(fps) +
+                              ": each corner is placed at its row's time by the board's motion, "
+                              "fitted per frame with the rig";
         state.delay_s[c] = 0.0;
         rep.line_delay_s = given != o.line_delays_s.end() ? given->second : fixed_delay;
       }
@@ -1056,6 +1093,7 @@ std::string SerializeCalibrationReport(const FootageCalibrationResult& r) {
   j["frame_step"] = r.frame_step;
   j["rolling_shutter_rounds"] = r.rolling_shutter_rounds;
   j["intrinsics_only"] = !r.extrinsics;
+  j["intrinsics_refined"] = r.intrinsics_refined;
   j["rms_px"] = json::Number(r.rms_px);
   j["cameras"] = json::Json::array();
   for (const CameraCalibrationReport& c : r.cameras) j["cameras"].push_back(CameraReportJson(c));

@@ -36,6 +36,9 @@ struct Obs {
   std::vector<Eigen::Vector3d> object;
   std::vector<Eigen::Vector2d> pixels;
   std::vector<char> inlier;
+  // Per corner: when it was seen after the frame's time (s; rolling shutter, not moved to the
+  // frame's time), 0 for most; empty when every corner was seen at the frame's time.
+  std::vector<double> row_time_s;
   Pose cam_from_board;
 };
 
@@ -149,6 +152,18 @@ void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams
     throw Error::Usage(
         "CalibrateExtrinsics: max_iterations, threads ≥ 1 and min_corners_per_view ≥ 4");
   }
+  if (!o.line_delays_s.empty() && o.line_delays_s.size() != cams.size()) {
+    throw Error::Usage("CalibrateExtrinsics: " + std::to_string(o.line_delays_s.size()) +
+                       " line delays for " + std::to_string(cams.size()) + " cameras");
+  }
+  for (double d : o.line_delays_s) {
+    if (!(d >= 0.0 && d <= 1e-3)) {
+      throw Error::Usage("CalibrateExtrinsics: line delays must be 0–1 ms per row");
+    }
+  }
+  if (!(o.board_turn_prior_rad_s > 0.0) || !(o.board_speed_prior_m_s > 0.0)) {
+    throw Error::Usage("CalibrateExtrinsics: the board motion priors must be positive");
+  }
   for (std::size_t c = 0; c < cams.size(); ++c) {
     if (cams[c].width() <= 0 || cams[c].height() <= 0) {
       throw Error::BadInput(
@@ -160,14 +175,15 @@ void ValidateOptions(const ExtrinsicsOptions& o, const std::vector<Camera>& cams
 // The covariance (up to the residual variance) of the free camera parameters of a solved
 // problem, in the tangent spaces: rows/columns are, per camera other than `ref`, its rotation
 // tangent (3) and translation (3), then with `intrinsics_free` every camera's intrinsics (4)
-// and distortion. From the problem's Jacobian (ceres::Problem::Evaluate, one thread), the
-// board poses eliminated by their 6×6 Schur complements, the reduced matrix inverted by a
-// Cholesky factorisation; nullopt when it is singular or ill-conditioned (reciprocal condition
-// number < 1e-14). All on Eigen, in a fixed order: bit-identical on any thread and heap layout
-// (ceres::Covariance's sparse QR runs on SuiteSparse and the system BLAS, here ATLAS, whose
-// kernels round differently with the buffer alignment).
+// and distortion. From the problem's Jacobian (ceres::Problem::Evaluate, one thread), each
+// frame's board pose (and motion, when it has one) eliminated by its 6×6 (12×12) Schur complement,
+// the reduced matrix inverted by a Cholesky factorisation; nullopt when it is singular or
+// ill-conditioned (reciprocal condition number < 1e-14). All on Eigen, in a fixed order:
+// bit-identical on any thread and heap layout (ceres::Covariance's sparse QR runs on SuiteSparse
+// and the system BLAS, here ATLAS, whose kernels round differently with the buffer alignment).
 // `params` is the problem's parameter buffer: per camera (stride `cam_stride`) quaternion,
-// translation, intrinsics, distortion at offsets 0, 4, 7, 11; board poses at `board_slot`.
+// translation, intrinsics, distortion at offsets 0, 4, 7, 11; board poses (with their motion:
+// 12 values) at `board_slot`.
 std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem, int ncam, int ref,
                                                 bool intrinsics_free,
                                                 const std::vector<Camera>& cams,
@@ -193,20 +209,30 @@ std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem, int nca
       m += 4 + static_cast<int>(cams[c].distortion().size());
     }
   }
-  int frames = 0;
+  // Per frame its first column after the camera columns; frame_of[k]: the frame of column m + k.
+  std::vector<int> frame_begin, frame_of;
   for (const auto& entry : board_slot) {
     double* block = params + entry.second;
     if (!problem->HasParameterBlock(block)) continue;
+    frame_begin.push_back(static_cast<int>(frame_of.size()));
     eo.parameter_blocks.push_back(block);
-    ++frames;
+    frame_of.insert(frame_of.end(), problem->ParameterBlockSize(block),
+                    static_cast<int>(frame_begin.size()) - 1);
   }
+  const int frames = static_cast<int>(frame_begin.size());
+  const int board_cols = static_cast<int>(frame_of.size());
+  frame_begin.push_back(board_cols);
   ceres::CRSMatrix J;
   if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &J)) return std::nullopt;
-  if (J.num_cols != m + 6 * frames) return std::nullopt;
-  // Normal matrix blocks: A (cameras), B (cameras × boards), D (board 6×6 diagonal blocks).
+  if (J.num_cols != m + board_cols) return std::nullopt;
+  // Normal matrix blocks: A (cameras), B (cameras × boards), D (per frame diagonal blocks).
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
-  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, 6 * frames);
-  std::vector<Eigen::Matrix<double, 6, 6>> D(frames, Eigen::Matrix<double, 6, 6>::Zero());
+  Eigen::MatrixXd B = Eigen::MatrixXd::Zero(m, board_cols);
+  std::vector<Eigen::MatrixXd> D(frames);
+  for (int f = 0; f < frames; ++f) {
+    const int size = frame_begin[f + 1] - frame_begin[f];
+    D[f] = Eigen::MatrixXd::Zero(size, size);
+  }
   for (int r = 0; r < J.num_rows; ++r) {
     const int begin = J.rows[r], end = J.rows[r + 1];
     for (int x = begin; x < end; ++x) {
@@ -219,21 +245,42 @@ std::optional<Eigen::MatrixXd> CameraCovariance(ceres::Problem* problem, int nca
           A(i, j) += v;
         } else if (i < m) {
           B(i, j - m) += v;
-        } else if (j >= m && (i - m) / 6 == (j - m) / 6) {
-          D[(i - m) / 6]((i - m) % 6, (j - m) % 6) += v;
+        } else if (j >= m && frame_of[i - m] == frame_of[j - m]) {
+          const int f = frame_of[i - m];
+          D[f](i - m - frame_begin[f], j - m - frame_begin[f]) += v;
         }
       }
     }
   }
   for (int f = 0; f < frames; ++f) {
-    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(D[f]);
+    const Eigen::LLT<Eigen::MatrixXd> llt(D[f]);
     if (llt.info() != Eigen::Success) return std::nullopt;
-    const Eigen::Matrix<double, Eigen::Dynamic, 6> Bf = B.middleCols<6>(6 * f);
+    const Eigen::MatrixXd Bf = B.middleCols(frame_begin[f], frame_begin[f + 1] - frame_begin[f]);
     A -= Bf * llt.solve(Bf.transpose());
   }
   const Eigen::LLT<Eigen::MatrixXd> llt(A);
   if (llt.info() != Eigen::Success || !(llt.rcond() >= 1e-14)) return std::nullopt;
   return llt.solve(Eigen::MatrixXd::Identity(m, m));
+}
+
+// The row time (s after the frame's time) of every corner of `v` that a rolling-shutter camera
+// (o.line_delays_s) saw and that was not moved to the frame's time (no velocity), else 0; empty
+// when all are 0.
+std::vector<double> RowTimes(const ViewObservation& v, const Camera& cam,
+                             const ExtrinsicsOptions& o) {
+  const double delay =
+      o.line_delays_s.empty() ? 0.0 : o.line_delays_s[static_cast<std::size_t>(v.camera)];
+  if (delay == 0.0) return {};
+  std::vector<double> times(v.pixels.size(), 0.0);
+  bool any = false;
+  for (std::size_t i = 0; i < v.pixels.size(); ++i) {
+    const bool moved = i < v.velocities_px_s.size() && v.velocities_px_s[i].allFinite();
+    if (moved) continue;
+    times[i] = (v.pixels[i].y() - 0.5 * (cam.height() - 1)) * delay;
+    any = true;
+  }
+  if (!any) times.clear();
+  return times;
 }
 
 // The usable views of `views` in (frame, camera) order, each with its PnP board pose: views
@@ -273,6 +320,7 @@ std::vector<Obs> CollectViews(const std::vector<ViewObservation>& views,
     ob.pixels = v.pixels;
     for (int id : v.corner_ids) ob.object.push_back(map.at(id));
     ob.inlier.assign(ob.ids.size(), 1);
+    ob.row_time_s = RowTimes(v, cam, o);
     if (SolveBoardPose(cam, &ob)) obs.push_back(std::move(ob));
   }
   std::vector<int> cam_views(ncam, 0);
@@ -371,31 +419,39 @@ std::vector<Pose> SpanningTreePoses(CameraGraph& g, int ref, const std::vector<C
 
 // Parameter blocks, all in one buffer allocated once at fixed offsets: per camera its
 // quaternion (x y z w), translation, intrinsics and 8 distortion slots, then one board pose
-// per frame in ascending frame order. Ceres orders the blocks of an elimination group (and
-// the covariance's blocks) by address; in one buffer that is the offset order, so the result
-// does not depend on heap addresses (which differ with the thread count).
+// per frame in ascending frame order (6 values: angle-axis, translation; a moving frame's 12:
+// then its motion ω, v — one block, so that the frames stay an independent set to eliminate). Ceres
+// orders the blocks of an elimination group (and the covariance's blocks) by address; in one buffer
+// that is the offset order, so the result does not depend on heap addresses (which differ with the
+// thread count).
 class BundleParams {
  public:
   static constexpr std::size_t kCamStride = 4 + 3 + 4 + 8;
 
-  // Zeroed blocks for ncam cameras and the frames of `frames`.
-  BundleParams(int ncam, const FrameViews& frames) {
+  // Zeroed blocks for ncam cameras, the frames of `frames` and the moving ones among them.
+  BundleParams(int ncam, const FrameViews& frames, const std::set<int>& moving) {
+    std::size_t end = ncam * kCamStride;
     for (const auto& entry : frames) {
-      board_slot_.emplace(entry.first, ncam * kCamStride + 6 * board_slot_.size());
+      board_slot_.emplace(entry.first, end);
+      end += moving.count(entry.first) ? 12 : 6;
     }
-    params_.assign(ncam * kCamStride + 6 * board_slot_.size(), 0.0);
+    moving_ = moving;
+    params_.assign(end, 0.0);
   }
   double* cam_q(int c) { return params_.data() + c * kCamStride; }
   double* cam_t(int c) { return params_.data() + c * kCamStride + 4; }
   double* intr(int c) { return params_.data() + c * kCamStride + 7; }
   double* dist(int c) { return params_.data() + c * kCamStride + 11; }
   double* board(int frame) { return params_.data() + board_slot_.at(frame); }
+  // Whether the board block of `frame` holds its motion too (12 values).
+  bool moving(int frame) const { return moving_.count(frame) > 0; }
   double* data() { return params_.data(); }
   // Frame → offset of its board pose in data().
   const std::map<int, std::size_t>& board_slot() const { return board_slot_; }
 
  private:
   std::map<int, std::size_t> board_slot_;
+  std::set<int> moving_;
   std::vector<double> params_;
 };
 
@@ -433,11 +489,18 @@ void InitialiseParams(const std::vector<Obs>& obs, const FrameViews& frames,
 Eigen::Vector2d CornerResidual(const Obs& ob, std::size_t i, const std::vector<Camera>& intrinsics,
                                BundleParams& bp) {
   const Camera& cam = intrinsics[ob.camera];
-  const internal::BoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(),
-                                       static_cast<int>(cam.distortion().size()), 0.0);
+  const int count = static_cast<int>(cam.distortion().size());
   double r[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
-  cost(bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
-       bp.dist(ob.camera), r);
+  if (bp.moving(ob.frame)) {
+    const internal::MovingBoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(), count,
+                                               ob.row_time_s.empty() ? 0.0 : ob.row_time_s[i]);
+    cost(bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
+         bp.dist(ob.camera), r);
+  } else {
+    const internal::BoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(), count, 0.0);
+    cost(bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
+         bp.dist(ob.camera), r);
+  }
   return Eigen::Vector2d(r[0], r[1]);
 }
 
@@ -466,24 +529,40 @@ void SolveBundle(const std::vector<Obs>& obs, const std::vector<Camera>& intrins
   std::set<int> used_cams, used_frames;
   for (const Obs& ob : obs) {
     const Camera& cam = intrinsics[ob.camera];
+    const int count = static_cast<int>(cam.distortion().size());
     for (std::size_t i = 0; i < ob.ids.size(); ++i) {
       if (!ob.inlier[i]) continue;
-      ceres::CostFunction* cost = internal::NewBoardCornerCost(
-          ob.pixels[i], ob.object[i], cam.model(), static_cast<int>(cam.distortion().size()), 0.0);
       ceres::LossFunction* loss = nullptr;
       if (robust && o.loss == ExtrinsicsOptions::Loss::kHuber) {
         loss = new ceres::HuberLoss(o.loss_scale_px);
       } else if (robust && o.loss == ExtrinsicsOptions::Loss::kCauchy) {
         loss = new ceres::CauchyLoss(o.loss_scale_px);
       }
-      problem->AddResidualBlock(cost, loss, bp.cam_q(ob.camera), bp.cam_t(ob.camera),
-                                bp.board(ob.frame), bp.intr(ob.camera), bp.dist(ob.camera));
+      if (bp.moving(ob.frame)) {
+        problem->AddResidualBlock(
+            internal::NewMovingBoardCornerCost(ob.pixels[i], ob.object[i], cam.model(), count,
+                                               ob.row_time_s.empty() ? 0.0 : ob.row_time_s[i]),
+            loss, bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
+            bp.dist(ob.camera));
+      } else {
+        problem->AddResidualBlock(
+            internal::NewBoardCornerCost(ob.pixels[i], ob.object[i], cam.model(), count, 0.0), loss,
+            bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
+            bp.dist(ob.camera));
+      }
       used_cams.insert(ob.camera);
       used_frames.insert(ob.frame);
     }
   }
   auto* ordering = new ceres::ParameterBlockOrdering;
-  for (int f : used_frames) ordering->AddElementToGroup(bp.board(f), 0);
+  for (int f : used_frames) {
+    ordering->AddElementToGroup(bp.board(f), 0);
+    if (bp.moving(f)) {
+      problem->AddResidualBlock(
+          internal::NewBoardMotionPrior(o.board_turn_prior_rad_s, o.board_speed_prior_m_s), nullptr,
+          bp.board(f));
+    }
+  }
   for (int c : used_cams) {
     problem->SetManifold(bp.cam_q(c), new ceres::EigenQuaternionManifold);
     if (c == ref) {
@@ -623,6 +702,9 @@ void ReportPoseCovariance(ceres::Problem* problem, const std::vector<Camera>& in
   const int ncam = static_cast<int>(intrinsics.size());
   const int ref = o.reference_camera;
   int free_params = 6 * (ncam - 1) + 6 * static_cast<int>(result->board_poses.size());
+  for (const auto& [frame, slot] : bp.board_slot()) {
+    if (bp.moving(frame) && problem->HasParameterBlock(bp.data() + slot)) free_params += 6;
+  }
   if (o.refine_intrinsics) {
     for (int c = 0; c < ncam; ++c) {
       free_params += 4 + static_cast<int>(intrinsics[c].distortion().size());
@@ -715,7 +797,11 @@ ExtrinsicsResult CalibrateExtrinsics(const Board& board, const std::vector<Camer
   const std::vector<Pose> cam_from_ref =
       SpanningTreePoses(graph, o.reference_camera, intrinsics, &result);
 
-  BundleParams bp(ncam, frames);
+  std::set<int> moving;
+  for (const Obs& ob : obs) {
+    if (!ob.row_time_s.empty()) moving.insert(ob.frame);
+  }
+  BundleParams bp(ncam, frames, moving);
   InitialiseParams(obs, frames, cam_from_ref, intrinsics, bp);
   {
     int n = 0;

@@ -2,12 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <vector>
 
 #include "calib_synthetic.h"
 #include "kinetrace/calib/extrinsics.h"
+#include "kinetrace/core/error.h"
 
 namespace kt::calib {
 namespace {
@@ -170,6 +172,67 @@ TEST(LineDelayEstimation, NothingToEstimateWithoutMotion) {
   EXPECT_TRUE(std::isinf(e[0].sd_s));
   EXPECT_EQ(e[0].corners, 0);
   EXPECT_EQ(e[1].sd_s, 0.0);  // not estimated
+}
+
+// Worst rotation (deg) and position (mm) error of cameras 1… relative to camera 0.
+void RelativeErrors(const ExtrinsicsResult& r, const std::vector<Camera>& truth, double* rot_deg,
+                    double* pos_mm) {
+  *rot_deg = *pos_mm = 0.0;
+  const Camera& c0 = r.rig.camera(0);
+  for (std::size_t c = 1; c < truth.size(); ++c) {
+    const Camera& cam = r.rig.camera(c);
+    const Eigen::Matrix3d R = cam.rotation() * c0.rotation().transpose();
+    const Eigen::Matrix3d R_true = truth[c].rotation() * truth[0].rotation().transpose();
+    const Eigen::Vector3d C = c0.rotation() * (cam.Centre() - c0.Centre());
+    const Eigen::Vector3d C_true = truth[0].rotation() * (truth[c].Centre() - truth[0].Centre());
+    const double angle = Eigen::AngleAxisd(R * R_true.transpose()).angle() / kDeg;
+    *rot_deg = std::max(*rot_deg, angle);
+    *pos_mm = std::max(*pos_mm, 1000.0 * (C - C_true).norm());
+  }
+}
+
+TEST(LineDelayEstimation, GivenDelayFitsTheBoardMotionOfStills) {
+  // Stills (no next frame, so no velocities): with the line delays given, every frame's board
+  // motion is fitted with its pose, and the rig comes out as from a global shutter.
+  const Board board = testing::SyntheticBoard();
+  const RollingRig rig = MakeRig(11);
+  double rot_global, pos_global, rot_given, pos_given;
+  const ExtrinsicsResult global = CalibrateExtrinsics(board, Intrinsics(rig.cameras), rig.views);
+  RelativeErrors(global, rig.cameras, &rot_global, &pos_global);
+  ExtrinsicsOptions o;
+  o.line_delays_s = rig.delay_s;
+  const ExtrinsicsResult given = CalibrateExtrinsics(board, Intrinsics(rig.cameras), rig.views, o);
+  RelativeErrors(given, rig.cameras, &rot_given, &pos_given);
+  std::printf(
+      "[rolling] stills, shutter ignored: %.3f° / %.2f mm, RMS %.3f px; given delays with the "
+      "board motion: %.3f° / %.2f mm, RMS %.3f px\n",
+      rot_global, pos_global, global.rms_px, rot_given, pos_given, given.rms_px);
+  // From stills the motion is known only where several cameras see the board (with the true
+  // velocities below: 0.01° / 0.5 mm).
+  EXPECT_GT(rot_global, 0.1);
+  EXPECT_LT(rot_given, 0.25 * rot_global);
+  EXPECT_LT(pos_given, 0.25 * pos_global);
+  EXPECT_LT(given.rms_px, 0.15 * std::sqrt(2.0) * 1.05);
+  EXPECT_TRUE(given.verdict.ok) << (given.verdict.reasons.empty() ? "" : given.verdict.reasons[0]);
+  for (int c = 1; c < 4; ++c) {
+    EXPECT_GT(given.cameras[c].rotation_stddev_deg, 0.0);
+    EXPECT_LT(given.cameras[c].rotation_stddev_deg, 0.05);
+    EXPECT_LT(rot_given, 4.0 * given.cameras[c].rotation_stddev_deg);
+  }
+  // A corner with a velocity counts as moved to its frame's time already: given the delays,
+  // corners moved by the true velocities come out as without a shutter.
+  std::vector<ViewObservation> moved = rig.views;
+  FillCornerVelocities(rig.after, kFps, &moved);
+  for (ViewObservation& v : moved) MoveToFrameTime(rig.delay_s[v.camera], &v);
+  const ExtrinsicsResult both = CalibrateExtrinsics(board, Intrinsics(rig.cameras), moved, o);
+  double rot_both, pos_both;
+  RelativeErrors(both, rig.cameras, &rot_both, &pos_both);
+  std::printf("[rolling] moved by the true velocities: %.3f° / %.2f mm\n", rot_both, pos_both);
+  EXPECT_LT(rot_both, 0.05);
+  // Bad options.
+  ExtrinsicsOptions bad;
+  bad.line_delays_s = {30e-6};
+  EXPECT_THROW(CalibrateExtrinsics(board, Intrinsics(rig.cameras), rig.views, bad), Error);
 }
 
 }  // namespace

@@ -97,7 +97,9 @@ struct CalibrateFootageOptions {
   // Extrinsic calibration settings; world, reference_camera, world_frame and threads are
   // set from world_frame (the reference camera is the world camera, else camera 0);
   // refine_intrinsics is ignored (off) with fixed intrinsics. It stays off by default: refining
-  // worsened principal points, rotations and camera centres (docs/decisions.md).
+  // worsened principal points, rotations and camera centres (docs/decisions.md); it is turned
+  // on when a rolling-shutter camera's footage is stills (FootageCalibrationResult::
+  // intrinsics_refined). line_delays_s is set from the cameras' line delays.
   ExtrinsicsOptions extrinsics;
   // Board detection settings; apriltag.threads is forced to 1 (parallelism is over frames). The
   // default differs from DetectionOptions' in two points: AprilGrid corners are refined with
@@ -189,6 +191,10 @@ struct FootageCalibrationResult {
   // Every camera's footage warnings ("<camera>: …"): some constant frames, a camera somewhat
   // shorter than the others.
   std::vector<std::string> warnings;
+  // Whether the rig's bundle adjustment refined the intrinsics: asked for
+  // (extrinsics.refine_intrinsics), or a rolling-shutter camera's calibration footage is stills
+  // (no corner velocities), whose board motion only the rig's shared frames determine.
+  bool intrinsics_refined = false;
   int rolling_shutter_rounds = 0;    // calibrations run again with estimated line delays
   double detection_seconds = 0.0;    // wall-clock time of stage 1
   double calibration_seconds = 0.0;  // wall-clock time of stages 2–3
@@ -228,7 +234,7 @@ FootageCalibrationResult CalibrateSession(const Session& session,
 
 // The JSON report of a calibration, e.g.
 //   {"world_frame": "board:51", "frame_step": 6, "rolling_shutter_rounds": 1, "rms_px": 0.05,
-//    "intrinsics_only": false,
+//    "intrinsics_only": false, "intrinsics_refined": false,
 //    "cameras": [{"name": "cam_0", "footage": "...", "width": 1280, "height": 720,
 //                 "frames": 60, "container_frames": 60, "constant_frames": 0,
 //                 "warnings": [], "detections": 41, "intrinsics_fixed": false,

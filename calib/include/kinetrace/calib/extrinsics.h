@@ -62,6 +62,20 @@ struct ExtrinsicsOptions {
   // (fx, fy, cx, cy and every distortion coefficient; skew stays fixed).
   bool refine_intrinsics = false;
 
+  // Rolling shutter (s per row, ≥ 0; one per camera, or empty: every camera global). Camera c's
+  // corner in row v is seen (v − (h − 1)/2)·line_delays_s[c] after the frame's time — unless
+  // its view gives the corner a velocity (ViewObservation::velocities_px_s), which says it was
+  // moved to the frame's time already (MoveToFrameTime). Every frame with corners seen at other
+  // times gets a board motion (angular velocity and the board origin's velocity, first order in
+  // the row time) fitted with its pose, under a weak zero-mean Gaussian prior of standard
+  // deviations board_turn_prior_rad_s and board_speed_prior_m_s (per px of residual: with
+  // corners good to 0.2 px the prior is a fifth as wide). The motion is determined where
+  // several cameras see the frame (each reads the board at other rows); in a frame one camera
+  // sees, a pose mimics most of it and the prior holds the rest.
+  std::vector<double> line_delays_s;
+  double board_turn_prior_rad_s = 30.0;
+  double board_speed_prior_m_s = 10.0;
+
   enum class Loss { kNone, kHuber, kCauchy };
   Loss loss = Loss::kHuber;
   double loss_scale_px = 1.0;
