@@ -1,6 +1,8 @@
 // FitGridTag: AprilGrid tags refined with TagTemplateRefiner (see grid_tag_fit.h).
 #include "grid_tag_fit.h"
 
+#include <limits>
+
 #include <optional>
 #include <string>
 
@@ -23,6 +25,9 @@ const vision::TagTemplateRefiner* CachedRefiner(const std::string& family) {
     if (vision::TagTemplateRefiner::Supports(family)) {
       vision::TemplateRefineOptions o;
       o.grid_gap_squares = true;
+      // The corner-square check is off: a board tag's corners are X-junctions with the gap
+      // squares, fitted as such, and the corners near the lens's edge carry its distortion.
+      o.min_corner_rms_ratio = std::numeric_limits<double>::infinity();
       // Started from X-junction corners, which on steep views can be 1.5–2.5 px off at one
       // corner while the other three are good: the fit (held by the whole pattern) moves them
       // back. Wrong fits (caught on a neighbouring edge) moved corners 3–6 px. The RMS limit

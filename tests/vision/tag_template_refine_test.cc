@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <limits>
 #include <random>
 
 #include "kinetrace/core/error.h"
@@ -303,6 +304,7 @@ TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
   }
   TemplateRefineOptions no_quadrants;
   no_quadrants.max_quadrant_rms_fraction = 1e9;
+  no_quadrants.min_corner_rms_ratio = std::numeric_limits<double>::infinity();
   const TagTemplateRefiner overall_only("tag36h11", no_quadrants);
   c = start;
   TemplateRefineStats st;
@@ -314,6 +316,44 @@ TEST(TagTemplateRefiner, RefineDetectionOutcomes) {
   c = start;
   EXPECT_EQ(at(corner, 5, &c), TemplateFitOutcome::kRejected);
   EXPECT_EQ(c, start);
+  // Just a corner's tip hidden (a grey disc, as a leg, of 6 % of the tag's width round its
+  // first corner): too little of its quadrant for the quadrant test, but the square round that
+  // corner is poorly fitted, and the corner check rejects the fit.
+  SingleTag tip = good;
+  const double radius = 0.06 * (x1 - x0);
+  for (int y = static_cast<int>(y0) - 6; y <= static_cast<int>(y1) + 6; ++y) {
+    for (int x = static_cast<int>(x0) - 6; x <= static_cast<int>(x1) + 6; ++x) {
+      if ((Eigen::Vector2d(x, y) - good.truth[0]).norm() <= radius) {
+        tip.image.pixels[static_cast<std::size_t>(y) * tip.image.width + x] = 110;
+      }
+    }
+  }
+  TemplateRefineOptions no_corners;
+  no_corners.min_corner_rms_ratio = std::numeric_limits<double>::infinity();
+  const TagTemplateRefiner quadrants_only("tag36h11", no_corners);
+  c = start;
+  EXPECT_EQ(quadrants_only.RefineDetection(tip.image.pixels.data(), tip.image.width,
+                                           tip.image.height, tip.image.width, 5, &c, &st),
+            TemplateFitOutcome::kFitted);
+  double tip_error = 0.0;
+  for (int k = 0; k < 4; ++k) tip_error = std::max(tip_error, (c[k] - good.truth[k]).norm());
+  std::printf(
+      "[corner tip] hidden corner tip: corner %.2f px off, corner square RMS %.1f DN "
+      "(%.2f × the fit's, %.3f of the contrast)\n",
+      tip_error, st.max_corner_rms_dn, st.max_corner_rms_dn / st.rms_dn,
+      st.max_corner_rms_dn / (st.white_dn - st.black_dn));
+  EXPECT_GT(st.max_corner_rms_dn, 1.8 * st.rms_dn);
+  c = start;
+  EXPECT_EQ(at(tip, 5, &c), TemplateFitOutcome::kRejected);
+  // On the clean tag every corner square fits as well as the rest.
+  c = start;
+  ASSERT_EQ(refiner.RefineDetection(good.image.pixels.data(), good.image.width, good.image.height,
+                                    good.image.width, 5, &c, &st),
+            TemplateFitOutcome::kFitted);
+  EXPECT_LT(st.max_corner_rms_dn, 1.8 * st.rms_dn);
+  TemplateRefineOptions bad_corner;
+  bad_corner.min_corner_rms_ratio = 0.5;
+  EXPECT_THROW(TagTemplateRefiner("tag36h11", bad_corner), kt::Error);
 }
 
 // The rendered walking clip (camera 0, 0.5 s, 12–20 px tags): libapriltag decimation 1, then the

@@ -766,6 +766,9 @@ bool LmIteration(const Fit& fit, const PixelSet& pixels, double tol, Scratch* sc
   return !(s->lambda > 1e8);
 }
 
+// Half the side (cells) of the square round each corner whose residual RMS is the corner's.
+constexpr double kCornerRegionCells = 1.5;
+
 // Quadrant residuals of the fit at s->p: st's max_quadrant_rms_dn and min_quadrant_rms_dn (DN)
 // over the pattern's four quadrants. A tag partly hidden by another object fits the rest of its
 // pattern well and leaves its overall RMS low, but the hidden part's quadrant is poorly fitted,
@@ -782,12 +785,29 @@ bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s,
   }
   double ss[4] = {0.0, 0.0, 0.0, 0.0};
   int nq[4] = {0, 0, 0, 0};
-  const double half = 0.5 * fit.n(), lo = p(9), contrast = p(10) - p(9);
+  double cs[4] = {0.0, 0.0, 0.0, 0.0};
+  int nc[4] = {0, 0, 0, 0};
+  const double n = fit.n();
+  const double half = 0.5 * n, lo = p(9), contrast = p(10) - p(9);
+  const double cu[4] = {0.0, n, n, 0.0}, cv[4] = {0.0, 0.0, n, n};
   for (int k = 0; k < pixels.count; ++k) {
     const int quadrant = (scratch->su[k] > half ? 1 : 0) + (scratch->sv[k] > half ? 2 : 0);
     const double r = pixels.value[k] - lo - contrast * scratch->w[k];
     ss[quadrant] += r * r;
     ++nq[quadrant];
+    for (int j = 0; j < 4; ++j) {
+      if (std::abs(scratch->su[k] - cu[j]) <= kCornerRegionCells &&
+          std::abs(scratch->sv[k] - cv[j]) <= kCornerRegionCells) {
+        cs[j] += r * r;
+        ++nc[j];
+      }
+    }
+  }
+  st->min_corner_rms_dn = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < 4; ++j) {
+    if (nc[j] == 0) continue;
+    st->max_corner_rms_dn = std::max(st->max_corner_rms_dn, std::sqrt(cs[j] / nc[j]));
+    st->min_corner_rms_dn = std::min(st->min_corner_rms_dn, std::sqrt(cs[j] / nc[j]));
   }
   st->min_quadrant_rms_dn = std::numeric_limits<double>::infinity();
   for (int k = 0; k < 4; ++k) {
@@ -807,6 +827,8 @@ bool Acceptable(const TemplateRefineOptions& o, const Vec& p, const TemplateRefi
          st.rms_dn <= o.max_rms_fraction * contrast &&
          !(st.max_quadrant_rms_dn > o.max_quadrant_rms_fraction * contrast &&
            st.max_quadrant_rms_dn > o.min_quadrant_rms_ratio * st.min_quadrant_rms_dn) &&
+         !(st.max_corner_rms_dn > o.max_corner_rms_fraction * contrast &&
+           st.max_corner_rms_dn > o.min_corner_rms_ratio * st.rms_dn) &&
          out[0].allFinite() && out[1].allFinite() && out[2].allFinite() && out[3].allFinite();
 }
 
@@ -825,6 +847,7 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
       !(options.initial_blur_px > 0.0) || !std::isfinite(options.initial_blur_px) ||
       !(options.min_edge_px >= 0.0) || !(options.max_rms_fraction > 0.0) ||
       !(options.max_quadrant_rms_fraction > 0.0) || !(options.min_quadrant_rms_ratio >= 1.0) ||
+      !(options.max_corner_rms_fraction > 0.0) || !(options.min_corner_rms_ratio >= 1.0) ||
       !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px)) {
     throw Error::Usage("TagTemplateRefiner: impossible options");
   }

@@ -56,6 +56,13 @@ struct TemplateRefineOptions {
   // footage, whose quadrants are all alike). Fractions of the contrast, > 0; ratio ≥ 1.
   double max_quadrant_rms_fraction = 0.06;
   double min_quadrant_rms_ratio = 2.5;
+  // A hidden corner tip spoils too little of its quadrant for that test, but the square of
+  // 3 × 3 cells round the corner (half white ring, half black border) is poorly fitted: fits are
+  // also rejected when that square's RMS residual, at one corner, exceeds
+  // max_corner_rms_fraction of the contrast and min_corner_rms_ratio times the whole fit's RMS.
+  // Fraction > 0; ratio ≥ 1 (∞: off).
+  double max_corner_rms_fraction = 0.09;
+  double min_corner_rms_ratio = 1.8;
   // AprilGrid (Kalibr) board tags: the four corner cells of the white ring are black, because
   // the board's gap squares touch every tag corner diagonally (each black-square corner is then
   // an X-junction). Needs a gap of at least one cell (tag_spacing · width_at_border ≥ 1).
@@ -78,7 +85,10 @@ struct TemplateRefineStats {
   double rms_dn = 0.0;               // RMS residual (DN)
   double max_quadrant_rms_dn = 0.0;  // largest RMS residual of a pattern quadrant (DN)
   double min_quadrant_rms_dn = 0.0;  // smallest RMS residual of a pattern quadrant (DN)
-  double max_shift_px = 0.0;         // largest corner move
+  // Largest and smallest RMS residual (DN) of the square of 3 × 3 cells round a corner.
+  double max_corner_rms_dn = 0.0;
+  double min_corner_rms_dn = 0.0;
+  double max_shift_px = 0.0;  // largest corner move
 };
 
 // The cells of one tag, white ring included: total_width² values, row-major, 1 = white.
