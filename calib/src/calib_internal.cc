@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
+#include <type_traits>
 #include <unordered_set>
 
 namespace kt::calib::internal {
@@ -33,6 +35,23 @@ ceres::CostFunction* NewSizedMovingCost(const Eigen::Vector2d& observed,
       new MovingBoardCornerCost(observed, board_point, model, kCount, row_time_s));
 }
 
+// make(std::integral_constant<int, count>{}) for the supported distortion counts 4, 5 and 8;
+// kt::Error (kInternal) naming `what` for another.
+template <typename Make>
+ceres::CostFunction* ByDistortionCount(int count, const char* what, Make make) {
+  switch (count) {
+    case 4:
+      return make(std::integral_constant<int, 4>{});
+    case 5:
+      return make(std::integral_constant<int, 5>{});
+    case 8:
+      return make(std::integral_constant<int, 8>{});
+    default:
+      throw Error::Internal(std::string(what) + ": unsupported distortion count " +
+                            std::to_string(count));
+  }
+}
+
 struct BoardMotionPrior {
   template <typename T>
   bool operator()(const T* board, T* residual) const {
@@ -52,17 +71,9 @@ struct BoardMotionPrior {
 ceres::CostFunction* NewMovingBoardCornerCost(const Eigen::Vector2d& observed,
                                               const Eigen::Vector3d& board_point,
                                               DistortionModel model, int count, double row_time_s) {
-  switch (count) {
-    case 4:
-      return NewSizedMovingCost<4>(observed, board_point, model, row_time_s);
-    case 5:
-      return NewSizedMovingCost<5>(observed, board_point, model, row_time_s);
-    case 8:
-      return NewSizedMovingCost<8>(observed, board_point, model, row_time_s);
-    default:
-      throw Error::Internal("moving board corner cost: unsupported distortion count " +
-                            std::to_string(count));
-  }
+  return ByDistortionCount(count, "moving board corner cost", [&](auto n) {
+    return NewSizedMovingCost<decltype(n)::value>(observed, board_point, model, row_time_s);
+  });
 }
 
 ceres::CostFunction* NewBoardMotionPrior(double turn_sd_rad_s, double speed_sd_m_s) {
@@ -73,17 +84,9 @@ ceres::CostFunction* NewBoardMotionPrior(double turn_sd_rad_s, double speed_sd_m
 ceres::CostFunction* NewBoardCornerCost(const Eigen::Vector2d& observed,
                                         const Eigen::Vector3d& board_point, DistortionModel model,
                                         int count, double aspect) {
-  switch (count) {
-    case 4:
-      return NewSizedCost<4>(observed, board_point, model, aspect);
-    case 5:
-      return NewSizedCost<5>(observed, board_point, model, aspect);
-    case 8:
-      return NewSizedCost<8>(observed, board_point, model, aspect);
-    default:
-      throw Error::Internal("board corner cost: unsupported distortion count " +
-                            std::to_string(count));
-  }
+  return ByDistortionCount(count, "board corner cost", [&](auto n) {
+    return NewSizedCost<decltype(n)::value>(observed, board_point, model, aspect);
+  });
 }
 
 Pose PoseFromArray(const double* p) {

@@ -22,6 +22,24 @@ namespace kt::calib::internal {
 //   camera pose (Eigen quaternion x y z w + translation, reference → camera),
 //   intrinsics [fx, fy, cx, cy] (skew 0; with aspect > 0, fy = aspect · fx and intr[1] unused)
 //   and 8 distortion slots of which the first `count` are used.
+// The residual (px) of `observed` against the reference-frame point Xr seen by a camera of pose
+// (Eigen quaternion x y z w, translation; reference → camera), focal lengths fx, fy, principal
+// point c[0], c[1] (skew 0) and `count` distortion coefficients; false where the projection fails.
+template <typename T>
+bool ReferencePointResidual(const T* cam_q, const T* cam_t, const T* Xr, const T& fx, const T& fy,
+                            const T* c, DistortionModel model, const T* dist, int count,
+                            const Eigen::Vector2d& observed, T* residual) {
+  const Eigen::Map<const Eigen::Quaternion<T>> q(cam_q);
+  const Eigen::Matrix<T, 3, 1> Xc = q * Eigen::Matrix<T, 3, 1>(Xr[0], Xr[1], Xr[2]) +
+                                    Eigen::Matrix<T, 3, 1>(cam_t[0], cam_t[1], cam_t[2]);
+  const T k5[5] = {fx, fy, c[0], c[1], T(0.0)};
+  T pixel[2];
+  if (!ProjectCameraPoint(k5, model, dist, count, Xc.data(), pixel)) return false;
+  residual[0] = pixel[0] - T(observed.x());
+  residual[1] = pixel[1] - T(observed.y());
+  return true;
+}
+
 struct BoardCornerCost {
   BoardCornerCost(const Eigen::Vector2d& observed, const Eigen::Vector3d& board_point,
                   DistortionModel model, int count, double aspect)
@@ -34,16 +52,9 @@ struct BoardCornerCost {
     T Xr[3];
     ceres::AngleAxisRotatePoint(board_pose, Xb, Xr);
     for (int k = 0; k < 3; ++k) Xr[k] += board_pose[3 + k];
-    const Eigen::Map<const Eigen::Quaternion<T>> q(cam_q);
-    const Eigen::Matrix<T, 3, 1> Xc = q * Eigen::Matrix<T, 3, 1>(Xr[0], Xr[1], Xr[2]) +
-                                      Eigen::Matrix<T, 3, 1>(cam_t[0], cam_t[1], cam_t[2]);
-    const T k5[5] = {intr[0], aspect > 0.0 ? intr[0] * T(aspect) : intr[1], intr[2], intr[3],
-                     T(0.0)};
-    T pixel[2];
-    if (!ProjectCameraPoint(k5, model, dist, count, Xc.data(), pixel)) return false;
-    residual[0] = pixel[0] - T(observed.x());
-    residual[1] = pixel[1] - T(observed.y());
-    return true;
+    const T fy = aspect > 0.0 ? intr[0] * T(aspect) : intr[1];
+    return ReferencePointResidual(cam_q, cam_t, Xr, intr[0], fy, intr + 2, model, dist, count,
+                                  observed, residual);
   }
 
   Eigen::Vector2d observed;
@@ -79,17 +90,10 @@ struct MovingBoardCornerCost {
     T turn[3];
     ceres::CrossProduct(motion, RX, turn);
     const T tau(row_time_s);
-    const Eigen::Matrix<T, 3, 1> Xr(RX[0] + board_pose[3] + tau * (turn[0] + motion[3]),
-                                    RX[1] + board_pose[4] + tau * (turn[1] + motion[4]),
-                                    RX[2] + board_pose[5] + tau * (turn[2] + motion[5]));
-    const Eigen::Map<const Eigen::Quaternion<T>> q(cam_q);
-    const Eigen::Matrix<T, 3, 1> Xc = q * Xr + Eigen::Matrix<T, 3, 1>(cam_t[0], cam_t[1], cam_t[2]);
-    const T k5[5] = {intr[0], intr[1], intr[2], intr[3], T(0.0)};
-    T pixel[2];
-    if (!ProjectCameraPoint(k5, model, dist, count, Xc.data(), pixel)) return false;
-    residual[0] = pixel[0] - T(observed.x());
-    residual[1] = pixel[1] - T(observed.y());
-    return true;
+    T Xr[3];
+    for (int k = 0; k < 3; ++k) Xr[k] = RX[k] + board_pose[3 + k] + tau * (turn[k] + motion[3 + k]);
+    return ReferencePointResidual(cam_q, cam_t, Xr, intr[0], intr[1], intr + 2, model, dist, count,
+                                  observed, residual);
   }
 
   Eigen::Vector2d observed;
