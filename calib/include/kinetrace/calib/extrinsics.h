@@ -16,7 +16,8 @@
 //  4. Initial camera poses by chaining the edge poses along the maximum spanning tree rooted at
 //     the reference camera; initial board poses from the camera seeing most corners in a frame.
 //  5. One Ceres bundle adjustment of all camera poses (the reference camera fixed: the gauge),
-//     all board poses and optionally the intrinsics, with a robust loss; outlier corners are
+//     all board poses (with their motion where a rolling shutter saw them: line_delays_s) and
+//     optionally the intrinsics, with a robust loss; outlier corners are
 //     dropped with a shrinking threshold (`outlier_thresholds_px`, each followed by a refit),
 //     then a final refit without the robust loss gives the covariance. Metric scale comes from
 //     the board geometry.
