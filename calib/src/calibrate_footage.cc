@@ -652,8 +652,6 @@ std::string NearestBoardFrames(const std::vector<ViewObservation>& all, int fram
          near[0] + (near.size() > 1 ? " and " + near[1] : "");
 }
 
-// The extrinsics options for the result's world frame; throws bad input when a board world
-// frame is a calibration frame in which no view `all` saw the board.
 // Whether some rolling-shutter camera (line delay > 0) has views but none with corner
 // velocities (stills): its single-camera intrinsics were fitted to a moving board read row by
 // row, which no pose of a rigid board explains and which shifts the principal point (by 20–30 px
@@ -674,6 +672,8 @@ bool RefinesIntrinsicsForShutter(const std::vector<ViewObservation>& all,
   return false;
 }
 
+// The extrinsics options for the result's world frame and the cameras' line delays; throws bad
+// input when a board world frame is a calibration frame in which no view `all` saw the board.
 ExtrinsicsOptions ExtrinsicsFor(const CalibrateFootageOptions& o,
                                 const std::vector<ViewObservation>& all,
                                 const FootageCalibrationResult& result) {
@@ -804,18 +804,20 @@ ShutterState PrepareRollingShutter(const std::vector<CameraFootage>& footage,
     if ((given != o.line_delays_s.end() && given->second != 0.0) || fixed_delay != 0.0) {
       state.delay_s[c] = given != o.line_delays_s.end() ? given->second : fixed_delay;
       rep.line_delay_source = DelaySource::kGiven;
-      if (!video && o.intrinsics_only) {
-        rep.line_delay_note = NoVelocities(fps) + ": its corners are not moved for it";
-        result->warnings.push_back(footage[c].name + ": the given line delay " +
-                                   rep.line_delay_note);
+      if (!video) {
+        // Stills: no corner is moved; the rig's bundle adjustment fits each frame's board
+        // motion instead (ExtrinsicsFor), which intrinsics alone cannot.
+        rep.line_delay_s = state.delay_s[c];
         state.delay_s[c] = 0.0;
-      } else if (!video) {
-        // Stills: the rig's bundle adjustment fits each frame's board motion instead.
-        rep.line_delay_note = NoVelocities(fps) +
-                              ": each corner is placed at its row's time by the board's motion, "
-                              "fitted per frame with the rig";
-        state.delay_s[c] = 0.0;
-        rep.line_delay_s = given != o.line_delays_s.end() ? given->second : fixed_delay;
+        if (o.intrinsics_only) {
+          rep.line_delay_note = NoVelocities(fps) + ": its corners are not moved for it";
+          result->warnings.push_back(footage[c].name + ": the given line delay " +
+                                     rep.line_delay_note);
+        } else {
+          rep.line_delay_note = NoVelocities(fps) +
+                                ": each corner is placed at its row's time by the board's "
+                                "motion, fitted per frame with the rig";
+        }
       }
     } else if (o.rolling_shutter != CalibrateFootageOptions::RollingShutter::kEstimate) {
       rep.line_delay_note = "rolling-shutter estimation is off";

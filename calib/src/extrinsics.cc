@@ -42,6 +42,11 @@ struct Obs {
   Pose cam_from_board;
 };
 
+// When corner i of `ob` was seen after its frame's time (s).
+double RowTime(const Obs& ob, std::size_t i) {
+  return ob.row_time_s.empty() ? 0.0 : ob.row_time_s[i];
+}
+
 std::string Name(const std::vector<Camera>& cams, int c) {
   return cams[c].name().empty() ? "#" + std::to_string(c) : cams[c].name();
 }
@@ -493,7 +498,7 @@ Eigen::Vector2d CornerResidual(const Obs& ob, std::size_t i, const std::vector<C
   double r[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
   if (bp.moving(ob.frame)) {
     const internal::MovingBoardCornerCost cost(ob.pixels[i], ob.object[i], cam.model(), count,
-                                               ob.row_time_s.empty() ? 0.0 : ob.row_time_s[i]);
+                                               RowTime(ob, i));
     cost(bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
          bp.dist(ob.camera), r);
   } else {
@@ -541,7 +546,7 @@ void SolveBundle(const std::vector<Obs>& obs, const std::vector<Camera>& intrins
       if (bp.moving(ob.frame)) {
         problem->AddResidualBlock(
             internal::NewMovingBoardCornerCost(ob.pixels[i], ob.object[i], cam.model(), count,
-                                               ob.row_time_s.empty() ? 0.0 : ob.row_time_s[i]),
+                                               RowTime(ob, i)),
             loss, bp.cam_q(ob.camera), bp.cam_t(ob.camera), bp.board(ob.frame), bp.intr(ob.camera),
             bp.dist(ob.camera));
       } else {

@@ -80,6 +80,22 @@ TEST(CalibrateShutterCli, WebcamStillsAreCalibratedWithTheirLineDelays) {
     EXPECT_NE(cam["line_delay_note"].get<std::string>().find("board's motion"), std::string::npos)
         << cam["line_delay_note"];
   }
+  // Intrinsics only: nothing to fit the board's motion with, but the given delay is kept.
+  const auto intrinsics =
+      RunKinetrace("calibrate --session " + Quote(s + "/session.toml") +
+                   " --intrinsics-only --out " + Quote(tmp.file("intrinsics.toml")) + " --report " +
+                   Quote(tmp.file("intrinsics.json")) + " --threads 2 --quiet");
+  ASSERT_EQ(intrinsics.exit_code, 0) << intrinsics.all;
+  for (const auto& cam : ReadJson(tmp.file("intrinsics.json"))["cameras"]) {
+    EXPECT_EQ(cam["line_delay_source"], "given") << cam["name"];
+    EXPECT_NEAR(cam["line_delay_us"].get<double>(), 30.0, 1e-6);
+    EXPECT_NE(cam["line_delay_note"].get<std::string>().find("not moved"), std::string::npos)
+        << cam["line_delay_note"];
+  }
+  for (const kt::Camera& c : kt::ReadCalibrationToml(tmp.file("intrinsics.toml")).cameras()) {
+    EXPECT_NEAR(c.line_delay_s(), 30e-6, 1e-12);
+  }
+
   const kt::Rig rig = kt::ReadCalibrationToml(tmp.file("given.toml"));
   for (const kt::Camera& c : rig.cameras()) EXPECT_NEAR(c.line_delay_s(), 30e-6, 1e-12);
   const RigError with = Compare(rig, truth);

@@ -785,22 +785,22 @@ bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s,
   }
   double ss[4] = {0.0, 0.0, 0.0, 0.0};
   int nq[4] = {0, 0, 0, 0};
+  // Per quadrant also the square round its corner of the pattern (within the quadrant: every
+  // family's square is at least 6 cells across, its half ≥ kCornerRegionCells).
   double cs[4] = {0.0, 0.0, 0.0, 0.0};
   int nc[4] = {0, 0, 0, 0};
   const double n = fit.n();
   const double half = 0.5 * n, lo = p(9), contrast = p(10) - p(9);
-  const double cu[4] = {0.0, n, n, 0.0}, cv[4] = {0.0, 0.0, n, n};
   for (int k = 0; k < pixels.count; ++k) {
-    const int quadrant = (scratch->su[k] > half ? 1 : 0) + (scratch->sv[k] > half ? 2 : 0);
+    const double u = scratch->su[k], v = scratch->sv[k];
+    const int quadrant = (u > half ? 1 : 0) + (v > half ? 2 : 0);
     const double r = pixels.value[k] - lo - contrast * scratch->w[k];
     ss[quadrant] += r * r;
     ++nq[quadrant];
-    for (int j = 0; j < 4; ++j) {
-      if (std::abs(scratch->su[k] - cu[j]) <= kCornerRegionCells &&
-          std::abs(scratch->sv[k] - cv[j]) <= kCornerRegionCells) {
-        cs[j] += r * r;
-        ++nc[j];
-      }
+    if (std::abs(u > half ? u - n : u) <= kCornerRegionCells &&
+        std::abs(v > half ? v - n : v) <= kCornerRegionCells) {
+      cs[quadrant] += r * r;
+      ++nc[quadrant];
     }
   }
   st->min_corner_rms_dn = std::numeric_limits<double>::infinity();
