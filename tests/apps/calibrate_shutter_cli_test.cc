@@ -92,9 +92,8 @@ TEST(CalibrateShutterCli, WebcamStillsAreCalibratedWithTheirLineDelays) {
     EXPECT_NE(cam["line_delay_note"].get<std::string>().find("not moved"), std::string::npos)
         << cam["line_delay_note"];
   }
-  for (const kt::Camera& c : kt::ReadCalibrationToml(tmp.file("intrinsics.toml")).cameras()) {
-    EXPECT_NEAR(c.line_delay_s(), 30e-6, 1e-12);
-  }
+  const kt::Rig intrinsics_rig = kt::ReadCalibrationToml(tmp.file("intrinsics.toml"));
+  for (const kt::Camera& c : intrinsics_rig.cameras()) EXPECT_NEAR(c.line_delay_s(), 30e-6, 1e-12);
 
   const kt::Rig rig = kt::ReadCalibrationToml(tmp.file("given.toml"));
   for (const kt::Camera& c : rig.cameras()) EXPECT_NEAR(c.line_delay_s(), 30e-6, 1e-12);
