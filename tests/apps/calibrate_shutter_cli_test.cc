@@ -86,7 +86,8 @@ TEST(CalibrateShutterCli, WebcamStillsAreCalibratedWithTheirLineDelays) {
                    " --intrinsics-only --out " + Quote(tmp.file("intrinsics.toml")) + " --report " +
                    Quote(tmp.file("intrinsics.json")) + " --threads 2 --quiet");
   ASSERT_EQ(intrinsics.exit_code, 0) << intrinsics.all;
-  for (const auto& cam : ReadJson(tmp.file("intrinsics.json"))["cameras"]) {
+  const nlohmann::json intrinsics_report = ReadJson(tmp.file("intrinsics.json"));
+  for (const auto& cam : intrinsics_report["cameras"]) {
     EXPECT_EQ(cam["line_delay_source"], "given") << cam["name"];
     EXPECT_NEAR(cam["line_delay_us"].get<double>(), 30.0, 1e-6);
     EXPECT_NE(cam["line_delay_note"].get<std::string>().find("not moved"), std::string::npos)
