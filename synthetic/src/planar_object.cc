@@ -3,6 +3,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/rotation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -16,10 +17,57 @@ PlaneExtent ExtentOf(const PlanarObject& object) {
   return {f.x_min, f.x_max, f.y_min, f.y_max};
 }
 
+Eigen::Vector3d SurfacePoint(const PlanarObject& object, double x, double y) {
+  if (!object.bend.bent()) return Eigen::Vector3d(x, y, 0.0);
+  const double r = object.bend.radius_m;
+  const Eigen::Vector2d a = object.bend.axis;
+  const Eigen::Vector2d c(a.y(), -a.x());
+  const double s = x * c.x() + y * c.y(), l = x * a.x() + y * a.y();
+  const double across = r * std::sin(s / r);
+  return Eigen::Vector3d(l * a.x() + across * c.x(), l * a.y() + across * c.y(),
+                         r * (1.0 - std::cos(s / r)));
+}
+
+Eigen::Vector3d WorldSurfacePoint(const PlanarObject& object, double x, double y) {
+  return object.rotation * SurfacePoint(object, x, y) + object.translation;
+}
+
+Eigen::Vector2d TexturePointOf(const PlanarObject& object, const Eigen::Vector3d& p) {
+  if (!object.bend.bent()) return p.head<2>();
+  const double r = object.bend.radius_m;
+  const Eigen::Vector2d a = object.bend.axis;
+  const Eigen::Vector2d c(a.y(), -a.x());
+  const double l = p.x() * a.x() + p.y() * a.y();
+  const double s = r * std::atan2(p.x() * c.x() + p.y() * c.y(), r - p.z());
+  return l * a + s * c;
+}
+
 void ValidateObject(const PlanarObject& object) {
   if (!object.rotation.allFinite() || !object.translation.allFinite() ||
       !IsRotationMatrix(object.rotation, 1e-6)) {
     throw Error::BadInput("", "planar object: pose must be finite with an orthonormal rotation");
+  }
+  const Bend& b = object.bend;
+  if (!std::isfinite(b.radius_m) || !(b.radius_m >= 0.0)) {
+    throw Error::BadInput("", "planar object: bend radius must be finite and ≥ 0");
+  }
+  if (b.bent()) {
+    if (!b.axis.allFinite() || std::abs(b.axis.norm() - 1.0) > 1e-9) {
+      throw Error::BadInput("", "planar object: bend axis must be a unit vector");
+    }
+    if (object.two_sided) {
+      throw Error::BadInput("", "planar object: a bent object cannot be two-sided");
+    }
+    const PlaneExtent e = ExtentOf(object);
+    const Eigen::Vector2d c(b.axis.y(), -b.axis.x());
+    double reach = 0.0;
+    for (double x : {e.x_min, e.x_max}) {
+      for (double y : {e.y_min, e.y_max}) reach = std::max(reach, std::abs(x * c.x() + y * c.y()));
+    }
+    if (reach > 0.5 * M_PI * b.radius_m) {
+      throw Error::BadInput("", "planar object: bent more than a quarter turn either side of its "
+                                "axis (radius too small for its extent)");
+    }
   }
   if (const auto* g = std::get_if<GridTexture>(&object.texture)) {
     if (g->cols < 1 || g->rows < 1) {

@@ -4,6 +4,13 @@
 // front, z into the surface (so a viewer in front of the object sits at negative z). The pose
 // maps plane to world coordinates: X_world = rotation·(x, y, 0) + translation, in metres. Only the
 // front face is drawn unless `two_sided` is set.
+//
+// A bent object (Bend::radius_m > 0) is the same rectangle wrapped, without stretching, round a
+// cylinder behind it, like a printed label on a limb: the cylinder's axis runs along the plane
+// direction `axis` through (0, 0, radius) and touches the plane along the line through the origin;
+// the texture point (x, y) sits at arc length s = (x, y)·c across the axis and l = (x, y)·a along
+// it (a = axis, c = (a_y, −a_x)), at SurfacePoint(object, x, y) (see there). Its corners and edges
+// move away from a viewer in front; only the front of the surface is drawn.
 #pragma once
 
 #include <Eigen/Core>
@@ -43,11 +50,20 @@ struct FunctionTexture {
   double y_max = 0.0;
 };
 
+// The wrap of a bent object (see the top of this file). radius_m = 0: flat.
+struct Bend {
+  double radius_m = 0.0;                          // cylinder radius (m), 0 or > 0
+  Eigen::Vector2d axis = Eigen::Vector2d(0, 1);  // the cylinder's axis in the plane (unit vector)
+
+  bool bent() const { return radius_m > 0.0; }
+};
+
 struct PlanarObject {
   Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  // plane → world
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();   // metres
   std::variant<GridTexture, FunctionTexture> texture;
-  bool two_sided = false;
+  bool two_sided = false;  // flat objects only
+  Bend bend;
 };
 
 // The extent of an object in plane coordinates (metres).
@@ -56,7 +72,19 @@ struct PlaneExtent {
 };
 PlaneExtent ExtentOf(const PlanarObject& object);
 
-// Checks an object: finite pose with an orthonormal rotation (det +1, tolerance 1e-6); a grid
+// The point of the object's surface that carries texture point (x, y) (metres), in the plane
+// frame: (x, y, 0) when flat; bent: l·(a, 0) + r·sin(s/r)·(c, 0) + (0, 0, r·(1 − cos(s/r))) with
+// r = bend.radius_m and a, c, s, l as at the top of this file. World: rotation·p + translation.
+Eigen::Vector3d SurfacePoint(const PlanarObject& object, double x, double y);
+Eigen::Vector3d WorldSurfacePoint(const PlanarObject& object, double x, double y);
+
+// The inverse of SurfacePoint on a bent object: the texture point (x, y) of the surface point
+// `p` (plane frame) found by its angle round the axis, atan2(p·c, r − p_z), within ±π/2.
+Eigen::Vector2d TexturePointOf(const PlanarObject& object, const Eigen::Vector3d& p);
+
+// Checks an object: finite pose with an orthonormal rotation (det +1, tolerance 1e-6); a bend
+// with a finite radius ≥ 0 and, when bent, a unit axis (tolerance 1e-9), not two-sided, and no
+// texture point more than a quarter turn (π/2·radius of arc) from the axis; a grid
 // with cols, rows ≥ 1, cell_size > 0 and finite, cell_height ≥ 0 and finite, finite origin and
 // rows·cols finite values; or a function texture with a callable and a finite, non-empty extent.
 // Throws kt::Error (kBadInput) naming the problem.
