@@ -1,6 +1,7 @@
 // kinetrace synth --out DIR [--cameras N] [--resolution WxH] [--fps F] [--seconds S]
 //   [--motion walk|impact] [--noise DN] [--blur PX] [--format raw|ffv1|mp4|png] [--fault SPEC ...]
 //   [--seed K] [--board aprilgrid|charuco] [--inverted-board] [--tag-size M] [--print-scale S]
+//   [--tag-bend-radius M]
 //   [--soft-tissue S] [--height M]
 //   [--no-footage]
 //   [--camera-fps F0,F1,...] [--background plain|textured] [--exposure-ms E]
@@ -306,6 +307,11 @@ void RegisterSynth(CLI::App& app, Runner* runner) {
                   "Tags as printed: size over --tag-size (0.8-1.2, e.g. 0.97 for a printer's fit "
                   "to page); the session keeps --tag-size, the footage and truth the printed size")
       ->check(NumberWithin(0.8, 1.2));
+  cmd->add_option("--tag-bend-radius", opts->o.scene.tag_bend_radius_m,
+                  "Tags bent round their limbs: the limb radius (m; 0 = flat tags, e.g. 0.06 "
+                  "on a shank); each tag wrapped along its segment's long axis; the session "
+                  "keeps flat tags, the footage and truth the bent ones")
+      ->check(NumberWithin(0.0, 10.0));
   cmd->add_option("--soft-tissue", opts->o.scene.soft_tissue,
                   "Soft-tissue artefact: tags move against their bones with the joint angles "
                   "and wobble after foot strikes (0 = rigid, 1 = typical walking: 5-10 mm on "

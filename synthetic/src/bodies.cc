@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace kt::synthetic {
 namespace {
@@ -12,6 +13,8 @@ namespace {
 constexpr double kMinAxisOffset = 0.02;  // m: shorter child offsets / centroids do not count
 constexpr double kWidthFraction = 0.9;
 constexpr double kBorderHalf = 0.625;  // half the tag quad with its white border, × size_m
+// A limb's axis nearer than this (sine of its angle from the tag normal) leaves the tag flat.
+constexpr double kMinAxisInPlane = 0.5;
 constexpr double kMinLength = 0.02;
 constexpr double kMinThickness = 0.01;
 
@@ -26,6 +29,17 @@ std::array<Eigen::Vector3d, 8> Corners(const Eigen::Vector3d& lo, const Eigen::V
 }
 
 using Tags = std::vector<const skeleton::TagAttachment*>;
+
+// The clearance each tag's plane needs behind it (metres): kTagClearance plus how far its bent
+// surface reaches behind the plane. Indexed like Model::tags.
+struct Clearance {
+  const skeleton::TagAttachment* first = nullptr;
+  std::vector<double> behind;
+
+  double of(const skeleton::TagAttachment* t) const {
+    return kTagClearance + (behind.empty() ? 0.0 : behind[static_cast<std::size_t>(t - first)]);
+  }
+};
 
 // The tags of the model attached to segment `s`.
 Tags SegmentTags(const skeleton::Model& model, int s) {
@@ -142,15 +156,15 @@ double CrossK(const Eigen::Vector3d& n, const Eigen::Vector3d& e1, const Eigen::
 // Clearance behind every tag plane (n = tag z, into the body): n·(v − c) ≥ δ. For the axis
 // point l·a the worst corner of the cross-section gives n·(l·a − c) − K (CrossK). Trims the
 // axial span [l0, l1] so that half the cross-section fits (n·(l·a − c) ≥ δ + K/2).
-void TrimAxis(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d& origin,
-              const double (&face)[4], double* l0, double* l1) {
+void TrimAxis(const Tags& tags, const Clearance& clearance, const Eigen::Matrix3d& R,
+              const Eigen::Vector3d& origin, const double (&face)[4], double* l0, double* l1) {
   const Eigen::Vector3d e1 = R.col(0), e2 = R.col(1), a = R.col(2);
   for (const auto* t : tags) {
     const Eigen::Vector3d n = t->pose.rotation.col(2);
     const double K = CrossK(n, e1, e2, face);
     const double na = n.dot(a);
     const double base = n.dot(origin - t->pose.translation);
-    const double need = kTagClearance + 0.5 * K;
+    const double need = clearance.of(t) + 0.5 * K;
     if (na > 1e-12) {
       *l0 = std::max(*l0, (need - base) / na);
     } else if (na < -1e-12) {
@@ -163,8 +177,8 @@ void TrimAxis(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d&
 
 // Shrinks, tag by tag, only the face bounds that tag's plane cuts (those its normal points
 // away from); bounds only shrink, so tags already satisfied stay satisfied.
-void ShrinkFaces(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector3d& origin,
-                 double l0, double l1, double (&face)[4]) {
+void ShrinkFaces(const Tags& tags, const Clearance& clearance, const Eigen::Matrix3d& R,
+                 const Eigen::Vector3d& origin, double l0, double l1, double (&face)[4]) {
   const Eigen::Vector3d e1 = R.col(0), e2 = R.col(1), a = R.col(2);
   for (const auto* t : tags) {
     const Eigen::Vector3d n = t->pose.rotation.col(2);
@@ -172,8 +186,9 @@ void ShrinkFaces(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector
     if (!(K > 0.0)) continue;
     const double na = n.dot(a);
     const double axial = n.dot(origin - t->pose.translation) + std::min(l0 * na, l1 * na);
-    if (axial - kTagClearance >= K) continue;
-    const double f = std::max(0.0, (axial - kTagClearance) / K);
+    const double need = clearance.of(t);
+    if (axial - need >= K) continue;
+    const double f = std::max(0.0, (axial - need) / K);
     const double n1 = n.dot(e1), n2 = n.dot(e2);
     face[n1 < 0.0 ? 0 : 1] *= n1 != 0.0 ? f : 1.0;
     face[n2 < 0.0 ? 2 : 3] *= n2 != 0.0 ? f : 1.0;
@@ -182,14 +197,14 @@ void ShrinkFaces(const Tags& tags, const Eigen::Matrix3d& R, const Eigen::Vector
 
 // Whether every corner of `box` keeps the clearance behind every tag plane (guards the
 // construction).
-bool CornersClear(const SegmentBox& box, const Tags& tags) {
+bool CornersClear(const SegmentBox& box, const Tags& tags, const Clearance& clearance) {
   const Eigen::Matrix3d& R = box.frame.rotation;
   const Eigen::Vector3d& origin = box.frame.translation;
   bool clear = true;
   for (const Eigen::Vector3d& v : Corners(box.lo, box.hi)) {
     const Eigen::Vector3d x = R * v + origin;
     for (const auto* t : tags) {
-      clear &= t->pose.rotation.col(2).dot(x - t->pose.translation) >= kTagClearance - 1e-9;
+      clear &= t->pose.rotation.col(2).dot(x - t->pose.translation) >= clearance.of(t) - 1e-9;
     }
   }
   return clear;
@@ -197,9 +212,43 @@ bool CornersClear(const SegmentBox& box, const Tags& tags) {
 
 }  // namespace
 
-std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model) {
+Bend LimbBend(const skeleton::Model& model, int tag, double radius_m) {
+  Bend bend;
+  if (!(radius_m > 0.0)) return bend;
+  const skeleton::TagAttachment& t = model.tags.at(tag);
+  Eigen::Vector3d axis, origin;
+  double length = 0.0;
+  LongAxis(model, t.segment, SegmentTags(model, t.segment), &axis, &origin, &length);
+  const Eigen::Vector3d in_tag = t.pose.rotation.transpose() * axis.normalized();
+  const Eigen::Vector2d along(in_tag.x(), in_tag.y());
+  if (along.norm() < kMinAxisInPlane) return bend;
+  bend.radius_m = radius_m;
+  bend.axis = along.normalized();
+  return bend;
+}
+
+double BendReach(const Bend& bend, double size_m) {
+  if (!bend.bent()) return 0.0;
+  return kBorderHalf * size_m * (std::abs(bend.axis.x()) + std::abs(bend.axis.y()));
+}
+
+double BendDepth(const Bend& bend, double size_m) {
+  if (!bend.bent()) return 0.0;
+  const double r = bend.radius_m;
+  return r * (1.0 - std::cos(std::min(BendReach(bend, size_m) / r, 0.5 * M_PI)));
+}
+
+std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model, double tag_bend_radius_m) {
   std::vector<SegmentBox> boxes;
   const int ns = static_cast<int>(model.segments.size());
+  Clearance clearance;
+  if (!model.tags.empty() && tag_bend_radius_m > 0.0) {
+    clearance.first = model.tags.data();
+    for (int i = 0; i < static_cast<int>(model.tags.size()); ++i) {
+      clearance.behind.push_back(
+          BendDepth(LimbBend(model, i, tag_bend_radius_m), model.tags[i].size_m));
+    }
+  }
   for (int s = 0; s < ns; ++s) {
     const Tags tags = SegmentTags(model, s);
     if (tags.empty()) continue;
@@ -216,9 +265,9 @@ std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model) {
     double l0 = 0.0, l1 = 0.0;
     FaceBounds(tags, R, origin, length, face, &l0, &l1);
     // 4. Clearance behind every tag plane: trim the axis, then shrink the faces.
-    TrimAxis(tags, R, origin, face, &l0, &l1);
+    TrimAxis(tags, clearance, R, origin, face, &l0, &l1);
     if (!(l1 - l0 >= kMinLength)) continue;
-    ShrinkFaces(tags, R, origin, l0, l1, face);
+    ShrinkFaces(tags, clearance, R, origin, l0, l1, face);
     SegmentBox box;
     box.segment = s;
     box.frame.rotation = R;
@@ -229,7 +278,7 @@ std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model) {
       continue;
     }
     // Verify the clearance of every corner (guards the construction above).
-    if (!CornersClear(box, tags)) continue;
+    if (!CornersClear(box, tags, clearance)) continue;
     box.grey_dn = 78.0f + 8.0f * static_cast<float>(s % 4);
     boxes.push_back(box);
   }

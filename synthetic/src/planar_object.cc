@@ -65,8 +65,9 @@ void ValidateObject(const PlanarObject& object) {
       for (double y : {e.y_min, e.y_max}) reach = std::max(reach, std::abs(x * c.x() + y * c.y()));
     }
     if (reach > 0.5 * M_PI * b.radius_m) {
-      throw Error::BadInput("", "planar object: bent more than a quarter turn either side of its "
-                                "axis (radius too small for its extent)");
+      throw Error::BadInput("",
+                            "planar object: bent more than a quarter turn either side of its "
+                            "axis (radius too small for its extent)");
     }
   }
   if (const auto* g = std::get_if<GridTexture>(&object.texture)) {

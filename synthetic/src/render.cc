@@ -54,6 +54,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Boundary samples per object edge for the projected bounding box, and its margin (pixels).
 constexpr int kEdgeSamples = 64;
 constexpr double kBoxMargin = 2.0;
+// Interior lines per direction sampled for a bent object's box (besides its silhouette).
+constexpr int kBentLines = 8;
 // Margin of the corner shortcut, as a fraction of the pixel's footprint on the plane.
 constexpr double kShortcutMargin = 0.01;
 
@@ -140,7 +142,56 @@ struct Prepared {
   double inv_cell = 0.0;    // 1 / cell width
   double inv_cell_y = 0.0;  // 1 / cell height
   int u0, u1, v0, v1;       // inclusive pixel box
+  // A bent object (H unused): the cylinder in the plane frame, whose axes along the bend axis a,
+  // across it (c) and into the surface (z) are `ba`, `bc`, `bn` in camera coordinates; the camera
+  // centre in the plane frame is (oa, oc, oz) in those axes. cq = oc² + (oz − r)² − r² > 0: the
+  // camera is outside the cylinder.
+  bool bent = false;
+  double radius = 0.0, inv_radius = 0.0;
+  double axis_x = 0.0, axis_y = 0.0;  // a in the plane; c = (a_y, −a_x)
+  double ba[3] = {0, 0, 0}, bc[3] = {0, 0, 0}, bn[3] = {0, 0, 0};
+  double oa = 0.0, oc = 0.0, oz = 0.0, cq = 0.0, inv_cq = 0.0;
+  // The surface lies in the prism l ∈ [l0, l1], across ∈ [c0, c1] (along a and c in the plane),
+  // 0 ≤ p_z ≤ depth; `slab` holds the homographies (as H) of its bounding planes p_z = 0 and
+  // p_z = depth, when both exist (`prism`).
+  bool prism = false;
+  double slab[2][9] = {};
+  double l0 = 0.0, l1 = 0.0, c0 = 0.0, c1 = 0.0;
 };
+
+// The hit of the ray (x, y, 1) (camera frame; its parameter is the camera depth Z) on the front of
+// bent object `p`: the near intersection with the cylinder (the only one seen from outside, the
+// far one being the back face), on the front half (within a quarter turn of the tangent line,
+// r − p_z > 0). False when there is none or when its 1/Z is not above `best`; else its 1/Z in *w
+// and its texture point (TexturePointOf) in (*tx, *ty), not yet tested against the extent.
+inline bool BentHit(const Prepared& p, double x, double y, double best, double* w, double* tx,
+                    double* ty) {
+  const double ec = p.bc[0] * x + p.bc[1] * y + p.bc[2];
+  const double ez = p.bn[0] * x + p.bn[1] * y + p.bn[2];
+  // |q + λ·e|² = r² with q = (oc, oz − r): λ² (ec² + ez²) + 2λ b + cq = 0. cq > 0: both roots of
+  // one sign, positive only when b < 0; the near root cq / (√(b² − a·cq) − b), free of
+  // cancellation (also for a huge radius, where it tends to the plane's).
+  const double b = p.oc * ec + (p.oz - p.radius) * ez;
+  if (!(b < 0.0)) return false;
+  const double disc = b * b - (ec * ec + ez * ez) * p.cq;
+  if (!(disc >= 0.0)) return false;
+  const double q = std::sqrt(disc) - b;
+  const double iz = q * p.inv_cq;
+  if (!(iz > best)) return false;
+  const double lambda = p.cq / q;
+  const double from_axis = p.radius - (p.oz + lambda * ez);  // r − p_z
+  if (!(from_axis > 0.0)) return false;
+  const double ea = p.ba[0] * x + p.ba[1] * y + p.ba[2];
+  const double l = p.oa + lambda * ea;
+  // The angle round the axis: atan2(p_c, r − p_z) as TexturePointOf, = asin(p_c / r) on the front
+  // half of the cylinder (cheaper; ≲ 1e-13 rad apart even near a quarter turn).
+  const double sine = std::clamp((p.oc + lambda * ec) * p.inv_radius, -1.0, 1.0);
+  const double s = p.radius * std::asin(sine);
+  *w = iz;
+  *tx = l * p.axis_x + s * p.axis_y;
+  *ty = l * p.axis_y - s * p.axis_x;
+  return true;
+}
 
 // The texture value at plane point (x, y), or false outside the extent.
 inline bool Sample(const Prepared& p, double x, double y, float* value) {
@@ -240,15 +291,12 @@ std::optional<Eigen::Vector2d> Renderer::Undistort(double u, double v) const {
 
 namespace {
 
-// The homography, texture and extent of `o` seen from `camera` (world→camera pose); false when it
-// cannot be seen (back face of a one-sided object, a plane through the camera's centre).
-bool PrepareObject(const Camera& camera, const PlanarObject& o, Prepared* p) {
-  ValidateObject(o);
-  const Eigen::Matrix3d R = camera.rotation() * o.rotation;  // plane → camera
-  const Eigen::Vector3d t = camera.rotation() * o.translation + camera.translation();
+// The homography of a flat object (R, t: plane → camera); false for its back face (one-sided) or
+// a plane through the camera's centre.
+bool PrepareFlat(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, bool two_sided, Prepared* p) {
   // Front face: the camera (origin) on the plane's negative-z side, n·t > 0.
   const double side = R.col(2).dot(t);
-  if (side == 0.0 || (!o.two_sided && side < 0.0)) return false;
+  if (side == 0.0 || (!two_sided && side < 0.0)) return false;
   Eigen::Matrix3d M;
   M << R.col(0), R.col(1), t;
   const Eigen::FullPivLU<Eigen::Matrix3d> lu(M);
@@ -256,6 +304,215 @@ bool PrepareObject(const Camera& camera, const PlanarObject& o, Prepared* p) {
   const Eigen::Matrix3d Hm = lu.inverse();
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 3; ++c) p->H[r * 3 + c] = Hm(r, c);
+  }
+  p->bent = false;
+  return true;
+}
+
+// The range of the angle round the axis, s/r, over a bent object's extent (within ±π/2).
+void BentAngles(const PlanarObject& o, double* lo, double* hi) {
+  const PlaneExtent e = ExtentOf(o);
+  const Eigen::Vector2d a = o.bend.axis;
+  *lo = std::numeric_limits<double>::infinity(), *hi = -*lo;
+  for (double x : {e.x_min, e.x_max}) {
+    for (double y : {e.y_min, e.y_max}) {
+      const double s = x * a.y() - y * a.x();
+      *lo = std::min(*lo, s), *hi = std::max(*hi, s);
+    }
+  }
+  *lo /= o.bend.radius_m, *hi /= o.bend.radius_m;
+}
+
+// The cylinder of a bent object seen from `camera` (R, t: plane → camera); false when no part of
+// the object can be seen: no point of its front faces the camera, or all of it is behind the
+// camera.
+bool PrepareBent(const PlanarObject& o, const Eigen::Matrix3d& R, const Eigen::Vector3d& t,
+                 Prepared* p) {
+  const double r = o.bend.radius_m;
+  const Eigen::Vector2d a2 = o.bend.axis;
+  const Eigen::Vector3d a = R * Eigen::Vector3d(a2.x(), a2.y(), 0.0);
+  const Eigen::Vector3d c = R * Eigen::Vector3d(a2.y(), -a2.x(), 0.0);
+  const Eigen::Vector3d n = R.col(2);
+  p->bent = true;
+  p->radius = r;
+  p->axis_x = a2.x(), p->axis_y = a2.y();
+  for (int k = 0; k < 3; ++k) p->ba[k] = a[k], p->bc[k] = c[k], p->bn[k] = n[k];
+  // Camera centre in the plane frame: −Rᵀt.
+  p->oa = -a.dot(t), p->oc = -c.dot(t), p->oz = -n.dot(t);
+  p->cq = p->oc * p->oc + p->oz * (p->oz - 2.0 * r);
+  // The surface point at angle θ faces the camera when (camera − point)·normal > 0, i.e.
+  // oc·sin θ + (r − oz)·cos θ > r (normal (sin θ·c, −cos θ) in (c, z)); the left side is
+  // ρ·cos(θ − φ), largest over [θ0, θ1] at φ when inside, else at the nearer end.
+  double th0, th1;
+  BentAngles(o, &th0, &th1);
+  const double phi = std::atan2(p->oc, r - p->oz), rho = std::hypot(p->oc, r - p->oz);
+  const double best =
+      phi >= th0 && phi <= th1 ? rho : rho * std::max(std::cos(th0 - phi), std::cos(th1 - phi));
+  if (!(best > r) || !(p->cq > 0.0)) return false;
+  p->inv_radius = 1.0 / r;
+  p->inv_cq = 1.0 / p->cq;
+  // Behind the camera: every corner of the surface's bounding box (along a, across, into) at
+  // camera z ≤ 0.
+  double l0 = std::numeric_limits<double>::infinity(), l1 = -l0;
+  const PlaneExtent e = ExtentOf(o);
+  for (double x : {e.x_min, e.x_max}) {
+    for (double y : {e.y_min, e.y_max}) {
+      const double l = x * a2.x() + y * a2.y();
+      l0 = std::min(l0, l), l1 = std::max(l1, l);
+    }
+  }
+  const double depth = r * (1.0 - std::cos(std::max(std::abs(th0), std::abs(th1))));
+  bool ahead = false;
+  for (double l : {l0, l1}) {
+    for (double s : {r * std::sin(th0), r * std::sin(th1)}) {
+      for (double z : {0.0, depth}) ahead |= (l * a + s * c + z * n + t).z() > 0.0;
+    }
+  }
+  if (!ahead) return false;
+  p->l0 = l0, p->l1 = l1, p->c0 = r * std::sin(th0), p->c1 = r * std::sin(th1);
+  p->prism = true;
+  for (int k = 0; k < 2; ++k) {
+    Eigen::Matrix3d M;
+    M << R.col(0), R.col(1), t + (k == 0 ? 0.0 : depth) * n;
+    const Eigen::FullPivLU<Eigen::Matrix3d> lu(M);
+    if (!lu.isInvertible()) {
+      p->prism = false;
+      break;
+    }
+    const Eigen::Matrix3d Hm = lu.inverse();
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) p->slab[k][i * 3 + j] = Hm(i, j);
+    }
+  }
+  return true;
+}
+
+// True when no ray of the pixel with corner coordinates m[0..3] can hit bent object `p`: all four
+// corner rays cross both planes bounding its surface in front of the camera, so the pixel's rays
+// between the planes fill the hull of those eight points, and the eight points (in the plane
+// frame) lie beyond one side of the surface's prism, by `kShortcutMargin` of the pixel's
+// footprint (the sub-samples' refinement through a distorted lens, as for the flat shortcut).
+bool BentMisses(const Prepared& p, const double* const* m) {
+  if (!p.prism) return false;
+  double pa[8], pc[8];
+  for (int k = 0; k < 2; ++k) {
+    const double* H = p.slab[k];
+    for (int i = 0; i < 4; ++i) {
+      const double x = m[i][0], y = m[i][1];
+      const double w = H[6] * x + H[7] * y + H[8];
+      if (!(w > 0.0)) return false;
+      const double px = (H[0] * x + H[1] * y + H[2]) / w, py = (H[3] * x + H[4] * y + H[5]) / w;
+      pa[4 * k + i] = px * p.axis_x + py * p.axis_y;
+      pc[4 * k + i] = px * p.axis_y - py * p.axis_x;
+    }
+  }
+  const double d03 = (pa[0] - pa[3]) * (pa[0] - pa[3]) + (pc[0] - pc[3]) * (pc[0] - pc[3]);
+  const double d12 = (pa[1] - pa[2]) * (pa[1] - pa[2]) + (pc[1] - pc[2]) * (pc[1] - pc[2]);
+  const double mg = kShortcutMargin * std::sqrt(std::max(d03, d12));
+  bool out_al = true, out_ah = true, out_cl = true, out_ch = true;
+  for (int k = 0; k < 8; ++k) {
+    out_al &= pa[k] < p.l0 - mg;
+    out_ah &= pa[k] > p.l1 + mg;
+    out_cl &= pc[k] < p.c0 - mg;
+    out_ch &= pc[k] > p.c1 + mg;
+  }
+  return out_al || out_ah || out_cl || out_ch;
+}
+
+// What a pixel's rays do on a bent object (BentBounds).
+enum class BentPixel { kUnknown, kMiss, kBounded };
+
+// Bounds over a pixel (corner coordinates m[0..3]) on the hits of bent object `p`, when all four
+// corner rays hit the front of its cylinder: then every ray of the pixel does (a hit's angle θ
+// round the axis depends only on the ray's direction in the cross-section (c, z), monotonically
+// across the arc the camera sees, so the pixel's θ lie between its corners'), and the hits lie on
+// the arc [θ_lo, θ_hi], between its chord's plane and the parallel tangent plane; the pixel's rays
+// between those planes fill the hull of the corner rays' eight crossings, which bounds their l
+// (along the axis) and camera depth Z. kMiss: the hits' (l, s) box lies outside the extent;
+// kBounded: *w_lo, *w_hi bound 1/Z and, for a grid texture whose cell holds the whole box,
+// *uniform and *value are set. Margins of 1 % of the pixel's footprint, as for the flat shortcut
+// (the sub-samples' refinement through a distorted lens). kUnknown: no bounds.
+BentPixel BentBounds(const Prepared& p, const double* const* m, double* w_lo, double* w_hi,
+                     bool* uniform, float* value) {
+  double tx[4], ty[4], s_lo = std::numeric_limits<double>::infinity(), s_hi = -s_lo;
+  for (int k = 0; k < 4; ++k) {
+    double w;
+    if (!BentHit(p, m[k][0], m[k][1], 0.0, &w, &tx[k], &ty[k])) return BentPixel::kUnknown;
+    const double s = tx[k] * p.axis_y - ty[k] * p.axis_x;
+    s_lo = std::min(s_lo, s), s_hi = std::max(s_hi, s);
+  }
+  const double r = p.radius;
+  const double mid = 0.5 * (s_lo + s_hi) * p.inv_radius, half = 0.5 * (s_hi - s_lo) * p.inv_radius;
+  // Distance from the axis along the radial direction at θ_mid, (sin θ_mid, −cos θ_mid) in (c, z):
+  // r·cos(θ − θ_mid) on the arc, in [r·cos(half), r].
+  const double sm = std::sin(mid), cm = std::cos(mid);
+  const double h_o = p.oc * sm - (p.oz - r) * cm;
+  const double planes[2] = {r * std::cos(half), r};
+  double l_lo = std::numeric_limits<double>::infinity(), l_hi = -l_lo, z_lo = l_lo, z_hi = -l_lo;
+  for (int k = 0; k < 4; ++k) {
+    const double x = m[k][0], y = m[k][1];
+    const double ec = p.bc[0] * x + p.bc[1] * y + p.bc[2];
+    const double ez = p.bn[0] * x + p.bn[1] * y + p.bn[2];
+    const double ea = p.ba[0] * x + p.ba[1] * y + p.ba[2];
+    const double h_e = ec * sm - ez * cm;
+    if (!(h_e < 0.0)) return BentPixel::kUnknown;
+    for (double h : planes) {
+      const double lambda = (h - h_o) / h_e;
+      if (!(lambda > 0.0)) return BentPixel::kUnknown;
+      const double l = p.oa + lambda * ea;
+      l_lo = std::min(l_lo, l), l_hi = std::max(l_hi, l);
+      z_lo = std::min(z_lo, lambda), z_hi = std::max(z_hi, lambda);
+    }
+  }
+  const double d03 = (tx[0] - tx[3]) * (tx[0] - tx[3]) + (ty[0] - ty[3]) * (ty[0] - ty[3]);
+  const double d12 = (tx[1] - tx[2]) * (tx[1] - tx[2]) + (ty[1] - ty[2]) * (ty[1] - ty[2]);
+  const double mg = kShortcutMargin * std::sqrt(std::max(d03, d12));
+  double bx[4], by[4];  // the (l, s) box's corners in texture coordinates
+  for (int k = 0; k < 4; ++k) {
+    const double l = k & 1 ? l_hi : l_lo, s = k & 2 ? s_hi : s_lo;
+    bx[k] = l * p.axis_x + s * p.axis_y;
+    by[k] = l * p.axis_y - s * p.axis_x;
+  }
+  const PlaneExtent& e = p.extent;
+  bool out_xl = true, out_xh = true, out_yl = true, out_yh = true;
+  for (int k = 0; k < 4; ++k) {
+    out_xl &= bx[k] < e.x_min - mg;
+    out_xh &= bx[k] > e.x_max + mg;
+    out_yl &= by[k] < e.y_min - mg;
+    out_yh &= by[k] > e.y_max + mg;
+  }
+  if (out_xl || out_xh || out_yl || out_yh) return BentPixel::kMiss;
+  *w_lo = 1.0 / z_hi;
+  *w_hi = 1.0 / z_lo;
+  *uniform = false;
+  if (!p.grid) return BentPixel::kBounded;
+  const GridTexture& g = *p.grid;
+  const double c0 = std::floor((bx[0] - g.x0) * p.inv_cell);
+  const double r0 = std::floor((by[0] - g.y0) * p.inv_cell_y);
+  if (!(c0 >= 0.0 && r0 >= 0.0 && c0 < g.cols && r0 < g.rows)) return BentPixel::kBounded;
+  const double xl = g.x0 + c0 * g.cell_size + mg, xh = xl + g.cell_size - 2.0 * mg;
+  const double ch = g.CellHeight();
+  const double yl = g.y0 + r0 * ch + mg, yh = yl + ch - 2.0 * mg;
+  for (int k = 0; k < 4; ++k) {
+    if (!(bx[k] > xl && bx[k] < xh && by[k] > yl && by[k] < yh)) return BentPixel::kBounded;
+  }
+  *uniform = true;
+  *value = g.values[static_cast<std::size_t>(r0) * g.cols + static_cast<std::size_t>(c0)];
+  return BentPixel::kBounded;
+}
+
+// The homography (or the cylinder), texture and extent of `o` seen from `camera` (world→camera
+// pose); false when it cannot be seen (back face of a one-sided object, a plane through the
+// camera's centre; see PrepareBent).
+bool PrepareObject(const Camera& camera, const PlanarObject& o, Prepared* p) {
+  ValidateObject(o);
+  const Eigen::Matrix3d R = camera.rotation() * o.rotation;  // plane → camera
+  const Eigen::Vector3d t = camera.rotation() * o.translation + camera.translation();
+  if (o.bend.bent()) {
+    if (!PrepareBent(o, R, t, p)) return false;
+    std::fill(std::begin(p->H), std::end(p->H), 0.0);
+  } else if (!PrepareFlat(R, t, o.two_sided, p)) {
+    return false;
   }
   p->extent = ExtentOf(o);
   p->grid = nullptr;
@@ -271,8 +528,9 @@ bool PrepareObject(const Camera& camera, const PlanarObject& o, Prepared* p) {
   return true;
 }
 
-// Sets the pixel box of a prepared `o` to the projected bounding box of its boundary (plus a
-// margin; the whole image when part of the boundary has no image); false when it misses the image.
+// Sets the pixel box of a prepared `o` to the projected bounding box of its boundary (a bent
+// object's also of its silhouette and interior lines; plus a margin; the whole image when part of
+// them has no image); false when it misses the image.
 bool SetProjectedBox(const Camera& camera, const PlanarObject& o, Prepared* p) {
   const int W = camera.width(), H = camera.height();
   const Eigen::Matrix3d R = camera.rotation() * o.rotation;
@@ -282,24 +540,69 @@ bool SetProjectedBox(const Camera& camera, const PlanarObject& o, Prepared* p) {
       Eigen::Vector2d(e.x_min, e.y_min), Eigen::Vector2d(e.x_max, e.y_min),
       Eigen::Vector2d(e.x_max, e.y_max), Eigen::Vector2d(e.x_min, e.y_max)};
   double umin = std::numeric_limits<double>::infinity(), umax = -umin, vmin = umin, vmax = -umin;
+  // Adds the image of texture point q; false when it has none.
+  const auto add = [&](const Eigen::Vector2d& q) {
+    const auto px = camera.ProjectCamera(R * SurfacePoint(o, q.x(), q.y()) + t);
+    if (!px) return false;
+    umin = std::min(umin, px->x());
+    umax = std::max(umax, px->x());
+    vmin = std::min(vmin, px->y());
+    vmax = std::max(vmax, px->y());
+    return true;
+  };
+  const auto whole_image = [&] {
+    p->u0 = 0, p->u1 = W - 1, p->v0 = 0, p->v1 = H - 1;
+    return true;
+  };
   for (int k = 0; k < 4; ++k) {
     for (int s = 0; s < kEdgeSamples; ++s) {
-      const Eigen::Vector2d q = c[k] + (c[(k + 1) % 4] - c[k]) * (double(s) / kEdgeSamples);
-      const auto px = camera.ProjectCamera(R * Eigen::Vector3d(q.x(), q.y(), 0.0) + t);
-      if (!px) {
-        p->u0 = 0, p->u1 = W - 1, p->v0 = 0, p->v1 = H - 1;
-        return true;
-      }
-      umin = std::min(umin, px->x());
-      umax = std::max(umax, px->x());
-      vmin = std::min(vmin, px->y());
-      vmax = std::max(vmax, px->y());
+      if (!add(c[k] + (c[(k + 1) % 4] - c[k]) * (double(s) / kEdgeSamples))) return whole_image();
     }
   }
-  const double lo_u = std::max(-1.0, std::floor(umin - kBoxMargin));
-  const double hi_u = std::min(double(W), std::ceil(umax + kBoxMargin));
-  const double lo_v = std::max(-1.0, std::floor(vmin - kBoxMargin));
-  const double hi_v = std::min(double(H), std::ceil(vmax + kBoxMargin));
+  double margin = kBoxMargin;
+  if (p->bent) {
+    // A curved patch's image reaches beyond its boundary's only along its silhouette: the
+    // generators (lines along the axis) where the view grazes the cylinder, at the angles θ with
+    // oc·sin θ + (r − oz)·cos θ = r (see PrepareBent). Those, and a grid of interior lines for
+    // safety, plus a pixel of margin.
+    for (int k = 1; k < kBentLines; ++k) {
+      const double f = double(k) / kBentLines;
+      for (int s = 0; s <= kEdgeSamples; ++s) {
+        const double g = double(s) / kEdgeSamples;
+        if (!add(Eigen::Vector2d(e.x_min + f * (e.x_max - e.x_min),
+                                 e.y_min + g * (e.y_max - e.y_min))) ||
+            !add(Eigen::Vector2d(e.x_min + g * (e.x_max - e.x_min),
+                                 e.y_min + f * (e.y_max - e.y_min)))) {
+          return whole_image();
+        }
+      }
+    }
+    const double r = p->radius;
+    const double phi = std::atan2(p->oc, r - p->oz), rho = std::hypot(p->oc, r - p->oz);
+    const Eigen::Vector2d a(p->axis_x, p->axis_y), cr(p->axis_y, -p->axis_x);
+    double l0 = std::numeric_limits<double>::infinity(), l1 = -l0;
+    for (const Eigen::Vector2d& q : c) l0 = std::min(l0, q.dot(a)), l1 = std::max(l1, q.dot(a));
+    double th0, th1;
+    BentAngles(o, &th0, &th1);
+    const double tol = 1e-12 * (std::abs(l0) + std::abs(l1) + r);
+    for (double sign : {-1.0, 1.0}) {
+      const double th = phi + sign * std::acos(std::min(1.0, r / rho));
+      if (!(th >= th0 && th <= th1)) continue;
+      for (int s = 0; s <= 2 * kEdgeSamples; ++s) {
+        const Eigen::Vector2d q = (l0 + (l1 - l0) * s / (2.0 * kEdgeSamples)) * a + r * th * cr;
+        if (q.x() < e.x_min - tol || q.x() > e.x_max + tol || q.y() < e.y_min - tol ||
+            q.y() > e.y_max + tol) {
+          continue;
+        }
+        if (!add(q)) return whole_image();
+      }
+    }
+    margin += 1.0;
+  }
+  const double lo_u = std::max(-1.0, std::floor(umin - margin));
+  const double hi_u = std::min(double(W), std::ceil(umax + margin));
+  const double lo_v = std::max(-1.0, std::floor(vmin - margin));
+  const double hi_v = std::min(double(H), std::ceil(vmax + margin));
   if (hi_u < 0.0 || lo_u > W - 1 || hi_v < 0.0 || lo_v > H - 1) return false;
   p->u0 = std::max(0, static_cast<int>(lo_u));
   p->u1 = std::min(W - 1, static_cast<int>(hi_u));
@@ -361,9 +664,16 @@ double ExposureTiming::RowTime(int row, int height) const {
 
 namespace {
 
-// The same object: pose, sidedness and grid texture equal (function textures never compare equal).
+// The same bend (the axis of a flat object does not matter).
+bool SameBend(const Bend& a, const Bend& b) {
+  return a.radius_m == b.radius_m && (!a.bent() || a.axis == b.axis);
+}
+
+// The same object: pose, bend, sidedness and grid texture equal (function textures never compare
+// equal).
 bool SameObject(const PlanarObject& a, const PlanarObject& b) {
-  if (a.two_sided != b.two_sided || a.rotation != b.rotation || a.translation != b.translation) {
+  if (a.two_sided != b.two_sided || a.rotation != b.rotation || a.translation != b.translation ||
+      !SameBend(a.bend, b.bend)) {
     return false;
   }
   const auto* ga = std::get_if<GridTexture>(&a.texture);
@@ -373,8 +683,9 @@ bool SameObject(const PlanarObject& a, const PlanarObject& b) {
          ga->y0 == gb->y0 && ga->values == gb->values;
 }
 
+// The same pose and shape (bend).
 bool SamePose(const PlanarObject& a, const PlanarObject& b) {
-  return a.rotation == b.rotation && a.translation == b.translation;
+  return a.rotation == b.rotation && a.translation == b.translation && SameBend(a.bend, b.bend);
 }
 
 using Spans = std::vector<std::vector<std::array<int, 2>>>;  // per row: sorted disjoint [u0, u1]
@@ -643,12 +954,20 @@ FloatImage Renderer::RenderDepth(const std::vector<PlanarObject>& scene, int ste
         double best = 0.0;  // 1/Z of the nearest hit
         for (const Prepared& p : objects) {
           if (u < p.u0 || u > p.u1 || v < p.v0 || v > p.v1) continue;
+          const PlaneExtent& e = p.extent;
+          if (p.bent) {
+            double w, x, y;
+            if (BentHit(p, nx, ny, best, &w, &x, &y) && x >= e.x_min && x < e.x_max &&
+                y >= e.y_min && y < e.y_max) {
+              best = w;
+            }
+            continue;
+          }
           const double* Hm = p.H;
           const double w = Hm[6] * nx + Hm[7] * ny + Hm[8];
           if (!(w > best)) continue;
           const double x = (Hm[0] * nx + Hm[1] * ny + Hm[2]) / w;
           const double y = (Hm[3] * nx + Hm[4] * ny + Hm[5]) / w;
-          const PlaneExtent& e = p.extent;
           if (x >= e.x_min && x < e.x_max && y >= e.y_min && y < e.y_max) best = w;
         }
         if (!(best > 0.0)) continue;
@@ -678,7 +997,8 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
     const Prepared* p;
     bool uniform;
     float value;
-    double w[4];
+    double w[4];                    // flat: 1/Z at the corners
+    double w_lo = 0.0, w_hi = 0.0;  // bent: bounds on 1/Z over the pixel (BentBounds)
   };
   std::vector<const Prepared*> row_objects;
   std::vector<Active> active;
@@ -704,10 +1024,25 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
                               &map_[((v + 1) * stride + u + 1) * 2]};
         const bool corners_ok = !std::isnan(m[0][0]) && !std::isnan(m[1][0]) &&
                                 !std::isnan(m[2][0]) && !std::isnan(m[3][0]);
-        // Classify every candidate by the pixel's four corners.
+        // Classify every candidate by the pixel's four corners; a bent candidate by bounds over
+        // the pixel, and where it has none (part of the pixel may miss it or see past its
+        // silhouette) the pixel is sub-sampled.
+        bool unbounded = false;
         for (const Prepared* p : row_objects) {
           if (u < p->u0 || u > p->u1) continue;
           Active a{p, false, 0.0f, {0, 0, 0, 0}};
+          if (p->bent) {
+            const BentPixel b = corners_ok
+                                    ? BentBounds(*p, m, &a.w_lo, &a.w_hi, &a.uniform, &a.value)
+                                    : BentPixel::kUnknown;
+            if (b == BentPixel::kMiss ||
+                (b == BentPixel::kUnknown && corners_ok && BentMisses(*p, m))) {
+              continue;
+            }
+            unbounded |= b == BentPixel::kUnknown;
+            active.push_back(a);
+            continue;
+          }
           if (!corners_ok) {
             active.push_back(a);
             continue;
@@ -765,15 +1100,26 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
         if (active.empty()) continue;  // background
         float* dst = &out[static_cast<std::size_t>(v - row_begin) * W + u];
 
-        // Shortcut: a uniform candidate in front of all others at the four corners.
-        if (corners_ok) {
+        // Shortcut: a uniform candidate in front of all others at the four corners (with a bent
+        // one: over the whole pixel, by the bounds on 1/Z; a flat one's 1/Z is linear across it).
+        if (corners_ok && !unbounded) {
           const Active* front = nullptr;
           for (const Active& a : active) {
             if (!a.uniform) continue;
             bool ahead = true;
             for (const Active& b : active) {
               if (&b == &a) continue;
-              for (int k = 0; k < 4 && ahead; ++k) ahead = a.w[k] - b.w[k] > 1e-6 * a.w[k];
+              if (a.p->bent || b.p->bent) {
+                const double lo =
+                    a.p->bent ? a.w_lo
+                              : std::min(std::min(a.w[0], a.w[1]), std::min(a.w[2], a.w[3]));
+                const double hi =
+                    b.p->bent ? b.w_hi
+                              : std::max(std::max(b.w[0], b.w[1]), std::max(b.w[2], b.w[3]));
+                ahead = lo - hi > 1e-6 * lo;
+              } else {
+                for (int k = 0; k < 4 && ahead; ++k) ahead = a.w[k] - b.w[k] > 1e-6 * a.w[k];
+              }
               if (!ahead) break;
             }
             if (ahead) {
@@ -826,6 +1172,15 @@ void Renderer::RenderRows(const Work& work, int row_begin, int row_end, float* o
           }
           double best = 0.0;
           for (const Active& a : active) {
+            if (a.p->bent) {
+              double w, tx, ty;
+              float t;
+              if (BentHit(*a.p, x, y, best, &w, &tx, &ty) && Sample(*a.p, tx, ty, &t)) {
+                best = w;
+                value = t;
+              }
+              continue;
+            }
             const double* H = a.p->H;
             const double w = H[6] * x + H[7] * y + H[8];
             if (!(w > best)) continue;

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <numbers>
@@ -426,6 +427,38 @@ void SetUpSoftTissue(const SceneOptions& o, Scene* s) {
   SetUpWobble(o, s);
 }
 
+// Bends every tag round its limb (SceneOptions::tag_bend_radius_m): Scene::tag_bend, and the
+// model's tag corner landmarks moved onto the bent surface.
+void BendTags(double radius_m, Scene* s) {
+  if (!std::isfinite(radius_m) || radius_m < 0.0) {
+    throw Error::Usage("scene: the tags' bend radius must be ≥ 0 (0 = flat)");
+  }
+  if (radius_m == 0.0) return;
+  skeleton::Model& m = s->model;
+  for (int i = 0; i < static_cast<int>(m.tags.size()); ++i) {
+    const skeleton::TagAttachment& t = m.tags[i];
+    PlanarObject shape;
+    shape.bend = LimbBend(m, i, radius_m);
+    const double reach = BendReach(shape.bend, t.size_m);
+    if (reach > 0.5 * std::numbers::pi * radius_m) {
+      char need[32];
+      std::snprintf(need, sizeof need, "%.3f", reach / (0.5 * std::numbers::pi));
+      throw Error::Usage("scene: a bend radius of " + std::to_string(radius_m) + " m wraps tag " +
+                         std::to_string(t.id) +
+                         " more than a quarter turn round its limb (needs ≥ " + need + " m)");
+    }
+    const auto names = skeleton::TagLandmarkNames(m.segments.at(t.segment).name, t.id);
+    const auto offsets = skeleton::TagLandmarkOffsets(t.size_m);
+    for (std::size_t k = 0; k < names.size(); ++k) {
+      const int mk = m.FindMarker(names[k]);
+      if (mk >= 0) {
+        m.markers[mk].location = t.pose * SurfacePoint(shape, offsets[k].x(), offsets[k].y());
+      }
+    }
+    s->tag_bend.push_back(shape.bend);
+  }
+}
+
 }  // namespace
 
 Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
@@ -449,13 +482,14 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
       }
     }
   }
+  BendTags(o.tag_bend_radius_m, &s);
   s.model.Validate("scene model");
   s.fps = o.fps;
   s.num_frames = static_cast<int>(std::floor(o.seconds * o.fps + 1e-9));
   if (s.num_frames < 2) throw Error::Usage("scene: fewer than 2 frames");
   s.seed = o.seed;
   s.faults = o.faults;
-  if (o.render_bodies) s.bodies = MakeSegmentBoxes(s.model);
+  if (o.render_bodies) s.bodies = MakeSegmentBoxes(s.model, o.tag_bend_radius_m);
   if (o.motion == "walk") {
     s.motion = WalkMotion(s.model, o.walk);
   } else if (o.motion == "impact") {
@@ -510,6 +544,7 @@ std::vector<TagView> TagViews(const Scene& scene, int camera, int frame, double 
     v.pose = poses[i];
     v.front_facing = FrontFacing(poses[i], centre);
     v.occluded = Occluded(scene, camera, t, static_cast<int>(i));
+    if (!scene.tag_bend.empty()) v.bend = scene.tag_bend[i];
   }
   // Displacements of this camera frame: move the tag parallel to the image plane.
   const auto lo = std::lower_bound(
@@ -575,6 +610,38 @@ std::optional<Eigen::Vector2d> RollingShutterProjection(const Scene& scene, int 
   return px;
 }
 
+// Whether the straight path from `from` to `to` (world) crosses, at a path parameter in
+// (0, 1 − 1e-9), the quad of half-width `half` (metres, texture coordinates) of a tag at `pose`
+// with bend `bend`.
+bool PathHitsQuad(const skeleton::RigidTransform& pose, double half, const Bend& bend,
+                  const Eigen::Vector3d& from, const Eigen::Vector3d& to) {
+  const Eigen::Vector3d o = pose.rotation.transpose() * (from - pose.translation);
+  const Eigen::Vector3d d = pose.rotation.transpose() * (to - from);
+  auto inside = [&](const Eigen::Vector2d& x) {
+    return std::abs(x.x()) <= half && std::abs(x.y()) <= half;
+  };
+  if (!bend.bent()) {
+    if (std::abs(d.z()) < 1e-12) return false;
+    const double s = -o.z() / d.z();
+    return s > 0.0 && s < 1.0 - 1e-9 && inside((o + s * d).head<2>());
+  }
+  // The cylinder (across coordinate u = p·c, depth w = p_z) u² + (w − r)² = r².
+  const double r = bend.radius_m;
+  const Eigen::Vector2d c(bend.axis.y(), -bend.axis.x());
+  const double u = o.x() * c.x() + o.y() * c.y(), du = d.x() * c.x() + d.y() * c.y();
+  const double w = o.z() - r, dw = d.z();
+  const double qa = du * du + dw * dw, qb = 2.0 * (u * du + w * dw), qc = u * u + w * w - r * r;
+  const double disc = qb * qb - 4.0 * qa * qc;
+  if (!(qa > 0.0) || disc < 0.0) return false;
+  PlanarObject shape;
+  shape.bend = bend;
+  for (const double sign : {-1.0, 1.0}) {
+    const double s = (-qb + sign * std::sqrt(disc)) / (2.0 * qa);
+    if (s > 0.0 && s < 1.0 - 1e-9 && inside(TexturePointOf(shape, o + s * d))) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 std::vector<Projection> ComputeProjections(const Scene& scene) {
@@ -627,18 +694,13 @@ std::vector<Projection> ComputeProjections(const Scene& scene) {
         }
         if (vis) {
           // Hidden by another tag's quad between the camera and the landmark?
-          const Eigen::Vector3d dir = xm - centre;
           for (std::size_t k = 0; k < poses.size() && vis; ++k) {
             if (static_cast<int>(k) == own) continue;
-            const Eigen::Vector3d n = poses[k].rotation.col(2);
-            const double denom = n.dot(dir);
-            if (std::abs(denom) < 1e-12) continue;
-            const double s = n.dot(poses[k].translation - centre) / denom;
-            if (!(s > 0.0 && s < 1.0 - 1e-9)) continue;
-            const Eigen::Vector3d local =
-                poses[k].rotation.transpose() * (centre + s * dir - poses[k].translation);
-            const double h = 0.5 * kQuadScale * scene.model.tags[k].size_m;
-            if (std::abs(local.x()) <= h && std::abs(local.y()) <= h) vis = false;
+            const Bend bend = scene.tag_bend.empty() ? Bend{} : scene.tag_bend[k];
+            if (PathHitsQuad(poses[k], 0.5 * kQuadScale * scene.model.tags[k].size_m, bend, centre,
+                             xm)) {
+              vis = false;
+            }
           }
           // Hidden by a segment body? (A tag's own box lies behind the tag's plane.)
           const int own_segment = scene.model.markers[m].segment;

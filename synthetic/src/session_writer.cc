@@ -53,6 +53,7 @@ std::vector<PlanarObject> TrialObjects(const Scene& scene, const std::vector<Tag
     if (v.occluded) continue;
     objects.push_back(
         MakeTagObject(patterns[v.tag], v.size_m, v.pose.rotation, v.pose.translation));
+    objects.back().bend = v.bend;
   }
   return objects;
 }

@@ -1,7 +1,8 @@
 // Tests of the renderer against independent truth: exact area fractions of axis-aligned edges,
 // exact areas of forward-projected (Camera::Project) shapes through strong distortion,
 // libapriltag corner detections against Camera::Project of the 3-D tag corners, depth order and
-// back-face culling, determinism of the noise.
+// back-face culling, determinism of the noise; bent objects' edges, silhouette and depth against
+// Camera::Project of the analytic surface (WorldSurfacePoint).
 #include "kinetrace/synthetic/render.h"
 
 #include "kinetrace/core/camera.h"
@@ -22,6 +23,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <random>
@@ -35,6 +37,7 @@ using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 
 constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // libapriltag → OpenCV pixel convention (formats.md, "Pixel convention").
 constexpr double kApriltagOffset = 0.5;
@@ -744,6 +747,595 @@ TEST(RenderTest, RejectsBadInput) {
   EXPECT_THROW(r.RenderRadiance({bad}, RenderOptions{}), Error);
   bad.texture = FunctionTexture{};
   EXPECT_THROW(r.RenderRadiance({bad}, RenderOptions{}), Error);
+}
+
+// --- Bent objects --------------------------------------------------------------------------------
+
+// A grid-textured rectangle of cols × rows cells of `cell` metres centred on its origin, bent with
+// radius `radius` about `axis` (0: flat).
+PlanarObject BentGrid(int cols, int rows, double cell, std::vector<float> values, double radius,
+                      const Vec2& axis, const Mat3& rotation, const Vec3& translation) {
+  GridTexture g;
+  g.cols = cols;
+  g.rows = rows;
+  g.cell_size = cell;
+  g.x0 = -0.5 * cols * cell;
+  g.y0 = -0.5 * rows * cell;
+  g.values = std::move(values);
+  PlanarObject o;
+  o.rotation = rotation;
+  o.translation = translation;
+  o.texture = g;
+  o.bend.radius_m = radius;
+  o.bend.axis = axis.normalized();
+  return o;
+}
+
+Vec2 ImageOf(const Camera& cam, const PlanarObject& o, double x, double y) {
+  const auto p = cam.Project(WorldSurfacePoint(o, x, y));
+  EXPECT_TRUE(p.has_value());
+  return p ? *p : Vec2(kNaN, kNaN);
+}
+
+// The texture point whose surface point images at pixel `px`: Newton's method on
+// Camera::Project ∘ WorldSurfacePoint with a numerical Jacobian, from `start`.
+Vec2 TexturePointAtPixel(const Camera& cam, const PlanarObject& o, const Vec2& px, Vec2 q) {
+  constexpr double h = 1e-7;
+  for (int it = 0; it < 50; ++it) {
+    const Vec2 f = ImageOf(cam, o, q.x(), q.y()) - px;
+    if (f.norm() < 1e-11) break;
+    Eigen::Matrix2d J;
+    J.col(0) = (ImageOf(cam, o, q.x() + h, q.y()) - ImageOf(cam, o, q.x() - h, q.y())) / (2 * h);
+    J.col(1) = (ImageOf(cam, o, q.x(), q.y() + h) - ImageOf(cam, o, q.x(), q.y() - h)) / (2 * h);
+    q -= J.inverse() * f;
+  }
+  return q;
+}
+
+TEST(RenderBentTest, HugeRadiusRendersAsTheFlatObject) {
+  // A tilted tag through the distorted lens, flat and bent with a 1000 km radius (sagitta 1e-9 m
+  // over the tag): every entry point gives the flat image within half a DN.
+  const Camera cam = DistortedCamera();
+  const Renderer r(cam);
+  const TagPlacement t = PlaceTag(cam, 7, 900.0, 300.0, 120.0, 2.0, 0.3, 40 * kDeg, 0.5);
+  const PlanarObject flat = Objects({t})[0];
+  for (const Vec2& axis : {Vec2(0, 1), Vec2(0.6, -0.8)}) {
+    PlanarObject bent = flat;
+    bent.bend.radius_m = 1e6;
+    bent.bend.axis = axis;
+    RenderOptions o;
+    o.noise_sigma_dn = 0.0;
+    const FloatImage a = r.RenderRadiance({flat}, o), b = r.RenderRadiance({bent}, o);
+    double worst = 0.0;
+    int non_bg = 0;
+    for (std::size_t k = 0; k < a.pixels.size(); ++k) {
+      worst = std::max(worst, double(std::abs(a.pixels[k] - b.pixels[k])));
+      non_bg += b.pixels[k] != 180.0f;
+    }
+    std::printf("[ bent 1e6 m ] axis (%.1f, %.1f): max |bent − flat| %.2e DN over %d pixels\n",
+                axis.x(), axis.y(), worst, non_bg);
+    EXPECT_GT(non_bg, 10000);
+    EXPECT_LE(worst, 0.5);
+    // 8-bit, motion-blurred and exposure renders and the depth.
+    o.blur_sigma_px = 0.8;
+    const GrayImage ga = r.Render({flat}, o), gb = r.Render({bent}, o);
+    const GrayImage ma = r.RenderMotionBlurred({{flat}, {}}, o);
+    const GrayImage mb = r.RenderMotionBlurred({{bent}, {}}, o);
+    int worst8 = 0;
+    for (std::size_t k = 0; k < ga.pixels.size(); ++k) {
+      worst8 = std::max(worst8, std::abs(int(ga.pixels[k]) - int(gb.pixels[k])));
+      worst8 = std::max(worst8, std::abs(int(ma.pixels[k]) - int(mb.pixels[k])));
+    }
+    EXPECT_LE(worst8, 1);
+    const FloatImage da = r.RenderDepth({flat}), db = r.RenderDepth({bent});
+    int finite = 0, mismatch = 0;
+    for (std::size_t k = 0; k < da.pixels.size(); ++k) {
+      if (std::isinf(da.pixels[k]) != std::isinf(db.pixels[k])) {
+        ++mismatch;
+      } else if (!std::isinf(da.pixels[k])) {
+        ++finite;
+        EXPECT_NEAR(db.pixels[k], da.pixels[k], 1e-6 * da.pixels[k]);
+      }
+    }
+    EXPECT_GT(finite, 10000);
+    EXPECT_EQ(mismatch, 0);
+  }
+}
+
+TEST(RenderBentTest, CurvedEdgeLiesOnTheProjectedSurfaceCurve) {
+  // A 6 cm label (dark top row, bright bottom row) bent round a 5 cm radius (±0.6 rad), 1 m away,
+  // seen 35° off its normal (tilted about its x axis, yawed 10°). The edge between the rows,
+  // texture line y = 0 across the axis, is an arc in 3-D: its image is curved. Along image
+  // columns the edge's anti-aliased position (the dark length) must be the mean over the column
+  // of the projected analytic curve (Camera::Project ∘ WorldSurfacePoint).
+  const Camera cam = PinholeCamera();
+  const Renderer r(cam);
+  const Mat3 rot =
+      (Eigen::AngleAxisd(10 * kDeg, Vec3::UnitY()) * Eigen::AngleAxisd(35 * kDeg, Vec3::UnitX()))
+          .toRotationMatrix();
+  const float dark = 20.0f, bright = 220.0f;
+  const PlanarObject bent =
+      BentGrid(2, 2, 0.03, {dark, dark, bright, bright}, 0.05, Vec2(0, 1), rot, Vec3(0, 0, 1));
+  PlanarObject flat = bent;
+  flat.bend = Bend{};
+  RenderOptions o;
+  o.supersampling = 16;
+  o.noise_sigma_dn = 0.0;
+  o.background_dn = 120.0f;
+  const FloatImage f = r.RenderRadiance({bent}, o);
+  // The edge's image v at image column u (the point of texture line y = 0 imaged at u).
+  auto edge_v = [&](const PlanarObject& obj, double u) {
+    double x = 0.0;
+    for (int it = 0; it < 50; ++it) {
+      const double h = 1e-7;
+      const double fu = ImageOf(cam, obj, x, 0.0).x() - u;
+      if (std::abs(fu) < 1e-12) break;
+      x -= fu * 2 * h / (ImageOf(cam, obj, x + h, 0.0).x() - ImageOf(cam, obj, x - h, 0.0).x());
+    }
+    return ImageOf(cam, obj, x, 0.0).y();
+  };
+  auto column_mean = [&](const PlanarObject& obj, int u) {  // over [u − 0.5, u + 0.5], midpoints
+    double s = 0.0;
+    for (int k = 0; k < 100; ++k) s += edge_v(obj, u - 0.5 + (k + 0.5) / 100.0);
+    return s / 100.0;
+  };
+  double worst = 0.0, flat_outer = 1e9, curvature = 0.0;
+  std::vector<double> truths;
+  for (double x : {-0.02, -0.01, 0.0, 0.01, 0.02}) {
+    const int u = static_cast<int>(std::lround(ImageOf(cam, bent, x, 0.0).x()));
+    const double truth = column_mean(bent, u), flat_truth = column_mean(flat, u);
+    const int v0 = static_cast<int>(std::lround(truth)) - 8, v1 = v0 + 16;
+    ASSERT_EQ(f.at(u, v0), dark) << u;  // the profile runs from cell to cell
+    ASSERT_EQ(f.at(u, v1), bright) << u;
+    double dark_len = 0.0;
+    for (int v = v0; v <= v1; ++v) dark_len += (bright - f.at(u, v)) / (bright - dark);
+    const double got = v0 - 0.5 + dark_len;
+    std::printf(
+        "[ bent edge ] x = %+.2f m, column %d: edge at v = %.4f, analytic %.4f (error %+.4f px); "
+        "flat model %.4f (off %+.3f px)\n",
+        x, u, got, truth, got - truth, flat_truth, flat_truth - truth);
+    worst = std::max(worst, std::abs(got - truth));
+    if (x != 0.0) flat_outer = std::min(flat_outer, std::abs(flat_truth - truth));
+    truths.push_back(truth);
+  }
+  // The edge is curved: its middle point is off the chord of its ends.
+  curvature = std::abs(truths[2] - 0.5 * (truths[0] + truths[4]));
+  std::printf("[ bent edge ] max error %.4f px; edge sag %.2f px; flat model off ≥ %.2f px\n",
+              worst, curvature, flat_outer);
+  EXPECT_LT(worst, 0.05);
+  EXPECT_GT(curvature, 1.0);
+  EXPECT_GT(flat_outer, 0.5);  // the flat model is off at every point away from the tangent line
+}
+
+TEST(RenderBentTest, EdgesAcrossTheBendSitAtTheirArcLength) {
+  // The same view of vertical stripes 1 cm wide (texture x = −0.03 … 0.03): each stripe edge
+  // x = const is a generator of the cylinder, at arc length x from the tangent line (at
+  // r·sin(x/r) across it); along image rows its anti-aliased position must be the projection of
+  // WorldSurfacePoint(x, y), a straight image line.
+  const Camera cam = PinholeCamera();
+  const Renderer r(cam);
+  const Mat3 rot =
+      (Eigen::AngleAxisd(10 * kDeg, Vec3::UnitY()) * Eigen::AngleAxisd(35 * kDeg, Vec3::UnitX()))
+          .toRotationMatrix();
+  const float dark = 20.0f, bright = 220.0f;
+  PlanarObject bent = BentGrid(6, 1, 0.01, {dark, bright, dark, bright, dark, bright}, 0.05,
+                               Vec2(0, 1), rot, Vec3(0, 0, 1));
+  std::get<GridTexture>(bent.texture).cell_height = 0.06;
+  std::get<GridTexture>(bent.texture).y0 = -0.03;
+  PlanarObject flat = bent;
+  flat.bend = Bend{};
+  RenderOptions o;
+  o.supersampling = 16;
+  o.noise_sigma_dn = 0.0;
+  o.background_dn = 120.0f;
+  const FloatImage f = r.RenderRadiance({bent}, o);
+  auto row_u = [&](const PlanarObject& obj, double x, double y, int v) {  // the edge's u at row v
+    const Vec2 p0 = ImageOf(cam, obj, x, y - 0.005), p1 = ImageOf(cam, obj, x, y + 0.005);
+    return p0.x() + (v - p0.y()) / (p1.y() - p0.y()) * (p1.x() - p0.x());
+  };
+  double worst = 0.0, flat_off = 0.0;
+  for (double x : {-0.02, -0.01, 0.01, 0.02}) {
+    for (double y : {-0.015, 0.0, 0.015}) {
+      const int v = static_cast<int>(std::lround(ImageOf(cam, bent, x, y).y()));
+      const double truth = row_u(bent, x, y, v), flat_truth = row_u(flat, x, y, v);
+      const int u0 = static_cast<int>(std::lround(truth)) - 3, u1 = u0 + 6;
+      const float left = f.at(u0, v), right = f.at(u1, v);
+      ASSERT_TRUE((left == dark && right == bright) || (left == bright && right == dark)) << x;
+      double left_len = 0.0;
+      for (int u = u0; u <= u1; ++u) left_len += (f.at(u, v) - right) / (left - right);
+      const double got = u0 - 0.5 + left_len;
+      std::printf(
+          "[ bent generator ] x = %+.2f m, row %d: edge at u = %.4f, analytic %.4f (error %+.4f "
+          "px); flat model off %+.3f px\n",
+          x, v, got, truth, got - truth, flat_truth - truth);
+      worst = std::max(worst, std::abs(got - truth));
+      flat_off = std::max(flat_off, std::abs(flat_truth - truth));
+    }
+  }
+  std::printf("[ bent generator ] max error %.4f px; flat model off by up to %.2f px\n", worst,
+              flat_off);
+  EXPECT_LT(worst, 0.05);
+  EXPECT_GT(flat_off, 1.0);
+}
+
+TEST(RenderBentTest, SilhouetteIsTheGrazingGenerator) {
+  // Seen 75° off its normal round the bend axis, part of the label (±0.6 rad round a 5 cm radius)
+  // turns away from the camera: its image ends at the silhouette, the generator whose tangent
+  // plane holds the camera centre (θ with oc·sin θ + (r − oz)·cos θ = r, camera centre (oc, oz) in
+  // the plane frame), inside the object's boundary.
+  const Camera cam = PinholeCamera();
+  const Renderer r(cam);
+  const double radius = 0.05;
+  const Mat3 rot = Eigen::AngleAxisd(75 * kDeg, Vec3::UnitY()).toRotationMatrix();
+  const PlanarObject bent = BentGrid(1, 1, 0.06, {220.0f}, radius, Vec2(0, 1), rot, Vec3(0, 0, 1));
+  RenderOptions o;
+  o.supersampling = 8;
+  o.noise_sigma_dn = 0.0;
+  o.background_dn = 20.0f;
+  const FloatImage f = r.RenderRadiance({bent}, o);
+  // Camera centre in the plane frame; c = (1, 0) for the axis (0, 1).
+  const Vec3 oc = bent.rotation.transpose() * (cam.Centre() - bent.translation);
+  const double phi = std::atan2(oc.x(), radius - oc.z());
+  const double rho = std::hypot(oc.x(), radius - oc.z());
+  double th = 1e9;
+  for (double sign : {-1.0, 1.0}) {
+    const double t = phi + sign * std::acos(radius / rho);
+    if (std::abs(t) < 0.6) th = t;
+  }
+  ASSERT_LT(std::abs(th), 0.6) << "the silhouette must lie inside the object";
+  const double xs = radius * th;               // texture x of the silhouette
+  const double x_end = th > 0 ? 0.03 : -0.03;  // the hidden boundary beyond it
+  double worst = 0.0, hidden_off = 1e9;
+  for (double y : {-0.02, 0.0, 0.02}) {
+    // The silhouette's image is a straight line: its u at row v by interpolation.
+    const Vec2 p0 = ImageOf(cam, bent, xs, y - 0.005), p1 = ImageOf(cam, bent, xs, y + 0.005);
+    const int v = static_cast<int>(std::lround(ImageOf(cam, bent, xs, y).y()));
+    const double truth = p0.x() + (v - p0.y()) / (p1.y() - p0.y()) * (p1.x() - p0.x());
+    // The label's other edge, for the profile's start.
+    const double other = ImageOf(cam, bent, -x_end, y).x();
+    const int dir = truth > other ? 1 : -1;
+    const int u0 = static_cast<int>(std::lround(0.5 * (truth + other)));
+    const int u1 = static_cast<int>(std::lround(truth)) + 6 * dir;
+    ASSERT_EQ(f.at(u0, v), 220.0f);
+    ASSERT_EQ(f.at(u1, v), 20.0f);
+    double lit = 0.0;
+    for (int u = u0; u != u1 + dir; u += dir) lit += (f.at(u, v) - 20.0) / 200.0;
+    const double got = u0 - 0.5 * dir + dir * lit;
+    const double hidden = ImageOf(cam, bent, x_end, y).x();
+    std::printf(
+        "[ bent silhouette ] θ = %.3f rad, row %d: edge at u = %.4f, analytic %.4f (error %+.4f "
+        "px); the boundary behind it at %.2f\n",
+        th, v, got, truth, got - truth, hidden);
+    worst = std::max(worst, std::abs(got - truth));
+    hidden_off = std::min(hidden_off, std::abs(hidden - truth));
+  }
+  EXPECT_LT(worst, 0.02);
+  EXPECT_GT(hidden_off, 0.5);
+}
+
+TEST(RenderBentTest, DepthIsTheCameraZOfTheSurfacePoint) {
+  const Camera cam = PinholeCamera();
+  const Renderer r(cam);
+  const Mat3 rot =
+      (Eigen::AngleAxisd(-25 * kDeg, Vec3::UnitY()) * Eigen::AngleAxisd(20 * kDeg, Vec3::UnitX()))
+          .toRotationMatrix();
+  const PlanarObject bent = BentGrid(2, 2, 0.03, {50.0f, 100.0f, 150.0f, 200.0f}, 0.045,
+                                     Vec2(0.6, 0.8), rot, Vec3(0.02, -0.01, 0.9));
+  const FloatImage d = r.RenderDepth({bent});
+  PlanarObject flat = bent;
+  flat.bend = Bend{};
+  double worst = 0.0, flat_off = 1e9;
+  int n = 0;
+  for (double x : {-0.025, -0.01, 0.0, 0.012, 0.025}) {
+    for (double y : {-0.024, 0.003, 0.022}) {
+      const Vec2 px = ImageOf(cam, bent, x, y);
+      const Vec2 centre(std::round(px.x()), std::round(px.y()));
+      const Vec2 q = TexturePointAtPixel(cam, bent, centre, Vec2(x, y));
+      ASSERT_LT((ImageOf(cam, bent, q.x(), q.y()) - centre).norm(), 1e-9);
+      const double truth = cam.WorldToCamera(WorldSurfacePoint(bent, q.x(), q.y())).z();
+      const double got = d.at(static_cast<int>(centre.x()), static_cast<int>(centre.y()));
+      worst = std::max(worst, std::abs(got - truth) / truth);
+      const Vec2 qf = TexturePointAtPixel(cam, flat, centre, Vec2(x, y));
+      flat_off = std::min(
+          flat_off,
+          std::abs(cam.WorldToCamera(WorldSurfacePoint(flat, qf.x(), qf.y())).z() - truth));
+      ++n;
+    }
+  }
+  std::printf("[ bent depth ] %d pixels: max relative error %.2e (the flat plane ≥ %.2e m off)\n",
+              n, worst, flat_off);
+  EXPECT_LE(worst, 1e-6);
+  EXPECT_GT(flat_off, 1e-5);
+  EXPECT_TRUE(std::isinf(d.at(5, 5)));
+}
+
+TEST(RenderBentTest, OcclusionAgainstFlatObjectsInFrontBehindAndThrough) {
+  // A label bent round 5 cm (±0.6 rad) facing the camera at 1 m; a wall behind it (1.5 m), a quad
+  // in front (0.9 m) over its left end, and a plane cutting through it at plane depth
+  // h = r·(1 − cos 0.3) over its right half: right of the cut line s = 0.3·r the label lies
+  // behind the cutting plane.
+  const Camera cam = PinholeCamera();
+  const Renderer r(cam);
+  const double radius = 0.05, h = radius * (1.0 - std::cos(0.3));
+  const PlanarObject label =
+      BentGrid(1, 1, 0.06, {200.0f}, radius, Vec2(0, 1), Mat3::Identity(), Vec3(0, 0, 1));
+  auto quad = [](double x0, double x1, double z, float dn) {
+    GridTexture g;
+    g.cols = g.rows = 1;
+    g.cell_size = x1 - x0;
+    g.cell_height = 0.4;
+    g.x0 = x0;
+    g.y0 = -0.2;
+    g.values = {dn};
+    PlanarObject o;
+    o.translation = Vec3(0, 0, z);
+    o.texture = g;
+    return o;
+  };
+  const PlanarObject wall = quad(-1.0, 1.0, 1.5, 50.0f), front = quad(-0.2, -0.018, 0.9, 130.0f),
+                     cutter = quad(0.0, 0.2, 1.0 + h, 90.0f);
+  RenderOptions o;
+  o.supersampling = 8;
+  o.noise_sigma_dn = 0.0;
+  const FloatImage a = r.RenderRadiance({wall, label, front, cutter}, o);
+  const FloatImage b = r.RenderRadiance({cutter, front, label, wall}, o);
+  EXPECT_EQ(a.pixels, b.pixels);
+  auto at = [&](double x) {  // the pixel of label point (x, 0)
+    const Vec2 p = ImageOf(cam, label, x, 0.0);
+    return a.at(static_cast<int>(std::lround(p.x())), static_cast<int>(std::lround(p.y())));
+  };
+  EXPECT_EQ(at(-0.01), 200.0f);   // label
+  EXPECT_EQ(at(-0.025), 130.0f);  // behind the front quad
+  EXPECT_EQ(at(0.01), 200.0f);    // in front of the cutting plane
+  EXPECT_EQ(at(0.025), 90.0f);    // behind it
+  EXPECT_EQ(a.at(400, 240), 90.0f);
+  EXPECT_EQ(a.at(560, 240), 50.0f);
+  EXPECT_EQ(a.at(330, 300), 90.0f);  // the cutter below the label (x ≥ 0)
+  // The cut line's image: the generator s = 0.3·r, at depth 1 + h, a vertical line.
+  const double truth = 320.0 + 1000.0 * radius * std::sin(0.3) / (1.0 + h);
+  double worst = 0.0;
+  for (int v : {225, 240, 255}) {
+    double lit = 0.0;
+    for (int u = 326; u <= 342; ++u) lit += (a.at(u, v) - 90.0) / 110.0;
+    const double got = 325.5 + lit;
+    std::printf("[ bent occlusion ] row %d: label / cutting plane at u = %.4f (analytic %.4f)\n", v,
+                got, truth);
+    worst = std::max(worst, std::abs(got - truth));
+  }
+  EXPECT_LT(worst, 0.02);
+  // The front quad's edge at u = 320 − 18/0.9 = 300 over the label.
+  EXPECT_NEAR(a.at(300, 240), 0.5f * (130.0f + 200.0f), 1e-4);
+}
+
+// A still wall and a still bent label whose radius is 8 cm during rows 60–80 only (5 cm at the
+// frame's start, middle and end), and a bent label moving right at `speed` px/s and turning.
+SceneAtTime WallAndBentLabels(double speed, double row_time_60, double row_time_80) {
+  const PlanarObject wall =
+      MakeRandomBlockWall(Mat3::Identity(), Vec3(-3, -2, 3), 30, 20, 0.2, 40.0f, 220.0f, 5);
+  return [=](double t) {
+    std::vector<PlanarObject> objects = {wall};
+    const bool changed = t >= row_time_60 && t <= row_time_80;
+    objects.push_back(BentGrid(2, 2, 0.03, {30.0f, 230.0f, 230.0f, 30.0f}, changed ? 0.08 : 0.05,
+                               Vec2(0, 1), Eigen::AngleAxisd(0.3, Vec3::UnitY()).toRotationMatrix(),
+                               Vec3(-0.09, -0.05, 1.0)));
+    const Mat3 turn =
+        (Eigen::AngleAxisd(0.4 + 20.0 * t, Vec3::UnitY()) * Eigen::AngleAxisd(-0.3, Vec3::UnitX()))
+            .toRotationMatrix();
+    objects.push_back(BentGrid(3, 3, 0.02, {30, 230, 30, 230, 30, 230, 30, 230, 30}, 0.04,
+                               Vec2(0.8, 0.6), turn, Vec3(0.02 + speed * t / 1000.0, 0.0, 1.0)));
+    return objects;
+  };
+}
+
+TEST(RenderBentTest, RollingShutterRowsEqualTheSceneAtTheRowsTime) {
+  const Camera cam = Camera("pin", 320, 240, 1000.0, 1000.0, 159.5, 119.5, 0.0,
+                            DistortionModel::kRadialTangential, {0, 0, 0, 0});
+  const Renderer r(cam, 1);
+  RenderOptions o;
+  o.noise_sigma_dn = 0.0;
+  ExposureTiming timing;
+  timing.time_s = 0.02;
+  timing.line_delay_s = 60e-6;
+  const SceneAtTime scene =
+      WallAndBentLabels(3000.0, timing.RowTime(60, 240), timing.RowTime(80, 240));
+  for (int samples : {1, 3}) {
+    timing.exposure_s = samples > 1 ? 1e-3 : 0.0;
+    timing.exposure_samples = samples;
+    const FloatImage rs = r.RenderExposure(scene, timing, o);
+    int label_pixels = 0;
+    for (int v : {0, 41, 66, 72, 90, 100, 119, 120, 135, 150, 200, 239}) {
+      std::vector<float> want(320, 0.0f);
+      for (int k = 0; k < samples; ++k) {
+        const double shift = timing.exposure_s * ((k + 0.5) / samples - 0.5);
+        const FloatImage full = r.RenderRadiance(scene(timing.RowTime(v, 240) + shift), o);
+        for (int u = 0; u < 320; ++u) want[u] = k == 0 ? full.at(u, v) : want[u] + full.at(u, v);
+      }
+      for (int u = 0; u < 320; ++u) {
+        if (samples > 1) want[u] *= 1.0f / samples;
+        ASSERT_EQ(rs.at(u, v), want[u]) << samples << ": " << u << "," << v;
+      }
+    }
+    // The labels are in those rows: the still one at rows ≈ 35–100, the moving one ≈ 90–150.
+    const FloatImage still_only = r.RenderRadiance({scene(0.0)[0]}, o);
+    for (int v : {66, 72, 119, 135}) {
+      for (int u = 0; u < 320; ++u) label_pixels += rs.at(u, v) != still_only.at(u, v);
+    }
+    EXPECT_GT(label_pixels, 100);
+  }
+}
+
+TEST(RenderBentTest, GlobalShutterStillLayerKnowsTheBend) {
+  // A still bent label and a moving one: the exposure is the mean of the sub-exposures; the still
+  // layer is reused only for the same bend.
+  const Camera cam = Camera("pin", 320, 240, 1000.0, 1000.0, 159.5, 119.5, 0.0,
+                            DistortionModel::kRadialTangential, {0, 0, 0, 0});
+  const Renderer r(cam, 1);
+  RenderOptions o;
+  o.noise_sigma_dn = 0.0;
+  const SceneAtTime scene = WallAndBentLabels(3000.0, -1.0, -1.0);  // the still label at 5 cm
+  ExposureTiming timing;
+  timing.time_s = 0.01;
+  timing.exposure_s = 4e-3;
+  timing.exposure_samples = 5;
+  const FloatImage blurred = r.RenderExposure(scene, timing, o);
+  FloatImage mean = r.RenderRadiance(scene(timing.time_s - 1.6e-3), o);
+  for (int k = 1; k < 5; ++k) {
+    const FloatImage f = r.RenderRadiance(scene(timing.time_s + 4e-3 * ((k + 0.5) / 5 - 0.5)), o);
+    for (std::size_t i = 0; i < f.pixels.size(); ++i) mean.pixels[i] += f.pixels[i];
+  }
+  for (float& v : mean.pixels) v *= 0.2f;
+  EXPECT_EQ(blurred.pixels, mean.pixels);
+  StillLayer still;
+  EXPECT_EQ(r.RenderExposure(scene, timing, o, &still).pixels, blurred.pixels);
+  ASSERT_EQ(still.objects.size(), 2u);  // the wall and the still label
+  const SceneAtTime rebent = [&](double t) {
+    std::vector<PlanarObject> objects = scene(t);
+    objects[1].bend.radius_m = 0.08;
+    return objects;
+  };
+  const FloatImage fresh = r.RenderExposure(rebent, timing, o);
+  EXPECT_NE(fresh.pixels, blurred.pixels);
+  EXPECT_EQ(r.RenderExposure(rebent, timing, o, &still).pixels, fresh.pixels);
+}
+
+TEST(RenderBentTest, GridShortcutEqualsPointSampling) {
+  // As GridShortcutEqualsPointSampling for flat objects: a bent tag as a grid texture (pixels
+  // whose rays provably all hit one cell, in front of everything else, filled without
+  // sub-sampling) and as a function texture (always sub-sampled) give the same radiance, alone and
+  // between a flat wall behind and a flat quad in front of part of it, through the distorted lens.
+  const Camera cam = DistortedCamera();
+  const Renderer r(cam);
+  const TagPlacement t = PlaceTag(cam, 7, 900.0, 300.0, 140.0, 2.0, 0.3, 40 * kDeg, 0.5);
+  const PlanarObject flat_tag = Objects({t})[0];
+  const Vec3 normal = t.rotation.col(2);
+  const PlanarObject wall = MakeRandomBlockWall(t.rotation, t.translation + 0.3 * normal, 20, 20,
+                                                0.05, 40.0f, 220.0f, 11);
+  GridTexture qg;
+  qg.cols = qg.rows = 1;
+  qg.cell_size = 0.1;
+  qg.x0 = -0.2, qg.y0 = 0.02;
+  qg.values = {90.0f};
+  PlanarObject front;
+  front.rotation = t.rotation;
+  front.translation = t.translation - 0.05 * normal;
+  front.texture = qg;
+  int total_differ = 0;
+  for (const auto& [radius, axis] :
+       {std::pair{0.6 * t.size, Vec2(0, 1)}, std::pair{t.size, Vec2(0.6, 0.8)},
+        std::pair{2.0 * t.size, Vec2(1, 0)}}) {
+    PlanarObject grid = flat_tag;
+    grid.bend.radius_m = radius;
+    grid.bend.axis = axis;
+    const GridTexture& g = std::get<GridTexture>(grid.texture);
+    PlanarObject fun = grid;
+    FunctionTexture ft;
+    ft.x_min = g.x0, ft.y_min = g.y0;
+    ft.x_max = g.x0 + g.cols * g.cell_size, ft.y_max = g.y0 + g.rows * g.cell_size;
+    ft.value = [g](double x, double y) {
+      const int c =
+          std::clamp(static_cast<int>(std::floor((x - g.x0) / g.cell_size)), 0, g.cols - 1);
+      const int rr =
+          std::clamp(static_cast<int>(std::floor((y - g.y0) / g.cell_size)), 0, g.rows - 1);
+      return g.values[rr * g.cols + c];
+    };
+    fun.texture = ft;
+    RenderOptions o;
+    for (int with_others = 0; with_others < 2; ++with_others) {
+      std::vector<PlanarObject> sa = {grid}, sb = {fun};
+      if (with_others) {
+        sa = {wall, grid, front};
+        sb = {wall, fun, front};
+      }
+      const FloatImage a = r.RenderRadiance(sa, o), b = r.RenderRadiance(sb, o);
+      int differ = 0, tag_pixels = 0;
+      // The scene without the tag, to count the pixels the tag changes.
+      const std::vector<PlanarObject> others =
+          with_others ? std::vector<PlanarObject>{wall, front} : std::vector<PlanarObject>{};
+      const FloatImage alone = r.RenderRadiance(others, o);
+      for (std::size_t k = 0; k < a.pixels.size(); ++k) {
+        differ += std::abs(a.pixels[k] - b.pixels[k]) > 1e-3f;
+        tag_pixels += a.pixels[k] != alone.pixels[k];
+      }
+      std::printf("[ bent shortcut ] r = %.3f m, axis (%.1f, %.1f), %s: %d tag pixels, %d differ\n",
+                  radius, axis.x(), axis.y(), with_others ? "wall + front quad" : "alone",
+                  tag_pixels, differ);
+      EXPECT_GT(tag_pixels, 10000);
+      EXPECT_EQ(differ, 0);
+      total_differ += differ;
+    }
+  }
+  EXPECT_EQ(total_differ, 0);
+}
+
+TEST(RenderBentTest, BentVersusFlatSpeed) {
+  // Timing only (printed): a bent object is sub-sampled over its whole box.
+  for (const bool distorted : {true, false}) {
+    const Camera cam = distorted ? DistortedCamera() : DistortedCamera({0, 0, 0, 0});
+    const Renderer r(cam);
+    const TagPlacement t = PlaceTag(cam, 7, 640.0, 360.0, 90.0, 2.0, 0.3, 30 * kDeg, 0.5);
+    const PlanarObject flat = Objects({t})[0];
+    PlanarObject bent = flat;
+    bent.bend.radius_m = 0.15;  // the tag's pattern reaches 0.125 m from its centre
+    bent.bend.axis = Vec2(0, 1);
+    RenderOptions o;
+    o.threads = 1;
+    o.noise_sigma_dn = 0.0;
+    double ms[2] = {1e9, 1e9};
+    for (int rep = 0; rep < 5; ++rep) {
+      for (int k = 0; k < 2; ++k) {
+        const double a = ThreadCpuMs();
+        const FloatImage f = r.RenderRadiance({k ? bent : flat}, o);
+        ms[k] = std::min(ms[k], ThreadCpuMs() - a);
+        EXPECT_NE(f.at(640, 360), 180.0f);
+      }
+    }
+    std::printf(
+        "[ bent speed ] 1280×720 %s, one %.0f mm tag ≈ 90 px, 4×4 samples, one thread: flat "
+        "%.2f ms, bent (r = 15 cm) %.2f ms\n",
+        distorted ? "distorted" : "pinhole", 1e3 * t.size, ms[0], ms[1]);
+    // The acceptance scene's 20 tags (32–90 px), flat and each bent round a radius of its size.
+    const std::vector<TagPlacement> tags = AcceptanceScene(cam);
+    const std::vector<PlanarObject> scene = Objects(tags);
+    std::vector<PlanarObject> bent_scene = scene;
+    for (std::size_t i = 0; i < scene.size(); ++i) {
+      bent_scene[i].bend.radius_m = tags[i].size;
+      bent_scene[i].bend.axis = Vec2(std::cos(0.7 * i), std::sin(0.7 * i));
+    }
+    double scene_ms[2] = {1e9, 1e9};
+    for (int rep = 0; rep < 3; ++rep) {
+      for (int k = 0; k < 2; ++k) {
+        const double a = ThreadCpuMs();
+        r.RenderRadiance(k ? bent_scene : scene, o);
+        scene_ms[k] = std::min(scene_ms[k], ThreadCpuMs() - a);
+      }
+    }
+    std::printf("[ bent speed ] %s, the 20 acceptance tags: flat %.1f ms, bent %.1f ms\n",
+                distorted ? "distorted" : "pinhole", scene_ms[0], scene_ms[1]);
+  }
+}
+
+TEST(RenderBentTest, RejectsBadBends) {
+  const Renderer r(PinholeCamera());
+  PlanarObject o = BentGrid(1, 1, 0.06, {0.0f}, 0.05, Vec2(0, 1), Mat3::Identity(), Vec3(0, 0, 1));
+  EXPECT_NO_THROW(r.RenderRadiance({o}, RenderOptions{}));
+  PlanarObject two = o;
+  two.two_sided = true;
+  EXPECT_THROW(r.RenderRadiance({two}, RenderOptions{}), Error);
+  EXPECT_THROW(r.RenderDepth({two}), Error);
+  PlanarObject tight = o;
+  tight.bend.radius_m = 0.018;  // 3 cm of arc either side: more than a quarter turn of 1.8 cm
+  EXPECT_THROW(r.RenderRadiance({tight}, RenderOptions{}), Error);
+  EXPECT_THROW(r.RenderDepth({tight}), Error);
+  ExposureTiming timing;
+  EXPECT_THROW(r.RenderExposure([&](double) { return std::vector<PlanarObject>{tight}; }, timing,
+                                RenderOptions{}),
+               Error);
+  PlanarObject skew = o;
+  skew.bend.axis = Vec2(1, 1);  // not a unit vector
+  EXPECT_THROW(r.Render({skew}, RenderOptions{}), Error);
+  PlanarObject negative = o;
+  negative.bend.radius_m = -0.05;
+  EXPECT_THROW(r.RenderRadiance({negative}, RenderOptions{}), Error);
 }
 
 }  // namespace

@@ -258,6 +258,94 @@ TEST(Scene, PrintScaleScalesTheTagsAndTheirLandmarks) {
   EXPECT_THROW(GenerateScene(nominal, o), Error);
 }
 
+// Tags bent round their limbs: every tag of the built-in model whose limb axis lies along its
+// plane is wrapped round a cylinder of the given radius. Independent checks: its corner landmarks
+// lie on that cylinder (axis through the centre pushed r along the normal, direction the bend
+// axis) at the arc length the flat tag had across the axis, and its centre stays put; the bend
+// axis is perpendicular to the normal and within the plane of the normal and the segment's long
+// axis; every segment box stays behind the bent surfaces; the session would keep flat tags (the
+// input model is untouched); too small a radius names the one needed.
+TEST(Scene, BentTagsLieOnTheirLimbsCylinder) {
+  SceneOptions o = Small();
+  o.tag_bend_radius_m = 0.06;
+  const skeleton::Model flat = skeleton::BuiltinLowerBodyModel();
+  const Scene s = GenerateScene(flat, o);
+  ASSERT_EQ(s.tag_bend.size(), s.model.tags.size());
+  int bent = 0;
+  for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+    const skeleton::TagAttachment& t = s.model.tags[i];
+    const Bend& b = s.tag_bend[i];
+    const auto names = skeleton::TagLandmarkNames(s.model.segments[t.segment].name, t.id);
+    const auto at = [&](int k) { return s.model.markers[s.model.FindMarker(names[k])].location; };
+    EXPECT_NEAR((at(0) - t.pose.translation).norm(), 0.0, 1e-12);
+    if (!b.bent()) continue;
+    ++bent;
+    const Eigen::Vector3d n = t.pose.rotation.col(2);
+    const Eigen::Vector3d a = t.pose.rotation * Eigen::Vector3d(b.axis.x(), b.axis.y(), 0.0);
+    EXPECT_NEAR(a.dot(n), 0.0, 1e-12);
+    // The segment's long axis (its farthest child joint, else none to check) lies in span(a, n).
+    Eigen::Vector3d limb = Eigen::Vector3d::Zero();
+    for (const auto& seg : s.model.segments) {
+      if (&seg - s.model.segments.data() == 0) continue;
+      if (seg.parent == t.segment && seg.joint.parent_offset.translation.norm() > limb.norm()) {
+        limb = seg.joint.parent_offset.translation;
+      }
+    }
+    if (limb.norm() > 0.02) {
+      EXPECT_NEAR(limb.normalized().dot(a.cross(n)), 0.0, 1e-9) << "tag " << t.id;
+    }
+    const Eigen::Vector3d axis_point = t.pose.translation + 0.06 * n;
+    const Eigen::Vector3d across = a.cross(n);  // in the plane, perpendicular to the axis
+    const double h = 0.5 * t.size_m;
+    for (int k = 1; k <= 4; ++k) {
+      const Eigen::Vector3d p = at(k) - axis_point;
+      EXPECT_NEAR((p - p.dot(a) * a).norm(), 0.06, 1e-12) << "tag " << t.id << " corner " << k;
+      // The flat corner's coordinates across and along the axis: kept as arc length and length.
+      const Eigen::Vector3d flat_corner =
+          t.pose.rotation * skeleton::TagLandmarkOffsets(t.size_m)[k];
+      EXPECT_NEAR(p.dot(a), flat_corner.dot(a), 1e-12);
+      const double angle = std::atan2(p.dot(across), -p.dot(n));
+      EXPECT_NEAR(0.06 * std::abs(angle), std::abs(flat_corner.dot(across)), 1e-12);
+      EXPECT_GT((at(k) - (t.pose.translation + flat_corner)).norm(), 1e-3);
+    }
+    EXPECT_LT(h, 0.06);
+  }
+  EXPECT_GE(bent, static_cast<int>(s.model.tags.size()) / 2);
+  // Boxes behind the bent surfaces: every box corner behind each of its segment's tags by the
+  // surface's depth plus the clearance.
+  ASSERT_FALSE(s.bodies.empty());
+  for (const SegmentBox& box : s.bodies) {
+    for (std::size_t i = 0; i < s.model.tags.size(); ++i) {
+      const skeleton::TagAttachment& t = s.model.tags[i];
+      if (t.segment != box.segment) continue;
+      const double depth = BendDepth(s.tag_bend[i], t.size_m);
+      for (int k = 0; k < 8; ++k) {
+        const Eigen::Vector3d v((k & 1) ? box.hi.x() : box.lo.x(),
+                                (k & 2) ? box.hi.y() : box.lo.y(),
+                                (k & 4) ? box.hi.z() : box.lo.z());
+        const Eigen::Vector3d x = box.frame.rotation * v + box.frame.translation;
+        EXPECT_GE(t.pose.rotation.col(2).dot(x - t.pose.translation), depth + kTagClearance - 1e-9);
+      }
+    }
+  }
+  // The caller's model (what the session writes) keeps its flat tags.
+  for (const skeleton::TagAttachment& t : flat.tags) {
+    const auto names = skeleton::TagLandmarkNames(flat.segments[t.segment].name, t.id);
+    const int m = flat.FindMarker(names[1]);
+    if (m < 0) continue;
+    EXPECT_NEAR(
+        (flat.markers[m].location - t.pose * skeleton::TagLandmarkOffsets(t.size_m)[1]).norm(), 0.0,
+        1e-12);
+  }
+  o.tag_bend_radius_m = 0.02;
+  try {
+    GenerateScene(flat, o);
+    ADD_FAILURE() << "no error for a 2 cm radius";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("quarter turn"), std::string::npos) << e.what();
+  }
+}
+
 // Foot strikes of the walk: each foot strikes once per gait cycle (1.1 s), when it is low; the
 // impact motion's impact strikes both feet. After a strike the struck leg's tags (thigh and
 // shank, not the foot or the pelvis) wobble along the skin: nothing before it, a damped

@@ -7,6 +7,7 @@
 #include <cstddef>
 #include <cstring>
 #include <limits>
+#include <numbers>
 #include <string_view>
 
 #include "apriltag_families.h"
@@ -53,22 +54,51 @@ using internal::InverseOf;
 using internal::PatternBox;
 using internal::SquareToQuad;
 
-constexpr int kParams = 11;  // 8 corner coordinates, σ, lo, hi
-constexpr int kShape = 9;    // the 8 homography entries (or corner coordinates) and σ
+// The shape parameters of a fit: the 8 homography entries (or corner coordinates) and σ, and for
+// a bent tag the 3 bend coefficients. The fit's parameters: the shape ones (corners for the
+// homography), then lo and hi.
+constexpr int kFlatShape = 9;
+constexpr int kBentShape = 12;
+template <int S>
+struct Layout {
+  static constexpr int kParams = S + 2;
+  static constexpr int kLo = S, kHi = S + 1;
+  // Lane sums of the pass: Σ g gᵀ (lower triangle, row by row), Σ g, Σ g W, Σ g v, then n, Σ W,
+  // Σ W², Σ v, Σ v W, Σ v².
+  static constexpr int kTri = S * (S + 1) / 2;
+  static constexpr int kSumG = kTri, kSumGW = kSumG + S, kSumGV = kSumGW + S;
+  static constexpr int kSumN = kSumGV + S;
+  static constexpr int kSums = kSumN + 6;
+};
 constexpr int kMaxBounds = 24;
 constexpr int kPad = 4;
 constexpr int kMaxPadded = 10 + 2 * kPad;  // padded cells across (largest family: 10 + ring)
 constexpr double kMinBlur = 0.05, kMaxBlur = 3.0;
 constexpr double kLowRho = 0.1;
-using Vec = Eigen::Matrix<double, kParams, 1>;
-using Mat = Eigen::Matrix<double, kParams, kParams>;
-using ShapeVec = Eigen::Matrix<double, kShape, 1>;
-using ShapeMat = Eigen::Matrix<double, kShape, kShape>;
+// Fixed-point steps from a pixel to its point on a bent tag's surface (each shrinks the error by
+// the bend's share of the local image scale, ≲ 0.3 on a tag bent a quarter turn).
+constexpr int kBendSteps = 6;
+// The largest bend coefficient (1/cells: a radius of one cell) and how far inside the white
+// ring's outer edge a bent tag's fitted pixels stay (cells).
+constexpr double kMaxBend = 1.0;
+constexpr double kBentRingMargin = 0.5;
+constexpr double kBentRingMarginAgain = 0.25;
+// The extra starts of a bent fit: cylinders across this many directions (evenly over 180°) of a
+// radius of this many tag widths.
+constexpr int kSeedAxes = 4;
+constexpr double kSeedRadiusWidths = 2.0;
+template <int S>
+using Vec = Eigen::Matrix<double, Layout<S>::kParams, 1>;
+template <int S>
+using Mat = Eigen::Matrix<double, Layout<S>::kParams, Layout<S>::kParams>;
 
 // Sums over the fitted pixels at one geometry (corners, σ) from which the cost, the Gauss–Newton
 // normal equations and the best grey levels follow for any (lo, hi) without another pass. With
-// model m = lo + (hi − lo)·W and g = ∂W/∂(h, σ) (h = the 8 free homography entries):
+// model m = lo + (hi − lo)·W and g = ∂W/∂(h, σ[, bend]) (h = the 8 free homography entries):
+template <int S>
 struct PassSums {
+  using ShapeVec = Eigen::Matrix<double, S, 1>;
+  using ShapeMat = Eigen::Matrix<double, S, S>;
   ShapeMat gg = ShapeMat::Zero();  // Σ g gᵀ
   ShapeVec g = ShapeVec::Zero();   // Σ g
   ShapeVec gw = ShapeVec::Zero();  // Σ g W
@@ -143,14 +173,15 @@ struct PixelSet {
 #endif
 
 // Per pass, per pixel (padding included): pattern position (su, sv), ∂s/∂x (a00 … a11), blur
-// footprint (σ_u, σ_v in cells, correlation), first cell bounds, and the model W.
+// footprint (σ_u, σ_v in cells, correlation), first cell bounds, the model W, and for a bent tag
+// the homogeneous depth ω of the pixel's surface point (H s̃ + z(s) g = ω (x, y, 1)).
 struct Scratch {
-  std::vector<double> su, sv, a00, a01, a10, a11, sx, sy, rho, w;
+  std::vector<double> su, sv, a00, a01, a10, a11, sx, sy, rho, w, om;
   std::vector<int> kx0, ky0;
 
   void Reserve(int n) {  // grows only: no allocation once warm
     if (static_cast<int>(su.size()) >= n) return;
-    for (std::vector<double>* a : {&su, &sv, &a00, &a01, &a10, &a11, &sx, &sy, &rho, &w}) {
+    for (std::vector<double>* a : {&su, &sv, &a00, &a01, &a10, &a11, &sx, &sy, &rho, &w, &om}) {
       a->resize(n);
     }
     kx0.resize(n);
@@ -201,12 +232,17 @@ KT_PASS_INLINE void EvalNormal(const NormalTable& tab, const Lanes& h, Lanes& c,
   p = __builtin_shufflevector(t0, t2, 2, 3, 6, 7) + f * __builtin_shufflevector(t1, t3, 2, 3, 6, 7);
 }
 
-// Lane sums of the pass: Σ g gᵀ (lower triangle, row by row), Σ g, Σ g W, Σ g v, then n, Σ W,
-// Σ W², Σ v, Σ v W, Σ v².
-constexpr int kTri = kShape * (kShape + 1) / 2;
-constexpr int kSumG = kTri, kSumGW = kSumG + kShape, kSumGV = kSumGW + kShape;
-constexpr int kSumN = kSumGV + kShape;
-constexpr int kSums = kSumN + 6;
+// A bent tag's surface in one pass, a tag wrapped round a cylinder without stretching to fourth
+// order: with (u, v) = s − (half, half) the pattern point s from the square's centre (cells),
+// B = [[b0, b1], [b1, b2]] and q = (u, v) B (u, v)ᵀ, the point lies at the plane point
+// s' = s − (q/6)·B(u, v)ᵀ and z = q/2 − tr(B) q²/24 cells behind the tag's plane (for B = κ c cᵀ,
+// a cylinder of curvature κ across c: the arc's sin and 1 − cos to that order); its homogeneous
+// image is H s̃' + z g, g the image of the plane's normal at H's scale (Geometry).
+struct BendPass {
+  double b0 = 0.0, b1 = 0.0, b2 = 0.0, half = 0.0;
+  double gx = 0.0, gy = 0.0, gz = 0.0;
+  double dg[8][3] = {};  // ∂g/∂h_j for the 8 free homography entries
+};
 
 // The cell bounds of one axis for a group of lanes: h_i = (k_i − s) / σ (k_i the bound, s the
 // pattern position, σ the footprint width, cells), Φ(h_i) and φ(h_i).
@@ -232,13 +268,17 @@ struct ModelLanes {
 };
 
 // Adds the lane group at pixel k0 (model m; pattern position (su, sv), footprint (sx, sy) and
-// isx = 1/sx, isy = 1/sy, cells) to the lane sums `acc`: g = ∂W/∂(h, σ) (h6, h7 from the pass's
-// homography; dsigma = σ / (σ² + 1/12), 1/px) and the sums listed above kTri. Padding lanes get
+// isx = 1/sx, isy = 1/sy, cells) to the lane sums `acc` (Layout<S>): g = ∂W/∂(h, σ) (h6, h7 from
+// the pass's homography; dsigma = σ / (σ² + 1/12), 1/px; on a bent tag with g following H), for
+// S = kBentShape also ∂W/∂(b0, b1, b2) of `bend`, and the sums listed in Layout. Padding lanes get
 // weight 0 in every sum.
+template <int S>
 KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch, int k0, double h6,
-                                 double h7, double dsigma, const Lanes& su, const Lanes& sv,
-                                 const Lanes& sx, const Lanes& sy, const Lanes& isx,
-                                 const Lanes& isy, const ModelLanes& m, Lanes* acc) {
+                                 double h7, double dsigma, const BendPass& bend, const Lanes& su,
+                                 const Lanes& sv, const Lanes& sx, const Lanes& sy,
+                                 const Lanes& isx, const Lanes& isy, const ModelLanes& m,
+                                 Lanes* acc) {
+  using L = Layout<S>;
   Lanes x, y, v, a00, a01, a10, a11;
   Load(&pixels.x[k0], x);
   Load(&pixels.y[k0], y);
@@ -253,52 +293,90 @@ KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch,
   const Lanes wv = m.dv * -isy, wsy = m.dsy * -isy;
   // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
   // / (h6 su + h7 sv + 1).
+  // With a bend, x = (H s̃ + z g)_xy / ω: the same form with ω for the flat w.
   const Lanes ex = -(wu * a00 + wv * a10), ey = -(wu * a01 + wv * a11);
-  const Lanes iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
+  Lanes iwh;
+  if constexpr (S == kBentShape) {
+    Lanes om;
+    Load(&scratch.om[k0], om);
+    iwh = 1.0 / om;
+  } else {
+    iwh = 1.0 / (h6 * su + h7 * sv + 1.0);
+  }
   const Lanes fx = ex * iwh, fy = ey * iwh, fz = -(ex * x + ey * y) * iwh;
-  const Lanes g[kShape] = {
-      weight * (fx * su), weight * (fx * sv), weight * fx,
-      weight * (fy * su), weight * (fy * sv), weight * fy,
-      weight * (fz * su), weight * (fz * sv), weight * (dsigma * (sx * wsx + sy * wsy))};
+  // The plane point H sees: s, or s' on a bent tag.
+  Lanes pu = su, pv = sv;
+  if constexpr (S == kBentShape) {
+    const Lanes u = su - bend.half, w = sv - bend.half;
+    const Lanes bu = bend.b0 * u + bend.b1 * w, bv = bend.b1 * u + bend.b2 * w;
+    const Lanes q6 = (u * bu + w * bv) / 6.0;
+    pu = su - q6 * bu;
+    pv = sv - q6 * bv;
+  }
+  Lanes g[S] = {weight * (fx * pu), weight * (fx * pv), weight * fx,
+                weight * (fy * pu), weight * (fy * pv), weight * fy,
+                weight * (fz * pu), weight * (fz * pv), weight * (dsigma * (sx * wsx + sy * wsy))};
+  if constexpr (S == kBentShape) {
+    // g follows H: ∂X̃/∂h_j also holds z ∂g/∂h_j.
+    const Lanes u = su - bend.half, w = sv - bend.half;
+    const Lanes q = bend.b0 * u * u + 2.0 * bend.b1 * u * w + bend.b2 * w * w;
+    const Lanes z = weight * (0.5 * q - ((bend.b0 + bend.b2) / 24.0) * q * q);
+    for (int j = 0; j < 8; ++j) {
+      g[j] += z * (fx * bend.dg[j][0] + fy * bend.dg[j][1] + fz * bend.dg[j][2]);
+    }
+  }
+  if constexpr (S == kBentShape) {
+    // ∂x/∂b_k ≈ ∂z/∂b_k (g_xy − x g_z) / ω, with ∂z/∂b ≈ (u²/2, u v, v²/2) (the higher-order
+    // terms of the wrap left out of the derivatives, not of the model).
+    const Lanes u = su - bend.half, w = sv - bend.half;
+    const Lanes gb = weight * (fx * bend.gx + fy * bend.gy + fz * bend.gz);
+    g[9] = gb * (0.5 * u * u);
+    g[10] = gb * (u * w);
+    g[11] = gb * (0.5 * w * w);
+  }
   const Lanes W = m.w * weight;
   v *= weight;
   int e = 0;
-  for (int a = 0; a < kShape; ++a) {
+  for (int a = 0; a < S; ++a) {
     for (int b = 0; b <= a; ++b, ++e) acc[e] += g[a] * g[b];
   }
-  for (int a = 0; a < kShape; ++a) {
-    acc[kSumG + a] += g[a];
-    acc[kSumGW + a] += g[a] * W;
-    acc[kSumGV + a] += g[a] * v;
+  for (int a = 0; a < S; ++a) {
+    acc[L::kSumG + a] += g[a];
+    acc[L::kSumGW + a] += g[a] * W;
+    acc[L::kSumGV + a] += g[a] * v;
   }
-  acc[kSumN] += weight;
-  acc[kSumN + 1] += W;
-  acc[kSumN + 2] += W * W;
-  acc[kSumN + 3] += v;
-  acc[kSumN + 4] += v * W;
-  acc[kSumN + 5] += v * v;
+  acc[L::kSumN] += weight;
+  acc[L::kSumN + 1] += W;
+  acc[L::kSumN + 2] += W * W;
+  acc[L::kSumN + 3] += v;
+  acc[L::kSumN + 4] += v * W;
+  acc[L::kSumN + 5] += v * v;
 }
 
-// The pass's sums from its lane sums (kSums entries, kLanes lanes each). Returns false when they
-// are not finite.
-KT_PASS_INLINE bool ReduceSums(const Lanes* acc, PassSums* sums) {
+// The pass's sums from its lane sums (Layout<Z>::kSums entries, kLanes lanes each). Returns false
+// when they are not finite.
+template <int Z>
+KT_PASS_INLINE bool ReduceSums(const Lanes* acc, PassSums<Z>* sums) {
   static_assert(kLanes == 4, "the lane sums below add 4 lanes");
-  double total[kSums];
-  for (int s = 0; s < kSums; ++s) total[s] = (acc[s][0] + acc[s][1]) + (acc[s][2] + acc[s][3]);
-  PassSums& S = *sums;
-  int e = 0;
-  for (int a = 0; a < kShape; ++a) {
-    for (int b = 0; b <= a; ++b, ++e) S.gg(a, b) = S.gg(b, a) = total[e];
-    S.g(a) = total[kSumG + a];
-    S.gw(a) = total[kSumGW + a];
-    S.gv(a) = total[kSumGV + a];
+  using L = Layout<Z>;
+  double total[L::kSums];
+  for (int s = 0; s < L::kSums; ++s) {
+    total[s] = (acc[s][0] + acc[s][1]) + (acc[s][2] + acc[s][3]);
   }
-  S.n = total[kSumN];
-  S.w = total[kSumN + 1];
-  S.ww = total[kSumN + 2];
-  S.v = total[kSumN + 3];
-  S.vw = total[kSumN + 4];
-  S.vv = total[kSumN + 5];
+  PassSums<Z>& S = *sums;
+  int e = 0;
+  for (int a = 0; a < Z; ++a) {
+    for (int b = 0; b <= a; ++b, ++e) S.gg(a, b) = S.gg(b, a) = total[e];
+    S.g(a) = total[L::kSumG + a];
+    S.gw(a) = total[L::kSumGW + a];
+    S.gv(a) = total[L::kSumGV + a];
+  }
+  S.n = total[L::kSumN];
+  S.w = total[L::kSumN + 1];
+  S.ww = total[L::kSumN + 2];
+  S.v = total[L::kSumN + 3];
+  S.vw = total[L::kSumN + 4];
+  S.vv = total[L::kSumN + 5];
   return std::isfinite(S.vv) && S.gg.allFinite();
 }
 
@@ -331,10 +409,25 @@ class Fit {
 
   // One pass over `pixels` at homography H (pattern → image, H(2,2) = 1; G = H⁻¹) and blur σ:
   // fills `sums`. Returns false when a pixel's blur footprint is too wide or the geometry
-  // degenerate. `scratch` receives the per-pixel values (reused between calls).
+  // degenerate. `scratch` receives the per-pixel values (reused between calls). PassBent: the
+  // tag's surface bent as `bend` says, and the bend's derivatives in the sums.
   KT_PASS_CLONES bool Pass(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
-                           const PixelSet& pixels, PassSums* sums, Scratch* scratch) const {
-    *sums = PassSums();
+                           const PixelSet& pixels, PassSums<kFlatShape>* sums,
+                           Scratch* scratch) const {
+    return PassBody<kFlatShape>(H, G, sigma, BendPass(), pixels, sums, scratch);
+  }
+  KT_PASS_CLONES bool PassBent(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
+                               const BendPass& bend, const PixelSet& pixels,
+                               PassSums<kBentShape>* sums, Scratch* scratch) const {
+    return PassBody<kBentShape>(H, G, sigma, bend, pixels, sums, scratch);
+  }
+
+ private:
+  template <int S>
+  KT_PASS_INLINE bool PassBody(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
+                               const BendPass& bend, const PixelSet& pixels, PassSums<S>* sums,
+                               Scratch* scratch) const {
+    *sums = PassSums<S>();
     scratch->Reserve(pixels.padded);
     const double se2 = sigma * sigma + 1.0 / 12.0;
     // Phase 1: each pixel's pattern position, local affine map and blur footprint. Phase 2 then
@@ -342,17 +435,17 @@ class Fit {
     // one trip count per pass (the extra bounds lie beyond 3.2 σ and only make the truncation
     // of the Gaussian smaller).
     int nbx = 2, nby = 2;
-    const bool inside = Footprints(G, se2, pixels, scratch, nbx, nby);
+    const bool inside = S == kBentShape ? BentFootprints(H, G, bend, se2, pixels, scratch, nbx, nby)
+                                        : Footprints(G, se2, pixels, scratch, nbx, nby);
     if (!inside || nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
         nby > hi_k_ - lo_k_ + 1) {
       return false;
     }
-    Lanes acc[kSums] = {};
-    ModelSums(H, sigma / se2, nbx, nby, pixels, scratch, acc);
-    return ReduceSums(acc, sums);
+    Lanes acc[Layout<S>::kSums] = {};
+    ModelSums<S>(H, sigma / se2, bend, nbx, nby, pixels, scratch, acc);
+    return ReduceSums<S>(acc, sums);
   }
 
- private:
   // Phase 1 of Pass, over every pixel (padding included): stores in `scratch` the pattern position
   // (su, sv), ∂s/∂x (a00 … a11), the blur footprint in cells (σ_u, σ_v, correlation ρ in
   // [−0.9, 0.9] or NaN) for an image blur variance se2 (px²), and the first cell bounds of the
@@ -402,6 +495,88 @@ class Fit {
     return inside;
   }
 
+  // Footprints for a bent tag: each pixel's pattern position s solves H s̃ + z(s) g = ω x̃ (x̃ =
+  // (x, y, 1)), by fixed-point steps from the flat one, s̃ = ω G x̃ − z G g with ω = (1 + z (G g)_z)
+  // / (G x̃)_z; ∂s/∂x = J⁻¹ with J = ∂x/∂s = ((H + g ∇zᵀ)_xy − x (H + g ∇zᵀ)_z) / ω (columns su,
+  // sv); ω goes to scratch->om. Otherwise as Footprints.
+  KT_PASS_INLINE bool BentFootprints(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G,
+                                     const BendPass& bend, double se2, const PixelSet& pixels,
+                                     Scratch* scratch, int& nbx, int& nby) const {
+    const int padded = pixels.padded;
+    const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
+                 g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
+    const Eigen::Vector3d gb = G * Eigen::Vector3d(bend.gx, bend.gy, bend.gz);
+    const double bx = gb.x(), by = gb.y(), bz = gb.z();
+    const double b0 = bend.b0, b1 = bend.b1, b2 = bend.b2, half = bend.half;
+    const double trace24 = (b0 + b2) / 24.0;
+    bool inside = true;
+    const Lanes zero = {};
+    for (int k0 = 0; k0 < padded; k0 += kLanes) {
+      Lanes x, y;
+      Load(&pixels.x[k0], x);
+      Load(&pixels.y[k0], y);
+      const Lanes ax = g00 * x + g01 * y + g02, ay = g10 * x + g11 * y + g12;
+      const Lanes az = g20 * x + g21 * y + g22;
+      const Lanes iaz = 1.0 / az;
+      Lanes su = ax * iaz, sv = ay * iaz, om = iaz;
+      for (int it = 0; it < kBendSteps; ++it) {
+        // s' = ω G x̃ − z G g at the current s, then s = s' + (q/6) B u.
+        const Lanes u = su - half, v = sv - half;
+        const Lanes bu = b0 * u + b1 * v, bv = b1 * u + b2 * v;
+        const Lanes q = u * bu + v * bv;
+        const Lanes z = 0.5 * q - trace24 * q * q;
+        om = (1.0 + z * bz) * iaz;
+        su = om * ax - z * bx + (q / 6.0) * bu;
+        sv = om * ay - z * by + (q / 6.0) * bv;
+      }
+      // J = ∂x/∂s = ∂x/∂X̃ (H ∂s'/∂s + g ∇zᵀ), ∂s'/∂s = I − (2 B u (B u)ᵀ + q B)/6,
+      // ∇z = (1 − tr(B) q/6) B u.
+      const Lanes u = su - half, v = sv - half;
+      const Lanes bu = b0 * u + b1 * v, bv = b1 * u + b2 * v;
+      const Lanes q = u * bu + v * bv;
+      const Lanes dz = 1.0 - (4.0 * trace24) * q;
+      const Lanes zu = dz * bu, zv = dz * bv;
+      const Lanes p00 = 1.0 - (2.0 * bu * bu + q * b0) / 6.0;
+      const Lanes p01 = -(2.0 * bu * bv + q * b1) / 6.0;
+      const Lanes p11 = 1.0 - (2.0 * bv * bv + q * b2) / 6.0;
+      const Lanes iom = 1.0 / om;
+      const Lanes dxu = H(0, 0) * p00 + H(0, 1) * p01 + bend.gx * zu;
+      const Lanes dyu = H(1, 0) * p00 + H(1, 1) * p01 + bend.gy * zu;
+      const Lanes dzu = H(2, 0) * p00 + H(2, 1) * p01 + bend.gz * zu;
+      const Lanes dxv = H(0, 0) * p01 + H(0, 1) * p11 + bend.gx * zv;
+      const Lanes dyv = H(1, 0) * p01 + H(1, 1) * p11 + bend.gy * zv;
+      const Lanes dzv = H(2, 0) * p01 + H(2, 1) * p11 + bend.gz * zv;
+      const Lanes j00 = (dxu - x * dzu) * iom, j01 = (dxv - x * dzv) * iom;
+      const Lanes j10 = (dyu - y * dzu) * iom, j11 = (dyv - y * dzv) * iom;
+      const Lanes idet = 1.0 / (j00 * j11 - j01 * j10);
+      const Lanes a00 = j11 * idet, a01 = -j01 * idet, a10 = -j10 * idet, a11 = j00 * idet;
+      const Lanes qx = se2 * (a00 * a00 + a01 * a01), qy = se2 * (a10 * a10 + a11 * a11);
+      Lanes sx, sy;
+      for (int l = 0; l < kLanes; ++l) {
+        sx[l] = std::sqrt(qx[l]);
+        sy[l] = std::sqrt(qy[l]);
+      }
+      const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
+      const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
+      const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
+      LaneInts kx0, ky0;
+      CellBounds(om, su, sv, sx, sy, kx0, ky0, inside, nbx, nby);
+      Store(su, &scratch->su[k0]);
+      Store(sv, &scratch->sv[k0]);
+      Store(a00, &scratch->a00[k0]);
+      Store(a01, &scratch->a01[k0]);
+      Store(a10, &scratch->a10[k0]);
+      Store(a11, &scratch->a11[k0]);
+      Store(sx, &scratch->sx[k0]);
+      Store(sy, &scratch->sy[k0]);
+      Store(rho, &scratch->rho[k0]);
+      Store(om, &scratch->om[k0]);
+      std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
+      std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
+    }
+    return inside;
+  }
+
   // The 3.2 σ footprints of a group of lanes centred at (su, sv) (cells; σ_u = sx, σ_v = sy; wv the
   // homogeneous w of the pixels): their first cell bounds go to kx0, ky0 (0 in a lane whose
   // footprint is degenerate); `inside` is cleared when a footprint is degenerate (w ≈ 0, NaN) or
@@ -435,8 +610,10 @@ class Fit {
   // kMaxBounds nor the bounds of the padded grid): the model W of every pixel (stored in
   // scratch->w) and its derivatives, added to the lane sums `acc` (kSums entries). H is the pass's
   // homography, dsigma = σ / (σ² + 1/12) (1/px).
-  KT_PASS_INLINE void ModelSums(const Eigen::Matrix3d& H, double dsigma, int nbx, int nby,
-                                const PixelSet& pixels, Scratch* scratch, Lanes* acc) const {
+  template <int S>
+  KT_PASS_INLINE void ModelSums(const Eigen::Matrix3d& H, double dsigma, const BendPass& bend,
+                                int nbx, int nby, const PixelSet& pixels, Scratch* scratch,
+                                Lanes* acc) const {
     const int padded = pixels.padded;
     const NormalTable& tab = Table();
     constexpr int nv = kMaxPadded + 1;
@@ -468,7 +645,7 @@ class Fit {
       SeparableModel(cell0, bx, by, nbx, nby, m);
       AddCorrelation(vertex0, rho, bx, by, nbx, nby, m.w);
       Store(m.w, &scratch->w[k0]);
-      AddPixelSums(pixels, *scratch, k0, h6, h7, dsigma, su, sv, sx, sy, isx, isy, m, acc);
+      AddPixelSums<S>(pixels, *scratch, k0, h6, h7, dsigma, bend, su, sv, sx, sy, isx, isy, m, acc);
     }
   }
 
@@ -594,7 +771,7 @@ class Fit {
 // around the n × n square. Coordinates relative to the origin (ox, oy); kLanes pixels at a time.
 KT_PASS_CLONES void SelectPixels(const std::uint8_t* gray, int stride, const Eigen::Matrix3d& G,
                                  double ox, double oy, int xa, int xb, int ya, int yb, double se,
-                                 int b, int n, PixelSet* pixels) {
+                                 double b, int n, PixelSet* pixels) {
   const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
                g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
   const double reach = 2.5 * se, lo = -b, hi = n + b;
@@ -633,49 +810,221 @@ KT_PASS_CLONES void SelectPixels(const std::uint8_t* gray, int stride, const Eig
   pixels->count = count;
 }
 
-// The geometry of one parameter vector: H, G and ∂h/∂q (columns i = 0…7).
+// The geometry of one parameter vector: H, G, ∂h/∂q (columns i = 0…7) and, for a bent tag, its
+// bend: the coefficients p(9 … 11) (1/cells) and g, the image of the tag plane's normal at H's
+// scale (one cell along the normal moves the homogeneous image point by g).
 struct Geometry {
   Eigen::Matrix3d H, G;
   Eigen::Matrix<double, 8, 8> dh_dq;
+  BendPass bend;
 };
 
-bool MakeGeometry(double n, const Vec& p, Geometry* geo) {
+// The pinhole camera matrix of a fit (pixels relative to the fit's origin).
+struct FitCamera {
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d K_inv = Eigen::Matrix3d::Identity();
+};
+
+// g of a bent tag: with M = K⁻¹ H = μ [c r1, c r2, ·] (c the cell size, r1, r2 the plane's axes),
+// the normal r3 = r1 × r2 at H's scale is μ c r3 = (m0 × m1) / (μ c), μ's sign that of the tag
+// centre's depth. False when the geometry is degenerate.
+bool NormalImage(const FitCamera& cam, const Eigen::Matrix3d& H, double n, BendPass* bend) {
+  const Eigen::Matrix3d M = cam.K_inv * H;
+  const Eigen::Vector3d m0 = M.col(0), m1 = M.col(1);
+  const double depth = (M * Eigen::Vector3d(0.5 * n, 0.5 * n, 1.0)).z();
+  const double scale = std::sqrt(m0.norm() * m1.norm());
+  if (!(scale > 0.0) || depth == 0.0 || !std::isfinite(depth)) return false;
+  const Eigen::Vector3d g = cam.K * m0.cross(m1) / (depth > 0.0 ? scale : -scale);
+  bend->gx = g.x();
+  bend->gy = g.y();
+  bend->gz = g.z();
+  bend->half = 0.5 * n;
+  return g.allFinite();
+}
+
+template <int S>
+bool MakeGeometry(double n, const Vec<S>& p, const FitCamera& cam, Geometry* geo) {
   std::array<Eigen::Matrix3d, 8> dH;
   if (!SquareToQuad(n, p.data(), &geo->H, &dH) || !InverseOf(geo->H, &geo->G)) return false;
   for (int i = 0; i < 8; ++i) {
     for (int r = 0; r < 8; ++r) geo->dh_dq(r, i) = dH[i](r / 3, r % 3);
   }
+  geo->bend = BendPass();
+  if constexpr (S == kBentShape) {
+    if (!NormalImage(cam, geo->H, n, &geo->bend)) return false;
+    // ∂g/∂h by central differences (g is a smooth function of H's entries).
+    for (int j = 0; j < 8; ++j) {
+      const double eps = 1e-6 * (std::abs(geo->H(j / 3, j % 3)) + 1e-3);
+      BendPass lo, hi;
+      Eigen::Matrix3d Hl = geo->H, Hh = geo->H;
+      Hl(j / 3, j % 3) -= eps;
+      Hh(j / 3, j % 3) += eps;
+      if (!NormalImage(cam, Hl, n, &lo) || !NormalImage(cam, Hh, n, &hi)) return false;
+      geo->bend.dg[j][0] = (hi.gx - lo.gx) / (2.0 * eps);
+      geo->bend.dg[j][1] = (hi.gy - lo.gy) / (2.0 * eps);
+      geo->bend.dg[j][2] = (hi.gz - lo.gz) / (2.0 * eps);
+    }
+    geo->bend.b0 = p(9);
+    geo->bend.b1 = p(10);
+    geo->bend.b2 = p(11);
+  }
   return geo->dh_dq.allFinite();
 }
 
-// Normal equations of the 11 parameters (q, σ, lo, hi) from a pass's sums at levels (lo, hi).
-void NormalEquations(const PassSums& S, const Geometry& geo, double lo, double hi, Mat* JtJ,
-                     Vec* Jtr) {
+// One pass of the fit's kind at geometry `geo` and blur σ.
+template <int S>
+bool PassAt(const Fit& fit, const Geometry& geo, double sigma, const PixelSet& pixels,
+            PassSums<S>* sums, Scratch* scratch) {
+  if constexpr (S == kBentShape) {
+    return fit.PassBent(geo.H, geo.G, sigma, geo.bend, pixels, sums, scratch);
+  } else {
+    return fit.Pass(geo.H, geo.G, sigma, pixels, sums, scratch);
+  }
+}
+
+// The homogeneous image (relative to the origin) of pattern point (su, sv) at geometry `geo`:
+// H s̃, on a bent tag H s̃' + z g (BendPass).
+Eigen::Vector3d ImageOf(const Geometry& geo, double su, double sv) {
+  const BendPass& b = geo.bend;
+  const double u = su - b.half, v = sv - b.half;
+  const double bu = b.b0 * u + b.b1 * v, bv = b.b1 * u + b.b2 * v;
+  const double q = u * bu + v * bv;
+  const double z = 0.5 * q - (b.b0 + b.b2) * q * q / 24.0;
+  return geo.H * Eigen::Vector3d(su - q * bu / 6.0, sv - q * bv / 6.0, 1.0) +
+         z * Eigen::Vector3d(b.gx, b.gy, b.gz);
+}
+
+// The image corners of the fit at geometry `geo` (relative to the origin): the square's corners
+// through H, on a bent tag moved with its surface.
+std::array<Eigen::Vector2d, 4> CornersOf(const Geometry& geo, double n) {
+  const double src[4][2] = {{0, 0}, {n, 0}, {n, n}, {0, n}};
+  std::array<Eigen::Vector2d, 4> out;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d X = ImageOf(geo, src[k][0], src[k][1]);
+    out[k] = X.head<2>() / X.z();
+  }
+  return out;
+}
+
+// The pattern point s of pixel (x, y) (relative to the origin) on a bent tag at `geo` and
+// ∂s/∂x there, by the fixed-point steps of Fit::BentFootprints (one pixel at a time). False when
+// degenerate.
+bool BentPatternPoint(const Geometry& geo, double x, double y, Eigen::Vector2d* s,
+                      Eigen::Matrix2d* A) {
+  const BendPass& b = geo.bend;
+  const Eigen::Vector3d a = geo.G * Eigen::Vector3d(x, y, 1.0);
+  const Eigen::Vector3d gb = geo.G * Eigen::Vector3d(b.gx, b.gy, b.gz);
+  if (!(std::abs(a.z()) > 1e-12)) return false;
+  const double tr24 = (b.b0 + b.b2) / 24.0;
+  double su = a.x() / a.z(), sv = a.y() / a.z(), om = 1.0 / a.z();
+  for (int it = 0; it < kBendSteps; ++it) {
+    const double u = su - b.half, v = sv - b.half;
+    const double bu = b.b0 * u + b.b1 * v, bv = b.b1 * u + b.b2 * v;
+    const double q = u * bu + v * bv;
+    const double z = 0.5 * q - tr24 * q * q;
+    om = (1.0 + z * gb.z()) / a.z();
+    su = om * a.x() - z * gb.x() + q / 6.0 * bu;
+    sv = om * a.y() - z * gb.y() + q / 6.0 * bv;
+  }
+  const double u = su - b.half, v = sv - b.half;
+  const double bu = b.b0 * u + b.b1 * v, bv = b.b1 * u + b.b2 * v;
+  const double q = u * bu + v * bv;
+  const double dz = 1.0 - 4.0 * tr24 * q;
+  Eigen::Matrix<double, 3, 2> dX;
+  Eigen::Matrix2d P;
+  P << 1.0 - (2.0 * bu * bu + q * b.b0) / 6.0, -(2.0 * bu * bv + q * b.b1) / 6.0,
+      -(2.0 * bu * bv + q * b.b1) / 6.0, 1.0 - (2.0 * bv * bv + q * b.b2) / 6.0;
+  const Eigen::Vector3d g(b.gx, b.gy, b.gz);
+  dX = geo.H.leftCols<2>() * P + g * Eigen::RowVector2d(dz * bu, dz * bv);
+  Eigen::Matrix2d J;
+  J.row(0) = (dX.row(0) - x * dX.row(2)) / om;
+  J.row(1) = (dX.row(1) - y * dX.row(2)) / om;
+  const double det = J.determinant();
+  if (!(std::abs(det) > 1e-15) || !std::isfinite(om)) return false;
+  *s = Eigen::Vector2d(su, sv);
+  *A = J.inverse();
+  return s->allFinite() && A->allFinite();
+}
+
+// The pixels of a bent tag at `geo` (origin (ox, oy)) whose blur footprint (2.5 se, cells)
+// stays within `ring` cells of its black square, from the bounding box of its whole pattern's
+// image (64 points per edge, 2 px margin). False when a point of that outline has no image or
+// the box leaves the image.
+bool SelectBentPixels(const std::uint8_t* gray, int width, int height, int stride,
+                      const Geometry& geo, double ox, double oy, double se, double ring, int b,
+                      int n, PixelSet* pixels) {
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  const double lo_b = -b, hi_b = n + b;
+  for (int e = 0; e < 4; ++e) {
+    for (int k = 0; k < 64; ++k) {
+      const double t = lo_b + (hi_b - lo_b) * k / 64.0;
+      const double su = e == 0 ? t : e == 1 ? hi_b : e == 2 ? hi_b - (t - lo_b) : lo_b;
+      const double sv = e == 0 ? lo_b : e == 1 ? t : e == 2 ? hi_b : hi_b - (t - lo_b);
+      const Eigen::Vector3d X = ImageOf(geo, su, sv);
+      if (!(X.z() > 1e-12 || X.z() < -1e-12)) return false;
+      x0 = std::min(x0, X.x() / X.z());
+      x1 = std::max(x1, X.x() / X.z());
+      y0 = std::min(y0, X.y() / X.z());
+      y1 = std::max(y1, X.y() / X.z());
+    }
+  }
+  const int xa = static_cast<int>(std::ceil(x0 + ox - 2.0));
+  const int xb = static_cast<int>(std::floor(x1 + ox + 2.0));
+  const int ya = static_cast<int>(std::ceil(y0 + oy - 2.0));
+  const int yb = static_cast<int>(std::floor(y1 + oy + 2.0));
+  if (xa < 0 || ya < 0 || xb > width - 1 || yb > height - 1 || xb < xa || yb < ya) return false;
+  pixels->count = 0;
+  pixels->Reserve((xb - xa + 1) * (yb - ya + 1));
+  const double reach = 2.5 * se, lo = -ring, hi = n + ring;
+  for (int y = ya; y <= yb; ++y) {
+    for (int x = xa; x <= xb; ++x) {
+      Eigen::Vector2d s;
+      Eigen::Matrix2d A;
+      if (!BentPatternPoint(geo, x - ox, y - oy, &s, &A)) continue;
+      const double mx = reach * A.row(0).norm(), my = reach * A.row(1).norm();
+      if (s.x() < lo + mx || s.x() > hi - mx || s.y() < lo + my || s.y() > hi - my) continue;
+      const int k = pixels->count++;
+      pixels->x[k] = x - ox;
+      pixels->y[k] = y - oy;
+      pixels->value[k] = gray[static_cast<std::ptrdiff_t>(y) * stride + x];
+    }
+  }
+  pixels->Pad();
+  return true;
+}
+
+// Normal equations of the parameters (q, σ[, bend], lo, hi) from a pass's sums at levels (lo, hi).
+template <int S>
+void NormalEquations(const PassSums<S>& Sm, const Geometry& geo, double lo, double hi, Mat<S>* JtJ,
+                     Vec<S>* Jtr) {
+  using L = Layout<S>;
+  using ShapeVec = typename PassSums<S>::ShapeVec;
+  using ShapeMat = typename PassSums<S>::ShapeMat;
   const double c = hi - lo;
-  Eigen::Matrix<double, kShape, kShape> T = Eigen::Matrix<double, kShape, kShape>::Zero();
-  T.topLeftCorner<8, 8>() = geo.dh_dq;
-  T(8, 8) = 1.0;
-  const ShapeMat gg = T.transpose() * S.gg * T;
-  const ShapeVec g = T.transpose() * S.g, gw = T.transpose() * S.gw, gv = T.transpose() * S.gv;
-  JtJ->topLeftCorner<kShape, kShape>() = c * c * gg;
+  ShapeMat T = ShapeMat::Identity();
+  T.template topLeftCorner<8, 8>() = geo.dh_dq;
+  const ShapeMat gg = T.transpose() * Sm.gg * T;
+  const ShapeVec g = T.transpose() * Sm.g, gw = T.transpose() * Sm.gw, gv = T.transpose() * Sm.gv;
+  JtJ->template topLeftCorner<S, S>() = c * c * gg;
   const ShapeVec g_lo = c * (g - gw), g_hi = c * gw;
-  JtJ->block<kShape, 1>(0, 9) = g_lo;
-  JtJ->block<kShape, 1>(0, 10) = g_hi;
-  JtJ->block<1, kShape>(9, 0) = g_lo.transpose();
-  JtJ->block<1, kShape>(10, 0) = g_hi.transpose();
-  (*JtJ)(9, 9) = S.n - 2 * S.w + S.ww;
-  (*JtJ)(9, 10) = (*JtJ)(10, 9) = S.w - S.ww;
-  (*JtJ)(10, 10) = S.ww;
-  Jtr->head<kShape>() = c * (gv - lo * (g - gw) - hi * gw);
-  (*Jtr)(9) = (S.v - S.vw) - lo * (S.n - 2 * S.w + S.ww) - hi * (S.w - S.ww);
-  (*Jtr)(10) = S.vw - lo * (S.w - S.ww) - hi * S.ww;
+  JtJ->template block<S, 1>(0, L::kLo) = g_lo;
+  JtJ->template block<S, 1>(0, L::kHi) = g_hi;
+  JtJ->template block<1, S>(L::kLo, 0) = g_lo.transpose();
+  JtJ->template block<1, S>(L::kHi, 0) = g_hi.transpose();
+  (*JtJ)(L::kLo, L::kLo) = Sm.n - 2 * Sm.w + Sm.ww;
+  (*JtJ)(L::kLo, L::kHi) = (*JtJ)(L::kHi, L::kLo) = Sm.w - Sm.ww;
+  (*JtJ)(L::kHi, L::kHi) = Sm.ww;
+  Jtr->template head<S>() = c * (gv - lo * (g - gw) - hi * gw);
+  (*Jtr)(L::kLo) = (Sm.v - Sm.vw) - lo * (Sm.n - 2 * Sm.w + Sm.ww) - hi * (Sm.w - Sm.ww);
+  (*Jtr)(L::kHi) = Sm.vw - lo * (Sm.w - Sm.ww) - hi * Sm.ww;
 }
 
 // The fit's start from the detected corners: an integer origin (ox, oy) near corner 0 and the
 // corners relative to it in p(0 … 7). False when a corner is not finite, corner 0 is not within
 // 1e7 px of the image origin, or the mean edge is shorter than min_edge_px.
+template <int S>
 bool StartCorners(const std::array<Eigen::Vector2d, 4>& corners, double min_edge_px, double* ox,
-                  double* oy, Vec* p) {
+                  double* oy, Vec<S>* p) {
   for (int k = 0; k < 4; ++k) {
     if (!corners[k].allFinite()) return false;
   }
@@ -692,26 +1041,46 @@ bool StartCorners(const std::array<Eigen::Vector2d, 4>& corners, double min_edge
 }
 
 // The Levenberg–Marquardt fit of the parameters p (corners relative to the origin, px; σ, px;
-// lo, hi, DN): the cost and normal equations at p, and the damping.
+// [bend, 1/cells;] lo, hi, DN): the cost (with the bend's prior) and normal equations at p, and
+// the damping. The bend's prior adds bend_weight · Σ b_k² to the cost.
+template <int S>
 struct LmState {
-  Vec p;
+  Vec<S> p = Vec<S>::Zero();
   double cost = 0.0;
-  Mat JtJ;
-  Vec Jtr;
+  Mat<S> JtJ;
+  Vec<S> Jtr;
   double lambda = 1e-3;
   bool converged = false;
   bool scratch_at_p = true;  // the scratch holds the last pass at (about) the current geometry
+  double bend_weight = 0.0;
+
+  double Prior(const Vec<S>& q) const {
+    double sum = 0.0;
+    for (int k = 9; k < S; ++k) sum += q(k) * q(k);
+    return bend_weight * sum;
+  }
+  void AddPrior() {
+    for (int k = 9; k < S; ++k) {
+      JtJ(k, k) += bend_weight;
+      Jtr(k) -= bend_weight * p(k);
+    }
+  }
 };
 
 // The photometric start at p's geometry geo (one pass, whose sums give the best grey levels, the
 // cost and the normal equations). False when the pass fails or the levels are not > 10 DN apart.
+template <int S>
 bool StartFit(const Fit& fit, const Geometry& geo, const PixelSet& pixels, Scratch* scratch,
-              LmState* s) {
-  PassSums sums;
-  if (!fit.Pass(geo.H, geo.G, s->p(8), pixels, &sums, scratch)) return false;
-  if (!sums.BestLevels(&s->p(9), &s->p(10)) || !(s->p(10) - s->p(9) > 10.0)) return false;
-  s->cost = sums.Cost(s->p(9), s->p(10));
-  NormalEquations(sums, geo, s->p(9), s->p(10), &s->JtJ, &s->Jtr);
+              LmState<S>* s) {
+  using L = Layout<S>;
+  PassSums<S> sums;
+  if (!PassAt<S>(fit, geo, s->p(8), pixels, &sums, scratch)) return false;
+  if (!sums.BestLevels(&s->p(L::kLo), &s->p(L::kHi)) || !(s->p(L::kHi) - s->p(L::kLo) > 10.0)) {
+    return false;
+  }
+  s->cost = sums.Cost(s->p(L::kLo), s->p(L::kHi)) + s->Prior(s->p);
+  NormalEquations<S>(sums, geo, s->p(L::kLo), s->p(L::kHi), &s->JtJ, &s->Jtr);
+  s->AddPrior();
   return true;
 }
 
@@ -719,46 +1088,60 @@ bool StartFit(const Fit& fit, const Geometry& geo, const PixelSet& pixels, Scrat
 // (converged; p takes it if its geometry is valid), any other is kept when the cost at it (with
 // its best grey levels) is not higher. Returns false when the fit ends: converged, a non-finite
 // step, or damping above 1e8.
-bool LmIteration(const Fit& fit, const PixelSet& pixels, double tol, Scratch* scratch, LmState* s) {
+template <int S>
+bool LmIteration(const Fit& fit, const FitCamera& cam, const PixelSet& pixels, double tol,
+                 Scratch* scratch, LmState<S>* s) {
+  using L = Layout<S>;
   const int n = fit.n();
-  Mat A = s->JtJ;
-  for (int a = 0; a < kParams; ++a) A(a, a) *= 1.0 + s->lambda;
-  const Vec delta = A.ldlt().solve(s->Jtr);
+  Mat<S> A = s->JtJ;
+  for (int a = 0; a < L::kParams; ++a) A(a, a) *= 1.0 + s->lambda;
+  const Vec<S> delta = A.ldlt().solve(s->Jtr);
   if (!delta.allFinite()) return false;
-  Vec q = s->p + delta;
+  Vec<S> q = s->p + delta;
   q(8) = std::clamp(q(8), kMinBlur, kMaxBlur);
+  for (int k = 9; k < S; ++k) q(k) = std::clamp(q(k), -kMaxBend, kMaxBend);
   double step = 0.0;
   for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
+  if constexpr (S == kBentShape) {
+    // A bend's step moves the corners too: the largest move of the bent corners counts.
+    Geometry at_p, at_q;
+    if (MakeGeometry<S>(n, s->p, cam, &at_p) && MakeGeometry<S>(n, q, cam, &at_q)) {
+      const auto cp = CornersOf(at_p, n), cq = CornersOf(at_q, n);
+      for (int k = 0; k < 4; ++k) step = std::max(step, (cq[k] - cp[k]).cwiseAbs().maxCoeff());
+    }
+  }
   // A step below the tolerance ends the fit without another pass: it moves no corner by more
   // than the tolerance, so whether it lowers the cost no longer matters (the cost reported is
   // the one before it).
   if (step < tol) {
     Geometry geo_last;
-    if (MakeGeometry(n, q, &geo_last)) s->p = q;
+    if (MakeGeometry<S>(n, q, cam, &geo_last)) s->p = q;
     s->converged = true;
     return false;
   }
   // The cost at the new geometry with its best grey levels (never above the step's levels).
   Geometry geo_new;
-  PassSums sums_new;
+  PassSums<S> sums_new;
   s->scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
-  bool ok = MakeGeometry(n, q, &geo_new) &&
-            fit.Pass(geo_new.H, geo_new.G, q(8), pixels, &sums_new, scratch);
+  bool ok = MakeGeometry<S>(n, q, cam, &geo_new) &&
+            PassAt<S>(fit, geo_new, q(8), pixels, &sums_new, scratch);
   double cost_new = 0.0;
   if (ok) {
-    double lo = q(9), hi = q(10);
-    if (sums_new.BestLevels(&lo, &hi) && sums_new.Cost(lo, hi) <= sums_new.Cost(q(9), q(10))) {
-      q(9) = lo;
-      q(10) = hi;
+    double lo = q(L::kLo), hi = q(L::kHi);
+    if (sums_new.BestLevels(&lo, &hi) &&
+        sums_new.Cost(lo, hi) <= sums_new.Cost(q(L::kLo), q(L::kHi))) {
+      q(L::kLo) = lo;
+      q(L::kHi) = hi;
     }
-    cost_new = sums_new.Cost(q(9), q(10));
+    cost_new = sums_new.Cost(q(L::kLo), q(L::kHi)) + s->Prior(q);
     ok = std::isfinite(cost_new) && cost_new <= s->cost;
     s->scratch_at_p = ok;
   }
   if (ok) {
     s->p = q;
     s->cost = cost_new;
-    NormalEquations(sums_new, geo_new, s->p(9), s->p(10), &s->JtJ, &s->Jtr);
+    NormalEquations<S>(sums_new, geo_new, s->p(L::kLo), s->p(L::kHi), &s->JtJ, &s->Jtr);
+    s->AddPrior();
     s->lambda = std::max(1e-7, s->lambda / 4.0);
     return true;
   }
@@ -774,13 +1157,15 @@ constexpr double kCornerRegionCells = 1.5;
 // pattern well and leaves its overall RMS low, but the hidden part's quadrant is poorly fitted,
 // and the corners there are extrapolated. Uses the scratch's last pass when it is at the final
 // geometry (or within the step tolerance of it), else runs one; false when that pass fails.
-bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s, Scratch* scratch,
-                       TemplateRefineStats* st) {
-  const Vec& p = s.p;
+template <int S>
+bool QuadrantResiduals(const Fit& fit, const FitCamera& cam, const PixelSet& pixels,
+                       const LmState<S>& s, Scratch* scratch, TemplateRefineStats* st) {
+  using L = Layout<S>;
+  const Vec<S>& p = s.p;
   Geometry geo_final;
-  PassSums unused;
-  if (!s.scratch_at_p && !(MakeGeometry(fit.n(), p, &geo_final) &&
-                           fit.Pass(geo_final.H, geo_final.G, p(8), pixels, &unused, scratch))) {
+  PassSums<S> unused;
+  if (!s.scratch_at_p && !(MakeGeometry<S>(fit.n(), p, cam, &geo_final) &&
+                           PassAt<S>(fit, geo_final, p(8), pixels, &unused, scratch))) {
     return false;
   }
   double ss[4] = {0.0, 0.0, 0.0, 0.0};
@@ -790,7 +1175,7 @@ bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s,
   double cs[4] = {0.0, 0.0, 0.0, 0.0};
   int nc[4] = {0, 0, 0, 0};
   const double n = fit.n();
-  const double half = 0.5 * n, lo = p(9), contrast = p(10) - p(9);
+  const double half = 0.5 * n, lo = p(L::kLo), contrast = p(L::kHi) - p(L::kLo);
   for (int k = 0; k < pixels.count; ++k) {
     const double u = scratch->su[k], v = scratch->sv[k];
     const int quadrant = (u > half ? 1 : 0) + (v > half ? 2 : 0);
@@ -818,11 +1203,11 @@ bool QuadrantResiduals(const Fit& fit, const PixelSet& pixels, const LmState& s,
   return true;
 }
 
-// The acceptance tests of a converged fit with parameters p, statistics st and corners `out`:
-// corner shift, contrast (> 10 DN), overall and quadrant RMS within the options, finite corners.
-bool Acceptable(const TemplateRefineOptions& o, const Vec& p, const TemplateRefineStats& st,
+// The acceptance tests of a converged fit with contrast `contrast`, statistics st and corners
+// `out`: corner shift, contrast (> 10 DN), overall and quadrant RMS within the options, finite
+// corners.
+bool Acceptable(const TemplateRefineOptions& o, double contrast, const TemplateRefineStats& st,
                 const std::array<Eigen::Vector2d, 4>& out) {
-  const double contrast = p(10) - p(9);
   return st.max_shift_px <= o.max_corner_shift_px && contrast > 10.0 &&
          st.rms_dn <= o.max_rms_fraction * contrast &&
          !(st.max_quadrant_rms_dn > o.max_quadrant_rms_fraction * contrast &&
@@ -830,6 +1215,239 @@ bool Acceptable(const TemplateRefineOptions& o, const Vec& p, const TemplateRefi
          !(st.max_corner_rms_dn > o.max_corner_rms_fraction * contrast &&
            st.max_corner_rms_dn > o.min_corner_rms_ratio * st.rms_dn) &&
          out[0].allFinite() && out[1].allFinite() && out[2].allFinite() && out[3].allFinite();
+}
+
+// The radius (cells) of the bend's strongest curvature: 1 / the largest |eigenvalue| of
+// [[b0, b1], [b1, b2]]; ∞ when flat.
+double BendRadiusCells(double b0, double b1, double b2) {
+  const double mean = 0.5 * (b0 + b2), d = std::hypot(0.5 * (b0 - b2), b1);
+  const double k = std::max(std::abs(mean + d), std::abs(mean - d));
+  return k > 0.0 ? 1.0 / k : std::numeric_limits<double>::infinity();
+}
+
+// The pixels a fit uses, relative to an integer origin (ox, oy) near the start's corner 0 (the
+// fit is translation invariant; the origin keeps the homography well scaled).
+struct FitPixels {
+  double ox = 0.0, oy = 0.0;
+  PixelSet* pixels = nullptr;
+};
+
+// Chooses the fitted pixels for the start `corners`: those whose blur footprint (2.5 σ, at the
+// largest blur the fit starts from) stays within `ring` cells of the black square (the white ring
+// is b cells wide). False (st->cut_by_border set when that is why) when the start is degenerate,
+// the pattern with its white ring is not wholly inside the image, or too few pixels remain
+// (st->pixels says how many).
+bool SelectFitPixels(const TemplateRefineOptions& options, const TagCellPattern& pat,
+                     const std::array<Eigen::Vector2d, 4>& corners, const std::uint8_t* gray,
+                     int width, int height, int stride, double ring, FitPixels* fp,
+                     TemplateRefineStats* st) {
+  const int n = pat.width_at_border;
+  const int b = (pat.total_width - n) / 2;
+  Vec<kFlatShape> p;
+  if (!StartCorners<kFlatShape>(corners, options.min_edge_px, &fp->ox, &fp->oy, &p)) return false;
+  Geometry geo;
+  if (!MakeGeometry<kFlatShape>(n, p, FitCamera(), &geo)) return false;
+  double x0, y0, x1, y1;
+  if (!PatternBox(geo.H, b, n, fp->ox, fp->oy, &x0, &y0, &x1, &y1)) return false;
+  if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) {
+    st->cut_by_border = true;
+    return false;
+  }
+  PixelSet& pixels = *fp->pixels;
+  pixels.count = 0;
+  const double blur = options.initial_blur_px;
+  const double se = std::sqrt(std::max(1.0, blur * blur) + 1.0 / 12.0);
+  SelectPixels(gray, stride, geo.G, fp->ox, fp->oy, static_cast<int>(std::ceil(x0)),
+               static_cast<int>(std::floor(x1)), static_cast<int>(std::ceil(y0)),
+               static_cast<int>(std::floor(y1)), se, ring, n, &pixels);
+  pixels.Pad();
+  st->pixels = pixels.count;
+  return pixels.count >= n * n + n * n / 4;
+}
+
+// A finished fit: its corners (image coordinates), statistics and residual sum of squares (DN²,
+// the bend's prior left out).
+struct FitResult {
+  bool accepted = false;
+  bool valid = false;  // the fit ran to an end with a valid geometry (accepted or not)
+  std::array<Eigen::Vector2d, 4> corners;
+  TemplateRefineStats stats;
+  double rss = std::numeric_limits<double>::infinity();
+  // Where it ended: the homography's corners (image coordinates; on a bent tag those of its
+  // tangent plane, not the surface's), blur σ (px) and bend coefficients (1/cells).
+  std::array<Eigen::Vector2d, 4> plane_corners;
+  double blur_px = 0.0;
+  double bend[3] = {0.0, 0.0, 0.0};
+};
+
+// The fit of kind S (a flat tag, or one bent by a fitted quadric seen through the camera matrix
+// K of the image) on the chosen pixels from the corners `start`; corner shifts are measured from
+// `given` (the detection's corners). `st0` carries the selection's statistics.
+// With `seed`, the fit starts from the seed's plane corners, blur and bend instead of `start`
+// and the initial blur.
+template <int S>
+FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pat,
+                  const Eigen::Matrix3d& K, const FitPixels& fp,
+                  const std::array<Eigen::Vector2d, 4>& start,
+                  const std::array<Eigen::Vector2d, 4>& given, const TemplateRefineStats& st0,
+                  const FitResult* seed = nullptr) {
+  using L = Layout<S>;
+  FitResult result;
+  TemplateRefineStats& st = result.stats;
+  st = st0;
+  const Fit fit(pat);
+  const int n = fit.n();
+  const PixelSet& pixels = *fp.pixels;
+  LmState<S> lm;
+  const std::array<Eigen::Vector2d, 4>& from = seed != nullptr ? seed->plane_corners : start;
+  for (int k = 0; k < 4; ++k) {
+    lm.p(2 * k) = from[k].x() - fp.ox;
+    lm.p(2 * k + 1) = from[k].y() - fp.oy;
+  }
+  lm.p(8) = seed != nullptr ? seed->blur_px : options.initial_blur_px;
+  if constexpr (S == kBentShape) {
+    for (int k = 0; k < 3; ++k) lm.p(9 + k) = seed != nullptr ? seed->bend[k] : 0.0;
+  }
+  FitCamera cam;
+  cam.K = K;
+  cam.K(0, 2) -= fp.ox;
+  cam.K(1, 2) -= fp.oy;
+  cam.K_inv = cam.K.inverse();
+  Geometry geo;
+  if (!MakeGeometry<S>(n, lm.p, cam, &geo)) return result;
+  // One pass per geometry; its sums give the best grey levels (the photometric start), the cost
+  // and the normal equations. Scratch buffers are per thread (Refine is const and may run in
+  // parallel) and reused.
+  thread_local Scratch scratch;
+  if constexpr (S == kBentShape) {
+    // The prior's weight: a bend of bend_prior_per_cell costs what a residual of 2 % of the
+    // contrast over every fitted pixel does (the contrast from a first pass).
+    PassSums<S> sums;
+    double lo = 0.0, hi = 0.0;
+    if (!PassAt<S>(fit, geo, lm.p(8), pixels, &sums, &scratch) || !sums.BestLevels(&lo, &hi)) {
+      return result;
+    }
+    const double r = 0.02 * (hi - lo) / options.bend_prior_per_cell;
+    lm.bend_weight = pixels.count * r * r;
+  }
+  if (!StartFit<S>(fit, geo, pixels, &scratch, &lm)) return result;
+  int it = 0;
+  const int max_iterations = S == kBentShape ? 2 * options.max_iterations : options.max_iterations;
+  while (it < max_iterations &&
+         LmIteration<S>(fit, cam, pixels, options.step_tolerance_px, &scratch, &lm)) {
+    ++it;
+  }
+  const Vec<S>& p = lm.p;
+  Geometry geo_out;
+  if (!MakeGeometry<S>(n, p, cam, &geo_out)) return result;
+  std::array<Eigen::Vector2d, 4> out = CornersOf(geo_out, n);
+  double shift = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    out[k] += Eigen::Vector2d(fp.ox, fp.oy);
+    shift = std::max(shift, (out[k] - given[k]).norm());
+  }
+  result.valid = true;
+  for (int k = 0; k < 4; ++k) {
+    result.plane_corners[k] = Eigen::Vector2d(p(2 * k) + fp.ox, p(2 * k + 1) + fp.oy);
+  }
+  result.blur_px = p(8);
+  if constexpr (S == kBentShape) {
+    for (int k = 0; k < 3; ++k) result.bend[k] = p(9 + k);
+  }
+  result.rss = std::max(0.0, lm.cost - lm.Prior(p));
+  st.converged = lm.converged;
+  st.iterations = it + (lm.converged ? 1 : 0);
+  st.blur_px = p(8);
+  st.black_dn = p(L::kLo);
+  st.white_dn = p(L::kHi);
+  st.rms_dn = std::sqrt(result.rss / static_cast<double>(pixels.count));
+  st.max_shift_px = shift;
+  if constexpr (S == kBentShape) st.bend_radius_cells = BendRadiusCells(p(9), p(10), p(11));
+  const bool converged = lm.converged && QuadrantResiduals<S>(fit, cam, pixels, lm, &scratch, &st);
+  result.corners = out;
+  result.accepted = converged && Acceptable(options, p(L::kHi) - p(L::kLo), st, out);
+  return result;
+}
+
+// A start for a bent fit with bend (b0, b1, b2) whose surface corners fall on `corners` (image):
+// the plane's corners are the corners moved back by the bend's displacement at each (one step).
+bool SeedWithBend(int n, const Eigen::Matrix3d& K, const FitPixels& fp,
+                  const std::array<Eigen::Vector2d, 4>& corners, double blur, double b0, double b1,
+                  double b2, FitResult* seed) {
+  Vec<kBentShape> p = Vec<kBentShape>::Zero();
+  for (int k = 0; k < 4; ++k) {
+    p(2 * k) = corners[k].x() - fp.ox;
+    p(2 * k + 1) = corners[k].y() - fp.oy;
+  }
+  p(9) = b0;
+  p(10) = b1;
+  p(11) = b2;
+  FitCamera cam;
+  cam.K = K;
+  cam.K(0, 2) -= fp.ox;
+  cam.K(1, 2) -= fp.oy;
+  cam.K_inv = cam.K.inverse();
+  Geometry geo;
+  if (!MakeGeometry<kBentShape>(n, p, cam, &geo)) return false;
+  const std::array<Eigen::Vector2d, 4> bent = CornersOf(geo, n);
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector2d moved = corners[k] - (bent[k] - Eigen::Vector2d(p(2 * k), p(2 * k + 1)));
+    if (!moved.allFinite()) return false;
+    seed->plane_corners[k] = moved;
+  }
+  seed->blur_px = blur;
+  seed->bend[0] = b0;
+  seed->bend[1] = b1;
+  seed->bend[2] = b2;
+  return true;
+}
+
+// A second bent fit from `bent` on pixels chosen again for the bent tag it found (the same origin;
+// a quarter cell inside the white ring's outer edge). Not valid when they cannot be chosen.
+FitResult RefitBent(const TemplateRefineOptions& o, const TagCellPattern& pat,
+                    const Eigen::Matrix3d& K, const std::uint8_t* gray, int width, int height,
+                    int stride, const FitPixels& fp, const FitResult& bent,
+                    const std::array<Eigen::Vector2d, 4>& given, const TemplateRefineStats& st0) {
+  const int n = pat.width_at_border;
+  const int b = (pat.total_width - n) / 2;
+  Vec<kBentShape> p = Vec<kBentShape>::Zero();
+  for (int k = 0; k < 4; ++k) {
+    p(2 * k) = bent.plane_corners[k].x() - fp.ox;
+    p(2 * k + 1) = bent.plane_corners[k].y() - fp.oy;
+  }
+  for (int k = 0; k < 3; ++k) p(9 + k) = bent.bend[k];
+  FitCamera cam;
+  cam.K = K;
+  cam.K(0, 2) -= fp.ox;
+  cam.K(1, 2) -= fp.oy;
+  cam.K_inv = cam.K.inverse();
+  Geometry geo;
+  if (!MakeGeometry<kBentShape>(n, p, cam, &geo)) return FitResult();
+  thread_local PixelSet again;
+  const double blur = o.initial_blur_px;
+  const double se = std::sqrt(std::max(1.0, blur * blur) + 1.0 / 12.0);
+  if (!SelectBentPixels(gray, width, height, stride, geo, fp.ox, fp.oy, se,
+                        b - kBentRingMarginAgain, b, n, &again) ||
+      again.count < n * n + n * n / 4) {
+    return FitResult();
+  }
+  FitPixels fp2 = fp;
+  fp2.pixels = &again;
+  TemplateRefineStats st = st0;
+  st.pixels = again.count;
+  return FitFrom<kBentShape>(o, pat, K, fp2, given, given, st, &bent);
+}
+
+// Whether the bent fit (one that ran) explains the pixels better than the flat one by more than
+// its 3 extra parameters would fit noise and the flat model's own small misfit: the drop of the
+// residual sum of squares exceeds kBendEvidence times 3 σ² (σ² the bent fit's residual
+// variance). True when the flat fit did not run.
+constexpr double kBendEvidence = 30.0;
+bool BendIsEvident(const FitResult& flat, const FitResult& bent, int pixels) {
+  if (!bent.valid) return false;
+  if (!flat.valid) return true;
+  const double var = bent.rss / std::max(1, pixels - Layout<kBentShape>::kParams);
+  return flat.rss - bent.rss > kBendEvidence * 3.0 * var;
 }
 
 }  // namespace
@@ -848,7 +1466,10 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
       !(options.min_edge_px >= 0.0) || !(options.max_rms_fraction > 0.0) ||
       !(options.max_quadrant_rms_fraction > 0.0) || !(options.min_quadrant_rms_ratio >= 1.0) ||
       !(options.max_corner_rms_fraction > 0.0) || !(options.min_corner_rms_ratio >= 1.0) ||
-      !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px)) {
+      !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px) ||
+      !(options.bend_prior_per_cell > 0.0) || !std::isfinite(options.bend_prior_per_cell) ||
+      !std::isfinite(options.camera_fx) || !std::isfinite(options.camera_fy) ||
+      !std::isfinite(options.camera_cx) || !std::isfinite(options.camera_cy)) {
     throw Error::Usage("TagTemplateRefiner: impossible options");
   }
   apriltag_family_t* f = fns->create();
@@ -898,70 +1519,74 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
                                 TemplateRefineStats* stats) const {
   if (gray == nullptr) throw Error::Usage("TagTemplateRefiner::Refine: null image buffer");
   if (stride < width) throw Error::Usage("TagTemplateRefiner::Refine: stride < width");
-  TemplateRefineStats st;
-  if (stats != nullptr) *stats = st;
+  if (stats != nullptr) *stats = TemplateRefineStats();
   if (corners == nullptr || id < 0 || id >= codes() || width < 8 || height < 8) return false;
+  const TemplateRefineOptions& o = options_;
   const TagCellPattern& pat = patterns_[id];
-  const Fit fit(pat);
-  const int n = fit.n();
-  const int b = (pat.total_width - n) / 2;
-  // Everything is computed relative to an integer origin near the tag (translation invariant;
-  // keeps the homography well scaled).
-  double ox = 0.0, oy = 0.0;
-  LmState lm;
-  if (!StartCorners(*corners, options_.min_edge_px, &ox, &oy, &lm.p)) return false;
-  lm.p(8) = options_.initial_blur_px;
-  Geometry geo;
-  if (!MakeGeometry(n, lm.p, &geo)) return false;
-  // The whole pattern (white ring included) must be inside the image.
-  double x0, y0, x1, y1;
-  if (!PatternBox(geo.H, b, n, ox, oy, &x0, &y0, &x1, &y1)) return false;
-  if (!(x0 >= 0.0 && y0 >= 0.0 && x1 <= width - 1.0 && y1 <= height - 1.0)) {
-    st.cut_by_border = true;
+  const int b = (pat.total_width - pat.width_at_border) / 2;
+  thread_local PixelSet pixels;
+  FitPixels fp;
+  fp.pixels = &pixels;
+  TemplateRefineStats st;
+  if (!SelectFitPixels(o, pat, *corners, gray, width, height, stride, b, &fp, &st)) {
     if (stats != nullptr) *stats = st;
     return false;
   }
-  // Pixels whose blur footprint (2.5 σ, at the largest blur the fit starts from) stays inside.
-  // Scratch buffers are per thread (Refine is const and may run in parallel) and reused.
-  thread_local PixelSet pixels;
-  pixels.count = 0;
-  const double se = std::sqrt(std::max(1.0, lm.p(8) * lm.p(8)) + 1.0 / 12.0);
-  SelectPixels(gray, stride, geo.G, ox, oy, static_cast<int>(std::ceil(x0)),
-               static_cast<int>(std::floor(x1)), static_cast<int>(std::ceil(y0)),
-               static_cast<int>(std::floor(y1)), se, b, n, &pixels);
-  pixels.Pad();
-  const int count = pixels.count;
-  st.pixels = count;
-  if (stats != nullptr) *stats = st;
-  if (count < n * n + n * n / 4) return false;
-
-  // One pass per geometry; its sums give the best grey levels (the photometric start), the cost
-  // and the normal equations.
-  thread_local Scratch scratch;
-  if (!StartFit(fit, geo, pixels, &scratch, &lm)) return false;
-  int it = 0;
-  while (it < options_.max_iterations &&
-         LmIteration(fit, pixels, options_.step_tolerance_px, &scratch, &lm)) {
-    ++it;
+  const FitResult flat_whole =
+      FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, *corners, *corners, st);
+  const FitResult* chosen = &flat_whole;
+  FitResult flat, bent, bent_again;
+  // A bent tag's start is flat: its bent fits use pixels half a cell inside the white ring's
+  // outer edge, and are judged against a flat fit on the same pixels.
+  thread_local PixelSet inner;
+  FitPixels fpi;
+  fpi.pixels = &inner;
+  TemplateRefineStats sti;
+  if (o.fit_bend && SelectFitPixels(o, pat, *corners, gray, width, height, stride,
+                                    b - kBentRingMargin, &fpi, &sti)) {
+    fp = fpi;
+    st = sti;
+    flat = FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp,
+                               flat_whole.accepted ? flat_whole.corners : *corners, *corners, st);
+    // The camera: as given, else a focal length of the image's larger side at its centre.
+    const double f = std::max(width, height);
+    Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+    const bool given = o.camera_fx > 0.0;
+    K(0, 0) = given ? o.camera_fx : f;
+    K(1, 1) = given ? (o.camera_fy > 0.0 ? o.camera_fy : o.camera_fx) : f;
+    K(0, 2) = given ? o.camera_cx : 0.5 * (width - 1);
+    K(1, 2) = given ? o.camera_cy : 0.5 * (height - 1);
+    const std::array<Eigen::Vector2d, 4>& start = flat.accepted ? flat.corners : *corners;
+    bent = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st);
+    if (!flat.accepted || BendIsEvident(flat, bent, inner.count)) {
+      // A bend seen from a flat start can fall into the mirror of the true one (the plane's
+      // tilt and the bend's sign traded): start also from cylinders across kSeedAxes
+      // directions of radius kSeedRadiusWidths tag widths, and keep the lowest cost.
+      const double kappa = 1.0 / (kSeedRadiusWidths * pat.width_at_border);
+      for (int a = 0; a < kSeedAxes; ++a) {
+        const double th = std::numbers::pi * a / kSeedAxes;
+        const double c = std::cos(th), sn = std::sin(th);
+        FitResult seed;
+        if (!SeedWithBend(pat.width_at_border, K, fp, start,
+                          flat.accepted ? flat.blur_px : o.initial_blur_px, kappa * c * c,
+                          kappa * c * sn, kappa * sn * sn, &seed)) {
+          continue;
+        }
+        const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed);
+        if (r.valid && r.rss < bent.rss) bent = r;
+      }
+    }
+    if (BendIsEvident(flat, bent, inner.count)) {
+      if (bent.accepted) chosen = &bent;
+      // The pixels were chosen for a flat start: choose them again for the bent tag found (the
+      // white ring's outer edge is where a flat start misjudges the bend most) and fit again.
+      bent_again = RefitBent(o, pat, K, gray, width, height, stride, fp, bent, *corners, st);
+      if (bent_again.accepted) chosen = &bent_again;
+    }
   }
-  const Vec& p = lm.p;
-  std::array<Eigen::Vector2d, 4> out;
-  double shift = 0.0;
-  for (int k = 0; k < 4; ++k) {
-    out[k] = Eigen::Vector2d(p(2 * k) + ox, p(2 * k + 1) + oy);
-    shift = std::max(shift, (out[k] - (*corners)[k]).norm());
-  }
-  st.converged = lm.converged;
-  st.iterations = it + (lm.converged ? 1 : 0);
-  st.blur_px = p(8);
-  st.black_dn = p(9);
-  st.white_dn = p(10);
-  st.rms_dn = std::sqrt(std::max(0.0, lm.cost) / static_cast<double>(count));
-  st.max_shift_px = shift;
-  const bool converged = lm.converged && QuadrantResiduals(fit, pixels, lm, &scratch, &st);
-  if (stats != nullptr) *stats = st;
-  if (!converged || !Acceptable(options_, p, st, out)) return false;
-  *corners = out;
+  if (stats != nullptr) *stats = chosen->stats;
+  if (!chosen->accepted) return false;
+  *corners = chosen->corners;
   return true;
 }
 

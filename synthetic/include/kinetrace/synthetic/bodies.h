@@ -20,11 +20,12 @@
 //      the axis the box spans [min(0, lowest tag − h), max(L, highest tag + h)], h = half the
 //      tag's quad with its white border (0.625 × size_m).
 //   4. Own tags always in front: the whole box must lie behind every tag plane of its segment
-//      by kTagClearance (2 mm), so no camera that sees a tag's front can have the tag hidden by
-//      its own segment's box. The axis ends are trimmed until the axis leaves room for half the
-//      cross-section behind every tag plane, then the cross-section shrinks until every
-//      box corner clears every tag plane: tag by tag, the face bounds that the tag's plane cuts
-//      (those its inward normal points away from) shrink by the factor that gives clearance.
+//      by kTagClearance (2 mm) — plus, for tags bent round the limb, the depth their surface
+//      reaches behind their plane (BendDepth) — so no camera that sees a tag's front can have the
+//      tag hidden by its own segment's box. The axis ends are trimmed until the axis leaves room
+//      for half the cross-section behind every tag plane, then the cross-section shrinks until
+//      every box corner clears every tag plane: tag by tag, the face bounds that the tag's plane
+//      cuts (those its inward normal points away from) shrink by the factor that gives clearance.
 //      Segments without tags, or whose box would be shorter than 2 cm or thinner than 1 cm,
 //      get no box.
 // Grey levels: 78 + 8·(segment index mod 4) DN (78, 86, 94, 102), uniform on all faces.
@@ -49,8 +50,22 @@ struct SegmentBox {
   float grey_dn = 90.0f;
 };
 
-// The boxes of every segment that can have one (see above), in segment order.
-std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model);
+// The boxes of every segment that can have one (see above), in segment order. Every tag is taken
+// as bent round its limb with radius `tag_bend_radius_m` (LimbBend; 0 = flat).
+std::vector<SegmentBox> MakeSegmentBoxes(const skeleton::Model& model,
+                                         double tag_bend_radius_m = 0.0);
+
+// The bend of tag `tag` (index into Model::tags) stuck on its limb, a cylinder of radius
+// `radius_m` (m; ≤ 0 = flat): the cylinder's axis is the segment's long axis (step 1 above)
+// projected into the tag's plane (tag frame x, y). Flat when the long axis lies within 30° of the
+// tag's normal (a tag on a limb's end).
+Bend LimbBend(const skeleton::Model& model, int tag, double radius_m);
+
+// For a tag of black-square edge `size_m` with that bend: the arc its quad with the white border
+// reaches across the axis (metres; the texture must stay within π/2·radius of it), and how far its
+// surface reaches behind the tag's plane (metres). 0 for a flat bend.
+double BendReach(const Bend& bend, double size_m);
+double BendDepth(const Bend& bend, double size_m);
 
 // The six outward-facing faces of `box` (front faces only, uniform 1×1 grid textures) with its
 // segment at `segment_pose` (segment → world).

@@ -52,7 +52,7 @@ struct FunctionTexture {
 
 // The wrap of a bent object (see the top of this file). radius_m = 0: flat.
 struct Bend {
-  double radius_m = 0.0;                          // cylinder radius (m), 0 or > 0
+  double radius_m = 0.0;                         // cylinder radius (m), 0 or > 0
   Eigen::Vector2d axis = Eigen::Vector2d(0, 1);  // the cylinder's axis in the plane (unit vector)
 
   bool bent() const { return radius_m > 0.0; }

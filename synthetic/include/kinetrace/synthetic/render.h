@@ -5,6 +5,9 @@
 // intersects the ray with every candidate object's plane, keeps the nearest front-facing hit
 // inside the object's extent and point-samples its texture; the pixel value is the mean over the
 // sub-samples (anti-aliased coverage). Rays that hit nothing take the background grey level.
+// A bent object (PlanarObject::bend) is intersected exactly: the ray's near intersection with its
+// cylinder, if on the front half within a quarter turn of the tangent line, gives the texture point
+// by TexturePointOf and competes in depth with the other objects' hits.
 //
 // Pixel convention (OpenCV's): pixel centres at integer coordinates, (0, 0) is the centre of the
 // top-left pixel, pixel (i, j) covers [i − 0.5, i + 0.5] × [j − 0.5, j + 0.5].
@@ -20,7 +23,11 @@
 // Camera::Project, plus a margin; the whole image when part of the boundary has no image). A
 // pixel whose four corners all fall, with a margin of 1 % of the pixel's footprint, inside one
 // cell of a grid texture that is in front of every other candidate at all four corners, or outside
-// every object, is filled without sub-sampling: the result is the same as sub-sampling it.
+// every object, is filled without sub-sampling: the result is the same as sub-sampling it. A bent
+// object's box also covers its silhouette and interior lines (one more pixel of margin); there the
+// same holds with bounds taken from the pixel's corner rays on all its rays' hits (their angle
+// round the axis, position along it and depth), and a pixel with a bent candidate that has no
+// such bounds (part of it misses or grazes the surface) is sub-sampled.
 //
 // Output is deterministic: the same inputs and seed give the same bytes for any thread count.
 #pragma once

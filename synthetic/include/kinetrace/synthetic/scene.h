@@ -45,6 +45,12 @@ struct SceneOptions {
   // the segment's tags, plus a third of that of the tag's own). The truth's landmarks stay
   // bone-fixed; the skin's are written separately (truth/landmarks_skin.c3d).
   double soft_tissue = 0.0;
+  // Tags bent round their limbs: each tag wrapped, without stretching, round a cylinder of this
+  // radius (m) along its segment's long axis (LimbBend; flat where that axis is within 30° of the
+  // tag's normal). 0 = flat tags. The radius must let every tag's quad with its white border
+  // stay within a quarter turn of the axis. The scene's model, footage and truth carry the bent
+  // corners (the tag centre stays on its tangent plane); the session file keeps flat tags.
+  double tag_bend_radius_m = 0.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
   double impact_time_s = -1.0;  // impact motion: < 0 → at 60 % of the trial
@@ -111,6 +117,8 @@ struct Scene {
   // (one per strike of its leg; empty for a tag on no struck leg).
   std::vector<FootStrike> foot_strikes;
   std::vector<std::vector<SoftTissueWobble>> soft_tissue_wobble;
+  // Per tag (Model::tags order): its bend in its own frame; empty when every tag is flat.
+  std::vector<Bend> tag_bend;
 
   // The time of truth frame `frame` (nominal rate).
   double FrameTime(int frame) const { return frame / fps; }
@@ -153,6 +161,7 @@ struct TagView {
   double size_m = 0.0;
   bool front_facing = false;  // the tag's front faces the camera (angle < 85°)
   bool occluded = false;      // inside an occlusion fault window
+  Bend bend;                  // Scene::tag_bend (flat without it)
 };
 // `time_shift_s` moves the instant within the exposure (motion-blur sub-exposures); the
 // occlusion windows are tested at the shifted time as well.

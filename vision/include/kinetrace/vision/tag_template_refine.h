@@ -30,6 +30,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -71,6 +72,27 @@ struct TemplateRefineOptions {
   // poor: a hidden ring cannot be checked). Off for board tags, whose X-junction corners do not
   // depend on the pattern and which carry the lens distortion at the border.
   bool reject_cut_by_border = true;
+  // A tag stuck on a limb is bent round it, and a flat pattern fitted to it misplaces its corners
+  // (by 0.4–1 px on a 60 mm tag round a 10–15 cm radius, and most such fits are rejected).
+  // fit_bend: the tag's surface may also be bent: a tag wrapped without stretching round a
+  // cylinder, to fourth order in its curvature, described by a curvature tensor B (3
+  // coefficients in 1/cells of the pattern; B = κ c cᵀ for a cylinder of curvature κ across the
+  // pattern direction c), seen through the camera's pinhole intrinsics below; the corners
+  // returned are then the bent surface's. Each detection is fitted flat as without fit_bend, and
+  // flat and bent again on pixels half a cell inside the white ring (the flat start misjudges
+  // the ring's outer edge of a bent tag) from the flat corners and from cylinders across four
+  // directions; the bent fit is used only when it lowers the residual sum of squares by more
+  // than 30 × 3 σ² (a flat tag's small misfit of the model stays below it), then refitted on
+  // pixels chosen for the bent surface. Each coefficient has a zero-mean prior: a bend of
+  // bend_prior_per_cell (1/cells, > 0) costs what a residual of 2 % of the contrast over the
+  // whole fit does. Costs 3 fits per flat tag, up to 8 per bent one. Accuracy:
+  // docs/decisions.md, "Tags bent round a limb".
+  bool fit_bend = false;
+  double bend_prior_per_cell = 0.3;
+  // The camera's pinhole intrinsics (px, this image's OpenCV convention): focal lengths and
+  // principal point. camera_fx ≤ 0: unknown, taken as fx = fy = the image's larger side with the
+  // principal point at the image centre (the bend's direction in the image is then approximate).
+  double camera_fx = 0.0, camera_fy = 0.0, camera_cx = 0.0, camera_cy = 0.0;
 };
 
 // What a fit found (filled also when it was rejected, as far as it got).
@@ -89,6 +111,9 @@ struct TemplateRefineStats {
   double max_corner_rms_dn = 0.0;
   double min_corner_rms_dn = 0.0;
   double max_shift_px = 0.0;  // largest corner move
+  // With fit_bend: the radius of the fitted bend's strongest curvature (cells of the pattern;
+  // ∞ when flat or not fitted).
+  double bend_radius_cells = std::numeric_limits<double>::infinity();
 };
 
 // The cells of one tag, white ring included: total_width² values, row-major, 1 = white.
