@@ -1267,53 +1267,6 @@ TEST(RenderBentTest, GridShortcutEqualsPointSampling) {
   EXPECT_EQ(total_differ, 0);
 }
 
-TEST(RenderBentTest, BentVersusFlatSpeed) {
-  // Timing only (printed): a bent object is sub-sampled over its whole box.
-  for (const bool distorted : {true, false}) {
-    const Camera cam = distorted ? DistortedCamera() : DistortedCamera({0, 0, 0, 0});
-    const Renderer r(cam);
-    const TagPlacement t = PlaceTag(cam, 7, 640.0, 360.0, 90.0, 2.0, 0.3, 30 * kDeg, 0.5);
-    const PlanarObject flat = Objects({t})[0];
-    PlanarObject bent = flat;
-    bent.bend.radius_m = 0.15;  // the tag's pattern reaches 0.125 m from its centre
-    bent.bend.axis = Vec2(0, 1);
-    RenderOptions o;
-    o.threads = 1;
-    o.noise_sigma_dn = 0.0;
-    double ms[2] = {1e9, 1e9};
-    for (int rep = 0; rep < 5; ++rep) {
-      for (int k = 0; k < 2; ++k) {
-        const double a = ThreadCpuMs();
-        const FloatImage f = r.RenderRadiance({k ? bent : flat}, o);
-        ms[k] = std::min(ms[k], ThreadCpuMs() - a);
-        EXPECT_NE(f.at(640, 360), 180.0f);
-      }
-    }
-    std::printf(
-        "[ bent speed ] 1280×720 %s, one %.0f mm tag ≈ 90 px, 4×4 samples, one thread: flat "
-        "%.2f ms, bent (r = 15 cm) %.2f ms\n",
-        distorted ? "distorted" : "pinhole", 1e3 * t.size, ms[0], ms[1]);
-    // The acceptance scene's 20 tags (32–90 px), flat and each bent round a radius of its size.
-    const std::vector<TagPlacement> tags = AcceptanceScene(cam);
-    const std::vector<PlanarObject> scene = Objects(tags);
-    std::vector<PlanarObject> bent_scene = scene;
-    for (std::size_t i = 0; i < scene.size(); ++i) {
-      bent_scene[i].bend.radius_m = tags[i].size;
-      bent_scene[i].bend.axis = Vec2(std::cos(0.7 * i), std::sin(0.7 * i));
-    }
-    double scene_ms[2] = {1e9, 1e9};
-    for (int rep = 0; rep < 3; ++rep) {
-      for (int k = 0; k < 2; ++k) {
-        const double a = ThreadCpuMs();
-        r.RenderRadiance(k ? bent_scene : scene, o);
-        scene_ms[k] = std::min(scene_ms[k], ThreadCpuMs() - a);
-      }
-    }
-    std::printf("[ bent speed ] %s, the 20 acceptance tags: flat %.1f ms, bent %.1f ms\n",
-                distorted ? "distorted" : "pinhole", scene_ms[0], scene_ms[1]);
-  }
-}
-
 TEST(RenderBentTest, RejectsBadBends) {
   const Renderer r(PinholeCamera());
   PlanarObject o = BentGrid(1, 1, 0.06, {0.0f}, 0.05, Vec2(0, 1), Mat3::Identity(), Vec3(0, 0, 1));

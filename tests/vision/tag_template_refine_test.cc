@@ -13,6 +13,7 @@
 #include <random>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/synthetic/planar_object.h"
 #include "rendered_clip.h"
 
 namespace kt::vision {
@@ -120,6 +121,135 @@ TEST(TagTemplateRefiner, SingleTagsAtKnownCorners) {
   }
   std::printf("  single tags: RMS %.4f px, worst %.4f px\n", std::sqrt(sum2 / (4 * n)), worst);
   EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.03);
+}
+
+// One bent tag36h11 tag (a label wrapped round a cylinder of radius `radius_m` whose axis runs
+// along tag direction `axis_deg` from the tag's x axis) in front of a 1280 × 720 pinhole camera
+// (f = 1100 px), centre at `t`; the truth is the bent surface's corners
+// (synthetic::WorldSurfacePoint).
+SingleTag RenderBentTag(int id, double size_m, double radius_m, double axis_deg,
+                        const Eigen::Matrix3d& rotation, const Eigen::Vector3d& t, double noise,
+                        std::uint64_t seed) {
+  const Camera cam("c", 1280, 720, 1100.0, 1100.0, 639.5, 359.5, 0.0,
+                   DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const synthetic::Renderer renderer(cam, 1);
+  synthetic::PlanarObject o =
+      synthetic::MakeTagObject(synthetic::MakeTagPattern("tag36h11", id), size_m, rotation, t);
+  if (radius_m > 0.0) {
+    const double a = axis_deg * 3.14159265358979323846 / 180.0;
+    o.bend.radius_m = radius_m;
+    o.bend.axis = Eigen::Vector2d(std::cos(a), std::sin(a));
+  }
+  synthetic::RenderOptions ro;
+  ro.supersampling = 8;
+  ro.blur_sigma_px = 0.8;
+  ro.noise_sigma_dn = noise;
+  ro.seed = seed;
+  ro.background_dn = 120.0f;
+  SingleTag out;
+  out.image = renderer.Render({o}, ro);
+  const double h = 0.5 * size_m;
+  const double x[4] = {-h, h, h, -h}, y[4] = {-h, -h, h, h};
+  for (int k = 0; k < 4; ++k)
+    out.truth[k] = *cam.Project(synthetic::WorldSurfacePoint(o, x[k], y[k]));
+  return out;
+}
+
+TemplateRefineOptions BendOptions() {
+  TemplateRefineOptions o;
+  o.fit_bend = true;
+  o.camera_fx = o.camera_fy = 1100.0;
+  o.camera_cx = 639.5;
+  o.camera_cy = 359.5;
+  return o;
+}
+
+// Tags bent round limbs (radius 12–30 cm, 5–6 cm tags, 1.2–2.2 m away, oblique; noise 2 DN),
+// started 0.3 px off the true corners as a detection would be: the flat fit misplaces the corners
+// by tenths of a pixel or rejects the tag, the bent fit (fit_bend) fits every one with its
+// corners within 0.1 px (RMS ≤ 0.05 px) and its curvature within 30 % where the tag is large.
+// Flat tags give exactly the flat fit's corners with fit_bend (the bend is not evident), with
+// the camera given or not.
+TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
+  const TagTemplateRefiner flat("tag36h11");
+  const TagTemplateRefiner bent("tag36h11", BendOptions());
+  struct Case {
+    double size_m, radius_m, axis_deg, yaw, pitch, roll, x, y, z;
+  };
+  const Case cases[] = {
+      {0.06, 0.15, 90.0, 35.0, -20.0, 30.0, 0.10, -0.05, 1.2},
+      {0.06, 0.20, 0.0, -30.0, 25.0, 10.0, -0.20, 0.10, 1.6},
+      {0.05, 0.12, 60.0, 20.0, 30.0, -40.0, 0.05, 0.12, 1.3},
+      {0.06, 0.30, 120.0, 45.0, 10.0, 80.0, 0.30, -0.10, 2.0},
+      {0.05, 0.15, 30.0, -40.0, -30.0, 170.0, -0.10, -0.15, 1.5},
+      {0.06, 0.25, 150.0, 10.0, -45.0, -100.0, 0.00, 0.20, 2.2},
+  };
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> off(-0.3, 0.3);
+  double sum2_bent = 0.0, worst_bent = 0.0, sum2_flat = 0.0;
+  int n = 0, flat_fitted = 0;
+  for (const Case& c : cases) {
+    const SingleTag tag =
+        RenderBentTag(20 + n, c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
+                      Eigen::Vector3d(c.x, c.y, c.z), 2.0, 31 + n);
+    std::array<Eigen::Vector2d, 4> start = tag.truth;
+    for (auto& p : start) p += Eigen::Vector2d(off(rng), off(rng));
+    std::array<Eigen::Vector2d, 4> cf = start, cb = start;
+    TemplateRefineStats sf, sb;
+    const bool ok_flat = flat.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                                     tag.image.width, 20 + n, &cf, &sf);
+    ASSERT_TRUE(bent.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                            tag.image.width, 20 + n, &cb, &sb))
+        << "case " << n << " rms " << sb.rms_dn;
+    double wf = 0.0, wb = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      wf = std::max(wf, (cf[k] - tag.truth[k]).norm());
+      wb = std::max(wb, (cb[k] - tag.truth[k]).norm());
+      sum2_bent += (cb[k] - tag.truth[k]).squaredNorm();
+      if (ok_flat) sum2_flat += (cf[k] - tag.truth[k]).squaredNorm();
+    }
+    flat_fitted += ok_flat ? 1 : 0;
+    const double cells = c.radius_m / (c.size_m / 8.0);
+    const double edge = (tag.truth[1] - tag.truth[0]).norm();
+    std::printf(
+        "  case %d: edge %.0f px, radius %.1f cells: flat %s worst %.3f px (rms %.1f DN), "
+        "bent worst %.3f px (rms %.1f DN), fitted radius %.1f cells\n",
+        n, edge, cells, ok_flat ? "fitted" : "rejected", ok_flat ? wf : 0.0, sf.rms_dn, wb,
+        sb.rms_dn, sb.bend_radius_cells);
+    EXPECT_LT(wb, 0.1) << "case " << n;
+    if (ok_flat) EXPECT_GT(wf, 0.15) << "case " << n;
+    if (edge > 40.0) EXPECT_NEAR(sb.bend_radius_cells / cells, 1.0, 0.3) << "case " << n;
+    worst_bent = std::max(worst_bent, wb);
+    ++n;
+  }
+  const double rms_bent = std::sqrt(sum2_bent / (4 * n));
+  std::printf(
+      "  bent tags: bent fit RMS %.4f px, worst %.4f px; flat fit %d of %d fitted, RMS %.3f px\n",
+      rms_bent, worst_bent, flat_fitted, n,
+      flat_fitted > 0 ? std::sqrt(sum2_flat / (4 * flat_fitted)) : 0.0);
+  EXPECT_LE(rms_bent, 0.05);
+  // Flat tags: the same corners with fit_bend as without, camera given or not.
+  TemplateRefineOptions no_camera;
+  no_camera.fit_bend = true;
+  const TagTemplateRefiner guessed("tag36h11", no_camera);
+  for (int k = 0; k < 4; ++k) {
+    const Case& c = cases[k];
+    const SingleTag tag = RenderBentTag(40 + k, c.size_m, 0.0, 0.0, Rot(c.roll, c.pitch, c.yaw),
+                                        Eigen::Vector3d(c.x, c.y, c.z), 2.0, 51 + k);
+    std::array<Eigen::Vector2d, 4> start = tag.truth;
+    for (auto& p : start) p += Eigen::Vector2d(off(rng), off(rng));
+    std::array<Eigen::Vector2d, 4> cf = start, cb = start, cg = start;
+    TemplateRefineStats sb;
+    ASSERT_TRUE(flat.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                            tag.image.width, 40 + k, &cf));
+    ASSERT_TRUE(bent.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                            tag.image.width, 40 + k, &cb, &sb));
+    ASSERT_TRUE(guessed.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                               tag.image.width, 40 + k, &cg));
+    EXPECT_EQ(cb, cf) << "flat case " << k;
+    EXPECT_EQ(cg, cf) << "flat case " << k;
+    EXPECT_TRUE(std::isinf(sb.bend_radius_cells));
+  }
 }
 
 // A tag predicted 5–8 px off and 6 % too large (a track after a few lost frames), blurred
