@@ -18,3 +18,8 @@ target_compile_definitions(kt_pezzack_table PRIVATE KT_SHARED_DATA_DIR="${KT_SHA
 add_executable(kt_board_corner_table board_corner_table.cc)
 target_link_libraries(kt_board_corner_table PRIVATE kinetrace::core kinetrace::calib
   kinetrace::synthetic kt_warnings)
+
+# Corner accuracy on tags bent round a limb: libapriltag, the flat and the bent pattern fit.
+add_executable(kt_bent_tag_table bent_tag_table.cc)
+target_link_libraries(kt_bent_tag_table PRIVATE kinetrace::core kinetrace::vision
+  kinetrace::synthetic apriltag::apriltag kt_warnings)

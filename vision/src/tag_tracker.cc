@@ -130,8 +130,8 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
     throw Error::Usage("TagTracker: pattern_search_min_correlation must be in −1…1");
   }
   if (options.refine_corners && options.template_refine && TagTemplateRefiner::Supports(family)) {
-    template_.emplace(family);
-    TemplateRefineOptions wide;
+    template_.emplace(family, options.template_fit);
+    TemplateRefineOptions wide = options.template_fit;
     wide.max_corner_shift_px = kSearchFitShiftPx;
     search_template_.emplace(family, wide);
   }

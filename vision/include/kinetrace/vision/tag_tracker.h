@@ -109,6 +109,11 @@ struct TagTrackerOptions {
   // (typically partly hidden) is dropped, as in reconstruct::ReconstructSession; a tag too small
   // or too near the image edge to fit keeps its edge-refined corners. Needs refine_corners.
   bool template_refine = true;
+  // With template_refine: the options of every whole-pattern fit the tracker runs (at the
+  // predicted corners, on each detection, and the pattern search's second fit); the pattern
+  // search's first fit takes them with max_corner_shift_px = kSearchFitShiftPx. Set fit_bend and
+  // the camera's intrinsics here for tags bent round a limb.
+  TemplateRefineOptions template_fit;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
   // and quadrant checks reject a wrong or absent tag, and one whose hidden part spoils a quadrant;
@@ -141,7 +146,8 @@ class TagTracker {
   // Throws kt::Error (kBadInput) for an unknown family, kUsage for impossible options
   // (redetect_interval < 1, region_search_interval < 1, full_frame_decimate < 1, negative
   // paddings, max_missed_frames or pattern_search_frames, min_white_black_diff outside 0…255,
-  // sharpening outside 0…16, pattern_search_min_correlation outside −1…1).
+  // sharpening outside 0…16, pattern_search_min_correlation outside −1…1, template_fit that
+  // TagTemplateRefiner rejects when the whole-pattern fit applies).
   explicit TagTracker(const std::string& family, const TagTrackerOptions& options = {});
 
   // The tags in the next frame (grey, row stride ≥ width), sorted by id; corners in full-frame
