@@ -1,5 +1,6 @@
 // kinetrace demo [--out DIR] [--cameras N] [--resolution WxH] [--seconds S] [--seed K]
-//   [--fault SPEC ...] [--threads N] [--track-tags] [--quiet]
+//   [--realism P] [--soft-tissue S] [--tag-bend-radius M] [--flat-tag-fit] [--fault SPEC ...]
+//   [--threads N] [--full-frame] [--quiet]
 //
 // The embedded demo: renders a short synthetic walking trial with calibration footage
 // (kinetrace synth), runs the whole pipeline on it as if it were recorded footage (kinetrace run,
@@ -55,6 +56,8 @@ struct DemoCli {
   bool quiet = false;
   std::string realism = "lab";
   double soft_tissue = 0.0;
+  double tag_bend_radius_m = 0.0;
+  bool flat_tag_fit = false;
 };
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
@@ -73,13 +76,14 @@ synthetic::SynthOptions DemoSynthOptions(const DemoCli& c) {
   synthetic::SynthOptions o = synthetic::DemoLabOptions(c.cameras, w, h, c.seconds, c.seed);
   synthetic::ApplyRealism(synthetic::ParseRealism(c.realism), &o);
   o.scene.soft_tissue = c.soft_tissue;
+  o.scene.tag_bend_radius_m = c.tag_bend_radius_m;
   for (const std::string& f : c.faults) o.scene.faults.push_back(synthetic::ParseFault(f));
   o.threads = c.threads;
   return o;
 }
 
 // Renders the synthetic session into `session_dir` (with a progress bar), switching tag
-// tracking off in its session.toml for --full-frame.
+// tracking off in its session.toml for --full-frame and the bent-tag fit for --flat-tag-fit.
 void WriteDemoSession(const DemoCli& c, const skeleton::Model& model, synthetic::SynthOptions o,
                       const std::string& session_dir) {
   {
@@ -88,10 +92,11 @@ void WriteDemoSession(const DemoCli& c, const skeleton::Model& model, synthetic:
     synthetic::WriteSyntheticSession(model, o, session_dir);
     progress.Finish();
   }
-  if (c.full_frame) {
+  if (c.full_frame || c.flat_tag_fit) {
     const std::string path = (fs::path(session_dir) / "session.toml").string();
     Session s = ReadSessionToml(path);
-    s.reconstruct_track_tags = false;
+    if (c.full_frame) s.reconstruct_track_tags = false;
+    if (c.flat_tag_fit) s.reconstruct_bent_tags = false;
     WriteSessionToml(s, path);
   }
 }
@@ -223,6 +228,8 @@ void WriteDemoJson(const DemoCli& c, const synthetic::SynthOptions& o, const fs:
   j["pelvis_translation_rmse_m"] = num(s.coordinates.translation_m);
   j["realism"] = c.realism;
   j["soft_tissue"] = c.soft_tissue;
+  j["tag_bend_radius_m"] = c.tag_bend_radius_m;
+  j["flat_tag_fit"] = c.flat_tag_fit;
   j["image_formation"] = synthetic::DescribeImageFormation(o);
   j["verdict"] = run.verdict ? reconstruct::ToString(*run.verdict) : "";
   j["fixed"] = run.fixed;
@@ -290,6 +297,13 @@ void RegisterDemo(CLI::App& app, Runner* runner) {
                   "tags moving against their bones (0 = rigid, 1 = typical walking; see synth "
                   "--soft-tissue); the scores stay against the bone-fixed truth")
       ->check(NumberWithin(0.0, 5.0));
+  cmd->add_option("--tag-bend-radius", o->tag_bend_radius_m,
+                  "tags bent round limbs of this radius (m; 0 = flat; see synth "
+                  "--tag-bend-radius); the session then fits each tag's bend")
+      ->check(NumberWithin(0.0, 10.0));
+  cmd->add_flag("--flat-tag-fit", o->flat_tag_fit,
+                "fit every tag as flat even when bent ([reconstruct] bent_tags = false), to "
+                "compare");
   cmd->add_option("--fault", o->faults, "inject a fault as in `kinetrace synth --fault`");
   AddThreadsOption(cmd, &o->threads);
   cmd->add_flag("--full-frame", o->full_frame,

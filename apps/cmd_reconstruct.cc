@@ -194,6 +194,7 @@ int RunReconstruct(const ReconstructCli& c) {
   options.reconstruct.threads = c.threads;
   options.reconstruct.track_tags =
       !c.full_frame && (c.track_tags || session.reconstruct_track_tags);
+  options.reconstruct.fit_tag_bend = session.reconstruct_bent_tags;
   Progress progress("reconstruct", c.quiet);
   options.reconstruct.progress = [&progress](long done, long total) {
     progress.Update(done, total);

@@ -246,9 +246,12 @@ void ParseReconstruct(const Reader& r, const toml::node* rn, Session* out) {
   Session& s = *out;
   const toml::table* t = rn->as_table();
   if (t == nullptr) r.Fail(rn, "reconstruct must be a table");
-  r.OnlyKeys(*t, "[reconstruct]", {"track_tags"});
+  r.OnlyKeys(*t, "[reconstruct]", {"track_tags", "bent_tags"});
   if (const auto* n = t->get("track_tags")) {
     s.reconstruct_track_tags = r.Bool(*n, "reconstruct.track_tags");
+  }
+  if (const auto* n = t->get("bent_tags")) {
+    s.reconstruct_bent_tags = r.Bool(*n, "reconstruct.bent_tags");
   }
 }
 
@@ -375,7 +378,8 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
   os << "joint = " << (s.smoothing_joint ? "true" : "false")
      << "\nmax_gap_s = " << TomlFloat(s.smoothing_max_gap_s)
      << "\nmin_bridge_run = " << s.smoothing_min_bridge_run << "\n";
-  os << "\n[reconstruct]\ntrack_tags = " << (s.reconstruct_track_tags ? "true" : "false") << "\n";
+  os << "\n[reconstruct]\ntrack_tags = " << (s.reconstruct_track_tags ? "true" : "false")
+     << "\nbent_tags = " << (s.reconstruct_bent_tags ? "true" : "false") << "\n";
   os << "\n[diagnose]\nfix = " << (s.diagnose_fix ? "true" : "false")
      << "\ncontinue_on_systematic = " << (s.continue_on_systematic ? "true" : "false") << "\n";
   return os.str();

@@ -165,6 +165,7 @@ void RunReconstruct(RunContext& c, StageRecord* record) {
   ReconstructStageOptions o;
   o.reconstruct.threads = c.options.threads;
   o.reconstruct.track_tags = c.session.reconstruct_track_tags;
+  o.reconstruct.fit_tag_bend = c.session.reconstruct_bent_tags;
   o.reconstruct.progress = c.Progress(Stage::kReconstruct);
   const ReconstructStageResult r = ReconstructStage(c.session, c.layout, o);
   record->summary = r.summary_line;

@@ -84,7 +84,8 @@ std::string StageSettings(Stage stage, const Session& s) {
       }
       break;
     case Stage::kReconstruct:
-      os << "fps " << Exact(s.fps) << "\ntrack_tags " << s.reconstruct_track_tags << "\n";
+      os << "fps " << Exact(s.fps) << "\ntrack_tags " << s.reconstruct_track_tags << "\nbent_tags "
+         << s.reconstruct_bent_tags << "\n";
       for (const SessionCamera& c : s.cameras) {
         os << "camera " << c.name << " " << Identity(c.trial) << " " << c.frame_offset << " "
            << Exact(c.time_offset_s) << " " << Identity(c.timestamps) << "\n";

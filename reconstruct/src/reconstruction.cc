@@ -71,16 +71,33 @@ std::vector<double> ReadTimestamps(const std::string& path) {
   return out;
 }
 
-// Every frame of one camera's footage, in order: tracked (TagTracker) or detected per frame
-// with the optional whole-pattern fit. Every frame also goes to `inspector`; `done` counts the
-// frames read.
+// The whole-pattern fit's options for camera `cam` (its pinhole intrinsics, px, OpenCV's
+// convention as its images): `base` with fit_bend also set by options.fit_tag_bend.
+vision::TemplateRefineOptions CameraTemplateFit(const vision::TemplateRefineOptions& base,
+                                                const ReconstructOptions& options,
+                                                const Camera& cam) {
+  vision::TemplateRefineOptions fit = base;
+  fit.fit_bend = fit.fit_bend || options.fit_tag_bend;
+  fit.camera_fx = cam.fx();
+  fit.camera_fy = cam.fy();
+  fit.camera_cx = cam.cx();
+  fit.camera_cy = cam.cy();
+  return fit;
+}
+
+// Every frame of one camera's footage (`cam`, its calibration), in order: tracked (TagTracker)
+// or detected per frame with the optional whole-pattern fit. Every frame also goes to
+// `inspector`; `done` counts the frames read.
 std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
-    vision::FrameReader* reader, const MarkerMap& map, const ReconstructOptions& options,
-    vision::FootageInspector* inspector, std::atomic<long>* done) {
+    vision::FrameReader* reader, const Camera& cam, const MarkerMap& map,
+    const ReconstructOptions& options, vision::FootageInspector* inspector,
+    std::atomic<long>* done) {
   std::vector<std::vector<vision::TagDetection>> out;
   vision::Frame frame;
   if (options.track_tags) {
-    vision::TagTracker tracker(map.family, options.tracking);
+    vision::TagTrackerOptions tracking = options.tracking;
+    tracking.template_fit = CameraTemplateFit(tracking.template_fit, options, cam);
+    vision::TagTracker tracker(map.family, tracking);
     while (reader->Next(&frame)) {
       inspector->Add(frame);
       out.push_back(tracker.Track(frame.pixels.data(), frame.width, frame.height, frame.width));
@@ -91,7 +108,7 @@ std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
     std::optional<vision::TagTemplateRefiner> refiner;
     if (options.template_refine && options.detection.refine_corners &&
         vision::TagTemplateRefiner::Supports(map.family)) {
-      refiner.emplace(map.family);
+      refiner.emplace(map.family, CameraTemplateFit({}, options, cam));
     }
     while (reader->Next(&frame)) {
       inspector->Add(frame);
@@ -485,9 +502,11 @@ std::vector<vision::FrameReader> OpenTrialFootage(const Session& session, const 
 }
 
 // Detects the tags per camera (cameras in parallel; each camera's frames in order), reporting
-// progress against `total` frames; `checks` receives each camera's footage check
+// progress against `total` frames; session camera c is rig camera rig_index[c] (its intrinsics
+// for the whole-pattern fit); `checks` receives each camera's footage check
 // (vision::FootageInspector over the same decode pass; its errors are thrown in camera order).
-PerCameraDetections DetectTrialFootage(const Session& session, const MarkerMap& map,
+PerCameraDetections DetectTrialFootage(const Session& session, const Rig& rig,
+                                       const std::vector<int>& rig_index, const MarkerMap& map,
                                        const ReconstructOptions& options,
                                        std::vector<vision::FrameReader>& readers, long total,
                                        std::vector<vision::FootageCheck>* checks) {
@@ -502,7 +521,8 @@ PerCameraDetections DetectTrialFootage(const Session& session, const MarkerMap& 
   try {
     ParallelFor(nc, parallel, [&](long first, long last) {
       for (long c = first; c < last; ++c) {
-        per_camera[c] = DetectCameraFootage(&readers[c], map, options, &inspectors[c], &done);
+        per_camera[c] = DetectCameraFootage(&readers[c], rig.camera(rig_index[c]), map, options,
+                                            &inspectors[c], &done);
       }
     });
   } catch (const std::exception& e) {
@@ -680,7 +700,7 @@ ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
   }
   std::vector<vision::FootageCheck> checks;
   PerCameraDetections per_camera =
-      DetectTrialFootage(session, map, options, readers, total, &checks);
+      DetectTrialFootage(session, rig, rig_index, map, options, readers, total, &checks);
   const double seconds_detect =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 

@@ -263,7 +263,7 @@ std::vector<skeleton::RigidTransform> CalibrationBoardPoses(const SynthOptions& 
 }
 
 // Writes session.toml: cameras, footage paths, the world frame (the board lying on the floor in
-// frame `floor_frame`) and the subject's tags.
+// frame `floor_frame`) and the subject's tags ([reconstruct] bent_tags when the scene bends them).
 void WriteSessionFile(const skeleton::Model& model, const SynthOptions& o, const Scene& scene,
                       const fs::path& root, int floor_frame, int cal_frames) {
   const int nc = static_cast<int>(scene.true_rig.size());
@@ -294,6 +294,8 @@ void WriteSessionFile(const skeleton::Model& model, const SynthOptions& o, const
     }
   }
   s.model_builtin = "lower_body";
+  // Tags bent round the segments in the footage: a lab that sticks its tags on limbs says so.
+  s.reconstruct_bent_tags = o.scene.tag_bend_radius_m > 0.0;
   WriteSessionToml(s, (root / "session.toml").string());
 }
 

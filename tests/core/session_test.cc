@@ -94,6 +94,41 @@ TEST(Session, ParsesTheDocumentedExample) {
           .reconstruct_track_tags);
 }
 
+TEST(Session, BentTags) {
+  const std::string head = "[session]\nfps = 60\n[[camera]]\nname = \"a\"\n";
+  EXPECT_FALSE(ParseSessionToml(kExample, "s.toml").reconstruct_bent_tags);  // the default
+  EXPECT_FALSE(ParseSessionToml(head, "s.toml").reconstruct_bent_tags);
+  EXPECT_FALSE(ParseSessionToml(head + "[reconstruct]\ntrack_tags = false\n", "s.toml")
+                   .reconstruct_bent_tags);
+  const Session bent = ParseSessionToml(head + "[reconstruct]\nbent_tags = true\n", "s.toml");
+  EXPECT_TRUE(bent.reconstruct_bent_tags);
+  EXPECT_TRUE(bent.reconstruct_track_tags);  // untouched
+  EXPECT_FALSE(ParseSessionToml(head + "[reconstruct]\nbent_tags = false\n", "s.toml")
+                   .reconstruct_bent_tags);
+  try {
+    ParseSessionToml(head + "[reconstruct]\nbent_tags = \"yes\"\n", "s.toml");
+    ADD_FAILURE() << "accepted a string for bent_tags";
+  } catch (const kt::Error& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(e.kind(), kt::Error::Kind::kBadInput) << m;
+    EXPECT_NE(m.find("s.toml"), std::string::npos) << m;
+    EXPECT_NE(m.find("reconstruct.bent_tags must be true or false"), std::string::npos) << m;
+  }
+}
+
+TEST(Session, BentTagsRoundTripThroughAFile) {
+  kt::testing::TempDir dir;
+  const std::string path = (dir.path() / "session.toml").string();
+  Session s = ParseSessionToml(kExample, path);
+  for (const bool bent : {true, false}) {
+    s.reconstruct_bent_tags = bent;
+    WriteSessionToml(s, path);
+    const Session t = ReadSessionToml(path);
+    EXPECT_EQ(t.reconstruct_bent_tags, bent);
+    EXPECT_TRUE(t.reconstruct_track_tags);
+  }
+}
+
 TEST(Session, RoundTripThroughAFile) {
   kt::testing::TempDir dir;
   const std::string path = (dir.path() / "session.toml").string();

@@ -23,6 +23,7 @@ TEST(ReconstructSession, RenderedFootageGivesMillimetreLandmarks) {
   const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
   synthetic::WriteSyntheticSession(model, o, dir.path().string());
   const Session session = ReadSessionToml(dir.file("session.toml"));
+  EXPECT_FALSE(session.reconstruct_bent_tags);  // flat tags
   const Rig rig = ReadCalibrationToml(dir.file("calibration_true.toml"));
   ReconstructOptions ro;
   ro.threads = 2;
@@ -113,6 +114,53 @@ TEST(ReconstructSession, TrackedDetectionIsThreadIndependent) {
   EXPECT_GE(nt, np * 9 / 10);  // measured 295 of 304
   EXPECT_GT(t1.summary.valid_fraction, 0.8 * p.summary.valid_fraction);
   EXPECT_LT(t1.summary.median_rms_px, 0.5);
+}
+
+long Detections(const ReconstructionResult& r) {
+  long n = 0;
+  for (long d : r.summary.detections_per_camera) n += d;
+  return n;
+}
+
+// Tags bent round the segments: the synthetic session says bent_tags, and fit_tag_bend reaches
+// the whole-pattern fits of the tracker and of the plain detection (with each camera's
+// intrinsics): flat fits reject bent tags that bent fits keep (measured on 80 mm tags round
+// 15 cm: 73 → 83 detections tracked, 84 → 91 plain). Thread-independent.
+TEST(ReconstructSession, FitTagBendKeepsBentTags) {
+  kt::testing::TempDir dir;
+  synthetic::SynthOptions o;
+  o.scene.seconds = 0.2;
+  o.scene.rig.cameras = 3;
+  o.scene.tag_bend_radius_m = 0.15;
+  o.render_calibration = false;
+  o.threads = 2;
+  const skeleton::Model model = skeleton::BuiltinLowerBodyModel({1.75, 0.08, 0});
+  synthetic::WriteSyntheticSession(model, o, dir.path().string());
+  const Session session = ReadSessionToml(dir.file("session.toml"));
+  EXPECT_TRUE(session.reconstruct_bent_tags);
+  const Rig rig = ReadCalibrationToml(dir.file("calibration_true.toml"));
+  for (const bool track : {true, false}) {
+    ReconstructOptions flat;
+    flat.track_tags = track;
+    flat.threads = 2;
+    const ReconstructionResult f = ReconstructSession(session, rig, flat);
+    ReconstructOptions bent = flat;
+    bent.fit_tag_bend = session.reconstruct_bent_tags;
+    const ReconstructionResult b2 = ReconstructSession(session, rig, bent);
+    bent.threads = 1;
+    const ReconstructionResult b1 = ReconstructSession(session, rig, bent);
+    std::printf(
+        "  %s: flat fits %ld detections, valid %.0f %%, median RMS %.3f px, detect %.2f s; "
+        "bent fits %ld, valid %.0f %%, median RMS %.3f px, detect %.2f s\n",
+        track ? "tracked" : "plain", Detections(f), 100 * f.summary.valid_fraction,
+        f.summary.median_rms_px, f.summary.seconds_detect, Detections(b2),
+        100 * b2.summary.valid_fraction, b2.summary.median_rms_px, b2.summary.seconds_detect);
+    EXPECT_GT(Detections(b2), Detections(f));
+    ASSERT_EQ(b1.observations.size(), b2.observations.size());
+    for (std::size_t i = 0; i < b1.observations.size(); ++i) {
+      EXPECT_EQ(b1.observations[i].pixel, b2.observations[i].pixel);
+    }
+  }
 }
 
 }  // namespace

@@ -217,8 +217,12 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
         n, edge, cells, ok_flat ? "fitted" : "rejected", ok_flat ? wf : 0.0, sf.rms_dn, wb,
         sb.rms_dn, sb.bend_radius_cells);
     EXPECT_LT(wb, 0.1) << "case " << n;
-    if (ok_flat) EXPECT_GT(wf, 0.15) << "case " << n;
-    if (edge > 40.0) EXPECT_NEAR(sb.bend_radius_cells / cells, 1.0, 0.3) << "case " << n;
+    if (ok_flat) {
+      EXPECT_GT(wf, 0.15) << "case " << n;
+    }
+    if (edge > 40.0) {
+      EXPECT_NEAR(sb.bend_radius_cells / cells, 1.0, 0.3) << "case " << n;
+    }
     worst_bent = std::max(worst_bent, wb);
     ++n;
   }

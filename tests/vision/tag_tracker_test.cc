@@ -437,6 +437,41 @@ TEST(TagTracker, SegmentOcclusionWithRedetectOnLoss) {
   EXPECT_GE(s.detected, s1.detected * 2 / 3);
 }
 
+// TagTrackerOptions::template_fit reaches every whole-pattern fit the tracker runs: with a
+// residual bound no fit meets (and no tag too small to fit), every fit is rejected, so no tag is
+// found by fitting at the prediction or by the pattern search and every detection is dropped;
+// the defaults find tags on every frame. Options the fit refuses are refused by the tracker.
+TEST(TagTracker, TemplateFitOptionsReachTheFits) {
+  const RenderedClip& clip = WalkClip();
+  TagTracker::Stats st_default;
+  const Detections found = RunTracker(clip, {}, &st_default);
+  long found_tags = 0;
+  for (const auto& f : found) found_tags += static_cast<long>(f.size());
+  EXPECT_GT(found_tags, 100);
+  EXPECT_GT(st_default.fitted, 0);
+  TagTrackerOptions o;
+  o.template_fit.max_rms_fraction = 1e-9;
+  o.template_fit.min_edge_px = 0.0;
+  TagTracker::Stats st;
+  const Detections none = RunTracker(clip, o, &st);
+  ASSERT_EQ(none.size(), clip.frames.size());
+  for (std::size_t f = 0; f < none.size(); ++f) EXPECT_TRUE(none[f].empty()) << "frame " << f;
+  EXPECT_EQ(st.fitted, 0);
+  EXPECT_EQ(st.searched, 0);
+  EXPECT_GT(st.full_frame_passes + st.regions, 0);  // libapriltag still ran
+  // Without the whole-pattern fit the options are unused.
+  o.template_refine = false;
+  const Detections edges = RunTracker(clip, o);
+  long edge_tags = 0;
+  for (const auto& f : edges) edge_tags += static_cast<long>(f.size());
+  EXPECT_GT(edge_tags, 100);
+  o = {};
+  o.template_fit.max_iterations = 0;
+  EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
+  o.template_refine = false;
+  EXPECT_NO_THROW(TagTracker("tag36h11", o));
+}
+
 TEST(TagTracker, RejectsBadOptionsAndInput) {
   TagTrackerOptions o;
   o.redetect_interval = 0;

@@ -50,6 +50,8 @@
 //   track_tags = true                   # track tags between frames (≈ 10× faster detection,
 //                                       # 98–100 % of the full-frame detections); false:
 //                                       # full-frame detection of every frame
+//   bent_tags = false                   # tags stuck on limbs, bent round them: the corner fit
+//                                       # also fits each tag's bend (≈ 3× its cost)
 //
 //   [diagnose]
 //   fix = false                         # apply safe corrections and re-triangulate
@@ -113,6 +115,7 @@ struct Session {
   int smoothing_min_bridge_run = 3;  // see smoothing::SeriesSmoothingOptions::min_bridge_run
 
   bool reconstruct_track_tags = true;
+  bool reconstruct_bent_tags = false;  // see reconstruct::ReconstructOptions::fit_tag_bend
   bool diagnose_fix = false;
   bool continue_on_systematic = false;
 

@@ -150,6 +150,12 @@ struct ReconstructOptions {
   // the corner error about 6× (RMS ≈ 0.28 → 0.044 px vs truth). A tag whose fit ran but was
   // rejected (see TagTemplateRefiner::Refine) is dropped.
   bool template_refine = true;
+  // Tags stuck on limbs are bent round them: the whole-pattern fit (the tracker's and the plain
+  // detection's) also fits each tag's bend (vision::TemplateRefineOptions::fit_bend) with each
+  // camera's intrinsics from the calibration; costs about 3× the fit on flat tags. The tracker's
+  // other fit options stay tracking.template_fit's (whose fit_bend also turns it on for the
+  // tracker; its intrinsics are replaced by the calibration's).
+  bool fit_tag_bend = false;
   int threads = 0;  // 0 = all cores; results do not depend on it
   // (frames decoded, total) from the calling thread.
   std::function<void(long, long)> progress;

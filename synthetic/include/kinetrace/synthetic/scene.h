@@ -49,7 +49,8 @@ struct SceneOptions {
   // radius (m) along its segment's long axis (LimbBend; flat where that axis is within 30° of the
   // tag's normal). 0 = flat tags. The radius must let every tag's quad with its white border
   // stay within a quarter turn of the axis. The scene's model, footage and truth carry the bent
-  // corners (the tag centre stays on its tangent plane); the session file keeps flat tags.
+  // corners (the tag centre stays on its tangent plane); the session's model keeps flat tags (its
+  // [reconstruct] bent_tags says they are bent).
   double tag_bend_radius_m = 0.0;
   std::string motion = "walk";  // "walk" or "impact"
   WalkOptions walk;
