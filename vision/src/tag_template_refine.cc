@@ -457,7 +457,6 @@ class Fit {
     const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
                  g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
     bool inside = true;
-    const Lanes zero = {};
     for (int k0 = 0; k0 < padded; k0 += kLanes) {
       Lanes x, y;
       Load(&pixels.x[k0], x);
@@ -468,31 +467,42 @@ class Fit {
       const Lanes sv = (g10 * x + g11 * y + g12) * iw;
       const Lanes a00 = (g00 - su * g20) * iw, a01 = (g01 - su * g21) * iw;
       const Lanes a10 = (g10 - sv * g20) * iw, a11 = (g11 - sv * g21) * iw;
-      const Lanes qx = se2 * (a00 * a00 + a01 * a01), qy = se2 * (a10 * a10 + a11 * a11);
-      Lanes sx, sy;
-      for (int l = 0; l < kLanes; ++l) {
-        sx[l] = std::sqrt(qx[l]);
-        sy[l] = std::sqrt(qy[l]);
-      }
-      // rho = std::clamp(cr, −0.9, 0.9) (a NaN stays NaN).
-      const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
-      const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
-      const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
-      LaneInts kx0, ky0;
-      CellBounds(wv, su, sv, sx, sy, kx0, ky0, inside, nbx, nby);
-      Store(su, &scratch->su[k0]);
-      Store(sv, &scratch->sv[k0]);
-      Store(a00, &scratch->a00[k0]);
-      Store(a01, &scratch->a01[k0]);
-      Store(a10, &scratch->a10[k0]);
-      Store(a11, &scratch->a11[k0]);
-      Store(sx, &scratch->sx[k0]);
-      Store(sy, &scratch->sy[k0]);
-      Store(rho, &scratch->rho[k0]);
-      std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
-      std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
+      StoreFootprint(k0, wv, su, sv, a00, a01, a10, a11, se2, scratch, inside, nbx, nby);
     }
     return inside;
+  }
+
+  // Stores the pattern position (su, sv) and ∂s/∂x (a00 … a11) of the lane group at pixel k0 with
+  // its blur footprint in cells for an image blur variance se2 (σ_u, σ_v, correlation ρ clamped
+  // to [−0.9, 0.9], a NaN staying NaN) and the footprint's first cell bounds (CellBounds, w the
+  // pixels' homogeneous depth).
+  KT_PASS_INLINE void StoreFootprint(int k0, const Lanes& w, const Lanes& su, const Lanes& sv,
+                                     const Lanes& a00, const Lanes& a01, const Lanes& a10,
+                                     const Lanes& a11, double se2, Scratch* scratch, bool& inside,
+                                     int& nbx, int& nby) const {
+    const Lanes zero = {};
+    const Lanes qx = se2 * (a00 * a00 + a01 * a01), qy = se2 * (a10 * a10 + a11 * a11);
+    Lanes sx, sy;
+    for (int l = 0; l < kLanes; ++l) {
+      sx[l] = std::sqrt(qx[l]);
+      sy[l] = std::sqrt(qy[l]);
+    }
+    const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
+    const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
+    const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
+    LaneInts kx0, ky0;
+    CellBounds(w, su, sv, sx, sy, kx0, ky0, inside, nbx, nby);
+    Store(su, &scratch->su[k0]);
+    Store(sv, &scratch->sv[k0]);
+    Store(a00, &scratch->a00[k0]);
+    Store(a01, &scratch->a01[k0]);
+    Store(a10, &scratch->a10[k0]);
+    Store(a11, &scratch->a11[k0]);
+    Store(sx, &scratch->sx[k0]);
+    Store(sy, &scratch->sy[k0]);
+    Store(rho, &scratch->rho[k0]);
+    std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
+    std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
   }
 
   // Footprints for a bent tag: each pixel's pattern position s solves H s̃ + z(s) g = ω x̃ (x̃ =
@@ -510,7 +520,6 @@ class Fit {
     const double b0 = bend.b0, b1 = bend.b1, b2 = bend.b2, half = bend.half;
     const double trace24 = (b0 + b2) / 24.0;
     bool inside = true;
-    const Lanes zero = {};
     for (int k0 = 0; k0 < padded; k0 += kLanes) {
       Lanes x, y;
       Load(&pixels.x[k0], x);
@@ -550,29 +559,8 @@ class Fit {
       const Lanes j10 = (dyu - y * dzu) * iom, j11 = (dyv - y * dzv) * iom;
       const Lanes idet = 1.0 / (j00 * j11 - j01 * j10);
       const Lanes a00 = j11 * idet, a01 = -j01 * idet, a10 = -j10 * idet, a11 = j00 * idet;
-      const Lanes qx = se2 * (a00 * a00 + a01 * a01), qy = se2 * (a10 * a10 + a11 * a11);
-      Lanes sx, sy;
-      for (int l = 0; l < kLanes; ++l) {
-        sx[l] = std::sqrt(qx[l]);
-        sy[l] = std::sqrt(qy[l]);
-      }
-      const Lanes cr = se2 * (a00 * a10 + a01 * a11) / (sx * sy);
-      const Lanes cr_top = 0.9 < cr ? zero + 0.9 : cr;
-      const Lanes rho = cr < -0.9 ? zero - 0.9 : cr_top;
-      LaneInts kx0, ky0;
-      CellBounds(om, su, sv, sx, sy, kx0, ky0, inside, nbx, nby);
-      Store(su, &scratch->su[k0]);
-      Store(sv, &scratch->sv[k0]);
-      Store(a00, &scratch->a00[k0]);
-      Store(a01, &scratch->a01[k0]);
-      Store(a10, &scratch->a10[k0]);
-      Store(a11, &scratch->a11[k0]);
-      Store(sx, &scratch->sx[k0]);
-      Store(sy, &scratch->sy[k0]);
-      Store(rho, &scratch->rho[k0]);
+      StoreFootprint(k0, om, su, sv, a00, a01, a10, a11, se2, scratch, inside, nbx, nby);
       Store(om, &scratch->om[k0]);
-      std::memcpy(&scratch->kx0[k0], &kx0, sizeof kx0);
-      std::memcpy(&scratch->ky0[k0], &ky0, sizeof ky0);
     }
     return inside;
   }
