@@ -813,6 +813,25 @@ struct FitCamera {
   Eigen::Matrix3d K_inv = Eigen::Matrix3d::Identity();
 };
 
+// The camera matrix K of the image moved to a fit's origin (ox, oy).
+FitCamera CameraAt(const Eigen::Matrix3d& K, double ox, double oy) {
+  FitCamera cam;
+  cam.K = K;
+  cam.K(0, 2) -= ox;
+  cam.K(1, 2) -= oy;
+  cam.K_inv = cam.K.inverse();
+  return cam;
+}
+
+// Image corners into a parameter vector's p(0 … 7), relative to the origin (ox, oy).
+template <typename V>
+void SetCorners(const std::array<Eigen::Vector2d, 4>& corners, double ox, double oy, V* p) {
+  for (int k = 0; k < 4; ++k) {
+    (*p)(2 * k) = corners[k].x() - ox;
+    (*p)(2 * k + 1) = corners[k].y() - oy;
+  }
+}
+
 // g of a bent tag: with M = K⁻¹ H = μ [c r1, c r2, ·] (c the cell size, r1, r2 the plane's axes),
 // the normal r3 = r1 × r2 at H's scale is μ c r3 = (m0 × m1) / (μ c), μ's sign that of the tag
 // centre's depth. False when the geometry is degenerate.
@@ -1090,11 +1109,13 @@ bool LmIteration(const Fit& fit, const FitCamera& cam, const PixelSet& pixels, d
   for (int k = 9; k < S; ++k) q(k) = std::clamp(q(k), -kMaxBend, kMaxBend);
   double step = 0.0;
   for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
+  Geometry geo_new;
+  const bool valid = MakeGeometry<S>(n, q, cam, &geo_new);
   if constexpr (S == kBentShape) {
     // A bend's step moves the corners too: the largest move of the bent corners counts.
-    Geometry at_p, at_q;
-    if (MakeGeometry<S>(n, s->p, cam, &at_p) && MakeGeometry<S>(n, q, cam, &at_q)) {
-      const auto cp = CornersOf(at_p, n), cq = CornersOf(at_q, n);
+    Geometry at_p;
+    if (valid && MakeGeometry<S>(n, s->p, cam, &at_p)) {
+      const auto cp = CornersOf(at_p, n), cq = CornersOf(geo_new, n);
       for (int k = 0; k < 4; ++k) step = std::max(step, (cq[k] - cp[k]).cwiseAbs().maxCoeff());
     }
   }
@@ -1102,17 +1123,14 @@ bool LmIteration(const Fit& fit, const FitCamera& cam, const PixelSet& pixels, d
   // than the tolerance, so whether it lowers the cost no longer matters (the cost reported is
   // the one before it).
   if (step < tol) {
-    Geometry geo_last;
-    if (MakeGeometry<S>(n, q, cam, &geo_last)) s->p = q;
+    if (valid) s->p = q;
     s->converged = true;
     return false;
   }
   // The cost at the new geometry with its best grey levels (never above the step's levels).
-  Geometry geo_new;
   PassSums<S> sums_new;
   s->scratch_at_p = false;  // a pass that fails part-way has overwritten the scratch too
-  bool ok = MakeGeometry<S>(n, q, cam, &geo_new) &&
-            PassAt<S>(fit, geo_new, q(8), pixels, &sums_new, scratch);
+  bool ok = valid && PassAt<S>(fit, geo_new, q(8), pixels, &sums_new, scratch);
   double cost_new = 0.0;
   if (ok) {
     double lo = q(L::kLo), hi = q(L::kHi);
@@ -1287,20 +1305,12 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   const int n = fit.n();
   const PixelSet& pixels = *fp.pixels;
   LmState<S> lm;
-  const std::array<Eigen::Vector2d, 4>& from = seed != nullptr ? seed->plane_corners : start;
-  for (int k = 0; k < 4; ++k) {
-    lm.p(2 * k) = from[k].x() - fp.ox;
-    lm.p(2 * k + 1) = from[k].y() - fp.oy;
-  }
+  SetCorners(seed != nullptr ? seed->plane_corners : start, fp.ox, fp.oy, &lm.p);
   lm.p(8) = seed != nullptr ? seed->blur_px : options.initial_blur_px;
   if constexpr (S == kBentShape) {
     for (int k = 0; k < 3; ++k) lm.p(9 + k) = seed != nullptr ? seed->bend[k] : 0.0;
   }
-  FitCamera cam;
-  cam.K = K;
-  cam.K(0, 2) -= fp.ox;
-  cam.K(1, 2) -= fp.oy;
-  cam.K_inv = cam.K.inverse();
+  const FitCamera cam = CameraAt(K, fp.ox, fp.oy);
   Geometry geo;
   if (!MakeGeometry<S>(n, lm.p, cam, &geo)) return result;
   // One pass per geometry; its sums give the best grey levels (the photometric start), the cost
@@ -1363,20 +1373,12 @@ bool SeedWithBend(int n, const Eigen::Matrix3d& K, const FitPixels& fp,
                   const std::array<Eigen::Vector2d, 4>& corners, double blur, double b0, double b1,
                   double b2, FitResult* seed) {
   Vec<kBentShape> p = Vec<kBentShape>::Zero();
-  for (int k = 0; k < 4; ++k) {
-    p(2 * k) = corners[k].x() - fp.ox;
-    p(2 * k + 1) = corners[k].y() - fp.oy;
-  }
+  SetCorners(corners, fp.ox, fp.oy, &p);
   p(9) = b0;
   p(10) = b1;
   p(11) = b2;
-  FitCamera cam;
-  cam.K = K;
-  cam.K(0, 2) -= fp.ox;
-  cam.K(1, 2) -= fp.oy;
-  cam.K_inv = cam.K.inverse();
   Geometry geo;
-  if (!MakeGeometry<kBentShape>(n, p, cam, &geo)) return false;
+  if (!MakeGeometry<kBentShape>(n, p, CameraAt(K, fp.ox, fp.oy), &geo)) return false;
   const std::array<Eigen::Vector2d, 4> bent = CornersOf(geo, n);
   for (int k = 0; k < 4; ++k) {
     const Eigen::Vector2d moved = corners[k] - (bent[k] - Eigen::Vector2d(p(2 * k), p(2 * k + 1)));
@@ -1399,18 +1401,10 @@ FitResult RefitBent(const TemplateRefineOptions& o, const TagCellPattern& pat,
   const int n = pat.width_at_border;
   const int b = (pat.total_width - n) / 2;
   Vec<kBentShape> p = Vec<kBentShape>::Zero();
-  for (int k = 0; k < 4; ++k) {
-    p(2 * k) = bent.plane_corners[k].x() - fp.ox;
-    p(2 * k + 1) = bent.plane_corners[k].y() - fp.oy;
-  }
+  SetCorners(bent.plane_corners, fp.ox, fp.oy, &p);
   for (int k = 0; k < 3; ++k) p(9 + k) = bent.bend[k];
-  FitCamera cam;
-  cam.K = K;
-  cam.K(0, 2) -= fp.ox;
-  cam.K(1, 2) -= fp.oy;
-  cam.K_inv = cam.K.inverse();
   Geometry geo;
-  if (!MakeGeometry<kBentShape>(n, p, cam, &geo)) return FitResult();
+  if (!MakeGeometry<kBentShape>(n, p, CameraAt(K, fp.ox, fp.oy), &geo)) return FitResult();
   thread_local PixelSet again;
   const double blur = o.initial_blur_px;
   const double se = std::sqrt(std::max(1.0, blur * blur) + 1.0 / 12.0);
