@@ -23,3 +23,9 @@ target_link_libraries(kt_board_corner_table PRIVATE kinetrace::core kinetrace::c
 add_executable(kt_bent_tag_table bent_tag_table.cc)
 target_link_libraries(kt_bent_tag_table PRIVATE kinetrace::core kinetrace::vision
   kinetrace::synthetic apriltag::apriltag kt_warnings)
+
+# Corner accuracy on tags smeared by their motion: libapriltag, the pattern fit with and without
+# the tag's motion.
+add_executable(kt_smear_tag_table smear_tag_table.cc)
+target_link_libraries(kt_smear_tag_table PRIVATE kinetrace::core kinetrace::vision
+  kinetrace::synthetic apriltag::apriltag kt_warnings)

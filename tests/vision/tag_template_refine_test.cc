@@ -14,6 +14,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/synthetic/planar_object.h"
+#include "kinetrace/synthetic/tag_texture.h"
 #include "rendered_clip.h"
 
 namespace kt::vision {
@@ -254,6 +255,140 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
     EXPECT_EQ(cg, cf) << "flat case " << k;
     EXPECT_TRUE(std::isinf(sb.bend_radius_cells));
   }
+}
+
+// One tag36h11 tag in front of a 1280 × 720 pinhole camera (f = 1100 px), centre at `t` at the
+// exposure's middle, moving parallel to the image plane so that its image travels `smear` (px)
+// during the exposure: the mean of sub-exposures 0.2 px apart (a continuous smear), blur σ 0.7 px.
+// The truth is the corners at the exposure's middle.
+SingleTag RenderSmearedTag(int id, double size_m, const Eigen::Matrix3d& rotation,
+                           const Eigen::Vector3d& t, const Eigen::Vector2d& smear, double noise,
+                           std::uint64_t seed) {
+  const Camera cam("c", 1280, 720, 1100.0, 1100.0, 639.5, 359.5, 0.0,
+                   DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const synthetic::Renderer renderer(cam, 1);
+  const synthetic::TagPattern pattern = synthetic::MakeTagPattern("tag36h11", id);
+  const Eigen::Vector3d travel = t.z() / cam.fx() * Eigen::Vector3d(smear.x(), smear.y(), 0.0);
+  const int subs = 1 + static_cast<int>(std::ceil(smear.norm() / 0.2));
+  std::vector<std::vector<synthetic::PlanarObject>> exposures;
+  for (int k = 0; k < subs; ++k) {
+    const double f = (k + 0.5) / subs - 0.5;
+    exposures.push_back({synthetic::MakeTagObject(pattern, size_m, rotation, t + f * travel)});
+  }
+  synthetic::RenderOptions ro;
+  ro.supersampling = 6;
+  ro.blur_sigma_px = 0.7;
+  ro.noise_sigma_dn = noise;
+  ro.seed = seed;
+  ro.background_dn = 120.0f;
+  SingleTag out;
+  out.image = renderer.RenderMotionBlurred(exposures, ro);
+  const auto world = synthetic::TagCornersWorld(size_m, rotation, t);
+  for (int k = 0; k < 4; ++k) out.truth[k] = *cam.Project(world[k]);
+  return out;
+}
+
+// Tags smeared by 4–9 px of motion (the webcam's fast feet): with the track's motion (3 × the
+// smear: an exposure of a third of the frame interval) the fit models the smear and lands on the
+// exposure's middle; the isotropic fit is off by several tenths of a pixel or rejected. A still
+// tag given a motion keeps the isotropic fit's corners.
+TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
+  const TagTemplateRefiner refiner("tag36h11");
+  struct Case {
+    double size_m, smear_px, heading_deg, yaw, pitch, roll, x, y, z;
+  };
+  const Case cases[] = {
+      {0.06, 5.0, 20.0, 35.0, -20.0, 30.0, 0.10, -0.05, 2.0},
+      {0.06, 7.0, 100.0, -30.0, 25.0, 10.0, -0.20, 0.10, 2.2},
+      {0.08, 9.0, -45.0, 20.0, 30.0, -40.0, 0.05, 0.12, 2.5},
+      {0.06, 4.0, 160.0, 45.0, 10.0, 80.0, 0.30, -0.10, 1.8},
+      {0.08, 8.0, 60.0, -40.0, -30.0, 170.0, -0.10, -0.15, 2.4},
+  };
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> off(-0.4, 0.4);
+  double sum2 = 0.0, sum2_iso = 0.0;
+  int n = 0, iso_fitted = 0;
+  for (const Case& c : cases) {
+    const double a = c.heading_deg * 3.14159265358979323846 / 180.0;
+    const Eigen::Vector2d smear = c.smear_px * Eigen::Vector2d(std::cos(a), std::sin(a));
+    const SingleTag tag = RenderSmearedTag(60 + n, c.size_m, Rot(c.roll, c.pitch, c.yaw),
+                                           Eigen::Vector3d(c.x, c.y, c.z), smear, 2.0, 71 + n);
+    std::array<Eigen::Vector2d, 4> start = tag.truth;
+    for (auto& p : start) p += Eigen::Vector2d(off(rng), off(rng));
+    std::array<Eigen::Vector2d, 4> ci = start, cs = start;
+    TemplateRefineStats si, ss;
+    const bool ok_iso = refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                                       tag.image.width, 60 + n, &ci, &si);
+    const Eigen::Vector2d motion = 3.0 * smear;
+    ASSERT_TRUE(refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                               tag.image.width, 60 + n, &cs, &ss, &motion))
+        << "case " << n;
+    double wi = 0.0, ws = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      wi = std::max(wi, (ci[k] - tag.truth[k]).norm());
+      ws = std::max(ws, (cs[k] - tag.truth[k]).norm());
+      sum2 += (cs[k] - tag.truth[k]).squaredNorm();
+      if (ok_iso) sum2_iso += (ci[k] - tag.truth[k]).squaredNorm();
+    }
+    iso_fitted += ok_iso ? 1 : 0;
+    std::printf(
+        "  case %d: smear %.0f px: isotropic %s worst %.3f px (rms %.1f DN); smeared worst %.3f "
+        "px (rms %.1f DN), fitted smear %.2f px\n",
+        n, c.smear_px, ok_iso ? "fitted" : "rejected", ok_iso ? wi : 0.0, si.rms_dn, ws, ss.rms_dn,
+        ss.smear_px.norm());
+    EXPECT_LT(ws, 0.15) << "case " << n;
+    EXPECT_NEAR(ss.smear_px.norm(), c.smear_px, 0.1 * c.smear_px) << "case " << n;
+    // The smear's direction (its sign is arbitrary).
+    EXPECT_GT(std::abs(ss.smear_px.normalized().dot(smear.normalized())), std::cos(0.1))
+        << "case " << n;
+    ++n;
+  }
+  const double rms = std::sqrt(sum2 / (4 * n));
+  const double rms_iso = iso_fitted > 0 ? std::sqrt(sum2_iso / (4 * iso_fitted)) : 0.0;
+  std::printf(
+      "  smeared tags: smeared fit RMS %.4f px; isotropic fit %d of %d fitted, RMS %.3f px\n", rms,
+      iso_fitted, n, rms_iso);
+  EXPECT_LE(rms, 0.06);
+  if (iso_fitted > 0) {
+    EXPECT_GT(rms_iso, 3.0 * rms);
+  }
+  // A still tag given a fast motion: the isotropic corners.
+  const SingleTag still =
+      RenderSmearedTag(80, 0.06, Rot(30.0, 20.0, -25.0), Eigen::Vector3d(0.1, 0.0, 2.0),
+                       Eigen::Vector2d::Zero(), 2.0, 91);
+  std::array<Eigen::Vector2d, 4> ci = still.truth, cs = still.truth;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector2d d(off(rng), off(rng));
+    ci[k] += d;
+    cs[k] += d;
+  }
+  const Eigen::Vector2d motion(12.0, -5.0);
+  TemplateRefineStats ss;
+  ASSERT_TRUE(refiner.Refine(still.image.pixels.data(), still.image.width, still.image.height,
+                             still.image.width, 80, &ci));
+  ASSERT_TRUE(refiner.Refine(still.image.pixels.data(), still.image.width, still.image.height,
+                             still.image.width, 80, &cs, &ss, &motion));
+  EXPECT_EQ(cs, ci);
+  EXPECT_EQ(ss.smear_px, Eigen::Vector2d::Zero());
+  // Without fit_motion_blur the motion is ignored.
+  TemplateRefineOptions off_options;
+  off_options.fit_motion_blur = false;
+  const TagTemplateRefiner plain("tag36h11", off_options);
+  const Case& c = cases[2];
+  const double a = c.heading_deg * 3.14159265358979323846 / 180.0;
+  const SingleTag tag =
+      RenderSmearedTag(62, c.size_m, Rot(c.roll, c.pitch, c.yaw), Eigen::Vector3d(c.x, c.y, c.z),
+                       c.smear_px * Eigen::Vector2d(std::cos(a), std::sin(a)), 2.0, 73);
+  std::array<Eigen::Vector2d, 4> cp = tag.truth, cn = tag.truth;
+  const Eigen::Vector2d fast(30.0, 30.0);
+  TemplateRefineStats sp;
+  const bool ok_p = plain.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                                 tag.image.width, 62, &cp, &sp, &fast);
+  const bool ok_n = plain.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                                 tag.image.width, 62, &cn);
+  EXPECT_EQ(ok_p, ok_n);
+  EXPECT_EQ(cp, cn);
+  EXPECT_EQ(sp.smear_px, Eigen::Vector2d::Zero());
 }
 
 // A tag predicted 5–8 px off and 6 % too large (a track after a few lost frames), blurred

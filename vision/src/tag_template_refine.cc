@@ -54,11 +54,12 @@ using internal::InverseOf;
 using internal::PatternBox;
 using internal::SquareToQuad;
 
-// The shape parameters of a fit: the 8 homography entries (or corner coordinates) and σ, and for
-// a bent tag the 3 bend coefficients. The fit's parameters: the shape ones (corners for the
-// homography), then lo and hi.
+// The shape parameters of a fit: the 8 homography entries (or corner coordinates) and σ, for a
+// bent tag the 3 bend coefficients, for a smeared one the blur vector (2, px). The fit's
+// parameters: the shape ones (corners for the homography), then lo and hi.
 constexpr int kFlatShape = 9;
 constexpr int kBentShape = 12;
+constexpr int kSmearShape = 11;
 template <int S>
 struct Layout {
   static constexpr int kParams = S + 2;
@@ -87,6 +88,14 @@ constexpr double kBentRingMarginAgain = 0.25;
 // radius of this many tag widths.
 constexpr int kSeedAxes = 4;
 constexpr double kSeedRadiusWidths = 2.0;
+// A smeared fit: the largest smear (px), the largest spacing of its samples (px) and so their
+// largest number (odd: the middle one at the exposure's centre).
+constexpr double kMaxSmear = 16.0;
+constexpr double kSmearSpacing = 0.5;
+// The lens blur σ (px) a smeared fit starts from when its still fit's blur is larger, and the
+// smear (px) below which an accepted isotropic fit is kept without trying a smeared one.
+constexpr double kSmearLensBlur = 0.6;
+constexpr double kMinSmear = 1.5;
 template <int S>
 using Vec = Eigen::Matrix<double, Layout<S>::kParams, 1>;
 template <int S>
@@ -133,6 +142,10 @@ struct PixelSet {
   std::vector<double> x, y, value;
   int count = 0;   // pixels, padding excluded
   int padded = 0;  // pixels, padding included
+  // A smeared fit on these pixels: the samples along the smear (odd) and the largest smear (px)
+  // their selection allows.
+  int smear_samples = 1;
+  double max_smear_px = 0.0;
 
   // Room for n more pixels and the padding.
   void Reserve(int n) {
@@ -178,6 +191,10 @@ struct PixelSet {
 struct Scratch {
   std::vector<double> su, sv, a00, a01, a10, a11, sx, sy, rho, w, om;
   std::vector<int> kx0, ky0;
+  // A smeared pass: the pixels moved to one sample's position, and each pixel's model and
+  // derivatives summed over the samples (kSmearShape rows of `padded` values, then W).
+  PixelSet moved;
+  std::vector<double> rows;
 
   void Reserve(int n) {  // grows only: no allocation once warm
     if (static_cast<int>(su.size()) >= n) return;
@@ -267,28 +284,23 @@ struct ModelLanes {
   Lanes w, du, dv, dsx, dsy;
 };
 
-// Adds the lane group at pixel k0 (model m; pattern position (su, sv), footprint (sx, sy) and
-// isx = 1/sx, isy = 1/sy, cells) to the lane sums `acc` (Layout<S>): g = ∂W/∂(h, σ) (h6, h7 from
-// the pass's homography; dsigma = σ / (σ² + 1/12), 1/px; on a bent tag with g following H), for
-// S = kBentShape also ∂W/∂(b0, b1, b2) of `bend`, and the sums listed in Layout. Padding lanes get
-// weight 0 in every sum.
+// The derivative row g of the lane group at pixel k0 (model m; pattern position (su, sv),
+// footprint (sx, sy) and isx = 1/sx, isy = 1/sy, cells): g = ∂W/∂(h, σ) (h6, h7 from the pass's
+// homography; dsigma = σ / (σ² + 1/12), 1/px; on a bent tag with g following H), for
+// S = kBentShape also ∂W/∂(b0, b1, b2) of `bend`, for S = kSmearShape the derivatives of this
+// sample (at t along the smear b, the pixel moved to x − t b) with respect to b: t ∂W/∂x.
 template <int S>
-KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch, int k0, double h6,
-                                 double h7, double dsigma, const BendPass& bend, const Lanes& su,
-                                 const Lanes& sv, const Lanes& sx, const Lanes& sy,
-                                 const Lanes& isx, const Lanes& isy, const ModelLanes& m,
-                                 Lanes* acc) {
-  using L = Layout<S>;
-  Lanes x, y, v, a00, a01, a10, a11;
+KT_PASS_INLINE void PixelRow(const PixelSet& pixels, const Scratch& scratch, int k0, double h6,
+                             double h7, double dsigma, const BendPass& bend, double smear_t,
+                             const Lanes& su, const Lanes& sv, const Lanes& sx, const Lanes& sy,
+                             const Lanes& isx, const Lanes& isy, const ModelLanes& m, Lanes* g) {
+  Lanes x, y, a00, a01, a10, a11;
   Load(&pixels.x[k0], x);
   Load(&pixels.y[k0], y);
-  Load(&pixels.value[k0], v);
   Load(&scratch.a00[k0], a00);
   Load(&scratch.a01[k0], a01);
   Load(&scratch.a10[k0], a10);
   Load(&scratch.a11[k0], a11);
-  Lanes weight;
-  for (int l = 0; l < kLanes; ++l) weight[l] = k0 + l < pixels.count ? 1.0 : 0.0;
   const Lanes wu = m.du * -isx, wsx = m.dsx * -isx;
   const Lanes wv = m.dv * -isy, wsy = m.dsy * -isy;
   // ∂W/∂h at this pixel: ∂s/∂h = −A ∂x/∂h|s with x = (h0 su + h1 sv + h2, h3 su + h4 sv + h5)
@@ -313,14 +325,25 @@ KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch,
     pu = su - q6 * bu;
     pv = sv - q6 * bv;
   }
-  Lanes g[S] = {weight * (fx * pu), weight * (fx * pv), weight * fx,
-                weight * (fy * pu), weight * (fy * pv), weight * fy,
-                weight * (fz * pu), weight * (fz * pv), weight * (dsigma * (sx * wsx + sy * wsy))};
+  g[0] = fx * pu;
+  g[1] = fx * pv;
+  g[2] = fx;
+  g[3] = fy * pu;
+  g[4] = fy * pv;
+  g[5] = fy;
+  g[6] = fz * pu;
+  g[7] = fz * pv;
+  g[8] = dsigma * (sx * wsx + sy * wsy);
+  if constexpr (S == kSmearShape) {
+    // ∂W/∂x = −(ex, ey); the sample sees the pattern at x − t b.
+    g[9] = smear_t * ex;
+    g[10] = smear_t * ey;
+  }
   if constexpr (S == kBentShape) {
     // g follows H: ∂X̃/∂h_j also holds z ∂g/∂h_j.
     const Lanes u = su - bend.half, w = sv - bend.half;
     const Lanes q = bend.b0 * u * u + 2.0 * bend.b1 * u * w + bend.b2 * w * w;
-    const Lanes z = weight * (0.5 * q - ((bend.b0 + bend.b2) / 24.0) * q * q);
+    const Lanes z = 0.5 * q - ((bend.b0 + bend.b2) / 24.0) * q * q;
     for (int j = 0; j < 8; ++j) {
       g[j] += z * (fx * bend.dg[j][0] + fy * bend.dg[j][1] + fz * bend.dg[j][2]);
     }
@@ -329,12 +352,25 @@ KT_PASS_INLINE void AddPixelSums(const PixelSet& pixels, const Scratch& scratch,
     // ∂x/∂b_k ≈ ∂z/∂b_k (g_xy − x g_z) / ω, with ∂z/∂b ≈ (u²/2, u v, v²/2) (the higher-order
     // terms of the wrap left out of the derivatives, not of the model).
     const Lanes u = su - bend.half, w = sv - bend.half;
-    const Lanes gb = weight * (fx * bend.gx + fy * bend.gy + fz * bend.gz);
+    const Lanes gb = fx * bend.gx + fy * bend.gy + fz * bend.gz;
     g[9] = gb * (0.5 * u * u);
     g[10] = gb * (u * w);
     g[11] = gb * (0.5 * w * w);
   }
-  const Lanes W = m.w * weight;
+}
+
+// Adds the lane group at pixel k0 (its model W and derivative row g) to the lane sums `acc`
+// (Layout<S>: the sums listed there). Padding lanes get weight 0 in every sum.
+template <int S>
+KT_PASS_INLINE void AccumulateRow(const PixelSet& pixels, int k0, const Lanes* g_in,
+                                  const Lanes& W_in, Lanes* acc) {
+  using L = Layout<S>;
+  Lanes v, weight;
+  Load(&pixels.value[k0], v);
+  for (int l = 0; l < kLanes; ++l) weight[l] = k0 + l < pixels.count ? 1.0 : 0.0;
+  Lanes g[S];
+  for (int a = 0; a < S; ++a) g[a] = g_in[a] * weight;
+  const Lanes W = W_in * weight;
   v *= weight;
   int e = 0;
   for (int a = 0; a < S; ++a) {
@@ -421,6 +457,50 @@ class Fit {
                                PassSums<kBentShape>* sums, Scratch* scratch) const {
     return PassBody<kBentShape>(H, G, sigma, bend, pixels, sums, scratch);
   }
+  // PassSmeared: the pattern smeared by the blur vector (bx, by) (px): the mean of the model over
+  // pixels.smear_samples positions x − t b, t = (k + 0.5)/samples − 0.5 (the middle one last, so
+  // that the scratch's pattern positions are the pixels' own), and the derivatives with respect
+  // to b in the sums; scratch->w holds the mean model.
+  KT_PASS_CLONES bool PassSmeared(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
+                                  double bx, double by, const PixelSet& pixels,
+                                  PassSums<kSmearShape>* sums, Scratch* scratch) const {
+    constexpr int S = kSmearShape;
+    *sums = PassSums<S>();
+    const int padded = pixels.padded, ns = pixels.smear_samples;
+    scratch->Reserve(padded);
+    scratch->rows.assign(static_cast<std::size_t>(S + 1) * padded, 0.0);
+    PixelSet& moved = scratch->moved;
+    moved.count = 0;
+    moved.Reserve(padded);
+    moved.count = pixels.count;
+    moved.padded = padded;
+    const double se2 = sigma * sigma + 1.0 / 12.0;
+    for (int j = 0; j < ns; ++j) {
+      const int k = (j + ns / 2 + 1) % ns;  // the middle sample (k = ns / 2) last
+      const double t = (k + 0.5) / ns - 0.5;
+      for (int i = 0; i < padded; ++i) {
+        moved.x[i] = pixels.x[i] - t * bx;
+        moved.y[i] = pixels.y[i] - t * by;
+      }
+      int nbx = 2, nby = 2;
+      if (!Footprints(G, se2, moved, scratch, nbx, nby) || nbx > kMaxBounds || nby > kMaxBounds ||
+          nbx > hi_k_ - lo_k_ + 1 || nby > hi_k_ - lo_k_ + 1) {
+        return false;
+      }
+      ModelSums<S>(H, sigma / se2, BendPass(), t, 1.0 / ns, nbx, nby, moved, scratch, nullptr);
+    }
+    Lanes acc[Layout<S>::kSums] = {};
+    const double* w = &scratch->rows[static_cast<std::size_t>(S) * padded];
+    for (int k0 = 0; k0 < padded; k0 += kLanes) {
+      Lanes g[S], W;
+      for (int a = 0; a < S; ++a)
+        Load(&scratch->rows[static_cast<std::size_t>(a) * padded + k0], g[a]);
+      Load(&w[k0], W);
+      Store(W, &scratch->w[k0]);
+      AccumulateRow<S>(pixels, k0, g, W, acc);
+    }
+    return ReduceSums<S>(acc, sums);
+  }
 
  private:
   template <int S>
@@ -442,7 +522,7 @@ class Fit {
       return false;
     }
     Lanes acc[Layout<S>::kSums] = {};
-    ModelSums<S>(H, sigma / se2, bend, nbx, nby, pixels, scratch, acc);
+    ModelSums<S>(H, sigma / se2, bend, 0.0, 1.0, nbx, nby, pixels, scratch, acc);
     return ReduceSums<S>(acc, sums);
   }
 
@@ -597,11 +677,13 @@ class Fit {
   // Phase 2 of Pass, kLanes pixels at a time with nbx × nby cell bounds each (neither above
   // kMaxBounds nor the bounds of the padded grid): the model W of every pixel (stored in
   // scratch->w) and its derivatives, added to the lane sums `acc` (kSums entries). H is the pass's
-  // homography, dsigma = σ / (σ² + 1/12) (1/px).
+  // homography, dsigma = σ / (σ² + 1/12) (1/px). For S = kSmearShape, one sample of a smeared
+  // pass (at t along the smear, weight smear_w): the model and its derivative row, times smear_w,
+  // are added to scratch->rows instead (acc unused).
   template <int S>
   KT_PASS_INLINE void ModelSums(const Eigen::Matrix3d& H, double dsigma, const BendPass& bend,
-                                int nbx, int nby, const PixelSet& pixels, Scratch* scratch,
-                                Lanes* acc) const {
+                                double smear_t, double smear_w, int nbx, int nby,
+                                const PixelSet& pixels, Scratch* scratch, Lanes* acc) const {
     const int padded = pixels.padded;
     const NormalTable& tab = Table();
     constexpr int nv = kMaxPadded + 1;
@@ -632,8 +714,22 @@ class Fit {
       ModelLanes m;
       SeparableModel(cell0, bx, by, nbx, nby, m);
       AddCorrelation(vertex0, rho, bx, by, nbx, nby, m.w);
-      Store(m.w, &scratch->w[k0]);
-      AddPixelSums<S>(pixels, *scratch, k0, h6, h7, dsigma, bend, su, sv, sx, sy, isx, isy, m, acc);
+      Lanes g[S];
+      PixelRow<S>(pixels, *scratch, k0, h6, h7, dsigma, bend, smear_t, su, sv, sx, sy, isx, isy, m,
+                  g);
+      if constexpr (S == kSmearShape) {
+        double* rows = scratch->rows.data();
+        for (int a = 0; a <= S; ++a) {
+          double* r = &rows[static_cast<std::size_t>(a) * padded + k0];
+          Lanes sum;
+          Load(r, sum);
+          sum += smear_w * (a < S ? g[a] : m.w);
+          Store(sum, r);
+        }
+      } else {
+        Store(m.w, &scratch->w[k0]);
+        AccumulateRow<S>(pixels, k0, g, m.w, acc);
+      }
     }
   }
 
@@ -755,11 +851,12 @@ class Fit {
 };
 
 // Adds to `pixels` the pixels of rows ya…yb, columns xa…xb whose blur footprint (2.5 se, in cells
-// through the local affine map of G = H⁻¹) stays inside the pattern and its border of b cells
-// around the n × n square. Coordinates relative to the origin (ox, oy); kLanes pixels at a time.
+// through the local affine map of G = H⁻¹), widened by ± (hx, hy) px (half a smear), stays inside
+// the pattern and its border of b cells around the n × n square. Coordinates relative to the
+// origin (ox, oy); kLanes pixels at a time.
 KT_PASS_CLONES void SelectPixels(const std::uint8_t* gray, int stride, const Eigen::Matrix3d& G,
                                  double ox, double oy, int xa, int xb, int ya, int yb, double se,
-                                 double b, int n, PixelSet* pixels) {
+                                 double hx, double hy, double b, int n, PixelSet* pixels) {
   const double g00 = G(0, 0), g01 = G(0, 1), g02 = G(0, 2), g10 = G(1, 0), g11 = G(1, 1),
                g12 = G(1, 2), g20 = G(2, 0), g21 = G(2, 1), g22 = G(2, 2);
   const double reach = 2.5 * se, lo = -b, hi = n + b;
@@ -781,10 +878,11 @@ KT_PASS_CLONES void SelectPixels(const std::uint8_t* gray, int stride, const Eig
       const Lanes a00 = (g00 - su * g20) / wv, a01 = (g01 - su * g21) / wv;
       const Lanes a10 = (g10 - sv * g20) / wv, a11 = (g11 - sv * g21) / wv;
       const Lanes qx = a00 * a00 + a01 * a01, qy = a10 * a10 + a11 * a11;
+      const Lanes smear_u = a00 * hx + a01 * hy, smear_v = a10 * hx + a11 * hy;
       Lanes mx, my;
       for (int l = 0; l < kLanes; ++l) {
-        mx[l] = reach * std::sqrt(qx[l]);
-        my[l] = reach * std::sqrt(qy[l]);
+        mx[l] = reach * std::sqrt(qx[l]) + std::abs(smear_u[l]);
+        my[l] = reach * std::sqrt(qy[l]) + std::abs(smear_v[l]);
       }
       const auto out = (su < lo + mx) | (su > hi - mx) | (sv < lo + my) | (sv > hi - my);
       for (int l = 0; l < kLanes && x + l <= xb; ++l) {  // written always, kept when inside
@@ -805,6 +903,7 @@ struct Geometry {
   Eigen::Matrix3d H, G;
   Eigen::Matrix<double, 8, 8> dh_dq;
   BendPass bend;
+  Eigen::Vector2d smear = Eigen::Vector2d::Zero();  // a smeared tag's blur vector p(9, 10), px
 };
 
 // The pinhole camera matrix of a fit (pixels relative to the fit's origin).
@@ -875,6 +974,8 @@ bool MakeGeometry(double n, const Vec<S>& p, const FitCamera& cam, Geometry* geo
     geo->bend.b1 = p(10);
     geo->bend.b2 = p(11);
   }
+  geo->smear.setZero();
+  if constexpr (S == kSmearShape) geo->smear = Eigen::Vector2d(p(9), p(10));
   return geo->dh_dq.allFinite();
 }
 
@@ -884,6 +985,9 @@ bool PassAt(const Fit& fit, const Geometry& geo, double sigma, const PixelSet& p
             PassSums<S>* sums, Scratch* scratch) {
   if constexpr (S == kBentShape) {
     return fit.PassBent(geo.H, geo.G, sigma, geo.bend, pixels, sums, scratch);
+  } else if constexpr (S == kSmearShape) {
+    return fit.PassSmeared(geo.H, geo.G, sigma, geo.smear.x(), geo.smear.y(), pixels, sums,
+                           scratch);
   } else {
     return fit.Pass(geo.H, geo.G, sigma, pixels, sums, scratch);
   }
@@ -1062,11 +1166,13 @@ struct LmState {
   double bend_weight = 0.0;
 
   double Prior(const Vec<S>& q) const {
+    if constexpr (S != kBentShape) return 0.0;
     double sum = 0.0;
     for (int k = 9; k < S; ++k) sum += q(k) * q(k);
     return bend_weight * sum;
   }
   void AddPrior() {
+    if constexpr (S != kBentShape) return;
     for (int k = 9; k < S; ++k) {
       JtJ(k, k) += bend_weight;
       Jtr(k) -= bend_weight * p(k);
@@ -1106,7 +1212,13 @@ bool LmIteration(const Fit& fit, const FitCamera& cam, const PixelSet& pixels, d
   if (!delta.allFinite()) return false;
   Vec<S> q = s->p + delta;
   q(8) = std::clamp(q(8), kMinBlur, kMaxBlur);
-  for (int k = 9; k < S; ++k) q(k) = std::clamp(q(k), -kMaxBend, kMaxBend);
+  if constexpr (S == kBentShape) {
+    for (int k = 9; k < S; ++k) q(k) = std::clamp(q(k), -kMaxBend, kMaxBend);
+  }
+  if constexpr (S == kSmearShape) {
+    const double length = std::hypot(q(9), q(10));
+    if (length > pixels.max_smear_px) q.template segment<2>(9) *= pixels.max_smear_px / length;
+  }
   double step = 0.0;
   for (int k = 0; k < 8; ++k) step = std::max(step, std::abs(delta(k)));
   Geometry geo_new;
@@ -1239,14 +1351,16 @@ struct FitPixels {
 };
 
 // Chooses the fitted pixels for the start `corners`: those whose blur footprint (2.5 σ, at the
-// largest blur the fit starts from) stays within `ring` cells of the black square (the white ring
-// is b cells wide). False (st->cut_by_border set when that is why) when the start is degenerate,
-// the pattern with its white ring is not wholly inside the image, or too few pixels remain
-// (st->pixels says how many).
+// largest blur the fit starts from), widened by ± half_smear (px), stays within `ring` cells of
+// the black square (the white ring is b cells wide); a smeared fit on them takes
+// `smear_samples` samples and a smear of at most max_smear_px. False (st->cut_by_border set when
+// that is why) when the start is degenerate, the pattern with its white ring is not wholly inside
+// the image, or too few pixels remain (st->pixels says how many).
 bool SelectFitPixels(const TemplateRefineOptions& options, const TagCellPattern& pat,
                      const std::array<Eigen::Vector2d, 4>& corners, const std::uint8_t* gray,
                      int width, int height, int stride, double ring, FitPixels* fp,
-                     TemplateRefineStats* st) {
+                     TemplateRefineStats* st, const Eigen::Vector2d& half_smear = {0.0, 0.0},
+                     int smear_samples = 1, double max_smear_px = 0.0) {
   const int n = pat.width_at_border;
   const int b = (pat.total_width - n) / 2;
   Vec<kFlatShape> p;
@@ -1265,8 +1379,11 @@ bool SelectFitPixels(const TemplateRefineOptions& options, const TagCellPattern&
   const double se = std::sqrt(std::max(1.0, blur * blur) + 1.0 / 12.0);
   SelectPixels(gray, stride, geo.G, fp->ox, fp->oy, static_cast<int>(std::ceil(x0)),
                static_cast<int>(std::floor(x1)), static_cast<int>(std::ceil(y0)),
-               static_cast<int>(std::floor(y1)), se, ring, n, &pixels);
+               static_cast<int>(std::floor(y1)), se, half_smear.x(), half_smear.y(), ring, n,
+               &pixels);
   pixels.Pad();
+  pixels.smear_samples = smear_samples;
+  pixels.max_smear_px = max_smear_px;
   st->pixels = pixels.count;
   return pixels.count >= n * n + n * n / 4;
 }
@@ -1284,6 +1401,7 @@ struct FitResult {
   std::array<Eigen::Vector2d, 4> plane_corners;
   double blur_px = 0.0;
   double bend[3] = {0.0, 0.0, 0.0};
+  Eigen::Vector2d smear = Eigen::Vector2d::Zero();  // px
 };
 
 // The fit of kind S (a flat tag, or one bent by a fitted quadric seen through the camera matrix
@@ -1310,6 +1428,9 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   if constexpr (S == kBentShape) {
     for (int k = 0; k < 3; ++k) lm.p(9 + k) = seed != nullptr ? seed->bend[k] : 0.0;
   }
+  if constexpr (S == kSmearShape) {
+    lm.p.template segment<2>(9) = seed != nullptr ? seed->smear : Eigen::Vector2d::Zero();
+  }
   const FitCamera cam = CameraAt(K, fp.ox, fp.oy);
   Geometry geo;
   if (!MakeGeometry<S>(n, lm.p, cam, &geo)) return result;
@@ -1330,7 +1451,7 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   }
   if (!StartFit<S>(fit, geo, pixels, &scratch, &lm)) return result;
   int it = 0;
-  const int max_iterations = S == kBentShape ? 2 * options.max_iterations : options.max_iterations;
+  const int max_iterations = S != kFlatShape ? 2 * options.max_iterations : options.max_iterations;
   while (it < max_iterations &&
          LmIteration<S>(fit, cam, pixels, options.step_tolerance_px, &scratch, &lm)) {
     ++it;
@@ -1351,6 +1472,10 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   result.blur_px = p(8);
   if constexpr (S == kBentShape) {
     for (int k = 0; k < 3; ++k) result.bend[k] = p(9 + k);
+  }
+  if constexpr (S == kSmearShape) {
+    result.smear = p.template segment<2>(9);
+    st.smear_px = result.smear;
   }
   result.rss = std::max(0.0, lm.cost - lm.Prior(p));
   st.converged = lm.converged;
@@ -1432,6 +1557,91 @@ bool BendIsEvident(const FitResult& flat, const FitResult& bent, int pixels) {
   return flat.rss - bent.rss > kBendEvidence * 3.0 * var;
 }
 
+// The smear length (px) an isotropic fit's blur σ (px) suggests: σ² ≈ σ_lens² + |b|²/24 (a box
+// of |b| along one axis, spread over two), σ_lens taken as kSmearLensBlur.
+double SmearOfBlur(double sigma) {
+  const double lens = std::min(sigma, kSmearLensBlur);
+  return std::sqrt(std::max(0.0, 24.0 * (sigma * sigma - lens * lens)));
+}
+
+// One round of the smeared fit of a moving tag: on pixels chosen for a smear of `expected` px
+// along `along` (unit), an isotropic fit from `start` (`still`) and a smeared one from `seed`
+// (its plane corners, blur and smear; `smeared`) whose smear may reach max_smear px, shifts
+// measured from `given`. False when too few pixels can be chosen.
+bool SmearRound(const TemplateRefineOptions& o, const TagCellPattern& pat, const std::uint8_t* gray,
+                int width, int height, int stride, const std::array<Eigen::Vector2d, 4>& start,
+                const std::array<Eigen::Vector2d, 4>& given, const Eigen::Vector2d& along,
+                double expected, double max_smear, FitResult seed, FitResult* still,
+                FitResult* smeared, int* pixel_count) {
+  const int samples = 2 * static_cast<int>(std::ceil(max_smear / (2.0 * kSmearSpacing))) + 1;
+  thread_local PixelSet pixels;
+  FitPixels fp;
+  fp.pixels = &pixels;
+  TemplateRefineStats st;
+  const int b = (pat.total_width - pat.width_at_border) / 2;
+  if (!SelectFitPixels(o, pat, start, gray, width, height, stride, b, &fp, &st,
+                       0.5 * expected * along, samples, max_smear)) {
+    return false;
+  }
+  *pixel_count = pixels.count;
+  *still = FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, start, given, st);
+  if (seed.smear.isZero()) {
+    // From the still fit: its blur widened by the smear (SmearOfBlur), along the motion.
+    seed.plane_corners = still->valid ? still->corners : start;
+    const double sigma = still->valid ? still->blur_px : o.initial_blur_px;
+    seed.blur_px = std::min(sigma, kSmearLensBlur);
+    seed.smear = std::clamp(SmearOfBlur(sigma), std::min(1.0, max_smear), max_smear) * along;
+  }
+  *smeared = FitFrom<kSmearShape>(o, pat, Eigen::Matrix3d::Identity(), fp, start, given, st, &seed);
+  return true;
+}
+
+// The smeared fit of a moving tag (TemplateRefineOptions::fit_motion_blur), `motion` px per frame:
+// a first round (SmearRound) on pixels chosen for the smear that `whole` (the isotropic fit on the
+// whole pattern) suggests (SmearOfBlur + 1 px, at most 45 % of the tag's edge), then, when the
+// smear found differs from that by more than 1 px, a second on pixels chosen for the smear found,
+// started from it; each within the motion's bound. Returns whether the smeared fit (in `smeared`,
+// its still twin in `still`) is to be used: accepted, and the still one rejected or its residual
+// sum of squares lowered by more than kSmearEvidence times 2 σ² (σ² the smeared fit's residual
+// variance) by a smear of at least kMinSmear px.
+constexpr double kSmearEvidence = 10.0;
+bool FitSmeared(const TemplateRefineOptions& o, const TagCellPattern& pat, const std::uint8_t* gray,
+                int width, int height, int stride, const std::array<Eigen::Vector2d, 4>& start,
+                const std::array<Eigen::Vector2d, 4>& given, const Eigen::Vector2d& motion,
+                const FitResult& whole, FitResult* still, FitResult* smeared) {
+  const double speed = motion.norm();
+  const double bound = std::min(kMaxSmear, o.max_exposure_fraction * speed + 1.0);
+  double edge = 0.0;
+  for (int k = 0; k < 4; ++k) edge += 0.25 * (start[(k + 1) % 4] - start[k]).norm();
+  double expected =
+      std::min({bound, 0.45 * edge, whole.valid ? SmearOfBlur(whole.blur_px) + 1.0 : bound});
+  int count = 0;
+  if (!SmearRound(o, pat, gray, width, height, stride, start, given, motion / speed, expected,
+                  std::min(bound, 1.5 * expected + 1.0), FitResult(), still, smeared, &count)) {
+    return false;
+  }
+  const double found = smeared->smear.norm();
+  if (smeared->valid && smeared->stats.max_shift_px <= o.max_corner_shift_px && found > 0.0 &&
+      std::abs(found + 1.0 - expected) > 1.0) {
+    expected = std::min({bound, 0.45 * edge, found + 1.0});
+    FitResult still2, smeared2;
+    int count2 = 0;
+    if (SmearRound(o, pat, gray, width, height, stride, start, given, smeared->smear / found,
+                   expected, std::min(bound, 1.5 * expected + 1.0), *smeared, &still2, &smeared2,
+                   &count2) &&
+        smeared2.accepted) {
+      *still = still2;
+      *smeared = smeared2;
+      count = count2;
+    }
+  }
+  if (!smeared->accepted) return false;
+  if (!still->accepted) return true;
+  if (smeared->smear.norm() < kMinSmear) return false;
+  const double var = smeared->rss / std::max(1, count - Layout<kSmearShape>::kParams);
+  return still->rss - smeared->rss > kSmearEvidence * 2.0 * var;
+}
+
 }  // namespace
 
 TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
@@ -1450,6 +1660,8 @@ TagTemplateRefiner::TagTemplateRefiner(const std::string& family,
       !(options.max_corner_rms_fraction > 0.0) || !(options.min_corner_rms_ratio >= 1.0) ||
       !(options.step_tolerance_px > 0.0) || !std::isfinite(options.step_tolerance_px) ||
       !(options.bend_prior_per_cell > 0.0) || !std::isfinite(options.bend_prior_per_cell) ||
+      !(options.min_motion_px >= 0.0) || !std::isfinite(options.min_motion_px) ||
+      !(options.max_exposure_fraction > 0.0) || !(options.max_exposure_fraction <= 1.0) ||
       !std::isfinite(options.camera_fx) || !std::isfinite(options.camera_fy) ||
       !std::isfinite(options.camera_cx) || !std::isfinite(options.camera_cy)) {
     throw Error::Usage("TagTemplateRefiner: impossible options");
@@ -1497,8 +1709,8 @@ const TagCellPattern& TagTemplateRefiner::pattern(int id) const {
 }
 
 bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
-                                std::array<Eigen::Vector2d, 4>* corners,
-                                TemplateRefineStats* stats) const {
+                                std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats,
+                                const Eigen::Vector2d* motion_px) const {
   if (gray == nullptr) throw Error::Usage("TagTemplateRefiner::Refine: null image buffer");
   if (stride < width) throw Error::Usage("TagTemplateRefiner::Refine: stride < width");
   if (stats != nullptr) *stats = TemplateRefineStats();
@@ -1517,6 +1729,18 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   const FitResult flat_whole =
       FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, *corners, *corners, st);
   const FitResult* chosen = &flat_whole;
+  // A moving tag: the pattern smeared along its motion.
+  FitResult still, smeared;
+  bool smear_used = false;
+  // (A whole fit whose blur suggests a smear under kMinSmear px describes the tag well enough.)
+  if (o.fit_motion_blur && motion_px != nullptr && motion_px->allFinite() &&
+      motion_px->norm() >= o.min_motion_px && motion_px->norm() > 0.0 &&
+      !(flat_whole.accepted && SmearOfBlur(flat_whole.blur_px) < kMinSmear)) {
+    smear_used = FitSmeared(o, pat, gray, width, height, stride,
+                            flat_whole.accepted ? flat_whole.corners : *corners, *corners,
+                            *motion_px, flat_whole, &still, &smeared);
+    if (smear_used) chosen = &smeared;
+  }
   FitResult flat, bent, bent_again;
   // A bent tag's start is flat: its bent fits use pixels half a cell inside the white ring's
   // outer edge, and are judged against a flat fit on the same pixels.
@@ -1524,8 +1748,9 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   FitPixels fpi;
   fpi.pixels = &inner;
   TemplateRefineStats sti;
-  if (o.fit_bend && SelectFitPixels(o, pat, *corners, gray, width, height, stride,
-                                    b - kBentRingMargin, &fpi, &sti)) {
+  if (o.fit_bend && !smear_used &&
+      SelectFitPixels(o, pat, *corners, gray, width, height, stride, b - kBentRingMargin, &fpi,
+                      &sti)) {
     fp = fpi;
     st = sti;
     flat = FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp,
@@ -1575,9 +1800,10 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
 TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray, int width,
                                                        int height, int stride, int id,
                                                        std::array<Eigen::Vector2d, 4>* corners,
-                                                       TemplateRefineStats* stats) const {
+                                                       TemplateRefineStats* stats,
+                                                       const Eigen::Vector2d* motion_px) const {
   TemplateRefineStats st;
-  const bool fitted = Refine(gray, width, height, stride, id, corners, &st);
+  const bool fitted = Refine(gray, width, height, stride, id, corners, &st, motion_px);
   if (stats != nullptr) *stats = st;
   if (fitted) return TemplateFitOutcome::kFitted;
   // A tag cut by the image border cannot be checked against its pattern, and its corners are

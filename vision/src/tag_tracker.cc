@@ -168,6 +168,13 @@ double MaxCornerSpeed(const Track& t) {
   return motion;
 }
 
+// A track's image motion (px per frame): the mean of its corners' velocities, for the pattern
+// fit's motion blur (TemplateRefineOptions::fit_motion_blur).
+template <typename Track>
+Eigen::Vector2d TrackMotion(const Track& t) {
+  return 0.25 * (t.velocity[0] + t.velocity[1] + t.velocity[2] + t.velocity[3]);
+}
+
 // The detection of a track's tag found by a pattern fit at corners `c` (px): its decoding figures
 // are those of the track's last libapriltag detection.
 template <typename Track>
@@ -211,7 +218,8 @@ std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
     if ((*matched)[i] || tracks[i].missed != 0) continue;
     Quad c = predicted[i];
     if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
-    if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c)) continue;
+    const Eigen::Vector2d motion = TrackMotion(tracks[i]);
+    if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c, nullptr, &motion)) continue;
     (*matched)[i] = 1;
     ++*fitted_count;
     fitted.push_back(tracks[i].id);
@@ -344,8 +352,9 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
     // The predicted shape may be more than refiner's max_corner_shift_px off: a first fit allowed
     // kSearchFitShiftPx, then the tracker's own from its result (the pixels it fits are chosen
     // from the starting corners).
-    if (!wide.Refine(gray, width, height, stride, t.id, &c) ||
-        !refiner.Refine(gray, width, height, stride, t.id, &c)) {
+    const Eigen::Vector2d track_motion = TrackMotion(t);
+    if (!wide.Refine(gray, width, height, stride, t.id, &c, nullptr, &track_motion) ||
+        !refiner.Refine(gray, width, height, stride, t.id, &c, nullptr, &track_motion)) {
       continue;
     }
     (*matched)[i] = 1;
@@ -373,18 +382,22 @@ void KeepBestPerId(std::vector<TagDetection>* found_in) {
   found.resize(kept);
 }
 
-// Pattern-fits the detections not yet fitted, dropping those whose fit ran but was rejected
-// (typically partly hidden), as the plain reconstruct path does.
+// Pattern-fits the detections not yet fitted (with their track's motion when they have one),
+// dropping those whose fit ran but was rejected (typically partly hidden), as the plain
+// reconstruct path does.
+template <typename Track>
 void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gray, int width,
                       int height, int stride, const std::vector<int>& fitted,
-                      std::vector<TagDetection>* found_in) {
+                      const std::vector<Track>& tracks, std::vector<TagDetection>* found_in) {
   std::vector<TagDetection>& found = *found_in;
   std::size_t n = 0;
   for (std::size_t j = 0; j < found.size(); ++j) {
     TagDetection& d = found[j];
+    const int i = FindTrack(tracks, d.id);
+    const Eigen::Vector2d motion = i >= 0 ? TrackMotion(tracks[i]) : Eigen::Vector2d::Zero();
     if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
-        refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners) ==
-            TemplateFitOutcome::kRejected) {
+        refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners, nullptr,
+                                i >= 0 ? &motion : nullptr) == TemplateFitOutcome::kRejected) {
       continue;
     }
     if (n != j) found[n] = std::move(d);
@@ -513,7 +526,7 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
 
   // One detection per id (the best decoded when libapriltag reports an id twice).
   KeepBestPerId(&found);
-  if (template_) DropRejectedFits(*template_, gray, width, height, stride, fitted, &found);
+  if (template_) DropRejectedFits(*template_, gray, width, height, stride, fitted, tracks_, &found);
 
   // Update the tracks.
   tracks_ = NextTracks(tracks_, found, options_, search_lost ? options_.pattern_search_frames : 0,

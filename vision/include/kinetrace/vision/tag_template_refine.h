@@ -89,6 +89,26 @@ struct TemplateRefineOptions {
   // docs/decisions.md, "Tags bent round a limb".
   bool fit_bend = false;
   double bend_prior_per_cell = 0.3;
+  // A tag moving during the exposure is smeared along its image motion, which the isotropic blur
+  // above does not describe (a fast foot: a box of 5–10 px along the motion). fit_motion_blur:
+  // when the caller gives the tag's image motion (Refine's `motion_px`, px per frame) and it is
+  // at least min_motion_px, the pattern is also fitted smeared by a blur vector b (px, image
+  // space, 2 fitted coefficients): the mean of the isotropically blurred pattern over the
+  // positions x − t·b, t uniform in [−1/2, 1/2] (the midpoint rule, samples ≤ 0.5 px apart); its
+  // corners are those of the exposure's middle. |b| stays within max_exposure_fraction ·
+  // |motion_px| + 1 px and 16 px. The fitted pixels are those whose smeared footprint stays inside
+  // the white ring, chosen for the smear the isotropic fit's extra blur suggests (σ² ≈ 0.6² +
+  // |b|²/24), and once more for the smear found when that differs by more than 1 px. Not tried
+  // when the isotropic fit is accepted with a blur that leaves no room for a 1.5 px smear. The
+  // smeared fit is used when it lowers the residual sum of squares of an isotropic fit on the
+  // same pixels by more than 10 × 2 σ² with a smear of at least 1.5 px, or when only it is
+  // accepted; a tag whose smear is used is
+  // not also fitted bent (fit_bend). Costs 2–4 fits, half of them over up to 33 samples of the
+  // pattern per pixel. min_motion_px ≥ 0, max_exposure_fraction in (0, 1]. Accuracy:
+  // docs/decisions.md, "Motion blur in the pattern fit".
+  bool fit_motion_blur = true;
+  double min_motion_px = 2.0;
+  double max_exposure_fraction = 1.0;
   // The camera's pinhole intrinsics (px, this image's OpenCV convention): focal lengths and
   // principal point. camera_fx ≤ 0: unknown, taken as fx = fy = the image's larger side with the
   // principal point at the image centre (the bend's direction in the image is then approximate).
@@ -114,6 +134,9 @@ struct TemplateRefineStats {
   // With fit_bend: the radius of the fitted bend's strongest curvature (cells of the pattern;
   // ∞ when flat or not fitted).
   double bend_radius_cells = std::numeric_limits<double>::infinity();
+  // With a motion fit used: the fitted blur vector b (px, image space; its sign is arbitrary);
+  // zero otherwise.
+  Eigen::Vector2d smear_px = Eigen::Vector2d::Zero();
 };
 
 // The cells of one tag, white ring included: total_width² values, row-major, 1 = white.
@@ -142,7 +165,7 @@ class TagTemplateRefiner {
   // Families: tag36h11, tag25h9, tag16h5, tag36h10. Throws kt::Error (kBadInput) for another
   // family, kUsage for impossible options (max_iterations < 1, non-positive or non-finite
   // max_corner_shift_px / initial_blur_px / step_tolerance_px, negative min_edge_px or
-  // max_rms_fraction ≤ 0).
+  // min_motion_px, max_rms_fraction ≤ 0, max_exposure_fraction outside (0, 1]).
   explicit TagTemplateRefiner(const std::string& family, const TemplateRefineOptions& options = {});
 
   // Whether the constructor accepts `family`.
@@ -160,10 +183,12 @@ class TagTemplateRefiner {
   // leaves them unchanged when the id is unknown, the tag is smaller than min_edge_px, its
   // pattern (white ring included) is not wholly inside the image, too few pixels are usable, the
   // fit does not converge, moves a corner more than max_corner_shift_px or fits badly (see the
-  // options). Never throws for image content; kt::Error (kUsage) for a null buffer or
-  // stride < width.
+  // options). `motion_px` (optional): the tag's image motion per frame (px; e.g. a track's
+  // velocity), for the motion-blur fit (fit_motion_blur). Never throws for image content;
+  // kt::Error (kUsage) for a null buffer or stride < width.
   bool Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
-              std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr) const;
+              std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr,
+              const Eigen::Vector2d* motion_px = nullptr) const;
 
   // Places tag `id` near `corners` (a predicted quad: px, OpenCV convention, TagDetection
   // order) for a later Refine: the quad is moved by every integer offset within ±radius_px on
@@ -186,7 +211,8 @@ class TagTemplateRefiner {
   // overwritten only for kFitted. Errors as Refine.
   TemplateFitOutcome RefineDetection(const std::uint8_t* gray, int width, int height, int stride,
                                      int id, std::array<Eigen::Vector2d, 4>* corners,
-                                     TemplateRefineStats* stats = nullptr) const;
+                                     TemplateRefineStats* stats = nullptr,
+                                     const Eigen::Vector2d* motion_px = nullptr) const;
 
  private:
   std::string family_;
