@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,9 @@
 #include <utility>
 
 #include "kinetrace/core/error.h"
+#include "kinetrace/synthetic/planar_object.h"
+#include "kinetrace/synthetic/render.h"
+#include "kinetrace/synthetic/tag_texture.h"
 #include "kinetrace/vision/tag_template_refine.h"
 #include "rendered_clip.h"
 
@@ -470,6 +474,72 @@ TEST(TagTracker, TemplateFitOptionsReachTheFits) {
   EXPECT_THROW(TagTracker("tag36h11", o), kt::Error);
   o.template_refine = false;
   EXPECT_NO_THROW(TagTracker("tag36h11", o));
+}
+
+// A tag crossing the image at 20 px per frame with an exposure of 0.3 of the frame interval (a
+// 6 px smear, rendered continuous): the tracker gives its fits the track's motion, so from the
+// second frame on its corners are those of the exposure's middle; without fit_motion_blur they
+// slide along the smear.
+TEST(TagTracker, FastTagsAreFittedWithTheirSmear) {
+  const Camera cam("c", 960, 540, 900.0, 900.0, 479.5, 269.5, 0.0,
+                   DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const synthetic::Renderer renderer(cam, 1);
+  const synthetic::TagPattern pattern = synthetic::MakeTagPattern("tag36h11", 7);
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()))
+                                .toRotationMatrix();
+  const double depth = 2.0, size = 0.08;
+  const Eigen::Vector3d step = depth / cam.fx() * Eigen::Vector3d(16.0, 12.0, 0.0);  // 20 px
+  std::vector<synthetic::GrayImage> frames;
+  std::vector<std::array<Eigen::Vector2d, 4>> truth;
+  for (int f = 0; f < 8; ++f) {
+    const Eigen::Vector3d t = Eigen::Vector3d(-0.35, -0.2, depth) + f * step;
+    constexpr int kSubs = 31;
+    std::vector<std::vector<synthetic::PlanarObject>> exposures;
+    for (int k = 0; k < kSubs; ++k) {
+      const double u = 0.3 * ((k + 0.5) / kSubs - 0.5);
+      exposures.push_back({synthetic::MakeTagObject(pattern, size, R, t + u * step)});
+    }
+    synthetic::RenderOptions ro;
+    ro.supersampling = 4;
+    ro.blur_sigma_px = 0.7;
+    ro.noise_sigma_dn = 2.0;
+    ro.seed = 100 + f;
+    frames.push_back(renderer.RenderMotionBlurred(exposures, ro));
+    const auto world = synthetic::TagCornersWorld(size, R, t);
+    std::array<Eigen::Vector2d, 4> c;
+    for (int k = 0; k < 4; ++k) c[k] = *cam.Project(world[k]);
+    truth.push_back(c);
+  }
+  const auto run = [&](bool smear, int* found) {
+    TagTrackerOptions o;
+    o.template_fit.fit_motion_blur = smear;
+    TagTracker tracker("tag36h11", o);
+    double sum2 = 0.0;
+    int n = 0;
+    *found = 0;
+    for (int f = 0; f < 8; ++f) {
+      const auto& img = frames[f];
+      const auto dets = tracker.Track(img.pixels.data(), img.width, img.height, img.width);
+      for (const auto& d : dets) {
+        if (d.id != 7 || f < 2) continue;
+        ++*found;
+        for (int k = 0; k < 4; ++k) sum2 += (d.corners[k] - truth[f][k]).squaredNorm();
+        n += 4;
+      }
+    }
+    return n > 0 ? std::sqrt(sum2 / n) : 0.0;
+  };
+  int found_smear = 0, found_iso = 0;
+  const double rms_smear = run(true, &found_smear), rms_iso = run(false, &found_iso);
+  std::printf(
+      "  frames 2-7: with the smear %d found, RMS %.3f px; isotropic %d found, RMS %.3f px\n",
+      found_smear, rms_smear, found_iso, rms_iso);
+  EXPECT_EQ(found_smear, 6);
+  EXPECT_LT(rms_smear, 0.06);
+  if (found_iso > 0) {
+    EXPECT_GT(rms_iso, 2.0 * rms_smear);
+  }
 }
 
 TEST(TagTracker, RejectsBadOptionsAndInput) {

@@ -483,10 +483,7 @@ class Fit {
         moved.y[i] = pixels.y[i] - t * by;
       }
       int nbx = 2, nby = 2;
-      if (!Footprints(G, se2, moved, scratch, nbx, nby) || nbx > kMaxBounds || nby > kMaxBounds ||
-          nbx > hi_k_ - lo_k_ + 1 || nby > hi_k_ - lo_k_ + 1) {
-        return false;
-      }
+      if (!Footprints(G, se2, moved, scratch, nbx, nby) || !BoundsFit(nbx, nby)) return false;
       ModelSums<S>(H, sigma / se2, BendPass(), t, 1.0 / ns, nbx, nby, moved, scratch, nullptr);
     }
     Lanes acc[Layout<S>::kSums] = {};
@@ -503,6 +500,12 @@ class Fit {
   }
 
  private:
+  // Whether nbx × nby cell bounds per pixel fit the pass (kMaxBounds) and the padded grid.
+  KT_PASS_INLINE bool BoundsFit(int nbx, int nby) const {
+    return nbx <= kMaxBounds && nby <= kMaxBounds && nbx <= hi_k_ - lo_k_ + 1 &&
+           nby <= hi_k_ - lo_k_ + 1;
+  }
+
   template <int S>
   KT_PASS_INLINE bool PassBody(const Eigen::Matrix3d& H, const Eigen::Matrix3d& G, double sigma,
                                const BendPass& bend, const PixelSet& pixels, PassSums<S>* sums,
@@ -517,10 +520,7 @@ class Fit {
     int nbx = 2, nby = 2;
     const bool inside = S == kBentShape ? BentFootprints(H, G, bend, se2, pixels, scratch, nbx, nby)
                                         : Footprints(G, se2, pixels, scratch, nbx, nby);
-    if (!inside || nbx > kMaxBounds || nby > kMaxBounds || nbx > hi_k_ - lo_k_ + 1 ||
-        nby > hi_k_ - lo_k_ + 1) {
-      return false;
-    }
+    if (!inside || !BoundsFit(nbx, nby)) return false;
     Lanes acc[Layout<S>::kSums] = {};
     ModelSums<S>(H, sigma / se2, bend, 0.0, 1.0, nbx, nby, pixels, scratch, acc);
     return ReduceSums<S>(acc, sums);

@@ -112,7 +112,9 @@ struct TagTrackerOptions {
   // With template_refine: the options of every whole-pattern fit the tracker runs (at the
   // predicted corners, on each detection, and the pattern search's second fit); the pattern
   // search's first fit takes them with max_corner_shift_px = kSearchFitShiftPx. Set fit_bend and
-  // the camera's intrinsics here for tags bent round a limb.
+  // the camera's intrinsics here for tags bent round a limb. Every fit of a tracked tag is given
+  // its track's motion (the mean of its corners' velocities, px per frame), so that
+  // fit_motion_blur (on by default) models a fast tag's smear.
   TemplateRefineOptions template_fit;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
