@@ -126,7 +126,7 @@ int main(int argc, char** argv) {
       }
       Quad start = truth;
       for (auto& p : start) p += 0.5 * Eigen::Vector2d(U(rng), U(rng));
-      const auto run = [&](Score* score, const Eigen::Vector2d* motion) {
+      const auto run = [&](Score* score, const kt::vision::TagFitHint* motion) {
         Quad c = start;
         kt::vision::TemplateRefineStats st;
         const auto t1 = std::chrono::steady_clock::now();
@@ -136,9 +136,11 @@ int main(int argc, char** argv) {
         if (ok) score->Add(c, truth, st.smear_px.norm());
       };
       run(&iso, nullptr);
-      const Eigen::Vector2d per_frame_quarter = 4.0 * image_smear;
+      kt::vision::TagFitHint per_frame_quarter, per_frame_full;
+      per_frame_quarter.motion_px = 4.0 * image_smear;
+      per_frame_full.motion_px = image_smear;
       run(&quarter, &per_frame_quarter);
-      run(&full, &image_smear);
+      run(&full, &per_frame_full);
     }
     std::printf("smear %.0f px:\n", smear);
     lib.Print("libapriltag + edges");

@@ -257,6 +257,78 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
   }
 }
 
+// A bent tag fitted in one frame and, turned and moved a little, in the next with the first fit's
+// bend as the hint (TagFitHint::bend, as TagTracker gives it): the hinted fit lands on the bent
+// corners with the tag's bend. A flat tag given a bend as the hint stays flat.
+TEST(TagTemplateRefiner, ABendHintFromTheLastFrameIsFollowed) {
+  const TagTemplateRefiner bent("tag36h11", BendOptions());
+  struct Case {
+    double size_m, radius_m, axis_deg, yaw, pitch, roll, x, y, z;
+  };
+  const Case cases[] = {
+      {0.06, 0.15, 90.0, 35.0, -20.0, 30.0, 0.10, -0.05, 1.2},
+      {0.06, 0.20, 0.0, -30.0, 25.0, 10.0, -0.20, 0.10, 1.6},
+      {0.05, 0.12, 60.0, 20.0, 30.0, -40.0, 0.05, 0.12, 1.3},
+  };
+  int n = 0;
+  double sum2 = 0.0;
+  for (const Case& c : cases) {
+    const SingleTag first =
+        RenderBentTag(20 + n, c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
+                      Eigen::Vector3d(c.x, c.y, c.z), 2.0, 31 + n);
+    std::array<Eigen::Vector2d, 4> c1 = first.truth;
+    TemplateRefineStats s1;
+    ASSERT_TRUE(bent.Refine(first.image.pixels.data(), first.image.width, first.image.height,
+                            first.image.width, 20 + n, &c1, &s1));
+    ASSERT_NE(s1.bend, (std::array<double, 3>{0.0, 0.0, 0.0})) << "case " << n;
+    // The next frame: turned by 4° about the view axis and 3° out of it, moved 5 mm.
+    const SingleTag next = RenderBentTag(20 + n, c.size_m, c.radius_m, c.axis_deg,
+                                         Rot(c.roll + 4.0, c.pitch + 3.0, c.yaw),
+                                         Eigen::Vector3d(c.x + 0.005, c.y, c.z), 2.0, 41 + n);
+    std::array<Eigen::Vector2d, 4> c2 = next.truth;
+    for (int k = 0; k < 4; ++k) c2[k] += Eigen::Vector2d(0.2, -0.2);
+    TagFitHint hint;
+    hint.bend = s1.bend;
+    TemplateRefineStats s2;
+    ASSERT_TRUE(bent.Refine(next.image.pixels.data(), next.image.width, next.image.height,
+                            next.image.width, 20 + n, &c2, &s2, &hint))
+        << "case " << n;
+    double worst = 0.0;
+    for (int k = 0; k < 4; ++k) {
+      worst = std::max(worst, (c2[k] - next.truth[k]).norm());
+      sum2 += (c2[k] - next.truth[k]).squaredNorm();
+    }
+    const double cells = c.radius_m / (c.size_m / 8.0);
+    std::printf("  case %d: hinted fit worst %.3f px, radius %.1f cells (truth %.1f), %d fits\n", n,
+                worst, s2.bend_radius_cells, cells, s2.fits);
+    EXPECT_LT(worst, 0.1) << "case " << n;
+    EXPECT_NEAR(s2.bend_radius_cells / cells, 1.0, 0.3) << "case " << n;
+    // The hinted start leaves out the cylinder starts a fit without the hint runs.
+    std::array<Eigen::Vector2d, 4> c3 = next.truth;
+    for (int k = 0; k < 4; ++k) c3[k] += Eigen::Vector2d(0.2, -0.2);
+    TemplateRefineStats s3;
+    ASSERT_TRUE(bent.Refine(next.image.pixels.data(), next.image.width, next.image.height,
+                            next.image.width, 20 + n, &c3, &s3));
+    EXPECT_LT(s2.fits, s3.fits) << "case " << n;
+    ++n;
+  }
+  EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.05);
+  // A flat tag with a bend hint: flat corners.
+  const TagTemplateRefiner flat("tag36h11");
+  const SingleTag tag = RenderBentTag(44, 0.06, 0.0, 0.0, Rot(30.0, 20.0, -25.0),
+                                      Eigen::Vector3d(0.1, 0.0, 1.4), 2.0, 55);
+  std::array<Eigen::Vector2d, 4> cf = tag.truth, ch = tag.truth;
+  TagFitHint hint;
+  hint.bend = {0.05, 0.0, 0.0};
+  TemplateRefineStats sh;
+  ASSERT_TRUE(flat.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                          tag.image.width, 44, &cf));
+  ASSERT_TRUE(bent.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
+                          tag.image.width, 44, &ch, &sh, &hint));
+  EXPECT_EQ(ch, cf);
+  EXPECT_TRUE(std::isinf(sh.bend_radius_cells));
+}
+
 // One tag36h11 tag in front of a 1280 × 720 pinhole camera (f = 1100 px), centre at `t` at the
 // exposure's middle, moving parallel to the image plane so that its image travels `smear` (px)
 // during the exposure: the mean of sub-exposures 0.2 px apart (a continuous smear), blur σ 0.7 px.
@@ -319,7 +391,8 @@ TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
     TemplateRefineStats si, ss;
     const bool ok_iso = refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
                                        tag.image.width, 60 + n, &ci, &si);
-    const Eigen::Vector2d motion = 3.0 * smear;
+    TagFitHint motion;
+    motion.motion_px = 3.0 * smear;
     ASSERT_TRUE(refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
                                tag.image.width, 60 + n, &cs, &ss, &motion))
         << "case " << n;
@@ -362,7 +435,8 @@ TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
     ci[k] += d;
     cs[k] += d;
   }
-  const Eigen::Vector2d motion(12.0, -5.0);
+  TagFitHint motion;
+  motion.motion_px = Eigen::Vector2d(12.0, -5.0);
   TemplateRefineStats ss;
   ASSERT_TRUE(refiner.Refine(still.image.pixels.data(), still.image.width, still.image.height,
                              still.image.width, 80, &ci));
@@ -380,7 +454,8 @@ TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
       RenderSmearedTag(62, c.size_m, Rot(c.roll, c.pitch, c.yaw), Eigen::Vector3d(c.x, c.y, c.z),
                        c.smear_px * Eigen::Vector2d(std::cos(a), std::sin(a)), 2.0, 73);
   std::array<Eigen::Vector2d, 4> cp = tag.truth, cn = tag.truth;
-  const Eigen::Vector2d fast(30.0, 30.0);
+  TagFitHint fast;
+  fast.motion_px = Eigen::Vector2d(30.0, 30.0);
   TemplateRefineStats sp;
   const bool ok_p = plain.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
                                  tag.image.width, 62, &cp, &sp, &fast);

@@ -1409,6 +1409,9 @@ struct FitResult {
 // `given` (the detection's corners). `st0` carries the selection's statistics.
 // With `seed`, the fit starts from the seed's plane corners, blur and bend instead of `start`
 // and the initial blur.
+// The fits FitFrom ran on this thread since Refine reset it (TemplateRefineStats::fits).
+thread_local int tl_fits = 0;
+
 template <int S>
 FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pat,
                   const Eigen::Matrix3d& K, const FitPixels& fp,
@@ -1416,6 +1419,7 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
                   const std::array<Eigen::Vector2d, 4>& given, const TemplateRefineStats& st0,
                   const FitResult* seed = nullptr) {
   using L = Layout<S>;
+  ++tl_fits;
   FitResult result;
   TemplateRefineStats& st = result.stats;
   st = st0;
@@ -1485,7 +1489,10 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   st.white_dn = p(L::kHi);
   st.rms_dn = std::sqrt(result.rss / static_cast<double>(pixels.count));
   st.max_shift_px = shift;
-  if constexpr (S == kBentShape) st.bend_radius_cells = BendRadiusCells(p(9), p(10), p(11));
+  if constexpr (S == kBentShape) {
+    st.bend_radius_cells = BendRadiusCells(p(9), p(10), p(11));
+    st.bend = {p(9), p(10), p(11)};
+  }
   const bool converged = lm.converged && QuadrantResiduals<S>(fit, cam, pixels, lm, &scratch, &st);
   result.corners = out;
   result.accepted = converged && Acceptable(options, p(L::kHi) - p(L::kLo), st, out);
@@ -1710,7 +1717,7 @@ const TagCellPattern& TagTemplateRefiner::pattern(int id) const {
 
 bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
                                 std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats,
-                                const Eigen::Vector2d* motion_px) const {
+                                const TagFitHint* hint) const {
   if (gray == nullptr) throw Error::Usage("TagTemplateRefiner::Refine: null image buffer");
   if (stride < width) throw Error::Usage("TagTemplateRefiner::Refine: stride < width");
   if (stats != nullptr) *stats = TemplateRefineStats();
@@ -1722,6 +1729,7 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   FitPixels fp;
   fp.pixels = &pixels;
   TemplateRefineStats st;
+  tl_fits = 0;
   if (!SelectFitPixels(o, pat, *corners, gray, width, height, stride, b, &fp, &st)) {
     if (stats != nullptr) *stats = st;
     return false;
@@ -1733,12 +1741,13 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   FitResult still, smeared;
   bool smear_used = false;
   // (A whole fit whose blur suggests a smear under kMinSmear px describes the tag well enough.)
-  if (o.fit_motion_blur && motion_px != nullptr && motion_px->allFinite() &&
-      motion_px->norm() >= o.min_motion_px && motion_px->norm() > 0.0 &&
+  const Eigen::Vector2d motion = hint != nullptr ? hint->motion_px : Eigen::Vector2d::Zero();
+  if (o.fit_motion_blur && motion.allFinite() && motion.norm() >= o.min_motion_px &&
+      motion.norm() > 0.0 &&
       !(flat_whole.accepted && SmearOfBlur(flat_whole.blur_px) < kMinSmear)) {
     smear_used = FitSmeared(o, pat, gray, width, height, stride,
-                            flat_whole.accepted ? flat_whole.corners : *corners, *corners,
-                            *motion_px, flat_whole, &still, &smeared);
+                            flat_whole.accepted ? flat_whole.corners : *corners, *corners, motion,
+                            flat_whole, &still, &smeared);
     if (smear_used) chosen = &smeared;
   }
   FitResult flat, bent, bent_again;
@@ -1765,7 +1774,23 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     K(1, 2) = given ? o.camera_cy : 0.5 * (height - 1);
     const std::array<Eigen::Vector2d, 4>& start = flat.accepted ? flat.corners : *corners;
     bent = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st);
-    if (!flat.accepted || BendIsEvident(flat, bent, inner.count)) {
+    // From the bend the tag had before, when known (its plane where the fit from the flat start
+    // ended, else moved from the start's corners by the bend).
+    bool hinted = false;
+    if (hint != nullptr && (hint->bend[0] != 0.0 || hint->bend[1] != 0.0 || hint->bend[2] != 0.0)) {
+      FitResult seed = bent;
+      if (bent.valid) {
+        std::copy(hint->bend.begin(), hint->bend.end(), seed.bend);
+      }
+      if (bent.valid || SeedWithBend(pat.width_at_border, K, fp, start,
+                                     flat.accepted ? flat.blur_px : o.initial_blur_px,
+                                     hint->bend[0], hint->bend[1], hint->bend[2], &seed)) {
+        const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed);
+        if (r.valid && r.rss < bent.rss) bent = r;
+        hinted = r.accepted && BendIsEvident(flat, r, inner.count);
+      }
+    }
+    if (!hinted && (!flat.accepted || BendIsEvident(flat, bent, inner.count))) {
       // A bend seen from a flat start can fall into the mirror of the true one (the plane's
       // tilt and the bend's sign traded): start also from cylinders across kSeedAxes
       // directions of radius kSeedRadiusWidths tag widths, and keep the lowest cost.
@@ -1791,7 +1816,10 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
       if (bent_again.accepted) chosen = &bent_again;
     }
   }
-  if (stats != nullptr) *stats = chosen->stats;
+  if (stats != nullptr) {
+    *stats = chosen->stats;
+    stats->fits = tl_fits;
+  }
   if (!chosen->accepted) return false;
   *corners = chosen->corners;
   return true;
@@ -1801,9 +1829,9 @@ TemplateFitOutcome TagTemplateRefiner::RefineDetection(const std::uint8_t* gray,
                                                        int height, int stride, int id,
                                                        std::array<Eigen::Vector2d, 4>* corners,
                                                        TemplateRefineStats* stats,
-                                                       const Eigen::Vector2d* motion_px) const {
+                                                       const TagFitHint* hint) const {
   TemplateRefineStats st;
-  const bool fitted = Refine(gray, width, height, stride, id, corners, &st, motion_px);
+  const bool fitted = Refine(gray, width, height, stride, id, corners, &st, hint);
   if (stats != nullptr) *stats = st;
   if (fitted) return TemplateFitOutcome::kFitted;
   // A tag cut by the image border cannot be checked against its pattern, and its corners are

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <map>
 #include <utility>
 
 #include "kinetrace/core/error.h"
@@ -175,6 +176,18 @@ Eigen::Vector2d TrackMotion(const Track& t) {
   return 0.25 * (t.velocity[0] + t.velocity[1] + t.velocity[2] + t.velocity[3]);
 }
 
+// What a track tells its tag's next fit: its motion and its last fit's bend.
+template <typename Track>
+TagFitHint HintOf(const Track& t) {
+  TagFitHint hint;
+  hint.motion_px = TrackMotion(t);
+  hint.bend = t.bend;
+  return hint;
+}
+
+// The bend each tag's accepted fit of this frame found (id → TemplateRefineStats::bend).
+using FrameBends = std::map<int, std::array<double, 3>>;
+
 // The detection of a track's tag found by a pattern fit at corners `c` (px): its decoding figures
 // are those of the track's last libapriltag detection.
 template <typename Track>
@@ -211,15 +224,18 @@ std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
                                   const std::uint8_t* gray, int width, int height, int stride,
                                   const std::vector<Track>& tracks,
                                   const std::vector<Quad>& predicted, std::vector<char>* matched,
-                                  std::vector<TagDetection>* found, long* fitted_count) {
+                                  std::vector<TagDetection>* found, long* fitted_count,
+                                  FrameBends* bends) {
   const int nt = static_cast<int>(tracks.size());
   std::vector<int> fitted;
   for (int i = 0; i < nt; ++i) {
     if ((*matched)[i] || tracks[i].missed != 0) continue;
     Quad c = predicted[i];
     if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
-    const Eigen::Vector2d motion = TrackMotion(tracks[i]);
-    if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c, nullptr, &motion)) continue;
+    const TagFitHint hint = HintOf(tracks[i]);
+    TemplateRefineStats st;
+    if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c, &st, &hint)) continue;
+    (*bends)[tracks[i].id] = st.bend;
     (*matched)[i] = 1;
     ++*fitted_count;
     fitted.push_back(tracks[i].id);
@@ -331,8 +347,8 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
                          const TagTrackerOptions& options, const std::uint8_t* gray, int width,
                          int height, int stride, const std::vector<Track>& tracks,
                          const std::vector<Quad>& predicted, std::vector<char>* matched,
-                         std::vector<TagDetection>* found, std::vector<int>* fitted,
-                         long* searched) {
+                         std::vector<TagDetection>* found, std::vector<int>* fitted, long* searched,
+                         FrameBends* bends) {
   const int nt = static_cast<int>(tracks.size());
   for (int i = 0; i < nt; ++i) {
     const Track& t = tracks[i];
@@ -352,11 +368,13 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
     // The predicted shape may be more than refiner's max_corner_shift_px off: a first fit allowed
     // kSearchFitShiftPx, then the tracker's own from its result (the pixels it fits are chosen
     // from the starting corners).
-    const Eigen::Vector2d track_motion = TrackMotion(t);
-    if (!wide.Refine(gray, width, height, stride, t.id, &c, nullptr, &track_motion) ||
-        !refiner.Refine(gray, width, height, stride, t.id, &c, nullptr, &track_motion)) {
+    const TagFitHint hint = HintOf(t);
+    TemplateRefineStats st;
+    if (!wide.Refine(gray, width, height, stride, t.id, &c, nullptr, &hint) ||
+        !refiner.Refine(gray, width, height, stride, t.id, &c, &st, &hint)) {
       continue;
     }
+    (*bends)[t.id] = st.bend;
     (*matched)[i] = 1;
     ++*searched;
     fitted->push_back(t.id);
@@ -388,17 +406,20 @@ void KeepBestPerId(std::vector<TagDetection>* found_in) {
 template <typename Track>
 void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gray, int width,
                       int height, int stride, const std::vector<int>& fitted,
-                      const std::vector<Track>& tracks, std::vector<TagDetection>* found_in) {
+                      const std::vector<Track>& tracks, std::vector<TagDetection>* found_in,
+                      FrameBends* bends) {
   std::vector<TagDetection>& found = *found_in;
   std::size_t n = 0;
   for (std::size_t j = 0; j < found.size(); ++j) {
     TagDetection& d = found[j];
-    const int i = FindTrack(tracks, d.id);
-    const Eigen::Vector2d motion = i >= 0 ? TrackMotion(tracks[i]) : Eigen::Vector2d::Zero();
-    if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end() &&
-        refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners, nullptr,
-                                i >= 0 ? &motion : nullptr) == TemplateFitOutcome::kRejected) {
-      continue;
+    if (std::find(fitted.begin(), fitted.end(), d.id) == fitted.end()) {
+      const int i = FindTrack(tracks, d.id);
+      const TagFitHint hint = i >= 0 ? HintOf(tracks[i]) : TagFitHint();
+      TemplateRefineStats st;
+      const TemplateFitOutcome outcome =
+          refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners, &st, &hint);
+      if (outcome == TemplateFitOutcome::kRejected) continue;
+      if (outcome == TemplateFitOutcome::kFitted) (*bends)[d.id] = st.bend;
     }
     if (n != j) found[n] = std::move(d);
     ++n;
@@ -407,12 +428,13 @@ void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gra
 }
 
 // The tracks after this frame, by id: one per detection in `found` (velocity in px per frame
-// from its previous track), then the missed tracks kept up to max(max_missed_frames,
+// from its previous track; bend from `bends`, else kept from its previous track), then the missed
+// tracks kept up to max(max_missed_frames,
 // pattern_search_frames) frames (the others counted in `lost`); sets `force_full` when a track is
 // first missed and redetect_on_loss.
 template <typename Track>
 std::vector<Track> NextTracks(const std::vector<Track>& tracks,
-                              const std::vector<TagDetection>& found,
+                              const std::vector<TagDetection>& found, const FrameBends& bends,
                               const TagTrackerOptions& options, int pattern_search_frames,
                               bool* force_full, long* lost) {
   const int nt = static_cast<int>(tracks.size());
@@ -430,6 +452,12 @@ std::vector<Track> NextTracks(const std::vector<Track>& tracks,
       t.velocity[k] =
           i >= 0 ? Eigen::Vector2d((d.corners[k] - tracks[i].corners[k]) / (tracks[i].missed + 1.0))
                  : Eigen::Vector2d::Zero();
+    }
+    const auto b = bends.find(d.id);
+    if (b != bends.end()) {
+      t.bend = b->second;
+    } else if (i >= 0) {
+      t.bend = tracks[i].bend;
     }
     next.push_back(t);
   }
@@ -504,9 +532,10 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
   // at its predicted corners first (edge refinement, then the whole-pattern fit, whose residual
   // check rejects a wrong or missing tag); only the tracks that fail go to a region search.
   std::vector<int> fitted;  // ids whose corners are already pattern-fitted
+  FrameBends bends;         // and the bends their fits found
   if (template_ && options_.fit_predicted && !detector_.reversed_border()) {
     fitted = FitAtPredictions(*template_, detector_.cells_across(), gray, width, height, stride,
-                              tracks_, predicted, &matched, &found, &stats_.fitted);
+                              tracks_, predicted, &matched, &found, &stats_.fitted, &bends);
   }
 
   // Regions of interest of the tracks found neither by a full-frame pass nor by fitting.
@@ -521,16 +550,19 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
   const bool search_lost = template_ && !detector_.reversed_border();
   if (search_lost) {
     SearchLostByPattern(*template_, *search_template_, options_, gray, width, height, stride,
-                        tracks_, predicted, &matched, &found, &fitted, &stats_.searched);
+                        tracks_, predicted, &matched, &found, &fitted, &stats_.searched, &bends);
   }
 
   // One detection per id (the best decoded when libapriltag reports an id twice).
   KeepBestPerId(&found);
-  if (template_) DropRejectedFits(*template_, gray, width, height, stride, fitted, tracks_, &found);
+  if (template_) {
+    DropRejectedFits(*template_, gray, width, height, stride, fitted, tracks_, &found, &bends);
+  }
 
   // Update the tracks.
-  tracks_ = NextTracks(tracks_, found, options_, search_lost ? options_.pattern_search_frames : 0,
-                       &force_full_, &stats_.lost);
+  tracks_ =
+      NextTracks(tracks_, found, bends, options_, search_lost ? options_.pattern_search_frames : 0,
+                 &force_full_, &stats_.lost);
   ++frame_;
   return found;
 }

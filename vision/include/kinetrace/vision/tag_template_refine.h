@@ -91,7 +91,7 @@ struct TemplateRefineOptions {
   double bend_prior_per_cell = 0.3;
   // A tag moving during the exposure is smeared along its image motion, which the isotropic blur
   // above does not describe (a fast foot: a box of 5–10 px along the motion). fit_motion_blur:
-  // when the caller gives the tag's image motion (Refine's `motion_px`, px per frame) and it is
+  // when the caller gives the tag's image motion (TagFitHint::motion_px, px per frame) and it is
   // at least min_motion_px, the pattern is also fitted smeared by a blur vector b (px, image
   // space, 2 fitted coefficients): the mean of the isotropically blurred pattern over the
   // positions x − t·b, t uniform in [−1/2, 1/2] (the midpoint rule, samples ≤ 0.5 px apart); its
@@ -132,8 +132,13 @@ struct TemplateRefineStats {
   double min_corner_rms_dn = 0.0;
   double max_shift_px = 0.0;  // largest corner move
   // With fit_bend: the radius of the fitted bend's strongest curvature (cells of the pattern;
-  // ∞ when flat or not fitted).
+  // ∞ when flat or not fitted), and the bend's coefficients (b0, b1, b2 of B, 1/cells of the
+  // pattern, in the pattern's own axes; zero when flat or not fitted).
   double bend_radius_cells = std::numeric_limits<double>::infinity();
+  std::array<double, 3> bend = {0.0, 0.0, 0.0};
+  // Levenberg–Marquardt fits Refine ran for this detection (1 for a flat tag without fit_bend or
+  // a smear; more with them: the options say how many).
+  int fits = 0;
   // With a motion fit used: the fitted blur vector b (px, image space; its sign is arbitrary);
   // zero otherwise.
   Eigen::Vector2d smear_px = Eigen::Vector2d::Zero();
@@ -144,6 +149,18 @@ struct TagCellPattern {
   int total_width = 0;      // cells across the whole pattern (10 for tag36h11)
   int width_at_border = 0;  // cells across the black square (8 for tag36h11)
   std::vector<std::uint8_t> white;
+};
+
+// What a caller knows of a tag from earlier frames (a tracker, of its track), for Refine.
+struct TagFitHint {
+  // The tag's image motion per frame (px; e.g. the track's velocity), for fit_motion_blur;
+  // zero: unknown.
+  Eigen::Vector2d motion_px = Eigen::Vector2d::Zero();
+  // The tag's bend as an earlier fit found it (TemplateRefineStats::bend; all zero: unknown or
+  // flat). With fit_bend the bent fit also starts from it; the four cylinder starts are left out
+  // when that fit is accepted and its bend evident (a tag keeps its bend from frame to frame,
+  // which also keeps a bend's mirror solution from being chosen in one frame).
+  std::array<double, 3> bend = {0.0, 0.0, 0.0};
 };
 
 // What TagTemplateRefiner::RefineDetection did with a detection.
@@ -183,12 +200,11 @@ class TagTemplateRefiner {
   // leaves them unchanged when the id is unknown, the tag is smaller than min_edge_px, its
   // pattern (white ring included) is not wholly inside the image, too few pixels are usable, the
   // fit does not converge, moves a corner more than max_corner_shift_px or fits badly (see the
-  // options). `motion_px` (optional): the tag's image motion per frame (px; e.g. a track's
-  // velocity), for the motion-blur fit (fit_motion_blur). Never throws for image content;
-  // kt::Error (kUsage) for a null buffer or stride < width.
+  // options). `hint` (optional): what is known of the tag from earlier frames (TagFitHint). Never
+  // throws for image content; kt::Error (kUsage) for a null buffer or stride < width.
   bool Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
               std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr,
-              const Eigen::Vector2d* motion_px = nullptr) const;
+              const TagFitHint* hint = nullptr) const;
 
   // Places tag `id` near `corners` (a predicted quad: px, OpenCV convention, TagDetection
   // order) for a later Refine: the quad is moved by every integer offset within ±radius_px on
@@ -212,7 +228,7 @@ class TagTemplateRefiner {
   TemplateFitOutcome RefineDetection(const std::uint8_t* gray, int width, int height, int stride,
                                      int id, std::array<Eigen::Vector2d, 4>* corners,
                                      TemplateRefineStats* stats = nullptr,
-                                     const Eigen::Vector2d* motion_px = nullptr) const;
+                                     const TagFitHint* hint = nullptr) const;
 
  private:
   std::string family_;

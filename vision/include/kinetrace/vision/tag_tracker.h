@@ -114,7 +114,8 @@ struct TagTrackerOptions {
   // search's first fit takes them with max_corner_shift_px = kSearchFitShiftPx. Set fit_bend and
   // the camera's intrinsics here for tags bent round a limb. Every fit of a tracked tag is given
   // its track's motion (the mean of its corners' velocities, px per frame), so that
-  // fit_motion_blur (on by default) models a fast tag's smear.
+  // fit_motion_blur (on by default) models a fast tag's smear, and its last fit's bend, so that
+  // with fit_bend a bent tag's fit starts from the bend it had (TagFitHint).
   TemplateRefineOptions template_fit;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
   // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
@@ -183,6 +184,7 @@ class TagTracker {
     int missed = 0;                           // frames since the last detection − 1
     double decision_margin = 0.0;             // of the last libapriltag detection
     int hamming = 0;
+    std::array<double, 3> bend = {0.0, 0.0, 0.0};  // the last fit's (TemplateRefineStats::bend)
   };
   std::vector<TagDetection> FullFramePass(const std::uint8_t* gray, int width, int height,
                                           int stride);
