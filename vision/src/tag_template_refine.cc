@@ -95,7 +95,7 @@ constexpr double kSmearSpacing = 0.5;
 // The lens blur σ (px) a smeared fit starts from when its still fit's blur is larger, and the
 // smear (px) below which an accepted isotropic fit is kept without trying a smeared one.
 constexpr double kSmearLensBlur = 0.6;
-constexpr double kMinSmear = 1.5;
+constexpr double kMinSmear = 3.0;
 template <int S>
 using Vec = Eigen::Matrix<double, Layout<S>::kParams, 1>;
 template <int S>
@@ -1608,9 +1608,9 @@ bool SmearRound(const TemplateRefineOptions& o, const TagCellPattern& pat, const
 // whole pattern) suggests (SmearOfBlur + 1 px, at most 45 % of the tag's edge), then, when the
 // smear found differs from that by more than 1 px, a second on pixels chosen for the smear found,
 // started from it; each within the motion's bound. Returns whether the smeared fit (in `smeared`,
-// its still twin in `still`) is to be used: accepted, and the still one rejected or its residual
-// sum of squares lowered by more than kSmearEvidence times 2 σ² (σ² the smeared fit's residual
-// variance) by a smear of at least kMinSmear px.
+// its still twin in `still`) is to be used: accepted with a smear of at least kMinSmear px, and
+// the still one rejected or its residual sum of squares lowered by more than kSmearEvidence times
+// 2 σ² (σ² the smeared fit's residual variance).
 constexpr double kSmearEvidence = 10.0;
 bool FitSmeared(const TemplateRefineOptions& o, const TagCellPattern& pat, const std::uint8_t* gray,
                 int width, int height, int stride, const std::array<Eigen::Vector2d, 4>& start,
@@ -1642,9 +1642,8 @@ bool FitSmeared(const TemplateRefineOptions& o, const TagCellPattern& pat, const
       count = count2;
     }
   }
-  if (!smeared->accepted) return false;
+  if (!smeared->accepted || smeared->smear.norm() < kMinSmear) return false;
   if (!still->accepted) return true;
-  if (smeared->smear.norm() < kMinSmear) return false;
   const double var = smeared->rss / std::max(1, count - Layout<kSmearShape>::kParams);
   return still->rss - smeared->rss > kSmearEvidence * 2.0 * var;
 }

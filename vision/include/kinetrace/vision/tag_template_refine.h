@@ -99,13 +99,12 @@ struct TemplateRefineOptions {
   // |motion_px| + 1 px and 16 px. The fitted pixels are those whose smeared footprint stays inside
   // the white ring, chosen for the smear the isotropic fit's extra blur suggests (σ² ≈ 0.6² +
   // |b|²/24), and once more for the smear found when that differs by more than 1 px. Not tried
-  // when the isotropic fit is accepted with a blur that leaves no room for a 1.5 px smear. The
-  // smeared fit is used when it lowers the residual sum of squares of an isotropic fit on the
-  // same pixels by more than 10 × 2 σ² with a smear of at least 1.5 px, or when only it is
-  // accepted; a tag whose smear is used is
-  // not also fitted bent (fit_bend). Costs 2–4 fits, half of them over up to 33 samples of the
-  // pattern per pixel. min_motion_px ≥ 0, max_exposure_fraction in (0, 1]. Accuracy:
-  // docs/decisions.md, "Motion blur in the pattern fit".
+  // when the isotropic fit is accepted with a blur that leaves no room for a 3 px smear. The
+  // smeared fit is used when its smear is at least 3 px and it lowers the residual sum of
+  // squares of an isotropic fit on the same pixels by more than 10 × 2 σ², or only it is
+  // accepted; a tag whose smear is used is not also fitted bent (fit_bend). Costs 2–4 fits, half of
+  // them over up to 33 samples of the pattern per pixel. min_motion_px ≥ 0, max_exposure_fraction
+  // in (0, 1]. Accuracy: docs/decisions.md, "Motion blur in the pattern fit".
   bool fit_motion_blur = true;
   double min_motion_px = 2.0;
   double max_exposure_fraction = 1.0;
