@@ -24,6 +24,7 @@
 #include "kinetrace/synthetic/tag_texture.h"
 #include "kinetrace/vision/apriltag_detector.h"
 #include "kinetrace/vision/tag_template_refine.h"
+#include "single_tag_views.h"
 
 namespace {
 
@@ -49,10 +50,6 @@ struct Score {
   }
 };
 
-double Since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -62,13 +59,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: kt_bent_tag_table [tag_size_m > 0] [distance_m > 0.2]\n");
     return 2;
   }
-  const kt::Camera cam("c", 1280, 720, 1100.0, 1100.0, 639.5, 359.5, 0.0,
-                       kt::DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const kt::Camera cam = kt::bench::TableCamera();
   const kt::synthetic::Renderer renderer(cam, 1);
-  kt::vision::AprilTagOptions ao;
-  ao.sharpening = 3.0;
-  ao.min_white_black_diff = 40;
-  const kt::vision::AprilTagDetector detector("tag36h11", ao);
+  const kt::vision::AprilTagDetector detector("tag36h11", kt::bench::TableDetectorOptions());
   const kt::vision::TagTemplateRefiner flat("tag36h11");
   kt::vision::TemplateRefineOptions bo;
   bo.fit_bend = true;
@@ -84,11 +77,7 @@ int main(int argc, char** argv) {
     Score lib, as_flat, with_bend;
     int views = 0;
     for (int k = 0; k < 60; ++k) {
-      constexpr double d = 3.14159265358979323846 / 180.0;
-      const Eigen::Matrix3d R = (Eigen::AngleAxisd(50.0 * U(rng) * d, Eigen::Vector3d::UnitY()) *
-                                 Eigen::AngleAxisd(40.0 * U(rng) * d, Eigen::Vector3d::UnitX()) *
-                                 Eigen::AngleAxisd(180.0 * U(rng) * d, Eigen::Vector3d::UnitZ()))
-                                    .toRotationMatrix();
+      const Eigen::Matrix3d R = kt::bench::RandomTagRotation([&] { return U(rng); });
       const double axis = 3.14159265358979323846 * U(rng);
       const Eigen::Vector3d t(0.4 * U(rng), 0.25 * U(rng), dist);
       const int id = 5 + k;
@@ -117,7 +106,7 @@ int main(int argc, char** argv) {
       ++views;
       auto t0 = std::chrono::steady_clock::now();
       const auto dets = detector.Detect(img.pixels.data(), img.width, img.height, img.width);
-      lib.seconds += Since(t0);
+      lib.seconds += kt::bench::Since(t0);
       for (const auto& det : dets) {
         if (det.id != id) continue;
         lib.Add(det.corners, truth);
@@ -125,13 +114,13 @@ int main(int argc, char** argv) {
         t0 = std::chrono::steady_clock::now();
         const bool f = flat.RefineDetection(img.pixels.data(), img.width, img.height, img.width, id,
                                             &c) == TemplateFitOutcome::kFitted;
-        as_flat.seconds += Since(t0);
+        as_flat.seconds += kt::bench::Since(t0);
         if (f) as_flat.Add(c, truth);
         c = det.corners;
         t0 = std::chrono::steady_clock::now();
         const bool b = bent.RefineDetection(img.pixels.data(), img.width, img.height, img.width, id,
                                             &c) == TemplateFitOutcome::kFitted;
-        with_bend.seconds += Since(t0);
+        with_bend.seconds += kt::bench::Since(t0);
         if (b) with_bend.Add(c, truth);
         break;
       }

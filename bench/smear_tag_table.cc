@@ -29,6 +29,7 @@
 #include "kinetrace/synthetic/tag_texture.h"
 #include "kinetrace/vision/apriltag_detector.h"
 #include "kinetrace/vision/tag_template_refine.h"
+#include "single_tag_views.h"
 
 namespace {
 
@@ -56,10 +57,6 @@ struct Score {
   }
 };
 
-double Since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -72,13 +69,9 @@ int main(int argc, char** argv) {
                  "[sub_exposures 0-64, 0 = 0.2 px apart]\n");
     return 2;
   }
-  const kt::Camera cam("c", 1280, 720, 1100.0, 1100.0, 639.5, 359.5, 0.0,
-                       kt::DistortionModel::kRadialTangential, {0.0, 0.0, 0.0, 0.0});
+  const kt::Camera cam = kt::bench::TableCamera();
   const kt::synthetic::Renderer renderer(cam, 1);
-  kt::vision::AprilTagOptions ao;
-  ao.sharpening = 3.0;
-  ao.min_white_black_diff = 40;
-  const kt::vision::AprilTagDetector detector("tag36h11", ao);
+  const kt::vision::AprilTagDetector detector("tag36h11", kt::bench::TableDetectorOptions());
   const kt::vision::TagTemplateRefiner refiner("tag36h11");
   std::printf("tags of %.0f mm at %.1f m (%.0f px across), 60 views per smear length\n", 1e3 * size,
               dist, cam.fx() * size / dist);
@@ -87,11 +80,7 @@ int main(int argc, char** argv) {
     std::uniform_real_distribution<double> U(-1.0, 1.0);
     Score lib, iso, quarter, full;
     for (int k = 0; k < 60; ++k) {
-      constexpr double d = 3.14159265358979323846 / 180.0;
-      const Eigen::Matrix3d R = (Eigen::AngleAxisd(50.0 * U(rng) * d, Eigen::Vector3d::UnitY()) *
-                                 Eigen::AngleAxisd(40.0 * U(rng) * d, Eigen::Vector3d::UnitX()) *
-                                 Eigen::AngleAxisd(180.0 * U(rng) * d, Eigen::Vector3d::UnitZ()))
-                                    .toRotationMatrix();
+      const Eigen::Matrix3d R = kt::bench::RandomTagRotation([&] { return U(rng); });
       const Eigen::Vector3d t(0.4 * U(rng), 0.25 * U(rng), dist);
       const double heading = 3.14159265358979323846 * U(rng);
       // The tag's travel over the exposure (m), parallel to the image plane.
@@ -120,7 +109,7 @@ int main(int argc, char** argv) {
       lib.tags = iso.tags = quarter.tags = full.tags = k + 1;
       auto t0 = std::chrono::steady_clock::now();
       const auto dets = detector.Detect(img.pixels.data(), img.width, img.height, img.width);
-      lib.seconds += Since(t0);
+      lib.seconds += kt::bench::Since(t0);
       for (const auto& det : dets) {
         if (det.id == id) lib.Add(det.corners, truth);
       }
@@ -132,7 +121,7 @@ int main(int argc, char** argv) {
         const auto t1 = std::chrono::steady_clock::now();
         const bool ok = refiner.RefineDetection(img.pixels.data(), img.width, img.height, img.width,
                                                 id, &c, &st, motion) == TemplateFitOutcome::kFitted;
-        score->seconds += Since(t1);
+        score->seconds += kt::bench::Since(t1);
         if (ok) score->Add(c, truth, st.smear_px.norm());
       };
       run(&iso, nullptr);

@@ -11,6 +11,7 @@
 #include <ctime>
 #include <limits>
 #include <random>
+#include <span>
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/synthetic/planar_object.h"
@@ -30,6 +31,19 @@ struct SingleTag {
   std::array<Eigen::Vector2d, 4> truth;
 };
 
+// Render options of a single tag on the plain grey background: supersampling, blur σ (px), noise
+// σ (DN), noise seed.
+synthetic::RenderOptions TagRenderOptions(int supersampling, double blur, double noise,
+                                          std::uint64_t seed) {
+  synthetic::RenderOptions ro;
+  ro.supersampling = supersampling;
+  ro.blur_sigma_px = blur;
+  ro.noise_sigma_dn = noise;
+  ro.seed = seed;
+  ro.background_dn = 120.0f;
+  return ro;
+}
+
 SingleTag RenderSingleTag(int id, double size_m, const Eigen::Matrix3d& rotation, double cx_m,
                           double cy_m, double blur, double noise, std::uint64_t seed) {
   const Camera cam("c", 640, 480, 600.0, 600.0, 319.5, 239.5, 0.0,
@@ -37,14 +51,9 @@ SingleTag RenderSingleTag(int id, double size_m, const Eigen::Matrix3d& rotation
   const synthetic::Renderer renderer(cam, 1);
   const synthetic::TagPattern pattern = synthetic::MakeTagPattern("tag36h11", id);
   const Eigen::Vector3d t(cx_m, cy_m, 1.0);
-  synthetic::RenderOptions ro;
-  ro.supersampling = 8;
-  ro.blur_sigma_px = blur;
-  ro.noise_sigma_dn = noise;
-  ro.seed = seed;
-  ro.background_dn = 120.0f;
   SingleTag out;
-  out.image = renderer.Render({synthetic::MakeTagObject(pattern, size_m, rotation, t)}, ro);
+  out.image = renderer.Render({synthetic::MakeTagObject(pattern, size_m, rotation, t)},
+                              TagRenderOptions(8, blur, noise, seed));
   const auto world = synthetic::TagCornersWorld(size_m, rotation, t);
   for (int k = 0; k < 4; ++k) out.truth[k] = *cam.Project(world[k]);
   return out;
@@ -141,20 +150,48 @@ SingleTag RenderBentTag(int id, double size_m, double radius_m, double axis_deg,
     o.bend.radius_m = radius_m;
     o.bend.axis = Eigen::Vector2d(std::cos(a), std::sin(a));
   }
-  synthetic::RenderOptions ro;
-  ro.supersampling = 8;
-  ro.blur_sigma_px = 0.8;
-  ro.noise_sigma_dn = noise;
-  ro.seed = seed;
-  ro.background_dn = 120.0f;
   SingleTag out;
-  out.image = renderer.Render({o}, ro);
+  out.image = renderer.Render({o}, TagRenderOptions(8, 0.8, noise, seed));
   const double h = 0.5 * size_m;
   const double x[4] = {-h, h, h, -h}, y[4] = {-h, -h, h, h};
   for (int k = 0; k < 4; ++k)
     out.truth[k] = *cam.Project(synthetic::WorldSurfacePoint(o, x[k], y[k]));
   return out;
 }
+
+// Refine on a single tag's image.
+bool RefineTag(const TagTemplateRefiner& refiner, const SingleTag& tag, int id,
+               std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats = nullptr,
+               const TagFitHint* hint = nullptr) {
+  return refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height, tag.image.width,
+                        id, corners, stats, hint);
+}
+
+// The largest corner error of `c` against `truth` (px); the squared errors are added to *sum2
+// when it is given.
+double WorstCornerError(const std::array<Eigen::Vector2d, 4>& c,
+                        const std::array<Eigen::Vector2d, 4>& truth, double* sum2 = nullptr) {
+  double worst = 0.0;
+  for (int k = 0; k < 4; ++k) {
+    worst = std::max(worst, (c[k] - truth[k]).norm());
+    if (sum2 != nullptr) *sum2 += (c[k] - truth[k]).squaredNorm();
+  }
+  return worst;
+}
+
+// Bent single tags (RenderBentTag's arguments): size, radius, bend axis (° from the tag's x axis),
+// yaw, pitch, roll (°) and centre (m).
+struct BentCase {
+  double size_m, radius_m, axis_deg, yaw, pitch, roll, x, y, z;
+};
+constexpr BentCase kBentCases[] = {
+    {0.06, 0.15, 90.0, 35.0, -20.0, 30.0, 0.10, -0.05, 1.2},
+    {0.06, 0.20, 0.0, -30.0, 25.0, 10.0, -0.20, 0.10, 1.6},
+    {0.05, 0.12, 60.0, 20.0, 30.0, -40.0, 0.05, 0.12, 1.3},
+    {0.06, 0.30, 120.0, 45.0, 10.0, 80.0, 0.30, -0.10, 2.0},
+    {0.05, 0.15, 30.0, -40.0, -30.0, 170.0, -0.10, -0.15, 1.5},
+    {0.06, 0.25, 150.0, 10.0, -45.0, -100.0, 0.00, 0.20, 2.2},
+};
 
 TemplateRefineOptions BendOptions() {
   TemplateRefineOptions o;
@@ -174,17 +211,8 @@ TemplateRefineOptions BendOptions() {
 TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
   const TagTemplateRefiner flat("tag36h11");
   const TagTemplateRefiner bent("tag36h11", BendOptions());
-  struct Case {
-    double size_m, radius_m, axis_deg, yaw, pitch, roll, x, y, z;
-  };
-  const Case cases[] = {
-      {0.06, 0.15, 90.0, 35.0, -20.0, 30.0, 0.10, -0.05, 1.2},
-      {0.06, 0.20, 0.0, -30.0, 25.0, 10.0, -0.20, 0.10, 1.6},
-      {0.05, 0.12, 60.0, 20.0, 30.0, -40.0, 0.05, 0.12, 1.3},
-      {0.06, 0.30, 120.0, 45.0, 10.0, 80.0, 0.30, -0.10, 2.0},
-      {0.05, 0.15, 30.0, -40.0, -30.0, 170.0, -0.10, -0.15, 1.5},
-      {0.06, 0.25, 150.0, 10.0, -45.0, -100.0, 0.00, 0.20, 2.2},
-  };
+  using Case = BentCase;
+  const auto& cases = kBentCases;
   std::mt19937 rng(17);
   std::uniform_real_distribution<double> off(-0.3, 0.3);
   double sum2_bent = 0.0, worst_bent = 0.0, sum2_flat = 0.0;
@@ -202,13 +230,8 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
     ASSERT_TRUE(bent.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
                             tag.image.width, 20 + n, &cb, &sb))
         << "case " << n << " rms " << sb.rms_dn;
-    double wf = 0.0, wb = 0.0;
-    for (int k = 0; k < 4; ++k) {
-      wf = std::max(wf, (cf[k] - tag.truth[k]).norm());
-      wb = std::max(wb, (cb[k] - tag.truth[k]).norm());
-      sum2_bent += (cb[k] - tag.truth[k]).squaredNorm();
-      if (ok_flat) sum2_flat += (cf[k] - tag.truth[k]).squaredNorm();
-    }
+    const double wf = WorstCornerError(cf, tag.truth, ok_flat ? &sum2_flat : nullptr);
+    const double wb = WorstCornerError(cb, tag.truth, &sum2_bent);
     flat_fitted += ok_flat ? 1 : 0;
     const double cells = c.radius_m / (c.size_m / 8.0);
     const double edge = (tag.truth[1] - tag.truth[0]).norm();
@@ -262,17 +285,9 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
 // corners with the tag's bend. A flat tag given a bend as the hint stays flat.
 TEST(TagTemplateRefiner, ABendHintFromTheLastFrameIsFollowed) {
   const TagTemplateRefiner bent("tag36h11", BendOptions());
-  struct Case {
-    double size_m, radius_m, axis_deg, yaw, pitch, roll, x, y, z;
-  };
-  const Case cases[] = {
-      {0.06, 0.15, 90.0, 35.0, -20.0, 30.0, 0.10, -0.05, 1.2},
-      {0.06, 0.20, 0.0, -30.0, 25.0, 10.0, -0.20, 0.10, 1.6},
-      {0.05, 0.12, 60.0, 20.0, 30.0, -40.0, 0.05, 0.12, 1.3},
-  };
   int n = 0;
   double sum2 = 0.0;
-  for (const Case& c : cases) {
+  for (const BentCase& c : std::span(kBentCases).first(3)) {
     const SingleTag first =
         RenderBentTag(20 + n, c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
                       Eigen::Vector3d(c.x, c.y, c.z), 2.0, 31 + n);
@@ -293,11 +308,7 @@ TEST(TagTemplateRefiner, ABendHintFromTheLastFrameIsFollowed) {
     ASSERT_TRUE(bent.Refine(next.image.pixels.data(), next.image.width, next.image.height,
                             next.image.width, 20 + n, &c2, &s2, &hint))
         << "case " << n;
-    double worst = 0.0;
-    for (int k = 0; k < 4; ++k) {
-      worst = std::max(worst, (c2[k] - next.truth[k]).norm());
-      sum2 += (c2[k] - next.truth[k]).squaredNorm();
-    }
+    const double worst = WorstCornerError(c2, next.truth, &sum2);
     const double cells = c.radius_m / (c.size_m / 8.0);
     std::printf("  case %d: hinted fit worst %.3f px, radius %.1f cells (truth %.1f), %d fits\n", n,
                 worst, s2.bend_radius_cells, cells, s2.fits);
@@ -321,10 +332,8 @@ TEST(TagTemplateRefiner, ABendHintFromTheLastFrameIsFollowed) {
   TagFitHint hint;
   hint.bend = {0.05, 0.0, 0.0};
   TemplateRefineStats sh;
-  ASSERT_TRUE(flat.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
-                          tag.image.width, 44, &cf));
-  ASSERT_TRUE(bent.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
-                          tag.image.width, 44, &ch, &sh, &hint));
+  ASSERT_TRUE(RefineTag(flat, tag, 44, &cf));
+  ASSERT_TRUE(RefineTag(bent, tag, 44, &ch, &sh, &hint));
   EXPECT_EQ(ch, cf);
   EXPECT_TRUE(std::isinf(sh.bend_radius_cells));
 }
@@ -347,14 +356,8 @@ SingleTag RenderSmearedTag(int id, double size_m, const Eigen::Matrix3d& rotatio
     const double f = (k + 0.5) / subs - 0.5;
     exposures.push_back({synthetic::MakeTagObject(pattern, size_m, rotation, t + f * travel)});
   }
-  synthetic::RenderOptions ro;
-  ro.supersampling = 6;
-  ro.blur_sigma_px = 0.7;
-  ro.noise_sigma_dn = noise;
-  ro.seed = seed;
-  ro.background_dn = 120.0f;
   SingleTag out;
-  out.image = renderer.RenderMotionBlurred(exposures, ro);
+  out.image = renderer.RenderMotionBlurred(exposures, TagRenderOptions(6, 0.7, noise, seed));
   const auto world = synthetic::TagCornersWorld(size_m, rotation, t);
   for (int k = 0; k < 4; ++k) out.truth[k] = *cam.Project(world[k]);
   return out;
@@ -396,13 +399,8 @@ TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
     ASSERT_TRUE(refiner.Refine(tag.image.pixels.data(), tag.image.width, tag.image.height,
                                tag.image.width, 60 + n, &cs, &ss, &motion))
         << "case " << n;
-    double wi = 0.0, ws = 0.0;
-    for (int k = 0; k < 4; ++k) {
-      wi = std::max(wi, (ci[k] - tag.truth[k]).norm());
-      ws = std::max(ws, (cs[k] - tag.truth[k]).norm());
-      sum2 += (cs[k] - tag.truth[k]).squaredNorm();
-      if (ok_iso) sum2_iso += (ci[k] - tag.truth[k]).squaredNorm();
-    }
+    const double wi = WorstCornerError(ci, tag.truth, ok_iso ? &sum2_iso : nullptr);
+    const double ws = WorstCornerError(cs, tag.truth, &sum2);
     iso_fitted += ok_iso ? 1 : 0;
     std::printf(
         "  case %d: smear %.0f px: isotropic %s worst %.3f px (rms %.1f DN); smeared worst %.3f "
@@ -438,10 +436,8 @@ TEST(TagTemplateRefiner, SmearedTagsAreFittedAlongTheirMotion) {
   TagFitHint motion;
   motion.motion_px = Eigen::Vector2d(12.0, -5.0);
   TemplateRefineStats ss;
-  ASSERT_TRUE(refiner.Refine(still.image.pixels.data(), still.image.width, still.image.height,
-                             still.image.width, 80, &ci));
-  ASSERT_TRUE(refiner.Refine(still.image.pixels.data(), still.image.width, still.image.height,
-                             still.image.width, 80, &cs, &ss, &motion));
+  ASSERT_TRUE(RefineTag(refiner, still, 80, &ci));
+  ASSERT_TRUE(RefineTag(refiner, still, 80, &cs, &ss, &motion));
   EXPECT_EQ(cs, ci);
   EXPECT_EQ(ss.smear_px, Eigen::Vector2d::Zero());
   // Without fit_motion_blur the motion is ignored.
