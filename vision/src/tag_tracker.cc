@@ -216,12 +216,12 @@ std::vector<Quad> PredictCorners(const std::vector<Track>& tracks) {
   return predicted;
 }
 
-// Fits the tag's pattern (`cells` across) at the predicted corners of the tracks seen in the
+// Fits the tag's pattern at the predicted corners of the tracks seen in the
 // previous frame and not yet matched; each fit is appended to `found`, marked in `matched` and
 // counted in `fitted_count`. Returns the fitted ids.
 template <typename Track>
-std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
-                                  const std::uint8_t* gray, int width, int height, int stride,
+std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, const std::uint8_t* gray,
+                                  int width, int height, int stride,
                                   const std::vector<Track>& tracks,
                                   const std::vector<Quad>& predicted, std::vector<char>* matched,
                                   std::vector<TagDetection>* found, long* fitted_count,
@@ -230,8 +230,9 @@ std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, int cells,
   std::vector<int> fitted;
   for (int i = 0; i < nt; ++i) {
     if ((*matched)[i] || tracks[i].missed != 0) continue;
+    // The fit starts at the prediction itself: the edge refinement's straight lines would pull
+    // the corners of a smeared or bent tag off (docs/decisions.md, "Fitting at the prediction").
     Quad c = predicted[i];
-    if (!RefineTagCorners(gray, width, height, stride, cells, &c)) continue;
     const TagFitHint hint = HintOf(tracks[i]);
     TemplateRefineStats st;
     if (!refiner.Refine(gray, width, height, stride, tracks[i].id, &c, &st, &hint)) continue;
@@ -529,13 +530,13 @@ std::vector<TagDetection> TagTracker::Track(const std::uint8_t* gray, int width,
   }
 
   // Tracks seen in the previous frame and not found by a full-frame pass: fit the tag's pattern
-  // at its predicted corners first (edge refinement, then the whole-pattern fit, whose residual
+  // at its predicted corners first (the whole-pattern fit, whose residual
   // check rejects a wrong or missing tag); only the tracks that fail go to a region search.
   std::vector<int> fitted;  // ids whose corners are already pattern-fitted
   FrameBends bends;         // and the bends their fits found
   if (template_ && options_.fit_predicted && !detector_.reversed_border()) {
-    fitted = FitAtPredictions(*template_, detector_.cells_across(), gray, width, height, stride,
-                              tracks_, predicted, &matched, &found, &stats_.fitted, &bends);
+    fitted = FitAtPredictions(*template_, gray, width, height, stride, tracks_, predicted, &matched,
+                              &found, &stats_.fitted, &bends);
   }
 
   // Regions of interest of the tracks found neither by a full-frame pass nor by fitting.

@@ -1,7 +1,7 @@
 // Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
 // `redetect_interval` frames; in between, each tag seen in the previous frame is first fitted at
-// its predicted corners (RefineTagCorners, then the whole-pattern fit
-// TagTemplateRefiner, whose residual check rejects a wrong or absent tag), and libapriltag
+// its predicted corners (the whole-pattern fit TagTemplateRefiner, started there, whose residual
+// check rejects a wrong or absent tag), and libapriltag
 // runs on small regions of interest around the predicted quads (of the tags the fit did not
 // find, and every region_search_interval frames of the others, which finds new tags near them);
 // every detection gets the full-resolution corner refinement (edges, then the pattern fit).
@@ -118,7 +118,7 @@ struct TagTrackerOptions {
   // with fit_bend a bent tag's fit starts from the bend it had (TagFitHint).
   TemplateRefineOptions template_fit;
   // With template_refine: a tag found in the previous frame is first looked for by fitting its
-  // pattern at the predicted corners (RefineTagCorners, then TagTemplateRefiner, whose residual
+  // pattern at the predicted corners (TagTemplateRefiner started there, whose residual
   // and quadrant checks reject a wrong or absent tag, and one whose hidden part spoils a quadrant;
   // one with just a corner tip hidden can pass, its corners within 0.2 px in the tests);
   // libapriltag searches its region only when that fails. Stats::fitted counts the tags found this
