@@ -1,9 +1,9 @@
 // Frame-to-frame AprilTag tracking for video: a full-frame libapriltag detection every
 // `redetect_interval` frames; in between, each tag seen in the previous frame is first fitted at
 // its predicted corners (the whole-pattern fit TagTemplateRefiner, started there, whose residual
-// check rejects a wrong or absent tag), and libapriltag
-// runs on small regions of interest around the predicted quads (of the tags the fit did not
-// find, and every region_search_interval frames of the others, which finds new tags near them);
+// check rejects a wrong or absent tag), and libapriltag runs on small regions of interest around
+// the predicted quads (of the tags the fit did not find, and every region_search_interval frames
+// of the others, which finds new tags near them);
 // every detection gets the full-resolution corner refinement (edges, then the pattern fit).
 //
 // Recall, accuracy and cost on rendered footage: docs/decisions.md, "The tag tracker".
