@@ -45,6 +45,13 @@ inline bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H,
   return true;
 }
 
+// The mean length of a quad's four edges (px).
+inline double MeanEdge(const std::array<Eigen::Vector2d, 4>& c) {
+  double s = 0.0;
+  for (int k = 0; k < 4; ++k) s += (c[(k + 1) % 4] - c[k]).norm();
+  return 0.25 * s;
+}
+
 // G = H⁻¹.
 inline bool InverseOf(const Eigen::Matrix3d& H, Eigen::Matrix3d* G) {
   const double det = H.determinant();

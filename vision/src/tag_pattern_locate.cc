@@ -89,10 +89,9 @@ bool TagTemplateRefiner::Locate(const std::uint8_t* gray, int width, int height,
     throw Error::Usage("TagTemplateRefiner::Locate: radius_px must be 0…64");
   }
   if (id < 0 || id >= codes() || width <= 0 || height <= 0) return false;
-  double edge = 0.0;
+  const double edge = internal::MeanEdge(*corners);
   double q[8];
   for (int k = 0; k < 4; ++k) {
-    edge += ((*corners)[(k + 1) % 4] - (*corners)[k]).norm() / 4.0;
     q[2 * k] = (*corners)[k].x();
     q[2 * k + 1] = (*corners)[k].y();
   }

@@ -51,6 +51,7 @@ const NormalTable& Table() {
 }
 
 using internal::InverseOf;
+using internal::MeanEdge;
 using internal::PatternBox;
 using internal::SquareToQuad;
 
@@ -1142,13 +1143,8 @@ bool StartCorners(const std::array<Eigen::Vector2d, 4>& corners, double min_edge
   if (!(std::abs(corners[0].x()) < 1e7 && std::abs(corners[0].y()) < 1e7)) return false;
   *ox = std::floor(corners[0].x());
   *oy = std::floor(corners[0].y());
-  double edge = 0.0;
-  for (int k = 0; k < 4; ++k) {
-    (*p)(2 * k) = corners[k].x() - *ox;
-    (*p)(2 * k + 1) = corners[k].y() - *oy;
-    edge += 0.25 * (corners[(k + 1) % 4] - corners[k]).norm();
-  }
-  return edge >= min_edge_px;
+  SetCorners(corners, *ox, *oy, p);
+  return MeanEdge(corners) >= min_edge_px;
 }
 
 // The Levenberg–Marquardt fit of the parameters p (corners relative to the origin, px; σ, px;
@@ -1618,8 +1614,7 @@ bool FitSmeared(const TemplateRefineOptions& o, const TagCellPattern& pat, const
                 const FitResult& whole, FitResult* still, FitResult* smeared) {
   const double speed = motion.norm();
   const double bound = std::min(kMaxSmear, o.max_exposure_fraction * speed + 1.0);
-  double edge = 0.0;
-  for (int k = 0; k < 4; ++k) edge += 0.25 * (start[(k + 1) % 4] - start[k]).norm();
+  const double edge = MeanEdge(start);
   double expected =
       std::min({bound, 0.45 * edge, whole.valid ? SmearOfBlur(whole.blur_px) + 1.0 : bound});
   int count = 0;

@@ -8,6 +8,7 @@
 
 #include "kinetrace/core/error.h"
 #include "kinetrace/vision/detection_sharpening.h"
+#include "pattern_geometry.h"
 
 namespace kt::vision {
 namespace {
@@ -60,12 +61,6 @@ int CeilTo(int v, int a) { return -FloorTo(-v, a); }
 
 bool Overlap(const PixelRect& a, const PixelRect& b) {
   return a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;
-}
-
-double MeanEdge(const std::array<Eigen::Vector2d, 4>& c) {
-  double s = 0.0;
-  for (int k = 0; k < 4; ++k) s += (c[(k + 1) % 4] - c[k]).norm();
-  return 0.25 * s;
 }
 
 // True when, of the four cyclic orders of `found`, its own is nearest `predicted`.
@@ -140,6 +135,7 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
 
 namespace {
 
+using internal::MeanEdge;
 using Quad = std::array<Eigen::Vector2d, 4>;
 
 // A region of interest (px, aligned) and the smallest predicted mean tag edge in it (px).
