@@ -338,6 +338,54 @@ TEST(TagTemplateRefiner, ABendHintFromTheLastFrameIsFollowed) {
   EXPECT_TRUE(std::isinf(sh.bend_radius_cells));
 }
 
+// Bent tags seen obliquely (8 cm tags round 17–27 cm radii, 1.8–2.4 m away, 19–46 px):
+// libapriltag's straight edges put the quad's corners up to 4 px off the bent surface's corners,
+// beyond max_corner_shift_px for five of them, and the bent fit from that quad still lands on
+// them within 0.1 px (a bent tag's corners may move by twice its edge's sagitta more, and a fit
+// that moved them that far is fitted again from its own corners).
+TEST(TagTemplateRefiner, BentTagsAreFittedFromLibapriltagsQuad) {
+  AprilTagOptions ao;
+  ao.refine_corners = true;
+  const AprilTagDetector det("tag36h11", ao);
+  const TagTemplateRefiner bent("tag36h11", BendOptions());
+  const BentCase cases[] = {
+      {0.08, 0.17, 94.0, -54.0, 54.0, 328.0, -0.12, 0.03, 2.25},
+      {0.08, 0.19, 13.0, -45.0, -44.0, 338.0, -0.08, -0.18, 2.39},
+      {0.08, 0.23, 133.0, -43.0, 24.0, 154.0, 0.14, 0.10, 2.12},
+      {0.08, 0.27, 66.0, 14.0, -60.0, 128.0, -0.25, 0.08, 1.81},
+      {0.08, 0.21, 104.0, 48.0, 37.0, 92.0, -0.25, -0.14, 1.97},
+      {0.08, 0.21, 19.0, 1.0, -52.0, 104.0, -0.16, 0.19, 2.02},
+      {0.08, 0.26, 84.0, -30.0, 43.0, 198.0, -0.26, -0.01, 2.39},
+  };
+  int n = 0, far_starts = 0;
+  double sum2 = 0.0;
+  for (const BentCase& c : cases) {
+    const SingleTag tag =
+        RenderBentTag(60 + n, c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
+                      Eigen::Vector3d(c.x, c.y, c.z), 2.0, 71 + n);
+    const std::vector<TagDetection> d =
+        det.Detect(tag.image.pixels.data(), tag.image.width, tag.image.height, tag.image.width);
+    ASSERT_EQ(d.size(), 1u) << "case " << n;
+    ASSERT_EQ(d[0].id, 60 + n) << "case " << n;
+    std::array<Eigen::Vector2d, 4> fitted = d[0].corners;
+    const double start = WorstCornerError(fitted, tag.truth);
+    TemplateRefineStats st;
+    const bool ok = RefineTag(bent, tag, 60 + n, &fitted, &st);
+    const double worst = WorstCornerError(fitted, tag.truth, &sum2);
+    std::printf(
+        "  case %d: edge %.0f px, libapriltag worst %.2f px, bent fit %s, worst %.3f px (shift "
+        "%.2f px, radius %.1f cells)\n",
+        n, (tag.truth[1] - tag.truth[0]).norm(), start, ok ? "accepted" : "rejected", worst,
+        st.max_shift_px, st.bend_radius_cells);
+    EXPECT_TRUE(ok) << "case " << n;
+    EXPECT_LT(worst, 0.1) << "case " << n;
+    far_starts += start > bent.options().max_corner_shift_px ? 1 : 0;
+    ++n;
+  }
+  EXPECT_GE(far_starts, 4);
+  EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.05);
+}
+
 // One tag36h11 tag in front of a 1280 × 720 pinhole camera (f = 1100 px), centre at `t` at the
 // exposure's middle, moving parallel to the image plane so that its image travels `smear` (px)
 // during the exposure: the mean of sub-exposures 0.2 px apart (a continuous smear), blur σ 0.7 px.

@@ -1318,11 +1318,11 @@ bool QuadrantResiduals(const Fit& fit, const FitCamera& cam, const PixelSet& pix
 }
 
 // The acceptance tests of a converged fit with contrast `contrast`, statistics st and corners
-// `out`: corner shift, contrast (> 10 DN), overall and quadrant RMS within the options, finite
-// corners.
-bool Acceptable(const TemplateRefineOptions& o, double contrast, const TemplateRefineStats& st,
-                const std::array<Eigen::Vector2d, 4>& out) {
-  return st.max_shift_px <= o.max_corner_shift_px && contrast > 10.0 &&
+// `out`: corner shift within max_shift_px, contrast (> 10 DN), overall and quadrant RMS within
+// the options, finite corners.
+bool Acceptable(const TemplateRefineOptions& o, double max_shift_px, double contrast,
+                const TemplateRefineStats& st, const std::array<Eigen::Vector2d, 4>& out) {
+  return st.max_shift_px <= max_shift_px && contrast > 10.0 &&
          st.rms_dn <= o.max_rms_fraction * contrast &&
          !(st.max_quadrant_rms_dn > o.max_quadrant_rms_fraction * contrast &&
            st.max_quadrant_rms_dn > o.min_quadrant_rms_ratio * st.min_quadrant_rms_dn) &&
@@ -1337,6 +1337,18 @@ double BendRadiusCells(double b0, double b1, double b2) {
   const double mean = 0.5 * (b0 + b2), d = std::hypot(0.5 * (b0 - b2), b1);
   const double k = std::max(std::abs(mean + d), std::abs(mean - d));
   return k > 0.0 ? 1.0 / k : std::numeric_limits<double>::infinity();
+}
+
+// How far (px) the corners of a bent tag may move from straight-edged starting corners (a
+// detector's quad, a flat fit) beyond max_corner_shift_px: a straight line fitted to a bent edge
+// lies about 2/3 of the edge's sagitta off its chord, which moves the lines' crossing by up to
+// 2 sagittas at corners seen as sharp as 40°. The sagitta is that of the black square's edge
+// (`width_at_border` cells) at the strongest curvature (`radius_cells`), in image px at
+// `px_per_cell`; 0 when flat.
+double BentShiftAllowancePx(int width_at_border, double radius_cells, double px_per_cell) {
+  if (!std::isfinite(radius_cells) || !(radius_cells > 0.0)) return 0.0;
+  const double sagitta_cells = width_at_border * width_at_border / (8.0 * radius_cells);
+  return 2.0 * sagitta_cells * px_per_cell;
 }
 
 // The pixels a fit uses, relative to an integer origin (ox, oy) near the start's corner 0 (the
@@ -1491,7 +1503,12 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   }
   const bool converged = lm.converged && QuadrantResiduals<S>(fit, cam, pixels, lm, &scratch, &st);
   result.corners = out;
-  result.accepted = converged && Acceptable(options, p(L::kHi) - p(L::kLo), st, out);
+  double max_shift = options.max_corner_shift_px;
+  if constexpr (S == kBentShape) {
+    max_shift += BentShiftAllowancePx(pat.width_at_border, st.bend_radius_cells,
+                                      MeanEdge(out) / pat.width_at_border);
+  }
+  result.accepted = converged && Acceptable(options, max_shift, p(L::kHi) - p(L::kLo), st, out);
   return result;
 }
 
@@ -1709,24 +1726,25 @@ const TagCellPattern& TagTemplateRefiner::pattern(int id) const {
   return patterns_[id];
 }
 
-bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
-                                std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats,
-                                const TagFitHint* hint) const {
-  if (gray == nullptr) throw Error::Usage("TagTemplateRefiner::Refine: null image buffer");
-  if (stride < width) throw Error::Usage("TagTemplateRefiner::Refine: stride < width");
-  if (stats != nullptr) *stats = TemplateRefineStats();
-  if (corners == nullptr || id < 0 || id >= codes() || width < 8 || height < 8) return false;
-  const TemplateRefineOptions& o = options_;
-  const TagCellPattern& pat = patterns_[id];
+namespace {
+
+// Every fit of one detection from `given` (the caller's corners; Refine's description): the flat
+// fit, the smeared one with a motion hint, the bent ones with fit_bend. Returns the one chosen
+// (not accepted when none is, with the pixel selection's statistics when no pixels could be
+// chosen).
+FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
+                 const std::uint8_t* gray, int width, int height, int stride,
+                 const std::array<Eigen::Vector2d, 4>& given, const TagFitHint* hint) {
+  const std::array<Eigen::Vector2d, 4>* corners = &given;
   const int b = (pat.total_width - pat.width_at_border) / 2;
   thread_local PixelSet pixels;
   FitPixels fp;
   fp.pixels = &pixels;
   TemplateRefineStats st;
-  tl_fits = 0;
   if (!SelectFitPixels(o, pat, *corners, gray, width, height, stride, b, &fp, &st)) {
-    if (stats != nullptr) *stats = st;
-    return false;
+    FitResult none;
+    none.stats = st;
+    return none;
   }
   const FitResult flat_whole =
       FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, *corners, *corners, st);
@@ -1810,12 +1828,41 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
       if (bent_again.accepted) chosen = &bent_again;
     }
   }
+  return *chosen;
+}
+
+}  // namespace
+
+bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height, int stride, int id,
+                                std::array<Eigen::Vector2d, 4>* corners, TemplateRefineStats* stats,
+                                const TagFitHint* hint) const {
+  if (gray == nullptr) throw Error::Usage("TagTemplateRefiner::Refine: null image buffer");
+  if (stride < width) throw Error::Usage("TagTemplateRefiner::Refine: stride < width");
+  if (stats != nullptr) *stats = TemplateRefineStats();
+  if (corners == nullptr || id < 0 || id >= codes() || width < 8 || height < 8) return false;
+  const TemplateRefineOptions& o = options_;
+  const TagCellPattern& pat = patterns_[id];
+  tl_fits = 0;
+  FitResult fit = FitTag(o, pat, gray, width, height, stride, *corners, hint);
+  // A bent fit that moved its corners beyond max_corner_shift_px ran on pixels chosen round a
+  // start that far off: it is fitted once more from its own corners.
+  if (fit.accepted && fit.stats.max_shift_px > o.max_corner_shift_px) {
+    FitResult again = FitTag(o, pat, gray, width, height, stride, fit.corners, hint);
+    if (again.accepted) {
+      again.stats.max_shift_px = 0.0;
+      for (int k = 0; k < 4; ++k) {
+        again.stats.max_shift_px =
+            std::max(again.stats.max_shift_px, (again.corners[k] - (*corners)[k]).norm());
+      }
+      fit = again;
+    }
+  }
   if (stats != nullptr) {
-    *stats = chosen->stats;
+    *stats = fit.stats;
     stats->fits = tl_fits;
   }
-  if (!chosen->accepted) return false;
-  *corners = chosen->corners;
+  if (!fit.accepted) return false;
+  *corners = fit.corners;
   return true;
 }
 
