@@ -386,6 +386,43 @@ TEST(TagTemplateRefiner, BentTagsAreFittedFromLibapriltagsQuad) {
   EXPECT_LE(std::sqrt(sum2 / (4 * n)), 0.05);
 }
 
+// A small tag's pose has a mirror solution: its tilt and its bend traded, the bend then curving
+// the tag towards the camera. A tag round a limb always curves away from it, so such a fit is
+// not accepted. On these oblique views, fitted from corners 0.36 px off, the fit without that
+// rule ended two of the three in the mirror, 0.45 and 0.65 px off. Now each tag is fitted within
+// 0.1 px with a bend of the right sign and radius, or rejected.
+TEST(TagTemplateRefiner, BentTagsCurveAwayFromTheCamera) {
+  const TagTemplateRefiner bent("tag36h11", BendOptions());
+  const BentCase cases[] = {
+      {0.08, 0.25, 54.0, -7.0, -36.0, 26.0, -0.02, -0.16, 2.52},
+      {0.08, 0.27, 54.0, 35.0, -45.0, 208.0, -0.29, 0.08, 2.18},
+      {0.08, 0.26, 82.0, 4.0, -51.0, 53.0, 0.01, -0.11, 2.53},
+  };
+  const int ids[] = {65, 72, 81};
+  int fitted = 0;
+  for (int i = 0; i < 3; ++i) {
+    const BentCase& c = cases[i];
+    const SingleTag tag =
+        RenderBentTag(ids[i], c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
+                      Eigen::Vector3d(c.x, c.y, c.z), 2.0, 11 + ids[i]);
+    std::array<Eigen::Vector2d, 4> corners = tag.truth;
+    for (auto& p : corners) p += Eigen::Vector2d(0.3, -0.2);
+    TemplateRefineStats st;
+    const bool ok = RefineTag(bent, tag, ids[i], &corners, &st);
+    const double cells = c.radius_m / (c.size_m / 8.0);
+    const double worst = WorstCornerError(corners, tag.truth);
+    std::printf("  case %d: %s, worst %.3f px, bend (%.4f, %.4f, %.4f), radius %.1f cells (%.1f)\n",
+                i, ok ? "fitted" : "rejected", ok ? worst : 0.0, st.bend[0], st.bend[1], st.bend[2],
+                st.bend_radius_cells, cells);
+    if (!ok) continue;
+    ++fitted;
+    EXPECT_LT(worst, 0.1) << "case " << i;
+    EXPECT_GT(st.bend[0] + st.bend[2], 0.0) << "case " << i;
+    EXPECT_NEAR(st.bend_radius_cells / cells, 1.0, 0.3) << "case " << i;
+  }
+  EXPECT_GE(fitted, 1);
+}
+
 // One tag36h11 tag in front of a 1280 × 720 pinhole camera (f = 1100 px), centre at `t` at the
 // exposure's middle, moving parallel to the image plane so that its image travels `smear` (px)
 // during the exposure: the mean of sub-exposures 0.2 px apart (a continuous smear), blur σ 0.7 px.

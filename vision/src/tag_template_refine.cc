@@ -1339,14 +1339,27 @@ double BendRadiusCells(double b0, double b1, double b2) {
   return k > 0.0 ? 1.0 / k : std::numeric_limits<double>::infinity();
 }
 
+// Whether a bend (b0, b1, b2: B = [[b0, b1], [b1, b2]], 1/cells) curves the tag away from the
+// camera, as a tag stuck round a limb (a cylinder behind it) does for every camera that sees its
+// front: B's larger eigenvalue positive, the smaller at least −kConcaveShare times it (a
+// cylinder's is zero; a fit leaves a little either way). The mirror of a small tag's pose (tilt
+// and bend traded) bends it towards the camera.
+constexpr double kConcaveShare = 0.25;
+bool ConvexTowardCamera(double b0, double b1, double b2) {
+  const double mean = 0.5 * (b0 + b2), d = std::hypot(0.5 * (b0 - b2), b1);
+  const double high = mean + d, low = mean - d;
+  return high > 0.0 && low >= -kConcaveShare * high;
+}
+
 // How far (px) the corners of a bent tag may move from straight-edged starting corners (a
 // detector's quad, a flat fit) beyond max_corner_shift_px: a straight line fitted to a bent edge
 // lies about 2/3 of the edge's sagitta off its chord, which moves the lines' crossing by up to
 // 2 sagittas at corners seen as sharp as 40°. The sagitta is that of the black square's edge
 // (`width_at_border` cells) at the strongest curvature (`radius_cells`), in image px at
-// `px_per_cell`; 0 when flat.
+// `px_per_cell`; 0 when flat, and for a radius under the edge itself (a label wrapped a radian
+// round a limb or more: such a fit is more likely a wrong one that the allowance would let pass).
 double BentShiftAllowancePx(int width_at_border, double radius_cells, double px_per_cell) {
-  if (!std::isfinite(radius_cells) || !(radius_cells > 0.0)) return 0.0;
+  if (!std::isfinite(radius_cells) || !(radius_cells >= width_at_border)) return 0.0;
   const double sagitta_cells = width_at_border * width_at_border / (8.0 * radius_cells);
   return 2.0 * sagitta_cells * px_per_cell;
 }
@@ -1401,6 +1414,8 @@ bool SelectFitPixels(const TemplateRefineOptions& options, const TagCellPattern&
 struct FitResult {
   bool accepted = false;
   bool valid = false;  // the fit ran to an end with a valid geometry (accepted or not)
+  // A bent fit's bend curves away from the camera (ConvexTowardCamera); always true otherwise.
+  bool convex = true;
   std::array<Eigen::Vector2d, 4> corners;
   TemplateRefineStats stats;
   double rss = std::numeric_limits<double>::infinity();
@@ -1507,8 +1522,10 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   if constexpr (S == kBentShape) {
     max_shift += BentShiftAllowancePx(pat.width_at_border, st.bend_radius_cells,
                                       MeanEdge(out) / pat.width_at_border);
+    result.convex = ConvexTowardCamera(p(9), p(10), p(11));
   }
-  result.accepted = converged && Acceptable(options, max_shift, p(L::kHi) - p(L::kLo), st, out);
+  result.accepted =
+      converged && result.convex && Acceptable(options, max_shift, p(L::kHi) - p(L::kLo), st, out);
   return result;
 }
 
@@ -1563,6 +1580,14 @@ FitResult RefitBent(const TemplateRefineOptions& o, const TagCellPattern& pat,
   TemplateRefineStats st = st0;
   st.pixels = again.count;
   return FitFrom<kBentShape>(o, pat, K, fp2, given, given, st, &bent);
+}
+
+// Keeps bent fit `r` (one that ran) as *lowest when its cost is lower, and as *convex when it also
+// bends the tag away from the camera (FitResult::convex) at a lower cost than *convex.
+void KeepBent(const FitResult& r, FitResult* lowest, FitResult* convex) {
+  if (!r.valid) return;
+  if (r.rss < lowest->rss) *lowest = r;
+  if (r.convex && r.rss < convex->rss) *convex = r;
 }
 
 // Whether the bent fit (one that ran) explains the pixels better than the flat one by more than
@@ -1731,10 +1756,13 @@ namespace {
 // Every fit of one detection from `given` (the caller's corners; Refine's description): the flat
 // fit, the smeared one with a motion hint, the bent ones with fit_bend. Returns the one chosen
 // (not accepted when none is, with the pixel selection's statistics when no pixels could be
-// chosen).
+// chosen). `moved` (optional) receives the fit to start again from when the pixels were chosen
+// round corners too far off: the chosen fit when accepted, else the lowest-cost bent fit of a tag
+// whose bend is evident (invalid when there is none); its stats.max_shift_px says how far it moved.
 FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                  const std::uint8_t* gray, int width, int height, int stride,
-                 const std::array<Eigen::Vector2d, 4>& given, const TagFitHint* hint) {
+                 const std::array<Eigen::Vector2d, 4>& given, const TagFitHint* hint,
+                 FitResult* moved = nullptr) {
   const std::array<Eigen::Vector2d, 4>* corners = &given;
   const int b = (pat.total_width - pat.width_at_border) / 2;
   thread_local PixelSet pixels;
@@ -1762,7 +1790,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                             flat_whole, &still, &smeared);
     if (smear_used) chosen = &smeared;
   }
-  FitResult flat, bent, bent_again;
+  FitResult flat, bent, away, bent_again;
   // A bent tag's start is flat: its bent fits use pixels half a cell inside the white ring's
   // outer edge, and are judged against a flat fit on the same pixels.
   thread_local PixelSet inner;
@@ -1785,7 +1813,10 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
     K(0, 2) = given ? o.camera_cx : 0.5 * (width - 1);
     K(1, 2) = given ? o.camera_cy : 0.5 * (height - 1);
     const std::array<Eigen::Vector2d, 4>& start = flat.accepted ? flat.corners : *corners;
-    bent = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st);
+    // The bent fits: `bent` the one of lowest cost, `away` the one of lowest cost among those that
+    // bend the tag away from the camera (FitResult::convex; the others are mirrors).
+    const auto keep = [&bent, &away](const FitResult& r) { KeepBent(r, &bent, &away); };
+    keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st));
     // From the bend the tag had before, when known (its plane where the fit from the flat start
     // ended, else moved from the start's corners by the bend).
     bool hinted = false;
@@ -1798,14 +1829,14 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                                      flat.accepted ? flat.blur_px : o.initial_blur_px,
                                      hint->bend[0], hint->bend[1], hint->bend[2], &seed)) {
         const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed);
-        if (r.valid && r.rss < bent.rss) bent = r;
+        keep(r);
         hinted = r.accepted && BendIsEvident(flat, r, inner.count);
       }
     }
     if (!hinted && (!flat.accepted || BendIsEvident(flat, bent, inner.count))) {
       // A bend seen from a flat start can fall into the mirror of the true one (the plane's
       // tilt and the bend's sign traded): start also from cylinders across kSeedAxes
-      // directions of radius kSeedRadiusWidths tag widths, and keep the lowest cost.
+      // directions of radius kSeedRadiusWidths tag widths.
       const double kappa = 1.0 / (kSeedRadiusWidths * pat.width_at_border);
       for (int a = 0; a < kSeedAxes; ++a) {
         const double th = std::numbers::pi * a / kSeedAxes;
@@ -1816,18 +1847,34 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                           kappa * c * sn, kappa * sn * sn, &seed)) {
           continue;
         }
-        const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed);
-        if (r.valid && r.rss < bent.rss) bent = r;
+        keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed));
       }
     }
-    if (BendIsEvident(flat, bent, inner.count)) {
-      if (bent.accepted) chosen = &bent;
-      // The pixels were chosen for a flat start: choose them again for the bent tag found (the
-      // white ring's outer edge is where a flat start misjudges the bend most) and fit again.
-      bent_again = RefitBent(o, pat, K, gray, width, height, stride, fp, bent, *corners, st);
-      if (bent_again.accepted) chosen = &bent_again;
+    const bool evident = BendIsEvident(flat, bent, inner.count);
+    if (evident && !bent.convex && !BendIsEvident(flat, away, inner.count)) {
+      // Only a mirror explains the bend: start from its corners with the opposite bend.
+      FitResult seed;
+      if (SeedWithBend(pat.width_at_border, K, fp, bent.corners, bent.blur_px, -bent.bend[0],
+                       -bent.bend[1], -bent.bend[2], &seed)) {
+        keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed));
+      }
+    }
+    if (evident) {
+      // The tag is bent, so its flat fits are biased: it is fitted bent away from the camera, or
+      // rejected.
+      if (moved != nullptr) *moved = bent;
+      chosen = &away;
+      if (BendIsEvident(flat, away, inner.count)) {
+        // The pixels were chosen for a flat start: choose them again for the bent tag found (the
+        // white ring's outer edge is where a flat start misjudges the bend most) and fit again.
+        bent_again = RefitBent(o, pat, K, gray, width, height, stride, fp, away, *corners, st);
+        if (bent_again.accepted) chosen = &bent_again;
+      } else {
+        away.accepted = false;
+      }
     }
   }
+  if (moved != nullptr && chosen->accepted) *moved = *chosen;
   return *chosen;
 }
 
@@ -1843,17 +1890,20 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
   const TemplateRefineOptions& o = options_;
   const TagCellPattern& pat = patterns_[id];
   tl_fits = 0;
-  FitResult fit = FitTag(o, pat, gray, width, height, stride, *corners, hint);
+  FitResult moved;
+  FitResult fit = FitTag(o, pat, gray, width, height, stride, *corners, hint, &moved);
   // A bent fit that moved its corners beyond max_corner_shift_px ran on pixels chosen round a
-  // start that far off: it is fitted once more from its own corners.
-  if (fit.accepted && fit.stats.max_shift_px > o.max_corner_shift_px) {
-    FitResult again = FitTag(o, pat, gray, width, height, stride, fit.corners, hint);
-    if (again.accepted) {
-      again.stats.max_shift_px = 0.0;
-      for (int k = 0; k < 4; ++k) {
-        again.stats.max_shift_px =
-            std::max(again.stats.max_shift_px, (again.corners[k] - (*corners)[k]).norm());
-      }
+  // start that far off: the tag is fitted once more from where that fit ended.
+  if (moved.valid && moved.stats.max_shift_px > o.max_corner_shift_px) {
+    FitResult again = FitTag(o, pat, gray, width, height, stride, moved.corners, hint);
+    // Its corners are held to the same bound from the caller's corners as a single fit's.
+    double shift = 0.0;
+    for (int k = 0; k < 4; ++k) shift = std::max(shift, (again.corners[k] - (*corners)[k]).norm());
+    const double bound = o.max_corner_shift_px +
+                         BentShiftAllowancePx(pat.width_at_border, again.stats.bend_radius_cells,
+                                              MeanEdge(again.corners) / pat.width_at_border);
+    if (again.accepted && shift <= bound) {
+      again.stats.max_shift_px = shift;
       fit = again;
     }
   }
