@@ -38,7 +38,8 @@ namespace kt::vision {
 
 struct TemplateRefineOptions {
   // A fit whose corners move further than this (px) from the starting corners is rejected; a bent
-  // fit (fit_bend) may move them further by twice the sagitta of its black square's edge (px).
+  // fit (fit_bend) of a radius of at least the black square's edge may move them further by twice
+  // that edge's sagitta (px).
   double max_corner_shift_px = 1.5;
   int max_iterations = 15;  // Levenberg–Marquardt iterations (≥ 1)
   // Converged once a step would move no corner coordinate by more than this (px, > 0); that
@@ -84,13 +85,17 @@ struct TemplateRefineOptions {
   // the ring's outer edge of a bent tag) from the flat corners and from cylinders across four
   // directions; the bent fit is used only when it lowers the residual sum of squares by more
   // than 30 × 3 σ² (a flat tag's small misfit of the model stays below it), then refitted on
-  // pixels chosen for the bent surface; a bent fit that moved a corner beyond max_corner_shift_px
-  // (straight edges misplace a bent tag's corners) is fitted once more, all of the above, from its
-  // own corners. Each coefficient has a zero-mean prior: a bend of
+  // pixels chosen for the bent surface. A bend must curve the tag away from the camera, as a
+  // cylinder behind it does (the smaller curvature at least −1/4 of the larger, which is
+  // positive): a bend towards it, the mirror of a small tag's pose, is not accepted, and is tried
+  // once from the opposite bend. A tag whose bend is evident but that has no accepted bend away
+  // from the camera is rejected (its flat fit is biased). A bent fit that moved a corner beyond
+  // max_corner_shift_px (straight edges misplace a bent tag's corners) is fitted once more, all of
+  // the above, from where it ended. Each coefficient has a zero-mean prior: a bend of
   // bend_prior_per_cell (1/cells, > 0) costs what a residual of 2 % of the contrast over the
-  // whole fit does. Costs 3 fits per flat tag, up to 8 per bent one (twice that when fitted once
-  // more). Accuracy:
-  // docs/decisions.md, "Tags bent round a limb".
+  // whole fit does. Costs 3 fits per flat tag, up to 9 per bent one (twice that when fitted once
+  // more). Accuracy: docs/decisions.md, "Tags bent round a limb" and "A bent tag's corners lie
+  // off its straight-edged quad".
   bool fit_bend = false;
   double bend_prior_per_cell = 0.3;
   // A tag moving during the exposure is smeared along its image motion, which the isotropic blur
