@@ -39,7 +39,8 @@ bool Intersect(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::
   return true;
 }
 
-// The image of the tag centre: diagonals intersected in undistorted coordinates.
+// The image of the tag centre: diagonals intersected in undistorted coordinates, moved by the
+// detection's centre offset (a bent tag's centre lies off its corners' diagonals).
 bool TagCentre(const Camera& cam, const vision::TagDetection& d, Eigen::Vector2d* centre) {
   Eigen::Vector2d n[4];
   for (int k = 0; k < 4; ++k) {
@@ -49,7 +50,7 @@ bool TagCentre(const Camera& cam, const vision::TagDetection& d, Eigen::Vector2d
   }
   Eigen::Vector2d x;
   if (!Intersect(n[0], n[2], n[1], n[3], &x)) return false;
-  *centre = cam.DistortToPixel(x);
+  *centre = cam.DistortToPixel(x) + d.centre_offset_px;
   return centre->allFinite();
 }
 
@@ -120,10 +121,14 @@ std::vector<std::vector<vision::TagDetection>> DetectCameraFootage(
         std::vector<vision::TagDetection> kept;
         kept.reserve(tags.size());
         for (vision::TagDetection& t : tags) {
-          if (refiner->RefineDetection(frame.pixels.data(), frame.width, frame.height, frame.width,
-                                       t.id, &t.corners) != vision::TemplateFitOutcome::kRejected) {
-            kept.push_back(std::move(t));
+          vision::TemplateRefineStats st;
+          const vision::TemplateFitOutcome outcome = refiner->RefineDetection(
+              frame.pixels.data(), frame.width, frame.height, frame.width, t.id, &t.corners, &st);
+          if (outcome == vision::TemplateFitOutcome::kRejected) continue;
+          if (outcome == vision::TemplateFitOutcome::kFitted) {
+            t.centre_offset_px = st.centre_offset_px;
           }
+          kept.push_back(std::move(t));
         }
         tags = std::move(kept);
       }

@@ -29,6 +29,7 @@ using kt::testing::RenderedClip;
 struct SingleTag {
   synthetic::GrayImage image;
   std::array<Eigen::Vector2d, 4> truth;
+  Eigen::Vector2d centre_truth = Eigen::Vector2d::Zero();  // RenderBentTag: the tag centre's image
 };
 
 // Render options of a single tag on the plain grey background: supersampling, blur σ (px), noise
@@ -156,7 +157,15 @@ SingleTag RenderBentTag(int id, double size_m, double radius_m, double axis_deg,
   const double x[4] = {-h, h, h, -h}, y[4] = {-h, -h, h, h};
   for (int k = 0; k < 4; ++k)
     out.truth[k] = *cam.Project(synthetic::WorldSurfacePoint(o, x[k], y[k]));
+  out.centre_truth = *cam.Project(synthetic::WorldSurfacePoint(o, 0.0, 0.0));
   return out;
+}
+
+// The crossing of a quad's diagonals (px).
+Eigen::Vector2d DiagonalCrossingOf(const std::array<Eigen::Vector2d, 4>& c) {
+  const Eigen::Vector2d d1 = c[2] - c[0], d2 = c[3] - c[1], r = c[1] - c[0];
+  const double t = (r.x() * d2.y() - r.y() * d2.x()) / (d1.x() * d2.y() - d1.y() * d2.x());
+  return c[0] + t * d1;
 }
 
 // Refine on a single tag's image.
@@ -216,7 +225,7 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
   std::mt19937 rng(17);
   std::uniform_real_distribution<double> off(-0.3, 0.3);
   double sum2_bent = 0.0, worst_bent = 0.0, sum2_flat = 0.0;
-  int n = 0, flat_fitted = 0;
+  int n = 0, flat_fitted = 0, far_crossings = 0;
   for (const Case& c : cases) {
     const SingleTag tag =
         RenderBentTag(20 + n, c.size_m, c.radius_m, c.axis_deg, Rot(c.roll, c.pitch, c.yaw),
@@ -241,6 +250,13 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
         n, edge, cells, ok_flat ? "fitted" : "rejected", ok_flat ? wf : 0.0, sf.rms_dn, wb,
         sb.rms_dn, sb.bend_radius_cells);
     EXPECT_LT(wb, 0.1) << "case " << n;
+    // The centre: the fit's, not the crossing of its corners' diagonals.
+    const Eigen::Vector2d centre = DiagonalCrossingOf(cb) + sb.centre_offset_px;
+    const double crossing_error = (DiagonalCrossingOf(cb) - tag.centre_truth).norm();
+    std::printf("    centre %.3f px off (the corners' diagonals cross %.3f px off)\n",
+                (centre - tag.centre_truth).norm(), crossing_error);
+    EXPECT_LT((centre - tag.centre_truth).norm(), 0.1) << "case " << n;
+    far_crossings += crossing_error > 0.2 ? 1 : 0;
     if (ok_flat) {
       EXPECT_GT(wf, 0.15) << "case " << n;
     }
@@ -256,6 +272,7 @@ TEST(TagTemplateRefiner, BentTagsAreFittedWithTheirBend) {
       rms_bent, worst_bent, flat_fitted, n,
       flat_fitted > 0 ? std::sqrt(sum2_flat / (4 * flat_fitted)) : 0.0);
   EXPECT_LE(rms_bent, 0.05);
+  EXPECT_GE(far_crossings, 2);
   // Flat tags: the same corners with fit_bend as without, camera given or not.
   TemplateRefineOptions no_camera;
   no_camera.fit_bend = true;

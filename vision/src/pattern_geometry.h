@@ -45,6 +45,16 @@ inline bool SquareToQuad(double n, const double* q, Eigen::Matrix3d* H,
   return true;
 }
 
+// Intersection of the quad's diagonals (the centre of the tag's homography); the mean of the
+// corners when they are parallel.
+inline Eigen::Vector2d DiagonalCrossing(const std::array<Eigen::Vector2d, 4>& c) {
+  const Eigen::Vector2d d1 = c[2] - c[0], d2 = c[3] - c[1], r = c[1] - c[0];
+  const double den = d1.x() * d2.y() - d1.y() * d2.x();
+  if (!(std::abs(den) > 1e-12)) return 0.25 * (c[0] + c[1] + c[2] + c[3]);
+  const double t = (r.x() * d2.y() - r.y() * d2.x()) / den;
+  return c[0] + t * d1;
+}
+
 // The mean length of a quad's four edges (px).
 inline double MeanEdge(const std::array<Eigen::Vector2d, 4>& c) {
   double s = 0.0;

@@ -50,6 +50,7 @@ const NormalTable& Table() {
   return table;
 }
 
+using internal::DiagonalCrossing;
 using internal::InverseOf;
 using internal::MeanEdge;
 using internal::PatternBox;
@@ -1515,6 +1516,7 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   if constexpr (S == kBentShape) {
     st.bend_radius_cells = BendRadiusCells(p(9), p(10), p(11));
     st.bend = {p(9), p(10), p(11)};
+    st.centre_offset_px = DiagonalCrossing(result.plane_corners) - DiagonalCrossing(out);
   }
   const bool converged = lm.converged && QuadrantResiduals<S>(fit, cam, pixels, lm, &scratch, &st);
   result.corners = out;

@@ -74,16 +74,6 @@ bool SameOrder(const std::array<Eigen::Vector2d, 4>& found,
   return cost[0] <= cost[1] && cost[0] <= cost[2] && cost[0] <= cost[3];
 }
 
-// Intersection of the quad's diagonals (the centre of the tag's homography); the mean of the
-// corners when they are parallel.
-Eigen::Vector2d DiagonalCrossing(const std::array<Eigen::Vector2d, 4>& c) {
-  const Eigen::Vector2d d1 = c[2] - c[0], d2 = c[3] - c[1], r = c[1] - c[0];
-  const double den = d1.x() * d2.y() - d1.y() * d2.x();
-  if (!(std::abs(den) > 1e-12)) return 0.25 * (c[0] + c[1] + c[2] + c[3]);
-  const double t = (r.x() * d2.y() - r.y() * d2.x()) / den;
-  return c[0] + t * d1;
-}
-
 void SortById(std::vector<TagDetection>* d) {
   std::stable_sort(d->begin(), d->end(),
                    [](const TagDetection& a, const TagDetection& b) { return a.id < b.id; });
@@ -135,6 +125,7 @@ TagTracker::TagTracker(const std::string& family, const TagTrackerOptions& optio
 
 namespace {
 
+using internal::DiagonalCrossing;
 using internal::MeanEdge;
 using Quad = std::array<Eigen::Vector2d, 4>;
 
@@ -184,14 +175,16 @@ TagFitHint HintOf(const Track& t) {
 // The bend each tag's accepted fit of this frame found (id → TemplateRefineStats::bend).
 using FrameBends = std::map<int, std::array<double, 3>>;
 
-// The detection of a track's tag found by a pattern fit at corners `c` (px): its decoding figures
-// are those of the track's last libapriltag detection.
+// The detection of a track's tag found by a pattern fit at corners `c` (px) with centre offset
+// `centre_offset` (px; TemplateRefineStats::centre_offset_px): its decoding figures are those of
+// the track's last libapriltag detection.
 template <typename Track>
-TagDetection FittedDetection(const Track& t, const Quad& c) {
+TagDetection FittedDetection(const Track& t, const Quad& c, const Eigen::Vector2d& centre_offset) {
   TagDetection d;
   d.id = t.id;
   d.corners = c;
-  d.centre = DiagonalCrossing(c);
+  d.centre_offset_px = centre_offset;
+  d.centre = DiagonalCrossing(c) + centre_offset;
   d.decision_margin = t.decision_margin;
   d.hamming = t.hamming;
   return d;
@@ -236,7 +229,7 @@ std::vector<int> FitAtPredictions(const TagTemplateRefiner& refiner, const std::
     (*matched)[i] = 1;
     ++*fitted_count;
     fitted.push_back(tracks[i].id);
-    found->push_back(FittedDetection(tracks[i], c));
+    found->push_back(FittedDetection(tracks[i], c, st.centre_offset_px));
   }
   return fitted;
 }
@@ -375,7 +368,7 @@ void SearchLostByPattern(const TagTemplateRefiner& refiner, const TagTemplateRef
     (*matched)[i] = 1;
     ++*searched;
     fitted->push_back(t.id);
-    found->push_back(FittedDetection(t, c));
+    found->push_back(FittedDetection(t, c, st.centre_offset_px));
   }
 }
 
@@ -416,7 +409,10 @@ void DropRejectedFits(const TagTemplateRefiner& refiner, const std::uint8_t* gra
       const TemplateFitOutcome outcome =
           refiner.RefineDetection(gray, width, height, stride, d.id, &d.corners, &st, &hint);
       if (outcome == TemplateFitOutcome::kRejected) continue;
-      if (outcome == TemplateFitOutcome::kFitted) (*bends)[d.id] = st.bend;
+      if (outcome == TemplateFitOutcome::kFitted) {
+        (*bends)[d.id] = st.bend;
+        d.centre_offset_px = st.centre_offset_px;
+      }
     }
     if (n != j) found[n] = std::move(d);
     ++n;

@@ -31,8 +31,13 @@ struct TagDetection {
   // frame: x right, y down): 0 = top-left, 1 = top-right, 2 = bottom-right, 3 = bottom-left.
   std::array<Eigen::Vector2d, 4> corners;
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // libapriltag's centre, px, OpenCV convention
-  double decision_margin = 0.0;                      // libapriltag's decoding quality (≥ 0)
-  int hamming = 0;                                   // bits corrected (≥ 0)
+  // Where the image of the tag's centre lies from the crossing of the corners' diagonals (px):
+  // zero for a flat tag. A tag bent round a limb has its corners behind its centre's tangent
+  // plane, so the diagonals of its corners miss its centre; the whole-pattern fit of a bent tag
+  // sets it (TemplateRefineStats::centre_offset_px).
+  Eigen::Vector2d centre_offset_px = Eigen::Vector2d::Zero();
+  double decision_margin = 0.0;  // libapriltag's decoding quality (≥ 0)
+  int hamming = 0;               // bits corrected (≥ 0)
 };
 
 // libapriltag's settings. The defaults are libapriltag's own; callers with a reason to differ set

@@ -144,6 +144,10 @@ struct TemplateRefineStats {
   // pattern, in the pattern's own axes; zero when flat or not fitted).
   double bend_radius_cells = std::numeric_limits<double>::infinity();
   std::array<double, 3> bend = {0.0, 0.0, 0.0};
+  // The image of the tag's centre minus the crossing of the fitted corners' diagonals (px): zero
+  // for a flat or smeared fit; for a bent one, where the centre of the bent surface lies off the
+  // diagonals of its corners (the centre of its tangent plane's homography).
+  Eigen::Vector2d centre_offset_px = Eigen::Vector2d::Zero();
   // Levenberg–Marquardt fits Refine ran for this detection (1 for a flat tag without fit_bend or
   // a smear; more with them: the options say how many).
   int fits = 0;
