@@ -83,7 +83,8 @@ using FrameDetections = std::vector<std::vector<std::vector<vision::TagDetection
 // camera frame k (camera_frames[k]) was exposed at frame_times_s[k] (strictly increasing, same
 // clock). Each tag's corners and centre at time f / fps come from its track: the detection of
 // the camera frame at that time (within 1e-4 · max_gap_s), else cubic Lagrange through the four
-// camera frames around it, linear where the track has only the two neighbours, nothing across
+// camera frames around it, linear where the track has only the two neighbours (its centre offset,
+// TagDetection::centre_offset_px, is that of the detection at or just before), nothing across
 // neighbours more than max_gap_s apart (dropped frames; ≤ 0: 2.5 times the median frame
 // interval, which bridges one dropped frame). Returns the detections per reference frame (an id
 // a camera frame reports twice: its first); `lost` (optional) counts the samples of tags seen in
@@ -108,8 +109,9 @@ long RetimeDetections(FrameDetections* detections, int camera, double time_offse
 
 // Labels and triangulates given detections (frames at `fps`). Tags not in the map are ignored.
 // A tag's centre landmark is the projection of the tag centre, computed from the 4 corners
-// (intersection of the diagonals in undistorted coordinates, distorted back), not the
-// detector's homography centre. Throws kt::Error (kUsage) for fps ≤ 0.
+// (intersection of the diagonals in undistorted coordinates, distorted back, then moved by the
+// detection's centre_offset_px: a bent tag's), not the detector's homography centre. Throws
+// kt::Error (kUsage) for fps ≤ 0.
 ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
                                            const FrameDetections& detections, double fps,
                                            const TriangulationOptions& options = {});
