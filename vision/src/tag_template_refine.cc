@@ -1352,17 +1352,19 @@ bool ConvexTowardCamera(double b0, double b1, double b2) {
   return high > 0.0 && low >= -kConcaveShare * high;
 }
 
-// How far (px) the corners of a bent tag may move from straight-edged starting corners (a
-// detector's quad, a flat fit) beyond max_corner_shift_px: a straight line fitted to a bent edge
-// lies about 2/3 of the edge's sagitta off its chord, which moves the lines' crossing by up to
-// 2 sagittas at corners seen as sharp as 40°. The sagitta is that of the black square's edge
-// (`width_at_border` cells) at the strongest curvature (`radius_cells`), in image px at
-// `px_per_cell`; 0 when flat, and for a radius under the edge itself (a label wrapped a radian
-// round a limb or more: such a fit is more likely a wrong one that the allowance would let pass).
-double BentShiftAllowancePx(int width_at_border, double radius_cells, double px_per_cell) {
-  if (!std::isfinite(radius_cells) || !(radius_cells >= width_at_border)) return 0.0;
-  const double sagitta_cells = width_at_border * width_at_border / (8.0 * radius_cells);
-  return 2.0 * sagitta_cells * px_per_cell;
+// How far (px) a fit may move the corners from its start: max_corner_shift_px, and for a bent
+// fit (bend radius `radius_cells`, fitted corners `corners`) further by twice the sagitta of the
+// black square's edge in image px. Straight edges misplace a bent tag's corners: a straight line
+// fitted to a bent edge lies about 2/3 of the edge's sagitta off its chord, which moves the
+// lines' crossing by up to 2 sagittas at corners seen as sharp as 40°. No more for a flat fit
+// (radius ∞) or a radius under the edge itself (a label wrapped a radian round a limb or more:
+// such a fit is more likely a wrong one that the allowance would let pass).
+double MaxCornerShiftPx(const TemplateRefineOptions& o, const TagCellPattern& pat,
+                        double radius_cells, const std::array<Eigen::Vector2d, 4>& corners) {
+  const int w = pat.width_at_border;
+  if (!std::isfinite(radius_cells) || !(radius_cells >= w)) return o.max_corner_shift_px;
+  const double sagitta_cells = w * w / (8.0 * radius_cells);
+  return o.max_corner_shift_px + 2.0 * sagitta_cells * MeanEdge(corners) / w;
 }
 
 // The pixels a fit uses, relative to an integer origin (ox, oy) near the start's corner 0 (the
@@ -1520,12 +1522,8 @@ FitResult FitFrom(const TemplateRefineOptions& options, const TagCellPattern& pa
   }
   const bool converged = lm.converged && QuadrantResiduals<S>(fit, cam, pixels, lm, &scratch, &st);
   result.corners = out;
-  double max_shift = options.max_corner_shift_px;
-  if constexpr (S == kBentShape) {
-    max_shift += BentShiftAllowancePx(pat.width_at_border, st.bend_radius_cells,
-                                      MeanEdge(out) / pat.width_at_border);
-    result.convex = ConvexTowardCamera(p(9), p(10), p(11));
-  }
+  if constexpr (S == kBentShape) result.convex = ConvexTowardCamera(p(9), p(10), p(11));
+  const double max_shift = MaxCornerShiftPx(options, pat, st.bend_radius_cells, out);
   result.accepted =
       converged && result.convex && Acceptable(options, max_shift, p(L::kHi) - p(L::kLo), st, out);
   return result;
@@ -1755,7 +1753,7 @@ const TagCellPattern& TagTemplateRefiner::pattern(int id) const {
 
 namespace {
 
-// Every fit of one detection from `given` (the caller's corners; Refine's description): the flat
+// Every fit of one detection from `corners` (the caller's; Refine's description): the flat
 // fit, the smeared one with a motion hint, the bent ones with fit_bend. Returns the one chosen
 // (not accepted when none is, with the pixel selection's statistics when no pixels could be
 // chosen). `moved` (optional) receives the fit to start again from when the pixels were chosen
@@ -1763,21 +1761,20 @@ namespace {
 // whose bend is evident (invalid when there is none); its stats.max_shift_px says how far it moved.
 FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                  const std::uint8_t* gray, int width, int height, int stride,
-                 const std::array<Eigen::Vector2d, 4>& given, const TagFitHint* hint,
+                 const std::array<Eigen::Vector2d, 4>& corners, const TagFitHint* hint,
                  FitResult* moved = nullptr) {
-  const std::array<Eigen::Vector2d, 4>* corners = &given;
   const int b = (pat.total_width - pat.width_at_border) / 2;
   thread_local PixelSet pixels;
   FitPixels fp;
   fp.pixels = &pixels;
   TemplateRefineStats st;
-  if (!SelectFitPixels(o, pat, *corners, gray, width, height, stride, b, &fp, &st)) {
+  if (!SelectFitPixels(o, pat, corners, gray, width, height, stride, b, &fp, &st)) {
     FitResult none;
     none.stats = st;
     return none;
   }
   const FitResult flat_whole =
-      FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, *corners, *corners, st);
+      FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp, corners, corners, st);
   const FitResult* chosen = &flat_whole;
   // A moving tag: the pattern smeared along its motion.
   FitResult still, smeared;
@@ -1788,7 +1785,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
       motion.norm() > 0.0 &&
       !(flat_whole.accepted && SmearOfBlur(flat_whole.blur_px) < kMinSmear)) {
     smear_used = FitSmeared(o, pat, gray, width, height, stride,
-                            flat_whole.accepted ? flat_whole.corners : *corners, *corners, motion,
+                            flat_whole.accepted ? flat_whole.corners : corners, corners, motion,
                             flat_whole, &still, &smeared);
     if (smear_used) chosen = &smeared;
   }
@@ -1800,12 +1797,12 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
   fpi.pixels = &inner;
   TemplateRefineStats sti;
   if (o.fit_bend && !smear_used &&
-      SelectFitPixels(o, pat, *corners, gray, width, height, stride, b - kBentRingMargin, &fpi,
+      SelectFitPixels(o, pat, corners, gray, width, height, stride, b - kBentRingMargin, &fpi,
                       &sti)) {
     fp = fpi;
     st = sti;
     flat = FitFrom<kFlatShape>(o, pat, Eigen::Matrix3d::Identity(), fp,
-                               flat_whole.accepted ? flat_whole.corners : *corners, *corners, st);
+                               flat_whole.accepted ? flat_whole.corners : corners, corners, st);
     // The camera: as given, else a focal length of the image's larger side at its centre.
     const double f = std::max(width, height);
     Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
@@ -1814,11 +1811,11 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
     K(1, 1) = given ? (o.camera_fy > 0.0 ? o.camera_fy : o.camera_fx) : f;
     K(0, 2) = given ? o.camera_cx : 0.5 * (width - 1);
     K(1, 2) = given ? o.camera_cy : 0.5 * (height - 1);
-    const std::array<Eigen::Vector2d, 4>& start = flat.accepted ? flat.corners : *corners;
+    const std::array<Eigen::Vector2d, 4>& start = flat.accepted ? flat.corners : corners;
     // The bent fits: `bent` the one of lowest cost, `away` the one of lowest cost among those that
     // bend the tag away from the camera (FitResult::convex; the others are mirrors).
     const auto keep = [&bent, &away](const FitResult& r) { KeepBent(r, &bent, &away); };
-    keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st));
+    keep(FitFrom<kBentShape>(o, pat, K, fp, start, corners, st));
     // From the bend the tag had before, when known (its plane where the fit from the flat start
     // ended, else moved from the start's corners by the bend).
     bool hinted = false;
@@ -1830,7 +1827,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
       if (bent.valid || SeedWithBend(pat.width_at_border, K, fp, start,
                                      flat.accepted ? flat.blur_px : o.initial_blur_px,
                                      hint->bend[0], hint->bend[1], hint->bend[2], &seed)) {
-        const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed);
+        const FitResult r = FitFrom<kBentShape>(o, pat, K, fp, start, corners, st, &seed);
         keep(r);
         hinted = r.accepted && BendIsEvident(flat, r, inner.count);
       }
@@ -1849,7 +1846,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
                           kappa * c * sn, kappa * sn * sn, &seed)) {
           continue;
         }
-        keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed));
+        keep(FitFrom<kBentShape>(o, pat, K, fp, start, corners, st, &seed));
       }
     }
     const bool evident = BendIsEvident(flat, bent, inner.count);
@@ -1858,7 +1855,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
       FitResult seed;
       if (SeedWithBend(pat.width_at_border, K, fp, bent.corners, bent.blur_px, -bent.bend[0],
                        -bent.bend[1], -bent.bend[2], &seed)) {
-        keep(FitFrom<kBentShape>(o, pat, K, fp, start, *corners, st, &seed));
+        keep(FitFrom<kBentShape>(o, pat, K, fp, start, corners, st, &seed));
       }
     }
     if (evident) {
@@ -1869,7 +1866,7 @@ FitResult FitTag(const TemplateRefineOptions& o, const TagCellPattern& pat,
       if (BendIsEvident(flat, away, inner.count)) {
         // The pixels were chosen for a flat start: choose them again for the bent tag found (the
         // white ring's outer edge is where a flat start misjudges the bend most) and fit again.
-        bent_again = RefitBent(o, pat, K, gray, width, height, stride, fp, away, *corners, st);
+        bent_again = RefitBent(o, pat, K, gray, width, height, stride, fp, away, corners, st);
         if (bent_again.accepted) chosen = &bent_again;
       } else {
         away.accepted = false;
@@ -1901,10 +1898,8 @@ bool TagTemplateRefiner::Refine(const std::uint8_t* gray, int width, int height,
     // Its corners are held to the same bound from the caller's corners as a single fit's.
     double shift = 0.0;
     for (int k = 0; k < 4; ++k) shift = std::max(shift, (again.corners[k] - (*corners)[k]).norm());
-    const double bound = o.max_corner_shift_px +
-                         BentShiftAllowancePx(pat.width_at_border, again.stats.bend_radius_cells,
-                                              MeanEdge(again.corners) / pat.width_at_border);
-    if (again.accepted && shift <= bound) {
+    if (again.accepted &&
+        shift <= MaxCornerShiftPx(o, pat, again.stats.bend_radius_cells, again.corners)) {
       again.stats.max_shift_px = shift;
       fit = again;
     }
