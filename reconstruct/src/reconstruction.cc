@@ -20,39 +20,12 @@
 #include "kinetrace/vision/tag_template_refine.h"
 #include "kinetrace/vision/tag_tracker.h"
 #include "retime_internal.h"
+#include "tag_centre.h"
 
 namespace kt::reconstruct {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-// Intersection of two lines through (a, b) and (c, d) in the plane.
-bool Intersect(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Vector2d& c,
-               const Eigen::Vector2d& d, Eigen::Vector2d* x) {
-  const Eigen::Vector3d l1 =
-      Eigen::Vector3d(a.x(), a.y(), 1).cross(Eigen::Vector3d(b.x(), b.y(), 1));
-  const Eigen::Vector3d l2 =
-      Eigen::Vector3d(c.x(), c.y(), 1).cross(Eigen::Vector3d(d.x(), d.y(), 1));
-  const Eigen::Vector3d p = l1.cross(l2);
-  if (std::abs(p.z()) < 1e-15) return false;
-  *x = p.head<2>() / p.z();
-  return true;
-}
-
-// The image of the tag centre: diagonals intersected in undistorted coordinates, moved by the
-// detection's centre offset (a bent tag's centre lies off its corners' diagonals).
-bool TagCentre(const Camera& cam, const vision::TagDetection& d, Eigen::Vector2d* centre) {
-  Eigen::Vector2d n[4];
-  for (int k = 0; k < 4; ++k) {
-    const auto u = cam.Undistort(d.corners[k]);
-    if (!u) return false;
-    n[k] = *u;
-  }
-  Eigen::Vector2d x;
-  if (!Intersect(n[0], n[2], n[1], n[3], &x)) return false;
-  *centre = cam.DistortToPixel(x) + d.centre_offset_px;
-  return centre->allFinite();
-}
 
 // The exposure times of a camera's trial frames: the time_s column (seconds) of a CSV table,
 // one row per frame; kt::Error (kBadInput naming the file) when the column is missing or a time
@@ -395,7 +368,7 @@ ReconstructionResult TriangulateDetections(const Rig& rig, const MarkerMap& map,
         int l = it->second * per_tag;
         if (map.centre) {
           Eigen::Vector2d centre;
-          if (TagCentre(rig.camera(c), d, &centre)) obs[l].push_back({c, centre});
+          if (internal::TagCentre(rig.camera(c), d, &centre)) obs[l].push_back({c, centre});
           ++l;
         }
         if (map.corners) {

@@ -26,6 +26,9 @@ constexpr KindInfo kKinds[] = {
     {"omit_distortion", Fault::Kind::kOmitDistortion, 1},
     {"bias_px", Fault::Kind::kBias, 2},
     {"time_offset_ms", Fault::Kind::kTimeOffset, 1},
+    {"start_offset_s", Fault::Kind::kStartOffset, 1},
+    {"fps_actual", Fault::Kind::kFpsActual, 1},
+    {"drift_ppm", Fault::Kind::kDriftPpm, 1},
     {"noise_px", Fault::Kind::kPixelNoise, 1},
     {"drop", Fault::Kind::kDrop, 1},
     {"occlude", Fault::Kind::kOcclusion, 2},
@@ -66,6 +69,9 @@ bool Fault::IsSystematic() const {
     case Kind::kOmitDistortion:
     case Kind::kBias:
     case Kind::kTimeOffset:
+    case Kind::kStartOffset:
+    case Kind::kFpsActual:
+    case Kind::kDriftPpm:
       return true;
     default:
       return false;
@@ -83,6 +89,9 @@ std::optional<reconstruct::ErrorKind> Fault::ExpectedKind() const {
     case Kind::kBias:
       return ErrorKind::kCameraBias;
     case Kind::kTimeOffset:
+    case Kind::kStartOffset:
+    case Kind::kFpsActual:
+    case Kind::kDriftPpm:
       return ErrorKind::kTimeOffset;
     case Kind::kOutliers:
       return ErrorKind::kOutliers;
@@ -182,6 +191,15 @@ Fault ParseFault(const std::string& spec) {
   }
   if (f.kind == Fault::Kind::kOcclusion && !(f.value[1] >= f.value[0])) {
     throw Error::Usage("fault '" + spec + "': occlude needs T0 ≤ T1");
+  }
+  if (f.kind == Fault::Kind::kStartOffset && !(std::abs(f.value[0]) <= 10.0)) {
+    throw Error::Usage("fault '" + spec + "': start_offset_s must be within ±10");
+  }
+  if (f.kind == Fault::Kind::kFpsActual && !(f.value[0] > 0.0)) {
+    throw Error::Usage("fault '" + spec + "': fps_actual must be positive");
+  }
+  if (f.kind == Fault::Kind::kDriftPpm && !(std::abs(f.value[0]) <= 10000.0)) {
+    throw Error::Usage("fault '" + spec + "': drift_ppm must be within ±10000");
   }
   if (f.kind == Fault::Kind::kFocal && !(std::abs(f.value[0]) < 50.0)) {
     throw Error::Usage("fault '" + spec + "': focal_pct must be within ±50");

@@ -180,7 +180,7 @@ std::vector<FootStrike> FindFootStrikes(const skeleton::Model& model, const Moti
 
 double Scene::CaptureTime(int camera, int frame) const {
   const int shown = source_frame.at(camera).at(frame);
-  return shown / camera_fps.at(camera) + time_offset_s.at(camera);
+  return shown / (camera_fps.at(camera) * clock_rate.at(camera)) + time_offset_s.at(camera);
 }
 
 namespace {
@@ -202,6 +202,7 @@ void SetUpCameraTiming(const SceneOptions& o, int nc, Scene* sp) {
     s.camera_fps[c] = r;
   }
   s.time_offset_s.assign(nc, 0.0);
+  s.clock_rate.assign(nc, 1.0);
   if (o.line_delay_s.size() > 1 && static_cast<int>(o.line_delay_s.size()) != nc) {
     throw Error::Usage("scene: " + std::to_string(o.line_delay_s.size()) +
                        " rolling-shutter line delays for " + std::to_string(nc) + " cameras");
@@ -223,6 +224,39 @@ void SetUpCameraTiming(const SceneOptions& o, int nc, Scene* sp) {
     const int n = static_cast<int>(std::floor(o.seconds * s.camera_fps[c] + 1e-9));
     if (n < 2)
       throw Error::Usage("scene: camera " + std::to_string(c) + " has fewer than 2 frames");
+    s.source_frame[c].resize(n);
+    for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
+  }
+}
+
+// The clock faults (start_offset_s, fps_actual, drift_ppm) of camera timing: each camera's
+// start and rate, and its frame count (its recording stops with camera 0's). Throws kt::Error
+// (usage) for a rate more than 5 % off the nominal or a camera that starts after the take ends.
+void ApplyClockFaults(const SceneOptions& o, int nc, Scene* sp) {
+  Scene& s = *sp;
+  std::vector<double> start(nc, 0.0);
+  for (const Fault& f : o.faults) {
+    if (f.camera < 0 || f.camera >= nc) continue;  // ApplyFault names the camera
+    if (f.kind == Fault::Kind::kStartOffset) start[f.camera] += f.value[0];
+    if (f.kind == Fault::Kind::kFpsActual)
+      s.clock_rate[f.camera] *= f.value[0] / s.camera_fps[f.camera];
+    if (f.kind == Fault::Kind::kDriftPpm) s.clock_rate[f.camera] *= 1.0 + 1e-6 * f.value[0];
+  }
+  for (int c = 0; c < nc; ++c) {
+    if (!(std::abs(s.clock_rate[c] - 1.0) <= 0.05)) {
+      throw Error::Usage("scene: camera " + std::to_string(c) +
+                         "'s actual frame rate is more than 5 % off its nominal one");
+    }
+    if (start[c] == 0.0 && s.clock_rate[c] == 1.0) continue;
+    s.time_offset_s[c] += start[c];
+    const double end = start[0] + o.seconds;  // the take ends with camera 0's recording
+    const int n =
+        static_cast<int>(std::floor((end - start[c]) * s.camera_fps[c] * s.clock_rate[c] + 1e-9));
+    if (n < 2) {
+      throw Error::Usage("scene: camera " + std::to_string(c) + " starts " +
+                         FormatNumber(start[c]) + " s after camera 0, too late for the take of " +
+                         FormatNumber(o.seconds) + " s");
+    }
     s.source_frame[c].resize(n);
     for (int f = 0; f < n; ++f) s.source_frame[c][f] = f;
   }
@@ -282,6 +316,10 @@ void ApplyFault(const Fault& f, std::size_t fi, std::uint64_t seed, int nc, Scen
     case Fault::Kind::kTimeOffset:
       s.time_offset_s[c] += f.value[0] / 1000.0;
       break;
+    case Fault::Kind::kStartOffset:
+    case Fault::Kind::kFpsActual:
+    case Fault::Kind::kDriftPpm:
+      break;  // ApplyClockFaults
     case Fault::Kind::kDrop:
       for (int fr = 1; fr < s.CameraFrames(c); ++fr) {
         if (uniform(rng) < f.value[0]) s.source_frame[c][fr] = s.source_frame[c][fr - 1];
@@ -520,6 +558,7 @@ Scene GenerateScene(const skeleton::Model& model, const SceneOptions& o) {
       rig->set_camera(c, std::move(cam));
     }
   }
+  ApplyClockFaults(o, nc, &s);
   for (std::size_t fi = 0; fi < s.faults.size(); ++fi) {
     ApplyFault(s.faults[fi], fi, o.seed, nc, &s);
   }
@@ -845,7 +884,8 @@ void WriteFaultsJson(const Scene& scene, const std::filesystem::path& root) {
     jc["name"] = scene.true_rig.camera(c).name();
     jc["fps"] = scene.camera_fps[c];
     jc["frames"] = scene.CameraFrames(c);
-    jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];
+    jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];  // frame 0's exposure time
+    jc["rate_ratio"] = scene.clock_rate[c];                  // actual over nominal rate
     jc["line_delay_us"] = 1e6 * scene.line_delay_s[c];
     std::vector<int> dropped;
     for (int f = 1; f < scene.CameraFrames(c); ++f) {

@@ -13,6 +13,13 @@
 //   bias_px=DX,DY        the camera's images are shifted by (DX, DY) px against the claimed
 //                        (and the lab's) calibration: every detection in it is biased
 //   time_offset_ms=T     the camera exposes at t + T (claimed: synchronous)
+//   start_offset_s=S     the camera's trial video starts S s (±10) after camera 0's and stops
+//                        with it (one recording per take; S < 0: it started earlier): its
+//                        frame k is exposed at S + k / (its actual rate); claimed: synchronous
+//   fps_actual=F         the camera's clock runs at F Hz (within ±5 % of its nominal rate)
+//                        while its container says the nominal rate
+//   drift_ppm=P          the camera's clock runs P ppm (±10000) fast: its actual rate is
+//                        nominal × (1 + P·10⁻⁶); with fps_actual, both multiply
 //   noise_px=S           extra random 2-D jitter (σ = S px, per tag and frame) in this camera
 //   drop=P               each frame of this camera is dropped (repeats the previous frame)
 //                        with probability P
@@ -41,6 +48,9 @@ struct Fault {
     kOmitDistortion,
     kBias,
     kTimeOffset,
+    kStartOffset,
+    kFpsActual,
+    kDriftPpm,
     kPixelNoise,
     kDrop,
     kOcclusion,
@@ -57,7 +67,8 @@ struct Fault {
   // the systematic errors the decision stage must find (not noise, drops, outliers).
   bool IsSystematic() const;
   // The kind the decision stage should report for this fault: kCameraPose (rotate, translate),
-  // kCameraBias (bias_px), kTimeOffset, kDistortion (omit_distortion), kCameraNoise (noise_px),
+  // kCameraBias (bias_px), kTimeOffset (time_offset_ms, start_offset_s, fps_actual,
+  // drift_ppm), kDistortion (omit_distortion), kCameraNoise (noise_px),
   // kOutliers; nullopt for faults that are none of its kinds (claimed intrinsics off, drops,
   // occlusion).
   std::optional<reconstruct::ErrorKind> ExpectedKind() const;

@@ -101,12 +101,16 @@ struct Scene {
   double fps = 60.0;               // nominal rate of the truth
   int num_frames = 0;              // truth frames (at fps)
   std::vector<double> camera_fps;  // per camera (Hz); equal to fps unless SceneOptions::camera_fps
-  std::vector<double> time_offset_s;  // per camera: frame f exposed at f/camera_fps + offset
+  // Per camera: frame f exposed at time_offset_s + f / (camera_fps · clock_rate) (s).
+  std::vector<double> time_offset_s;
+  // Per camera: its actual frame rate over camera_fps (the container's): fps_actual, drift_ppm.
+  std::vector<double> clock_rate;
   // Per camera: rolling-shutter line delay (s per row; 0 = global shutter). The capture time is
   // the exposure centre of the middle row; row r is exposed (r − (height − 1)/2)·delay later.
   std::vector<double> line_delay_s;
   // [camera][frame]: the camera frame actually shown (drops); its size is the camera's number
-  // of trial frames, floor(seconds·camera_fps + 1e-9).
+  // of trial frames, floor(seconds·camera_fps + 1e-9) — with start_offset_s S and clock_rate r
+  // floor((seconds − S)·camera_fps·r + 1e-9): the recording stops with camera 0's.
   std::vector<std::vector<int>> source_frame;
   std::vector<TagDisplacement> displacements;  // sorted by camera, frame, tag
   std::vector<Fault> faults;

@@ -1,0 +1,108 @@
+// The steps of EstimateSync (sync.h): the points prepared per camera, the integer search and the
+// sub-frame and rate refinement.
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "kinetrace/core/camera.h"
+#include "kinetrace/core/rig.h"
+#include "kinetrace/reconstruct/sync.h"
+
+namespace kt::reconstruct::internal {
+
+// A point ready for scoring: normalized undistorted coordinates and its row's time offset (s).
+struct SyncPt {
+  long key = 0;
+  Eigen::Vector2d x = Eigen::Vector2d::Zero();
+  double row_s = 0.0;
+};
+
+// A camera's timing on the reference clock (sync.h's model).
+struct SyncTiming {
+  int frame_offset = 0;
+  double time_offset_s = 0.0;
+  double rate_ratio = 1.0;
+  // Reference time of frame position k (s) and its inverse.
+  double Time(double k, double fps) const {
+    return (k / rate_ratio - frame_offset) / fps + time_offset_s;
+  }
+  double Frame(double t, double fps) const {
+    return rate_ratio * ((t - time_offset_s) * fps + frame_offset);
+  }
+};
+
+struct SyncCamera {
+  std::vector<std::vector<SyncPt>> frames;  // by frame, sorted by key
+  double focal_px = 1.0;                    // mean focal length
+  SyncTiming timing;
+  bool usable = true;          // synchronised (or the reference)
+  std::vector<bool> repeated;  // frames found to repeat the previous one
+};
+
+SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera);
+
+// How much two cameras could share: Σ over keys both saw of min(frames of a, frames of b).
+double SharedKeyScore(const SyncCamera& a, const SyncCamera& b);
+
+// The essential matrix E with x_a^T E x_b = 0 for normalized points of cameras a and b.
+Eigen::Matrix3d EssentialBetween(const Camera& a, const Camera& b);
+
+// Sampson distance (normalized units) of the correspondence x_a ↔ x_b under E.
+double SampsonDistance(const Eigen::Matrix3d& E, const Eigen::Vector2d& xa,
+                       const Eigen::Vector2d& xb);
+
+// The point `key` of camera `cam` at frame position `phi` (frames): cubic (Catmull–Rom) through
+// the four frames around it when all carry the point, else linear between the two, else false.
+bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x);
+
+// The point `key` in a frame's sorted list, or nullptr.
+const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key);
+
+// How well camera `c`'s points agree with the synchronised cameras `synced` at given instants:
+// a point seen by two or more of them is triangulated from their views and reprojected into
+// camera c (the 2-D distance), a point seen by one scores its epipolar (Sampson) distance. The
+// other cameras' points are taken at their frame nearest the instant, or interpolated
+// (InterpolatePoint) to it.
+class AgreementScorer {
+ public:
+  AgreementScorer(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
+                  const Rig& rig, double fps);
+  // The distance (px) of point `p` of camera c taken at reference time `t_s` (its row offset
+  // already added), or a negative value when no synchronised camera carries it then.
+  // `views` (optional): how many synchronised cameras carried it (0: none; 1: the epipolar
+  // distance; more: the reprojection distance).
+  double Distance(const SyncPt& p, double t_s, bool interpolate, int* views = nullptr) const;
+
+ private:
+  const std::vector<SyncCamera>& cams_;
+  std::vector<int> synced_;
+  double fps_;
+  double focal_;
+  Eigen::Matrix3d R_;  // camera c
+  Eigen::Vector3d t_;
+  std::vector<Eigen::Matrix3d> R_s_, E_;  // per synchronised camera: pose, essential with c
+  std::vector<Eigen::Vector3d> t_s_;
+  std::vector<double> focal_pair_;
+};
+
+// Step 1: the integer frame offset of camera `c` against the synchronised cameras `synced`;
+// sets out->status (kSynced, kAmbiguous, kNoOverlap, kInsufficient), frame_offset, the agreement
+// curve, rivals, points, synced_against and message; `clarity` (optional): how far the deepest
+// other local minimum lies above the best in units of the curve's depth (median − best; 1 when
+// there is none), 0 unless the search found a distinct minimum; `multi_view_only` (optional):
+// whether only points seen by two or more synchronised cameras were scored (enough of them).
+void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
+                         const Rig& rig, const SyncOptions& o, CameraSync* out,
+                         double* clarity = nullptr, bool* multi_view_only = nullptr);
+
+// Steps 2 and 3: sub-frame offset, rate ratio (with standard errors) and repeated frames of camera
+// `c` from its integer offset in `out`; sets frame_offset, time_offset_s, rate_ratio, the
+// standard errors, repeated_frames, residual_px and message.
+// `multi_view_only`: score only points seen by two or more synchronised cameras; `again`: start
+// from the timing in `out` (a refinement round) instead of the windows' fit.
+void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
+                  const Rig& rig, const SyncOptions& o, bool multi_view_only, bool again,
+                  CameraSync* out);
+
+}  // namespace kt::reconstruct::internal

@@ -1,0 +1,173 @@
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <unordered_map>
+
+#include "sync_internal.h"
+
+namespace kt::reconstruct::internal {
+
+SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera) {
+  SyncCamera out;
+  out.focal_px = 0.5 * (camera.fx() + camera.fy());
+  out.frames.resize(frames.size());
+  out.repeated.assign(frames.size(), false);
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    std::vector<SyncPt>& f = out.frames[k];
+    f.reserve(frames[k].size());
+    for (const SyncPoint& p : frames[k]) {
+      if (!p.pixel.allFinite()) continue;
+      const auto x = camera.Undistort(p.pixel);
+      if (!x) continue;
+      f.push_back({p.key, *x, camera.RowTimeOffset(p.pixel.y())});
+    }
+    std::stable_sort(f.begin(), f.end(),
+                     [](const SyncPt& a, const SyncPt& b) { return a.key < b.key; });
+    // One point per key and frame: the first.
+    f.erase(std::unique(f.begin(), f.end(),
+                        [](const SyncPt& a, const SyncPt& b) { return a.key == b.key; }),
+            f.end());
+  }
+  return out;
+}
+
+double SharedKeyScore(const SyncCamera& a, const SyncCamera& b) {
+  std::unordered_map<long, long> ca, cb;
+  for (const auto& f : a.frames) {
+    for (const SyncPt& p : f) ++ca[p.key];
+  }
+  for (const auto& f : b.frames) {
+    for (const SyncPt& p : f) ++cb[p.key];
+  }
+  double score = 0.0;
+  for (const auto& [key, n] : ca) {
+    const auto it = cb.find(key);
+    if (it != cb.end()) score += static_cast<double>(std::min(n, it->second));
+  }
+  return score;
+}
+
+Eigen::Matrix3d EssentialBetween(const Camera& a, const Camera& b) {
+  // X_a = R X_b + t with R = R_a R_bᵀ, t = t_a − R t_b.
+  const Eigen::Matrix3d R = a.rotation() * b.rotation().transpose();
+  const Eigen::Vector3d t = a.translation() - R * b.translation();
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  return tx * R;
+}
+
+double SampsonDistance(const Eigen::Matrix3d& E, const Eigen::Vector2d& xa,
+                       const Eigen::Vector2d& xb) {
+  const Eigen::Vector3d pa(xa.x(), xa.y(), 1.0), pb(xb.x(), xb.y(), 1.0);
+  const Eigen::Vector3d eb = E * pb;
+  const Eigen::Vector3d ea = E.transpose() * pa;
+  const double e = pa.dot(eb);
+  const double den = eb.x() * eb.x() + eb.y() * eb.y() + ea.x() * ea.x() + ea.y() * ea.y();
+  if (!(den > 0.0)) return std::numeric_limits<double>::infinity();
+  return std::abs(e) / std::sqrt(den);
+}
+
+const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key) {
+  const auto it = std::lower_bound(frame.begin(), frame.end(), key,
+                                   [](const SyncPt& p, long k) { return p.key < k; });
+  return it != frame.end() && it->key == key ? &*it : nullptr;
+}
+
+bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x) {
+  const int n = static_cast<int>(cam.frames.size());
+  if (!(phi >= 0.0) || !(phi <= n - 1)) return false;
+  int i1 = static_cast<int>(std::floor(phi));
+  if (i1 >= n - 1) i1 = n - 2;
+  if (i1 < 0) return false;
+  const double a = phi - i1;
+  auto at = [&](int i) -> const SyncPt* {
+    if (i < 0 || i >= n || cam.repeated[i]) return nullptr;
+    return FindPoint(cam.frames[i], key);
+  };
+  const SyncPt* p1 = at(i1);
+  const SyncPt* p2 = at(i1 + 1);
+  if (p1 == nullptr || p2 == nullptr) {
+    // Exactly on a frame that carries it.
+    if (a < 1e-9 && p1 != nullptr) {
+      *x = p1->x;
+      return true;
+    }
+    return false;
+  }
+  const SyncPt* p0 = at(i1 - 1);
+  const SyncPt* p3 = at(i1 + 2);
+  if (p0 != nullptr && p3 != nullptr) {
+    const double a2 = a * a, a3 = a2 * a;
+    *x = 0.5 * (2.0 * p1->x + (p2->x - p0->x) * a +
+                (2.0 * p0->x - 5.0 * p1->x + 4.0 * p2->x - p3->x) * a2 +
+                (3.0 * p1->x - p0->x - 3.0 * p2->x + p3->x) * a3);
+  } else {
+    *x = (1.0 - a) * p1->x + a * p2->x;
+  }
+  return true;
+}
+
+}  // namespace kt::reconstruct::internal
+
+namespace kt::reconstruct::internal {
+
+AgreementScorer::AgreementScorer(const std::vector<SyncCamera>& cams, int c,
+                                 const std::vector<int>& synced, const Rig& rig, double fps)
+    : cams_(cams), synced_(synced), fps_(fps), focal_(cams[c].focal_px) {
+  const Camera& cam = rig.camera(c);
+  R_ = cam.rotation();
+  t_ = cam.translation();
+  for (const int s : synced) {
+    const Camera& other = rig.camera(s);
+    R_s_.push_back(other.rotation());
+    t_s_.push_back(other.translation());
+    E_.push_back(EssentialBetween(cam, other));
+    focal_pair_.push_back(0.5 * (focal_ + cams[s].focal_px));
+  }
+}
+
+double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
+                                 int* views_out) const {
+  // The synchronised cameras' views of the point at t_s.
+  int views = 0, single = -1;
+  Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
+  Eigen::Vector2d single_x;
+  for (std::size_t si = 0; si < synced_.size(); ++si) {
+    const SyncCamera& s = cams_[synced_[si]];
+    double phi = s.timing.Frame(t_s, fps_);
+    const long near = std::lround(phi);
+    if (near < 0 || near >= static_cast<long>(s.frames.size())) continue;
+    const SyncPt* q = FindPoint(s.frames[near], p.key);
+    Eigen::Vector2d x;
+    if (interpolate) {
+      if (q != nullptr) phi = s.timing.Frame(t_s - q->row_s, fps_);
+      if (!InterpolatePoint(s, p.key, phi, &x)) continue;
+    } else {
+      if (q == nullptr) continue;
+      x = q->x;
+    }
+    // Two rows of the linear triangulation: (r1 − u r3)·X = u t3 − t1, (r2 − v r3)·X = v t3 − t2.
+    const Eigen::Matrix3d& R = R_s_[si];
+    const Eigen::Vector3d& t = t_s_[si];
+    const Eigen::RowVector3d a1 = R.row(0) - x.x() * R.row(2);
+    const Eigen::RowVector3d a2 = R.row(1) - x.y() * R.row(2);
+    const double b1 = x.x() * t.z() - t.x(), b2 = x.y() * t.z() - t.y();
+    AtA += a1.transpose() * a1 + a2.transpose() * a2;
+    Atb += a1.transpose() * b1 + a2.transpose() * b2;
+    single = static_cast<int>(si);
+    single_x = x;
+    ++views;
+  }
+  if (views_out) *views_out = views;
+  if (views == 0) return -1.0;
+  if (views == 1) return SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single];
+  const Eigen::Vector3d X = AtA.ldlt().solve(Atb);
+  const Eigen::Vector3d Xc = R_ * X + t_;
+  if (!(Xc.z() > 0.0) || !X.allFinite()) return std::numeric_limits<double>::infinity();
+  return (Xc.head<2>() / Xc.z() - p.x).norm() * focal_;
+}
+
+}  // namespace kt::reconstruct::internal

@@ -1,0 +1,416 @@
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "sync_internal.h"
+
+namespace kt::reconstruct::internal {
+namespace {
+
+// Scores camera `c`'s frames against the synchronised cameras with the other cameras' points
+// interpolated to each point's instant.
+class Scorer {
+ public:
+  Scorer(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced, const Rig& rig,
+         const SyncOptions& o, bool multi_view_only)
+      : cam_(cams[c]),
+        agreement_(cams, c, synced, rig, o.fps),
+        cap_(o.cap_px),
+        inlier_(o.inlier_px),
+        scale_(o.cap_px / 3.0),
+        min_views_(multi_view_only ? 2 : 1) {}
+
+  struct Sum {
+    double robust = 0.0;  // Σ Geman–McClure ρ
+    double capped = 0.0;  // Σ min(distance, cap) (px)
+    long n = 0;
+    long inliers = 0;  // distances ≤ inlier_px
+    double Mean() const {
+      return n > 0 ? robust / static_cast<double>(n) : std::numeric_limits<double>::infinity();
+    }
+  };
+
+  // Frame j's points taken at reference time `t` (s, before each point's row offset).
+  void AddFrame(int j, double t, Sum* sum) const {
+    for (const SyncPt& p : cam_.frames[j]) {
+      int views = 0;
+      const double d = agreement_.Distance(p, t + p.row_s, true, &views);
+      if (views < min_views_) continue;
+      const double r2 = d * d;
+      sum->robust += r2 / (r2 + scale_ * scale_);
+      sum->capped += std::min(d, cap_);
+      sum->inliers += d <= inlier_;
+      ++sum->n;
+    }
+  }
+
+ private:
+  const SyncCamera& cam_;
+  AgreementScorer agreement_;
+  double cap_, inlier_, scale_;
+  int min_views_;
+};
+
+struct Window {
+  std::vector<int> frames;
+  double centre_s = 0.0;  // mean nominal time j / fps of its frames
+  double delta_s = 0.0;   // the offset minimising its score
+  long points = 0;
+};
+
+// The offset δ (s) minimising window `w`'s score, frame j at (j − d)/fps + δ, searched over
+// ±3 frames around `guess_s` (grid of 0.1 frame, then golden section).
+void FitWindow(const Scorer& scorer, int d, double fps, double guess_s, Window* w) {
+  auto score = [&](double delta, long* n) {
+    Scorer::Sum sum;
+    for (const int j : w->frames) scorer.AddFrame(j, (j - d) / fps + delta, &sum);
+    if (n) *n = sum.n;
+    return sum.Mean();
+  };
+  const double step = 0.25 / fps;
+  double best = guess_s, best_v = std::numeric_limits<double>::infinity();
+  for (int k = -12; k <= 12; ++k) {
+    const double delta = guess_s + k * step;
+    const double v = score(delta, nullptr);
+    if (v < best_v) {
+      best_v = v;
+      best = delta;
+    }
+  }
+  double lo = best - step, hi = best + step;
+  const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
+  double f1 = score(x1, nullptr), f2 = score(x2, nullptr);
+  for (int it = 0; it < 22; ++it) {
+    if (f1 < f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - g * (hi - lo);
+      f1 = score(x1, nullptr);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + g * (hi - lo);
+      f2 = score(x2, nullptr);
+    }
+  }
+  w->delta_s = 0.5 * (lo + hi);
+  score(w->delta_s, &w->points);
+}
+
+// The camera's frames that carry points and overlap a synchronised camera at frame offset d.
+std::vector<int> OverlapFrames(const std::vector<SyncCamera>& cams, int c,
+                               const std::vector<int>& synced, int d, double fps) {
+  std::vector<int> out;
+  const SyncCamera& cam = cams[c];
+  for (std::size_t j = 0; j < cam.frames.size(); ++j) {
+    if (cam.frames[j].empty() || cam.repeated[j]) continue;
+    const double t = (static_cast<double>(j) - d) / fps;
+    for (const int s : synced) {
+      const double phi = cams[s].timing.Frame(t, fps);
+      if (phi >= 1.0 && phi <= static_cast<double>(cams[s].frames.size()) - 2.0) {
+        out.push_back(static_cast<int>(j));
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+struct LineFit {
+  double a = 0.0, b = 0.0;  // δ(t) = a + b·t
+  double se_a = 0.0, se_b = 0.0;
+  bool slope = false;
+  int used = 0;
+};
+
+// Least squares of δ on t (with slope when `slope`), windows beyond 3 robust sigmas of the first
+// fit left out of the second.
+LineFit FitLine(const std::vector<Window>& ws, bool slope) {
+  std::vector<bool> keep(ws.size(), true);
+  LineFit fit;
+  for (int pass = 0; pass < 2; ++pass) {
+    double n = 0, st = 0, sd = 0, stt = 0, std_ = 0;
+    for (std::size_t i = 0; i < ws.size(); ++i) {
+      if (!keep[i]) continue;
+      n += 1;
+      st += ws[i].centre_s;
+      sd += ws[i].delta_s;
+      stt += ws[i].centre_s * ws[i].centre_s;
+      std_ += ws[i].centre_s * ws[i].delta_s;
+    }
+    fit = LineFit{};
+    fit.slope = slope && n >= 3;
+    fit.used = static_cast<int>(n);
+    const double tm = st / n, dm = sd / n;
+    const double stt_c = stt - n * tm * tm;
+    if (fit.slope && stt_c > 0.0) {
+      fit.b = (std_ - n * tm * dm) / stt_c;
+      fit.a = dm - fit.b * tm;
+    } else {
+      fit.slope = false;
+      fit.a = dm;
+    }
+    std::vector<double> res;
+    for (std::size_t i = 0; i < ws.size(); ++i) {
+      if (keep[i]) res.push_back(ws[i].delta_s - fit.a - fit.b * ws[i].centre_s);
+    }
+    const int p = fit.slope ? 2 : 1;
+    double ss = 0.0;
+    for (const double r : res) ss += r * r;
+    const double sigma = n > p ? std::sqrt(ss / (n - p)) : 0.0;
+    if (fit.slope) {
+      fit.se_b = sigma / std::sqrt(stt_c);
+      fit.se_a = sigma * std::sqrt(1.0 / n + tm * tm / stt_c);
+    } else {
+      fit.se_a = n > 0 ? sigma / std::sqrt(n) : 0.0;
+    }
+    if (pass == 1) break;
+    std::vector<double> absres;
+    for (const double r : res) absres.push_back(std::abs(r));
+    std::nth_element(absres.begin(), absres.begin() + absres.size() / 2, absres.end());
+    const double mad = 1.4826 * absres[absres.size() / 2];
+    bool dropped = false;
+    for (std::size_t i = 0; i < ws.size(); ++i) {
+      if (std::abs(ws[i].delta_s - fit.a - fit.b * ws[i].centre_s) > std::max(3.0 * mad, 1e-7)) {
+        keep[i] = false;
+        dropped = true;
+      }
+    }
+    if (!dropped) break;
+  }
+  return fit;
+}
+
+// The total score of `frames` with frame j at (j − d)/fps + a + b·(j/fps − tm).
+double TotalScore(const Scorer& scorer, const std::vector<int>& frames, int d, double fps,
+                  double tm, double a, double b) {
+  Scorer::Sum sum;
+  for (const int j : frames) scorer.AddFrame(j, (j - d) / fps + a + b * (j / fps - tm), &sum);
+  return sum.Mean();
+}
+
+// Refines the line δ(t) = a + b·t of `fit` on the whole of `frames` (Nelder–Mead on the offset
+// at the frames' mean time and the slope; the offset alone by golden section without a slope).
+void RefineLine(const Scorer& scorer, const std::vector<int>& frames, int d, double fps,
+                LineFit* fit) {
+  if (frames.empty()) return;
+  double tm = 0.0;
+  for (const int j : frames) tm += j / fps;
+  tm /= static_cast<double>(frames.size());
+  double a = fit->a + fit->b * tm, b = fit->b;
+  auto f = [&](double x, double y) { return TotalScore(scorer, frames, d, fps, tm, x, y); };
+  if (!fit->slope) {
+    double lo = a - 0.1 / fps, hi = a + 0.1 / fps;
+    const double g = 0.5 * (std::sqrt(5.0) - 1.0);
+    double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo);
+    double f1 = f(x1, 0.0), f2 = f(x2, 0.0);
+    for (int it = 0; it < 30; ++it) {
+      if (f1 < f2) {
+        hi = x2, x2 = x1, f2 = f1, x1 = hi - g * (hi - lo), f1 = f(x1, 0.0);
+      } else {
+        lo = x1, x1 = x2, f1 = f2, x2 = lo + g * (hi - lo), f2 = f(x2, 0.0);
+      }
+    }
+    fit->a = 0.5 * (lo + hi);
+    return;
+  }
+  // Nelder–Mead in (a / step_a, b / step_b).
+  const double step_a = 0.05 / fps, step_b = 2e-5;
+  std::array<Eigen::Vector2d, 3> x = {Eigen::Vector2d(a, b), Eigen::Vector2d(a + step_a, b),
+                                      Eigen::Vector2d(a, b + step_b)};
+  std::array<double, 3> v;
+  for (int i = 0; i < 3; ++i) v[i] = f(x[i].x(), x[i].y());
+  for (int it = 0; it < 120; ++it) {
+    std::array<int, 3> order = {0, 1, 2};
+    std::sort(order.begin(), order.end(), [&](int p, int q) { return v[p] < v[q]; });
+    const int lo = order[0], mid = order[1], hi = order[2];
+    const Eigen::Vector2d scale(step_a, step_b);
+    if (((x[hi] - x[lo]).cwiseQuotient(scale)).cwiseAbs().maxCoeff() < 1e-2) break;
+    const Eigen::Vector2d centre = 0.5 * (x[lo] + x[mid]);
+    const Eigen::Vector2d r = centre + (centre - x[hi]);
+    const double vr = f(r.x(), r.y());
+    if (vr < v[lo]) {
+      const Eigen::Vector2d e = centre + 2.0 * (centre - x[hi]);
+      const double ve = f(e.x(), e.y());
+      if (ve < vr) {
+        x[hi] = e, v[hi] = ve;
+      } else {
+        x[hi] = r, v[hi] = vr;
+      }
+    } else if (vr < v[mid]) {
+      x[hi] = r, v[hi] = vr;
+    } else {
+      const Eigen::Vector2d k = centre + 0.5 * (x[hi] - centre);
+      const double vk = f(k.x(), k.y());
+      if (vk < v[hi]) {
+        x[hi] = k, v[hi] = vk;
+      } else {
+        for (const int i : {mid, hi}) {
+          x[i] = x[lo] + 0.5 * (x[i] - x[lo]);
+          v[i] = f(x[i].x(), x[i].y());
+        }
+      }
+    }
+  }
+  const int best = static_cast<int>(std::min_element(v.begin(), v.end()) - v.begin());
+  fit->b = x[best].y();
+  fit->a = x[best].x() - fit->b * tm;
+}
+
+// Splits the frames into windows of about window_s (at least 3 when each keeps 10 frames).
+std::vector<Window> MakeWindows(const std::vector<int>& frames, double window_s, double fps) {
+  std::vector<Window> ws;
+  if (frames.empty()) return ws;
+  const double span = (frames.back() - frames.front() + 1) / fps;
+  int n = static_cast<int>(std::floor(span / window_s));
+  n = std::max(n, std::min(3, static_cast<int>(frames.size()) / 10));
+  n = std::max(n, 1);
+  ws.resize(n);
+  const double first = frames.front();
+  const double width = (frames.back() - frames.front() + 1.0) / n;
+  for (const int j : frames) {
+    const int w = std::min(n - 1, static_cast<int>((j - first) / width));
+    ws[w].frames.push_back(j);
+  }
+  ws.erase(
+      std::remove_if(ws.begin(), ws.end(), [](const Window& w) { return w.frames.size() < 3; }),
+      ws.end());
+  for (Window& w : ws) {
+    double s = 0.0;
+    for (const int j : w.frames) s += j / fps;
+    w.centre_s = s / static_cast<double>(w.frames.size());
+  }
+  return ws;
+}
+
+std::string Number(double v, int digits = 3) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+  return buf;
+}
+
+}  // namespace
+
+void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
+                  const Rig& rig, const SyncOptions& o, bool multi_view_only, bool again,
+                  CameraSync* out) {
+  const double fps = o.fps;
+  const int d = out->frame_offset;
+  const int windows_before = out->windows;
+  const Scorer scorer(cams, c, synced, rig, o, multi_view_only);
+  const Scorer any_view(cams, c, synced, rig, o, false);  // repeated frames: every shared point
+  SyncCamera& cam = cams[c];
+  LineFit fit;
+  int windows = 0;
+  for (int pass = 0; pass < 2; ++pass) {
+    const std::vector<int> frames = OverlapFrames(cams, c, synced, d, fps);
+    if (again) {
+      // From the current timing: frame j at (j − d)/fps + a + b·j/fps.
+      fit.a = (d - out->frame_offset) / fps + out->time_offset_s;
+      fit.b = 1.0 / out->rate_ratio - 1.0;
+      fit.slope = out->rate_fitted;
+      fit.se_a = out->time_offset_se_s;
+      fit.se_b = 1e-6 * out->rate_se_ppm;
+      windows = windows_before;
+      if (frames.empty()) break;
+    } else {
+      std::vector<Window> ws = MakeWindows(frames, o.window_s, fps);
+      double guess = 0.0;
+      for (Window& w : ws) {
+        FitWindow(scorer, d, fps, guess, &w);
+        if (w.points >= 30) guess = w.delta_s;  // drift: the next window starts from this one
+      }
+      ws.erase(std::remove_if(ws.begin(), ws.end(), [](const Window& w) { return w.points < 30; }),
+               ws.end());
+      windows = static_cast<int>(ws.size());
+      if (ws.empty()) break;
+      const double span = ws.back().centre_s - ws.front().centre_s;
+      fit = FitLine(ws, o.estimate_rate && ws.size() >= 3 && span >= o.min_rate_span_s);
+    }
+    RefineLine(scorer, frames, d, fps, &fit);
+    if (pass == 1 || !o.find_repeated_frames) break;
+    // Repeated frames: clearly better at the previous frame's instant than at its own.
+    const double rate = 1.0 / (1.0 + fit.b);
+    std::vector<double> own(cam.frames.size(), -1.0), prev(cam.frames.size(), -1.0);
+    std::vector<double> costs;
+    for (const int j : frames) {
+      const double t = (j - d) / fps + fit.a + fit.b * j / fps;
+      Scorer::Sum a, b;
+      any_view.AddFrame(j, t, &a);
+      if (a.n < 6) continue;
+      any_view.AddFrame(j, t - 1.0 / (rate * fps), &b);
+      own[j] = a.Mean();
+      prev[j] = b.n >= 6 ? b.Mean() : -1.0;
+      costs.push_back(own[j]);
+    }
+    if (costs.empty()) break;
+    std::nth_element(costs.begin(), costs.begin() + costs.size() / 2, costs.end());
+    const double typical = costs[costs.size() / 2];
+    bool any = false;
+    for (const int j : frames) {
+      if (own[j] < 0.0 || prev[j] < 0.0) continue;
+      if (prev[j] < 0.5 * own[j] && own[j] > 3.0 * typical + 0.02) {
+        cam.repeated[j] = true;
+        any = true;
+      }
+    }
+    if (!any) break;
+  }
+  out->repeated_frames.clear();
+  for (std::size_t j = 0; j < cam.repeated.size(); ++j) {
+    if (cam.repeated[j]) out->repeated_frames.push_back(static_cast<int>(j));
+  }
+  if (windows == 0) {
+    out->status = SyncStatus::kInsufficient;
+    out->message = "the frames at frame offset " + std::to_string(d) +
+                   " share too few points for a sub-frame estimate";
+    cam.usable = false;
+    return;
+  }
+  // δ(j) = a + b·j/fps: frame j at j(1 + b)/fps − d/fps + a.
+  out->rate_fitted = fit.slope;
+  out->rate_ratio = 1.0 / (1.0 + fit.b);
+  out->rate_se_ppm = fit.slope ? 1e6 * fit.se_b : 0.0;
+  const double t0 = fit.a - d / fps;
+  out->frame_offset = static_cast<int>(std::lround(-t0 * fps));
+  out->time_offset_s = t0 + out->frame_offset / fps;
+  out->time_offset_se_s = fit.se_a;
+  out->windows = windows;
+  // Final agreement.
+  SyncTiming timing{out->frame_offset, out->time_offset_s, out->rate_ratio};
+  Scorer::Sum sum;
+  for (const int j : OverlapFrames(cams, c, synced, d, fps))
+    scorer.AddFrame(j, timing.Time(j, fps), &sum);
+  out->points = sum.n;
+  out->residual_px = sum.n > 0 ? sum.capped / static_cast<double>(sum.n) : 0.0;
+  const double inliers =
+      sum.n > 0 ? static_cast<double>(sum.inliers) / static_cast<double>(sum.n) : 0.0;
+  if (sum.n < o.min_points || inliers < o.min_inlier_fraction) {
+    out->status = SyncStatus::kInsufficient;
+    out->message = "at its best timing (frame_offset " + std::to_string(out->frame_offset) +
+                   ") only " + std::to_string(sum.n) + " points are seen together, " +
+                   Number(100.0 * inliers) + " % of them within " + Number(o.inlier_px) +
+                   " px: too short an overlap, or an offset beyond the search";
+    cam.usable = false;
+    return;
+  }
+  out->message =
+      "frame_offset " + std::to_string(out->frame_offset) + ", time_offset " +
+      Number(1e3 * out->time_offset_s) + " ± " + Number(1e3 * out->time_offset_se_s) + " ms" +
+      (fit.slope ? ", rate_ratio 1" + std::string(out->rate_ratio >= 1.0 ? " + " : " − ") +
+                       Number(std::abs(out->rate_ratio - 1.0) * 1e6) + " ppm ± " +
+                       Number(out->rate_se_ppm) + " ppm"
+                 : std::string(", rate not fitted (footage shorter than ") +
+                       Number(o.min_rate_span_s) + " s)") +
+      ", " + std::to_string(out->repeated_frames.size()) + " repeated frame(s), " +
+      std::to_string(windows) + " window(s), " + std::to_string(out->points) +
+      " points, mean distance " + Number(out->residual_px) + " px";
+}
+
+}  // namespace kt::reconstruct::internal
