@@ -90,7 +90,9 @@ TEST(Sync, ClockRatesAreFoundToTenPpm) {
     EXPECT_TRUE(cs.rate_fitted);
     EXPECT_NEAR(cs.rate_ratio, t.rate_ratio, 10e-6);
     for (const double k : {0.0, 600.0, 1200.0}) {
-      if (k < scene.CameraFrames(c)) EXPECT_LT(std::abs(TimeError(scene, cs, c, k)), 0.5e-3) << k;
+      if (k < scene.CameraFrames(c)) {
+        EXPECT_LT(std::abs(TimeError(scene, cs, c, k)), 0.5e-3) << k;
+      }
     }
   }
 }
