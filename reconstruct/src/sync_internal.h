@@ -54,7 +54,10 @@ double SampsonDistance(const Eigen::Matrix3d& E, const Eigen::Vector2d& xa,
 
 // The point `key` of camera `cam` at frame position `phi` (frames): cubic (Catmull–Rom) through
 // the four frames around it when all carry the point, else linear between the two, else false.
-bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x);
+// `weight_sq` (optional): the sum of the squared interpolation weights (1 on a frame; the
+// interpolated point's noise variance over a sample's).
+bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x,
+                      double* weight_sq = nullptr);
 
 // The point `key` in a frame's sorted list, or nullptr.
 const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key);

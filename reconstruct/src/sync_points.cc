@@ -75,7 +75,10 @@ const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key) {
   return it != frame.end() && it->key == key ? &*it : nullptr;
 }
 
-bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x) {
+bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x,
+                      double* weight_sq) {
+  double unused = 0.0;
+  double& w2 = weight_sq ? *weight_sq : unused;
   const int n = static_cast<int>(cam.frames.size());
   if (!(phi >= 0.0) || !(phi <= n - 1)) return false;
   int i1 = static_cast<int>(std::floor(phi));
@@ -92,6 +95,7 @@ bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector
     // Exactly on a frame that carries it.
     if (a < 1e-9 && p1 != nullptr) {
       *x = p1->x;
+      w2 = 1.0;
       return true;
     }
     return false;
@@ -135,6 +139,7 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
   Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
   Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
   Eigen::Vector2d single_x;
+  double weight_sq_sum = 0.0;
   for (std::size_t si = 0; si < synced_.size(); ++si) {
     const SyncCamera& s = cams_[synced_[si]];
     double phi = s.timing.Frame(t_s, fps_);
@@ -142,13 +147,15 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
     if (near < 0 || near >= static_cast<long>(s.frames.size())) continue;
     const SyncPt* q = FindPoint(s.frames[near], p.key);
     Eigen::Vector2d x;
+    double w2 = 1.0;
     if (interpolate) {
       if (q != nullptr) phi = s.timing.Frame(t_s - q->row_s, fps_);
-      if (!InterpolatePoint(s, p.key, phi, &x)) continue;
+      if (!InterpolatePoint(s, p.key, phi, &x, &w2)) continue;
     } else {
       if (q == nullptr) continue;
       x = q->x;
     }
+    weight_sq_sum += w2;
     // Two rows of the linear triangulation: (r1 − u r3)·X = u t3 − t1, (r2 − v r3)·X = v t3 − t2.
     const Eigen::Matrix3d& R = R_s_[si];
     const Eigen::Vector3d& t = t_s_[si];
@@ -163,11 +170,16 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
   }
   if (views_out) *views_out = views;
   if (views == 0) return -1.0;
-  if (views == 1) return SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single];
+  // An interpolated point averages its samples' noise (weights w, Σw² < 1 between frames): the
+  // distance is scaled to the noise of a sampled one, so that no instant between frames is
+  // favoured for its smaller noise.
+  const double noise_scale = std::sqrt(2.0 / (1.0 + weight_sq_sum / views));
+  if (views == 1)
+    return SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single] * noise_scale;
   const Eigen::Vector3d X = AtA.ldlt().solve(Atb);
   const Eigen::Vector3d Xc = R_ * X + t_;
   if (!(Xc.z() > 0.0) || !X.allFinite()) return std::numeric_limits<double>::infinity();
-  return (Xc.head<2>() / Xc.z() - p.x).norm() * focal_;
+  return (Xc.head<2>() / Xc.z() - p.x).norm() * focal_ * noise_scale;
 }
 
 }  // namespace kt::reconstruct::internal

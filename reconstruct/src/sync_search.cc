@@ -48,12 +48,15 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   // by two or more (reprojection distance).
   std::vector<double> sum1, sum2;
   std::vector<long> n1, n2, in1, in2;
+  std::vector<int> first_frame, last_frame;  // the scored frames that shared points
   long most_multi = 0;
   for (int d = -reach; d <= reach; ++d) {
     double s1 = 0.0, s2 = 0.0;
     long c1 = 0, c2 = 0, i1 = 0, i2 = 0;
+    int first = -1, last = -1;
     for (const int j : frames) {
       const double t = static_cast<double>(j - d) / o.fps;
+      const long before = c1 + c2;
       for (const SyncPt& p : cam.frames[j]) {
         int views = 0;
         const double dist = std::min(scorer.Distance(p, t, false, &views), o.cap_px);
@@ -68,7 +71,13 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
           i2 += inlier;
         }
       }
+      if (c1 + c2 > before) {
+        if (first < 0) first = j;
+        last = j;
+      }
     }
+    first_frame.push_back(first);
+    last_frame.push_back(last);
     out->candidate_offsets.push_back(d);
     sum1.push_back(s1);
     sum2.push_back(s2);
@@ -125,6 +134,14 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
     out->message = "no offset agrees distinctly better than the others (best " + Number(low) +
                    " px, median " + Number(median) + " px over " + std::to_string(valid.size()) +
                    " offsets): too little motion or too short footage";
+    return;
+  }
+  const double overlap_s = (last_frame[best] - first_frame[best] + 1) / o.fps;
+  if (overlap_s < o.min_overlap_s) {
+    out->status = SyncStatus::kInsufficient;
+    out->message = "too short to decide: at its best offset, " + std::to_string(out->frame_offset) +
+                   " frames, it shares points with the others over " + Number(overlap_s) +
+                   " s only (at least " + Number(o.min_overlap_s) + " s needed)";
     return;
   }
   const double inlier_fraction =

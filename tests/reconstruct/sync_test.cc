@@ -159,8 +159,9 @@ TEST(Sync, APeriodicMotionIsAmbiguous) {
   EXPECT_TRUE(ambiguous);
 }
 
-// A camera that started 4.5 s late, searched within ±1 s: no offset searched makes it agree, and
-// it says so rather than guessing. A camera that sees no point the others see: no overlap.
+// A camera that started 4.5 s late into a 5 s take, searched within ±1 s: too little footage
+// to decide, and it says so rather than guessing. A camera that sees no point the others see:
+// no overlap.
 TEST(Sync, NoAgreementIsNotAGuess) {
   const synthetic::Scene scene = MakeScene(2, {"camera=3,start_offset_s=4.5"}, 5.0, 0.6);
   SyncOptions o;
@@ -170,7 +171,7 @@ TEST(Sync, NoAgreementIsNotAGuess) {
   SyncResult r = EstimateSync(points, scene.true_rig, o);
   EXPECT_EQ(r.cameras[3].status, SyncStatus::kInsufficient)
       << r.cameras[3].message << " " << r.cameras[3].residual_px << " " << r.cameras[3].points;
-  EXPECT_NE(r.cameras[3].message.find("beyond the search"), std::string::npos);
+  EXPECT_NE(r.cameras[3].message.find("too short to decide"), std::string::npos);
   for (int c = 1; c < 3; ++c) EXPECT_EQ(r.cameras[c].status, SyncStatus::kSynced);
   for (auto& f : points[2]) {
     for (SyncPoint& p : f) p.key += 1000000;  // another subject's tags

@@ -79,8 +79,10 @@ struct SyncOptions {
   // search pairs nearest frames — and at the final timing min_inlier_fraction of them: else the
   // cameras do not agree at any offset searched (kInsufficient).
   double min_depth_fraction = 0.3;
-  double inlier_px = 2.0;
-  double min_inlier_fraction = 0.8;
+  double inlier_px = 3.0;
+  double min_inlier_fraction = 0.5;
+  // At the best offset the camera's frames that share points must span this much (s).
+  double min_overlap_s = 1.5;
   double window_s = 2.0;         // sub-frame windows (s, > 0)
   bool estimate_rate = true;     // fit rate_ratio (else 1)
   double min_rate_span_s = 6.0;  // the windows must span this much for a rate (s)
