@@ -20,5 +20,6 @@ void RegisterFit(CLI::App& app, Runner* runner);
 void RegisterSynth(CLI::App& app, Runner* runner);
 void RegisterDiagnose(CLI::App& app, Runner* runner);
 void RegisterCalibrate(CLI::App& app, Runner* runner);
+void RegisterSync(CLI::App& app, Runner* runner);
 
 }  // namespace kt::app

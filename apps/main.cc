@@ -53,6 +53,7 @@ int main(int argc, char** argv) {
   kt::app::RegisterSynth(app, &runner);
   kt::app::RegisterDiagnose(app, &runner);
   kt::app::RegisterCalibrate(app, &runner);
+  kt::app::RegisterSync(app, &runner);
   kt::app::RegisterRun(app, &runner);
   kt::app::RegisterDemo(app, &runner);
 

@@ -161,7 +161,8 @@ void ParseCameras(const Reader& r, const toml::table& root, const std::string& p
     const toml::table* t = node.as_table();
     if (t == nullptr) r.Fail(&node, "[[camera]] entries must be tables");
     r.OnlyKeys(*t, "[[camera]]",
-               {"name", "trial", "calibration", "frame_offset", "time_offset_ms", "timestamps"});
+               {"name", "trial", "calibration", "frame_offset", "time_offset_ms", "rate_ratio",
+                "timestamps"});
     SessionCamera c;
     const auto* n = t->get("name");
     if (n == nullptr) r.Fail(&node, "a [[camera]] needs a name");
@@ -176,10 +177,21 @@ void ParseCameras(const Reader& r, const toml::table& root, const std::string& p
     if (const auto* v = t->get("time_offset_ms")) {
       c.time_offset_s = r.Number(*v, "camera.time_offset_ms") / 1000.0;
     }
+    if (const auto* v = t->get("rate_ratio")) {
+      c.rate_ratio = r.Number(*v, "camera.rate_ratio");
+      if (!(std::abs(c.rate_ratio - 1.0) <= 0.05)) {
+        r.Fail(v, "camera '" + c.name +
+                      "': rate_ratio (the camera's actual frame rate over the session's fps) must "
+                      "be within 0.95…1.05");
+      }
+    }
     if (const auto* v = t->get("timestamps")) {
       c.timestamps = r.Path(*v, "camera.timestamps");
       if (c.frame_offset != 0) {
         r.Fail(v, "camera '" + c.name + "': timestamps and frame_offset exclude each other");
+      }
+      if (c.rate_ratio != 1.0) {
+        r.Fail(v, "camera '" + c.name + "': timestamps and rate_ratio exclude each other");
       }
     }
     s.cameras.push_back(c);
@@ -255,6 +267,21 @@ void ParseReconstruct(const Reader& r, const toml::node* rn, Session* out) {
   }
 }
 
+// The [sync] table (`*sn`) into *out.
+void ParseSync(const Reader& r, const toml::node* sn, Session* out) {
+  Session& s = *out;
+  const toml::table* t = sn->as_table();
+  if (t == nullptr) r.Fail(sn, "sync must be a table");
+  r.OnlyKeys(*t, "[sync]", {"auto", "max_offset_s"});
+  if (const auto* n = t->get("auto")) s.sync_auto = r.Bool(*n, "sync.auto");
+  if (const auto* n = t->get("max_offset_s")) {
+    s.sync_max_offset_s = r.Number(*n, "sync.max_offset_s");
+    if (!(s.sync_max_offset_s > 0.0 && s.sync_max_offset_s <= 600.0)) {
+      r.Fail(n, "sync.max_offset_s must be in (0, 600] seconds");
+    }
+  }
+}
+
 // The [diagnose] table (`*dn`) into *out.
 void ParseDiagnose(const Reader& r, const toml::node* dn, Session* out) {
   Session& s = *out;
@@ -284,7 +311,7 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   s.path = path;
   r.OnlyKeys(root, "the session file",
              {"session", "calibration", "camera", "markers", "model", "smoothing", "reconstruct",
-              "diagnose"});
+              "sync", "diagnose"});
   const double unit = ParseSessionTable(r, root, path, &s);
   if (const toml::node* cn = root.get("calibration")) ParseCalibration(r, cn, &s);
   ParseCameras(r, root, path, &s);
@@ -292,6 +319,7 @@ Session ParseSessionToml(std::string_view text, const std::string& path) {
   if (const toml::node* mn = root.get("model")) ParseModel(r, mn, &s);
   if (const toml::node* sn = root.get("smoothing")) ParseSmoothing(r, sn, &s);
   if (const toml::node* rn = root.get("reconstruct")) ParseReconstruct(r, rn, &s);
+  if (const toml::node* sn = root.get("sync")) ParseSync(r, sn, &s);
   if (const toml::node* dn = root.get("diagnose")) ParseDiagnose(r, dn, &s);
   return s;
 }
@@ -352,6 +380,7 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
     os << "frame_offset = " << c.frame_offset << "\n";
     if (c.time_offset_s != 0.0)
       os << "time_offset_ms = " << TomlFloat(1000.0 * c.time_offset_s) << "\n";
+    if (c.rate_ratio != 1.0) os << "rate_ratio = " << TomlFloat(c.rate_ratio) << "\n";
     if (!c.timestamps.empty()) os << "timestamps = " << TomlString(rel(c.timestamps)) << "\n";
   }
   if (!s.tags.empty() || s.tag_size_m > 0.0) {
@@ -380,6 +409,10 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
      << "\nmin_bridge_run = " << s.smoothing_min_bridge_run << "\n";
   os << "\n[reconstruct]\ntrack_tags = " << (s.reconstruct_track_tags ? "true" : "false")
      << "\nbent_tags = " << (s.reconstruct_bent_tags ? "true" : "false") << "\n";
+  if (s.sync_auto || s.sync_max_offset_s != 10.0) {
+    os << "\n[sync]\nauto = " << (s.sync_auto ? "true" : "false")
+       << "\nmax_offset_s = " << TomlFloat(s.sync_max_offset_s) << "\n";
+  }
   os << "\n[diagnose]\nfix = " << (s.diagnose_fix ? "true" : "false")
      << "\ncontinue_on_systematic = " << (s.continue_on_systematic ? "true" : "false") << "\n";
   return os.str();

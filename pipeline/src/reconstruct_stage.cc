@@ -10,6 +10,7 @@
 #include "kinetrace/pipeline/session_check.h"
 #include "kinetrace/pipeline/stages.h"
 #include "kinetrace/reconstruct/reconstruction_report.h"
+#include "kinetrace/reconstruct/sync_session.h"
 
 namespace kt::pipeline {
 
@@ -52,9 +53,28 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
     throw Error::BadInput(session.path, "the marker map lists no tag ([markers] tags)");
   }
   CheckMarkerMap(session);
+  if (!session.sync_auto) {
+    const reconstruct::ReconstructionResult r =
+        reconstruct::ReconstructSession(session, rig, options.reconstruct);
+    return WriteReconstruction(r, rig, "", layout, options);
+  }
+  // [sync] auto: one detection pass, the timing from it, then the reconstruction.
+  reconstruct::SessionDetections detections =
+      reconstruct::DetectSessionTags(session, rig, options.reconstruct, false);
+  reconstruct::SyncOptions sync_options;
+  sync_options.max_offset_s = session.sync_max_offset_s;
+  const reconstruct::SyncResult sync =
+      reconstruct::SyncSessionDetections(session, rig, detections, sync_options);
+  if (layout.Wanted(Artefact::kSyncReport)) {
+    reconstruct::WriteSyncReport(layout.Path(Artefact::kSyncReport), sync, rig, session.fps);
+  }
+  const Session synced = reconstruct::SessionWithSync(session, rig, sync);
   const reconstruct::ReconstructionResult r =
-      reconstruct::ReconstructSession(session, rig, options.reconstruct);
-  return WriteReconstruction(r, rig, "", layout, options);
+      reconstruct::ReconstructDetections(synced, rig, std::move(detections), options.reconstruct);
+  ReconstructStageResult out = WriteReconstruction(r, rig, "", layout, options);
+  out.sync = sync;
+  out.summary_line = "synced from the footage; " + out.summary_line;
+  return out;
 }
 
 ReconstructStageResult ReconstructObservationsStage(const ObservationsInput& input,

@@ -169,6 +169,21 @@ void RunReconstruct(RunContext& c, StageRecord* record) {
   o.reconstruct.progress = c.Progress(Stage::kReconstruct);
   const ReconstructStageResult r = ReconstructStage(c.session, c.layout, o);
   record->summary = r.summary_line;
+  if (r.sync) {
+    json cams = json::array();
+    for (const reconstruct::CameraSync& cs : r.sync->cameras) {
+      cams.push_back({{"name", cs.name},
+                      {"status", std::string(reconstruct::ToString(cs.status))},
+                      {"frame_offset", cs.frame_offset},
+                      {"time_offset_ms", 1e3 * cs.time_offset_s},
+                      {"time_offset_se_ms", 1e3 * cs.time_offset_se_s},
+                      {"rate_ratio", cs.rate_ratio},
+                      {"repeated_frames", cs.repeated_frames.size()}});
+    }
+    c.state["sync"] = cams;
+  } else {
+    c.state.erase("sync");
+  }
   c.summary.footage_seconds = r.footage_seconds;
   c.state["footage_seconds"] = c.summary.footage_seconds;
   if (r.summary.valid_fraction == 0.0) {

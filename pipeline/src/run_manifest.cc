@@ -55,7 +55,8 @@ std::vector<Artefact> StageArtefacts(Stage stage) {
     case Stage::kCalibrate:
       return {Artefact::kCalibration, Artefact::kCalibrationReport};
     case Stage::kReconstruct:
-      return {Artefact::kLandmarksRaw, Artefact::kResiduals, Artefact::kReconstructReport};
+      return {Artefact::kLandmarksRaw, Artefact::kResiduals, Artefact::kReconstructReport,
+              Artefact::kSyncReport};
     case Stage::kDiagnose:
       return {Artefact::kDiagnosis, Artefact::kDiagnosisAfterFix, Artefact::kLandmarksFixed,
               Artefact::kResidualsFixed, Artefact::kCalibrationFixed};
@@ -88,8 +89,11 @@ std::string StageSettings(Stage stage, const Session& s) {
          << s.reconstruct_bent_tags << "\n";
       for (const SessionCamera& c : s.cameras) {
         os << "camera " << c.name << " " << Identity(c.trial) << " " << c.frame_offset << " "
-           << Exact(c.time_offset_s) << " " << Identity(c.timestamps) << "\n";
+           << Exact(c.time_offset_s) << " " << Identity(c.timestamps);
+        if (c.rate_ratio != 1.0) os << " rate " << Exact(c.rate_ratio);
+        os << "\n";
       }
+      if (s.sync_auto) os << "sync auto " << Exact(s.sync_max_offset_s) << "\n";
       MarkerSettings(s, os);
       break;
     case Stage::kDiagnose:

@@ -543,7 +543,7 @@ void CheckSessionFootage(const Session& session, const std::vector<std::vector<d
     } else {
       CheckFrameOffsetBound(session, c, n);
       begin[c] = -sc.frame_offset + sc.time_offset_s * session.fps;
-      end[c] = begin[c] + n;
+      end[c] = begin[c] + n / sc.rate_ratio;
     }
     spans[c] = end[c] - begin[c];
   }
@@ -603,12 +603,18 @@ int ReferenceFrames(const Session& session, const PerCameraDetections& per_camer
       if (n > 0) frames = std::max(frames, static_cast<int>(std::floor(last_frame + 1e-9)) + 1);
       continue;
     }
-    frames = std::max(frames, n - sc.frame_offset);
-    if (sc.time_offset_s != 0.0) {
+    if (sc.time_offset_s != 0.0 || sc.rate_ratio != 1.0) {
+      // Frame k at (k / rate_ratio − frame_offset) / fps + time_offset_s.
       (*times)[c].resize(n);
       for (int k = 0; k < n; ++k) {
-        (*times)[c][k] = (k - sc.frame_offset) / session.fps + sc.time_offset_s;
+        (*times)[c][k] = (k / sc.rate_ratio - sc.frame_offset) / session.fps + sc.time_offset_s;
       }
+      if (n > 0) {
+        frames = std::max(
+            frames, static_cast<int>(std::floor((*times)[c].back() * session.fps + 1e-9)) + 1);
+      }
+    } else {
+      frames = std::max(frames, n - sc.frame_offset);
     }
   }
   return frames;
@@ -657,48 +663,66 @@ FrameDetections AlignDetections(const Session& session, const Rig& rig,
 
 }  // namespace
 
-ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
-                                        const ReconstructOptions& options) {
+SessionDetections DetectSessionTags(const Session& session, const Rig& rig,
+                                    const ReconstructOptions& options, bool check_offsets) {
   const MarkerMap map = MarkerMap::FromSession(session);
   if (map.tags.empty()) throw Error::BadInput(session.path, "the session has no marker map");
   const std::vector<int> rig_index = RigIndices(session, rig);
-  // Exposure times from the cameras' timestamp files, read before the detection so that a bad
-  // file fails at once (their row counts are checked against the frames afterwards).
-  std::vector<std::vector<double>> times = ReadSessionTimestamps(session);
+  // Timestamp files are read before the detection so that a bad file fails at once.
+  SessionDetections out;
+  if (check_offsets) ReadSessionTimestamps(session);
   const auto t0 = std::chrono::steady_clock::now();
-  // Detect per camera (cameras in parallel; each camera's frames in order).
   long total = 0;
   std::vector<vision::FrameReader> readers = OpenTrialFootage(session, rig, rig_index, &total);
   // A frame_offset beyond the container's count fails before the decoding; the exact checks
   // follow it (CheckSessionFootage).
-  for (int c = 0; c < static_cast<int>(readers.size()); ++c) {
+  for (int c = 0; c < static_cast<int>(readers.size()) && check_offsets; ++c) {
     if (session.cameras[c].timestamps.empty()) {
       CheckFrameOffsetBound(session, c, readers[c].frame_count());
     }
   }
-  std::vector<vision::FootageCheck> checks;
-  PerCameraDetections per_camera =
-      DetectTrialFootage(session, rig, rig_index, map, options, readers, total, &checks);
-  const double seconds_detect =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  out.per_camera =
+      DetectTrialFootage(session, rig, rig_index, map, options, readers, total, &out.checks);
+  out.seconds_detect = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
 
+ReconstructionResult ReconstructDetections(const Session& session, const Rig& rig,
+                                           SessionDetections detections,
+                                           const ReconstructOptions& options) {
+  const MarkerMap map = MarkerMap::FromSession(session);
+  if (map.tags.empty()) throw Error::BadInput(session.path, "the session has no marker map");
+  const std::vector<int> rig_index = RigIndices(session, rig);
+  if (detections.per_camera.size() != session.cameras.size()) {
+    throw Error::Usage("reconstruct: detections of " +
+                       std::to_string(detections.per_camera.size()) + " cameras for a session of " +
+                       std::to_string(session.cameras.size()));
+  }
+  std::vector<std::vector<double>> times = ReadSessionTimestamps(session);
   // Onto the reference frames: by frame offset (reference frame f ↔ camera frame
   // f + frame_offset), or resampled at f / fps from the frames' exposure times (the camera's
-  // timestamps, or its frame times shifted by a sub-frame time offset).
-  const int frames = ReferenceFrames(session, per_camera, &times);
+  // timestamps, or its frame times shifted by a sub-frame time offset or another rate).
+  std::vector<vision::FootageCheck> checks = std::move(detections.checks);
+  const int frames = ReferenceFrames(session, detections.per_camera, &times);
   CheckSessionFootage(session, times, &checks);
   long retime_dropped = 0;
-  const FrameDetections aligned =
-      AlignDetections(session, rig, rig_index, per_camera, times, frames, &retime_dropped);
+  const FrameDetections aligned = AlignDetections(session, rig, rig_index, detections.per_camera,
+                                                  times, frames, &retime_dropped);
   ReconstructionResult r =
       TriangulateDetections(rig, map, aligned, session.fps, options.triangulation);
-  r.summary.seconds_detect = seconds_detect;
+  r.summary.seconds_detect = detections.seconds_detect;
   r.summary.retime_dropped_detections = retime_dropped;
   for (vision::FootageCheck& c : checks) {
     r.summary.warnings.insert(r.summary.warnings.end(), c.warnings.begin(), c.warnings.end());
   }
   r.summary.footage = std::move(checks);
   return r;
+}
+
+ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
+                                        const ReconstructOptions& options) {
+  return ReconstructDetections(session, rig, DetectSessionTags(session, rig, options, true),
+                               options);
 }
 
 void WriteObservationTable(const std::string& path, const ReconstructionResult& result,

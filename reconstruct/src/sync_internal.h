@@ -69,19 +69,34 @@ const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key);
 // (InterpolatePoint) to it.
 class AgreementScorer {
  public:
+  // tag_size_m > 0: the points are tag points keyed as SyncPointsOfTags keys them, of this
+  // size; a tag corner seen by one synchronised camera has its side checked too (TagSidePenalty).
   AgreementScorer(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
-                  const Rig& rig, double fps);
+                  const Rig& rig, double fps, double tag_size_m = 0.0);
   // The distance (px) of point `p` of camera c taken at reference time `t_s` (its row offset
   // already added), or a negative value when no synchronised camera carries it then.
   // `views` (optional): how many synchronised cameras carried it (0: none; 1: the epipolar
   // distance; more: the reprojection distance).
-  double Distance(const SyncPt& p, double t_s, bool interpolate, int* views = nullptr) const;
+  // `frame`: camera c's frame that carries p (for the tag-side check; nullptr: none).
+  double Distance(const SyncPt& p, double t_s, bool interpolate, int* views = nullptr,
+                  const std::vector<SyncPt>* frame = nullptr) const;
 
  private:
+  // Synchronised camera si's view of point `key` at t_s (normalized; nearest frame or
+  // interpolated) and its interpolation weights' sum of squares; false when it has none.
+  bool View(std::size_t si, long key, double t_s, bool interpolate, Eigen::Vector2d* x,
+            double* weight_sq) const;
+  // For a tag corner p seen by synchronised camera si only (at x_other): the side from p to the
+  // next corner, triangulated from the two views, against the tag size — |side / size − 1| times
+  // the side's image length in camera c (px); 0 when it cannot be checked.
+  double TagSidePenalty(const SyncPt& p, const Eigen::Vector2d& x_other, std::size_t si, double t_s,
+                        bool interpolate, const std::vector<SyncPt>* frame) const;
+
   const std::vector<SyncCamera>& cams_;
   std::vector<int> synced_;
   double fps_;
   double focal_;
+  double tag_size_m_;
   Eigen::Matrix3d R_;  // camera c
   Eigen::Vector3d t_;
   std::vector<Eigen::Matrix3d> R_s_, E_;  // per synchronised camera: pose, essential with c

@@ -118,8 +118,9 @@ bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector
 namespace kt::reconstruct::internal {
 
 AgreementScorer::AgreementScorer(const std::vector<SyncCamera>& cams, int c,
-                                 const std::vector<int>& synced, const Rig& rig, double fps)
-    : cams_(cams), synced_(synced), fps_(fps), focal_(cams[c].focal_px) {
+                                 const std::vector<int>& synced, const Rig& rig, double fps,
+                                 double tag_size_m)
+    : cams_(cams), synced_(synced), fps_(fps), focal_(cams[c].focal_px), tag_size_m_(tag_size_m) {
   const Camera& cam = rig.camera(c);
   R_ = cam.rotation();
   t_ = cam.translation();
@@ -132,39 +133,83 @@ AgreementScorer::AgreementScorer(const std::vector<SyncCamera>& cams, int c,
   }
 }
 
-double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
-                                 int* views_out) const {
+namespace {
+
+// Adds the two rows of the linear triangulation of normalized point x seen by a camera at (R, t):
+// (r1 − u r3)·X = u t3 − t1 and (r2 − v r3)·X = v t3 − t2.
+void AddRays(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const Eigen::Vector2d& x,
+             Eigen::Matrix3d* AtA, Eigen::Vector3d* Atb) {
+  const Eigen::RowVector3d a1 = R.row(0) - x.x() * R.row(2);
+  const Eigen::RowVector3d a2 = R.row(1) - x.y() * R.row(2);
+  const double b1 = x.x() * t.z() - t.x(), b2 = x.y() * t.z() - t.y();
+  *AtA += a1.transpose() * a1 + a2.transpose() * a2;
+  *Atb += a1.transpose() * b1 + a2.transpose() * b2;
+}
+
+}  // namespace
+
+bool AgreementScorer::View(std::size_t si, long key, double t_s, bool interpolate,
+                           Eigen::Vector2d* x, double* weight_sq) const {
+  const SyncCamera& s = cams_[synced_[si]];
+  double phi = s.timing.Frame(t_s, fps_);
+  const long near = std::lround(phi);
+  if (near < 0 || near >= static_cast<long>(s.frames.size())) return false;
+  const SyncPt* q = FindPoint(s.frames[near], key);
+  *weight_sq = 1.0;
+  if (!interpolate) {
+    if (q == nullptr) return false;
+    *x = q->x;
+    return true;
+  }
+  if (q != nullptr) phi = s.timing.Frame(t_s - q->row_s, fps_);
+  return InterpolatePoint(s, key, phi, x, weight_sq);
+}
+
+double AgreementScorer::TagSidePenalty(const SyncPt& p, const Eigen::Vector2d& x_other,
+                                       std::size_t si, double t_s, bool interpolate,
+                                       const std::vector<SyncPt>* frame) const {
+  if (!(tag_size_m_ > 0.0) || frame == nullptr) return 0.0;
+  const long corner = p.key % 5 - 1;  // 0 … 3, −1 for the centre
+  if (corner < 0) return 0.0;
+  const long partner_key = p.key - corner + (corner + 1) % 4;
+  const SyncPt* partner = FindPoint(*frame, partner_key);
+  if (partner == nullptr) return 0.0;
+  Eigen::Vector2d partner_other;
+  double w2 = 1.0;
+  if (!View(si, partner_key, t_s + partner->row_s - p.row_s, interpolate, &partner_other, &w2)) {
+    return 0.0;
+  }
+  Eigen::Vector3d X[2];
+  const Eigen::Vector2d* own[2] = {&p.x, &partner->x};
+  const Eigen::Vector2d* other[2] = {&x_other, &partner_other};
+  for (int i = 0; i < 2; ++i) {
+    Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
+    AddRays(R_, t_, *own[i], &AtA, &Atb);
+    AddRays(R_s_[si], t_s_[si], *other[i], &AtA, &Atb);
+    X[i] = AtA.ldlt().solve(Atb);
+  }
+  const double ratio = (X[0] - X[1]).norm() / tag_size_m_;
+  if (!std::isfinite(ratio)) return std::numeric_limits<double>::infinity();
+  return std::abs(ratio - 1.0) * (p.x - partner->x).norm() * focal_;
+}
+
+double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate, int* views_out,
+                                 const std::vector<SyncPt>* frame) const {
   // The synchronised cameras' views of the point at t_s.
-  int views = 0, single = -1;
+  int views = 0;
+  std::size_t single = 0;
   Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
   Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
   Eigen::Vector2d single_x;
   double weight_sq_sum = 0.0;
   for (std::size_t si = 0; si < synced_.size(); ++si) {
-    const SyncCamera& s = cams_[synced_[si]];
-    double phi = s.timing.Frame(t_s, fps_);
-    const long near = std::lround(phi);
-    if (near < 0 || near >= static_cast<long>(s.frames.size())) continue;
-    const SyncPt* q = FindPoint(s.frames[near], p.key);
     Eigen::Vector2d x;
     double w2 = 1.0;
-    if (interpolate) {
-      if (q != nullptr) phi = s.timing.Frame(t_s - q->row_s, fps_);
-      if (!InterpolatePoint(s, p.key, phi, &x, &w2)) continue;
-    } else {
-      if (q == nullptr) continue;
-      x = q->x;
-    }
+    if (!View(si, p.key, t_s, interpolate, &x, &w2)) continue;
     weight_sq_sum += w2;
-    // Two rows of the linear triangulation: (r1 − u r3)·X = u t3 − t1, (r2 − v r3)·X = v t3 − t2.
-    const Eigen::Matrix3d& R = R_s_[si];
-    const Eigen::Vector3d& t = t_s_[si];
-    const Eigen::RowVector3d a1 = R.row(0) - x.x() * R.row(2);
-    const Eigen::RowVector3d a2 = R.row(1) - x.y() * R.row(2);
-    const double b1 = x.x() * t.z() - t.x(), b2 = x.y() * t.z() - t.y();
-    AtA += a1.transpose() * a1 + a2.transpose() * a2;
-    Atb += a1.transpose() * b1 + a2.transpose() * b2;
-    single = static_cast<int>(si);
+    AddRays(R_s_[si], t_s_[si], x, &AtA, &Atb);
+    single = si;
     single_x = x;
     ++views;
   }
@@ -174,8 +219,14 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate,
   // distance is scaled to the noise of a sampled one, so that no instant between frames is
   // favoured for its smaller noise.
   const double noise_scale = std::sqrt(2.0 / (1.0 + weight_sq_sum / views));
-  if (views == 1)
-    return SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single] * noise_scale;
+  if (views == 1) {
+    // Two views see no motion along their baseline (it stays in its epipolar plane): a tag
+    // paired with itself at another instant, shifted along the baseline, triangulates at another
+    // scale — its side is checked against the tag size.
+    const double epipolar = SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single];
+    const double side = TagSidePenalty(p, single_x, single, t_s, interpolate, frame);
+    return std::max(epipolar, side) * noise_scale;
+  }
   const Eigen::Vector3d X = AtA.ldlt().solve(Atb);
   const Eigen::Vector3d Xc = R_ * X + t_;
   if (!(Xc.z() > 0.0) || !X.allFinite()) return std::numeric_limits<double>::infinity();

@@ -17,7 +17,7 @@ class Scorer {
   Scorer(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced, const Rig& rig,
          const SyncOptions& o, bool multi_view_only)
       : cam_(cams[c]),
-        agreement_(cams, c, synced, rig, o.fps),
+        agreement_(cams, c, synced, rig, o.fps, o.tag_size_m),
         cap_(o.cap_px),
         inlier_(o.inlier_px),
         scale_(o.cap_px / 3.0),
@@ -37,7 +37,7 @@ class Scorer {
   void AddFrame(int j, double t, Sum* sum) const {
     for (const SyncPt& p : cam_.frames[j]) {
       int views = 0;
-      const double d = agreement_.Distance(p, t + p.row_s, true, &views);
+      const double d = agreement_.Distance(p, t + p.row_s, true, &views, &cam_.frames[j]);
       if (views < min_views_) continue;
       const double r2 = d * d;
       sum->robust += r2 / (r2 + scale_ * scale_);
@@ -332,6 +332,8 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
       if (ws.empty()) break;
       const double span = ws.back().centre_s - ws.front().centre_s;
       fit = FitLine(ws, o.estimate_rate && ws.size() >= 3 && span >= o.min_rate_span_s);
+      // A rate that the windows do not tell from 1 is not fitted.
+      if (fit.slope && !(std::abs(fit.b) >= 3.0 * fit.se_b)) fit = FitLine(ws, false);
     }
     RefineLine(scorer, frames, d, fps, &fit);
     if (pass == 1 || !o.find_repeated_frames) break;
@@ -406,7 +408,8 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
       (fit.slope ? ", rate_ratio 1" + std::string(out->rate_ratio >= 1.0 ? " + " : " − ") +
                        Number(std::abs(out->rate_ratio - 1.0) * 1e6) + " ppm ± " +
                        Number(out->rate_se_ppm) + " ppm"
-                 : std::string(", rate not fitted (footage shorter than ") +
+                 : std::string(", rate ratio 1 (no significant rate difference, or windows "
+                               "spanning less than ") +
                        Number(o.min_rate_span_s) + " s)") +
       ", " + std::to_string(out->repeated_frames.size()) + " repeated frame(s), " +
       std::to_string(windows) + " window(s), " + std::to_string(out->points) +

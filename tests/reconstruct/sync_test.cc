@@ -87,7 +87,9 @@ TEST(Sync, ClockRatesAreFoundToTenPpm) {
     const CameraSync& cs = r.cameras[c];
     SCOPED_TRACE(cs.name + ": " + cs.message);
     const synthetic::TrueTiming t = synthetic::TrueCameraTiming(scene, c);
-    EXPECT_TRUE(cs.rate_fitted);
+    if (t.rate_ratio != 1.0) {
+      EXPECT_TRUE(cs.rate_fitted);
+    }
     EXPECT_NEAR(cs.rate_ratio, t.rate_ratio, 10e-6);
     for (const double k : {0.0, 600.0, 1200.0}) {
       if (k < scene.CameraFrames(c)) {

@@ -24,6 +24,9 @@
 //                                       # reference frame k − frame_offset
 //   time_offset_ms = 0.0                # extra known sub-frame offset (+ = exposes later);
 //                                       # reconstruct re-times the camera's detections
+//   rate_ratio = 1.0                    # the camera's actual frame rate over fps (0.95…1.05;
+//                                       # 59.94 Hz footage in a 60 Hz session: 0.999): frame k
+//                                       # at (k / rate_ratio − frame_offset) / fps + time_offset
 //   timestamps = "trial/cam_0_times.csv"  # optional: exposure time of every trial frame
 //                                       # (CSV column time_s, s; reference frame f at f / fps)
 //                                       # instead of frame_offset: cameras at other or varying
@@ -53,6 +56,12 @@
 //   bent_tags = false                   # tags stuck on limbs, bent round them: the corner fit
 //                                       # also fits each tag's bend (≈ 3× its cost)
 //
+//   [sync]                              # optional: timing found from the footage itself
+//   auto = false                        # `run` estimates every camera's frame_offset,
+//                                       # time_offset_ms and rate_ratio from the tags first
+//                                       # (kinetrace sync), instead of the values above
+//   max_offset_s = 10.0                 # the search spans ± this many seconds
+//
 //   [diagnose]
 //   fix = false                         # apply safe corrections and re-triangulate
 //   continue_on_systematic = false      # smooth and fit even after a systematic or insufficient
@@ -78,6 +87,9 @@ struct SessionCamera {
   // (k − frame_offset) / fps): a CSV table with a column time_s (seconds on the reference clock,
   // reference frame f at f / fps), one row per trial frame. Excludes frame_offset.
   std::string timestamps;
+  // The camera's actual frame rate over the session's fps: frame k is exposed at reference time
+  // (k / rate_ratio − frame_offset) / fps + time_offset_s. Excludes timestamps.
+  double rate_ratio = 1.0;
 };
 
 struct SessionTag {
@@ -116,6 +128,8 @@ struct Session {
 
   bool reconstruct_track_tags = true;
   bool reconstruct_bent_tags = false;  // see reconstruct::ReconstructOptions::fit_tag_bend
+  bool sync_auto = false;              // [sync] auto: run estimates the cameras' timing first
+  double sync_max_offset_s = 10.0;     // [sync] max_offset_s
   bool diagnose_fix = false;
   bool continue_on_systematic = false;
 

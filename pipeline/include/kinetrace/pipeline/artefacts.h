@@ -28,6 +28,7 @@ enum class Artefact {
   kLandmarksRaw,          // landmarks_raw.c3d (mm; residuals, camera masks)
   kResiduals,             // residuals.csv: the observation table
   kReconstructReport,     // reconstruct.json (reconstruct::WriteReconstructionReport)
+  kSyncReport,            // sync.json: the cameras' timing found from the footage ([sync] auto)
   kDiagnosis,             // diagnosis.json (reconstruct::WriteDiagnosisJson)
   kDiagnosisAfterFix,     // diagnosis_after_fix.json: the verdict on the fixed data
   kLandmarksFixed,        // landmarks_fixed.c3d (mm)

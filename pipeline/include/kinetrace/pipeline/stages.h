@@ -17,6 +17,7 @@
 #include "kinetrace/reconstruct/diagnose.h"
 #include "kinetrace/reconstruct/observation_import.h"
 #include "kinetrace/reconstruct/reconstruction.h"
+#include "kinetrace/reconstruct/sync.h"
 #include "kinetrace/skeleton/inverse_kinematics.h"
 #include "kinetrace/skeleton/model.h"
 #include "kinetrace/smoothing/trajectory_smoothing.h"
@@ -52,7 +53,9 @@ CalibrateStageResult CalibrateStage(const Session& session, const ArtefactLayout
 
 // ---------------------------------------------------------------------------------------------
 // reconstruct: reads kCalibration; writes kLandmarksRaw, kResiduals and, when wanted,
-// kReconstructReport.
+// kReconstructReport. With the session's [sync] auto, the cameras' timing is first estimated
+// from the detections (reconstruct/sync_session.h; the session's frame_offset, time_offset_ms and
+// rate_ratio are replaced) and written to kSyncReport when wanted.
 
 struct ReconstructStageOptions {
   // Threads, tag tracking, triangulation settings, progress (used as given: the caller applies
@@ -63,11 +66,13 @@ struct ReconstructStageOptions {
 
 struct ReconstructStageResult {
   reconstruct::ReconstructionSummary summary;
-  double footage_seconds = 0.0;  // frames / session fps
-  std::string summary_line;      // one line in words
+  std::optional<reconstruct::SyncResult> sync;  // [sync] auto: what the sync found
+  double footage_seconds = 0.0;                 // frames / session fps
+  std::string summary_line;                     // one line in words
 };
 
-// Throws kt::Error (kBadInput) when kCalibration is missing or the marker map lists no tag.
+// Throws kt::Error (kBadInput) when kCalibration is missing or the marker map lists no tag, and
+// with [sync] auto when a camera cannot be synchronised (naming each with its status and why).
 // A reconstruction with no triangulated landmark is written and returned (valid_fraction 0).
 ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLayout& layout,
                                         const ReconstructStageOptions& options);

@@ -185,6 +185,25 @@ struct ReconstructOptions {
 ReconstructionResult ReconstructSession(const Session& session, const Rig& rig,
                                         const ReconstructOptions& options = {});
 
+// The two halves of ReconstructSession, for callers that use the detections in between (the
+// sync, reconstruct/sync_session.h): every camera's tag detections in its own frame order, with
+// its footage check.
+struct SessionDetections {
+  std::vector<std::vector<std::vector<vision::TagDetection>>> per_camera;  // session order
+  std::vector<vision::FootageCheck> checks;                                // session order
+  double seconds_detect = 0.0;
+};
+// Decodes and detects (the errors of ReconstructSession's footage; with `check_offsets` also
+// those of the session's timestamps and frame offsets, which a sync is about to replace).
+SessionDetections DetectSessionTags(const Session& session, const Rig& rig,
+                                    const ReconstructOptions& options = {},
+                                    bool check_offsets = true);
+// Aligns the detections by the session's timing and triangulates (ReconstructSession's errors
+// about timing, overlap and timestamps).
+ReconstructionResult ReconstructDetections(const Session& session, const Rig& rig,
+                                           SessionDetections detections,
+                                           const ReconstructOptions& options = {});
+
 // The observation table (CSV): frame,time_s,landmark,camera,u,v,residual_u,residual_v,used —
 // pixels in OpenCV's convention, one row per 2-D observation. Written atomically.
 void WriteObservationTable(const std::string& path, const ReconstructionResult& result,

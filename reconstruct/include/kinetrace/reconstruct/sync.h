@@ -13,15 +13,19 @@
 // EstimateSync works camera by camera, starting from the reference (already on its own clock):
 //  1. Integer search: for every candidate offset within ±max_offset_s, camera frame k is paired
 //     with the synchronised cameras' frames nearest its time and every point seen by both (same
-//     key) scores its epipolar distance (Sampson, px, capped at cap_px); the agreement is the
-//     mean capped distance. A camera is taken next when it shares the most points with the
-//     cameras already synchronised, so a camera that sees no point with the reference is reached
-//     through another.
+//     key) scores its distance (px, capped at cap_px): seen by two or more of the synchronised
+//     cameras, the reprojection distance of its triangulation from them; by one, its epipolar
+//     (Sampson) distance, for a tag corner at least the error of its triangulated side against
+//     the tag size. The agreement is the mean capped distance; with enough points seen by two or
+//     more cameras, only those count. A camera is taken next when it shares the most points with
+//     the cameras already synchronised, so a camera that sees no point with the reference is
+//     reached through another.
 //  2. Sub-frame and rate: in windows of window_s, the offset that minimises the mean capped
 //     distance with the other cameras' points interpolated to the camera's instants (cubic where
 //     four frames carry the point, else linear); a robust line through the windows' offsets
 //     gives time_offset_s and rate_ratio (a rate is fitted only with at least 3 windows spanning
-//     min_rate_span_s), the scatter about it their standard errors.
+//     min_rate_span_s, and kept only when it differs from 1 by 3 standard errors), the scatter
+//     about it their standard errors; then the line is refined on all frames at once.
 //  3. Repeated frames: a frame whose points agree clearly better at the previous frame's instant
 //     than at its own (a camera that repeats a frame it failed to capture).
 // Deterministic: no randomness, no dependence on thread counts.
@@ -66,7 +70,12 @@ struct SyncOptions {
   double fps = 0.0;            // the session's nominal frame rate (Hz, > 0)
   int reference = 0;           // the reference camera (index into the tracks)
   double max_offset_s = 10.0;  // the integer search spans ±this (s, > 0)
-  double cap_px = 6.0;         // epipolar distances are capped here (px, > 0)
+  double cap_px = 6.0;         // distances are capped here (px, > 0)
+  // > 0: the points are tags keyed as SyncPointsOfTags keys them, of this size (m, the black
+  // square's edge). A tag corner that only one other camera sees has the side to the next corner,
+  // triangulated from the two views, checked against it: two views alone do not see motion
+  // along their baseline, and a walk repeats every gait cycle.
+  double tag_size_m = 0.0;
   // A candidate offset counts only with at least this many points seen together.
   int min_points = 200;
   // Integer search: at most this many of the camera's frames (evenly spaced) are scored.
@@ -83,9 +92,9 @@ struct SyncOptions {
   double min_inlier_fraction = 0.5;
   // At the best offset the camera's frames that share points must span this much (s).
   double min_overlap_s = 1.5;
-  double window_s = 2.0;         // sub-frame windows (s, > 0)
+  double window_s = 1.0;         // sub-frame windows (s, > 0)
   bool estimate_rate = true;     // fit rate_ratio (else 1)
-  double min_rate_span_s = 6.0;  // the windows must span this much for a rate (s)
+  double min_rate_span_s = 1.5;  // the windows must span this much for a rate (s)
   bool find_repeated_frames = true;
   // Rounds in which every camera is refined again against all the others (≥ 0).
   int refine_rounds = 2;
