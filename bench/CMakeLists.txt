@@ -29,3 +29,8 @@ target_link_libraries(kt_bent_tag_table PRIVATE kinetrace::core kinetrace::visio
 add_executable(kt_smear_tag_table smear_tag_table.cc)
 target_link_libraries(kt_smear_tag_table PRIVATE kinetrace::core kinetrace::vision
   kinetrace::synthetic apriltag::apriltag kt_warnings)
+
+# The sync benchmark: cameras started apart, at other rates, repeating frames (no rendering).
+add_executable(kt_sync_table sync_table.cc)
+target_link_libraries(kt_sync_table PRIVATE kinetrace::core kinetrace::reconstruct
+  kinetrace::synthetic kt_warnings)

@@ -226,12 +226,12 @@ void RefineLine(const Scorer& scorer, const std::vector<int>& frames, int d, dou
                                       Eigen::Vector2d(a, b + step_b)};
   std::array<double, 3> v;
   for (int i = 0; i < 3; ++i) v[i] = f(x[i].x(), x[i].y());
-  for (int it = 0; it < 120; ++it) {
+  for (int it = 0; it < 400; ++it) {
     std::array<int, 3> order = {0, 1, 2};
     std::sort(order.begin(), order.end(), [&](int p, int q) { return v[p] < v[q]; });
     const int lo = order[0], mid = order[1], hi = order[2];
     const Eigen::Vector2d scale(step_a, step_b);
-    if (((x[hi] - x[lo]).cwiseQuotient(scale)).cwiseAbs().maxCoeff() < 1e-2) break;
+    if (((x[hi] - x[lo]).cwiseQuotient(scale)).cwiseAbs().maxCoeff() < 1e-4) break;
     const Eigen::Vector2d centre = 0.5 * (x[lo] + x[mid]);
     const Eigen::Vector2d r = centre + (centre - x[hi]);
     const double vr = f(r.x(), r.y());

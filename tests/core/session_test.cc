@@ -116,6 +116,51 @@ TEST(Session, BentTags) {
   }
 }
 
+// The message of the kt::Error (kBadInput) that parsing `text` throws, "" when it does not.
+std::string BadInputMessage(const std::string& text) {
+  try {
+    ParseSessionToml(text, "s.toml");
+  } catch (const kt::Error& e) {
+    EXPECT_EQ(e.kind(), kt::Error::Kind::kBadInput) << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "accepted:\n" << text;
+  return "";
+}
+
+TEST(Session, RateRatioAndSync) {
+  const std::string head = "[session]\nfps = 60\n[[camera]]\nname = \"a\"\n";
+  const Session plain = ParseSessionToml(head, "s.toml");
+  EXPECT_EQ(plain.cameras[0].rate_ratio, 1.0);
+  EXPECT_FALSE(plain.sync_auto);
+  EXPECT_EQ(plain.sync_max_offset_s, 10.0);
+  const Session s = ParseSessionToml(
+      head + "frame_offset = -3\nrate_ratio = 0.999\n[sync]\nauto = true\nmax_offset_s = 4\n",
+      "s.toml");
+  EXPECT_EQ(s.cameras[0].frame_offset, -3);
+  EXPECT_EQ(s.cameras[0].rate_ratio, 0.999);
+  EXPECT_TRUE(s.sync_auto);
+  EXPECT_EQ(s.sync_max_offset_s, 4.0);
+  std::string m = BadInputMessage(head + "rate_ratio = 1.2\n");
+  EXPECT_NE(m.find("rate_ratio"), std::string::npos) << m;
+  EXPECT_NE(m.find("0.95…1.05"), std::string::npos) << m;
+  m = BadInputMessage(head + "rate_ratio = 0.999\ntimestamps = \"t.csv\"\n");
+  EXPECT_NE(m.find("timestamps and rate_ratio exclude each other"), std::string::npos) << m;
+  m = BadInputMessage(head + "[sync]\nmax_offset_s = -1\n");
+  EXPECT_NE(m.find("sync.max_offset_s"), std::string::npos) << m;
+  m = BadInputMessage(head + "[sync]\nauto = true\nwindow = 2\n");
+  EXPECT_NE(m.find("window"), std::string::npos) << m;
+  // Round trip through a file.
+  kt::testing::TempDir dir;
+  const std::string path = (dir.path() / "session.toml").string();
+  WriteSessionToml(s, path);
+  const Session t = ReadSessionToml(path);
+  EXPECT_EQ(t.cameras[0].rate_ratio, 0.999);
+  EXPECT_EQ(t.cameras[0].frame_offset, -3);
+  EXPECT_TRUE(t.sync_auto);
+  EXPECT_EQ(t.sync_max_offset_s, 4.0);
+}
+
 TEST(Session, BentTagsRoundTripThroughAFile) {
   kt::testing::TempDir dir;
   const std::string path = (dir.path() / "session.toml").string();

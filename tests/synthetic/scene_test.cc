@@ -50,17 +50,54 @@ TEST(Faults, ParseAndPrint) {
   EXPECT_EQ(b.Category(), "camera_bias");
   EXPECT_EQ(ParseFault("outliers=0.01").camera, -1);
   EXPECT_FALSE(ParseFault("outliers=0.01").IsSystematic());
-  for (const char* s : {"camera=3,time_offset_ms=8", "camera=0,noise_px=1", "camera=1,drop=0.05",
-                        "camera=2,occlude=0.1,0.4,segment=femur_r", "camera=0,translate_mm=5,0,-2",
-                        "camera=0,rotate_deg=0.2,axis=x", "camera=1,omit_distortion=1"}) {
+  for (const char* s :
+       {"camera=3,time_offset_ms=8", "camera=0,noise_px=1", "camera=1,drop=0.05",
+        "camera=2,occlude=0.1,0.4,segment=femur_r", "camera=0,translate_mm=5,0,-2",
+        "camera=0,rotate_deg=0.2,axis=x", "camera=1,omit_distortion=1",
+        "camera=2,start_offset_s=-1.25", "camera=3,fps_actual=59.94", "camera=1,drift_ppm=80"}) {
     const Fault f = ParseFault(s);
     EXPECT_EQ(FaultSpec(f), s);
   }
   for (const char* bad :
        {"rotate_deg=0.3", "camera=1,bias_px=1.5", "camera=1,wobble=2", "camera=1,rotate_deg=x",
-        "camera=1,rotate_deg=1,focal_pct=1", "camera=99,noise_px=1", "outliers=0.9", "camera=1"}) {
+        "camera=1,rotate_deg=1,focal_pct=1", "camera=99,noise_px=1", "outliers=0.9", "camera=1",
+        "camera=1,start_offset_s=10.5", "camera=1,fps_actual=0", "camera=1,drift_ppm=20000",
+        "start_offset_s=1"}) {
     EXPECT_THROW(ParseFault(bad), kt::Error) << bad;
   }
+}
+
+// Clock faults: a camera started later records fewer frames (its recording stops with camera
+// 0's), one started earlier more; its frame k is exposed at start + k / actual rate; faults.json
+// records both.
+TEST(Scene, ClockFaultsMoveAndStretchACamerasFrames) {
+  SceneOptions o = Small(2.0);
+  o.faults = {ParseFault("camera=1,start_offset_s=0.5"),
+              ParseFault("camera=2,start_offset_s=-0.25"), ParseFault("camera=3,fps_actual=59.94"),
+              ParseFault("camera=3,drift_ppm=100")};
+  const Scene scene = GenerateScene(testing::TaggedLeg(), o);
+  EXPECT_EQ(scene.CameraFrames(0), 120);
+  EXPECT_EQ(scene.CameraFrames(1), 90);   // 1.5 s
+  EXPECT_EQ(scene.CameraFrames(2), 135);  // 2.25 s
+  const double rate3 = 59.94 * (1.0 + 100e-6);
+  EXPECT_EQ(scene.CameraFrames(3), static_cast<int>(std::floor(2.0 * rate3)));
+  EXPECT_DOUBLE_EQ(scene.CaptureTime(1, 0), 0.5);
+  EXPECT_DOUBLE_EQ(scene.CaptureTime(1, 30), 0.5 + 30.0 / 60.0);
+  EXPECT_DOUBLE_EQ(scene.CaptureTime(2, 15), -0.25 + 15.0 / 60.0);
+  EXPECT_NEAR(scene.CaptureTime(3, 100), 100.0 / rate3, 1e-12);
+  EXPECT_NEAR(scene.clock_rate[3], rate3 / 60.0, 1e-12);
+  kt::testing::TempDir dir;
+  WriteSceneTruth(scene, dir.path());
+  std::ifstream in(dir.path().string() + "/truth/faults.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_DOUBLE_EQ(j["cameras"][1]["time_offset_ms"].get<double>(), 500.0);
+  EXPECT_NEAR(j["cameras"][3]["rate_ratio"].get<double>(), rate3 / 60.0, 1e-12);
+  EXPECT_EQ(j["cameras"][2]["frames"].get<int>(), 135);
+  // Starting after the take ends, or a clock 10 % off, is refused.
+  o.faults = {ParseFault("camera=1,start_offset_s=2.5")};
+  EXPECT_THROW(GenerateScene(testing::TaggedLeg(), o), kt::Error);
+  o.faults = {ParseFault("camera=1,fps_actual=54")};
+  EXPECT_THROW(GenerateScene(testing::TaggedLeg(), o), kt::Error);
 }
 
 // Each fault type's kind in the decision stage's vocabulary, and the truth file's category
