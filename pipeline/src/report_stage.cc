@@ -202,6 +202,38 @@ void AddDecision(const json& d, const std::string& path, report::ReportData* dat
 
 using A = Artefact;
 
+// The sync's findings as notes and its agreement curves (sync.json: WriteSyncReport).
+void AddSync(const json& sync, report::ReportData* data) {
+  const double fps = sync.value("fps", 0.0);
+  report::TimeSeriesGroup g;
+  for (const json& c : sync.value("cameras", json::array())) {
+    const std::string name = c.value("name", "");
+    const std::string status = c.value("status", "");
+    if (status == "reference") continue;
+    char line[256];
+    std::snprintf(line, sizeof line,
+                  "Synchronised from the footage: %s %s, frame_offset %d, time_offset %.3f ms, "
+                  "rate ratio %.6f, %zu repeated frame(s)",
+                  name.c_str(), status.c_str(), c.value("frame_offset", 0),
+                  c.value("time_offset_ms", 0.0), c.value("rate_ratio", 1.0),
+                  c.value("repeated_frames", json::array()).size());
+    data->notes.push_back(line);
+    const json& a = c.value("agreement", json::object());
+    const json offsets = a.value("frame_offsets", json::array());
+    const json px = a.value("mean_distance_px", json::array());
+    if (!(fps > 0.0) || offsets.empty() || offsets.size() != px.size()) continue;
+    if (g.time_s.empty()) {
+      for (const json& o : offsets) g.time_s.push_back(o.get<double>() / fps);
+    }
+    if (offsets.size() != g.time_s.size()) continue;
+    report::Series series{name, "px", {}};
+    for (const json& v : px)
+      series.values.push_back(v.is_number() ? v.get<double>() : report::kNoValue);
+    g.series.push_back(std::move(series));
+  }
+  if (!g.series.empty()) data->sync_agreement = std::move(g);
+}
+
 // The report's header: title, session, generation time, run notes and stage timings.
 report::ReportData NewReportData(const Session& session, const ReportStageOptions& state) {
   report::ReportData data;
@@ -441,6 +473,9 @@ ReportStageResult ReportStage(const Session& session, const ArtefactLayout& layo
     const auto by_samples = AddTrajectories(*raw, sm, der, &data);
     AddResidualDetail(layout, *raw, sm, by_samples, &data);
   }
+
+  // The cameras' timing found from the footage ([sync] auto).
+  if (have(A::kSyncReport)) AddSync(ReadJson(path(A::kSyncReport)), &data);
 
   // Joint angles and marker errors of the fit.
   if (have(A::kCoordinates)) AddJointAngles(layout, &data);

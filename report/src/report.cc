@@ -292,6 +292,9 @@ json BuildPayload(const ReportData& d, const Encoder& enc) {
   if (d.joint_angles && !d.joint_angles->series.empty()) {
     sections.push_back(TimeSeriesJson(enc, "joint_angles", *d.joint_angles));
   }
+  if (d.sync_agreement && !d.sync_agreement->series.empty()) {
+    sections.push_back(TimeSeriesJson(enc, "sync_agreement", *d.sync_agreement));
+  }
   if (d.marker_errors && !d.marker_errors->series.empty()) {
     sections.push_back(TimeSeriesJson(enc, "marker_errors", *d.marker_errors));
   }
@@ -378,6 +381,7 @@ std::size_t ExpectedPlotCount(const ReportData& d) {
   if (d.trajectories && !d.trajectories->markers.empty()) n += 3;
   if (d.joint_angles) n += DistinctUnits(d.joint_angles->series);
   if (d.marker_errors) n += DistinctUnits(d.marker_errors->series);
+  if (d.sync_agreement && !d.sync_agreement->series.empty()) ++n;
   return n;
 }
 

@@ -480,6 +480,26 @@
       'Marker error');
   };
 
+  plotCounts.sync_agreement = function () { return 1; };
+  renderers.sync_agreement = function (d) {
+    var s = section('Synchronisation from the footage',
+      'How well each camera agrees with the others at every candidate offset of its video against ' +
+      'the reference camera (mean capped distance of the tags both see; lower is better). The ' +
+      'chosen offset is the deepest minimum; rivals nearly as deep would have made it ambiguous.');
+    var series = [{label: 'offset (s)'}];
+    var data = [d.t];
+    d.series.forEach(function (r, i) {
+      series.push({label: r.name, stroke: color(i), width: 1.5});
+      data.push(r.values);
+    });
+    plot(s, 'Agreement against offset (px)', {
+      height: 320,
+      scales: {x: {time: false}},
+      axes: [{label: 'frame_offset / fps (s)'}, {label: 'px'}],
+      series: series
+    }, data);
+  };
+
   plotCounts.timings = function () { return 0; };
   renderers.timings = function (d) {
     var s = section('Stage timings');

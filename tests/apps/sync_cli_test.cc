@@ -112,9 +112,14 @@ TEST(SyncCli, CamerasStartedApartAreSynchronisedFromTheirFootage) {
   kt::WriteSessionToml(automatic, apart + "/session_auto.toml");
   const std::string run_auto = dir.file("run_auto");
   r = RunKinetrace("run " + Quote(apart + "/session_auto.toml") + " --out " + Quote(run_auto) +
-                   " --to diagnose --threads 2 --quiet");
+                   " --threads 2 --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.all;
   EXPECT_TRUE(fs::exists(run_auto + "/sync.json"));
+  // The report plots the agreement curves and names each camera's timing.
+  const std::string html = kt::ReadFileToString(run_auto + "/report.html");
+  EXPECT_NE(html.find("sync_agreement"), std::string::npos);
+  EXPECT_NE(html.find("Synchronised from the footage: cam_1 synced, frame_offset -24"),
+            std::string::npos);
   const nlohmann::json state = ReadJson(run_auto + "/run.json");
   ASSERT_TRUE(state.contains("sync")) << state.dump();
   for (std::size_t c = 0; c < 4; ++c) {

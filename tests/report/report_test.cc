@@ -171,6 +171,20 @@ ReportData FullReport(int cameras, int markers, std::size_t frames, int coordina
   }
   d.marker_errors = me;
 
+  // The sync's agreement curves: one chart, a camera per series (with a gap where too few points
+  // were shared).
+  TimeSeriesGroup sy;
+  for (int k = -30; k <= 30; ++k) sy.time_s.push_back(k / 60.0);
+  for (int c = 1; c < 3; ++c) {
+    Series s{"cam_" + std::to_string(c), "px", {}};
+    for (std::size_t k = 0; k < sy.time_s.size(); ++k) {
+      s.values.push_back(k < 3 ? kNoValue
+                               : std::min(6.0, 0.2 + std::abs(sy.time_s[k] - 0.1 * c) * 40));
+    }
+    sy.series.push_back(s);
+  }
+  d.sync_agreement = sy;
+
   d.timings = {{"calibrate", 3.2, "4 cameras"},
                {"reconstruct", 1.5, "180 frames"},
                {"smooth", 0.25, "GCV"},
@@ -181,7 +195,7 @@ ReportData FullReport(int cameras, int markers, std::size_t frames, int coordina
 // Charts the FullReport calls for, counted by hand: camera bars 1, one field per camera,
 // autocorrelation 1, 2 spectra + 2 GCV + 2 residual analyses, trajectories 3, joint
 // coordinates 2 (deg and m), marker errors 1.
-int HandCountedPlots(int cameras) { return 1 + cameras + 1 + 2 + 2 + 2 + 3 + 2 + 1; }
+int HandCountedPlots(int cameras) { return 1 + cameras + 1 + 2 + 2 + 2 + 3 + 2 + 1 + 1; }
 
 std::size_t Count(const std::string& haystack, const std::string& needle) {
   std::size_t n = 0;
@@ -313,7 +327,7 @@ TEST(ReportHtml, PayloadCarriesTheData) {
   EXPECT_EQ(ExpectedPlotCount(data), static_cast<std::size_t>(HandCountedPlots(4)));
   EXPECT_EQ(p["notes"][1].get<std::string>(),
             "A note with <b>markup</b> & ampersands </script><!-- <script>.");
-  int fields = 0;
+  int fields = 0, sync = 0;
   for (const auto& s : p["sections"]) {
     const std::string kind = s["kind"];
     if (kind == "residual_field") {
@@ -334,8 +348,16 @@ TEST(ReportHtml, PayloadCarriesTheData) {
     if (kind == "decision") {
       EXPECT_EQ(s["cameras"][2]["verdict"], "systematic");
     }
+    if (kind == "sync_agreement") {
+      ++sync;
+      ASSERT_EQ(s["t"].size(), 61u);
+      ASSERT_EQ(s["series"].size(), 2u);
+      EXPECT_TRUE(s["series"][0]["values"][0].is_null());
+      EXPECT_EQ(s["series"][1]["name"], "cam_2");
+    }
   }
   EXPECT_EQ(fields, 4);
+  EXPECT_EQ(sync, 1);
 }
 
 TEST(ReportHtml, LongSeriesAreDecimatedKeepingBothEnds) {

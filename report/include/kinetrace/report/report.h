@@ -178,7 +178,10 @@ struct ReportData {
   std::optional<Trajectories> trajectories;              // three charts (when it has a marker)
   std::optional<TimeSeriesGroup> joint_angles;           // one chart per distinct unit
   std::optional<TimeSeriesGroup> marker_errors;          // one chart per distinct unit
-  std::vector<StageTiming> timings;                      // a table
+  // The sync's agreement curves ([sync] auto): time_s holds the candidate offsets (s), one
+  // series per camera (mean capped distance, px; NaN where too few points were shared).
+  std::optional<TimeSeriesGroup> sync_agreement;  // one chart
+  std::vector<StageTiming> timings;               // a table
 };
 
 struct ReportOptions {
