@@ -128,8 +128,10 @@ SyncResult EstimateSync(const std::vector<SyncFrames>& tracks, const Rig& rig,
   const int nc = static_cast<int>(tracks.size());
   std::vector<SyncCamera> cams;
   cams.reserve(nc);
-  for (int c = 0; c < nc; ++c)
-    cams.push_back(internal::PrepareSyncCamera(tracks[c], rig.camera(c)));
+  const internal::SyncKeys keys = internal::CollectSyncKeys(tracks, o.tag_size_m > 0.0);
+  for (int c = 0; c < nc; ++c) {
+    cams.push_back(internal::PrepareSyncCamera(tracks[c], rig.camera(c), keys));
+  }
   SyncResult result;
   result.cameras.resize(nc);
   std::vector<bool> done(nc, false);

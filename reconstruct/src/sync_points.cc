@@ -1,5 +1,5 @@
-#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -9,7 +9,30 @@
 
 namespace kt::reconstruct::internal {
 
-SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera) {
+SyncKeys CollectSyncKeys(const std::vector<SyncFrames>& tracks, bool tags) {
+  std::vector<long> all;
+  for (const SyncFrames& t : tracks) {
+    for (const auto& f : t) {
+      for (const SyncPoint& p : f) all.push_back(p.key);
+    }
+  }
+  std::sort(all.begin(), all.end());
+  all.erase(std::unique(all.begin(), all.end()), all.end());
+  SyncKeys keys;
+  keys.partner.assign(all.size(), -1);
+  for (std::size_t i = 0; i < all.size(); ++i) keys.index[all[i]] = static_cast<int>(i);
+  if (tags) {
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const long corner = all[i] % 5 - 1;  // 0 … 3; −1 the centre
+      if (corner < 0) continue;
+      const auto it = keys.index.find(all[i] - corner + (corner + 1) % 4);
+      if (it != keys.index.end()) keys.partner[i] = it->second;
+    }
+  }
+  return keys;
+}
+
+SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera, const SyncKeys& keys) {
   SyncCamera out;
   out.focal_px = 0.5 * (camera.fx() + camera.fy());
   out.frames.resize(frames.size());
@@ -21,7 +44,8 @@ SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera) {
       if (!p.pixel.allFinite()) continue;
       const auto x = camera.Undistort(p.pixel);
       if (!x) continue;
-      f.push_back({p.key, *x, camera.RowTimeOffset(p.pixel.y())});
+      const int kid = keys.index.at(p.key);
+      f.push_back({p.key, kid, keys.partner[kid], *x, camera.RowTimeOffset(p.pixel.y())});
     }
     std::stable_sort(f.begin(), f.end(),
                      [](const SyncPt& a, const SyncPt& b) { return a.key < b.key; });
@@ -29,6 +53,13 @@ SyncCamera PrepareSyncCamera(const SyncFrames& frames, const Camera& camera) {
     f.erase(std::unique(f.begin(), f.end(),
                         [](const SyncPt& a, const SyncPt& b) { return a.key == b.key; }),
             f.end());
+  }
+  out.keys = keys.size();
+  out.slot.assign(frames.size() * static_cast<std::size_t>(out.keys), -1);
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    for (std::size_t i = 0; i < out.frames[k].size(); ++i) {
+      out.slot[k * out.keys + out.frames[k][i].kid] = static_cast<int>(i);
+    }
   }
   return out;
 }
@@ -69,13 +100,7 @@ double SampsonDistance(const Eigen::Matrix3d& E, const Eigen::Vector2d& xa,
   return std::abs(e) / std::sqrt(den);
 }
 
-const SyncPt* FindPoint(const std::vector<SyncPt>& frame, long key) {
-  const auto it = std::lower_bound(frame.begin(), frame.end(), key,
-                                   [](const SyncPt& p, long k) { return p.key < k; });
-  return it != frame.end() && it->key == key ? &*it : nullptr;
-}
-
-bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector2d* x,
+bool InterpolatePoint(const SyncCamera& cam, int kid, double phi, Eigen::Vector2d* x,
                       double* weight_sq) {
   double unused = 0.0;
   double& w2 = weight_sq ? *weight_sq : unused;
@@ -87,7 +112,7 @@ bool InterpolatePoint(const SyncCamera& cam, long key, double phi, Eigen::Vector
   const double a = phi - i1;
   auto at = [&](int i) -> const SyncPt* {
     if (i < 0 || i >= n || cam.repeated[i]) return nullptr;
-    return FindPoint(cam.frames[i], key);
+    return cam.At(i, kid);
   };
   const SyncPt* p1 = at(i1);
   const SyncPt* p2 = at(i1 + 1);
@@ -119,8 +144,14 @@ namespace kt::reconstruct::internal {
 
 AgreementScorer::AgreementScorer(const std::vector<SyncCamera>& cams, int c,
                                  const std::vector<int>& synced, const Rig& rig, double fps,
-                                 double tag_size_m)
-    : cams_(cams), synced_(synced), fps_(fps), focal_(cams[c].focal_px), tag_size_m_(tag_size_m) {
+                                 double tag_size_m, double cap_px)
+    : cams_(cams),
+      own_(cams[c]),
+      synced_(synced),
+      fps_(fps),
+      focal_(cams[c].focal_px),
+      tag_size_m_(tag_size_m),
+      cap_px_(cap_px) {
   const Camera& cam = rig.camera(c);
   R_ = cam.rotation();
   t_ = cam.translation();
@@ -148,13 +179,13 @@ void AddRays(const Eigen::Matrix3d& R, const Eigen::Vector3d& t, const Eigen::Ve
 
 }  // namespace
 
-bool AgreementScorer::View(std::size_t si, long key, double t_s, bool interpolate,
+bool AgreementScorer::View(std::size_t si, int kid, double t_s, bool interpolate,
                            Eigen::Vector2d* x, double* weight_sq) const {
   const SyncCamera& s = cams_[synced_[si]];
   double phi = s.timing.Frame(t_s, fps_);
-  const long near = std::lround(phi);
+  const long near = static_cast<long>(std::floor(phi + 0.5));
   if (near < 0 || near >= static_cast<long>(s.frames.size())) return false;
-  const SyncPt* q = FindPoint(s.frames[near], key);
+  const SyncPt* q = s.At(near, kid);
   *weight_sq = 1.0;
   if (!interpolate) {
     if (q == nullptr) return false;
@@ -162,21 +193,18 @@ bool AgreementScorer::View(std::size_t si, long key, double t_s, bool interpolat
     return true;
   }
   if (q != nullptr) phi = s.timing.Frame(t_s - q->row_s, fps_);
-  return InterpolatePoint(s, key, phi, x, weight_sq);
+  return InterpolatePoint(s, kid, phi, x, weight_sq);
 }
 
 double AgreementScorer::TagSidePenalty(const SyncPt& p, const Eigen::Vector2d& x_other,
                                        std::size_t si, double t_s, bool interpolate,
-                                       const std::vector<SyncPt>* frame) const {
-  if (!(tag_size_m_ > 0.0) || frame == nullptr) return 0.0;
-  const long corner = p.key % 5 - 1;  // 0 … 3, −1 for the centre
-  if (corner < 0) return 0.0;
-  const long partner_key = p.key - corner + (corner + 1) % 4;
-  const SyncPt* partner = FindPoint(*frame, partner_key);
+                                       int frame) const {
+  if (!(tag_size_m_ > 0.0) || frame < 0 || p.partner < 0) return 0.0;
+  const SyncPt* partner = own_.At(frame, p.partner);
   if (partner == nullptr) return 0.0;
   Eigen::Vector2d partner_other;
   double w2 = 1.0;
-  if (!View(si, partner_key, t_s + partner->row_s - p.row_s, interpolate, &partner_other, &w2)) {
+  if (!View(si, p.partner, t_s + partner->row_s - p.row_s, interpolate, &partner_other, &w2)) {
     return 0.0;
   }
   Eigen::Vector3d X[2];
@@ -187,7 +215,7 @@ double AgreementScorer::TagSidePenalty(const SyncPt& p, const Eigen::Vector2d& x
     Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
     AddRays(R_, t_, *own[i], &AtA, &Atb);
     AddRays(R_s_[si], t_s_[si], *other[i], &AtA, &Atb);
-    X[i] = AtA.ldlt().solve(Atb);
+    X[i] = AtA.inverse() * Atb;
   }
   const double ratio = (X[0] - X[1]).norm() / tag_size_m_;
   if (!std::isfinite(ratio)) return std::numeric_limits<double>::infinity();
@@ -195,7 +223,7 @@ double AgreementScorer::TagSidePenalty(const SyncPt& p, const Eigen::Vector2d& x
 }
 
 double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate, int* views_out,
-                                 const std::vector<SyncPt>* frame) const {
+                                 int frame) const {
   // The synchronised cameras' views of the point at t_s.
   int views = 0;
   std::size_t single = 0;
@@ -206,7 +234,7 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate, 
   for (std::size_t si = 0; si < synced_.size(); ++si) {
     Eigen::Vector2d x;
     double w2 = 1.0;
-    if (!View(si, p.key, t_s, interpolate, &x, &w2)) continue;
+    if (!View(si, p.kid, t_s, interpolate, &x, &w2)) continue;
     weight_sq_sum += w2;
     AddRays(R_s_[si], t_s_[si], x, &AtA, &Atb);
     single = si;
@@ -224,10 +252,11 @@ double AgreementScorer::Distance(const SyncPt& p, double t_s, bool interpolate, 
     // paired with itself at another instant, shifted along the baseline, triangulates at another
     // scale — its side is checked against the tag size.
     const double epipolar = SampsonDistance(E_[single], p.x, single_x) * focal_pair_[single];
+    if (epipolar * noise_scale >= cap_px_) return epipolar * noise_scale;  // capped anyway
     const double side = TagSidePenalty(p, single_x, single, t_s, interpolate, frame);
     return std::max(epipolar, side) * noise_scale;
   }
-  const Eigen::Vector3d X = AtA.ldlt().solve(Atb);
+  const Eigen::Vector3d X = AtA.inverse() * Atb;
   const Eigen::Vector3d Xc = R_ * X + t_;
   if (!(Xc.z() > 0.0) || !X.allFinite()) return std::numeric_limits<double>::infinity();
   return (Xc.head<2>() / Xc.z() - p.x).norm() * focal_ * noise_scale;

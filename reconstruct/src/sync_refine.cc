@@ -17,7 +17,7 @@ class Scorer {
   Scorer(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced, const Rig& rig,
          const SyncOptions& o, bool multi_view_only)
       : cam_(cams[c]),
-        agreement_(cams, c, synced, rig, o.fps, o.tag_size_m),
+        agreement_(cams, c, synced, rig, o.fps, o.tag_size_m, o.cap_px),
         cap_(o.cap_px),
         inlier_(o.inlier_px),
         scale_(o.cap_px / 3.0),
@@ -37,7 +37,7 @@ class Scorer {
   void AddFrame(int j, double t, Sum* sum) const {
     for (const SyncPt& p : cam_.frames[j]) {
       int views = 0;
-      const double d = agreement_.Distance(p, t + p.row_s, true, &views, &cam_.frames[j]);
+      const double d = agreement_.Distance(p, t + p.row_s, true, &views, j);
       if (views < min_views_) continue;
       const double r2 = d * d;
       sum->robust += r2 / (r2 + scale_ * scale_);

@@ -41,7 +41,7 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   const SyncCamera& cam = cams[c];
   const int reach = static_cast<int>(std::ceil(o.max_offset_s * o.fps));
   const std::vector<int> frames = ScoredFrames(cam, std::max(1, o.search_frames));
-  const AgreementScorer scorer(cams, c, synced, rig, o.fps, o.tag_size_m);
+  const AgreementScorer scorer(cams, c, synced, rig, o.fps, o.tag_size_m, o.cap_px);
   out->candidate_offsets.clear();
   out->agreement_px.clear();
   // Per candidate: the sums over points seen by one synchronised camera (epipolar distance) and
@@ -59,8 +59,7 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
       const long before = c1 + c2;
       for (const SyncPt& p : cam.frames[j]) {
         int views = 0;
-        const double dist =
-            std::min(scorer.Distance(p, t, false, &views, &cam.frames[j]), o.cap_px);
+        const double dist = std::min(scorer.Distance(p, t, false, &views, j), o.cap_px);
         const bool inlier = dist <= o.inlier_px;
         if (views == 1) {
           s1 += dist;
