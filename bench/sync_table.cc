@@ -4,7 +4,8 @@
 // at 59.94 Hz in a 60 Hz session, the others drifting by up to ±100 ppm, one repeating frames
 // (drop=0.01). Per seed and camera, against the scene's own timing: the integer frame offset
 // exact?, frame 0's time error and the worst over the camera's frames (ms), the rate error
-// (ppm), the repeated frames found (of those a camera shares points in) and the seconds taken.
+// (ppm), the repeated frames found (of those a camera shares points in whose points move ≥ 1 px
+// per frame) and the seconds taken.
 //
 //   kt_sync_table [SEEDS=50] [SECONDS=20] [NOISE_PX=0.3] [FIRST_SEED=1]
 // Prints a markdown table per seed and the summary.
@@ -83,6 +84,7 @@ int main(int argc, char** argv) {
     for (const std::string& f : faults) o.faults.push_back(kt::synthetic::ParseFault(f));
     const kt::synthetic::Scene scene = kt::synthetic::GenerateScene(model, o);
     const auto points = kt::synthetic::ProjectedSyncPoints(scene, noise, 77 + seed);
+    const auto clean = kt::synthetic::ProjectedSyncPoints(scene, 0.0, 1);
     kt::reconstruct::SyncOptions so;
     so.fps = scene.fps;
     so.max_offset_s = 10.0;
@@ -114,7 +116,10 @@ int main(int argc, char** argv) {
         tot.worst_ms.push_back(worst);
         tot.rate_ppm.push_back(std::abs(rate_err));
       }
-      // Repeated frames: those the camera shares points in at their instant (others unjudgeable).
+      // Repeated frames that can be told: the camera shares ≥ 6 points with another at their
+      // instant, and its points move ≥ 1 px per frame there (half their motion from frame f − 1
+      // to f + 1, exact positions) — a repeat of a frame that hardly moved is within the noise,
+      // and so is its error.
       long truth = 0, found = 0, wrong = 0;
       for (int f = 1; f < scene.CameraFrames(c); ++f) {
         if (scene.source_frame[c][f] == f) continue;
@@ -129,7 +134,20 @@ int main(int argc, char** argv) {
             for (const auto& q : points[o2][k]) shared += p.key == q.key;
           }
         }
-        if (shared < 6) continue;
+        if (shared < 6 || f + 1 >= scene.CameraFrames(c) || scene.source_frame[c][f + 1] != f + 1) {
+          continue;
+        }
+        double motion = 0.0;
+        int moved = 0;
+        for (const auto& p : clean[c][f - 1]) {
+          for (const auto& q : clean[c][f + 1]) {
+            if (p.key == q.key) {
+              motion += 0.5 * (p.pixel - q.pixel).norm();
+              ++moved;
+            }
+          }
+        }
+        if (moved == 0 || motion / moved < 1.0) continue;
         ++truth;
         found += std::find(cs.repeated_frames.begin(), cs.repeated_frames.end(), f) !=
                  cs.repeated_frames.end();

@@ -33,6 +33,32 @@ class Scorer {
     }
   };
 
+  // Frame j's points at its own instant t_own against at t_prev (s, before each point's row
+  // offset): per point seen at both, the capped squared distance at t_own minus that at t_prev;
+  // their mean and its standard error, the number of points and of those closer at t_prev.
+  void Compare(int j, double t_own, double t_prev, double* mean, double* se, long* n,
+               long* better) const {
+    double sum = 0.0, sum2 = 0.0;
+    long k = 0, b_count = 0;
+    for (const SyncPt& p : cam_.frames[j]) {
+      int va = 0, vb = 0;
+      const double a = agreement_.Distance(p, t_own + p.row_s, true, &va, j);
+      const double b = agreement_.Distance(p, t_prev + p.row_s, true, &vb, j);
+      if (va < min_views_ || vb < min_views_) continue;
+      const double ca = std::min(a, cap_), cb = std::min(b, cap_);
+      const double diff = ca * ca - cb * cb;
+      sum += diff;
+      sum2 += diff * diff;
+      b_count += diff > 0.0;
+      ++k;
+    }
+    *n = k;
+    *better = b_count;
+    *mean = k > 0 ? sum / static_cast<double>(k) : 0.0;
+    const double var = k > 1 ? (sum2 - k * *mean * *mean) / static_cast<double>(k - 1) : 0.0;
+    *se = k > 1 ? std::sqrt(std::max(var, 0.0) / static_cast<double>(k)) : 0.0;
+  }
+
   // Frame j's points taken at reference time `t` (s, before each point's row offset).
   void AddFrame(int j, double t, Sum* sum) const {
     for (const SyncPt& p : cam_.frames[j]) {
@@ -337,27 +363,23 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
     }
     RefineLine(scorer, frames, d, fps, &fit);
     if (pass == 1 || !o.find_repeated_frames) break;
-    // Repeated frames: clearly better at the previous frame's instant than at its own.
+    // Repeated frames: its points agree clearly better at the previous frame's instant than at
+    // its own — paired over the points, more of them closer there than a fair coin gives (2.5
+    // standard deviations), the mean difference of capped squared distances 2 standard errors
+    // above 0, and the previous instant's robust score at most 0.35 of its own.
     const double rate = 1.0 / (1.0 + fit.b);
-    std::vector<double> own(cam.frames.size(), -1.0), prev(cam.frames.size(), -1.0);
-    std::vector<double> costs;
-    for (const int j : frames) {
-      const double t = (j - d) / fps + fit.a + fit.b * j / fps;
-      Scorer::Sum a, b;
-      any_view.AddFrame(j, t, &a);
-      if (a.n < 6) continue;
-      any_view.AddFrame(j, t - 1.0 / (rate * fps), &b);
-      own[j] = a.Mean();
-      prev[j] = b.n >= 6 ? b.Mean() : -1.0;
-      costs.push_back(own[j]);
-    }
-    if (costs.empty()) break;
-    std::nth_element(costs.begin(), costs.begin() + costs.size() / 2, costs.end());
-    const double typical = costs[costs.size() / 2];
     bool any = false;
     for (const int j : frames) {
-      if (own[j] < 0.0 || prev[j] < 0.0) continue;
-      if (prev[j] < 0.5 * own[j] && own[j] > 3.0 * typical + 0.02) {
+      const double t = (j - d) / fps + fit.a + fit.b * j / fps;
+      double mean = 0.0, se = 0.0;
+      long n = 0, better = 0;
+      any_view.Compare(j, t, t - 1.0 / (rate * fps), &mean, &se, &n, &better);
+      const double z = (better - 0.5 * n) / std::sqrt(0.25 * std::max<long>(n, 1));
+      if (n < 6 || !(z > 2.5) || !(mean > 2.0 * se) || !(mean > 0.0)) continue;
+      Scorer::Sum own, prev;
+      any_view.AddFrame(j, t, &own);
+      any_view.AddFrame(j, t - 1.0 / (rate * fps), &prev);
+      if (prev.Mean() < 0.35 * own.Mean()) {
         cam.repeated[j] = true;
         any = true;
       }
