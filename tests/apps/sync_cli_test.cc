@@ -104,7 +104,13 @@ TEST(SyncCli, CamerasStartedApartAreSynchronisedFromTheirFootage) {
               1e3 * rmse_synced, n_synced, 1e3 * rmse_together, n_together);
   ASSERT_GT(n_synced, 1000);
   EXPECT_LE(rmse_synced, 1.05 * rmse_together);
-  EXPECT_EQ(ReadJson(dir.file("run_synced") + "/diagnosis.json")["overall"], "random");
+  // The decision stage confirms it: random, and every camera's residual time offset well below
+  // the time-offset test's floor (DiagnoseOptions::time_offset_floor_ms, 2 ms).
+  const nlohmann::json diag = ReadJson(dir.file("run_synced") + "/diagnosis.json");
+  EXPECT_EQ(diag["overall"], "random") << diag["findings"].dump();
+  for (const auto& c : diag["cameras"]) {
+    EXPECT_LT(std::abs(c["time_offset_ms"].get<double>()), 1.0) << c.dump();
+  }
 
   // [sync] auto: the same from `run`, recorded in run.json and sync.json.
   kt::Session automatic = kt::ReadSessionToml(apart + "/session.toml");
