@@ -3,7 +3,9 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdio>
 #include <limits>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -12,6 +14,13 @@
 #include "kinetrace/reconstruct/sync.h"
 
 namespace kt::reconstruct::internal {
+
+// `v` with 3 significant digits, for messages.
+inline std::string MessageNumber(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
 
 // A point ready for scoring: normalized undistorted coordinates and its row's time offset (s).
 struct SyncPt {

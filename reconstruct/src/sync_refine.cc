@@ -315,12 +315,6 @@ std::vector<Window> MakeWindows(const std::vector<int>& frames, double window_s,
   return ws;
 }
 
-std::string Number(double v, int digits = 3) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
-}
-
 }  // namespace
 
 void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
@@ -419,23 +413,25 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
     out->status = SyncStatus::kInsufficient;
     out->message = "at its best timing (frame_offset " + std::to_string(out->frame_offset) +
                    ") only " + std::to_string(sum.n) + " points are seen together, " +
-                   Number(100.0 * inliers) + " % of them within " + Number(o.inlier_px) +
+                   MessageNumber(100.0 * inliers) + " % of them within " +
+                   MessageNumber(o.inlier_px) +
                    " px: too short an overlap, or an offset beyond the search";
     cam.usable = false;
     return;
   }
   out->message =
       "frame_offset " + std::to_string(out->frame_offset) + ", time_offset " +
-      Number(1e3 * out->time_offset_s) + " ± " + Number(1e3 * out->time_offset_se_s) + " ms" +
+      MessageNumber(1e3 * out->time_offset_s) + " ± " + MessageNumber(1e3 * out->time_offset_se_s) +
+      " ms" +
       (fit.slope ? ", rate_ratio 1" + std::string(out->rate_ratio >= 1.0 ? " + " : " − ") +
-                       Number(std::abs(out->rate_ratio - 1.0) * 1e6) + " ppm ± " +
-                       Number(out->rate_se_ppm) + " ppm"
+                       MessageNumber(std::abs(out->rate_ratio - 1.0) * 1e6) + " ppm ± " +
+                       MessageNumber(out->rate_se_ppm) + " ppm"
                  : std::string(", rate ratio 1 (no significant rate difference, or windows "
                                "spanning less than ") +
-                       Number(o.min_rate_span_s) + " s)") +
+                       MessageNumber(o.min_rate_span_s) + " s)") +
       ", " + std::to_string(out->repeated_frames.size()) + " repeated frame(s), " +
       std::to_string(windows) + " window(s), " + std::to_string(out->points) +
-      " points, mean distance " + Number(out->residual_px) + " px";
+      " points, mean distance " + MessageNumber(out->residual_px) + " px";
 }
 
 }  // namespace kt::reconstruct::internal

@@ -26,12 +26,6 @@ std::vector<int> ScoredFrames(const SyncCamera& cam, int limit) {
   return out;
 }
 
-std::string Number(double v, int digits = 3) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
-}
-
 }  // namespace
 
 void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::vector<int>& synced,
@@ -110,7 +104,7 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   }
   if (best < 0) {
     out->status = SyncStatus::kNoOverlap;
-    out->message = "no offset within ±" + Number(o.max_offset_s) + " s gives " +
+    out->message = "no offset within ±" + MessageNumber(o.max_offset_s) + " s gives " +
                    std::to_string(o.min_points) +
                    " points seen together with a synchronised camera";
     return;
@@ -131,8 +125,9 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   }
   if (valid.size() < 5 || !(depth >= o.min_depth_fraction * median)) {
     out->status = SyncStatus::kInsufficient;
-    out->message = "no offset agrees distinctly better than the others (best " + Number(low) +
-                   " px, median " + Number(median) + " px over " + std::to_string(valid.size()) +
+    out->message = "no offset agrees distinctly better than the others (best " +
+                   MessageNumber(low) + " px, median " + MessageNumber(median) + " px over " +
+                   std::to_string(valid.size()) +
                    " offsets): too little motion or too short footage";
     return;
   }
@@ -140,8 +135,8 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   if (overlap_s < o.min_overlap_s) {
     out->status = SyncStatus::kInsufficient;
     out->message = "too short to decide: at its best offset, " + std::to_string(out->frame_offset) +
-                   " frames, it shares points with the others over " + Number(overlap_s) +
-                   " s only (at least " + Number(o.min_overlap_s) + " s needed)";
+                   " frames, it shares points with the others over " + MessageNumber(overlap_s) +
+                   " s only (at least " + MessageNumber(o.min_overlap_s) + " s needed)";
     return;
   }
   const double inlier_fraction =
@@ -150,10 +145,10 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
   // final requirement.
   if (inlier_fraction < 0.5 * o.min_inlier_fraction) {
     out->status = SyncStatus::kInsufficient;
-    out->message = "no offset within ±" + Number(o.max_offset_s) +
+    out->message = "no offset within ±" + MessageNumber(o.max_offset_s) +
                    " s makes the cameras agree: at the best, " + std::to_string(out->frame_offset) +
-                   " frames, only " + Number(100.0 * inlier_fraction) +
-                   " % of the points lie within " + Number(o.inlier_px) +
+                   " frames, only " + MessageNumber(100.0 * inlier_fraction) +
+                   " % of the points lie within " + MessageNumber(o.inlier_px) +
                    " px (too short an overlap, or an offset beyond the search)";
     return;
   }
@@ -186,8 +181,9 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
       list += ", " + std::to_string(out->candidate_offsets[k]);
     }
     out->status = SyncStatus::kAmbiguous;
-    out->message = "frame offsets " + list + " agree about equally well (" + Number(low) + " vs " +
-                   Number(out->agreement_px[rivals[0]]) + " px): a periodic or slow motion";
+    out->message = "frame offsets " + list + " agree about equally well (" + MessageNumber(low) +
+                   " vs " + MessageNumber(out->agreement_px[rivals[0]]) +
+                   " px): a periodic or slow motion";
     return;
   }
   out->status = SyncStatus::kSynced;
