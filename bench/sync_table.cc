@@ -100,8 +100,14 @@ int main(int argc, char** argv) {
       ++tot.cameras;
       const bool synced = cs.status == SyncStatus::kSynced;
       tot.synced += synced;
-      const int true_offset = static_cast<int>(std::lround(-t.frame0_s * scene.fps));
-      const bool exact = synced && cs.frame_offset == true_offset;
+      // The true frame offset; a true rest within 1 ms of half a frame makes either neighbour
+      // right (the same timing with the rest on the other side).
+      const double true_frames = -t.frame0_s * scene.fps;
+      const int true_offset = static_cast<int>(std::lround(true_frames));
+      const bool tie = std::abs(std::abs(true_frames - true_offset) - 0.5) < 1e-3 * scene.fps;
+      const bool exact =
+          synced && (cs.frame_offset == true_offset ||
+                     (tie && std::abs(cs.frame_offset - true_frames) < 0.5 + 1e-3 * scene.fps));
       tot.exact += exact;
       double e0 = NAN, worst = 0.0, rate_err = NAN;
       if (synced) {
