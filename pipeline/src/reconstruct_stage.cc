@@ -54,9 +54,17 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
   }
   CheckMarkerMap(session);
   if (!session.sync_auto) {
-    const reconstruct::ReconstructionResult r =
-        reconstruct::ReconstructSession(session, rig, options.reconstruct);
-    return WriteReconstruction(r, rig, "", layout, options);
+    // One detection pass; the session's claimed timing checked on it before the reconstruction.
+    reconstruct::SessionDetections detections =
+        reconstruct::DetectSessionTags(session, rig, options.reconstruct, true);
+    const std::vector<std::string> timing =
+        reconstruct::CheckSessionTiming(session, rig, detections);
+    reconstruct::ReconstructionResult r = reconstruct::ReconstructDetections(
+        session, rig, std::move(detections), options.reconstruct);
+    r.summary.warnings.insert(r.summary.warnings.begin(), timing.begin(), timing.end());
+    ReconstructStageResult out = WriteReconstruction(r, rig, "", layout, options);
+    for (const std::string& w : timing) out.summary_line += "; warning: " + w;
+    return out;
   }
   // [sync] auto: one detection pass, the timing from it, then the reconstruction.
   reconstruct::SessionDetections detections =

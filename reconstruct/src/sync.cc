@@ -100,6 +100,11 @@ void SynchroniseCamera(std::vector<SyncCamera>& cams, int c, const Rig& rig, con
     cams[c].usable = false;  // tried; it cannot help the others
     return;
   }
+  if (o.integer_only) {
+    cams[c].timing = {out->frame_offset, 0.0, 1.0};
+    out->message = "frame_offset " + std::to_string(out->frame_offset) + " (integer search only)";
+    return;
+  }
   internal::RefineTiming(cams, c, synced, rig, o, multi_view_only, false, out);
   if (out->status != SyncStatus::kSynced) return;
   cams[c].timing = {out->frame_offset, out->time_offset_s, out->rate_ratio};
@@ -163,7 +168,7 @@ SyncResult EstimateSync(const std::vector<SyncFrames>& tracks, const Rig& rig,
   }
   // Once every camera is placed, each is refined again against all the others: the first one was
   // placed against the reference alone (epipolar distances only).
-  for (int round = 0; round < o.refine_rounds; ++round) {
+  for (int round = 0; round < (o.integer_only ? 0 : o.refine_rounds); ++round) {
     for (int c = 0; c < nc; ++c) {
       if (c == o.reference || result.cameras[c].status != SyncStatus::kSynced) continue;
       std::vector<int> others;

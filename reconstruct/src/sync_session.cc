@@ -1,6 +1,7 @@
 #include "kinetrace/reconstruct/sync_session.h"
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,12 @@ std::vector<int> RigIndexOf(const Session& session, const Rig& rig) {
     out.push_back(static_cast<int>(*k));
   }
   return out;
+}
+
+std::string MessageNumber(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
 }
 
 nlohmann::json NumberOrNull(double v) {
@@ -81,6 +88,37 @@ Session SessionWithSync(const Session& session, const Rig& rig, const SyncResult
   if (!failed.empty()) {
     throw Error::BadInput(session.path,
                           "the cameras could not all be synchronised from the footage:" + failed);
+  }
+  return out;
+}
+
+std::vector<std::string> CheckSessionTiming(const Session& session, const Rig& rig,
+                                            const SessionDetections& detections) {
+  std::vector<std::string> out;
+  if (session.cameras.size() < 2) return out;
+  for (const SessionCamera& sc : session.cameras) {
+    if (!sc.timestamps.empty() || sc.rate_ratio != 1.0) return out;
+  }
+  SyncOptions o;
+  o.integer_only = true;
+  o.max_offset_s = 2.0;
+  o.search_frames = 150;
+  const SyncResult r = SyncSessionDetections(session, rig, detections, o);
+  const std::vector<int> rig_index = RigIndexOf(session, rig);
+  const SessionCamera& ref = session.cameras[0];
+  for (std::size_t c = 1; c < session.cameras.size(); ++c) {
+    const CameraSync& cs = r.cameras.at(rig_index[c]);
+    if (cs.status != SyncStatus::kSynced) continue;
+    const SessionCamera& sc = session.cameras[c];
+    // The session's frame offset of this camera against the reference camera's frames.
+    const double claimed =
+        (sc.frame_offset - ref.frame_offset) - (sc.time_offset_s - ref.time_offset_s) * session.fps;
+    if (std::abs(cs.frame_offset - claimed) < 2.0) continue;
+    out.push_back(
+        "camera '" + sc.name + "': its tags agree with the other cameras' best at frame_offset " +
+        std::to_string(cs.frame_offset) + " against camera '" + ref.name + "', the session gives " +
+        MessageNumber(claimed) +
+        ": the cameras look unsynchronised — run kinetrace sync, or set [sync] auto = true");
   }
   return out;
 }

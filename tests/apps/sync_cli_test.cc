@@ -134,11 +134,27 @@ TEST(SyncCli, CamerasStartedApartAreSynchronisedFromTheirFootage) {
   EXPECT_EQ(ReadJson(run_auto + "/diagnosis.json")["overall"], "random");
   long n_auto = 0;
   EXPECT_NEAR(LandmarkRmse(apart, run_auto, &n_auto), rmse_synced, 1e-9);
-  // Without the sync the same footage is no good: the decision stage finds it systematic.
+  // Without the sync the same footage is no good: the decision stage finds it systematic, and the
+  // reconstruction warns that the cameras look unsynchronised, naming each late camera and the
+  // fix; the synchronised session gets no such warning.
   r = RunKinetrace("run " + Quote(apart + "/session.toml") + " --out " +
-                   Quote(dir.file("run_apart")) + " --to diagnose --threads 2 --quiet");
+                   Quote(dir.file("run_apart")) + " --to diagnose --threads 2");
   ASSERT_EQ(r.exit_code, 0) << r.all;
   EXPECT_EQ(ReadJson(dir.file("run_apart") + "/diagnosis.json")["overall"], "systematic");
+  const nlohmann::json warned = ReadJson(dir.file("run_apart") + "/reconstruct.json")["warnings"];
+  for (const char* cam : {"cam_1", "cam_2", "cam_3"}) {
+    bool named = false;
+    for (const auto& w : warned) {
+      const std::string text = w.get<std::string>();
+      named |= text.find(std::string("camera '") + cam + "'") != std::string::npos &&
+               text.find("look unsynchronised — run kinetrace sync") != std::string::npos;
+    }
+    EXPECT_TRUE(named) << cam << ": " << warned.dump();
+  }
+  EXPECT_NE(r.all.find("look unsynchronised"), std::string::npos) << r.all;
+  for (const auto& w : ReadJson(dir.file("run_synced") + "/reconstruct.json")["warnings"]) {
+    EXPECT_EQ(w.get<std::string>().find("unsynchronised"), std::string::npos) << w;
+  }
 }
 
 TEST(SyncCli, ASessionWithoutCalibrationIsRefusedNamingTheOption) {

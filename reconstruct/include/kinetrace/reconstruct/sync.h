@@ -98,6 +98,9 @@ struct SyncOptions {
   bool find_repeated_frames = true;
   // Rounds in which every camera is refined again against all the others (≥ 0).
   int refine_rounds = 2;
+  // Only the integer search (step 1): time_offset_s 0, rate 1, no repeated frames — a quick check
+  // of a session's claimed timing.
+  bool integer_only = false;
 };
 
 struct CameraSync {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "kinetrace/core/rig.h"
 #include "kinetrace/core/session.h"
@@ -25,6 +26,14 @@ SyncResult SyncSessionDetections(const Session& session, const Rig& rig,
 // reference camera: 0, 0, 1). Throws kt::Error (kBadInput naming the session) unless every camera
 // was synchronised, listing each camera that was not with its status and why.
 Session SessionWithSync(const Session& session, const Rig& rig, const SyncResult& result);
+
+// A quick check of the session's claimed timing (its frame_offset and time_offset_ms): the
+// integer search only (SyncOptions::integer_only, ±2 s, 150 frames per camera). One warning per
+// camera whose footage agrees distinctly best at a frame offset 2 or more frames from the one the
+// session gives, naming `kinetrace sync` and `[sync] auto`; none for a session with timestamps
+// or rate ratios, with one camera, or where the check cannot decide.
+std::vector<std::string> CheckSessionTiming(const Session& session, const Rig& rig,
+                                            const SessionDetections& detections);
 
 // One line per camera: name, status, and what was found or why not.
 std::string SyncSummary(const SyncResult& result);
