@@ -8,6 +8,7 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/file_util.h"
 #include "kinetrace/core/json.h"
+#include "sync_internal.h"
 
 namespace kt::reconstruct {
 namespace {
@@ -23,12 +24,6 @@ std::vector<int> RigIndexOf(const Session& session, const Rig& rig) {
     out.push_back(static_cast<int>(*k));
   }
   return out;
-}
-
-std::string MessageNumber(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.3g", v);
-  return buf;
 }
 
 nlohmann::json NumberOrNull(double v) {
@@ -117,7 +112,7 @@ std::vector<std::string> CheckSessionTiming(const Session& session, const Rig& r
     out.push_back(
         "camera '" + sc.name + "': its tags agree with the other cameras' best at frame_offset " +
         std::to_string(cs.frame_offset) + " against camera '" + ref.name + "', the session gives " +
-        MessageNumber(claimed) +
+        internal::MessageNumber(claimed) +
         ": the cameras look unsynchronised — run kinetrace sync, or set [sync] auto = true");
   }
   return out;

@@ -3,6 +3,7 @@
 // started seconds apart, at other actual rates, repeating frames; the truth is the scene's own
 // camera timing.
 #include "kinetrace/reconstruct/sync.h"
+#include "kinetrace/reconstruct/sync_session.h"
 
 #include <gtest/gtest.h>
 
@@ -192,6 +193,55 @@ TEST(Sync, BadOptionsThrow) {
   EXPECT_THROW(EstimateSync(pts, scene.true_rig, o), Error);
   o.reference = 0;
   EXPECT_THROW(EstimateSync({pts[0]}, scene.true_rig, o), Error);
+}
+
+}  // namespace
+}  // namespace kt::reconstruct
+
+namespace kt::reconstruct {
+namespace {
+
+// SessionWithSync: the synced cameras' keys set, the reference reset; any camera not placed is an
+// error naming the session and each such camera with its status and why.
+TEST(SyncSession, SessionWithSyncSetsTheKeysOrNamesWhatFailed) {
+  Rig rig;
+  for (const char* name : {"a", "b", "c"}) {
+    Camera cam(name, 640, 480, 500.0, 500.0, 320.0, 240.0, 0.0, DistortionModel::kRadialTangential,
+               {0.0, 0.0, 0.0, 0.0});
+    rig.Add(cam);
+  }
+  Session session;
+  session.path = "walk.toml";
+  session.fps = 60;
+  for (const char* name : {"a", "b", "c"}) session.cameras.push_back({name, "", "", 5, 0.001, ""});
+  SyncResult r;
+  r.cameras.resize(3);
+  r.cameras[0].status = SyncStatus::kReference;
+  r.cameras[1].status = SyncStatus::kSynced;
+  r.cameras[1].frame_offset = -24;
+  r.cameras[1].time_offset_s = 0.002;
+  r.cameras[1].rate_ratio = 0.999;
+  r.cameras[2].status = SyncStatus::kSynced;
+  r.cameras[2].frame_offset = 7;
+  const Session s = SessionWithSync(session, rig, r);
+  EXPECT_EQ(s.cameras[0].frame_offset, 0);
+  EXPECT_EQ(s.cameras[0].time_offset_s, 0.0);
+  EXPECT_EQ(s.cameras[1].frame_offset, -24);
+  EXPECT_EQ(s.cameras[1].time_offset_s, 0.002);
+  EXPECT_EQ(s.cameras[1].rate_ratio, 0.999);
+  EXPECT_EQ(s.cameras[2].frame_offset, 7);
+  r.cameras[2].status = SyncStatus::kAmbiguous;
+  r.cameras[2].message = "frame offsets 7, 73 agree about equally well";
+  try {
+    SessionWithSync(session, rig, r);
+    ADD_FAILURE() << "accepted an ambiguous camera";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(e.kind(), Error::Kind::kBadInput);
+    EXPECT_NE(m.find("walk.toml"), std::string::npos) << m;
+    EXPECT_NE(m.find("camera 'c': ambiguous: frame offsets 7, 73"), std::string::npos) << m;
+    EXPECT_EQ(m.find("camera 'b'"), std::string::npos) << m;
+  }
 }
 
 }  // namespace
