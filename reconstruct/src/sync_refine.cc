@@ -213,6 +213,43 @@ LineFit FitLine(const std::vector<Window>& ws, bool slope) {
   return fit;
 }
 
+// Whether camera frame j repeats frame j − 1, from the camera's own points alone: each point
+// seen in frames j − 2 … j + 2 is predicted at j by cubic interpolation through the four
+// neighbours (Lagrange weights −1/6, 2/3, 2/3, −1/6); a repeated frame lies at its previous
+// frame's position instead. Repeated when, of at least 6 such points, more lie nearer the
+// previous frame's position than a fair coin gives (3 standard deviations), and the median
+// distance to it is at most half the median distance to the prediction.
+bool RepeatsItsPreviousFrame(const SyncCamera& cam, int j) {
+  const int n = static_cast<int>(cam.frames.size());
+  if (j < 2 || j + 2 >= n) return false;
+  for (const int k : {j - 2, j - 1, j + 1, j + 2}) {
+    if (cam.repeated[k]) return false;
+  }
+  std::vector<double> to_prediction, to_previous;
+  long nearer = 0;
+  for (const SyncPt& p : cam.frames[j]) {
+    const SyncPt* a = cam.At(j - 2, p.kid);
+    const SyncPt* b = cam.At(j - 1, p.kid);
+    const SyncPt* c = cam.At(j + 1, p.kid);
+    const SyncPt* e = cam.At(j + 2, p.kid);
+    if (!a || !b || !c || !e) continue;
+    const Eigen::Vector2d predicted = (-a->x + 4.0 * b->x + 4.0 * c->x - e->x) / 6.0;
+    const double dp = (p.x - predicted).norm(), dq = (p.x - b->x).norm();
+    to_prediction.push_back(dp);
+    to_previous.push_back(dq);
+    nearer += dq < dp;
+  }
+  const long m = static_cast<long>(to_prediction.size());
+  if (m < 6) return false;
+  const double z = (nearer - 0.5 * m) / std::sqrt(0.25 * m);
+  if (!(z > 3.0)) return false;
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  return median(to_previous) <= 0.5 * median(to_prediction);
+}
+
 // The total score of `frames` with frame j at (j − d)/fps + a + b·(j/fps − tm).
 double TotalScore(const Scorer& scorer, const std::vector<int>& frames, int d, double fps,
                   double tm, double a, double b) {
@@ -357,13 +394,23 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
     }
     RefineLine(scorer, frames, d, fps, &fit);
     if (pass == 1 || !o.find_repeated_frames) break;
-    // Repeated frames: its points agree clearly better at the previous frame's instant than at
-    // its own — paired over the points, more of them closer there than a fair coin gives (2.5
-    // standard deviations), the mean difference of capped squared distances 2 standard errors
-    // above 0, and the previous instant's robust score at most 0.35 of its own.
+    // Repeated frames: its own points lie at the previous frame's positions
+    // (RepeatsItsPreviousFrame), or its points agree clearly better with the other cameras at the
+    // previous frame's instant than at its own — paired over the points, more of them closer there
+    // than a fair coin gives (2.5 standard deviations), the mean difference of capped squared
+    // distances 2 standard errors above 0, and the previous instant's robust score at most 0.35 of
+    // its own.
     const double rate = 1.0 / (1.0 + fit.b);
     bool any = false;
+    // First from the camera's own points (every frame), then against the other cameras'.
+    for (int j = 0; j < static_cast<int>(cam.frames.size()); ++j) {
+      if (!cam.repeated[j] && RepeatsItsPreviousFrame(cam, j)) {
+        cam.repeated[j] = true;
+        any = true;
+      }
+    }
     for (const int j : frames) {
+      if (cam.repeated[j]) continue;
       const double t = (j - d) / fps + fit.a + fit.b * j / fps;
       double mean = 0.0, se = 0.0;
       long n = 0, better = 0;
