@@ -53,35 +53,34 @@ ReconstructStageResult ReconstructStage(const Session& session, const ArtefactLa
     throw Error::BadInput(session.path, "the marker map lists no tag ([markers] tags)");
   }
   CheckMarkerMap(session);
-  if (!session.sync_auto) {
-    // One detection pass; the session's claimed timing checked on it before the reconstruction.
-    reconstruct::SessionDetections detections =
-        reconstruct::DetectSessionTags(session, rig, options.reconstruct, true);
-    const std::vector<std::string> timing =
-        reconstruct::CheckSessionTiming(session, rig, detections);
-    reconstruct::ReconstructionResult r = reconstruct::ReconstructDetections(
-        session, rig, std::move(detections), options.reconstruct);
-    r.summary.warnings.insert(r.summary.warnings.begin(), timing.begin(), timing.end());
-    ReconstructStageResult out = WriteReconstruction(r, rig, "", layout, options);
-    for (const std::string& w : timing) out.summary_line += "; warning: " + w;
-    return out;
-  }
-  // [sync] auto: one detection pass, the timing from it, then the reconstruction.
+  // One detection pass. [sync] auto: the cameras' timing estimated from it, then the
+  // reconstruction; else the session's claimed timing checked on it (warnings).
   reconstruct::SessionDetections detections =
-      reconstruct::DetectSessionTags(session, rig, options.reconstruct, false);
-  reconstruct::SyncOptions sync_options;
-  sync_options.max_offset_s = session.sync_max_offset_s;
-  const reconstruct::SyncResult sync =
-      reconstruct::SyncSessionDetections(session, rig, detections, sync_options);
-  if (layout.Wanted(Artefact::kSyncReport)) {
-    reconstruct::WriteSyncReport(layout.Path(Artefact::kSyncReport), sync, rig, session.fps);
+      reconstruct::DetectSessionTags(session, rig, options.reconstruct, !session.sync_auto);
+  std::optional<reconstruct::SyncResult> sync;
+  std::vector<std::string> timing_warnings;
+  Session timed = session;
+  if (session.sync_auto) {
+    reconstruct::SyncOptions sync_options;
+    sync_options.max_offset_s = session.sync_max_offset_s;
+    sync = reconstruct::SyncSessionDetections(session, rig, detections, sync_options);
+    if (layout.Wanted(Artefact::kSyncReport)) {
+      reconstruct::WriteSyncReport(layout.Path(Artefact::kSyncReport), *sync, rig, session.fps);
+    }
+    timed = reconstruct::SessionWithSync(session, rig, *sync);
+  } else {
+    timing_warnings = reconstruct::CheckSessionTiming(session, rig, detections);
   }
-  const Session synced = reconstruct::SessionWithSync(session, rig, sync);
-  const reconstruct::ReconstructionResult r =
-      reconstruct::ReconstructDetections(synced, rig, std::move(detections), options.reconstruct);
+  reconstruct::ReconstructionResult r =
+      reconstruct::ReconstructDetections(timed, rig, std::move(detections), options.reconstruct);
+  r.summary.warnings.insert(r.summary.warnings.begin(), timing_warnings.begin(),
+                            timing_warnings.end());
   ReconstructStageResult out = WriteReconstruction(r, rig, "", layout, options);
-  out.sync = sync;
-  out.summary_line = "synced from the footage; " + out.summary_line;
+  for (const std::string& w : timing_warnings) out.summary_line += "; warning: " + w;
+  if (sync) {
+    out.sync = std::move(sync);
+    out.summary_line = "synced from the footage; " + out.summary_line;
+  }
   return out;
 }
 

@@ -89,12 +89,18 @@ std::vector<int> SyncedList(const std::vector<SyncCamera>& cams, const std::vect
   return out;
 }
 
-// Synchronises camera c against the cameras synchronised so far.
+// Synchronises camera c against the cameras synchronised so far; `searched` (optional): its
+// integer search against exactly those cameras, already done (with its multi-view choice).
 void SynchroniseCamera(std::vector<SyncCamera>& cams, int c, const Rig& rig, const SyncOptions& o,
-                       std::vector<bool>* done, CameraSync* out) {
+                       std::vector<bool>* done, CameraSync* out,
+                       const CameraSync* searched = nullptr, bool searched_multi_view = false) {
   const std::vector<int> synced = SyncedList(cams, *done);
-  bool multi_view_only = false;
-  internal::SearchIntegerOffset(cams, c, synced, rig, o, out, nullptr, &multi_view_only);
+  bool multi_view_only = searched_multi_view;
+  if (searched != nullptr) {
+    *out = *searched;
+  } else {
+    internal::SearchIntegerOffset(cams, c, synced, rig, o, out, nullptr, &multi_view_only);
+  }
   (*done)[c] = true;
   if (out->status != SyncStatus::kSynced) {
     cams[c].usable = false;  // tried; it cannot help the others
@@ -149,22 +155,30 @@ SyncResult EstimateSync(const std::vector<SyncFrames>& tracks, const Rig& rig,
 
   // The first camera against the reference alone: of all, the one whose agreement curve has
   // the clearest minimum (two views see only the motion across their epipolar lines).
+  // Its search is kept: at step 1 the reference is the only synchronised camera.
   int first = -1;
   double first_clarity = -1.0;
+  CameraSync first_search;
+  bool first_multi_view = false;
   for (int c = 0; c < nc; ++c) {
     if (done[c]) continue;
     CameraSync trial = result.cameras[c];
     double clarity = 0.0;
-    internal::SearchIntegerOffset(cams, c, {o.reference}, rig, o, &trial, &clarity);
+    bool multi_view = false;
+    internal::SearchIntegerOffset(cams, c, {o.reference}, rig, o, &trial, &clarity, &multi_view);
     if (trial.status == SyncStatus::kSynced && clarity > first_clarity) {
       first_clarity = clarity;
       first = c;
+      first_search = std::move(trial);
+      first_multi_view = multi_view;
     }
   }
   for (int step = 1; step < nc; ++step) {
-    const int c = step == 1 && first >= 0 ? first : NextCamera(cams, done);
+    const bool first_step = step == 1 && first >= 0;
+    const int c = first_step ? first : NextCamera(cams, done);
     if (c < 0) break;
-    SynchroniseCamera(cams, c, rig, o, &done, &result.cameras[c]);
+    SynchroniseCamera(cams, c, rig, o, &done, &result.cameras[c],
+                      first_step ? &first_search : nullptr, first_multi_view);
   }
   // Once every camera is placed, each is refined again against all the others: the first one was
   // placed against the reference alone (epipolar distances only).
