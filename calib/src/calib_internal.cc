@@ -4,6 +4,7 @@
 #include "kinetrace/core/rotation.h"
 
 #include <ceres/autodiff_cost_function.h>
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -230,6 +231,56 @@ std::string Fixed(double value, int decimals) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", decimals, value);
   return buf;
+}
+
+std::optional<Pose> SolveBoardPose(const Camera& cam, const std::vector<Eigen::Vector3d>& object_in,
+                                   const std::vector<Eigen::Vector2d>& pixels) {
+  std::vector<Eigen::Vector3d> object;
+  std::vector<Eigen::Vector2d> plane, image;
+  for (std::size_t i = 0; i < object_in.size(); ++i) {
+    const auto n = cam.Undistort(pixels[i]);
+    if (!n) continue;
+    object.push_back(object_in[i]);
+    plane.push_back(object_in[i].head<2>());
+    image.push_back(*n);
+  }
+  if (object.size() < 4) return std::nullopt;
+  const std::optional<Eigen::Matrix3d> H = PlaneHomography(plane, image);
+  if (!H) return std::nullopt;
+  std::optional<Pose> pose = PoseFromPlaneHomography(*H);
+  if (!pose) return std::nullopt;
+  auto skew = [](const Eigen::Vector3d& v) {
+    Eigen::Matrix3d S;
+    S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+    return S;
+  };
+  constexpr int kIterations = 8;
+  for (int it = 0; it < kIterations; ++it) {
+    Eigen::Matrix<double, 6, 6> JtJ = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> Jtr = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t i = 0; i < object.size(); ++i) {
+      const Eigen::Vector3d RX = pose->R * object[i];
+      const Eigen::Vector3d X = RX + pose->t;
+      if (!(X.z() > 0.0)) return std::nullopt;
+      const double iz = 1.0 / X.z();
+      const Eigen::Vector2d r(X.x() * iz - image[i].x(), X.y() * iz - image[i].y());
+      Eigen::Matrix<double, 2, 3> P;
+      P << iz, 0.0, -X.x() * iz * iz, 0.0, iz, -X.y() * iz * iz;
+      Eigen::Matrix<double, 2, 6> J;
+      J.leftCols<3>() = -P * skew(RX);  // ∂/∂ω of exp(ω)·R·X
+      J.rightCols<3>() = P;
+      JtJ += J.transpose() * J;
+      Jtr += J.transpose() * r;
+    }
+    const Eigen::Matrix<double, 6, 1> step = JtJ.ldlt().solve(-Jtr);
+    if (!step.allFinite()) return std::nullopt;
+    pose->R = RotationFromRodrigues(Eigen::Vector3d(step.head<3>())) * pose->R;
+    pose->t += step.tail<3>();
+  }
+  if (!pose->R.allFinite() || !pose->t.allFinite() || !(pose->t.z() > 0.0)) return std::nullopt;
+  double p[6];
+  PoseToArray(*pose, p);
+  return PoseFromArray(p);
 }
 
 }  // namespace kt::calib::internal

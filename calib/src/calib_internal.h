@@ -149,6 +149,17 @@ std::optional<Eigen::Matrix3d> PlaneHomography(const std::vector<Eigen::Vector2d
 // nullopt for a degenerate H.
 std::optional<Pose> PoseFromPlaneHomography(const Eigen::Matrix3d& H);
 
+// The board pose (board → camera) from corners at board points `object` seen at raw pixels
+// `pixels` by `cam`: undistorted, the plane homography's pose (PoseFromPlaneHomography), then
+// Gauss–Newton on the normalised reprojection error (rotation updated on the left, fixed-size
+// 6×6 normal equations) for a fixed number of iterations; returned through the angle-axis form
+// the bundle adjustment starts from. A pure function of its input, bit for bit, unlike
+// cv::solvePnP with cv::solvePnPRefineLM (their iterations end on tolerances, and their results
+// moved in the last bits with the thread and allocation history). std::nullopt when fewer than
+// 4 corners undistort or it fails.
+std::optional<Pose> SolveBoardPose(const Camera& cam, const std::vector<Eigen::Vector3d>& object,
+                                   const std::vector<Eigen::Vector2d>& pixels);
+
 // Angle-axis + translation (6 values) ↔ Pose.
 Pose PoseFromArray(const double* p);
 void PoseToArray(const Pose& pose, double* p);

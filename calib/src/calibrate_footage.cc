@@ -84,6 +84,10 @@ struct DetectionOutput {
   std::vector<int> frames;                    // frames read per camera
   std::vector<int> searched;                  // frames searched per camera
   std::vector<vision::FootageCheck> footage;  // per camera (vision::FootageInspector)
+  // Per camera: its timing when given (its views resampled to the reference frames, their
+  // velocities from the interpolation), and its footage's frame rate (Hz).
+  std::vector<std::optional<FootageTiming>> timing;
+  std::vector<double> fps;
 };
 
 // Below this frame rate (Hz) a frame and the next are too far apart for the corners' velocities
@@ -107,26 +111,53 @@ bool NeedsCornerMotion(const CalibrateFootageOptions& o) {
 
 // Which frames of camera c are searched: frames 0, step, 2·step, … (views), `keep_frame` (≥ 0, a
 // view), and with motion[c] the frame after each of those (neighbours, unless views themselves).
+// A camera with a timing (timed[c]) has instead the frames around those reference frames'
+// instants searched (as views; ResampleViews interpolates them).
 struct FrameSelection {
   int step = 1;
   int keep_frame = -1;
-  std::vector<bool> motion;  // per camera
+  std::vector<bool> motion;                         // per camera
+  std::vector<std::optional<FootageTiming>> timed;  // per camera
+  std::vector<double> fps;                          // per camera (Hz; for timed cameras)
   enum Kind { kSkip, kView, kNeighbour };
   Kind operator()(int c, int i) const {
+    if (timed[c]) return Around(*timed[c], fps[c], i) ? kView : kSkip;
     if (i % step == 0 || i == keep_frame) return kView;
     if (motion[c] && i > 0 && ((i - 1) % step == 0 || i - 1 == keep_frame)) return kNeighbour;
     return kSkip;
   }
+  // Whether the camera's frame i is one of ⌊p⌋ − 1 … ⌊p⌋ + 2 for the position p of some
+  // reference frame (a multiple of step, or keep_frame): p ∈ [i − 2, i + 2).
+  bool Around(const FootageTiming& t, double rate, int i) const {
+    const double lo = t.ReferenceFrameOf(i - 2, rate), hi = t.ReferenceFrameOf(i + 2, rate);
+    const double first = std::ceil(lo / step) * step;
+    if (first < hi && first >= 0.0) return true;
+    return keep_frame >= 0 && keep_frame >= lo && keep_frame < hi;
+  }
 };
 
 // The selection for `jobs`: neighbours where the corners' velocities are needed and the footage
-// runs at video rate.
-FrameSelection SelectFrames(const std::vector<std::unique_ptr<CameraJob>>& jobs,
+// runs at video rate; the given timings (throws bad input for a timed camera whose footage has
+// no frame rate).
+FrameSelection SelectFrames(const std::vector<CameraFootage>& footage,
+                            const std::vector<std::unique_ptr<CameraJob>>& jobs,
                             const CalibrateFootageOptions& o, int step, int keep_frame) {
-  FrameSelection s{step, keep_frame, {}};
+  FrameSelection s{step, keep_frame, {}, {}, {}};
   const bool motion = NeedsCornerMotion(o);
-  for (const auto& j : jobs)
-    s.motion.push_back(motion && FootageFps(*j->reader, o) >= kMinMotionFps);
+  for (std::size_t c = 0; c < jobs.size(); ++c) {
+    const double fps = FootageFps(*jobs[c]->reader, o);
+    s.motion.push_back(motion && fps >= kMinMotionFps);
+    s.fps.push_back(fps);
+    const auto t = o.timing.find(footage[c].name);
+    s.timed.push_back(t != o.timing.end() && !t->second.IsIdentity()
+                          ? std::optional<FootageTiming>(t->second)
+                          : std::nullopt);
+    if (s.timed.back() && !(fps > 0.0)) {
+      throw Error::BadInput(footage[c].path, "camera " + footage[c].name +
+                                                 ": its calibration timing is given but its "
+                                                 "footage has no frame rate");
+    }
+  }
   return s;
 }
 
@@ -241,11 +272,14 @@ void DetectWorker(const Board& board, const DetectionOptions& det, const Calibra
 }
 
 // The detections of all workers as per-camera views in ascending frame order (pixels), with
-// the frames read and searched per camera.
+// the frames read and searched per camera and the selection's timings.
 DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs,
+                             const FrameSelection& select,
                              std::vector<std::vector<Detection>>& found) {
   const int n = static_cast<int>(jobs.size());
   DetectionOutput out;
+  out.timing = select.timed;
+  out.fps = select.fps;
   out.views.resize(n);
   out.neighbours.resize(n);
   for (int c = 0; c < n; ++c) {
@@ -256,8 +290,12 @@ DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs
   // frame counts must agree).
   for (int c = 0; c < n; ++c) out.footage.push_back(jobs[c]->inspector->Finish());
   vision::CheckDistinctFootage(out.footage);
+  // A timed camera's span in reference frames.
   std::vector<double> spans;
-  for (const vision::FootageCheck& f : out.footage) spans.push_back(f.frames);
+  for (int c = 0; c < n; ++c) {
+    const double frames = out.footage[c].frames;
+    spans.push_back(out.timing[c] ? frames / out.timing[c]->rate_ratio : frames);
+  }
   vision::CheckFrameSpans(spans, &out.footage);
   std::vector<Detection*> all;
   for (auto& list : found) {
@@ -279,6 +317,25 @@ DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs
   return out;
 }
 
+// The views of every timed camera of `out` moved to the reference frames 0, step, 2·step, …
+// and `keep_frame` (≥ 0) within its footage (ResampleViews).
+void ResampleTimedViews(int step, int keep_frame, DetectionOutput* out) {
+  for (std::size_t c = 0; c < out->views.size(); ++c) {
+    if (!out->timing[c]) continue;
+    const FootageTiming& t = *out->timing[c];
+    const double last = t.ReferenceFrameOf(out->frames[c], out->fps[c]);
+    std::vector<int> reference;
+    for (int f = 0; f < last; f += step) reference.push_back(f);
+    if (keep_frame >= 0 && keep_frame < last &&
+        std::find(reference.begin(), reference.end(), keep_frame) == reference.end()) {
+      reference.push_back(keep_frame);
+      std::sort(reference.begin(), reference.end());
+    }
+    out->views[c] = ResampleViews(out->views[c], t, out->fps[c], reference);
+    out->neighbours[c].clear();
+  }
+}
+
 // Detects the board in frames 0, step, 2·step, … of every camera, and in frame `keep_frame`
 // (≥ 0) too, and in the frames after these when the corners' velocities are needed.
 DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& footage,
@@ -286,7 +343,7 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
                           const CalibrateFootageOptions& o, int threads, int step, int keep_frame) {
   DetectionOptions det = o.detection;
   det.apriltag.threads = 1;
-  const FrameSelection select = SelectFrames(jobs, o, step, keep_frame);
+  const FrameSelection select = SelectFrames(footage, jobs, o, step, keep_frame);
   DetectionQueue q(jobs, select, CountSelectedFrames(jobs, select));
 
   std::vector<std::vector<Detection>> found(static_cast<std::size_t>(std::max(1, threads)));
@@ -307,7 +364,9 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
     RethrowFirst(errors, footage);
   }
   if (o.progress) o.progress(q.done, q.done);
-  return CollectViews(jobs, found);
+  DetectionOutput out = CollectViews(jobs, select, found);
+  ResampleTimedViews(step, keep_frame, &out);
+  return out;
 }
 
 // The world frame board:N is the board lying on the floor, which cameras see steeply and near
@@ -321,9 +380,13 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
 void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& footage, int frame,
                      const DetectionOptions& det, DetectionOutput* out) {
   for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
-    if (frame >= out->frames[c]) continue;
+    // A timed camera's frame nearest the instant (the board lies still on the floor).
+    const int own = out->timing[c]
+                        ? static_cast<int>(std::lround(out->timing[c]->FrameAt(frame, out->fps[c])))
+                        : frame;
+    if (own < 0 || own >= out->frames[c]) continue;
     vision::FrameReader reader(footage[c].path);
-    reader.SeekTo(frame);
+    reader.SeekTo(own);
     vision::Frame f;
     if (!reader.Next(&f)) continue;
     std::optional<BoardObservation> best =
@@ -798,7 +861,8 @@ ShutterState PrepareRollingShutter(const std::vector<CameraFootage>& footage,
     CameraCalibrationReport& rep = result->cameras[c];
     const double fps = FootageFps(*jobs[c]->reader, o);
     const bool video = fps >= kMinMotionFps;
-    if (video) FillCornerVelocities(det->neighbours[c], fps, &det->views[c]);
+    // A timed camera's views have their velocities from the resampling.
+    if (video && !det->timing[c]) FillCornerVelocities(det->neighbours[c], fps, &det->views[c]);
     const auto given = o.line_delays_s.find(footage[c].name);
     const double fixed_delay = o.fixed_intrinsics ? fixed[c].line_delay_s() : 0.0;
     if ((given != o.line_delays_s.end() && given->second != 0.0) || fixed_delay != 0.0) {
@@ -1047,8 +1111,7 @@ const char* ToString(CameraCalibrationReport::LineDelaySource source) {
   return "?";
 }
 
-FootageCalibrationResult CalibrateSession(const Session& session,
-                                          const CalibrateFootageOptions& options) {
+std::vector<CameraFootage> SessionCalibrationFootage(const Session& session) {
   if (session.board_file.empty()) {
     throw Error::BadInput(session.path,
                           "no calibration board: add board = \"board.toml\" to [calibration]");
@@ -1061,7 +1124,44 @@ FootageCalibrationResult CalibrateSession(const Session& session,
     }
     footage.push_back({cam.name, cam.calibration});
   }
+  return footage;
+}
+
+FootageBoardViews DetectFootageBoards(const Board& board, const std::vector<CameraFootage>& footage,
+                                      const CalibrateFootageOptions& options) {
+  const auto t0 = Clock::now();
   CalibrateFootageOptions o = options;
+  o.timing.clear();
+  o.fixed_intrinsics.reset();
+  o.line_delays_s.clear();
+  o.rolling_shutter = CalibrateFootageOptions::RollingShutter::kOff;
+  CheckFootageAndOptions(footage, o);
+  board.Validate();
+  std::vector<Camera> unused(footage.size());
+  std::vector<std::unique_ptr<CameraJob>> jobs = OpenFootage(footage, o, &unused);
+  DetectionOutput det =
+      DetectAll(board, footage, jobs, o, ResolveThreads(o.threads), o.frame_step.value_or(1), -1);
+  FootageBoardViews out;
+  out.views = std::move(det.views);
+  out.frames = det.frames;
+  out.fps = det.fps;
+  for (const auto& j : jobs) {
+    out.width.push_back(j->reader->width());
+    out.height.push_back(j->reader->height());
+  }
+  out.seconds = SecondsSince(t0);
+  return out;
+}
+
+FootageCalibrationResult CalibrateSession(const Session& session,
+                                          const CalibrateFootageOptions& options) {
+  const std::vector<CameraFootage> footage = SessionCalibrationFootage(session);
+  CalibrateFootageOptions o = options;
+  for (const SessionCamera& cam : session.cameras) {
+    const FootageTiming t{cam.calibration_frame_offset, cam.calibration_time_offset_s,
+                          cam.rate_ratio};
+    if (!t.IsIdentity()) o.timing.emplace(cam.name, t);
+  }
   if (!o.frame_step) o.frame_step = session.calibration_frame_step;
   if (!(o.frame_rate_hz > 0.0)) o.frame_rate_hz = session.fps;
   std::vector<std::string> warnings;

@@ -57,55 +57,11 @@ Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
   return S;
 }
 
-// The board pose from undistorted normalised points: the plane homography's pose
-// (internal::PoseFromPlaneHomography), then Gauss–Newton on the normalised reprojection error
-// (rotation updated on the left, fixed-size 6×6 normal equations) for a fixed number of
-// iterations. A pure function of its input, bit for bit, unlike cv::solvePnP with
-// cv::solvePnPRefineLM (their iterations end on tolerances, and their results moved in the
-// last bits with the thread and allocation history). false when it fails.
+// The board pose of `obs` (internal::SolveBoardPose). false when it fails.
 bool SolveBoardPose(const Camera& cam, Obs* obs) {
-  std::vector<Eigen::Vector3d> object;
-  std::vector<Eigen::Vector2d> plane, image;
-  for (std::size_t i = 0; i < obs->object.size(); ++i) {
-    const auto n = cam.Undistort(obs->pixels[i]);
-    if (!n) continue;
-    object.push_back(obs->object[i]);
-    plane.push_back(obs->object[i].head<2>());
-    image.push_back(*n);
-  }
-  if (object.size() < 4) return false;
-  const std::optional<Eigen::Matrix3d> H = internal::PlaneHomography(plane, image);
-  if (!H) return false;
-  std::optional<Pose> pose = internal::PoseFromPlaneHomography(*H);
+  const std::optional<Pose> pose = internal::SolveBoardPose(cam, obs->object, obs->pixels);
   if (!pose) return false;
-  constexpr int kIterations = 8;
-  for (int it = 0; it < kIterations; ++it) {
-    Eigen::Matrix<double, 6, 6> JtJ = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> Jtr = Eigen::Matrix<double, 6, 1>::Zero();
-    for (std::size_t i = 0; i < object.size(); ++i) {
-      const Eigen::Vector3d RX = pose->R * object[i];
-      const Eigen::Vector3d X = RX + pose->t;
-      if (!(X.z() > 0.0)) return false;
-      const double iz = 1.0 / X.z();
-      const Eigen::Vector2d r(X.x() * iz - image[i].x(), X.y() * iz - image[i].y());
-      Eigen::Matrix<double, 2, 3> P;
-      P << iz, 0.0, -X.x() * iz * iz, 0.0, iz, -X.y() * iz * iz;
-      Eigen::Matrix<double, 2, 6> J;
-      J.leftCols<3>() = -P * Skew(RX);  // ∂/∂ω of exp(ω)·R·X
-      J.rightCols<3>() = P;
-      JtJ += J.transpose() * J;
-      Jtr += J.transpose() * r;
-    }
-    const Eigen::Matrix<double, 6, 1> step = JtJ.ldlt().solve(-Jtr);
-    if (!step.allFinite()) return false;
-    pose->R = RotationFromRodrigues(Eigen::Vector3d(step.head<3>())) * pose->R;
-    pose->t += step.tail<3>();
-  }
-  if (!pose->R.allFinite() || !pose->t.allFinite() || !(pose->t.z() > 0.0)) return false;
-  // Through the angle-axis form the bundle adjustment starts from.
-  double p[6];
-  internal::PoseToArray(*pose, p);
-  obs->cam_from_board = internal::PoseFromArray(p);
+  obs->cam_from_board = *pose;
   return true;
 }
 

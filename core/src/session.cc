@@ -162,7 +162,7 @@ void ParseCameras(const Reader& r, const toml::table& root, const std::string& p
     if (t == nullptr) r.Fail(&node, "[[camera]] entries must be tables");
     r.OnlyKeys(*t, "[[camera]]",
                {"name", "trial", "calibration", "frame_offset", "time_offset_ms", "rate_ratio",
-                "timestamps"});
+                "timestamps", "calibration_frame_offset", "calibration_time_offset_ms"});
     SessionCamera c;
     const auto* n = t->get("name");
     if (n == nullptr) r.Fail(&node, "a [[camera]] needs a name");
@@ -176,6 +176,12 @@ void ParseCameras(const Reader& r, const toml::table& root, const std::string& p
       c.frame_offset = r.Integer(*v, "camera.frame_offset");
     if (const auto* v = t->get("time_offset_ms")) {
       c.time_offset_s = r.Number(*v, "camera.time_offset_ms") / 1000.0;
+    }
+    if (const auto* v = t->get("calibration_frame_offset")) {
+      c.calibration_frame_offset = r.Integer(*v, "camera.calibration_frame_offset");
+    }
+    if (const auto* v = t->get("calibration_time_offset_ms")) {
+      c.calibration_time_offset_s = r.Number(*v, "camera.calibration_time_offset_ms") / 1000.0;
     }
     if (const auto* v = t->get("rate_ratio")) {
       c.rate_ratio = r.Number(*v, "camera.rate_ratio");
@@ -382,6 +388,13 @@ std::string SerializeSessionToml(const Session& s, const std::string& relative_t
       os << "time_offset_ms = " << TomlFloat(1000.0 * c.time_offset_s) << "\n";
     if (c.rate_ratio != 1.0) os << "rate_ratio = " << TomlFloat(c.rate_ratio) << "\n";
     if (!c.timestamps.empty()) os << "timestamps = " << TomlString(rel(c.timestamps)) << "\n";
+    if (c.calibration_frame_offset != 0) {
+      os << "calibration_frame_offset = " << c.calibration_frame_offset << "\n";
+    }
+    if (c.calibration_time_offset_s != 0.0) {
+      os << "calibration_time_offset_ms = " << TomlFloat(1000.0 * c.calibration_time_offset_s)
+         << "\n";
+    }
   }
   if (!s.tags.empty() || s.tag_size_m > 0.0) {
     os << "\n[markers]\nfamily = " << TomlString(s.tag_family)

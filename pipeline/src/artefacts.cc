@@ -10,6 +10,7 @@ namespace {
 
 constexpr const char* kFileNames[kNumArtefacts] = {"calibration.toml",
                                                    "calibration_report.json",
+                                                   "calibration_sync.json",
                                                    "landmarks_raw.c3d",
                                                    "residuals.csv",
                                                    "reconstruct.json",

@@ -8,6 +8,8 @@
 #include "kinetrace/core/error.h"
 #include "kinetrace/core/io/calibration_toml.h"
 #include "kinetrace/pipeline/stages.h"
+#include "kinetrace/reconstruct/calibration_sync.h"
+#include "kinetrace/reconstruct/sync_session.h"
 
 namespace kt::pipeline {
 
@@ -41,10 +43,27 @@ CalibrateStageResult CalibrateStage(const Session& s, const ArtefactLayout& layo
                           "no calibration: give [calibration] file, or a board and calibration "
                           "footage for every camera");
   }
+  // [sync] auto: the calibration footage's timing first, from the board.
+  Session timed = s;
+  std::string synced;
+  if (s.sync_auto) {
+    reconstruct::CalibrationSyncOptions so;
+    so.max_offset_s = s.sync_max_offset_s;
+    so.threads = options.threads;
+    if (options.progress) so.progress = options.progress;
+    const reconstruct::CalibrationSyncResult sync = reconstruct::SyncCalibrationFootage(s, so);
+    if (layout.Wanted(Artefact::kCalibrationSync)) {
+      reconstruct::WriteSyncReport(layout.Path(Artefact::kCalibrationSync), sync.sync,
+                                   sync.intrinsics, sync.fps);
+    }
+    out.calibration_sync = sync.sync;
+    timed = reconstruct::SessionWithCalibrationSync(s, sync);  // throws unless all synchronised
+    synced = "calibration footage synchronised from the board, then ";
+  }
   calib::CalibrateFootageOptions o;
   o.threads = options.threads;
   if (options.progress) o.progress = options.progress;
-  const calib::FootageCalibrationResult r = calib::CalibrateSession(s, o);
+  const calib::FootageCalibrationResult r = calib::CalibrateSession(timed, o);
   WriteCalibrationToml(layout.Path(Artefact::kCalibration), r.rig);
   calib::WriteCalibrationReport(layout.Path(Artefact::kCalibrationReport), r);
   out.from_footage = true;
@@ -52,9 +71,9 @@ CalibrateStageResult CalibrateStage(const Session& s, const ArtefactLayout& layo
   out.ok = r.verdict.ok;
   out.cameras = r.rig.size();
   std::ostringstream os;
-  os << r.rig.size() << " cameras from footage, RMS " << std::fixed << std::setprecision(3)
-     << r.rms_px << " px, world frame " << calib::ToString(r.world_frame) << ", "
-     << (r.verdict.ok ? "ok" : "NOT OK");
+  os << synced << r.rig.size() << " cameras from footage, RMS " << std::fixed
+     << std::setprecision(3) << r.rms_px << " px, world frame " << calib::ToString(r.world_frame)
+     << ", " << (r.verdict.ok ? "ok" : "NOT OK");
   for (const std::string& reason : r.verdict.reasons) os << "; " << reason;
   out.summary = os.str();
   return out;

@@ -149,6 +149,21 @@ void ForgetFrom(RunContext& c, Stage stage) {
   c.SaveState();
 }
 
+// The cameras' timing found from the footage, as run.json records it.
+json SyncJson(const reconstruct::SyncResult& sync) {
+  json cams = json::array();
+  for (const reconstruct::CameraSync& cs : sync.cameras) {
+    cams.push_back({{"name", cs.name},
+                    {"status", std::string(reconstruct::ToString(cs.status))},
+                    {"frame_offset", cs.frame_offset},
+                    {"time_offset_ms", 1e3 * cs.time_offset_s},
+                    {"time_offset_se_ms", 1e3 * cs.time_offset_se_s},
+                    {"rate_ratio", cs.rate_ratio},
+                    {"repeated_frames", cs.repeated_frames.size()}});
+  }
+  return cams;
+}
+
 void RunCalibrate(RunContext& c, StageRecord* record) {
   CalibrateStageOptions o;
   o.recalibrate = c.options.recalibrate;
@@ -158,6 +173,11 @@ void RunCalibrate(RunContext& c, StageRecord* record) {
   record->summary = r.summary;
   c.state["calibration_source"] = r.source;
   if (r.from_footage) c.state["calibration_ok"] = r.ok;
+  if (r.calibration_sync) {
+    c.state["calibration_sync"] = SyncJson(*r.calibration_sync);
+  } else {
+    c.state.erase("calibration_sync");
+  }
 }
 
 void RunReconstruct(RunContext& c, StageRecord* record) {
@@ -170,17 +190,7 @@ void RunReconstruct(RunContext& c, StageRecord* record) {
   const ReconstructStageResult r = ReconstructStage(c.session, c.layout, o);
   record->summary = r.summary_line;
   if (r.sync) {
-    json cams = json::array();
-    for (const reconstruct::CameraSync& cs : r.sync->cameras) {
-      cams.push_back({{"name", cs.name},
-                      {"status", std::string(reconstruct::ToString(cs.status))},
-                      {"frame_offset", cs.frame_offset},
-                      {"time_offset_ms", 1e3 * cs.time_offset_s},
-                      {"time_offset_se_ms", 1e3 * cs.time_offset_se_s},
-                      {"rate_ratio", cs.rate_ratio},
-                      {"repeated_frames", cs.repeated_frames.size()}});
-    }
-    c.state["sync"] = cams;
+    c.state["sync"] = SyncJson(*r.sync);
   } else {
     c.state.erase("sync");
   }

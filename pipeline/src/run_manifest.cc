@@ -53,7 +53,7 @@ std::string Text(const json& record, const char* key) {
 std::vector<Artefact> StageArtefacts(Stage stage) {
   switch (stage) {
     case Stage::kCalibrate:
-      return {Artefact::kCalibration, Artefact::kCalibrationReport};
+      return {Artefact::kCalibration, Artefact::kCalibrationReport, Artefact::kCalibrationSync};
     case Stage::kReconstruct:
       return {Artefact::kLandmarksRaw, Artefact::kResiduals, Artefact::kReconstructReport,
               Artefact::kSyncReport};
@@ -81,8 +81,15 @@ std::string StageSettings(Stage stage, const Session& s) {
          << "\nworld_frame " << s.world_frame << "\nframe_step " << s.calibration_frame_step
          << "\n";
       for (const SessionCamera& c : s.cameras) {
-        os << "camera " << c.name << " " << Identity(c.calibration) << "\n";
+        os << "camera " << c.name << " " << Identity(c.calibration);
+        if (c.calibration_frame_offset != 0 || c.calibration_time_offset_s != 0.0 ||
+            c.rate_ratio != 1.0) {
+          os << " timing " << c.calibration_frame_offset << " "
+             << Exact(c.calibration_time_offset_s) << " " << Exact(c.rate_ratio);
+        }
+        os << "\n";
       }
+      if (s.sync_auto) os << "sync auto " << Exact(s.sync_max_offset_s) << "\n";
       break;
     case Stage::kReconstruct:
       os << "fps " << Exact(s.fps) << "\ntrack_tags " << s.reconstruct_track_tags << "\nbent_tags "

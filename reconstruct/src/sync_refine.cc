@@ -189,7 +189,8 @@ LineFit FitLine(const std::vector<Window>& ws, bool slope) {
     const int p = fit.slope ? 2 : 1;
     double ss = 0.0;
     for (const double r : res) ss += r * r;
-    const double sigma = n > p ? std::sqrt(ss / (n - p)) : 0.0;
+    // Unknown (NaN) without more windows than parameters.
+    const double sigma = n > p ? std::sqrt(ss / (n - p)) : std::numeric_limits<double>::quiet_NaN();
     if (fit.slope) {
       fit.se_b = sigma / std::sqrt(stt_c);
       fit.se_a = sigma * std::sqrt(1.0 / n + tm * tm / stt_c);
@@ -468,8 +469,10 @@ void RefineTiming(std::vector<SyncCamera>& cams, int c, const std::vector<int>& 
   }
   out->message =
       "frame_offset " + std::to_string(out->frame_offset) + ", time_offset " +
-      MessageNumber(1e3 * out->time_offset_s) + " ± " + MessageNumber(1e3 * out->time_offset_se_s) +
-      " ms" +
+      MessageNumber(1e3 * out->time_offset_s) +
+      (std::isfinite(out->time_offset_se_s)
+           ? " ± " + MessageNumber(1e3 * out->time_offset_se_s) + " ms"
+           : std::string(" ms (its uncertainty unknown: one window)")) +
       (fit.slope ? ", rate_ratio 1" + std::string(out->rate_ratio >= 1.0 ? " + " : " − ") +
                        MessageNumber(std::abs(out->rate_ratio - 1.0) * 1e6) + " ppm ± " +
                        MessageNumber(out->rate_se_ppm) + " ppm"

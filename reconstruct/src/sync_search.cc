@@ -81,9 +81,17 @@ void SearchIntegerOffset(const std::vector<SyncCamera>& cams, int c, const std::
     in2.push_back(i2);
     most_multi = std::max(most_multi, c2);
   }
-  // Two views see only the motion across their epipolar planes (none along the baseline): with
-  // enough points seen by two or more synchronised cameras, only those count.
-  const bool multi_only = most_multi >= o.min_points;
+  // Two views see only the motion across their epipolar planes (none along the baseline): where
+  // points seen by two or more synchronised cameras are the norm — enough of them at least at
+  // half the candidates with enough points — only those count. (A board that the synchronised
+  // cameras see together only now and then gives them at a few candidates, not necessarily the
+  // right one.)
+  long valid_candidates = 0, multi_candidates = 0;
+  for (std::size_t k = 0; k < n1.size(); ++k) {
+    valid_candidates += n1[k] + n2[k] >= o.min_points;
+    multi_candidates += n2[k] >= o.min_points;
+  }
+  const bool multi_only = most_multi >= o.min_points && 2 * multi_candidates >= valid_candidates;
   std::vector<long> counts, inliers;
   for (std::size_t k = 0; k < sum1.size(); ++k) {
     inliers.push_back(multi_only ? in2[k] : in1[k] + in2[k]);

@@ -143,7 +143,7 @@ void WriteSyncReport(const std::string& path, const SyncResult& result, const Ri
                               : nlohmann::json(nullptr);
     c["frame_offset"] = cs.frame_offset;
     c["time_offset_ms"] = 1e3 * cs.time_offset_s;
-    c["time_offset_se_ms"] = 1e3 * cs.time_offset_se_s;
+    c["time_offset_se_ms"] = NumberOrNull(1e3 * cs.time_offset_se_s);
     c["rate_ratio"] = cs.rate_ratio;
     c["rate_fitted"] = cs.rate_fitted;
     c["rate_se_ppm"] = cs.rate_se_ppm;

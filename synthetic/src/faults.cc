@@ -27,6 +27,7 @@ constexpr KindInfo kKinds[] = {
     {"bias_px", Fault::Kind::kBias, 2},
     {"time_offset_ms", Fault::Kind::kTimeOffset, 1},
     {"start_offset_s", Fault::Kind::kStartOffset, 1},
+    {"calibration_start_offset_s", Fault::Kind::kCalibrationStartOffset, 1},
     {"fps_actual", Fault::Kind::kFpsActual, 1},
     {"drift_ppm", Fault::Kind::kDriftPpm, 1},
     {"noise_px", Fault::Kind::kPixelNoise, 1},
@@ -70,6 +71,7 @@ bool Fault::IsSystematic() const {
     case Kind::kBias:
     case Kind::kTimeOffset:
     case Kind::kStartOffset:
+    case Kind::kCalibrationStartOffset:
     case Kind::kFpsActual:
     case Kind::kDriftPpm:
       return true;
@@ -101,6 +103,7 @@ std::optional<reconstruct::ErrorKind> Fault::ExpectedKind() const {
     case Kind::kPrincipalPoint:
     case Kind::kDrop:
     case Kind::kOcclusion:
+    case Kind::kCalibrationStartOffset:
       return std::nullopt;
   }
   return std::nullopt;
@@ -116,6 +119,8 @@ std::string Fault::Category() const {
       return "dropped_frames";
     case Kind::kOcclusion:
       return "occlusion";
+    case Kind::kCalibrationStartOffset:
+      return "calibration_timing";
     default:
       return "unknown";  // every other fault has an ExpectedKind
   }
@@ -192,8 +197,9 @@ Fault ParseFault(const std::string& spec) {
   if (f.kind == Fault::Kind::kOcclusion && !(f.value[1] >= f.value[0])) {
     throw Error::Usage("fault '" + spec + "': occlude needs T0 ≤ T1");
   }
-  if (f.kind == Fault::Kind::kStartOffset && !(std::abs(f.value[0]) <= 10.0)) {
-    throw Error::Usage("fault '" + spec + "': start_offset_s must be within ±10");
+  if ((f.kind == Fault::Kind::kStartOffset || f.kind == Fault::Kind::kCalibrationStartOffset) &&
+      !(std::abs(f.value[0]) <= 10.0)) {
+    throw Error::Usage("fault '" + spec + "': " + Info(f.kind).key + " must be within ±10");
   }
   if (f.kind == Fault::Kind::kFpsActual && !(f.value[0] > 0.0)) {
     throw Error::Usage("fault '" + spec + "': fps_actual must be positive");

@@ -203,6 +203,7 @@ void SetUpCameraTiming(const SceneOptions& o, int nc, Scene* sp) {
   }
   s.time_offset_s.assign(nc, 0.0);
   s.clock_rate.assign(nc, 1.0);
+  s.calibration_start_s.assign(nc, 0.0);
   if (o.line_delay_s.size() > 1 && static_cast<int>(o.line_delay_s.size()) != nc) {
     throw Error::Usage("scene: " + std::to_string(o.line_delay_s.size()) +
                        " rolling-shutter line delays for " + std::to_string(nc) + " cameras");
@@ -238,6 +239,9 @@ void ApplyClockFaults(const SceneOptions& o, int nc, Scene* sp) {
   for (const Fault& f : o.faults) {
     if (f.camera < 0 || f.camera >= nc) continue;  // ApplyFault names the camera
     if (f.kind == Fault::Kind::kStartOffset) start[f.camera] += f.value[0];
+    if (f.kind == Fault::Kind::kCalibrationStartOffset) {
+      s.calibration_start_s[f.camera] += f.value[0];
+    }
     if (f.kind == Fault::Kind::kFpsActual)
       s.clock_rate[f.camera] *= f.value[0] / s.camera_fps[f.camera];
     if (f.kind == Fault::Kind::kDriftPpm) s.clock_rate[f.camera] *= 1.0 + 1e-6 * f.value[0];
@@ -317,6 +321,7 @@ void ApplyFault(const Fault& f, std::size_t fi, std::uint64_t seed, int nc, Scen
       s.time_offset_s[c] += f.value[0] / 1000.0;
       break;
     case Fault::Kind::kStartOffset:
+    case Fault::Kind::kCalibrationStartOffset:
     case Fault::Kind::kFpsActual:
     case Fault::Kind::kDriftPpm:
       break;  // ApplyClockFaults
@@ -886,6 +891,9 @@ void WriteFaultsJson(const Scene& scene, const std::filesystem::path& root) {
     jc["frames"] = scene.CameraFrames(c);
     jc["time_offset_ms"] = 1000.0 * scene.time_offset_s[c];  // frame 0's exposure time
     jc["rate_ratio"] = scene.clock_rate[c];                  // actual over nominal rate
+    // Calibration frame 0's exposure time against camera 0's.
+    jc["calibration_time_offset_ms"] =
+        1000.0 * (scene.calibration_start_s[c] - scene.calibration_start_s[0]);
     jc["line_delay_us"] = 1e6 * scene.line_delay_s[c];
     std::vector<int> dropped;
     for (int f = 1; f < scene.CameraFrames(c); ++f) {

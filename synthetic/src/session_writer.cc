@@ -239,6 +239,23 @@ void CheckExposure(const SynthOptions& o, const Scene& scene) {
   }
 }
 
+// The exposure time (s) of camera c's calibration frame f on the board's clock: its calibration
+// recording's start plus f over its actual rate (the faults calibration_start_offset_s,
+// fps_actual, drift_ppm); f / calibration_fps without them.
+double CalibrationFrameTime(const SynthOptions& o, const Scene& scene, int c, int f) {
+  return scene.calibration_start_s[c] + f / (o.calibration_fps * scene.clock_rate[c]);
+}
+
+// Camera c's number of calibration frames: its recording stops with camera 0's, whose has
+// `cal_frames`.
+int CalibrationFrames(const SynthOptions& o, const Scene& scene, int c, int cal_frames) {
+  if (c == 0) return cal_frames;
+  const double end = CalibrationFrameTime(o, scene, 0, cal_frames);
+  const double span =
+      (end - scene.calibration_start_s[c]) * o.calibration_fps * scene.clock_rate[c];
+  return std::max(0, static_cast<int>(std::floor(span + 1e-9)));
+}
+
 // Board poses of the calibration sequence (truth), also written to truth/board_poses.csv.
 std::vector<skeleton::RigidTransform> CalibrationBoardPoses(const SynthOptions& o,
                                                             const Scene& scene,
@@ -249,7 +266,7 @@ std::vector<skeleton::RigidTransform> CalibrationBoardPoses(const SynthOptions& 
     os.precision(17);
     os << "frame,t,rx,ry,rz,tx,ty,tz\n";
     for (int f = 0; f < cal_frames; ++f) {
-      const double t = f / o.calibration_fps;
+      const double t = CalibrationFrameTime(o, scene, 0, f);
       board_poses[f] = CalibrationBoardPose(
           o.board, o.calibration_camera_turns ? scene.true_rig : Rig(), t, o.calibration_seconds);
       const Eigen::Vector3d r = RodriguesFromRotation(board_poses[f].rotation);
@@ -372,8 +389,8 @@ int CalibrationSubExposures(const SynthOptions& o, const Scene& scene,
   return std::clamp(1 + static_cast<int>(std::ceil(travel / 0.5)), 1, o.exposure_samples);
 }
 
-// Renders and writes the calibration footage (the board on its path, `board_poses` at the frame
-// times) of camera `c` (counting frames in `done`).
+// Renders and writes the calibration footage (the board on its path, `board_poses` at camera 0's
+// frame times) of camera `c` (counting frames in `done`).
 void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
                               const PlanarObject& board_object,
                               const std::vector<PlanarObject>& backdrop,
@@ -384,9 +401,10 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
   vision::FrameWriter writer(vision::FootagePath((root / "calibration" / stem).string(), o.format),
                              o.format, cam.width(), cam.height(), o.calibration_fps, o.encoding);
   StillLayer still;  // the room, rendered once
-  for (int f = 0; f < cal_frames; ++f) {
+  const int frames = CalibrationFrames(o, scene, static_cast<int>(c), cal_frames);
+  for (int f = 0; f < frames; ++f) {
     ExposureTiming timing;
-    timing.time_s = f / o.calibration_fps;
+    timing.time_s = CalibrationFrameTime(o, scene, static_cast<int>(c), f);
     if (o.calibration_motion_blur && o.exposure_samples > 1 && o.exposure_s > 0.0) {
       timing.exposure_s = o.exposure_s;
       timing.exposure_samples = CalibrationSubExposures(o, scene, board_object, cam, timing.time_s);
@@ -395,7 +413,7 @@ void RenderCalibrationFootage(const SynthOptions& o, const Scene& scene,
     const SceneAtTime scene_at = [&](double t) {
       PlanarObject b = board_object;
       const skeleton::RigidTransform pose =
-          t == timing.time_s
+          t == timing.time_s && c == 0
               ? board_poses[f]
               : CalibrationBoardPose(o.board, o.calibration_camera_turns ? scene.true_rig : Rig(),
                                      t, o.calibration_seconds);
@@ -429,7 +447,8 @@ double RenderFootage(const SynthOptions& o, const Scene& scene, const fs::path& 
       o.textured_background ? TexturedBackdrop(scene.seed) : std::vector<PlanarObject>{};
   int total = 0;
   for (int c = 0; c < nc; ++c) {
-    total += scene.CameraFrames(c) + (o.render_calibration ? cal_frames : 0);
+    total += scene.CameraFrames(c) +
+             (o.render_calibration ? CalibrationFrames(o, scene, c, cal_frames) : 0);
   }
   std::atomic<int> done{0};
   ParallelForOptions parallel;

@@ -8,7 +8,10 @@
 //     frames are decoded in order, and every detection is stored under its (camera, frame) slot,
 //     so the detections do not depend on scheduling. Each frame is copied to a 64-byte aligned
 //     buffer first (OpenCV chooses SIMD code paths by alignment). Frame k of every
-//     camera is taken to show the board at the same instant (synchronized footage).
+//     camera is taken to show the board at the same instant (synchronized footage), unless the
+//     camera's timing is given (CalibrateFootageOptions::timing): then the frames around each
+//     searched reference frame's instant are searched and its views are moved there
+//     (ResampleViews).
 //  2. Intrinsics per camera (CalibrateIntrinsics) from its views, unless fixed intrinsics are
 //     given; cameras run in parallel on fresh threads, each with one Ceres thread.
 //  3. Extrinsics (CalibrateExtrinsics) over all cameras in the requested world frame, unless
@@ -31,6 +34,7 @@
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/detection.h"
 #include "kinetrace/calib/extrinsics.h"
+#include "kinetrace/calib/footage_timing.h"
 #include "kinetrace/calib/intrinsics.h"
 #include "kinetrace/calib/observations.h"
 #include "kinetrace/core/rig.h"
@@ -126,6 +130,15 @@ struct CalibrateFootageOptions {
   // Frame rate (Hz) of footage whose container gives none (image folders); 0 = unknown, then no
   // delay is estimated or corrected for that camera. CalibrateSession: the session's fps.
   double frame_rate_hz = 0.0;
+  // Per camera name: when its calibration frames were exposed, on the clock of the reference
+  // frames f (the searched frames 0, frame_step, …, the world frame board:N) at f / fps (fps:
+  // the camera's footage rate). A camera given a timing other than the identity has the four
+  // frames around each searched frame's instant searched (a cubic through them, no neighbour
+  // frames for the rolling shutter: the cubic gives the corners' velocities) and its views
+  // resampled there; its footage must have a frame rate. Cameras absent: synchronised.
+  // CalibrateSession: the session's calibration_frame_offset, calibration_time_offset_ms and
+  // rate_ratio.
+  std::map<std::string, FootageTiming> timing;
   // Worker threads for detection and per-camera intrinsics (≥ 1; 0 = hardware threads).
   int threads = 1;
   // Called as frames are processed: (frames done, frames expected over all cameras). Calls are
@@ -216,6 +229,26 @@ struct FootageCalibrationResult {
 FootageCalibrationResult CalibrateFootage(const Board& board,
                                           const std::vector<CameraFootage>& footage,
                                           const CalibrateFootageOptions& options = {});
+
+// Every camera's board views in every frame_step-th frame of its own footage (frame numbers its
+// own; no world-frame retry, no neighbour frames, timing and fixed intrinsics ignored), with
+// what the footage is: the input of synchronising calibration footage (reconstruct/
+// calibration_sync.h). Detection as CalibrateFootage's step 1 (options.detection, threads,
+// progress). Throws as CalibrateFootage for footage that cannot be read.
+struct FootageBoardViews {
+  std::vector<std::vector<ViewObservation>> views;  // per camera, ascending frame
+  std::vector<int> frames;                          // frames read per camera
+  std::vector<double> fps;                          // per camera (Hz; 0 = unknown)
+  std::vector<int> width, height;                   // per camera (px)
+  double seconds = 0.0;                             // wall time
+};
+FootageBoardViews DetectFootageBoards(const Board& board, const std::vector<CameraFootage>& footage,
+                                      const CalibrateFootageOptions& options);
+
+// The session's calibration footage (every camera's, in session order) and its board file;
+// throws kt::Error (kBadInput naming the session) when there is no board or a camera has no
+// calibration footage.
+std::vector<CameraFootage> SessionCalibrationFootage(const Session& session);
 
 // The line delays (s per row) of `rig`'s cameras that have one, by camera name
 // (CalibrateFootageOptions::line_delays_s).

@@ -27,6 +27,9 @@
 //   rate_ratio = 1.0                    # the camera's actual frame rate over fps (0.95…1.05;
 //                                       # 59.94 Hz footage in a 60 Hz session: 0.999): frame k
 //                                       # at (k / rate_ratio − frame_offset) / fps + time_offset
+//   calibration_frame_offset = 0        # the same for the calibration footage (a recording of
+//   calibration_time_offset_ms = 0.0    # its own), on the first camera's calibration clock;
+//                                       # rate_ratio applies to it too
 //   timestamps = "trial/cam_0_times.csv"  # optional: exposure time of every trial frame
 //                                       # (CSV column time_s, s; reference frame f at f / fps)
 //                                       # instead of frame_offset: cameras at other or varying
@@ -90,6 +93,12 @@ struct SessionCamera {
   // The camera's actual frame rate over the session's fps: frame k is exposed at reference time
   // (k / rate_ratio − frame_offset) / fps + time_offset_s. Excludes timestamps.
   double rate_ratio = 1.0;
+  // The calibration footage's timing: its frame k is exposed at (k / rate_ratio −
+  // calibration_frame_offset) / fps_c + calibration_time_offset_s on the clock whose frame f is
+  // the first camera's calibration frame f (fps_c: the calibration footage's rate; rate_ratio as
+  // above, 1 with timestamps).
+  int calibration_frame_offset = 0;
+  double calibration_time_offset_s = 0.0;
 };
 
 struct SessionTag {

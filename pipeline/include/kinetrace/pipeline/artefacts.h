@@ -25,6 +25,7 @@ namespace kt::pipeline {
 enum class Artefact {
   kCalibration = 0,       // calibration.toml: the rig used (anipose TOML, metres)
   kCalibrationReport,     // calibration_report.json (calib::WriteCalibrationReport)
+  kCalibrationSync,       // calibration_sync.json: the calibration footage's timing ([sync] auto)
   kLandmarksRaw,          // landmarks_raw.c3d (mm; residuals, camera masks)
   kResiduals,             // residuals.csv: the observation table
   kReconstructReport,     // reconstruct.json (reconstruct::WriteReconstructionReport)

@@ -44,10 +44,15 @@ struct CalibrateStageResult {
   bool ok = true;             // footage: the calibration's own verdict; a given file: true
   std::size_t cameras = 0;
   std::string summary;  // one line in words
+  // [sync] auto with calibration footage: the calibration footage's timing found first
+  // (reconstruct::SyncCalibrationFootage), also written to kCalibrationSync.
+  std::optional<reconstruct::SyncResult> calibration_sync;
 };
 
 // Throws kt::Error (kBadInput) when the session's calibration file lacks a session camera, or
-// there is neither a calibration file nor a board with calibration footage for every camera.
+// there is neither a calibration file nor a board with calibration footage for every camera, or
+// (calibrating from footage with [sync] auto) when a camera's calibration footage cannot be
+// synchronised, naming it.
 CalibrateStageResult CalibrateStage(const Session& session, const ArtefactLayout& layout,
                                     const CalibrateStageOptions& options);
 

@@ -16,8 +16,9 @@
 //     key) scores its distance (px, capped at cap_px): seen by two or more of the synchronised
 //     cameras, the reprojection distance of its triangulation from them; by one, its epipolar
 //     (Sampson) distance, for a tag corner at least the error of its triangulated side against
-//     the tag size. The agreement is the mean capped distance; with enough points seen by two or
-//     more cameras, only those count. A camera is taken next when it shares the most points with
+//     the tag size. The agreement is the mean capped distance; where enough points seen by two or
+//     more cameras are the norm (at half the candidates with enough points, or more), only those
+//     count. A camera is taken next when it shares the most points with
 //     the cameras already synchronised, so a camera that sees no point with the reference is
 //     reached through another.
 //  2. Sub-frame and rate: in windows of window_s, the offset that minimises the mean capped
@@ -110,7 +111,7 @@ struct CameraSync {
   int frame_offset = 0;     // see the timing model above
   double time_offset_s = 0.0;
   double rate_ratio = 1.0;
-  double time_offset_se_s = 0.0;  // standard error of the time of frame 0 (s)
+  double time_offset_se_s = 0.0;  // standard error of the time of frame 0 (s; NaN: one window)
   double rate_se_ppm = 0.0;       // standard error of rate_ratio (ppm; 0 when not fitted)
   bool rate_fitted = false;
   std::vector<int> repeated_frames;  // camera frames that repeat the previous frame's instant

@@ -16,6 +16,10 @@
 //   start_offset_s=S     the camera's trial video starts S s (±10) after camera 0's and stops
 //                        with it (one recording per take; S < 0: it started earlier): its
 //                        frame k is exposed at S + k / (its actual rate); claimed: synchronous
+//   calibration_start_offset_s=S
+//                        the camera's calibration video starts S s (±10) after camera 0's and
+//                        stops with it (a recording of its own, at the same clock rate as the
+//                        trial's); claimed: synchronous
 //   fps_actual=F         the camera's clock runs at F Hz (within ±5 % of its nominal rate)
 //                        while its container says the nominal rate
 //   drift_ppm=P          the camera's clock runs P ppm (±10000) fast: its actual rate is
@@ -49,6 +53,7 @@ struct Fault {
     kBias,
     kTimeOffset,
     kStartOffset,
+    kCalibrationStartOffset,
     kFpsActual,
     kDriftPpm,
     kPixelNoise,
@@ -70,10 +75,10 @@ struct Fault {
   // kCameraBias (bias_px), kTimeOffset (time_offset_ms, start_offset_s, fps_actual,
   // drift_ppm), kDistortion (omit_distortion), kCameraNoise (noise_px),
   // kOutliers; nullopt for faults that are none of its kinds (claimed intrinsics off, drops,
-  // occlusion).
+  // occlusion, the calibration footage's start).
   std::optional<reconstruct::ErrorKind> ExpectedKind() const;
   // The category recorded in truth/faults.json: reconstruct::ToString(ExpectedKind()) where
-  // there is one, else "intrinsics", "dropped_frames" or "occlusion".
+  // there is one, else "intrinsics", "dropped_frames", "occlusion" or "calibration_timing".
   std::string Category() const;
 };
 

@@ -105,6 +105,10 @@ struct Scene {
   std::vector<double> time_offset_s;
   // Per camera: its actual frame rate over camera_fps (the container's): fps_actual, drift_ppm.
   std::vector<double> clock_rate;
+  // Per camera: its calibration recording's start (s) on camera 0's calibration clock
+  // (calibration_start_offset_s relative to camera 0's): calibration frame f is exposed at
+  // calibration_start_s + f / (calibration fps · clock_rate).
+  std::vector<double> calibration_start_s;
   // Per camera: rolling-shutter line delay (s per row; 0 = global shutter). The capture time is
   // the exposure centre of the middle row; row r is exposed (r − (height − 1)/2)·delay later.
   std::vector<double> line_delay_s;

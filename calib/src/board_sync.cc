@@ -1,0 +1,514 @@
+#include "kinetrace/calib/board_sync.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <optional>
+
+#include "calib_internal.h"
+#include "kinetrace/calib/footage_timing.h"
+#include "kinetrace/core/error.h"
+#include "kinetrace/core/units.h"
+
+namespace kt::calib {
+namespace {
+
+using internal::Pose;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// One camera's board poses by own frame (std::nullopt where it saw no usable board).
+using PoseTrack = std::vector<std::optional<Pose>>;
+
+PoseTrack PosesOf(const Board& board, const Camera& cam, const std::vector<ViewObservation>& views,
+                  int min_corners) {
+  std::map<int, Eigen::Vector3d> points;
+  for (const Board::Corner& c : board.Corners()) points.emplace(c.id, c.position);
+  int last = -1;
+  for (const ViewObservation& v : views) last = std::max(last, v.frame);
+  PoseTrack track(static_cast<std::size_t>(last + 1));
+  for (const ViewObservation& v : views) {
+    if (v.frame < 0 || static_cast<int>(v.corner_ids.size()) < min_corners) continue;
+    std::vector<Eigen::Vector3d> object;
+    std::vector<Eigen::Vector2d> pixels;
+    for (std::size_t i = 0; i < v.corner_ids.size(); ++i) {
+      const auto p = points.find(v.corner_ids[i]);
+      if (p == points.end()) continue;
+      object.push_back(p->second);
+      pixels.push_back(v.pixels[i]);
+    }
+    if (static_cast<int>(object.size()) < min_corners) continue;
+    track[v.frame] = internal::SolveBoardPose(cam, object, pixels);
+  }
+  return track;
+}
+
+// The result of searching one camera's offset against one placed camera.
+struct PairSearch {
+  std::vector<int> offsets;
+  std::vector<double> curve;
+  std::vector<int> pairs;  // frames seen together per candidate
+  int best = -1;           // index into offsets (−1: no candidate had enough pairs)
+};
+
+// Scores the frames paired at one candidate (B's frame k with A's k − d): the mean capped
+// distance (px) in A's image of the outline under A's pose and under B's moved by the best of
+// the hypotheses.
+double ScorePairs(const std::vector<std::pair<const Pose*, const Pose*>>& pairs,
+                  const Camera& cam_a, const std::vector<Eigen::Vector3d>& outline,
+                  const BoardOffsetOptions& o) {
+  const int n = static_cast<int>(pairs.size());
+  // A's projections of the outline, once per pair.
+  std::vector<std::array<Eigen::Vector2d, 4>> seen(n);
+  std::vector<char> valid(n, 1);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 4; ++k) {
+      const auto px = cam_a.ProjectCamera(pairs[i].first->R * outline[k] + pairs[i].first->t);
+      if (!px) {
+        valid[i] = 0;
+        break;
+      }
+      seen[i][k] = *px;
+    }
+  }
+  const int h = std::min(o.hypotheses, n);
+  double best = std::numeric_limits<double>::infinity();
+  for (int j = 0; j < h; ++j) {
+    const int at = static_cast<int>((static_cast<long>(j) * n) / h);
+    // X = T_A · T_B⁻¹ (camera B → camera A).
+    const Pose X = *pairs[at].first * pairs[at].second->Inverse();
+    double sum = 0.0;
+    for (int i = 0; i < n && sum < best * n; ++i) {
+      if (!valid[i]) {
+        sum += o.cap_px;
+        continue;
+      }
+      const Pose moved = X * *pairs[i].second;
+      double d = 0.0;
+      for (int k = 0; k < 4; ++k) {
+        const auto px = cam_a.ProjectCamera(moved.R * outline[k] + moved.t);
+        d += px ? (*px - seen[i][k]).norm() : o.cap_px;
+      }
+      sum += std::min(o.cap_px, d / 4.0);
+    }
+    best = std::min(best, sum / n);
+  }
+  return best;
+}
+
+PairSearch SearchPair(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                      const std::vector<Eigen::Vector3d>& outline, const BoardOffsetOptions& o) {
+  PairSearch s;
+  const int span = static_cast<int>(std::lround(o.max_offset_s * o.fps));
+  for (int d = -span; d <= span; ++d) {
+    std::vector<int> frames;  // B's frames k with A's k − d
+    for (int k = std::max(0, d); k < static_cast<int>(b.size()); ++k) {
+      const int j = k - d;
+      if (j >= static_cast<int>(a.size())) break;
+      if (b[k] && a[j]) frames.push_back(k);
+    }
+    s.offsets.push_back(d);
+    s.pairs.push_back(static_cast<int>(frames.size()));
+    if (static_cast<int>(frames.size()) < o.min_pairs) {
+      s.curve.push_back(kNaN);
+      continue;
+    }
+    const int m = std::min(o.max_pairs, static_cast<int>(frames.size()));
+    std::vector<std::pair<const Pose*, const Pose*>> pairs;
+    for (int i = 0; i < m; ++i) {
+      const int k = frames[(static_cast<long>(i) * frames.size()) / m];
+      pairs.push_back({&*a[k - d], &*b[k]});
+    }
+    s.curve.push_back(ScorePairs(pairs, cam_a, outline, o));
+    const int idx = static_cast<int>(s.curve.size()) - 1;
+    if (s.best < 0 || s.curve[idx] < s.curve[s.best]) s.best = idx;
+  }
+  return s;
+}
+
+// The pose of `track` at fractional frame k + u (|u| ≤ 1): rotation and translation interpolated
+// between the two frames around it (geodesically, linearly); std::nullopt where one is missing.
+std::optional<Pose> PoseAt(const PoseTrack& track, int k, double u) {
+  const int lo = u >= 0.0 ? k : k - 1;
+  const double w = u >= 0.0 ? u : 1.0 + u;
+  if (lo < 0 || lo + 1 >= static_cast<int>(track.size()) || !track[lo] || !track[lo + 1]) {
+    return std::nullopt;
+  }
+  const Pose& a = *track[lo];
+  const Pose& b = *track[lo + 1];
+  const Eigen::AngleAxisd step(a.R.transpose() * b.R);
+  Pose p;
+  p.R = a.R * Eigen::AngleAxisd(w * step.angle(), step.axis()).toRotationMatrix();
+  p.t = (1.0 - w) * a.t + w * b.t;
+  return p;
+}
+
+// The sub-frame rest u (frames, within ±1) of camera B against A at integer offset d: B's
+// position k + u pairs with A's frame k − d. The mean capped distance (ScorePairs) on a grid of
+// steps of 0.05 frame, refined by the parabola through the best and its neighbours.
+double SubFrameRest(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                    const std::vector<Eigen::Vector3d>& outline, int d,
+                    const BoardOffsetOptions& o) {
+  std::vector<int> frames;  // B's frames k with A's k − d and B's neighbours on both sides
+  for (int k = std::max(1, d); k + 1 < static_cast<int>(b.size()); ++k) {
+    const int j = k - d;
+    if (j >= static_cast<int>(a.size())) break;
+    if (a[j] && b[k - 1] && b[k] && b[k + 1]) frames.push_back(k);
+  }
+  if (static_cast<int>(frames.size()) < o.min_pairs) return 0.0;
+  const int m = std::min(o.max_pairs, static_cast<int>(frames.size()));
+  constexpr int kSteps = 20;  // per frame
+  std::vector<double> score;
+  for (int i = -kSteps; i <= kSteps; ++i) {
+    const double u = static_cast<double>(i) / kSteps;
+    std::vector<Pose> moved;
+    std::vector<const Pose*> seen;
+    for (int q = 0; q < m; ++q) {
+      const int k = frames[(static_cast<long>(q) * frames.size()) / m];
+      const std::optional<Pose> p = PoseAt(b, k, u);
+      if (!p) continue;
+      moved.push_back(*p);
+      seen.push_back(&*a[k - d]);
+    }
+    std::vector<std::pair<const Pose*, const Pose*>> pairs;
+    for (std::size_t q = 0; q < moved.size(); ++q) pairs.push_back({seen[q], &moved[q]});
+    score.push_back(pairs.empty() ? std::numeric_limits<double>::infinity()
+                                  : ScorePairs(pairs, cam_a, outline, o));
+  }
+  const int best = static_cast<int>(std::min_element(score.begin(), score.end()) - score.begin());
+  double u = static_cast<double>(best - kSteps) / kSteps;
+  if (best > 0 && best + 1 < static_cast<int>(score.size())) {
+    const double l = score[best - 1], c = score[best], r = score[best + 1];
+    const double den = l - 2.0 * c + r;
+    if (den > 0.0) u += 0.5 * (l - r) / den / kSteps;
+  }
+  return std::clamp(u, -1.0, 1.0);
+}
+
+// One window's timing: its pairs' mean reference time and the time offset (s) at which they
+// agree best.
+struct TimingWindow {
+  double centre_s = 0.0;
+  double offset_s = 0.0;
+};
+
+// The time offset (s) at which camera B's poses, interpolated at reference times `times` (A's
+// frames `a_frames`) with frame offset `off` and rate 1, agree best with A's: a grid of 0.05
+// frame within ±1 frame of `start` (s), refined by the parabola through the best.
+double BestLocalOffset(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                       const std::vector<Eigen::Vector3d>& outline,
+                       const std::vector<double>& times, const std::vector<int>& a_frames, int off,
+                       double start, const BoardOffsetOptions& o) {
+  constexpr int kSteps = 20;  // per frame
+  std::vector<double> score;
+  for (int i = -kSteps; i <= kSteps; ++i) {
+    const double tau = start + static_cast<double>(i) / (kSteps * o.fps);
+    std::vector<Pose> moved;
+    std::vector<const Pose*> seen;
+    for (std::size_t q = 0; q < times.size(); ++q) {
+      const double p = o.fps * (times[q] - tau) + off;
+      const int k = static_cast<int>(std::floor(p));
+      const std::optional<Pose> pose = PoseAt(b, k, p - k);
+      if (!pose) continue;
+      moved.push_back(*pose);
+      seen.push_back(&*a[a_frames[q]]);
+    }
+    std::vector<std::pair<const Pose*, const Pose*>> pairs;
+    for (std::size_t q = 0; q < moved.size(); ++q) pairs.push_back({seen[q], &moved[q]});
+    score.push_back(static_cast<int>(pairs.size()) * 2 < static_cast<int>(times.size())
+                        ? std::numeric_limits<double>::infinity()
+                        : ScorePairs(pairs, cam_a, outline, o));
+  }
+  const int best = static_cast<int>(std::min_element(score.begin(), score.end()) - score.begin());
+  double step = static_cast<double>(best - kSteps);
+  if (best > 0 && best + 1 < static_cast<int>(score.size()) && std::isfinite(score[best - 1]) &&
+      std::isfinite(score[best + 1])) {
+    const double l = score[best - 1], c = score[best], r = score[best + 1];
+    const double den = l - 2.0 * c + r;
+    if (den > 0.0) step += 0.5 * (l - r) / den;
+  }
+  return start + step / (kSteps * o.fps);
+}
+
+// Least squares of the windows' offsets on their centres (with a slope when `slope`), windows
+// beyond 3 robust sigmas of the first fit left out of the second: δ(t) = a + b·t; the standard
+// error of δ at `at` (s) and of b (NaN without more windows than parameters).
+struct OffsetLine {
+  double a = 0.0, b = 0.0, se_at = 0.0, se_b = 0.0;
+  bool slope = false;
+};
+OffsetLine FitOffsets(const std::vector<TimingWindow>& ws, bool slope, double at) {
+  std::vector<bool> keep(ws.size(), true);
+  OffsetLine fit;
+  for (int pass = 0; pass < 2; ++pass) {
+    double n = 0, st = 0, sd = 0, stt = 0, std_ = 0;
+    for (std::size_t i = 0; i < ws.size(); ++i) {
+      if (!keep[i]) continue;
+      n += 1;
+      st += ws[i].centre_s;
+      sd += ws[i].offset_s;
+      stt += ws[i].centre_s * ws[i].centre_s;
+      std_ += ws[i].centre_s * ws[i].offset_s;
+    }
+    fit = OffsetLine{};
+    const double tm = st / n, dm = sd / n, stt_c = stt - n * tm * tm;
+    fit.slope = slope && n >= 3 && stt_c > 0.0;
+    if (fit.slope) {
+      fit.b = (std_ - n * tm * dm) / stt_c;
+      fit.a = dm - fit.b * tm;
+    } else {
+      fit.a = dm;
+    }
+    std::vector<double> absres;
+    double ss = 0.0;
+    for (std::size_t i = 0; i < ws.size(); ++i) {
+      const double r = ws[i].offset_s - fit.a - fit.b * ws[i].centre_s;
+      if (keep[i]) ss += r * r;
+      absres.push_back(std::abs(r));
+    }
+    const int p = fit.slope ? 2 : 1;
+    const double sigma = n > p ? std::sqrt(ss / (n - p)) : kNaN;
+    fit.se_at = fit.slope ? sigma * std::sqrt(1.0 / n + (at - tm) * (at - tm) / stt_c)
+                          : sigma / std::sqrt(n);
+    fit.se_b = fit.slope ? sigma / std::sqrt(stt_c) : 0.0;
+    if (pass == 1 || ws.size() < 4) break;
+    std::vector<double> sorted = absres;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double limit = 3.0 * 1.4826 * sorted[sorted.size() / 2];
+    if (!(limit > 0.0)) break;
+    int kept = 0;
+    for (std::size_t i = 0; i < ws.size(); ++i) kept += (keep[i] = absres[i] <= limit);
+    if (kept < 2) break;
+  }
+  return fit;
+}
+
+// Refines camera B's timing (`b_out`, placed against camera a of final timing `a_timing`): see
+// the file comment.
+void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                  const std::vector<Eigen::Vector3d>& outline, const BoardOffset& a_timing,
+                  const BoardOffsetOptions& o, BoardOffset* b_out) {
+  const FootageTiming ta{a_timing.frame_offset, a_timing.time_offset_s, a_timing.rate_ratio};
+  const FootageTiming tb{b_out->frame_offset, b_out->time_offset_s, 1.0};
+  // A's frames with poses at whose instants B has poses within a frame on either side.
+  std::vector<double> times;
+  std::vector<int> frames;
+  for (int j = 0; j < static_cast<int>(a.size()); ++j) {
+    if (!a[j]) continue;
+    const double t = ta.ReferenceFrameOf(j, o.fps) / o.fps;
+    const int k = static_cast<int>(std::floor(tb.FrameAt(t * o.fps, o.fps)));
+    if (k < 1 || k + 2 >= static_cast<int>(b.size())) continue;
+    if (b[k - 1] && b[k] && b[k + 1] && b[k + 2]) {
+      times.push_back(t);
+      frames.push_back(j);
+    }
+  }
+  std::vector<TimingWindow> windows;
+  std::size_t begin = 0;
+  while (begin < times.size()) {
+    std::size_t end = begin;
+    while (end < times.size() && times[end] < times[begin] + o.window_s) ++end;
+    if (2 * static_cast<int>(end - begin) >= o.min_pairs) {
+      const std::vector<double> wt(times.begin() + begin, times.begin() + end);
+      const std::vector<int> wf(frames.begin() + begin, frames.begin() + end);
+      TimingWindow w;
+      for (const double t : wt) w.centre_s += t / static_cast<double>(wt.size());
+      // The current timing's offset at the window (rate 1: the step-3 estimate).
+      w.offset_s = BestLocalOffset(a, b, cam_a, outline, wt, wf, b_out->frame_offset,
+                                   b_out->time_offset_s, o);
+      windows.push_back(w);
+    }
+    begin = end;
+  }
+  b_out->windows = static_cast<int>(windows.size());
+  if (windows.empty()) {
+    b_out->time_offset_se_s = kNaN;
+    return;
+  }
+  const double span = windows.back().centre_s - windows.front().centre_s;
+  const bool slope = o.estimate_rate && windows.size() >= 3 && span >= o.min_rate_span_s;
+  const double off_s = b_out->frame_offset / o.fps;
+  // The local offset δ(t) = (1 − r)(t + off/fps) + r·τ: at t = −off/fps it is r·τ.
+  OffsetLine line = FitOffsets(windows, slope, -off_s);
+  if (line.slope && !(std::abs(line.b) >= 3.0 * line.se_b)) {
+    line = FitOffsets(windows, false, -off_s);
+  }
+  const double r = 1.0 - line.b;
+  double tau = (line.a - line.b * off_s) / r;
+  const int whole = static_cast<int>(std::lround(tau * o.fps));
+  b_out->frame_offset += whole;
+  tau -= whole / o.fps;
+  b_out->time_offset_s = tau;
+  b_out->rate_ratio = r;
+  b_out->rate_fitted = line.slope;
+  b_out->time_offset_se_s = line.se_at / r;
+  b_out->rate_se_ppm = line.slope ? 1e6 * line.se_b : 0.0;
+}
+
+// Status, rivals and message of a search of camera `name` against `other`.
+void Judge(const PairSearch& s, const std::string& name, const std::string& other,
+           const BoardOffsetOptions& o, BoardOffset* out) {
+  out->candidate_offsets = s.offsets;
+  out->curve_px = s.curve;
+  out->rivals.clear();
+  if (s.best < 0) {
+    out->status = BoardOffsetStatus::kNoOverlap;
+    out->message = name + " sees the board together with " + other + " in fewer than " +
+                   std::to_string(o.min_pairs) + " frames at every offset within ±" +
+                   FormatNumber(o.max_offset_s) + " s";
+    return;
+  }
+  std::vector<double> finite;
+  for (double v : s.curve) {
+    if (std::isfinite(v)) finite.push_back(v);
+  }
+  std::nth_element(finite.begin(), finite.begin() + finite.size() / 2, finite.end());
+  const double median = finite[finite.size() / 2];
+  const double best = s.curve[s.best];
+  out->frame_offset = s.offsets[s.best];
+  out->pairs = s.pairs[s.best];
+  out->agreement_px = best;
+  const double depth = median - best;
+  if (finite.size() < 5 || depth < o.min_depth_fraction * median) {
+    out->status = BoardOffsetStatus::kInsufficient;
+    out->message = name + ": no offset against " + other +
+                   " agrees distinctly better than the others (best " + FormatNumber(best) +
+                   " px at " + std::to_string(out->frame_offset) + " frames, median " +
+                   FormatNumber(median) +
+                   " px): the board moves too little, or too few frames "
+                   "are seen together";
+    return;
+  }
+  std::vector<std::pair<double, int>> minima;
+  const int n = static_cast<int>(s.curve.size());
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(s.curve[i]) || std::abs(i - s.best) <= 2) continue;
+    const double left = i > 0 && std::isfinite(s.curve[i - 1]) ? s.curve[i - 1] : kNaN;
+    const double right = i + 1 < n && std::isfinite(s.curve[i + 1]) ? s.curve[i + 1] : kNaN;
+    if ((std::isfinite(left) && left < s.curve[i]) || (std::isfinite(right) && right < s.curve[i]))
+      continue;
+    if (s.curve[i] - best < o.ambiguity_fraction * depth) minima.push_back({s.curve[i], i});
+  }
+  if (!minima.empty()) {
+    std::sort(minima.begin(), minima.end());
+    out->status = BoardOffsetStatus::kAmbiguous;
+    out->rivals.push_back(out->frame_offset);
+    std::string list = std::to_string(out->frame_offset);
+    for (const auto& [v, i] : minima) {
+      out->rivals.push_back(s.offsets[i]);
+      list += ", " + std::to_string(s.offsets[i]);
+    }
+    out->message = name + ": several offsets against " + other +
+                   " agree about equally well (frames " + list +
+                   "): the board's motion repeats; wave it irregularly";
+    return;
+  }
+  out->status = BoardOffsetStatus::kFound;
+  out->message = name + ": " + std::to_string(out->frame_offset) + " frames against " + other +
+                 " (" + std::to_string(out->pairs) + " frames seen together, " +
+                 FormatNumber(best) + " px against a median of " + FormatNumber(median) + " px)";
+}
+
+}  // namespace
+
+std::string_view ToString(BoardOffsetStatus status) {
+  switch (status) {
+    case BoardOffsetStatus::kReference:
+      return "reference";
+    case BoardOffsetStatus::kFound:
+      return "found";
+    case BoardOffsetStatus::kAmbiguous:
+      return "ambiguous";
+    case BoardOffsetStatus::kNoOverlap:
+      return "no_overlap";
+    case BoardOffsetStatus::kInsufficient:
+      return "insufficient";
+  }
+  return "unknown";
+}
+
+std::vector<BoardOffset> EstimateBoardOffsets(
+    const Board& board, const std::vector<Camera>& cameras,
+    const std::vector<std::vector<ViewObservation>>& views, const BoardOffsetOptions& o) {
+  const int n = static_cast<int>(cameras.size());
+  if (static_cast<int>(views.size()) != n) {
+    throw Error::Usage("board sync: " + std::to_string(views.size()) + " view lists for " +
+                       std::to_string(n) + " cameras");
+  }
+  if (!(o.fps > 0.0) || !(o.max_offset_s > 0.0) || !(o.cap_px > 0.0)) {
+    throw Error::Usage("board sync: fps, max_offset_s and cap_px must be positive");
+  }
+  if (o.reference < 0 || o.reference >= n) {
+    throw Error::Usage("board sync: reference camera " + std::to_string(o.reference) +
+                       " out of range");
+  }
+  const double w = board.Width(), h = board.Height();
+  const std::vector<Eigen::Vector3d> outline = {{0, 0, 0}, {w, 0, 0}, {w, h, 0}, {0, h, 0}};
+  std::vector<PoseTrack> tracks;
+  for (int c = 0; c < n; ++c) tracks.push_back(PosesOf(board, cameras[c], views[c], o.min_corners));
+
+  std::vector<BoardOffset> out(n);
+  for (int c = 0; c < n; ++c) out[c].name = cameras[c].name();
+  std::vector<bool> placed(n, false);
+  placed[o.reference] = true;
+  out[o.reference].status = BoardOffsetStatus::kReference;
+  out[o.reference].message = out[o.reference].name + ": the reference";
+  // Searches of camera b against camera a, computed once.
+  std::map<std::pair<int, int>, PairSearch> searches;
+  auto search = [&](int b, int a) -> const PairSearch& {
+    auto it = searches.find({b, a});
+    if (it == searches.end()) {
+      it = searches
+               .emplace(std::make_pair(b, a),
+                        SearchPair(tracks[a], tracks[b], cameras[a], outline, o))
+               .first;
+    }
+    return it->second;
+  };
+  while (true) {
+    // The unplaced camera with the most frames seen together at a clear offset.
+    int best_b = -1, best_a = -1, best_pairs = -1;
+    BoardOffset best_result;
+    for (int b = 0; b < n; ++b) {
+      if (placed[b]) continue;
+      for (int a = 0; a < n; ++a) {
+        if (!placed[a]) continue;
+        BoardOffset r = out[b];
+        Judge(search(b, a), out[b].name, out[a].name, o, &r);
+        if (r.status != BoardOffsetStatus::kFound) {
+          // Keep the most informative failure against the reference first.
+          if (a == o.reference || out[b].message.empty()) out[b] = r;
+          continue;
+        }
+        if (r.pairs > best_pairs) {
+          best_pairs = r.pairs;
+          best_b = b;
+          best_a = a;
+          best_result = r;
+        }
+      }
+    }
+    if (best_b < 0) break;
+    best_result.placed_against = best_a;
+    // B's position p_B = p_A + d + u at any reference frame: its frame offset adds d, its
+    // time offset takes u (frames) off, kept within half a frame by the integer part.
+    const double u = SubFrameRest(tracks[best_a], tracks[best_b], cameras[best_a], outline,
+                                  best_result.frame_offset, o);
+    double rest = out[best_a].time_offset_s * o.fps - u;  // frames
+    const int whole = static_cast<int>(std::lround(rest));
+    rest -= whole;
+    best_result.frame_offset += out[best_a].frame_offset - whole;
+    best_result.time_offset_s = rest / o.fps;
+    RefineTiming(tracks[best_a], tracks[best_b], cameras[best_a], outline, out[best_a], o,
+                 &best_result);
+    best_result.message += "; frame_offset " + std::to_string(best_result.frame_offset) +
+                           ", time_offset " + FormatNumber(1e3 * best_result.time_offset_s) +
+                           " ms, rate_ratio " + FormatNumber(best_result.rate_ratio) + " (" +
+                           std::to_string(best_result.windows) + " window(s))";
+    out[best_b] = best_result;
+    placed[best_b] = true;
+  }
+  return out;
+}
+
+}  // namespace kt::calib
