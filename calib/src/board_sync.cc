@@ -1,6 +1,7 @@
 #include "kinetrace/calib/board_sync.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -77,6 +78,9 @@ double ScorePairs(const std::vector<std::pair<const Pose*, const Pose*>>& pairs,
     const int at = static_cast<int>((static_cast<long>(j) * n) / h);
     // X = T_A · T_B⁻¹ (camera B → camera A).
     const Pose X = *pairs[at].first * pairs[at].second->Inverse();
+    // B's centre in A's frame is t_X: two cameras cannot stand in one place (a board moved the
+    // same way in front of each camera in turn pairs them so at a wrong offset).
+    if (X.t.norm() < o.min_baseline_m) continue;
     double sum = 0.0;
     for (int i = 0; i < n && sum < best * n; ++i) {
       if (!valid[i]) {
@@ -119,70 +123,129 @@ PairSearch SearchPair(const PoseTrack& a, const PoseTrack& b, const Camera& cam_
       const int k = frames[(static_cast<long>(i) * frames.size()) / m];
       pairs.push_back({&*a[k - d], &*b[k]});
     }
-    s.curve.push_back(ScorePairs(pairs, cam_a, outline, o));
+    const double v = ScorePairs(pairs, cam_a, outline, o);  // ∞: no hypothesis
+    s.curve.push_back(std::isfinite(v) ? v : kNaN);
     const int idx = static_cast<int>(s.curve.size()) - 1;
-    if (s.best < 0 || s.curve[idx] < s.curve[s.best]) s.best = idx;
+    if (std::isfinite(v) && (s.best < 0 || v < s.curve[s.best])) s.best = idx;
   }
   return s;
 }
 
-// The pose of `track` at fractional frame k + u (|u| ≤ 1): rotation and translation interpolated
-// between the two frames around it (geodesically, linearly); std::nullopt where one is missing.
-std::optional<Pose> PoseAt(const PoseTrack& track, int k, double u) {
-  const int lo = u >= 0.0 ? k : k - 1;
-  const double w = u >= 0.0 ? u : 1.0 + u;
-  if (lo < 0 || lo + 1 >= static_cast<int>(track.size()) || !track[lo] || !track[lo + 1]) {
-    return std::nullopt;
+// Weights on frames ⌊p⌋ − 1 … ⌊p⌋ + 2 that interpolate a track at fractional frame p exactly for
+// motion up to quadratic in time and with the same noise gain Σw² = 41/64 at every p: the cubic's
+// (Lagrange) weights plus λ·(−1, 3, −3, 1), λ solving Σw² = 41/64 (the cubic's own gain at the
+// midpoint, the largest of its least gains along that direction). Plain interpolation averages
+// the noise of its frames by an amount that depends on p (by half at the midpoint): agreement
+// measures, which include the noise, would then draw every sub-frame offset to the midpoint.
+std::array<double, 4> EvenNoiseWeights(double u) {
+  const std::array<double, 4> cubic = {
+      -u * (u - 1.0) * (u - 2.0) / 6.0, (u + 1.0) * (u - 1.0) * (u - 2.0) / 2.0,
+      -(u + 1.0) * u * (u - 2.0) / 2.0, (u + 1.0) * u * (u - 1.0) / 6.0};
+  const std::array<double, 4> v = {-1.0, 3.0, -3.0, 1.0};
+  constexpr double kGain = 41.0 / 64.0;
+  double g = 0.0, cv = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    g += cubic[i] * cubic[i];
+    cv += cubic[i] * v[i];
   }
-  const Pose& a = *track[lo];
-  const Pose& b = *track[lo + 1];
-  const Eigen::AngleAxisd step(a.R.transpose() * b.R);
-  Pose p;
-  p.R = a.R * Eigen::AngleAxisd(w * step.angle(), step.axis()).toRotationMatrix();
-  p.t = (1.0 - w) * a.t + w * b.t;
-  return p;
+  // 20·λ² + 2·cv·λ + (g − kGain) = 0, the root nearer 0.
+  const double disc = std::max(0.0, 4.0 * cv * cv - 80.0 * (g - kGain));
+  const double r1 = (-2.0 * cv + std::sqrt(disc)) / 40.0, r2 = (-2.0 * cv - std::sqrt(disc)) / 40.0;
+  const double lambda = std::abs(r1) < std::abs(r2) ? r1 : r2;
+  std::array<double, 4> w;
+  for (int i = 0; i < 4; ++i) w[i] = cubic[i] + lambda * v[i];
+  return w;
 }
 
-// The sub-frame rest u (frames, within ±1) of camera B against A at integer offset d: B's
-// position k + u pairs with A's frame k − d. The mean capped distance (ScorePairs) on a grid of
-// steps of 0.05 frame, refined by the parabola through the best and its neighbours.
-double SubFrameRest(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
-                    const std::vector<Eigen::Vector3d>& outline, int d,
-                    const BoardOffsetOptions& o) {
-  std::vector<int> frames;  // B's frames k with A's k − d and B's neighbours on both sides
-  for (int k = std::max(1, d); k + 1 < static_cast<int>(b.size()); ++k) {
-    const int j = k - d;
-    if (j >= static_cast<int>(a.size())) break;
-    if (a[j] && b[k - 1] && b[k] && b[k + 1]) frames.push_back(k);
+// The pose of `track` at fractional frame p from frames ⌊p⌋ − 1 … ⌊p⌋ + 2 (EvenNoiseWeights;
+// rotations combined in the tangent space at frame ⌊p⌋'s); std::nullopt where one is missing.
+std::optional<Pose> PoseAt(const PoseTrack& track, double p) {
+  const int k = static_cast<int>(std::floor(p));
+  if (k - 1 < 0 || k + 2 >= static_cast<int>(track.size())) return std::nullopt;
+  for (int i = k - 1; i <= k + 2; ++i) {
+    if (!track[i]) return std::nullopt;
   }
-  if (static_cast<int>(frames.size()) < o.min_pairs) return 0.0;
-  const int m = std::min(o.max_pairs, static_cast<int>(frames.size()));
+  const std::array<double, 4> w = EvenNoiseWeights(p - k);
+  const Pose& base = *track[k];
+  Eigen::Vector3d omega = Eigen::Vector3d::Zero(), t = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 4; ++i) {
+    const Pose& q = *track[k - 1 + i];
+    const Eigen::AngleAxisd d(base.R.transpose() * q.R);
+    omega += w[i] * d.angle() * d.axis();
+    t += w[i] * q.t;
+  }
+  Pose out;
+  out.R = omega.norm() > 0.0
+              ? Eigen::Matrix3d(base.R * Eigen::AngleAxisd(omega.norm(), omega.normalized()))
+              : base.R;
+  out.t = t;
+  return out;
+}
+
+// The agreement (ScorePairs) of A's frames `a_frames` with B's poses at fractional frames
+// `b_positions` + shift, on a grid of 0.05 frame for shifts within ±1 frame; the best shift
+// refined by the parabola through it and its neighbours. std::nullopt when fewer than half the
+// pairs have B's poses at some shift or the best lies at the grid's ends (no minimum within a
+// frame).
+std::optional<double> BestShift(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                                const std::vector<Eigen::Vector3d>& outline,
+                                const std::vector<int>& a_frames,
+                                const std::vector<double>& b_positions,
+                                const BoardOffsetOptions& o) {
+  const int n = static_cast<int>(a_frames.size());
+  const int m = std::min(o.max_pairs, n);
   constexpr int kSteps = 20;  // per frame
   std::vector<double> score;
   for (int i = -kSteps; i <= kSteps; ++i) {
-    const double u = static_cast<double>(i) / kSteps;
+    const double shift = static_cast<double>(i) / kSteps;
     std::vector<Pose> moved;
     std::vector<const Pose*> seen;
     for (int q = 0; q < m; ++q) {
-      const int k = frames[(static_cast<long>(q) * frames.size()) / m];
-      const std::optional<Pose> p = PoseAt(b, k, u);
-      if (!p) continue;
-      moved.push_back(*p);
-      seen.push_back(&*a[k - d]);
+      const int at = static_cast<int>((static_cast<long>(q) * n) / m);
+      const std::optional<Pose> pose = PoseAt(b, b_positions[at] + shift);
+      if (!pose || !a[a_frames[at]]) continue;
+      moved.push_back(*pose);
+      seen.push_back(&*a[a_frames[at]]);
     }
     std::vector<std::pair<const Pose*, const Pose*>> pairs;
     for (std::size_t q = 0; q < moved.size(); ++q) pairs.push_back({seen[q], &moved[q]});
-    score.push_back(pairs.empty() ? std::numeric_limits<double>::infinity()
-                                  : ScorePairs(pairs, cam_a, outline, o));
+    const double v =
+        2 * static_cast<int>(pairs.size()) < m ? kNaN : ScorePairs(pairs, cam_a, outline, o);
+    score.push_back(std::isfinite(v) ? v : kNaN);
   }
-  const int best = static_cast<int>(std::min_element(score.begin(), score.end()) - score.begin());
-  double u = static_cast<double>(best - kSteps) / kSteps;
-  if (best > 0 && best + 1 < static_cast<int>(score.size())) {
-    const double l = score[best - 1], c = score[best], r = score[best + 1];
-    const double den = l - 2.0 * c + r;
-    if (den > 0.0) u += 0.5 * (l - r) / den / kSteps;
+  int best = -1;
+  for (int i = 0; i < static_cast<int>(score.size()); ++i) {
+    if (std::isfinite(score[i]) && (best < 0 || score[i] < score[best])) best = i;
   }
-  return std::clamp(u, -1.0, 1.0);
+  if (best <= 0 || best + 1 >= static_cast<int>(score.size()) || !std::isfinite(score[best - 1]) ||
+      !std::isfinite(score[best + 1])) {
+    return std::nullopt;
+  }
+  double step = static_cast<double>(best - kSteps);
+  const double l = score[best - 1], c = score[best], r = score[best + 1];
+  const double den = l - 2.0 * c + r;
+  if (den > 0.0) step += 0.5 * (l - r) / den;
+  return step / kSteps;
+}
+
+// The sub-frame rest u (frames, within ±1) of camera B against A at integer offset d: B's
+// position k + u pairs with A's frame k − d (BestShift about B's whole frames). std::nullopt with
+// fewer than min_pairs frames seen together, or without a minimum within a frame.
+std::optional<double> SubFrameRest(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
+                                   const std::vector<Eigen::Vector3d>& outline, int d,
+                                   const BoardOffsetOptions& o) {
+  std::vector<int> a_frames;
+  std::vector<double> b_positions;
+  for (int k = std::max(0, d); k < static_cast<int>(b.size()); ++k) {
+    const int j = k - d;
+    if (j >= static_cast<int>(a.size())) break;
+    if (a[j] && b[k]) {
+      a_frames.push_back(j);
+      b_positions.push_back(k);
+    }
+  }
+  if (static_cast<int>(a_frames.size()) < o.min_pairs) return std::nullopt;
+  return BestShift(a, b, cam_a, outline, a_frames, b_positions, o);
 }
 
 // One window's timing: its pairs' mean reference time and the time offset (s) at which they
@@ -191,44 +254,6 @@ struct TimingWindow {
   double centre_s = 0.0;
   double offset_s = 0.0;
 };
-
-// The time offset (s) at which camera B's poses, interpolated at reference times `times` (A's
-// frames `a_frames`) with frame offset `off` and rate 1, agree best with A's: a grid of 0.05
-// frame within ±1 frame of `start` (s), refined by the parabola through the best.
-double BestLocalOffset(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
-                       const std::vector<Eigen::Vector3d>& outline,
-                       const std::vector<double>& times, const std::vector<int>& a_frames, int off,
-                       double start, const BoardOffsetOptions& o) {
-  constexpr int kSteps = 20;  // per frame
-  std::vector<double> score;
-  for (int i = -kSteps; i <= kSteps; ++i) {
-    const double tau = start + static_cast<double>(i) / (kSteps * o.fps);
-    std::vector<Pose> moved;
-    std::vector<const Pose*> seen;
-    for (std::size_t q = 0; q < times.size(); ++q) {
-      const double p = o.fps * (times[q] - tau) + off;
-      const int k = static_cast<int>(std::floor(p));
-      const std::optional<Pose> pose = PoseAt(b, k, p - k);
-      if (!pose) continue;
-      moved.push_back(*pose);
-      seen.push_back(&*a[a_frames[q]]);
-    }
-    std::vector<std::pair<const Pose*, const Pose*>> pairs;
-    for (std::size_t q = 0; q < moved.size(); ++q) pairs.push_back({seen[q], &moved[q]});
-    score.push_back(static_cast<int>(pairs.size()) * 2 < static_cast<int>(times.size())
-                        ? std::numeric_limits<double>::infinity()
-                        : ScorePairs(pairs, cam_a, outline, o));
-  }
-  const int best = static_cast<int>(std::min_element(score.begin(), score.end()) - score.begin());
-  double step = static_cast<double>(best - kSteps);
-  if (best > 0 && best + 1 < static_cast<int>(score.size()) && std::isfinite(score[best - 1]) &&
-      std::isfinite(score[best + 1])) {
-    const double l = score[best - 1], c = score[best], r = score[best + 1];
-    const double den = l - 2.0 * c + r;
-    if (den > 0.0) step += 0.5 * (l - r) / den;
-  }
-  return start + step / (kSteps * o.fps);
-}
 
 // Least squares of the windows' offsets on their centres (with a slope when `slope`), windows
 // beyond 3 robust sigmas of the first fit left out of the second: δ(t) = a + b·t; the standard
@@ -290,18 +315,19 @@ void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
                   const BoardOffsetOptions& o, BoardOffset* b_out) {
   const FootageTiming ta{a_timing.frame_offset, a_timing.time_offset_s, a_timing.rate_ratio};
   const FootageTiming tb{b_out->frame_offset, b_out->time_offset_s, 1.0};
-  // A's frames with poses at whose instants B has poses within a frame on either side.
-  std::vector<double> times;
+  // A's frames with poses, their reference times and B's positions there at the timing so far
+  // (rate 1), where B has a pose.
+  std::vector<double> times, positions;
   std::vector<int> frames;
   for (int j = 0; j < static_cast<int>(a.size()); ++j) {
     if (!a[j]) continue;
     const double t = ta.ReferenceFrameOf(j, o.fps) / o.fps;
-    const int k = static_cast<int>(std::floor(tb.FrameAt(t * o.fps, o.fps)));
-    if (k < 1 || k + 2 >= static_cast<int>(b.size())) continue;
-    if (b[k - 1] && b[k] && b[k + 1] && b[k + 2]) {
-      times.push_back(t);
-      frames.push_back(j);
-    }
+    const double p = tb.FrameAt(t * o.fps, o.fps);
+    const int k = static_cast<int>(std::lround(p));
+    if (k < 0 || k >= static_cast<int>(b.size()) || !b[k]) continue;
+    times.push_back(t);
+    positions.push_back(p);
+    frames.push_back(j);
   }
   std::vector<TimingWindow> windows;
   std::size_t begin = 0;
@@ -309,14 +335,17 @@ void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
     std::size_t end = begin;
     while (end < times.size() && times[end] < times[begin] + o.window_s) ++end;
     if (2 * static_cast<int>(end - begin) >= o.min_pairs) {
-      const std::vector<double> wt(times.begin() + begin, times.begin() + end);
-      const std::vector<int> wf(frames.begin() + begin, frames.begin() + end);
-      TimingWindow w;
-      for (const double t : wt) w.centre_s += t / static_cast<double>(wt.size());
-      // The current timing's offset at the window (rate 1: the step-3 estimate).
-      w.offset_s = BestLocalOffset(a, b, cam_a, outline, wt, wf, b_out->frame_offset,
-                                   b_out->time_offset_s, o);
-      windows.push_back(w);
+      const std::vector<int> wa(frames.begin() + begin, frames.begin() + end);
+      const std::vector<double> wp(positions.begin() + begin, positions.begin() + end);
+      if (const std::optional<double> shift = BestShift(a, b, cam_a, outline, wa, wp, o)) {
+        // B's position p + shift is exposed at A's time t: the local offset (rate 1) moves by
+        // −shift / fps.
+        TimingWindow w;
+        const double n = static_cast<double>(end - begin);
+        for (std::size_t q = begin; q < end; ++q) w.centre_s += times[q] / n;
+        w.offset_s = b_out->time_offset_s - *shift / o.fps;
+        windows.push_back(w);
+      }
     }
     begin = end;
   }
@@ -466,9 +495,13 @@ std::vector<BoardOffset> EstimateBoardOffsets(
     return it->second;
   };
   while (true) {
-    // The unplaced camera with the most frames seen together at a clear offset.
-    int best_b = -1, best_a = -1, best_pairs = -1;
-    BoardOffset best_result;
+    // The unplaced cameras' clear offsets against placed cameras, most frames seen together
+    // first; the first whose sub-frame rest the poses pin down is placed.
+    struct Candidate {
+      int pairs, b, a;
+      BoardOffset result;
+    };
+    std::vector<Candidate> candidates;
     for (int b = 0; b < n; ++b) {
       if (placed[b]) continue;
       for (int a = 0; a < n; ++a) {
@@ -480,33 +513,45 @@ std::vector<BoardOffset> EstimateBoardOffsets(
           if (a == o.reference || out[b].message.empty()) out[b] = r;
           continue;
         }
-        if (r.pairs > best_pairs) {
-          best_pairs = r.pairs;
-          best_b = b;
-          best_a = a;
-          best_result = r;
-        }
+        candidates.push_back({r.pairs, b, a, std::move(r)});
       }
     }
-    if (best_b < 0) break;
-    best_result.placed_against = best_a;
-    // B's position p_B = p_A + d + u at any reference frame: its frame offset adds d, its
-    // time offset takes u (frames) off, kept within half a frame by the integer part.
-    const double u = SubFrameRest(tracks[best_a], tracks[best_b], cameras[best_a], outline,
-                                  best_result.frame_offset, o);
-    double rest = out[best_a].time_offset_s * o.fps - u;  // frames
-    const int whole = static_cast<int>(std::lround(rest));
-    rest -= whole;
-    best_result.frame_offset += out[best_a].frame_offset - whole;
-    best_result.time_offset_s = rest / o.fps;
-    RefineTiming(tracks[best_a], tracks[best_b], cameras[best_a], outline, out[best_a], o,
-                 &best_result);
-    best_result.message += "; frame_offset " + std::to_string(best_result.frame_offset) +
-                           ", time_offset " + FormatNumber(1e3 * best_result.time_offset_s) +
-                           " ms, rate_ratio " + FormatNumber(best_result.rate_ratio) + " (" +
-                           std::to_string(best_result.windows) + " window(s))";
-    out[best_b] = best_result;
-    placed[best_b] = true;
+    std::stable_sort(candidates.begin(), candidates.end(),
+                     [](const Candidate& x, const Candidate& y) { return x.pairs > y.pairs; });
+    bool any = false;
+    for (Candidate& cand : candidates) {
+      const std::optional<double> u = SubFrameRest(tracks[cand.a], tracks[cand.b], cameras[cand.a],
+                                                   outline, cand.result.frame_offset, o);
+      if (!u) {
+        BoardOffset& r = out[cand.b];
+        r = cand.result;
+        r.status = BoardOffsetStatus::kInsufficient;
+        r.message = r.name + ": at its best offset against " + out[cand.a].name + " (" +
+                    std::to_string(r.frame_offset) +
+                    " frames) too few consecutive frames are "
+                    "seen together to time it within the frame (" +
+                    std::to_string(r.pairs) + " frames seen together)";
+        continue;
+      }
+      BoardOffset r = cand.result;
+      r.placed_against = cand.a;
+      // B's position p_B = p_A + d + u at any reference frame: its frame offset adds d, its
+      // time offset takes u (frames) off, kept within half a frame by the integer part.
+      double rest = out[cand.a].time_offset_s * o.fps - *u;  // frames
+      const int whole = static_cast<int>(std::lround(rest));
+      rest -= whole;
+      r.frame_offset += out[cand.a].frame_offset - whole;
+      r.time_offset_s = rest / o.fps;
+      RefineTiming(tracks[cand.a], tracks[cand.b], cameras[cand.a], outline, out[cand.a], o, &r);
+      r.message += "; frame_offset " + std::to_string(r.frame_offset) + ", time_offset " +
+                   FormatNumber(1e3 * r.time_offset_s) + " ms, rate_ratio " +
+                   FormatNumber(r.rate_ratio) + " (" + std::to_string(r.windows) + " window(s))";
+      out[cand.b] = std::move(r);
+      placed[cand.b] = true;
+      any = true;
+      break;
+    }
+    if (!any) break;
   }
   return out;
 }

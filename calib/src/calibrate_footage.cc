@@ -317,6 +317,26 @@ DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs
   return out;
 }
 
+// The view of `views` (ascending frames) nearest the fractional frame p when the board lies
+// still there: the frame beyond it on the side away from p shows every corner within 0.5 px.
+std::optional<ViewObservation> StillView(const std::vector<ViewObservation>& views, double p) {
+  const int k = static_cast<int>(std::lround(p));
+  const int other = p <= k ? k + 1 : k - 1;
+  const ViewObservation* at = nullptr;
+  const ViewObservation* beside = nullptr;
+  for (const ViewObservation& v : views) {
+    if (v.frame == k) at = &v;
+    if (v.frame == other) beside = &v;
+  }
+  if (at == nullptr || beside == nullptr || at->corner_ids != beside->corner_ids) {
+    return std::nullopt;
+  }
+  for (std::size_t i = 0; i < at->pixels.size(); ++i) {
+    if ((at->pixels[i] - beside->pixels[i]).norm() > 0.5) return std::nullopt;
+  }
+  return *at;
+}
+
 // The views of every timed camera of `out` moved to the reference frames 0, step, 2·step, …
 // and `keep_frame` (≥ 0) within its footage (ResampleViews).
 void ResampleTimedViews(int step, int keep_frame, DetectionOutput* out) {
@@ -331,7 +351,21 @@ void ResampleTimedViews(int step, int keep_frame, DetectionOutput* out) {
       reference.push_back(keep_frame);
       std::sort(reference.begin(), reference.end());
     }
-    out->views[c] = ResampleViews(out->views[c], t, out->fps[c], reference);
+    std::vector<ViewObservation> moved = ResampleViews(out->views[c], t, out->fps[c], reference);
+    if (keep_frame >= 0 && std::none_of(moved.begin(), moved.end(), [&](const ViewObservation& v) {
+          return v.frame == keep_frame;
+        })) {
+      // The world frame's board lies still: its nearest frame serves where the interpolation
+      // spans the moment it was laid down.
+      if (std::optional<ViewObservation> still =
+              StillView(out->views[c], t.FrameAt(keep_frame, out->fps[c]))) {
+        still->frame = keep_frame;
+        moved.insert(std::lower_bound(moved.begin(), moved.end(), keep_frame,
+                                      [](const ViewObservation& a, int f) { return a.frame < f; }),
+                     std::move(*still));
+      }
+    }
+    out->views[c] = std::move(moved);
     out->neighbours[c].clear();
   }
 }

@@ -4,21 +4,27 @@
 // wrong offset, the poses belong to different instants and the relative pose wanders.
 //
 // For every camera (intrinsics known, e.g. from CalibrateIntrinsics) each view's board pose is
-// found by PnP (IPPE, on the undistorted corners). For a candidate offset d between a camera B
-// and a camera A already placed, B's frame k is paired with A's frame k − d; a consensus
-// relative pose is chosen among those of up to `hypotheses` evenly spaced pairs (the one with
-// the least mean distance below), and every pair scores the mean distance (px, capped at cap_px)
-// in A's image between the board's four outline corners under A's pose and under B's pose moved
-// by the consensus. The agreement at d is the mean over the pairs. At the best offset, the
-// sub-frame rest is the fraction of a frame by which B's poses, interpolated between its frames
-// (rotation geodesically, translation linearly), agree best (grid of 0.05 frame, parabola
-// refined). Then, camera by camera in the order placed, its timing is refined against the camera
-// it was placed against (whose timing is final): in each window the time offset at which its
-// interpolated poses agree best (grid of 0.05 frame ±1 frame, parabola refined), and a robust
+// found from its undistorted corners (the plane homography's pose, refined by Gauss–Newton). For a
+// candidate offset d between a camera B and a camera A already placed, B's frame k is paired with
+// A's frame k − d; a consensus relative pose is chosen among those of up to `hypotheses` evenly
+// spaced pairs (the one with the least mean distance below; none that puts the cameras within
+// min_baseline_m), and every pair scores the mean distance (px, capped at cap_px) in A's image
+// between the board's four outline corners under A's pose and under B's pose moved by the
+// consensus. The agreement at d is the mean over the pairs. A camera is placed against the placed
+// camera with which it shares the most frames at its best offset; offsets compose (camera frame k
+// shows reference frame k − frame_offset, as the session's frame_offset).
+//
+// Sub-frame timing: at the best offset, the rest is the shift (grid of 0.05 frame within ±1,
+// parabola refined) at which B's poses, interpolated between its frames, agree best. The
+// interpolation (over four frames, exact for motion up to quadratic in time) has the same noise
+// gain wherever it samples: plain interpolation averages the noise by half at the midpoint
+// between frames, and the agreement, which includes the noise, would draw every offset there.
+// Then, camera by camera in the order placed, its timing is refined against the camera it was
+// placed against (whose timing is final): in each window_s window the shift at which B's
+// interpolated poses agree best with A's at A's instants gives the local offset, and a robust
 // line through the windows' offsets gives the time offset, the rate ratio and their standard
-// errors (a rate only as BoardOffsetOptions says). A camera is placed against the
-// placed camera with which it shares the most frames at its best offset; offsets compose
-// (camera frame k shows reference frame k − frame_offset, as the session's frame_offset).
+// errors (a rate only as BoardOffsetOptions says). A camera whose rest the poses do not pin down
+// (too few frames seen together, no minimum within a frame) is not placed (kInsufficient).
 // Deterministic.
 #pragma once
 
@@ -50,6 +56,10 @@ struct BoardOffsetOptions {
   int max_pairs = 240;         // at most this many pairs (evenly spaced) are scored per candidate
   int hypotheses = 16;         // consensus relative poses tried per candidate
   int min_corners = 8;         // a view needs this many corners for its pose
+  // A relative pose that puts the two cameras closer than this (m) is no hypothesis: cameras
+  // stand apart, and a board moved the same way in front of each camera in turn would pair
+  // them so at a wrong offset.
+  double min_baseline_m = 0.2;
   // The best offset's agreement must lie below the curve's median by this fraction of the
   // median; another minimum (beyond ±2 frames) within ambiguity_fraction of the depth
   // (median − best) of the best is a rival (kAmbiguous).
