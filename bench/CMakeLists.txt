@@ -34,3 +34,8 @@ target_link_libraries(kt_smear_tag_table PRIVATE kinetrace::core kinetrace::visi
 add_executable(kt_sync_table sync_table.cc)
 target_link_libraries(kt_sync_table PRIVATE kinetrace::core kinetrace::reconstruct
   kinetrace::synthetic kt_warnings)
+
+# The board-sync benchmark: calibration footage started apart, at other rates, offsets from the
+# board alone (calib::EstimateBoardOffsets, no rendering).
+add_executable(kt_board_sync_table board_sync_table.cc)
+target_link_libraries(kt_board_sync_table PRIVATE kinetrace::core kinetrace::calib kt_warnings)

@@ -365,7 +365,7 @@ void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
   const double r = 1.0 - line.b;
   double tau = (line.a - line.b * off_s) / r;
   const int whole = static_cast<int>(std::lround(tau * o.fps));
-  b_out->frame_offset += whole;
+  b_out->frame_offset -= whole;  // t(k) = (k / r − (off − whole)) / fps + (τ − whole / fps)
   tau -= whole / o.fps;
   b_out->time_offset_s = tau;
   b_out->rate_ratio = r;
