@@ -520,6 +520,15 @@ std::vector<BoardOffset> EstimateBoardOffsets(
                      [](const Candidate& x, const Candidate& y) { return x.pairs > y.pairs; });
     bool any = false;
     for (Candidate& cand : candidates) {
+      if (o.integer_only) {
+        BoardOffset r = cand.result;
+        r.placed_against = cand.a;
+        r.frame_offset += out[cand.a].frame_offset;
+        out[cand.b] = std::move(r);
+        placed[cand.b] = true;
+        any = true;
+        break;
+      }
       const std::optional<double> u = SubFrameRest(tracks[cand.a], tracks[cand.b], cameras[cand.a],
                                                    outline, cand.result.frame_offset, o);
       if (!u) {

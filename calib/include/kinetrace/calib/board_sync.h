@@ -71,6 +71,9 @@ struct BoardOffsetOptions {
   double window_s = 1.0;
   double min_rate_span_s = 1.5;
   bool estimate_rate = true;
+  // Only the integer offsets (time_offset_s 0, rate 1): footage too sparse to time within a
+  // frame, such as stills.
+  bool integer_only = false;
 };
 
 struct BoardOffset {
