@@ -10,6 +10,7 @@
 #include "calib_internal.h"
 #include "kinetrace/calib/footage_timing.h"
 #include "kinetrace/core/error.h"
+#include "kinetrace/core/line_fit.h"
 #include "kinetrace/core/units.h"
 
 namespace kt::calib {
@@ -255,59 +256,6 @@ struct TimingWindow {
   double offset_s = 0.0;
 };
 
-// Least squares of the windows' offsets on their centres (with a slope when `slope`), windows
-// beyond 3 robust sigmas of the first fit left out of the second: δ(t) = a + b·t; the standard
-// error of δ at `at` (s) and of b (NaN without more windows than parameters).
-struct OffsetLine {
-  double a = 0.0, b = 0.0, se_at = 0.0, se_b = 0.0;
-  bool slope = false;
-};
-OffsetLine FitOffsets(const std::vector<TimingWindow>& ws, bool slope, double at) {
-  std::vector<bool> keep(ws.size(), true);
-  OffsetLine fit;
-  for (int pass = 0; pass < 2; ++pass) {
-    double n = 0, st = 0, sd = 0, stt = 0, std_ = 0;
-    for (std::size_t i = 0; i < ws.size(); ++i) {
-      if (!keep[i]) continue;
-      n += 1;
-      st += ws[i].centre_s;
-      sd += ws[i].offset_s;
-      stt += ws[i].centre_s * ws[i].centre_s;
-      std_ += ws[i].centre_s * ws[i].offset_s;
-    }
-    fit = OffsetLine{};
-    const double tm = st / n, dm = sd / n, stt_c = stt - n * tm * tm;
-    fit.slope = slope && n >= 3 && stt_c > 0.0;
-    if (fit.slope) {
-      fit.b = (std_ - n * tm * dm) / stt_c;
-      fit.a = dm - fit.b * tm;
-    } else {
-      fit.a = dm;
-    }
-    std::vector<double> absres;
-    double ss = 0.0;
-    for (std::size_t i = 0; i < ws.size(); ++i) {
-      const double r = ws[i].offset_s - fit.a - fit.b * ws[i].centre_s;
-      if (keep[i]) ss += r * r;
-      absres.push_back(std::abs(r));
-    }
-    const int p = fit.slope ? 2 : 1;
-    const double sigma = n > p ? std::sqrt(ss / (n - p)) : kNaN;
-    fit.se_at = fit.slope ? sigma * std::sqrt(1.0 / n + (at - tm) * (at - tm) / stt_c)
-                          : sigma / std::sqrt(n);
-    fit.se_b = fit.slope ? sigma / std::sqrt(stt_c) : 0.0;
-    if (pass == 1 || ws.size() < 4) break;
-    std::vector<double> sorted = absres;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-    const double limit = 3.0 * 1.4826 * sorted[sorted.size() / 2];
-    if (!(limit > 0.0)) break;
-    int kept = 0;
-    for (std::size_t i = 0; i < ws.size(); ++i) kept += (keep[i] = absres[i] <= limit);
-    if (kept < 2) break;
-  }
-  return fit;
-}
-
 // Refines camera B's timing (`b_out`, placed against camera a of final timing `a_timing`): see
 // the file comment.
 void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
@@ -358,9 +306,14 @@ void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
   const bool slope = o.estimate_rate && windows.size() >= 3 && span >= o.min_rate_span_s;
   const double off_s = b_out->frame_offset / o.fps;
   // The local offset δ(t) = (1 − r)(t + off/fps) + r·τ: at t = −off/fps it is r·τ.
-  OffsetLine line = FitOffsets(windows, slope, -off_s);
+  std::vector<double> centres, offsets;
+  for (const TimingWindow& w : windows) {
+    centres.push_back(w.centre_s);
+    offsets.push_back(w.offset_s);
+  }
+  RobustLine line = FitRobustLine(centres, offsets, slope, 1e-7);
   if (line.slope && !(std::abs(line.b) >= 3.0 * line.se_b)) {
-    line = FitOffsets(windows, false, -off_s);
+    line = FitRobustLine(centres, offsets, false, 1e-7);
   }
   const double r = 1.0 - line.b;
   double tau = (line.a - line.b * off_s) / r;
@@ -370,7 +323,7 @@ void RefineTiming(const PoseTrack& a, const PoseTrack& b, const Camera& cam_a,
   b_out->time_offset_s = tau;
   b_out->rate_ratio = r;
   b_out->rate_fitted = line.slope;
-  b_out->time_offset_se_s = line.se_at / r;
+  b_out->time_offset_se_s = line.SeAt(-off_s) / r;
   b_out->rate_se_ppm = line.slope ? 1e6 * line.se_b : 0.0;
 }
 

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "kinetrace/core/line_fit.h"
 #include "sync_internal.h"
 
 namespace kt::reconstruct::internal {
@@ -156,62 +157,15 @@ struct LineFit {
 };
 
 // Least squares of δ on t (with slope when `slope`), windows beyond 3 robust sigmas of the first
-// fit left out of the second.
+// fit left out of the second (FitRobustLine); se_a is the standard error at t = 0.
 LineFit FitLine(const std::vector<Window>& ws, bool slope) {
-  std::vector<bool> keep(ws.size(), true);
-  LineFit fit;
-  for (int pass = 0; pass < 2; ++pass) {
-    double n = 0, st = 0, sd = 0, stt = 0, std_ = 0;
-    for (std::size_t i = 0; i < ws.size(); ++i) {
-      if (!keep[i]) continue;
-      n += 1;
-      st += ws[i].centre_s;
-      sd += ws[i].delta_s;
-      stt += ws[i].centre_s * ws[i].centre_s;
-      std_ += ws[i].centre_s * ws[i].delta_s;
-    }
-    fit = LineFit{};
-    fit.slope = slope && n >= 3;
-    fit.used = static_cast<int>(n);
-    const double tm = st / n, dm = sd / n;
-    const double stt_c = stt - n * tm * tm;
-    if (fit.slope && stt_c > 0.0) {
-      fit.b = (std_ - n * tm * dm) / stt_c;
-      fit.a = dm - fit.b * tm;
-    } else {
-      fit.slope = false;
-      fit.a = dm;
-    }
-    std::vector<double> res;
-    for (std::size_t i = 0; i < ws.size(); ++i) {
-      if (keep[i]) res.push_back(ws[i].delta_s - fit.a - fit.b * ws[i].centre_s);
-    }
-    const int p = fit.slope ? 2 : 1;
-    double ss = 0.0;
-    for (const double r : res) ss += r * r;
-    // Unknown (NaN) without more windows than parameters.
-    const double sigma = n > p ? std::sqrt(ss / (n - p)) : std::numeric_limits<double>::quiet_NaN();
-    if (fit.slope) {
-      fit.se_b = sigma / std::sqrt(stt_c);
-      fit.se_a = sigma * std::sqrt(1.0 / n + tm * tm / stt_c);
-    } else {
-      fit.se_a = n > 0 ? sigma / std::sqrt(n) : 0.0;
-    }
-    if (pass == 1) break;
-    std::vector<double> absres;
-    for (const double r : res) absres.push_back(std::abs(r));
-    std::nth_element(absres.begin(), absres.begin() + absres.size() / 2, absres.end());
-    const double mad = 1.4826 * absres[absres.size() / 2];
-    bool dropped = false;
-    for (std::size_t i = 0; i < ws.size(); ++i) {
-      if (std::abs(ws[i].delta_s - fit.a - fit.b * ws[i].centre_s) > std::max(3.0 * mad, 1e-7)) {
-        keep[i] = false;
-        dropped = true;
-      }
-    }
-    if (!dropped) break;
+  std::vector<double> t, delta;
+  for (const Window& w : ws) {
+    t.push_back(w.centre_s);
+    delta.push_back(w.delta_s);
   }
-  return fit;
+  const RobustLine line = FitRobustLine(t, delta, slope, 1e-7);
+  return {line.a, line.b, line.SeAt(0.0), line.se_b, line.slope, line.used};
 }
 
 // Whether camera frame j repeats frame j − 1, from the camera's own points alone: each point
