@@ -317,24 +317,29 @@ DetectionOutput CollectViews(const std::vector<std::unique_ptr<CameraJob>>& jobs
   return out;
 }
 
-// The view of `views` (ascending frames) nearest the fractional frame p when the board lies
-// still there: the frame beyond it on the side away from p shows every corner within 0.5 px.
+// The view of `views` (ascending frames) at one of the two frames around the fractional frame p,
+// the nearer first, at which the board lies still: the frame beyond it on the side away from p
+// shows every corner within 0.5 px. (The world frame's board lies on the floor; a camera whose
+// frame before its instant shows the board still being laid down takes the one after.)
 std::optional<ViewObservation> StillView(const std::vector<ViewObservation>& views, double p) {
-  const int k = static_cast<int>(std::lround(p));
-  const int other = p <= k ? k + 1 : k - 1;
-  const ViewObservation* at = nullptr;
-  const ViewObservation* beside = nullptr;
-  for (const ViewObservation& v : views) {
-    if (v.frame == k) at = &v;
-    if (v.frame == other) beside = &v;
+  const int lo = static_cast<int>(std::floor(p));
+  const int first = p - lo <= 0.5 ? lo : lo + 1;
+  for (const int k : {first, first == lo ? lo + 1 : lo}) {
+    const int other = k >= p ? k + 1 : k - 1;
+    const ViewObservation* at = nullptr;
+    const ViewObservation* beside = nullptr;
+    for (const ViewObservation& v : views) {
+      if (v.frame == k) at = &v;
+      if (v.frame == other) beside = &v;
+    }
+    if (at == nullptr || beside == nullptr || at->corner_ids != beside->corner_ids) continue;
+    bool still = true;
+    for (std::size_t i = 0; i < at->pixels.size() && still; ++i) {
+      still = (at->pixels[i] - beside->pixels[i]).norm() <= 0.5;
+    }
+    if (still) return *at;
   }
-  if (at == nullptr || beside == nullptr || at->corner_ids != beside->corner_ids) {
-    return std::nullopt;
-  }
-  for (std::size_t i = 0; i < at->pixels.size(); ++i) {
-    if ((at->pixels[i] - beside->pixels[i]).norm() > 0.5) return std::nullopt;
-  }
-  return *at;
+  return std::nullopt;
 }
 
 // The views of every timed camera of `out` moved to the reference frames 0, step, 2·step, …
@@ -355,8 +360,8 @@ void ResampleTimedViews(int step, int keep_frame, DetectionOutput* out) {
     if (keep_frame >= 0 && std::none_of(moved.begin(), moved.end(), [&](const ViewObservation& v) {
           return v.frame == keep_frame;
         })) {
-      // The world frame's board lies still: its nearest frame serves where the interpolation
-      // spans the moment it was laid down.
+      // The world frame's board lies still: a frame around its instant serves where the
+      // interpolation spans the moment it was laid down.
       if (std::optional<ViewObservation> still =
               StillView(out->views[c], t.FrameAt(keep_frame, out->fps[c]))) {
         still->frame = keep_frame;
@@ -411,33 +416,54 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
 // the most corners, its corners mapped back to the original pixels. Only these few frames are
 // re-read, after all detection, so nothing depends on scheduling. (Detection's pixel thresholds,
 // the homography RMS and the minimum tag edge, then apply in enlarged pixels: 1.5–2× stricter.)
+// The board in frame `k` of `reader`'s footage, searched enlarged (DetectBoardEnlarged).
+std::optional<ViewObservation> DetectEnlargedAt(const Board& board, vision::FrameReader& reader,
+                                                int k, int camera, const DetectionOptions& det) {
+  reader.SeekTo(k);
+  vision::Frame f;
+  if (!reader.Next(&f)) return std::nullopt;
+  std::optional<BoardObservation> best =
+      DetectBoardEnlarged(board, f.pixels.data(), f.width, f.height, f.width, det);
+  if (!best) return std::nullopt;
+  ViewObservation v;
+  v.camera = camera;
+  v.frame = k;
+  v.corner_ids = std::move(best->corner_ids);
+  v.pixels = std::move(best->pixels);
+  v.image_width = f.width;
+  v.image_height = f.height;
+  return v;
+}
+
 void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& footage, int frame,
                      const DetectionOptions& det, DetectionOutput* out) {
   for (int c = 0; c < static_cast<int>(footage.size()); ++c) {
-    // A timed camera's frame nearest the instant (the board lies still on the floor).
-    const int own = out->timing[c]
-                        ? static_cast<int>(std::lround(out->timing[c]->FrameAt(frame, out->fps[c])))
-                        : frame;
-    if (own < 0 || own >= out->frames[c]) continue;
     vision::FrameReader reader(footage[c].path);
-    reader.SeekTo(own);
-    vision::Frame f;
-    if (!reader.Next(&f)) continue;
-    std::optional<BoardObservation> best =
-        DetectBoardEnlarged(board, f.pixels.data(), f.width, f.height, f.width, det);
-    if (!best) continue;
-    ViewObservation v;
-    v.camera = c;
-    v.frame = frame;
-    v.corner_ids = std::move(best->corner_ids);
-    v.pixels = std::move(best->pixels);
-    v.image_width = f.width;
-    v.image_height = f.height;
+    std::optional<ViewObservation> found;
+    if (!out->timing[c]) {
+      if (frame < out->frames[c]) found = DetectEnlargedAt(board, reader, frame, c, det);
+    } else {
+      // A timed camera: of the two frames around the instant, the nearer first, one at which
+      // the board lies still (StillView: the frame beyond it agrees) — the world frame's board
+      // lies on the floor, and the frame before the instant may show it being laid down.
+      const double p = out->timing[c]->FrameAt(frame, out->fps[c]);
+      const int lo = static_cast<int>(std::floor(p));
+      std::vector<ViewObservation> seen;
+      for (const int k : {lo - 1, lo, lo + 1, lo + 2}) {
+        if (k < 0 || k >= out->frames[c]) continue;
+        if (std::optional<ViewObservation> v = DetectEnlargedAt(board, reader, k, c, det)) {
+          seen.push_back(std::move(*v));
+        }
+      }
+      found = StillView(seen, p);
+    }
+    if (!found) continue;
+    found->frame = frame;
     auto& views = out->views[c];
     const auto at =
         std::lower_bound(views.begin(), views.end(), frame,
                          [](const ViewObservation& a, int value) { return a.frame < value; });
-    views.insert(at, std::move(v));
+    views.insert(at, std::move(*found));
   }
 }
 
@@ -824,7 +850,22 @@ void CalibrateRigExtrinsics(const Board& board, const CalibrateFootageOptions& o
   const int n = static_cast<int>(cameras.size());
   const std::vector<ViewObservation> all = AllViews(det);
   const ExtrinsicsOptions eo = ExtrinsicsFor(o, all, *result);
-  ExtrinsicsResult ext = CalibrateExtrinsics(board, cameras, all, eo);
+  ExtrinsicsResult ext;
+  try {
+    ext = CalibrateExtrinsics(board, cameras, all, eo);
+  } catch (const Error& e) {
+    // Views paired at the wrong instants leave the adjustment no solution.
+    if (e.kind() != Error::Kind::kBadInput || !o.timing.empty() ||
+        e.message().find("bundle adjustment failed") == std::string::npos) {
+      throw;
+    }
+    throw Error(e.kind(),
+                e.message() +
+                    " (if the cameras' calibration videos were started apart, their frames are "
+                    "not the same instants: time them first with kinetrace sync "
+                    "--calibration-footage)",
+                e.file());
+  }
   result->intrinsics_refined = eo.refine_intrinsics;
   for (int c = 0; c < n; ++c) {
     CameraCalibrationReport& rep = result->cameras[c];

@@ -540,14 +540,10 @@ SynthReport WriteSessionInto(const skeleton::Model& model, const SynthOptions& o
   const std::vector<skeleton::RigidTransform> board_poses =
       CalibrationBoardPoses(o, scene, root, cal_frames);
   int floor_frame = 0;
-  // Camera 0's first frame with the board on the floor; with calibration clock faults half a
-  // second later, when every camera shows it lying there (not being laid down).
-  bool clock_faults = false;
-  for (int c = 0; c < nc; ++c) {
-    clock_faults = clock_faults || scene.calibration_start_s[c] != 0.0 || scene.clock_rate[c] != 1.0;
+  while (floor_frame < cal_frames &&
+         floor_frame / o.calibration_fps < 0.85 * o.calibration_seconds) {
+    ++floor_frame;
   }
-  const double floor_s = 0.85 * o.calibration_seconds + (clock_faults ? 0.5 : 0.0);
-  while (floor_frame < cal_frames && floor_frame / o.calibration_fps < floor_s) ++floor_frame;
   SynthReport report;
   report.cameras = nc;
   report.trial_frames = scene.num_frames;

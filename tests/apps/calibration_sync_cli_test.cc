@@ -146,16 +146,18 @@ TEST_F(CalibrationSyncCli, TimedFromTheBoardThenCalibratedLikeSynchronousFootage
   } else {
     // Or the bundle adjustment gives up on views paired at the wrong instants, saying so.
     std::printf("[calibration sync] untimed: %s", r.all.c_str());
-    EXPECT_NE(r.all.find("error"), std::string::npos) << r.all;
+    EXPECT_NE(r.all.find("sync --calibration-footage"), std::string::npos) << r.all;
+    EXPECT_EQ(r.exit_code, 3) << r.all;
   }
 }
 
 TEST_F(CalibrationSyncCli, RunWithSyncAutoTimesTheCalibrationFootageFirst) {
   ASSERT_EQ(synth_.exit_code, 0) << synth_.all;
-  // The session with [sync] auto and the board's world frame replaced by camera 0's.
+  // The session with [sync] auto and no calibration file: its world frame is the first frame in
+  // which camera 0 shows the board on the floor, where the others' frames before the instant
+  // still show it in the air.
   kt::Session s = kt::ReadSessionToml(session_ + "/session.toml");
   s.sync_auto = true;
-  s.world_frame = "camera:0";
   s.calibration_file.clear();
   const std::string path = session_ + "/auto.toml";
   kt::WriteSessionToml(s, path);
@@ -172,7 +174,17 @@ TEST_F(CalibrationSyncCli, RunWithSyncAutoTimesTheCalibrationFootageFirst) {
   const nlohmann::json rep =
       nlohmann::json::parse(kt::ReadFileToString(out + "/calibration_sync.json"));
   EXPECT_EQ(rep["cameras"][1]["frame_offset"], j["calibration_sync"][1]["frame_offset"]);
-  EXPECT_TRUE(fs::exists(out + "/calibration.toml"));
+  // The calibration in the board's world frame: the rig against the truth.
+  ASSERT_TRUE(fs::exists(out + "/calibration.toml"));
+  double rot = 0.0, pos = 0.0;
+  PoseErrors(kt::ReadCalibrationToml(out + "/calibration.toml"),
+             kt::ReadCalibrationToml(session_ + "/calibration_true.toml"), &rot, &pos);
+  std::printf(
+      "[calibration sync] run, world frame %s: worst rotation error %.4f°, centre error "
+      "%.2f mm\n",
+      s.world_frame.c_str(), rot, pos);
+  EXPECT_LT(rot, 0.1);
+  EXPECT_LT(pos, 5.0);
 }
 
 TEST(CalibrationSyncCliInput, StillsAreRefusedNamingTheCamera) {
