@@ -48,14 +48,7 @@ int RunCalibrationSync(const SyncCli& c, const Session& session) {
   o.progress = [&progress](long done, long total) { progress.Update(done, total); };
   const reconstruct::CalibrationSyncResult r = reconstruct::SyncCalibrationFootage(session, o);
   progress.Finish();
-  if (!c.quiet) {
-    std::cerr << "sync: integer offsets from the board poses:\n";
-    for (const calib::BoardOffset& b : r.coarse) {
-      std::cerr << "  " << b.name << ": " << calib::ToString(b.status) << " — " << b.message
-                << "\n";
-    }
-    std::cerr << reconstruct::SyncSummary(r.sync);
-  }
+  if (!c.quiet) std::cerr << reconstruct::SyncSummary(r.sync);
   if (!c.report.empty()) reconstruct::WriteSyncReport(c.report, r.sync, r.intrinsics, r.fps);
   const Session synced = reconstruct::SessionWithCalibrationSync(session, r);
   if (!c.out.empty()) {

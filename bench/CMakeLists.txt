@@ -39,3 +39,5 @@ target_link_libraries(kt_sync_table PRIVATE kinetrace::core kinetrace::reconstru
 # board alone (calib::EstimateBoardOffsets, no rendering).
 add_executable(kt_board_sync_table board_sync_table.cc)
 target_link_libraries(kt_board_sync_table PRIVATE kinetrace::core kinetrace::calib kt_warnings)
+# The calibration tests' synthetic rig and board observations (header only).
+target_include_directories(kt_board_sync_table PRIVATE ${PROJECT_SOURCE_DIR}/tests/calib)

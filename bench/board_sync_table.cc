@@ -28,6 +28,7 @@
 
 #include <Eigen/Geometry>
 
+#include "calib_synthetic.h"  // tests/calib: the board observed through the test rig
 #include "kinetrace/calib/board.h"
 #include "kinetrace/calib/board_sync.h"
 #include "kinetrace/calib/observations.h"
@@ -40,6 +41,12 @@ using kt::calib::Board;
 using kt::calib::BoardOffset;
 using kt::calib::BoardOffsetStatus;
 using kt::calib::ViewObservation;
+using kt::calib::testing::CameraClock;
+using kt::calib::testing::FaceUp;
+using kt::calib::testing::FilmBoard;
+using kt::calib::testing::OriginFor;
+using kt::calib::testing::RigCameras;
+using kt::calib::testing::Ypr;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kFps = 30.0;
@@ -49,80 +56,6 @@ constexpr double kMinOverlapS = 10.0;  // and overlap camera 0 by at least this 
 constexpr double kFastPpm = 300.0;     // the drifting camera's rate within ±this
 constexpr double kSlowPpm = 50.0;      // the others' within ±this
 constexpr int kMinViewCorners = 8;     // views with fewer corners are left out
-
-// A camera at `centre` looking at `target` (world Y up), 1280 × 720, radial-tangential lens.
-Camera LookAtCamera(const std::string& name, const Eigen::Vector3d& centre,
-                    const Eigen::Vector3d& target, double fx, double cx, double cy,
-                    std::vector<double> distortion) {
-  const Eigen::Vector3d z = (target - centre).normalized();
-  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitY()).normalized();
-  const Eigen::Vector3d y = z.cross(x);
-  Eigen::Matrix3d R;
-  R.row(0) = x;
-  R.row(1) = y;
-  R.row(2) = z;
-  return Camera(name, 1280, 720, fx, fx * 1.001, cx, cy, 0.0,
-                kt::DistortionModel::kRadialTangential, std::move(distortion), R, -R * centre);
-}
-
-// Four cameras around a 4 m × 3 m volume, 3 m from its centre, 2 m high, aimed at (0, 1, 0).
-std::vector<Camera> RigCameras() {
-  const Eigen::Vector3d target(0, 1, 0);
-  return {
-      LookAtCamera("A", {3, 2, 0}, target, 900, 641.3, 358.2, {-0.2, 0.05, 0.001, -0.0005, 0}),
-      LookAtCamera("B", {0, 2, 3}, target, 905, 637.9, 362.4, {-0.21, 0.055, -0.0008, 0.0006, 0}),
-      LookAtCamera("C", {-3, 2, 0}, target, 895, 643.0, 355.1, {-0.19, 0.045, 0.0005, 0.0009, 0}),
-      LookAtCamera("D", {0, 2, -3}, target, 902, 639.5, 361.7, {-0.2, 0.05, -0.0012, -0.0003, 0})};
-}
-
-// A rotation from yaw (about world Y), pitch (about the new x) and roll (about the new z).
-Eigen::Matrix3d Ypr(double yaw, double pitch, double roll) {
-  return (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()) *
-          Eigen::AngleAxisd(pitch, Eigen::Vector3d::UnitX()) *
-          Eigen::AngleAxisd(roll, Eigen::Vector3d::UnitZ()))
-      .toRotationMatrix();
-}
-
-// Board x → world X, board y → world Z, board z → world −Y: the printed side (−z_board) up.
-Eigen::Matrix3d FaceUp() {
-  Eigen::Matrix3d F;
-  F << 1, 0, 0, 0, 0, -1, 0, 1, 0;
-  return F;
-}
-
-// The board's origin for its centre at `centre` under rotation R.
-Eigen::Vector3d OriginFor(const Board& board, const Eigen::Matrix3d& R,
-                          const Eigen::Vector3d& centre) {
-  return centre - R * Eigen::Vector3d(board.Width() / 2, board.Height() / 2, 0);
-}
-
-// The corners of `board` at world pose (R_wb, t_wb) as seen by `cam` (index `camera`, its frame
-// `frame`): corners behind the camera or outside the image dropped, none when the printed side
-// is more than 75° from the camera; noise σ px per axis.
-ViewObservation Observe(const Board& board, const Camera& cam, int camera, int frame,
-                        const Eigen::Matrix3d& R_wb, const Eigen::Vector3d& t_wb, double sigma,
-                        std::mt19937* rng) {
-  ViewObservation v;
-  v.camera = camera;
-  v.frame = frame;
-  v.image_width = cam.width();
-  v.image_height = cam.height();
-  const Eigen::Vector3d front = -R_wb.col(2);
-  const Eigen::Vector3d centre =
-      R_wb * Eigen::Vector3d(board.Width() / 2, board.Height() / 2, 0) + t_wb;
-  const Eigen::Vector3d to_cam = (cam.Centre() - centre).normalized();
-  if (front.dot(to_cam) < std::cos(75.0 * kPi / 180.0)) return v;
-  std::normal_distribution<double> noise(0.0, sigma);
-  for (const Board::Corner& c : board.Corners()) {
-    const auto px = cam.Project(R_wb * c.position + t_wb);
-    if (!px) continue;
-    const Eigen::Vector2d p = *px + Eigen::Vector2d(noise(*rng), noise(*rng));
-    if (p.x() < 2 || p.y() < 2 || p.x() > cam.width() - 3 || p.y() > cam.height() - 3) continue;
-    v.corner_ids.push_back(c.id);
-    v.pixels.push_back(p);
-  }
-  return v;
-}
 
 // amplitude · sin(frequency · t + phase).
 struct Wave {
@@ -161,40 +94,6 @@ BoardPath DrawPath(std::mt19937_64* rng) {
   p.pitch = {draw(0.14, 1.51), draw(0.07, 2.93)};
   p.roll = {draw(0.14, 1.19), draw(0.07, 3.11)};
   return p;
-}
-
-// A camera's own clock: its frame k exposed at start_s + k / (fps · rate) on camera 0's clock.
-struct Clock {
-  double start_s = 0.0;
-  double rate = 1.0;
-  double At(double k) const { return start_s + k / (kFps * rate); }
-  // Frames 0 … Frames(end_s) − 1 are exposed at or before end_s.
-  int Frames(double end_s) const {
-    int n = 0;
-    while (At(n) <= end_s + 1e-9) ++n;
-    return n;
-  }
-};
-
-// Each camera's views (its own frame numbers) of the board on `path`, frames 0 … its last
-// exposed at or before end_s; views with fewer than kMinViewCorners corners left out.
-std::vector<std::vector<ViewObservation>> Film(const Board& board, const std::vector<Camera>& cams,
-                                               const std::vector<Clock>& clocks, double end_s,
-                                               const BoardPath& path, double sigma, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::vector<std::vector<ViewObservation>> views(cams.size());
-  for (std::size_t c = 0; c < cams.size(); ++c) {
-    const int frames = clocks[c].Frames(end_s);
-    for (int k = 0; k < frames; ++k) {
-      Eigen::Matrix3d R;
-      Eigen::Vector3d origin;
-      path.Pose(board, clocks[c].At(k), &R, &origin);
-      ViewObservation v = Observe(board, cams[c], static_cast<int>(c), k, R, origin, sigma, &rng);
-      if (static_cast<int>(v.corner_ids.size()) >= kMinViewCorners)
-        views[c].push_back(std::move(v));
-    }
-  }
-  return views;
 }
 
 // The q-quantile (0 ≤ q ≤ 1) of v by rank ⌊q · n⌋ (q = 1: the maximum); NaN when v is empty.
@@ -250,13 +149,18 @@ int main(int argc, char** argv) {
         slow_ppm(-kSlowPpm, kSlowPpm);
     std::uniform_int_distribution<int> pick(1, kCameras - 1);
     const int fast = pick(rng);
-    std::vector<Clock> clocks(kCameras);
+    std::vector<CameraClock> clocks(kCameras);
     for (int c = 1; c < kCameras; ++c) {
       const double s = std::min(start(rng), end_s - kMinOverlapS);
       const double ppm = c == fast ? fast_ppm(rng) : slow_ppm(rng);
-      clocks[c] = {s, 1.0 + 1e-6 * ppm};
+      clocks[c] = {s, 1.0 + 1e-6 * ppm, kFps};
     }
-    const auto views = Film(board, cams, clocks, end_s, path, noise, 77u + seed);
+    const auto views = FilmBoard(
+        board, cams, clocks, end_s,
+        [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* origin) {
+          path.Pose(board, t, R, origin);
+        },
+        noise, 77u + seed, kMinViewCorners);
 
     std::fprintf(stderr, "seed %d: views", seed);
     for (int c = 0; c < kCameras; ++c) {
@@ -290,7 +194,7 @@ int main(int argc, char** argv) {
 
     for (int c = 1; c < kCameras; ++c) {
       ++tot.cameras;
-      const Clock& truth = clocks[c];
+      const CameraClock& truth = clocks[c];
       const double true_frame0 = kFps * truth.At(0);
       if (!thrown.empty()) {
         problems.push_back({seed, c, "threw", 0, true_frame0, NAN, thrown});

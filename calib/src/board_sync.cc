@@ -139,9 +139,8 @@ PairSearch SearchPair(const PoseTrack& a, const PoseTrack& b, const Camera& cam_
 // the noise of its frames by an amount that depends on p (by half at the midpoint): agreement
 // measures, which include the noise, would then draw every sub-frame offset to the midpoint.
 std::array<double, 4> EvenNoiseWeights(double u) {
-  const std::array<double, 4> cubic = {
-      -u * (u - 1.0) * (u - 2.0) / 6.0, (u + 1.0) * (u - 1.0) * (u - 2.0) / 2.0,
-      -(u + 1.0) * u * (u - 2.0) / 2.0, (u + 1.0) * u * (u - 1.0) / 6.0};
+  std::array<double, 4> cubic;
+  internal::CubicLagrangeWeights(u, cubic.data(), nullptr);
   const std::array<double, 4> v = {-1.0, 3.0, -3.0, 1.0};
   constexpr double kGain = 41.0 / 64.0;
   double g = 0.0, cv = 0.0;
@@ -353,7 +352,7 @@ void Judge(const PairSearch& s, const std::string& name, const std::string& othe
   const double depth = median - best;
   if (finite.size() < 5 || depth < o.min_depth_fraction * median) {
     out->status = BoardOffsetStatus::kInsufficient;
-    out->message = name + ": no offset against " + other +
+    out->message = "no offset against " + other +
                    " agrees distinctly better than the others (best " + FormatNumber(best) +
                    " px at " + std::to_string(out->frame_offset) + " frames, median " +
                    FormatNumber(median) +
@@ -380,15 +379,14 @@ void Judge(const PairSearch& s, const std::string& name, const std::string& othe
       out->rivals.push_back(s.offsets[i]);
       list += ", " + std::to_string(s.offsets[i]);
     }
-    out->message = name + ": several offsets against " + other +
-                   " agree about equally well (frames " + list +
-                   "): the board's motion repeats; wave it irregularly";
+    out->message = "several offsets against " + other + " agree about equally well (frames " +
+                   list + "): the board's motion repeats; wave it irregularly";
     return;
   }
   out->status = BoardOffsetStatus::kFound;
-  out->message = name + ": " + std::to_string(out->frame_offset) + " frames against " + other +
-                 " (" + std::to_string(out->pairs) + " frames seen together, " +
-                 FormatNumber(best) + " px against a median of " + FormatNumber(median) + " px)";
+  out->message = std::to_string(out->frame_offset) + " frames against " + other + " (" +
+                 std::to_string(out->pairs) + " frames seen together, " + FormatNumber(best) +
+                 " px against a median of " + FormatNumber(median) + " px)";
 }
 
 }  // namespace
@@ -434,7 +432,7 @@ std::vector<BoardOffset> EstimateBoardOffsets(
   std::vector<bool> placed(n, false);
   placed[o.reference] = true;
   out[o.reference].status = BoardOffsetStatus::kReference;
-  out[o.reference].message = out[o.reference].name + ": the reference";
+  out[o.reference].message = "the reference camera";
   // Searches of camera b against camera a, computed once.
   std::map<std::pair<int, int>, PairSearch> searches;
   auto search = [&](int b, int a) -> const PairSearch& {
@@ -488,7 +486,7 @@ std::vector<BoardOffset> EstimateBoardOffsets(
         BoardOffset& r = out[cand.b];
         r = cand.result;
         r.status = BoardOffsetStatus::kInsufficient;
-        r.message = r.name + ": at its best offset against " + out[cand.a].name + " (" +
+        r.message = "at its best offset against " + out[cand.a].name + " (" +
                     std::to_string(r.frame_offset) +
                     " frames) too few consecutive frames are "
                     "seen together to time it within the frame (" +

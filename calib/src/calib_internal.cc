@@ -283,4 +283,34 @@ std::optional<Pose> SolveBoardPose(const Camera& cam, const std::vector<Eigen::V
   return PoseFromArray(p);
 }
 
+std::unordered_map<int, Eigen::Vector2d> CornersById(const ViewObservation& view) {
+  std::unordered_map<int, Eigen::Vector2d> m;
+  for (std::size_t i = 0; i < view.corner_ids.size(); ++i) {
+    m.emplace(view.corner_ids[i], view.pixels[i]);
+  }
+  return m;
+}
+
+double CornerExtent(const ViewObservation& view) {
+  if (view.pixels.empty()) return 0.0;
+  Eigen::Vector2d lo = view.pixels.front(), hi = view.pixels.front();
+  for (const Eigen::Vector2d& p : view.pixels) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  return (hi - lo).norm();
+}
+
+void CubicLagrangeWeights(double u, double w[4], double dw[4]) {
+  w[0] = -u * (u - 1.0) * (u - 2.0) / 6.0;
+  w[1] = (u + 1.0) * (u - 1.0) * (u - 2.0) / 2.0;
+  w[2] = -(u + 1.0) * u * (u - 2.0) / 2.0;
+  w[3] = (u + 1.0) * u * (u - 1.0) / 6.0;
+  if (dw == nullptr) return;
+  dw[0] = -(3.0 * u * u - 6.0 * u + 2.0) / 6.0;
+  dw[1] = (3.0 * u * u - 4.0 * u - 1.0) / 2.0;
+  dw[2] = -(3.0 * u * u - 2.0 * u - 2.0) / 2.0;
+  dw[3] = (3.0 * u * u - 1.0) / 6.0;
+}
+
 }  // namespace kt::calib::internal

@@ -160,6 +160,16 @@ std::optional<Pose> PoseFromPlaneHomography(const Eigen::Matrix3d& H);
 std::optional<Pose> SolveBoardPose(const Camera& cam, const std::vector<Eigen::Vector3d>& object,
                                    const std::vector<Eigen::Vector2d>& pixels);
 
+// The pixels of one view by corner id.
+std::unordered_map<int, Eigen::Vector2d> CornersById(const ViewObservation& view);
+
+// The diagonal of the bounding box of a view's corners (px; 0 without corners).
+double CornerExtent(const ViewObservation& view);
+
+// Lagrange weights w (and, when dw is not null, their derivatives d/du) of the cubic through the
+// nodes −1, 0, 1, 2 at u (typically in [0, 1)).
+void CubicLagrangeWeights(double u, double w[4], double dw[4]);
+
 // Angle-axis + translation (6 values) ↔ Pose.
 Pose PoseFromArray(const double* p);
 void PoseToArray(const Pose& pose, double* p);

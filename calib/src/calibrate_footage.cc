@@ -408,14 +408,6 @@ DetectionOutput DetectAll(const Board& board, const std::vector<CameraFootage>& 
   return out;
 }
 
-// The world frame board:N is the board lying on the floor, which cameras see steeply and near
-// their image border; at low resolution its tags are too small to detect (at 640×480 in the
-// demo's lab: ≈ 15 px, turned 45°, so the plain pass loses them to the merged gap squares and the
-// dilated one erodes their 2-px cells). When no camera found the board in that frame, each
-// camera's frame is searched again enlarged 1.5× and 2× (bilinear), keeping the detection with
-// the most corners, its corners mapped back to the original pixels. Only these few frames are
-// re-read, after all detection, so nothing depends on scheduling. (Detection's pixel thresholds,
-// the homography RMS and the minimum tag edge, then apply in enlarged pixels: 1.5–2× stricter.)
 // The board in frame `k` of `reader`'s footage, searched enlarged (DetectBoardEnlarged).
 std::optional<ViewObservation> DetectEnlargedAt(const Board& board, vision::FrameReader& reader,
                                                 int k, int camera, const DetectionOptions& det) {
@@ -435,6 +427,16 @@ std::optional<ViewObservation> DetectEnlargedAt(const Board& board, vision::Fram
   return v;
 }
 
+// The world frame board:N is the board lying on the floor, which cameras see steeply and near
+// their image border; at low resolution its tags are too small to detect (at 640×480 in the
+// demo's lab: ≈ 15 px, turned 45°, so the plain pass loses them to the merged gap squares and the
+// dilated one erodes their 2-px cells). When no camera found the board in that frame, each
+// camera's frame is searched again enlarged 1.5× and 2× (bilinear), keeping the detection with
+// the most corners, its corners mapped back to the original pixels. Only these few frames are
+// re-read, after all detection, so nothing depends on scheduling. (Detection's pixel thresholds,
+// the homography RMS and the minimum tag edge, then apply in enlarged pixels: 1.5–2× stricter.)
+// A timed camera's frames around the instant are searched, and one at which the board lies still
+// is taken (StillView).
 void RetryWorldFrame(const Board& board, const std::vector<CameraFootage>& footage, int frame,
                      const DetectionOptions& det, DetectionOutput* out) {
   for (int c = 0; c < static_cast<int>(footage.size()); ++c) {

@@ -5,41 +5,14 @@
 #include <map>
 #include <unordered_map>
 
+#include "calib_internal.h"
 #include "kinetrace/core/error.h"
 
 namespace kt::calib {
 namespace {
 
 using CornerMap = std::unordered_map<int, Eigen::Vector2d>;
-
-CornerMap ById(const ViewObservation& v) {
-  CornerMap m;
-  for (std::size_t i = 0; i < v.corner_ids.size(); ++i) m.emplace(v.corner_ids[i], v.pixels[i]);
-  return m;
-}
-
-// The diagonal of the bounding box of a view's corners (px).
-double Extent(const ViewObservation& v) {
-  if (v.pixels.empty()) return 0.0;
-  Eigen::Vector2d lo = v.pixels.front(), hi = v.pixels.front();
-  for (const Eigen::Vector2d& p : v.pixels) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  return (hi - lo).norm();
-}
-
-// Lagrange weights (and their derivatives) of the cubic through nodes −1, 0, 1, 2 at u ∈ [0, 1).
-void CubicWeights(double u, double w[4], double dw[4]) {
-  w[0] = -u * (u - 1.0) * (u - 2.0) / 6.0;
-  w[1] = (u + 1.0) * (u - 1.0) * (u - 2.0) / 2.0;
-  w[2] = -(u + 1.0) * u * (u - 2.0) / 2.0;
-  w[3] = (u + 1.0) * u * (u - 1.0) / 6.0;
-  dw[0] = -(3.0 * u * u - 6.0 * u + 2.0) / 6.0;
-  dw[1] = (3.0 * u * u - 4.0 * u - 1.0) / 2.0;
-  dw[2] = -(3.0 * u * u - 2.0 * u - 2.0) / 2.0;
-  dw[3] = (3.0 * u * u - 1.0) / 6.0;
-}
+using internal::CornersById;
 
 }  // namespace
 
@@ -58,7 +31,7 @@ std::vector<ViewObservation> ResampleViews(const std::vector<ViewObservation>& v
     const auto v = at.find(frame);
     if (v == at.end()) return nullptr;
     auto [it, fresh] = corners.try_emplace(frame);
-    if (fresh) it->second = ById(*v->second);
+    if (fresh) it->second = CornersById(*v->second);
     return &it->second;
   };
   const double frames_per_s = fps * timing.rate_ratio;  // the camera's frames per second
@@ -73,9 +46,9 @@ std::vector<ViewObservation> ResampleViews(const std::vector<ViewObservation>& v
     const CornerMap* prev = corners_of(k0 - 1);
     const CornerMap* after = corners_of(k0 + 2);
     const ViewObservation& source = *at.at(k0);
-    const double max_step = max_step_fraction * Extent(source);
+    const double max_step = max_step_fraction * internal::CornerExtent(source);
     double w[4], dw[4];
-    CubicWeights(u, w, dw);
+    internal::CubicLagrangeWeights(u, w, dw);
     ViewObservation v;
     v.camera = source.camera;
     v.frame = f;

@@ -1,5 +1,7 @@
 #include "kinetrace/calib/rolling_shutter.h"
 
+#include "calib_internal.h"
+
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <Eigen/QR>
@@ -20,13 +22,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // gets no velocities.
 constexpr double kMaxStepFraction = 0.2;
 
-// The pixels of one view by corner id.
-std::unordered_map<int, Eigen::Vector2d> ById(const ViewObservation& v) {
-  std::unordered_map<int, Eigen::Vector2d> m;
-  for (std::size_t i = 0; i < v.corner_ids.size(); ++i) m.emplace(v.corner_ids[i], v.pixels[i]);
-  return m;
-}
-
 double RowOffset(const ViewObservation& view, double v) {
   return v - 0.5 * (view.image_height - 1);
 }
@@ -43,18 +38,13 @@ void FillCornerVelocities(const std::vector<ViewObservation>& neighbours, double
     const auto next = at.find({v.camera, v.frame + 1});
     const auto prev = at.find({v.camera, v.frame - 1});
     if (next == at.end() && prev == at.end()) continue;
-    const auto after =
-        next != at.end() ? ById(*next->second) : std::unordered_map<int, Eigen::Vector2d>{};
-    const auto before =
-        prev != at.end() ? ById(*prev->second) : std::unordered_map<int, Eigen::Vector2d>{};
+    const auto after = next != at.end() ? internal::CornersById(*next->second)
+                                        : std::unordered_map<int, Eigen::Vector2d>{};
+    const auto before = prev != at.end() ? internal::CornersById(*prev->second)
+                                         : std::unordered_map<int, Eigen::Vector2d>{};
     v.velocities_px_s.assign(v.pixels.size(), Eigen::Vector2d(kNaN, kNaN));
-    Eigen::Vector2d lo = v.pixels.front(), hi = v.pixels.front();
-    for (const Eigen::Vector2d& p : v.pixels) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
     // A step longer than this is no motion the first-order model holds for (or a mismatch).
-    const double max_step = kMaxStepFraction * (hi - lo).norm();
+    const double max_step = kMaxStepFraction * internal::CornerExtent(v);
     bool jumped = false;
     for (std::size_t i = 0; i < v.pixels.size(); ++i) {
       const int id = v.corner_ids[i];

@@ -147,14 +147,14 @@ CalibrationSyncResult SyncCalibrationFootage(const Session& session,
   for (int c = 0; c < n; ++c) {
     if (!no_intrinsics[c].empty()) usable[c].clear();
   }
-  r.coarse = calib::EstimateBoardOffsets(board, cams, usable, bo);
+  r.offsets = calib::EstimateBoardOffsets(board, cams, usable, bo);
   r.sync.cameras.resize(n);
   for (int c = 0; c < n; ++c) {
-    const calib::BoardOffset& b = r.coarse[c];
+    const calib::BoardOffset& b = r.offsets[c];
     CameraSync& cs = r.sync.cameras[c];
     cs.name = session.cameras[c].name;
     cs.status = StatusOf(b.status);
-    cs.message = no_intrinsics[c].empty() ? b.message : cs.name + ": " + no_intrinsics[c];
+    cs.message = no_intrinsics[c].empty() ? b.message : no_intrinsics[c];
     cs.synced_against = b.placed_against;
     cs.frame_offset = b.frame_offset;
     cs.time_offset_s = b.time_offset_s;

@@ -22,29 +22,18 @@
 namespace kt::calib {
 namespace {
 
+using testing::BoardPoseFn;
+using testing::CameraClock;
+using testing::FaceUp;
+using testing::FilmBoard;
 using testing::Observe;
+using testing::OriginFor;
 using testing::RigCameras;
 using testing::SyntheticBoard;
 using testing::Ypr;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kFps = 30.0;
-
-// The board's world pose (R_wb, t_wb) at time t (s).
-using PoseFn = std::function<void(double t, Eigen::Matrix3d* R, Eigen::Vector3d* origin)>;
-
-// The board's origin for its centre at `centre` under rotation R.
-Eigen::Vector3d OriginFor(const Board& board, const Eigen::Matrix3d& R,
-                          const Eigen::Vector3d& centre) {
-  return centre - R * Eigen::Vector3d(board.Width() / 2, board.Height() / 2, 0);
-}
-
-// Board x → world X, board y → world Z, board z → world −Y: the printed side (−z_board) up.
-Eigen::Matrix3d FaceUp() {
-  Eigen::Matrix3d F;
-  F << 1, 0, 0, 0, 0, -1, 0, 1, 0;
-  return F;
-}
 
 // Board x → world −Z, board y → world −Y, board z → world −X: the printed side facing +X, i.e.
 // camera A of RigCameras() (at (3, 2, 0)), the board's y down the image.
@@ -96,7 +85,7 @@ void PeriodicPose(const Board& board, double t, Eigen::Matrix3d* R, Eigen::Vecto
 // The exact (noise-free) image of every board corner at time t: id → pixel (corners behind the
 // camera left out).
 std::map<int, Eigen::Vector2d> ExactCorners(const Board& board, const Camera& cam,
-                                            const PoseFn& pose, double t) {
+                                            const BoardPoseFn& pose, double t) {
   Eigen::Matrix3d R;
   Eigen::Vector3d origin;
   pose(t, &R, &origin);
@@ -106,32 +95,6 @@ std::map<int, Eigen::Vector2d> ExactCorners(const Board& board, const Camera& ca
     if (px) out.emplace(c.id, *px);
   }
   return out;
-}
-
-// A camera's own clock: its frame k exposed at start_s + k / (fps · rate).
-struct Clock {
-  double start_s = 0.0;
-  double rate = 1.0;
-  double At(int k) const { return start_s + k / (kFps * rate); }
-};
-
-// Each camera's views (its own frame numbers) of the board moving by `pose`, from frame 0 to its
-// last frame exposed at or before end_s; views with fewer than 8 corners are left out.
-std::vector<std::vector<ViewObservation>> Film(const Board& board, const std::vector<Camera>& cams,
-                                               const std::vector<Clock>& clocks, double end_s,
-                                               const PoseFn& pose, double sigma, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::vector<std::vector<ViewObservation>> views(cams.size());
-  for (std::size_t c = 0; c < cams.size(); ++c) {
-    for (int k = 0; clocks[c].At(k) <= end_s + 1e-9; ++k) {
-      Eigen::Matrix3d R;
-      Eigen::Vector3d origin;
-      pose(clocks[c].At(k), &R, &origin);
-      ViewObservation v = Observe(board, cams[c], static_cast<int>(c), k, R, origin, sigma, &rng);
-      if (v.corner_ids.size() >= 8) views[c].push_back(std::move(v));
-    }
-  }
-  return views;
 }
 
 Error::Kind KindOf(const std::function<void()>& f) {
@@ -175,7 +138,7 @@ TEST(FootageTiming, FrameAtAndReferenceFrameOfAreInverse) {
 TEST(FootageTiming, ResampleViewsReproducesSmoothMotion) {
   const Board board = SyntheticBoard();
   const Camera cam = RigCameras()[0];
-  const PoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     SlowCirclePose(board, t, R, o);
   };
   const FootageTiming timing{-37, -0.0033, 1.0003};
@@ -250,7 +213,7 @@ TEST(FootageTiming, ResampleViewsReproducesSmoothMotion) {
 TEST(FootageTiming, ResampleViewsDropsJumpsAndMissingNeighbours) {
   const Board board = SyntheticBoard();
   const Camera cam = RigCameras()[0];
-  const PoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     SlowCirclePose(board, t, R, o);
   };
   // Rate 1, no whole-frame offset, −0.4 frame: reference frame f is at camera position f + 0.4.
@@ -347,13 +310,13 @@ TEST(BoardOffsets, RecoverFrameOffsetsSubFrameAndRate) {
   const auto t0 = std::chrono::steady_clock::now();
   const Board board = SyntheticBoard();
   const std::vector<Camera> cams = RigCameras();
-  const std::vector<Clock> clocks = {{0.0, 1.0}, {1.23, 1.0}, {-0.71, 1.0}, {2.5, 1.0003}};
+  const std::vector<CameraClock> clocks = {{0.0, 1.0}, {1.23, 1.0}, {-0.71, 1.0}, {2.5, 1.0003}};
   const int frames0 = 600;  // 20 s at 30 fps
   const double end_s = clocks[0].At(frames0 - 1);
-  const PoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     WavedPose(board, t, R, o);
   };
-  const auto views = Film(board, cams, clocks, end_s, pose, 0.1, 7);
+  const auto views = FilmBoard(board, cams, clocks, end_s, pose, 0.1, 7);
   for (std::size_t c = 0; c < cams.size(); ++c) {
     int own = 0;  // the camera's frames
     while (clocks[c].At(own) <= end_s + 1e-9) ++own;
@@ -419,12 +382,12 @@ TEST(BoardOffsets, PeriodicMotionIsAmbiguous) {
   const std::vector<Camera> all = RigCameras();
   const std::vector<Camera> cams = {all[0], all[1]};
   // Camera B starts 0.4 s late: true offset −12 frames; the motion repeats every 60 frames.
-  const std::vector<Clock> clocks = {{0.0, 1.0}, {0.4, 1.0}};
+  const std::vector<CameraClock> clocks = {{0.0, 1.0}, {0.4, 1.0}};
   const int truth = -12, period = 60;
-  const PoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     PeriodicPose(board, t, R, o);
   };
-  const auto views = Film(board, cams, clocks, 12.0, pose, 0.1, 11);
+  const auto views = FilmBoard(board, cams, clocks, 12.0, pose, 0.1, 11);
   for (const auto& v : views) ASSERT_GE(v.size(), 200u);
   BoardOffsetOptions o;
   o.fps = kFps;
@@ -455,13 +418,13 @@ TEST(BoardOffsets, NoSharedViewsIsNoOverlap) {
   const Board board = SyntheticBoard();
   const std::vector<Camera> all = RigCameras();
   const std::vector<Camera> cams = {all[0], all[1]};
-  const PoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double t, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     WavedPose(board, t, R, o);
   };
   BoardOffsetOptions o;
   o.fps = kFps;
   o.max_offset_s = 10.0;
-  auto views = Film(board, cams, {{0.0, 1.0}, {0.0, 1.0}}, 20.0, pose, 0.1, 3);
+  auto views = FilmBoard(board, cams, {{0.0, 1.0}, {0.0, 1.0}}, 20.0, pose, 0.1, 3);
   // A sees the board only in its first 3 s, B only after its 15 s: at every candidate offset
   // (±10 s) their views are more than 2 s apart.
   std::erase_if(views[0], [](const ViewObservation& v) { return v.frame > 90; });
@@ -503,11 +466,11 @@ TEST(BoardOffsets, StaticBoardIsInsufficient) {
   const std::vector<Camera> all = RigCameras();
   const std::vector<Camera> cams = {all[0], all[1]};
   // The board lies still (tilted towards both cameras): every offset agrees equally.
-  const PoseFn pose = [&](double, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
+  const BoardPoseFn pose = [&](double, Eigen::Matrix3d* R, Eigen::Vector3d* o) {
     *R = Ypr(0.4, 0.1, -0.1) * FaceUp();
     *o = OriginFor(board, *R, Eigen::Vector3d(0.1, 0.45, 0.1));
   };
-  const auto views = Film(board, cams, {{0.0, 1.0}, {0.7, 1.0}}, 10.0, pose, 0.1, 5);
+  const auto views = FilmBoard(board, cams, {{0.0, 1.0}, {0.7, 1.0}}, 10.0, pose, 0.1, 5);
   for (const auto& v : views) ASSERT_GE(v.size(), 200u);
   BoardOffsetOptions o;
   o.fps = kFps;

@@ -11,6 +11,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <initializer_list>
 #include <memory>
 #include <random>
@@ -83,6 +84,57 @@ inline std::vector<Camera> RigCameras() {
       LookAtCamera("B", {0, 2, 3}, target, 905, 637.9, 362.4, {-0.21, 0.055, -0.0008, 0.0006, 0}),
       LookAtCamera("C", {-3, 2, 0}, target, 895, 643.0, 355.1, {-0.19, 0.045, 0.0005, 0.0009, 0}),
       LookAtCamera("D", {0, 2, -3}, target, 902, 639.5, 361.7, {-0.2, 0.05, -0.0012, -0.0003, 0})};
+}
+
+// The board's origin for its centre at `centre` under rotation R.
+inline Eigen::Vector3d OriginFor(const Board& board, const Eigen::Matrix3d& R,
+                                 const Eigen::Vector3d& centre) {
+  return centre - R * Eigen::Vector3d(board.Width() / 2, board.Height() / 2, 0);
+}
+
+// Board x → world X, board y → world Z, board z → world −Y: the printed side (−z_board) up.
+inline Eigen::Matrix3d FaceUp() {
+  Eigen::Matrix3d F;
+  F << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  return F;
+}
+
+// The board's world pose (R_wb, t_wb) at time t (s).
+using BoardPoseFn = std::function<void(double t, Eigen::Matrix3d* R, Eigen::Vector3d* origin)>;
+
+// A camera's own clock: its frame k exposed at start_s + k / (fps · rate) (s).
+struct CameraClock {
+  double start_s = 0.0;
+  double rate = 1.0;
+  double fps = 30.0;
+  double At(double k) const { return start_s + k / (fps * rate); }
+  // Frames 0 … Frames(end_s) − 1 are exposed at or before end_s.
+  int Frames(double end_s) const {
+    int n = 0;
+    while (At(n) <= end_s + 1e-9) ++n;
+    return n;
+  }
+};
+
+// Each camera's views (its own frame numbers) of the board moving by `pose`, from frame 0 to its
+// last frame exposed at or before end_s (Observe, noise σ px drawn from `seed`); views with fewer
+// than `min_corners` corners are left out.
+inline std::vector<std::vector<ViewObservation>> FilmBoard(
+    const Board& board, const std::vector<Camera>& cams, const std::vector<CameraClock>& clocks,
+    double end_s, const BoardPoseFn& pose, double sigma, unsigned seed, int min_corners = 8) {
+  std::mt19937 rng(seed);
+  std::vector<std::vector<ViewObservation>> views(cams.size());
+  for (std::size_t c = 0; c < cams.size(); ++c) {
+    const int frames = clocks[c].Frames(end_s);
+    for (int k = 0; k < frames; ++k) {
+      Eigen::Matrix3d R;
+      Eigen::Vector3d origin;
+      pose(clocks[c].At(k), &R, &origin);
+      ViewObservation v = Observe(board, cams[c], static_cast<int>(c), k, R, origin, sigma, &rng);
+      if (static_cast<int>(v.corner_ids.size()) >= min_corners) views[c].push_back(std::move(v));
+    }
+  }
+  return views;
 }
 
 // Runs `f` on a new thread after fragmenting that thread's heap (blocks of many sizes, every

@@ -34,12 +34,12 @@ struct CalibrationSyncOptions {
 
 struct CalibrationSyncResult {
   // Per session camera: its calibration timing (frame_offset, time_offset_s, rate_ratio as the
-  // session keys), status, message and agreement curve, from `coarse` (points: frames seen
+  // session keys), status, message and agreement curve, from `offsets` (points: frames seen
   // together with the camera it was placed against; residual_px: their mean distance, px).
   SyncResult sync;
-  std::vector<calib::BoardOffset> coarse;  // step 3, as found
-  Rig intrinsics;                          // step 2: every camera (identity poses), session order
-  double fps = 0.0;                        // the calibration footage's frame rate (Hz)
+  std::vector<calib::BoardOffset> offsets;  // step 3, as found
+  Rig intrinsics;                           // step 2: every camera (identity poses), session order
+  double fps = 0.0;                         // the calibration footage's frame rate (Hz)
   double detection_seconds = 0.0;
   double seconds = 0.0;  // everything after detection
 };
